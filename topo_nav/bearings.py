@@ -1,0 +1,106 @@
+"""Unit bearing vectors, separation angles and the choice of landmark pairs.
+
+Bearings are rows of an ``(N, d)`` array, ``d`` in {2, 3}, in the observer's frame
+(REP 103: x forward, y left, z up). Row i of a current and a home array is the same
+landmark.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+PairSpec = Literal["ring", "all"] | ArrayLike
+MIN_LANDMARKS = {2: 3, 3: 4}
+
+
+def check_bearings(bearings: ArrayLike, name: str = "bearings") -> NDArray[np.float64]:
+    """Validate an ``(N, d)`` array of bearings and return it normalised to unit rows.
+
+    Raises
+    ------
+    ValueError
+        If the array is not 2-D with d in {2, 3}, holds a non-finite value or a
+        zero-length row.
+    """
+    b = np.asarray(bearings, dtype=np.float64)
+    if b.ndim != 2 or b.shape[1] not in (2, 3):
+        raise ValueError(f"{name} must have shape (N, 2) or (N, 3), got {b.shape}")
+    if not np.all(np.isfinite(b)):
+        raise ValueError(f"{name} holds non-finite values")
+    norms = np.linalg.norm(b, axis=1)
+    if np.any(norms == 0.0):
+        raise ValueError(f"{name} row {int(np.argmin(norms))} has zero length")
+    return b / norms[:, None]
+
+
+def check_pair_bearings(
+    current: ArrayLike, home: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Validate matched current and home bearings; return both as unit rows.
+
+    Raises
+    ------
+    ValueError
+        If the shapes differ, or there are fewer landmarks than the dimension needs
+        (3 in 2D, 4 in 3D), or :func:`check_bearings` rejects either array.
+    """
+    c = check_bearings(current, "current")
+    h = check_bearings(home, "home")
+    if c.shape != h.shape:
+        raise ValueError(f"current has shape {c.shape} but home has shape {h.shape}")
+    d = c.shape[1]
+    if c.shape[0] < MIN_LANDMARKS[d]:
+        raise ValueError(
+            f"{d}D homing needs at least {MIN_LANDMARKS[d]} landmarks, got {c.shape[0]}"
+        )
+    return c, h
+
+
+def pair_indices(n: int, pairs: PairSpec = "ring") -> NDArray[np.intp]:
+    """Index pairs ``(K, 2)`` over ``n`` landmarks.
+
+    ``"ring"`` gives (i, i+1 mod n), the paper's consecutive pairs (Eq. 11, 18);
+    ``"all"`` gives every i < j; an integer array is checked and returned.
+    """
+    if isinstance(pairs, str):
+        if pairs == "ring":
+            i = np.arange(n)
+            return np.stack([i, (i + 1) % n], axis=1)
+        if pairs == "all":
+            a, b = np.triu_indices(n, k=1)
+            return np.stack([a, b], axis=1)
+        raise ValueError(f"pairs must be 'ring', 'all' or an index array, got {pairs!r}")
+    p = np.asarray(pairs)
+    if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] == 0:
+        raise ValueError(f"pair index array must have shape (K, 2), got {p.shape}")
+    if not np.issubdtype(p.dtype, np.integer):
+        raise ValueError(f"pair indices must be integers, got dtype {p.dtype}")
+    if p.min() < 0 or p.max() >= n:
+        raise ValueError(f"pair indices must lie in [0, {n - 1}], got [{p.min()}, {p.max()}]")
+    return p.astype(np.intp)
+
+
+def separation_angles(unit: NDArray[np.float64], pairs: NDArray[np.intp]) -> NDArray[np.float64]:
+    """Angles ``beta_k`` in radians between the unit bearings of each pair (Fig. 1)."""
+    dots = np.einsum("kd,kd->k", unit[pairs[:, 0]], unit[pairs[:, 1]])
+    return np.arccos(np.clip(dots, -1.0, 1.0))
+
+
+def rotation_2d(angle_rad: float) -> NDArray[np.float64]:
+    """The 2x2 matrix rotating vectors counter-clockwise by ``angle_rad``."""
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    return np.array([[c, -s], [s, c]])
+
+
+def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]:
+    """``world_from_body`` rotation for REP 103 roll, pitch, yaw (Z-Y-X, radians)."""
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    return rz @ ry @ rx

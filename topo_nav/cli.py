@@ -1,0 +1,55 @@
+"""``topo-nav``: parse the command line, run one command, turn errors into one line.
+
+Each subcommand lives in ``topo_nav.commands.<name>`` and exposes
+``register(subparsers)``, which adds its parser and sets ``func`` to a
+``run(args) -> int`` function. This module knows nothing else about them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+from .errors import TopoNavError
+
+#: Subcommand modules under ``topo_nav.commands``, in the order ``--help`` lists them.
+COMMANDS: tuple[str, ...] = ("sim",)
+
+log = logging.getLogger("topo_nav")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The whole ``topo-nav`` argument parser."""
+    parser = argparse.ArgumentParser(
+        prog="topo-nav", description="Vision-only topological navigation by bearing-only homing."
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in COMMANDS:
+        importlib.import_module(f"topo_nav.commands.{name}").register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``topo-nav`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.WARNING,
+        format="topo-nav: %(levelname)s: %(message)s",
+    )
+    try:
+        return int(args.func(args) or 0)
+    except (TopoNavError, ValueError, OSError) as exc:
+        print(f"topo-nav: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("topo-nav: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Subcommands of ``topo-nav``: each module registers one parser and a ``run(args)``."""

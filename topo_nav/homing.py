@@ -1,0 +1,186 @@
+"""The bearing-only homing law (paper Sec. V), step policies, arrival, and the ALV baseline.
+
+Pure numpy: bearings in, vectors out. Nothing here moves a robot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .bearings import PairSpec, check_bearings, check_pair_bearings, pair_indices, separation_angles
+
+Weighting = Literal["linear", "cosine"]
+Policy = Literal["adaptive", "fixed"]
+
+
+def angle_errors(
+    current: ArrayLike, home: ArrayLike, pairs: PairSpec = "ring"
+) -> NDArray[np.float64]:
+    """Separation-angle errors ``beta_k - beta*_k`` in radians, one per pair (Eq. 1, 2)."""
+    c, h = check_pair_bearings(current, home)
+    p = pair_indices(c.shape[0], pairs)
+    return separation_angles(c, p) - separation_angles(h, p)
+
+
+def rms_angle_error(current: ArrayLike, home: ArrayLike, pairs: PairSpec = "ring") -> float:
+    """Root-mean-square separation-angle error in radians: the image-only distance to home."""
+    e = angle_errors(current, home, pairs)
+    return float(np.sqrt(np.mean(e * e)))
+
+
+def homing_vector(
+    current: ArrayLike,
+    home: ArrayLike,
+    pairs: PairSpec = "ring",
+    weighting: Weighting = "linear",
+) -> NDArray[np.float64]:
+    """The homing vector ``V`` of shape ``(d,)`` in the frame of ``current``.
+
+    ``V = -sum_k w_k (beta_k - beta*_k) (u_a + u_b)`` over pairs ``k = (a, b)``,
+    with ``w_k = 1`` for ``"linear"`` (Eq. 9, 16, 17) and ``w_k = 2 cos(beta_k / 2)``
+    for ``"cosine"`` (Eq. 8, 18, 19). Moving along ``u_a + u_b`` (the bisector of the
+    pair) widens ``beta_k``, so the minus sign steers every pair toward its home angle.
+
+    Parameters
+    ----------
+    current, home : array_like, shape (N, d)
+        Bearings of the same N landmarks seen now and at home; d in {2, 3}; rows need
+        not be unit length. At least 3 landmarks in 2D, 4 in 3D.
+    pairs : {"ring", "all"} or array_like of int, shape (K, 2)
+        Which landmark pairs to compare.
+    weighting : {"linear", "cosine"}
+        Per-pair weight.
+    """
+    c, h = check_pair_bearings(current, home)
+    p = pair_indices(c.shape[0], pairs)
+    beta = separation_angles(c, p)
+    err = beta - separation_angles(h, p)
+    if weighting == "linear":
+        w = err
+    elif weighting == "cosine":
+        w = 2.0 * np.cos(0.5 * beta) * err
+    else:
+        raise ValueError(f"weighting must be 'linear' or 'cosine', got {weighting!r}")
+    # sum_k w_k (u_a + u_b) without forming the (K, d) bisectors: accumulate per landmark.
+    coeff = np.bincount(p[:, 0], w, c.shape[0]) + np.bincount(p[:, 1], w, c.shape[0])
+    return -(coeff @ c)
+
+
+def alv_vector(
+    current: ArrayLike, home: ArrayLike, current_from_home: ArrayLike | None = None
+) -> NDArray[np.float64]:
+    """Average-landmark-vector homing direction (Lambrinos et al., the paper's ref. [16]).
+
+    ``ALV(x) = mean of the unit bearings``; the homing vector is
+    ``ALV(current) - ALV(home)`` once both are in one orientation, which ALV needs a
+    compass for: ``current_from_home`` (d x d) rotates home-frame vectors into the
+    current frame. ALV does not need matched rows, only the same landmark set.
+    """
+    c = check_bearings(current, "current")
+    h = check_bearings(home, "home")
+    if c.shape[1] != h.shape[1]:
+        raise ValueError(f"current is {c.shape[1]}-D but home is {h.shape[1]}-D")
+    alv_home = h.mean(axis=0)
+    if current_from_home is not None:
+        alv_home = np.asarray(current_from_home, dtype=np.float64) @ alv_home
+    return c.mean(axis=0) - alv_home
+
+
+@dataclass(frozen=True)
+class HomingConfig:
+    """Settings of :class:`HomingController`.
+
+    Attributes
+    ----------
+    pairs, weighting
+        As in :func:`homing_vector`.
+    policy
+        ``"fixed"``: step = ``gain * V`` (the paper's loop, Eq. 17), clipped to
+        ``max_step``; its gain must suit the world's size. ``"adaptive"`` (default):
+        step length = ``max_step * min(1, |V| / K / full_step_error_rad)`` along ``V``,
+        K the number of pairs. ``|V| / K`` is a mean angle error, dimensionless, so the
+        law scales with ``max_step`` alone and needs no tuning to the world's size.
+    gain
+        Distance per radian of homing vector, for the ``"fixed"`` policy.
+    max_step
+        Longest step in world units (the robot's reach in one cycle).
+    full_step_error_rad
+        Mean per-pair angle error at and above which the adaptive policy takes a
+        full step.
+    arrival_error_rad
+        RMS angle error below which the robot counts as home.
+    """
+
+    pairs: str = "ring"
+    weighting: Weighting = "linear"
+    policy: Policy = "adaptive"
+    gain: float = 10.0
+    max_step: float = 5.0
+    full_step_error_rad: float = 0.15
+    arrival_error_rad: float = 1e-3
+
+    def __post_init__(self) -> None:
+        if self.pairs not in ("ring", "all"):
+            raise ValueError(f"pairs must be 'ring' or 'all', got {self.pairs!r}")
+        if self.weighting not in ("linear", "cosine"):
+            raise ValueError(f"weighting must be 'linear' or 'cosine', got {self.weighting!r}")
+        if self.policy not in ("adaptive", "fixed"):
+            raise ValueError(f"policy must be 'adaptive' or 'fixed', got {self.policy!r}")
+        for name in ("gain", "max_step", "full_step_error_rad", "arrival_error_rad"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class HomingStep:
+    """One control cycle: what the controller saw and what it commands.
+
+    Attributes
+    ----------
+    vector : ndarray, shape (d,)
+        The raw homing vector ``V`` (:func:`homing_vector`), robot frame.
+    step : ndarray, shape (d,)
+        Displacement to make this cycle, robot frame, world units.
+    errors_rad : ndarray, shape (K,)
+        Separation-angle errors ``beta_k - beta*_k``.
+    rms_error_rad : float
+        RMS of ``errors_rad``: the image-only distance to home.
+    arrived : bool
+        ``rms_error_rad`` below the arrival threshold (then ``step`` is zero).
+    """
+
+    vector: NDArray[np.float64]
+    step: NDArray[np.float64]
+    errors_rad: NDArray[np.float64]
+    rms_error_rad: float
+    arrived: bool
+
+
+@dataclass(frozen=True)
+class HomingController:
+    """Turns matched bearings into a step toward home; stateless, one cycle per call."""
+
+    config: HomingConfig = field(default_factory=HomingConfig)
+
+    def step(self, current: ArrayLike, home: ArrayLike) -> HomingStep:
+        """One control cycle on matched bearings (row i of both is the same landmark)."""
+        cfg = self.config
+        c, h = check_pair_bearings(current, home)
+        p = pair_indices(c.shape[0], cfg.pairs)
+        err = separation_angles(c, p) - separation_angles(h, p)
+        rms = float(np.sqrt(np.mean(err * err)))
+        v = homing_vector(c, h, p, cfg.weighting)
+        norm = float(np.linalg.norm(v))
+        arrived = rms < cfg.arrival_error_rad
+        if arrived or norm == 0.0:
+            return HomingStep(v, np.zeros_like(v), err, rms, arrived)
+        if cfg.policy == "fixed":
+            length = min(cfg.gain * norm, cfg.max_step)
+        else:
+            length = cfg.max_step * min(1.0, norm / len(p) / cfg.full_step_error_rad)
+        return HomingStep(v, v * (length / norm), err, rms, arrived)
