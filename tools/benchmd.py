@@ -22,12 +22,12 @@ def write_section(name: str, body: str, path: Path = BENCHMARKS) -> None:
     """Replace (or append) the section ``name`` of ``path`` with ``body``, atomically."""
     command = "python " + " ".join(shlex.quote(a) for a in [_rel(sys.argv[0]), *sys.argv[1:]])
     block = (
-        f"<!-- begin {name} -->\n{body.rstrip()}\n\n"
-        f"Produced by `{command}`.\n<!-- end {name} -->\n"
+        f"<!-- begin {name} -->\n{body.rstrip()}\n\nProduced by `{command}`.\n<!-- end {name} -->\n"
     )
     text = path.read_text() if path.exists() else HEADER
-    pattern = re.compile(rf"<!-- begin {re.escape(name)} -->.*?<!-- end {re.escape(name)} -->\n",
-                         re.S)
+    pattern = re.compile(
+        rf"<!-- begin {re.escape(name)} -->.*?<!-- end {re.escape(name)} -->\n", re.S
+    )
     text = pattern.sub(lambda _: block, text) if pattern.search(text) else text + "\n" + block
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".BENCHMARKS.")
     with os.fdopen(fd, "w") as f:

@@ -1,8 +1,9 @@
 """``topo-nav``: parse the command line, run one command, turn errors into one line.
 
-Each subcommand lives in ``topo_nav.commands.<name>`` and exposes
-``register(subparsers)``, which adds its parser and sets ``func`` to a
-``run(args) -> int`` function. This module knows nothing else about them.
+Each subcommand lives in a module ``topo_nav.commands.<name>`` that exposes
+``register(subparsers)``: it adds its parser and sets ``func`` to a
+``run(args) -> int`` function. Modules are found by name, so adding a command
+touches no file but its own.
 """
 
 from __future__ import annotations
@@ -10,13 +11,20 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import pkgutil
 import sys
 from collections.abc import Sequence
 
 from .errors import TopoNavError
 
-#: Subcommand modules under ``topo_nav.commands``, in the order ``--help`` lists them.
-COMMANDS: tuple[str, ...] = ("sim",)
+
+def command_modules() -> list[str]:
+    """Names of the subcommand modules under ``topo_nav.commands``, sorted."""
+    from . import commands
+
+    names = (m.name for m in pkgutil.iter_modules(commands.__path__))
+    return sorted(n for n in names if not n.startswith("_"))
+
 
 log = logging.getLogger("topo_nav")
 
@@ -28,7 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name in COMMANDS:
+    for name in command_modules():
         importlib.import_module(f"topo_nav.commands.{name}").register(sub)
     return parser
 

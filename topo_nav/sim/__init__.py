@@ -1,0 +1,1 @@
+"""Simulation: worlds, kinematics, rendering. Import from the submodules."""
