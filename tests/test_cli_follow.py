@@ -1,0 +1,111 @@
+"""End to end: ``topo-nav follow`` on a small map taught in the rendered ``room`` world."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from topo_nav.camera import Equirectangular
+from topo_nav.cli import main
+from topo_nav.sim.floorplan import make_world
+from topo_nav.teach_repeat import follow_in_sim, lateral_errors, route_map, teach_poses
+from topo_nav.topomap import save_map
+
+
+@pytest.fixture(scope="module")
+def room_map(tmp_path_factory):
+    world = make_world("room")
+    m = route_map(world, Equirectangular(256, 128), teach_poses(world), spacing=0.8)
+    path = tmp_path_factory.mktemp("maps") / "room"
+    save_map(m, path)
+    return m, path
+
+
+def follow(capsys, *argv: str) -> tuple[int, dict]:
+    code = main(["follow", *argv, "--json", "--no-log"])
+    out = capsys.readouterr().out
+    return code, json.loads(out)
+
+
+def test_route_map_is_a_loop_with_taught_lengths(room_map):
+    m, _ = room_map
+    assert len(m) >= 12
+    assert m.loop_closures() == [(str(len(m) - 1), "0")]
+    lengths = [d["length"] for _, _, d in m.graph.edges(data=True)]
+    assert min(lengths) > 0.5 and max(lengths) < 1.0
+
+
+def test_follow_from_a_node_reaches_the_goal(room_map, capsys):
+    m, path = room_map
+    code, out = follow(capsys, "--map", str(path), "--world", "room", "--start", "0", "--goal", "4")
+    assert code == 0
+    assert set(out) >= {"success", "goal_error_m", "route", "replans", "relocalisations"}
+    assert set(out) >= {"legs", "cycles"}
+    assert out["success"] is True
+    assert out["route"] == ["0", "1", "2", "3", "4"]
+    assert out["goal_error_m"] < 0.15
+    assert out["replans"] == 0 and out["relocalisations"] == 0
+    assert [leg["to"] for leg in out["legs"]] == ["1", "2", "3", "4"]
+    assert sum(leg["cycles"] for leg in out["legs"]) == out["cycles"]
+    assert set(out["legs"][0]) >= {"from", "to", "success", "cycles"}
+
+
+def test_follow_from_a_pose_off_the_map_localises_first(room_map, capsys):
+    m, path = room_map
+    x, y, _, _ = m.pose("2")
+    code, out = follow(
+        capsys,
+        *("--map", str(path), "--world", "room", "--goal", "4"),
+        f"--start-pose={x + 0.25},{y + 0.2},2.0",
+    )
+    assert code == 0, out
+    assert out["relocalisations"] >= 1
+    assert out["legs"][0]["from"] is None
+    assert out["goal_error_m"] < 0.15
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--goal", "999"], "goal node '999' is not in the map"),
+        (["--goal", "1", "--start", "nope"], "start node 'nope' is not in the map"),
+        (["--goal", "1", "--start-pose", "1,2"], "--start-pose must be x,y,yaw or x,y,z,yaw"),
+        (["--goal", "1", "--close-door", "front"], "unknown door 'front'"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(room_map, capsys, argv, message):
+    _, path = room_map
+    code = main(["follow", "--map", str(path), "--world", "room", *argv, "--no-log"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith("topo-nav: error: ") and message in err
+    assert err.count("\n") == 1
+
+
+def test_missing_map_is_one_line(tmp_path, capsys):
+    code = main(["follow", "--map", str(tmp_path / "none"), "--world", "room", "--goal", "0"])
+    assert code == 2
+    assert capsys.readouterr().err.startswith("topo-nav: error: ")
+
+
+def test_flying_robot_follows_a_route_with_a_height_change():
+    world = make_world("room")
+    n = 40
+    poses = np.column_stack(
+        [np.linspace(1.0, 5.0, n), np.full(n, 2.5), np.linspace(0.8, 1.6, n), np.zeros(n)]
+    )
+    m = route_map(world, Equirectangular(256, 128), poses, spacing=1.0)
+    assert m.features["planar"] is False
+    run = follow_in_sim(m, world, str(len(m) - 1), start="0", dim=3, seed=3)
+    assert run.result.success, run.result.reason
+    assert run.goal_error_m < 0.15
+    assert run.path[-1][2] > 1.4
+    assert run.lateral_error_m["max"] < 0.5
+
+
+def test_lateral_errors_measure_distance_to_the_polyline():
+    taught = np.array([[0.0, 0.0, 1.0], [2.0, 0.0, 1.0], [2.0, 2.0, 1.0]])
+    path = np.array([[1.0, 0.3, 1.0], [2.5, 1.0, 1.0], [-1.0, 0.0, 1.0]])
+    np.testing.assert_allclose(lateral_errors(path, taught), [0.3, 0.5, 1.0])

@@ -1,0 +1,183 @@
+"""Essential matrix on unit bearings, RANSAC outlier rejection, relative pose."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from topo_nav.bearings import rotation_from_rpy
+from topo_nav.epipolar import (
+    angular_residuals,
+    decompose_essential,
+    essential_from_pose,
+    estimate_essential,
+    home_direction,
+    reject_outliers,
+    relative_pose,
+)
+
+
+def unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def two_views(
+    rng: np.random.Generator,
+    n: int = 200,
+    *,
+    planar: bool = False,
+    noise_deg: float = 0.0,
+    outliers: float = 0.0,
+):
+    """Bearings of random points around two random poses: (current, home, truth, R, t)."""
+    points = unit(rng.normal(size=(n, 3))) * rng.uniform(2.0, 8.0, size=(n, 1))
+    if planar:
+        points[:, 2] = rng.uniform(-1.5, 1.5, n)
+        centres = np.c_[rng.uniform(-1, 1, (2, 2)), np.zeros(2)]
+        rots = [rotation_from_rpy(0.0, 0.0, rng.uniform(-np.pi, np.pi)) for _ in range(2)]
+    else:
+        centres = rng.uniform(-1, 1, (2, 3))
+        rots = [rotation_from_rpy(*rng.uniform(-np.pi, np.pi, 3)) for _ in range(2)]
+    (cc, ch), (rc, rh) = centres, rots
+    bearings = []
+    for c, r in ((cc, rc), (ch, rh)):
+        b = unit((points - c) @ r)
+        noise = rng.normal(0.0, np.deg2rad(noise_deg), size=b.shape)
+        noise -= np.sum(noise * b, axis=1, keepdims=True) * b
+        bearings.append(unit(b + noise))
+    current, home = bearings
+    truth = np.ones(n, dtype=bool)
+    wrong = rng.choice(n, round(outliers * n), replace=False)
+    truth[wrong] = False
+    home[wrong] = unit(rng.normal(size=(wrong.size, 3)))
+    R = rc.T @ rh
+    t = unit(rc.T @ (ch - cc))
+    return current, home, truth, R, t
+
+
+def rotation_error_deg(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle of ``a^T b`` from its skew part (accurate near zero, unlike arccos)."""
+    w = a.T @ b - b.T @ a
+    return float(np.degrees(np.arcsin(min(1.0, np.linalg.norm([w[2, 1], w[0, 2], w[1, 0]]) / 2))))
+
+
+def angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip(unit(a) @ unit(b), -1, 1))))
+
+
+@pytest.mark.parametrize("planar", [False, True])
+@pytest.mark.parametrize("seed", range(5))
+def test_solver_recovers_known_motion_from_exact_bearings(planar: bool, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    current, home, _, R, t = two_views(rng, 40, planar=planar)
+    # Bearings all around the sphere: plenty point backwards (x < 0, and z < 0).
+    assert np.mean(current[:, 0] < 0) > 0.2
+    E = estimate_essential(current, home, planar=planar)
+    assert np.max(angular_residuals(E, current, home)) < 1e-9
+    R_est, t_est = relative_pose(current, home, planar=planar)
+    assert rotation_error_deg(R_est, R) < 1e-6
+    assert angle_deg(t_est, t) < 1e-6
+
+
+def test_planar_solver_needs_only_three_points() -> None:
+    rng = np.random.default_rng(3)
+    current, home, _, R, t = two_views(rng, 3, planar=True)
+    R_est, t_est = relative_pose(current, home, planar=True)
+    assert rotation_error_deg(R_est, R) < 1e-6
+    assert angle_deg(t_est, t) < 1e-6
+    assert abs(t_est[2]) < 1e-12
+
+
+def test_pose_from_bearings_that_all_point_backwards() -> None:
+    rng = np.random.default_rng(11)
+    current, home, _, R, t = two_views(rng, 400)
+    behind = (current[:, 0] < 0) & (home[:, 0] < 0)
+    assert behind.sum() >= 20
+    R_est, t_est = relative_pose(current[behind], home[behind])
+    assert rotation_error_deg(R_est, R) < 1e-6
+    assert angle_deg(t_est, t) < 1e-6
+
+
+def test_decomposition_gives_four_proper_candidates() -> None:
+    R = rotation_from_rpy(0.1, -0.2, 0.7)
+    E = essential_from_pose(R, np.array([0.3, -0.4, 0.5]))
+    candidates = decompose_essential(E)
+    assert len(candidates) == 4
+    for R_i, t_i in candidates:
+        assert np.allclose(R_i @ R_i.T, np.eye(3))
+        assert np.isclose(np.linalg.det(R_i), 1.0)
+        assert np.isclose(np.linalg.norm(t_i), 1.0)
+    assert min(rotation_error_deg(R_i, R) for R_i, _ in candidates) < 1e-9
+
+
+def test_home_direction_is_the_home_camera_centre_in_the_current_frame() -> None:
+    # Current at the origin facing +x; home 2 m to its left and turned around.
+    points = unit(np.random.default_rng(0).normal(size=(30, 3))) * 5.0
+    home_centre = np.array([0.0, 2.0, 0.0])
+    r_home = rotation_from_rpy(0.0, 0.0, np.pi)
+    current = unit(points)
+    home = unit((points - home_centre) @ r_home)
+    assert angle_deg(home_direction(current, home), [0.0, 1.0, 0.0]) < 1e-6
+    assert angle_deg(home_direction(current, home, planar=True), [0.0, 1.0, 0.0]) < 1e-6
+
+
+# Bounds a little below what tools/bench_outliers.py measures (median of 20 trials).
+@pytest.mark.parametrize(
+    ("planar", "noise_deg", "outliers", "min_precision", "min_recall"),
+    [
+        (False, 0.0, 0.5, 0.97, 0.99),
+        (False, 0.5, 0.3, 0.95, 0.80),
+        (True, 0.0, 0.5, 0.95, 0.99),
+        (True, 0.5, 0.3, 0.95, 0.75),
+    ],
+)
+def test_reject_outliers_precision_and_recall(
+    planar: bool, noise_deg: float, outliers: float, min_precision: float, min_recall: float
+) -> None:
+    precisions, recalls = [], []
+    for seed in range(5):
+        rng = np.random.default_rng(100 + seed)
+        current, home, truth, _, _ = two_views(
+            rng, planar=planar, noise_deg=noise_deg, outliers=outliers
+        )
+        mask = reject_outliers(current, home, rng, planar=planar)
+        precisions.append((mask & truth).sum() / max(mask.sum(), 1))
+        recalls.append((mask & truth).sum() / truth.sum())
+    assert np.median(precisions) >= min_precision
+    assert np.median(recalls) >= min_recall
+
+
+def test_reject_outliers_is_reproducible_with_a_seed() -> None:
+    current, home, *_ = two_views(np.random.default_rng(5), noise_deg=0.5, outliers=0.3)
+    a = reject_outliers(current, home, np.random.default_rng(1))
+    b = reject_outliers(current, home, np.random.default_rng(1))
+    assert np.array_equal(a, b)
+
+
+def test_too_few_rows_give_an_empty_mask() -> None:
+    current, home, *_ = two_views(np.random.default_rng(0), 5, planar=True)
+    assert not reject_outliers(current, home, np.random.default_rng(0)).any()
+    assert reject_outliers(current, home, np.random.default_rng(0), planar=True).sum() == 5
+
+
+def test_bad_input_messages() -> None:
+    rng = np.random.default_rng(0)
+    b = unit(rng.normal(size=(10, 3)))
+    with pytest.raises(
+        ValueError, match=r"current has shape \(10, 3\) but home has shape \(9, 3\)"
+    ):
+        reject_outliers(b, b[:9], rng)
+    with pytest.raises(ValueError, match=r"needs 3-D bearings"):
+        reject_outliers(b[:, :2], b[:, :2], rng)
+    with pytest.raises(ValueError, match="threshold_deg must be a positive number"):
+        reject_outliers(b, b, rng, threshold_deg=0.0)
+    with pytest.raises(ValueError, match=r"confidence must lie in \(0, 1\)"):
+        reject_outliers(b, b, rng, confidence=1.0)
+    with pytest.raises(ValueError, match="non-finite"):
+        reject_outliers(np.full((10, 3), np.nan), b, rng)
+    with pytest.raises(
+        ValueError, match="general essential matrix needs at least 8 bearings, got 5"
+    ):
+        estimate_essential(b[:5], b[:5])
+    with pytest.raises(ValueError, match=r"mask must have shape \(10,\)"):
+        relative_pose(b, b, np.ones(3, dtype=bool))

@@ -1,0 +1,152 @@
+"""Feature extraction (with the equirectangular seam), matching, and the re-exports."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from topo_nav import epipolar
+from topo_nav.features import (
+    FeatureConfig,
+    Features,
+    extract_features,
+    match_features,
+    reject_outliers,
+    relative_pose,
+)
+
+W, H = 512, 256
+
+
+def textured(seed: int, width: int = W, height: int = H) -> np.ndarray:
+    """A BGR image of random filled rectangles and discs on grey: many distinct corners."""
+    rng = np.random.default_rng(seed)
+    img = np.full((height, width, 3), 128, np.uint8)
+    for _ in range(300):
+        colour = tuple(int(c) for c in rng.integers(0, 256, 3))
+        x, y = int(rng.integers(0, width)), int(rng.integers(0, height))
+        if rng.random() < 0.5:
+            dx, dy = (int(v) for v in rng.integers(4, 40, 2))
+            cv2.rectangle(img, (x, y), (x + dx, y + dy), colour, -1)
+        else:
+            cv2.circle(img, (x, y), int(rng.integers(3, 20)), colour, -1)
+    return img
+
+
+@pytest.fixture(scope="module")
+def image() -> np.ndarray:
+    return textured(1)
+
+
+def consistent(
+    a: Features, b: Features, pairs: np.ndarray, dx: float, dy: float, width: int
+) -> np.ndarray:
+    """Which matched pairs moved by (dx, dy) within 4 px, x taken modulo ``width``."""
+    d = b.keypoints_px[pairs[:, 1]] - a.keypoints_px[pairs[:, 0]]
+    ex = np.mod(d[:, 0] - dx + width / 2, width) - width / 2
+    return (np.abs(ex) < 4.0) & (np.abs(d[:, 1] - dy) < 4.0)  # coarse pyramid levels
+
+
+def test_extract_features_shapes_and_types(image: np.ndarray) -> None:
+    orb = extract_features(image)
+    assert 500 <= len(orb) <= 1000
+    assert orb.keypoints_px.dtype == np.float64 and orb.descriptors.dtype == np.uint8
+    assert orb.descriptors.shape == (len(orb), 32) and orb.detector == "orb"
+    assert np.all((orb.keypoints_px >= 0) & (orb.keypoints_px < [W, H]))
+    sift = extract_features(image, FeatureConfig(detector="sift", max_features=300))
+    assert 100 <= len(sift) <= 300
+    assert sift.descriptors.dtype == np.float32 and sift.descriptors.shape[1] == 128
+    grey = extract_features(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY))
+    assert np.array_equal(grey.keypoints_px, orb.keypoints_px)
+    few = extract_features(image, FeatureConfig(max_features=50), wrap=True)
+    assert len(few) == 50
+
+
+def test_blank_image_gives_no_features() -> None:
+    for wrap in (False, True):
+        f = extract_features(np.zeros((H, W), np.uint8), wrap=wrap)
+        assert len(f) == 0 and f.keypoints_px.shape == (0, 2) and f.descriptors.shape == (0, 32)
+    f = extract_features(np.zeros((H, W), np.uint8), FeatureConfig(detector="sift"))
+    assert f.descriptors.shape == (0, 128) and f.descriptors.dtype == np.float32
+
+
+@pytest.mark.parametrize("detector", ["orb", "sift"])
+def test_match_image_against_its_shifted_copy(image: np.ndarray, detector: str) -> None:
+    config = FeatureConfig(detector=detector, max_features=500)
+    shifted = np.full_like(image, 128)
+    shifted[12:, 20:] = image[:-12, :-20]
+    a = extract_features(image, config)
+    b = extract_features(shifted, config)
+    pairs = match_features(a, b, config)
+    assert pairs.dtype == np.intp and pairs.shape[1] == 2 and len(pairs) >= 150
+    assert np.mean(consistent(a, b, pairs, 20, 12, 10**9)) > 0.9
+    # Mutual: no keypoint appears twice on either side.
+    assert len(np.unique(pairs[:, 0])) == len(pairs) == len(np.unique(pairs[:, 1]))
+
+
+def test_ratio_and_mutual_checks_remove_matches(image: np.ndarray) -> None:
+    a = extract_features(image)
+    b = extract_features(textured(2))  # an unrelated image
+    loose = match_features(a, b, FeatureConfig(ratio=1.0, mutual=False))
+    assert len(loose) == len(a)  # every keypoint gets a nearest neighbour
+    assert len(match_features(a, b, FeatureConfig(ratio=1.0))) < len(loose)
+    assert len(match_features(a, b)) < 0.1 * len(a)
+
+
+def test_seam_features_survive_a_half_turn(image: np.ndarray) -> None:
+    """Rolling a panorama by half its width moves the seam to the middle and back."""
+    a = extract_features(image, wrap=True)
+    b = extract_features(np.roll(image, W // 2, axis=1), wrap=True)
+    near_seam = np.minimum(a.keypoints_px[:, 0], W - a.keypoints_px[:, 0]) < 16
+    assert near_seam.sum() >= 10  # wrapping finds corners on the seam itself
+    pairs = match_features(a, b)
+    ok = consistent(a, b, pairs, W // 2, 0, W)
+    assert np.mean(ok) > 0.85
+    seam_pairs = near_seam[pairs[:, 0]]
+    assert seam_pairs.sum() >= 0.6 * near_seam.sum()
+    assert np.mean(ok[seam_pairs]) > 0.85
+    # Without wrapping ORB cannot see near the edges at all.
+    plain = extract_features(image)
+    assert np.min(np.minimum(plain.keypoints_px[:, 0], W - plain.keypoints_px[:, 0])) > 16
+
+
+def test_wrapped_keypoints_are_not_duplicated(image: np.ndarray) -> None:
+    f = extract_features(image, wrap=True)
+    assert np.all((f.keypoints_px[:, 0] >= 0) & (f.keypoints_px[:, 0] < W))
+    rounded = np.round(f.keypoints_px, 1)
+    assert len(np.unique(rounded, axis=0)) >= 0.97 * len(f)  # pyramid levels may coincide
+
+
+def test_match_empty_and_tiny_inputs(image: np.ndarray) -> None:
+    a = extract_features(image)
+    empty = Features(np.zeros((0, 2)), np.zeros((0, 32), np.uint8), "orb")
+    assert match_features(a, empty).shape == (0, 2)
+    assert match_features(empty, a).shape == (0, 2)
+    one = Features(a.keypoints_px[:1], a.descriptors[:1], "orb")
+    assert match_features(one, a).tolist() == [[0, 0]]
+    assert match_features(a, one).tolist() == [[0, 0]]
+
+
+def test_reject_outliers_is_re_exported() -> None:
+    assert reject_outliers is epipolar.reject_outliers
+    assert relative_pose is epipolar.relative_pose
+
+
+def test_bad_input_messages(image: np.ndarray) -> None:
+    with pytest.raises(ValueError, match="detector must be 'orb' or 'sift', got 'akaze'"):
+        FeatureConfig(detector="akaze")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="max_features must be a positive integer"):
+        FeatureConfig(max_features=0)
+    with pytest.raises(ValueError, match=r"ratio must lie in \(0, 1\]"):
+        FeatureConfig(ratio=1.5)
+    with pytest.raises(ValueError, match="image must be uint8, got dtype float64"):
+        extract_features(image.astype(np.float64))
+    with pytest.raises(ValueError, match=r"image must have shape \(H, W\) or \(H, W, 3\)"):
+        extract_features(np.zeros((4, 4, 4), np.uint8))
+    orb = extract_features(image, FeatureConfig(max_features=20))
+    sift = extract_features(image, FeatureConfig(detector="sift", max_features=20))
+    with pytest.raises(ValueError, match="cannot match orb features against sift features"):
+        match_features(orb, sift)
+    with pytest.raises(ValueError, match=r"orb descriptors must have shape \(3, 32\)"):
+        Features(np.zeros((3, 2)), np.zeros((3, 16), np.uint8), "orb")

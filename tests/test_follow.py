@@ -1,0 +1,349 @@
+"""RouteFollower: arrival and switching, every failure path, edge counts, records.
+
+These tests run the follower's logic in a fast landmark world: a fake robot in the
+plane and a fake perception that sees landmark points (true bearings plus noise), so
+each failure can be staged exactly. The end-to-end route on rendered images is in
+``tests/test_cli_follow.py``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from topo_nav.follow import FollowConfig, LegView, RouteFollower, planar_bearings
+from topo_nav.records import CycleRecord, EventRecord, MapRecord
+from topo_nav.robot import Observation, Robot
+from topo_nav.snapshot import Snapshot
+
+
+class FakeRobot:
+    """Holonomic robot in the plane; a wall segment (if any) stops it."""
+
+    dim = 2
+
+    def __init__(self, x: float, y: float, yaw: float, wall=None) -> None:
+        self.pose = np.array([x, y, 1.0, yaw])
+        self.wall = wall
+        self.t = 0.0
+        self.stops = 0
+        self.steps: list[np.ndarray] = []
+
+    def observe(self) -> Observation:
+        self.t += 0.1
+        return Observation(np.zeros((2, 2), np.uint8), self.t)
+
+    def command(self, step_body) -> None:
+        s = np.asarray(step_body, dtype=float)
+        self.steps.append(s)
+        c, si = math.cos(self.pose[3]), math.sin(self.pose[3])
+        new = self.pose[:2] + np.array([c * s[0] - si * s[1], si * s[0] + c * s[1]])
+        if self.wall is not None and crosses(self.pose[:2], new, *self.wall):
+            return
+        self.pose[:2] = new
+
+    def odometry(self):
+        return tuple(float(v) for v in self.pose)
+
+    def stop(self) -> None:
+        self.stops += 1
+
+    def truth(self):
+        return tuple(float(v) for v in self.pose)
+
+
+def crosses(p, q, a, b) -> bool:
+    def orient(u, v, w):
+        return np.sign((v[0] - u[0]) * (w[1] - u[1]) - (v[1] - u[1]) * (w[0] - u[0]))
+
+    a, b = np.asarray(a), np.asarray(b)
+    return orient(p, q, a) != orient(p, q, b) and orient(a, b, p) != orient(a, b, q)
+
+
+LANDMARKS = np.random.default_rng(0).uniform([-1, -1, 0], [11, 11, 2.5], size=(300, 3))
+
+
+def bearings_at(pose) -> np.ndarray:
+    x, y, z, yaw = pose
+    d = LANDMARKS - [x, y, z]
+    c, s = math.cos(yaw), math.sin(yaw)
+    body = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]])
+    return body / np.linalg.norm(body, axis=1, keepdims=True)
+
+
+def node_snapshot(x, y, yaw=0.0) -> Snapshot:
+    pose = (x, y, 1.0, yaw)
+    b = bearings_at(pose)
+    ids = np.arange(len(b), dtype=np.int32)[:, None]
+    return Snapshot(np.zeros((len(b), 2)), b, ids, pose=pose)
+
+
+class FakePerception:
+    """Sees every landmark within ``reach`` metres; ``blind`` cycles see nothing."""
+
+    def __init__(self, robot: FakeRobot, noise_deg: float = 0.1, reach: float = 6.0):
+        self.robot = robot
+        self.noise = np.deg2rad(noise_deg)
+        self.reach = reach
+        self.blind_from = -1
+        self.blind_until = -1
+        self.calls = 0
+        self.directions = 0
+
+    def features(self, image):
+        self.calls += 1
+        if self.blind_from <= self.calls < self.blind_until:
+            return None
+        return tuple(self.robot.pose)
+
+    def match(self, features, snapshot, rng) -> LegView:
+        if features is None:
+            return LegView(0, 0, np.zeros((0, 3)), np.zeros((0, 3)))
+        dist = np.linalg.norm(LANDMARKS - np.asarray(features[:3]), axis=1)
+        seen = dist < self.reach
+        ids = snapshot.descriptors[:, 0]
+        keep = seen[ids]
+        cur = bearings_at(features)[ids[keep]]
+        cur = cur + rng.normal(0, self.noise, cur.shape)
+        cur /= np.linalg.norm(cur, axis=1, keepdims=True)
+        n = int(keep.sum())
+        return LegView(n, n, cur, snapshot.bearings[keep], extra=(features, snapshot.pose))
+
+    def home_direction(self, view, method, rng):
+        self.directions += 1
+        (x, y, _, yaw), (hx, hy, _, _) = view.extra
+        d = np.array([hx - x, hy - y])
+        c, s = math.cos(yaw), math.sin(yaw)
+        return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], 0.0])
+
+    def keypoints_px(self, features):
+        return None
+
+
+class FakeMap:
+    def __init__(self, nodes: dict[str, tuple[float, float]], edges) -> None:
+        self.graph = nx.Graph()
+        for n, (x, y) in nodes.items():
+            self.graph.add_node(n, snapshot=node_snapshot(x, y))
+        for a, b in edges:
+            pa, pb = nodes[a], nodes[b]
+            self.graph.add_edge(a, b, length=math.dist(pa, pb), kind="sequential")
+
+    def snapshot(self, n):
+        return self.graph.nodes[n]["snapshot"]
+
+
+# A square loop of nodes 1.5 m apart: 0-1-2-3 along the bottom, back over 4-5-6-7.
+NODES = {
+    "0": (2.0, 2.0),
+    "1": (3.5, 2.0),
+    "2": (5.0, 2.0),
+    "3": (6.5, 2.0),
+    "4": (6.5, 3.5),
+    "5": (5.0, 3.5),
+    "6": (3.5, 3.5),
+    "7": (2.0, 3.5),
+}
+EDGES = [("0", "1"), ("1", "2"), ("2", "3"), ("3", "4"), ("4", "5"), ("5", "6"), ("6", "7")]
+EDGES += [("7", "0")]
+
+
+def nearest_node(robot: FakeRobot):
+    def relocalise(image):
+        d = {n: math.dist(robot.pose[:2], p) for n, p in NODES.items()}
+        return min(d, key=d.get)
+
+    return relocalise
+
+
+def make(robot, config=None, nodes=NODES, edges=EDGES, relocaliser=None, **kw):
+    records = []
+    perception = FakePerception(robot)
+    follower = RouteFollower(
+        FakeMap(nodes, edges),
+        robot,
+        perception,
+        relocaliser or nearest_node(robot),
+        config or FollowConfig(),
+        observer=records.append,
+        ground_truth=robot.truth,
+        **kw,
+    )
+    return follower, perception, records
+
+
+def goal_error(robot, node) -> float:
+    return math.dist(robot.pose[:2], NODES[node])
+
+
+def events(records, kind):
+    return [r for r in records if isinstance(r, EventRecord) and r.kind == kind]
+
+
+def test_fake_robot_satisfies_the_protocol():
+    assert isinstance(FakeRobot(0, 0, 0), Robot)
+
+
+def test_route_along_nodes_reaches_the_goal_without_stopping():
+    robot = FakeRobot(*NODES["0"], yaw=1.0)
+    follower, _, records = make(robot)
+    result = follower.run("3", np.random.default_rng(1), start="0")
+    assert result.success, result.reason
+    assert result.route == ["0", "1", "2", "3"]
+    assert [(leg.from_node, leg.to_node) for leg in result.legs] == [
+        ("0", "1"),
+        ("1", "2"),
+        ("2", "3"),
+    ]
+    assert all(leg.success for leg in result.legs)
+    assert goal_error(robot, "3") < 0.05
+    assert result.replans == 0 and result.relocalisations == 0
+    assert result.edge_stats["0-1"].attempts == 1 and result.edge_stats["0-1"].successes == 1
+    # Moving on without stopping: no zero step before the goal, and one stop (at the end).
+    n_before_goal = sum(leg.cycles for leg in result.legs[:-1])
+    assert min(np.linalg.norm(s) for s in robot.steps[:n_before_goal]) > 0.02
+    assert robot.stops == 1
+    assert isinstance(records[0], MapRecord) and len(records[0].node_ids) == 8
+    cycles = [r for r in records if isinstance(r, CycleRecord)]
+    assert len(cycles) == result.cycles
+    assert cycles[-1].distance_to_goal == pytest.approx(goal_error(robot, "3"), abs=1e-9)
+    assert [e.data["node"] for e in events(records, "arrival")] == ["1", "2", "3"]
+
+
+def test_switching_by_the_next_node_matching_better():
+    # The robot stands past node 1, nearer node 2, and node 1's pass threshold cannot be
+    # met: it moves on because node 2 now matches better, without going back to 1.
+    robot = FakeRobot(4.6, 2.1, yaw=0.0)
+    cfg = FollowConfig(pass_error_rad=1e-9)
+    follower, _, _ = make(robot, cfg)
+    xs = []
+    command = robot.command
+    robot.command = lambda s: (command(s), xs.append(robot.pose[0]))
+    result = follower.run("2", np.random.default_rng(2), start="0")
+    assert result.success, result.reason
+    assert result.route == ["0", "1", "2"]
+    assert result.legs[0].cycles == 1 and result.legs[0].reason == "reached"
+    assert min(xs) > 4.5
+    assert goal_error(robot, "2") < 0.05
+
+
+def test_start_away_from_any_node_first_localises():
+    robot = FakeRobot(4.1, 2.6, yaw=2.0)
+    follower, _, records = make(robot)
+    result = follower.run("7", np.random.default_rng(3))
+    assert result.success, result.reason
+    assert result.relocalisations == 1
+    assert result.legs[0].from_node is None and result.legs[0].to_node == "1"
+    assert result.route[0] == "1" and result.route[-1] == "7"
+    assert goal_error(robot, "7") < 0.05
+    assert events(records, "relocalised")[0].data["node"] == "1"
+
+
+def test_start_view_not_in_the_map_is_a_clear_failure():
+    robot = FakeRobot(4.0, 2.5, yaw=0.0)
+    follower, _, _ = make(robot, relocaliser=lambda image: None)
+    result = follower.run("3", np.random.default_rng(4))
+    assert not result.success
+    assert result.reason == "the start view is not in the map"
+    assert result.cycles == 0
+
+
+def test_no_route_and_unknown_goal_are_results():
+    robot = FakeRobot(*NODES["0"], yaw=0.0)
+    nodes = {**NODES, "far": (9.0, 9.0)}
+    follower, _, _ = make(robot, nodes=nodes)
+    result = follower.run("far", np.random.default_rng(5), start="0")
+    assert not result.success and result.reason == "no path from '0' to 'far'"
+    result = follower.run("nowhere", np.random.default_rng(5), start="0")
+    assert not result.success and result.reason == "goal node 'nowhere' is not in the map"
+
+
+def test_lost_stops_relocalises_and_replans():
+    robot = FakeRobot(*NODES["0"], yaw=0.0)
+    follower, perception, records = make(robot)
+    perception.blind_from, perception.blind_until = 3, 8  # 5 blind cycles on leg 0-1
+    result = follower.run("3", np.random.default_rng(6), start="0")
+    assert result.success, result.reason
+    assert len(events(records, "lost")) == 1
+    assert result.relocalisations == 1 and result.replans == 1
+    lost_leg = next(leg for leg in result.legs if not leg.success)
+    assert lost_leg.reason == "lost" and (lost_leg.from_node, lost_leg.to_node) == ("0", "1")
+    assert result.edge_stats["0-1"].failures == 1
+    assert goal_error(robot, "3") < 0.05
+    assert robot.stops >= 2
+
+
+def test_blocked_leg_fails_its_edge_and_replans_through_the_loop():
+    # A wall across the bottom between nodes 1 and 2: the robot cannot pass.
+    wall = ((4.25, 1.0), (4.25, 2.8))
+    robot = FakeRobot(*NODES["0"], yaw=0.0, wall=wall)
+    follower, _, records = make(robot, FollowConfig(stall_cycles=15))
+    result = follower.run("3", np.random.default_rng(7), start="0")
+    assert result.success, result.reason
+    assert result.replans >= 1
+    assert result.edge_stats["1-2"].failures >= 1
+    assert result.edge_stats["1-2"].successes == 0
+    assert events(records, "edge_failed")[0].data["edge"] == ["1", "2"]
+    # Back to 1 and round the loop: 1-0-7-6-5-4-3.
+    assert result.route[-4:] == ["6", "5", "4", "3"]
+    assert goal_error(robot, "3") < 0.05
+
+
+def test_leg_budget_marks_the_edge_failed():
+    wall = ((4.25, 1.0), (4.25, 2.8))
+    robot = FakeRobot(*NODES["1"], yaw=0.0, wall=wall)
+    cfg = FollowConfig(leg_budget_min_cycles=5, leg_budget_factor=1.0, stall_cycles=500)
+    follower, _, _ = make(robot, cfg, edges=[("1", "2")])
+    result = follower.run("2", np.random.default_rng(8), start="1")
+    assert not result.success
+    failed = [leg for leg in result.legs if not leg.success]
+    assert failed[0].reason.startswith("no arrival within 15 cycles")
+    # Failed twice (once, then as a last resort), then blocked: no route is left.
+    assert result.edge_stats["1-2"].failures == 2
+    assert result.reason == "no path from '1' to '2' with 1 edge(s) blocked or failed"
+
+
+def test_epipolar_direction_is_chosen_by_configuration():
+    robot = FakeRobot(*NODES["0"], yaw=0.5)
+    follower, perception, _ = make(robot, FollowConfig(direction="epipolar"))
+    result = follower.run("2", np.random.default_rng(9), start="0")
+    assert result.success, result.reason
+    assert perception.directions >= result.cycles
+    assert goal_error(robot, "2") < 0.05
+    robot2 = FakeRobot(*NODES["0"], yaw=0.5)
+    follower2, perception2, _ = make(robot2)
+    follower2.run("2", np.random.default_rng(9), start="0")
+    assert perception2.directions == 0
+
+
+def test_start_at_goal_converges_on_it():
+    robot = FakeRobot(NODES["2"][0] + 0.2, NODES["2"][1] - 0.1, yaw=0.0)
+    follower, _, _ = make(robot)
+    result = follower.run("2", np.random.default_rng(10), start="2")
+    assert result.success
+    assert result.route == ["2"]
+    assert goal_error(robot, "2") < 0.05
+
+
+def test_planar_bearings_drop_vertical_rows():
+    b = np.array([[0.0, 0.0, 1.0], [1.0, 1.0, 0.5], [0.0, -2.0, 0.0]])
+    p = planar_bearings(b / np.linalg.norm(b, axis=1, keepdims=True))
+    np.testing.assert_allclose(p, [[2**-0.5, 2**-0.5], [0.0, -1.0]])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"direction": "compass"}, "direction must be one of"),
+        ({"goal_error_rad": 0.0}, "goal_error_rad must be a positive number"),
+        ({"lost_cycles": 0}, "lost_cycles must be at least 1"),
+        ({"max_replans": -1}, "max_replans must be >= 0"),
+    ],
+)
+def test_config_validation(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        replace(FollowConfig(), **kwargs)

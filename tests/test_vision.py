@@ -1,0 +1,210 @@
+"""The vision pipeline on images of a small textured box room rendered here by ray casting."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from topo_nav.bearings import rotation_from_rpy
+from topo_nav.camera import Equirectangular, bearing_grid, fisheye150
+from topo_nav.epipolar import angular_residuals, essential_from_pose
+from topo_nav.features import FeatureConfig
+from topo_nav.snapshot import Snapshot
+from topo_nav.vision import (
+    VisionConfig,
+    estimate_home_direction,
+    features_and_bearings,
+    home_direction,
+    match_snapshots,
+    match_views,
+    snapshot_from_image,
+    views_match,
+)
+
+ROOM = np.array([[-3.0, -2.5, 0.0], [3.0, 2.5, 2.5]])  # box corners, metres
+PX_PER_M = 60
+
+
+def texture(seed: int, width: int, height: int) -> np.ndarray:
+    """Grey texture of random filled rectangles and discs."""
+    rng = np.random.default_rng(seed)
+    img = np.full((height, width), 128, np.uint8)
+    for _ in range(width * height // 600):
+        shade = int(rng.integers(0, 256))
+        x, y = int(rng.integers(0, width)), int(rng.integers(0, height))
+        if rng.random() < 0.5:
+            dx, dy = (int(v) for v in rng.integers(6, 40, 2))
+            cv2.rectangle(img, (x, y), (x + dx, y + dy), shade, -1)
+        else:
+            cv2.circle(img, (x, y), int(rng.integers(4, 20)), shade, -1)
+    return img
+
+
+# Each face of the box: (axis fixed, side 0/1, the two in-face axes), one texture each.
+FACES = [(a, s, [i for i in range(3) if i != a]) for a in range(3) for s in range(2)]
+SIZE = ROOM[1] - ROOM[0]
+TEXTURES = [
+    texture(10 + k, int(SIZE[uv[0]] * PX_PER_M), int(SIZE[uv[1]] * PX_PER_M))
+    for k, (_, _, uv) in enumerate(FACES)
+]
+
+
+def render(camera, position: np.ndarray, yaw: float, pitch: float = 0.0) -> np.ndarray:
+    """What ``camera`` sees from inside the box at ``position`` and heading ``yaw``."""
+    rays = bearing_grid(camera).reshape(-1, 3) @ camera.body_from_camera.T
+    world = rays @ rotation_from_rpy(0.0, pitch, yaw).T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        far = np.where(world > 0, ROOM[1], ROOM[0])
+        dist = (far - position) / world
+    dist[~np.isfinite(dist)] = np.inf
+    axis = np.argmin(dist, axis=1)
+    hit = position + world * dist[np.arange(len(world)), axis][:, None]
+    side = (world[np.arange(len(world)), axis] > 0).astype(int)
+    out = np.zeros(len(world), np.uint8)
+    for k, (a, s, (u, v)) in enumerate(FACES):
+        sel = (axis == a) & (side == s)
+        tex = TEXTURES[k]
+        col = np.clip(((hit[sel, u] - ROOM[0, u]) * PX_PER_M).astype(int), 0, tex.shape[1] - 1)
+        row = np.clip(((hit[sel, v] - ROOM[0, v]) * PX_PER_M).astype(int), 0, tex.shape[0] - 1)
+        out[sel] = tex[row, col]
+    return out.reshape(camera.height, camera.width)
+
+
+CAMERA = Equirectangular(512, 256)
+HOME = np.array([0.8, 0.5, 1.2])
+CURRENT = np.array([-0.7, -0.6, 1.2])
+HOME_YAW, CURRENT_YAW = 0.3, 2.0
+
+
+def true_direction(current=CURRENT, home=HOME, yaw=CURRENT_YAW) -> np.ndarray:
+    d = rotation_from_rpy(0.0, 0.0, yaw).T @ (home - current)
+    return d / np.linalg.norm(d)
+
+
+def angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return float(
+        np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1, 1)))
+    )
+
+
+@pytest.fixture(scope="module")
+def views():
+    config = VisionConfig(planar=True)
+    home = features_and_bearings(render(CAMERA, HOME, HOME_YAW), CAMERA, config)
+    current = features_and_bearings(render(CAMERA, CURRENT, CURRENT_YAW), CAMERA, config)
+    return current, home
+
+
+def test_bearings_are_unit_body_vectors_of_the_keypoints(views) -> None:
+    (feats, bearings), _ = views
+    assert bearings.shape == (len(feats), 3) and len(feats) > 300
+    assert np.allclose(np.linalg.norm(bearings, axis=1), 1.0)
+    px, _ = CAMERA.pixels_from_bearings(bearings)
+    assert np.allclose(px, feats.keypoints_px, atol=1e-6)
+    # The panorama wraps: keypoints are found on the seam (directly behind the robot).
+    assert np.any(np.minimum(feats.keypoints_px[:, 0], 512 - feats.keypoints_px[:, 0]) < 16)
+
+
+@pytest.mark.parametrize("planar", [True, False])
+def test_match_views_keeps_matches_that_fit_the_true_geometry(views, planar: bool) -> None:
+    (cf, cb), (hf, hb) = views
+    config = VisionConfig(planar=planar)
+    vm = match_views(cf, cb, hf, hb, np.random.default_rng(0), config)
+    assert vm.matches >= vm.inliers >= 25
+    assert views_match(vm, config)
+    assert vm.current_bearings.shape == (vm.inliers, 3) == vm.home_bearings.shape
+    assert np.array_equal(vm.current_px, cf.keypoints_px[vm.current_idx])
+    assert np.array_equal(vm.home_bearings, hb[vm.home_idx])
+    # Judge the kept matches by the true motion (R = current_from_home, t = home centre).
+    r_cur = rotation_from_rpy(0.0, 0.0, CURRENT_YAW)
+    R = r_cur.T @ rotation_from_rpy(0.0, 0.0, HOME_YAW)
+    E = essential_from_pose(R, r_cur.T @ (HOME - CURRENT))
+    residual = np.degrees(
+        angular_residuals(E / np.linalg.norm(E) * np.sqrt(2), vm.current_bearings, vm.home_bearings)
+    )
+    assert np.mean(residual < 1.5) > 0.95
+
+
+@pytest.mark.parametrize("planar", [True, False])
+def test_epipolar_direction_points_home(views, planar: bool) -> None:
+    (cf, cb), (hf, hb) = views
+    config = VisionConfig(planar=planar, direction="epipolar")
+    vm = match_views(cf, cb, hf, hb, np.random.default_rng(1), config)
+    d = home_direction(vm, config)
+    assert np.isclose(np.linalg.norm(d), 1.0)
+    assert angle_deg(d, true_direction()) < 5.0
+
+
+def test_bisector_direction_is_a_descent_direction(views) -> None:
+    (cf, cb), (hf, hb) = views
+    vm = match_views(cf, cb, hf, hb, np.random.default_rng(2), VisionConfig(planar=True))
+    d = estimate_home_direction(vm, "bisector")
+    assert np.isclose(np.linalg.norm(d), 1.0)
+    assert angle_deg(d, true_direction()) < 60.0
+    d_all = estimate_home_direction(vm, "bisector", pairs="all", weighting="cosine")
+    assert angle_deg(d_all, true_direction()) < 60.0
+
+
+def test_snapshots_match_like_features(views) -> None:
+    image = render(CAMERA, HOME, HOME_YAW)
+    snap = snapshot_from_image(image, CAMERA, VisionConfig(), pose=(0.8, 0.5, 1.2, 0.3))
+    assert isinstance(snap, Snapshot)
+    assert snap.thumbnail is not None and snap.thumbnail.shape == (64, 128, 3)
+    assert snap.pose == (0.8, 0.5, 1.2, 0.3)
+    (_, _), (hf, hb) = views
+    assert np.array_equal(snap.keypoints_px, hf.keypoints_px)
+    assert np.array_equal(snap.bearings, hb)
+    current = snapshot_from_image(render(CAMERA, CURRENT, CURRENT_YAW), CAMERA, thumbnail_width=32)
+    assert current.thumbnail.shape == (16, 32, 3)
+    vm = match_snapshots(current, snap, np.random.default_rng(0), VisionConfig(planar=True))
+    assert vm.inliers >= 25
+
+
+def test_fisheye_keypoints_stay_in_the_image_circle() -> None:
+    camera = fisheye150(256, 256)
+    image = render(camera, CURRENT, CURRENT_YAW)
+    feats, bearings = features_and_bearings(image, camera, VisionConfig())
+    assert len(feats) > 50
+    assert np.all(camera.in_field(feats.keypoints_px))
+    # Body frame: the forward-looking lens sees +x, at most 75 degrees off axis.
+    assert np.min(bearings[:, 0]) > np.cos(np.radians(75.5))
+
+
+def test_unrelated_views_do_not_match() -> None:
+    far_wall = render(CAMERA, np.array([0.0, 0.0, 1.2]), 0.0)
+    other = np.random.default_rng(3).integers(0, 256, (256, 512), dtype=np.uint8)
+    other = cv2.GaussianBlur(other, (5, 5), 1.5)
+    config = VisionConfig()
+    cf, cb = features_and_bearings(far_wall, CAMERA, config)
+    of, ob = features_and_bearings(other, CAMERA, config)
+    vm = match_views(cf, cb, of, ob, np.random.default_rng(0), config)
+    assert not views_match(vm, config)
+
+
+def test_bad_input_messages(views) -> None:
+    with pytest.raises(
+        ValueError, match=r"image of shape \(10, 10\) does not fit the camera's 512 x 256"
+    ):
+        features_and_bearings(np.zeros((10, 10), np.uint8), CAMERA)
+    with pytest.raises(ValueError, match="direction must be 'bisector' or 'epipolar'"):
+        VisionConfig(direction="compass")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="threshold_deg must be a positive number"):
+        VisionConfig(threshold_deg=-1.0)
+    with pytest.raises(ValueError, match="min_inliers must be a positive integer"):
+        VisionConfig(min_inliers=0)
+    with pytest.raises(ValueError, match="features must be a FeatureConfig"):
+        VisionConfig(features="orb")  # type: ignore[arg-type]
+    (cf, cb), (hf, hb) = views
+    with pytest.raises(ValueError, match=r"home bearings must have shape"):
+        match_views(cf, cb, hf, hb[:-1], np.random.default_rng(0))
+    vm = match_views(
+        cf, cb, hf, hb, np.random.default_rng(0), VisionConfig(features=FeatureConfig(ratio=0.01))
+    )
+    assert vm.inliers == 0 and vm.inlier_ratio == 0.0
+    with pytest.raises(ValueError, match="bisector homing needs at least 4 inliers, got 0"):
+        estimate_home_direction(vm, "bisector")
+    with pytest.raises(ValueError, match="epipolar homing needs at least 8 inliers, got 0"):
+        estimate_home_direction(vm, "epipolar")
+    with pytest.raises(ValueError, match="method must be 'bisector' or 'epipolar'"):
+        estimate_home_direction(vm, "alv")  # type: ignore[arg-type]

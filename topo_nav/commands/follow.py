@@ -1,0 +1,124 @@
+"""``topo-nav follow``: follow a route over a map to a goal node, in a simulated world."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from ..errors import InputError
+from ..runlog import add_log_arguments, open_run_log
+from ..sim.floorplan import PRESETS
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``follow``."""
+    p = subparsers.add_parser(
+        "follow",
+        help="reach a goal node of a map by chaining homing legs (simulation)",
+        description=(
+            "Put a simulated robot in a world, localise or start at a node, plan a route "
+            "over the map and home leg by leg to the goal node, replanning around "
+            "closed doors and recovering when lost."
+        ),
+    )
+    p.add_argument("--map", required=True, type=Path, metavar="MAP", help="map directory")
+    p.add_argument("--world", required=True, choices=sorted(PRESETS), help="simulated world")
+    p.add_argument("--goal", required=True, metavar="NODE", help="goal node id")
+    start = p.add_mutually_exclusive_group()
+    start.add_argument("--start", metavar="NODE", help="start at this node's taught pose")
+    start.add_argument(
+        "--start-pose",
+        metavar="X,Y[,Z],YAW",
+        help="start at this pose (metres, radians) and localise first",
+    )
+    p.add_argument("--close-door", action="append", default=[], metavar="NAME", help="close a door")
+    p.add_argument("--dim", type=int, choices=(2, 3), default=2, help="2 = ground, 3 = flying")
+    p.add_argument(
+        "--direction",
+        choices=("bisector", "epipolar"),
+        default="bisector",
+        help="home-direction estimator of each leg (default: the paper's bisector law)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the run's noise and RANSAC")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_log_arguments(p)
+    p.set_defaults(func=run)
+
+
+def parse_start_pose(text: str) -> tuple[float, ...]:
+    """``"x,y,yaw"`` or ``"x,y,z,yaw"`` -> floats; ``InputError`` otherwise."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) not in (3, 4) or not all(math.isfinite(v) for v in values):
+        raise InputError(f"--start-pose must be x,y,yaw or x,y,z,yaw, got {text!r}")
+    return values
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``topo-nav follow``."""
+    from ..teach_repeat import follow_in_sim, jpeg_encoder, load_map_dir
+
+    start_pose = parse_start_pose(args.start_pose) if args.start_pose else None
+    m = load_map_dir(args.map)
+    config = {
+        "map": str(args.map),
+        "world": args.world,
+        "goal": args.goal,
+        "start": args.start,
+        "start_pose": start_pose,
+        "close_door": list(args.close_door),
+        "dim": args.dim,
+        "direction": args.direction,
+    }
+    with open_run_log(args, "follow", config, args.seed) as observer:
+        outcome = follow_in_sim(
+            m,
+            args.world,
+            args.goal,
+            start=args.start,
+            start_pose=start_pose,
+            close_doors=tuple(args.close_door),
+            dim=args.dim,
+            seed=args.seed,
+            direction=args.direction,
+            observer=observer,
+            image_encoder=jpeg_encoder(observer),
+        )
+    out = outcome.to_json()
+    log_path = getattr(observer, "path", None)
+    if log_path is not None:
+        out["log"] = str(log_path)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(summary_text(out))
+    return 0 if out["success"] else 1
+
+
+def summary_text(out: dict) -> str:
+    """A few readable lines about a follow run."""
+    err = out["goal_error_m"]
+    lines = [
+        f"{'arrived' if out['success'] else 'FAILED'}: {out['reason']}",
+        f"route taken: {' -> '.join(out['route']) or '(none)'}",
+        f"cycles {out['cycles']}, replans {out['replans']}, "
+        f"relocalisations {out['relocalisations']}",
+    ]
+    if err is not None:
+        lines.append(f"goal error (ground truth): {err:.3f} m")
+    lat = out.get("lateral_error_m") or {}
+    if lat:
+        lines.append(
+            f"lateral error from the taught path: median {lat['median']:.3f} m, "
+            f"max {lat['max']:.3f} m"
+        )
+    failed = [leg for leg in out["legs"] if not leg["success"]]
+    for leg in failed:
+        lines.append(f"failed leg {leg['from']} -> {leg['to']} after {leg['cycles']} cycles")
+    if out.get("log"):
+        lines.append(f"run log: {out['log']}  (topo-nav replay {out['log']})")
+    return "\n".join(lines)

@@ -1,0 +1,90 @@
+"""``topo-nav world``: describe and render the built-in floor-plan worlds."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+from ..sim.floorplan import PRESETS, make_world
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``world info`` and ``world render``."""
+    parser = subparsers.add_parser("world", help="describe or render a built-in world")
+    sub = parser.add_subparsers(dest="world_command", required=True, metavar="ACTION")
+    info = sub.add_parser("info", help="rooms, doors and size of a world")
+    info.add_argument("name", choices=sorted(PRESETS))
+    info.add_argument("--close-door", action="append", default=[], metavar="NAME")
+    info.add_argument("--json", action="store_true", help="print one JSON object")
+    info.set_defaults(func=run)
+    ren = sub.add_parser("render", help="render one view of a world to an image file")
+    ren.add_argument("name", choices=sorted(PRESETS))
+    ren.add_argument("--at", required=True, metavar="X,Y,YAW", help="position (m) and yaw (rad)")
+    ren.add_argument("--z", type=float, default=1.0, help="camera height in metres (1.0)")
+    ren.add_argument("--camera", choices=("equirect", "fisheye150"), default="equirect")
+    ren.add_argument("--image-size", default="1024x512", metavar="WxH")
+    ren.add_argument("--close-door", action="append", default=[], metavar="NAME")
+    ren.add_argument("--seed", type=int, default=0, help="texture seed")
+    ren.add_argument("--out", required=True, metavar="FILE.png")
+    ren.set_defaults(func=run)
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """``"512x256"`` -> (512, 256); ``ValueError`` with the text otherwise."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"image size must look like WIDTHxHEIGHT, got {text!r}") from None
+    if w < 8 or h < 8:
+        raise ValueError(f"image size must be at least 8x8, got {text!r}")
+    return w, h
+
+
+def parse_pose(text: str) -> tuple[float, ...]:
+    """``"x,y,yaw"`` -> floats; ``ValueError`` with the text otherwise."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"--at must be x,y,yaw in metres and radians, got {text!r}") from None
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"--at must be x,y,yaw in metres and radians, got {text!r}")
+    return values
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``world info`` or ``world render``."""
+    world = make_world(args.name, closed_doors=tuple(args.close_door), seed=getattr(args, "seed", 0))
+    if args.world_command == "render":
+        import cv2
+
+        from ..camera import Equirectangular, fisheye150
+        from ..sim.render import render
+
+        x, y, yaw = parse_pose(args.at)
+        w, h = parse_size(args.image_size)
+        cam = Equirectangular(w, h) if args.camera == "equirect" else fisheye150(w, h)
+        if world.room_at(x, y) is None:
+            raise ValueError(f"({x}, {y}) is not inside any room of {args.name}")
+        img = render(world, (x, y, args.z, yaw), cam)
+        if not cv2.imwrite(args.out, img):
+            raise OSError(f"could not write {args.out}")
+        print(args.out)
+        return 0
+    info = world.info()
+    if args.json:
+        print(json.dumps(info))
+        return 0
+    sx, sy, sz = info["size_m"]
+    print(f"{info['name']}: {sx:g} x {sy:g} m, walls {sz:g} m high, {len(world.segments)} wall faces")
+    print("rooms:")
+    for r in info["rooms"]:
+        x0, y0, x1, y1 = r["bounds"]
+        print(f"  {r['name']:<12} x {x0:g}..{x1:g}  y {y0:g}..{y1:g}  ({(x1 - x0) * (y1 - y0):g} m2)")
+    if info["doors"]:
+        print("doors:")
+    for d in info["doors"]:
+        state = "closed" if d["closed"] else "open"
+        print(f"  {d['name']:<18} {d['rooms'][0]} - {d['rooms'][1]} at {tuple(d['position'])} ({state})")
+    print(f"teach route: {len(world.teach_route)} waypoints")
+    return 0

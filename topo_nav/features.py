@@ -1,0 +1,227 @@
+"""Keypoints and descriptors (OpenCV ORB or SIFT), matching, and outlier rejection.
+
+``extract_features`` wraps an equirectangular image around its left and right
+edges, so a feature on the seam is detected once and matches from either side.
+``match_features`` keeps a match only when it passes Lowe's ratio test and is the
+best match in both directions. The outlier rejection on bearings lives in the pure
+:mod:`topo_nav.epipolar` and is re-exported here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from .epipolar import reject_outliers, relative_pose
+
+__all__ = [
+    "FeatureConfig",
+    "Features",
+    "extract_features",
+    "match_features",
+    "reject_outliers",
+    "relative_pose",
+]
+
+Detector = Literal["orb", "sift"]
+DESCRIPTOR_SIZE = {"orb": 32, "sift": 128}
+DESCRIPTOR_DTYPE = {"orb": np.uint8, "sift": np.float32}
+
+
+@dataclass(frozen=True)
+class FeatureConfig:
+    """Settings of detection, description and matching.
+
+    Attributes
+    ----------
+    detector : {"orb", "sift"}
+        ORB (binary, Hamming distance) or SIFT (float, L2 distance).
+    max_features : int
+        Strongest keypoints kept per image.
+    ratio : float
+        Lowe's ratio test: keep a match whose best distance is below ``ratio`` times
+        the second best.
+    mutual : bool
+        Keep only matches that are each other's best match in both directions.
+    fast_threshold : int
+        ORB's FAST corner threshold (lower finds more corners on weak texture).
+    n_levels, scale_factor : int, float
+        ORB's image pyramid.
+    """
+
+    detector: Detector = "orb"
+    max_features: int = 1000
+    ratio: float = 0.8
+    mutual: bool = True
+    fast_threshold: int = 20
+    n_levels: int = 8
+    scale_factor: float = 1.2
+
+    def __post_init__(self) -> None:
+        if self.detector not in DESCRIPTOR_SIZE:
+            raise ValueError(f"detector must be 'orb' or 'sift', got {self.detector!r}")
+        if int(self.max_features) != self.max_features or self.max_features < 1:
+            raise ValueError(f"max_features must be a positive integer, got {self.max_features!r}")
+        if not 0.0 < self.ratio <= 1.0:
+            raise ValueError(f"ratio must lie in (0, 1], got {self.ratio!r}")
+        if not 1 <= self.fast_threshold <= 255:
+            raise ValueError(f"fast_threshold must lie in [1, 255], got {self.fast_threshold!r}")
+        if not 1 <= self.n_levels <= 16:
+            raise ValueError(f"n_levels must lie in [1, 16], got {self.n_levels!r}")
+        if not 1.0 < self.scale_factor <= 2.0:
+            raise ValueError(f"scale_factor must lie in (1, 2], got {self.scale_factor!r}")
+
+    @property
+    def wrap_margin_px(self) -> int:
+        """Columns added on each side of a wrapped image: ORB's border at its coarsest level."""
+        if self.detector == "orb":
+            return int(np.ceil(_ORB_EDGE * self.scale_factor ** (self.n_levels - 1))) + 8
+        return 48
+
+
+_ORB_EDGE = 31  # ORB's edgeThreshold and patchSize
+
+
+@dataclass(frozen=True, eq=False)
+class Features:
+    """Keypoints of one image and their descriptors.
+
+    Attributes
+    ----------
+    keypoints_px : ndarray, shape (N, 2), float64
+        Pixel coordinates, x right and y down, pixel centres at i + 0.5.
+    descriptors : ndarray, shape (N, D)
+        uint8 (D = 32) for ORB, float32 (D = 128) for SIFT.
+    detector : str
+        The detector that made them.
+    """
+
+    keypoints_px: NDArray[np.float64]
+    descriptors: NDArray[np.generic]
+    detector: str
+
+    def __post_init__(self) -> None:
+        if self.detector not in DESCRIPTOR_SIZE:
+            raise ValueError(f"detector must be 'orb' or 'sift', got {self.detector!r}")
+        n = self.keypoints_px.shape[0]
+        if self.keypoints_px.shape != (n, 2):
+            raise ValueError(f"keypoints_px must have shape (N, 2), got {self.keypoints_px.shape}")
+        d = DESCRIPTOR_SIZE[self.detector]
+        if self.descriptors.shape != (n, d):
+            raise ValueError(
+                f"{self.detector} descriptors must have shape ({n}, {d}), "
+                f"got {self.descriptors.shape}"
+            )
+
+    def __len__(self) -> int:
+        return int(self.keypoints_px.shape[0])
+
+
+def _gray(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        raise ValueError(f"image must be uint8, got dtype {img.dtype}")
+    if img.ndim == 3 and img.shape[2] == 3:
+        return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    if img.ndim == 2:
+        return np.ascontiguousarray(img)
+    raise ValueError(f"image must have shape (H, W) or (H, W, 3), got {img.shape}")
+
+
+def _detector(config: FeatureConfig, n_features: int) -> cv2.Feature2D:
+    if config.detector == "orb":
+        return cv2.ORB_create(
+            nfeatures=n_features,
+            scaleFactor=config.scale_factor,
+            nlevels=config.n_levels,
+            edgeThreshold=_ORB_EDGE,
+            patchSize=_ORB_EDGE,
+            fastThreshold=config.fast_threshold,
+        )
+    return cv2.SIFT_create(nfeatures=n_features)
+
+
+def extract_features(
+    image: NDArray[np.uint8], config: FeatureConfig = FeatureConfig(), wrap: bool = False
+) -> Features:
+    """Detect and describe keypoints of one image.
+
+    Parameters
+    ----------
+    image : ndarray, uint8, shape (H, W) or (H, W, 3)
+        Grey or BGR image.
+    config : FeatureConfig
+        Detector and limits.
+    wrap : bool
+        The image is an equirectangular panorama whose left and right edges meet:
+        it is padded with wrapped columns before detection, keypoints are mapped back
+        modulo the width and only those from the original span are kept, so a corner
+        on the seam is found once and described with its true neighbourhood.
+
+    Returns
+    -------
+    Features
+        At most ``config.max_features`` keypoints, strongest first.
+    """
+    gray = _gray(image)
+    w = gray.shape[1]
+    margin = min(config.wrap_margin_px, w) if wrap else 0
+    if wrap:
+        gray = np.concatenate([gray[:, w - margin :], gray, gray[:, :margin]], axis=1)
+    # Ask for more when padded so the crop still leaves ``max_features``.
+    asked = int(np.ceil(config.max_features * gray.shape[1] / w))
+    kps, desc = _detector(config, asked).detectAndCompute(gray, None)
+    d = DESCRIPTOR_SIZE[config.detector]
+    dtype = DESCRIPTOR_DTYPE[config.detector]
+    if not kps or desc is None:
+        return Features(np.zeros((0, 2)), np.zeros((0, d), dtype=dtype), config.detector)
+    # OpenCV puts keypoint centres at integer + 0 for pixel centres; ours are at i + 0.5.
+    px = np.array([k.pt for k in kps], dtype=np.float64) + 0.5
+    response = np.array([k.response for k in kps])
+    if wrap:
+        px[:, 0] -= margin
+        keep = (px[:, 0] >= 0.0) & (px[:, 0] < w)
+        px, desc, response = px[keep], desc[keep], response[keep]
+        px[:, 0] = np.mod(px[:, 0], w)
+    order = np.argsort(-response, kind="stable")[: config.max_features]
+    return Features(px[order], np.ascontiguousarray(desc[order], dtype=dtype), config.detector)
+
+
+def match_features(
+    a: Features, b: Features, config: FeatureConfig = FeatureConfig()
+) -> NDArray[np.intp]:
+    """Index pairs ``(M, 2)``: row ``(i, j)`` matches ``a`` keypoint i to ``b`` keypoint j.
+
+    Brute force (Hamming for ORB, L2 for SIFT), Lowe's ratio test with
+    ``config.ratio`` (skipped when ``b`` holds a single keypoint, which leaves nothing
+    to compare with), and, when ``config.mutual``, only pairs that are each other's
+    best match. Empty inputs give an empty ``(0, 2)`` array.
+    """
+    if a.detector != b.detector:
+        raise ValueError(f"cannot match {a.detector} features against {b.detector} features")
+    empty = np.zeros((0, 2), dtype=np.intp)
+    if len(a) == 0 or len(b) == 0:
+        return empty
+    norm = cv2.NORM_HAMMING if a.detector == "orb" else cv2.NORM_L2
+    matcher = cv2.BFMatcher(norm, crossCheck=False)
+    k = 2 if len(b) >= 2 else 1
+    knn = matcher.knnMatch(a.descriptors, b.descriptors, k=k)
+    best = np.array([m[0].trainIdx for m in knn], dtype=np.intp)
+    d1 = np.array([m[0].distance for m in knn])
+    keep = np.ones(len(a), dtype=bool)
+    if k == 2 and config.ratio < 1.0:  # ratio 1 switches the test off
+        d2 = np.array([m[1].distance for m in knn])
+        keep = d1 < config.ratio * d2
+    if config.mutual:
+        back = matcher.match(b.descriptors, a.descriptors)
+        best_back = np.empty(len(b), dtype=np.intp)
+        best_back[[m.queryIdx for m in back]] = [m.trainIdx for m in back]
+        keep &= best_back[best] == np.arange(len(a))
+    i = np.flatnonzero(keep)
+    if i.size == 0:
+        return empty
+    return np.stack([i, best[i]], axis=1).astype(np.intp)

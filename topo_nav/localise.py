@@ -1,0 +1,283 @@
+"""Place recognition over a map: a global bag-of-words index, then geometric verification.
+
+``Localiser.localise(snapshot)`` scores every node with the tf-idf inverted index of
+:mod:`topo_nav.vocabulary` (a hierarchical k-majority vocabulary trained on the map's
+own descriptors), takes the best ``candidates`` nodes, matches the query's features
+against each of them and keeps the matches that survive RANSAC on the epipolar
+constraint for bearings (:func:`topo_nav.vision.match_snapshots`, with the map's own
+vision settings: ratio test, RANSAC threshold, planar or general motion). A node is
+*verified* when at least ``min_inliers`` matches survive; verified candidates rank
+first, by inlier count, and when none verifies the answer is "not in the map".
+
+The index is built with the map and saved with it (``TopoMap.index_arrays``, written
+to ``index.npz``); a saved index whose node list no longer matches the map is rebuilt.
+Verification draws from a generator seeded afresh for each pair, so the same map and
+query give the same answer in every process.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .features import FeatureConfig
+from .snapshot import Snapshot
+from .topomap import TopoMap
+from .vision import VisionConfig, match_snapshots
+from .vocabulary import InvertedIndex, Vocabulary, binary_codes
+
+INDEX_KIND = "bow-kmajority-tfidf"
+
+
+@dataclass(frozen=True)
+class LocaliserConfig:
+    """Settings of the place index and of verification.
+
+    Attributes
+    ----------
+    branching, depth : int
+        Vocabulary tree shape: ``branching ** depth`` words.
+    train_descriptors : int
+        At most this many descriptors, drawn at random from the map, train the
+        vocabulary.
+    iterations : int
+        k-majority iterations per tree node.
+    candidates : int
+        Best-scoring nodes verified geometrically.
+    verify_features : int
+        Verification matches only the strongest this many features of each view
+        (features are stored strongest first), which keeps a query's cost low; 0
+        uses all of them.
+    min_inliers : int
+        Inliers a candidate needs to count as verified.
+    seed : int
+        Seeds vocabulary training and each verification's RANSAC.
+    """
+
+    branching: int = 10
+    depth: int = 4
+    train_descriptors: int = 100_000
+    iterations: int = 8
+    candidates: int = 5
+    verify_features: int = 300
+    min_inliers: int = 20
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.branching < 2 or self.depth < 1:
+            raise ValueError(f"need branching >= 2 and depth >= 1, got {self.branching}, {self.depth}")
+        if self.branching**self.depth > 2_000_000:
+            raise ValueError(f"branching ** depth must be at most 2e6, got {self.branching**self.depth}")
+        if self.train_descriptors < self.branching:
+            raise ValueError(f"train_descriptors must be >= branching, got {self.train_descriptors}")
+        if self.candidates < 1:
+            raise ValueError(f"candidates must be at least 1, got {self.candidates}")
+        if self.min_inliers < 1:
+            raise ValueError(f"min_inliers must be at least 1, got {self.min_inliers}")
+
+
+class Candidate(NamedTuple):
+    """One ranked answer: a node, its index score in [0, 1], and its verified inliers."""
+
+    node: str
+    score: float
+    inliers: int
+
+
+@dataclass(frozen=True)
+class Localisation:
+    """The localiser's answer.
+
+    ``candidates`` are ranked: verified ones first (most inliers first), then the rest
+    by score. ``in_map`` is False ("not in the map") when none verified; ``matches``
+    holds the ratio-tested matches each candidate had before outlier rejection.
+    """
+
+    candidates: tuple[Candidate, ...]
+    in_map: bool
+    matches: dict[str, int]
+
+    @property
+    def node(self) -> str | None:
+        """The node the robot is at, or None when not in the map."""
+        return self.candidates[0].node if self.in_map else None
+
+    @property
+    def score(self) -> float:
+        """The index score of the best candidate (0 with no candidate)."""
+        return self.candidates[0].score if self.candidates else 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``topo-nav localise --json`` object."""
+        return {
+            "node": self.node,
+            "score": float(self.score),
+            "candidates": [
+                {"node": c.node, "score": float(c.score), "inliers": int(c.inliers)}
+                for c in self.candidates
+            ],
+            "in_map": bool(self.in_map),
+        }
+
+
+@dataclass(frozen=True)
+class PlaceIndex:
+    """The vocabulary and inverted index over a list of nodes."""
+
+    node_ids: tuple[str, ...]
+    vocabulary: Vocabulary
+    inverted: InvertedIndex
+
+    @classmethod
+    def build(
+        cls, descriptors: dict[str, NDArray[np.generic]], config: LocaliserConfig
+    ) -> PlaceIndex:
+        """Train a vocabulary on (a sample of) ``descriptors`` and index every node."""
+        ids = tuple(descriptors)
+        rng = np.random.default_rng(config.seed)
+        codes = [binary_codes(descriptors[n]) for n in ids]
+        nonempty = [c for c in codes if c.shape[0]]
+        if not nonempty:
+            raise ValueError("cannot build a place index: the map holds no descriptors")
+        pool = np.concatenate(nonempty)
+        if pool.shape[0] > config.train_descriptors:
+            pool = pool[rng.choice(pool.shape[0], config.train_descriptors, replace=False)]
+        vocab = Vocabulary.train(pool, rng, config.branching, config.depth, config.iterations)
+        words = [vocab.quantise(c) for c in codes]
+        return cls(ids, vocab, InvertedIndex.build(words, vocab.words))
+
+    def scores(self, descriptors: NDArray[np.generic]) -> NDArray[np.float64]:
+        """Index score ``(nodes,)`` of a query against every node."""
+        return self.inverted.scores(self.vocabulary.quantise(descriptors))
+
+    def to_arrays(self) -> dict[str, NDArray[Any]]:
+        """Plain arrays for ``index.npz``."""
+        return {
+            "index_kind": np.array(INDEX_KIND),
+            "node_ids": np.array(self.node_ids, dtype=np.str_),
+            **self.vocabulary.to_arrays(),
+            **self.inverted.to_arrays(),
+        }
+
+    @classmethod
+    def from_arrays(cls, a: dict[str, NDArray[Any]]) -> PlaceIndex:
+        """Inverse of :meth:`to_arrays`; ``ValueError`` when an array is missing or bad."""
+        if "index_kind" not in a or str(a["index_kind"]) != INDEX_KIND:
+            raise ValueError(f"index kind is not {INDEX_KIND!r}")
+        if "node_ids" not in a or a["node_ids"].ndim != 1:
+            raise ValueError("index array node_ids is missing or not (N,)")
+        inv = InvertedIndex.from_arrays(a)
+        ids = tuple(str(s) for s in a["node_ids"].tolist())
+        if inv.places != len(ids):
+            raise ValueError(f"index covers {inv.places} places but names {len(ids)} nodes")
+        vocab = Vocabulary.from_arrays(a)
+        if inv.idf.size != vocab.words:
+            raise ValueError(f"index has {inv.idf.size} word weights for {vocab.words} words")
+        return cls(ids, vocab, inv)
+
+
+def vision_config_of(m: TopoMap) -> VisionConfig:
+    """The map's vision settings (``TopoMap.features``) as a :class:`VisionConfig`.
+
+    ``TopoMap.features`` is ``dataclasses.asdict(VisionConfig)``; missing fields take
+    their defaults, unknown ones are ignored.
+    """
+    d = m.features if isinstance(m.features, dict) else {}
+    fd = d.get("features", {})
+    known_f = set(FeatureConfig.__dataclass_fields__)
+    feats = FeatureConfig(**{k: v for k, v in (fd or {}).items() if k in known_f})
+    known_v = set(VisionConfig.__dataclass_fields__) - {"features"}
+    return VisionConfig(features=feats, **{k: v for k, v in d.items() if k in known_v})
+
+
+def verify(
+    query: Snapshot,
+    target: Snapshot,
+    vision: VisionConfig = VisionConfig(),
+    config: LocaliserConfig = LocaliserConfig(),
+) -> tuple[int, int]:
+    """``(matches, inliers)`` between two snapshots: ratio-tested, then RANSAC-verified.
+
+    RANSAC's generator is seeded with ``config.seed`` on every call, so the answer
+    depends on the two snapshots only.
+    """
+    rng = np.random.default_rng(config.seed)
+    k = config.verify_features
+    if k > 0:
+        query, target = _strongest(query, k), _strongest(target, k)
+    vm = match_snapshots(query, target, rng, vision)
+    return vm.matches, vm.inliers
+
+
+def _strongest(s: Snapshot, k: int) -> Snapshot:
+    if len(s) <= k:
+        return s
+    return Snapshot(s.keypoints_px[:k], s.bearings[:k], s.descriptors[:k])
+
+
+class Localiser:
+    """Finds where a view is in a map: index scores, then verified candidates."""
+
+    def __init__(
+        self,
+        topomap: TopoMap,
+        config: LocaliserConfig = LocaliserConfig(),
+        vision: VisionConfig | None = None,
+    ) -> None:
+        self.map = topomap
+        self.config = config
+        self.vision = vision or vision_config_of(topomap)
+        self.index = ensure_index(topomap, config)
+        self._pos = {n: i for i, n in enumerate(self.index.node_ids)}
+
+    def localise(
+        self, query: Snapshot, exclude: frozenset[str] | set[str] = frozenset()
+    ) -> Localisation:
+        """Rank the map's nodes for ``query``; nodes in ``exclude`` are never returned."""
+        if len(query) == 0 or len(self.index.node_ids) == 0:
+            return Localisation((), False, {})
+        scores = self.index.scores(query.descriptors)
+        if exclude:
+            drop = [self._pos[n] for n in exclude if n in self._pos]
+            scores[drop] = -1.0
+        k = min(self.config.candidates, scores.size)
+        top = np.argpartition(-scores, k - 1)[:k]
+        top = top[np.argsort(-scores[top], kind="stable")]
+        top = top[scores[top] > 0]
+        found: list[Candidate] = []
+        matches: dict[str, int] = {}
+        for i in top:
+            node = self.index.node_ids[int(i)]
+            m, inl = verify(query, self.map.snapshot(node), self.vision, self.config)
+            matches[node] = m
+            found.append(Candidate(node, float(scores[i]), inl))
+        ok = [c for c in found if c.inliers >= self.config.min_inliers]
+        rest = [c for c in found if c.inliers < self.config.min_inliers]
+        ok.sort(key=lambda c: (-c.inliers, -c.score))
+        return Localisation(tuple(ok + rest), bool(ok), matches)
+
+
+def ensure_index(m: TopoMap, config: LocaliserConfig = LocaliserConfig()) -> PlaceIndex:
+    """The map's place index: the saved one when it still fits the map, else a new one.
+
+    A new index is stored in ``m.index_arrays`` so that saving the map saves it.
+    """
+    if m.index_arrays is not None:
+        try:
+            index = PlaceIndex.from_arrays(m.index_arrays)
+        except ValueError:
+            index = None
+        if (
+            index is not None
+            and index.node_ids == tuple(m.nodes)
+            and (index.vocabulary.branching, index.vocabulary.depth)
+            == (config.branching, config.depth)
+        ):
+            return index
+    index = PlaceIndex.build({n: m.snapshot(n).descriptors for n in m.nodes}, config)
+    m.index_arrays = index.to_arrays()
+    m.meta = {**m.meta, "localiser": asdict(config)}
+    return index

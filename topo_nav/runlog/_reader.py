@@ -1,0 +1,139 @@
+"""Read a run log back, complete or torn (a crash leaves no summary or footer).
+
+The file is read as a stream, record by record, so a log cut off mid-chunk yields
+every complete chunk before the cut and then stops, with :attr:`RunLogReader.truncated`
+set. No index is needed, so a file without a summary reads like any other.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from ..errors import InputError
+from ._writer import END_METADATA, RUN_METADATA, partial_path
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def check_mcap(path: str | os.PathLike[str]) -> Path:
+    """``path`` if it is an existing MCAP file; ``InputError`` naming the problem if not."""
+    p = Path(path)
+    if not p.exists():
+        hint = ""
+        if partial_path(p).exists():
+            hint = f" (a crashed run left {partial_path(p)})"
+        raise InputError(f"{p}: no such file{hint}")
+    if p.is_dir():
+        raise InputError(f"{p}: is a directory, not an MCAP file")
+    with open(p, "rb") as f:
+        head = f.read(len(MCAP_MAGIC))
+    if len(head) == 0:
+        raise InputError(f"{p}: empty file, not an MCAP log")
+    if head != MCAP_MAGIC:
+        raise InputError(f"{p}: not an MCAP file (bad magic bytes)")
+    return p
+
+
+class RunLogReader:
+    """Iterate ``(topic, log_time_ns, message)`` over a run log, in file order.
+
+    ``message`` is the decoded ROS 2 message (attributes named like the fields).
+    After the iteration, :attr:`truncated` says whether the file ended early and
+    :attr:`warning` says so in one line; :attr:`metadata` holds the MCAP metadata
+    records by name (``"topo_nav.run"``: command, argv, config JSON, seed, version).
+    Iterating again reads the file again.
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = check_mcap(path)
+        self.truncated = False
+        self.warning: str | None = None
+        self.metadata: dict[str, dict[str, str]] = {}
+        self.profile: str | None = None
+        self.messages = 0
+
+    def __iter__(self) -> Iterator[tuple[str, int, Any]]:
+        from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
+        from mcap.stream_reader import StreamReader
+        from mcap_ros2.decoder import DecoderFactory
+
+        factory = DecoderFactory()
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
+        decoders: dict[int, Any] = {}
+        self.truncated = False
+        self.warning = None
+        self.metadata = {}
+        self.messages = 0
+        complete = False
+        with open(self.path, "rb") as f:
+            records = StreamReader(f, record_size_limit=1 << 30).records
+            while True:
+                try:
+                    record = next(records)
+                except StopIteration:
+                    break
+                except Exception as exc:  # the torn end of a crashed run
+                    self._torn(exc)
+                    return
+                if isinstance(record, Message):
+                    channel = channels.get(record.channel_id)
+                    if channel is None:
+                        continue
+                    decode = decoders.get(channel.id)
+                    if decode is None:
+                        decode = factory.decoder_for(
+                            channel.message_encoding, schemas.get(channel.schema_id)
+                        )
+                        if decode is None:
+                            continue
+                        decoders[channel.id] = decode
+                    self.messages += 1
+                    yield channel.topic, record.log_time, decode(record.data)
+                elif isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Metadata):
+                    self.metadata[record.name] = dict(record.metadata)
+                elif isinstance(record, Header):
+                    self.profile = record.profile
+                elif isinstance(record, Footer):
+                    complete = True
+        if not complete:
+            self._torn(None)
+
+    def _torn(self, exc: BaseException | None) -> None:
+        self.truncated = True
+        why = f" ({type(exc).__name__})" if exc is not None else ""
+        self.warning = (
+            f"{self.path}: log is truncated{why}, a crashed run? "
+            f"Read the {self.messages} messages before the cut."
+        )
+
+    @property
+    def run_info(self) -> dict[str, Any]:
+        """The run's metadata with JSON fields decoded (after an iteration)."""
+        meta = dict(self.metadata.get(RUN_METADATA, {}))
+        for key in ("argv", "config"):
+            if key in meta:
+                try:
+                    meta[key] = json.loads(meta[key])
+                except ValueError:
+                    pass
+        meta["seed"] = int(meta["seed"]) if meta.get("seed") else None
+        meta["complete"] = END_METADATA in self.metadata and not self.truncated
+        return meta
+
+
+def read_run_log(path: str | os.PathLike[str]) -> RunLogReader:
+    """A reader over a run log: iterate it for ``(topic, log_time_ns, message)``.
+
+    Works on complete and on truncated files; ``InputError`` (one line) for a missing
+    file or one that is not MCAP. See :class:`RunLogReader`.
+    """
+    return RunLogReader(path)

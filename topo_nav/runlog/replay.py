@@ -1,0 +1,369 @@
+"""Replay a run log in rerun: log every message as rerun archetypes, with a blueprint.
+
+This is the only module that imports ``rerun`` (when a function here runs, not at
+import). Entities, all on the timelines ``cycle`` (sequence), ``time`` (run time)
+and ``frame`` (map building):
+
+- ``world/landmarks``, ``world/walls``: the scene (static)
+- ``world/trajectories``: every trial's ground-truth path, faint (static)
+- ``world/trajectory``: the current trial's path so far
+- ``world/robot``: ground-truth pose; under it, in the robot frame, ``heading``,
+  ``homing_vector`` (direction, fixed length), ``step`` (true length), ``bearings``
+- ``world/sightlines``: robot to the landmarks picked this cycle (landmark simulation)
+- ``world/target``: the home / target node pose; ``world/map/...``: nodes and edges
+- ``camera/image`` (+ ``/keypoints``, ``/matches``)
+- ``plots/...``: RMS separation-angle error (deg), matches, inliers, distance to goal
+- ``events``: the event log
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import _messages as m
+from ._rundata import RunData, event_data, finite, load_run, parse_seek, xyz
+
+APPLICATION_ID = "topo_nav"
+C_WALL = (150, 160, 180)
+C_LANDMARK = (170, 170, 170)
+C_USED = (255, 190, 40)
+C_TRAJ = (60, 160, 255)
+C_TRAJ_OLD = (90, 110, 140, 110)
+C_ROBOT = (240, 240, 240)
+C_HOMING = (255, 80, 80)
+C_STEP = (80, 230, 120)
+C_TARGET = (255, 80, 200)
+C_NODE = (200, 200, 255)
+C_EDGE = (120, 120, 200)
+C_LOOP = (255, 170, 60)
+C_KP = (255, 230, 80)
+C_MATCH = (60, 255, 120)
+LEVELS = {10: "DEBUG", 20: "INFO", 30: "WARN", 40: "ERROR", 50: "CRITICAL"}
+
+
+def _rr() -> Any:
+    import rerun as rr
+
+    return rr
+
+
+def blueprint(run: RunData, seek: tuple[str, float | int] | None = None) -> Any:
+    """The layout: the world beside the camera, plots and the event log."""
+    import rerun.blueprint as rrb
+
+    lo, hi = run.bounds()
+    centre = (lo + hi) / 2
+    s = run.scale
+    if run.dim == 2 or (hi[2] - lo[2]) < 0.3 * s:
+        eye = rrb.EyeControls3D(
+            position=[centre[0], centre[1] - 0.55 * s, centre[2] + 1.25 * s],
+            look_target=[centre[0], centre[1] - 0.02 * s, centre[2]],
+            eye_up=[0.0, 0.0, 1.0],
+        )
+    else:
+        eye = rrb.EyeControls3D(
+            position=[centre[0] - 1.1 * s, centre[1] - 1.3 * s, centre[2] + 1.0 * s],
+            look_target=list(centre),
+            eye_up=[0.0, 0.0, 1.0],
+        )
+    title = f"World: {run.world_name}" if run.world_name else "World"
+    world = rrb.Spatial3DView(name=title, origin="world", eye_controls=eye, line_grid=False)
+    side: list[Any] = []
+    if run.has_images:
+        side.append(rrb.Spatial2DView(name="Camera: keypoints, matched (green)", origin="camera"))
+    plots: list[Any] = []
+    if run.has_homing or run.has_keyframes:
+        plots.append(
+            rrb.TimeSeriesView(
+                name="RMS separation-angle error (deg)",
+                origin="plots/rms_error_deg",
+                plot_legend=rrb.PlotLegend(visible=False),
+            )
+        )
+        plots.append(
+            rrb.TimeSeriesView(
+                name="Matches and inliers",
+                contents=["plots/matches", "plots/inliers"],
+                plot_legend=rrb.PlotLegend(corner="LeftTop"),
+            )
+        )
+    if run.has_homing:
+        plots.append(
+            rrb.TimeSeriesView(
+                name="Distance to goal (ground truth)",
+                origin="plots/distance_to_goal",
+                plot_legend=rrb.PlotLegend(visible=False),
+            )
+        )
+    import rerun.blueprint.encodings as rbe
+
+    events = rrb.TextLogView(
+        name="Events",
+        origin="events",
+        columns=rrb.TextLogColumns(
+            text_log_columns=[
+                rbe.TextLogColumn(rbe.TextLogColumnKind.LogLevel),
+                rbe.TextLogColumn(rbe.TextLogColumnKind.Body),
+            ]
+        ),
+    )
+    info = rrb.TextDocumentView(name="Run", origin="run")
+    if side:
+        right = rrb.Vertical(
+            info, side[0], rrb.Grid(*plots, grid_columns=2), events, row_shares=[2, 4, 4, 2]
+        )
+    else:
+        right = rrb.Vertical(info, *plots, events, row_shares=[2] + [2] * len(plots) + [2])
+    timeline = "cycle" if run.has_homing else ("frame" if run.has_keyframes else "time")
+    panel: dict[str, Any] = {"timeline": timeline, "state": "collapsed", "play_state": "following"}
+    if seek is not None:
+        panel = {"timeline": seek[0], "state": "expanded", "play_state": "paused"}
+        start = seek[1]
+        panel["time_selection"] = rrb.TimeRange(
+            start=rrb.TimeRangeBoundary.absolute(**_time_kw(seek[0], start)),
+            end=rrb.TimeRangeBoundary.absolute(**_time_kw(seek[0], _seek_end(run, seek))),
+        )
+        panel["loop_mode"] = "selection"
+    return rrb.Blueprint(
+        rrb.Horizontal(world, right, column_shares=[3, 2]),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(**panel),
+    )
+
+
+def _time_kw(timeline: str, value: float | int) -> dict[str, Any]:
+    return {"seq": int(value)} if timeline in ("cycle", "frame") else {"seconds": float(value)}
+
+
+def _seek_end(run: RunData, seek: tuple[str, float | int]) -> float | int:
+    return max(run.cycles - 1, int(seek[1])) if seek[0] == "cycle" else max(run.t_end, seek[1])
+
+
+def log_run(run: RunData, rec: Any) -> None:
+    """Log every item of ``run`` into the recording stream ``rec``."""
+    rr = _rr()
+    rec.log("run", rr.TextDocument(run_summary(run), media_type="text/markdown"), static=True)
+    scale = run.scale
+    arrow = 0.06 * scale
+    radius = 0.004 * scale
+    if run.landmarks is not None:
+        rec.log(
+            "world/landmarks",
+            rr.Points3D(run.landmarks, colors=C_LANDMARK, radii=radius * 0.6),
+            static=True,
+        )
+    if run.walls is not None:
+        starts, ends, height = run.walls
+        strips = [np.stack([a, b]) for a, b in zip(starts, ends, strict=True)]
+        if height > 0:
+            up = np.array([0.0, 0.0, height])
+            strips += [np.stack([a + up, b + up]) for a, b in zip(starts, ends, strict=True)]
+        rec.log(
+            "world/walls", rr.LineStrips3D(strips, colors=C_WALL, radii=radius * 0.5), static=True
+        )
+    if len(run.trajectories) > 1:
+        rec.log(
+            "world/trajectories",
+            rr.LineStrips3D(run.trajectories, colors=C_TRAJ_OLD, radii=radius * 0.3),
+            static=True,
+        )
+    rec.log("plots/matches", rr.SeriesLines(colors=(120, 170, 255), names="matches"), static=True)
+    rec.log("plots/inliers", rr.SeriesLines(colors=C_MATCH, names="inliers"), static=True)
+    rec.log("plots/rms_error_deg", rr.SeriesLines(colors=C_HOMING, names="RMS error"), static=True)
+    rec.log("plots/distance_to_goal", rr.SeriesLines(colors=C_TRAJ, names="distance"), static=True)
+    path: list[list[float]] = []
+    position_at = {
+        it.cycle: np.array(xyz(it.msg.pose.position))
+        for it in run.items
+        if it.topic == m.TOPIC_POSE
+    }
+    for item in run.items:
+        msg = item.msg
+        rec.set_time("cycle", sequence=item.cycle)
+        rec.set_time("time", duration=item.time_s)
+        topic = item.topic
+        if topic == m.TOPIC_POSE:
+            p = np.array(xyz(msg.pose.position))
+            q = msg.pose.orientation
+            path.append(p.tolist())
+            rec.log("world/robot", rr.Transform3D(translation=p, quaternion=[q.x, q.y, q.z, q.w]))
+            rec.log(
+                "world/robot/heading",
+                rr.Arrows3D(vectors=[[arrow, 0, 0]], colors=C_ROBOT, radii=radius),
+            )
+            rec.log("world/trajectory", rr.LineStrips3D([path], colors=C_TRAJ, radii=radius * 0.7))
+        elif topic == m.TOPIC_HOMING:
+            _log_homing(rr, rec, run, msg, position_at.get(item.cycle), arrow, radius)
+        elif topic == m.TOPIC_TARGET_POSE:
+            p = xyz(msg.pose.position)
+            rec.log(
+                "world/target",
+                rr.Points3D([p], colors=C_TARGET, radii=radius * 3, labels=_target_label(run)),
+            )
+        elif topic == m.TOPIC_IMAGE:
+            rec.log(
+                "camera/image", rr.EncodedImage(contents=bytes(msg.data), media_type="image/jpeg")
+            )
+        elif topic == m.TOPIC_FEATURES:
+            kps = np.asarray(msg.keypoints_px, dtype=float).reshape(-1, 2)
+            matched = np.asarray(msg.matched_px, dtype=float).reshape(-1, 2)
+            rec.log("camera/image/keypoints", rr.Points2D(kps, colors=C_KP, radii=1.5))
+            rec.log("camera/image/matches", rr.Points2D(matched, colors=C_MATCH, radii=3.0))
+        elif topic == m.TOPIC_ROSOUT:
+            rec.log("events", rr.TextLog(msg.msg, level=LEVELS.get(int(msg.level), "INFO")))
+        elif topic == m.TOPIC_EVENTS:
+            if msg.kind == "trial_start":
+                path = []
+                rec.log("world/sightlines", rr.Clear(recursive=False))
+            _log_event_marks(rr, rec, msg)
+        elif topic == m.TOPIC_KEYFRAMES:
+            _log_keyframe(rr, rec, msg, radius)
+        elif topic == m.TOPIC_MAP:
+            _log_map(rr, rec, msg, radius)
+
+
+def run_summary(run: RunData) -> str:
+    """Markdown: the command line, seed, version and what the log holds."""
+    info = run.info
+    status = "truncated (crashed run?)" if run.truncated else "complete"
+    lines = [
+        f"**{info.get('command', '?')}**  ·  seed {info.get('seed')}  ·  "
+        f"topo-nav {info.get('version', '?')}  ·  {info.get('start_time_utc', '')}",
+        "",
+        f"`{info.get('command_line', '')}`",
+        "",
+        f"{run.cycles} cycles, {len(run.trajectories)} trials, "
+        f"{run.frames} frames, {len(run.events)} events; log {status}",
+    ]
+    return "\n".join(lines)
+
+
+def _target_label(run: RunData) -> str:
+    return "home" if not run.has_map else "target"
+
+
+def _log_homing(
+    rr: Any, rec: Any, run: RunData, msg: Any, position: Any, arrow: float, radius: float
+) -> None:
+    dim = int(msg.dim) or 3
+    v = np.zeros(3)
+    v[:dim] = np.asarray(msg.homing_vector, dtype=float)[:dim]
+    step = np.zeros(3)
+    step[:dim] = np.asarray(msg.step, dtype=float)[:dim]
+    norm = float(np.linalg.norm(v))
+    if norm > 0:
+        rec.log(
+            "world/robot/homing_vector",
+            rr.Arrows3D(vectors=[v / norm * arrow * 1.6], colors=C_HOMING, radii=radius * 1.2),
+        )
+    rec.log("world/robot/step", rr.Arrows3D(vectors=[step], colors=C_STEP, radii=radius))
+    bearings = np.asarray(msg.bearings, dtype=float)
+    ids = np.asarray(msg.landmark_ids, dtype=int)
+    if (
+        run.landmarks is not None
+        and len(ids)
+        and position is not None
+        and ids.max() < len(run.landmarks)
+    ):
+        targets = run.landmarks[ids]
+        strips = [np.stack([position, t]) for t in targets]
+        rec.log("world/sightlines", rr.LineStrips3D(strips, colors=C_USED, radii=radius * 0.35))
+        rec.log("world/used_landmarks", rr.Points3D(targets, colors=C_USED, radii=radius * 2))
+    elif len(bearings) and len(bearings) % dim == 0:
+        b = np.zeros((len(bearings) // dim, 3))
+        b[:, :dim] = bearings.reshape(-1, dim)
+        rec.log(
+            "world/robot/bearings",
+            rr.Arrows3D(vectors=b * arrow * 0.8, colors=(*C_USED, 140), radii=radius * 0.3),
+        )
+    if finite(msg.rms_error_rad):
+        rec.log("plots/rms_error_deg", rr.Scalars(math.degrees(msg.rms_error_rad)))
+    rec.log("plots/matches", rr.Scalars(float(msg.matches)))
+    rec.log("plots/inliers", rr.Scalars(float(msg.inliers)))
+    if finite(msg.distance_to_goal):
+        rec.log("plots/distance_to_goal", rr.Scalars(float(msg.distance_to_goal)))
+
+
+def _log_event_marks(rr: Any, rec: Any, msg: Any) -> None:
+    data = event_data(msg)
+    if msg.kind in ("leg_start", "replanned") and "route" in data:
+        rec.log("world/route_text", rr.TextDocument(" -> ".join(map(str, data["route"]))))
+
+
+def _log_keyframe(rr: Any, rec: Any, msg: Any, radius: float) -> None:
+    rec.set_time("frame", sequence=int(msg.frame))
+    rec.log("plots/rms_error_deg", rr.Scalars(math.degrees(msg.rms_error_rad)))
+    rec.log("plots/matches", rr.Scalars(float(msg.matches)))
+    rec.log("plots/inliers", rr.Scalars(float(msg.inliers)))
+    if msg.is_keyframe and msg.has_pose:
+        rec.log(
+            f"world/keyframes/{msg.node or msg.frame}",
+            rr.Points3D([list(msg.pose[:3])], colors=C_NODE, radii=radius * 2, labels=msg.node),
+        )
+
+
+def _log_map(rr: Any, rec: Any, msg: Any, radius: float) -> None:
+    poses = np.asarray(msg.node_poses, dtype=float).reshape(-1, 4)
+    where = {n: poses[i, :3] for i, n in enumerate(msg.posed_nodes)}
+    if where:
+        names = list(where)
+        rec.log(
+            "world/map/nodes",
+            rr.Points3D(
+                [where[n] for n in names],
+                colors=C_NODE,
+                radii=radius * 1.6,
+                labels=names,
+                show_labels=len(names) <= 60,
+            ),
+        )
+    edges = [
+        np.stack([where[a], where[b]])
+        for a, b in zip(msg.edge_from, msg.edge_to, strict=True)
+        if a in where and b in where
+    ]
+    loops = [
+        np.stack([where[a], where[b]])
+        for a, b in zip(msg.loop_closure_from, msg.loop_closure_to, strict=True)
+        if a in where and b in where
+    ]
+    if edges:
+        rec.log("world/map/edges", rr.LineStrips3D(edges, colors=C_EDGE, radii=radius * 0.5))
+    if loops:
+        rec.log(
+            "world/map/loop_closures", rr.LineStrips3D(loops, colors=C_LOOP, radii=radius * 0.8)
+        )
+
+
+def recording(run: RunData) -> Any:
+    """A new recording stream for ``run`` (application id ``topo_nav``)."""
+    rr = _rr()
+    name = Path(run.path).stem
+    return rr.RecordingStream(APPLICATION_ID, recording_id=name)
+
+
+def save_rrd(
+    path: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    *,
+    seek: str | None = None,
+) -> RunData:
+    """Replay the log at ``path`` into the ``.rrd`` file ``out`` (atomic); returns the run."""
+    run = load_run(path)
+    where = parse_seek(seek, run) if seek else None
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    rec = recording(run)
+    rec.save(tmp, default_blueprint=blueprint(run, where))
+    log_run(run, rec)
+    rec.flush()
+    rec.disconnect()
+    os.replace(tmp, out)
+    return run

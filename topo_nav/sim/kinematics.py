@@ -1,0 +1,133 @@
+"""Robot kinematics for the simulators: how a commanded body-frame step moves a pose.
+
+Pure functions on frozen values. A command is the controller's step, a displacement in
+the robot's body frame (REP 103: x forward, y left, z up) in world units.
+
+- ``holonomic`` (2D and 3D): the robot translates by the step and keeps its attitude.
+- ``unicycle`` (2D, differential drive): it turns toward the commanded direction by at
+  most ``max_turn_rad`` per cycle, then drives forward by
+  ``|step| * max(0, cos(remaining heading error))``.
+- ``flyer`` (3D): holonomic translation, and the yaw turns toward the horizontal part of
+  the commanded direction by at most ``max_turn_rad`` per cycle (a multirotor that
+  faces where it flies). Pitch and roll stay as they are.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..bearings import rotation_2d, rotation_from_rpy
+
+Kinematics = Literal["holonomic", "unicycle", "flyer"]
+KINEMATICS: tuple[str, ...] = ("holonomic", "unicycle", "flyer")
+#: Which kinematics suit which dimension.
+KINEMATICS_DIMS: dict[str, tuple[int, ...]] = {
+    "holonomic": (2, 3),
+    "unicycle": (2,),
+    "flyer": (3,),
+}
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A robot pose, ``world_from_body``.
+
+    Attributes
+    ----------
+    position : ndarray, shape (d,)
+        World position, world units; d in {2, 3}.
+    yaw, pitch, roll : float
+        Attitude in radians (REP 103, Z-Y-X); pitch and roll are used in 3D only.
+    """
+
+    position: NDArray[np.float64]
+    yaw: float = 0.0
+    pitch: float = 0.0
+    roll: float = 0.0
+
+    @property
+    def dim(self) -> int:
+        return int(self.position.shape[0])
+
+    def world_from_body(self) -> NDArray[np.float64]:
+        """Rotation ``(d, d)`` taking body-frame vectors to the world frame."""
+        if self.dim == 2:
+            return rotation_2d(self.yaw)
+        return rotation_from_rpy(self.roll, self.pitch, self.yaw)
+
+    def as_record(self) -> tuple[float, float, float, float]:
+        """``(x, y, z, yaw)`` as :class:`topo_nav.records.CycleRecord` wants it."""
+        p = self.position
+        z = float(p[2]) if self.dim == 3 else 0.0
+        return (float(p[0]), float(p[1]), z, float(self.yaw))
+
+
+@dataclass(frozen=True)
+class KinematicsConfig:
+    """Which robot moves, and how fast it can turn."""
+
+    kind: Kinematics = "holonomic"
+    max_turn_rad: float = math.pi / 4
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINEMATICS:
+            raise ValueError(f"kinematics must be one of {KINEMATICS}, got {self.kind!r}")
+        if not (math.isfinite(self.max_turn_rad) and self.max_turn_rad > 0):
+            raise ValueError(f"max_turn_rad must be a positive number, got {self.max_turn_rad!r}")
+
+    def check_dim(self, dim: int) -> None:
+        """Raise ``ValueError`` if this robot cannot move in ``dim`` dimensions."""
+        if dim not in KINEMATICS_DIMS[self.kind]:
+            allowed = " or ".join(f"{d}D" for d in KINEMATICS_DIMS[self.kind])
+            raise ValueError(f"{self.kind} kinematics work in {allowed} only, not {dim}D")
+
+
+def wrap_angle(angle_rad: float) -> float:
+    """The same angle in ``[-pi, pi)``."""
+    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def holonomic_step(pose: Pose, step_body: ArrayLike) -> Pose:
+    """Translate by the body-frame step; the attitude does not change."""
+    s = np.asarray(step_body, dtype=np.float64)
+    return replace(pose, position=pose.position + pose.world_from_body() @ s)
+
+
+def unicycle_step(pose: Pose, step_body: ArrayLike, max_turn_rad: float) -> Pose:
+    """Turn toward the step by at most ``max_turn_rad``, then drive forward (2D)."""
+    s = np.asarray(step_body, dtype=np.float64)
+    length = float(np.hypot(s[0], s[1]))
+    if length == 0.0:
+        return pose
+    error = math.atan2(s[1], s[0])
+    turn = min(max(error, -max_turn_rad), max_turn_rad)
+    yaw = wrap_angle(pose.yaw + turn)
+    forward = length * max(0.0, math.cos(error - turn))
+    heading = np.array([math.cos(yaw), math.sin(yaw)])
+    return replace(pose, position=pose.position + forward * heading, yaw=yaw)
+
+
+def flyer_step(pose: Pose, step_body: ArrayLike, max_turn_rad: float) -> Pose:
+    """Translate holonomically (3D) and yaw toward the step's horizontal direction."""
+    s = np.asarray(step_body, dtype=np.float64)
+    moved = holonomic_step(pose, s)
+    world = pose.world_from_body() @ s
+    if math.hypot(world[0], world[1]) < 1e-12 * max(1.0, float(np.linalg.norm(world))):
+        return moved
+    error = wrap_angle(math.atan2(world[1], world[0]) - pose.yaw)
+    turn = min(max(error, -max_turn_rad), max_turn_rad)
+    return replace(moved, yaw=wrap_angle(pose.yaw + turn))
+
+
+def apply_step(pose: Pose, step_body: ArrayLike, config: KinematicsConfig) -> Pose:
+    """Move ``pose`` by the commanded body-frame step under ``config``'s kinematics."""
+    if config.kind == "holonomic":
+        return holonomic_step(pose, step_body)
+    if config.kind == "unicycle":
+        return unicycle_step(pose, step_body, config.max_turn_rad)
+    return flyer_step(pose, step_body, config.max_turn_rad)

@@ -1,0 +1,311 @@
+"""Ray-cast rendering of floor-plan worlds for any camera pose.
+
+The scene is vertical wall faces (:mod:`topo_nav.sim.floorplan`) between a floor
+plane (z = 0) and a ceiling plane (z = wall height), textured by
+:mod:`topo_nav.sim.textures`. Every wall spans floor to ceiling, so the first wall a
+ray meets in the plan view hides everything behind it: a pixel shows that wall if the
+ray reaches it before the floor or the ceiling, and the floor or ceiling otherwise.
+
+Two paths, both vectorised numpy:
+
+- a level equirectangular camera (pitch = roll = 0): each image column is one
+  horizontal direction, so one ray per column is cast against the walls and each
+  pixel is an outer product of column and row terms;
+- anything else (fisheye, pitch or roll): per-pixel rays from the camera's cached
+  bearing table; the wall each ray meets first is looked up in a table of horizontal
+  rays cast at fine azimuth steps, then intersected exactly.
+
+Textures are sampled nearest-texel from a mip pyramid, the level chosen from the
+pixel's footprint on the surface, so distant textures do not alias into flickering
+features.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..bearings import rotation_from_rpy
+from ..camera import Camera, Equirectangular, bearing_grid, field_mask
+from . import textures
+from .floorplan import World
+
+_LEVELS = 7  # mip levels 0..6: up to 64 texels per pixel
+_AZIMUTH_BINS = 8192  # horizontal ray table of the general path (0.044 degree steps)
+_PAD = 64  # atlas column alignment, so mip levels do not mix neighbouring walls
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """Render data of a world: wall geometry and one flat table of mip-mapped texels."""
+
+    a: NDArray[np.float64]  # (S, 2) segment start
+    e: NDArray[np.float64]  # (S, 2) segment direction b - a
+    length: NDArray[np.float64]  # (S,) metres
+    col0: NDArray[np.int64]  # (S,) first atlas column of each segment
+    texels: NDArray[np.uint8]  # (T, 3) every mip level of walls, floor, ceiling
+    base: NDArray[np.int64]  # (3 * L,) start of (surface, level) in texels
+    width: NDArray[np.int64]  # (3 * L,) row length of (surface, level)
+    wall_rows: int
+    plane_rows: int
+    plane_cols: int
+    extent: tuple[float, float, float, float]
+    height: float
+    ppm: int
+
+
+def _pyramid(img: NDArray[np.uint8]) -> list[NDArray[np.uint8]]:
+    out = [img]
+    for _ in range(_LEVELS - 1):
+        prev = out[-1]
+        if min(prev.shape[:2]) < 2:
+            out.append(prev)
+        else:
+            out.append(cv2.pyrDown(prev))
+    return out
+
+
+def scene(world: World, ppm: int = textures.PPM) -> Scene:
+    """The render data of ``world``, built once and cached on it."""
+    key = f"scene:{ppm}"
+    if key in world.cache:
+        return world.cache[key]
+    plan = world.plan
+    hgt = plan.wall_height
+    mats = textures.room_materials([r.name for r in plan.rooms], world.seed)
+    rows = int(round(hgt * ppm))
+    tiles, col0, col = [], [], 0
+    for seg in world.segments:
+        tkey = f"wall_tex:{ppm}:{seg.kind}:{seg.owner}:{seg.a}:{seg.b}"
+        if tkey not in world.cache:
+            seed = textures.stable_seed(world.seed, seg.kind, seg.owner, seg.a, seg.b)
+            if seg.kind == "wall":
+                tex = textures.wall_texture(seg.length, hgt, mats[seg.owner], seed, ppm)
+            elif seg.kind == "door":
+                tex = textures.door_texture(seg.length, hgt, seed, ppm)
+            else:
+                tex = textures.jamb_texture(seg.length, hgt, ppm)
+            world.cache[tkey] = tex
+        tex = world.cache[tkey]
+        tiles.append((col, tex))
+        col0.append(col)
+        col += -(-tex.shape[1] // _PAD) * _PAD
+    atlas = np.zeros((rows, max(col, _PAD), 3), np.uint8)
+    for c, tex in tiles:
+        atlas[:, c : c + tex.shape[1]] = tex[:rows]
+    x0, y0, x1, y1 = plan.bounds
+    extent = (x0 - 0.5, y0 - 0.5, x1 + 0.5, y1 + 0.5)
+    rooms = [(r.name, r.bounds) for r in plan.rooms]
+    pkey = f"planes:{ppm}"
+    if pkey not in world.cache:
+        world.cache[pkey] = (
+            textures.plane_texture(rooms, extent, world.seed, False, ppm),
+            textures.plane_texture(rooms, extent, world.seed, True, ppm),
+        )
+    floor, ceiling = world.cache[pkey]
+    chunks, base, width, n = [], [], [], 0
+    for img in (atlas, floor, ceiling):
+        for level in _pyramid(img):
+            chunks.append(level.reshape(-1, 3)[:, ::-1])  # textures are RGB; images BGR
+            base.append(n)
+            width.append(level.shape[1])
+            n += level.shape[0] * level.shape[1]
+    xy = world.walls_xy
+    out = Scene(
+        a=xy[:, 0].copy(),
+        e=xy[:, 1] - xy[:, 0],
+        length=np.hypot(*(xy[:, 1] - xy[:, 0]).T),
+        col0=np.array(col0, np.int64),
+        texels=np.concatenate(chunks),
+        base=np.array(base, np.int64),
+        width=np.array(width, np.int64),
+        wall_rows=rows,
+        plane_rows=floor.shape[0],
+        plane_cols=floor.shape[1],
+        extent=extent,
+        height=hgt,
+        ppm=ppm,
+    )
+    world.cache[key] = out
+    return out
+
+
+def cast_horizontal(
+    sc: Scene, origin_xy: NDArray[np.float64], dirs_xy: NDArray[np.float64]
+) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+    """First wall hit by each horizontal ray from ``origin_xy`` along unit ``dirs_xy`` (M, 2).
+
+    Returns the segment index, the distance (inf where nothing is hit) and the position
+    along the segment in [0, 1].
+    """
+    w = sc.a - origin_xy  # (S, 2)
+    dx, dy = dirs_xy[:, :1], dirs_xy[:, 1:]
+    den = dx * sc.e[:, 1] - dy * sc.e[:, 0]  # (M, S)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / den
+        t = (w[:, 0] * sc.e[:, 1] - w[:, 1] * sc.e[:, 0]) * inv
+        s = (w[:, 0] * dy - w[:, 1] * dx) * inv
+    t = np.where((s >= 0.0) & (s <= 1.0) & (t > 1e-9), t, np.inf)
+    seg = np.argmin(t, axis=1)
+    rows = np.arange(len(seg))
+    return seg, t[rows, seg], np.clip(s[rows, seg], 0.0, 1.0)
+
+
+def _level(log2_footprint: NDArray) -> NDArray[np.int64]:
+    return np.clip(log2_footprint + 0.5, 0, _LEVELS - 1).astype(np.int64)
+
+
+def _gather(sc: Scene, surf, lvl, row, col) -> NDArray[np.uint8]:
+    k = surf * _LEVELS + lvl
+    return sc.texels[sc.base[k] + (row >> lvl) * sc.width[k] + (col >> lvl)]
+
+
+def _wall_texel(sc: Scene, seg, s, z):
+    """Level-0 atlas row and column of wall points (``s`` along, ``z`` height)."""
+    n = (sc.length * sc.ppm).astype(np.int64)
+    c = np.minimum(((1.0 - s) * sc.length[seg] * sc.ppm).astype(np.int64), n[seg] - 1)
+    r = np.clip(((sc.height - z) * sc.ppm).astype(np.int64), 0, sc.wall_rows - 1)
+    return r, sc.col0[seg] + np.maximum(c, 0)
+
+
+def _plane_texel(sc: Scene, x, y):
+    x0, _, _, y1 = sc.extent
+    c = np.clip(((x - x0) * sc.ppm).astype(np.int64), 0, sc.plane_cols - 1)
+    r = np.clip(((y1 - y) * sc.ppm).astype(np.int64), 0, sc.plane_rows - 1)
+    return r, c
+
+
+def _render_level_equirect(sc: Scene, pose: NDArray, cam: Equirectangular) -> NDArray[np.uint8]:
+    x, y, z, yaw = pose[:4]
+    w, h = cam.width, cam.height
+    az = np.pi * (1.0 - 2.0 * (np.arange(w) + 0.5) / w) + yaw
+    dirs = np.stack([np.cos(az), np.sin(az)], axis=1)
+    seg, t, s = cast_horizontal(sc, np.array([x, y]), dirs)
+    el = np.pi * (0.5 - (np.arange(h) + 0.5) / h)
+    tan_el, cos_el = np.tan(el), np.cos(el)
+    with np.errstate(divide="ignore"):
+        dp = np.where(tan_el < 0, -z / tan_el, (sc.height - z) / tan_el)  # (H,) to floor/ceiling
+    pix = 2.0 * np.pi / w * sc.ppm
+    is_wall = t[None, :] <= dp[:, None]
+    # Wall pixels.
+    zz = z + t[None, :] * tan_el[:, None]
+    wr, wc = _wall_texel(sc, np.broadcast_to(seg, (h, w)), np.broadcast_to(s, (h, w)), zz)
+    wl = _level(np.log2(np.maximum(t, 1e-6))[None, :] + np.log2(pix / cos_el)[:, None])
+    # Floor and ceiling pixels: horizontal distance depends on the row only.
+    dpf = np.where(np.isfinite(dp), dp, 0.0)
+    px_, py_ = x + dpf[:, None] * dirs[None, :, 0], y + dpf[:, None] * dirs[None, :, 1]
+    pr, pc = _plane_texel(sc, px_, py_)
+    obl = np.log2(pix * np.maximum(dpf, 1e-6) / cos_el / np.sqrt(np.maximum(np.abs(np.sin(el)), 0.05)))
+    pl = np.broadcast_to(_level(obl)[:, None], (h, w))
+    psurf = np.broadcast_to(np.where(tan_el < 0, 1, 2)[:, None], (h, w))
+    surf = np.where(is_wall, 0, psurf)
+    lvl = np.where(is_wall, wl, pl)
+    row = np.where(is_wall, wr, pr)
+    col = np.where(is_wall, wc, pc)
+    return _gather(sc, surf, lvl, row, col)
+
+
+@functools.lru_cache(maxsize=8)
+def _body_rays(camera: Camera) -> tuple[NDArray[np.float64], NDArray[np.bool_], float]:
+    """Body-frame unit rays ``(H*W, 3)``, the field mask and the mean pixel angle (rad)."""
+    b = bearing_grid(camera).reshape(-1, 3) @ np.asarray(camera.body_from_camera).T
+    mask = field_mask(camera).reshape(-1)
+    grid = bearing_grid(camera)
+    step = np.arccos(np.clip((grid[:, 1:] * grid[:, :-1]).sum(-1), -1.0, 1.0))
+    return b, mask, float(np.median(step))
+
+
+def _render_general(sc: Scene, pose: NDArray, camera: Camera) -> NDArray[np.uint8]:
+    x, y, z, yaw, pitch, roll = pose
+    rays, mask, pix_angle = _body_rays(camera)
+    d = rays @ rotation_from_rpy(roll, pitch, yaw).T  # (N, 3) world
+    hxy = np.hypot(d[:, 0], d[:, 1])
+    az = np.arctan2(d[:, 1], d[:, 0])
+    nb = _AZIMUTH_BINS
+    b = np.floor((az + np.pi) * (nb / (2 * np.pi))).astype(np.int64) % nb
+    used = np.flatnonzero(np.bincount(b, minlength=nb))
+    centre = (used + 0.5) * (2 * np.pi / nb) - np.pi
+    table = np.zeros(nb, np.int64)
+    table[used] = cast_horizontal(sc, np.array([x, y]), np.stack([np.cos(centre), np.sin(centre)], 1))[0]
+    seg = table[b]
+    # Exact intersection of each ray with its segment.
+    a, e = sc.a[seg], sc.e[seg]
+    wx, wy = a[:, 0] - x, a[:, 1] - y
+    den = d[:, 0] * e[:, 1] - d[:, 1] * e[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = (wx * e[:, 1] - wy * e[:, 0]) / den  # along the 3D unit ray
+        s = (wx * d[:, 1] - wy * d[:, 0]) / den
+        lam = np.where((lam > 0) & (hxy > 1e-9), lam, np.inf)
+        lp = np.where(d[:, 2] < 0, -z / d[:, 2], (sc.height - z) / d[:, 2])
+    lp = np.where(np.isfinite(lp) & (lp >= 0), lp, np.inf)
+    is_wall = lam <= lp
+    ppix = pix_angle * sc.ppm
+    lw = np.where(np.isfinite(lam), lam, 1.0)
+    wr, wc = _wall_texel(sc, seg, np.clip(np.nan_to_num(s), 0, 1), z + lw * d[:, 2])
+    wl = _level(np.log2(ppix * np.maximum(lw, 1e-6)))
+    lpf = np.where(np.isfinite(lp), lp, 0.0)
+    pr, pc = _plane_texel(sc, x + lpf * d[:, 0], y + lpf * d[:, 1])
+    pl = _level(np.log2(ppix * np.maximum(lpf, 1e-6) / np.sqrt(np.maximum(np.abs(d[:, 2]), 0.05))))
+    surf = np.where(is_wall, 0, np.where(d[:, 2] < 0, 1, 2))
+    img = _gather(
+        sc, surf, np.where(is_wall, wl, pl), np.where(is_wall, wr, pr), np.where(is_wall, wc, pc)
+    )
+    img[~mask] = 0
+    return img.reshape(camera.height, camera.width, 3)
+
+
+def check_pose(pose: ArrayLike) -> NDArray[np.float64]:
+    """A pose (x, y, z, yaw[, pitch[, roll]]) as a float array of 6; ValueError otherwise."""
+    p = np.asarray(pose, dtype=np.float64).ravel()
+    if p.size not in (4, 5, 6) or not np.all(np.isfinite(p)):
+        raise ValueError(f"pose must be finite (x, y, z, yaw[, pitch, roll]), got {pose!r}")
+    return np.concatenate([p, np.zeros(6 - p.size)])
+
+
+def render(
+    world: World,
+    pose: ArrayLike,
+    camera: Camera,
+    *,
+    noise_std: float = 0.0,
+    exposure: float = 1.0,
+    rng: np.random.Generator | None = None,
+) -> NDArray[np.uint8]:
+    """The image ``(H, W, 3)`` uint8 that ``camera`` sees from ``pose`` in ``world``.
+
+    Channels are in OpenCV's BGR order, like ``cv2.imread``: ``cv2.imwrite`` and
+    :func:`topo_nav.features.extract_features` take the image as it is.
+
+    Parameters
+    ----------
+    pose : (x, y, z, yaw[, pitch, roll])
+        world_from_body, metres and radians (REP 103, Z-Y-X Euler angles).
+    camera : Equirectangular or Fisheye (or Pinhole)
+        Its body mount is ``camera.body_from_camera``.
+    noise_std : float
+        Standard deviation of additive Gaussian pixel noise, in grey levels (needs ``rng``).
+    exposure : float
+        Brightness gain applied before the noise (1 = as textured).
+    """
+    p = check_pose(pose)
+    if not (np.isfinite(exposure) and exposure > 0):
+        raise ValueError(f"exposure must be a positive number, got {exposure!r}")
+    if noise_std < 0:
+        raise ValueError(f"noise_std must be >= 0, got {noise_std!r}")
+    sc = scene(world)
+    if isinstance(camera, Equirectangular) and p[4] == 0.0 and p[5] == 0.0:
+        img = _render_level_equirect(sc, p, camera)
+    else:
+        img = _render_general(sc, p, camera)
+    if exposure != 1.0:
+        img = cv2.convertScaleAbs(img, alpha=float(exposure))
+    if noise_std > 0:
+        if rng is None:
+            raise ValueError("noise_std > 0 needs an rng (numpy.random.Generator)")
+        noise = rng.standard_normal(img.shape, dtype=np.float32) * np.float32(noise_std)
+        img = np.clip(img + noise, 0, 255).astype(np.uint8)
+    return np.ascontiguousarray(img)

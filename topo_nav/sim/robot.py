@@ -1,0 +1,196 @@
+"""``SimRobot``: the :class:`~topo_nav.robot.Robot` protocol in a rendered floor-plan world.
+
+A ground robot (2D: holonomic or unicycle, the camera at a fixed height) or a flying
+robot (3D: holonomic translation, yaw toward the direction of flight). Each
+``observe`` renders what the camera sees (BGR, as OpenCV delivers frames; with pixel noise and an exposure change, so
+no view is pixel-identical to a snapshot); each ``command`` moves the pose by the
+kinematics, and walls (and closed doors) stop the motion short of them. Odometry
+drifts. The ground truth (``truth()``, ``path``) is for evaluation only: it is not
+part of the protocol, and the route follower never reads it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..robot import Observation, Pose, check_step
+from .floorplan import World
+from .kinematics import KinematicsConfig, apply_step
+from .kinematics import Pose as KinPose
+from .render import render
+
+
+@dataclass(frozen=True)
+class SimRobotConfig:
+    """Settings of :class:`SimRobot`.
+
+    Attributes
+    ----------
+    dim
+        2 (ground robot) or 3 (flying robot).
+    kinematics
+        How a commanded step moves the robot (``unicycle`` or ``holonomic`` in 2D,
+        ``flyer`` or ``holonomic`` in 3D).
+    wall_margin
+        A move stops this far (metres) short of the wall it would cross.
+    height_margin
+        A flying robot stays this far above the floor and below the ceiling.
+    dt
+        Simulated seconds per cycle.
+    noise_std
+        Pixel noise in grey levels.
+    exposure_jitter
+        Each frame's exposure is drawn uniformly in ``1 +- exposure_jitter``.
+    odometry_noise
+        Relative standard deviation of the odometry's distance and heading per step.
+    """
+
+    dim: int = 2
+    kinematics: KinematicsConfig = field(default_factory=lambda: KinematicsConfig("unicycle"))
+    wall_margin: float = 0.12
+    height_margin: float = 0.2
+    dt: float = 0.1
+    noise_std: float = 2.0
+    exposure_jitter: float = 0.1
+    odometry_noise: float = 0.02
+
+    def __post_init__(self) -> None:
+        if self.dim not in (2, 3):
+            raise ValueError(f"dim must be 2 or 3, got {self.dim!r}")
+        self.kinematics.check_dim(self.dim)
+        for name in ("wall_margin", "height_margin", "noise_std", "odometry_noise"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a number >= 0, got {value!r}")
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"dt must be a positive number, got {self.dt!r}")
+        if not 0 <= self.exposure_jitter < 1:
+            raise ValueError(f"exposure_jitter must lie in [0, 1), got {self.exposure_jitter!r}")
+
+
+def default_config(dim: int) -> SimRobotConfig:
+    """A unicycle ground robot in 2D, a flyer in 3D."""
+    kind = "unicycle" if dim == 2 else "flyer"
+    return SimRobotConfig(dim=dim, kinematics=KinematicsConfig(kind))
+
+
+class SimRobot:
+    """A robot in a rendered world; implements :class:`topo_nav.robot.Robot`.
+
+    Parameters
+    ----------
+    world
+        The floor-plan world (doors closed as the run wants them).
+    camera
+        The camera model it renders with (the map's camera).
+    pose
+        Start ``(x, y, z, yaw)``; a ground robot keeps ``z`` (the camera height).
+    config
+        :class:`SimRobotConfig`.
+    rng
+        Source of the pixel, exposure and odometry noise.
+    """
+
+    def __init__(
+        self,
+        world: World,
+        camera: object,
+        pose: ArrayLike,
+        config: SimRobotConfig | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> None:
+        p = np.asarray(pose, dtype=np.float64)
+        if p.shape != (4,) or not np.all(np.isfinite(p)):
+            raise ValueError(f"pose must be finite (x, y, z, yaw), got {p.tolist()}")
+        self.world = world
+        self.camera = camera
+        self.config = config or default_config(2)
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        cfg = self.config
+        self._z = float(p[2])
+        position = p[:3] if cfg.dim == 3 else p[:2]
+        self._pose = KinPose(position.copy(), yaw=float(p[3]))
+        self._odom = np.array(p, dtype=np.float64)
+        self.t = 0.0
+        self.cycles = 0
+        self.collisions = 0
+        self.path: list[Pose] = [self.truth()]
+
+    @property
+    def dim(self) -> int:
+        return self.config.dim
+
+    # -- the protocol -----------------------------------------------------------------
+
+    def observe(self) -> Observation:
+        cfg = self.config
+        x, y, z, yaw = self.truth()
+        exposure = 1.0 + float(self.rng.uniform(-cfg.exposure_jitter, cfg.exposure_jitter))
+        image = render(
+            self.world,
+            (x, y, z, yaw, 0.0, 0.0),
+            self.camera,  # type: ignore[arg-type]
+            noise_std=cfg.noise_std,
+            exposure=exposure,
+            rng=self.rng,
+        )
+        # BGR, as OpenCV gives camera frames (and as the map builder's frames are).
+        return Observation(np.ascontiguousarray(image[..., ::-1]), self.t)
+
+    def command(self, step_body: NDArray[np.float64]) -> None:
+        cfg = self.config
+        step = check_step(step_body, cfg.dim)
+        old = self.truth()
+        moved = apply_step(self._pose, step, cfg.kinematics)
+        position = moved.position.copy()
+        target = position[:2]
+        clipped = self.world.clip_step(np.asarray(old[:2]), target, margin=cfg.wall_margin)
+        if not np.allclose(clipped, target):
+            self.collisions += 1
+        position[:2] = clipped
+        if cfg.dim == 3:
+            top = self.world.wall_height - cfg.height_margin
+            position[2] = min(max(position[2], cfg.height_margin), top)
+        self._pose = KinPose(position, yaw=moved.yaw)
+        self._odometry_update(old, self.truth())
+        self.t += cfg.dt
+        self.cycles += 1
+        self.path.append(self.truth())
+
+    def odometry(self) -> Pose:
+        return tuple(float(v) for v in self._odom)  # type: ignore[return-value]
+
+    def stop(self) -> None:
+        """A simulated robot moves only when commanded: nothing to halt."""
+
+    # -- evaluation only ----------------------------------------------------------------
+
+    def truth(self) -> Pose:
+        """Ground-truth ``(x, y, z, yaw)`` (evaluation only; not in the protocol)."""
+        p = self._pose.position
+        z = float(p[2]) if self.config.dim == 3 else self._z
+        return (float(p[0]), float(p[1]), z, float(self._pose.yaw))
+
+    def set_world(self, world: World) -> None:
+        """Swap the world (a door opened or closed during the run)."""
+        self.world = world
+
+    def _odometry_update(self, old: Pose, new: Pose) -> None:
+        sigma = self.config.odometry_noise
+        d = np.subtract(new[:3], old[:3])
+        dyaw = math.remainder(new[3] - old[3], 2 * math.pi)
+        # The displacement seen in the old body frame, scaled by noise, applied to the
+        # odometry's own estimate.
+        c, s = math.cos(old[3]), math.sin(old[3])
+        body = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]])
+        body *= 1.0 + sigma * float(self.rng.standard_normal())
+        dyaw *= 1.0 + sigma * float(self.rng.standard_normal())
+        oc, os_ = math.cos(self._odom[3]), math.sin(self._odom[3])
+        self._odom[0] += oc * body[0] - os_ * body[1]
+        self._odom[1] += os_ * body[0] + oc * body[1]
+        self._odom[2] += body[2]
+        self._odom[3] = math.remainder(self._odom[3] + dyaw, 2 * math.pi)

@@ -1,0 +1,273 @@
+"""Monte-Carlo homing trials: the landmark loop of the paper's simulation, and the summary
+that ``topo-nav sim homing`` prints (also used for ``--vision`` runs).
+
+A trial succeeds when its distance to home after the last iteration is below the success
+radius. ``iterations_to_success`` is the number of iterations after which the robot was
+within the radius and stayed there until the end (``None`` for a failed trial).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..homing import HomingController
+from ..records import CycleRecord, EventRecord, Observer, WorldRecord, ignore
+from .kinematics import KinematicsConfig, apply_step
+from .landmarks import (
+    LandmarkWorld,
+    add_bearing_noise,
+    body_bearings,
+    pick_features,
+    sample_pose,
+    wrong_correspondences,
+)
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """The outcome of one homing trial.
+
+    Attributes
+    ----------
+    final_error : float
+        Distance to home after the last iteration, world units.
+    iterations_to_success : int or None
+        Iterations after which the robot stayed within the success radius; None if the
+        trial failed.
+    matches, inliers : int or None
+        Median feature matches and outlier-rejection inliers per cycle (vision runs);
+        None in the landmark simulation.
+    """
+
+    final_error: float
+    iterations_to_success: int | None
+    matches: int | None = None
+    inliers: int | None = None
+
+
+def iterations_to_success(distances: Sequence[float], radius: float) -> int | None:
+    """Given the distance to home before the first step and after each step
+    (``iterations + 1`` values), the number of steps after which every later distance is
+    below ``radius``; ``None`` if the last one is not."""
+    d = np.asarray(distances, dtype=np.float64)
+    if d.size == 0 or not d[-1] < radius:
+        return None
+    outside = np.flatnonzero(d >= radius)
+    return 0 if outside.size == 0 else int(outside[-1]) + 1
+
+
+def _median(values: Iterable[float]) -> float:
+    return float(np.median(np.asarray(list(values), dtype=np.float64)))
+
+
+def summarise_trials(
+    results: Sequence[TrialResult],
+    *,
+    world: str,
+    dim: int,
+    features: int,
+    iterations: int,
+    success_radius: float,
+    seed: int,
+) -> dict[str, Any]:
+    """The JSON object of ``topo-nav sim homing --json`` for a list of trials.
+
+    ``matches`` and ``inliers`` (``{"median"}``) appear only when the trials have them.
+    """
+    if not results:
+        raise ValueError("no trials to summarise")
+    errors = np.array([r.final_error for r in results], dtype=np.float64)
+    ok = [r.iterations_to_success for r in results if r.final_error < success_radius]
+    its = [i for i in ok if i is not None]
+    summary: dict[str, Any] = {
+        "world": world,
+        "dim": int(dim),
+        "trials": len(results),
+        "features": int(features),
+        "iterations": int(iterations),
+        "success_radius": float(success_radius),
+        "seed": int(seed),
+        "success_rate": float(np.mean(errors < success_radius)),
+        "final_error": {
+            "median": float(np.median(errors)),
+            "p90": float(np.percentile(errors, 90)),
+            "max": float(np.max(errors)),
+        },
+        "iterations_to_success": {
+            "median": _median(its) if its else None,
+            "max": int(max(its)) if its else None,
+        },
+    }
+    for name in ("matches", "inliers"):
+        values = [getattr(r, name) for r in results if getattr(r, name) is not None]
+        if values:
+            summary[name] = {"median": _median(values)}
+    return summary
+
+
+def format_table(summary: dict[str, Any]) -> str:
+    """A readable two-column table of a :func:`summarise_trials` summary."""
+
+    def num(x: Any) -> str:
+        if x is None:
+            return "-"
+        if isinstance(x, float) and not x.is_integer():
+            return f"{x:.4g}"
+        return str(int(x)) if isinstance(x, float) else str(x)
+
+    fe, its = summary["final_error"], summary["iterations_to_success"]
+    rows = [
+        ("world", f"{summary['world']} ({summary['dim']}D)"),
+        ("trials", num(summary["trials"])),
+        ("features per cycle", num(summary["features"])),
+        ("iterations", num(summary["iterations"])),
+        ("seed", num(summary["seed"])),
+        ("success radius", num(summary["success_radius"])),
+        ("success rate", f"{100.0 * summary['success_rate']:.1f}%"),
+        ("final error median", num(fe["median"])),
+        ("final error p90", num(fe["p90"])),
+        ("final error max", num(fe["max"])),
+        ("iterations to success median", num(its["median"])),
+        ("iterations to success max", num(its["max"])),
+    ]
+    for name in ("matches", "inliers"):
+        if name in summary:
+            rows.append((f"{name} median", num(summary[name]["median"])))
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+
+
+@dataclass(frozen=True)
+class LandmarkTrialConfig:
+    """Settings of the landmark simulation shared by every trial.
+
+    Attributes
+    ----------
+    features : int
+        Landmarks picked afresh at random in each cycle.
+    iterations : int
+        Control cycles per trial.
+    success_radius : float
+        World units.
+    noise_rad : float
+        Standard deviation of the Gaussian bearing noise, on home and current views.
+    outliers : float
+        Probability that a row of the current view is a wrong correspondence.
+    tilt_rad : float
+        3D only: pitch and roll of start and home drawn in ``[-tilt_rad, tilt_rad]``.
+    kinematics : KinematicsConfig
+        How the robot moves.
+    """
+
+    features: int
+    iterations: int = 50
+    success_radius: float = 1.0
+    noise_rad: float = 0.0
+    outliers: float = 0.0
+    tilt_rad: float = 0.0
+    kinematics: KinematicsConfig = field(default_factory=KinematicsConfig)
+
+    def __post_init__(self) -> None:
+        if self.features < 1:
+            raise ValueError(f"features must be positive, got {self.features}")
+        if self.iterations < 1:
+            raise ValueError(f"iterations must be positive, got {self.iterations}")
+        if not (math.isfinite(self.success_radius) and self.success_radius > 0):
+            raise ValueError(f"success radius must be positive, got {self.success_radius!r}")
+        if not (math.isfinite(self.noise_rad) and self.noise_rad >= 0):
+            raise ValueError(f"bearing noise must be >= 0, got {self.noise_rad!r}")
+        if not (0.0 <= self.outliers < 1.0):
+            raise ValueError(f"outlier fraction must be in [0, 1), got {self.outliers!r}")
+        if not (0.0 <= self.tilt_rad < math.pi / 2):
+            raise ValueError(f"tilt must be in [0, pi/2) radians, got {self.tilt_rad!r}")
+
+
+def run_landmark_trial(
+    world: LandmarkWorld,
+    controller: HomingController,
+    config: LandmarkTrialConfig,
+    rng: np.random.Generator,
+    observer: Observer = ignore,
+    trial: int = 0,
+) -> TrialResult:
+    """One homing run from a random start to a random home in ``world``.
+
+    Emits ``trial_start``, one :class:`CycleRecord` per cycle and ``trial_end``; cycle
+    stamps are ``trial * iterations + cycle`` seconds.
+    """
+    n_landmarks = world.landmarks.shape[0]
+    if config.features > n_landmarks:
+        raise ValueError(f"features ({config.features}) exceed landmarks ({n_landmarks})")
+    home = sample_pose(world, rng, config.tilt_rad)
+    pose = sample_pose(world, rng, config.tilt_rad, avoid_yaw=home.yaw)
+    all_ids = np.arange(n_landmarks)
+    # The home snapshot is taken once: its noise is fixed for the whole trial.
+    home_view = add_bearing_noise(body_bearings(world, home, all_ids), config.noise_rad, rng)
+    t0 = float(trial * config.iterations)
+    distances = [float(np.linalg.norm(pose.position - home.position))]
+    observer(EventRecord(t0, "trial_start", f"trial {trial}", data={"trial": trial}))
+    for cycle in range(config.iterations):
+        ids = pick_features(n_landmarks, config.features, rng)
+        seen = wrong_correspondences(ids, config.outliers, n_landmarks, rng)
+        current = add_bearing_noise(body_bearings(world, pose, seen), config.noise_rad, rng)
+        out = controller.step(current, home_view[ids])
+        observer(
+            CycleRecord(
+                cycle=trial * config.iterations + cycle,
+                stamp=t0 + cycle,
+                pose=pose.as_record(),
+                home_pose=home.as_record(),
+                target_node=None,
+                matches=config.features,
+                inliers=config.features,
+                errors_rad=out.errors_rad,
+                rms_error_rad=out.rms_error_rad,
+                homing_vector=out.vector,
+                step=out.step,
+                bearings=current,
+                landmark_ids=ids.astype(np.int64),
+                distance_to_goal=distances[-1],
+            )
+        )
+        pose = apply_step(pose, out.step, config.kinematics)
+        distances.append(float(np.linalg.norm(pose.position - home.position)))
+    result = TrialResult(distances[-1], iterations_to_success(distances, config.success_radius))
+    observer(
+        EventRecord(
+            t0 + config.iterations,
+            "trial_end",
+            f"trial {trial}: final error {result.final_error:.4g}",
+            data={"trial": trial, "final_error": result.final_error},
+        )
+    )
+    return result
+
+
+def run_landmark_trials(
+    world: LandmarkWorld,
+    controller: HomingController,
+    config: LandmarkTrialConfig,
+    trials: int,
+    seed: int,
+    observer: Observer = ignore,
+    show_progress: bool = False,
+) -> list[TrialResult]:
+    """``trials`` seeded trials; trial i uses the i-th child of ``SeedSequence(seed)``
+    (independent of the others, so a single trial can be rerun alone)."""
+    from ..progress import progress
+
+    if trials < 1:
+        raise ValueError(f"trials must be positive, got {trials}")
+    observer(WorldRecord(name=world.name, dim=world.dim, landmarks=world.landmarks))
+    children = np.random.SeedSequence(seed).spawn(trials)
+    return [
+        run_landmark_trial(world, controller, config, np.random.default_rng(s), observer, i)
+        for i, s in progress(
+            list(enumerate(children)), trials, "homing trials", enabled=show_progress
+        )
+    ]

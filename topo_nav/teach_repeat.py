@@ -1,0 +1,279 @@
+"""Teach and repeat in simulation: the library functions behind ``topo-nav follow`` and
+the demo.
+
+- :func:`route_map`: a map of keyframes every ``spacing`` metres along a taught path of
+  poses (2D or 3D, with height changes), for tests, benchmarks and flights that the
+  floor-plan teach route does not cover. The full map builder with image-only keyframe
+  selection and loop closures is :mod:`topo_nav.mapping`.
+- :func:`follow_in_sim`: put a :class:`~topo_nav.sim.robot.SimRobot` in a world, run
+  the :class:`~topo_nav.follow.RouteFollower` to a goal node, and measure the run
+  against ground truth (goal error, lateral error from the taught path).
+- :func:`teach_and_repeat`: the demo: build (or reuse) the apartment map, follow a
+  route across the apartment with logging, return a summary.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import InputError
+from .follow import FollowConfig, FollowResult, RouteFollower, VisionPerception
+from .localise import Localiser, vision_config_of
+from .records import Observer, WorldRecord, ignore
+from .sim.floorplan import World, make_world
+from .sim.render import render
+from .sim.robot import SimRobot, default_config
+from .topomap import TopoMap
+from .vision import VisionConfig, snapshot_from_image
+
+DEFAULT_HEIGHT = 1.0  # camera height of the ground robot, metres
+
+
+def route_map(
+    world: World,
+    camera: Any,
+    poses: ArrayLike,
+    spacing: float = 0.6,
+    vision: VisionConfig | None = None,
+    close_loop: bool = True,
+) -> TopoMap:
+    """A chain map of keyframes every ``spacing`` metres along ``poses`` ``(M, 4)``.
+
+    ``poses`` are ``(x, y, z, yaw)`` along the taught path, dense enough (say every
+    0.1 m) that the path length between keyframes is measured by summing them; the
+    edges carry it as ``length``. When the path ends within ``spacing`` of its start
+    and ``close_loop`` is set, the last and first keyframes are joined too.
+    """
+    p = np.asarray(poses, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 4 or len(p) < 2:
+        raise ValueError(f"poses must have shape (M >= 2, 4), got {p.shape}")
+    cfg = vision or VisionConfig(planar=bool(np.ptp(p[:, 2]) == 0.0))
+    m = TopoMap(camera=camera, features=dataclasses.asdict(cfg), meta={"source": "route_map"})
+    travelled, since, last = 0.0, math.inf, None
+    lengths: list[float] = []
+    keep: list[int] = []
+    for i in range(len(p)):
+        if i:
+            step = float(np.linalg.norm(p[i, :3] - p[i - 1, :3]))
+            travelled += step
+            since += step
+        if since >= spacing or i == len(p) - 1:
+            keep.append(i)
+            lengths.append(travelled)
+            since = 0.0
+    for k, i in enumerate(keep):
+        image = np.ascontiguousarray(render(world, (*p[i], 0.0, 0.0), camera)[..., ::-1])
+        node = m.add_node(str(k), snapshot_from_image(image, camera, cfg, pose=tuple(p[i])))
+        if last is not None:
+            m.add_edge(last, node, "sequential", length=lengths[k] - lengths[k - 1])
+        last = node
+    gap = float(np.linalg.norm(p[keep[-1], :3] - p[keep[0], :3]))
+    if close_loop and len(keep) > 2 and gap < spacing:
+        m.graph.remove_node(last)  # the end is the start again
+        m.add_edge(str(len(keep) - 2), "0", "loop_closure", length=lengths[-1] - lengths[-2])
+    return m
+
+
+def teach_poses(world: World, step: float = 0.1, height: float = DEFAULT_HEIGHT) -> NDArray:
+    """The world's teach route as dense ``(x, y, z, yaw)`` poses every ``step`` metres."""
+    from .sim.floorplan import densify_route
+
+    xy_yaw = densify_route(world.teach_route, step)
+    z = np.full((len(xy_yaw), 1), height)
+    return np.column_stack([xy_yaw[:, :2], z, xy_yaw[:, 2:]])
+
+
+@dataclass
+class FollowRun:
+    """One simulated route-following run: the follower's result and the ground truth."""
+
+    result: FollowResult
+    goal_error_m: float | None
+    path: list[tuple[float, float, float, float]]
+    start_pose: tuple[float, float, float, float]
+    lateral_error_m: dict[str, float] = field(default_factory=dict)
+    path_length_m: float = 0.0
+    straight_line_m: float = 0.0
+    collisions: int = 0
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``topo-nav follow --json`` object (plus a few extras)."""
+        r = self.result
+        return {
+            "success": r.success,
+            "goal_error_m": self.goal_error_m,
+            "route": list(r.route),
+            "replans": r.replans,
+            "relocalisations": r.relocalisations,
+            "legs": [
+                {
+                    "from": leg.from_node,
+                    "to": leg.to_node,
+                    "success": leg.success,
+                    "cycles": leg.cycles,
+                }
+                for leg in r.legs
+            ],
+            "cycles": r.cycles,
+            "reason": r.reason,
+            "planned_route": list(r.planned_route),
+            "edge_stats": {k: dataclasses.asdict(v) for k, v in r.edge_stats.items()},
+            "lateral_error_m": self.lateral_error_m,
+            "path_length_m": self.path_length_m,
+            "straight_line_m": self.straight_line_m,
+        }
+
+
+def lateral_errors(path: ArrayLike, taught: ArrayLike) -> NDArray[np.float64]:
+    """Distance of each path point ``(P, >=2)`` to the taught polyline ``(T, >=2)``.
+
+    Distances are measured in 3D when both carry z (columns 0..2), else in the plane.
+    """
+    a = np.asarray(path, dtype=np.float64)[:, :3]
+    t = np.asarray(taught, dtype=np.float64)[:, :3]
+    if len(t) == 1:
+        return np.linalg.norm(a - t[0], axis=1)
+    s0, s1 = t[:-1], t[1:]
+    e = s1 - s0
+    ee = np.maximum((e * e).sum(1), 1e-12)
+    u = np.clip(np.einsum("psd,sd->ps", a[:, None] - s0[None], e) / ee, 0.0, 1.0)
+    closest = s0[None] + u[..., None] * e[None]
+    return np.linalg.norm(a[:, None] - closest, axis=2).min(axis=1)
+
+
+def _poses_of(m: TopoMap, nodes: Sequence[str]) -> NDArray[np.float64]:
+    return np.array([m.pose(n) for n in nodes if m.pose(n) is not None], dtype=np.float64)
+
+
+def follow_in_sim(
+    m: TopoMap,
+    world: World | str,
+    goal: str,
+    *,
+    start: str | None = None,
+    start_pose: Sequence[float] | None = None,
+    close_doors: Sequence[str] = (),
+    dim: int = 2,
+    seed: int = 0,
+    direction: str | None = None,
+    config: FollowConfig | None = None,
+    observer: Observer = ignore,
+    image_encoder: Any = None,
+) -> FollowRun:
+    """Run the route follower in simulation from a node or a pose to ``goal``.
+
+    ``start_pose`` is ``(x, y, yaw)`` or ``(x, y, z, yaw)``; a 2D robot takes the
+    camera height of the map's nodes. With neither ``start`` nor ``start_pose`` the
+    robot starts at the first node of the map. Bad node names and door names raise
+    :class:`~topo_nav.errors.InputError`.
+    """
+    if isinstance(world, str):
+        world = make_world(world)
+    for name in close_doors:
+        try:
+            world.plan.door(name)
+        except (KeyError, ValueError) as exc:
+            raise InputError(f"unknown door {name!r} in world {world.name!r}") from exc
+    if close_doors:
+        world = world.close_doors(*close_doors)
+    goal = str(goal)
+    if goal not in m:
+        raise InputError(f"goal node {goal!r} is not in the map ({len(m)} nodes)")
+    if dim not in (2, 3):
+        raise InputError(f"dim must be 2 or 3, got {dim}")
+    poses = m.node_poses()
+    heights = [p[2] for p in poses.values()]
+    height = float(np.median(heights)) if heights else DEFAULT_HEIGHT
+    if start_pose is not None:
+        sp = [float(v) for v in start_pose]
+        if len(sp) == 3:
+            sp = [sp[0], sp[1], height, sp[2]]
+        if len(sp) != 4:
+            raise InputError(f"start pose must be x,y,yaw or x,y,z,yaw, got {start_pose}")
+        pose0 = tuple(sp)
+        start = None
+    else:
+        start = str(start) if start is not None else m.nodes[0]
+        if start not in m:
+            raise InputError(f"start node {start!r} is not in the map ({len(m)} nodes)")
+        node_pose = m.pose(start)
+        if node_pose is None:
+            raise InputError(f"start node {start!r} has no ground-truth pose to start from")
+        pose0 = tuple(float(v) for v in node_pose)
+    rng = np.random.default_rng(seed)
+    robot = SimRobot(world, m.camera, pose0, default_config(dim), np.random.default_rng(seed + 1))
+    vision = dataclasses.replace(vision_config_of(m), planar=dim == 2)
+    perception = VisionPerception(m.camera, vision)
+    localisers: list[Localiser] = []
+
+    def relocalise(image: NDArray[np.uint8]) -> str | None:
+        if not localisers:  # built on first use: a run from a node may never need it
+            localisers.append(Localiser(m, vision=vision))
+        return localisers[0].localise(snapshot_from_image(image, m.camera, vision)).node
+
+    config = config or FollowConfig()
+    if direction is not None:
+        config = dataclasses.replace(config, direction=direction)
+    observer(WorldRecord(world.name, 3, world.walls_xy, world.wall_height))
+    follower = RouteFollower(
+        m,
+        robot,
+        perception,
+        relocalise,
+        config,
+        observer=observer,
+        ground_truth=robot.truth,
+        image_encoder=image_encoder,
+    )
+    result = follower.run(goal, rng, start=start)
+    goal_pose = m.pose(goal)
+    final = robot.truth()
+    err = None if goal_pose is None else float(math.dist(final[:3], goal_pose[:3]))
+    path = np.array(robot.path)
+    taught = _poses_of(m, result.planned_route or result.route)
+    lateral: dict[str, float] = {}
+    if len(taught):
+        lat = lateral_errors(path, taught)
+        lateral = {"median": float(np.median(lat)), "max": float(lat.max())}
+    length = float(np.linalg.norm(np.diff(path[:, :3], axis=0), axis=1).sum())
+    straight = float(math.dist(pose0[:3], goal_pose[:3])) if goal_pose is not None else 0.0
+    return FollowRun(
+        result,
+        err,
+        [tuple(p) for p in robot.path],
+        pose0,  # type: ignore[arg-type]
+        lateral,
+        length,
+        straight,
+        robot.collisions,
+    )
+
+
+def load_map_dir(path: str | Path) -> TopoMap:
+    """The map at ``path`` (:func:`topo_nav.topomap.load_map`, one-line errors)."""
+    from .topomap import load_map
+
+    return load_map(path)
+
+
+def jpeg_encoder(observer: Observer, quality: int = 80) -> Any:
+    """A function encoding a frame as JPEG for the records, or None with no log."""
+    if observer is ignore:
+        return None
+    import cv2
+
+    params = [int(cv2.IMWRITE_JPEG_QUALITY), int(quality)]
+
+    def encode(image: NDArray[np.uint8]) -> bytes:
+        ok, buf = cv2.imencode(".jpg", image, params)
+        return buf.tobytes() if ok else b""
+
+    return encode
