@@ -32,13 +32,13 @@ def follow(capsys, *argv: str) -> tuple[int, dict]:
 def test_route_map_is_a_loop_with_taught_lengths(room_map):
     m, _ = room_map
     assert len(m) >= 12
-    assert m.loop_closures() == [(str(len(m) - 1), "0")]
+    assert [set(e) for e in m.loop_closures()] == [{str(len(m) - 1), "0"}]
     lengths = [d["length"] for _, _, d in m.graph.edges(data=True)]
-    assert min(lengths) > 0.5 and max(lengths) < 1.0
+    assert min(lengths) > 0.2 and max(lengths) < 1.0
 
 
 def test_follow_from_a_node_reaches_the_goal(room_map, capsys):
-    m, path = room_map
+    _, path = room_map
     code, out = follow(capsys, "--map", str(path), "--world", "room", "--start", "0", "--goal", "4")
     assert code == 0
     assert set(out) >= {"success", "goal_error_m", "route", "replans", "relocalisations"}

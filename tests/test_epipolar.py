@@ -147,6 +147,39 @@ def test_reject_outliers_precision_and_recall(
     assert np.median(recalls) >= min_recall
 
 
+@pytest.mark.parametrize("planar", [False, True])
+def test_zero_baseline_keeps_every_true_match(planar: bool) -> None:
+    """At home (pure rotation, no translation) every true correspondence fits."""
+    rng = np.random.default_rng(8)
+    home = unit(rng.normal(size=(100, 3)))
+    rot = rotation_from_rpy(0.0, 0.0, 1.0) if planar else rotation_from_rpy(0.3, -0.2, 1.0)
+    current = home @ rot.T
+    wrong = np.arange(70, 100)
+    current[wrong] = unit(rng.normal(size=(30, 3)))
+    mask = reject_outliers(current, home, rng, planar=planar)
+    assert mask[:70].all()
+    assert mask[wrong].sum() <= 3
+    assert reject_outliers(home, home, rng, planar=planar).all()
+    # The rotation is still recovered, although the direction home is undefined.
+    R_est, _ = relative_pose(current[:70], home[:70], planar=planar)
+    assert rotation_error_deg(R_est, rot) < 1e-6
+
+
+def test_cheirality_removes_matches_behind_the_cameras() -> None:
+    rng = np.random.default_rng(4)
+    current, home, truth, *_ = two_views(rng, 200)
+    # Wrong matches exactly on their epipolar plane, but pointing the opposite way.
+    wrong = np.flatnonzero(truth)[:30]
+    mirrored = -current[wrong]
+    current[wrong] = mirrored
+    truth[wrong] = False
+    with_check = reject_outliers(current, home, np.random.default_rng(0))
+    without = reject_outliers(current, home, np.random.default_rng(0), cheirality=False)
+    assert without[wrong].sum() >= 25  # the epipolar constraint alone cannot see them
+    assert with_check[wrong].sum() <= 3
+    assert with_check[truth].mean() > 0.97
+
+
 def test_reject_outliers_is_reproducible_with_a_seed() -> None:
     current, home, *_ = two_views(np.random.default_rng(5), noise_deg=0.5, outliers=0.3)
     a = reject_outliers(current, home, np.random.default_rng(1))

@@ -10,6 +10,7 @@ from topo_nav import epipolar
 from topo_nav.features import (
     FeatureConfig,
     Features,
+    descriptor_distances,
     extract_features,
     match_features,
     reject_outliers,
@@ -126,6 +127,17 @@ def test_match_empty_and_tiny_inputs(image: np.ndarray) -> None:
     one = Features(a.keypoints_px[:1], a.descriptors[:1], "orb")
     assert match_features(one, a).tolist() == [[0, 0]]
     assert match_features(a, one).tolist() == [[0, 0]]
+
+
+def test_descriptor_distances_agree_with_opencv(image: np.ndarray) -> None:
+    for detector, norm in (("orb", cv2.NORM_HAMMING), ("sift", cv2.NORM_L2)):
+        f = extract_features(image, FeatureConfig(detector=detector, max_features=40))
+        d = descriptor_distances(f.descriptors[:20], f.descriptors[20:])
+        expected = [[cv2.norm(x, y, norm) for y in f.descriptors[20:]] for x in f.descriptors[:20]]
+        assert np.allclose(d, expected, rtol=1e-5, atol=1e-3)
+    odd = np.random.default_rng(0).integers(0, 256, (5, 12), dtype=np.uint8)  # not 64-bit wide
+    expected = [[cv2.norm(x, y, cv2.NORM_HAMMING) for y in odd] for x in odd]
+    assert np.array_equal(descriptor_distances(odd, odd), expected)
 
 
 def test_reject_outliers_is_re_exported() -> None:

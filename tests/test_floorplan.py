@@ -1,5 +1,6 @@
 """Floor plans: presets, doors, wall segments, teach routes, motion clipping, world info."""
 
+import itertools
 import json
 
 import numpy as np
@@ -15,7 +16,11 @@ def test_apartment_has_rooms_corridor_and_named_doors():
     assert "corridor" in names and len(names) - 1 >= 4
     x0, y0, x1, y1 = w.plan.bounds
     assert (x1 - x0, y1 - y0) == (12.0, 8.0)
-    assert {d.name for d in w.plan.doors} >= {"living_kitchen", "living_corridor", "kitchen_corridor"}
+    assert {d.name for d in w.plan.doors} >= {
+        "living_kitchen",
+        "living_corridor",
+        "kitchen_corridor",
+    }
 
 
 def test_room_preset_size():
@@ -74,7 +79,7 @@ def test_teach_route_visits_every_room_through_open_doors_and_closes(name):
     w = make_world(name)
     route = np.array(w.teach_route)
     assert np.allclose(route[0, :2], route[-1, :2])
-    for p, q in zip(route[:-1], route[1:], strict=True):
+    for p, q in itertools.pairwise(route):
         assert w.first_hit(p[:2], q[:2]) == 1.0, f"leg {p[:2]} -> {q[:2]} crosses a wall"
     dense = densify_route(route, 0.1)
     assert all(w.clearance(x, y) > 0.25 for x, y, _ in dense)
@@ -85,11 +90,11 @@ def test_teach_route_visits_every_room_through_open_doors_and_closes(name):
 def test_closing_a_loop_door_cuts_the_teach_route_but_leaves_a_detour():
     w = make_world("apartment").close_doors("living_kitchen")
     route = np.array(w.teach_route)
-    blocked = [w.first_hit(p[:2], q[:2]) < 1.0 for p, q in zip(route[:-1], route[1:], strict=True)]
+    blocked = [w.first_hit(p[:2], q[:2]) < 1.0 for p, q in itertools.pairwise(route)]
     assert any(blocked)
     # Detour living -> corridor -> kitchen through the two corridor doors.
     detour = [(2.5, 6.25), (2.5, 3.75), (6.75, 3.75), (6.75, 6.25)]
-    assert all(w.first_hit(p, q) == 1.0 for p, q in zip(detour[:-1], detour[1:], strict=True))
+    assert all(w.first_hit(p, q) == 1.0 for p, q in itertools.pairwise(detour))
 
 
 def test_world_info_json(capsys):
@@ -107,7 +112,9 @@ def test_world_info_readable_and_errors(capsys, tmp_path):
     assert main(["world", "info", "room"]) == 0
     assert "6 x 5 m" in capsys.readouterr().out
     out = tmp_path / "view.png"
-    code = main(["world", "render", "room", "--at", "3,2.5,0", "--image-size", "64x32", "--out", str(out)])
+    code = main(
+        ["world", "render", "room", "--at", "3,2.5,0", "--image-size", "64x32", "--out", str(out)]
+    )
     assert code == 0 and out.stat().st_size > 0
     assert main(["world", "render", "room", "--at", "9,9,0", "--out", str(out)]) == 2
     assert "not inside any room" in capsys.readouterr().err

@@ -132,13 +132,15 @@ def textured_image(seed: int, width: int = 512, height: int = 256) -> np.ndarray
     return np.clip(img + noise, 0, 255).astype(np.uint8)
 
 
-def timed(fn, repeats: int) -> float:
-    times = []
+def timed(fn, repeats: int) -> tuple[float, float]:
+    """Median wall-clock and CPU milliseconds of ``fn()``."""
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return 1e3 * float(np.median(wall)), 1e3 * float(np.median(cpu))
 
 
 def feature_table(seed: int, repeats: int) -> str:
@@ -148,37 +150,128 @@ def feature_table(seed: int, repeats: int) -> str:
         "### Feature extraction and matching on a 512 x 256 image",
         "",
         "Synthetic corner-rich image (random shapes and pixel noise); matching against the",
-        f"same image rolled by 37 columns; median of {repeats} runs.",
+        f"same image rolled by 37 columns; median of {repeats} runs (SIFT: of "
+        f"{max(3, repeats // 4)}). *ratio*: CPU time over ORB extraction's.",
         "",
-        "| step | keypoints | matches | time (ms) | ratio |",
-        "|---|---|---|---|---|",
+        "| step | keypoints | matches | time (ms) | CPU (ms) | ratio |",
+        "|---|---|---|---|---|---|",
     ]
-    orb = FeatureConfig()
-    base = timed(lambda: extract_features(a, orb), repeats)
-    fa, fb = extract_features(a, orb), extract_features(b, orb)
-    lines.append(f"| ORB extract (baseline) | {len(fa)} | | {base:.1f} | 1.00 |")
-    wrapped = timed(lambda: extract_features(a, orb, wrap=True), repeats)
+    orb, sift = FeatureConfig(), FeatureConfig(detector="sift")
+    few = max(3, repeats // 4)
+    rows = []
+    base_wall, base = timed(lambda: extract_features(a, orb), repeats)
+    rows.append(("ORB extract (baseline)", len(extract_features(a, orb)), "", base_wall, base))
     wa, wb = extract_features(a, orb, wrap=True), extract_features(b, orb, wrap=True)
-    lines.append(
-        f"| ORB extract, wrapped seam | {len(wa)} | | {wrapped:.1f} | {wrapped / base:.2f} |"
+    w, c = timed(lambda: extract_features(a, orb, wrap=True), repeats)
+    rows.append(("ORB extract, wrapped seam", len(wa), "", w, c))
+    w, c = timed(lambda: match_features(wa, wb, orb), repeats)
+    rows.append(
+        (
+            "ORB match (ratio + mutual)",
+            f"{len(wa)} x {len(wb)}",
+            len(match_features(wa, wb, orb)),
+            w,
+            c,
+        )
     )
-    m = timed(lambda: match_features(wa, wb, orb), repeats)
-    n_orb = len(match_features(wa, wb, orb))
-    lines.append(
-        f"| ORB match (ratio + mutual) | {len(wa)} x {len(wb)} | {n_orb} "
-        f"| {m:.1f} | {m / base:.2f} |"
-    )
-    sift = FeatureConfig(detector="sift")
-    s = timed(lambda: extract_features(a, sift, wrap=True), max(3, repeats // 4))
     sa, sb = extract_features(a, sift, wrap=True), extract_features(b, sift, wrap=True)
-    lines.append(f"| SIFT extract, wrapped seam | {len(sa)} | | {s:.1f} | {s / base:.2f} |")
-    sm = timed(lambda: match_features(sa, sb, sift), max(3, repeats // 4))
-    n_sift = len(match_features(sa, sb, sift))
-    lines.append(
-        f"| SIFT match (ratio + mutual) | {len(sa)} x {len(sb)} | {n_sift} "
-        f"| {sm:.1f} | {sm / base:.2f} |"
+    w, c = timed(lambda: extract_features(a, sift, wrap=True), few)
+    rows.append(("SIFT extract, wrapped seam", len(sa), "", w, c))
+    w, c = timed(lambda: match_features(sa, sb, sift), few)
+    rows.append(
+        (
+            "SIFT match (ratio + mutual)",
+            f"{len(sa)} x {len(sb)}",
+            len(match_features(sa, sb, sift)),
+            w,
+            c,
+        )
     )
-    del fa, fb
+    for name, kp, m, w, c in rows:
+        lines.append(f"| {name} | {kp} | {m} | {w:.1f} | {c:.1f} | {c / base:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def rendered_table(n_pairs: int, seed: int) -> str:
+    """The vision pipeline on pairs of views rendered in the ``room`` world."""
+    from topo_nav.camera import Equirectangular
+    from topo_nav.sim.floorplan import make_world
+    from topo_nav.sim.render import render
+    from topo_nav.vision import (
+        VisionConfig,
+        estimate_home_direction,
+        features_and_bearings,
+        match_views,
+    )
+
+    world, cam = make_world("room"), Equirectangular(512, 256)
+    rng = np.random.default_rng(seed)
+    pairs = []
+    while len(pairs) < n_pairs:  # home and start 1-3 m apart, 0.5 m from the walls
+        home = rng.uniform([0.5, 0.5], [5.5, 4.5])
+        a, d = rng.uniform(-np.pi, np.pi), rng.uniform(1.0, 3.0)
+        start = home + d * np.array([np.cos(a), np.sin(a)])
+        if not (0.5 < start[0] < 5.5 and 0.5 < start[1] < 4.5):
+            continue
+        yaw_h, yaw_s = rng.uniform(-np.pi, np.pi, 2)
+        img_h = render(world, [*home, 1.2, yaw_h], cam, noise_std=2.0, rng=rng)
+        img_s = render(
+            world,
+            [*start, 1.2, yaw_s],
+            cam,
+            noise_std=2.0,
+            exposure=rng.uniform(0.85, 1.15),
+            rng=rng,
+        )
+        true = rotation_from_rpy(0.0, 0.0, yaw_s).T @ np.r_[home - start, 0.0]
+        pairs.append((img_h, img_s, true / np.linalg.norm(true)))
+    variants = [
+        ("ORB, ratio 0.8 (default)", FeatureConfig()),
+        ("ORB, ratio 0.9", FeatureConfig(ratio=0.9)),
+        ("ORB 2000, ratio 0.9", FeatureConfig(max_features=2000, ratio=0.9)),
+        ("SIFT, ratio 0.8", FeatureConfig(detector="sift")),
+    ]
+    lines = [
+        "### The pipeline on rendered views (`room`, planar model)",
+        "",
+        f"{n_pairs} pairs of 512 x 256 equirectangular views rendered in `room`: home and "
+        "start 1-3 m apart at random headings, camera 1.2 m high, pixel noise 2 grey levels, "
+        "exposure of the start view 0.85-1.15. `VisionConfig(planar=True)` with the "
+        "feature settings of each row. *epipolar* and *bisector*: angle between "
+        "`estimate_home_direction` and the true direction home (median / 90th percentile, "
+        "degrees; a pair with too few inliers counts as 180). Times: CPU ms per image for "
+        "extraction, per pair for matching + rejection.",
+        "",
+        "| features | matches | inliers | min inliers | epipolar (deg) | bisector (deg) "
+        "| extract (ms) | match + reject (ms) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, feats in variants:
+        cfg = VisionConfig(features=feats, planar=True)
+        rows = []
+        for img_h, img_s, true in pairs:
+            c0 = time.process_time()
+            fh, bh = features_and_bearings(img_h, cam, cfg)
+            fs, bs = features_and_bearings(img_s, cam, cfg)
+            c1 = time.process_time()
+            vm = match_views(fs, bs, fh, bh, rng, cfg)
+            c2 = time.process_time()
+            errs = []
+            for method in ("epipolar", "bisector"):
+                try:
+                    v = estimate_home_direction(vm, method, planar=True)
+                    errs.append(float(np.degrees(np.arccos(np.clip(v @ true, -1.0, 1.0)))))
+                except ValueError:
+                    errs.append(180.0)
+            rows.append((vm.matches, vm.inliers, *errs, 1e3 * (c1 - c0) / 2, 1e3 * (c2 - c1)))
+        r = np.array(rows)
+        med, p90 = np.median(r, axis=0), np.percentile(r, 90, axis=0)
+        lines.append(
+            f"| {name} | {med[0]:.0f} | {med[1]:.0f} | {r[:, 1].min():.0f} "
+            f"| {med[2]:.1f} / {p90[2]:.1f} | {med[3]:.1f} / {p90[3]:.1f} "
+            f"| {med[4]:.1f} | {med[5]:.1f} |"
+        )
+        print(f"done rendered {name}", file=sys.stderr)
     return "\n".join(lines) + "\n"
 
 
@@ -188,6 +281,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--correspondences", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--repeats", type=int, default=30)
+    parser.add_argument("--rendered", type=int, default=20, help="rendered view pairs (0: skip)")
     parser.add_argument(
         "--no-write", action="store_true", help="print instead of writing BENCHMARKS.md"
     )
@@ -211,6 +305,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     body = intro + "\n" + outlier_tables(args.trials, args.seed, args.correspondences)
     body += "\n" + feature_table(args.seed, args.repeats)
+    if args.rendered > 0:
+        body += "\n" + rendered_table(args.rendered, args.seed)
     if args.no_write:
         print(body)
     else:

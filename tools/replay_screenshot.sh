@@ -4,14 +4,16 @@
 #   tools/replay_screenshot.sh RUN.mcap|RUN.rrd OUT.png [WIDTHxHEIGHT] [-- replay args...]
 #
 # An .mcap is first replayed to a temporary .rrd with `topo-nav replay --save`
-# (extra arguments after `--`, e.g. `-- --seek lost`, go to that command). The viewer
-# runs headless on Mesa's software Vulkan (lavapipe): install it once with
+# (arguments after `--`, e.g. `-- --seek lost`, go to that command). A headless rerun
+# viewer on Mesa's software Vulkan (lavapipe) then opens the .rrd; the script waits
+# until it has loaded everything and its start-up notifications have faded, and
+# saves a screenshot. The viewer listens on 127.0.0.1 only, on a free port.
+# Install the renderer once with:
 #   apt-get update && apt-get install -y mesa-vulkan-drivers
-# It listens on 127.0.0.1 only, on a free port.
 set -euo pipefail
 
 if [[ $# -lt 2 ]]; then
-    sed -n '2,10p' "$0" >&2
+    sed -n '2,12p' "$0" >&2
     exit 2
 fi
 input=$1
@@ -27,7 +29,8 @@ fi
 root=$(cd "$(dirname "$0")/.." && pwd)
 bin=$root/.venv/bin
 [[ -x $bin/rerun ]] || bin=$(dirname "$(command -v rerun)")
-if ! ls /usr/share/vulkan/icd.d/lvp_icd.*.json >/dev/null 2>&1; then
+icd=$(ls /usr/share/vulkan/icd.d/lvp_icd.*.json 2>/dev/null | head -1 || true)
+if [[ -z $icd ]]; then
     echo "replay_screenshot: Mesa's software Vulkan is missing:" \
         "apt-get update && apt-get install -y mesa-vulkan-drivers" >&2
     exit 2
@@ -42,14 +45,50 @@ case $input in
         "$bin/topo-nav" replay "$input" --save "$rrd" "$@"
         ;;
 esac
-
-port=$("$bin/python" -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 mkdir -p "$(dirname "$out")"
-VK_ICD_FILENAMES=$(ls /usr/share/vulkan/icd.d/lvp_icd.*.json | head -1) WGPU_BACKEND=vulkan \
-    timeout 180 "$bin/rerun" "$rrd" --headless --screenshot-to "$out" --window-size "$size" \
-    --bind 127.0.0.1 --port "$port" >"$tmp/rerun.log" 2>&1 || {
-    echo "replay_screenshot: rerun failed:" >&2
-    tail -20 "$tmp/rerun.log" >&2
-    exit 1
-}
-echo "$out"
+
+VK_ICD_FILENAMES=$icd WGPU_BACKEND=vulkan "$bin/python" - "$bin/rerun" "$(realpath "$rrd")" \
+    "$(realpath -m "$out")" "$size" "$tmp/rerun.log" <<'EOF'
+import socket
+import subprocess
+import sys
+import time
+
+from rerun.experimental import ViewerClient
+
+rerun, rrd, out, size, log = sys.argv[1:6]
+with socket.socket() as s:
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+cmd = [rerun, "--headless", "--bind", "127.0.0.1", "--port", str(port)]
+cmd += ["--window-size", size, "--hide-welcome-screen"]
+viewer = subprocess.Popen(cmd, stdout=open(log, "w"), stderr=subprocess.STDOUT)
+try:
+    client = None
+    deadline = time.monotonic() + 60
+    while client is None:
+        try:
+            client = ViewerClient(f"rerun+http://127.0.0.1:{port}/proxy")
+            client.get_state()
+        except Exception:
+            client = None
+            if viewer.poll() is not None or time.monotonic() > deadline:
+                sys.exit("replay_screenshot: the viewer did not start:\n" + open(log).read()[-2000:])
+            time.sleep(0.2)
+    started = time.monotonic()
+    client.open(rrd)
+    while True:
+        state = client.get_state()
+        if not state.loading and state.recordings and state.recordings[0].timelines:
+            break
+        if time.monotonic() > deadline:
+            sys.exit("replay_screenshot: the recording did not load")
+        time.sleep(0.2)
+    # Start-up notifications (software rasterizer, adapter) fade after ~10 s.
+    time.sleep(max(2.0, 11.0 - (time.monotonic() - started)))
+    client.save_screenshot(out)
+finally:
+    viewer.terminate()
+    viewer.wait(timeout=20)
+print(out)
+EOF

@@ -131,6 +131,8 @@ class Equirectangular(_Camera):
 
     def __post_init__(self) -> None:
         _check_size(self.width, self.height)
+        object.__setattr__(self, "width", int(self.width))
+        object.__setattr__(self, "height", int(self.height))
 
     def _key(self) -> tuple[Any, ...]:
         return (int(self.width), int(self.height))
@@ -208,6 +210,8 @@ class Fisheye(_Camera):
 
     def __post_init__(self) -> None:
         _check_size(self.width, self.height)
+        object.__setattr__(self, "width", int(self.width))
+        object.__setattr__(self, "height", int(self.height))
         object.__setattr__(self, "K", _check_matrix(self.K))
         d = _check_distortion(self.D, (4,), "fisheye")
         object.__setattr__(self, "D", d)
@@ -356,6 +360,8 @@ class Pinhole(_Camera):
 
     def __post_init__(self) -> None:
         _check_size(self.width, self.height)
+        object.__setattr__(self, "width", int(self.width))
+        object.__setattr__(self, "height", int(self.height))
         object.__setattr__(self, "K", _check_matrix(self.K))
         d = _check_distortion(self.D, (0, 4, 5), "pinhole")
         full = np.zeros(5)

@@ -184,6 +184,7 @@ def reject_outliers(
     planar: bool = False,
     max_iterations: int = 2000,
     confidence: float = 0.999,
+    cheirality: bool = True,
 ) -> NDArray[np.bool_]:
     """Inlier mask ``(N,)`` of matched bearings of a static scene seen from two poses.
 
@@ -192,8 +193,10 @@ def reject_outliers(
     translation in the xy plane), MSAC scoring of the angular residual
     (:func:`angular_residuals`; each batch of hypotheses is first scored on a random
     subset of 40 rows and only its best 8 on all rows), an adaptive iteration count
-    for ``confidence``, then two least-squares refits on the inliers. Fewer rows than
-    a sample needs give an all-False mask.
+    for ``confidence``, then two least-squares refits on the inliers, and (with
+    ``cheirality``) the removal of rows that fit the epipolar plane but triangulate
+    behind a camera. Fewer rows than a sample needs give an all-False mask; a
+    sample's worth of rows always fits, so only counts well above it verify a match.
 
     Parameters
     ----------
@@ -209,6 +212,9 @@ def reject_outliers(
         Upper bound on hypotheses.
     confidence : float
         Probability, in (0, 1), of drawing at least one all-inlier sample.
+    cheirality : bool
+        Also reject rows whose rays meet behind either camera (with more parallax
+        than ``threshold_deg``, so that the sign is not noise).
     """
     if not (np.isfinite(threshold_deg) and threshold_deg > 0):
         raise ValueError(f"threshold_deg must be a positive number, got {threshold_deg!r}")
@@ -243,7 +249,8 @@ def reject_outliers(
             needed = min(int(max_iterations), _iterations_for(w, size, confidence))
         done += k
 
-    mask = _sine_residuals(best_E, c, h) < thr
+    E_fit = best_E
+    mask = _sine_residuals(E_fit, c, h) < thr
     for _ in range(2):  # refit on the inliers, keep it if it explains at least as many
         if mask.sum() < size:
             break
@@ -251,8 +258,29 @@ def reject_outliers(
         refit = _sine_residuals(E, c, h) < thr
         if refit.sum() < mask.sum():
             break
-        mask = refit
+        E_fit, mask = E, refit
+    if cheirality and mask.sum() >= size:
+        mask &= ~_behind(E_fit, c, h, mask, np.deg2rad(threshold_deg))
     return mask
+
+
+def _behind(
+    E: NDArray[np.float64],
+    c: NDArray[np.float64],
+    h: NDArray[np.float64],
+    mask: NDArray[np.bool_],
+    min_parallax_rad: float,
+) -> NDArray[np.bool_]:
+    """Rows that triangulate behind either camera with a parallax too large to be noise.
+
+    The pose is the candidate of ``E`` that puts most ``mask`` rows in front. Rows whose
+    rays (current and rotated home) differ by less than ``min_parallax_rad`` are never
+    flagged: far points and near-zero baselines give depth signs that noise decides.
+    """
+    R, t = pose_from_essential(E, c[mask], h[mask], np.degrees(min_parallax_rad))
+    dc, dh = triangulated_depths(R, t, c, h)
+    wide = np.einsum("ni,ni->n", c, h @ R.T) < np.cos(min_parallax_rad)
+    return wide & ~((dc > 0) & (dh > 0))
 
 
 def _iterations_for(inlier_ratio: float, size: int, confidence: float) -> int:
@@ -306,16 +334,26 @@ def triangulated_depths(
 
 
 def pose_from_essential(
-    E: ArrayLike, current: ArrayLike, home: ArrayLike
+    E: ArrayLike, current: ArrayLike, home: ArrayLike, min_parallax_deg: float = 0.5
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The ``(R, t)`` candidate of ``E`` that puts most points in front of both views."""
+    """The ``(R, t)`` candidate of ``E`` that the most correspondences agree with.
+
+    A correspondence agrees when it triangulates in front of both views, or when its
+    two rays (current and rotated home) are within ``min_parallax_deg``: with no
+    parallax the depth's sign is noise, but the rotation still has to map one ray
+    onto the other. That keeps the rotation right as the baseline goes to zero (at
+    home), where every depth is undefined. Ties go to the most points in front.
+    """
     c, h = check_bearing_pair(current, home)
-    best, best_count = None, -1
+    cos_min = np.cos(np.deg2rad(min_parallax_deg))
+    best, best_score = None, (-1, -1)
     for R, t in decompose_essential(E):
         dc, dh = triangulated_depths(R, t, c, h)
-        count = int(np.sum((dc > 0) & (dh > 0)))
-        if count > best_count:
-            best, best_count = (R, t), count
+        front = (dc > 0) & (dh > 0)
+        small = np.einsum("ni,ni->n", c, h @ R.T) > cos_min
+        score = (int(np.sum(front | small)), int(np.sum(front)))
+        if score > best_score:
+            best, best_score = (R, t), score
     return best  # type: ignore[return-value]
 
 

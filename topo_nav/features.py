@@ -191,37 +191,50 @@ def extract_features(
     return Features(px[order], np.ascontiguousarray(desc[order], dtype=dtype), config.detector)
 
 
+def descriptor_distances(a: NDArray[np.generic], b: NDArray[np.generic]) -> NDArray[np.generic]:
+    """All distances ``(N, M)`` between descriptor rows.
+
+    Hamming distances as uint16 for uint8 (binary) descriptors, L2 distances as
+    float32 for float descriptors.
+    """
+    if a.dtype == np.uint8:
+        if a.shape[1] % 8 == 0:  # 64 bits at a time
+            a, b = np.ascontiguousarray(a).view(np.uint64), np.ascontiguousarray(b).view(np.uint64)
+        d = np.zeros((a.shape[0], b.shape[0]), dtype=np.uint16)
+        for k in range(a.shape[1]):  # one column at a time keeps memory at N x M
+            d += np.bitwise_count(a[:, None, k] ^ b[None, :, k])
+        return d
+    a32, b32 = a.astype(np.float32), b.astype(np.float32)
+    sq = (a32 * a32).sum(1)[:, None] + (b32 * b32).sum(1)[None, :] - 2.0 * (a32 @ b32.T)
+    return np.sqrt(np.maximum(sq, 0.0))
+
+
 def match_features(
     a: Features, b: Features, config: FeatureConfig = FeatureConfig()
 ) -> NDArray[np.intp]:
     """Index pairs ``(M, 2)``: row ``(i, j)`` matches ``a`` keypoint i to ``b`` keypoint j.
 
-    Brute force (Hamming for ORB, L2 for SIFT), Lowe's ratio test with
+    Brute force over all pairs (Hamming for ORB, L2 for SIFT), Lowe's ratio test with
     ``config.ratio`` (skipped when ``b`` holds a single keypoint, which leaves nothing
-    to compare with), and, when ``config.mutual``, only pairs that are each other's
-    best match. Empty inputs give an empty ``(0, 2)`` array.
+    to compare with, and when ``ratio`` is 1), and, when ``config.mutual``, only pairs
+    that are each other's best match. Empty inputs give an empty ``(0, 2)`` array.
+    Rows are in increasing order of ``i``.
     """
     if a.detector != b.detector:
         raise ValueError(f"cannot match {a.detector} features against {b.detector} features")
-    empty = np.zeros((0, 2), dtype=np.intp)
     if len(a) == 0 or len(b) == 0:
-        return empty
-    norm = cv2.NORM_HAMMING if a.detector == "orb" else cv2.NORM_L2
-    matcher = cv2.BFMatcher(norm, crossCheck=False)
-    k = 2 if len(b) >= 2 else 1
-    knn = matcher.knnMatch(a.descriptors, b.descriptors, k=k)
-    best = np.array([m[0].trainIdx for m in knn], dtype=np.intp)
-    d1 = np.array([m[0].distance for m in knn])
+        return np.zeros((0, 2), dtype=np.intp)
+    d = descriptor_distances(a.descriptors, b.descriptors)
+    rows = np.arange(len(a))
+    best = np.argmin(d, axis=1)
     keep = np.ones(len(a), dtype=bool)
-    if k == 2 and config.ratio < 1.0:  # ratio 1 switches the test off
-        d2 = np.array([m[1].distance for m in knn])
-        keep = d1 < config.ratio * d2
+    if len(b) >= 2 and config.ratio < 1.0:
+        d1 = d[rows, best]
+        d[rows, best] = np.inf if d.dtype.kind == "f" else np.iinfo(d.dtype).max
+        d2 = d.min(axis=1)
+        d[rows, best] = d1
+        keep = d1 < config.ratio * d2.astype(np.float64)
     if config.mutual:
-        back = matcher.match(b.descriptors, a.descriptors)
-        best_back = np.empty(len(b), dtype=np.intp)
-        best_back[[m.queryIdx for m in back]] = [m.trainIdx for m in back]
-        keep &= best_back[best] == np.arange(len(a))
+        keep &= np.argmin(d, axis=0)[best] == rows
     i = np.flatnonzero(keep)
-    if i.size == 0:
-        return empty
     return np.stack([i, best[i]], axis=1).astype(np.intp)

@@ -175,9 +175,9 @@ class FollowConfig:
     )
     direction: str = "bisector"
     pass_error_rad: float = 0.05
-    goal_error_rad: float = 0.008
+    goal_error_rad: float = 0.012
     settle_error_rad: float = 0.03
-    settle_cycles: int = 10
+    settle_cycles: int = 8
     switch_margin: float = 1.0
     min_inliers: int = 8
     lost_cycles: int = 4
@@ -262,6 +262,7 @@ class FollowResult:
     cycles: int
     edge_stats: dict[str, EdgeStats]
     final_rms_error_rad: float | None = None
+    initial_route: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -276,6 +277,7 @@ class FollowResult:
             "cycles": self.cycles,
             "edge_stats": {k: vars(v) for k, v in self.edge_stats.items()},
             "final_rms_error_rad": self.final_rms_error_rad,
+            "initial_route": list(self.initial_route),
         }
 
 
@@ -426,6 +428,7 @@ class RouteFollower:
         legs: list[LegResult] = []
         reached: list[str] = []
         planned: list[str] = []
+        initial: list[str] = []
         counters = {"replans": 0, "relocalisations": 0, "cycles": 0}
         self.observer(self._map_record())
         stamp = self.robot.observe().stamp
@@ -445,6 +448,7 @@ class RouteFollower:
                 counters["cycles"],
                 stats,
                 rms,
+                initial,
             )
 
         def relocalise(image: NDArray[np.uint8]) -> str | None:
@@ -462,6 +466,8 @@ class RouteFollower:
                 return route
             assert isinstance(route, Route)
             planned[:] = list(route.nodes)
+            if not initial:
+                initial[:] = planned
             return list(route.nodes) if include_node else list(route.nodes[1:])
 
         self._event(stamp, "run_start", f"goal {goal}", goal=goal, start=start)

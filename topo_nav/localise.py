@@ -68,11 +68,17 @@ class LocaliserConfig:
 
     def __post_init__(self) -> None:
         if self.branching < 2 or self.depth < 1:
-            raise ValueError(f"need branching >= 2 and depth >= 1, got {self.branching}, {self.depth}")
+            raise ValueError(
+                f"need branching >= 2 and depth >= 1, got {self.branching}, {self.depth}"
+            )
         if self.branching**self.depth > 2_000_000:
-            raise ValueError(f"branching ** depth must be at most 2e6, got {self.branching**self.depth}")
+            raise ValueError(
+                f"branching ** depth must be at most 2e6, got {self.branching**self.depth}"
+            )
         if self.train_descriptors < self.branching:
-            raise ValueError(f"train_descriptors must be >= branching, got {self.train_descriptors}")
+            raise ValueError(
+                f"train_descriptors must be >= branching, got {self.train_descriptors}"
+            )
         if self.candidates < 1:
             raise ValueError(f"candidates must be at least 1, got {self.candidates}")
         if self.min_inliers < 1:
@@ -179,6 +185,13 @@ class PlaceIndex:
         return cls(ids, vocab, inv)
 
 
+def localiser_config_of(m: TopoMap) -> LocaliserConfig:
+    """The localiser settings the map's index was built with (defaults where absent)."""
+    d = m.meta.get("localiser") if isinstance(m.meta, dict) else None
+    known = set(LocaliserConfig.__dataclass_fields__)
+    return LocaliserConfig(**{k: v for k, v in (d or {}).items() if k in known})
+
+
 def vision_config_of(m: TopoMap) -> VisionConfig:
     """The map's vision settings (``TopoMap.features``) as a :class:`VisionConfig`.
 
@@ -196,7 +209,7 @@ def vision_config_of(m: TopoMap) -> VisionConfig:
 def verify(
     query: Snapshot,
     target: Snapshot,
-    vision: VisionConfig = VisionConfig(),
+    vision: VisionConfig | None = None,
     config: LocaliserConfig = LocaliserConfig(),
 ) -> tuple[int, int]:
     """``(matches, inliers)`` between two snapshots: ratio-tested, then RANSAC-verified.
@@ -208,7 +221,7 @@ def verify(
     k = config.verify_features
     if k > 0:
         query, target = _strongest(query, k), _strongest(target, k)
-    vm = match_snapshots(query, target, rng, vision)
+    vm = match_snapshots(query, target, rng, vision or VisionConfig())
     return vm.matches, vm.inliers
 
 
@@ -224,19 +237,23 @@ class Localiser:
     def __init__(
         self,
         topomap: TopoMap,
-        config: LocaliserConfig = LocaliserConfig(),
+        config: LocaliserConfig | None = None,
         vision: VisionConfig | None = None,
     ) -> None:
         self.map = topomap
-        self.config = config
+        self.config = config or localiser_config_of(topomap)
         self.vision = vision or vision_config_of(topomap)
-        self.index = ensure_index(topomap, config)
+        self.index = ensure_index(topomap, self.config)
         self._pos = {n: i for i, n in enumerate(self.index.node_ids)}
 
     def localise(
         self, query: Snapshot, exclude: frozenset[str] | set[str] = frozenset()
     ) -> Localisation:
-        """Rank the map's nodes for ``query``; nodes in ``exclude`` are never returned."""
+        """Rank the map's nodes for ``query``; nodes in ``exclude`` are never returned.
+
+        ``query`` must be made with the map's camera and vision settings
+        (:meth:`snapshot`).
+        """
         if len(query) == 0 or len(self.index.node_ids) == 0:
             return Localisation((), False, {})
         scores = self.index.scores(query.descriptors)
@@ -258,6 +275,18 @@ class Localiser:
         rest = [c for c in found if c.inliers < self.config.min_inliers]
         ok.sort(key=lambda c: (-c.inliers, -c.score))
         return Localisation(tuple(ok + rest), bool(ok), matches)
+
+    def snapshot(self, image: NDArray[np.uint8]) -> Snapshot:
+        """A query snapshot of a BGR image taken with the map's camera."""
+        from .vision import snapshot_from_image
+
+        if self.map.camera is None or isinstance(self.map.camera, dict):
+            raise ValueError("the map has no usable camera model to read images with")
+        return snapshot_from_image(image, self.map.camera, self.vision)
+
+    def localise_image(self, image: NDArray[np.uint8]) -> Localisation:
+        """:meth:`localise` a BGR image taken with the map's camera."""
+        return self.localise(self.snapshot(image))
 
 
 def ensure_index(m: TopoMap, config: LocaliserConfig = LocaliserConfig()) -> PlaceIndex:

@@ -71,7 +71,7 @@ class MapBuilderConfig:
     min_features: int = 50
     loop_min_inliers: int = 40
     loop_min_separation: int = 8
-    thumbnail_width: int = 128
+    thumbnail_width: int = 96
     localiser: LocaliserConfig = field(default_factory=LocaliserConfig)
     seed: int = 0
 
@@ -82,7 +82,9 @@ class MapBuilderConfig:
                 f"vision.min_inliers ({self.vision.min_inliers})"
             )
         if not self.keyframe_max_rms_deg > 0:
-            raise ValueError(f"keyframe_max_rms_deg must be positive, got {self.keyframe_max_rms_deg}")
+            raise ValueError(
+                f"keyframe_max_rms_deg must be positive, got {self.keyframe_max_rms_deg}"
+            )
         if self.loop_min_inliers < 1 or self.loop_min_separation < 1:
             raise ValueError("loop_min_inliers and loop_min_separation must be at least 1")
         if self.min_features < 1 or self.thumbnail_width < 1:
@@ -212,13 +214,17 @@ class MapBuilder:
         m = self.map
         m.meta = {**m.meta, "frames": self.frames}
         if len(m) == 0:
-            raise ValueError(f"no keyframe in {self.frames} frames: every view had too few features")
+            raise ValueError(
+                f"no keyframe in {self.frames} frames: every view had too few features"
+            )
         loc = Localiser(m, self.config.localiser, self.config.vision)
         position = {n: i for i, n in enumerate(self._order)}
         sep = self.config.loop_min_separation
         for node in self._order:
             i = position[node]
-            near = {self._order[j] for j in range(max(0, i - sep + 1), min(len(self._order), i + sep))}
+            near = {
+                self._order[j] for j in range(max(0, i - sep + 1), min(len(self._order), i + sep))
+            }
             snap = m.snapshot(node)
             answer = loc.localise(snap, exclude=near)
             for cand in answer.candidates:
@@ -227,7 +233,10 @@ class MapBuilder:
                 if m.graph.has_edge(node, cand.node):
                     continue
                 vm = match_snapshots(
-                    snap, m.snapshot(cand.node), np.random.default_rng(self.config.seed), self.config.vision
+                    snap,
+                    m.snapshot(cand.node),
+                    np.random.default_rng(self.config.seed),
+                    self.config.vision,
                 )
                 if vm.inliers < self.config.loop_min_inliers:
                     continue

@@ -175,9 +175,7 @@ def read_poses_csv(path: str | os.PathLike[str]) -> dict[str, tuple[float | None
     return out
 
 
-def write_poses_csv(
-    path: str | os.PathLike[str], rows: Sequence[tuple[str, float, Pose]]
-) -> Path:
+def write_poses_csv(path: str | os.PathLike[str], rows: Sequence[tuple[str, float, Pose]]) -> Path:
     """Write ``(filename, stamp, pose)`` rows as a poses CSV, atomically."""
     p = Path(path)
     tmp = p.with_name(f".{p.name}.tmp")
@@ -411,7 +409,12 @@ def write_image_bag(
             POSE_SCHEMA,
             _definition(
                 POSE_STAMPED_MSG,
-                [*deps_time, "geometry_msgs/Pose", "geometry_msgs/Point", "geometry_msgs/Quaternion"],
+                [
+                    *deps_time,
+                    "geometry_msgs/Pose",
+                    "geometry_msgs/Point",
+                    "geometry_msgs/Quaternion",
+                ],
             ),
         )
         for stamp, image, pose in frames:

@@ -125,6 +125,7 @@ class FollowRun:
             "cycles": r.cycles,
             "reason": r.reason,
             "planned_route": list(r.planned_route),
+            "initial_route": list(r.initial_route),
             "edge_stats": {k: dataclasses.asdict(v) for k, v in r.edge_stats.items()},
             "lateral_error_m": self.lateral_error_m,
             "path_length_m": self.path_length_m,
@@ -277,3 +278,147 @@ def jpeg_encoder(observer: Observer, quality: int = 80) -> Any:
         return buf.tobytes() if ok else b""
 
     return encode
+
+
+def ensure_world_map(
+    path: str | Path,
+    world: str = "apartment",
+    *,
+    rebuild: bool = False,
+    seed: int = 0,
+    observer: Observer = ignore,
+    show_progress: bool = False,
+) -> tuple[TopoMap, bool]:
+    """The map at ``path``, built from the world's simulated teach run when missing.
+
+    The same build as ``topo-nav map build --world WORLD --out PATH`` (equirectangular
+    512 x 256 camera, a frame every 0.1 m, planar motion). Returns the map and whether
+    it was built now.
+    """
+    from .camera import Equirectangular
+    from .mapping import MapBuilder, MapBuilderConfig
+    from .progress import progress
+    from .sources import SimSource
+    from .topomap import save_map
+
+    p = Path(path)
+    if (p / "map.json").exists() and not rebuild:
+        return load_map_dir(p), False
+    w = make_world(world)
+    camera = Equirectangular(512, 256)
+    source = SimSource(w, camera, step=0.1, seed=seed)
+    described = {"kind": "world", "world": world, "step": 0.1}
+    observer(WorldRecord(w.name, 2, walls_xy=w.walls_xy, wall_height=w.wall_height))
+    builder = MapBuilder(camera, MapBuilderConfig(seed=seed), observer, meta={"source": described})
+    for frame in progress(source, total=len(source), label="teach", enabled=show_progress):
+        builder.add(frame)
+    m = builder.finish()
+    save_map(m, p)
+    return m, True
+
+
+def nearest_node(m: TopoMap, xy: Sequence[float]) -> str:
+    """The node whose taught position is nearest ``xy`` (ground truth; for choosing demos)."""
+    poses = m.node_poses()
+    if not poses:
+        raise InputError("the map has no node poses to choose a node by position")
+    return min(poses, key=lambda n: math.dist(poses[n][:2], xy[:2]))
+
+
+def teach_and_repeat(
+    map_dir: str | Path = "maps/apartment",
+    log_path: str | Path | None = None,
+    *,
+    start_xy: Sequence[float] = (2.5, 6.25),
+    goal_xy: Sequence[float] = (9.0, 1.5),
+    close_doors: Sequence[str] = (),
+    seed: int = 0,
+    rebuild: bool = False,
+    rrd_path: str | Path | None = None,
+    show_progress: bool = True,
+    argv: Sequence[str] = (),
+) -> dict[str, Any]:
+    """The demo: teach ``apartment`` (or reuse the map), follow a route across it, log it.
+
+    The route runs from the node nearest ``start_xy`` (living room) to the node nearest
+    ``goal_xy`` (guest room) across the corridor. The run is logged to ``log_path``
+    (default ``runs/<UTC time>-demo.mcap``); with ``rrd_path`` it is also replayed into
+    an ``.rrd`` for rerun. Returns a summary (JSON-able): the map, the route, success,
+    goal error, the log and replay paths.
+    """
+    import time
+
+    from .runlog import RunLog, default_log_path
+
+    t0 = time.monotonic()
+    m, built = ensure_world_map(
+        map_dir, "apartment", rebuild=rebuild, seed=seed, show_progress=show_progress
+    )
+    t_map = time.monotonic() - t0
+    start = nearest_node(m, start_xy)
+    goal = nearest_node(m, goal_xy)
+    log = Path(log_path) if log_path is not None else default_log_path("demo")
+    config = {
+        "map": str(map_dir),
+        "world": "apartment",
+        "start": start,
+        "goal": goal,
+        "close_doors": list(close_doors),
+        "map_built": built,
+    }
+    with RunLog(log, command="demo", argv=list(argv), config=config, seed=seed) as observer:
+        outcome = follow_in_sim(
+            m,
+            "apartment",
+            goal,
+            start=start,
+            close_doors=close_doors,
+            seed=seed,
+            observer=observer,
+            image_encoder=jpeg_encoder(observer),
+        )
+        written = Path(getattr(observer, "path", log))
+    t_follow = time.monotonic() - t0 - t_map
+    summary: dict[str, Any] = {
+        "map": str(map_dir),
+        "map_built": built,
+        "nodes": len(m),
+        "edges": m.graph.number_of_edges(),
+        "loop_closures": len(m.loop_closures()),
+        "start": start,
+        "goal": goal,
+        **outcome.to_json(),
+        "log": str(written),
+        "seconds": {"map": round(t_map, 1), "follow": round(t_follow, 1)},
+    }
+    if rrd_path is not None:
+        from .runlog.replay import save_rrd
+
+        save_rrd(written, rrd_path)
+        summary["rrd"] = str(rrd_path)
+    return summary
+
+
+def demo_text(summary: dict[str, Any]) -> str:
+    """The demo's short printed summary."""
+    lines = [
+        f"map {summary['map']}: {summary['nodes']} nodes, {summary['edges']} edges, "
+        f"{summary['loop_closures']} loop closures"
+        + (" (built now)" if summary["map_built"] else " (reused)"),
+        f"route {summary['start']} -> {summary['goal']}: "
+        + ("arrived" if summary["success"] else f"FAILED ({summary['reason']})"),
+        f"  nodes reached: {' -> '.join(summary['route'])}",
+        f"  {summary['cycles']} cycles, {summary['replans']} replans, "
+        f"{summary['relocalisations']} relocalisations",
+    ]
+    if summary.get("goal_error_m") is not None:
+        lines.append(f"  goal error (ground truth): {summary['goal_error_m']:.3f} m")
+    lat = summary.get("lateral_error_m") or {}
+    if lat:
+        lines.append(f"  lateral error: median {lat['median']:.3f} m, max {lat['max']:.3f} m")
+    lines.append(f"run log: {summary['log']}")
+    if summary.get("rrd"):
+        lines.append(f"open it in rerun:  rerun {summary['rrd']}")
+    else:
+        lines.append(f"open it in rerun:  topo-nav replay {summary['log']}")
+    return "\n".join(lines)

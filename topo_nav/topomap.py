@@ -234,7 +234,9 @@ def _snapshot_arrays(m: TopoMap) -> dict[str, NDArray[Any]]:
         dtypes = {s.descriptors.dtype for s in snaps}
         widths = {s.descriptors.shape[1] for s in snaps}
         if len(dtypes) > 1 or len(widths) > 1:
-            raise ValueError(f"all descriptors must share one dtype and width, got {dtypes}, {widths}")
+            raise ValueError(
+                f"all descriptors must share one dtype and width, got {dtypes}, {widths}"
+            )
         desc = np.concatenate([s.descriptors for s in snaps])
         kp = np.concatenate([s.keypoints_px for s in snaps]).astype(np.float32)
         br = np.concatenate([s.bearings for s in snaps]).astype(np.float32)
@@ -378,9 +380,7 @@ def _snapshots_from_arrays(
     _check(ids.ndim == 1, path, f"node_ids must have shape (N,), got {ids.shape}")
     _check(off.shape == (n + 1,), path, f"offsets must have shape ({n + 1},), got {off.shape}")
     total = int(off[-1]) if n else 0
-    _check(
-        bool(np.all(np.diff(off) >= 0)) and int(off[0]) == 0, path, "offsets must rise from 0"
-    )
+    _check(bool(np.all(np.diff(off) >= 0)) and int(off[0]) == 0, path, "offsets must rise from 0")
     kp, br, desc = a["keypoints_px"], a["bearings"], a["descriptors"]
     _check(kp.shape == (total, 2), path, f"keypoints_px must be ({total}, 2), got {kp.shape}")
     _check(br.shape == (total, 3), path, f"bearings must be ({total}, 3), got {br.shape}")

@@ -23,7 +23,15 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-_POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.uint8)
+
+
+def _words64(codes: NDArray[np.uint8]) -> NDArray[np.uint64]:
+    """Packed codes ``(N, B)`` viewed as ``(N, ceil(B / 8))`` uint64 words (zero-padded)."""
+    n, b = codes.shape
+    pad = (-b) % 8
+    if pad:
+        codes = np.concatenate([codes, np.zeros((n, pad), np.uint8)], axis=1)
+    return np.ascontiguousarray(codes).view(np.uint64)
 
 
 def binary_codes(descriptors: NDArray[np.generic]) -> NDArray[np.uint8]:
@@ -44,8 +52,8 @@ def binary_codes(descriptors: NDArray[np.generic]) -> NDArray[np.uint8]:
 
 def hamming(a: NDArray[np.uint8], b: NDArray[np.uint8]) -> NDArray[np.int32]:
     """Hamming distances ``(N, M)`` between packed codes ``a (N, B)`` and ``b (M, B)``."""
-    x = np.bitwise_xor(a[:, None, :], b[None, :, :])
-    return _POPCOUNT[x].sum(axis=2, dtype=np.int32)
+    x = np.bitwise_xor(_words64(a)[:, None, :], _words64(b)[None, :, :])
+    return np.bitwise_count(x).sum(axis=2, dtype=np.int32)
 
 
 def _bits(codes: NDArray[np.uint8]) -> NDArray[np.float32]:
@@ -65,7 +73,7 @@ def kmajority(
     """Cluster packed binary codes into at most ``k`` centres by k-majority.
 
     Returns ``(centres (k', B), labels (N,))`` with ``k' = min(k, distinct codes)``.
-    Seeding is k-means++ on Hamming distance; each iteration assigns every code to its
+    Seeding is k-means++ (squared Hamming distance); each iteration assigns every code to its
     nearest centre and sets each centre to the bitwise majority of its members.
     """
     n = codes.shape[0]
@@ -77,10 +85,11 @@ def kmajority(
     chosen = [first]
     d = _dist_bits(xb, xc, xb[[first]])[:, 0]
     while len(chosen) < k:
-        total = float(d.sum())
+        w = d.astype(np.float64) ** 2
+        total = float(w.sum())
         if total <= 0:
             break  # every code equals a chosen centre
-        j = int(rng.choice(n, p=d / total))
+        j = int(rng.choice(n, p=w / total))
         chosen.append(j)
         d = np.minimum(d, _dist_bits(xb, xc, xb[[j]])[:, 0])
     cb = xb[chosen]
@@ -115,6 +124,14 @@ class Vocabulary:
     depth: int
     centres: tuple[NDArray[np.uint8], ...]
     valid: tuple[NDArray[np.bool_], ...]
+
+    @property
+    def _centres64(self) -> tuple[NDArray[np.uint64], ...]:
+        cached = self.__dict__.get("_c64")
+        if cached is None:
+            cached = tuple(_words64(c) for c in self.centres)
+            object.__setattr__(self, "_c64", cached)
+        return cached
 
     @property
     def words(self) -> int:
@@ -159,14 +176,14 @@ class Vocabulary:
 
     def quantise(self, descriptors: NDArray[np.generic]) -> NDArray[np.int64]:
         """The word ``(N,)`` of each descriptor, by descent through the tree."""
-        codes = binary_codes(descriptors)
+        codes = _words64(binary_codes(descriptors))
         n = codes.shape[0]
         node = np.zeros(n, dtype=np.int64)
         k = self.branching
-        for c, v in zip(self.centres, self.valid, strict=True):
+        for c, v in zip(self._centres64, self.valid, strict=True):
             child = node[:, None] * k + np.arange(k)[None, :]  # (n, k)
             x = np.bitwise_xor(codes[:, None, :], c[child])
-            d = _POPCOUNT[x].sum(axis=2, dtype=np.int32)
+            d = np.bitwise_count(x).sum(axis=2, dtype=np.int32)
             d[~v[child]] = np.iinfo(np.int32).max
             node = child[np.arange(n), np.argmin(d, axis=1)]
         return node
@@ -182,9 +199,7 @@ class Vocabulary:
         return out
 
     @classmethod
-    def from_arrays(
-        cls, a: dict[str, NDArray[np.generic]], prefix: str = "vocab_"
-    ) -> Vocabulary:
+    def from_arrays(cls, a: dict[str, NDArray[np.generic]], prefix: str = "vocab_") -> Vocabulary:
         """Inverse of :meth:`to_arrays`; ``ValueError`` naming a missing or bad array."""
         shape = a.get(f"{prefix}shape")
         if shape is None or shape.shape != (2,):
@@ -265,9 +280,7 @@ class InvertedIndex:
         }
 
     @classmethod
-    def from_arrays(
-        cls, a: dict[str, NDArray[np.generic]], prefix: str = "inv_"
-    ) -> InvertedIndex:
+    def from_arrays(cls, a: dict[str, NDArray[np.generic]], prefix: str = "inv_") -> InvertedIndex:
         """Inverse of :meth:`to_arrays`; ``ValueError`` naming a missing or bad array."""
         for k in ("idf", "word_ptr", "place", "weight", "places"):
             if f"{prefix}{k}" not in a:

@@ -54,7 +54,9 @@ def parse_pose(text: str) -> tuple[float, ...]:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``world info`` or ``world render``."""
-    world = make_world(args.name, closed_doors=tuple(args.close_door), seed=getattr(args, "seed", 0))
+    world = make_world(
+        args.name, closed_doors=tuple(args.close_door), seed=getattr(args, "seed", 0)
+    )
     if args.world_command == "render":
         import cv2
 
@@ -76,15 +78,22 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(info))
         return 0
     sx, sy, sz = info["size_m"]
-    print(f"{info['name']}: {sx:g} x {sy:g} m, walls {sz:g} m high, {len(world.segments)} wall faces")
+    print(
+        f"{info['name']}: {sx:g} x {sy:g} m, walls {sz:g} m high, {len(world.segments)} wall faces"
+    )
     print("rooms:")
     for r in info["rooms"]:
         x0, y0, x1, y1 = r["bounds"]
-        print(f"  {r['name']:<12} x {x0:g}..{x1:g}  y {y0:g}..{y1:g}  ({(x1 - x0) * (y1 - y0):g} m2)")
+        print(
+            f"  {r['name']:<12} x {x0:g}..{x1:g}  y {y0:g}..{y1:g}  ({(x1 - x0) * (y1 - y0):g} m2)"
+        )
     if info["doors"]:
         print("doors:")
     for d in info["doors"]:
         state = "closed" if d["closed"] else "open"
-        print(f"  {d['name']:<18} {d['rooms'][0]} - {d['rooms'][1]} at {tuple(d['position'])} ({state})")
+        print(
+            f"  {d['name']:<18} {d['rooms'][0]} - {d['rooms'][1]}"
+            f" at {tuple(d['position'])} ({state})"
+        )
     print(f"teach route: {len(world.teach_route)} waypoints")
     return 0

@@ -123,10 +123,10 @@ def _pose_messages(t: float, pose: tuple[float, ...]) -> list[Message]:
     ]
 
 
-def _flat(a: Any, dtype: type = float) -> list[Any]:
+def _flat(a: Any, dtype: type = float) -> np.ndarray:
     if a is None:
-        return []
-    return np.asarray(a, dtype=dtype).ravel().tolist()
+        return np.zeros(0, dtype=dtype)
+    return np.asarray(a, dtype=dtype).ravel()
 
 
 def _image_messages(t: float, jpeg: bytes | None, kps: Any, matched: Any) -> list[Message]:
@@ -191,7 +191,7 @@ def _cycle(rec: CycleRecord, clock: RunClock, t: float) -> list[Message]:
         "step": _flat(rec.step),
         "distance_to_goal": math.nan if rec.distance_to_goal is None else rec.distance_to_goal,
         "dim": dim,
-        "bearings": [] if bearings is None else bearings.ravel().tolist(),
+        "bearings": np.zeros(0) if bearings is None else bearings.ravel(),
         "landmark_ids": _flat(rec.landmark_ids, int),
     }
     clock.sequence += 1

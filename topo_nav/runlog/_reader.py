@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Iterator
+from collections.abc import Collection, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -48,8 +48,9 @@ class RunLogReader:
     Iterating again reads the file again.
     """
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+    def __init__(self, path: str | os.PathLike[str], topics: Collection[str] | None = None) -> None:
         self.path = check_mcap(path)
+        self.topics = None if topics is None else frozenset(topics)
         self.truncated = False
         self.warning: str | None = None
         self.metadata: dict[str, dict[str, str]] = {}
@@ -82,7 +83,9 @@ class RunLogReader:
                     return
                 if isinstance(record, Message):
                     channel = channels.get(record.channel_id)
-                    if channel is None:
+                    if channel is None or (
+                        self.topics is not None and channel.topic not in self.topics
+                    ):
                         continue
                     decode = decoders.get(channel.id)
                     if decode is None:
@@ -130,10 +133,13 @@ class RunLogReader:
         return meta
 
 
-def read_run_log(path: str | os.PathLike[str]) -> RunLogReader:
+def read_run_log(
+    path: str | os.PathLike[str], topics: Collection[str] | None = None
+) -> RunLogReader:
     """A reader over a run log: iterate it for ``(topic, log_time_ns, message)``.
 
+    ``topics`` restricts the messages to those topics (the others are not decoded).
     Works on complete and on truncated files; ``InputError`` (one line) for a missing
     file or one that is not MCAP. See :class:`RunLogReader`.
     """
-    return RunLogReader(path)
+    return RunLogReader(path, topics)

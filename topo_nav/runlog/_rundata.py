@@ -18,6 +18,21 @@ import numpy as np
 from . import _messages as m
 from ._reader import read_run_log
 
+#: Topics replay shows (``/tf`` and ``/cmd_vel`` repeat ``/ground_truth/pose`` and the step).
+REPLAYED_TOPICS = (
+    m.TOPIC_IMAGE,
+    m.TOPIC_FEATURES,
+    m.TOPIC_POSE,
+    m.TOPIC_TARGET_POSE,
+    m.TOPIC_ROSOUT,
+    m.TOPIC_HOMING,
+    m.TOPIC_EVENTS,
+    m.TOPIC_KEYFRAMES,
+    m.TOPIC_MAP,
+    m.TOPIC_LANDMARKS,
+    m.TOPIC_WALLS,
+)
+
 
 @dataclass
 class Item:
@@ -98,7 +113,7 @@ def xyz(p: Any) -> list[float]:
 
 def load_run(path: str | os.PathLike[str]) -> RunData:
     """Read a run log (complete or truncated) into a :class:`RunData`."""
-    reader = read_run_log(path)
+    reader = read_run_log(path, topics=REPLAYED_TOPICS)
     run = RunData(path=str(path))
     cycle = 0
     t0_ns: int | None = None

@@ -1,8 +1,10 @@
 """``RunLog``: an ``Observer`` that writes a run's records to one MCAP file.
 
-ROS 2 profile, ``ros2msg`` schemas, CDR messages in zstd chunks (through
-``mcap_ros2.writer.Writer``). Crash safety: the current chunk is closed and the file
-flushed to the OS at least every ``flush_interval`` seconds (a background thread
+ROS 2 profile, ``ros2msg`` schemas, CDR messages in zstd chunks (the file, profile and
+schemas through ``mcap_ros2.writer.Writer``; the CDR bytes from :mod:`._cdr`, which
+writes numeric arrays in one go and gives the same bytes as ``mcap_ros2``).
+Crash safety: the current chunk is closed and the file flushed to the OS at least
+every ``flush_interval`` seconds (a background thread
 does it when records stop coming), so a process killed mid-run leaves a file from
 which everything but the last fraction of a second reads back. Atomicity: the log is
 written as ``<name>.partial.mcap`` beside the final path and renamed to it once the
@@ -23,6 +25,7 @@ from types import TracebackType
 from typing import Any
 
 from ..records import EventRecord, Record
+from ._cdr import encode
 from ._messages import RunClock, json_default, messages_from_record
 from ._schemas import schema_text
 
@@ -97,6 +100,7 @@ class RunLog:
         self._mcap = self._writer._writer  # the underlying mcap.writer.Writer
         self._finalize_chunk = getattr(self._mcap, "_Writer__finalize_chunk", None)
         self._schemas: dict[str, Any] = {}
+        self._channels: dict[str, int] = {}
         self._clock = RunClock()
         self._t0_ns = time.time_ns()
         self._lock = threading.Lock()
@@ -135,11 +139,22 @@ class RunLog:
             t, messages = messages_from_record(record, self._clock)
             log_time = self._t0_ns + round(t * 1e9)
             for topic, datatype, msg in messages:
-                schema = self._schemas.get(datatype)
-                if schema is None:
-                    schema = self._writer.register_msgdef(datatype, schema_text(datatype))
-                    self._schemas[datatype] = schema
-                self._writer.write_message(topic, schema, msg, log_time=log_time)
+                channel = self._channels.get(topic)
+                if channel is None:
+                    schema = self._schemas.get(datatype)
+                    if schema is None:
+                        schema = self._writer.register_msgdef(datatype, schema_text(datatype))
+                        self._schemas[datatype] = schema
+                    channel = self._mcap.register_channel(
+                        topic=topic, message_encoding="cdr", schema_id=schema.id
+                    )
+                    self._channels[topic] = channel
+                self._mcap.add_message(
+                    channel_id=channel,
+                    log_time=log_time,
+                    data=encode(datatype, msg),
+                    publish_time=log_time,
+                )
             self.messages += len(messages)
             self._dirty = True
             if time.monotonic() - self._last_flush >= self._flush_interval:

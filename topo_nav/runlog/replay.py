@@ -177,6 +177,33 @@ def log_run(run: RunData, rec: Any) -> None:
     rec.log("plots/inliers", rr.SeriesLines(colors=C_MATCH, names="inliers"), static=True)
     rec.log("plots/rms_error_deg", rr.SeriesLines(colors=C_HOMING, names="RMS error"), static=True)
     rec.log("plots/distance_to_goal", rr.SeriesLines(colors=C_TRAJ, names="distance"), static=True)
+    rec.log(
+        "world/robot/heading",
+        rr.Arrows3D(vectors=[[arrow, 0, 0]], colors=C_ROBOT, radii=radius),
+        static=True,
+    )
+    rec.log(
+        "world/trajectory",
+        rr.LineStrips3D.from_fields(colors=C_TRAJ, radii=radius * 0.7),
+        static=True,
+    )
+    rec.log(
+        "world/robot/homing_vector",
+        rr.Arrows3D.from_fields(colors=C_HOMING, radii=radius * 1.2),
+        static=True,
+    )
+    rec.log("world/robot/step", rr.Arrows3D.from_fields(colors=C_STEP, radii=radius), static=True)
+    rec.log(
+        "world/sightlines",
+        rr.LineStrips3D.from_fields(colors=C_USED, radii=radius * 0.35),
+        static=True,
+    )
+    rec.log(
+        "world/used_landmarks",
+        rr.Points3D.from_fields(colors=C_USED, radii=radius * 2),
+        static=True,
+    )
+    cols = _Columns(arrow)
     path: list[list[float]] = []
     position_at = {
         it.cycle: np.array(xyz(it.msg.pose.position))
@@ -189,17 +216,13 @@ def log_run(run: RunData, rec: Any) -> None:
         rec.set_time("time", duration=item.time_s)
         topic = item.topic
         if topic == m.TOPIC_POSE:
-            p = np.array(xyz(msg.pose.position))
+            p = xyz(msg.pose.position)
             q = msg.pose.orientation
-            path.append(p.tolist())
-            rec.log("world/robot", rr.Transform3D(translation=p, quaternion=[q.x, q.y, q.z, q.w]))
-            rec.log(
-                "world/robot/heading",
-                rr.Arrows3D(vectors=[[arrow, 0, 0]], colors=C_ROBOT, radii=radius),
-            )
-            rec.log("world/trajectory", rr.LineStrips3D([path], colors=C_TRAJ, radii=radius * 0.7))
+            path.append(p)
+            cols.add("pose", item, translation=p, quaternion=[q.x, q.y, q.z, q.w])
+            rec.log("world/trajectory", rr.LineStrips3D([path]))
         elif topic == m.TOPIC_HOMING:
-            _log_homing(rr, rec, run, msg, position_at.get(item.cycle), arrow, radius)
+            _log_homing(rr, rec, run, msg, position_at.get(item.cycle), cols, item)
         elif topic == m.TOPIC_TARGET_POSE:
             p = xyz(msg.pose.position)
             rec.log(
@@ -226,6 +249,55 @@ def log_run(run: RunData, rec: Any) -> None:
             _log_keyframe(rr, rec, msg, radius)
         elif topic == m.TOPIC_MAP:
             _log_map(rr, rec, msg, radius)
+    cols.send(rr, rec)
+
+
+class _Columns:
+    """Per-cycle values gathered while replaying, sent as columns (much faster)."""
+
+    def __init__(self, arrow: float) -> None:
+        self.arrow = arrow
+        self.rows: dict[str, dict[str, list[Any]]] = {}
+
+    def add(self, name: str, item: Any, **values: Any) -> None:
+        row = self.rows.setdefault(name, {"cycle": [], "time": []})
+        row["cycle"].append(item.cycle)
+        row["time"].append(item.time_s)
+        for key, value in values.items():
+            row.setdefault(key, []).append(value)
+
+    def send(self, rr: Any, rec: Any) -> None:
+        def times(row: dict[str, list[Any]]) -> list[Any]:
+            return [
+                rr.TimeColumn("cycle", sequence=row["cycle"]),
+                rr.TimeColumn("time", duration=row["time"]),
+            ]
+
+        if "pose" in self.rows:
+            row = self.rows["pose"]
+            rec.send_columns(
+                "world/robot",
+                times(row),
+                rr.Transform3D.columns(
+                    translation=np.array(row["translation"]), quaternion=np.array(row["quaternion"])
+                ),
+            )
+        for name, entity, archetype in (
+            ("homing_vector", "world/robot/homing_vector", "arrow"),
+            ("step", "world/robot/step", "arrow"),
+            ("rms_error_deg", "plots/rms_error_deg", "scalar"),
+            ("matches", "plots/matches", "scalar"),
+            ("inliers", "plots/inliers", "scalar"),
+            ("distance_to_goal", "plots/distance_to_goal", "scalar"),
+        ):
+            row = self.rows.get(name)
+            if not row:
+                continue
+            values = np.array(row["value"], dtype=float)
+            if archetype == "arrow":
+                rec.send_columns(entity, times(row), rr.Arrows3D.columns(vectors=values))
+            else:
+                rec.send_columns(entity, times(row), rr.Scalars.columns(scalars=values))
 
 
 def run_summary(run: RunData) -> str:
@@ -240,6 +312,10 @@ def run_summary(run: RunData) -> str:
         "",
         f"{run.cycles} cycles, {len(run.trajectories)} trials, "
         f"{run.frames} frames, {len(run.events)} events; log {status}",
+        "",
+        "World: blue = this trial's path (faint: the others), white = heading, "
+        "red = homing vector (direction), green = step, orange = landmarks / bearings "
+        "used this cycle, magenta = home or target, lilac = map nodes and edges.",
     ]
     return "\n".join(lines)
 
@@ -249,7 +325,7 @@ def _target_label(run: RunData) -> str:
 
 
 def _log_homing(
-    rr: Any, rec: Any, run: RunData, msg: Any, position: Any, arrow: float, radius: float
+    rr: Any, rec: Any, run: RunData, msg: Any, position: Any, cols: _Columns, item: Any
 ) -> None:
     dim = int(msg.dim) or 3
     v = np.zeros(3)
@@ -257,12 +333,8 @@ def _log_homing(
     step = np.zeros(3)
     step[:dim] = np.asarray(msg.step, dtype=float)[:dim]
     norm = float(np.linalg.norm(v))
-    if norm > 0:
-        rec.log(
-            "world/robot/homing_vector",
-            rr.Arrows3D(vectors=[v / norm * arrow * 1.6], colors=C_HOMING, radii=radius * 1.2),
-        )
-    rec.log("world/robot/step", rr.Arrows3D(vectors=[step], colors=C_STEP, radii=radius))
+    cols.add("homing_vector", item, value=v / norm * cols.arrow * 1.6 if norm > 0 else v)
+    cols.add("step", item, value=step)
     bearings = np.asarray(msg.bearings, dtype=float)
     ids = np.asarray(msg.landmark_ids, dtype=int)
     if (
@@ -272,22 +344,23 @@ def _log_homing(
         and ids.max() < len(run.landmarks)
     ):
         targets = run.landmarks[ids]
-        strips = [np.stack([position, t]) for t in targets]
-        rec.log("world/sightlines", rr.LineStrips3D(strips, colors=C_USED, radii=radius * 0.35))
-        rec.log("world/used_landmarks", rr.Points3D(targets, colors=C_USED, radii=radius * 2))
+        rec.log("world/sightlines", rr.LineStrips3D([np.stack([position, t]) for t in targets]))
+        rec.log("world/used_landmarks", rr.Points3D(targets))
     elif len(bearings) and len(bearings) % dim == 0:
         b = np.zeros((len(bearings) // dim, 3))
         b[:, :dim] = bearings.reshape(-1, dim)
         rec.log(
             "world/robot/bearings",
-            rr.Arrows3D(vectors=b * arrow * 0.8, colors=(*C_USED, 140), radii=radius * 0.3),
+            rr.Arrows3D(
+                vectors=b * cols.arrow * 0.8, colors=(*C_USED, 140), radii=cols.arrow * 0.02
+            ),
         )
     if finite(msg.rms_error_rad):
-        rec.log("plots/rms_error_deg", rr.Scalars(math.degrees(msg.rms_error_rad)))
-    rec.log("plots/matches", rr.Scalars(float(msg.matches)))
-    rec.log("plots/inliers", rr.Scalars(float(msg.inliers)))
+        cols.add("rms_error_deg", item, value=math.degrees(msg.rms_error_rad))
+    cols.add("matches", item, value=float(msg.matches))
+    cols.add("inliers", item, value=float(msg.inliers))
     if finite(msg.distance_to_goal):
-        rec.log("plots/distance_to_goal", rr.Scalars(float(msg.distance_to_goal)))
+        cols.add("distance_to_goal", item, value=float(msg.distance_to_goal))
 
 
 def _log_event_marks(rr: Any, rec: Any, msg: Any) -> None:

@@ -18,6 +18,7 @@ and return to the start.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
@@ -134,7 +135,9 @@ def wall_segments(plan: FloorPlan, closed: frozenset[str] = frozenset()) -> list
             lo, hi = min(s0, s1), max(s0, s1)
             cuts = []
             for d in plan.doors:
-                c_along, c_line = (d.position[0], d.position[1]) if axis == "x" else d.position[::-1]
+                c_along, c_line = (
+                    (d.position[0], d.position[1]) if axis == "x" else d.position[::-1]
+                )
                 if d.axis == axis and abs(c_line - line) < 1e-6 and lo < c_along < hi:
                     cuts.append((c_along - d.width / 2, c_along + d.width / 2))
             pieces, start = [], lo
@@ -261,7 +264,9 @@ class World:
         return {
             "name": self.name,
             "size_m": [float(x1 - x0), float(y1 - y0), float(self.wall_height)],
-            "rooms": [{"name": r.name, "bounds": [float(v) for v in r.bounds]} for r in self.plan.rooms],
+            "rooms": [
+                {"name": r.name, "bounds": [float(v) for v in r.bounds]} for r in self.plan.rooms
+            ],
             "doors": [
                 {
                     "name": d.name,
@@ -344,16 +349,14 @@ def make_world(name: str, *, closed_doors: tuple[str, ...] = (), seed: int = 0) 
     return _build(plan, frozenset(closed_doors), seed)
 
 
-def densify_route(
-    waypoints: ArrayLike, step: float = 0.1
-) -> NDArray[np.float64]:
+def densify_route(waypoints: ArrayLike, step: float = 0.1) -> NDArray[np.float64]:
     """Poses ``(M, 3)`` (x, y, yaw) every ``step`` metres along a waypoint polyline; the
     yaw is the direction of travel, turning on the spot at each waypoint."""
     w = np.asarray(waypoints, dtype=np.float64)
     if w.ndim != 2 or w.shape[1] != 3 or len(w) < 2:
         raise ValueError(f"waypoints must have shape (N >= 2, 3), got {w.shape}")
     out = []
-    for (x0, y0, _), (x1, y1, _) in zip(w[:-1], w[1:], strict=True):
+    for (x0, y0, _), (x1, y1, _) in itertools.pairwise(w):
         n = max(1, int(np.ceil(np.hypot(x1 - x0, y1 - y0) / step)))
         yaw = np.arctan2(y1 - y0, x1 - x0)
         f = np.arange(n) / n

@@ -23,6 +23,8 @@ from .kinematics import Pose
 LANDMARK_WORLDS: dict[str, int] = {"paper2d": 2, "paper3d": 3}
 #: Fraction of the side, centred, where start and home are drawn.
 INNER_FRACTION = 0.8
+#: How close (fraction of the side) the robot's centre can come to a wall.
+WALL_MARGIN = 0.01
 
 
 @dataclass(frozen=True)
@@ -50,6 +52,15 @@ class LandmarkWorld:
     def contains(self, position: NDArray[np.float64]) -> bool:
         """Whether ``position`` is inside the room."""
         return bool(np.all(np.abs(position) <= 0.5 * self.scale))
+
+    def keep_inside(self, position: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``position`` clipped to the room less a margin of ``WALL_MARGIN * scale``.
+
+        The walls are solid: a step that would cross one ends at the wall (the robot
+        slides along it), as it would in a real room.
+        """
+        limit = (0.5 - WALL_MARGIN) * self.scale
+        return np.clip(position, -limit, limit)
 
 
 def make_world(

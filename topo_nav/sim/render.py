@@ -13,7 +13,7 @@ Two paths, both vectorised numpy:
   pixel is an outer product of column and row terms;
 - anything else (fisheye, pitch or roll): per-pixel rays from the camera's cached
   bearing table; the wall each ray meets first is looked up in a table of horizontal
-  rays cast at fine azimuth steps, then intersected exactly.
+  rays cast a quarter of a pixel apart in azimuth, then intersected exactly.
 
 Textures are sampled nearest-texel from a mip pyramid, the level chosen from the
 pixel's footprint on the surface, so distant textures do not alias into flickering
@@ -32,10 +32,10 @@ from numpy.typing import ArrayLike, NDArray
 from ..bearings import rotation_from_rpy
 from ..camera import Camera, Equirectangular, bearing_grid, field_mask
 from . import textures
-from .floorplan import World
+from .floorplan import Segment, World
 
 _LEVELS = 7  # mip levels 0..6: up to 64 texels per pixel
-_AZIMUTH_BINS = 8192  # horizontal ray table of the general path (0.044 degree steps)
+_BINS_PER_PIXEL = 4  # horizontal ray table of the general path: azimuth steps per pixel
 _PAD = 64  # atlas column alignment, so mip levels do not mix neighbouring walls
 
 
@@ -69,6 +69,12 @@ def _pyramid(img: NDArray[np.uint8]) -> list[NDArray[np.uint8]]:
     return out
 
 
+def texture_key(seg: Segment, ppm: int = textures.PPM) -> str:
+    """The key of a wall face's texture in ``World.cache`` (a texture placed there before
+    the first render is used instead of the generated one)."""
+    return f"wall_tex:{ppm}:{seg.kind}:{seg.owner}:{seg.a}:{seg.b}"
+
+
 def scene(world: World, ppm: int = textures.PPM) -> Scene:
     """The render data of ``world``, built once and cached on it."""
     key = f"scene:{ppm}"
@@ -77,10 +83,10 @@ def scene(world: World, ppm: int = textures.PPM) -> Scene:
     plan = world.plan
     hgt = plan.wall_height
     mats = textures.room_materials([r.name for r in plan.rooms], world.seed)
-    rows = int(round(hgt * ppm))
+    rows = round(hgt * ppm)
     tiles, col0, col = [], [], 0
     for seg in world.segments:
-        tkey = f"wall_tex:{ppm}:{seg.kind}:{seg.owner}:{seg.a}:{seg.b}"
+        tkey = texture_key(seg, ppm)
         if tkey not in world.cache:
             seed = textures.stable_seed(world.seed, seg.kind, seg.owner, seg.a, seg.b)
             if seg.kind == "wall":
@@ -199,7 +205,9 @@ def _render_level_equirect(sc: Scene, pose: NDArray, cam: Equirectangular) -> ND
     dpf = np.where(np.isfinite(dp), dp, 0.0)
     px_, py_ = x + dpf[:, None] * dirs[None, :, 0], y + dpf[:, None] * dirs[None, :, 1]
     pr, pc = _plane_texel(sc, px_, py_)
-    obl = np.log2(pix * np.maximum(dpf, 1e-6) / cos_el / np.sqrt(np.maximum(np.abs(np.sin(el)), 0.05)))
+    obl = np.log2(
+        pix * np.maximum(dpf, 1e-6) / cos_el / np.sqrt(np.maximum(np.abs(np.sin(el)), 0.05))
+    )
     pl = np.broadcast_to(_level(obl)[:, None], (h, w))
     psurf = np.broadcast_to(np.where(tan_el < 0, 1, 2)[:, None], (h, w))
     surf = np.where(is_wall, 0, psurf)
@@ -210,51 +218,57 @@ def _render_level_equirect(sc: Scene, pose: NDArray, cam: Equirectangular) -> ND
 
 
 @functools.lru_cache(maxsize=8)
-def _body_rays(camera: Camera) -> tuple[NDArray[np.float64], NDArray[np.bool_], float]:
-    """Body-frame unit rays ``(H*W, 3)``, the field mask and the mean pixel angle (rad)."""
-    b = bearing_grid(camera).reshape(-1, 3) @ np.asarray(camera.body_from_camera).T
-    mask = field_mask(camera).reshape(-1)
+def _body_rays(camera: Camera) -> tuple[NDArray[np.float64], NDArray[np.intp], float]:
+    """Body-frame unit rays ``(3, M)`` of the M pixels in the field of view, their flat
+    pixel indices, and the median angle between vertically adjacent pixels (rad)."""
     grid = bearing_grid(camera)
-    step = np.arccos(np.clip((grid[:, 1:] * grid[:, :-1]).sum(-1), -1.0, 1.0))
-    return b, mask, float(np.median(step))
+    keep = np.flatnonzero(field_mask(camera).reshape(-1))
+    g = grid.reshape(-1, 3)[keep]
+    m = np.asarray(camera.body_from_camera, dtype=np.float64)
+    rays = np.stack([g[:, 0] * m[i, 0] + g[:, 1] * m[i, 1] + g[:, 2] * m[i, 2] for i in range(3)])
+    step = np.arccos(np.clip((grid[1:] * grid[:-1]).sum(-1), -1.0, 1.0))  # between rows
+    return np.ascontiguousarray(rays), keep, float(np.median(step))
 
 
 def _render_general(sc: Scene, pose: NDArray, camera: Camera) -> NDArray[np.uint8]:
     x, y, z, yaw, pitch, roll = pose
-    rays, mask, pix_angle = _body_rays(camera)
-    d = rays @ rotation_from_rpy(roll, pitch, yaw).T  # (N, 3) world
-    hxy = np.hypot(d[:, 0], d[:, 1])
-    az = np.arctan2(d[:, 1], d[:, 0])
-    nb = _AZIMUTH_BINS
-    b = np.floor((az + np.pi) * (nb / (2 * np.pi))).astype(np.int64) % nb
+    rays, keep, pix_angle = _body_rays(camera)
+    r = rotation_from_rpy(roll, pitch, yaw)
+    # World ray components, without BLAS (a (3, 3) product over many rows is slow there).
+    dx, dy, dz = (r[i, 0] * rays[0] + r[i, 1] * rays[1] + r[i, 2] * rays[2] for i in range(3))
+    hxy = np.sqrt(dx * dx + dy * dy)
+    nb = int(np.clip(2 * np.pi / pix_angle * _BINS_PER_PIXEL, 360, 16384))
+    b = ((np.arctan2(dy, dx) + np.pi) * (nb / (2 * np.pi))).astype(np.int64) % nb
     used = np.flatnonzero(np.bincount(b, minlength=nb))
     centre = (used + 0.5) * (2 * np.pi / nb) - np.pi
     table = np.zeros(nb, np.int64)
-    table[used] = cast_horizontal(sc, np.array([x, y]), np.stack([np.cos(centre), np.sin(centre)], 1))[0]
+    table[used] = cast_horizontal(
+        sc, np.array([x, y]), np.stack([np.cos(centre), np.sin(centre)], 1)
+    )[0]
     seg = table[b]
     # Exact intersection of each ray with its segment.
-    a, e = sc.a[seg], sc.e[seg]
-    wx, wy = a[:, 0] - x, a[:, 1] - y
-    den = d[:, 0] * e[:, 1] - d[:, 1] * e[:, 0]
+    ax, ay = sc.a[seg, 0] - x, sc.a[seg, 1] - y
+    ex, ey = sc.e[seg, 0], sc.e[seg, 1]
     with np.errstate(divide="ignore", invalid="ignore"):
-        lam = (wx * e[:, 1] - wy * e[:, 0]) / den  # along the 3D unit ray
-        s = (wx * d[:, 1] - wy * d[:, 0]) / den
+        inv = 1.0 / (dx * ey - dy * ex)
+        lam = (ax * ey - ay * ex) * inv  # distance along the 3D unit ray
+        s = (ax * dy - ay * dx) * inv
         lam = np.where((lam > 0) & (hxy > 1e-9), lam, np.inf)
-        lp = np.where(d[:, 2] < 0, -z / d[:, 2], (sc.height - z) / d[:, 2])
+        lp = np.where(dz < 0, -z / dz, (sc.height - z) / dz)
     lp = np.where(np.isfinite(lp) & (lp >= 0), lp, np.inf)
     is_wall = lam <= lp
     ppix = pix_angle * sc.ppm
     lw = np.where(np.isfinite(lam), lam, 1.0)
-    wr, wc = _wall_texel(sc, seg, np.clip(np.nan_to_num(s), 0, 1), z + lw * d[:, 2])
+    wr, wc = _wall_texel(sc, seg, np.clip(np.nan_to_num(s), 0.0, 1.0), z + lw * dz)
     wl = _level(np.log2(ppix * np.maximum(lw, 1e-6)))
     lpf = np.where(np.isfinite(lp), lp, 0.0)
-    pr, pc = _plane_texel(sc, x + lpf * d[:, 0], y + lpf * d[:, 1])
-    pl = _level(np.log2(ppix * np.maximum(lpf, 1e-6) / np.sqrt(np.maximum(np.abs(d[:, 2]), 0.05))))
-    surf = np.where(is_wall, 0, np.where(d[:, 2] < 0, 1, 2))
-    img = _gather(
+    pr, pc = _plane_texel(sc, x + lpf * dx, y + lpf * dy)
+    pl = _level(np.log2(ppix * np.maximum(lpf, 1e-6) / np.sqrt(np.maximum(np.abs(dz), 0.05))))
+    surf = np.where(is_wall, 0, np.where(dz < 0, 1, 2))
+    img = np.zeros((camera.height * camera.width, 3), np.uint8)
+    img[keep] = _gather(
         sc, surf, np.where(is_wall, wl, pl), np.where(is_wall, wr, pr), np.where(is_wall, wc, pc)
     )
-    img[~mask] = 0
     return img.reshape(camera.height, camera.width, 3)
 
 

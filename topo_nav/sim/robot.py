@@ -2,11 +2,12 @@
 
 A ground robot (2D: holonomic or unicycle, the camera at a fixed height) or a flying
 robot (3D: holonomic translation, yaw toward the direction of flight). Each
-``observe`` renders what the camera sees (BGR, as OpenCV delivers frames; with pixel noise and an exposure change, so
-no view is pixel-identical to a snapshot); each ``command`` moves the pose by the
-kinematics, and walls (and closed doors) stop the motion short of them. Odometry
-drifts. The ground truth (``truth()``, ``path``) is for evaluation only: it is not
-part of the protocol, and the route follower never reads it.
+``observe`` renders what the camera sees (BGR, as OpenCV delivers frames; with pixel
+noise and an exposure change, so no view is pixel-identical to a snapshot); each
+``command`` moves the pose by the kinematics, and walls (and closed doors) stop the
+motion short of them. Odometry drifts. The ground truth (``truth()``, ``path``) is
+for evaluation only: it is not part of the protocol, and the route follower never
+reads it.
 """
 
 from __future__ import annotations

@@ -70,13 +70,14 @@ def _grid(img: Image, cell_w: int, cell_h: int, line: int, colour, rng, jitter: 
     """Fill cells (bricks, tiles, planks) with varied colours and draw the joints."""
     h, w = img.shape[:2]
     base = np.array(colour, np.int32)
+    joint = (base * 0.7).astype(int).tolist()
     for r, y in enumerate(range(0, h, cell_h)):
         off = (cell_w // 2) * (r % 2) if stagger else 0
         for x in range(-off, w, cell_w):
             shade = 1.0 + rng.uniform(-jitter, jitter) / 100.0
             c = np.clip(base * shade + rng.integers(-jitter // 4, jitter // 4 + 1, 3), 0, 255)
             cv2.rectangle(img, (x, y), (x + cell_w - 1, y + cell_h - 1), c.tolist(), -1)
-            cv2.rectangle(img, (x, y), (x + cell_w - 1, y + cell_h - 1), (40, 40, 40), line)
+            cv2.rectangle(img, (x, y), (x + cell_w - 1, y + cell_h - 1), joint, line)
     return img
 
 
@@ -89,11 +90,16 @@ def material(name: str, shape: tuple[int, int], rng: np.random.Generator, ppm: i
         img[:] = _pastel(rng)
         return _shade(img, rng, 0.08, 40 * m)
     if name == "brick":
-        img = _grid(img, int(25 * m), int(7 * m), max(1, int(m)), _colour(rng, 90, 170), rng, 35, True)
+        img = _grid(
+            img, int(25 * m), int(7 * m), max(1, int(m)), _colour(rng, 90, 170), rng, 12, True
+        )
         return _shade(img, rng, 0.15, 5 * m)
     if name in ("tiles", "checker"):
         size = int(rng.integers(12, 30) * m)
-        img = _grid(img, size, size, max(1, int(0.6 * m)), _colour(rng, 60, 220), rng, 45, False)
+        jitter = 35 if name == "checker" else 10
+        img = _grid(
+            img, size, size, max(1, int(0.6 * m)), _colour(rng, 60, 220), rng, jitter, False
+        )
         if name == "checker":
             yy, xx = np.mgrid[0:h, 0:w]
             dark = ((yy // size + xx // size) % 2).astype(bool)
@@ -103,27 +109,27 @@ def material(name: str, shape: tuple[int, int], rng: np.random.Generator, ppm: i
         plank = int(rng.integers(12, 22) * m)
         length = int(rng.integers(80, 160) * m)
         base = np.array(_colour(rng, 90, 200)) * np.array([1.0, 0.75, 0.5])
-        img = _grid(img, length, plank, max(1, int(0.5 * m)), base.astype(int), rng, 30, True)
+        img = _grid(img, length, plank, max(1, int(0.5 * m)), base.astype(int), rng, 12, True)
         yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
         warp = fbm((h, w), 30 * m, rng, 3) * 25
         grain = 0.85 + 0.15 * np.sin((yy + warp) * (1.3 / m)) ** 2
         return (img * grain[..., None]).astype(np.uint8)
     if name == "wallpaper":
-        img[:] = _colour(rng, 150, 235)
-        step = int(rng.integers(15, 30) * m)
-        ink = _colour(rng, 20, 140)
-        kind = int(rng.integers(3))
-        for y in range(0, h + step, step):
-            for x in range(0, w + step, step):
-                o = step // 2 * ((y // step) % 2)
-                if kind == 0:
-                    pts = np.array([[x + o, y - step // 3], [x + o + step // 3, y], [x + o, y + step // 3],
-                                    [x + o - step // 3, y]], np.int32)  # fmt: skip
-                    cv2.fillPoly(img, [pts], ink)
-                elif kind == 1:
-                    cv2.circle(img, (x + o, y), step // 4, ink, -1)
-                else:
-                    cv2.rectangle(img, (x + o - step // 5, y - step // 5), (x + o + step // 5, y + step // 5), ink, -1)
+        # Motifs scattered at random (not on a grid), so no two patches look alike.
+        img[:] = _pastel(rng)
+        inks = [_colour(rng, 20, 160) for _ in range(3)]
+        for _ in range(int(h * w / (900 * m * m))):
+            c = (int(rng.integers(w)), int(rng.integers(h)))
+            r = int(rng.uniform(2, 7) * m)
+            ink = inks[int(rng.integers(3))]
+            kind = int(rng.integers(3))
+            if kind == 0:
+                cv2.circle(img, c, r, ink, -1)
+            elif kind == 1:
+                cv2.rectangle(img, (c[0] - r, c[1] - r // 2), (c[0] + r, c[1] + r // 2), ink, -1)
+            else:
+                tri = np.array([[c[0], c[1] - r], [c[0] + r, c[1] + r], [c[0] - r, c[1] + r]])
+                cv2.fillPoly(img, [tri.astype(np.int32)], ink)
         return _shade(img, rng, 0.06, 40 * m)
     if name == "carpet":
         n = fbm((h, w), 4 * m, rng, 3)
@@ -144,7 +150,9 @@ def _text(img: Image, org, height_px: int, colour, rng: np.random.Generator, cha
     letters = "ABCDEFGHJKLMNPRSTUVWXYZ0123456789"
     s = "".join(rng.choice(list(letters), chars))
     scale = max(0.3, height_px / 22.0)
-    cv2.putText(img, s, org, cv2.FONT_HERSHEY_SIMPLEX, scale, colour, max(1, int(scale * 2)), cv2.LINE_AA)
+    cv2.putText(
+        img, s, org, cv2.FONT_HERSHEY_SIMPLEX, scale, colour, max(1, int(scale * 2)), cv2.LINE_AA
+    )
 
 
 def _poster(img, x, y, w, h, rng, m):
@@ -173,14 +181,22 @@ def _picture(img, x, y, w, h, rng, m):
         sky, land = np.array(_colour(rng, 100, 255)), np.array(_colour(rng, 20, 160))
         horizon = (np.arange(ih)[:, None] > ih * (0.4 + 0.3 * n)).astype(np.float32)
         pic = sky * (1 - horizon[..., None]) + land * horizon[..., None]
-        img[y + frame : y + frame + ih, x + frame : x + frame + iw] = (pic * (0.7 + 0.3 * n[..., None])).astype(np.uint8)
+        img[y + frame : y + frame + ih, x + frame : x + frame + iw] = (
+            pic * (0.7 + 0.3 * n[..., None])
+        ).astype(np.uint8)
 
 
 def _shelf(img, x, y, w, h, rng, m):
     board = int(2 * m)
     levels = max(1, h // int(35 * m))
     wood = _colour(rng, 60, 140)
-    cv2.rectangle(img, (x, y), (x + w, y + h), (int(wood[0] * 0.5), int(wood[1] * 0.5), int(wood[2] * 0.5)), -1)
+    cv2.rectangle(
+        img,
+        (x, y),
+        (x + w, y + h),
+        (int(wood[0] * 0.5), int(wood[1] * 0.5), int(wood[2] * 0.5)),
+        -1,
+    )
     for k in range(levels):
         base = y + (k + 1) * h // levels
         bx = x + board
@@ -190,7 +206,13 @@ def _shelf(img, x, y, w, h, rng, m):
             top = max(base - bh, base - h // levels + board)
             cv2.rectangle(img, (bx, top), (min(bx + bw, x + w - board), base), _colour(rng), -1)
             if rng.random() < 0.4:
-                cv2.line(img, (bx, top + (base - top) // 3), (bx + bw, top + (base - top) // 3), _colour(rng), 1)
+                cv2.line(
+                    img,
+                    (bx, top + (base - top) // 3),
+                    (bx + bw, top + (base - top) // 3),
+                    _colour(rng),
+                    1,
+                )
             bx += bw + int(rng.integers(0, 3) * m)
         cv2.rectangle(img, (x, base - board), (x + w, base), wood, -1)
 
@@ -214,16 +236,20 @@ def _cabinet(img, x, y, w, h, rng, m):
         dx0 = x + k * w // doors
         cv2.rectangle(img, (dx0, y), (dx0 + w // doors, y + h), (30, 30, 30), max(1, int(m)))
         hx = dx0 + w // doors - int(6 * m)
-        cv2.rectangle(img, (hx, y + h // 3), (hx + int(2 * m), y + h // 3 + int(12 * m)), (200, 200, 200), -1)
+        cv2.rectangle(
+            img, (hx, y + h // 3), (hx + int(2 * m), y + h // 3 + int(12 * m)), (200, 200, 200), -1
+        )
 
 
 def _whiteboard(img, x, y, w, h, rng, m):
     cv2.rectangle(img, (x, y), (x + w, y + h), (245, 245, 245), -1)
     cv2.rectangle(img, (x, y), (x + w, y + h), (120, 120, 120), int(2 * m))
     for _ in range(int(rng.integers(3, 7))):
-        _text(img, (int(x + rng.integers(w // 2)), int(y + rng.integers(int(10 * m), h))), int(7 * m),
-              _colour(rng, 0, 120), rng, int(rng.integers(3, 9)))  # fmt: skip
-    pts = np.column_stack([x + rng.integers(w, size=5), y + rng.integers(h, size=5)]).astype(np.int32)
+        org = (int(x + rng.integers(w // 2)), int(y + rng.integers(int(10 * m), h)))
+        _text(img, org, int(7 * m), _colour(rng, 0, 120), rng, int(rng.integers(3, 9)))
+    pts = np.column_stack([x + rng.integers(w, size=5), y + rng.integers(h, size=5)]).astype(
+        np.int32
+    )
     cv2.polylines(img, [pts], False, (200, 30, 30), max(1, int(m)))
 
 
@@ -238,7 +264,13 @@ def _clock(img, x, y, w, h, rng, m):
         p1 = (int(c[0] + 0.95 * r * np.cos(a)), int(c[1] + 0.95 * r * np.sin(a)))
         cv2.line(img, p0, p1, (20, 20, 20), max(1, int(m)))
     for length, a in ((0.5, rng.random() * 6.3), (0.75, rng.random() * 6.3)):
-        cv2.line(img, c, (int(c[0] + length * r * np.cos(a)), int(c[1] + length * r * np.sin(a))), (20, 20, 20), int(m))
+        cv2.line(
+            img,
+            c,
+            (int(c[0] + length * r * np.cos(a)), int(c[1] + length * r * np.sin(a))),
+            (20, 20, 20),
+            int(m),
+        )
 
 
 def _radiator(img, x, y, w, h, rng, m):
@@ -247,38 +279,70 @@ def _radiator(img, x, y, w, h, rng, m):
         cv2.line(img, (fx, y), (fx, y + h), (150, 150, 150), max(1, int(m)))
 
 
-# (name, width range m, height range m, bottom height range m)
-_FIXTURES = (
-    (_poster, (0.4, 0.9), (0.5, 1.0), (1.0, 1.3)),
-    (_picture, (0.4, 1.2), (0.3, 0.8), (1.2, 1.5)),
-    (_shelf, (0.6, 1.6), (0.8, 1.8), (0.1, 0.3)),
-    (_window, (0.8, 1.6), (0.8, 1.2), (0.9, 1.1)),
-    (_cabinet, (0.6, 1.8), (0.6, 0.9), (0.1, 0.1)),
-    (_whiteboard, (0.8, 1.6), (0.6, 1.0), (1.0, 1.2)),
-    (_clock, (0.3, 0.4), (0.3, 0.4), (1.8, 2.0)),
+def _note(img, x, y, w, h, rng, m):
+    """A sticky note, a socket or a label: small, high-contrast, unique."""
+    kind = int(rng.integers(3))
+    if kind == 0:
+        c = [(250, 240, 120), (250, 170, 200), (150, 220, 250), (170, 250, 170)][
+            int(rng.integers(4))
+        ]
+        cv2.rectangle(img, (x, y), (x + w, y + w), c, -1)
+        pts = np.column_stack([x + rng.integers(w, size=4), y + rng.integers(w, size=4)])
+        cv2.polylines(img, [pts.astype(np.int32)], False, _colour(rng, 0, 90), max(1, int(m)))
+    elif kind == 1:
+        cv2.rectangle(img, (x, y), (x + w, y + w), (240, 240, 235), -1)
+        cv2.rectangle(img, (x, y), (x + w, y + w), (120, 120, 120), max(1, int(m)))
+        for dx in (w // 3, 2 * w // 3):
+            cv2.circle(img, (x + dx, y + w // 2), max(1, w // 10), (30, 30, 30), -1)
+    else:
+        cv2.rectangle(img, (x, y), (x + 2 * w, y + w // 2), _colour(rng, 150, 255), -1)
+        _text(img, (x + int(m), y + w // 2 - int(m)), max(3, w // 3), (10, 10, 10), rng, 4)
+
+
+# (draw, width range m, height range m, bottom height range m)
+_LOW = (
+    (_shelf, (0.6, 1.4), (0.6, 1.0), (0.1, 0.2)),
+    (_cabinet, (0.6, 1.8), (0.5, 0.8), (0.1, 0.1)),
     (_radiator, (0.6, 1.2), (0.4, 0.6), (0.15, 0.25)),
 )
+_HIGH = (
+    (_poster, (0.4, 0.9), (0.5, 0.9), (1.2, 1.4)),
+    (_picture, (0.4, 1.2), (0.3, 0.7), (1.3, 1.5)),
+    (_window, (0.8, 1.6), (0.8, 1.0), (1.1, 1.2)),
+    (_whiteboard, (0.8, 1.6), (0.5, 0.8), (1.2, 1.3)),
+    (_clock, (0.3, 0.4), (0.3, 0.4), (1.7, 1.9)),
+)
+
+
+def _place_row(img, fixtures, height_m, rng, ppm, gap):
+    h, w = img.shape[:2]
+    m = ppm / 100.0
+    x = int(rng.uniform(0.05, 0.5) * ppm)
+    while x < w - int(0.3 * ppm):
+        draw, wr, hr, br = fixtures[int(rng.integers(len(fixtures)))]
+        fw = min(int(rng.uniform(*wr) * ppm), w - x - int(0.05 * ppm))
+        fh = int(rng.uniform(*hr) * ppm)
+        y = max(0, int((height_m - rng.uniform(*br)) * ppm) - fh)
+        if fw > int(0.2 * ppm) and y + fh < h:
+            draw(img, x, y, fw, fh, rng, m)
+        x += fw + int(rng.uniform(*gap) * ppm)
 
 
 def wall_texture(
     length_m: float, height_m: float, material_name: str, seed: int, ppm: int = PPM
 ) -> Image:
-    """One wall face: ``material_name`` with fixtures placed at random along it."""
+    """One wall face: ``material_name``, a row of furniture at the bottom, a row of
+    pictures, posters and windows at eye height, and small notes scattered over it."""
     rng = np.random.default_rng(seed)
-    w, h = max(2, int(round(length_m * ppm))), max(2, int(round(height_m * ppm)))
+    w, h = max(2, round(length_m * ppm)), max(2, round(height_m * ppm))
     img = material(material_name, (h, w), rng, ppm)
     m = ppm / 100.0
-    x = int(rng.uniform(0.05, 0.4) * ppm)
-    while x < w - int(0.3 * ppm):
-        draw, wr, hr, br = _FIXTURES[int(rng.integers(len(_FIXTURES)))]
-        fw = int(rng.uniform(*wr) * ppm)
-        fw = min(fw, w - x - int(0.05 * ppm))
-        fh = int(rng.uniform(*hr) * ppm)
-        bottom = rng.uniform(*br)
-        y = max(0, int((height_m - bottom) * ppm) - fh)
-        if fw > int(0.2 * ppm) and y + fh < h:
-            draw(img, x, y, fw, fh, rng, m)
-        x += fw + int(rng.uniform(0.1, 0.8) * ppm)
+    _place_row(img, _LOW, height_m, rng, ppm, (0.2, 1.2))
+    _place_row(img, _HIGH, height_m, rng, ppm, (0.1, 0.6))
+    for _ in range(int(rng.poisson(2.0 * length_m * height_m))):
+        size = int(rng.uniform(0.06, 0.12) * ppm)
+        x, y = int(rng.integers(0, max(1, w - 2 * size))), int(rng.integers(0, max(1, h - size)))
+        _note(img, x, y, size, size, rng, m)
     skirting = int(0.08 * ppm)
     img[h - skirting :] = (img[h - skirting :] * 0.4).astype(np.uint8)
     return img
@@ -287,24 +351,38 @@ def wall_texture(
 def door_texture(width_m: float, height_m: float, seed: int, ppm: int = PPM) -> Image:
     """A closed door leaf: panels, a handle and a name plate."""
     rng = np.random.default_rng(seed)
-    w, h = max(2, int(round(width_m * ppm))), max(2, int(round(height_m * ppm)))
+    w, h = max(2, round(width_m * ppm)), max(2, round(height_m * ppm))
     m = ppm / 100.0
     img = material("wood", (h, w), rng, ppm)
     top = int((height_m - 2.05) * ppm)
     img[: max(0, top)] = 200
     for k in range(2):
         y0 = max(0, top) + int((0.15 + k * 0.95) * ppm)
-        cv2.rectangle(img, (int(0.12 * ppm), y0), (w - int(0.12 * ppm), y0 + int(0.8 * ppm)), (40, 30, 20), int(2 * m))
+        cv2.rectangle(
+            img,
+            (int(0.12 * ppm), y0),
+            (w - int(0.12 * ppm), y0 + int(0.8 * ppm)),
+            (40, 30, 20),
+            int(2 * m),
+        )
     hy = int((height_m - 1.0) * ppm)
-    cv2.rectangle(img, (w - int(0.15 * ppm), hy), (w - int(0.05 * ppm), hy + int(0.04 * ppm)), (210, 210, 200), -1)
-    cv2.rectangle(img, (w // 2 - int(0.12 * ppm), top + int(0.05 * ppm)),
-                  (w // 2 + int(0.12 * ppm), top + int(0.12 * ppm)), (230, 220, 120), -1)  # fmt: skip
+    cv2.rectangle(
+        img,
+        (w - int(0.15 * ppm), hy),
+        (w - int(0.05 * ppm), hy + int(0.04 * ppm)),
+        (210, 210, 200),
+        -1,
+    )
+    plate = int(0.12 * ppm)
+    cv2.rectangle(
+        img, (w // 2 - plate, top + plate // 2), (w // 2 + plate, top + plate), (230, 220, 120), -1
+    )
     return img
 
 
 def jamb_texture(width_m: float, height_m: float, ppm: int = PPM) -> Image:
     """The frame across a wall's thickness at an opening: plain painted wood."""
-    w, h = max(2, int(round(width_m * ppm))), max(2, int(round(height_m * ppm)))
+    w, h = max(2, round(width_m * ppm)), max(2, round(height_m * ppm))
     img = np.full((h, w, 3), (235, 230, 215), np.uint8)
     img[-int(0.08 * ppm) :] = 90
     return img
@@ -340,17 +418,34 @@ def plane_texture(
                 cx, cy = int(rng.integers(rw)), int(rng.integers(rh))
                 if rng.random() < 0.5:
                     cv2.circle(tile, (cx, cy), int(rng.integers(12, 25) * m), (255, 250, 230), -1)
-                    cv2.circle(tile, (cx, cy), int(rng.integers(12, 25) * m), (90, 90, 90), max(1, int(m)))
+                    cv2.circle(
+                        tile, (cx, cy), int(rng.integers(12, 25) * m), (90, 90, 90), max(1, int(m))
+                    )
                 else:
-                    cv2.rectangle(tile, (cx, cy), (cx + int(120 * m), cy + int(30 * m)), (255, 255, 240), -1)
-                    cv2.rectangle(tile, (cx, cy), (cx + int(120 * m), cy + int(30 * m)), (60, 60, 60), max(1, int(m)))
+                    cv2.rectangle(
+                        tile, (cx, cy), (cx + int(120 * m), cy + int(30 * m)), (255, 255, 240), -1
+                    )
+                    cv2.rectangle(
+                        tile,
+                        (cx, cy),
+                        (cx + int(120 * m), cy + int(30 * m)),
+                        (60, 60, 60),
+                        max(1, int(m)),
+                    )
         else:
             tile = material(str(rng.choice(FLOOR_MATERIALS)), (rh, rw), rng, ppm)
             if rw > 150 * m and rh > 150 * m and rng.random() < 0.8:
-                rug = material(str(rng.choice(["carpet", "checker", "wallpaper"])), (rh // 2, rw // 2), rng, ppm)
+                rug = material(
+                    str(rng.choice(["carpet", "wallpaper"])),
+                    (rh // 2, rw // 2),
+                    rng,
+                    ppm,
+                )
                 oy, ox = int(rng.integers(rh - rh // 2)), int(rng.integers(rw - rw // 2))
                 tile[oy : oy + rh // 2, ox : ox + rw // 2] = rug
-                cv2.rectangle(tile, (ox, oy), (ox + rw // 2, oy + rh // 2), _colour(rng, 0, 90), int(3 * m))
+                cv2.rectangle(
+                    tile, (ox, oy), (ox + rw // 2, oy + rh // 2), _colour(rng, 0, 90), int(3 * m)
+                )
         img[r0:r1, c0:c1] = tile
     return img
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -215,7 +215,11 @@ def run_landmark_trial(
         ids = pick_features(n_landmarks, config.features, rng)
         seen = wrong_correspondences(ids, config.outliers, n_landmarks, rng)
         current = add_bearing_noise(body_bearings(world, pose, seen), config.noise_rad, rng)
-        out = controller.step(current, home_view[ids])
+        if getattr(controller, "needs_compass", False):  # baselines such as ALV
+            compass = pose.world_from_body().T @ home.world_from_body()
+            out = controller.step(current, home_view[ids], current_from_home=compass)
+        else:
+            out = controller.step(current, home_view[ids])
         observer(
             CycleRecord(
                 cycle=trial * config.iterations + cycle,
@@ -235,6 +239,7 @@ def run_landmark_trial(
             )
         )
         pose = apply_step(pose, out.step, config.kinematics)
+        pose = replace(pose, position=world.keep_inside(pose.position))
         distances.append(float(np.linalg.norm(pose.position - home.position)))
     result = TrialResult(distances[-1], iterations_to_success(distances, config.success_radius))
     observer(

@@ -79,7 +79,7 @@ class VisionTrialConfig:
     max_distance: float = 3.0
     camera_height: float = 0.8
     height_range: tuple[float, float] = (0.6, 1.9)
-    wall_margin: float = 0.4
+    wall_margin: float = 0.5
     home_noise_std: float = 2.0
     view_noise_std: float = 2.0
     home_exposure: float = 1.0
@@ -96,7 +96,8 @@ class VisionTrialConfig:
             raise ValueError(f"success radius must be positive, got {self.success_radius!r}")
         if not 0 < self.min_distance <= self.max_distance:
             raise ValueError(
-                f"need 0 < min_distance <= max_distance, got {self.min_distance}, {self.max_distance}"
+                "need 0 < min_distance <= max_distance, "
+                f"got {self.min_distance}, {self.max_distance}"
             )
         if self.home_noise_std < 0 or self.view_noise_std < 0:
             raise ValueError("image noise must be >= 0")
@@ -123,7 +124,9 @@ def sample_start_home(
         if room.contains(*start_xy, margin=m):
             break
     else:
-        raise ValueError(f"could not place start and home {config.min_distance} m apart in {world.name}")
+        raise ValueError(
+            f"could not place start and home {config.min_distance} m apart in {world.name}"
+        )
     yaw_h = rng.uniform(-math.pi, math.pi)
     yaw_s = yaw_h + rng.choice([-1, 1]) * rng.uniform(math.pi / 6, math.pi)
     if config.dim == 2:
@@ -265,7 +268,9 @@ def run_vision_trial(
 
 def world_record(world: World, dim: int) -> WorldRecord:
     """The :class:`WorldRecord` of a floor-plan world."""
-    return WorldRecord(name=world.name, dim=dim, walls_xy=world.walls_xy, wall_height=world.wall_height)
+    return WorldRecord(
+        name=world.name, dim=dim, walls_xy=world.walls_xy, wall_height=world.wall_height
+    )
 
 
 def run_vision_trials(
@@ -288,8 +293,12 @@ def run_vision_trials(
     observer(world_record(world, config.dim))
     children = np.random.SeedSequence(seed).spawn(trials)
     return [
-        run_vision_trial(world, camera, controller, vision, config, np.random.default_rng(s), observer, i, times)
-        for i, s in progress(list(enumerate(children)), trials, "vision homing", enabled=show_progress)
+        run_vision_trial(
+            world, camera, controller, vision, config, np.random.default_rng(s), observer, i, times
+        )
+        for i, s in progress(
+            list(enumerate(children)), trials, "vision homing", enabled=show_progress
+        )
     ]
 
 
@@ -305,7 +314,9 @@ def make_camera(name: str, width: int, height: int) -> Camera:
 def default_vision_config(camera: Camera, dim: int, max_features: int = 1000) -> VisionConfig:
     """Feature and outlier settings for homing with ``camera``: the epipolar threshold is
     1.5 pixels' worth of angle (at least 1 degree), planar model in 2D."""
-    pixel_deg = 360.0 / camera.width if isinstance(camera, Equirectangular) else 150.0 / camera.width
+    pixel_deg = (
+        360.0 / camera.width if isinstance(camera, Equirectangular) else 150.0 / camera.width
+    )
     return VisionConfig(
         features=FeatureConfig(max_features=max_features),
         threshold_deg=max(1.0, 1.5 * pixel_deg),
@@ -347,7 +358,9 @@ def run_from_args(args: argparse.Namespace, observer: Observer = ignore) -> dict
         raise ValueError(f"--vision needs --world room or apartment, got {name!r}")
     for flag in ("noise_deg", "outliers"):
         if _arg(args, flag, 0.0):
-            raise ValueError(f"--{flag.replace('_', '-')} applies to landmark worlds only, not --vision")
+            raise ValueError(
+                f"--{flag.replace('_', '-')} applies to landmark worlds only, not --vision"
+            )
     dim = int(_arg(args, "dim", 2))
     w, h = parse_image_size(_arg(args, "image_size", "512x256"))
     camera = make_camera(_arg(args, "camera", "equirect"), w, h)

@@ -1,0 +1,71 @@
+"""Bearings: validation, pair selection, separation angles, rotations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from topo_nav.bearings import (
+    check_bearings,
+    check_pair_bearings,
+    pair_indices,
+    rotation_2d,
+    rotation_from_rpy,
+    separation_angles,
+)
+
+
+def test_check_bearings_normalises_rows():
+    b = check_bearings([[3.0, 4.0], [0.0, -2.0]])
+    np.testing.assert_allclose(b, [[0.6, 0.8], [0.0, -1.0]])
+
+
+@pytest.mark.parametrize(
+    ("value", "match"),
+    [
+        (np.ones((3, 4)), r"must have shape \(N, 2\) or \(N, 3\), got \(3, 4\)"),
+        (np.ones(3), r"got \(3,\)"),
+        ([[1.0, np.nan]], "holds non-finite values"),
+        ([[1.0, 0.0], [0.0, 0.0]], "row 1 has zero length"),
+    ],
+)
+def test_check_bearings_errors(value, match):
+    with pytest.raises(ValueError, match=match):
+        check_bearings(value)
+
+
+def test_check_pair_bearings_minimum_counts():
+    with pytest.raises(ValueError, match="2D homing needs at least 3 landmarks, got 2"):
+        check_pair_bearings(np.eye(2), np.eye(2))
+    with pytest.raises(ValueError, match="3D homing needs at least 4 landmarks, got 3"):
+        check_pair_bearings(np.eye(3), np.eye(3))
+    c, h = check_pair_bearings(2 * np.ones((4, 3)), np.ones((4, 3)))
+    np.testing.assert_allclose(np.linalg.norm(c, axis=1), 1.0)
+
+
+@pytest.mark.parametrize("n", [3, 4, 7])
+def test_pair_indices_ring_and_all(n):
+    ring = pair_indices(n, "ring")
+    assert ring.shape == (n, 2)
+    np.testing.assert_array_equal(ring[:, 1], (ring[:, 0] + 1) % n)
+    every = pair_indices(n, "all")
+    assert every.shape == (n * (n - 1) // 2, 2)
+    assert np.all(every[:, 0] < every[:, 1])
+    assert len({tuple(p) for p in every}) == len(every)
+
+
+def test_separation_angles_known_values():
+    unit = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
+    got = separation_angles(unit, pair_indices(3, "ring"))
+    np.testing.assert_allclose(got, [np.pi / 2, np.pi / 2, np.pi])
+
+
+def test_rotations_are_proper_and_agree_on_yaw():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        roll, pitch, yaw = rng.uniform(-np.pi, np.pi, size=3)
+        r = rotation_from_rpy(roll, pitch, yaw)
+        np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
+        assert np.linalg.det(r) == pytest.approx(1.0)
+        np.testing.assert_allclose(rotation_from_rpy(0, 0, yaw)[:2, :2], rotation_2d(yaw))
+    np.testing.assert_allclose(rotation_2d(np.pi / 2) @ [1.0, 0.0], [0.0, 1.0], atol=1e-15)

@@ -1,0 +1,126 @@
+"""``topo-nav homing-vector`` on real TUM photographs, rendered panoramas and bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from topo_nav.bearings import rotation_from_rpy
+from topo_nav.cli import main
+
+REPO = Path(__file__).resolve().parent.parent
+TUM = REPO.parent / "shared" / "data" / "tum-fr3-long-office"
+needs_tum = pytest.mark.skipif(not TUM.exists(), reason="shared TUM data not present")
+
+
+def run_json(capsys, *argv: str) -> tuple[int, dict]:
+    code = main(["homing-vector", *argv, "--json"])
+    out = capsys.readouterr().out
+    assert out.count("\n") == 1  # exactly one JSON object on stdout
+    return code, json.loads(out)
+
+
+def angle_deg(a, b) -> float:
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return float(
+        np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1, 1)))
+    )
+
+
+@pytest.fixture(scope="module")
+def tum_pair():
+    from topo_nav.tum import load_tum, true_direction
+
+    seq = load_tum(TUM)
+    a, b = seq.frames[9], seq.frames[11]  # 0.55 m apart, mostly sideways
+    return str(a.image_path), str(b.image_path), true_direction(a, b)
+
+
+@needs_tum
+def test_real_pair_default_method_points_home(capsys, tum_pair) -> None:
+    cur, home, truth = tum_pair
+    code, out = run_json(capsys, cur, home, "--camera", str(TUM / "camera.yaml"))
+    assert code == 0
+    assert set(out) == {"vector", "matches", "inliers", "method"}
+    assert out["method"] == "five-point"  # auto: the best measured for a pinhole camera
+    assert np.linalg.norm(out["vector"]) == pytest.approx(1.0)
+    assert 0 < out["inliers"] <= out["matches"]
+    assert angle_deg(out["vector"], truth) < 10.0  # in the current camera's optical frame
+
+
+@needs_tum
+@pytest.mark.parametrize("method", ["bisector", "epipolar", "epipolar-refined"])
+def test_real_pair_every_method_answers(capsys, tum_pair, method: str) -> None:
+    cur, home, truth = tum_pair
+    code, out = run_json(
+        capsys, cur, home, "--camera", str(TUM / "camera.yaml"), "--method", method
+    )
+    assert code == 0 and out["method"] == method
+    assert np.linalg.norm(out["vector"]) == pytest.approx(1.0)
+    if method == "epipolar-refined":
+        assert angle_deg(out["vector"], truth) < 15.0
+
+
+@pytest.fixture(scope="module")
+def panoramas(tmp_path_factory):
+    from topo_nav.camera import Equirectangular
+    from topo_nav.sim.floorplan import make_world
+    from topo_nav.sim.render import render
+
+    world = make_world("room")
+    cam = Equirectangular(512, 256)
+    d = tmp_path_factory.mktemp("pano")
+    cur, home = (1.0, 1.5, 1.0, 0.3), (2.5, 2.5, 1.0, -1.0)
+    cv2.imwrite(str(d / "cur.png"), render(world, cur, cam))
+    cv2.imwrite(str(d / "home.png"), render(world, home, cam))
+    truth = rotation_from_rpy(0, 0, cur[3]).T @ np.subtract(home[:3], cur[:3])
+    return str(d / "cur.png"), str(d / "home.png"), truth
+
+
+def test_rendered_panoramas_body_frame(capsys, panoramas) -> None:
+    cur, home, truth = panoramas
+    code, out = run_json(capsys, cur, home, "--camera", "equirect", "--method", "epipolar")
+    assert code == 0 and angle_deg(out["vector"], truth) < 10.0
+    code, out = run_json(capsys, cur, home, "--camera", "equirect")
+    assert code == 0 and out["method"] == "bisector"
+    assert angle_deg(out["vector"], truth) < 60.0  # the law's vector, not a direction fit
+
+
+def test_text_output(capsys, panoramas) -> None:
+    cur, home, _ = panoramas
+    assert main(["homing-vector", cur, home, "--camera", "equirect"]) == 0
+    out = capsys.readouterr().out
+    assert "home direction" in out and "body (x forward" in out and "method bisector" in out
+
+
+def test_no_answer_prints_null_and_exits_1(capsys, tmp_path: Path) -> None:
+    flat = tmp_path / "flat.png"
+    cv2.imwrite(str(flat), np.full((128, 256, 3), 90, np.uint8))
+    code, out = run_json(capsys, str(flat), str(flat), "--camera", "equirect")
+    assert code == 1 and out["vector"] is None and out["matches"] == 0
+
+
+def test_bad_input_one_line_errors(capsys, tmp_path: Path, panoramas) -> None:
+    cur, home, _ = panoramas
+    cases = [
+        ([str(tmp_path / "missing.png"), home, "--camera", "equirect"], "missing.png not found"),
+        ([cur, home, "--camera", str(tmp_path / "none.yaml")], "none.yaml not found"),
+        (
+            [cur, home, "--camera", "equirect:640x320"],
+            "is for 640x320 images, the images are 512x256",
+        ),
+    ]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("%YAML:1.0\n---\nimage_width: 512\nimage_height: 256\nmodel: pinhole\n")
+    cases.append(([cur, home, "--camera", str(bad)], "camera_matrix is missing"))
+    text = tmp_path / "text.png"
+    text.write_text("not an image")
+    cases.append(([str(text), home, "--camera", "equirect"], "not an image OpenCV can read"))
+    for argv, message in cases:
+        assert main(["homing-vector", *argv]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("topo-nav: error: ") and message in err and err.count("\n") == 1

@@ -1,0 +1,149 @@
+"""``topo-nav map build``, ``map info`` and ``localise`` end to end, and their bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from topo_nav.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+DATASET = ROOT / "datasets" / "apartment_seq"
+COMMITTED = ROOT / "maps" / "apartment"
+
+
+def _json(capsys, argv):
+    code = main(argv)
+    out = capsys.readouterr().out
+    assert code == 0
+    lines = out.strip().splitlines()
+    assert len(lines) == 1, out
+    return json.loads(lines[0])
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    out = tmp_path_factory.mktemp("maps") / "seq"
+    argv = [
+        "map",
+        "build",
+        "--images",
+        str(DATASET / "images"),
+        "--poses",
+        str(DATASET / "poses.csv"),
+    ]
+    argv += ["--camera", str(DATASET / "camera.json"), "--out", str(out)]
+    code = main([*argv, *"--motion planar --features 400 --no-log --json".split()])
+    assert code == 0
+    return out
+
+
+def test_build_from_images_then_info(built, capsys):
+    info = _json(capsys, ["map", "info", str(built), "--json"])
+    assert set(info) >= {
+        "map",
+        "nodes",
+        "edges",
+        "loop_closures",
+        "camera",
+        "bytes",
+        "edge_list",
+        "node_poses",
+    }
+    assert info["camera"]["model"] == "equirectangular"
+    assert info["nodes"] >= 3 and info["edges"] == len(info["edge_list"])
+    assert set(info["node_poses"]) == {str(i) for i in range(info["nodes"])}
+    assert all(len(p) == 4 for p in info["node_poses"].values())
+    assert info["bytes"] > 0
+
+
+def test_build_json_fields_and_world_source(tmp_path, capsys):
+    argv = "map build --world room --step 0.5 --features 300 --no-log --json".split()
+    res = _json(capsys, [*argv, "--out", str(tmp_path / "r")])
+    assert set(res) == {"map", "nodes", "edges", "loop_closures", "frames"}
+    assert res["frames"] > 20 and 1 <= res["nodes"] <= res["frames"]
+    assert (tmp_path / "r" / "map.json").is_file() and (tmp_path / "r" / "index.npz").is_file()
+
+
+def test_localise_images(built, capsys):
+    img = DATASET / "images" / "000017.jpg"
+    res = _json(capsys, ["localise", "--map", str(built), str(img), "--json"])
+    assert set(res) >= {"node", "score", "candidates", "in_map"}
+    assert res["in_map"] and res["node"] == res["candidates"][0]["node"]
+    assert all(set(c) == {"node", "score", "inliers"} for c in res["candidates"])
+    info = _json(capsys, ["map", "info", str(built), "--json"])
+    # The image was taken 17 frames x 0.15 m along; the node found is within a metre.
+    x, y = 2.5 + 17 * 0.15, 6.25
+    px, py = info["node_poses"][res["node"]][:2]
+    assert math.hypot(px - x, py - y) < 1.0
+
+
+def test_localise_in_the_committed_map(capsys):
+    res = _json(
+        capsys,
+        [
+            "localise",
+            "--map",
+            str(COMMITTED),
+            "--world",
+            "apartment",
+            "--at",
+            "6.75,5.5,1.0",
+            "--json",
+        ],
+    )
+    assert res["in_map"]
+    info = _json(capsys, ["map", "info", str(COMMITTED), "--json"])
+    assert info["loop_closures"] >= 1
+    px, py = info["node_poses"][res["node"]][:2]
+    assert math.hypot(px - 6.75, py - 5.5) < 1.0
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["map", "info", "/nonexistent/map"], "no such map directory"),
+        (["localise", "--map", "/nonexistent/map", "x.jpg"], "no such map directory"),
+        (
+            [
+                "map",
+                "build",
+                "--mcap",
+                str(DATASET / "apartment_seq.mcap"),
+                "--topic",
+                "/nope",
+                "--camera",
+                "equirect",
+                "--out",
+                "/tmp/x",
+            ],
+            "no topic '/nope'",
+        ),
+        (
+            ["map", "build", "--images", str(DATASET / "images"), "--out", "/tmp/x"],
+            "--camera CALIB is required",
+        ),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(argv, message, capsys):
+    assert main([*argv, "--no-log"] if argv[:2] == ["map", "build"] else argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("topo-nav: error:") and message in err[0]
+
+
+def test_broken_calibration_and_unreadable_image(built, tmp_path, capsys):
+    calib = tmp_path / "cam.json"
+    calib.write_text('{"model": "fisheye", "width": 640}')
+    argv = ["map", "build", "--images", str(DATASET / "images"), "--camera", str(calib)]
+    argv += ["--out", str(tmp_path / "m"), "--no-log"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cam.json" in err[0]
+    bad = tmp_path / "bad.jpg"
+    bad.write_bytes(b"\xff\xd8 broken")
+    assert main(["localise", "--map", str(built), str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "bad.jpg: not a readable image" in err[0]

@@ -1,0 +1,90 @@
+"""``topo-nav sim homing``: JSON output, the readable table, bad flags."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from topo_nav.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+KEYS = {
+    "world", "dim", "trials", "features", "iterations", "success_radius", "seed",
+    "success_rate", "final_error", "iterations_to_success",
+}  # fmt: skip
+
+
+def run_json(capsys, *flags):
+    assert main(["sim", "homing", "--json", *flags]) == 0
+    out = capsys.readouterr().out
+    return json.loads(out)
+
+
+def test_json_2d_defaults(capsys):
+    s = run_json(capsys, "--trials", "8", "--seed", "3")
+    assert set(s) == KEYS
+    assert (s["world"], s["dim"], s["features"], s["iterations"]) == ("paper2d", 2, 3, 50)
+    assert s["trials"] == 8 and s["seed"] == 3 and s["success_radius"] == 1.0
+    assert set(s["final_error"]) == {"median", "p90", "max"}
+    assert set(s["iterations_to_success"]) == {"median", "max"}
+    assert s["success_rate"] >= 0.75 and s["final_error"]["median"] < 1.0
+
+
+def test_json_3d_unicycle_is_rejected_and_flyer_runs(capsys):
+    assert main(["sim", "homing", "--world", "paper3d", "--kinematics", "unicycle"]) == 2
+    assert "unicycle kinematics work in 2D only" in capsys.readouterr().err
+    s = run_json(
+        capsys, "--world", "paper3d", "--kinematics", "flyer", "--trials", "4", "--scale", "1"
+    )
+    assert s["dim"] == 3 and s["features"] == 4 and s["success_radius"] == 0.01
+
+
+def test_same_seed_same_result_and_scale_invariance(capsys):
+    a = run_json(capsys, "--trials", "3", "--scale", "1")
+    b = run_json(capsys, "--trials", "3", "--scale", "10000")
+    assert a["success_rate"] == b["success_rate"]
+    assert a["final_error"]["median"] * 1e4 == pytest.approx(b["final_error"]["median"])
+
+
+def test_table_output(capsys):
+    assert main(["sim", "homing", "--trials", "2", "--iterations", "5"]) == 0
+    out = capsys.readouterr().out
+    assert "success rate" in out and "final error median" in out
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--scale", "-1"], "--scale must be a positive number"),
+        (["--features", "2"], "--features must be at least 3 in 2D"),
+        (["--world", "paper3d", "--features", "3"], "--features must be at least 4 in 3D"),
+        (["--trials", "0"], "--trials must be at least 1"),
+        (["--iterations", "0"], "--iterations must be at least 1"),
+        (["--noise-deg", "-1"], "--noise-deg must be >= 0"),
+        (["--outliers", "1.5"], "--outliers must be a fraction"),
+        (["--max-step", "0"], "--max-step must be a positive number"),
+        (["--success-radius", "nan"], "--success-radius must be a positive number"),
+        (["--landmarks", "2"], "--landmarks (2) must be at least --features (3)"),
+        (["--world", "paper2d", "--dim", "3"], "--world paper2d is 2D"),
+        (["--vision"], "--vision needs --world room or apartment"),
+    ],
+)
+def test_bad_flags_give_one_line_and_exit_2(capsys, flags, message):
+    assert main(["sim", "homing", *flags]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err
+
+
+def test_console_script_prints_one_json_object():
+    exe = ROOT / ".venv" / "bin" / "topo-nav"
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "topo_nav.cli"]
+    out = subprocess.run(
+        [*cmd, "sim", "homing", "--json", "--trials", "3", "--world", "paper3d"],
+        capture_output=True, text=True, check=True, cwd=ROOT,
+    )  # fmt: skip
+    s = json.loads(out.stdout)
+    assert set(s) == KEYS and s["dim"] == 3 and out.stdout.count("\n") == 1

@@ -1,0 +1,222 @@
+"""The homing law (issue 2 §2), its descent property, the controller and ALV."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from topo_nav.bearings import rotation_2d, rotation_from_rpy
+from topo_nav.homing import (
+    HomingConfig,
+    HomingController,
+    alv_vector,
+    angle_errors,
+    homing_vector,
+    rms_angle_error,
+)
+
+
+def reference_vector(current, home, pairs, weighting):
+    """The issue's formula, written as a plain loop over pairs."""
+    c = current / np.linalg.norm(current, axis=1, keepdims=True)
+    h = home / np.linalg.norm(home, axis=1, keepdims=True)
+    v = np.zeros(c.shape[1])
+    for a, b in pairs:
+        beta = np.arccos(np.clip(c[a] @ c[b], -1, 1))
+        beta_star = np.arccos(np.clip(h[a] @ h[b], -1, 1))
+        w = 1.0 if weighting == "linear" else 2 * np.cos(beta / 2)
+        v -= w * (beta - beta_star) * (c[a] + c[b])
+    return v
+
+
+def ring(n):
+    return [(i, (i + 1) % n) for i in range(n)]
+
+
+def all_pairs(n):
+    return [(i, j) for i in range(n) for j in range(i + 1, n)]
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("weighting", ["linear", "cosine"])
+def test_homing_vector_matches_the_formula_on_random_inputs(dim, weighting):
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        n = int(rng.integers(dim + 1, 12))
+        current = rng.normal(size=(n, dim)) * rng.uniform(0.1, 10, size=(n, 1))
+        home = rng.normal(size=(n, dim))
+        explicit = rng.integers(0, n, size=(7, 2))
+        explicit = explicit[explicit[:, 0] != explicit[:, 1]]  # a == b: arccos(1) is ill-posed
+        for spec, pairs in (("ring", ring(n)), ("all", all_pairs(n)), (explicit, explicit)):
+            got = homing_vector(current, home, spec, weighting)
+            np.testing.assert_allclose(
+                got, reference_vector(current, home, pairs, weighting), atol=1e-12
+            )
+
+
+def test_homing_vector_is_zero_at_home_and_ignores_row_length():
+    rng = np.random.default_rng(2)
+    home = rng.normal(size=(6, 3))
+    np.testing.assert_allclose(homing_vector(home, home), 0.0, atol=1e-15)
+    current = rng.normal(size=(6, 3))
+    scaled = current * rng.uniform(0.01, 100, size=(6, 1))
+    np.testing.assert_allclose(homing_vector(scaled, home), homing_vector(current, home))
+
+
+def test_equivariance_in_2d():
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        current, home = rng.normal(size=(2, 5, 2))
+        r = rotation_2d(rng.uniform(-np.pi, np.pi))
+        v = homing_vector(current, home, "all")
+        np.testing.assert_allclose(homing_vector(current @ r.T, home, "all"), r @ v, atol=1e-12)
+        # Rotating the home view changes nothing: only separation angles are compared.
+        np.testing.assert_allclose(homing_vector(current, home @ r.T, "all"), v, atol=1e-12)
+
+
+def test_equivariance_in_3d():
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        current, home = rng.normal(size=(2, 6, 3))
+        r = rotation_from_rpy(*rng.uniform(-np.pi, np.pi, size=3))
+        v = homing_vector(current, home, "ring", "cosine")
+        got = homing_vector(current @ r.T, home, "ring", "cosine")
+        np.testing.assert_allclose(got, r @ v, atol=1e-12)
+
+
+def descent_fraction(dim, n, near, weighting="linear", trials=1500, seed=0):
+    """Fraction of random configurations where a small step along V lowers
+    ``sum_k (beta_k - beta*_k)^2`` (landmarks uniform in [-1, 1]^d)."""
+    rng = np.random.default_rng(seed)
+    lowered = 0
+    for _ in range(trials):
+        landmarks = rng.uniform(-1, 1, size=(n, dim))
+        home = rng.uniform(-0.5, 0.5, size=dim)
+        direction = rng.normal(size=dim)
+        direction /= np.linalg.norm(direction)
+        x = home + direction * (0.02 if near else rng.uniform(0.1, 1.0))
+
+        def cost(p, home=home, landmarks=landmarks):
+            e = angle_errors(landmarks - p, landmarks - home)
+            return float(e @ e)
+
+        v = homing_vector(landmarks - x, landmarks - home, "ring", weighting)
+        lowered += cost(x + 1e-4 * v / np.linalg.norm(v)) < cost(x)
+    return lowered / trials
+
+
+@pytest.mark.parametrize(
+    ("dim", "n", "near", "low"),
+    [
+        (2, 3, True, 0.97),  # measured 0.991
+        (2, 3, False, 0.93),  # measured 0.960
+        (3, 4, True, 0.98),  # measured 0.995
+        (3, 4, False, 0.96),  # measured 0.983
+    ],
+)
+def test_descent_property_holds_in_most_but_not_all_configurations(dim, n, near, low):
+    frac = descent_fraction(dim, n, near)
+    assert low <= frac
+    if dim == 2:
+        assert frac < 1.0  # the paper's "always" does not quite hold
+
+
+def test_rms_angle_error_and_angle_errors():
+    home = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
+    current = np.array([[1.0, 0.0], [1.0, 1.0], [-1.0, 0.0]])
+    e = angle_errors(current, home)
+    np.testing.assert_allclose(e, [-np.pi / 4, np.pi / 4, 0.0], atol=1e-12)
+    assert rms_angle_error(current, home) == pytest.approx(np.sqrt(np.pi**2 / 24))
+
+
+GOOD = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.2]])
+
+
+@pytest.mark.parametrize(
+    ("current", "home", "pairs", "match"),
+    [
+        (GOOD, GOOD[:, ::-1][:, :1], "ring", r"must have shape \(N, 2\) or \(N, 3\)"),
+        (GOOD, np.vstack([GOOD, GOOD[:1]]), "ring", r"current has shape \(3, 2\) but home"),
+        (np.ones((4, 4)), np.ones((4, 4)), "ring", r"got \(4, 4\)"),
+        (np.ones((5,)), np.ones((5,)), "ring", r"got \(5,\)"),
+        (GOOD[:2], GOOD[:2], "ring", "2D homing needs at least 3 landmarks, got 2"),
+        (np.eye(3), np.eye(3), "ring", "3D homing needs at least 4 landmarks, got 3"),
+        (np.where(GOOD == 0, np.nan, GOOD), GOOD, "ring", "current holds non-finite"),
+        (GOOD, np.where(GOOD == 0, np.inf, GOOD), "ring", "home holds non-finite"),
+        (GOOD * [[1], [0], [1]], GOOD, "ring", "current row 1 has zero length"),
+        (GOOD, GOOD, np.array([[0, 3]]), r"pair indices must lie in \[0, 2\]"),
+        (GOOD, GOOD, np.array([[-1, 2]]), r"pair indices must lie in \[0, 2\]"),
+        (GOOD, GOOD, np.array([0, 1]), r"must have shape \(K, 2\)"),
+        (GOOD, GOOD, np.array([[0.5, 1.0]]), "must be integers"),
+        (GOOD, GOOD, "star", "pairs must be 'ring', 'all' or an index array"),
+    ],
+)
+def test_homing_vector_value_errors(current, home, pairs, match):
+    with pytest.raises(ValueError, match=match):
+        homing_vector(current, home, pairs)
+
+
+def test_bad_weighting_is_a_value_error():
+    with pytest.raises(ValueError, match="weighting must be 'linear' or 'cosine'"):
+        homing_vector(GOOD, GOOD, weighting="quadratic")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"pairs": "star"}, "pairs must be"),
+        ({"weighting": "x"}, "weighting must be"),
+        ({"policy": "greedy"}, "policy must be"),
+        ({"max_step": 0.0}, "max_step must be a positive number"),
+        ({"gain": float("nan")}, "gain must be a positive number"),
+    ],
+)
+def test_homing_config_validation(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        HomingConfig(**kwargs)
+
+
+def test_adaptive_step_scales_with_max_step_only():
+    rng = np.random.default_rng(5)
+    landmarks = rng.uniform(-1, 1, size=(5, 2))
+    home, x = np.array([0.1, 0.0]), np.array([-0.2, 0.3])
+    steps = []
+    for scale in (1.0, 1e4):
+        ctl = HomingController(HomingConfig(max_step=scale / 20))
+        out = ctl.step(scale * (landmarks - x), scale * (landmarks - home))
+        steps.append(out.step / scale)
+        assert 0 < np.linalg.norm(out.step) <= scale / 20 * (1 + 1e-12)
+        assert out.vector @ out.step > 0 and not out.arrived
+    np.testing.assert_allclose(steps[0], steps[1], rtol=1e-12)
+
+
+def test_controller_arrives_when_the_images_agree():
+    rng = np.random.default_rng(6)
+    view = rng.normal(size=(8, 3))
+    out = HomingController().step(view, view)
+    assert out.arrived and out.rms_error_rad == 0.0
+    np.testing.assert_array_equal(out.step, 0.0)
+
+
+def test_fixed_policy_is_gain_times_v_clipped():
+    rng = np.random.default_rng(7)
+    current, home = rng.normal(size=(2, 6, 2))
+    v = homing_vector(current, home)
+    small = HomingController(HomingConfig(policy="fixed", gain=1e-3, max_step=100.0))
+    np.testing.assert_allclose(small.step(current, home).step, 1e-3 * v)
+    clipped = HomingController(HomingConfig(policy="fixed", gain=1e3, max_step=0.5))
+    assert np.linalg.norm(clipped.step(current, home).step) == pytest.approx(0.5)
+
+
+def test_alv_with_compass_points_home():
+    rng = np.random.default_rng(8)
+    good = 0
+    for _ in range(200):
+        landmarks = rng.uniform(-1, 1, size=(30, 2))
+        home, x = rng.uniform(-0.5, 0.5, size=(2, 2))
+        yaw = rng.uniform(-np.pi, np.pi)
+        r = rotation_2d(yaw)  # world_from_body of the current robot
+        current = (landmarks - x) @ r  # body frame
+        v = alv_vector(current, landmarks - home, current_from_home=r.T)
+        good += (r @ v) @ (home - x) > 0
+    assert good / 200 > 0.95

@@ -1,0 +1,303 @@
+"""Run log: every message type written and read back, metadata, crashes, CLI glue."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from topo_nav.errors import InputError
+from topo_nav.records import CycleRecord, EventRecord, ignore
+from topo_nav.runlog import (
+    RunLog,
+    add_log_arguments,
+    open_run_log,
+    partial_path,
+    read_run_log,
+)
+from topo_nav.runlog._messages import yaw_from_quaternion
+from topo_nav.runlog._synthetic import synthetic_records
+
+CONFIG = {"world": "room", "scale": np.float64(2.5), "path": Path("maps/x"), "ids": (1, 2)}
+
+
+def write_run(path: Path, cycles: int = 5, **kw: object) -> list:
+    records = list(synthetic_records(cycles, np.random.default_rng(0), **kw))
+    argv = ["topo-nav", "sim", "homing"]
+    with RunLog(path, command="sim homing", argv=argv, config=CONFIG, seed=7) as log:
+        for r in records:
+            log(r)
+    return records
+
+
+def by_topic(path: Path) -> tuple[dict[str, list], object]:
+    reader = read_run_log(path)
+    out: dict[str, list] = defaultdict(list)
+    for topic, log_time, msg in reader:
+        out[topic].append((log_time, msg))
+    return out, reader
+
+
+def test_every_message_type_reads_back(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    records = write_run(path, cycles=5)
+    topics, reader = by_topic(path)
+    assert not reader.truncated and reader.warning is None
+    assert reader.profile == "ros2"
+    cycles = [r for r in records if isinstance(r, CycleRecord)]
+    events = [r for r in records if isinstance(r, EventRecord)]
+
+    states = [m for _, m in topics["/homing/state"]]
+    assert [s.sequence for s in states] == list(range(5))
+    for rec, s in zip(cycles, states, strict=True):
+        assert s.cycle == rec.cycle and s.target_node == "2" and s.dim == 2
+        assert (s.matches, s.inliers) == (rec.matches, rec.inliers)
+        np.testing.assert_allclose(s.errors_rad, rec.errors_rad)
+        np.testing.assert_allclose(s.homing_vector, rec.homing_vector)
+        np.testing.assert_allclose(s.step, rec.step)
+        np.testing.assert_allclose(np.reshape(s.bearings, (-1, 2)), rec.bearings)
+        assert list(s.landmark_ids) == [1, 5, 9]
+        assert s.rms_error_rad == pytest.approx(rec.rms_error_rad)
+        assert s.distance_to_goal == pytest.approx(rec.distance_to_goal)
+
+    poses = [m for _, m in topics["/ground_truth/pose"]]
+    assert len(poses) == 6  # 5 cycles + the keyframe
+    p = poses[4].pose
+    assert [p.position.x, p.position.y] == pytest.approx(cycles[4].pose[:2])
+    assert yaw_from_quaternion(p.orientation) == pytest.approx(cycles[4].pose[3])
+    tf = topics["/tf"][4][1].transforms[0]
+    assert (tf.header.frame_id, tf.child_frame_id) == ("world", "base_link")
+    assert tf.transform.translation.x == pytest.approx(cycles[4].pose[0])
+    target = topics["/target/pose"]
+    assert len(target) == 1 and target[0][1].pose.position.x == pytest.approx(3.0)
+
+    twists = [m for _, m in topics["/cmd_vel"]]
+    assert twists[1].linear.x == pytest.approx(cycles[1].step[0] / 0.1)
+
+    images = [m for _, m in topics["/camera/image/compressed"]]
+    assert len(images) == 6 and images[0].format == "jpeg"
+    assert bytes(images[0].data) == cycles[0].image_jpeg
+    feats = topics["/camera/features"][0][1]
+    kps, matched = (np.reshape(a, (-1, 2)) for a in (feats.keypoints_px, feats.matched_px))
+    np.testing.assert_allclose(kps, cycles[0].keypoints_px, rtol=1e-6)
+    np.testing.assert_allclose(matched, cycles[0].matched_px, rtol=1e-6)
+
+    logs = [m for _, m in topics["/rosout"]]
+    nav = [m for _, m in topics["/nav/events"]]
+    assert [n.kind for n in nav] == [e.kind for e in events]
+    assert json.loads(nav[0].data_json) == {"trial": 0}
+    assert logs[-1].level == 30 and logs[-1].msg == "[lost] too few matches"
+
+    kf = topics["/map/keyframes"][0][1]
+    assert (kf.frame, kf.is_keyframe, kf.node, kf.reason) == (7, True, "3", "few matches")
+    assert list(kf.pose) == pytest.approx([2.0, 1.5, 0.0, 0.5])
+
+    graph = topics["/map/graph"][0][1]
+    assert list(graph.node_ids) == ["0", "1", "2"] and list(graph.posed_nodes) == ["0", "2"]
+    assert list(zip(graph.edge_from, graph.edge_to, strict=True)) == [("0", "1"), ("1", "2")]
+    assert list(zip(graph.loop_closure_from, graph.loop_closure_to, strict=True)) == [("2", "0")]
+    np.testing.assert_allclose(graph.node_poses, [1, 1, 0, 0, 3, 2, 0, 1])
+
+    walls = topics["/world/walls"][0][1]
+    assert walls.world == "room" and walls.height == 2.5 and len(walls.starts) == 4
+    assert (walls.ends[1].x, walls.ends[1].y) == (4.0, 3.0)
+    assert len(topics["/world/landmarks"][0][1].points) == 40
+
+    times = [t for msgs in topics.values() for t, _ in msgs]
+    info = reader.run_info
+    assert min(times) >= int(info["start_time_ns"])
+    assert info["command"] == "sim homing" and info["argv"] == ["topo-nav", "sim", "homing"]
+    assert info["config"] == {"world": "room", "scale": 2.5, "path": "maps/x", "ids": [1, 2]}
+    assert info["seed"] == 7 and info["version"] and info["complete"] is True
+
+
+def test_log_is_renamed_into_place_only_when_complete(tmp_path: Path) -> None:
+    path = tmp_path / "deep" / "dir" / "run.mcap"
+    log = RunLog(path, command="x", argv=[], config={}, seed=None)
+    log(EventRecord(0.0, "run_start", "go"))
+    assert partial_path(path).exists() and not path.exists()
+    assert log.close() == path
+    assert path.exists() and not partial_path(path).exists()
+    assert read_run_log(path).run_info["seed"] is None
+
+
+def test_a_failed_run_ends_with_an_error_event_and_a_complete_file(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    with pytest.raises(RuntimeError, match="boom"):
+        with RunLog(path, command="x", argv=[], config={}, seed=1) as log:
+            log(EventRecord(3.0, "run_start", "go"))
+            raise RuntimeError("boom")
+    topics, reader = by_topic(path)
+    last = topics["/nav/events"][-1][1]
+    assert (last.kind, last.level, last.text) == ("run_end", "error", "RuntimeError: boom")
+    assert reader.metadata["topo_nav.end"]["status"] == "error" and not reader.truncated
+
+
+def test_run_time_never_goes_back_when_a_loop_restarts_its_clock(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    with RunLog(path, command="x", argv=[], config={}, seed=1) as log:
+        for stamp in (0.0, 1.0, 2.0, 0.0, 0.5):
+            log(EventRecord(stamp, "info", str(stamp)))
+    times = [t for topic, t, _ in read_run_log(path) if topic == "/rosout"]
+    assert times == sorted(times) and times[3] == times[2]
+
+
+def test_bad_files_get_one_line_errors(tmp_path: Path) -> None:
+    not_mcap = tmp_path / "a.mcap"
+    not_mcap.write_text("hello, world\n")
+    with pytest.raises(InputError, match="not an MCAP file"):
+        read_run_log(not_mcap)
+    empty = tmp_path / "b.mcap"
+    empty.write_bytes(b"")
+    with pytest.raises(InputError, match="empty file"):
+        read_run_log(empty)
+    with pytest.raises(InputError, match="no such file"):
+        read_run_log(tmp_path / "missing.mcap")
+    crashed = tmp_path / "c.mcap"
+    partial_path(crashed).write_bytes(b"\x89MCAP0\r\n")
+    with pytest.raises(InputError, match=r"crashed run left .*c\.partial\.mcap"):
+        read_run_log(crashed)
+
+
+def test_a_cut_file_reads_back_up_to_the_cut(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    with RunLog(path, command="x", argv=[], config={}, seed=1, chunk_size=2048) as log:
+        for r in synthetic_records(40, np.random.default_rng(1), image=False):
+            log(r)
+            log.flush()  # one chunk per record
+    whole = sum(1 for topic, _, _ in read_run_log(path) if topic == "/homing/state")
+    data = path.read_bytes()
+    counts = []
+    for keep in (0.3, 0.6, 0.9):
+        cut = tmp_path / f"cut{keep}.mcap"
+        cut.write_bytes(data[: int(len(data) * keep)])
+        reader = read_run_log(cut)
+        counts.append(sum(1 for topic, _, _ in reader if topic == "/homing/state"))
+        assert reader.truncated and "truncated" in reader.warning
+    assert whole == 40 and counts == sorted(counts) and 0 < counts[0] < whole
+
+
+def test_the_flush_thread_writes_out_a_quiet_run(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    log = RunLog(path, command="x", argv=[], config={}, seed=1, flush_interval=0.2)
+    try:
+        log(EventRecord(0.0, "run_start", "go"))
+        time.sleep(0.8)
+        snapshot = tmp_path / "snap.mcap"
+        snapshot.write_bytes(partial_path(path).read_bytes())
+        reader = read_run_log(snapshot)
+        assert [t for t, _, _ in reader] == ["/rosout", "/nav/events"] and reader.truncated
+    finally:
+        log.close()
+
+
+CHILD = """
+import sys, time
+import numpy as np
+from topo_nav.runlog import RunLog
+from topo_nav.runlog._synthetic import synthetic_records
+log = RunLog(sys.argv[1], command="sim homing", argv=sys.argv, config={}, seed=0)
+for i, r in enumerate(synthetic_records(100000, np.random.default_rng(0))):
+    log(r)
+    print(i, time.time(), flush=True)
+    time.sleep(0.002)
+"""
+
+
+def test_a_writer_killed_mid_run_loses_at_most_the_last_second(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    child = subprocess.Popen(
+        [sys.executable, "-c", CHILD, str(path)], stdout=subprocess.PIPE, text=True
+    )
+    written: list[tuple[int, float]] = []
+    try:
+        assert child.stdout is not None
+        while not written or written[-1][1] - written[0][1] < 2.0:
+            i, t = child.stdout.readline().split()
+            written.append((int(i), float(t)))
+    finally:
+        child.send_signal(signal.SIGKILL)
+        child.wait()
+    killed_at = time.time()
+    assert not path.exists() and partial_path(path).exists()
+    reader = read_run_log(partial_path(path))
+    cycles = sum(1 for topic, _, _ in reader if topic == "/homing/state")
+    assert reader.truncated
+    # Records 0 and 1 are the world and the map, then 2 events: cycle k is record k + 4.
+    must_have = max(i for i, t in written if t < killed_at - 1.0) - 4
+    assert cycles >= must_have > 50
+
+
+def test_log_arguments_and_the_observer_they_open(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    parser = argparse.ArgumentParser()
+    add_log_arguments(parser)
+    args = parser.parse_args(["--no-log"])
+    with open_run_log(args, "sim homing", {}, 1) as observer:
+        assert observer is ignore
+    assert not (tmp_path / "runs").exists()
+    args = parser.parse_args([])
+    with open_run_log(args, "sim homing", {"a": 1}, 1) as observer:
+        observer(EventRecord(0.0, "run_start", "go"))
+    (made,) = (tmp_path / "runs").iterdir()
+    assert made.name.endswith("-sim-homing.mcap") and made == tmp_path / observer.path
+    args = parser.parse_args(["--log", "out/x.mcap"])
+    with open_run_log(args, "follow", {}, None) as observer:
+        pass
+    assert (tmp_path / "out" / "x.mcap").exists()
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--log", "a.mcap", "--no-log"])
+
+
+def test_nan_and_missing_fields_are_written(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    with RunLog(path, command="x", argv=[], config={}, seed=1) as log:
+        log(
+            CycleRecord(
+                cycle=0, stamp=0.0, pose=None, home_pose=None, target_node=None, matches=0,
+                inliers=0, errors_rad=np.zeros(0), rms_error_rad=float("nan"),
+                homing_vector=np.zeros(3), step=np.zeros(3),
+            )
+        )  # fmt: skip
+    (state,) = [m for t, _, m in read_run_log(path) if t == "/homing/state"]
+    assert math.isnan(state.rms_error_rad) and math.isnan(state.distance_to_goal)
+    assert state.dim == 3 and list(state.errors_rad) == [] and state.target_node == ""
+    assert os.path.getsize(path) > 0
+
+
+def _plain(value: object) -> object:
+    """numpy arrays to lists, recursively (what mcap_ros2's encoder takes)."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    return value
+
+
+def test_the_fast_encoder_gives_mcap_ros2s_bytes_for_every_message() -> None:
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    from topo_nav.runlog._cdr import encode
+    from topo_nav.runlog._messages import RunClock, messages_from_record
+    from topo_nav.runlog._schemas import schema_text
+
+    clock = RunClock()
+    seen = set()
+    for record in synthetic_records(3, np.random.default_rng(2)):
+        for _topic, datatype, msg in messages_from_record(record, clock)[1]:
+            reference = serialize_dynamic(datatype, schema_text(datatype))[datatype]
+            assert encode(datatype, msg) == reference(_plain(msg)), datatype
+            seen.add(datatype)
+    assert len(seen) == 12  # PoseStamped serves two topics

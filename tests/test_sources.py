@@ -1,0 +1,107 @@
+"""Frame sources: the shipped dataset in both forms, bags written here, and bad input."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from topo_nav.camera import Equirectangular
+from topo_nav.errors import InputError
+from topo_nav.sources import (
+    ImageFolderSource,
+    McapSource,
+    SimSource,
+    read_poses_csv,
+    write_image_bag,
+    yaw_from_quaternion,
+)
+
+DATASET = Path(__file__).resolve().parent.parent / "datasets" / "apartment_seq"
+TOPIC = "/camera/image/compressed"
+
+
+def test_folder_and_bag_of_the_dataset_hold_the_same_frames():
+    folder = list(ImageFolderSource(DATASET / "images", DATASET / "poses.csv"))
+    bag = list(McapSource(DATASET / "apartment_seq.mcap", TOPIC, "/ground_truth/pose"))
+    assert len(folder) == len(bag) == 40
+    for a, b in zip(folder, bag, strict=True):
+        assert a.image.shape == (256, 512, 3)
+        assert np.array_equal(a.image, b.image)
+        assert a.stamp == pytest.approx(b.stamp, abs=1e-9)
+        assert np.allclose(a.pose, b.pose, atol=1e-9)
+        assert a.odometry == a.pose
+    # Poses move along the teach route, 0.15 m apart.
+    steps = [math.dist(p.pose[:2], q.pose[:2]) for p, q in itertools.pairwise(folder)]
+    assert np.median(steps) == pytest.approx(0.15, abs=0.01)
+
+
+def test_raw_image_topic_and_rgb_encoding(tmp_path):
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 256, (12, 20, 3), dtype=np.uint8)
+    write_image_bag(tmp_path / "raw.mcap", [(1.5, img, None), (1.6, img, None)], raw=True)
+    frames = list(McapSource(tmp_path / "raw.mcap", TOPIC))
+    assert [f.stamp for f in frames] == [1.5, 1.6]
+    assert np.array_equal(frames[0].image, img)  # bgr8 is lossless
+    assert frames[0].pose is None
+
+
+def test_quaternion_yaw_round_trip():
+    for yaw in np.linspace(-3.1, 3.1, 13):
+        assert yaw_from_quaternion(0, 0, math.sin(yaw / 2), math.cos(yaw / 2)) == pytest.approx(yaw)
+
+
+def test_bag_without_the_topic_is_one_line_error(tmp_path):
+    with pytest.raises(InputError, match=r"no topic '/nope' \(topics: .*/camera/image/compressed"):
+        McapSource(DATASET / "apartment_seq.mcap", "/nope")
+    with pytest.raises(InputError, match="not an image topic"):
+        McapSource(DATASET / "apartment_seq.mcap", "/ground_truth/pose")
+    with pytest.raises(InputError, match="no such MCAP file"):
+        McapSource(tmp_path / "missing.mcap", TOPIC)
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"this is not an mcap file at all")
+    with pytest.raises(InputError, match="not a readable MCAP file"):
+        McapSource(junk, TOPIC)
+
+
+def test_folder_errors(tmp_path):
+    with pytest.raises(InputError, match="no such image folder"):
+        ImageFolderSource(tmp_path / "none")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(InputError, match="holds no images"):
+        ImageFolderSource(tmp_path / "empty")
+    d = tmp_path / "bad"
+    d.mkdir()
+    (d / "a.jpg").write_bytes(b"not a jpeg")
+    with pytest.raises(InputError, match=r"a\.jpg: not a readable image"):
+        list(ImageFolderSource(d))
+    ok = tmp_path / "ok"
+    ok.mkdir()
+    cv2.imwrite(str(ok / "b.png"), np.zeros((4, 4, 3), np.uint8))
+    csv = tmp_path / "poses.csv"
+    csv.write_text("filename,x,y\nb.png,1,2\n")
+    with pytest.raises(InputError, match="missing column"):
+        ImageFolderSource(ok, csv)
+    csv.write_text("filename,x,y,z,yaw\nc.png,1,2,0,0\n")
+    with pytest.raises(InputError, match=r"no pose for image b\.png"):
+        ImageFolderSource(ok, csv)
+    csv.write_text("filename,x,y,z,yaw\nb.png,1,two,0,0\n")
+    with pytest.raises(InputError, match="line 2: not a number"):
+        read_poses_csv(csv)
+
+
+def test_sim_source_follows_the_teach_route():
+    from topo_nav.sim.floorplan import make_world
+
+    world = make_world("room")
+    src = SimSource(world, Equirectangular(64, 32), step=0.5)
+    frames = list(src)
+    assert len(frames) == len(src)
+    assert frames[0].pose[:2] == pytest.approx(world.teach_route[0][:2])
+    assert frames[-1].pose[:2] == pytest.approx(world.teach_route[-1][:2])
+    assert frames[0].image.shape == (32, 64, 3)
+    assert not np.array_equal(frames[0].image, frames[-1].image)  # pixel noise differs

@@ -1,0 +1,170 @@
+"""TopoMap: graph building, the map format's round trip, and its one-line errors."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from topo_nav.camera import Equirectangular, fisheye150
+from topo_nav.errors import InputError
+from topo_nav.snapshot import Snapshot
+from topo_nav.topomap import FORMAT_VERSION, TopoMap, load_map, save_map
+
+
+def _snapshot(rng: np.random.Generator, n: int, pose: bool = True, thumb: bool = True) -> Snapshot:
+    b = rng.normal(size=(n, 3))
+    return Snapshot(
+        keypoints_px=rng.uniform(0, 512, (n, 2)),
+        bearings=b / np.linalg.norm(b, axis=1, keepdims=True),
+        descriptors=rng.integers(0, 256, (n, 32), dtype=np.uint8),
+        thumbnail=rng.integers(0, 256, (8, 16, 3), dtype=np.uint8) if thumb else None,
+        pose=tuple(float(v) for v in rng.normal(size=4)) if pose else None,
+    )
+
+
+def _map(rng: np.random.Generator, nodes: int = 6, camera=None) -> TopoMap:
+    m = TopoMap(
+        camera=camera or Equirectangular(512, 256), features={"features": {"max_features": 50}}
+    )
+    for i in range(nodes):
+        m.add_node(str(i), _snapshot(rng, int(rng.integers(0, 40)), pose=i % 2 == 0, thumb=i != 3))
+    for i in range(nodes - 1):
+        m.add_edge(str(i), str(i + 1), "sequential", 0.5 + i, 30 + i, 20 + i)
+    m.add_edge("0", str(nodes - 1), "loop_closure", None, 44, 33)
+    return m
+
+
+def _same_snapshot(a: Snapshot, b: Snapshot) -> bool:
+    same_thumb = (a.thumbnail is None and b.thumbnail is None) or (
+        a.thumbnail is not None
+        and b.thumbnail is not None
+        and np.array_equal(a.thumbnail, b.thumbnail)
+    )
+    return (
+        np.array_equal(a.keypoints_px, b.keypoints_px)
+        and np.array_equal(a.bearings, b.bearings)
+        and np.array_equal(a.descriptors, b.descriptors)
+        and a.descriptors.dtype == b.descriptors.dtype
+        and same_thumb
+        and a.pose == b.pose
+    )
+
+
+@pytest.mark.parametrize("camera", [Equirectangular(512, 256), fisheye150(640, 480)])
+def test_round_trip_keeps_everything(tmp_path, camera):
+    m = _map(np.random.default_rng(1), camera=camera)
+    m.index_arrays = {"index_kind": np.array("x"), "node_ids": np.array(m.nodes)}
+    save_map(m, tmp_path / "m", keyframes=True)
+    back = load_map(tmp_path / "m")
+    assert back.nodes == m.nodes
+    assert back.camera == camera
+    assert back.features == m.features
+    for n in m.nodes:
+        assert _same_snapshot(m.snapshot(n), back.snapshot(n))
+    assert sorted(back.graph.edges(data=True)) == sorted(m.graph.edges(data=True))
+    assert back.loop_closures() == [("0", "5")]
+    assert back.graph.edges["0", "1"]["length"] == 0.5
+    assert back.graph.edges["0", "5"]["length"] is None
+    assert set(back.node_poses()) == {"0", "2", "4"}
+    assert np.array_equal(back.index_arrays["node_ids"], m.index_arrays["node_ids"])
+    assert len(list((tmp_path / "m" / "keyframes").glob("*.jpg"))) == 5  # node 3 has none
+
+
+def test_map_json_is_plain_node_link_data(tmp_path):
+    save_map(_map(np.random.default_rng(2)), tmp_path / "m")
+    doc = json.loads((tmp_path / "m" / "map.json").read_text())
+    assert doc["format"] == "topo_nav.map" and doc["version"] == FORMAT_VERSION
+    assert doc["camera"] == {"model": "equirectangular", "width": 512, "height": 256}
+    assert {"nodes", "edges"} <= set(doc["graph"])
+    assert all(isinstance(n["id"], str) for n in doc["graph"]["nodes"])
+    with np.load(tmp_path / "m" / "snapshots.npz", allow_pickle=False) as z:
+        assert z["offsets"].shape == (7,)
+
+
+def test_float32_storage_is_exact_after_add_node(tmp_path):
+    m = _map(np.random.default_rng(3))
+    before = {n: m.snapshot(n).bearings.copy() for n in m.nodes}
+    save_map(m, tmp_path / "m")
+    back = load_map(tmp_path / "m")
+    assert all(np.array_equal(before[n], back.snapshot(n).bearings) for n in m.nodes)
+    assert all(
+        np.max(np.abs(np.linalg.norm(before[n], axis=1) - 1), initial=0) < 1e-6 for n in m.nodes
+    )
+
+
+def test_save_replaces_an_existing_map_atomically(tmp_path):
+    rng = np.random.default_rng(4)
+    save_map(_map(rng, nodes=4), tmp_path / "m")
+    save_map(_map(rng, nodes=7), tmp_path / "m")
+    assert len(load_map(tmp_path / "m")) == 7
+    assert sorted(os.listdir(tmp_path)) == ["m"]  # no temporary directory left behind
+
+
+def test_add_edge_and_node_check_their_input():
+    m = _map(np.random.default_rng(5))
+    with pytest.raises(ValueError, match="already in the map"):
+        m.add_node("0", m.snapshot("0"))
+    with pytest.raises(ValueError, match="not a node"):
+        m.add_edge("0", "99")
+    with pytest.raises(ValueError, match="edge kind"):
+        m.add_edge("0", "2", kind="teleport")
+    with pytest.raises(ValueError, match="length"):
+        m.add_edge("0", "2", length=-1.0)
+    assert m.next_node_id() == "6"
+
+
+def test_missing_map_and_missing_files(tmp_path):
+    with pytest.raises(InputError, match="no such map directory"):
+        load_map(tmp_path / "nothing")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(InputError, match=r"map\.json: missing"):
+        load_map(tmp_path / "empty")
+    save_map(_map(np.random.default_rng(6)), tmp_path / "m")
+    (tmp_path / "m" / "snapshots.npz").unlink()
+    with pytest.raises(InputError, match=r"snapshots\.npz: missing"):
+        load_map(tmp_path / "m")
+
+
+def test_truncated_and_foreign_files(tmp_path):
+    save_map(_map(np.random.default_rng(7)), tmp_path / "m")
+    npz = tmp_path / "m" / "snapshots.npz"
+    npz.write_bytes(npz.read_bytes()[: npz.stat().st_size // 2])
+    with pytest.raises(InputError, match=r"snapshots\.npz: unreadable or truncated"):
+        load_map(tmp_path / "m")
+    js = tmp_path / "m" / "map.json"
+    js.write_text(js.read_text()[:100])
+    with pytest.raises(InputError, match=r"map\.json: not valid JSON"):
+        load_map(tmp_path / "m")
+    js.write_text(json.dumps({"format": "something.else", "version": 1}))
+    with pytest.raises(InputError, match="not a topo_nav map"):
+        load_map(tmp_path / "m")
+
+
+def test_wrong_version_and_wrong_shapes(tmp_path):
+    save_map(_map(np.random.default_rng(8)), tmp_path / "m")
+    js = tmp_path / "m" / "map.json"
+    doc = json.loads(js.read_text())
+    js.write_text(json.dumps({**doc, "version": 99}))
+    with pytest.raises(InputError, match="unsupported map version 99"):
+        load_map(tmp_path / "m")
+    js.write_text(json.dumps(doc))
+    npz = tmp_path / "m" / "snapshots.npz"
+    with np.load(npz, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["bearings"] = arrays["bearings"][:, :2]
+    np.savez(npz, **arrays)
+    with pytest.raises(InputError, match=r"snapshots\.npz: bearings must be"):
+        load_map(tmp_path / "m")
+
+
+def test_foreign_node_set_is_refused(tmp_path):
+    save_map(_map(np.random.default_rng(9)), tmp_path / "m")
+    js = tmp_path / "m" / "map.json"
+    doc = json.loads(js.read_text())
+    doc["graph"]["nodes"].append({"id": "zz", "features": 0, "pose": None})
+    js.write_text(json.dumps(doc))
+    with pytest.raises(InputError, match=r"differ from map\.json"):
+        load_map(tmp_path / "m")

@@ -1,0 +1,156 @@
+"""TUM RGB-D loader: quaternions, nearest-timestamp matching, folders, errors, the shared data."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from topo_nav.camera import Pinhole
+from topo_nav.errors import InputError
+from topo_nav.tum import (
+    associate,
+    load_tum,
+    read_image_list,
+    read_trajectory,
+    rotation_from_quaternion,
+    true_direction,
+    tum_camera,
+)
+
+REPO = Path(__file__).resolve().parent.parent
+TUM = REPO.parent / "shared" / "data" / "tum-fr3-long-office"
+
+
+def test_rotation_from_quaternion_known_values() -> None:
+    np.testing.assert_allclose(rotation_from_quaternion([0, 0, 0, 1]), np.eye(3))
+    s = math.sqrt(0.5)
+    rz = rotation_from_quaternion([0, 0, s, s])  # 90 degrees about z
+    np.testing.assert_allclose(rz, [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-12)
+    rx = rotation_from_quaternion([1, 0, 0, 0])  # 180 degrees about x
+    np.testing.assert_allclose(rx, np.diag([1, -1, -1]), atol=1e-12)
+
+
+def test_rotation_from_quaternion_is_a_rotation_and_sign_free() -> None:
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(200, 4)) * 3.0  # unnormalised on purpose
+    r = rotation_from_quaternion(q)
+    np.testing.assert_allclose(
+        r @ np.swapaxes(r, 1, 2), np.broadcast_to(np.eye(3), r.shape), atol=1e-12
+    )
+    np.testing.assert_allclose(np.linalg.det(r), 1.0, atol=1e-12)
+    np.testing.assert_allclose(rotation_from_quaternion(-q), r, atol=1e-12)
+    # rotating by the axis-angle the quaternion encodes
+    axis = q[:, :3] / np.linalg.norm(q[:, :3], axis=1, keepdims=True)
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", r, axis), axis, atol=1e-12)
+    with pytest.raises(ValueError, match="shape"):
+        rotation_from_quaternion([1, 0, 0])
+
+
+def test_associate_nearest_with_max_gap() -> None:
+    ref = np.array([1.0, 1.01, 1.02, 2.0])
+    idx, ok = associate([0.933, 1.004, 1.016, 1.5, 2.05, 3.0], ref, max_gap=0.07)
+    np.testing.assert_array_equal(idx, [0, 0, 2, 2, 3, 3])
+    np.testing.assert_array_equal(ok, [True, True, True, False, True, False])
+    with pytest.raises(ValueError, match="max_gap"):
+        associate([1.0], ref, max_gap=-1)
+
+
+def make_sequence(root: Path, with_list: bool) -> list[float]:
+    """A tiny TUM-style sequence: 4 frames, a trajectory that misses the last one."""
+    import cv2
+
+    (root / "rgb").mkdir(parents=True)
+    stamps = [10.0, 10.5, 11.0, 20.0]
+    names = []
+    for k, t in enumerate(stamps):
+        name = f"rgb/{t:.6f}.png"
+        cv2.imwrite(str(root / name), np.full((48, 64, 3), 40 * k, np.uint8))
+        names.append(name)
+    if with_list:
+        lines = ["# color images", "# timestamp filename"]
+        lines += [f"{t:.6f} {n}" for t, n in zip(stamps, names, strict=True)]
+        (root / "rgb.txt").write_text("\n".join(lines) + "\n")
+    gt = ["# ground truth trajectory", "# timestamp tx ty tz qx qy qz qw"]
+    for k in range(120):  # 100 Hz from 10.02 s to 11.21 s, moving along x
+        t = 10.02 + 0.01 * k
+        gt.append(f"{t:.4f} {t - 10:.4f} 0 1 0 0 0 1")
+    (root / "groundtruth.txt").write_text("\n".join(gt) + "\n")
+    (root / "camera.yaml").write_text(
+        "%YAML:1.0\n---\nimage_width: 64\nimage_height: 48\n"
+        "camera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n"
+        "   data: [ 50., 0., 31.5, 0., 50., 23.5, 0., 0., 1. ]\n"
+    )
+    return stamps
+
+
+@pytest.mark.parametrize("with_list", [True, False], ids=["rgb.txt", "rgb folder"])
+def test_load_small_sequence(tmp_path: Path, with_list: bool) -> None:
+    make_sequence(tmp_path, with_list)
+    seq = load_tum(tmp_path, max_gap=0.05)
+    assert len(seq) == 3 and seq.unmatched == 1  # the frame at 20 s has no pose near it
+    assert [f.image_path.name for f in seq.frames] == [
+        "10.000000.png",
+        "10.500000.png",
+        "11.000000.png",
+    ]
+    assert seq.frames[0].gap_s == pytest.approx(0.02)
+    np.testing.assert_allclose(seq.frames[1].position, [0.5, 0, 1], atol=1e-9)
+    np.testing.assert_allclose(seq.frames[1].world_from_camera, np.eye(3))
+    assert isinstance(seq.camera, Pinhole) and seq.camera.width == 64
+    np.testing.assert_allclose(true_direction(seq.frames[0], seq.frames[2]), [1, 0, 0], atol=1e-9)
+    assert len(load_tum(tmp_path, max_gap=0.01)) == 2  # the first frame is 20 ms from a pose
+
+
+def test_true_direction_is_in_the_current_camera_frame(tmp_path: Path) -> None:
+    make_sequence(tmp_path, True)
+    seq = load_tum(tmp_path, max_gap=0.05)
+    a, b = seq.frames[0], seq.frames[2]
+    # the same motion seen by a camera yawed 90 degrees about the world z axis
+    s = math.sqrt(0.5)
+    rz = rotation_from_quaternion([0, 0, s, s])
+    turned = type(a)(a.timestamp, a.image_path, a.position, rz, a.gap_s)
+    np.testing.assert_allclose(true_direction(turned, b), rz.T @ [1, 0, 0], atol=1e-9)
+
+
+def test_errors_name_the_file_and_line(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match=r"neither rgb\.txt nor rgb/"):
+        read_image_list(tmp_path)
+    make_sequence(tmp_path, True)
+    (tmp_path / "groundtruth.txt").write_text("# c\n1.0 0 0 0 0 0 0 1\n2.0 0 0 0 0 0\n")
+    with pytest.raises(InputError, match=r"groundtruth\.txt line 3: expected 8 columns"):
+        read_trajectory(tmp_path / "groundtruth.txt")
+    (tmp_path / "groundtruth.txt").write_text("1.0 0 0 x 0 0 0 1\n")
+    with pytest.raises(InputError, match="line 1: expected numbers"):
+        read_trajectory(tmp_path / "groundtruth.txt")
+    (tmp_path / "groundtruth.txt").unlink()
+    with pytest.raises(InputError, match=r"trajectory file .*groundtruth\.txt not found"):
+        load_tum(tmp_path)
+
+
+def test_camera_from_the_sequence_name(tmp_path: Path) -> None:
+    root = tmp_path / "rgbd_dataset_freiburg1_xyz"
+    root.mkdir()
+    cam = tum_camera(root)
+    assert isinstance(cam, Pinhole) and cam.K[0, 0] == pytest.approx(517.3)
+    assert cam.D[0] == pytest.approx(0.2624)
+    with pytest.raises(InputError, match=r"no camera\.yaml"):
+        tum_camera(tmp_path)
+
+
+@pytest.mark.skipif(not TUM.exists(), reason="shared TUM data not present")
+def test_the_shared_sequence() -> None:
+    seq = load_tum(TUM)
+    assert len(seq) == 17 and seq.unmatched == 0
+    assert seq.frames[0].gap_s == pytest.approx(0.067, abs=0.001)  # before the first pose
+    assert max(f.gap_s for f in seq.frames[1:]) < 0.01
+    assert (seq.camera.width, seq.camera.height) == (640, 480)
+    traj = read_trajectory(TUM / "groundtruth.txt")
+    assert np.all(np.diff(traj.timestamps) > 0)
+    a, b = seq.frames[3], seq.frames[4]
+    d = b.position - a.position
+    np.testing.assert_allclose(
+        true_direction(a, b), a.world_from_camera.T @ d / np.linalg.norm(d), atol=1e-12
+    )

@@ -1,0 +1,332 @@
+"""Route following in the rendered ``apartment``: arrival, closed doors, off-node starts,
+a 3D flight with height changes; goal error, lateral error and cycles per metre.
+
+    python tools/bench_follow.py                 # the full benchmark (several minutes)
+    python tools/bench_follow.py --pairs 4 --doors 2 --poses 2 --flights 1 --no-write
+
+Writes the ``bench_follow`` section of ``BENCHMARKS.md``. The map is ``--map``
+(default ``maps/apartment``), built from the simulated teach run when missing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tools"))
+
+from topo_nav.planner import NoRoute, edge_key, plan_route  # noqa: E402
+from topo_nav.sim.floorplan import make_world  # noqa: E402
+from topo_nav.teach_repeat import (  # noqa: E402
+    ensure_world_map,
+    follow_in_sim,
+    load_map_dir,
+    route_map,
+)
+
+REACH_M = 0.25  # a run "reaches the goal" when the follower says so and is this close
+LOOP_DOORS = (
+    "living_kitchen",
+    "living_corridor",
+    "kitchen_corridor",
+    "study_corridor",
+    "guest_corridor",
+    "study_guest",
+)
+
+_MAP: Any = None
+
+
+def _init(map_dir: str) -> None:
+    global _MAP
+    _MAP = load_map_dir(map_dir)
+
+
+def _route_length(m: Any, nodes: list[str]) -> float:
+    total = 0.0
+    for a, b in itertools.pairwise(nodes):
+        length = m.graph.edges[a, b].get("length")
+        pa, pb = m.pose(a), m.pose(b)
+        total += float(length) if length is not None else math.dist(pa[:3], pb[:3])
+    return total
+
+
+def _one(job: dict[str, Any]) -> dict[str, Any]:
+    m = _MAP
+    t0 = time.monotonic()
+    run = follow_in_sim(
+        m,
+        "apartment",
+        job["goal"],
+        start=job.get("start"),
+        start_pose=job.get("start_pose"),
+        close_doors=tuple(job.get("doors", ())),
+        seed=job["seed"],
+    )
+    r = run.result
+    planned = r.initial_route
+    taught = _route_length(m, planned) if planned else float("nan")
+    return {
+        **job,
+        "success": r.success,
+        "reached": bool(r.success and run.goal_error_m is not None and run.goal_error_m < REACH_M),
+        "goal_error_m": run.goal_error_m,
+        "replans": r.replans,
+        "relocalisations": r.relocalisations,
+        "cycles": r.cycles,
+        "lateral": run.lateral_error_m,
+        "path_m": run.path_length_m,
+        "straight_m": run.straight_line_m,
+        "taught_m": taught,
+        "reason": r.reason,
+        "seconds": time.monotonic() - t0,
+    }
+
+
+def door_edges(m: Any, door: str) -> set[tuple[str, str]]:
+    """Map edges whose straight segment between taught positions crosses ``door``."""
+    closed = make_world("apartment", closed_doors=(door,))
+    leaf = [s for s in closed.segments if s.kind == "door" and s.owner == door]
+    out = set()
+    for a, b in m.graph.edges:
+        pa, pb = m.pose(a), m.pose(b)
+        for s in leaf:
+            if _crosses(pa[:2], pb[:2], s.a, s.b):
+                out.add(edge_key(a, b))
+    return out
+
+
+def _crosses(p, q, a, b) -> bool:
+    def orient(u, v, w):
+        return np.sign((v[0] - u[0]) * (w[1] - u[1]) - (v[1] - u[1]) * (w[0] - u[0]))
+
+    return orient(p, q, a) != orient(p, q, b) and orient(a, b, p) != orient(a, b, q)
+
+
+def door_jobs(m: Any, n: int, rng: np.random.Generator) -> list[dict[str, Any]]:
+    """Pairs whose shortest route crosses a loop door that has a way around."""
+    nodes = list(m.nodes)
+    crossing = {d: door_edges(m, d) for d in LOOP_DOORS}
+    jobs: list[dict[str, Any]] = []
+    for _ in range(5000):
+        if len(jobs) >= n:
+            break
+        s, g = (str(v) for v in rng.choice(nodes, size=2, replace=False))
+        route = plan_route(m.graph, s, g)
+        if isinstance(route, NoRoute) or len(route.nodes) < 4:
+            continue
+        legs = {edge_key(*leg) for leg in route.legs}
+        doors = [d for d in LOOP_DOORS if legs & crossing[d]]
+        if not doors:
+            continue
+        door = doors[0]
+        if any(j["doors"] == [door] for j in jobs) and rng.random() < 0.5:
+            continue  # spread the trials over the doors
+        around = plan_route(m.graph, s, g, blocked=crossing[door])
+        if isinstance(around, NoRoute):
+            continue
+        jobs.append({"kind": "door", "start": s, "goal": g, "doors": [door]})
+    return jobs
+
+
+def pose_jobs(m: Any, n: int, rng: np.random.Generator) -> list[dict[str, Any]]:
+    """Random poses in mapped rooms, 0.3 to 0.8 m from the nearest node, random heading."""
+    world = make_world("apartment")
+    poses = m.node_poses()
+    nodes = list(poses)
+    jobs: list[dict[str, Any]] = []
+    while len(jobs) < n:
+        base = str(rng.choice(nodes))
+        x, y, _, _ = poses[base]
+        r, a = rng.uniform(0.3, 0.8), rng.uniform(-math.pi, math.pi)
+        px, py = x + r * math.cos(a), y + r * math.sin(a)
+        room = world.room_at(px, py)
+        if room is None or room != world.room_at(x, y) or world.clearance(px, py) < 0.35:
+            continue
+        nearest = min(nodes, key=lambda k: math.dist(poses[k][:2], (px, py)))
+        if math.dist(poses[nearest][:2], (px, py)) < 0.3:
+            continue
+        goal = str(rng.choice([k for k in nodes if k != nearest]))
+        yaw = float(rng.uniform(-math.pi, math.pi))
+        jobs.append({"kind": "pose", "start_pose": [px, py, yaw], "goal": goal, "room": room})
+    return jobs
+
+
+def flight_runs(n: int, image: tuple[int, int]) -> list[dict[str, Any]]:
+    """A flight through living room and kitchen into the corridor, height 0.6 to 1.8 m."""
+    from topo_nav.camera import Equirectangular
+    from topo_nav.sim.floorplan import densify_route
+
+    world = make_world("apartment")
+    xy_yaw = densify_route(world.teach_route[:6], 0.1)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy_yaw[:, :2], axis=0).T))])
+    z = 1.2 + 0.6 * np.sin(s / 1.5)
+    poses = np.column_stack([xy_yaw[:, :2], z, xy_yaw[:, 2]])
+    m = route_map(world, Equirectangular(*image), poses, spacing=0.6, close_loop=False)
+    goal = str(len(m) - 1)
+    taught = _route_length(m, [str(i) for i in range(len(m))])
+    out = []
+    for seed in range(n):
+        t0 = time.monotonic()
+        run = follow_in_sim(m, world, goal, start="0", dim=3, seed=seed)
+        out.append(
+            {
+                "kind": "flight",
+                "success": run.result.success,
+                "reached": bool(run.result.success and run.goal_error_m < REACH_M),
+                "goal_error_m": run.goal_error_m,
+                "lateral": run.lateral_error_m,
+                "cycles": run.result.cycles,
+                "path_m": run.path_length_m,
+                "straight_m": run.straight_line_m,
+                "taught_m": taught,
+                "replans": run.result.replans,
+                "relocalisations": run.result.relocalisations,
+                "z_range": [float(z.min()), float(z.max())],
+                "nodes": len(m),
+                "reason": run.result.reason,
+                "seconds": time.monotonic() - t0,
+            }
+        )
+    return out
+
+
+def _row(name: str, runs: list[dict[str, Any]], extra: str = "") -> str:
+    if not runs:
+        return f"| {name} | 0 | - | - | - | - | - | - | - | - |"
+    reached = np.mean([r["reached"] for r in runs])
+    err = np.array([r["goal_error_m"] for r in runs if r["goal_error_m"] is not None])
+    lat_med = np.median([r["lateral"]["median"] for r in runs if r["lateral"]])
+    lat_max = np.max([r["lateral"]["max"] for r in runs if r["lateral"]])
+    taught = np.array([r["taught_m"] for r in runs], dtype=float)
+    cpm = np.array([r["cycles"] for r in runs]) / np.where(taught > 0, taught, np.nan)
+    straight = np.array([r["straight_m"] for r in runs])
+    ratio = np.array([r["path_m"] for r in runs]) / np.maximum(straight, 1e-9)
+    replans = np.mean([r["replans"] > 0 for r in runs])
+    return (
+        f"| {name} | {len(runs)} | {100 * reached:.0f}% | {np.median(err):.3f} | "
+        f"{np.percentile(err, 90):.3f} | {lat_med:.3f} / {lat_max:.2f} | "
+        f"{np.nanmedian(cpm):.1f} | {np.median(straight):.2f} | {np.median(ratio):.2f} | "
+        f"{100 * replans:.0f}%{extra} |"
+    )
+
+
+def _shown(path: str) -> str:
+    p = Path(path).resolve()
+    return str(p.relative_to(ROOT)) if p.is_relative_to(ROOT) else str(p)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--map", default=str(ROOT / "maps" / "apartment"))
+    p.add_argument("--pairs", type=int, default=20)
+    p.add_argument("--doors", type=int, default=10)
+    p.add_argument("--poses", type=int, default=10)
+    p.add_argument("--flights", type=int, default=3)
+    p.add_argument("--jobs", type=int, default=2, help="worker processes")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-write", action="store_true", help="print only; leave BENCHMARKS.md")
+    args = p.parse_args(argv)
+
+    m, built = ensure_world_map(args.map, "apartment", show_progress=True)
+    rng = np.random.default_rng(args.seed)
+    nodes = list(m.nodes)
+    jobs: list[dict[str, Any]] = []
+    for _ in range(args.pairs):
+        s, g = (str(v) for v in rng.choice(nodes, size=2, replace=False))
+        jobs.append({"kind": "pair", "start": s, "goal": g})
+    jobs += door_jobs(m, args.doors, rng)
+    jobs += pose_jobs(m, args.poses, rng)
+    for i, job in enumerate(jobs):
+        job["seed"] = args.seed * 1000 + i
+
+    t0 = time.monotonic()
+    with ProcessPoolExecutor(max_workers=args.jobs, initializer=_init, initargs=(args.map,)) as ex:
+        results = []
+        for r in ex.map(_one, jobs):
+            results.append(r)
+            err = r["goal_error_m"]
+            print(
+                f"{r['kind']:5} {r.get('start') or 'pose'}->{r['goal']} "
+                f"{'ok ' if r['reached'] else 'BAD'} err={err if err is None else round(err, 3)} "
+                f"cycles={r['cycles']} replans={r['replans']} reloc={r['relocalisations']} "
+                f"{r.get('doors', '')} {r['reason']} ({r['seconds']:.0f} s)",
+                flush=True,
+            )
+    cam = m.camera
+    flights = flight_runs(args.flights, (cam.width, cam.height)) if args.flights else []
+    for r in flights:
+        print(f"flight err={r['goal_error_m']:.3f} cycles={r['cycles']} {r['reason']}")
+    elapsed = time.monotonic() - t0
+
+    by = {k: [r for r in results if r["kind"] == k] for k in ("pair", "door", "pose")}
+    doors = by["door"]
+    noticed = sum(r["replans"] > 0 for r in doors)
+    arrived_after_replan = sum(r["replans"] > 0 and r["reached"] for r in doors)
+    header = (
+        "| runs | n | reach goal | goal error median (m) | p90 (m) | "
+        "lateral error median / max (m) | cycles per taught metre | "
+        "straight line median (m) | path / straight line | runs that replanned |\n"
+        "|---|---|---|---|---|---|---|---|---|---|"
+    )
+    lines = [
+        "## Route following (`tools/bench_follow.py`)",
+        "",
+        f"Map `{_shown(args.map)}`"
+        f" ({len(m)} nodes, {m.graph.number_of_edges()} edges, "
+        f"{len(m.loop_closures())} loop closures{', built for this run' if built else ''}); "
+        f"camera {cam.width} x {cam.height} equirectangular; unicycle ground robot, "
+        f"max step 0.15 m per cycle, bisector law on all pairs of up to 120 verified "
+        f"matches. A run reaches the goal when the follower reports arrival from the "
+        f"images and the ground-truth distance to the goal node's taught position is "
+        f"under {REACH_M} m. Lateral error: distance of the driven path from the "
+        f"polyline of the taught node positions of the route (run medians' median / "
+        f"worst point). Cycles per taught metre: cycles over the taught length of the "
+        f"planned route; the straight-line start-goal distance is the baseline for the "
+        f"driven path length.",
+        "",
+        header,
+        _row("random node pairs", by["pair"]),
+        _row("door on the shortest route closed", doors),
+        _row("random poses in mapped rooms (localise first)", by["pose"]),
+        _row("3D flight, height 0.6-1.8 m (taught route map)", flights),
+        "",
+        f"Closed doors: {noticed}/{len(doors)} runs noticed (leg failed, replanned), "
+        f"{arrived_after_replan}/{len(doors)} replanned and arrived. Doors closed: "
+        + ", ".join(sorted({r["doors"][0] for r in doors}))
+        + ".",
+    ]
+    fails = [r for r in results + flights if not r["reached"]]
+    if fails:
+        lines.append("")
+        lines.append("Runs that did not reach the goal:")
+        for r in fails:
+            err = r["goal_error_m"]
+            lines.append(
+                f"- {r['kind']} {r.get('start') or r.get('start_pose')} -> {r.get('goal')}"
+                f" {r.get('doors', '')}: {r['reason']}"
+                f" (goal error {'n/a' if err is None else f'{err:.2f} m'})"
+            )
+    lines.append("")
+    lines.append(f"Wall time {elapsed / 60:.1f} min with {args.jobs} worker(s).")
+    body = "\n".join(lines)
+    print(body)
+    if not args.no_write:
+        from benchmd import write_section
+
+        write_section("bench_follow", body)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,301 @@
+"""Benchmark the bearing-only homing core; writes the ``homing`` section of BENCHMARKS.md.
+
+Run by hand: ``.venv/bin/python tools/bench_homing.py`` (about 3 minutes on 2 cores).
+
+What it measures (issue 2 §5):
+
+1. The paper's claim (``paper2d`` with 3 features, ``paper3d`` with 4; 100 trials of 50
+   iterations; success = within scale/100 of home, i.e. 1 unit at scale 100), for the
+   holonomic robot, the 2D unicycle, both weightings, both pair sets, at scales 1, 100
+   and 10,000 with ``max_step = scale / 20`` and otherwise default settings.
+2. 1 degree of bearing noise with 20 features: the median final error.
+3. Wrong correspondences (10% and 30% of the rows): success with the paper's 3 / 4
+   features and with 20 features (what we do about outliers in the landmark simulation:
+   use more features, so that a wrong row is outvoted; the vision pipeline rejects
+   outliers with RANSAC before the controller, see ``tools/bench_outliers.py``).
+4. The final error against the Cramér–Rao bound for the same bearings and noise.
+   Unknowns: the position ``p`` (d values) and the heading ``psi`` (yaw). Measurement i
+   is the unit bearing ``b_i = R(psi)^T (l_i - p) / r_i`` of a known landmark ``l_i`` at
+   range ``r_i``, with isotropic Gaussian noise of ``sigma`` radians on each of its
+   ``d - 1`` tangent directions. In world-frame tangent coordinates its Jacobian is
+   ``G_i = [ -(I - b_i b_i^T) / r_i ,  -(z x b_i) ]`` (``d x (d + 1)``; in 2D
+   ``z x b = (-b_y, b_x)``), so the Fisher information is
+   ``F = (1 / sigma^2) sum_i G_i^T G_i`` and the bound on the RMS position error is
+   ``sqrt(trace([F^-1]_pp))``. We evaluate it at home for random sets of N landmarks,
+   with the noise of one view (the homing run compares two noisy views and averages
+   over many cycles with fresh features, so the bound is a reference, not a floor).
+5. ALV (average landmark vector, with a compass: the true current-from-home rotation)
+   beside our compass-free law, on the same features each cycle.
+6. The time of one ``homing_vector`` call for N = 3, 10, 100, 1000 (ring and all pairs).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from tools.benchmd import write_section  # noqa: E402
+from topo_nav.homing import HomingConfig, HomingController, HomingStep, alv_vector  # noqa: E402
+from topo_nav.homing import homing_vector  # noqa: E402
+from topo_nav.sim.kinematics import KinematicsConfig  # noqa: E402
+from topo_nav.sim.landmarks import (  # noqa: E402
+    LandmarkWorld,
+    body_bearings,
+    make_world,
+    pick_features,
+    sample_pose,
+)
+from topo_nav.sim.trials import (  # noqa: E402
+    LandmarkTrialConfig,
+    run_landmark_trials,
+    summarise_trials,
+)
+
+TRIALS = 100
+SEED = 0
+
+
+@dataclass(frozen=True)
+class AlvController:
+    """ALV baseline: ``alv_vector`` with a compass, the adaptive step of our controller
+    (the ALV difference is also dimensionless, ~ distance / range)."""
+
+    max_step: float
+    full_step: float = 0.15
+    needs_compass: bool = True
+
+    def step(self, current, home, current_from_home=None) -> HomingStep:
+        v = alv_vector(current, home, current_from_home)
+        n = float(np.linalg.norm(v))
+        s = v * (self.max_step * min(1.0, n / self.full_step) / n) if n > 0 else 0 * v
+        return HomingStep(v, s, np.zeros(0), 0.0, False)
+
+
+def run(
+    world_name: str,
+    scale: float = 100.0,
+    features: int | None = None,
+    pairs: str = "ring",
+    weighting: str = "linear",
+    kinematics: str = "holonomic",
+    noise_deg: float = 0.0,
+    outliers: float = 0.0,
+    controller=None,
+) -> dict:
+    dim = 2 if world_name == "paper2d" else 3
+    features = features or (3 if dim == 2 else 4)
+    world = make_world(world_name, np.random.default_rng(SEED), scale)
+    if controller is None:
+        controller = HomingController(
+            HomingConfig(pairs=pairs, weighting=weighting, max_step=scale / 20)
+        )
+    config = LandmarkTrialConfig(
+        features=features,
+        success_radius=scale / 100,
+        noise_rad=math.radians(noise_deg),
+        outliers=outliers,
+        kinematics=KinematicsConfig(kinematics),
+    )
+    results = run_landmark_trials(world, controller, config, TRIALS, SEED)
+    return summarise_trials(
+        results,
+        world=world_name,
+        dim=dim,
+        features=features,
+        iterations=config.iterations,
+        success_radius=scale / 100,
+        seed=SEED,
+    )
+
+
+def pct(x: float) -> str:
+    return f"{100 * x:.0f}%"
+
+
+def claim_table() -> tuple[str, list[float]]:
+    rows = [
+        "| world | robot | pairs | weighting | scale | success | final error median / max "
+        "(units of scale/100) | iterations to success median / max |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    rates = []
+    for world, kin in (("paper2d", "holonomic"), ("paper2d", "unicycle"), ("paper3d", "holonomic")):
+        for pairs in ("ring", "all"):
+            for weighting in ("linear", "cosine"):
+                for scale in (1.0, 100.0, 10000.0):
+                    s = run(world, scale, pairs=pairs, weighting=weighting, kinematics=kin)
+                    rates.append(s["success_rate"])
+                    unit = scale / 100
+                    fe, it = s["final_error"], s["iterations_to_success"]
+                    rows.append(
+                        f"| {world} | {kin} | {pairs} | {weighting} | {scale:g} | "
+                        f"{pct(s['success_rate'])} | {fe['median'] / unit:.3f} / "
+                        f"{fe['max'] / unit:.2f} | {it['median']} / {it['max']} |"
+                    )
+                    print(rows[-1], flush=True)
+    return "\n".join(rows), rates
+
+
+def crb_position(world: LandmarkWorld, position, ids, sigma: float) -> float:
+    """``sqrt(trace([F^-1]_pp))`` for bearings of landmarks ``ids`` seen from ``position``
+    with unknown heading (see the module docstring)."""
+    rel = world.landmarks[ids] - position
+    r = np.linalg.norm(rel, axis=1)
+    b = rel / r[:, None]
+    d = world.dim
+    fisher = np.zeros((d + 1, d + 1))
+    for bi, ri in zip(b, r, strict=True):
+        proj = (np.eye(d) - np.outer(bi, bi)) / ri
+        if d == 2:
+            rot = np.array([-bi[1], bi[0]])
+        else:
+            rot = np.cross([0.0, 0.0, 1.0], bi)
+        g = np.column_stack([-proj, -rot])
+        fisher += g.T @ g
+    cov = np.linalg.inv(fisher / sigma**2)
+    return float(math.sqrt(np.trace(cov[:d, :d])))
+
+
+def crb_median(world_name: str, features: int, noise_deg: float, samples: int = 2000) -> float:
+    rng = np.random.default_rng(SEED)
+    world = make_world(world_name, np.random.default_rng(SEED))
+    values = [
+        crb_position(
+            world,
+            sample_pose(world, rng).position,
+            pick_features(world.landmarks.shape[0], features, rng),
+            math.radians(noise_deg),
+        )
+        for _ in range(samples)
+    ]
+    return float(np.median(values))
+
+
+def time_homing_vector() -> str:
+    rng = np.random.default_rng(SEED)
+    rows = ["| N | ring (us) | all pairs (us) |", "|---|---|---|"]
+    for n in (3, 10, 100, 1000):
+        current, home = rng.normal(size=(2, n, 3))
+        cells = []
+        for pairs in ("ring", "all"):
+            reps = 2000 if (pairs == "ring" or n <= 100) else 30
+            homing_vector(current, home, pairs)
+            times = []
+            for _ in range(reps):
+                t0 = time.perf_counter_ns()
+                homing_vector(current, home, pairs)
+                times.append(time.perf_counter_ns() - t0)
+            cells.append(f"{np.median(times) / 1e3:.1f}")
+        rows.append(f"| {n} | {cells[0]} | {cells[1]} |")
+        print(rows[-1], flush=True)
+    return "\n".join(rows)
+
+
+def main() -> None:
+    t_start = time.monotonic()
+    claim, rates = claim_table()
+
+    noise_rows = [
+        "| world | features | pairs | final error median | p90 | success (r = 1) "
+        "| CRB median (one view) | ratio |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for world in ("paper2d", "paper3d"):
+        crb = crb_median(world, 20, 1.0)
+        for pairs in ("ring", "all"):
+            s = run(world, features=20, pairs=pairs, noise_deg=1.0)
+            fe = s["final_error"]
+            noise_rows.append(
+                f"| {world} | 20 | {pairs} | {fe['median']:.3f} | {fe['p90']:.3f} | "
+                f"{pct(s['success_rate'])} | {crb:.3f} | {fe['median'] / crb:.2f} |"
+            )
+            print(noise_rows[-1], flush=True)
+
+    out_rows = [
+        "| world | features | weighting | 10% wrong | 30% wrong |",
+        "|---|---|---|---|---|",
+    ]
+    for world, few in (("paper2d", 3), ("paper3d", 4)):
+        for features in (few, 20):
+            for weighting in ("linear", "cosine"):
+                cells = []
+                for frac in (0.1, 0.3):
+                    s = run(world, features=features, weighting=weighting, outliers=frac)
+                    cells.append(f"{pct(s['success_rate'])} (median {s['final_error']['median']:.2f})")
+                out_rows.append(f"| {world} | {features} | {weighting} | {cells[0]} | {cells[1]} |")
+                print(out_rows[-1], flush=True)
+
+    alv_rows = [
+        "| world | features | law | success | final error median | iterations median |",
+        "|---|---|---|---|---|---|",
+    ]
+    for world, few in (("paper2d", 3), ("paper3d", 4)):
+        for features in (few, 20):
+            for name in ("ours (no compass)", "ALV (compass)"):
+                ctl = AlvController(max_step=5.0) if name.startswith("ALV") else None
+                s = run(world, features=features, controller=ctl)
+                alv_rows.append(
+                    f"| {world} | {features} | {name} | {pct(s['success_rate'])} | "
+                    f"{s['final_error']['median']:.3f} | {s['iterations_to_success']['median']} |"
+                )
+                print(alv_rows[-1], flush=True)
+
+    timing = time_homing_vector()
+    elapsed = time.monotonic() - t_start
+    body = f"""## Homing core (issue 2)
+
+Landmark simulation: {TRIALS} trials per row, 50 iterations, seed {SEED}, max step =
+scale/20, success = within scale/100 of home after the last iteration (1 unit at scale
+100: the paper's claim), features picked afresh every cycle, random start heading,
+bearings in the robot's frame only. Default settings (adaptive step) in every row.
+
+### The paper's claim: 3 features in 2D, 4 in 3D
+
+{claim}
+
+All rows: {pct(min(rates))} to {pct(max(rates))} success. With 3 features ring and all
+pairs are the same set. Results are identical across scales (the law is exactly scale
+invariant). Failures are long trials from a far corner to a home near a corner: there
+the per-cycle direction from 3-4 random features is right on average (the mean of its
+unit vector points home to within a degree) but scattered (mean cosine about 0.35), so
+50 steps of scale/20 do not always cover the distance.
+
+### 1 degree of bearing noise, 20 features; against the Cramér–Rao bound
+
+{chr(10).join(noise_rows)}
+
+CRB: single-view bound on the position from the same number of bearings with 1 degree
+of noise and unknown heading (formula in the tool's docstring), median over random
+homes and feature sets.
+
+### Wrong correspondences (a fraction of current rows replaced by other landmarks)
+
+{chr(10).join(out_rows)}
+
+What we do about outliers here: use more features per cycle, so a wrong row is outvoted
+(a wrong row adds a bounded error to 1-2 pairs of the ring). With images, RANSAC rejects
+them before the controller (`topo_nav.epipolar`, `tools/bench_outliers.py`).
+
+### ALV (with a compass) beside ours (no compass)
+
+{chr(10).join(alv_rows)}
+
+### Time of one `homing_vector` call (3D bearings, median)
+
+{timing}
+
+Whole benchmark: {elapsed:.0f} s.
+"""
+    write_section("homing", body)
+    print(f"done in {elapsed:.0f} s")
+
+
+if __name__ == "__main__":
+    main()

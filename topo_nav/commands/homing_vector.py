@@ -1,0 +1,121 @@
+"""``topo-nav homing-vector``: the direction to home from two photographs."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+METHOD_CHOICES = (
+    "auto",
+    "bisector",
+    "bisector-all",
+    "epipolar",
+    "epipolar-refined",
+    "five-point",
+)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``homing-vector``."""
+    p = subparsers.add_parser(
+        "homing-vector",
+        help="direction to home from a current and a home image",
+        description=(
+            "Match the two images and print the direction from the current camera toward "
+            "the home camera, as a unit vector in the current camera's frame (OpenCV's "
+            "optical frame for pinhole and fisheye cameras, REP 103 body frame for "
+            "equirectangular panoramas)."
+        ),
+    )
+    p.add_argument("current", metavar="CURRENT_IMAGE")
+    p.add_argument("home", metavar="HOME_IMAGE")
+    p.add_argument(
+        "--camera",
+        required=True,
+        metavar="CALIB_FILE|equirect",
+        help="calibration file (OpenCV YAML/JSON, ours), or equirect / fisheye150[:WxH]",
+    )
+    p.add_argument(
+        "--method",
+        choices=METHOD_CHOICES,
+        default="auto",
+        help="bisector: the paper's law; epipolar: from the essential matrix; "
+        "epipolar-refined / five-point: see topo_nav.direction; auto (default): the "
+        "method that measured best for this kind of camera (five-point for pinhole and "
+        "fisheye, bisector for panoramas)",
+    )
+    p.add_argument("--detector", choices=("orb", "sift"), default="orb")
+    p.add_argument("--features", type=int, default=1000, help="keypoints per image (1000)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the RANSAC samples")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run)
+
+
+def read_image(path: str) -> np.ndarray:
+    """A colour image (BGR uint8); ``InputError`` naming the file when it cannot be read."""
+    import cv2
+
+    if not Path(path).is_file():
+        raise InputError(f"image {path} not found")
+    img = cv2.imread(path, cv2.IMREAD_COLOR)
+    if img is None:
+        raise InputError(f"image {path} is not an image OpenCV can read")
+    return img
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``homing-vector``; exit code 1 when no direction could be estimated."""
+    from ..calibration import load_camera
+    from ..direction import best_method_for, direction_from_views
+    from ..features import FeatureConfig
+    from ..vision import VisionConfig, features_and_bearings
+
+    current = read_image(args.current)
+    home = read_image(args.home)
+    if current.shape != home.shape:
+        raise InputError(
+            f"the images differ in size: {args.current} is {current.shape[1]}x{current.shape[0]}, "
+            f"{args.home} is {home.shape[1]}x{home.shape[0]}"
+        )
+    h, w = current.shape[:2]
+    camera = load_camera(args.camera, image_size=(w, h))
+    if (camera.width, camera.height) != (w, h):
+        raise InputError(
+            f"camera {args.camera} is for {camera.width}x{camera.height} images, "
+            f"the images are {w}x{h}"
+        )
+    if args.features < 8:
+        raise InputError(f"--features must be at least 8, got {args.features}")
+    config = VisionConfig(
+        features=FeatureConfig(detector=args.detector, max_features=args.features)
+    )
+    method = best_method_for(camera) if args.method == "auto" else args.method
+    cf, cb = features_and_bearings(current, camera, config)
+    hf, hb = features_and_bearings(home, camera, config)
+    rng = np.random.default_rng(args.seed)
+    est = direction_from_views(cf, cb, hf, hb, method, rng, config)
+    vector = None if est.vector is None else (est.vector @ camera.body_from_camera).tolist()
+    if args.json:
+        print(
+            json.dumps(
+                {"vector": vector, "matches": est.matches, "inliers": est.inliers, "method": method}
+            )
+        )
+    elif vector is not None:
+        frame = (
+            "body (x forward, y left, z up)"
+            if np.allclose(camera.body_from_camera, np.eye(3))
+            else ("optical (x right, y down, z forward)")
+        )
+        print(f"home direction  [{vector[0]:+.4f}, {vector[1]:+.4f}, {vector[2]:+.4f}]  ({frame})")
+        print(f"method {method}, matches {est.matches}, inliers {est.inliers}")
+    if vector is None:
+        print(f"topo-nav: no home direction: {est.reason}", file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,185 @@
+"""``topo-nav map build`` and ``topo-nav map info``: make a topological map, describe one."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+from dataclasses import asdict, replace
+from pathlib import Path
+from typing import Any
+
+from ..errors import InputError
+from ..sim.floorplan import PRESETS
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``map build`` and ``map info``."""
+    from ..runlog import add_log_arguments
+
+    parser = subparsers.add_parser("map", help="build a topological map or describe one")
+    sub = parser.add_subparsers(dest="map_command", required=True, metavar="ACTION")
+
+    b = sub.add_parser(
+        "build",
+        help="build a map from a simulated teach run, a folder of images or an MCAP bag",
+        description="Build a topological map: keyframes chosen from the images, "
+        "sequential edges, verified loop closures, and the place index.",
+    )
+    src = b.add_mutually_exclusive_group(required=True)
+    src.add_argument("--world", choices=sorted(PRESETS), help="teach run through a rendered world")
+    src.add_argument("--images", type=Path, metavar="DIR", help="a folder of images (name order)")
+    src.add_argument("--mcap", type=Path, metavar="FILE", help="an MCAP file (ROS 2 bag)")
+    b.add_argument("--poses", type=Path, metavar="FILE", help="poses.csv for --images")
+    b.add_argument("--topic", metavar="NAME", help="image topic of --mcap")
+    b.add_argument("--pose-topic", metavar="NAME", help="geometry_msgs/PoseStamped topic of --mcap")
+    b.add_argument(
+        "--camera",
+        metavar="CALIB",
+        help="calibration file or name (equirect[:WxH], fisheye150[:WxH]); "
+        "required with --images/--mcap, default equirect:512x256 with --world",
+    )
+    b.add_argument("--out", required=True, type=Path, metavar="DIR", help="map directory to write")
+    b.add_argument("--step", type=float, default=0.1, help="--world: metres between frames (0.1)")
+    b.add_argument(
+        "--motion",
+        choices=("planar", "general"),
+        default=None,
+        help="outlier model: planar (ground robot; default with --world) or general 3-D "
+        "motion (default with --images/--mcap)",
+    )
+    b.add_argument("--features", type=int, default=None, metavar="N", help="features per image")
+    b.add_argument("--keyframes", action="store_true", help="also write keyframes/<id>.jpg")
+    b.add_argument("--seed", type=int, default=0, help="seed of image noise and RANSAC")
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    add_log_arguments(b)
+    b.set_defaults(func=run_build)
+
+    i = sub.add_parser("info", help="nodes, edges, loop closures, camera and size of a map")
+    i.add_argument("map", type=Path, metavar="MAP", help="map directory")
+    i.add_argument("--json", action="store_true", help="print one JSON object")
+    i.set_defaults(func=run_info)
+
+
+def _source(args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
+    """The frame source, the camera and a description of the source."""
+    from ..calibration import load_camera
+    from ..sources import ImageFolderSource, McapSource, SimSource
+
+    if args.world:
+        from ..sim.floorplan import make_world
+
+        camera = load_camera(args.camera or "equirect:512x256")
+        world = make_world(args.world)
+        source = SimSource(world, camera, step=args.step, seed=args.seed)
+        return source, camera, {"kind": "world", "world": args.world, "step": args.step}
+    if not args.camera:
+        raise InputError("--camera CALIB is required with --images and --mcap")
+    camera = load_camera(args.camera)
+    if args.images:
+        if args.topic or args.pose_topic:
+            raise InputError("--topic and --pose-topic go with --mcap, not --images")
+        source = ImageFolderSource(args.images, args.poses)
+        return source, camera, {"kind": "images", "images": str(args.images)}
+    if not args.topic:
+        raise InputError("--topic NAME is required with --mcap")
+    if args.poses:
+        raise InputError("--poses goes with --images; use --pose-topic with --mcap")
+    source = McapSource(args.mcap, args.topic, args.pose_topic)
+    return source, camera, {"kind": "mcap", "mcap": str(args.mcap), "topic": args.topic}
+
+
+def builder_config(args: argparse.Namespace) -> Any:
+    """The :class:`MapBuilderConfig` the flags ask for."""
+    from ..mapping import MapBuilderConfig
+
+    cfg = MapBuilderConfig(seed=args.seed)
+    planar = (args.motion or ("planar" if args.world else "general")) == "planar"
+    vision = replace(cfg.vision, planar=planar)
+    if args.features is not None:
+        if args.features < 1:
+            raise InputError(f"--features must be a positive count, got {args.features}")
+        vision = replace(vision, features=replace(vision.features, max_features=args.features))
+    return replace(cfg, vision=vision)
+
+
+def run_build(args: argparse.Namespace) -> int:
+    """Run ``map build``."""
+    from ..mapping import MapBuilder
+    from ..progress import progress
+    from ..records import WorldRecord
+    from ..runlog import open_run_log
+    from ..topomap import save_map
+
+    source, camera, described = _source(args)
+    config = builder_config(args)
+    run_config = {"source": described, "out": str(args.out), "builder": asdict(config)}
+    with open_run_log(args, "map build", run_config, args.seed) as observer:
+        if args.world:
+            w = source.world
+            observer(WorldRecord(w.name, 2, walls_xy=w.walls_xy, wall_height=w.wall_height))
+        builder = MapBuilder(camera, config, observer, meta={"source": described})
+        for frame in progress(source, total=len(source), label="map build", enabled=not args.json):
+            builder.add(frame)
+        m = builder.finish()
+    save_map(m, args.out, keyframes=args.keyframes)
+    result = {
+        "map": str(args.out),
+        "nodes": len(m),
+        "edges": m.graph.number_of_edges(),
+        "loop_closures": len(m.loop_closures()),
+        "frames": builder.frames,
+    }
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(
+            f"map {result['map']}: {result['nodes']} nodes, {result['edges']} edges "
+            f"({result['loop_closures']} loop closures) from {result['frames']} frames"
+        )
+    return 0
+
+
+def map_info(path: Path) -> dict[str, Any]:
+    """The ``map info --json`` object of the map directory ``path``."""
+    from ..topomap import load_map
+
+    m = load_map(path)
+    feats = [len(m.snapshot(n)) for n in m.nodes]
+    return {
+        "map": str(path),
+        "nodes": len(m),
+        "edges": m.graph.number_of_edges(),
+        "loop_closures": len(m.loop_closures()),
+        "camera": m.camera_dict(),
+        "bytes": m.bytes_on_disk(path),
+        "features_per_node": {
+            "median": statistics.median(feats) if feats else 0,
+            "min": min(feats, default=0),
+            "max": max(feats, default=0),
+        },
+        "edge_list": [[a, b] for a, b in m.edges()],
+        "node_poses": {n: [float(v) for v in p] for n, p in m.node_poses().items()},
+    }
+
+
+def run_info(args: argparse.Namespace) -> int:
+    """Run ``map info``."""
+    info = map_info(args.map)
+    if args.json:
+        print(json.dumps(info))
+        return 0
+    cam = info["camera"]
+    f = info["features_per_node"]
+    lines = [
+        f"map          {info['map']}",
+        f"nodes        {info['nodes']}",
+        f"edges        {info['edges']} ({info['loop_closures']} loop closures)",
+        f"features     median {f['median']:g} per node (min {f['min']}, max {f['max']})",
+        f"camera       {cam.get('model', '?')} {cam.get('width', '?')} x {cam.get('height', '?')}",
+        f"ground truth {len(info['node_poses'])} of {info['nodes']} nodes have a pose",
+        f"size         {info['bytes'] / 1e6:.2f} MB",
+    ]
+    sys.stdout.write("\n".join(lines) + "\n")
+    return 0

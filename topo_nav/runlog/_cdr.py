@@ -1,0 +1,145 @@
+"""A fast CDR (little-endian) encoder for the log's own message definitions.
+
+``mcap_ros2`` encodes numeric arrays one element at a time in Python (about 1 us per
+number), which made a cycle with 1,000 keypoints cost ~5 ms to log. This encoder
+writes each numeric array with one ``numpy.tobytes`` and produces the same bytes
+(tests compare it with ``mcap_ros2``'s encoder on every message type). It knows only
+what the log uses: primitives, strings, nested messages, dynamic and fixed arrays.
+"""
+
+from __future__ import annotations
+
+import re
+import struct
+from functools import cache
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ._schemas import _short, definition
+
+_SIZES = {
+    "bool": 1,
+    "byte": 1,
+    "char": 1,
+    "int8": 1,
+    "uint8": 1,
+    "int16": 2,
+    "uint16": 2,
+    "int32": 4,
+    "uint32": 4,
+    "float32": 4,
+    "int64": 8,
+    "uint64": 8,
+    "float64": 8,
+}
+_DTYPES = {
+    "bool": "<u1",
+    "byte": "<u1",
+    "char": "<i1",
+    "int8": "<i1",
+    "uint8": "<u1",
+    "int16": "<i2",
+    "uint16": "<u2",
+    "int32": "<i4",
+    "uint32": "<u4",
+    "float32": "<f4",
+    "int64": "<i8",
+    "uint64": "<u8",
+    "float64": "<f8",
+}
+_STRUCT = {k: struct.Struct("<" + np.dtype(v).char) for k, v in _DTYPES.items()}
+_U32 = struct.Struct("<I")
+
+
+class Field(NamedTuple):
+    name: str
+    base: str  # primitive name, "string", or "pkg/Type"
+    array: int | None  # None: scalar; -1: dynamic array; n: fixed array of n
+    default: Any
+
+
+@cache
+def fields(name: str) -> tuple[Field, ...]:
+    """The fields of a message (constants skipped), types resolved to ``pkg/Type``."""
+    short = _short(name)
+    package = short.split("/")[0]
+    out = []
+    for line in definition(short).splitlines():
+        tokens = line.split("#", 1)[0].split()
+        if len(tokens) < 2 or "=" in tokens[1]:
+            continue
+        ftype, fname = tokens[0], tokens[1]
+        m = re.match(r"^([^\[]+)(\[(\d*)\])?$", ftype)
+        if m is None:
+            raise ValueError(f"cannot parse field type {ftype!r} of {short}")
+        base, bracket, size = m.group(1), m.group(2), m.group(3)
+        array = None if bracket is None else (int(size) if size else -1)
+        if base not in _SIZES and base != "string":
+            base = _short(base if "/" in base else f"{package}/{base}")
+            if base.endswith("/Header"):
+                base = "std_msgs/Header"
+        default: Any = None
+        if len(tokens) > 2 and array is None and base in _SIZES:
+            default = float(tokens[2]) if "float" in base else int(tokens[2])
+        out.append(Field(fname, base, array, default))
+    return tuple(out)
+
+
+def encode(name: str, msg: dict[str, Any]) -> bytes:
+    """CDR bytes of ``msg`` (a dict, missing fields take their defaults)."""
+    buf = bytearray(b"\x00\x01\x00\x00")
+    _write(buf, _short(name), msg)
+    return bytes(buf)
+
+
+def _align(buf: bytearray, size: int) -> None:
+    pad = -(len(buf) - 4) % size
+    if pad:
+        buf += b"\0" * pad
+
+
+def _string(buf: bytearray, value: Any) -> None:
+    data = str(value if value is not None else "").encode()
+    _align(buf, 4)
+    buf += _U32.pack(len(data) + 1)
+    buf += data
+    buf += b"\0"
+
+
+def _write(buf: bytearray, name: str, msg: Any) -> None:
+    for f in fields(name):
+        value = msg.get(f.name) if isinstance(msg, dict) else getattr(msg, f.name, None)
+        if f.array is None:
+            if f.base == "string":
+                _string(buf, value)
+            elif f.base in _SIZES:
+                size = _SIZES[f.base]
+                if size > 1:
+                    _align(buf, size)
+                if value is None:
+                    value = f.default if f.default is not None else 0
+                cast = float if "float" in f.base else int
+                buf += _STRUCT[f.base].pack(cast(value))
+            else:
+                _write(buf, f.base, value if value is not None else {})
+            continue
+        items = value if value is not None else []
+        if f.array == -1:
+            _align(buf, 4)
+            buf += _U32.pack(len(items))
+        elif len(items) != f.array:
+            raise ValueError(f"{name}.{f.name} needs {f.array} values, got {len(items)}")
+        if f.base in ("uint8", "byte") and isinstance(items, bytes | bytearray | memoryview):
+            buf += items
+        elif f.base in _SIZES:
+            if len(items):
+                if _SIZES[f.base] > 1:
+                    _align(buf, _SIZES[f.base])
+                buf += np.asarray(items).astype(_DTYPES[f.base], copy=False).tobytes()
+        elif f.base == "string":
+            for item in items:
+                _string(buf, item)
+        else:
+            for item in items:
+                _write(buf, f.base, item)
