@@ -39,7 +39,7 @@ def test_check_pair_bearings_minimum_counts():
         check_pair_bearings(np.eye(2), np.eye(2))
     with pytest.raises(ValueError, match="3D homing needs at least 4 landmarks, got 3"):
         check_pair_bearings(np.eye(3), np.eye(3))
-    c, h = check_pair_bearings(2 * np.ones((4, 3)), np.ones((4, 3)))
+    c, _ = check_pair_bearings(2 * np.ones((4, 3)), np.ones((4, 3)))
     np.testing.assert_allclose(np.linalg.norm(c, axis=1), 1.0)
 
 

@@ -235,3 +235,17 @@ def test_camera_from_dict_names_the_field() -> None:
         camera_from_dict({"model": "pinhole", "width": 10, "height": 10})
     with pytest.raises(ValueError, match="'height' is missing"):
         camera_from_dict({"model": "equirectangular", "width": 10})
+
+
+def test_pinhole_rays_past_the_distortion_fold_are_not_visible() -> None:
+    # k1 = -0.5, k2 = 0.1: r (1 + k1 r^2 + k2 r^4) stops growing at r = 1 (45 degrees)
+    cam = Pinhole(640, 480, [[500, 0, 319.5], [0, 500, 239.5], [0, 0, 1]], [-0.5, 0.1, 0, 0, 0])
+    px, vis = cam.pixels_from_bearings([[0.5, 0, 1], [1.2, 0, 1], [3.0, 0, 1]])
+    assert vis[0] and not vis[1] and not vis[2]
+    assert 0 <= px[1, 0] < 640  # it would land inside the image, folded back
+    np.testing.assert_allclose(cam.bearings_from_pixels(px[:1]), [[0.5, 0, 1] / np.hypot(0.5, 1)])
+
+
+def test_equirect_zero_rows_are_not_visible() -> None:
+    _, vis = Equirectangular(64, 32).pixels_from_bearings([[0, 0, 0], [0, 0, 2]])
+    np.testing.assert_array_equal(vis, [False, True])

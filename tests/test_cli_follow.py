@@ -10,7 +10,13 @@ import pytest
 from topo_nav.camera import Equirectangular
 from topo_nav.cli import main
 from topo_nav.sim.floorplan import make_world
-from topo_nav.teach_repeat import follow_in_sim, lateral_errors, route_map, teach_poses
+from topo_nav.teach_repeat import (
+    follow_in_sim,
+    lateral_errors,
+    map_fits_world,
+    route_map,
+    teach_poses,
+)
 from topo_nav.topomap import save_map
 
 
@@ -109,3 +115,9 @@ def test_lateral_errors_measure_distance_to_the_polyline():
     taught = np.array([[0.0, 0.0, 1.0], [2.0, 0.0, 1.0], [2.0, 2.0, 1.0]])
     path = np.array([[1.0, 0.3, 1.0], [2.5, 1.0, 1.0], [-1.0, 0.0, 1.0]])
     np.testing.assert_allclose(lateral_errors(path, taught), [0.3, 0.5, 1.0])
+
+
+def test_a_map_goes_stale_when_the_world_looks_different(room_map):
+    m, _ = room_map
+    assert map_fits_world(m, make_world("room"))
+    assert not map_fits_world(m, make_world("room", seed=7))

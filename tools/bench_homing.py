@@ -10,9 +10,9 @@ What it measures (issue 2 §5):
    and 10,000 with ``max_step = scale / 20`` and otherwise default settings.
 2. 1 degree of bearing noise with 20 features: the median final error.
 3. Wrong correspondences (10% and 30% of the rows): success with the paper's 3 / 4
-   features and with 20 features (what we do about outliers in the landmark simulation:
-   use more features, so that a wrong row is outvoted; the vision pipeline rejects
-   outliers with RANSAC before the controller, see ``tools/bench_outliers.py``).
+   features and with 20 features. (More features do not help: see the section text.
+   The vision pipeline rejects outliers with RANSAC before the controller, see
+   ``tools/bench_outliers.py``.)
 4. The final error against the Cramér–Rao bound for the same bearings and noise.
    Unknowns: the position ``p`` (d values) and the heading ``psi`` (yaw). Measurement i
    is the unit bearing ``b_i = R(psi)^T (l_i - p) / r_i`` of a known landmark ``l_i`` at
@@ -41,18 +41,22 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from tools.benchmd import write_section  # noqa: E402
-from topo_nav.homing import HomingConfig, HomingController, HomingStep, alv_vector  # noqa: E402
-from topo_nav.homing import homing_vector  # noqa: E402
-from topo_nav.sim.kinematics import KinematicsConfig  # noqa: E402
-from topo_nav.sim.landmarks import (  # noqa: E402
+from tools.benchmd import write_section
+from topo_nav.homing import (
+    HomingConfig,
+    HomingController,
+    HomingStep,
+    alv_vector,
+    homing_vector,
+)
+from topo_nav.sim.kinematics import KinematicsConfig
+from topo_nav.sim.landmarks import (
     LandmarkWorld,
-    body_bearings,
     make_world,
     pick_features,
     sample_pose,
 )
-from topo_nav.sim.trials import (  # noqa: E402
+from topo_nav.sim.trials import (
     LandmarkTrialConfig,
     run_landmark_trials,
     summarise_trials,
@@ -182,7 +186,7 @@ def time_homing_vector() -> str:
     rng = np.random.default_rng(SEED)
     rows = ["| N | ring (us) | all pairs (us) |", "|---|---|---|"]
     for n in (3, 10, 100, 1000):
-        current, home = rng.normal(size=(2, n, 3))
+        current, home = rng.normal(size=(2, n, 2))
         cells = []
         for pairs in ("ring", "all"):
             reps = 2000 if (pairs == "ring" or n <= 100) else 30
@@ -228,7 +232,9 @@ def main() -> None:
                 cells = []
                 for frac in (0.1, 0.3):
                     s = run(world, features=features, weighting=weighting, outliers=frac)
-                    cells.append(f"{pct(s['success_rate'])} (median {s['final_error']['median']:.2f})")
+                    cells.append(
+                        f"{pct(s['success_rate'])} (median {s['final_error']['median']:.2f})"
+                    )
                 out_rows.append(f"| {world} | {features} | {weighting} | {cells[0]} | {cells[1]} |")
                 print(out_rows[-1], flush=True)
 
@@ -279,15 +285,18 @@ homes and feature sets.
 
 {chr(10).join(out_rows)}
 
-What we do about outliers here: use more features per cycle, so a wrong row is outvoted
-(a wrong row adds a bounded error to 1-2 pairs of the ring). With images, RANSAC rejects
-them before the controller (`topo_nav.epipolar`, `tools/bench_outliers.py`).
+What we do about outliers: in the landmark simulation, nothing yet, and the table shows
+that more features do not outvote them: with the linear law a wrong row brings an error
+of up to pi to its pairs and dominates V, and 20 features carry about 2 wrong rows in
+every cycle at 10%. The mitigation is upstream: with images, RANSAC on the epipolar
+constraint rejects wrong matches before the controller (`topo_nav.epipolar`,
+`tools/bench_outliers.py`). A robust weighting inside the law is still to do.
 
 ### ALV (with a compass) beside ours (no compass)
 
 {chr(10).join(alv_rows)}
 
-### Time of one `homing_vector` call (3D bearings, median)
+### Time of one `homing_vector` call (2D bearings, median)
 
 {timing}
 

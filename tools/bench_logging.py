@@ -85,8 +85,13 @@ class OrbCycle:
 
 def bench_orb(cycles: int, log: RunLog) -> dict[str, list[float]]:
     cycle = OrbCycle()
+    base = cycle.view.astype(np.int16)
+    rng = np.random.default_rng(0)
     out: dict[str, list[float]] = {"off": [], "on": [], "jpeg": [], "write": []}
     for k in range(cycles):
+        # Pixel noise (sigma 3 grey levels) so that no two frames are the same.
+        noise = rng.normal(0.0, 3.0, size=base.shape).astype(np.int16)
+        cycle.view = np.clip(base + noise, 0, 255).astype(np.uint8)
         t0 = time.perf_counter()
         cycle()
         t1 = time.perf_counter()
@@ -128,6 +133,7 @@ def bench_vision(cycles: int, log: RunLog) -> dict[str, list[float]]:
             t0 = time.perf_counter()
             run_vision_trial(world, camera, controller, vision, config, rng, observer, trial)
             out[key].append((time.perf_counter() - t0) / per_trial)
+    out["cycles"] = [per_trial * len(out["on"])]
     return out
 
 
@@ -148,7 +154,8 @@ def main() -> int:
                 res = bench(args.cycles, log)
                 n = log.messages
             size = path.stat().st_size
-            rows.append((name, res, size, len(res["on"])))
+            count = int(res.pop("cycles", [len(res["on"])])[0])
+            rows.append((name, res, size, count))
             print(name, f"off {ms(res['off']):.2f} ms  on {ms(res['on']):.2f} ms", n, size)
     lines = [
         "## Cost of logging (`tools/bench_logging.py`)",
@@ -159,7 +166,10 @@ def main() -> int:
         "`orb` is ORB (1000 features) on a rendered 512 x 256 frame plus a ratio-test match, "
         "without rendering. Logging adds the JPEG encode of the frame (quality 80) and the "
         "RunLog write of the whole CycleRecord (image, keypoints, matched pixels, homing "
-        "state, pose, command; zstd chunks, flushed every 0.5 s).",
+        "state, pose, command; zstd chunks, flushed every 0.5 s). The `orb` frames get "
+        "fresh pixel noise (sigma 3) each cycle so that no two JPEGs are alike; the "
+        "`vision` loop renders with its own view noise, which makes its JPEGs large. "
+        "`vision` times whole 10-cycle trials, alternating with and without the log.",
         "",
         "| cycle | cycles | without log (ms) | with log (ms) | ratio | log size per cycle |",
         "|---|---:|---:|---:|---:|---:|",

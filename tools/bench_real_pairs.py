@@ -165,9 +165,12 @@ def main(argv: list[str] | None = None) -> int:
             f"lies within {np.median(off_axis):.0f} deg of the optical axis (median; 90 = "
             "perpendicular), while the true directions lie "
             f"{np.median(truth_off_axis):.0f} deg from it, since a hand-held camera mostly "
-            "moves sideways to its view. The law's convergence argument needs landmarks "
-            "around the robot, so that the pair vectors span every direction; with a "
-            "panorama they do. For forward-looking cameras the follower should use "
+            "moves sideways to its view. The paper's convergence argument (Sec. IV) uses "
+            "landmarks that surround the robot: the ring's separation angles then add up to "
+            "a constant wherever the robot is, and the bisectors form a basis of every "
+            "direction. "
+            "A panorama sees that; a 60-degree view does not. For forward-looking cameras "
+            "the follower should use "
             "`five-point` (`topo_nav.direction.best_method_for`).",
             "",
         ]
@@ -252,9 +255,14 @@ def rendered_section(args: argparse.Namespace, methods: list[str], config: Visio
             "",
             *rows,
             "",
-            "The bisector law's vector is a control law, not a fit of the direction: it is "
-            "what the paper's controller follows, and it shrinks to zero at home, where the "
-            "essential-matrix directions are undefined.",
+            "With a panorama the bisector law points home within 45 deg in most pairs, as the "
+            "paper's argument predicts, but the essential-matrix direction is more accurate "
+            "still when the views match; the law's vector is a control law rather than a fit "
+            "of the direction, and it shrinks to zero at home, where the essential-matrix "
+            "direction is undefined. Which serves a closed loop better is for the homing and "
+            "route-following benchmarks to settle (`topo_nav.direction.best_method_for` "
+            "keeps the paper's law for panoramas). With the 150-degree fisheye the features "
+            "lie ahead again and `five-point` / `epipolar-refined` win, as on the real images.",
         ]
     )
 

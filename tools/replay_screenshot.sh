@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Render a run's replay to a PNG without a display.
 #
-#   tools/replay_screenshot.sh RUN.mcap|RUN.rrd OUT.png [WIDTHxHEIGHT] [-- replay args...]
+#   tools/replay_screenshot.sh RUN.mcap|RUN.rrd OUT.png [WIDTHxHEIGHT] [--at cycle=N|time=S]
+#                              [-- replay args...]
 #
+# --at puts the time cursor there (default: the end of the run).
 # An .mcap is first replayed to a temporary .rrd with `topo-nav replay --save`
 # (arguments after `--`, e.g. `-- --seek lost`, go to that command). A headless rerun
 # viewer on Mesa's software Vulkan (lavapipe) then opens the .rrd; the script waits
@@ -13,16 +15,21 @@
 set -euo pipefail
 
 if [[ $# -lt 2 ]]; then
-    sed -n '2,12p' "$0" >&2
+    sed -n '2,15p' "$0" >&2
     exit 2
 fi
 input=$1
 out=$2
 shift 2
 size=1600x900
-if [[ $# -gt 0 && $1 != "--" ]]; then
+if [[ $# -gt 0 && $1 != "--" && $1 != "--at" ]]; then
     size=$1
     shift
+fi
+at=""
+if [[ $# -gt 1 && $1 == "--at" ]]; then
+    at=$2
+    shift 2
 fi
 [[ $# -gt 0 && $1 == "--" ]] && shift
 
@@ -48,7 +55,7 @@ esac
 mkdir -p "$(dirname "$out")"
 
 VK_ICD_FILENAMES=$icd WGPU_BACKEND=vulkan "$bin/python" - "$bin/rerun" "$(realpath "$rrd")" \
-    "$(realpath -m "$out")" "$size" "$tmp/rerun.log" <<'EOF'
+    "$(realpath -m "$out")" "$size" "$tmp/rerun.log" "$at" <<'EOF'
 import socket
 import subprocess
 import sys
@@ -56,7 +63,7 @@ import time
 
 from rerun.experimental import ViewerClient
 
-rerun, rrd, out, size, log = sys.argv[1:6]
+rerun, rrd, out, size, log, at = sys.argv[1:7]
 with socket.socket() as s:
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
@@ -84,6 +91,12 @@ try:
         if time.monotonic() > deadline:
             sys.exit("replay_screenshot: the recording did not load")
         time.sleep(0.2)
+    if at:
+        timeline, _, value = at.partition("=")
+        if timeline == "time":
+            client.set_time("time", duration=float(value), play_state="paused")
+        else:
+            client.set_time(timeline, sequence=int(value), play_state="paused")
     # Start-up notifications (software rasterizer, adapter) fade after ~10 s.
     time.sleep(max(2.0, 11.0 - (time.monotonic() - started)))
     client.save_screenshot(out)

@@ -368,6 +368,12 @@ class Pinhole(_Camera):
         full[: d.size] = d
         full.setflags(write=False)
         object.__setattr__(self, "D", full)
+        # radial distortion folds back beyond some radius: rays past it are not imaged
+        k1, k2, k3 = full[0], full[1], full[4]
+        r_max = _monotonic_limit(
+            lambda r: 1 + r * r * (3 * k1 + r * r * (5 * k2 + r * r * 7 * k3)), 20.0
+        )
+        object.__setattr__(self, "_max_radius", r_max)
 
     def _key(self) -> tuple[Any, ...]:
         return (int(self.width), int(self.height), self.K.tobytes(), self.D.tobytes())
@@ -408,7 +414,8 @@ class Pinhole(_Camera):
         u = k[0, 0] * xy[:, 0] + k[0, 1] * xy[:, 1] + k[0, 2] + PIXEL_CENTRE
         v = k[1, 1] * xy[:, 1] + k[1, 2] + PIXEL_CENTRE
         px = np.stack([u, v], axis=1)
-        return px, front & np.all(np.isfinite(px), axis=1) & self.in_image(px)
+        inside = np.hypot(r[:, 0], r[:, 1]) <= self._max_radius * z  # type: ignore[attr-defined]
+        return px, front & inside & np.all(np.isfinite(px), axis=1) & self.in_image(px)
 
 
 Camera = Equirectangular | Fisheye | Pinhole

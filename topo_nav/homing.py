@@ -163,7 +163,16 @@ class HomingStep:
 
 @dataclass(frozen=True)
 class HomingController:
-    """Turns matched bearings into a step toward home; stateless, one cycle per call."""
+    """Turns matched bearings into a step toward home; stateless, one cycle per call.
+
+    Stateless on purpose: in the landmark simulation (3-4 random features per cycle,
+    300 trials per variant) none of the small states we tried measured better than
+    this law: momentum on the step direction (EMA of unit steps, 0.3-0.8), a geometric
+    mean of the error proxy over 3 cycles, a cap on step growth (x1.5-2 per cycle), an
+    Rprop-like gain cut on direction reversals, and full-step thresholds of 0.05-0.3
+    rad all gave equal or lower success. Momentum also assumes the robot's frame does
+    not turn between cycles, which a unicycle breaks.
+    """
 
     config: HomingConfig = field(default_factory=HomingConfig)
 

@@ -15,6 +15,7 @@ the demo.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -35,6 +36,7 @@ from .topomap import TopoMap
 from .vision import VisionConfig, snapshot_from_image
 
 DEFAULT_HEIGHT = 1.0  # camera height of the ground robot, metres
+log = logging.getLogger(__name__)
 
 
 def route_map(
@@ -291,7 +293,9 @@ def ensure_world_map(
 ) -> tuple[TopoMap, bool]:
     """The map at ``path``, built from the world's simulated teach run when missing.
 
-    The same build as ``topo-nav map build --world WORLD --out PATH`` (equirectangular
+    A saved map whose snapshots no longer match the world's rendering (the textures
+    changed since it was built, see :func:`map_fits_world`) is rebuilt too. The build
+    is the one of ``topo-nav map build --world WORLD --out PATH`` (equirectangular
     512 x 256 camera, a frame every 0.1 m, planar motion). Returns the map and whether
     it was built now.
     """
@@ -302,9 +306,12 @@ def ensure_world_map(
     from .topomap import save_map
 
     p = Path(path)
-    if (p / "map.json").exists() and not rebuild:
-        return load_map_dir(p), False
     w = make_world(world)
+    if (p / "map.json").exists() and not rebuild:
+        m = load_map_dir(p)
+        if map_fits_world(m, w):
+            return m, False
+        log.warning("map %s no longer matches world %r (rebuilt textures?): rebuilding", p, world)
     camera = Equirectangular(512, 256)
     source = SimSource(w, camera, step=0.1, seed=seed)
     described = {"kind": "world", "world": world, "step": 0.1}
@@ -315,6 +322,37 @@ def ensure_world_map(
     m = builder.finish()
     save_map(m, p)
     return m, True
+
+
+def map_fits_world(m: TopoMap, world: World, nodes: int = 3, min_ratio: float = 0.5) -> bool:
+    """Whether views rendered at a few nodes' taught poses still match their snapshots.
+
+    A map is tied to the world's appearance; when the renderer or the textures change
+    it goes stale. This renders ``nodes`` evenly spread nodes at their ground-truth
+    poses and asks that the verified matches reach ``min_ratio`` of what a fresh
+    snapshot of the same view gets against a second render of it (noise included).
+    Maps without poses are taken as they are.
+    """
+    poses = m.node_poses()
+    if not poses or m.camera is None or isinstance(m.camera, dict):
+        return True
+    from .vision import match_snapshots
+
+    vision = vision_config_of(m)
+    ids = list(poses)
+    picks = [ids[i] for i in np.linspace(0, len(ids) - 1, min(nodes, len(ids))).astype(int)]
+    rng = np.random.default_rng(0)
+    got, fresh = [], []
+    for n in picks:
+        pose = (*poses[n], 0.0, 0.0)
+        views = [
+            np.ascontiguousarray(render(world, pose, m.camera, noise_std=2.0, rng=rng)[..., ::-1])
+            for _ in range(2)
+        ]
+        snaps = [snapshot_from_image(v, m.camera, vision) for v in views]
+        got.append(match_snapshots(snaps[0], m.snapshot(n), rng, vision).inliers)
+        fresh.append(match_snapshots(snaps[0], snaps[1], rng, vision).inliers)
+    return float(np.median(got)) >= min_ratio * float(np.median(fresh))
 
 
 def nearest_node(m: TopoMap, xy: Sequence[float]) -> str:

@@ -66,11 +66,36 @@ def run(args: argparse.Namespace) -> int:
             cmd = [rerun, str(rrd), "--bind", "127.0.0.1", "--port", str(free_port())]
         proc = subprocess.Popen(cmd)
         try:
+            if args.seek and not args.serve:
+                _seek_viewer(int(cmd[-1]), run_data, args.seek)
             return proc.wait()
         except KeyboardInterrupt:
             proc.terminate()
             time.sleep(0.2)
             return 0
+
+
+def _seek_viewer(port: int, run_data: object, seek: str) -> None:
+    """Put the spawned viewer's time cursor at ``--seek`` (best effort, 20 s at most)."""
+    from ..runlog._rundata import parse_seek
+
+    timeline, value = parse_seek(seek, run_data)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        try:
+            from rerun.experimental import ViewerClient
+
+            client = ViewerClient(f"rerun+http://127.0.0.1:{port}/proxy")
+            state = client.get_state()
+            if state.loading or not state.recordings:
+                raise RuntimeError("still loading")
+            if timeline == "time":
+                client.set_time("time", duration=float(value), play_state="paused")
+            else:
+                client.set_time(timeline, sequence=int(value), play_state="paused")
+            return
+        except Exception:
+            time.sleep(0.3)
 
 
 def _warn(run_data: object) -> None:

@@ -42,9 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     h.add_argument("--policy", choices=["adaptive", "fixed"], default="adaptive")
     h.add_argument("--gain", type=float, default=None, help="fixed policy: distance per radian")
     h.add_argument("--max-step", type=float, default=None, help="longest step (scale/20)")
-    h.add_argument(
-        "--kinematics", choices=["holonomic", "unicycle", "flyer"], default="holonomic"
-    )
+    h.add_argument("--kinematics", choices=["holonomic", "unicycle", "flyer"], default="holonomic")
     h.add_argument("--iterations", type=int, default=None, help="cycles per trial (50)")
     h.add_argument("--trials", type=int, default=None, help="number of trials (100)")
     h.add_argument("--seed", type=int, default=0)
@@ -98,7 +96,9 @@ def _run_vision(args: argparse.Namespace, observer: records.Observer) -> dict[st
         from ..sim import vision_homing
     except ModuleNotFoundError as exc:
         if exc.name and exc.name.endswith("vision_homing"):
-            raise ValueError("vision homing is not available (topo_nav.sim.vision_homing)")
+            raise ValueError(
+                "vision homing is not available (topo_nav.sim.vision_homing)"
+            ) from None
         raise
     return vision_homing.run_from_args(args, observer)
 
@@ -113,12 +113,12 @@ def run_landmark_homing(
     args: argparse.Namespace, observer: records.Observer = records.ignore
 ) -> dict[str, Any]:
     """The landmark simulation from parsed flags; returns the JSON summary."""
+    import numpy as np
+
     from ..homing import HomingConfig, HomingController
     from ..sim.kinematics import KinematicsConfig
     from ..sim.landmarks import make_world
     from ..sim.trials import LandmarkTrialConfig, run_landmark_trials, summarise_trials
-
-    import numpy as np
 
     dim = LANDMARK_WORLDS[args.world]
     if args.dim is not None and args.dim != dim:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import os
+import shlex
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +44,7 @@ C_EDGE = (120, 120, 200)
 C_LOOP = (255, 170, 60)
 C_KP = (255, 230, 80)
 C_MATCH = (60, 255, 120)
+MAX_RAYS = 48
 LEVELS = {10: "DEBUG", 20: "INFO", 30: "WARN", 40: "ERROR", 50: "CRITICAL"}
 
 
@@ -61,8 +63,8 @@ def blueprint(run: RunData, seek: tuple[str, float | int] | None = None) -> Any:
     s = run.scale
     if run.dim == 2 or (hi[2] - lo[2]) < 0.3 * s:
         eye = rrb.EyeControls3D(
-            position=[centre[0], centre[1] - 0.55 * s, centre[2] + 1.25 * s],
-            look_target=[centre[0], centre[1] - 0.02 * s, centre[2]],
+            position=[centre[0], centre[1] - 0.6 * s, lo[2] + 1.35 * s],
+            look_target=[centre[0], centre[1] - 0.02 * s, lo[2]],
             eye_up=[0.0, 0.0, 1.0],
         )
     else:
@@ -80,14 +82,15 @@ def blueprint(run: RunData, seek: tuple[str, float | int] | None = None) -> Any:
     if run.has_homing or run.has_keyframes:
         plots.append(
             rrb.TimeSeriesView(
-                name="RMS separation-angle error (deg)",
+                name="RMS angle error (deg)",
                 origin="plots/rms_error_deg",
                 plot_legend=rrb.PlotLegend(visible=False),
             )
         )
+    if run.has_images or run.has_keyframes:
         plots.append(
             rrb.TimeSeriesView(
-                name="Matches and inliers",
+                name="Matches, inliers",
                 contents=["plots/matches", "plots/inliers"],
                 plot_legend=rrb.PlotLegend(corner="LeftTop"),
             )
@@ -95,7 +98,7 @@ def blueprint(run: RunData, seek: tuple[str, float | int] | None = None) -> Any:
     if run.has_homing:
         plots.append(
             rrb.TimeSeriesView(
-                name="Distance to goal (ground truth)",
+                name="Distance to goal",
                 origin="plots/distance_to_goal",
                 plot_legend=rrb.PlotLegend(visible=False),
             )
@@ -114,9 +117,7 @@ def blueprint(run: RunData, seek: tuple[str, float | int] | None = None) -> Any:
     )
     info = rrb.TextDocumentView(name="Run", origin="run")
     if side:
-        right = rrb.Vertical(
-            info, side[0], rrb.Grid(*plots, grid_columns=2), events, row_shares=[2, 4, 4, 2]
-        )
+        right = rrb.Vertical(info, side[0], rrb.Horizontal(*plots), events, row_shares=[2, 5, 3, 2])
     else:
         right = rrb.Vertical(info, *plots, events, row_shares=[2] + [2] * len(plots) + [2])
     timeline = "cycle" if run.has_homing else ("frame" if run.has_keyframes else "time")
@@ -161,12 +162,18 @@ def log_run(run: RunData, rec: Any) -> None:
     if run.walls is not None:
         starts, ends, height = run.walls
         strips = [np.stack([a, b]) for a, b in zip(starts, ends, strict=True)]
-        if height > 0:
-            up = np.array([0.0, 0.0, height])
-            strips += [np.stack([a + up, b + up]) for a, b in zip(starts, ends, strict=True)]
         rec.log(
             "world/walls", rr.LineStrips3D(strips, colors=C_WALL, radii=radius * 0.5), static=True
         )
+        if height > 0 and run.dim == 3:  # the walls' tops and corners, for flyers
+            up = np.array([0.0, 0.0, height])
+            tops = [np.stack([a + up, b + up]) for a, b in zip(starts, ends, strict=True)]
+            tops += [np.stack([a, a + up]) for a in starts]
+            rec.log(
+                "world/walls/tops",
+                rr.LineStrips3D(tops, colors=(*C_WALL, 70), radii=radius * 0.3),
+                static=True,
+            )
     if len(run.trajectories) > 1:
         rec.log(
             "world/trajectories",
@@ -301,23 +308,29 @@ class _Columns:
 
 
 def run_summary(run: RunData) -> str:
-    """Markdown: the command line, seed, version and what the log holds."""
+    """Markdown: the command line, seed, version, what the log holds, a legend."""
     info = run.info
-    status = "truncated (crashed run?)" if run.truncated else "complete"
-    lines = [
-        f"**{info.get('command', '?')}**  ·  seed {info.get('seed')}  ·  "
-        f"topo-nav {info.get('version', '?')}  ·  {info.get('start_time_utc', '')}",
-        "",
-        f"`{info.get('command_line', '')}`",
-        "",
-        f"{run.cycles} cycles, {len(run.trajectories)} trials, "
-        f"{run.frames} frames, {len(run.events)} events; log {status}",
-        "",
-        "World: blue = this trial's path (faint: the others), white = heading, "
-        "red = homing vector (direction), green = step, orange = landmarks / bearings "
-        "used this cycle, magenta = home or target, lilac = map nodes and edges.",
-    ]
-    return "\n".join(lines)
+    status = "**truncated** (a crashed run?)" if run.truncated else "complete"
+    counts = [f"{run.cycles} cycles"] if run.cycles else []
+    if len(run.trajectories) > 1:
+        counts.append(f"{len(run.trajectories)} trials")
+    if run.frames:
+        counts.append(f"{run.frames} frames")
+    counts.append(f"{len(run.events)} events")
+    argv = info.get("argv") or []
+    line = shlex.join([Path(argv[0]).name, *argv[1:]]) if argv else info.get("command_line", "")
+    return "\n".join(
+        [
+            f"**{info.get('command', '?')}** · seed {info.get('seed')} · "
+            f"topo-nav {info.get('version', '?')} · {info.get('start_time_utc', '')} · "
+            f"{', '.join(counts)} · log {status}",
+            "",
+            f"`{line}`",
+            "",
+            "blue: path (faint: other trials) · red: homing vector · green: step · "
+            "white: heading · orange: bearings used · magenta: home / target · lilac: map",
+        ]
+    )
 
 
 def _target_label(run: RunData) -> str:
@@ -349,6 +362,7 @@ def _log_homing(
     elif len(bearings) and len(bearings) % dim == 0:
         b = np.zeros((len(bearings) // dim, 3))
         b[:, :dim] = bearings.reshape(-1, dim)
+        b = b[:: max(1, len(b) // MAX_RAYS)]  # a readable sample of the bearings used
         rec.log(
             "world/robot/bearings",
             rr.Arrows3D(

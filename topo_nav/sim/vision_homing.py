@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..camera import Camera, Equirectangular, fisheye150
+from ..epipolar import relative_pose
 from ..features import FeatureConfig
 from ..homing import HomingConfig, HomingController
 from ..records import CycleRecord, EventRecord, Observer, WorldRecord, ignore
@@ -67,7 +68,15 @@ class VisionTrialConfig:
     view_exposure : (float, float)
         Each view's exposure gain is drawn uniformly from this range.
     min_inliers : int
-        With fewer verified matches the robot does not move that cycle.
+        With fewer verified matches the robot is lost: it does not translate that cycle,
+        and turns on the spot by ``search_turn_rad`` to look for the home view.
+    align_heading : bool or None
+        Holonomic robots only: after each step also turn toward the home heading, by the
+        rotation of the relative pose fitted to the inliers (a visual compass), at most
+        ``kinematics.max_turn_rad`` per cycle. Keeps a narrow camera's view overlapping
+        the snapshot. None: on for cameras that are not panoramic.
+    search_turn_rad : float
+        Turn per cycle while lost (0 disables searching).
     kinematics : KinematicsConfig
         How the robot moves.
     """
@@ -85,6 +94,8 @@ class VisionTrialConfig:
     home_exposure: float = 1.0
     view_exposure: tuple[float, float] = (1.0, 1.0)
     min_inliers: int = 8
+    align_heading: bool | None = None
+    search_turn_rad: float = math.pi / 4
     kinematics: KinematicsConfig = field(default_factory=KinematicsConfig)
 
     def __post_init__(self) -> None:
@@ -192,6 +203,10 @@ def run_vision_trial(
     observer(EventRecord(t0, "trial_start", f"trial {trial}", data={"trial": trial}))
     zmin, zmax = 0.2, world.wall_height - 0.2
     need = 3 if config.dim == 2 else 4
+    align = config.align_heading
+    if align is None:
+        align = not isinstance(camera, Equirectangular)
+    align = align and config.kinematics.kind == "holonomic"
     for cycle in range(config.iterations):
         clock = time.perf_counter()
         img = render(
@@ -207,9 +222,13 @@ def run_vision_trial(
         hom = controller_bearings(vm.home_bearings, config.dim)
         keep = (np.abs(cur).sum(1) > 0) & (np.abs(hom).sum(1) > 0)
         cur, hom = cur[keep], hom[keep]
-        if vm.inliers >= max(config.min_inliers, need) and len(cur) >= need:
+        lost = not (vm.inliers >= max(config.min_inliers, need) and len(cur) >= need)
+        turn = config.search_turn_rad if lost else 0.0
+        if not lost:
             out = controller.step(cur, hom)
             step, vector, errors, rms = out.step, out.vector, out.errors_rad, out.rms_error_rad
+            if align:
+                turn = _heading_error(vm, config.dim)
         else:
             step = vector = np.zeros(config.dim)
             errors, rms = np.zeros(0), float("nan")
@@ -247,7 +266,9 @@ def run_vision_trial(
         target = world.clip_step(pose.position, moved.position, margin=config.wall_margin / 2)
         if config.dim == 3:
             target[2] = min(max(target[2], zmin), zmax)
-        pose = Pose(target, moved.yaw, moved.pitch, moved.roll)
+        limit = config.kinematics.max_turn_rad
+        yaw = moved.yaw + min(max(turn, -limit), limit)
+        pose = Pose(target, math.remainder(yaw, 2 * math.pi), moved.pitch, moved.roll)
         distances.append(float(np.linalg.norm(pose.position - home.position)))
     result = TrialResult(
         distances[-1],
@@ -264,6 +285,16 @@ def run_vision_trial(
         )
     )
     return result
+
+
+def _heading_error(vm, dim: int) -> float:
+    """Yaw from the current heading to the home heading, from the relative pose of the
+    inlier bearings (``R`` = current_from_home, so its yaw is home's minus ours)."""
+    try:
+        r, _ = relative_pose(vm.current_bearings, vm.home_bearings, planar=dim == 2)
+    except (ValueError, np.linalg.LinAlgError):
+        return 0.0
+    return float(math.atan2(r[1, 0], r[0, 0]))
 
 
 def world_record(world: World, dim: int) -> WorldRecord:
