@@ -251,6 +251,9 @@ def test_log_arguments_and_the_observer_they_open(tmp_path: Path, monkeypatch) -
         observer(EventRecord(0.0, "run_start", "go"))
     (made,) = (tmp_path / "runs").iterdir()
     assert made.name.endswith("-sim-homing.mcap") and made == tmp_path / observer.path
+    with open_run_log(args, "sim homing", {"a": 1}, 1) as again:
+        pass
+    assert again.path != observer.path and again.path.exists()  # same second, new name
     args = parser.parse_args(["--log", "out/x.mcap"])
     with open_run_log(args, "follow", {}, None) as observer:
         pass

@@ -7,7 +7,8 @@ against each of them and keeps the matches that survive RANSAC on the epipolar
 constraint for bearings (:func:`topo_nav.vision.match_snapshots`, with the map's own
 vision settings: ratio test, RANSAC threshold, planar or general motion). A node is
 *verified* when at least ``min_inliers`` matches survive; verified candidates rank
-first, by inlier count, and when none verifies the answer is "not in the map".
+first, by the RMS separation-angle error of their inliers (the paper's image-only
+distance), and when none verifies the answer is "not in the map".
 
 The index is built with the map and saved with it (``TopoMap.index_arrays``, written
 to ``index.npz``); a saved index whose node list no longer matches the map is rebuilt.
@@ -17,6 +18,7 @@ query give the same answer in every process.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from typing import Any, NamedTuple
 
@@ -24,9 +26,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .features import FeatureConfig
+from .homing import rms_angle_error
 from .snapshot import Snapshot
 from .topomap import TopoMap
-from .vision import VisionConfig, match_snapshots
+from .vision import MIN_BISECTOR, VisionConfig, match_snapshots
 from .vocabulary import InvertedIndex, Vocabulary, binary_codes
 
 INDEX_KIND = "bow-kmajority-tfidf"
@@ -47,6 +50,10 @@ class LocaliserConfig:
         k-majority iterations per tree node.
     candidates : int
         Best-scoring nodes verified geometrically.
+    rank : {"rms", "inliers"}
+        Order of the verified candidates: by the RMS separation-angle error of their
+        inliers (the paper's image-only distance, Eq. 1-2; smallest first) or by
+        their inlier count (largest first).
     verify_features : int
         Verification matches only the strongest this many features of each view
         (features are stored strongest first), which keeps a query's cost low; 0
@@ -62,6 +69,7 @@ class LocaliserConfig:
     train_descriptors: int = 100_000
     iterations: int = 8
     candidates: int = 5
+    rank: str = "rms"
     verify_features: int = 300
     min_inliers: int = 20
     seed: int = 0
@@ -79,6 +87,8 @@ class LocaliserConfig:
             raise ValueError(
                 f"train_descriptors must be >= branching, got {self.train_descriptors}"
             )
+        if self.rank not in ("rms", "inliers"):
+            raise ValueError(f"rank must be 'rms' or 'inliers', got {self.rank!r}")
         if self.candidates < 1:
             raise ValueError(f"candidates must be at least 1, got {self.candidates}")
         if self.min_inliers < 1:
@@ -97,9 +107,10 @@ class Candidate(NamedTuple):
 class Localisation:
     """The localiser's answer.
 
-    ``candidates`` are ranked: verified ones first (most inliers first), then the rest
-    by score. ``in_map`` is False ("not in the map") when none verified; ``matches``
-    holds the ratio-tested matches each candidate had before outlier rejection.
+    ``candidates`` are ranked: verified ones first (smallest RMS separation-angle
+    error first, or most inliers first, as configured), then the rest by score.
+    ``in_map`` is False ("not in the map") when none verified; ``matches`` holds the
+    ratio-tested matches each candidate had before outlier rejection.
     """
 
     candidates: tuple[Candidate, ...]
@@ -211,18 +222,23 @@ def verify(
     target: Snapshot,
     vision: VisionConfig | None = None,
     config: LocaliserConfig = LocaliserConfig(),
-) -> tuple[int, int]:
-    """``(matches, inliers)`` between two snapshots: ratio-tested, then RANSAC-verified.
+) -> tuple[int, int, float]:
+    """``(matches, inliers, rms_error_rad)`` between two snapshots.
 
-    RANSAC's generator is seeded with ``config.seed`` on every call, so the answer
-    depends on the two snapshots only.
+    Matches are ratio-tested, inliers survive RANSAC; ``rms_error_rad`` is the RMS
+    separation-angle error of the inliers (paper Eq. 1-2; ``inf`` with fewer than
+    four). RANSAC's generator is seeded with ``config.seed`` on every call, so the
+    answer depends on the two snapshots only.
     """
     rng = np.random.default_rng(config.seed)
     k = config.verify_features
     if k > 0:
         query, target = _strongest(query, k), _strongest(target, k)
     vm = match_snapshots(query, target, rng, vision or VisionConfig())
-    return vm.matches, vm.inliers
+    rms = math.inf
+    if vm.inliers >= MIN_BISECTOR:
+        rms = rms_angle_error(vm.current_bearings, vm.home_bearings)
+    return vm.matches, vm.inliers, rms
 
 
 def _strongest(s: Snapshot, k: int) -> Snapshot:
@@ -266,14 +282,19 @@ class Localiser:
         top = top[scores[top] > 0]
         found: list[Candidate] = []
         matches: dict[str, int] = {}
+        errors: dict[str, float] = {}
         for i in top:
             node = self.index.node_ids[int(i)]
-            m, inl = verify(query, self.map.snapshot(node), self.vision, self.config)
+            m, inl, rms = verify(query, self.map.snapshot(node), self.vision, self.config)
+            errors[node] = rms
             matches[node] = m
             found.append(Candidate(node, float(scores[i]), inl))
         ok = [c for c in found if c.inliers >= self.config.min_inliers]
         rest = [c for c in found if c.inliers < self.config.min_inliers]
-        ok.sort(key=lambda c: (-c.inliers, -c.score))
+        if self.config.rank == "rms":
+            ok.sort(key=lambda c: (errors[c.node], -c.inliers))
+        else:
+            ok.sort(key=lambda c: (-c.inliers, -c.score))
         return Localisation(tuple(ok + rest), bool(ok), matches)
 
     def snapshot(self, image: NDArray[np.uint8]) -> Snapshot:

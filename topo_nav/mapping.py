@@ -222,35 +222,65 @@ class MapBuilder:
         sep = self.config.loop_min_separation
         for node in self._order:
             i = position[node]
-            near = {
-                self._order[j] for j in range(max(0, i - sep + 1), min(len(self._order), i + sep))
-            }
+            lo, hi = max(0, i - sep + 1), min(len(self._order), i + sep)
+            near = {self._order[j] for j in range(lo, hi)}
             snap = m.snapshot(node)
             answer = loc.localise(snap, exclude=near)
-            for cand in answer.candidates:
-                if cand.inliers < self.config.localiser.min_inliers:
-                    break  # the rest did not verify
-                if m.graph.has_edge(node, cand.node):
-                    continue
-                vm = match_snapshots(
-                    snap,
-                    m.snapshot(cand.node),
-                    np.random.default_rng(self.config.seed),
-                    self.config.vision,
-                )
-                if vm.inliers < self.config.loop_min_inliers:
-                    continue
-                m.add_edge(node, cand.node, "loop_closure", None, vm.matches, vm.inliers)
-                self.observer(
-                    EventRecord(
-                        stamp,
-                        "loop_closure",
-                        f"loop closure {node} - {cand.node}: {vm.inliers} inliers",
-                        data={"from": node, "to": cand.node, "inliers": vm.inliers},
-                    )
-                )
+            partners = [c.node for c in answer.candidates if c.inliers >= loc.config.min_inliers]
+            for other in partners + self._turnbacks(loc, node, near):
+                self._try_loop_closure(node, other, stamp)
         self.observer(map_record(m))
         return m
+
+    def _turnbacks(self, loc: Localiser, node: str, near: set[str]) -> list[str]:
+        """Nearby keyframes (in sequence) that look more alike than the chain neighbours.
+
+        A route that turns back on itself (a dead end taught in and out) passes the
+        same places twice within a few keyframes; such a pair scores higher in the
+        place index than the node does with its own sequential neighbours.
+        """
+        m = self.map
+        nbrs = set(m.graph.neighbors(node))
+        if not nbrs:
+            return []
+        scores = loc.index.scores(m.snapshot(node).descriptors)
+        pos = {n: k for k, n in enumerate(loc.index.node_ids)}
+        bar = max(scores[pos[n]] for n in nbrs)
+        found = [n for n in near - nbrs - {node} if scores[pos[n]] > bar]
+        return sorted(found, key=self._order.index)
+
+    def _try_loop_closure(self, node: str, other: str, stamp: float) -> None:
+        """Join ``node`` and ``other`` when enough matches verify (full feature sets).
+
+        A pair close in the sequence must also verify at least as well as ``node``
+        does with its strongest sequential neighbour.
+        """
+        m, cfg = self.map, self.config
+        if m.graph.has_edge(node, other):
+            return
+        vm = match_snapshots(
+            m.snapshot(node), m.snapshot(other), np.random.default_rng(cfg.seed), cfg.vision
+        )
+        need = cfg.loop_min_inliers
+        i, j = self._order.index(node), self._order.index(other)
+        if abs(i - j) < cfg.loop_min_separation:
+            seq = [
+                d["inliers"]
+                for _, _, d in m.graph.edges(node, data=True)
+                if d["kind"] == "sequential"
+            ]
+            need = max([need, *seq])
+        if vm.inliers < need:
+            return
+        m.add_edge(node, other, "loop_closure", None, vm.matches, vm.inliers)
+        self.observer(
+            EventRecord(
+                stamp,
+                "loop_closure",
+                f"loop closure {node} - {other}: {vm.inliers} inliers",
+                data={"from": node, "to": other, "inliers": vm.inliers},
+            )
+        )
 
 
 def map_record(m: TopoMap) -> MapRecord:

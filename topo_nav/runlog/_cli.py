@@ -38,9 +38,16 @@ log = logging.getLogger(__name__)
 
 def default_log_path(command: str, runs_dir: Path = RUNS_DIR) -> Path:
     """``runs/<UTC time>-<command>.mcap``, e.g. ``runs/20261214T034012Z-sim-homing.mcap``."""
+    from ._writer import partial_path
+
     stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
     name = "-".join(command.split()) or "run"
-    return runs_dir / f"{stamp}-{name}.mcap"
+    path = runs_dir / f"{stamp}-{name}.mcap"
+    n = 1
+    while path.exists() or partial_path(path).exists():  # two runs in one second
+        n += 1
+        path = runs_dir / f"{stamp}-{name}-{n}.mcap"
+    return path
 
 
 def add_log_arguments(parser: argparse.ArgumentParser) -> None:

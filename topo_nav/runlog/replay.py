@@ -117,7 +117,7 @@ def blueprint(run: RunData, seek: tuple[str, float | int] | None = None) -> Any:
     )
     info = rrb.TextDocumentView(name="Run", origin="run")
     if side:
-        right = rrb.Vertical(info, side[0], rrb.Horizontal(*plots), events, row_shares=[2, 5, 3, 2])
+        right = rrb.Vertical(info, side[0], rrb.Horizontal(*plots), events, row_shares=[2.6, 5, 3, 2])
     else:
         right = rrb.Vertical(info, *plots, events, row_shares=[2] + [2] * len(plots) + [2])
     timeline = "cycle" if run.has_homing else ("frame" if run.has_keyframes else "time")

@@ -77,6 +77,10 @@ class VisionTrialConfig:
         the snapshot. None: on for cameras that are not panoramic.
     search_turn_rad : float
         Turn per cycle while lost (0 disables searching).
+    backoff : bool
+        Step length backoff near home: when the RMS separation-angle error grew since the
+        last cycle (the robot overshot), halve the steps from then on; when it fell,
+        let them grow back by 1.5x per cycle, up to the controller's own length.
     kinematics : KinematicsConfig
         How the robot moves.
     """
@@ -96,6 +100,7 @@ class VisionTrialConfig:
     min_inliers: int = 8
     align_heading: bool | None = None
     search_turn_rad: float = math.pi / 4
+    backoff: bool = True
     kinematics: KinematicsConfig = field(default_factory=KinematicsConfig)
 
     def __post_init__(self) -> None:
@@ -207,6 +212,7 @@ def run_vision_trial(
     if align is None:
         align = not isinstance(camera, Equirectangular)
     align = align and config.kinematics.kind == "holonomic"
+    scale, last_rms = 1.0, math.inf
     for cycle in range(config.iterations):
         clock = time.perf_counter()
         img = render(
@@ -229,6 +235,10 @@ def run_vision_trial(
             step, vector, errors, rms = out.step, out.vector, out.errors_rad, out.rms_error_rad
             if align:
                 turn = _heading_error(vm, config.dim)
+            if config.backoff:
+                scale = max(scale / 2, 1 / 64) if rms > last_rms else min(1.0, scale * 1.5)
+                last_rms = rms
+                step = step * scale
         else:
             step = vector = np.zeros(config.dim)
             errors, rms = np.zeros(0), float("nan")
