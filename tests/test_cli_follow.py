@@ -121,3 +121,9 @@ def test_a_map_goes_stale_when_the_world_looks_different(room_map):
     m, _ = room_map
     assert map_fits_world(m, make_world("room"))
     assert not map_fits_world(m, make_world("room", seed=7))
+
+
+def test_lateral_errors_against_segments():
+    segs = np.array([[[0.0, 0.0, 1.0], [2.0, 0.0, 1.0]], [[5.0, 5.0, 1.0], [5.0, 6.0, 1.0]]])
+    path = np.array([[1.0, -0.2, 1.0], [5.5, 5.5, 1.0], [3.0, 0.0, 1.0]])
+    np.testing.assert_allclose(lateral_errors(path, segs), [0.2, 0.5, 1.0])

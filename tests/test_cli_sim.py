@@ -41,6 +41,8 @@ def test_json_3d_unicycle_is_rejected_and_flyer_runs(capsys):
         capsys, "--world", "paper3d", "--kinematics", "flyer", "--trials", "4", "--scale", "1"
     )
     assert s["dim"] == 3 and s["features"] == 4 and s["success_radius"] == 0.01
+    tilted = run_json(capsys, "--world", "paper3d", "--tilt-deg", "10", "--trials", "4")
+    assert tilted["success_rate"] >= 0.75
 
 
 def test_same_seed_same_result_and_scale_invariance(capsys):
@@ -71,6 +73,7 @@ def test_table_output(capsys):
         (["--landmarks", "2"], "--landmarks (2) must be at least --features (3)"),
         (["--world", "paper2d", "--dim", "3"], "--world paper2d is 2D"),
         (["--vision"], "--vision needs --world room or apartment"),
+        (["--tilt-deg", "5"], "--tilt-deg applies to 3D worlds only"),
     ],
 )
 def test_bad_flags_give_one_line_and_exit_2(capsys, flags, message):
@@ -88,3 +91,10 @@ def test_console_script_prints_one_json_object():
     )  # fmt: skip
     s = json.loads(out.stdout)
     assert set(s) == KEYS and s["dim"] == 3 and out.stdout.count("\n") == 1
+
+
+def test_robust_flag(capsys):
+    s = run_json(capsys, "--trials", "3", "--features", "20", "--outliers", "0.1", "--robust", "2")
+    assert s["features"] == 20
+    assert main(["sim", "homing", "--robust", "-1"]) == 2
+    assert "--robust must be a positive number" in capsys.readouterr().err

@@ -220,3 +220,32 @@ def test_alv_with_compass_points_home():
         v = alv_vector(current, landmarks - home, current_from_home=r.T)
         good += (r @ v) @ (home - x) > 0
     assert good / 200 > 0.95
+
+
+def test_huber_weights():
+    from topo_nav.homing import huber_weights
+
+    w = huber_weights(np.array([0.1, -0.1, 0.2, -1.0]), 2.0)  # median |e| = 0.15
+    np.testing.assert_allclose(w, [1.0, 1.0, 1.0, 0.3])
+    np.testing.assert_array_equal(huber_weights(np.zeros(4), 2.0), 1.0)
+    with pytest.raises(ValueError, match="robust_scale must be None or a positive number"):
+        HomingConfig(robust_scale=0.0)
+
+
+def test_robust_weights_resist_wrong_correspondences():
+    """Near home (0.05 away, landmarks in [-1, 1]^2), 20 landmarks of which 2 rows of the
+    current view are wrong matches: the fraction of steps that point home."""
+    rng = np.random.default_rng(9)
+    plain = HomingController(HomingConfig(max_step=1.0))
+    robust = HomingController(HomingConfig(max_step=1.0, robust_scale=2.0))
+    good = {"plain": 0, "robust": 0}
+    for _ in range(300):
+        landmarks = rng.uniform(-1, 1, size=(20, 2))
+        home = rng.uniform(-0.5, 0.5, size=2)
+        x = home + 0.05 * rotation_2d(rng.uniform(-np.pi, np.pi)) @ [1.0, 0.0]
+        current = landmarks - x
+        current[:2] = rng.uniform(-1, 1, size=(2, 2)) - x  # wrong matches
+        for name, ctl in (("plain", plain), ("robust", robust)):
+            good[name] += ctl.step(current, landmarks - home).step @ (home - x) > 0
+    assert good["robust"] / 300 > 0.93  # measured 0.983
+    assert good["plain"] / 300 < 0.75  # measured 0.657

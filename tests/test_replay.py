@@ -53,6 +53,9 @@ def test_replay_save_writes_an_rrd_that_rerun_verifies(tmp_path: Path) -> None:
     assert "LineStrips3D:strips" in entities["/world/map/loop_closures"]
     assert "Points3D:positions" in entities["/world/map/nodes"]
     assert "Points3D:positions" in entities["/world/landmarks"]
+    seek = tmp_path / "seek.rrd"
+    assert main(["replay", str(log), "--save", str(seek), "--seek", "arrival#2"]) == 0
+    subprocess.run([str(RERUN), "rrd", "verify", str(seek)], check=True, capture_output=True)
 
 
 @needs_rerun

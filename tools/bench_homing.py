@@ -10,9 +10,8 @@ What it measures (issue 2 §5):
    and 10,000 with ``max_step = scale / 20`` and otherwise default settings.
 2. 1 degree of bearing noise with 20 features: the median final error.
 3. Wrong correspondences (10% and 30% of the rows): success with the paper's 3 / 4
-   features and with 20 features. (More features do not help: see the section text.
-   The vision pipeline rejects outliers with RANSAC before the controller, see
-   ``tools/bench_outliers.py``.)
+   features and with 20, with the paper's law and with Huber pair weights
+   (``robust_scale=2``).
 4. The final error against the Cramér–Rao bound for the same bearings and noise.
    Unknowns: the position ``p`` (d values) and the heading ``psi`` (yaw). Measurement i
    is the unit bearing ``b_i = R(psi)^T (l_i - p) / r_i`` of a known landmark ``l_i`` at
@@ -64,6 +63,7 @@ from topo_nav.sim.trials import (
 
 TRIALS = 100
 SEED = 0
+OTHER_SEEDS = (1, 2, 3, 4, 5)
 
 
 @dataclass(frozen=True)
@@ -91,14 +91,16 @@ def run(
     kinematics: str = "holonomic",
     noise_deg: float = 0.0,
     outliers: float = 0.0,
+    robust: float | None = None,
     controller=None,
+    seed: int = SEED,
 ) -> dict:
     dim = 2 if world_name == "paper2d" else 3
     features = features or (3 if dim == 2 else 4)
-    world = make_world(world_name, np.random.default_rng(SEED), scale)
+    world = make_world(world_name, np.random.default_rng(seed), scale)
     if controller is None:
         controller = HomingController(
-            HomingConfig(pairs=pairs, weighting=weighting, max_step=scale / 20)
+            HomingConfig(pairs=pairs, weighting=weighting, max_step=scale / 20, robust_scale=robust)
         )
     config = LandmarkTrialConfig(
         features=features,
@@ -107,7 +109,7 @@ def run(
         outliers=outliers,
         kinematics=KinematicsConfig(kinematics),
     )
-    results = run_landmark_trials(world, controller, config, TRIALS, SEED)
+    results = run_landmark_trials(world, controller, config, TRIALS, seed)
     return summarise_trials(
         results,
         world=world_name,
@@ -115,7 +117,7 @@ def run(
         features=features,
         iterations=config.iterations,
         success_radius=scale / 100,
-        seed=SEED,
+        seed=seed,
     )
 
 
@@ -145,6 +147,16 @@ def claim_table() -> tuple[str, list[float]]:
                     )
                     print(rows[-1], flush=True)
     return "\n".join(rows), rates
+
+
+def seeds_table() -> str:
+    rows = ["| world | robot | " + " | ".join(f"seed {s}" for s in OTHER_SEEDS) + " |"]
+    rows.append("|---|---|" + "---|" * len(OTHER_SEEDS))
+    for world, kin in (("paper2d", "holonomic"), ("paper2d", "unicycle"), ("paper3d", "holonomic")):
+        cells = [pct(run(world, kinematics=kin, seed=s)["success_rate"]) for s in OTHER_SEEDS]
+        rows.append(f"| {world} | {kin} | " + " | ".join(cells) + " |")
+        print(rows[-1], flush=True)
+    return "\n".join(rows)
 
 
 def crb_position(world: LandmarkWorld, position, ids, sigma: float) -> float:
@@ -191,11 +203,13 @@ def time_homing_vector() -> str:
         for pairs in ("ring", "all"):
             reps = 2000 if (pairs == "ring" or n <= 100) else 30
             homing_vector(current, home, pairs)
+            batch = 100 if reps > 30 else 1
             times = []
-            for _ in range(reps):
-                t0 = time.perf_counter_ns()
-                homing_vector(current, home, pairs)
-                times.append(time.perf_counter_ns() - t0)
+            for _ in range(max(reps // batch, 7)):
+                t0 = time.process_time_ns()  # CPU time: the machine is shared
+                for _ in range(batch):
+                    homing_vector(current, home, pairs)
+                times.append((time.process_time_ns() - t0) / batch)
             cells.append(f"{np.median(times) / 1e3:.1f}")
         rows.append(f"| {n} | {cells[0]} | {cells[1]} |")
         print(rows[-1], flush=True)
@@ -205,6 +219,7 @@ def time_homing_vector() -> str:
 def main() -> None:
     t_start = time.monotonic()
     claim, rates = claim_table()
+    seeds = seeds_table()
 
     noise_rows = [
         "| world | features | pairs | final error median | p90 | success (r = 1) "
@@ -223,19 +238,18 @@ def main() -> None:
             print(noise_rows[-1], flush=True)
 
     out_rows = [
-        "| world | features | weighting | 10% wrong | 30% wrong |",
-        "|---|---|---|---|---|",
+        "| world | features | pair weights | 0% wrong | 10% wrong | 30% wrong |",
+        "|---|---|---|---|---|---|",
     ]
     for world, few in (("paper2d", 3), ("paper3d", 4)):
         for features in (few, 20):
-            for weighting in ("linear", "cosine"):
+            for robust in (None, 2.0):
                 cells = []
-                for frac in (0.1, 0.3):
-                    s = run(world, features=features, weighting=weighting, outliers=frac)
-                    cells.append(
-                        f"{pct(s['success_rate'])} (median {s['final_error']['median']:.2f})"
-                    )
-                out_rows.append(f"| {world} | {features} | {weighting} | {cells[0]} | {cells[1]} |")
+                for frac in (0.0, 0.1, 0.3):
+                    s = run(world, features=features, outliers=frac, robust=robust)
+                    cells.append(f"{pct(s['success_rate'])} ({s['final_error']['median']:.2f})")
+                name = "paper (linear)" if robust is None else "Huber, c = 2"
+                out_rows.append(f"| {world} | {features} | {name} | {' | '.join(cells)} |")
                 print(out_rows[-1], flush=True)
 
     alv_rows = [
@@ -266,12 +280,24 @@ bearings in the robot's frame only. Default settings (adaptive step) in every ro
 
 {claim}
 
-All rows: {pct(min(rates))} to {pct(max(rates))} success. With 3 features ring and all
+All rows: {pct(min(rates))} to {pct(max(rates))} success.
+
+The same (ring, linear, scale 100) with other seeds of the same 100-trial experiment:
+
+{seeds}
+
+So the claim holds for seed {SEED} but is not a certainty: about 1 trial in 100 fails in
+2D and 2-4 in 100 in 3D. With 3 features ring and all
 pairs are the same set. Results are identical across scales (the law is exactly scale
-invariant). Failures are long trials from a far corner to a home near a corner: there
-the per-cycle direction from 3-4 random features is right on average (the mean of its
-unit vector points home to within a degree) but scattered (mean cosine about 0.35), so
-50 steps of scale/20 do not always cover the distance.
+invariant). Failures are long trials (start 80-110 units from home) toward a home near
+a corner: far from home the per-cycle direction from 3-4 random features is right on
+average (the mean of its unit vector points home within about 5 degrees in 2D, 25 in 3D)
+but scattered (mean cosine with the home direction 0.3-0.35, a third of the cycles
+pointing away), so 50 steps of scale/20 do not cover the distance; near walls the
+close landmarks add large, erratic errors. The simulator keeps the robot inside the
+room (walls are solid), which removed the trials that left the room and never came
+back. Stateful variants (momentum, smoothing, growth caps) did not measure better (see
+`HomingController`'s docstring).
 
 ### 1 degree of bearing noise, 20 features; against the Cramér–Rao bound
 
@@ -285,18 +311,20 @@ homes and feature sets.
 
 {chr(10).join(out_rows)}
 
-What we do about outliers: in the landmark simulation, nothing yet, and the table shows
-that more features do not outvote them: with the linear law a wrong row brings an error
-of up to pi to its pairs and dominates V, and 20 features carry about 2 wrong rows in
-every cycle at 10%. The mitigation is upstream: with images, RANSAC on the epipolar
-constraint rejects wrong matches before the controller (`topo_nav.epipolar`,
-`tools/bench_outliers.py`). A robust weighting inside the law is still to do.
+Cells: success rate (median final error). What we do about outliers: with many
+features, Huber weights on the pairs (`HomingConfig(robust_scale=2.0)`, CLI `--robust 2`):
+a pair whose angle error is above 2x the median pair error has its pull capped. More
+features alone do not outvote wrong rows: with the linear law a wrong row brings an
+error of up to pi to its two pairs and dominates V. With the paper's 3-4 features
+neither helps (the median of 3-4 errors is no reference). Not the default: it changes
+the paper's law, and with images RANSAC on the epipolar constraint rejects wrong
+matches before the controller (`topo_nav.epipolar`, `tools/bench_outliers.py`).
 
 ### ALV (with a compass) beside ours (no compass)
 
 {chr(10).join(alv_rows)}
 
-### Time of one `homing_vector` call (2D bearings, median)
+### Time of one `homing_vector` call (2D bearings, CPU time, median of batches)
 
 {timing}
 

@@ -92,15 +92,15 @@ def bench_orb(cycles: int, log: RunLog) -> dict[str, list[float]]:
         # Pixel noise (sigma 3 grey levels) so that no two frames are the same.
         noise = rng.normal(0.0, 3.0, size=base.shape).astype(np.int16)
         cycle.view = np.clip(base + noise, 0, 255).astype(np.uint8)
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         cycle()
-        t1 = time.perf_counter()
+        t1 = time.process_time()
         img, kps, matched = cycle()
-        t2 = time.perf_counter()
+        t2 = time.process_time()
         _, jpeg = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 80])
-        t3 = time.perf_counter()
+        t3 = time.process_time()
         log(record(k, jpeg.tobytes(), kps, matched))
-        t4 = time.perf_counter()
+        t4 = time.process_time()
         out["off"].append(t1 - t0)
         out["on"].append(t4 - t1)
         out["jpeg"].append(t3 - t2)
@@ -130,9 +130,9 @@ def bench_vision(cycles: int, log: RunLog) -> dict[str, list[float]]:
     for trial in range(max(cycles // per_trial, 2)):
         for key, observer in (("off", ignore), ("on", log)):
             rng = np.random.default_rng(trial)
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             run_vision_trial(world, camera, controller, vision, config, rng, observer, trial)
-            out[key].append((time.perf_counter() - t0) / per_trial)
+            out[key].append((time.process_time() - t0) / per_trial)
     out["cycles"] = [per_trial * len(out["on"])]
     return out
 
@@ -161,14 +161,16 @@ def main() -> int:
         "## Cost of logging (`tools/bench_logging.py`)",
         "",
         "A control cycle with the MCAP run log against the same cycle without, interleaved "
-        "in one run; per-cycle medians. `vision` is the real `sim homing --vision` loop "
+        "in one run; per-cycle medians of the process's CPU time (`time.process_time`, "
+        "all threads; less disturbed than wall time by other jobs on the machine). "
+        "`vision` is the real `sim homing --vision` loop "
         "(`room`, 512 x 256 equirectangular render, ORB 1000, matching, RANSAC, controller); "
         "`orb` is ORB (1000 features) on a rendered 512 x 256 frame plus a ratio-test match, "
         "without rendering. Logging adds the JPEG encode of the frame (quality 80) and the "
         "RunLog write of the whole CycleRecord (image, keypoints, matched pixels, homing "
         "state, pose, command; zstd chunks, flushed every 0.5 s). The `orb` frames get "
         "fresh pixel noise (sigma 3) each cycle so that no two JPEGs are alike; the "
-        "`vision` loop renders with its own view noise, which makes its JPEGs large. "
+        "`vision` loop renders with its own view noise. "
         "`vision` times whole 10-cycle trials, alternating with and without the log.",
         "",
         "| cycle | cycles | without log (ms) | with log (ms) | ratio | log size per cycle |",
@@ -184,7 +186,12 @@ def main() -> int:
     lines += [
         "",
         f"In the `orb` cycle the logging itself is {ms(orb['jpeg']):.2f} ms of JPEG encoding "
-        f"and {ms(orb['write']):.2f} ms of RunLog write (medians).",
+        f"and {ms(orb['write']):.2f} ms of RunLog call (medians; the call encodes the "
+        "messages, chunk compression runs at each flush): "
+        f"(cycle + encode + call) / cycle = "
+        f"{(ms(orb['off']) + ms(orb['jpeg']) + ms(orb['write'])) / ms(orb['off']):.3f}x. "
+        "The with/without ratios move by several percent between runs (other jobs share "
+        "the machine's 2 cores), most for the short `orb` cycle.",
     ]
     body = "\n".join(lines)
     print(body)

@@ -63,7 +63,14 @@ import time
 
 from rerun.experimental import ViewerClient
 
+import importlib.util
+from pathlib import Path
+
 rerun, rrd, out, size, log, at = sys.argv[1:7]
+# The viewer binary itself, not the bin/rerun wrapper, so that stopping it works.
+spec = importlib.util.find_spec("rerun_cli")
+if spec is not None and spec.origin and (Path(spec.origin).parent / "rerun").exists():
+    rerun = str(Path(spec.origin).parent / "rerun")
 with socket.socket() as s:
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
@@ -102,6 +109,10 @@ try:
     client.save_screenshot(out)
 finally:
     viewer.terminate()
-    viewer.wait(timeout=20)
+    try:
+        viewer.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        viewer.kill()
+        viewer.wait()
 print(out)
 EOF

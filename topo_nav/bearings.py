@@ -28,10 +28,16 @@ def check_bearings(bearings: ArrayLike, name: str = "bearings") -> NDArray[np.fl
     b = np.asarray(bearings, dtype=np.float64)
     if b.ndim != 2 or b.shape[1] not in (2, 3):
         raise ValueError(f"{name} must have shape (N, 2) or (N, 3), got {b.shape}")
-    if not np.all(np.isfinite(b)):
+    # One pass for both checks: a NaN or inf anywhere in a row makes its squared norm
+    # non-finite (the slow path then tells overflow from a bad value).
+    sq = np.einsum("nd,nd->n", b, b)
+    if np.isfinite(sq).all():
+        norms = np.sqrt(sq)
+    elif np.isfinite(b).all():  # finite values whose squares overflow
+        norms = np.linalg.norm(b, axis=1)
+    else:
         raise ValueError(f"{name} holds non-finite values")
-    norms = np.linalg.norm(b, axis=1)
-    if np.any(norms == 0.0):
+    if not norms.all():
         raise ValueError(f"{name} row {int(np.argmin(norms))} has zero length")
     return b / norms[:, None]
 

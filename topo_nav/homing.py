@@ -6,6 +6,7 @@ Pure numpy: bearings in, vectors out. Nothing here moves a robot.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Literal
 
 import numpy as np
@@ -56,18 +57,62 @@ def homing_vector(
         Per-pair weight.
     """
     c, h = check_pair_bearings(current, home)
-    p = pair_indices(c.shape[0], pairs)
-    beta = separation_angles(c, p)
-    err = beta - separation_angles(h, p)
-    if weighting == "linear":
-        w = err
-    elif weighting == "cosine":
-        w = 2.0 * np.cos(0.5 * beta) * err
-    else:
+    if weighting not in ("linear", "cosine"):
         raise ValueError(f"weighting must be 'linear' or 'cosine', got {weighting!r}")
-    # sum_k w_k (u_a + u_b) without forming the (K, d) bisectors: accumulate per landmark.
-    coeff = np.bincount(p[:, 0], w, c.shape[0]) + np.bincount(p[:, 1], w, c.shape[0])
+    ring = isinstance(pairs, str) and pairs == "ring"
+    p = None if ring else pair_indices(c.shape[0], pairs)
+    beta, err = _pair_errors(c, h, p)
+    w = err if weighting == "linear" else 2.0 * np.cos(0.5 * beta) * err
+    return _bisector_sum(c, p, w)
+
+
+@lru_cache(maxsize=64)
+def _ring_neighbours(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Index arrays ``(i + 1) % n`` and ``(i - 1) % n``, cached per ``n`` (read-only)."""
+    i = np.arange(n)
+    nxt, prv = (i + 1) % n, (i - 1) % n
+    nxt.flags.writeable = prv.flags.writeable = False
+    return nxt, prv
+
+
+def _pair_errors(
+    c: NDArray[np.float64], h: NDArray[np.float64], p: NDArray[np.intp] | None
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(beta_k, beta_k - beta*_k)`` on unit rows; ``p=None`` is the ring (the hot
+    path: cached neighbour indices, no pair array)."""
+    if p is None:
+        nxt, _ = _ring_neighbours(c.shape[0])
+        dc = np.einsum("kd,kd->k", c, c[nxt])
+        dh = np.einsum("kd,kd->k", h, h[nxt])
+    else:
+        dc = np.einsum("kd,kd->k", c[p[:, 0]], c[p[:, 1]])
+        dh = np.einsum("kd,kd->k", h[p[:, 0]], h[p[:, 1]])
+    beta = np.arccos(dc.clip(-1.0, 1.0))
+    return beta, beta - np.arccos(dh.clip(-1.0, 1.0))
+
+
+def _bisector_sum(
+    c: NDArray[np.float64], p: NDArray[np.intp] | None, w: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """``-sum_k w_k (u_a + u_b)`` without forming the (K, d) bisectors: accumulate a
+    coefficient per landmark, then one matrix-vector product. ``p=None``: the ring."""
+    if p is None:
+        coeff = w + w[_ring_neighbours(c.shape[0])[1]]
+    else:
+        n = c.shape[0]
+        coeff = np.bincount(p[:, 0], w, n) + np.bincount(p[:, 1], w, n)
     return -(coeff @ c)
+
+
+def huber_weights(errors_rad: NDArray[np.float64], scale: float) -> NDArray[np.float64]:
+    """Per-pair Huber weights: 1 where ``|e_k| <= scale * median |e|``, else
+    ``scale * median |e| / |e_k|`` (a wrong correspondence gives its pairs errors far
+    above the others'; this caps their pull on ``V``)."""
+    a = np.abs(errors_rad)
+    limit = scale * float(np.median(a))
+    if limit <= 0.0:
+        return np.ones_like(a)
+    return np.minimum(1.0, limit / np.maximum(a, 1e-300))
 
 
 def alv_vector(
@@ -113,6 +158,11 @@ class HomingConfig:
         full step.
     arrival_error_rad
         RMS angle error below which the robot counts as home.
+    robust_scale
+        ``None`` (default): the paper's law. A number c: pairs whose angle error is
+        above c times the median pair error get Huber weights (:func:`huber_weights`),
+        against wrong correspondences; worth it with many features (c = 2 measured
+        best, see BENCHMARKS.md), useless with the paper's 3-4.
     """
 
     pairs: str = "ring"
@@ -122,6 +172,7 @@ class HomingConfig:
     max_step: float = 5.0
     full_step_error_rad: float = 0.15
     arrival_error_rad: float = 1e-3
+    robust_scale: float | None = None
 
     def __post_init__(self) -> None:
         if self.pairs not in ("ring", "all"):
@@ -134,6 +185,9 @@ class HomingConfig:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
+        r = self.robust_scale
+        if r is not None and not (np.isfinite(r) and r > 0):
+            raise ValueError(f"robust_scale must be None or a positive number, got {r!r}")
 
 
 @dataclass(frozen=True)
@@ -180,10 +234,16 @@ class HomingController:
         """One control cycle on matched bearings (row i of both is the same landmark)."""
         cfg = self.config
         c, h = check_pair_bearings(current, home)
-        p = pair_indices(c.shape[0], cfg.pairs)
-        err = separation_angles(c, p) - separation_angles(h, p)
+        p = None if cfg.pairs == "ring" else pair_indices(c.shape[0], cfg.pairs)
+        beta, err = _pair_errors(c, h, p)
         rms = float(np.sqrt(np.mean(err * err)))
-        v = homing_vector(c, h, p, cfg.weighting)
+        w = err if cfg.weighting == "linear" else 2.0 * np.cos(0.5 * beta) * err
+        pairs_used = float(err.shape[0])
+        if cfg.robust_scale is not None:
+            hw = huber_weights(err, cfg.robust_scale)
+            w = w * hw
+            pairs_used = float(hw.sum())
+        v = _bisector_sum(c, p, w)
         norm = float(np.linalg.norm(v))
         arrived = rms < cfg.arrival_error_rad
         if arrived or norm == 0.0:
@@ -191,5 +251,5 @@ class HomingController:
         if cfg.policy == "fixed":
             length = min(cfg.gain * norm, cfg.max_step)
         else:
-            length = cfg.max_step * min(1.0, norm / len(p) / cfg.full_step_error_rad)
+            length = cfg.max_step * min(1.0, norm / pairs_used / cfg.full_step_error_rad)
         return HomingStep(v, v * (length / norm), err, rms, arrived)

@@ -52,8 +52,9 @@ class LocaliserConfig:
         Best-scoring nodes verified geometrically.
     rank : {"rms", "inliers"}
         Order of the verified candidates: by the RMS separation-angle error of their
-        inliers (the paper's image-only distance, Eq. 1-2; smallest first) or by
-        their inlier count (largest first).
+        inliers (the paper's image-only distance, Eq. 1-2; smallest first, among
+        those with at least half the best inlier count) or by their inlier count
+        (largest first).
     verify_features : int
         Verification matches only the strongest this many features of each view
         (features are stored strongest first), which keeps a query's cost low; 0
@@ -291,10 +292,13 @@ class Localiser:
             found.append(Candidate(node, float(scores[i]), inl))
         ok = [c for c in found if c.inliers >= self.config.min_inliers]
         rest = [c for c in found if c.inliers < self.config.min_inliers]
-        if self.config.rank == "rms":
-            ok.sort(key=lambda c: (errors[c.node], -c.inliers))
-        else:
-            ok.sort(key=lambda c: (-c.inliers, -c.score))
+        ok.sort(key=lambda c: (-c.inliers, -c.score))
+        if self.config.rank == "rms" and ok:
+            # Among candidates with at least half the best inlier count, the smallest
+            # angle error wins; a weakly verified one stays behind (its error is noisy).
+            strong = [c for c in ok if 2 * c.inliers >= ok[0].inliers]
+            weak = [c for c in ok if 2 * c.inliers < ok[0].inliers]
+            ok = sorted(strong, key=lambda c: (errors[c.node], -c.inliers)) + weak
         return Localisation(tuple(ok + rest), bool(ok), matches)
 
     def snapshot(self, image: NDArray[np.uint8]) -> Snapshot:

@@ -15,6 +15,7 @@ the demo.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import logging
 import math
 from collections.abc import Sequence
@@ -136,15 +137,20 @@ class FollowRun:
 
 
 def lateral_errors(path: ArrayLike, taught: ArrayLike) -> NDArray[np.float64]:
-    """Distance of each path point ``(P, >=2)`` to the taught polyline ``(T, >=2)``.
+    """Distance of each path point ``(P, >=3)`` to the taught path.
 
-    Distances are measured in 3D when both carry z (columns 0..2), else in the plane.
+    ``taught`` is a polyline ``(T, >=3)`` of positions, or a set of segments
+    ``(S, 2, >=3)``; distances are measured in 3D on columns 0..2.
     """
     a = np.asarray(path, dtype=np.float64)[:, :3]
-    t = np.asarray(taught, dtype=np.float64)[:, :3]
-    if len(t) == 1:
-        return np.linalg.norm(a - t[0], axis=1)
-    s0, s1 = t[:-1], t[1:]
+    t = np.asarray(taught, dtype=np.float64)
+    if t.ndim == 2:
+        t = t[:, :3]
+        if len(t) == 1:
+            return np.linalg.norm(a - t[0], axis=1)
+        s0, s1 = t[:-1], t[1:]
+    else:
+        s0, s1 = t[:, 0, :3], t[:, 1, :3]
     e = s1 - s0
     ee = np.maximum((e * e).sum(1), 1e-12)
     u = np.clip(np.einsum("psd,sd->ps", a[:, None] - s0[None], e) / ee, 0.0, 1.0)
@@ -152,8 +158,21 @@ def lateral_errors(path: ArrayLike, taught: ArrayLike) -> NDArray[np.float64]:
     return np.linalg.norm(a[:, None] - closest, axis=2).min(axis=1)
 
 
-def _poses_of(m: TopoMap, nodes: Sequence[str]) -> NDArray[np.float64]:
-    return np.array([m.pose(n) for n in nodes if m.pose(n) is not None], dtype=np.float64)
+def taught_segments(m: TopoMap, result: FollowResult) -> NDArray[np.float64]:
+    """Segments ``(S, 2, 3)`` between the taught positions of every leg the run tried,
+    and of its final route: what "the taught path" is for a run that replanned."""
+    pairs = {(leg.from_node, leg.to_node) for leg in result.legs if leg.from_node is not None}
+    route = result.planned_route or result.route
+    pairs |= set(itertools.pairwise(route))
+    segs = []
+    for a, b in sorted(pairs):
+        pa, pb = m.pose(a), m.pose(b)
+        if pa is not None and pb is not None:
+            segs.append([pa[:3], pb[:3]])
+    if not segs and route and m.pose(route[0]) is not None:
+        p = m.pose(route[0])[:3]
+        segs.append([p, p])
+    return np.asarray(segs, dtype=np.float64).reshape(-1, 2, 3)
 
 
 def follow_in_sim(
@@ -241,7 +260,7 @@ def follow_in_sim(
     final = robot.truth()
     err = None if goal_pose is None else float(math.dist(final[:3], goal_pose[:3]))
     path = np.array(robot.path)
-    taught = _poses_of(m, result.planned_route or result.route)
+    taught = taught_segments(m, result)
     lateral: dict[str, float] = {}
     if len(taught):
         lat = lateral_errors(path, taught)

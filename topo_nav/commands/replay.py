@@ -9,6 +9,7 @@ what it holds, with a one-line warning on stderr.
 from __future__ import annotations
 
 import argparse
+import signal
 import socket
 import subprocess
 import sys
@@ -44,6 +45,8 @@ def run(args: argparse.Namespace) -> int:
     from ..runlog.replay import save_rrd
 
     check_mcap(args.log)
+    if args.save is None and not args.serve and not _has_display():
+        raise OSError("no display to open the viewer on: use --save OUT.rrd or --serve")
     if args.save is not None:
         if args.save.suffix != ".rrd":
             raise ValueError(f"--save wants a .rrd path, got {args.save}")
@@ -65,13 +68,14 @@ def run(args: argparse.Namespace) -> int:
         else:
             cmd = [rerun, str(rrd), "--bind", "127.0.0.1", "--port", str(free_port())]
         proc = subprocess.Popen(cmd)
+        signal.signal(signal.SIGTERM, _interrupt)  # stop the viewer with us
         try:
             if args.seek and not args.serve:
                 _seek_viewer(int(cmd[-1]), run_data, args.seek)
             return proc.wait()
         except KeyboardInterrupt:
             proc.terminate()
-            time.sleep(0.2)
+            proc.wait(timeout=10)
             return 0
 
 
@@ -98,6 +102,19 @@ def _seek_viewer(port: int, run_data: object, seek: str) -> None:
             time.sleep(0.3)
 
 
+def _has_display() -> bool:
+    """Whether a native window can open (always true off Linux)."""
+    import os
+
+    if not sys.platform.startswith("linux"):
+        return True
+    return any(os.environ.get(v) for v in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"))
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def _warn(run_data: object) -> None:
     warning = getattr(run_data, "warning", None)
     if warning:
@@ -105,9 +122,19 @@ def _warn(run_data: object) -> None:
 
 
 def rerun_binary() -> str:
-    """The ``rerun`` executable beside this Python (the rerun-sdk wheel ships it)."""
+    """The ``rerun`` viewer executable (the rerun-sdk wheel ships it in ``rerun_cli``).
+
+    The binary itself, not the ``bin/rerun`` Python wrapper, so that stopping the
+    process we started stops the viewer.
+    """
+    import importlib.util
     import shutil
 
+    spec = importlib.util.find_spec("rerun_cli")
+    if spec is not None and spec.origin is not None:
+        binary = Path(spec.origin).parent / "rerun"
+        if binary.exists():
+            return str(binary)
     here = Path(sys.executable).parent / "rerun"
     if here.exists():
         return str(here)

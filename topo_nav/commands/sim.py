@@ -49,6 +49,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     h.add_argument("--noise-deg", type=float, default=0.0, help="bearing noise, degrees")
     h.add_argument("--outliers", type=float, default=0.0, help="fraction of wrong matches")
     h.add_argument("--success-radius", type=float, default=None, help="default scale/100")
+    h.add_argument(
+        "--tilt-deg",
+        type=float,
+        default=0.0,
+        help="3D: pitch and roll of start and home drawn in [-T, T] degrees (0)",
+    )
+    h.add_argument(
+        "--robust",
+        type=float,
+        default=None,
+        metavar="C",
+        help="Huber-weight pairs whose error exceeds C x the median (against outliers)",
+    )
     h.add_argument("--json", action="store_true", help="print one JSON object")
     v = h.add_argument_group("vision (rendered worlds)")
     v.add_argument("--vision", action="store_true", help="render images and match features")
@@ -144,11 +157,17 @@ def run_landmark_homing(
         raise ValueError(f"--noise-deg must be >= 0, got {args.noise_deg!r}")
     if not (0.0 <= args.outliers < 1.0):
         raise ValueError(f"--outliers must be a fraction in [0, 1), got {args.outliers!r}")
+    if not (0.0 <= args.tilt_deg < 90.0):
+        raise ValueError(f"--tilt-deg must be in [0, 90), got {args.tilt_deg!r}")
+    if args.tilt_deg and dim == 2:
+        raise ValueError("--tilt-deg applies to 3D worlds only")
     kinematics = KinematicsConfig(kind=args.kinematics)
     kinematics.check_dim(dim)
     homing = {"pairs": args.pairs, "weighting": args.weighting, "policy": args.policy}
     if args.gain is not None:
         homing["gain"] = _positive("gain", args.gain)
+    if args.robust is not None:
+        homing["robust_scale"] = _positive("robust", args.robust)
     controller = HomingController(HomingConfig(max_step=max_step, **homing))
     config = LandmarkTrialConfig(
         features=features,
@@ -156,6 +175,7 @@ def run_landmark_homing(
         success_radius=radius,
         noise_rad=math.radians(args.noise_deg),
         outliers=args.outliers,
+        tilt_rad=math.radians(args.tilt_deg),
         kinematics=kinematics,
     )
     world = make_world(args.world, np.random.default_rng(args.seed), scale, args.landmarks)

@@ -42,6 +42,7 @@ class Item:
     time_s: float
     cycle: int
     msg: Any
+    frame: int | None = None
 
 
 @dataclass
@@ -116,6 +117,7 @@ def load_run(path: str | os.PathLike[str]) -> RunData:
     reader = read_run_log(path, topics=REPLAYED_TOPICS)
     run = RunData(path=str(path))
     cycle = 0
+    frame: int | None = None
     t0_ns: int | None = None
     traj: list[list[float]] = []
     for topic, log_time, msg in reader:
@@ -128,6 +130,7 @@ def load_run(path: str | os.PathLike[str]) -> RunData:
             run.dim = int(msg.dim) or run.dim
         elif topic == m.TOPIC_KEYFRAMES:
             run.frames += 1
+            frame = int(msg.frame)
         if hasattr(msg, "header"):
             t = stamp_s(msg.header.stamp)
         elif hasattr(msg, "stamp"):
@@ -152,7 +155,7 @@ def load_run(path: str | os.PathLike[str]) -> RunData:
             run.events.append((t, cycle, msg.kind))
         elif topic == m.TOPIC_POSE:
             traj.append(xyz(msg.pose.position))
-        run.items.append(Item(topic, t, cycle, msg))
+        run.items.append(Item(topic, t, cycle, msg, frame))
     if traj:
         run.trajectories.append(np.array(traj))
     run.truncated, run.warning = reader.truncated, reader.warning

@@ -104,6 +104,7 @@ def blueprint(run: RunData, seek: tuple[str, float | int] | None = None) -> Any:
             )
         )
     import rerun.blueprint.encodings as rbe
+    import rerun.encodings as rre
 
     events = rrb.TextLogView(
         name="Events",
@@ -117,17 +118,17 @@ def blueprint(run: RunData, seek: tuple[str, float | int] | None = None) -> Any:
     )
     info = rrb.TextDocumentView(name="Run", origin="run")
     if side:
-        right = rrb.Vertical(info, side[0], rrb.Horizontal(*plots), events, row_shares=[2.6, 5, 3, 2])
+        shares = [2.6, 5, 3, 2]
+        right = rrb.Vertical(info, side[0], rrb.Horizontal(*plots), events, row_shares=shares)
     else:
         right = rrb.Vertical(info, *plots, events, row_shares=[2] + [2] * len(plots) + [2])
     timeline = "cycle" if run.has_homing else ("frame" if run.has_keyframes else "time")
     panel: dict[str, Any] = {"timeline": timeline, "state": "collapsed", "play_state": "following"}
     if seek is not None:
-        panel = {"timeline": seek[0], "state": "expanded", "play_state": "paused"}
+        panel = {"timeline": seek[0], "state": "collapsed", "play_state": "playing"}
         start = seek[1]
-        panel["time_selection"] = rrb.TimeRange(
-            start=rrb.TimeRangeBoundary.absolute(**_time_kw(seek[0], start)),
-            end=rrb.TimeRangeBoundary.absolute(**_time_kw(seek[0], _seek_end(run, seek))),
+        panel["time_selection"] = rre.AbsoluteTimeRange(
+            min=_time_int(seek[0], start), max=_time_int(seek[0], _seek_end(run, seek))
         )
         panel["loop_mode"] = "selection"
     return rrb.Blueprint(
@@ -138,8 +139,9 @@ def blueprint(run: RunData, seek: tuple[str, float | int] | None = None) -> Any:
     )
 
 
-def _time_kw(timeline: str, value: float | int) -> dict[str, Any]:
-    return {"seq": int(value)} if timeline in ("cycle", "frame") else {"seconds": float(value)}
+def _time_int(timeline: str, value: float | int) -> int:
+    """A time on ``timeline`` as rerun stores it: a sequence number or nanoseconds."""
+    return int(value) if timeline in ("cycle", "frame") else round(float(value) * 1e9)
 
 
 def _seek_end(run: RunData, seek: tuple[str, float | int]) -> float | int:
@@ -211,6 +213,7 @@ def log_run(run: RunData, rec: Any) -> None:
         static=True,
     )
     cols = _Columns(arrow)
+    target_node = ""
     path: list[list[float]] = []
     position_at = {
         it.cycle: np.array(xyz(it.msg.pose.position))
@@ -229,12 +232,13 @@ def log_run(run: RunData, rec: Any) -> None:
             cols.add("pose", item, translation=p, quaternion=[q.x, q.y, q.z, q.w])
             rec.log("world/trajectory", rr.LineStrips3D([path]))
         elif topic == m.TOPIC_HOMING:
+            target_node = msg.target_node
             _log_homing(rr, rec, run, msg, position_at.get(item.cycle), cols, item)
         elif topic == m.TOPIC_TARGET_POSE:
             p = xyz(msg.pose.position)
+            label = f"node {target_node}" if target_node else "home"
             rec.log(
-                "world/target",
-                rr.Points3D([p], colors=C_TARGET, radii=radius * 3, labels=_target_label(run)),
+                "world/target", rr.Points3D([p], colors=C_TARGET, radii=radius * 3, labels=label)
             )
         elif topic == m.TOPIC_IMAGE:
             rec.log(
@@ -267,18 +271,22 @@ class _Columns:
         self.rows: dict[str, dict[str, list[Any]]] = {}
 
     def add(self, name: str, item: Any, **values: Any) -> None:
-        row = self.rows.setdefault(name, {"cycle": [], "time": []})
+        row = self.rows.setdefault(name, {"cycle": [], "time": [], "frame": []})
         row["cycle"].append(item.cycle)
         row["time"].append(item.time_s)
+        row["frame"].append(item.frame)
         for key, value in values.items():
             row.setdefault(key, []).append(value)
 
     def send(self, rr: Any, rec: Any) -> None:
         def times(row: dict[str, list[Any]]) -> list[Any]:
-            return [
+            out = [
                 rr.TimeColumn("cycle", sequence=row["cycle"]),
                 rr.TimeColumn("time", duration=row["time"]),
             ]
+            if all(f is not None for f in row["frame"]):
+                out.append(rr.TimeColumn("frame", sequence=row["frame"]))
+            return out
 
         if "pose" in self.rows:
             row = self.rows["pose"]
@@ -331,10 +339,6 @@ def run_summary(run: RunData) -> str:
             "white: heading · orange: bearings used · magenta: home / target · lilac: map",
         ]
     )
-
-
-def _target_label(run: RunData) -> str:
-    return "home" if not run.has_map else "target"
 
 
 def _log_homing(

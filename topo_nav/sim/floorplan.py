@@ -19,7 +19,7 @@ and return to the start.
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
@@ -363,8 +363,3 @@ def densify_route(waypoints: ArrayLike, step: float = 0.1) -> NDArray[np.float64
         out.append(np.column_stack([x0 + f * (x1 - x0), y0 + f * (y1 - y0), np.full(n, yaw)]))
     out.append(w[-1:])
     return np.concatenate(out)
-
-
-def plan_replace(plan: FloorPlan, **changes: Any) -> FloorPlan:
-    """A copy of ``plan`` with fields changed (for custom worlds in tests and tools)."""
-    return replace(plan, **changes)

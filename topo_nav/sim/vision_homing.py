@@ -39,6 +39,13 @@ from .render import render
 from .trials import TrialResult, iterations_to_success, summarise_trials
 
 VISION_WORLDS = ("room", "apartment")
+BACKOFF_GROWTH = 1.3
+#: The adaptive policy's full-step error for image homing: matched features give many
+#: pairs whose errors partly cancel in ``V``, so a full step is reached at a smaller mean
+#: error than with the landmark simulation's few landmarks; the backoff stops overshoot.
+FULL_STEP_ERROR_RAD = 0.04
+#: Image size per camera when --image-size is not given (a fisheye sensor is 4:3).
+DEFAULT_SIZE = {"equirect": "512x256", "fisheye150": "512x384"}
 
 
 @dataclass(frozen=True)
@@ -78,9 +85,12 @@ class VisionTrialConfig:
     search_turn_rad : float
         Turn per cycle while lost (0 disables searching).
     backoff : bool
-        Step length backoff near home: when the RMS separation-angle error grew since the
-        last cycle (the robot overshot), halve the steps from then on; when it fell,
-        let them grow back by 1.5x per cycle, up to the controller's own length.
+        Step length backoff near home: when the robot overshot (the new homing direction
+        points back against the last step, or the RMS separation-angle error grew by more
+        than ``BACKOFF_GROWTH``; smaller rises are matching noise), halve the steps from
+        then on; otherwise let them grow back by 1.5x per cycle, up to the controller's
+        own length. The last step is carried into the current frame by the turns the
+        robot commanded itself (no external reference).
     kinematics : KinematicsConfig
         How the robot moves.
     """
@@ -212,7 +222,7 @@ def run_vision_trial(
     if align is None:
         align = not isinstance(camera, Equirectangular)
     align = align and config.kinematics.kind == "holonomic"
-    scale, last_rms = 1.0, math.inf
+    scale, last_rms, last_step, last_yaw = 1.0, math.inf, None, 0.0
     for cycle in range(config.iterations):
         clock = time.perf_counter()
         img = render(
@@ -236,8 +246,14 @@ def run_vision_trial(
             if align:
                 turn = _heading_error(vm, config.dim)
             if config.backoff:
-                scale = max(scale / 2, 1 / 64) if rms > last_rms else min(1.0, scale * 1.5)
-                last_rms = rms
+                # The last step in today's body frame, from the turn the robot commanded.
+                back = (
+                    last_step is not None
+                    and float(step @ _rotate_yaw(last_step, last_yaw - pose.yaw)) < 0
+                )
+                grew = rms > BACKOFF_GROWTH * last_rms
+                scale = max(scale / 2, 1 / 64) if grew or back else min(1.0, scale * 1.5)
+                last_rms, last_step, last_yaw = rms, step, pose.yaw
                 step = step * scale
         else:
             step = vector = np.zeros(config.dim)
@@ -295,6 +311,14 @@ def run_vision_trial(
         )
     )
     return result
+
+
+def _rotate_yaw(v: NDArray[np.float64], angle: float) -> NDArray[np.float64]:
+    """``v`` (2 or 3 components) turned about z by ``angle``."""
+    c, s = math.cos(angle), math.sin(angle)
+    out = np.array(v, dtype=np.float64)
+    out[0], out[1] = c * v[0] - s * v[1], s * v[0] + c * v[1]
+    return out
 
 
 def _heading_error(vm, dim: int) -> float:
@@ -403,8 +427,9 @@ def run_from_args(args: argparse.Namespace, observer: Observer = ignore) -> dict
                 f"--{flag.replace('_', '-')} applies to landmark worlds only, not --vision"
             )
     dim = int(_arg(args, "dim", 2))
-    w, h = parse_image_size(_arg(args, "image_size", "512x256"))
-    camera = make_camera(_arg(args, "camera", "equirect"), w, h)
+    cam_name = _arg(args, "camera", "equirect")
+    w, h = parse_image_size(_arg(args, "image_size", DEFAULT_SIZE.get(cam_name, "512x256")))
+    camera = make_camera(cam_name, w, h)
     n_feat = int(_arg(args, "features", 1000))
     n_feat = 1000 if n_feat < 50 else n_feat
     kind = _arg(args, "kinematics", "holonomic")
@@ -421,6 +446,7 @@ def run_from_args(args: argparse.Namespace, observer: Observer = ignore) -> dict
             policy=_arg(args, "policy", "adaptive"),
             gain=float(_arg(args, "gain", 10.0)),
             max_step=float(_arg(args, "max_step", 0.25)),
+            full_step_error_rad=FULL_STEP_ERROR_RAD,
         )
     )
     world = make_world(name, seed=0)
@@ -434,6 +460,6 @@ def run_from_args(args: argparse.Namespace, observer: Observer = ignore) -> dict
         results, world=name, dim=dim, features=n_feat, iterations=config.iterations,
         success_radius=config.success_radius, seed=seed,
     )  # fmt: skip
-    summary["camera"] = _arg(args, "camera", "equirect")
+    summary["camera"] = cam_name
     summary["image_size"] = [w, h]
     return summary
