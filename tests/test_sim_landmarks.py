@@ -159,3 +159,15 @@ def test_scale_invariance_of_a_run():
         cfg = LandmarkTrialConfig(features=3, iterations=30, success_radius=scale / 100)
         out.append([r.final_error / scale for r in run_landmark_trials(w, ctl, cfg, 4, 5)])
     np.testing.assert_allclose(out[0], out[1], rtol=1e-6, atol=1e-12)
+
+
+def test_records_show_wrong_correspondences():
+    w = make_world("paper2d", np.random.default_rng(6), scale=100.0)
+    ctl = HomingController(HomingConfig(max_step=5.0))
+    cfg = LandmarkTrialConfig(features=10, iterations=20, outliers=0.3)
+    seen = []
+    run_landmark_trials(w, ctl, cfg, trials=2, seed=6, observer=seen.append)
+    cycles = [r for r in seen if isinstance(r, CycleRecord)]
+    right = np.array([r.inliers for r in cycles]) / 10
+    assert all(r.matches == 10 for r in cycles)
+    assert right.mean() == pytest.approx(0.7, abs=0.07)

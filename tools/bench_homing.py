@@ -94,6 +94,7 @@ def run(
     robust: float | None = None,
     controller=None,
     seed: int = SEED,
+    iterations: int = 50,
 ) -> dict:
     dim = 2 if world_name == "paper2d" else 3
     features = features or (3 if dim == 2 else 4)
@@ -104,6 +105,7 @@ def run(
         )
     config = LandmarkTrialConfig(
         features=features,
+        iterations=iterations,
         success_radius=scale / 100,
         noise_rad=math.radians(noise_deg),
         outliers=outliers,
@@ -156,6 +158,9 @@ def seeds_table() -> str:
         cells = [pct(run(world, kinematics=kin, seed=s)["success_rate"]) for s in OTHER_SEEDS]
         rows.append(f"| {world} | {kin} | " + " | ".join(cells) + " |")
         print(rows[-1], flush=True)
+    cells = [pct(run("paper3d", seed=s, iterations=80)["success_rate"]) for s in OTHER_SEEDS]
+    rows.append("| paper3d, 80 iterations | holonomic | " + " | ".join(cells) + " |")
+    print(rows[-1], flush=True)
     return "\n".join(rows)
 
 
@@ -263,7 +268,7 @@ def main() -> None:
                 s = run(world, features=features, controller=ctl)
                 alv_rows.append(
                     f"| {world} | {features} | {name} | {pct(s['success_rate'])} | "
-                    f"{s['final_error']['median']:.3f} | {s['iterations_to_success']['median']} |"
+                    f"{s['final_error']['median']:.2g} | {s['iterations_to_success']['median']} |"
                 )
                 print(alv_rows[-1], flush=True)
 
@@ -280,14 +285,16 @@ bearings in the robot's frame only. Default settings (adaptive step) in every ro
 
 {claim}
 
-All rows: {pct(min(rates))} to {pct(max(rates))} success.
+{sum(r == 1.0 for r in rates)} of {len(rates)} rows at 100%; all rows
+{pct(min(rates))} to {pct(max(rates))}.
 
 The same (ring, linear, scale 100) with other seeds of the same 100-trial experiment:
 
 {seeds}
 
-So the claim holds for seed {SEED} but is not a certainty: about 1 trial in 100 fails in
-2D and 2-4 in 100 in 3D. With 3 features ring and all
+So with seed {SEED} the claim holds in most rows, but it is not a certainty: about 1
+trial in 100 fails in 2D and 2-4 in 100 in 3D; with 80 iterations 3D is at 99-100%
+(the slowest successes take 60-70). With 3 features ring and all
 pairs are the same set. Results are identical across scales (the law is exactly scale
 invariant). Failures are long trials (start 80-110 units from home) toward a home near
 a corner: far from home the per-cycle direction from 3-4 random features is right on
@@ -323,6 +330,10 @@ matches before the controller (`topo_nav.epipolar`, `tools/bench_outliers.py`).
 ### ALV (with a compass) beside ours (no compass)
 
 {chr(10).join(alv_rows)}
+
+Same features each cycle for both; ALV is given the true current-from-home rotation.
+Our final error stops near 0.02 units because the controller stops at the arrival
+test (RMS angle error below 1e-3 rad); ALV has no stop and converges exactly.
 
 ### Time of one `homing_vector` call (2D bearings, CPU time, median of batches)
 

@@ -20,6 +20,7 @@ Usage: ``python tools/bench_localise.py [--queries 200] [--reject 100] [--sizes 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -136,19 +137,22 @@ def scaling(base: TopoMap, world, sizes: list[int], queries: int, rng) -> list[d
         index = ensure_index(m, LocaliserConfig())
         build_s = time.perf_counter() - t
         loc = Localiser(m, LocaliserConfig())
-        t_index, t_total = [], []
+        t_index, t_total, cpu_total = [], [], []
         for s in snaps:
             t = time.perf_counter()
             index.scores(s.descriptors)
             t_index.append(time.perf_counter() - t)
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             loc.localise(s)
             t_total.append(time.perf_counter() - t)
+            cpu_total.append(time.process_time() - c)
         rows.append(
             {
                 "nodes": size,
+                "words": index.vocabulary.words,
                 "index_ms": 1e3 * statistics.median(t_index),
                 "total_ms": 1e3 * statistics.median(t_total),
+                "cpu_ms": 1e3 * statistics.median(cpu_total),
                 "build_s": build_s,
                 "postings": int(index.inverted.place.size),
             }
@@ -179,9 +183,10 @@ def main() -> int:
 
     r0 = rows[0]
     table = "\n".join(
-        f"| {r['nodes']:,} | {r['index_ms']:.2f} | {r['index_ms'] / r0['index_ms']:.1f}x | "
-        f"{r['total_ms']:.1f} | {r['total_ms'] / r0['total_ms']:.2f}x | "
-        f"{r['postings']:,} | {r['build_s']:.1f} |"
+        f"| {r['nodes']:,} | {r['words']:,} | {r['index_ms']:.2f} | "
+        f"{r['index_ms'] / r0['index_ms']:.1f}x | {r['total_ms']:.1f} | "
+        f"{r['total_ms'] / r0['total_ms']:.2f}x | {r['cpu_ms']:.1f} | "
+        f"{r['postings']:,} | {r['build_s']:.0f} |"
         for r in rows
     )
     summary = "\n".join(
@@ -203,8 +208,9 @@ def main() -> int:
     )
     body = f"""## Localiser (`tools/bench_localise.py`)
 
-Place index: hierarchical k-majority vocabulary of ORB words (10^4 leaves, trained on
-the map's own descriptors), tf-idf weights, inverted index, L1 score; then the top 5
+Place index: hierarchical k-majority vocabulary of ORB words (branching 10, 10^4 leaves
+up to a million descriptors and 10^5 above, trained on the map's own descriptors),
+tf-idf weights, inverted index, L1 score; then the top 5
 candidates are verified by ratio-tested matching of their 300 strongest features and
 RANSAC on the epipolar constraint (planar model, the map's setting). A node verifies
 with at least {rej["threshold"]} inliers.
@@ -217,17 +223,22 @@ Bedroom views are drawn at least 1 m from the wall holding its door.
 Query time against map size (median of {args.timing_queries} rendered queries). Maps
 above {len(base)} nodes are grown from the real apartment nodes by copies with 10% of
 their descriptor bits flipped (rendering 10,000 keyframes is too slow here); each map
-trains its own vocabulary. "index" is scoring every node; "total" adds the geometric
-verification of the 5 best, whose cost does not depend on the map's size.
+trains its own vocabulary. "index" is scoring every node (wall time); "total" adds the
+geometric verification of the 5 best, whose cost does not depend on the map's size
+(wall time, and the process's CPU time, which leaves out time spent waiting for a core
+while other jobs ran). The copies are a pessimistic map for the index: each query word
+is held by about {rows[-1]["nodes"] // len(base)} near-identical nodes, as after that
+many passes over one route.
 
-| nodes | index ms | vs 100 | total ms | vs 100 | postings | index build s |
-|---|---|---|---|---|---|---|
+| nodes | words | index ms | vs 100 | total ms | vs 100 | total CPU ms | postings | index build s |
+|---|---|---|---|---|---|---|---|---|
 {table}
 
 Node count grows {rows[-1]["nodes"] / r0["nodes"]:.0f}x; index time grows
 {rows[-1]["index_ms"] / r0["index_ms"]:.1f}x and total query time
 {rows[-1]["total_ms"] / r0["total_ms"]:.2f}x. Timings were taken on the shared 2-core
-machine while other jobs ran, so they are upper bounds.
+machine while other jobs ran (load average {os.getloadavg()[0]:.1f} at the end), so
+they are upper bounds.
 """
     write_section("localise", body)
     print(body)

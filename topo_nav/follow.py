@@ -30,6 +30,8 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from .direction import METHODS as DIRECTION_METHODS
+from .direction import estimate_home_direction
 from .homing import HomingConfig, HomingController, HomingStep
 from .planner import NoRoute, Planner, PlannerConfig, Route, edge_key
 from .records import CycleRecord, EventRecord, MapRecord, Observer, ignore
@@ -38,13 +40,13 @@ from .snapshot import Snapshot
 from .vision import (
     ViewMatch,
     VisionConfig,
-    estimate_home_direction,
     features_and_bearings,
     features_of_snapshot,
     match_views,
 )
 
-DIRECTIONS = ("bisector", "epipolar")
+DIRECTIONS = DIRECTION_METHODS  # "bisector", "bisector-all", "epipolar", ...
+BISECTOR = ("bisector", "bisector-all")  # the paper's law, run by the HomingController
 
 
 @dataclass(frozen=True, eq=False)
@@ -140,8 +142,12 @@ class FollowConfig:
     homing
         The controller; ``max_step`` is the robot's reach per cycle in metres.
     direction
-        ``"bisector"`` (the paper's law, Eq. 16, for panoramic cameras) or
-        ``"epipolar"`` (direction from the essential matrix, step length from the law).
+        The home-direction estimator of every leg: ``"bisector"`` (the paper's law,
+        Eq. 16, run by the controller on all pairs of ``homing.pairs``; best for
+        panoramic cameras) or one of :data:`topo_nav.direction.METHODS` computed from
+        the two views (``"epipolar"``, ``"five-point"``, ...; the direction is theirs,
+        the step length the law's). :func:`topo_nav.direction.best_method_for` picks
+        one for a camera.
     pass_error_rad
         RMS separation-angle error at which an intermediate node counts as reached.
     goal_error_rad
@@ -399,7 +405,7 @@ class RouteFollower:
         if c.shape[0] < max(4, self.config.min_inliers // 2):
             return None
         hs = self.controller.step(c, h)
-        if self.config.direction == "bisector":
+        if self.config.direction in BISECTOR:
             return hs
         direction = self.perception.home_direction(view, self.config.direction, rng)
         length = float(np.linalg.norm(hs.step))

@@ -42,10 +42,13 @@ class LocaliserConfig:
     Attributes
     ----------
     branching, depth : int
-        Vocabulary tree shape: ``branching ** depth`` words.
+        Vocabulary tree shape: ``branching ** depth`` words. ``depth=None`` chooses
+        it from the map's size (:meth:`tree_depth`): about one word per 100
+        descriptors, at least 10^4 and at most 2 x 10^5 words.
     train_descriptors : int
-        At most this many descriptors, drawn at random from the map, train the
-        vocabulary.
+        At least this many descriptors (all, in a smaller map), drawn at random from
+        the map, train the vocabulary; twice the word count when that is more, up
+        to 300,000.
     iterations : int
         k-majority iterations per tree node.
     candidates : int
@@ -66,7 +69,7 @@ class LocaliserConfig:
     """
 
     branching: int = 10
-    depth: int = 4
+    depth: int | None = None
     train_descriptors: int = 100_000
     iterations: int = 8
     candidates: int = 5
@@ -76,11 +79,11 @@ class LocaliserConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.branching < 2 or self.depth < 1:
+        if self.branching < 2 or (self.depth is not None and self.depth < 1):
             raise ValueError(
                 f"need branching >= 2 and depth >= 1, got {self.branching}, {self.depth}"
             )
-        if self.branching**self.depth > 2_000_000:
+        if self.depth is not None and self.branching**self.depth > 2_000_000:
             raise ValueError(
                 f"branching ** depth must be at most 2e6, got {self.branching**self.depth}"
             )
@@ -94,6 +97,21 @@ class LocaliserConfig:
             raise ValueError(f"candidates must be at least 1, got {self.candidates}")
         if self.min_inliers < 1:
             raise ValueError(f"min_inliers must be at least 1, got {self.min_inliers}")
+
+    def tree_depth(self, descriptors: int) -> int:
+        """The vocabulary depth for a map of ``descriptors`` descriptors."""
+        if self.depth is not None:
+            return self.depth
+        b = self.branching
+        target = min(max(descriptors / 100.0, 1e4), 2e5)
+        depth = max(1, math.ceil(math.log(target) / math.log(b) - 1e-9))
+        while depth > 1 and b**depth > 2e5:
+            depth -= 1
+        return depth
+
+    def training_size(self, words: int) -> int:
+        """How many descriptors train a vocabulary of ``words`` words."""
+        return max(self.train_descriptors, min(2 * words, 300_000))
 
 
 class Candidate(NamedTuple):
@@ -161,9 +179,11 @@ class PlaceIndex:
         if not nonempty:
             raise ValueError("cannot build a place index: the map holds no descriptors")
         pool = np.concatenate(nonempty)
-        if pool.shape[0] > config.train_descriptors:
-            pool = pool[rng.choice(pool.shape[0], config.train_descriptors, replace=False)]
-        vocab = Vocabulary.train(pool, rng, config.branching, config.depth, config.iterations)
+        depth = config.tree_depth(pool.shape[0])
+        size = config.training_size(config.branching**depth)
+        if pool.shape[0] > size:
+            pool = pool[rng.choice(pool.shape[0], size, replace=False)]
+        vocab = Vocabulary.train(pool, rng, config.branching, depth, config.iterations)
         words = [vocab.quantise(c) for c in codes]
         return cls(ids, vocab, InvertedIndex.build(words, vocab.words))
 
@@ -327,8 +347,8 @@ def ensure_index(m: TopoMap, config: LocaliserConfig = LocaliserConfig()) -> Pla
         if (
             index is not None
             and index.node_ids == tuple(m.nodes)
-            and (index.vocabulary.branching, index.vocabulary.depth)
-            == (config.branching, config.depth)
+            and index.vocabulary.branching == config.branching
+            and config.depth in (None, index.vocabulary.depth)
         ):
             return index
     index = PlaceIndex.build({n: m.snapshot(n).descriptors for n in m.nodes}, config)

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .direction import best_method_for
 from .errors import InputError
 from .follow import FollowConfig, FollowResult, RouteFollower, VisionPerception
 from .localise import Localiser, vision_config_of
@@ -185,7 +186,7 @@ def follow_in_sim(
     close_doors: Sequence[str] = (),
     dim: int = 2,
     seed: int = 0,
-    direction: str | None = None,
+    direction: str | None = "auto",
     config: FollowConfig | None = None,
     observer: Observer = ignore,
     image_encoder: Any = None,
@@ -194,8 +195,10 @@ def follow_in_sim(
 
     ``start_pose`` is ``(x, y, yaw)`` or ``(x, y, z, yaw)``; a 2D robot takes the
     camera height of the map's nodes. With neither ``start`` nor ``start_pose`` the
-    robot starts at the first node of the map. Bad node names and door names raise
-    :class:`~topo_nav.errors.InputError`.
+    robot starts at the first node of the map. ``direction`` overrides the config's
+    home-direction estimator; ``"auto"`` takes the one that measured best for the map's
+    camera (:func:`topo_nav.direction.best_method_for`), None keeps the config's. Bad
+    node names and door names raise :class:`~topo_nav.errors.InputError`.
     """
     if isinstance(world, str):
         world = make_world(world)
@@ -242,9 +245,11 @@ def follow_in_sim(
         return localisers[0].localise(snapshot_from_image(image, m.camera, vision)).node
 
     config = config or FollowConfig()
+    if direction == "auto":
+        direction = best_method_for(m.camera)
     if direction is not None:
         config = dataclasses.replace(config, direction=direction)
-    observer(WorldRecord(world.name, 3, world.walls_xy, world.wall_height))
+    observer(WorldRecord(world.name, dim, world.walls_xy, world.wall_height))
     follower = RouteFollower(
         m,
         robot,

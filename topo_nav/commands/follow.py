@@ -7,6 +7,7 @@ import json
 import math
 from pathlib import Path
 
+from ..direction import METHODS as DIRECTION_METHODS
 from ..errors import InputError
 from ..runlog import add_log_arguments, open_run_log
 from ..sim.floorplan import PRESETS
@@ -37,9 +38,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--dim", type=int, choices=(2, 3), default=2, help="2 = ground, 3 = flying")
     p.add_argument(
         "--direction",
-        choices=("bisector", "epipolar"),
-        default="bisector",
-        help="home-direction estimator of each leg (default: the paper's bisector law)",
+        choices=("auto", *DIRECTION_METHODS),
+        default="auto",
+        help=(
+            "home-direction estimator of each leg (default auto: the one that measured "
+            "best for the map's camera, the paper's bisector law for panoramas)"
+        ),
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the run's noise and RANSAC")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -103,7 +107,7 @@ def summary_text(out: dict) -> str:
     """A few readable lines about a follow run."""
     err = out["goal_error_m"]
     lines = [
-        f"{'arrived' if out['success'] else 'FAILED'}: {out['reason']}",
+        f"arrived at node {out['route'][-1]}" if out["success"] else f"FAILED: {out['reason']}",
         f"route taken: {' -> '.join(out['route']) or '(none)'}",
         f"cycles {out['cycles']}, replans {out['replans']}, "
         f"relocalisations {out['relocalisations']}",

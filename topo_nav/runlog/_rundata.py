@@ -63,6 +63,7 @@ class RunData:
     events: list[tuple[float, int, str]] = field(default_factory=list)
     cycles: int = 0
     frames: int = 0
+    unposed_map: bool = False
     t_end: float = 0.0
 
     @property
@@ -155,6 +156,8 @@ def load_run(path: str | os.PathLike[str]) -> RunData:
             run.events.append((t, cycle, msg.kind))
         elif topic == m.TOPIC_POSE:
             traj.append(xyz(msg.pose.position))
+        elif topic == m.TOPIC_MAP:
+            run.unposed_map = len(msg.posed_nodes) < len(msg.node_ids)
         run.items.append(Item(topic, t, cycle, msg, frame))
     if traj:
         run.trajectories.append(np.array(traj))

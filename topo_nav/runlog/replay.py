@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from . import _messages as m
+from ._blueprint import blueprint
 from ._rundata import RunData, event_data, finite, load_run, parse_seek, xyz
 
 APPLICATION_ID = "topo_nav"
@@ -41,7 +42,7 @@ C_STEP = (80, 230, 120)
 C_TARGET = (255, 80, 200)
 C_NODE = (200, 200, 255)
 C_EDGE = (120, 120, 200)
-C_LOOP = (255, 170, 60)
+C_LOOP = (80, 200, 200)
 C_KP = (255, 230, 80)
 C_MATCH = (60, 255, 120)
 MAX_RAYS = 48
@@ -52,100 +53,6 @@ def _rr() -> Any:
     import rerun as rr
 
     return rr
-
-
-def blueprint(run: RunData, seek: tuple[str, float | int] | None = None) -> Any:
-    """The layout: the world beside the camera, plots and the event log."""
-    import rerun.blueprint as rrb
-
-    lo, hi = run.bounds()
-    centre = (lo + hi) / 2
-    s = run.scale
-    if run.dim == 2 or (hi[2] - lo[2]) < 0.3 * s:
-        eye = rrb.EyeControls3D(
-            position=[centre[0], centre[1] - 0.6 * s, lo[2] + 1.35 * s],
-            look_target=[centre[0], centre[1] - 0.02 * s, lo[2]],
-            eye_up=[0.0, 0.0, 1.0],
-        )
-    else:
-        eye = rrb.EyeControls3D(
-            position=[centre[0] - 1.1 * s, centre[1] - 1.3 * s, centre[2] + 1.0 * s],
-            look_target=list(centre),
-            eye_up=[0.0, 0.0, 1.0],
-        )
-    title = f"World: {run.world_name}" if run.world_name else "World"
-    world = rrb.Spatial3DView(name=title, origin="world", eye_controls=eye, line_grid=False)
-    side: list[Any] = []
-    if run.has_images:
-        side.append(rrb.Spatial2DView(name="Camera: keypoints, matched (green)", origin="camera"))
-    plots: list[Any] = []
-    if run.has_homing or run.has_keyframes:
-        plots.append(
-            rrb.TimeSeriesView(
-                name="RMS angle error (deg)",
-                origin="plots/rms_error_deg",
-                plot_legend=rrb.PlotLegend(visible=False),
-            )
-        )
-    if run.has_images or run.has_keyframes:
-        plots.append(
-            rrb.TimeSeriesView(
-                name="Matches, inliers",
-                contents=["plots/matches", "plots/inliers"],
-                plot_legend=rrb.PlotLegend(corner="LeftTop"),
-            )
-        )
-    if run.has_homing:
-        plots.append(
-            rrb.TimeSeriesView(
-                name="Distance to goal",
-                origin="plots/distance_to_goal",
-                plot_legend=rrb.PlotLegend(visible=False),
-            )
-        )
-    import rerun.blueprint.encodings as rbe
-    import rerun.encodings as rre
-
-    events = rrb.TextLogView(
-        name="Events",
-        origin="events",
-        columns=rrb.TextLogColumns(
-            text_log_columns=[
-                rbe.TextLogColumn(rbe.TextLogColumnKind.LogLevel),
-                rbe.TextLogColumn(rbe.TextLogColumnKind.Body),
-            ]
-        ),
-    )
-    info = rrb.TextDocumentView(name="Run", origin="run")
-    if side:
-        shares = [2.6, 5, 3, 2]
-        right = rrb.Vertical(info, side[0], rrb.Horizontal(*plots), events, row_shares=shares)
-    else:
-        right = rrb.Vertical(info, *plots, events, row_shares=[2] + [2] * len(plots) + [2])
-    timeline = "cycle" if run.has_homing else ("frame" if run.has_keyframes else "time")
-    panel: dict[str, Any] = {"timeline": timeline, "state": "collapsed", "play_state": "following"}
-    if seek is not None:
-        panel = {"timeline": seek[0], "state": "collapsed", "play_state": "playing"}
-        start = seek[1]
-        panel["time_selection"] = rre.AbsoluteTimeRange(
-            min=_time_int(seek[0], start), max=_time_int(seek[0], _seek_end(run, seek))
-        )
-        panel["loop_mode"] = "selection"
-    return rrb.Blueprint(
-        rrb.Horizontal(world, right, column_shares=[3, 2]),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(**panel),
-    )
-
-
-def _time_int(timeline: str, value: float | int) -> int:
-    """A time on ``timeline`` as rerun stores it: a sequence number or nanoseconds."""
-    return int(value) if timeline in ("cycle", "frame") else round(float(value) * 1e9)
-
-
-def _seek_end(run: RunData, seek: tuple[str, float | int]) -> float | int:
-    return max(run.cycles - 1, int(seek[1])) if seek[0] == "cycle" else max(run.t_end, seek[1])
 
 
 def log_run(run: RunData, rec: Any) -> None:
@@ -214,6 +121,7 @@ def log_run(run: RunData, rec: Any) -> None:
     )
     cols = _Columns(arrow)
     target_node = ""
+    node_at: dict[str, np.ndarray] = {}
     path: list[list[float]] = []
     position_at = {
         it.cycle: np.array(xyz(it.msg.pose.position))
@@ -247,19 +155,19 @@ def log_run(run: RunData, rec: Any) -> None:
         elif topic == m.TOPIC_FEATURES:
             kps = np.asarray(msg.keypoints_px, dtype=float).reshape(-1, 2)
             matched = np.asarray(msg.matched_px, dtype=float).reshape(-1, 2)
-            rec.log("camera/image/keypoints", rr.Points2D(kps, colors=C_KP, radii=1.5))
-            rec.log("camera/image/matches", rr.Points2D(matched, colors=C_MATCH, radii=3.0))
+            rec.log("camera/image/keypoints", rr.Points2D(kps, colors=C_KP, radii=-1.5))
+            rec.log("camera/image/matches", rr.Points2D(matched, colors=C_MATCH, radii=-2.5))
         elif topic == m.TOPIC_ROSOUT:
             rec.log("events", rr.TextLog(msg.msg, level=LEVELS.get(int(msg.level), "INFO")))
         elif topic == m.TOPIC_EVENTS:
             if msg.kind == "trial_start":
                 path = []
                 rec.log("world/sightlines", rr.Clear(recursive=False))
-            _log_event_marks(rr, rec, msg)
+            _log_event_marks(rr, rec, msg, node_at, radius)
         elif topic == m.TOPIC_KEYFRAMES:
             _log_keyframe(rr, rec, msg, radius)
         elif topic == m.TOPIC_MAP:
-            _log_map(rr, rec, msg, radius)
+            node_at.update(_log_map(rr, rec, msg, radius))
     cols.send(rr, rec)
 
 
@@ -336,7 +244,8 @@ def run_summary(run: RunData) -> str:
             f"`{line}`",
             "",
             "blue: path (faint: other trials) · red: homing vector · green: step · "
-            "white: heading · orange: bearings used · magenta: home / target · lilac: map",
+            "white: heading · orange: bearings used · magenta: home / target node and "
+            "current leg · lilac: map (teal: loop closures)",
         ]
     )
 
@@ -381,10 +290,22 @@ def _log_homing(
         cols.add("distance_to_goal", item, value=float(msg.distance_to_goal))
 
 
-def _log_event_marks(rr: Any, rec: Any, msg: Any) -> None:
+def _log_event_marks(
+    rr: Any, rec: Any, msg: Any, node_at: dict[str, np.ndarray], radius: float
+) -> None:
+    """Draw the current leg (leg_start) or the new route (replanned) over the map."""
     data = event_data(msg)
-    if msg.kind in ("leg_start", "replanned") and "route" in data:
-        rec.log("world/route_text", rr.TextDocument(" -> ".join(map(str, data["route"]))))
+    nodes: list[str] = []
+    if msg.kind == "leg_start":
+        nodes = [str(data.get("from")), str(data.get("to"))]
+    elif msg.kind == "replanned" and isinstance(data.get("route"), list):
+        nodes = [str(n) for n in data["route"]]
+    points = [node_at[n] for n in nodes if n in node_at]
+    if len(points) >= 2:
+        rec.log(
+            "world/map/current_leg",
+            rr.LineStrips3D([np.stack(points)], colors=C_TARGET, radii=radius * 1.2),
+        )
 
 
 def _log_keyframe(rr: Any, rec: Any, msg: Any, radius: float) -> None:
@@ -399,7 +320,14 @@ def _log_keyframe(rr: Any, rec: Any, msg: Any, radius: float) -> None:
         )
 
 
-def _log_map(rr: Any, rec: Any, msg: Any, radius: float) -> None:
+def _log_map(rr: Any, rec: Any, msg: Any, radius: float) -> dict[str, np.ndarray]:
+    """Log the map's graph; returns the positions of the nodes that have one."""
+    nodes = list(msg.node_ids)
+    rec.log("map_graph", rr.GraphNodes(nodes, labels=nodes))
+    pairs = list(zip(msg.edge_from, msg.edge_to, strict=True))
+    pairs += list(zip(msg.loop_closure_from, msg.loop_closure_to, strict=True))
+    if pairs:
+        rec.log("map_graph", rr.GraphEdges(pairs, graph_type="undirected"))
     poses = np.asarray(msg.node_poses, dtype=float).reshape(-1, 4)
     where = {n: poses[i, :3] for i, n in enumerate(msg.posed_nodes)}
     if where:
@@ -428,8 +356,9 @@ def _log_map(rr: Any, rec: Any, msg: Any, radius: float) -> None:
         rec.log("world/map/edges", rr.LineStrips3D(edges, colors=C_EDGE, radii=radius * 0.5))
     if loops:
         rec.log(
-            "world/map/loop_closures", rr.LineStrips3D(loops, colors=C_LOOP, radii=radius * 0.8)
+            "world/map/loop_closures", rr.LineStrips3D(loops, colors=C_LOOP, radii=radius * 0.5)
         )
+    return where
 
 
 def recording(run: RunData) -> Any:

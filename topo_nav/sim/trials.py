@@ -197,8 +197,14 @@ def run_landmark_trial(
 ) -> TrialResult:
     """One homing run from a random start to a random home in ``world``.
 
-    Emits ``trial_start``, one :class:`CycleRecord` per cycle and ``trial_end``; cycle
-    stamps are ``trial * iterations + cycle`` seconds.
+    ``controller`` is a :class:`HomingController` or any object with the same
+    ``step(current, home)``; one with ``needs_compass = True`` (the ALV baseline) gets
+    ``current_from_home=`` the true rotation as well. Emits ``trial_start``, one
+    :class:`CycleRecord` per cycle and ``trial_end``; cycle stamps are
+    ``trial * iterations + cycle`` seconds. In a record, ``landmark_ids`` are the
+    landmarks the current bearings really point at (a wrong correspondence shows as an
+    id that differs from the home row's), ``matches`` the features per cycle and
+    ``inliers`` the rows that are right.
     """
     n_landmarks = world.landmarks.shape[0]
     if config.features > n_landmarks:
@@ -228,13 +234,13 @@ def run_landmark_trial(
                 home_pose=home.as_record(),
                 target_node=None,
                 matches=config.features,
-                inliers=config.features,
+                inliers=int(np.count_nonzero(seen == ids)),
                 errors_rad=out.errors_rad,
                 rms_error_rad=out.rms_error_rad,
                 homing_vector=out.vector,
                 step=out.step,
                 bearings=current,
-                landmark_ids=ids.astype(np.int64),
+                landmark_ids=seen.astype(np.int64),
                 distance_to_goal=distances[-1],
             )
         )
