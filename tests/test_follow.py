@@ -347,3 +347,26 @@ def test_planar_bearings_drop_vertical_rows():
 def test_config_validation(kwargs, message):
     with pytest.raises(ValueError, match=message):
         replace(FollowConfig(), **kwargs)
+
+
+@pytest.mark.parametrize("method", ["bisector", "epipolar", "epipolar-refined"])
+def test_vision_perception_points_home_on_rendered_views(method):
+    from topo_nav.camera import Equirectangular
+    from topo_nav.follow import VisionPerception
+    from topo_nav.sim.floorplan import make_world
+    from topo_nav.sim.render import render
+    from topo_nav.vision import VisionConfig, snapshot_from_image
+
+    world, cam = make_world("room"), Equirectangular(256, 128)
+    home = snapshot_from_image(render(world, (3.0, 2.5, 1.0, 0.0), cam), cam)
+    here = render(world, (2.0, 3.0, 1.0, 0.7), cam)
+    perception = VisionPerception(cam, VisionConfig(planar=True))
+    rng = np.random.default_rng(0)
+    view = perception.match(perception.features(here), home, rng)
+    assert view.inliers >= 30
+    d = perception.home_direction(view, method, rng)
+    # Home is at (+1, -0.5) in the world; in the body frame (yaw 0.7) that is:
+    c, s = math.cos(0.7), math.sin(0.7)
+    truth = np.array([c * 1.0 + s * -0.5, -s * 1.0 + c * -0.5])
+    cos = float(d[:2] @ truth / np.linalg.norm(d[:2]) / np.linalg.norm(truth))
+    assert cos > math.cos(math.radians(20))

@@ -199,24 +199,44 @@ def crb_median(world_name: str, features: int, noise_deg: float, samples: int = 
     return float(np.median(values))
 
 
+def reference_vector(current, home, pairs="ring"):
+    """Baseline for the timing: the same law with a pair array and ``np.bincount``."""
+    from topo_nav.bearings import check_pair_bearings, pair_indices, separation_angles
+
+    c, h = check_pair_bearings(current, home)
+    p = pair_indices(c.shape[0], pairs)
+    e = separation_angles(c, p) - separation_angles(h, p)
+    n = c.shape[0]
+    return -((np.bincount(p[:, 0], e, n) + np.bincount(p[:, 1], e, n)) @ c)
+
+
+def cpu_median_us(f, calls: int) -> float:
+    """Median CPU time of one call of ``f`` over batches (CPU time: the machine is
+    shared with other jobs)."""
+    batch = 100 if calls > 30 else 1
+    times = []
+    for _ in range(max(calls // batch, 7)):
+        t0 = time.process_time_ns()
+        for _ in range(batch):
+            f()
+        times.append((time.process_time_ns() - t0) / batch)
+    return float(np.median(times)) / 1e3
+
+
 def time_homing_vector() -> str:
     rng = np.random.default_rng(SEED)
-    rows = ["| N | ring (us) | all pairs (us) |", "|---|---|---|"]
+    rows = [
+        "| N | ring (us) | ring, pair-array reference (us) | ratio | all pairs (us) |",
+        "|---|---|---|---|---|",
+    ]
     for n in (3, 10, 100, 1000):
         current, home = rng.normal(size=(2, n, 2))
-        cells = []
-        for pairs in ("ring", "all"):
-            reps = 2000 if (pairs == "ring" or n <= 100) else 30
-            homing_vector(current, home, pairs)
-            batch = 100 if reps > 30 else 1
-            times = []
-            for _ in range(max(reps // batch, 7)):
-                t0 = time.process_time_ns()  # CPU time: the machine is shared
-                for _ in range(batch):
-                    homing_vector(current, home, pairs)
-                times.append((time.process_time_ns() - t0) / batch)
-            cells.append(f"{np.median(times) / 1e3:.1f}")
-        rows.append(f"| {n} | {cells[0]} | {cells[1]} |")
+        ring = cpu_median_us(lambda c=current, h=home: homing_vector(c, h), 3000)
+        ref = cpu_median_us(lambda c=current, h=home: reference_vector(c, h), 3000)
+        calls = 3000 if n <= 100 else 15
+        every = cpu_median_us(lambda c=current, h=home: homing_vector(c, h, "all"), calls)
+        np.testing.assert_allclose(homing_vector(current, home), reference_vector(current, home))
+        rows.append(f"| {n} | {ring:.1f} | {ref:.1f} | {ref / ring:.2f} | {every:.1f} |")
         print(rows[-1], flush=True)
     return "\n".join(rows)
 

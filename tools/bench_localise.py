@@ -161,8 +161,75 @@ def scaling(base: TopoMap, world, sizes: list[int], queries: int, rng) -> list[d
     return rows
 
 
+def accuracy_section(acc: dict, rej: dict, nodes: int) -> str:
+    rows = [
+        "| measure | result | aim |",
+        "|---|---|---|",
+        f"| top-1 accuracy, {acc['n']} views at random poses on the taught path of "
+        f"`apartment` ({nodes} nodes) | **{100 * acc['top1']:.1f}%** | >= 95% |",
+        f'| ... views wrongly rejected ("not in the map") | {100 * acc["rejected"]:.1f}% | |',
+        f"| ... a correct node among the 5 candidates | {100 * acc['candidate_recall']:.1f}% | |",
+        f"| rejection, {rej['n']} views inside the bedroom, map taught without it "
+        f"({rej['nodes']} nodes) | **{100 * rej['rejected']:.1f}%** | >= 90% |",
+        "| ... inliers of the best candidate for those views: median, max | "
+        f"{rej['median_inliers']:g}, {rej['max_inliers']} | |",
+        "| median query time on `apartment` (index and verification) | "
+        f"{acc['median_ms']:.1f} ms | |",
+    ]
+    table = "\n".join(rows)
+    return f"""## Localiser: accuracy and rejection (`tools/bench_localise.py`)
+
+Place index: hierarchical k-majority vocabulary of ORB words (branching 10; 10^4 words
+up to a million descriptors, 10^5 above; trained on the map's own descriptors), tf-idf
+weights, inverted index, L1 score. The 5 best-scoring nodes are verified by
+ratio-tested matching of their 300 strongest features and RANSAC on the epipolar
+constraint (planar model, the map's setting); a node verifies with at least
+{rej["threshold"]} inliers, and verified nodes rank by the RMS separation-angle error of
+their inliers.
+
+{table}
+
+Correct = the node nearest to the query by ground truth, or a graph neighbour of it.
+Bedroom views are drawn at least 1 m from the wall holding its door.
+"""
+
+
+def scaling_section(rows: list[dict], queries: int, base_nodes: int) -> str:
+    r0 = rows[0]
+    table = "\n".join(
+        f"| {r['nodes']:,} | {r['words']:,} | {r['index_ms']:.2f} | "
+        f"{r['index_ms'] / r0['index_ms']:.1f}x | {r['total_ms']:.1f} | "
+        f"{r['total_ms'] / r0['total_ms']:.2f}x | {r['cpu_ms']:.1f} | "
+        f"{r['postings']:,} | {r['build_s']:.0f} |"
+        for r in rows
+    )
+    last = rows[-1]
+    return f"""## Localiser: query time against map size (`tools/bench_localise.py`)
+
+Median of {queries} rendered queries per map. Maps above {base_nodes} nodes are grown from
+the real `apartment` nodes by copies with 10% of their descriptor bits flipped
+(rendering 10,000 keyframes is too slow here); each map trains its own vocabulary.
+"index" is scoring every node (wall time); "total" adds the geometric verification of
+the 5 best, whose cost does not depend on the map's size (wall time, and the
+process's CPU time, which leaves out time spent waiting for a core while other jobs
+ran). The copies make a pessimistic map for the index: each query word is held by
+about {last["nodes"] // base_nodes} near-identical nodes, as after that many passes over
+one route.
+
+| nodes | words | index ms | vs 100 | total ms | vs 100 | total CPU ms | postings | index build s |
+|---|---|---|---|---|---|---|---|---|
+{table}
+
+Node count grows {last["nodes"] / r0["nodes"]:.0f}x; index time grows
+{last["index_ms"] / r0["index_ms"]:.1f}x and total query time
+{last["total_ms"] / r0["total_ms"]:.2f}x. Taken on the shared 2-core machine while
+other jobs ran (load average {os.getloadavg()[0]:.1f} at the end): upper bounds.
+"""
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--part", choices=("all", "accuracy", "scaling"), default="all")
     p.add_argument("--queries", type=int, default=200)
     p.add_argument("--reject", type=int, default=100)
     p.add_argument("--timing-queries", type=int, default=30)
@@ -173,75 +240,20 @@ def main() -> int:
     rng = np.random.default_rng(args.seed)
     base = load_map(ROOT / "maps" / "apartment")
     world = make_world("apartment")
-
-    acc = accuracy(base, world, args.queries, rng)
-    print(f"accuracy: {acc}", file=sys.stderr)
-    rej = rejection(args.reject, rng, args.step)
-    print(f"rejection: {rej}", file=sys.stderr)
-    sizes = [int(s) for s in args.sizes.split(",")]
-    rows = scaling(base, world, sizes, args.timing_queries, rng)
-
-    r0 = rows[0]
-    table = "\n".join(
-        f"| {r['nodes']:,} | {r['words']:,} | {r['index_ms']:.2f} | "
-        f"{r['index_ms'] / r0['index_ms']:.1f}x | {r['total_ms']:.1f} | "
-        f"{r['total_ms'] / r0['total_ms']:.2f}x | {r['cpu_ms']:.1f} | "
-        f"{r['postings']:,} | {r['build_s']:.0f} |"
-        for r in rows
-    )
-    summary = "\n".join(
-        [
-            "| measure | result | aim |",
-            "|---|---|---|",
-            f"| top-1 accuracy, {acc['n']} views at random poses on the taught path of "
-            f"`apartment` ({len(base)} nodes) | **{100 * acc['top1']:.1f}%** | >= 95% |",
-            f'| ... views wrongly rejected ("not in the map") | {100 * acc["rejected"]:.1f}% | |',
-            "| ... a correct node among the 5 candidates | "
-            f"{100 * acc['candidate_recall']:.1f}% | |",
-            f"| rejection, {rej['n']} views inside the bedroom, map taught without it "
-            f"({rej['nodes']} nodes) | **{100 * rej['rejected']:.1f}%** | >= 90% |",
-            "| ... inliers of the best candidate for those views: median, max | "
-            f"{rej['median_inliers']:g}, {rej['max_inliers']} | |",
-            "| median query time on `apartment` (index + verification) | "
-            f"{acc['median_ms']:.1f} ms | |",
-        ]
-    )
-    body = f"""## Localiser (`tools/bench_localise.py`)
-
-Place index: hierarchical k-majority vocabulary of ORB words (branching 10, 10^4 leaves
-up to a million descriptors and 10^5 above, trained on the map's own descriptors),
-tf-idf weights, inverted index, L1 score; then the top 5
-candidates are verified by ratio-tested matching of their 300 strongest features and
-RANSAC on the epipolar constraint (planar model, the map's setting). A node verifies
-with at least {rej["threshold"]} inliers.
-
-{summary}
-
-Correct = the node nearest to the query by ground truth, or a graph neighbour of it.
-Bedroom views are drawn at least 1 m from the wall holding its door.
-
-Query time against map size (median of {args.timing_queries} rendered queries). Maps
-above {len(base)} nodes are grown from the real apartment nodes by copies with 10% of
-their descriptor bits flipped (rendering 10,000 keyframes is too slow here); each map
-trains its own vocabulary. "index" is scoring every node (wall time); "total" adds the
-geometric verification of the 5 best, whose cost does not depend on the map's size
-(wall time, and the process's CPU time, which leaves out time spent waiting for a core
-while other jobs ran). The copies are a pessimistic map for the index: each query word
-is held by about {rows[-1]["nodes"] // len(base)} near-identical nodes, as after that
-many passes over one route.
-
-| nodes | words | index ms | vs 100 | total ms | vs 100 | total CPU ms | postings | index build s |
-|---|---|---|---|---|---|---|---|---|
-{table}
-
-Node count grows {rows[-1]["nodes"] / r0["nodes"]:.0f}x; index time grows
-{rows[-1]["index_ms"] / r0["index_ms"]:.1f}x and total query time
-{rows[-1]["total_ms"] / r0["total_ms"]:.2f}x. Timings were taken on the shared 2-core
-machine while other jobs ran (load average {os.getloadavg()[0]:.1f} at the end), so
-they are upper bounds.
-"""
-    write_section("localise", body)
-    print(body)
+    if args.part in ("all", "accuracy"):
+        acc = accuracy(base, world, args.queries, rng)
+        print(f"accuracy: {acc}", file=sys.stderr)
+        rej = rejection(args.reject, rng, args.step)
+        print(f"rejection: {rej}", file=sys.stderr)
+        body = accuracy_section(acc, rej, len(base))
+        write_section("localise", body)
+        print(body)
+    if args.part in ("all", "scaling"):
+        sizes = [int(s) for s in args.sizes.split(",")]
+        rows = scaling(base, world, sizes, args.timing_queries, rng)
+        body = scaling_section(rows, args.timing_queries, len(base))
+        write_section("localise-scaling", body)
+        print(body)
     return 0
 
 

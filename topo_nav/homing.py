@@ -6,7 +6,6 @@ Pure numpy: bearings in, vectors out. Nothing here moves a robot.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
 from typing import Literal
 
 import numpy as np
@@ -66,29 +65,26 @@ def homing_vector(
     return _bisector_sum(c, p, w)
 
 
-@lru_cache(maxsize=64)
-def _ring_neighbours(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-    """Index arrays ``(i + 1) % n`` and ``(i - 1) % n``, cached per ``n`` (read-only)."""
-    i = np.arange(n)
-    nxt, prv = (i + 1) % n, (i - 1) % n
-    nxt.flags.writeable = prv.flags.writeable = False
-    return nxt, prv
-
-
 def _pair_errors(
     c: NDArray[np.float64], h: NDArray[np.float64], p: NDArray[np.intp] | None
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``(beta_k, beta_k - beta*_k)`` on unit rows; ``p=None`` is the ring (the hot
-    path: cached neighbour indices, no pair array)."""
+    path: slices instead of fancy indexing, no copies)."""
     if p is None:
-        nxt, _ = _ring_neighbours(c.shape[0])
-        dc = np.einsum("kd,kd->k", c, c[nxt])
-        dh = np.einsum("kd,kd->k", h, h[nxt])
+        dc, dh = _ring_dots(c), _ring_dots(h)
     else:
         dc = np.einsum("kd,kd->k", c[p[:, 0]], c[p[:, 1]])
         dh = np.einsum("kd,kd->k", h[p[:, 0]], h[p[:, 1]])
     beta = np.arccos(dc.clip(-1.0, 1.0))
     return beta, beta - np.arccos(dh.clip(-1.0, 1.0))
+
+
+def _ring_dots(u: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``u[i] . u[(i + 1) % n]`` for every row i."""
+    out = np.empty(u.shape[0])
+    np.einsum("kd,kd->k", u[:-1], u[1:], out=out[:-1])
+    out[-1] = u[-1] @ u[0]
+    return out
 
 
 def _bisector_sum(
@@ -97,7 +93,9 @@ def _bisector_sum(
     """``-sum_k w_k (u_a + u_b)`` without forming the (K, d) bisectors: accumulate a
     coefficient per landmark, then one matrix-vector product. ``p=None``: the ring."""
     if p is None:
-        coeff = w + w[_ring_neighbours(c.shape[0])[1]]
+        coeff = w.copy()
+        coeff[1:] += w[:-1]
+        coeff[0] += w[-1]
     else:
         n = c.shape[0]
         coeff = np.bincount(p[:, 0], w, n) + np.bincount(p[:, 1], w, n)

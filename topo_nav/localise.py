@@ -4,8 +4,8 @@
 :mod:`topo_nav.vocabulary` (a hierarchical k-majority vocabulary trained on the map's
 own descriptors), takes the best ``candidates`` nodes, matches the query's features
 against each of them and keeps the matches that survive RANSAC on the epipolar
-constraint for bearings (:func:`topo_nav.vision.match_snapshots`, with the map's own
-vision settings: ratio test, RANSAC threshold, planar or general motion). A node is
+constraint for bearings (:func:`topo_nav.features.reject_outliers`, with the map's
+own vision settings: ratio test, RANSAC threshold, planar or general motion). A node is
 *verified* when at least ``min_inliers`` matches survive; verified candidates rank
 first, by the RMS separation-angle error of their inliers (the paper's image-only
 distance), and when none verifies the answer is "not in the map".
@@ -25,11 +25,11 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .features import FeatureConfig
+from .features import FeatureConfig, match_features, reject_outliers
 from .homing import rms_angle_error
 from .snapshot import Snapshot
 from .topomap import TopoMap
-from .vision import MIN_BISECTOR, VisionConfig, match_snapshots
+from .vision import MIN_BISECTOR, VisionConfig, features_of_snapshot
 from .vocabulary import InvertedIndex, Vocabulary, binary_codes
 
 INDEX_KIND = "bow-kmajority-tfidf"
@@ -251,15 +251,32 @@ def verify(
     four). RANSAC's generator is seeded with ``config.seed`` on every call, so the
     answer depends on the two snapshots only.
     """
-    rng = np.random.default_rng(config.seed)
+    vision = vision or VisionConfig()
     k = config.verify_features
     if k > 0:
         query, target = _strongest(query, k), _strongest(target, k)
-    vm = match_snapshots(query, target, rng, vision or VisionConfig())
+    det = vision.features.detector
+    pairs = match_features(
+        features_of_snapshot(query, det), features_of_snapshot(target, det), vision.features
+    )
+    if len(pairs) < config.min_inliers:  # cannot verify: spare RANSAC
+        return len(pairs), 0, math.inf
+    mask = reject_outliers(
+        query.bearings[pairs[:, 0]],
+        target.bearings[pairs[:, 1]],
+        np.random.default_rng(config.seed),
+        threshold_deg=vision.threshold_deg,
+        planar=vision.planar,
+        # A 3-point planar sample needs few draws; 500 miss a 30% inlier set with
+        # probability 1e-6.
+        max_iterations=min(vision.max_iterations, 500) if vision.planar else vision.max_iterations,
+    )
+    inliers = int(mask.sum())
     rms = math.inf
-    if vm.inliers >= MIN_BISECTOR:
-        rms = rms_angle_error(vm.current_bearings, vm.home_bearings)
-    return vm.matches, vm.inliers, rms
+    if inliers >= MIN_BISECTOR:
+        c, h = query.bearings[pairs[mask, 0]], target.bearings[pairs[mask, 1]]
+        rms = rms_angle_error(c, h)
+    return len(pairs), inliers, rms
 
 
 def _strongest(s: Snapshot, k: int) -> Snapshot:
