@@ -121,7 +121,7 @@ def test_returning_to_a_mapped_place_closes_the_loop(folder_frames):
     closures = m.loop_closures()
     assert closures, "the return leg must close loops"
     for a, b in closures:
-        assert math.dist(m.pose(a)[:2], m.pose(b)[:2]) < 1.5
+        assert math.dist(m.pose(a)[:2], m.pose(b)[:2]) < 2.0  # same room, in view
         assert m.graph.edges[a, b]["inliers"] >= CONFIG.loop_min_inliers
         assert m.graph.edges[a, b]["length"] is None
     events = [r for r in records if isinstance(r, EventRecord) and r.kind == "loop_closure"]

@@ -90,21 +90,23 @@ def rejection(n: int, rng: np.random.Generator, step: float) -> dict:
     loc = Localiser(m)
     bedroom = world.plan.room("bedroom").bounds
     x0, y0, x1, y1 = bedroom
-    rejected, inliers = 0, []
+    rejected, inliers, matches = 0, [], []
     for k in range(n):
         # Inside the bedroom, at least 1 m from the wall with the door (y = 4.5).
         x, y = rng.uniform(x0 + 0.4, x1 - 0.4), rng.uniform(y0 + 1.0, y1 - 0.4)
         pose = (x, y, CAMERA_HEIGHT_M, float(rng.uniform(-np.pi, np.pi)))
         ans = loc.localise(loc.snapshot(render_view(world, camera, pose, seed=5000 + k)))
         rejected += not ans.in_map
-        inliers.append(ans.candidates[0].inliers if ans.candidates else 0)
+        inliers.append(max((c.inliers for c in ans.candidates), default=0))
+        matches.append(max(ans.matches.values(), default=0))
     return {
         "n": n,
         "rejected": rejected / n,
         "nodes": len(m),
         "build_s": build_s,
         "max_inliers": max(inliers),
-        "median_inliers": statistics.median(inliers),
+        "max_matches": max(matches),
+        "median_matches": statistics.median(matches),
         "threshold": loc.config.min_inliers,
     }
 
@@ -171,8 +173,9 @@ def accuracy_section(acc: dict, rej: dict, nodes: int) -> str:
         f"| ... a correct node among the 5 candidates | {100 * acc['candidate_recall']:.1f}% | |",
         f"| rejection, {rej['n']} views inside the bedroom, map taught without it "
         f"({rej['nodes']} nodes) | **{100 * rej['rejected']:.1f}%** | >= 90% |",
-        "| ... inliers of the best candidate for those views: median, max | "
-        f"{rej['median_inliers']:g}, {rej['max_inliers']} | |",
+        "| ... ratio-tested matches of their best candidate: median, max | "
+        f"{rej['median_matches']:g}, {rej['max_matches']} | |",
+        f"| ... most inliers any of their candidates had | {rej['max_inliers']} | |",
         "| median query time on `apartment` (index and verification) | "
         f"{acc['median_ms']:.1f} ms | |",
     ]

@@ -267,9 +267,10 @@ def verify(
         np.random.default_rng(config.seed),
         threshold_deg=vision.threshold_deg,
         planar=vision.planar,
-        # A 3-point planar sample needs few draws; 500 miss a 30% inlier set with
-        # probability 1e-6.
-        max_iterations=min(vision.max_iterations, 500) if vision.planar else vision.max_iterations,
+        # A 3-point planar sample needs few draws: 256 miss a 30% inlier set with
+        # probability 1e-3, and the refits recover a near miss.
+        max_iterations=min(vision.max_iterations, 256) if vision.planar else vision.max_iterations,
+        cheirality=False,  # counting inliers needs no pose: spare the triangulation
     )
     inliers = int(mask.sum())
     rms = math.inf

@@ -28,8 +28,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from .direction import best_method_for
 from .errors import InputError
-from .follow import FollowConfig, FollowResult, RouteFollower, VisionPerception
-from .localise import Localiser, vision_config_of
+from .follow import FollowConfig, FollowResult, RouteFollower, VisionPerception, map_relocaliser
+from .localise import vision_config_of
 from .records import Observer, WorldRecord, ignore
 from .sim.floorplan import World, make_world
 from .sim.render import render
@@ -237,12 +237,7 @@ def follow_in_sim(
     robot = SimRobot(world, m.camera, pose0, default_config(dim), np.random.default_rng(seed + 1))
     vision = dataclasses.replace(vision_config_of(m), planar=dim == 2)
     perception = VisionPerception(m.camera, vision)
-    localisers: list[Localiser] = []
-
-    def relocalise(image: NDArray[np.uint8]) -> str | None:
-        if not localisers:  # built on first use: a run from a node may never need it
-            localisers.append(Localiser(m, vision=vision))
-        return localisers[0].localise(snapshot_from_image(image, m.camera, vision)).node
+    relocalise = map_relocaliser(m, m.camera, vision)
 
     config = config or FollowConfig()
     if direction == "auto":
