@@ -24,7 +24,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 
-
 def _words64(codes: NDArray[np.uint8]) -> NDArray[np.uint64]:
     """Packed codes ``(N, B)`` viewed as ``(N, ceil(B / 8))`` uint64 words (zero-padded)."""
     n, b = codes.shape
