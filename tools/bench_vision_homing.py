@@ -141,6 +141,44 @@ def orb_alone_ms(max_features: int, repeat: int = 40) -> dict:
     }
 
 
+NOTES = [
+    "### What limits them",
+    "",
+    "- **Panoramas** (aims: 2D >= 95% within 0.1 m, 3D >= 90% within 0.15 m in `room`):",
+    "  every trial converges, in about 8 cycles, to a few millimetres. The apartment's",
+    "  failures (one in 20 in 2D and in 3D) are start and home in opposite corners of the",
+    "  3.5 m kitchen: each wall is seen at very different scales and angles, ORB finds",
+    "  about 20 matches of which 2 verify, and the robot stays lost (it turns on the spot",
+    "  looking for the snapshot) for the whole run. Wide-baseline matching is the limit.",
+    "- **fisheye150**: two limits. (1) Overlap: start and home headings differ by 30-180",
+    "  degrees, so the first view often shares nothing with the snapshot; the robot turns",
+    "  45 degrees per cycle until it matches, then keeps turning toward the home heading",
+    "  with a visual compass (the rotation of the relative pose fitted to the inliers,",
+    "  `align_heading`). Without these two behaviours 2D `room` reached 1 of 6 trials in",
+    "  a first check. (2) Matching far from home: the failed trials are those whose views",
+    "  share least with the snapshot (median 50-250 matches against 500-600 in the",
+    "  others); with few, unevenly spread inliers the bisector law (every feature ahead,",
+    "  so `u_a + u_b` points forward for every pair) moves the robot the wrong way and",
+    "  the backoff then stalls it. Swapping in the epipolar home direction (from the",
+    "  relative pose of the inliers) in a check on the same 20 3D seeds reached the same",
+    "  14 trials and ended less precisely (0.02-0.09 m instead of 0.002-0.03 m), so the",
+    "  limit is the matching, not the law. A flyer that yaws toward its motion (`flyer`",
+    "  kinematics) instead of aligning with the snapshot did much worse in 3D (2 of 20",
+    "  in a check with the same seeds): the view turns away from what the snapshot saw.",
+    "- **Noise and exposure** between snapshot and views do not change the success rate",
+    "  in this range (up to 25 grey levels of noise on the views, 8 on the snapshot, and a",
+    "  view gain of 0.35-2.5 drawn every cycle); they cost matches (about 680 down to",
+    "  180 median) and final precision (p90 from 3 mm to 11 mm).",
+    "- **Cycle time**: the aim (< 2x ORB alone) is missed with 1000 features: matching",
+    "  (brute-force 2-NN Hamming, plus a second brute-force pass for the mutual check)",
+    "  costs more than ORB itself, and ORB on the seam-padded panorama costs about 1.8x",
+    "  ORB on the image. With 500 features the cycle is about 3x ORB alone and under 2x",
+    "  our extraction, and homing still succeeds in every `room` trial. Matching once for",
+    "  both directions, or a narrower seam margin, are the next steps (a numpy popcount",
+    "  distance matrix measured no faster than OpenCV's two passes here).",
+]
+
+
 def pct(x: float) -> str:
     return f"{100 * x:.0f}%"
 
@@ -158,7 +196,8 @@ def markdown(rows: list[dict], timings: list[dict]) -> str:
         "room, 1-3 m apart, headings 30-180 degrees apart; 3D: heights 0.6-1.9 m (level",
         "flyer). 60 iterations; a trial succeeds within the success radius after the last.",
         "Snapshot and views get independent pixel noise (std in grey levels); exposure is",
-        "the view's brightness gain, drawn per cycle.",
+        "the view's brightness gain, drawn per cycle. Rows accumulate in",
+        "`runs/bench_vision_homing.jsonl` (a first run, then `--resume` for rows added later).",
         "",
         "| configuration | camera | trials | success radius | success | final error median / p90 (m) | iterations to success (median) | matches / inliers (median) |",  # noqa: E501
         "|---|---|---|---|---|---|---|---|",
@@ -197,6 +236,7 @@ def markdown(rows: list[dict], timings: list[dict]) -> str:
                 f"| {t['features']} | {t['orb_raw_ms']:.1f} | {t['extract_ms']:.1f} |"
                 f" {t['cycle_ms']:.1f} | {t['ratio_raw']:.2f}x | {t['ratio_extract']:.2f}x |"
             )
+    out += ["", *NOTES]
     return "\n".join(out)
 
 

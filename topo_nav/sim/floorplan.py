@@ -203,7 +203,7 @@ class World:
         for n in names:
             self.plan.door(n)
         new = _build(self.plan, self.closed_doors | frozenset(names), self.seed)
-        new.cache.update({k: v for k, v in self.cache.items() if k.startswith("wall_tex:")})
+        new.cache.update(_shared_textures(self.cache))
         return new
 
     def open_doors(self, *names: str) -> World:
@@ -211,7 +211,7 @@ class World:
         for n in names:
             self.plan.door(n)
         new = _build(self.plan, self.closed_doors - frozenset(names), self.seed)
-        new.cache.update({k: v for k, v in self.cache.items() if k.startswith("wall_tex:")})
+        new.cache.update(_shared_textures(self.cache))
         return new
 
     def room_at(self, x: float, y: float) -> str | None:
@@ -277,6 +277,11 @@ class World:
                 for d in self.plan.doors
             ],
         }
+
+
+def _shared_textures(cache: dict[str, Any]) -> dict[str, Any]:
+    """The texture entries of a world's cache that a door change leaves valid."""
+    return {k: v for k, v in cache.items() if k.startswith(("wall_tex:", "planes:"))}
 
 
 def _build(plan: FloorPlan, closed: frozenset[str], seed: int) -> World:
