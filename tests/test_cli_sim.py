@@ -18,6 +18,12 @@ KEYS = {
 }  # fmt: skip
 
 
+@pytest.fixture(autouse=True)
+def in_tmp_dir(tmp_path, monkeypatch):
+    """Run each command in a fresh directory, so its default ``runs/`` log lands there."""
+    monkeypatch.chdir(tmp_path)
+
+
 def run_json(capsys, *flags):
     assert main(["sim", "homing", "--json", *flags]) == 0
     out = capsys.readouterr().out
@@ -52,10 +58,12 @@ def test_same_seed_same_result_and_scale_invariance(capsys):
     assert a["final_error"]["median"] * 1e4 == pytest.approx(b["final_error"]["median"])
 
 
-def test_table_output(capsys):
+def test_table_output_and_default_log(capsys, tmp_path):
     assert main(["sim", "homing", "--trials", "2", "--iterations", "5"]) == 0
     out = capsys.readouterr().out
     assert "success rate" in out and "final error median" in out
+    logs = list((tmp_path / "runs").glob("*-sim-homing.mcap"))
+    assert len(logs) == 1 and logs[0].stat().st_size > 0
 
 
 @pytest.mark.parametrize(
@@ -87,7 +95,7 @@ def test_console_script_prints_one_json_object():
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "topo_nav.cli"]
     out = subprocess.run(
         [*cmd, "sim", "homing", "--json", "--trials", "3", "--world", "paper3d"],
-        capture_output=True, text=True, check=True, cwd=ROOT,
+        capture_output=True, text=True, check=True,
     )  # fmt: skip
     s = json.loads(out.stdout)
     assert set(s) == KEYS and s["dim"] == 3 and out.stdout.count("\n") == 1

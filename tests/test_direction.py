@@ -100,6 +100,6 @@ def test_estimate_home_direction_dispatches_every_method() -> None:
 
 
 def test_best_method_for_each_camera() -> None:
-    assert best_method_for(Equirectangular(64, 32)) == "bisector"
+    assert best_method_for(Equirectangular(64, 32)) == "epipolar"
     assert best_method_for(fisheye150(64, 48)) == "five-point"
     assert best_method_for(Pinhole(64, 48, [[50, 0, 32], [0, 50, 24], [0, 0, 1]])) == "five-point"

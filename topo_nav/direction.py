@@ -47,10 +47,12 @@ def best_method_for(camera: Camera) -> str:
     """The direction estimator that measured best for this kind of camera.
 
     Narrow, forward-looking cameras (pinhole, fisheye): ``"five-point"`` (TUM RGB-D
-    pairs in ``BENCHMARKS.md``). Panoramas: the paper's ``"bisector"`` law, which
-    sees features all around and needs no essential matrix.
+    pairs in ``BENCHMARKS.md``). Panoramas: ``"epipolar"``, which measured better than
+    the paper's bisector law on rendered panorama pairs (average angular error 10 against
+    19 degrees) and, at the same success, kept the route follower closer to the taught
+    path (``bench_follow`` in ``BENCHMARKS.md``); the bisector law stays one flag away.
     """
-    return "bisector" if isinstance(camera, Equirectangular) else "five-point"
+    return "epipolar" if isinstance(camera, Equirectangular) else "five-point"
 
 
 def _expm(w: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -42,7 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="auto",
         help=(
             "home-direction estimator of each leg (default auto: the one that measured "
-            "best for the map's camera, the paper's bisector law for panoramas)"
+            "best for the map's camera: epipolar for panoramas, five-point otherwise)"
         ),
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the run's noise and RANSAC")
