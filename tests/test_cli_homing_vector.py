@@ -86,6 +86,8 @@ def test_rendered_panoramas_body_frame(capsys, panoramas) -> None:
     code, out = run_json(capsys, cur, home, "--camera", "equirect", "--method", "epipolar")
     assert code == 0 and angle_deg(out["vector"], truth) < 10.0
     code, out = run_json(capsys, cur, home, "--camera", "equirect")
+    assert code == 0 and out["method"] == "epipolar"  # what measured best for panoramas
+    code, out = run_json(capsys, cur, home, "--camera", "equirect", "--method", "bisector")
     assert code == 0 and out["method"] == "bisector"
     assert angle_deg(out["vector"], truth) < 60.0  # the law's vector, not a direction fit
 
@@ -94,7 +96,7 @@ def test_text_output(capsys, panoramas) -> None:
     cur, home, _ = panoramas
     assert main(["homing-vector", cur, home, "--camera", "equirect"]) == 0
     out = capsys.readouterr().out
-    assert "home direction" in out and "body (x forward" in out and "method bisector" in out
+    assert "home direction" in out and "body (x forward" in out and "method epipolar" in out
 
 
 def test_no_answer_prints_null_and_exits_1(capsys, tmp_path: Path) -> None:

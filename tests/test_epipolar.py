@@ -15,44 +15,11 @@ from topo_nav.epipolar import (
     reject_outliers,
     relative_pose,
 )
+from topo_nav.sim.synthetic import two_view_bearings as two_views
 
 
 def unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-
-def two_views(
-    rng: np.random.Generator,
-    n: int = 200,
-    *,
-    planar: bool = False,
-    noise_deg: float = 0.0,
-    outliers: float = 0.0,
-):
-    """Bearings of random points around two random poses: (current, home, truth, R, t)."""
-    points = unit(rng.normal(size=(n, 3))) * rng.uniform(2.0, 8.0, size=(n, 1))
-    if planar:
-        points[:, 2] = rng.uniform(-1.5, 1.5, n)
-        centres = np.c_[rng.uniform(-1, 1, (2, 2)), np.zeros(2)]
-        rots = [rotation_from_rpy(0.0, 0.0, rng.uniform(-np.pi, np.pi)) for _ in range(2)]
-    else:
-        centres = rng.uniform(-1, 1, (2, 3))
-        rots = [rotation_from_rpy(*rng.uniform(-np.pi, np.pi, 3)) for _ in range(2)]
-    (cc, ch), (rc, rh) = centres, rots
-    bearings = []
-    for c, r in ((cc, rc), (ch, rh)):
-        b = unit((points - c) @ r)
-        noise = rng.normal(0.0, np.deg2rad(noise_deg), size=b.shape)
-        noise -= np.sum(noise * b, axis=1, keepdims=True) * b
-        bearings.append(unit(b + noise))
-    current, home = bearings
-    truth = np.ones(n, dtype=bool)
-    wrong = rng.choice(n, round(outliers * n), replace=False)
-    truth[wrong] = False
-    home[wrong] = unit(rng.normal(size=(wrong.size, 3)))
-    R = rc.T @ rh
-    t = unit(rc.T @ (ch - cc))
-    return current, home, truth, R, t
 
 
 def rotation_error_deg(a: np.ndarray, b: np.ndarray) -> float:

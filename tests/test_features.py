@@ -16,23 +16,13 @@ from topo_nav.features import (
     reject_outliers,
     relative_pose,
 )
+from topo_nav.sim.synthetic import corner_image
 
 W, H = 512, 256
 
 
 def textured(seed: int, width: int = W, height: int = H) -> np.ndarray:
-    """A BGR image of random filled rectangles and discs on grey: many distinct corners."""
-    rng = np.random.default_rng(seed)
-    img = np.full((height, width, 3), 128, np.uint8)
-    for _ in range(300):
-        colour = tuple(int(c) for c in rng.integers(0, 256, 3))
-        x, y = int(rng.integers(0, width)), int(rng.integers(0, height))
-        if rng.random() < 0.5:
-            dx, dy = (int(v) for v in rng.integers(4, 40, 2))
-            cv2.rectangle(img, (x, y), (x + dx, y + dy), colour, -1)
-        else:
-            cv2.circle(img, (x, y), int(rng.integers(3, 20)), colour, -1)
-    return img
+    return corner_image(seed, width, height)
 
 
 @pytest.fixture(scope="module")

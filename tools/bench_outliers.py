@@ -19,7 +19,6 @@ import sys
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -30,6 +29,7 @@ from benchmd import write_section
 from topo_nav.bearings import rotation_from_rpy
 from topo_nav.epipolar import reject_outliers, relative_pose
 from topo_nav.features import FeatureConfig, extract_features, match_features
+from topo_nav.sim.synthetic import corner_image, two_view_bearings
 
 OUTLIERS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)
 NOISE_DEG = (0.0, 0.5, 1.0, 2.0)
@@ -39,35 +39,12 @@ def unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
-def two_views(rng: np.random.Generator, n: int, planar: bool, noise_deg: float, outliers: float):
-    """(current, home, truth, t): bearings, true-correspondence mask, true home direction."""
-    points = unit(rng.normal(size=(n, 3))) * rng.uniform(2.0, 8.0, size=(n, 1))
-    if planar:
-        points[:, 2] = rng.uniform(-1.5, 1.5, n)
-        centres = np.c_[rng.uniform(-1, 1, (2, 2)), np.zeros(2)]
-        rots = [rotation_from_rpy(0.0, 0.0, rng.uniform(-np.pi, np.pi)) for _ in range(2)]
-    else:
-        centres = rng.uniform(-1, 1, (2, 3))
-        rots = [rotation_from_rpy(*rng.uniform(-np.pi, np.pi, 3)) for _ in range(2)]
-    views = []
-    for c, r in zip(centres, rots, strict=True):
-        b = unit((points - c) @ r)
-        noise = rng.normal(0.0, np.deg2rad(noise_deg), size=b.shape)
-        noise -= np.sum(noise * b, axis=1, keepdims=True) * b
-        views.append(unit(b + noise))
-    current, home = views
-    truth = np.ones(n, dtype=bool)
-    wrong = rng.choice(n, round(outliers * n), replace=False)
-    truth[wrong] = False
-    home[wrong] = unit(rng.normal(size=(wrong.size, 3)))
-    t = unit(rots[0].T @ (centres[1] - centres[0]))
-    return current, home, truth, t
-
-
 def run_cell(rng, trials, n, planar, noise_deg, outliers, threshold_deg):
     prec, rec, ms, cpu, err = [], [], [], [], []
     for _ in range(trials):
-        current, home, truth, t = two_views(rng, n, planar, noise_deg, outliers)
+        current, home, truth, _, t = two_view_bearings(
+            rng, n, planar=planar, noise_deg=noise_deg, outliers=outliers
+        )
         t0, c0 = time.perf_counter(), time.process_time()
         mask = reject_outliers(current, home, rng, planar=planar, threshold_deg=threshold_deg)
         ms.append(1e3 * (time.perf_counter() - t0))
@@ -116,22 +93,6 @@ def outlier_tables(trials: int, seed: int, n: int) -> str:
     return "\n".join(lines)
 
 
-def textured_image(seed: int, width: int = 512, height: int = 256) -> np.ndarray:
-    """Random filled rectangles and discs plus pixel noise: a corner-rich BGR image."""
-    rng = np.random.default_rng(seed)
-    img = np.full((height, width, 3), 128, np.uint8)
-    for _ in range(300):
-        colour = tuple(int(c) for c in rng.integers(0, 256, 3))
-        x, y = int(rng.integers(0, width)), int(rng.integers(0, height))
-        if rng.random() < 0.5:
-            dx, dy = (int(v) for v in rng.integers(4, 40, 2))
-            cv2.rectangle(img, (x, y), (x + dx, y + dy), colour, -1)
-        else:
-            cv2.circle(img, (x, y), int(rng.integers(3, 20)), colour, -1)
-    noise = rng.normal(0.0, 4.0, img.shape)
-    return np.clip(img + noise, 0, 255).astype(np.uint8)
-
-
 def timed(fn, repeats: int) -> tuple[float, float]:
     """Median wall-clock and CPU milliseconds of ``fn()``."""
     wall, cpu = [], []
@@ -144,7 +105,7 @@ def timed(fn, repeats: int) -> tuple[float, float]:
 
 
 def feature_table(seed: int, repeats: int) -> str:
-    a = textured_image(seed)
+    a = corner_image(seed, noise_std=4.0)
     b = np.roll(a, 37, axis=1)
     lines = [
         "### Feature extraction and matching on a 512 x 256 image",

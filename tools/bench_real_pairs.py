@@ -259,10 +259,10 @@ def rendered_section(args: argparse.Namespace, methods: list[str], config: Visio
             "paper's argument predicts, but the essential-matrix direction is more accurate "
             "still when the views match; the law's vector is a control law rather than a fit "
             "of the direction, and it shrinks to zero at home, where the essential-matrix "
-            "direction is undefined. Which serves a closed loop better is for the homing and "
-            "route-following benchmarks to settle (`topo_nav.direction.best_method_for` "
-            "keeps the paper's law for panoramas). With the 150-degree fisheye the features "
-            "lie ahead again and `five-point` / `epipolar-refined` win, as on the real images.",
+            "direction is undefined. In the route follower both reached every goal and the "
+            "essential-matrix direction kept closer to the taught path (`bench_follow`), so "
+            "`topo_nav.direction.best_method_for` picks `epipolar` for panoramas. With the "
+            "150-degree fisheye the features lie ahead again and `five-point` / `epipolar-refined` win, as on the real images.",
         ]
     )
 

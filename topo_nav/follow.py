@@ -65,10 +65,10 @@ class FollowConfig:
         The controller; ``max_step`` is the robot's reach per cycle in metres.
     direction
         The home-direction estimator of every leg: ``"bisector"`` (the paper's law,
-        Eq. 16, run by the controller on all pairs of ``homing.pairs``) or one of :data:`topo_nav.direction.METHODS` computed from
-        the two views (``"epipolar"``, ``"five-point"``, ...; the direction is theirs,
-        the step length the law's). :func:`topo_nav.direction.best_method_for` picks
-        one for a camera.
+        Eq. 16, run by the controller on all pairs of ``homing.pairs``) or one of
+        :data:`topo_nav.direction.METHODS` computed from the two views (``"epipolar"``,
+        ``"five-point"``, ...; the direction is theirs, the step length the law's).
+        :func:`topo_nav.direction.best_method_for` picks one for a camera.
     pass_error_rad
         RMS separation-angle error at which an intermediate node counts as reached.
     goal_error_rad

@@ -48,7 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="bisector: the paper's law; epipolar: from the essential matrix; "
         "epipolar-refined / five-point: see topo_nav.direction; auto (default): the "
         "method that measured best for this kind of camera (five-point for pinhole and "
-        "fisheye, bisector for panoramas)",
+        "fisheye, epipolar for panoramas)",
     )
     p.add_argument("--detector", choices=("orb", "sift"), default="orb")
     p.add_argument("--features", type=int, default=1000, help="keypoints per image (1000)")
