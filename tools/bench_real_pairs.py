@@ -262,7 +262,8 @@ def rendered_section(args: argparse.Namespace, methods: list[str], config: Visio
             "direction is undefined. In the route follower both reached every goal and the "
             "essential-matrix direction kept closer to the taught path (`bench_follow`), so "
             "`topo_nav.direction.best_method_for` picks `epipolar` for panoramas. With the "
-            "150-degree fisheye the features lie ahead again and `five-point` / `epipolar-refined` win, as on the real images.",
+            "150-degree fisheye the features lie ahead again and `five-point` / "
+            "`epipolar-refined` win, as on the real images.",
         ]
     )
 
