@@ -16,6 +16,20 @@ PairSpec = Literal["ring", "all"] | ArrayLike
 MIN_LANDMARKS = {2: 3, 3: 4}
 
 
+def row_dots(
+    a: NDArray[np.float64], b: NDArray[np.float64], out: NDArray[np.float64] | None = None
+) -> NDArray[np.float64]:
+    """Row-wise dot products ``(N,)`` of two ``(N, d)`` arrays.
+
+    Column by column: for d of 2 or 3 this is several times faster than ``einsum``,
+    and it sits on the homing law's hot path.
+    """
+    out = np.multiply(a[:, 0], b[:, 0], out=out)
+    for k in range(1, a.shape[1]):
+        out += a[:, k] * b[:, k]
+    return out
+
+
 def check_bearings(bearings: ArrayLike, name: str = "bearings") -> NDArray[np.float64]:
     """Validate an ``(N, d)`` array of bearings and return it normalised to unit rows.
 
@@ -30,7 +44,7 @@ def check_bearings(bearings: ArrayLike, name: str = "bearings") -> NDArray[np.fl
         raise ValueError(f"{name} must have shape (N, 2) or (N, 3), got {b.shape}")
     # One pass for both checks: a NaN or inf anywhere in a row makes its squared norm
     # non-finite (the slow path then tells overflow from a bad value).
-    sq = np.einsum("nd,nd->n", b, b)
+    sq = row_dots(b, b)
     if np.isfinite(sq).all():
         norms = np.sqrt(sq)
     elif np.isfinite(b).all():  # finite values whose squares overflow
@@ -91,7 +105,7 @@ def pair_indices(n: int, pairs: PairSpec = "ring") -> NDArray[np.intp]:
 
 def separation_angles(unit: NDArray[np.float64], pairs: NDArray[np.intp]) -> NDArray[np.float64]:
     """Angles ``beta_k`` in radians between the unit bearings of each pair (Fig. 1)."""
-    dots = np.einsum("kd,kd->k", unit[pairs[:, 0]], unit[pairs[:, 1]])
+    dots = row_dots(unit[pairs[:, 0]], unit[pairs[:, 1]])
     return np.arccos(np.clip(dots, -1.0, 1.0))
 
 

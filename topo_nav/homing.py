@@ -11,7 +11,14 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .bearings import PairSpec, check_bearings, check_pair_bearings, pair_indices, separation_angles
+from .bearings import (
+    PairSpec,
+    check_bearings,
+    check_pair_bearings,
+    pair_indices,
+    row_dots,
+    separation_angles,
+)
 
 Weighting = Literal["linear", "cosine"]
 Policy = Literal["adaptive", "fixed"]
@@ -73,8 +80,8 @@ def _pair_errors(
     if p is None:
         dc, dh = _ring_dots(c), _ring_dots(h)
     else:
-        dc = np.einsum("kd,kd->k", c[p[:, 0]], c[p[:, 1]])
-        dh = np.einsum("kd,kd->k", h[p[:, 0]], h[p[:, 1]])
+        dc = row_dots(c[p[:, 0]], c[p[:, 1]])
+        dh = row_dots(h[p[:, 0]], h[p[:, 1]])
     beta = np.arccos(dc.clip(-1.0, 1.0))
     return beta, beta - np.arccos(dh.clip(-1.0, 1.0))
 
@@ -82,7 +89,7 @@ def _pair_errors(
 def _ring_dots(u: NDArray[np.float64]) -> NDArray[np.float64]:
     """``u[i] . u[(i + 1) % n]`` for every row i."""
     out = np.empty(u.shape[0])
-    np.einsum("kd,kd->k", u[:-1], u[1:], out=out[:-1])
+    row_dots(u[:-1], u[1:], out=out[:-1])
     out[-1] = u[-1] @ u[0]
     return out
 
