@@ -72,7 +72,7 @@ def _one(job: dict[str, Any]) -> dict[str, Any]:
         start_pose=job.get("start_pose"),
         close_doors=tuple(job.get("doors", ())),
         seed=job["seed"],
-        direction=job.get("direction", "bisector"),
+        direction=job.get("direction", "auto"),
     )
     r = run.result
     planned = r.initial_route
@@ -235,7 +235,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--poses", type=int, default=10)
     p.add_argument("--flights", type=int, default=3)
     p.add_argument(
-        "--epipolar", type=int, default=10, help="pairs rerun with the epipolar direction"
+        "--bisector",
+        type=int,
+        default=10,
+        help="pairs rerun with the paper's bisector law instead of the default direction",
     )
     p.add_argument("--jobs", type=int, default=2, help="worker processes")
     p.add_argument("--seed", type=int, default=0)
@@ -249,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     for _ in range(args.pairs):
         s, g = (str(v) for v in rng.choice(nodes, size=2, replace=False))
         jobs.append({"kind": "pair", "start": s, "goal": g})
-    jobs += [{**j, "kind": "epi", "direction": "epipolar"} for j in jobs[: args.epipolar]]
+    jobs += [{**j, "kind": "bis", "direction": "bisector"} for j in jobs[: args.bisector]]
     jobs += door_jobs(m, args.doors, rng)
     jobs += pose_jobs(m, args.poses, rng)
     for i, job in enumerate(jobs):
@@ -274,9 +277,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"flight err={r['goal_error_m']:.3f} cycles={r['cycles']} {r['reason']}")
     elapsed = time.monotonic() - t0
 
-    by = {k: [r for r in results if r["kind"] == k] for k in ("pair", "epi", "door", "pose")}
-    same = {(r["start"], r["goal"]) for r in by["epi"]}
-    bis_same = [r for r in by["pair"] if (r["start"], r["goal"]) in same]
+    by = {k: [r for r in results if r["kind"] == k] for k in ("pair", "bis", "door", "pose")}
+    same = {(r["start"], r["goal"]) for r in by["bis"]}
+    auto_same = [r for r in by["pair"] if (r["start"], r["goal"]) in same]
     doors = by["door"]
     noticed = sum(r["replans"] > 0 for r in doors)
     arrived_after_replan = sum(r["replans"] > 0 and r["reached"] for r in doors)
@@ -293,8 +296,11 @@ def main(argv: list[str] | None = None) -> int:
         f" ({len(m)} nodes, {m.graph.number_of_edges()} edges, "
         f"{len(m.loop_closures())} loop closures{', built for this run' if built else ''}); "
         f"camera {cam.width} x {cam.height} equirectangular; unicycle ground robot, "
-        f"max step 0.15 m per cycle, bisector law on all pairs of up to 120 verified "
-        f"matches. A run reaches the goal when the follower reports arrival from the "
+        f"max step 0.15 m per cycle; the direction of each leg is the default for this camera "
+        f"(`best_method_for`: the essential-matrix direction, `epipolar`) with the step "
+        f"length of the homing law on all pairs of up to 120 verified matches; one row repeats 10 "
+        f"pairs with the paper's bisector law as the direction. A run reaches the goal "
+        f"when the follower reports arrival from the "
         f"images and the ground-truth distance to the goal node's taught position is "
         f"under {REACH_M} m. Lateral error: distance of the driven path (ground truth) "
         f"from the straight segments between the taught positions of every leg tried "
@@ -305,8 +311,8 @@ def main(argv: list[str] | None = None) -> int:
         "",
         header,
         _row("random node pairs", by["pair"]),
-        _row(f"the first {len(bis_same)} of them (bisector law)", bis_same),
-        _row(f"the same {len(by['epi'])} with the epipolar direction", by["epi"]),
+        _row(f"the first {len(auto_same)} of them (default: epipolar direction)", auto_same),
+        _row(f"the same {len(by['bis'])} with the paper's bisector law", by["bis"]),
         _row("door on the shortest route closed", doors),
         _row("random poses in mapped rooms (localise first)", by["pose"]),
         _row("3D flight, height 0.6-1.8 m (taught route map)", flights),
