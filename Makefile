@@ -24,8 +24,12 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
+# Every benchmark, one after another (they time themselves: run nothing else meanwhile).
+# Each rewrites its own section of BENCHMARKS.md. About an hour on 2 cores.
+BENCHES := homing outliers render vision_homing real_pairs localise follow logging
+
 bench: $(STAMP)
-	$(BIN)/python tools/bench_homing.py
+	set -e; for b in $(BENCHES); do $(BIN)/python tools/bench_$$b.py; done
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .ruff_cache
