@@ -130,6 +130,26 @@ def test_descriptor_distances_agree_with_opencv(image: np.ndarray) -> None:
     assert np.array_equal(descriptor_distances(odd, odd), expected)
 
 
+def brute_force_matches(a: Features, b: Features, ratio: float) -> set[tuple[int, int]]:
+    """The definition: 2-NN ratio test and mutual best match over the full distance matrix."""
+    d = descriptor_distances(a.descriptors, b.descriptors).astype(np.float64)
+    order = np.argsort(d, axis=1, kind="stable")
+    rows = np.arange(len(a))
+    best, second = order[:, 0], order[:, 1]
+    keep = d[rows, best] < ratio * d[rows, second]
+    keep &= np.argmin(d, axis=0)[best] == rows
+    return {(int(i), int(best[i])) for i in np.flatnonzero(keep)}
+
+
+@pytest.mark.parametrize("detector", ["orb", "sift"])
+def test_match_features_is_the_brute_force_definition(detector: str) -> None:
+    cfg = FeatureConfig(detector=detector, max_features=400)
+    a = extract_features(corner_image(3, noise_std=3.0), cfg)
+    b = extract_features(np.roll(corner_image(3, noise_std=3.0), 21, axis=1), cfg)
+    got = {tuple(int(v) for v in row) for row in match_features(a, b, cfg)}
+    assert len(got) > 50 and got == brute_force_matches(a, b, cfg.ratio)
+
+
 def test_reject_outliers_is_re_exported() -> None:
     assert reject_outliers is epipolar.reject_outliers
     assert relative_pose is epipolar.relative_pose
