@@ -170,12 +170,12 @@ NOTES = [
     "  view gain of 0.35-2.5 drawn every cycle); they cost matches (about 680 down to",
     "  180 median) and final precision (p90 from 3 mm to 11 mm).",
     "- **Cycle time**: the aim (< 2x ORB alone) is missed with 1000 features: matching",
-    "  (one brute-force 1000 x 1000 Hamming distance matrix, read for the ratio test and",
-    "  the mutual check: about 9 ms, of which the popcount is most) costs more than ORB",
-    "  itself, and ORB on the seam-padded panorama costs about 1.8x ORB on the image.",
-    "  With 500 features the cycle is about 3x ORB alone and under 2x our extraction, and",
-    "  homing still succeeds in every `room` trial. Blocked numpy popcounts and OpenCV's",
-    "  BFMatcher (2-NN one way plus 1-NN back) measured no faster; a narrower seam",
+    "  (brute force, 1000 x 1000 Hamming distances, two nearest one way for the ratio",
+    "  test and one back for the mutual check, with OpenCV's `batchDistance`: about",
+    "  6 ms, down from 9 ms with a numpy popcount matrix, same matches) costs about as",
+    "  much as ORB itself, and ORB on the seam-padded panorama costs about 1.7x ORB on",
+    "  the image. With 500 features the cycle is under 3x ORB alone and under 2x our",
+    "  extraction, and homing still succeeds in every `room` trial. A narrower seam",
     "  margin or an approximate matcher (LSH) are the next steps.",
 ]
 
