@@ -224,19 +224,17 @@ def match_features(
         raise ValueError(f"cannot match {a.detector} features against {b.detector} features")
     if len(a) == 0 or len(b) == 0:
         return np.zeros((0, 2), dtype=np.intp)
-    # OpenCV's batchDistance gives the k nearest in one SIMD pass: the same result as
-    # argmin over descriptor_distances, about 1.5x faster on 1000 x 1000 ORB.
-    binary = a.descriptors.dtype == np.uint8
-    norm, dtype = (cv2.NORM_HAMMING, cv2.CV_32S) if binary else (cv2.NORM_L2, cv2.CV_32F)
-    da, db = np.ascontiguousarray(a.descriptors), np.ascontiguousarray(b.descriptors)
-    ratio = len(b) >= 2 and config.ratio < 1.0
-    dist, idx = cv2.batchDistance(da, db, dtype=dtype, normType=norm, K=2 if ratio else 1)
-    best = idx[:, 0].astype(np.intp)
+    d = descriptor_distances(a.descriptors, b.descriptors)
+    rows = np.arange(len(a))
+    best = np.argmin(d, axis=1)
     keep = np.ones(len(a), dtype=bool)
-    if ratio:
-        keep = dist[:, 0] < config.ratio * dist[:, 1].astype(np.float64)
+    if len(b) >= 2 and config.ratio < 1.0:
+        d1 = d[rows, best]
+        d[rows, best] = np.inf if d.dtype.kind == "f" else np.iinfo(d.dtype).max
+        d2 = d.min(axis=1)
+        d[rows, best] = d1
+        keep = d1 < config.ratio * d2.astype(np.float64)
     if config.mutual:
-        back = cv2.batchDistance(db, da, dtype=dtype, normType=norm, K=1)[1][:, 0]
-        keep &= back[best] == np.arange(len(a))
+        keep &= np.argmin(d, axis=0)[best] == rows
     i = np.flatnonzero(keep)
     return np.stack([i, best[i]], axis=1).astype(np.intp)
