@@ -13,7 +13,7 @@ from topo_nav.features import FeatureConfig
 from topo_nav.snapshot import Snapshot
 from topo_nav.vision import (
     VisionConfig,
-    estimate_home_direction,
+    basic_home_direction,
     features_and_bearings,
     home_direction,
     match_snapshots,
@@ -139,10 +139,10 @@ def test_epipolar_direction_points_home(views, planar: bool) -> None:
 def test_bisector_direction_is_a_descent_direction(views) -> None:
     (cf, cb), (hf, hb) = views
     vm = match_views(cf, cb, hf, hb, np.random.default_rng(2), VisionConfig(planar=True))
-    d = estimate_home_direction(vm, "bisector")
+    d = basic_home_direction(vm, "bisector")
     assert np.isclose(np.linalg.norm(d), 1.0)
     assert angle_deg(d, true_direction()) < 60.0
-    d_all = estimate_home_direction(vm, "bisector", pairs="all", weighting="cosine")
+    d_all = basic_home_direction(vm, "bisector", pairs="all", weighting="cosine")
     assert angle_deg(d_all, true_direction()) < 60.0
 
 
@@ -203,8 +203,8 @@ def test_bad_input_messages(views) -> None:
     )
     assert vm.inliers == 0 and vm.inlier_ratio == 0.0
     with pytest.raises(ValueError, match="bisector homing needs at least 4 inliers, got 0"):
-        estimate_home_direction(vm, "bisector")
+        basic_home_direction(vm, "bisector")
     with pytest.raises(ValueError, match="epipolar homing needs at least 8 inliers, got 0"):
-        estimate_home_direction(vm, "epipolar")
+        basic_home_direction(vm, "epipolar")
     with pytest.raises(ValueError, match="method must be 'bisector' or 'epipolar'"):
-        estimate_home_direction(vm, "alv")  # type: ignore[arg-type]
+        basic_home_direction(vm, "alv")  # type: ignore[arg-type]

@@ -160,7 +160,7 @@ def rendered_table(n_pairs: int, seed: int) -> str:
     from topo_nav.sim.render import render
     from topo_nav.vision import (
         VisionConfig,
-        estimate_home_direction,
+        basic_home_direction,
         features_and_bearings,
         match_views,
     )
@@ -199,7 +199,7 @@ def rendered_table(n_pairs: int, seed: int) -> str:
         "start 1-3 m apart at random headings, camera 1.2 m high, pixel noise 2 grey levels, "
         "exposure of the start view 0.85-1.15. `VisionConfig(planar=True)` with the "
         "feature settings of each row. *epipolar* and *bisector*: angle between "
-        "`estimate_home_direction` and the true direction home (median / 90th percentile, "
+        "`basic_home_direction` and the true direction home (median / 90th percentile, "
         "degrees; a pair with too few inliers counts as 180). Times: CPU ms per image for "
         "extraction, per pair for matching + rejection.",
         "",
@@ -220,7 +220,7 @@ def rendered_table(n_pairs: int, seed: int) -> str:
             errs = []
             for method in ("epipolar", "bisector"):
                 try:
-                    v = estimate_home_direction(vm, method, planar=True)
+                    v = basic_home_direction(vm, method, planar=True)
                     errs.append(float(np.degrees(np.arccos(np.clip(v @ true, -1.0, 1.0)))))
                 except ValueError:
                     errs.append(180.0)

@@ -1,6 +1,6 @@
 """Home-direction estimators beyond the bisector law, for cameras with a narrow view.
 
-:func:`topo_nav.vision.estimate_home_direction` offers the paper's bisector law and
+:func:`topo_nav.vision.basic_home_direction` offers the paper's bisector law and
 the direction from a linear (eight-point) essential matrix. On real pinhole images
 (TUM RGB-D, see ``BENCHMARKS.md``) the linear fit often lands in the wrong basin:
 with every feature ahead of the camera a rotation and a sideways translation explain
@@ -17,8 +17,9 @@ the matches almost equally well. Two estimators here do better:
   camera, then the same refinement on its inliers. Needs features in front of the
   forward axis (pinhole, fisheye); on a panorama only its front half is used.
 
-:func:`estimate_home_direction` takes the same arguments as the vision module's, so
-a caller (the route follower, ``topo-nav homing-vector``) picks any method by name.
+:func:`estimate_home_direction` is the one entry point for every method: it takes the
+arguments of the vision module's basic estimator, so a caller (the route follower,
+``topo-nav homing-vector``) picks any method by name.
 """
 
 from __future__ import annotations
@@ -237,7 +238,7 @@ def estimate_home_direction(
     """Unit direction ``(3,)`` toward home in the current body frame, by ``method``.
 
     ``"bisector"`` / ``"bisector-all"`` (the paper's law with ring / all pairs) and
-    ``"epipolar"`` are :func:`topo_nav.vision.estimate_home_direction`;
+    ``"epipolar"`` are :func:`topo_nav.vision.basic_home_direction`;
     ``"epipolar-refined"`` and ``"five-point"`` are this module's (see its docstring).
     ``rng`` seeds the five-point RANSAC (default: a fixed seed).
 
@@ -253,7 +254,7 @@ def estimate_home_direction(
     if method in ("bisector", "bisector-all", "epipolar"):
         base = "epipolar" if method == "epipolar" else "bisector"
         p = "all" if method == "bisector-all" else pairs
-        return vision.estimate_home_direction(
+        return vision.basic_home_direction(
             view_match, base, rng, planar=planar, pairs=p, weighting=weighting
         )
     c, h = view_match.current_bearings, view_match.home_bearings

@@ -41,7 +41,7 @@ class VisionConfig:
         Fewer verified matches than this means the two views do not match
         (see :func:`views_match`).
     direction : {"bisector", "epipolar"}
-        How :func:`estimate_home_direction` turns matches into a direction.
+        How :func:`basic_home_direction` turns matches into a direction.
     pairs, weighting : str
         Landmark pairs and weights of the bisector law (:func:`topo_nav.homing.homing_vector`).
     max_iterations : int
@@ -209,7 +209,7 @@ def views_match(view_match: ViewMatch, config: VisionConfig = VisionConfig()) ->
     return view_match.inliers >= config.min_inliers
 
 
-def estimate_home_direction(
+def basic_home_direction(
     view_match: ViewMatch,
     method: DirectionMethod = "bisector",
     rng: np.random.Generator | None = None,
@@ -258,8 +258,8 @@ def estimate_home_direction(
 def home_direction(
     view_match: ViewMatch, config: VisionConfig = VisionConfig()
 ) -> NDArray[np.float64]:
-    """:func:`estimate_home_direction` with the method and settings of ``config``."""
-    return estimate_home_direction(
+    """:func:`basic_home_direction` with the method and settings of ``config``."""
+    return basic_home_direction(
         view_match,
         config.direction,
         planar=config.planar,

@@ -187,6 +187,14 @@ class LandmarkTrialConfig:
             raise ValueError(f"tilt must be in [0, pi/2) radians, got {self.tilt_rad!r}")
 
 
+def trial_end_event(stamp: float, trial: int, result: TrialResult, unit: str = "") -> EventRecord:
+    """The ``trial_end`` event that closes one trial of a homing experiment."""
+    text = f"trial {trial}: final error {result.final_error:.4g}" + (f" {unit}" if unit else "")
+    return EventRecord(
+        stamp, "trial_end", text, data={"trial": trial, "final_error": result.final_error}
+    )
+
+
 def run_landmark_trial(
     world: LandmarkWorld,
     controller: HomingController,
@@ -248,14 +256,7 @@ def run_landmark_trial(
         pose = replace(pose, position=world.keep_inside(pose.position))
         distances.append(float(np.linalg.norm(pose.position - home.position)))
     result = TrialResult(distances[-1], iterations_to_success(distances, config.success_radius))
-    observer(
-        EventRecord(
-            t0 + config.iterations,
-            "trial_end",
-            f"trial {trial}: final error {result.final_error:.4g}",
-            data={"trial": trial, "final_error": result.final_error},
-        )
-    )
+    observer(trial_end_event(t0 + config.iterations, trial, result))
     return result
 
 

@@ -36,7 +36,7 @@ from ..vision import VisionConfig, features_and_bearings, match_views
 from .floorplan import World, make_world
 from .kinematics import KinematicsConfig, Pose, apply_step
 from .render import render
-from .trials import TrialResult, iterations_to_success, summarise_trials
+from .trials import TrialResult, iterations_to_success, summarise_trials, trial_end_event
 
 VISION_WORLDS = ("room", "apartment")
 BACKOFF_GROWTH = 1.3
@@ -302,14 +302,7 @@ def run_vision_trial(
         matches=int(np.median(matches)),
         inliers=int(np.median(inliers)),
     )
-    observer(
-        EventRecord(
-            t0 + config.iterations,
-            "trial_end",
-            f"trial {trial}: final error {result.final_error:.4g} m",
-            data={"trial": trial, "final_error": result.final_error},
-        )
-    )
+    observer(trial_end_event(t0 + config.iterations, trial, result, "m"))
     return result
 
 
