@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from topo_nav.bearings import (
+from topo_nav.core.bearings import (
     check_bearings,
     check_pair_bearings,
     pair_indices,

@@ -9,14 +9,14 @@ import cv2
 import numpy as np
 import pytest
 
-from topo_nav.calibration import (
+from topo_nav.errors import InputError
+from topo_nav.io.calibration import (
     load_camera,
     read_calibration,
     write_calibration_json,
     write_opencv_yaml,
 )
-from topo_nav.camera import Equirectangular, Fisheye, Pinhole, fisheye150
-from topo_nav.errors import InputError
+from topo_nav.vision.camera import Equirectangular, Fisheye, Pinhole, fisheye150
 
 REPO = Path(__file__).resolve().parent.parent
 TUM_YAML = REPO.parent / "shared" / "data" / "tum-fr3-long-office" / "camera.yaml"

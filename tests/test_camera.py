@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from topo_nav.camera import (
+from topo_nav.vision.camera import (
     BODY_FROM_OPTICAL,
     PIXEL_CENTRE,
     Equirectangular,

@@ -7,17 +7,17 @@ import json
 import numpy as np
 import pytest
 
-from topo_nav.camera import Equirectangular
 from topo_nav.cli import main
+from topo_nav.mapping.topomap import save_map
 from topo_nav.sim.floorplan import make_world
-from topo_nav.teach_repeat import (
+from topo_nav.sim.teach_repeat import (
     follow_in_sim,
     lateral_errors,
     map_fits_world,
     route_map,
     teach_poses,
 )
-from topo_nav.topomap import save_map
+from topo_nav.vision.camera import Equirectangular
 
 
 @pytest.fixture(scope="module")

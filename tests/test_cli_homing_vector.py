@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
-from topo_nav.bearings import rotation_from_rpy
 from topo_nav.cli import main
+from topo_nav.core.bearings import rotation_from_rpy
 
 REPO = Path(__file__).resolve().parent.parent
 TUM = REPO.parent / "shared" / "data" / "tum-fr3-long-office"
@@ -33,7 +33,7 @@ def angle_deg(a, b) -> float:
 
 @pytest.fixture(scope="module")
 def tum_pair():
-    from topo_nav.tum import load_tum, true_direction
+    from topo_nav.io.tum import load_tum, true_direction
 
     seq = load_tum(TUM)
     a, b = seq.frames[9], seq.frames[11]  # 0.55 m apart, mostly sideways
@@ -67,9 +67,9 @@ def test_real_pair_every_method_answers(capsys, tum_pair, method: str) -> None:
 
 @pytest.fixture(scope="module")
 def panoramas(tmp_path_factory):
-    from topo_nav.camera import Equirectangular
     from topo_nav.sim.floorplan import make_world
     from topo_nav.sim.render import render
+    from topo_nav.vision.camera import Equirectangular
 
     world = make_world("room")
     cam = Equirectangular(512, 256)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from topo_nav.bearings import rotation_from_rpy
-from topo_nav.camera import Equirectangular, Pinhole, fisheye150
-from topo_nav.direction import (
+from topo_nav.core.bearings import rotation_from_rpy
+from topo_nav.vision.camera import Equirectangular, Pinhole, fisheye150
+from topo_nav.vision.direction import (
     METHODS,
     best_method_for,
     estimate_home_direction,
@@ -15,7 +15,7 @@ from topo_nav.direction import (
     refine_pose,
     refined_pose,
 )
-from topo_nav.vision import ViewMatch
+from topo_nav.vision.matching import ViewMatch
 
 
 def scene(rng: np.random.Generator, n: int = 150, noise_deg: float = 0.05, sideways: bool = True):

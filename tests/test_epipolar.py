@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from topo_nav.bearings import rotation_from_rpy
-from topo_nav.epipolar import (
+from topo_nav.core.bearings import rotation_from_rpy
+from topo_nav.core.epipolar import (
     angular_residuals,
     decompose_essential,
     essential_from_pose,

@@ -6,8 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
-from topo_nav import epipolar
-from topo_nav.features import (
+from topo_nav.core import epipolar
+from topo_nav.sim.synthetic import corner_image
+from topo_nav.vision.features import (
     FeatureConfig,
     Features,
     descriptor_distances,
@@ -16,7 +17,6 @@ from topo_nav.features import (
     reject_outliers,
     relative_pose,
 )
-from topo_nav.sim.synthetic import corner_image
 
 W, H = 512, 256
 

@@ -15,10 +15,10 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from topo_nav.follow import FollowConfig, LegView, RouteFollower, planar_bearings
+from topo_nav.core.snapshot import Snapshot
+from topo_nav.navigation.follow import FollowConfig, LegView, RouteFollower, planar_bearings
+from topo_nav.navigation.robot import Observation, Robot
 from topo_nav.records import CycleRecord, EventRecord, MapRecord
-from topo_nav.robot import Observation, Robot
-from topo_nav.snapshot import Snapshot
 
 
 class FakeRobot:
@@ -351,11 +351,11 @@ def test_config_validation(kwargs, message):
 
 @pytest.mark.parametrize("method", ["bisector", "epipolar", "epipolar-refined"])
 def test_vision_perception_points_home_on_rendered_views(method):
-    from topo_nav.camera import Equirectangular
-    from topo_nav.follow import VisionPerception
+    from topo_nav.navigation.follow import VisionPerception
     from topo_nav.sim.floorplan import make_world
     from topo_nav.sim.render import render
-    from topo_nav.vision import VisionConfig, snapshot_from_image
+    from topo_nav.vision.camera import Equirectangular
+    from topo_nav.vision.matching import VisionConfig, snapshot_from_image
 
     world, cam = make_world("room"), Equirectangular(256, 128)
     home = snapshot_from_image(render(world, (3.0, 2.5, 1.0, 0.0), cam), cam)

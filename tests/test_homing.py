@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from topo_nav.bearings import rotation_2d, rotation_from_rpy
-from topo_nav.homing import (
+from topo_nav.core.bearings import rotation_2d, rotation_from_rpy
+from topo_nav.core.homing import (
     HomingConfig,
     HomingController,
     alv_vector,
@@ -223,7 +223,7 @@ def test_alv_with_compass_points_home():
 
 
 def test_huber_weights():
-    from topo_nav.homing import huber_weights
+    from topo_nav.core.homing import huber_weights
 
     w = huber_weights(np.array([0.1, -0.1, 0.2, -1.0]), 2.0)  # median |e| = 0.15
     np.testing.assert_allclose(w, [1.0, 1.0, 1.0, 0.3])

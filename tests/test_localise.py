@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from topo_nav.camera import Equirectangular
-from topo_nav.localise import (
+from topo_nav.io.sources import ImageFolderSource, render_view
+from topo_nav.mapping.localise import (
     Localiser,
     LocaliserConfig,
     PlaceIndex,
@@ -16,10 +16,10 @@ from topo_nav.localise import (
     localiser_config_of,
     vision_config_of,
 )
-from topo_nav.sources import ImageFolderSource, render_view
-from topo_nav.topomap import TopoMap, load_map, save_map
-from topo_nav.vision import VisionConfig, snapshot_from_image
-from topo_nav.vocabulary import InvertedIndex, Vocabulary, binary_codes, hamming, kmajority
+from topo_nav.mapping.topomap import TopoMap, load_map, save_map
+from topo_nav.mapping.vocabulary import InvertedIndex, Vocabulary, binary_codes, hamming, kmajority
+from topo_nav.vision.camera import Equirectangular
+from topo_nav.vision.matching import VisionConfig, snapshot_from_image
 
 DATASET = Path(__file__).resolve().parent.parent / "datasets" / "apartment_seq"
 

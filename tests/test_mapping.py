@@ -9,13 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from topo_nav.camera import Equirectangular
-from topo_nav.features import FeatureConfig
-from topo_nav.localise import LocaliserConfig
-from topo_nav.mapping import MapBuilder, MapBuilderConfig, build_map
+from topo_nav.io.sources import Frame, ImageFolderSource, McapSource
+from topo_nav.mapping.builder import MapBuilder, MapBuilderConfig, build_map
+from topo_nav.mapping.localise import LocaliserConfig
 from topo_nav.records import EventRecord, KeyframeRecord, MapRecord
-from topo_nav.sources import Frame, ImageFolderSource, McapSource
-from topo_nav.vision import VisionConfig
+from topo_nav.vision.camera import Equirectangular
+from topo_nav.vision.features import FeatureConfig
+from topo_nav.vision.matching import VisionConfig
 
 DATASET = Path(__file__).resolve().parent.parent / "datasets" / "apartment_seq"
 CAMERA = Equirectangular(512, 256)

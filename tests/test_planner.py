@@ -8,7 +8,14 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from topo_nav.planner import NoRoute, Planner, PlannerConfig, Route, edge_cost, plan_route
+from topo_nav.navigation.planner import (
+    NoRoute,
+    Planner,
+    PlannerConfig,
+    Route,
+    edge_cost,
+    plan_route,
+)
 
 
 def loop_graph() -> nx.Graph:

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from topo_nav.camera import Equirectangular, fisheye150
 from topo_nav.sim.floorplan import make_world
 from topo_nav.sim.render import render, texture_key
+from topo_nav.vision.camera import Equirectangular, fisheye150
 
 EQ = Equirectangular(128, 64)
 

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from topo_nav.camera import Equirectangular
-from topo_nav.robot import Observation, Robot, check_step
+from topo_nav.navigation.robot import Observation, Robot, check_step
 from topo_nav.sim.floorplan import make_world
 from topo_nav.sim.kinematics import KinematicsConfig
 from topo_nav.sim.robot import SimRobot, SimRobotConfig, default_config
+from topo_nav.vision.camera import Equirectangular
 
 CAM = Equirectangular(64, 32)
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from topo_nav.homing import HomingConfig, HomingController
+from topo_nav.core.homing import HomingConfig, HomingController
 from topo_nav.records import CycleRecord, EventRecord, WorldRecord
 from topo_nav.sim.kinematics import KinematicsConfig, Pose, apply_step
 from topo_nav.sim.landmarks import (

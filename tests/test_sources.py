@@ -10,9 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
-from topo_nav.camera import Equirectangular
 from topo_nav.errors import InputError
-from topo_nav.sources import (
+from topo_nav.io.sources import (
     ImageFolderSource,
     McapSource,
     SimSource,
@@ -20,6 +19,7 @@ from topo_nav.sources import (
     write_image_bag,
     yaw_from_quaternion,
 )
+from topo_nav.vision.camera import Equirectangular
 
 DATASET = Path(__file__).resolve().parent.parent / "datasets" / "apartment_seq"
 TOPIC = "/camera/image/compressed"

@@ -8,10 +8,10 @@ import os
 import numpy as np
 import pytest
 
-from topo_nav.camera import Equirectangular, fisheye150
+from topo_nav.core.snapshot import Snapshot
 from topo_nav.errors import InputError
-from topo_nav.snapshot import Snapshot
-from topo_nav.topomap import FORMAT_VERSION, TopoMap, load_map, save_map
+from topo_nav.mapping.topomap import FORMAT_VERSION, TopoMap, load_map, save_map
+from topo_nav.vision.camera import Equirectangular, fisheye150
 
 
 def _snapshot(rng: np.random.Generator, n: int, pose: bool = True, thumb: bool = True) -> Snapshot:

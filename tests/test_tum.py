@@ -8,9 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from topo_nav.camera import Pinhole
 from topo_nav.errors import InputError
-from topo_nav.tum import (
+from topo_nav.io.tum import (
     associate,
     load_tum,
     read_image_list,
@@ -19,6 +18,7 @@ from topo_nav.tum import (
     true_direction,
     tum_camera,
 )
+from topo_nav.vision.camera import Pinhole
 
 REPO = Path(__file__).resolve().parent.parent
 TUM = REPO.parent / "shared" / "data" / "tum-fr3-long-office"

@@ -6,12 +6,12 @@ import cv2
 import numpy as np
 import pytest
 
-from topo_nav.bearings import rotation_from_rpy
-from topo_nav.camera import Equirectangular, bearing_grid, fisheye150
-from topo_nav.epipolar import angular_residuals, essential_from_pose
-from topo_nav.features import FeatureConfig
-from topo_nav.snapshot import Snapshot
-from topo_nav.vision import (
+from topo_nav.core.bearings import rotation_from_rpy
+from topo_nav.core.epipolar import angular_residuals, essential_from_pose
+from topo_nav.core.snapshot import Snapshot
+from topo_nav.vision.camera import Equirectangular, bearing_grid, fisheye150
+from topo_nav.vision.features import FeatureConfig
+from topo_nav.vision.matching import (
     VisionConfig,
     basic_home_direction,
     features_and_bearings,

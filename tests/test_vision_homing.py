@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from topo_nav.homing import HomingConfig, HomingController
+from topo_nav.core.homing import HomingConfig, HomingController
 from topo_nav.records import CycleRecord, EventRecord, WorldRecord
 from topo_nav.sim.floorplan import make_world
 from topo_nav.sim.vision_homing import (

@@ -25,9 +25,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
-from topo_nav.planner import NoRoute, edge_key, plan_route  # noqa: E402
+from topo_nav.navigation.planner import NoRoute, edge_key, plan_route  # noqa: E402
 from topo_nav.sim.floorplan import make_world  # noqa: E402
-from topo_nav.teach_repeat import (  # noqa: E402
+from topo_nav.sim.teach_repeat import (  # noqa: E402
     ensure_world_map,
     follow_in_sim,
     load_map_dir,
@@ -165,8 +165,8 @@ def pose_jobs(m: Any, n: int, rng: np.random.Generator) -> list[dict[str, Any]]:
 
 def flight_runs(n: int, image: tuple[int, int]) -> list[dict[str, Any]]:
     """A flight through living room and kitchen into the corridor, height 0.6 to 1.8 m."""
-    from topo_nav.camera import Equirectangular
     from topo_nav.sim.floorplan import densify_route
+    from topo_nav.vision.camera import Equirectangular
 
     world = make_world("apartment")
     xy_yaw = densify_route(world.teach_route[:6], 0.1)

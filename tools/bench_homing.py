@@ -41,7 +41,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from tools.benchmd import write_section
-from topo_nav.homing import (
+from topo_nav.core.homing import (
     HomingConfig,
     HomingController,
     HomingStep,
@@ -201,7 +201,7 @@ def crb_median(world_name: str, features: int, noise_deg: float, samples: int = 
 
 def reference_vector(current, home, pairs="ring"):
     """Baseline for the timing: the same law with a pair array and ``np.bincount``."""
-    from topo_nav.bearings import check_pair_bearings, pair_indices, separation_angles
+    from topo_nav.core.bearings import check_pair_bearings, pair_indices, separation_angles
 
     c, h = check_pair_bearings(current, home)
     p = pair_indices(c.shape[0], pairs)
@@ -345,7 +345,7 @@ features alone do not outvote wrong rows: with the linear law a wrong row brings
 error of up to pi to its two pairs and dominates V. With the paper's 3-4 features
 neither helps (the median of 3-4 errors is no reference). Not the default: it changes
 the paper's law, and with images RANSAC on the epipolar constraint rejects wrong
-matches before the controller (`topo_nav.epipolar`, `tools/bench_outliers.py`).
+matches before the controller (`topo_nav.core.epipolar`, `tools/bench_outliers.py`).
 
 ### ALV (with a compass) beside ours (no compass)
 

@@ -32,12 +32,12 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from tools.benchmd import write_section  # noqa: E402
-from topo_nav.localise import Localiser, LocaliserConfig, ensure_index  # noqa: E402
-from topo_nav.mapping import MapBuilderConfig, build_map  # noqa: E402
+from topo_nav.core.snapshot import Snapshot  # noqa: E402
+from topo_nav.io.sources import CAMERA_HEIGHT_M, SimSource, render_view  # noqa: E402
+from topo_nav.mapping.builder import MapBuilderConfig, build_map  # noqa: E402
+from topo_nav.mapping.localise import Localiser, LocaliserConfig, ensure_index  # noqa: E402
+from topo_nav.mapping.topomap import TopoMap, load_map  # noqa: E402
 from topo_nav.sim.floorplan import densify_route, make_world  # noqa: E402
-from topo_nav.snapshot import Snapshot  # noqa: E402
-from topo_nav.sources import CAMERA_HEIGHT_M, SimSource, render_view  # noqa: E402
-from topo_nav.topomap import TopoMap, load_map  # noqa: E402
 
 
 def random_path_poses(world, n: int, rng: np.random.Generator, route=None) -> list[tuple]:

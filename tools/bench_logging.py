@@ -63,9 +63,9 @@ class OrbCycle:
     """ORB + matching on a rendered 512 x 256 view against the home view."""
 
     def __init__(self) -> None:
-        from topo_nav.camera import Equirectangular
         from topo_nav.sim.floorplan import make_world
         from topo_nav.sim.render import render
+        from topo_nav.vision.camera import Equirectangular
 
         world = make_world("room", seed=0)
         cam = Equirectangular(512, 256)
@@ -110,7 +110,7 @@ def bench_orb(cycles: int, log: RunLog) -> dict[str, list[float]]:
 
 def bench_vision(cycles: int, log: RunLog) -> dict[str, list[float]]:
     """Whole vision-homing cycles: the loop's own code, observer off and on."""
-    from topo_nav.homing import HomingConfig, HomingController
+    from topo_nav.core.homing import HomingConfig, HomingController
     from topo_nav.records import ignore
     from topo_nav.sim.floorplan import make_world
     from topo_nav.sim.vision_homing import (

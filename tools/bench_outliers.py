@@ -26,10 +26,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from benchmd import write_section
 
-from topo_nav.bearings import rotation_from_rpy
-from topo_nav.epipolar import reject_outliers, relative_pose
-from topo_nav.features import FeatureConfig, extract_features, match_features
+from topo_nav.core.bearings import rotation_from_rpy
+from topo_nav.core.epipolar import reject_outliers, relative_pose
 from topo_nav.sim.synthetic import corner_image, two_view_bearings
+from topo_nav.vision.features import FeatureConfig, extract_features, match_features
 
 OUTLIERS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)
 NOISE_DEG = (0.0, 0.5, 1.0, 2.0)
@@ -155,10 +155,10 @@ def feature_table(seed: int, repeats: int) -> str:
 
 def rendered_table(n_pairs: int, seed: int) -> str:
     """The vision pipeline on pairs of views rendered in the ``room`` world."""
-    from topo_nav.camera import Equirectangular
     from topo_nav.sim.floorplan import make_world
     from topo_nav.sim.render import render
-    from topo_nav.vision import (
+    from topo_nav.vision.camera import Equirectangular
+    from topo_nav.vision.matching import (
         VisionConfig,
         basic_home_direction,
         features_and_bearings,

@@ -24,10 +24,10 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tools"))
 
-from topo_nav.direction import METHODS, direction_from_views  # noqa: E402
-from topo_nav.features import FeatureConfig  # noqa: E402
-from topo_nav.tum import DEFAULT_MAX_GAP_S, load_tum, true_direction  # noqa: E402
-from topo_nav.vision import VisionConfig, features_and_bearings  # noqa: E402
+from topo_nav.io.tum import DEFAULT_MAX_GAP_S, load_tum, true_direction  # noqa: E402
+from topo_nav.vision.direction import METHODS, direction_from_views  # noqa: E402
+from topo_nav.vision.features import FeatureConfig  # noqa: E402
+from topo_nav.vision.matching import VisionConfig, features_and_bearings  # noqa: E402
 
 DEFAULT_DATA = REPO.parent / "shared" / "data" / "tum-fr3-long-office"
 NO_ANSWER_DEG = 90.0
@@ -150,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         "matrix of the vision pipeline's inliers (cheirality picks the solution); "
         "`epipolar-refined` refines that pose by robust Levenberg-Marquardt from several "
         "starts; `five-point` is OpenCV's five-point RANSAC on all matches plus the same "
-        "refinement (`topo_nav.direction`).",
+        "refinement (`topo_nav.vision.direction`).",
         "",
     ]
     if off_axis:
@@ -171,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
             "direction. "
             "A panorama sees that; a 60-degree view does not. For forward-looking cameras "
             "the follower should use "
-            "`five-point` (`topo_nav.direction.best_method_for`).",
+            "`five-point` (`topo_nav.vision.direction.best_method_for`).",
             "",
         ]
     lines.append(
@@ -193,10 +193,10 @@ def main(argv: list[str] | None = None) -> int:
 
 def rendered_section(args: argparse.Namespace, methods: list[str], config: VisionConfig) -> str:
     """The same measure on pairs rendered in the ``room`` world, panorama and fisheye."""
-    from topo_nav.bearings import rotation_from_rpy
-    from topo_nav.camera import Equirectangular, fisheye150
+    from topo_nav.core.bearings import rotation_from_rpy
     from topo_nav.sim.floorplan import make_world
     from topo_nav.sim.render import render
+    from topo_nav.vision.camera import Equirectangular, fisheye150
 
     world = make_world("room")
     x0, y0, x1, y1 = world.plan.rooms[0].bounds
@@ -261,7 +261,7 @@ def rendered_section(args: argparse.Namespace, methods: list[str], config: Visio
             "of the direction, and it shrinks to zero at home, where the essential-matrix "
             "direction is undefined. In the route follower both reached every goal and the "
             "essential-matrix direction kept closer to the taught path (`bench_follow`), so "
-            "`topo_nav.direction.best_method_for` picks `epipolar` for panoramas. With the "
+            "`topo_nav.vision.direction.best_method_for` picks `epipolar` for panoramas. With the "
             "150-degree fisheye the features lie ahead again and `five-point` / "
             "`epipolar-refined` win, as on the real images.",
         ]

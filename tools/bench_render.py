@@ -17,9 +17,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from tools.benchmd import write_section
-from topo_nav.camera import Equirectangular, fisheye150
 from topo_nav.sim.floorplan import densify_route, make_world
 from topo_nav.sim.render import render, scene
+from topo_nav.vision.camera import Equirectangular, fisheye150
 
 
 def time_frames(world, camera, poses, repeat: int) -> list[float]:

@@ -20,7 +20,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from tools.benchmd import write_section
-from topo_nav.homing import HomingConfig, HomingController
+from topo_nav.core.homing import HomingConfig, HomingController
 from topo_nav.sim.floorplan import make_world
 from topo_nav.sim.kinematics import KinematicsConfig
 from topo_nav.sim.render import render
@@ -96,7 +96,7 @@ def run_config(cfg, seed: int, iterations: int, trials_scale: float) -> dict:
 def orb_alone_ms(max_features: int, repeat: int = 40) -> dict:
     """ORB on its own (no seam padding) against our extraction and a whole cycle,
     interleaved in one loop on the same images so that load affects them alike."""
-    from topo_nav.vision import features_and_bearings, match_views
+    from topo_nav.vision.matching import features_and_bearings, match_views
 
     world = make_world("room")
     camera = make_camera("equirect", 512, 256)

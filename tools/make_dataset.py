@@ -25,10 +25,10 @@ import cv2
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from topo_nav.calibration import write_calibration_json  # noqa: E402
-from topo_nav.camera import Equirectangular  # noqa: E402
+from topo_nav.io.calibration import write_calibration_json  # noqa: E402
+from topo_nav.io.sources import SimSource, read_poses_csv, write_image_bag, write_poses_csv  # noqa: E402
 from topo_nav.sim.floorplan import make_world  # noqa: E402
-from topo_nav.sources import SimSource, read_poses_csv, write_image_bag, write_poses_csv  # noqa: E402
+from topo_nav.vision.camera import Equirectangular  # noqa: E402
 
 TOPIC = "/camera/image/compressed"
 POSE_TOPIC = "/ground_truth/pose"

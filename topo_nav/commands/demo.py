@@ -37,7 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run teach and repeat; print the summary and where to open it."""
     from ..runlog import default_log_path
-    from ..teach_repeat import demo_text, teach_and_repeat
+    from ..sim.teach_repeat import demo_text, teach_and_repeat
 
     log = args.log if args.log is not None else default_log_path("demo")
     rrd = args.rrd if args.rrd is not None else log.with_suffix(".rrd")

@@ -7,10 +7,10 @@ import json
 import math
 from pathlib import Path
 
-from ..direction import METHODS as DIRECTION_METHODS
 from ..errors import InputError
 from ..runlog import add_log_arguments, open_run_log
 from ..sim.floorplan import PRESETS
+from ..vision.direction import METHODS as DIRECTION_METHODS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -64,7 +64,7 @@ def parse_start_pose(text: str) -> tuple[float, ...]:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``topo-nav follow``."""
-    from ..teach_repeat import follow_in_sim, jpeg_encoder, load_map_dir
+    from ..sim.teach_repeat import follow_in_sim, jpeg_encoder, load_map_dir
 
     start_pose = parse_start_pose(args.start_pose) if args.start_pose else None
     m = load_map_dir(args.map)

@@ -46,7 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=METHOD_CHOICES,
         default="auto",
         help="bisector: the paper's law; epipolar: from the essential matrix; "
-        "epipolar-refined / five-point: see topo_nav.direction; auto (default): the "
+        "epipolar-refined / five-point: see topo_nav.vision.direction; auto (default): the "
         "method that measured best for this kind of camera (five-point for pinhole and "
         "fisheye, epipolar for panoramas)",
     )
@@ -71,10 +71,10 @@ def read_image(path: str) -> np.ndarray:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``homing-vector``; exit code 1 when no direction could be estimated."""
-    from ..calibration import load_camera
-    from ..direction import best_method_for, direction_from_views
-    from ..features import FeatureConfig
-    from ..vision import VisionConfig, features_and_bearings
+    from ..io.calibration import load_camera
+    from ..vision.direction import best_method_for, direction_from_views
+    from ..vision.features import FeatureConfig
+    from ..vision.matching import VisionConfig, features_and_bearings
 
     current = read_image(args.current)
     home = read_image(args.home)

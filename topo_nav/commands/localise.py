@@ -34,7 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def parse_at(text: str) -> tuple[float, float, float, float]:
     """``x,y,yaw`` or ``x,y,z,yaw`` -> ``(x, y, z, yaw)`` (z defaults to the camera height)."""
-    from ..sources import CAMERA_HEIGHT_M
+    from ..io.sources import CAMERA_HEIGHT_M
 
     try:
         v = [float(s) for s in text.split(",")]
@@ -49,7 +49,7 @@ def parse_at(text: str) -> tuple[float, float, float, float]:
 
 def read_image(path: Path) -> Any:
     """A BGR image from a file; ``InputError`` naming it when it cannot be read."""
-    from ..sources import decode_image
+    from ..io.sources import decode_image
 
     try:
         data = path.read_bytes()
@@ -60,8 +60,8 @@ def read_image(path: Path) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``localise``."""
-    from ..localise import Localiser
-    from ..topomap import load_map
+    from ..mapping.localise import Localiser
+    from ..mapping.topomap import load_map
 
     if bool(args.world) == bool(args.images):
         raise InputError("give either IMAGE... or --world NAME --at X,Y,YAW")
@@ -71,8 +71,8 @@ def run(args: argparse.Namespace) -> int:
     loc = Localiser(m)
     views: list[tuple[str, Any]] = []
     if args.world:
+        from ..io.sources import render_view
         from ..sim.floorplan import make_world
-        from ..sources import render_view
 
         pose = parse_at(args.at)
         world = make_world(args.world, closed_doors=tuple(args.close_door))

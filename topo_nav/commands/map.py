@@ -64,8 +64,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _source(args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
     """The frame source, the camera and a description of the source."""
-    from ..calibration import load_camera
-    from ..sources import ImageFolderSource, McapSource, SimSource
+    from ..io.calibration import load_camera
+    from ..io.sources import ImageFolderSource, McapSource, SimSource
 
     if args.world:
         from ..sim.floorplan import make_world
@@ -92,7 +92,7 @@ def _source(args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
 
 def builder_config(args: argparse.Namespace) -> Any:
     """The :class:`MapBuilderConfig` the flags ask for."""
-    from ..mapping import MapBuilderConfig
+    from ..mapping.builder import MapBuilderConfig
 
     cfg = MapBuilderConfig(seed=args.seed)
     planar = (args.motion or ("planar" if args.world else "general")) == "planar"
@@ -106,11 +106,11 @@ def builder_config(args: argparse.Namespace) -> Any:
 
 def run_build(args: argparse.Namespace) -> int:
     """Run ``map build``."""
-    from ..mapping import MapBuilder
+    from ..mapping.builder import MapBuilder
+    from ..mapping.topomap import save_map
     from ..progress import progress
     from ..records import WorldRecord
     from ..runlog import open_run_log
-    from ..topomap import save_map
 
     source, camera, described = _source(args)
     config = builder_config(args)
@@ -143,7 +143,7 @@ def run_build(args: argparse.Namespace) -> int:
 
 def map_info(path: Path) -> dict[str, Any]:
     """The ``map info --json`` object of the map directory ``path``."""
-    from ..topomap import load_map
+    from ..mapping.topomap import load_map
 
     m = load_map(path)
     feats = [len(m.snapshot(n)) for n in m.nodes]

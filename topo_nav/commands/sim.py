@@ -13,7 +13,7 @@ import math
 from typing import Any
 
 from .. import records
-from ..bearings import MIN_LANDMARKS
+from ..core.bearings import MIN_LANDMARKS
 
 LANDMARK_WORLDS = {"paper2d": 2, "paper3d": 3}
 VISION_WORLDS = ("room", "apartment")
@@ -128,7 +128,7 @@ def run_landmark_homing(
     """The landmark simulation from parsed flags; returns the JSON summary."""
     import numpy as np
 
-    from ..homing import HomingConfig, HomingController
+    from ..core.homing import HomingConfig, HomingController
     from ..sim.kinematics import KinematicsConfig
     from ..sim.landmarks import make_world
     from ..sim.trials import LandmarkTrialConfig, run_landmark_trials, summarise_trials

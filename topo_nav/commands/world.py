@@ -60,8 +60,8 @@ def run(args: argparse.Namespace) -> int:
     if args.world_command == "render":
         import cv2
 
-        from ..camera import Equirectangular, fisheye150
         from ..sim.render import render
+        from ..vision.camera import Equirectangular, fisheye150
 
         x, y, yaw = parse_pose(args.at)
         w, h = parse_size(args.image_size)

@@ -29,8 +29,8 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..bearings import rotation_from_rpy
-from ..camera import Camera, Equirectangular, bearing_grid, field_mask
+from ..core.bearings import rotation_from_rpy
+from ..vision.camera import Camera, Equirectangular, bearing_grid, field_mask
 from . import textures
 from .floorplan import Segment, World
 
@@ -292,7 +292,7 @@ def render(
     """The image ``(H, W, 3)`` uint8 that ``camera`` sees from ``pose`` in ``world``.
 
     Channels are in OpenCV's BGR order, like ``cv2.imread``: ``cv2.imwrite`` and
-    :func:`topo_nav.features.extract_features` take the image as it is.
+    :func:`topo_nav.vision.features.extract_features` take the image as it is.
 
     Parameters
     ----------

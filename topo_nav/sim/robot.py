@@ -1,4 +1,4 @@
-"""``SimRobot``: the :class:`~topo_nav.robot.Robot` protocol in a rendered floor-plan world.
+"""``SimRobot``: the :class:`~topo_nav.navigation.robot.Robot` protocol in a rendered world.
 
 A ground robot (2D: holonomic or unicycle, the camera at a fixed height) or a flying
 robot (3D: holonomic translation, yaw toward the direction of flight). Each
@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..robot import Observation, Pose, check_step
+from ..navigation.robot import Observation, Pose, check_step
 from .floorplan import World
 from .kinematics import KinematicsConfig, apply_step
 from .kinematics import Pose as KinPose
@@ -80,7 +80,7 @@ def default_config(dim: int) -> SimRobotConfig:
 
 
 class SimRobot:
-    """A robot in a rendered world; implements :class:`topo_nav.robot.Robot`.
+    """A robot in a rendered world; implements :class:`topo_nav.navigation.robot.Robot`.
 
     Parameters
     ----------
@@ -139,8 +139,8 @@ class SimRobot:
             exposure=exposure,
             rng=self.rng,
         )
-        # BGR, as OpenCV gives camera frames (and as the map builder's frames are).
-        return Observation(np.ascontiguousarray(image[..., ::-1]), self.t)
+        # render gives BGR, as OpenCV gives camera frames (and as the map builder's are).
+        return Observation(image, self.t)
 
     def command(self, step_body: NDArray[np.float64]) -> None:
         cfg = self.config

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ..homing import HomingController
+from ..core.homing import HomingController
 from ..records import CycleRecord, EventRecord, Observer, WorldRecord, ignore
 from .kinematics import KinematicsConfig, apply_step
 from .landmarks import (

@@ -27,12 +27,12 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from ..camera import Camera, Equirectangular, fisheye150
-from ..epipolar import relative_pose
-from ..features import FeatureConfig
-from ..homing import HomingConfig, HomingController
+from ..core.epipolar import relative_pose
+from ..core.homing import HomingConfig, HomingController
 from ..records import CycleRecord, EventRecord, Observer, WorldRecord, ignore
-from ..vision import VisionConfig, features_and_bearings, match_views
+from ..vision.camera import Camera, Equirectangular, fisheye150
+from ..vision.features import FeatureConfig
+from ..vision.matching import VisionConfig, features_and_bearings, match_views
 from .floorplan import World, make_world
 from .kinematics import KinematicsConfig, Pose, apply_step
 from .render import render

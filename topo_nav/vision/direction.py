@@ -1,6 +1,6 @@
 """Home-direction estimators beyond the bisector law, for cameras with a narrow view.
 
-:func:`topo_nav.vision.basic_home_direction` offers the paper's bisector law and
+:func:`topo_nav.vision.matching.basic_home_direction` offers the paper's bisector law and
 the direction from a linear (eight-point) essential matrix. On real pinhole images
 (TUM RGB-D, see ``BENCHMARKS.md``) the linear fit often lands in the wrong basin:
 with every feature ahead of the camera a rotation and a sideways translation explain
@@ -31,12 +31,12 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..core.epipolar import check_bearing_pair, relative_pose, triangulated_depths
 from .camera import BODY_FROM_OPTICAL, Camera, Equirectangular
-from .epipolar import check_bearing_pair, relative_pose, triangulated_depths
 
 if TYPE_CHECKING:
     from .features import Features
-    from .vision import ViewMatch, VisionConfig
+    from .matching import ViewMatch, VisionConfig
 
 METHODS = ("bisector", "bisector-all", "epipolar", "epipolar-refined", "five-point")
 MIN_FIVE_POINT = 6
@@ -238,7 +238,7 @@ def estimate_home_direction(
     """Unit direction ``(3,)`` toward home in the current body frame, by ``method``.
 
     ``"bisector"`` / ``"bisector-all"`` (the paper's law with ring / all pairs) and
-    ``"epipolar"`` are :func:`topo_nav.vision.basic_home_direction`;
+    ``"epipolar"`` are :func:`topo_nav.vision.matching.basic_home_direction`;
     ``"epipolar-refined"`` and ``"five-point"`` are this module's (see its docstring).
     ``rng`` seeds the five-point RANSAC (default: a fixed seed).
 
@@ -247,7 +247,7 @@ def estimate_home_direction(
     ValueError
         An unknown method, or too few inliers for it.
     """
-    from . import vision
+    from . import matching as vision
 
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -298,9 +298,9 @@ def direction_from_views(
 
     ``"five-point"`` runs its own RANSAC on every descriptor match (it measured better
     that way than on the inliers of the linear RANSAC); the other methods use
-    :func:`topo_nav.vision.match_views` and :func:`estimate_home_direction`.
+    :func:`topo_nav.vision.matching.match_views` and :func:`estimate_home_direction`.
     """
-    from . import vision
+    from . import matching as vision
     from .features import match_features
 
     cfg = config if config is not None else vision.VisionConfig()

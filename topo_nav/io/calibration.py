@@ -7,7 +7,7 @@ Two formats are read:
   as ``!!opencv-matrix`` with ``rows``, ``cols``, ``data``; ``image_width`` and
   ``image_height``; an optional ``model``). ROS ``camera_info`` YAML files (same
   fields, plain maps, ``distortion_model``) read the same way.
-- Our own small JSON, :func:`topo_nav.camera.camera_to_dict` as an object:
+- Our own small JSON, :func:`topo_nav.vision.camera.camera_to_dict` as an object:
   ``{"model", "width", "height", "camera_matrix": [[...]], "distortion_coefficients": [...]}``.
 
 The model is ``pinhole`` (also ``plumb_bob``, ``radtan``), ``fisheye`` (also
@@ -26,8 +26,15 @@ from typing import Any
 
 import numpy as np
 
-from .camera import Camera, Equirectangular, Fisheye, camera_from_dict, camera_to_dict, fisheye150
-from .errors import InputError
+from ..errors import InputError
+from ..vision.camera import (
+    Camera,
+    Equirectangular,
+    Fisheye,
+    camera_from_dict,
+    camera_to_dict,
+    fisheye150,
+)
 
 MODEL_ALIASES = {
     "pinhole": "pinhole",

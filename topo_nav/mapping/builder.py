@@ -9,7 +9,7 @@ odometry, where the source has it, only labels each edge with its taught length.
 
 Consecutive keyframes are joined by ``"sequential"`` edges that carry the taught
 length and the match and inlier counts. When the stream comes back to a place
-already mapped, the localiser (:mod:`topo_nav.localise`) finds the earlier node and a
+already mapped, the localiser (:mod:`topo_nav.mapping.localise`) finds the earlier node and a
 verified ``"loop_closure"`` edge joins the two, so the map is a graph, not a chain.
 Loop closures are searched once the stream ends (:meth:`MapBuilder.finish`), when
 the place index over every keyframe is built.
@@ -28,14 +28,14 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .camera import Camera
-from .homing import rms_angle_error
+from ..core.homing import rms_angle_error
+from ..core.snapshot import Snapshot
+from ..io.sources import Frame
+from ..records import EventRecord, KeyframeRecord, MapRecord, Observer, ignore
+from ..vision.camera import Camera
+from ..vision.matching import MIN_BISECTOR, VisionConfig, match_snapshots, snapshot_from_image
 from .localise import Localiser, LocaliserConfig
-from .records import EventRecord, KeyframeRecord, MapRecord, Observer, ignore
-from .snapshot import Snapshot
-from .sources import Frame
 from .topomap import TopoMap
-from .vision import MIN_BISECTOR, VisionConfig, match_snapshots, snapshot_from_image
 
 
 @dataclass(frozen=True)

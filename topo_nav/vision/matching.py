@@ -14,11 +14,11 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from ..core.epipolar import GENERAL_SAMPLE, PLANAR_SAMPLE, reject_outliers, relative_pose
+from ..core.homing import homing_vector
+from ..core.snapshot import Snapshot
 from .camera import Camera, Equirectangular
-from .epipolar import GENERAL_SAMPLE, PLANAR_SAMPLE, reject_outliers, relative_pose
 from .features import FeatureConfig, Features, extract_features, match_features
-from .homing import homing_vector
-from .snapshot import Snapshot
 
 DirectionMethod = Literal["bisector", "epipolar"]
 MIN_BISECTOR = 4  # the 3-D homing law needs four landmarks
@@ -43,7 +43,7 @@ class VisionConfig:
     direction : {"bisector", "epipolar"}
         How :func:`basic_home_direction` turns matches into a direction.
     pairs, weighting : str
-        Landmark pairs and weights of the bisector law (:func:`topo_nav.homing.homing_vector`).
+        Landmark pairs and weights of the bisector law (:func:`topo_nav.core.homing.homing_vector`).
     max_iterations : int
         RANSAC's upper bound on hypotheses.
     """
@@ -125,7 +125,7 @@ def features_and_bearings(
 ) -> tuple[Features, NDArray[np.float64]]:
     """Features of an image and their unit bearings ``(N, 3)`` in the body frame.
 
-    An :class:`~topo_nav.camera.Equirectangular` image is wrapped at its seam; a
+    An :class:`~topo_nav.vision.camera.Equirectangular` image is wrapped at its seam; a
     fisheye's keypoints outside its image circle are dropped.
     """
     _check_camera(camera, image)
@@ -287,7 +287,7 @@ def snapshot_from_image(
     thumbnail_width: int = 128,
     pose: tuple[float, float, float, float] | None = None,
 ) -> Snapshot:
-    """A :class:`~topo_nav.snapshot.Snapshot` of one image: features, body bearings, thumbnail.
+    """A :class:`~topo_nav.core.snapshot.Snapshot` of one image: features, body bearings, thumbnail.
 
     ``pose`` is the ground truth where the source has one (evaluation only).
     """

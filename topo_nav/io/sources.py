@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import InputError
+from ..errors import InputError
 
 Pose = tuple[float, float, float, float]
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
@@ -101,7 +101,7 @@ class SimSource:
         route: Sequence[tuple[float, float, float]] | None = None,
         frame_rate: float = 10.0,
     ) -> None:
-        from .sim.floorplan import densify_route
+        from ..sim.floorplan import densify_route
 
         if not step > 0:
             raise ValueError(f"step must be positive, got {step}")
@@ -122,13 +122,12 @@ class SimSource:
         return (x, y, self.height, yaw)
 
     def __iter__(self) -> Iterator[Frame]:
-        from .sim.render import render
+        from ..sim.render import render
 
         rng = np.random.default_rng(self.seed)
         for i in range(len(self.poses)):
             pose = self.pose(i)
-            rgb = render(self.world, pose, self.camera, noise_std=self.noise_std, rng=rng)
-            bgr = np.ascontiguousarray(rgb[..., ::-1])
+            bgr = render(self.world, pose, self.camera, noise_std=self.noise_std, rng=rng)
             yield Frame(i, i / self.frame_rate, bgr, pose, pose, f"{self.world.name}#{i}")
 
 
@@ -136,11 +135,10 @@ def render_view(
     world: Any, camera: Any, pose: Pose, noise_std: float = 2.0, seed: int = 0
 ) -> NDArray[np.uint8]:
     """One BGR view of ``world`` from ``pose`` (as :class:`SimSource` frames are)."""
-    from .sim.render import render
+    from ..sim.render import render
 
     rng = np.random.default_rng(seed)
-    rgb = render(world, pose, camera, noise_std=noise_std, rng=rng)
-    return np.ascontiguousarray(rgb[..., ::-1])
+    return render(world, pose, camera, noise_std=noise_std, rng=rng)
 
 
 # -- image folder --------------------------------------------------------------------

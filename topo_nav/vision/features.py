@@ -4,7 +4,7 @@
 edges, so a feature on the seam is detected once and matches from either side.
 ``match_features`` keeps a match only when it passes Lowe's ratio test and is the
 best match in both directions. The outlier rejection on bearings lives in the pure
-:mod:`topo_nav.epipolar` and is re-exported here.
+:mod:`topo_nav.core.epipolar` and is re-exported here.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from .epipolar import reject_outliers, relative_pose
+from ..core.epipolar import reject_outliers, relative_pose
 
 __all__ = [
     "FeatureConfig",

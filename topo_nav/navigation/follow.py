@@ -1,6 +1,6 @@
 """``RouteFollower``: reach a goal node by chaining node-to-node homing legs.
 
-Each leg homes to the next node's snapshot with :class:`~topo_nav.homing.HomingController`
+Each leg homes to the next node's snapshot with :class:`~topo_nav.core.homing.HomingController`
 on the bearings of verified feature matches. A node counts as reached from the images
 alone: the separation-angle error falls below a threshold, or the node after it now
 matches better; the follower then moves on without stopping. At the goal it converges
@@ -16,7 +16,7 @@ Failures, handled the way a robot in the field needs:
 - a start away from any node first localises.
 
 Every attempt, success and failure is counted per edge. The follower drives only the
-:class:`~topo_nav.robot.Robot` protocol and never touches ground truth, except through
+:class:`~topo_nav.navigation.robot.Robot` protocol and never touches ground truth, except through
 the optional ``ground_truth`` callable it uses for the records (evaluation only).
 """
 
@@ -30,11 +30,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .direction import METHODS as DIRECTION_METHODS
-from .homing import HomingConfig, HomingController, HomingStep
+from ..core.homing import HomingConfig, HomingController, HomingStep
+from ..records import CycleRecord, EventRecord, MapRecord, Observer, ignore
+from ..vision.direction import METHODS as DIRECTION_METHODS
 from .perception import LegView, Perception, Relocaliser, VisionPerception, map_relocaliser
 from .planner import NoRoute, Planner, PlannerConfig, Route, edge_key
-from .records import CycleRecord, EventRecord, MapRecord, Observer, ignore
 from .robot import Pose, Robot
 
 __all__ = [
@@ -66,9 +66,9 @@ class FollowConfig:
     direction
         The home-direction estimator of every leg: ``"bisector"`` (the paper's law,
         Eq. 16, run by the controller on all pairs of ``homing.pairs``) or one of
-        :data:`topo_nav.direction.METHODS` computed from the two views (``"epipolar"``,
+        :data:`topo_nav.vision.direction.METHODS` computed from the two views (``"epipolar"``,
         ``"five-point"``, ...; the direction is theirs, the step length the law's).
-        :func:`topo_nav.direction.best_method_for` picks one for a camera.
+        :func:`topo_nav.vision.direction.best_method_for` picks one for a camera.
     pass_error_rad
         RMS separation-angle error at which an intermediate node counts as reached.
     goal_error_rad
@@ -246,7 +246,7 @@ class RouteFollower:
     topomap
         The map: ``graph`` (networkx) and ``snapshot(node) -> Snapshot``.
     robot
-        Anything implementing :class:`~topo_nav.robot.Robot`.
+        Anything implementing :class:`~topo_nav.navigation.robot.Robot`.
     perception
         Images to verified matches (:class:`Perception`).
     relocaliser

@@ -1,7 +1,7 @@
 """``TopoMap``: a graph of keyframe snapshots, and the map format on disk.
 
 A map is a :class:`networkx.Graph` whose nodes are string ids carrying a
-:class:`~topo_nav.snapshot.Snapshot`, with edges of kind ``"sequential"`` (consecutive
+:class:`~topo_nav.core.snapshot.Snapshot`, with edges of kind ``"sequential"`` (consecutive
 keyframes of a teach run) or ``"loop_closure"`` (a verified return to a mapped place).
 
 On disk a map is a directory (see ``DESIGN.md``)::
@@ -36,8 +36,8 @@ import networkx as nx
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import InputError
-from .snapshot import Snapshot
+from ..core.snapshot import Snapshot
+from ..errors import InputError
 
 FORMAT_NAME = "topo_nav.map"
 FORMAT_VERSION = 1
@@ -59,12 +59,12 @@ class TopoMap:
         None where unknown), ``matches`` and ``inliers`` (verified feature matches
         between the two snapshots).
     camera : object
-        The camera model the snapshots were taken with (``topo_nav.camera``), or its
+        The camera model the snapshots were taken with (``topo_nav.vision.camera``), or its
         plain dict form when the model class is not available.
     features : dict
         The feature / vision settings the snapshots were made with (plain values).
     index_arrays : dict of str to ndarray, or None
-        The localiser's place index in array form (``topo_nav.localise``), saved with
+        The localiser's place index in array form (``topo_nav.mapping.localise``), saved with
         the map; None until one is built.
     meta : dict
         Free-form provenance (source, frame count, ...), saved in ``map.json``.
@@ -169,7 +169,7 @@ class TopoMap:
             return {}
         if isinstance(self.camera, dict):
             return dict(self.camera)
-        from .camera import camera_to_dict
+        from ..vision.camera import camera_to_dict
 
         return _plain(camera_to_dict(self.camera))
 
@@ -465,7 +465,7 @@ def _camera_from_doc(d: Any, path: Path) -> Any:
     if not d:
         return None
     try:
-        from .camera import camera_from_dict
+        from ..vision.camera import camera_from_dict
     except ImportError:  # the camera models are not there: keep the plain form
         return d
     try:

@@ -1,10 +1,10 @@
 """Perception for route following: images in, verified matches and directions out.
 
-:class:`Perception` is what :class:`~topo_nav.follow.RouteFollower` needs from the
-vision pipeline; :class:`VisionPerception` implements it with :mod:`topo_nav.vision`
-and :mod:`topo_nav.direction` for one camera model, and tests use stand-ins. A
+:class:`Perception` is what :class:`~topo_nav.navigation.follow.RouteFollower` needs from the
+vision pipeline; :class:`VisionPerception` implements it with :mod:`topo_nav.vision.matching`
+and :mod:`topo_nav.vision.direction` for one camera model, and tests use stand-ins. A
 :data:`Relocaliser` turns one image into the node the robot is at;
-:func:`map_relocaliser` builds one on :class:`topo_nav.localise.Localiser`.
+:func:`map_relocaliser` builds one on :class:`topo_nav.mapping.localise.Localiser`.
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from .direction import estimate_home_direction
-from .snapshot import Snapshot
-from .vision import (
+from ..core.snapshot import Snapshot
+from ..vision.direction import estimate_home_direction
+from ..vision.matching import (
     ViewMatch,
     VisionConfig,
     features_and_bearings,
@@ -68,7 +68,7 @@ class Perception(Protocol):
 
 
 class VisionPerception:
-    """:class:`Perception` on real images: :mod:`topo_nav.vision` with one camera model.
+    """:class:`Perception` on real images: :mod:`topo_nav.vision.matching` with one camera model.
 
     ``config.planar`` should be True for a ground robot (fixed camera height) and False
     for a flying one.
@@ -114,7 +114,7 @@ Relocaliser = Callable[[NDArray[np.uint8]], "str | None"]
 
 def map_relocaliser(topomap: Any, camera: Any, vision: VisionConfig) -> Relocaliser:
     """A :data:`Relocaliser` over ``topomap``; its place index is loaded on first use."""
-    from .localise import Localiser
+    from ..mapping.localise import Localiser
 
     localisers: list[Localiser] = []
 

@@ -1,10 +1,10 @@
 """Place recognition over a map: a global bag-of-words index, then geometric verification.
 
 ``Localiser.localise(snapshot)`` scores every node with the tf-idf inverted index of
-:mod:`topo_nav.vocabulary` (a hierarchical k-majority vocabulary trained on the map's
+:mod:`topo_nav.mapping.vocabulary` (a hierarchical k-majority vocabulary trained on the map's
 own descriptors), takes the best ``candidates`` nodes, matches the query's features
 against each of them and keeps the matches that survive RANSAC on the epipolar
-constraint for bearings (:func:`topo_nav.features.reject_outliers`, with the map's
+constraint for bearings (:func:`topo_nav.vision.features.reject_outliers`, with the map's
 own vision settings: ratio test, RANSAC threshold, planar or general motion). A node is
 *verified* when at least ``min_inliers`` matches survive; verified candidates rank
 first, by the RMS separation-angle error of their inliers (the paper's image-only
@@ -25,11 +25,11 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .features import FeatureConfig, match_features, reject_outliers
-from .homing import rms_angle_error
-from .snapshot import Snapshot
+from ..core.homing import rms_angle_error
+from ..core.snapshot import Snapshot
+from ..vision.features import FeatureConfig, match_features, reject_outliers
+from ..vision.matching import MIN_BISECTOR, VisionConfig, features_of_snapshot
 from .topomap import TopoMap
-from .vision import MIN_BISECTOR, VisionConfig, features_of_snapshot
 from .vocabulary import InvertedIndex, Vocabulary, binary_codes
 
 INDEX_KIND = "bow-kmajority-tfidf"
@@ -341,7 +341,7 @@ class Localiser:
 
     def snapshot(self, image: NDArray[np.uint8]) -> Snapshot:
         """A query snapshot of a BGR image taken with the map's camera."""
-        from .vision import snapshot_from_image
+        from ..vision.matching import snapshot_from_image
 
         if self.map.camera is None or isinstance(self.map.camera, dict):
             raise ValueError("the map has no usable camera model to read images with")

@@ -4,9 +4,9 @@ the demo.
 - :func:`route_map`: a map of keyframes every ``spacing`` metres along a taught path of
   poses (2D or 3D, with height changes), for tests, benchmarks and flights that the
   floor-plan teach route does not cover. The full map builder with image-only keyframe
-  selection and loop closures is :mod:`topo_nav.mapping`.
+  selection and loop closures is :mod:`topo_nav.mapping.builder`.
 - :func:`follow_in_sim`: put a :class:`~topo_nav.sim.robot.SimRobot` in a world, run
-  the :class:`~topo_nav.follow.RouteFollower` to a goal node, and measure the run
+  the :class:`~topo_nav.navigation.follow.RouteFollower` to a goal node, and measure the run
   against ground truth (goal error, lateral error from the taught path).
 - :func:`teach_and_repeat`: the demo: build (or reuse) the apartment map, follow a
   route across the apartment with logging, return a summary.
@@ -26,16 +26,22 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .direction import best_method_for
-from .errors import InputError
-from .follow import FollowConfig, FollowResult, RouteFollower, VisionPerception, map_relocaliser
-from .localise import vision_config_of
-from .records import Observer, WorldRecord, ignore
-from .sim.floorplan import World, make_world
-from .sim.render import render
-from .sim.robot import SimRobot, default_config
-from .topomap import TopoMap
-from .vision import VisionConfig, snapshot_from_image
+from ..errors import InputError
+from ..mapping.localise import vision_config_of
+from ..mapping.topomap import TopoMap
+from ..navigation.follow import (
+    FollowConfig,
+    FollowResult,
+    RouteFollower,
+    VisionPerception,
+    map_relocaliser,
+)
+from ..records import Observer, WorldRecord, ignore
+from ..vision.direction import best_method_for
+from ..vision.matching import VisionConfig, snapshot_from_image
+from .floorplan import World, make_world
+from .render import render
+from .robot import SimRobot, default_config
 
 DEFAULT_HEIGHT = 1.0  # camera height of the ground robot, metres
 log = logging.getLogger(__name__)
@@ -74,7 +80,7 @@ def route_map(
             lengths.append(travelled)
             since = 0.0
     for k, i in enumerate(keep):
-        image = np.ascontiguousarray(render(world, (*p[i], 0.0, 0.0), camera)[..., ::-1])
+        image = render(world, (*p[i], 0.0, 0.0), camera)
         node = m.add_node(str(k), snapshot_from_image(image, camera, cfg, pose=tuple(p[i])))
         if last is not None:
             m.add_edge(last, node, "sequential", length=lengths[k] - lengths[k - 1])
@@ -88,7 +94,7 @@ def route_map(
 
 def teach_poses(world: World, step: float = 0.1, height: float = DEFAULT_HEIGHT) -> NDArray:
     """The world's teach route as dense ``(x, y, z, yaw)`` poses every ``step`` metres."""
-    from .sim.floorplan import densify_route
+    from .floorplan import densify_route
 
     xy_yaw = densify_route(world.teach_route, step)
     z = np.full((len(xy_yaw), 1), height)
@@ -197,7 +203,7 @@ def follow_in_sim(
     camera height of the map's nodes. With neither ``start`` nor ``start_pose`` the
     robot starts at the first node of the map. ``direction`` overrides the config's
     home-direction estimator; ``"auto"`` takes the one that measured best for the map's
-    camera (:func:`topo_nav.direction.best_method_for`), None keeps the config's. Bad
+    camera (:func:`topo_nav.vision.direction.best_method_for`), None keeps the config's. Bad
     node names and door names raise :class:`~topo_nav.errors.InputError`.
     """
     if isinstance(world, str):
@@ -280,8 +286,8 @@ def follow_in_sim(
 
 
 def load_map_dir(path: str | Path) -> TopoMap:
-    """The map at ``path`` (:func:`topo_nav.topomap.load_map`, one-line errors)."""
-    from .topomap import load_map
+    """The map at ``path`` (:func:`topo_nav.mapping.topomap.load_map`, one-line errors)."""
+    from ..mapping.topomap import load_map
 
     return load_map(path)
 
@@ -318,11 +324,11 @@ def ensure_world_map(
     512 x 256 camera, a frame every 0.1 m, planar motion). Returns the map and whether
     it was built now.
     """
-    from .camera import Equirectangular
-    from .mapping import MapBuilder, MapBuilderConfig
-    from .progress import progress
-    from .sources import SimSource
-    from .topomap import save_map
+    from ..io.sources import SimSource
+    from ..mapping.builder import MapBuilder, MapBuilderConfig
+    from ..mapping.topomap import save_map
+    from ..progress import progress
+    from ..vision.camera import Equirectangular
 
     p = Path(path)
     w = make_world(world)
@@ -355,7 +361,7 @@ def map_fits_world(m: TopoMap, world: World, nodes: int = 3, min_ratio: float = 
     poses = m.node_poses()
     if not poses or m.camera is None or isinstance(m.camera, dict):
         return True
-    from .vision import match_snapshots
+    from ..vision.matching import match_snapshots
 
     vision = vision_config_of(m)
     ids = list(poses)
@@ -365,8 +371,7 @@ def map_fits_world(m: TopoMap, world: World, nodes: int = 3, min_ratio: float = 
     for n in picks:
         pose = (*poses[n], 0.0, 0.0)
         views = [
-            np.ascontiguousarray(render(world, pose, m.camera, noise_std=2.0, rng=rng)[..., ::-1])
-            for _ in range(2)
+            render(world, pose, m.camera, noise_std=2.0, rng=rng) for _ in range(2)
         ]
         snaps = [snapshot_from_image(v, m.camera, vision) for v in views]
         got.append(match_snapshots(snaps[0], m.snapshot(n), rng, vision).inliers)
@@ -405,7 +410,7 @@ def teach_and_repeat(
     """
     import time
 
-    from .runlog import RunLog, default_log_path
+    from ..runlog import RunLog, default_log_path
 
     t0 = time.monotonic()
     m, built = ensure_world_map(
@@ -449,7 +454,7 @@ def teach_and_repeat(
         "seconds": {"map": round(t_map, 1), "follow": round(t_follow, 1)},
     }
     if rrd_path is not None:
-        from .runlog.replay import save_rrd
+        from ..runlog.replay import save_rrd
 
         save_rrd(written, rrd_path)
         summary["rrd"] = str(rrd_path)

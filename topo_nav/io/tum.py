@@ -6,7 +6,7 @@ A sequence directory (a full TUM download, or a cut-down copy) holds
   (``timestamp filename`` per line) when that file exists;
 - ``groundtruth.txt``: ``timestamp tx ty tz qx qy qz qw`` per line, the position of
   the colour camera's optical centre and its orientation (camera-to-world) in metres;
-- optionally ``camera.yaml`` (any calibration :mod:`topo_nav.calibration` reads).
+- optionally ``camera.yaml`` (any calibration :mod:`topo_nav.io.calibration` reads).
   Without one, the published intrinsics of the sensor named in the directory name
   (``freiburg1``, ``freiburg2``, ``freiburg3``) are used.
 
@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..errors import InputError
+from ..vision.camera import Camera, Pinhole
 from .calibration import read_calibration
-from .camera import Camera, Pinhole
-from .errors import InputError
 
 DEFAULT_MAX_GAP_S = 0.1
 """Largest frame-to-pose time gap accepted by default (seconds).
