@@ -13,6 +13,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -86,7 +87,9 @@ def test_every_message_type_reads_back(tmp_path: Path) -> None:
 
     images = [m for _, m in topics["/camera/image/compressed"]]
     assert len(images) == 6 and images[0].format == "jpeg"
-    assert bytes(images[0].data) == cycles[0].image_jpeg
+    decoded = cv2.imdecode(np.frombuffer(bytes(images[0].data), np.uint8), cv2.IMREAD_COLOR)
+    assert decoded.shape == cycles[0].image_bgr.shape
+    assert np.abs(decoded.astype(int) - cycles[0].image_bgr).mean() < 12  # JPEG, quality 80
     feats = topics["/camera/features"][0][1]
     kps, matched = (np.reshape(a, (-1, 2)) for a in (feats.keypoints_px, feats.matched_px))
     np.testing.assert_allclose(kps, cycles[0].keypoints_px, rtol=1e-6)

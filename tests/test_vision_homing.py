@@ -67,7 +67,7 @@ def test_homes_from_rendered_images(dim, radius):
     assert result.final_error < radius and result.iterations_to_success is not None
     assert result.inliers >= 20
     first = cycles[0]
-    assert first.image_jpeg[:2] == b"\xff\xd8"  # a JPEG
+    assert first.image_bgr.dtype == np.uint8 and first.image_bgr.shape[2] == 3  # BGR frame
     assert first.keypoints_px.shape[1] == 2 and len(first.matched_px) == first.inliers
     assert first.homing_vector.shape == (dim,) and first.step.shape == (dim,)
     kinds = [r.kind for r in records if isinstance(r, EventRecord)]

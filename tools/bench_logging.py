@@ -35,9 +35,10 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 from topo_nav.records import CycleRecord  # noqa: E402
 from topo_nav.runlog import RunLog  # noqa: E402
+from topo_nav.runlog._image import encode_jpeg  # noqa: E402
 
 
-def record(k: int, jpeg: bytes, kps: np.ndarray, matched: np.ndarray) -> CycleRecord:
+def record(k: int, image: np.ndarray, kps: np.ndarray, matched: np.ndarray) -> CycleRecord:
     errors = np.full(len(matched), 0.01)
     return CycleRecord(
         cycle=k,
@@ -51,7 +52,7 @@ def record(k: int, jpeg: bytes, kps: np.ndarray, matched: np.ndarray) -> CycleRe
         rms_error_rad=0.01,
         homing_vector=np.array([0.3, 0.1]),
         step=np.array([0.05, 0.01]),
-        image_jpeg=jpeg,
+        image_bgr=image,
         keypoints_px=kps,
         matched_px=matched,
         bearings=np.tile([1.0, 0.0], (len(matched), 1)),
@@ -97,14 +98,14 @@ def bench_orb(cycles: int, log: RunLog) -> dict[str, list[float]]:
         t1 = time.process_time()
         img, kps, matched = cycle()
         t2 = time.process_time()
-        _, jpeg = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 80])
+        log(record(k, img, kps, matched))  # the log encodes the frame (JPEG) and writes it
         t3 = time.process_time()
-        log(record(k, jpeg.tobytes(), kps, matched))
+        encode_jpeg(img)  # the encoding alone, timed apart to split the write
         t4 = time.process_time()
         out["off"].append(t1 - t0)
-        out["on"].append(t4 - t1)
-        out["jpeg"].append(t3 - t2)
-        out["write"].append(t4 - t3)
+        out["on"].append(t3 - t1)
+        out["jpeg"].append(t4 - t3)
+        out["write"].append(t3 - t2 - (t4 - t3))
     return out
 
 

@@ -69,8 +69,9 @@ class CycleRecord:
         ``V`` in the robot frame.
     step : ndarray, shape (d,)
         The commanded displacement in the robot frame.
-    image_jpeg : bytes or None
-        The camera frame, JPEG-encoded (vision runs only).
+    image_bgr : ndarray (H, W, 3) uint8 or None
+        The camera frame in OpenCV's BGR order (vision runs only). Records hold the
+        array itself; an observer that logs it encodes it (the run log does, as JPEG).
     keypoints_px : ndarray (M, 2) or None
         All keypoints detected in the frame, pixel coordinates.
     matched_px : ndarray (I, 2) or None
@@ -94,7 +95,7 @@ class CycleRecord:
     rms_error_rad: float
     homing_vector: NDArray[np.float64]
     step: NDArray[np.float64]
-    image_jpeg: bytes | None = None
+    image_bgr: NDArray[np.uint8] | None = None
     keypoints_px: NDArray[np.float64] | None = None
     matched_px: NDArray[np.float64] | None = None
     bearings: NDArray[np.float64] | None = None
@@ -141,7 +142,10 @@ class EventRecord:
 
 @dataclass(frozen=True)
 class KeyframeRecord:
-    """One map-building decision on a frame: kept as a node or not, and why."""
+    """One map-building decision on a frame: kept as a node or not, and why.
+
+    ``image_bgr`` is the frame in OpenCV's BGR order, as in :class:`CycleRecord`.
+    """
 
     frame: int
     stamp: float
@@ -152,7 +156,7 @@ class KeyframeRecord:
     inliers: int
     rms_error_rad: float
     reason: str
-    image_jpeg: bytes | None = None
+    image_bgr: NDArray[np.uint8] | None = None
     keypoints_px: NDArray[np.float64] | None = None
 
 

@@ -64,7 +64,7 @@ def parse_start_pose(text: str) -> tuple[float, ...]:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``topo-nav follow``."""
-    from ..sim.teach_repeat import follow_in_sim, jpeg_encoder, load_map_dir
+    from ..sim.teach_repeat import follow_in_sim, load_map_dir
 
     start_pose = parse_start_pose(args.start_pose) if args.start_pose else None
     m = load_map_dir(args.map)
@@ -90,7 +90,6 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
             direction=args.direction,
             observer=observer,
-            image_encoder=jpeg_encoder(observer),
         )
     out = outcome.to_json()
     log_path = getattr(observer, "path", None)

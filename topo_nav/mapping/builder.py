@@ -25,7 +25,6 @@ from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-import cv2
 import numpy as np
 
 from ..core.homing import rms_angle_error
@@ -89,11 +88,6 @@ class MapBuilderConfig:
             raise ValueError("loop_min_inliers and loop_min_separation must be at least 1")
         if self.min_features < 1 or self.thumbnail_width < 1:
             raise ValueError("min_features and thumbnail_width must be at least 1")
-
-
-def _jpeg(image: np.ndarray) -> bytes | None:
-    ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 85])
-    return buf.tobytes() if ok else None
 
 
 class MapBuilder:
@@ -184,7 +178,7 @@ class MapBuilder:
             inliers=inliers,
             rms_error_rad=float(rms) if math.isfinite(rms) else float("nan"),
             reason=reason,
-            image_jpeg=None if self.observer is ignore else _jpeg(frame.image),
+            image_bgr=frame.image,
             keypoints_px=None if self.observer is ignore else snap.keypoints_px,
         )
         self.observer(record)

@@ -273,7 +273,6 @@ class RouteFollower:
         observer: Observer = ignore,
         ground_truth: Callable[[], Pose] | None = None,
         blocked: tuple[tuple[str, str], ...] = (),
-        image_encoder: Callable[[NDArray[np.uint8]], bytes] | None = None,
     ) -> None:
         self.map = topomap
         self.robot = robot
@@ -282,7 +281,6 @@ class RouteFollower:
         self.config = config or FollowConfig()
         self.observer = observer
         self.ground_truth = ground_truth
-        self.image_encoder = image_encoder
         self.controller = HomingController(self.config.homing)
         self.planner = Planner(topomap.graph, PlannerConfig(failed_cost=1000.0), blocked={*blocked})
 
@@ -581,7 +579,7 @@ class RouteFollower:
                 rms_error_rad=hs.rms_error_rad if hs is not None else float("nan"),
                 homing_vector=hs.vector if hs is not None else np.zeros(d),
                 step=hs.step if hs is not None else np.zeros(d),
-                image_jpeg=self.image_encoder(obs.image) if self.image_encoder else None,
+                image_bgr=obs.image,
                 keypoints_px=self.perception.keypoints_px(feats),
                 matched_px=view.matched_px,
                 bearings=view.current_bearings,

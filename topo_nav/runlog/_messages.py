@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..records import CycleRecord, EventRecord, KeyframeRecord, MapRecord, Record, WorldRecord
+from ._image import encode_jpeg
 
 # Topics. The standard-message ones open directly in rerun, Foxglove and ros2 bag.
 TOPIC_IMAGE = "/camera/image/compressed"  #: sensor_msgs/msg/CompressedImage (jpeg)
@@ -129,14 +130,20 @@ def _flat(a: Any, dtype: type = float) -> np.ndarray:
     return np.asarray(a, dtype=dtype).ravel()
 
 
-def _image_messages(t: float, jpeg: bytes | None, kps: Any, matched: Any) -> list[Message]:
+def _image_messages(
+    t: float, image_bgr: np.ndarray | None, kps: Any, matched: Any
+) -> list[Message]:
     out: list[Message] = []
-    if jpeg is not None:
+    if image_bgr is not None:
         out.append(
             (
                 TOPIC_IMAGE,
                 "sensor_msgs/msg/CompressedImage",
-                {"header": header(t, CAMERA_FRAME), "format": "jpeg", "data": bytes(jpeg)},
+                {
+                    "header": header(t, CAMERA_FRAME),
+                    "format": "jpeg",
+                    "data": encode_jpeg(image_bgr),
+                },
             )
         )
     if kps is not None or matched is not None:
@@ -218,7 +225,7 @@ def _cycle(rec: CycleRecord, clock: RunClock, t: float) -> list[Message]:
                 {"header": header(t, WORLD_FRAME), "pose": pose_msg(rec.home_pose)},
             )
         )
-    out += _image_messages(t, rec.image_jpeg, rec.keypoints_px, rec.matched_px)
+    out += _image_messages(t, rec.image_bgr, rec.keypoints_px, rec.matched_px)
     return out
 
 
@@ -266,7 +273,7 @@ def _keyframe(rec: KeyframeRecord, clock: RunClock, t: float) -> list[Message]:
     out: list[Message] = [(TOPIC_KEYFRAMES, "topo_nav_msgs/msg/Keyframe", msg)]
     if rec.pose is not None:
         out += _pose_messages(t, rec.pose)
-    out += _image_messages(t, rec.image_jpeg, rec.keypoints_px, None)
+    out += _image_messages(t, rec.image_bgr, rec.keypoints_px, None)
     return out
 
 

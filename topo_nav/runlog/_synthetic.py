@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..records import (
     CycleRecord,
@@ -25,16 +26,13 @@ ROOM = np.array(
 )
 
 
-def random_jpeg(rng: np.random.Generator, width: int = 64, height: int = 32) -> bytes:
-    """A JPEG of random blocks (needs cv2)."""
-    import cv2
-
+def random_image(
+    rng: np.random.Generator, width: int = 64, height: int = 32
+) -> NDArray[np.uint8]:
+    """A BGR image of random 8-pixel blocks."""
     small = rng.integers(0, 255, size=(max(height // 8, 1), max(width // 8, 1), 3), dtype=np.uint8)
-    img = cv2.resize(small, (width, height), interpolation=cv2.INTER_NEAREST)
-    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 80])
-    if not ok:
-        raise RuntimeError("cv2.imencode failed")
-    return buf.tobytes()
+    rows = np.repeat(small, 8, axis=0)[:height]
+    return np.ascontiguousarray(np.repeat(rows, 8, axis=1)[:, :width])
 
 
 def synthetic_records(
@@ -54,7 +52,7 @@ def synthetic_records(
         edges=(("0", "1"), ("1", "2")),
         loop_closures=(("2", "0"),),
     )
-    jpeg = random_jpeg(rng) if image else None
+    frame = random_image(rng) if image else None
     start, goal = np.array([1.0, 1.0]), np.array([3.0, 2.0])
     for trial in range(trials):
         t0 = float(trial * cycles)
@@ -76,7 +74,7 @@ def synthetic_records(
                 rms_error_rad=float(np.sqrt(np.mean(errors**2))),
                 homing_vector=goal - xy + 1e-3,
                 step=(goal - start) / max(cycles, 1),
-                image_jpeg=jpeg,
+                image_bgr=frame,
                 keypoints_px=rng.uniform(0, 32, size=(50, 2)) if image else None,
                 matched_px=rng.uniform(0, 32, size=(20, 2)) if image else None,
                 bearings=rng.normal(size=(3, 2)),
@@ -95,7 +93,7 @@ def synthetic_records(
         inliers=30,
         rms_error_rad=0.2,
         reason="few matches",
-        image_jpeg=jpeg,
+        image_bgr=frame,
         keypoints_px=np.array([[1.0, 2.0], [3.0, 4.0]]),
     )
     yield EventRecord(trials * cycles * 0.1 + 0.2, "lost", "too few matches", level="warn")

@@ -195,7 +195,6 @@ def follow_in_sim(
     direction: str | None = "auto",
     config: FollowConfig | None = None,
     observer: Observer = ignore,
-    image_encoder: Any = None,
 ) -> FollowRun:
     """Run the route follower in simulation from a node or a pose to ``goal``.
 
@@ -259,7 +258,6 @@ def follow_in_sim(
         config,
         observer=observer,
         ground_truth=robot.truth,
-        image_encoder=image_encoder,
     )
     result = follower.run(goal, rng, start=start)
     goal_pose = m.pose(goal)
@@ -290,21 +288,6 @@ def load_map_dir(path: str | Path) -> TopoMap:
     from ..mapping.topomap import load_map
 
     return load_map(path)
-
-
-def jpeg_encoder(observer: Observer, quality: int = 80) -> Any:
-    """A function encoding a frame as JPEG for the records, or None with no log."""
-    if observer is ignore:
-        return None
-    import cv2
-
-    params = [int(cv2.IMWRITE_JPEG_QUALITY), int(quality)]
-
-    def encode(image: NDArray[np.uint8]) -> bytes:
-        ok, buf = cv2.imencode(".jpg", image, params)
-        return buf.tobytes() if ok else b""
-
-    return encode
 
 
 def ensure_world_map(
@@ -437,7 +420,6 @@ def teach_and_repeat(
             close_doors=close_doors,
             seed=seed,
             observer=observer,
-            image_encoder=jpeg_encoder(observer),
         )
         written = Path(getattr(observer, "path", log))
     t_follow = time.monotonic() - t0 - t_map

@@ -23,7 +23,6 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -267,7 +266,6 @@ def run_vision_trial(
         matches.append(vm.matches)
         inliers.append(vm.inliers)
         if observer is not ignore:
-            ok, jpeg = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 80])
             observer(
                 CycleRecord(
                     cycle=trial * config.iterations + cycle,
@@ -281,7 +279,7 @@ def run_vision_trial(
                     rms_error_rad=rms,
                     homing_vector=vector,
                     step=step,
-                    image_jpeg=jpeg.tobytes() if ok else None,
+                    image_bgr=img,
                     keypoints_px=feats.keypoints_px,
                     matched_px=vm.current_px,
                     bearings=cur,
