@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import cv2
@@ -13,7 +14,8 @@ from topo_nav.cli import main
 from topo_nav.core.bearings import rotation_from_rpy
 
 REPO = Path(__file__).resolve().parent.parent
-TUM = REPO.parent / "shared" / "data" / "tum-fr3-long-office"
+DATA = Path(os.environ.get("TOPO_NAV_DATA", REPO.parent / "shared" / "data"))
+TUM = DATA / "tum-fr3-long-office"
 needs_tum = pytest.mark.skipif(not TUM.exists(), reason="shared TUM data not present")
 
 
@@ -45,7 +47,8 @@ def test_real_pair_default_method_points_home(capsys, tum_pair) -> None:
     cur, home, truth = tum_pair
     code, out = run_json(capsys, cur, home, "--camera", str(TUM / "camera.yaml"))
     assert code == 0
-    assert set(out) == {"vector", "matches", "inliers", "method"}
+    assert set(out) == {"vector", "at_home", "matches", "inliers", "method"}
+    assert out["at_home"] is False
     assert out["method"] == "five-point"  # auto: the best measured for a pinhole camera
     assert np.linalg.norm(out["vector"]) == pytest.approx(1.0)
     assert 0 < out["inliers"] <= out["matches"]
@@ -97,6 +100,35 @@ def test_text_output(capsys, panoramas) -> None:
     assert main(["homing-vector", cur, home, "--camera", "equirect"]) == 0
     out = capsys.readouterr().out
     assert "home direction" in out and "body (x forward" in out and "method epipolar" in out
+
+
+@needs_tum
+def test_same_and_noisy_photograph_are_at_home(capsys, tum_pair, tmp_path: Path) -> None:
+    cur, _, _ = tum_pair
+    image = cv2.imread(cur, cv2.IMREAD_COLOR)
+    noisy = np.clip(image + np.random.default_rng(0).normal(0, 5, image.shape), 0, 255)
+    cv2.imwrite(str(tmp_path / "noisy.png"), noisy.astype(np.uint8))
+    for other in (cur, str(tmp_path / "noisy.png")):
+        for method in ("auto", "bisector", "epipolar", "epipolar-refined", "five-point"):
+            argv = (other, cur, "--camera", str(TUM / "camera.yaml"), "--method", method)
+            code, out = run_json(capsys, *argv)
+            assert code == 0 and out["at_home"] is True, (other, method)
+            assert out["vector"] == [0.0, 0.0, 0.0] and out["inliers"] > 100
+
+
+def test_same_panorama_is_at_home_in_text_too(capsys, panoramas) -> None:
+    _, home, _ = panoramas
+    code, out = run_json(capsys, home, home, "--camera", "equirect")
+    assert code == 0 and out["at_home"] is True and out["vector"] == [0.0, 0.0, 0.0]
+    assert main(["homing-vector", home, home, "--camera", "equirect"]) == 0
+    assert capsys.readouterr().out.startswith("at home: ")
+
+
+def test_method_choices_are_the_estimators() -> None:
+    from topo_nav.commands.homing_vector import METHOD_CHOICES
+    from topo_nav.vision.direction import METHODS
+
+    assert METHOD_CHOICES == ("auto", *METHODS)
 
 
 def test_no_answer_prints_null_and_exits_1(capsys, tmp_path: Path) -> None:

@@ -1,21 +1,37 @@
-"""Home-direction estimators: refined and five-point poses on synthetic two-view scenes."""
+"""Home-direction estimators: accuracy of every method, the pose refinement, and "at home"."""
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
+import cv2
 import numpy as np
 import pytest
 
 from topo_nav.core.bearings import rotation_from_rpy
+from topo_nav.core.relative_pose import (
+    derotated_parallax_rad,
+    refine_pose,
+    refined_pose,
+    rotation_between,
+)
+from topo_nav.core.snapshot import Snapshot
+from topo_nav.sim.synthetic import two_view_bearings
 from topo_nav.vision.camera import Equirectangular, Pinhole, fisheye150
 from topo_nav.vision.direction import (
+    ESTIMATORS,
     METHODS,
+    DirectionConfig,
     best_method_for,
     estimate_home_direction,
     five_point_pose,
-    refine_pose,
-    refined_pose,
 )
-from topo_nav.vision.matching import ViewMatch
+from topo_nav.vision.matching import ViewMatch, VisionConfig, match_snapshots, snapshot_from_image
+
+DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
+TUM = Path(os.environ.get("TOPO_NAV_DATA", DATA)) / "tum-fr3-long-office"
+needs_tum = pytest.mark.skipif(not TUM.exists(), reason="shared TUM data not present")
 
 
 def scene(rng: np.random.Generator, n: int = 150, noise_deg: float = 0.05, sideways: bool = True):
@@ -44,6 +60,21 @@ def angle_deg(a, b) -> float:
     )
 
 
+def rotation_deg(a, b) -> float:
+    return float(np.degrees(np.arccos(np.clip((np.trace(a.T @ b) - 1) / 2, -1, 1))))
+
+
+def view_match(c, h, planar: bool = False) -> ViewMatch:
+    """Every row of ``c``, ``h`` a verified match."""
+    n = len(c)
+    ids = np.arange(n)
+
+    def snap(b):
+        return Snapshot(np.zeros((n, 2)), b, np.zeros((n, 32), np.uint8))
+
+    return ViewMatch(snap(c), snap(h), np.stack([ids, ids], axis=1), np.ones(n, bool), planar)
+
+
 def test_refined_pose_recovers_a_sideways_motion() -> None:
     rng = np.random.default_rng(0)
     errors = []
@@ -54,6 +85,14 @@ def test_refined_pose_recovers_a_sideways_motion() -> None:
     assert np.median(errors) < 3.0
 
 
+def test_refined_pose_resolves_the_twisted_pair_all_around_the_sphere() -> None:
+    # Large rotations, bearings everywhere: the pose half a turn about t fits equally.
+    for seed in range(10):
+        c, h, _, R, t = two_view_bearings(np.random.default_rng(seed), 200, noise_deg=0.1)
+        R_est, t_est = refined_pose(c, h)
+        assert angle_deg(t_est, t) < 1.0 and rotation_deg(R_est, R) < 1.0
+
+
 def test_refine_pose_lowers_the_cost_and_keeps_a_good_pose() -> None:
     rng = np.random.default_rng(1)
     c, h, truth, R = scene(rng)
@@ -62,7 +101,7 @@ def test_refine_pose_lowers_the_cost_and_keeps_a_good_pose() -> None:
     R1, t1, f1 = refine_pose(*start, c, h)
     assert f1 < f0
     assert min(angle_deg(t1, truth), angle_deg(-t1, truth)) < 2.0
-    assert np.degrees(np.arccos((np.trace(R1.T @ R) - 1) / 2)) < 0.5
+    assert rotation_deg(R1, R) < 0.5
 
 
 def test_five_point_with_outliers() -> None:
@@ -78,28 +117,141 @@ def test_five_point_with_outliers() -> None:
         five_point_pose(-c[:10], -h[:10], rng)  # everything behind the camera
 
 
-def view_match(c, h) -> ViewMatch:
-    n = len(c)
-    idx = np.arange(n)
-    return ViewMatch(idx, idx, c, h, np.zeros((n, 2)), np.zeros((n, 2)), n, n)
+# Worst error over 5 scenes, a little above what each method measured (degrees).
+FORWARD_BOUND = {"epipolar": 5.0, "epipolar-refined": 1.5, "five-point": 4.0}
+SPHERE_BOUND = {
+    "bisector": 25.0,
+    "bisector-all": 15.0,
+    "epipolar": 0.5,
+    "epipolar-refined": 0.5,
+}
 
 
-def test_estimate_home_direction_dispatches_every_method() -> None:
-    rng = np.random.default_rng(3)
-    c, h, truth, _ = scene(rng, sideways=False)
-    vm = view_match(c, h)
-    for m in METHODS:
-        v = estimate_home_direction(vm, m, np.random.default_rng(0))
-        assert v.shape == (3,) and np.linalg.norm(v) == pytest.approx(1.0)
-        if m in ("epipolar-refined", "five-point"):
-            assert angle_deg(v, truth) < 3.0
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_points_home(method: str) -> None:
+    """Narrow forward views for the epipolar methods; bearings all around for all but
+    five-point (the paper's law needs a wide field of view: in a 60-degree cone its
+    vector is a descent direction, not the direction home)."""
+    if method in FORWARD_BOUND:
+        errors = []
+        for seed in range(5):
+            c, h, truth, _ = scene(np.random.default_rng(seed), sideways=seed % 2 == 0)
+            d = estimate_home_direction(view_match(c, h), method, np.random.default_rng(0))
+            assert not d.at_home and d.method == method
+            assert np.linalg.norm(d.vector) == pytest.approx(1.0)
+            errors.append(angle_deg(d.vector, truth))
+        assert max(errors) < FORWARD_BOUND[method]
+    if method in SPHERE_BOUND:
+        errors = []
+        for seed in range(5):
+            c, h, _, _, t = two_view_bearings(np.random.default_rng(seed), 200, noise_deg=0.1)
+            d = estimate_home_direction(view_match(c, h), method, np.random.default_rng(0))
+            errors.append(angle_deg(d.vector, t))
+        assert max(errors) < SPHERE_BOUND[method]
+
+
+def test_planar_matches_use_the_planar_model() -> None:
+    c, h, _, _, t = two_view_bearings(np.random.default_rng(4), 3, planar=True)
+    d = estimate_home_direction(view_match(c, h, planar=True), "epipolar", np.random.default_rng(0))
+    assert angle_deg(d.vector, t) < 1e-6
+    with pytest.raises(ValueError, match="epipolar homing needs at least 8 inliers, got 3"):
+        estimate_home_direction(view_match(c, h), "epipolar", np.random.default_rng(0))
+
+
+def test_registry_and_errors() -> None:
+    assert METHODS == tuple(ESTIMATORS)
+    assert METHODS == ("bisector", "bisector-all", "epipolar", "epipolar-refined", "five-point")
+    c, h, _, _ = scene(np.random.default_rng(3))
     with pytest.raises(ValueError, match="method must be one of"):
-        estimate_home_direction(vm, "compass")
-    with pytest.raises(ValueError, match="at least 8 inliers"):
-        estimate_home_direction(view_match(c[:5], h[:5]), "epipolar-refined")
+        estimate_home_direction(view_match(c, h), "compass", np.random.default_rng(0))
+    with pytest.raises(ValueError, match="at least 8 inliers, got 5"):
+        estimate_home_direction(view_match(c[:5], h[:5]), "epipolar-refined", None)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="at_home_deg must be a positive number"):
+        DirectionConfig(at_home_deg=0.0)
 
 
 def test_best_method_for_each_camera() -> None:
     assert best_method_for(Equirectangular(64, 32)) == "epipolar"
     assert best_method_for(fisheye150(64, 48)) == "five-point"
     assert best_method_for(Pinhole(64, 48, [[50, 0, 32], [0, 50, 24], [0, 0, 1]])) == "five-point"
+
+
+def test_derotated_parallax_is_zero_for_a_pure_rotation() -> None:
+    rng = np.random.default_rng(5)
+    h = rng.normal(size=(100, 3))
+    h /= np.linalg.norm(h, axis=1, keepdims=True)
+    R = rotation_from_rpy(0.4, -0.3, 2.0)
+    c = h @ R.T
+    assert rotation_deg(rotation_between(c, h), R) < 1e-6
+    assert np.max(derotated_parallax_rad(c, h)) < 1e-9
+    # A translation leaves parallax: 0.1 m among points 2-8 m away.
+    c2, h2, *_ = two_view_bearings(rng, 100)
+    assert np.median(np.degrees(derotated_parallax_rad(c2, h2))) > 1.0
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_same_place_is_at_home_for_every_method(method: str) -> None:
+    rng = np.random.default_rng(6)
+    c, h, _, _ = scene(rng, n=150, noise_deg=0.0)
+    turned = h @ rotation_from_rpy(0.0, 0.0, 0.3).T  # one place, another heading
+    noisy = turned + rng.normal(0, np.deg2rad(0.01), h.shape)
+    for cur in (h, turned, noisy / np.linalg.norm(noisy, axis=1, keepdims=True)):
+        d = estimate_home_direction(view_match(cur, h), method, np.random.default_rng(0))
+        assert d.at_home and np.array_equal(d.vector, np.zeros(3))
+        assert d.parallax_deg < 0.05
+    assert not estimate_home_direction(view_match(c, h), method, np.random.default_rng(0)).at_home
+
+
+def image_pair(image: np.ndarray, camera, noise: float):
+    """Views of an image and of a copy with Gaussian pixel noise (grey levels)."""
+    rng = np.random.default_rng(7)
+    copy = np.clip(image + rng.normal(0, noise, image.shape), 0, 255).astype(np.uint8)
+    cfg = VisionConfig(planar=isinstance(camera, Equirectangular))
+    a = snapshot_from_image(image, camera, cfg, None)
+    b = snapshot_from_image(copy, camera, cfg, None)
+    return a, b, cfg
+
+
+def assert_at_home_for_every_method(a, b, cfg) -> None:
+    for cur in (a, b):
+        vm = match_snapshots(cur, a, np.random.default_rng(0), cfg)
+        assert vm.inliers > 100
+        for method in METHODS:  # five-point's solver must not crash on them either
+            d = estimate_home_direction(vm, method, np.random.default_rng(0))
+            assert d.at_home, (method, d.parallax_deg)
+            assert np.array_equal(d.vector, np.zeros(3))
+
+
+@needs_tum
+def test_same_and_noisy_photograph_are_at_home() -> None:
+    from topo_nav.io.calibration import load_camera
+
+    path = sorted((TUM / "rgb").glob("*.png"))[9]
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    camera = load_camera(str(TUM / "camera.yaml"), image_size=(640, 480))
+    assert_at_home_for_every_method(*image_pair(image, camera, 5.0))
+    # The next photograph, some 20 cm away, is not.
+    nxt = cv2.imread(str(sorted((TUM / "rgb").glob("*.png"))[10]), cv2.IMREAD_COLOR)
+    cfg = VisionConfig()
+    vm = match_snapshots(
+        snapshot_from_image(nxt, camera, cfg, None),
+        snapshot_from_image(image, camera, cfg, None),
+        np.random.default_rng(0),
+        cfg,
+    )
+    assert not estimate_home_direction(vm, "five-point", np.random.default_rng(0)).at_home
+
+
+def test_same_and_noisy_panorama_are_at_home() -> None:
+    from topo_nav.sim.floorplan import make_world
+    from topo_nav.sim.render import render
+
+    world, camera = make_world("room"), Equirectangular(256, 128)
+    image = render(world, (2.5, 2.5, 1.0, -1.0), camera)
+    a, b, cfg = image_pair(image, camera, 10.0)
+    assert_at_home_for_every_method(a, b, cfg)
+    # Five centimetres away is not home.
+    step = snapshot_from_image(render(world, (2.55, 2.5, 1.0, -1.0), camera), camera, cfg, None)
+    vm = match_snapshots(step, a, np.random.default_rng(0), cfg)
+    d = estimate_home_direction(vm, "epipolar", np.random.default_rng(0))
+    assert not d.at_home and d.parallax_deg > 0.2

@@ -11,7 +11,6 @@ from topo_nav.core.epipolar import (
     decompose_essential,
     essential_from_pose,
     estimate_essential,
-    home_direction,
     reject_outliers,
     relative_pose,
 )
@@ -84,8 +83,8 @@ def test_home_direction_is_the_home_camera_centre_in_the_current_frame() -> None
     r_home = rotation_from_rpy(0.0, 0.0, np.pi)
     current = unit(points)
     home = unit((points - home_centre) @ r_home)
-    assert angle_deg(home_direction(current, home), [0.0, 1.0, 0.0]) < 1e-6
-    assert angle_deg(home_direction(current, home, planar=True), [0.0, 1.0, 0.0]) < 1e-6
+    assert angle_deg(relative_pose(current, home)[1], [0.0, 1.0, 0.0]) < 1e-6
+    assert angle_deg(relative_pose(current, home, planar=True)[1], [0.0, 1.0, 0.0]) < 1e-6
 
 
 # Bounds a little below what tools/bench_outliers.py measures (median of 20 trials).

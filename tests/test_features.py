@@ -7,11 +7,13 @@ import numpy as np
 import pytest
 
 from topo_nav.core import epipolar
+from topo_nav.core.snapshot import Snapshot
 from topo_nav.sim.synthetic import corner_image
 from topo_nav.vision.features import (
     FeatureConfig,
     Features,
     descriptor_distances,
+    descriptor_kind,
     extract_features,
     match_features,
     reject_outliers,
@@ -148,6 +150,23 @@ def test_match_features_is_the_brute_force_definition(detector: str) -> None:
     b = extract_features(np.roll(corner_image(3, noise_std=3.0), 21, axis=1), cfg)
     got = {tuple(int(v) for v in row) for row in match_features(a, b, cfg)}
     assert len(got) > 50 and got == brute_force_matches(a, b, cfg.ratio)
+
+
+@pytest.mark.parametrize("detector", ["orb", "sift"])
+def test_snapshots_match_like_their_features(detector: str) -> None:
+    """A snapshot carries no detector name: its descriptors' dtype tells the kind."""
+    cfg = FeatureConfig(detector=detector, max_features=300)
+    a = extract_features(corner_image(4, noise_std=3.0), cfg)
+    b = extract_features(np.roll(corner_image(4, noise_std=3.0), 13, axis=1), cfg)
+
+    def snap(f: Features) -> Snapshot:
+        return Snapshot(f.keypoints_px, np.tile([1.0, 0.0, 0.0], (len(f), 1)), f.descriptors)
+
+    assert descriptor_kind(snap(a)) == detector
+    expected = match_features(a, b, cfg)
+    assert len(expected) > 50
+    assert np.array_equal(match_features(snap(a), snap(b), cfg), expected)
+    assert np.array_equal(match_features(a, snap(b), cfg), expected)
 
 
 def test_reject_outliers_is_re_exported() -> None:

@@ -15,10 +15,13 @@ import networkx as nx
 import numpy as np
 import pytest
 
+from topo_nav.core.bearings import planar_pair
 from topo_nav.core.snapshot import Snapshot
-from topo_nav.navigation.follow import FollowConfig, LegView, RouteFollower, planar_bearings
+from topo_nav.navigation import follow as follow_module
+from topo_nav.navigation.follow import FollowConfig, RouteFollower
 from topo_nav.navigation.robot import Observation, Robot
 from topo_nav.records import CycleRecord, EventRecord, MapRecord
+from topo_nav.vision.matching import ViewMatch
 
 
 class FakeRobot:
@@ -83,7 +86,11 @@ def node_snapshot(x, y, yaw=0.0) -> Snapshot:
 
 
 class FakePerception:
-    """Sees every landmark within ``reach`` metres; ``blind`` cycles see nothing."""
+    """Sees every landmark within ``reach`` metres; ``blind`` cycles see nothing.
+
+    A view is a real :class:`Snapshot` whose descriptors are landmark ids; matching
+    pairs equal ids and adds bearing noise, and every match is an inlier.
+    """
 
     def __init__(self, robot: FakeRobot, noise_deg: float = 0.1, reach: float = 6.0):
         self.robot = robot
@@ -92,36 +99,24 @@ class FakePerception:
         self.blind_from = -1
         self.blind_until = -1
         self.calls = 0
-        self.directions = 0
 
-    def features(self, image):
+    def features(self, image) -> Snapshot:
         self.calls += 1
         if self.blind_from <= self.calls < self.blind_until:
-            return None
-        return tuple(self.robot.pose)
+            return Snapshot(np.zeros((0, 2)), np.zeros((0, 3)), np.zeros((0, 1), np.int64))
+        seen = np.flatnonzero(np.linalg.norm(LANDMARKS - self.robot.pose[:3], axis=1) < self.reach)
+        b = bearings_at(self.robot.pose)[seen]
+        return Snapshot(np.zeros((len(seen), 2)), b, seen[:, None])
 
-    def match(self, features, snapshot, rng) -> LegView:
-        if features is None:
-            return LegView(0, 0, np.zeros((0, 3)), np.zeros((0, 3)))
-        dist = np.linalg.norm(LANDMARKS - np.asarray(features[:3]), axis=1)
-        seen = dist < self.reach
-        ids = snapshot.descriptors[:, 0]
-        keep = seen[ids]
-        cur = bearings_at(features)[ids[keep]]
-        cur = cur + rng.normal(0, self.noise, cur.shape)
-        cur /= np.linalg.norm(cur, axis=1, keepdims=True)
-        n = int(keep.sum())
-        return LegView(n, n, cur, snapshot.bearings[keep], extra=(features, snapshot.pose))
-
-    def home_direction(self, view, method, rng):
-        self.directions += 1
-        (x, y, _, yaw), (hx, hy, _, _) = view.extra
-        d = np.array([hx - x, hy - y])
-        c, s = math.cos(yaw), math.sin(yaw)
-        return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], 0.0])
-
-    def keypoints_px(self, features):
-        return None
+    def match(self, view: Snapshot, node: Snapshot, rng) -> ViewMatch:
+        _, vi, ni = np.intersect1d(
+            view.descriptors[:, 0], node.descriptors[:, 0], return_indices=True
+        )
+        cur = view.bearings + rng.normal(0, self.noise, view.bearings.shape)
+        cur /= np.maximum(np.linalg.norm(cur, axis=1, keepdims=True), 1e-12)
+        noisy = Snapshot(view.keypoints_px, cur, view.descriptors)
+        pairs = np.stack([vi, ni], axis=1).astype(np.intp)
+        return ViewMatch(noisy, node, pairs, np.ones(len(pairs), bool), planar=True)
 
 
 class FakeMap:
@@ -163,8 +158,10 @@ def nearest_node(robot: FakeRobot):
 def make(robot, config=None, nodes=NODES, edges=EDGES, relocaliser=None, **kw):
     records = []
     perception = FakePerception(robot)
+    fake_map = FakeMap(nodes, edges)
+    kw.setdefault("node_poses", lambda n: fake_map.snapshot(n).pose)
     follower = RouteFollower(
-        FakeMap(nodes, edges),
+        fake_map,
         robot,
         perception,
         relocaliser or nearest_node(robot),
@@ -307,17 +304,41 @@ def test_leg_budget_marks_the_edge_failed():
     assert result.reason == "no path from '1' to '2' with 1 edge(s) blocked or failed"
 
 
-def test_epipolar_direction_is_chosen_by_configuration():
+def test_epipolar_direction_is_chosen_by_configuration(monkeypatch):
+    calls = []
+
+    def counting(match, method, rng, *args):
+        calls.append(method)
+        return estimate(match, method, rng, *args)
+
+    estimate = follow_module.estimate_home_direction
+    monkeypatch.setattr(follow_module, "estimate_home_direction", counting)
     robot = FakeRobot(*NODES["0"], yaw=0.5)
-    follower, perception, _ = make(robot, FollowConfig(direction="epipolar"))
+    follower, _, _ = make(robot, FollowConfig(direction="epipolar"))
     result = follower.run("2", np.random.default_rng(9), start="0")
     assert result.success, result.reason
-    assert perception.directions >= result.cycles
+    # Every cycle but the goal's last (the controller said arrived) asks the estimator.
+    assert len(calls) >= result.cycles - 1 and set(calls) == {"epipolar"}
     assert goal_error(robot, "2") < 0.05
+    calls.clear()
     robot2 = FakeRobot(*NODES["0"], yaw=0.5)
-    follower2, perception2, _ = make(robot2)
-    follower2.run("2", np.random.default_rng(9), start="0")
-    assert perception2.directions == 0
+    follower2, _, _ = make(robot2)
+    assert follower2.run("2", np.random.default_rng(9), start="0").success
+    assert calls == []  # the paper's law needs no estimator
+
+
+def test_records_carry_no_ground_truth_without_the_hooks():
+    robot = FakeRobot(*NODES["0"], yaw=0.0)
+    records = []
+    fake_map = FakeMap(NODES, EDGES)  # its snapshots do carry poses
+    follower = RouteFollower(
+        fake_map, robot, FakePerception(robot), nearest_node(robot), observer=records.append
+    )
+    assert follower.run("1", np.random.default_rng(11), start="0").success
+    assert records[0].node_poses == {}
+    cycles = [r for r in records if isinstance(r, CycleRecord)]
+    assert cycles and all(c.pose is None and c.home_pose is None for c in cycles)
+    assert all(c.distance_to_goal is None for c in cycles)
 
 
 def test_start_at_goal_converges_on_it():
@@ -329,17 +350,22 @@ def test_start_at_goal_converges_on_it():
     assert goal_error(robot, "2") < 0.05
 
 
-def test_planar_bearings_drop_vertical_rows():
-    b = np.array([[0.0, 0.0, 1.0], [1.0, 1.0, 0.5], [0.0, -2.0, 0.0]])
-    p = planar_bearings(b / np.linalg.norm(b, axis=1, keepdims=True))
-    np.testing.assert_allclose(p, [[2**-0.5, 2**-0.5], [0.0, -1.0]])
+def test_planar_pair_drops_rows_near_vertical_in_either_view():
+    c = np.array([[0.0, 0.0, 1.0], [1.0, 1.0, 0.5], [0.0, -2.0, 0.0], [1.0, 0.0, 0.0]])
+    h = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.1, 0.0, 1.0]])
+    pc, ph = planar_pair(c, h)
+    np.testing.assert_allclose(pc, [[2**-0.5, 2**-0.5], [0.0, -1.0]])
+    np.testing.assert_allclose(ph, [[1.0, 0.0], [0.0, 1.0]])  # rows stay paired
+    with pytest.raises(ValueError, match="planar_pair needs two"):
+        planar_pair(c, h[:2])
 
 
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
         ({"direction": "compass"}, "direction must be one of"),
-        ({"goal_error_rad": 0.0}, "goal_error_rad must be a positive number"),
+        ({"pass_error_rad": 0.0}, "pass_error_rad must be a positive number"),
+        ({"planner": None}, "planner must be a PlannerConfig"),
         ({"lost_cycles": 0}, "lost_cycles must be at least 1"),
         ({"max_replans": -1}, "max_replans must be >= 0"),
     ],
@@ -355,6 +381,7 @@ def test_vision_perception_points_home_on_rendered_views(method):
     from topo_nav.sim.floorplan import make_world
     from topo_nav.sim.render import render
     from topo_nav.vision.camera import Equirectangular
+    from topo_nav.vision.direction import estimate_home_direction
     from topo_nav.vision.matching import VisionConfig, snapshot_from_image
 
     world, cam = make_world("room"), Equirectangular(256, 128)
@@ -362,9 +389,11 @@ def test_vision_perception_points_home_on_rendered_views(method):
     here = render(world, (2.0, 3.0, 1.0, 0.7), cam)
     perception = VisionPerception(cam, VisionConfig(planar=True))
     rng = np.random.default_rng(0)
-    view = perception.match(perception.features(here), home, rng)
-    assert view.inliers >= 30
-    d = perception.home_direction(view, method, rng)
+    view = perception.features(here)
+    assert view.thumbnail is None  # a frame's view needs none
+    match = perception.match(view, home, rng)
+    assert match.inliers >= 30 and match.planar
+    d = estimate_home_direction(match, method, rng).vector
     # Home is at (+1, -0.5) in the world; in the body frame (yaw 0.7) that is:
     c, s = math.cos(0.7), math.sin(0.7)
     truth = np.array([c * 1.0 + s * -0.5, -s * 1.0 + c * -0.5])

@@ -10,16 +10,13 @@ from topo_nav.core.bearings import rotation_from_rpy
 from topo_nav.core.epipolar import angular_residuals, essential_from_pose
 from topo_nav.core.snapshot import Snapshot
 from topo_nav.vision.camera import Equirectangular, bearing_grid, fisheye150
+from topo_nav.vision.direction import DirectionConfig, estimate_home_direction
 from topo_nav.vision.features import FeatureConfig
 from topo_nav.vision.matching import (
+    VerifyConfig,
     VisionConfig,
-    basic_home_direction,
-    features_and_bearings,
-    home_direction,
     match_snapshots,
-    match_views,
     snapshot_from_image,
-    views_match,
 )
 
 ROOM = np.array([[-3.0, -2.5, 0.0], [3.0, 2.5, 2.5]])  # box corners, metres
@@ -91,31 +88,32 @@ def angle_deg(a: np.ndarray, b: np.ndarray) -> float:
 @pytest.fixture(scope="module")
 def views():
     config = VisionConfig(planar=True)
-    home = features_and_bearings(render(CAMERA, HOME, HOME_YAW), CAMERA, config)
-    current = features_and_bearings(render(CAMERA, CURRENT, CURRENT_YAW), CAMERA, config)
+    home = snapshot_from_image(render(CAMERA, HOME, HOME_YAW), CAMERA, config, None)
+    current = snapshot_from_image(render(CAMERA, CURRENT, CURRENT_YAW), CAMERA, config, None)
     return current, home
 
 
 def test_bearings_are_unit_body_vectors_of_the_keypoints(views) -> None:
-    (feats, bearings), _ = views
-    assert bearings.shape == (len(feats), 3) and len(feats) > 300
-    assert np.allclose(np.linalg.norm(bearings, axis=1), 1.0)
-    px, _ = CAMERA.pixels_from_bearings(bearings)
-    assert np.allclose(px, feats.keypoints_px, atol=1e-6)
+    view, _ = views
+    assert view.thumbnail is None and view.pose is None
+    assert view.bearings.shape == (len(view), 3) and len(view) > 300
+    assert np.allclose(np.linalg.norm(view.bearings, axis=1), 1.0)
+    px, _ = CAMERA.pixels_from_bearings(view.bearings)
+    assert np.allclose(px, view.keypoints_px, atol=1e-6)
     # The panorama wraps: keypoints are found on the seam (directly behind the robot).
-    assert np.any(np.minimum(feats.keypoints_px[:, 0], 512 - feats.keypoints_px[:, 0]) < 16)
+    assert np.any(np.minimum(view.keypoints_px[:, 0], 512 - view.keypoints_px[:, 0]) < 16)
 
 
 @pytest.mark.parametrize("planar", [True, False])
-def test_match_views_keeps_matches_that_fit_the_true_geometry(views, planar: bool) -> None:
-    (cf, cb), (hf, hb) = views
+def test_match_keeps_matches_that_fit_the_true_geometry(views, planar: bool) -> None:
+    current, home = views
     config = VisionConfig(planar=planar)
-    vm = match_views(cf, cb, hf, hb, np.random.default_rng(0), config)
-    assert vm.matches >= vm.inliers >= 25
-    assert views_match(vm, config)
+    vm = match_snapshots(current, home, np.random.default_rng(0), config)
+    assert vm.matches >= vm.inliers >= 25 and vm.planar == planar
     assert vm.current_bearings.shape == (vm.inliers, 3) == vm.home_bearings.shape
-    assert np.array_equal(vm.current_px, cf.keypoints_px[vm.current_idx])
-    assert np.array_equal(vm.home_bearings, hb[vm.home_idx])
+    assert np.array_equal(vm.current_px, current.keypoints_px[vm.current_idx])
+    assert np.array_equal(vm.home_bearings, home.bearings[vm.home_idx])
+    assert vm.matched_current_bearings.shape == (vm.matches, 3)
     # Judge the kept matches by the true motion (R = current_from_home, t = home centre).
     r_cur = rotation_from_rpy(0.0, 0.0, CURRENT_YAW)
     R = r_cur.T @ rotation_from_rpy(0.0, 0.0, HOME_YAW)
@@ -126,35 +124,53 @@ def test_match_views_keeps_matches_that_fit_the_true_geometry(views, planar: boo
     assert np.mean(residual < 1.5) > 0.95
 
 
+def test_verify_settings_cut_the_work(views) -> None:
+    current, home = views
+    config = VisionConfig(planar=True)
+    full = match_snapshots(current, home, np.random.default_rng(0), config)
+    quick = VerifyConfig(strongest=150, max_iterations=64, cheirality=False)
+    vm = match_snapshots(current, home, np.random.default_rng(0), config, quick)
+    assert 0 < vm.matches < full.matches
+    assert vm.pairs.max() < 150  # only the strongest 150 features of each view
+    assert vm.inliers >= 0.8 * vm.matches
+    skipped = match_snapshots(
+        current, home, np.random.default_rng(0), config, VerifyConfig(min_matches=10_000)
+    )
+    assert skipped.matches == full.matches and skipped.inliers == 0
+    with pytest.raises(ValueError, match="strongest must be a non-negative integer"):
+        VerifyConfig(strongest=-1)
+
+
 @pytest.mark.parametrize("planar", [True, False])
 def test_epipolar_direction_points_home(views, planar: bool) -> None:
-    (cf, cb), (hf, hb) = views
-    config = VisionConfig(planar=planar, direction="epipolar")
-    vm = match_views(cf, cb, hf, hb, np.random.default_rng(1), config)
-    d = home_direction(vm, config)
-    assert np.isclose(np.linalg.norm(d), 1.0)
-    assert angle_deg(d, true_direction()) < 5.0
+    current, home = views
+    vm = match_snapshots(current, home, np.random.default_rng(1), VisionConfig(planar=planar))
+    d = estimate_home_direction(vm, "epipolar", np.random.default_rng(1))
+    assert not d.at_home and np.isclose(np.linalg.norm(d.vector), 1.0)
+    assert angle_deg(d.vector, true_direction()) < 5.0
 
 
 def test_bisector_direction_is_a_descent_direction(views) -> None:
-    (cf, cb), (hf, hb) = views
-    vm = match_views(cf, cb, hf, hb, np.random.default_rng(2), VisionConfig(planar=True))
-    d = basic_home_direction(vm, "bisector")
+    # Descent needs < 90 degrees; the law's vector on 1.5 m of baseline is within 60.
+    current, home = views
+    vm = match_snapshots(current, home, np.random.default_rng(2), VisionConfig(planar=True))
+    rng = np.random.default_rng(2)
+    d = estimate_home_direction(vm, "bisector", rng).vector
     assert np.isclose(np.linalg.norm(d), 1.0)
     assert angle_deg(d, true_direction()) < 60.0
-    d_all = basic_home_direction(vm, "bisector", pairs="all", weighting="cosine")
-    assert angle_deg(d_all, true_direction()) < 60.0
+    d_all = estimate_home_direction(vm, "bisector-all", rng, DirectionConfig(weighting="cosine"))
+    assert angle_deg(d_all.vector, true_direction()) < 60.0
 
 
-def test_snapshots_match_like_features(views) -> None:
+def test_snapshots_keep_thumbnail_and_pose(views) -> None:
     image = render(CAMERA, HOME, HOME_YAW)
     snap = snapshot_from_image(image, CAMERA, VisionConfig(), pose=(0.8, 0.5, 1.2, 0.3))
     assert isinstance(snap, Snapshot)
     assert snap.thumbnail is not None and snap.thumbnail.shape == (64, 128, 3)
     assert snap.pose == (0.8, 0.5, 1.2, 0.3)
-    (_, _), (hf, hb) = views
-    assert np.array_equal(snap.keypoints_px, hf.keypoints_px)
-    assert np.array_equal(snap.bearings, hb)
+    _, home = views
+    assert np.array_equal(snap.keypoints_px, home.keypoints_px)
+    assert np.array_equal(snap.bearings, home.bearings)
     current = snapshot_from_image(render(CAMERA, CURRENT, CURRENT_YAW), CAMERA, thumbnail_width=32)
     assert current.thumbnail.shape == (16, 32, 3)
     vm = match_snapshots(current, snap, np.random.default_rng(0), VisionConfig(planar=True))
@@ -164,11 +180,11 @@ def test_snapshots_match_like_features(views) -> None:
 def test_fisheye_keypoints_stay_in_the_image_circle() -> None:
     camera = fisheye150(256, 256)
     image = render(camera, CURRENT, CURRENT_YAW)
-    feats, bearings = features_and_bearings(image, camera, VisionConfig())
-    assert len(feats) > 50
-    assert np.all(camera.in_field(feats.keypoints_px))
+    view = snapshot_from_image(image, camera, VisionConfig(), None)
+    assert len(view) > 50
+    assert np.all(camera.in_field(view.keypoints_px))
     # Body frame: the forward-looking lens sees +x, at most 75 degrees off axis.
-    assert np.min(bearings[:, 0]) > np.cos(np.radians(75.5))
+    assert np.min(view.bearings[:, 0]) > np.cos(np.radians(75.5))
 
 
 def test_unrelated_views_do_not_match() -> None:
@@ -176,35 +192,32 @@ def test_unrelated_views_do_not_match() -> None:
     other = np.random.default_rng(3).integers(0, 256, (256, 512), dtype=np.uint8)
     other = cv2.GaussianBlur(other, (5, 5), 1.5)
     config = VisionConfig()
-    cf, cb = features_and_bearings(far_wall, CAMERA, config)
-    of, ob = features_and_bearings(other, CAMERA, config)
-    vm = match_views(cf, cb, of, ob, np.random.default_rng(0), config)
-    assert not views_match(vm, config)
+    a = snapshot_from_image(far_wall, CAMERA, config, None)
+    b = snapshot_from_image(other, CAMERA, config, None)
+    vm = match_snapshots(a, b, np.random.default_rng(0), config)
+    assert vm.inliers < config.min_inliers
 
 
 def test_bad_input_messages(views) -> None:
     with pytest.raises(
         ValueError, match=r"image of shape \(10, 10\) does not fit the camera's 512 x 256"
     ):
-        features_and_bearings(np.zeros((10, 10), np.uint8), CAMERA)
-    with pytest.raises(ValueError, match="direction must be 'bisector' or 'epipolar'"):
-        VisionConfig(direction="compass")  # type: ignore[arg-type]
+        snapshot_from_image(np.zeros((10, 10), np.uint8), CAMERA)
+    with pytest.raises(ValueError, match="pairs must be 'ring' or 'all'"):
+        VisionConfig(pairs="some")
     with pytest.raises(ValueError, match="threshold_deg must be a positive number"):
         VisionConfig(threshold_deg=-1.0)
     with pytest.raises(ValueError, match="min_inliers must be a positive integer"):
         VisionConfig(min_inliers=0)
     with pytest.raises(ValueError, match="features must be a FeatureConfig"):
         VisionConfig(features="orb")  # type: ignore[arg-type]
-    (cf, cb), (hf, hb) = views
-    with pytest.raises(ValueError, match=r"home bearings must have shape"):
-        match_views(cf, cb, hf, hb[:-1], np.random.default_rng(0))
-    vm = match_views(
-        cf, cb, hf, hb, np.random.default_rng(0), VisionConfig(features=FeatureConfig(ratio=0.01))
+    current, home = views
+    vm = match_snapshots(
+        current, home, np.random.default_rng(0), VisionConfig(features=FeatureConfig(ratio=0.01))
     )
     assert vm.inliers == 0 and vm.inlier_ratio == 0.0
+    rng = np.random.default_rng(0)
     with pytest.raises(ValueError, match="bisector homing needs at least 4 inliers, got 0"):
-        basic_home_direction(vm, "bisector")
+        estimate_home_direction(vm, "bisector", rng)
     with pytest.raises(ValueError, match="epipolar homing needs at least 8 inliers, got 0"):
-        basic_home_direction(vm, "epipolar")
-    with pytest.raises(ValueError, match="method must be 'bisector' or 'epipolar'"):
-        basic_home_direction(vm, "alv")  # type: ignore[arg-type]
+        estimate_home_direction(vm, "epipolar", rng)  # general motion: 8

@@ -6,13 +6,13 @@ import math
 import numpy as np
 import pytest
 
+from topo_nav.core.bearings import planar_pair
 from topo_nav.core.homing import HomingConfig, HomingController
 from topo_nav.records import CycleRecord, EventRecord, WorldRecord
 from topo_nav.sim.floorplan import make_world
 from topo_nav.sim.vision_homing import (
     FULL_STEP_ERROR_RAD,
     VisionTrialConfig,
-    controller_bearings,
     default_vision_config,
     make_camera,
     run_from_args,
@@ -39,12 +39,11 @@ def test_start_and_home_share_a_room_1_to_3_m_apart():
             assert world.clearance(*start.position[:2]) >= 0.5
 
 
-def test_controller_bearings_project_onto_the_floor_plane():
+def test_planar_pair_projects_onto_the_floor_plane():
     b = np.array([[1.0, 0.0, 0.0], [0.6, 0.0, 0.8], [0.0, 0.1, 0.995]])
-    xy = controller_bearings(b, 2)
-    assert xy.shape == (3, 2)
-    assert np.allclose(xy[:2], [[1.0, 0.0], [0.6, 0.0]]) and np.all(xy[2] == 0)
-    assert controller_bearings(b, 3) is b
+    c, h = planar_pair(b, b)  # the row near straight up is dropped from both
+    assert c.shape == h.shape == (2, 2)
+    assert np.allclose(c, [[1.0, 0.0], [1.0, 0.0]]) and np.array_equal(c, h)
 
 
 @pytest.mark.parametrize(("dim", "radius"), [(2, 0.1), (3, 0.15)])

@@ -158,12 +158,8 @@ def rendered_table(n_pairs: int, seed: int) -> str:
     from topo_nav.sim.floorplan import make_world
     from topo_nav.sim.render import render
     from topo_nav.vision.camera import Equirectangular
-    from topo_nav.vision.matching import (
-        VisionConfig,
-        basic_home_direction,
-        features_and_bearings,
-        match_views,
-    )
+    from topo_nav.vision.direction import estimate_home_direction
+    from topo_nav.vision.matching import VisionConfig, match_snapshots, snapshot_from_image
 
     world, cam = make_world("room"), Equirectangular(512, 256)
     rng = np.random.default_rng(seed)
@@ -199,7 +195,7 @@ def rendered_table(n_pairs: int, seed: int) -> str:
         "start 1-3 m apart at random headings, camera 1.2 m high, pixel noise 2 grey levels, "
         "exposure of the start view 0.85-1.15. `VisionConfig(planar=True)` with the "
         "feature settings of each row. *epipolar* and *bisector*: angle between "
-        "`basic_home_direction` and the true direction home (median / 90th percentile, "
+        "`estimate_home_direction` and the true direction home (median / 90th percentile, "
         "degrees; a pair with too few inliers counts as 180). Times: CPU ms per image for "
         "extraction, per pair for matching + rejection.",
         "",
@@ -212,15 +208,15 @@ def rendered_table(n_pairs: int, seed: int) -> str:
         rows = []
         for img_h, img_s, true in pairs:
             c0 = time.process_time()
-            fh, bh = features_and_bearings(img_h, cam, cfg)
-            fs, bs = features_and_bearings(img_s, cam, cfg)
+            vh = snapshot_from_image(img_h, cam, cfg, thumbnail_width=None)
+            vs = snapshot_from_image(img_s, cam, cfg, thumbnail_width=None)
             c1 = time.process_time()
-            vm = match_views(fs, bs, fh, bh, rng, cfg)
+            vm = match_snapshots(vs, vh, rng, cfg)
             c2 = time.process_time()
             errs = []
             for method in ("epipolar", "bisector"):
                 try:
-                    v = basic_home_direction(vm, method, planar=True)
+                    v = estimate_home_direction(vm, method, rng).vector
                     errs.append(float(np.degrees(np.arccos(np.clip(v @ true, -1.0, 1.0)))))
                 except ValueError:
                     errs.append(180.0)

@@ -25,9 +25,28 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tools"))
 
 from topo_nav.io.tum import DEFAULT_MAX_GAP_S, load_tum, true_direction  # noqa: E402
-from topo_nav.vision.direction import METHODS, direction_from_views  # noqa: E402
+from topo_nav.vision.direction import METHODS, estimate_home_direction  # noqa: E402
 from topo_nav.vision.features import FeatureConfig  # noqa: E402
-from topo_nav.vision.matching import VisionConfig, features_and_bearings  # noqa: E402
+from topo_nav.vision.matching import (  # noqa: E402
+    VisionConfig,
+    match_snapshots,
+    snapshot_from_image,
+)
+
+
+def view_of(img, cam, config):
+    return snapshot_from_image(img, cam, config, thumbnail_width=None)
+
+
+def direction_of(current, home, method, rng, config):
+    """``(unit vector or None, matches, inliers)`` of one pair by ``method``."""
+    vm = match_snapshots(current, home, rng, config)
+    try:
+        est = estimate_home_direction(vm, method, rng)
+    except ValueError:
+        return None, vm.matches, vm.inliers
+    return (None if est.at_home else est.vector), vm.matches, est.inliers
+
 
 DEFAULT_DATA = REPO.parent / "shared" / "data" / "tum-fr3-long-office"
 NO_ANSWER_DEG = 90.0
@@ -70,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         if img is None:
             raise SystemExit(f"cannot read {f.image_path}")
         s = time.perf_counter()
-        views.append(features_and_bearings(img, cam, config))
+        views.append(view_of(img, cam, config))
         extract_s.append(time.perf_counter() - s)
     centres = np.array([f.position for f in frames])
     dist = np.linalg.norm(centres[:, None] - centres[None], axis=2)
@@ -96,19 +115,19 @@ def main(argv: list[str] | None = None) -> int:
         for m in methods:
             rng = np.random.default_rng([args.seed, i, j])
             s = time.perf_counter()
-            est = direction_from_views(*views[i], *views[j], m, rng, config)
+            vector, n_matches, n_inliers = direction_of(views[i], views[j], m, rng, config)
             times[m].append(time.perf_counter() - s)
-            matches[m].append(est.matches)
-            inliers[m].append(est.inliers)
-            if est.vector is None:
+            matches[m].append(n_matches)
+            inliers[m].append(n_inliers)
+            if vector is None:
                 errors[m].append(NO_ANSWER_DEG)
                 continue
-            v = est.vector @ cam.body_from_camera  # body -> camera (optical) frame
+            v = vector @ cam.body_from_camera  # body -> camera (optical) frame
             answered[m] += 1
             errors[m].append(angle_deg(v, truth))
             if m == "bisector":
                 off_axis.append(90.0 - abs(90.0 - angle_deg(v, np.array([0.0, 0.0, 1.0]))))
-        b = views[i][1] @ cam.body_from_camera
+        b = views[i].bearings @ cam.body_from_camera
         fov.append(float(np.degrees(np.arccos(np.clip(b[:, 2], -1, 1))).max()) if len(b) else 0.0)
     wall = time.perf_counter() - t0
 
@@ -221,19 +240,14 @@ def rendered_section(args: argparse.Namespace, methods: list[str], config: Visio
             noise = np.random.default_rng([args.seed, k])
             img_c = render(world, cur, cam, noise_std=2.0, exposure=0.9, rng=noise)
             img_h = render(world, home, cam, noise_std=2.0, rng=noise)
-            vc, vh = (
-                features_and_bearings(img_c, cam, config),
-                features_and_bearings(img_h, cam, config),
-            )
+            vc, vh = view_of(img_c, cam, config), view_of(img_h, cam, config)
             truth = rotation_from_rpy(0.0, 0.0, cur[3]).T @ np.subtract(home[:3], cur[:3])
             truth /= np.linalg.norm(truth)
             for m in methods:
-                est = direction_from_views(
-                    *vc, *vh, m, np.random.default_rng([args.seed, k, 1]), config
+                vector, _, _ = direction_of(
+                    vc, vh, m, np.random.default_rng([args.seed, k, 1]), config
                 )
-                errors[m].append(
-                    NO_ANSWER_DEG if est.vector is None else angle_deg(est.vector, truth)
-                )
+                errors[m].append(NO_ANSWER_DEG if vector is None else angle_deg(vector, truth))
         base = float(np.mean(errors.get("bisector", errors[methods[0]])))
         for m in methods:
             e = np.array(errors[m])

@@ -96,7 +96,7 @@ def run_config(cfg, seed: int, iterations: int, trials_scale: float) -> dict:
 def orb_alone_ms(max_features: int, repeat: int = 40) -> dict:
     """ORB on its own (no seam padding) against our extraction and a whole cycle,
     interleaved in one loop on the same images so that load affects them alike."""
-    from topo_nav.vision.matching import features_and_bearings, match_views
+    from topo_nav.vision.matching import match_snapshots, snapshot_from_image
 
     world = make_world("room")
     camera = make_camera("equirect", 512, 256)
@@ -112,14 +112,14 @@ def orb_alone_ms(max_features: int, repeat: int = 40) -> dict:
         start, home = sample_start_home(world, config, rng)
         img_h = render(world, camera_pose(home, config), camera, noise_std=2.0, rng=rng)
         img = render(world, camera_pose(start, config), camera, noise_std=2.0, rng=rng)
-        hf, hb = features_and_bearings(img_h, camera, vision)
+        home_view = snapshot_from_image(img_h, camera, vision, thumbnail_width=None)
         gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
         t0 = time.perf_counter()
         orb.detectAndCompute(gray, None)
         t1 = time.perf_counter()
-        f, b = features_and_bearings(img, camera, vision)
+        view = snapshot_from_image(img, camera, vision, thumbnail_width=None)
         t2 = time.perf_counter()
-        vm = match_views(f, b, hf, hb, rng, vision)
+        vm = match_snapshots(view, home_view, rng, vision)
         if vm.inliers >= 3:
             c, hm = vm.current_bearings[:, :2], vm.home_bearings[:, :2]
             ok = (np.linalg.norm(c, axis=1) > 0.3) & (np.linalg.norm(hm, axis=1) > 0.3)

@@ -11,6 +11,8 @@ import numpy as np
 
 from ..errors import InputError
 
+#: ``auto`` and :data:`topo_nav.vision.direction.METHODS` (spelled out: ``--help`` must
+#: not import OpenCV; a test checks that the two agree).
 METHOD_CHOICES = (
     "auto",
     "bisector",
@@ -30,7 +32,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "Match the two images and print the direction from the current camera toward "
             "the home camera, as a unit vector in the current camera's frame (OpenCV's "
             "optical frame for pinhole and fisheye cameras, REP 103 body frame for "
-            "equirectangular panoramas)."
+            "equirectangular panoramas). Two views taken from one place print "
+            "at home (a zero vector, JSON at_home: true)."
         ),
     )
     p.add_argument("current", metavar="CURRENT_IMAGE")
@@ -70,11 +73,15 @@ def read_image(path: str) -> np.ndarray:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``homing-vector``; exit code 1 when no direction could be estimated."""
+    """Run ``homing-vector``; exit code 1 when no direction could be estimated.
+
+    Two views taken from one place (the same photograph, a noisy copy) have no
+    direction home: the answer is then ``at_home`` with a zero vector, exit code 0.
+    """
     from ..io.calibration import load_camera
-    from ..vision.direction import best_method_for, direction_from_views
+    from ..vision.direction import best_method_for, estimate_home_direction
     from ..vision.features import FeatureConfig
-    from ..vision.matching import VisionConfig, features_and_bearings
+    from ..vision.matching import VisionConfig, match_snapshots, snapshot_from_image
 
     current = read_image(args.current)
     home = read_image(args.home)
@@ -96,17 +103,36 @@ def run(args: argparse.Namespace) -> int:
         features=FeatureConfig(detector=args.detector, max_features=args.features)
     )
     method = best_method_for(camera) if args.method == "auto" else args.method
-    cf, cb = features_and_bearings(current, camera, config)
-    hf, hb = features_and_bearings(home, camera, config)
     rng = np.random.default_rng(args.seed)
-    est = direction_from_views(cf, cb, hf, hb, method, rng, config)
-    vector = None if est.vector is None else (est.vector @ camera.body_from_camera).tolist()
+    match = match_snapshots(
+        snapshot_from_image(current, camera, config, thumbnail_width=None),
+        snapshot_from_image(home, camera, config, thumbnail_width=None),
+        rng,
+        config,
+    )
+    vector, inliers, at_home, reason = None, match.inliers, False, ""
+    try:
+        est = estimate_home_direction(match, method, rng)
+    except ValueError as exc:
+        reason = str(exc)
+    else:
+        vector = (est.vector @ camera.body_from_camera).tolist()
+        inliers, at_home = est.inliers, est.at_home
     if args.json:
         print(
             json.dumps(
-                {"vector": vector, "matches": est.matches, "inliers": est.inliers, "method": method}
+                {
+                    "vector": vector,
+                    "at_home": at_home,
+                    "matches": match.matches,
+                    "inliers": inliers,
+                    "method": method,
+                }
             )
         )
+    elif at_home:
+        print("at home: the two views were taken from one place (no direction is defined)")
+        print(f"method {method}, matches {match.matches}, inliers {inliers}")
     elif vector is not None:
         frame = (
             "body (x forward, y left, z up)"
@@ -114,8 +140,8 @@ def run(args: argparse.Namespace) -> int:
             else ("optical (x right, y down, z forward)")
         )
         print(f"home direction  [{vector[0]:+.4f}, {vector[1]:+.4f}, {vector[2]:+.4f}]  ({frame})")
-        print(f"method {method}, matches {est.matches}, inliers {est.inliers}")
+        print(f"method {method}, matches {match.matches}, inliers {inliers}")
     if vector is None:
-        print(f"topo-nav: no home direction: {est.reason}", file=sys.stderr)
+        print(f"topo-nav: no home direction: {reason}", file=sys.stderr)
         return 1
     return 0

@@ -124,3 +124,26 @@ def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> NDArray[np.float
     ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
     rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
     return rz @ ry @ rx
+
+
+def planar_pair(
+    current: ArrayLike, home: ArrayLike, min_horizontal: float = 0.3
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Matched 3-D bearings ``(N, 3)`` as the 2-D law takes them: unit rows ``(M, 2)``.
+
+    The horizontal (x, y) part of each row, normalised. A row pair is dropped when
+    either bearing's horizontal part is shorter than ``min_horizontal`` (0.3: within
+    about 17 degrees of straight up or down), where noise decides the azimuth; row i
+    of both outputs is still one landmark.
+    """
+    c = np.asarray(current, dtype=np.float64)
+    h = np.asarray(home, dtype=np.float64)
+    if c.ndim != 2 or c.shape[1] != 3 or c.shape != h.shape:
+        raise ValueError(f"planar_pair needs two (N, 3) arrays, got {c.shape} and {h.shape}")
+    nc = np.hypot(c[:, 0], c[:, 1])
+    nh = np.hypot(h[:, 0], h[:, 1])
+    keep = (nc >= min_horizontal * np.linalg.norm(c, axis=1)) & (
+        nh >= min_horizontal * np.linalg.norm(h, axis=1)
+    )
+    keep &= (nc > 0) & (nh > 0)
+    return c[keep, :2] / nc[keep, None], h[keep, :2] / nh[keep, None]

@@ -58,7 +58,11 @@ def _project_essential(E: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def _solve_general(c: NDArray[np.float64], h: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Linear (eight-point) essential matrices from batches ``(K, n, 3)``, n >= 8."""
+    """Linear (eight-point) essential matrices from batches ``(K, n, 3)``, n >= 8.
+
+    Hartley's eight-point algorithm on unit bearings (which need no normalising
+    transform), projected onto the essential manifold.
+    """
     A = np.einsum("kni,knj->knij", c, h).reshape(c.shape[0], c.shape[1], 9)
     return _project_essential(_null_vectors(A).reshape(-1, 3, 3))
 
@@ -189,8 +193,10 @@ def reject_outliers(
     """Inlier mask ``(N,)`` of matched bearings of a static scene seen from two poses.
 
     RANSAC on the epipolar constraint ``c^T E h = 0``: minimal-size linear samples
-    (8 bearings for general 3-D motion, 3 for planar motion: yaw about z and
-    translation in the xy plane), MSAC scoring of the angular residual
+    (the eight-point solver on bearings, Hartley, "In defense of the eight-point
+    algorithm", PAMI 1997, with 8 bearings for general 3-D motion; 3 for planar
+    motion: yaw about z and translation in the xy plane), MSAC scoring (Torr &
+    Zisserman, "MLESAC", CVIU 2000) of the angular residual
     (:func:`angular_residuals`; each batch of hypotheses is first scored on a random
     subset of 40 rows and only its best 8 on all rows), an adaptive iteration count
     for ``confidence``, then two least-squares refits on the inliers, and (with
@@ -378,10 +384,3 @@ def relative_pose(
         c, h = c[m], h[m]
     E = estimate_essential(c, h, planar=planar)
     return pose_from_essential(E, c, h)
-
-
-def home_direction(
-    current: ArrayLike, home: ArrayLike, mask: ArrayLike | None = None, *, planar: bool = False
-) -> NDArray[np.float64]:
-    """Unit direction ``(3,)`` to the home camera centre in the current body frame."""
-    return relative_pose(current, home, mask, planar=planar)[1]

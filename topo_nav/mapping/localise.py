@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from ..core.homing import rms_angle_error
 from ..core.snapshot import Snapshot
 from ..vision.features import FeatureConfig, match_features, reject_outliers
-from ..vision.matching import MIN_BISECTOR, VisionConfig, features_of_snapshot
+from ..vision.matching import MIN_BISECTOR, VisionConfig
 from .topomap import TopoMap
 from .vocabulary import InvertedIndex, Vocabulary, binary_codes
 
@@ -255,10 +255,7 @@ def verify(
     k = config.verify_features
     if k > 0:
         query, target = _strongest(query, k), _strongest(target, k)
-    det = vision.features.detector
-    pairs = match_features(
-        features_of_snapshot(query, det), features_of_snapshot(target, det), vision.features
-    )
+    pairs = match_features(query, target, vision.features)
     if len(pairs) < config.min_inliers:  # cannot verify: spare RANSAC
         return len(pairs), 0, math.inf
     mask = reject_outliers(

@@ -2,9 +2,10 @@
 
 Each leg homes to the next node's snapshot with :class:`~topo_nav.core.homing.HomingController`
 on the bearings of verified feature matches. A node counts as reached from the images
-alone: the separation-angle error falls below a threshold, or the node after it now
-matches better; the follower then moves on without stopping. At the goal it converges
-on the goal snapshot.
+alone (:func:`topo_nav.navigation._leg.leg_decision`): the separation-angle error falls
+below a threshold, or the node after it now matches better; the follower then moves on
+without stopping. At the goal it converges on the goal snapshot until the controller
+says arrived.
 
 Failures, handled the way a robot in the field needs:
 
@@ -16,8 +17,9 @@ Failures, handled the way a robot in the field needs:
 - a start away from any node first localises.
 
 Every attempt, success and failure is counted per edge. The follower drives only the
-:class:`~topo_nav.navigation.robot.Robot` protocol and never touches ground truth, except through
-the optional ``ground_truth`` callable it uses for the records (evaluation only).
+:class:`~topo_nav.navigation.robot.Robot` protocol and never reads ground truth: the
+robot's pose and the nodes' taught poses in its records come only from the optional
+``ground_truth`` and ``node_poses`` hooks (evaluation only), and are None without them.
 """
 
 from __future__ import annotations
@@ -25,25 +27,29 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
+import networkx as nx
 import numpy as np
 from numpy.typing import NDArray
 
+from ..core.bearings import planar_pair
 from ..core.homing import HomingConfig, HomingController, HomingStep
+from ..core.snapshot import Snapshot
 from ..records import CycleRecord, EventRecord, MapRecord, Observer, ignore
-from ..vision.direction import METHODS as DIRECTION_METHODS
-from .perception import LegView, Perception, Relocaliser, VisionPerception, map_relocaliser
-from .planner import NoRoute, Planner, PlannerConfig, Route, edge_key
-from .robot import Pose, Robot
+from ..vision.direction import METHODS, estimate_home_direction
+from ..vision.matching import ViewMatch
+from ._leg import Arrive, Continue, Fail, Leg, NextView, Switch, checks_next, leg_decision
+from .perception import Perception, Relocaliser, VisionPerception, map_relocaliser
+from .planner import NoRoute, Planner, PlannerConfig, edge_key
+from .robot import Observation, Pose, Robot
 
 __all__ = [
-    "DIRECTIONS",
     "EdgeStats",
     "FollowConfig",
     "FollowResult",
     "LegResult",
-    "LegView",
+    "MapView",
     "Perception",
     "Relocaliser",
     "RouteFollower",
@@ -51,8 +57,16 @@ __all__ = [
     "map_relocaliser",
 ]
 
-DIRECTIONS = DIRECTION_METHODS  # "bisector", "bisector-all", "epipolar", ...
 BISECTOR = ("bisector", "bisector-all")  # the paper's law, run by the HomingController
+
+
+class MapView(Protocol):
+    """What the follower reads of a map: the graph and each node's snapshot."""
+
+    @property
+    def graph(self) -> nx.Graph: ...
+
+    def snapshot(self, node: str) -> Snapshot: ...
 
 
 @dataclass(frozen=True)
@@ -62,20 +76,25 @@ class FollowConfig:
     Attributes
     ----------
     homing
-        The controller; ``max_step`` is the robot's reach per cycle in metres.
+        The controller; ``max_step`` is the robot's reach per cycle in metres, and
+        ``arrival_error_rad`` the RMS error at which the goal counts as reached.
     direction
-        The home-direction estimator of every leg: ``"bisector"`` (the paper's law,
-        Eq. 16, run by the controller on all pairs of ``homing.pairs``) or one of
-        :data:`topo_nav.vision.direction.METHODS` computed from the two views (``"epipolar"``,
-        ``"five-point"``, ...; the direction is theirs, the step length the law's).
+        The home-direction estimator of every leg, one of
+        :data:`topo_nav.vision.direction.METHODS`. ``"bisector"`` and ``"bisector-all"``
+        are the paper's law run by the controller, on the pairs of ``homing.pairs``
+        (``"ring"``: the paper's consecutive pairs; ``"all"``: every pair, our
+        extension). The others (``"epipolar"``, ``"five-point"``, ...) are computed
+        from the two views and take only the step length from the law; where they find
+        no direction, or the views were taken from one place, the law's step is used.
         :func:`topo_nav.vision.direction.best_method_for` picks one for a camera.
+    planner
+        Edge costs, and what a failed edge costs later (a number keeps it as a last
+        resort).
     pass_error_rad
         RMS separation-angle error at which an intermediate node counts as reached.
-    goal_error_rad
-        RMS error at which the goal counts as reached.
     settle_error_rad, settle_cycles
-        At the goal, below ``settle_error_rad``, arrival is also declared when the
-        error has not improved for ``settle_cycles`` cycles (converged).
+        Below ``settle_error_rad``, a node also counts as reached when the error has not
+        improved for ``settle_cycles`` cycles (converged).
     switch_margin
         The next node "matches better" when its inliers are at least
         ``switch_margin`` times the target's and its RMS error is smaller.
@@ -87,9 +106,10 @@ class FollowConfig:
     stall_cycles
         A leg whose best error has not dropped by 5% in this many cycles has failed.
     max_features
-        Largest number of matched bearings handed to the controller (a spread subset).
+        Largest number of matched bearings handed to the controller (a random subset).
     next_check_every
-        Match the node after the target every this many cycles (matching costs time).
+        Match the node after the target on the first cycle of a leg and every this
+        many cycles after (matching costs time).
     max_cycles, max_replans, max_relocalisations, max_edge_failures
         Bounds on the whole run; an edge that fails ``max_edge_failures`` times is
         blocked for the rest of the run (before that it is only a last resort).
@@ -97,12 +117,12 @@ class FollowConfig:
 
     homing: HomingConfig = field(
         default_factory=lambda: HomingConfig(
-            pairs="all", max_step=0.15, full_step_error_rad=0.05, arrival_error_rad=1e-9
+            pairs="all", max_step=0.15, full_step_error_rad=0.05, arrival_error_rad=0.012
         )
     )
     direction: str = "bisector"
+    planner: PlannerConfig = field(default_factory=lambda: PlannerConfig(failed_cost=1000.0))
     pass_error_rad: float = 0.05
-    goal_error_rad: float = 0.012
     settle_error_rad: float = 0.03
     settle_cycles: int = 8
     switch_margin: float = 1.0
@@ -119,9 +139,13 @@ class FollowConfig:
     max_edge_failures: int = 2
 
     def __post_init__(self) -> None:
-        if self.direction not in DIRECTIONS:
-            raise ValueError(f"direction must be one of {DIRECTIONS}, got {self.direction!r}")
-        for name in ("pass_error_rad", "goal_error_rad", "settle_error_rad", "switch_margin"):
+        if self.direction not in METHODS:
+            raise ValueError(f"direction must be one of {METHODS}, got {self.direction!r}")
+        if not isinstance(self.homing, HomingConfig):
+            raise ValueError(f"homing must be a HomingConfig, got {type(self.homing).__name__}")
+        if not isinstance(self.planner, PlannerConfig):
+            raise ValueError(f"planner must be a PlannerConfig, got {type(self.planner).__name__}")
+        for name in ("pass_error_rad", "settle_error_rad", "switch_margin"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
@@ -215,27 +239,31 @@ def spread_subset(n: int, k: int, rng: np.random.Generator) -> NDArray[np.intp]:
     return np.sort(rng.choice(n, size=k, replace=False))
 
 
-def planar_bearings(b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Horizontal parts of body-frame bearings ``(N, 3)`` as unit rows ``(M, 2)``.
-
-    Rows that point (almost) straight up or down carry no azimuth and are dropped.
-    """
-    xy = b[:, :2]
-    norm = np.linalg.norm(xy, axis=1)
-    keep = norm > 1e-3
-    return xy[keep] / norm[keep, None]
-
-
 @dataclass
-class _Leg:
-    """The leg in progress."""
+class _Run:
+    """The state of one :meth:`RouteFollower.run`: its counters, its legs, its route."""
 
-    from_node: str | None
-    to_node: str
-    budget: int
+    goal: str
+    stamp: float = 0.0
+    stats: dict[str, EdgeStats] = field(default_factory=dict)
+    legs: list[LegResult] = field(default_factory=list)
+    reached: list[str] = field(default_factory=list)
+    planned: list[str] = field(default_factory=list)
+    initial: list[str] = field(default_factory=list)
+    targets: list[str] = field(default_factory=list)
+    leg: Leg | None = None
+    replans: int = 0
+    relocalisations: int = 0
     cycles: int = 0
-    best_rms: float = math.inf
-    best_cycle: int = 0
+    lost: int = 0
+    rms: float | None = None
+
+    @property
+    def current(self) -> Leg:
+        """The leg in progress."""
+        if self.leg is None:
+            raise RuntimeError("no leg in progress")
+        return self.leg
 
 
 class RouteFollower:
@@ -244,11 +272,11 @@ class RouteFollower:
     Parameters
     ----------
     topomap
-        The map: ``graph`` (networkx) and ``snapshot(node) -> Snapshot``.
+        The map (:class:`MapView`): ``graph`` (networkx) and ``snapshot(node)``.
     robot
         Anything implementing :class:`~topo_nav.navigation.robot.Robot`.
     perception
-        Images to verified matches (:class:`Perception`).
+        Images to views and verified matches (:class:`Perception`).
     relocaliser
         One image to a node id or None (the localiser).
     config
@@ -261,11 +289,14 @@ class RouteFollower:
         fields (simulation); navigation never reads it.
     blocked
         Edges known closed for this run.
+    node_poses
+        Optional ``node -> Pose | None``: the nodes' taught poses, used only for the
+        records (the map record's poses, ``home_pose``, ``distance_to_goal``).
     """
 
     def __init__(
         self,
-        topomap: Any,
+        topomap: MapView,
         robot: Robot,
         perception: Perception,
         relocaliser: Relocaliser,
@@ -273,6 +304,7 @@ class RouteFollower:
         observer: Observer = ignore,
         ground_truth: Callable[[], Pose] | None = None,
         blocked: tuple[tuple[str, str], ...] = (),
+        node_poses: Callable[[str], Pose | None] | None = None,
     ) -> None:
         self.map = topomap
         self.robot = robot
@@ -281,59 +313,102 @@ class RouteFollower:
         self.config = config or FollowConfig()
         self.observer = observer
         self.ground_truth = ground_truth
+        self.node_poses = node_poses
         self.controller = HomingController(self.config.homing)
-        self.planner = Planner(topomap.graph, PlannerConfig(failed_cost=1000.0), blocked={*blocked})
+        self.planner = Planner(topomap.graph, self.config.planner, blocked={*blocked})
 
     # -- records --------------------------------------------------------------------
 
-    def _event(self, stamp: float, kind: str, text: str, level: str = "info", **data: Any) -> None:
-        self.observer(EventRecord(stamp, kind, text, level, dict(data)))
+    def _event(self, run: _Run, kind: str, text: str, level: str = "info", **data: Any) -> None:
+        self.observer(EventRecord(run.stamp, kind, text, level, dict(data)))
+
+    def _node_pose(self, node: str) -> Pose | None:
+        return self.node_poses(node) if self.node_poses is not None else None
 
     def _map_record(self) -> MapRecord:
         graph = self.map.graph
         poses = {}
         for n in graph.nodes:
-            pose = self._node_pose(n)
+            pose = self._node_pose(str(n))
             if pose is not None:
                 poses[str(n)] = tuple(float(v) for v in pose)
-        kinds = dict(graph.edges.items())
         loops = tuple(
-            (str(a), str(b)) for (a, b), d in kinds.items() if d.get("kind") == "loop_closure"
+            (str(a), str(b)) for a, b, kind in graph.edges(data="kind") if kind == "loop_closure"
         )
         return MapRecord(
             tuple(str(n) for n in graph.nodes),
-            poses,
+            poses,  # type: ignore[arg-type]
             tuple((str(a), str(b)) for a, b in graph.edges),
             loops,
         )
 
-    def _node_pose(self, node: str) -> Pose | None:
-        return self.map.snapshot(node).pose
+    def _cycle_record(
+        self,
+        run: _Run,
+        obs: Observation,
+        view: Snapshot,
+        match: ViewMatch,
+        hs: HomingStep | None,
+    ) -> None:
+        if self.observer is ignore:
+            return
+        target = run.current.to_node
+        pose = self.ground_truth() if self.ground_truth is not None else None
+        goal_pose = self._node_pose(run.goal)
+        dist = None
+        if pose is not None and goal_pose is not None:
+            dist = float(math.dist(pose[:3], goal_pose[:3]))
+        d = self.robot.dim
+        self.observer(
+            CycleRecord(
+                cycle=run.cycles,
+                stamp=obs.stamp,
+                pose=pose,
+                home_pose=self._node_pose(target),
+                target_node=target,
+                matches=match.matches,
+                inliers=match.inliers,
+                errors_rad=hs.errors_rad if hs is not None else np.zeros(0),
+                rms_error_rad=hs.rms_error_rad if hs is not None else float("nan"),
+                homing_vector=hs.vector if hs is not None else np.zeros(d),
+                step=hs.step if hs is not None else np.zeros(d),
+                image_bgr=obs.image,
+                keypoints_px=view.keypoints_px,
+                matched_px=match.current_px,
+                bearings=match.current_bearings,
+                distance_to_goal=dist,
+            )
+        )
 
     # -- one cycle's homing -----------------------------------------------------------
 
-    def _homing(self, view: LegView, rng: np.random.Generator) -> HomingStep | None:
-        """The controller's step on a view's matches, or None if too few to home on."""
-        idx = spread_subset(view.inliers, self.config.max_features, rng)
-        c, h = view.current_bearings[idx], view.home_bearings[idx]
+    def _homing(self, match: ViewMatch, rng: np.random.Generator) -> HomingStep | None:
+        """The controller's step on a match's inliers, or None if too few to home on.
+
+        With a direction estimator other than the law, the step keeps the law's length
+        and takes the estimator's direction (the law's own where it has none).
+        """
+        cfg = self.config
+        if match.inliers < cfg.min_inliers:
+            return None
+        idx = spread_subset(match.inliers, cfg.max_features, rng)
+        c, h = match.current_bearings[idx], match.home_bearings[idx]
         if self.robot.dim == 2:
-            keep = (np.linalg.norm(c[:, :2], axis=1) > 1e-3) & (
-                np.linalg.norm(h[:, :2], axis=1) > 1e-3
-            )
-            c, h = planar_bearings(c[keep]), planar_bearings(h[keep])
-        if c.shape[0] < max(4, self.config.min_inliers // 2):
+            c, h = planar_pair(c, h)
+        if c.shape[0] < max(4, cfg.min_inliers // 2):
             return None
         hs = self.controller.step(c, h)
-        if self.config.direction in BISECTOR:
+        if cfg.direction in BISECTOR or hs.arrived:
             return hs
-        direction = self.perception.home_direction(view, self.config.direction, rng)
-        length = float(np.linalg.norm(hs.step))
-        if direction is None or not np.all(np.isfinite(direction)):
+        try:
+            home = estimate_home_direction(match, cfg.direction, rng)
+        except ValueError:
             return hs
-        d = np.asarray(direction, dtype=np.float64)[: self.robot.dim]
+        d = home.vector[: self.robot.dim]
         norm = float(np.linalg.norm(d))
-        if norm == 0.0:
+        if home.at_home or norm == 0.0:
             return hs
+        length = float(np.linalg.norm(hs.step))
         return HomingStep(hs.vector, d * (length / norm), hs.errors_rad, hs.rms_error_rad, False)
 
     def _budget(self, a: str | None, b: str) -> int:
@@ -347,242 +422,204 @@ class RouteFollower:
 
     def run(self, goal: str, rng: np.random.Generator, start: str | None = None) -> FollowResult:
         """Drive the robot to ``goal``; ``start`` is the node it stands at, if known."""
-        cfg = self.config
-        goal = str(goal)
-        stats: dict[str, EdgeStats] = {}
-        legs: list[LegResult] = []
-        reached: list[str] = []
-        planned: list[str] = []
-        initial: list[str] = []
-        counters = {"replans": 0, "relocalisations": 0, "cycles": 0}
+        run = _Run(goal=str(goal))
         self.observer(self._map_record())
-        stamp = self.robot.observe().stamp
-
-        def finish(success: bool, reason: str, rms: float | None = None) -> FollowResult:
-            self.robot.stop()
-            self._event(stamp, "run_end", reason, "info" if success else "error", success=success)
-            return FollowResult(
-                success,
-                reason,
-                goal,
-                reached,
-                planned,
-                legs,
-                counters["replans"],
-                counters["relocalisations"],
-                counters["cycles"],
-                stats,
-                rms,
-                initial,
-            )
-
-        def relocalise(image: NDArray[np.uint8]) -> str | None:
-            counters["relocalisations"] += 1
-            node = self.relocaliser(image)
-            if node is None:
-                self._event(stamp, "relocalised", "not in the map", "warn", node=None)
-            else:
-                self._event(stamp, "relocalised", f"at node {node}", node=str(node))
-            return None if node is None else str(node)
-
-        def plan(node: str, include_node: bool) -> list[str] | NoRoute:
-            route = self.planner.plan(node, goal)
-            if isinstance(route, NoRoute):
-                return route
-            assert isinstance(route, Route)
-            planned[:] = list(route.nodes)
-            if not initial:
-                initial[:] = planned
-            return list(route.nodes) if include_node else list(route.nodes[1:])
-
-        self._event(stamp, "run_start", f"goal {goal}", goal=goal, start=start)
-        if goal not in self.map.graph:
-            return finish(False, f"goal node {goal!r} is not in the map")
+        run.stamp = self.robot.observe().stamp
+        self._event(run, "run_start", f"goal {run.goal}", goal=run.goal, start=start)
+        if run.goal not in self.map.graph:
+            return self._finish(run, False, f"goal node {run.goal!r} is not in the map")
         prev: str | None
         if start is None:
-            node = relocalise(self.robot.observe().image)
+            node = self._relocalise(run, self.robot.observe().image)
             if node is None:
-                return finish(False, "the start view is not in the map")
-            targets = plan(node, include_node=True)
+                return self._finish(run, False, "the start view is not in the map")
+            route = self._plan(run, node, include_node=True)
             prev = None
         else:
-            targets = plan(str(start), include_node=False)
             prev = str(start)
-            if not isinstance(targets, NoRoute):
-                reached.append(prev)
-                if not targets:
-                    targets = [goal]  # already there: converge on the goal snapshot
-                    prev = None
-                    reached.clear()
-        if isinstance(targets, NoRoute):
-            return finish(False, targets.reason)
+            route = self._plan(run, prev, include_node=False)
+            if not isinstance(route, NoRoute):
+                run.reached.append(prev)
+                if not route:  # already there: converge on the goal snapshot
+                    route, prev = [run.goal], None
+                    run.reached.clear()
+        if isinstance(route, NoRoute):
+            return self._finish(run, False, route.reason)
+        run.targets = route
+        self._start_leg(run, prev, route[0])
+        result = None
+        while result is None:
+            result = self._cycle(run, rng)
+        return result
 
-        def start_leg(a: str | None, b: str) -> _Leg:
-            if a is not None:
-                stats.setdefault("-".join(edge_key(a, b)), EdgeStats()).attempts += 1
-            self._event(stamp, "leg_start", f"{a} -> {b}", **{"from": a, "to": b})
-            return _Leg(a, b, self._budget(a, b))
+    def _cycle(self, run: _Run, rng: np.random.Generator) -> FollowResult | None:
+        """One observe-match-step cycle; the run's result if it ends here."""
+        cfg = self.config
+        leg = run.current
+        if run.cycles >= cfg.max_cycles:
+            self._end_leg(run, False, "run budget")
+            return self._finish(run, False, f"no arrival within {cfg.max_cycles} cycles")
+        obs = self.robot.observe()
+        run.stamp = obs.stamp
+        run.cycles += 1
+        leg.cycles += 1
+        view = self.perception.features(obs.image)
+        match = self.perception.match(view, self.map.snapshot(leg.to_node), rng)
+        hs = self._homing(match, rng)
+        self._cycle_record(run, obs, view, match, hs)
+        if hs is None:
+            return self._on_lost(run, obs, match)
+        run.lost = 0
+        return self._on_step(run, obs, view, match, hs, rng)
 
-        def end_leg(leg: _Leg, success: bool, reason: str) -> None:
-            legs.append(LegResult(leg.from_node, leg.to_node, success, leg.cycles, reason))
-            if leg.from_node is None:
-                return
-            key = edge_key(leg.from_node, leg.to_node)
-            s = stats.setdefault("-".join(key), EdgeStats())
-            if success:
-                s.successes += 1
-                return
-            s.failures += 1
-            if s.failures >= cfg.max_edge_failures:
-                self.planner.block(*key)
-            else:
-                self.planner.mark_failed(*key)
-            self._event(
-                stamp, "edge_failed", f"{key[0]}-{key[1]}: {reason}", "warn", edge=list(key)
-            )
+    def _on_lost(self, run: _Run, obs: Observation, match: ViewMatch) -> FollowResult | None:
+        """A cycle with nothing to home on: wait; after ``lost_cycles`` relocalise."""
+        cfg = self.config
+        target = run.current.to_node
+        run.lost += 1
+        self.robot.command(np.zeros(self.robot.dim))
+        if run.lost < cfg.lost_cycles:
+            return None
+        run.lost = 0
+        self.robot.stop()
+        self._event(run, "lost", f"{match.inliers} inliers on {target}", "warn")
+        self._end_leg(run, False, "lost")
+        if run.relocalisations >= cfg.max_relocalisations:
+            return self._finish(run, False, "lost, and too many relocalisations")
+        node = self._relocalise(run, obs.image)
+        if node is None:
+            self._start_leg(run, None, target)  # keep trying on the same target
+            return None
+        return self._replan(run, node)
 
-        leg = start_leg(prev, targets[0])
-        lost = 0
-        rms: float | None = None
-        while True:
-            if counters["cycles"] >= cfg.max_cycles:
-                end_leg(leg, False, "run budget")
-                return finish(False, f"no arrival within {cfg.max_cycles} cycles", rms)
-            obs = self.robot.observe()
-            stamp = obs.stamp
-            counters["cycles"] += 1
-            leg.cycles += 1
-            feats = self.perception.features(obs.image)
-            target = leg.to_node
-            nxt = targets[1] if len(targets) > 1 else None
-            view = self.perception.match(feats, self.map.snapshot(target), rng)
-            hs = self._homing(view, rng) if view.inliers >= cfg.min_inliers else None
-            self._cycle_record(counters["cycles"], obs, feats, target, view, hs, goal)
-            replan_from: str | None = None
-            failure: str | None = None
-
-            if hs is None:
-                lost += 1
-                self.robot.command(np.zeros(self.robot.dim))
-                if lost < cfg.lost_cycles:
-                    continue
-                self.robot.stop()
-                self._event(stamp, "lost", f"{view.inliers} inliers on {target}", "warn")
-                end_leg(leg, False, "lost")
-                if counters["relocalisations"] >= cfg.max_relocalisations:
-                    return finish(False, "lost, and too many relocalisations", rms)
-                node = relocalise(obs.image)
-                lost = 0
-                if node is None:
-                    leg = start_leg(None, target)  # keep trying on the same target
-                    continue
-                replan_from, include = node, True
-            else:
-                lost = 0
-                rms = hs.rms_error_rad
-                if rms < leg.best_rms * 0.95:
-                    leg.best_rms, leg.best_cycle = rms, leg.cycles
-                if nxt is None:
-                    done = rms < cfg.goal_error_rad or (
-                        rms < cfg.settle_error_rad
-                        and leg.cycles - leg.best_cycle >= cfg.settle_cycles
-                    )
-                    if done:
-                        end_leg(leg, True, "converged on the goal")
-                        reached.append(target)
-                        self._event(stamp, "arrival", f"goal {target}", node=target)
-                        return finish(True, "arrived", rms)
-                else:
-                    switched = rms < cfg.pass_error_rad or (
-                        rms < cfg.settle_error_rad
-                        and leg.cycles - leg.best_cycle >= cfg.settle_cycles
-                    )
-                    if (
-                        not switched
-                        and leg.cycles % cfg.next_check_every == 1 % cfg.next_check_every
-                    ):
-                        nview = self.perception.match(feats, self.map.snapshot(nxt), rng)
-                        nhs = self._homing(nview, rng) if nview.inliers >= cfg.min_inliers else None
-                        if (
-                            nhs is not None
-                            and nview.inliers >= cfg.switch_margin * view.inliers
-                            and nhs.rms_error_rad < rms
-                        ):
-                            switched, hs = True, nhs
-                    if switched:
-                        end_leg(leg, True, "reached")
-                        reached.append(target)
-                        self._event(stamp, "arrival", f"node {target}", node=target)
-                        targets.pop(0)
-                        leg = start_leg(target, targets[0])
-                if leg.cycles > leg.budget:
-                    failure = f"no arrival within {leg.budget} cycles"
-                elif leg.cycles - leg.best_cycle > cfg.stall_cycles:
-                    failure = f"no progress for {cfg.stall_cycles} cycles"
-                if failure is None:
-                    self.robot.command(hs.step)
-                    continue
-                self.robot.stop()
-                end_leg(leg, False, failure)
-                if leg.from_node is not None:
-                    replan_from, include = leg.from_node, True  # head back where we came from
-                else:
-                    if counters["relocalisations"] >= cfg.max_relocalisations:
-                        return finish(False, f"{failure}, and too many relocalisations", rms)
-                    node = relocalise(obs.image)
-                    if node is None:
-                        return finish(False, f"{failure}, and not in the map", rms)
-                    replan_from, include = node, True
-
-            # Replan from replan_from (the leg's first target is that node itself).
-            if counters["replans"] >= cfg.max_replans:
-                return finish(False, "too many replans", rms)
-            counters["replans"] += 1
-            new = plan(replan_from, include_node=include)
-            if isinstance(new, NoRoute):
-                return finish(False, new.reason, rms)
-            self._event(
-                stamp, "replanned", " -> ".join(planned), route=list(planned), start=replan_from
-            )
-            targets = new
-            leg = start_leg(None, targets[0])
-
-    def _cycle_record(
+    def _on_step(
         self,
-        cycle: int,
-        obs: Any,
-        feats: Any,
-        target: str,
-        view: LegView,
-        hs: HomingStep | None,
-        goal: str,
-    ) -> None:
-        if self.observer is ignore:
+        run: _Run,
+        obs: Observation,
+        view: Snapshot,
+        match: ViewMatch,
+        hs: HomingStep,
+        rng: np.random.Generator,
+    ) -> FollowResult | None:
+        """A cycle with a homing step: arrive, switch to the next node, fail or step on."""
+        cfg = self.config
+        leg = run.current
+        run.rms = hs.rms_error_rad
+        leg.progress(hs.rms_error_rad)
+        nxt = run.targets[1] if len(run.targets) > 1 else None
+        next_view, next_step = None, None
+        if nxt is not None and checks_next(leg.cycles, cfg.next_check_every):
+            next_match = self.perception.match(view, self.map.snapshot(nxt), rng)
+            next_step = self._homing(next_match, rng)
+            if next_step is not None:
+                next_view = NextView(next_match.inliers, next_step.rms_error_rad)
+        decision = leg_decision(
+            leg, hs.rms_error_rad, hs.arrived, nxt is None, match.inliers, cfg, next_view
+        )
+        if isinstance(decision, Continue):
+            self.robot.command(hs.step)
+            return None
+        if isinstance(decision, (Arrive, Switch)):
+            target = leg.to_node
+            self._end_leg(run, True, decision.reason)
+            run.reached.append(target)
+            if isinstance(decision, Arrive):
+                self._event(run, "arrival", f"goal {target}", node=target)
+                return self._finish(run, True, "arrived")
+            self._event(run, "arrival", f"node {target}", node=target)
+            run.targets.pop(0)
+            self._start_leg(run, target, run.targets[0])
+            step = next_step if decision.by_next and next_step is not None else hs
+            self.robot.command(step.step)
+            return None
+        assert isinstance(decision, Fail)
+        return self._on_fail(run, obs, decision.reason)
+
+    def _on_fail(self, run: _Run, obs: Observation, reason: str) -> FollowResult | None:
+        """A failed leg: back to the node it came from, or relocalise, then replan."""
+        leg = run.current
+        self.robot.stop()
+        self._end_leg(run, False, reason)
+        if leg.from_node is not None:
+            return self._replan(run, leg.from_node)  # head back where we came from
+        if run.relocalisations >= self.config.max_relocalisations:
+            return self._finish(run, False, f"{reason}, and too many relocalisations")
+        node = self._relocalise(run, obs.image)
+        if node is None:
+            return self._finish(run, False, f"{reason}, and not in the map")
+        return self._replan(run, node)
+
+    # -- legs, plans, the end ---------------------------------------------------------
+
+    def _start_leg(self, run: _Run, a: str | None, b: str) -> None:
+        if a is not None:
+            run.stats.setdefault("-".join(edge_key(a, b)), EdgeStats()).attempts += 1
+        self._event(run, "leg_start", f"{a} -> {b}", **{"from": a, "to": b})
+        run.leg = Leg(a, b, self._budget(a, b))
+
+    def _end_leg(self, run: _Run, success: bool, reason: str) -> None:
+        leg = run.current
+        run.legs.append(LegResult(leg.from_node, leg.to_node, success, leg.cycles, reason))
+        if leg.from_node is None:
             return
-        pose = self.ground_truth() if self.ground_truth is not None else None
-        home = self._node_pose(target)
-        goal_pose = self._node_pose(goal)
-        dist = None
-        if pose is not None and goal_pose is not None:
-            dist = float(math.dist(pose[:3], goal_pose[:3]))
-        d = self.robot.dim
-        self.observer(
-            CycleRecord(
-                cycle=cycle,
-                stamp=obs.stamp,
-                pose=pose,
-                home_pose=home,
-                target_node=target,
-                matches=view.matches,
-                inliers=view.inliers,
-                errors_rad=hs.errors_rad if hs is not None else np.zeros(0),
-                rms_error_rad=hs.rms_error_rad if hs is not None else float("nan"),
-                homing_vector=hs.vector if hs is not None else np.zeros(d),
-                step=hs.step if hs is not None else np.zeros(d),
-                image_bgr=obs.image,
-                keypoints_px=self.perception.keypoints_px(feats),
-                matched_px=view.matched_px,
-                bearings=view.current_bearings,
-                distance_to_goal=dist,
-            )
+        key = edge_key(leg.from_node, leg.to_node)
+        s = run.stats.setdefault("-".join(key), EdgeStats())
+        if success:
+            s.successes += 1
+            return
+        s.failures += 1
+        if s.failures >= self.config.max_edge_failures:
+            self.planner.block(*key)
+        else:
+            self.planner.mark_failed(*key)
+        self._event(run, "edge_failed", f"{key[0]}-{key[1]}: {reason}", "warn", edge=list(key))
+
+    def _relocalise(self, run: _Run, image: NDArray[np.uint8]) -> str | None:
+        run.relocalisations += 1
+        node = self.relocaliser(image)
+        if node is None:
+            self._event(run, "relocalised", "not in the map", "warn", node=None)
+            return None
+        self._event(run, "relocalised", f"at node {node}", node=str(node))
+        return str(node)
+
+    def _plan(self, run: _Run, node: str, include_node: bool) -> list[str] | NoRoute:
+        """The targets from ``node`` to the goal (``node`` itself first if ``include_node``)."""
+        route = self.planner.plan(node, run.goal)
+        if isinstance(route, NoRoute):
+            return route
+        run.planned = list(route.nodes)
+        if not run.initial:
+            run.initial = list(run.planned)
+        return list(route.nodes) if include_node else list(route.nodes[1:])
+
+    def _replan(self, run: _Run, node: str) -> FollowResult | None:
+        """A new route from ``node``; its first leg homes to ``node`` itself."""
+        if run.replans >= self.config.max_replans:
+            return self._finish(run, False, "too many replans")
+        run.replans += 1
+        route = self._plan(run, node, include_node=True)
+        if isinstance(route, NoRoute):
+            return self._finish(run, False, route.reason)
+        self._event(run, "replanned", " -> ".join(run.planned), route=list(run.planned), start=node)
+        run.targets = route
+        self._start_leg(run, None, route[0])
+        return None
+
+    def _finish(self, run: _Run, success: bool, reason: str) -> FollowResult:
+        self.robot.stop()
+        self._event(run, "run_end", reason, "info" if success else "error", success=success)
+        return FollowResult(
+            success,
+            reason,
+            run.goal,
+            run.reached,
+            run.planned,
+            run.legs,
+            run.replans,
+            run.relocalisations,
+            run.cycles,
+            run.stats,
+            run.rms,
+            run.initial,
         )

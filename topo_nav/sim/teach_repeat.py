@@ -258,6 +258,7 @@ def follow_in_sim(
         config,
         observer=observer,
         ground_truth=robot.truth,
+        node_poses=m.pose,
     )
     result = follower.run(goal, rng, start=start)
     goal_pose = m.pose(goal)

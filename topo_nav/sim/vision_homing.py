@@ -26,12 +26,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..core.bearings import planar_pair
 from ..core.epipolar import relative_pose
 from ..core.homing import HomingConfig, HomingController
 from ..records import CycleRecord, EventRecord, Observer, WorldRecord, ignore
 from ..vision.camera import Camera, Equirectangular, fisheye150
 from ..vision.features import FeatureConfig
-from ..vision.matching import VisionConfig, features_and_bearings, match_views
+from ..vision.matching import VisionConfig, match_snapshots, snapshot_from_image
 from .floorplan import World, make_world
 from .kinematics import KinematicsConfig, Pose, apply_step
 from .render import render
@@ -170,18 +171,6 @@ def camera_pose(pose: Pose, config: VisionTrialConfig) -> tuple[float, ...]:
     return (float(p[0]), float(p[1]), z, pose.yaw, pose.pitch, pose.roll)
 
 
-def controller_bearings(bearings: NDArray[np.float64], dim: int) -> NDArray[np.float64]:
-    """Body bearings ``(N, 3)`` as the controller takes them: in 2D projected onto the xy
-    plane (rows within about 18 degrees of straight up or down, whose azimuth is
-    unstable, come out as zero rows and must be dropped)."""
-    if dim == 3:
-        return bearings
-    xy = bearings[:, :2].copy()
-    n = np.linalg.norm(xy, axis=1)
-    xy[n < 0.3] = 0.0
-    return xy
-
-
 @dataclass
 class CycleTimes:
     """Seconds spent per cycle in each stage (filled by :func:`run_vision_trial`)."""
@@ -209,7 +198,7 @@ def run_vision_trial(
         world, camera_pose(home, config), camera,
         noise_std=config.home_noise_std, exposure=config.home_exposure, rng=rng,
     )  # fmt: skip
-    home_feats, home_b = features_and_bearings(home_img, camera, vision)
+    home_view = snapshot_from_image(home_img, camera, vision, thumbnail_width=None)
     pose = start
     t0 = float(trial * config.iterations)
     distances = [float(np.linalg.norm(pose.position - home.position))]
@@ -229,14 +218,13 @@ def run_vision_trial(
             noise_std=config.view_noise_std, exposure=rng.uniform(*config.view_exposure), rng=rng,
         )  # fmt: skip
         t1 = time.perf_counter()
-        feats, b = features_and_bearings(img, camera, vision)
+        view = snapshot_from_image(img, camera, vision, thumbnail_width=None)
         t2 = time.perf_counter()
-        vm = match_views(feats, b, home_feats, home_b, rng, vision)
+        vm = match_snapshots(view, home_view, rng, vision)
         t3 = time.perf_counter()
-        cur = controller_bearings(vm.current_bearings, config.dim)
-        hom = controller_bearings(vm.home_bearings, config.dim)
-        keep = (np.abs(cur).sum(1) > 0) & (np.abs(hom).sum(1) > 0)
-        cur, hom = cur[keep], hom[keep]
+        cur, hom = vm.current_bearings, vm.home_bearings
+        if config.dim == 2:
+            cur, hom = planar_pair(cur, hom)
         lost = not (vm.inliers >= max(config.min_inliers, need) and len(cur) >= need)
         turn = config.search_turn_rad if lost else 0.0
         if not lost:
@@ -280,7 +268,7 @@ def run_vision_trial(
                     homing_vector=vector,
                     step=step,
                     image_bgr=img,
-                    keypoints_px=feats.keypoints_px,
+                    keypoints_px=view.keypoints_px,
                     matched_px=vm.current_px,
                     bearings=cur,
                     distance_to_goal=distances[-1],

@@ -2,15 +2,19 @@
 
 ``extract_features`` wraps an equirectangular image around its left and right
 edges, so a feature on the seam is detected once and matches from either side.
-``match_features`` keeps a match only when it passes Lowe's ratio test and is the
-best match in both directions. The outlier rejection on bearings lives in the pure
-:mod:`topo_nav.core.epipolar` and is re-exported here.
+``match_features`` keeps a match only when it passes Lowe's ratio test (Lowe, "Distinctive
+image features from scale-invariant keypoints", IJCV 2004) and is the best match in
+both directions. ``Features`` is what a detector found in an image; the view the rest
+of the package passes around adds the camera's bearings
+(:class:`~topo_nav.core.snapshot.Snapshot`, made by
+:func:`topo_nav.vision.matching.snapshot_from_image`). The outlier rejection on
+bearings lives in the pure :mod:`topo_nav.core.epipolar` and is re-exported here.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, Protocol
 
 import cv2
 import numpy as np
@@ -19,8 +23,10 @@ from numpy.typing import NDArray
 from ..core.epipolar import reject_outliers, relative_pose
 
 __all__ = [
+    "Described",
     "FeatureConfig",
     "Features",
+    "descriptor_kind",
     "extract_features",
     "match_features",
     "reject_outliers",
@@ -209,26 +215,46 @@ def descriptor_distances(a: NDArray[np.generic], b: NDArray[np.generic]) -> NDAr
     return np.sqrt(np.maximum(sq, 0.0))
 
 
+class Described(Protocol):
+    """Anything holding descriptor rows: :class:`Features` or a
+    :class:`~topo_nav.core.snapshot.Snapshot`."""
+
+    @property
+    def descriptors(self) -> NDArray[np.generic]: ...
+
+
+def descriptor_kind(view: Described) -> str:
+    """``"orb"`` (binary, uint8) or ``"sift"`` (float) descriptors: the view's detector,
+    else told by the descriptors' dtype."""
+    detector = getattr(view, "detector", None)
+    if detector is not None:
+        return str(detector)
+    return "orb" if view.descriptors.dtype == np.uint8 else "sift"
+
+
 def match_features(
-    a: Features, b: Features, config: FeatureConfig = FeatureConfig()
+    a: Described, b: Described, config: FeatureConfig = FeatureConfig()
 ) -> NDArray[np.intp]:
     """Index pairs ``(M, 2)``: row ``(i, j)`` matches ``a`` keypoint i to ``b`` keypoint j.
 
-    Brute force over all pairs (Hamming for ORB, L2 for SIFT), Lowe's ratio test with
-    ``config.ratio`` (skipped when ``b`` holds a single keypoint, which leaves nothing
-    to compare with, and when ``ratio`` is 1), and, when ``config.mutual``, only pairs
-    that are each other's best match. Empty inputs give an empty ``(0, 2)`` array.
-    Rows are in increasing order of ``i``.
+    ``a`` and ``b`` are :class:`Features` or snapshots. Brute force over all pairs
+    (Hamming for ORB, L2 for SIFT), Lowe's ratio test with ``config.ratio`` (skipped
+    when ``b`` holds a single keypoint, which leaves nothing to compare with, and when
+    ``ratio`` is 1), and, when ``config.mutual``, only pairs that are each other's best
+    match. Empty inputs give an empty ``(0, 2)`` array. Rows are in increasing order
+    of ``i``.
     """
-    if a.detector != b.detector:
-        raise ValueError(f"cannot match {a.detector} features against {b.detector} features")
-    if len(a) == 0 or len(b) == 0:
+    ka, kb = descriptor_kind(a), descriptor_kind(b)
+    if ka != kb:
+        raise ValueError(f"cannot match {ka} features against {kb} features")
+    na, nb = a.descriptors.shape[0], b.descriptors.shape[0]
+    if na == 0 or nb == 0:
         return np.zeros((0, 2), dtype=np.intp)
     d = descriptor_distances(a.descriptors, b.descriptors)
-    rows = np.arange(len(a))
+    rows = np.arange(na)
     best = np.argmin(d, axis=1)
-    keep = np.ones(len(a), dtype=bool)
-    if len(b) >= 2 and config.ratio < 1.0:
+    keep = np.ones(na, dtype=bool)
+    if nb >= 2 and config.ratio < 1.0:
         d1 = d[rows, best]
         d[rows, best] = np.inf if d.dtype.kind == "f" else np.iinfo(d.dtype).max
         d2 = d.min(axis=1)

@@ -1,26 +1,28 @@
-"""The vision pipeline: image -> features and bearings -> verified matches -> home direction.
+"""The vision pipeline: image -> view (features and bearings) -> verified matches.
 
-One place joins the camera model, feature extraction and matching, epipolar outlier
-rejection and the homing law, so the simulator, the map builder, the localiser and
-the route follower all see images the same way.
+One place joins the camera model, feature extraction and matching and epipolar
+outlier rejection, so the simulator, the map builder, the localiser and the route
+follower all see images the same way. A view is always a
+:class:`~topo_nav.core.snapshot.Snapshot` (:func:`snapshot_from_image`; the thumbnail
+and the pose are optional), a match always a :class:`ViewMatch`
+(:func:`match_snapshots`). The direction home from a match is
+:func:`topo_nav.vision.direction.estimate_home_direction`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from functools import cached_property
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from ..core.epipolar import GENERAL_SAMPLE, PLANAR_SAMPLE, reject_outliers, relative_pose
-from ..core.homing import homing_vector
+from ..core.epipolar import reject_outliers
 from ..core.snapshot import Snapshot
 from .camera import Camera, Equirectangular
-from .features import FeatureConfig, Features, extract_features, match_features
+from .features import FeatureConfig, extract_features, match_features
 
-DirectionMethod = Literal["bisector", "epipolar"]
 MIN_BISECTOR = 4  # the 3-D homing law needs four landmarks
 
 
@@ -38,12 +40,10 @@ class VisionConfig:
         Reject outliers with the planar-motion model (ground robot, fixed camera
         height); False for general 3-D motion (flying robot, tilted camera).
     min_inliers : int
-        Fewer verified matches than this means the two views do not match
-        (see :func:`views_match`).
-    direction : {"bisector", "epipolar"}
-        How :func:`basic_home_direction` turns matches into a direction.
-    pairs, weighting : str
-        Landmark pairs and weights of the bisector law (:func:`topo_nav.core.homing.homing_vector`).
+        Fewer verified matches than this means the two views do not match.
+    pairs : {"ring", "all"}
+        Landmark pairs of the RMS separation-angle error that judges a match
+        (:func:`topo_nav.core.homing.rms_angle_error`).
     max_iterations : int
         RANSAC's upper bound on hypotheses.
     """
@@ -52,9 +52,7 @@ class VisionConfig:
     threshold_deg: float = 1.0
     planar: bool = False
     min_inliers: int = 12
-    direction: DirectionMethod = "bisector"
     pairs: str = "ring"
-    weighting: str = "linear"
     max_iterations: int = 2000
 
     def __post_init__(self) -> None:
@@ -66,44 +64,125 @@ class VisionConfig:
             raise ValueError(f"threshold_deg must be a positive number, got {self.threshold_deg!r}")
         if int(self.min_inliers) != self.min_inliers or self.min_inliers < 1:
             raise ValueError(f"min_inliers must be a positive integer, got {self.min_inliers!r}")
-        if self.direction not in ("bisector", "epipolar"):
-            raise ValueError(f"direction must be 'bisector' or 'epipolar', got {self.direction!r}")
         if self.pairs not in ("ring", "all"):
             raise ValueError(f"pairs must be 'ring' or 'all', got {self.pairs!r}")
-        if self.weighting not in ("linear", "cosine"):
-            raise ValueError(f"weighting must be 'linear' or 'cosine', got {self.weighting!r}")
         if int(self.max_iterations) != self.max_iterations or self.max_iterations < 1:
             raise ValueError(
                 f"max_iterations must be a positive integer, got {self.max_iterations!r}"
             )
 
 
-@dataclass(frozen=True, eq=False)
-class ViewMatch:
-    """Verified matches between a current view and a home view.
+@dataclass(frozen=True)
+class VerifyConfig:
+    """How :func:`match_snapshots` cuts its work, for callers that only count inliers.
 
     Attributes
     ----------
-    current_idx, home_idx : ndarray (I,) intp
-        Rows of the inliers in the current and the home feature sets.
-    current_bearings, home_bearings : ndarray (I, 3)
-        Their unit bearings in each view's body frame.
-    current_px, home_px : ndarray (I, 2)
-        Their pixel coordinates.
-    matches : int
-        Matches before outlier rejection.
-    inliers : int
-        Matches kept (I).
+    strongest : int
+        Match only the first (strongest) this many features of each view; 0 uses all.
+    max_iterations : int or None
+        RANSAC hypotheses at most; None takes ``VisionConfig.max_iterations``.
+    cheirality : bool
+        Also drop inliers that triangulate behind a camera (needs a pose; counting
+        inliers does not).
+    min_matches : int
+        With fewer descriptor matches than this, skip RANSAC: nothing verifies.
     """
 
-    current_idx: NDArray[np.intp]
-    home_idx: NDArray[np.intp]
-    current_bearings: NDArray[np.float64]
-    home_bearings: NDArray[np.float64]
-    current_px: NDArray[np.float64]
-    home_px: NDArray[np.float64]
-    matches: int
-    inliers: int
+    strongest: int = 0
+    max_iterations: int | None = None
+    cheirality: bool = True
+    min_matches: int = 0
+
+    def __post_init__(self) -> None:
+        if int(self.strongest) != self.strongest or self.strongest < 0:
+            raise ValueError(f"strongest must be a non-negative integer, got {self.strongest!r}")
+        m = self.max_iterations
+        if m is not None and (int(m) != m or m < 1):
+            raise ValueError(f"max_iterations must be None or a positive integer, got {m!r}")
+        if int(self.min_matches) != self.min_matches or self.min_matches < 0:
+            raise ValueError(
+                f"min_matches must be a non-negative integer, got {self.min_matches!r}"
+            )
+
+
+@dataclass(frozen=True, eq=False)
+class ViewMatch:
+    """Descriptor matches between a current view and a home view, and which verified.
+
+    Attributes
+    ----------
+    current, home : Snapshot
+        The two views.
+    pairs : ndarray (M, 2) intp
+        Descriptor matches: row ``(i, j)`` pairs current feature i with home feature j.
+    inlier_mask : ndarray (M,) bool
+        The matches that fit one epipolar geometry (RANSAC).
+    planar : bool
+        They were verified under the planar-motion model.
+
+    The remaining attributes are views of these: ``matches`` (M), ``inliers`` (I),
+    ``current_idx`` / ``home_idx`` ``(I,)``, ``current_bearings`` / ``home_bearings``
+    ``(I, 3)`` (unit, body frame), ``current_px`` / ``home_px`` ``(I, 2)`` for the
+    inliers, and ``matched_current_bearings`` / ``matched_home_bearings`` ``(M, 3)`` for
+    every match.
+    """
+
+    current: Snapshot
+    home: Snapshot
+    pairs: NDArray[np.intp]
+    inlier_mask: NDArray[np.bool_]
+    planar: bool = False
+
+    def __post_init__(self) -> None:
+        m = len(self.pairs)
+        if np.shape(self.pairs) != (m, 2) or np.shape(self.inlier_mask) != (m,):
+            raise ValueError(
+                f"pairs must have shape (M, 2) and inlier_mask (M,), got "
+                f"{np.shape(self.pairs)} and {np.shape(self.inlier_mask)}"
+            )
+
+    @property
+    def matches(self) -> int:
+        """Descriptor matches before outlier rejection (M)."""
+        return len(self.pairs)
+
+    @cached_property
+    def inliers(self) -> int:
+        """Matches kept (I)."""
+        return int(np.count_nonzero(self.inlier_mask))
+
+    @cached_property
+    def current_idx(self) -> NDArray[np.intp]:
+        return self.pairs[self.inlier_mask, 0]
+
+    @cached_property
+    def home_idx(self) -> NDArray[np.intp]:
+        return self.pairs[self.inlier_mask, 1]
+
+    @cached_property
+    def current_bearings(self) -> NDArray[np.float64]:
+        return self.current.bearings[self.current_idx].reshape(-1, 3)
+
+    @cached_property
+    def home_bearings(self) -> NDArray[np.float64]:
+        return self.home.bearings[self.home_idx].reshape(-1, 3)
+
+    @property
+    def current_px(self) -> NDArray[np.float64]:
+        return self.current.keypoints_px[self.current_idx].reshape(-1, 2)
+
+    @property
+    def home_px(self) -> NDArray[np.float64]:
+        return self.home.keypoints_px[self.home_idx].reshape(-1, 2)
+
+    @property
+    def matched_current_bearings(self) -> NDArray[np.float64]:
+        return self.current.bearings[self.pairs[:, 0]].reshape(-1, 3)
+
+    @property
+    def matched_home_bearings(self) -> NDArray[np.float64]:
+        return self.home.bearings[self.pairs[:, 1]].reshape(-1, 3)
 
     @property
     def inlier_ratio(self) -> float:
@@ -120,152 +199,45 @@ def _check_camera(camera: Camera, image: NDArray[np.uint8]) -> None:
         )
 
 
-def features_and_bearings(
-    image: NDArray[np.uint8], camera: Camera, config: VisionConfig = VisionConfig()
-) -> tuple[Features, NDArray[np.float64]]:
-    """Features of an image and their unit bearings ``(N, 3)`` in the body frame.
-
-    An :class:`~topo_nav.vision.camera.Equirectangular` image is wrapped at its seam; a
-    fisheye's keypoints outside its image circle are dropped.
-    """
-    _check_camera(camera, image)
-    feats = extract_features(image, config.features, wrap=isinstance(camera, Equirectangular))
-    in_field = getattr(camera, "in_field", None)
-    if in_field is not None and len(feats):
-        keep = in_field(feats.keypoints_px)
-        if not keep.all():
-            feats = Features(feats.keypoints_px[keep], feats.descriptors[keep], feats.detector)
-    if len(feats) == 0:
-        return feats, np.zeros((0, 3))
-    bearings = camera.bearings_from_pixels(feats.keypoints_px) @ camera.body_from_camera.T
-    return feats, bearings
-
-
-def match_views(
-    current_feats: Features,
-    current_bearings: NDArray[np.float64],
-    home_feats: Features,
-    home_bearings: NDArray[np.float64],
-    rng: np.random.Generator,
-    config: VisionConfig = VisionConfig(),
-) -> ViewMatch:
-    """Match two views' features and keep the matches that fit one epipolar geometry."""
-    for name, f, b in (
-        ("current", current_feats, current_bearings),
-        ("home", home_feats, home_bearings),
-    ):
-        if np.shape(b) != (len(f), 3):
-            raise ValueError(f"{name} bearings must have shape ({len(f)}, 3), got {np.shape(b)}")
-    pairs = match_features(current_feats, home_feats, config.features)
-    if len(pairs):
-        mask = reject_outliers(
-            current_bearings[pairs[:, 0]],
-            home_bearings[pairs[:, 1]],
-            rng,
-            threshold_deg=config.threshold_deg,
-            planar=config.planar,
-            max_iterations=config.max_iterations,
-        )
-    else:
-        mask = np.zeros(0, dtype=bool)
-    ci, hi = pairs[mask, 0], pairs[mask, 1]
-    return ViewMatch(
-        current_idx=ci,
-        home_idx=hi,
-        current_bearings=np.asarray(current_bearings, dtype=np.float64)[ci].reshape(-1, 3),
-        home_bearings=np.asarray(home_bearings, dtype=np.float64)[hi].reshape(-1, 3),
-        current_px=current_feats.keypoints_px[ci].reshape(-1, 2),
-        home_px=home_feats.keypoints_px[hi].reshape(-1, 2),
-        matches=len(pairs),
-        inliers=int(mask.sum()),
-    )
-
-
-def features_of_snapshot(snapshot: Snapshot, detector: str) -> Features:
-    """The :class:`Features` view of a snapshot (its keypoints and descriptors)."""
-    return Features(snapshot.keypoints_px, snapshot.descriptors, detector)
-
-
 def match_snapshots(
     current: Snapshot,
     home: Snapshot,
     rng: np.random.Generator,
     config: VisionConfig = VisionConfig(),
+    verify: VerifyConfig = VerifyConfig(),
 ) -> ViewMatch:
-    """:func:`match_views` on two snapshots made with ``config.features``."""
-    d = config.features.detector
-    return match_views(
-        features_of_snapshot(current, d),
-        current.bearings,
-        features_of_snapshot(home, d),
-        home.bearings,
-        rng,
-        config,
-    )
+    """Match two views' descriptors and keep the matches that fit one epipolar geometry.
 
-
-def views_match(view_match: ViewMatch, config: VisionConfig = VisionConfig()) -> bool:
-    """Whether enough matches verified (``inliers >= config.min_inliers``)."""
-    return view_match.inliers >= config.min_inliers
-
-
-def basic_home_direction(
-    view_match: ViewMatch,
-    method: DirectionMethod = "bisector",
-    rng: np.random.Generator | None = None,
-    *,
-    planar: bool = False,
-    pairs: str = "ring",
-    weighting: str = "linear",
-) -> NDArray[np.float64]:
-    """Unit direction ``(3,)`` toward home in the current body frame.
-
-    ``"bisector"``: the paper's homing law (Eq. 16-19) on the inlier bearings,
-    normalised (zeros when the vector vanishes, at home). ``"epipolar"``: the
-    direction to the home camera centre from the essential matrix refitted on the
-    inliers (``planar`` for the planar-motion model); it needs no pairs but is
-    undefined at home, where the baseline vanishes. ``rng`` is unused and kept for
-    estimators that sample.
-
-    Raises
-    ------
-    ValueError
-        With fewer inliers than the method needs (4 for the bisector law, 8 for the
-        general epipolar model, 3 for the planar one), or an unknown method.
+    Ratio-tested mutual matches (:func:`~topo_nav.vision.features.match_features`), then
+    RANSAC on the bearings (:func:`~topo_nav.core.epipolar.reject_outliers`) with the
+    threshold and motion model of ``config``; ``verify`` can restrict both to less work.
     """
-    del rng
-    n = view_match.inliers
-    if method == "bisector":
-        if n < MIN_BISECTOR:
-            raise ValueError(f"bisector homing needs at least {MIN_BISECTOR} inliers, got {n}")
-        v = homing_vector(
-            view_match.current_bearings,
-            view_match.home_bearings,
-            pairs,
-            weighting,  # type: ignore[arg-type]
+    a, b = current, home
+    k = verify.strongest
+    if k > 0:
+        a, b = _first(current, k), _first(home, k)
+    pairs = match_features(a, b, config.features)
+    if len(pairs) and len(pairs) >= verify.min_matches:
+        iterations = verify.max_iterations or config.max_iterations
+        mask = reject_outliers(
+            current.bearings[pairs[:, 0]],
+            home.bearings[pairs[:, 1]],
+            rng,
+            threshold_deg=config.threshold_deg,
+            planar=config.planar,
+            max_iterations=min(iterations, config.max_iterations),
+            cheirality=verify.cheirality,
         )
-    elif method == "epipolar":
-        need = PLANAR_SAMPLE if planar else GENERAL_SAMPLE
-        if n < need:
-            raise ValueError(f"epipolar homing needs at least {need} inliers, got {n}")
-        v = relative_pose(view_match.current_bearings, view_match.home_bearings, planar=planar)[1]
     else:
-        raise ValueError(f"method must be 'bisector' or 'epipolar', got {method!r}")
-    norm = float(np.linalg.norm(v))
-    return v / norm if norm > 0 else np.zeros(3)
+        mask = np.zeros(len(pairs), dtype=bool)
+    return ViewMatch(current, home, pairs, mask, config.planar)
 
 
-def home_direction(
-    view_match: ViewMatch, config: VisionConfig = VisionConfig()
-) -> NDArray[np.float64]:
-    """:func:`basic_home_direction` with the method and settings of ``config``."""
-    return basic_home_direction(
-        view_match,
-        config.direction,
-        planar=config.planar,
-        pairs=config.pairs,
-        weighting=config.weighting,
-    )
+def _first(s: Snapshot, k: int) -> Snapshot:
+    """The first ``k`` features of a view (rows keep their indices)."""
+    if len(s) <= k:
+        return s
+    return Snapshot(s.keypoints_px[:k], s.bearings[:k], s.descriptors[:k])
 
 
 def thumbnail(image: NDArray[np.uint8], width: int = 128) -> NDArray[np.uint8]:
@@ -284,18 +256,31 @@ def snapshot_from_image(
     image: NDArray[np.uint8],
     camera: Camera,
     config: VisionConfig = VisionConfig(),
-    thumbnail_width: int = 128,
+    thumbnail_width: int | None = 128,
     pose: tuple[float, float, float, float] | None = None,
 ) -> Snapshot:
-    """A :class:`~topo_nav.core.snapshot.Snapshot` of one image: features, body bearings, thumbnail.
+    """The view of one image: features, their unit bearings ``(N, 3)`` in the body frame.
 
+    An :class:`~topo_nav.vision.camera.Equirectangular` image is wrapped at its seam; a
+    fisheye's keypoints outside its image circle are dropped. ``thumbnail_width`` None
+    makes no thumbnail (a query view: the follower's frames, relocalisation).
     ``pose`` is the ground truth where the source has one (evaluation only).
     """
-    feats, bearings = features_and_bearings(image, camera, config)
+    _check_camera(camera, image)
+    feats = extract_features(image, config.features, wrap=isinstance(camera, Equirectangular))
+    px, desc = feats.keypoints_px, feats.descriptors
+    in_field = getattr(camera, "in_field", None)
+    if in_field is not None and len(feats):
+        keep = in_field(px)
+        px, desc = px[keep], desc[keep]
+    if len(px):
+        bearings = camera.bearings_from_pixels(px) @ camera.body_from_camera.T
+    else:
+        bearings = np.zeros((0, 3))
     return Snapshot(
-        keypoints_px=feats.keypoints_px,
+        keypoints_px=px,
         bearings=bearings,
-        descriptors=feats.descriptors,
-        thumbnail=thumbnail(image, thumbnail_width),
+        descriptors=desc,
+        thumbnail=None if thumbnail_width is None else thumbnail(image, thumbnail_width),
         pose=None if pose is None else tuple(float(p) for p in pose),  # type: ignore[arg-type]
     )
