@@ -1,0 +1,285 @@
+"""Sequence localisation along a route: where a run of recent views lies among the nodes.
+
+A single view across a season change is ambiguous; a run of views taken in order is
+not, because the route is. Two methods, both causal (the answer for query ``t`` uses
+queries ``<= t`` only, as a robot following a route needs):
+
+``"seqslam"``
+    SeqSLAM (Milford & Wyeth, ICRA 2012, §III-B/C): the difference matrix is
+    contrast-enhanced along the map axis (each difference minus the mean, over the
+    standard deviation, of a window of neighbouring nodes for the same query), then
+    for every node a straight line of slope ``v`` (map nodes per query frame) over
+    the last ``length`` queries is scored by the mean enhanced difference it crosses;
+    the best line over the velocity range wins.
+``"hmm"``
+    A hidden Markov model over (node, speed), filtered forward (the default): each
+    frame the state moves ahead by its speed (map nodes per frame, over the same
+    velocity range), the speed drifts to a neighbouring one with probability
+    ``pace_change``, and with probability ``relocalise`` the state jumps anywhere.
+    A view's likelihood is ``exp(-cost / temperature)`` with ``cost`` the SeqSLAM line
+    score above (``length=1``: the enhanced difference alone), so the filter carries
+    the evidence of the whole run, not only of the last ``length`` frames, and keeps
+    counting nodes where the views alone cannot tell them apart (a train standing at
+    a station). Forward filtering, not Viterbi, keeps it causal.
+
+The *score* of an answer is how far it stands out of the others: for ``"seqslam"``
+the margin, in standard errors of a line's mean, between the best line and the best
+line ending more than ``exclude`` nodes away (SeqSLAM's uniqueness test as a
+difference, since a ratio means nothing for enhanced values near zero); for ``"hmm"``
+the log ratio of the posterior of the best node to that of the best node more than
+``exclude`` away. An answer is *in the map* when its score reaches ``min_score``; the
+default suits ``"hmm"`` with the default settings and was set from real negatives
+(winter views of places the summer map does not hold, ``tools/bench_place.py``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .holistic import difference_matrix
+
+METHODS = ("seqslam", "hmm")
+
+
+@dataclass(frozen=True)
+class SequenceConfig:
+    """Settings of :func:`localise_sequence`.
+
+    Attributes
+    ----------
+    method : {"seqslam", "hmm"}
+        Line search over velocities, or a forward-filtered HMM (see the module).
+    length : int
+        Queries in a sequence (SeqSLAM's ``ds``); 1 is single-view matching. Shorter
+        at the start of a run, when fewer queries exist.
+    enhance_window : int
+        Nodes each side in the contrast-enhancement window (SeqSLAM's ``R_window / 2``);
+        0 leaves the differences as they are.
+    v_min, v_max : float
+        Range of route speeds, map nodes per query frame (SeqSLAM's ``V_min, V_max``).
+    v_steps : int
+        Speeds tried, evenly spaced over the range.
+    pace_change : float
+        HMM only: per-frame probability that the speed moves to a neighbouring one.
+    relocalise : float
+        HMM only: per-frame probability of jumping to any node.
+    temperature : float
+        HMM only: enhanced-difference scale of the likelihood.
+    exclude : int
+        Nodes each side of the best answer left out when finding the runner-up for
+        the score.
+    min_score : float
+        Score an answer needs to be "in the map".
+    """
+
+    method: str = "hmm"
+    length: int = 10
+    enhance_window: int = 5
+    v_min: float = 0.5
+    v_max: float = 2.0
+    v_steps: int = 7
+    pace_change: float = 0.02
+    relocalise: float = 0.01
+    temperature: float = 1.0
+    exclude: int = 10
+    min_score: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        if self.length < 1 or self.enhance_window < 0 or self.exclude < 0:
+            raise ValueError(
+                "need length >= 1, enhance_window >= 0 and exclude >= 0, got "
+                f"{self.length}, {self.enhance_window}, {self.exclude}"
+            )
+        if not 0 < self.v_min <= self.v_max or self.v_steps < 1:
+            raise ValueError(
+                f"need 0 < v_min <= v_max and v_steps >= 1, got {self.v_min}, {self.v_max}, "
+                f"{self.v_steps}"
+            )
+        if not 0 <= self.pace_change <= 1 or not 0 <= self.relocalise < 1:
+            raise ValueError(
+                "need 0 <= pace_change <= 1 and 0 <= relocalise < 1, got "
+                f"{self.pace_change}, {self.relocalise}"
+            )
+        if self.temperature <= 0:
+            raise ValueError(f"temperature must be positive, got {self.temperature}")
+
+    def velocities(self) -> NDArray[np.float64]:
+        """The speeds tried, ``(v_steps,)``."""
+        return np.linspace(self.v_min, self.v_max, self.v_steps)
+
+
+@dataclass(frozen=True)
+class SequenceMatch:
+    """Per-query answers of :func:`localise_sequence`.
+
+    Attributes
+    ----------
+    node : ndarray, shape (Q,), int
+        Index of the best node in the route order given, for each query.
+    score : ndarray, shape (Q,), float
+        Margin of the best answer over the runner-up (see the module); larger is surer.
+    in_map : ndarray, shape (Q,), bool
+        ``score >= min_score``.
+    """
+
+    node: NDArray[np.int64]
+    score: NDArray[np.float64]
+    in_map: NDArray[np.bool_]
+
+
+def enhance_contrast(diff: NDArray[np.float64], window: int) -> NDArray[np.float64]:
+    """SeqSLAM's local contrast enhancement of a difference matrix ``(Q, N)``.
+
+    Each ``diff[t, i]`` becomes ``(diff[t, i] - mean) / std`` over ``diff[t, i-window :
+    i+window+1]`` (clipped at the route's ends), Milford & Wyeth 2012, Eq. 1.
+    """
+    d = np.asarray(diff, dtype=np.float64)
+    if window == 0:
+        return d.copy()
+    n = d.shape[1]
+    c1 = np.concatenate([np.zeros((d.shape[0], 1)), np.cumsum(d, axis=1)], axis=1)
+    c2 = np.concatenate([np.zeros((d.shape[0], 1)), np.cumsum(d * d, axis=1)], axis=1)
+    lo = np.clip(np.arange(n) - window, 0, n)
+    hi = np.clip(np.arange(n) + window + 1, 0, n)
+    cnt = (hi - lo).astype(np.float64)
+    mean = (c1[:, hi] - c1[:, lo]) / cnt
+    var = np.maximum((c2[:, hi] - c2[:, lo]) / cnt - mean * mean, 0.0)
+    return (d - mean) / np.maximum(np.sqrt(var), 1e-9)
+
+
+def line_scores(enhanced: NDArray[np.float64], config: SequenceConfig) -> NDArray[np.float64]:
+    """Best (lowest) mean enhanced difference of a line ending at each (query, node).
+
+    ``out[t, i]`` minimises, over the speeds ``v``, the mean of
+    ``enhanced[t - k, i - round(v k)]`` over ``k = 0 .. length - 1`` (terms before the
+    first query or node left out), ``(Q, N)``.
+    """
+    q, n = enhanced.shape
+    best = np.full((q, n), np.inf)
+    for v in config.velocities():
+        total, count = np.zeros((q, n)), np.zeros((q, n))
+        for k in range(min(config.length, q)):
+            off = int(round(v * k))
+            if off >= n:
+                break
+            total[k:, off:] += enhanced[: q - k, : n - off]
+            count[k:, off:] += 1.0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = np.where(count > 0, total / count, np.inf)
+        np.minimum(best, mean, out=best)
+    return best
+
+
+def _advance(belief: NDArray[np.float64], v: float) -> NDArray[np.float64]:
+    """``belief`` ``(N,)`` moved ``v`` nodes ahead (split between the two nearest
+    whole steps); mass that would pass the route's end stays at its end."""
+    n = belief.size
+    lo, frac = int(np.floor(v)), v - np.floor(v)
+    out = np.zeros(n)
+    for d, w in ((lo, 1.0 - frac), (lo + 1, frac)):
+        if w <= 0.0:
+            continue
+        d = min(d, n - 1)
+        out[d:] += w * belief[: n - d]
+        if d:
+            out[n - 1] += w * belief[n - d :].sum()
+    return out
+
+
+def hmm_scores(emission: NDArray[np.float64], config: SequenceConfig) -> NDArray[np.float64]:
+    """Negative log forward posterior ``(Q, N)`` of the route HMM; lower is likelier.
+
+    The hidden state is (node, speed) with the speeds of :meth:`SequenceConfig.velocities`:
+    each frame the node moves ahead by the speed, the speed changes to a neighbouring
+    one with probability ``pace_change``, and with probability ``relocalise`` the
+    state jumps anywhere. ``emission[t, i]`` (lower is better) gives the likelihood
+    ``exp(-(emission[t, i] - min_i emission[t]) / temperature)``. The posterior over
+    nodes is summed over speeds; forward filtering keeps it causal.
+    """
+    q, n = emission.shape
+    speeds = config.velocities()
+    k = speeds.size
+    belief = np.full((k, n), 1.0 / (k * n))
+    out = np.empty((q, n))
+    for t in range(q):
+        if t > 0:
+            moved = np.stack([_advance(belief[j], speeds[j]) for j in range(k)])
+            if k > 1:
+                up, down = np.roll(moved, 1, axis=0), np.roll(moved, -1, axis=0)
+                up[0], down[-1] = moved[0], moved[-1]
+                c = config.pace_change
+                moved = (1.0 - c) * moved + 0.5 * c * (up + down)
+            belief = (1.0 - config.relocalise) * moved + config.relocalise / (k * n)
+        e = emission[t]
+        like = np.exp(-(np.where(np.isfinite(e), e, np.inf) - np.min(e)) / config.temperature)
+        belief = belief * like[None, :]
+        belief /= max(float(belief.sum()), 1e-300)
+        out[t] = -np.log(np.maximum(belief.sum(axis=0), 1e-300))
+    return out
+
+
+def answers_from_scores(
+    cost: NDArray[np.float64], exclude: int, min_score: float, spread: NDArray[np.float64]
+) -> SequenceMatch:
+    """Best node per query of a cost matrix ``(Q, N)``, its margin and in-map flag.
+
+    The margin is ``(runner-up - best) / spread`` with the runner-up the lowest cost
+    more than ``exclude`` nodes from the best.
+    """
+    q, n = cost.shape
+    node = np.argmin(cost, axis=1)
+    far = np.abs(np.arange(n)[None, :] - node[:, None]) > exclude
+    runner = np.where(far, cost, np.inf).min(axis=1)
+    best = cost[np.arange(q), node]
+    with np.errstate(invalid="ignore"):
+        score = np.where(np.isfinite(runner), (runner - best) / spread, np.inf)
+    score = np.nan_to_num(score, nan=0.0, posinf=np.finfo(np.float64).max)
+    return SequenceMatch(node.astype(np.int64), score, score >= min_score)
+
+
+def localise_sequence(
+    queries: NDArray[np.floating],
+    nodes: NDArray[np.floating],
+    config: SequenceConfig = SequenceConfig(),
+    metric: str = "sad",
+) -> SequenceMatch:
+    """Localise each of a run of views, taken in order, among nodes in route order.
+
+    Parameters
+    ----------
+    queries : ndarray, shape (Q, D)
+        Holistic descriptors of the views, oldest first
+        (:func:`topo_nav.mapping.holistic.holistic_descriptors`).
+    nodes : ndarray, shape (N, D)
+        Descriptors of the map's nodes in the order the route passes them.
+    config : SequenceConfig
+        Method and its settings.
+    metric : {"sad", "cosine"}
+        How two descriptors differ (:func:`topo_nav.mapping.holistic.difference_matrix`).
+
+    Returns
+    -------
+    SequenceMatch
+        Node index (into ``nodes``), score and in-map flag for every query.
+    """
+    q, r = np.atleast_2d(queries), np.atleast_2d(nodes)
+    if q.shape[0] == 0 or r.shape[0] == 0:
+        raise ValueError(f"need at least one query and one node, got {q.shape[0]} and {r.shape[0]}")
+    return localise_differences(difference_matrix(q, r, metric), config)
+
+
+def localise_differences(diff: NDArray[np.float64], config: SequenceConfig) -> SequenceMatch:
+    """:func:`localise_sequence` on a difference matrix ``(Q, N)`` already computed."""
+    enhanced = enhance_contrast(diff, config.enhance_window)
+    cost = line_scores(enhanced, config)
+    if config.method == "hmm":
+        cost = hmm_scores(cost, config)
+        return answers_from_scores(cost, config.exclude, config.min_score, np.ones(1))
+    # A mean of k roughly independent unit-variance terms has spread 1 / sqrt(k).
+    k = np.minimum(np.arange(1, cost.shape[0] + 1), config.length)
+    return answers_from_scores(cost, config.exclude, config.min_score, 1.0 / np.sqrt(k))
