@@ -85,7 +85,7 @@ class SequenceConfig:
     relocalise: float = 0.01
     temperature: float = 1.0
     exclude: int = 10
-    min_score: float = 0.5
+    min_score: float = 7.5
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -156,22 +156,22 @@ def line_scores(enhanced: NDArray[np.float64], config: SequenceConfig) -> NDArra
     """Best (lowest) mean enhanced difference of a line ending at each (query, node).
 
     ``out[t, i]`` minimises, over the speeds ``v``, the mean of
-    ``enhanced[t - k, i - round(v k)]`` over ``k = 0 .. length - 1`` (terms before the
-    first query or node left out), ``(Q, N)``.
+    ``enhanced[t - k, i - round(v k)]`` over ``k = 0 .. min(length, t + 1) - 1``,
+    ``(Q, N)``. A term whose node would lie before the route's first counts as the
+    mean of its query's row (no evidence either way), so a short line at the start of
+    the route does not beat a full one by having fewer terms.
     """
     q, n = enhanced.shape
+    fill = enhanced.mean(axis=1)
+    terms = np.minimum(np.arange(1, q + 1), config.length)[:, None].astype(np.float64)
     best = np.full((q, n), np.inf)
     for v in config.velocities():
-        total, count = np.zeros((q, n)), np.zeros((q, n))
+        total = np.zeros((q, n))
         for k in range(min(config.length, q)):
-            off = int(round(v * k))
-            if off >= n:
-                break
+            off = min(round(float(v) * k), n)
             total[k:, off:] += enhanced[: q - k, : n - off]
-            count[k:, off:] += 1.0
-        with np.errstate(invalid="ignore", divide="ignore"):
-            mean = np.where(count > 0, total / count, np.inf)
-        np.minimum(best, mean, out=best)
+            total[k:, :off] += fill[: q - k, None]
+        np.minimum(best, total / terms, out=best)
     return best
 
 

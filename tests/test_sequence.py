@@ -1,0 +1,122 @@
+"""Sequence localisation: SeqSLAM lines and the route HMM on known sequences."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.test_holistic import load_nordland, needs_nordland
+from topo_nav.mapping.holistic import PRESETS, difference_matrix, holistic_descriptors
+from topo_nav.mapping.sequence import (
+    SequenceConfig,
+    enhance_contrast,
+    line_scores,
+    localise_differences,
+    localise_sequence,
+)
+
+
+def noisy_route(rng: np.random.Generator, n: int = 150, noise: float = 2.5, pace: int = 1):
+    """Map descriptors ``(n, 64)`` and queries along them at ``pace`` nodes per frame,
+    with enough noise that one view alone is often wrong."""
+    nodes = rng.normal(size=(n, 64))
+    truth = np.arange(0, n, pace)
+    queries = nodes[truth] + noise * rng.normal(size=(truth.size, 64))
+    return queries, nodes, truth
+
+
+def right(nodes: np.ndarray, truth: np.ndarray) -> float:
+    return float(np.mean(np.abs(nodes - truth) <= 1))
+
+
+def test_enhance_contrast_is_a_local_z_score() -> None:
+    d = np.tile(np.arange(10.0), (2, 1))
+    e = enhance_contrast(d, 2)
+    w = d[0, 3:8]
+    assert e[0, 5] == pytest.approx((5.0 - w.mean()) / w.std())
+    np.testing.assert_array_equal(enhance_contrast(d, 0), d)
+
+
+def test_line_scores_follow_the_diagonal() -> None:
+    d = np.ones((12, 30))
+    d[np.arange(12), np.arange(5, 17)] = 0.0  # the run went along nodes 5..16
+    cost = line_scores(d, SequenceConfig(method="seqslam", length=6, v_min=1, v_max=1, v_steps=1))
+    assert cost[11, 16] == 0.0
+    assert np.all(np.delete(cost[11], 16) >= 1 / 6 - 1e-12)
+
+
+@pytest.mark.parametrize("method", ["seqslam", "hmm"])
+def test_sequences_recover_what_single_views_miss(method: str) -> None:
+    rng = np.random.default_rng(0)
+    queries, nodes, truth = noisy_route(rng)
+    single = difference_matrix(queries, nodes).argmin(axis=1)
+    cfg = SequenceConfig(method=method, length=10)
+    ans = localise_sequence(queries, nodes, cfg)
+    assert right(single, truth) < 0.6
+    assert right(ans.node[10:], truth[10:]) > 0.95
+    assert ans.node.shape == ans.score.shape == ans.in_map.shape == truth.shape
+
+
+def test_the_hmm_follows_a_faster_run() -> None:
+    rng = np.random.default_rng(1)
+    queries, nodes, truth = noisy_route(rng, n=200, pace=2)
+    ans = localise_sequence(queries, nodes, SequenceConfig())
+    assert right(ans.node[10:], truth[10:]) > 0.95
+
+
+def test_the_hmm_keeps_counting_through_identical_views() -> None:
+    # A train standing at a station: twelve identical nodes, the run stands as long.
+    rng = np.random.default_rng(2)
+    queries, nodes, truth = noisy_route(rng, noise=1.0)
+    nodes[60:72] = nodes[60]
+    queries[60:72] = nodes[60] + 1.0 * rng.normal(size=(12, 64))
+    ans = localise_sequence(queries, nodes, SequenceConfig())
+    assert right(ans.node[60:72], truth[60:72]) > 0.9
+
+
+@pytest.mark.parametrize("method", ["seqslam", "hmm"])
+def test_places_not_in_the_map_score_lower(method: str) -> None:
+    rng = np.random.default_rng(3)
+    queries, nodes, _ = noisy_route(rng, noise=1.5)
+    cfg = SequenceConfig(method=method)
+    pos = localise_sequence(queries, nodes, cfg).score[10:]
+    neg = localise_sequence(rng.normal(size=queries.shape), nodes, cfg).score[10:]
+    assert np.median(pos) > 2 * np.median(neg)
+    hmm = SequenceConfig()
+    assert localise_sequence(queries, nodes, hmm).in_map[10:].mean() > 0.9
+    assert localise_sequence(rng.normal(size=queries.shape), nodes, hmm).in_map.mean() < 0.05
+
+
+def test_one_view_and_one_node() -> None:
+    ans = localise_differences(np.array([[0.3]]), SequenceConfig())
+    assert ans.node.tolist() == [0]
+    with pytest.raises(ValueError, match="at least one query and one node"):
+        localise_sequence(np.zeros((0, 4)), np.zeros((3, 4)))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"method": "viterbi"}, "method must be one of"),
+        ({"length": 0}, "need length >= 1"),
+        ({"v_min": 2.0, "v_max": 1.0}, "need 0 < v_min <= v_max"),
+        ({"relocalise": 1.0}, "0 <= relocalise < 1"),
+        ({"temperature": 0.0}, "temperature must be positive"),
+    ],
+)
+def test_config_rejects_bad_values(kwargs: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        SequenceConfig(**kwargs)
+
+
+@needs_nordland
+def test_real_nordland_winter_run_on_a_summer_map() -> None:
+    summer, winter = load_nordland(600, 100)
+    c = PRESETS["nordland"]
+    ds, dw = holistic_descriptors(summer, c), holistic_descriptors(winter, c)
+    single = difference_matrix(dw, ds).argmin(axis=1)
+    ans = localise_sequence(dw, ds)
+    truth = np.arange(100)
+    assert right(single, truth) < 0.75
+    assert right(ans.node, truth) >= 0.95
+    assert ans.in_map[20:].mean() > 0.8

@@ -1,0 +1,278 @@
+"""Place recognition on real images: Nordland across a season, TUM indoors.
+
+1. Nordland (``shared/data/nordland-64x32``): a map of the summer frames in route
+   order, the winter frames as queries in the order taken; the right answer is the
+   frame of the same name, counted right within one frame. The frames are split in
+   two by position along the route: every setting was chosen on the first
+   ``--tune`` fraction (tuning part) and the figures that count are those of the
+   rest (test part), which no choice looked at. Rows: single-frame matching (no
+   contrast enhancement), SeqSLAM lines and the route HMM at lengths 1, 5, 10, 20,
+   and the defaults at other paces (every second winter frame: 2 map nodes per
+   frame; every second summer frame as the map: 0.5).
+2. "Not in the map": in each part, a map of the summer frames of its first half,
+   winter queries of both halves. The second half's winter frames are real
+   negatives. The in-map threshold is the largest score a negative reached in the
+   tuning part; the test part reports how it fares.
+3. TUM fr3/long_office_household (17 frames with motion capture): maps of the even
+   frames and of the odd ones, the other frames as queries; right = the map frame
+   nearest by ground truth. Holistic (plain preset), the bag-of-words localiser
+   (index + verification), and the two combined: the index's candidates re-ranked
+   by holistic difference, and the holistic best accepted only when verified.
+
+Usage: ``python tools/bench_place.py [--tune 0.6] [--no-write]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from tools.benchmd import write_section  # noqa: E402
+from topo_nav.io.tum import load_tum  # noqa: E402
+from topo_nav.mapping.holistic import (  # noqa: E402
+    PRESETS,
+    difference_matrix,
+    holistic_descriptors,
+)
+from topo_nav.mapping.localise import Localiser, verify  # noqa: E402
+from topo_nav.mapping.sequence import (  # noqa: E402
+    SequenceConfig,
+    localise_differences,
+)
+from topo_nav.mapping.topomap import TopoMap  # noqa: E402
+from topo_nav.vision.matching import VisionConfig, snapshot_from_image  # noqa: E402
+
+DATA = ROOT.parent / "shared" / "data"
+if not DATA.exists():
+    DATA = Path("/work/shared/data")
+LENGTHS = (1, 5, 10, 20)
+
+
+def load_nordland(root: Path) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """File names and the summer and winter frames ``(N, 32, 64, 3)`` BGR, route order."""
+    names = sorted(p.name for p in (root / "summer").glob("images-*.png"))
+    if not names:
+        raise SystemExit(f"no Nordland frames under {root}")
+
+    def read(season: str) -> np.ndarray:
+        return np.stack([cv2.imread(str(root / season / n), cv2.IMREAD_COLOR) for n in names])
+
+    return names, read("summer"), read("winter")
+
+
+def top1(nodes: np.ndarray, truth: np.ndarray) -> float:
+    """Fraction of answers within one map node of the truth."""
+    return float(np.mean(np.abs(nodes - truth) <= 1))
+
+
+def run(diff: np.ndarray, cfg: SequenceConfig) -> tuple[object, float]:
+    """Answers and time per query (ms) of the sequence localiser on a difference matrix."""
+    t = time.perf_counter()
+    ans = localise_differences(diff, cfg)
+    return ans, 1e3 * (time.perf_counter() - t) / diff.shape[0]
+
+
+def nordland_rows(summer: np.ndarray, winter: np.ndarray) -> list[tuple[str, float, float]]:
+    """(row name, top-1, ms per query) on one part."""
+    rows = []
+    n = len(summer)
+    truth = np.arange(n)
+    for preset in ("plain", "nordland"):
+        c = PRESETS[preset]
+        t = time.perf_counter()
+        d = difference_matrix(holistic_descriptors(winter, c), holistic_descriptors(summer, c))
+        ms = 1e3 * (time.perf_counter() - t) / n
+        rows.append(
+            (f"single frame, `{preset}` preset (descriptor + SAD)", top1(d.argmin(1), truth), ms)
+        )
+    c = PRESETS["nordland"]
+    dw, ds = holistic_descriptors(winter, c), holistic_descriptors(summer, c)
+    d = difference_matrix(dw, ds)
+    for method in ("seqslam", "hmm"):
+        for length in LENGTHS:
+            if method == "seqslam" and length == 1:
+                continue
+            ans, ms = run(d, SequenceConfig(method=method, length=length))
+            rows.append((f"{method}, length {length}", top1(ans.node, truth), ms))
+    ans, ms = run(difference_matrix(dw[::2], ds), SequenceConfig())
+    rows.append(("defaults, pace 2 (every 2nd winter frame)", top1(ans.node, truth[::2]), ms))
+    ans, ms = run(difference_matrix(dw, ds[::2]), SequenceConfig())
+    rows.append(("defaults, pace 0.5 (every 2nd summer frame)", top1(ans.node, truth / 2), ms))
+    return rows
+
+
+def negatives(summer: np.ndarray, winter: np.ndarray, cfg: SequenceConfig) -> dict:
+    """Scores of winter queries on a map of the first half's summer frames."""
+    c = PRESETS["nordland"]
+    h = len(summer) // 2
+    ds, dw = holistic_descriptors(summer[:h], c), holistic_descriptors(winter, c)
+    pos = localise_differences(difference_matrix(dw[:h], ds), cfg)
+    neg = localise_differences(difference_matrix(dw[h:], ds), cfg)
+    right = np.abs(pos.node - np.arange(h)) <= 1
+    return {"pos": pos.score, "right": right, "neg": neg.score}
+
+
+def rejection_row(name: str, s: dict, threshold: float) -> str:
+    acc = s["pos"] >= threshold
+    wrong = int(np.sum(acc & ~s["right"]))
+    return (
+        f"| {name} | {len(s['pos'])} / {len(s['neg'])} | {np.mean(s['neg'] >= threshold):.1%} | "
+        f"{np.mean(acc & s['right']) / max(np.mean(s['right']), 1e-9):.1%} | {wrong} | "
+        f"{np.median(s['neg']):.2f} / {np.median(s['pos'][s['right']]):.2f} |"
+    )
+
+
+def tum_section(root: Path) -> str:
+    seq = load_tum(root)
+    images = [cv2.imread(str(f.image_path), cv2.IMREAD_COLOR) for f in seq.frames]
+    pos = np.array([f.position for f in seq.frames])
+    vision = VisionConfig()
+    snaps = [snapshot_from_image(im, seq.camera, vision) for im in images]
+    c = PRESETS["plain"]
+    desc = holistic_descriptors(images, c)
+    counts = {k: [0, 0, 0, 0, 0] for k in ("holistic", "bow", "bow+holistic", "holistic+verify")}
+    times: dict[str, list[float]] = {k: [] for k in counts}
+    total = 0
+    for parity in (0, 1):
+        mapped = [i for i in range(len(images)) if i % 2 == parity]
+        queries = [i for i in range(len(images)) if i % 2 != parity]
+        m = TopoMap(camera=seq.camera)
+        for i in mapped:
+            m.add_node(str(i), snaps[i])
+        loc = Localiser(m, vision=vision)
+        for q in queries:
+            total += 1
+            order = np.argsort(np.linalg.norm(pos[mapped] - pos[q], axis=1))
+            truth = (mapped[int(order[0])], mapped[int(order[1])])
+            t = time.perf_counter()
+            d = difference_matrix(desc[q], desc[mapped])[0]
+            h_best = mapped[int(np.argmin(d))]
+            times["holistic"].append(time.perf_counter() - t)
+            _score(counts["holistic"], h_best, True, truth)
+            t = time.perf_counter()
+            ans = loc.localise(snaps[q])
+            times["bow"].append(time.perf_counter() - t)
+            b_best = int(ans.candidates[0].node) if ans.candidates else None
+            _score(counts["bow"], b_best, ans.in_map, truth)
+            cands = [int(cd.node) for cd in ans.candidates]
+            if cands:
+                dd = difference_matrix(desc[q], desc[cands])[0]
+                rer = cands[int(np.argmin(dd))]
+                ok = any(
+                    int(cd.node) == rer and cd.inliers >= loc.config.min_inliers
+                    for cd in ans.candidates
+                )
+            else:
+                rer, ok = None, False
+            times["bow+holistic"].append(times["bow"][-1])
+            _score(counts["bow+holistic"], rer, ok, truth)
+            t = time.perf_counter()
+            _, inl, _ = verify(snaps[q], m.snapshot(str(h_best)), vision, loc.config)
+            times["holistic+verify"].append(times["holistic"][-1] + time.perf_counter() - t)
+            _score(counts["holistic+verify"], h_best, inl >= loc.config.min_inliers, truth)
+    lines = [
+        "### TUM fr3/long_office_household: indoor, 17 real frames",
+        "",
+        f"Maps of the even and of the odd frames, the others as queries ({total} queries in all);",
+        "right = the map frame nearest the query by motion capture (frames lie about 0.3 m apart",
+        "along the path, so a query's two neighbours are nearly as near: the second figure counts",
+        "either of the two nearest as right). *Accepted* = verified",
+        "(at least `min_inliers` RANSAC inliers) where the method verifies; holistic alone",
+        "accepts all.",
+        "",
+        "| method | top-1 right: nearest / two nearest | accepted | "
+        "accepted and wrong: nearest / two nearest | median ms per query |",
+        "|---|---|---|---|---|",
+    ]
+    for k, (right, near, accepted, wrong, far) in counts.items():
+        ms = 1e3 * statistics.median(times[k])
+        lines.append(
+            f"| {k} | {right} / {near} of {total} | {accepted} / {total} | {wrong} / {far} | "
+            f"{ms:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def _score(c: list[int], answer: int | None, accepted: bool, truth: tuple[int, int]) -> None:
+    """Count right (nearest), right (one of the two nearest), accepted, accepted-wrong (both)."""
+    c[0] += answer == truth[0]
+    c[1] += answer in truth
+    c[2] += bool(accepted)
+    c[3] += bool(accepted) and answer != truth[0]
+    c[4] += bool(accepted) and answer not in truth
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path, default=DATA, help="the shared data directory")
+    ap.add_argument("--tune", type=float, default=0.6, help="route fraction settings were tuned on")
+    ap.add_argument("--no-write", action="store_true", help="print only, leave BENCHMARKS.md")
+    args = ap.parse_args(argv)
+    names, summer, winter = load_nordland(args.data / "nordland-64x32")
+    cut = round(args.tune * len(names))
+    parts = {"tuning": slice(0, cut), "test": slice(cut, len(names))}
+    rows = {k: nordland_rows(summer[s], winter[s]) for k, s in parts.items()}
+    cfg = SequenceConfig()
+    neg = {k: negatives(summer[s], winter[s], cfg) for k, s in parts.items()}
+    threshold = float(np.max(neg["tuning"]["neg"]))
+    body = [
+        "## Place recognition on real images (issue 12 §2, issue 11 item 4)",
+        "",
+        "### Nordland: summer map, winter queries",
+        "",
+        f"{len(names)} frames per season (first half of the route), 64 x 32. Parts by position",
+        f"along the route: tuning = frames 1-{cut} ({names[0]} .. {names[cut - 1]}), on which",
+        f"every setting was chosen; test = frames {cut + 1}-{len(names)}, looked at",
+        "only for this table.",
+        "Right = within one frame of the true one. Sequence methods are causal (a query's",
+        "answer uses it and earlier ones only). Descriptor: 32 x 16 patch-normalised",
+        "(8 x 8) thumbnail, SAD; `nordland` preset ignores the lower half (the ground) and",
+        "the logo. Time: the whole run's localisation over the number of queries, on a",
+        f"map of {cut} (tuning) or {len(names) - cut} (test) nodes.",
+        "",
+        "| method | top-1 tuning | top-1 **test** | ms per query (test) |",
+        "|---|---|---|---|",
+    ]
+    for (name, a, _), (_, b, ms) in zip(rows["tuning"], rows["test"], strict=True):
+        body.append(f"| {name} | {a:.1%} | **{b:.1%}** | {ms:.2f} |")
+    body += [
+        "",
+        f"Defaults (`SequenceConfig()`): {cfg.method}, length {cfg.length}, enhancement window",
+        f"±{cfg.enhance_window}, speeds {cfg.v_min}-{cfg.v_max} nodes per frame ({cfg.v_steps}),",
+        f"pace change {cfg.pace_change}, relocalise {cfg.relocalise},",
+        f"temperature {cfg.temperature}.",
+        "",
+        "### Not in the map (real negatives)",
+        "",
+        "Each part: a map of the summer frames of its first half; its first half's winter",
+        "frames are positives, its second half's are negatives (places the map does not",
+        f"hold). Threshold = the largest negative score of the tuning part: {threshold:.2f}",
+        f"(`SequenceConfig.min_score` default {cfg.min_score}).",
+        "",
+        "| part | positives / negatives | negatives accepted | right answers accepted | "
+        "accepted and wrong | median score negative / right |",
+        "|---|---|---|---|---|---|",
+        rejection_row("tuning", neg["tuning"], threshold),
+        rejection_row("**test**", neg["test"], threshold),
+        rejection_row("test, default min_score", neg["test"], cfg.min_score),
+        "",
+        tum_section(args.data / "tum-fr3-long-office"),
+    ]
+    text = "\n".join(body)
+    print(text)
+    if not args.no_write:
+        write_section("place", text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
