@@ -1,54 +1,264 @@
-"""The pure core imports no I/O or viewer library; navigation modules import no runlog."""
+"""The layering rules, checked by package through transitive imports.
+
+The import graph of ``topo_nav`` is read from the AST of every module: module-level and
+function-level (lazy) imports alike, ``import a.b``, ``from a import b``, ``from . import
+b`` and ``from ..a import b``, resolved against the package. A rule names packages (or
+modules) and the names their modules must never reach through any chain of imports; a
+failure prints that chain. Every name a rule uses must exist: a rename fails the test
+instead of turning it vacuous.
+"""
 
 from __future__ import annotations
 
 import ast
+import importlib.util
+import subprocess
+import sys
+from collections import deque
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 
 import pytest
 
-PACKAGE = Path(__file__).resolve().parent.parent / "topo_nav"
-CORE = ["bearings", "homing", "camera", "snapshot", "planner", "records", "errors", "epipolar"]
-NAVIGATION = ["mapping", "localise", "follow", "planner", "homing", "features", "vision"]
-FORBIDDEN_IN_CORE = {"cv2", "mcap", "mcap_ros2", "rerun"}
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGE = ROOT / "topo_nav"
+TOP = "topo_nav"
 
 
-def imported_roots(path: Path) -> set[str]:
-    """Top-level names a module imports (absolute), plus ``topo_nav.x`` submodules."""
-    names: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Import):
-            names.update(alias.name.split(".")[0] for alias in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            if node.level == 0 and node.module:
-                names.add(node.module.split(".")[0])
-            elif node.level == 1 and node.module:
-                names.add("topo_nav." + node.module.split(".")[0])
-    return names
+@dataclass(frozen=True)
+class Rule:
+    """Modules under ``sources`` (minus ``exempt``) reach none of ``forbidden``; with
+    ``allowed`` set, they reach nothing outside ``allowed`` and the standard library."""
+
+    name: str
+    sources: tuple[str, ...]
+    forbidden: tuple[str, ...] = ()
+    allowed: tuple[str, ...] | None = None
+    exempt: tuple[str, ...] = ()
 
 
-def existing(names: list[str]) -> list[Path]:
-    return [PACKAGE / f"{n}.py" for n in names if (PACKAGE / f"{n}.py").exists()]
+VIEWER_AND_LOG = ("rerun", "mcap", "mcap_ros2")
+RULES = (
+    Rule(
+        "core-is-numpy-only",
+        ("topo_nav.core",),
+        allowed=("numpy", "topo_nav.core", "topo_nav.errors"),
+    ),
+    Rule(
+        "navigation-and-mapping-reach-no-sim-or-log",
+        ("topo_nav.navigation", "topo_nav.mapping"),
+        forbidden=("topo_nav.sim", "topo_nav.runlog", "topo_nav.commands", *VIEWER_AND_LOG),
+    ),
+    Rule(
+        "vision-reaches-no-upper-layer",
+        ("topo_nav.vision",),
+        forbidden=(
+            "topo_nav.mapping",
+            "topo_nav.navigation",
+            "topo_nav.sim",
+            "topo_nav.runlog",
+            "topo_nav.io.sources",
+            *VIEWER_AND_LOG,
+        ),
+    ),
+    Rule("sim-reaches-no-command", ("topo_nav.sim",), forbidden=("topo_nav.commands",)),
+    Rule(
+        "only-the-cli-reaches-commands",
+        (TOP,),
+        forbidden=("topo_nav.commands",),
+        exempt=("topo_nav.cli", "topo_nav.__main__", "topo_nav.commands"),
+    ),
+)
+
+# Chains that break a rule today while the restructure is under way: (rule, module) ->
+# why. Strict, so an entry fails as soon as its chain is gone: then delete the entry.
+KNOWN_VIOLATIONS: dict[tuple[str, str], str] = {
+    ("navigation-and-mapping-reach-no-sim-or-log", "topo_nav.mapping.builder"): (
+        "mapping.builder -> io.sources -> sim.floorplan, sim.render, mcap, mcap_ros2"
+    ),
+}
 
 
-@pytest.mark.parametrize("path", existing(CORE), ids=lambda p: p.stem)
-def test_core_module_imports_no_io_library(path: Path) -> None:
-    assert imported_roots(path).isdisjoint(FORBIDDEN_IN_CORE)
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-@pytest.mark.parametrize("path", existing(NAVIGATION), ids=lambda p: p.stem)
-def test_navigation_module_does_not_import_runlog_or_sim(path: Path) -> None:
-    roots = imported_roots(path)
-    assert "topo_nav.runlog" not in roots
-    assert roots.isdisjoint({"rerun", "mcap", "mcap_ros2"})
-    if path.stem == "follow":
-        assert "topo_nav.sim" not in roots
+@cache
+def modules() -> dict[str, Path]:
+    """Every module of the package by dotted name (a package is its ``__init__``)."""
+    return {module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
 
 
-def test_importing_the_package_does_not_import_rerun() -> None:
-    import subprocess
-    import sys
+def is_package(name: str) -> bool:
+    return modules()[name].name == "__init__.py"
 
-    code = "import sys, topo_nav.cli; topo_nav.cli.build_parser(); print('rerun' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"
+
+def resolve(importer: str, node: ast.Import | ast.ImportFrom) -> Iterator[str]:
+    """Dotted names one import statement brings in: a ``topo_nav`` module, or the
+    top-level name of anything else."""
+    if isinstance(node, ast.Import):
+        targets = [alias.name for alias in node.names]
+    else:
+        if node.level:
+            base = importer.split(".")
+            base = base if is_package(importer) else base[:-1]
+            base = base[: len(base) - node.level + 1]
+            module = ".".join([*base, node.module] if node.module else base)
+        else:
+            module = node.module or ""
+        targets = []
+        for alias in node.names:
+            sub = f"{module}.{alias.name}"
+            targets.append(sub if sub in modules() else module)
+    for target in targets:
+        if target == TOP or target.startswith(TOP + "."):
+            while target not in modules():  # ``import topo_nav.a.b`` of a name, not a file
+                target = target.rpartition(".")[0]
+            yield target
+        else:
+            yield target.split(".")[0]
+
+
+@cache
+def graph() -> dict[str, frozenset[str]]:
+    """``module -> names it imports``, every import statement anywhere in the module."""
+    out = {}
+    for name, path in modules().items():
+        tree = ast.parse(path.read_text(), filename=str(path))
+        found = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import | ast.ImportFrom):
+                found.update(resolve(name, node))
+        found.discard(name)
+        out[name] = frozenset(found)
+    return out
+
+
+def under(name: str, prefixes: tuple[str, ...]) -> bool:
+    return any(name == p or name.startswith(p + ".") for p in prefixes)
+
+
+def chains(start: str, bad: Callable[[str], bool]) -> list[list[str]]:
+    """The shortest import chain from ``start`` to each name for which ``bad`` holds
+    (a bad name is not followed further)."""
+    parent: dict[str, str | None] = {start: None}
+    queue = deque([start])
+    found = []
+    while queue:
+        here = queue.popleft()
+        for nxt in sorted(graph().get(here, ())):
+            if nxt in parent:
+                continue
+            parent[nxt] = here
+            if bad(nxt):
+                chain = [nxt]
+                while (prev := parent[chain[-1]]) is not None:
+                    chain.append(prev)
+                found.append(chain[::-1])
+            else:
+                queue.append(nxt)
+    return found
+
+
+def breaks(rule: Rule) -> Callable[[str], bool]:
+    """The predicate of the names a module must not reach under ``rule``."""
+    if rule.allowed is None:
+        return lambda name: under(name, rule.forbidden)
+    stdlib = sys.stdlib_module_names
+    return lambda name: not (under(name, rule.allowed) or name in stdlib)
+
+
+def cases() -> Iterator[pytest.param]:
+    for rule in RULES:
+        for module in modules():
+            if under(module, rule.sources) and not under(module, rule.exempt):
+                marks = ()
+                if (rule.name, module) in KNOWN_VIOLATIONS:
+                    reason = KNOWN_VIOLATIONS[rule.name, module]
+                    marks = (pytest.mark.xfail(strict=True, reason=reason),)
+                yield pytest.param(rule, module, marks=marks, id=f"{rule.name}:{module}")
+
+
+@pytest.mark.parametrize(("rule", "module"), list(cases()))
+def test_layering_rule(rule: Rule, module: str) -> None:
+    found = chains(module, breaks(rule))
+    assert not found, f"{rule.name}: " + "; ".join(" -> ".join(c) for c in found)
+
+
+def test_every_name_in_a_rule_exists() -> None:
+    names = set()
+    for rule in RULES:
+        names.update(rule.sources, rule.forbidden, rule.allowed or (), rule.exempt)
+    missing = []
+    for name in sorted(names):
+        if name == TOP or name.startswith(TOP + "."):
+            if not any(under(m, (name,)) for m in modules()):
+                missing.append(name)
+        elif importlib.util.find_spec(name) is None:
+            missing.append(name)
+    assert not missing, f"rules name modules that do not exist: {missing}"
+
+
+def test_every_known_violation_names_a_rule_and_a_module() -> None:
+    rules = {r.name: r for r in RULES}
+    for rule_name, module in KNOWN_VIOLATIONS:
+        assert rule_name in rules, f"unknown rule {rule_name!r}"
+        assert module in modules(), f"unknown module {module!r}"
+        assert under(module, rules[rule_name].sources), f"{module} is not under {rule_name}"
+
+
+def test_the_graph_sees_every_import_form() -> None:
+    """The reader itself, on statements of each form, and on a real lazy import."""
+    cases = {
+        "import numpy.linalg": {"numpy"},
+        "import topo_nav.core.homing as h": {"topo_nav.core.homing"},
+        "from topo_nav.core import homing": {"topo_nav.core.homing"},
+        "from topo_nav.core.homing import homing_vector": {"topo_nav.core.homing"},
+        "from . import bearings": {"topo_nav.core.bearings"},
+        "from .bearings import check_bearings": {"topo_nav.core.bearings"},
+        "from .. import errors": {"topo_nav.errors"},
+        "from ..errors import InputError": {"topo_nav.errors"},
+        "from ..vision import camera, features": {
+            "topo_nav.vision.camera",
+            "topo_nav.vision.features",
+        },
+        "from .. import core": {"topo_nav.core"},
+    }
+    for code, want in cases.items():
+        (node,) = ast.parse(code).body
+        assert set(resolve("topo_nav.core.homing", node)) == want, code
+    assert "topo_nav.cli" in graph()["topo_nav.__main__"]
+    assert "topo_nav.commands" in graph()["topo_nav.cli"]  # inside a function
+
+
+def test_a_chain_through_a_lazy_import_is_found(monkeypatch: pytest.MonkeyPatch) -> None:
+    fake = {"a": frozenset({"b"}), "b": frozenset({"c", "numpy"}), "c": frozenset({"mcap"})}
+    monkeypatch.setattr(sys.modules[__name__], "graph", lambda: fake)
+    assert chains("a", lambda n: n == "mcap") == [["a", "b", "c", "mcap"]]
+    assert chains("a", lambda n: n in ("c", "numpy")) == [["a", "b", "c"], ["a", "b", "numpy"]]
+    assert chains("a", lambda n: n == "rerun") == []
+
+
+HELP_PROBE = """
+import sys
+import topo_nav.cli
+topo_nav.cli.build_parser().format_help()
+bad = sorted(m for m in sys.modules if m in ("cv2", "rerun") or m.startswith("topo_nav.sim"))
+print(",".join(bad))
+"""
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="commands follow, localise, map and world import sim.floorplan (PRESETS) at module "
+    "top; follow imports vision.direction (cv2)",
+)
+def test_help_imports_no_opencv_viewer_or_simulator() -> None:
+    """``topo-nav --help`` builds every subparser; that must stay cheap."""
+    out = subprocess.run(
+        [sys.executable, "-c", HELP_PROBE], capture_output=True, text=True, check=True, cwd=ROOT
+    )
+    assert out.stdout.strip() == "", f"building the parser imports {out.stdout.strip()}"
