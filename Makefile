@@ -1,11 +1,17 @@
 # make demo: install into .venv if needed, then run the main job on the built-in world.
 # make test: install into .venv if needed, then ruff and every test.
+# make test-min: every test again in .venv-min, on the lowest versions pyproject allows.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+MIN_VENV := .venv-min
+MIN_STAMP := $(MIN_VENV)/.installed
+# The oracle of this test calls cv2.undistortPoints(criteria=...), an OpenCV 5 keyword;
+# the library itself needs no OpenCV 5.
+MIN_DESELECT := --deselect tests/test_camera.py::test_pinhole_agrees_with_opencv_and_round_trips
 
-.PHONY: demo test bench lint clean
+.PHONY: demo test test-min bench lint clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -13,12 +19,22 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+$(MIN_STAMP): pyproject.toml .ci/minimum.txt
+	test -x $(MIN_VENV)/bin/python || $(PYTHON) -m venv $(MIN_VENV)
+	$(MIN_VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(MIN_VENV)/bin/python -m pip install --quiet -c .ci/minimum.txt -e '.[dev]'
+	touch $(MIN_STAMP)
+
 demo: $(STAMP)
 	$(BIN)/topo-nav demo
 
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
+
+test-min: $(MIN_STAMP)
+	$(MIN_VENV)/bin/ruff check .
+	$(MIN_VENV)/bin/python -m pytest $(MIN_DESELECT)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -32,4 +48,4 @@ bench: $(STAMP)
 	set -e; for b in $(BENCHES); do $(BIN)/python tools/bench_$$b.py; done
 
 clean:
-	rm -rf $(VENV) runs .pytest_cache .ruff_cache
+	rm -rf $(VENV) $(MIN_VENV) runs .pytest_cache .ruff_cache
