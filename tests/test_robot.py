@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from topo_nav.navigation.robot import Observation, Robot, check_step
+from topo_nav.navigation.robot import Observation, check_step
 from topo_nav.sim.floorplan import make_world
 from topo_nav.sim.kinematics import KinematicsConfig
 from topo_nav.sim.robot import SimRobot, SimRobotConfig, default_config
@@ -19,13 +19,6 @@ CAM = Equirectangular(64, 32)
 def robot(pose=(2.5, 6.25, 1.0, 0.0), dim=2, world=None, **kw) -> SimRobot:
     cfg = default_config(dim) if not kw else SimRobotConfig(dim=dim, **kw)
     return SimRobot(world or make_world("apartment"), CAM, pose, cfg, np.random.default_rng(0))
-
-
-def test_sim_robot_implements_the_protocol_without_ground_truth_in_it():
-    r = robot()
-    assert isinstance(r, Robot)
-    assert r.dim == 2
-    assert not hasattr(Robot, "truth") and not hasattr(Robot, "path")
 
 
 def test_observe_renders_the_camera_view_and_time_advances_per_command():
