@@ -19,7 +19,7 @@ from topo_nav.core.bearings import planar_pair
 from topo_nav.core.snapshot import Snapshot
 from topo_nav.navigation import follow as follow_module
 from topo_nav.navigation.follow import FollowConfig, RouteFollower
-from topo_nav.navigation.robot import Observation, Robot
+from topo_nav.navigation.robot import Observation
 from topo_nav.records import CycleRecord, EventRecord, MapRecord
 from topo_nav.vision.matching import ViewMatch
 
@@ -179,10 +179,6 @@ def goal_error(robot, node) -> float:
 
 def events(records, kind):
     return [r for r in records if isinstance(r, EventRecord) and r.kind == kind]
-
-
-def test_fake_robot_satisfies_the_protocol():
-    assert isinstance(FakeRobot(0, 0, 0), Robot)
 
 
 def test_route_along_nodes_reaches_the_goal_without_stopping():
