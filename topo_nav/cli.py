@@ -4,6 +4,18 @@ Each subcommand lives in a module ``topo_nav.commands.<name>`` that exposes
 ``register(subparsers)``: it adds its parser and sets ``func`` to a
 ``run(args) -> int`` function. Modules are found by name, so adding a command
 touches no file but its own.
+
+The error contract (exit codes):
+
+- 0 success; 1 the command ran but did not succeed (e.g. the goal was not reached),
+  or an internal error (a bug: one line asking for a report);
+- 2 bad input: a flag, a file or its content (one line ``topo-nav: error: ...``),
+  including input too large for memory;
+- 130 interrupted (SIGINT, Ctrl-C), 143 terminated (SIGTERM): run logs are closed
+  (complete and renamed into place) before the process exits.
+
+``-v/--verbose`` (before or after the subcommand) logs debug messages and prints the
+traceback of any error.
 """
 
 from __future__ import annotations
@@ -12,10 +24,29 @@ import argparse
 import importlib
 import logging
 import pkgutil
+import signal
 import sys
-from collections.abc import Sequence
+import traceback
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from typing import Any
 
 from .errors import TopoNavError
+
+EXIT_INPUT = 2
+EXIT_INTERNAL = 1
+EXIT_SIGINT = 130
+EXIT_SIGTERM = 143
+
+log = logging.getLogger("topo_nav")
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so ``with`` blocks (run logs) close first."""
+
+    def __init__(self, signum: int = signal.SIGTERM) -> None:
+        super().__init__(f"terminated by signal {signum}")
+        self.signum = signum
 
 
 def command_modules() -> list[str]:
@@ -26,37 +57,158 @@ def command_modules() -> list[str]:
     return sorted(n for n in names if not n.startswith("_"))
 
 
-log = logging.getLogger("topo_nav")
+def _subparsers(parser: argparse.ArgumentParser) -> Iterator[argparse.ArgumentParser]:
+    """Every parser below ``parser`` (subcommands and their subcommands), once each."""
+    seen: set[int] = set()
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                if id(child) not in seen:
+                    seen.add(id(child))
+                    yield child
+                    yield from _subparsers(child)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The whole ``topo-nav`` argument parser."""
+    from .runlog._writer import package_version
+
     parser = argparse.ArgumentParser(
-        prog="topo-nav", description="Vision-only topological navigation by bearing-only homing."
+        prog="topo-nav",
+        description="Vision-only topological navigation by bearing-only homing.",
+        epilog=(
+            "Exit codes: 0 ok, 1 not achieved or internal error, 2 bad input, "
+            "130 interrupted, 143 terminated. Images larger than TOPO_NAV_MAX_PIXELS "
+            "pixels (environment variable, default 50000000) are refused before decoding."
+        ),
     )
-    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    parser.add_argument("--version", action="version", version=f"topo-nav {package_version()}")
+    verbose_help = "log debug messages and print the traceback of errors"
+    parser.add_argument("-v", "--verbose", action="store_true", help=verbose_help)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in command_modules():
         importlib.import_module(f"topo_nav.commands.{name}").register(sub)
+    for child in _subparsers(parser):  # -v also after the subcommand
+        # SUPPRESS: a subcommand without -v must not reset a -v given before it.
+        child.add_argument(
+            "-v", "--verbose", action="store_true", default=argparse.SUPPRESS, help=verbose_help
+        )
     return parser
+
+
+def _cv2_error_type() -> type[BaseException] | None:
+    """``cv2.error`` if OpenCV is already imported (it is never imported just for this)."""
+    cv2 = sys.modules.get("cv2")
+    return getattr(cv2, "error", None)
+
+
+def _cv2_text(exc: BaseException) -> str:
+    """The useful part of a ``cv2.error``: ``could not find a writer ... (imwrite_)``."""
+    err = getattr(exc, "err", None) or str(exc)
+    func = getattr(exc, "func", None)
+    text = " ".join(str(err).split())
+    return f"{text} ({func})" if func else text
+
+
+def _is_input_cv2_error(exc: BaseException) -> bool:
+    """A ``cv2.error`` raised by image reading or writing (imgcodecs): the file's fault."""
+    where = f"{getattr(exc, 'file', '')} {exc}"
+    return "imgcodecs" in where
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
+def report(exc: BaseException, verbose: bool) -> int:
+    """Print one line about ``exc`` (and its traceback when ``verbose``); the exit code."""
+    cv2_error = _cv2_error_type()
+    if verbose:
+        traceback.print_exception(exc, file=sys.stderr)
+    if isinstance(exc, MemoryError):
+        detail = _one_line(exc) if str(exc) else "out of memory"
+        print(
+            f"topo-nav: error: the input is too large for this machine's memory ({detail}); "
+            "use smaller size flags (--image-size, --trials, a larger --step) or a lower "
+            "TOPO_NAV_MAX_PIXELS for images",
+            file=sys.stderr,
+        )
+        return EXIT_INPUT
+    if isinstance(exc, RecursionError):
+        print(f"topo-nav: error: the input is nested too deeply to read ({exc})", file=sys.stderr)
+        return EXIT_INPUT
+    if isinstance(exc, (TopoNavError, ValueError, OSError)):
+        print(f"topo-nav: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_INPUT
+    if cv2_error is not None and isinstance(exc, cv2_error) and _is_input_cv2_error(exc):
+        print(f"topo-nav: error: OpenCV: {_cv2_text(exc)}", file=sys.stderr)
+        return EXIT_INPUT
+    name = type(exc).__name__
+    if cv2_error is not None and isinstance(exc, cv2_error):
+        message = f"cv2.error: {_cv2_text(exc)}"
+    else:
+        message = f"{name}: {_one_line(exc)}"
+    hint = "" if verbose else "; run with --verbose for the traceback"
+    print(
+        f"topo-nav: internal error: {message} "
+        f"(this is a bug; please report it with the command line{hint})",
+        file=sys.stderr,
+    )
+    return EXIT_INTERNAL
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise Terminated(signum)
+
+
+@contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM raises :class:`Terminated` (like Ctrl-C raises
+    ``KeyboardInterrupt``), so run logs close before the process exits."""
+    try:
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _silence_stdout() -> None:
+    import os
+
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``topo-nav`` console script; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    verbose = bool(getattr(args, "verbose", False))
     logging.basicConfig(
-        level=logging.DEBUG if args.verbose else logging.WARNING,
+        level=logging.DEBUG if verbose else logging.WARNING,
         format="topo-nav: %(levelname)s: %(message)s",
     )
     try:
-        return int(args.func(args) or 0)
-    except (TopoNavError, ValueError, OSError) as exc:
-        print(f"topo-nav: error: {exc}", file=sys.stderr)
-        return 2
+        with terminate_as_interrupt():
+            return int(args.func(args) or 0)
+    except Terminated:
+        print("topo-nav: terminated", file=sys.stderr)
+        return EXIT_SIGTERM
     except KeyboardInterrupt:
         print("topo-nav: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_SIGINT
+    except BrokenPipeError:  # stdout closed early (``| head``): not an error of ours
+        _silence_stdout()
+        return EXIT_INTERNAL
+    except Exception as exc:
+        return report(exc, verbose)
 
 
 if __name__ == "__main__":

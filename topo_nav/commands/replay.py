@@ -9,6 +9,8 @@ what it holds, with a one-line warning on stderr.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import signal
 import socket
 import subprocess
@@ -33,11 +35,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="WHERE",
         help="open at a cycle (120), a run time (12.5s) or an event (lost, arrival#2)",
     )
-    p.add_argument("--port", type=int, default=0, help="gRPC port for --serve (default: free)")
+    p.add_argument("--port", type=port, default=0, help="gRPC port for --serve (default: free)")
     p.add_argument(
-        "--web-port", type=int, default=0, help="web viewer port for --serve (default: free)"
+        "--web-port", type=port, default=0, help="web viewer port for --serve (default: free)"
     )
     p.set_defaults(func=run)
+
+
+def port(text: str) -> int:
+    """A TCP port from the command line: 0 (pick a free one) to 65535."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a port number, got {text!r}") from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"a port is 0 to 65535, got {value}")
+    return value
 
 
 def run(args: argparse.Namespace) -> int:
@@ -53,7 +66,9 @@ def run(args: argparse.Namespace) -> int:
         run_data = save_rrd(args.log, args.save, seek=args.seek)
         _warn(run_data)
         return 0
-    with tempfile.TemporaryDirectory(prefix="topo-nav-replay-") as tmp:
+    remove_stale_replay_dirs()
+    with tempfile.TemporaryDirectory(prefix=TMP_PREFIX) as tmp:
+        (Path(tmp) / "pid").write_text(f"{os.getpid()}\n")
         rrd = Path(tmp) / f"{args.log.stem}.rrd"
         run_data = save_rrd(args.log, rrd, seek=args.seek)
         _warn(run_data)
@@ -67,16 +82,73 @@ def run(args: argparse.Namespace) -> int:
             print(f"topo-nav: serving {args.log} on {url} (Ctrl-C to stop)", file=sys.stderr)
         else:
             cmd = [rerun, str(rrd), "--bind", "127.0.0.1", "--port", str(free_port())]
-        proc = subprocess.Popen(cmd)
-        signal.signal(signal.SIGTERM, _interrupt)  # stop the viewer with us
+        proc = subprocess.Popen(cmd, preexec_fn=_die_with_parent)
         try:
             if args.seek and not args.serve:
                 _seek_viewer(int(cmd[-1]), run_data, args.seek)
             return proc.wait()
-        except KeyboardInterrupt:
-            proc.terminate()
-            proc.wait(timeout=10)
-            return 0
+        except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (topo_nav.cli.Terminated)
+            _stop(proc)
+            raise
+        finally:
+            if proc.poll() is None:
+                _stop(proc)
+
+
+TMP_PREFIX = "topo-nav-replay-"
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """Stop the viewer: SIGTERM, then SIGKILL after 10 s."""
+    with contextlib.suppress(ProcessLookupError):
+        proc.terminate()
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+def _die_with_parent() -> None:
+    """In the viewer's process (Linux): get SIGTERM when topo-nav dies, even by SIGKILL."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    pr_set_pdeathsig = 1
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
+
+
+def remove_stale_replay_dirs(root: Path | None = None) -> list[Path]:
+    """Remove the temporary directories that killed replays left; returns them.
+
+    A directory is stale when the process named in its ``pid`` file no longer runs.
+    """
+    import shutil
+
+    root = Path(tempfile.gettempdir()) if root is None else root
+    removed = []
+    for d in root.glob(f"{TMP_PREFIX}*"):
+        try:
+            pid = int((d / "pid").read_text())
+        except (OSError, ValueError):
+            continue
+        if pid == os.getpid() or _alive(pid):
+            continue
+        shutil.rmtree(d, ignore_errors=True)
+        removed.append(d)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _seek_viewer(port: int, run_data: object, seek: str) -> None:
@@ -109,10 +181,6 @@ def _has_display() -> bool:
     if not sys.platform.startswith("linux"):
         return True
     return any(os.environ.get(v) for v in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"))
-
-
-def _interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
 
 
 def _warn(run_data: object) -> None:

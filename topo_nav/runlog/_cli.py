@@ -15,8 +15,8 @@ Every command that runs the robot or builds a map does::
         with open_run_log(args, "follow", config, args.seed) as observer:
             result = follow_route(..., observer=observer)
 
-``observer`` is a :class:`~topo_nav.runlog.RunLog` (it has ``.path``) or, with
-``--no-log``, :func:`topo_nav.records.ignore`.
+``observer`` is a :class:`LazyRunLog` (it has ``.path``; the file is created at the
+first record) or, with ``--no-log``, :func:`topo_nav.records.ignore`.
 """
 
 from __future__ import annotations
@@ -24,20 +24,25 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
+import os
 import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from ..records import Observer, ignore
+from ..records import Observer, Record, ignore
 
 RUNS_DIR = Path("runs")
 log = logging.getLogger(__name__)
 
 
 def default_log_path(command: str, runs_dir: Path = RUNS_DIR) -> Path:
-    """``runs/<UTC time>-<command>.mcap``, e.g. ``runs/20261214T034012Z-sim-homing.mcap``."""
+    """``runs/<UTC time>-<command>.mcap``, e.g. ``runs/20261214T034012Z-sim-homing.mcap``.
+
+    A name free at the time of the call; concurrent runs can still pick the same one,
+    so write it with ``RunLog(path, unique=True)``, which moves on to ``-2``, ``-3``...
+    """
     from ._writer import partial_path
 
     stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
@@ -64,6 +69,69 @@ def add_log_arguments(parser: argparse.ArgumentParser) -> None:
     ex.add_argument("--no-log", action="store_true", help="do not write a run log")
 
 
+def check_log_path(path: Path) -> Path:
+    """``path`` if a log can be written there; ``InputError`` naming ``--log`` if not.
+
+    Runs before the command does any work: a directory, a path under a regular file
+    or an unwritable directory is refused up front, not after the run.
+    """
+    from ..errors import InputError
+
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"--log {path} is a directory; give a file name such as {path}/run.mcap")
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(f"--log {path}: {parent} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"--log {path}: cannot write in {parent} (permission denied)")
+    return path
+
+
+class LazyRunLog:
+    """An ``Observer`` that opens its :class:`~topo_nav.runlog.RunLog` at the first record.
+
+    A command that fails on its flags before it emits anything leaves no file (and no
+    ``runs/`` directory) behind. :attr:`path` is ``None`` until the log is opened.
+    """
+
+    def __init__(self, path: Path, unique: bool, **kwargs: Any) -> None:
+        self._where = Path(path)
+        self._unique = unique
+        self._kwargs = kwargs
+        self.run: Any = None
+
+    @property
+    def path(self) -> Path | None:
+        return None if self.run is None else self.run.path
+
+    def open(self) -> Any:
+        """The underlying ``RunLog`` (opened now if it was not yet)."""
+        if self.run is None:
+            from ._writer import RunLog
+
+            self.run = RunLog(self._where, unique=self._unique, **self._kwargs)
+        return self.run
+
+    def __call__(self, record: Record) -> None:
+        (self.run or self.open())(record)
+
+    def flush(self) -> None:
+        if self.run is not None:
+            self.run.flush()
+
+    def close(self, error: BaseException | None = None) -> Path | None:
+        """Finish the log. A run that failed before writing anything leaves no file;
+        one that succeeded without records gets a log holding just its metadata."""
+        if self.run is None:
+            if error is not None:
+                return None
+            self.open()
+        return self.run.close(error)
+
+
 @contextlib.contextmanager
 def open_run_log(
     args: argparse.Namespace,
@@ -74,16 +142,25 @@ def open_run_log(
     """Open the run log ``args`` asks for; yield the ``Observer`` to pass to the loop.
 
     With ``--no-log`` it yields :func:`topo_nav.records.ignore` and writes nothing.
-    Otherwise it yields a :class:`~topo_nav.runlog.RunLog` on ``--log`` or the default
-    path; the file is finished (and renamed from ``*.partial.mcap`` into place) when
-    the block exits, also on an exception, which is logged as an error event first.
+    Otherwise it yields a :class:`LazyRunLog` (it has ``.path``) on ``--log`` or a
+    unique default path under ``runs/``: ``--log`` is checked at once, the file is
+    created at the first record and finished (renamed from ``*.partial.mcap`` into
+    place) when the block exits, also on an exception, which is logged as an error
+    event first. A run that fails before its first record writes no log.
     """
     if getattr(args, "no_log", False):
         yield ignore
         return
-    from ._writer import RunLog
-
-    path = getattr(args, "log", None) or default_log_path(command)
-    with RunLog(path, command=command, argv=list(sys.argv), config=config, seed=seed) as run:
+    given = getattr(args, "log", None)
+    if given is not None:
+        path, unique = check_log_path(given), False
+    else:
+        path, unique = default_log_path(command), True
+    run = LazyRunLog(path, unique, command=command, argv=list(sys.argv), config=config, seed=seed)
+    try:
         yield run
+    except BaseException as exc:
+        run.close(exc)
+        raise
+    run.close()
     log.info("run log written to %s", run.path)

@@ -2,11 +2,14 @@
 
 The file is read as a stream, record by record, so a log cut off mid-chunk yields
 every complete chunk before the cut and then stops, with :attr:`RunLogReader.truncated`
-set. No index is needed, so a file without a summary reads like any other.
+set. No index is needed, so a file without a summary reads like any other. A file
+whose first record after the magic bytes is not a valid MCAP header is not a torn
+log but not MCAP at all: ``InputError``.
 """
 
 from __future__ import annotations
 
+import glob
 import json
 import os
 from collections.abc import Collection, Iterator
@@ -14,9 +17,13 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
-from ._writer import END_METADATA, RUN_METADATA, partial_path
+from ._writer import END_METADATA, RUN_METADATA
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+#: Opcode of the MCAP Header record, the first record of every MCAP file.
+OP_HEADER = 0x01
+#: Longest plausible Header record (two short strings: profile and library).
+HEADER_MAX = 1 << 16
 
 
 def check_mcap(path: str | os.PathLike[str]) -> Path:
@@ -24,17 +31,23 @@ def check_mcap(path: str | os.PathLike[str]) -> Path:
     p = Path(path)
     if not p.exists():
         hint = ""
-        if partial_path(p).exists():
-            hint = f" (a crashed run left {partial_path(p)})"
+        left = sorted(p.parent.glob(f"{glob.escape(p.stem)}.partial*{glob.escape(p.suffix)}"))
+        if left:
+            hint = f" (a crashed run left {left[0]})"
         raise InputError(f"{p}: no such file{hint}")
     if p.is_dir():
         raise InputError(f"{p}: is a directory, not an MCAP file")
     with open(p, "rb") as f:
-        head = f.read(len(MCAP_MAGIC))
+        head = f.read(len(MCAP_MAGIC) + 9)
     if len(head) == 0:
         raise InputError(f"{p}: empty file, not an MCAP log")
-    if head != MCAP_MAGIC:
+    if head[: len(MCAP_MAGIC)] != MCAP_MAGIC:
         raise InputError(f"{p}: not an MCAP file (bad magic bytes)")
+    rest = head[len(MCAP_MAGIC) :]  # a log cut inside its header is torn, not junk
+    if rest and rest[0] != OP_HEADER:
+        raise InputError(f"{p}: not a readable MCAP file (no header record after the magic)")
+    if len(rest) == 9 and int.from_bytes(rest[1:], "little") > HEADER_MAX:
+        raise InputError(f"{p}: not a readable MCAP file (its header record is corrupt)")
     return p
 
 
@@ -58,6 +71,7 @@ class RunLogReader:
         self.messages = 0
 
     def __iter__(self) -> Iterator[tuple[str, int, Any]]:
+        from mcap.exceptions import EndOfFile
         from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
         from mcap.stream_reader import StreamReader
         from mcap_ros2.decoder import DecoderFactory
@@ -71,6 +85,7 @@ class RunLogReader:
         self.metadata = {}
         self.messages = 0
         complete = False
+        first = True
         with open(self.path, "rb") as f:
             records = StreamReader(f, record_size_limit=1 << 30).records
             while True:
@@ -78,9 +93,23 @@ class RunLogReader:
                     record = next(records)
                 except StopIteration:
                     break
-                except Exception as exc:  # the torn end of a crashed run
+                except EndOfFile as exc:  # the torn end of a crashed run
                     self._torn(exc)
                     return
+                except Exception as exc:  # damaged bytes
+                    if first:
+                        raise InputError(
+                            f"{self.path}: not a readable MCAP file: its header record is "
+                            f"corrupt ({type(exc).__name__})"
+                        ) from exc
+                    self._torn(exc)
+                    return
+                if first and not isinstance(record, Header):
+                    raise InputError(
+                        f"{self.path}: not a readable MCAP file: it starts with a "
+                        f"{type(record).__name__} record, not a header"
+                    )
+                first = False
                 if isinstance(record, Message):
                     channel = channels.get(record.channel_id)
                     if channel is None or (
@@ -95,8 +124,13 @@ class RunLogReader:
                         if decode is None:
                             continue
                         decoders[channel.id] = decode
+                    try:
+                        msg = decode(record.data)
+                    except Exception as exc:  # a damaged record: stop, like a cut
+                        self._torn(exc, f"a damaged {channel.topic} message")
+                        return
                     self.messages += 1
-                    yield channel.topic, record.log_time, decode(record.data)
+                    yield channel.topic, record.log_time, msg
                 elif isinstance(record, Schema):
                     schemas[record.id] = record
                 elif isinstance(record, Channel):
@@ -110,9 +144,15 @@ class RunLogReader:
         if not complete:
             self._torn(None)
 
-    def _torn(self, exc: BaseException | None) -> None:
+    def _torn(self, exc: BaseException | None, what: str = "") -> None:
         self.truncated = True
         why = f" ({type(exc).__name__})" if exc is not None else ""
+        if what:
+            self.warning = (
+                f"{self.path}: log is damaged at {what}{why}. "
+                f"Read the {self.messages} messages before it."
+            )
+            return
         self.warning = (
             f"{self.path}: log is truncated{why}, a crashed run? "
             f"Read the {self.messages} messages before the cut."

@@ -180,18 +180,32 @@ def finite(x: float) -> bool:
 
 
 def parse_seek(spec: str, run: RunData) -> tuple[str, float | int]:
-    """``--seek`` to a timeline and a position.
+    """``--seek`` to a timeline and a position within the log.
 
     ``spec`` is a cycle number (``120``), a run time (``12.5s``), or an event kind
     (``lost``, ``arrival``...; its first occurrence, ``lost#2`` for the second).
+    ``ValueError`` (one line) for a bad spec or a place past the end of the log.
     """
     spec = spec.strip()
     if spec.endswith("s") and _is_number(spec[:-1]):
-        return "time", float(spec[:-1])
+        t = float(spec[:-1])
+        if not (math.isfinite(t) and t >= 0):
+            raise ValueError(f"--seek time must be a finite number of seconds >= 0, got {spec!r}")
+        if t > run.t_end:
+            raise ValueError(f"--seek {spec!r} is past the end of the log ({run.t_end:.2f} s)")
+        return "time", t
     if _is_number(spec):
         value = float(spec)
-        if value != int(value) or value < 0:
+        if not math.isfinite(value) or value != int(value) or value < 0:
             raise ValueError(f"--seek cycle must be a whole number >= 0, got {spec!r}")
+        if not run.cycles:
+            raise ValueError(
+                f"--seek {spec!r}: this log has no cycles (give a time like 1.5s or an event)"
+            )
+        if value >= run.cycles:
+            raise ValueError(
+                f"--seek {spec!r} is past the end of the log (cycles 0 to {run.cycles - 1})"
+            )
         return "cycle", int(value)
     kind, _, nth = spec.partition("#")
     if nth and not nth.isdigit():

@@ -26,9 +26,7 @@ ROOM = np.array(
 )
 
 
-def random_image(
-    rng: np.random.Generator, width: int = 64, height: int = 32
-) -> NDArray[np.uint8]:
+def random_image(rng: np.random.Generator, width: int = 64, height: int = 32) -> NDArray[np.uint8]:
     """A BGR image of random 8-pixel blocks."""
     small = rng.integers(0, 255, size=(max(height // 8, 1), max(width // 8, 1), 3), dtype=np.uint8)
     rows = np.repeat(small, 8, axis=0)[:height]

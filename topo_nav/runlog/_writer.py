@@ -9,6 +9,12 @@ does it when records stop coming), so a process killed mid-run leaves a file fro
 which everything but the last fraction of a second reads back. Atomicity: the log is
 written as ``<name>.partial.mcap`` beside the final path and renamed to it once the
 summary and footer are written, so the final name only ever holds a complete file.
+Concurrency: the partial file is created exclusively (``O_EXCL``; another run's partial
+file is never opened), and a ``unique`` log (the default names under ``runs/``) is
+moved into place with a hard link that fails rather than replace another run's log,
+taking the next free name ``<stem>-2.mcap``, ``-3`` ... instead. Signals: SIGINT and
+SIGTERM are held back while a record or the summary is being written, so an interrupt
+never leaves a half-written record behind.
 """
 
 from __future__ import annotations
@@ -17,9 +23,11 @@ import json
 import os
 import platform
 import shlex
+import signal
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -45,9 +53,76 @@ def package_version() -> str:
         return "unknown"
 
 
-def partial_path(path: Path) -> Path:
-    """Where the log of ``path`` lives until it is complete: ``<stem>.partial.mcap``."""
-    return path.with_name(f"{path.stem}.partial{path.suffix or '.mcap'}")
+def partial_path(path: Path, n: int = 1) -> Path:
+    """Where the log of ``path`` lives until it is complete: ``<stem>.partial.mcap``.
+
+    ``n > 1`` gives the names used when that one is taken: ``<stem>.partial-<n>.mcap``.
+    """
+    tag = "partial" if n == 1 else f"partial-{n}"
+    return path.with_name(f"{path.stem}.{tag}{path.suffix or '.mcap'}")
+
+
+def numbered_path(path: Path, n: int) -> Path:
+    """``path`` for ``n == 1``, else ``<stem>-<n><suffix>`` beside it."""
+    return path if n == 1 else path.with_name(f"{path.stem}-{n}{path.suffix}")
+
+
+_HELD_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+@contextmanager
+def signals_held() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back in this thread until the block ends (POSIX).
+
+    A signal that arrives meanwhile is delivered (and its Python handler runs) right
+    after the block, so a record is either written whole or not at all.
+    """
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not (
+        threading.main_thread()
+    ):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _create_exclusive(path: Path) -> Any:
+    """Open a new file at ``path`` for writing; ``FileExistsError`` if one is there."""
+    return open(path, "xb")  # O_CREAT | O_EXCL
+
+
+def _link_into_place(src: Path, dst: Path) -> None:
+    """Give ``src``'s file the name ``dst`` without ever replacing a file at ``dst``.
+
+    ``FileExistsError`` when ``dst`` exists. Filesystems without hard links fall back
+    to a rename after an existence check.
+    """
+    try:
+        os.link(src, dst)
+    except FileExistsError:
+        raise
+    except OSError:
+        if dst.exists():
+            raise FileExistsError(dst) from None
+        os.replace(src, dst)
+        return
+    src.unlink()
+
+
+def _fsync_dir(directory: Path) -> None:
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 class RunLog:
@@ -69,6 +144,11 @@ class RunLog:
         Longest time in seconds a written record stays buffered in memory.
     chunk_size : int
         MCAP chunk size in bytes (a chunk is also closed at every flush).
+    unique : bool
+        ``path`` is a name to start from, not a promise: when it (or its partial
+        file) is taken by another run, the log goes to ``<stem>-2.mcap``, ``-3`` ...,
+        and it never replaces an existing file (:attr:`path` says where it went).
+        Without it, the finished log replaces a file at ``path``.
 
     Examples
     --------
@@ -86,16 +166,18 @@ class RunLog:
         seed: int | None,
         flush_interval: float = 0.5,
         chunk_size: int = 4 * 1024 * 1024,
+        unique: bool = False,
     ) -> None:
         from mcap.writer import CompressionType
         from mcap_ros2.writer import Writer
 
         if flush_interval <= 0:
             raise ValueError(f"flush_interval must be > 0 s, got {flush_interval}")
-        self.path = Path(path)
-        self.partial_path = partial_path(self.path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.partial_path, "wb")  # closed in close()
+        self._unique = bool(unique)
+        self._requested = Path(path)
+        self._requested.parent.mkdir(parents=True, exist_ok=True)
+        self._n = 1
+        self.path, self.partial_path, self._file = self._claim()  # closed in close()
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._mcap = self._writer._writer  # the underlying mcap.writer.Writer
         self._finalize_chunk = getattr(self._mcap, "_Writer__finalize_chunk", None)
@@ -130,10 +212,42 @@ class RunLog:
         self._thread = threading.Thread(target=self._flush_loop, name="runlog-flush", daemon=True)
         self._thread.start()
 
+    def _claim(self) -> tuple[Path, Path, Any]:
+        """Create this run's partial file exclusively; ``(final, partial, file)``."""
+        while True:
+            if self._unique:
+                final = numbered_path(self._requested, self._n)
+                partial = partial_path(final)
+            else:
+                final, partial = self._requested, partial_path(self._requested, self._n)
+            try:
+                file = _create_exclusive(partial)
+            except FileExistsError:
+                self._n += 1
+                continue
+            if self._unique and final.exists():  # a finished run has the name
+                file.close()
+                partial.unlink()
+                self._n += 1
+                continue
+            return final, partial, file
+
+    def _move_into_place(self) -> None:
+        if not self._unique:
+            os.replace(self.partial_path, self.path)
+            return
+        while True:
+            try:
+                _link_into_place(self.partial_path, self.path)
+                return
+            except FileExistsError:  # taken meanwhile (another run's --log)
+                self._n += 1
+                self.path = numbered_path(self._requested, self._n)
+
     # -- Observer -----------------------------------------------------------------
     def __call__(self, record: Record) -> None:
         """Write one record (its messages, all stamped with the record's run time)."""
-        with self._lock:
+        with signals_held(), self._lock:
             if self._closed:
                 raise ValueError(f"run log {self.path} is closed")
             t, messages = messages_from_record(record, self._clock)
@@ -197,7 +311,7 @@ class RunLog:
             self(EventRecord(stamp=stamp, kind="run_end", text=text, level="error"))
         self._stop.set()
         self._thread.join()
-        with self._lock:
+        with signals_held(), self._lock:
             self._closed = True
             self._writer.add_metadata(
                 END_METADATA,
@@ -211,7 +325,8 @@ class RunLog:
             self._file.flush()
             os.fsync(self._file.fileno())
             self._file.close()
-            os.replace(self.partial_path, self.path)
+            self._move_into_place()
+            _fsync_dir(self.path.parent)
         return self.path
 
     def __enter__(self) -> RunLog:

@@ -368,22 +368,52 @@ def recording(run: RunData) -> Any:
     return rr.RecordingStream(APPLICATION_ID, recording_id=name)
 
 
+def prepare_rrd(out: str | os.PathLike[str]) -> Path:
+    """Create a new, empty temporary file beside ``out`` and return its path.
+
+    This checks the destination before any work: ``OSError`` naming ``out`` when the
+    directory cannot be made or written, or ``out`` is a directory. The caller
+    replaces ``out`` with the temporary file when it is complete.
+    """
+    import tempfile
+
+    out = Path(out)
+    if out.is_dir():
+        raise IsADirectoryError(f"--save {out} is a directory; give a file name ending in .rrd")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise OSError(f"cannot write {out}: {exc.strerror or exc}") from exc
+    os.close(fd)
+    return Path(tmp)
+
+
 def save_rrd(
     path: str | os.PathLike[str],
     out: str | os.PathLike[str],
     *,
     seek: str | None = None,
 ) -> RunData:
-    """Replay the log at ``path`` into the ``.rrd`` file ``out`` (atomic); returns the run."""
-    run = load_run(path)
-    where = parse_seek(seek, run) if seek else None
+    """Replay the log at ``path`` into the ``.rrd`` file ``out`` (atomic); returns the run.
+
+    The destination is checked first (:func:`prepare_rrd`); a failure to write inside
+    rerun is an ``OSError`` naming ``out``, and leaves no temporary file behind.
+    """
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    rec = recording(run)
-    rec.save(tmp, default_blueprint=blueprint(run, where))
-    log_run(run, rec)
-    rec.flush()
-    rec.disconnect()
-    os.replace(tmp, out)
+    tmp = prepare_rrd(out)
+    try:
+        run = load_run(path)
+        where = parse_seek(seek, run) if seek else None
+        rec = recording(run)
+        try:
+            rec.save(tmp, default_blueprint=blueprint(run, where))
+            log_run(run, rec)
+            rec.flush()
+            rec.disconnect()
+        except RuntimeError as exc:  # rerun's own I/O errors
+            raise OSError(f"cannot write {out}: {exc}") from exc
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
     return run
