@@ -153,7 +153,7 @@ def test_bad_input_one_line_errors(capsys, tmp_path: Path, panoramas) -> None:
     cases.append(([cur, home, "--camera", str(bad)], "camera_matrix is missing"))
     text = tmp_path / "text.png"
     text.write_text("not an image")
-    cases.append(([str(text), home, "--camera", "equirect"], "not an image OpenCV can read"))
+    cases.append(([str(text), home, "--camera", "equirect"], "text.png is not an image"))
     for argv, message in cases:
         assert main(["homing-vector", *argv]) == 2
         err = capsys.readouterr().err

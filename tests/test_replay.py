@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import os
 import re
+import signal
 import subprocess
 import sys
+import time
 from collections import defaultdict
 from pathlib import Path
 
@@ -127,3 +130,96 @@ def test_load_run_gathers_world_trials_and_layout_facts(tmp_path: Path) -> None:
     assert run.has_images and run.has_map and run.has_homing and run.has_keyframes
     assert run.dim == 2 and run.scale == pytest.approx(4.0, abs=0.1)
     assert run.info["command"] == "follow" and not run.truncated
+
+
+def test_magic_then_garbage_is_an_error_not_an_empty_replay(tmp_path: Path, capsys) -> None:
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"\x89MCAP0\r\n" + np.random.default_rng(0).bytes(100_000))
+    out = tmp_path / "x.rrd"
+    assert main(["replay", str(junk), "--save", str(out)]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith(f"topo-nav: error: {junk}: not a readable MCAP file")
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["junk.mcap"]
+
+
+def test_seek_past_the_end_and_bad_ports_are_refused(tmp_path: Path, capsys) -> None:
+    log = write_log(tmp_path / "run.mcap", cycles=10, trials=1)
+    run = load_run(log)
+    for spec, message in [
+        ("10", r"past the end of the log \(cycles 0 to 9\)"),
+        ("999999", "past the end"),
+        ("1e6s", "past the end"),
+        ("nans", "finite number of seconds"),
+        ("inf", "whole number"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            parse_seek(spec, run)
+    assert main(["replay", str(log), "--save", str(tmp_path / "x.rrd"), "--seek", "999999"]) == 2
+    assert "past the end" in capsys.readouterr().err
+    for port in ("70000", "-1", "http"):
+        with pytest.raises(SystemExit) as stop:
+            main(["replay", str(log), "--serve", "--port", port])
+        assert stop.value.code == 2
+        assert "argument --port" in capsys.readouterr().err
+
+
+def test_an_unwritable_destination_is_checked_before_the_replay(tmp_path: Path, capsys) -> None:
+    log = write_log(tmp_path / "run.mcap", cycles=3, trials=1)
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    assert main(["replay", str(log), "--save", str(afile / "x.rrd")]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith(f"topo-nav: error: cannot write {afile / 'x.rrd'}")
+    (tmp_path / "d.rrd").mkdir()
+    assert main(["replay", str(log), "--save", str(tmp_path / "d.rrd")]) == 2
+    assert "is a directory" in capsys.readouterr().err
+
+
+def test_stale_replay_dirs_of_killed_runs_are_removed(tmp_path: Path) -> None:
+    from topo_nav.commands.replay import TMP_PREFIX, remove_stale_replay_dirs
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], text=True,
+                          capture_output=True, check=True).stdout.strip()  # fmt: skip
+    stale, live, other = tmp_path / f"{TMP_PREFIX}a", tmp_path / f"{TMP_PREFIX}b", tmp_path / "c"
+    for d, pid in ((stale, dead), (live, str(os.getpid())), (other, dead)):
+        d.mkdir()
+        (d / "pid").write_text(pid)
+    assert remove_stale_replay_dirs(tmp_path) == [stale]
+    assert not stale.exists() and live.exists() and other.exists()
+
+
+def _children(pid: int) -> list[int]:
+    path = Path(f"/proc/{pid}/task/{pid}/children")
+    return [int(p) for p in path.read_text().split()] if path.exists() else []
+
+
+@needs_rerun
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_a_stopped_serve_takes_its_viewer_and_temp_dir_along(sig, tmp_path: Path) -> None:
+    log = write_log(tmp_path / "run.mcap", cycles=3, trials=1)
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "topo_nav", "replay", str(log), "--serve"],
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "TMPDIR": str(tmp)},
+        cwd=Path(__file__).resolve().parent.parent,
+    )
+    assert proc.stderr is not None
+    assert "serving" in proc.stderr.readline()
+    deadline = time.monotonic() + 20
+    while not (viewers := _children(proc.pid)):
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    assert len(list(tmp.iterdir())) == 1
+    proc.send_signal(sig)
+    proc.wait(timeout=30)
+    assert proc.returncode == (143 if sig == signal.SIGTERM else -9)
+    deadline = time.monotonic() + 10
+    while Path(f"/proc/{viewers[0]}").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not Path(f"/proc/{viewers[0]}").exists()  # the viewer died with us
+    if sig == signal.SIGTERM:
+        assert list(tmp.iterdir()) == []

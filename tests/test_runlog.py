@@ -307,3 +307,101 @@ def test_the_fast_encoder_gives_mcap_ros2s_bytes_for_every_message() -> None:
             assert encode(datatype, msg) == reference(_plain(msg)), datatype
             seen.add(datatype)
     assert len(seen) == 12  # PoseStamped serves two topics
+
+
+RACER = """
+import argparse, os, sys, time
+import numpy as np
+from topo_nav.records import EventRecord
+from topo_nav.runlog import add_log_arguments, open_run_log
+from topo_nav.runlog._synthetic import synthetic_records
+i, start = int(sys.argv[1]), float(sys.argv[2])
+parser = argparse.ArgumentParser()
+add_log_arguments(parser)
+args = parser.parse_args([])
+records = list(synthetic_records(20, np.random.default_rng(i), image=False))
+while time.time() < start:
+    time.sleep(0.001)
+with open_run_log(args, "sim homing", {"child": i}, i) as observer:
+    for r in records:
+        observer(r)
+    observer(EventRecord(99.0, "info", f"child {i}"))
+print(observer.path)
+"""
+
+
+def test_runs_started_together_get_distinct_complete_logs(tmp_path: Path) -> None:
+    """8 processes open the default log in the same instant (same second, same name)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    start = time.time() + 3.0
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", RACER, str(i), str(start)],
+            cwd=tmp_path,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)},
+        )
+        for i in range(8)
+    ]
+    paths = {}
+    for i, proc in enumerate(procs):
+        out, err = proc.communicate(timeout=60)
+        assert proc.returncode == 0, err
+        paths[i] = tmp_path / out.strip()
+    assert len(set(paths.values())) == 8
+    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == sorted(
+        p.name for p in paths.values()
+    )  # no partial file left, nothing else
+    for i, path in paths.items():
+        with open(path, "rb") as f:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            texts = [m.msg for *_, m in reader.iter_decoded_messages(topics=["/rosout"])]
+            meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        assert texts[-1].endswith(f"child {i}") and not any("child" in t for t in texts[:-1])
+        assert json.loads(meta["topo_nav.run"]["config"]) == {"child": i}
+        assert meta["topo_nav.end"]["status"] == "ok"
+
+
+def test_a_unique_log_never_replaces_another_runs_file(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    first = RunLog(path, command="x", argv=[], config={}, seed=1, unique=True)
+    second = RunLog(path, command="x", argv=[], config={}, seed=2, unique=True)
+    assert first.partial_path != second.partial_path  # exclusive partial files
+    path.write_bytes(b"another run's --log")  # the name is taken while they run
+    assert first.close() == tmp_path / "run-2.mcap"
+    assert second.close() == tmp_path / "run-3.mcap"
+    assert path.read_bytes() == b"another run's --log"
+    assert _seed(tmp_path / "run-3.mcap") == 2 and _seed(tmp_path / "run-2.mcap") == 1
+    third = RunLog(path, command="x", argv=[], config={}, seed=3)  # explicit --log
+    assert third.close() == path and _seed(path) == 3
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run-2.mcap", "run-3.mcap", "run.mcap"]
+
+
+def _seed(path: Path) -> int | None:
+    reader = read_run_log(path)
+    list(reader)
+    return reader.run_info["seed"]
+
+
+def test_a_run_that_fails_before_its_first_record_leaves_no_log(
+    tmp_path: Path, monkeypatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    parser = argparse.ArgumentParser()
+    add_log_arguments(parser)
+    with pytest.raises(ValueError, match="bad flag"):
+        with open_run_log(parser.parse_args([]), "sim homing", {}, 1) as observer:
+            assert observer.path is None
+            raise ValueError("bad flag")
+    assert not (tmp_path / "runs").exists()
+    with pytest.raises(InputError, match="is a directory"):
+        with open_run_log(parser.parse_args(["--log", str(tmp_path)]), "x", {}, 1):
+            pass
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(InputError, match="is not a directory"):
+        with open_run_log(parser.parse_args(["--log", "afile/sub/x.mcap"]), "x", {}, 1):
+            pass

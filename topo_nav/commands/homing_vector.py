@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -62,14 +61,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def read_image(path: str) -> np.ndarray:
     """A colour image (BGR uint8); ``InputError`` naming the file when it cannot be read."""
-    import cv2
+    from ..io.images import read_image as read_checked
 
-    if not Path(path).is_file():
-        raise InputError(f"image {path} not found")
-    img = cv2.imread(path, cv2.IMREAD_COLOR)
-    if img is None:
-        raise InputError(f"image {path} is not an image OpenCV can read")
-    return img
+    return read_checked(path)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,0 +1,158 @@
+"""The CLI's error contract: one line and exit 2 for bad input, exit 1 for a bug,
+130/143 after the run log is closed, no log for a run its flags reject."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from topo_nav import cli
+from topo_nav.cli import main, report
+from topo_nav.commands import replay as replay_command
+from topo_nav.errors import InputError
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def lines(text: str) -> list[str]:
+    return [line for line in text.strip().splitlines() if line]
+
+
+def test_version_and_verbose_after_the_subcommand(capsys) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(["--version"])
+    assert stop.value.code == 0 and capsys.readouterr().out.startswith("topo-nav ")
+    args = cli.build_parser().parse_args(["sim", "homing", "--trials", "1", "-v"])
+    assert args.verbose is True
+    args = cli.build_parser().parse_args(["-v", "sim", "homing"])
+    assert args.verbose is True  # a subcommand without -v keeps the one given before it
+    assert cli.build_parser().parse_args(["sim", "homing"]).verbose is False
+
+
+@pytest.mark.parametrize(
+    ("exc", "code", "start"),
+    [
+        (InputError("bad flag"), 2, "topo-nav: error: bad flag"),
+        (FileNotFoundError(2, "No such file", "x"), 2, "topo-nav: error: [Errno 2]"),
+        (MemoryError("Unable to allocate 18.6 GiB"), 2, "topo-nav: error: the input is too large"),
+        (RecursionError("maximum recursion depth"), 2, "topo-nav: error: the input is nested"),
+        (TypeError("object of type 'int' has no len()"), 1, "topo-nav: internal error: TypeError"),
+        (AttributeError("'str' object"), 1, "topo-nav: internal error: AttributeError"),
+        (IndexError("index 0 is out of bounds"), 1, "topo-nav: internal error: IndexError"),
+        (RuntimeError("Failed to create file"), 1, "topo-nav: internal error: RuntimeError"),
+    ],
+)
+def test_every_error_is_one_line_with_its_exit_code(exc, code, start, capsys) -> None:
+    assert report(exc, verbose=False) == code
+    (line,) = lines(capsys.readouterr().err)
+    assert line.startswith(start)
+    if code == 1:
+        assert "this is a bug" in line and "--verbose" in line
+
+
+def test_opencv_errors_input_decoding_is_exit_2_the_rest_internal(capsys) -> None:
+    with pytest.raises(cv2.error) as writer:
+        cv2.imwrite("x.xyz", np.zeros((4, 4), np.uint8))
+    assert report(writer.value, verbose=False) == 2
+    (line,) = lines(capsys.readouterr().err)
+    assert line.startswith("topo-nav: error: OpenCV: ") and "writer" in line
+    with pytest.raises(cv2.error) as resize:
+        cv2.resize(np.zeros((1, 1), np.uint8), (0, 0), fx=0.0, fy=0.0)
+    assert report(resize.value, verbose=False) == 1
+    (line,) = lines(capsys.readouterr().err)
+    assert line.startswith("topo-nav: internal error: cv2.error: ")
+
+
+def test_an_internal_error_is_one_line_and_verbose_prints_the_traceback(
+    monkeypatch, tmp_path: Path, capsys
+) -> None:
+    def broken(args: object) -> int:
+        return {}["missing"]  # a bug: KeyError
+
+    monkeypatch.setattr(replay_command, "run", broken)
+    log = tmp_path / "x.mcap"
+    assert main(["replay", str(log)]) == 1
+    (line,) = lines(capsys.readouterr().err)
+    assert line.startswith("topo-nav: internal error: KeyError: 'missing' (this is a bug")
+    assert main(["replay", str(log), "--verbose"]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback (most recent call last)" in err and "broken" in err
+    assert lines(err)[-1].startswith("topo-nav: internal error: KeyError")
+
+
+def test_a_run_rejected_for_its_flags_writes_no_log(monkeypatch, tmp_path: Path, capsys) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["sim", "homing", "--trials", "-1"]) == 2
+    expected = "topo-nav: error: --trials must be at least 1, got -1"
+    assert lines(capsys.readouterr().err) == [expected]
+    assert not (tmp_path / "runs").exists()
+    (tmp_path / "adir").mkdir()
+    started = time.monotonic()
+    assert main(["sim", "homing", "--trials", "500", "--log", "adir"]) == 2
+    assert time.monotonic() - started < 2.0  # refused before the 500 trials ran
+    (line,) = lines(capsys.readouterr().err)
+    assert line.startswith("topo-nav: error: --log adir is a directory")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["adir"]
+
+
+SIM = [sys.executable, "-m", "topo_nav", "sim", "homing", "--trials", "100000", "--iterations", "5"]
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_closes_the_log_then_exits_143_or_130(sig, code, tmp_path: Path) -> None:
+    from mcap.reader import make_reader
+
+    log = tmp_path / "run.mcap"
+    proc = subprocess.Popen(
+        [*SIM, "--log", str(log)], cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL
+    )
+    partial = tmp_path / "run.partial.mcap"
+    deadline = time.monotonic() + 30
+    while not (partial.exists() and partial.stat().st_size > 20_000):
+        assert time.monotonic() < deadline and proc.poll() is None
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == code
+    assert "Traceback" not in err.decode() and len(lines(err.decode())) == 1
+    assert log.exists() and not partial.exists()
+    with open(log, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics.message_count > 0
+        assert sum(1 for _ in reader.iter_messages()) == summary.statistics.message_count
+        (end,) = [m for m in reader.iter_metadata() if m.name == "topo_nav.end"]
+    assert end.metadata["status"] == "error"
+
+
+def test_the_audit_cases_of_the_cli_get_one_line(tmp_path: Path) -> None:
+    """Image too small for ORB, a decompression bomb, -v after the subcommand."""
+    row = tmp_path / "row.png"
+    cv2.imwrite(str(row), np.zeros((1, 512, 3), np.uint8))
+    bomb = tmp_path / "bomb.png"
+    cv2.imwrite(str(bomb), np.zeros((8000, 8000), np.uint8))
+    env = {**os.environ, "TOPO_NAV_MAX_PIXELS": "1000000"}
+    cases = [
+        (["homing-vector", str(row), str(row), "--camera", "equirect"], "at least 16x16"),
+        (["homing-vector", str(bomb), str(bomb), "--camera", "equirect"], "TOPO_NAV_MAX_PIXELS"),
+    ]
+    for argv, needle in cases:
+        out = subprocess.run(
+            [sys.executable, "-m", "topo_nav", *argv, "-v"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=60,
+        )
+        assert out.returncode == 2, out.stderr
+        assert lines(out.stderr)[-1].startswith("topo-nav: error: image ")
+        assert needle in out.stderr
