@@ -27,8 +27,8 @@ DEFAULT_MAX_PIXELS = 50_000_000
 MAX_PIXELS_ENV = "TOPO_NAV_MAX_PIXELS"
 #: Smallest image side, in pixels (ORB's image pyramid fails on a side of 1).
 MIN_SIDE = 16
-#: Bytes read to find the size (a JPEG's SOF can follow large EXIF/ICC segments).
-HEADER_BYTES = 1 << 20
+#: Largest file per allowed pixel (16-bit RGBA stored raw is 8 bytes a pixel).
+MAX_BYTES_PER_PIXEL = 8
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 # JPEG start-of-frame markers (every SOFn but DHT C4, JPG C8 and DAC CC).
@@ -144,8 +144,8 @@ def _webp_size(head: bytes) -> tuple[int, int] | None:
 def image_size(head: bytes, where: str) -> tuple[int, int]:
     """``(width, height)`` from the first bytes of an encoded image; ``InputError``.
 
-    ``head`` is the start of the file (up to :data:`HEADER_BYTES`); ``where`` names
-    it in errors.
+    ``head`` is the file's bytes (its start is enough for every format but TIFF,
+    whose directory may follow the pixels); ``where`` names it in errors.
     """
     if head.startswith(PNG_MAGIC):
         size, kind = _png_size(head), "PNG"
@@ -201,7 +201,7 @@ def decode_image(
     """
     import cv2
 
-    width, height = image_size(bytes(data[:HEADER_BYTES]), where)
+    width, height = image_size(bytes(data), where)
     check_size(width, height, where, max_pixels)
     flags = cv2.IMREAD_GRAYSCALE if grey else cv2.IMREAD_COLOR
     try:
@@ -227,14 +227,17 @@ def read_image(
     p = Path(path)
     if p.is_dir():
         raise InputError(f"image {p} is a directory, not an image file")
+    limit = globals()["max_pixels"]() if max_pixels is None else int(max_pixels)
     try:
-        with open(p, "rb") as f:
-            head = f.read(HEADER_BYTES)
-            width, height = image_size(head, str(p))
-            check_size(width, height, str(p), max_pixels)
-            data = head + f.read()
+        size = p.stat().st_size
+        if size > MAX_BYTES_PER_PIXEL * limit:
+            raise InputError(
+                f"image {p}: the file is {size} bytes, too large for the limit of {limit} "
+                f"pixels (raise it with {MAX_PIXELS_ENV}=N)"
+            )
+        data = p.read_bytes()
     except FileNotFoundError:
         raise InputError(f"image {p} not found") from None
     except OSError as exc:
         raise InputError(f"image {p}: cannot read it ({exc.strerror or exc})") from None
-    return decode_image(data, str(p), max_pixels, grey)
+    return decode_image(data, str(p), limit, grey)
