@@ -156,3 +156,28 @@ def test_the_audit_cases_of_the_cli_get_one_line(tmp_path: Path) -> None:
         assert out.returncode == 2, out.stderr
         assert lines(out.stderr)[-1].startswith("topo-nav: error: image ")
         assert needle in out.stderr
+
+
+def test_json_output_is_strict_json_without_nan(monkeypatch, capsys) -> None:
+    import json
+
+    from topo_nav.commands import sim
+    from topo_nav.commands._json import dumps_json
+
+    def strict(text: str) -> object:
+        def refuse(name: str) -> None:
+            raise AssertionError(f"{name} in --json output")
+
+        return json.loads(text, parse_constant=refuse)
+
+    values = {
+        "a": float("nan"),
+        "b": [np.float32("inf"), np.int64(3)],
+        "c": np.array([1.0, -np.inf]),
+    }
+    assert strict(dumps_json(values)) == {"a": None, "b": [None, 3], "c": [1.0, None]}
+    summary = {"success_rate": 1.0, "median_error": float("nan"), "worst": np.float64("inf")}
+    monkeypatch.setattr(sim, "run_landmark_homing", lambda args, observer: summary)
+    assert main(["sim", "homing", "--json", "--no-log"]) == 0
+    out = strict(capsys.readouterr().out)
+    assert out == {"success_rate": 1.0, "median_error": None, "worst": None}

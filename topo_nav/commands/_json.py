@@ -15,18 +15,15 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import IO, Any
 
-import numpy as np
-
 
 def finite_or_none(value: Any) -> Any:
     """``value`` with every non-finite float (also inside dicts, lists, arrays) as ``None``."""
-    if isinstance(value, bool | None | str | int) and not isinstance(value, np.generic):
+    if isinstance(value, bool | None | str | int):
         return value
     if isinstance(value, float):
         return value if math.isfinite(value) else None
-    if isinstance(value, np.generic):
-        return finite_or_none(value.item())
-    if isinstance(value, np.ndarray):
+    np = sys.modules.get("numpy")  # numpy values exist only if numpy was imported
+    if np is not None and isinstance(value, np.generic | np.ndarray):
         return finite_or_none(value.tolist())
     if isinstance(value, Mapping):
         return {str(k): finite_or_none(v) for k, v in value.items()}

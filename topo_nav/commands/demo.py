@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
+
+from ._json import dumps_json
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -52,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
         argv=sys.argv,
     )
     if args.json:
-        print(json.dumps(summary))
+        print(dumps_json(summary))
     else:
         print(demo_text(summary))
     return 0 if summary["success"] else 1

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
@@ -11,6 +10,7 @@ from ..errors import InputError
 from ..runlog import add_log_arguments, open_run_log
 from ..sim.floorplan import PRESETS
 from ..vision.direction import METHODS as DIRECTION_METHODS
+from ._json import dumps_json
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     if log_path is not None:
         out["log"] = str(log_path)
     if args.json:
-        print(json.dumps(out))
+        print(dumps_json(out))
     else:
         print(summary_text(out))
     return 0 if out["success"] else 1

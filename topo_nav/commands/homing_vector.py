@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 import numpy as np
 
 from ..errors import InputError
+from ._json import dumps_json
 
 #: ``auto`` and :data:`topo_nav.vision.direction.METHODS` (spelled out: ``--help`` must
 #: not import OpenCV; a test checks that the two agree).
@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
         inliers, at_home = est.inliers, est.at_home
     if args.json:
         print(
-            json.dumps(
+            dumps_json(
                 {
                     "vector": vector,
                     "at_home": at_home,

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
 from ..sim.floorplan import PRESETS
+from ._json import dumps_json
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     out = {k: v for k, v in results[0].items() if k != "image"}
     out["images"] = results
     if args.json:
-        print(json.dumps(out))
+        print(dumps_json(out))
         return 0
     for r in results:
         if r["in_map"]:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 from dataclasses import asdict, replace
@@ -12,6 +11,7 @@ from typing import Any
 
 from ..errors import InputError
 from ..sim.floorplan import PRESETS
+from ._json import dumps_json
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -132,7 +132,7 @@ def run_build(args: argparse.Namespace) -> int:
         "frames": builder.frames,
     }
     if args.json:
-        print(json.dumps(result))
+        print(dumps_json(result))
     else:
         print(
             f"map {result['map']}: {result['nodes']} nodes, {result['edges']} edges "
@@ -168,7 +168,7 @@ def run_info(args: argparse.Namespace) -> int:
     """Run ``map info``."""
     info = map_info(args.map)
     if args.json:
-        print(json.dumps(info))
+        print(dumps_json(info))
         return 0
     cam = info["camera"]
     f = info["features_per_node"]

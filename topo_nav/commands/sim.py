@@ -8,12 +8,12 @@ Both print the same summary (:func:`topo_nav.sim.trials.summarise_trials`).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from typing import Any
 
 from .. import records
 from ..core.bearings import MIN_LANDMARKS
+from ._json import dumps_json
 
 LANDMARK_WORLDS = {"paper2d": 2, "paper3d": 3}
 VISION_WORLDS = ("room", "apartment")
@@ -94,7 +94,7 @@ def run(args: argparse.Namespace, observer: records.Observer = records.ignore) -
         else:
             summary = run_landmark_homing(args, observer)
     if args.json:
-        print(json.dumps(summary))
+        print(dumps_json(summary))
     else:
         from ..sim.trials import format_table
 

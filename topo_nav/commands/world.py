@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 
 from ..sim.floorplan import PRESETS, make_world
+from ._json import dumps_json
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     info = world.info()
     if args.json:
-        print(json.dumps(info))
+        print(dumps_json(info))
         return 0
     sx, sy, sz = info["size_m"]
     print(
