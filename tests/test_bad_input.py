@@ -85,7 +85,7 @@ def test_tiny_missing_damaged_and_non_images_get_one_line_errors(tmp_path: Path)
     cases = {
         "row.png": "is 512x1: images must be at least 16x16",
         "cut.png": "PNG header is damaged or cut off",
-        "trunc.png": "damaged: OpenCV cannot decode it",
+        "trunc.png": "is cut off",
         "text.png": "is not an image this reads",
         "empty.png": "is empty",
         "adir.png": "is a directory",

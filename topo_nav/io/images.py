@@ -168,6 +168,17 @@ def image_size(head: bytes, where: str) -> tuple[int, int]:
     return size
 
 
+def png_is_whole(data: bytes) -> bool:
+    """Whether a PNG's chunks run to its ``IEND`` chunk (a cut file does not)."""
+    i = len(PNG_MAGIC)
+    while i + 8 <= len(data):
+        length = int.from_bytes(data[i : i + 4], "big")
+        if data[i + 4 : i + 8] == b"IEND":
+            return True
+        i += 12 + length
+    return False
+
+
 def check_size(width: int, height: int, where: str, limit: int | None = None) -> None:
     """``InputError`` unless ``MIN_SIDE <= width, height`` and ``width * height <= limit``."""
     limit = max_pixels() if limit is None else int(limit)
@@ -203,6 +214,8 @@ def decode_image(
 
     width, height = image_size(bytes(data), where)
     check_size(width, height, where, max_pixels)
+    if data[: len(PNG_MAGIC)] == PNG_MAGIC and not png_is_whole(bytes(data)):
+        raise InputError(f"image {where} is cut off: the PNG ends before its last chunk")
     flags = cv2.IMREAD_GRAYSCALE if grey else cv2.IMREAD_COLOR
     try:
         img = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
