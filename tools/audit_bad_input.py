@@ -49,6 +49,9 @@ AM = ROOT / "maps" / "apartment"
 DS = ROOT / "datasets" / "apartment_seq"
 TUM = Path("/work/shared/data/tum-fr3-long-office")
 OK, POOR, DEFECT, MINOR, SKIPPED = "ok", "ok (poor msg)", "defect", "defect (minor)", "skipped"
+#: Address-space limit of every run (like the audit's ``ulimit -v``): a run that would
+#: allocate tens of GB fails fast with MemoryError instead of swapping or being killed.
+MEMORY_LIMIT = 4 << 30
 
 
 @dataclass
@@ -87,6 +90,12 @@ class Result:
 # -- running --------------------------------------------------------------------------
 
 
+def _limit_memory() -> None:
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT, MEMORY_LIMIT))
+
+
 def topo_nav(
     argv: list[str], cwd: Path, timeout: float, env: dict[str, str] | None = None
 ) -> Result:
@@ -101,6 +110,7 @@ def topo_nav(
             capture_output=True,
             text=True,
             timeout=timeout,
+            preexec_fn=_limit_memory,
         )
     except subprocess.TimeoutExpired as exc:
         out = exc.stdout.decode() if isinstance(exc.stdout, bytes) else exc.stdout or ""
@@ -141,6 +151,8 @@ def classify(case: Case, r: Result) -> tuple[str, str]:
         return DEFECT, f"valid input refused (exit {r.code})"
     if r.code == 0:
         return MINOR, "bad input accepted (exit 0)"
+    if "too large for this machine's memory" in r.err:
+        return MINOR, "refused only when memory ran out: no bound checked before allocating"
     if r.code != 2:
         return MINOR, f"exit {r.code}, not 2"
     errors = [line for line in lines if "topo-nav: error:" in line or ": error:" in line]
@@ -295,6 +307,7 @@ def make_image_dirs(d: Path, img: dict[str, Path]) -> dict[str, Path]:
         "mixedsizes": ["other.png"],
         "tiny": ["one.png"],
         "bomb": ["bomb.png"],
+        "six": [],
     }.items():
         p = d / name
         p.mkdir()
@@ -635,7 +648,7 @@ def cases(work: Path) -> list[Case]:
     for name in ("nope.png", "adir.png", "empty.png", "garbage.png", "trunc.png", "one.png",
                  "row.png", "bomb.png"):  # fmt: skip
         add(f"loc-{name.split('.')[0]}", f"image {name}", [*lo, fx / name, "--json"], names=name,
-            timeout=60)  # fmt: skip
+            timeout=30)  # fmt: skip
     add("loc-other", "640x480 image vs 512x256 map", [*lo, img["other.png"]], names="other.png")
     for at in ("a,b,c", "nan,0,0", "inf,0,0", "1,2", ""):
         add(f"loc-at-{at or 'empty'}", f"--at {at!r}",
@@ -725,9 +738,12 @@ def cases(work: Path) -> list[Case]:
     add("mb-nocam", "--images without --camera", [*mb, *dsimg, "--out", out / "x", "--no-log"],
         names="--camera")  # fmt: skip
     for name, path in dirs.items():
+        if name == "six":  # the good folder the --out cases build from
+            continue
         add(f"mb-img-{name}", f"--images dir: {name}",
             [*mb, "--images", path, "--camera", "equirect", "--out", out / f"x{name}",
-             "--no-log"], names=name if name in ("empty",) else None, timeout=90)  # fmt: skip
+             "--no-log"], names=name if name in ("empty",) else None,
+            timeout=30 if name == "bomb" else 90)  # fmt: skip
     add("mb-img-tiny11", "1x1 images, camera equirect:1x1",
         [*mb, "--images", dirs["tiny"], "--camera", "equirect:1x1", "--out", out / "x",
          "--no-log"], names="1x1")  # fmt: skip
@@ -745,23 +761,20 @@ def cases(work: Path) -> list[Case]:
         [*mb, "--world", "room", "--camera", "equirect:1x1", "--out", out / "x", "--no-log"],
         names="1x1")  # fmt: skip
     (work / "afile").write_text("x")
-    add(
-        "mb-out-underfile",
-        "--out under a regular file",
-        [*mb, *dsimg, *dscam, "--out", work / "afile" / "map", "--no-log"],
-        names="afile",
-    )
+    six = ["--images", dirs["six"], *dscam]
+    add("mb-out-underfile", "--out under a regular file",
+        [*mb, *six, "--out", work / "afile" / "map", "--no-log"], names="afile")  # fmt: skip
     precious = work / "precious"
     precious.mkdir()
     (precious / "notes.txt").write_text("important\n")
     add("mb-out-nonmap", "--out onto a directory holding user files",
-        [*mb, *dsimg, *dscam, "--out", precious, "--no-log", "--json"], names="precious",
+        [*mb, *six, "--out", precious, "--no-log", "--json"], names="precious",
         check=lambda c, r: None if (precious / "notes.txt").exists()
         else (DEFECT, "user file deleted"))  # fmt: skip
     add(
         "mb-log-dir",
         "--log is an existing directory",
-        [*mb, *dsimg, *dscam, "--out", out / "ld", "--log", fx / "adir.png"],
+        [*mb, *six, "--out", out / "ld", "--log", fx / "adir.png"],
         names="adir.png",
     )
 
