@@ -822,8 +822,10 @@ def cases(work: Path) -> list[Case]:
 
     # corrupt maps
     for name, path in maps.items():
+        random = name.startswith("mut")  # a random byte edit may leave a valid map
         add(f"mi-{name}", f"map info on corrupt map {name}", ["map", "info", path, "--json"],
-            names=name, check=unchanged(path / "map.json"))  # fmt: skip
+            names=name, check=unchanged(path / "map.json"), expect="ok" if random else "error",
+            codes=(0, 2))  # fmt: skip
     for name in ("index_str", "pose_int", "camera_empty", "json_deep", "npz_garbage"):
         add(f"ml-{name}", f"localise --world on corrupt map {name}",
             ["localise", "--map", maps[name], "--world", "apartment", "--at", "2.5,6.25,0"],
