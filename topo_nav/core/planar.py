@@ -1,0 +1,325 @@
+"""Upright planar relative pose from bearings: a 2-point minimal solver inside LO-MSAC.
+
+Pure numpy. A ground robot's level camera turns about the vertical (body z) and moves
+in the horizontal plane, so the relative pose has two degrees of freedom: the yaw
+``theta`` of ``R = Rz(theta)`` and the heading ``phi`` of the unit translation
+``t = (cos phi, sin phi, 0)``. Conventions are those of :mod:`topo_nav.core.epipolar`
+(``P_c = R P_h + t``; ``t`` is the home direction in the current body frame), and
+bearings may point anywhere on the sphere (panoramas), as nothing assumes ``z > 0``.
+
+With ``E = [t]_x R`` the epipolar constraint ``c^T E h = 0`` is linear in the four
+entries ``(E02, E12, E20, E21) = (ty, -tx, tx sin - ty cos, tx cos + ty sin)``, which
+obey ``E02^2 + E12^2 = E20^2 + E21^2``. Two correspondences leave a 2-D null space;
+that quadratic picks at most two lines in it, so a sample of two gives up to two
+hypotheses. The best hypothesis of each batch that beats the best so far is polished
+by Gauss-Newton on ``(theta, phi)`` over its inliers (local optimisation), and the
+final pose by a robust refit whose Gauss-Newton normal matrix also gives the
+standard deviation of the direction, one of the confidence figures returned.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .epipolar import _iterations_for, _sample_indices, check_bearing_pair, triangulated_depths
+
+MIN_SAMPLE = 2
+_BATCH = 64  # samples drawn per batch (up to two hypotheses each)
+_LO_STEPS = 6  # Gauss-Newton steps of one local optimisation
+_EPS = 1e-6  # finite-difference step of the Jacobian, radians
+
+
+def planar_essential(theta: ArrayLike, phi: ArrayLike) -> NDArray[np.float64]:
+    """Essential matrices ``(K, 3, 3)`` of yaw ``theta`` and heading ``phi`` arrays ``(K,)``."""
+    th = np.atleast_1d(np.asarray(theta, dtype=np.float64))
+    ph = np.atleast_1d(np.asarray(phi, dtype=np.float64))
+    tx, ty = np.cos(ph), np.sin(ph)
+    cs, sn = np.cos(th), np.sin(th)
+    E = np.zeros((th.shape[0], 3, 3))
+    E[:, 0, 2] = ty
+    E[:, 1, 2] = -tx
+    E[:, 2, 0] = tx * sn - ty * cs
+    E[:, 2, 1] = tx * cs + ty * sn
+    return E
+
+
+def planar_pose(theta: float, phi: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(R, t)``: ``R = Rz(theta)`` ``(3, 3)`` and the unit ``t = (cos phi, sin phi, 0)``."""
+    c, s = np.cos(theta), np.sin(theta)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return R, np.array([np.cos(phi), np.sin(phi), 0.0])
+
+
+def solve_two_point(
+    current: NDArray[np.float64], home: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Minimal solutions of batches of two correspondences ``(K, 2, 3)`` each.
+
+    Returns ``theta``, ``phi`` ``(2K,)`` (radians): two candidate poses per sample, NaN
+    where a sample has no real solution (noise can make the quadratic's roots
+    complex) or is degenerate. ``phi`` is defined up to ``pi`` (the sign of ``t``).
+    """
+    c, h = current, home
+    A = np.stack(
+        [
+            c[..., 0] * h[..., 2],
+            c[..., 1] * h[..., 2],
+            c[..., 2] * h[..., 0],
+            c[..., 2] * h[..., 1],
+        ],
+        axis=-1,
+    )  # (K, 2, 4): rows times (E02, E12, E20, E21)
+    n = np.linalg.svd(A, full_matrices=True)[2][:, 2:]  # (K, 2, 4) null-space basis
+    q = n * np.array([1.0, 1.0, -1.0, -1.0])
+    q00 = np.sum(q[:, 0] * n[:, 0], axis=1)
+    q01 = np.sum(q[:, 0] * n[:, 1], axis=1)
+    q11 = np.sum(q[:, 1] * n[:, 1], axis=1)
+    # v = x n0 + y n1 with q00 x^2 + 2 q01 x y + q11 y^2 = 0: solve for the line (x, y)
+    disc = q01 * q01 - q00 * q11
+    root = np.sqrt(np.where(disc >= 0, disc, np.nan))
+    big = np.abs(q00) >= np.abs(q11)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # x/y when |q00| is the larger coefficient, else y/x: both stay well scaled
+        r1 = np.where(big, (-q01 + root) / q00, (-q01 + root) / q11)
+        r2 = np.where(big, (-q01 - root) / q00, (-q01 - root) / q11)
+    out = []
+    for r in (r1, r2):
+        x = np.where(big, r, 1.0)
+        y = np.where(big, 1.0, r)
+        out.append(x[:, None] * n[:, 0] + y[:, None] * n[:, 1])
+    v = np.concatenate(out)  # (2K, 4) = scaled (E02, E12, E20, E21)
+    a, b, e20, e21 = v.T
+    phi = np.arctan2(a, -b)  # t ~ (-E12, E02)
+    tx, ty = np.cos(phi), np.sin(phi)
+    theta = np.arctan2(e20 * tx + e21 * ty, e21 * tx - e20 * ty)  # (sin, cos) up to scale
+    ok = np.isfinite(theta) & np.isfinite(phi) & (np.hypot(a, b) > 1e-12)
+    return np.where(ok, theta, np.nan), np.where(ok, phi, np.nan)
+
+
+def signed_residuals(
+    theta: NDArray[np.float64],
+    phi: NDArray[np.float64],
+    current: NDArray[np.float64],
+    home: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Signed sines of the angular epipolar residuals ``(K, N)`` of poses ``(K,)``.
+
+    ``c^T E h`` over the mean of ``|E h|`` and ``|E^T c|``: for small residuals the mean
+    of the angles between each bearing and the other's epipolar plane (the measure of
+    :func:`topo_nav.core.epipolar.angular_residuals`), with a sign, so that it is smooth.
+    """
+    E = planar_essential(theta, phi)
+    Eh = home @ np.swapaxes(E, -1, -2)  # (K, N, 3): rows E h_n
+    Etc = current @ E  # rows E^T c_n
+    s = np.sum(Eh * current, axis=-1)
+    n1 = np.maximum(np.sqrt(np.sum(Eh * Eh, axis=-1)), 1e-12)
+    n2 = np.maximum(np.sqrt(np.sum(Etc * Etc, axis=-1)), 1e-12)
+    return 0.5 * s * (1.0 / n1 + 1.0 / n2)
+
+
+def _gauss_newton(
+    theta: float,
+    phi: float,
+    c: NDArray[np.float64],
+    h: NDArray[np.float64],
+    thr: float,
+    steps: int,
+) -> tuple[float, float, NDArray[np.float64]]:
+    """Truncated least squares on ``(theta, phi)``; returns both and the 2x2 normal matrix.
+
+    Each step keeps the rows whose residual is below ``thr`` and takes a Gauss-Newton
+    step on their squared residuals; a step that does not lower the truncated cost
+    ``sum min(r, thr)^2`` over all rows is halved, and given up after four halvings.
+    """
+    r = signed_residuals(np.array([theta]), np.array([phi]), c, h)[0]
+    f = float(np.sum(np.minimum(np.abs(r), thr) ** 2))
+    JtJ = np.zeros((2, 2))
+    for _ in range(steps):
+        keep = np.abs(r) < thr
+        if keep.sum() < MIN_SAMPLE + 1:
+            break
+        ck, hk, rk = c[keep], h[keep], r[keep]
+        moved = signed_residuals(
+            np.array([theta + _EPS, theta]), np.array([phi, phi + _EPS]), ck, hk
+        )
+        J = ((moved - rk[None]) / _EPS).T  # (n, 2)
+        JtJ = J.T @ J
+        dp = -np.linalg.solve(JtJ + 1e-12 * np.trace(JtJ) * np.eye(2) + 1e-30, J.T @ rk)
+        for _ in range(4):
+            r2 = signed_residuals(np.array([theta + dp[0]]), np.array([phi + dp[1]]), c, h)[0]
+            f2 = float(np.sum(np.minimum(np.abs(r2), thr) ** 2))
+            if f2 < f:
+                theta, phi, f, r = theta + dp[0], phi + dp[1], f2, r2
+                break
+            dp = dp / 2.0
+        else:
+            break
+        if np.max(np.abs(dp)) < 1e-10:
+            break
+    return theta, phi, JtJ
+
+
+def _local_optimisation(
+    theta: float, phi: float, c: NDArray[np.float64], h: NDArray[np.float64], thr: float
+) -> tuple[float, float]:
+    """Gauss-Newton with a threshold shrinking from three times ``thr`` to ``thr``.
+
+    The wider first pass pulls in inliers the minimal sample's pose missed, so the
+    polish does not settle on the sample's own inlier set.
+    """
+    for scale in (3.0, 1.5, 1.0):
+        theta, phi, _ = _gauss_newton(theta, phi, c, h, scale * thr, _LO_STEPS // 2)
+    return theta, phi
+
+
+def _cost(theta: NDArray[np.float64], phi: NDArray[np.float64], c, h, thr: float):
+    r = np.abs(signed_residuals(theta, phi, c, h))
+    return np.minimum(r, thr).sum(axis=1), r
+
+
+@dataclass(frozen=True, eq=False)
+class PlanarEstimate:
+    """An upright planar relative pose and the figures that say how far to trust it.
+
+    Attributes
+    ----------
+    R, t : ndarray (3, 3), (3,)
+        ``P_c = R P_h + t``; ``t`` is the unit home direction in the current body frame.
+    theta, phi : float
+        Yaw of ``R`` and heading of ``t``, radians.
+    inliers : ndarray (N,) bool
+        Rows within the threshold (and in front of both views, where the parallax
+        decides it).
+    inlier_ratio : float
+        Inliers over rows.
+    direction_std_deg : float
+        Standard deviation of ``phi`` from the Gauss-Newton normal matrix scaled by
+        the inliers' residual variance: large when the inliers leave the direction
+        poorly conditioned (few, clustered or far features, a short baseline).
+    front_share : float
+        Share of the inliers with enough parallax that triangulate in front of both
+        views for the chosen sign of ``t`` (near 0.5 means the sign is a guess).
+    """
+
+    R: NDArray[np.float64]
+    t: NDArray[np.float64]
+    theta: float
+    phi: float
+    inliers: NDArray[np.bool_]
+    inlier_ratio: float
+    direction_std_deg: float
+    front_share: float
+
+    @property
+    def inlier_count(self) -> int:
+        """Number of inlier rows."""
+        return int(self.inliers.sum())
+
+
+def estimate_planar(
+    current: ArrayLike,
+    home: ArrayLike,
+    rng: np.random.Generator,
+    *,
+    threshold_deg: float = 1.0,
+    max_iterations: int = 1000,
+    confidence: float = 0.999,
+) -> PlanarEstimate | None:
+    """Upright planar pose of matched bearings ``(N, 3)`` by LO-MSAC with the 2-point solver.
+
+    Samples of two rows give up to two hypotheses each (:func:`solve_two_point`);
+    hypotheses are scored by MSAC on the sine of the angular epipolar residual
+    (truncated at ``threshold_deg``); every new best is locally optimised by
+    Gauss-Newton on its inliers, which also updates the adaptive iteration count for
+    ``confidence``. The sign of ``t`` is chosen by cheirality. Returns None with fewer
+    than three rows or no valid hypothesis.
+    """
+    if not (np.isfinite(threshold_deg) and threshold_deg > 0):
+        raise ValueError(f"threshold_deg must be a positive number, got {threshold_deg!r}")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
+    if int(max_iterations) < 1:
+        raise ValueError(f"max_iterations must be at least 1, got {max_iterations!r}")
+    c, h = check_bearing_pair(current, home)
+    n = c.shape[0]
+    if n < MIN_SAMPLE + 1:
+        return None
+    thr = float(np.sin(np.deg2rad(threshold_deg)))
+    best_cost, best = np.inf, None
+    needed, done = int(max_iterations), 0
+    while done < needed:
+        k = min(_BATCH, needed - done)
+        idx = _sample_indices(rng, n, k, MIN_SAMPLE)
+        th, ph = solve_two_point(c[idx], h[idx])
+        ok = np.isfinite(th)
+        done += k
+        if not ok.any():
+            continue
+        th, ph = th[ok], ph[ok]
+        cost, _ = _cost(th, ph, c, h, thr)
+        j = int(np.argmin(cost))
+        if cost[j] >= best_cost:
+            continue
+        t_lo, p_lo = _local_optimisation(float(th[j]), float(ph[j]), c, h, thr)
+        c_lo, r_lo = _cost(np.array([t_lo]), np.array([p_lo]), c, h, thr)
+        if c_lo[0] < cost[j]:
+            best_cost, best, r = float(c_lo[0]), (t_lo, p_lo), r_lo[0]
+        else:
+            best_cost, best = float(cost[j]), (float(th[j]), float(ph[j]))
+            r = _cost(th[j : j + 1], ph[j : j + 1], c, h, thr)[1][0]
+        w = float(np.mean(r < thr))
+        needed = min(int(max_iterations), _iterations_for(w, MIN_SAMPLE, confidence))
+    if best is None:
+        return None
+    theta, phi, JtJ = _gauss_newton(*best, c, h, thr, 3 * _LO_STEPS)
+    r = np.abs(signed_residuals(np.array([theta]), np.array([phi]), c, h)[0])
+    mask = r < thr
+    return _finish(theta, phi, c, h, mask, r, JtJ, threshold_deg)
+
+
+def _finish(
+    theta: float,
+    phi: float,
+    c: NDArray[np.float64],
+    h: NDArray[np.float64],
+    mask: NDArray[np.bool_],
+    r: NDArray[np.float64],
+    JtJ: NDArray[np.float64],
+    threshold_deg: float,
+) -> PlanarEstimate:
+    """Pick the sign of ``t`` by cheirality, drop inliers behind a camera, add confidence."""
+    R, t = planar_pose(theta, phi)
+    dc, dh = triangulated_depths(R, t, c[mask], h[mask])
+    wide = np.einsum("ni,ni->n", c[mask], h[mask] @ R.T) < np.cos(np.deg2rad(threshold_deg))
+    ahead = int(np.sum(wide & (dc > 0) & (dh > 0)))
+    behind = int(np.sum(wide & (dc < 0) & (dh < 0)))
+    if behind > ahead:
+        phi, t = phi + np.pi, -t
+        ahead, behind = behind, ahead
+        dc, dh = -dc, -dh
+    keep = ~(wide & ~((dc > 0) & (dh > 0)))
+    mask = mask.copy()
+    mask[np.flatnonzero(mask)[~keep]] = False
+    m = int(mask.sum())
+    var = float(np.sum(r[mask] ** 2) / max(m - 2, 1))
+    try:
+        cov = np.linalg.inv(JtJ) * var
+        std = float(np.degrees(np.sqrt(max(cov[1, 1], 0.0))))
+    except np.linalg.LinAlgError:
+        std = float("inf")
+    if not np.isfinite(std) or m < MIN_SAMPLE + 1:
+        std = float("inf")
+    phi = float(np.mod(phi + np.pi, 2 * np.pi) - np.pi)
+    return PlanarEstimate(
+        R=R,
+        t=t,
+        theta=float(np.mod(theta + np.pi, 2 * np.pi) - np.pi),
+        phi=phi,
+        inliers=mask,
+        inlier_ratio=m / len(c),
+        direction_std_deg=std,
+        front_share=ahead / max(ahead + behind, 1),
+    )

@@ -1,0 +1,205 @@
+"""Perspective tiles of panoramas and fisheyes: detect features where the image is not bent.
+
+An equirectangular panorama stretches the scene near the poles and a fisheye squeezes
+it near its rim, so corner detectors and descriptors, made for perspective images,
+find fewer repeatable features there. :func:`tiled_features` resamples the image with
+``cv2.remap`` into a ring of pinhole tiles looking out horizontally (cube-map style
+faces, each wider than its share of the ring so that neighbours overlap), detects on
+each tile, maps every keypoint back through the tile's pinhole model and the source
+camera (:mod:`topo_nav.vision.camera`) to a body-frame bearing and a source pixel, and
+keeps a keypoint only when its bearing lies in its own tile's azimuth sector: the
+overlap gives features near a sector border their full neighbourhood, the sector rule
+keeps each one once, and no seam is left in the detection.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from .camera import BODY_FROM_OPTICAL, PIXEL_CENTRE, Camera, Equirectangular
+from .features import DESCRIPTOR_DTYPE, DESCRIPTOR_SIZE, FeatureConfig, Features, extract_features
+
+
+@dataclass(frozen=True)
+class TileConfig:
+    """A ring of pinhole tiles around the body's vertical axis.
+
+    Attributes
+    ----------
+    count : int
+        Tiles; tile k looks along azimuth ``first_azimuth_deg + k spacing_deg``.
+    fov_deg : float
+        Horizontal (and vertical) field of view of a tile, degrees; more than
+        ``spacing_deg`` makes neighbours overlap.
+    first_azimuth_deg : float
+        Azimuth of the first tile (0 = straight ahead, positive to the left).
+    spacing_deg : float or None
+        Azimuth step between tiles; None spreads them around the full circle
+        (``360 / count``), as a panorama needs. A fisheye uses a partial fan.
+    scale : float
+        Tile focal length relative to the source's central resolution (pixels per
+        radian on the horizon): 1 keeps the panorama's detail, less is faster.
+    """
+
+    count: int = 4
+    fov_deg: float = 100.0
+    first_azimuth_deg: float = 0.0
+    scale: float = 1.0
+    spacing_deg: float | None = None
+
+    def __post_init__(self) -> None:
+        if int(self.count) != self.count or not 1 <= self.count <= 32:
+            raise ValueError(f"tile count must be an integer in [1, 32], got {self.count!r}")
+        if not 10.0 <= self.fov_deg <= 150.0:
+            raise ValueError(f"tile fov_deg must lie in [10, 150], got {self.fov_deg!r}")
+        if self.spacing_deg is not None and not 0.0 < self.spacing_deg <= 180.0:
+            raise ValueError(f"spacing_deg must lie in (0, 180], got {self.spacing_deg!r}")
+        if self.count > 1 and self.fov_deg < self.step_deg:
+            raise ValueError(
+                f"tiles {self.step_deg:g} deg apart with a {self.fov_deg:g} deg field "
+                "leave gaps between them: raise fov_deg or the count"
+            )
+        if not np.isfinite(self.first_azimuth_deg):
+            raise ValueError(f"first_azimuth_deg must be finite, got {self.first_azimuth_deg!r}")
+        if not 0.1 <= self.scale <= 4.0:
+            raise ValueError(f"tile scale must lie in [0.1, 4], got {self.scale!r}")
+
+    @property
+    def step_deg(self) -> float:
+        """Azimuth between neighbouring tiles, degrees."""
+        return 360.0 / self.count if self.spacing_deg is None else float(self.spacing_deg)
+
+
+def pixels_per_radian(camera: Camera) -> float:
+    """The source camera's resolution at its image centre, pixels per radian."""
+    if isinstance(camera, Equirectangular):
+        return camera.width / (2.0 * math.pi)
+    return float(camera.K[0, 0])  # pinhole and equidistant fisheye: f px per radian on axis
+
+
+FISHEYE_FAN = TileConfig(count=3, fov_deg=80.0, first_azimuth_deg=-50.0, spacing_deg=50.0)
+"""Three tiles across a forward fisheye (azimuths -50, 0, 50 degrees)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Tile:
+    """One tile: its size, intrinsics, rotation and remap tables.
+
+    ``body_from_tile`` turns the tile's optical-frame rays (x right, y down, z forward)
+    into body bearings; ``map_x``, ``map_y`` ``(size, size)`` float32 are the source
+    pixel (OpenCV convention) of each tile pixel, for ``cv2.remap``; ``valid`` marks tile
+    pixels that see into the source image.
+    """
+
+    size: int
+    focal: float
+    azimuth: float
+    body_from_tile: NDArray[np.float64]
+    map_x: NDArray[np.float32]
+    map_y: NDArray[np.float32]
+    valid: NDArray[np.bool_]
+
+    def bearings(self, px: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Body-frame unit bearings ``(N, 3)`` of tile pixels ``(N, 2)`` (centres at i + 0.5)."""
+        c = self.size / 2.0
+        rays = np.stack(
+            [(px[:, 0] - c) / self.focal, (px[:, 1] - c) / self.focal, np.ones(len(px))], axis=1
+        )
+        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+        return rays @ self.body_from_tile.T
+
+
+def _yaw(a: float) -> NDArray[np.float64]:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@functools.lru_cache(maxsize=8)
+def make_tiles(camera: Camera, config: TileConfig = TileConfig()) -> tuple[Tile, ...]:
+    """The tiles of ``config`` for ``camera`` with their remap tables (cached per camera)."""
+    focal = config.scale * pixels_per_radian(camera)
+    half = math.radians(config.fov_deg) / 2.0
+    size = max(16, round(2.0 * focal * math.tan(half)))
+    focal = size / (2.0 * math.tan(half))
+    u = np.arange(size) + PIXEL_CENTRE
+    uu, vv = np.meshgrid(u, u)
+    rays = np.stack(
+        [(uu - size / 2.0) / focal, (vv - size / 2.0) / focal, np.ones_like(uu)], axis=-1
+    ).reshape(-1, 3)
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    tiles = []
+    for k in range(config.count):
+        az = math.radians(config.first_azimuth_deg + k * config.step_deg)
+        body_from_tile = _yaw(az) @ BODY_FROM_OPTICAL
+        body = rays @ body_from_tile.T
+        src, ok = camera.pixels_from_bearings(body @ camera.body_from_camera)
+        mx = (src[:, 0] - PIXEL_CENTRE).reshape(size, size).astype(np.float32)
+        my = (src[:, 1] - PIXEL_CENTRE).reshape(size, size).astype(np.float32)
+        valid = ok.reshape(size, size)
+        mx[~valid], my[~valid] = -1.0, -1.0
+        for a in (mx, my, valid):
+            a.setflags(write=False)
+        tiles.append(Tile(size, focal, az, body_from_tile, mx, my, valid))
+    return tuple(tiles)
+
+
+def resample_tiles(image: NDArray[np.uint8], tiles: tuple[Tile, ...]) -> list[NDArray[np.uint8]]:
+    """Each tile's view of ``image`` (bilinear; a panorama wraps around its seam)."""
+    wrap = cv2.BORDER_WRAP
+    return [cv2.remap(image, t.map_x, t.map_y, cv2.INTER_LINEAR, borderMode=wrap) for t in tiles]
+
+
+def tiled_features(
+    image: NDArray[np.uint8],
+    camera: Camera,
+    features: FeatureConfig | None = None,
+    tiles: TileConfig | None = None,
+) -> tuple[Features, NDArray[np.float64]]:
+    """Features detected on perspective tiles of ``image``, and their body bearings ``(N, 3)``.
+
+    ``features`` defaults to ``FeatureConfig()``, ``tiles`` to ``TileConfig()`` (the
+    panorama ring). ``features.max_features`` is the budget of the whole image, shared
+    equally among the tiles. Keypoints are in source-image pixels (centres at
+    i + 0.5), strongest (per tile) first; each appears once (the sector rule of this
+    module's docstring); a tile's keypoints outside the source's field are dropped.
+    """
+    if np.shape(image)[:2] != (camera.height, camera.width):
+        raise ValueError(
+            f"image of shape {np.shape(image)} does not fit the camera's "
+            f"{camera.width} x {camera.height} pixels"
+        )
+    features = FeatureConfig() if features is None else features
+    ring = make_tiles(camera, TileConfig() if tiles is None else tiles)
+    axes = np.array([t.body_from_tile[:, 2] for t in ring])  # (T, 3) forward axes
+    per_tile = max(1, math.ceil(features.max_features / len(ring)))
+    cfg = FeatureConfig(**{**vars(features), "max_features": per_tile})
+    px_out, desc_out, bear_out = [], [], []
+    for k, (tile, img) in enumerate(zip(ring, resample_tiles(image, ring), strict=True)):
+        f = extract_features(img, cfg)
+        if len(f) == 0:
+            continue
+        ij = np.clip(f.keypoints_px.astype(int), 0, tile.size - 1)
+        b = tile.bearings(f.keypoints_px)
+        horiz = b[:, :2] @ axes[:, :2].T  # azimuthal closeness to each tile's axis
+        own = (np.argmax(horiz, axis=1) == k) & tile.valid[ij[:, 1], ij[:, 0]]
+        if not own.any():
+            continue
+        b = b[own]
+        src, ok = camera.pixels_from_bearings(b @ camera.body_from_camera)
+        px_out.append(src[ok])
+        desc_out.append(f.descriptors[own][ok])
+        bear_out.append(b[ok])
+    if not px_out:
+        d = DESCRIPTOR_SIZE[features.detector]
+        empty = np.zeros((0, d), dtype=DESCRIPTOR_DTYPE[features.detector])
+        return Features(np.zeros((0, 2)), empty, features.detector), np.zeros((0, 3))
+    feats = Features(
+        np.concatenate(px_out), np.ascontiguousarray(np.concatenate(desc_out)), features.detector
+    )
+    return feats, np.concatenate(bear_out)
