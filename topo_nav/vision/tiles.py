@@ -4,7 +4,8 @@ An equirectangular panorama stretches the scene near the poles and a fisheye squ
 it near its rim, so corner detectors and descriptors, made for perspective images,
 find fewer repeatable features there. :func:`tiled_features` resamples the image with
 ``cv2.remap`` into a ring of pinhole tiles looking out horizontally (cube-map style
-faces, each wider than its share of the ring so that neighbours overlap), detects on
+faces, each wider than its share of the ring so that neighbours overlap by more than
+the detector's border), detects on
 each tile, maps every keypoint back through the tile's pinhole model and the source
 camera (:mod:`topo_nav.vision.camera`) to a body-frame bearing and a source pixel, and
 keeps a keypoint only when its bearing lies in its own tile's azimuth sector: the
@@ -36,7 +37,10 @@ class TileConfig:
         Tiles; tile k looks along azimuth ``first_azimuth_deg + k spacing_deg``.
     fov_deg : float
         Horizontal (and vertical) field of view of a tile, degrees; more than
-        ``spacing_deg`` makes neighbours overlap.
+        ``spacing_deg`` makes neighbours overlap. The overlap must be wider than the
+        detector's border (ORB skips 31 pixels at each pyramid level's edge), or the
+        sector borders go without features: 120 degrees for four tiles leaves 15
+        degrees, about 120 pixels of a 1024-pixel-wide panorama.
     first_azimuth_deg : float
         Azimuth of the first tile (0 = straight ahead, positive to the left).
     spacing_deg : float or None
@@ -48,7 +52,7 @@ class TileConfig:
     """
 
     count: int = 4
-    fov_deg: float = 100.0
+    fov_deg: float = 120.0
     first_azimuth_deg: float = 0.0
     scale: float = 1.0
     spacing_deg: float | None = None

@@ -1,0 +1,106 @@
+"""The upright planar 2-point solver and its LO-MSAC (topo_nav.core.planar)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from topo_nav.core.planar import (
+    estimate_planar,
+    planar_essential,
+    planar_pose,
+    signed_residuals,
+    solve_two_point,
+)
+
+
+def _scene(rng, n, theta, phi, *, noise_deg=0.0, outliers=0.0, baseline=1.0, spread=4.0):
+    """Matched unit bearings (current, home) of random points around the robot."""
+    P_h = rng.normal(size=(n, 3)) * np.array([spread, spread, 1.0])
+    R, t = planar_pose(theta, phi)
+    P_c = P_h @ R.T + baseline * t
+    h = P_h / np.linalg.norm(P_h, axis=1, keepdims=True)
+    c = P_c / np.linalg.norm(P_c, axis=1, keepdims=True)
+    c = c + rng.normal(size=c.shape) * np.deg2rad(noise_deg)
+    c /= np.linalg.norm(c, axis=1, keepdims=True)
+    k = int(outliers * n)
+    bad = rng.permutation(n)[:k]
+    c[bad] = rng.normal(size=(k, 3))
+    c[bad] /= np.linalg.norm(c[bad], axis=1, keepdims=True)
+    inlier = np.ones(n, dtype=bool)
+    inlier[bad] = False
+    return c, h, t, inlier
+
+
+def _angle_deg(a, b):
+    return float(np.degrees(np.arccos(np.clip(a @ b, -1.0, 1.0))))
+
+
+def test_planar_essential_holds_on_exact_correspondences():
+    rng = np.random.default_rng(0)
+    c, h, _, _ = _scene(rng, 50, 0.7, -2.1)
+    E = planar_essential(0.7, -2.1)[0]
+    assert np.max(np.abs(np.einsum("ni,ij,nj->n", c, E, h))) < 1e-12
+    assert np.max(np.abs(signed_residuals(np.array([0.7]), np.array([-2.1]), c, h))) < 1e-12
+
+
+def test_two_point_solver_recovers_the_pose_even_from_backward_bearings():
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        theta, phi = rng.uniform(-np.pi, np.pi, 2)
+        P_h = rng.normal(size=(2, 3)) * 3.0
+        P_h[:, 0] = -np.abs(P_h[:, 0]) - 1.0  # both points behind the home view
+        R, t = planar_pose(theta, phi)
+        h = P_h / np.linalg.norm(P_h, axis=1, keepdims=True)
+        c = P_h @ R.T + 0.5 * t
+        c /= np.linalg.norm(c, axis=1, keepdims=True)
+        th, ph = solve_two_point(c[None], h[None])
+        ok = np.isfinite(th)
+        assert ok.any()
+        # one of the (up to two) solutions is the pose; phi is defined up to pi
+        dth = np.abs(np.angle(np.exp(1j * (th[ok] - theta))))
+        dph = np.abs(np.angle(np.exp(2j * (ph[ok] - phi)))) / 2
+        assert np.min(np.maximum(dth, dph)) < 1e-8
+
+
+@pytest.mark.parametrize("outliers", [0.3, 0.7])
+def test_lo_msac_finds_direction_and_inliers_under_outliers(outliers):
+    rng = np.random.default_rng(2)
+    errs = []
+    for _ in range(8):
+        theta, phi = rng.uniform(-np.pi, np.pi, 2)
+        c, h, t, inlier = _scene(rng, 300, theta, phi, noise_deg=0.2, outliers=outliers)
+        e = estimate_planar(c, h, rng, threshold_deg=1.0)
+        assert e is not None
+        errs.append(_angle_deg(e.t, t))  # the sign of t is chosen by cheirality
+        assert abs(np.angle(np.exp(1j * (e.theta - theta)))) < np.deg2rad(1.0)
+        recall = (e.inliers & inlier).sum() / inlier.sum()
+        precision = (e.inliers & inlier).sum() / e.inliers.sum()
+        assert recall > 0.9 and precision > 0.9
+        assert e.front_share > 0.9
+        np.testing.assert_allclose(e.R @ e.R.T, np.eye(3), atol=1e-12)
+    assert np.median(errs) < 0.5 and max(errs) < 3.0
+
+
+def test_direction_std_grows_as_the_geometry_weakens():
+    rng = np.random.default_rng(3)
+    c, h, _, _ = _scene(rng, 400, 0.3, 1.0, noise_deg=0.2)
+    strong = estimate_planar(c, h, rng)
+    c, h, _, _ = _scene(rng, 20, 0.3, 1.0, noise_deg=0.2, baseline=0.05, spread=20.0)
+    weak = estimate_planar(c, h, rng)
+    assert strong is not None and weak is not None
+    assert strong.direction_std_deg < 1.0
+    assert weak.direction_std_deg > 5 * strong.direction_std_deg
+
+
+def test_too_few_rows_and_bad_arguments():
+    rng = np.random.default_rng(4)
+    c, h, _, _ = _scene(rng, 2, 0.1, 0.2)
+    assert estimate_planar(c, h, rng) is None
+    c, h, _, _ = _scene(rng, 10, 0.1, 0.2)
+    with pytest.raises(ValueError, match="threshold_deg"):
+        estimate_planar(c, h, rng, threshold_deg=0.0)
+    with pytest.raises(ValueError, match="confidence"):
+        estimate_planar(c, h, rng, confidence=1.0)
+    with pytest.raises(ValueError, match="shape"):
+        estimate_planar(c, h[:5], rng)
