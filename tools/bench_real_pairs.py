@@ -472,7 +472,7 @@ def rendered_section(args: argparse.Namespace) -> str:
             "the current view with exposure 0.9, both with pixel noise of 2 grey levels; "
             "error against the true direction in the current body frame. Same columns and "
             "gate as the real pairs. `tiles-` features are detected on perspective tiles "
-            "(`vision.tiles`: four 100-degree faces around a panorama, three 80-degree faces "
+            "(`vision.tiles`: four 120-degree faces around a panorama, three 80-degree faces "
             "50 deg apart across the fisheye), the count shared among them.",
             "",
             *blocks,
