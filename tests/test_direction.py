@@ -150,6 +150,17 @@ def test_every_method_points_home(method: str) -> None:
         assert max(errors) < SPHERE_BOUND[method]
 
 
+def test_planar_two_point_points_home_on_planar_motion_and_declines_few_inliers() -> None:
+    errors = []
+    for seed in range(5):
+        c, h, _, _, t = two_view_bearings(np.random.default_rng(seed), 200, planar=True)
+        d = estimate_home_direction(view_match(c, h), "planar-2pt", np.random.default_rng(0))
+        errors.append(angle_deg(d.vector, t))
+    assert max(errors) < 0.5
+    with pytest.raises(ValueError, match="planar-2pt homing needs at least 15 inliers"):
+        estimate_home_direction(view_match(c[:10], h[:10]), "planar-2pt", np.random.default_rng(0))
+
+
 def test_planar_matches_use_the_planar_model() -> None:
     c, h, _, _, t = two_view_bearings(np.random.default_rng(4), 3, planar=True)
     d = estimate_home_direction(view_match(c, h, planar=True), "epipolar", np.random.default_rng(0))
@@ -160,7 +171,9 @@ def test_planar_matches_use_the_planar_model() -> None:
 
 def test_registry_and_errors() -> None:
     assert METHODS == tuple(ESTIMATORS)
-    assert METHODS == ("bisector", "bisector-all", "epipolar", "epipolar-refined", "five-point")
+    assert METHODS == (
+        "bisector", "bisector-all", "epipolar", "epipolar-refined", "five-point", "planar-2pt"
+    )  # fmt: skip
     c, h, _, _ = scene(np.random.default_rng(3))
     with pytest.raises(ValueError, match="method must be one of"):
         estimate_home_direction(view_match(c, h), "compass", np.random.default_rng(0))
@@ -199,6 +212,8 @@ def test_same_place_is_at_home_for_every_method(method: str) -> None:
         d = estimate_home_direction(view_match(cur, h), method, np.random.default_rng(0))
         assert d.at_home and np.array_equal(d.vector, np.zeros(3))
         assert d.parallax_deg < 0.05
+    if method == "planar-2pt":  # it declines motion out of the plane: give it a planar one
+        c, h, *_ = two_view_bearings(rng, 150, planar=True)
     assert not estimate_home_direction(view_match(c, h), method, np.random.default_rng(0)).at_home
 
 

@@ -20,6 +20,7 @@ METHOD_CHOICES = (
     "epipolar",
     "epipolar-refined",
     "five-point",
+    "planar-2pt",
 )
 
 

@@ -13,6 +13,10 @@ Every estimator takes a :class:`~topo_nav.vision.matching.ViewMatch` and returns
   of the planar-motion model when the match was verified under it.
 - ``"epipolar-refined"``: robust Levenberg-Marquardt on the relative pose from several
   starts (:func:`topo_nav.core.relative_pose.refined_pose`, Sampson residuals).
+- ``"planar-2pt"``: the upright planar 2-point LO-MSAC on every descriptor match
+  (:func:`topo_nav.core.planar.estimate_planar`): yaw about the vertical and a
+  horizontal translation, for a ground robot's level camera; bearings anywhere on the
+  sphere. It answers no direction when the inliers leave it poorly conditioned.
 - ``"five-point"``: OpenCV's five-point RANSAC (Nistér, "An efficient solution to the
   five-point relative pose problem", PAMI 2004) on every descriptor match ahead of the
   camera, then the same refinement on its inliers. Needs features in front of the
@@ -36,6 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..core.bearings import MIN_LANDMARKS
 from ..core.epipolar import GENERAL_SAMPLE, PLANAR_SAMPLE, check_bearing_pair, relative_pose
 from ..core.homing import homing_vector
+from ..core.planar import estimate_planar
 from ..core.relative_pose import (
     MIN_REFINED,
     derotated_parallax_rad,
@@ -47,6 +52,8 @@ from .camera import BODY_FROM_OPTICAL, Camera, Equirectangular
 from .matching import ViewMatch
 
 MIN_FIVE_POINT = 6
+MIN_PLANAR = 15  # planar-2pt: fewer inliers is no answer (bench_real_pairs' gate)
+MAX_PLANAR_STD_DEG = 5.0  # planar-2pt: a less certain direction is no answer
 
 
 @dataclass(frozen=True)
@@ -163,6 +170,23 @@ def _five_point(
     return t, int(mask.sum())
 
 
+def _planar_two_point(
+    match: ViewMatch, rng: np.random.Generator, config: DirectionConfig
+) -> tuple[NDArray[np.float64], int]:
+    del config
+    c, h = match.matched_current_bearings, match.matched_home_bearings
+    e = estimate_planar(c, h, rng) if len(c) >= MIN_PLANAR else None
+    if e is None or e.inlier_count < MIN_PLANAR:
+        kept = 0 if e is None else e.inlier_count
+        raise ValueError(f"planar-2pt homing needs at least {MIN_PLANAR} inliers, got {kept}")
+    if not e.direction_std_deg <= MAX_PLANAR_STD_DEG:
+        raise ValueError(
+            f"planar-2pt direction too uncertain: {e.direction_std_deg:.1f} deg standard "
+            f"deviation (limit {MAX_PLANAR_STD_DEG:g})"
+        )
+    return e.t, e.inlier_count
+
+
 #: The estimators by name; :data:`METHODS` lists the names.
 ESTIMATORS: dict[str, Estimator] = {
     "bisector": _bisector("ring"),
@@ -170,6 +194,7 @@ ESTIMATORS: dict[str, Estimator] = {
     "epipolar": _epipolar,
     "epipolar-refined": _refined,
     "five-point": _five_point,
+    "planar-2pt": _planar_two_point,
 }
 METHODS = tuple(ESTIMATORS)
 
