@@ -19,6 +19,7 @@ METHOD_CHOICES = (
     "epipolar",
     "epipolar-refined",
     "five-point",
+    "planar-2pt",
 )
 
 
