@@ -1,0 +1,146 @@
+"""sim serve: the simulated robot on the Zenoh transport, and a whole route followed
+across two processes on loopback."""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from topo_nav.sim.serve import ServeConfig, step_for_twist
+
+ROOT = Path(__file__).resolve().parents[1]
+MAP = ROOT / "maps" / "apartment"
+
+
+def twist(vx=0.0, vy=0.0, wz=0.0):
+    return {"linear": {"x": vx, "y": vy, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": wz}}
+
+
+def test_twist_to_step():
+    s = step_for_twist(twist(0.5, 0.0, 1.0), 0.1, "unicycle")
+    assert math.atan2(s[1], s[0]) == pytest.approx(0.1)  # turn wz dt
+    assert np.hypot(*s) == pytest.approx(0.05)  # drive vx dt
+    spin = step_for_twist(twist(0.0, 0.0, -2.0), 0.1, "unicycle")
+    assert math.atan2(spin[1], spin[0]) == pytest.approx(-0.2) and np.hypot(*spin) < 1e-8
+    assert np.hypot(*step_for_twist(twist(-0.5), 0.1, "unicycle")) == 0.0  # no reversing
+    assert step_for_twist(twist(0.2, -0.1, 3.0), 0.5, "holonomic") == pytest.approx([0.1, -0.05])
+
+
+def test_serve_config_validates():
+    with pytest.raises(ValueError, match="rate"):
+        ServeConfig(rate_hz=0.0)
+    with pytest.raises(ValueError, match="JPEG"):
+        ServeConfig(jpeg_quality=0)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_server_in_a_thread_moves_the_robot_it_is_told_to():
+    pytest.importorskip("zenoh")
+    from topo_nav.io.zenoh_robot import ZenohRobot, ZenohRobotConfig
+    from topo_nav.sim.floorplan import make_world
+    from topo_nav.sim.robot import SimRobot, SimRobotConfig
+    from topo_nav.sim.serve import SimServer
+    from topo_nav.vision.camera import Equirectangular
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    sim = SimRobot(
+        make_world("room"),
+        Equirectangular(64, 32),
+        (0.0, 0.0, 1.0, 0.0),
+        SimRobotConfig(dt=0.05),
+        np.random.default_rng(0),
+    )
+    server = SimServer(sim, ServeConfig(listen=endpoint, rate_hz=20.0, duration=20.0))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    cfg = ZenohRobotConfig(connect=(endpoint,), ground_truth_topic="/ground_truth/pose")
+    try:
+        with ZenohRobot(cfg, expect_size=(64, 32)) as robot:
+            first = robot.observe()
+            assert first.image.shape == (32, 64, 3)
+            for _ in range(15):
+                robot.observe()
+                robot.command(np.array([0.05, 0.0]))
+            robot.stop()
+            time.sleep(0.3)
+            x, y, _, yaw = robot.ground_truth()
+            assert robot.observe().stamp > first.stamp
+            stats = robot.stats()
+        assert 0.15 < x < 1.0 and abs(y) < 0.05 and abs(yaw) < 0.05  # straight ahead
+        assert stats["frames"] >= 15 and stats["latency_ms"]["median"] < 100
+        moved = sim.truth()
+        time.sleep(0.3)
+        assert sim.truth() == moved  # stopped, stays stopped
+    finally:
+        server.stop()
+        thread.join(timeout=5)
+        server.close()
+    assert server.twists > 10 and server.frames > 15
+
+
+def test_follow_a_route_across_two_processes_on_loopback():
+    """``topo-nav sim serve`` in one process, the route follower in this one."""
+    pytest.importorskip("zenoh")
+    from topo_nav.commands._robot_follow import follow_on_robot
+    from topo_nav.io.zenoh_robot import ZenohRobot, ZenohRobotConfig
+    from topo_nav.mapping.topomap import load_map
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    cmd = [
+        sys.executable,
+        "-m",
+        "topo_nav",
+        "sim",
+        "serve",
+        "--world",
+        "apartment",
+        "--map",
+        str(MAP),
+        "--start",
+        "40",
+        "--listen",
+        endpoint,
+        "--duration",
+        "50",
+        "--json",
+    ]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    server = subprocess.Popen(
+        cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        m = load_map(MAP)
+        cfg = ZenohRobotConfig(
+            connect=(endpoint,), ground_truth_topic="/ground_truth/pose", wait_timeout=20.0
+        )
+        t0 = time.monotonic()
+        with ZenohRobot(cfg, expect_size=(512, 256)) as robot:
+            run = follow_on_robot(m, robot, "42", start="40")
+            stats = robot.stats()
+        seconds = time.monotonic() - t0
+    finally:
+        server.terminate()
+        _, err = server.communicate(timeout=10)
+    out_json = run.to_json()
+    assert out_json["success"], out_json["reason"]
+    assert out_json["route"] == ["40", "41", "42"]
+    assert out_json["goal_error_m"] < 0.15
+    assert {"cycles", "legs", "lateral_error_m", "edge_stats"} <= set(out_json)
+    assert stats["cycle_hz"] > 1.0 and stats["latency_ms"]["median"] < 200
+    assert seconds < 45
+    assert "sim serve: world apartment" in err
+    assert server.returncode is not None

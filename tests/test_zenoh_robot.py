@@ -1,0 +1,243 @@
+"""ZenohRobot: step -> Twist law, limits, image decoding, and (with zenoh) the
+watchdog, stops and size checks against a fake camera on loopback."""
+
+from __future__ import annotations
+
+import math
+import socket
+import threading
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from topo_nav.errors import InputError
+from topo_nav.io.zenoh_robot import (
+    COMPRESSED,
+    RAW,
+    DriveLimits,
+    ZenohRobotConfig,
+    clip_twist,
+    image_from_message,
+    ramp,
+    stoppable,
+    twist_for_step,
+    yaw_of,
+)
+
+LIM = DriveLimits(max_linear=0.5, max_angular=1.0, max_linear_accel=1.0, max_angular_accel=2.0)
+
+
+def test_unicycle_turns_then_drives_and_never_sideways():
+    vx, vy, wz = twist_for_step(np.array([0.1, 0.1]), 0.1, False, math.pi / 4)
+    assert vy == 0.0
+    assert wz == pytest.approx((math.pi / 4) / 0.1)
+    assert vx == pytest.approx(math.hypot(0.1, 0.1) / 0.1)
+    # behind the robot: turn in place (the remaining error exceeds the drive gate)
+    vx, vy, wz = twist_for_step(np.array([-0.1, 0.01]), 0.1, False, 0.2)
+    assert (vx, vy) == (0.0, 0.0) and wz == pytest.approx(2.0)
+    vx, _, wz = twist_for_step(np.array([-0.1, -0.01]), 0.1, False, 0.2)
+    assert vx == 0.0 and wz == pytest.approx(-2.0)
+    assert twist_for_step(np.zeros(2), 0.1, False, 0.5) == (0.0, 0.0, 0.0)
+
+
+def test_holonomic_translates_without_turning():
+    assert twist_for_step(np.array([0.05, -0.02]), 0.1, True, 0.5) == pytest.approx(
+        (0.5, -0.2, 0.0)
+    )
+
+
+def test_limits_clip_ramp_and_stopping_distance():
+    assert clip_twist((3.0, 4.0, -5.0), LIM) == pytest.approx((0.3, 0.4, -1.0))
+    # 0.2 m/s can brake to rest within 0.02 m at 1 m/s^2 (needs 0.02 m): kept
+    assert stoppable((0.2, 0.0, 0.0), 0.02, 0.0, LIM)[0] == pytest.approx(0.2)
+    # 0.5 m/s over a 0.02 m step is capped to sqrt(2 a d) = 0.2 m/s
+    assert stoppable((0.5, 0.0, 1.0), 0.02, 0.01, LIM) == pytest.approx((0.2, 0.0, 0.2))
+    v = (0.0, 0.0, 0.0)
+    for _ in range(5):
+        v = ramp(v, (0.5, 0.0, 1.0), 0.05, LIM)
+    assert v == pytest.approx((0.25, 0.0, 0.5))  # 1 m/s^2 and 2 rad/s^2 for 0.25 s
+    assert ramp(v, (0.0, 0.0, 0.0), 1.0, LIM) == (0.0, 0.0, 0.0)
+
+
+def test_config_and_limits_validate():
+    with pytest.raises(InputError, match="max-linear"):
+        DriveLimits(max_linear=0.0)
+    with pytest.raises(InputError, match="image_timeout"):
+        ZenohRobotConfig(image_timeout=-1.0)
+    with pytest.raises(InputError, match="endpoint"):
+        ZenohRobotConfig(connect=())
+
+
+def test_images_decode_to_bgr():
+    bgr = np.zeros((4, 6, 3), np.uint8)
+    bgr[..., 0] = 200  # blue
+    rgb_rows = np.ascontiguousarray(bgr[..., ::-1]).reshape(4, 18)
+    padded = np.hstack([rgb_rows, np.zeros((4, 2), np.uint8)])  # step 20 > 18
+    msg = {"encoding": "rgb8", "height": 4, "width": 6, "step": 20, "data": padded.tobytes()}
+    assert np.array_equal(image_from_message(RAW, msg), bgr)
+    mono = {"encoding": "mono8", "height": 2, "width": 3, "step": 3, "data": bytes(range(6))}
+    assert image_from_message(RAW, mono).shape == (2, 3)
+    with pytest.raises(InputError, match="not supported"):
+        image_from_message(RAW, {**mono, "encoding": "yuv422"})
+    with pytest.raises(InputError, match="too small"):
+        image_from_message(RAW, {**mono, "data": b"\0"})
+    _, png = cv2.imencode(".png", bgr)
+    got = image_from_message(COMPRESSED, {"format": "png", "data": png.tobytes()})
+    assert np.array_equal(got, bgr)
+    with pytest.raises(InputError, match="cannot decode"):
+        image_from_message(COMPRESSED, {"format": "jpeg", "data": b"nope"})
+
+
+def test_yaw_of_quaternion():
+    assert yaw_of({"x": 0, "y": 0, "z": math.sin(0.3), "w": math.cos(0.3)}) == pytest.approx(0.6)
+
+
+# -- on loopback, with zenoh -----------------------------------------------------------
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class FakeCamera:
+    """A camera and a Twist recorder on a Zenoh peer listening on loopback."""
+
+    def __init__(self, size=(32, 16)):
+        from topo_nav.io import ros2_messages as msgs
+        from topo_nav.io.rmw_zenoh import Node, open_session, session_config
+
+        self.msgs = msgs
+        self.port = free_port()
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        self.session = open_session(session_config("peer", listen=(self.endpoint,)))
+        self.node = Node(self.session, "fake_camera")
+        self.pub = self.node.publisher("/camera/image/compressed", COMPRESSED)
+        self.twists: list[tuple[float, float, float, float]] = []
+        self.node.subscribe("/cmd_vel", "geometry_msgs/msg/Twist", self._on_twist)
+        self.size = size
+        self.t = 0.0
+        self.running = True
+        self.thread = threading.Thread(target=self._loop, daemon=True)
+
+    def _on_twist(self, payload, attachment):
+        m = self.msgs.decode("geometry_msgs/Twist", payload)
+        self.twists.append(
+            (time.monotonic(), m["linear"]["x"], m["linear"]["y"], m["angular"]["z"])
+        )
+
+    def send(self):
+        w, h = self.size
+        img = np.full((h, w, 3), 90, np.uint8)
+        _, jpg = cv2.imencode(".jpg", img)
+        self.t += 0.05
+        header = {"stamp": self.msgs.stamp_of(self.t), "frame_id": "camera"}
+        msg = {"header": header, "format": "jpeg", "data": jpg.tobytes()}
+        self.pub.put(self.msgs.encode("sensor_msgs/CompressedImage", msg), time.time_ns())
+
+    def _loop(self):
+        while self.running:
+            self.send()
+            time.sleep(0.05)
+
+    def close(self):
+        self.running = False
+        if self.thread.is_alive():
+            self.thread.join()
+        self.node.close()
+        self.session.close()
+
+
+@pytest.fixture
+def camera():
+    pytest.importorskip("zenoh")
+    cam = FakeCamera()
+    yield cam
+    cam.close()
+
+
+def robot_for(cam, **kw):
+    from topo_nav.io.zenoh_robot import ZenohRobot
+
+    size = kw.pop("expect_size", cam.size)
+    wait = kw.pop("wait_timeout", 5.0)
+    return ZenohRobot(ZenohRobotConfig(connect=(cam.endpoint,), wait_timeout=wait, **kw), size)
+
+
+def last_twist_after(cam, t):
+    later = [tw for tw in cam.twists if tw[0] > t]
+    return later[-1] if later else None
+
+
+def test_watchdog_zeroes_the_twist_when_images_stop(camera):
+    camera.thread.start()
+    with robot_for(camera, limits=DriveLimits(max_linear_accel=100.0)) as robot:
+        obs = robot.observe()
+        assert obs.image.shape == (16, 32, 3) and obs.stamp > 0
+        for _ in range(4):
+            robot.observe()
+            robot.command(np.array([0.05, 0.0]))
+        time.sleep(0.15)
+        moving = last_twist_after(camera, time.monotonic() - 0.1)
+        assert moving is not None and moving[1] > 0.05 and moving[2] == 0.0
+        camera.running = False  # the camera goes quiet; keep commanding
+        camera.thread.join()
+        quiet = time.monotonic()
+        while time.monotonic() - quiet < 0.9:
+            robot.command(np.array([0.05, 0.0]))
+            time.sleep(0.05)
+        last = last_twist_after(camera, quiet + 0.7)
+        assert last is not None and last[1:] == (0.0, 0.0, 0.0)
+        assert robot.stats()["watchdog_stops"] >= 1
+
+
+def test_watchdog_zeroes_a_late_cycle_and_stop_is_immediate(camera):
+    camera.thread.start()
+    with robot_for(camera, cycle_budget=0.3) as robot:
+        robot.observe()
+        robot.command(np.array([0.1, 0.02]))
+        time.sleep(0.15)
+        assert last_twist_after(camera, time.monotonic() - 0.1)[3] != 0.0
+        time.sleep(0.45)  # no command for longer than the cycle budget
+        assert last_twist_after(camera, time.monotonic() - 0.1)[1:] == (0.0, 0.0, 0.0)
+        robot.command(np.array([0.1, 0.0]))
+        time.sleep(0.15)
+        assert last_twist_after(camera, time.monotonic() - 0.1)[1] > 0.0
+        robot.stop()
+        t = time.monotonic() + 0.02  # a sample already in flight may still land
+        time.sleep(0.1)
+        assert all(tw[1:] == (0.0, 0.0, 0.0) for tw in camera.twists if tw[0] > t)
+    closed = time.monotonic()
+    time.sleep(0.1)
+    assert camera.twists[-1][1:] == (0.0, 0.0, 0.0)
+    assert not [tw for tw in camera.twists if tw[0] > closed + 0.05]  # nothing after close
+
+
+def test_an_exception_in_the_with_block_leaves_the_robot_still(camera):
+    camera.thread.start()
+    with pytest.raises(RuntimeError, match="boom"):
+        with robot_for(camera) as robot:
+            robot.observe()
+            robot.command(np.array([0.1, 0.0]))
+            time.sleep(0.1)
+            raise RuntimeError("boom")
+    time.sleep(0.1)
+    assert camera.twists[-1][1:] == (0.0, 0.0, 0.0)
+
+
+def test_image_size_must_match_the_map_camera(camera):
+    camera.thread.start()
+    with robot_for(camera, expect_size=(64, 32)) as robot:
+        with pytest.raises(InputError, match="32x16, the map's camera is 64x32"):
+            robot.observe()
+
+
+def test_no_images_times_out_with_a_clear_message(camera):
+    from topo_nav.io.zenoh_robot import RobotTimeout
+
+    with robot_for(camera, wait_timeout=0.3) as robot:
+        with pytest.raises(RobotTimeout, match="no image on /camera/image/compressed"):
+            robot.observe()

@@ -1,0 +1,203 @@
+"""``topo-nav follow --robot zenoh[:ENDPOINT]``: follow a route with a ROS 2 robot.
+
+The same :class:`~topo_nav.navigation.follow.RouteFollower` as in simulation, driving a
+:class:`~topo_nav.io.zenoh_robot.ZenohRobot`. :func:`add_robot_arguments` adds the
+flags to a parser, :func:`run_on_robot` runs a parsed command line, and
+:func:`follow_on_robot` is the library call (it returns the simulated follow's
+:class:`~topo_nav.sim.teach_repeat.FollowRun`, so ``--json`` has the same fields;
+ground-truth fields are filled only when the robot publishes ground truth, as
+``topo-nav sim serve`` does).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError
+from ..mapping.localise import vision_config_of
+from ..mapping.topomap import TopoMap
+from ..navigation.follow import FollowConfig, RouteFollower, VisionPerception, map_relocaliser
+from ..navigation.robot import Observation, Pose
+from ..records import Observer, ignore
+from ..vision.direction import best_method_for
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+def parse_robot(text: str) -> str:
+    """``zenoh`` or ``zenoh:ENDPOINT`` -> the endpoint; ``InputError`` otherwise."""
+    from ..io.rmw_zenoh import parse_endpoint
+
+    kind, _, endpoint = text.partition(":")
+    if kind != "zenoh":
+        raise InputError(f"--robot must be zenoh or zenoh:ENDPOINT, got {text!r}")
+    return parse_endpoint(endpoint) if endpoint else DEFAULT_ENDPOINT
+
+
+def add_robot_arguments(p: argparse.ArgumentParser) -> None:
+    """The ``--robot`` flags of ``follow``."""
+    g = p.add_argument_group("a real robot (ROS 2 over rmw_zenoh)")
+    g.add_argument(
+        "--robot",
+        metavar="zenoh[:ENDPOINT]",
+        help=f"drive a ROS 2 robot through Zenoh (default endpoint {DEFAULT_ENDPOINT})",
+    )
+    g.add_argument("--image-topic", default="/camera/image/compressed", metavar="TOPIC")
+    g.add_argument("--cmd-topic", default="/cmd_vel", metavar="TOPIC")
+    g.add_argument("--camera-info-topic", default=None, metavar="TOPIC")
+    g.add_argument("--odom-topic", default=None, metavar="TOPIC", help="nav_msgs/Odometry")
+    g.add_argument(
+        "--ground-truth-topic",
+        default=None,
+        metavar="TOPIC",
+        help="PoseStamped ground truth for the report (sim serve: /ground_truth/pose)",
+    )
+    g.add_argument("--domain-id", type=int, default=0, help="ROS_DOMAIN_ID (0)")
+    g.add_argument("--holonomic", action="store_true", help="the base moves sideways too")
+    g.add_argument("--max-linear", type=float, default=0.5, metavar="M/S")
+    g.add_argument("--max-angular", type=float, default=1.5, metavar="RAD/S")
+    g.add_argument("--max-linear-accel", type=float, default=1.0, metavar="M/S2")
+    g.add_argument("--max-angular-accel", type=float, default=3.0, metavar="RAD/S2")
+
+
+def robot_config(args: argparse.Namespace) -> Any:
+    """The :class:`~topo_nav.io.zenoh_robot.ZenohRobotConfig` the flags describe."""
+    from ..io.zenoh_robot import DriveLimits, ZenohRobotConfig
+
+    limits = DriveLimits(
+        args.max_linear, args.max_angular, args.max_linear_accel, args.max_angular_accel
+    )
+    return ZenohRobotConfig(
+        connect=(parse_robot(args.robot),),
+        domain_id=args.domain_id,
+        image_topic=args.image_topic,
+        cmd_topic=args.cmd_topic,
+        camera_info_topic=args.camera_info_topic,
+        odom_topic=args.odom_topic,
+        ground_truth_topic=args.ground_truth_topic,
+        holonomic=args.holonomic,
+        limits=limits,
+    )
+
+
+class _Tracked:
+    """The robot, recording its ground truth (when it has one) at every frame."""
+
+    def __init__(self, robot: Any) -> None:
+        self.robot = robot
+        self.path: list[Pose] = []
+        self.dim = robot.dim
+
+    def observe(self) -> Observation:
+        obs = self.robot.observe()
+        truth = self.robot.ground_truth()
+        if truth is not None:
+            self.path.append(truth)
+        return obs
+
+    def command(self, step: Any) -> None:
+        self.robot.command(step)
+
+    def odometry(self) -> Pose:
+        return self.robot.odometry()
+
+    def stop(self) -> None:
+        self.robot.stop()
+
+
+def _truth_or_none(robot: Any) -> Any:
+    """A ground-truth callable for the records, if the robot is subscribed to one."""
+    cfg = getattr(robot, "config", None)
+    if cfg is not None and not getattr(cfg, "ground_truth_topic", None):
+        return None
+    return robot.ground_truth
+
+
+def follow_on_robot(
+    m: TopoMap,
+    robot: Any,
+    goal: str,
+    *,
+    start: str | None = None,
+    seed: int = 0,
+    direction: str | None = "auto",
+    config: FollowConfig | None = None,
+    observer: Observer = ignore,
+) -> Any:
+    """Run the route follower on ``robot`` (anything with the Robot protocol and
+    ``ground_truth() -> Pose | None``) to ``goal``; the robot localises first unless
+    ``start`` names the node it stands at."""
+    from ..sim.teach_repeat import FollowRun, lateral_errors, taught_segments
+
+    goal = str(goal)
+    if goal not in m:
+        raise InputError(f"goal node {goal!r} is not in the map ({len(m)} nodes)")
+    if start is not None and str(start) not in m:
+        raise InputError(f"start node {start!r} is not in the map ({len(m)} nodes)")
+    tracked = _Tracked(robot)
+    vision = dataclasses.replace(vision_config_of(m), planar=True)
+    perception = VisionPerception(m.camera, vision)
+    relocalise = map_relocaliser(m, m.camera, vision)
+    config = config or FollowConfig()
+    if direction == "auto":
+        direction = best_method_for(m.camera)
+    if direction is not None:
+        config = dataclasses.replace(config, direction=direction)
+    follower = RouteFollower(
+        m,
+        tracked,
+        perception,
+        relocalise,
+        config,
+        observer=observer,
+        ground_truth=_truth_or_none(robot),
+    )
+    result = follower.run(goal, np.random.default_rng(seed), start=start)
+    path = tracked.path
+    goal_pose = m.pose(goal)
+    err = None
+    lateral: dict[str, float] = {}
+    length = straight = 0.0
+    if path and goal_pose is not None:
+        err = float(math.dist(path[-1][:3], goal_pose[:3]))
+        straight = float(math.dist(path[0][:3], goal_pose[:3]))
+        p = np.asarray(path)
+        length = float(np.linalg.norm(np.diff(p[:, :3], axis=0), axis=1).sum())
+        taught = taught_segments(m, result)
+        if len(taught):
+            lat = lateral_errors(p, taught)
+            lateral = {"median": float(np.median(lat)), "max": float(lat.max())}
+    start_pose = path[0] if path else (math.nan,) * 4
+    return FollowRun(result, err, list(path), start_pose, lateral, length, straight, 0)
+
+
+def run_on_robot(args: argparse.Namespace, observer: Observer = ignore) -> dict[str, Any]:
+    """Follow ``args.goal`` over ``args.map`` with the robot ``--robot`` names; the
+    ``--json`` object of ``follow`` plus ``robot`` (transport figures)."""
+    from ..io.zenoh_robot import ZenohRobot, sigterm_raises
+    from ..sim.teach_repeat import load_map_dir
+
+    m = load_map_dir(args.map)
+    cfg = robot_config(args)
+    size = (int(m.camera.width), int(m.camera.height)) if hasattr(m.camera, "width") else None
+    t0 = time.monotonic()
+    with sigterm_raises(), ZenohRobot(cfg, expect_size=size) as robot:
+        outcome = follow_on_robot(
+            m,
+            robot,
+            args.goal,
+            start=getattr(args, "start", None),
+            seed=args.seed,
+            direction=args.direction,
+            observer=observer,
+        )
+        stats = robot.stats()
+    out = outcome.to_json()
+    out["robot"] = {"endpoint": cfg.connect[0], **stats, "seconds": round(time.monotonic() - t0, 2)}
+    return out

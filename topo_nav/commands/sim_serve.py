@@ -1,0 +1,129 @@
+"""``topo-nav sim serve``: a simulated robot on the ROS 2 Zenoh transport.
+
+Registered under ``sim`` (this module sorts after ``sim``, so the ``sim`` parser
+exists when it registers). The robot then answers ``topo-nav follow --robot zenoh``
+as a real one would: images out, Twist in, ground truth on its own topic.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from ..errors import InputError
+from ..sim.floorplan import PRESETS
+
+DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``serve`` to the ``sim`` command."""
+    sim = subparsers.choices.get("sim")
+    actions = [a for a in getattr(sim, "_actions", []) if isinstance(a, argparse._SubParsersAction)]
+    if not actions:
+        raise RuntimeError("sim serve registers under 'sim', which is not registered")
+    s = actions[0].add_parser(
+        "serve",
+        help="serve a simulated robot over ROS 2's Zenoh transport (rmw_zenoh)",
+        description=(
+            "Put a simulated ground robot in a world and present it on Zenoh with the key "
+            "expressions of rmw_zenoh: JPEG CompressedImage frames out, geometry_msgs/Twist "
+            "in, ground truth as PoseStamped. Drive it with topo-nav follow --robot zenoh."
+        ),
+    )
+    s.add_argument("--world", required=True, choices=sorted(PRESETS), help="simulated world")
+    s.add_argument("--listen", default=DEFAULT_LISTEN, metavar="ENDPOINT", help=DEFAULT_LISTEN)
+    s.add_argument("--map", type=Path, default=None, metavar="MAP", help="take the map's camera")
+    start = s.add_mutually_exclusive_group()
+    start.add_argument("--start", metavar="NODE", help="start at this map node's taught pose")
+    start.add_argument("--start-pose", metavar="X,Y[,Z],YAW", help="start pose (m, rad)")
+    s.add_argument("--image-size", default="512x256", metavar="WxH", help="without --map")
+    s.add_argument("--rate", type=float, default=10.0, metavar="HZ", help="frames per second")
+    s.add_argument("--holonomic", action="store_true", help="a holonomic base (default unicycle)")
+    s.add_argument("--image-topic", default="/camera/image/compressed", metavar="TOPIC")
+    s.add_argument("--cmd-topic", default="/cmd_vel", metavar="TOPIC")
+    s.add_argument("--ground-truth-topic", default="/ground_truth/pose", metavar="TOPIC")
+    s.add_argument("--duration", type=float, default=0.0, metavar="S", help="stop after S s")
+    s.add_argument("--seed", type=int, default=0, help="seed of the image and odometry noise")
+    s.add_argument("--json", action="store_true", help="print one JSON object at the end")
+    s.set_defaults(func=run)
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        w = h = 0
+    if w < 16 or h < 8:
+        raise InputError(f"--image-size must be WxH (at least 16x8), got {text!r}")
+    return w, h
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``topo-nav sim serve`` until Ctrl-C, SIGTERM or ``--duration``."""
+    import numpy as np
+
+    from ..commands.follow import parse_start_pose
+    from ..io.zenoh_robot import sigterm_raises
+    from ..sim.floorplan import make_world
+    from ..sim.kinematics import KinematicsConfig
+    from ..sim.robot import SimRobot, SimRobotConfig
+    from ..sim.serve import ServeConfig, SimServer
+    from ..sim.teach_repeat import DEFAULT_HEIGHT, load_map_dir
+    from ..vision.camera import Equirectangular
+
+    world = make_world(args.world)
+    m = load_map_dir(args.map) if args.map is not None else None
+    camera = m.camera if m is not None else Equirectangular(*_size(args.image_size))
+    height = DEFAULT_HEIGHT
+    if m is not None and m.node_poses():
+        height = float(np.median([p[2] for p in m.node_poses().values()]))
+    if args.start is not None:
+        if m is None or args.start not in m or m.pose(args.start) is None:
+            raise InputError(f"--start {args.start!r} needs a --map with that node and its pose")
+        pose = tuple(m.pose(args.start))
+    elif args.start_pose:
+        sp = parse_start_pose(args.start_pose)
+        pose = (sp[0], sp[1], height, sp[2]) if len(sp) == 3 else sp
+    else:
+        x, y, yaw = (
+            world.teach_route[0][:3]
+            if len(world.teach_route[0]) >= 3
+            else (*world.teach_route[0][:2], 0.0)
+        )
+        pose = (x, y, height, yaw)
+    if not all(math.isfinite(v) for v in pose):
+        raise InputError(f"start pose must be finite, got {pose}")
+    kind = "holonomic" if args.holonomic else "unicycle"
+    rcfg = SimRobotConfig(kinematics=KinematicsConfig(kind), dt=1.0 / args.rate)
+    robot = SimRobot(world, camera, pose, rcfg, np.random.default_rng(args.seed))
+    cfg = ServeConfig(
+        listen=args.listen,
+        rate_hz=args.rate,
+        image_topic=args.image_topic,
+        cmd_topic=args.cmd_topic,
+        ground_truth_topic=args.ground_truth_topic,
+        duration=args.duration,
+    )
+    with sigterm_raises(), SimServer(robot, cfg) as server:
+        print(
+            f"topo-nav sim serve: world {args.world} on {args.listen} "
+            f"({camera.width}x{camera.height}, {args.rate:g} Hz); Ctrl-C stops",
+            file=sys.stderr,
+            flush=True,
+        )
+        try:
+            summary = server.run()
+        except KeyboardInterrupt:
+            summary = server.summary(robot.t)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(
+            f"served {summary['frames']} frames ({summary['rate_hz']} Hz), "
+            f"{summary['twists']} Twists received"
+        )
+    return 0

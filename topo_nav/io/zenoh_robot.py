@@ -1,0 +1,542 @@
+"""``ZenohRobot``: a ROS 2 robot behind ``rmw_zenoh``, a :class:`~topo_nav.navigation.robot.Robot`.
+
+Images come in on ``sensor_msgs/CompressedImage`` or ``sensor_msgs/Image``; commands go
+out as ``geometry_msgs/Twist``. A step of the homing controller (a body-frame
+displacement) becomes a velocity held until the next cycle's command: a differential
+drive turns toward the step by at most ``max_turn_rad`` and drives forward
+(``linear.x``, ``angular.z``, the same law as :mod:`topo_nav.sim.kinematics`'s
+unicycle), a holonomic base translates (``linear.x``, ``linear.y``).
+
+Safety, owned by a publishing thread that sends the Twist at ``rate_hz``:
+
+- velocity and acceleration limits (:class:`DriveLimits`);
+- a watchdog: no image for ``image_timeout`` seconds, or no command for
+  ``cycle_budget`` seconds (a cycle over its budget), and the robot is sent a zero
+  Twist until both are fresh again;
+- :meth:`stop` and :meth:`close` (and leaving the ``with`` block, also on an exception
+  or Ctrl-C; :func:`sigterm_raises` turns SIGTERM into one) send zero at once.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import signal
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import InputError, TopoNavError
+from ..navigation.robot import Observation, Pose, check_step
+from . import ros2_messages as msgs
+from .rmw_zenoh import Node, QoS, open_session, session_config
+
+COMPRESSED = "sensor_msgs/msg/CompressedImage"
+RAW = "sensor_msgs/msg/Image"
+TWIST = "geometry_msgs/msg/Twist"
+
+
+class RobotTimeout(TopoNavError):
+    """The robot sent no image for longer than the configured wait."""
+
+
+@dataclass(frozen=True)
+class DriveLimits:
+    """Speed and acceleration limits of the base (m/s, rad/s, m/s^2, rad/s^2)."""
+
+    max_linear: float = 0.5
+    max_angular: float = 1.5
+    max_linear_accel: float = 1.0
+    max_angular_accel: float = 3.0
+
+    def __post_init__(self) -> None:
+        for name in ("max_linear", "max_angular", "max_linear_accel", "max_angular_accel"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise InputError(f"{name.replace('_', '-')} must be a positive number, got {v!r}")
+
+
+@dataclass(frozen=True)
+class ZenohRobotConfig:
+    """Settings of :class:`ZenohRobot`.
+
+    Attributes
+    ----------
+    connect
+        Zenoh endpoints to connect to (the robot's router or peer).
+    mode
+        ``"peer"`` (as ``rmw_zenoh`` sessions are) or ``"client"``.
+    domain_id
+        ``ROS_DOMAIN_ID``.
+    image_topic, cmd_topic
+        Camera topic (compressed or raw images, whichever arrives) and velocity topic.
+    camera_info_topic, odom_topic, ground_truth_topic
+        Optional ``CameraInfo`` (its size is checked), ``nav_msgs/Odometry`` (else
+        odometry integrates the commands) and ``PoseStamped`` ground truth (simulation).
+    holonomic
+        Command ``linear.y`` too; otherwise a differential drive (``linear.x``,
+        ``angular.z``).
+    max_turn_rad
+        A differential drive turns at most this far toward a step per cycle.
+    period
+        Seconds between commands assumed at first; then the measured interval.
+    delay_cycles
+        A frame shows a command's effect about one cycle late, and a full step per
+        cycle through a one-cycle delay oscillates (a delayed integrator at unit
+        gain); each step is spread over ``(1 + delay_cycles)`` intervals (clamped to
+        ``[0.05, cycle_budget]`` s), which halves the loop gain at the default.
+    image_timeout, cycle_budget
+        The watchdog's limits (seconds), see the module text.
+    wait_timeout
+        ``observe`` raises :class:`RobotTimeout` after this long without a new frame.
+    rate_hz
+        Twist publishing rate.
+    """
+
+    connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+    mode: str = "peer"
+    domain_id: int = 0
+    image_topic: str = "/camera/image/compressed"
+    cmd_topic: str = "/cmd_vel"
+    camera_info_topic: str | None = None
+    odom_topic: str | None = None
+    ground_truth_topic: str | None = None
+    holonomic: bool = False
+    max_turn_rad: float = math.pi / 4
+    period: float = 0.1
+    delay_cycles: float = 1.0
+    image_timeout: float = 0.5
+    cycle_budget: float = 0.5
+    wait_timeout: float = 10.0
+    rate_hz: float = 20.0
+    limits: DriveLimits = field(default_factory=DriveLimits)
+    node_name: str = "topo_nav"
+
+    def __post_init__(self) -> None:
+        for name in ("max_turn_rad", "period", "image_timeout", "cycle_budget", "wait_timeout"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise InputError(f"{name} must be a positive number, got {v!r}")
+        if not (math.isfinite(self.delay_cycles) and 0 <= self.delay_cycles <= 5):
+            raise InputError(f"delay_cycles must lie in [0, 5], got {self.delay_cycles!r}")
+        if not (math.isfinite(self.rate_hz) and 1 <= self.rate_hz <= 200):
+            raise InputError(f"rate_hz must lie in [1, 200], got {self.rate_hz!r}")
+        if not self.connect:
+            raise InputError("a Zenoh robot needs at least one endpoint to connect to")
+
+
+# -- pure functions: step -> twist, limits, ramps -------------------------------------
+
+
+def twist_for_step(
+    step_body: NDArray[np.float64],
+    period: float,
+    holonomic: bool,
+    max_turn_rad: float,
+    drive_gate_rad: float = math.pi / 4,
+) -> tuple[float, float, float]:
+    """``(vx, vy, wz)`` that realise the body-frame ``step`` ``(dx, dy)`` in ``period`` s.
+
+    Holonomic: ``(dx, dy) / period``, no rotation. Differential drive: turn toward the
+    step by at most ``max_turn_rad`` (the turn the base can make in one period) and
+    drive ``|step| cos(remaining error)`` forward, but only once the remaining error
+    is within ``drive_gate_rad`` (turn in place first); never backward or sideways.
+    """
+    dx, dy = float(step_body[0]), float(step_body[1])
+    if holonomic:
+        return dx / period, dy / period, 0.0
+    length = math.hypot(dx, dy)
+    if length == 0.0:
+        return 0.0, 0.0, 0.0
+    error = math.atan2(dy, dx)
+    turn = min(max(error, -max_turn_rad), max_turn_rad)
+    remaining = error - turn
+    forward = length * math.cos(remaining) if abs(remaining) <= drive_gate_rad else 0.0
+    return forward / period, 0.0, turn / period
+
+
+def clip_twist(
+    twist: tuple[float, float, float], limits: DriveLimits
+) -> tuple[float, float, float]:
+    """Scale the linear part to ``max_linear`` and clip the rotation to ``max_angular``."""
+    vx, vy, wz = twist
+    speed = math.hypot(vx, vy)
+    if speed > limits.max_linear:
+        vx, vy = vx * limits.max_linear / speed, vy * limits.max_linear / speed
+    return vx, vy, min(max(wz, -limits.max_angular), limits.max_angular)
+
+
+def stoppable(
+    twist: tuple[float, float, float], distance: float, angle: float, limits: DriveLimits
+) -> tuple[float, float, float]:
+    """Cap the speeds so the base can stop within the step: ``v <= sqrt(2 a d)``.
+
+    ``distance`` (m) and ``angle`` (rad) are what the step asks for; with the
+    acceleration limits the robot then never overshoots a short step by braking late.
+    """
+    vx, vy, wz = twist
+    speed = math.hypot(vx, vy)
+    vmax = math.sqrt(2.0 * limits.max_linear_accel * abs(distance))
+    if speed > vmax:
+        vx, vy = vx * vmax / speed, vy * vmax / speed
+    wmax = math.sqrt(2.0 * limits.max_angular_accel * abs(angle))
+    return vx, vy, min(max(wz, -wmax), wmax)
+
+
+def ramp(
+    current: tuple[float, float, float],
+    target: tuple[float, float, float],
+    dt: float,
+    limits: DriveLimits,
+) -> tuple[float, float, float]:
+    """Move ``current`` toward ``target`` by at most the acceleration limits over ``dt``."""
+    c, t = np.array(current[:2]), np.array(target[:2])
+    d = t - c
+    n = float(np.linalg.norm(d))
+    dv = limits.max_linear_accel * dt
+    lin = t if n <= dv else c + d * (dv / n)
+    dw = limits.max_angular_accel * dt
+    w = current[2] + min(max(target[2] - current[2], -dw), dw)
+    return float(lin[0]), float(lin[1]), float(w)
+
+
+def image_from_message(msg_type: str, msg: dict[str, Any]) -> NDArray[np.uint8]:
+    """A BGR (or grey) ``uint8`` frame from a decoded ``CompressedImage`` or ``Image``."""
+    if msg_type == COMPRESSED:
+        img = cv2.imdecode(np.frombuffer(msg["data"], np.uint8), cv2.IMREAD_UNCHANGED)
+        if img is None:
+            raise InputError(f"a CompressedImage ({msg['format']!r}) OpenCV cannot decode")
+        return img if img.ndim == 2 or img.shape[2] == 3 else img[..., :3]
+    enc = msg["encoding"].lower()
+    channels = {"bgr8": 3, "rgb8": 3, "mono8": 1, "bgra8": 4, "rgba8": 4}.get(enc)
+    if channels is None:
+        raise InputError(f"raw image encoding {msg['encoding']!r} is not supported")
+    h, w, step = msg["height"], msg["width"], msg["step"]
+    data = np.frombuffer(msg["data"], np.uint8)
+    if step < w * channels or data.size < h * step:
+        raise InputError(f"raw image of {data.size} bytes is too small for {w}x{h} {enc}")
+    rows = data[: h * step].reshape(h, step)[:, : w * channels]
+    img = rows.reshape(h, w) if channels == 1 else rows.reshape(h, w, channels)
+    if enc.startswith("rgb"):
+        img = img[..., 2::-1] if channels == 4 else img[..., ::-1]
+    elif channels == 4:
+        img = img[..., :3]
+    return np.ascontiguousarray(img)
+
+
+def yaw_of(q: dict[str, float]) -> float:
+    """Yaw (rad) of a ``geometry_msgs/Quaternion``."""
+    x, y, z, w = (float(q[k]) for k in ("x", "y", "z", "w"))
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def pose_of(msg: dict[str, Any]) -> Pose:
+    """``(x, y, z, yaw)`` of a ``geometry_msgs/Pose``."""
+    p = msg["position"]
+    return (float(p["x"]), float(p["y"]), float(p["z"]), yaw_of(msg["orientation"]))
+
+
+# -- the robot --------------------------------------------------------------------------
+
+
+@dataclass
+class _Frame:
+    msg_type: str
+    payload: bytes
+    source_ns: int | None
+    arrival_ns: int
+    seq: int
+
+
+class ZenohRobot:
+    """A ROS 2 robot over ``rmw_zenoh``; implements :class:`~topo_nav.navigation.robot.Robot`.
+
+    Parameters
+    ----------
+    config
+        :class:`ZenohRobotConfig`.
+    expect_size
+        ``(width, height)`` the map's camera has: a frame (or ``CameraInfo``) of
+        another size raises :class:`~topo_nav.errors.InputError`.
+    session
+        An open Zenoh session to use (the robot then does not close it).
+    """
+
+    dim = 2
+
+    def __init__(
+        self,
+        config: ZenohRobotConfig | None = None,
+        expect_size: tuple[int, int] | None = None,
+        session: Any = None,
+    ) -> None:
+        self.config = cfg = config or ZenohRobotConfig()
+        self.expect_size = expect_size
+        self._own_session = session is None
+        self.session = session or open_session(session_config(cfg.mode, cfg.connect))
+        self._lock = threading.Condition()
+        self._send_lock = threading.Lock()  # computing and sending a Twist are one step
+        self._frame: _Frame | None = None
+        self._frames = 0
+        self._used_seq = 0
+        self._latency_ms: list[float] = []
+        self._camera_info: dict[str, Any] | None = None
+        self._odom: Pose | None = None
+        self._truth: Pose | None = None
+        self._dead_reckoning = [0.0, 0.0, 0.0, 0.0]
+        self._target = (0.0, 0.0, 0.0)
+        self._current = (0.0, 0.0, 0.0)
+        self._last_command: float | None = None
+        self._interval = cfg.period
+        self._intervals: list[float] = []
+        self._halted = False
+        self.watchdog_stops = 0
+        self._watchdog_on = False
+        self.node = Node(self.session, cfg.node_name, cfg.domain_id)
+        self._cmd = self.node.publisher(cfg.cmd_topic, TWIST, QoS(depth=10))
+        sensor = QoS(depth=5, reliability=2)
+        for t in (COMPRESSED, RAW):
+            self.node.subscribe(cfg.image_topic, t, self._on_image(t), sensor)
+        if cfg.camera_info_topic:
+            self.node.subscribe(cfg.camera_info_topic, "sensor_msgs/msg/CameraInfo", self._on_info)
+        if cfg.odom_topic:
+            self.node.subscribe(cfg.odom_topic, "nav_msgs/msg/Odometry", self._on_odom)
+        if cfg.ground_truth_topic:
+            self.node.subscribe(
+                cfg.ground_truth_topic, "geometry_msgs/msg/PoseStamped", self._on_truth
+            )
+        self._running = True
+        self._thread = threading.Thread(target=self._publish_loop, name="zenoh-cmd", daemon=True)
+        self._thread.start()
+
+    # -- subscriptions (zenoh threads) ------------------------------------------------
+
+    def _on_image(self, msg_type: str) -> Any:
+        def callback(payload: bytes, attachment: bytes | None) -> None:
+            now = time.time_ns()
+            source = None
+            if attachment is not None:
+                with contextlib.suppress(ValueError):
+                    from .rmw_zenoh import Attachment
+
+                    source = Attachment.decode(attachment).stamp_ns
+            with self._lock:
+                self._frames += 1
+                self._frame = _Frame(msg_type, payload, source, now, self._frames)
+                if source is not None:
+                    self._latency_ms.append((now - source) / 1e6)
+                self._lock.notify_all()
+
+        return callback
+
+    def _on_info(self, payload: bytes, attachment: bytes | None) -> None:
+        with contextlib.suppress(ValueError):
+            self._camera_info = msgs.decode("sensor_msgs/CameraInfo", payload)
+
+    def _on_odom(self, payload: bytes, attachment: bytes | None) -> None:
+        with contextlib.suppress(ValueError):
+            self._odom = pose_of(msgs.decode("nav_msgs/Odometry", payload)["pose"]["pose"])
+
+    def _on_truth(self, payload: bytes, attachment: bytes | None) -> None:
+        with contextlib.suppress(ValueError):
+            self._truth = pose_of(msgs.decode("geometry_msgs/PoseStamped", payload)["pose"])
+
+    # -- the protocol -------------------------------------------------------------------
+
+    def observe(self) -> Observation:
+        """The next camera frame (newer than the last one returned), waiting for it.
+
+        While it waits past ``image_timeout`` the watchdog holds the robot still.
+        Raises :class:`RobotTimeout` after ``wait_timeout`` seconds without a frame.
+        """
+        deadline = time.monotonic() + self.config.wait_timeout
+        with self._lock:
+            while self._frame is None or self._frame.seq <= self._used_seq:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    self._zero_now()
+                    topic = self.config.image_topic
+                    raise RobotTimeout(
+                        f"no image on {topic} for {self.config.wait_timeout:.1f} s "
+                        f"(is the robot at {', '.join(self.config.connect)} publishing it?)"
+                    )
+                self._lock.wait(min(left, 0.05))
+            frame = self._frame
+            self._used_seq = frame.seq
+        msg = msgs.decode(frame.msg_type, frame.payload)
+        image = image_from_message(frame.msg_type, msg)
+        self._check_size(image)
+        stamp = msgs.stamp_seconds(msg["header"])
+        if stamp == 0.0:
+            stamp = frame.arrival_ns / 1e9
+        return Observation(image, stamp)
+
+    def command(self, step_body: NDArray[np.float64]) -> None:
+        """Drive toward ``step_body`` (metres, body frame) until the next command."""
+        cfg = self.config
+        step = check_step(step_body, self.dim)
+        now = time.monotonic()
+        with self._lock:
+            if self._last_command is not None:
+                dt = now - self._last_command
+                self._intervals.append(dt)
+                self._interval = 0.7 * self._interval + 0.3 * dt
+            self._last_command = now
+            period = min(max((1 + cfg.delay_cycles) * self._interval, 0.05), cfg.cycle_budget)
+            reach = min(cfg.max_turn_rad, cfg.limits.max_angular * period)
+            twist = twist_for_step(step, period, cfg.holonomic, reach)
+            distance = math.hypot(twist[0], twist[1]) * period
+            twist = stoppable(
+                clip_twist(twist, cfg.limits), distance, twist[2] * period, cfg.limits
+            )
+            self._target = twist
+            self._halted = False
+
+    def odometry(self) -> Pose:
+        """The robot's ``/odom`` pose if subscribed, else the integrated commands."""
+        if self._odom is not None:
+            return self._odom
+        with self._lock:
+            return tuple(self._dead_reckoning)  # type: ignore[return-value]
+
+    def stop(self) -> None:
+        """Zero Twist now; held until the next command."""
+        with self._lock:
+            self._halted = True
+        self._zero_now()
+
+    # -- evaluation and reporting ---------------------------------------------------------
+
+    def ground_truth(self) -> Pose | None:
+        """The last ground-truth pose (simulated robots only), or None."""
+        return self._truth
+
+    def stats(self) -> dict[str, Any]:
+        """Frames received, transport latency (ms), command rate (Hz), watchdog stops."""
+        with self._lock:
+            lat = np.asarray(self._latency_ms, dtype=np.float64)
+            iv = np.asarray(self._intervals, dtype=np.float64)
+        out: dict[str, Any] = {"frames": self._frames, "watchdog_stops": self.watchdog_stops}
+        if lat.size:
+            out["latency_ms"] = {
+                "median": round(float(np.median(lat)), 2),
+                "p95": round(float(np.percentile(lat, 95)), 2),
+            }
+        if iv.size:
+            out["cycle_hz"] = round(float(1.0 / np.median(iv)), 2)
+        return out
+
+    # -- the publishing thread ----------------------------------------------------------
+
+    def _watchdog_tripped(self, now_mono: float) -> bool:
+        cfg = self.config
+        frame = self._frame
+        stale = frame is None or (time.time_ns() - frame.arrival_ns) / 1e9 > cfg.image_timeout
+        late = self._last_command is None or now_mono - self._last_command > cfg.cycle_budget
+        return stale or late
+
+    def _publish_loop(self) -> None:
+        dt = 1.0 / self.config.rate_hz
+        next_t = time.monotonic()
+        while self._running:
+            now = time.monotonic()
+            with self._send_lock:
+                with self._lock:
+                    tripped = self._watchdog_tripped(now)
+                    if tripped and not self._watchdog_on and any(self._current):
+                        self.watchdog_stops += 1
+                    self._watchdog_on = tripped
+                    if tripped or self._halted:
+                        self._current = (0.0, 0.0, 0.0)
+                    else:
+                        self._current = ramp(self._current, self._target, dt, self.config.limits)
+                    self._integrate(self._current, dt)
+                    twist = self._current
+                self._send(twist)
+            next_t += dt
+            time.sleep(max(0.0, next_t - time.monotonic()))
+
+    def _integrate(self, twist: tuple[float, float, float], dt: float) -> None:
+        x, y, z, yaw = self._dead_reckoning
+        c, s = math.cos(yaw), math.sin(yaw)
+        vx, vy, wz = twist
+        self._dead_reckoning = [
+            x + (c * vx - s * vy) * dt,
+            y + (s * vx + c * vy) * dt,
+            z,
+            math.remainder(yaw + wz * dt, 2 * math.pi),
+        ]
+
+    def _send(self, twist: tuple[float, float, float]) -> None:
+        vx, vy, wz = twist
+        payload = msgs.encode(
+            TWIST,
+            {"linear": {"x": vx, "y": vy if self.config.holonomic else 0.0}, "angular": {"z": wz}},
+        )
+        self._cmd.put(payload, time.time_ns())
+
+    def _zero_now(self) -> None:
+        with self._send_lock:
+            with self._lock:
+                self._current = self._target = (0.0, 0.0, 0.0)
+            self._send((0.0, 0.0, 0.0))
+
+    def _check_size(self, image: NDArray[np.uint8]) -> None:
+        if self.expect_size is None:
+            return
+        w, h = self.expect_size
+        got = (image.shape[1], image.shape[0])
+        info = self._camera_info
+        if info is not None and (info["width"], info["height"]) != (w, h):
+            raise InputError(
+                f"camera_info says {info['width']}x{info['height']}, the map's camera is {w}x{h}"
+            )
+        if got != (w, h):
+            raise InputError(
+                f"the robot's images are {got[0]}x{got[1]}, the map's camera is {w}x{h}"
+            )
+
+    # -- lifetime -----------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Zero Twist, stop the thread, withdraw the node (and close our session)."""
+        if not self._running:
+            return
+        with self._lock:
+            self._halted = True
+        self._running = False
+        self._thread.join(timeout=2.0)
+        for _ in range(3):
+            self._zero_now()
+        self.node.close()
+        if self._own_session:
+            self.session.close()
+
+    def __enter__(self) -> ZenohRobot:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@contextlib.contextmanager
+def sigterm_raises() -> Iterator[None]:
+    """Within the block SIGTERM raises ``KeyboardInterrupt``, so ``with`` blocks stop the robot."""
+
+    def handler(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
