@@ -157,6 +157,7 @@ def follow_on_robot(
         config,
         observer=observer,
         ground_truth=_truth_or_none(robot),
+        node_poses=m.pose,
     )
     result = follower.run(goal, np.random.default_rng(seed), start=start)
     path = tracked.path

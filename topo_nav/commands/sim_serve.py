@@ -118,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             summary = server.run()
         except KeyboardInterrupt:
-            summary = server.summary(robot.t)
+            summary = server.summary()
     if args.json:
         print(json.dumps(summary))
     else:

@@ -111,6 +111,7 @@ class SimServer:
         self.frames = 0
         self.render_ms: list[float] = []
         self._stop = threading.Event()
+        self._started: float | None = None
         self.node.subscribe(cfg.cmd_topic, "geometry_msgs/msg/Twist", self._on_twist)
 
     def _on_twist(self, payload: bytes, attachment: bytes | None) -> None:
@@ -161,7 +162,7 @@ class SimServer:
         """Tick at ``rate_hz`` until :meth:`stop`, ``duration`` or ``max_frames``."""
         cfg = self.config
         dt = 1.0 / cfg.rate_hz
-        start = time.monotonic()
+        start = self._started = time.monotonic()
         next_t = start
         while not self._stop.is_set():
             if cfg.max_frames and self.frames >= cfg.max_frames:
@@ -175,10 +176,11 @@ class SimServer:
                 self._stop.wait(wait)
             else:
                 next_t = time.monotonic()  # running late: do not try to catch up
-        return self.summary(time.monotonic() - start)
+        return self.summary()
 
-    def summary(self, seconds: float) -> dict[str, Any]:
+    def summary(self) -> dict[str, Any]:
         """Frames, Twists received, achieved rate, render time, the final true pose."""
+        seconds = time.monotonic() - self._started if self._started is not None else 0.0
         r = np.asarray(self.render_ms, dtype=np.float64)
         return {
             "frames": self.frames,
