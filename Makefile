@@ -16,13 +16,13 @@ MIN_DESELECT := --deselect tests/test_camera.py::test_pinhole_agrees_with_opencv
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,robot]'
 	touch $(STAMP)
 
 $(MIN_STAMP): pyproject.toml .ci/minimum.txt
 	test -x $(MIN_VENV)/bin/python || $(PYTHON) -m venv $(MIN_VENV)
 	$(MIN_VENV)/bin/python -m pip install --quiet --upgrade pip
-	$(MIN_VENV)/bin/python -m pip install --quiet -c .ci/minimum.txt -e '.[dev]'
+	$(MIN_VENV)/bin/python -m pip install --quiet -c .ci/minimum.txt -e '.[dev,robot]'
 	touch $(MIN_STAMP)
 
 demo: $(STAMP)

@@ -17,7 +17,7 @@ def canonical(name: str) -> str:
 
 def declared_floors() -> dict[str, str]:
     project = PYPROJECT["project"]
-    specs = [*project["dependencies"], *project["optional-dependencies"]["dev"]]
+    specs = [*project["dependencies"], *sum(project["optional-dependencies"].values(), [])]
     floors = {}
     for spec in specs:
         m = FLOOR.match(spec)
