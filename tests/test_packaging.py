@@ -17,7 +17,8 @@ def canonical(name: str) -> str:
 
 def declared_floors() -> dict[str, str]:
     project = PYPROJECT["project"]
-    specs = [*project["dependencies"], *sum(project["optional-dependencies"].values(), [])]
+    extras = project["optional-dependencies"].values()
+    specs = [*project["dependencies"], *(spec for extra in extras for spec in extra)]
     floors = {}
     for spec in specs:
         m = FLOOR.match(spec)
