@@ -16,6 +16,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+#: A world-frame pose ``(x, y, z, yaw)``: metres (world units) and radians, world_from_body.
+PoseXYZYaw = tuple[float, float, float, float]
+
 
 @dataclass(frozen=True)
 class WorldRecord:
@@ -37,7 +40,7 @@ class MapRecord:
     """A topological map's graph: node ids, their taught poses where known, edges."""
 
     node_ids: tuple[str, ...]
-    node_poses: dict[str, tuple[float, float, float, float]]
+    node_poses: dict[str, PoseXYZYaw]
     edges: tuple[tuple[str, str], ...]
     loop_closures: tuple[tuple[str, str], ...] = ()
 
@@ -86,8 +89,8 @@ class CycleRecord:
 
     cycle: int
     stamp: float
-    pose: tuple[float, float, float, float] | None
-    home_pose: tuple[float, float, float, float] | None
+    pose: PoseXYZYaw | None
+    home_pose: PoseXYZYaw | None
     target_node: str | None
     matches: int
     inliers: int
@@ -149,7 +152,7 @@ class KeyframeRecord:
 
     frame: int
     stamp: float
-    pose: tuple[float, float, float, float] | None
+    pose: PoseXYZYaw | None
     is_keyframe: bool
     node: str | None
     matches: int
