@@ -1,4 +1,4 @@
-"""Bearings: validation, pair selection, separation angles, rotations."""
+"""Bearings: validation, pair selection, separation angles."""
 
 from __future__ import annotations
 
@@ -9,8 +9,6 @@ from topo_nav.core.bearings import (
     check_bearings,
     check_pair_bearings,
     pair_indices,
-    rotation_2d,
-    rotation_from_rpy,
     separation_angles,
 )
 
@@ -58,14 +56,3 @@ def test_separation_angles_known_values():
     unit = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
     got = separation_angles(unit, pair_indices(3, "ring"))
     np.testing.assert_allclose(got, [np.pi / 2, np.pi / 2, np.pi])
-
-
-def test_rotations_are_proper_and_agree_on_yaw():
-    rng = np.random.default_rng(0)
-    for _ in range(20):
-        roll, pitch, yaw = rng.uniform(-np.pi, np.pi, size=3)
-        r = rotation_from_rpy(roll, pitch, yaw)
-        np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
-        assert np.linalg.det(r) == pytest.approx(1.0)
-        np.testing.assert_allclose(rotation_from_rpy(0, 0, yaw)[:2, :2], rotation_2d(yaw))
-    np.testing.assert_allclose(rotation_2d(np.pi / 2) @ [1.0, 0.0], [0.0, 1.0], atol=1e-15)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from topo_nav.cli import main
-from topo_nav.core.bearings import rotation_from_rpy
+from topo_nav.core.rotations import rotation_from_rpy
 
 REPO = Path(__file__).resolve().parent.parent
 DATA = Path(os.environ.get("TOPO_NAV_DATA", REPO.parent / "shared" / "data"))

@@ -9,13 +9,13 @@ import cv2
 import numpy as np
 import pytest
 
-from topo_nav.core.bearings import rotation_from_rpy
 from topo_nav.core.relative_pose import (
     derotated_parallax_rad,
     refine_pose,
     refined_pose,
     rotation_between,
 )
+from topo_nav.core.rotations import rotation_from_rpy
 from topo_nav.core.snapshot import Snapshot
 from topo_nav.sim.synthetic import two_view_bearings
 from topo_nav.vision.camera import Equirectangular, Pinhole, fisheye150

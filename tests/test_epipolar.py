@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from topo_nav.core.bearings import rotation_from_rpy
 from topo_nav.core.epipolar import (
     angular_residuals,
     decompose_essential,
@@ -14,6 +13,7 @@ from topo_nav.core.epipolar import (
     reject_outliers,
     relative_pose,
 )
+from topo_nav.core.rotations import rotation_from_rpy
 from topo_nav.sim.synthetic import two_view_bearings as two_views
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from topo_nav.core.bearings import rotation_2d, rotation_from_rpy
 from topo_nav.core.homing import (
     HomingConfig,
     HomingController,
@@ -14,6 +13,7 @@ from topo_nav.core.homing import (
     homing_vector,
     rms_angle_error,
 )
+from topo_nav.core.rotations import rotation_2d, rotation_from_rpy
 
 
 def reference_vector(current, home, pairs, weighting):

@@ -17,9 +17,10 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from topo_nav.core.bearings import MIN_LANDMARKS, check_bearings, rotation_2d, rotation_from_rpy
+from topo_nav.core.bearings import MIN_LANDMARKS, check_bearings
 from topo_nav.core.epipolar import relative_pose
 from topo_nav.core.homing import homing_vector
+from topo_nav.core.rotations import rotation_2d, rotation_from_rpy
 from topo_nav.navigation.planner import NoRoute, PlannerConfig, Route, plan_route
 from topo_nav.runlog._cdr import fields
 from topo_nav.vision.camera import Equirectangular, Fisheye, Pinhole

@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 import pytest
 
+from topo_nav.core.rotations import yaw_from_quaternion_xyzw
 from topo_nav.errors import InputError
 from topo_nav.records import CycleRecord, EventRecord, ignore
 from topo_nav.runlog import (
@@ -26,7 +27,6 @@ from topo_nav.runlog import (
     partial_path,
     read_run_log,
 )
-from topo_nav.runlog._messages import yaw_from_quaternion
 from topo_nav.runlog._synthetic import synthetic_records
 
 CONFIG = {"world": "room", "scale": np.float64(2.5), "path": Path("maps/x"), "ids": (1, 2)}
@@ -75,7 +75,8 @@ def test_every_message_type_reads_back(tmp_path: Path) -> None:
     assert len(poses) == 6  # 5 cycles + the keyframe
     p = poses[4].pose
     assert [p.position.x, p.position.y] == pytest.approx(cycles[4].pose[:2])
-    assert yaw_from_quaternion(p.orientation) == pytest.approx(cycles[4].pose[3])
+    q = p.orientation
+    assert yaw_from_quaternion_xyzw((q.x, q.y, q.z, q.w)) == pytest.approx(cycles[4].pose[3])
     tf = topics["/tf"][4][1].transforms[0]
     assert (tf.header.frame_id, tf.child_frame_id) == ("world", "base_link")
     assert tf.transform.translation.x == pytest.approx(cycles[4].pose[0])

@@ -17,7 +17,6 @@ from topo_nav.io.sources import (
     SimSource,
     read_poses_csv,
     write_image_bag,
-    yaw_from_quaternion,
 )
 from topo_nav.vision.camera import Equirectangular
 
@@ -48,11 +47,6 @@ def test_raw_image_topic_and_rgb_encoding(tmp_path):
     assert [f.stamp for f in frames] == [1.5, 1.6]
     assert np.array_equal(frames[0].image, img)  # bgr8 is lossless
     assert frames[0].pose is None
-
-
-def test_quaternion_yaw_round_trip():
-    for yaw in np.linspace(-3.1, 3.1, 13):
-        assert yaw_from_quaternion(0, 0, math.sin(yaw / 2), math.cos(yaw / 2)) == pytest.approx(yaw)
 
 
 def test_bag_without_the_topic_is_one_line_error(tmp_path):

@@ -1,4 +1,4 @@
-"""TUM RGB-D loader: quaternions, nearest-timestamp matching, folders, errors, the shared data."""
+"""TUM RGB-D loader: nearest-timestamp matching, folders, errors, the shared data."""
 
 from __future__ import annotations
 
@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from topo_nav.core.rotations import rotation_from_quaternion_xyzw
 from topo_nav.errors import InputError
 from topo_nav.io.tum import (
     associate,
     load_tum,
     read_image_list,
     read_trajectory,
-    rotation_from_quaternion,
     true_direction,
     tum_camera,
 )
@@ -22,31 +22,6 @@ from topo_nav.vision.camera import Pinhole
 
 REPO = Path(__file__).resolve().parent.parent
 TUM = REPO.parent / "shared" / "data" / "tum-fr3-long-office"
-
-
-def test_rotation_from_quaternion_known_values() -> None:
-    np.testing.assert_allclose(rotation_from_quaternion([0, 0, 0, 1]), np.eye(3))
-    s = math.sqrt(0.5)
-    rz = rotation_from_quaternion([0, 0, s, s])  # 90 degrees about z
-    np.testing.assert_allclose(rz, [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-12)
-    rx = rotation_from_quaternion([1, 0, 0, 0])  # 180 degrees about x
-    np.testing.assert_allclose(rx, np.diag([1, -1, -1]), atol=1e-12)
-
-
-def test_rotation_from_quaternion_is_a_rotation_and_sign_free() -> None:
-    rng = np.random.default_rng(0)
-    q = rng.normal(size=(200, 4)) * 3.0  # unnormalised on purpose
-    r = rotation_from_quaternion(q)
-    np.testing.assert_allclose(
-        r @ np.swapaxes(r, 1, 2), np.broadcast_to(np.eye(3), r.shape), atol=1e-12
-    )
-    np.testing.assert_allclose(np.linalg.det(r), 1.0, atol=1e-12)
-    np.testing.assert_allclose(rotation_from_quaternion(-q), r, atol=1e-12)
-    # rotating by the axis-angle the quaternion encodes
-    axis = q[:, :3] / np.linalg.norm(q[:, :3], axis=1, keepdims=True)
-    np.testing.assert_allclose(np.einsum("nij,nj->ni", r, axis), axis, atol=1e-12)
-    with pytest.raises(ValueError, match="shape"):
-        rotation_from_quaternion([1, 0, 0])
 
 
 def test_associate_nearest_with_max_gap() -> None:
@@ -110,7 +85,7 @@ def test_true_direction_is_in_the_current_camera_frame(tmp_path: Path) -> None:
     a, b = seq.frames[0], seq.frames[2]
     # the same motion seen by a camera yawed 90 degrees about the world z axis
     s = math.sqrt(0.5)
-    rz = rotation_from_quaternion([0, 0, s, s])
+    rz = rotation_from_quaternion_xyzw([0, 0, s, s])
     turned = type(a)(a.timestamp, a.image_path, a.position, rz, a.gap_s)
     np.testing.assert_allclose(true_direction(turned, b), rz.T @ [1, 0, 0], atol=1e-9)
 

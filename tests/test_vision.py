@@ -6,8 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from topo_nav.core.bearings import rotation_from_rpy
 from topo_nav.core.epipolar import angular_residuals, essential_from_pose
+from topo_nav.core.rotations import rotation_from_rpy
 from topo_nav.core.snapshot import Snapshot
 from topo_nav.vision.camera import Equirectangular, bearing_grid, fisheye150
 from topo_nav.vision.direction import DirectionConfig, estimate_home_direction

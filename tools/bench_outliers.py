@@ -26,8 +26,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from benchmd import write_section
 
-from topo_nav.core.bearings import rotation_from_rpy
 from topo_nav.core.epipolar import reject_outliers, relative_pose
+from topo_nav.core.rotations import rotation_from_rpy
 from topo_nav.sim.synthetic import corner_image, two_view_bearings
 from topo_nav.vision.features import FeatureConfig, extract_features, match_features
 

@@ -438,7 +438,7 @@ def render_views(world, poses, cam, seed):
 
 
 def rendered_section(args: argparse.Namespace) -> str:
-    from topo_nav.core.bearings import rotation_from_rpy
+    from topo_nav.core.rotations import rotation_from_rpy
     from topo_nav.vision.camera import fisheye150
 
     pairs = [(2 * k, 2 * k + 1) for k in range(args.rendered)]

@@ -109,23 +109,6 @@ def separation_angles(unit: NDArray[np.float64], pairs: NDArray[np.intp]) -> NDA
     return np.arccos(np.clip(dots, -1.0, 1.0))
 
 
-def rotation_2d(angle_rad: float) -> NDArray[np.float64]:
-    """The 2x2 matrix rotating vectors counter-clockwise by ``angle_rad``."""
-    c, s = np.cos(angle_rad), np.sin(angle_rad)
-    return np.array([[c, -s], [s, c]])
-
-
-def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]:
-    """``world_from_body`` rotation for REP 103 roll, pitch, yaw (Z-Y-X, radians)."""
-    cr, sr = np.cos(roll), np.sin(roll)
-    cp, sp = np.cos(pitch), np.sin(pitch)
-    cy, sy = np.cos(yaw), np.sin(yaw)
-    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    return rz @ ry @ rx
-
-
 def planar_pair(
     current: ArrayLike, home: ArrayLike, min_horizontal: float = 0.3
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

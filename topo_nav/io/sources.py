@@ -30,9 +30,10 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from ..core.rotations import quaternion_xyzw_from_rpy, yaw_from_quaternion_xyzw
 from ..errors import InputError
+from ..records import PoseXYZYaw as Pose
 
-Pose = tuple[float, float, float, float]
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
 IMAGE_SCHEMAS = ("sensor_msgs/msg/CompressedImage", "sensor_msgs/msg/Image")
 POSE_SCHEMA = "geometry_msgs/msg/PoseStamped"
@@ -237,11 +238,6 @@ def _stamp(header: Any, log_time_ns: int) -> float:
         return log_time_ns * 1e-9
 
 
-def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
-    """Yaw (rotation about z, radians) of a unit quaternion."""
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
 def image_from_ros(message: Any, schema: str, where: str) -> NDArray[np.uint8]:
     """A BGR image from a decoded ``CompressedImage`` or ``Image`` message."""
     if schema == "sensor_msgs/msg/CompressedImage":
@@ -327,7 +323,7 @@ class McapSource:
                 topics=[self.pose_topic], log_time_order=True
             ):
                 p, q = ros.pose.position, ros.pose.orientation
-                yaw = yaw_from_quaternion(q.x, q.y, q.z, q.w)
+                yaw = yaw_from_quaternion_xyzw((q.x, q.y, q.z, q.w))
                 out.append((_stamp(ros.header, msg.log_time), (p.x, p.y, p.z, yaw)))
         return out
 
@@ -441,7 +437,7 @@ def write_image_bag(
                 w.write_message(topic, raw_def, msg, log_time=ns, publish_time=ns)
             if pose is not None:
                 x, y, z, yaw = pose
-                q = {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2), "w": math.cos(yaw / 2)}
+                q = dict(zip("xyzw", quaternion_xyzw_from_rpy(0.0, 0.0, yaw).tolist(), strict=True))
                 pmsg = {
                     "header": {**header, "frame_id": "world"},
                     "pose": {"position": {"x": x, "y": y, "z": z}, "orientation": q},

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..core.rotations import rotation_from_quaternion_xyzw
 from ..errors import InputError
 from ..vision.camera import Camera, Pinhole
 from .calibration import read_calibration
@@ -84,29 +85,6 @@ class TumSequence:
 
     def __len__(self) -> int:
         return len(self.frames)
-
-
-def rotation_from_quaternion(q_xyzw: ArrayLike) -> NDArray[np.float64]:
-    """Rotation matrices ``(..., 3, 3)`` of quaternions ``(..., 4)`` in ``x y z w`` order.
-
-    The quaternions are normalised first; ``q`` and ``-q`` give the same matrix.
-    """
-    q = np.asarray(q_xyzw, dtype=np.float64)
-    if q.shape[-1] != 4:
-        raise ValueError(f"quaternions must have shape (..., 4), got {q.shape}")
-    n = np.linalg.norm(q, axis=-1, keepdims=True)
-    if np.any(~np.isfinite(n)) or np.any(n == 0):
-        raise ValueError("quaternions must be finite and non-zero")
-    x, y, z, w = np.moveaxis(q / n, -1, 0)
-    r = np.stack(
-        [
-            1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-            2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-            2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
-        ],
-        axis=-1,
-    )  # fmt: skip
-    return r.reshape(*q.shape[:-1], 3, 3)
 
 
 def _rows(path: Path, columns: int, what: str) -> list[list[str]]:
@@ -229,7 +207,7 @@ def load_tum(
     traj = read_trajectory(base / "groundtruth.txt")
     stamps = np.array([t for t, _ in images])
     idx, ok = associate(stamps, traj.timestamps, max_gap)
-    rotations = rotation_from_quaternion(traj.orientations_quat_xyzw[idx])
+    rotations = rotation_from_quaternion_xyzw(traj.orientations_quat_xyzw[idx])
     frames = tuple(
         TumFrame(
             timestamp=float(stamps[k]),

@@ -38,12 +38,11 @@ from numpy.typing import NDArray
 
 from ..core.snapshot import Snapshot
 from ..errors import InputError
+from ..records import PoseXYZYaw as Pose
 
 FORMAT_NAME = "topo_nav.map"
 FORMAT_VERSION = 1
 EDGE_KINDS = ("sequential", "loop_closure")
-
-Pose = tuple[float, float, float, float]
 
 
 @dataclass

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.rotations import quaternion_xyzw_from_rpy
 from ..records import CycleRecord, EventRecord, KeyframeRecord, MapRecord, Record, WorldRecord
 from ._image import encode_jpeg
 
@@ -77,25 +78,11 @@ def header(t: float, frame_id: str) -> dict[str, Any]:
 
 
 def quaternion_from_pose(pose: tuple[float, ...]) -> dict[str, float]:
-    """Quaternion of a pose ``(x, y, z, yaw[, pitch, roll])``, rotation R = Rz Ry Rx."""
-    yaw = float(pose[3])
+    """``geometry_msgs/Quaternion`` of a pose ``(x, y, z, yaw[, pitch, roll])``."""
     pitch = float(pose[4]) if len(pose) > 4 else 0.0
     roll = float(pose[5]) if len(pose) > 5 else 0.0
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    return {
-        "x": sr * cp * cy - cr * sp * sy,
-        "y": cr * sp * cy + sr * cp * sy,
-        "z": cr * cp * sy - sr * sp * cy,
-        "w": cr * cp * cy + sr * sp * sy,
-    }
-
-
-def yaw_from_quaternion(q: Any) -> float:
-    """Yaw of a ``geometry_msgs/Quaternion`` (decoded message or dict)."""
-    x, y, z, w = (q[k] if isinstance(q, dict) else getattr(q, k) for k in "xyzw")
-    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    q = quaternion_xyzw_from_rpy(roll, pitch, float(pose[3]))
+    return dict(zip("xyzw", (float(v) for v in q), strict=True))
 
 
 def _vec3(v: Any) -> dict[str, float]:

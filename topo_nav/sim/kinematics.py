@@ -21,7 +21,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..core.bearings import rotation_2d, rotation_from_rpy
+from ..core.rotations import rotation_2d, rotation_from_rpy
 
 Kinematics = Literal["holonomic", "unicycle", "flyer"]
 KINEMATICS: tuple[str, ...] = ("holonomic", "unicycle", "flyer")

@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..core.bearings import rotation_from_rpy
+from ..core.rotations import rotation_from_rpy
 from ..vision.camera import Camera, Equirectangular, bearing_grid, field_mask
 from . import textures
 from .floorplan import Segment, World

@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from ..core.bearings import rotation_from_rpy
+from ..core.rotations import rotation_from_rpy
 
 
 def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
