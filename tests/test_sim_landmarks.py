@@ -9,7 +9,7 @@ import pytest
 
 from topo_nav.core.homing import HomingConfig, HomingController
 from topo_nav.records import CycleRecord, EventRecord, WorldRecord
-from topo_nav.sim.kinematics import KinematicsConfig, Pose, apply_step
+from topo_nav.sim.kinematics import BodyPose, KinematicsConfig, apply_step
 from topo_nav.sim.landmarks import (
     add_bearing_noise,
     body_bearings,
@@ -54,7 +54,7 @@ def test_make_world_errors():
 
 def test_body_bearings_are_in_the_robot_frame():
     w = make_world("paper3d", np.random.default_rng(1), scale=2.0, n_landmarks=50)
-    pose = Pose(np.array([0.1, -0.2, 0.3]), yaw=0.7, pitch=0.1, roll=-0.2)
+    pose = BodyPose(np.array([0.1, -0.2, 0.3]), yaw=0.7, pitch=0.1, roll=-0.2)
     b = body_bearings(w, pose, np.arange(50))
     world = b @ pose.world_from_body().T
     rel = w.landmarks - pose.position
@@ -84,7 +84,7 @@ def test_wrong_correspondences_are_never_right():
 
 
 def test_holonomic_and_unicycle_kinematics():
-    pose = Pose(np.zeros(2), yaw=math.pi / 2)
+    pose = BodyPose(np.zeros(2), yaw=math.pi / 2)
     moved = apply_step(pose, [1.0, 0.0], KinematicsConfig("holonomic"))
     np.testing.assert_allclose(moved.position, [0.0, 1.0], atol=1e-12)
     assert moved.yaw == pose.yaw
@@ -96,7 +96,7 @@ def test_holonomic_and_unicycle_kinematics():
     assert back.yaw == pytest.approx(math.pi / 2 + math.pi / 4)
     np.testing.assert_allclose(back.position, 0.0, atol=1e-12)
     # 60 degrees left: turns 45, drives cos(15 deg).
-    side = apply_step(Pose(np.zeros(2)), [math.cos(math.pi / 3), math.sin(math.pi / 3)], uni)
+    side = apply_step(BodyPose(np.zeros(2)), [math.cos(math.pi / 3), math.sin(math.pi / 3)], uni)
     assert np.linalg.norm(side.position) == pytest.approx(math.cos(math.pi / 12))
     with pytest.raises(ValueError, match="unicycle kinematics work in 2D only"):
         uni.check_dim(3)
@@ -104,7 +104,7 @@ def test_holonomic_and_unicycle_kinematics():
 
 def test_flyer_translates_holonomically_and_yaws_toward_motion():
     fly = KinematicsConfig("flyer", max_turn_rad=0.5)
-    pose = Pose(np.zeros(3), yaw=0.0)
+    pose = BodyPose(np.zeros(3), yaw=0.0)
     moved = apply_step(pose, [0.0, 1.0, 1.0], fly)
     np.testing.assert_allclose(moved.position, [0.0, 1.0, 1.0], atol=1e-12)
     assert moved.yaw == pytest.approx(0.5)

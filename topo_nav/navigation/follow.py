@@ -37,12 +37,13 @@ from ..core.bearings import planar_pair
 from ..core.homing import HomingConfig, HomingController, HomingStep
 from ..core.snapshot import Snapshot
 from ..records import CycleRecord, EventRecord, MapRecord, Observer, ignore
+from ..records import PoseXYZYaw as Pose
 from ..vision.direction import METHODS, estimate_home_direction
 from ..vision.matching import ViewMatch
 from ._leg import Arrive, Continue, Fail, Leg, NextView, Switch, checks_next, leg_decision
 from .perception import Perception, Relocaliser, VisionPerception, map_relocaliser
 from .planner import NoRoute, Planner, PlannerConfig, edge_key
-from .robot import Observation, Pose, Robot
+from .robot import Observation, Robot
 
 __all__ = [
     "EdgeStats",

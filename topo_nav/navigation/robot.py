@@ -14,8 +14,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-#: ``(x, y, z, yaw)`` in world units and radians, world_from_body.
-Pose = tuple[float, float, float, float]
+from ..records import PoseXYZYaw
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,7 +64,7 @@ class Robot(Protocol):
         """
         ...
 
-    def odometry(self) -> Pose:
+    def odometry(self) -> PoseXYZYaw:
         """The robot's own (drifting) estimate of its pose."""
         ...
 

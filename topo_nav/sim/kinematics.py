@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..core.rotations import rotation_2d, rotation_from_rpy
+from ..records import PoseXYZYaw
 
 Kinematics = Literal["holonomic", "unicycle", "flyer"]
 KINEMATICS: tuple[str, ...] = ("holonomic", "unicycle", "flyer")
@@ -34,8 +35,11 @@ KINEMATICS_DIMS: dict[str, tuple[int, ...]] = {
 
 
 @dataclass(frozen=True)
-class Pose:
-    """A robot pose, ``world_from_body``.
+class BodyPose:
+    """A simulated robot's full pose, ``world_from_body``: position and attitude.
+
+    Records and the :class:`~topo_nav.navigation.robot.Robot` protocol use the flat
+    :data:`topo_nav.records.PoseXYZYaw`; :meth:`as_record` gives it.
 
     Attributes
     ----------
@@ -60,8 +64,8 @@ class Pose:
             return rotation_2d(self.yaw)
         return rotation_from_rpy(self.roll, self.pitch, self.yaw)
 
-    def as_record(self) -> tuple[float, float, float, float]:
-        """``(x, y, z, yaw)`` as :class:`topo_nav.records.CycleRecord` wants it."""
+    def as_record(self) -> PoseXYZYaw:
+        """``(x, y, z, yaw)`` as :class:`topo_nav.records.CycleRecord` wants it (z = 0 in 2D)."""
         p = self.position
         z = float(p[2]) if self.dim == 3 else 0.0
         return (float(p[0]), float(p[1]), z, float(self.yaw))
@@ -92,13 +96,13 @@ def wrap_angle(angle_rad: float) -> float:
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def holonomic_step(pose: Pose, step_body: ArrayLike) -> Pose:
+def holonomic_step(pose: BodyPose, step_body: ArrayLike) -> BodyPose:
     """Translate by the body-frame step; the attitude does not change."""
     s = np.asarray(step_body, dtype=np.float64)
     return replace(pose, position=pose.position + pose.world_from_body() @ s)
 
 
-def unicycle_step(pose: Pose, step_body: ArrayLike, max_turn_rad: float) -> Pose:
+def unicycle_step(pose: BodyPose, step_body: ArrayLike, max_turn_rad: float) -> BodyPose:
     """Turn toward the step by at most ``max_turn_rad``, then drive forward (2D)."""
     s = np.asarray(step_body, dtype=np.float64)
     length = float(np.hypot(s[0], s[1]))
@@ -112,7 +116,7 @@ def unicycle_step(pose: Pose, step_body: ArrayLike, max_turn_rad: float) -> Pose
     return replace(pose, position=pose.position + forward * heading, yaw=yaw)
 
 
-def flyer_step(pose: Pose, step_body: ArrayLike, max_turn_rad: float) -> Pose:
+def flyer_step(pose: BodyPose, step_body: ArrayLike, max_turn_rad: float) -> BodyPose:
     """Translate holonomically (3D) and yaw toward the step's horizontal direction."""
     s = np.asarray(step_body, dtype=np.float64)
     moved = holonomic_step(pose, s)
@@ -124,7 +128,7 @@ def flyer_step(pose: Pose, step_body: ArrayLike, max_turn_rad: float) -> Pose:
     return replace(moved, yaw=wrap_angle(pose.yaw + turn))
 
 
-def apply_step(pose: Pose, step_body: ArrayLike, config: KinematicsConfig) -> Pose:
+def apply_step(pose: BodyPose, step_body: ArrayLike, config: KinematicsConfig) -> BodyPose:
     """Move ``pose`` by the commanded body-frame step under ``config``'s kinematics."""
     if config.kind == "holonomic":
         return holonomic_step(pose, step_body)

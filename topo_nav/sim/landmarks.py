@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .kinematics import Pose
+from .kinematics import BodyPose
 
 LANDMARK_WORLDS: dict[str, int] = {"paper2d": 2, "paper3d": 3}
 #: Fraction of the side, centred, where start and home are drawn.
@@ -96,7 +96,7 @@ def sample_pose(
     tilt_rad: float = 0.0,
     avoid_yaw: float | None = None,
     min_yaw_gap_rad: float = math.radians(10.0),
-) -> Pose:
+) -> BodyPose:
     """A random pose: position in the inner 80%, uniform yaw, in 3D pitch and roll
     uniform in ``[-tilt_rad, tilt_rad]``.
 
@@ -112,10 +112,12 @@ def sample_pose(
     pitch = roll = 0.0
     if world.dim == 3 and tilt_rad > 0:
         pitch, roll = (float(a) for a in rng.uniform(-tilt_rad, tilt_rad, size=2))
-    return Pose(position=position, yaw=yaw, pitch=pitch, roll=roll)
+    return BodyPose(position=position, yaw=yaw, pitch=pitch, roll=roll)
 
 
-def body_bearings(world: LandmarkWorld, pose: Pose, ids: NDArray[np.intp]) -> NDArray[np.float64]:
+def body_bearings(
+    world: LandmarkWorld, pose: BodyPose, ids: NDArray[np.intp]
+) -> NDArray[np.float64]:
     """Unit bearings ``(len(ids), d)`` to landmarks ``ids`` in the body frame of ``pose``."""
     rel = world.landmarks[ids] - pose.position
     body = rel @ pose.world_from_body()  # row-wise body_from_world @ rel

@@ -18,10 +18,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..navigation.robot import Observation, Pose, check_step
+from ..navigation.robot import Observation, check_step
+from ..records import PoseXYZYaw
 from .floorplan import World
-from .kinematics import KinematicsConfig, apply_step
-from .kinematics import Pose as KinPose
+from .kinematics import BodyPose, KinematicsConfig, apply_step
 from .render import render
 
 
@@ -114,12 +114,12 @@ class SimRobot:
         cfg = self.config
         self._z = float(p[2])
         position = p[:3] if cfg.dim == 3 else p[:2]
-        self._pose = KinPose(position.copy(), yaw=float(p[3]))
+        self._pose = BodyPose(position.copy(), yaw=float(p[3]))
         self._odom = np.array(p, dtype=np.float64)
         self.t = 0.0
         self.cycles = 0
         self.collisions = 0
-        self.path: list[Pose] = [self.truth()]
+        self.path: list[PoseXYZYaw] = [self.truth()]
 
     @property
     def dim(self) -> int:
@@ -156,13 +156,13 @@ class SimRobot:
         if cfg.dim == 3:
             top = self.world.wall_height - cfg.height_margin
             position[2] = min(max(position[2], cfg.height_margin), top)
-        self._pose = KinPose(position, yaw=moved.yaw)
+        self._pose = BodyPose(position, yaw=moved.yaw)
         self._odometry_update(old, self.truth())
         self.t += cfg.dt
         self.cycles += 1
         self.path.append(self.truth())
 
-    def odometry(self) -> Pose:
+    def odometry(self) -> PoseXYZYaw:
         return tuple(float(v) for v in self._odom)  # type: ignore[return-value]
 
     def stop(self) -> None:
@@ -170,7 +170,7 @@ class SimRobot:
 
     # -- evaluation only ----------------------------------------------------------------
 
-    def truth(self) -> Pose:
+    def truth(self) -> PoseXYZYaw:
         """Ground-truth ``(x, y, z, yaw)`` (evaluation only; not in the protocol)."""
         p = self._pose.position
         z = float(p[2]) if self.config.dim == 3 else self._z
@@ -180,7 +180,7 @@ class SimRobot:
         """Swap the world (a door opened or closed during the run)."""
         self.world = world
 
-    def _odometry_update(self, old: Pose, new: Pose) -> None:
+    def _odometry_update(self, old: PoseXYZYaw, new: PoseXYZYaw) -> None:
         sigma = self.config.odometry_noise
         d = np.subtract(new[:3], old[:3])
         dyaw = math.remainder(new[3] - old[3], 2 * math.pi)

@@ -354,9 +354,7 @@ def map_fits_world(m: TopoMap, world: World, nodes: int = 3, min_ratio: float = 
     got, fresh = [], []
     for n in picks:
         pose = (*poses[n], 0.0, 0.0)
-        views = [
-            render(world, pose, m.camera, noise_std=2.0, rng=rng) for _ in range(2)
-        ]
+        views = [render(world, pose, m.camera, noise_std=2.0, rng=rng) for _ in range(2)]
         snaps = [snapshot_from_image(v, m.camera, vision) for v in views]
         got.append(match_snapshots(snaps[0], m.snapshot(n), rng, vision).inliers)
         fresh.append(match_snapshots(snaps[0], snaps[1], rng, vision).inliers)

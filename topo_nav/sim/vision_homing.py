@@ -34,7 +34,8 @@ from ..vision.camera import Camera, Equirectangular, fisheye150
 from ..vision.features import FeatureConfig
 from ..vision.matching import VisionConfig, match_snapshots, snapshot_from_image
 from .floorplan import World, make_world
-from .kinematics import KinematicsConfig, Pose, apply_step
+from .kinematics import BodyPose as Pose
+from .kinematics import KinematicsConfig, apply_step
 from .render import render
 from .trials import TrialResult, iterations_to_success, summarise_trials, trial_end_event
 
