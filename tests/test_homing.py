@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from topo_nav.core.homing import (
+    ALVController,
     HomingConfig,
     HomingController,
     alv_vector,
@@ -193,9 +194,36 @@ def test_adaptive_step_scales_with_max_step_only():
 def test_controller_arrives_when_the_images_agree():
     rng = np.random.default_rng(6)
     view = rng.normal(size=(8, 3))
-    out = HomingController().step(view, view)
+    out = HomingController(HomingConfig(max_step=1.0)).step(view, view)
     assert out.arrived and out.rms_error_rad == 0.0
     np.testing.assert_array_equal(out.step, 0.0)
+
+
+def test_an_unset_reach_is_refused_and_set_from_the_world():
+    view = np.random.default_rng(6).normal(size=(8, 3))
+    for ctl in (HomingController(), ALVController()):
+        with pytest.raises(ValueError, match="max_step is not set: give the robot's reach"):
+            ctl.step(view, view)
+    assert HomingController().for_world(20.0).config.max_step == pytest.approx(1.0)
+    assert ALVController().for_world(100.0).max_step == pytest.approx(5.0)
+    kept = HomingController(HomingConfig(max_step=0.3)).for_world(100.0)
+    assert kept.config.max_step == 0.3
+    with pytest.raises(ValueError, match="world size must be a positive number"):
+        HomingConfig().for_world(0.0)
+    with pytest.raises(ValueError, match="full_step must be a positive number"):
+        ALVController(full_step=-1.0)
+
+
+def test_alv_controller_steps_along_alv_up_to_its_reach():
+    rng = np.random.default_rng(10)
+    landmarks = rng.uniform(-1, 1, size=(30, 2))
+    home, x = np.array([0.3, 0.1]), np.array([-0.4, 0.2])
+    ctl = ALVController(max_step=0.05)
+    out = ctl.step(landmarks - x, landmarks - home, current_from_home=np.eye(2))
+    v = alv_vector(landmarks - x, landmarks - home, np.eye(2))
+    np.testing.assert_allclose(out.vector, v)
+    assert np.linalg.norm(out.step) == pytest.approx(0.05)  # far: a full step
+    assert out.step @ (home - x) > 0 and not out.arrived
 
 
 def test_fixed_policy_is_gain_times_v_clipped():

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from topo_nav.core.homing import HomingConfig, HomingController
+from topo_nav.core.homing import ALVController, HomingConfig, HomingController
 from topo_nav.records import CycleRecord, EventRecord, WorldRecord
 from topo_nav.sim.kinematics import BodyPose, KinematicsConfig, apply_step
 from topo_nav.sim.landmarks import (
@@ -151,14 +151,21 @@ def test_seeded_convergence_and_records(name, features):
     assert cycles[0].bearings.shape == (features, w.dim)
 
 
-def test_scale_invariance_of_a_run():
-    out = []
-    for scale in (1.0, 10000.0):
+@pytest.mark.parametrize("make", [HomingController, ALVController])
+def test_default_controllers_are_scale_free(make):
+    """The default config sets no length: in a world of side 1, 20, 100 or 10,000 the
+    same seeded run converges alike, errors in proportion to the side."""
+    relative, iterations = [], []
+    for scale in (1.0, 20.0, 100.0, 10000.0):
         w = make_world("paper2d", np.random.default_rng(5), scale=scale)
-        ctl = HomingController(HomingConfig(max_step=scale / 20))
-        cfg = LandmarkTrialConfig(features=3, iterations=30, success_radius=scale / 100)
-        out.append([r.final_error / scale for r in run_landmark_trials(w, ctl, cfg, 4, 5)])
-    np.testing.assert_allclose(out[0], out[1], rtol=1e-6, atol=1e-12)
+        results = run_landmark_trials(w, make(), LandmarkTrialConfig(features=3), 6, 5)
+        relative.append([r.final_error / scale for r in results])
+        iterations.append([r.iterations_to_success for r in results])
+    for rel, its in zip(relative[1:], iterations[1:], strict=True):
+        np.testing.assert_allclose(rel, relative[0], rtol=1e-6, atol=1e-12)
+        assert its == iterations[0]
+    if make is HomingController:  # every run ends within a hundredth of the side
+        assert max(relative[0]) < 0.01 and None not in iterations[0]
 
 
 def test_records_show_wrong_correspondences():

@@ -33,7 +33,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -42,10 +41,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from tools.benchmd import write_section
 from topo_nav.core.homing import (
+    ALVController,
     HomingConfig,
     HomingController,
-    HomingStep,
-    alv_vector,
     homing_vector,
 )
 from topo_nav.sim.kinematics import KinematicsConfig
@@ -64,22 +62,6 @@ from topo_nav.sim.trials import (
 TRIALS = 100
 SEED = 0
 OTHER_SEEDS = (1, 2, 3, 4, 5)
-
-
-@dataclass(frozen=True)
-class AlvController:
-    """ALV baseline: ``alv_vector`` with a compass, the adaptive step of our controller
-    (the ALV difference is also dimensionless, ~ distance / range)."""
-
-    max_step: float
-    full_step: float = 0.15
-    needs_compass: bool = True
-
-    def step(self, current, home, current_from_home=None) -> HomingStep:
-        v = alv_vector(current, home, current_from_home)
-        n = float(np.linalg.norm(v))
-        s = v * (self.max_step * min(1.0, n / self.full_step) / n) if n > 0 else 0 * v
-        return HomingStep(v, s, np.zeros(0), 0.0, False)
 
 
 def run(
@@ -284,7 +266,7 @@ def main() -> None:
     for world, few in (("paper2d", 3), ("paper3d", 4)):
         for features in (few, 20):
             for name in ("ours (no compass)", "ALV (compass)"):
-                ctl = AlvController(max_step=5.0) if name.startswith("ALV") else None
+                ctl = ALVController(max_step=5.0) if name.startswith("ALV") else None
                 s = run(world, features=features, controller=ctl)
                 alv_rows.append(
                     f"| {world} | {features} | {name} | {pct(s['success_rate'])} | "

@@ -150,7 +150,7 @@ def run_landmark_homing(
         raise ValueError(f"--iterations must be at least 1, got {iterations}")
     if trials < 1:
         raise ValueError(f"--trials must be at least 1, got {trials}")
-    max_step = scale / 20 if args.max_step is None else _positive("max-step", args.max_step)
+    max_step = None if args.max_step is None else _positive("max-step", args.max_step)
     radius = scale / 100 if args.success_radius is None else args.success_radius
     radius = _positive("success-radius", radius)
     if not (math.isfinite(args.noise_deg) and args.noise_deg >= 0):

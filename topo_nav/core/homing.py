@@ -1,11 +1,12 @@
-"""The bearing-only homing law (paper Sec. V), step policies, arrival, and the ALV baseline.
+"""The bearing-only homing law (paper Sec. V), step policies, arrival, and the ALV baseline
+(:func:`alv_vector`, :class:`ALVController`).
 
 Pure numpy: bearings in, vectors out. Nothing here moves a robot.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -22,6 +23,9 @@ from .bearings import (
 
 Weighting = Literal["linear", "cosine"]
 Policy = Literal["adaptive", "fixed"]
+#: The robot's reach per cycle as a fraction of the world's size, for a ``max_step`` left
+#: unset (:meth:`HomingConfig.for_world`): the paper's 5 units in its 100-unit room.
+REACH_PER_WORLD_SIZE = 1 / 20
 
 
 def angle_errors(
@@ -157,7 +161,11 @@ class HomingConfig:
     gain
         Distance per radian of homing vector, for the ``"fixed"`` policy.
     max_step
-        Longest step in world units (the robot's reach in one cycle).
+        Longest step in world units (the robot's reach in one cycle). ``None``
+        (default): not set, because bearings carry no scale (a world ten times larger
+        gives the same bearings and asks for ten times the steps); the caller that
+        knows the world's size sets it with :meth:`for_world` (the simulations do), a
+        robot sets its own reach. :meth:`HomingController.step` refuses an unset one.
     full_step_error_rad
         Mean per-pair angle error at and above which the adaptive policy takes a
         full step.
@@ -174,7 +182,7 @@ class HomingConfig:
     weighting: Weighting = "linear"
     policy: Policy = "adaptive"
     gain: float = 10.0
-    max_step: float = 5.0
+    max_step: float | None = None
     full_step_error_rad: float = 0.15
     arrival_error_rad: float = 1e-3
     robust_scale: float | None = None
@@ -188,11 +196,24 @@ class HomingConfig:
             raise ValueError(f"policy must be 'adaptive' or 'fixed', got {self.policy!r}")
         for name in ("gain", "max_step", "full_step_error_rad", "arrival_error_rad"):
             value = getattr(self, name)
+            if name == "max_step" and value is None:
+                continue
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
         r = self.robust_scale
         if r is not None and not (np.isfinite(r) and r > 0):
             raise ValueError(f"robust_scale must be None or a positive number, got {r!r}")
+
+    def for_world(self, size: float) -> HomingConfig:
+        """This config with ``max_step = size * REACH_PER_WORLD_SIZE`` if it is unset
+        (``size``: the side of the world, world units); unchanged otherwise."""
+        return self if self.max_step is not None else replace(self, max_step=_reach(size))
+
+
+def _reach(size: float) -> float:
+    if not (np.isfinite(size) and size > 0):
+        raise ValueError(f"world size must be a positive number, got {size!r}")
+    return float(size) * REACH_PER_WORLD_SIZE
 
 
 @dataclass(frozen=True)
@@ -235,9 +256,22 @@ class HomingController:
 
     config: HomingConfig = field(default_factory=HomingConfig)
 
+    def for_world(self, size: float) -> HomingController:
+        """This controller with its reach set from the world's size if unset
+        (:meth:`HomingConfig.for_world`)."""
+        return HomingController(self.config.for_world(size))
+
     def step(self, current: ArrayLike, home: ArrayLike) -> HomingStep:
-        """One control cycle on matched bearings (row i of both is the same landmark)."""
+        """One control cycle on matched bearings (row i of both is the same landmark).
+
+        Raises
+        ------
+        ValueError
+            If the bearings are bad (:func:`check_pair_bearings`), or ``max_step`` is
+            unset.
+        """
         cfg = self.config
+        max_step = _require_reach(cfg.max_step)
         c, h = check_pair_bearings(current, home)
         p = None if cfg.pairs == "ring" else pair_indices(c.shape[0], cfg.pairs)
         beta, err = _pair_errors(c, h, p)
@@ -254,7 +288,58 @@ class HomingController:
         if arrived or norm == 0.0:
             return HomingStep(v, np.zeros_like(v), err, rms, arrived)
         if cfg.policy == "fixed":
-            length = min(cfg.gain * norm, cfg.max_step)
+            length = min(cfg.gain * norm, max_step)
         else:
-            length = cfg.max_step * min(1.0, norm / pairs_used / cfg.full_step_error_rad)
+            length = max_step * min(1.0, norm / pairs_used / cfg.full_step_error_rad)
         return HomingStep(v, v * (length / norm), err, rms, arrived)
+
+
+def _require_reach(max_step: float | None) -> float:
+    if max_step is None:
+        raise ValueError(
+            "max_step is not set: give the robot's reach per cycle in world units, "
+            "or use for_world(size) with the world's size"
+        )
+    return max_step
+
+
+@dataclass(frozen=True)
+class ALVController:
+    """The average-landmark-vector baseline (:func:`alv_vector`) as a controller.
+
+    It needs a compass: :meth:`step` takes ``current_from_home``. Steps follow the
+    adaptive policy of :class:`HomingController`, on ``|ALV(current) - ALV(home)|``
+    (also dimensionless: about distance over landmark range).
+
+    Attributes
+    ----------
+    max_step : float or None
+        Longest step in world units; ``None`` as in :class:`HomingConfig`.
+    full_step : float
+        ALV difference at and above which the step is a full ``max_step``.
+    """
+
+    max_step: float | None = None
+    full_step: float = 0.15
+
+    def __post_init__(self) -> None:
+        m = self.max_step
+        if m is not None and not (np.isfinite(m) and m > 0):
+            raise ValueError(f"max_step must be None or a positive number, got {m!r}")
+        if not (np.isfinite(self.full_step) and self.full_step > 0):
+            raise ValueError(f"full_step must be a positive number, got {self.full_step!r}")
+
+    def for_world(self, size: float) -> ALVController:
+        """This controller with ``max_step`` set from the world's size if unset."""
+        return self if self.max_step is not None else replace(self, max_step=_reach(size))
+
+    def step(
+        self, current: ArrayLike, home: ArrayLike, current_from_home: ArrayLike | None = None
+    ) -> HomingStep:
+        """One cycle; ``errors_rad`` is empty and ``rms_error_rad`` 0 (ALV has no pairs),
+        so the step never reports arrival."""
+        max_step = _require_reach(self.max_step)
+        v = alv_vector(current, home, current_from_home)
+        n = float(np.linalg.norm(v))
+        s = v * (max_step * min(1.0, n / self.full_step) / n) if n > 0 else np.zeros_like(v)
+        return HomingStep(v, s, np.zeros(0), 0.0, False)

@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from ..core.homing import HomingController
-from ..records import CycleRecord, EventRecord, Observer, WorldRecord, ignore
+from ..core.homing import ALVController, HomingController, HomingStep
+from ..records import CycleRecord, EventRecord, Observer, PoseXYZYaw, WorldRecord, ignore
 from .kinematics import KinematicsConfig, apply_step
 from .landmarks import (
     LandmarkWorld,
@@ -152,8 +152,9 @@ class LandmarkTrialConfig:
         Landmarks picked afresh at random in each cycle.
     iterations : int
         Control cycles per trial.
-    success_radius : float
-        World units.
+    success_radius : float or None
+        World units; None (default): a hundredth of the world's size (the paper's 1 unit
+        in its 100-unit room).
     noise_rad : float
         Standard deviation of the Gaussian bearing noise, on home and current views.
     outliers : float
@@ -166,7 +167,7 @@ class LandmarkTrialConfig:
 
     features: int
     iterations: int = 50
-    success_radius: float = 1.0
+    success_radius: float | None = None
     noise_rad: float = 0.0
     outliers: float = 0.0
     tilt_rad: float = 0.0
@@ -177,14 +178,53 @@ class LandmarkTrialConfig:
             raise ValueError(f"features must be positive, got {self.features}")
         if self.iterations < 1:
             raise ValueError(f"iterations must be positive, got {self.iterations}")
-        if not (math.isfinite(self.success_radius) and self.success_radius > 0):
-            raise ValueError(f"success radius must be positive, got {self.success_radius!r}")
+        r = self.success_radius
+        if r is not None and not (math.isfinite(r) and r > 0):
+            raise ValueError(f"success radius must be positive, got {r!r}")
         if not (math.isfinite(self.noise_rad) and self.noise_rad >= 0):
             raise ValueError(f"bearing noise must be >= 0, got {self.noise_rad!r}")
         if not (0.0 <= self.outliers < 1.0):
             raise ValueError(f"outlier fraction must be in [0, 1), got {self.outliers!r}")
         if not (0.0 <= self.tilt_rad < math.pi / 2):
             raise ValueError(f"tilt must be in [0, pi/2) radians, got {self.tilt_rad!r}")
+
+    def radius_in(self, world: LandmarkWorld) -> float:
+        """The success radius in ``world``'s units."""
+        return self.success_radius if self.success_radius is not None else world.scale / 100
+
+
+def trial_cycle_record(
+    trial: int,
+    cycle: int,
+    iterations: int,
+    pose: PoseXYZYaw,
+    home_pose: PoseXYZYaw,
+    out: HomingStep,
+    *,
+    matches: int,
+    inliers: int,
+    distance: float,
+    **extra: Any,
+) -> CycleRecord:
+    """The :class:`CycleRecord` of cycle ``cycle`` of trial ``trial``: cycles are
+    numbered on across trials, one second apart (``trial * iterations + cycle``).
+    ``extra`` fills the optional fields (bearings, images, landmark ids)."""
+    n = trial * iterations + cycle
+    return CycleRecord(
+        cycle=n,
+        stamp=float(n),
+        pose=pose,
+        home_pose=home_pose,
+        target_node=None,
+        matches=matches,
+        inliers=inliers,
+        errors_rad=out.errors_rad,
+        rms_error_rad=out.rms_error_rad,
+        homing_vector=out.vector,
+        step=out.step,
+        distance_to_goal=distance,
+        **extra,
+    )
 
 
 def trial_end_event(stamp: float, trial: int, result: TrialResult, unit: str = "") -> EventRecord:
@@ -197,7 +237,7 @@ def trial_end_event(stamp: float, trial: int, result: TrialResult, unit: str = "
 
 def run_landmark_trial(
     world: LandmarkWorld,
-    controller: HomingController,
+    controller: HomingController | ALVController,
     config: LandmarkTrialConfig,
     rng: np.random.Generator,
     observer: Observer = ignore,
@@ -205,15 +245,18 @@ def run_landmark_trial(
 ) -> TrialResult:
     """One homing run from a random start to a random home in ``world``.
 
-    ``controller`` is a :class:`HomingController` or any object with the same
-    ``step(current, home)``; one with ``needs_compass = True`` (the ALV baseline) gets
-    ``current_from_home=`` the true rotation as well. Emits ``trial_start``, one
+    ``controller`` is the paper's law or the ALV baseline, which also gets
+    ``current_from_home=`` the true rotation (ALV needs a compass). A controller whose
+    ``max_step`` is unset takes a twentieth of the world's size
+    (:meth:`~topo_nav.core.homing.HomingController.for_world`). Emits ``trial_start``, one
     :class:`CycleRecord` per cycle and ``trial_end``; cycle stamps are
     ``trial * iterations + cycle`` seconds. In a record, ``landmark_ids`` are the
     landmarks the current bearings really point at (a wrong correspondence shows as an
     id that differs from the home row's), ``matches`` the features per cycle and
     ``inliers`` the rows that are right.
     """
+    controller = controller.for_world(world.scale)
+    radius = config.radius_in(world)
     n_landmarks = world.landmarks.shape[0]
     if config.features > n_landmarks:
         raise ValueError(f"features ({config.features}) exceed landmarks ({n_landmarks})")
@@ -229,40 +272,28 @@ def run_landmark_trial(
         ids = pick_features(n_landmarks, config.features, rng)
         seen = wrong_correspondences(ids, config.outliers, n_landmarks, rng)
         current = add_bearing_noise(body_bearings(world, pose, seen), config.noise_rad, rng)
-        if getattr(controller, "needs_compass", False):  # baselines such as ALV
+        if isinstance(controller, ALVController):
             compass = pose.world_from_body().T @ home.world_from_body()
             out = controller.step(current, home_view[ids], current_from_home=compass)
         else:
             out = controller.step(current, home_view[ids])
-        observer(
-            CycleRecord(
-                cycle=trial * config.iterations + cycle,
-                stamp=t0 + cycle,
-                pose=pose.as_record(),
-                home_pose=home.as_record(),
-                target_node=None,
-                matches=config.features,
-                inliers=int(np.count_nonzero(seen == ids)),
-                errors_rad=out.errors_rad,
-                rms_error_rad=out.rms_error_rad,
-                homing_vector=out.vector,
-                step=out.step,
-                bearings=current,
-                landmark_ids=seen.astype(np.int64),
-                distance_to_goal=distances[-1],
-            )
-        )
+        record = trial_cycle_record(
+            trial, cycle, config.iterations, pose.as_record(), home.as_record(), out,
+            matches=config.features, inliers=int(np.count_nonzero(seen == ids)),
+            distance=distances[-1], bearings=current, landmark_ids=seen.astype(np.int64),
+        )  # fmt: skip
+        observer(record)
         pose = apply_step(pose, out.step, config.kinematics)
         pose = replace(pose, position=world.keep_inside(pose.position))
         distances.append(float(np.linalg.norm(pose.position - home.position)))
-    result = TrialResult(distances[-1], iterations_to_success(distances, config.success_radius))
+    result = TrialResult(distances[-1], iterations_to_success(distances, radius))
     observer(trial_end_event(t0 + config.iterations, trial, result))
     return result
 
 
 def run_landmark_trials(
     world: LandmarkWorld,
-    controller: HomingController,
+    controller: HomingController | ALVController,
     config: LandmarkTrialConfig,
     trials: int,
     seed: int,
