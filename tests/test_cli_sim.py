@@ -70,18 +70,30 @@ def test_table_output_and_default_log(capsys, tmp_path):
     ("flags", "message"),
     [
         (["--scale", "-1"], "--scale must be a positive number"),
-        (["--features", "2"], "--features must be at least 3 in 2D"),
-        (["--world", "paper3d", "--features", "3"], "--features must be at least 4 in 3D"),
+        (["--landmarks-per-cycle", "2"], "--landmarks-per-cycle must be at least 3 in 2D"),
+        (["--features", "2"], "--landmarks-per-cycle must be at least 3 in 2D"),  # old name
+        (["--world", "paper3d", "--landmarks-per-cycle", "3"], "must be at least 4 in 3D"),
         (["--trials", "0"], "--trials must be at least 1"),
         (["--iterations", "0"], "--iterations must be at least 1"),
         (["--noise-deg", "-1"], "--noise-deg must be >= 0"),
         (["--outliers", "1.5"], "--outliers must be a fraction"),
         (["--max-step", "0"], "--max-step must be a positive number"),
         (["--success-radius", "nan"], "--success-radius must be a positive number"),
-        (["--landmarks", "2"], "--landmarks (2) must be at least --features (3)"),
+        (["--landmarks", "2"], "--landmarks (2) must be at least --landmarks-per-cycle (3)"),
         (["--world", "paper2d", "--dim", "3"], "--world paper2d is 2D"),
         (["--vision"], "--vision needs --world room or apartment"),
         (["--tilt-deg", "5"], "--tilt-deg applies to 3D worlds only"),
+        (["--image-size", "64x32"], "--image-size applies to --vision only"),
+        # --vision used to rewrite or ignore these
+        (["--world", "room", "--features", "0"], "--features must be at least 8, got 0"),
+        (["--world", "room", "--scale", "nan"], "--scale applies to landmark worlds only"),
+        (["--world", "room", "--landmarks-per-cycle", "5"], "--landmarks-per-cycle applies to"),
+        (["--world", "room", "--noise-deg", "1"], "--noise-deg applies to landmark worlds"),
+        (["--world", "room", "--max-step", "nan"], "--max-step must be a positive number"),
+        (["--world", "room", "--trials", "0"], "--trials must be at least 1"),
+        (["--world", "room", "--image-size", "big"], "--image-size must look like WIDTHxHEIGHT"),
+        (["--world", "room", "--image-size", "8x8"], "--image-size must be at least 16x16"),
+        (["--world", "room", "--dim", "2", "--kinematics", "flyer"], "flyer kinematics work in"),
     ],
 )
 def test_bad_flags_give_one_line_and_exit_2(capsys, flags, message):
@@ -102,7 +114,9 @@ def test_console_script_prints_one_json_object():
 
 
 def test_robust_flag(capsys):
-    s = run_json(capsys, "--trials", "3", "--features", "20", "--outliers", "0.1", "--robust", "2")
+    flags = ["--trials", "3", "--landmarks-per-cycle", "20", "--outliers", "0.1", "--robust", "2"]
+    s = run_json(capsys, *flags)
     assert s["features"] == 20
+    assert run_json(capsys, *[f.replace("landmarks-per-cycle", "features") for f in flags]) == s
     assert main(["sim", "homing", "--robust", "-1"]) == 2
     assert "--robust must be a positive number" in capsys.readouterr().err

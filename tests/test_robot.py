@@ -93,6 +93,21 @@ def test_odometry_drifts_but_follows_the_motion():
     assert 0 < np.linalg.norm(odom[:2] - truth[:2]) < 0.1 * travelled
 
 
+def test_a_turn_on_the_spot_is_capped_and_wrapped_and_odometry_can_be_exact():
+    r = robot(
+        pose=(2.5, 6.25, 1.0, 3.0), kinematics=KinematicsConfig("holonomic"), odometry_noise=0.0
+    )
+    r.command(np.array([0.1, 0.0]), turn_rad=0.2)
+    x, y, z, yaw = r.truth()
+    assert (x, y, z) == pytest.approx((2.5 + 0.1 * math.cos(3.0), 6.25 + 0.1 * math.sin(3.0), 1.0))
+    assert yaw == pytest.approx(3.2 - 2 * math.pi)  # wrapped into [-pi, pi]
+    r.command(np.zeros(2), turn_rad=-2.0)  # capped at max_turn_rad = pi / 4
+    assert r.truth()[3] == pytest.approx(3.2 - math.pi / 4)  # back across the seam
+    assert r.odometry() == r.truth()
+    with pytest.raises(ValueError, match="turn_rad must be a finite number"):
+        r.command(np.zeros(2), turn_rad=math.nan)
+
+
 def test_holonomic_ground_robot_keeps_its_heading():
     r = robot(kinematics=KinematicsConfig("holonomic"))
     r.command(np.array([0.0, 0.2]))
@@ -105,7 +120,8 @@ def test_holonomic_ground_robot_keeps_its_heading():
         ({"dim": 4}, "dim must be 2 or 3"),
         ({"dim": 3, "kinematics": KinematicsConfig("unicycle")}, "unicycle kinematics work in"),
         ({"dt": 0.0}, "dt must be a positive number"),
-        ({"exposure_jitter": 1.0}, r"exposure_jitter must lie in \[0, 1\)"),
+        ({"exposure_range": (1.2, 1.0)}, "exposure_range must be 0 < lo <= hi"),
+        ({"exposure_range": (0.0, 1.0)}, "exposure_range must be 0 < lo <= hi"),
     ],
 )
 def test_config_validation(kwargs, message):

@@ -1,21 +1,23 @@
 """Homing from rendered images: sampling, projection, the closed loop end to end, flags."""
 
-import argparse
+import json
 import math
 
 import numpy as np
 import pytest
 
+from topo_nav.cli import build_parser
+from topo_nav.commands.sim import run_vision_homing, vision_plan
 from topo_nav.core.bearings import planar_pair
 from topo_nav.core.homing import HomingConfig, HomingController
+from topo_nav.io.calibration import load_camera
 from topo_nav.records import CycleRecord, EventRecord, WorldRecord
 from topo_nav.sim.floorplan import make_world
 from topo_nav.sim.vision_homing import (
     FULL_STEP_ERROR_RAD,
     VisionTrialConfig,
     default_vision_config,
-    make_camera,
-    run_from_args,
+    homing_robot,
     run_vision_trial,
     sample_start_home,
 )
@@ -25,18 +27,19 @@ def test_start_and_home_share_a_room_1_to_3_m_apart():
     world = make_world("apartment")
     rng = np.random.default_rng(0)
     for dim in (2, 3):
-        config = VisionTrialConfig(dim=dim)
+        config = VisionTrialConfig(robot=homing_robot(dim))
         for _ in range(200):
             start, home = sample_start_home(world, config, rng)
-            d = np.linalg.norm(start.position[:2] - home.position[:2])
-            assert 1.0 <= d <= 3.0
-            room = world.room_at(*home.position[:2])
-            assert room == world.room_at(*start.position[:2]) and room != "corridor"
-            turn = abs(math.remainder(start.yaw - home.yaw, 2 * math.pi))
+            assert 1.0 <= math.dist(start[:2], home[:2]) <= 3.0
+            room = world.room_at(*home[:2])
+            assert room == world.room_at(*start[:2]) and room != "corridor"
+            turn = abs(math.remainder(start[3] - home[3], 2 * math.pi))
             assert turn >= math.pi / 6 - 1e-9
             if dim == 3:
-                assert 0.6 <= start.position[2] <= 1.9 and 0.6 <= home.position[2] <= 1.9
-            assert world.clearance(*start.position[:2]) >= 0.5
+                assert 0.6 <= start[2] <= 1.9 and 0.6 <= home[2] <= 1.9
+            else:
+                assert start[2] == home[2] == config.camera_height
+            assert world.clearance(*start[:2]) >= 0.5
 
 
 def test_planar_pair_projects_onto_the_floor_plane():
@@ -50,8 +53,10 @@ def test_planar_pair_projects_onto_the_floor_plane():
 def test_homes_from_rendered_images(dim, radius):
     """A short closed loop on 256 x 128 panoramas reaches home and reports every cycle."""
     world = make_world("room")
-    camera = make_camera("equirect", 256, 128)
-    config = VisionTrialConfig(dim=dim, iterations=25, success_radius=radius, max_distance=1.5)
+    camera = load_camera("equirect:256x128")
+    config = VisionTrialConfig(
+        robot=homing_robot(dim), iterations=25, success_radius=radius, max_distance=1.5
+    )
     controller = HomingController(
         HomingConfig(max_step=0.25, full_step_error_rad=FULL_STEP_ERROR_RAD)
     )
@@ -73,20 +78,14 @@ def test_homes_from_rendered_images(dim, radius):
     assert kinds == ["trial_start", "trial_end"]
 
 
-def _args(**kw):
-    base = dict(
-        world="room", dim=2, camera="equirect", image_size="192x96", features=None,
-        pairs="ring", weighting="linear", policy="adaptive", gain=None, max_step=None,
-        kinematics="holonomic", iterations=3, trials=2, seed=5, noise_deg=0.0,
-        outliers=0.0, success_radius=None, json=True, vision=True,
-    )  # fmt: skip
-    base.update(kw)
-    return argparse.Namespace(**base)
+def _plan(*flags: str) -> dict:
+    base = "sim homing --world room --image-size 192x96 --iterations 3 --trials 2 --seed 5"
+    return vision_plan(build_parser().parse_args([*base.split(), "--json", *flags]))
 
 
-def test_run_from_args_summary_and_world_record():
+def test_vision_summary_and_world_record():
     seen = []
-    summary = run_from_args(_args(), seen.append)
+    summary = run_vision_homing(_plan(), seen.append)
     assert summary["world"] == "room" and summary["trials"] == 2
     assert summary["success_radius"] == 0.1 and summary["features"] == 1000
     assert set(summary["matches"]) == {"median"} and set(summary["inliers"]) == {"median"}
@@ -94,26 +93,35 @@ def test_run_from_args_summary_and_world_record():
     world = [r for r in seen if isinstance(r, WorldRecord)]
     assert len(world) == 1 and world[0].walls_xy.shape[1:] == (2, 2)
     assert world[0].wall_height == 2.5
+    json.dumps(summary)
 
 
-def test_run_from_args_fisheye_3d_runs():
-    summary = run_from_args(
-        _args(camera="fisheye150", dim=3, image_size="128x96", trials=1, iterations=2)
-    )
+def test_vision_fisheye_3d_runs_and_defaults_follow_the_camera():
+    plan = _plan("--camera", "fisheye150", "--dim", "3", "--trials", "1", "--iterations", "2")
+    summary = run_vision_homing(plan)
     assert summary["dim"] == 3 and summary["camera"] == "fisheye150"
+    assert summary["image_size"] == [192, 96]
+    default = vision_plan(
+        build_parser().parse_args("sim homing --world room --camera fisheye150".split())
+    )
+    assert default["size"] == [512, 384]  # a fisheye sensor is 4:3
+    assert default["config"].robot.kinematics.kind == "holonomic"
+    assert default["homing"].max_step == 0.25 and default["trials"] == 50
 
 
-@pytest.mark.parametrize(
-    ("change", "message"),
-    [
-        ({"world": "paper2d"}, "--vision needs --world room or apartment"),
-        ({"noise_deg": 1.0}, "--noise-deg applies to landmark worlds only"),
-        ({"image_size": "big"}, "--image-size must look like WIDTHxHEIGHT"),
-        ({"camera": "pinhole"}, "camera must be 'equirect' or 'fisheye150'"),
-        ({"dim": 4}, "dim must be 2 or 3"),
-        ({"dim": 2, "kinematics": "flyer"}, "flyer kinematics work in 3D only"),
-    ],
-)
-def test_bad_flags_are_named(change, message):
-    with pytest.raises(ValueError, match=message):
-        run_from_args(_args(**change))
+def test_a_sim_robot_moves_the_trial():
+    """The trial drives SimRobot: its wall margin stops the steps, its noise is the views'."""
+    world = make_world("room")
+    camera = load_camera("equirect:128x64")
+    records = []
+    config = VisionTrialConfig(robot=homing_robot(2, noise_std=0.0), iterations=2)
+    controller = HomingController(HomingConfig(max_step=0.25))
+    run_vision_trial(
+        world, camera, controller, default_vision_config(camera, 2), config,
+        np.random.default_rng(1), records.append,
+    )  # fmt: skip
+    cycles = [r for r in records if isinstance(r, CycleRecord)]
+    assert cycles[0].pose[2] == config.camera_height  # the robot's truth, camera height
+    step = cycles[0].step
+    moved = math.dist(cycles[0].pose[:2], cycles[1].pose[:2])
+    assert moved == pytest.approx(float(np.linalg.norm(step)))

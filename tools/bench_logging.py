@@ -112,21 +112,21 @@ def bench_orb(cycles: int, log: RunLog) -> dict[str, list[float]]:
 def bench_vision(cycles: int, log: RunLog) -> dict[str, list[float]]:
     """Whole vision-homing cycles: the loop's own code, observer off and on."""
     from topo_nav.core.homing import HomingConfig, HomingController
+    from topo_nav.io.calibration import load_camera
     from topo_nav.records import ignore
     from topo_nav.sim.floorplan import make_world
     from topo_nav.sim.vision_homing import (
         VisionTrialConfig,
         default_vision_config,
-        make_camera,
         run_vision_trial,
     )
 
     world = make_world("room", seed=0)
-    camera = make_camera("equirect", 512, 256)
+    camera = load_camera("equirect:512x256")
     controller = HomingController(HomingConfig(max_step=0.25))
     vision = default_vision_config(camera, 2, 1000)
     per_trial = 10
-    config = VisionTrialConfig(dim=2, iterations=per_trial)
+    config = VisionTrialConfig(iterations=per_trial)
     out: dict[str, list[float]] = {"off": [], "on": []}
     for trial in range(max(cycles // per_trial, 2)):
         for key, observer in (("off", ignore), ("on", log)):

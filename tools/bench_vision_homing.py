@@ -21,17 +21,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from tools.benchmd import write_section
 from topo_nav.core.homing import HomingConfig, HomingController
+from topo_nav.io.calibration import load_camera
 from topo_nav.sim.floorplan import make_world
-from topo_nav.sim.kinematics import KinematicsConfig
 from topo_nav.sim.render import render
 from topo_nav.sim.trials import summarise_trials
 from topo_nav.sim.vision_homing import (
     FULL_STEP_ERROR_RAD,
     CycleTimes,
     VisionTrialConfig,
-    camera_pose,
     default_vision_config,
-    make_camera,
+    homing_robot,
     run_vision_trials,
     sample_start_home,
 )
@@ -62,15 +61,12 @@ def run_config(cfg, seed: int, iterations: int, trials_scale: float) -> dict:
     key, world_name, dim, cam_name, (w, h), trials, radius, hn, vn, exp = cfg
     trials = max(2, round(trials * trials_scale))
     world = make_world(world_name)
-    camera = make_camera(cam_name, w, h)
+    camera = load_camera(f"{cam_name}:{w}x{h}")
     config = VisionTrialConfig(
-        dim=dim,
+        robot=homing_robot(dim, noise_std=vn, exposure_range=exp),
         iterations=iterations,
         success_radius=radius,
         home_noise_std=hn,
-        view_noise_std=vn,
-        view_exposure=exp,
-        kinematics=KinematicsConfig("holonomic"),
     )
     controller = HomingController(
         HomingConfig(max_step=0.25, full_step_error_rad=FULL_STEP_ERROR_RAD)
@@ -99,7 +95,7 @@ def orb_alone_ms(max_features: int, repeat: int = 40) -> dict:
     from topo_nav.vision.matching import match_snapshots, snapshot_from_image
 
     world = make_world("room")
-    camera = make_camera("equirect", 512, 256)
+    camera = load_camera("equirect:512x256")
     vision = default_vision_config(camera, 2, max_features)
     config = VisionTrialConfig()
     controller = HomingController(
@@ -110,8 +106,8 @@ def orb_alone_ms(max_features: int, repeat: int = 40) -> dict:
     raw, ours, cycle = [], [], []
     for i in range(repeat):
         start, home = sample_start_home(world, config, rng)
-        img_h = render(world, camera_pose(home, config), camera, noise_std=2.0, rng=rng)
-        img = render(world, camera_pose(start, config), camera, noise_std=2.0, rng=rng)
+        img_h = render(world, home, camera, noise_std=2.0, rng=rng)
+        img = render(world, start, camera, noise_std=2.0, rng=rng)
         home_view = snapshot_from_image(img_h, camera, vision, thumbnail_width=None)
         gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
         t0 = time.perf_counter()

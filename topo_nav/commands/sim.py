@@ -1,8 +1,9 @@
 """``topo-nav sim homing``: the paper's Monte-Carlo homing experiment.
 
-Landmark worlds (``paper2d``, ``paper3d``) run here; ``--vision`` and the rendered worlds
-(``room``, ``apartment``) run in :mod:`topo_nav.sim.vision_homing`, imported lazily.
-Both print the same summary (:func:`topo_nav.sim.trials.summarise_trials`).
+Landmark worlds (``paper2d``, ``paper3d``) run :mod:`topo_nav.sim.trials`; ``--vision``
+and the floor-plan worlds (``room``, ``apartment``) run
+:mod:`topo_nav.sim.vision_homing`. This module turns the flags into their configs; both
+print the same summary (:func:`topo_nav.sim.trials.summarise_trials`).
 """
 
 from __future__ import annotations
@@ -13,10 +14,20 @@ from typing import Any
 
 from .. import records
 from ..core.bearings import MIN_LANDMARKS
+from ._args import CAMERA_NAMES, HOMING_WORLDS, LANDMARK_WORLDS, parse_size
 from ._json import dumps_json
 
-LANDMARK_WORLDS = {"paper2d": 2, "paper3d": 3}
-VISION_WORLDS = ("room", "apartment")
+#: ``--image-size`` per camera when it is not given (a fisheye sensor is 4:3).
+DEFAULT_IMAGE_SIZE = {"equirect": "512x256", "fisheye150": "512x384"}
+#: Defaults that differ between landmark worlds and ``--vision``.
+LANDMARK_DEFAULTS = {"iterations": 50, "trials": 100, "scale": 100.0, "landmarks": 800}
+VISION_DEFAULTS = {"iterations": 60, "trials": 50, "max_step": 0.25, "success_radius": 0.1}
+VISION_FEATURES = 1000
+#: Flags of the landmark simulation only, with the value that means "not given".
+LANDMARK_ONLY = {
+    "scale": None, "landmarks": None, "per_cycle": None, "noise_deg": 0.0, "outliers": 0.0,
+    "tilt_deg": 0.0,
+}  # fmt: skip
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -31,29 +42,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "errors. Landmark worlds follow the paper (Fig. 7); --vision renders images."
         ),
     )
-    h.add_argument("--world", choices=[*LANDMARK_WORLDS, *VISION_WORLDS], default="paper2d")
-    h.add_argument("--scale", type=float, default=100.0, help="side of the room (default 100)")
-    h.add_argument("--landmarks", type=int, default=800, help="landmarks on the walls (800)")
-    h.add_argument(
-        "--features", type=int, default=None, help="landmarks per cycle (default 3 in 2D, 4 in 3D)"
-    )
+    h.add_argument("--world", choices=HOMING_WORLDS, default="paper2d")
     h.add_argument("--pairs", choices=["ring", "all"], default="ring")
     h.add_argument("--weighting", choices=["linear", "cosine"], default="linear")
     h.add_argument("--policy", choices=["adaptive", "fixed"], default="adaptive")
     h.add_argument("--gain", type=float, default=None, help="fixed policy: distance per radian")
-    h.add_argument("--max-step", type=float, default=None, help="longest step (scale/20)")
-    h.add_argument("--kinematics", choices=["holonomic", "unicycle", "flyer"], default="holonomic")
-    h.add_argument("--iterations", type=int, default=None, help="cycles per trial (50)")
-    h.add_argument("--trials", type=int, default=None, help="number of trials (100)")
-    h.add_argument("--seed", type=int, default=0)
-    h.add_argument("--noise-deg", type=float, default=0.0, help="bearing noise, degrees")
-    h.add_argument("--outliers", type=float, default=0.0, help="fraction of wrong matches")
-    h.add_argument("--success-radius", type=float, default=None, help="default scale/100")
     h.add_argument(
-        "--tilt-deg",
-        type=float,
-        default=0.0,
-        help="3D: pitch and roll of start and home drawn in [-T, T] degrees (0)",
+        "--max-step", type=float, default=None, help="longest step (scale/20; --vision 0.25 m)"
+    )
+    h.add_argument("--kinematics", choices=["holonomic", "unicycle", "flyer"], default="holonomic")
+    h.add_argument(
+        "--iterations", type=int, default=None, help="cycles per trial (50; --vision 60)"
+    )
+    h.add_argument("--trials", type=int, default=None, help="number of trials (100; --vision 50)")
+    h.add_argument("--seed", type=int, default=0)
+    h.add_argument(
+        "--success-radius", type=float, default=None, help="default scale/100; --vision 0.1 m"
     )
     h.add_argument(
         "--robust",
@@ -62,12 +66,41 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="C",
         help="Huber-weight pairs whose error exceeds C x the median (against outliers)",
     )
+    h.add_argument("--dim", type=int, choices=[2, 3], default=None)
     h.add_argument("--json", action="store_true", help="print one JSON object")
+    lm = h.add_argument_group("landmark worlds")
+    lm.add_argument("--scale", type=float, default=None, help="side of the room (default 100)")
+    lm.add_argument("--landmarks", type=int, default=None, help="landmarks on the walls (800)")
+    # --features once meant this here; it is still read so for landmark worlds.
+    lm.add_argument(
+        "--landmarks-per-cycle",
+        dest="per_cycle",
+        type=int,
+        default=None,
+        metavar="N",
+        help="landmarks picked per cycle (default 3 in 2D, 4 in 3D)",
+    )
+    lm.add_argument("--noise-deg", type=float, default=0.0, help="bearing noise, degrees")
+    lm.add_argument("--outliers", type=float, default=0.0, help="fraction of wrong matches")
+    lm.add_argument(
+        "--tilt-deg",
+        type=float,
+        default=0.0,
+        help="3D: pitch and roll of start and home drawn in [-T, T] degrees (0)",
+    )
     v = h.add_argument_group("vision (rendered worlds)")
     v.add_argument("--vision", action="store_true", help="render images and match features")
-    v.add_argument("--camera", choices=["equirect", "fisheye150"], default="equirect")
-    v.add_argument("--image-size", default="512x256", metavar="WxH")
-    v.add_argument("--dim", type=int, choices=[2, 3], default=None)
+    v.add_argument("--camera", choices=CAMERA_NAMES, default="equirect")
+    v.add_argument(
+        "--image-size", default=None, metavar="WxH", help="512x256 (equirect), 512x384 (fisheye)"
+    )
+    v.add_argument(
+        "--features",
+        type=int,
+        default=None,
+        metavar="N",
+        help=f"keypoints per image ({VISION_FEATURES})",
+    )
     from ..runlog import add_log_arguments
 
     add_log_arguments(h)
@@ -83,16 +116,18 @@ def run(args: argparse.Namespace, observer: records.Observer = records.ignore) -
 
     from ..runlog import open_run_log
 
+    vision = args.vision or args.world not in LANDMARK_WORLDS
+    # Check every flag before a log is opened.
+    plan = vision_plan(args) if vision else landmark_plan(args)
     config = {k: v for k, v in vars(args).items() if k != "func"}
     if observer is records.ignore:
         log = open_run_log(args, "sim homing", config, args.seed)
     else:
         log = contextlib.nullcontext(observer)
     with log as observer:
-        if args.vision or args.world in VISION_WORLDS:
-            summary = _run_vision(args, observer)
-        else:
-            summary = run_landmark_homing(args, observer)
+        summary = (
+            run_vision_homing(plan, observer) if vision else run_landmark_homing(plan, observer)
+        )
     if args.json:
         print(dumps_json(summary))
     else:
@@ -102,54 +137,56 @@ def run(args: argparse.Namespace, observer: records.Observer = records.ignore) -
     return 0
 
 
-def _run_vision(args: argparse.Namespace, observer: records.Observer) -> dict[str, Any]:
-    if args.world not in VISION_WORLDS:
-        raise ValueError(f"--vision needs --world room or apartment, got {args.world!r}")
-    try:
-        from ..sim import vision_homing
-    except ModuleNotFoundError as exc:
-        if exc.name and exc.name.endswith("vision_homing"):
-            raise ValueError(
-                "vision homing is not available (topo_nav.sim.vision_homing)"
-            ) from None
-        raise
-    return vision_homing.run_from_args(args, observer)
-
-
 def _positive(name: str, value: float) -> float:
     if not (math.isfinite(value) and value > 0):
         raise ValueError(f"--{name} must be a positive number, got {value!r}")
     return float(value)
 
 
-def run_landmark_homing(
-    args: argparse.Namespace, observer: records.Observer = records.ignore
-) -> dict[str, Any]:
-    """The landmark simulation from parsed flags; returns the JSON summary."""
-    import numpy as np
+def _count(name: str, value: int | None, default: int, least: int = 1) -> int:
+    n = default if value is None else value
+    if n < least:
+        raise ValueError(f"--{name} must be at least {least}, got {n}")
+    return n
 
-    from ..core.homing import HomingConfig, HomingController
+
+def _homing_config(args: argparse.Namespace, max_step: float | None, **fixed: Any) -> Any:
+    from ..core.homing import HomingConfig
+
+    homing: dict[str, Any] = {"pairs": args.pairs, "weighting": args.weighting}
+    homing["policy"] = args.policy
+    if args.gain is not None:
+        homing["gain"] = _positive("gain", args.gain)
+    if args.robust is not None:
+        homing["robust_scale"] = _positive("robust", args.robust)
+    return HomingConfig(max_step=max_step, **homing, **fixed)
+
+
+def landmark_plan(args: argparse.Namespace) -> dict[str, Any]:
+    """Check the flags of a landmark-world run; the pieces it needs."""
     from ..sim.kinematics import KinematicsConfig
-    from ..sim.landmarks import make_world
-    from ..sim.trials import LandmarkTrialConfig, run_landmark_trials, summarise_trials
+    from ..sim.trials import LandmarkTrialConfig
 
-    dim = LANDMARK_WORLDS[args.world]
+    dim = _landmark_dims()[args.world]
     if args.dim is not None and args.dim != dim:
         raise ValueError(f"--world {args.world} is {dim}D, but --dim {args.dim} was given")
-    scale = _positive("scale", args.scale)
-    features = MIN_LANDMARKS[dim] if args.features is None else args.features
-    if features < MIN_LANDMARKS[dim]:
+    if args.image_size is not None:
+        raise ValueError("--image-size applies to --vision only")
+    scale = _positive("scale", LANDMARK_DEFAULTS["scale"] if args.scale is None else args.scale)
+    per_cycle = args.per_cycle if args.per_cycle is not None else args.features
+    per_cycle = MIN_LANDMARKS[dim] if per_cycle is None else per_cycle
+    if per_cycle < MIN_LANDMARKS[dim]:
         raise ValueError(
-            f"--features must be at least {MIN_LANDMARKS[dim]} in {dim}D, got {features}"
+            f"--landmarks-per-cycle must be at least {MIN_LANDMARKS[dim]} in {dim}D, "
+            f"got {per_cycle}"
         )
-    if args.landmarks < features:
-        raise ValueError(f"--landmarks ({args.landmarks}) must be at least --features ({features})")
-    iterations = 50 if args.iterations is None else args.iterations
-    trials = 100 if args.trials is None else args.trials
-    if iterations < 1:
-        raise ValueError(f"--iterations must be at least 1, got {iterations}")
-    if trials < 1:
-        raise ValueError(f"--trials must be at least 1, got {trials}")
+    landmarks = LANDMARK_DEFAULTS["landmarks"] if args.landmarks is None else args.landmarks
+    if landmarks < per_cycle:
+        raise ValueError(
+            f"--landmarks ({landmarks}) must be at least --landmarks-per-cycle ({per_cycle})"
+        )
+    iterations = _count("iterations", args.iterations, LANDMARK_DEFAULTS["iterations"])
+    trials = _count("trials", args.trials, LANDMARK_DEFAULTS["trials"])
     max_step = None if args.max_step is None else _positive("max-step", args.max_step)
     radius = scale / 100 if args.success_radius is None else args.success_radius
     radius = _positive("success-radius", radius)
@@ -163,14 +200,8 @@ def run_landmark_homing(
         raise ValueError("--tilt-deg applies to 3D worlds only")
     kinematics = KinematicsConfig(kind=args.kinematics)
     kinematics.check_dim(dim)
-    homing = {"pairs": args.pairs, "weighting": args.weighting, "policy": args.policy}
-    if args.gain is not None:
-        homing["gain"] = _positive("gain", args.gain)
-    if args.robust is not None:
-        homing["robust_scale"] = _positive("robust", args.robust)
-    controller = HomingController(HomingConfig(max_step=max_step, **homing))
     config = LandmarkTrialConfig(
-        features=features,
+        features=per_cycle,
         iterations=iterations,
         success_radius=radius,
         noise_rad=math.radians(args.noise_deg),
@@ -178,16 +209,101 @@ def run_landmark_homing(
         tilt_rad=math.radians(args.tilt_deg),
         kinematics=kinematics,
     )
-    world = make_world(args.world, np.random.default_rng(args.seed), scale, args.landmarks)
+    return {
+        "world": args.world, "dim": dim, "scale": scale, "landmarks": landmarks,
+        "homing": _homing_config(args, max_step), "config": config, "trials": trials,
+        "seed": args.seed, "progress": not args.json,
+    }  # fmt: skip
+
+
+def _landmark_dims() -> dict[str, int]:
+    from ..sim.landmarks import LANDMARK_WORLDS as dims
+
+    return dims
+
+
+def run_landmark_homing(
+    plan: dict[str, Any], observer: records.Observer = records.ignore
+) -> dict[str, Any]:
+    """The landmark simulation of a :func:`landmark_plan`; returns the JSON summary."""
+    import numpy as np
+
+    from ..core.homing import HomingController
+    from ..sim.landmarks import make_world
+    from ..sim.trials import run_landmark_trials, summarise_trials
+
+    config = plan["config"]
+    rng = np.random.default_rng(plan["seed"])
+    world = make_world(plan["world"], rng, plan["scale"], plan["landmarks"])
     results = run_landmark_trials(
-        world, controller, config, trials, args.seed, observer, show_progress=not args.json
-    )
+        world, HomingController(plan["homing"]), config, plan["trials"], plan["seed"],
+        observer, show_progress=plan["progress"],
+    )  # fmt: skip
     return summarise_trials(
-        results,
-        world=args.world,
-        dim=dim,
-        features=features,
-        iterations=iterations,
-        success_radius=radius,
-        seed=args.seed,
+        results, world=plan["world"], dim=plan["dim"], features=config.features,
+        iterations=config.iterations, success_radius=config.success_radius, seed=plan["seed"],
+    )  # fmt: skip
+
+
+def vision_plan(args: argparse.Namespace) -> dict[str, Any]:
+    """Check the flags of a ``--vision`` run; the pieces it needs."""
+    from ..io.calibration import load_camera
+    from ..sim.vision_homing import (
+        FULL_STEP_ERROR_RAD,
+        VisionTrialConfig,
+        default_vision_config,
+        homing_robot,
     )
+
+    if args.world in LANDMARK_WORLDS:
+        raise ValueError(f"--vision needs --world room or apartment, got {args.world!r}")
+    for name, unset in LANDMARK_ONLY.items():
+        if getattr(args, name) != unset:
+            flag = "--landmarks-per-cycle" if name == "per_cycle" else f"--{name.replace('_', '-')}"
+            raise ValueError(f"{flag} applies to landmark worlds only, not --vision")
+    dim = 2 if args.dim is None else args.dim
+    features = _count("features", args.features, VISION_FEATURES, least=8)
+    w, h = parse_size(args.image_size or DEFAULT_IMAGE_SIZE[args.camera], minimum=16)
+    camera = load_camera(f"{args.camera}:{w}x{h}")
+    max_step = VISION_DEFAULTS["max_step"] if args.max_step is None else args.max_step
+    radius = VISION_DEFAULTS["success_radius"]
+    radius = radius if args.success_radius is None else args.success_radius
+    config = VisionTrialConfig(
+        robot=homing_robot(dim, args.kinematics),
+        iterations=_count("iterations", args.iterations, VISION_DEFAULTS["iterations"]),
+        success_radius=_positive("success-radius", radius),
+    )
+    homing = _homing_config(
+        args, _positive("max-step", max_step), full_step_error_rad=FULL_STEP_ERROR_RAD
+    )
+    return {
+        "world": args.world, "camera_name": args.camera, "camera": camera, "size": [w, h],
+        "vision": default_vision_config(camera, dim, features), "config": config,
+        "homing": homing, "features": features,
+        "trials": _count("trials", args.trials, VISION_DEFAULTS["trials"]),
+        "seed": args.seed, "progress": not args.json,
+    }  # fmt: skip
+
+
+def run_vision_homing(
+    plan: dict[str, Any], observer: records.Observer = records.ignore
+) -> dict[str, Any]:
+    """The rendered-image trials of a :func:`vision_plan`; returns the JSON summary."""
+    from ..core.homing import HomingController
+    from ..sim.floorplan import make_world
+    from ..sim.trials import summarise_trials
+    from ..sim.vision_homing import run_vision_trials
+
+    config = plan["config"]
+    results = run_vision_trials(
+        make_world(plan["world"], seed=0), plan["camera"], HomingController(plan["homing"]),
+        plan["vision"], config, plan["trials"], plan["seed"], observer,
+        show_progress=plan["progress"],
+    )  # fmt: skip
+    summary = summarise_trials(
+        results, world=plan["world"], dim=config.dim, features=plan["features"],
+        iterations=config.iterations, success_radius=config.success_radius, seed=plan["seed"],
+    )  # fmt: skip
+    summary["camera"] = plan["camera_name"]
+    summary["image_size"] = plan["size"]
+    return summary

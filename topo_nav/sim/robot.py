@@ -44,10 +44,11 @@ class SimRobotConfig:
         Simulated seconds per cycle.
     noise_std
         Pixel noise in grey levels.
-    exposure_jitter
-        Each frame's exposure is drawn uniformly in ``1 +- exposure_jitter``.
+    exposure_range
+        Each frame's exposure gain is drawn uniformly in ``[lo, hi]``.
     odometry_noise
-        Relative standard deviation of the odometry's distance and heading per step.
+        Relative standard deviation of the odometry's distance and heading per step
+        (0: exact odometry, and no draws from the noise source).
     """
 
     dim: int = 2
@@ -56,7 +57,7 @@ class SimRobotConfig:
     height_margin: float = 0.2
     dt: float = 0.1
     noise_std: float = 2.0
-    exposure_jitter: float = 0.1
+    exposure_range: tuple[float, float] = (0.9, 1.1)
     odometry_noise: float = 0.02
 
     def __post_init__(self) -> None:
@@ -69,8 +70,9 @@ class SimRobotConfig:
                 raise ValueError(f"{name} must be a number >= 0, got {value!r}")
         if not (math.isfinite(self.dt) and self.dt > 0):
             raise ValueError(f"dt must be a positive number, got {self.dt!r}")
-        if not 0 <= self.exposure_jitter < 1:
-            raise ValueError(f"exposure_jitter must lie in [0, 1), got {self.exposure_jitter!r}")
+        lo, hi = self.exposure_range
+        if not (math.isfinite(hi) and 0 < lo <= hi):
+            raise ValueError(f"exposure_range must be 0 < lo <= hi, got {self.exposure_range!r}")
 
 
 def default_config(dim: int) -> SimRobotConfig:
@@ -130,7 +132,7 @@ class SimRobot:
     def observe(self) -> Observation:
         cfg = self.config
         x, y, z, yaw = self.truth()
-        exposure = 1.0 + float(self.rng.uniform(-cfg.exposure_jitter, cfg.exposure_jitter))
+        exposure = float(self.rng.uniform(*cfg.exposure_range))
         image = render(
             self.world,
             (x, y, z, yaw, 0.0, 0.0),
@@ -142,21 +144,27 @@ class SimRobot:
         # render gives BGR, as OpenCV gives camera frames (and as the map builder's are).
         return Observation(image, self.t)
 
-    def command(self, step_body: NDArray[np.float64]) -> None:
+    def command(self, step_body: NDArray[np.float64], turn_rad: float = 0.0) -> None:
+        """Move by ``step_body`` (the protocol); then, beyond the protocol, turn on the
+        spot by ``turn_rad`` (at most ``kinematics.max_turn_rad``): how a holonomic
+        robot looks around or aligns its camera."""
         cfg = self.config
         step = check_step(step_body, cfg.dim)
+        if not math.isfinite(turn_rad):
+            raise ValueError(f"turn_rad must be a finite number, got {turn_rad!r}")
         old = self.truth()
         moved = apply_step(self._pose, step, cfg.kinematics)
-        position = moved.position.copy()
-        target = position[:2]
-        clipped = self.world.clip_step(np.asarray(old[:2]), target, margin=cfg.wall_margin)
-        if not np.allclose(clipped, target):
+        # A wall stops the move short of it (a flyer's climb shortens along); then the
+        # height stays between the floor and ceiling margins.
+        position = self.world.clip_step(self._pose.position, moved.position, cfg.wall_margin)
+        if not np.allclose(position, moved.position):
             self.collisions += 1
-        position[:2] = clipped
         if cfg.dim == 3:
             top = self.world.wall_height - cfg.height_margin
             position[2] = min(max(position[2], cfg.height_margin), top)
-        self._pose = BodyPose(position, yaw=moved.yaw)
+        limit = cfg.kinematics.max_turn_rad
+        yaw = math.remainder(moved.yaw + min(max(turn_rad, -limit), limit), 2 * math.pi)
+        self._pose = BodyPose(position, yaw=yaw)
         self._odometry_update(old, self.truth())
         self.t += cfg.dt
         self.cycles += 1
@@ -182,6 +190,9 @@ class SimRobot:
 
     def _odometry_update(self, old: PoseXYZYaw, new: PoseXYZYaw) -> None:
         sigma = self.config.odometry_noise
+        if sigma == 0:
+            self._odom[:] = new
+            return
         d = np.subtract(new[:3], old[:3])
         dyaw = math.remainder(new[3] - old[3], 2 * math.pi)
         # The displacement seen in the old body frame, scaled by noise, applied to the

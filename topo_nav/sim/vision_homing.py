@@ -2,51 +2,68 @@
 
 Each trial draws a home and a start pose in one room of a floor-plan world, 1 to 3 m
 apart with different headings (and heights in 3D), renders the home snapshot once,
-then every cycle: renders the robot's view, extracts features and matches them
-against the snapshot, rejects outliers on the epipolar constraint, runs the homing
-controller on the inlier bearings and moves the robot. The snapshot and the views get
-independent image noise (and, optionally, different exposure), so they are never
-pixel-identical.
+then every cycle: a :class:`~topo_nav.sim.robot.SimRobot` renders its view, features
+are extracted and matched against the snapshot, outliers are rejected on the epipolar
+constraint, the homing controller runs on the inlier bearings and the robot moves. The
+snapshot and the views get independent image noise (and, optionally, different
+exposure), so they are never pixel-identical.
 
 In 2D the robot is a ground robot with its camera at a fixed height: body bearings are
 projected onto the xy plane for the 2D law, and outliers are rejected with the
 planar-motion model. In 3D the robot flies (level, changing height) and uses the full
 3D law with the general epipolar model. A step that would cross a wall stops short of
-it (:meth:`topo_nav.sim.floorplan.World.clip_step`).
+it (the robot's ``wall_margin``).
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..core.bearings import planar_pair
+from ..core.bearings import MIN_LANDMARKS, planar_pair
 from ..core.epipolar import relative_pose
-from ..core.homing import HomingConfig, HomingController
-from ..records import CycleRecord, EventRecord, Observer, WorldRecord, ignore
-from ..vision.camera import Camera, Equirectangular, fisheye150
+from ..core.homing import HomingController, HomingStep
+from ..core.rotations import rotation_2d
+from ..records import EventRecord, Observer, PoseXYZYaw, WorldRecord, ignore
+from ..vision.camera import Camera, Equirectangular
 from ..vision.features import FeatureConfig
-from ..vision.matching import VisionConfig, match_snapshots, snapshot_from_image
-from .floorplan import World, make_world
-from .kinematics import BodyPose as Pose
-from .kinematics import KinematicsConfig, apply_step
+from ..vision.matching import ViewMatch, VisionConfig, match_snapshots, snapshot_from_image
+from .floorplan import World
+from .kinematics import KinematicsConfig
 from .render import render
-from .trials import TrialResult, iterations_to_success, summarise_trials, trial_end_event
+from .robot import SimRobot, SimRobotConfig
+from .trials import (
+    TrialResult,
+    iterations_to_success,
+    trial_cycle_record,
+    trial_end_event,
+)
 
-VISION_WORLDS = ("room", "apartment")
 BACKOFF_GROWTH = 1.3
 #: The adaptive policy's full-step error for image homing: matched features give many
 #: pairs whose errors partly cancel in ``V``, so a full step is reached at a smaller mean
 #: error than with the landmark simulation's few landmarks; the backoff stops overshoot.
 FULL_STEP_ERROR_RAD = 0.04
-#: Image size per camera when --image-size is not given (a fisheye sensor is 4:3).
-DEFAULT_SIZE = {"equirect": "512x256", "fisheye150": "512x384"}
+
+
+def homing_robot(dim: int = 2, kinematics: str = "holonomic", **changes: Any) -> SimRobotConfig:
+    """The robot of the homing trials: ``kinematics`` (holonomic by default), steps stop
+    0.25 m short of walls, every view at exposure 1 with 2 grey levels of noise, exact
+    odometry (the loop does not use it). ``changes`` replace any other field."""
+    base = SimRobotConfig(
+        dim=dim,
+        kinematics=KinematicsConfig(kinematics),  # type: ignore[arg-type]
+        wall_margin=0.25,
+        noise_std=2.0,
+        exposure_range=(1.0, 1.0),
+        odometry_noise=0.0,
+    )
+    return replace(base, **changes)
 
 
 @dataclass(frozen=True)
@@ -55,8 +72,10 @@ class VisionTrialConfig:
 
     Attributes
     ----------
-    dim : int
-        2 (ground robot, camera at ``camera_height``) or 3 (flyer).
+    robot : SimRobotConfig
+        The robot: dimension (2, a ground robot with its camera at ``camera_height``; 3,
+        a flyer), kinematics, wall margin, and each view's noise and exposure
+        (:func:`homing_robot`).
     iterations : int
         Control cycles per trial.
     success_radius : float
@@ -67,14 +86,12 @@ class VisionTrialConfig:
         Camera height of the 2D robot, metres.
     height_range : (float, float)
         3D: heights of start and home drawn in this range, metres.
-    wall_margin : float
-        Start and home keep this far from the walls; steps stop this far short of them.
-    home_noise_std, view_noise_std : float
-        Gaussian pixel noise (grey levels) of the snapshot and of each view.
+    start_margin : float
+        Start and home keep this far (metres) from the walls.
+    home_noise_std : float
+        Gaussian pixel noise (grey levels) of the snapshot.
     home_exposure : float
         Exposure gain of the snapshot.
-    view_exposure : (float, float)
-        Each view's exposure gain is drawn uniformly from this range.
     min_inliers : int
         With fewer verified matches the robot is lost: it does not translate that cycle,
         and turns on the spot by ``search_turn_rad`` to look for the home view.
@@ -92,31 +109,24 @@ class VisionTrialConfig:
         then on; otherwise let them grow back by 1.5x per cycle, up to the controller's
         own length. The last step is carried into the current frame by the turns the
         robot commanded itself (no external reference).
-    kinematics : KinematicsConfig
-        How the robot moves.
     """
 
-    dim: int = 2
+    robot: SimRobotConfig = field(default_factory=homing_robot)
     iterations: int = 60
     success_radius: float = 0.1
     min_distance: float = 1.0
     max_distance: float = 3.0
     camera_height: float = 0.8
     height_range: tuple[float, float] = (0.6, 1.9)
-    wall_margin: float = 0.5
+    start_margin: float = 0.5
     home_noise_std: float = 2.0
-    view_noise_std: float = 2.0
     home_exposure: float = 1.0
-    view_exposure: tuple[float, float] = (1.0, 1.0)
     min_inliers: int = 8
     align_heading: bool | None = None
     search_turn_rad: float = math.pi / 4
     backoff: bool = True
-    kinematics: KinematicsConfig = field(default_factory=KinematicsConfig)
 
     def __post_init__(self) -> None:
-        if self.dim not in (2, 3):
-            raise ValueError(f"dim must be 2 or 3, got {self.dim!r}")
         if self.iterations < 1:
             raise ValueError(f"iterations must be positive, got {self.iterations}")
         if not (math.isfinite(self.success_radius) and self.success_radius > 0):
@@ -126,21 +136,27 @@ class VisionTrialConfig:
                 "need 0 < min_distance <= max_distance, "
                 f"got {self.min_distance}, {self.max_distance}"
             )
-        if self.home_noise_std < 0 or self.view_noise_std < 0:
-            raise ValueError("image noise must be >= 0")
-        lo, hi = self.view_exposure
-        if not 0 < lo <= hi or self.home_exposure <= 0:
-            raise ValueError(f"exposure gains must be positive, got {self.view_exposure}")
-        self.kinematics.check_dim(self.dim)
+        if not self.home_noise_std >= 0:
+            raise ValueError(f"image noise must be >= 0, got {self.home_noise_std!r}")
+        if not (math.isfinite(self.home_exposure) and self.home_exposure > 0):
+            raise ValueError(f"exposure gains must be positive, got {self.home_exposure!r}")
+        if not (math.isfinite(self.start_margin) and self.start_margin >= 0):
+            raise ValueError(f"start_margin must be a number >= 0, got {self.start_margin!r}")
+
+    @property
+    def dim(self) -> int:
+        """2 (ground robot) or 3 (flyer): the robot's."""
+        return self.robot.dim
 
 
 def sample_start_home(
     world: World, config: VisionTrialConfig, rng: np.random.Generator
-) -> tuple[Pose, Pose]:
-    """Home and start in one room (not the corridor when there are others), 1-3 m apart,
-    headings at least 30 degrees apart; heights drawn in 3D."""
+) -> tuple[PoseXYZYaw, PoseXYZYaw]:
+    """Start and home ``(x, y, z, yaw)`` in one room (not the corridor when there are
+    others), 1-3 m apart, headings at least 30 degrees apart; heights drawn in 3D, the
+    camera height in 2D."""
     rooms = [r for r in world.plan.rooms if r.name != "corridor"] or list(world.plan.rooms)
-    m = config.wall_margin + world.plan.wall_thickness / 2
+    m = config.start_margin + world.plan.wall_thickness / 2
     for _ in range(1000):
         room = rooms[int(rng.integers(len(rooms)))]
         x0, y0, x1, y1 = room.bounds
@@ -157,19 +173,13 @@ def sample_start_home(
     yaw_h = rng.uniform(-math.pi, math.pi)
     yaw_s = yaw_h + rng.choice([-1, 1]) * rng.uniform(math.pi / 6, math.pi)
     if config.dim == 2:
-        return Pose(start_xy, float(yaw_s)), Pose(home_xy, float(yaw_h))
-    hz = rng.uniform(*config.height_range, size=2)
+        hz = (config.camera_height, config.camera_height)
+    else:
+        hz = rng.uniform(*config.height_range, size=2)
     return (
-        Pose(np.append(start_xy, hz[0]), float(yaw_s)),
-        Pose(np.append(home_xy, hz[1]), float(yaw_h)),
+        (float(start_xy[0]), float(start_xy[1]), float(hz[0]), float(yaw_s)),
+        (float(home_xy[0]), float(home_xy[1]), float(hz[1]), float(yaw_h)),
     )
-
-
-def camera_pose(pose: Pose, config: VisionTrialConfig) -> tuple[float, ...]:
-    """The render pose (x, y, z, yaw, pitch, roll) of a robot pose."""
-    p = pose.position
-    z = float(p[2]) if pose.dim == 3 else config.camera_height
-    return (float(p[0]), float(p[1]), z, pose.yaw, pose.pitch, pose.roll)
 
 
 @dataclass
@@ -180,6 +190,10 @@ class CycleTimes:
     extract: list[float] = field(default_factory=list)
     match: list[float] = field(default_factory=list)  # match + outlier rejection
     control: list[float] = field(default_factory=list)
+
+
+def _distance(a: PoseXYZYaw, b: PoseXYZYaw, dim: int) -> float:
+    return float(np.linalg.norm(np.subtract(a[:dim], b[:dim])))
 
 
 def run_vision_trial(
@@ -193,59 +207,59 @@ def run_vision_trial(
     trial: int = 0,
     times: CycleTimes | None = None,
 ) -> TrialResult:
-    """One homing run from rendered images; emits trial events and a CycleRecord per cycle."""
+    """One homing run from rendered images; emits trial events and a CycleRecord per cycle.
+
+    ``controller`` must have its ``max_step`` set (metres). The robot, its views and
+    the RANSAC samples all draw from ``rng``.
+    """
+    dim = config.dim
     start, home = sample_start_home(world, config, rng)
     home_img = render(
-        world, camera_pose(home, config), camera,
+        world, home, camera,
         noise_std=config.home_noise_std, exposure=config.home_exposure, rng=rng,
     )  # fmt: skip
     home_view = snapshot_from_image(home_img, camera, vision, thumbnail_width=None)
-    pose = start
+    robot = SimRobot(world, camera, start, config.robot, rng)
     t0 = float(trial * config.iterations)
-    distances = [float(np.linalg.norm(pose.position - home.position))]
+    distances = [_distance(start, home, dim)]
     matches, inliers = [], []
     observer(EventRecord(t0, "trial_start", f"trial {trial}", data={"trial": trial}))
-    zmin, zmax = 0.2, world.wall_height - 0.2
-    need = 3 if config.dim == 2 else 4
+    need = MIN_LANDMARKS[dim]
     align = config.align_heading
     if align is None:
         align = not isinstance(camera, Equirectangular)
-    align = align and config.kinematics.kind == "holonomic"
+    align = align and config.robot.kinematics.kind == "holonomic"
     scale, last_rms, last_step, last_yaw = 1.0, math.inf, None, 0.0
     for cycle in range(config.iterations):
         clock = time.perf_counter()
-        img = render(
-            world, camera_pose(pose, config), camera,
-            noise_std=config.view_noise_std, exposure=rng.uniform(*config.view_exposure), rng=rng,
-        )  # fmt: skip
+        pose = robot.truth()
+        img = robot.observe().image
         t1 = time.perf_counter()
         view = snapshot_from_image(img, camera, vision, thumbnail_width=None)
         t2 = time.perf_counter()
         vm = match_snapshots(view, home_view, rng, vision)
         t3 = time.perf_counter()
         cur, hom = vm.current_bearings, vm.home_bearings
-        if config.dim == 2:
+        if dim == 2:
             cur, hom = planar_pair(cur, hom)
         lost = not (vm.inliers >= max(config.min_inliers, need) and len(cur) >= need)
         turn = config.search_turn_rad if lost else 0.0
         if not lost:
             out = controller.step(cur, hom)
-            step, vector, errors, rms = out.step, out.vector, out.errors_rad, out.rms_error_rad
             if align:
-                turn = _heading_error(vm, config.dim)
+                turn = _heading_error(vm, dim)
             if config.backoff:
                 # The last step in today's body frame, from the turn the robot commanded.
                 back = (
                     last_step is not None
-                    and float(step @ _rotate_yaw(last_step, last_yaw - pose.yaw)) < 0
+                    and float(out.step @ _rotate_yaw(last_step, last_yaw - pose[3])) < 0
                 )
-                grew = rms > BACKOFF_GROWTH * last_rms
+                grew = out.rms_error_rad > BACKOFF_GROWTH * last_rms
                 scale = max(scale / 2, 1 / 64) if grew or back else min(1.0, scale * 1.5)
-                last_rms, last_step, last_yaw = rms, step, pose.yaw
-                step = step * scale
+                last_rms, last_step, last_yaw = out.rms_error_rad, out.step, pose[3]
+                out = replace(out, step=out.step * scale)
         else:
-            step = vector = np.zeros(config.dim)
-            errors, rms = np.zeros(0), float("nan")
+            out = HomingStep(np.zeros(dim), np.zeros(dim), np.zeros(0), float("nan"), False)
         t4 = time.perf_counter()
         if times is not None:
             times.render.append(t1 - clock)
@@ -255,34 +269,15 @@ def run_vision_trial(
         matches.append(vm.matches)
         inliers.append(vm.inliers)
         if observer is not ignore:
-            observer(
-                CycleRecord(
-                    cycle=trial * config.iterations + cycle,
-                    stamp=t0 + cycle,
-                    pose=pose.as_record(),
-                    home_pose=home.as_record(),
-                    target_node=None,
-                    matches=vm.matches,
-                    inliers=vm.inliers,
-                    errors_rad=errors,
-                    rms_error_rad=rms,
-                    homing_vector=vector,
-                    step=step,
-                    image_bgr=img,
-                    keypoints_px=view.keypoints_px,
-                    matched_px=vm.current_px,
-                    bearings=cur,
-                    distance_to_goal=distances[-1],
-                )
-            )
-        moved = apply_step(pose, step, config.kinematics)
-        target = world.clip_step(pose.position, moved.position, margin=config.wall_margin / 2)
-        if config.dim == 3:
-            target[2] = min(max(target[2], zmin), zmax)
-        limit = config.kinematics.max_turn_rad
-        yaw = moved.yaw + min(max(turn, -limit), limit)
-        pose = Pose(target, math.remainder(yaw, 2 * math.pi), moved.pitch, moved.roll)
-        distances.append(float(np.linalg.norm(pose.position - home.position)))
+            record = trial_cycle_record(
+                trial, cycle, config.iterations, pose, home, out,
+                matches=vm.matches, inliers=vm.inliers, distance=distances[-1],
+                image_bgr=img, keypoints_px=view.keypoints_px, matched_px=vm.current_px,
+                bearings=cur,
+            )  # fmt: skip
+            observer(record)
+        robot.command(out.step, turn)
+        distances.append(_distance(robot.truth(), home, dim))
     result = TrialResult(
         distances[-1],
         iterations_to_success(distances, config.success_radius),
@@ -295,13 +290,12 @@ def run_vision_trial(
 
 def _rotate_yaw(v: NDArray[np.float64], angle: float) -> NDArray[np.float64]:
     """``v`` (2 or 3 components) turned about z by ``angle``."""
-    c, s = math.cos(angle), math.sin(angle)
     out = np.array(v, dtype=np.float64)
-    out[0], out[1] = c * v[0] - s * v[1], s * v[0] + c * v[1]
+    out[:2] = rotation_2d(angle) @ out[:2]
     return out
 
 
-def _heading_error(vm, dim: int) -> float:
+def _heading_error(vm: ViewMatch, dim: int) -> float:
     """Yaw from the current heading to the home heading, from the relative pose of the
     inlier bearings (``R`` = current_from_home, so its yaw is home's minus ours)."""
     try:
@@ -347,15 +341,6 @@ def run_vision_trials(
     ]
 
 
-def make_camera(name: str, width: int, height: int) -> Camera:
-    """``"equirect"`` or ``"fisheye150"`` at ``width`` x ``height`` pixels."""
-    if name == "equirect":
-        return Equirectangular(width, height)
-    if name == "fisheye150":
-        return fisheye150(width, height)
-    raise ValueError(f"camera must be 'equirect' or 'fisheye150', got {name!r}")
-
-
 def default_vision_config(camera: Camera, dim: int, max_features: int = 1000) -> VisionConfig:
     """Feature and outlier settings for homing with ``camera``: the epipolar threshold is
     1.5 pixels' worth of angle (at least 1 degree), planar model in 2D."""
@@ -368,78 +353,3 @@ def default_vision_config(camera: Camera, dim: int, max_features: int = 1000) ->
         planar=dim == 2,
         min_inliers=8,
     )
-
-
-def _arg(args: argparse.Namespace, name: str, default: Any) -> Any:
-    value = getattr(args, name, None)
-    return default if value is None else value
-
-
-def parse_image_size(text: str) -> tuple[int, int]:
-    """``"512x256"`` -> (512, 256)."""
-    try:
-        w, h = (int(v) for v in str(text).lower().split("x"))
-    except ValueError:
-        raise ValueError(f"--image-size must look like WIDTHxHEIGHT, got {text!r}") from None
-    if w < 16 or h < 16:
-        raise ValueError(f"--image-size must be at least 16x16, got {text!r}")
-    return w, h
-
-
-def run_from_args(args: argparse.Namespace, observer: Observer = ignore) -> dict[str, Any]:
-    """Run ``topo-nav sim homing --vision`` from parsed flags; return the JSON summary.
-
-    Reads ``--world`` (room or apartment), ``--camera``, ``--image-size``, ``--dim``,
-    ``--features`` (ORB keypoints per image; default 1000, values below 50 are taken as
-    the landmark simulation's default and replaced by 1000), ``--pairs``,
-    ``--weighting``, ``--policy``, ``--gain``, ``--max-step`` (default 0.25 m),
-    ``--kinematics``, ``--iterations`` (60), ``--trials`` (50), ``--seed``,
-    ``--success-radius`` (0.1 m).
-    ``--noise-deg`` and ``--outliers`` act on bearings in the landmark simulation; here
-    they are rejected when non-zero, since image noise is in the rendering.
-    """
-    name = _arg(args, "world", "room")
-    if name not in VISION_WORLDS:
-        raise ValueError(f"--vision needs --world room or apartment, got {name!r}")
-    for flag in ("noise_deg", "outliers"):
-        if _arg(args, flag, 0.0):
-            raise ValueError(
-                f"--{flag.replace('_', '-')} applies to landmark worlds only, not --vision"
-            )
-    dim = int(_arg(args, "dim", 2))
-    cam_name = _arg(args, "camera", "equirect")
-    w, h = parse_image_size(_arg(args, "image_size", DEFAULT_SIZE.get(cam_name, "512x256")))
-    camera = make_camera(cam_name, w, h)
-    n_feat = int(_arg(args, "features", 1000))
-    n_feat = 1000 if n_feat < 50 else n_feat
-    kind = _arg(args, "kinematics", "holonomic")
-    config = VisionTrialConfig(
-        dim=dim,
-        iterations=int(_arg(args, "iterations", 60)),
-        success_radius=float(_arg(args, "success_radius", 0.1)),
-        kinematics=KinematicsConfig(kind=kind),
-    )
-    controller = HomingController(
-        HomingConfig(
-            pairs=_arg(args, "pairs", "ring"),
-            weighting=_arg(args, "weighting", "linear"),
-            policy=_arg(args, "policy", "adaptive"),
-            gain=float(_arg(args, "gain", 10.0)),
-            max_step=float(_arg(args, "max_step", 0.25)),
-            full_step_error_rad=FULL_STEP_ERROR_RAD,
-        )
-    )
-    world = make_world(name, seed=0)
-    vision = default_vision_config(camera, dim, n_feat)
-    seed = int(_arg(args, "seed", 0))
-    results = run_vision_trials(
-        world, camera, controller, vision, config, int(_arg(args, "trials", 50)), seed,
-        observer, show_progress=not getattr(args, "json", False),
-    )  # fmt: skip
-    summary = summarise_trials(
-        results, world=name, dim=dim, features=n_feat, iterations=config.iterations,
-        success_radius=config.success_radius, seed=seed,
-    )  # fmt: skip
-    summary["camera"] = cam_name
-    summary["image_size"] = [w, h]
-    return summary

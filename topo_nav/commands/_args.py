@@ -1,0 +1,108 @@
+"""Argument helpers shared by the commands: poses, image sizes, images, and choices.
+
+Choices that the library defines (world names, direction estimators) are read from it
+only when argparse first needs them (a membership test, or a help or error message),
+so building the parser imports neither ``topo_nav.sim`` nor OpenCV.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from ..errors import InputError
+from ..records import PoseXYZYaw
+
+#: Camera names that ``--camera`` takes in the simulations (:func:`load_camera` reads them).
+CAMERA_NAMES = ("equirect", "fisheye150")
+
+
+class LibraryChoices:
+    """The names in ``module:attribute`` (a dict's keys or a sequence), after ``first``.
+
+    Read on first use, so a parser can list them without importing the module.
+    """
+
+    def __init__(self, *sources: str, first: tuple[str, ...] = (), sort: bool = True) -> None:
+        self._sources = sources
+        self._first = first
+        self._sort = sort
+        self._names: tuple[str, ...] | None = None
+
+    def names(self) -> tuple[str, ...]:
+        """The choices, importing their modules the first time."""
+        if self._names is None:
+            found: list[str] = []
+            for source in self._sources:
+                module, attribute = source.split(":")
+                found += list(getattr(importlib.import_module(module), attribute))
+            self._names = (*self._first, *(sorted(found) if self._sort else found))
+        return self._names
+
+    def __contains__(self, value: object) -> bool:
+        return value in self.names()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names())
+
+    def __len__(self) -> int:
+        return len(self.names())
+
+
+#: The floor-plan worlds (``topo_nav.sim.floorplan.PRESETS``).
+WORLDS = LibraryChoices("topo_nav.sim.floorplan:PRESETS")
+#: The paper's landmark worlds (``topo_nav.sim.landmarks.LANDMARK_WORLDS``).
+LANDMARK_WORLDS = LibraryChoices("topo_nav.sim.landmarks:LANDMARK_WORLDS", sort=False)
+#: ``sim homing --world``: the landmark worlds, then the floor-plan worlds.
+HOMING_WORLDS = LibraryChoices(
+    "topo_nav.sim.landmarks:LANDMARK_WORLDS", "topo_nav.sim.floorplan:PRESETS", sort=False
+)
+#: ``--direction``: ``auto`` and the estimators of ``topo_nav.vision.direction.METHODS``.
+DIRECTIONS = LibraryChoices("topo_nav.vision.direction:METHODS", first=("auto",), sort=False)
+
+
+def parse_pose(text: str, flag: str = "--at", z: float = 1.0) -> PoseXYZYaw:
+    """``"x,y,yaw"`` or ``"x,y,z,yaw"`` (metres, radians) -> ``(x, y, z, yaw)``; a
+    missing ``z`` is ``z``. ``InputError`` naming ``flag`` otherwise."""
+    try:
+        v = [float(s) for s in text.split(",")]
+    except ValueError:
+        v = []
+    if len(v) not in (3, 4) or not all(math.isfinite(x) for x in v):
+        raise InputError(f"{flag} must be x,y,yaw or x,y,z,yaw (metres, radians), got {text!r}")
+    if len(v) == 3:
+        return (v[0], v[1], float(z), v[2])
+    return (v[0], v[1], v[2], v[3])
+
+
+def parse_size(text: str, flag: str = "--image-size", minimum: int = 8) -> tuple[int, int]:
+    """``"512x256"`` -> ``(512, 256)``; ``InputError`` naming ``flag`` otherwise."""
+    try:
+        w, h = (int(v) for v in str(text).lower().split("x"))
+    except ValueError:
+        raise InputError(f"{flag} must look like WIDTHxHEIGHT, got {text!r}") from None
+    if w < minimum or h < minimum:
+        raise InputError(f"{flag} must be at least {minimum}x{minimum}, got {text!r}")
+    return w, h
+
+
+def read_image(path: str | Path) -> Any:
+    """A colour image (BGR uint8 array) from a file; ``InputError`` naming the file
+    when it is missing, unreadable or not an image."""
+    import cv2
+    import numpy as np
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"image {p} not found")
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise InputError(f"image {p}: unreadable ({exc.strerror})") from None
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
+    if img is None:
+        raise InputError(f"image {p} is not an image OpenCV can read")
+    return img
