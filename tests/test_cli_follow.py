@@ -64,7 +64,7 @@ def test_follow_from_a_pose_off_the_map_localises_first(room_map, capsys):
     code, out = follow(
         capsys,
         *("--map", str(path), "--world", "room", "--goal", "4"),
-        f"--start-pose={x + 0.25},{y + 0.2},2.0",
+        f"--at={x + 0.25},{y + 0.2},2.0",
     )
     assert code == 0, out
     assert out["relocalisations"] >= 1
@@ -77,7 +77,8 @@ def test_follow_from_a_pose_off_the_map_localises_first(room_map, capsys):
     [
         (["--goal", "999"], "goal node '999' is not in the map"),
         (["--goal", "1", "--start", "nope"], "start node 'nope' is not in the map"),
-        (["--goal", "1", "--start-pose", "1,2"], "--start-pose must be x,y,yaw or x,y,z,yaw"),
+        (["--goal", "1", "--at", "1,2"], "--at must be x,y,yaw or x,y,z,yaw"),
+        (["--goal", "1", "--start-pose", "1,2"], "--at must be x,y,yaw or x,y,z,yaw"),  # old name
         (["--goal", "1", "--close-door", "front"], "unknown door 'front'"),
     ],
 )

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from topo_nav.core.rotations import (
@@ -61,9 +61,13 @@ def test_rpy_quaternion_matrix_round_trip(r, p, y):
 def test_quaternion_scale_and_sign_do_not_matter(q, k):
     r = rotation_from_quaternion_xyzw(q)
     np.testing.assert_allclose(rotation_from_quaternion_xyzw(-k * np.asarray(q)), r, atol=1e-12)
-    assert yaw_from_quaternion_xyzw(q) == pytest.approx(yaw_from_quaternion_xyzw(k * np.asarray(q)))
+    assume(math.hypot(r[0, 0], r[1, 0]) > 1e-6)  # at pitch +-90 degrees yaw is undefined
+    yaw = yaw_from_quaternion_xyzw(q)
+    assert (
+        abs(math.remainder(yaw - yaw_from_quaternion_xyzw(k * np.asarray(q)), 2 * math.pi)) < 1e-6
+    )
     # the yaw is the matrix's Z-Y-X yaw
-    assert yaw_from_quaternion_xyzw(q) == pytest.approx(math.atan2(r[1, 0], r[0, 0]), abs=1e-9)
+    assert abs(math.remainder(yaw - math.atan2(r[1, 0], r[0, 0]), 2 * math.pi)) < 1e-6
 
 
 @settings(max_examples=20)

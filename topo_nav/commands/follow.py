@@ -3,13 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
-from ..errors import InputError
-from ..runlog import add_log_arguments, open_run_log
-from ..sim.floorplan import PRESETS
-from ..vision.direction import METHODS as DIRECTION_METHODS
+from ._args import DIRECTIONS, WORLDS, parse_pose
 from ._json import dumps_json
 
 
@@ -25,48 +21,48 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("--map", required=True, type=Path, metavar="MAP", help="map directory")
-    p.add_argument("--world", required=True, choices=sorted(PRESETS), help="simulated world")
+    p.add_argument(
+        "--world",
+        required=True,
+        choices=WORLDS,
+        metavar="WORLD",
+        help="simulated world: %(choices)s",
+    )
     p.add_argument("--goal", required=True, metavar="NODE", help="goal node id")
     start = p.add_mutually_exclusive_group()
     start.add_argument("--start", metavar="NODE", help="start at this node's taught pose")
     start.add_argument(
-        "--start-pose",
+        "--at",
         metavar="X,Y[,Z],YAW",
-        help="start at this pose (metres, radians) and localise first",
+        help="start at this pose (metres, radians; Z: the map's camera height) and localise",
     )
+    start.add_argument("--start-pose", dest="at", help=argparse.SUPPRESS)  # the old name
     p.add_argument("--close-door", action="append", default=[], metavar="NAME", help="close a door")
     p.add_argument("--dim", type=int, choices=(2, 3), default=2, help="2 = ground, 3 = flying")
     p.add_argument(
         "--direction",
-        choices=("auto", *DIRECTION_METHODS),
+        choices=DIRECTIONS,
         default="auto",
+        metavar="METHOD",
         help=(
-            "home-direction estimator of each leg (default auto: the one that measured "
-            "best for the map's camera: epipolar for panoramas, five-point otherwise)"
+            "home-direction estimator of each leg: %(choices)s (default auto: the one that "
+            "measured best for the map's camera: epipolar for panoramas, five-point otherwise)"
         ),
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the run's noise and RANSAC")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    from ..runlog import add_log_arguments
+
     add_log_arguments(p)
     p.set_defaults(func=run)
 
 
-def parse_start_pose(text: str) -> tuple[float, ...]:
-    """``"x,y,yaw"`` or ``"x,y,z,yaw"`` -> floats; ``InputError`` otherwise."""
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) not in (3, 4) or not all(math.isfinite(v) for v in values):
-        raise InputError(f"--start-pose must be x,y,yaw or x,y,z,yaw, got {text!r}")
-    return values
-
-
 def run(args: argparse.Namespace) -> int:
     """Run ``topo-nav follow``."""
+    from ..runlog import open_run_log
     from ..sim.teach_repeat import follow_in_sim, load_map_dir
 
-    start_pose = parse_start_pose(args.start_pose) if args.start_pose else None
+    start_pose = _start_pose(args.at) if args.at else None
     m = load_map_dir(args.map)
     config = {
         "map": str(args.map),
@@ -100,6 +96,12 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(summary_text(out))
     return 0 if out["success"] else 1
+
+
+def _start_pose(text: str) -> tuple[float, ...]:
+    """``--at`` as ``follow_in_sim`` takes it: without Z, the map's camera height."""
+    pose = parse_pose(text, "--at")
+    return pose if text.count(",") == 3 else (pose[0], pose[1], pose[3])
 
 
 def summary_text(out: dict) -> str:

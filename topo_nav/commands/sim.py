@@ -42,7 +42,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "errors. Landmark worlds follow the paper (Fig. 7); --vision renders images."
         ),
     )
-    h.add_argument("--world", choices=HOMING_WORLDS, default="paper2d")
+    h.add_argument(
+        "--world", choices=HOMING_WORLDS, default="paper2d", metavar="WORLD", help="%(choices)s"
+    )
     h.add_argument("--pairs", choices=["ring", "all"], default="ring")
     h.add_argument("--weighting", choices=["linear", "cosine"], default="linear")
     h.add_argument("--policy", choices=["adaptive", "fixed"], default="adaptive")

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import math
 
-from ..sim.floorplan import PRESETS, make_world
+from ._args import CAMERA_NAMES, WORLDS, parse_pose, parse_size
 from ._json import dumps_json
 
 
@@ -14,15 +13,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("world", help="describe or render a built-in world")
     sub = parser.add_subparsers(dest="world_command", required=True, metavar="ACTION")
     info = sub.add_parser("info", help="rooms, doors and size of a world")
-    info.add_argument("name", choices=sorted(PRESETS))
+    info.add_argument("name", choices=WORLDS, metavar="WORLD", help="%(choices)s")
     info.add_argument("--close-door", action="append", default=[], metavar="NAME")
     info.add_argument("--json", action="store_true", help="print one JSON object")
     info.set_defaults(func=run)
     ren = sub.add_parser("render", help="render one view of a world to an image file")
-    ren.add_argument("name", choices=sorted(PRESETS))
-    ren.add_argument("--at", required=True, metavar="X,Y,YAW", help="position (m) and yaw (rad)")
-    ren.add_argument("--z", type=float, default=1.0, help="camera height in metres (1.0)")
-    ren.add_argument("--camera", choices=("equirect", "fisheye150"), default="equirect")
+    ren.add_argument("name", choices=WORLDS, metavar="WORLD", help="%(choices)s")
+    ren.add_argument(
+        "--at", required=True, metavar="X,Y[,Z],YAW", help="position (m) and yaw (rad)"
+    )
+    ren.add_argument("--z", type=float, default=1.0, help="camera height without Z in --at (1.0)")
+    ren.add_argument("--camera", choices=CAMERA_NAMES, default="equirect")
     ren.add_argument("--image-size", default="1024x512", metavar="WxH")
     ren.add_argument("--close-door", action="append", default=[], metavar="NAME")
     ren.add_argument("--seed", type=int, default=0, help="texture seed")
@@ -30,45 +31,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ren.set_defaults(func=run)
 
 
-def parse_size(text: str) -> tuple[int, int]:
-    """``"512x256"`` -> (512, 256); ``ValueError`` with the text otherwise."""
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise ValueError(f"image size must look like WIDTHxHEIGHT, got {text!r}") from None
-    if w < 8 or h < 8:
-        raise ValueError(f"image size must be at least 8x8, got {text!r}")
-    return w, h
-
-
-def parse_pose(text: str) -> tuple[float, ...]:
-    """``"x,y,yaw"`` -> floats; ``ValueError`` with the text otherwise."""
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        raise ValueError(f"--at must be x,y,yaw in metres and radians, got {text!r}") from None
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise ValueError(f"--at must be x,y,yaw in metres and radians, got {text!r}")
-    return values
-
-
 def run(args: argparse.Namespace) -> int:
     """Run ``world info`` or ``world render``."""
+    from ..sim.floorplan import make_world
+
     world = make_world(
         args.name, closed_doors=tuple(args.close_door), seed=getattr(args, "seed", 0)
     )
     if args.world_command == "render":
         import cv2
 
+        from ..io.calibration import load_camera
         from ..sim.render import render
-        from ..vision.camera import Equirectangular, fisheye150
 
-        x, y, yaw = parse_pose(args.at)
+        pose = parse_pose(args.at, z=args.z)
         w, h = parse_size(args.image_size)
-        cam = Equirectangular(w, h) if args.camera == "equirect" else fisheye150(w, h)
-        if world.room_at(x, y) is None:
-            raise ValueError(f"({x}, {y}) is not inside any room of {args.name}")
-        img = render(world, (x, y, args.z, yaw), cam)
+        cam = load_camera(f"{args.camera}:{w}x{h}")
+        if world.room_at(*pose[:2]) is None:
+            raise ValueError(f"({pose[0]}, {pose[1]}) is not inside any room of {args.name}")
+        img = render(world, pose, cam)
         if not cv2.imwrite(args.out, img):
             raise OSError(f"could not write {args.out}")
         print(args.out)

@@ -79,7 +79,8 @@ def yaw_from_quaternion_xyzw(q_xyzw: ArrayLike) -> float | NDArray[np.float64]:
     """Yaw in ``[-pi, pi]`` (the Z-Y-X yaw, ``atan2(R[1, 0], R[0, 0])``) of quaternions
     ``(..., 4)`` in ``x y z w`` order: a float for one quaternion, else an array ``(...)``.
 
-    The quaternions are normalised first. Raises ``ValueError`` as
+    The quaternions are normalised first; at a pitch of +-90 degrees the yaw is not
+    defined (any value may come back). Raises ``ValueError`` as
     :func:`rotation_from_quaternion_xyzw` does.
     """
     x, y, z, w = np.moveaxis(_unit_quaternions(q_xyzw), -1, 0)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -18,6 +17,8 @@ def encode_jpeg(image_bgr: NDArray[np.uint8], quality: int = JPEG_QUALITY) -> by
     ValueError
         If the image is not a 2-D or 3-channel ``uint8`` array, or OpenCV cannot encode it.
     """
+    import cv2  # here, so that building the command line does not load OpenCV
+
     img = np.asarray(image_bgr)
     if img.dtype != np.uint8 or not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3)):
         raise ValueError(f"image must be uint8 (H, W) or (H, W, 3), got {img.dtype} {img.shape}")

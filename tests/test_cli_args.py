@@ -1,0 +1,78 @@
+"""Shared command-line helpers: poses, sizes, images, and choices read from the library."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from topo_nav.commands._args import (
+    DIRECTIONS,
+    HOMING_WORLDS,
+    LANDMARK_WORLDS,
+    WORLDS,
+    parse_pose,
+    parse_size,
+    read_image,
+)
+from topo_nav.errors import InputError
+
+ROOT = Path(__file__).resolve().parent.parent
+#: Builds the parsers of the commands that own no heavy imports, then lists what loaded.
+PROBE = """
+import argparse, importlib, sys
+sub = argparse.ArgumentParser().add_subparsers()
+for name in ("sim", "world", "follow"):
+    importlib.import_module("topo_nav.commands." + name).register(sub)
+print(" ".join(m for m in sys.modules if m == "cv2" or m.startswith("topo_nav.sim")))
+"""
+
+
+def test_building_the_parsers_imports_neither_sim_nor_cv2():
+    out = subprocess.run(
+        [sys.executable, "-c", PROBE], capture_output=True, text=True, check=True, cwd=ROOT
+    )
+    assert out.stdout.split() == []
+
+
+def test_choices_are_the_librarys():
+    from topo_nav.sim.floorplan import PRESETS
+    from topo_nav.sim.landmarks import LANDMARK_WORLDS as DIMS
+    from topo_nav.vision.direction import METHODS
+
+    assert list(WORLDS) == sorted(PRESETS) and "room" in WORLDS and "paper2d" not in WORLDS
+    assert list(LANDMARK_WORLDS) == list(DIMS)
+    assert list(HOMING_WORLDS) == [*DIMS, *PRESETS] and len(HOMING_WORLDS) == 4
+    assert list(DIRECTIONS) == ["auto", *METHODS]
+
+
+def test_parse_pose_fills_z_and_names_the_flag():
+    assert parse_pose("1,2,0.5") == (1.0, 2.0, 1.0, 0.5)
+    assert parse_pose("1,2,0.5", z=0.8) == (1.0, 2.0, 0.8, 0.5)
+    assert parse_pose("1,2,3,-1") == (1.0, 2.0, 3.0, -1.0)
+    for bad in ("1,2", "1,2,3,4,5", "a,b,c", "1,nan,0"):
+        with pytest.raises(InputError, match=r"--start must be x,y,yaw or x,y,z,yaw"):
+            parse_pose(bad, "--start")
+
+
+def test_parse_size():
+    assert parse_size("512x256") == (512, 256) and parse_size("64X32") == (64, 32)
+    with pytest.raises(InputError, match="--image-size must look like WIDTHxHEIGHT"):
+        parse_size("big")
+    with pytest.raises(InputError, match="--size must be at least 16x16"):
+        parse_size("8x64", "--size", minimum=16)
+
+
+def test_read_image(tmp_path):
+    img = np.random.default_rng(0).integers(0, 256, (6, 9, 3), dtype=np.uint8)
+    cv2.imwrite(str(tmp_path / "a.png"), img)
+    assert np.array_equal(read_image(tmp_path / "a.png"), img)
+    with pytest.raises(InputError, match=r"missing\.png not found"):
+        read_image(tmp_path / "missing.png")
+    (tmp_path / "t.png").write_text("not an image")
+    with pytest.raises(InputError, match=r"t\.png is not an image OpenCV can read"):
+        read_image(str(tmp_path / "t.png"))
