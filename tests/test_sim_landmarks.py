@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from topo_nav.core.homing import HomingConfig, HomingController
+from topo_nav.core.homing import ALVController, HomingConfig, HomingController
 from topo_nav.records import CycleRecord, EventRecord, WorldRecord
-from topo_nav.sim.kinematics import KinematicsConfig, Pose, apply_step
+from topo_nav.sim.kinematics import BodyPose, KinematicsConfig, apply_step
 from topo_nav.sim.landmarks import (
     add_bearing_noise,
     body_bearings,
@@ -54,7 +54,7 @@ def test_make_world_errors():
 
 def test_body_bearings_are_in_the_robot_frame():
     w = make_world("paper3d", np.random.default_rng(1), scale=2.0, n_landmarks=50)
-    pose = Pose(np.array([0.1, -0.2, 0.3]), yaw=0.7, pitch=0.1, roll=-0.2)
+    pose = BodyPose(np.array([0.1, -0.2, 0.3]), yaw=0.7, pitch=0.1, roll=-0.2)
     b = body_bearings(w, pose, np.arange(50))
     world = b @ pose.world_from_body().T
     rel = w.landmarks - pose.position
@@ -84,7 +84,7 @@ def test_wrong_correspondences_are_never_right():
 
 
 def test_holonomic_and_unicycle_kinematics():
-    pose = Pose(np.zeros(2), yaw=math.pi / 2)
+    pose = BodyPose(np.zeros(2), yaw=math.pi / 2)
     moved = apply_step(pose, [1.0, 0.0], KinematicsConfig("holonomic"))
     np.testing.assert_allclose(moved.position, [0.0, 1.0], atol=1e-12)
     assert moved.yaw == pose.yaw
@@ -96,7 +96,7 @@ def test_holonomic_and_unicycle_kinematics():
     assert back.yaw == pytest.approx(math.pi / 2 + math.pi / 4)
     np.testing.assert_allclose(back.position, 0.0, atol=1e-12)
     # 60 degrees left: turns 45, drives cos(15 deg).
-    side = apply_step(Pose(np.zeros(2)), [math.cos(math.pi / 3), math.sin(math.pi / 3)], uni)
+    side = apply_step(BodyPose(np.zeros(2)), [math.cos(math.pi / 3), math.sin(math.pi / 3)], uni)
     assert np.linalg.norm(side.position) == pytest.approx(math.cos(math.pi / 12))
     with pytest.raises(ValueError, match="unicycle kinematics work in 2D only"):
         uni.check_dim(3)
@@ -104,7 +104,7 @@ def test_holonomic_and_unicycle_kinematics():
 
 def test_flyer_translates_holonomically_and_yaws_toward_motion():
     fly = KinematicsConfig("flyer", max_turn_rad=0.5)
-    pose = Pose(np.zeros(3), yaw=0.0)
+    pose = BodyPose(np.zeros(3), yaw=0.0)
     moved = apply_step(pose, [0.0, 1.0, 1.0], fly)
     np.testing.assert_allclose(moved.position, [0.0, 1.0, 1.0], atol=1e-12)
     assert moved.yaw == pytest.approx(0.5)
@@ -151,14 +151,21 @@ def test_seeded_convergence_and_records(name, features):
     assert cycles[0].bearings.shape == (features, w.dim)
 
 
-def test_scale_invariance_of_a_run():
-    out = []
-    for scale in (1.0, 10000.0):
+@pytest.mark.parametrize("make", [HomingController, ALVController])
+def test_default_controllers_are_scale_free(make):
+    """The default config sets no length: in a world of side 1, 20, 100 or 10,000 the
+    same seeded run converges alike, errors in proportion to the side."""
+    relative, iterations = [], []
+    for scale in (1.0, 20.0, 100.0, 10000.0):
         w = make_world("paper2d", np.random.default_rng(5), scale=scale)
-        ctl = HomingController(HomingConfig(max_step=scale / 20))
-        cfg = LandmarkTrialConfig(features=3, iterations=30, success_radius=scale / 100)
-        out.append([r.final_error / scale for r in run_landmark_trials(w, ctl, cfg, 4, 5)])
-    np.testing.assert_allclose(out[0], out[1], rtol=1e-6, atol=1e-12)
+        results = run_landmark_trials(w, make(), LandmarkTrialConfig(features=3), 6, 5)
+        relative.append([r.final_error / scale for r in results])
+        iterations.append([r.iterations_to_success for r in results])
+    for rel, its in zip(relative[1:], iterations[1:], strict=True):
+        np.testing.assert_allclose(rel, relative[0], rtol=1e-6, atol=1e-12)
+        assert its == iterations[0]
+    if make is HomingController:  # every run ends within a hundredth of the side
+        assert max(relative[0]) < 0.01 and None not in iterations[0]
 
 
 def test_records_show_wrong_correspondences():
