@@ -23,8 +23,8 @@ from ..errors import InputError
 from ..mapping.localise import vision_config_of
 from ..mapping.topomap import TopoMap
 from ..navigation.follow import FollowConfig, RouteFollower, VisionPerception, map_relocaliser
-from ..navigation.robot import Observation, Pose
-from ..records import Observer, ignore
+from ..navigation.robot import Observation
+from ..records import Observer, PoseXYZYaw, ignore
 from ..vision.direction import best_method_for
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -91,7 +91,7 @@ class _Tracked:
 
     def __init__(self, robot: Any) -> None:
         self.robot = robot
-        self.path: list[Pose] = []
+        self.path: list[PoseXYZYaw] = []
         self.dim = robot.dim
 
     def observe(self) -> Observation:
@@ -104,7 +104,7 @@ class _Tracked:
     def command(self, step: Any) -> None:
         self.robot.command(step)
 
-    def odometry(self) -> Pose:
+    def odometry(self) -> PoseXYZYaw:
         return self.robot.odometry()
 
     def stop(self) -> None:
@@ -131,7 +131,7 @@ def follow_on_robot(
     observer: Observer = ignore,
 ) -> Any:
     """Run the route follower on ``robot`` (anything with the Robot protocol and
-    ``ground_truth() -> Pose | None``) to ``goal``; the robot localises first unless
+    ``ground_truth() -> PoseXYZYaw | None``) to ``goal``; the robot localises first unless
     ``start`` names the node it stands at."""
     from ..sim.teach_repeat import FollowRun, lateral_errors, taught_segments
 

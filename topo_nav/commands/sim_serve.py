@@ -39,7 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     s.add_argument("--map", type=Path, default=None, metavar="MAP", help="take the map's camera")
     start = s.add_mutually_exclusive_group()
     start.add_argument("--start", metavar="NODE", help="start at this map node's taught pose")
-    start.add_argument("--start-pose", metavar="X,Y[,Z],YAW", help="start pose (m, rad)")
+    start.add_argument(
+        "--at", "--start-pose", dest="start_pose", metavar="X,Y[,Z],YAW", help="start pose (m, rad)"
+    )
     s.add_argument("--image-size", default="512x256", metavar="WxH", help="without --map")
     s.add_argument("--rate", type=float, default=10.0, metavar="HZ", help="frames per second")
     s.add_argument("--holonomic", action="store_true", help="a holonomic base (default unicycle)")
@@ -66,7 +68,6 @@ def run(args: argparse.Namespace) -> int:
     """Run ``topo-nav sim serve`` until Ctrl-C, SIGTERM or ``--duration``."""
     import numpy as np
 
-    from ..commands.follow import parse_start_pose
     from ..io.zenoh_robot import sigterm_raises
     from ..sim.floorplan import make_world
     from ..sim.kinematics import KinematicsConfig
@@ -74,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
     from ..sim.serve import ServeConfig, SimServer
     from ..sim.teach_repeat import DEFAULT_HEIGHT, load_map_dir
     from ..vision.camera import Equirectangular
+    from ._args import parse_pose
 
     world = make_world(args.world)
     m = load_map_dir(args.map) if args.map is not None else None
@@ -86,8 +88,7 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"--start {args.start!r} needs a --map with that node and its pose")
         pose = tuple(m.pose(args.start))
     elif args.start_pose:
-        sp = parse_start_pose(args.start_pose)
-        pose = (sp[0], sp[1], height, sp[2]) if len(sp) == 3 else sp
+        pose = parse_pose(args.start_pose, "--at", z=height)
     else:
         x, y, yaw = (
             world.teach_route[0][:3]

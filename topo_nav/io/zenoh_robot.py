@@ -33,7 +33,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError, TopoNavError
-from ..navigation.robot import Observation, Pose, check_step
+from ..navigation.robot import Observation, check_step
+from ..records import PoseXYZYaw
 from . import ros2_messages as msgs
 from .rmw_zenoh import Node, QoS, open_session, session_config
 
@@ -236,7 +237,7 @@ def yaw_of(q: dict[str, float]) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
-def pose_of(msg: dict[str, Any]) -> Pose:
+def pose_of(msg: dict[str, Any]) -> PoseXYZYaw:
     """``(x, y, z, yaw)`` of a ``geometry_msgs/Pose``."""
     p = msg["position"]
     return (float(p["x"]), float(p["y"]), float(p["z"]), yaw_of(msg["orientation"]))
@@ -287,8 +288,8 @@ class ZenohRobot:
         self._used_seq = 0
         self._latency_ms: list[float] = []
         self._camera_info: dict[str, Any] | None = None
-        self._odom: Pose | None = None
-        self._truth: Pose | None = None
+        self._odom: PoseXYZYaw | None = None
+        self._truth: PoseXYZYaw | None = None
         self._dead_reckoning = [0.0, 0.0, 0.0, 0.0]
         self._target = (0.0, 0.0, 0.0)
         self._current = (0.0, 0.0, 0.0)
@@ -398,7 +399,7 @@ class ZenohRobot:
             self._target = twist
             self._halted = False
 
-    def odometry(self) -> Pose:
+    def odometry(self) -> PoseXYZYaw:
         """The robot's ``/odom`` pose if subscribed, else the integrated commands."""
         if self._odom is not None:
             return self._odom
@@ -413,7 +414,7 @@ class ZenohRobot:
 
     # -- evaluation and reporting ---------------------------------------------------------
 
-    def ground_truth(self) -> Pose | None:
+    def ground_truth(self) -> PoseXYZYaw | None:
         """The last ground-truth pose (simulated robots only), or None."""
         return self._truth
 
