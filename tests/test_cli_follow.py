@@ -8,22 +8,16 @@ import numpy as np
 import pytest
 
 from topo_nav.cli import main
-from topo_nav.mapping.topomap import save_map
+from topo_nav.mapping._format import save_map
 from topo_nav.sim.floorplan import make_world
-from topo_nav.sim.teach_repeat import (
-    follow_in_sim,
-    lateral_errors,
-    map_fits_world,
-    route_map,
-    teach_poses,
-)
+from topo_nav.sim.teach_repeat import follow_in_sim, lateral_errors, route_map
 from topo_nav.vision.camera import Equirectangular
 
 
 @pytest.fixture(scope="module")
 def room_map(tmp_path_factory):
     world = make_world("room")
-    m = route_map(world, Equirectangular(256, 128), teach_poses(world), spacing=0.8)
+    m = route_map(world, Equirectangular(256, 128), spacing=0.8)
     path = tmp_path_factory.mktemp("maps") / "room"
     save_map(m, path)
     return m, path
@@ -33,14 +27,6 @@ def follow(capsys, *argv: str) -> tuple[int, dict]:
     code = main(["follow", *argv, "--json", "--no-log"])
     out = capsys.readouterr().out
     return code, json.loads(out)
-
-
-def test_route_map_is_a_loop_with_taught_lengths(room_map):
-    m, _ = room_map
-    assert len(m) >= 12
-    assert [set(e) for e in m.loop_closures()] == [{str(len(m) - 1), "0"}]
-    lengths = [d["length"] for _, _, d in m.graph.edges(data=True)]
-    assert min(lengths) > 0.2 and max(lengths) < 1.0
 
 
 def test_follow_from_a_node_reaches_the_goal(room_map, capsys):
@@ -104,7 +90,7 @@ def test_flying_robot_follows_a_route_with_a_height_change():
         [np.linspace(1.0, 5.0, n), np.full(n, 2.5), np.linspace(0.8, 1.6, n), np.zeros(n)]
     )
     m = route_map(world, Equirectangular(256, 128), poses, spacing=1.0)
-    assert m.features["planar"] is False
+    assert m.vision.planar is False
     run = follow_in_sim(m, world, str(len(m) - 1), start="0", dim=3, seed=3)
     assert run.result.success, run.result.reason
     assert run.goal_error_m < 0.15
@@ -116,12 +102,6 @@ def test_lateral_errors_measure_distance_to_the_polyline():
     taught = np.array([[0.0, 0.0, 1.0], [2.0, 0.0, 1.0], [2.0, 2.0, 1.0]])
     path = np.array([[1.0, 0.3, 1.0], [2.5, 1.0, 1.0], [-1.0, 0.0, 1.0]])
     np.testing.assert_allclose(lateral_errors(path, taught), [0.3, 0.5, 1.0])
-
-
-def test_a_map_goes_stale_when_the_world_looks_different(room_map):
-    m, _ = room_map
-    assert map_fits_world(m, make_world("room"))
-    assert not map_fits_world(m, make_world("room", seed=7))
 
 
 def test_lateral_errors_against_segments():

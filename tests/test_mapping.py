@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from topo_nav.io.sources import Frame, ImageFolderSource, McapSource
+from topo_nav.io.sources import ImageFolderSource, McapSource
 from topo_nav.mapping.builder import MapBuilder, MapBuilderConfig, build_map
 from topo_nav.mapping.localise import LocaliserConfig
-from topo_nav.records import EventRecord, KeyframeRecord, MapRecord
+from topo_nav.records import EventRecord, Frame, KeyframeRecord, MapRecord, WorldRecord
 from topo_nav.vision.camera import Equirectangular
 from topo_nav.vision.features import FeatureConfig
 from topo_nav.vision.matching import VisionConfig
@@ -58,8 +58,13 @@ def test_map_from_the_bag_equals_map_from_the_folder(folder_build):
         assert np.array_equal(sa.descriptors, sb.descriptors)
         assert np.array_equal(sa.thumbnail, sb.thumbnail)
         assert np.allclose(sa.pose, sb.pose, atol=1e-9)
+    ia, ib = a.index.to_arrays(), b.index.to_arrays()
     for key in ("vocab_centres_2", "inv_weight", "node_ids"):
-        assert np.array_equal(a.index_arrays[key], b.index_arrays[key])
+        assert np.array_equal(ia[key], ib[key])
+    # Each node names the frame it came from: the file, or the bag's topic and stamp.
+    for n in a.nodes:
+        assert a.origin(n).image.endswith(".jpg") and b.origin(n).image.startswith("/camera")
+        assert a.origin(n).stamp == pytest.approx(b.origin(n).stamp, abs=1e-9)
 
 
 def test_keyframes_records_and_sequential_edges(folder_build, folder_frames):
@@ -83,12 +88,18 @@ def test_keyframes_records_and_sequential_edges(folder_build, folder_frames):
         assert d["matches"] >= d["inliers"] >= CONFIG.vision.min_inliers
     assert sum(1 for r in records if isinstance(r, MapRecord)) == 1
     assert m.meta["frames"] == 40
+    assert m.index is not None and m.index.node_ids == tuple(m.nodes)
+    assert m.vision == CONFIG.vision and m.localiser == CONFIG.localiser
+    for r in kept:
+        assert m.origin(r.node) == (folder_frames[r.frame].name, folder_frames[r.frame].stamp)
 
 
 def test_keyframes_come_from_the_images_not_the_distance(folder_frames):
     # The same view over and over, while odometry claims 10 m of travel: one node.
     f = folder_frames[0]
-    frames = [Frame(i, 0.1 * i, f.image, (float(i), 0.0, 1.0, 0.0), None, "same") for i in range(6)]
+    frames = [
+        Frame(i, 0.1 * i, f.image_bgr, (float(i), 0.0, 1.0, 0.0), None, "same") for i in range(6)
+    ]
     records = []
     m = build_map(frames, CAMERA, CONFIG, records.append)
     assert len(m) == 1
@@ -114,7 +125,7 @@ def test_returning_to_a_mapped_place_closes_the_loop(folder_frames):
     out = folder_frames[::2]
     back = out[::-1][1:]
     frames = [
-        Frame(i, 0.2 * i, f.image, f.odometry, f.pose, f.name) for i, f in enumerate(out + back)
+        Frame(i, 0.2 * i, f.image_bgr, f.odometry, f.pose, f.name) for i, f in enumerate(out + back)
     ]
     records = []
     m = build_map(frames, CAMERA, CONFIG, records.append)
@@ -128,3 +139,47 @@ def test_returning_to_a_mapped_place_closes_the_loop(folder_frames):
     assert len(events) == len(closures)
     final = [r for r in records if isinstance(r, MapRecord)][-1]
     assert set(final.loop_closures) == set(closures)
+
+
+def test_distance_policy_makes_a_keyframe_every_spacing_of_odometry(folder_frames):
+    """The same builder with keyframes="distance": a node once 0.55 m are driven (every
+    fourth 0.15 m step), matched edges, and the same records and index as the view policy."""
+    config = replace(CONFIG, keyframes="distance", keyframe_spacing_m=0.55)
+    records = []
+    m = build_map(folder_frames[:21], CAMERA, config, records.append)
+    decisions = [r for r in records if isinstance(r, KeyframeRecord)]
+    assert [r.frame for r in decisions if r.is_keyframe] == [0, 4, 8, 12, 16, 20]
+    assert all(r.reason.startswith("travelled") for r in decisions[1:])
+    lengths = [d["length"] for _, _, d in m.graph.edges(data=True)]
+    assert len(lengths) == 5 and all(0.55 <= x < 0.55 + 0.16 for x in lengths)  # steps <= 0.16
+    assert all(d["inliers"] >= config.vision.min_inliers for _, _, d in m.graph.edges(data=True))
+    assert m.index.node_ids == tuple(m.nodes) == tuple(str(i) for i in range(6))
+    # The end of the taught path is a node, however far it is from the last one.
+    records = []
+    short = build_map(folder_frames[:19], CAMERA, config, records.append)
+    kept = [r for r in records if isinstance(r, KeyframeRecord) and r.is_keyframe]
+    assert [r.frame for r in kept] == [0, 4, 8, 12, 16, 18]
+    assert kept[-1].reason.startswith("end of the path") and len(short.edges("sequential")) == 5
+    no_odometry = Frame(0, 0.0, folder_frames[0].image_bgr)
+    with pytest.raises(ValueError, match="no odometry"):
+        MapBuilder(CAMERA, config).add(no_odometry)
+    with pytest.raises(ValueError, match="keyframes must be one of"):
+        replace(CONFIG, keyframes="time")
+
+
+def test_a_simulated_source_reports_its_scene_first():
+    from topo_nav.sim.floorplan import make_world
+    from topo_nav.sim.source import SimSource
+
+    world = make_world("room")
+    camera = Equirectangular(256, 128)
+    source = SimSource(world, camera, step=0.5, route=world.teach_route[:2])
+    config = replace(
+        CONFIG, vision=replace(CONFIG.vision, features=FeatureConfig(max_features=300))
+    )
+    records = []
+    m = build_map(source, camera, replace(config, min_features=20), records.append)
+    assert isinstance(records[0], WorldRecord) and records[0].name == "room"
+    assert records[0].walls_xy.shape == world.walls_xy.shape
+    assert isinstance(records[-1], MapRecord) and records[-1].node_ids == tuple(m.nodes)
+    assert m.origin("0") == ("room#0", 0.0)

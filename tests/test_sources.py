@@ -14,10 +14,10 @@ from topo_nav.errors import InputError
 from topo_nav.io.sources import (
     ImageFolderSource,
     McapSource,
-    SimSource,
     read_poses_csv,
     write_image_bag,
 )
+from topo_nav.sim.source import CAMERA_HEIGHT_M, SimSource
 from topo_nav.vision.camera import Equirectangular
 
 DATASET = Path(__file__).resolve().parent.parent / "datasets" / "apartment_seq"
@@ -29,8 +29,8 @@ def test_folder_and_bag_of_the_dataset_hold_the_same_frames():
     bag = list(McapSource(DATASET / "apartment_seq.mcap", TOPIC, "/ground_truth/pose"))
     assert len(folder) == len(bag) == 40
     for a, b in zip(folder, bag, strict=True):
-        assert a.image.shape == (256, 512, 3)
-        assert np.array_equal(a.image, b.image)
+        assert a.image_bgr.shape == (256, 512, 3)
+        assert np.array_equal(a.image_bgr, b.image_bgr)
         assert a.stamp == pytest.approx(b.stamp, abs=1e-9)
         assert np.allclose(a.pose, b.pose, atol=1e-9)
         assert a.odometry == a.pose
@@ -45,7 +45,7 @@ def test_raw_image_topic_and_rgb_encoding(tmp_path):
     write_image_bag(tmp_path / "raw.mcap", [(1.5, img, None), (1.6, img, None)], raw=True)
     frames = list(McapSource(tmp_path / "raw.mcap", TOPIC))
     assert [f.stamp for f in frames] == [1.5, 1.6]
-    assert np.array_equal(frames[0].image, img)  # bgr8 is lossless
+    assert np.array_equal(frames[0].image_bgr, img)  # bgr8 is lossless
     assert frames[0].pose is None
 
 
@@ -97,5 +97,23 @@ def test_sim_source_follows_the_teach_route():
     assert len(frames) == len(src)
     assert frames[0].pose[:2] == pytest.approx(world.teach_route[0][:2])
     assert frames[-1].pose[:2] == pytest.approx(world.teach_route[-1][:2])
-    assert frames[0].image.shape == (32, 64, 3)
-    assert not np.array_equal(frames[0].image, frames[-1].image)  # pixel noise differs
+    assert frames[0].image_bgr.shape == (32, 64, 3)
+    assert not np.array_equal(frames[0].image_bgr, frames[-1].image_bgr)  # pixel noise differs
+    assert all(f.pose[2] == CAMERA_HEIGHT_M and f.odometry == f.pose for f in frames)
+    assert src.planar and src.scene().dim == 2
+
+
+def test_sim_source_along_explicit_poses_changes_height():
+    from topo_nav.sim.floorplan import make_world
+
+    poses = [(2.0, 2.5, 0.8 + 0.1 * i, 0.0) for i in range(5)]
+    src = SimSource(make_world("room"), Equirectangular(64, 32), poses=poses, seed=4)
+    frames = list(src)
+    assert [f.pose for f in frames] == poses and [f.name for f in frames][:2] == [
+        "room#0",
+        "room#1",
+    ]
+    assert [f.stamp for f in frames] == pytest.approx([0.0, 0.1, 0.2, 0.3, 0.4])
+    assert not src.planar and src.scene().dim == 3
+    with pytest.raises(ValueError, match="poses must be finite"):
+        SimSource(make_world("room"), Equirectangular(64, 32), poses=[(1.0, 2.0, 1.0)])

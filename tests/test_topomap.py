@@ -10,8 +10,15 @@ import pytest
 
 from topo_nav.core.snapshot import Snapshot
 from topo_nav.errors import InputError
-from topo_nav.mapping.topomap import FORMAT_VERSION, TopoMap, load_map, save_map
+from topo_nav.mapping._format import FORMAT_VERSION, bytes_on_disk, load_map, save_map
+from topo_nav.mapping.localise import LocaliserConfig, PlaceIndex
+from topo_nav.mapping.topomap import Origin, TopoMap, map_record
 from topo_nav.vision.camera import Equirectangular, fisheye150
+from topo_nav.vision.features import FeatureConfig
+from topo_nav.vision.matching import VisionConfig
+
+VISION = VisionConfig(planar=True, features=FeatureConfig(max_features=50), threshold_deg=0.7)
+LOCALISER = LocaliserConfig(branching=4, depth=2, train_descriptors=50, candidates=3)
 
 
 def _snapshot(rng: np.random.Generator, n: int, pose: bool = True, thumb: bool = True) -> Snapshot:
@@ -26,11 +33,10 @@ def _snapshot(rng: np.random.Generator, n: int, pose: bool = True, thumb: bool =
 
 
 def _map(rng: np.random.Generator, nodes: int = 6, camera=None) -> TopoMap:
-    m = TopoMap(
-        camera=camera or Equirectangular(512, 256), features={"features": {"max_features": 50}}
-    )
+    m = TopoMap(camera=camera or Equirectangular(512, 256), vision=VISION, localiser=LOCALISER)
     for i in range(nodes):
-        m.add_node(str(i), _snapshot(rng, int(rng.integers(0, 40)), pose=i % 2 == 0, thumb=i != 3))
+        snap = _snapshot(rng, int(rng.integers(0, 40)), pose=i % 2 == 0, thumb=i != 3)
+        m.add_node(str(i), snap, f"{i:06d}.jpg", 0.5 * i if i != 1 else None)
     for i in range(nodes - 1):
         m.add_edge(str(i), str(i + 1), "sequential", 0.5 + i, 30 + i, 20 + i)
     m.add_edge("0", str(nodes - 1), "loop_closure", None, 44, 33)
@@ -56,12 +62,14 @@ def _same_snapshot(a: Snapshot, b: Snapshot) -> bool:
 @pytest.mark.parametrize("camera", [Equirectangular(512, 256), fisheye150(640, 480)])
 def test_round_trip_keeps_everything(tmp_path, camera):
     m = _map(np.random.default_rng(1), camera=camera)
-    m.index_arrays = {"index_kind": np.array("x"), "node_ids": np.array(m.nodes)}
+    m.index = PlaceIndex.build({n: m.snapshot(n).descriptors for n in m.nodes}, LOCALISER)
     save_map(m, tmp_path / "m", keyframes=True)
     back = load_map(tmp_path / "m")
     assert back.nodes == m.nodes
     assert back.camera == camera
-    assert back.features == m.features
+    assert back.vision == VISION and back.localiser == LOCALISER
+    assert back.origin("2") == Origin("000002.jpg", 1.0)
+    assert back.origin("1") == Origin("000001.jpg", None)
     for n in m.nodes:
         assert _same_snapshot(m.snapshot(n), back.snapshot(n))
     assert sorted(back.graph.edges(data=True)) == sorted(m.graph.edges(data=True))
@@ -69,19 +77,63 @@ def test_round_trip_keeps_everything(tmp_path, camera):
     assert back.graph.edges["0", "1"]["length"] == 0.5
     assert back.graph.edges["0", "5"]["length"] is None
     assert set(back.node_poses()) == {"0", "2", "4"}
-    assert np.array_equal(back.index_arrays["node_ids"], m.index_arrays["node_ids"])
+    assert back.index.node_ids == m.index.node_ids
+    query = m.snapshot("4").descriptors
+    assert np.array_equal(back.index.scores(query), m.index.scores(query))
     assert len(list((tmp_path / "m" / "keyframes").glob("*.jpg"))) == 5  # node 3 has none
 
 
 def test_map_json_is_plain_node_link_data(tmp_path):
-    save_map(_map(np.random.default_rng(2)), tmp_path / "m")
+    m = _map(np.random.default_rng(2))
+    save_map(m, tmp_path / "m")
     doc = json.loads((tmp_path / "m" / "map.json").read_text())
-    assert doc["format"] == "topo_nav.map" and doc["version"] == FORMAT_VERSION
+    assert doc["format"] == "topo_nav.map" and doc["version"] == FORMAT_VERSION == 2
+    keys = {"format", "version", "camera", "vision", "localiser", "meta", "index", "graph"}
+    assert set(doc) == keys
     assert doc["camera"] == {"model": "equirectangular", "width": 512, "height": 256}
+    assert doc["vision"]["features"]["max_features"] == 50 and doc["vision"]["planar"] is True
+    assert doc["localiser"]["branching"] == 4 and doc["index"] is None
     assert {"nodes", "edges"} <= set(doc["graph"])
     assert all(isinstance(n["id"], str) for n in doc["graph"]["nodes"])
+    node = doc["graph"]["nodes"][4]
+    assert node["image"] == "000004.jpg" and node["stamp"] == 2.0 and len(node["pose"]) == 4
     with np.load(tmp_path / "m" / "snapshots.npz", allow_pickle=False) as z:
         assert z["offsets"].shape == (7,)
+    assert bytes_on_disk(tmp_path / "m") == sum(
+        f.stat().st_size for f in (tmp_path / "m").iterdir()
+    )
+
+
+def test_a_version_1_map_still_loads(tmp_path):
+    """Version 1 kept the vision settings under "features" and the localiser's in meta."""
+    save_map(_map(np.random.default_rng(10)), tmp_path / "m")
+    js = tmp_path / "m" / "map.json"
+    doc = json.loads(js.read_text())
+    doc["version"] = 1
+    doc["features"] = {**doc.pop("vision"), "direction": "bisector"}  # a field since removed
+    doc["meta"] = {"frames": 6, "localiser": doc.pop("localiser")}
+    for node in doc["graph"]["nodes"]:
+        del node["image"], node["stamp"]
+    js.write_text(json.dumps(doc))
+    back = load_map(tmp_path / "m")
+    assert back.vision == VISION and back.localiser == LOCALISER
+    assert back.meta == {"frames": 6}
+    assert back.origin("0") == Origin("", None)
+
+
+def test_map_record_lists_the_graph():
+    m = _map(np.random.default_rng(11))
+    r = map_record(m)
+    assert r.node_ids == tuple(str(i) for i in range(6))
+    assert set(r.node_poses) == {"0", "2", "4"} and r.node_poses["2"] == m.pose("2")
+    assert len(r.edges) == 6 and r.loop_closures == (("0", "5"),)
+
+
+def test_adding_a_node_drops_the_stale_index():
+    m = _map(np.random.default_rng(12))
+    m.index = PlaceIndex.build({n: m.snapshot(n).descriptors for n in m.nodes}, LOCALISER)
+    m.add_node("6", m.snapshot("0"))
+    assert m.index is None
 
 
 def test_float32_storage_is_exact_after_add_node(tmp_path):
@@ -148,7 +200,7 @@ def test_wrong_version_and_wrong_shapes(tmp_path):
     js = tmp_path / "m" / "map.json"
     doc = json.loads(js.read_text())
     js.write_text(json.dumps({**doc, "version": 99}))
-    with pytest.raises(InputError, match="unsupported map version 99"):
+    with pytest.raises(InputError, match=r"unsupported map version 99 \(expected one of \(1, 2\)"):
         load_map(tmp_path / "m")
     js.write_text(json.dumps(doc))
     npz = tmp_path / "m" / "snapshots.npz"

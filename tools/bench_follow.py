@@ -25,14 +25,11 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
+from topo_nav.commands.demo import ensure_world_map  # noqa: E402
+from topo_nav.mapping._format import load_map  # noqa: E402
 from topo_nav.navigation.planner import NoRoute, edge_key, plan_route  # noqa: E402
 from topo_nav.sim.floorplan import make_world  # noqa: E402
-from topo_nav.sim.teach_repeat import (  # noqa: E402
-    ensure_world_map,
-    follow_in_sim,
-    load_map_dir,
-    route_map,
-)
+from topo_nav.sim.teach_repeat import follow_in_sim, route_map  # noqa: E402
 
 REACH_M = 0.25  # a run "reaches the goal" when the follower says so and is this close
 LOOP_DOORS = (
@@ -49,7 +46,7 @@ _MAP: Any = None
 
 def _init(map_dir: str) -> None:
     global _MAP
-    _MAP = load_map_dir(map_dir)
+    _MAP = load_map(map_dir)
 
 
 def _route_length(m: Any, nodes: list[str]) -> float:
@@ -173,7 +170,7 @@ def flight_runs(n: int, image: tuple[int, int]) -> list[dict[str, Any]]:
     s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy_yaw[:, :2], axis=0).T))])
     z = 1.2 + 0.6 * np.sin(s / 1.5)
     poses = np.column_stack([xy_yaw[:, :2], z, xy_yaw[:, 2]])
-    m = route_map(world, Equirectangular(*image), poses, spacing=0.6, close_loop=False)
+    m = route_map(world, Equirectangular(*image), poses, spacing=0.6)
     goal = str(len(m) - 1)
     taught = _route_length(m, [str(i) for i in range(len(m))])
     out = []

@@ -33,11 +33,12 @@ sys.path.insert(0, str(ROOT))
 
 from tools.benchmd import write_section  # noqa: E402
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
-from topo_nav.io.sources import CAMERA_HEIGHT_M, SimSource, render_view  # noqa: E402
+from topo_nav.mapping._format import load_map  # noqa: E402
 from topo_nav.mapping.builder import MapBuilderConfig, build_map  # noqa: E402
 from topo_nav.mapping.localise import Localiser, LocaliserConfig, ensure_index  # noqa: E402
-from topo_nav.mapping.topomap import TopoMap, load_map  # noqa: E402
+from topo_nav.mapping.topomap import TopoMap  # noqa: E402
 from topo_nav.sim.floorplan import densify_route, make_world  # noqa: E402
+from topo_nav.sim.source import CAMERA_HEIGHT_M, SimSource, render_view  # noqa: E402
 
 
 def random_path_poses(world, n: int, rng: np.random.Generator, route=None) -> list[tuple]:
@@ -113,7 +114,7 @@ def rejection(n: int, rng: np.random.Generator, step: float) -> dict:
 
 def grown_map(base: TopoMap, size: int, rng: np.random.Generator) -> TopoMap:
     """``size`` nodes: the base map's nodes, then perturbed copies of them."""
-    m = TopoMap(camera=base.camera, features=base.features)
+    m = TopoMap(camera=base.camera, vision=base.vision, localiser=base.localiser)
     nodes = base.nodes
     for i in range(size):
         s = base.snapshot(nodes[i % len(nodes)])
@@ -121,7 +122,7 @@ def grown_map(base: TopoMap, size: int, rng: np.random.Generator) -> TopoMap:
         if i >= len(nodes):
             flips = np.packbits(rng.random((desc.shape[0], desc.shape[1] * 8)) < 0.10, axis=1)
             desc = desc ^ flips
-        m.graph.add_node(str(i), snapshot=Snapshot(s.keypoints_px, s.bearings, desc, None, s.pose))
+        m.add_node(str(i), Snapshot(s.keypoints_px, s.bearings, desc, None, s.pose))
     return m
 
 
@@ -136,7 +137,7 @@ def scaling(base: TopoMap, world, sizes: list[int], queries: int, rng) -> list[d
     for size in sizes:
         m = grown_map(base, size, rng)
         t = time.perf_counter()
-        index = ensure_index(m, LocaliserConfig())
+        index = m.index = ensure_index(m, LocaliserConfig())
         build_s = time.perf_counter() - t
         loc = Localiser(m, LocaliserConfig())
         t_index, t_total, cpu_total = [], [], []

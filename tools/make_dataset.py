@@ -26,8 +26,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from topo_nav.io.calibration import write_calibration_json  # noqa: E402
-from topo_nav.io.sources import SimSource, read_poses_csv, write_image_bag, write_poses_csv  # noqa: E402
+from topo_nav.io.sources import read_poses_csv, write_image_bag, write_poses_csv  # noqa: E402
 from topo_nav.sim.floorplan import make_world  # noqa: E402
+from topo_nav.sim.source import SimSource  # noqa: E402
 from topo_nav.vision.camera import Equirectangular  # noqa: E402
 
 TOPIC = "/camera/image/compressed"
@@ -46,7 +47,7 @@ def make_dataset(out: Path, frames: int = 40, step: float = 0.15, quality: int =
     for frame in source:
         if frame.index >= frames:
             break
-        ok, buf = cv2.imencode(".jpg", frame.image, [cv2.IMWRITE_JPEG_QUALITY, quality])
+        ok, buf = cv2.imencode(".jpg", frame.image_bgr, [cv2.IMWRITE_JPEG_QUALITY, quality])
         if not ok:
             raise RuntimeError(f"could not encode frame {frame.index}")
         name = f"{frame.index:06d}.jpg"

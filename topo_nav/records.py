@@ -4,7 +4,8 @@ Loops hand these to an ``Observer`` the caller passes in; ``topo_nav.runlog`` tu
 them into MCAP messages. No navigation module imports ``runlog``: this module is the
 whole contract between them. Times are seconds on the run's clock (simulated time in
 simulation); poses are world-frame ``(x, y, z, yaw)`` in world units, known only where
-the source has ground truth.
+the source has ground truth. :class:`Frame`, what a frame source hands the map
+builder, lives here too, so that map building needs no source module.
 """
 
 from __future__ import annotations
@@ -33,6 +34,34 @@ class WorldRecord:
     walls_xy: NDArray[np.float64] | None = None
     wall_height: float = 0.0
     landmarks: NDArray[np.float64] | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One camera frame of a sequence, as frame sources yield it to the map builder.
+
+    Attributes
+    ----------
+    index : int
+        Position in the sequence.
+    stamp : float
+        Time in seconds (the bag's header stamp, the CSV's stamp, or the frame rate's).
+    image_bgr : ndarray (H, W, 3) uint8
+        The image in OpenCV's BGR order.
+    odometry : (x, y, z, yaw) or None
+        The robot's odometry pose, where known.
+    pose : (x, y, z, yaw) or None
+        Ground truth, where known (evaluation only).
+    name : str
+        Where it came from: the file name, or the topic and message index.
+    """
+
+    index: int
+    stamp: float
+    image_bgr: NDArray[np.uint8]
+    odometry: PoseXYZYaw | None = None
+    pose: PoseXYZYaw | None = None
+    name: str = ""
 
 
 @dataclass(frozen=True)

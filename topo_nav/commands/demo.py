@@ -1,12 +1,33 @@
-"""``topo-nav demo``: the whole job on the built-in world, teach and repeat in ``apartment``."""
+"""``topo-nav demo``: the whole job on the built-in world, teach and repeat in ``apartment``.
+
+:func:`teach_and_repeat` builds (or reuses) the apartment's map with the one map
+builder, follows a route across the apartment in simulation
+(:func:`topo_nav.sim.teach_repeat.follow_in_sim`) with a run log, and returns a
+summary; :func:`demo_text` prints it.
+"""
 
 from __future__ import annotations
 
 import argparse
+import logging
+import math
 import sys
+import time
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
+from ..errors import InputError
+from ..records import Observer, ignore
 from ._json import dumps_json
+
+if TYPE_CHECKING:
+    from ..mapping.topomap import TopoMap
+    from ..sim.floorplan import World
+
+logger = logging.getLogger(__name__)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -38,7 +59,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run teach and repeat; print the summary and where to open it."""
     from ..runlog import default_log_path
-    from ..sim.teach_repeat import demo_text, teach_and_repeat
 
     log = args.log if args.log is not None else default_log_path("demo")
     rrd = args.rrd if args.rrd is not None else log.with_suffix(".rrd")
@@ -57,3 +77,176 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(demo_text(summary))
     return 0 if summary["success"] else 1
+
+
+def ensure_world_map(
+    path: str | Path,
+    world: str = "apartment",
+    *,
+    rebuild: bool = False,
+    seed: int = 0,
+    observer: Observer = ignore,
+    show_progress: bool = False,
+) -> tuple[TopoMap, bool]:
+    """The map at ``path``, built from the world's simulated teach run when missing.
+
+    A saved map whose snapshots no longer match the world's rendering (the textures
+    changed since it was built, see :func:`map_fits_world`) is rebuilt too. The build
+    is the one of ``topo-nav map build --world WORLD --out PATH`` (equirectangular
+    512 x 256 camera, a frame every 0.1 m, planar motion). Returns the map and whether
+    it was built now.
+    """
+    from ..mapping._format import load_map, save_map
+    from ..mapping.builder import MapBuilderConfig, build_map
+    from ..sim.floorplan import make_world
+    from ..sim.source import SimSource
+    from ..vision.camera import Equirectangular
+
+    p = Path(path)
+    w = make_world(world)
+    if (p / "map.json").exists() and not rebuild:
+        m = load_map(p)
+        if map_fits_world(m, w):
+            return m, False
+        logger.warning("map %s no longer matches world %r: rebuilding", p, world)
+    camera = Equirectangular(512, 256)
+    source = SimSource(w, camera, step=0.1, seed=seed)
+    described = {"kind": "world", "world": world, "step": 0.1}
+    config = MapBuilderConfig(seed=seed)
+    m = build_map(source, camera, config, observer, {"source": described}, show_progress)
+    save_map(m, p)
+    return m, True
+
+
+def map_fits_world(m: TopoMap, world: World, nodes: int = 3, min_ratio: float = 0.5) -> bool:
+    """Whether views rendered at a few nodes' taught poses still match their snapshots.
+
+    A map is tied to the world's appearance; when the renderer or the textures change
+    it goes stale. This renders ``nodes`` evenly spread nodes at their ground-truth
+    poses and asks that the verified matches reach ``min_ratio`` of what a fresh
+    snapshot of the same view gets against a second render of it (noise included).
+    Maps without poses are taken as they are.
+    """
+    from ..sim.render import render
+    from ..vision.matching import match_snapshots, snapshot_from_image
+
+    poses = m.node_poses()
+    if not poses or m.camera is None:
+        return True
+    vision = m.vision
+    ids = list(poses)
+    picks = [ids[i] for i in np.linspace(0, len(ids) - 1, min(nodes, len(ids))).astype(int)]
+    rng = np.random.default_rng(0)
+    got, fresh = [], []
+    for n in picks:
+        pose = (*poses[n], 0.0, 0.0)
+        views = [render(world, pose, m.camera, noise_std=2.0, rng=rng) for _ in range(2)]
+        snaps = [snapshot_from_image(v, m.camera, vision) for v in views]
+        got.append(match_snapshots(snaps[0], m.snapshot(n), rng, vision).inliers)
+        fresh.append(match_snapshots(snaps[0], snaps[1], rng, vision).inliers)
+    return float(np.median(got)) >= min_ratio * float(np.median(fresh))
+
+
+def nearest_node(m: TopoMap, xy: Sequence[float]) -> str:
+    """The node whose taught position is nearest ``xy`` (ground truth; for choosing demos)."""
+    poses = m.node_poses()
+    if not poses:
+        raise InputError("the map has no node poses to choose a node by position")
+    return min(poses, key=lambda n: math.dist(poses[n][:2], xy[:2]))
+
+
+def teach_and_repeat(
+    map_dir: str | Path = "maps/apartment",
+    log_path: str | Path | None = None,
+    *,
+    start_xy: Sequence[float] = (2.5, 6.25),
+    goal_xy: Sequence[float] = (9.0, 1.5),
+    close_doors: Sequence[str] = (),
+    seed: int = 0,
+    rebuild: bool = False,
+    rrd_path: str | Path | None = None,
+    show_progress: bool = True,
+    argv: Sequence[str] = (),
+) -> dict[str, Any]:
+    """The demo: teach ``apartment`` (or reuse the map), follow a route across it, log it.
+
+    The route runs from the node nearest ``start_xy`` (living room) to the node nearest
+    ``goal_xy`` (guest room) across the corridor. The run is logged to ``log_path``
+    (default ``runs/<UTC time>-demo.mcap``); with ``rrd_path`` it is also replayed into
+    an ``.rrd`` for rerun. Returns a summary (JSON-able): the map, the route, success,
+    goal error, the log and replay paths.
+    """
+    from ..runlog import RunLog, default_log_path
+    from ..sim.teach_repeat import follow_in_sim
+
+    t0 = time.monotonic()
+    m, built = ensure_world_map(
+        map_dir, "apartment", rebuild=rebuild, seed=seed, show_progress=show_progress
+    )
+    t_map = time.monotonic() - t0
+    start = nearest_node(m, start_xy)
+    goal = nearest_node(m, goal_xy)
+    log = Path(log_path) if log_path is not None else default_log_path("demo")
+    config = {
+        "map": str(map_dir),
+        "world": "apartment",
+        "start": start,
+        "goal": goal,
+        "close_doors": list(close_doors),
+        "map_built": built,
+    }
+    with RunLog(log, command="demo", argv=list(argv), config=config, seed=seed) as observer:
+        outcome = follow_in_sim(
+            m,
+            "apartment",
+            goal,
+            start=start,
+            close_doors=close_doors,
+            seed=seed,
+            observer=observer,
+        )
+        written = Path(getattr(observer, "path", log))
+    t_follow = time.monotonic() - t0 - t_map
+    summary: dict[str, Any] = {
+        "map": str(map_dir),
+        "map_built": built,
+        "nodes": len(m),
+        "edges": m.graph.number_of_edges(),
+        "loop_closures": len(m.loop_closures()),
+        "start": start,
+        "goal": goal,
+        **outcome.to_json(),
+        "log": str(written),
+        "seconds": {"map": round(t_map, 1), "follow": round(t_follow, 1)},
+    }
+    if rrd_path is not None:
+        from ..runlog.replay import save_rrd
+
+        save_rrd(written, rrd_path)
+        summary["rrd"] = str(rrd_path)
+    return summary
+
+
+def demo_text(summary: dict[str, Any]) -> str:
+    """The demo's short printed summary."""
+    lines = [
+        f"map {summary['map']}: {summary['nodes']} nodes, {summary['edges']} edges, "
+        f"{summary['loop_closures']} loop closures"
+        + (" (built now)" if summary["map_built"] else " (reused)"),
+        f"route {summary['start']} -> {summary['goal']}: "
+        + ("arrived" if summary["success"] else f"FAILED ({summary['reason']})"),
+        f"  nodes reached: {' -> '.join(summary['route'])}",
+        f"  {summary['cycles']} cycles, {summary['replans']} replans, "
+        f"{summary['relocalisations']} relocalisations",
+    ]
+    if summary.get("goal_error_m") is not None:
+        lines.append(f"  goal error (ground truth): {summary['goal_error_m']:.3f} m")
+    lat = summary.get("lateral_error_m") or {}
+    if lat:
+        lines.append(f"  lateral error: median {lat['median']:.3f} m, max {lat['max']:.3f} m")
+    lines.append(f"run log: {summary['log']}")
+    if summary.get("rrd"):
+        lines.append(f"open it in rerun:  rerun {summary['rrd']}")
+    else:
+        lines.append(f"open it in rerun:  topo-nav replay {summary['log']}")
+    return "\n".join(lines)

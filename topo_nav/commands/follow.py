@@ -59,11 +59,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``topo-nav follow``."""
+    from ..mapping._format import load_map
     from ..runlog import open_run_log
-    from ..sim.teach_repeat import follow_in_sim, load_map_dir
+    from ..sim.teach_repeat import follow_in_sim
 
     start_pose = _start_pose(args.at) if args.at else None
-    m = load_map_dir(args.map)
+    m = load_map(args.map)
     config = {
         "map": str(args.map),
         "world": args.world,

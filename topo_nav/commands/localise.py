@@ -34,7 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def parse_at(text: str) -> tuple[float, float, float, float]:
     """``x,y,yaw`` or ``x,y,z,yaw`` -> ``(x, y, z, yaw)`` (z defaults to the camera height)."""
-    from ..io.sources import CAMERA_HEIGHT_M
+    from ..sim.source import CAMERA_HEIGHT_M
 
     try:
         v = [float(s) for s in text.split(",")]
@@ -60,19 +60,21 @@ def read_image(path: Path) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``localise``."""
+    from ..mapping._format import load_map
     from ..mapping.localise import Localiser
-    from ..mapping.topomap import load_map
 
     if bool(args.world) == bool(args.images):
         raise InputError("give either IMAGE... or --world NAME --at X,Y,YAW")
     if args.world and not args.at:
         raise InputError("--world needs --at X,Y,YAW")
     m = load_map(args.map)
+    if m.camera is None:
+        raise InputError(f"{args.map}: the map has no camera model to read images with")
     loc = Localiser(m)
     views: list[tuple[str, Any]] = []
     if args.world:
-        from ..io.sources import render_view
         from ..sim.floorplan import make_world
+        from ..sim.source import render_view
 
         pose = parse_at(args.at)
         world = make_world(args.world, closed_doors=tuple(args.close_door))

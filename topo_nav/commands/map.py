@@ -65,10 +65,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _source(args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
     """The frame source, the camera and a description of the source."""
     from ..io.calibration import load_camera
-    from ..io.sources import ImageFolderSource, McapSource, SimSource
+    from ..io.sources import ImageFolderSource, McapSource
 
     if args.world:
         from ..sim.floorplan import make_world
+        from ..sim.source import SimSource
 
         camera = load_camera(args.camera or "equirect:512x256")
         world = make_world(args.world)
@@ -106,30 +107,24 @@ def builder_config(args: argparse.Namespace) -> Any:
 
 def run_build(args: argparse.Namespace) -> int:
     """Run ``map build``."""
-    from ..mapping.builder import MapBuilder
-    from ..mapping.topomap import save_map
-    from ..progress import progress
-    from ..records import WorldRecord
+    from ..mapping._format import save_map
+    from ..mapping.builder import build_map
     from ..runlog import open_run_log
 
     source, camera, described = _source(args)
     config = builder_config(args)
     run_config = {"source": described, "out": str(args.out), "builder": asdict(config)}
     with open_run_log(args, "map build", run_config, args.seed) as observer:
-        if args.world:
-            w = source.world
-            observer(WorldRecord(w.name, 2, walls_xy=w.walls_xy, wall_height=w.wall_height))
-        builder = MapBuilder(camera, config, observer, meta={"source": described})
-        for frame in progress(source, total=len(source), label="map build", enabled=not args.json):
-            builder.add(frame)
-        m = builder.finish()
+        m = build_map(
+            source, camera, config, observer, {"source": described}, show_progress=not args.json
+        )
     save_map(m, args.out, keyframes=args.keyframes)
     result = {
         "map": str(args.out),
         "nodes": len(m),
         "edges": m.graph.number_of_edges(),
         "loop_closures": len(m.loop_closures()),
-        "frames": builder.frames,
+        "frames": m.meta["frames"],
     }
     if args.json:
         print(dumps_json(result))
@@ -143,7 +138,8 @@ def run_build(args: argparse.Namespace) -> int:
 
 def map_info(path: Path) -> dict[str, Any]:
     """The ``map info --json`` object of the map directory ``path``."""
-    from ..mapping.topomap import load_map
+    from ..mapping._format import bytes_on_disk, load_map
+    from ..vision.camera import camera_to_dict
 
     m = load_map(path)
     feats = [len(m.snapshot(n)) for n in m.nodes]
@@ -152,8 +148,8 @@ def map_info(path: Path) -> dict[str, Any]:
         "nodes": len(m),
         "edges": m.graph.number_of_edges(),
         "loop_closures": len(m.loop_closures()),
-        "camera": m.camera_dict(),
-        "bytes": m.bytes_on_disk(path),
+        "camera": {} if m.camera is None else camera_to_dict(m.camera),
+        "bytes": bytes_on_disk(path),
         "features_per_node": {
             "median": statistics.median(feats) if feats else 0,
             "min": min(feats, default=0),

@@ -1,9 +1,9 @@
-"""Frame sources for map building: the simulator, a folder of images, an MCAP (ROS 2) bag.
+"""Frame sources for map building from files: a folder of images, an MCAP (ROS 2) bag.
 
-Every source is an iterable of :class:`Frame` (a BGR image, a time stamp, and the
-odometry and ground-truth poses where the source has them) with ``len()``:
+Every source is an iterable of :class:`~topo_nav.records.Frame` (a BGR image, a time
+stamp, and the odometry and ground-truth poses where the source has them) with
+``len()``; the simulator's source is :class:`topo_nav.sim.source.SimSource`.
 
-- :class:`SimSource` drives a world preset's teach route through the renderer;
 - :class:`ImageFolderSource` reads ``*.jpg`` / ``*.png`` files in name order, with an
   optional ``poses.csv`` (``filename,stamp,x,y,z,yaw``; ``stamp`` may be omitted);
 - :class:`McapSource` reads a ``sensor_msgs/msg/CompressedImage`` or
@@ -11,8 +11,8 @@ odometry and ground-truth poses where the source has them) with ``len()``:
   install), with poses from an optional ``geometry_msgs/msg/PoseStamped`` topic.
 
 Recorded poses (``poses.csv``, a pose topic) are the sequence's ground truth and also
-serve as its odometry (the edge lengths the planner uses); in simulation odometry is
-the driven path. Bad input raises :class:`InputError` with one line naming the file.
+serve as its odometry (the edge lengths the planner uses). Bad input raises
+:class:`InputError` with one line naming the file.
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ import math
 import os
 import struct
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -32,39 +31,12 @@ from numpy.typing import NDArray
 
 from ..core.rotations import quaternion_xyzw_from_rpy, yaw_from_quaternion_xyzw
 from ..errors import InputError
+from ..records import Frame
 from ..records import PoseXYZYaw as Pose
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
 IMAGE_SCHEMAS = ("sensor_msgs/msg/CompressedImage", "sensor_msgs/msg/Image")
 POSE_SCHEMA = "geometry_msgs/msg/PoseStamped"
-
-
-@dataclass(frozen=True, eq=False)
-class Frame:
-    """One camera frame of a sequence.
-
-    Attributes
-    ----------
-    index : int
-        Position in the sequence.
-    stamp : float
-        Time in seconds.
-    image : ndarray (H, W, 3) uint8
-        BGR image.
-    odometry : (x, y, z, yaw) or None
-        The robot's odometry pose, where known.
-    pose : (x, y, z, yaw) or None
-        Ground truth, where known (evaluation only).
-    name : str
-        Where it came from (file name, topic and index).
-    """
-
-    index: int
-    stamp: float
-    image: NDArray[np.uint8]
-    odometry: Pose | None = None
-    pose: Pose | None = None
-    name: str = ""
 
 
 def decode_image(data: bytes, where: str) -> NDArray[np.uint8]:
@@ -73,73 +45,6 @@ def decode_image(data: bytes, where: str) -> NDArray[np.uint8]:
     if img is None:
         raise InputError(f"{where}: not a readable image")
     return img
-
-
-# -- simulator ---------------------------------------------------------------------
-
-#: Camera height above the floor of the simulated teach runs, metres.
-CAMERA_HEIGHT_M = 1.0
-
-
-class SimSource:
-    """A teach run in a rendered world: the robot drives the route, the camera renders.
-
-    Poses are taken every ``step`` metres along ``route`` (default: the world's teach
-    route) with the heading along the direction of travel; each frame is rendered
-    with Gaussian pixel noise (``noise_std`` grey levels), so no two frames are
-    pixel-identical. Odometry is the driven pose (exact in simulation); the ground
-    truth is the same pose.
-    """
-
-    def __init__(
-        self,
-        world: Any,
-        camera: Any,
-        step: float = 0.1,
-        height: float = CAMERA_HEIGHT_M,
-        noise_std: float = 2.0,
-        seed: int = 0,
-        route: Sequence[tuple[float, float, float]] | None = None,
-        frame_rate: float = 10.0,
-    ) -> None:
-        from ..sim.floorplan import densify_route
-
-        if not step > 0:
-            raise ValueError(f"step must be positive, got {step}")
-        self.world = world
-        self.camera = camera
-        self.height = float(height)
-        self.noise_std = float(noise_std)
-        self.seed = seed
-        self.frame_rate = float(frame_rate)
-        self.poses = densify_route(route if route is not None else world.teach_route, step)
-
-    def __len__(self) -> int:
-        return len(self.poses)
-
-    def pose(self, i: int) -> Pose:
-        """The ground-truth pose ``(x, y, z, yaw)`` of frame ``i``."""
-        x, y, yaw = (float(v) for v in self.poses[i])
-        return (x, y, self.height, yaw)
-
-    def __iter__(self) -> Iterator[Frame]:
-        from ..sim.render import render
-
-        rng = np.random.default_rng(self.seed)
-        for i in range(len(self.poses)):
-            pose = self.pose(i)
-            bgr = render(self.world, pose, self.camera, noise_std=self.noise_std, rng=rng)
-            yield Frame(i, i / self.frame_rate, bgr, pose, pose, f"{self.world.name}#{i}")
-
-
-def render_view(
-    world: Any, camera: Any, pose: Pose, noise_std: float = 2.0, seed: int = 0
-) -> NDArray[np.uint8]:
-    """One BGR view of ``world`` from ``pose`` (as :class:`SimSource` frames are)."""
-    from ..sim.render import render
-
-    rng = np.random.default_rng(seed)
-    return render(world, pose, camera, noise_std=noise_std, rng=rng)
 
 
 # -- image folder --------------------------------------------------------------------
@@ -221,7 +126,7 @@ class ImageFolderSource:
             yield Frame(
                 index=i,
                 stamp=float(i) if stamp is None else stamp,
-                image=img,
+                image_bgr=img,
                 odometry=pose,
                 pose=pose,
                 name=f.name,

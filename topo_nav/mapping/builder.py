@@ -1,11 +1,14 @@
-"""``MapBuilder``: turn a stream of frames into a topological map.
+"""``build_map``: turn a stream of frames into a topological map (the one map builder).
 
-Keyframes are chosen from the images alone: every frame is matched against the last
-keyframe, and it becomes a new node when the view has changed enough, i.e. when
-fewer than ``keyframe_min_inliers`` matches verify, or when the RMS separation-angle
-error of the verified matches (the paper's image-only distance to home, Eq. 1-2)
-exceeds ``keyframe_max_rms_deg``. Distance travelled plays no part in the decision;
-odometry, where the source has it, only labels each edge with its taught length.
+By default keyframes are chosen from the images alone (``keyframes="view"``): every
+frame is matched against the last keyframe, and it becomes a new node when the view
+has changed enough, i.e. when fewer than ``keyframe_min_inliers`` matches verify, or
+when the RMS separation-angle error of the verified matches (the paper's image-only
+distance to home, Eq. 1-2) exceeds ``keyframe_max_rms_deg``. Distance travelled plays
+no part in that decision; odometry, where the source has it, only labels each edge
+with its taught length. ``keyframes="distance"`` instead makes a keyframe every
+``keyframe_spacing_m`` metres of odometry, for a simulated teach with fixed spacing
+(a flight, a benchmark route); everything after the choice is the same.
 
 Consecutive keyframes are joined by ``"sequential"`` edges that carry the taught
 length and the match and inlier counts. When the stream comes back to a place
@@ -14,27 +17,78 @@ verified ``"loop_closure"`` edge joins the two, so the map is a graph, not a cha
 Loop closures are searched once the stream ends (:meth:`MapBuilder.finish`), when
 the place index over every keyframe is built.
 
-Each frame's decision goes to the observer as a :class:`KeyframeRecord`, loop
-closures and gaps as :class:`EventRecord`, the finished graph as a :class:`MapRecord`.
+The observer gets the source's scene first (a :class:`WorldRecord`, when the source
+has one), then each frame's decision as a :class:`KeyframeRecord`, loop closures and
+gaps as :class:`EventRecord`, and the finished graph as a :class:`MapRecord`.
 """
 
 from __future__ import annotations
 
+import enum
 import math
-from collections.abc import Iterable
-from dataclasses import asdict, dataclass, field
-from typing import Any
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
 from ..core.homing import rms_angle_error
 from ..core.snapshot import Snapshot
-from ..io.sources import Frame
-from ..records import EventRecord, KeyframeRecord, MapRecord, Observer, ignore
+from ..progress import progress
+from ..records import EventRecord, Frame, KeyframeRecord, Observer, PoseXYZYaw, WorldRecord, ignore
 from ..vision.camera import Camera
 from ..vision.matching import MIN_BISECTOR, VisionConfig, match_snapshots, snapshot_from_image
-from .localise import Localiser, LocaliserConfig
-from .topomap import TopoMap
+from .localise import Localiser, LocaliserConfig, ensure_index
+from .topomap import TopoMap, map_record
+
+KEYFRAME_POLICIES = ("view", "distance")
+
+
+class FrameSource(Protocol):
+    """What the builder reads: frames in order, and how many there are."""
+
+    def __iter__(self) -> Iterator[Frame]: ...
+
+    def __len__(self) -> int: ...
+
+
+@runtime_checkable
+class SceneSource(Protocol):
+    """A source that knows its scene (the simulator): the builder logs it first."""
+
+    def scene(self) -> WorldRecord: ...
+
+
+class Decision(enum.Enum):
+    """What the builder made of one frame."""
+
+    SKIPPED = "skipped"  # too few features to use
+    FIRST = "first frame"
+    VIEW_CHANGED = "view changed"
+    TRAVELLED = "travelled"  # the distance policy's spacing is reached
+    PATH_END = "end of the path"  # the distance policy keeps the stream's last frame
+    UNCHANGED = "view unchanged"
+    NOT_YET = "not far enough"  # the distance policy's spacing is not reached
+
+    @property
+    def is_keyframe(self) -> bool:
+        """Whether the frame becomes a node."""
+        return self in (
+            Decision.FIRST,
+            Decision.VIEW_CHANGED,
+            Decision.TRAVELLED,
+            Decision.PATH_END,
+        )
+
+
+class Verdict(NamedTuple):
+    """A decision on one frame, why (for people), and the match against the last keyframe."""
+
+    decision: Decision
+    reason: str
+    matches: int = 0
+    inliers: int = 0
+    rms_error_rad: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -45,6 +99,11 @@ class MapBuilderConfig:
     ----------
     vision : VisionConfig
         Features, matching and outlier rejection (stored in the map).
+    keyframes : {"view", "distance"}
+        Keyframe policy: when the view changed (the two limits below), or every
+        ``keyframe_spacing_m`` metres of odometry (every frame must carry odometry).
+    keyframe_spacing_m : float
+        The distance policy's spacing, metres.
     keyframe_min_inliers : int
         A frame whose verified matches with the last keyframe fall below this
         becomes a keyframe.
@@ -65,6 +124,8 @@ class MapBuilderConfig:
     """
 
     vision: VisionConfig = field(default_factory=lambda: VisionConfig(planar=True))
+    keyframes: str = "view"
+    keyframe_spacing_m: float = 0.6
     keyframe_min_inliers: int = 120
     keyframe_max_rms_deg: float = 10.0
     min_features: int = 50
@@ -75,6 +136,14 @@ class MapBuilderConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
+        if self.keyframes not in KEYFRAME_POLICIES:
+            raise ValueError(
+                f"keyframes must be one of {KEYFRAME_POLICIES}, got {self.keyframes!r}"
+            )
+        if not (math.isfinite(self.keyframe_spacing_m) and self.keyframe_spacing_m > 0):
+            raise ValueError(
+                f"keyframe_spacing_m must be a positive length, got {self.keyframe_spacing_m}"
+            )
         if self.keyframe_min_inliers < self.vision.min_inliers:
             raise ValueError(
                 f"keyframe_min_inliers ({self.keyframe_min_inliers}) must be at least "
@@ -103,105 +172,140 @@ class MapBuilder:
         self.camera = camera
         self.config = config
         self.observer = observer
-        self.map = TopoMap(camera=camera, features=asdict(config.vision), meta=dict(meta or {}))
+        self.map = TopoMap(
+            camera=camera, vision=config.vision, localiser=config.localiser, meta=dict(meta or {})
+        )
         self.frames = 0
         self._last: tuple[str, Snapshot] | None = None
         self._order: list[str] = []
         self._travelled: float | None = None
-        self._prev_odom: tuple[float, float, float, float] | None = None
+        self._prev_odom: PoseXYZYaw | None = None
 
     def _odometry(self, frame: Frame) -> None:
         """Accumulate the odometry path length since the last keyframe."""
         o = frame.odometry
         if o is None:
+            if self.config.keyframes == "distance":
+                raise ValueError(f"frame {frame.index} has no odometry; distance keyframes need it")
             self._travelled, self._prev_odom = None, None
             return
         if self._prev_odom is not None and self._travelled is not None:
             self._travelled += math.dist(o[:3], self._prev_odom[:3])
         self._prev_odom = o
 
-    def add(self, frame: Frame) -> KeyframeRecord:
-        """Decide on one frame; returns (and reports) the decision."""
+    def _decide(self, snap: Snapshot | None) -> Verdict:
+        """The verdict on a frame's snapshot (None when the distance policy did not make
+        one: the spacing is not reached)."""
+        cfg = self.config
+        travelled = self._travelled or 0.0
+        spacing = cfg.keyframe_spacing_m
+        if snap is None:
+            return Verdict(Decision.NOT_YET, f"travelled {travelled:.2f} m < {spacing:g}")
+        if len(snap) < cfg.min_features:
+            return Verdict(Decision.SKIPPED, f"skipped: {len(snap)} features < {cfg.min_features}")
+        if self._last is None:
+            return Verdict(Decision.FIRST, "first frame")
+        vm = match_snapshots(snap, self._last[1], np.random.default_rng(cfg.seed), cfg.vision)
+        rms = math.inf
+        if vm.inliers >= MIN_BISECTOR:
+            rms = float(rms_angle_error(vm.current_bearings, vm.home_bearings, cfg.vision.pairs))
+        counts = (vm.matches, vm.inliers, rms)
+        if cfg.keyframes == "distance" and travelled < spacing:  # only ``final`` gets here
+            reason = f"end of the path: travelled {travelled:.2f} m"
+            return Verdict(Decision.PATH_END, reason, *counts)
+        if cfg.keyframes == "distance":
+            return Verdict(
+                Decision.TRAVELLED, f"travelled {travelled:.2f} m >= {spacing:g}", *counts
+            )
+        if vm.inliers < cfg.keyframe_min_inliers:
+            reason = f"view changed: {vm.inliers} inliers < {cfg.keyframe_min_inliers}"
+            return Verdict(Decision.VIEW_CHANGED, reason, *counts)
+        if math.degrees(rms) > cfg.keyframe_max_rms_deg:
+            reason = (
+                f"view changed: rms error {math.degrees(rms):.1f} deg > "
+                f"{cfg.keyframe_max_rms_deg:g}"
+            )
+            return Verdict(Decision.VIEW_CHANGED, reason, *counts)
+        return Verdict(Decision.UNCHANGED, "view unchanged", *counts)
+
+    def add(self, frame: Frame, final: bool = False) -> KeyframeRecord:
+        """Decide on one frame; returns (and reports) the decision.
+
+        ``final`` marks the stream's last frame: the distance policy keeps it as a node
+        when the robot moved since the last one (the end of a taught path is a place).
+        """
         cfg = self.config
         self.frames += 1
         self._odometry(frame)
-        snap = snapshot_from_image(
-            frame.image, self.camera, cfg.vision, cfg.thumbnail_width, pose=frame.pose
-        )
-        matches, inliers, rms = 0, 0, math.inf
+        snap = None
+        travelled = self._travelled or 0.0
+        due = cfg.keyframes == "view" or self._last is None or (final and travelled > 0)
+        if due or travelled >= cfg.keyframe_spacing_m:
+            snap = snapshot_from_image(
+                frame.image_bgr, self.camera, cfg.vision, cfg.thumbnail_width, pose=frame.pose
+            )
+        verdict = self._decide(snap)
         node: str | None = None
-        if len(snap) < cfg.min_features:
-            reason = f"skipped: {len(snap)} features < {cfg.min_features}"
-        elif self._last is None:
+        if verdict.decision.is_keyframe:
+            assert snap is not None  # a keyframe decision is made on a snapshot
+            previous, length = self._last, self._travelled
             node = self._new_node(snap, frame)
-            reason = "first frame"
-        else:
-            last_id, last = self._last
-            vm = match_snapshots(snap, last, np.random.default_rng(cfg.seed), cfg.vision)
-            matches, inliers = vm.matches, vm.inliers
-            if inliers >= MIN_BISECTOR:
-                rms = rms_angle_error(vm.current_bearings, vm.home_bearings, cfg.vision.pairs)
-            if inliers < cfg.keyframe_min_inliers:
-                reason = f"view changed: {inliers} inliers < {cfg.keyframe_min_inliers}"
-            elif math.degrees(rms) > cfg.keyframe_max_rms_deg:
-                reason = (
-                    f"view changed: rms error {math.degrees(rms):.1f} deg > "
-                    f"{cfg.keyframe_max_rms_deg:g}"
-                )
-            else:
-                reason = "view unchanged"
-            if reason.startswith("view changed"):
-                node = self._new_node(snap, frame)
-                if inliers >= cfg.vision.min_inliers:
-                    self.map.add_edge(
-                        last_id, node, "sequential", self._travelled_or_none(), matches, inliers
-                    )
-                else:
-                    self.observer(
-                        EventRecord(
-                            frame.stamp,
-                            "info",
-                            f"gap: node {node} shares {inliers} inliers with {last_id}; no edge",
-                            level="warn",
-                            data={"from": last_id, "to": node, "inliers": inliers},
-                        )
-                    )
-        if node is not None:
             self._travelled = 0.0 if frame.odometry is not None else None
+            if previous is not None:
+                self._join(previous[0], node, length, verdict.matches, verdict.inliers, frame.stamp)
         record = KeyframeRecord(
             frame=frame.index,
             stamp=frame.stamp,
             pose=frame.pose,
             is_keyframe=node is not None,
             node=node,
-            matches=matches,
-            inliers=inliers,
-            rms_error_rad=float(rms) if math.isfinite(rms) else float("nan"),
-            reason=reason,
-            image_bgr=frame.image,
-            keypoints_px=None if self.observer is ignore else snap.keypoints_px,
+            matches=verdict.matches,
+            inliers=verdict.inliers,
+            rms_error_rad=verdict.rms_error_rad
+            if math.isfinite(verdict.rms_error_rad)
+            else math.nan,
+            reason=verdict.reason,
+            image_bgr=frame.image_bgr,
+            keypoints_px=None if self.observer is ignore or snap is None else snap.keypoints_px,
         )
         self.observer(record)
         if node is not None:
             self.observer(
-                EventRecord(frame.stamp, "keyframe", f"node {node}: {reason}", data={"node": node})
+                EventRecord(
+                    frame.stamp, "keyframe", f"node {node}: {verdict.reason}", data={"node": node}
+                )
             )
         return record
 
-    def _travelled_or_none(self) -> float | None:
-        return None if self._travelled is None else float(self._travelled)
+    def _join(
+        self,
+        last_id: str,
+        node: str,
+        length: float | None,
+        matches: int,
+        inliers: int,
+        stamp: float,
+    ) -> None:
+        """The sequential edge from the last keyframe (``length`` metres of odometry, where
+        known), or a gap event when too few matches verify."""
+        if inliers >= self.config.vision.min_inliers:
+            self.map.add_edge(last_id, node, "sequential", length, matches, inliers)
+            return
+        self.observer(
+            EventRecord(
+                stamp,
+                "info",
+                f"gap: node {node} shares {inliers} inliers with {last_id}; no edge",
+                level="warn",
+                data={"from": last_id, "to": node, "inliers": inliers},
+            )
+        )
 
     def _new_node(self, snap: Snapshot, frame: Frame) -> str:
-        node = self.map.add_node(self.map.next_node_id(), snap)
+        node = self.map.add_node(self.map.next_node_id(), snap, frame.name, frame.stamp)
         self._last = (node, self.map.snapshot(node))
         self._order.append(node)
         return node
-
-    def add_all(self, frames: Iterable[Frame]) -> TopoMap:
-        """:meth:`add` every frame, then :meth:`finish`."""
-        for f in frames:
-            self.add(f)
-        return self.finish()
 
     def finish(self, stamp: float = 0.0) -> TopoMap:
         """Build the place index, add verified loop closures, report the graph."""
@@ -211,7 +315,8 @@ class MapBuilder:
             raise ValueError(
                 f"no keyframe in {self.frames} frames: every view had too few features"
             )
-        loc = Localiser(m, self.config.localiser, self.config.vision)
+        m.index = ensure_index(m, self.config.localiser)
+        loc = Localiser(m)
         position = {n: i for i, n in enumerate(self._order)}
         sep = self.config.loop_min_separation
         for node in self._order:
@@ -277,22 +382,29 @@ class MapBuilder:
         )
 
 
-def map_record(m: TopoMap) -> MapRecord:
-    """The :class:`MapRecord` of a map's graph."""
-    return MapRecord(
-        node_ids=tuple(m.nodes),
-        node_poses=m.node_poses(),
-        edges=tuple(m.edges()),
-        loop_closures=tuple(m.loop_closures()),
-    )
-
-
 def build_map(
-    frames: Iterable[Frame],
+    source: FrameSource,
     camera: Camera,
     config: MapBuilderConfig = MapBuilderConfig(),
     observer: Observer = ignore,
     meta: dict[str, Any] | None = None,
+    show_progress: bool = False,
 ) -> TopoMap:
-    """A map of ``frames`` (see :class:`MapBuilder`)."""
-    return MapBuilder(camera, config, observer, meta).add_all(frames)
+    """The map of every frame of ``source`` taken with ``camera`` (see :class:`MapBuilder`).
+
+    A source with a scene (:class:`SceneSource`, the simulator) reports it to the
+    observer first. The last frame is marked ``final`` (:meth:`MapBuilder.add`).
+    ``meta`` is stored in the map as its provenance, with the frame count added.
+    ``show_progress`` draws a bar on a terminal.
+    """
+    builder = MapBuilder(camera, config, observer, meta)
+    if isinstance(source, SceneSource):
+        observer(source.scene())
+    held: Frame | None = None  # one frame behind, to know which one is the last
+    for frame in progress(source, total=len(source), label="map build", enabled=show_progress):
+        if held is not None:
+            builder.add(held)
+        held = frame
+    if held is not None:
+        builder.add(held, final=True)
+    return builder.finish()

@@ -10,27 +10,31 @@ own vision settings: ratio test, RANSAC threshold, planar or general motion). A 
 first, by the RMS separation-angle error of their inliers (the paper's image-only
 distance), and when none verifies the answer is "not in the map".
 
-The index is built with the map and saved with it (``TopoMap.index_arrays``, written
-to ``index.npz``); a saved index whose node list no longer matches the map is rebuilt.
-Verification draws from a generator seeded afresh for each pair, so the same map and
-query give the same answer in every process.
+The index is built with the map and saved with it (``TopoMap.index``, written to
+``index.npz``); a localiser over a map whose saved index no longer fits (other nodes,
+another vocabulary shape) builds a fresh one for itself. The localiser only reads the
+map: it never writes the index or the settings back. Verification draws from a
+generator seeded afresh for each pair, so the same map and query give the same answer
+in every process.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
-from typing import Any, NamedTuple
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..core.homing import rms_angle_error
 from ..core.snapshot import Snapshot
-from ..vision.features import FeatureConfig, match_features, reject_outliers
-from ..vision.matching import MIN_BISECTOR, VisionConfig
-from .topomap import TopoMap
+from ..vision.features import match_features, reject_outliers
+from ..vision.matching import MIN_BISECTOR, VisionConfig, snapshot_from_image
 from .vocabulary import InvertedIndex, Vocabulary, binary_codes
+
+if TYPE_CHECKING:  # the map model imports this module for its typed fields
+    from .topomap import TopoMap
 
 INDEX_KIND = "bow-kmajority-tfidf"
 
@@ -217,27 +221,6 @@ class PlaceIndex:
         return cls(ids, vocab, inv)
 
 
-def localiser_config_of(m: TopoMap) -> LocaliserConfig:
-    """The localiser settings the map's index was built with (defaults where absent)."""
-    d = m.meta.get("localiser") if isinstance(m.meta, dict) else None
-    known = set(LocaliserConfig.__dataclass_fields__)
-    return LocaliserConfig(**{k: v for k, v in (d or {}).items() if k in known})
-
-
-def vision_config_of(m: TopoMap) -> VisionConfig:
-    """The map's vision settings (``TopoMap.features``) as a :class:`VisionConfig`.
-
-    ``TopoMap.features`` is ``dataclasses.asdict(VisionConfig)``; missing fields take
-    their defaults, unknown ones are ignored.
-    """
-    d = m.features if isinstance(m.features, dict) else {}
-    fd = d.get("features", {})
-    known_f = set(FeatureConfig.__dataclass_fields__)
-    feats = FeatureConfig(**{k: v for k, v in (fd or {}).items() if k in known_f})
-    known_v = set(VisionConfig.__dataclass_fields__) - {"features"}
-    return VisionConfig(features=feats, **{k: v for k, v in d.items() if k in known_v})
-
-
 def verify(
     query: Snapshot,
     target: Snapshot,
@@ -284,7 +267,11 @@ def _strongest(s: Snapshot, k: int) -> Snapshot:
 
 
 class Localiser:
-    """Finds where a view is in a map: index scores, then verified candidates."""
+    """Finds where a view is in a map: index scores, then verified candidates.
+
+    ``config`` and ``vision`` default to the settings the map was built with
+    (``TopoMap.localiser``, ``TopoMap.vision``). The map is only read.
+    """
 
     def __init__(
         self,
@@ -293,8 +280,8 @@ class Localiser:
         vision: VisionConfig | None = None,
     ) -> None:
         self.map = topomap
-        self.config = config or localiser_config_of(topomap)
-        self.vision = vision or vision_config_of(topomap)
+        self.config = config or topomap.localiser
+        self.vision = vision or topomap.vision
         self.index = ensure_index(topomap, self.config)
         self._pos = {n: i for i, n in enumerate(self.index.node_ids)}
 
@@ -338,10 +325,8 @@ class Localiser:
 
     def snapshot(self, image: NDArray[np.uint8]) -> Snapshot:
         """A query snapshot of a BGR image taken with the map's camera."""
-        from ..vision.matching import snapshot_from_image
-
-        if self.map.camera is None or isinstance(self.map.camera, dict):
-            raise ValueError("the map has no usable camera model to read images with")
+        if self.map.camera is None:
+            raise ValueError("the map has no camera model to read images with")
         return snapshot_from_image(image, self.map.camera, self.vision)
 
     def localise_image(self, image: NDArray[np.uint8]) -> Localisation:
@@ -349,24 +334,19 @@ class Localiser:
         return self.localise(self.snapshot(image))
 
 
-def ensure_index(m: TopoMap, config: LocaliserConfig = LocaliserConfig()) -> PlaceIndex:
-    """The map's place index: the saved one when it still fits the map, else a new one.
+def ensure_index(m: TopoMap, config: LocaliserConfig | None = None) -> PlaceIndex:
+    """The map's place index when it still fits ``m`` and ``config``, else a new one.
 
-    A new index is stored in ``m.index_arrays`` so that saving the map saves it.
+    ``config`` defaults to ``m.localiser``. The map is left as it is: the map builder
+    attaches the index it builds (``m.index = ensure_index(m, config)``).
     """
-    if m.index_arrays is not None:
-        try:
-            index = PlaceIndex.from_arrays(m.index_arrays)
-        except ValueError:
-            index = None
-        if (
-            index is not None
-            and index.node_ids == tuple(m.nodes)
-            and index.vocabulary.branching == config.branching
-            and config.depth in (None, index.vocabulary.depth)
-        ):
-            return index
-    index = PlaceIndex.build({n: m.snapshot(n).descriptors for n in m.nodes}, config)
-    m.index_arrays = index.to_arrays()
-    m.meta = {**m.meta, "localiser": asdict(config)}
-    return index
+    config = config or m.localiser
+    index = m.index
+    if (
+        index is not None
+        and index.node_ids == tuple(m.nodes)
+        and index.vocabulary.branching == config.branching
+        and config.depth in (None, index.vocabulary.depth)
+    ):
+        return index
+    return PlaceIndex.build({n: m.snapshot(n).descriptors for n in m.nodes}, config)

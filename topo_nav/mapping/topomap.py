@@ -1,36 +1,22 @@
-"""``TopoMap``: a graph of keyframe snapshots, and the map format on disk.
+"""``TopoMap``: a graph of keyframe snapshots, with the settings they were made with.
 
 A map is a :class:`networkx.Graph` whose nodes are string ids carrying a
-:class:`~topo_nav.core.snapshot.Snapshot`, with edges of kind ``"sequential"`` (consecutive
-keyframes of a teach run) or ``"loop_closure"`` (a verified return to a mapped place).
+:class:`~topo_nav.core.snapshot.Snapshot` and where it came from (the source image's
+name and time stamp), with edges of kind ``"sequential"`` (consecutive keyframes of a
+teach run) or ``"loop_closure"`` (a verified return to a mapped place). Beside the
+graph it holds the camera model, the vision settings the snapshots were made with, the
+localiser settings and the place index built over the nodes.
 
-On disk a map is a directory (see ``DESIGN.md``)::
-
-    map.json        format name and version, camera, feature settings, the graph as
-                    node-link data (node and edge attributes, plain JSON values)
-    snapshots.npz   every node's keypoints and bearings (float32), descriptors and
-                    thumbnail, concatenated with per-node offsets; loads with
-                    allow_pickle=False
-    index.npz       the localiser's place index, when one was built (optional)
-    keyframes/      one JPEG per node, for people (optional)
-
-Saving writes a temporary directory beside the target, then renames it over, so a
-crash never leaves a half-written map. Loading checks the format name, the version
-and every array's shape, and a bad file gets a one-line :class:`InputError` that names
-the file and the problem.
+The map directory on disk (``map.json``, ``snapshots.npz``, ``index.npz``,
+``keyframes/``) is :mod:`topo_nav.mapping._format`, documented in
+``docs/map-format.md``.
 """
 
 from __future__ import annotations
 
-import json
-import os
-import shutil
-import tempfile
-import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import networkx as nx
 import numpy as np
@@ -38,11 +24,21 @@ from numpy.typing import NDArray
 
 from ..core.snapshot import Snapshot
 from ..errors import InputError
+from ..records import MapRecord
 from ..records import PoseXYZYaw as Pose
+from ..vision.camera import Camera
+from ..vision.matching import VisionConfig
+from .localise import LocaliserConfig, PlaceIndex
 
-FORMAT_NAME = "topo_nav.map"
-FORMAT_VERSION = 1
 EDGE_KINDS = ("sequential", "loop_closure")
+
+
+class Origin(NamedTuple):
+    """Where a node's snapshot came from: the frame's name (file name, or topic and
+    message index) and its time stamp in seconds (None where unknown)."""
+
+    image: str
+    stamp: float | None
 
 
 @dataclass
@@ -57,38 +53,53 @@ class TopoMap:
         ``"loop_closure"``), ``length`` (taught odometry path length in metres, or
         None where unknown), ``matches`` and ``inliers`` (verified feature matches
         between the two snapshots).
-    camera : object
-        The camera model the snapshots were taken with (``topo_nav.vision.camera``), or its
-        plain dict form when the model class is not available.
-    features : dict
-        The feature / vision settings the snapshots were made with (plain values).
-    index_arrays : dict of str to ndarray, or None
-        The localiser's place index in array form (``topo_nav.mapping.localise``), saved with
-        the map; None until one is built.
+        Node attributes ``"image"`` and ``"stamp"`` say where it came from
+        (:meth:`origin`).
+    camera : Camera or None
+        The camera model the snapshots were taken with.
+    vision : VisionConfig
+        Features, matching and outlier rejection the snapshots were made with; a
+        query must be made the same way.
+    localiser : LocaliserConfig
+        Place-index and verification settings (the index is built with them).
+    index : PlaceIndex or None
+        The place index over the nodes (:func:`topo_nav.mapping.localise.ensure_index`);
+        None until one is attached, and reset when a node is added.
     meta : dict
         Free-form provenance (source, frame count, ...), saved in ``map.json``.
     """
 
     graph: nx.Graph = field(default_factory=nx.Graph)
-    camera: Any = None
-    features: dict[str, Any] = field(default_factory=dict)
-    index_arrays: dict[str, NDArray[Any]] | None = None
+    camera: Camera | None = None
+    vision: VisionConfig = field(default_factory=VisionConfig)
+    localiser: LocaliserConfig = field(default_factory=LocaliserConfig)
+    index: PlaceIndex | None = None
     meta: dict[str, Any] = field(default_factory=dict)
 
     # -- building -------------------------------------------------------------------
 
-    def add_node(self, node: str, snapshot: Snapshot) -> str:
-        """Add a node holding ``snapshot``; returns its id.
+    def add_node(
+        self, node: str, snapshot: Snapshot, image: str = "", stamp: float | None = None
+    ) -> str:
+        """Add a node holding ``snapshot``, taken from frame ``image`` at ``stamp``.
 
-        The map keeps keypoints and bearings at float32 precision (the precision of
-        the file), so a saved and reloaded map answers exactly as the one in memory.
+        Returns the id. The map keeps keypoints and bearings at float32 precision (the
+        precision of the file), so a saved and reloaded map answers exactly as the one
+        in memory. A new node makes the place index stale, so it is dropped.
         """
         if not isinstance(node, str) or not node:
             raise ValueError(f"node id must be a non-empty string, got {node!r}")
         if node in self.graph:
             raise ValueError(f"node {node!r} is already in the map")
-        self.graph.add_node(node, snapshot=stored_snapshot(snapshot))
-        self.index_arrays = None
+        if stamp is not None and not np.isfinite(stamp):
+            raise ValueError(f"node stamp must be finite or None, got {stamp}")
+        self.graph.add_node(
+            node,
+            snapshot=stored_snapshot(snapshot),
+            image=str(image),
+            stamp=None if stamp is None else float(stamp),
+        )
+        self.index = None
         return node
 
     def add_edge(
@@ -146,6 +157,13 @@ class TopoMap:
             raise InputError(f"node {node!r} is not in the map")
         return self.graph.nodes[node]["snapshot"]
 
+    def origin(self, node: str) -> Origin:
+        """The frame ``node`` was made from."""
+        if node not in self.graph:
+            raise InputError(f"node {node!r} is not in the map")
+        d = self.graph.nodes[node]
+        return Origin(d.get("image", ""), d.get("stamp"))
+
     def pose(self, node: str) -> Pose | None:
         """The ground-truth pose of ``node`` where the source had one (evaluation only)."""
         return self.snapshot(node).pose
@@ -162,22 +180,15 @@ class TopoMap:
         """The verified loop-closure edges."""
         return self.edges("loop_closure")
 
-    def camera_dict(self) -> dict[str, Any]:
-        """The camera as plain values, for ``map.json``."""
-        if self.camera is None:
-            return {}
-        if isinstance(self.camera, dict):
-            return dict(self.camera)
-        from ..vision.camera import camera_to_dict
 
-        return _plain(camera_to_dict(self.camera))
-
-    def bytes_on_disk(self, path: str | os.PathLike[str]) -> int:
-        """Total size of the files of the map directory ``path``."""
-        return sum(f.stat().st_size for f in Path(path).rglob("*") if f.is_file())
-
-
-# -- the format ---------------------------------------------------------------------
+def map_record(m: TopoMap) -> MapRecord:
+    """The :class:`~topo_nav.records.MapRecord` of a map's graph (for run logs)."""
+    return MapRecord(
+        node_ids=tuple(m.nodes),
+        node_poses=m.node_poses(),
+        edges=tuple(m.edges()),
+        loop_closures=tuple(m.loop_closures()),
+    )
 
 
 def _f32(a: NDArray[Any]) -> NDArray[np.float64]:
@@ -196,278 +207,3 @@ def stored_snapshot(s: Snapshot) -> Snapshot:
         thumbnail=s.thumbnail,
         pose=s.pose,
     )
-
-
-def _plain(value: Any) -> Any:
-    """``value`` with numpy scalars and arrays turned into plain Python values."""
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.floating):
-        return float(value)
-    return value
-
-
-def _graph_json(m: TopoMap) -> dict[str, Any]:
-    g = nx.Graph()
-    for n, snap in m.graph.nodes(data="snapshot"):
-        pose = None if snap.pose is None else [float(v) for v in snap.pose]
-        g.add_node(n, features=len(snap), pose=pose)
-    for a, b, data in m.graph.edges(data=True):
-        g.add_edge(a, b, **_plain(data))
-    return _plain(nx.node_link_data(g, edges="edges"))
-
-
-def _snapshot_arrays(m: TopoMap) -> dict[str, NDArray[Any]]:
-    snaps = [m.graph.nodes[n]["snapshot"] for n in m.graph.nodes]
-    counts = np.array([len(s) for s in snaps], dtype=np.int64)
-    offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    if snaps:
-        dtypes = {s.descriptors.dtype for s in snaps}
-        widths = {s.descriptors.shape[1] for s in snaps}
-        if len(dtypes) > 1 or len(widths) > 1:
-            raise ValueError(
-                f"all descriptors must share one dtype and width, got {dtypes}, {widths}"
-            )
-        desc = np.concatenate([s.descriptors for s in snaps])
-        kp = np.concatenate([s.keypoints_px for s in snaps]).astype(np.float32)
-        br = np.concatenate([s.bearings for s in snaps]).astype(np.float32)
-    else:
-        desc = np.zeros((0, 32), np.uint8)
-        kp, br = np.zeros((0, 2), np.float32), np.zeros((0, 3), np.float32)
-    thumbs = [s.thumbnail for s in snaps]
-    shapes = np.array(
-        [t.shape if t is not None else (0, 0, 0) for t in thumbs], dtype=np.int64
-    ).reshape(-1, 3)
-    flat = [t.reshape(-1) for t in thumbs if t is not None]
-    data = np.concatenate(flat).astype(np.uint8) if flat else np.zeros(0, np.uint8)
-    return {
-        "node_ids": np.array(list(m.graph.nodes), dtype=np.str_),
-        "offsets": offsets,
-        "keypoints_px": kp,
-        "bearings": br,
-        "descriptors": desc,
-        "thumbnail_shapes": shapes,
-        "thumbnail_data": data,
-    }
-
-
-def save_map(m: TopoMap, path: str | os.PathLike[str], keyframes: bool = False) -> Path:
-    """Write ``m`` to the directory ``path`` atomically; returns the path.
-
-    ``keyframes=True`` also writes each node's thumbnail as ``keyframes/<id>.jpg``.
-    """
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.tmp-"))
-    tmp.chmod(0o755)
-    try:
-        doc = {
-            "format": FORMAT_NAME,
-            "version": FORMAT_VERSION,
-            "camera": m.camera_dict(),
-            "features": _plain(m.features),
-            "meta": _plain(m.meta),
-            "index": None,
-            "graph": _graph_json(m),
-        }
-        arrays = _snapshot_arrays(m)
-        with open(tmp / "snapshots.npz", "wb") as f:
-            np.savez_compressed(f, **arrays)
-        if m.index_arrays is not None:
-            with open(tmp / "index.npz", "wb") as f:
-                np.savez_compressed(f, **m.index_arrays)
-            doc["index"] = {"file": "index.npz", "nodes": len(m)}
-        with open(tmp / "map.json", "w") as f:
-            json.dump(doc, f, indent=1)
-            f.write("\n")
-        if keyframes:
-            _write_keyframes(m, tmp / "keyframes")
-        _replace_dir(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return out
-
-
-def _write_keyframes(m: TopoMap, folder: Path) -> None:
-    import cv2
-
-    folder.mkdir()
-    for n, snap in m.graph.nodes(data="snapshot"):
-        if snap.thumbnail is not None:
-            ok, buf = cv2.imencode(".jpg", snap.thumbnail)
-            if ok:
-                (folder / f"{n}.jpg").write_bytes(buf.tobytes())
-
-
-def _replace_dir(tmp: Path, out: Path) -> None:
-    """Move directory ``tmp`` to ``out``, replacing an existing map there."""
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: exists and is not a directory")
-    if not out.exists():
-        os.replace(tmp, out)
-        return
-    old = out.parent / f".{out.name}.old-{os.getpid()}"
-    os.replace(out, old)
-    try:
-        os.replace(tmp, out)
-    except BaseException:
-        os.replace(old, out)
-        raise
-    shutil.rmtree(old, ignore_errors=True)
-
-
-def _read_json(path: Path) -> dict[str, Any]:
-    if not path.is_file():
-        raise InputError(f"{path}: missing (not a topo_nav map directory?)")
-    try:
-        doc = json.loads(path.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: not valid JSON ({exc.__class__.__name__}: {exc})") from None
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
-        got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
-        raise InputError(f"{path}: not a topo_nav map (format {got!r}, expected {FORMAT_NAME!r})")
-    if doc.get("version") != FORMAT_VERSION:
-        raise InputError(
-            f"{path}: unsupported map version {doc.get('version')!r} (expected {FORMAT_VERSION})"
-        )
-    for key in ("camera", "features", "graph"):
-        if key not in doc:
-            raise InputError(f"{path}: field {key!r} is missing")
-    return doc
-
-
-def _read_npz(path: Path) -> dict[str, NDArray[Any]]:
-    if not path.is_file():
-        raise InputError(f"{path}: missing")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
-        raise InputError(f"{path}: unreadable or truncated ({exc})") from None
-
-
-def _check(cond: bool, path: Path, message: str) -> None:
-    if not cond:
-        raise InputError(f"{path}: {message}")
-
-
-def _snapshots_from_arrays(
-    a: dict[str, NDArray[Any]], path: Path, poses: dict[str, Any]
-) -> dict[str, Snapshot]:
-    need = (
-        "node_ids",
-        "offsets",
-        "keypoints_px",
-        "bearings",
-        "descriptors",
-        "thumbnail_shapes",
-        "thumbnail_data",
-    )
-    for k in need:
-        _check(k in a, path, f"array {k!r} is missing")
-    ids, off = a["node_ids"], a["offsets"]
-    n = ids.shape[0]
-    _check(ids.ndim == 1, path, f"node_ids must have shape (N,), got {ids.shape}")
-    _check(off.shape == (n + 1,), path, f"offsets must have shape ({n + 1},), got {off.shape}")
-    total = int(off[-1]) if n else 0
-    _check(bool(np.all(np.diff(off) >= 0)) and int(off[0]) == 0, path, "offsets must rise from 0")
-    kp, br, desc = a["keypoints_px"], a["bearings"], a["descriptors"]
-    _check(kp.shape == (total, 2), path, f"keypoints_px must be ({total}, 2), got {kp.shape}")
-    _check(br.shape == (total, 3), path, f"bearings must be ({total}, 3), got {br.shape}")
-    _check(
-        desc.ndim == 2 and desc.shape[0] == total,
-        path,
-        f"descriptors must be ({total}, D), got {desc.shape}",
-    )
-    shapes, tdata = a["thumbnail_shapes"], a["thumbnail_data"]
-    _check(shapes.shape == (n, 3), path, f"thumbnail_shapes must be ({n}, 3), got {shapes.shape}")
-    sizes = np.prod(shapes, axis=1)
-    _check(
-        tdata.shape == (int(sizes.sum()),),
-        path,
-        f"thumbnail_data must be ({int(sizes.sum())},), got {tdata.shape}",
-    )
-    toff = np.concatenate([[0], np.cumsum(sizes)])
-    out: dict[str, Snapshot] = {}
-    for i, node in enumerate(ids.tolist()):
-        s, e = int(off[i]), int(off[i + 1])
-        thumb = None
-        if sizes[i] > 0:
-            thumb = tdata[toff[i] : toff[i + 1]].reshape(tuple(int(v) for v in shapes[i]))
-        pose = poses.get(node)
-        out[node] = Snapshot(
-            keypoints_px=kp[s:e].astype(np.float64),
-            bearings=br[s:e].astype(np.float64),
-            descriptors=desc[s:e],
-            thumbnail=thumb,
-            pose=None if pose is None else tuple(float(v) for v in pose),
-        )
-    return out
-
-
-def load_map(path: str | os.PathLike[str]) -> TopoMap:
-    """Read the map directory ``path``; raises :class:`InputError` naming a bad file."""
-    root = Path(path)
-    if not root.is_dir():
-        raise InputError(f"{root}: no such map directory")
-    jpath = root / "map.json"
-    doc = _read_json(jpath)
-    try:
-        g = nx.node_link_graph(doc["graph"], edges="edges")
-    except (KeyError, TypeError, nx.NetworkXError) as exc:
-        raise InputError(f"{jpath}: graph is not node-link data ({exc})") from None
-    poses = {str(n): d.get("pose") for n, d in g.nodes(data=True)}
-    for n, p in poses.items():
-        _check(p is None or len(p) == 4, jpath, f"node {n!r} pose must be [x, y, z, yaw]")
-    npath = root / "snapshots.npz"
-    snaps = _snapshots_from_arrays(_read_npz(npath), npath, poses)
-    _check(
-        set(snaps) == {str(n) for n in g.nodes},
-        npath,
-        f"holds nodes that differ from map.json's ({len(snaps)} vs {g.number_of_nodes()})",
-    )
-    m = TopoMap(features=doc["features"], meta=doc.get("meta") or {})
-    for n, d in g.nodes(data=True):
-        snap = snaps[str(n)]
-        _check(
-            d.get("features", len(snap)) == len(snap),
-            npath,
-            f"node {n!r} has {len(snap)} features, map.json says {d.get('features')}",
-        )
-        m.graph.add_node(str(n), snapshot=snap)
-    for a, b, d in g.edges(data=True):
-        _check(d.get("kind") in EDGE_KINDS, jpath, f"edge {a}-{b} has kind {d.get('kind')!r}")
-        m.add_edge(
-            str(a),
-            str(b),
-            kind=d["kind"],
-            length=d.get("length"),
-            matches=d.get("matches", 0),
-            inliers=d.get("inliers", 0),
-        )
-    m.camera = _camera_from_doc(doc["camera"], jpath)
-    if doc.get("index"):
-        m.index_arrays = _read_npz(root / str(doc["index"].get("file", "index.npz")))
-    return m
-
-
-def _camera_from_doc(d: Any, path: Path) -> Any:
-    if not d:
-        return None
-    try:
-        from ..vision.camera import camera_from_dict
-    except ImportError:  # the camera models are not there: keep the plain form
-        return d
-    try:
-        return camera_from_dict(d)
-    except (ValueError, KeyError, TypeError) as exc:
-        raise InputError(f"{path}: camera is not valid ({exc})") from None

@@ -1,0 +1,85 @@
+"""Teach and repeat in simulation: the route map (the builder's distance policy), the
+follow result's JSON, and the demo's helpers (stale-map check, node by position, text)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from topo_nav.commands.demo import demo_text, map_fits_world, nearest_node
+from topo_nav.errors import InputError
+from topo_nav.sim.floorplan import make_world
+from topo_nav.sim.teach_repeat import follow_in_sim, route_map
+from topo_nav.vision.camera import Equirectangular
+
+
+@pytest.fixture(scope="module")
+def room_map():
+    return route_map(make_world("room"), Equirectangular(256, 128), spacing=0.8)
+
+
+def test_route_map_keeps_its_spacing_and_closes_the_loop(room_map):
+    m = room_map
+    assert 14 <= len(m) <= 20
+    assert m.meta["source"] == {"kind": "route", "world": "room", "spacing": 0.8}
+    assert m.vision.planar and m.index is not None and m.index.node_ids == tuple(m.nodes)
+    seq = [d for _, _, d in m.graph.edges(data=True) if d["kind"] == "sequential"]
+    assert len(seq) == len(m) - 1  # an unbroken chain
+    assert all(0.8 <= d["length"] < 0.8 + 0.11 for d in seq[:-1])  # 0.1 m frames
+    assert 0 < seq[-1]["length"] < 0.8 + 0.11  # the end of the path is a node too
+    assert all(d["inliers"] >= m.vision.min_inliers for d in seq)
+    # The route ends where it began: the last node is verified against the first.
+    last = str(len(m) - 1)
+    assert {"0", last} in [set(e) for e in m.loop_closures()]
+    frames = [int(m.origin(n).image.removeprefix("room#")) for n in m.nodes]
+    assert frames[0] == 0 and frames == sorted(frames) and frames[-1] < m.meta["frames"]
+    assert m.origin(last).stamp == pytest.approx(frames[-1] / 10.0)  # 10 frames per second
+
+
+def test_follow_run_json_is_the_follower_result_plus_ground_truth(room_map):
+    m = room_map
+    run = follow_in_sim(m, "room", "3", start="0", seed=1)
+    out = run.to_json()
+    assert {k: out[k] for k in run.result.as_dict()} == run.result.as_dict()
+    assert out["success"] is True and out["route"] == ["0", "1", "2", "3"]
+    assert out["goal_error_m"] < 0.15 and out["collisions"] == 0
+    assert out["straight_line_m"] == pytest.approx(math.dist(m.pose("0"), m.pose("3")))
+    assert out["path_length_m"] >= out["straight_line_m"] * 0.9
+    assert json.loads(json.dumps(out)) == out
+    with pytest.raises(InputError, match="goal node 'x' is not in the map"):
+        follow_in_sim(room_map, "room", "x")
+
+
+def test_a_map_goes_stale_when_the_world_looks_different(room_map):
+    assert map_fits_world(room_map, make_world("room"))
+    assert not map_fits_world(room_map, make_world("room", seed=7))
+
+
+def test_nearest_node_and_demo_text(room_map):
+    m = room_map
+    x, y = m.pose("5")[:2]
+    assert nearest_node(m, (x + 0.1, y - 0.1)) == "5"
+    summary = {
+        "map": "maps/room",
+        "map_built": True,
+        "nodes": len(m),
+        "edges": m.graph.number_of_edges(),
+        "loop_closures": len(m.loop_closures()),
+        "start": "0",
+        "goal": "5",
+        "success": True,
+        "reason": "arrived",
+        "route": ["0", "5"],
+        "cycles": 40,
+        "replans": 0,
+        "relocalisations": 0,
+        "goal_error_m": 0.05,
+        "lateral_error_m": {"median": 0.02, "max": 0.1},
+        "log": "runs/x.mcap",
+    }
+    text = demo_text(summary).splitlines()
+    assert text[0].endswith("(built now)") and "route 0 -> 5: arrived" in text[1]
+    assert "goal error (ground truth): 0.050 m" in text[4]
+    assert text[-1] == "open it in rerun:  topo-nav replay runs/x.mcap"
