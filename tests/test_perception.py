@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict
-
 import numpy as np
 import pytest
 
@@ -45,7 +43,7 @@ def test_features_and_match_are_a_snapshot_and_a_view_match(world_views) -> None
 def test_relocaliser_finds_the_node_without_making_thumbnails(world_views, monkeypatch) -> None:
     world, images = world_views
     vision = VisionConfig(planar=True)
-    m = TopoMap(camera=CAMERA, features=asdict(vision))
+    m = TopoMap(camera=CAMERA, vision=vision)
     for k, (image, pose) in enumerate(zip(images, POSES, strict=True)):
         m.add_node(str(k), snapshot_from_image(image, CAMERA, vision, pose=pose))
     relocalise = map_relocaliser(m, CAMERA, vision)

@@ -110,7 +110,7 @@ def test_a_version_1_map_still_loads(tmp_path):
     js = tmp_path / "m" / "map.json"
     doc = json.loads(js.read_text())
     doc["version"] = 1
-    doc["features"] = {**doc.pop("vision"), "direction": "bisector"}  # a field since removed
+    doc["features"] = {**doc.pop("vision"), "direction": "bisector", "weighting": "linear"}
     doc["meta"] = {"frames": 6, "localiser": doc.pop("localiser")}
     for node in doc["graph"]["nodes"]:
         del node["image"], node["stamp"]

@@ -327,7 +327,7 @@ class Localiser:
         """A query snapshot of a BGR image taken with the map's camera."""
         if self.map.camera is None:
             raise ValueError("the map has no camera model to read images with")
-        return snapshot_from_image(image, self.map.camera, self.vision)
+        return snapshot_from_image(image, self.map.camera, self.vision, thumbnail_width=None)
 
     def localise_image(self, image: NDArray[np.uint8]) -> Localisation:
         """:meth:`localise` a BGR image taken with the map's camera."""
