@@ -74,11 +74,7 @@ RULES = (
 
 # Chains that break a rule today while the restructure is under way: (rule, module) ->
 # why. Strict, so an entry fails as soon as its chain is gone: then delete the entry.
-KNOWN_VIOLATIONS: dict[tuple[str, str], str] = {
-    ("navigation-and-mapping-reach-no-sim-or-log", "topo_nav.mapping.builder"): (
-        "mapping.builder -> io.sources -> sim.floorplan, sim.render, mcap, mcap_ros2"
-    ),
-}
+KNOWN_VIOLATIONS: dict[tuple[str, str], str] = {}
 
 
 def module_name(path: Path) -> str:

@@ -81,7 +81,7 @@ def test_localise_an_image_against_the_map(session: Session) -> None:
     ns = session.run_through(2)
     m, where = ns["topomap"], ns["where"]
     with open(ROOT / "datasets/apartment_seq/poses.csv") as f:
-        row = next(r for r in csv.DictReader(f) if r["filename"] == "000025.jpg")
+        row = next(r for r in csv.DictReader(f) if r["filename"] == "000024.jpg")
     taken = (float(row["x"]), float(row["y"]))
     nearest = min(m.graph.nodes, key=lambda n: math.dist(m.snapshot(n).pose[:2], taken))
     assert where.in_map and where.node == nearest
