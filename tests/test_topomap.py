@@ -202,6 +202,9 @@ def test_wrong_version_and_wrong_shapes(tmp_path):
     js.write_text(json.dumps({**doc, "version": 99}))
     with pytest.raises(InputError, match=r"unsupported map version 99 \(expected one of \(1, 2\)"):
         load_map(tmp_path / "m")
+    js.write_text(json.dumps({**doc, "version": True}))
+    with pytest.raises(InputError, match="unsupported map version True"):
+        load_map(tmp_path / "m")
     js.write_text(json.dumps(doc))
     npz = tmp_path / "m" / "snapshots.npz"
     with np.load(npz, allow_pickle=False) as z:

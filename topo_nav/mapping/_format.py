@@ -220,7 +220,7 @@ def _read_json(path: Path) -> dict[str, Any]:
         got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
         raise InputError(f"{path}: not a topo_nav map (format {got!r}, expected {FORMAT_NAME!r})")
     version = doc.get("version")
-    if version not in READABLE_VERSIONS:
+    if type(version) is not int or version not in READABLE_VERSIONS:  # True == 1 in Python
         raise InputError(
             f"{path}: unsupported map version {version!r} (expected one of {READABLE_VERSIONS})"
         )
