@@ -97,7 +97,7 @@ def test_follow_a_route_across_two_processes_on_loopback():
     pytest.importorskip("zenoh")
     from topo_nav.commands._robot_follow import follow_on_robot
     from topo_nav.io.zenoh_robot import ZenohRobot, ZenohRobotConfig
-    from topo_nav.mapping.topomap import load_map
+    from topo_nav.mapping._format import load_map
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     cmd = [

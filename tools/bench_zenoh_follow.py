@@ -30,7 +30,7 @@ def main() -> None:
     sys.path.insert(0, str(ROOT))
     from topo_nav.commands._robot_follow import follow_on_robot
     from topo_nav.io.zenoh_robot import ZenohRobot, ZenohRobotConfig
-    from topo_nav.mapping.topomap import load_map
+    from topo_nav.mapping._format import load_map
     from topo_nav.sim.teach_repeat import follow_in_sim
 
     m = load_map(ROOT / "maps" / "apartment")

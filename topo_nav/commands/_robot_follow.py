@@ -20,7 +20,6 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from ..mapping.localise import vision_config_of
 from ..mapping.topomap import TopoMap
 from ..navigation.follow import FollowConfig, RouteFollower, VisionPerception, map_relocaliser
 from ..navigation.robot import Observation
@@ -141,7 +140,7 @@ def follow_on_robot(
     if start is not None and str(start) not in m:
         raise InputError(f"start node {start!r} is not in the map ({len(m)} nodes)")
     tracked = _Tracked(robot)
-    vision = dataclasses.replace(vision_config_of(m), planar=True)
+    vision = dataclasses.replace(m.vision, planar=True)
     perception = VisionPerception(m.camera, vision)
     relocalise = map_relocaliser(m, m.camera, vision)
     config = config or FollowConfig()
@@ -182,9 +181,9 @@ def run_on_robot(args: argparse.Namespace, observer: Observer = ignore) -> dict[
     """Follow ``args.goal`` over ``args.map`` with the robot ``--robot`` names; the
     ``--json`` object of ``follow`` plus ``robot`` (transport figures)."""
     from ..io.zenoh_robot import ZenohRobot, sigterm_raises
-    from ..sim.teach_repeat import load_map_dir
+    from ..mapping._format import load_map
 
-    m = load_map_dir(args.map)
+    m = load_map(args.map)
     cfg = robot_config(args)
     size = (int(m.camera.width), int(m.camera.height)) if hasattr(m.camera, "width") else None
     t0 = time.monotonic()

@@ -69,18 +69,19 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ..io.zenoh_robot import sigterm_raises
+    from ..mapping._format import load_map
     from ..sim.floorplan import make_world
     from ..sim.kinematics import KinematicsConfig
     from ..sim.robot import SimRobot, SimRobotConfig
     from ..sim.serve import ServeConfig, SimServer
-    from ..sim.teach_repeat import DEFAULT_HEIGHT, load_map_dir
+    from ..sim.source import CAMERA_HEIGHT_M
     from ..vision.camera import Equirectangular
     from ._args import parse_pose
 
     world = make_world(args.world)
-    m = load_map_dir(args.map) if args.map is not None else None
+    m = load_map(args.map) if args.map is not None else None
     camera = m.camera if m is not None else Equirectangular(*_size(args.image_size))
-    height = DEFAULT_HEIGHT
+    height = CAMERA_HEIGHT_M
     if m is not None and m.node_poses():
         height = float(np.median([p[2] for p in m.node_poses().values()]))
     if args.start is not None:
