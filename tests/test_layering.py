@@ -44,7 +44,7 @@ RULES = (
     Rule(
         "core-is-numpy-only",
         ("topo_nav.core",),
-        allowed=("numpy", "topo_nav.core", "topo_nav.errors"),
+        allowed=("numpy", "topo_nav.core", "topo_nav.errors", "topo_nav._exports"),
     ),
     Rule(
         "navigation-and-mapping-reach-no-sim-or-log",

@@ -3,6 +3,13 @@
 The homing law is Liu, Pradalier, Chen and Siegwart, "A bearing-only 2D/3D-homing
 method under a visual servoing framework" (the paper's equations are cited in the
 docstrings as Eq. N).
+
+The package is built in wings, each importing only those below it:
+:mod:`topo_nav.core` (numpy only) < :mod:`topo_nav.vision` < :mod:`topo_nav.mapping` <
+:mod:`topo_nav.navigation`, with :mod:`topo_nav.io` (files, bags, robots),
+:mod:`topo_nav.sim` (worlds, renderer), :mod:`topo_nav.runlog` (MCAP, rerun) and
+:mod:`topo_nav.commands` (the ``topo-nav`` CLI) at the edges. The main API is re-exported
+here and resolves lazily, so ``import topo_nav`` stays cheap.
 """
 
 from __future__ import annotations
@@ -10,9 +17,37 @@ from __future__ import annotations
 import logging
 from importlib.metadata import PackageNotFoundError, version
 
+from ._exports import lazy_exports
+
 try:
     __version__ = version("topo-nav")
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0+unknown"
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
+
+_api, __getattr__, _dir = lazy_exports(
+    __name__,
+    {
+        ".core.homing": ("HomingConfig", "HomingController", "homing_vector"),
+        ".core.bearings": ("check_bearings", "separation_angles"),
+        ".core.snapshot": ("Snapshot",),
+        ".vision.camera": ("Equirectangular", "Fisheye", "Pinhole"),
+        ".vision.matching": ("VisionConfig", "match_snapshots", "snapshot_from_image"),
+        ".vision.direction": ("estimate_home_direction",),
+        ".io.calibration": ("load_camera",),
+        ".mapping.topomap": ("TopoMap",),
+        ".mapping._format": ("load_map", "save_map"),
+        ".mapping.builder": ("MapBuilder", "MapBuilderConfig", "build_map"),
+        ".mapping.localise": ("Localiser", "LocaliserConfig"),
+        ".navigation.robot": ("Observation", "Robot"),
+        ".navigation.planner": ("plan_route",),
+        ".navigation.follow": ("FollowConfig", "RouteFollower"),
+        ".errors": ("InputError", "TopoNavError"),
+    },
+)
+__all__ = ["__version__", *_api]
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_dir()})

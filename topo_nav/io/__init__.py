@@ -1,0 +1,14 @@
+"""I/O adapters: calibration files, images, frame sources (folders, ROS 2 bags), TUM, Zenoh."""
+
+from .._exports import lazy_exports
+
+__all__, __getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        ".calibration": ("load_camera", "read_calibration", "write_calibration_json"),
+        ".images": ("decode_image", "read_image"),
+        ".sources": ("ImageFolderSource", "McapSource", "read_poses_csv", "write_image_bag"),
+        ".tum": ("load_tum", "true_direction"),
+        ".zenoh_robot": ("ZenohRobot", "ZenohRobotConfig"),
+    },
+)

@@ -1,0 +1,15 @@
+"""Mapping: the topological map and its file format, the map builder, place recognition."""
+
+from .._exports import lazy_exports
+
+__all__, __getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        ".topomap": ("TopoMap", "map_record"),
+        "._format": ("FORMAT_VERSION", "load_map", "save_map"),
+        ".builder": ("MapBuilder", "MapBuilderConfig", "build_map"),
+        ".localise": ("Localisation", "Localiser", "LocaliserConfig", "PlaceIndex"),
+        ".holistic": ("HolisticConfig", "holistic_descriptors"),
+        ".sequence": ("SequenceConfig", "localise_sequence"),
+    },
+)

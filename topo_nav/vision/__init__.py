@@ -1,0 +1,27 @@
+"""Vision: camera models, features, view matching, home-direction estimators (OpenCV)."""
+
+from .._exports import lazy_exports
+
+__all__, __getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        ".camera": ("BODY_FROM_OPTICAL", "Equirectangular", "Fisheye", "Pinhole", "fisheye150"),
+        ".features": ("FeatureConfig", "Features", "extract_features", "match_features"),
+        ".matching": (
+            "VerifyConfig",
+            "ViewMatch",
+            "VisionConfig",
+            "match_snapshots",
+            "snapshot_from_image",
+            "thumbnail",
+        ),
+        ".direction": (
+            "METHODS",
+            "DirectionConfig",
+            "HomeDirection",
+            "best_method_for",
+            "estimate_home_direction",
+        ),
+        ".tiles": ("TileConfig", "tiled_features"),
+    },
+)

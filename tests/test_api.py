@@ -1,0 +1,65 @@
+"""The public API: every re-exported name resolves, to the object its wing defines."""
+
+from __future__ import annotations
+
+import importlib
+import subprocess
+import sys
+
+import pytest
+
+import topo_nav
+
+WINGS = (
+    "topo_nav.core",
+    "topo_nav.vision",
+    "topo_nav.mapping",
+    "topo_nav.navigation",
+    "topo_nav.io",
+)
+MAIN_API = (
+    "homing_vector",
+    "HomingController",
+    "Equirectangular",
+    "Fisheye",
+    "Pinhole",
+    "MapBuilder",
+    "Localiser",
+    "RouteFollower",
+    "Robot",
+    "load_map",
+    "save_map",
+)
+
+
+@pytest.mark.parametrize("name", ["topo_nav", *WINGS])
+def test_every_exported_name_resolves_and_shows_in_dir(name: str) -> None:
+    package = importlib.import_module(name)
+    exported = [n for n in package.__all__ if n != "__version__"]
+    assert exported and set(exported) <= set(dir(package))
+    for attr in exported:
+        obj = getattr(package, attr)
+        home = getattr(obj, "__module__", None)
+        if home is not None and callable(obj):
+            assert home.startswith("topo_nav."), (attr, home)
+
+
+def test_the_main_api_is_at_the_top() -> None:
+    assert set(MAIN_API) <= set(dir(topo_nav))
+    from topo_nav.navigation.follow import RouteFollower
+
+    assert topo_nav.RouteFollower is RouteFollower
+
+
+def test_an_unknown_name_is_an_attribute_error() -> None:
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        _ = topo_nav.nope
+
+
+def test_importing_the_package_or_the_core_loads_no_opencv() -> None:
+    code = (
+        "import sys, topo_nav, topo_nav.core, topo_nav.core.homing; "
+        "print(sorted(m for m in ('cv2', 'rerun', 'mcap', 'networkx') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
