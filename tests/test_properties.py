@@ -135,7 +135,8 @@ def test_the_landmark_order_does_not_matter(d: int, data: st.DataObject) -> None
 @PROPERTY
 @given(data=st.data())
 def test_check_bearings_gives_unit_rows_and_is_idempotent(d: int, data: st.DataObject) -> None:
-    magnitude = st.floats(1e-150, 1e150) | st.floats(-1e150, -1e-150) | st.just(0.0)
+    # every normal float: rows whose squares overflow or underflow included
+    magnitude = st.floats(2.3e-308, 1.7e308) | st.floats(-1.7e308, -2.3e-308) | st.just(0.0)
     row = st.tuples(*[magnitude] * d).filter(lambda r: any(r))
     b = np.array(data.draw(st.lists(row, min_size=1, max_size=6)))
     u = check_bearings(b)
@@ -146,11 +147,6 @@ def test_check_bearings_gives_unit_rows_and_is_idempotent(d: int, data: st.DataO
     np.testing.assert_allclose(u * np.linalg.norm(b / big, axis=1, keepdims=True), b / big)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="check_bearings squares the rows unscaled: |row| >= ~1.34e154 gives a zero "
-    "row (np.linalg.norm overflows too), |row| <= ~1e-162 is called zero-length",
-)
 @pytest.mark.parametrize("row", [(0.0, 1.3407807929942597e154), (1e-200, 0.0)])
 @pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
 def test_check_bearings_at_the_ends_of_the_float_range(row: tuple[float, float]) -> None:

@@ -43,17 +43,20 @@ def check_bearings(bearings: ArrayLike, name: str = "bearings") -> NDArray[np.fl
     if b.ndim != 2 or b.shape[1] not in (2, 3):
         raise ValueError(f"{name} must have shape (N, 2) or (N, 3), got {b.shape}")
     # One pass for both checks: a NaN or inf anywhere in a row makes its squared norm
-    # non-finite (the slow path then tells overflow from a bad value).
-    sq = row_dots(b, b)
-    if np.isfinite(sq).all():
-        norms = np.sqrt(sq)
-    elif np.isfinite(b).all():  # finite values whose squares overflow
-        norms = np.linalg.norm(b, axis=1)
-    else:
+    # non-finite. Squares that overflow or underflow (|row| beyond about 1e154 or below
+    # 1e-154) take the slow path: each row divided by its largest component first.
+    with np.errstate(over="ignore", under="ignore"):
+        sq = row_dots(b, b)
+    tiny = np.finfo(np.float64).tiny
+    if np.isfinite(sq).all() and (sq > tiny).all():
+        return b / np.sqrt(sq)[:, None]
+    if not np.isfinite(b).all():
         raise ValueError(f"{name} holds non-finite values")
-    if not norms.all():
-        raise ValueError(f"{name} row {int(np.argmin(norms))} has zero length")
-    return b / norms[:, None]
+    big = np.abs(b).max(axis=1)
+    if not big.all():
+        raise ValueError(f"{name} row {int(np.argmin(big))} has zero length")
+    scaled = b / big[:, None]
+    return scaled / np.sqrt(row_dots(scaled, scaled))[:, None]
 
 
 def check_pair_bearings(
