@@ -7,9 +7,6 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 MIN_VENV := .venv-min
 MIN_STAMP := $(MIN_VENV)/.installed
-# The oracle of this test calls cv2.undistortPoints(criteria=...), an OpenCV 5 keyword;
-# the library itself needs no OpenCV 5.
-MIN_DESELECT := --deselect tests/test_camera.py::test_pinhole_agrees_with_opencv_and_round_trips
 
 .PHONY: demo test test-min bench lint clean
 
@@ -34,7 +31,7 @@ test: $(STAMP)
 
 test-min: $(MIN_STAMP)
 	$(MIN_VENV)/bin/ruff check .
-	$(MIN_VENV)/bin/python -m pytest $(MIN_DESELECT)
+	$(MIN_VENV)/bin/python -m pytest
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -171,7 +171,13 @@ def test_pinhole_agrees_with_opencv_and_round_trips() -> None:
     ref, _ = cv2.projectPoints(b.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, D_PINHOLE)
     np.testing.assert_allclose(px, pixels_from_opencv(ref), atol=1e-8)
     np.testing.assert_allclose(cam.bearings_from_pixels(px), b, atol=1e-10)
-    und = cv2.undistortPoints(ref, K, D_PINHOLE, criteria=(3, 100, 1e-14)).reshape(-1, 2)
+    # tight stopping criteria: undistortPoints takes them on OpenCV 5, undistortPointsIter on 4
+    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-14)
+    if hasattr(cv2, "undistortPointsIter"):
+        und = cv2.undistortPointsIter(ref, K, D_PINHOLE, None, None, criteria)
+    else:
+        und = cv2.undistortPoints(ref, K, D_PINHOLE, criteria=criteria)
+    und = und.reshape(-1, 2)
     mine = cam.bearings_from_pixels(px)
     np.testing.assert_allclose(mine[:, :2] / mine[:, 2:], und, atol=1e-7)
 
