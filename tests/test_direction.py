@@ -23,6 +23,7 @@ from topo_nav.vision.direction import (
     ESTIMATORS,
     METHODS,
     DirectionConfig,
+    NoDirection,
     best_method_for,
     estimate_home_direction,
     five_point_pose,
@@ -157,13 +158,19 @@ def test_planar_two_point_points_home_on_planar_motion_and_declines_few_inliers(
         d = estimate_home_direction(view_match(c, h), "planar-2pt", np.random.default_rng(0))
         errors.append(angle_deg(d.vector, t))
     assert max(errors) < 0.5
-    with pytest.raises(ValueError, match="planar-2pt homing needs at least 15 inliers"):
-        estimate_home_direction(view_match(c[:10], h[:10]), "planar-2pt", np.random.default_rng(0))
+    few = view_match(c[:10], h[:10])
+    with pytest.raises(NoDirection, match="not confident enough: 10 inliers, fewer than 15") as e:
+        estimate_home_direction(few, "planar-2pt", np.random.default_rng(0))
+    assert e.value.confidence is not None and e.value.confidence.inliers == 10
+    # Without a gate the ten exact correspondences answer.
+    d = estimate_home_direction(few, "planar-2pt", np.random.default_rng(0), gate=None)
+    assert angle_deg(d.vector, t) < 0.5 and d.confidence.inliers == 10
 
 
 def test_planar_matches_use_the_planar_model() -> None:
     c, h, _, _, t = two_view_bearings(np.random.default_rng(4), 3, planar=True)
-    d = estimate_home_direction(view_match(c, h, planar=True), "epipolar", np.random.default_rng(0))
+    vm = view_match(c, h, planar=True)
+    d = estimate_home_direction(vm, "epipolar", np.random.default_rng(0), gate=None)
     assert angle_deg(d.vector, t) < 1e-6
     with pytest.raises(ValueError, match="epipolar homing needs at least 8 inliers, got 3"):
         estimate_home_direction(view_match(c, h), "epipolar", np.random.default_rng(0))
@@ -184,9 +191,13 @@ def test_registry_and_errors() -> None:
 
 
 def test_best_method_for_each_camera() -> None:
-    assert best_method_for(Equirectangular(64, 32)) == "epipolar"
-    assert best_method_for(fisheye150(64, 48)) == "five-point"
-    assert best_method_for(Pinhole(64, 48, [[50, 0, 32], [0, 50, 24], [0, 0, 1]])) == "five-point"
+    pinhole = Pinhole(64, 48, [[50, 0, 32], [0, 50, 24], [0, 0, 1]])
+    assert best_method_for(Equirectangular(64, 32)) == "planar-2pt"  # a ground robot
+    assert best_method_for(fisheye150(64, 48)) == "planar-2pt"
+    assert best_method_for(pinhole) == "five-point"
+    assert best_method_for(Equirectangular(64, 32), planar=False) == "epipolar"  # flying
+    assert best_method_for(fisheye150(64, 48), planar=False) == "five-point"
+    assert best_method_for(pinhole, planar=False) == "five-point"
 
 
 def test_derotated_parallax_is_zero_for_a_pure_rotation() -> None:

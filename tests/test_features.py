@@ -143,13 +143,55 @@ def brute_force_matches(a: Features, b: Features, ratio: float) -> set[tuple[int
     return {(int(i), int(best[i])) for i in np.flatnonzero(keep)}
 
 
-@pytest.mark.parametrize("detector", ["orb", "sift"])
+@pytest.mark.parametrize("detector", ["orb", "sift", "rootsift"])
 def test_match_features_is_the_brute_force_definition(detector: str) -> None:
     cfg = FeatureConfig(detector=detector, max_features=400)
     a = extract_features(corner_image(3, noise_std=3.0), cfg)
     b = extract_features(np.roll(corner_image(3, noise_std=3.0), 21, axis=1), cfg)
     got = {tuple(int(v) for v in row) for row in match_features(a, b, cfg)}
     assert len(got) > 50 and got == brute_force_matches(a, b, cfg.ratio)
+
+
+@pytest.mark.parametrize("kind", ["orb", "sift"])
+def test_blocked_matcher_is_exact_across_blocks(kind: str) -> None:
+    """3000 x 2500 descriptors span many row blocks: the blocked matcher still gives the
+    definition's matches, and OpenCV's brute-force matcher the same ones."""
+    rng = np.random.default_rng(0)
+    n, m = 3000, 2500
+    if kind == "orb":
+        a = rng.integers(0, 256, (n, 32), dtype=np.uint8)
+        b = a[rng.permutation(n)[:m]].copy()
+        flips = rng.random(b.shape) < 0.04  # about 10 of 256 bits changed
+        b ^= (flips * rng.integers(1, 256, b.shape)).astype(np.uint8)
+        norm = cv2.NORM_HAMMING
+    else:
+        a = rng.random((n, 128), dtype=np.float32)
+        b = a[rng.permutation(n)[:m]] + rng.normal(0, 0.08, (m, 128)).astype(np.float32)
+        norm = cv2.NORM_L2
+    fa, fb = Features(np.zeros((n, 2)), a, kind), Features(np.zeros((m, 2)), b, kind)
+    got = {tuple(int(v) for v in row) for row in match_features(fa, fb)}
+    assert len(got) > 1000 and got == brute_force_matches(fa, fb, 0.8)
+
+    bf = cv2.BFMatcher(norm)
+    back = {r.queryIdx: r.trainIdx for r in bf.match(b, a)}
+    expected = {
+        (p[0].queryIdx, p[0].trainIdx)
+        for p in bf.knnMatch(a, b, k=2)
+        if p[0].distance < 0.8 * p[1].distance and back[p[0].trainIdx] == p[0].queryIdx
+    }
+    assert got == expected
+
+
+def test_root_sift_descriptors_are_unit_hellinger_rows(image: np.ndarray) -> None:
+    sift = extract_features(image, FeatureConfig(detector="sift", max_features=200))
+    root = extract_features(image, FeatureConfig(detector="rootsift", max_features=200))
+    assert root.detector == "rootsift" and np.array_equal(root.keypoints_px, sift.keypoints_px)
+    assert np.allclose(np.linalg.norm(root.descriptors, axis=1), 1.0, atol=1e-5)
+    l1 = sift.descriptors / sift.descriptors.sum(axis=1, keepdims=True)
+    assert np.allclose(root.descriptors**2, l1, atol=1e-6)
+    # RootSIFT and SIFT are both float: they match each other's kind, not ORB's.
+    with pytest.raises(ValueError, match="cannot match rootsift features against orb"):
+        match_features(root, extract_features(image, FeatureConfig(max_features=20)))
 
 
 @pytest.mark.parametrize("detector", ["orb", "sift"])
@@ -175,7 +217,7 @@ def test_reject_outliers_is_re_exported() -> None:
 
 
 def test_bad_input_messages(image: np.ndarray) -> None:
-    with pytest.raises(ValueError, match="detector must be 'orb' or 'sift', got 'akaze'"):
+    with pytest.raises(ValueError, match="must be 'orb', 'sift' or 'rootsift', got 'akaze'"):
         FeatureConfig(detector="akaze")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="max_features must be a positive integer"):
         FeatureConfig(max_features=0)

@@ -384,3 +384,60 @@ def relative_pose(
         c, h = c[m], h[m]
     E = estimate_essential(c, h, planar=planar)
     return pose_from_essential(E, c, h)
+
+
+def direction_std_deg(
+    R: ArrayLike, t: ArrayLike, current: ArrayLike, home: ArrayLike, *, planar: bool = False
+) -> float:
+    """First-order standard deviation of the direction ``t`` of a pose, degrees.
+
+    The Gauss-Newton normal matrix ``J^T J`` of the signed sine residuals of
+    ``c^T [t]_x R h`` over inlier bearings ``(N, 3)``, with respect to a small rotation
+    (three angles; yaw only when ``planar``) and two tangent moves of the unit ``t``
+    (one, in the horizontal plane, when ``planar``), scaled by the residuals'
+    variance, gives the covariance of the pose; the answer is the square root of the
+    largest eigenvalue of its translation block. Large when the inliers leave the
+    direction poorly conditioned (few, clustered or distant features, a short
+    baseline); ``inf`` when it is not determined at all.
+    """
+    c, h = check_bearing_pair(current, home)
+    R = np.asarray(R, dtype=np.float64)
+    t = np.asarray(t, dtype=np.float64)
+    t = t / np.linalg.norm(t)
+    if planar:
+        rot_axes = [np.array([0.0, 0.0, 1.0])]
+        e1 = np.cross([0.0, 0.0, 1.0], t)
+        moves = [e1 / max(np.linalg.norm(e1), 1e-12)]
+    else:
+        rot_axes = list(np.eye(3))
+        a = np.array([1.0, 0.0, 0.0]) if abs(t[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        e1 = np.cross(t, a)
+        e1 /= np.linalg.norm(e1)
+        moves = [e1, np.cross(t, e1)]
+    k = len(rot_axes) + len(moves)
+    if c.shape[0] <= k:
+        return float("inf")
+
+    def residual(Rm: NDArray[np.float64], tm: NDArray[np.float64]) -> NDArray[np.float64]:
+        E = skew(tm / np.linalg.norm(tm)) @ Rm
+        Eh, Etc = h @ E.T, c @ E
+        s = np.sum(Eh * c, axis=1)
+        n1 = np.maximum(np.linalg.norm(Eh, axis=1), 1e-12)
+        n2 = np.maximum(np.linalg.norm(Etc, axis=1), 1e-12)
+        return 0.5 * s * (1.0 / n1 + 1.0 / n2)
+
+    eps = 1e-6
+    r0 = residual(R, t)
+    cols = [(residual(R + eps * (skew(w) @ R), t) - r0) / eps for w in rot_axes]
+    cols += [(residual(R, t + eps * m) - r0) / eps for m in moves]
+    J = np.stack(cols, axis=1)  # (N, k)
+    var = float(r0 @ r0) / (c.shape[0] - k)
+    try:
+        cov = np.linalg.inv(J.T @ J) * var
+    except np.linalg.LinAlgError:
+        return float("inf")
+    block = cov[len(rot_axes) :, len(rot_axes) :]
+    top = float(np.max(np.linalg.eigvalsh(block))) if block.size else 0.0
+    if not np.isfinite(top) or top < 0.0:
+        return float("inf")
+    return float(np.degrees(np.sqrt(top)))

@@ -17,10 +17,16 @@ Every estimator takes a :class:`~topo_nav.vision.matching.ViewMatch` and returns
   (:func:`topo_nav.core.planar.estimate_planar`): yaw about the vertical and a
   horizontal translation, for a ground robot's level camera; bearings anywhere on the
   sphere. It answers no direction when the inliers leave it poorly conditioned.
-- ``"five-point"``: OpenCV's five-point RANSAC (Nistér, "An efficient solution to the
-  five-point relative pose problem", PAMI 2004) on every descriptor match ahead of the
-  camera, then the same refinement on its inliers. Needs features in front of the
-  forward axis (pinhole, fisheye); on a panorama only its front half is used.
+- ``"five-point"``: PoseLib's LO-RANSAC with the five-point solver (Nistér, "An
+  efficient solution to the five-point relative pose problem", PAMI 2004) and its
+  bundle refinement, on every descriptor match ahead of the camera. Needs features in
+  front of the forward axis (pinhole, fisheye); on a panorama only its front half is
+  used.
+
+Every answer carries a :class:`Confidence` (inliers, inlier ratio, the first-order
+standard deviation of the direction); below a :class:`ConfidenceGate` (one per kind of
+camera, :func:`gate_for`) there is no direction: :class:`NoDirection` is raised, as
+when an estimator finds no answer at all, and the caller falls back on its recovery.
 
 Two views taken from one place (the same photograph twice, a noisy copy of it) leave no
 parallax once their rotation is taken out, and the translation, hence the direction,
@@ -30,30 +36,30 @@ instead of an arbitrary direction.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
+import poselib
 from numpy.typing import ArrayLike, NDArray
 
 from ..core.bearings import MIN_LANDMARKS
-from ..core.epipolar import GENERAL_SAMPLE, PLANAR_SAMPLE, check_bearing_pair, relative_pose
+from ..core.epipolar import (
+    GENERAL_SAMPLE,
+    PLANAR_SAMPLE,
+    check_bearing_pair,
+    direction_std_deg,
+    relative_pose,
+)
 from ..core.homing import homing_vector
 from ..core.planar import estimate_planar
-from ..core.relative_pose import (
-    MIN_REFINED,
-    derotated_parallax_rad,
-    front_pose,
-    refine_pose,
-    refined_pose,
-)
-from .camera import BODY_FROM_OPTICAL, Camera, Equirectangular
+from ..core.relative_pose import MIN_REFINED, derotated_parallax_rad, refined_pose
+from .camera import BODY_FROM_OPTICAL, Camera, Equirectangular, Pinhole
 from .matching import ViewMatch
 
 MIN_FIVE_POINT = 6
-MIN_PLANAR = 15  # planar-2pt: fewer inliers is no answer (bench_real_pairs' gate)
-MAX_PLANAR_STD_DEG = 5.0  # planar-2pt: a less certain direction is no answer
+VIRTUAL_FOCAL_PX = 550.0  # PoseLib's pinhole stand-in for bearings ahead (TUM's focal length)
 
 
 @dataclass(frozen=True)
@@ -89,6 +95,102 @@ class DirectionConfig:
 
 
 @dataclass(frozen=True)
+class Confidence:
+    """How far to trust a direction.
+
+    Attributes
+    ----------
+    inliers : int
+        Correspondences the estimator kept.
+    inlier_ratio : float
+        Those over the correspondences it was given (0 to 1).
+    spread_deg : float
+        First-order standard deviation of the direction, degrees
+        (:func:`topo_nav.core.epipolar.direction_std_deg`, or the planar solver's own):
+        large when the inliers leave it poorly conditioned; ``inf`` when undetermined,
+        ``nan`` for the bisector law, which has no such figure.
+    """
+
+    inliers: int
+    inlier_ratio: float
+    spread_deg: float
+
+
+@dataclass(frozen=True)
+class ConfidenceGate:
+    """The least confidence that still gives a direction (:func:`gate_for` per camera).
+
+    Attributes
+    ----------
+    min_inliers : int
+        Fewer inliers is no direction.
+    min_inlier_ratio : float
+        A lower inlier ratio is no direction (0 disables).
+    max_spread_deg : float
+        A larger direction standard deviation is no direction (a ``nan`` spread passes).
+    """
+
+    min_inliers: int = 15
+    min_inlier_ratio: float = 0.0
+    max_spread_deg: float = 5.0
+
+    def __post_init__(self) -> None:
+        if int(self.min_inliers) != self.min_inliers or self.min_inliers < 0:
+            raise ValueError(
+                f"min_inliers must be a non-negative integer, got {self.min_inliers!r}"
+            )
+        if not 0.0 <= self.min_inlier_ratio <= 1.0:
+            raise ValueError(f"min_inlier_ratio must lie in [0, 1], got {self.min_inlier_ratio!r}")
+        if not self.max_spread_deg > 0:
+            raise ValueError(f"max_spread_deg must be positive, got {self.max_spread_deg!r}")
+
+    def refusal(self, c: Confidence) -> str | None:
+        """Why ``c`` gives no direction, or None when it passes."""
+        if c.inliers < self.min_inliers:
+            return f"{c.inliers} inliers, fewer than {self.min_inliers}"
+        if c.inlier_ratio < self.min_inlier_ratio:
+            return f"inlier ratio {c.inlier_ratio:.2f} below {self.min_inlier_ratio:g}"
+        if c.spread_deg > self.max_spread_deg or c.spread_deg == math.inf:
+            return (
+                f"direction standard deviation {c.spread_deg:.1f} deg above {self.max_spread_deg:g}"
+            )
+        return None
+
+
+#: The gate of each kind of camera, chosen on ``tools/bench_real_pairs.py`` (section
+#: ``gates``): the loosest that keeps the answered pairs' errors small.
+GATES: dict[str, ConfidenceGate] = {
+    "pinhole": ConfidenceGate(min_inliers=15, max_spread_deg=5.0),
+    "fisheye": ConfidenceGate(min_inliers=15, max_spread_deg=5.0),
+    "equirectangular": ConfidenceGate(min_inliers=15, max_spread_deg=5.0),
+}
+DEFAULT_GATE = ConfidenceGate()
+
+
+def camera_kind(camera: Camera) -> str:
+    """``"equirectangular"``, ``"pinhole"`` or ``"fisheye"``."""
+    if isinstance(camera, Equirectangular):
+        return "equirectangular"
+    return "pinhole" if isinstance(camera, Pinhole) else "fisheye"
+
+
+def gate_for(camera: Camera) -> ConfidenceGate:
+    """The confidence gate measured for this kind of camera (:data:`GATES`)."""
+    return GATES[camera_kind(camera)]
+
+
+class NoDirection(ValueError):
+    """No direction home: the estimator found none, or its confidence is below the gate.
+
+    ``confidence`` is the refused answer's, None when there was no answer.
+    """
+
+    def __init__(self, message: str, confidence: Confidence | None = None) -> None:
+        super().__init__(message)
+        self.confidence = confidence
+
+
+@dataclass(frozen=True)
 class HomeDirection:
     """The direction home from one match.
 
@@ -105,6 +207,8 @@ class HomeDirection:
     parallax_deg : float
         Median angle between the matched inlier bearings once the best rotation is
         taken out (degrees): how far the views are from being taken from one place.
+    confidence : Confidence
+        How far to trust the direction (at home: the match's inliers and ratio, no spread).
     """
 
     vector: NDArray[np.float64]
@@ -112,24 +216,29 @@ class HomeDirection:
     method: str
     inliers: int
     parallax_deg: float
+    confidence: Confidence
 
 
-#: An estimator: a match, a generator and the settings to a direction and the count of
-#: correspondences it kept. It raises ``ValueError`` when it finds no answer.
+#: An estimator: a match, a generator and the settings to a direction and its
+#: confidence. It raises ``ValueError`` when it finds no answer.
 Estimator = Callable[
-    [ViewMatch, np.random.Generator, DirectionConfig], tuple[NDArray[np.float64], int]
+    [ViewMatch, np.random.Generator, DirectionConfig], tuple[NDArray[np.float64], Confidence]
 ]
 
 
 def _need(match: ViewMatch, n: int, what: str) -> None:
     if match.inliers < n:
-        raise ValueError(f"{what} homing needs at least {n} inliers, got {match.inliers}")
+        raise NoDirection(f"{what} homing needs at least {n} inliers, got {match.inliers}")
+
+
+def _of_match(match: ViewMatch, spread: float) -> Confidence:
+    return Confidence(match.inliers, match.inlier_ratio, spread)
 
 
 def _bisector(pairs: str) -> Estimator:
     def estimate(
         match: ViewMatch, rng: np.random.Generator, config: DirectionConfig
-    ) -> tuple[NDArray[np.float64], int]:
+    ) -> tuple[NDArray[np.float64], Confidence]:
         del rng  # the law is deterministic
         _need(match, MIN_LANDMARKS[3], "bisector")
         v = homing_vector(
@@ -138,53 +247,53 @@ def _bisector(pairs: str) -> Estimator:
             pairs,
             config.weighting,  # type: ignore[arg-type]
         )
-        return v, match.inliers
+        return v, _of_match(match, float("nan"))
 
     return estimate
 
 
 def _epipolar(
     match: ViewMatch, rng: np.random.Generator, config: DirectionConfig
-) -> tuple[NDArray[np.float64], int]:
+) -> tuple[NDArray[np.float64], Confidence]:
     del rng, config  # a least-squares refit on the inliers
     _need(match, PLANAR_SAMPLE if match.planar else GENERAL_SAMPLE, "epipolar")
-    t = relative_pose(match.current_bearings, match.home_bearings, planar=match.planar)[1]
-    return t, match.inliers
+    c, h = match.current_bearings, match.home_bearings
+    R, t = relative_pose(c, h, planar=match.planar)
+    return t, _of_match(match, direction_std_deg(R, t, c, h, planar=match.planar))
 
 
 def _refined(
     match: ViewMatch, rng: np.random.Generator, config: DirectionConfig
-) -> tuple[NDArray[np.float64], int]:
+) -> tuple[NDArray[np.float64], Confidence]:
     del rng, config
     _need(match, MIN_REFINED, "refined epipolar")
-    return refined_pose(match.current_bearings, match.home_bearings)[1], match.inliers
+    c, h = match.current_bearings, match.home_bearings
+    R, t = refined_pose(c, h)
+    return t, _of_match(match, direction_std_deg(R, t, c, h))
 
 
 def _five_point(
     match: ViewMatch, rng: np.random.Generator, config: DirectionConfig
-) -> tuple[NDArray[np.float64], int]:
+) -> tuple[NDArray[np.float64], Confidence]:
     c, h = match.matched_current_bearings, match.matched_home_bearings
     if len(c) < MIN_FIVE_POINT:
-        raise ValueError(f"five-point homing needs at least {MIN_FIVE_POINT} matches, got {len(c)}")
-    _, t, mask = five_point_pose(c, h, rng, config.five_point_threshold_deg)
-    return t, int(mask.sum())
+        raise NoDirection(
+            f"five-point homing needs at least {MIN_FIVE_POINT} matches, got {len(c)}"
+        )
+    R, t, mask = five_point_pose(c, h, rng, config.five_point_threshold_deg)
+    spread = direction_std_deg(R, t, c[mask], h[mask])
+    return t, Confidence(int(mask.sum()), float(mask.mean()), spread)
 
 
 def _planar_two_point(
     match: ViewMatch, rng: np.random.Generator, config: DirectionConfig
-) -> tuple[NDArray[np.float64], int]:
+) -> tuple[NDArray[np.float64], Confidence]:
     del config
     c, h = match.matched_current_bearings, match.matched_home_bearings
-    e = estimate_planar(c, h, rng) if len(c) >= MIN_PLANAR else None
-    if e is None or e.inlier_count < MIN_PLANAR:
-        kept = 0 if e is None else e.inlier_count
-        raise ValueError(f"planar-2pt homing needs at least {MIN_PLANAR} inliers, got {kept}")
-    if not e.direction_std_deg <= MAX_PLANAR_STD_DEG:
-        raise ValueError(
-            f"planar-2pt direction too uncertain: {e.direction_std_deg:.1f} deg standard "
-            f"deviation (limit {MAX_PLANAR_STD_DEG:g})"
-        )
-    return e.t, e.inlier_count
+    e = estimate_planar(c, h, rng) if len(c) >= 3 else None
+    if e is None:
+        raise NoDirection(f"planar-2pt homing found no pose in {len(c)} matches")
+    return e.t, Confidence(e.inlier_count, e.inlier_ratio, e.direction_std_deg)
 
 
 #: The estimators by name; :data:`METHODS` lists the names.
@@ -199,14 +308,22 @@ ESTIMATORS: dict[str, Estimator] = {
 METHODS = tuple(ESTIMATORS)
 
 
-def best_method_for(camera: Camera) -> str:
-    """The direction estimator that measured best for this kind of camera.
+def best_method_for(camera: Camera, planar: bool = True) -> str:
+    """The direction estimator that measured best for this kind of camera and motion.
 
-    Narrow, forward-looking cameras (pinhole, fisheye): ``"five-point"``. Panoramas:
-    ``"epipolar"``. The measurements are in ``BENCHMARKS.md`` (``bench_real_pairs``,
-    ``bench_follow``).
+    ``planar``: a ground robot's level camera (the motion stays in a horizontal plane).
+    Panoramas and fisheyes then take ``"planar-2pt"`` (rendered `apartment` pairs: the
+    lowest errors and the widest coverage of every solver); a pinhole, whose narrow field
+    is what real hand-held photographs were measured with, ``"five-point"`` (TUM pairs).
+    Off the plane a panorama takes ``"epipolar"``, a fisheye ``"five-point"``.
+    The measurements are in ``BENCHMARKS.md`` (``bench_real_pairs``, ``bench_follow``).
     """
-    return "epipolar" if isinstance(camera, Equirectangular) else "five-point"
+    kind = camera_kind(camera)
+    if kind == "pinhole":
+        return "five-point"
+    if planar:
+        return "planar-2pt"
+    return "epipolar" if kind == "equirectangular" else "five-point"
 
 
 def parallax_deg(match: ViewMatch) -> float:
@@ -222,29 +339,44 @@ def estimate_home_direction(
     method: str,
     rng: np.random.Generator,
     config: DirectionConfig = DirectionConfig(),
+    gate: ConfidenceGate | None = DEFAULT_GATE,
 ) -> HomeDirection:
     """The direction toward home from ``match`` by ``method`` (one of :data:`METHODS`).
 
     When the inliers show no parallax beyond ``config.at_home_deg`` the views were
     taken from one place: the answer is ``at_home`` with a zero vector, whatever the
-    method. ``rng`` seeds the methods that sample (five-point).
+    method. ``rng`` seeds the methods that sample. An answer whose confidence ``gate``
+    refuses (:func:`gate_for` gives the camera's; None accepts every answer) is no
+    direction.
 
     Raises
     ------
+    NoDirection
+        Too few inliers for the method, no solution, or a confidence below ``gate``.
     ValueError
-        An unknown method, too few inliers for it, or no solution.
+        An unknown method.
     """
     estimator = ESTIMATORS.get(method)
     if estimator is None:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     parallax = parallax_deg(match)
     if parallax < config.at_home_deg:
-        return HomeDirection(np.zeros(3), True, method, match.inliers, parallax)
-    v, kept = estimator(match, rng, config)
+        conf = _of_match(match, float("nan"))
+        return HomeDirection(np.zeros(3), True, method, match.inliers, parallax, conf)
+    try:
+        v, conf = estimator(match, rng, config)
+    except NoDirection:
+        raise
+    except ValueError as exc:
+        raise NoDirection(str(exc)) from exc
     norm = float(np.linalg.norm(v))
     if not (np.isfinite(norm) and norm > 0.0):
-        raise ValueError(f"{method} homing found no direction: the vector vanished")
-    return HomeDirection(np.asarray(v, dtype=np.float64) / norm, False, method, kept, parallax)
+        raise NoDirection(f"{method} homing found no direction: the vector vanished", conf)
+    refusal = None if gate is None else gate.refusal(conf)
+    if refusal is not None:
+        raise NoDirection(f"{method} homing is not confident enough: {refusal}", conf)
+    vector = np.asarray(v, dtype=np.float64) / norm
+    return HomeDirection(vector, False, method, conf.inliers, parallax, conf)
 
 
 def five_point_pose(
@@ -254,51 +386,50 @@ def five_point_pose(
     threshold_deg: float = 0.1,
     min_cos: float = float(np.cos(np.deg2rad(80.0))),
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
-    """Relative pose by OpenCV's five-point RANSAC, refined; ``(R, t, inlier mask)``.
+    """Relative pose by PoseLib's five-point LO-RANSAC and bundle refinement; ``(R, t, mask)``.
 
     ``current``, ``home`` are body-frame bearings ``(N, 3)`` (x forward); rows whose
     bearings lie more than ``arccos(min_cos)`` off the forward axis in either view are
-    not used. ``threshold_deg`` is RANSAC's threshold on the normalised image plane.
-    OpenCV's RNG is seeded from ``rng``. The five-point solver (Nistér 2004) finds the
-    essential matrix; :func:`topo_nav.core.relative_pose.refine_pose` refines it on the
-    inliers and cheirality picks the pose (:func:`~topo_nav.core.relative_pose.front_pose`).
+    not used. PoseLib takes pixels of a pinhole camera, so the bearings ahead are
+    projected into a virtual one of focal length 550 px; ``threshold_deg`` is RANSAC's
+    threshold, turned into its pixels. PoseLib's generator is seeded from ``rng``.
+    PoseLib (Larsson and contributors, BSD-3) measured more accurate and faster than
+    OpenCV's five-point RANSAC with our refinement (``BENCHMARKS.md``, real pairs).
 
     Raises
     ------
     ValueError
-        Fewer than 6 matches ahead of the camera, or no essential matrix.
+        Fewer than 6 matches ahead of the camera, or fewer than 6 inliers.
     """
     c, h = check_bearing_pair(current, home)
     front = (c[:, 0] > min_cos) & (h[:, 0] > min_cos)
     mask = np.zeros(len(c), dtype=bool)
     if front.sum() < MIN_FIVE_POINT:
-        raise ValueError(
+        raise NoDirection(
             f"five-point homing needs at least {MIN_FIVE_POINT} matches ahead of the camera, "
             f"got {int(front.sum())}"
         )
     co, ho = c[front] @ BODY_FROM_OPTICAL, h[front] @ BODY_FROM_OPTICAL  # optical frame
-    a = np.ascontiguousarray(co[:, :2] / co[:, 2:])
-    b = np.ascontiguousarray(ho[:, :2] / ho[:, 2:])
-    cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
-    try:
-        E, m = cv2.findEssentialMat(
-            a, b, np.eye(3), method=cv2.RANSAC, prob=0.999,
-            threshold=np.tan(np.deg2rad(threshold_deg)),
-        )  # fmt: skip
-        ok = E is not None and E.shape[0] >= 3 and m is not None
-        ok = ok and int(m.sum()) >= MIN_FIVE_POINT
-        if ok:
-            _, Rc, tc, _ = cv2.recoverPose(E[:3], a, b, np.eye(3), mask=m.copy())
-    except cv2.error as exc:  # degenerate input (e.g. no parallax) in OpenCV's solver
-        raise ValueError(f"five-point RANSAC failed: {str(exc).strip().splitlines()[-1]}") from exc
-    if not ok:
-        raise ValueError("five-point RANSAC found no essential matrix")
-    inl = m.ravel() > 0
-    # OpenCV: P_home = Rc P_current + tc; ours: P_current = R P_home + t (optical frame)
-    R_opt = Rc.T
-    t_opt = -(Rc.T @ tc).ravel()
-    R_opt, t_opt, _ = refine_pose(R_opt, t_opt, co[inl], ho[inl])
-    R_opt, t_opt = front_pose(R_opt, t_opt, co[inl], ho[inl])
+    f = VIRTUAL_FOCAL_PX
+    camera = {"model": "SIMPLE_PINHOLE", "width": 0, "height": 0, "params": [f, 0.0, 0.0]}
+    options = {
+        "max_epipolar_error": f * math.tan(math.radians(threshold_deg)),
+        "min_iterations": 50,  # PoseLib's 1000 cost time for nothing on these matches
+        "seed": int(rng.integers(0, 2**31 - 1)),
+    }
+    pose, info = poselib.estimate_relative_pose(
+        f * ho[:, :2] / ho[:, 2:], f * co[:, :2] / co[:, 2:], camera, camera, options, {}
+    )
+    inl = np.asarray(info.get("inliers", []), dtype=bool)
+    t_opt = np.asarray(pose.t, dtype=np.float64)
+    norm = float(np.linalg.norm(t_opt))
+    if len(inl) != len(co) or inl.sum() < MIN_FIVE_POINT or not norm > 0.0:
+        raise NoDirection(
+            f"five-point RANSAC found no pose with {MIN_FIVE_POINT} inliers "
+            f"({int(inl.sum())} of {len(co)})"
+        )
+    # PoseLib: x_2 = R x_1 + t with x_1 home, x_2 current: P_current = R P_home + t
+    R_opt = np.asarray(pose.R, dtype=np.float64)
     mask[np.flatnonzero(front)[inl]] = True
     body = BODY_FROM_OPTICAL
-    return body @ R_opt @ body.T, body @ t_opt, mask
+    return body @ R_opt @ body.T, body @ (t_opt / norm), mask

@@ -13,6 +13,7 @@ bearings lives in the pure :mod:`topo_nav.core.epipolar` and is re-exported here
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
@@ -31,11 +32,12 @@ __all__ = [
     "match_features",
     "reject_outliers",
     "relative_pose",
+    "root_sift",
 ]
 
-Detector = Literal["orb", "sift"]
-DESCRIPTOR_SIZE = {"orb": 32, "sift": 128}
-DESCRIPTOR_DTYPE = {"orb": np.uint8, "sift": np.float32}
+Detector = Literal["orb", "sift", "rootsift"]
+DESCRIPTOR_SIZE = {"orb": 32, "sift": 128, "rootsift": 128}
+DESCRIPTOR_DTYPE = {"orb": np.uint8, "sift": np.float32, "rootsift": np.float32}
 
 
 @dataclass(frozen=True)
@@ -44,8 +46,11 @@ class FeatureConfig:
 
     Attributes
     ----------
-    detector : {"orb", "sift"}
-        ORB (binary, Hamming distance) or SIFT (float, L2 distance).
+    detector : {"orb", "sift", "rootsift"}
+        ORB (binary, Hamming distance), SIFT (float, L2 distance) or RootSIFT: SIFT
+        keypoints with L1-normalised, square-rooted descriptors, so that L2 matching
+        compares them by the Hellinger kernel (Arandjelovic & Zisserman, "Three things
+        everyone should know to improve object retrieval", CVPR 2012).
     max_features : int
         Strongest keypoints kept per image.
     ratio : float
@@ -69,7 +74,7 @@ class FeatureConfig:
 
     def __post_init__(self) -> None:
         if self.detector not in DESCRIPTOR_SIZE:
-            raise ValueError(f"detector must be 'orb' or 'sift', got {self.detector!r}")
+            raise ValueError(f"detector must be 'orb', 'sift' or 'rootsift', got {self.detector!r}")
         if int(self.max_features) != self.max_features or self.max_features < 1:
             raise ValueError(f"max_features must be a positive integer, got {self.max_features!r}")
         if not 0.0 < self.ratio <= 1.0:
@@ -101,7 +106,7 @@ class Features:
     keypoints_px : ndarray, shape (N, 2), float64
         Pixel coordinates, x right and y down, pixel centres at i + 0.5.
     descriptors : ndarray, shape (N, D)
-        uint8 (D = 32) for ORB, float32 (D = 128) for SIFT.
+        uint8 (D = 32) for ORB, float32 (D = 128) for SIFT and RootSIFT.
     detector : str
         The detector that made them.
     """
@@ -112,7 +117,7 @@ class Features:
 
     def __post_init__(self) -> None:
         if self.detector not in DESCRIPTOR_SIZE:
-            raise ValueError(f"detector must be 'orb' or 'sift', got {self.detector!r}")
+            raise ValueError(f"detector must be 'orb', 'sift' or 'rootsift', got {self.detector!r}")
         n = self.keypoints_px.shape[0]
         if self.keypoints_px.shape != (n, 2):
             raise ValueError(f"keypoints_px must have shape (N, 2), got {self.keypoints_px.shape}")
@@ -185,6 +190,8 @@ def extract_features(
     dtype = DESCRIPTOR_DTYPE[config.detector]
     if not kps or desc is None:
         return Features(np.zeros((0, 2)), np.zeros((0, d), dtype=dtype), config.detector)
+    if config.detector == "rootsift":
+        desc = root_sift(desc)
     # OpenCV puts keypoint centres at integer + 0 for pixel centres; ours are at i + 0.5.
     px = np.array([k.pt for k in kps], dtype=np.float64) + 0.5
     response = np.array([k.response for k in kps])
@@ -197,22 +204,59 @@ def extract_features(
     return Features(px[order], np.ascontiguousarray(desc[order], dtype=dtype), config.detector)
 
 
+def root_sift(descriptors: NDArray[np.generic]) -> NDArray[np.float32]:
+    """RootSIFT ``(N, 128)`` float32 of SIFT descriptors: each row L1-normalised, then
+    square-rooted (unit L2 rows)."""
+    d = np.abs(np.asarray(descriptors, dtype=np.float32))
+    d /= np.maximum(d.sum(axis=1, keepdims=True), 1e-12)
+    return np.sqrt(d)
+
+
 def descriptor_distances(a: NDArray[np.generic], b: NDArray[np.generic]) -> NDArray[np.generic]:
     """All distances ``(N, M)`` between descriptor rows.
 
     Hamming distances as uint16 for uint8 (binary) descriptors, L2 distances as
     float32 for float descriptors.
     """
+    if a.shape[0] == 0 or b.shape[0] == 0:
+        kind = np.uint16 if a.dtype == np.uint8 else np.float32
+        return np.zeros((a.shape[0], b.shape[0]), dtype=kind)
+    return np.concatenate([d for _, d in _distance_blocks(a, b)], axis=0)
+
+
+_BLOCK_CELLS = 1 << 18  # distances per block of rows: a block stays in the L2 cache
+
+
+def _distance_blocks(
+    a: NDArray[np.generic], b: NDArray[np.generic]
+) -> Iterator[tuple[int, NDArray[np.generic]]]:
+    """``(first row, distances (R, M))`` for consecutive blocks of rows of ``a``.
+
+    Working through blocks that fit in the cache is what makes the brute-force matcher
+    fast: a whole 4000 x 4000 matrix is walked three times in memory that is slow to
+    reach (:func:`match_features`).
+    """
+    n, m = a.shape[0], b.shape[0]
+    rows = max(1, _BLOCK_CELLS // m)
     if a.dtype == np.uint8:
         if a.shape[1] % 8 == 0:  # 64 bits at a time
             a, b = np.ascontiguousarray(a).view(np.uint64), np.ascontiguousarray(b).view(np.uint64)
-        d = np.zeros((a.shape[0], b.shape[0]), dtype=np.uint16)
-        for k in range(a.shape[1]):  # one column at a time keeps memory at N x M
-            d += np.bitwise_count(a[:, None, k] ^ b[None, :, k])
-        return d
-    a32, b32 = a.astype(np.float32), b.astype(np.float32)
-    sq = (a32 * a32).sum(1)[:, None] + (b32 * b32).sum(1)[None, :] - 2.0 * (a32 @ b32.T)
-    return np.sqrt(np.maximum(sq, 0.0))
+        tmp = np.empty((min(rows, n), m), dtype=a.dtype)
+        for s in range(0, n, rows):
+            e = min(n, s + rows)
+            t = tmp[: e - s]
+            d = np.zeros((e - s, m), dtype=np.uint16)
+            for k in range(a.shape[1]):  # one column at a time keeps memory at R x M
+                np.bitwise_xor(a[s:e, None, k], b[None, :, k], out=t)
+                d += np.bitwise_count(t)
+            yield s, d
+        return
+    a32, b32 = a.astype(np.float32, copy=False), b.astype(np.float32, copy=False)
+    na, nb = (a32 * a32).sum(axis=1), (b32 * b32).sum(axis=1)
+    for s in range(0, n, rows):
+        e = min(n, s + rows)
+        sq = na[s:e, None] + nb[None, :] - 2.0 * (a32[s:e] @ b32.T)
+        yield s, np.sqrt(np.maximum(sq, 0.0, out=sq), out=sq)
 
 
 class Described(Protocol):
@@ -224,8 +268,8 @@ class Described(Protocol):
 
 
 def descriptor_kind(view: Described) -> str:
-    """``"orb"`` (binary, uint8) or ``"sift"`` (float) descriptors: the view's detector,
-    else told by the descriptors' dtype."""
+    """``"orb"``, ``"sift"`` or ``"rootsift"``: the view's detector, else told by the
+    descriptors' dtype (``"orb"`` for uint8, ``"sift"`` for float)."""
     detector = getattr(view, "detector", None)
     if detector is not None:
         return str(detector)
@@ -238,29 +282,46 @@ def match_features(
     """Index pairs ``(M, 2)``: row ``(i, j)`` matches ``a`` keypoint i to ``b`` keypoint j.
 
     ``a`` and ``b`` are :class:`Features` or snapshots. Brute force over all pairs
-    (Hamming for ORB, L2 for SIFT), Lowe's ratio test with ``config.ratio`` (skipped
-    when ``b`` holds a single keypoint, which leaves nothing to compare with, and when
-    ``ratio`` is 1), and, when ``config.mutual``, only pairs that are each other's best
-    match. Empty inputs give an empty ``(0, 2)`` array. Rows are in increasing order
-    of ``i``.
+    (Hamming for ORB, L2 for SIFT and RootSIFT), Lowe's ratio test with ``config.ratio``
+    (skipped when ``b`` holds a single keypoint, which leaves nothing to compare with,
+    and when ``ratio`` is 1), and, when ``config.mutual``, only pairs that are each
+    other's best match (ties go to the lowest index). Empty inputs give an empty
+    ``(0, 2)`` array. Rows are in increasing order of ``i``.
+
+    Exact, in blocks of rows that stay in the cache (``tools/bench_real_pairs.py``,
+    section ``matchers``): it measured faster than OpenCV's brute-force matcher and, for
+    SIFT, than FLANN's approximate KD-trees, which also lose matches.
     """
     ka, kb = descriptor_kind(a), descriptor_kind(b)
-    if ka != kb:
+    if (ka == "orb") != (kb == "orb"):
         raise ValueError(f"cannot match {ka} features against {kb} features")
     na, nb = a.descriptors.shape[0], b.descriptors.shape[0]
     if na == 0 or nb == 0:
         return np.zeros((0, 2), dtype=np.intp)
-    d = descriptor_distances(a.descriptors, b.descriptors)
-    rows = np.arange(na)
-    best = np.argmin(d, axis=1)
+    best = np.empty(na, dtype=np.intp)
+    d1, d2 = np.empty(na), np.full(na, np.inf)
+    col_min: NDArray[np.generic] | None = None
+    col_arg = np.zeros(nb, dtype=np.intp)
+    for s, d in _distance_blocks(a.descriptors, b.descriptors):
+        r = np.arange(d.shape[0])
+        j = np.argmin(d, axis=1)
+        v = d[r, j]
+        best[s : s + len(r)], d1[s : s + len(r)] = j, v
+        if nb >= 2:
+            d[r, j] = np.inf if d.dtype.kind == "f" else np.iinfo(d.dtype).max
+            d2[s : s + len(r)] = d.min(axis=1)
+            d[r, j] = v
+        if config.mutual:  # the best row of every column so far; earlier rows win ties
+            bm, ba = d.min(axis=0), np.argmin(d, axis=0) + s
+            if col_min is None:
+                col_min, col_arg = bm, ba
+            else:
+                better = bm < col_min
+                col_min, col_arg = np.where(better, bm, col_min), np.where(better, ba, col_arg)
     keep = np.ones(na, dtype=bool)
     if nb >= 2 and config.ratio < 1.0:
-        d1 = d[rows, best]
-        d[rows, best] = np.inf if d.dtype.kind == "f" else np.iinfo(d.dtype).max
-        d2 = d.min(axis=1)
-        d[rows, best] = d1
-        keep = d1 < config.ratio * d2.astype(np.float64)
+        keep = d1 < config.ratio * d2
     if config.mutual:
-        keep &= np.argmin(d, axis=0)[best] == rows
+        keep &= col_arg[best] == np.arange(na)
     i = np.flatnonzero(keep)
     return np.stack([i, best[i]], axis=1).astype(np.intp)
