@@ -47,7 +47,8 @@ def test_real_pair_default_method_points_home(capsys, tum_pair) -> None:
     cur, home, truth = tum_pair
     code, out = run_json(capsys, cur, home, "--camera", str(TUM / "camera.yaml"))
     assert code == 0
-    assert set(out) == {"vector", "at_home", "matches", "inliers", "method"}
+    assert set(out) == {"vector", "at_home", "matches", "inliers", "method", "confidence"}
+    assert out["confidence"]["inliers"] == out["inliers"] and out["confidence"]["spread_deg"] < 5
     assert out["at_home"] is False
     assert out["method"] == "five-point"  # auto: the best measured for a pinhole camera
     assert np.linalg.norm(out["vector"]) == pytest.approx(1.0)
@@ -89,7 +90,10 @@ def test_rendered_panoramas_body_frame(capsys, panoramas) -> None:
     code, out = run_json(capsys, cur, home, "--camera", "equirect", "--method", "epipolar")
     assert code == 0 and angle_deg(out["vector"], truth) < 10.0
     code, out = run_json(capsys, cur, home, "--camera", "equirect")
-    assert code == 0 and out["method"] == "epipolar"  # what measured best for panoramas
+    assert code == 0 and out["method"] == "planar-2pt"  # what measured best for panoramas
+    assert angle_deg(out["vector"], truth) < 5.0
+    code, out = run_json(capsys, cur, home, "--camera", "equirect", "--free-motion")
+    assert code == 0 and out["method"] == "epipolar"  # off the ground plane
     code, out = run_json(capsys, cur, home, "--camera", "equirect", "--method", "bisector")
     assert code == 0 and out["method"] == "bisector"
     assert angle_deg(out["vector"], truth) < 60.0  # the law's vector, not a direction fit
@@ -99,7 +103,8 @@ def test_text_output(capsys, panoramas) -> None:
     cur, home, _ = panoramas
     assert main(["homing-vector", cur, home, "--camera", "equirect"]) == 0
     out = capsys.readouterr().out
-    assert "home direction" in out and "body (x forward" in out and "method epipolar" in out
+    assert "home direction" in out and "body (x forward" in out and "method planar-2pt" in out
+    assert "direction std" in out
 
 
 @needs_tum

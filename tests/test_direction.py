@@ -281,3 +281,39 @@ def test_same_and_noisy_panorama_are_at_home() -> None:
     vm = match_snapshots(step, a, np.random.default_rng(0), cfg)
     d = estimate_home_direction(vm, "epipolar", np.random.default_rng(0))
     assert not d.at_home and d.parallax_deg > 0.2
+
+
+def test_confidence_and_gates() -> None:
+    """Every answer carries its confidence; a gate refuses on each of its three figures."""
+    from topo_nav.vision.direction import GATES, Confidence, ConfidenceGate, gate_for
+
+    rng = np.random.default_rng(8)
+    c, h, truth, _ = scene(rng, n=150)
+    for method in ("epipolar", "epipolar-refined", "five-point"):
+        d = estimate_home_direction(view_match(c, h), method, np.random.default_rng(0))
+        k = d.confidence
+        assert k.inliers == d.inliers > 100 and 0.7 < k.inlier_ratio <= 1.0
+        assert 0.0 < k.spread_deg < 2.0  # 0.05 degrees of noise on 150 features
+        assert angle_deg(d.vector, truth) < 4.0
+    d = estimate_home_direction(view_match(c, h), "bisector-all", np.random.default_rng(0))
+    assert np.isnan(d.confidence.spread_deg)  # the law has no such figure: the gate lets it by
+    gate = ConfidenceGate(min_inliers=15, min_inlier_ratio=0.5, max_spread_deg=2.0)
+    assert gate.refusal(Confidence(100, 0.9, 1.0)) is None
+    assert gate.refusal(Confidence(100, 0.9, float("nan"))) is None
+    assert "fewer than 15" in gate.refusal(Confidence(14, 0.9, 1.0))
+    assert "inlier ratio 0.40 below 0.5" in gate.refusal(Confidence(100, 0.4, 1.0))
+    assert "standard deviation 2.5 deg above 2" in gate.refusal(Confidence(100, 0.9, 2.5))
+    assert gate.refusal(Confidence(100, 0.9, float("inf"))) is not None
+    # A strict gate turns the same answer into no direction, with its confidence.
+    strict = ConfidenceGate(max_spread_deg=1e-4)
+    with pytest.raises(NoDirection, match="not confident enough: direction standard") as e:
+        estimate_home_direction(
+            view_match(c, h), "five-point", np.random.default_rng(0), gate=strict
+        )
+    assert e.value.confidence is not None and e.value.confidence.inliers > 100
+    pinhole = Pinhole(64, 48, [[50, 0, 32], [0, 50, 24], [0, 0, 1]])
+    assert gate_for(pinhole) is GATES["pinhole"]
+    assert gate_for(Equirectangular(64, 32)) is GATES["equirectangular"]
+    assert gate_for(fisheye150(64, 48)) is GATES["fisheye"]
+    with pytest.raises(ValueError, match=r"min_inlier_ratio must lie in \[0, 1\]"):
+        ConfidenceGate(min_inlier_ratio=2.0)

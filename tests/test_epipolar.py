@@ -180,3 +180,27 @@ def test_bad_input_messages() -> None:
         estimate_essential(b[:5], b[:5])
     with pytest.raises(ValueError, match=r"mask must have shape \(10,\)"):
         relative_pose(b, b, np.ones(3, dtype=bool))
+
+
+@pytest.mark.parametrize("planar", [False, True])
+def test_direction_std_matches_the_scatter_of_refitted_directions(planar: bool) -> None:
+    """The first-order standard deviation of ``t`` against the spread of the directions
+    refitted on 40 noisy copies of one scene (0.2 degrees of bearing noise)."""
+    from topo_nav.core.epipolar import direction_std_deg
+
+    rng = np.random.default_rng(3)
+    c0, h0, R, _, t = two_views(rng, 120, planar=planar)
+    errors, predicted = [], []
+    for _ in range(40):
+        c = unit(c0 + rng.normal(0, np.deg2rad(0.2), c0.shape))
+        h = unit(h0 + rng.normal(0, np.deg2rad(0.2), h0.shape))
+        R1, t1 = relative_pose(c, h, planar=planar)
+        errors.append(angle_deg(t1, t))
+        predicted.append(direction_std_deg(R1, t1, c, h, planar=planar))
+    rms = float(np.sqrt(np.mean(np.square(errors))))
+    # The linear refit is not the least-squares optimum the figure is the spread of, so
+    # it scatters somewhat more (1.5-1.7x here); the same order of magnitude is the point.
+    ratio = rms / np.median(predicted)
+    assert 0.8 < ratio < 2.2
+    # Five rows in general motion leave the direction undetermined.
+    assert direction_std_deg(R, t, c0[:5], h0[:5]) == np.inf

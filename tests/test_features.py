@@ -233,3 +233,21 @@ def test_bad_input_messages(image: np.ndarray) -> None:
         match_features(orb, sift)
     with pytest.raises(ValueError, match=r"orb descriptors must have shape \(3, 32\)"):
         Features(np.zeros((3, 2)), np.zeros((3, 16), np.uint8), "orb")
+
+
+def test_detect_scale_maps_keypoints_back_to_the_full_image() -> None:
+    img = corner_image(3, 640, 480)
+    full = extract_features(img, FeatureConfig(detector="rootsift", max_features=500))
+    half = extract_features(
+        img, FeatureConfig(detector="rootsift", max_features=500, detect_scale=0.5)
+    )
+    assert 200 < len(half) < len(full)
+    m = match_features(half, full)
+    off = np.linalg.norm(half.keypoints_px[m[:, 0]] - full.keypoints_px[m[:, 1]], axis=1)
+    assert len(m) > 150 and np.median(off) < 0.6 and np.mean(off < 1.5) > 0.9
+    wrapped = extract_features(img, FeatureConfig(max_features=300, detect_scale=0.5), wrap=True)
+    assert len(wrapped) == 300 and np.all(
+        (wrapped.keypoints_px >= 0) & (wrapped.keypoints_px < [640, 480])
+    )
+    with pytest.raises(ValueError, match=r"detect_scale must lie in \[0.1, 1\], got 1.5"):
+        FeatureConfig(detect_scale=1.5)

@@ -221,3 +221,57 @@ def test_bad_input_messages(views) -> None:
         estimate_home_direction(vm, "bisector", rng)
     with pytest.raises(ValueError, match="epipolar homing needs at least 8 inliers, got 0"):
         estimate_home_direction(vm, "epipolar", rng)  # general motion: 8
+
+
+def test_defaults_per_camera_and_tiled_snapshots(views) -> None:
+    from topo_nav.vision.camera import Pinhole
+    from topo_nav.vision.matching import vision_config_for
+    from topo_nav.vision.tiles import FISHEYE_FAN, TileConfig
+
+    pinhole = vision_config_for(Pinhole(640, 480, [[550, 0, 320], [0, 550, 240], [0, 0, 1]]))
+    assert pinhole.features.detector == "rootsift" and pinhole.features.max_features == 1997
+    assert pinhole.tiles is None and pinhole.planar
+    pano = vision_config_for(CAMERA, planar=False)
+    assert pano.tiles == TileConfig() and pano.features.detector == "rootsift"
+    assert not pano.planar
+    fish = vision_config_for(fisheye150(640, 480))
+    assert fish.features.detector == "rootsift"
+    assert fish.tiles in (None, FISHEYE_FAN)
+    # Tiled RootSIFT views of the two rendered panoramas still point home.
+    cfg = VisionConfig(
+        features=FeatureConfig(detector="rootsift", max_features=1200),
+        planar=True,
+        tiles=TileConfig(),
+    )
+    imgs = [render(CAMERA, p, y) for p, y in ((CURRENT, CURRENT_YAW), (HOME, HOME_YAW))]
+    current, home = (snapshot_from_image(im, CAMERA, cfg, None) for im in imgs)
+    assert current.descriptors.dtype == np.float32 and len(current) > 300
+    assert np.allclose(np.linalg.norm(current.bearings, axis=1), 1.0)
+    m = match_snapshots(current, home, np.random.default_rng(0), cfg)
+    assert m.inliers > 50
+    d = estimate_home_direction(m, "planar-2pt", np.random.default_rng(0))
+    assert angle_deg(d.vector, true_direction()) < 3.0
+
+
+def test_a_map_keeps_its_own_feature_settings() -> None:
+    """``VisionConfig`` goes into a map as ``dataclasses.asdict``: a new one (tiles,
+    RootSIFT) reads back equal, an old map's dict (ORB, no tiles or detect_scale) reads
+    back as the ORB settings it was built with."""
+    import dataclasses
+
+    from topo_nav.mapping.localise import vision_config_of
+    from topo_nav.mapping.topomap import TopoMap
+    from topo_nav.vision.matching import vision_config_for
+
+    new = vision_config_for(CAMERA)
+    m = TopoMap(camera=CAMERA, features=dataclasses.asdict(new))
+    assert vision_config_of(m) == new
+    old = {
+        "features": {"detector": "orb", "max_features": 1000, "ratio": 0.8, "mutual": True},
+        "threshold_deg": 1.0,
+        "planar": True,
+        "min_inliers": 12,
+    }
+    got = vision_config_of(TopoMap(camera=CAMERA, features=old))
+    assert got == VisionConfig(planar=True) and got.tiles is None
+    assert got.features.detector == "orb" and got.features.detect_scale == 1.0

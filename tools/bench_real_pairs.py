@@ -36,17 +36,25 @@ sys.path.insert(0, str(REPO / "tools"))
 
 from topo_nav.core.epipolar import reject_outliers, relative_pose  # noqa: E402
 from topo_nav.core.planar import estimate_planar  # noqa: E402
-from topo_nav.core.relative_pose import refined_pose  # noqa: E402
+from topo_nav.core.relative_pose import front_pose, refine_pose, refined_pose  # noqa: E402
+from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.io.tum import DEFAULT_MAX_GAP_S, load_tum, true_direction  # noqa: E402
 from topo_nav.vision.camera import BODY_FROM_OPTICAL, Camera, Equirectangular  # noqa: E402
-from topo_nav.vision.direction import five_point_pose  # noqa: E402
-from topo_nav.vision.features import (  # noqa: E402
-    FeatureConfig,
-    Features,
-    match_features,
+from topo_nav.vision.direction import (  # noqa: E402
+    Confidence,
+    NoDirection,
+    best_method_for,
+    estimate_home_direction,
+    gate_for,
 )
-from topo_nav.vision.matching import VisionConfig, snapshot_from_image  # noqa: E402
-from topo_nav.vision.tiles import FISHEYE_FAN, TileConfig, tiled_features  # noqa: E402
+from topo_nav.vision.features import FeatureConfig, Features, match_features  # noqa: E402
+from topo_nav.vision.matching import (  # noqa: E402
+    ViewMatch,
+    VisionConfig,
+    snapshot_from_image,
+    vision_config_for,
+)
+from topo_nav.vision.tiles import FISHEYE_FAN, TileConfig  # noqa: E402
 
 cv2.setNumThreads(1)
 DEFAULT_DATA = next(
@@ -58,9 +66,6 @@ DEFAULT_DATA = next(
     REPO.parent / "shared" / "data" / "tum-fr3-long-office",
 )  # a worktree may sit deeper than the main checkout
 NO_ANSWER_DEG = 90.0
-MIN_INLIERS = 15  # confidence gate: fewer verified matches is no answer
-MAX_STD_DEG = 5.0  # confidence gate of the planar solver: direction standard deviation
-VIRTUAL_FOCAL = 550.0  # px: PoseLib's pinhole stand-in for bearings ahead of the camera
 
 
 # ---------------------------------------------------------------------------- features
@@ -68,22 +73,28 @@ VIRTUAL_FOCAL = 550.0  # px: PoseLib's pinhole stand-in for bearings ahead of th
 
 @dataclass(frozen=True)
 class FeatureSpec:
-    """``detector[:count[/mp]]`` with an optional ``tiles-`` prefix, e.g. ``tiles-orb:6000/mp``.
+    """``detector[:count[/mp]][@scale]`` with an optional ``tiles-`` prefix, e.g.
+    ``tiles-orb:6000/mp`` or ``rootsift:2000@0.75``, or ``default``: the camera's
+    :func:`~topo_nav.vision.matching.vision_config_for`.
 
-    ``rootsift`` is SIFT with L1-normalised square-rooted descriptors (Hellinger
-    distance under L2 matching). A count with ``/mp`` is per megapixel of the source.
+    A count with ``/mp`` is per megapixel of the source; ``@scale`` is
+    ``FeatureConfig.detect_scale``.
     """
 
     text: str
 
+    @property
+    def scale(self) -> float:
+        return float(self.text.partition("@")[2] or 1.0)
+
     def parse(self) -> tuple[str, bool, float, bool]:
-        s = self.text
+        s = self.text.partition("@")[0]
         tiles = s.startswith("tiles-")
         s = s.removeprefix("tiles-")
         det, _, count = s.partition(":")
         per_mp = count.endswith("/mp")
         n = float(count.removesuffix("/mp") or 1000)
-        if det not in ("orb", "sift", "rootsift"):
+        if det not in ("orb", "sift", "rootsift", "default"):
             raise SystemExit(f"unknown detector in feature spec {self.text!r}")
         return det, tiles, n, per_mp
 
@@ -91,28 +102,26 @@ class FeatureSpec:
         _, _, n, per_mp = self.parse()
         return max(50, round(n * camera.width * camera.height / 1e6)) if per_mp else int(n)
 
-    def config(self, camera: Camera) -> FeatureConfig:
-        det = self.parse()[0]
-        return FeatureConfig(
-            detector="orb" if det == "orb" else "sift", max_features=self.count(camera)
+    def vision(self, camera: Camera) -> VisionConfig:
+        det, tiled, _, _ = self.parse()
+        if det == "default":
+            return vision_config_for(camera)
+        tiles = None
+        if tiled:
+            tiles = TileConfig() if isinstance(camera, Equirectangular) else FISHEYE_FAN
+        features = FeatureConfig(
+            detector=det,  # type: ignore[arg-type]
+            max_features=self.count(camera),
+            detect_scale=self.scale,
         )
+        return VisionConfig(features=features, tiles=tiles)
 
     def extract(
-        self, image: NDArray[np.uint8], camera: Camera, tiles: TileConfig | None = None
+        self, image: NDArray[np.uint8], camera: Camera
     ) -> tuple[Features, NDArray[np.float64]]:
-        det, tiled, _, _ = self.parse()
-        cfg = self.config(camera)
-        if tiled:
-            if tiles is None:
-                tiles = TileConfig() if isinstance(camera, Equirectangular) else FISHEYE_FAN
-            f, b = tiled_features(image, camera, cfg, tiles)
-        else:
-            snap = snapshot_from_image(image, camera, VisionConfig(features=cfg), None)
-            f, b = Features(snap.keypoints_px, snap.descriptors, cfg.detector), snap.bearings
-        if det == "rootsift" and len(f):
-            d = f.descriptors / np.maximum(np.abs(f.descriptors).sum(1, keepdims=True), 1e-12)
-            f = Features(f.keypoints_px, np.sqrt(d).astype(np.float32), "sift")
-        return f, b
+        cfg = self.vision(camera)
+        snap = snapshot_from_image(image, camera, cfg, None)
+        return Features(snap.keypoints_px, snap.descriptors, cfg.features.detector), snap.bearings
 
 
 # ----------------------------------------------------------------------------- solvers
@@ -128,44 +137,47 @@ class Answer:
     std_deg: float = float("nan")
 
 
-def _front(c: NDArray[np.float64], h: NDArray[np.float64], cos_min: float = 0.17):
-    keep = (c[:, 0] > cos_min) & (h[:, 0] > cos_min)
-    return keep
-
-
-def solve_five_point(c, h, rng) -> Answer:
-    """OpenCV five-point RANSAC on the bearings ahead, refined (``vision.direction``)."""
-    try:
-        _, t, m = five_point_pose(c, h, rng)
-    except ValueError:
-        return Answer(None)
-    return Answer(t, int(m.sum()), float(m.mean()))
-
-
-def solve_poselib(c, h, rng) -> Answer:
-    """PoseLib's LO-RANSAC five-point with bundle refinement on the bearings ahead."""
-    import poselib
-
-    keep = _front(c, h)
+def solve_opencv(c, h, rng) -> Answer:
+    """OpenCV's five-point RANSAC on the bearings ahead with the project's refinement: the
+    library's five-point before PoseLib, kept here as the baseline."""
+    keep = (c[:, 0] > 0.17) & (h[:, 0] > 0.17)
     if keep.sum() < 6:
         return Answer(None)
-    co, ho = c[keep] @ BODY_FROM_OPTICAL, h[keep] @ BODY_FROM_OPTICAL  # optical frame
-    cam = poselib.Camera("SIMPLE_PINHOLE", [VIRTUAL_FOCAL, 0.0, 0.0], 2000, 2000)
-    xc = VIRTUAL_FOCAL * co[:, :2] / co[:, 2:]
-    xh = VIRTUAL_FOCAL * ho[:, :2] / ho[:, 2:]
-    opt = {
-        "max_epipolar_error": 1.0,
-        "min_iterations": 50,  # PoseLib's default of 1000 costs 50 ms for nothing here
-        "seed": int(rng.integers(0, 2**31 - 1)),
-    }
-    pose, info = poselib.estimate_relative_pose(xh, xc, cam, cam, opt, {})
-    # PoseLib: x_2 = R x_1 + t with x_1 = home, x_2 = current: our convention exactly
-    t = np.asarray(pose.t, dtype=np.float64)
-    n = float(np.linalg.norm(t))
-    m = np.asarray(info.get("inliers", []), dtype=bool)
-    if n == 0 or m.sum() < 6:
+    co, ho = c[keep] @ BODY_FROM_OPTICAL, h[keep] @ BODY_FROM_OPTICAL
+    a = np.ascontiguousarray(co[:, :2] / co[:, 2:])
+    b = np.ascontiguousarray(ho[:, :2] / ho[:, 2:])
+    cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
+    try:
+        E, m = cv2.findEssentialMat(
+            a, b, np.eye(3), method=cv2.RANSAC, prob=0.999, threshold=np.tan(np.deg2rad(0.1))
+        )
+        if E is None or E.shape[0] < 3 or m is None or int(m.sum()) < 6:
+            return Answer(None)
+        _, Rc, tc, _ = cv2.recoverPose(E[:3], a, b, np.eye(3), mask=m.copy())
+    except cv2.error:
         return Answer(None)
-    return Answer(BODY_FROM_OPTICAL @ (t / n), int(m.sum()), float(m.sum() / len(c)))
+    inl = m.ravel() > 0
+    R, t, _ = refine_pose(Rc.T, -(Rc.T @ tc).ravel(), co[inl], ho[inl])
+    R, t = front_pose(R, t, co[inl], ho[inl])
+    return Answer(BODY_FROM_OPTICAL @ t, int(inl.sum()), float(inl.sum() / len(c)))
+
+
+def solve_library(method: str) -> Callable[..., Answer]:
+    """The library's estimator ``method`` on every match, ungated (the gate is applied after)."""
+
+    def solve(c, h, rng) -> Answer:
+        n = len(c)
+        snap = (Snapshot(np.zeros((n, 2)), b, np.zeros((n, 32), np.uint8)) for b in (c, h))
+        ids = np.arange(n)
+        vm = ViewMatch(*snap, np.stack([ids, ids], axis=1), np.ones(n, bool))
+        try:
+            d = estimate_home_direction(vm, method, rng, gate=None)
+        except NoDirection:
+            return Answer(None)
+        k = d.confidence
+        return Answer(d.vector, k.inliers, k.inlier_ratio, k.spread_deg)
+
+    return solve
 
 
 def solve_general(c, h, rng, refine: bool = False) -> Answer:
@@ -194,20 +206,20 @@ def solve_planar2(c, h, rng) -> Answer:
 
 
 SOLVERS: dict[str, Callable[..., Answer]] = {
-    "five-point": solve_five_point,
-    "poselib-5pt": solve_poselib,
+    "opencv-5pt": solve_opencv,
+    "five-point": solve_library("five-point"),
     "general-8pt": solve_general,
     "general-refined": lambda c, h, rng: solve_general(c, h, rng, refine=True),
     "planar-3pt": solve_planar3,
-    "planar-2pt": solve_planar2,
+    "planar-2pt": solve_library("planar-2pt"),
 }
 
 
-def gated(a: Answer) -> bool:
-    """The confidence gate: enough inliers and, where known, a well-conditioned direction."""
-    if a.t is None or a.inliers < MIN_INLIERS:
+def gated(a: Answer, camera: Camera) -> bool:
+    """The camera's confidence gate (:func:`topo_nav.vision.direction.gate_for`)."""
+    if a.t is None:
         return False
-    return not (np.isfinite(a.std_deg) and a.std_deg > MAX_STD_DEG)
+    return gate_for(camera).refusal(Confidence(a.inliers, a.ratio, a.std_deg)) is None
 
 
 # ------------------------------------------------------------------------------ scoring
@@ -268,69 +280,135 @@ def run_pairs(
     truth: Callable[[int, int], NDArray[np.float64]],
     to_truth_frame: NDArray[np.float64],
     seed: int,
+    camera: Camera,
 ) -> list[tuple[str, str, Tally]]:
-    """Match and solve every pair for every (features, solver) combination."""
+    """Match and solve every pair for every (features, solver) combination.
+
+    The solver ``default`` is the camera's :func:`~topo_nav.vision.direction.best_method_for`.
+    """
     rows = []
     for feat, solver in combos:
         tally = Tally.new()
-        cfg = FeatureConfig(detector=views[feat][0][0].detector)
+        cfg = FeatureSpec(feat).vision(camera).features
+        solve = SOLVERS[best_method_for(camera) if solver == "default" else solver]
         for i, j in pairs:
             (fi, bi), (fj, bj) = views[feat][i], views[feat][j]
             rng = np.random.default_rng([seed, i, j])
             s = time.perf_counter()
             m = match_features(fi, fj, cfg)
-            a = SOLVERS[solver](bi[m[:, 0]], bj[m[:, 1]], rng) if len(m) >= 8 else Answer(None)
+            a = solve(bi[m[:, 0]], bj[m[:, 1]], rng) if len(m) >= 8 else Answer(None)
             dt = time.perf_counter() - s
             err = None if a.t is None else angle_deg(a.t @ to_truth_frame, truth(i, j))
-            tally.add(err, gated(a), dt, a, len(m))
+            tally.add(err, gated(a, camera), dt, a, len(m))
         rows.append((feat, solver, tally))
     return rows
+
+
+def gate_sweep(tally: Tally, answers: list[Answer]) -> list[str]:
+    """Coverage and errors of the answered pairs under a few gates (the gate's choice)."""
+    out = [
+        "| min inliers | max spread (deg) | coverage | AAE answered | median answered | "
+        "worst answered | AAE (no answer = 90) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    raw = np.array(tally.raw)
+    for n_min, spread in ((0, np.inf), (10, np.inf), (15, np.inf), (15, 5.0), (15, 2.0),
+                          (30, 5.0), (15, 1.0)):  # fmt: skip
+        ok = np.array(
+            [
+                a.t is not None
+                and a.inliers >= n_min
+                and not (a.std_deg > spread or a.std_deg == np.inf)
+                for a in answers
+            ]
+        )
+        g = np.where(ok, raw, NO_ANSWER_DEG)
+        ans = raw[ok]
+        out.append(
+            f"| {n_min} | {spread:g} | {100 * ok.mean():.0f}% | "
+            f"{ans.mean() if len(ans) else float('nan'):.2f} | "
+            f"{np.median(ans) if len(ans) else float('nan'):.2f} | "
+            f"{ans.max() if len(ans) else float('nan'):.1f} | {g.mean():.2f} |"
+        )
+    return out
 
 
 # --------------------------------------------------------------------------------- sets
 
 
 TUM_COMBOS = [
+    ("orb:1000", "opencv-5pt"),  # the defaults before this benchmark: the baseline
     ("orb:1000", "five-point"),
-    ("orb:1000", "poselib-5pt"),
-    ("orb:6500/mp", "five-point"),
-    ("sift:1000", "five-point"),
-    ("sift:2000", "five-point"),
+    ("orb:2000", "five-point"),
+    ("sift:6500/mp", "opencv-5pt"),
     ("sift:6500/mp", "five-point"),
-    ("sift:13000/mp", "five-point"),
+    ("rootsift:6500/mp", "opencv-5pt"),
     ("rootsift:6500/mp", "five-point"),
-    ("rootsift:6500/mp", "poselib-5pt"),
-    ("rootsift:6500/mp", "general-8pt"),
+    ("rootsift:6500/mp@0.75", "five-point"),
+    ("rootsift:6500/mp@0.5", "five-point"),
     ("rootsift:6500/mp", "general-refined"),
-    ("rootsift:6500/mp", "planar-3pt"),
     ("rootsift:6500/mp", "planar-2pt"),
+    ("default", "default"),
 ]
 
 PANO_COMBOS = [
-    ("orb:1000", "general-8pt"),
-    ("orb:1000", "planar-3pt"),
+    ("orb:1000", "general-8pt"),  # the defaults before: ORB 1000, essential matrix
     ("orb:1000", "planar-2pt"),
-    ("orb:4000", "planar-2pt"),
-    ("tiles-orb:4000", "planar-3pt"),
-    ("tiles-orb:4000", "planar-2pt"),
-    ("tiles-orb:4000", "general-8pt"),
-    ("tiles-orb:4000", "five-point"),
-    ("tiles-orb:4000", "poselib-5pt"),
+    ("orb:2000", "planar-2pt"),
     ("tiles-orb:2000", "planar-2pt"),
-    ("tiles-sift:4000", "planar-2pt"),
-    ("tiles-rootsift:4000", "planar-2pt"),
+    ("tiles-orb:4000", "planar-2pt"),
+    ("rootsift:2000", "planar-2pt"),
     ("tiles-rootsift:2000", "planar-2pt"),
+    ("tiles-rootsift:2000@0.75", "planar-2pt"),
+    ("tiles-rootsift:2000@0.5", "planar-2pt"),
+    ("tiles-rootsift:2000", "general-8pt"),
+    ("default", "default"),
 ]
 
 FISHEYE_COMBOS = [
-    ("orb:1000", "five-point"),
+    ("orb:1000", "opencv-5pt"),  # the defaults before
     ("orb:1000", "planar-2pt"),
     ("rootsift:6500/mp", "five-point"),
-    ("rootsift:6500/mp", "poselib-5pt"),
     ("rootsift:6500/mp", "planar-2pt"),
+    ("rootsift:6500/mp@0.75", "planar-2pt"),
     ("tiles-orb:2000", "planar-2pt"),
     ("tiles-rootsift:2000", "planar-2pt"),
+    ("default", "default"),
 ]
+
+
+def _extract_all(combos, images, cam) -> tuple[dict, dict]:
+    views, extract_ms = {}, {}
+    for feat, _ in combos:
+        if feat not in views:
+            spec = FeatureSpec(feat)
+            s = time.process_time()
+            views[feat] = [spec.extract(img, cam) for img in images]
+            extract_ms[feat] = 1000 * (time.process_time() - s) / len(images)
+    return views, extract_ms
+
+
+def _answers(views, feat, solver, pairs, seed, camera) -> list[Answer]:
+    cfg = FeatureSpec(feat).vision(camera).features
+    solve = SOLVERS[best_method_for(camera) if solver == "default" else solver]
+    out = []
+    for i, j in pairs:
+        (fi, bi), (fj, bj) = views[feat][i], views[feat][j]
+        m = match_features(fi, fj, cfg)
+        rng = np.random.default_rng([seed, i, j])
+        out.append(solve(bi[m[:, 0]], bj[m[:, 1]], rng) if len(m) >= 8 else Answer(None))
+    return out
+
+
+def defaults_line(camera: Camera) -> str:
+    cfg = vision_config_for(camera)
+    g = gate_for(camera)
+    tiles = "" if cfg.tiles is None else f" on {cfg.tiles.count} tiles"
+    return (
+        f"`default` = `vision_config_for`: {cfg.features.detector} {cfg.features.max_features}"
+        f"{tiles}, `best_method_for`: `{best_method_for(camera)}`, gate `gate_for`: at least "
+        f"{g.min_inliers} inliers, direction standard deviation at most {g.max_spread_deg:g} deg."
+    )
 
 
 def tum_section(args: argparse.Namespace) -> str:
@@ -353,21 +431,14 @@ def tum_section(args: argparse.Namespace) -> str:
     ]
     if not pairs:
         raise SystemExit("no frame pairs closer than --max-distance")
-    views, extract_ms = {}, {}
-    for feat, _ in TUM_COMBOS:
-        if feat not in views:
-            spec = FeatureSpec(feat)
-            s = time.perf_counter()
-            views[feat] = [spec.extract(img, cam) for img in images]
-            extract_ms[feat] = 1000 * (time.perf_counter() - s) / len(images)
-    rows = run_pairs(
-        views,
-        TUM_COMBOS,
-        pairs,
-        lambda i, j: true_direction(frames[i], frames[j]),
-        cam.body_from_camera,
-        args.seed,
-    )
+    views, extract_ms = _extract_all(TUM_COMBOS, images, cam)
+
+    def truth(i: int, j: int) -> NDArray[np.float64]:
+        return true_direction(frames[i], frames[j])
+
+    rows = run_pairs(views, TUM_COMBOS, pairs, truth, cam.body_from_camera, args.seed, cam)
+    default = next(t for f, s, t in rows if (f, s) == ("default", "default"))
+    sweep = gate_sweep(default, _answers(views, "default", "default", pairs, args.seed, cam))
     near = np.array([dist[i, j] for i, j in pairs])
     extraction = ", ".join(f"`{k}` {v:.0f} ms" for k, v in extract_ms.items())
     return "\n".join(
@@ -379,23 +450,26 @@ def tum_section(args: argparse.Namespace) -> str:
             f"{len(pairs)} pairs, baselines {near.min():.2f}-{near.max():.2f} m (median "
             f"{np.median(near):.2f} m). Error: the angle between the estimated direction and "
             "`R_i^T (C_j - C_i)` in camera i's optical frame; no answer = "
-            f"{NO_ANSWER_DEG:g} deg. Gate: at least {MIN_INLIERS} inliers and, for "
-            f"`planar-2pt`, a direction standard deviation under {MAX_STD_DEG:g} deg; "
-            "`coverage` is the share answered after it. Feature counts `N/mp` are per "
-            "megapixel (0.31 MP here); extraction per frame: "
-            f"{extraction}. One core.",
+            f"{NO_ANSWER_DEG:g} deg. `coverage` is the share answered after the camera's "
+            "confidence gate, `AAE gated` counts the refused as no answer. "
+            f"{defaults_line(cam)} Feature counts `N/mp` are per megapixel (0.31 MP here); "
+            f"extraction per frame (CPU time): {extraction}. One core.",
             "",
             *table(rows),
             "",
-            "Solvers: `five-point` is OpenCV's five-point RANSAC plus the project's robust "
-            "refinement (`vision.direction.five_point_pose`); `poselib-5pt` is PoseLib's "
-            "LO-RANSAC five-point with its bundle refinement (a pinhole of focal "
-            f"{VIRTUAL_FOCAL:g} px stands in for the bearings ahead; threshold 1 px); "
-            "`general-8pt` / `general-refined` are the project's eight-point RANSAC on bearings "
-            "and that pose refined (`core.epipolar`, `vision.direction.refined_pose`); "
-            "`planar-3pt` the project's linear planar RANSAC, `planar-2pt` the upright "
-            "2-point LO-MSAC (`core.planar`). A hand-held camera is not a ground robot: the "
-            "planar models are here to show what they cost when the motion leaves the plane.",
+            "Solvers: `five-point` is the library's (`vision.direction.five_point_pose`: "
+            "PoseLib's LO-RANSAC five-point with its bundle refinement, on a virtual pinhole of "
+            "550 px, threshold 0.1 deg); `opencv-5pt` is OpenCV's five-point RANSAC plus the "
+            "project's robust refinement, the library's before; `general-refined` the "
+            "project's eight-point RANSAC on bearings, refined (`core.relative_pose`); "
+            "`planar-2pt` the upright 2-point LO-MSAC (`core.planar`). A hand-held camera is "
+            "not a ground robot: the planar model is here to show what it costs when the "
+            "motion leaves the plane.",
+            "",
+            "The gate on the `default` row: what each threshold keeps (spread = the "
+            "direction's first-order standard deviation, `Confidence.spread_deg`).",
+            "",
+            *sweep,
             "",
             'Source: Sturm et al., "A Benchmark for the Evaluation of RGB-D SLAM Systems", '
             "IROS 2012 (CC BY 4.0).",
@@ -455,12 +529,23 @@ def rendered_section(args: argparse.Namespace) -> str:
             return v / np.linalg.norm(v)
 
         images = render_views(world, poses, cam, args.seed)
-        views = {}
-        for feat, _ in combos:
-            if feat not in views:
-                views[feat] = [FeatureSpec(feat).extract(img, cam) for img in images]
-        rows = run_pairs(views, combos, pairs, truth, np.eye(3), args.seed)
-        blocks += [f"### {name}", "", *table(rows), ""]
+        views, extract_ms = _extract_all(combos, images, cam)
+        rows = run_pairs(views, combos, pairs, truth, np.eye(3), args.seed, cam)
+        default = next(t for f, s, t in rows if (f, s) == ("default", "default"))
+        answers = _answers(views, "default", "default", pairs, args.seed, cam)
+        extraction = ", ".join(f"`{k}` {v:.0f} ms" for k, v in extract_ms.items())
+        blocks += [
+            f"### {name}",
+            "",
+            f"{defaults_line(cam)} Extraction per image (CPU time): {extraction}.",
+            "",
+            *table(rows),
+            "",
+            "The gate on the `default` row:",
+            "",
+            *gate_sweep(default, answers),
+            "",
+        ]
     return "\n".join(
         [
             "## Homing direction from two rendered views (`apartment`, ground robot)",
@@ -470,8 +555,9 @@ def rendered_section(args: argparse.Namespace) -> str:
             "the panorama and within 45 deg of each other for the fisheye, so that its views "
             "overlap; "
             "the current view with exposure 0.9, both with pixel noise of 2 grey levels; "
-            "error against the true direction in the current body frame. Same columns and "
-            "gate as the real pairs. `tiles-` features are detected on perspective tiles "
+            "error against the true direction in the current body frame. Same columns as the "
+            "real pairs, each camera's own gate. `tiles-` features are detected on perspective "
+            "tiles "
             "(`vision.tiles`: four 120-degree faces around a panorama, three 80-degree faces "
             "50 deg apart across the fisheye), the count shared among them.",
             "",
@@ -491,43 +577,41 @@ def speed_section(args: argparse.Namespace) -> str:
     tum_imgs = [cv2.imread(str(f.image_path), cv2.IMREAD_COLOR) for f in seq.frames[:2]]
     world, poses = rendered_pairs(1, args.seed + 7)
     cases = []
-    for size in ((2048, 1024), (1024, 512)):
+    for size, combos in (
+        ((1024, 512), PANO_SPEED),
+        ((2048, 1024), [("tiles-orb:2000", "planar-2pt"), ("default", "default")]),
+    ):
         cam = Equirectangular(*size)
         imgs = render_views(world, poses, cam, args.seed)
-        for feat, solver in (
-            ("orb:1000", "planar-2pt"),
-            ("tiles-orb:4000", "planar-2pt"),
-            ("tiles-orb:2000", "planar-2pt"),
-            ("tiles-rootsift:2000", "planar-2pt"),
-        ):
+        for feat, solver in combos:
             cases.append((f"equirect {size[0]} x {size[1]}", cam, imgs, feat, solver))
-    for feat, solver in (
-        ("orb:1000", "five-point"),
-        ("rootsift:6500/mp", "five-point"),
-        ("rootsift:6500/mp", "poselib-5pt"),
-    ):
+    for feat, solver in PINHOLE_SPEED:
         cases.append(("pinhole 640 x 480", seq.camera, tum_imgs, feat, solver))
     rows = [
-        "| camera | features | solver | resample | detect | match | solve | cycle (ms) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| camera | features | solver | resample | detect | match | solve | cycle (ms) | "
+        "cycle wall (ms) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, cam, imgs, feat, solver in cases:
         spec = FeatureSpec(feat)
+        vision = spec.vision(cam)
         fh, bh = spec.extract(imgs[1], cam)
-        cfg = FeatureConfig(detector=fh.detector)
-        t = {"resample": [], "detect": [], "match": [], "solve": []}
+        solve = SOLVERS[best_method_for(cam) if solver == "default" else solver]
+        t: dict[str, list[float]] = {k: [] for k in ("resample", "detect", "match", "solve")}
+        wall = []
         for r in range(args.repeat):
-            s0 = time.perf_counter()
-            if spec.parse()[1]:
-                tiles = TileConfig() if isinstance(cam, Equirectangular) else FISHEYE_FAN
-                resample_tiles(imgs[0], make_tiles(cam, tiles))
-            s1 = time.perf_counter()
+            w0 = time.perf_counter()
+            s0 = time.process_time()
+            if vision.tiles is not None:
+                resample_tiles(imgs[0], make_tiles(cam, vision.tiles))
+            s1 = time.process_time()
             fc, bc = spec.extract(imgs[0], cam)  # includes its own resampling
-            s2 = time.perf_counter()
-            m = match_features(fc, fh, cfg)
-            s3 = time.perf_counter()
-            SOLVERS[solver](bc[m[:, 0]], bh[m[:, 1]], np.random.default_rng(r))
-            s4 = time.perf_counter()
+            s2 = time.process_time()
+            m = match_features(fc, fh, vision.features)
+            s3 = time.process_time()
+            solve(bc[m[:, 0]], bh[m[:, 1]], np.random.default_rng(r))
+            s4 = time.process_time()
+            wall.append(time.perf_counter() - w0 - (s1 - s0))
             t["resample"].append(s1 - s0)
             t["detect"].append((s2 - s1) - (s1 - s0))
             t["match"].append(s3 - s2)
@@ -535,20 +619,134 @@ def speed_section(args: argparse.Namespace) -> str:
         med = {k: 1000 * float(np.median(v)) for k, v in t.items()}
         rows.append(
             f"| {name} | `{feat}` | `{solver}` | {med['resample']:.1f} | {med['detect']:.1f} | "
-            f"{med['match']:.1f} | {med['solve']:.1f} | {sum(med.values()):.1f} |"
+            f"{med['match']:.1f} | {med['solve']:.1f} | {sum(med.values()):.1f} | "
+            f"{1000 * float(np.median(wall)):.1f} |"
         )
     return "\n".join(
         [
             "## Cycle time per stage (one core)",
             "",
             "One homing cycle with the home view's features cached: resample the current image "
-            "into tiles (tiled features only), detect and describe, match (the project's "
-            "brute-force ratio + mutual matcher), solve. Medians of "
-            f"{args.repeat} repeats, milliseconds, `OMP_NUM_THREADS=1`, `cv2.setNumThreads(1)`.",
+            "into tiles (tiled features only), detect and describe, match (the library's "
+            "blocked brute-force ratio + mutual matcher), solve. Medians of "
+            f"{args.repeat} repeats of the process's CPU time in milliseconds (the machine is "
+            "shared: wall time, in the last column, waits for a core), `OMP_NUM_THREADS=1`, "
+            "`cv2.setNumThreads(1)`. `default` rows are the camera's defaults "
+            "(`vision_config_for`, `best_method_for`).",
             "",
             *rows,
             "",
             minimal_solver_timing(),
+        ]
+    )
+
+
+PANO_SPEED = [
+    ("orb:1000", "general-8pt"),
+    ("tiles-orb:2000", "planar-2pt"),
+    ("tiles-rootsift:1000", "planar-2pt"),
+    ("default", "default"),
+]
+PINHOLE_SPEED = [
+    ("orb:1000", "opencv-5pt"),
+    ("orb:1000", "five-point"),
+    ("rootsift:6500/mp", "opencv-5pt"),
+    ("default", "default"),
+]
+
+
+def _full_matrix_match(a: Features, b: Features, ratio: float = 0.8) -> NDArray[np.intp]:
+    """The library's matcher before: one whole distance matrix, then argmins over it."""
+    from topo_nav.vision.features import descriptor_distances
+
+    d = descriptor_distances(a.descriptors, b.descriptors)
+    rows = np.arange(len(d))
+    best = np.argmin(d, axis=1)
+    d1 = d[rows, best]
+    d[rows, best] = np.inf if d.dtype.kind == "f" else np.iinfo(d.dtype).max
+    d2 = d.min(axis=1)
+    d[rows, best] = d1
+    keep = (d1 < ratio * d2.astype(np.float64)) & (np.argmin(d, axis=0)[best] == rows)
+    i = np.flatnonzero(keep)
+    return np.stack([i, best[i]], axis=1)
+
+
+def _cv_match(matcher: cv2.DescriptorMatcher, a: Features, b: Features, ratio: float = 0.8):
+    """Ratio + mutual with an OpenCV matcher: 2-NN from a to b, 1-NN from b to a."""
+    back = {
+        r[0].queryIdx: r[0].trainIdx for r in matcher.knnMatch(b.descriptors, a.descriptors, 1) if r
+    }
+    return np.array(
+        [
+            (p[0].queryIdx, p[0].trainIdx)
+            for p in matcher.knnMatch(a.descriptors, b.descriptors, 2)
+            if len(p) == 2
+            and p[0].distance < ratio * p[1].distance
+            and back.get(p[0].trainIdx) == p[0].queryIdx
+        ],
+        dtype=np.intp,
+    ).reshape(-1, 2)
+
+
+def matcher_section(args: argparse.Namespace) -> str:
+    """Ratio + mutual matching four ways on TUM descriptors: time and recall."""
+    seq = load_tum(args.data, max_gap=args.max_gap)
+    cam = seq.camera
+    idx = list(range(0, min(len(seq.frames), 12), 2))
+    imgs = [cv2.imread(str(seq.frames[k].image_path), cv2.IMREAD_COLOR) for k in idx]
+    pairs = list(zip(range(len(imgs) - 1), range(1, len(imgs)), strict=True))
+    rows = [
+        "| features | keypoints | matcher | CPU (ms) | ratio to ours | matches | recall | extra |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for feat in ("orb:1000", "orb:2000", "orb:4000", "rootsift:6500/mp"):
+        spec = FeatureSpec(feat)
+        views = [spec.extract(im, cam)[0] for im in imgs]
+        binary = views[0].descriptors.dtype == np.uint8
+        index = (
+            {"algorithm": 6, "table_number": 6, "key_size": 12, "multi_probe_level": 1}
+            if binary
+            else {"algorithm": 1, "trees": 4}
+        )
+        norm = cv2.NORM_HAMMING if binary else cv2.NORM_L2
+        matchers = {
+            "ours (blocked, exact)": lambda a, b: match_features(a, b),
+            "one full matrix (before)": _full_matrix_match,
+            "OpenCV BFMatcher": lambda a, b, n=norm: _cv_match(cv2.BFMatcher(n), a, b),
+            "FLANN " + ("LSH" if binary else "KD-trees (4, 32 checks)"): (
+                lambda a, b, i=index: _cv_match(cv2.FlannBasedMatcher(i, {"checks": 32}), a, b)
+            ),
+        }
+        exact = [{tuple(r) for r in match_features(views[i], views[j]).tolist()} for i, j in pairs]
+        base = None
+        for name, fn in matchers.items():
+            times, found, hit, extra = [], 0, 0, 0
+            for (i, j), ref in zip(pairs, exact, strict=True):
+                s = time.process_time()
+                got = fn(views[i], views[j])
+                times.append(time.process_time() - s)
+                g = {tuple(r) for r in np.asarray(got).tolist()}
+                found, hit, extra = found + len(g), hit + len(g & ref), extra + len(g - ref)
+            ms = 1000 * float(np.median(times))
+            base = base or ms
+            total = sum(len(r) for r in exact)
+            rows.append(
+                f"| `{feat}` | {np.median([len(v) for v in views]):.0f} | {name} | {ms:.1f} | "
+                f"{ms / base:.2f} | {found / len(pairs):.0f} | {hit / total:.3f} | "
+                f"{extra / len(pairs):.1f} |"
+            )
+    return "\n".join(
+        [
+            "## Descriptor matchers: time and recall (TUM, one core)",
+            "",
+            f"{len(pairs)} pairs of TUM frames two apart; Lowe's ratio 0.8 and the mutual check "
+            "in every matcher; CPU time per pair (median), matches per pair (mean). *recall*: "
+            "share of the exact matches (the brute-force definition, which the library's "
+            "blocked matcher gives) found; *extra*: matches per pair the exact definition does "
+            "not make. The library's matcher works through the distance matrix in blocks of "
+            "rows that stay in the cache (`vision.features.match_features`).",
+            "",
+            *rows,
         ]
     )
 
@@ -603,6 +801,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.repeat > 0:
         sections["cycle-stages"] = speed_section(args)
         print(sections["cycle-stages"], flush=True)
+        sections["matchers"] = matcher_section(args)
+        print(sections["matchers"], flush=True)
     print(f"whole run {time.perf_counter() - t0:.0f} s")
     if not args.no_write:
         from benchmd import write_section

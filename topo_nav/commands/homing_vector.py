@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 
 import numpy as np
@@ -49,12 +50,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=METHOD_CHOICES,
         default="auto",
         help="bisector: the paper's law; epipolar: from the essential matrix; "
-        "epipolar-refined / five-point: see topo_nav.vision.direction; auto (default): the "
-        "method that measured best for this kind of camera (five-point for pinhole and "
-        "fisheye, epipolar for panoramas)",
+        "epipolar-refined / five-point / planar-2pt: see topo_nav.vision.direction; auto "
+        "(default): the method that measured best for this kind of camera (five-point for "
+        "pinhole; planar-2pt for panoramas and fisheyes, epipolar / five-point with "
+        "--free-motion)",
     )
-    p.add_argument("--detector", choices=("orb", "sift"), default="orb")
-    p.add_argument("--features", type=int, default=1000, help="keypoints per image (1000)")
+    p.add_argument(
+        "--free-motion",
+        action="store_true",
+        help="the camera did not stay level at one height (hand-held, flying): no planar "
+        "motion model",
+    )
+    p.add_argument(
+        "--detector",
+        choices=("auto", "orb", "sift", "rootsift"),
+        default="auto",
+        help="auto (default): what measured best for this kind of camera (RootSIFT, on "
+        "perspective tiles of a panorama)",
+    )
+    p.add_argument(
+        "--features", type=int, default=None, help="keypoints per image (auto: by camera)"
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the RANSAC samples")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -74,9 +90,14 @@ def run(args: argparse.Namespace) -> int:
     direction home: the answer is then ``at_home`` with a zero vector, exit code 0.
     """
     from ..io.calibration import load_camera
-    from ..vision.direction import best_method_for, estimate_home_direction
+    from ..vision.direction import best_method_for, estimate_home_direction, gate_for
     from ..vision.features import FeatureConfig
-    from ..vision.matching import VisionConfig, match_snapshots, snapshot_from_image
+    from ..vision.matching import (
+        VisionConfig,
+        match_snapshots,
+        snapshot_from_image,
+        vision_config_for,
+    )
 
     current = read_image(args.current)
     home = read_image(args.home)
@@ -92,12 +113,19 @@ def run(args: argparse.Namespace) -> int:
             f"camera {args.camera} is for {camera.width}x{camera.height} images, "
             f"the images are {w}x{h}"
         )
-    if args.features < 8:
+    if args.features is not None and args.features < 8:
         raise InputError(f"--features must be at least 8, got {args.features}")
-    config = VisionConfig(
-        features=FeatureConfig(detector=args.detector, max_features=args.features)
-    )
-    method = best_method_for(camera) if args.method == "auto" else args.method
+    planar = not args.free_motion
+    # The match is verified under the general model whatever the motion: the auto methods
+    # fit every match themselves, and the inliers only tell the at-home test.
+    config = dataclasses.replace(vision_config_for(camera, planar=planar), planar=False)
+    if args.detector != "auto":
+        count = 1000 if args.features is None else args.features
+        config = VisionConfig(FeatureConfig(detector=args.detector, max_features=count))
+    elif args.features is not None:
+        feats = dataclasses.replace(config.features, max_features=args.features)
+        config = dataclasses.replace(config, features=feats)
+    method = best_method_for(camera, planar=planar) if args.method == "auto" else args.method
     rng = np.random.default_rng(args.seed)
     match = match_snapshots(
         snapshot_from_image(current, camera, config, thumbnail_width=None),
@@ -105,14 +133,15 @@ def run(args: argparse.Namespace) -> int:
         rng,
         config,
     )
-    vector, inliers, at_home, reason = None, match.inliers, False, ""
+    vector, inliers, at_home, reason, confidence = None, match.inliers, False, "", None
     try:
-        est = estimate_home_direction(match, method, rng)
+        est = estimate_home_direction(match, method, rng, gate=gate_for(camera))
     except ValueError as exc:
         reason = str(exc)
+        confidence = getattr(exc, "confidence", None)
     else:
         vector = (est.vector @ camera.body_from_camera).tolist()
-        inliers, at_home = est.inliers, est.at_home
+        inliers, at_home, confidence = est.inliers, est.at_home, est.confidence
     if args.json:
         print(
             dumps_json(
@@ -122,6 +151,7 @@ def run(args: argparse.Namespace) -> int:
                     "matches": match.matches,
                     "inliers": inliers,
                     "method": method,
+                    "confidence": None if confidence is None else dataclasses.asdict(confidence),
                 }
             )
         )
@@ -135,7 +165,8 @@ def run(args: argparse.Namespace) -> int:
             else ("optical (x right, y down, z forward)")
         )
         print(f"home direction  [{vector[0]:+.4f}, {vector[1]:+.4f}, {vector[2]:+.4f}]  ({frame})")
-        print(f"method {method}, matches {match.matches}, inliers {inliers}")
+        spread = "" if confidence is None else f", direction std {confidence.spread_deg:.2f} deg"
+        print(f"method {method}, matches {match.matches}, inliers {inliers}{spread}")
     if vector is None:
         print(f"topo-nav: no home direction: {reason}", file=sys.stderr)
         return 1

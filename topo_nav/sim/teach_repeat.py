@@ -202,7 +202,7 @@ def follow_in_sim(
 
     config = config or FollowConfig()
     if direction == "auto":
-        direction = best_method_for(m.camera)
+        direction = best_method_for(m.camera, planar=dim == 2)
     if direction is not None:
         config = dataclasses.replace(config, direction=direction)
     observer(WorldRecord(world.name, dim, world.walls_xy, world.wall_height))

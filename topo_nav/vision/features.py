@@ -62,6 +62,9 @@ class FeatureConfig:
         ORB's FAST corner threshold (lower finds more corners on weak texture).
     n_levels, scale_factor : int, float
         ORB's image pyramid.
+    detect_scale : float
+        Detect on the image resized by this factor (keypoints are mapped back to the
+        full image): below 1 is faster, SIFT most of all (it doubles its input first).
     """
 
     detector: Detector = "orb"
@@ -71,6 +74,7 @@ class FeatureConfig:
     fast_threshold: int = 20
     n_levels: int = 8
     scale_factor: float = 1.2
+    detect_scale: float = 1.0
 
     def __post_init__(self) -> None:
         if self.detector not in DESCRIPTOR_SIZE:
@@ -85,6 +89,8 @@ class FeatureConfig:
             raise ValueError(f"n_levels must lie in [1, 16], got {self.n_levels!r}")
         if not 1.0 < self.scale_factor <= 2.0:
             raise ValueError(f"scale_factor must lie in (1, 2], got {self.scale_factor!r}")
+        if not 0.1 <= self.detect_scale <= 1.0:
+            raise ValueError(f"detect_scale must lie in [0.1, 1], got {self.detect_scale!r}")
 
     @property
     def wrap_margin_px(self) -> int:
@@ -185,6 +191,11 @@ def extract_features(
         gray = np.concatenate([gray[:, w - margin :], gray, gray[:, :margin]], axis=1)
     # Ask for more when padded so the crop still leaves ``max_features``.
     asked = int(np.ceil(config.max_features * gray.shape[1] / w))
+    shrink = None
+    if config.detect_scale < 1.0:
+        size = tuple(max(16, round(n * config.detect_scale)) for n in gray.shape[::-1])
+        shrink = np.divide(size, gray.shape[::-1])  # (x, y) resized over full pixels
+        gray = cv2.resize(gray, size, interpolation=cv2.INTER_AREA)
     kps, desc = _detector(config, asked).detectAndCompute(gray, None)
     d = DESCRIPTOR_SIZE[config.detector]
     dtype = DESCRIPTOR_DTYPE[config.detector]
@@ -193,8 +204,10 @@ def extract_features(
     if config.detector == "rootsift":
         desc = root_sift(desc)
     # OpenCV puts keypoint centres at integer + 0 for pixel centres; ours are at i + 0.5.
-    px = np.array([k.pt for k in kps], dtype=np.float64) + 0.5
-    response = np.array([k.response for k in kps])
+    px = np.array([kp.pt for kp in kps], dtype=np.float64) + 0.5
+    if shrink is not None:
+        px /= shrink
+    response = np.array([kp.response for kp in kps])
     if wrap:
         px[:, 0] -= margin
         keep = (px[:, 0] >= 0.0) & (px[:, 0] < w)

@@ -20,8 +20,9 @@ from numpy.typing import NDArray
 
 from ..core.epipolar import reject_outliers
 from ..core.snapshot import Snapshot
-from .camera import Camera, Equirectangular
+from .camera import Camera, Equirectangular, Pinhole
 from .features import FeatureConfig, extract_features, match_features
+from .tiles import FISHEYE_FAN, TileConfig, tiled_features
 
 MIN_BISECTOR = 4  # the 3-D homing law needs four landmarks
 
@@ -46,6 +47,10 @@ class VisionConfig:
         (:func:`topo_nav.core.homing.rms_angle_error`).
     max_iterations : int
         RANSAC's upper bound on hypotheses.
+    tiles : TileConfig or None
+        Detect on perspective tiles of the image (:func:`topo_nav.vision.tiles.tiled_features`,
+        ``features.max_features`` shared among them) instead of on the image itself; a
+        plain dict (as a saved map holds it) is read as a ``TileConfig``.
     """
 
     features: FeatureConfig = field(default_factory=FeatureConfig)
@@ -54,8 +59,13 @@ class VisionConfig:
     min_inliers: int = 12
     pairs: str = "ring"
     max_iterations: int = 2000
+    tiles: TileConfig | None = None
 
     def __post_init__(self) -> None:
+        if isinstance(self.tiles, dict):  # from dataclasses.asdict, e.g. a saved map
+            object.__setattr__(self, "tiles", TileConfig(**self.tiles))
+        if self.tiles is not None and not isinstance(self.tiles, TileConfig):
+            raise ValueError(f"tiles must be a TileConfig or None, got {type(self.tiles).__name__}")
         if not isinstance(self.features, FeatureConfig):
             raise ValueError(
                 f"features must be a FeatureConfig, got {type(self.features).__name__}"
@@ -262,21 +272,26 @@ def snapshot_from_image(
     """The view of one image: features, their unit bearings ``(N, 3)`` in the body frame.
 
     An :class:`~topo_nav.vision.camera.Equirectangular` image is wrapped at its seam; a
-    fisheye's keypoints outside its image circle are dropped. ``thumbnail_width`` None
+    fisheye's keypoints outside its image circle are dropped; with ``config.tiles`` the
+    features come from perspective tiles of the image instead. ``thumbnail_width`` None
     makes no thumbnail (a query view: the follower's frames, relocalisation).
     ``pose`` is the ground truth where the source has one (evaluation only).
     """
     _check_camera(camera, image)
-    feats = extract_features(image, config.features, wrap=isinstance(camera, Equirectangular))
-    px, desc = feats.keypoints_px, feats.descriptors
-    in_field = getattr(camera, "in_field", None)
-    if in_field is not None and len(feats):
-        keep = in_field(px)
-        px, desc = px[keep], desc[keep]
-    if len(px):
-        bearings = camera.bearings_from_pixels(px) @ camera.body_from_camera.T
+    if config.tiles is not None:
+        feats, bearings = tiled_features(image, camera, config.features, config.tiles)
+        px, desc = feats.keypoints_px, feats.descriptors
     else:
-        bearings = np.zeros((0, 3))
+        feats = extract_features(image, config.features, wrap=isinstance(camera, Equirectangular))
+        px, desc = feats.keypoints_px, feats.descriptors
+        in_field = getattr(camera, "in_field", None)
+        if in_field is not None and len(feats):
+            keep = in_field(px)
+            px, desc = px[keep], desc[keep]
+        if len(px):
+            bearings = camera.bearings_from_pixels(px) @ camera.body_from_camera.T
+        else:
+            bearings = np.zeros((0, 3))
     return Snapshot(
         keypoints_px=px,
         bearings=bearings,
@@ -284,3 +299,25 @@ def snapshot_from_image(
         thumbnail=None if thumbnail_width is None else thumbnail(image, thumbnail_width),
         pose=None if pose is None else tuple(float(p) for p in pose),  # type: ignore[arg-type]
     )
+
+
+FEATURES_PER_MEGAPIXEL = 6500  # RootSIFT on TUM: more finds no more (0.31 MP: ~2000, all it has)
+PANORAMA_FEATURES = 2000  # tiled RootSIFT 2000 on rendered panoramas: 4000 was no better
+
+
+def vision_config_for(camera: Camera, planar: bool = True) -> VisionConfig:
+    """The vision settings measured best for this kind of camera (``BENCHMARKS.md``).
+
+    Pinhole and fisheye: RootSIFT, 6500 features per megapixel (real TUM pairs: a
+    tenth of ORB's error). Panorama: RootSIFT on four perspective tiles, 2000 in all
+    (rendered pairs: ORB and untiled features lose pairs near the poles and seams). A
+    fisheye on a ground robot (``planar``) also detects on :data:`~topo_nav.vision.tiles.
+    FISHEYE_FAN`. ``planar`` also picks the motion model of outlier rejection.
+    """
+    if isinstance(camera, Equirectangular):
+        features = FeatureConfig(detector="rootsift", max_features=PANORAMA_FEATURES)
+        return VisionConfig(features=features, planar=planar, tiles=TileConfig())
+    count = max(100, round(FEATURES_PER_MEGAPIXEL * camera.width * camera.height / 1e6))
+    features = FeatureConfig(detector="rootsift", max_features=count)
+    tiles = FISHEYE_FAN if planar and not isinstance(camera, Pinhole) else None
+    return VisionConfig(features=features, planar=planar, tiles=tiles)
