@@ -344,7 +344,6 @@ TUM_COMBOS = [
     ("sift:6500/mp", "five-point"),
     ("rootsift:6500/mp", "opencv-5pt"),
     ("rootsift:6500/mp", "five-point"),
-    ("rootsift:6500/mp@0.75", "five-point"),
     ("rootsift:6500/mp@0.5", "five-point"),
     ("rootsift:6500/mp", "general-refined"),
     ("rootsift:6500/mp", "planar-2pt"),
@@ -359,8 +358,6 @@ PANO_COMBOS = [
     ("tiles-orb:4000", "planar-2pt"),
     ("rootsift:2000", "planar-2pt"),
     ("tiles-rootsift:2000", "planar-2pt"),
-    ("tiles-rootsift:2000@0.75", "planar-2pt"),
-    ("tiles-rootsift:2000@0.5", "planar-2pt"),
     ("tiles-rootsift:2000", "general-8pt"),
     ("default", "default"),
 ]
@@ -370,7 +367,6 @@ FISHEYE_COMBOS = [
     ("orb:1000", "planar-2pt"),
     ("rootsift:6500/mp", "five-point"),
     ("rootsift:6500/mp", "planar-2pt"),
-    ("rootsift:6500/mp@0.75", "planar-2pt"),
     ("tiles-orb:2000", "planar-2pt"),
     ("tiles-rootsift:2000", "planar-2pt"),
     ("default", "default"),
@@ -437,8 +433,11 @@ def tum_section(args: argparse.Namespace) -> str:
         return true_direction(frames[i], frames[j])
 
     rows = run_pairs(views, TUM_COMBOS, pairs, truth, cam.body_from_camera, args.seed, cam)
-    default = next(t for f, s, t in rows if (f, s) == ("default", "default"))
-    sweep = gate_sweep(default, _answers(views, "default", "default", pairs, args.seed, cam))
+    sweeps = []
+    for feat, solver in (("default", "default"), ("orb:1000", "five-point")):
+        tally = next(t for f, s, t in rows if (f, s) == (feat, solver))
+        answers = _answers(views, feat, solver, pairs, args.seed, cam)
+        sweeps += [f"`{feat}`, `{solver}`:", "", *gate_sweep(tally, answers), ""]
     near = np.array([dist[i, j] for i, j in pairs])
     extraction = ", ".join(f"`{k}` {v:.0f} ms" for k, v in extract_ms.items())
     return "\n".join(
@@ -466,11 +465,11 @@ def tum_section(args: argparse.Namespace) -> str:
             "not a ground robot: the planar model is here to show what it costs when the "
             "motion leaves the plane.",
             "",
-            "The gate on the `default` row: what each threshold keeps (spread = the "
-            "direction's first-order standard deviation, `Confidence.spread_deg`).",
+            "The gate: what each threshold keeps (spread = the direction's first-order "
+            "standard deviation, `Confidence.spread_deg`) on the `default` row and on ORB, "
+            "where there is something to refuse.",
             "",
-            *sweep,
-            "",
+            *sweeps,
             'Source: Sturm et al., "A Benchmark for the Evaluation of RGB-D SLAM Systems", '
             "IROS 2012 (CC BY 4.0).",
         ]
@@ -642,15 +641,14 @@ def speed_section(args: argparse.Namespace) -> str:
 
 
 PANO_SPEED = [
-    ("orb:1000", "general-8pt"),
+    ("orb:1000", "general-8pt"),  # the defaults before
     ("tiles-orb:2000", "planar-2pt"),
-    ("tiles-rootsift:1000", "planar-2pt"),
+    ("tiles-rootsift:2000", "planar-2pt"),
     ("default", "default"),
 ]
 PINHOLE_SPEED = [
-    ("orb:1000", "opencv-5pt"),
-    ("orb:1000", "five-point"),
-    ("rootsift:6500/mp", "opencv-5pt"),
+    ("orb:1000", "opencv-5pt"),  # the defaults before
+    ("rootsift:6500/mp", "five-point"),
     ("default", "default"),
 ]
 
