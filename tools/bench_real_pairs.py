@@ -483,15 +483,15 @@ def rendered_pairs(n: int, seed: int, max_turn_deg: float | None = None):
     one, so that two forward views overlap.
     """
     from topo_nav.sim.floorplan import make_world
-    from topo_nav.sim.vision_homing import VisionTrialConfig, camera_pose, sample_start_home
+    from topo_nav.sim.vision_homing import VisionTrialConfig, homing_robot, sample_start_home
 
     world = make_world("apartment")
-    config = VisionTrialConfig(dim=2)
+    config = VisionTrialConfig(robot=homing_robot(2))
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(n):
         start, home = sample_start_home(world, config, rng)
-        cur, hom = camera_pose(start, config), list(camera_pose(home, config))
+        cur, hom = start, list(home)  # (x, y, z, yaw): the render poses
         if max_turn_deg is not None:
             hom[3] = cur[3] + np.deg2rad(rng.uniform(-max_turn_deg, max_turn_deg))
         out.append((cur, tuple(hom)))
