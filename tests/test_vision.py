@@ -232,12 +232,14 @@ def test_defaults_per_camera_and_tiled_snapshots(views) -> None:
     assert pinhole.features.detector == "rootsift" and pinhole.features.max_features == 1997
     assert pinhole.tiles is None and pinhole.planar
     pano = vision_config_for(CAMERA, planar=False)
-    assert pano.tiles == TileConfig() and pano.features.detector == "rootsift"
+    assert pano.tiles == TileConfig(fov_deg=100.0) and pano.features.detector == "rootsift"
     assert not pano.planar
     assert pinhole.features.detect_scale == 0.75
     fish = vision_config_for(fisheye150(640, 480))
     assert fish.features.detector == "rootsift" and fish.tiles == FISHEYE_FAN
-    assert vision_config_for(Equirectangular(2048, 1024)).tiles == TileConfig(scale=0.5)
+    assert vision_config_for(Equirectangular(2048, 1024)).tiles == TileConfig(
+        fov_deg=100.0, scale=0.5
+    )
     # Tiled RootSIFT views of the two rendered panoramas still point home.
     cfg = VisionConfig(
         features=FeatureConfig(detector="rootsift", max_features=1200),

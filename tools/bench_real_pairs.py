@@ -399,7 +399,9 @@ def _answers(views, feat, solver, pairs, seed, camera) -> list[Answer]:
 def defaults_line(camera: Camera) -> str:
     cfg = vision_config_for(camera)
     g = gate_for(camera)
-    tiles = "" if cfg.tiles is None else f" on {cfg.tiles.count} tiles"
+    tiles = "" if cfg.tiles is None else f" on {cfg.tiles.count} tiles of {cfg.tiles.fov_deg:g} deg"
+    if cfg.features.detect_scale < 1.0:
+        tiles += f", detected at {cfg.features.detect_scale:g} of the size"
     return (
         f"`default` = `vision_config_for`: {cfg.features.detector} {cfg.features.max_features}"
         f"{tiles}, `best_method_for`: `{best_method_for(camera)}`, gate `gate_for`: at least "

@@ -304,7 +304,8 @@ def snapshot_from_image(
 FEATURES_PER_MEGAPIXEL = 6500  # RootSIFT on TUM: more finds no more (0.31 MP: ~2000, all it has)
 PANORAMA_FEATURES = 2000  # tiled RootSIFT 2000 on rendered panoramas: 4000 was no better
 DETECT_SCALE = 0.75  # TUM: AAE 1.2 deg against 1.1 at full size, two thirds of the time
-PANORAMA_DETECT_SCALE = 0.5  # rendered panoramas: no loss at half size, a third of the time
+PANORAMA_DETECT_SCALE = 0.6  # rendered: AAE 0.25 deg against 0.19 at full size, 0.4x the time
+PANORAMA_TILE_FOV_DEG = 100.0  # RootSIFT needs less overlap than ORB: half the pixels of 120
 PANORAMA_TILE_WIDTH = 1024  # tiles no finer than a 1024-px panorama's: resampling cost
 
 
@@ -314,9 +315,10 @@ def vision_config_for(camera: Camera, planar: bool = True) -> VisionConfig:
     Pinhole: RootSIFT, 6500 features per megapixel, detected at 3/4 size (real TUM
     pairs: a tenth of ORB's error). Fisheye: the same on three perspective tiles across
     its field (:data:`~topo_nav.vision.tiles.FISHEYE_FAN`). Panorama: RootSIFT on four
-    perspective tiles, 2000 in all, detected at half size (rendered pairs: ORB and
-    untiled features lose pairs). ``planar`` (a ground robot's level camera) picks the
-    motion model of outlier rejection. A map stores the settings it was built with.
+    100-degree perspective tiles, 2000 in all, detected at 0.6 of their size (rendered
+    pairs: ORB and untiled features lose pairs; the size keeps a cycle under 100 ms).
+    ``planar`` (a ground robot's level camera) picks the motion model of outlier
+    rejection. A map stores the settings it was built with.
     """
     if isinstance(camera, Equirectangular):
         features = FeatureConfig(
@@ -324,7 +326,8 @@ def vision_config_for(camera: Camera, planar: bool = True) -> VisionConfig:
             max_features=PANORAMA_FEATURES,
             detect_scale=PANORAMA_DETECT_SCALE,
         )
-        tiles = TileConfig(scale=min(1.0, PANORAMA_TILE_WIDTH / camera.width))
+        scale = min(1.0, PANORAMA_TILE_WIDTH / camera.width)
+        tiles = TileConfig(fov_deg=PANORAMA_TILE_FOV_DEG, scale=scale)
         return VisionConfig(features=features, planar=planar, tiles=tiles)
     count = max(100, round(FEATURES_PER_MEGAPIXEL * camera.width * camera.height / 1e6))
     features = FeatureConfig(detector="rootsift", max_features=count, detect_scale=DETECT_SCALE)
