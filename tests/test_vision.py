@@ -256,25 +256,27 @@ def test_defaults_per_camera_and_tiled_snapshots(views) -> None:
     assert angle_deg(d.vector, true_direction()) < 3.0
 
 
-def test_a_map_keeps_its_own_feature_settings() -> None:
-    """``VisionConfig`` goes into a map as ``dataclasses.asdict``: a new one (tiles,
-    RootSIFT) reads back equal, an old map's dict (ORB, no tiles or detect_scale) reads
-    back as the ORB settings it was built with."""
+def test_a_map_keeps_its_own_feature_settings(tmp_path) -> None:
+    """A map's ``map.json`` holds ``dataclasses.asdict(VisionConfig)``: a new one (tiles,
+    RootSIFT, detect_scale) reads back equal, an old map's settings (ORB, without the
+    fields added since) read back as the ORB settings it was built with."""
     import dataclasses
+    import json
 
-    from topo_nav.mapping.localise import vision_config_of
-    from topo_nav.mapping.topomap import TopoMap
+    from topo_nav.mapping._format import _plain, vision_from_json
     from topo_nav.vision.matching import vision_config_for
 
+    path = tmp_path / "map.json"
     new = vision_config_for(CAMERA)
-    m = TopoMap(camera=CAMERA, features=dataclasses.asdict(new))
-    assert vision_config_of(m) == new
+    written = json.loads(json.dumps(_plain(dataclasses.asdict(new))))
+    assert written["tiles"]["fov_deg"] == 100.0
+    assert vision_from_json(written, path) == new
     old = {
         "features": {"detector": "orb", "max_features": 1000, "ratio": 0.8, "mutual": True},
         "threshold_deg": 1.0,
         "planar": True,
         "min_inliers": 12,
     }
-    got = vision_config_of(TopoMap(camera=CAMERA, features=old))
+    got = vision_from_json(old, path)
     assert got == VisionConfig(planar=True) and got.tiles is None
     assert got.features.detector == "orb" and got.features.detect_scale == 1.0

@@ -6,7 +6,13 @@ __all__, __getattr__, __dir__ = lazy_exports(
     __name__,
     {
         ".camera": ("BODY_FROM_OPTICAL", "Equirectangular", "Fisheye", "Pinhole", "fisheye150"),
-        ".features": ("FeatureConfig", "Features", "extract_features", "match_features"),
+        ".features": (
+            "FeatureConfig",
+            "Features",
+            "extract_features",
+            "match_features",
+            "root_sift",
+        ),
         ".matching": (
             "VerifyConfig",
             "ViewMatch",
@@ -14,13 +20,18 @@ __all__, __getattr__, __dir__ = lazy_exports(
             "match_snapshots",
             "snapshot_from_image",
             "thumbnail",
+            "vision_config_for",
         ),
         ".direction": (
             "METHODS",
+            "Confidence",
+            "ConfidenceGate",
             "DirectionConfig",
             "HomeDirection",
+            "NoDirection",
             "best_method_for",
             "estimate_home_direction",
+            "gate_for",
         ),
         ".tiles": ("TileConfig", "tiled_features"),
     },
