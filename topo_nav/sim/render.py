@@ -23,6 +23,7 @@ features.
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -37,6 +38,12 @@ from .floorplan import Segment, World
 _LEVELS = 7  # mip levels 0..6: up to 64 texels per pixel
 _BINS_PER_PIXEL = 4  # horizontal ray table of the general path: azimuth steps per pixel
 _PAD = 64  # atlas column alignment, so mip levels do not mix neighbouring walls
+
+#: ``shader(image, points, normals) -> image``: a per-render hook that sees each pixel's
+#: colour (H, W, 3) uint8 BGR, the world point it shows (H, W, 3) float32 metres (NaN
+#: outside the field of view) and that surface's unit normal (H, W, 3), and returns the
+#: image to use (lighting, added occluders).
+Shader = Callable[[NDArray[np.uint8], NDArray[np.float32], NDArray[np.float32]], NDArray[np.uint8]]
 
 
 @dataclass(frozen=True, eq=False)
@@ -185,7 +192,30 @@ def _plane_texel(sc: Scene, x, y):
     return r, c
 
 
-def _render_level_equirect(sc: Scene, pose: NDArray, cam: Equirectangular) -> NDArray[np.uint8]:
+def _wall_normals(sc: Scene, seg: NDArray[np.int64]) -> NDArray[np.float64]:
+    """Unit normals ``(..., 3)`` of the wall faces ``seg`` (left of a to b: into the room)."""
+    n = np.stack([-sc.e[seg, 1], sc.e[seg, 0], np.zeros(seg.shape)], axis=-1)
+    return n / np.maximum(sc.length[seg], 1e-12)[..., None]
+
+
+def _shade(
+    shader: Shader, img: NDArray[np.uint8], is_wall, wall_n, dz_up, points
+) -> NDArray[np.uint8]:
+    """Call ``shader`` with float32 points and the normals of walls, floor and ceiling."""
+    plane_n = np.zeros(points.shape, np.float32)
+    plane_n[..., 2] = np.where(dz_up, -1.0, 1.0)
+    normals = np.where(is_wall[..., None], wall_n, plane_n).astype(np.float32)
+    out = shader(img, points.astype(np.float32), normals)
+    if out.shape != img.shape or out.dtype != np.uint8:
+        raise ValueError(
+            f"shader must return a uint8 image {img.shape}, got {out.dtype} {out.shape}"
+        )
+    return out
+
+
+def _render_level_equirect(
+    sc: Scene, pose: NDArray, cam: Equirectangular, shader: Shader | None = None
+) -> NDArray[np.uint8]:
     x, y, z, yaw = pose[:4]
     w, h = cam.width, cam.height
     az = np.pi * (1.0 - 2.0 * (np.arange(w) + 0.5) / w) + yaw
@@ -214,7 +244,20 @@ def _render_level_equirect(sc: Scene, pose: NDArray, cam: Equirectangular) -> ND
     lvl = np.where(is_wall, wl, pl)
     row = np.where(is_wall, wr, pr)
     col = np.where(is_wall, wc, pc)
-    return _gather(sc, surf, lvl, row, col)
+    img = _gather(sc, surf, lvl, row, col)
+    if shader is None:
+        return img
+    tw = np.where(np.isfinite(t), t, 0.0)[None, :]
+    pts = np.stack(
+        [
+            np.where(is_wall, x + tw * dirs[None, :, 0], px_),
+            np.where(is_wall, y + tw * dirs[None, :, 1], py_),
+            np.where(is_wall, zz, np.where(tan_el < 0, 0.0, sc.height)[:, None]),
+        ],
+        axis=-1,
+    )
+    up = np.broadcast_to((tan_el >= 0)[:, None], (h, w))
+    return _shade(shader, img, is_wall, _wall_normals(sc, seg)[None], up, pts)
 
 
 @functools.lru_cache(maxsize=8)
@@ -230,7 +273,9 @@ def _body_rays(camera: Camera) -> tuple[NDArray[np.float64], NDArray[np.intp], f
     return np.ascontiguousarray(rays), keep, float(np.median(step))
 
 
-def _render_general(sc: Scene, pose: NDArray, camera: Camera) -> NDArray[np.uint8]:
+def _render_general(
+    sc: Scene, pose: NDArray, camera: Camera, shader: Shader | None = None
+) -> NDArray[np.uint8]:
     x, y, z, yaw, pitch, roll = pose
     rays, keep, pix_angle = _body_rays(camera)
     r = rotation_from_rpy(roll, pitch, yaw)
@@ -269,7 +314,28 @@ def _render_general(sc: Scene, pose: NDArray, camera: Camera) -> NDArray[np.uint
     img[keep] = _gather(
         sc, surf, np.where(is_wall, wl, pl), np.where(is_wall, wr, pr), np.where(is_wall, wc, pc)
     )
-    return img.reshape(camera.height, camera.width, 3)
+    img = img.reshape(camera.height, camera.width, 3)
+    if shader is None:
+        return img
+    n = camera.height * camera.width
+    dist = np.where(is_wall, lam, lpf)
+    pts = np.full((n, 3), np.nan)
+    pts[keep] = np.stack([x + dist * dx, y + dist * dy, z + dist * dz], axis=-1)
+    wall = np.zeros(n, bool)
+    wall[keep] = is_wall
+    wall_n = np.zeros((n, 3))
+    wall_n[keep] = _wall_normals(sc, seg)
+    up = np.zeros(n, bool)
+    up[keep] = dz >= 0
+    shape = (camera.height, camera.width)
+    return _shade(
+        shader,
+        img,
+        wall.reshape(shape),
+        wall_n.reshape(*shape, 3),
+        up.reshape(shape),
+        pts.reshape(*shape, 3),
+    )
 
 
 def check_pose(pose: ArrayLike) -> NDArray[np.float64]:
@@ -288,6 +354,7 @@ def render(
     noise_std: float = 0.0,
     exposure: float = 1.0,
     rng: np.random.Generator | None = None,
+    shader: Shader | None = None,
 ) -> NDArray[np.uint8]:
     """The image ``(H, W, 3)`` uint8 that ``camera`` sees from ``pose`` in ``world``.
 
@@ -304,6 +371,10 @@ def render(
         Standard deviation of additive Gaussian pixel noise, in grey levels (needs ``rng``).
     exposure : float
         Brightness gain applied before the noise (1 = as textured).
+    shader : :data:`Shader`, optional
+        Called on the textured image with each pixel's world point and surface normal,
+        before the exposure and the noise (:mod:`topo_nav.sim.conditions` lights the
+        scene and adds people with it).
     """
     p = check_pose(pose)
     if not (np.isfinite(exposure) and exposure > 0):
@@ -312,9 +383,9 @@ def render(
         raise ValueError(f"noise_std must be >= 0, got {noise_std!r}")
     sc = scene(world)
     if isinstance(camera, Equirectangular) and p[4] == 0.0 and p[5] == 0.0:
-        img = _render_level_equirect(sc, p, camera)
+        img = _render_level_equirect(sc, p, camera, shader)
     else:
-        img = _render_general(sc, p, camera)
+        img = _render_general(sc, p, camera, shader)
     if exposure != 1.0:
         img = cv2.convertScaleAbs(img, alpha=float(exposure))
     if noise_std > 0:

@@ -1,0 +1,175 @@
+"""Route following in the rendered ``apartment`` when the repeat differs from the teach
+run: each condition of :mod:`topo_nav.sim.conditions` alone, on the same node pairs, with
+the map ``maps/apartment`` taught without conditions.
+
+    python tools/bench_conditions.py              # the full benchmark (about 15 min, 2 cores)
+    python tools/bench_conditions.py --quick      # 3 routes per condition, prints only
+
+Writes the ``bench_conditions`` section of ``BENCHMARKS.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tools"))
+
+from topo_nav.sim.conditioned_robot import follow_under, taught_length  # noqa: E402
+from topo_nav.sim.conditions import NAMES, Conditions  # noqa: E402
+from topo_nav.sim.teach_repeat import ensure_world_map, load_map_dir  # noqa: E402
+
+REACH_M = 0.25  # as tools/bench_follow.py: arrival reported and this close to the goal
+TARGET = 0.9
+_MAP: Any = None
+
+
+def _init(map_dir: str) -> None:
+    global _MAP
+    _MAP = load_map_dir(map_dir)
+
+
+def _one(job: dict[str, Any]) -> dict[str, Any]:
+    m = _MAP
+    t0 = time.monotonic()
+    names = () if job["condition"] == "none" else (job["condition"],)
+    run, robot = follow_under(
+        m,
+        "apartment",
+        job["goal"],
+        Conditions(names, seed=job["condition_seed"]),
+        start=job["start"],
+        seed=job["seed"],
+    )
+    r = run.result
+    taught = taught_length(m, r.initial_route) if r.initial_route else float("nan")
+    return {
+        **job,
+        "reached": bool(r.success and run.goal_error_m is not None and run.goal_error_m < REACH_M),
+        "success": r.success,
+        "goal_error_m": run.goal_error_m,
+        "relocalisations": r.relocalisations,
+        "replans": r.replans,
+        "cycles": r.cycles,
+        "taught_m": taught,
+        "collisions": run.collisions,
+        "reason": r.reason,
+        "boxes": len(robot.view.boxes),
+        "people": len(robot.view.people),
+        "seconds": time.monotonic() - t0,
+    }
+
+
+def _row(name: str, runs: list[dict[str, Any]]) -> str:
+    reached = np.mean([r["reached"] for r in runs])
+    err = np.array([r["goal_error_m"] for r in runs if r["goal_error_m"] is not None])
+    err_ok = np.array([r["goal_error_m"] for r in runs if r["reached"]])
+    taught = np.array([r["taught_m"] for r in runs], dtype=float)
+    cpm = np.array([r["cycles"] for r in runs]) / np.where(taught > 0, taught, np.nan)
+    reloc = np.array([r["relocalisations"] for r in runs])
+    mark = "" if reached >= TARGET else " (below target)"
+    med_ok = f"{np.median(err_ok):.3f}" if len(err_ok) else "-"
+    return (
+        f"| {name} | {len(runs)} | {100 * reached:.0f}%{mark} | {med_ok} | "
+        f"{np.median(err):.3f} / {err.max():.2f} | {reloc.mean():.1f} ({reloc.max()}) | "
+        f"{np.mean([r['replans'] for r in runs]):.1f} | {np.nanmedian(cpm):.1f} | "
+        f"{np.median([r['seconds'] for r in runs]):.0f} |"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--map", default=str(ROOT / "maps" / "apartment"))
+    p.add_argument("--routes", type=int, default=8, help="node pairs per condition")
+    p.add_argument("--condition", action="append", choices=NAMES, help="only these (repeatable)")
+    p.add_argument("--jobs", type=int, default=2, help="worker processes")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quick", action="store_true", help="3 routes per condition, print only")
+    p.add_argument("--no-write", action="store_true", help="print only; leave BENCHMARKS.md")
+    args = p.parse_args(argv)
+    if args.quick:
+        args.routes, args.no_write = 3, True
+
+    m, _ = ensure_world_map(args.map, "apartment", show_progress=True)
+    rng = np.random.default_rng(args.seed)
+    nodes = list(m.nodes)
+    pairs = [
+        tuple(str(v) for v in rng.choice(nodes, size=2, replace=False)) for _ in range(args.routes)
+    ]
+    conditions = ["none", *(args.condition or NAMES)]
+    jobs = []
+    for c in conditions:
+        for i, (s, g) in enumerate(pairs):
+            seed = args.seed * 1000 + i
+            jobs.append(
+                {"condition": c, "start": s, "goal": g, "seed": seed, "condition_seed": seed}
+            )
+
+    t0 = time.monotonic()
+    results: list[dict[str, Any]] = []
+    with ProcessPoolExecutor(max_workers=args.jobs, initializer=_init, initargs=(args.map,)) as ex:
+        for r in ex.map(_one, jobs):
+            results.append(r)
+            err = r["goal_error_m"]
+            print(
+                f"{r['condition']:15} {r['start']}->{r['goal']} {'ok ' if r['reached'] else 'BAD'} "
+                f"err={err if err is None else round(err, 3)} cycles={r['cycles']} "
+                f"reloc={r['relocalisations']} replans={r['replans']} {r['reason']} "
+                f"({r['seconds']:.0f} s)",
+                flush=True,
+            )
+    elapsed = time.monotonic() - t0
+    by = {c: [r for r in results if r["condition"] == c] for c in conditions}
+    cam = m.camera
+    lines = [
+        "## Route following under changed conditions (`tools/bench_conditions.py`)",
+        "",
+        f"Map `maps/apartment` ({len(m)} nodes) taught without conditions; camera "
+        f"{cam.width} x {cam.height} equirectangular; the repeat renders the apartment "
+        f"under one condition of `topo_nav.sim.conditions` at a time (`none` is the plain "
+        f"`SimRobot` view), on the same {len(pairs)} random node pairs, each route with its "
+        f"own condition seed (furniture layout, people, lamps, camera offset). The follower "
+        f"and its settings are those of `tools/bench_follow.py` (direction from "
+        f"`best_method_for`). A route is reached when the follower reports arrival and the "
+        f"ground-truth goal error is under {REACH_M} m; target: at least "
+        f"{100 * TARGET:.0f}% under each condition. Goal error of reached routes (median), "
+        f"and of all routes (median / worst); relocalisations per route (mean, worst); "
+        f"cycles per metre of the planned route's taught length.",
+        "",
+        "| condition | routes | reached | goal error, reached (m) | goal error all: median / "
+        "max (m) | relocalisations mean (max) | replans mean | cycles per taught metre | "
+        "seconds per route |",
+        "|---|---|---|---|---|---|---|---|---|",
+        *(_row(c, by[c]) for c in conditions),
+    ]
+    fails = [r for r in results if not r["reached"]]
+    if fails:
+        lines += ["", "Routes not reached:"]
+        for r in fails:
+            err = r["goal_error_m"]
+            lines.append(
+                f"- {r['condition']} {r['start']} -> {r['goal']} (condition seed "
+                f"{r['condition_seed']}): {r['reason']}; goal error "
+                f"{'n/a' if err is None else f'{err:.2f} m'}, {r['relocalisations']} "
+                f"relocalisations, {r['cycles']} cycles"
+            )
+    lines += ["", f"Wall time {elapsed / 60:.1f} min with {args.jobs} worker(s)."]
+    body = "\n".join(lines)
+    print(body)
+    if not args.no_write:
+        from benchmd import write_section
+
+        write_section("bench_conditions", body)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
