@@ -192,3 +192,31 @@ def test_camera_height_moves_the_view_not_the_robot(world):
     assert robot.truth()[2] == POSE[2]  # ground truth stays at the taught height
     _, plain = _frame(world, ())
     assert np.abs(img.astype(int) - plain.astype(int)).mean() > 5
+
+
+@pytest.fixture(scope="module")
+def room_map_path(tmp_path_factory):
+    from topo_nav.mapping.topomap import save_map
+    from topo_nav.sim.teach_repeat import route_map, teach_poses
+
+    room = make_world("room")
+    m = route_map(room, Equirectangular(256, 128), teach_poses(room), spacing=0.8)
+    path = tmp_path_factory.mktemp("maps") / "room"
+    save_map(m, path)
+    return path
+
+
+def test_cli_follow_and_localise_take_conditions(room_map_path, capsys):
+    import json
+
+    from topo_nav.cli import main
+
+    argv = ["follow", "--map", str(room_map_path), "--world", "room", "--start", "0"]
+    code = main([*argv, "--goal", "1", "--condition", "people", "--json", "--no-log"])
+    out = json.loads(capsys.readouterr().out.splitlines()[-1])
+    assert code == 0 and out["success"] and out["goal_error_m"] < 0.15
+    loc = ["localise", "--map", str(room_map_path), "--world", "room", "--at", "1,1,0", "--json"]
+    assert main([*loc, "--condition", "warm-light"]) == 0
+    assert json.loads(capsys.readouterr().out)["node"] == "0"
+    assert main([*loc[:3], "--condition", "dim", "x.png"]) == 2
+    assert "--condition needs --world" in capsys.readouterr().err

@@ -5,8 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ._args import DIRECTIONS, WORLDS, parse_pose
+from ._args import DIRECTIONS, WORLDS, LibraryChoices, parse_pose
 from ._json import dumps_json
+
+#: ``--condition``: the changes of ``topo_nav.sim.conditions.NAMES``.
+CONDITIONS = LibraryChoices("topo_nav.sim.conditions:NAMES", sort=False)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -50,11 +53,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the run's noise and RANSAC")
+    add_condition_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     from ..runlog import add_log_arguments
 
     add_log_arguments(p)
     p.set_defaults(func=run)
+
+
+def add_condition_arguments(p: argparse.ArgumentParser) -> None:
+    """``--condition NAME`` (repeatable) and ``--condition-seed``."""
+    p.add_argument(
+        "--condition",
+        action="append",
+        default=[],
+        choices=CONDITIONS,
+        metavar="NAME",
+        help="repeat under a change from the teach run (repeatable): %(choices)s",
+    )
+    p.add_argument(
+        "--condition-seed", type=int, default=0, help="seed of the conditions' layout and motion"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -74,12 +93,11 @@ def run(args: argparse.Namespace) -> int:
         "close_door": list(args.close_door),
         "dim": args.dim,
         "direction": args.direction,
+        "condition": list(args.condition),
+        "condition_seed": args.condition_seed,
     }
     with open_run_log(args, "follow", config, args.seed) as observer:
-        outcome = follow_in_sim(
-            m,
-            args.world,
-            args.goal,
+        kwargs = dict(
             start=args.start,
             start_pose=start_pose,
             close_doors=tuple(args.close_door),
@@ -88,6 +106,14 @@ def run(args: argparse.Namespace) -> int:
             direction=args.direction,
             observer=observer,
         )
+        if args.condition:
+            from ..sim.conditioned_robot import follow_under
+            from ..sim.conditions import Conditions
+
+            conditions = Conditions(tuple(args.condition), seed=args.condition_seed)
+            outcome = follow_under(m, args.world, args.goal, conditions, **kwargs)[0]
+        else:
+            outcome = follow_in_sim(m, args.world, args.goal, **kwargs)
     out = outcome.to_json()
     log_path = getattr(observer, "path", None)
     if log_path is not None:

@@ -10,6 +10,7 @@ from typing import Any
 from ..errors import InputError
 from ..sim.floorplan import PRESETS
 from ._json import dumps_json
+from .follow import add_condition_arguments
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -28,6 +29,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--at", metavar="X,Y,YAW", help="with --world: pose (m, rad); X,Y,Z,YAW also")
     p.add_argument("--close-door", action="append", default=[], metavar="NAME")
     p.add_argument("--seed", type=int, default=0, help="seed of the rendered view's noise")
+    add_condition_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
@@ -67,6 +69,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("give either IMAGE... or --world NAME --at X,Y,YAW")
     if args.world and not args.at:
         raise InputError("--world needs --at X,Y,YAW")
+    if args.condition and not args.world:
+        raise InputError("--condition needs --world NAME --at X,Y,YAW")
     m = load_map(args.map)
     if m.camera is None:
         raise InputError(f"{args.map}: the map has no camera model to read images with")
@@ -78,7 +82,18 @@ def run(args: argparse.Namespace) -> int:
 
         pose = parse_at(args.at)
         world = make_world(args.world, closed_doors=tuple(args.close_door))
-        views.append((args.at, render_view(world, m.camera, pose, seed=args.seed)))
+        if args.condition:
+            import numpy as np
+
+            from ..sim.conditioned_robot import map_paths
+            from ..sim.conditions import ConditionedView, Conditions
+
+            conditions = Conditions(tuple(args.condition), seed=args.condition_seed)
+            view = ConditionedView(world, m.camera, conditions, keep_clear=map_paths(m))
+            image = view.frame(pose, 0.0, np.random.default_rng(args.seed), noise_std=2.0)
+        else:
+            image = render_view(world, m.camera, pose, seed=args.seed)
+        views.append((args.at, image))
     else:
         views = [(str(p), read_image(p)) for p in args.images]
     results = []

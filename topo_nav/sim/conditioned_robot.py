@@ -97,6 +97,7 @@ def follow_under(
     *,
     start: str | None = None,
     start_pose: Sequence[float] | None = None,
+    close_doors: Sequence[str] = (),
     dim: int = 2,
     seed: int = 0,
     direction: str | None = "auto",
@@ -111,6 +112,15 @@ def follow_under(
     """
     if isinstance(world, str):
         world = make_world(world)
+    for name in close_doors:
+        try:
+            world.plan.door(name)
+        except ValueError as exc:
+            raise InputError(f"unknown door {name!r} in world {world.name!r}") from exc
+    if close_doors:
+        world = world.close_doors(*close_doors)
+    if dim not in (2, 3):
+        raise InputError(f"dim must be 2 or 3, got {dim}")
     goal = str(goal)
     if goal not in m:
         raise InputError(f"goal node {goal!r} is not in the map ({len(m)} nodes)")
