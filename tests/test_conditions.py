@@ -32,7 +32,7 @@ def world():
 
 def _frame(world, names, seed=0, t=1.0, previous=None, pose=POSE):
     view = ConditionedView(world, CAM, Conditions(names, seed=seed))
-    return view, view.frame(pose, t, np.random.default_rng(5), 0.0, 0.0, previous)
+    return view, view.frame(pose, t, np.random.default_rng(5), 0.0, (1.0, 1.0), previous)
 
 
 def test_names_are_checked_and_seeded():

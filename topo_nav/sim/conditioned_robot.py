@@ -22,8 +22,9 @@ from ..errors import InputError
 from ..mapping.localise import vision_config_of
 from ..mapping.topomap import TopoMap
 from ..navigation.follow import FollowConfig, RouteFollower, VisionPerception, map_relocaliser
-from ..navigation.robot import Observation, Pose
+from ..navigation.robot import Observation
 from ..records import Observer, WorldRecord, ignore
+from ..records import PoseXYZYaw as Pose
 from ..vision.direction import best_method_for
 from .conditions import ConditionedView, Conditions
 from .floorplan import World, make_world
@@ -55,7 +56,7 @@ class ConditionedRobot:
     def observe(self) -> Observation:
         r, cfg = self.robot, self.robot.config
         image = self.view.frame(
-            r.truth(), r.t, r.rng, cfg.noise_std, cfg.exposure_jitter, self._previous, cfg.dt
+            r.truth(), r.t, r.rng, cfg.noise_std, cfg.exposure_range, self._previous, cfg.dt
         )
         self._previous = None  # a second frame without a move is not blurred
         return Observation(image, r.t)

@@ -41,7 +41,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..core.bearings import rotation_from_rpy
+from ..core.rotations import rotation_from_rpy
 from . import textures
 from .floorplan import Segment, World
 from .render import render, texture_key
@@ -696,18 +696,18 @@ class ConditionedView:
         t: float,
         rng: np.random.Generator,
         noise_std: float = 0.0,
-        exposure_jitter: float = 0.0,
+        exposure_range: tuple[float, float] = (1.0, 1.0),
         previous_pose: ArrayLike | None = None,
         dt: float = 0.1,
     ) -> NDArray[np.uint8]:
         """The BGR frame at robot pose ``(x, y, z, yaw)`` and time ``t`` seconds.
 
-        ``rng`` draws the exposure jitter and the pixel noise as
+        ``rng`` draws the exposure gain (in ``exposure_range``) and the pixel noise as
         :meth:`topo_nav.sim.robot.SimRobot.observe` does (the same frame without
         conditions); ``previous_pose`` is the pose one cycle (``dt`` s) before, for the
         motion blur.
         """
-        exposure = 1.0 + float(rng.uniform(-exposure_jitter, exposure_jitter))
+        exposure = float(rng.uniform(*exposure_range))
         cam_pose = self.camera_pose(pose)
         start = None
         if self.blur and previous_pose is not None:
