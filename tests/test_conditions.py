@@ -196,11 +196,11 @@ def test_camera_height_moves_the_view_not_the_robot(world):
 
 @pytest.fixture(scope="module")
 def room_map_path(tmp_path_factory):
-    from topo_nav.mapping.topomap import save_map
-    from topo_nav.sim.teach_repeat import route_map, teach_poses
+    from topo_nav.mapping._format import save_map
+    from topo_nav.sim.teach_repeat import route_map
 
     room = make_world("room")
-    m = route_map(room, Equirectangular(256, 128), teach_poses(room), spacing=0.8)
+    m = route_map(room, Equirectangular(256, 128), spacing=0.8)
     path = tmp_path_factory.mktemp("maps") / "room"
     save_map(m, path)
     return path
@@ -217,6 +217,10 @@ def test_cli_follow_and_localise_take_conditions(room_map_path, capsys):
     assert code == 0 and out["success"] and out["goal_error_m"] < 0.15
     loc = ["localise", "--map", str(room_map_path), "--world", "room", "--at", "1,1,0", "--json"]
     assert main([*loc, "--condition", "warm-light"]) == 0
-    assert json.loads(capsys.readouterr().out)["node"] == "0"
+    from topo_nav.mapping._format import load_map
+
+    node = json.loads(capsys.readouterr().out)["node"]
+    x, y = load_map(room_map_path).pose(node)[:2]
+    assert np.hypot(x - 1.0, y - 1.0) < 0.5  # a node next to the view
     assert main([*loc[:3], "--condition", "dim", "x.png"]) == 2
     assert "--condition needs --world" in capsys.readouterr().err

@@ -23,9 +23,10 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
+from topo_nav.commands.demo import ensure_world_map  # noqa: E402
+from topo_nav.mapping._format import load_map  # noqa: E402
 from topo_nav.sim.conditioned_robot import follow_under, taught_length  # noqa: E402
 from topo_nav.sim.conditions import NAMES, Conditions  # noqa: E402
-from topo_nav.sim.teach_repeat import ensure_world_map, load_map_dir  # noqa: E402
 
 REACH_M = 0.25  # as tools/bench_follow.py: arrival reported and this close to the goal
 TARGET = 0.9
@@ -34,7 +35,7 @@ _MAP: Any = None
 
 def _init(map_dir: str) -> None:
     global _MAP
-    _MAP = load_map_dir(map_dir)
+    _MAP = load_map(map_dir)
 
 
 def _one(job: dict[str, Any]) -> dict[str, Any]:

@@ -19,7 +19,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
-from ..mapping.localise import vision_config_of
 from ..mapping.topomap import TopoMap
 from ..navigation.follow import FollowConfig, RouteFollower, VisionPerception, map_relocaliser
 from ..navigation.robot import Observation
@@ -29,7 +28,8 @@ from ..vision.direction import best_method_for
 from .conditions import ConditionedView, Conditions
 from .floorplan import World, make_world
 from .robot import SimRobot, default_config
-from .teach_repeat import DEFAULT_HEIGHT, FollowRun, lateral_errors, taught_segments
+from .source import CAMERA_HEIGHT_M
+from .teach_repeat import FollowRun, lateral_errors, taught_segments
 
 
 class ConditionedRobot:
@@ -126,7 +126,7 @@ def follow_under(
     if goal not in m:
         raise InputError(f"goal node {goal!r} is not in the map ({len(m)} nodes)")
     heights = [p[2] for p in m.node_poses().values()]
-    height = float(np.median(heights)) if heights else DEFAULT_HEIGHT
+    height = float(np.median(heights)) if heights else CAMERA_HEIGHT_M
     if start_pose is not None:
         sp = [float(v) for v in start_pose]
         if len(sp) == 3:
@@ -141,7 +141,7 @@ def follow_under(
         pose0 = tuple(float(v) for v in m.pose(start))
     sim = SimRobot(world, m.camera, pose0, default_config(dim), np.random.default_rng(seed + 1))
     robot = ConditionedRobot(sim, conditions, keep_clear=map_paths(m))
-    vision = dataclasses.replace(vision_config_of(m), planar=dim == 2)
+    vision = dataclasses.replace(m.vision, planar=dim == 2)
     config = config or FollowConfig()
     if direction == "auto":
         direction = best_method_for(m.camera)
