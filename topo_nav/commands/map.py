@@ -91,18 +91,19 @@ def _source(args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
     return source, camera, {"kind": "mcap", "mcap": str(args.mcap), "topic": args.topic}
 
 
-def builder_config(args: argparse.Namespace) -> Any:
+def builder_config(args: argparse.Namespace, camera: Any) -> Any:
     """The :class:`MapBuilderConfig` the flags ask for."""
     from ..mapping.builder import MapBuilderConfig
+    from ..vision.matching import vision_config_for
 
-    cfg = MapBuilderConfig(seed=args.seed)
     planar = (args.motion or ("planar" if args.world else "general")) == "planar"
-    vision = replace(cfg.vision, planar=planar)
-    if args.features is not None:
-        if args.features < 1:
-            raise InputError(f"--features must be a positive count, got {args.features}")
-        vision = replace(vision, features=replace(vision.features, max_features=args.features))
-    return replace(cfg, vision=vision)
+    if args.features is None:  # the camera's measured defaults
+        return MapBuilderConfig(seed=args.seed, planar=planar)
+    if args.features < 1:
+        raise InputError(f"--features must be a positive count, got {args.features}")
+    vision = vision_config_for(camera, planar=planar)
+    vision = replace(vision, features=replace(vision.features, max_features=args.features))
+    return MapBuilderConfig(seed=args.seed, vision=vision)
 
 
 def run_build(args: argparse.Namespace) -> int:
@@ -112,7 +113,7 @@ def run_build(args: argparse.Namespace) -> int:
     from ..runlog import open_run_log
 
     source, camera, described = _source(args)
-    config = builder_config(args)
+    config = builder_config(args, camera)
     run_config = {"source": described, "out": str(args.out), "builder": asdict(config)}
     with open_run_log(args, "map build", run_config, args.seed) as observer:
         m = build_map(

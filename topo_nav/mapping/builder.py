@@ -27,7 +27,7 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
@@ -37,7 +37,13 @@ from ..core.snapshot import Snapshot
 from ..progress import progress
 from ..records import EventRecord, Frame, KeyframeRecord, Observer, PoseXYZYaw, WorldRecord, ignore
 from ..vision.camera import Camera
-from ..vision.matching import MIN_BISECTOR, VisionConfig, match_snapshots, snapshot_from_image
+from ..vision.matching import (
+    MIN_BISECTOR,
+    VisionConfig,
+    match_snapshots,
+    snapshot_from_image,
+    vision_config_for,
+)
 from .localise import Localiser, LocaliserConfig, ensure_index
 from .topomap import TopoMap, map_record
 
@@ -97,8 +103,12 @@ class MapBuilderConfig:
 
     Attributes
     ----------
-    vision : VisionConfig
-        Features, matching and outlier rejection (stored in the map).
+    vision : VisionConfig or None
+        Features, matching and outlier rejection (stored in the map). None takes the
+        settings measured best for the builder's camera,
+        :func:`~topo_nav.vision.matching.vision_config_for`, with ``planar`` motion.
+    planar : bool
+        With ``vision=None``: a ground robot's level camera (planar motion) or not.
     keyframes : {"view", "distance"}
         Keyframe policy: when the view changed (the two limits below), or every
         ``keyframe_spacing_m`` metres of odometry (every frame must carry odometry).
@@ -123,7 +133,8 @@ class MapBuilderConfig:
         Seeds RANSAC.
     """
 
-    vision: VisionConfig = field(default_factory=lambda: VisionConfig(planar=True))
+    vision: VisionConfig | None = None
+    planar: bool = True
     keyframes: str = "view"
     keyframe_spacing_m: float = 0.6
     keyframe_min_inliers: int = 120
@@ -144,7 +155,7 @@ class MapBuilderConfig:
             raise ValueError(
                 f"keyframe_spacing_m must be a positive length, got {self.keyframe_spacing_m}"
             )
-        if self.keyframe_min_inliers < self.vision.min_inliers:
+        if self.vision is not None and self.keyframe_min_inliers < self.vision.min_inliers:
             raise ValueError(
                 f"keyframe_min_inliers ({self.keyframe_min_inliers}) must be at least "
                 f"vision.min_inliers ({self.vision.min_inliers})"
@@ -169,6 +180,8 @@ class MapBuilder:
         observer: Observer = ignore,
         meta: dict[str, Any] | None = None,
     ) -> None:
+        if config.vision is None:
+            config = replace(config, vision=vision_config_for(camera, planar=config.planar))
         self.camera = camera
         self.config = config
         self.observer = observer

@@ -62,7 +62,8 @@ def route_map(
     """
     source = SimSource(world, camera, seed=seed, poses=poses)
     config = MapBuilderConfig(
-        vision=vision or VisionConfig(planar=source.planar),
+        vision=vision,
+        planar=source.planar,
         keyframes="distance",
         keyframe_spacing_m=spacing,
         seed=seed,
