@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from topo_nav.cli import main
+from topo_nav.mapping._format import data_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 DATASET = ROOT / "datasets" / "apartment_seq"
@@ -65,7 +66,8 @@ def test_build_json_fields_and_world_source(tmp_path, capsys):
     res = _json(capsys, [*argv, "--out", str(tmp_path / "r")])
     assert set(res) == {"map", "nodes", "edges", "loop_closures", "frames"}
     assert res["frames"] > 20 and 1 <= res["nodes"] <= res["frames"]
-    assert (tmp_path / "r" / "map.json").is_file() and (tmp_path / "r" / "index.npz").is_file()
+    assert (tmp_path / "r" / "map.json").is_file()
+    assert (data_dir(tmp_path / "r") / "index.npz").is_file()
 
 
 def test_localise_images(built, capsys):

@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
-from topo_nav.mapping._format import load_map, save_map
+from topo_nav.mapping._format import data_dir, load_map, save_map
 from topo_nav.mapping.builder import MapBuilderConfig, build_map
 from topo_nav.mapping.localise import LocaliserConfig
 from topo_nav.runlog import RunLog, read_run_log
@@ -87,7 +87,7 @@ def test_a_red_wall_stays_red_on_every_path(tmp_path):
     back = load_map(tmp_path / "map")
     images["map thumbnail, loaded"] = [back.snapshot(n).thumbnail for n in back.nodes]
     images["map keyframes/*.jpg"] = [
-        cv2.imread(str(tmp_path / "map" / "keyframes" / f"{n}.jpg")) for n in back.nodes
+        cv2.imread(str(data_dir(tmp_path / "map") / "keyframes" / f"{n}.jpg")) for n in back.nodes
     ]
 
     log = tmp_path / "follow.mcap"

@@ -1,31 +1,32 @@
 """The map directory on disk: :func:`save_map` and :func:`load_map` (``docs/map-format.md``).
 
-A map is a directory::
+A map is a directory (format 3)::
 
-    map.json        format name and version, camera, vision and localiser settings,
-                    provenance, and the graph as node-link data (node and edge
-                    attributes, plain JSON values)
-    snapshots.npz   every node's keypoints and bearings (float32), descriptors and
-                    thumbnail, concatenated with per-node offsets; loads with
-                    allow_pickle=False
-    index.npz       the place index, when one was built (optional)
-    keyframes/      one JPEG per node, for people (optional)
+    map.json               format name and version, camera, vision and localiser
+                           settings, provenance, the graph as node-link data, and
+                           "data": the name of the live generation below
+    data-<pid>-<token>/    the generation: snapshots.npz (every node's keypoints,
+                           bearings, descriptors and thumbnail, with per-node offsets;
+                           loads with allow_pickle=False), index.npz (the place index,
+                           optional), keyframes/ (one JPEG per node, optional)
 
-Saving writes a temporary directory beside the target, then renames it over, so a
-crash never leaves a half-written map. Loading checks the format name, the version
-and every array's shape, and a bad file gets a one-line :class:`InputError` that names
-the file and the problem. Version 1 maps (vision settings under ``"features"``, the
-localiser's under ``meta["localiser"]``, no node origins) still load.
+Saving writes a new generation beside the live one, fsyncs it, and switches
+``map.json`` to it with one ``os.replace`` (:mod:`._mapdir`), so a process killed at
+any moment leaves the old map or the new one, complete; a save never writes over a
+directory that is not a map, nor over a map unless asked to. Loading checks every
+field's type, shape, range and finiteness once (:mod:`._mapcheck`), and a bad file
+gets a one-line :class:`InputError` naming the file and the field. Format 1 and 2
+maps (the files directly in the directory; version 1 with the vision settings under
+``"features"`` and the localiser's under ``meta["localiser"]``, no node origins) still
+load; saving over one writes format 3.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 import zipfile
-from dataclasses import asdict, fields
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -35,20 +36,18 @@ from numpy.typing import NDArray
 
 from ..core.snapshot import Snapshot
 from ..errors import InputError
-from ..vision.camera import camera_from_dict, camera_to_dict
-from ..vision.features import FeatureConfig
+from ..vision.camera import Camera, camera_from_dict, camera_to_dict
 from ..vision.matching import VisionConfig
+from . import _mapcheck as chk
+from . import _mapdir
 from .localise import LocaliserConfig, PlaceIndex
 from .topomap import EDGE_KINDS, TopoMap
 
 FORMAT_NAME = "topo_nav.map"
-FORMAT_VERSION = 2
-READABLE_VERSIONS = (1, 2)
-
-
-def bytes_on_disk(path: str | os.PathLike[str]) -> int:
-    """Total size in bytes of the files of the map directory ``path``."""
-    return sum(f.stat().st_size for f in Path(path).rglob("*") if f.is_file())
+FORMAT_VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)
+#: Files of a format 1 or 2 map, directly in its directory.
+LEGACY_FILES = ("snapshots.npz", "index.npz", "keyframes")
 
 
 def _plain(value: Any) -> Any:
@@ -68,33 +67,7 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def _fields(cls: type, d: Any, path: Path, key: str) -> dict[str, Any]:
-    """The entries of ``d`` that name fields of the dataclass ``cls`` (others are dropped,
-    so a map written before a field was removed still loads)."""
-    if not isinstance(d, dict):
-        raise InputError(f"{path}: {key} must be an object, got {type(d).__name__}")
-    known = {f.name for f in fields(cls)}
-    return {k: v for k, v in d.items() if k in known}
-
-
-def vision_from_json(d: Any, path: Path) -> VisionConfig:
-    """The :class:`VisionConfig` of ``map.json``'s ``"vision"`` object (defaults where absent)."""
-    try:
-        kw = _fields(VisionConfig, d, path, "vision")
-        kw["features"] = FeatureConfig(
-            **_fields(FeatureConfig, kw.get("features", {}), path, "vision.features")
-        )
-        return VisionConfig(**kw)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{path}: vision settings are not valid ({exc})") from None
-
-
-def localiser_from_json(d: Any, path: Path) -> LocaliserConfig:
-    """The :class:`LocaliserConfig` of ``map.json``'s ``"localiser"`` object."""
-    try:
-        return LocaliserConfig(**_fields(LocaliserConfig, d, path, "localiser"))
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{path}: localiser settings are not valid ({exc})") from None
+# -- saving ------------------------------------------------------------------------------
 
 
 def _graph_json(m: TopoMap) -> dict[str, Any]:
@@ -142,43 +115,8 @@ def _snapshot_arrays(m: TopoMap) -> dict[str, NDArray[Any]]:
     }
 
 
-def save_map(m: TopoMap, path: str | os.PathLike[str], keyframes: bool = False) -> Path:
-    """Write ``m`` to the directory ``path`` atomically; returns the path.
-
-    ``keyframes=True`` also writes each node's thumbnail as ``keyframes/<id>.jpg``.
-    """
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.tmp-"))
-    tmp.chmod(0o755)
-    try:
-        doc = {
-            "format": FORMAT_NAME,
-            "version": FORMAT_VERSION,
-            "camera": None if m.camera is None else _plain(camera_to_dict(m.camera)),
-            "vision": _plain(asdict(m.vision)),
-            "localiser": _plain(asdict(m.localiser)),
-            "meta": _plain(m.meta),
-            "index": None,
-            "graph": _graph_json(m),
-        }
-        arrays = _snapshot_arrays(m)
-        with open(tmp / "snapshots.npz", "wb") as f:
-            np.savez_compressed(f, **arrays)
-        if m.index is not None:
-            with open(tmp / "index.npz", "wb") as f:
-                np.savez_compressed(f, **m.index.to_arrays())
-            doc["index"] = {"file": "index.npz", "nodes": len(m.index.node_ids)}
-        with open(tmp / "map.json", "w") as f:
-            json.dump(doc, f, indent=1)
-            f.write("\n")
-        if keyframes:
-            _write_keyframes(m, tmp / "keyframes")
-        _replace_dir(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return out
+def _write_npz(path: Path, arrays: dict[str, NDArray[Any]]) -> None:
+    _mapdir.write_synced(path, lambda f: np.savez_compressed(f, **arrays))
 
 
 def _write_keyframes(m: TopoMap, folder: Path) -> None:
@@ -189,183 +127,354 @@ def _write_keyframes(m: TopoMap, folder: Path) -> None:
         if snap.thumbnail is not None:
             ok, buf = cv2.imencode(".jpg", snap.thumbnail)
             if ok:
-                (folder / f"{n}.jpg").write_bytes(buf.tobytes())
+                _mapdir.write_synced(folder / f"{n}.jpg", lambda f, b=buf: f.write(b.tobytes()))
 
 
-def _replace_dir(tmp: Path, out: Path) -> None:
-    """Move directory ``tmp`` to ``out``, replacing an existing map there."""
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: exists and is not a directory")
-    if not out.exists():
-        os.replace(tmp, out)
-        return
-    old = out.parent / f".{out.name}.old-{os.getpid()}"
-    os.replace(out, old)
+def save_map(
+    m: TopoMap, path: str | os.PathLike[str], keyframes: bool = False, *, overwrite: bool = False
+) -> Path:
+    """Write ``m`` to the map directory ``path``, crash-safely; returns the path.
+
+    ``keyframes=True`` also writes each node's thumbnail as ``keyframes/<id>.jpg``.
+    ``path`` may be absent, an empty directory or a map; replacing a map needs
+    ``overwrite=True``. A directory holding anything else is refused
+    (:class:`InputError`) and left as it is. A process killed during the save leaves
+    the old map or the new one (the steps are :data:`._mapdir.SAVE_STEPS`).
+    """
+    root = Path(path)
+    kind = _mapdir.target_kind(root)
+    if kind == "map" and not overwrite:
+        raise InputError(f"{root}: holds a map already (overwrite=True replaces it)")
+    previous = _live_generation(root) if kind == "map" else None
+    doc: dict[str, Any] = {
+        "format": FORMAT_NAME,
+        "version": FORMAT_VERSION,
+        "camera": None if m.camera is None else _plain(camera_to_dict(m.camera)),
+        "vision": _plain(asdict(m.vision)),
+        "localiser": _plain(asdict(m.localiser)),
+        "meta": _plain(m.meta),
+        "data": "",
+        "index": None,
+        "graph": _graph_json(m),
+    }
+    arrays = _snapshot_arrays(m)
+    gen = _mapdir.begin(root)
+    _mapdir.reached("generation-created")
     try:
-        os.replace(tmp, out)
+        _write_npz(gen / "snapshots.npz", arrays)
+        _mapdir.reached("snapshots-written")
+        if m.index is not None:
+            _write_npz(gen / "index.npz", m.index.to_arrays())
+            doc["index"] = {"file": "index.npz", "nodes": len(m.index.node_ids)}
+        _mapdir.reached("index-written")
+        if keyframes:
+            _write_keyframes(m, gen / "keyframes")
+        _mapdir.reached("keyframes-written")
+        _mapdir.sync_tree(gen)
+        _mapdir.fsync_dir(root)
+        _mapdir.reached("generation-synced")
+        doc["data"] = gen.name
+        text = json.dumps(doc, indent=1, allow_nan=False) + "\n"
+        _mapdir.commit(root, text.encode("utf-8"))
     except BaseException:
-        os.replace(old, out)
+        if _live_generation(root) != gen.name:  # never remove the generation just switched to
+            _mapdir.remove(gen)
         raise
-    shutil.rmtree(old, ignore_errors=True)
+    finally:
+        _mapdir.finish(gen)
+    for name in LEGACY_FILES:  # a format 1 or 2 map's files, unused once it is format 3
+        _mapdir.remove(root / name)
+    _mapdir.reached("old-removed")
+    live = _live_generation(root)
+    mine = {previous or ""} | ({gen.name} if live != gen.name else set())
+    _mapdir.remove_debris(root, live, mine)
+    _mapdir.reached("debris-removed")
+    return root
 
 
-def _read_json(path: Path) -> dict[str, Any]:
+# -- the live generation, leniently (for saving and sizing) -------------------------------
+
+
+def _document(root: Path) -> dict[str, Any] | None:
+    try:
+        doc = chk.parse_json((root / "map.json").read_bytes(), root / "map.json")
+    except (OSError, InputError):
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
+def _live_generation(root: Path) -> str | None:
+    """The generation ``root/map.json`` names, if it names one (no checks beyond that)."""
+    doc = _document(root)
+    name = None if doc is None else doc.get("data")
+    return name if isinstance(name, str) and _mapdir.GENERATION.fullmatch(name) else None
+
+
+def data_dir(path: str | os.PathLike[str]) -> Path:
+    """Where the map directory ``path`` keeps its arrays: the live generation (format 3),
+    or the directory itself (formats 1 and 2, or when map.json names no generation)."""
+    root = Path(path)
+    gen = _live_generation(root)
+    return root / gen if gen else root
+
+
+def bytes_on_disk(path: str | os.PathLike[str]) -> int:
+    """Total size in bytes of the live files of the map directory ``path``."""
+    root = Path(path)
+    gen = _live_generation(root)
+    tops = [root / "map.json", *([root / gen] if gen else [root / n for n in LEGACY_FILES])]
+    files = [t for t in tops if t.is_file()]
+    files += [f for t in tops if t.is_dir() for f in t.rglob("*") if f.is_file()]
+    return sum(f.stat().st_size for f in files)
+
+
+# -- loading -----------------------------------------------------------------------------
+
+
+def load_map(path: str | os.PathLike[str]) -> TopoMap:
+    """Read the map directory ``path``; raises :class:`InputError` naming a bad file.
+
+    A save that replaces the map while it is being read makes the reader start over
+    (up to three times) with the new ``map.json``.
+    """
+    root = Path(path)
+    if not root.is_dir():
+        raise InputError(f"{root}: no such map directory")
+    jpath = root / "map.json"
+    for attempt in range(3):
+        raw = _read_bytes(jpath)
+        try:
+            return _load(root, raw)
+        except InputError:
+            try:
+                changed = jpath.read_bytes() != raw
+            except OSError:
+                changed = False
+            if attempt == 2 or not changed:
+                raise
+    raise AssertionError("unreachable")
+
+
+def _read_bytes(path: Path) -> bytes:
     if not path.is_file():
         raise InputError(f"{path}: missing (not a topo_nav map directory?)")
+    size = path.stat().st_size
+    if size > chk.MAX_JSON_BYTES:
+        raise InputError(f"{path}: {size} bytes, more than the {chk.MAX_JSON_BYTES} a map reads")
     try:
-        doc = json.loads(path.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: not valid JSON ({exc.__class__.__name__}: {exc})") from None
+        return path.read_bytes()
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read it ({exc})") from None
+
+
+def _header(raw: bytes, jpath: Path) -> dict[str, Any]:
+    doc = chk.parse_json(raw, jpath)
     if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
         got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
-        raise InputError(f"{path}: not a topo_nav map (format {got!r}, expected {FORMAT_NAME!r})")
+        raise InputError(f"{jpath}: not a topo_nav map (format {got!r}, expected {FORMAT_NAME!r})")
     version = doc.get("version")
     if type(version) is not int or version not in READABLE_VERSIONS:  # True == 1 in Python
         raise InputError(
-            f"{path}: unsupported map version {version!r} (expected one of {READABLE_VERSIONS})"
+            f"{jpath}: unsupported map version {chk.show(version)} "
+            f"(expected one of {READABLE_VERSIONS})"
         )
     for key in ("camera", "features" if version == 1 else "vision", "graph"):
         if key not in doc:
-            raise InputError(f"{path}: field {key!r} is missing")
+            raise InputError(f"{jpath}: field {key!r} is missing")
     return doc
+
+
+def _inside(base: Path, name: Any, root: Path, jpath: Path, field: str) -> Path:
+    """``base / name`` for a file name from map.json that must stay inside ``root``."""
+    good = isinstance(name, str) and name and not os.path.isabs(name) and "\\" not in name
+    if good:
+        target = (base / name).resolve()
+        good = target.is_relative_to(root.resolve())
+    if not good:
+        chk.fail(jpath, field, "a file name inside the map directory", name)
+    return base / name
+
+
+def _data_dir(root: Path, doc: dict[str, Any], jpath: Path) -> Path:
+    if doc["version"] < 3:
+        return root
+    name = doc.get("data")
+    if not isinstance(name, str) or not _mapdir.GENERATION.fullmatch(name):
+        chk.fail(jpath, "data", 'the name of a generation "data-<pid>-<token>"', name)
+    gen = root / name
+    if not gen.is_dir() or gen.is_symlink():
+        raise InputError(f"{gen}: missing (map.json names it as the map's data)")
+    return gen
+
+
+def _load(root: Path, raw: bytes) -> TopoMap:
+    jpath = root / "map.json"
+    doc = _header(raw, jpath)
+    data = _data_dir(root, doc, jpath)
+    meta = doc.get("meta")
+    meta = {} if meta is None else dict(chk.obj(meta, jpath, "meta"))
+    if doc["version"] == 1:  # settings moved out of "features" and meta in version 2
+        vision = chk.settings(VisionConfig, doc["features"], jpath, "features")
+        old = meta.pop("localiser", {})
+        localiser = chk.settings(LocaliserConfig, old, jpath, "meta.localiser")
+    else:
+        vision = chk.settings(VisionConfig, doc["vision"], jpath, "vision")
+        localiser = chk.settings(LocaliserConfig, doc.get("localiser", {}), jpath, "localiser")
+    camera = _camera(doc["camera"], jpath)
+    nodes, edges = _graph(doc["graph"], jpath)
+    npath = data / "snapshots.npz"
+    snaps = _snapshots(_read_npz(npath), npath, vision, nodes)
+    m = TopoMap(camera=camera, vision=vision, localiser=localiser, meta=meta)
+    for n, (_, _, image, stamp) in nodes.items():
+        m.add_node(n, snaps[n], image, stamp)
+    for (a, b), (kind, length, matches, inliers) in edges.items():
+        m.add_edge(a, b, kind=kind, length=length, matches=matches, inliers=inliers)
+    index = doc.get("index")
+    if index is not None:
+        chk.obj(index, jpath, "index")
+        ipath = _inside(data, index.get("file", "index.npz"), root, jpath, "index.file")
+        if "nodes" in index:
+            chk.integer(index["nodes"], jpath, "index.nodes", lo=0)
+        arrays = _read_npz(ipath)
+        desc = next((s.descriptors for s in snaps.values()), np.zeros((0, 32), np.uint8))
+        code_bytes = desc.shape[1] if desc.dtype == np.uint8 else -(-desc.shape[1] // 8)
+        chk.index_arrays(arrays, ipath, code_bytes)
+        try:
+            m.index = PlaceIndex.from_arrays(arrays)
+        except ValueError as exc:
+            raise InputError(f"{ipath}: not a place index ({exc})") from None
+    return m
+
+
+def _camera(d: Any, jpath: Path) -> Camera | None:
+    if d is None:
+        return None
+    if not isinstance(d, dict) or "model" not in d:
+        chk.fail(jpath, "camera", 'null or a camera object with a "model"', d)
+    for key in ("width", "height"):
+        if key in d:
+            chk.integer(d[key], jpath, f"camera.{key}", lo=1)
+    try:
+        return camera_from_dict(d)
+    except (ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"{jpath}: camera is not valid ({' '.join(str(exc).split())})") from None
+
+
+Pose = tuple[float, float, float, float]
+Node = tuple[int | None, Pose | None, str, float | None]  # features, pose, image, stamp
+Edge = tuple[str, float | None, int, int]  # kind, length, matches, inliers
+
+
+def _graph(g: Any, jpath: Path) -> tuple[dict[str, Node], dict[tuple[str, str], Edge]]:
+    """The nodes and edges of map.json's ``graph``, every field checked."""
+    chk.obj(g, jpath, "graph")
+    for key in ("directed", "multigraph"):
+        if g.get(key, False) is not False:
+            chk.fail(jpath, f"graph.{key}", "false", g[key])
+    nodes: dict[str, Node] = {}
+    for i, d in enumerate(chk.array(g.get("nodes"), jpath, "graph.nodes")):
+        where = f"graph.nodes[{i}]"
+        chk.obj(d, jpath, where)
+        n = chk.string(d.get("id"), jpath, f"{where}.id", nonempty=True)
+        if n in nodes:
+            raise InputError(f"{jpath}: {where}.id: node {n!r} appears twice")
+        feats = d.get("features")
+        if feats is not None:
+            chk.integer(feats, jpath, f"{where}.features", lo=0)
+        pose = chk.pose(d.get("pose"), jpath, f"{where}.pose")
+        image = d.get("image")
+        image = "" if image is None else chk.string(image, jpath, f"{where}.image")
+        stamp = d.get("stamp")
+        stamp = None if stamp is None else chk.number(stamp, jpath, f"{where}.stamp")
+        nodes[n] = (feats, pose, image, stamp)
+    edges: dict[tuple[str, str], Edge] = {}
+    for i, d in enumerate(chk.array(g.get("edges"), jpath, "graph.edges")):
+        where = f"graph.edges[{i}]"
+        chk.obj(d, jpath, where)
+        ends = []
+        for key in ("source", "target"):
+            v = d.get(key)
+            if not isinstance(v, str) or v not in nodes:
+                chk.fail(jpath, f"{where}.{key}", "the id of a node in graph.nodes", v)
+            ends.append(v)
+        a, b = ends
+        if a == b:
+            chk.fail(jpath, where, "two different nodes", f"{a} -- {b}")
+        if (a, b) in edges or (b, a) in edges:
+            raise InputError(f"{jpath}: {where}: edge {a} -- {b} appears twice")
+        kind = d.get("kind")
+        if kind not in EDGE_KINDS:
+            chk.fail(jpath, f"{where}.kind", " or ".join(f'"{k}"' for k in EDGE_KINDS), kind)
+        length = d.get("length")
+        length = None if length is None else chk.number(length, jpath, f"{where}.length", lo=0)
+        matches = chk.integer(d.get("matches", 0), jpath, f"{where}.matches", lo=0)
+        inliers = chk.integer(d.get("inliers", 0), jpath, f"{where}.inliers", lo=0)
+        edges[(a, b)] = (kind, length, matches, inliers)
+    return nodes, edges
 
 
 def _read_npz(path: Path) -> dict[str, NDArray[Any]]:
     if not path.is_file():
         raise InputError(f"{path}: missing")
     try:
+        with zipfile.ZipFile(path) as zf:
+            chk.npz_sizes_ok({i.filename: i.file_size for i in zf.infolist()}, path)
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
-        raise InputError(f"{path}: unreadable or truncated ({exc})") from None
+    except InputError:
+        raise
+    except MemoryError:
+        raise
+    except Exception as exc:  # zip, zlib and .npy header errors of a damaged file
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        raise InputError(f"{path}: unreadable or truncated ({text})") from None
 
 
-def _check(cond: bool, path: Path, message: str) -> None:
-    if not cond:
-        raise InputError(f"{path}: {message}")
-
-
-def _snapshots_from_arrays(
-    a: dict[str, NDArray[Any]], path: Path, poses: dict[str, Any]
+def _snapshots(
+    a: dict[str, NDArray[Any]], npath: Path, vision: VisionConfig, nodes: dict[str, Node]
 ) -> dict[str, Snapshot]:
-    need = (
-        "node_ids",
-        "offsets",
-        "keypoints_px",
-        "bearings",
-        "descriptors",
-        "thumbnail_shapes",
-        "thumbnail_data",
-    )
-    for k in need:
-        _check(k in a, path, f"array {k!r} is missing")
-    ids, off = a["node_ids"], a["offsets"]
-    n = ids.shape[0]
-    _check(ids.ndim == 1, path, f"node_ids must have shape (N,), got {ids.shape}")
-    _check(off.shape == (n + 1,), path, f"offsets must have shape ({n + 1},), got {off.shape}")
-    total = int(off[-1]) if n else 0
-    _check(bool(np.all(np.diff(off) >= 0)) and int(off[0]) == 0, path, "offsets must rise from 0")
-    kp, br, desc = a["keypoints_px"], a["bearings"], a["descriptors"]
-    _check(kp.shape == (total, 2), path, f"keypoints_px must be ({total}, 2), got {kp.shape}")
-    _check(br.shape == (total, 3), path, f"bearings must be ({total}, 3), got {br.shape}")
-    _check(
-        desc.ndim == 2 and desc.shape[0] == total,
-        path,
-        f"descriptors must be ({total}, D), got {desc.shape}",
-    )
-    shapes, tdata = a["thumbnail_shapes"], a["thumbnail_data"]
-    _check(shapes.shape == (n, 3), path, f"thumbnail_shapes must be ({n}, 3), got {shapes.shape}")
+    """Every node's snapshot from ``snapshots.npz``'s arrays, each array checked."""
+    ids = chk.unique_ids(chk.arr(a, "node_ids", npath, "U", (None,)), "node_ids", npath)
+    n = len(ids)
+    if set(ids) != set(nodes):
+        raise InputError(f"{npath}: holds nodes that differ from map.json's ({n} vs {len(nodes)})")
+    off = chk.arr(a, "offsets", npath, "iu", (n + 1,))
+    chk.offsets(off, "offsets", npath)
+    total = int(off[-1])
+    kp = chk.arr(a, "keypoints_px", npath, "f", (total, 2))
+    chk.finite(kp, "keypoints_px", npath)
+    br = chk.arr(a, "bearings", npath, "f", (total, 3))
+    chk.unit_rows(br, "bearings", npath)
+    sift = vision.features.detector == "sift"
+    width = 128 if sift else 32
+    desc = chk.arr(a, "descriptors", npath, "f" if sift else "u1", (total, width))
+    if sift:
+        chk.finite(desc, "descriptors", npath)
+    shapes = chk.arr(a, "thumbnail_shapes", npath, "iu", (n, 3))
+    none, some = np.all(shapes == 0, axis=1), np.all(shapes > 0, axis=1) & (shapes[:, 2] == 3)
+    if not np.all(none | some) or (shapes.size and int(shapes.max()) > chk.MAX_THUMB_SIDE):
+        i = int(np.flatnonzero(~(none | some) | np.any(shapes > chk.MAX_THUMB_SIDE, axis=1))[0])
+        raise InputError(
+            f"{npath}: thumbnail_shapes: row {i}: expected (0, 0, 0) or (h, w, 3) with sides "
+            f"of at most {chk.MAX_THUMB_SIDE}, got {tuple(int(v) for v in shapes[i])}"
+        )
     sizes = np.prod(shapes, axis=1)
-    _check(
-        tdata.shape == (int(sizes.sum()),),
-        path,
-        f"thumbnail_data must be ({int(sizes.sum())},), got {tdata.shape}",
-    )
+    tdata = chk.arr(a, "thumbnail_data", npath, "u1", (int(sizes.sum()),))
     toff = np.concatenate([[0], np.cumsum(sizes)])
     out: dict[str, Snapshot] = {}
-    for i, node in enumerate(ids.tolist()):
+    for i, node in enumerate(ids):
         s, e = int(off[i]), int(off[i + 1])
+        feats = nodes[node][0]
+        if feats is not None and feats != e - s:
+            raise InputError(f"{npath}: node {node!r} has {e - s} features, map.json says {feats}")
         thumb = None
         if sizes[i] > 0:
             thumb = tdata[toff[i] : toff[i + 1]].reshape(tuple(int(v) for v in shapes[i]))
-        pose = poses.get(node)
         out[node] = Snapshot(
             keypoints_px=kp[s:e].astype(np.float64),
             bearings=br[s:e].astype(np.float64),
             descriptors=desc[s:e],
             thumbnail=thumb,
-            pose=None if pose is None else tuple(float(v) for v in pose),
+            pose=nodes[node][1],
         )
     return out
-
-
-def load_map(path: str | os.PathLike[str]) -> TopoMap:
-    """Read the map directory ``path``; raises :class:`InputError` naming a bad file."""
-    root = Path(path)
-    if not root.is_dir():
-        raise InputError(f"{root}: no such map directory")
-    jpath = root / "map.json"
-    doc = _read_json(jpath)
-    try:
-        g = nx.node_link_graph(doc["graph"], edges="edges")
-    except (KeyError, TypeError, nx.NetworkXError) as exc:
-        raise InputError(f"{jpath}: graph is not node-link data ({exc})") from None
-    poses = {str(n): d.get("pose") for n, d in g.nodes(data=True)}
-    for n, p in poses.items():
-        _check(p is None or len(p) == 4, jpath, f"node {n!r} pose must be [x, y, z, yaw]")
-    npath = root / "snapshots.npz"
-    snaps = _snapshots_from_arrays(_read_npz(npath), npath, poses)
-    _check(
-        set(snaps) == {str(n) for n in g.nodes},
-        npath,
-        f"holds nodes that differ from map.json's ({len(snaps)} vs {g.number_of_nodes()})",
-    )
-    meta = dict(doc.get("meta") or {})
-    if doc["version"] == 1:  # settings moved out of "features" and meta in version 2
-        vision = vision_from_json(doc["features"], jpath)
-        localiser = localiser_from_json(meta.pop("localiser", {}), jpath)
-    else:
-        vision = vision_from_json(doc["vision"], jpath)
-        localiser = localiser_from_json(doc.get("localiser", {}), jpath)
-    m = TopoMap(vision=vision, localiser=localiser, meta=meta)
-    for n, d in g.nodes(data=True):
-        snap = snaps[str(n)]
-        _check(
-            d.get("features", len(snap)) == len(snap),
-            npath,
-            f"node {n!r} has {len(snap)} features, map.json says {d.get('features')}",
-        )
-        stamp = d.get("stamp")
-        _check(
-            stamp is None or (isinstance(stamp, int | float) and np.isfinite(stamp)),
-            jpath,
-            f"node {n!r} stamp must be a number or null, got {stamp!r}",
-        )
-        m.add_node(str(n), snap, str(d.get("image") or ""), stamp)
-    for a, b, d in g.edges(data=True):
-        _check(d.get("kind") in EDGE_KINDS, jpath, f"edge {a}-{b} has kind {d.get('kind')!r}")
-        m.add_edge(
-            str(a),
-            str(b),
-            kind=d["kind"],
-            length=d.get("length"),
-            matches=d.get("matches", 0),
-            inliers=d.get("inliers", 0),
-        )
-    m.camera = _camera_from_doc(doc["camera"], jpath)
-    if doc.get("index"):
-        ipath = root / str(doc["index"].get("file", "index.npz"))
-        try:
-            m.index = PlaceIndex.from_arrays(_read_npz(ipath))
-        except ValueError as exc:
-            raise InputError(f"{ipath}: not a place index ({exc})") from None
-    return m
-
-
-def _camera_from_doc(d: Any, path: Path) -> Any:
-    if not d:
-        return None
-    try:
-        return camera_from_dict(d)
-    except (ValueError, KeyError, TypeError) as exc:
-        raise InputError(f"{path}: camera is not valid ({exc})") from None
