@@ -9,7 +9,6 @@ summary; :func:`demo_text` prints it.
 from __future__ import annotations
 
 import argparse
-import logging
 import math
 import sys
 import time
@@ -27,8 +26,6 @@ if TYPE_CHECKING:
     from ..mapping.topomap import TopoMap
     from ..sim.floorplan import World
 
-logger = logging.getLogger(__name__)
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``demo``."""
@@ -42,7 +39,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("--map", type=Path, default=Path("maps/apartment"), help="map directory")
-    p.add_argument("--rebuild", action="store_true", help="rebuild the map even if it exists")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="rebuild the map and replace the one at --map (the demo builds it itself only "
+        "where --map does not exist yet)",
+    )
     p.add_argument("--close-door", action="append", default=[], metavar="NAME", help="close a door")
     p.add_argument("--seed", type=int, default=0, help="seed of the run")
     p.add_argument("--log", type=Path, default=None, help="MCAP log path (default under runs/)")
@@ -58,17 +60,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run teach and repeat; print the summary and where to open it."""
-    from ..runlog import default_log_path
+    from ..runlog._cli import check_log_path
+    from .map import check_map_path
 
-    log = args.log if args.log is not None else default_log_path("demo")
-    rrd = args.rrd if args.rrd is not None else log.with_suffix(".rrd")
+    check_map_path(args.map, force=True, flag="--map")  # a map or nothing there: checked first
+    if args.log is not None:
+        check_log_path(args.log)
     summary = teach_and_repeat(
         args.map,
-        log,
+        args.log,
         close_doors=args.close_door,
         seed=args.seed,
-        rebuild=args.rebuild,
-        rrd_path=rrd,
+        force=args.force,
+        rrd=True,
+        rrd_path=args.rrd,
         show_progress=not args.json,
         argv=sys.argv,
     )
@@ -83,38 +88,45 @@ def ensure_world_map(
     path: str | Path,
     world: str = "apartment",
     *,
-    rebuild: bool = False,
+    force: bool = False,
     seed: int = 0,
     observer: Observer = ignore,
     show_progress: bool = False,
 ) -> tuple[TopoMap, bool]:
     """The map at ``path``, built from the world's simulated teach run when missing.
 
-    A saved map whose snapshots no longer match the world's rendering (the textures
-    changed since it was built, see :func:`map_fits_world`) is rebuilt too. The build
-    is the one of ``topo-nav map build --world WORLD --out PATH`` (equirectangular
-    512 x 256 camera, a frame every 0.1 m, planar motion). Returns the map and whether
-    it was built now.
+    A map that is there is used as it is, never replaced without ``force``: one whose
+    snapshots do not match the world's rendering (a map of another world, or the
+    textures changed since it was built, see :func:`map_fits_world`) raises
+    :class:`InputError`. ``force`` rebuilds and replaces it. A path holding anything
+    but a map is refused and left alone. The build is the one of ``topo-nav map build
+    --world WORLD --out PATH`` (equirectangular 512 x 256 camera, a frame every 0.1 m,
+    planar motion). Returns the map and whether it was built now.
     """
     from ..mapping._format import load_map, save_map
+    from ..mapping._mapdir import target_kind
     from ..mapping.builder import MapBuilderConfig, build_map
     from ..sim.floorplan import make_world
     from ..sim.source import SimSource
     from ..vision.camera import Equirectangular
 
     p = Path(path)
+    kind = target_kind(p)
     w = make_world(world)
-    if (p / "map.json").exists() and not rebuild:
+    if kind == "map" and not force:
         m = load_map(p)
         if map_fits_world(m, w):
             return m, False
-        logger.warning("map %s no longer matches world %r: rebuilding", p, world)
+        raise InputError(
+            f"map {p} does not match world {world!r} (a map of another world, or built "
+            "before its textures changed); --force rebuilds it"
+        )
     camera = Equirectangular(512, 256)
     source = SimSource(w, camera, step=0.1, seed=seed)
     described = {"kind": "world", "world": world, "step": 0.1}
     config = MapBuilderConfig(seed=seed)
     m = build_map(source, camera, config, observer, {"source": described}, show_progress)
-    save_map(m, p)
+    save_map(m, p, overwrite=force)
     return m, True
 
 
@@ -163,7 +175,8 @@ def teach_and_repeat(
     goal_xy: Sequence[float] = (9.0, 1.5),
     close_doors: Sequence[str] = (),
     seed: int = 0,
-    rebuild: bool = False,
+    force: bool = False,
+    rrd: bool = False,
     rrd_path: str | Path | None = None,
     show_progress: bool = True,
     argv: Sequence[str] = (),
@@ -171,17 +184,19 @@ def teach_and_repeat(
     """The demo: teach ``apartment`` (or reuse the map), follow a route across it, log it.
 
     The route runs from the node nearest ``start_xy`` (living room) to the node nearest
-    ``goal_xy`` (guest room) across the corridor. The run is logged to ``log_path``
-    (default ``runs/<UTC time>-demo.mcap``); with ``rrd_path`` it is also replayed into
-    an ``.rrd`` for rerun. Returns a summary (JSON-able): the map, the route, success,
-    goal error, the log and replay paths.
+    ``goal_xy`` (guest room) across the corridor. The map is :func:`ensure_world_map`'s
+    (``force`` rebuilds it). The run is logged to ``log_path`` (default a fresh
+    ``runs/<UTC time>-demo.mcap``, never another run's); with ``rrd_path``, or with
+    ``rrd`` beside the log (``.rrd``), it is also replayed into an ``.rrd`` for rerun.
+    Returns a summary (JSON-able): the map, the route, success, goal error, the log and
+    replay paths.
     """
     from ..runlog import RunLog, default_log_path
     from ..sim.teach_repeat import follow_in_sim
 
     t0 = time.monotonic()
     m, built = ensure_world_map(
-        map_dir, "apartment", rebuild=rebuild, seed=seed, show_progress=show_progress
+        map_dir, "apartment", force=force, seed=seed, show_progress=show_progress
     )
     t_map = time.monotonic() - t0
     start = nearest_node(m, start_xy)
@@ -195,7 +210,9 @@ def teach_and_repeat(
         "close_doors": list(close_doors),
         "map_built": built,
     }
-    with RunLog(log, command="demo", argv=list(argv), config=config, seed=seed) as observer:
+    with RunLog(
+        log, command="demo", argv=list(argv), config=config, seed=seed, unique=log_path is None
+    ) as observer:
         outcome = follow_in_sim(
             m,
             "apartment",
@@ -219,11 +236,12 @@ def teach_and_repeat(
         "log": str(written),
         "seconds": {"map": round(t_map, 1), "follow": round(t_follow, 1)},
     }
-    if rrd_path is not None:
+    if rrd or rrd_path is not None:
         from ..runlog.replay import save_rrd
 
-        save_rrd(written, rrd_path)
-        summary["rrd"] = str(rrd_path)
+        rrd_file = Path(rrd_path) if rrd_path is not None else written.with_suffix(".rrd")
+        save_rrd(written, rrd_file)
+        summary["rrd"] = str(rrd_file)
     return summary
 
 

@@ -41,6 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "required with --images/--mcap, default equirect:512x256 with --world",
     )
     b.add_argument("--out", required=True, type=Path, metavar="DIR", help="map directory to write")
+    b.add_argument("--force", action="store_true", help="replace the map at --out if there is one")
     b.add_argument("--step", type=float, default=0.1, help="--world: metres between frames (0.1)")
     b.add_argument(
         "--motion",
@@ -105,6 +106,24 @@ def builder_config(args: argparse.Namespace) -> Any:
     return replace(cfg, vision=vision)
 
 
+def check_map_path(path: Path, force: bool, flag: str = "--out") -> str:
+    """What is at ``path`` (``"absent"``, ``"free"`` or ``"map"``), checked before any work.
+
+    Raises :class:`InputError` naming ``flag`` when a map cannot be written there: a
+    file, a directory holding anything but a topo_nav map, an unwritable place, or a
+    map without ``force``.
+    """
+    from ..mapping._mapdir import target_kind
+
+    try:
+        kind = target_kind(path)
+    except InputError as exc:
+        raise InputError(f"{flag} {exc}") from None
+    if kind == "map" and not force:
+        raise InputError(f"{flag} {path} holds a map already; give --force to replace it")
+    return kind
+
+
 def run_build(args: argparse.Namespace) -> int:
     """Run ``map build``."""
     from ..mapping._format import save_map
@@ -113,12 +132,13 @@ def run_build(args: argparse.Namespace) -> int:
 
     source, camera, described = _source(args)
     config = builder_config(args)
+    check_map_path(args.out, args.force)
     run_config = {"source": described, "out": str(args.out), "builder": asdict(config)}
     with open_run_log(args, "map build", run_config, args.seed) as observer:
         m = build_map(
             source, camera, config, observer, {"source": described}, show_progress=not args.json
         )
-    save_map(m, args.out, keyframes=args.keyframes)
+    save_map(m, args.out, keyframes=args.keyframes, overwrite=args.force)
     result = {
         "map": str(args.out),
         "nodes": len(m),
