@@ -189,6 +189,12 @@ def test_add_edge_and_node_check_their_input():
         m.add_edge("0", "2", kind="teleport")
     with pytest.raises(ValueError, match="length"):
         m.add_edge("0", "2", length=-1.0)
+    with pytest.raises(ValueError, match=r"edge length must be .* got 'abc'"):
+        m.add_edge("0", "2", length="abc")
+    with pytest.raises(ValueError, match="edge matches must be a count >= 0, got None"):
+        m.add_edge("0", "2", matches=None)
+    with pytest.raises(ValueError, match="node stamp must be a finite number or None, got 'x'"):
+        m.add_node("7", m.snapshot("0"), stamp="x")
     assert m.next_node_id() == "6"
 
 

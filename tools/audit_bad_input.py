@@ -352,6 +352,14 @@ def _deep(depth: int) -> str:
     return "[" * depth + "]" * depth
 
 
+def data_dir(root: Path) -> Path:
+    """Where map ``root`` keeps its arrays: the generation map.json names (format 3), or
+    ``root`` itself (formats 1 and 2); like ``topo_nav.mapping._format.data_dir``."""
+    name = json.loads((root / "map.json").read_text()).get("data")
+    return root / name if isinstance(name, str) and name else root
+
+
+#: Named edits of map.json (format 2 or 3: the vision settings are under "vision").
 MAP_EDITS: dict[str, Callable[[dict[str, Any]], Any]] = {
     "index_str": lambda d: d.__setitem__("index", "yes"),
     "graph_str": lambda d: d.__setitem__("graph", "abc"),
@@ -363,12 +371,58 @@ MAP_EDITS: dict[str, Callable[[dict[str, Any]], Any]] = {
     "ver_true": lambda d: d.__setitem__("version", True),
     "ver_future": lambda d: d.__setitem__("version", 99),
     "format_wrong": lambda d: d.__setitem__("format", "other"),
-    "features_str": lambda d: d.__setitem__("features", "abc"),
+    "vision_str": lambda d: d.__setitem__("vision", "abc"),
+    "features_str": lambda d: d["vision"].__setitem__("features", "abc"),
+    "features_bad": lambda d: d["vision"]["features"].__setitem__("detector", "zzz"),
+    "max_features_bool": lambda d: d["vision"]["features"].__setitem__("max_features", True),
+    "localiser_str": lambda d: d.__setitem__("localiser", "abc"),
+    "meta_list": lambda d: d.__setitem__("meta", [1, 2]),
+    "camera_list": lambda d: d.__setitem__("camera", [1, 2]),
+    "camera_negw": lambda d: d["camera"].__setitem__("width", -1),
+    "pose_nan": lambda d: d["graph"]["nodes"][0].__setitem__("pose", [float("nan"), 0, 0, 0]),
+    "edge_len_list": lambda d: d["graph"]["edges"][0].__setitem__("length", [1, 2]),
+    "edge_kind": lambda d: d["graph"]["edges"][0].__setitem__("kind", "teleport"),
+    "graph_directed": lambda d: d["graph"].__setitem__("directed", True),
+    "graph_emptynodes": lambda d: d["graph"].__setitem__("nodes", []),
     "nodes_missing_one": lambda d: d["graph"]["nodes"].pop(),
     "index_traversal": lambda d: d["index"].__setitem__("file", "../../../etc/evil.npz"),
+    "data_traversal": lambda d: d.__setitem__("data", "../elsewhere"),
     "self_loop": lambda d: d["graph"]["edges"][0].__setitem__(
         "target", d["graph"]["edges"][0]["source"]
     ),
+}
+
+
+def _set_array(file: str, key: str, f: Callable[[np.ndarray], np.ndarray]):
+    return file, lambda a: a.__setitem__(key, f(a[key]))
+
+
+def _zero_row(x: np.ndarray) -> np.ndarray:
+    y = x.copy()
+    y[0] = 0
+    return y
+
+
+def _nan_first(x: np.ndarray) -> np.ndarray:
+    y = x.astype(np.float64 if x.dtype == np.float64 else np.float32).copy()
+    y.reshape(-1)[0] = np.nan
+    return y
+
+
+#: Named edits of the arrays of snapshots.npz and index.npz.
+NPZ_EDITS: dict[str, tuple[str, Callable[[dict[str, np.ndarray]], Any] | None]] = {
+    "npz_bearings_nan": _set_array("snapshots.npz", "bearings", _nan_first),
+    "npz_bearings_zero": _set_array("snapshots.npz", "bearings", _zero_row),
+    "npz_desc_float": _set_array("snapshots.npz", "descriptors", lambda x: x.astype(np.float32)),
+    "npz_offsets_str": _set_array("snapshots.npz", "offsets", lambda x: x.astype(str)),
+    "npz_thumb_neg": _set_array("snapshots.npz", "thumbnail_shapes", lambda x: -x),
+    "npz_ids_dup": _set_array("snapshots.npz", "node_ids", lambda x: np.full_like(x, x[0])),
+    "idx_place_oob": _set_array("index.npz", "inv_place", lambda x: x + 1000),
+    "idx_places_empty": _set_array("index.npz", "inv_places", lambda x: x[:0]),
+    "idx_idf_nan": _set_array("index.npz", "inv_idf", _nan_first),
+    "idx_ptr_bad": _set_array("index.npz", "inv_word_ptr", lambda x: x[::-1].copy()),
+    "idx_kind_bad": _set_array("index.npz", "index_kind", lambda x: np.array("other")),
+    "idx_missing": ("index.npz", None),  # map.json names an index that is not there
 }
 
 
@@ -395,7 +449,19 @@ def make_maps(m: Path, seed: int = 0, random_mutants: int = 8) -> dict[str, Path
     for name, blob in {"npz_garbage": b"PK\x03\x04garbage", "npz_empty": b""}.items():
         d = m / name
         shutil.copytree(AM, d)
-        (d / "snapshots.npz").write_bytes(blob)
+        (data_dir(d) / "snapshots.npz").write_bytes(blob)
+        maps[name] = d
+    for name, (file, edit) in NPZ_EDITS.items():
+        d = m / name
+        shutil.copytree(AM, d)
+        path = data_dir(d) / file
+        if edit is None:
+            path.unlink()
+        else:
+            with np.load(path, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
+            edit(arrays)
+            np.savez(path, **arrays)
         maps[name] = d
     rng = np.random.default_rng(seed)
     raw = (AM / "map.json").read_bytes()
@@ -414,6 +480,12 @@ def make_maps(m: Path, seed: int = 0, random_mutants: int = 8) -> dict[str, Path
 
 
 def digest(path: Path) -> str:
+    """sha256 of a file, or of every file under a directory (names and contents)."""
+    if path.is_dir():
+        h = hashlib.sha256()
+        for f in sorted(q for q in path.rglob("*") if q.is_file()):
+            h.update(str(f.relative_to(path)).encode() + b"\0" + f.read_bytes())
+        return h.hexdigest()
     return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else ""
 
 
@@ -553,6 +625,7 @@ def run_serve_kill(case: Case) -> Result:
 
 
 def unchanged(path: Path) -> Callable[[Case, Result], tuple[str, str] | None]:
+    """A check that the file, or every file under the directory, ``path`` is as it was."""
     before = digest(path)
 
     def check(case: Case, r: Result) -> tuple[str, str] | None:
@@ -561,6 +634,21 @@ def unchanged(path: Path) -> Callable[[Case, Result], tuple[str, str] | None]:
         return None
 
     return check
+
+
+def run_demo_other_world(case: Case) -> Result:
+    """demo --map on a user's map of another world (room): refused, the map untouched."""
+    assert case.cwd is not None
+    roommap = case.cwd / "roommap"
+    build = ["map", "build", "--world", "room", "--step", "0.5", "--features", "300"]
+    made = topo_nav([*build, "--out", str(roommap), "--no-log"], case.cwd, 120)
+    if made.code != 0:
+        return Result(made.code, made.out, made.err, made.seconds, DEFECT, "room map not built")
+    before = digest(roommap)
+    r = topo_nav(["demo", "--map", str(roommap), "--json", *case.argv], case.cwd, case.timeout)
+    if digest(roommap) != before:
+        r.verdict, r.note = DEFECT, "the user's map was replaced"
+    return r
 
 
 # -- the cases -------------------------------------------------------------------------
@@ -771,6 +859,17 @@ def cases(work: Path) -> list[Case]:
         [*mb, *six, "--out", precious, "--no-log", "--json"], names="precious",
         check=lambda c, r: None if (precious / "notes.txt").exists()
         else (DEFECT, "user file deleted"))  # fmt: skip
+    existing = work / "existing"
+    shutil.copytree(AM, existing)
+    add("mb-out-map", "--out onto an existing map without --force",
+        [*mb, *six, "--out", existing, "--no-log"], names="--force",
+        check=unchanged(existing))  # fmt: skip
+    add("mb-out-map-late", "--out onto a map, --world apartment: refused before the build",
+        [*mb, "--world", "apartment", "--out", existing, "--no-log"], names="--force",
+        timeout=15, check=unchanged(existing))  # fmt: skip
+    add("mb-out-late", "--out under a regular file, --world apartment: refused before the build",
+        [*mb, "--world", "apartment", "--out", work / "afile" / "map", "--no-log"],
+        names="afile", timeout=15)  # fmt: skip
     add(
         "mb-log-dir",
         "--log is an existing directory",
@@ -824,12 +923,31 @@ def cases(work: Path) -> list[Case]:
     for name, path in maps.items():
         random = name.startswith("mut")  # a random byte edit may leave a valid map
         add(f"mi-{name}", f"map info on corrupt map {name}", ["map", "info", path, "--json"],
-            names=name, check=unchanged(path / "map.json"), expect="ok" if random else "error",
+            names=name, check=unchanged(path), expect="ok" if random else "error",
             codes=(0, 2))  # fmt: skip
-    for name in ("index_str", "pose_int", "camera_empty", "json_deep", "npz_garbage"):
+    for name, path in maps.items():
+        if name.startswith("mut"):
+            continue
         add(f"ml-{name}", f"localise --world on corrupt map {name}",
-            ["localise", "--map", maps[name], "--world", "apartment", "--at", "2.5,6.25,0"],
-            names=name)  # fmt: skip
+            ["localise", "--map", path, "--world", "apartment", "--at", "2.5,6.25,0"],
+            names=name, check=unchanged(path))  # fmt: skip
+
+    # demo: the paths it is given are checked first and never clobbered
+    precious2 = work / "precious2"
+    precious2.mkdir()
+    (precious2 / "notes.txt").write_text("notes\n")
+    dlog = ["--log", str(work / "demo.mcap"), "--json"]
+    add("demo-nonmapdir", "demo --map onto a directory holding user files",
+        ["demo", "--map", precious2, "--force", *dlog], names="precious2", timeout=30,
+        check=unchanged(precious2))  # fmt: skip
+    add("demo-mapfile", "demo --map is a regular file: refused before the teach run",
+        ["demo", "--map", a, *dlog], names="a.png", timeout=30)  # fmt: skip
+    add("demo-logdir", "demo --log is a directory: refused before the run",
+        ["demo", "--map", AM, "--log", fx / "adir.png", "--json"], names="adir.png",
+        timeout=30)  # fmt: skip
+    cs.append(Case("demo-roommap", "demo --map on a user's map of another world (room)",
+                   ["--log", str(work / "demo2.mcap")], names="--force", cwd=work,
+                   run=run_demo_other_world, timeout=90))  # fmt: skip
 
     # replay
     rp = ["replay"]

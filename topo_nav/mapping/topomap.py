@@ -7,9 +7,9 @@ teach run) or ``"loop_closure"`` (a verified return to a mapped place). Beside t
 graph it holds the camera model, the vision settings the snapshots were made with, the
 localiser settings and the place index built over the nodes.
 
-The map directory on disk (``map.json``, ``snapshots.npz``, ``index.npz``,
-``keyframes/``) is :mod:`topo_nav.mapping._format`, documented in
-``docs/map-format.md``.
+The map directory on disk (``map.json`` and a generation directory holding
+``snapshots.npz``, ``index.npz``, ``keyframes/``) is :mod:`topo_nav.mapping._format`,
+documented in ``docs/map-format.md``.
 """
 
 from __future__ import annotations
@@ -91,8 +91,8 @@ class TopoMap:
             raise ValueError(f"node id must be a non-empty string, got {node!r}")
         if node in self.graph:
             raise ValueError(f"node {node!r} is already in the map")
-        if stamp is not None and not np.isfinite(stamp):
-            raise ValueError(f"node stamp must be finite or None, got {stamp}")
+        if stamp is not None and not (_is_real(stamp) and np.isfinite(stamp)):
+            raise ValueError(f"node stamp must be a finite number or None, got {stamp!r}")
         self.graph.add_node(
             node,
             snapshot=stored_snapshot(snapshot),
@@ -119,8 +119,11 @@ class TopoMap:
             raise ValueError(f"an edge needs two different nodes, got {a!r} twice")
         if kind not in EDGE_KINDS:
             raise ValueError(f"edge kind must be one of {EDGE_KINDS}, got {kind!r}")
-        if length is not None and not (np.isfinite(length) and length >= 0):
-            raise ValueError(f"edge length must be a finite length >= 0 or None, got {length}")
+        if length is not None and not (_is_real(length) and np.isfinite(length) and length >= 0):
+            raise ValueError(f"edge length must be a finite length >= 0 or None, got {length!r}")
+        for name, count in (("matches", matches), ("inliers", inliers)):
+            if not isinstance(count, int | np.integer) or isinstance(count, bool) or count < 0:
+                raise ValueError(f"edge {name} must be a count >= 0, got {count!r}")
         self.graph.add_edge(
             a,
             b,
@@ -189,6 +192,11 @@ def map_record(m: TopoMap) -> MapRecord:
         edges=tuple(m.edges()),
         loop_closures=tuple(m.loop_closures()),
     )
+
+
+def _is_real(x: object) -> bool:
+    """A real number (Python or numpy), not a bool or a string."""
+    return isinstance(x, int | float | np.integer | np.floating) and not isinstance(x, bool)
 
 
 def _f32(a: NDArray[Any]) -> NDArray[np.float64]:
