@@ -153,19 +153,19 @@ def save_map(
         "vision": _plain(asdict(m.vision)),
         "localiser": _plain(asdict(m.localiser)),
         "meta": _plain(m.meta),
-        "data": "",
-        "index": None,
+        "data": _mapdir.new_generation(),
+        "index": None if m.index is None else {"file": "index.npz", "nodes": len(m.index.node_ids)},
         "graph": _graph_json(m),
     }
+    text = json.dumps(doc, indent=1, allow_nan=False) + "\n"  # fails here, before any write
     arrays = _snapshot_arrays(m)
-    gen = _mapdir.begin(root)
+    gen = _mapdir.begin(root, doc["data"])
     _mapdir.reached("generation-created")
     try:
         _write_npz(gen / "snapshots.npz", arrays)
         _mapdir.reached("snapshots-written")
         if m.index is not None:
             _write_npz(gen / "index.npz", m.index.to_arrays())
-            doc["index"] = {"file": "index.npz", "nodes": len(m.index.node_ids)}
         _mapdir.reached("index-written")
         if keyframes:
             _write_keyframes(m, gen / "keyframes")
@@ -173,8 +173,6 @@ def save_map(
         _mapdir.sync_tree(gen)
         _mapdir.fsync_dir(root)
         _mapdir.reached("generation-synced")
-        doc["data"] = gen.name
-        text = json.dumps(doc, indent=1, allow_nan=False) + "\n"
         _mapdir.commit(root, text.encode("utf-8"))
     except BaseException:
         if _live_generation(root) != gen.name:  # never remove the generation just switched to

@@ -139,12 +139,17 @@ def target_kind(path: Path) -> Literal["absent", "free", "map"]:
     return "free"
 
 
-def begin(root: Path) -> Path:
-    """Create ``root`` if needed and a new, empty generation in it; returns the generation."""
+def new_generation() -> str:
+    """A fresh generation name, ``data-<this process's id>-<random hex>``."""
+    return f"data-{os.getpid()}-{secrets.token_hex(4)}"
+
+
+def begin(root: Path, name: str) -> Path:
+    """Create ``root`` if needed and the new, empty generation ``name`` in it; its path."""
     if not root.exists():
         root.mkdir(parents=True, exist_ok=True)
         fsync_dir(root.parent)
-    gen = root / f"data-{os.getpid()}-{secrets.token_hex(4)}"
+    gen = root / name
     with _IN_FLIGHT_LOCK:
         _IN_FLIGHT.add(gen.name)
     gen.mkdir()
