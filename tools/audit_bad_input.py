@@ -386,7 +386,7 @@ MAP_EDITS: dict[str, Callable[[dict[str, Any]], Any]] = {
     "graph_emptynodes": lambda d: d["graph"].__setitem__("nodes", []),
     "nodes_missing_one": lambda d: d["graph"]["nodes"].pop(),
     "index_traversal": lambda d: d["index"].__setitem__("file", "../../../etc/evil.npz"),
-    "data_traversal": lambda d: d.__setitem__("data", "../elsewhere"),
+    "data_traversal": lambda d: d.update(version=3, data="../elsewhere"),  # format 3 pointer
     "self_loop": lambda d: d["graph"]["edges"][0].__setitem__(
         "target", d["graph"]["edges"][0]["source"]
     ),
