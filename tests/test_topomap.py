@@ -310,6 +310,14 @@ JSON_CASES = {
         r"vision\.features\.max_features: expected an integer, got true",
     ),
     "meta_list": (lambda d: _set(d, "meta", [1]), r"meta: expected an object, got \[1\]"),
+    "tiles_str": (
+        lambda d: _set(d["vision"], "tiles", "abc"),
+        r"vision\.tiles: expected an object or null, got \"abc\"",
+    ),
+    "tiles_count_str": (
+        lambda d: _set(d["vision"], "tiles", {"count": "x"}),
+        r"vision\.tiles\.count: expected an integer, got \"x\"",
+    ),
     "edge_to_nowhere": (
         lambda d: d["graph"]["nodes"].pop(),
         r"graph\.edges\[\d+\]\.(source|target): expected the id of a node in graph\.nodes",

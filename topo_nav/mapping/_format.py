@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from ..core.snapshot import Snapshot
 from ..errors import InputError
 from ..vision.camera import Camera, camera_from_dict, camera_to_dict
+from ..vision.features import DESCRIPTOR_DTYPE, DESCRIPTOR_SIZE
 from ..vision.matching import VisionConfig
 from . import _mapcheck as chk
 from . import _mapdir
@@ -65,6 +66,17 @@ def _plain(value: Any) -> Any:
     if isinstance(value, np.floating):
         return float(value)
     return value
+
+
+def vision_from_json(d: Any, path: Path) -> VisionConfig:
+    """The :class:`VisionConfig` of ``map.json``'s ``"vision"`` object (defaults where absent);
+    :class:`InputError` naming ``path`` and the field when a value has the wrong type."""
+    return chk.settings(VisionConfig, d, Path(path), "vision")
+
+
+def localiser_from_json(d: Any, path: Path) -> LocaliserConfig:
+    """The :class:`LocaliserConfig` of ``map.json``'s ``"localiser"`` object."""
+    return chk.settings(LocaliserConfig, d, Path(path), "localiser")
 
 
 # -- saving ------------------------------------------------------------------------------
@@ -316,8 +328,8 @@ def _load(root: Path, raw: bytes) -> TopoMap:
         old = meta.pop("localiser", {})
         localiser = chk.settings(LocaliserConfig, old, jpath, "meta.localiser")
     else:
-        vision = chk.settings(VisionConfig, doc["vision"], jpath, "vision")
-        localiser = chk.settings(LocaliserConfig, doc.get("localiser", {}), jpath, "localiser")
+        vision = vision_from_json(doc["vision"], jpath)
+        localiser = localiser_from_json(doc.get("localiser", {}), jpath)
     camera = _camera(doc["camera"], jpath)
     nodes, edges = _graph(doc["graph"], jpath)
     npath = data / "snapshots.npz"
@@ -443,10 +455,11 @@ def _snapshots(
     chk.finite(kp, "keypoints_px", npath)
     br = chk.arr(a, "bearings", npath, "f", (total, 3))
     chk.unit_rows(br, "bearings", npath)
-    sift = vision.features.detector == "sift"
-    width = 128 if sift else 32
-    desc = chk.arr(a, "descriptors", npath, "f" if sift else "u1", (total, width))
-    if sift:
+    detector = vision.features.detector
+    floats = np.dtype(DESCRIPTOR_DTYPE[detector]).kind == "f"
+    width = DESCRIPTOR_SIZE[detector]
+    desc = chk.arr(a, "descriptors", npath, "f" if floats else "u1", (total, width))
+    if floats:
         chk.finite(desc, "descriptors", npath)
     shapes = chk.arr(a, "thumbnail_shapes", npath, "iu", (n, 3))
     none, some = np.all(shapes == 0, axis=1), np.all(shapes > 0, axis=1) & (shapes[:, 2] == 3)

@@ -124,6 +124,9 @@ def pose(v: Any, file: Path, field: str) -> tuple[float, float, float, float] | 
     return (float(v[0]), float(v[1]), float(v[2]), float(v[3]))
 
 
+_UNIONS = (typing.Union, types.UnionType)
+
+
 def _type_ok(value: Any, hint: Any) -> tuple[bool, str]:
     """Whether ``value`` (a JSON value) fits the annotation ``hint``, and its description."""
     origin = typing.get_origin(hint)
@@ -132,7 +135,7 @@ def _type_ok(value: Any, hint: Any) -> tuple[bool, str]:
         return value in choices and type(value) is type(choices[0]), " or ".join(
             json.dumps(c) for c in choices
         )
-    if origin in (typing.Union, types.UnionType):
+    if origin in _UNIONS:
         results = [_type_ok(value, h) for h in typing.get_args(hint)]
         return any(ok for ok, _ in results), " or ".join(d for _, d in results)
     if hint is type(None):
@@ -163,8 +166,12 @@ def settings(cls: type, d: Any, file: Path, field: str) -> Any:
         if f.name not in d:
             continue
         value, hint, where = d[f.name], hints[f.name], f"{field}.{f.name}"
-        if dataclasses.is_dataclass(hint):
-            kw[f.name] = settings(hint, value, file, where)  # type: ignore[arg-type]
+        arms = typing.get_args(hint) if typing.get_origin(hint) in _UNIONS else (hint,)
+        nested = [h for h in arms if dataclasses.is_dataclass(h)]
+        if nested and not (value is None and type(None) in arms):
+            if not isinstance(value, dict):
+                fail(file, where, "an object" + (" or null" if type(None) in arms else ""), value)
+            kw[f.name] = settings(nested[0], value, file, where)
             continue
         ok, expected = _type_ok(value, hint)
         if not ok:
