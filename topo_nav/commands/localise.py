@@ -1,14 +1,14 @@
-"""``topo-nav localise``: where in a map is this view?"""
+"""``topo-nav localise``: where in a map is this view, or this run of views?"""
 
 from __future__ import annotations
 
 import argparse
-import math
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
-from ..sim.floorplan import PRESETS
+from ._args import WORLDS, parse_pose
 from ._json import dumps_json
 
 
@@ -16,15 +16,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``localise``."""
     p = subparsers.add_parser(
         "localise",
-        help="find the map node an image (or a simulated view) was taken at",
+        help="find the map node an image (or a simulated view, or a run of images) was taken at",
         description="Rank the map's nodes for each image with the place index, verify "
         "the best ones geometrically, and say 'not in the map' when none verifies. "
         "With several images, the JSON object describes the first and lists all "
-        "under 'images'.",
+        "under 'images'. With --sequence, the images are a run taken in that order "
+        "along the map's route: each is placed among the nodes in teach order by its "
+        "appearance and those before it (works on maps built with --camera none).",
     )
     p.add_argument("--map", required=True, type=Path, metavar="MAP", help="map directory")
     p.add_argument("images", nargs="*", type=Path, metavar="IMAGE", help="images to localise")
-    p.add_argument("--world", choices=sorted(PRESETS), help="render the view in this world")
+    p.add_argument(
+        "--sequence",
+        nargs="+",
+        type=Path,
+        metavar="IMAGE",
+        help="images taken in this order along the route; JSON: {'images': [{'image', "
+        "'node', 'score', 'in_map'}, ...]}",
+    )
+    p.add_argument("--world", choices=WORLDS, metavar="WORLD", help="render the view in this world")
     p.add_argument("--at", metavar="X,Y,YAW", help="with --world: pose (m, rad); X,Y,Z,YAW also")
     p.add_argument("--close-door", action="append", default=[], metavar="NAME")
     p.add_argument("--seed", type=int, default=0, help="seed of the rendered view's noise")
@@ -32,30 +42,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def parse_at(text: str) -> tuple[float, float, float, float]:
-    """``x,y,yaw`` or ``x,y,z,yaw`` -> ``(x, y, z, yaw)`` (z defaults to the camera height)."""
-    from ..sim.source import CAMERA_HEIGHT_M
+def _read(paths: list[Path]) -> Iterator[Any]:
+    """The images of ``paths``, one at a time (size-checked before decoding)."""
+    from ..io.images import read_image
 
-    try:
-        v = [float(s) for s in text.split(",")]
-    except ValueError:
-        raise InputError(f"--at must be x,y,yaw (or x,y,z,yaw), got {text!r}") from None
-    if len(v) not in (3, 4) or not all(math.isfinite(x) for x in v):
-        raise InputError(f"--at must be x,y,yaw (or x,y,z,yaw), got {text!r}")
-    if len(v) == 3:
-        return (v[0], v[1], CAMERA_HEIGHT_M, v[2])
-    return (v[0], v[1], v[2], v[3])
-
-
-def read_image(path: Path) -> Any:
-    """A BGR image from a file; ``InputError`` naming it when it cannot be read."""
-    from ..io.sources import decode_image
-
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise InputError(f"{path}: unreadable ({exc.strerror})") from None
-    return decode_image(data, str(path))
+    for p in paths:
+        yield read_image(p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -63,24 +55,37 @@ def run(args: argparse.Namespace) -> int:
     from ..mapping._format import load_map
     from ..mapping.localise import Localiser
 
-    if bool(args.world) == bool(args.images):
-        raise InputError("give either IMAGE... or --world NAME --at X,Y,YAW")
+    given = [bool(args.images), bool(args.sequence), bool(args.world)]
+    if sum(given) != 1:
+        raise InputError("give one of IMAGE..., --sequence IMAGE... or --world NAME --at X,Y,YAW")
     if args.world and not args.at:
         raise InputError("--world needs --at X,Y,YAW")
+    if args.at and not args.world:
+        raise InputError("--at goes with --world NAME")
     m = load_map(args.map)
+    for p in [*args.images, *(args.sequence or [])]:
+        if not p.exists():  # before any image is read; read_image names the other faults
+            raise InputError(f"image {p} not found")
+    if args.sequence:
+        return run_sequence(args, Localiser(m))
     if m.camera is None:
-        raise InputError(f"{args.map}: the map has no camera model to read images with")
+        raise InputError(
+            f"{args.map}: the map has no camera model to read single images with "
+            "(it was built with --camera none); localise a run of images with --sequence"
+        )
     loc = Localiser(m)
     views: list[tuple[str, Any]] = []
     if args.world:
         from ..sim.floorplan import make_world
-        from ..sim.source import render_view
+        from ..sim.source import CAMERA_HEIGHT_M, render_view
+        from .world import check_pose_in_world
 
-        pose = parse_at(args.at)
+        pose = parse_pose(args.at, z=CAMERA_HEIGHT_M)
         world = make_world(args.world, closed_doors=tuple(args.close_door))
+        check_pose_in_world(world, pose)
         views.append((args.at, render_view(world, m.camera, pose, seed=args.seed)))
     else:
-        views = [(str(p), read_image(p)) for p in args.images]
+        views = list(zip(map(str, args.images), _read(args.images), strict=True))
     results = []
     for name, image in views:
         answer = loc.localise_image(image)
@@ -98,4 +103,25 @@ def run(args: argparse.Namespace) -> int:
             print(f"{r['image']}: not in the map")
         for c in r["candidates"][1:]:
             print(f"    also node {c['node']} (score {c['score']:.3f}, {c['inliers']} inliers)")
+    return 0
+
+
+def run_sequence(args: argparse.Namespace, loc: Any) -> int:
+    """``localise --sequence``: the run of images placed along the map's route."""
+    try:
+        loc.thumbnail_width  # noqa: B018 (checks the map before any image is read)
+    except ValueError as exc:
+        raise InputError(f"{args.map}: cannot localise a sequence in this map ({exc})") from None
+    places = loc.localise_sequence(_read(args.sequence))
+    results = [
+        {"image": str(p), **place.to_json()} for p, place in zip(args.sequence, places, strict=True)
+    ]
+    if args.json:
+        print(dumps_json({"images": results}))
+        return 0
+    for r in results:
+        if r["in_map"]:
+            print(f"{r['image']}: node {r['node']} (score {r['score']:.2f})")
+        else:
+            print(f"{r['image']}: not in the map (score {r['score']:.2f})")
     return 0

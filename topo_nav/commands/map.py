@@ -3,15 +3,24 @@
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import sys
 from dataclasses import asdict, replace
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
-from ..sim.floorplan import PRESETS
+from ._args import WORLDS, LibraryChoices
 from ._json import dumps_json
+
+#: ``--camera none``: an appearance-only map (thumbnails, no features, no camera model).
+NO_CAMERA = "none"
+#: Most frames a ``--world`` teach run may render (route length over ``--step``).
+MAX_FRAMES = 100_000
+#: ``--holistic``: the presets of ``topo_nav.mapping.holistic.PRESETS``.
+HOLISTIC = LibraryChoices("topo_nav.mapping.holistic:PRESETS", sort=False)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -28,7 +37,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "sequential edges, verified loop closures, and the place index.",
     )
     src = b.add_mutually_exclusive_group(required=True)
-    src.add_argument("--world", choices=sorted(PRESETS), help="teach run through a rendered world")
+    src.add_argument(
+        "--world", choices=WORLDS, metavar="WORLD", help="teach run through a rendered world"
+    )
     src.add_argument("--images", type=Path, metavar="DIR", help="a folder of images (name order)")
     src.add_argument("--mcap", type=Path, metavar="FILE", help="an MCAP file (ROS 2 bag)")
     b.add_argument("--poses", type=Path, metavar="FILE", help="poses.csv for --images")
@@ -37,8 +48,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument(
         "--camera",
         metavar="CALIB",
-        help="calibration file or name (equirect[:WxH], fisheye150[:WxH]); "
-        "required with --images/--mcap, default equirect:512x256 with --world",
+        help="calibration file or name (equirect[:WxH], fisheye150[:WxH]), or 'none' for "
+        "an appearance-only map (a node per image, thumbnails only: sequence localisation "
+        "works, homing does not); required with --images/--mcap, default equirect:512x256 "
+        "with --world",
+    )
+    b.add_argument(
+        "--holistic",
+        choices=HOLISTIC,
+        default="plain",
+        metavar="PRESET",
+        help="holistic descriptor of sequence localisation, stored in the map: plain (the "
+        "whole view), skyline (no lower half: a forward camera across seasons), nordland "
+        "(also no Nordland logo); default plain",
     )
     b.add_argument("--out", required=True, type=Path, metavar="DIR", help="map directory to write")
     b.add_argument("--step", type=float, default=0.1, help="--world: metres between frames (0.1)")
@@ -71,13 +93,16 @@ def _source(args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
         from ..sim.floorplan import make_world
         from ..sim.source import SimSource
 
-        camera = load_camera(args.camera or "equirect:512x256")
+        if args.camera == NO_CAMERA:
+            raise InputError("--camera none goes with --images or --mcap, not --world")
         world = make_world(args.world)
+        check_step(args.step, world.teach_route)
+        camera = load_camera(args.camera or "equirect:512x256")
         source = SimSource(world, camera, step=args.step, seed=args.seed)
         return source, camera, {"kind": "world", "world": args.world, "step": args.step}
     if not args.camera:
         raise InputError("--camera CALIB is required with --images and --mcap")
-    camera = load_camera(args.camera)
+    camera = None if args.camera == NO_CAMERA else load_camera(args.camera)
     if args.images:
         if args.topic or args.pose_topic:
             raise InputError("--topic and --pose-topic go with --mcap, not --images")
@@ -89,6 +114,19 @@ def _source(args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
         raise InputError("--poses goes with --images; use --pose-topic with --mcap")
     source = McapSource(args.mcap, args.topic, args.pose_topic)
     return source, camera, {"kind": "mcap", "mcap": str(args.mcap), "topic": args.topic}
+
+
+def check_step(step: float, route: Any) -> None:
+    """``InputError`` unless ``--step`` is a finite positive length that makes at most
+    :data:`MAX_FRAMES` frames along ``route`` (waypoints ``(x, y, yaw)``)."""
+    if not (math.isfinite(step) and step > 0):
+        raise InputError(f"--step must be a finite positive length in metres, got {step}")
+    frames = 1.0 + sum(max(1.0, math.dist(a[:2], b[:2]) / step) for a, b in pairwise(route))
+    if frames > MAX_FRAMES:
+        raise InputError(
+            f"--step {step:g} makes {frames:.3g} frames along the teach route, more than "
+            f"{MAX_FRAMES:,}"
+        )
 
 
 def builder_config(args: argparse.Namespace) -> Any:
@@ -112,12 +150,16 @@ def run_build(args: argparse.Namespace) -> int:
     from ..runlog import open_run_log
 
     source, camera, described = _source(args)
-    config = builder_config(args)
-    run_config = {"source": described, "out": str(args.out), "builder": asdict(config)}
-    with open_run_log(args, "map build", run_config, args.seed) as observer:
-        m = build_map(
-            source, camera, config, observer, {"source": described}, show_progress=not args.json
-        )
+    if camera is None:
+        m = _build_appearance(args, source, described)
+    else:
+        config = builder_config(args)
+        config = replace(config, localiser=_holistic(config.localiser, args))
+        run_config = {"source": described, "out": str(args.out), "builder": asdict(config)}
+        with open_run_log(args, "map build", run_config, args.seed) as observer:
+            m = build_map(
+                source, camera, config, observer, {"source": described}, show_progress=not args.json
+            )
     save_map(m, args.out, keyframes=args.keyframes)
     result = {
         "map": str(args.out),
@@ -134,6 +176,50 @@ def run_build(args: argparse.Namespace) -> int:
             f"({result['loop_closures']} loop closures) from {result['frames']} frames"
         )
     return 0
+
+
+def _holistic(localiser: Any, args: argparse.Namespace) -> Any:
+    """``localiser`` with the ``--holistic`` preset."""
+    from ..mapping.holistic import PRESETS
+
+    return replace(localiser, holistic=PRESETS[args.holistic])
+
+
+def _build_appearance(args: argparse.Namespace, source: Any, described: dict[str, Any]) -> Any:
+    """The ``--camera none`` map: a featureless node per frame."""
+    from ..mapping.appearance import THUMBNAIL_WIDTH, build_appearance_map
+    from ..mapping.localise import LocaliserConfig
+    from ..runlog import open_run_log
+
+    for flag, value in (("--motion", args.motion), ("--features", args.features)):
+        if value is not None:
+            raise InputError(f"{flag} needs a camera; --camera none makes no features")
+    localiser = _holistic(LocaliserConfig(seed=args.seed), args)
+    run_config = {
+        "source": described,
+        "out": str(args.out),
+        "appearance": {"thumbnail_width": THUMBNAIL_WIDTH, "localiser": asdict(localiser)},
+    }
+    with open_run_log(args, "map build", run_config, args.seed) as observer:
+        return build_appearance_map(
+            source,
+            THUMBNAIL_WIDTH,
+            localiser,
+            observer,
+            {"source": described},
+            show_progress=not args.json,
+        )
+
+
+def node_sources(m: Any) -> dict[str, Any]:
+    """Node -> where it came from: the image file name, the message stamp (seconds) for
+    a map from a bag, or ``WORLD#INDEX`` for a rendered teach run."""
+    from_bag = (m.meta.get("source") or {}).get("kind") == "mcap"
+    out: dict[str, Any] = {}
+    for n in m.nodes:
+        image, stamp = m.origin(n)
+        out[n] = stamp if from_bag or not image else image
+    return out
 
 
 def map_info(path: Path) -> dict[str, Any]:
@@ -157,6 +243,7 @@ def map_info(path: Path) -> dict[str, Any]:
         },
         "edge_list": [[a, b] for a, b in m.edges()],
         "node_poses": {n: [float(v) for v in p] for n, p in m.node_poses().items()},
+        "node_sources": node_sources(m),
     }
 
 
@@ -173,7 +260,9 @@ def run_info(args: argparse.Namespace) -> int:
         f"nodes        {info['nodes']}",
         f"edges        {info['edges']} ({info['loop_closures']} loop closures)",
         f"features     median {f['median']:g} per node (min {f['min']}, max {f['max']})",
-        f"camera       {cam.get('model', '?')} {cam.get('width', '?')} x {cam.get('height', '?')}",
+        f"camera       {cam['model']} {cam['width']} x {cam['height']}"
+        if cam
+        else "camera       none (appearance only: sequence localisation, no homing)",
         f"ground truth {len(info['node_poses'])} of {info['nodes']} nodes have a pose",
         f"size         {info['bytes'] / 1e6:.2f} MB",
     ]

@@ -38,7 +38,9 @@ from ..errors import InputError
 from ..vision.camera import camera_from_dict, camera_to_dict
 from ..vision.features import FeatureConfig
 from ..vision.matching import VisionConfig
+from .holistic import HolisticConfig
 from .localise import LocaliserConfig, PlaceIndex
+from .sequence import SequenceConfig
 from .topomap import EDGE_KINDS, TopoMap
 
 FORMAT_NAME = "topo_nav.map"
@@ -92,7 +94,15 @@ def vision_from_json(d: Any, path: Path) -> VisionConfig:
 def localiser_from_json(d: Any, path: Path) -> LocaliserConfig:
     """The :class:`LocaliserConfig` of ``map.json``'s ``"localiser"`` object."""
     try:
-        return LocaliserConfig(**_fields(LocaliserConfig, d, path, "localiser"))
+        kw = _fields(LocaliserConfig, d, path, "localiser")
+        h = _fields(HolisticConfig, kw.get("holistic", {}), path, "localiser.holistic")
+        if "mask" in h:
+            h["mask"] = tuple(tuple(float(v) for v in r) for r in h["mask"])
+        kw["holistic"] = HolisticConfig(**h)
+        kw["sequence"] = SequenceConfig(
+            **_fields(SequenceConfig, kw.get("sequence", {}), path, "localiser.sequence")
+        )
+        return LocaliserConfig(**kw)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{path}: localiser settings are not valid ({exc})") from None
 

@@ -16,12 +16,20 @@ another vocabulary shape) builds a fresh one for itself. The localiser only read
 map: it never writes the index or the settings back. Verification draws from a
 generator seeded afresh for each pair, so the same map and query give the same answer
 in every process.
+
+A run of views taken in order along the map's route is localised by appearance alone
+(:meth:`Localiser.localise_sequence`): each node's thumbnail and each view, resized
+alike, become holistic descriptors (:mod:`topo_nav.mapping.holistic`) and the route
+HMM of :mod:`topo_nav.mapping.sequence` places every view among the nodes in teach
+order. That needs no features, so it works on a map without a camera model (built
+with ``topo-nav map build --camera none``), which has no place index.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
@@ -30,7 +38,9 @@ from numpy.typing import NDArray
 from ..core.homing import rms_angle_error
 from ..core.snapshot import Snapshot
 from ..vision.features import match_features, reject_outliers
-from ..vision.matching import MIN_BISECTOR, VisionConfig, snapshot_from_image
+from ..vision.matching import MIN_BISECTOR, VisionConfig, snapshot_from_image, thumbnail
+from .holistic import HolisticConfig, thumbnail_descriptor
+from .sequence import SequenceConfig, localise_sequence
 from .vocabulary import InvertedIndex, Vocabulary, binary_codes
 
 if TYPE_CHECKING:  # the map model imports this module for its typed fields
@@ -70,6 +80,11 @@ class LocaliserConfig:
         Inliers a candidate needs to count as verified.
     seed : int
         Seeds vocabulary training and each verification's RANSAC.
+    holistic : HolisticConfig
+        How :meth:`Localiser.localise_sequence` turns thumbnails into holistic
+        descriptors (a preset of :data:`topo_nav.mapping.holistic.PRESETS`, say).
+    sequence : SequenceConfig
+        The route localiser of :meth:`Localiser.localise_sequence`.
     """
 
     branching: int = 10
@@ -81,8 +96,18 @@ class LocaliserConfig:
     verify_features: int = 300
     min_inliers: int = 20
     seed: int = 0
+    holistic: HolisticConfig = field(default_factory=HolisticConfig)
+    sequence: SequenceConfig = field(default_factory=SequenceConfig)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.holistic, HolisticConfig):
+            raise ValueError(
+                f"holistic must be a HolisticConfig, got {type(self.holistic).__name__}"
+            )
+        if not isinstance(self.sequence, SequenceConfig):
+            raise ValueError(
+                f"sequence must be a SequenceConfig, got {type(self.sequence).__name__}"
+            )
         if self.branching < 2 or (self.depth is not None and self.depth < 1):
             raise ValueError(
                 f"need branching >= 2 and depth >= 1, got {self.branching}, {self.depth}"
@@ -221,6 +246,28 @@ class PlaceIndex:
         return cls(ids, vocab, inv)
 
 
+class RoutePlace(NamedTuple):
+    """One view's answer of :meth:`Localiser.localise_sequence`.
+
+    ``node`` is the best node of the route (a guess when not ``in_map``), ``score`` how
+    far it stands out of the rest (:mod:`topo_nav.mapping.sequence`), ``in_map``
+    whether that reaches ``SequenceConfig.min_score``.
+    """
+
+    node: str
+    score: float
+    in_map: bool
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"node", "score", "in_map"}``; ``node`` is null when not in the map, as in
+        :meth:`Localisation.to_json`."""
+        return {
+            "node": self.node if self.in_map else None,
+            "score": float(self.score),
+            "in_map": bool(self.in_map),
+        }
+
+
 def verify(
     query: Snapshot,
     target: Snapshot,
@@ -270,7 +317,9 @@ class Localiser:
     """Finds where a view is in a map: index scores, then verified candidates.
 
     ``config`` and ``vision`` default to the settings the map was built with
-    (``TopoMap.localiser``, ``TopoMap.vision``). The map is only read.
+    (``TopoMap.localiser``, ``TopoMap.vision``). The map is only read. A map whose
+    nodes hold no features (appearance only) has no index: :meth:`localise` answers
+    "not in the map", and :meth:`localise_sequence` is the way to place views in it.
     """
 
     def __init__(
@@ -283,7 +332,10 @@ class Localiser:
         self.config = config or topomap.localiser
         self.vision = vision or topomap.vision
         self.index = ensure_index(topomap, self.config)
-        self._pos = {n: i for i, n in enumerate(self.index.node_ids)}
+        ids = self.index.node_ids if self.index is not None else ()
+        self._pos = {n: i for i, n in enumerate(ids)}
+        self._holistic: dict[str, NDArray[np.float32]] = {}
+        self._thumbnail_width: int | None = None
 
     def localise(
         self, query: Snapshot, exclude: frozenset[str] | set[str] = frozenset()
@@ -293,7 +345,7 @@ class Localiser:
         ``query`` must be made with the map's camera and vision settings
         (:meth:`snapshot`).
         """
-        if len(query) == 0 or len(self.index.node_ids) == 0:
+        if len(query) == 0 or self.index is None or len(self.index.node_ids) == 0:
             return Localisation((), False, {})
         scores = self.index.scores(query.descriptors)
         if exclude:
@@ -333,9 +385,84 @@ class Localiser:
         """:meth:`localise` a BGR image taken with the map's camera."""
         return self.localise(self.snapshot(image))
 
+    @property
+    def thumbnail_width(self) -> int:
+        """Width in pixels of the map's node thumbnails (queries are resized to it)."""
+        if self._thumbnail_width is None:
+            widths = {self._thumbnail(n).shape[1] for n in self.map.nodes}
+            if len(widths) != 1:
+                raise ValueError(
+                    f"the map's thumbnails differ in width ({sorted(widths)}) or there are none"
+                )
+            self._thumbnail_width = widths.pop()
+        return self._thumbnail_width
 
-def ensure_index(m: TopoMap, config: LocaliserConfig | None = None) -> PlaceIndex:
-    """The map's place index when it still fits ``m`` and ``config``, else a new one.
+    def _thumbnail(self, node: str) -> NDArray[np.uint8]:
+        t = self.map.snapshot(node).thumbnail
+        if t is None:
+            raise ValueError(f"node {node!r} has no thumbnail to localise a sequence against")
+        return t
+
+    def node_descriptor(self, node: str) -> NDArray[np.float32]:
+        """The holistic descriptor ``(height * width,)`` of ``node``'s thumbnail (cached)."""
+        d = self._holistic.get(node)
+        if d is None:
+            d = thumbnail_descriptor(self._thumbnail(node), self.config.holistic).ravel()
+            self._holistic[node] = d
+        return d
+
+    def query_descriptor(self, image: NDArray[np.uint8]) -> NDArray[np.float32]:
+        """The holistic descriptor of a BGR image (or thumbnail), made as the nodes' are:
+        resized to the map's thumbnail width first."""
+        small = thumbnail(image, self.thumbnail_width)
+        return thumbnail_descriptor(small, self.config.holistic).ravel()
+
+    def localise_sequence(
+        self,
+        images: Iterable[NDArray[np.uint8]],
+        route: Sequence[str] | None = None,
+        config: SequenceConfig | None = None,
+    ) -> list[RoutePlace]:
+        """Place each of a run of views, taken in this order, along ``route``.
+
+        Parameters
+        ----------
+        images : iterable of ndarray (h, w, 3) uint8
+            BGR images or thumbnails, oldest first; any size (each is resized to the
+            map's thumbnail width, as the nodes' images were), read one at a time.
+        route : sequence of str, optional
+            Node ids in the order the route passes them; default the map's nodes in
+            teach order. A node may appear more than once.
+        config : SequenceConfig, optional
+            Default ``self.config.sequence`` (the map's).
+
+        Returns
+        -------
+        list of RoutePlace
+            One per image: the route node, the score and whether it is in the map. The
+            answer for a view uses it and the views before it only (causal).
+        """
+        nodes = tuple(self.map.nodes if route is None else route)
+        if not nodes:
+            raise ValueError("the route holds no nodes")
+        for n in nodes:
+            if n not in self.map:
+                raise ValueError(f"route node {n!r} is not in the map")
+        refs = np.stack([self.node_descriptor(n) for n in nodes])
+        queries = [self.query_descriptor(img) for img in images]
+        if not queries:
+            raise ValueError("need at least one image to localise")
+        cfg = config or self.config.sequence
+        ans = localise_sequence(np.stack(queries), refs, cfg, self.config.holistic.metric)
+        return [
+            RoutePlace(nodes[int(i)], float(sc), bool(ok))
+            for i, sc, ok in zip(ans.node, ans.score, ans.in_map, strict=True)
+        ]
+
+
+def ensure_index(m: TopoMap, config: LocaliserConfig | None = None) -> PlaceIndex | None:
+    """The map's place index when it still fits ``m`` and ``config``, else a new one;
+    None for a map whose nodes hold no descriptors (appearance only: nothing to index).
 
     ``config`` defaults to ``m.localiser``. The map is left as it is: the map builder
     attaches the index it builds (``m.index = ensure_index(m, config)``).
@@ -349,4 +476,7 @@ def ensure_index(m: TopoMap, config: LocaliserConfig | None = None) -> PlaceInde
         and config.depth in (None, index.vocabulary.depth)
     ):
         return index
-    return PlaceIndex.build({n: m.snapshot(n).descriptors for n in m.nodes}, config)
+    descriptors = {n: m.snapshot(n).descriptors for n in m.nodes}
+    if not any(len(d) for d in descriptors.values()):
+        return None
+    return PlaceIndex.build(descriptors, config)

@@ -1,0 +1,204 @@
+"""Appearance-only maps (``map build --camera none``) and ``localise --sequence``, end to
+end on the synthetic apartment run and on real Nordland frames across a season."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from topo_nav.cli import main
+from topo_nav.errors import InputError
+from topo_nav.io.sources import read_poses_csv
+from topo_nav.mapping._format import load_map, save_map
+from topo_nav.mapping.appearance import build_appearance_map
+from topo_nav.mapping.holistic import PRESETS
+from topo_nav.mapping.localise import Localiser, LocaliserConfig, ensure_index
+from topo_nav.mapping.sequence import SequenceConfig
+
+ROOT = Path(__file__).resolve().parent.parent
+DATASET = ROOT / "datasets" / "apartment_seq"
+NORDLAND = Path("/work/shared/data/nordland-64x32")
+if not NORDLAND.exists():
+    NORDLAND = ROOT.parent / "shared" / "data" / "nordland-64x32"
+
+
+def _json(capsys, argv):
+    code = main(argv)
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    lines = captured.out.strip().splitlines()
+    assert len(lines) == 1, captured.out
+    return json.loads(lines[0])
+
+
+def _error(capsys, argv) -> str:
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("topo-nav: error: "), err
+    return err[0]
+
+
+@pytest.fixture(scope="module")
+def appearance_map(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("appearance") / "map"
+    argv = ["map", "build", "--images", str(DATASET / "images"), "--camera", "none"]
+    argv += ["--poses", str(DATASET / "poses.csv"), "--out", str(out), "--no-log", "--json"]
+    assert main(argv) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def other_light(tmp_path_factory) -> list[Path]:
+    """The run again, darker and noisier (another time of day), as PNG files."""
+    folder = tmp_path_factory.mktemp("queries")
+    rng = np.random.default_rng(3)
+    paths = []
+    for f in sorted((DATASET / "images").glob("*.jpg")):
+        img = cv2.imread(str(f)).astype(np.float64) * 0.55 + 15
+        img += rng.normal(0.0, 6.0, img.shape)
+        p = folder / f"{f.stem}.png"
+        cv2.imwrite(str(p), np.clip(img, 0, 255).astype(np.uint8))
+        paths.append(p)
+    return paths
+
+
+def test_an_appearance_map_has_a_node_per_image_and_no_camera_or_index(appearance_map, capsys):
+    names = sorted(p.name for p in (DATASET / "images").glob("*.jpg"))
+    info = _json(capsys, ["map", "info", str(appearance_map), "--json"])
+    assert info["nodes"] == len(names) == 40 and info["edges"] == 39
+    assert info["camera"] == {} and info["features_per_node"]["max"] == 0
+    assert info["node_sources"] == {str(i): n for i, n in enumerate(names)}
+    doc = json.loads((appearance_map / "map.json").read_text())
+    assert doc["camera"] is None and doc["index"] is None
+    assert not (appearance_map / "index.npz").exists()
+    m = load_map(appearance_map)
+    assert m.camera is None and m.index is None and ensure_index(m) is None
+    assert m.localiser.holistic == PRESETS["plain"]
+    assert m.localiser.sequence == SequenceConfig()
+    # The poses file gives every edge its taught length (about 0.14 m between frames).
+    poses = read_poses_csv(DATASET / "poses.csv")
+    xyz = [poses[n][1][:3] for n in names]
+    want = [math.dist(a, b) for a, b in itertools.pairwise(xyz)]
+    assert [m.graph.edges[str(i), str(i + 1)]["length"] for i in range(39)] == pytest.approx(want)
+    assert 0.1 < min(want) and max(want) < 0.2
+    assert all(m.snapshot(n).thumbnail.shape == (48, 96, 3) for n in m.nodes)
+    loc = Localiser(m)
+    assert loc.localise(m.snapshot("3")).in_map is False  # no features: no index answer
+
+
+def test_localise_sequence_json_and_accuracy(appearance_map, other_light, capsys):
+    argv = ["localise", "--map", str(appearance_map), "--sequence", *map(str, other_light)]
+    out = _json(capsys, [*argv, "--json"])
+    assert list(out) == ["images"] and len(out["images"]) == len(other_light)
+    for r, p in zip(out["images"], other_light, strict=True):
+        assert list(r) == ["image", "node", "score", "in_map"] and r["image"] == str(p)
+        assert (r["node"] is None) == (not r["in_map"])
+    placed = [(i, int(r["node"])) for i, r in enumerate(out["images"]) if r["in_map"]]
+    assert len(placed) >= 30  # the first few views have little evidence yet
+    assert all(abs(node - i) <= 1 for i, node in placed)
+    assert main(argv) == 0
+    text = capsys.readouterr().out.strip().splitlines()
+    assert len(text) == len(other_light) and text[-1].endswith(")")
+
+
+def test_the_api_takes_images_or_thumbnails_and_any_route(appearance_map, other_light):
+    m = load_map(appearance_map)
+    loc = Localiser(m)
+    images = [cv2.imread(str(p)) for p in other_light]
+    full = loc.localise_sequence(images)
+    small = loc.localise_sequence(
+        cv2.resize(i, (96, 48), interpolation=cv2.INTER_AREA) for i in images
+    )
+    assert [p.node for p in full] == [p.node for p in small]
+    right = np.mean([abs(int(p.node) - i) <= 1 for i, p in enumerate(full)])
+    assert right >= 0.9
+    # Driven backwards: the route is the nodes in reverse, the views in reverse.
+    back = loc.localise_sequence(images[::-1], route=m.nodes[::-1])
+    assert np.mean([abs(int(p.node) - (39 - i)) <= 1 for i, p in enumerate(back)]) >= 0.9
+    one = loc.localise_sequence(images[:25], config=replace(m.localiser.sequence, length=1))
+    assert len(one) == 25
+    with pytest.raises(ValueError, match="route node 'x' is not in the map"):
+        loc.localise_sequence(images[:2], route=["0", "x"])
+    with pytest.raises(ValueError, match="need at least one image"):
+        loc.localise_sequence([])
+
+
+def test_holistic_settings_are_stored_typed_and_round_trip(tmp_path):
+    from topo_nav.io.sources import ImageFolderSource
+
+    cfg = LocaliserConfig(holistic=PRESETS["nordland"], sequence=SequenceConfig(length=5))
+    m = build_appearance_map(ImageFolderSource(DATASET / "images"), 40, cfg)
+    assert {m.snapshot(n).thumbnail.shape for n in m.nodes} == {(20, 40, 3)}
+    back = load_map(save_map(m, tmp_path / "m"))
+    assert back.localiser == cfg and isinstance(back.localiser.holistic.mask, tuple)
+    assert back.localiser.holistic.mask == PRESETS["nordland"].mask
+    doc = json.loads((tmp_path / "m" / "map.json").read_text())
+    assert doc["localiser"]["holistic"]["mask"][0] == [0.0, 0.5, 1.0, 1.0]
+    doc["localiser"]["holistic"]["patch"] = 1
+    (tmp_path / "m" / "map.json").write_text(json.dumps(doc))
+    with pytest.raises(InputError, match=r"map\.json: localiser settings are not valid .*patch"):
+        load_map(tmp_path / "m")
+    with pytest.raises(ValueError, match="holistic must be a HolisticConfig"):
+        LocaliserConfig(holistic={"width": 8})  # type: ignore[arg-type]
+
+
+def test_map_build_holistic_preset_and_camera_none_bad_input(tmp_path, capsys):
+    out = tmp_path / "sky"
+    argv = ["map", "build", "--images", str(DATASET / "images"), "--camera", "none"]
+    assert main([*argv, "--holistic", "skyline", "--out", str(out), "--no-log", "--json"]) == 0
+    capsys.readouterr()
+    assert load_map(out).localiser.holistic == PRESETS["skyline"]
+    err = _error(capsys, [*argv, "--features", "100", "--out", str(tmp_path / "x"), "--no-log"])
+    assert "--features needs a camera" in err
+    world = ["map", "build", "--world", "room", "--camera", "none", "--out", str(tmp_path / "x")]
+    assert "--camera none goes with --images or --mcap" in _error(capsys, [*world, "--no-log"])
+    one = DATASET / "images" / "000003.jpg"
+    err = _error(capsys, ["localise", "--map", str(out), str(one)])
+    assert "no camera model" in err and "--sequence" in err
+    err = _error(capsys, ["localise", "--map", str(out), str(one), "--sequence", str(one)])
+    assert "give one of IMAGE..., --sequence IMAGE..." in err
+
+
+def test_sequence_images_are_size_checked_before_decoding(appearance_map, tmp_path, capsys):
+    bomb = tmp_path / "bomb.png"
+    cv2.imwrite(str(bomb), np.zeros((20000, 20000), np.uint8))
+    ok = DATASET / "images" / "000000.jpg"
+    t = time.perf_counter()
+    err = _error(
+        capsys, ["localise", "--map", str(appearance_map), "--sequence", str(ok), str(bomb)]
+    )
+    assert time.perf_counter() - t < 5.0
+    assert "bomb.png is 20000x20000" in err
+
+
+@pytest.mark.skipif(not NORDLAND.exists(), reason="needs /work/shared/data/nordland-64x32")
+def test_nordland_winter_run_on_a_summer_map(tmp_path, capsys):
+    """60 frames from the first frame of bench_place.py's test part (frame 1073 of 1788)."""
+    names = sorted(p.name for p in (NORDLAND / "summer").glob("images-*.png"))
+    start = round(0.6 * len(names))
+    window = names[start : start + 60]
+    summer = tmp_path / "summer"
+    summer.mkdir()
+    for n in window:
+        (summer / n).symlink_to(NORDLAND / "summer" / n)
+    out = tmp_path / "map"
+    argv = ["map", "build", "--images", str(summer), "--camera", "none", "--holistic"]
+    assert main([*argv, "nordland", "--out", str(out), "--no-log", "--json"]) == 0
+    capsys.readouterr()
+    winter = [str(NORDLAND / "winter" / n) for n in window]
+    res = _json(capsys, ["localise", "--map", str(out), "--sequence", *winter, "--json"])["images"]
+    sources = _json(capsys, ["map", "info", str(out), "--json"])["node_sources"]
+    truth = {n: i for i, n in enumerate(window)}
+    placed = [(truth[Path(r["image"]).name], truth[sources[r["node"]]]) for r in res if r["in_map"]]
+    top1 = np.mean([abs(a - b) <= 1 for a, b in placed])
+    assert len(placed) >= 45 and top1 == 1.0  # 53 of 60 in the map, all within one frame
+    guesses = Localiser(load_map(out)).localise_sequence(cv2.imread(w) for w in winter)
+    assert np.mean([abs(int(g.node) - i) <= 1 for i, g in enumerate(guesses)]) >= 0.95
