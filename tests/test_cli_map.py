@@ -146,4 +146,4 @@ def test_broken_calibration_and_unreadable_image(built, tmp_path, capsys):
     bad.write_bytes(b"\xff\xd8 broken")
     assert main(["localise", "--map", str(built), str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "bad.jpg: not a readable image" in err[0]
+    assert len(err) == 1 and "bad.jpg: its JPEG header is damaged" in err[0]

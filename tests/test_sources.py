@@ -71,7 +71,7 @@ def test_folder_errors(tmp_path):
     d = tmp_path / "bad"
     d.mkdir()
     (d / "a.jpg").write_bytes(b"not a jpeg")
-    with pytest.raises(InputError, match=r"a\.jpg: not a readable image"):
+    with pytest.raises(InputError, match=r"image .*a\.jpg is not an image this reads"):
         list(ImageFolderSource(d))
     ok = tmp_path / "ok"
     ok.mkdir()

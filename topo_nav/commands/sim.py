@@ -23,6 +23,8 @@ DEFAULT_IMAGE_SIZE = {"equirect": "512x256", "fisheye150": "512x384"}
 LANDMARK_DEFAULTS = {"iterations": 50, "trials": 100, "scale": 100.0, "landmarks": 800}
 VISION_DEFAULTS = {"iterations": 60, "trials": 50, "max_step": 0.25, "success_radius": 0.1}
 VISION_FEATURES = 1000
+#: Most ``--trials`` a run takes (each trial gets its own seed, spawned up front).
+MAX_TRIALS = 1_000_000
 #: Flags of the landmark simulation only, with the value that means "not given".
 LANDMARK_ONLY = {
     "scale": None, "landmarks": None, "per_cycle": None, "noise_deg": 0.0, "outliers": 0.0,
@@ -145,10 +147,14 @@ def _positive(name: str, value: float) -> float:
     return float(value)
 
 
-def _count(name: str, value: int | None, default: int, least: int = 1) -> int:
+def _count(
+    name: str, value: int | None, default: int, least: int = 1, most: int | None = None
+) -> int:
     n = default if value is None else value
     if n < least:
         raise ValueError(f"--{name} must be at least {least}, got {n}")
+    if most is not None and n > most:
+        raise ValueError(f"--{name} must be at most {most:,}, got {n:,}")
     return n
 
 
@@ -188,7 +194,7 @@ def landmark_plan(args: argparse.Namespace) -> dict[str, Any]:
             f"--landmarks ({landmarks}) must be at least --landmarks-per-cycle ({per_cycle})"
         )
     iterations = _count("iterations", args.iterations, LANDMARK_DEFAULTS["iterations"])
-    trials = _count("trials", args.trials, LANDMARK_DEFAULTS["trials"])
+    trials = _count("trials", args.trials, LANDMARK_DEFAULTS["trials"], most=MAX_TRIALS)
     max_step = None if args.max_step is None else _positive("max-step", args.max_step)
     radius = scale / 100 if args.success_radius is None else args.success_radius
     radius = _positive("success-radius", radius)
@@ -250,6 +256,7 @@ def run_landmark_homing(
 def vision_plan(args: argparse.Namespace) -> dict[str, Any]:
     """Check the flags of a ``--vision`` run; the pieces it needs."""
     from ..io.calibration import load_camera
+    from ..io.images import check_size
     from ..sim.vision_homing import (
         FULL_STEP_ERROR_RAD,
         VisionTrialConfig,
@@ -266,6 +273,7 @@ def vision_plan(args: argparse.Namespace) -> dict[str, Any]:
     dim = 2 if args.dim is None else args.dim
     features = _count("features", args.features, VISION_FEATURES, least=8)
     w, h = parse_size(args.image_size or DEFAULT_IMAGE_SIZE[args.camera], minimum=16)
+    check_size(w, h, "--image-size")
     camera = load_camera(f"{args.camera}:{w}x{h}")
     max_step = VISION_DEFAULTS["max_step"] if args.max_step is None else args.max_step
     radius = VISION_DEFAULTS["success_radius"]
@@ -282,7 +290,7 @@ def vision_plan(args: argparse.Namespace) -> dict[str, Any]:
         "world": args.world, "camera_name": args.camera, "camera": camera, "size": [w, h],
         "vision": default_vision_config(camera, dim, features), "config": config,
         "homing": homing, "features": features,
-        "trials": _count("trials", args.trials, VISION_DEFAULTS["trials"]),
+        "trials": _count("trials", args.trials, VISION_DEFAULTS["trials"], most=MAX_TRIALS),
         "seed": args.seed, "progress": not args.json,
     }  # fmt: skip
 

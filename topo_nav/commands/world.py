@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import math
+from typing import Any
 
+from ..errors import InputError
+from ..records import PoseXYZYaw
 from ._args import CAMERA_NAMES, WORLDS, parse_pose, parse_size
 from ._json import dumps_json
 
@@ -31,29 +35,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ren.set_defaults(func=run)
 
 
+def check_pose_in_world(
+    world: Any, pose: PoseXYZYaw, flag: str = "--at", z_flag: str | None = None
+) -> None:
+    """``InputError`` naming ``flag`` unless ``pose`` ``(x, y, z, yaw)`` (metres, radians)
+    is inside a room of ``world`` (a :class:`topo_nav.sim.floorplan.World`), between its
+    floor and ceiling; ``z_flag`` names the flag the height came from (default ``flag``)."""
+    x, y, z, yaw = pose
+    if not all(math.isfinite(v) for v in (x, y, yaw)):
+        raise InputError(f"{flag}: x, y and yaw must be finite, got ({x}, {y}, {yaw})")
+    if world.room_at(x, y) is None:
+        raise InputError(f"{flag}: ({x:g}, {y:g}) is not inside any room of {world.name}")
+    if not 0.0 < z < world.wall_height:
+        raise InputError(
+            f"{z_flag or flag}: camera height {z:g} m is not between the floor (0) and the ceiling "
+            f"({world.wall_height:g} m) of {world.name}"
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``world info`` or ``world render``."""
+    if args.world_command == "render":
+        return run_render(args)
     from ..sim.floorplan import make_world
 
-    world = make_world(
-        args.name, closed_doors=tuple(args.close_door), seed=getattr(args, "seed", 0)
-    )
-    if args.world_command == "render":
-        import cv2
-
-        from ..io.calibration import load_camera
-        from ..sim.render import render
-
-        pose = parse_pose(args.at, z=args.z)
-        w, h = parse_size(args.image_size)
-        cam = load_camera(f"{args.camera}:{w}x{h}")
-        if world.room_at(*pose[:2]) is None:
-            raise ValueError(f"({pose[0]}, {pose[1]}) is not inside any room of {args.name}")
-        img = render(world, pose, cam)
-        if not cv2.imwrite(args.out, img):
-            raise OSError(f"could not write {args.out}")
-        print(args.out)
-        return 0
+    world = make_world(args.name, closed_doors=tuple(args.close_door))
     info = world.info()
     if args.json:
         print(dumps_json(info))
@@ -77,4 +83,28 @@ def run(args: argparse.Namespace) -> int:
             f" at {tuple(d['position'])} ({state})"
         )
     print(f"teach route: {len(world.teach_route)} waypoints")
+    return 0
+
+
+def run_render(args: argparse.Namespace) -> int:
+    """Run ``world render``: every flag is checked before anything is rendered."""
+    import cv2
+
+    from ..io.calibration import load_camera
+    from ..io.images import check_size
+    from ..sim.floorplan import make_world
+    from ..sim.render import render
+
+    pose = parse_pose(args.at, z=args.z)
+    w, h = parse_size(args.image_size)
+    check_size(w, h, "--image-size")
+    if not cv2.haveImageWriter(args.out):
+        raise InputError(f"--out {args.out}: OpenCV cannot write images of that type")
+    cam = load_camera(f"{args.camera}:{w}x{h}")
+    world = make_world(args.name, closed_doors=tuple(args.close_door), seed=args.seed)
+    check_pose_in_world(world, pose, "--at", None if args.at.count(",") == 3 else "--z")
+    img = render(world, pose, cam)
+    if not cv2.imwrite(args.out, img):
+        raise InputError(f"could not write {args.out}")
+    print(args.out)
     return 0

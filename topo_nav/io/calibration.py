@@ -35,6 +35,7 @@ from ..vision.camera import (
     camera_to_dict,
     fisheye150,
 )
+from .images import MIN_SIDE
 
 MODEL_ALIASES = {
     "pinhole": "pinhole",
@@ -61,7 +62,8 @@ def load_camera(spec: str | os.PathLike[str], image_size: tuple[int, int] | None
     ----------
     spec : str or path
         A calibration file (``.yaml``/``.yml``/``.json``), or ``equirect`` /
-        ``fisheye150`` with an optional size (``equirect:1024x512``).
+        ``fisheye150`` with an optional size (``equirect:1024x512``, at least
+        :data:`topo_nav.io.images.MIN_SIDE` pixels a side).
     image_size : (width, height) or None
         Size for a name given without one (default 512 x 256).
 
@@ -76,6 +78,11 @@ def load_camera(spec: str | os.PathLike[str], image_size: tuple[int, int] | None
             size = (int(m.group(2)), int(m.group(3)))
         else:
             size = image_size or DEFAULT_NAMED_SIZE
+        if min(size) < MIN_SIDE:
+            raise InputError(
+                f"camera {spec}: images must be at least {MIN_SIDE}x{MIN_SIDE} pixels, "
+                f"got {size[0]}x{size[1]}"
+            )
         try:
             if m.group(1) == "fisheye150":
                 return fisheye150(*size)

@@ -33,6 +33,7 @@ from ..core.rotations import quaternion_xyzw_from_rpy, yaw_from_quaternion_xyzw
 from ..errors import InputError
 from ..records import Frame
 from ..records import PoseXYZYaw as Pose
+from . import images
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
 IMAGE_SCHEMAS = ("sensor_msgs/msg/CompressedImage", "sensor_msgs/msg/Image")
@@ -40,11 +41,12 @@ POSE_SCHEMA = "geometry_msgs/msg/PoseStamped"
 
 
 def decode_image(data: bytes, where: str) -> NDArray[np.uint8]:
-    """A BGR image from encoded bytes (JPEG, PNG, ...); ``InputError`` naming ``where``."""
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
-    if img is None:
-        raise InputError(f"{where}: not a readable image")
-    return img
+    """A BGR image from encoded bytes (JPEG, PNG, ...); ``InputError`` naming ``where``.
+
+    :func:`topo_nav.io.images.decode_image`: the size is read from the header and
+    checked before anything is decoded (a small file can hold a huge image).
+    """
+    return images.decode_image(data, where)
 
 
 # -- image folder --------------------------------------------------------------------
@@ -117,11 +119,7 @@ class ImageFolderSource:
 
     def __iter__(self) -> Iterator[Frame]:
         for i, f in enumerate(self.files):
-            try:
-                data = f.read_bytes()
-            except OSError as exc:
-                raise InputError(f"{f}: unreadable ({exc.strerror})") from None
-            img = decode_image(data, str(f))
+            img = images.read_image(f)
             stamp, pose = self.poses.get(f.name, (None, None))
             yield Frame(
                 index=i,
