@@ -85,6 +85,13 @@ def test_named_cameras() -> None:
     assert load_camera("equirect:1024x512") == Equirectangular(1024, 512)
     assert load_camera("equirect", image_size=(640, 320)) == Equirectangular(640, 320)
     assert load_camera("fisheye150:320x240") == fisheye150(320, 240)
+    assert load_camera("equirect:16x16") == Equirectangular(16, 16)
+    for spec in ("equirect:8x8", "fisheye150:1x1", "equirect:512x1"):
+        w, h = spec.split(":")[1].split("x")
+        with pytest.raises(
+            InputError, match=rf"camera {spec}: images must be at least 16x16 pixels, got {w}x{h}$"
+        ):
+            load_camera(spec)
 
 
 def yaml_with(tmp_path: Path, body: str) -> Path:

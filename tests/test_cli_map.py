@@ -147,3 +147,52 @@ def test_broken_calibration_and_unreadable_image(built, tmp_path, capsys):
     assert main(["localise", "--map", str(built), str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "bad.jpg: its JPEG header is damaged" in err[0]
+
+
+def test_localise_reads_images_size_checked_and_without_decoder_noise(built, tmp_path, capfd):
+    import time
+
+    import cv2
+    import numpy as np
+
+    bomb = tmp_path / "bomb.png"
+    cv2.imwrite(str(bomb), np.zeros((20000, 20000), np.uint8))  # 400 Mpx in ~400 KB
+    png = cv2.imencode(".png", np.full((256, 512, 3), 90, np.uint8))[1].tobytes()
+    cut = tmp_path / "cut.png"
+    cut.write_bytes(png[: len(png) // 2])
+    for image, message in ((bomb, "bomb.png is 20000x20000"), (cut, "cut.png is cut off")):
+        started = time.perf_counter()
+        assert main(["localise", "--map", str(built), str(image)]) == 2
+        assert time.perf_counter() - started < 5.0
+        err = capfd.readouterr().err.strip().splitlines()  # fd 2: libpng writes there
+        assert len(err) == 1 and err[0].startswith("topo-nav: error: image ") and message in err[0]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--at", "1000,1000,0"], "--at: (1000, 1000) is not inside any room of apartment"),
+        (["--at", "2.5,6.25,-100,0"], "--at: camera height -100 m is not between the floor"),
+        (["--at", "2.5,6.25,nan"], "--at must be x,y,yaw"),
+    ],
+)
+def test_localise_refuses_a_pose_outside_the_world(argv, message, capfd):
+    assert main(["localise", "--map", str(COMMITTED), "--world", "apartment", *argv]) == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+
+
+@pytest.mark.parametrize(
+    ("step", "message"),
+    [
+        ("inf", "--step must be a finite positive length in metres, got inf"),
+        ("0", "--step must be a finite positive length"),
+        ("1e-9", "--step 1e-09 makes 1.4e+10 frames along the teach route, more than 100,000"),
+    ],
+)
+def test_map_build_step_is_checked_before_any_frame(step, message, tmp_path, capsys):
+    out = tmp_path / "m"
+    argv = ["map", "build", "--world", "room", "--step", step, "--out", str(out), "--no-log"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0] and not out.exists()

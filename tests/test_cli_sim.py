@@ -94,6 +94,10 @@ def test_table_output_and_default_log(capsys, tmp_path):
         (["--world", "room", "--image-size", "big"], "--image-size must look like WIDTHxHEIGHT"),
         (["--world", "room", "--image-size", "8x8"], "--image-size must be at least 16x16"),
         (["--world", "room", "--dim", "2", "--kinematics", "flyer"], "flyer kinematics work in"),
+        # bounded before anything is allocated
+        (["--trials", "1000000000"], "--trials must be at most 1,000,000, got 1,000,000,000"),
+        (["--world", "room", "--trials", "1000001"], "--trials must be at most 1,000,000"),
+        (["--world", "room", "--image-size", "100000x50000"], "more than the limit of"),
     ],
 )
 def test_bad_flags_give_one_line_and_exit_2(capsys, flags, message):

@@ -14,6 +14,7 @@ from topo_nav.errors import InputError
 from topo_nav.io.sources import (
     ImageFolderSource,
     McapSource,
+    decode_image,
     read_poses_csv,
     write_image_bag,
 )
@@ -117,3 +118,17 @@ def test_sim_source_along_explicit_poses_changes_height():
     assert not src.planar and src.scene().dim == 3
     with pytest.raises(ValueError, match="poses must be finite"):
         SimSource(make_world("room"), Equirectangular(64, 32), poses=[(1.0, 2.0, 1.0)])
+
+
+def test_a_decompression_bomb_in_an_image_folder_is_refused_before_decoding(tmp_path):
+    import time
+
+    folder = tmp_path / "bomb"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "a.png"), np.zeros((20000, 20000), np.uint8))  # 400 Mpx, ~400 KB
+    started = time.perf_counter()
+    with pytest.raises(InputError, match=r"a\.png is 20000x20000 .* TOPO_NAV_MAX_PIXELS"):
+        list(ImageFolderSource(folder))
+    with pytest.raises(InputError, match=r"topic #3 is 20000x20000"):
+        decode_image((folder / "a.png").read_bytes(), "topic #3")
+    assert time.perf_counter() - started < 2.0  # decoding it took 27 s
