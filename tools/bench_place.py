@@ -7,8 +7,10 @@
    ``--tune`` fraction (tuning part) and the figures that count are those of the
    rest (test part), which no choice looked at. Rows: single-frame matching (no
    contrast enhancement), SeqSLAM lines and the route HMM at lengths 1, 5, 10, 20,
-   and the defaults at other paces (every second winter frame: 2 map nodes per
-   frame; every second summer frame as the map: 0.5).
+   the defaults at other paces (every second winter frame: 2 map nodes per
+   frame; every second summer frame as the map: 0.5), and the shipped path: the
+   map made by ``topo-nav map build --images DIR --camera none --holistic nordland``,
+   the winter frames placed by ``Localiser.localise_sequence``.
 2. "Not in the map": in each part, a map of the summer frames of its first half,
    winter queries of both halves. The second half's winter frames are real
    negatives. The in-map threshold is the largest score a negative reached in the
@@ -25,8 +27,11 @@ Usage: ``python tools/bench_place.py [--tune 0.6] [--no-write]``.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -37,7 +42,10 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from tools.benchmd import write_section  # noqa: E402
+from topo_nav.cli import main as topo_nav_main  # noqa: E402
+from topo_nav.io.images import read_image  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
+from topo_nav.mapping._format import load_map  # noqa: E402
 from topo_nav.mapping.holistic import (  # noqa: E402
     PRESETS,
     difference_matrix,
@@ -108,6 +116,29 @@ def nordland_rows(summer: np.ndarray, winter: np.ndarray) -> list[tuple[str, flo
     ans, ms = run(difference_matrix(dw, ds[::2]), SequenceConfig())
     rows.append(("defaults, pace 0.5 (every 2nd summer frame)", top1(ans.node, truth / 2), ms))
     return rows
+
+
+def cli_row(root: Path, names: list[str]) -> tuple[str, float, float]:
+    """The shipped path on one part: a ``--camera none`` map of its summer frames made by
+    the CLI, the winter frames read from their files and placed along it."""
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp) / "summer"
+        folder.mkdir()
+        for n in names:
+            (folder / n).symlink_to((root / "summer" / n).resolve())
+        argv = ["map", "build", "--images", str(folder), "--camera", "none"]
+        argv += ["--holistic", "nordland", "--out", str(Path(tmp) / "map"), "--no-log", "--json"]
+        with contextlib.redirect_stdout(io.StringIO()):
+            if topo_nav_main(argv) != 0:
+                raise SystemExit("map build --camera none failed")
+        m = load_map(Path(tmp) / "map")
+    index = {m.origin(n).image: i for i, n in enumerate(m.nodes)}
+    t = time.perf_counter()
+    places = Localiser(m).localise_sequence(read_image(root / "winter" / n) for n in names)
+    ms = 1e3 * (time.perf_counter() - t) / len(names)
+    nodes = np.array([index[m.origin(p.node).image] for p in places])
+    name = "**shipped**: `map build --camera none --holistic nordland`, `localise_sequence`"
+    return name, top1(nodes, np.arange(len(names))), ms
 
 
 def negatives(summer: np.ndarray, winter: np.ndarray, cfg: SequenceConfig) -> dict:
@@ -221,6 +252,8 @@ def main(argv: list[str] | None = None) -> int:
     cut = round(args.tune * len(names))
     parts = {"tuning": slice(0, cut), "test": slice(cut, len(names))}
     rows = {k: nordland_rows(summer[s], winter[s]) for k, s in parts.items()}
+    for k, s in parts.items():
+        rows[k].append(cli_row(args.data / "nordland-64x32", names[s]))
     cfg = SequenceConfig()
     neg = {k: negatives(summer[s], winter[s], cfg) for k, s in parts.items()}
     threshold = float(np.max(neg["tuning"]["neg"]))
@@ -237,7 +270,8 @@ def main(argv: list[str] | None = None) -> int:
         "answer uses it and earlier ones only). Descriptor: 32 x 16 patch-normalised",
         "(8 x 8) thumbnail, SAD; `nordland` preset ignores the lower half (the ground) and",
         "the logo. Time: the whole run's localisation over the number of queries, on a",
-        f"map of {cut} (tuning) or {len(names) - cut} (test) nodes.",
+        f"map of {cut} (tuning) or {len(names) - cut} (test) nodes (the shipped row's",
+        "includes reading and decoding each winter file).",
         "",
         "| method | top-1 tuning | top-1 **test** | ms per query (test) |",
         "|---|---|---|---|",
