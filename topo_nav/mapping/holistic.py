@@ -69,6 +69,12 @@ class HolisticConfig:
             raise ValueError(f"patch must be 0 or at least 2, got {self.patch}")
         if self.metric not in METRICS:
             raise ValueError(f"metric must be one of {METRICS}, got {self.metric!r}")
+        try:  # any sequence of 4-sequences (JSON gives lists) is held as tuples
+            mask = tuple(tuple(float(v) for v in r) for r in self.mask)
+        except (TypeError, ValueError):
+            msg = f"mask must be rectangles (x0, y0, x1, y1), got {self.mask!r}"
+            raise ValueError(msg) from None
+        object.__setattr__(self, "mask", mask)
         for r in self.mask:
             if len(r) != 4 or not (0 <= r[0] < r[2] <= 1 and 0 <= r[1] < r[3] <= 1):
                 raise ValueError(f"mask rectangles must be (x0, y0, x1, y1) in [0, 1], got {r!r}")
