@@ -61,17 +61,21 @@ def test_clip_step_keeps_z_and_stops_at_walls():
 
 def test_walls_enclose_every_room():
     """Rays from each room's centre hit a wall within the plan's bounds in every direction."""
-    from topo_nav.sim.render import cast_horizontal, scene
+    from types import SimpleNamespace
+
+    from topo_nav.sim.render import cast_horizontal
 
     for name in PRESETS:
         w = make_world(name)
-        sc = scene(w)
+        # The renderer's ray cast on the world's wall segments (no textures needed).
+        sc = SimpleNamespace(a=w.walls_xy[:, 0], e=w.walls_xy[:, 1] - w.walls_xy[:, 0])
+        bx0, by0, bx1, by1 = w.plan.bounds
         a = np.linspace(-np.pi, np.pi, 720, endpoint=False)
         dirs = np.stack([np.cos(a), np.sin(a)], 1)
         for r in w.plan.rooms:
             x0, y0, x1, y1 = r.bounds
             _, t, _ = cast_horizontal(sc, np.array([(x0 + x1) / 2, (y0 + y1) / 2]), dirs)
-            assert np.isfinite(t).all() and t.max() < 13.0
+            assert np.isfinite(t).all() and t.max() < np.hypot(bx1 - bx0, by1 - by0)
 
 
 @pytest.mark.parametrize("name", sorted(PRESETS))

@@ -10,8 +10,9 @@ thickness at every opening, and a door leaf in every *closed* door. A closed doo
 wall segment, so it blocks both sight and motion.
 
 :class:`World` joins a plan, the set of closed doors and the texture seed; build one with
-:func:`make_world`. Presets: ``room`` (one 6 x 5 m room) and ``apartment`` (12 x 8 m, five
-rooms and a corridor, with loops, so closing one door forces a detour). Each preset ships
+:func:`make_world`. Presets: ``room`` (one 6 x 5 m room), ``apartment`` (12 x 8 m, five
+rooms and a corridor, with loops, so closing one door forces a detour) and ``office``
+(a generated office floor of about 90 x 30 m, :mod:`topo_nav.sim.office`). Each preset ships
 a teach route: waypoints ``(x, y, yaw)`` that visit every room, pass through open doors
 and return to the start.
 """
@@ -19,6 +20,7 @@ and return to the start.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -62,7 +64,13 @@ class Door:
 
 @dataclass(frozen=True)
 class FloorPlan:
-    """Rooms, doors, wall height and thickness, and the teach route of a world."""
+    """Rooms, doors, wall height and thickness, and the teach route of a world.
+
+    ``wall_texture``, when given, draws the texture of every wall face instead of
+    :func:`topo_nav.sim.textures.wall_texture`: called as ``wall_texture(segment,
+    world_seed, ppm)``, it returns an RGB uint8 image of ``round(wall_height * ppm)``
+    rows and ``round(segment.length * ppm)`` columns (column 0 at ``segment.b``).
+    """
 
     name: str
     rooms: tuple[Room, ...]
@@ -70,6 +78,9 @@ class FloorPlan:
     wall_height: float = 2.5
     wall_thickness: float = 0.1
     teach_route: tuple[tuple[float, float, float], ...] = ()
+    wall_texture: Callable[[Segment, int, int], NDArray[np.uint8]] | None = field(
+        default=None, compare=False, repr=False
+    )
 
     def __post_init__(self) -> None:
         names = [r.name for r in self.rooms]
@@ -341,14 +352,26 @@ def apartment_plan() -> FloorPlan:
     return FloorPlan(name="apartment", rooms=rooms, doors=doors, teach_route=_route(route))
 
 
-PRESETS = {"room": room_plan, "apartment": apartment_plan}
+def office_plan() -> FloorPlan:
+    """The ``office`` floor: :func:`topo_nav.sim.office.office_plan` with its defaults."""
+    from .office import office_plan as generate
+
+    return generate()
+
+
+PRESETS = {"room": room_plan, "apartment": apartment_plan, "office": office_plan}
 
 
 def make_world(name: str, *, closed_doors: tuple[str, ...] = (), seed: int = 0) -> World:
-    """The preset world ``name`` ("room" or "apartment") with ``closed_doors`` shut."""
+    """The preset world ``name`` ("room", "apartment" or "office") with ``closed_doors``
+    shut."""
     if name not in PRESETS:
         raise ValueError(f"unknown world {name!r}; worlds are {sorted(PRESETS)}")
-    plan = PRESETS[name]()
+    return world_from_plan(PRESETS[name](), closed_doors=closed_doors, seed=seed)
+
+
+def world_from_plan(plan: FloorPlan, *, closed_doors: tuple[str, ...] = (), seed: int = 0) -> World:
+    """A world of any floor plan (say a generated one) with ``closed_doors`` shut."""
     for n in closed_doors:
         plan.door(n)
     return _build(plan, frozenset(closed_doors), seed)

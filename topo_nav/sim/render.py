@@ -96,7 +96,9 @@ def scene(world: World, ppm: int = textures.PPM) -> Scene:
         tkey = texture_key(seg, ppm)
         if tkey not in world.cache:
             seed = textures.stable_seed(world.seed, seg.kind, seg.owner, seg.a, seg.b)
-            if seg.kind == "wall":
+            if seg.kind == "wall" and plan.wall_texture is not None:
+                tex = plan.wall_texture(seg, world.seed, ppm)
+            elif seg.kind == "wall":
                 tex = textures.wall_texture(seg.length, hgt, mats[seg.owner], seed, ppm)
             elif seg.kind == "door":
                 tex = textures.door_texture(seg.length, hgt, seed, ppm)

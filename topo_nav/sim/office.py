@@ -1,0 +1,404 @@
+"""The ``office`` world: a seeded office floor with corridors, offices, meeting rooms,
+an open-plan area, fire doors, and a teach route of several hundred metres.
+
+Layout (metres; x east, y north; every coordinate a multiple of 5 cm)::
+
+    +--------------------------------------------------------------+
+    | north offices (one door each onto the north corridor)        |
+    |==== corridor_n1 ====|fire|==== corridor_n2 ====|fire|=== n3 ==|
+    |L| meeting rooms (north half / south half) | open  | meeting  |L|
+    |W|                                          | space | rooms    |E|
+    |==== corridor_s1 ====|fire|==== corridor_s2 ====|fire|=== s3 ==|
+    | south offices (one door each onto the south corridor)        |
+    +--------------------------------------------------------------+
+
+The two corridors are joined at both ends by the links ``link_w`` and ``link_e`` and
+across the middle by the open-plan area (two wide doors on each side), so the floor
+has loops: closing a fire door or one of the open area's doors leaves a way round.
+Some neighbouring offices share a connecting door.
+
+Textures are deliberately repetitive: each kind of room (office, meeting room,
+corridor, open area) has a small pool of wall designs (:func:`topo_nav.sim.textures.wall_texture`
+drawn from the building's seed), and every wall face is a window cut from one of its
+kind's designs at a random offset, with its own small colour cast. Walls in
+different rooms therefore look alike without being identical, which is what makes
+place recognition in a real office hard. The one unique cue is a number plate
+beside each office or meeting-room door on the corridor side.
+
+The teach route starts at the south-west end of the south corridor, runs east along
+it, steps into every room on either side (in to the room's middle and back out),
+loops once round the open area and crosses it to the north corridor and back, goes
+up the east link, west along the north corridor visiting its rooms, and down the
+west link to the start.
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import textures
+from .floorplan import Door, FloorPlan, Room, Segment
+
+#: Wall material of each kind of room.
+MATERIALS = {"office": "paint", "meeting": "wallpaper", "corridor": "paint", "open": "wood"}
+DESIGN_M = 10.0  # length of one wall design, metres
+DOOR_W = 0.9  # office and meeting-room doors, metres
+WIDE_DOOR_W = 1.6  # the open area's doors
+
+
+def _q(v: float) -> float:
+    """Round to 5 cm, so that walls meet exactly."""
+    return round(v * 20.0) / 20.0
+
+
+@dataclass(frozen=True)
+class OfficeConfig:
+    """Size ranges of an office floor (metres); each is drawn from the seed.
+
+    Attributes
+    ----------
+    seed : int
+        Seeds the layout and the choice of wall designs.
+    width_m : (lo, hi)
+        Length of the building, east to west.
+    office_width_m, office_depth_m : (lo, hi)
+        Width of each office along its corridor, and depth of each office row.
+    corridor_m : (lo, hi)
+        Corridor width.
+    band_m : (lo, hi)
+        Depth of the middle band between the corridors.
+    open_m : (lo, hi)
+        Width of the open-plan area.
+    meeting_width_m : (lo, hi)
+        Width of a column of meeting rooms in the middle band.
+    fire_doors : int
+        Fire doors per corridor (each splits it into one more section).
+    suite_p : float
+        Probability that two neighbouring offices share a connecting door.
+    designs : int
+        Wall designs per kind of room.
+    """
+
+    seed: int = 0
+    width_m: tuple[float, float] = (84.0, 92.0)
+    office_width_m: tuple[float, float] = (4.5, 6.5)
+    office_depth_m: tuple[float, float] = (4.4, 5.4)
+    corridor_m: tuple[float, float] = (1.9, 2.3)
+    band_m: tuple[float, float] = (10.0, 12.0)
+    open_m: tuple[float, float] = (16.0, 20.0)
+    meeting_width_m: tuple[float, float] = (7.0, 10.0)
+    fire_doors: int = 2
+    suite_p: float = 0.25
+    designs: int = 4
+
+    def __post_init__(self) -> None:
+        ranges = {
+            "width_m": (self.width_m, 20.0),
+            "office_width_m": (self.office_width_m, 2.6),
+            "office_depth_m": (self.office_depth_m, 3.0),
+            "corridor_m": (self.corridor_m, 1.6),
+            "band_m": (self.band_m, 6.0),
+            "open_m": (self.open_m, 6.0),
+            "meeting_width_m": (self.meeting_width_m, 2.6),
+        }
+        for name, ((lo, hi), least) in ranges.items():
+            if not (least <= lo <= hi):
+                raise ValueError(
+                    f"{name} must be a range lo <= hi with lo >= {least}, got {(lo, hi)}"
+                )
+        if self.open_m[1] + 2 * self.meeting_width_m[1] + 2 * self.corridor_m[1] > self.width_m[0]:
+            raise ValueError(
+                f"width_m {self.width_m} leaves no room for the open area {self.open_m} and a "
+                f"column of meeting rooms {self.meeting_width_m} on each side"
+            )
+        if self.fire_doors < 0 or self.designs < 1:
+            raise ValueError(
+                f"need fire_doors >= 0 and designs >= 1, got {self.fire_doors}, {self.designs}"
+            )
+        if not 0.0 <= self.suite_p <= 1.0:
+            raise ValueError(f"suite_p must be in [0, 1], got {self.suite_p}")
+
+
+def _partition(x0: float, x1: float, widths: tuple[float, float], rng) -> list[float]:
+    """Edges ``x0 = e0 < e1 < ... = x1`` of pieces about ``widths`` wide (5 cm grid)."""
+    lo, hi = widths
+    n = max(1, round((x1 - x0) / ((lo + hi) / 2)))
+    w = rng.uniform(lo, hi, n)
+    edges = x0 + np.concatenate([[0.0], np.cumsum(w)]) * (x1 - x0) / w.sum()
+    out = [_q(v) for v in edges]
+    out[0], out[-1] = x0, x1
+    return out
+
+
+def _door_x(x0: float, x1: float, avoid: list[float], rng, margin: float = 0.9) -> float:
+    """A door position in ``[x0 + margin, x1 - margin]`` at least 1.2 m from ``avoid``."""
+    lo, hi = x0 + margin, x1 - margin
+    for _ in range(200):
+        x = _q(rng.uniform(lo, hi))
+        if all(abs(x - a) >= 1.2 for a in avoid):
+            return x
+    raise ValueError(f"no door position in [{lo}, {hi}] clear of {avoid}")
+
+
+def room_kind(name: str) -> str:
+    """``office``, ``meeting``, ``corridor`` (corridors and links) or ``open``."""
+    head = name.split("_")[0]
+    return {"link": "corridor"}.get(head, head)
+
+
+def office_plan(config: OfficeConfig = OfficeConfig()) -> FloorPlan:
+    """The office floor drawn from ``config.seed`` (see the module docstring)."""
+    rng = np.random.default_rng(config.seed)
+    c = _q(rng.uniform(*config.corridor_m))
+    ds, dn = (_q(rng.uniform(*config.office_depth_m)) for _ in range(2))
+    hm = _q(rng.uniform(*config.band_m))
+    width = _q(rng.uniform(*config.width_m))
+    ys1 = ds + c  # top of the south corridor
+    yn0 = ys1 + hm  # bottom of the north corridor
+    yn1 = yn0 + c
+    top = _q(yn1 + dn)
+    rooms: list[Room] = []
+    doors: list[Door] = []
+
+    # Corridors, split by fire doors at office edges near equal spacing.
+    south_edges = _partition(0.0, width, config.office_width_m, rng)
+    north_edges = _partition(0.0, width, config.office_width_m, rng)
+    fire: dict[str, list[float]] = {}
+    for side, edges, (y0, y1) in (("s", south_edges, (ds, ys1)), ("n", north_edges, (yn0, yn1))):
+        inner = edges[1:-1]
+        cuts = sorted(
+            {
+                min(inner, key=lambda e: abs(e - width * (k + 1) / (config.fire_doors + 1)))
+                for k in range(config.fire_doors)
+            }
+            if inner
+            else set()
+        )
+        fire[side] = cuts
+        bounds = [0.0, *cuts, width]
+        for k, (a, b) in enumerate(itertools.pairwise(bounds)):
+            rooms.append(Room(f"corridor_{side}{k + 1}", (a, y0, b, y1)))
+        for k, x in enumerate(cuts):
+            doors.append(
+                Door(
+                    f"fire_{side}{k + 1}",
+                    (f"corridor_{side}{k + 1}", f"corridor_{side}{k + 2}"),
+                    (x, (y0 + y1) / 2),
+                    "y",
+                    width=c - 0.3,
+                )
+            )
+
+    def corridor_at(side: str, x: float) -> str:
+        k = sum(x > f for f in fire[side])
+        return f"corridor_{side}{k + 1}"
+
+    # Links at both ends.
+    for tag, (x0, x1) in (("w", (0.0, c)), ("e", (_q(width - c), width))):
+        name = f"link_{tag}"
+        rooms.append(Room(name, (x0, ys1, x1, yn0)))
+        xm = (x0 + x1) / 2
+        doors.append(Door(f"{name}_s", (name, corridor_at("s", xm)), (xm, ys1), "x", c - 0.3))
+        doors.append(Door(f"{name}_n", (name, corridor_at("n", xm)), (xm, yn0), "x", c - 0.3))
+
+    # Office rows, with an occasional connecting door between neighbours.
+    visits: list[tuple[str, float, float]] = []  # (corridor side, door x, room middle y)
+    for side, edges, (y0, y1), wall_y in (
+        ("s", south_edges, (0.0, ds), ds),
+        ("n", north_edges, (yn1, top), yn1),
+    ):
+        names = []
+        for k, (a, b) in enumerate(itertools.pairwise(edges)):
+            name = f"office_{side}{k + 1:02d}"
+            names.append(name)
+            rooms.append(Room(name, (a, y0, b, y1)))
+            x = _door_x(a, b, [], rng)
+            doors.append(Door(f"{name}_door", (name, corridor_at(side, x)), (x, wall_y), "x"))
+            visits.append((side, x, (y0 + y1) / 2))
+        for k in range(len(names) - 1):
+            if rng.random() < config.suite_p:
+                y = _q((y0 + y1) / 2 + rng.uniform(-0.8, 0.8))
+                doors.append(Door(f"{names[k]}_{names[k + 1]}", (names[k], names[k + 1]),
+                                  (edges[k + 1], y), "y"))  # fmt: skip
+
+    # Middle band: meeting-room columns either side of the open area.
+    span0, span1 = c, _q(width - c)
+    wo = _q(rng.uniform(*config.open_m))
+    slack = span1 - span0 - wo - 2 * config.meeting_width_m[0]
+    xo0 = _q(span0 + config.meeting_width_m[0] + rng.uniform(0.3, 0.7) * slack)
+    xo1 = _q(xo0 + wo)
+    avoid = {"s": fire["s"], "n": fire["n"]}
+    column_edges = [
+        *_partition(span0, xo0, config.meeting_width_m, rng),
+        *_partition(xo1, span1, config.meeting_width_m, rng),
+    ]
+    k = 0
+    for a, b in itertools.pairwise(column_edges):
+        if a == xo0:
+            continue  # the open area
+        k += 1
+        split = _q(ys1 + hm * rng.uniform(0.42, 0.58))
+        for side, (y0, y1), wall_y in (("s", (ys1, split), ys1), ("n", (split, yn0), yn0)):
+            name = f"meeting_{side}{k:02d}"
+            rooms.append(Room(name, (a, y0, b, y1)))
+            x = _door_x(a, b, avoid[side], rng)
+            doors.append(Door(f"{name}_door", (name, corridor_at(side, x)), (x, wall_y), "x"))
+            visits.append((side, x, (y0 + y1) / 2))
+    rooms.append(Room("open", (xo0, ys1, xo1, yn0)))
+    open_doors: dict[str, list[float]] = {}
+    for side, wall_y in (("s", ys1), ("n", yn0)):
+        xs = []
+        for j, f in enumerate((0.25, 0.75)):
+            x = _door_x(xo0 + f * wo - 1.5, xo0 + f * wo + 1.5, avoid[side], rng, margin=0.0)
+            xs.append(x)
+            doors.append(Door(f"open_{side}{j + 1}", ("open", corridor_at(side, x)),
+                              (x, wall_y), "x", WIDE_DOOR_W))  # fmt: skip
+        open_doors[side] = xs
+
+    geometry = {
+        "c": c, "ds": ds, "ys1": ys1, "yn0": yn0, "yn1": yn1, "width": width,
+        "xo0": xo0, "xo1": xo1,
+    }  # fmt: skip
+    route = _teach_route(geometry, visits, open_doors)
+    plan = FloorPlan(
+        name="office",
+        rooms=tuple(rooms),
+        doors=tuple(doors),
+        teach_route=route,
+    )
+    return replace(plan, wall_texture=OfficeWalls(plan, config.seed, config.designs))
+
+
+def _teach_route(g: dict[str, float], visits, open_doors) -> tuple[tuple[float, float, float], ...]:
+    """Waypoints ``(x, y, yaw)`` of the teach route (see the module docstring)."""
+    ysc, ync = (g["ds"] + g["ys1"]) / 2, (g["yn0"] + g["yn1"]) / 2
+    xw, xe = g["c"] / 2, g["width"] - g["c"] / 2
+    m = 1.5  # the open-area loop's distance from its walls
+    pts: list[tuple[float, float]] = [(xw, ysc)]
+    xa, xb = open_doors["s"][0], open_doors["n"][0]
+    south = sorted([(x, y) for s, x, y in visits if s == "s"] + [(xa, math.nan)])
+    for x, y in south:
+        pts.append((x, ysc))
+        if math.isnan(y):  # the open area: a loop inside, across to the north corridor
+            lo, hi = g["ys1"] + m, g["yn0"] - m
+            pts += [(xa, lo), (g["xo0"] + m, lo), (g["xo0"] + m, hi), (xb, hi), (xb, ync),
+                    (xb, hi), (g["xo1"] - m, hi), (g["xo1"] - m, lo), (xa, lo)]  # fmt: skip
+        else:
+            pts.append((x, y))
+        pts.append((x, ysc))
+    pts += [(xe, ysc), (xe, ync)]
+    north = sorted(((x, y) for s, x, y in visits if s == "n"), reverse=True)
+    for x, y in north:
+        pts += [(x, ync), (x, y), (x, ync)]
+    pts += [(xw, ync), (xw, ysc)]
+    dedup = [p for i, p in enumerate(pts) if i == 0 or p != pts[i - 1]]
+    out = []
+    for i, (x, y) in enumerate(dedup):
+        nx, ny = dedup[i + 1] if i + 1 < len(dedup) else dedup[1]
+        out.append((float(x), float(y), float(math.atan2(ny - y, nx - x))))
+    return tuple(out)
+
+
+class OfficeWalls:
+    """Wall textures of an office plan: windows cut from a few designs per room kind.
+
+    Called as ``walls(segment, world_seed, ppm)`` by the renderer for every wall face
+    (:attr:`topo_nav.sim.floorplan.FloorPlan.wall_texture`); returns an RGB image of
+    ``wall_height * ppm`` rows and ``segment.length * ppm`` columns.
+    """
+
+    def __init__(self, plan: FloorPlan, seed: int, designs: int) -> None:
+        self.height = plan.wall_height
+        self.seed = seed
+        self.designs = designs
+        self.plates = _door_plates(plan)
+
+    def design(self, kind: str, k: int, world_seed: int, ppm: int) -> NDArray[np.uint8]:
+        """Design ``k`` of room kind ``kind``: one :data:`DESIGN_M` m wall (RGB)."""
+        return _design(kind, k, self.seed, world_seed, self.height, ppm)
+
+    def __call__(self, seg: Segment, world_seed: int, ppm: int) -> NDArray[np.uint8]:
+        rng = np.random.default_rng(
+            textures.stable_seed(world_seed, self.seed, "office-wall", seg.owner, seg.a, seg.b)
+        )
+        kind = room_kind(seg.owner)
+        cols = max(2, round(seg.length * ppm))
+        pieces, have = [], 0
+        while have < cols:
+            d = self.design(kind, int(rng.integers(self.designs)), world_seed, ppm)
+            need = cols - have
+            if need <= d.shape[1]:
+                off = int(rng.integers(0, d.shape[1] - need + 1))
+                pieces.append(d[:, off : off + need])
+            else:
+                pieces.append(d)
+            have += pieces[-1].shape[1]
+        img = np.concatenate(pieces, axis=1).astype(np.float32)
+        img *= (1.0 + rng.uniform(-0.08, 0.08, 3)).astype(np.float32)
+        img = np.clip(img, 0, 255).astype(np.uint8)
+        for end, label in self.plates.get((seg.a, seg.b), ()):
+            _draw_plate(img, end, label, ppm)
+        return img
+
+
+@functools.lru_cache(maxsize=64)
+def _design(kind: str, k: int, seed: int, world_seed: int, height: float, ppm: int):
+    tex = textures.wall_texture(
+        DESIGN_M, height, MATERIALS[kind], textures.stable_seed(world_seed, seed, kind, k), ppm
+    )
+    tex.setflags(write=False)
+    return tex
+
+
+def _door_plates(plan: FloorPlan) -> dict[tuple, list[tuple[str, str]]]:
+    """Corridor wall faces that end at an office or meeting-room door: for each, which
+    end (``"a"`` or ``"b"``) and the room's number."""
+    from .floorplan import wall_segments
+
+    out: dict[tuple, list[tuple[str, str]]] = {}
+    h = plan.wall_thickness / 2
+    for seg in wall_segments(plan):
+        if room_kind(seg.owner) != "corridor":
+            continue
+        for d in plan.doors:
+            if seg.owner not in d.rooms:
+                continue
+            other = d.rooms[1] if d.rooms[0] == seg.owner else d.rooms[0]
+            if room_kind(other) not in ("office", "meeting"):
+                continue
+            reach = math.hypot(d.width / 2, h) + 1e-6
+            for end, p in (("a", seg.a), ("b", seg.b)):
+                if math.dist(p, d.position) <= reach:
+                    label = other.split("_")[1].upper()
+                    out.setdefault((seg.a, seg.b), []).append((end, label))
+    return out
+
+
+def _draw_plate(img: NDArray[np.uint8], end: str, label: str, ppm: int) -> None:
+    """A room number plate 0.1 m from the wall's ``end``, 1.5 m above the floor."""
+    import cv2
+
+    h, w = img.shape[:2]
+    pw, ph = int(0.26 * ppm), int(0.12 * ppm)
+    gap = int(0.1 * ppm)
+    if w < pw + 2 * gap:
+        return
+    x0 = gap if end == "b" else w - gap - pw  # column 0 is the segment's end b
+    y0 = h - int(1.5 * ppm) - ph
+    cv2.rectangle(img, (x0, y0), (x0 + pw, y0 + ph), (245, 245, 240), -1)
+    cv2.rectangle(img, (x0, y0), (x0 + pw, y0 + ph), (40, 40, 40), max(1, ppm // 100))
+    org = (x0 + int(0.02 * ppm), y0 + int(0.09 * ppm))
+    font, thick = cv2.FONT_HERSHEY_SIMPLEX, max(1, ppm // 50)
+    cv2.putText(img, label, org, font, ph / 34.0, (20, 20, 20), thick, cv2.LINE_AA)
+
+
+def route_length(plan: FloorPlan) -> float:
+    """Length of the plan's teach route in metres."""
+    r = np.asarray(plan.teach_route)[:, :2]
+    return float(np.hypot(*np.diff(r, axis=0).T).sum())
