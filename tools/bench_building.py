@@ -187,9 +187,7 @@ def stage_localise(cache: Path, map_dir: Path, n_on: int, n_off: int, route) -> 
         "nodes": len(m),
         "load_s": load_s,
         "map_rss_mb": rss_map - rss0,
-        "words": int(loc.index.vocabulary.words)
-        if hasattr(loc.index.vocabulary, "words")
-        else None,
+        "words": int(loc.index.vocabulary.words),
     }
     for kind, n in (("on", n_on), ("off", n_off)):
         rows = []
@@ -437,6 +435,7 @@ def report(build, loc, runs, plan_info) -> str:
         f"{build['cpu_seconds'] / 60:.1f} min |",
         f"| peak memory of the build (resident) | {build['peak_rss_mb']:,.0f} MiB |",
         f"| map on disk | {build['disk_mb']:.0f} MiB |",
+        f"| place index | {loc['words']:,} words |",
         f"| map load + index (wall), resident memory it adds | {loc['load_s']:.1f} s, "
         f"{loc['map_rss_mb']:.0f} MiB |",
         "",
