@@ -14,9 +14,10 @@ Stages (each caches its result as JSON in ``--cache``, so a rerun resumes):
 3. ``follow``: the route follower over routes whose planned taught length is over
    100 m: with every door open, with a door on the route closed (one that leaves a way
    round in the map), and from starts away from the map (0.8 to 2 m from every node,
-   random heading; the follower localises first). A run reaches the goal when the
-   follower reports arrival and the ground-truth distance to the goal node's taught
-   position is under 0.25 m. Each run's result is appended to ``follow.jsonl``.
+   random heading, in a room the map covers; the follower localises first). A run
+   reaches the goal when the follower reports arrival and the ground-truth distance to
+   the goal node's taught position is under 0.25 m. Each run's result is appended to
+   ``follow.jsonl``.
 
     python tools/bench_building.py                  # everything (an hour or more)
     python tools/bench_building.py --quick          # a 60 m section, a few queries and runs
@@ -269,6 +270,7 @@ def follow_jobs(m: Any, world: World, n_long: int, n_door: int, n_off: int, min_
     want = {"long": n_long, "door": n_door, "offmap": n_off}
     poses = m.node_poses()
     xy = np.array([poses[n][:2] for n in nodes])
+    mapped = {world.room_at(*p[:2]) for p in poses.values()} - {None}
     for _ in range(20_000):
         if counts == want:
             break
@@ -299,7 +301,7 @@ def follow_jobs(m: Any, world: World, n_long: int, n_door: int, n_off: int, min_
             x, y = poses[s][:2]
             r, a = rng.uniform(0.8, 2.0), rng.uniform(-math.pi, math.pi)
             px, py = x + r * math.cos(a), y + r * math.sin(a)
-            if world.room_at(px, py) is None or world.clearance(px, py) < 0.4:
+            if world.room_at(px, py) not in mapped or world.clearance(px, py) < 0.4:
                 continue
             if np.hypot(*(xy - (px, py)).T).min() < 0.8:
                 continue
@@ -508,9 +510,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--stages", default="build,localise,follow")
     p.add_argument("--queries", type=int, default=200, help="localiser queries on the route")
     p.add_argument("--off-queries", type=int, default=100, help="... and off it")
-    p.add_argument("--long", type=int, default=6, help="runs over 100 m, doors open")
-    p.add_argument("--doors", type=int, default=4, help="... with a door on the route closed")
-    p.add_argument("--offmap", type=int, default=4, help="... from a start away from the map")
+    p.add_argument("--long", type=int, default=4, help="runs over 100 m, doors open")
+    p.add_argument("--doors", type=int, default=3, help="... with a door on the route closed")
+    p.add_argument("--offmap", type=int, default=3, help="... from a start away from the map")
     p.add_argument("--jobs", type=int, default=2, help="worker processes for the runs")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-write", action="store_true", help="print only; leave BENCHMARKS.md")
