@@ -2,7 +2,6 @@
 
 import itertools
 
-import cv2
 import networkx as nx
 import numpy as np
 import pytest
@@ -107,28 +106,33 @@ def test_bad_config_is_named():
         OfficeConfig(width_m=(30.0, 30.0))
 
 
-def test_walls_are_windows_of_a_few_designs_each_with_its_own_cast():
-    """Office walls repeat: every wall face matches a window of one of the office
-    designs (normalised cross-correlation), yet no two walls are the same image."""
+def test_walls_rearrange_a_shared_pool_of_fixture_panels():
+    """Office walls repeat: the same panels recur in many rooms, laid out in a different
+    order on every wall, and the wall shows each panel's fixtures (under its cast)."""
     plan = office_plan(SMALL)
     world = world_from_plan(plan)
     walls = plan.wall_texture
-    designs = [walls.design("office", k, world.seed, 100) for k in range(walls.designs)]
     faces = [s for s in world.segments if s.kind == "wall" and room_kind(s.owner) == "office"]
-    faces = [s for s in faces if s.length > 1.5][:12]
-    images = [walls(s, world.seed, 100) for s in faces]
-    for img in images:
-        crop = np.ascontiguousarray(img[:, img.shape[1] // 2 - 50 : img.shape[1] // 2 + 50])
-        best = max(cv2.matchTemplate(d, crop, cv2.TM_CCOEFF_NORMED).max() for d in designs)
-        assert best > 0.95
-    for x, y in itertools.combinations(images, 2):
-        assert x.shape != y.shape or np.abs(x.astype(int) - y).mean() > 2.0
-    # Walls drawn one by one from their own seeds (the other worlds) do not repeat so.
-    from topo_nav.sim import textures
-
-    ta, tb = (textures.wall_texture(3.0, 2.5, "paint", seed) for seed in (1, 2))
-    crop = np.ascontiguousarray(ta[:, 100:200])
-    assert cv2.matchTemplate(tb, crop, cv2.TM_CCOEFF_NORMED).max() < 0.8
+    layouts = {s: walls.layout(s, world.seed, 100) for s in faces}
+    rooms_of_panel: dict[int, set[str]] = {}
+    for s, lay in layouts.items():
+        for k, _ in lay:
+            rooms_of_panel.setdefault(k, set()).add(s.owner)
+    assert max(len(r) for r in rooms_of_panel.values()) >= 3
+    long = [tuple(k for k, _ in lay) for lay in layouts.values() if len(lay) >= 3]
+    assert len(long) >= 5 and len(set(long)) == len(long)
+    seg = max(faces, key=lambda s: s.length)
+    img = walls(seg, world.seed, 100).astype(float)
+    k, x = layouts[seg][1]
+    tex, mask = walls.panel("office", k, world.seed, 100)
+    w = min(tex.shape[1], img.shape[1] - x)
+    got, want = img[:, x : x + w][mask[:, :w]], tex[:, :w][mask[:, :w]].astype(float)
+    cast = got.sum(axis=0) / np.maximum(want.sum(axis=0), 1.0)
+    assert np.all(np.abs(cast - 1.0) < 0.1)
+    assert np.abs(got - want * cast).mean() < 3.0
+    images = [walls(s, world.seed, 100) for s in faces[:10]]
+    for a, b in itertools.combinations(images, 2):
+        assert a.shape != b.shape or np.abs(a.astype(int) - b).mean() > 2.0
 
 
 def test_renders_an_office_view_with_features():

@@ -18,12 +18,14 @@ has loops: closing a fire door or one of the open area's doors leaves a way roun
 Some neighbouring offices share a connecting door.
 
 Textures are deliberately repetitive: each kind of room (office, meeting room,
-corridor, open area) has a small pool of wall designs (:func:`topo_nav.sim.textures.wall_texture`
-drawn from the building's seed), and every wall face is a window cut from one of its
-kind's designs at a random offset, with its own small colour cast. Walls in
-different rooms therefore look alike without being identical, which is what makes
-place recognition in a real office hard. The one unique cue is a number plate
-beside each office or meeting-room door on the corridor side.
+corridor, open area) has one wall colour and a small pool of fixture panels (posters,
+shelves, whiteboards, cabinets... drawn by :func:`topo_nav.sim.textures.wall_texture`
+from the building's seed), and every wall face lays panels from its kind's pool side
+by side in its own random order, with its own shading and small colour cast. The same
+fixtures recur in many rooms, arranged differently on every wall: rooms look alike
+without being identical, which is what makes place recognition in a real office hard.
+The one unique cue is a number plate beside each office or meeting-room door on the
+corridor side.
 
 The teach route starts at the south-west end of the south corridor, runs east along
 it, steps into every room on either side (in to the room's middle and back out),
@@ -47,7 +49,6 @@ from .floorplan import Door, FloorPlan, Room, Segment
 
 #: Wall material of each kind of room.
 MATERIALS = {"office": "paint", "meeting": "wallpaper", "corridor": "paint", "open": "wood"}
-DESIGN_M = 10.0  # length of one wall design, metres
 DOOR_W = 0.9  # office and meeting-room doors, metres
 WIDE_DOOR_W = 1.6  # the open area's doors
 
@@ -82,7 +83,7 @@ class OfficeConfig:
     suite_p : float
         Probability that two neighbouring offices share a connecting door.
     designs : int
-        Wall designs per kind of room.
+        Sets the pool of wall panels per kind of room: four per design.
     """
 
     seed: int = 0
@@ -306,54 +307,83 @@ def _teach_route(g: dict[str, float], visits, open_doors) -> tuple[tuple[float, 
 
 
 class OfficeWalls:
-    """Wall textures of an office plan: windows cut from a few designs per room kind.
+    """Wall textures of an office plan: a shared pool of fixture panels per room kind,
+    laid out afresh on every wall.
 
     Called as ``walls(segment, world_seed, ppm)`` by the renderer for every wall face
     (:attr:`topo_nav.sim.floorplan.FloorPlan.wall_texture`); returns an RGB image of
-    ``wall_height * ppm`` rows and ``segment.length * ppm`` columns.
+    ``wall_height * ppm`` rows and ``segment.length * ppm`` columns. Every wall of a
+    kind has the kind's material and colour (its own shading); on it sit panels drawn
+    at random from the kind's pool of ``4 * designs`` panels (:meth:`panel`: the fixtures of a
+    short wall by :func:`topo_nav.sim.textures.wall_texture`), side by side in a random
+    order (:meth:`layout`); then the whole wall gets a small colour cast. The same
+    posters, shelves and whiteboards thus recur across rooms, never in the same order.
     """
 
     def __init__(self, plan: FloorPlan, seed: int, designs: int) -> None:
         self.height = plan.wall_height
         self.seed = seed
-        self.designs = designs
+        self.panels = designs * 4
         self.plates = _door_plates(plan)
 
-    def design(self, kind: str, k: int, world_seed: int, ppm: int) -> NDArray[np.uint8]:
-        """Design ``k`` of room kind ``kind``: one :data:`DESIGN_M` m wall (RGB)."""
-        return _design(kind, k, self.seed, world_seed, self.height, ppm)
+    def panel(self, kind: str, k: int, world_seed: int, ppm: int):
+        """Panel ``k`` of room kind ``kind``: RGB image and the mask of its fixtures."""
+        return _panel(kind, k, self.seed, world_seed, self.height, ppm)
+
+    def layout(self, seg: Segment, world_seed: int, ppm: int) -> list[tuple[int, int]]:
+        """``(panel, first column)`` of each panel on the wall face ``seg``."""
+        rng = self._rng(seg, world_seed)
+        kind, cols = room_kind(seg.owner), max(2, round(seg.length * ppm))
+        out, x = [], 0
+        while x < cols:
+            k = int(rng.integers(self.panels))
+            out.append((k, x))
+            x += self.panel(kind, k, world_seed, ppm)[0].shape[1]
+        return out
+
+    def _rng(self, seg: Segment, world_seed: int) -> np.random.Generator:
+        key = textures.stable_seed(world_seed, self.seed, "office-wall", seg.owner, seg.a, seg.b)
+        return np.random.default_rng(key)
 
     def __call__(self, seg: Segment, world_seed: int, ppm: int) -> NDArray[np.uint8]:
-        rng = np.random.default_rng(
-            textures.stable_seed(world_seed, self.seed, "office-wall", seg.owner, seg.a, seg.b)
-        )
         kind = room_kind(seg.owner)
-        cols = max(2, round(seg.length * ppm))
-        pieces, have = [], 0
-        while have < cols:
-            d = self.design(kind, int(rng.integers(self.designs)), world_seed, ppm)
-            need = cols - have
-            if need <= d.shape[1]:
-                off = int(rng.integers(0, d.shape[1] - need + 1))
-                pieces.append(d[:, off : off + need])
-            else:
-                pieces.append(d)
-            have += pieces[-1].shape[1]
-        img = np.concatenate(pieces, axis=1).astype(np.float32)
-        img *= (1.0 + rng.uniform(-0.08, 0.08, 3)).astype(np.float32)
+        rows, cols = round(self.height * ppm), max(2, round(seg.length * ppm))
+        paint = np.random.default_rng(textures.stable_seed(world_seed, self.seed, kind, "paint"))
+        # The kind's colour (drawn first, the same for every wall), then this wall's shading.
+        colour = textures.material(MATERIALS[kind], (2, 2), paint)[0, 0].astype(np.float32)
+        img = textures.material(MATERIALS[kind], (rows, cols), self._rng(seg, world_seed))
+        img = img.astype(np.float32) * (colour / np.maximum(img.mean(axis=(0, 1)), 1.0))
+        for k, x in self.layout(seg, world_seed, ppm):
+            tex, mask = self.panel(kind, k, world_seed, ppm)
+            w = min(tex.shape[1], cols - x)
+            view = img[:, x : x + w]
+            view[mask[:, :w]] = tex[:, :w][mask[:, :w]]
+        img *= (1.0 + self._rng(seg, world_seed).uniform(-0.08, 0.08, 3)).astype(np.float32)
+        skirting = int(0.08 * ppm)
+        img[rows - skirting :] *= 0.4
         img = np.clip(img, 0, 255).astype(np.uint8)
         for end, label in self.plates.get((seg.a, seg.b), ()):
             _draw_plate(img, end, label, ppm)
         return img
 
 
-@functools.lru_cache(maxsize=64)
-def _design(kind: str, k: int, seed: int, world_seed: int, height: float, ppm: int):
-    tex = textures.wall_texture(
-        DESIGN_M, height, MATERIALS[kind], textures.stable_seed(world_seed, seed, kind, k), ppm
-    )
+PANEL_M = (0.8, 2.0)  # panel widths, metres
+
+
+@functools.lru_cache(maxsize=256)
+def _panel(kind: str, k: int, seed: int, world_seed: int, height: float, ppm: int):
+    """A short wall's fixtures: ``wall_texture`` draws the material and then the
+    fixtures from one generator, so the material alone from the same seed tells them
+    apart. The skirting is left to the wall."""
+    key = textures.stable_seed(world_seed, seed, kind, "panel", k)
+    width = float(np.random.default_rng(key).uniform(*PANEL_M))
+    tex = textures.wall_texture(width, height, MATERIALS[kind], key, ppm)
+    bare = textures.material(MATERIALS[kind], tex.shape[:2], np.random.default_rng(key), ppm)
+    mask = np.any(tex != bare, axis=2)
+    mask[tex.shape[0] - int(0.08 * ppm) :] = False
     tex.setflags(write=False)
-    return tex
+    mask.setflags(write=False)
+    return tex, mask
 
 
 def _door_plates(plan: FloorPlan) -> dict[tuple, list[tuple[str, str]]]:
