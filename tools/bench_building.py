@@ -11,13 +11,13 @@ Stages (each caches its result as JSON in ``--cache``, so a rerun resumes):
    the taught route (random heading) and off it (0.5 to 1.5 m from the route, in a
    room the route visits). Correct = the node nearest the query in the query's room
    (by ground truth), or a graph neighbour of it.
-3. ``follow``: the route follower over routes whose planned taught length is over
-   100 m: with every door open, with a door on the route closed (one that leaves a way
-   round in the map), and from starts away from the map (0.8 to 2 m from every node,
-   random heading, in a room the map covers; the follower localises first). A run
-   reaches the goal when the follower reports arrival and the ground-truth distance to
-   the goal node's taught position is under 0.25 m. Each run's result is appended to
-   ``follow.jsonl``.
+3. ``follow``: the route follower between nodes over 100 m apart along the map
+   (:func:`true_route_m`): with every door open, with a door on the route closed (one
+   that leaves a way round in the map), and from starts away from the map (0.8 to 2 m
+   from every node, random heading, in a room the map covers; the follower localises
+   first). A run reaches the goal when the follower reports arrival and the
+   ground-truth distance to the goal node's taught position is under 0.25 m. Each
+   run's result is appended to ``follow.jsonl``.
 
     python tools/bench_building.py                  # everything (an hour or more)
     python tools/bench_building.py --quick          # a 60 m section, a few queries and runs
@@ -232,6 +232,20 @@ def _init(map_dir: str) -> None:
     _W["world"] = make_world("office")
 
 
+def true_route_m(m: Any, start: str, goal: str) -> float:
+    """Length of the shortest way from ``start`` to ``goal`` over the map's edges, each
+    edge as long as the straight line between its nodes' taught positions (ground
+    truth: a false loop closure is as long as the real distance it skips)."""
+    import networkx as nx
+
+    poses = m.node_poses()
+
+    def length(a: str, b: str, _: dict) -> float:
+        return math.dist(poses[a][:2], poses[b][:2])
+
+    return float(nx.shortest_path_length(m.graph, start, goal, weight=length))
+
+
 def _route_m(m: Any, nodes) -> float:
     total = 0.0
     for a, b in itertools.pairwise(nodes):
@@ -276,10 +290,12 @@ def follow_jobs(m: Any, world: World, n_long: int, n_door: int, n_off: int, min_
             break
         s, g = (str(v) for v in rng.choice(nodes, size=2, replace=False))
         route = plan_route(m.graph, s, g)
-        if isinstance(route, NoRoute) or _route_m(m, route.nodes) < min_m:
+        if isinstance(route, NoRoute):
+            continue
+        planned = true_route_m(m, s, g)
+        if planned < min_m:
             continue
         legs = {edge_key(*leg) for leg in route.legs}
-        planned = _route_m(m, route.nodes)
         if counts["long"] < want["long"]:
             jobs.append({"kind": "long", "start": s, "goal": g, "planned_m": planned})
             counts["long"] += 1
@@ -373,6 +389,35 @@ def stage_follow(cache: Path, map_dir: Path, jobs: list[dict[str, Any]], workers
 
 # -- report -----------------------------------------------------------------------------
 
+FALSE_M = 2.0  # a loop closure between nodes taught further apart than this is false
+
+
+def map_truth(m: Any, runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Ground-truth checks of the map: false loop closures, and planned routes through
+    them (a false closure is a shortcut that does not exist)."""
+    poses = m.node_poses()
+    apart = [
+        math.dist(poses[a][:2], poses[b][:2])
+        for a, b, d in m.graph.edges(data=True)
+        if d["kind"] == "loop_closure"
+    ]
+    through = 0
+    for r in runs:
+        if r.get("start") is None:
+            continue
+        route = plan_route(m.graph, r["start"], r["goal"])
+        if not isinstance(route, NoRoute) and any(
+            math.dist(poses[a][:2], poses[b][:2]) > FALSE_M
+            for a, b in itertools.pairwise(route.nodes)
+        ):
+            through += 1
+    return {
+        "false_closures": sum(d > FALSE_M for d in apart),
+        "closures": len(apart),
+        "through": through,
+        "from_nodes": sum(r.get("start") is not None for r in runs),
+    }
+
 
 def _pct(v) -> str:
     return f"{100 * float(np.mean(v)):.1f}%" if len(v) else "-"
@@ -411,7 +456,7 @@ def _follow_row(name: str, runs: list[dict[str, Any]]) -> str:
     )
 
 
-def report(build, loc, runs, plan_info) -> str:
+def report(build, loc, runs, plan_info, truth) -> str:
     on, off = _loc_rows(loc["on"]), _loc_rows(loc["off"])
     long_runs = [r for r in runs if r["kind"] == "long"]
     door_runs = [r for r in runs if r["kind"] == "door"]
@@ -436,6 +481,8 @@ def report(build, loc, runs, plan_info) -> str:
         f"| build time (wall / CPU) | {build['seconds'] / 60:.1f} min / "
         f"{build['cpu_seconds'] / 60:.1f} min |",
         f"| peak memory of the build (resident) | {build['peak_rss_mb']:,.0f} MiB |",
+        f"| loop closures between nodes taught over {FALSE_M:g} m apart (false) | "
+        f"{truth['false_closures']:,} of {truth['closures']:,} |",
         f"| map on disk | {build['disk_mb']:.0f} MiB |",
         f"| place index | {loc['words']:,} words |",
         f"| map load + index (wall), resident memory it adds | {loc['load_s']:.1f} s, "
@@ -458,12 +505,14 @@ def report(build, loc, runs, plan_info) -> str:
         )
     lines += [
         "",
-        f"Route following over routes whose planned taught length is over {LONG_M:.0f} m. "
+        f"Route following between nodes more than {LONG_M:.0f} m apart along the map (route m: "
+        "the shortest way over the map's edges, each as long as the straight line between "
+        "its nodes' taught positions). "
         f"A run reaches the goal when the follower reports arrival and is within {REACH_M} m "
         "of the goal node's taught position (ground truth). Aim: >= 90% of building routes "
         "over 100 m reached.",
         "",
-        "| runs | n | reached | planned route m (median, range) | goal error median (m) | "
+        "| runs | n | reached | route m (median, range) | goal error median (m) | "
         "cycles per taught metre | replanned | minutes per run | peak worker MiB |",
         "|---|---|---|---|---|---|---|---|---|",
         _follow_row("doors open", long_runs),
@@ -474,6 +523,10 @@ def report(build, loc, runs, plan_info) -> str:
         f"All runs: {all_reached} of {len(runs)} reached"
         + (f" ({100 * all_reached / len(runs):.0f}%)." if runs else "."),
     ]
+    lines.append(
+        f"Planned routes (from a node) that take a false loop closure: {truth['through']} of "
+        f"{truth['from_nodes']}."
+    )
     if door_runs:
         lines.append("Doors closed: " + ", ".join(sorted({r["doors"][0] for r in door_runs})) + ".")
     fails = [r for r in runs if not r["reached"]]
@@ -544,7 +597,8 @@ def main(argv: list[str] | None = None) -> int:
         runs = stage_follow(cache, map_dir, jobs, args.jobs)
     if build is None or loc is None:
         return 0
-    body = report(build, loc, runs, plan_summary(world))
+    truth = map_truth(load_map_dir(map_dir), runs)
+    body = report(build, loc, runs, plan_summary(world), truth)
     print(body)
     if not (args.no_write or args.quick):
         from benchmd import write_section
