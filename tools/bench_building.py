@@ -466,9 +466,11 @@ def report(build, loc, runs, plan_info, truth) -> str:
         "## A building: the `office` world (`tools/bench_building.py`, issue 12 §4)",
         "",
         f"`--world office`: a generated office floor ({plan_info}). Wall textures repeat "
-        "on purpose: each kind of room has four wall designs and every wall is a window "
-        "cut from one of them with its own colour cast, so rooms look alike without being "
-        "identical; number plates beside the office and meeting-room doors are the only "
+        "on purpose: each kind of room has one wall colour and a pool of 16 fixture panels "
+        "(posters, shelves, whiteboards, cabinets), and every wall lays panels from its "
+        "kind's pool in its own random order with its own shading and colour cast, so "
+        "rooms look alike without being identical; number plates beside the office and "
+        "meeting-room doors are the only "
         "unique marks. The map is built as `topo-nav map build --world office` builds it "
         "(512 x 256 equirectangular frame every 0.1 m, image-only keyframes, loop "
         "closures, place index), in a child process.",
