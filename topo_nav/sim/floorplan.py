@@ -12,7 +12,7 @@ wall segment, so it blocks both sight and motion.
 :class:`World` joins a plan, the set of closed doors and the texture seed; build one with
 :func:`make_world`. Presets: ``room`` (one 6 x 5 m room), ``apartment`` (12 x 8 m, five
 rooms and a corridor, with loops, so closing one door forces a detour) and ``office``
-(a generated office floor of about 90 x 30 m, :mod:`topo_nav.sim.office`). Each preset ships
+(a generated office floor of about 105 x 25 m, :mod:`topo_nav.sim.office`). Each preset ships
 a teach route: waypoints ``(x, y, yaw)`` that visit every room, pass through open doors
 and return to the start.
 """

@@ -87,7 +87,7 @@ class OfficeConfig:
     """
 
     seed: int = 0
-    width_m: tuple[float, float] = (84.0, 92.0)
+    width_m: tuple[float, float] = (100.0, 108.0)
     office_width_m: tuple[float, float] = (4.5, 6.5)
     office_depth_m: tuple[float, float] = (4.4, 5.4)
     corridor_m: tuple[float, float] = (1.9, 2.3)
