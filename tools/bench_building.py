@@ -3,7 +3,7 @@
 Stages (each caches its result as JSON in ``--cache``, so a rerun resumes):
 
 1. ``build``: the office map, built as ``topo-nav map build --world office`` builds it
-   (:func:`topo_nav.sim.teach_repeat.ensure_world_map`: the simulated teach run, a
+   (:func:`topo_nav.commands.demo.ensure_world_map`: the simulated teach run, a
    512 x 256 equirectangular frame every 0.1 m, the image-only keyframe choice, loop
    closures, the place index), in a child process: wall time, peak memory (the child's
    peak resident set), nodes, edges, size on disk.
@@ -47,12 +47,14 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
-from topo_nav.io.sources import CAMERA_HEIGHT_M, render_view  # noqa: E402
+from topo_nav.commands.demo import ensure_world_map  # noqa: E402
+from topo_nav.mapping import load_map  # noqa: E402
 from topo_nav.mapping.localise import Localiser  # noqa: E402
 from topo_nav.navigation.planner import NoRoute, edge_key, plan_route  # noqa: E402
 from topo_nav.sim.floorplan import World, densify_route, make_world  # noqa: E402
 from topo_nav.sim.office import room_kind, route_length  # noqa: E402
-from topo_nav.sim.teach_repeat import ensure_world_map, follow_in_sim, load_map_dir  # noqa: E402
+from topo_nav.sim.source import CAMERA_HEIGHT_M, render_view  # noqa: E402
+from topo_nav.sim.teach_repeat import follow_in_sim  # noqa: E402
 
 REACH_M = 0.25
 LONG_M = 100.0
@@ -84,19 +86,16 @@ def _build(map_dir: str, quick: bool) -> dict[str, Any]:
     """Build the map in this (child) process; its time and peak memory."""
     t0 = time.perf_counter()
     if quick:
-        from topo_nav.io.sources import SimSource
-        from topo_nav.mapping.builder import MapBuilder, MapBuilderConfig
-        from topo_nav.mapping.topomap import save_map
+        from topo_nav.mapping import MapBuilderConfig, build_map, save_map
+        from topo_nav.sim.source import SimSource
         from topo_nav.vision.camera import Equirectangular
 
-        # The same pieces as ensure_world_map, on a section of the route.
+        # What ensure_world_map does, on a section of the route.
         world = make_world("office")
         camera = Equirectangular(512, 256)
         source = SimSource(world, camera, step=0.1, route=quick_route(world, QUICK_ROUTE_M))
-        builder = MapBuilder(camera, MapBuilderConfig(), meta={"source": {"world": "office"}})
-        for frame in source:
-            builder.add(frame)
-        m = builder.finish()
+        meta = {"source": {"kind": "world", "world": "office", "step": 0.1}}
+        m = build_map(source, camera, MapBuilderConfig(), meta=meta)
         save_map(m, map_dir)
         frames = len(source)
     else:
@@ -175,7 +174,7 @@ def stage_localise(cache: Path, map_dir: Path, n_on: int, n_off: int, route) -> 
         return json.loads(out.read_text())
     rss0 = _rss_mb()
     t0 = time.perf_counter()
-    m = load_map_dir(map_dir)
+    m = load_map(map_dir)
     loc = Localiser(m)
     load_s = time.perf_counter() - t0
     rss_map = _rss_mb()
@@ -228,7 +227,7 @@ _W: dict[str, Any] = {}
 
 
 def _init(map_dir: str) -> None:
-    _W["map"] = load_map_dir(map_dir)
+    _W["map"] = load_map(map_dir)
     _W["world"] = make_world("office")
 
 
@@ -591,7 +590,7 @@ def main(argv: list[str] | None = None) -> int:
         loc = stage_localise(cache, map_dir, args.queries, args.off_queries, route)
     runs: list[dict[str, Any]] = []
     if "follow" in stages:
-        m = load_map_dir(map_dir)
+        m = load_map(map_dir)
         jobs = follow_jobs(
             m, world, args.long, args.doors, args.offmap, min_m, np.random.default_rng(args.seed)
         )
@@ -599,7 +598,7 @@ def main(argv: list[str] | None = None) -> int:
         runs = stage_follow(cache, map_dir, jobs, args.jobs)
     if build is None or loc is None:
         return 0
-    truth = map_truth(load_map_dir(map_dir), runs)
+    truth = map_truth(load_map(map_dir), runs)
     body = report(build, loc, runs, plan_summary(world), truth)
     print(body)
     if not (args.no_write or args.quick):
