@@ -528,6 +528,14 @@ def report(build, loc, runs, plan_info, truth) -> str:
         f"Planned routes (from a node) that take a false loop closure: {truth['through']} of "
         f"{truth['from_nodes']}."
     )
+    if truth["false_closures"]:
+        lines.append(
+            "A false loop closure joins two places that look alike (the same panels on "
+            "other walls, periodic floor tiles and ceiling grids): the matches between them "
+            "fit one epipolar geometry well enough to pass the builder's check. The planner "
+            "takes such an edge as a shortcut; the follower then homes toward a view that is "
+            "not there and is lost, or reports arrival at the look-alike place."
+        )
     if door_runs:
         lines.append("Doors closed: " + ", ".join(sorted({r["doors"][0] for r in door_runs})) + ".")
     fails = [r for r in runs if not r["reached"]]
