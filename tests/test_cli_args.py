@@ -68,11 +68,18 @@ def test_parse_size():
 
 
 def test_read_image(tmp_path):
-    img = np.random.default_rng(0).integers(0, 256, (6, 9, 3), dtype=np.uint8)
+    img = np.random.default_rng(0).integers(0, 256, (18, 27, 3), dtype=np.uint8)
     cv2.imwrite(str(tmp_path / "a.png"), img)
     assert np.array_equal(read_image(tmp_path / "a.png"), img)
     with pytest.raises(InputError, match=r"missing\.png not found"):
         read_image(tmp_path / "missing.png")
     (tmp_path / "t.png").write_text("not an image")
-    with pytest.raises(InputError, match=r"t\.png is not an image OpenCV can read"):
+    with pytest.raises(InputError, match=r"t\.png is not an image this reads"):
         read_image(str(tmp_path / "t.png"))
+    cv2.imwrite(str(tmp_path / "small.png"), img[:6, :9])  # checked before decoding
+    with pytest.raises(InputError, match=r"small\.png is 9x6: images must be at least 16x16"):
+        read_image(tmp_path / "small.png")
+    head = (tmp_path / "a.png").read_bytes()[:16]  # signature, IHDR length and type
+    (tmp_path / "big.png").write_bytes(head + (20000).to_bytes(4, "big") * 2 + bytes(40))
+    with pytest.raises(InputError, match=r"big\.png is 20000x20000 = 400000000 pixels"):
+        read_image(tmp_path / "big.png")

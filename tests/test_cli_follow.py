@@ -108,3 +108,30 @@ def test_lateral_errors_against_segments():
     segs = np.array([[[0.0, 0.0, 1.0], [2.0, 0.0, 1.0]], [[5.0, 5.0, 1.0], [5.0, 6.0, 1.0]]])
     path = np.array([[1.0, -0.2, 1.0], [5.5, 5.5, 1.0], [3.0, 0.0, 1.0]])
     np.testing.assert_allclose(lateral_errors(path, segs), [0.2, 0.5, 1.0])
+
+
+@pytest.mark.parametrize(
+    "extra, named",
+    [
+        (("--world", "room"), "--world"),
+        (("--close-door", "d0"), "--close-door"),
+        (("--at", "0,0,0"), "--at"),
+        (("--start-pose", "0,0,0"), "--at"),
+        (("--dim", "3"), "--dim 3"),
+    ],
+)
+def test_follow_on_a_robot_refuses_the_simulation_flags(room_map, capsys, extra, named):
+    _, path = room_map
+    argv = ["follow", "--map", str(path), "--goal", "4", "--robot", "zenoh", *extra, "--no-log"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and named in err and "--robot" in err
+
+
+def test_follow_needs_a_world_or_a_robot(room_map, capsys):
+    _, path = room_map
+    assert main(["follow", "--map", str(path), "--goal", "4", "--no-log"]) == 2
+    err = capsys.readouterr().err
+    assert "follow needs --world NAME or --robot zenoh[:ENDPOINT]" in err
+    assert main(["follow", "--map", str(path), "--goal", "4", "--robot", "ros", "--no-log"]) == 2
+    assert "--robot must be zenoh or zenoh:ENDPOINT" in capsys.readouterr().err

@@ -247,11 +247,6 @@ print(",".join(bad))
 """
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="commands follow, localise, map and world import sim.floorplan (PRESETS) at module "
-    "top; follow imports vision.direction (cv2)",
-)
 def test_help_imports_no_opencv_viewer_or_simulator() -> None:
     """``topo-nav --help`` builds every subparser; that must stay cheap."""
     out = subprocess.run(

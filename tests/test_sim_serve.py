@@ -3,6 +3,7 @@ across two processes on loopback."""
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import socket
@@ -93,54 +94,37 @@ def test_server_in_a_thread_moves_the_robot_it_is_told_to():
 
 
 def test_follow_a_route_across_two_processes_on_loopback():
-    """``topo-nav sim serve`` in one process, the route follower in this one."""
+    """``topo-nav sim serve`` in one process, ``topo-nav follow --robot zenoh`` in another."""
     pytest.importorskip("zenoh")
-    from topo_nav.commands._robot_follow import follow_on_robot
-    from topo_nav.io.zenoh_robot import ZenohRobot, ZenohRobotConfig
-    from topo_nav.mapping._format import load_map
-
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    cmd = [
-        sys.executable,
-        "-m",
-        "topo_nav",
-        "sim",
-        "serve",
-        "--world",
-        "apartment",
-        "--map",
-        str(MAP),
-        "--start",
-        "40",
-        "--listen",
-        endpoint,
-        "--duration",
-        "50",
-        "--json",
+    serve = [
+        *("sim", "serve", "--world", "apartment", "--map", str(MAP), "--start", "40"),
+        *("--listen", endpoint, "--duration", "50", "--json"),
+    ]
+    follow = [
+        *("follow", "--map", str(MAP), "--goal", "42"),  # it localises first
+        *("--robot", f"zenoh:{endpoint}", "--ground-truth-topic", "/ground_truth/pose"),
+        *("--json", "--no-log"),
     ]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    server = subprocess.Popen(
-        cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
+    run = dict(cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    server = subprocess.Popen([sys.executable, "-m", "topo_nav", *serve], **run)
     try:
-        m = load_map(MAP)
-        cfg = ZenohRobotConfig(
-            connect=(endpoint,), ground_truth_topic="/ground_truth/pose", wait_timeout=20.0
-        )
         t0 = time.monotonic()
-        with ZenohRobot(cfg, expect_size=(512, 256)) as robot:
-            run = follow_on_robot(m, robot, "42", start="40")
-            stats = robot.stats()
+        client = subprocess.run([sys.executable, "-m", "topo_nav", *follow], timeout=55, **run)
         seconds = time.monotonic() - t0
     finally:
         server.terminate()
         _, err = server.communicate(timeout=10)
-    out_json = run.to_json()
-    assert out_json["success"], out_json["reason"]
-    assert out_json["route"] == ["40", "41", "42"]
-    assert out_json["goal_error_m"] < 0.15
-    assert {"cycles", "legs", "lateral_error_m", "edge_stats"} <= set(out_json)
-    assert stats["cycle_hz"] > 1.0 and stats["latency_ms"]["median"] < 200
+    assert client.returncode == 0, client.stderr
+    out = json.loads(client.stdout)
+    assert out["success"], out["reason"]
+    assert out["route"] == ["40", "41", "42"] and out["relocalisations"] == 1
+    assert [leg["from"] for leg in out["legs"]] == [None, "40", "41"]  # localised first
+    assert out["goal_error_m"] < 0.15
+    assert {"cycles", "legs", "lateral_error_m", "edge_stats", "replans"} <= set(out)
+    assert out["robot"]["endpoint"] == endpoint
+    assert out["robot"]["cycle_hz"] > 1.0 and out["robot"]["latency_ms"]["median"] < 200
     assert seconds < 45
     assert "sim serve: world apartment" in err
     assert server.returncode is not None

@@ -90,19 +90,9 @@ def parse_size(text: str, flag: str = "--image-size", minimum: int = 8) -> tuple
 
 
 def read_image(path: str | Path) -> Any:
-    """A colour image (BGR uint8 array) from a file; ``InputError`` naming the file
-    when it is missing, unreadable or not an image."""
-    import cv2
-    import numpy as np
+    """A colour image (BGR uint8 array) from a file, size-checked from its header before
+    decoding (:func:`topo_nav.io.images.read_image`); ``InputError`` naming the file
+    when it is missing, unreadable, not an image, damaged or too small or large."""
+    from ..io.images import read_image as read_checked
 
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"image {p} not found")
-    try:
-        data = p.read_bytes()
-    except OSError as exc:
-        raise InputError(f"image {p}: unreadable ({exc.strerror})") from None
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
-    if img is None:
-        raise InputError(f"image {p} is not an image OpenCV can read")
-    return img
+    return read_checked(path)

@@ -15,16 +15,17 @@ import argparse
 import dataclasses
 import math
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import InputError
-from ..mapping.topomap import TopoMap
-from ..navigation.follow import FollowConfig, RouteFollower, VisionPerception, map_relocaliser
-from ..navigation.robot import Observation
 from ..records import Observer, PoseXYZYaw, ignore
-from ..vision.direction import best_method_for
+
+if TYPE_CHECKING:  # the follower and vision (OpenCV) load only when a robot is driven
+    from ..mapping.topomap import TopoMap
+    from ..navigation.follow import FollowConfig
+    from ..navigation.robot import Observation
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
@@ -132,7 +133,14 @@ def follow_on_robot(
     """Run the route follower on ``robot`` (anything with the Robot protocol and
     ``ground_truth() -> PoseXYZYaw | None``) to ``goal``; the robot localises first unless
     ``start`` names the node it stands at."""
+    from ..navigation.follow import (
+        FollowConfig,
+        RouteFollower,
+        VisionPerception,
+        map_relocaliser,
+    )
     from ..sim.teach_repeat import FollowRun, lateral_errors, taught_segments
+    from ..vision.direction import best_method_for
 
     goal = str(goal)
     if goal not in m:

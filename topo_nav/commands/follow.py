@@ -1,12 +1,15 @@
-"""``topo-nav follow``: follow a route over a map to a goal node, in a simulated world."""
+"""``topo-nav follow``: follow a route over a map to a goal node, in a simulated world
+(``--world``) or with a ROS 2 robot over Zenoh (``--robot``)."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
+from ..errors import InputError
 from ._args import DIRECTIONS, WORLDS, LibraryChoices, parse_pose
 from ._json import dumps_json
+from ._robot_follow import add_robot_arguments
 
 #: ``--condition``: the changes of ``topo_nav.sim.conditions.NAMES``.
 CONDITIONS = LibraryChoices("topo_nav.sim.conditions:NAMES", sort=False)
@@ -16,20 +19,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``follow``."""
     p = subparsers.add_parser(
         "follow",
-        help="reach a goal node of a map by chaining homing legs (simulation)",
+        help="reach a goal node of a map by chaining homing legs (simulation or a robot)",
         description=(
-            "Put a simulated robot in a world, localise or start at a node, plan a route "
-            "over the map and home leg by leg to the goal node, replanning around "
-            "closed doors and recovering when lost."
+            "Put a simulated robot in a world (--world), or drive a ROS 2 robot over Zenoh "
+            "(--robot), localise or start at a node, plan a route over the map and home leg "
+            "by leg to the goal node, replanning around closed doors and recovering when lost."
         ),
     )
     p.add_argument("--map", required=True, type=Path, metavar="MAP", help="map directory")
     p.add_argument(
         "--world",
-        required=True,
         choices=WORLDS,
         metavar="WORLD",
-        help="simulated world: %(choices)s",
+        help="simulated world: %(choices)s (or --robot)",
     )
     p.add_argument("--goal", required=True, metavar="NODE", help="goal node id")
     start = p.add_mutually_exclusive_group()
@@ -58,6 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from ..runlog import add_log_arguments
 
     add_log_arguments(p)
+    add_robot_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -78,6 +81,10 @@ def add_condition_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``topo-nav follow``."""
+    if args.robot is not None:
+        return _print(_run_robot(args), args.json)
+    if args.world is None:
+        raise InputError("follow needs --world NAME or --robot zenoh[:ENDPOINT]")
     from ..mapping._format import load_map
     from ..runlog import open_run_log
     from ..sim.teach_repeat import follow_in_sim
@@ -114,14 +121,51 @@ def run(args: argparse.Namespace) -> int:
             outcome = follow_under(m, args.world, args.goal, conditions, **kwargs)[0]
         else:
             outcome = follow_in_sim(m, args.world, args.goal, **kwargs)
-    out = outcome.to_json()
+    return _print(_with_log(outcome.to_json(), observer), args.json)
+
+
+def _run_robot(args: argparse.Namespace) -> dict:
+    """``follow --robot``: the flags that only a simulation takes are refused."""
+    from ..runlog import open_run_log
+    from ._robot_follow import parse_robot, run_on_robot
+
+    sim_only = [
+        flag
+        for flag, given in (
+            ("--world", args.world is not None),
+            ("--close-door", bool(args.close_door)),
+            ("--at", args.at is not None),
+            ("--dim 3", args.dim == 3),
+            ("--condition", bool(args.condition)),
+        )
+        if given
+    ]
+    if sim_only:
+        flags = ", ".join(sim_only)
+        raise InputError(f"follow --robot cannot take {flags}: they are for a simulated follow")
+    config = {
+        "map": str(args.map),
+        "robot": parse_robot(args.robot),
+        "goal": args.goal,
+        "start": args.start,
+        "direction": args.direction,
+    }
+    with open_run_log(args, "follow", config, args.seed) as observer:
+        out = run_on_robot(args, observer)
+    return _with_log(out, observer)
+
+
+def _with_log(out: dict, observer: object) -> dict:
+    """``out`` with ``log``: the run log's path, when one was written."""
     log_path = getattr(observer, "path", None)
     if log_path is not None:
         out["log"] = str(log_path)
-    if args.json:
-        print(dumps_json(out))
-    else:
-        print(summary_text(out))
+    return out
+
+
+def _print(out: dict, as_json: bool) -> int:
+    """Print a follow run (JSON or a summary); exit status 0 when it reached the goal."""
+    print(dumps_json(out) if as_json else summary_text(out))
     return 0 if out["success"] else 1
 
 

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
-from ..sim.floorplan import PRESETS
+from ._args import WORLDS
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
@@ -34,7 +34,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "in, ground truth as PoseStamped. Drive it with topo-nav follow --robot zenoh."
         ),
     )
-    s.add_argument("--world", required=True, choices=sorted(PRESETS), help="simulated world")
+    s.add_argument(
+        "--world",
+        required=True,
+        choices=WORLDS,
+        metavar="WORLD",
+        help="simulated world: %(choices)s",
+    )
     s.add_argument("--listen", default=DEFAULT_LISTEN, metavar="ENDPOINT", help=DEFAULT_LISTEN)
     s.add_argument("--map", type=Path, default=None, metavar="MAP", help="take the map's camera")
     start = s.add_mutually_exclusive_group()
