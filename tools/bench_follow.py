@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
+from topo_nav.commands._args import follow_config  # noqa: E402
 from topo_nav.commands.demo import ensure_world_map  # noqa: E402
 from topo_nav.mapping._format import load_map  # noqa: E402
 from topo_nav.navigation.planner import NoRoute, edge_key, plan_route  # noqa: E402
@@ -69,7 +70,7 @@ def _one(job: dict[str, Any]) -> dict[str, Any]:
         start_pose=job.get("start_pose"),
         close_doors=tuple(job.get("doors", ())),
         seed=job["seed"],
-        direction=job.get("direction", "auto"),
+        config=follow_config(job.get("direction", "auto"), m.camera, planar=True),
     )
     r = run.result
     planned = r.initial_route

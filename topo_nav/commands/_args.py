@@ -106,3 +106,14 @@ def read_image(path: str | Path) -> Any:
     if img is None:
         raise InputError(f"image {p} is not an image OpenCV can read")
     return img
+
+
+def follow_config(direction: str, camera: Any, planar: bool) -> Any:
+    """The :class:`~topo_nav.navigation.follow.FollowConfig` of ``--direction``: ``auto``
+    takes the camera's default (:func:`topo_nav.vision.direction.best_method_for`)."""
+    from ..navigation.follow import FollowConfig
+    from ..vision.direction import best_method_for
+
+    if direction == "auto":
+        direction = best_method_for(camera, planar=planar)
+    return FollowConfig(direction=direction)

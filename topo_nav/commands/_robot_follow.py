@@ -25,6 +25,7 @@ from ..navigation.follow import FollowConfig, RouteFollower, VisionPerception, m
 from ..navigation.robot import Observation
 from ..records import Observer, PoseXYZYaw, ignore
 from ..vision.direction import best_method_for
+from ._args import follow_config
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
@@ -125,14 +126,13 @@ def follow_on_robot(
     *,
     start: str | None = None,
     seed: int = 0,
-    direction: str | None = "auto",
     config: FollowConfig | None = None,
     observer: Observer = ignore,
 ) -> Any:
     """Run the route follower on ``robot`` (anything with the Robot protocol and
     ``ground_truth() -> PoseXYZYaw | None``) to ``goal``; the robot localises first unless
     ``start`` names the node it stands at."""
-    from ..sim.teach_repeat import FollowRun, lateral_errors, taught_segments
+    from ..sim.teach_repeat import measured_run
 
     goal = str(goal)
     if goal not in m:
@@ -143,11 +143,8 @@ def follow_on_robot(
     vision = dataclasses.replace(m.vision, planar=True)
     perception = VisionPerception(m.camera, vision)
     relocalise = map_relocaliser(m, m.camera, vision)
-    config = config or FollowConfig()
-    if direction == "auto":
-        direction = best_method_for(m.camera)
-    if direction is not None:
-        config = dataclasses.replace(config, direction=direction)
+    if config is None:
+        config = FollowConfig(direction=best_method_for(m.camera, planar=True))
     follower = RouteFollower(
         m,
         tracked,
@@ -160,21 +157,8 @@ def follow_on_robot(
     )
     result = follower.run(goal, np.random.default_rng(seed), start=start)
     path = tracked.path
-    goal_pose = m.pose(goal)
-    err = None
-    lateral: dict[str, float] = {}
-    length = straight = 0.0
-    if path and goal_pose is not None:
-        err = float(math.dist(path[-1][:3], goal_pose[:3]))
-        straight = float(math.dist(path[0][:3], goal_pose[:3]))
-        p = np.asarray(path)
-        length = float(np.linalg.norm(np.diff(p[:, :3], axis=0), axis=1).sum())
-        taught = taught_segments(m, result)
-        if len(taught):
-            lat = lateral_errors(p, taught)
-            lateral = {"median": float(np.median(lat)), "max": float(lat.max())}
     start_pose = path[0] if path else (math.nan,) * 4
-    return FollowRun(result, err, list(path), start_pose, lateral, length, straight, 0)
+    return measured_run(m, result, path, start_pose)
 
 
 def run_on_robot(args: argparse.Namespace, observer: Observer = ignore) -> dict[str, Any]:
@@ -194,7 +178,7 @@ def run_on_robot(args: argparse.Namespace, observer: Observer = ignore) -> dict[
             args.goal,
             start=getattr(args, "start", None),
             seed=args.seed,
-            direction=args.direction,
+            config=follow_config(args.direction, m.camera, planar=True),
             observer=observer,
         )
         stats = robot.stats()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ._args import DIRECTIONS, WORLDS, LibraryChoices, parse_pose
+from ._args import DIRECTIONS, WORLDS, LibraryChoices, follow_config, parse_pose
 from ._json import dumps_json
 
 #: ``--condition``: the changes of ``topo_nav.sim.conditions.NAMES``.
@@ -49,7 +49,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="METHOD",
         help=(
             "home-direction estimator of each leg: %(choices)s (default auto: the one that "
-            "measured best for the map's camera: epipolar for panoramas, five-point otherwise)"
+            "measured best for the map's camera and motion, see "
+            "topo_nav.vision.direction.best_method_for)"
         ),
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the run's noise and RANSAC")
@@ -103,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
             close_doors=tuple(args.close_door),
             dim=args.dim,
             seed=args.seed,
-            direction=args.direction,
+            config=follow_config(args.direction, m.camera, planar=args.dim == 2),
             observer=observer,
         )
         if args.condition:

@@ -14,7 +14,7 @@ documented in ``docs/map-format.md``.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -184,13 +184,25 @@ class TopoMap:
         return self.edges("loop_closure")
 
 
-def map_record(m: TopoMap) -> MapRecord:
-    """The :class:`~topo_nav.records.MapRecord` of a map's graph (for run logs)."""
+def map_record(m: TopoMap, pose: Callable[[str], Pose | None] | None = None) -> MapRecord:
+    """The :class:`~topo_nav.records.MapRecord` of a map's graph (for run logs).
+
+    Only ``m.graph`` is read; ``pose`` gives each node's pose (None: the map's own
+    ground-truth poses), nodes without one are left out.
+    """
+    graph = m.graph
+    pose = m.pose if pose is None else pose
+    poses = {}
+    for n in graph.nodes:
+        if (p := pose(str(n))) is not None:
+            poses[str(n)] = tuple(float(v) for v in p)
     return MapRecord(
-        node_ids=tuple(m.nodes),
-        node_poses=m.node_poses(),
-        edges=tuple(m.edges()),
-        loop_closures=tuple(m.loop_closures()),
+        node_ids=tuple(str(n) for n in graph.nodes),
+        node_poses=poses,  # type: ignore[arg-type]
+        edges=tuple((str(a), str(b)) for a, b in graph.edges),
+        loop_closures=tuple(
+            (str(a), str(b)) for a, b, k in graph.edges(data="kind") if k == "loop_closure"
+        ),
     )
 
 

@@ -36,7 +36,8 @@ from numpy.typing import NDArray
 from ..core.bearings import planar_pair
 from ..core.homing import HomingConfig, HomingController, HomingStep
 from ..core.snapshot import Snapshot
-from ..records import CycleRecord, EventRecord, MapRecord, Observer, ignore
+from ..mapping.topomap import map_record
+from ..records import CycleRecord, EventRecord, Observer, ignore
 from ..records import PoseXYZYaw as Pose
 from ..vision.direction import METHODS, estimate_home_direction
 from ..vision.matching import ViewMatch
@@ -326,23 +327,6 @@ class RouteFollower:
     def _node_pose(self, node: str) -> Pose | None:
         return self.node_poses(node) if self.node_poses is not None else None
 
-    def _map_record(self) -> MapRecord:
-        graph = self.map.graph
-        poses = {}
-        for n in graph.nodes:
-            pose = self._node_pose(str(n))
-            if pose is not None:
-                poses[str(n)] = tuple(float(v) for v in pose)
-        loops = tuple(
-            (str(a), str(b)) for a, b, kind in graph.edges(data="kind") if kind == "loop_closure"
-        )
-        return MapRecord(
-            tuple(str(n) for n in graph.nodes),
-            poses,  # type: ignore[arg-type]
-            tuple((str(a), str(b)) for a, b in graph.edges),
-            loops,
-        )
-
     def _cycle_record(
         self,
         run: _Run,
@@ -424,7 +408,7 @@ class RouteFollower:
     def run(self, goal: str, rng: np.random.Generator, start: str | None = None) -> FollowResult:
         """Drive the robot to ``goal``; ``start`` is the node it stands at, if known."""
         run = _Run(goal=str(goal))
-        self.observer(self._map_record())
+        self.observer(map_record(self.map, self._node_pose))
         run.stamp = self.robot.observe().stamp
         self._event(run, "run_start", f"goal {run.goal}", goal=run.goal, start=start)
         if run.goal not in self.map.graph:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,6 +34,7 @@ from ..navigation.follow import (
     VisionPerception,
     map_relocaliser,
 )
+from ..navigation.robot import Robot
 from ..records import Observer, WorldRecord, ignore
 from ..vision.camera import Camera
 from ..vision.direction import best_method_for
@@ -137,6 +138,43 @@ def taught_segments(m: TopoMap, result: FollowResult) -> NDArray[np.float64]:
     return np.asarray(segs, dtype=np.float64).reshape(-1, 2, 3)
 
 
+def measured_run(
+    m: TopoMap,
+    result: FollowResult,
+    path: Sequence[Sequence[float]],
+    start_pose: Sequence[float],
+    collisions: int = 0,
+) -> FollowRun:
+    """A :class:`FollowRun` of ``result`` scored against the ground-truth ``path``
+    ``(P, 4)`` the robot drove from ``start_pose``: the goal error, the lateral error
+    from the taught segments (:func:`taught_segments`), the path and straight-line
+    lengths in metres."""
+    goal_pose = m.pose(result.goal)
+    p = np.asarray(path, dtype=np.float64).reshape(-1, 4)
+    err = None
+    if goal_pose is not None and len(p):
+        err = float(math.dist(p[-1, :3], goal_pose[:3]))
+    lateral: dict[str, float] = {}
+    taught = taught_segments(m, result)
+    if len(taught) and len(p):
+        lat = lateral_errors(p, taught)
+        lateral = {"median": float(np.median(lat)), "max": float(lat.max())}
+    length = float(np.linalg.norm(np.diff(p[:, :3], axis=0), axis=1).sum())
+    straight = 0.0
+    if goal_pose is not None and len(p):
+        straight = float(math.dist(start_pose[:3], goal_pose[:3]))
+    return FollowRun(
+        result,
+        err,
+        [tuple(float(v) for v in q) for q in path],  # type: ignore[misc]
+        tuple(float(v) for v in start_pose),  # type: ignore[arg-type]
+        lateral,
+        length,
+        straight,
+        collisions,
+    )
+
+
 def follow_in_sim(
     m: TopoMap,
     world: World | str,
@@ -147,18 +185,21 @@ def follow_in_sim(
     close_doors: Sequence[str] = (),
     dim: int = 2,
     seed: int = 0,
-    direction: str | None = "auto",
     config: FollowConfig | None = None,
     observer: Observer = ignore,
+    wrap_robot: Callable[[SimRobot], Robot] | None = None,
 ) -> FollowRun:
     """Run the route follower in simulation from a node or a pose to ``goal``.
 
     ``start_pose`` is ``(x, y, yaw)`` or ``(x, y, z, yaw)``; a 2D robot takes the
     camera height of the map's nodes. With neither ``start`` nor ``start_pose`` the
-    robot starts at the first node of the map. ``direction`` overrides the config's
-    home-direction estimator; ``"auto"`` takes the one that measured best for the map's
-    camera (:func:`topo_nav.vision.direction.best_method_for`), None keeps the config's. Bad
-    node names and door names raise :class:`~topo_nav.errors.InputError`.
+    robot starts at the first node of the map. ``config`` None takes the home-direction
+    estimator that measured best for the map's camera and the motion
+    (:func:`topo_nav.vision.direction.best_method_for`). ``wrap_robot`` turns the
+    :class:`~topo_nav.sim.robot.SimRobot` into the robot the follower drives (say a
+    :class:`~topo_nav.sim.conditioned_robot.ConditionedRobot`); the wrapper may change
+    the robot's world, and the run is measured on the robot's ground truth. Bad node
+    names and door names raise :class:`~topo_nav.errors.InputError`.
     """
     if isinstance(world, str):
         world = make_world(world)
@@ -196,17 +237,15 @@ def follow_in_sim(
             raise InputError(f"start node {start!r} has no ground-truth pose to start from")
         pose0 = tuple(float(v) for v in node_pose)
     rng = np.random.default_rng(seed)
-    robot = SimRobot(world, m.camera, pose0, default_config(dim), np.random.default_rng(seed + 1))
+    sim = SimRobot(world, m.camera, pose0, default_config(dim), np.random.default_rng(seed + 1))
+    robot: Robot = wrap_robot(sim) if wrap_robot is not None else sim
     vision = dataclasses.replace(m.vision, planar=dim == 2)
     perception = VisionPerception(m.camera, vision)
     relocalise = map_relocaliser(m, m.camera, vision)
-
-    config = config or FollowConfig()
-    if direction == "auto":
-        direction = best_method_for(m.camera, planar=dim == 2)
-    if direction is not None:
-        config = dataclasses.replace(config, direction=direction)
-    observer(WorldRecord(world.name, dim, world.walls_xy, world.wall_height))
+    if config is None:
+        config = FollowConfig(direction=best_method_for(m.camera, planar=dim == 2))
+    seen = sim.world
+    observer(WorldRecord(world.name, dim, seen.walls_xy, seen.wall_height))
     follower = RouteFollower(
         m,
         robot,
@@ -214,28 +253,8 @@ def follow_in_sim(
         relocalise,
         config,
         observer=observer,
-        ground_truth=robot.truth,
+        ground_truth=sim.truth,
         node_poses=m.pose,
     )
     result = follower.run(goal, rng, start=start)
-    goal_pose = m.pose(goal)
-    final = robot.truth()
-    err = None if goal_pose is None else float(math.dist(final[:3], goal_pose[:3]))
-    path = np.array(robot.path)
-    taught = taught_segments(m, result)
-    lateral: dict[str, float] = {}
-    if len(taught):
-        lat = lateral_errors(path, taught)
-        lateral = {"median": float(np.median(lat)), "max": float(lat.max())}
-    length = float(np.linalg.norm(np.diff(path[:, :3], axis=0), axis=1).sum())
-    straight = float(math.dist(pose0[:3], goal_pose[:3])) if goal_pose is not None else 0.0
-    return FollowRun(
-        result,
-        err,
-        [tuple(p) for p in robot.path],
-        pose0,  # type: ignore[arg-type]
-        lateral,
-        length,
-        straight,
-        robot.collisions,
-    )
+    return measured_run(m, result, sim.path, pose0, sim.collisions)
