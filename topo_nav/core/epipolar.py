@@ -104,9 +104,10 @@ def _planar_from_coeffs(v: NDArray[np.float64]) -> NDArray[np.float64]:
     return E
 
 
-def _solve_planar(c: NDArray[np.float64], h: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Linear planar essential matrices from batches ``(K, n, 3)``, n >= 3."""
-    A = np.stack(
+def _planar_rows(c: NDArray[np.float64], h: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The planar epipolar constraint's rows ``(..., 4)`` over ``(E02, E12, E20, E21)``
+    for bearing pairs ``(..., 3)``."""
+    return np.stack(
         [
             c[..., 0] * h[..., 2],
             c[..., 1] * h[..., 2],
@@ -115,7 +116,11 @@ def _solve_planar(c: NDArray[np.float64], h: NDArray[np.float64]) -> NDArray[np.
         ],
         axis=-1,
     )
-    return _planar_from_coeffs(_null_vectors(A))
+
+
+def _solve_planar(c: NDArray[np.float64], h: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Linear planar essential matrices from batches ``(K, n, 3)``, n >= 3."""
+    return _planar_from_coeffs(_null_vectors(_planar_rows(c, h)))
 
 
 def estimate_essential(

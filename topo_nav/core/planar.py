@@ -24,7 +24,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .epipolar import _iterations_for, _sample_indices, check_bearing_pair, triangulated_depths
+from .epipolar import (
+    _iterations_for,
+    _planar_rows,
+    _sample_indices,
+    check_bearing_pair,
+    triangulated_depths,
+)
 
 MIN_SAMPLE = 2
 _BATCH = 64  # samples drawn per batch (up to two hypotheses each)
@@ -63,15 +69,7 @@ def solve_two_point(
     complex) or is degenerate. ``phi`` is defined up to ``pi`` (the sign of ``t``).
     """
     c, h = current, home
-    A = np.stack(
-        [
-            c[..., 0] * h[..., 2],
-            c[..., 1] * h[..., 2],
-            c[..., 2] * h[..., 0],
-            c[..., 2] * h[..., 1],
-        ],
-        axis=-1,
-    )  # (K, 2, 4): rows times (E02, E12, E20, E21)
+    A = _planar_rows(c, h)  # (K, 2, 4): rows times (E02, E12, E20, E21)
     n = np.linalg.svd(A, full_matrices=True)[2][:, 2:]  # (K, 2, 4) null-space basis
     q = n * np.array([1.0, 1.0, -1.0, -1.0])
     q00 = np.sum(q[:, 0] * n[:, 0], axis=1)

@@ -72,6 +72,18 @@ def alive(pid: int) -> bool:
     return True
 
 
+def check_creatable(path: Path, what: str) -> None:
+    """Raise :class:`~topo_nav.errors.InputError` (its message led by ``what``) unless
+    the nearest existing ancestor of ``path`` is a directory this process can write in."""
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(f"{what}: {parent} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"{what}: cannot write in {parent} (permission denied)")
+
+
 def fsync_dir(path: Path) -> None:
     """Flush directory ``path``'s entries to disk (a no-op where directories cannot be)."""
     try:
@@ -115,13 +127,7 @@ def target_kind(path: Path) -> Literal["absent", "free", "map"]:
     if path.is_symlink() and not path.exists():
         raise InputError(f"{path}: is a dangling symbolic link")
     if not path.exists():
-        parent = path.parent
-        while not parent.exists() and parent != parent.parent:
-            parent = parent.parent
-        if not parent.is_dir():
-            raise InputError(f"{path}: {parent} is not a directory")
-        if not os.access(parent, os.W_OK | os.X_OK):
-            raise InputError(f"{path}: cannot write in {parent} (permission denied)")
+        check_creatable(path, str(path))
         return "absent"
     if not path.is_dir():
         raise InputError(f"{path}: exists and is not a directory")

@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
-import os
 import sys
 import time
 from collections.abc import Iterator
@@ -76,17 +75,12 @@ def check_log_path(path: Path) -> Path:
     or an unwritable directory is refused up front, not after the run.
     """
     from ..errors import InputError
+    from ..mapping._mapdir import check_creatable
 
     path = Path(path)
     if path.is_dir():
         raise InputError(f"--log {path} is a directory; give a file name such as {path}/run.mcap")
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise InputError(f"--log {path}: {parent} is not a directory")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise InputError(f"--log {path}: cannot write in {parent} (permission denied)")
+    check_creatable(path, f"--log {path}")
     return path
 
 

@@ -32,6 +32,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from ..mapping._mapdir import fsync_dir
 from ..records import EventRecord, Record
 from ._cdr import encode
 from ._messages import RunClock, json_default, messages_from_record
@@ -110,19 +111,6 @@ def _link_into_place(src: Path, dst: Path) -> None:
         os.replace(src, dst)
         return
     src.unlink()
-
-
-def _fsync_dir(directory: Path) -> None:
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 class RunLog:
@@ -326,7 +314,7 @@ class RunLog:
             os.fsync(self._file.fileno())
             self._file.close()
             self._move_into_place()
-            _fsync_dir(self.path.parent)
+            fsync_dir(self.path.parent)
         return self.path
 
     def __enter__(self) -> RunLog:
