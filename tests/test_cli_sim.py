@@ -98,6 +98,9 @@ def test_table_output_and_default_log(capsys, tmp_path):
         (["--trials", "1000000000"], "--trials must be at most 1,000,000, got 1,000,000,000"),
         (["--world", "room", "--trials", "1000001"], "--trials must be at most 1,000,000"),
         (["--world", "room", "--image-size", "100000x50000"], "more than the limit of"),
+        # squared distances would overflow or underflow
+        (["--scale", "1e300"], "--scale must be between 1e-06 and 1e+06 m, got 1e+300"),
+        (["--scale", "1e-300"], "--scale must be between 1e-06 and 1e+06 m, got 1e-300"),
     ],
 )
 def test_bad_flags_give_one_line_and_exit_2(capsys, flags, message):

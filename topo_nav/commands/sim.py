@@ -23,6 +23,9 @@ DEFAULT_IMAGE_SIZE = {"equirect": "512x256", "fisheye150": "512x384"}
 LANDMARK_DEFAULTS = {"iterations": 50, "trials": 100, "scale": 100.0, "landmarks": 800}
 VISION_DEFAULTS = {"iterations": 60, "trials": 50, "max_step": 0.25, "success_radius": 0.1}
 VISION_FEATURES = 1000
+#: Sides of a landmark room ``--scale`` takes, metres: far outside, squared distances
+#: overflow or underflow in float64.
+SCALE_RANGE = (1e-6, 1e6)
 #: Most ``--trials`` a run takes (each trial gets its own seed, spawned up front).
 MAX_TRIALS = 1_000_000
 #: Flags of the landmark simulation only, with the value that means "not given".
@@ -181,6 +184,10 @@ def landmark_plan(args: argparse.Namespace) -> dict[str, Any]:
     if args.image_size is not None:
         raise ValueError("--image-size applies to --vision only")
     scale = _positive("scale", LANDMARK_DEFAULTS["scale"] if args.scale is None else args.scale)
+    if not SCALE_RANGE[0] <= scale <= SCALE_RANGE[1]:
+        raise ValueError(
+            f"--scale must be between {SCALE_RANGE[0]:g} and {SCALE_RANGE[1]:g} m, got {scale:g}"
+        )
     per_cycle = args.per_cycle if args.per_cycle is not None else args.features
     per_cycle = MIN_LANDMARKS[dim] if per_cycle is None else per_cycle
     if per_cycle < MIN_LANDMARKS[dim]:
