@@ -796,11 +796,14 @@ def cases(work: Path) -> list[Case]:
     add("sim-unkworld", "unknown world", [*sim, "--world", "mars"], names="mars")
     add("sim-vision-paper", "--vision with paper2d", [*sim, "--vision"], names="--vision")
     for flag, value in [("--features", "-5"), ("--scale", "nan"), ("--landmarks", "-5"),
-                        ("--robust", "2"), ("--image-size", "10x10"),
+                        ("--image-size", "10x10"),
                         ("--image-size", "abc")]:  # fmt: skip
         add(f"sim-v{flag[1:]}-{value}", f"vision {flag} {value}",
             [*sim, "--world", "room", "--trials", "1", "--iterations", "1", "--json", flag,
              value], names=flag.lstrip("-"), timeout=90)  # fmt: skip
+    add("sim-v-robust-2", "vision --robust 2 (valid: Huber weights past 2 x the median)",
+        [*sim, "--world", "room", "--trials", "1", "--iterations", "1", "--json", "--robust",
+         "2"], expect="ok", check=strict_json, timeout=90)  # fmt: skip
     add("sim-v-size-huge", "vision --image-size 100000x50000",
         [*sim, "--world", "room", "--image-size", "100000x50000", "--trials", "1",
          "--iterations", "1"], names="image-size", timeout=60)  # fmt: skip
