@@ -31,6 +31,7 @@ from topo_nav.mapping._format import load_map  # noqa: E402
 from topo_nav.navigation.planner import NoRoute, edge_key, plan_route  # noqa: E402
 from topo_nav.sim.floorplan import make_world  # noqa: E402
 from topo_nav.sim.teach_repeat import follow_in_sim, route_map  # noqa: E402
+from topo_nav.vision.direction import best_method_for  # noqa: E402
 
 REACH_M = 0.25  # a run "reaches the goal" when the follower says so and is this close
 LOOP_DOORS = (
@@ -295,7 +296,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{len(m.loop_closures())} loop closures{', built for this run' if built else ''}); "
         f"camera {cam.width} x {cam.height} equirectangular; unicycle ground robot, "
         f"max step 0.15 m per cycle; the direction of each leg is the default for this camera "
-        f"(`best_method_for`: the essential-matrix direction, `epipolar`) with the step "
+        f"(`best_method_for` of a ground robot: `{best_method_for(cam, planar=True)}`) "
+        f"with the step "
         f"length of the homing law on all pairs of up to 120 verified matches; one row repeats 10 "
         f"pairs with the paper's bisector law as the direction. A run reaches the goal "
         f"when the follower reports arrival from the "
@@ -309,7 +311,11 @@ def main(argv: list[str] | None = None) -> int:
         "",
         header,
         _row("random node pairs", by["pair"]),
-        _row(f"the first {len(auto_same)} of them (default: epipolar direction)", auto_same),
+        _row(
+            f"the first {len(auto_same)} of them (default: "
+            f"{best_method_for(cam, planar=True)} direction)",
+            auto_same,
+        ),
         _row(f"the same {len(by['bis'])} with the paper's bisector law", by["bis"]),
         _row("door on the shortest route closed", doors),
         _row("random poses in mapped rooms (localise first)", by["pose"]),
