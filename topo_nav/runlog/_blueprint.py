@@ -7,6 +7,7 @@ have no known pose), the time series and the event log. Imports rerun when calle
 
 from __future__ import annotations
 
+import inspect
 from typing import Any
 
 from ._rundata import RunData
@@ -96,8 +97,15 @@ def blueprint(run: RunData, seek: tuple[str, float | int] | None = None) -> Any:
         rrb.Horizontal(world, right, column_shares=[3, 2]),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(**panel),
+        rrb.TimePanel(**_accepted(rrb.TimePanel, panel)),
     )
+
+
+def _accepted(cls: Any, kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``kwargs`` less what this rerun's ``cls`` does not take (``TimePanel`` lost
+    ``play_state`` in rerun 0.46: the viewer then opens at its own default)."""
+    accepted = inspect.signature(cls.__init__).parameters
+    return {k: v for k, v in kwargs.items() if k in accepted}
 
 
 def _time_int(timeline: str, value: float | int) -> int:
