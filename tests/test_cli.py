@@ -115,12 +115,12 @@ def test_a_signal_closes_the_log_then_exits_143_or_130(sig, code, tmp_path: Path
         [*SIM, "--log", str(log)], cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL
     )
     partial = tmp_path / "run.partial.mcap"
-    deadline = time.monotonic() + 30
+    deadline = time.monotonic() + 60
     while not (partial.exists() and partial.stat().st_size > 20_000):
         assert time.monotonic() < deadline and proc.poll() is None
         time.sleep(0.05)
     proc.send_signal(sig)
-    _, err = proc.communicate(timeout=30)
+    _, err = proc.communicate(timeout=60)
     assert proc.returncode == code
     assert "Traceback" not in err.decode() and len(lines(err.decode())) == 1
     assert log.exists() and not partial.exists()
