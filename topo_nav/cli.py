@@ -165,12 +165,16 @@ def _raise_terminated(signum: int, frame: Any) -> None:
 @contextmanager
 def terminate_as_interrupt() -> Iterator[None]:
     """Within the block, SIGTERM raises :class:`Terminated` (like Ctrl-C raises
-    ``KeyboardInterrupt``), so run logs close before the process exits."""
+    ``KeyboardInterrupt``), so run logs close before the process exits. Both signals
+    are unblocked first: a mask inherited from the parent would otherwise hold them
+    back for the whole run."""
     try:
         previous = signal.signal(signal.SIGTERM, _raise_terminated)
     except ValueError:  # not the main thread: leave signals alone
         yield
         return
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     try:
         yield
     finally:
