@@ -106,13 +106,25 @@ def test_a_run_rejected_for_its_flags_writes_no_log(monkeypatch, tmp_path: Path,
 SIM = [sys.executable, "-m", "topo_nav", "sim", "homing", "--trials", "100000", "--iterations", "5"]
 
 
+def _default_signals() -> None:
+    """In the child: SIGINT and SIGTERM as a shell gives them, whatever an earlier
+    in-process test left in pytest's own process (an ignored SIGINT is inherited)."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+
+
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_a_signal_closes_the_log_then_exits_143_or_130(sig, code, tmp_path: Path) -> None:
     from mcap.reader import make_reader
 
     log = tmp_path / "run.mcap"
     proc = subprocess.Popen(
-        [*SIM, "--log", str(log)], cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL
+        [*SIM, "--log", str(log)],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        preexec_fn=_default_signals,
     )
     partial = tmp_path / "run.partial.mcap"
     deadline = time.monotonic() + 60
