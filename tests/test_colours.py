@@ -52,7 +52,9 @@ def _red_wall_room():
 
 def _jpeg_rrd_blobs(rrd):
     """The JPEG payloads of ``/camera/image`` in a ``.rrd``, read with rerun's own reader."""
-    from rerun.chunk import RrdReader
+    # rerun's own .rrd reader (rerun.chunk) is newer than the rerun-sdk floor
+    chunks = pytest.importorskip("rerun.chunk", reason="rerun.chunk needs a newer rerun-sdk")
+    RrdReader = chunks.RrdReader
 
     blobs = []
     for chunk in RrdReader(rrd).stream():

@@ -83,8 +83,10 @@ def test_localise_an_image_against_the_map(session: Session) -> None:
     with open(ROOT / "datasets/apartment_seq/poses.csv") as f:
         row = next(r for r in csv.DictReader(f) if r["filename"] == "000024.jpg")
     taken = (float(row["x"]), float(row["y"]))
-    nearest = min(m.graph.nodes, key=lambda n: math.dist(m.snapshot(n).pose[:2], taken))
-    assert where.in_map and where.node == nearest
+    # one of the two nodes nearest to where it was taken (SIFT differs between OpenCV
+    # 4 and 5, and the frame lies between two nodes)
+    ranked = sorted(m.graph.nodes, key=lambda n: math.dist(m.snapshot(n).pose[:2], taken))
+    assert where.in_map and where.node in ranked[:2]
 
 
 def test_follow_with_your_own_robot(session: Session) -> None:
