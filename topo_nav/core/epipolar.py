@@ -184,6 +184,17 @@ def _draw(rng: np.random.Generator, n: int, k: int, size: int) -> NDArray[np.int
     return idx
 
 
+def check_ransac_settings(threshold_deg: float, confidence: float, max_iterations: int) -> None:
+    """``ValueError`` unless the RANSAC settings are a positive threshold (degrees), a
+    confidence in (0, 1) and at least one iteration."""
+    if not (np.isfinite(threshold_deg) and threshold_deg > 0):
+        raise ValueError(f"threshold_deg must be a positive number, got {threshold_deg!r}")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
+    if int(max_iterations) < 1:
+        raise ValueError(f"max_iterations must be at least 1, got {max_iterations!r}")
+
+
 def reject_outliers(
     current: ArrayLike,
     home: ArrayLike,
@@ -227,12 +238,7 @@ def reject_outliers(
         Also reject rows whose rays meet behind either camera (with more parallax
         than ``threshold_deg``, so that the sign is not noise).
     """
-    if not (np.isfinite(threshold_deg) and threshold_deg > 0):
-        raise ValueError(f"threshold_deg must be a positive number, got {threshold_deg!r}")
-    if not 0.0 < confidence < 1.0:
-        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
-    if int(max_iterations) < 1:
-        raise ValueError(f"max_iterations must be at least 1, got {max_iterations!r}")
+    check_ransac_settings(threshold_deg, confidence, max_iterations)
     c, h = check_bearing_pair(current, home)
     n = c.shape[0]
     size = PLANAR_SAMPLE if planar else GENERAL_SAMPLE

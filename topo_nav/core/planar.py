@@ -29,6 +29,7 @@ from .epipolar import (
     _planar_rows,
     _sample_indices,
     check_bearing_pair,
+    check_ransac_settings,
     triangulated_depths,
 )
 
@@ -235,12 +236,7 @@ def estimate_planar(
     ``confidence``. The sign of ``t`` is chosen by cheirality. Returns None with fewer
     than three rows or no valid hypothesis.
     """
-    if not (np.isfinite(threshold_deg) and threshold_deg > 0):
-        raise ValueError(f"threshold_deg must be a positive number, got {threshold_deg!r}")
-    if not 0.0 < confidence < 1.0:
-        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
-    if int(max_iterations) < 1:
-        raise ValueError(f"max_iterations must be at least 1, got {max_iterations!r}")
+    check_ransac_settings(threshold_deg, confidence, max_iterations)
     c, h = check_bearing_pair(current, home)
     n = c.shape[0]
     if n < MIN_SAMPLE + 1:
