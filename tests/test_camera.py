@@ -205,6 +205,55 @@ def test_pinhole_known_values_and_visibility() -> None:
         Pinhole(640, 480, K, [0.1, 0.2])
 
 
+D_RATIONAL = np.array([0.616, -2.86, 0.00053, -0.000189, 1.64, 0.495, -2.69, 1.57])
+D_PRISM = np.r_[0.1, -0.05, 0.001, -0.002, 0.01, 0.02, -0.01, 0.003, 0.001, -5e-4, 0.002, 3e-4]
+D_TILTED = np.r_[D_PRISM, 0.01, -0.02]
+
+
+@pytest.mark.parametrize("d", [D_RATIONAL, D_PRISM, D_TILTED], ids=["8", "12", "14"])
+def test_pinhole_rational_prism_and_tilted_models_agree_with_opencv(d: np.ndarray) -> None:
+    rng = np.random.default_rng(8)
+    cam = Pinhole(640, 480, K, d)
+    np.testing.assert_array_equal(cam.D, d)  # all coefficients carried
+    b = rays_within(rng, 50.0)
+    px, _ = cam.pixels_from_bearings(b)
+    ref, _ = cv2.projectPoints(b.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, d)
+    np.testing.assert_allclose(px, pixels_from_opencv(ref), atol=1e-8)
+    back = cam.bearings_from_pixels(pixels_from_opencv(ref))
+    angle = 2 * np.arcsin(np.linalg.norm(back - b, axis=1) / 2)
+    assert angle.max() < 1e-9
+    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-14)
+    if hasattr(cv2, "undistortPointsIter"):
+        und = cv2.undistortPointsIter(ref, K, d, None, None, criteria)
+    else:
+        und = cv2.undistortPoints(ref, K, d, criteria=criteria)
+    np.testing.assert_allclose(back[:, :2] / back[:, 2:], und.reshape(-1, 2), atol=1e-7)
+
+
+def test_pinhole_keeps_the_fewest_coefficients_that_hold_the_model() -> None:
+    assert Pinhole(640, 480, K, D_PINHOLE[:4]).D.size == 5
+    assert Pinhole(640, 480, K, np.r_[D_PINHOLE, 0, 0, 0]) == Pinhole(640, 480, K, D_PINHOLE)
+    assert Pinhole(640, 480, K, np.r_[D_RATIONAL, np.zeros(6)]).D.size == 8
+    assert Pinhole(640, 480, K, np.r_[D_PINHOLE, np.zeros(7), 0.01, 0]).D.size == 14
+    again = camera_from_dict(camera_to_dict(Pinhole(640, 480, K, D_TILTED)))
+    np.testing.assert_array_equal(again.D, D_TILTED)
+    with pytest.raises(ValueError, match=r"must hold 0, 4, 5, 8, 12 or 14 values, got 7$"):
+        Pinhole(640, 480, K, np.zeros(7))
+
+
+def test_pinhole_rational_rays_past_the_fold_are_not_visible() -> None:
+    # c = 1 / (1 + r^2): r c(r) = r / (1 + r^2) stops growing at r = 1 (45 degrees)
+    cam = Pinhole(640, 480, [[200, 0, 319.5], [0, 200, 239.5], [0, 0, 1]], [0, 0, 0, 0, 0, 1, 0, 0])
+    px, vis = cam.pixels_from_bearings([[0.9, 0, 1], [1.2, 0, 1], [3.0, 0, 1]])
+    assert vis[0] and not vis[1] and not vis[2]
+    assert 0 <= px[2, 0] < 640  # it would land inside the image, folded back
+    # a denominator that reaches zero (1 - r^2 at r = 1): past it the model breaks down
+    cam = Pinhole(
+        640, 480, [[200, 0, 319.5], [0, 200, 239.5], [0, 0, 1]], [0, 0, 0, 0, 0, -1, 0, 0]
+    )
+    assert cam._max_radius < 1.0  # type: ignore[attr-defined]
+
+
 # --- shared ----------------------------------------------------------------------------
 
 

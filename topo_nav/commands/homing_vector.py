@@ -43,7 +43,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--camera",
         required=True,
         metavar="CALIB_FILE|equirect",
-        help="calibration file (OpenCV YAML/JSON, ours), or equirect / fisheye150[:WxH]",
+        help="calibration file (OpenCV, ROS camera_info, Kalibr FILE[#camN], ours), "
+        "or equirect / fisheye150[:WxH]",
     )
     p.add_argument(
         "--method",

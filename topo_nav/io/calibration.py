@@ -1,23 +1,34 @@
 """Calibration files: read and write camera models.
 
-Two formats are read:
+Files read (YAML through PyYAML, JSON through :mod:`json`):
 
-- OpenCV ``FileStorage`` YAML or JSON, as ``cv2.FileStorage`` and OpenCV's
-  calibration samples write it (``camera_matrix`` and ``distortion_coefficients``
-  as ``!!opencv-matrix`` with ``rows``, ``cols``, ``data``; ``image_width`` and
-  ``image_height``; an optional ``model``). ROS ``camera_info`` YAML files (same
-  fields, plain maps, ``distortion_model``) read the same way.
+- OpenCV ``FileStorage`` YAML or JSON, as ``cv2.FileStorage`` and OpenCV's calibration
+  samples write it: ``camera_matrix`` and ``distortion_coefficients`` as
+  ``!!opencv-matrix`` with ``rows``, ``cols``, ``data``; ``image_width``,
+  ``image_height``; an optional ``model``; the tutorial's ``fisheye_model: 1`` makes
+  the camera a fisheye. Keys are read regardless of case (older samples wrote
+  ``Camera_Matrix``).
+- ROS ``camera_info`` YAML (``camera_calibration_parsers``: ``image_width``,
+  ``camera_matrix: {rows, cols, data}``, ``distortion_model``, ...), and ROS 1 / ROS 2
+  ``sensor_msgs/CameraInfo`` as ``rostopic echo``, ``ros2 topic echo`` or
+  ``yaml.safe_dump`` of the message's fields write it (``width``, ``height``,
+  ``distortion_model``, ``k``/``K`` with 9 numbers, ``d``/``D``).
+- Kalibr ``camchain.yaml`` (``cam0: {camera_model: pinhole, distortion_model:
+  radtan | equidistant | none, intrinsics: [fu, fv, pu, pv], distortion_coeffs,
+  resolution: [w, h]}``): ``FILE`` takes ``cam0``, ``FILE#cam1`` another camera.
 - Our own small JSON, :func:`topo_nav.vision.camera.camera_to_dict` as an object:
   ``{"model", "width", "height", "camera_matrix": [[...]], "distortion_coefficients": [...]}``.
 
-The model is ``pinhole`` (also ``plumb_bob``, ``radtan``), ``fisheye`` (also
-``equidistant``, ``kannala_brandt``) or ``equirectangular``; without one a file is a
+The model is ``pinhole`` (also ``radtan``, ``plumb_bob`` with 5 coefficients,
+``rational_polynomial`` with 8, ``none``), ``fisheye`` (also ``equidistant``,
+``kannala_brandt``; 4 coefficients) or ``equirectangular``; without one a file is a
 pinhole camera. Every error is one line that names the file and the wrong field.
 """
 
 from __future__ import annotations
 
 import json
+import numbers
 import os
 import re
 import tempfile
@@ -25,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from ..errors import InputError
 from ..vision.camera import (
@@ -43,6 +55,7 @@ MODEL_ALIASES = {
     "radtan": "pinhole",
     "radial-tangential": "pinhole",
     "rational_polynomial": "pinhole",
+    "none": "pinhole",
     "fisheye": "fisheye",
     "equidistant": "fisheye",
     "kannala_brandt": "fisheye",
@@ -50,9 +63,19 @@ MODEL_ALIASES = {
     "equirectangular": "equirectangular",
     "equirect": "equirectangular",
 }
+COEFFICIENT_COUNTS = {
+    "plumb_bob": (0, 4, 5),
+    "radtan": (0, 4, 5),
+    "radial-tangential": (0, 4, 5),
+    "rational_polynomial": (8,),
+    "none": (0,),
+}
+"""Numbers of distortion coefficients a named distortion model holds (others: the camera's)."""
+KALIBR_DISTORTIONS = {"radtan": "pinhole", "equidistant": "fisheye", "none": "pinhole"}
 NAMED_CAMERAS = ("equirect", "equirectangular", "fisheye150")
 DEFAULT_NAMED_SIZE = (512, 256)
 _NAME = re.compile(r"^(equirect|equirectangular|fisheye150)(?:[:@](\d+)x(\d+))?$")
+_KALIBR_CAM = re.compile(r"^cam\d+$")
 
 
 def load_camera(spec: str | os.PathLike[str], image_size: tuple[int, int] | None = None) -> Camera:
@@ -61,9 +84,10 @@ def load_camera(spec: str | os.PathLike[str], image_size: tuple[int, int] | None
     Parameters
     ----------
     spec : str or path
-        A calibration file (``.yaml``/``.yml``/``.json``), or ``equirect`` /
-        ``fisheye150`` with an optional size (``equirect:1024x512``, at least
-        :data:`topo_nav.io.images.MIN_SIDE` pixels a side).
+        A calibration file (``.yaml``/``.yml``/``.json``; ``camchain.yaml#cam1`` picks a
+        camera of a Kalibr camchain), or ``equirect`` / ``fisheye150`` with an optional
+        size (``equirect:1024x512``, at least :data:`topo_nav.io.images.MIN_SIDE`
+        pixels a side).
     image_size : (width, height) or None
         Size for a name given without one (default 512 x 256).
 
@@ -93,8 +117,12 @@ def load_camera(spec: str | os.PathLike[str], image_size: tuple[int, int] | None
 
 
 def read_calibration(path: str | os.PathLike[str]) -> Camera:
-    """Read a calibration file (OpenCV YAML/JSON, ROS camera_info YAML or our JSON)."""
-    p = Path(path)
+    """Read a calibration file (OpenCV YAML/JSON, ROS camera_info or CameraInfo YAML,
+    Kalibr camchain, our JSON); ``FILE#camN`` picks camera ``camN`` of a camchain."""
+    p, camera = Path(path), None
+    if not p.exists() and "#" in p.name:
+        name, _, camera = p.name.rpartition("#")
+        p = p.with_name(name)
     try:
         text = p.read_text()
     except FileNotFoundError:
@@ -103,49 +131,180 @@ def read_calibration(path: str | os.PathLike[str]) -> Camera:
         ) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"calibration file {p}: cannot read it ({exc})") from None
-    stripped = text.lstrip()
     try:
-        if stripped.startswith("{"):
+        if text.lstrip().startswith("{"):
             try:
                 data = json.loads(text)
             except json.JSONDecodeError as exc:
                 raise ValueError(f"not valid JSON ({exc})") from None
         else:
-            data = parse_opencv_yaml(text)
+            data = parse_yaml(text)
+        if camera is not None or _is_camchain(data):
+            return _kalibr_camera(data, camera)
         return camera_from_fields(data)
     except ValueError as exc:
         raise InputError(f"calibration file {p}: {exc}") from None
 
 
 def camera_from_fields(data: Any) -> Camera:
-    """A camera from the fields of any supported format (already parsed)."""
+    """A camera from the fields of any supported format (already parsed).
+
+    Takes OpenCV and ROS camera_info names (``camera_matrix``,
+    ``distortion_coefficients``, ``image_width``, ...) and those of a ROS 1 / ROS 2
+    ``sensor_msgs/CameraInfo`` decoded to a dict (``k`` or ``K`` with 9 numbers, ``d``,
+    ``distortion_model``, ``width``, ``height``), as lists or numpy arrays.
+    """
     if not isinstance(data, dict):
         raise ValueError(f"expected a map of fields, got {type(data).__name__}")
+    data = _lower_keys(data)
     raw_model = data.get("model", data.get("distortion_model", data.get("camera_model", "pinhole")))
-    if not isinstance(raw_model, str) or raw_model.strip().lower() not in MODEL_ALIASES:
+    key = raw_model.strip().lower() if isinstance(raw_model, str) else None
+    if key not in MODEL_ALIASES:
         raise ValueError(
-            f"unknown camera model {raw_model!r}; expected pinhole, fisheye or equirectangular"
+            f"unknown camera model {raw_model!r}; expected pinhole (or plumb_bob, radtan, "
+            "rational_polynomial), fisheye (or equidistant, kannala_brandt) or equirectangular"
         )
-    model = MODEL_ALIASES[raw_model.strip().lower()]
+    model = MODEL_ALIASES[key]
+    if "fisheye_model" in data:  # OpenCV's calibration tutorial: 0 or 1
+        flag = _fisheye_flag(data)
+        explicit = any(n in data for n in ("model", "distortion_model", "camera_model"))
+        if explicit and flag != (model == "fisheye"):
+            raise ValueError(
+                f"fisheye_model {int(flag)} contradicts the camera model {raw_model!r}"
+            )
+        model = "fisheye" if flag else "pinhole"
+    _no_binning(data)
     width, height = _size(data)
     out: dict[str, Any] = {"model": model, "width": width, "height": height}
     if model != "equirectangular":
-        if "camera_matrix" not in data:
+        name = next((n for n in ("camera_matrix", "k") if n in data), None)
+        if name is None:
             raise ValueError("camera_matrix is missing")
-        k = _matrix(data["camera_matrix"], "camera_matrix")
+        k = _matrix(data[name], name)
+        if k.shape == (9,):
+            k = k.reshape(3, 3)
         if k.shape != (3, 3):
-            raise ValueError(f"camera_matrix must be 3x3, got shape {k.shape}")
+            raise ValueError(f"{name} must be 3x3, got shape {k.shape}")
+        if not np.any(k):
+            raise ValueError(f"{name} is all zeros: the camera is not calibrated")
         out["camera_matrix"] = k.tolist()
-        if "distortion_coefficients" in data:
-            d = _matrix(data["distortion_coefficients"], "distortion_coefficients")
+        name = next((n for n in ("distortion_coefficients", "d") if n in data), None)
+        if name is not None:
+            d = _matrix(data[name], name)
             if d.ndim == 2 and 1 not in d.shape:
+                raise ValueError(f"{name} must be a row or a column, got shape {d.shape}")
+            if d.ndim > 2:
+                raise ValueError(f"{name} must be a row or a column, got shape {d.shape}")
+            counts = COEFFICIENT_COUNTS.get(key)
+            if counts is not None and d.size not in counts:
                 raise ValueError(
-                    f"distortion_coefficients must be a row or a column, got shape {d.shape}"
+                    f"distortion model {key} takes {_either(counts)} coefficients, got {d.size}"
                 )
             out["distortion_coefficients"] = d.reshape(-1).tolist()
         if "max_angle_deg" in data:
             out["max_angle_deg"] = data["max_angle_deg"]
     return camera_from_dict(out)
+
+
+def _either(counts: tuple[int, ...]) -> str:
+    """``(0, 4, 5)`` as ``0, 4 or 5``."""
+    head = ", ".join(map(str, counts[:-1]))
+    return f"{head} or {counts[-1]}" if head else str(counts[-1])
+
+
+def _lower_keys(data: dict[Any, Any]) -> dict[Any, Any]:
+    out: dict[Any, Any] = {}
+    for k, v in data.items():
+        low = k.lower() if isinstance(k, str) else k
+        if low in out:
+            raise ValueError(f"fields {low!r} and {k!r} differ only in case")
+        out[low] = v
+    return out
+
+
+def _fisheye_flag(data: dict[str, Any]) -> bool:
+    """OpenCV's calibration tutorial writes ``fisheye_model: 0`` or ``1``."""
+    v = data["fisheye_model"]
+    if isinstance(v, bool | int) and v in (0, 1):
+        return bool(v)
+    raise ValueError(f"fisheye_model must be 0 or 1, got {v!r}")
+
+
+def _no_binning(data: dict[str, Any]) -> None:
+    """Refuse a CameraInfo whose image is binned or cropped (its K is the full sensor's)."""
+    for name in ("binning_x", "binning_y"):
+        v = data.get(name, 0)
+        if v not in (0, 1):
+            raise ValueError(
+                f"{name} is {v!r}: binned images are not supported, calibrate the image as sent"
+            )
+    roi = data.get("roi")
+    if isinstance(roi, dict):
+        offsets = [roi.get(n, 0) for n in ("x_offset", "y_offset")]
+        size = [roi.get(n, 0) for n in ("width", "height")]
+        full = [data.get("width"), data.get("height")]
+        if any(offsets) or (any(size) and size != full):
+            raise ValueError(
+                "roi crops the image: cropped images are not supported, calibrate the image as sent"
+            )
+
+
+def _is_camchain(data: Any) -> bool:
+    return isinstance(data, dict) and any(
+        isinstance(k, str) and _KALIBR_CAM.match(k) and isinstance(v, dict) for k, v in data.items()
+    )
+
+
+def _kalibr_camera(data: Any, camera: str | None) -> Camera:
+    """Camera ``camera`` (default ``cam0``) of a Kalibr camchain."""
+    names = sorted(k for k in data if isinstance(k, str)) if isinstance(data, dict) else []
+    names = [k for k in names if _KALIBR_CAM.match(k)]
+    camera = camera or "cam0"
+    if camera not in names:
+        held = ", ".join(names) if names else "none (it is not a Kalibr camchain)"
+        raise ValueError(f"has no camera {camera!r}; its cameras: {held}")
+    cam = data[camera]
+    if not isinstance(cam, dict):
+        raise ValueError(f"{camera} must be a map of fields")
+    supported = "supported: camera_model pinhole with distortion_model radtan, equidistant or none"
+    model = cam.get("camera_model", "pinhole")
+    if model != "pinhole":
+        raise ValueError(f"{camera}: Kalibr camera_model {model!r} is not supported ({supported})")
+    dist = cam.get("distortion_model", "none")
+    if dist not in KALIBR_DISTORTIONS:
+        raise ValueError(
+            f"{camera}: Kalibr distortion_model {dist!r} is not supported ({supported})"
+        )
+    for name in ("intrinsics", "resolution"):
+        if name not in cam:
+            raise ValueError(f"{camera}: {name} is missing")
+    fu_fv_pu_pv = _numbers(cam["intrinsics"], f"{camera} intrinsics").reshape(-1)
+    if fu_fv_pu_pv.size != 4:
+        raise ValueError(
+            f"{camera}: intrinsics of a pinhole camera must be [fu, fv, pu, pv], "
+            f"got {fu_fv_pu_pv.size} values"
+        )
+    fu, fv, pu, pv = fu_fv_pu_pv.tolist()
+    res = cam["resolution"]
+    if not (isinstance(res, list) and len(res) == 2):
+        raise ValueError(f"{camera}: resolution must be [width, height], got {res!r}")
+    d = _numbers(cam.get("distortion_coeffs") or [], f"{camera} distortion_coeffs")
+    counts = {"radtan": (4,), "equidistant": (4,), "none": (0,)}[dist]
+    if d.size not in counts:
+        raise ValueError(
+            f"{camera}: distortion_model {dist} takes {counts[0]} distortion_coeffs, got {d.size}"
+        )
+    try:
+        return camera_from_fields(
+            {
+                "model": KALIBR_DISTORTIONS[dist],
+                "image_size": res,
+                "camera_matrix": [[fu, 0.0, pu], [0.0, fv, pv], [0.0, 0.0, 1.0]],
+                "distortion_coefficients": d.reshape(-1).tolist(),
+            }
+        )
+    except ValueError as exc:
+        raise ValueError(f"{camera}: {exc}") from None
 
 
 def _size(data: dict[str, Any]) -> tuple[int, int]:
@@ -165,7 +324,9 @@ def _size(data: dict[str, Any]) -> tuple[int, int]:
             pairs.append((key, data[key]))
     out = []
     for name, v in pairs:
-        if isinstance(v, float) and v.is_integer():
+        if isinstance(v, numbers.Integral) and not isinstance(v, bool):
+            v = int(v)
+        elif isinstance(v, float | np.floating) and float(v).is_integer():
             v = int(v)
         if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
             raise ValueError(f"{name} must be a positive integer, got {v!r}")
@@ -183,7 +344,7 @@ def _matrix(value: Any, name: str) -> np.ndarray:
         arr = _numbers(data, name)
         if rows is None or cols is None:
             return arr
-        if not all(isinstance(x, int) and x > 0 for x in (rows, cols)):
+        if not all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in (rows, cols)):
             raise ValueError(f"{name} rows and cols must be positive integers")
         if arr.size != rows * cols:
             raise ValueError(f"{name} says {rows}x{cols} but holds {arr.size} values")
@@ -192,10 +353,19 @@ def _matrix(value: Any, name: str) -> np.ndarray:
 
 
 def _numbers(value: Any, name: str) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must hold numbers only") from None
+    """A float array of a (nested) list or array of real numbers, all finite."""
+    if isinstance(value, np.ndarray) and value.dtype.kind in "iuf":
+        arr = value.astype(np.float64)
+    else:
+        try:
+            obj = np.array(value, dtype=object)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must hold numbers only") from None
+        if obj.ndim == 0:
+            raise ValueError(f"{name} must be an array, got {value!r}")
+        if not all(isinstance(x, numbers.Real) and not isinstance(x, bool) for x in obj.flat):
+            raise ValueError(f"{name} must hold numbers only")
+        arr = obj.astype(np.float64)
     if arr.ndim == 0:
         raise ValueError(f"{name} must be an array, got {value!r}")
     if not np.all(np.isfinite(arr)):
@@ -203,79 +373,72 @@ def _numbers(value: Any, name: str) -> np.ndarray:
     return arr
 
 
-# --- a small reader for the YAML subset OpenCV and ROS write -------------------------
-
-_KEY = re.compile(r"^([A-Za-z_][\w\-]*)\s*:\s*(.*)$")
+# --- YAML ------------------------------------------------------------------------------
 
 
-def _scalar(token: str, where: str) -> Any:
-    t = token.strip()
-    if t.startswith("!!"):
-        t = t.split(None, 1)[1] if " " in t else ""
-    if t == "":
-        return None
-    if t.startswith("["):
-        if not t.endswith("]"):
-            raise ValueError(f"{where}: unterminated list")
-        inner = t[1:-1].strip()
-        return [] if not inner else [_scalar(x, where) for x in inner.split(",")]
-    if (t[0] == t[-1]) and t[0] in "'\"" and len(t) >= 2:
-        return t[1:-1]
-    try:
-        return int(t)
-    except ValueError:
-        pass
-    try:
-        return float(t)
-    except ValueError:
-        return t
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, plus OpenCV's ``!!opencv-matrix`` tags and YAML 1.2 floats
+    (``1e-05`` without a dot); aliases are refused (no calibration file needs them)."""
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.AliasEvent):
+            mark = self.peek_event().start_mark
+            raise yaml.composer.ComposerError(None, None, "aliases are not allowed", mark)
+        return super().compose_node(parent, index)
 
 
-def parse_opencv_yaml(text: str) -> dict[str, Any]:
-    """Parse OpenCV FileStorage YAML (and ROS camera_info YAML) into nested dicts.
+def _opencv_matrix(loader: _Loader, node: yaml.Node) -> dict[Any, Any]:
+    if not isinstance(node, yaml.MappingNode):
+        raise yaml.constructor.ConstructorError(
+            None, None, "an !!opencv-matrix must be a map of rows, cols, dt, data", node.start_mark
+        )
+    return loader.construct_mapping(node, deep=True)
 
-    Handles ``key: value``, ``key: [a, b, ...]`` (over several lines), and one level
-    of indented maps under ``key:`` or ``key: !!opencv-matrix``.
+
+for _tag in ("opencv-matrix", "opencv-nd-matrix"):
+    _Loader.add_constructor(f"tag:yaml.org,2002:{_tag}", _opencv_matrix)
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+
+def parse_yaml(text: str) -> dict[str, Any]:
+    """Parse calibration YAML into nested dicts and lists (the first document).
+
+    OpenCV ``FileStorage`` files start with ``%YAML:1.0`` (or ``%YAML 1.2``), which is
+    dropped; ``ros2 topic echo`` ends each message with ``---``.
     """
-    lines: list[tuple[int, int, str]] = []
-    for no, raw in enumerate(text.splitlines(), 1):
-        line = raw.split("#", 1)[0].rstrip() if not raw.lstrip().startswith("%") else ""
-        if not line.strip() or line.strip() == "---":
-            continue
-        lines.append((no, len(line) - len(line.lstrip()), line.strip()))
-    # join lists that continue over several lines
-    joined: list[tuple[int, int, str]] = []
-    for no, ind, s in lines:
-        if joined and joined[-1][2].count("[") > joined[-1][2].count("]"):
-            pno, pind, ps = joined[-1]
-            joined[-1] = (pno, pind, ps + " " + s)
-        else:
-            joined.append((no, ind, s))
-    if joined and joined[-1][2].count("[") > joined[-1][2].count("]"):
-        raise ValueError(f"line {joined[-1][0]}: unterminated list")
-    root: dict[str, Any] = {}
-    parent: dict[str, Any] | None = None
-    base = 0
-    for no, ind, s in joined:
-        m = _KEY.match(s)
-        if not m:
-            raise ValueError(f"line {no}: expected 'key: value', got {s[:40]!r}")
-        key, rest = m.group(1), m.group(2).strip()
-        if parent is not None and ind > base:
-            parent[key] = _scalar(rest, f"line {no}")
-            continue
-        if ind != 0 and parent is None:
-            raise ValueError(f"line {no}: unexpected indentation")
-        parent = None
-        if rest == "" or (rest.startswith("!!") and " " not in rest):
-            child: dict[str, Any] = {}
-            root[key] = child
-            parent, base = child, ind
-        else:
-            root[key] = _scalar(rest, f"line {no}")
-    if not root:
+    lines = text.splitlines()
+    while lines and lines[0].lstrip().startswith("%"):
+        lines.pop(0)
+    try:
+        docs = [d for d in yaml.load_all("\n".join(lines), Loader=_Loader) if d is not None]
+    except yaml.MarkedYAMLError as exc:
+        raise ValueError(_yaml_error(exc, len(text.splitlines()) - len(lines))) from None
+    except (yaml.YAMLError, RecursionError) as exc:
+        raise ValueError(f"not valid YAML ({' '.join(str(exc).split())})") from None
+    if not docs:
         raise ValueError("no fields found (empty file?)")
-    return root
+    if not isinstance(docs[0], dict):
+        first = next(
+            (n, s.strip())
+            for n, s in enumerate(text.splitlines(), 1)
+            if s.strip() and not s.lstrip().startswith(("%", "#", "---"))
+        )
+        raise ValueError(f"line {first[0]}: expected 'key: value', got {first[1][:40]!r}")
+    return docs[0]
+
+
+def _yaml_error(exc: yaml.MarkedYAMLError, skipped: int) -> str:
+    """One line for a PyYAML error, with line numbers of the file as given."""
+    if exc.context and "flow sequence" in exc.context and exc.context_mark is not None:
+        return f"line {exc.context_mark.line + 1 + skipped}: unterminated list"
+    mark = exc.problem_mark or exc.context_mark
+    where = f"line {mark.line + 1 + skipped}: " if mark is not None else ""
+    what = " ".join(f"{exc.context or ''} {exc.problem or ''}".split())
+    return f"{where}not valid YAML ({what})"
 
 
 # --- writing -------------------------------------------------------------------------

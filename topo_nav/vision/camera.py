@@ -10,7 +10,7 @@ this module, and OpenCV keypoints become topo_nav pixels by adding
   y left, z up): column u, row v map to azimuth ``pi (1 - 2 u / width)`` and
   elevation ``pi (1/2 - v / height)``.
 - :class:`Fisheye` (OpenCV's fisheye model, Kannala-Brandt equidistant) and
-  :class:`Pinhole` (OpenCV's radial-tangential model) return bearings in OpenCV's
+  :class:`Pinhole` (OpenCV's pinhole distortion model) return bearings in OpenCV's
   optical frame (x right, y down, z forward); their ``body_from_camera`` is the
   forward-looking mount, so body bearings are ``b @ cam.body_from_camera.T``.
 """
@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from . import _distortion
 
 PIXEL_CENTRE = 0.5
 """Coordinate of pixel 0's centre in topo_nav pixels (OpenCV's is 0)."""
@@ -85,9 +87,10 @@ def _check_distortion(D: ArrayLike, sizes: tuple[int, ...], model: str) -> NDArr
     except (TypeError, ValueError) as exc:
         raise ValueError(f"distortion_coefficients must be numbers ({exc})") from None
     if d.size not in sizes:
+        counts = ", ".join(map(str, sizes[:-1])) + " or " if len(sizes) > 1 else ""
         raise ValueError(
             f"distortion_coefficients of a {model} camera must hold "
-            f"{' or '.join(map(str, sizes))} values, got {d.size}"
+            f"{counts}{sizes[-1]} values, got {d.size}"
         )
     if not np.all(np.isfinite(d)):
         raise ValueError("distortion_coefficients hold non-finite values")
@@ -317,31 +320,9 @@ def fisheye150(width: int, height: int) -> Fisheye:
     return Fisheye(width, height, K, np.zeros(4), max_angle=half)
 
 
-def _radtan(xy: NDArray[np.float64], d: NDArray[np.float64]) -> NDArray[np.float64]:
-    x, y = xy[:, 0], xy[:, 1]
-    r2 = x * x + y * y
-    radial = 1.0 + r2 * (d[0] + r2 * (d[1] + r2 * d[4]))
-    xd = x * radial + 2 * d[2] * x * y + d[3] * (r2 + 2 * x * x)
-    yd = y * radial + d[2] * (r2 + 2 * y * y) + 2 * d[3] * x * y
-    return np.stack([xd, yd], axis=1)
-
-
-def _radtan_jacobian(xy: NDArray[np.float64], d: NDArray[np.float64]) -> NDArray[np.float64]:
-    x, y = xy[:, 0], xy[:, 1]
-    r2 = x * x + y * y
-    radial = 1.0 + r2 * (d[0] + r2 * (d[1] + r2 * d[4]))
-    dradial = d[0] + r2 * (2 * d[1] + 3 * d[4] * r2)  # d radial / d r2
-    j = np.empty((xy.shape[0], 2, 2))
-    j[:, 0, 0] = radial + 2 * x * x * dradial + 2 * d[2] * y + 6 * d[3] * x
-    j[:, 0, 1] = 2 * x * y * dradial + 2 * d[2] * x + 2 * d[3] * y
-    j[:, 1, 0] = 2 * x * y * dradial + 2 * d[2] * x + 2 * d[3] * y
-    j[:, 1, 1] = radial + 2 * y * y * dradial + 6 * d[2] * y + 2 * d[3] * x
-    return j
-
-
 @dataclass(frozen=True, eq=False)
 class Pinhole(_Camera):
-    """OpenCV's pinhole camera with radial-tangential distortion; optical-frame bearings.
+    """OpenCV's pinhole camera and lens distortion model; optical-frame bearings.
 
     Parameters
     ----------
@@ -349,8 +330,11 @@ class Pinhole(_Camera):
         Image size in pixels.
     K : array (3, 3)
         OpenCV camera matrix (pixel centres at integers, as OpenCV calibrates).
-    D : array of 0, 4 or 5 values
-        ``k1, k2, p1, p2[, k3]`` (missing values are zero).
+    D : array of 0, 4, 5, 8, 12 or 14 values
+        As ``cv2.projectPoints`` takes them: ``k1, k2, p1, p2[, k3[, k4, k5, k6[, s1, s2,
+        s3, s4[, tau_x, tau_y]]]]`` (radial-tangential, rational, thin prism, tilted
+        sensor; see :mod:`topo_nav.vision._distortion`). Missing values are zero; the
+        camera keeps the fewest of 5, 8, 12 or 14 that hold every non-zero one.
     """
 
     width: int
@@ -363,16 +347,14 @@ class Pinhole(_Camera):
         object.__setattr__(self, "width", int(self.width))
         object.__setattr__(self, "height", int(self.height))
         object.__setattr__(self, "K", _check_matrix(self.K))
-        d = _check_distortion(self.D, (0, 4, 5), "pinhole")
-        full = np.zeros(5)
-        full[: d.size] = d
-        full.setflags(write=False)
-        object.__setattr__(self, "D", full)
+        d14 = _distortion.full(_check_distortion(self.D, _distortion.SIZES, "pinhole"))
+        d14.setflags(write=False)
+        object.__setattr__(self, "_d14", d14)
+        d = _distortion.shortest(d14)
+        d.setflags(write=False)
+        object.__setattr__(self, "D", d)
         # radial distortion folds back beyond some radius: rays past it are not imaged
-        k1, k2, k3 = full[0], full[1], full[4]
-        r_max = _monotonic_limit(
-            lambda r: 1 + r * r * (3 * k1 + r * r * (5 * k2 + r * r * 7 * k3)), 20.0
-        )
+        r_max = _monotonic_limit(_distortion.radial_slope(d14), 20.0)
         object.__setattr__(self, "_max_radius", r_max)
 
     def _key(self) -> tuple[Any, ...]:
@@ -392,15 +374,7 @@ class Pinhole(_Camera):
         k = self.K
         yd = (p[:, 1] - PIXEL_CENTRE - k[1, 2]) / k[1, 1]
         xd = (p[:, 0] - PIXEL_CENTRE - k[0, 2] - k[0, 1] * yd) / k[0, 0]
-        target = np.stack([xd, yd], axis=1)
-        xy = target.copy()
-        if np.any(self.D):
-            for _ in range(30):
-                res = _radtan(xy, self.D) - target
-                step = np.linalg.solve(_radtan_jacobian(xy, self.D), res[:, :, None])[:, :, 0]
-                xy -= step
-                if np.all(np.abs(step) < 1e-14):
-                    break
+        xy = _distortion.undistort(np.stack([xd, yd], axis=1), self._d14)  # type: ignore[attr-defined]
         rays = np.concatenate([xy, np.ones((xy.shape[0], 1))], axis=1)
         return rays / np.linalg.norm(rays, axis=1, keepdims=True)
 
@@ -409,7 +383,7 @@ class Pinhole(_Camera):
         r = _check_rays(b)
         front = r[:, 2] > 1e-12
         z = np.where(front, r[:, 2], 1.0)
-        xy = _radtan(np.stack([r[:, 0] / z, r[:, 1] / z], axis=1), self.D)
+        xy = _distortion.distort(np.stack([r[:, 0] / z, r[:, 1] / z], axis=1), self._d14)  # type: ignore[attr-defined]
         k = self.K
         u = k[0, 0] * xy[:, 0] + k[0, 1] * xy[:, 1] + k[0, 2] + PIXEL_CENTRE
         v = k[1, 1] * xy[:, 1] + k[1, 2] + PIXEL_CENTRE
