@@ -423,9 +423,12 @@ def parse_yaml(text: str) -> dict[str, Any]:
         raise ValueError("no fields found (empty file?)")
     if not isinstance(docs[0], dict):
         first = next(
-            (n, s.strip())
-            for n, s in enumerate(text.splitlines(), 1)
-            if s.strip() and not s.lstrip().startswith(("%", "#", "---"))
+            (
+                (n, s.strip())
+                for n, s in enumerate(text.splitlines(), 1)
+                if s.strip() and not s.lstrip().startswith(("%", "#", "---"))
+            ),
+            (1, " ".join(text.split())),
         )
         raise ValueError(f"line {first[0]}: expected 'key: value', got {first[1][:40]!r}")
     return docs[0]
