@@ -368,6 +368,9 @@ def test_camera_from_fields_takes_camera_info_names_and_numpy_arrays() -> None:
     ours = {"camera_matrix": msg["k"], "distortion_coefficients": msg["d"],
             "distortion_model": "rational_polynomial", "width": 1280, "height": 720}  # fmt: skip
     assert camera_from_fields(ours) == cam
+    k1 = [[284.41, 0, 424.48], [0, 284.53, 396.10], [0, 0, 1]]  # one Kalibr camera's fields
+    d1 = [-0.0158, 0.0012, -0.00061, 0.00011]
+    assert camera_from_fields(yaml.safe_load(CAMCHAIN)["cam1"]) == Fisheye(848, 800, k1, d1)
     ours["distortion_model"] = "equidistant"
     ours["distortion_coefficients"] = D_FISHEYE
     assert camera_from_fields(ours) == Fisheye(1280, 720, K_WIDE, D_FISHEYE)
@@ -488,9 +491,51 @@ def test_old_tutorial_capitalised_keys_and_yaml_errors(tmp_path: Path) -> None:
         ("a: &x [1]\nb: *x\n", "line 2: not valid YAML .*aliases are not allowed"),
         ("image_width: 640\n  image_height: 480\n", "line 2: not valid YAML"),
         ("a: !!python/object:os.system x\n", "line 1: not valid YAML"),
+        ("a: !!opencv-matrix [1, 2]\nb: !!opencv-x {c: 1}\n", "image_width is missing"),
         ("[" * 5000, "not valid YAML|unterminated list"),
     ]:
         path.write_text(text)
         with pytest.raises(InputError, match=message) as info:
             read_calibration(path)
         assert "\n" not in str(info.value)
+
+
+def write_camodocal(path: Path, kind: str, groups: dict[str, dict[str, float]]) -> None:
+    """What camodocal (VINS-Mono, VINS-Fusion) writes, by cv2.FileStorage."""
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs.write("model_type", kind)
+    fs.write("camera_name", "camera")
+    fs.write("image_width", 1280)
+    fs.write("image_height", 720)
+    for group, values in groups.items():
+        fs.startWriteStruct(group, cv2.FileNode_MAP)
+        for name, v in values.items():
+            fs.write(name, v)
+        fs.endWriteStruct()
+    fs.release()
+
+
+def test_camodocal_pinhole_and_kannala_brandt(tmp_path: Path) -> None:
+    path = tmp_path / "cam0_pinhole.yaml"
+    fx, fy, cx, cy = K_WIDE[0, 0], K_WIDE[1, 1], K_WIDE[0, 2], K_WIDE[1, 2]
+    d = np.array([-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05])  # EuRoC cam0
+    write_camodocal(path, "PINHOLE", {
+        "distortion_parameters": dict(zip(("k1", "k2", "p1", "p2"), d, strict=True)),
+        "projection_parameters": {"fx": fx, "fy": fy, "cx": cx, "cy": cy},
+    })  # fmt: skip
+    cam = read_calibration(path)
+    assert cam == Pinhole(1280, 720, K_WIDE, d)
+    assert_bearings_match_cv2(cam, K_WIDE, d, fisheye=False)
+    kb = dict(zip(("k2", "k3", "k4", "k5"), D_FISHEYE, strict=True))
+    write_camodocal(path, "KANNALA_BRANDT", {
+        "projection_parameters": kb | {"mu": fx, "mv": fy, "u0": cx, "v0": cy},
+    })  # fmt: skip
+    cam = read_calibration(path)
+    assert cam == Fisheye(1280, 720, K_WIDE, D_FISHEYE)
+    assert_bearings_match_cv2(cam, K_WIDE, D_FISHEYE, fisheye=True)
+    write_camodocal(path, "MEI", {"mirror_parameters": {"xi": 1.2}})
+    with pytest.raises(InputError, match=r"camodocal model_type 'MEI' is not supported \(supp"):
+        read_calibration(path)
+    write_camodocal(path, "KANNALA_BRANDT", {"projection_parameters": kb})
+    with pytest.raises(InputError, match=r"projection_parameters has no mu$"):
+        read_calibration(path)

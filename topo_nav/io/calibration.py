@@ -16,6 +16,8 @@ Files read (YAML through PyYAML, JSON through :mod:`json`):
 - Kalibr ``camchain.yaml`` (``cam0: {camera_model: pinhole, distortion_model:
   radtan | equidistant | none, intrinsics: [fu, fv, pu, pv], distortion_coeffs,
   resolution: [w, h]}``): ``FILE`` takes ``cam0``, ``FILE#cam1`` another camera.
+- camodocal (VINS-Mono, VINS-Fusion) ``model_type: PINHOLE`` or ``KANNALA_BRANDT``.
+  Both are translated in :mod:`topo_nav.io._calibration_tools`.
 - Our own small JSON, :func:`topo_nav.vision.camera.camera_to_dict` as an object:
   ``{"model", "width", "height", "camera_matrix": [[...]], "distortion_coefficients": [...]}``.
 
@@ -47,6 +49,7 @@ from ..vision.camera import (
     camera_to_dict,
     fisheye150,
 )
+from ._calibration_tools import camchain_camera, camodocal_fields, is_camchain, kalibr_fields
 from .images import MIN_SIDE
 
 MODEL_ALIASES = {
@@ -71,11 +74,9 @@ COEFFICIENT_COUNTS = {
     "none": (0,),
 }
 """Numbers of distortion coefficients a named distortion model holds (others: the camera's)."""
-KALIBR_DISTORTIONS = {"radtan": "pinhole", "equidistant": "fisheye", "none": "pinhole"}
 NAMED_CAMERAS = ("equirect", "equirectangular", "fisheye150")
 DEFAULT_NAMED_SIZE = (512, 256)
 _NAME = re.compile(r"^(equirect|equirectangular|fisheye150)(?:[:@](\d+)x(\d+))?$")
-_KALIBR_CAM = re.compile(r"^cam\d+$")
 
 
 def load_camera(spec: str | os.PathLike[str], image_size: tuple[int, int] | None = None) -> Camera:
@@ -139,9 +140,13 @@ def read_calibration(path: str | os.PathLike[str]) -> Camera:
                 raise ValueError(f"not valid JSON ({exc})") from None
         else:
             data = parse_yaml(text)
-        if camera is not None or _is_camchain(data):
-            return _kalibr_camera(data, camera)
-        return camera_from_fields(data)
+        if camera is None and not is_camchain(data):
+            return camera_from_fields(data)
+        cam = camchain_camera(data, camera)
+        try:
+            return camera_from_fields(cam)
+        except ValueError as exc:
+            raise ValueError(f"{camera or 'cam0'}: {exc}") from None
     except ValueError as exc:
         raise InputError(f"calibration file {p}: {exc}") from None
 
@@ -157,7 +162,11 @@ def camera_from_fields(data: Any) -> Camera:
     if not isinstance(data, dict):
         raise ValueError(f"expected a map of fields, got {type(data).__name__}")
     data = _lower_keys(data)
-    raw_model = data.get("model", data.get("distortion_model", data.get("camera_model", "pinhole")))
+    if "model_type" in data:
+        data = camodocal_fields(data)
+    elif "intrinsics" in data or "camera_model" in data:
+        data = kalibr_fields(data)
+    raw_model = data.get("model", data.get("distortion_model", "pinhole"))
     key = raw_model.strip().lower() if isinstance(raw_model, str) else None
     if key not in MODEL_ALIASES:
         raise ValueError(
@@ -167,7 +176,7 @@ def camera_from_fields(data: Any) -> Camera:
     model = MODEL_ALIASES[key]
     if "fisheye_model" in data:  # OpenCV's calibration tutorial: 0 or 1
         flag = _fisheye_flag(data)
-        explicit = any(n in data for n in ("model", "distortion_model", "camera_model"))
+        explicit = "model" in data or "distortion_model" in data
         if explicit and flag != (model == "fisheye"):
             raise ValueError(
                 f"fisheye_model {int(flag)} contradicts the camera model {raw_model!r}"
@@ -249,64 +258,6 @@ def _no_binning(data: dict[str, Any]) -> None:
             )
 
 
-def _is_camchain(data: Any) -> bool:
-    return isinstance(data, dict) and any(
-        isinstance(k, str) and _KALIBR_CAM.match(k) and isinstance(v, dict) for k, v in data.items()
-    )
-
-
-def _kalibr_camera(data: Any, camera: str | None) -> Camera:
-    """Camera ``camera`` (default ``cam0``) of a Kalibr camchain."""
-    names = sorted(k for k in data if isinstance(k, str)) if isinstance(data, dict) else []
-    names = [k for k in names if _KALIBR_CAM.match(k)]
-    camera = camera or "cam0"
-    if camera not in names:
-        held = ", ".join(names) if names else "none (it is not a Kalibr camchain)"
-        raise ValueError(f"has no camera {camera!r}; its cameras: {held}")
-    cam = data[camera]
-    if not isinstance(cam, dict):
-        raise ValueError(f"{camera} must be a map of fields")
-    supported = "supported: camera_model pinhole with distortion_model radtan, equidistant or none"
-    model = cam.get("camera_model", "pinhole")
-    if model != "pinhole":
-        raise ValueError(f"{camera}: Kalibr camera_model {model!r} is not supported ({supported})")
-    dist = cam.get("distortion_model", "none")
-    if dist not in KALIBR_DISTORTIONS:
-        raise ValueError(
-            f"{camera}: Kalibr distortion_model {dist!r} is not supported ({supported})"
-        )
-    for name in ("intrinsics", "resolution"):
-        if name not in cam:
-            raise ValueError(f"{camera}: {name} is missing")
-    fu_fv_pu_pv = _numbers(cam["intrinsics"], f"{camera} intrinsics").reshape(-1)
-    if fu_fv_pu_pv.size != 4:
-        raise ValueError(
-            f"{camera}: intrinsics of a pinhole camera must be [fu, fv, pu, pv], "
-            f"got {fu_fv_pu_pv.size} values"
-        )
-    fu, fv, pu, pv = fu_fv_pu_pv.tolist()
-    res = cam["resolution"]
-    if not (isinstance(res, list) and len(res) == 2):
-        raise ValueError(f"{camera}: resolution must be [width, height], got {res!r}")
-    d = _numbers(cam.get("distortion_coeffs") or [], f"{camera} distortion_coeffs")
-    counts = {"radtan": (4,), "equidistant": (4,), "none": (0,)}[dist]
-    if d.size not in counts:
-        raise ValueError(
-            f"{camera}: distortion_model {dist} takes {counts[0]} distortion_coeffs, got {d.size}"
-        )
-    try:
-        return camera_from_fields(
-            {
-                "model": KALIBR_DISTORTIONS[dist],
-                "image_size": res,
-                "camera_matrix": [[fu, 0.0, pu], [0.0, fv, pv], [0.0, 0.0, 1.0]],
-                "distortion_coefficients": d.reshape(-1).tolist(),
-            }
-        )
-    except ValueError as exc:
-        raise ValueError(f"{camera}: {exc}") from None
-
-
 def _size(data: dict[str, Any]) -> tuple[int, int]:
     if "image_size" in data:
         s = data["image_size"]
@@ -377,7 +328,7 @@ def _numbers(value: Any, name: str) -> np.ndarray:
 
 
 class _Loader(yaml.SafeLoader):
-    """PyYAML's safe loader, plus OpenCV's ``!!opencv-matrix`` tags and YAML 1.2 floats
+    """PyYAML's safe loader, plus OpenCV's ``!!opencv-*`` tags and YAML 1.2 floats
     (``1e-05`` without a dot); aliases are refused (no calibration file needs them)."""
 
     def compose_node(self, parent: Any, index: Any) -> Any:
@@ -387,16 +338,16 @@ class _Loader(yaml.SafeLoader):
         return super().compose_node(parent, index)
 
 
-def _opencv_matrix(loader: _Loader, node: yaml.Node) -> dict[Any, Any]:
-    if not isinstance(node, yaml.MappingNode):
-        raise yaml.constructor.ConstructorError(
-            None, None, "an !!opencv-matrix must be a map of rows, cols, dt, data", node.start_mark
-        )
-    return loader.construct_mapping(node, deep=True)
+def _opencv_node(loader: _Loader, suffix: str, node: yaml.Node) -> Any:
+    """``!!opencv-matrix`` (and any other ``!!opencv-*`` tag): the node as plain YAML."""
+    if isinstance(node, yaml.MappingNode):
+        return loader.construct_mapping(node, deep=True)
+    if isinstance(node, yaml.SequenceNode):
+        return loader.construct_sequence(node, deep=True)
+    return loader.construct_scalar(node)
 
 
-for _tag in ("opencv-matrix", "opencv-nd-matrix"):
-    _Loader.add_constructor(f"tag:yaml.org,2002:{_tag}", _opencv_matrix)
+_Loader.add_multi_constructor("tag:yaml.org,2002:opencv-", _opencv_node)
 _Loader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"),
