@@ -331,7 +331,7 @@ roi:
 
 def test_ros2_topic_echo_of_a_camera_info(tmp_path: Path) -> None:
     path = tmp_path / "echo.yaml"
-    path.write_text(ROS2_ECHO + ROS2_ECHO)  # without --once: one message after another
+    path.write_text(ROS2_ECHO + ROS2_ECHO[:99])  # no --once: messages until Ctrl-C
     cam = read_calibration(path)
     assert cam == Pinhole(1280, 720, K_WIDE, D_PLUMB_BOB)
     assert_bearings_match_cv2(cam, K_WIDE, D_PLUMB_BOB, fisheye=False)

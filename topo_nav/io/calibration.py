@@ -21,7 +21,7 @@ Files read (YAML through PyYAML, JSON through :mod:`json`):
 - Our own small JSON, :func:`topo_nav.vision.camera.camera_to_dict` as an object:
   ``{"model", "width", "height", "camera_matrix": [[...]], "distortion_coefficients": [...]}``.
 
-The model is ``pinhole`` (also ``radtan``, ``plumb_bob`` with 5 coefficients,
+The model is ``pinhole`` (also ``radtan``, ``plumb_bob`` with 0, 4 or 5 coefficients,
 ``rational_polynomial`` with 8, ``none``), ``fisheye`` (also ``equidistant``,
 ``kannala_brandt``; 4 coefficients) or ``equirectangular``; without one a file is a
 pinhole camera. Every error is one line that names the file and the wrong field.
@@ -29,6 +29,7 @@ pinhole camera. Every error is one line that names the file and the wrong field.
 
 from __future__ import annotations
 
+import itertools
 import json
 import numbers
 import os
@@ -364,8 +365,9 @@ def parse_yaml(text: str) -> dict[str, Any]:
     lines = text.splitlines()
     while lines and lines[0].lstrip().startswith("%"):
         lines.pop(0)
-    try:
-        docs = [d for d in yaml.load_all("\n".join(lines), Loader=_Loader) if d is not None]
+    try:  # the first document only: what follows may be cut off (an echo stopped by Ctrl-C)
+        stream = yaml.load_all("\n".join(lines), Loader=_Loader)
+        docs = list(itertools.islice((d for d in stream if d is not None), 1))
     except yaml.MarkedYAMLError as exc:
         raise ValueError(_yaml_error(exc, len(text.splitlines()) - len(lines))) from None
     except (yaml.YAMLError, RecursionError) as exc:
