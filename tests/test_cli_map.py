@@ -64,7 +64,7 @@ def test_build_from_images_then_info(built, capsys):
 def test_build_json_fields_and_world_source(tmp_path, capsys):
     argv = "map build --world room --step 0.5 --features 300 --no-log --json".split()
     res = _json(capsys, [*argv, "--out", str(tmp_path / "r")])
-    assert set(res) == {"map", "nodes", "edges", "loop_closures", "frames"}
+    assert set(res) == {"map", "nodes", "edges", "loop_closures", "frames", "skipped_without_pose"}
     assert res["frames"] > 20 and 1 <= res["nodes"] <= res["frames"]
     assert (tmp_path / "r" / "map.json").is_file()
     assert (data_dir(tmp_path / "r") / "index.npz").is_file()

@@ -159,7 +159,7 @@ def test_map_build_holistic_preset_and_camera_none_bad_input(tmp_path, capsys):
     err = _error(capsys, [*argv, "--features", "100", "--out", str(tmp_path / "x"), "--no-log"])
     assert "--features needs a camera" in err
     world = ["map", "build", "--world", "room", "--camera", "none", "--out", str(tmp_path / "x")]
-    assert "--camera none goes with --images or --mcap" in _error(capsys, [*world, "--no-log"])
+    assert "--camera none goes with --images or --bag" in _error(capsys, [*world, "--no-log"])
     one = DATASET / "images" / "000003.jpg"
     err = _error(capsys, ["localise", "--map", str(out), str(one)])
     assert "no camera model" in err and "--sequence" in err

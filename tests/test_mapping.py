@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from topo_nav.io.sources import ImageFolderSource, McapSource
+from topo_nav.io.bags import BagSource
+from topo_nav.io.sources import ImageFolderSource
 from topo_nav.mapping.builder import MapBuilder, MapBuilderConfig, build_map
 from topo_nav.mapping.localise import LocaliserConfig
 from topo_nav.records import EventRecord, Frame, KeyframeRecord, MapRecord, WorldRecord
@@ -43,9 +44,7 @@ def folder_build(folder_frames):
 def test_map_from_the_bag_equals_map_from_the_folder(folder_build):
     a, _ = folder_build
     b = build_map(
-        McapSource(
-            DATASET / "apartment_seq.mcap", "/camera/image/compressed", "/ground_truth/pose"
-        ),
+        BagSource(DATASET / "apartment_seq.mcap", "/camera/image/compressed", "/ground_truth/pose"),
         CAMERA,
         CONFIG,
     )

@@ -1,4 +1,6 @@
-"""Frame sources: the shipped dataset in both forms, bags written here, and bad input."""
+"""Frame sources: the shipped dataset in both forms, bags written here, and bad input.
+
+Every bag format, pose kind and encoding: ``tests/test_bags.py``."""
 
 from __future__ import annotations
 
@@ -11,9 +13,9 @@ import numpy as np
 import pytest
 
 from topo_nav.errors import InputError
+from topo_nav.io.bags import BagSource
 from topo_nav.io.sources import (
     ImageFolderSource,
-    McapSource,
     decode_image,
     read_poses_csv,
     write_image_bag,
@@ -27,7 +29,7 @@ TOPIC = "/camera/image/compressed"
 
 def test_folder_and_bag_of_the_dataset_hold_the_same_frames():
     folder = list(ImageFolderSource(DATASET / "images", DATASET / "poses.csv"))
-    bag = list(McapSource(DATASET / "apartment_seq.mcap", TOPIC, "/ground_truth/pose"))
+    bag = list(BagSource(DATASET / "apartment_seq.mcap", TOPIC, "/ground_truth/pose"))
     assert len(folder) == len(bag) == 40
     for a, b in zip(folder, bag, strict=True):
         assert a.image_bgr.shape == (256, 512, 3)
@@ -44,7 +46,7 @@ def test_raw_image_topic_and_rgb_encoding(tmp_path):
     rng = np.random.default_rng(0)
     img = rng.integers(0, 256, (12, 20, 3), dtype=np.uint8)
     write_image_bag(tmp_path / "raw.mcap", [(1.5, img, None), (1.6, img, None)], raw=True)
-    frames = list(McapSource(tmp_path / "raw.mcap", TOPIC))
+    frames = list(BagSource(tmp_path / "raw.mcap", TOPIC))
     assert [f.stamp for f in frames] == [1.5, 1.6]
     assert np.array_equal(frames[0].image_bgr, img)  # bgr8 is lossless
     assert frames[0].pose is None
@@ -52,15 +54,15 @@ def test_raw_image_topic_and_rgb_encoding(tmp_path):
 
 def test_bag_without_the_topic_is_one_line_error(tmp_path):
     with pytest.raises(InputError, match=r"no topic '/nope' \(topics: .*/camera/image/compressed"):
-        McapSource(DATASET / "apartment_seq.mcap", "/nope")
+        BagSource(DATASET / "apartment_seq.mcap", "/nope")
     with pytest.raises(InputError, match="not an image topic"):
-        McapSource(DATASET / "apartment_seq.mcap", "/ground_truth/pose")
+        BagSource(DATASET / "apartment_seq.mcap", "/ground_truth/pose")
     with pytest.raises(InputError, match="no such MCAP file"):
-        McapSource(tmp_path / "missing.mcap", TOPIC)
+        BagSource(tmp_path / "missing.mcap", TOPIC)
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"this is not an mcap file at all")
     with pytest.raises(InputError, match="not a readable MCAP file"):
-        McapSource(junk, TOPIC)
+        BagSource(junk, TOPIC)
 
 
 def test_folder_errors(tmp_path):

@@ -32,7 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     b = sub.add_parser(
         "build",
-        help="build a map from a simulated teach run, a folder of images or an MCAP bag",
+        help="build a map from a simulated teach run, a folder of images or a ROS bag",
         description="Build a topological map: keyframes chosen from the images, "
         "sequential edges, verified loop closures, and the place index.",
     )
@@ -41,17 +41,48 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--world", choices=WORLDS, metavar="WORLD", help="teach run through a rendered world"
     )
     src.add_argument("--images", type=Path, metavar="DIR", help="a folder of images (name order)")
-    src.add_argument("--mcap", type=Path, metavar="FILE", help="an MCAP file (ROS 2 bag)")
-    b.add_argument("--poses", type=Path, metavar="FILE", help="poses.csv for --images")
-    b.add_argument("--topic", metavar="NAME", help="image topic of --mcap")
-    b.add_argument("--pose-topic", metavar="NAME", help="geometry_msgs/PoseStamped topic of --mcap")
+    src.add_argument(
+        "--bag",
+        "--mcap",
+        dest="bag",
+        type=Path,
+        metavar="PATH",
+        help="a ROS bag: a rosbag2 directory (MCAP or sqlite3, split files), a ROS 1 .bag "
+        "or a single .mcap file (--mcap is the same flag)",
+    )
+    b.add_argument(
+        "--poses",
+        type=Path,
+        metavar="FILE",
+        help="poses of --images: poses.csv (filename,stamp,x,y,z,yaw) or a TUM "
+        "groundtruth.txt interpolated to the stamps the file names give",
+    )
+    b.add_argument("--topic", metavar="NAME", help="image topic of --bag (Image, CompressedImage)")
+    b.add_argument(
+        "--pose-topic",
+        metavar="NAME",
+        help="poses of --bag: a PoseStamped, PoseWithCovarianceStamped or Odometry topic, "
+        "interpolated to the image stamps",
+    )
+    b.add_argument(
+        "--tf-frames",
+        metavar="PARENT,CHILD",
+        help="poses of --bag from /tf and /tf_static: CHILD in PARENT, chained through the "
+        "frames between them",
+    )
+    b.add_argument(
+        "--camera-info-topic",
+        metavar="NAME",
+        help="sensor_msgs/CameraInfo topic of --bag giving the camera when --camera is not "
+        "given (default: the bag's CameraInfo topic, if it has one)",
+    )
     b.add_argument(
         "--camera",
         metavar="CALIB",
         help="calibration file or name (equirect[:WxH], fisheye150[:WxH]), or 'none' for "
         "an appearance-only map (a node per image, thumbnails only: sequence localisation "
-        "works, homing does not); required with --images/--mcap, default equirect:512x256 "
-        "with --world",
+        "works, homing does not); required with --images, with --bag unless the bag has a "
+        "CameraInfo topic, default equirect:512x256 with --world",
     )
     b.add_argument(
         "--holistic",
@@ -70,7 +101,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=("planar", "general"),
         default=None,
         help="outlier model: planar (ground robot; default with --world) or general 3-D "
-        "motion (default with --images/--mcap)",
+        "motion (default with --images/--bag)",
     )
     b.add_argument("--features", type=int, default=None, metavar="N", help="features per image")
     b.add_argument("--keyframes", action="store_true", help="also write keyframes/<id>.jpg")
@@ -88,33 +119,64 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _source(args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
     """The frame source, the camera and a description of the source."""
     from ..io.calibration import load_camera
-    from ..io.sources import ImageFolderSource, McapSource
+    from ..io.sources import ImageFolderSource
 
     if args.world:
         from ..sim.floorplan import make_world
         from ..sim.source import SimSource
 
         if args.camera == NO_CAMERA:
-            raise InputError("--camera none goes with --images or --mcap, not --world")
+            raise InputError("--camera none goes with --images or --bag, not --world")
         world = make_world(args.world)
         check_step(args.step, world.teach_route)
         camera = load_camera(args.camera or "equirect:512x256")
         source = SimSource(world, camera, step=args.step, seed=args.seed)
         return source, camera, {"kind": "world", "world": args.world, "step": args.step}
-    if not args.camera:
-        raise InputError("--camera CALIB is required with --images and --mcap")
-    camera = None if args.camera == NO_CAMERA else load_camera(args.camera)
     if args.images:
-        if args.topic or args.pose_topic:
-            raise InputError("--topic and --pose-topic go with --mcap, not --images")
+        bag_flags = ("topic", "pose_topic", "tf_frames", "camera_info_topic")
+        if any(getattr(args, f) for f in bag_flags):
+            raise InputError(
+                "--topic, --pose-topic, --tf-frames and --camera-info-topic go with --bag, "
+                "not --images"
+            )
+        if not args.camera:
+            raise InputError("--camera CALIB is required with --images")
+        camera = None if args.camera == NO_CAMERA else load_camera(args.camera)
         source = ImageFolderSource(args.images, args.poses)
         return source, camera, {"kind": "images", "images": str(args.images)}
+    return _bag_source(args)
+
+
+def _bag_source(args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
+    """The source, camera and description of ``--bag``."""
+    from ..io.bags import BagSource, bag_camera, parse_tf_frames, pick_camera_info_topic
+    from ..io.calibration import load_camera
+
     if not args.topic:
-        raise InputError("--topic NAME is required with --mcap")
+        raise InputError("--topic NAME is required with --bag")
     if args.poses:
-        raise InputError("--poses goes with --images; use --pose-topic with --mcap")
-    source = McapSource(args.mcap, args.topic, args.pose_topic)
-    return source, camera, {"kind": "mcap", "mcap": str(args.mcap), "topic": args.topic}
+        raise InputError("--poses goes with --images; use --pose-topic or --tf-frames with --bag")
+    frames = parse_tf_frames(args.tf_frames) if args.tf_frames else None
+    if args.pose_topic and frames:
+        raise InputError("--pose-topic and --tf-frames are two sources of poses: give one")
+    source = BagSource(args.bag, args.topic, args.pose_topic, frames)
+    described: dict[str, Any] = {"kind": "bag", "bag": str(args.bag), "topic": args.topic}
+    if args.pose_topic:
+        described["pose_topic"] = args.pose_topic
+    if frames:
+        described["tf_frames"] = list(frames)
+    if args.camera:
+        if args.camera_info_topic:
+            raise InputError("--camera-info-topic goes without --camera (which replaces it)")
+        camera = None if args.camera == NO_CAMERA else load_camera(args.camera)
+        return source, camera, described
+    info = args.camera_info_topic or pick_camera_info_topic(args.bag, args.topic)
+    if info is None:
+        raise InputError(
+            f"--camera CALIB is required with --bag: {args.bag} has no sensor_msgs/CameraInfo topic"
+        )
+    described["camera_info_topic"] = info
+    return source, bag_camera(args.bag, info), described
 
 
 def check_step(step: float, route: Any) -> None:
@@ -188,13 +250,16 @@ def run_build(args: argparse.Namespace) -> int:
         "edges": m.graph.number_of_edges(),
         "loop_closures": len(m.loop_closures()),
         "frames": m.meta["frames"],
+        "skipped_without_pose": getattr(source, "skipped", 0),
     }
     if args.json:
         print(dumps_json(result))
     else:
+        skipped = result["skipped_without_pose"]
         print(
             f"map {result['map']}: {result['nodes']} nodes, {result['edges']} edges "
             f"({result['loop_closures']} loop closures) from {result['frames']} frames"
+            + (f" ({skipped} frames outside the poses' span skipped)" if skipped else "")
         )
     return 0
 
@@ -235,7 +300,7 @@ def _build_appearance(args: argparse.Namespace, source: Any, described: dict[str
 def node_sources(m: Any) -> dict[str, Any]:
     """Node -> where it came from: the image file name, the message stamp (seconds) for
     a map from a bag, or ``WORLD#INDEX`` for a rendered teach run."""
-    from_bag = (m.meta.get("source") or {}).get("kind") == "mcap"
+    from_bag = (m.meta.get("source") or {}).get("kind") in ("bag", "mcap")
     out: dict[str, Any] = {}
     for n in m.nodes:
         image, stamp = m.origin(n)

@@ -7,7 +7,8 @@ __all__, __getattr__, __dir__ = lazy_exports(
     {
         ".calibration": ("load_camera", "read_calibration", "write_calibration_json"),
         ".images": ("decode_image", "read_image"),
-        ".sources": ("ImageFolderSource", "McapSource", "read_poses_csv", "write_image_bag"),
+        ".bags": ("BagSource", "bag_camera"),
+        ".sources": ("ImageFolderSource", "image_from_ros", "read_poses_csv", "write_image_bag"),
         ".tum": ("load_tum", "true_direction"),
         ".zenoh_robot": ("ZenohRobot", "ZenohRobotConfig"),
     },

@@ -1,18 +1,19 @@
-"""Frame sources for map building from files: a folder of images, an MCAP (ROS 2) bag.
+"""Frame sources for map building from files: a folder of images, a ROS bag.
 
 Every source is an iterable of :class:`~topo_nav.records.Frame` (a BGR image, a time
 stamp, and the odometry and ground-truth poses where the source has them) with
 ``len()``; the simulator's source is :class:`topo_nav.sim.source.SimSource`.
 
-- :class:`ImageFolderSource` reads ``*.jpg`` / ``*.png`` files in name order, with an
-  optional ``poses.csv`` (``filename,stamp,x,y,z,yaw``; ``stamp`` may be omitted);
-- :class:`McapSource` reads a ``sensor_msgs/msg/CompressedImage`` or
-  ``sensor_msgs/msg/Image`` topic of an MCAP file with mcap-ros2-support (no ROS
-  install), with poses from an optional ``geometry_msgs/msg/PoseStamped`` topic.
+- :class:`ImageFolderSource` reads ``*.jpg`` / ``*.png`` files in name order, with
+  optional poses: a ``poses.csv`` (``filename,stamp,x,y,z,yaw``; ``stamp`` may be
+  omitted; every image needs a row) or a TUM ``groundtruth.txt`` (``timestamp tx ty tz
+  qx qy qz qw``), interpolated to the stamps the file names give (TUM's
+  ``<seconds>.png``); images outside the trajectory's span are skipped and counted;
+- :class:`topo_nav.io.bags.BagSource` reads a topic of a ROS 1 or ROS 2 bag.
 
-Recorded poses (``poses.csv``, a pose topic) are the sequence's ground truth and also
-serve as its odometry (the edge lengths the planner uses). Bad input raises
-:class:`InputError` with one line naming the file.
+Recorded poses (``poses.csv``, a trajectory, a pose topic) are the sequence's ground
+truth and also serve as its odometry (the edge lengths the planner uses). Bad input
+raises :class:`InputError` with one line naming the file.
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ from __future__ import annotations
 import csv
 import math
 import os
-import struct
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -34,9 +34,9 @@ from ..errors import InputError
 from ..records import Frame
 from ..records import PoseXYZYaw as Pose
 from . import images
+from .tum import DEFAULT_MAX_GAP_S, interpolate_trajectory, read_trajectory
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
-IMAGE_SCHEMAS = ("sensor_msgs/msg/CompressedImage", "sensor_msgs/msg/Image")
 POSE_SCHEMA = "geometry_msgs/msg/PoseStamped"
 
 
@@ -94,8 +94,64 @@ def write_poses_csv(path: str | os.PathLike[str], rows: Sequence[tuple[str, floa
     return p
 
 
+def is_tum_trajectory(path: str | os.PathLike[str]) -> bool:
+    """Whether the first line of ``path`` that is not a comment holds 8 numbers (TUM)."""
+    try:
+        with open(path, errors="replace") as f:
+            for line in f:
+                s = line.strip()
+                if s and not s.startswith("#"):
+                    parts = s.split()
+                    return len(parts) == 8 and all(_is_number(x) for x in parts)
+    except OSError:
+        return False
+    return False
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def trajectory_poses(
+    path: str | os.PathLike[str],
+    files: Sequence[Path],
+    tolerance_s: float = DEFAULT_MAX_GAP_S,
+) -> dict[str, tuple[float | None, Pose]]:
+    """``filename -> (stamp, (x, y, z, yaw))`` of the images whose file name is a stamp
+    (``<seconds>.png``) within a TUM trajectory's span, interpolated (linear position,
+    slerp rotation; the yaw is the Z-Y-X yaw of the file's orientation)."""
+    traj = read_trajectory(path)
+    stamps = []
+    for f in files:
+        try:
+            stamps.append(float(f.stem))
+        except ValueError:
+            raise InputError(
+                f"{path}: image {f.name} is not named by its stamp (<seconds>.png), "
+                "which a TUM trajectory needs"
+            ) from None
+    t = np.array(stamps)
+    pos, quat, ok = interpolate_trajectory(traj, t, tolerance_s)
+    if not ok.any():
+        raise InputError(
+            f"{path}: no image lies within the trajectory (images {t.min():.3f}..{t.max():.3f} s, "
+            f"poses {traj.timestamps[0]:.3f}..{traj.timestamps[-1]:.3f} s)"
+        )
+    yaw = np.atleast_1d(yaw_from_quaternion_xyzw(quat))
+    return {
+        f.name: (float(t[i]), (*(float(v) for v in pos[i]), float(yaw[i])))
+        for i, f in enumerate(files)
+        if ok[i]
+    }  # type: ignore[misc]
+
+
 class ImageFolderSource:
-    """Images of a folder in name order, with poses from an optional ``poses.csv``."""
+    """Images of a folder in name order, with poses from an optional ``poses.csv`` or TUM
+    trajectory (images outside its span are left out: :attr:`skipped` counts them)."""
 
     def __init__(
         self, folder: str | os.PathLike[str], poses: str | os.PathLike[str] | None = None
@@ -108,7 +164,13 @@ class ImageFolderSource:
         )
         if not self.files:
             raise InputError(f"{self.folder}: holds no images ({', '.join(IMAGE_SUFFIXES)})")
-        self.poses = read_poses_csv(poses) if poses is not None else {}
+        self.skipped = 0
+        if poses is not None and Path(poses).is_file() and is_tum_trajectory(poses):
+            self.poses = trajectory_poses(poses, self.files)
+            self.skipped = len(self.files) - len(self.poses)
+            self.files = [f for f in self.files if f.name in self.poses]
+        else:
+            self.poses = read_poses_csv(poses) if poses is not None else {}
         if self.poses:
             absent = [f.name for f in self.files if f.name not in self.poses]
             if absent:
@@ -131,129 +193,69 @@ class ImageFolderSource:
             )
 
 
-# -- MCAP / ROS 2 bag ---------------------------------------------------------------
+# -- ROS image messages ----------------------------------------------------------------
+
+COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
+IMAGE = "sensor_msgs/msg/Image"
+#: ``sensor_msgs/Image`` encodings read: name -> (bytes per pixel, OpenCV conversion to
+#: BGR or None). Bayer codes follow cv_bridge (OpenCV names a pattern by its second row).
+ENCODINGS: dict[str, tuple[int, int | None]] = {
+    "mono8": (1, cv2.COLOR_GRAY2BGR),
+    "8uc1": (1, cv2.COLOR_GRAY2BGR),
+    "bgr8": (3, None),
+    "8uc3": (3, None),
+    "rgb8": (3, cv2.COLOR_RGB2BGR),
+    "bgra8": (4, cv2.COLOR_BGRA2BGR),
+    "rgba8": (4, cv2.COLOR_RGBA2BGR),
+    "mono16": (2, cv2.COLOR_GRAY2BGR),
+    "16uc1": (2, cv2.COLOR_GRAY2BGR),
+    "bayer_rggb8": (1, cv2.COLOR_BayerBG2BGR),
+    "bayer_bggr8": (1, cv2.COLOR_BayerRG2BGR),
+    "bayer_gbrg8": (1, cv2.COLOR_BayerGR2BGR),
+    "bayer_grbg8": (1, cv2.COLOR_BayerGB2BGR),
+    "yuv422": (2, cv2.COLOR_YUV2BGR_UYVY),  # ROS's yuv422 is UYVY byte order
+    "uyvy": (2, cv2.COLOR_YUV2BGR_UYVY),
+    "yuv422_yuy2": (2, cv2.COLOR_YUV2BGR_YUY2),
+    "yuyv": (2, cv2.COLOR_YUV2BGR_YUY2),
+}
 
 
-def _stamp(header: Any, log_time_ns: int) -> float:
-    try:
-        return float(header.stamp.sec) + 1e-9 * float(header.stamp.nanosec)
-    except AttributeError:
-        return log_time_ns * 1e-9
+def image_from_ros(message: Any, msgtype: str, where: str) -> NDArray[np.uint8]:
+    """A BGR ``(H, W, 3)`` uint8 image from a ``CompressedImage`` or ``Image`` message.
 
-
-def image_from_ros(message: Any, schema: str, where: str) -> NDArray[np.uint8]:
-    """A BGR image from a decoded ``CompressedImage`` or ``Image`` message."""
-    if schema == "sensor_msgs/msg/CompressedImage":
+    16-bit mono images are scaled to 8 bits over the full 16-bit range (``v * 255 /
+    65535``, rounded);
+    ``is_bigendian`` is honoured. ``InputError`` naming ``where`` on an unknown encoding
+    or too little data.
+    """
+    if msgtype == COMPRESSED_IMAGE:
         return decode_image(bytes(message.data), where)
     h, w, enc = int(message.height), int(message.width), str(message.encoding).lower()
-    channels = {"mono8": 1, "8uc1": 1, "bgr8": 3, "rgb8": 3, "8uc3": 3, "bgra8": 4, "rgba8": 4}
-    if enc not in channels:
-        raise InputError(f"{where}: image encoding {message.encoding!r} is not supported")
-    c = channels[enc]
+    if enc not in ENCODINGS:
+        known = ", ".join(ENCODINGS)
+        raise InputError(f"{where}: image encoding {message.encoding!r} is not supported ({known})")
+    c, code = ENCODINGS[enc]
     buf = np.frombuffer(bytes(message.data), np.uint8)
     step = int(message.step) or w * c
-    if buf.size < h * step or step < w * c:
-        raise InputError(f"{where}: image data holds {buf.size} bytes, expected {h * step}")
-    img = buf[: h * step].reshape(h, step)[:, : w * c].reshape(h, w, c)
-    if c == 1:
-        return cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
-    if enc.startswith("rgb"):
-        img = img[..., [2, 1, 0]]
-    return np.ascontiguousarray(img[..., :3])
+    if h < 1 or w < 1 or buf.size < h * step or step < w * c:
+        raise InputError(
+            f"{where}: {w}x{h} {enc} image data holds {buf.size} bytes, expected {h * step}"
+        )
+    rows = buf[: h * step].reshape(h, step)[:, : w * c]
+    if c == 2 and enc in ("mono16", "16uc1"):
+        dtype = ">u2" if int(message.is_bigendian) else "<u2"
+        wide = np.ascontiguousarray(rows).view(dtype).reshape(h, w).astype(np.float64)
+        img = np.rint(wide * (255.0 / 65535.0)).astype(np.uint8)
+    else:
+        img = np.ascontiguousarray(rows.reshape(h, w, c) if c > 1 else rows)
+        if c == 2:
+            img = img.reshape(h, w, 2)
+    if code is None:
+        return np.ascontiguousarray(img)
+    return cv2.cvtColor(img, code)
 
 
-class McapSource:
-    """Images of one topic of an MCAP file (ROS 2 profile), decoded without ROS."""
-
-    def __init__(
-        self,
-        path: str | os.PathLike[str],
-        topic: str,
-        pose_topic: str | None = None,
-    ) -> None:
-        from mcap.exceptions import McapError
-
-        self.path = Path(path)
-        self.topic = topic
-        self.pose_topic = pose_topic
-        if not self.path.is_file():
-            raise InputError(f"{self.path}: no such MCAP file")
-        try:
-            channels = self._channels()
-        except (McapError, OSError, ValueError, EOFError, KeyError) as exc:
-            raise InputError(f"{self.path}: not a readable MCAP file ({exc})") from None
-        if topic not in channels:
-            have = ", ".join(sorted(channels)) or "none"
-            raise InputError(f"{self.path}: no topic {topic!r} (topics: {have})")
-        if channels[topic][0] not in IMAGE_SCHEMAS:
-            raise InputError(
-                f"{self.path}: topic {topic!r} is {channels[topic][0]}, not an image topic"
-            )
-        if pose_topic is not None:
-            if pose_topic not in channels:
-                raise InputError(f"{self.path}: no pose topic {pose_topic!r}")
-            if channels[pose_topic][0] != POSE_SCHEMA:
-                raise InputError(f"{self.path}: topic {pose_topic!r} is not {POSE_SCHEMA}")
-        self.count = channels[topic][1]
-
-    def _channels(self) -> dict[str, tuple[str, int]]:
-        """``topic -> (schema name, message count)``."""
-        from mcap.reader import make_reader
-
-        with open(self.path, "rb") as f:
-            reader = make_reader(f)
-            summary = reader.get_summary()
-            if summary is None:
-                raise ValueError("no summary section (a truncated recording?)")
-            counts = summary.statistics.channel_message_counts if summary.statistics else {}
-            out = {}
-            for cid, ch in summary.channels.items():
-                schema = summary.schemas.get(ch.schema_id)
-                out[ch.topic] = (schema.name if schema else "", int(counts.get(cid, 0)))
-            return out
-
-    def __len__(self) -> int:
-        return self.count
-
-    def _poses(self) -> list[tuple[float, Pose]]:
-        from mcap.reader import make_reader
-        from mcap_ros2.decoder import DecoderFactory
-
-        out = []
-        with open(self.path, "rb") as f:
-            reader = make_reader(f, decoder_factories=[DecoderFactory()])
-            for _, _, msg, ros in reader.iter_decoded_messages(
-                topics=[self.pose_topic], log_time_order=True
-            ):
-                p, q = ros.pose.position, ros.pose.orientation
-                yaw = yaw_from_quaternion_xyzw((q.x, q.y, q.z, q.w))
-                out.append((_stamp(ros.header, msg.log_time), (p.x, p.y, p.z, yaw)))
-        return out
-
-    def __iter__(self) -> Iterator[Frame]:
-        from mcap.exceptions import McapError
-        from mcap.reader import make_reader
-        from mcap_ros2.decoder import DecoderFactory
-
-        poses = self._poses() if self.pose_topic else []
-        times = np.array([t for t, _ in poses])
-        try:
-            with open(self.path, "rb") as f:
-                reader = make_reader(f, decoder_factories=[DecoderFactory()])
-                it = reader.iter_decoded_messages(topics=[self.topic], log_time_order=True)
-                for i, (schema, _, msg, ros) in enumerate(it):
-                    where = f"{self.path}: {self.topic} message {i}"
-                    img = image_from_ros(ros, schema.name, where)
-                    stamp = _stamp(ros.header, msg.log_time)
-                    pose = None
-                    if poses:
-                        j = int(np.argmin(np.abs(times - stamp)))
-                        pose = poses[j][1] if abs(times[j] - stamp) < 0.05 else None
-                    yield Frame(i, stamp, img, pose, pose, f"{self.topic}#{i}")
-        except (McapError, EOFError, ValueError, struct.error) as exc:
-            if isinstance(exc, InputError):
-                raise
-            raise InputError(f"{self.path}: truncated or corrupt MCAP ({exc})") from None
+# -- writing a test bag (the shipped dataset's form) -------------------------------------
 
 
 COMPRESSED_IMAGE_MSG = "std_msgs/Header header\nstring format\nuint8[] data\n"

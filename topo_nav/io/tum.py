@@ -117,14 +117,79 @@ def read_trajectory(path: str | os.PathLike[str]) -> Trajectory:
     except ValueError:
         bad = next(r for r in rows if not _all_floats(r[1:]))
         raise InputError(f"{p} line {bad[0]}: expected numbers") from None
-    if not np.all(np.isfinite(values)):
-        raise InputError(f"{p}: non-finite values")
-    if np.any(np.linalg.norm(values[:, 4:8], axis=1) == 0):
-        raise InputError(f"{p}: a zero quaternion")
-    order = np.argsort(values[:, 0], kind="stable")
-    v = values[order]
-    q = v[:, 4:8] / np.linalg.norm(v[:, 4:8], axis=1, keepdims=True)
-    return Trajectory(v[:, 0], v[:, 1:4], q)
+    try:
+        return make_trajectory(values[:, 0], values[:, 1:4], values[:, 4:8])
+    except ValueError as exc:
+        raise InputError(f"{p}: {exc}") from None
+
+
+def make_trajectory(
+    timestamps: ArrayLike, positions_xyz: ArrayLike, orientations_quat_xyzw: ArrayLike
+) -> Trajectory:
+    """A :class:`Trajectory` from samples in any order: sorted by time (stably), the
+    quaternions normalised; ``ValueError`` on non-finite values or a zero quaternion."""
+    t = np.asarray(timestamps, dtype=np.float64).reshape(-1)
+    p = np.asarray(positions_xyz, dtype=np.float64).reshape(-1, 3)
+    q = np.asarray(orientations_quat_xyzw, dtype=np.float64).reshape(-1, 4)
+    if not (len(t) == len(p) == len(q)):
+        raise ValueError(f"{len(t)} stamps, {len(p)} positions and {len(q)} orientations")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
+        raise ValueError("non-finite values")
+    n = np.linalg.norm(q, axis=1, keepdims=True)
+    if np.any(n == 0):
+        raise ValueError("a zero quaternion")
+    order = np.argsort(t, kind="stable")
+    return Trajectory(t[order], p[order], (q / n)[order])
+
+
+def slerp_xyzw(q0: ArrayLike, q1: ArrayLike, fraction: ArrayLike) -> NDArray[np.float64]:
+    """Spherical linear interpolation of unit quaternions ``(N, 4)`` (``x y z w``) at
+    ``fraction`` ``(N,)`` in ``[0, 1]``, along the shorter arc (``q1`` is flipped when
+    ``q0 . q1 < 0``)."""
+    a = np.asarray(q0, dtype=np.float64)
+    b = np.asarray(q1, dtype=np.float64).copy()
+    f = np.asarray(fraction, dtype=np.float64)[..., None]
+    dot = np.sum(a * b, axis=-1, keepdims=True)
+    b = np.where(dot < 0, -b, b)
+    dot = np.clip(np.abs(dot), 0.0, 1.0)
+    angle = np.arccos(dot)
+    small = angle < 1e-6
+    s = np.sin(np.where(small, 1.0, angle))
+    wa = np.where(small, 1.0 - f, np.sin((1.0 - f) * angle) / s)
+    wb = np.where(small, f, np.sin(f * angle) / s)
+    q = wa * a + wb * b
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def interpolate_trajectory(
+    trajectory: Trajectory, stamps: ArrayLike, tolerance_s: float = DEFAULT_MAX_GAP_S
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """Poses at ``stamps`` ``(N,)`` s: positions ``(N, 3)`` m (linear), orientations
+    ``(N, 4)`` ``x y z w`` (slerp) and ``ok`` ``(N,)``.
+
+    A stamp between two poses gets the pose interpolated between them, however far
+    apart they are; one at most ``tolerance_s`` before the first or after the last pose
+    gets that end pose; one further outside the poses' span has ``ok`` false (its
+    position and orientation are the nearest end's, to be ignored).
+    """
+    t = np.asarray(stamps, dtype=np.float64).reshape(-1)
+    ref = trajectory.timestamps
+    if len(trajectory) == 0:
+        raise ValueError("an empty trajectory")
+    if not (np.isfinite(tolerance_s) and tolerance_s >= 0):
+        raise ValueError(f"tolerance_s must be a non-negative number, got {tolerance_s!r}")
+    ok = (t >= ref[0] - tolerance_s) & (t <= ref[-1] + tolerance_s)
+    clamped = np.clip(t, ref[0], ref[-1])
+    hi = np.clip(np.searchsorted(ref, clamped, side="right"), 1, len(ref) - 1)
+    lo = hi - 1
+    if len(ref) == 1:
+        lo = hi = np.zeros_like(hi)
+    span = ref[hi] - ref[lo]
+    f = np.where(span > 0, (clamped - ref[lo]) / np.where(span > 0, span, 1.0), 0.0)
+    p = trajectory.positions_xyz
+    positions = p[lo] + f[:, None] * (p[hi] - p[lo])
+    q = trajectory.orientations_quat_xyzw
+    return positions, slerp_xyzw(q[lo], q[hi], f), ok
 
 
 def _all_floats(parts: list[str]) -> bool:
