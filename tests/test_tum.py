@@ -8,13 +8,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from topo_nav.core.rotations import rotation_from_quaternion_xyzw
+from topo_nav.core.rotations import (
+    quaternion_xyzw_from_rpy,
+    rotation_from_quaternion_xyzw,
+    yaw_from_quaternion_xyzw,
+)
 from topo_nav.errors import InputError
+from topo_nav.io.sources import ImageFolderSource
 from topo_nav.io.tum import (
     associate,
+    interpolate_trajectory,
     load_tum,
+    make_trajectory,
     read_image_list,
     read_trajectory,
+    slerp_xyzw,
     true_direction,
     tum_camera,
 )
@@ -129,3 +137,46 @@ def test_the_shared_sequence() -> None:
     np.testing.assert_allclose(
         true_direction(a, b), a.world_from_camera.T @ d / np.linalg.norm(d), atol=1e-12
     )
+
+
+def test_interpolation_is_linear_in_position_and_slerp_in_rotation() -> None:
+    q = [quaternion_xyzw_from_rpy(0.3, 0.0, 0.0), quaternion_xyzw_from_rpy(0.3, 0.0, 1.2)]
+    traj = make_trajectory([2.0, 1.0], [[4.0, 2.0, 0.0], [0.0, 0.0, 1.0]], q[::-1])  # unsorted
+    pos, quat, ok = interpolate_trajectory(traj, [0.85, 0.95, 1.25, 2.0, 2.2], tolerance_s=0.1)
+    np.testing.assert_array_equal(ok, [False, True, True, True, False])
+    np.testing.assert_allclose(pos[1:4], [[0, 0, 1], [1, 0.5, 0.75], [4, 2, 0]], atol=1e-12)
+    # A quarter of the way about the same axis: the roll stays, the yaw is a quarter.
+    expect = quaternion_xyzw_from_rpy(0.3, 0.0, 0.3)
+    assert abs(abs(float(quat[2] @ expect)) - 1.0) < 1e-12
+    assert yaw_from_quaternion_xyzw(quat[2]) == pytest.approx(0.3)
+    np.testing.assert_allclose(np.linalg.norm(quat, axis=1), 1.0)
+    # The shorter arc: q and -q are one rotation.
+    half = slerp_xyzw([q[0]], [-q[1]], [0.5])[0]
+    assert yaw_from_quaternion_xyzw(half) == pytest.approx(0.6)
+    one = make_trajectory([5.0], [[1, 2, 3]], [[0, 0, 0, 1]])
+    pos, _, ok = interpolate_trajectory(one, [4.95, 5.0, 6.0])
+    np.testing.assert_array_equal(ok, [True, True, False])
+    np.testing.assert_allclose(pos[0], [1, 2, 3])
+    with pytest.raises(ValueError, match="a zero quaternion"):
+        make_trajectory([1.0], [[0, 0, 0]], [[0, 0, 0, 0]])
+
+
+def test_groundtruth_poses_for_an_image_folder(tmp_path: Path) -> None:
+    make_sequence(tmp_path, False)  # frames at 10, 10.5, 11, 20 s; poses 10.02..11.21 s
+    src = ImageFolderSource(tmp_path / "rgb", tmp_path / "groundtruth.txt")
+    frames = list(src)
+    assert len(frames) == 3 and src.skipped == 1
+    # 10.0 s lies 20 ms before the first pose (within the tolerance): that end pose.
+    assert [f.pose[0] for f in frames] == pytest.approx([0.02, 0.5, 1.0], abs=1e-9)
+    assert [f.stamp for f in frames] == [10.0, 10.5, 11.0]
+
+
+@pytest.mark.skipif(not TUM.exists(), reason="shared TUM data not present")
+def test_the_shared_sequence_as_an_image_folder_with_its_groundtruth() -> None:
+    frames = list(ImageFolderSource(TUM / "rgb", TUM / "groundtruth.txt"))
+    seq = load_tum(TUM)
+    assert len(frames) == len(seq) == 17
+    for f, g in zip(frames, seq.frames, strict=True):
+        assert f.stamp == pytest.approx(g.timestamp)
+        # Interpolated at 100 Hz ground truth: within a few millimetres of the nearest pose.
+        assert math.dist(f.pose[:3], g.position) < 0.01

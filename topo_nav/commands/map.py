@@ -62,7 +62,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--pose-topic",
         metavar="NAME",
         help="poses of --bag: a PoseStamped, PoseWithCovarianceStamped or Odometry topic, "
-        "interpolated to the image stamps",
+        "interpolated to the image stamps (images over 0.1 s outside the poses are skipped "
+        "and counted)",
     )
     b.add_argument(
         "--tf-frames",
@@ -231,8 +232,8 @@ def run_build(args: argparse.Namespace) -> int:
     from ..mapping.builder import build_map
     from ..runlog import open_run_log
 
+    check_map_path(args.out, args.force)  # before a bag's first pass over its images
     source, camera, described = _source(args)
-    check_map_path(args.out, args.force)
     if camera is None:
         m = _build_appearance(args, source, described)
     else:
