@@ -14,7 +14,7 @@ import pytest
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from topo_nav.cli import main
 from topo_nav.core.rotations import quaternion_xyzw_from_rpy
@@ -30,6 +30,10 @@ from topo_nav.vision.camera import Pinhole
 
 ROS2 = get_typestore(Stores.ROS2_HUMBLE)
 ROS1 = get_typestore(Stores.ROS1_NOETIC)
+if "tf2_msgs/msg/TFMessage" not in ROS1.types:  # Noetic's store has no tf2_msgs
+    ROS1.register(
+        get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage")
+    )
 IMG = "/cam/image_raw"
 T0 = 1000.0  # stamps of the bags here, seconds
 
@@ -142,17 +146,20 @@ def _stamp_ns(msg) -> int:
 def write_bag(path: Path, kind: str, messages) -> Path:
     """Write ``(topic, message)`` pairs (``message`` built on :data:`ROS1` for ``ros1``,
     else :data:`ROS2`) as ``kind``: ``mcap``/``sqlite3`` (rosbag2 directories), ``ros1``
-    (a .bag), ``split`` (a rosbag2 directory of two sqlite3 files) or ``file``
-    (a single .mcap without metadata.yaml). Log times are the header stamps."""
+    (a .bag), ``split`` (a rosbag2 directory of two sqlite3 files), ``file`` (a single
+    .mcap without metadata.yaml) or ``db3`` (a single sqlite3 file). Log times are the
+    header stamps."""
     if kind == "split":
         half = len(messages) // 2
         a = write_bag(path, "sqlite3", messages[:half])
         b = write_bag(path.with_name(path.name + "_b"), "sqlite3", messages[half:])
         return _join_split(a, b)
-    if kind == "file":
-        d = write_bag(path.with_name(path.name + "_dir"), "mcap", messages)
-        (only,) = d.glob("*.mcap")
-        out = path.with_suffix(".mcap")
+    if kind in ("file", "db3"):
+        storage = "mcap" if kind == "file" else "sqlite3"
+        d = write_bag(path.with_name(path.name + "_dir"), storage, messages)
+        suffix = ".mcap" if kind == "file" else ".db3"
+        (only,) = d.glob("*" + suffix)
+        out = path.with_suffix(suffix)
         shutil.move(only, out)
         shutil.rmtree(d)
         return out
@@ -226,7 +233,7 @@ def _sequence(ts, n: int = 6, pose_kind: str | None = "PoseStamped"):
 # -- containers ------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("kind", ["mcap", "sqlite3", "split", "ros1", "file"])
+@pytest.mark.parametrize("kind", ["mcap", "sqlite3", "split", "ros1", "file", "db3"])
 def test_every_container_gives_the_same_frames_and_poses(tmp_path, kind):
     ts = ROS1 if kind == "ros1" else ROS2
     bag = write_bag(tmp_path / "bag", kind, _sequence(ts))
@@ -275,18 +282,20 @@ def test_slerp_takes_the_short_way_across_pi(tmp_path):
     assert abs(abs(frame.pose[3]) - math.pi) < 1e-9  # not 0, which lerping the angle gives
 
 
-def test_tf_chain_through_static_and_moving_frames(tmp_path):
+@pytest.mark.parametrize("kind", ["mcap", "ros1"])
+def test_tf_chain_through_static_and_moving_frames(tmp_path, kind):
     """map -> odom (moving), odom -> base_link (moving), base_link -> camera (static)."""
+    ts = ROS1 if kind == "ros1" else ROS2
     msgs = [
-        ("/tf_static", tf_message(ROS2, T0, [("base_link", "camera", (0.2, 0.0, 0.3), 0.0)])),
+        ("/tf_static", tf_message(ts, T0, [("base_link", "/camera", (0.2, 0.0, 0.3), 0.0)])),
     ]
     for j in range(3):
         t = T0 + j
         rows = [("map", "odom", (1.0, 0.0, 0.0), math.pi / 2), ("odom", "base_link", (j, 0, 0), 0)]
-        msgs.append(("/tf", tf_message(ROS2, t, rows)))
+        msgs.append(("/tf", tf_message(ts, t, rows)))
     for t in (T0 + 0.5, T0 + 1.5, T0 + 9.0):  # the last lies outside the transforms
-        msgs.append((IMG, raw_image(ROS2, t, _frame_image(1), "bgr8")))
-    bag = write_bag(tmp_path / "b", "mcap", msgs)
+        msgs.append((IMG, raw_image(ts, t, _frame_image(1), "bgr8")))
+    bag = write_bag(tmp_path / "b", kind, msgs)
     src = BagSource(bag, IMG, tf_frames=("map", "camera"))
     frames = list(src)
     assert len(src) == len(frames) == 2 and src.skipped == 1
@@ -470,6 +479,15 @@ def test_topic_errors_name_what_is_there(tmp_path):
     junk.write_bytes(b"#ROSBAG V2.0\n" + bytes(100))
     with pytest.raises(InputError, match=r"junk\.bag: not a readable ROS 1 bag"):
         BagSource(junk, IMG)
+    (db3,) = bag.glob("*.db3")
+    db3.write_bytes(db3.read_bytes()[:3000])
+    with pytest.raises(InputError, match=r"b: not a readable rosbag2 directory \(.*malformed"):
+        BagSource(bag, IMG)
+    cut = write_bag(tmp_path / "c", "file", _sequence(ROS2))
+    data = cut.read_bytes()
+    cut.write_bytes(data[:4000] + bytes(100) + data[4100:])
+    with pytest.raises(InputError, match=r"c\.mcap: truncated or corrupt bag"):
+        list(BagSource(cut, IMG))
 
 
 # -- end to end ------------------------------------------------------------------------
@@ -537,6 +555,7 @@ def test_map_build_bag_flag_errors(tmp_path, capsys):
         ([*base, "--topic", "/pose", "--camera", "none"], "not an image topic"),
         ([*base, "--topic", IMG], "has no sensor_msgs/CameraInfo topic"),
         ([*base, "--topic", IMG, "--tf-frames", "map"], "--tf-frames must be PARENT,CHILD"),
+        ([*base, "--topic", IMG, "--tf-frames", "map,cam", "--camera", "none"], "no /tf or"),
         ([*base, "--topic", IMG, "--pose-topic", "/pose", "--tf-frames", "a,b"], "give one"),
     ]
     for argv, message in cases:

@@ -46,7 +46,7 @@ POSE_TYPES = (
     "geometry_msgs/msg/PoseWithCovarianceStamped",
     "nav_msgs/msg/Odometry",
 )
-TF_TYPE = "tf2_msgs/msg/TFMessage"
+TF_TYPES = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")  # the second: old ROS 1 bags
 TF_TOPICS = ("/tf", "/tf_static")
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 
@@ -54,6 +54,8 @@ CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 
 
 def _kind(path: Path) -> str:
+    if path.is_dir():
+        return "rosbag2 directory"
     if path.suffix == ".bag":
         return "ROS 1 bag"
     if path.suffix == ".mcap":
@@ -67,7 +69,7 @@ def _kind(path: Path) -> str:
 def open_bag(path: str | os.PathLike[str]) -> Iterator[Any]:
     """An open ``rosbags.highlevel.AnyReader`` of ``path``; ``InputError`` if it is
     missing or unreadable."""
-    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
     p = Path(path)
@@ -81,9 +83,7 @@ def open_bag(path: str | os.PathLike[str]) -> Iterator[Any]:
     try:
         reader = AnyReader([p], default_typestore=get_typestore(store))
         reader.open()
-    except InputError:
-        raise
-    except (AnyReaderError, OSError, ValueError, KeyError, EOFError, AssertionError) as exc:
+    except Exception as exc:  # rosbags and its storage libraries raise many kinds
         raise InputError(f"{p}: not a readable {_kind(p)} ({_brief(exc)})") from None
     try:
         yield reader
@@ -170,9 +170,10 @@ def read_tf_edges(
     """Every ``(parent, child)`` transform of ``/tf`` and ``/tf_static`` as a trajectory
     of the child's pose in the parent, and the set of static pairs."""
     topics = _topics(reader)
-    have = [t for t in TF_TOPICS if t in topics and topics[t][0] == TF_TYPE]
-    if "/tf" not in have:
-        raise InputError(f"{path}: no /tf topic of {TF_TYPE} (topics: {', '.join(sorted(topics))})")
+    have = [t for t in TF_TOPICS if t in topics and topics[t][0] in TF_TYPES]
+    if not have:
+        names = ", ".join(sorted(topics)) or "none"
+        raise InputError(f"{path}: no /tf or /tf_static topic of {TF_TYPES[0]} (topics: {names})")
     samples: dict[tuple[str, str], list[tuple[float, tuple[float, ...]]]] = {}
     static: set[tuple[str, str]] = set()
     for topic, log_ns, msg in _messages(reader, have):
