@@ -485,9 +485,11 @@ def test_topic_errors_name_what_is_there(tmp_path):
         BagSource(bag, IMG)
     cut = write_bag(tmp_path / "c", "file", _sequence(ROS2))
     data = cut.read_bytes()
-    cut.write_bytes(data[:4000] + bytes(100) + data[4100:])
-    with pytest.raises(InputError, match=r"c\.mcap: truncated or corrupt bag"):
+    cut.write_bytes(data[:1000] + bytes(2000) + data[3000:])  # the reader stops, silently
+    with pytest.raises(InputError, match=r"c\.mcap: truncated or corrupt bag \(read 1 of the 6"):
         list(BagSource(cut, IMG))
+    with pytest.raises(InputError, match=r"c\.mcap: truncated or corrupt bag \(read 1 of the 6"):
+        BagSource(cut, IMG, pose_topic="/pose")
 
 
 # -- end to end ------------------------------------------------------------------------

@@ -373,6 +373,7 @@ class BagSource:
             topics = _topics(reader)
             _check_topic(self.path, topics, topic, IMAGE_TYPES, "an image topic")
             self.msgtype, self.count = topics[topic]
+            self.messages = self.count  # on the image topic, as the bag's index says
             if pose_topic is None and tf_frames is None:
                 return
             self._keep, self.poses = self._pose_images(reader, tolerance_s)
@@ -385,6 +386,7 @@ class BagSource:
             stamps = np.array([_stamp(m, ns) for _, ns, m in _messages(reader, [self.topic])])
         except Exception as exc:  # rosbags raises its own errors for a damaged file
             raise InputError(f"{self.path}: truncated or corrupt bag ({_brief(exc)})") from None
+        self._check_complete(stamps.size)
         if stamps.size == 0:
             raise InputError(f"{self.path}: topic {self.topic!r} holds no messages")
         if self.pose_topic is not None:
@@ -408,6 +410,15 @@ class BagSource:
             )
         return ok, _xyz_yaw(pos, rot)
 
+    def _check_complete(self, read: int) -> None:
+        """``InputError`` when fewer messages were read than the bag's index holds (a
+        damaged file the reader stopped in silently)."""
+        if read < self.messages:
+            raise InputError(
+                f"{self.path}: truncated or corrupt bag (read {read} of the {self.messages} "
+                f"messages on {self.topic})"
+            )
+
     def __len__(self) -> int:
         return self.count
 
@@ -424,6 +435,7 @@ class BagSource:
                         f"{self.path}: truncated or corrupt bag ({_brief(exc)})"
                     ) from None
                 if item is None:
+                    self._check_complete(i)
                     return
                 _, log_ns, msg = item
                 pose = None
