@@ -180,3 +180,26 @@ def test_the_shared_sequence_as_an_image_folder_with_its_groundtruth() -> None:
         assert f.stamp == pytest.approx(g.timestamp)
         # Interpolated at 100 Hz ground truth: within a few millimetres of the nearest pose.
         assert math.dist(f.pose[:3], g.position) < 0.01
+
+
+def test_map_build_takes_a_groundtruth_file_as_poses(tmp_path: Path, capsys) -> None:
+    import json
+
+    from topo_nav.cli import main
+
+    make_sequence(tmp_path, False)
+    out = tmp_path / "map"
+    argv = ["map", "build", "--images", str(tmp_path / "rgb"), "--poses"]
+    argv += [str(tmp_path / "groundtruth.txt"), "--camera", "none", "--out", str(out)]
+    assert main([*argv, "--no-log", "--json"]) == 0
+    built = json.loads(capsys.readouterr().out)
+    assert built["frames"] == 3 and built["skipped_without_pose"] == 1
+    assert main(["map", "info", str(out), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    xs = sorted(p[0] for p in info["node_poses"].values())  # a node per image, no camera
+    assert xs == pytest.approx([0.02, 0.5, 1.0], abs=1e-9)
+    assert sorted(info["node_sources"].values()) == [
+        "10.000000.png",
+        "10.500000.png",
+        "11.000000.png",
+    ]

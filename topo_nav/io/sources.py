@@ -223,10 +223,9 @@ ENCODINGS: dict[str, tuple[int, int | None]] = {
 def image_from_ros(message: Any, msgtype: str, where: str) -> NDArray[np.uint8]:
     """A BGR ``(H, W, 3)`` uint8 image from a ``CompressedImage`` or ``Image`` message.
 
-    16-bit mono images are scaled to 8 bits over the full 16-bit range (``v * 255 /
-    65535``, rounded);
-    ``is_bigendian`` is honoured. ``InputError`` naming ``where`` on an unknown encoding
-    or too little data.
+    :data:`ENCODINGS` lists the raw encodings; 16-bit mono is scaled to 8 bits over the
+    full 16-bit range (``v * 255 / 65535``, rounded), honouring ``is_bigendian``.
+    ``InputError`` naming ``where`` on an unknown encoding or too little data.
     """
     if msgtype == COMPRESSED_IMAGE:
         return decode_image(bytes(message.data), where)
