@@ -1,4 +1,4 @@
-"""I/O adapters: calibration files, images, frame sources (folders, ROS 2 bags), TUM, Zenoh."""
+"""I/O adapters: calibration files, images, frame sources (folders, ROS bags), TUM, Zenoh."""
 
 from .._exports import lazy_exports
 

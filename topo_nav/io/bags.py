@@ -91,6 +91,17 @@ def open_bag(path: str | os.PathLike[str]) -> Iterator[Any]:
         reader.close()
 
 
+@contextmanager
+def _reading(path: Path) -> Iterator[None]:
+    """Turn whatever a damaged file makes the reader raise into one ``InputError``."""
+    try:
+        yield
+    except InputError:
+        raise
+    except Exception as exc:  # rosbags and its storage libraries raise many kinds
+        raise InputError(f"{path}: truncated or corrupt bag ({_brief(exc)})") from None
+
+
 def _brief(exc: BaseException) -> str:
     text = " ".join(str(exc).split()) or type(exc).__name__
     return text if len(text) <= 160 else text[:157] + "..."
@@ -302,7 +313,8 @@ def bag_camera(path: str | os.PathLike[str], topic: str) -> Camera:
     p = Path(path)
     with open_bag(p) as reader:
         _check_topic(p, _topics(reader), topic, (CAMERA_INFO,), CAMERA_INFO)
-        message = next((m for _, _, m in _messages(reader, [topic])), None)
+        with _reading(p):
+            message = next((m for _, _, m in _messages(reader, [topic])), None)
     if message is None:
         raise InputError(f"{p}: CameraInfo topic {topic!r} holds no messages")
     fields = camera_info_fields(message)
@@ -382,21 +394,21 @@ class BagSource:
 
     def _pose_images(self, reader: Any, tolerance_s: float) -> tuple[NDArray[np.bool_], list[Pose]]:
         """Which image messages have a pose, and the poses, from a pass over the images."""
-        try:
+        with _reading(self.path):
             stamps = np.array([_stamp(m, ns) for _, ns, m in _messages(reader, [self.topic])])
-        except Exception as exc:  # rosbags raises its own errors for a damaged file
-            raise InputError(f"{self.path}: truncated or corrupt bag ({_brief(exc)})") from None
         self._check_complete(stamps.size)
         if stamps.size == 0:
             raise InputError(f"{self.path}: topic {self.topic!r} holds no messages")
         if self.pose_topic is not None:
-            traj = read_pose_topic(reader, self.path, self.pose_topic)
+            with _reading(self.path):
+                traj = read_pose_topic(reader, self.path, self.pose_topic)
             pos, q, ok = interpolate_trajectory(traj, stamps, tolerance_s)
             rot, span = rotation_from_quaternion_xyzw(q), (traj.timestamps[0], traj.timestamps[-1])
             what = f"poses on {self.pose_topic}"
         else:
             parent, child = self.tf_frames  # type: ignore[misc]
-            edges, static = read_tf_edges(reader, self.path)
+            with _reading(self.path):
+                edges, static = read_tf_edges(reader, self.path)
             hops = tf_chain(edges, parent, child, str(self.path))
             pos, rot, ok = _poses_along_chain(edges, static, hops, stamps, tolerance_s)
             dyn = [edges[p].timestamps for p, _ in hops if p not in static]
@@ -405,7 +417,7 @@ class BagSource:
         if not ok.any():
             raise InputError(
                 f"{self.path}: no image of {self.topic} lies within the {what} "
-                f"(images {stamps[0]:.3f}..{stamps[-1]:.3f} s, "
+                f"(images {stamps.min():.3f}..{stamps.max():.3f} s, "
                 f"poses {span[0]:.3f}..{span[1]:.3f} s)"
             )
         return ok, _xyz_yaw(pos, rot)
@@ -428,12 +440,8 @@ class BagSource:
             it = _messages(reader, [self.topic])
             i = 0
             while True:
-                try:
+                with _reading(self.path):
                     item = next(it, None)
-                except Exception as exc:  # rosbags raises its own errors for a damaged file
-                    raise InputError(
-                        f"{self.path}: truncated or corrupt bag ({_brief(exc)})"
-                    ) from None
                 if item is None:
                     self._check_complete(i)
                     return
