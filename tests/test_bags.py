@@ -26,7 +26,7 @@ from topo_nav.io.bags import (
     pick_camera_info_topic,
 )
 from topo_nav.io.sources import ImageFolderSource, image_from_ros
-from topo_nav.vision.camera import Pinhole
+from topo_nav.vision.camera import Fisheye, Pinhole
 
 ROS2 = get_typestore(Stores.ROS2_HUMBLE)
 ROS1 = get_typestore(Stores.ROS1_NOETIC)
@@ -112,7 +112,7 @@ def tf_message(ts, t: float, transforms):
     return types["tf2_msgs/msg/TFMessage"](transforms=out)
 
 
-def camera_info(ts, w=64, h=32, model="plumb_bob", d=(0.1, -0.05, 0.001, 0.002, 0.0)):
+def camera_info(ts, w=64, h=32, model="plumb_bob", d=(0.1, -0.05, 0.001, 0.002, 0.0), binning=0):
     k = np.array([50.0, 0, 31.5, 0, 51.0, 15.5, 0, 0, 1])
     ros1 = ts is ROS1
     arrays = {
@@ -129,8 +129,8 @@ def camera_info(ts, w=64, h=32, model="plumb_bob", d=(0.1, -0.05, 0.001, 0.002, 
         height=h,
         width=w,
         distortion_model=model,
-        binning_x=0,
-        binning_y=0,
+        binning_x=binning,
+        binning_y=binning,
         roi=roi,
         **arrays,
     )
@@ -359,6 +359,22 @@ def test_camera_info_from_the_bag(tmp_path, kind):
     assert np.allclose(cam.D, [0.1, -0.05, 0.001, 0.002, 0.0])
     fields = camera_info_fields(camera_info(ts, model="plumb_bob"))
     assert fields["distortion_model"] == "plumb_bob" and fields["width"] == 64
+
+
+def test_camera_info_models_beyond_plumb_bob(tmp_path):
+    rational = (0.1, -0.05, 0.001, 0.002, 0.01, 0.02, -0.01, 0.003)
+    msgs = [
+        ("/rp/camera_info", camera_info(ROS2, model="rational_polynomial", d=rational)),
+        ("/eq/camera_info", camera_info(ROS2, model="equidistant", d=(0.01, -0.02, 0.003, 0.0))),
+        ("/bin/camera_info", camera_info(ROS2, binning=2)),
+    ]
+    bag = write_bag(tmp_path / "b", "mcap", msgs)
+    rp = bag_camera(bag, "/rp/camera_info")
+    assert isinstance(rp, Pinhole) and np.allclose(rp.D, rational)
+    eq = bag_camera(bag, "/eq/camera_info")
+    assert isinstance(eq, Fisheye) and np.allclose(eq.D, [0.01, -0.02, 0.003, 0.0])
+    with pytest.raises(InputError, match=r"/bin/camera_info: binning_x is 2"):
+        bag_camera(bag, "/bin/camera_info")
 
 
 def test_camera_info_errors(tmp_path):

@@ -293,6 +293,11 @@ def camera_info_fields(message: Any) -> dict[str, Any]:
         "height": int(message.height),
         "camera_matrix": {"rows": 3, "cols": 3, "data": [float(v) for v in k]},
     }
+    for name in ("binning_x", "binning_y"):  # camera_from_fields refuses binned images
+        out[name] = int(getattr(message, name, 0))
+    roi = getattr(message, "roi", None)
+    if roi is not None:
+        out["roi"] = {n: int(getattr(roi, n)) for n in ("x_offset", "y_offset", "width", "height")}
     if str(message.distortion_model):
         out["distortion_model"] = str(message.distortion_model)
     if d is not None and len(d):
