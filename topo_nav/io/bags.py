@@ -23,7 +23,6 @@ Every bad input raises :class:`InputError` with one line naming the bag.
 from __future__ import annotations
 
 import os
-from collections import deque
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -37,6 +36,7 @@ from ..errors import InputError
 from ..records import Frame
 from ..records import PoseXYZYaw as Pose
 from ..vision.camera import Camera
+from ._tf_chain import poses_along_chain, tf_chain
 from .sources import COMPRESSED_IMAGE, IMAGE, image_from_ros
 from .tum import DEFAULT_MAX_GAP_S, Trajectory, interpolate_trajectory, make_trajectory
 
@@ -207,63 +207,6 @@ def read_tf_edges(
     return edges, static
 
 
-def tf_chain(
-    edges: dict[tuple[str, str], Trajectory], parent: str, child: str, where: str
-) -> list[tuple[tuple[str, str], bool]]:
-    """The transforms from ``parent`` to ``child``: ``((a, b), inverted)`` per hop, found
-    breadth-first through the frames between them."""
-    links: dict[str, list[tuple[str, tuple[str, str], bool]]] = {}
-    for a, b in edges:
-        links.setdefault(a, []).append((b, (a, b), False))
-        links.setdefault(b, []).append((a, (a, b), True))
-    if parent not in links or child not in links:
-        missing = parent if parent not in links else child
-        raise InputError(
-            f"{where}: no frame {missing!r} in /tf (frames: {', '.join(sorted(links)) or 'none'})"
-        )
-    came: dict[str, tuple[str, tuple[str, str], bool] | None] = {parent: None}
-    todo = deque([parent])
-    while todo:
-        f = todo.popleft()
-        for g, pair, inv in links[f]:
-            if g not in came:
-                came[g] = (f, pair, inv)
-                todo.append(g)
-    if child not in came:
-        raise InputError(f"{where}: no chain of transforms from {parent!r} to {child!r} in /tf")
-    hops = []
-    f = child
-    while (step := came[f]) is not None:
-        hops.append((step[1], step[2]))
-        f = step[0]
-    return hops[::-1]
-
-
-def _poses_along_chain(
-    edges: dict[tuple[str, str], Trajectory],
-    static: set[tuple[str, str]],
-    hops: list[tuple[tuple[str, str], bool]],
-    stamps: NDArray[np.float64],
-    tolerance_s: float,
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
-    """``parent_from_child`` at ``stamps``: positions ``(N, 3)``, rotations ``(N, 3, 3)``
-    and ``ok`` ``(N,)`` (every dynamic hop within its span)."""
-    n = len(stamps)
-    pos, rot = np.zeros((n, 3)), np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
-    ok = np.ones(n, dtype=bool)
-    for pair, inverted in hops:
-        t, q, inside = interpolate_trajectory(edges[pair], stamps, tolerance_s)
-        if pair not in static:
-            ok &= inside
-        r = rotation_from_quaternion_xyzw(q)
-        if inverted:  # b_from_a = (a_from_b)^-1
-            r = np.swapaxes(r, 1, 2)
-            t = -np.einsum("nij,nj->ni", r, t)
-        pos = pos + np.einsum("nij,nj->ni", rot, t)
-        rot = rot @ r
-    return pos, rot, ok
-
-
 def _xyz_yaw(pos: NDArray[np.float64], rot: NDArray[np.float64]) -> list[Pose]:
     yaw = np.arctan2(rot[:, 1, 0], rot[:, 0, 0])
     rows = np.column_stack([pos, yaw]).tolist()
@@ -415,7 +358,7 @@ class BagSource:
             with _reading(self.path):
                 edges, static = read_tf_edges(reader, self.path)
             hops = tf_chain(edges, parent, child, str(self.path))
-            pos, rot, ok = _poses_along_chain(edges, static, hops, stamps, tolerance_s)
+            pos, rot, ok = poses_along_chain(edges, static, hops, stamps, tolerance_s)
             dyn = [edges[p].timestamps for p, _ in hops if p not in static]
             span = (max(t[0] for t in dyn), min(t[-1] for t in dyn)) if dyn else (-np.inf, np.inf)
             what = f"transforms {parent} -> {child}"
