@@ -282,8 +282,25 @@ def test_nan_and_missing_fields_are_written(tmp_path: Path) -> None:
     assert os.path.getsize(path) > 0
 
 
-def _plain(value: object) -> object:
-    """numpy arrays to lists, recursively (what mcap_ros2's encoder takes)."""
+def _plain(value: object, name: str | None = None) -> object:
+    """numpy arrays to lists, recursively (what mcap_ros2's encoder takes); an array
+    of rows for a message array (``Point[]`` as ``(n, 3)``) to one dict per row."""
+    from topo_nav.runlog._cdr import fields
+
+    if isinstance(value, dict) and name is not None:
+        types = {f.name: f for f in fields(name)}
+        out = {}
+        for k, v in value.items():
+            f = types[k]
+            nested = None if f.base in ("string",) or "/" not in f.base else f.base
+            if nested and isinstance(v, np.ndarray) and f.array is not None:
+                names = [g.name for g in fields(nested)]
+                v = [dict(zip(names, map(float, row), strict=True)) for row in v]
+            if nested and f.array is not None:
+                out[k] = [_plain(x, nested) for x in v]
+            else:
+                out[k] = _plain(v, nested)
+        return out
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, dict):
@@ -305,9 +322,9 @@ def test_the_fast_encoder_gives_mcap_ros2s_bytes_for_every_message() -> None:
     for record in synthetic_records(3, np.random.default_rng(2)):
         for _topic, datatype, msg in messages_from_record(record, clock)[1]:
             reference = serialize_dynamic(datatype, schema_text(datatype))[datatype]
-            assert encode(datatype, msg) == reference(_plain(msg)), datatype
+            assert encode(datatype, msg) == reference(_plain(msg, datatype)), datatype
             seen.add(datatype)
-    assert len(seen) == 12  # PoseStamped serves two topics
+    assert len(seen) == 19  # standard and own types; some serve several topics
 
 
 RACER = """

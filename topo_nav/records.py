@@ -114,6 +114,8 @@ class CycleRecord:
         Which world landmarks were picked this cycle (landmark simulation).
     distance_to_goal : float or None
         Ground-truth distance to the goal (simulation only).
+    odometry : (x, y, z, yaw) or None
+        The robot's own pose estimate (``Robot.odometry()``), where it has one.
     """
 
     cycle: int
@@ -133,6 +135,7 @@ class CycleRecord:
     bearings: NDArray[np.float64] | None = None
     landmark_ids: NDArray[np.int64] | None = None
     distance_to_goal: float | None = None
+    odometry: PoseXYZYaw | None = None
 
 
 #: Kinds of :class:`EventRecord`.

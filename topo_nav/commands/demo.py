@@ -210,8 +210,17 @@ def teach_and_repeat(
         "close_doors": list(close_doors),
         "map_built": built,
     }
+    from ..runlog import LogSetup
+    from ..sim.robot import default_config
+
     with RunLog(
-        log, command="demo", argv=list(argv), config=config, seed=seed, unique=log_path is None
+        log,
+        command="demo",
+        argv=list(argv),
+        config=config,
+        seed=seed,
+        unique=log_path is None,
+        setup=LogSetup.for_sim(default_config(2), m.camera),
     ) as observer:
         outcome = follow_in_sim(
             m,

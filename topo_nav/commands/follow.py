@@ -104,7 +104,11 @@ def run(args: argparse.Namespace) -> int:
         "condition": list(args.condition),
         "condition_seed": args.condition_seed,
     }
-    with open_run_log(args, "follow", config, args.seed) as observer:
+    from ..runlog import LogSetup
+    from ..sim.robot import default_config
+
+    setup = LogSetup.for_sim(default_config(args.dim), m.camera)
+    with open_run_log(args, "follow", config, args.seed, setup) as observer:
         kwargs = dict(
             start=args.start,
             start_pose=start_pose,
@@ -151,7 +155,10 @@ def _run_robot(args: argparse.Namespace) -> dict:
         "start": args.start,
         "direction": args.direction,
     }
-    with open_run_log(args, "follow", config, args.seed) as observer:
+    from ..runlog import LogSetup
+
+    setup = LogSetup("holonomic" if args.holonomic else "unicycle")  # stamps: the robot's
+    with open_run_log(args, "follow", config, args.seed, setup) as observer:
         out = run_on_robot(args, observer)
     return _with_log(out, observer)
 

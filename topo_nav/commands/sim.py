@@ -128,7 +128,10 @@ def run(args: argparse.Namespace, observer: records.Observer = records.ignore) -
     plan = vision_plan(args) if vision else landmark_plan(args)
     config = {k: v for k, v in vars(args).items() if k != "func"}
     if observer is records.ignore:
-        log = open_run_log(args, "sim homing", config, args.seed)
+        from ..runlog import LogSetup
+
+        setup = LogSetup(args.kinematics, cycle_time=1.0)  # the trials' cycles are 1 s apart
+        log = open_run_log(args, "sim homing", config, args.seed, setup)
     else:
         log = contextlib.nullcontext(observer)
     with log as observer:

@@ -362,6 +362,7 @@ class RouteFollower:
                 matched_px=match.current_px,
                 bearings=match.current_bearings,
                 distance_to_goal=dist,
+                odometry=self.robot.odometry(),
             )
         )
 
@@ -539,7 +540,9 @@ class RouteFollower:
     def _start_leg(self, run: _Run, a: str | None, b: str) -> None:
         if a is not None:
             run.stats.setdefault("-".join(edge_key(a, b)), EdgeStats()).attempts += 1
-        self._event(run, "leg_start", f"{a} -> {b}", **{"from": a, "to": b})
+        self._event(
+            run, "leg_start", f"{a} -> {b}", **{"from": a, "to": b}, route=list(run.planned)
+        )
         run.leg = Leg(a, b, self._budget(a, b))
 
     def _end_leg(self, run: _Run, success: bool, reason: str) -> None:

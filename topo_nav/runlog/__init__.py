@@ -25,12 +25,14 @@ Topics and their types (standard messages open directly in ``rerun RUN.mcap``):
 """
 
 from ._cli import add_log_arguments, default_log_path, open_run_log
+from ._messages import LogSetup
 from ._reader import RunLogReader, check_mcap, read_run_log
 from ._writer import END_METADATA, RUN_METADATA, RunLog, partial_path
 
 __all__ = [
     "END_METADATA",
     "RUN_METADATA",
+    "LogSetup",
     "RunLog",
     "RunLogReader",
     "add_log_arguments",

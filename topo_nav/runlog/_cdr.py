@@ -4,7 +4,10 @@
 number), which made a cycle with 1,000 keypoints cost ~5 ms to log. This encoder
 writes each numeric array with one ``numpy.tobytes`` and produces the same bytes
 (tests compare it with ``mcap_ros2``'s encoder on every message type). It knows only
-what the log uses: primitives, strings, nested messages, dynamic and fixed arrays.
+what the log uses: primitives, strings, nested messages, dynamic and fixed arrays. An
+array of a message made of one numeric type (``geometry_msgs/Point``,
+``foxglove_msgs/Point2``, ``std_msgs/ColorRGBA``) may be given as a numpy array of shape
+``(n, fields)`` and is written in one go as well.
 """
 
 from __future__ import annotations
@@ -140,6 +143,21 @@ def _write(buf: bytearray, name: str, msg: Any) -> None:
         elif f.base == "string":
             for item in items:
                 _string(buf, item)
+        elif isinstance(items, np.ndarray) and (flat := _flat_struct(f.base)) is not None:
+            if len(items):  # rows of a struct of one primitive type, e.g. Point[] as (n, 3)
+                _align(buf, _SIZES[flat[0]])
+                buf += np.asarray(items).astype(_DTYPES[flat[0]], copy=False).tobytes()
         else:
             for item in items:
                 _write(buf, f.base, item)
+
+
+@cache
+def _flat_struct(name: str) -> tuple[str, int] | None:
+    """``(primitive, count)`` when message ``name`` is just scalars of one numeric type."""
+    fs = fields(name)
+    kinds = {f.base for f in fs}
+    if len(kinds) != 1 or any(f.array is not None for f in fs):
+        return None
+    (kind,) = kinds
+    return (kind, len(fs)) if kind in _SIZES else None

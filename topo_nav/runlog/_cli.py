@@ -132,6 +132,7 @@ def open_run_log(
     command: str,
     config: dict[str, Any],
     seed: int | None,
+    setup: Any = None,
 ) -> Iterator[Observer]:
     """Open the run log ``args`` asks for; yield the ``Observer`` to pass to the loop.
 
@@ -140,7 +141,9 @@ def open_run_log(
     unique default path under ``runs/``: ``--log`` is checked at once, the file is
     created at the first record and finished (renamed from ``*.partial.mcap`` into
     place) when the block exits, also on an exception, which is logged as an error
-    event first. A run that fails before its first record writes no log.
+    event first. A run that fails before its first record writes no log. ``setup``
+    (a :class:`~topo_nav.runlog.LogSetup`) tells the log the robot's kinematics, cycle
+    time and camera.
     """
     if getattr(args, "no_log", False):
         yield ignore
@@ -150,7 +153,9 @@ def open_run_log(
         path, unique = check_log_path(given), False
     else:
         path, unique = default_log_path(command), True
-    run = LazyRunLog(path, unique, command=command, argv=list(sys.argv), config=config, seed=seed)
+    run = LazyRunLog(
+        path, unique, command=command, argv=list(sys.argv), config=config, seed=seed, setup=setup
+    )
     try:
         yield run
     except BaseException as exc:

@@ -8,39 +8,99 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from ..core.rotations import quaternion_xyzw_from_rpy
 from ..records import CycleRecord, EventRecord, KeyframeRecord, MapRecord, Record, WorldRecord
+from . import _standard as std
 from ._image import encode_jpeg
 
 # Topics. The standard-message ones open directly in rerun, Foxglove and ros2 bag.
 TOPIC_IMAGE = "/camera/image/compressed"  #: sensor_msgs/msg/CompressedImage (jpeg)
+TOPIC_CAMERA_INFO = "/camera/camera_info"  #: sensor_msgs/msg/CameraInfo, one per image
 TOPIC_FEATURES = "/camera/features"  #: topo_nav_msgs/msg/ImageFeatures
+TOPIC_ANNOTATIONS = "/camera/annotations"  #: foxglove_msgs/msg/ImageAnnotations (keypoints)
 TOPIC_TF = "/tf"  #: tf2_msgs/msg/TFMessage, world -> base_link (ground truth)
+TOPIC_TF_STATIC = "/tf_static"  #: tf2_msgs/msg/TFMessage, base_link -> camera (once)
+TOPIC_CLOCK = "/clock"  #: rosgraph_msgs/msg/Clock, simulated runs only
 TOPIC_POSE = "/ground_truth/pose"  #: geometry_msgs/msg/PoseStamped
+TOPIC_PATH = "/ground_truth/path"  #: nav_msgs/msg/Path, the driven path so far
+TOPIC_PATH_POINTS = "/ground_truth/path/points"  #: sensor_msgs/msg/PointCloud2 of it
+TOPIC_ODOM = "/odom"  #: nav_msgs/msg/Odometry, the robot's own estimate (odom -> base_link)
 TOPIC_TARGET_POSE = "/target/pose"  #: geometry_msgs/msg/PoseStamped, home / target node
-TOPIC_CMD_VEL = "/cmd_vel"  #: geometry_msgs/msg/Twist, the commanded step per cycle time
+TOPIC_CMD_VEL = "/cmd_vel"  #: geometry_msgs/msg/Twist, m/s and rad/s
 TOPIC_ROSOUT = "/rosout"  #: rcl_interfaces/msg/Log, every event as text
 TOPIC_HOMING = "/homing/state"  #: topo_nav_msgs/msg/HomingState
 TOPIC_EVENTS = "/nav/events"  #: topo_nav_msgs/msg/NavEvent
 TOPIC_KEYFRAMES = "/map/keyframes"  #: topo_nav_msgs/msg/Keyframe
 TOPIC_MAP = "/map/graph"  #: topo_nav_msgs/msg/MapGraph
+TOPIC_MAP_MARKERS = "/map/markers"  #: visualization_msgs/msg/MarkerArray: nodes, edges
+TOPIC_MAP_POINTS = "/map/graph/points"  #: sensor_msgs/msg/PointCloud2: nodes, edges sampled
+TOPIC_PLAN = "/plan"  #: nav_msgs/msg/Path through the planned route's nodes
+TOPIC_ROUTE_MARKERS = "/route/markers"  #: visualization_msgs/msg/MarkerArray: route, start, goal
 TOPIC_LANDMARKS = "/world/landmarks"  #: topo_nav_msgs/msg/Landmarks
 TOPIC_WALLS = "/world/walls"  #: topo_nav_msgs/msg/Walls
+TOPIC_WORLD_MARKERS = "/world/markers"  #: visualization_msgs/msg/MarkerArray: walls, landmarks
+TOPIC_WORLD_POINTS = "/world/points"  #: sensor_msgs/msg/PointCloud2: walls sampled, landmarks
 
 WORLD_FRAME = "world"
+ODOM_FRAME = "odom"
 BODY_FRAME = "base_link"
 CAMERA_FRAME = "camera"
 NODE_NAME = "topo_nav"
+#: Stamps from this many seconds on are a robot's own (Unix) clock, not simulated time.
+ROBOT_CLOCK_S = 1e9
+#: Run time between two publications of the driven path (and one at the end).
+PATH_PERIOD_S = 1.0
 
 #: ``rcl_interfaces/msg/Log`` levels by ``EventRecord.level``.
 LOG_LEVELS = {"debug": 10, "info": 20, "warn": 30, "warning": 30, "error": 40, "fatal": 50}
 
 Message = tuple[str, str, dict[str, Any]]
+KINEMATICS = ("holonomic", "unicycle", "flyer")
+
+
+@dataclass(frozen=True)
+class LogSetup:
+    """What the log needs to know about the robot that the records do not say.
+
+    Attributes
+    ----------
+    kinematics : {"holonomic", "unicycle", "flyer"}
+        How a step becomes a ``/cmd_vel`` Twist (see :func:`._standard.twist`).
+    max_turn_rad : float
+        The most a unicycle or flyer turns in one cycle, radians.
+    cycle_time : float or None
+        Seconds per control cycle. None: the gap between cycle stamps (the first
+        cycle's Twist then waits for the second cycle).
+    camera : camera model or None
+        A ``topo_nav.vision.camera`` model, for ``CameraInfo`` and ``/tf_static``;
+        None logs an uncalibrated CameraInfo and an identity ``base_link -> camera``.
+    """
+
+    kinematics: str = "holonomic"
+    max_turn_rad: float = math.pi / 4
+    cycle_time: float | None = None
+    camera: Any = None
+
+    @classmethod
+    def for_sim(cls, robot_config: Any, camera: Any = None) -> LogSetup:
+        """The setup of a ``topo_nav.sim.robot.SimRobotConfig`` (one step per ``dt``)."""
+        kin = robot_config.kinematics
+        return cls(kin.kind, kin.max_turn_rad, float(robot_config.dt), camera)
+
+    def __post_init__(self) -> None:
+        if self.kinematics not in KINEMATICS:
+            raise ValueError(f"kinematics must be one of {KINEMATICS}, got {self.kinematics!r}")
+        if not (math.isfinite(self.max_turn_rad) and self.max_turn_rad > 0):
+            raise ValueError(f"max_turn_rad must be > 0, got {self.max_turn_rad!r}")
+        if self.cycle_time is not None and not (
+            math.isfinite(self.cycle_time) and self.cycle_time > 0
+        ):
+            raise ValueError(f"cycle_time must be > 0 s, got {self.cycle_time!r}")
 
 
 @dataclass
@@ -49,6 +109,12 @@ class RunClock:
 
     ``run_time`` never decreases: when a loop restarts its clock (a new trial), later
     stamps are shifted to continue after the last one.
+
+    One clock for stamps and log times: in a simulated run (stamps below
+    :data:`ROBOT_CLOCK_S`) a message's header stamp, its MCAP log time and ``/clock``
+    are all ``start_ns`` (the wall clock when the log was opened) plus the simulated
+    run time; on a robot (Unix stamps) they are the robot's own stamps and no
+    ``/clock`` is written.
     """
 
     offset: float = 0.0
@@ -57,8 +123,22 @@ class RunClock:
     trial: int = 0
     last_cycle_stamp: float | None = None
     last_target: tuple[float, ...] | None = None
+    setup: LogSetup = field(default_factory=LogSetup)
+    start_ns: int = 0
+    epoch_ns: int | None = None
+    static_sent: bool = False
+    node_at: dict[str, tuple[float, ...]] = field(default_factory=dict)
+    goal: str | None = None
+    start_node: str | None = None
+    route: list[str] = field(default_factory=list)
+    path: list[tuple[int, dict[str, Any]]] = field(default_factory=list)
+    path_sent_t: float | None = None
+    path_sent_n: int = 0
+    pending_twist: tuple[int, np.ndarray] | None = None
 
     def run_time(self, stamp: float) -> float:
+        if self.epoch_ns is None:
+            self.epoch_ns = 0 if float(stamp) >= ROBOT_CLOCK_S else self.start_ns
         t = float(stamp) + self.offset
         if t < self.last:
             self.offset += self.last - t
@@ -66,15 +146,24 @@ class RunClock:
         self.last = t
         return t
 
+    @property
+    def simulated(self) -> bool:
+        return self.epoch_ns != 0
 
-def stamp_msg(t: float) -> dict[str, int]:
-    """``builtin_interfaces/Time`` of ``t`` seconds."""
-    ns = max(0, round(t * 1e9))
+    def ns(self, t: float) -> int:
+        """Nanoseconds on the log's clock of run time ``t``."""
+        base = self.start_ns if self.epoch_ns is None else self.epoch_ns
+        return base + max(0, round(t * 1e9))
+
+
+def stamp_msg(ns: int) -> dict[str, int]:
+    """``builtin_interfaces/Time`` of ``ns`` nanoseconds."""
+    ns = max(0, int(ns))
     return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
 
 
-def header(t: float, frame_id: str) -> dict[str, Any]:
-    return {"stamp": stamp_msg(t), "frame_id": frame_id}
+def header(ns: int, frame_id: str) -> dict[str, Any]:
+    return {"stamp": stamp_msg(ns), "frame_id": frame_id}
 
 
 def quaternion_from_pose(pose: tuple[float, ...]) -> dict[str, float]:
@@ -95,9 +184,9 @@ def pose_msg(pose: tuple[float, ...]) -> dict[str, Any]:
     return {"position": _vec3(pose[:3]), "orientation": quaternion_from_pose(pose)}
 
 
-def _pose_messages(t: float, pose: tuple[float, ...]) -> list[Message]:
+def _pose_messages(ns: int, pose: tuple[float, ...]) -> list[Message]:
     tf = {
-        "header": header(t, WORLD_FRAME),
+        "header": header(ns, WORLD_FRAME),
         "child_frame_id": BODY_FRAME,
         "transform": {"translation": _vec3(pose[:3]), "rotation": quaternion_from_pose(pose)},
     }
@@ -106,7 +195,7 @@ def _pose_messages(t: float, pose: tuple[float, ...]) -> list[Message]:
         (
             TOPIC_POSE,
             "geometry_msgs/msg/PoseStamped",
-            {"header": header(t, WORLD_FRAME), "pose": pose_msg(pose)},
+            {"header": header(ns, WORLD_FRAME), "pose": pose_msg(pose)},
         ),
     ]
 
@@ -118,34 +207,67 @@ def _flat(a: Any, dtype: type = float) -> np.ndarray:
 
 
 def _image_messages(
-    t: float, image_bgr: np.ndarray | None, kps: Any, matched: Any
+    ns: int, clock: RunClock, image_bgr: np.ndarray | None, kps: Any, matched: Any
 ) -> list[Message]:
     out: list[Message] = []
+    head = header(ns, CAMERA_FRAME)
     if image_bgr is not None:
+        data = encode_jpeg(image_bgr)
         out.append(
             (
                 TOPIC_IMAGE,
                 "sensor_msgs/msg/CompressedImage",
-                {
-                    "header": header(t, CAMERA_FRAME),
-                    "format": "jpeg",
-                    "data": encode_jpeg(image_bgr),
-                },
+                {"header": head, "format": "jpeg", "data": data},
             )
         )
+        h, w = image_bgr.shape[:2]
+        info = std.camera_info(head, w, h, clock.setup.camera)
+        out.append((TOPIC_CAMERA_INFO, "sensor_msgs/msg/CameraInfo", info))
     if kps is not None or matched is not None:
         out.append(
             (
                 TOPIC_FEATURES,
                 "topo_nav_msgs/msg/ImageFeatures",
-                {
-                    "header": header(t, CAMERA_FRAME),
-                    "keypoints_px": _flat(kps),
-                    "matched_px": _flat(matched),
-                },
+                {"header": head, "keypoints_px": _flat(kps), "matched_px": _flat(matched)},
             )
         )
+        notes = std.image_annotations(head["stamp"], kps, matched)
+        out.append((TOPIC_ANNOTATIONS, "foxglove_msgs/msg/ImageAnnotations", notes))
     return out
+
+
+def _static(ns: int, clock: RunClock) -> list[Message]:
+    """``/tf_static`` ``base_link -> camera``, once: the camera at the body's origin
+    (the simulated pose is the camera's), turned by the model's ``body_from_camera``."""
+    if clock.static_sent:
+        return []
+    clock.static_sent = True
+    q = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
+    R = getattr(clock.setup.camera, "body_from_camera", None)
+    if R is not None:
+        q = dict(
+            zip("xyzw", (float(v) for v in quaternion_xyzw_from_matrix(np.asarray(R))), strict=True)
+        )
+    tf = {
+        "header": header(ns, BODY_FRAME),
+        "child_frame_id": CAMERA_FRAME,
+        "transform": {"translation": _vec3([]), "rotation": q},
+    }
+    return [(TOPIC_TF_STATIC, "tf2_msgs/msg/TFMessage", {"transforms": [tf]})]
+
+
+def quaternion_xyzw_from_matrix(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion ``(x, y, z, w)`` of a rotation matrix ``(3, 3)``."""
+    m = np.asarray(R, dtype=float)
+    w = math.sqrt(max(0.0, 1.0 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
+    x = math.sqrt(max(0.0, 1.0 + m[0, 0] - m[1, 1] - m[2, 2])) / 2
+    y = math.sqrt(max(0.0, 1.0 - m[0, 0] + m[1, 1] - m[2, 2])) / 2
+    z = math.sqrt(max(0.0, 1.0 - m[0, 0] - m[1, 1] + m[2, 2])) / 2
+    x = math.copysign(x, m[2, 1] - m[1, 2])
+    y = math.copysign(y, m[0, 2] - m[2, 0])
+    z = math.copysign(z, m[1, 0] - m[0, 1])
+    q = np.array([x, y, z, w])
+    return q / np.linalg.norm(q)
 
 
 def json_default(value: Any) -> Any:
@@ -168,11 +290,69 @@ def json_default(value: Any) -> Any:
     return str(value)
 
 
+def _twists(rec: CycleRecord, clock: RunClock, ns: int) -> list[Message]:
+    """``/cmd_vel`` of this cycle: its step over the cycle time.
+
+    Without a configured cycle time the first cycle's Twist waits for the second
+    cycle's stamp (it is written then, stamped with its own log time).
+    """
+    setup = clock.setup
+    dt = setup.cycle_time
+    if dt is None and clock.last_cycle_stamp is not None and rec.stamp > clock.last_cycle_stamp:
+        dt = rec.stamp - clock.last_cycle_stamp
+    clock.last_cycle_stamp = rec.stamp
+    step = np.asarray(rec.step, dtype=float)
+    if dt is None:
+        clock.pending_twist = (ns, step)
+        return []
+    out: list[Message] = []
+    if clock.pending_twist is not None:
+        at, held = clock.pending_twist
+        out.append((f"{TOPIC_CMD_VEL}@{at}", "geometry_msgs/msg/Twist", _twist(held, dt, setup)))
+        clock.pending_twist = None
+    out.append((TOPIC_CMD_VEL, "geometry_msgs/msg/Twist", _twist(step, dt, setup)))
+    return out
+
+
+def _twist(step: np.ndarray, dt: float, setup: LogSetup) -> dict[str, Any]:
+    return std.twist(step, dt, setup.kinematics, setup.max_turn_rad)
+
+
+def _odometry(ns: int, odom: tuple[float, ...], twist: dict[str, Any] | None) -> Message:
+    msg = {
+        "header": header(ns, ODOM_FRAME),
+        "child_frame_id": BODY_FRAME,
+        "pose": {"pose": pose_msg(odom), "covariance": np.zeros(36)},
+        "twist": {"twist": twist or {}, "covariance": np.zeros(36)},
+    }
+    return (TOPIC_ODOM, "nav_msgs/msg/Odometry", msg)
+
+
+def _path_messages(clock: RunClock, ns: int, force: bool = False) -> list[Message]:
+    """The driven path so far (``nav_msgs/Path`` and a PointCloud2 of it), every
+    :data:`PATH_PERIOD_S` of run time and, with ``force``, whenever it grew."""
+    n = len(clock.path)
+    if n == 0 or n == clock.path_sent_n:
+        return []
+    due = clock.path_sent_t is None or clock.last - clock.path_sent_t >= PATH_PERIOD_S
+    if not (due or force):
+        return []
+    clock.path_sent_t, clock.path_sent_n = clock.last, n
+    head = header(ns, WORLD_FRAME)
+    path = {"header": head, "poses": std.poses_array(lambda k: header(k, WORLD_FRAME), clock.path)}
+    pts = np.array([[p["position"][c] for c in "xyz"] for _, p in clock.path])
+    return [
+        (TOPIC_PATH, "nav_msgs/msg/Path", path),
+        (TOPIC_PATH_POINTS, "sensor_msgs/msg/PointCloud2", std.point_cloud(head, pts)),
+    ]
+
+
 def _cycle(rec: CycleRecord, clock: RunClock, t: float) -> list[Message]:
+    ns = clock.ns(t)
     dim = int(np.asarray(rec.homing_vector).size) or 2
     bearings = np.asarray(rec.bearings, dtype=float) if rec.bearings is not None else None
     state = {
-        "header": header(t, BODY_FRAME),
+        "header": header(ns, BODY_FRAME),
         "sequence": clock.sequence,
         "trial": clock.trial,
         "cycle": int(rec.cycle),
@@ -189,41 +369,48 @@ def _cycle(rec: CycleRecord, clock: RunClock, t: float) -> list[Message]:
         "landmark_ids": _flat(rec.landmark_ids, int),
     }
     clock.sequence += 1
-    dt = 1.0
-    if clock.last_cycle_stamp is not None and rec.stamp > clock.last_cycle_stamp:
-        dt = rec.stamp - clock.last_cycle_stamp
-    clock.last_cycle_stamp = rec.stamp
     out: list[Message] = [(TOPIC_HOMING, "topo_nav_msgs/msg/HomingState", state)]
-    out.append(
-        (
-            TOPIC_CMD_VEL,
-            "geometry_msgs/msg/Twist",
-            {"linear": _vec3(np.asarray(rec.step, dtype=float) / dt), "angular": _vec3([])},
-        )
-    )
+    twists = _twists(rec, clock, ns)
+    out += twists
+    odometry = getattr(rec, "odometry", None)
+    if odometry is not None:
+        out.append(_odometry(ns, odometry, twists[-1][2] if twists else None))
     if rec.pose is not None:
-        out += _pose_messages(t, rec.pose)
+        out += _pose_messages(ns, rec.pose)
+        clock.path.append((ns, pose_msg(rec.pose)))
+        out += _path_messages(clock, ns)
     if rec.home_pose is not None and tuple(rec.home_pose) != clock.last_target:
         clock.last_target = tuple(rec.home_pose)
         out.append(
             (
                 TOPIC_TARGET_POSE,
                 "geometry_msgs/msg/PoseStamped",
-                {"header": header(t, WORLD_FRAME), "pose": pose_msg(rec.home_pose)},
+                {"header": header(ns, WORLD_FRAME), "pose": pose_msg(rec.home_pose)},
             )
         )
-    out += _image_messages(t, rec.image_bgr, rec.keypoints_px, rec.matched_px)
+    out += _image_messages(ns, clock, rec.image_bgr, rec.keypoints_px, rec.matched_px)
     return out
 
 
 def _event(rec: EventRecord, clock: RunClock, t: float) -> list[Message]:
+    ns = clock.ns(t)
+    out: list[Message] = []
     if rec.kind == "trial_start":
+        out += _path_messages(clock, ns, force=True)
         clock.trial = int(rec.data.get("trial", clock.trial + (clock.sequence > 0)))
         clock.last_cycle_stamp = None
         clock.last_target = None
+        clock.pending_twist = None
+        clock.path, clock.path_sent_t, clock.path_sent_n = [], None, 0
+    if rec.kind == "run_start":
+        clock.goal = None if rec.data.get("goal") is None else str(rec.data["goal"])
+        clock.start_node = None if rec.data.get("start") is None else str(rec.data["start"])
+    route = rec.data.get("route")
+    if isinstance(route, list) and [str(n) for n in route] != clock.route:
+        out += _route(clock, ns, [str(n) for n in route])
     data = json.dumps(rec.data, default=json_default, sort_keys=True)
     log = {
-        "stamp": stamp_msg(t),
+        "stamp": stamp_msg(ns),
         "level": LOG_LEVELS.get(rec.level, 20),
         "name": NODE_NAME,
         "msg": f"[{rec.kind}] {rec.text}",
@@ -232,21 +419,43 @@ def _event(rec: EventRecord, clock: RunClock, t: float) -> list[Message]:
         "line": 0,
     }
     nav = {
-        "header": header(t, WORLD_FRAME),
+        "header": header(ns, WORLD_FRAME),
         "kind": rec.kind,
         "level": rec.level,
         "text": rec.text,
         "data_json": data,
     }
     return [
+        *out,
         (TOPIC_ROSOUT, "rcl_interfaces/msg/Log", log),
         (TOPIC_EVENTS, "topo_nav_msgs/msg/NavEvent", nav),
     ]
 
 
+def _route(clock: RunClock, ns: int, route: list[str]) -> list[Message]:
+    """The planned route, on the first plan and on every replan: ``/plan`` (a Path
+    through the nodes' taught poses) and ``/route/markers`` with start and goal."""
+    first = not clock.route
+    clock.route = route
+    if first and clock.start_node is None and route:
+        clock.start_node = route[0]
+    at = clock.node_at
+    poses = [(ns, pose_msg(at[n])) for n in route if n in at]
+    head = header(ns, WORLD_FRAME)
+    plan = {"header": head, "poses": std.poses_array(lambda k: header(k, WORLD_FRAME), poses)}
+    start = at.get(clock.start_node) if clock.start_node is not None else None
+    goal = at.get(clock.goal) if clock.goal is not None else None
+    markers = std.route_markers(head, [at[n] for n in route if n in at], start, goal)
+    return [
+        (TOPIC_PLAN, "nav_msgs/msg/Path", plan),
+        (TOPIC_ROUTE_MARKERS, "visualization_msgs/msg/MarkerArray", {"markers": markers}),
+    ]
+
+
 def _keyframe(rec: KeyframeRecord, clock: RunClock, t: float) -> list[Message]:
+    ns = clock.ns(t)
     msg = {
-        "header": header(t, BODY_FRAME),
+        "header": header(ns, BODY_FRAME),
         "frame": int(rec.frame),
         "is_keyframe": bool(rec.is_keyframe),
         "node": rec.node or "",
@@ -259,15 +468,15 @@ def _keyframe(rec: KeyframeRecord, clock: RunClock, t: float) -> list[Message]:
     }
     out: list[Message] = [(TOPIC_KEYFRAMES, "topo_nav_msgs/msg/Keyframe", msg)]
     if rec.pose is not None:
-        out += _pose_messages(t, rec.pose)
-    out += _image_messages(t, rec.image_bgr, rec.keypoints_px, None)
+        out += _pose_messages(ns, rec.pose)
+    out += _image_messages(ns, clock, rec.image_bgr, rec.keypoints_px, None)
     return out
 
 
-def _map(rec: MapRecord, t: float) -> list[Message]:
+def _map(rec: MapRecord, clock: RunClock, ns: int) -> list[Message]:
     posed = [n for n in rec.node_ids if n in rec.node_poses]
     msg = {
-        "header": header(t, WORLD_FRAME),
+        "header": header(ns, WORLD_FRAME),
         "node_ids": list(rec.node_ids),
         "posed_nodes": posed,
         "node_poses": [float(v) for n in posed for v in rec.node_poses[n][:4]],
@@ -276,47 +485,98 @@ def _map(rec: MapRecord, t: float) -> list[Message]:
         "loop_closure_from": [str(a) for a, _ in rec.loop_closures],
         "loop_closure_to": [str(b) for _, b in rec.loop_closures],
     }
-    return [(TOPIC_MAP, "topo_nav_msgs/msg/MapGraph", msg)]
+    where = {str(n): tuple(float(v) for v in rec.node_poses[n]) for n in posed}
+    clock.node_at = where
+    head = header(ns, WORLD_FRAME)
+    edges = [(str(a), str(b)) for a, b in rec.edges]
+    loops = [(str(a), str(b)) for a, b in rec.loop_closures]
+    markers = std.map_markers(head, where, edges, loops)
+    nodes = np.array([[p[0], p[1], p[2]] for p in where.values()]).reshape(-1, 3)
+    cloud = np.concatenate([nodes, std.sample_segments(std.segments(where, edges + loops))])
+    return [
+        (TOPIC_MAP, "topo_nav_msgs/msg/MapGraph", msg),
+        (TOPIC_MAP_MARKERS, "visualization_msgs/msg/MarkerArray", {"markers": markers}),
+        (TOPIC_MAP_POINTS, "sensor_msgs/msg/PointCloud2", std.point_cloud(head, cloud)),
+    ]
 
 
-def _world(rec: WorldRecord, t: float) -> list[Message]:
+def _world(rec: WorldRecord, ns: int) -> list[Message]:
     out: list[Message] = []
+    head = header(ns, WORLD_FRAME)
+    pts = None
+    walls = None
     if rec.landmarks is not None:
         pts = np.asarray(rec.landmarks, dtype=float)
         msg = {
-            "header": header(t, WORLD_FRAME),
+            "header": head,
             "world": rec.name,
             "dim": int(rec.dim),
             "points": [_vec3(p) for p in pts],
         }
         out.append((TOPIC_LANDMARKS, "topo_nav_msgs/msg/Landmarks", msg))
     if rec.walls_xy is not None:
-        walls = np.asarray(rec.walls_xy, dtype=float).reshape(-1, 2, 2)
+        w = np.asarray(rec.walls_xy, dtype=float).reshape(-1, 2, 2)
+        starts = np.column_stack([w[:, 0], np.zeros(len(w))])
+        ends = np.column_stack([w[:, 1], np.zeros(len(w))])
+        walls = (starts, ends, float(rec.wall_height))
         msg = {
-            "header": header(t, WORLD_FRAME),
+            "header": head,
             "world": rec.name,
             "dim": int(rec.dim),
             "height": float(rec.wall_height),
-            "starts": [_vec3(w[0]) for w in walls],
-            "ends": [_vec3(w[1]) for w in walls],
+            "starts": [_vec3(p) for p in starts],
+            "ends": [_vec3(p) for p in ends],
         }
         out.append((TOPIC_WALLS, "topo_nav_msgs/msg/Walls", msg))
+    if not out:
+        return out
+    markers = std.world_markers(head, walls, pts)
+    out.append((TOPIC_WORLD_MARKERS, "visualization_msgs/msg/MarkerArray", {"markers": markers}))
+    cloud = [m_["points"] for m_ in markers if m_["ns"] == "landmarks"]
+    if walls is not None:  # the walls' foot and top edges, sampled
+        up = np.array([0.0, 0.0, walls[2]])
+        ends = np.stack([walls[0], walls[1]], axis=1)
+        cloud += [std.sample_segments(ends), std.sample_segments(ends + up)]
+    out.append(
+        (
+            TOPIC_WORLD_POINTS,
+            "sensor_msgs/msg/PointCloud2",
+            std.point_cloud(head, np.concatenate(cloud)),
+        )
+    )
     return out
 
 
-def messages_from_record(record: Record, clock: RunClock) -> tuple[float, list[Message]]:
-    """The run time of ``record`` and the messages that carry it."""
-    if isinstance(record, CycleRecord):
+def messages_from_record(record: Record, clock: RunClock) -> tuple[int, list[Message]]:
+    """The log time (ns) of ``record`` and the messages that carry it.
+
+    A topic ``TOPIC@NS`` marks a message that belongs to the earlier log time ``NS``
+    (a held first Twist): the writer writes it on ``TOPIC`` at that time.
+    """
+    if isinstance(record, CycleRecord | EventRecord | KeyframeRecord):
         t = clock.run_time(record.stamp)
-        return t, _cycle(record, clock, t)
-    if isinstance(record, EventRecord):
-        t = clock.run_time(record.stamp)
-        return t, _event(record, clock, t)
-    if isinstance(record, KeyframeRecord):
-        t = clock.run_time(record.stamp)
-        return t, _keyframe(record, clock, t)
+        ns = clock.ns(t)
+        out: list[Message] = []
+        if not isinstance(record, EventRecord):  # a cycle or a frame: the robot moves
+            out += _static(ns, clock)
+            if clock.simulated:
+                out.append((TOPIC_CLOCK, "rosgraph_msgs/msg/Clock", {"clock": stamp_msg(ns)}))
+        if isinstance(record, CycleRecord):
+            out += _cycle(record, clock, t)
+        elif isinstance(record, EventRecord):
+            out += _event(record, clock, t)
+        else:
+            out += _keyframe(record, clock, t)
+        return ns, out
+    ns = clock.ns(clock.last)
     if isinstance(record, MapRecord):
-        return clock.last, _map(record, clock.last)
+        return ns, _map(record, clock, ns)
     if isinstance(record, WorldRecord):
-        return clock.last, _world(record, clock.last)
+        return ns, _world(record, ns)
     raise TypeError(f"not a run record: {type(record).__name__}")
+
+
+def finish_messages(clock: RunClock) -> tuple[int, list[Message]]:
+    """What the log writes when it closes: the whole driven path, if it grew since."""
+    ns = clock.ns(clock.last)
+    return ns, _path_messages(clock, ns, force=True)

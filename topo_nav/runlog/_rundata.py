@@ -120,6 +120,7 @@ def load_run(path: str | os.PathLike[str]) -> RunData:
     cycle = 0
     frame: int | None = None
     t0_ns: int | None = None
+    base: float | None = None
     traj: list[list[float]] = []
     for topic, log_time, msg in reader:
         if t0_ns is None:
@@ -132,12 +133,17 @@ def load_run(path: str | os.PathLike[str]) -> RunData:
         elif topic == m.TOPIC_KEYFRAMES:
             run.frames += 1
             frame = int(msg.frame)
+        stamp = None
         if hasattr(msg, "header"):
-            t = stamp_s(msg.header.stamp)
+            stamp = msg.header.stamp
         elif hasattr(msg, "stamp"):
-            t = stamp_s(msg.stamp)
+            stamp = msg.stamp
         elif getattr(msg, "transforms", None):
-            t = stamp_s(msg.transforms[0].header.stamp)
+            stamp = msg.transforms[0].header.stamp
+        if stamp is not None:  # run time: seconds since the first stamp of the log
+            s = stamp_s(stamp)
+            base = s if base is None else base
+            t = s - base
         else:  # Twist: no stamp, it belongs to the cycle just written
             t = run.items[-1].time_s if run.items else (log_time - t0_ns) / 1e9
         run.t_end = max(run.t_end, t)

@@ -55,7 +55,9 @@ def synthetic_records(
     for trial in range(trials):
         t0 = float(trial * cycles)
         yield EventRecord(t0, "trial_start", f"trial {trial}", data={"trial": trial})
-        yield EventRecord(t0, "leg_start", "leg 0 -> 2", data={"from": "0", "to": "2"})
+        yield EventRecord(
+            t0, "leg_start", "leg 0 -> 2", data={"from": "0", "to": "2", "route": ["0", "1", "2"]}
+        )
         for k in range(cycles):
             frac = k / max(cycles - 1, 1)
             xy = start + frac * (goal - start)
@@ -78,6 +80,7 @@ def synthetic_records(
                 bearings=rng.normal(size=(3, 2)),
                 landmark_ids=np.array([1, 5, 9], dtype=np.int64),
                 distance_to_goal=float(np.linalg.norm(goal - xy)),
+                odometry=(float(xy[0]) + 0.01 * k, float(xy[1]), 0.0, 0.3 * frac),
             )
         yield EventRecord(t0 + cycles * 0.1, "arrival", "reached node 2", data={"node": "2"})
         yield EventRecord(t0 + cycles * 0.1, "trial_end", f"trial {trial}", data={"trial": trial})

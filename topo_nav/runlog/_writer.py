@@ -35,7 +35,14 @@ from typing import Any
 from ..mapping._mapdir import fsync_dir
 from ..records import EventRecord, Record
 from ._cdr import encode
-from ._messages import RunClock, json_default, messages_from_record
+from ._messages import (
+    LogSetup,
+    Message,
+    RunClock,
+    finish_messages,
+    json_default,
+    messages_from_record,
+)
 from ._schemas import schema_text
 
 #: Name of the MCAP metadata record that describes the run.
@@ -137,6 +144,10 @@ class RunLog:
         file) is taken by another run, the log goes to ``<stem>-2.mcap``, ``-3`` ...,
         and it never replaces an existing file (:attr:`path` says where it went).
         Without it, the finished log replaces a file at ``path``.
+    setup : LogSetup or None
+        The robot's kinematics, cycle time and camera (for ``/cmd_vel``,
+        ``CameraInfo`` and ``/tf_static``); defaults: holonomic, the stamps' gaps, an
+        uncalibrated camera.
 
     Examples
     --------
@@ -155,6 +166,7 @@ class RunLog:
         flush_interval: float = 0.5,
         chunk_size: int = 4 * 1024 * 1024,
         unique: bool = False,
+        setup: LogSetup | None = None,
     ) -> None:
         from mcap.writer import CompressionType
         from mcap_ros2.writer import Writer
@@ -171,8 +183,8 @@ class RunLog:
         self._finalize_chunk = getattr(self._mcap, "_Writer__finalize_chunk", None)
         self._schemas: dict[str, Any] = {}
         self._channels: dict[str, int] = {}
-        self._clock = RunClock()
         self._t0_ns = time.time_ns()
+        self._clock = RunClock(setup=setup or LogSetup(), start_ns=self._t0_ns)
         self._lock = threading.Lock()
         self._dirty = False
         self._closed = False
@@ -238,29 +250,32 @@ class RunLog:
         with signals_held(), self._lock:
             if self._closed:
                 raise ValueError(f"run log {self.path} is closed")
-            t, messages = messages_from_record(record, self._clock)
-            log_time = self._t0_ns + round(t * 1e9)
-            for topic, datatype, msg in messages:
-                channel = self._channels.get(topic)
-                if channel is None:
-                    schema = self._schemas.get(datatype)
-                    if schema is None:
-                        schema = self._writer.register_msgdef(datatype, schema_text(datatype))
-                        self._schemas[datatype] = schema
-                    channel = self._mcap.register_channel(
-                        topic=topic, message_encoding="cdr", schema_id=schema.id
-                    )
-                    self._channels[topic] = channel
-                self._mcap.add_message(
-                    channel_id=channel,
-                    log_time=log_time,
-                    data=encode(datatype, msg),
-                    publish_time=log_time,
-                )
-            self.messages += len(messages)
+            log_time, messages = messages_from_record(record, self._clock)
+            self._write_locked(log_time, messages)
             self._dirty = True
             if time.monotonic() - self._last_flush >= self._flush_interval:
                 self._flush_locked()
+
+    def _write_locked(self, log_time: int, messages: list[Message]) -> None:
+        for topic, datatype, msg in messages:
+            at = log_time
+            if "@" in topic:  # a message that belongs to an earlier log time
+                topic, _, earlier = topic.partition("@")
+                at = int(earlier)
+            channel = self._channels.get(topic)
+            if channel is None:
+                schema = self._schemas.get(datatype)
+                if schema is None:
+                    schema = self._writer.register_msgdef(datatype, schema_text(datatype))
+                    self._schemas[datatype] = schema
+                channel = self._mcap.register_channel(
+                    topic=topic, message_encoding="cdr", schema_id=schema.id
+                )
+                self._channels[topic] = channel
+            self._mcap.add_message(
+                channel_id=channel, log_time=at, data=encode(datatype, msg), publish_time=at
+            )
+        self.messages += len(messages)
 
     # -- flushing -----------------------------------------------------------------
     def flush(self) -> None:
@@ -300,6 +315,7 @@ class RunLog:
         self._stop.set()
         self._thread.join()
         with signals_held(), self._lock:
+            self._write_locked(*finish_messages(self._clock))
             self._closed = True
             self._writer.add_metadata(
                 END_METADATA,
