@@ -223,3 +223,66 @@ def test_a_stopped_serve_takes_its_viewer_and_temp_dir_along(sig, tmp_path: Path
     assert not Path(f"/proc/{viewers[0]}").exists()  # the viewer died with us
     if sig == signal.SIGTERM:
         assert list(tmp.iterdir()) == []
+
+
+def _rrd_rows(rrd: Path) -> dict[str, dict[str, list]]:
+    """Entity -> component -> rows, read with rerun's own .rrd reader."""
+    chunks = pytest.importorskip("rerun.chunk", reason="rerun.chunk needs a newer rerun-sdk")
+    out: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
+    for chunk in chunks.RrdReader(rrd).stream():
+        batch = chunk.to_record_batch()
+        for name in batch.schema.names:
+            if ":" in name:
+                out[chunk.entity_path][name] += batch.column(name).to_pylist()
+    return out
+
+
+def test_replay_marks_start_and_goal_and_tells_the_path_from_the_edges(
+    tmp_path: Path, capsys
+) -> None:
+    import json
+
+    from topo_nav.records import EventRecord
+
+    records = list(synthetic_records(12, np.random.default_rng(0)))
+    records.insert(2, EventRecord(0.0, "run_start", "goal 2", data={"goal": "2", "start": "0"}))
+    log = tmp_path / "run.mcap"
+    with RunLog(log, command="follow", argv=["topo-nav"], config={}, seed=3) as w:
+        for r in records:
+            w(r)
+    out = tmp_path / "replay.rrd"
+    assert main(["replay", str(log), "--save", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["output"] == str(out) and summary["cycles"] == 12
+    assert summary["topics"]["/homing/state"] == 12 and summary["topics"]["/clock"] == 13
+    assert summary["messages"] == sum(summary["topics"].values()) and summary["complete"]
+    assert summary["duration_s"] == pytest.approx(1.4)  # cycles to 1.1 s, the last event at 1.4
+    rows = _rrd_rows(out)
+    assert rows["/world/start"]["Points3D:positions"] == [[[1.0, 1.0, 0.0]]]  # the first pose
+    assert rows["/world/goal"]["Points3D:positions"] == [[[3.0, 2.0, 0.0]]]  # node 2
+    assert rows["/world/start"]["Points3D:labels"] == [["start"]]
+    path_radius = rows["/world/trajectory"]["LineStrips3D:radii"][0][0]
+    edge_radius = rows["/world/map/loop_closures"]["LineStrips3D:radii"][0][0]
+    assert path_radius >= 2.5 * edge_radius
+    assert (
+        rows["/world/trajectory"]["LineStrips3D:colors"]
+        != rows["/world/map/loop_closures"]["LineStrips3D:colors"]
+    )
+    names = {e: rows[e]["SeriesLines:names"][0][0] for e in rows if e.startswith("/plots/")}
+    assert names["/plots/distance_to_goal"] == "distance to goal (m, ground truth)"
+    assert names["/plots/rms_error_deg"] == "RMS error (deg)"
+
+
+def test_world_render_json_names_the_output_size_camera_and_pose(tmp_path: Path, capsys) -> None:
+    import json
+
+    import cv2
+
+    out = tmp_path / "view.png"
+    argv = ["world", "render", "room", "--at", "2,2,1.2,0.5", "--image-size", "64x32"]
+    assert main([*argv, "--out", str(out), "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert got["output"] == str(out) and got["size_px"] == [64, 32]
+    assert got["camera"] == "equirect" and got["world"] == "room"
+    assert got["pose"] == {"x_m": 2.0, "y_m": 2.0, "z_m": 1.2, "yaw_rad": 0.5}
+    assert cv2.imread(str(out)).shape == (32, 64, 3)

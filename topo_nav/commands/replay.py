@@ -18,6 +18,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -34,6 +35,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--seek",
         metavar="WHERE",
         help="open at a cycle (120), a run time (12.5s) or an event (lost, arrival#2)",
+    )
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object: topics and message counts, duration, output file",
     )
     p.add_argument("--port", type=port, default=0, help="gRPC port for --serve (default: free)")
     p.add_argument(
@@ -65,6 +71,8 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--save wants a .rrd path, got {args.save}")
         run_data = save_rrd(args.log, args.save, seek=args.seek)
         _warn(run_data)
+        if args.json:
+            _print_json(args, run_data, output=str(args.save))
         return 0
     remove_stale_replay_dirs()
     with tempfile.TemporaryDirectory(prefix=TMP_PREFIX) as tmp:
@@ -80,8 +88,12 @@ def run(args: argparse.Namespace) -> int:
             cmd += ["--port", str(grpc), "--web-viewer-port", str(web)]
             url = f"http://127.0.0.1:{web}/?url=rerun%2Bhttp://127.0.0.1:{grpc}/proxy"
             print(f"topo-nav: serving {args.log} on {url} (Ctrl-C to stop)", file=sys.stderr)
+            if args.json:
+                _print_json(args, run_data, output=None, url=url)
         else:
             cmd = [rerun, str(rrd), "--bind", "127.0.0.1", "--port", str(free_port())]
+            if args.json:
+                _print_json(args, run_data, output=None)
         proc = subprocess.Popen(cmd, preexec_fn=_die_with_parent)
         try:
             if args.seek and not args.serve:
@@ -96,6 +108,24 @@ def run(args: argparse.Namespace) -> int:
 
 
 TMP_PREFIX = "topo-nav-replay-"
+
+
+def _print_json(args: argparse.Namespace, run_data: Any, output: str | None, **extra: Any) -> None:
+    """``replay --json``: the log, what it holds, and where the recording went."""
+    from ..runlog._rundata import log_contents
+    from ._json import dumps_json
+
+    out = {
+        "log": str(args.log),
+        **log_contents(args.log),
+        "cycles": run_data.cycles,
+        "frames": run_data.frames,
+        "events": len(run_data.events),
+        "truncated": bool(run_data.truncated),
+        "output": output,
+        **extra,
+    }
+    print(dumps_json(out), flush=True)
 
 
 def _stop(proc: subprocess.Popen) -> None:

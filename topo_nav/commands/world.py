@@ -32,6 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ren.add_argument("--close-door", action="append", default=[], metavar="NAME")
     ren.add_argument("--seed", type=int, default=0, help="texture seed")
     ren.add_argument("--out", required=True, metavar="FILE.png")
+    ren.add_argument("--json", action="store_true", help="print one JSON object")
     ren.set_defaults(func=run)
 
 
@@ -106,5 +107,17 @@ def run_render(args: argparse.Namespace) -> int:
     img = render(world, pose, cam)
     if not cv2.imwrite(args.out, img):
         raise InputError(f"could not write {args.out}")
-    print(args.out)
+    if not args.json:
+        print(args.out)
+        return 0
+    out = {
+        "output": str(args.out),
+        "world": world.name,
+        "size_px": [w, h],
+        "camera": args.camera,
+        "pose": {"x_m": pose[0], "y_m": pose[1], "z_m": pose[2], "yaw_rad": pose[3]},
+        "closed_doors": list(args.close_door),
+        "seed": args.seed,
+    }
+    print(dumps_json(out))
     return 0

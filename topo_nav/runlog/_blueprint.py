@@ -33,6 +33,7 @@ def blueprint(run: RunData, seek: tuple[str, float | int] | None = None) -> Any:
             eye_up=[0.0, 0.0, 1.0],
         )
     title = f"World: {run.world_name}" if run.world_name else "World"
+    title += " (m) · driven path: thick blue · map edges: thin lilac"
     world = rrb.Spatial3DView(name=title, origin="world", eye_controls=eye, line_grid=False)
     side: list[Any] = []
     if run.has_images:
@@ -44,7 +45,7 @@ def blueprint(run: RunData, seek: tuple[str, float | int] | None = None) -> Any:
     if run.has_homing or run.has_keyframes:
         plots.append(
             rrb.TimeSeriesView(
-                name="RMS angle error (deg)",
+                name="RMS error (deg)",
                 origin="plots/rms_error_deg",
                 plot_legend=rrb.PlotLegend(visible=False),
             )
@@ -52,7 +53,7 @@ def blueprint(run: RunData, seek: tuple[str, float | int] | None = None) -> Any:
     if run.has_images or run.has_keyframes:
         plots.append(
             rrb.TimeSeriesView(
-                name="Matches, inliers",
+                name="Matches, inliers (count)",
                 contents=["plots/matches", "plots/inliers"],
                 plot_legend=rrb.PlotLegend(corner="LeftTop"),
             )
@@ -60,7 +61,7 @@ def blueprint(run: RunData, seek: tuple[str, float | int] | None = None) -> Any:
     if run.has_homing:
         plots.append(
             rrb.TimeSeriesView(
-                name="Distance to goal",
+                name="Distance to goal (m, ground truth)",
                 origin="plots/distance_to_goal",
                 plot_legend=rrb.PlotLegend(visible=False),
             )

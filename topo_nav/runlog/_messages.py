@@ -126,6 +126,7 @@ class RunClock:
     setup: LogSetup = field(default_factory=LogSetup)
     start_ns: int = 0
     epoch_ns: int | None = None
+    simulated: bool = True
     static_sent: bool = False
     node_at: dict[str, tuple[float, ...]] = field(default_factory=dict)
     goal: str | None = None
@@ -138,17 +139,14 @@ class RunClock:
 
     def run_time(self, stamp: float) -> float:
         if self.epoch_ns is None:
-            self.epoch_ns = 0 if float(stamp) >= ROBOT_CLOCK_S else self.start_ns
+            self.simulated = float(stamp) < ROBOT_CLOCK_S
+            self.epoch_ns = self.start_ns if self.simulated else 0
         t = float(stamp) + self.offset
         if t < self.last:
             self.offset += self.last - t
             t = self.last
         self.last = t
         return t
-
-    @property
-    def simulated(self) -> bool:
-        return self.epoch_ns != 0
 
     def ns(self, t: float) -> int:
         """Nanoseconds on the log's clock of run time ``t``."""

@@ -234,3 +234,40 @@ def _is_number(s: str) -> bool:
     except ValueError:
         return False
     return True
+
+
+def log_contents(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """What a run log holds: ``topics`` (topic -> message count), ``messages`` and
+    ``duration_s`` (first to last log time), from the MCAP summary of a complete file
+    or, for a truncated one, by reading its records (``complete`` says which)."""
+    from mcap.reader import make_reader
+
+    counts: dict[str, int] = {}
+    first = last = None
+    complete = False
+    try:
+        with open(path, "rb") as f:
+            summary = make_reader(f).get_summary()
+        if summary is not None and summary.statistics is not None:
+            stats = summary.statistics
+            names = {cid: ch.topic for cid, ch in summary.channels.items()}
+            for cid, n in stats.channel_message_counts.items():
+                counts[names[cid]] = counts.get(names[cid], 0) + int(n)
+            if stats.message_count:
+                first, last = stats.message_start_time, stats.message_end_time
+            complete = True
+    except Exception:  # a torn file: no summary; read what is there
+        complete = False
+    if not complete:
+        counts = {}
+        for topic, log_time, _ in read_run_log(path):
+            counts[topic] = counts.get(topic, 0) + 1
+            first = log_time if first is None else min(first, log_time)
+            last = log_time if last is None else max(last, log_time)
+    duration = 0.0 if first is None or last is None else (last - first) / 1e9
+    return {
+        "topics": dict(sorted(counts.items())),
+        "messages": sum(counts.values()),
+        "duration_s": round(duration, 6),
+        "complete": complete,
+    }

@@ -11,6 +11,7 @@ and ``frame`` (map building):
   ``homing_vector`` (direction, fixed length), ``step`` (true length), ``bearings``
 - ``world/sightlines``: robot to the landmarks picked this cycle (landmark simulation)
 - ``world/target``: the home / target node pose; ``world/map/...``: nodes and edges
+- ``world/start``, ``world/goal``: where the run started and the goal node (or home)
 - ``camera/image`` (+ ``/keypoints``, ``/matches``)
 - ``plots/...``: RMS separation-angle error (deg), matches, inliers, distance to goal
 - ``events``: the event log
@@ -45,6 +46,15 @@ C_EDGE = (120, 120, 200)
 C_LOOP = (80, 200, 200)
 C_KP = (255, 230, 80)
 C_MATCH = (60, 255, 120)
+C_START = (50, 215, 80)
+C_GOAL = (240, 60, 50)
+#: The time series: entity, colour, series name (with its unit).
+PLOTS = (
+    ("plots/matches", (120, 170, 255), "matches (count)"),
+    ("plots/inliers", C_MATCH, "inliers (count)"),
+    ("plots/rms_error_deg", C_HOMING, "RMS error (deg)"),
+    ("plots/distance_to_goal", C_TRAJ, "distance to goal (m, ground truth)"),
+)
 MAX_RAYS = 48
 LEVELS = {10: "DEBUG", 20: "INFO", 30: "WARN", 40: "ERROR", 50: "CRITICAL"}
 
@@ -59,116 +69,180 @@ def log_run(run: RunData, rec: Any) -> None:
     """Log every item of ``run`` into the recording stream ``rec``."""
     rr = _rr()
     rec.log("run", rr.TextDocument(run_summary(run), media_type="text/markdown"), static=True)
-    scale = run.scale
-    arrow = 0.06 * scale
-    radius = 0.004 * scale
-    if run.landmarks is not None:
-        rec.log(
-            "world/landmarks",
-            rr.Points3D(run.landmarks, colors=C_LANDMARK, radii=radius * 0.6),
-            static=True,
-        )
-    if run.walls is not None:
-        starts, ends, height = run.walls
-        strips = [np.stack([a, b]) for a, b in zip(starts, ends, strict=True)]
-        rec.log(
-            "world/walls", rr.LineStrips3D(strips, colors=C_WALL, radii=radius * 0.5), static=True
-        )
-        if height > 0 and run.dim == 3:  # the walls' tops and corners, for flyers
-            up = np.array([0.0, 0.0, height])
-            tops = [np.stack([a + up, b + up]) for a, b in zip(starts, ends, strict=True)]
-            tops += [np.stack([a, a + up]) for a in starts]
-            rec.log(
-                "world/walls/tops",
-                rr.LineStrips3D(tops, colors=(*C_WALL, 70), radii=radius * 0.3),
-                static=True,
-            )
-    if len(run.trajectories) > 1:
-        rec.log(
-            "world/trajectories",
-            rr.LineStrips3D(run.trajectories, colors=C_TRAJ_OLD, radii=radius * 0.3),
-            static=True,
-        )
-    rec.log("plots/matches", rr.SeriesLines(colors=(120, 170, 255), names="matches"), static=True)
-    rec.log("plots/inliers", rr.SeriesLines(colors=C_MATCH, names="inliers"), static=True)
-    rec.log("plots/rms_error_deg", rr.SeriesLines(colors=C_HOMING, names="RMS error"), static=True)
-    rec.log("plots/distance_to_goal", rr.SeriesLines(colors=C_TRAJ, names="distance"), static=True)
-    rec.log(
-        "world/robot/heading",
-        rr.Arrows3D(vectors=[[arrow, 0, 0]], colors=C_ROBOT, radii=radius),
-        static=True,
-    )
-    rec.log(
-        "world/trajectory",
-        rr.LineStrips3D.from_fields(colors=C_TRAJ, radii=radius * 0.7),
-        static=True,
-    )
-    rec.log(
-        "world/robot/homing_vector",
-        rr.Arrows3D.from_fields(colors=C_HOMING, radii=radius * 1.2),
-        static=True,
-    )
-    rec.log("world/robot/step", rr.Arrows3D.from_fields(colors=C_STEP, radii=radius), static=True)
-    rec.log(
-        "world/sightlines",
-        rr.LineStrips3D.from_fields(colors=C_USED, radii=radius * 0.35),
-        static=True,
-    )
-    rec.log(
-        "world/used_landmarks",
-        rr.Points3D.from_fields(colors=C_USED, radii=radius * 2),
-        static=True,
-    )
-    cols = _Columns(arrow)
-    target_node = ""
-    node_at: dict[str, np.ndarray] = {}
-    path: list[list[float]] = []
-    position_at = {
-        it.cycle: np.array(xyz(it.msg.pose.position))
-        for it in run.items
-        if it.topic == m.TOPIC_POSE
-    }
+    replay = _Replay(rr, rec, run)
+    replay.log_static()
     for item in run.items:
-        msg = item.msg
         rec.set_time("cycle", sequence=item.cycle)
         rec.set_time("time", duration=item.time_s)
-        topic = item.topic
-        if topic == m.TOPIC_POSE:
-            p = xyz(msg.pose.position)
-            q = msg.pose.orientation
-            path.append(p)
-            cols.add("pose", item, translation=p, quaternion=[q.x, q.y, q.z, q.w])
-            rec.log("world/trajectory", rr.LineStrips3D([path]))
-        elif topic == m.TOPIC_HOMING:
-            target_node = msg.target_node
-            _log_homing(rr, rec, run, msg, position_at.get(item.cycle), cols, item)
-        elif topic == m.TOPIC_TARGET_POSE:
-            p = xyz(msg.pose.position)
-            label = f"node {target_node}" if target_node else "home"
+        handler = HANDLERS.get(item.topic)
+        if handler is not None:
+            handler(replay, item)
+    replay.cols.send(rr, rec)
+
+
+class _Replay:
+    """The state of one replay: the stream, the scale, and what earlier items said."""
+
+    def __init__(self, rr: Any, rec: Any, run: RunData) -> None:
+        self.rr, self.rec, self.run = rr, rec, run
+        self.radius = 0.004 * run.scale
+        self.cols = _Columns(0.06 * run.scale)
+        self.target_node = ""
+        self.node_at: dict[str, np.ndarray] = {}
+        self.path: list[list[float]] = []
+        self.marked: set[str] = set()
+        self.position_at = {
+            it.cycle: np.array(xyz(it.msg.pose.position))
+            for it in run.items
+            if it.topic == m.TOPIC_POSE
+        }
+
+    def log_static(self) -> None:
+        """The scene, the plots' names and units, and the styles of the per-cycle items."""
+        rr, rec, run, radius = self.rr, self.rec, self.run, self.radius
+        if run.landmarks is not None:
             rec.log(
-                "world/target", rr.Points3D([p], colors=C_TARGET, radii=radius * 3, labels=label)
+                "world/landmarks",
+                rr.Points3D(run.landmarks, colors=C_LANDMARK, radii=radius * 0.6),
+                static=True,
             )
-        elif topic == m.TOPIC_IMAGE:
+        if run.walls is not None:
+            _log_walls(rr, rec, run, radius)
+        if len(run.trajectories) > 1:
             rec.log(
-                "camera/image", rr.EncodedImage(contents=bytes(msg.data), media_type="image/jpeg")
+                "world/trajectories",
+                rr.LineStrips3D(run.trajectories, colors=C_TRAJ_OLD, radii=radius * 0.3),
+                static=True,
             )
-        elif topic == m.TOPIC_FEATURES:
-            kps = np.asarray(msg.keypoints_px, dtype=float).reshape(-1, 2)
-            matched = np.asarray(msg.matched_px, dtype=float).reshape(-1, 2)
-            rec.log("camera/image/keypoints", rr.Points2D(kps, colors=C_KP, radii=-1.5))
-            rec.log("camera/image/matches", rr.Points2D(matched, colors=C_MATCH, radii=-2.5))
-        elif topic == m.TOPIC_ROSOUT:
-            rec.log("events", rr.TextLog(msg.msg, level=LEVELS.get(int(msg.level), "INFO")))
-        elif topic == m.TOPIC_EVENTS:
-            if msg.kind == "trial_start":
-                path = []
-                rec.log("world/sightlines", rr.Clear(recursive=False))
-            _log_event_marks(rr, rec, msg, node_at, radius)
-        elif topic == m.TOPIC_KEYFRAMES:
-            _log_keyframe(rr, rec, msg, radius)
-        elif topic == m.TOPIC_MAP:
-            node_at.update(_log_map(rr, rec, msg, radius))
-    cols.send(rr, rec)
+        for entity, colour, name in PLOTS:
+            rec.log(entity, rr.SeriesLines(colors=colour, names=name), static=True)
+        rec.log(
+            "world/robot/heading",
+            rr.Arrows3D(vectors=[[self.cols.arrow, 0, 0]], colors=C_ROBOT, radii=radius),
+            static=True,
+        )
+        rec.log(  # the driven path: thicker than the map's edges, and blue
+            "world/trajectory",
+            rr.LineStrips3D.from_fields(colors=C_TRAJ, radii=radius * 1.4),
+            static=True,
+        )
+        rec.log(
+            "world/robot/homing_vector",
+            rr.Arrows3D.from_fields(colors=C_HOMING, radii=radius * 1.2),
+            static=True,
+        )
+        rec.log(
+            "world/robot/step", rr.Arrows3D.from_fields(colors=C_STEP, radii=radius), static=True
+        )
+        rec.log(
+            "world/sightlines",
+            rr.LineStrips3D.from_fields(colors=C_USED, radii=radius * 0.35),
+            static=True,
+        )
+        rec.log(
+            "world/used_landmarks",
+            rr.Points3D.from_fields(colors=C_USED, radii=radius * 2),
+            static=True,
+        )
+
+    def mark(self, name: str, where: Any, colour: tuple[int, ...]) -> None:
+        """``world/start`` or ``world/goal``: a labelled marker, once per run."""
+        if name in self.marked or where is None:
+            return
+        self.marked.add(name)
+        self.rec.log(
+            f"world/{name}",
+            self.rr.Points3D([where], colors=colour, radii=self.radius * 4, labels=name),
+            static=True,
+        )
+
+
+def _on_pose(r: _Replay, item: Any) -> None:
+    p = xyz(item.msg.pose.position)
+    q = item.msg.pose.orientation
+    r.path.append(p)
+    r.mark("start", p, C_START)
+    r.cols.add("pose", item, translation=p, quaternion=[q.x, q.y, q.z, q.w])
+    r.rec.log("world/trajectory", r.rr.LineStrips3D([r.path]))
+
+
+def _on_homing(r: _Replay, item: Any) -> None:
+    r.target_node = item.msg.target_node
+    _log_homing(r.rr, r.rec, r.run, item.msg, r.position_at.get(item.cycle), r.cols, item)
+
+
+def _on_target(r: _Replay, item: Any) -> None:
+    p = xyz(item.msg.pose.position)
+    label = f"node {r.target_node}" if r.target_node else "home"
+    if not r.target_node:  # plain homing: the home is the goal
+        r.mark("goal", p, C_GOAL)
+    r.rec.log("world/target", r.rr.Points3D([p], colors=C_TARGET, radii=r.radius * 3, labels=label))
+
+
+def _on_image(r: _Replay, item: Any) -> None:
+    r.rec.log(
+        "camera/image", r.rr.EncodedImage(contents=bytes(item.msg.data), media_type="image/jpeg")
+    )
+
+
+def _on_features(r: _Replay, item: Any) -> None:
+    kps = np.asarray(item.msg.keypoints_px, dtype=float).reshape(-1, 2)
+    matched = np.asarray(item.msg.matched_px, dtype=float).reshape(-1, 2)
+    r.rec.log("camera/image/keypoints", r.rr.Points2D(kps, colors=C_KP, radii=-1.5))
+    r.rec.log("camera/image/matches", r.rr.Points2D(matched, colors=C_MATCH, radii=-2.5))
+
+
+def _on_rosout(r: _Replay, item: Any) -> None:
+    level = LEVELS.get(int(item.msg.level), "INFO")
+    r.rec.log("events", r.rr.TextLog(item.msg.msg, level=level))
+
+
+def _on_event(r: _Replay, item: Any) -> None:
+    msg = item.msg
+    if msg.kind == "trial_start":
+        r.path = []
+        r.rec.log("world/sightlines", r.rr.Clear(recursive=False))
+    if msg.kind == "run_start":
+        goal = event_data(msg).get("goal")
+        r.mark("goal", r.node_at.get(str(goal)) if goal is not None else None, C_GOAL)
+    _log_event_marks(r.rr, r.rec, msg, r.node_at, r.radius)
+
+
+def _on_keyframe(r: _Replay, item: Any) -> None:
+    _log_keyframe(r.rr, r.rec, item.msg, r.radius)
+
+
+def _on_map(r: _Replay, item: Any) -> None:
+    r.node_at.update(_log_map(r.rr, r.rec, item.msg, r.radius))
+
+
+#: What replay does with each topic it reads.
+HANDLERS = {
+    m.TOPIC_POSE: _on_pose,
+    m.TOPIC_HOMING: _on_homing,
+    m.TOPIC_TARGET_POSE: _on_target,
+    m.TOPIC_IMAGE: _on_image,
+    m.TOPIC_FEATURES: _on_features,
+    m.TOPIC_ROSOUT: _on_rosout,
+    m.TOPIC_EVENTS: _on_event,
+    m.TOPIC_KEYFRAMES: _on_keyframe,
+    m.TOPIC_MAP: _on_map,
+}
+
+
+def _log_walls(rr: Any, rec: Any, run: RunData, radius: float) -> None:
+    starts, ends, height = run.walls  # type: ignore[misc]
+    strips = [np.stack([a, b]) for a, b in zip(starts, ends, strict=True)]
+    rec.log("world/walls", rr.LineStrips3D(strips, colors=C_WALL, radii=radius * 0.5), static=True)
+    if height > 0 and run.dim == 3:  # the walls' tops and corners, for flyers
+        up = np.array([0.0, 0.0, height])
+        tops = [np.stack([a + up, b + up]) for a, b in zip(starts, ends, strict=True)]
+        tops += [np.stack([a, a + up]) for a in starts]
+        rec.log(
+            "world/walls/tops",
+            rr.LineStrips3D(tops, colors=(*C_WALL, 70), radii=radius * 0.3),
+            static=True,
+        )
 
 
 class _Columns:
@@ -243,9 +317,10 @@ def run_summary(run: RunData) -> str:
             "",
             f"`{line}`",
             "",
-            "blue: path (faint: other trials) · red: homing vector · green: step · "
-            "white: heading · orange: bearings used · magenta: home / target node and "
-            "current leg · lilac: map (teal: loop closures)",
+            "thick blue: driven path (faint: other trials) · thin lilac: map edges (teal: "
+            "loop closures) · green / red dot: start / goal · red arrow: homing vector · "
+            "green arrow: step · white: heading · orange: bearings used · magenta: home / "
+            "target node and current leg · time in s, distances in m",
         ]
     )
 
