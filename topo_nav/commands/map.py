@@ -240,7 +240,10 @@ def run_build(args: argparse.Namespace) -> int:
         config = builder_config(args, camera)
         config = replace(config, localiser=_holistic(config.localiser, args))
         run_config = {"source": described, "out": str(args.out), "builder": asdict(config)}
-        with open_run_log(args, "map build", run_config, args.seed) as observer:
+        from ..runlog import LogSetup
+
+        setup = LogSetup(camera=camera)  # CameraInfo and /tf_static of the frames
+        with open_run_log(args, "map build", run_config, args.seed, setup) as observer:
             m = build_map(
                 source, camera, config, observer, {"source": described}, show_progress=not args.json
             )
