@@ -284,3 +284,22 @@ def test_rerun_s_own_mcap_loader_shows_map_path_and_robot_in_3d(tmp_path: Path) 
     assert set(np.ravel(robot["Transform3D:child_frame"])) == {"base_link"}
     assert len(cols["/ground_truth/pose"]["InstancePoses3D:translations"]) == 31
     assert len(cols["/camera/camera_info"]["Pinhole:image_from_camera"]) == 31
+
+
+def test_camera_info_names_the_pinhole_distortion_model() -> None:
+    from topo_nav.runlog._standard import camera_info
+    from topo_nav.vision.camera import Equirectangular, Pinhole
+
+    K = np.array([[200.0, 0, 32], [0, 200.0, 16], [0, 0, 1]])
+    head = {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": "camera"}
+    five = camera_info(head, 64, 32, Pinhole(64, 32, K, np.array([0.1, -0.05, 0, 0, 0.01])))
+    assert five["distortion_model"] == "plumb_bob" and five["d"] == pytest.approx(
+        [0.1, -0.05, 0, 0, 0.01]
+    )
+    assert list(five["p"]) == [200.0, 0, 32, 0, 0, 200.0, 16, 0, 0, 0, 1, 0]
+    eight = camera_info(head, 64, 32, Pinhole(64, 32, K, np.arange(1, 9) * 0.01))
+    assert eight["distortion_model"] == "rational_polynomial" and len(eight["d"]) == 8
+    pano = camera_info(head, 512, 256, Equirectangular(512, 256))
+    assert pano["distortion_model"] == "equirectangular"
+    assert pano["k"][0] == pytest.approx(512 / (2 * math.pi))  # pixels per radian
+    assert pano["k"][4] == pytest.approx(256 / math.pi)

@@ -229,7 +229,8 @@ def twist(step: np.ndarray, dt: float, kinematics: str, max_turn_rad: float) -> 
 def camera_info(head: dict[str, Any], width: int, height: int, camera: Any) -> dict[str, Any]:
     """``sensor_msgs/CameraInfo`` of a ``topo_nav.vision.camera`` model.
 
-    Pinhole: ``plumb_bob`` (5 coefficients) or ``rational_polynomial`` (8); fisheye:
+    Pinhole: ``plumb_bob`` (5 coefficients) or ``rational_polynomial`` (8, or OpenCV's
+    12 and 14 with the thin-prism and tilt terms, in OpenCV's order); fisheye:
     ``equidistant`` (k1..k4); equirectangular: ``equirectangular`` with ``K`` in pixels
     per radian (``fx = width / 2 pi``, ``fy = height / pi``, centre at the image centre).
     Without a model the camera is "uncalibrated": ``K``, ``D``, ``R``, ``P`` zero, as
@@ -250,7 +251,7 @@ def camera_info(head: dict[str, Any], width: int, height: int, camera: Any) -> d
         if name == "Fisheye":
             model = "equidistant"
         else:
-            model = "rational_polynomial" if len(D) == 8 else "plumb_bob"
+            model = "plumb_bob" if len(D) <= 5 else "rational_polynomial"
             D = (D + [0.0] * 5)[:5] if len(D) < 5 else D
     R = np.eye(3) if model else np.zeros((3, 3))
     P = np.hstack([K, np.zeros((3, 1))])
