@@ -285,8 +285,10 @@ def test_nan_and_missing_fields_are_written(tmp_path: Path) -> None:
 def _plain(value: object, name: str | None = None) -> object:
     """numpy arrays to lists, recursively (what mcap_ros2's encoder takes); an array
     of rows for a message array (``Point[]`` as ``(n, 3)``) to one dict per row."""
-    from topo_nav.runlog._cdr import fields
+    from topo_nav.runlog._cdr import Packed, fields
 
+    if isinstance(value, Packed):
+        return [_plain(x, name) for x in value.items]
     if isinstance(value, dict) and name is not None:
         types = {f.name: f for f in fields(name)}
         out = {}
@@ -296,7 +298,9 @@ def _plain(value: object, name: str | None = None) -> object:
             if nested and isinstance(v, np.ndarray) and f.array is not None:
                 names = [g.name for g in fields(nested)]
                 v = [dict(zip(names, map(float, row), strict=True)) for row in v]
-            if nested and f.array is not None:
+            if nested and isinstance(v, Packed):
+                out[k] = _plain(v, nested)
+            elif nested and f.array is not None:
                 out[k] = [_plain(x, nested) for x in v]
             else:
                 out[k] = _plain(v, nested)

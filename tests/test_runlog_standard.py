@@ -303,3 +303,20 @@ def test_camera_info_names_the_pinhole_distortion_model() -> None:
     assert pano["distortion_model"] == "equirectangular"
     assert pano["k"][0] == pytest.approx(512 / (2 * math.pi))  # pixels per radian
     assert pano["k"][4] == pytest.approx(256 / math.pi)
+
+
+def test_a_packed_path_encodes_as_the_pose_by_pose_one() -> None:
+    from topo_nav.runlog._cdr import element, encode, packed
+
+    def stamped(k: int) -> dict:
+        head = {"stamp": {"sec": 1_797_000_000 + k, "nanosec": 7 * k}, "frame_id": "world"}
+        pose = {"position": {"x": 0.1 * k, "y": -0.2 * k, "z": 1.0}, "orientation": {"w": 1.0}}
+        return {"header": head, "pose": pose}
+
+    poses = [stamped(k) for k in range(25)]
+    arr = packed([(element("geometry_msgs/PoseStamped", p), p) for p in poses])
+    assert arr.data is not None and len(arr.data) == 25 * 80  # 80 bytes a pose, joined
+    for frame in ("world", "map", "a_long_frame_name"):  # any offset: joined or one by one
+        head = {"stamp": {"sec": 3, "nanosec": 4}, "frame_id": frame}
+        one_by_one = encode("nav_msgs/msg/Path", {"header": head, "poses": poses})
+        assert encode("nav_msgs/msg/Path", {"header": head, "poses": arr}) == one_by_one

@@ -89,6 +89,36 @@ def fields(name: str) -> tuple[Field, ...]:
     return tuple(out)
 
 
+class Packed(NamedTuple):
+    """Elements of a message array, each already encoded on its own (``element``).
+
+    ``data`` is their CDR bytes joined, valid where the array's first element starts
+    at an 8-aligned offset (each element is a multiple of 8 bytes long); elsewhere the
+    encoder writes ``items`` one by one. Lets a growing array (the driven path) be
+    encoded once per element instead of once per message.
+    """
+
+    data: bytes | None
+    items: list[Any]
+
+
+def element(name: str, msg: Any) -> bytes | None:
+    """CDR bytes of ``msg`` as an array element starting 8-aligned; None if its length
+    is not a multiple of 8 (then it cannot be joined to the next one as it is)."""
+    buf = bytearray(b"\x00\x01\x00\x00")
+    _write(buf, _short(name), msg)
+    body = bytes(buf[4:])
+    return body if len(body) % 8 == 0 else None
+
+
+def packed(parts: list[tuple[bytes | None, Any]]) -> Packed:
+    """A :class:`Packed` array from ``(element bytes, element)`` pairs."""
+    items = [item for _, item in parts]
+    if any(data is None for data, _ in parts):
+        return Packed(None, items)
+    return Packed(b"".join(data for data, _ in parts), items)  # type: ignore[misc]
+
+
 def encode(name: str, msg: dict[str, Any]) -> bytes:
     """CDR bytes of ``msg`` (a dict, missing fields take their defaults)."""
     buf = bytearray(b"\x00\x01\x00\x00")
@@ -128,6 +158,15 @@ def _write(buf: bytearray, name: str, msg: Any) -> None:
                 _write(buf, f.base, value if value is not None else {})
             continue
         items = value if value is not None else []
+        if isinstance(items, Packed):
+            _align(buf, 4)
+            buf += _U32.pack(len(items.items))
+            if items.data is not None and (len(buf) - 4) % 8 == 0:
+                buf += items.data
+            else:
+                for item in items.items:
+                    _write(buf, f.base, item)
+            continue
         if f.array == -1:
             _align(buf, 4)
             buf += _U32.pack(len(items))

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -16,6 +15,8 @@ import numpy as np
 from ..core.rotations import quaternion_xyzw_from_rpy
 from ..records import CycleRecord, EventRecord, KeyframeRecord, MapRecord, Record, WorldRecord
 from . import _standard as std
+from ._cdr import element, packed
+from ._clock import LogSetup, RunClock, header, stamp_msg
 from ._image import encode_jpeg
 
 # Topics. The standard-message ones open directly in rerun, Foxglove and ros2 bag.
@@ -51,8 +52,6 @@ ODOM_FRAME = "odom"
 BODY_FRAME = "base_link"
 CAMERA_FRAME = "camera"
 NODE_NAME = "topo_nav"
-#: Stamps from this many seconds on are a robot's own (Unix) clock, not simulated time.
-ROBOT_CLOCK_S = 1e9
 #: Run time between two publications of the driven path (and one at the end).
 PATH_PERIOD_S = 1.0
 
@@ -60,108 +59,6 @@ PATH_PERIOD_S = 1.0
 LOG_LEVELS = {"debug": 10, "info": 20, "warn": 30, "warning": 30, "error": 40, "fatal": 50}
 
 Message = tuple[str, str, dict[str, Any]]
-KINEMATICS = ("holonomic", "unicycle", "flyer")
-
-
-@dataclass(frozen=True)
-class LogSetup:
-    """What the log needs to know about the robot that the records do not say.
-
-    Attributes
-    ----------
-    kinematics : {"holonomic", "unicycle", "flyer"}
-        How a step becomes a ``/cmd_vel`` Twist (see :func:`._standard.twist`).
-    max_turn_rad : float
-        The most a unicycle or flyer turns in one cycle, radians.
-    cycle_time : float or None
-        Seconds per control cycle. None: the gap between cycle stamps (the first
-        cycle's Twist then waits for the second cycle).
-    camera : camera model or None
-        A ``topo_nav.vision.camera`` model, for ``CameraInfo`` and ``/tf_static``;
-        None logs an uncalibrated CameraInfo and an identity ``base_link -> camera``.
-    """
-
-    kinematics: str = "holonomic"
-    max_turn_rad: float = math.pi / 4
-    cycle_time: float | None = None
-    camera: Any = None
-
-    @classmethod
-    def for_sim(cls, robot_config: Any, camera: Any = None) -> LogSetup:
-        """The setup of a ``topo_nav.sim.robot.SimRobotConfig`` (one step per ``dt``)."""
-        kin = robot_config.kinematics
-        return cls(kin.kind, kin.max_turn_rad, float(robot_config.dt), camera)
-
-    def __post_init__(self) -> None:
-        if self.kinematics not in KINEMATICS:
-            raise ValueError(f"kinematics must be one of {KINEMATICS}, got {self.kinematics!r}")
-        if not (math.isfinite(self.max_turn_rad) and self.max_turn_rad > 0):
-            raise ValueError(f"max_turn_rad must be > 0, got {self.max_turn_rad!r}")
-        if self.cycle_time is not None and not (
-            math.isfinite(self.cycle_time) and self.cycle_time > 0
-        ):
-            raise ValueError(f"cycle_time must be > 0 s, got {self.cycle_time!r}")
-
-
-@dataclass
-class RunClock:
-    """Run-time bookkeeping shared by consecutive records.
-
-    ``run_time`` never decreases: when a loop restarts its clock (a new trial), later
-    stamps are shifted to continue after the last one.
-
-    One clock for stamps and log times: in a simulated run (stamps below
-    :data:`ROBOT_CLOCK_S`) a message's header stamp, its MCAP log time and ``/clock``
-    are all ``start_ns`` (the wall clock when the log was opened) plus the simulated
-    run time; on a robot (Unix stamps) they are the robot's own stamps and no
-    ``/clock`` is written.
-    """
-
-    offset: float = 0.0
-    last: float = 0.0
-    sequence: int = 0
-    trial: int = 0
-    last_cycle_stamp: float | None = None
-    last_target: tuple[float, ...] | None = None
-    setup: LogSetup = field(default_factory=LogSetup)
-    start_ns: int = 0
-    epoch_ns: int | None = None
-    simulated: bool = True
-    static_sent: bool = False
-    node_at: dict[str, tuple[float, ...]] = field(default_factory=dict)
-    goal: str | None = None
-    start_node: str | None = None
-    route: list[str] = field(default_factory=list)
-    path: list[tuple[int, dict[str, Any]]] = field(default_factory=list)
-    path_sent_t: float | None = None
-    path_sent_n: int = 0
-    pending_twist: tuple[int, np.ndarray] | None = None
-
-    def run_time(self, stamp: float) -> float:
-        if self.epoch_ns is None:
-            self.simulated = float(stamp) < ROBOT_CLOCK_S
-            self.epoch_ns = self.start_ns if self.simulated else 0
-        t = float(stamp) + self.offset
-        if t < self.last:
-            self.offset += self.last - t
-            t = self.last
-        self.last = t
-        return t
-
-    def ns(self, t: float) -> int:
-        """Nanoseconds on the log's clock of run time ``t``."""
-        base = self.start_ns if self.epoch_ns is None else self.epoch_ns
-        return base + max(0, round(t * 1e9))
-
-
-def stamp_msg(ns: int) -> dict[str, int]:
-    """``builtin_interfaces/Time`` of ``ns`` nanoseconds."""
-    ns = max(0, int(ns))
-    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
-
-
-def header(ns: int, frame_id: str) -> dict[str, Any]:
-    return {"stamp": stamp_msg(ns), "frame_id": frame_id}
 
 
 def quaternion_from_pose(pose: tuple[float, ...]) -> dict[str, float]:
@@ -244,7 +141,11 @@ def _static(ns: int, clock: RunClock) -> list[Message]:
     R = getattr(clock.setup.camera, "body_from_camera", None)
     if R is not None:
         q = dict(
-            zip("xyzw", (float(v) for v in quaternion_xyzw_from_matrix(np.asarray(R))), strict=True)
+            zip(
+                "xyzw",
+                (float(v) for v in std.quaternion_xyzw_from_matrix(np.asarray(R))),
+                strict=True,
+            )
         )
     tf = {
         "header": header(ns, BODY_FRAME),
@@ -252,20 +153,6 @@ def _static(ns: int, clock: RunClock) -> list[Message]:
         "transform": {"translation": _vec3([]), "rotation": q},
     }
     return [(TOPIC_TF_STATIC, "tf2_msgs/msg/TFMessage", {"transforms": [tf]})]
-
-
-def quaternion_xyzw_from_matrix(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion ``(x, y, z, w)`` of a rotation matrix ``(3, 3)``."""
-    m = np.asarray(R, dtype=float)
-    w = math.sqrt(max(0.0, 1.0 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
-    x = math.sqrt(max(0.0, 1.0 + m[0, 0] - m[1, 1] - m[2, 2])) / 2
-    y = math.sqrt(max(0.0, 1.0 - m[0, 0] + m[1, 1] - m[2, 2])) / 2
-    z = math.sqrt(max(0.0, 1.0 - m[0, 0] - m[1, 1] + m[2, 2])) / 2
-    x = math.copysign(x, m[2, 1] - m[1, 2])
-    y = math.copysign(y, m[0, 2] - m[2, 0])
-    z = math.copysign(z, m[1, 0] - m[0, 1])
-    q = np.array([x, y, z, w])
-    return q / np.linalg.norm(q)
 
 
 def json_default(value: Any) -> Any:
@@ -337,8 +224,8 @@ def _path_messages(clock: RunClock, ns: int, force: bool = False) -> list[Messag
         return []
     clock.path_sent_t, clock.path_sent_n = clock.last, n
     head = header(ns, WORLD_FRAME)
-    path = {"header": head, "poses": std.poses_array(lambda k: header(k, WORLD_FRAME), clock.path)}
-    pts = np.array([[p["position"][c] for c in "xyz"] for _, p in clock.path])
+    path = {"header": head, "poses": packed([(data, pose) for _, pose, data in clock.path])}
+    pts = np.array([[p["pose"]["position"][c] for c in "xyz"] for _, p, _ in clock.path])
     return [
         (TOPIC_PATH, "nav_msgs/msg/Path", path),
         (TOPIC_PATH_POINTS, "sensor_msgs/msg/PointCloud2", std.point_cloud(head, pts)),
@@ -375,7 +262,8 @@ def _cycle(rec: CycleRecord, clock: RunClock, t: float) -> list[Message]:
         out.append(_odometry(ns, odometry, twists[-1][2] if twists else None))
     if rec.pose is not None:
         out += _pose_messages(ns, rec.pose)
-        clock.path.append((ns, pose_msg(rec.pose)))
+        stamped = {"header": header(ns, WORLD_FRAME), "pose": pose_msg(rec.pose)}
+        clock.path.append((ns, stamped, element("geometry_msgs/PoseStamped", stamped)))
         out += _path_messages(clock, ns)
     if rec.home_pose is not None and tuple(rec.home_pose) != clock.last_target:
         clock.last_target = tuple(rec.home_pose)

@@ -35,14 +35,8 @@ from typing import Any
 from ..mapping._mapdir import fsync_dir
 from ..records import EventRecord, Record
 from ._cdr import encode
-from ._messages import (
-    LogSetup,
-    Message,
-    RunClock,
-    finish_messages,
-    json_default,
-    messages_from_record,
-)
+from ._clock import LogSetup, RunClock
+from ._messages import Message, finish_messages, json_default, messages_from_record
 from ._schemas import schema_text
 
 #: Name of the MCAP metadata record that describes the run.
