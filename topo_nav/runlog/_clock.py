@@ -86,6 +86,7 @@ class RunClock:
     path_sent_t: float | None = None
     path_sent_n: int = 0
     pending_twist: tuple[int, np.ndarray] | None = None
+    camera_info: dict[str, Any] | None = None
 
     def run_time(self, stamp: float) -> float:
         if self.epoch_ns is None:

@@ -80,18 +80,16 @@ def pose_msg(pose: tuple[float, ...]) -> dict[str, Any]:
 
 
 def _pose_messages(ns: int, pose: tuple[float, ...]) -> list[Message]:
+    head = header(ns, WORLD_FRAME)
+    p = pose_msg(pose)
     tf = {
-        "header": header(ns, WORLD_FRAME),
+        "header": head,
         "child_frame_id": BODY_FRAME,
-        "transform": {"translation": _vec3(pose[:3]), "rotation": quaternion_from_pose(pose)},
+        "transform": {"translation": p["position"], "rotation": p["orientation"]},
     }
     return [
         (TOPIC_TF, "tf2_msgs/msg/TFMessage", {"transforms": [tf]}),
-        (
-            TOPIC_POSE,
-            "geometry_msgs/msg/PoseStamped",
-            {"header": header(ns, WORLD_FRAME), "pose": pose_msg(pose)},
-        ),
+        (TOPIC_POSE, "geometry_msgs/msg/PoseStamped", {"header": head, "pose": p}),
     ]
 
 
@@ -116,7 +114,13 @@ def _image_messages(
             )
         )
         h, w = image_bgr.shape[:2]
-        info = std.camera_info(head, w, h, clock.setup.camera)
+        if (
+            clock.camera_info is None
+            or clock.camera_info["width"] != w
+            or (clock.camera_info["height"] != h)
+        ):
+            clock.camera_info = std.camera_info(head, w, h, clock.setup.camera)
+        info = {**clock.camera_info, "header": head}
         out.append((TOPIC_CAMERA_INFO, "sensor_msgs/msg/CameraInfo", info))
     if kps is not None or matched is not None:
         out.append(
@@ -261,8 +265,9 @@ def _cycle(rec: CycleRecord, clock: RunClock, t: float) -> list[Message]:
     if odometry is not None:
         out.append(_odometry(ns, odometry, twists[-1][2] if twists else None))
     if rec.pose is not None:
-        out += _pose_messages(ns, rec.pose)
-        stamped = {"header": header(ns, WORLD_FRAME), "pose": pose_msg(rec.pose)}
+        poses = _pose_messages(ns, rec.pose)
+        out += poses
+        stamped = poses[1][2]  # the PoseStamped: one more pose of the driven path
         clock.path.append((ns, stamped, element("geometry_msgs/PoseStamped", stamped)))
         out += _path_messages(clock, ns)
     if rec.home_pose is not None and tuple(rec.home_pose) != clock.last_target:
