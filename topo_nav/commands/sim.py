@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
 from typing import Any
 
 from .. import records
@@ -75,6 +76,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     h.add_argument("--dim", type=int, choices=[2, 3], default=None)
     h.add_argument("--json", action="store_true", help="print one JSON object")
+    sw = h.add_argument_group("sweep (where the trials run)")
+    sw.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        metavar="N",
+        help="1 (default): serial; N > 1: a local Dask cluster of N processes (topo-nav[sweep])",
+    )
+    sw.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run the trials on an existing Dask cluster, e.g. tcp://HOST:8786",
+    )
+    sw.add_argument(
+        "--trials-csv",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="write one row per trial (seed, start, home, result) to this CSV file",
+    )
     lm = h.add_argument_group("landmark worlds")
     lm.add_argument("--scale", type=float, default=None, help="side of the room (default 100)")
     lm.add_argument("--landmarks", type=int, default=None, help="landmarks on the walls (800)")
@@ -126,6 +148,7 @@ def run(args: argparse.Namespace, observer: records.Observer = records.ignore) -
     vision = args.vision or args.world not in LANDMARK_WORLDS
     # Check every flag before a log is opened.
     plan = vision_plan(args) if vision else landmark_plan(args)
+    plan.update(sweep_plan(args))
     config = {k: v for k, v in vars(args).items() if k != "func"}
     if observer is records.ignore:
         from ..runlog import LogSetup
@@ -145,6 +168,44 @@ def run(args: argparse.Namespace, observer: records.Observer = records.ignore) -
 
         print(format_table(summary))
     return 0
+
+
+def sweep_plan(args: argparse.Namespace) -> dict[str, Any]:
+    """Check ``--workers``, ``--scheduler`` and ``--trials-csv``; the plan's sweep keys."""
+    from ..errors import InputError
+    from ..sim.sweep import check_engine
+
+    workers, scheduler = args.workers, args.scheduler
+    check_engine(workers, scheduler)
+    csv = args.trials_csv
+    if csv is not None and Path(csv).is_dir():
+        raise InputError(f"--trials-csv {csv} is a directory; give a file name")
+    return {"workers": workers, "scheduler": scheduler, "trials_csv": csv}
+
+
+def _sweep_trials(
+    kind: str, plan: dict[str, Any], common: tuple[Any, ...], observer: records.Observer
+) -> list[Any]:
+    """The outcomes of the plan's trials, on the engine ``--workers`` / ``--scheduler``
+    name (serial by default: no Dask)."""
+    from ..sim.homing_sweep import sweep_trials
+    from ..sim.sweep import Sweep
+
+    sweep = Sweep(plan.get("workers", 1), plan.get("scheduler"), plan["progress"])
+    with sweep:
+        return sweep_trials(kind, common, plan["trials"], plan["seed"], sweep, observer)
+
+
+def _write_trials(
+    plan: dict[str, Any], outcomes: list[Any], radius: float, inputs: dict[str, Any]
+) -> None:
+    """``--trials-csv``: one row per trial."""
+    if plan.get("trials_csv") is None:
+        return
+    from ..sim.homing_sweep import trial_rows
+    from ..sim.sweep import write_trials_csv
+
+    write_trials_csv(plan["trials_csv"], trial_rows(outcomes, plan["seed"], radius, inputs))
 
 
 def _positive(name: str, value: float) -> float:
@@ -248,19 +309,33 @@ def run_landmark_homing(
 
     from ..core.homing import HomingController
     from ..sim.landmarks import make_world
-    from ..sim.trials import run_landmark_trials, summarise_trials
+    from ..sim.trials import summarise_trials
 
     config = plan["config"]
     rng = np.random.default_rng(plan["seed"])
     world = make_world(plan["world"], rng, plan["scale"], plan["landmarks"])
-    results = run_landmark_trials(
-        world, HomingController(plan["homing"]), config, plan["trials"], plan["seed"],
-        observer, show_progress=plan["progress"],
-    )  # fmt: skip
+    common = (world, HomingController(plan["homing"]), config)
+    outcomes = _sweep_trials("landmark", plan, common, observer)
+    results = [o.result for o in outcomes]
+    _write_trials(plan, outcomes, config.radius_in(world), {
+        "world": plan["world"], "dim": plan["dim"], "scale": plan["scale"],
+        "landmarks": plan["landmarks"], "features": config.features,
+        "iterations": config.iterations, "noise_rad": config.noise_rad,
+        "outliers": config.outliers, "tilt_rad": config.tilt_rad,
+        "kinematics": config.kinematics.kind, **_homing_inputs(plan["homing"]),
+    })  # fmt: skip
     return summarise_trials(
         results, world=plan["world"], dim=plan["dim"], features=config.features,
         iterations=config.iterations, success_radius=config.success_radius, seed=plan["seed"],
     )  # fmt: skip
+
+
+def _homing_inputs(homing: Any) -> dict[str, Any]:
+    """The homing law's settings, as CSV columns."""
+    return {
+        "pairs": homing.pairs, "weighting": homing.weighting, "policy": homing.policy,
+        "max_step": homing.max_step, "robust_scale": homing.robust_scale,
+    }  # fmt: skip
 
 
 def vision_plan(args: argparse.Namespace) -> dict[str, Any]:
@@ -312,14 +387,20 @@ def run_vision_homing(
     from ..core.homing import HomingController
     from ..sim.floorplan import make_world
     from ..sim.trials import summarise_trials
-    from ..sim.vision_homing import run_vision_trials
 
     config = plan["config"]
-    results = run_vision_trials(
+    common = (
         make_world(plan["world"], seed=0), plan["camera"], HomingController(plan["homing"]),
-        plan["vision"], config, plan["trials"], plan["seed"], observer,
-        show_progress=plan["progress"],
+        plan["vision"], config,
     )  # fmt: skip
+    outcomes = _sweep_trials("vision", plan, common, observer)
+    results = [o.result for o in outcomes]
+    _write_trials(plan, outcomes, config.success_radius, {
+        "world": plan["world"], "dim": config.dim, "camera": plan["camera_name"],
+        "image_size": "x".join(map(str, plan["size"])), "features": plan["features"],
+        "iterations": config.iterations, "kinematics": config.robot.kinematics.kind,
+        **_homing_inputs(plan["homing"]),
+    })  # fmt: skip
     summary = summarise_trials(
         results, world=plan["world"], dim=config.dim, features=plan["features"],
         iterations=config.iterations, success_radius=config.success_radius, seed=plan["seed"],
