@@ -13,13 +13,13 @@ MIN_STAMP := $(MIN_VENV)/.installed
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,robot]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,robot,sweep]'
 	touch $(STAMP)
 
 $(MIN_STAMP): pyproject.toml .ci/minimum.txt
 	test -x $(MIN_VENV)/bin/python || $(PYTHON) -m venv $(MIN_VENV)
 	$(MIN_VENV)/bin/python -m pip install --quiet --upgrade pip
-	$(MIN_VENV)/bin/python -m pip install --quiet -c .ci/minimum.txt -e '.[dev,robot]'
+	$(MIN_VENV)/bin/python -m pip install --quiet -c .ci/minimum.txt -e '.[dev,robot,sweep]'
 	touch $(MIN_STAMP)
 
 demo: $(STAMP)
