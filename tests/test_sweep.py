@@ -113,7 +113,12 @@ def test_a_local_cluster_gives_exactly_the_serial_results(cluster, tmp_path):
     assert same(got, want) and same(records, serial_records)
     assert cluster.describe() == "local Dask cluster, 2 worker processes"
     # Results come back in task order whatever order the workers finish in.
-    assert cluster.run(math.sqrt, [float(i * i) for i in range(40)]) == list(map(float, range(40)))
+    squares = [float(i * i) for i in range(40)]
+    for batch in (1, 7, "auto"):
+        assert cluster.run(math.sqrt, squares, batch=batch) == list(map(float, range(40)))
+    assert cluster.worker_count() == 2
+    with pytest.raises(ValueError, match="batch must be"):
+        cluster.run(math.sqrt, squares, batch=0)
     # The per-trial tables are the same file, byte for byte.
     paths = []
     for name, outcomes in (("serial", want), ("dask", got)):
@@ -216,10 +221,21 @@ def test_trials_csv_cells(tmp_path):
     rows = [
         {"trial": 0, "v": x, "none": None, "ok": True, "n": np.int64(3)},
         {"trial": 1, "v": float("nan"), "pose": (1.5, 2.0), "ok": False, "n": 4},
+        {"trial": 2, "lateral": {"median": 0.25, "max": None}},
     ]
     path = write_trials_csv(tmp_path / "sub" / "t.csv", rows)
     got = list(csv.DictReader(path.read_text().splitlines()))
-    assert list(got[0]) == ["trial", "v", "none", "ok", "n", "pose"]
+    assert list(got[0]) == [
+        "trial",
+        "v",
+        "none",
+        "ok",
+        "n",
+        "pose",
+        "lateral.median",
+        "lateral.max",
+    ]
     assert float(got[0]["v"]) == x and got[0]["none"] == "" and got[0]["ok"] == "1"
     assert got[1]["v"] == "" and got[1]["pose"] == "1.5 2.0" and got[1]["ok"] == "0"
+    assert (got[2]["lateral.median"], got[2]["lateral.max"], got[2]["v"]) == ("0.25", "", "")
     assert [p.name for p in path.parent.iterdir()] == ["t.csv"]

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -27,19 +26,15 @@ from topo_nav.commands.demo import ensure_world_map  # noqa: E402
 from topo_nav.mapping._format import load_map  # noqa: E402
 from topo_nav.sim.conditioned_robot import follow_under, taught_length  # noqa: E402
 from topo_nav.sim.conditions import NAMES, Conditions  # noqa: E402
+from topo_nav.sim.sweep import load_once, run_sweep, write_trials_csv  # noqa: E402
 
 REACH_M = 0.25  # as tools/bench_follow.py: arrival reported and this close to the goal
 TARGET = 0.9
-_MAP: Any = None
 
 
-def _init(map_dir: str) -> None:
-    global _MAP
-    _MAP = load_map(map_dir)
-
-
-def _one(job: dict[str, Any]) -> dict[str, Any]:
-    m = _MAP
+def _one(map_dir: str, job: dict[str, Any]) -> dict[str, Any]:
+    """One route: a pure function of the map and the job (its seed included)."""
+    m = load_once(load_map, map_dir)
     t0 = time.monotonic()
     names = () if job["condition"] == "none" else (job["condition"],)
     run, robot = follow_under(
@@ -86,12 +81,29 @@ def _row(name: str, runs: list[dict[str, Any]]) -> str:
     )
 
 
+def _shown(path: str) -> str:
+    p = Path(path).resolve()
+    return str(p.relative_to(ROOT)) if p.is_relative_to(ROOT) else str(p)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--map", default=str(ROOT / "maps" / "apartment"))
     p.add_argument("--routes", type=int, default=8, help="node pairs per condition")
     p.add_argument("--condition", action="append", choices=NAMES, help="only these (repeatable)")
-    p.add_argument("--jobs", type=int, default=2, help="worker processes")
+    p.add_argument(
+        "--workers",
+        "--jobs",
+        type=int,
+        default=2,
+        help="processes of a local Dask cluster (1: serial)",
+    )
+    p.add_argument("--scheduler", default=None, help="an existing Dask cluster, tcp://HOST:PORT")
+    p.add_argument(
+        "--trials-csv",
+        default=str(ROOT / "benchmarks" / "conditions_trials.csv"),
+        help="one row per route (written unless --no-write)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true", help="3 routes per condition, print only")
     p.add_argument("--no-write", action="store_true", help="print only; leave BENCHMARKS.md")
@@ -114,19 +126,22 @@ def main(argv: list[str] | None = None) -> int:
                 {"condition": c, "start": s, "goal": g, "seed": seed, "condition_seed": seed}
             )
 
+    def show(_: int, r: dict[str, Any]) -> dict[str, Any]:
+        err = r["goal_error_m"]
+        print(
+            f"{r['condition']:15} {r['start']}->{r['goal']} {'ok ' if r['reached'] else 'BAD'} "
+            f"err={err if err is None else round(err, 3)} cycles={r['cycles']} "
+            f"reloc={r['relocalisations']} replans={r['replans']} {r['reason']} "
+            f"({r['seconds']:.0f} s)",
+            flush=True,
+        )
+        return r
+
     t0 = time.monotonic()
-    results: list[dict[str, Any]] = []
-    with ProcessPoolExecutor(max_workers=args.jobs, initializer=_init, initargs=(args.map,)) as ex:
-        for r in ex.map(_one, jobs):
-            results.append(r)
-            err = r["goal_error_m"]
-            print(
-                f"{r['condition']:15} {r['start']}->{r['goal']} {'ok ' if r['reached'] else 'BAD'} "
-                f"err={err if err is None else round(err, 3)} cycles={r['cycles']} "
-                f"reloc={r['relocalisations']} replans={r['replans']} {r['reason']} "
-                f"({r['seconds']:.0f} s)",
-                flush=True,
-            )
+    results: list[dict[str, Any]] = run_sweep(
+        _one, jobs, workers=args.workers, scheduler=args.scheduler, progress=False,
+        common=args.map, label="routes", keep=show,
+    )  # fmt: skip
     elapsed = time.monotonic() - t0
     by = {c: [r for r in results if r["condition"] == c] for c in conditions}
     cam = m.camera
@@ -162,7 +177,11 @@ def main(argv: list[str] | None = None) -> int:
                 f"{'n/a' if err is None else f'{err:.2f} m'}, {r['relocalisations']} "
                 f"relocalisations, {r['cycles']} cycles"
             )
-    lines += ["", f"Wall time {elapsed / 60:.1f} min with {args.jobs} worker(s)."]
+    where = args.scheduler or f"{args.workers} worker(s)"
+    lines += ["", f"Wall time {elapsed / 60:.1f} min with {where}."]
+    if not args.no_write:
+        csv = write_trials_csv(args.trials_csv, results)
+        lines.append(f"One row per route (seeds, start, goal, result): `{_shown(str(csv))}`.")
     body = "\n".join(lines)
     print(body)
     if not args.no_write:

@@ -15,7 +15,6 @@ import itertools
 import math
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +29,7 @@ from topo_nav.commands.demo import ensure_world_map  # noqa: E402
 from topo_nav.mapping._format import load_map  # noqa: E402
 from topo_nav.navigation.planner import NoRoute, edge_key, plan_route  # noqa: E402
 from topo_nav.sim.floorplan import make_world  # noqa: E402
+from topo_nav.sim.sweep import load_once, run_sweep, write_trials_csv  # noqa: E402
 from topo_nav.sim.teach_repeat import follow_in_sim, route_map  # noqa: E402
 from topo_nav.vision.direction import best_method_for  # noqa: E402
 
@@ -43,13 +43,6 @@ LOOP_DOORS = (
     "study_guest",
 )
 
-_MAP: Any = None
-
-
-def _init(map_dir: str) -> None:
-    global _MAP
-    _MAP = load_map(map_dir)
-
 
 def _route_length(m: Any, nodes: list[str]) -> float:
     total = 0.0
@@ -60,8 +53,9 @@ def _route_length(m: Any, nodes: list[str]) -> float:
     return total
 
 
-def _one(job: dict[str, Any]) -> dict[str, Any]:
-    m = _MAP
+def _one(map_dir: str, job: dict[str, Any]) -> dict[str, Any]:
+    """One route: a pure function of the map and the job (its seed included)."""
+    m = load_once(load_map, map_dir)
     t0 = time.monotonic()
     run = follow_in_sim(
         m,
@@ -239,7 +233,19 @@ def main(argv: list[str] | None = None) -> int:
         default=10,
         help="pairs rerun with the paper's bisector law instead of the default direction",
     )
-    p.add_argument("--jobs", type=int, default=2, help="worker processes")
+    p.add_argument(
+        "--workers",
+        "--jobs",
+        type=int,
+        default=2,
+        help="processes of a local Dask cluster (1: serial)",
+    )
+    p.add_argument("--scheduler", default=None, help="an existing Dask cluster, tcp://HOST:PORT")
+    p.add_argument(
+        "--trials-csv",
+        default=str(ROOT / "benchmarks" / "follow_trials.csv"),
+        help="one row per route (written unless --no-write)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-write", action="store_true", help="print only; leave BENCHMARKS.md")
     args = p.parse_args(argv)
@@ -257,19 +263,22 @@ def main(argv: list[str] | None = None) -> int:
     for i, job in enumerate(jobs):
         job["seed"] = args.seed * 1000 + i
 
+    def show(_: int, r: dict[str, Any]) -> dict[str, Any]:
+        err = r["goal_error_m"]
+        print(
+            f"{r['kind']:5} {r.get('start') or 'pose'}->{r['goal']} "
+            f"{'ok ' if r['reached'] else 'BAD'} err={err if err is None else round(err, 3)} "
+            f"cycles={r['cycles']} replans={r['replans']} reloc={r['relocalisations']} "
+            f"{r.get('doors', '')} {r['reason']} ({r['seconds']:.0f} s)",
+            flush=True,
+        )
+        return r
+
     t0 = time.monotonic()
-    with ProcessPoolExecutor(max_workers=args.jobs, initializer=_init, initargs=(args.map,)) as ex:
-        results = []
-        for r in ex.map(_one, jobs):
-            results.append(r)
-            err = r["goal_error_m"]
-            print(
-                f"{r['kind']:5} {r.get('start') or 'pose'}->{r['goal']} "
-                f"{'ok ' if r['reached'] else 'BAD'} err={err if err is None else round(err, 3)} "
-                f"cycles={r['cycles']} replans={r['replans']} reloc={r['relocalisations']} "
-                f"{r.get('doors', '')} {r['reason']} ({r['seconds']:.0f} s)",
-                flush=True,
-            )
+    results = run_sweep(
+        _one, jobs, workers=args.workers, scheduler=args.scheduler, progress=False,
+        common=args.map, label="routes", keep=show,
+    )  # fmt: skip
     cam = m.camera
     flights = flight_runs(args.flights, (cam.width, cam.height)) if args.flights else []
     for r in flights:
@@ -338,7 +347,11 @@ def main(argv: list[str] | None = None) -> int:
                 f" (goal error {'n/a' if err is None else f'{err:.2f} m'})"
             )
     lines.append("")
-    lines.append(f"Wall time {elapsed / 60:.1f} min with {args.jobs} worker(s).")
+    where = args.scheduler or f"{args.workers} worker(s)"
+    lines.append(f"Wall time {elapsed / 60:.1f} min with {where}.")
+    if not args.no_write:
+        csv = write_trials_csv(args.trials_csv, results + flights)
+        lines.append(f"One row per run (seed, start, goal, result): `{_shown(str(csv))}`.")
     body = "\n".join(lines)
     print(body)
     if not args.no_write:

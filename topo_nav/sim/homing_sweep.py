@@ -86,9 +86,7 @@ def vision_trial(common: tuple[Any, ...], task: TrialTask) -> TrialOutcome:
     world, camera, controller, vision, config = common
     capture = _Capture(task.record)
     rng = trial_rng(task.seed, task.index)
-    result = run_vision_trial(
-        world, camera, controller, vision, config, rng, capture, task.index
-    )
+    result = run_vision_trial(world, camera, controller, vision, config, rng, capture, task.index)
     return capture.outcome(result)
 
 
@@ -127,7 +125,9 @@ def sweep_trials(
             observer(r)
         return replace(out, records=())
 
-    return sweep.run(fn, tasks, common=common, label=label, keep=keep)
+    # A landmark trial takes milliseconds: batches, or Dask's overhead would dominate.
+    batch = "auto" if kind == "landmark" else 1
+    return sweep.run(fn, tasks, common=common, label=label, keep=keep, batch=batch)
 
 
 def _landmark_world_record(world: LandmarkWorld) -> Record:

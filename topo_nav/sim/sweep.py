@@ -34,6 +34,9 @@ CONNECT_TIMEOUT_S = 5.0
 #: The flag that names the extra, in the error when Dask is missing.
 INSTALL_HINT = "pip install 'topo-nav[sweep]'"
 
+#: Batches per worker that ``batch="auto"`` aims at (load balance against overhead).
+AUTO_BATCHES = 16
+
 _CACHE: dict[tuple[Any, ...], Any] = {}
 
 
@@ -134,6 +137,7 @@ class Sweep:
         common: Any = None,
         label: str = "sweep",
         keep: Callable[[int, R], Any] | None = None,
+        batch: int | str = 1,
     ) -> list[Any]:
         """``[fn(task) for task in tasks]`` (``fn(common, task)`` when ``common`` is given),
         in task order, wherever this sweep runs.
@@ -143,13 +147,27 @@ class Sweep:
         controller). ``keep(index, result)``, when given, sees each result in task
         order as soon as it and all before it are in (e.g. to write records to a log),
         and the list holds what it returns. A task's exception is raised here.
+
+        ``batch`` tasks travel to a worker together (the results are the same): 1 for
+        trials of a second or more; ``"auto"`` for trials of a few milliseconds, whose
+        cost would otherwise be Dask's per-task overhead (about 16 batches per worker).
         """
         tasks = list(tasks)
         if self.serial:
             return list(self._serial(fn, tasks, common, label, keep))
         if self._client is None:
             raise RuntimeError("a distributed Sweep is used inside its 'with' block")
-        return self._distributed(fn, tasks, common, label, keep)
+        if batch == "auto":
+            batch = max(1, math.ceil(len(tasks) / (AUTO_BATCHES * self.worker_count())))
+        if isinstance(batch, str) or batch < 1:
+            raise ValueError(f"batch must be a positive whole number or 'auto', got {batch!r}")
+        return self._distributed(fn, tasks, common, label, keep, batch)
+
+    def worker_count(self) -> int:
+        """Worker processes that run the tasks (1 when serial)."""
+        if self._client is None:
+            return 1
+        return max(1, len(self._client.scheduler_info().get("workers", {})))
 
     def _serial(
         self,
@@ -172,6 +190,7 @@ class Sweep:
         common: Any,
         label: str,
         keep: Callable[[int, R], Any] | None,
+        batch: int,
     ) -> list[Any]:
         from distributed import as_completed
 
@@ -180,30 +199,41 @@ class Sweep:
         client = self._client
         if not tasks:
             return []
-        if common is None:
-            futures = client.map(fn, tasks, pure=False)
-        else:
-            shared = client.scatter(common, broadcast=True, hash=False)
-            futures = client.map(fn, [shared] * len(tasks), tasks, pure=False)
-        index = {f.key: i for i, f in enumerate(futures)}
-        pending: list[Any] = list(futures)
-        done = [False] * len(tasks)
-        out: list[Any] = [None] * len(tasks)
-        nxt = 0
-        try:
-            for f in progress(as_completed(futures), len(tasks), label, self.progress):
+        starts = list(range(0, len(tasks), batch))
+        chunks = [tasks[i : i + batch] for i in starts]
+        shared = None if common is None else client.scatter(common, broadcast=True, hash=False)
+        # Only ``pending`` and ``as_completed`` hold the futures: a result is released on
+        # the cluster once it is fetched.
+        pending: list[Any] = client.map(_run_batch, chunks, fn=fn, common=shared, pure=False)
+        index = {f.key: i for i, f in enumerate(pending)}
+        ready = as_completed(pending)
+        done = [False] * len(chunks)
+        out: list[Any] = []
+
+        def finished() -> Iterator[None]:
+            nxt = 0
+            for f in ready:
                 done[index[f.key]] = True
-                while nxt < len(tasks) and done[nxt]:
-                    value = pending[nxt].result()
+                while nxt < len(chunks) and done[nxt]:
+                    values = pending[nxt].result()
                     pending[nxt] = None  # release it on the cluster
-                    out[nxt] = value if keep is None else keep(nxt, value)
+                    for value in values:
+                        out.append(value if keep is None else keep(len(out), value))
+                        yield None
                     nxt += 1
+
+        try:
+            for _ in progress(finished(), len(tasks), label, self.progress):
+                pass
         except BaseException:
             client.cancel([f for f in pending if f is not None])
             raise
-        finally:
-            del futures
         return out
+
+
+def _run_batch(tasks: list[Any], fn: Callable[..., R], common: Any) -> list[R]:
+    """What one Dask task runs: ``fn`` on each of a batch of tasks, in order."""
+    return [fn(task) if common is None else fn(common, task) for task in tasks]
 
 
 def run_sweep(
@@ -216,12 +246,13 @@ def run_sweep(
     common: Any = None,
     label: str = "sweep",
     keep: Callable[[int, R], Any] | None = None,
+    batch: int | str = 1,
 ) -> list[Any]:
     """One sweep on its own engine: :class:`Sweep` (``workers``, ``scheduler``,
     ``progress``) and :meth:`Sweep.run` (``fn``, ``tasks``, ``common``, ``label``,
-    ``keep``). Results in task order."""
+    ``keep``, ``batch``). Results in task order."""
     with Sweep(workers, scheduler, progress) as sweep:
-        return sweep.run(fn, tasks, common=common, label=label, keep=keep)
+        return sweep.run(fn, tasks, common=common, label=label, keep=keep, batch=batch)
 
 
 def _connect(workers: int, scheduler: str | None) -> tuple[Any, Any]:
@@ -260,11 +291,13 @@ def _connect(workers: int, scheduler: str | None) -> tuple[Any, Any]:
 
 def write_trials_csv(path: str | os.PathLike[str], rows: Sequence[Mapping[str, Any]]) -> Path:
     """Write one row per trial to ``path`` (CSV, header from the keys of all rows in first
-    seen order), atomically; returns the path. Floats keep full precision (``repr``),
-    ``None`` and NaN are empty cells, so a plotting tool reads them as missing."""
+    seen order), atomically; returns the path. A nested mapping becomes ``key.sub``
+    columns, a sequence one space-separated cell; floats keep full precision
+    (``repr``), booleans are 0 / 1, ``None`` and NaN are empty cells (missing)."""
     path = Path(path)
     if path.is_dir():
         raise InputError(f"--trials-csv {path} is a directory; give a file name")
+    rows = [_flat(row) for row in rows]
     columns: dict[str, None] = {}
     for row in rows:
         columns.update(dict.fromkeys(row))
@@ -281,6 +314,16 @@ def write_trials_csv(path: str | os.PathLike[str], rows: Sequence[Mapping[str, A
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def _flat(row: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in row.items():
+        if isinstance(value, Mapping):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
 
 
 def _cell(value: Any) -> Any:
