@@ -46,6 +46,7 @@ from topo_nav.core.homing import (
     HomingController,
     homing_vector,
 )
+from topo_nav.sim.homing_sweep import sweep_trials, trial_rows
 from topo_nav.sim.kinematics import KinematicsConfig
 from topo_nav.sim.landmarks import (
     LandmarkWorld,
@@ -53,15 +54,19 @@ from topo_nav.sim.landmarks import (
     pick_features,
     sample_pose,
 )
+from topo_nav.sim.sweep import Sweep, write_trials_csv
 from topo_nav.sim.trials import (
     LandmarkTrialConfig,
-    run_landmark_trials,
     summarise_trials,
 )
 
 TRIALS = 100
 SEED = 0
 OTHER_SEEDS = (1, 2, 3, 4, 5)
+#: Where the trials run (main() sets it from --workers / --scheduler) and the per-trial
+#: rows of every run so far (``--trials-csv``).
+SWEEP = Sweep(progress=False)
+TRIAL_ROWS: list[dict] = []
 
 
 def run(
@@ -93,7 +98,15 @@ def run(
         outliers=outliers,
         kinematics=KinematicsConfig(kinematics),
     )
-    results = run_landmark_trials(world, controller, config, TRIALS, seed)
+    outcomes = sweep_trials("landmark", (world, controller, config), TRIALS, seed, SWEEP)
+    results = [o.result for o in outcomes]
+    inputs = {
+        "world": world_name, "scale": scale, "features": features, "pairs": pairs,
+        "weighting": weighting, "kinematics": kinematics, "noise_deg": noise_deg,
+        "outliers": outliers, "robust": robust, "iterations": iterations,
+        "controller": type(controller).__name__,
+    }  # fmt: skip
+    TRIAL_ROWS.extend(trial_rows(outcomes, seed, scale / 100, inputs))
     return summarise_trials(
         results,
         world=world_name,
@@ -223,7 +236,24 @@ def time_homing_vector() -> str:
     return "\n".join(rows)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    import argparse
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--workers", type=int, default=1, help="processes of a local Dask cluster")
+    p.add_argument("--scheduler", default=None, help="an existing Dask cluster, tcp://HOST:PORT")
+    p.add_argument(
+        "--trials-csv",
+        default=str(Path(__file__).resolve().parent.parent / "benchmarks" / "homing_trials.csv"),
+        help="one row per trial of every table row",
+    )
+    args = p.parse_args(argv)
+    global SWEEP
+    with Sweep(args.workers, args.scheduler, progress=False) as SWEEP:
+        _main(args)
+
+
+def _main(args) -> None:
     t_start = time.monotonic()
     claim, rates = claim_table()
     seeds = seeds_table()
@@ -276,6 +306,9 @@ def main() -> None:
 
     timing = time_homing_vector()
     elapsed = time.monotonic() - t_start
+    csv_path = write_trials_csv(args.trials_csv, TRIAL_ROWS).resolve()
+    root = Path(__file__).resolve().parent.parent
+    csv_shown = csv_path.relative_to(root) if csv_path.is_relative_to(root) else csv_path
     body = f"""## Homing core (issue 2)
 
 Landmark simulation: {TRIALS} trials per row, 50 iterations, seed {SEED}, max step =
@@ -341,7 +374,8 @@ test (RMS angle error below 1e-3 rad); ALV has no stop and converges exactly.
 
 {timing}
 
-Whole benchmark: {elapsed:.0f} s.
+Whole benchmark: {elapsed:.0f} s ({SWEEP.describe()}). One row per trial of every
+table row above (its inputs, seed, start, home, result): `{csv_shown}`.
 """
     write_section("homing", body)
     print(f"done in {elapsed:.0f} s")
