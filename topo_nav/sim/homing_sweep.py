@@ -9,6 +9,7 @@ handed to the observer in trial order, so the run log is the same too.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -44,8 +45,9 @@ class TrialOutcome:
 class _Capture:
     """An observer that notes the first cycle's poses and, if asked, keeps every record."""
 
-    def __init__(self, keep: bool) -> None:
+    def __init__(self, keep: bool, forward: Observer = ignore) -> None:
         self.keep = keep
+        self.forward = forward
         self.records: list[Record] = []
         self.first: CycleRecord | None = None
 
@@ -54,6 +56,7 @@ class _Capture:
             self.first = record
         if self.keep:
             self.records.append(record)
+        self.forward(record)
 
     def outcome(self, result: TrialResult) -> TrialOutcome:
         f = self.first
@@ -69,22 +72,28 @@ class _Capture:
 def landmark_trial(
     common: tuple[LandmarkWorld, HomingController | ALVController, LandmarkTrialConfig],
     task: TrialTask,
+    observer: Observer = ignore,
 ) -> TrialOutcome:
-    """One landmark trial (:func:`~topo_nav.sim.trials.run_landmark_trial`) of a sweep."""
+    """One landmark trial (:func:`~topo_nav.sim.trials.run_landmark_trial`) of a sweep;
+    its records go to ``observer`` as they come (in this process) and are kept in the
+    outcome when ``task.record`` (for a worker process)."""
     world, controller, config = common
-    capture = _Capture(task.record)
+    capture = _Capture(task.record, observer)
     rng = trial_rng(task.seed, task.index)
     result = run_landmark_trial(world, controller, config, rng, capture, task.index)
     return capture.outcome(result)
 
 
-def vision_trial(common: tuple[Any, ...], task: TrialTask) -> TrialOutcome:
+def vision_trial(
+    common: tuple[Any, ...], task: TrialTask, observer: Observer = ignore
+) -> TrialOutcome:
     """One rendered-image trial (:func:`~topo_nav.sim.vision_homing.run_vision_trial`);
-    ``common`` is ``(world, camera, controller, vision config, trial config)``."""
+    ``common`` is ``(world, camera, controller, vision config, trial config)``, the
+    records as in :func:`landmark_trial`."""
     from .vision_homing import run_vision_trial
 
     world, camera, controller, vision, config = common
-    capture = _Capture(task.record)
+    capture = _Capture(task.record, observer)
     rng = trial_rng(task.seed, task.index)
     result = run_vision_trial(world, camera, controller, vision, config, rng, capture, task.index)
     return capture.outcome(result)
@@ -99,8 +108,9 @@ def sweep_trials(
     observer: Observer = ignore,
 ) -> list[TrialOutcome]:
     """``trials`` trials of ``kind`` (``"landmark"`` or ``"vision"``) on ``sweep``, in
-    trial order; each trial's records go to ``observer`` once it and those before it
-    are done (the world record first). The outcomes hold no records."""
+    trial order. ``observer`` gets the world record, then each trial's records: as they
+    come when serial, or once the trial and those before it are done on a cluster. The
+    outcomes hold no records."""
     from dataclasses import replace
 
     if trials < 1:
@@ -117,7 +127,10 @@ def sweep_trials(
         label = "vision homing"
     else:
         raise ValueError(f"kind must be 'landmark' or 'vision', got {kind!r}")
-    record = observer is not ignore
+    if sweep.serial:  # in this process: records go to the observer as they come
+        fn, record = functools.partial(fn, observer=observer), False
+    else:  # a worker keeps a trial's records; they are handed on here in trial order
+        record = observer is not ignore
     tasks = [TrialTask(seed, i, record) for i in range(trials)]
 
     def keep(_: int, out: TrialOutcome) -> TrialOutcome:
