@@ -175,6 +175,16 @@ def test_cli_workers_2_prints_the_serial_summary_and_table(capsys, tmp_path, mon
     assert float(np.median(errors)) == outs[0][0]["final_error"]["median"]
 
 
+def test_cli_scheduler_runs_on_an_existing_cluster(cluster, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    address = cluster._cluster.scheduler_address
+    flags = ["sim", "homing", "--json", "--no-log", "--trials", "10", "--seed", "2"]
+    assert main(flags) == 0
+    serial = json.loads(capsys.readouterr().out)
+    assert main([*flags, "--scheduler", address]) == 0
+    assert json.loads(capsys.readouterr().out) == serial
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -275,13 +275,18 @@ def _connect(workers: int, scheduler: str | None) -> tuple[Any, Any]:
                 f"--scheduler {scheduler}: no Dask scheduler answered within "
                 f"{CONNECT_TIMEOUT_S:g} s ({type(exc).__name__})"
             ) from None
-    cluster = LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=":0",  # any free port: several sweeps may run on one machine
-        silence_logs=logging.ERROR,
-    )
+    import dask
+
+    # The statistical profiler samples each worker's stack every 10 ms, taking the GIL
+    # from the trial: off, as nobody looks at a dashboard here.
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",  # any free port: several sweeps may run on one machine
+            silence_logs=logging.ERROR,
+        )
     try:
         return Client(cluster), cluster
     except BaseException:
