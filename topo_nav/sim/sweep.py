@@ -122,7 +122,7 @@ class Sweep:
             cluster.close()
 
     def describe(self) -> str:
-        """Where tasks run, for reports: ``serial``, ``local Dask cluster, 2 workers``..."""
+        """Where tasks run, for reports: ``serial``, ``local Dask cluster, 2 worker processes``..."""
         if self.serial:
             return "serial"
         if self.scheduler is not None:
