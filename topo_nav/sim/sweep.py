@@ -122,7 +122,8 @@ class Sweep:
             cluster.close()
 
     def describe(self) -> str:
-        """Where tasks run, for reports: ``serial``, ``local Dask cluster, 2 worker processes``..."""
+        """Where tasks run, for reports: ``serial``, ``local Dask cluster, 2 worker
+        processes``, ``Dask scheduler tcp://...``."""
         if self.serial:
             return "serial"
         if self.scheduler is not None:
