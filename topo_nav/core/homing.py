@@ -1,5 +1,6 @@
-"""The bearing-only homing law (paper Sec. V), step policies, arrival, and the ALV baseline
-(:func:`alv_vector`, :class:`ALVController`).
+"""The bearing-only homing law (paper Sec. V), the gradient law on bearings (Tron &
+Daniilidis), step policies, arrival, and the ALV baseline (:func:`alv_vector`,
+:class:`ALVController`).
 
 Pure numpy: bearings in, vectors out. Nothing here moves a robot.
 """
@@ -23,6 +24,10 @@ from .bearings import (
 
 Weighting = Literal["linear", "cosine"]
 Policy = Literal["adaptive", "fixed"]
+StepRule = Literal["auto", "bisector", "gradient"]
+#: ``full_step_error_rad`` of each step rule when it is left unset (chosen on seeds 0-4 of
+#: the landmark simulation, see BENCHMARKS.md "3-D step rule").
+FULL_STEP_ERROR_RAD: dict[str, float] = {"bisector": 0.15, "gradient": 0.10}
 #: The robot's reach per cycle as a fraction of the world's size, for a ``max_step`` left
 #: unset (:meth:`HomingConfig.for_world`): the paper's 5 units in its 100-unit room.
 REACH_PER_WORLD_SIZE = 1 / 20
@@ -113,6 +118,81 @@ def _bisector_sum(
     return -(coeff @ c)
 
 
+def rotation_from_bearings(
+    current: ArrayLike, home: ArrayLike, weights: ArrayLike | None = None
+) -> NDArray[np.float64]:
+    """The rotation ``R`` ``(d, d)`` minimising ``sum_i w_i |c_i - R h_i|^2``: the
+    current-from-home rotation that best explains the bearings (orthogonal Procrustes,
+    Kabsch: SVD of ``sum w_i c_i h_i^T`` with the sign fix that keeps ``det R = +1``).
+
+    Exact at home (``c_i = R h_i``); away from home part of the translation's parallax
+    is taken for rotation. The d-dimensional, weighted form of
+    :func:`topo_nav.core.relative_pose.rotation_between`.
+    """
+    c, h = check_pair_bearings(current, home)
+    return _rotation(c, h, _row_weights(weights, c.shape[0]))
+
+
+def _row_weights(weights: ArrayLike | None, n: int) -> NDArray[np.float64]:
+    if weights is None:
+        return np.ones(n)
+    w = np.asarray(weights, dtype=np.float64)
+    if w.shape != (n,) or not np.all(np.isfinite(w) & (w >= 0)):
+        raise ValueError(f"weights must be {n} finite numbers >= 0, got shape {w.shape}")
+    return w
+
+
+def _rotation(
+    c: NDArray[np.float64], h: NDArray[np.float64], w: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    u, _, vt = np.linalg.svd((c * w[:, None]).T @ h)
+    fix = np.ones(c.shape[1])
+    fix[-1] = np.sign(np.linalg.det(u @ vt)) or 1.0
+    return (u * fix) @ vt
+
+
+def gradient_vector(
+    current: ArrayLike, home: ArrayLike, weights: ArrayLike | None = None
+) -> NDArray[np.float64]:
+    """The gradient homing vector ``sum_i w_i (c_i - R h_i)`` of shape ``(d,)``, current frame.
+
+    Tron & Daniilidis' law: for the cost ``phi(x) = sum_i |l_i - x| (1 - c_i . h_i)``
+    (bearings in one frame, ``l_i`` the landmarks) the negative gradient in ``x`` is
+    ``sum_i (c_i - h_i)``: the distances cancel, so the descent direction needs
+    bearings only, and ``phi`` has home as its only minimum. Their frame alignment
+    (a compass) is replaced by ``R`` from :func:`rotation_from_bearings` on the same
+    bearings. With a true ``R`` this is ``N`` times the ALV difference (:func:`alv_vector`).
+
+    Parameters
+    ----------
+    current, home : array_like, shape (N, d)
+        Matched bearings as in :func:`homing_vector`.
+    weights : array_like, shape (N,), optional
+        Per-landmark weights (default 1), in the rotation fit and the sum.
+    """
+    c, h = check_pair_bearings(current, home)
+    return _gradient(c, h, _row_weights(weights, c.shape[0]))
+
+
+def _gradient(
+    c: NDArray[np.float64], h: NDArray[np.float64], w: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    return w @ (c - h @ _rotation(c, h, w).T)
+
+
+def _robust_gradient(
+    c: NDArray[np.float64], h: NDArray[np.float64], scale: float | None
+) -> NDArray[np.float64]:
+    """:func:`gradient_vector`; with a Huber ``scale``, rows whose residual
+    ``|c_i - R h_i|`` is above ``scale`` times the median are down-weighted and the
+    rotation is refitted with those weights."""
+    w = np.ones(c.shape[0])
+    if scale is None:
+        return _gradient(c, h, w)
+    residual = np.linalg.norm(c - h @ _rotation(c, h, w).T, axis=1)
+    return _gradient(c, h, huber_weights(residual, scale))
+
+
 def huber_weights(errors_rad: NDArray[np.float64], scale: float) -> NDArray[np.float64]:
     """Per-pair Huber weights: 1 where ``|e_k| <= scale * median |e|``, else
     ``scale * median |e| / |e_k|`` (a wrong correspondence gives its pairs errors far
@@ -152,6 +232,14 @@ class HomingConfig:
     ----------
     pairs, weighting
         As in :func:`homing_vector`.
+    step_rule
+        The step's direction. ``"bisector"``: the paper's homing vector ``V``
+        (:func:`homing_vector`). ``"gradient"``: Tron & Daniilidis' gradient law with the
+        rotation estimated from the same bearings (:func:`gradient_vector`); the step's
+        length still comes from ``V`` and the policy. ``"auto"`` (default):
+        ``"gradient"`` for 3D bearings, ``"bisector"`` for 2D. In the paper's 3D
+        simulation (4 of 800 features) the gradient rule lifts success in 50 iterations
+        from 96-98% to 99-100%; in 2D it does not beat the paper's law.
     policy
         ``"fixed"``: step = ``gain * V`` (the paper's loop, Eq. 17), clipped to
         ``max_step``; its gain must suit the world's size. ``"adaptive"`` (default):
@@ -168,22 +256,25 @@ class HomingConfig:
         robot sets its own reach. :meth:`HomingController.step` refuses an unset one.
     full_step_error_rad
         Mean per-pair angle error at and above which the adaptive policy takes a
-        full step.
+        full step. ``None`` (default): the step rule's own (:data:`FULL_STEP_ERROR_RAD`:
+        0.15 rad for ``"bisector"``, 0.10 for ``"gradient"``).
     arrival_error_rad
         RMS angle error below which the robot counts as home.
     robust_scale
         ``None`` (default): the paper's law. A number c: pairs whose angle error is
         above c times the median pair error get Huber weights (:func:`huber_weights`),
         against wrong correspondences; worth it with many features (c = 2 measured
-        best, see BENCHMARKS.md), useless with the paper's 3-4.
+        best, see BENCHMARKS.md), useless with the paper's 3-4. With the gradient rule
+        the landmarks get Huber weights too, on their residuals ``|c_i - R h_i|``.
     """
 
     pairs: str = "ring"
     weighting: Weighting = "linear"
+    step_rule: StepRule = "auto"
     policy: Policy = "adaptive"
     gain: float = 10.0
     max_step: float | None = None
-    full_step_error_rad: float = 0.15
+    full_step_error_rad: float | None = None
     arrival_error_rad: float = 1e-3
     robust_scale: float | None = None
 
@@ -192,17 +283,32 @@ class HomingConfig:
             raise ValueError(f"pairs must be 'ring' or 'all', got {self.pairs!r}")
         if self.weighting not in ("linear", "cosine"):
             raise ValueError(f"weighting must be 'linear' or 'cosine', got {self.weighting!r}")
+        if self.step_rule not in ("auto", "bisector", "gradient"):
+            raise ValueError(
+                f"step_rule must be 'auto', 'bisector' or 'gradient', got {self.step_rule!r}"
+            )
         if self.policy not in ("adaptive", "fixed"):
             raise ValueError(f"policy must be 'adaptive' or 'fixed', got {self.policy!r}")
         for name in ("gain", "max_step", "full_step_error_rad", "arrival_error_rad"):
             value = getattr(self, name)
-            if name == "max_step" and value is None:
+            if name in ("max_step", "full_step_error_rad") and value is None:
                 continue
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
         r = self.robust_scale
         if r is not None and not (np.isfinite(r) and r > 0):
             raise ValueError(f"robust_scale must be None or a positive number, got {r!r}")
+
+    def rule_for(self, dim: int) -> str:
+        """The step rule used on ``dim``-dimensional bearings (``"auto"`` resolved)."""
+        if self.step_rule != "auto":
+            return self.step_rule
+        return "gradient" if dim == 3 else "bisector"
+
+    def full_step_for(self, rule: str) -> float:
+        """``full_step_error_rad``, or the rule's default if it is unset."""
+        f = self.full_step_error_rad
+        return FULL_STEP_ERROR_RAD[rule] if f is None else f
 
     def for_world(self, size: float) -> HomingConfig:
         """This config with ``max_step = size * REACH_PER_WORLD_SIZE`` if it is unset
@@ -223,7 +329,9 @@ class HomingStep:
     Attributes
     ----------
     vector : ndarray, shape (d,)
-        The raw homing vector ``V`` (:func:`homing_vector`), robot frame.
+        The raw direction vector of the step rule, robot frame: ``V``
+        (:func:`homing_vector`) for ``"bisector"``, :func:`gradient_vector` for
+        ``"gradient"``.
     step : ndarray, shape (d,)
         Displacement to make this cycle, robot frame, world units.
     errors_rad : ndarray, shape (K,)
@@ -251,7 +359,10 @@ class HomingController:
     mean of the error proxy over 3 cycles, a cap on step growth (x1.5-2 per cycle), an
     Rprop-like gain cut on direction reversals, and full-step thresholds of 0.05-0.3
     rad all gave equal or lower success. Momentum also assumes the robot's frame does
-    not turn between cycles, which a unicycle breaks.
+    not turn between cycles, which a unicycle breaks. With the gradient rule, growing
+    the step while successive directions agree (compared in the home frame through the
+    estimated rotation) reached 100% in 3D but cost the 2D unicycle 5-50 points: a
+    robot that turns before it drives keeps commanding the same direction.
     """
 
     config: HomingConfig = field(default_factory=HomingConfig)
@@ -285,13 +396,17 @@ class HomingController:
         v = _bisector_sum(c, p, w)
         norm = float(np.linalg.norm(v))
         arrived = rms < cfg.arrival_error_rad
-        if arrived or norm == 0.0:
-            return HomingStep(v, np.zeros_like(v), err, rms, arrived)
+        rule = cfg.rule_for(c.shape[1])
+        direction = v if rule == "bisector" else _robust_gradient(c, h, cfg.robust_scale)
+        d_norm = float(np.linalg.norm(direction))
+        if arrived or norm == 0.0 or d_norm == 0.0:
+            return HomingStep(direction, np.zeros_like(v), err, rms, arrived)
         if cfg.policy == "fixed":
             length = min(cfg.gain * norm, max_step)
         else:
-            length = max_step * min(1.0, norm / pairs_used / cfg.full_step_error_rad)
-        return HomingStep(v, v * (length / norm), err, rms, arrived)
+            full = cfg.full_step_for(rule)
+            length = max_step * min(1.0, norm / pairs_used / full)
+        return HomingStep(direction, direction * (length / d_norm), err, rms, arrived)
 
 
 def _require_reach(max_step: float | None) -> float:
