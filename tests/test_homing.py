@@ -11,8 +11,10 @@ from topo_nav.core.homing import (
     HomingController,
     alv_vector,
     angle_errors,
+    gradient_vector,
     homing_vector,
     rms_angle_error,
+    rotation_from_bearings,
 )
 from topo_nav.core.rotations import rotation_2d, rotation_from_rpy
 
@@ -277,3 +279,96 @@ def test_robust_weights_resist_wrong_correspondences():
             good[name] += ctl.step(current, landmarks - home).step @ (home - x) > 0
     assert good["robust"] / 300 > 0.93  # measured 0.983
     assert good["plain"] / 300 < 0.75  # measured 0.657
+
+
+def random_rotation(rng, dim):
+    if dim == 2:
+        return rotation_2d(rng.uniform(-np.pi, np.pi))
+    return rotation_from_rpy(*rng.uniform(-np.pi, np.pi, size=3))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_rotation_from_bearings_recovers_a_pure_rotation(dim):
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        home = rng.normal(size=(dim + 2, dim))
+        r = random_rotation(rng, dim)
+        current = 3.0 * home @ r.T  # same place, turned: c_i = R h_i (row length ignored)
+        np.testing.assert_allclose(rotation_from_bearings(current, home), r, atol=1e-12)
+        np.testing.assert_allclose(gradient_vector(current, home), 0.0, atol=1e-12)
+        # The rotation is proper even where the best orthogonal fit is a reflection.
+        flipped = home * np.r_[np.ones(dim - 1), -1.0]
+        assert np.linalg.det(rotation_from_bearings(flipped, home)) == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="weights must be 5 finite numbers >= 0"):
+        gradient_vector(rng.normal(size=(5, 3)), rng.normal(size=(5, 3)), [1.0, -1, 1, 1, 1])
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_gradient_vector_is_the_negative_gradient_of_the_bearing_cost(dim):
+    """Tron & Daniilidis: ``-grad_x sum_i |l_i - x| (1 - b_i(x) . h_i) = sum_i (b_i - h_i)``
+    with no distances, checked by central differences; with a turned current frame the
+    law uses the Procrustes rotation in place of the frame alignment."""
+    rng = np.random.default_rng(12)
+    for _ in range(10):
+        landmarks = rng.uniform(-1, 1, size=(8, dim))
+        home, x = rng.uniform(-0.5, 0.5, size=(2, dim))
+        h = landmarks - home
+        h /= np.linalg.norm(h, axis=1, keepdims=True)
+
+        def cost(p, h=h, landmarks=landmarks):
+            rel = landmarks - p
+            d = np.linalg.norm(rel, axis=1)
+            return float(np.sum(d - np.sum(rel * h, axis=1)))
+
+        eps = 1e-6
+        grad = np.array([(cost(x + eps * e) - cost(x - eps * e)) / (2 * eps) for e in np.eye(dim)])
+        b = (landmarks - x) / np.linalg.norm(landmarks - x, axis=1, keepdims=True)
+        np.testing.assert_allclose(-grad, np.sum(b - h, axis=0), atol=1e-6)
+        # In the robot's own (turned) frame, with the estimated rotation:
+        r = random_rotation(rng, dim)  # world_from_body of the current robot
+        current = b @ r
+        got = gradient_vector(current, h)
+        est = rotation_from_bearings(current, h)
+        np.testing.assert_allclose(got, np.sum(current - h @ est.T, axis=0), atol=1e-12)
+        assert (r @ got) @ (home - x) > 0  # points home in these draws
+
+
+def test_step_rule_config():
+    assert HomingConfig().rule_for(3) == "gradient" and HomingConfig().rule_for(2) == "bisector"
+    assert HomingConfig(step_rule="bisector").rule_for(3) == "bisector"
+    assert HomingConfig(step_rule="gradient").rule_for(2) == "gradient"
+    assert HomingConfig().full_step_for("bisector") == 0.15
+    assert HomingConfig().full_step_for("gradient") == 0.10
+    assert HomingConfig(full_step_error_rad=0.2).full_step_for("gradient") == 0.2
+    with pytest.raises(ValueError, match="step_rule must be 'auto', 'bisector' or 'gradient'"):
+        HomingConfig(step_rule="newton")
+    with pytest.raises(ValueError, match="full_step_error_rad must be a positive number"):
+        HomingConfig(full_step_error_rad=0.0)
+
+
+def test_gradient_rule_steps_along_the_gradient_with_the_bisector_length():
+    rng = np.random.default_rng(13)
+    current, home = rng.normal(size=(2, 6, 3))
+    out = HomingController(HomingConfig(max_step=100.0)).step(current, home)  # auto: 3D
+    g, v = gradient_vector(current, home), homing_vector(current, home)
+    np.testing.assert_allclose(out.vector, g)
+    length = 100.0 * min(1.0, np.linalg.norm(v) / 6 / 0.10)
+    np.testing.assert_allclose(out.step, g / np.linalg.norm(g) * length)
+    paper = HomingController(HomingConfig(step_rule="bisector", max_step=100.0))
+    np.testing.assert_allclose(paper.step(current, home).vector, v)
+
+
+def test_3d_homing_with_4_of_800_features_converges_with_the_gradient_rule():
+    """The paper's 3-D claim on 30 seeded trials (seed 2: the bisector rule fails one)."""
+    from topo_nav.sim.landmarks import make_world
+    from topo_nav.sim.trials import LandmarkTrialConfig, run_landmark_trials
+
+    world = make_world("paper3d", np.random.default_rng(2))
+    config = LandmarkTrialConfig(features=4, iterations=50)
+    ok = {}
+    for rule in ("gradient", "bisector"):
+        ctl = HomingController(HomingConfig(step_rule=rule))
+        results = run_landmark_trials(world, ctl, config, 30, seed=2)
+        ok[rule] = sum(r.final_error < 1.0 for r in results)
+    assert ok["gradient"] == 30  # measured 30
+    assert ok["bisector"] < 30  # measured 29
