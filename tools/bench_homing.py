@@ -26,6 +26,10 @@ What it measures (issue 2 §5):
 5. ALV (average landmark vector, with a compass: the true current-from-home rotation)
    beside our compass-free law, on the same features each cycle.
 6. The time of one ``homing_vector`` call for N = 3, 10, 100, 1000 (ring and all pairs).
+7. Issue 12 §5, the step rules tried for the 3-D claim (:class:`Variant`): chosen on
+   the tuning seeds ``TUNING_SEEDS``, reported on ``UNSEEN_SEEDS`` (looked at only for
+   this table), 100 trials per seed, 4 of 800 features, 50 iterations; and the 2-D rows
+   with the paper's law and the gradient rule.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -44,11 +49,16 @@ from topo_nav.core.homing import (
     ALVController,
     HomingConfig,
     HomingController,
+    HomingStep,
+    angle_errors,
+    gradient_vector,
     homing_vector,
+    rotation_from_bearings,
 )
 from topo_nav.sim.kinematics import KinematicsConfig
 from topo_nav.sim.landmarks import (
     LandmarkWorld,
+    body_bearings,
     make_world,
     pick_features,
     sample_pose,
@@ -62,6 +72,8 @@ from topo_nav.sim.trials import (
 TRIALS = 100
 SEED = 0
 OTHER_SEEDS = (1, 2, 3, 4, 5)
+TUNING_SEEDS = (0, 1, 2, 3, 4)
+UNSEEN_SEEDS = tuple(range(100, 110))
 
 
 def run(
@@ -77,13 +89,20 @@ def run(
     controller=None,
     seed: int = SEED,
     iterations: int = 50,
+    step_rule: str = "auto",
 ) -> dict:
     dim = 2 if world_name == "paper2d" else 3
     features = features or (3 if dim == 2 else 4)
     world = make_world(world_name, np.random.default_rng(seed), scale)
     if controller is None:
         controller = HomingController(
-            HomingConfig(pairs=pairs, weighting=weighting, max_step=scale / 20, robust_scale=robust)
+            HomingConfig(
+                pairs=pairs,
+                weighting=weighting,
+                max_step=scale / 20,
+                robust_scale=robust,
+                step_rule=step_rule,
+            )
         )
     config = LandmarkTrialConfig(
         features=features,
@@ -136,14 +155,194 @@ def claim_table() -> tuple[str, list[float]]:
 def seeds_table() -> str:
     rows = ["| world | robot | " + " | ".join(f"seed {s}" for s in OTHER_SEEDS) + " |"]
     rows.append("|---|---|" + "---|" * len(OTHER_SEEDS))
-    for world, kin in (("paper2d", "holonomic"), ("paper2d", "unicycle"), ("paper3d", "holonomic")):
-        cells = [pct(run(world, kinematics=kin, seed=s)["success_rate"]) for s in OTHER_SEEDS]
-        rows.append(f"| {world} | {kin} | " + " | ".join(cells) + " |")
+    for world, kin, rule, its in (
+        ("paper2d", "holonomic", "auto", 50),
+        ("paper2d", "unicycle", "auto", 50),
+        ("paper3d", "holonomic", "auto", 50),
+        ("paper3d", "holonomic", "bisector", 50),
+        ("paper3d", "holonomic", "bisector", 80),
+    ):
+        cells = [
+            pct(run(world, kinematics=kin, seed=s, step_rule=rule, iterations=its)["success_rate"])
+            for s in OTHER_SEEDS
+        ]
+        name = world + ("" if rule == "auto" else f", {rule} rule, {its} iterations")
+        rows.append(f"| {name} | {kin} | " + " | ".join(cells) + " |")
         print(rows[-1], flush=True)
-    cells = [pct(run("paper3d", seed=s, iterations=80)["success_rate"]) for s in OTHER_SEEDS]
-    rows.append("| paper3d, 80 iterations | holonomic | " + " | ".join(cells) + " |")
-    print(rows[-1], flush=True)
     return "\n".join(rows)
+
+
+class Variant:
+    """A step rule tried for the 3-D claim, beside the library's two
+    (:class:`HomingController` with ``step_rule="bisector"`` / ``"gradient"``).
+
+    Direction: ``"bisector"`` (ring pairs, linear), ``"bisector-all-cosine"`` or
+    ``"gradient"`` (:func:`gradient_vector`). Length: ``max_step * min(1, proxy / full)``
+    with proxy ``"bisector"`` (``|V| / K``, the library's), ``"rms"`` (the RMS
+    separation-angle error) or ``"gradient"`` (``|g| / N``). Stateful options (reset
+    each trial by :meth:`for_world`): ``momentum`` (EMA of unit directions, robot
+    frame), ``cut`` (Rprop-like: halve the step on a direction reversal, regrow x1.2),
+    ``grow`` (while successive directions agree in the home frame, through the
+    estimated rotation, multiply the step by 1.5 up to ``grow``; reset on a
+    disagreement).
+    """
+
+    def __init__(
+        self,
+        direction: str = "bisector",
+        length: str = "bisector",
+        full: float = 0.15,
+        momentum: float = 0.0,
+        cut: bool = False,
+        grow: float = 0.0,
+        max_step: float | None = None,
+    ) -> None:
+        self.direction, self.length, self.full = direction, length, full
+        self.momentum, self.cut, self.grow, self.max_step = momentum, cut, grow, max_step
+        self.mean = self.previous = None
+        self.gain = 1.0
+
+    def for_world(self, size: float) -> Variant:
+        return Variant(
+            self.direction, self.length, self.full, self.momentum, self.cut, self.grow,
+            self.max_step or size / 20,
+        )  # fmt: skip
+
+    def step(self, current, home) -> HomingStep:
+        pairs, weighting = (
+            ("all", "cosine") if self.direction.endswith("cosine") else ("ring", "linear")
+        )
+        err = angle_errors(current, home, pairs)
+        rms = float(np.sqrt(np.mean(err * err)))
+        v = homing_vector(current, home, pairs, weighting)
+        g = gradient_vector(current, home) if self.direction == "gradient" else v
+        if rms < 1e-3 or not np.any(g):
+            return HomingStep(g, np.zeros_like(g), err, rms, rms < 1e-3)
+        proxy = {
+            "bisector": np.linalg.norm(v) / err.size,
+            "rms": rms,
+            "gradient": np.linalg.norm(g) / len(current),
+        }[self.length]
+        frac = min(1.0, proxy / self.full)
+        u = g / np.linalg.norm(g)
+        if self.momentum:
+            self.mean = (
+                u if self.mean is None else self.momentum * self.mean + (1 - self.momentum) * u
+            )
+            u = self.mean / np.linalg.norm(self.mean)
+        if self.cut or self.grow:
+            seen = u @ rotation_from_bearings(current, home) if self.grow else u  # home frame
+            agree = self.previous is not None and seen @ self.previous > 0
+            if self.cut:
+                self.gain = (
+                    min(1.0, self.gain * 1.2) if agree or self.previous is None else self.gain / 2
+                )
+            else:
+                self.gain = min(self.grow, self.gain * 1.5) if agree else 1.0
+            self.previous = seen
+            frac *= self.gain
+        return HomingStep(g, u * (self.max_step * min(1.0, frac)), err, rms, False)
+
+
+def direction_quality(samples: int = 400, draws: int = 20) -> str:
+    """Per-cycle quality of the step's direction in ``paper3d`` (4 features) by distance to
+    home: mean cosine with the true home direction, the share pointing away, the median
+    step; for the paper's law and the gradient rule, on the same views."""
+    rng = np.random.default_rng(SEED)
+    world = make_world("paper3d", np.random.default_rng(SEED))
+    bins = (0.0, 5.0, 15.0, 40.0, 80.0, 140.0)
+    rules = {
+        r: HomingController(HomingConfig(step_rule=r, max_step=5.0))
+        for r in ("bisector", "gradient")
+    }
+    got = {(r, b): [] for r in rules for b in range(len(bins) - 1)}
+    every = np.arange(world.landmarks.shape[0])
+    for _ in range(samples):
+        home = sample_pose(world, rng)
+        start = sample_pose(world, rng, avoid_yaw=home.yaw)
+        x = home.position + rng.uniform(0, 1) * (start.position - home.position)
+        pose = replace(start, position=x)
+        dist = float(np.linalg.norm(home.position - x))
+        b = int(np.searchsorted(bins, dist)) - 1
+        truth = pose.world_from_body().T @ (home.position - x) / dist
+        home_view = body_bearings(world, home, every)
+        for _ in range(draws):
+            ids = pick_features(every.size, 4, rng)
+            current = body_bearings(world, pose, ids)
+            for r, ctl in rules.items():
+                step = ctl.step(current, home_view[ids]).step
+                n = float(np.linalg.norm(step))
+                if n > 0:
+                    got[r, b].append((step @ truth / n, n))
+    rows = [
+        "| distance to home | rule | mean cosine with home | pointing away | median step |",
+        "|---|---|---|---|---|",
+    ]
+    for b in range(len(bins) - 1):
+        for r in rules:
+            a = np.array(got[r, b]).reshape(-1, 2)
+            if not a.size:
+                continue
+            rows.append(
+                f"| {bins[b]:g}-{bins[b + 1]:g} | {r} | {a[:, 0].mean():.2f} | "
+                f"{pct(float(np.mean(a[:, 0] < 0)))} | {np.median(a[:, 1]):.1f} |"
+            )
+    print("\n".join(rows), flush=True)
+    return "\n".join(rows)
+
+
+def rules_table() -> tuple[str, dict]:
+    """Issue 12 §5: each rule on the tuning and the unseen seeds."""
+    lib = lambda rule: HomingController(HomingConfig(step_rule=rule))  # noqa: E731
+    rules = [
+        ("bisector: the paper's law, adaptive length (the default before)", lib("bisector"), 50),
+        ("bisector, 80 iterations", lib("bisector"), 80),
+        ("bisector, all pairs, cosine weights", Variant("bisector-all-cosine"), 50),
+        ("bisector, length from the RMS angle error", Variant(length="rms"), 50),
+        ("bisector + momentum 0.5 (stateful)", Variant(momentum=0.5), 50),
+        ("bisector + momentum 0.8 (stateful)", Variant(momentum=0.8), 50),
+        ("bisector + Rprop-like cut on reversals (stateful)", Variant(cut=True), 50),
+        ("gradient, bisector's length, full 0.15", HomingController(
+            HomingConfig(step_rule="gradient", full_step_error_rad=0.15)), 50),
+        ("gradient, length from norm(g) / N, full 0.05", Variant("gradient", "gradient", 0.05), 50),
+        ("gradient, length from norm(g) / N, full 0.08", Variant("gradient", "gradient", 0.08), 50),
+        ("gradient, length from the RMS angle error, 0.12", Variant("gradient", "rms", 0.12), 50),
+        ("gradient + step growth on agreement, x2 (stateful)", Variant("gradient", grow=2.0), 50),
+        ("**gradient, bisector's length, full 0.10 (the 3-D default)**", lib("gradient"), 50),
+    ]  # fmt: skip
+    rows = [
+        "| rule | iterations | tuning seeds 0-4: success (min seed) | median iterations "
+        "| unseen seeds 100-109: success (min seed) | median iterations |",
+        "|---|---|---|---|---|---|",
+    ]
+    winner = {}
+    for name, ctl, its in rules:
+        cells = []
+        for seeds in (TUNING_SEEDS, UNSEEN_SEEDS):
+            ss = [run("paper3d", controller=ctl, seed=s, iterations=its) for s in seeds]
+            rates = [x["success_rate"] for x in ss]
+            med = [x["iterations_to_success"]["median"] for x in ss]
+            cells.append(f"{100 * np.mean(rates):.1f}% ({pct(min(rates))}) | {np.median(med):g}")
+            if name.startswith("**"):
+                winner[seeds[0]] = (float(np.mean(rates)), float(min(rates)), float(np.median(med)))
+        rows.append(f"| {name} | {its} | {cells[0]} | {cells[1]} |")
+        print(rows[-1], flush=True)
+    rows += ["", "The same rules in 2-D (3 features):", ""]
+    rows += [rows[0].replace("| rule |", "| world, robot, rule |"), rows[1]]
+    for kin in ("holonomic", "unicycle"):
+        for rule in ("bisector", "gradient"):
+            cells = []
+            for seeds in (TUNING_SEEDS, UNSEEN_SEEDS):
+                ss = [run("paper2d", kinematics=kin, seed=s, step_rule=rule) for s in seeds]
+                rates = [x["success_rate"] for x in ss]
+                med = [x["iterations_to_success"]["median"] for x in ss]
+                cells.append(
+                    f"{100 * np.mean(rates):.1f}% ({pct(min(rates))}) | {np.median(med):g}"
+                )
+            default = " (the 2-D default)" if rule == "bisector" else ""
+            rows.append(f"| paper2d, {kin}, {rule}{default} | 50 | {cells[0]} | {cells[1]} |")
+            print(rows[-1], flush=True)
+    return "\n".join(rows), winner
 
 
 def crb_position(world: LandmarkWorld, position, ids, sigma: float) -> float:
@@ -227,6 +426,14 @@ def main() -> None:
     t_start = time.monotonic()
     claim, rates = claim_table()
     seeds = seeds_table()
+    rules, winner = rules_table()
+    quality = direction_quality()
+    tuned, unseen = winner[TUNING_SEEDS[0]], winner[UNSEEN_SEEDS[0]]
+    verdict = (
+        f"The 3-D default: {100 * tuned[0]:.1f}% on the tuning seeds, {100 * unseen[0]:.1f}% "
+        f"on the unseen seeds (worst seed {pct(unseen[1])}), median {unseen[2]:g} iterations."
+    )
+    print(verdict, flush=True)
 
     noise_rows = [
         "| world | features | pairs | final error median | p90 | success (r = 1) "
@@ -281,7 +488,8 @@ def main() -> None:
 Landmark simulation: {TRIALS} trials per row, 50 iterations, seed {SEED}, max step =
 scale/20, success = within scale/100 of home after the last iteration (1 unit at scale
 100: the paper's claim), features picked afresh every cycle, random start heading,
-bearings in the robot's frame only. Default settings (adaptive step) in every row.
+bearings in the robot's frame only. Default settings (adaptive step) in every row:
+in 3D that is the gradient step rule (issue 12 §5, below), in 2D the paper's law.
 
 ### The paper's claim: 3 features in 2D, 4 in 3D
 
@@ -294,19 +502,50 @@ The same (ring, linear, scale 100) with other seeds of the same 100-trial experi
 
 {seeds}
 
-So with seed {SEED} the claim holds in most rows, but it is not a certainty: about 1
-trial in 100 fails in 2D and 2-4 in 100 in 3D; with 80 iterations 3D is at 99-100%
-(the slowest successes take 60-70). With 3 features ring and all
-pairs are the same set. Results are identical across scales (the law is exactly scale
-invariant). Failures are long trials (start 80-110 units from home) toward a home near
-a corner: far from home the per-cycle direction from 3-4 random features is right on
-average (the mean of its unit vector points home within about 5 degrees in 2D, 25 in 3D)
-but scattered (mean cosine with the home direction 0.3-0.35, a third of the cycles
-pointing away), so 50 steps of scale/20 do not cover the distance; near walls the
-close landmarks add large, erratic errors. The simulator keeps the robot inside the
-room (walls are solid), which removed the trials that left the room and never came
-back. Stateful variants (momentum, smoothing, growth caps) did not measure better (see
-`HomingController`'s docstring).
+With 3 features ring and all pairs are the same set. Results are identical across
+scales (both rules are exactly scale invariant). The simulator keeps the robot inside
+the room (walls are solid), which removed the trials that left the room and never came
+back.
+
+### 3-D step rule (issue 12 §5): 4 of 800 features, within 1 unit in 50 iterations
+
+The paper reports 100+ random 3-D trials, all within 1 unit in 50 iterations. With the
+paper's law the project reached 96-98% on most seeds. Rules were chosen on the tuning
+seeds {", ".join(map(str, TUNING_SEEDS))} only; the unseen seeds
+{UNSEEN_SEEDS[0]}-{UNSEEN_SEEDS[-1]} were run once the rule was fixed. Each cell: mean
+success over the seeds' 100-trial runs (the worst seed), and the median over seeds of
+the median iterations to success. Every iteration is one view and one step; bearings
+only (no distances, no compass).
+
+{rules}
+
+{verdict}
+
+Why the paper's law fails in 3D: every failure (seeds 0-4) is a long trial (start
+75-110 units away) toward a home near a corner. Far from home the per-cycle direction
+from 4 random features is scattered; near home (2-15 units) the adaptive step shrinks
+to 0.1-1 units, so the last units take more than the iterations left. The direction's
+quality per cycle, same views for both rules (400 random start/home pairs, 20 feature
+draws each, max step 5):
+
+{quality}
+
+The gradient rule is Tron & Daniilidis' law (the negative gradient of
+`sum_i |l_i - x| (1 - b_i . b*_i)`, which is `sum_i (b_i - b*_i)`: no distances) with
+the compass it needs replaced by the rotation that best aligns the two sets of
+bearings (orthogonal Procrustes, exact at home); the step's length stays the paper's
+adaptive one on `|V| / K`. Its direction is better at every distance, most of all far
+from home, and it can take larger steps near home (full step at 0.10 rad instead of
+0.15). What did not work: momentum (0.5 helps a little, 0.8 is worse: stale directions
+overshoot near home), an Rprop-like cut on reversals (steps collapse: a third of the
+far cycles reverse), a length from the RMS angle error (100% noiseless but it never
+shrinks below the noise: 1 degree of noise leaves 0.8-unit jitter), a length from the
+gradient's own norm (the rotation fit absorbs part of the parallax, so steps are too
+short near a corner), and step growth while directions agree (100% in 3D, but a
+unicycle keeps commanding the same direction while it turns: 2-D unicycle success fell
+to 82-95% on the tuning seeds). In 2D the gradient rule is level with the paper's law
+(table above), so 2D keeps the paper's law by default (`HomingConfig(step_rule=...)`:
+`"auto"` = gradient in 3D, bisector in 2D).
 
 ### 1 degree of bearing noise, 20 features; against the Cramér–Rao bound
 
