@@ -537,14 +537,16 @@ bearings (orthogonal Procrustes, exact at home); the step's length stays the pap
 adaptive one on `|V| / K`. Its direction is better at every distance, most of all far
 from home, and it can take larger steps near home (full step at 0.10 rad instead of
 0.15). What did not work: momentum (0.5 helps a little, 0.8 is worse: stale directions
-overshoot near home), an Rprop-like cut on reversals (steps collapse: a third of the
-far cycles reverse), a length from the RMS angle error (100% noiseless but it never
-shrinks below the noise: 1 degree of noise leaves 0.8-unit jitter), a length from the
-gradient's own norm (the rotation fit absorbs part of the parallax, so steps are too
-short near a corner), and step growth while directions agree (100% in 3D, but a
-unicycle keeps commanding the same direction while it turns: 2-D unicycle success fell
-to 82-95% on the tuning seeds). In 2D the gradient rule is level with the paper's law
-(table above), so 2D keeps the paper's law by default (`HomingConfig(step_rule=...)`:
+overshoot near home), an Rprop-like cut on reversals (steps collapse: a quarter of
+the far cycles point away), a length from the RMS angle error (as good noiseless, but
+it never shrinks below the noise: with 1 degree of noise and 20 features the median
+final error rose from 0.58 to 0.78-0.89 in prototype runs), a length from the gradient's
+own norm (the rotation fit absorbs part of the parallax, so steps are too short near a
+corner), and step growth while directions agree (as good in 3D, but a unicycle keeps
+commanding the same direction while it turns: 2-D unicycle success fell to 82-95% on
+the tuning seeds in prototype runs). In 2D the gradient rule is level with the
+paper's law on the holonomic robot and 1-2 points below it on the unicycle (table
+above), so 2D keeps the paper's law by default (`HomingConfig(step_rule=...)`:
 `"auto"` = gradient in 3D, bisector in 2D).
 
 ### 1 degree of bearing noise, 20 features; against the Cramér–Rao bound

@@ -238,8 +238,9 @@ class HomingConfig:
         rotation estimated from the same bearings (:func:`gradient_vector`); the step's
         length still comes from ``V`` and the policy. ``"auto"`` (default):
         ``"gradient"`` for 3D bearings, ``"bisector"`` for 2D. In the paper's 3D
-        simulation (4 of 800 features) the gradient rule lifts success in 50 iterations
-        from 96-98% to 99-100%; in 2D it does not beat the paper's law.
+        simulation (4 of 800 features, 50 iterations) the gradient rule lifts success
+        on unseen seeds from 96.7% to 99.8%; in 2D it is level with the paper's law on a
+        holonomic robot and 1-2 points below it on a unicycle (BENCHMARKS.md).
     policy
         ``"fixed"``: step = ``gain * V`` (the paper's loop, Eq. 17), clipped to
         ``max_step``; its gain must suit the world's size. ``"adaptive"`` (default):
