@@ -1,4 +1,5 @@
-"""``topo-nav map build`` and ``topo-nav map info``: make a topological map, describe one."""
+"""``topo-nav map build|info|export|record``: make a topological map, describe it, export
+it to other tools, or teach one live from a robot."""
 
 from __future__ import annotations
 
@@ -21,6 +22,9 @@ NO_CAMERA = "none"
 MAX_FRAMES = 100_000
 #: ``--holistic``: the presets of ``topo_nav.mapping.holistic.PRESETS``.
 HOLISTIC = LibraryChoices("topo_nav.mapping.holistic:PRESETS", sort=False)
+#: ``map export --format``: :mod:`topo_nav.mapping.export` and, for rrd,
+#: :mod:`topo_nav.runlog.map_rrd`.
+EXPORT_FORMATS = ("graphml", "tmap2", "geojson", "rrd")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -115,6 +119,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     i.add_argument("map", type=Path, metavar="MAP", help="map directory")
     i.add_argument("--json", action="store_true", help="print one JSON object")
     i.set_defaults(func=run_info)
+
+    register_export(sub)
+    register_record(sub)
 
 
 def _source(args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
@@ -357,4 +364,259 @@ def run_info(args: argparse.Namespace) -> int:
         f"size         {info['bytes'] / 1e6:.2f} MB",
     ]
     sys.stdout.write("\n".join(lines) + "\n")
+    return 0
+
+
+# -- map export ---------------------------------------------------------------------
+
+
+def register_export(sub: argparse._SubParsersAction) -> None:
+    """Add ``map export``."""
+    e = sub.add_parser(
+        "export",
+        help="write a map as GraphML, LCAS tmap2 YAML, GeoJSON or a rerun .rrd",
+        description="Export a map's graph and node poses for other tools: graphml (networkx, "
+        "Gephi), tmap2 (LCAS topological_navigation), geojson (map frame, metres) or rrd "
+        "(rerun: graph, nodes, edges and keyframe thumbnails).",
+    )
+    e.add_argument("map", type=Path, metavar="MAP", help="map directory")
+    e.add_argument("--format", required=True, choices=EXPORT_FORMATS, help="%(choices)s")
+    e.add_argument(
+        "--out", type=Path, metavar="FILE", help="file to write (default MAP.<format> beside MAP)"
+    )
+    e.add_argument("--name", default=None, help="tmap2 map and pointset name (the map's name)")
+    e.add_argument("--json", action="store_true", help="print one JSON object")
+    e.set_defaults(func=run_export)
+
+
+def export_bytes(m: Any, fmt: str, name: str) -> bytes:
+    """The file ``map export --format fmt`` writes for the map ``m``."""
+    from ..mapping import export
+
+    if fmt == "rrd":
+        from ..runlog.map_rrd import map_rrd_bytes
+
+        return map_rrd_bytes(m, name)
+    if fmt == "graphml":
+        return export.to_graphml(m).encode()
+    if fmt == "tmap2":
+        return export.to_tmap2(m, name).encode()
+    if fmt == "geojson":
+        return export.to_geojson(m).encode()
+    raise InputError(f"--format must be one of {', '.join(EXPORT_FORMATS)}, got {fmt!r}")
+
+
+def write_atomic(path: Path, data: bytes, flag: str = "--out") -> None:
+    """Write ``data`` to ``path`` through a temporary file beside it and one rename."""
+    import os
+    import secrets
+
+    if path.is_dir():
+        raise InputError(f"{flag} {path} is a directory; give a file name")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    except OSError as exc:
+        raise InputError(f"{flag} {path}: cannot write there ({exc.strerror or exc})") from None
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def run_export(args: argparse.Namespace) -> int:
+    """Run ``map export``."""
+    import re
+
+    from ..mapping._format import load_map
+
+    m = load_map(args.map)
+    name = args.name or re.sub(r"\W+", "_", args.map.resolve().name).strip("_") or "topo_nav"
+    out = args.out or args.map.resolve().with_name(f"{args.map.resolve().name}.{args.format}")
+    data = export_bytes(m, args.format, name)
+    write_atomic(out, data)
+    result = {
+        "map": str(args.map),
+        "format": args.format,
+        "out": str(out),
+        "nodes": len(m),
+        "edges": m.graph.number_of_edges(),
+        "bytes": len(data),
+    }
+    if args.json:
+        print(dumps_json(result))
+    else:
+        print(
+            f"map {result['map']}: {result['nodes']} nodes, {result['edges']} edges -> "
+            f"{result['out']} ({args.format}, {len(data) / 1e3:.1f} kB)"
+        )
+    return 0
+
+
+# -- map record ---------------------------------------------------------------------
+
+
+def register_record(sub: argparse._SubParsersAction) -> None:
+    """Add ``map record``."""
+    from ..runlog import add_log_arguments
+
+    r = sub.add_parser(
+        "record",
+        help="teach a map live from a ROS 2 robot's camera (over rmw_zenoh) while it is driven",
+        description="Listen to a robot's camera (and pose) over Zenoh while someone drives "
+        "it, choose keyframes exactly as map build does, and save the map when Ctrl-C, "
+        "SIGTERM or --duration ends the recording. Nothing is published to the robot.",
+    )
+    r.add_argument("--robot", required=True, metavar="zenoh[:ENDPOINT]", help="the robot")
+    r.add_argument("--image-topic", default="/camera/image/compressed", metavar="TOPIC")
+    r.add_argument(
+        "--pose-topic",
+        default=None,
+        metavar="TOPIC",
+        help="geometry_msgs/PoseStamped or nav_msgs/Odometry: node poses and edge lengths",
+    )
+    r.add_argument("--domain-id", type=int, default=0, help="ROS_DOMAIN_ID (0)")
+    r.add_argument(
+        "--camera",
+        required=True,
+        metavar="CALIB",
+        help="calibration file or name (equirect[:WxH], fisheye150[:WxH]), or 'none'",
+    )
+    r.add_argument("--out", required=True, type=Path, metavar="DIR", help="map directory to write")
+    r.add_argument("--force", action="store_true", help="replace the map at --out if there is one")
+    r.add_argument("--duration", type=float, default=0.0, metavar="S", help="stop after S s")
+    r.add_argument(
+        "--stall",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="stop when no image came for S s (10)",
+    )
+    r.add_argument(
+        "--motion",
+        choices=("planar", "general"),
+        default="planar",
+        help="outlier model: planar (a ground robot, default) or general 3-D motion",
+    )
+    r.add_argument("--holistic", choices=HOLISTIC, default="plain", metavar="PRESET")
+    r.add_argument("--features", type=int, default=None, metavar="N", help="features per image")
+    r.add_argument("--keyframes", action="store_true", help="also write keyframes/<id>.jpg")
+    r.add_argument("--seed", type=int, default=0, help="seed of RANSAC")
+    r.add_argument("--json", action="store_true", help="print one JSON object")
+    add_log_arguments(r)
+    r.set_defaults(func=run_record, world=None)
+
+
+class LiveSource:
+    """A robot's frames as the map builder's source: they end when the recording does.
+
+    Its length is the number of frames taken so far (a live stream has no total).
+    """
+
+    def __init__(self, camera: Any, stop: Any, duration: float, stall: float) -> None:
+        self.camera, self.stop, self.duration, self.stall = camera, stop, duration, stall
+        self.taken = 0
+
+    def __iter__(self) -> Any:
+        for frame in self.camera.frames(self.stop, self.duration, self.stall):
+            self.taken += 1
+            yield frame
+
+    def __len__(self) -> int:
+        return self.taken
+
+
+def _stop_on_signals(stop: Any) -> Any:
+    """A context in which SIGINT and SIGTERM set ``stop`` instead of raising."""
+    import contextlib
+    import signal
+
+    @contextlib.contextmanager
+    def block() -> Any:
+        def handler(signum: int, frame: object) -> None:
+            stop.set()
+
+        try:
+            old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        except ValueError:  # not the main thread
+            yield
+            return
+        try:
+            yield
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+
+    return block()
+
+
+def run_record(args: argparse.Namespace) -> int:
+    """Run ``map record``."""
+    import threading
+
+    from ..io.calibration import load_camera
+    from ..io.rmw_zenoh import check_topic
+    from ..io.zenoh_camera import ZenohCamera
+    from ..mapping._format import save_map
+    from ..mapping.builder import build_map
+    from ..runlog import open_run_log
+    from ._robot_follow import parse_robot
+
+    endpoint = parse_robot(args.robot)
+    for flag, value in (("--duration", args.duration), ("--stall", args.stall)):
+        if not (math.isfinite(value) and value >= 0):
+            raise InputError(f"{flag} must be a finite number of seconds >= 0, got {value}")
+    check_topic(args.image_topic)
+    if args.pose_topic:
+        check_topic(args.pose_topic)
+    camera = None if args.camera == NO_CAMERA else load_camera(args.camera)
+    check_map_path(args.out, args.force)
+    described = {
+        "kind": "zenoh",
+        "endpoint": endpoint,
+        "topic": args.image_topic,
+        "pose_topic": args.pose_topic,
+    }
+    stop = threading.Event()
+    with ZenohCamera((endpoint,), args.image_topic, args.pose_topic, args.domain_id) as cam:
+        source = LiveSource(cam, stop, args.duration, args.stall or math.inf)
+        if not args.json:
+            print(
+                f"topo-nav map record: listening to {args.image_topic} at {endpoint}; "
+                "Ctrl-C stops and saves",
+                file=sys.stderr,
+                flush=True,
+            )
+        with _stop_on_signals(stop):
+            if camera is None:
+                m = _build_appearance(args, source, described)
+            else:
+                config = builder_config(args, camera)
+                config = replace(config, localiser=_holistic(config.localiser, args))
+                run_config = {"source": described, "out": str(args.out), "builder": asdict(config)}
+                with open_run_log(args, "map record", run_config, args.seed) as observer:
+                    m = build_map(source, camera, config, observer, {"source": described})
+    save_map(m, args.out, keyframes=args.keyframes, overwrite=args.force)
+    result = {
+        "map": str(args.out),
+        "nodes": len(m),
+        "edges": m.graph.number_of_edges(),
+        "loop_closures": len(m.loop_closures()),
+        "frames": m.meta["frames"],
+        "received": cam.received,
+        "node_poses": {n: [float(v) for v in p] for n, p in m.node_poses().items()},
+    }
+    if args.json:
+        print(dumps_json(result))
+    else:
+        print(
+            f"map {result['map']}: {result['nodes']} nodes, {result['edges']} edges "
+            f"({result['loop_closures']} loop closures) from {result['frames']} of "
+            f"{result['received']} frames received"
+        )
     return 0

@@ -231,6 +231,14 @@ def image_from_message(msg_type: str, msg: dict[str, Any]) -> NDArray[np.uint8]:
     return np.ascontiguousarray(img)
 
 
+def observation_from(msg_type: str, payload: bytes, arrival_ns: int) -> Observation:
+    """The :class:`Observation` of a serialized image message: its frame and its header
+    stamp (seconds), or the arrival time (ns since the epoch) where the stamp is zero."""
+    msg = msgs.decode(msg_type, payload)
+    stamp = msgs.stamp_seconds(msg["header"])
+    return Observation(image_from_message(msg_type, msg), stamp or arrival_ns / 1e9)
+
+
 def yaw_of(q: dict[str, float]) -> float:
     """Yaw (rad) of a ``geometry_msgs/Quaternion``."""
     x, y, z, w = (float(q[k]) for k in ("x", "y", "z", "w"))
@@ -370,13 +378,9 @@ class ZenohRobot:
                 self._lock.wait(min(left, 0.05))
             frame = self._frame
             self._used_seq = frame.seq
-        msg = msgs.decode(frame.msg_type, frame.payload)
-        image = image_from_message(frame.msg_type, msg)
-        self._check_size(image)
-        stamp = msgs.stamp_seconds(msg["header"])
-        if stamp == 0.0:
-            stamp = frame.arrival_ns / 1e9
-        return Observation(image, stamp)
+        obs = observation_from(frame.msg_type, frame.payload, frame.arrival_ns)
+        self._check_size(obs.image)
+        return obs
 
     def command(self, step_body: NDArray[np.float64]) -> None:
         """Drive toward ``step_body`` (metres, body frame) until the next command."""

@@ -1,0 +1,171 @@
+"""``ZenohCamera``: a ROS 2 robot's camera (and pose) over ``rmw_zenoh``, listened to only.
+
+For teaching a map while someone else drives (``topo-nav map record``): it subscribes
+to the image topic (``CompressedImage`` or raw ``Image``, whichever arrives) and,
+if asked, a pose topic (``geometry_msgs/PoseStamped`` or ``nav_msgs/Odometry``), and
+publishes nothing, so it never competes with the driver's ``/cmd_vel``.
+:meth:`frames` yields :class:`~topo_nav.records.Frame` objects, the map builder's
+input, the newest frame each time (frames that arrive while the builder is busy are
+dropped, as a live camera's are).
+"""
+
+from __future__ import annotations
+
+import bisect
+import contextlib
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Iterator
+from typing import Any
+
+from ..errors import InputError
+from ..records import Frame, PoseXYZYaw
+from . import ros2_messages as msgs
+from .rmw_zenoh import Node, QoS, open_session, session_config
+from .zenoh_robot import COMPRESSED, RAW, observation_from, pose_of
+
+POSE_TYPES = {
+    "geometry_msgs/msg/PoseStamped": lambda m: m["pose"],
+    "nav_msgs/msg/Odometry": lambda m: m["pose"]["pose"],
+}
+#: A pose belongs to a frame when their stamps differ by less than this (seconds).
+POSE_MATCH_S = 0.05
+#: Poses kept to match frames against.
+POSE_HISTORY = 200
+
+
+class ZenohCamera:
+    """Frames (and poses) from ``image_topic`` (and ``pose_topic``) on a Zenoh session.
+
+    Parameters
+    ----------
+    connect
+        Zenoh endpoints to connect to.
+    image_topic, pose_topic
+        The camera topic; the pose topic (None: frames carry no pose).
+    domain_id, mode
+        ``ROS_DOMAIN_ID``; ``"peer"`` or ``"client"``.
+    session
+        An open Zenoh session to use (then not closed here).
+    """
+
+    def __init__(
+        self,
+        connect: tuple[str, ...],
+        image_topic: str,
+        pose_topic: str | None = None,
+        domain_id: int = 0,
+        mode: str = "peer",
+        session: Any = None,
+    ) -> None:
+        if not connect:
+            raise InputError("a Zenoh camera needs at least one endpoint to connect to")
+        self.connect = connect
+        self.image_topic = image_topic
+        self.pose_topic = pose_topic
+        self._own_session = session is None
+        self.session = session or open_session(session_config(mode, connect))
+        self._cv = threading.Condition()
+        self._latest: tuple[str, bytes, int, int] | None = None  # type, payload, ns, seq
+        self._received = 0
+        self._poses: deque[tuple[float, PoseXYZYaw]] = deque(maxlen=POSE_HISTORY)
+        self.node = Node(self.session, "topo_nav_record", domain_id)
+        sensor = QoS(depth=5, reliability=2)
+        for t in (COMPRESSED, RAW):
+            self.node.subscribe(image_topic, t, self._on_image(t), sensor)
+        if pose_topic:
+            for t, pose in POSE_TYPES.items():
+                self.node.subscribe(pose_topic, t, self._on_pose(t, pose))
+
+    def _on_image(self, msg_type: str) -> Callable[[bytes, bytes | None], None]:
+        def callback(payload: bytes, attachment: bytes | None) -> None:
+            with self._cv:
+                self._received += 1
+                self._latest = (msg_type, payload, time.time_ns(), self._received)
+                self._cv.notify_all()
+
+        return callback
+
+    def _on_pose(self, msg_type: str, pose: Callable[[dict[str, Any]], Any]) -> Any:
+        def callback(payload: bytes, attachment: bytes | None) -> None:
+            with contextlib.suppress(ValueError, KeyError):
+                msg = msgs.decode(msg_type, payload)
+                stamp = msgs.stamp_seconds(msg["header"]) or time.time()
+                with self._cv:
+                    self._poses.append((stamp, pose_of(pose(msg))))
+                    self._cv.notify_all()
+
+        return callback
+
+    @property
+    def received(self) -> int:
+        """Image messages received so far."""
+        return self._received
+
+    def pose_at(self, stamp: float) -> PoseXYZYaw | None:
+        """The received pose whose stamp is nearest ``stamp`` within :data:`POSE_MATCH_S`."""
+        with self._cv:
+            history = sorted(self._poses)
+        times = [t for t, _ in history]
+        i = bisect.bisect_left(times, stamp)
+        near = [j for j in (i - 1, i) if 0 <= j < len(history)]
+        if not near:
+            return None
+        j = min(near, key=lambda k: abs(times[k] - stamp))
+        return history[j][1] if abs(times[j] - stamp) < POSE_MATCH_S else None
+
+    def _pose_for(self, stamp: float, wait: float) -> PoseXYZYaw | None:
+        """:meth:`pose_at`, waiting up to ``wait`` s for a pose stamped at or after it."""
+        deadline = time.monotonic() + wait
+        with self._cv:
+            while not any(t >= stamp for t, _ in self._poses):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                self._cv.wait(left)
+        return self.pose_at(stamp)
+
+    def frames(
+        self, stop: threading.Event, duration: float = 0.0, stall: float = 10.0
+    ) -> Iterator[Frame]:
+        """Frames, the newest each time, until ``stop`` is set, ``duration`` s have passed
+        (0: no limit) or no new image came for ``stall`` s.
+
+        With a pose topic each frame's ``pose`` and ``odometry`` are the pose stamped
+        with it (None where none is within :data:`POSE_MATCH_S`).
+        """
+        start = time.monotonic()
+        used = 0
+        index = 0
+        while not stop.is_set():
+            if duration and time.monotonic() - start >= duration:
+                return
+            waited = time.monotonic()
+            with self._cv:
+                while not stop.is_set() and (self._latest is None or self._latest[3] <= used):
+                    if time.monotonic() - waited > stall:
+                        return
+                    if duration and time.monotonic() - start >= duration:
+                        return
+                    self._cv.wait(0.05)
+                if stop.is_set():
+                    return
+                assert self._latest is not None
+                msg_type, payload, arrival_ns, used = self._latest
+            obs = observation_from(msg_type, payload, arrival_ns)
+            pose = self._pose_for(obs.stamp, 0.2) if self.pose_topic else None
+            yield Frame(index, obs.stamp, obs.image, pose, pose, f"{self.image_topic}#{used}")
+            index += 1
+
+    def close(self) -> None:
+        """Withdraw the node (and close our session)."""
+        self.node.close()
+        if self._own_session:
+            self.session.close()
+
+    def __enter__(self) -> ZenohCamera:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
