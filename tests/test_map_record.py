@@ -1,0 +1,110 @@
+"""map record: a map taught live over Zenoh while the test drives ``topo-nav sim serve``."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from topo_nav.errors import InputError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def drive(endpoint: str, seconds: float, speed: float, stop: threading.Event) -> int:
+    """Publish ``geometry_msgs/Twist`` (``linear.x = speed``) at 20 Hz; returns how many."""
+    from topo_nav.io import ros2_messages as msgs
+    from topo_nav.io.rmw_zenoh import Node, open_session, session_config
+
+    session = open_session(session_config("peer", connect=(endpoint,)))
+    node = Node(session, "teleop", 0)
+    pub = node.publisher("/cmd_vel", "geometry_msgs/msg/Twist")
+    sent = 0
+    try:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not stop.is_set():
+            twist = {"linear": {"x": speed}, "angular": {"z": 0.0}}
+            pub.put(msgs.encode("geometry_msgs/Twist", twist), time.time_ns())
+            sent += 1
+            time.sleep(0.05)
+    finally:
+        node.close()
+        session.close()
+    return sent
+
+
+def test_record_a_map_while_the_test_drives_the_sim_robot(tmp_path):
+    """sim serve (one process) shows the camera; map record (another) teaches the map;
+    the test drives the robot 3 m straight along y = 1 by publishing Twist."""
+    pytest.importorskip("zenoh")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    run = dict(cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    serve = [*("sim", "serve", "--world", "room", "--listen", endpoint, "--duration", "60")]
+    server = subprocess.Popen([sys.executable, "-m", "topo_nav", *serve, "--json"], **run)
+    out = tmp_path / "recorded"
+    record = [
+        *("map", "record", "--robot", f"zenoh:{endpoint}", "--camera", "equirect:512x256"),
+        *("--pose-topic", "/ground_truth/pose", "--out", str(out), "--duration", "14"),
+        *("--json", "--no-log"),
+    ]
+    recorder = subprocess.Popen([sys.executable, "-m", "topo_nav", *record], **run)
+    stop = threading.Event()
+    try:
+        time.sleep(2.5)  # both processes up, frames flowing
+        sent = drive(endpoint, 7.5, 0.4, stop)
+        rec_out, rec_err = recorder.communicate(timeout=60)
+    finally:
+        stop.set()
+        if recorder.poll() is None:
+            recorder.kill()
+        server.terminate()
+        serve_out, _ = server.communicate(timeout=10)
+    assert recorder.returncode == 0, rec_err
+    result = json.loads(rec_out)
+    served = json.loads(serve_out)
+    assert sent > 100 and served["twists"] > 100
+    assert result["nodes"] > 1 and result["edges"] >= 1
+    assert result["frames"] > 10 and result["received"] >= result["frames"]
+    poses = np.array([result["node_poses"][n] for n in sorted(result["node_poses"], key=int)])
+    assert len(poses) == result["nodes"]  # every node has the pose stamped with its frame
+    # the nodes follow the driven path: y = 1, yaw 0, x from 1 m forward, in order
+    assert np.all(np.abs(poses[:, 1] - 1.0) < 0.02) and np.all(np.abs(poses[:, 3]) < 0.02)
+    assert np.all(np.diff(poses[:, 0]) > 0)
+    assert poses[0, 0] < 1.2 and poses[-1, 0] > 3.0
+    assert served["pose"][0] == pytest.approx(1.0 + 0.4 * 7.5, abs=0.6)
+    from topo_nav.mapping._format import load_map
+
+    m = load_map(out)
+    assert len(m) == result["nodes"] and m.meta["source"]["kind"] == "zenoh"
+    assert math.isclose(m.pose(m.nodes[-1])[0], poses[-1, 0])
+
+
+def test_record_flags_are_checked_before_listening(tmp_path):
+    from topo_nav.cli import build_parser, main
+    from topo_nav.commands.map import run_record
+
+    base = ["map", "record", "--camera", "equirect:64x32", "--out", str(tmp_path / "m")]
+    for extra, message in (
+        (["--robot", "ros:1"], "--robot must be zenoh"),
+        (["--robot", "zenoh", "--duration", "-1"], "--duration must be"),
+        (["--robot", "zenoh", "--image-topic", "bad topic"], "not a valid ROS 2 topic"),
+    ):
+        with pytest.raises(InputError, match=message):
+            run_record(build_parser().parse_args([*base, *extra]))
+    assert main([*base, "--robot", "zenoh", "--stall", "nan"]) != 0
