@@ -93,8 +93,22 @@ def test_server_in_a_thread_moves_the_robot_it_is_told_to():
     assert server.twists > 10 and server.frames > 15
 
 
-def test_follow_a_route_across_two_processes_on_loopback():
-    """``topo-nav sim serve`` in one process, ``topo-nav follow --robot zenoh`` in another."""
+#: ``topo-nav ARGS`` that says at exit which of zenoh, the follower and rerun it imported.
+WATCHED = """
+import atexit, sys
+def said():
+    have = [m for m in ("zenoh", "topo_nav.navigation.follow") if m in sys.modules]
+    rr = sorted(m for m in sys.modules if m.split(".")[0] == "rerun")
+    print(f"modules at exit: {', '.join(have)}; rerun: {', '.join(rr) or 'none'}", file=sys.stderr)
+atexit.register(said)
+from topo_nav.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_follow_a_route_across_two_processes_on_loopback(tmp_path):
+    """``topo-nav sim serve`` in one process, ``topo-nav follow --robot zenoh`` in another;
+    the follow (run log included) never imports rerun."""
     pytest.importorskip("zenoh")
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     serve = [
@@ -104,19 +118,21 @@ def test_follow_a_route_across_two_processes_on_loopback():
     follow = [
         *("follow", "--map", str(MAP), "--goal", "42"),  # it localises first
         *("--robot", f"zenoh:{endpoint}", "--ground-truth-topic", "/ground_truth/pose"),
-        *("--json", "--no-log"),
+        *("--json", "--log", str(tmp_path / "follow.mcap")),
     ]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     run = dict(cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     server = subprocess.Popen([sys.executable, "-m", "topo_nav", *serve], **run)
     try:
         t0 = time.monotonic()
-        client = subprocess.run([sys.executable, "-m", "topo_nav", *follow], timeout=55, **run)
+        client = subprocess.run([sys.executable, "-c", WATCHED, *follow], timeout=55, **run)
         seconds = time.monotonic() - t0
     finally:
         server.terminate()
         _, err = server.communicate(timeout=10)
-    assert client.returncode == 0, client.stderr
+    assert client.returncode == 0, client.stderr[-3000:]
+    assert "modules at exit: zenoh, topo_nav.navigation.follow; rerun: none" in client.stderr
+    assert (tmp_path / "follow.mcap").stat().st_size > 0
     out = json.loads(client.stdout)
     assert out["success"], out["reason"]
     assert out["route"] == ["40", "41", "42"] and out["relocalisations"] == 1
