@@ -29,6 +29,10 @@ if TYPE_CHECKING:  # the follower and vision (OpenCV) load only when a robot is 
     from ..navigation.robot import Observation
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+#: The topics a robot and ``sim serve`` meet on, unless flags say otherwise.
+IMAGE_TOPIC = "/camera/image/compressed"
+CMD_TOPIC = "/cmd_vel"
+GROUND_TRUTH_TOPIC = "/ground_truth/pose"
 
 
 def parse_robot(text: str) -> str:
@@ -49,22 +53,44 @@ def add_robot_arguments(p: argparse.ArgumentParser) -> None:
         metavar="zenoh[:ENDPOINT]",
         help=f"drive a ROS 2 robot through Zenoh (default endpoint {DEFAULT_ENDPOINT})",
     )
-    g.add_argument("--image-topic", default="/camera/image/compressed", metavar="TOPIC")
-    g.add_argument("--cmd-topic", default="/cmd_vel", metavar="TOPIC")
+    add_topic_arguments(
+        g, ground_truth=None, truth_help=f"for the report (sim serve: {GROUND_TRUTH_TOPIC})"
+    )
     g.add_argument("--camera-info-topic", default=None, metavar="TOPIC")
     g.add_argument("--odom-topic", default=None, metavar="TOPIC", help="nav_msgs/Odometry")
-    g.add_argument(
-        "--ground-truth-topic",
-        default=None,
-        metavar="TOPIC",
-        help="PoseStamped ground truth for the report (sim serve: /ground_truth/pose)",
-    )
-    g.add_argument("--domain-id", type=int, default=0, help="ROS_DOMAIN_ID (0)")
     g.add_argument("--holonomic", action="store_true", help="the base moves sideways too")
     g.add_argument("--max-linear", type=float, default=0.5, metavar="M/S")
     g.add_argument("--max-angular", type=float, default=1.5, metavar="RAD/S")
     g.add_argument("--max-linear-accel", type=float, default=1.0, metavar="M/S2")
     g.add_argument("--max-angular-accel", type=float, default=3.0, metavar="RAD/S2")
+
+
+def add_topic_arguments(
+    p: Any, ground_truth: str | None = GROUND_TRUTH_TOPIC, truth_help: str = ""
+) -> None:
+    """The flags a robot and ``sim serve`` share: image, command and ground-truth
+    topics and the ROS domain (:func:`topic_settings` reads them)."""
+    p.add_argument("--image-topic", default=IMAGE_TOPIC, metavar="TOPIC", help="camera images")
+    p.add_argument("--cmd-topic", default=CMD_TOPIC, metavar="TOPIC", help="geometry_msgs/Twist")
+    p.add_argument(
+        "--ground-truth-topic",
+        default=ground_truth,
+        metavar="TOPIC",
+        help=f"geometry_msgs/PoseStamped ground truth {truth_help}".rstrip(),
+    )
+    p.add_argument("--domain-id", type=int, default=0, help="ROS_DOMAIN_ID (0)")
+
+
+def topic_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """The :func:`add_topic_arguments` flags as keyword arguments of
+    :class:`~topo_nav.io.zenoh_robot.ZenohRobotConfig` and
+    :class:`~topo_nav.sim.serve.ServeConfig` (both have these fields)."""
+    return {
+        "domain_id": args.domain_id,
+        "image_topic": args.image_topic,
+        "cmd_topic": args.cmd_topic,
+        "ground_truth_topic": args.ground_truth_topic,
+    }
 
 
 def robot_config(args: argparse.Namespace) -> Any:
@@ -76,12 +102,9 @@ def robot_config(args: argparse.Namespace) -> Any:
     )
     return ZenohRobotConfig(
         connect=(parse_robot(args.robot),),
-        domain_id=args.domain_id,
-        image_topic=args.image_topic,
-        cmd_topic=args.cmd_topic,
+        **topic_settings(args),
         camera_info_topic=args.camera_info_topic,
         odom_topic=args.odom_topic,
-        ground_truth_topic=args.ground_truth_topic,
         holonomic=args.holonomic,
         limits=limits,
     )

@@ -464,6 +464,7 @@ def run_export(args: argparse.Namespace) -> int:
 def register_record(sub: argparse._SubParsersAction) -> None:
     """Add ``map record``."""
     from ..runlog import add_log_arguments
+    from ._robot_follow import IMAGE_TOPIC
 
     r = sub.add_parser(
         "record",
@@ -473,7 +474,7 @@ def register_record(sub: argparse._SubParsersAction) -> None:
         "SIGTERM or --duration ends the recording. Nothing is published to the robot.",
     )
     r.add_argument("--robot", required=True, metavar="zenoh[:ENDPOINT]", help="the robot")
-    r.add_argument("--image-topic", default="/camera/image/compressed", metavar="TOPIC")
+    r.add_argument("--image-topic", default=IMAGE_TOPIC, metavar="TOPIC", help="camera images")
     r.add_argument(
         "--pose-topic",
         default=None,

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ._args import WORLDS
+from ._robot_follow import add_topic_arguments, topic_settings
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
@@ -51,9 +52,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     s.add_argument("--image-size", default="512x256", metavar="WxH", help="without --map")
     s.add_argument("--rate", type=float, default=10.0, metavar="HZ", help="frames per second")
     s.add_argument("--holonomic", action="store_true", help="a holonomic base (default unicycle)")
-    s.add_argument("--image-topic", default="/camera/image/compressed", metavar="TOPIC")
-    s.add_argument("--cmd-topic", default="/cmd_vel", metavar="TOPIC")
-    s.add_argument("--ground-truth-topic", default="/ground_truth/pose", metavar="TOPIC")
+    add_topic_arguments(s, truth_help="(evaluation only)")
     s.add_argument("--duration", type=float, default=0.0, metavar="S", help="stop after S s")
     s.add_argument("--seed", type=int, default=0, help="seed of the image and odometry noise")
     s.add_argument("--json", action="store_true", help="print one JSON object at the end")
@@ -111,9 +110,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = ServeConfig(
         listen=args.listen,
         rate_hz=args.rate,
-        image_topic=args.image_topic,
-        cmd_topic=args.cmd_topic,
-        ground_truth_topic=args.ground_truth_topic,
+        **topic_settings(args),
         duration=args.duration,
     )
     with sigterm_raises(), SimServer(robot, cfg) as server:
