@@ -1,106 +1,224 @@
-"""Route following over Zenoh on loopback: transport latency, cycle rate, outcome.
+"""Route following over Zenoh on loopback against the in-process follower (issue 13).
 
-Starts ``topo-nav sim serve`` in a second process, follows ``--start`` -> ``--goal``
-over ``maps/apartment`` with a ZenohRobot ``--runs`` times, and prints one JSON line
-per run, then the same route in direct simulation for comparison::
+For each route ``START:GOAL`` of ``--routes`` over ``maps/apartment`` it starts
+``topo-nav sim serve`` in a second process, follows the route with a
+:class:`~topo_nav.io.zenoh_robot.ZenohRobot` (the same ``follow_on_robot`` as
+``topo-nav follow --robot zenoh``), then follows the same route in process
+(``follow_in_sim``), timing every cycle of both. It prints one JSON line per run and
+writes the ``zenoh-follow`` section of ``BENCHMARKS.md`` with ``--write``::
 
-    .venv/bin/python tools/bench_zenoh_follow.py --runs 3
+    nice -n 5 .venv/bin/python tools/bench_zenoh_follow.py --write
+
+A cycle's time is the interval between two consecutive commands (medians over all
+cycles of all routes); "extra per cycle" is the Zenoh median minus the in-process
+median of the same run, and the ratio is theirs. Transport latency is a frame's
+publish time (the ``rmw_zenoh`` attachment's stamp) to its arrival.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import socket
+import statistics
 import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
+MAP = ROOT / "maps" / "apartment"
+
+
+class Timed:
+    """A robot that times its cycles: when each command is given, and how long each
+    ``observe`` took (the render in process; waiting for and decoding a frame over Zenoh)."""
+
+    def __init__(self, robot: Any) -> None:
+        self.robot = robot
+        self.dim = robot.dim
+        self.times: list[float] = []
+        self.observe_s: list[float] = []
+
+    def observe(self) -> Any:
+        t0 = time.perf_counter()
+        obs = self.robot.observe()
+        self.observe_s.append(time.perf_counter() - t0)
+        return obs
+
+    def command(self, step: Any, *rest: Any) -> None:
+        self.times.append(time.perf_counter())
+        self.robot.command(step, *rest)
+
+    def figures(self) -> dict[str, Any]:
+        """Cycle intervals (s), and the medians of cycle and observe time (ms)."""
+        intervals = [b - a for a, b in itertools.pairwise(self.times)]
+        return {
+            "cycle_ms": round(1e3 * statistics.median(intervals), 1) if intervals else None,
+            "observe_ms": round(1e3 * statistics.median(self.observe_s), 1),
+            "_intervals": intervals,
+            "_observe": self.observe_s,
+        }
+
+    def odometry(self) -> Any:
+        return self.robot.odometry()
+
+    def stop(self) -> None:
+        self.robot.stop()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.robot, name)
+
+
+def free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def over_zenoh(m: Any, start: str, goal: str, rate: float, seed: int) -> dict[str, Any]:
+    """One route over Zenoh against ``sim serve`` in another process."""
+    from topo_nav.commands._robot_follow import follow_on_robot
+    from topo_nav.io.zenoh_robot import ZenohRobot, ZenohRobotConfig
+
+    endpoint = free_endpoint()
+    cmd = [
+        *(sys.executable, "-m", "topo_nav", "sim", "serve", "--world", "apartment"),
+        *("--map", str(MAP), "--start", start, "--listen", endpoint, "--duration", "150"),
+        *("--rate", str(rate), "--json", "--seed", str(seed)),
+    ]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    server = subprocess.Popen(
+        cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
+    )
+    try:
+        cfg = ZenohRobotConfig(
+            connect=(endpoint,), ground_truth_topic="/ground_truth/pose", wait_timeout=20.0
+        )
+        t0 = time.monotonic()
+        with ZenohRobot(cfg, expect_size=(512, 256)) as robot:
+            timed = Timed(robot)
+            run = follow_on_robot(m, timed, goal, start=start, seed=seed)
+            stats = robot.stats()
+        seconds = time.monotonic() - t0
+    finally:
+        server.terminate()
+        out, _ = server.communicate(timeout=10)
+    r = run.to_json()
+    return {
+        "transport": "zenoh",
+        "route": f"{start}:{goal}",
+        "success": r["success"],
+        "goal_error_m": r["goal_error_m"],
+        "cycles": r["cycles"],
+        "seconds": round(seconds, 2),
+        **timed.figures(),
+        **stats,
+        "server": json.loads(out) if out.strip() else None,
+    }
+
+
+def in_process(m: Any, start: str, goal: str, seed: int) -> dict[str, Any]:
+    """The same route with the follower and the simulator in this process."""
+    from topo_nav.sim.teach_repeat import follow_in_sim
+
+    timed: list[Timed] = []
+
+    def wrap(robot: Any) -> Timed:
+        timed.append(Timed(robot))
+        return timed[-1]
+
+    t0 = time.monotonic()
+    r = follow_in_sim(m, "apartment", goal, start=start, seed=seed, wrap_robot=wrap).to_json()
+    return {
+        "transport": "direct",
+        "route": f"{start}:{goal}",
+        "success": r["success"],
+        "goal_error_m": r["goal_error_m"],
+        "cycles": r["cycles"],
+        "seconds": round(time.monotonic() - t0, 2),
+        **timed[0].figures(),
+    }
+
+
+def section(
+    zenoh: list[dict[str, Any]], direct: list[dict[str, Any]], rate: float, load: float
+) -> str:
+    """The Markdown of the ``zenoh-follow`` section."""
+    z = [v for r in zenoh for v in r["_intervals"]]
+    d = [v for r in direct for v in r["_intervals"]]
+    zm, dm = 1e3 * statistics.median(z), 1e3 * statistics.median(d)
+    zo = 1e3 * statistics.median([v for r in zenoh for v in r["_observe"]])
+    do = 1e3 * statistics.median([v for r in direct for v in r["_observe"]])
+    lat = [r["latency_ms"]["median"] for r in zenoh if "latency_ms" in r]
+    lines = [
+        "## Route following over Zenoh on loopback (issue 13)",
+        "",
+        f"`topo-nav sim serve --world apartment --rate {rate:g}` in a second process, "
+        "followed with a ZenohRobot (`follow_on_robot`, as `topo-nav follow --robot zenoh`); "
+        "then the same routes with the follower and the simulator in one process "
+        "(`follow_in_sim`). Cycle = interval between two commands, medians over every "
+        "cycle of every route. Load average when it started: "
+        f"{load:.1f} on {os.cpu_count()} cores (shared).",
+        "",
+        "| route | transport | reached | goal error (m) | cycles | cycle (ms) | observe (ms) | s |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in [*zenoh, *direct]:
+        lines.append(
+            f"| {r['route']} | {r['transport']} | {'yes' if r['success'] else 'no'} | "
+            f"{r['goal_error_m']:.3f} | {r['cycles']} | {r['cycle_ms']} | {r['observe_ms']} | "
+            f"{r['seconds']} |"
+        )
+    reached = sum(r["success"] for r in zenoh)
+    lines += [
+        "",
+        f"- routes reached over Zenoh: {reached} of {len(zenoh)} "
+        f"(in process: {sum(r['success'] for r in direct)} of {len(direct)})",
+        f"- cycle rate over Zenoh: {1e3 / zm:.2f} Hz (camera at {rate:g} Hz); in process: "
+        f"{1e3 / dm:.2f} Hz",
+        f"- cycle time: {zm:.1f} ms over Zenoh, {dm:.1f} ms in process: "
+        f"{zm - dm:+.1f} ms extra per cycle, ratio {zm / dm:.2f}x",
+        f"- observe (median): {zo:.1f} ms over Zenoh (waiting for the next frame and "
+        f"decoding its JPEG), {do:.1f} ms in process (rendering the view); the rest of a "
+        f"cycle (perception, homing, command): {zm - zo:.1f} ms and {dm - do:.1f} ms",
+        f"- transport latency (publish to arrival of a frame), median of the routes' "
+        f"medians: {statistics.median(lat):.2f} ms"
+        if lat
+        else "- transport latency: none",
+    ]
+    return "\n".join(lines)
 
 
 def main() -> None:
     p = argparse.ArgumentParser()
-    p.add_argument("--start", default="40")
-    p.add_argument("--goal", default="42")
-    p.add_argument("--runs", type=int, default=3)
+    p.add_argument("--routes", default="40:42,10:13,22:25", help="START:GOAL,...")
+    p.add_argument("--rate", type=float, default=10.0, help="sim serve's camera rate (Hz)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--write", action="store_true", help="write BENCHMARKS.md's section")
     a = p.parse_args()
     sys.path.insert(0, str(ROOT))
-    from topo_nav.commands._robot_follow import follow_on_robot
-    from topo_nav.io.zenoh_robot import ZenohRobot, ZenohRobotConfig
     from topo_nav.mapping._format import load_map
-    from topo_nav.sim.teach_repeat import follow_in_sim
 
-    m = load_map(ROOT / "maps" / "apartment")
-    for i in range(a.runs):
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
-        cmd = [
-            sys.executable,
-            "-m",
-            "topo_nav",
-            "sim",
-            "serve",
-            "--world",
-            "apartment",
-            "--map",
-            str(ROOT / "maps" / "apartment"),
-            "--start",
-            a.start,
-            "--listen",
-            endpoint,
-            "--duration",
-            "120",
-            "--json",
-            "--seed",
-            str(i),
-        ]
-        env = {**os.environ, "PYTHONPATH": str(ROOT)}
-        server = subprocess.Popen(
-            cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
-        )
-        try:
-            cfg = ZenohRobotConfig(
-                connect=(endpoint,), ground_truth_topic="/ground_truth/pose", wait_timeout=20.0
-            )
-            t0 = time.monotonic()
-            with ZenohRobot(cfg, expect_size=(512, 256)) as robot:
-                run = follow_on_robot(m, robot, a.goal, start=a.start, seed=i)
-                stats = robot.stats()
-            seconds = time.monotonic() - t0
-        finally:
-            server.terminate()
-            out, _ = server.communicate(timeout=10)
-        r = run.to_json()
-        print(
-            json.dumps(
-                {
-                    "transport": "zenoh",
-                    "success": r["success"],
-                    "goal_error_m": r["goal_error_m"],
-                    "cycles": r["cycles"],
-                    "seconds": round(seconds, 2),
-                    **stats,
-                    "server": json.loads(out) if out.strip() else None,
-                }
-            )
-        )
-    t0 = time.monotonic()
-    direct = follow_in_sim(m, "apartment", a.goal, start=a.start).to_json()
-    print(
-        json.dumps(
-            {
-                "transport": "direct",
-                "success": direct["success"],
-                "goal_error_m": direct["goal_error_m"],
-                "cycles": direct["cycles"],
-                "seconds": round(time.monotonic() - t0, 2),
-            }
-        )
-    )
+    m = load_map(MAP)
+    load = os.getloadavg()[0]
+    routes = [tuple(r.split(":")) for r in a.routes.split(",")]
+    zenoh, direct = [], []
+    for start, goal in routes:
+        zenoh.append(over_zenoh(m, start, goal, a.rate, a.seed))
+        print(json.dumps({k: v for k, v in zenoh[-1].items() if k[0] != "_"}), flush=True)
+        direct.append(in_process(m, start, goal, a.seed))
+        print(json.dumps({k: v for k, v in direct[-1].items() if k[0] != "_"}), flush=True)
+    text = section(zenoh, direct, a.rate, load)
+    print(text)
+    if a.write:
+        sys.path.insert(0, str(ROOT / "tools"))
+        from benchmd import write_section
+
+        write_section("zenoh-follow", text)
 
 
 if __name__ == "__main__":

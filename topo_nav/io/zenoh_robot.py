@@ -437,6 +437,11 @@ class ZenohRobot:
             out["cycle_hz"] = round(float(1.0 / np.median(iv)), 2)
         return out
 
+    def intervals(self) -> list[float]:
+        """Seconds between consecutive commands so far (one per cycle after the first)."""
+        with self._lock:
+            return list(self._intervals)
+
     # -- the publishing thread ----------------------------------------------------------
 
     def _watchdog_tripped(self, now_mono: float) -> bool:
