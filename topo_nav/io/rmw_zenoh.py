@@ -14,6 +14,24 @@ package's ``docs/design.md``:
   <node>[/<topic>/<type>/<hash>/<qos>]`` with ``/`` mangled to ``%`` (``%`` alone when
   empty), which is how ``ros2 topic list`` and ``ros2 node list`` find them.
 
+What was checked against what. Against the stored copy of ros2/rmw_zenoh
+``docs/design.md`` (commit ``2feea92``, sections "Topic and Service name mapping to
+Zenoh key expressions", "Graph Cache" and "Publishers"): the key expression format and
+its two topic examples (``chatter`` and ``/robot1/chatter``, with the ``std_msgs/String``
+type hash ``RIHS01_df66...``, which :mod:`.ros2_messages` computes by REP 2016); the
+attachment layout, byte for byte as listed under "Publishers"; the node and entity
+liveliness token formats and the design's ``listener`` (``NN``, ``MS``) and ``talker``
+(``MP``) examples, QoS chunks ``::,10:,:,:,,`` and ``::,7:,:,:,,`` included; the entity
+kinds ``NN MP MS SS SC``; ``%`` for an empty enclave and namespace. The tests in
+``tests/test_rmw_zenoh.py`` hold those examples. Not checked here: the QoS chunk for
+non-default reliability, durability, history, deadline, lifespan or liveliness (the
+design names ``qos_to_keyexpr`` but gives no example; ours follows the field order of
+its examples); type hashes of other types against ``rosidl``'s output; services (not
+implemented); and a live exchange with a real ``rmw_zenoh_cpp`` node or its router
+(no ROS install on this machine). Sessions are peers with multicast scouting off and
+explicit endpoints, as the design's default session configuration has them; it
+connects to a router at ``tcp/localhost:7447``, and ``sim serve`` listens there itself.
+
 The Zenoh session itself (:func:`session_config`, :func:`open_session`) is the only part
 that needs the optional ``eclipse-zenoh`` package (``pip install topo-nav[robot]``).
 """
