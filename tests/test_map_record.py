@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -50,7 +52,8 @@ def drive(endpoint: str, seconds: float, speed: float, stop: threading.Event) ->
 
 def test_record_a_map_while_the_test_drives_the_sim_robot(tmp_path):
     """sim serve (one process) shows the camera; map record (another) teaches the map;
-    the test drives the robot 3 m straight along y = 1 by publishing Twist."""
+    the test drives the robot 3 m straight along y = 1 by publishing Twist, then stops
+    the recording with SIGTERM."""
     pytest.importorskip("zenoh")
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -60,7 +63,7 @@ def test_record_a_map_while_the_test_drives_the_sim_robot(tmp_path):
     out = tmp_path / "recorded"
     record = [
         *("map", "record", "--robot", f"zenoh:{endpoint}", "--camera", "equirect:512x256"),
-        *("--pose-topic", "/ground_truth/pose", "--out", str(out), "--duration", "14"),
+        *("--pose-topic", "/ground_truth/pose", "--out", str(out), "--duration", "60"),
         *("--json", "--no-log"),
     ]
     recorder = subprocess.Popen([sys.executable, "-m", "topo_nav", *record], **run)
@@ -68,6 +71,8 @@ def test_record_a_map_while_the_test_drives_the_sim_robot(tmp_path):
     try:
         time.sleep(2.5)  # both processes up, frames flowing
         sent = drive(endpoint, 7.5, 0.4, stop)
+        time.sleep(1.0)
+        recorder.send_signal(signal.SIGTERM)  # ends the recording; the map is saved
         rec_out, rec_err = recorder.communicate(timeout=60)
     finally:
         stop.set()
@@ -93,6 +98,52 @@ def test_record_a_map_while_the_test_drives_the_sim_robot(tmp_path):
     m = load_map(out)
     assert len(m) == result["nodes"] and m.meta["source"]["kind"] == "zenoh"
     assert math.isclose(m.pose(m.nodes[-1])[0], poses[-1, 0])
+
+
+def test_camera_frames_carry_their_poses_and_end_on_duration_or_stop():
+    pytest.importorskip("zenoh")
+    from topo_nav.io.zenoh_camera import ZenohCamera
+    from topo_nav.sim.floorplan import make_world
+    from topo_nav.sim.robot import SimRobot, SimRobotConfig
+    from topo_nav.sim.serve import ServeConfig, SimServer
+    from topo_nav.vision.camera import Equirectangular
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    sim = SimRobot(
+        make_world("room"),
+        Equirectangular(64, 32),
+        (2.0, 1.5, 1.0, 0.3),
+        SimRobotConfig(dt=0.05),
+        np.random.default_rng(0),
+    )
+    server = SimServer(sim, ServeConfig(listen=endpoint, rate_hz=20.0, duration=20.0))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    try:
+        with ZenohCamera((endpoint,), "/camera/image/compressed", "/ground_truth/pose") as cam:
+            t0 = time.monotonic()
+            frames = list(cam.frames(threading.Event(), duration=1.5))
+            took = time.monotonic() - t0
+            stop = threading.Event()
+            stop.set()
+            assert list(cam.frames(stop)) == []  # a set stop ends at once
+        with ZenohCamera((endpoint,), "/no/such/topic") as silent:
+            t0 = time.monotonic()
+            assert list(silent.frames(threading.Event(), stall=0.5)) == []
+            assert time.monotonic() - t0 < 2.0  # no image for 0.5 s ends it
+    finally:
+        server.stop()
+        thread.join(timeout=5)
+        server.close()
+    assert 1.4 < took < 3.0 and len(frames) >= 10
+    assert [f.index for f in frames] == list(range(len(frames)))
+    assert all(f.image_bgr.shape == (32, 64, 3) for f in frames)
+    stamps = [f.stamp for f in frames]
+    assert all(b > a for a, b in itertools.pairwise(stamps))
+    posed = [f for f in frames if f.pose is not None]
+    assert len(posed) >= len(frames) - 1
+    for f in posed:
+        assert f.pose == pytest.approx((2.0, 1.5, 1.0, 0.3), abs=1e-6) and f.odometry == f.pose
 
 
 def test_record_flags_are_checked_before_listening(tmp_path):

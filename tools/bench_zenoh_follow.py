@@ -79,7 +79,17 @@ def free_endpoint() -> str:
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
-def over_zenoh(m: Any, start: str, goal: str, rate: float, seed: int) -> dict[str, Any]:
+def config(m: Any, max_cycles: int) -> Any:
+    """The follower's settings for both transports: the defaults, at most ``max_cycles``."""
+    from topo_nav.navigation.follow import FollowConfig
+    from topo_nav.vision.direction import best_method_for
+
+    return FollowConfig(direction=best_method_for(m.camera, planar=True), max_cycles=max_cycles)
+
+
+def over_zenoh(
+    m: Any, start: str, goal: str, rate: float, seed: int, max_cycles: int
+) -> dict[str, Any]:
     """One route over Zenoh against ``sim serve`` in another process."""
     from topo_nav.commands._robot_follow import follow_on_robot
     from topo_nav.io.zenoh_robot import ZenohRobot, ZenohRobotConfig
@@ -87,7 +97,7 @@ def over_zenoh(m: Any, start: str, goal: str, rate: float, seed: int) -> dict[st
     endpoint = free_endpoint()
     cmd = [
         *(sys.executable, "-m", "topo_nav", "sim", "serve", "--world", "apartment"),
-        *("--map", str(MAP), "--start", start, "--listen", endpoint, "--duration", "150"),
+        *("--map", str(MAP), "--start", start, "--listen", endpoint, "--duration", "900"),
         *("--rate", str(rate), "--json", "--seed", str(seed)),
     ]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -101,7 +111,9 @@ def over_zenoh(m: Any, start: str, goal: str, rate: float, seed: int) -> dict[st
         t0 = time.monotonic()
         with ZenohRobot(cfg, expect_size=(512, 256)) as robot:
             timed = Timed(robot)
-            run = follow_on_robot(m, timed, goal, start=start, seed=seed)
+            run = follow_on_robot(
+                m, timed, goal, start=start, seed=seed, config=config(m, max_cycles)
+            )
             stats = robot.stats()
         seconds = time.monotonic() - t0
     finally:
@@ -112,6 +124,7 @@ def over_zenoh(m: Any, start: str, goal: str, rate: float, seed: int) -> dict[st
         "transport": "zenoh",
         "route": f"{start}:{goal}",
         "success": r["success"],
+        "reason": r["reason"],
         "goal_error_m": r["goal_error_m"],
         "cycles": r["cycles"],
         "seconds": round(seconds, 2),
@@ -121,7 +134,7 @@ def over_zenoh(m: Any, start: str, goal: str, rate: float, seed: int) -> dict[st
     }
 
 
-def in_process(m: Any, start: str, goal: str, seed: int) -> dict[str, Any]:
+def in_process(m: Any, start: str, goal: str, seed: int, max_cycles: int) -> dict[str, Any]:
     """The same route with the follower and the simulator in this process."""
     from topo_nav.sim.teach_repeat import follow_in_sim
 
@@ -132,11 +145,15 @@ def in_process(m: Any, start: str, goal: str, seed: int) -> dict[str, Any]:
         return timed[-1]
 
     t0 = time.monotonic()
-    r = follow_in_sim(m, "apartment", goal, start=start, seed=seed, wrap_robot=wrap).to_json()
+    cfg = config(m, max_cycles)
+    r = follow_in_sim(
+        m, "apartment", goal, start=start, seed=seed, config=cfg, wrap_robot=wrap
+    ).to_json()
     return {
         "transport": "direct",
         "route": f"{start}:{goal}",
         "success": r["success"],
+        "reason": r["reason"],
         "goal_error_m": r["goal_error_m"],
         "cycles": r["cycles"],
         "seconds": round(time.monotonic() - t0, 2),
@@ -145,7 +162,11 @@ def in_process(m: Any, start: str, goal: str, seed: int) -> dict[str, Any]:
 
 
 def section(
-    zenoh: list[dict[str, Any]], direct: list[dict[str, Any]], rate: float, load: float
+    zenoh: list[dict[str, Any]],
+    direct: list[dict[str, Any]],
+    rate: float,
+    load: float,
+    max_cycles: int,
 ) -> str:
     """The Markdown of the ``zenoh-follow`` section."""
     z = [v for r in zenoh for v in r["_intervals"]]
@@ -161,7 +182,8 @@ def section(
         "followed with a ZenohRobot (`follow_on_robot`, as `topo-nav follow --robot zenoh`); "
         "then the same routes with the follower and the simulator in one process "
         "(`follow_in_sim`). Cycle = interval between two commands, medians over every "
-        "cycle of every route. Load average when it started: "
+        f"cycle of every route; a route may take at most {max_cycles} cycles. Load average when "
+        "it started: "
         f"{load:.1f} on {os.cpu_count()} cores (shared).",
         "",
         "| route | transport | reached | goal error (m) | cycles | cycle (ms) | observe (ms) | s |",
@@ -169,7 +191,8 @@ def section(
     ]
     for r in [*zenoh, *direct]:
         lines.append(
-            f"| {r['route']} | {r['transport']} | {'yes' if r['success'] else 'no'} | "
+            f"| {r['route']} | {r['transport']} | "
+            f"{'yes' if r['success'] else 'no: ' + r['reason']} | "
             f"{r['goal_error_m']:.3f} | {r['cycles']} | {r['cycle_ms']} | {r['observe_ms']} | "
             f"{r['seconds']} |"
         )
@@ -198,6 +221,7 @@ def main() -> None:
     p.add_argument("--routes", default="40:42,10:13,22:25", help="START:GOAL,...")
     p.add_argument("--rate", type=float, default=10.0, help="sim serve's camera rate (Hz)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--max-cycles", type=int, default=400, help="a route's cycle budget")
     p.add_argument("--write", action="store_true", help="write BENCHMARKS.md's section")
     a = p.parse_args()
     sys.path.insert(0, str(ROOT))
@@ -208,11 +232,11 @@ def main() -> None:
     routes = [tuple(r.split(":")) for r in a.routes.split(",")]
     zenoh, direct = [], []
     for start, goal in routes:
-        zenoh.append(over_zenoh(m, start, goal, a.rate, a.seed))
+        zenoh.append(over_zenoh(m, start, goal, a.rate, a.seed, a.max_cycles))
         print(json.dumps({k: v for k, v in zenoh[-1].items() if k[0] != "_"}), flush=True)
-        direct.append(in_process(m, start, goal, a.seed))
+        direct.append(in_process(m, start, goal, a.seed, a.max_cycles))
         print(json.dumps({k: v for k, v in direct[-1].items() if k[0] != "_"}), flush=True)
-    text = section(zenoh, direct, a.rate, load)
+    text = section(zenoh, direct, a.rate, load, a.max_cycles)
     print(text)
     if a.write:
         sys.path.insert(0, str(ROOT / "tools"))
