@@ -159,3 +159,15 @@ def test_record_flags_are_checked_before_listening(tmp_path):
         with pytest.raises(InputError, match=message):
             run_record(build_parser().parse_args([*base, *extra]))
     assert main([*base, "--robot", "zenoh", "--stall", "nan"]) != 0
+
+
+def test_record_with_no_images_says_so_and_writes_nothing(tmp_path, capsys):
+    pytest.importorskip("zenoh")
+    from topo_nav.cli import main
+
+    out = tmp_path / "m"
+    argv = ["map", "record", "--robot", f"zenoh:tcp/127.0.0.1:{free_port()}"]
+    argv += ["--camera", "equirect:64x32", "--out", str(out), "--stall", "0.5", "--no-log"]
+    assert main(argv) == 2
+    assert "no image came on /camera/image/compressed" in capsys.readouterr().err
+    assert not out.exists()

@@ -496,7 +496,7 @@ def register_record(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=10.0,
         metavar="S",
-        help="stop when no image came for S s (10)",
+        help="stop when no image came for S s (10; 0: wait for ever)",
     )
     r.add_argument(
         "--motion",
@@ -594,14 +594,26 @@ def run_record(args: argparse.Namespace) -> int:
                 flush=True,
             )
         with _stop_on_signals(stop):
-            if camera is None:
-                m = _build_appearance(args, source, described)
-            else:
-                config = builder_config(args, camera)
-                config = replace(config, localiser=_holistic(config.localiser, args))
-                run_config = {"source": described, "out": str(args.out), "builder": asdict(config)}
-                with open_run_log(args, "map record", run_config, args.seed) as observer:
-                    m = build_map(source, camera, config, observer, {"source": described})
+            try:
+                if camera is None:
+                    m = _build_appearance(args, source, described)
+                else:
+                    config = builder_config(args, camera)
+                    config = replace(config, localiser=_holistic(config.localiser, args))
+                    run_config = {
+                        "source": described,
+                        "out": str(args.out),
+                        "builder": asdict(config),
+                    }
+                    with open_run_log(args, "map record", run_config, args.seed) as observer:
+                        m = build_map(source, camera, config, observer, {"source": described})
+            except ValueError:
+                if source.taken == 0:
+                    raise InputError(
+                        f"no image came on {args.image_topic} from {endpoint}; nothing to save "
+                        "(is the robot publishing it?)"
+                    ) from None
+                raise
     save_map(m, args.out, keyframes=args.keyframes, overwrite=args.force)
     result = {
         "map": str(args.out),
