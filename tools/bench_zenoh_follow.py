@@ -9,10 +9,12 @@ writes the ``zenoh-follow`` section of ``BENCHMARKS.md`` with ``--write``::
 
     nice -n 5 .venv/bin/python tools/bench_zenoh_follow.py --write
 
-A cycle's time is the interval between two consecutive commands (medians over all
-cycles of all routes); "extra per cycle" is the Zenoh median minus the in-process
-median of the same run, and the ratio is theirs. Transport latency is a frame's
-publish time (the ``rmw_zenoh`` attachment's stamp) to its arrival.
+A cycle's time is the interval between two consecutive commands; its latency the time
+from the image to the command made of it, plus, over Zenoh, the frame's age since it
+was published (the ``rmw_zenoh`` attachment's stamp) when the follower took it. Medians
+over all cycles of all routes; "extra" is the Zenoh median minus the in-process median
+of the same run, and the ratio is theirs. Transport latency is a frame's publication
+to its arrival.
 """
 
 from __future__ import annotations
@@ -42,15 +44,23 @@ class Timed:
         self.dim = robot.dim
         self.times: list[float] = []
         self.observe_s: list[float] = []
+        self.latency_s: list[float] = []
+        self._seen: tuple[float, float] | None = None  # when observed, the frame's age
 
     def observe(self) -> Any:
         t0 = time.perf_counter()
         obs = self.robot.observe()
-        self.observe_s.append(time.perf_counter() - t0)
+        now = time.perf_counter()
+        self.observe_s.append(now - t0)
+        age = getattr(self.robot, "frame_age_ms", None)
+        self._seen = (now, 0.0 if age is None else age / 1e3)
         return obs
 
     def command(self, step: Any, *rest: Any) -> None:
-        self.times.append(time.perf_counter())
+        now = time.perf_counter()
+        self.times.append(now)
+        if self._seen is not None:  # image to command: the frame's age plus the decision
+            self.latency_s.append(now - self._seen[0] + self._seen[1])
         self.robot.command(step, *rest)
 
     def figures(self) -> dict[str, Any]:
@@ -59,7 +69,9 @@ class Timed:
         return {
             "cycle_ms": round(1e3 * statistics.median(intervals), 1) if intervals else None,
             "observe_ms": round(1e3 * statistics.median(self.observe_s), 1),
+            "image_to_command_ms": round(1e3 * statistics.median(self.latency_s), 1),
             "_intervals": intervals,
+            "_latency": self.latency_s,
             "_observe": self.observe_s,
         }
 
@@ -175,6 +187,8 @@ def section(
     zo = 1e3 * statistics.median([v for r in zenoh for v in r["_observe"]])
     do = 1e3 * statistics.median([v for r in direct for v in r["_observe"]])
     lat = [r["latency_ms"]["median"] for r in zenoh if "latency_ms" in r]
+    zl = 1e3 * statistics.median([v for r in zenoh for v in r["_latency"]])
+    dl = 1e3 * statistics.median([v for r in direct for v in r["_latency"]])
     lines = [
         "## Route following over Zenoh on loopback (issue 13)",
         "",
@@ -186,15 +200,16 @@ def section(
         "it started: "
         f"{load:.1f} on {os.cpu_count()} cores (shared).",
         "",
-        "| route | transport | reached | goal error (m) | cycles | cycle (ms) | observe (ms) | s |",
-        "|---|---|---|---|---|---|---|---|",
+        "| route | transport | reached | goal error (m) | cycles | cycle (ms) | observe (ms) "
+        "| image to command (ms) | s |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in [*zenoh, *direct]:
         lines.append(
             f"| {r['route']} | {r['transport']} | "
             f"{'yes' if r['success'] else 'no: ' + r['reason']} | "
             f"{r['goal_error_m']:.3f} | {r['cycles']} | {r['cycle_ms']} | {r['observe_ms']} | "
-            f"{r['seconds']} |"
+            f"{r['image_to_command_ms']} | {r['seconds']} |"
         )
     reached = sum(r["success"] for r in zenoh)
     lines += [
@@ -203,8 +218,12 @@ def section(
         f"(in process: {sum(r['success'] for r in direct)} of {len(direct)})",
         f"- cycle rate over Zenoh: {1e3 / zm:.2f} Hz (camera at {rate:g} Hz); in process: "
         f"{1e3 / dm:.2f} Hz",
-        f"- cycle time: {zm:.1f} ms over Zenoh, {dm:.1f} ms in process: "
-        f"{zm - dm:+.1f} ms extra per cycle, ratio {zm / dm:.2f}x",
+        f"- latency per cycle, from the image to the command made of it (over Zenoh the "
+        f"frame's age since it was published counts too): {zl:.1f} ms over Zenoh, {dl:.1f} ms "
+        f"in process: {zl - dl:+.1f} ms extra, ratio {zl / dl:.2f}x",
+        f"- cycle time: {zm:.1f} ms over Zenoh, {dm:.1f} ms in process "
+        f"({zm - dm:+.1f} ms, ratio {zm / dm:.2f}x; in process the render is part of the cycle, "
+        "over Zenoh it runs in the other process)",
         f"- observe (median): {zo:.1f} ms over Zenoh (waiting for the next frame and "
         f"decoding its JPEG), {do:.1f} ms in process (rendering the view); the rest of a "
         f"cycle (perception, homing, command): {zm - zo:.1f} ms and {dm - do:.1f} ms",

@@ -295,6 +295,9 @@ class ZenohRobot:
         self._frames = 0
         self._used_seq = 0
         self._latency_ms: list[float] = []
+        self._ages_ms: list[float] = []
+        #: Age (ms) of the frame :meth:`observe` returned last, from its publication.
+        self.frame_age_ms: float | None = None
         self._camera_info: dict[str, Any] | None = None
         self._odom: PoseXYZYaw | None = None
         self._truth: PoseXYZYaw | None = None
@@ -378,6 +381,9 @@ class ZenohRobot:
                 self._lock.wait(min(left, 0.05))
             frame = self._frame
             self._used_seq = frame.seq
+            if frame.source_ns is not None:
+                self.frame_age_ms = (time.time_ns() - frame.source_ns) / 1e6
+                self._ages_ms.append(self.frame_age_ms)
         obs = observation_from(frame.msg_type, frame.payload, frame.arrival_ns)
         self._check_size(obs.image)
         return obs
@@ -423,15 +429,22 @@ class ZenohRobot:
         return self._truth
 
     def stats(self) -> dict[str, Any]:
-        """Frames received, transport latency (ms), command rate (Hz), watchdog stops."""
+        """Frames received, transport latency (publication to arrival, ms), frame age when
+        used (publication to :meth:`observe`, ms), command rate (Hz), watchdog stops."""
         with self._lock:
             lat = np.asarray(self._latency_ms, dtype=np.float64)
+            age = np.asarray(self._ages_ms, dtype=np.float64)
             iv = np.asarray(self._intervals, dtype=np.float64)
         out: dict[str, Any] = {"frames": self._frames, "watchdog_stops": self.watchdog_stops}
         if lat.size:
             out["latency_ms"] = {
                 "median": round(float(np.median(lat)), 2),
                 "p95": round(float(np.percentile(lat, 95)), 2),
+            }
+        if age.size:
+            out["frame_age_ms"] = {
+                "median": round(float(np.median(age)), 2),
+                "p95": round(float(np.percentile(age, 95)), 2),
             }
         if iv.size:
             out["cycle_hz"] = round(float(1.0 / np.median(iv)), 2)
