@@ -28,32 +28,44 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def drive(endpoint: str, seconds: float, speed: float, stop: threading.Event) -> int:
-    """Publish ``geometry_msgs/Twist`` (``linear.x = speed``) at 20 Hz; returns how many."""
+def drive(endpoint: str, to_x: float, speed: float, timeout: float) -> tuple[int, float]:
+    """Publish ``geometry_msgs/Twist`` (``linear.x = speed``) at 20 Hz until the robot's
+    ground truth reaches ``x >= to_x`` (or ``timeout`` s pass), then zero; returns the
+    Twists sent and the last x."""
     from topo_nav.io import ros2_messages as msgs
     from topo_nav.io.rmw_zenoh import Node, open_session, session_config
+    from topo_nav.io.zenoh_robot import pose_of
 
     session = open_session(session_config("peer", connect=(endpoint,)))
     node = Node(session, "teleop", 0)
     pub = node.publisher("/cmd_vel", "geometry_msgs/msg/Twist")
+    x = [-math.inf]
+
+    def on_truth(payload: bytes, attachment: bytes | None) -> None:
+        x[0] = pose_of(msgs.decode("geometry_msgs/PoseStamped", payload)["pose"])[0]
+
+    node.subscribe("/ground_truth/pose", "geometry_msgs/msg/PoseStamped", on_truth)
     sent = 0
     try:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end and not stop.is_set():
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and x[0] < to_x:
             twist = {"linear": {"x": speed}, "angular": {"z": 0.0}}
             pub.put(msgs.encode("geometry_msgs/Twist", twist), time.time_ns())
             sent += 1
             time.sleep(0.05)
+        for _ in range(3):
+            pub.put(msgs.encode("geometry_msgs/Twist", {}), time.time_ns())
+            time.sleep(0.05)
     finally:
         node.close()
         session.close()
-    return sent
+    return sent, x[0]
 
 
 def test_record_a_map_while_the_test_drives_the_sim_robot(tmp_path):
     """sim serve (one process) shows the camera; map record (another) teaches the map;
-    the test drives the robot 3 m straight along y = 1 by publishing Twist, then stops
-    the recording with SIGTERM."""
+    the test drives the robot from x = 1 m to 3.5 m along y = 1 by publishing Twist,
+    then stops the recording with SIGTERM."""
     pytest.importorskip("zenoh")
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -67,15 +79,13 @@ def test_record_a_map_while_the_test_drives_the_sim_robot(tmp_path):
         *("--json", "--no-log"),
     ]
     recorder = subprocess.Popen([sys.executable, "-m", "topo_nav", *record], **run)
-    stop = threading.Event()
     try:
         time.sleep(2.5)  # both processes up, frames flowing
-        sent = drive(endpoint, 7.5, 0.4, stop)
+        sent, reached = drive(endpoint, 3.5, 0.4, timeout=40.0)
         time.sleep(1.0)
         recorder.send_signal(signal.SIGTERM)  # ends the recording; the map is saved
         rec_out, rec_err = recorder.communicate(timeout=60)
     finally:
-        stop.set()
         if recorder.poll() is None:
             recorder.kill()
         server.terminate()
@@ -83,16 +93,18 @@ def test_record_a_map_while_the_test_drives_the_sim_robot(tmp_path):
     assert recorder.returncode == 0, rec_err
     result = json.loads(rec_out)
     served = json.loads(serve_out)
-    assert sent > 100 and served["twists"] > 100
+    assert reached >= 3.5 and sent > 50 and served["twists"] > 50, (reached, sent, served)
     assert result["nodes"] > 1 and result["edges"] >= 1
     assert result["frames"] > 10 and result["received"] >= result["frames"]
     poses = np.array([result["node_poses"][n] for n in sorted(result["node_poses"], key=int)])
-    assert len(poses) == result["nodes"]  # every node has the pose stamped with its frame
-    # the nodes follow the driven path: y = 1, yaw 0, x from 1 m forward, in order
-    assert np.all(np.abs(poses[:, 1] - 1.0) < 0.02) and np.all(np.abs(poses[:, 3]) < 0.02)
-    assert np.all(np.diff(poses[:, 0]) > 0)
-    assert poses[0, 0] < 1.2 and poses[-1, 0] > 3.0
-    assert served["pose"][0] == pytest.approx(1.0 + 0.4 * 7.5, abs=0.6)
+    assert len(poses) == result["nodes"], result  # each node has the pose of its frame
+    # the nodes follow the driven path: y = 1, yaw 0, x from 1 m to 3.5 m, in order
+    assert np.all(np.abs(poses[:, 1] - 1.0) < 0.02), poses
+    assert np.all(np.abs(poses[:, 3]) < 0.02), poses
+    assert np.all(np.diff(poses[:, 0]) > 0), poses
+    end_x = served["pose"][0]
+    assert 3.5 <= end_x < 3.8
+    assert poses[0, 0] < 1.2 and end_x - 0.8 < poses[-1, 0] <= end_x + 0.01, (poses, end_x)
     from topo_nav.mapping._format import load_map
 
     m = load_map(out)

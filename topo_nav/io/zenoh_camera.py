@@ -154,7 +154,7 @@ class ZenohCamera:
                 assert self._latest is not None
                 msg_type, payload, arrival_ns, used = self._latest
             obs = observation_from(msg_type, payload, arrival_ns)
-            pose = self._pose_for(obs.stamp, 0.2) if self.pose_topic else None
+            pose = self._pose_for(obs.stamp, 0.5) if self.pose_topic else None
             yield Frame(index, obs.stamp, obs.image, pose, pose, f"{self.image_topic}#{used}")
             index += 1
 
