@@ -205,4 +205,8 @@ def test_map_export_rrd_read_back_with_rerun(tmp_path, capsys):
     (first,) = thumbs[0]  # the BGR pixels of node 0's thumbnail, as they are
     assert bytes(first) == m.snapshot(m.nodes[0]).thumbnail.tobytes()
     assert len(rows["/world/map/keyframe|Points3D:positions"]) == len(m)
-    assert "/world/map/edges|LineStrips3D:strips" in rows
+    (strips,) = rows["/world/map/edges|LineStrips3D:strips"]
+    (loops,) = rows["/world/map/loop_closures|LineStrips3D:strips"]
+    assert len(strips) == len(m.edges("sequential")) and len(loops) == len(m.loop_closures())
+    (pairs,) = rows["/map_graph|GraphEdges:edges"]
+    assert len(pairs) == m.graph.number_of_edges()

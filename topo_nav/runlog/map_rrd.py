@@ -10,11 +10,10 @@ is imported inside :func:`map_rrd_bytes` only.
 from __future__ import annotations
 
 from types import SimpleNamespace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ._messages import _map
 from .replay import APPLICATION_ID, C_TARGET, _log_map, _rr
 
 if TYPE_CHECKING:
@@ -29,6 +28,23 @@ def _scale(m: TopoMap) -> float:
     return max(1.0, float(np.max(np.ptp(poses[:, :3], axis=0))))
 
 
+def _graph(rec: Any) -> SimpleNamespace:
+    """A :class:`~topo_nav.records.MapRecord` with the fields of a ``MapGraph`` message,
+    as the replay's map drawing reads them."""
+    posed = [n for n in rec.node_ids if n in rec.node_poses]
+    loops = set(rec.loop_closures)
+    sequential = [e for e in rec.edges if e not in loops]  # loop closures drawn apart
+    return SimpleNamespace(
+        node_ids=list(rec.node_ids),
+        posed_nodes=posed,
+        node_poses=[float(v) for n in posed for v in rec.node_poses[n][:4]],
+        edge_from=[a for a, _ in sequential],
+        edge_to=[b for _, b in sequential],
+        loop_closure_from=[a for a, _ in rec.loop_closures],
+        loop_closure_to=[b for _, b in rec.loop_closures],
+    )
+
+
 def map_rrd_bytes(m: TopoMap, name: str = "map") -> bytes:
     """The ``.rrd`` bytes of ``m`` (see the module text); ``name`` is the recording id."""
     from ..mapping.topomap import map_record
@@ -37,7 +53,7 @@ def map_rrd_bytes(m: TopoMap, name: str = "map") -> bytes:
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"map-{name}")
     memory = rec.memory_recording()
     radius = 0.004 * _scale(m)
-    graph = SimpleNamespace(**_map(map_record(m), 0.0)[0][2])
+    graph = _graph(map_record(m))
     rec.set_time("node", sequence=0)
     where = _log_map(rr, rec, graph, radius)
     for i, n in enumerate(m.nodes):
