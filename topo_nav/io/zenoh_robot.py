@@ -231,6 +231,14 @@ def image_from_message(msg_type: str, msg: dict[str, Any]) -> NDArray[np.uint8]:
     return np.ascontiguousarray(img)
 
 
+def observation_from(msg_type: str, payload: bytes, arrival_ns: int) -> Observation:
+    """The :class:`Observation` of a serialized image message: its frame and its header
+    stamp (seconds), or the arrival time (ns since the epoch) where the stamp is zero."""
+    msg = msgs.decode(msg_type, payload)
+    stamp = msgs.stamp_seconds(msg["header"])
+    return Observation(image_from_message(msg_type, msg), stamp or arrival_ns / 1e9)
+
+
 def yaw_of(q: dict[str, float]) -> float:
     """Yaw (rad) of a ``geometry_msgs/Quaternion``."""
     x, y, z, w = (float(q[k]) for k in ("x", "y", "z", "w"))
@@ -287,6 +295,9 @@ class ZenohRobot:
         self._frames = 0
         self._used_seq = 0
         self._latency_ms: list[float] = []
+        self._ages_ms: list[float] = []
+        #: Age (ms) of the frame :meth:`observe` returned last, from its publication.
+        self.frame_age_ms: float | None = None
         self._camera_info: dict[str, Any] | None = None
         self._odom: PoseXYZYaw | None = None
         self._truth: PoseXYZYaw | None = None
@@ -370,13 +381,12 @@ class ZenohRobot:
                 self._lock.wait(min(left, 0.05))
             frame = self._frame
             self._used_seq = frame.seq
-        msg = msgs.decode(frame.msg_type, frame.payload)
-        image = image_from_message(frame.msg_type, msg)
-        self._check_size(image)
-        stamp = msgs.stamp_seconds(msg["header"])
-        if stamp == 0.0:
-            stamp = frame.arrival_ns / 1e9
-        return Observation(image, stamp)
+            if frame.source_ns is not None:
+                self.frame_age_ms = (time.time_ns() - frame.source_ns) / 1e6
+                self._ages_ms.append(self.frame_age_ms)
+        obs = observation_from(frame.msg_type, frame.payload, frame.arrival_ns)
+        self._check_size(obs.image)
+        return obs
 
     def command(self, step_body: NDArray[np.float64]) -> None:
         """Drive toward ``step_body`` (metres, body frame) until the next command."""
@@ -419,9 +429,11 @@ class ZenohRobot:
         return self._truth
 
     def stats(self) -> dict[str, Any]:
-        """Frames received, transport latency (ms), command rate (Hz), watchdog stops."""
+        """Frames received, transport latency (publication to arrival, ms), frame age when
+        used (publication to :meth:`observe`, ms), command rate (Hz), watchdog stops."""
         with self._lock:
             lat = np.asarray(self._latency_ms, dtype=np.float64)
+            age = np.asarray(self._ages_ms, dtype=np.float64)
             iv = np.asarray(self._intervals, dtype=np.float64)
         out: dict[str, Any] = {"frames": self._frames, "watchdog_stops": self.watchdog_stops}
         if lat.size:
@@ -429,9 +441,19 @@ class ZenohRobot:
                 "median": round(float(np.median(lat)), 2),
                 "p95": round(float(np.percentile(lat, 95)), 2),
             }
+        if age.size:
+            out["frame_age_ms"] = {
+                "median": round(float(np.median(age)), 2),
+                "p95": round(float(np.percentile(age, 95)), 2),
+            }
         if iv.size:
             out["cycle_hz"] = round(float(1.0 / np.median(iv)), 2)
         return out
+
+    def intervals(self) -> list[float]:
+        """Seconds between consecutive commands so far (one per cycle after the first)."""
+        with self._lock:
+            return list(self._intervals)
 
     # -- the publishing thread ----------------------------------------------------------
 

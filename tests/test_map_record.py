@@ -1,0 +1,186 @@
+"""map record: a map taught live over Zenoh while the test drives ``topo-nav sim serve``."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from topo_nav.errors import InputError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def drive(endpoint: str, to_x: float, speed: float, timeout: float) -> tuple[int, float]:
+    """Publish ``geometry_msgs/Twist`` (``linear.x = speed``) at 20 Hz until the robot's
+    ground truth reaches ``x >= to_x`` (or ``timeout`` s pass), then zero; returns the
+    Twists sent and the last x."""
+    from topo_nav.io import ros2_messages as msgs
+    from topo_nav.io.rmw_zenoh import Node, open_session, session_config
+    from topo_nav.io.zenoh_robot import pose_of
+
+    session = open_session(session_config("peer", connect=(endpoint,)))
+    node = Node(session, "teleop", 0)
+    pub = node.publisher("/cmd_vel", "geometry_msgs/msg/Twist")
+    x = [-math.inf]
+
+    def on_truth(payload: bytes, attachment: bytes | None) -> None:
+        x[0] = pose_of(msgs.decode("geometry_msgs/PoseStamped", payload)["pose"])[0]
+
+    node.subscribe("/ground_truth/pose", "geometry_msgs/msg/PoseStamped", on_truth)
+    sent = 0
+    try:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and x[0] < to_x:
+            twist = {"linear": {"x": speed}, "angular": {"z": 0.0}}
+            pub.put(msgs.encode("geometry_msgs/Twist", twist), time.time_ns())
+            sent += 1
+            time.sleep(0.05)
+        for _ in range(3):
+            pub.put(msgs.encode("geometry_msgs/Twist", {}), time.time_ns())
+            time.sleep(0.05)
+    finally:
+        node.close()
+        session.close()
+    return sent, x[0]
+
+
+def test_record_a_map_while_the_test_drives_the_sim_robot(tmp_path):
+    """sim serve (one process) shows the camera; map record (another) teaches the map;
+    the test drives the robot from x = 1 m to 3.5 m along y = 1 by publishing Twist,
+    then stops the recording with SIGTERM."""
+    pytest.importorskip("zenoh")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    run = dict(cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    serve = [*("sim", "serve", "--world", "room", "--listen", endpoint, "--duration", "60")]
+    server = subprocess.Popen([sys.executable, "-m", "topo_nav", *serve, "--json"], **run)
+    out = tmp_path / "recorded"
+    record = [
+        *("map", "record", "--robot", f"zenoh:{endpoint}", "--camera", "equirect:512x256"),
+        *("--pose-topic", "/ground_truth/pose", "--out", str(out), "--duration", "60"),
+        *("--json", "--no-log"),
+    ]
+    recorder = subprocess.Popen([sys.executable, "-m", "topo_nav", *record], **run)
+    try:
+        time.sleep(4.0)  # both processes up, frames flowing
+        sent, reached = drive(endpoint, 3.5, 0.4, timeout=40.0)
+        time.sleep(1.0)
+        recorder.send_signal(signal.SIGTERM)  # ends the recording; the map is saved
+        rec_out, rec_err = recorder.communicate(timeout=60)
+    finally:
+        if recorder.poll() is None:
+            recorder.kill()
+        server.terminate()
+        serve_out, _ = server.communicate(timeout=10)
+    assert recorder.returncode == 0, rec_err
+    result = json.loads(rec_out)
+    served = json.loads(serve_out)
+    assert reached >= 3.5 and sent > 50 and served["twists"] > 50, (reached, sent, served)
+    assert result["nodes"] > 1 and result["edges"] >= 1
+    assert result["frames"] > 10 and result["received"] >= result["frames"]
+    poses = np.array([result["node_poses"][n] for n in sorted(result["node_poses"], key=int)])
+    assert len(poses) == result["nodes"], result  # each node has the pose of its frame
+    # the nodes follow the driven path: y = 1, yaw 0, x from 1 m to 3.5 m, in order
+    assert np.all(np.abs(poses[:, 1] - 1.0) < 0.02), poses
+    assert np.all(np.abs(poses[:, 3]) < 0.02), poses
+    assert np.all(np.diff(poses[:, 0]) > 0), poses
+    end_x = served["pose"][0]
+    assert 3.5 <= end_x < 3.8
+    # the first node is where recording began (x = 1 m, or a little on under load)
+    assert poses[0, 0] < 1.6 and end_x - 0.8 < poses[-1, 0] <= end_x + 0.01, (poses, end_x)
+    from topo_nav.mapping._format import load_map
+
+    m = load_map(out)
+    assert len(m) == result["nodes"] and m.meta["source"]["kind"] == "zenoh"
+    assert math.isclose(m.pose(m.nodes[-1])[0], poses[-1, 0])
+
+
+def test_camera_frames_carry_their_poses_and_end_on_duration_or_stop():
+    pytest.importorskip("zenoh")
+    from topo_nav.io.zenoh_camera import ZenohCamera
+    from topo_nav.sim.floorplan import make_world
+    from topo_nav.sim.robot import SimRobot, SimRobotConfig
+    from topo_nav.sim.serve import ServeConfig, SimServer
+    from topo_nav.vision.camera import Equirectangular
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    sim = SimRobot(
+        make_world("room"),
+        Equirectangular(64, 32),
+        (2.0, 1.5, 1.0, 0.3),
+        SimRobotConfig(dt=0.05),
+        np.random.default_rng(0),
+    )
+    server = SimServer(sim, ServeConfig(listen=endpoint, rate_hz=20.0, duration=20.0))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    try:
+        with ZenohCamera((endpoint,), "/camera/image/compressed", "/ground_truth/pose") as cam:
+            t0 = time.monotonic()
+            frames = list(cam.frames(threading.Event(), duration=1.5))
+            took = time.monotonic() - t0
+            stop = threading.Event()
+            stop.set()
+            assert list(cam.frames(stop)) == []  # a set stop ends at once
+        with ZenohCamera((endpoint,), "/no/such/topic") as silent:
+            t0 = time.monotonic()
+            assert list(silent.frames(threading.Event(), stall=0.5)) == []
+            assert time.monotonic() - t0 < 2.0  # no image for 0.5 s ends it
+    finally:
+        server.stop()
+        thread.join(timeout=5)
+        server.close()
+    assert 1.4 < took < 3.0 and len(frames) >= 10
+    assert [f.index for f in frames] == list(range(len(frames)))
+    assert all(f.image_bgr.shape == (32, 64, 3) for f in frames)
+    stamps = [f.stamp for f in frames]
+    assert all(b > a for a, b in itertools.pairwise(stamps))
+    posed = [f for f in frames if f.pose is not None]
+    assert len(posed) >= len(frames) - 1
+    for f in posed:
+        assert f.pose == pytest.approx((2.0, 1.5, 1.0, 0.3), abs=1e-6) and f.odometry == f.pose
+
+
+def test_record_flags_are_checked_before_listening(tmp_path):
+    from topo_nav.cli import build_parser, main
+    from topo_nav.commands.map import run_record
+
+    base = ["map", "record", "--camera", "equirect:64x32", "--out", str(tmp_path / "m")]
+    for extra, message in (
+        (["--robot", "ros:1"], "--robot must be zenoh"),
+        (["--robot", "zenoh", "--duration", "-1"], "--duration must be"),
+        (["--robot", "zenoh", "--image-topic", "bad topic"], "not a valid ROS 2 topic"),
+    ):
+        with pytest.raises(InputError, match=message):
+            run_record(build_parser().parse_args([*base, *extra]))
+    assert main([*base, "--robot", "zenoh", "--stall", "nan"]) != 0
+
+
+def test_record_with_no_images_says_so_and_writes_nothing(tmp_path, capsys):
+    pytest.importorskip("zenoh")
+    from topo_nav.cli import main
+
+    out = tmp_path / "m"
+    argv = ["map", "record", "--robot", f"zenoh:tcp/127.0.0.1:{free_port()}"]
+    argv += ["--camera", "equirect:64x32", "--out", str(out), "--stall", "0.5", "--no-log"]
+    assert main(argv) == 2
+    assert "no image came on /camera/image/compressed" in capsys.readouterr().err
+    assert not out.exists()
