@@ -19,7 +19,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ._schemas import _short, definition
+from ._schemas import _short as _short_uncached
+from ._schemas import definition
+
+_short = cache(_short_uncached)
 
 _SIZES = {
     "bool": 1,
@@ -53,6 +56,7 @@ _DTYPES = {
 }
 _STRUCT = {k: struct.Struct("<" + np.dtype(v).char) for k, v in _DTYPES.items()}
 _U32 = struct.Struct("<I")
+_TIME = struct.Struct("<iI")  # builtin_interfaces/Time: sec, nanosec
 
 
 class Field(NamedTuple):
@@ -119,8 +123,24 @@ def packed(parts: list[tuple[bytes | None, Any]]) -> Packed:
     return Packed(b"".join(data for data, _ in parts), items)  # type: ignore[misc]
 
 
+class Stamped(dict):  # type: ignore[type-arg]
+    """A message (a dict) whose first field is a ``std_msgs/Header`` and whose other
+    fields equal those the CDR bytes ``template`` was encoded from, frame included:
+    :func:`encode` writes it by patching the header's stamp into ``template``."""
+
+    __slots__ = ("template",)
+
+    def __init__(self, msg: dict[str, Any], template: bytes) -> None:
+        super().__init__(msg)
+        self.template = template
+
+
 def encode(name: str, msg: dict[str, Any]) -> bytes:
     """CDR bytes of ``msg`` (a dict, missing fields take their defaults)."""
+    if type(msg) is Stamped:
+        stamp = msg["header"]["stamp"]
+        head = _TIME.pack(int(stamp["sec"]), int(stamp["nanosec"]))
+        return b"".join((msg.template[:4], head, msg.template[12:]))
     buf = bytearray(b"\x00\x01\x00\x00")
     _write(buf, _short(name), msg)
     return bytes(buf)
@@ -140,7 +160,26 @@ def _string(buf: bytearray, value: Any) -> None:
     buf += b"\0"
 
 
+def _header(buf: bytearray, msg: Any) -> None:
+    """``std_msgs/Header`` given as ``{"stamp": {"sec", "nanosec"}, "frame_id"}``."""
+    stamp = msg.get("stamp") or {}
+    _align(buf, 4)
+    buf += _TIME.pack(int(stamp.get("sec") or 0), int(stamp.get("nanosec") or 0))
+    _string(buf, msg.get("frame_id"))
+
+
 def _write(buf: bytearray, name: str, msg: Any) -> None:
+    if type(msg) is dict:
+        if name == "std_msgs/Header":
+            _header(buf, msg)
+            return
+        packer = _scalars(name)
+        if packer is not None:  # Point, Quaternion, ColorRGBA, ...: one pack
+            size, pack, names, defaults, cast = packer
+            _align(buf, size)
+            got = (msg.get(n) for n in names)
+            buf += pack(*(cast(d if v is None else v) for v, d in zip(got, defaults, strict=True)))
+            return
     for f in fields(name):
         value = msg.get(f.name) if isinstance(msg, dict) else getattr(msg, f.name, None)
         if f.array is None:
@@ -200,3 +239,18 @@ def _flat_struct(name: str) -> tuple[str, int] | None:
         return None
     (kind,) = kinds
     return (kind, len(fs)) if kind in _SIZES else None
+
+
+@cache
+def _scalars(name: str) -> tuple[int, Any, tuple[str, ...], tuple[Any, ...], type] | None:
+    """For a message of scalars of one numeric type: ``(size, pack, names, defaults,
+    cast)`` that write it with one ``struct`` pack; None for other messages."""
+    flat = _flat_struct(name)
+    if flat is None:
+        return None
+    kind, count = flat
+    fs = fields(name)
+    pack = struct.Struct("<" + np.dtype(_DTYPES[kind]).char * count).pack
+    defaults = tuple(0 if f.default is None else f.default for f in fs)
+    cast = float if "float" in kind else int
+    return _SIZES[kind], pack, tuple(f.name for f in fs), defaults, cast

@@ -86,7 +86,7 @@ class RunClock:
     path_sent_t: float | None = None
     path_sent_n: int = 0
     pending_twist: tuple[int, np.ndarray] | None = None
-    camera_info: dict[str, Any] | None = None
+    camera_info: Any = None  # a _cdr.Stamped CameraInfo of the last image size
 
     def run_time(self, stamp: float) -> float:
         if self.epoch_ns is None:

@@ -15,7 +15,7 @@ import numpy as np
 from ..core.rotations import quaternion_xyzw_from_rpy
 from ..records import CycleRecord, EventRecord, KeyframeRecord, MapRecord, Record, WorldRecord
 from . import _standard as std
-from ._cdr import element, packed
+from ._cdr import Stamped, element, encode, packed
 from ._clock import LogSetup, RunClock, header, stamp_msg
 from ._image import encode_jpeg
 
@@ -119,8 +119,9 @@ def _image_messages(
             or clock.camera_info["width"] != w
             or (clock.camera_info["height"] != h)
         ):
-            clock.camera_info = std.camera_info(head, w, h, clock.setup.camera)
-        info = {**clock.camera_info, "header": head}
+            info = std.camera_info(head, w, h, clock.setup.camera)
+            clock.camera_info = Stamped(info, encode("sensor_msgs/msg/CameraInfo", info))
+        info = Stamped({**clock.camera_info, "header": head}, clock.camera_info.template)
         out.append((TOPIC_CAMERA_INFO, "sensor_msgs/msg/CameraInfo", info))
     if kps is not None or matched is not None:
         out.append(

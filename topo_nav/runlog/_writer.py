@@ -34,6 +34,7 @@ from typing import Any
 
 from ..mapping._mapdir import fsync_dir
 from ..records import EventRecord, Record
+from ._append import appender
 from ._cdr import encode
 from ._clock import LogSetup, RunClock
 from ._messages import Message, finish_messages, json_default, messages_from_record
@@ -175,6 +176,7 @@ class RunLog:
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._mcap = self._writer._writer  # the underlying mcap.writer.Writer
         self._finalize_chunk = getattr(self._mcap, "_Writer__finalize_chunk", None)
+        self._append = appender(self._mcap, self._finalize_chunk)
         self._schemas: dict[str, Any] = {}
         self._channels: dict[str, int] = {}
         self._t0_ns = time.time_ns()
@@ -266,9 +268,12 @@ class RunLog:
                     topic=topic, message_encoding="cdr", schema_id=schema.id
                 )
                 self._channels[topic] = channel
-            self._mcap.add_message(
-                channel_id=channel, log_time=at, data=encode(datatype, msg), publish_time=at
-            )
+            if self._append is not None:
+                self._append(channel, at, encode(datatype, msg))
+            else:
+                self._mcap.add_message(
+                    channel_id=channel, log_time=at, data=encode(datatype, msg), publish_time=at
+                )
         self.messages += len(messages)
 
     # -- flushing -----------------------------------------------------------------
