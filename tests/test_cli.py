@@ -127,12 +127,17 @@ def test_a_signal_closes_the_log_then_exits_143_or_130(sig, code, tmp_path: Path
         preexec_fn=_default_signals,
     )
     partial = tmp_path / "run.partial.mcap"
-    deadline = time.monotonic() + 60
-    while not (partial.exists() and partial.stat().st_size > 20_000):
-        assert time.monotonic() < deadline and proc.poll() is None
-        time.sleep(0.05)
-    proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
+    try:
+        deadline = time.monotonic() + 60
+        while not (partial.exists() and partial.stat().st_size > 20_000):
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.05)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:  # never leave the run behind when the test fails
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     assert proc.returncode == code
     assert "Traceback" not in err.decode() and len(lines(err.decode())) == 1
     assert log.exists() and not partial.exists()

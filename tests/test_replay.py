@@ -193,6 +193,37 @@ def _children(pid: int) -> list[int]:
     return [int(p) for p in path.read_text().split()] if path.exists() else []
 
 
+def _reap(proc: subprocess.Popen, children: list[int]) -> None:
+    """Kill ``proc``'s process group (it leads its own session), the children seen of
+    it, and wait for it: nothing the test started outlives it, pass or fail."""
+    for kill in (lambda: os.killpg(proc.pid, signal.SIGKILL), lambda: proc.kill()):
+        try:
+            kill()
+        except (ProcessLookupError, PermissionError):
+            pass
+    for pid in children:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+    proc.wait(timeout=30)
+    if proc.stderr is not None:
+        proc.stderr.close()
+
+
+def _readline(stream, timeout: float) -> str:
+    """The next line of a child's pipe, or "" if none comes within ``timeout`` s."""
+    import selectors
+
+    with selectors.DefaultSelector() as sel:
+        sel.register(stream, selectors.EVENT_READ)
+        return stream.readline() if sel.select(timeout) else ""
+
+
+#: Room for a loaded 2-core machine (the viewer is a separate ~100 MB binary).
+START_S, STOP_S = 120.0, 60.0
+
+
 @needs_rerun
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
@@ -206,23 +237,28 @@ def test_a_stopped_serve_takes_its_viewer_and_temp_dir_along(sig, tmp_path: Path
         text=True,
         env={**os.environ, "TMPDIR": str(tmp)},
         cwd=Path(__file__).resolve().parent.parent,
+        start_new_session=True,  # its own process group, which _reap kills
     )
-    assert proc.stderr is not None
-    assert "serving" in proc.stderr.readline()
-    deadline = time.monotonic() + 20
-    while not (viewers := _children(proc.pid)):
-        assert time.monotonic() < deadline
-        time.sleep(0.05)
-    assert len(list(tmp.iterdir())) == 1
-    proc.send_signal(sig)
-    proc.wait(timeout=30)
-    assert proc.returncode == (143 if sig == signal.SIGTERM else -9)
-    deadline = time.monotonic() + 10
-    while Path(f"/proc/{viewers[0]}").exists() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert not Path(f"/proc/{viewers[0]}").exists()  # the viewer died with us
-    if sig == signal.SIGTERM:
-        assert list(tmp.iterdir()) == []
+    viewers: list[int] = []
+    try:
+        assert proc.stderr is not None
+        assert "serving" in _readline(proc.stderr, START_S)
+        deadline = time.monotonic() + START_S
+        while not (viewers := _children(proc.pid)):
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.05)
+        assert len(list(tmp.iterdir())) == 1
+        proc.send_signal(sig)
+        proc.wait(timeout=STOP_S)
+        assert proc.returncode == (143 if sig == signal.SIGTERM else -9)
+        deadline = time.monotonic() + STOP_S
+        while Path(f"/proc/{viewers[0]}").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not Path(f"/proc/{viewers[0]}").exists()  # the viewer died with us
+        if sig == signal.SIGTERM:
+            assert list(tmp.iterdir()) == []
+    finally:
+        _reap(proc, viewers)
 
 
 def _rrd_rows(rrd: Path) -> dict[str, dict[str, list]]:

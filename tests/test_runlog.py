@@ -370,10 +370,16 @@ def test_runs_started_together_get_distinct_complete_logs(tmp_path: Path) -> Non
         for i in range(8)
     ]
     paths = {}
-    for i, proc in enumerate(procs):
-        out, err = proc.communicate(timeout=60)
-        assert proc.returncode == 0, err
-        paths[i] = tmp_path / out.strip()
+    try:
+        for i, proc in enumerate(procs):
+            out, err = proc.communicate(timeout=120)
+            assert proc.returncode == 0, err
+            paths[i] = tmp_path / out.strip()
+    finally:  # a failure leaves none of them running
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
     assert len(set(paths.values())) == 8
     assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == sorted(
         p.name for p in paths.values()

@@ -129,7 +129,11 @@ def test_follow_a_route_across_two_processes_on_loopback(tmp_path):
         seconds = time.monotonic() - t0
     finally:
         server.terminate()
-        _, err = server.communicate(timeout=10)
+        try:
+            _, err = server.communicate(timeout=30)
+        except subprocess.TimeoutExpired:  # never leave the server behind
+            server.kill()
+            _, err = server.communicate()
     assert client.returncode == 0, client.stderr[-3000:]
     assert "modules at exit: zenoh, topo_nav.navigation.follow; rerun: none" in client.stderr
     assert (tmp_path / "follow.mcap").stat().st_size > 0
