@@ -140,6 +140,65 @@ def test_a_unicycle_twist_is_forward_speed_and_turn_rate(tmp_path: Path) -> None
     assert twists[2].linear.x == pytest.approx(math.cos(turn_max))  # 0.1 m cos 45 deg / 0.1 s
 
 
+def test_a_published_twist_is_logged_as_sent_not_derived_from_the_step(tmp_path: Path) -> None:
+    """``CycleRecord.cmd_vel`` (what a velocity robot sent) wins over the log's own law,
+    on ``/cmd_vel`` and in ``/odom``'s twist; a cycle without it falls back to the law."""
+    from dataclasses import replace
+
+    sent = (0.0, 0.0, 0.0, 0.0, 0.0, 0.35)  # turning in place: the drive gate held it
+    records = [
+        replace(_cycle(k, 0.1 * k, (0.0, 0.1)), cmd_vel=sent, odometry=(0.0, 0.0, 0.0, 0.1))
+        for k in range(3)
+    ]
+    records.append(_cycle(3, 0.3, (0.0, 0.1)))
+    topics = _log(tmp_path, records, LogSetup("unicycle", math.pi / 4, 0.1))
+    twists = [m for _, m in topics["/cmd_vel"]]
+    assert len(twists) == 4
+    for tw in twists[:3]:
+        assert (tw.linear.x, tw.linear.y, tw.linear.z) == (0.0, 0.0, 0.0)
+        assert (tw.angular.x, tw.angular.y, tw.angular.z) == (0.0, 0.0, 0.35)
+    odom = [m for _, m in topics["/odom"]]
+    assert len(odom) == 3 and all(o.twist.twist.angular.z == 0.35 for o in odom)
+    law = twists[3]  # the log's unicycle law: 0.1 m at 90 deg -> cos 45 deg forward
+    assert law.linear.x == pytest.approx(0.1 * math.cos(math.pi / 4) / 0.1)
+    assert law.angular.z == pytest.approx((math.pi / 4) / 0.1)
+
+
+def test_a_zenoh_robot_logs_the_twist_it_published(tmp_path: Path) -> None:
+    """A differential drive asked to step sideways turns in place (its drive gate):
+    ``published_twist()`` is the Twist the Zenoh peer received, and that is what the
+    log writes, not the log's law (which would drive forward at cos 45 deg)."""
+    pytest.importorskip("zenoh")
+    import time
+    from dataclasses import replace
+
+    from tests.test_zenoh_robot import FakeCamera, robot_for
+    from topo_nav.io.zenoh_robot import DriveLimits
+
+    cam = FakeCamera()
+    try:
+        cam.thread.start()
+        limits = DriveLimits(max_linear_accel=100.0, max_angular_accel=100.0)
+        with robot_for(cam, holonomic=False, limits=limits) as robot:
+            robot.observe()
+            deadline = time.monotonic() + 30
+            while True:
+                robot.command(np.array([0.0, 0.1]))
+                time.sleep(0.1)
+                published = robot.published_twist()
+                got = [tw for tw in cam.twists if tw[0] > time.monotonic() - 0.05]
+                if published[5] > 0 and got and got[-1][3] == published[5]:
+                    break
+                assert time.monotonic() < deadline, "no turning Twist reached the peer"
+            received = got[-1]
+    finally:
+        cam.close()
+    assert published[0] == 0.0 and received[1:3] == (0.0, 0.0)  # no forward: the gate
+    record = replace(_cycle(0, 0.1, (0.0, 0.1)), cmd_vel=published)
+    (tw,) = [m for _, m in _log(tmp_path, [record], LogSetup("unicycle"))["/cmd_vel"]]
+    assert (tw.linear.x, tw.angular.z) == (0.0, received[3])
+
+
 def test_a_flyer_twist_adds_linear_z() -> None:
     from topo_nav.runlog._standard import twist
 

@@ -116,6 +116,10 @@ class CycleRecord:
         Ground-truth distance to the goal (simulation only).
     odometry : (x, y, z, yaw) or None
         The robot's own pose estimate (``Robot.odometry()``), where it has one.
+    cmd_vel : (vx, vy, vz, wx, wy, wz) or None
+        The Twist the robot is publishing as the cycle's frame is used (m/s, rad/s;
+        ``published_twist()`` of a robot that drives by velocity, e.g. ``ZenohRobot``),
+        limits applied; None: the log derives it from ``step``.
     """
 
     cycle: int
@@ -136,6 +140,7 @@ class CycleRecord:
     landmark_ids: NDArray[np.int64] | None = None
     distance_to_goal: float | None = None
     odometry: PoseXYZYaw | None = None
+    cmd_vel: tuple[float, float, float, float, float, float] | None = None
 
 
 #: Kinds of :class:`EventRecord`.

@@ -304,6 +304,7 @@ class ZenohRobot:
         self._dead_reckoning = [0.0, 0.0, 0.0, 0.0]
         self._target = (0.0, 0.0, 0.0)
         self._current = (0.0, 0.0, 0.0)
+        self._published = (0.0, 0.0, 0.0)  # the last Twist sent: vx, vy, wz
         self._last_command: float | None = None
         self._interval = cfg.period
         self._intervals: list[float] = []
@@ -416,6 +417,11 @@ class ZenohRobot:
         with self._lock:
             return tuple(self._dead_reckoning)  # type: ignore[return-value]
 
+    def published_twist(self) -> tuple[float, float, float, float, float, float]:
+        """The last Twist sent on ``cmd_topic``: ``(vx, vy, vz, wx, wy, wz)``, m/s, rad/s."""
+        vx, vy, wz = self._published
+        return (vx, vy, 0.0, 0.0, 0.0, wz)
+
     def stop(self) -> None:
         """Zero Twist now; held until the next command."""
         with self._lock:
@@ -498,11 +504,10 @@ class ZenohRobot:
 
     def _send(self, twist: tuple[float, float, float]) -> None:
         vx, vy, wz = twist
-        payload = msgs.encode(
-            TWIST,
-            {"linear": {"x": vx, "y": vy if self.config.holonomic else 0.0}, "angular": {"z": wz}},
-        )
+        vy = vy if self.config.holonomic else 0.0
+        payload = msgs.encode(TWIST, {"linear": {"x": vx, "y": vy}, "angular": {"z": wz}})
         self._cmd.put(payload, time.time_ns())
+        self._published = (vx, vy, wz)
 
     def _zero_now(self) -> None:
         with self._send_lock:

@@ -363,6 +363,7 @@ class RouteFollower:
                 bearings=match.current_bearings,
                 distance_to_goal=dist,
                 odometry=self.robot.odometry(),
+                cmd_vel=getattr(self.robot, "published_twist", lambda: None)(),
             )
         )
 

@@ -181,9 +181,10 @@ def json_default(value: Any) -> Any:
 
 
 def _twists(rec: CycleRecord, clock: RunClock, ns: int) -> list[Message]:
-    """``/cmd_vel`` of this cycle: its step over the cycle time.
+    """``/cmd_vel`` of this cycle: the Twist the robot published (``rec.cmd_vel``), or
+    else its step over the cycle time.
 
-    Without a configured cycle time the first cycle's Twist waits for the second
+    Without a configured cycle time the first cycle's step waits for the second
     cycle's stamp (it is written then, stamped with its own log time).
     """
     setup = clock.setup
@@ -192,16 +193,26 @@ def _twists(rec: CycleRecord, clock: RunClock, ns: int) -> list[Message]:
         dt = rec.stamp - clock.last_cycle_stamp
     clock.last_cycle_stamp = rec.stamp
     step = np.asarray(rec.step, dtype=float)
+    published = getattr(rec, "cmd_vel", None)
+    if published is not None:
+        out = _twists_held(clock, dt) if dt is not None else []
+        return [*out, (TOPIC_CMD_VEL, "geometry_msgs/msg/Twist", std.twist_of(published))]
     if dt is None:
         clock.pending_twist = (ns, step)
         return []
-    out: list[Message] = []
-    if clock.pending_twist is not None:
-        at, held = clock.pending_twist
-        out.append((f"{TOPIC_CMD_VEL}@{at}", "geometry_msgs/msg/Twist", _twist(held, dt, setup)))
-        clock.pending_twist = None
+    out = _twists_held(clock, dt)
     out.append((TOPIC_CMD_VEL, "geometry_msgs/msg/Twist", _twist(step, dt, setup)))
     return out
+
+
+def _twists_held(clock: RunClock, dt: float) -> list[Message]:
+    """The held first Twist, if any, now that the cycle time ``dt`` is known."""
+    if clock.pending_twist is None:
+        return []
+    at, held = clock.pending_twist
+    clock.pending_twist = None
+    twist = _twist(held, dt, clock.setup)
+    return [(f"{TOPIC_CMD_VEL}@{at}", "geometry_msgs/msg/Twist", twist)]
 
 
 def _twist(step: np.ndarray, dt: float, setup: LogSetup) -> dict[str, Any]:

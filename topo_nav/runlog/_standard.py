@@ -226,6 +226,17 @@ def twist(step: np.ndarray, dt: float, kinematics: str, max_turn_rad: float) -> 
     return {"linear": linear, "angular": {**zero, "z": turn / dt}}
 
 
+def twist_of(values: Sequence[float]) -> dict[str, Any]:
+    """``geometry_msgs/Twist`` of ``(vx, vy, vz, wx, wy, wz)`` (m/s, rad/s)."""
+    v = [float(x) for x in values]
+    if len(v) != 6:
+        raise ValueError(f"a Twist needs 6 values (vx, vy, vz, wx, wy, wz), got {len(v)}")
+    return {
+        "linear": {"x": v[0], "y": v[1], "z": v[2]},
+        "angular": {"x": v[3], "y": v[4], "z": v[5]},
+    }
+
+
 def camera_info(head: dict[str, Any], width: int, height: int, camera: Any) -> dict[str, Any]:
     """``sensor_msgs/CameraInfo`` of a ``topo_nav.vision.camera`` model.
 
