@@ -433,3 +433,36 @@ def test_a_run_that_fails_before_its_first_record_leaves_no_log(
     with pytest.raises(InputError, match="is not a directory"):
         with open_run_log(parser.parse_args(["--log", "afile/sub/x.mcap"]), "x", {}, 1):
             pass
+
+
+def test_the_chunk_appender_writes_add_messages_bytes() -> None:
+    """``_append.ChunkAppender`` against ``mcap``'s own ``add_message``: the same file,
+    chunks split at the same sizes, times out of order included."""
+    import io
+
+    from mcap.writer import CompressionType, Writer
+
+    from topo_nav.runlog._append import appender
+
+    rng = np.random.default_rng(5)
+    messages = [
+        (int(rng.integers(1, 4)), int(t), rng.bytes(int(rng.integers(0, 900))))
+        for t in rng.integers(10**9, 2 * 10**9, 300)
+    ]
+    files = []
+    for fast in (False, True):
+        out = io.BytesIO()
+        w = Writer(out, chunk_size=20_000, compression=CompressionType.ZSTD)
+        w.start("ros2", "test")
+        schema = w.register_schema("s", "ros2msg", b"int32 a")
+        channels = [w.register_channel(f"/t{i}", "cdr", schema) for i in range(4)]
+        add = appender(w, getattr(w, "_Writer__finalize_chunk", None)) if fast else None
+        assert (add is not None) == fast
+        for ch, t, data in messages:
+            if add is not None:
+                add(channels[ch], t, data)
+            else:
+                w.add_message(channel_id=channels[ch], log_time=t, data=data, publish_time=t)
+        w.finish()
+        files.append(out.getvalue())
+    assert len(files[0]) > 100_000 and files[0] == files[1]
