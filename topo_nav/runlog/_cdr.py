@@ -135,8 +135,26 @@ class Stamped(dict):  # type: ignore[type-arg]
         self.template = template
 
 
+class Encoded(dict):  # type: ignore[type-arg]
+    """A message (a dict) together with its CDR bytes ``cdr``, which :func:`encode`
+    returns as they are (a message written on two topics, or also as an element)."""
+
+    __slots__ = ("cdr",)
+
+    def __init__(self, name: str, msg: dict[str, Any]) -> None:
+        super().__init__(msg)
+        self.cdr = encode(name, msg)
+
+    def element(self) -> bytes | None:
+        """The bytes as an 8-aligned array element (see :func:`element`), or None."""
+        body = self.cdr[4:]
+        return body if len(body) % 8 == 0 else None
+
+
 def encode(name: str, msg: dict[str, Any]) -> bytes:
     """CDR bytes of ``msg`` (a dict, missing fields take their defaults)."""
+    if type(msg) is Encoded:
+        return msg.cdr
     if type(msg) is Stamped:
         stamp = msg["header"]["stamp"]
         head = _TIME.pack(int(stamp["sec"]), int(stamp["nanosec"]))
@@ -169,65 +187,87 @@ def _header(buf: bytearray, msg: Any) -> None:
 
 
 def _write(buf: bytearray, name: str, msg: Any) -> None:
-    if type(msg) is dict:
-        if name == "std_msgs/Header":
-            _header(buf, msg)
-            return
-        packer = _scalars(name)
-        if packer is not None:  # Point, Quaternion, ColorRGBA, ...: one pack
-            size, pack, names, defaults, cast = packer
-            _align(buf, size)
-            got = (msg.get(n) for n in names)
-            buf += pack(*(cast(d if v is None else v) for v, d in zip(got, defaults, strict=True)))
-            return
-    for f in fields(name):
-        value = msg.get(f.name) if isinstance(msg, dict) else getattr(msg, f.name, None)
-        if f.array is None:
-            if f.base == "string":
-                _string(buf, value)
-            elif f.base in _SIZES:
-                size = _SIZES[f.base]
-                if size > 1:
-                    _align(buf, size)
-                if value is None:
-                    value = f.default if f.default is not None else 0
-                cast = float if "float" in f.base else int
-                buf += _STRUCT[f.base].pack(cast(value))
-            else:
-                _write(buf, f.base, value if value is not None else {})
-            continue
-        items = value if value is not None else []
-        if isinstance(items, Packed):
-            _align(buf, 4)
-            buf += _U32.pack(len(items.items))
-            if items.data is not None and (len(buf) - 4) % 8 == 0:
-                buf += items.data
-            else:
-                for item in items.items:
-                    _write(buf, f.base, item)
-            continue
-        if f.array == -1:
-            _align(buf, 4)
-            buf += _U32.pack(len(items))
-        elif len(items) != f.array:
-            raise ValueError(f"{name}.{f.name} needs {f.array} values, got {len(items)}")
-        if f.base in ("uint8", "byte") and isinstance(items, bytes | bytearray | memoryview):
-            buf += items
-        elif f.base in _SIZES:
-            if len(items):
-                if _SIZES[f.base] > 1:
-                    _align(buf, _SIZES[f.base])
-                buf += np.asarray(items).astype(_DTYPES[f.base], copy=False).tobytes()
+    _writer(name)(buf, msg)
+
+
+def _getter(msg: Any) -> Any:
+    return msg.get if isinstance(msg, dict) else lambda key: getattr(msg, key, None)
+
+
+@cache
+def _writer(name: str) -> Any:
+    """A function ``(buf, msg)`` that appends the CDR of message ``name``: its fields
+    written in order without looking their types up (generated once per type)."""
+    env: dict[str, Any] = {"_align": _align, "_string": _string, "_array": _array}
+    code = ["def write(buf, msg):"]
+    if name == "std_msgs/Header":
+        code += ["    if type(msg) is dict:", "        return _header(buf, msg)"]
+        env["_header"] = _header
+    elif (packer := _scalars(name)) is not None:  # Point, Quaternion, ColorRGBA: one pack
+        size, pack, names, defaults, cast = packer
+        env.update(pack=pack, cast=cast)
+        got = ", ".join(f"cast({d!r} if (v := msg.get({n!r})) is None else v)"
+                        for n, d in zip(names, defaults, strict=True))  # fmt: skip
+        code += ["    if type(msg) is dict:", f"        _align(buf, {size})"]
+        code += [f"        buf += pack({got})", "        return"]
+    code.append("    get = _getter(msg)")
+    env["_getter"] = _getter
+    for i, f in enumerate(fields(name)):
+        code.append(f"    v = get({f.name!r})")
+        if f.array is not None:
+            env[f"F{i}"] = f
+            code.append(f"    _array(buf, {name!r}, F{i}, v)")
         elif f.base == "string":
-            for item in items:
-                _string(buf, item)
-        elif isinstance(items, np.ndarray) and (flat := _flat_struct(f.base)) is not None:
-            if len(items):  # rows of a struct of one primitive type, e.g. Point[] as (n, 3)
-                _align(buf, _SIZES[flat[0]])
-                buf += np.asarray(items).astype(_DTYPES[flat[0]], copy=False).tobytes()
+            code.append("    _string(buf, v)")
+        elif f.base in _SIZES:
+            default = f.default if f.default is not None else 0
+            cast = "float" if "float" in f.base else "int"
+            env[f"P{i}"] = _STRUCT[f.base].pack
+            if _SIZES[f.base] > 1:
+                code.append(f"    _align(buf, {_SIZES[f.base]})")
+            code.append(f"    buf += P{i}({cast}({default!r} if v is None else v))")
         else:
-            for item in items:
-                _write(buf, f.base, item)
+            env[f"W{i}"] = _writer(f.base)
+            code.append(f"    W{i}(buf, {{}} if v is None else v)")
+    exec("\n".join(code), env)  # the source is built above from the schemas
+    return env["write"]
+
+
+def _array(buf: bytearray, name: str, f: Field, value: Any) -> None:
+    """Field ``f`` of message ``name``: a dynamic or fixed array."""
+    write_item = _writer(f.base) if f.base not in _SIZES and f.base != "string" else None
+    items = value if value is not None else []
+    if isinstance(items, Packed):
+        _align(buf, 4)
+        buf += _U32.pack(len(items.items))
+        if items.data is not None and (len(buf) - 4) % 8 == 0:
+            buf += items.data
+        else:
+            for item in items.items:
+                write_item(buf, item)
+        return
+    if f.array == -1:
+        _align(buf, 4)
+        buf += _U32.pack(len(items))
+    elif len(items) != f.array:
+        raise ValueError(f"{name}.{f.name} needs {f.array} values, got {len(items)}")
+    if f.base in ("uint8", "byte") and isinstance(items, bytes | bytearray | memoryview):
+        buf += items
+    elif f.base in _SIZES:
+        if len(items):
+            if _SIZES[f.base] > 1:
+                _align(buf, _SIZES[f.base])
+            buf += np.asarray(items).astype(_DTYPES[f.base], copy=False).tobytes()
+    elif f.base == "string":
+        for item in items:
+            _string(buf, item)
+    elif isinstance(items, np.ndarray) and (flat := _flat_struct(f.base)) is not None:
+        if len(items):  # rows of a struct of one primitive type, e.g. Point[] as (n, 3)
+            _align(buf, _SIZES[flat[0]])
+            buf += np.asarray(items).astype(_DTYPES[flat[0]], copy=False).tobytes()
+    else:
+        for item in items:
+            write_item(buf, item)
 
 
 @cache

@@ -15,7 +15,7 @@ import numpy as np
 from ..core.rotations import quaternion_xyzw_from_rpy
 from ..records import CycleRecord, EventRecord, KeyframeRecord, MapRecord, Record, WorldRecord
 from . import _standard as std
-from ._cdr import Stamped, element, encode, packed
+from ._cdr import Encoded, Stamped, encode, packed
 from ._clock import LogSetup, RunClock, header, stamp_msg
 from ._image import encode_jpeg
 
@@ -82,6 +82,7 @@ def pose_msg(pose: tuple[float, ...]) -> dict[str, Any]:
 def _pose_messages(ns: int, pose: tuple[float, ...]) -> list[Message]:
     head = header(ns, WORLD_FRAME)
     p = pose_msg(pose)
+    stamped = Encoded("geometry_msgs/PoseStamped", {"header": head, "pose": p})
     tf = {
         "header": head,
         "child_frame_id": BODY_FRAME,
@@ -89,7 +90,7 @@ def _pose_messages(ns: int, pose: tuple[float, ...]) -> list[Message]:
     }
     return [
         (TOPIC_TF, "tf2_msgs/msg/TFMessage", {"transforms": [tf]}),
-        (TOPIC_POSE, "geometry_msgs/msg/PoseStamped", {"header": head, "pose": p}),
+        (TOPIC_POSE, "geometry_msgs/msg/PoseStamped", stamped),
     ]
 
 
@@ -280,7 +281,7 @@ def _cycle(rec: CycleRecord, clock: RunClock, t: float) -> list[Message]:
         poses = _pose_messages(ns, rec.pose)
         out += poses
         stamped = poses[1][2]  # the PoseStamped: one more pose of the driven path
-        clock.path.append((ns, stamped, element("geometry_msgs/PoseStamped", stamped)))
+        clock.path.append((ns, stamped, stamped.element()))
         out += _path_messages(clock, ns)
     if rec.home_pose is not None and tuple(rec.home_pose) != clock.last_target:
         clock.last_target = tuple(rec.home_pose)

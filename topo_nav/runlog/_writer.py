@@ -19,6 +19,7 @@ never leaves a half-written record behind.
 
 from __future__ import annotations
 
+import _signal
 import json
 import os
 import platform
@@ -71,6 +72,9 @@ def numbered_path(path: Path, n: int) -> Path:
 
 
 _HELD_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+#: ``pthread_sigmask`` without ``signal``'s wrapper, which turns the returned mask into
+#: a set of ``Signals`` members on every call (a few us per record); POSIX only.
+_sigmask = getattr(_signal, "pthread_sigmask", None)
 
 
 @contextmanager
@@ -80,16 +84,14 @@ def signals_held() -> Iterator[None]:
     A signal that arrives meanwhile is delivered (and its Python handler runs) right
     after the block, so a record is either written whole or not at all.
     """
-    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not (
-        threading.main_thread()
-    ):
+    if _sigmask is None or threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD_SIGNALS)
+    old = _sigmask(signal.SIG_BLOCK, _HELD_SIGNALS)
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        _sigmask(signal.SIG_SETMASK, old)
 
 
 def _create_exclusive(path: Path) -> Any:
