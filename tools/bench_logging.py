@@ -9,8 +9,9 @@ cycle without, one with, and so on) so that machine load hits both alike:
   frame (quality 80, as the loop does) and writes the CycleRecord (image, keypoints,
   matches, homing state, pose) to a RunLog.
 - ``orb``: a cheaper synthetic cycle without rendering: ORB (1000 features) on a
-  512 x 256 frame and a ratio-test match against a home snapshot; with logging, the
-  JPEG encode and the same CycleRecord.
+  512 x 256 frame, a ratio-test match against a home snapshot and the CycleRecord
+  built from them; with logging, the RunLog call on that record (the JPEG encode and
+  the messages).
 
 Writes the ``logging`` section of BENCHMARKS.md.
 
@@ -93,12 +94,14 @@ def bench_orb(cycles: int, log: RunLog) -> dict[str, list[float]]:
         # Pixel noise (sigma 3 grey levels) so that no two frames are the same.
         noise = rng.normal(0.0, 3.0, size=base.shape).astype(np.int16)
         cycle.view = np.clip(base + noise, 0, 255).astype(np.uint8)
+        # Both cycles build their CycleRecord, as the loops do whether or not they log.
         t0 = time.process_time()
-        cycle()
+        record(k, *cycle())
         t1 = time.process_time()
-        img, kps, matched = cycle()
+        rec = record(k, *cycle())
+        img = rec.image_bgr
         t2 = time.process_time()
-        log(record(k, img, kps, matched))  # the log encodes the frame (JPEG) and writes it
+        log(rec)  # the log encodes the frame (JPEG) and writes it
         t3 = time.process_time()
         encode_jpeg(img)  # the encoding alone, timed apart to split the write
         t4 = time.process_time()
@@ -166,8 +169,9 @@ def main() -> int:
         "all threads; less disturbed than wall time by other jobs on the machine). "
         "`vision` is the real `sim homing --vision` loop "
         "(`room`, 512 x 256 equirectangular render, ORB 1000, matching, RANSAC, controller); "
-        "`orb` is ORB (1000 features) on a rendered 512 x 256 frame plus a ratio-test match, "
-        "without rendering. Logging adds the JPEG encode of the frame (quality 80) and the "
+        "`orb` is ORB (1000 features) on a rendered 512 x 256 frame plus a ratio-test match "
+        "and the CycleRecord built from them, without rendering. Logging adds the JPEG "
+        "encode of the frame (quality 80) and the "
         "RunLog write of the whole CycleRecord (image, keypoints, matched pixels, homing "
         "state, pose, command; zstd chunks, flushed every 0.5 s). The `orb` frames get "
         "fresh pixel noise (sigma 3) each cycle so that no two JPEGs are alike; the "

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -11,6 +12,7 @@ import numpy as np
 #: Stamps from this many seconds on are a robot's own (Unix) clock, not simulated time.
 ROBOT_CLOCK_S = 1e9
 KINEMATICS = ("holonomic", "unicycle", "flyer")
+_XYZ = struct.Struct("<3f")
 
 
 @dataclass(frozen=True)
@@ -82,11 +84,27 @@ class RunClock:
     goal: str | None = None
     start_node: str | None = None
     route: list[str] = field(default_factory=list)
-    path: list[tuple[int, dict[str, Any], bytes | None]] = field(default_factory=list)
+    path: list[dict[str, Any]] = field(default_factory=list)  # PoseStamped per cycle
+    path_cdr: bytearray | None = field(default_factory=bytearray)  # their CDR, joined
+    path_xyz: bytearray = field(default_factory=bytearray)  # float32 x, y, z per pose
     path_sent_t: float | None = None
     path_sent_n: int = 0
     pending_twist: tuple[int, np.ndarray] | None = None
     camera_info: Any = None  # a _cdr.Stamped CameraInfo of the last image size
+
+    def add_to_path(self, pose: Any, element: bytes | None, xyz: tuple[float, ...]) -> None:
+        """One more pose of the driven path: the ``PoseStamped``, its CDR as an array
+        element (None if it cannot be joined) and its position."""
+        self.path.append(pose)
+        if element is None:
+            self.path_cdr = None
+        elif self.path_cdr is not None:
+            self.path_cdr += element
+        self.path_xyz += _XYZ.pack(*xyz)
+
+    def clear_path(self) -> None:
+        self.path, self.path_cdr, self.path_xyz = [], bytearray(), bytearray()
+        self.path_sent_t, self.path_sent_n = None, 0
 
     def run_time(self, stamp: float) -> float:
         if self.epoch_ns is None:

@@ -15,7 +15,7 @@ import numpy as np
 from ..core.rotations import quaternion_xyzw_from_rpy
 from ..records import CycleRecord, EventRecord, KeyframeRecord, MapRecord, Record, WorldRecord
 from . import _standard as std
-from ._cdr import Encoded, Stamped, encode, packed
+from ._cdr import Encoded, Packed, Stamped, encode
 from ._clock import LogSetup, RunClock, header, stamp_msg
 from ._image import encode_jpeg
 
@@ -241,8 +241,9 @@ def _path_messages(clock: RunClock, ns: int, force: bool = False) -> list[Messag
         return []
     clock.path_sent_t, clock.path_sent_n = clock.last, n
     head = header(ns, WORLD_FRAME)
-    path = {"header": head, "poses": packed([(data, pose) for _, pose, data in clock.path])}
-    pts = np.array([[p["pose"]["position"][c] for c in "xyz"] for _, p, _ in clock.path])
+    data = None if clock.path_cdr is None else bytes(clock.path_cdr)
+    path = {"header": head, "poses": Packed(data, list(clock.path))}
+    pts = np.frombuffer(clock.path_xyz, dtype="<f4").reshape(-1, 3)
     return [
         (TOPIC_PATH, "nav_msgs/msg/Path", path),
         (TOPIC_PATH_POINTS, "sensor_msgs/msg/PointCloud2", std.point_cloud(head, pts)),
@@ -281,7 +282,8 @@ def _cycle(rec: CycleRecord, clock: RunClock, t: float) -> list[Message]:
         poses = _pose_messages(ns, rec.pose)
         out += poses
         stamped = poses[1][2]  # the PoseStamped: one more pose of the driven path
-        clock.path.append((ns, stamped, stamped.element()))
+        xyz = stamped["pose"]["position"]
+        clock.add_to_path(stamped, stamped.element(), (xyz["x"], xyz["y"], xyz["z"]))
         out += _path_messages(clock, ns)
     if rec.home_pose is not None and tuple(rec.home_pose) != clock.last_target:
         clock.last_target = tuple(rec.home_pose)
@@ -305,7 +307,7 @@ def _event(rec: EventRecord, clock: RunClock, t: float) -> list[Message]:
         clock.last_cycle_stamp = None
         clock.last_target = None
         clock.pending_twist = None
-        clock.path, clock.path_sent_t, clock.path_sent_n = [], None, 0
+        clock.clear_path()
     if rec.kind == "run_start":
         clock.goal = None if rec.data.get("goal") is None else str(rec.data["goal"])
         clock.start_node = None if rec.data.get("start") is None else str(rec.data["start"])
