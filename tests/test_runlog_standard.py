@@ -379,3 +379,14 @@ def test_a_packed_path_encodes_as_the_pose_by_pose_one() -> None:
         head = {"stamp": {"sec": 3, "nanosec": 4}, "frame_id": frame}
         one_by_one = encode("nav_msgs/msg/Path", {"header": head, "poses": poses})
         assert encode("nav_msgs/msg/Path", {"header": head, "poses": arr}) == one_by_one
+
+
+def test_the_logs_quaternion_is_core_rotations() -> None:
+    from topo_nav.core.rotations import quaternion_xyzw_from_rpy
+    from topo_nav.runlog._messages import quaternion_from_pose
+
+    rng = np.random.default_rng(3)
+    for roll, pitch, yaw in rng.uniform(-math.pi, math.pi, (20, 3)):
+        q = quaternion_from_pose((0.0, 0.0, 0.0, yaw, pitch, roll))
+        ref = quaternion_xyzw_from_rpy(roll, pitch, yaw)
+        assert [q[c] for c in "xyzw"] == pytest.approx(ref.tolist(), abs=1e-15)

@@ -153,6 +153,13 @@ class Encoded(dict):  # type: ignore[type-arg]
 
 def encode(name: str, msg: dict[str, Any]) -> bytes:
     """CDR bytes of ``msg`` (a dict, missing fields take their defaults)."""
+    data = cdr(name, msg)
+    return data if type(data) is bytes else bytes(data)
+
+
+def cdr(name: str, msg: dict[str, Any]) -> bytes | bytearray:
+    """:func:`encode` without the last copy: a new ``bytearray`` (or a message's own
+    bytes), for a caller that copies it anyway (the log's chunk)."""
     if type(msg) is Encoded:
         return msg.cdr
     if type(msg) is Stamped:
@@ -161,7 +168,7 @@ def encode(name: str, msg: dict[str, Any]) -> bytes:
         return b"".join((msg.template[:4], head, msg.template[12:]))
     buf = bytearray(b"\x00\x01\x00\x00")
     _write(buf, _short(name), msg)
-    return bytes(buf)
+    return buf
 
 
 def _align(buf: bytearray, size: int) -> None:

@@ -204,15 +204,11 @@ def twist(step: np.ndarray, dt: float, kinematics: str, max_turn_rad: float) -> 
     translates by the step (``linear.x/y/z``) and yaws toward its horizontal part
     (``angular.z``); a ``holonomic`` robot translates (``linear.x/y[/z]``).
     """
-    s = np.zeros(3)
-    v = np.asarray(step, dtype=float).ravel()[:3]
-    s[: len(v)] = v
+    s = [float(c) for c in np.ravel(step)[:3]]
+    s += [0.0] * (3 - len(s))
     zero = {"x": 0.0, "y": 0.0, "z": 0.0}
     if kinematics == "holonomic":
-        return {
-            "linear": dict(zip("xyz", (float(c) for c in s / dt), strict=True)),
-            "angular": zero,
-        }
+        return {"linear": {"x": s[0] / dt, "y": s[1] / dt, "z": s[2] / dt}, "angular": zero}
     length = math.hypot(s[0], s[1])
     error = math.atan2(s[1], s[0]) if length > 0 else 0.0
     turn = min(max(error, -max_turn_rad), max_turn_rad)
@@ -222,7 +218,7 @@ def twist(step: np.ndarray, dt: float, kinematics: str, max_turn_rad: float) -> 
             "linear": {"x": forward / dt, "y": 0.0, "z": 0.0},
             "angular": {**zero, "z": turn / dt},
         }
-    linear = dict(zip("xyz", (float(c) for c in s / dt), strict=True))
+    linear = {"x": s[0] / dt, "y": s[1] / dt, "z": s[2] / dt}
     return {"linear": linear, "angular": {**zero, "z": turn / dt}}
 
 

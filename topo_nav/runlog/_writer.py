@@ -36,7 +36,7 @@ from typing import Any
 from ..mapping._mapdir import fsync_dir
 from ..records import EventRecord, Record
 from ._append import appender
-from ._cdr import encode
+from ._cdr import cdr
 from ._clock import LogSetup, RunClock
 from ._messages import Message, finish_messages, json_default, messages_from_record
 from ._schemas import schema_text
@@ -271,10 +271,10 @@ class RunLog:
                 )
                 self._channels[topic] = channel
             if self._append is not None:
-                self._append(channel, at, encode(datatype, msg))
+                self._append(channel, at, cdr(datatype, msg))
             else:
                 self._mcap.add_message(
-                    channel_id=channel, log_time=at, data=encode(datatype, msg), publish_time=at
+                    channel_id=channel, log_time=at, data=cdr(datatype, msg), publish_time=at
                 )
         self.messages += len(messages)
 
