@@ -85,11 +85,16 @@ def test_record_a_map_while_the_test_drives_the_sim_robot(tmp_path):
         time.sleep(1.0)
         recorder.send_signal(signal.SIGTERM)  # ends the recording; the map is saved
         rec_out, rec_err = recorder.communicate(timeout=60)
-    finally:
+    finally:  # neither process outlives the test
         if recorder.poll() is None:
             recorder.kill()
+            recorder.communicate()
         server.terminate()
-        serve_out, _ = server.communicate(timeout=10)
+        try:
+            serve_out, _ = server.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            serve_out, _ = server.communicate()
     assert recorder.returncode == 0, rec_err
     result = json.loads(rec_out)
     served = json.loads(serve_out)
