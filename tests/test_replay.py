@@ -7,6 +7,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections import defaultdict
 from pathlib import Path
@@ -193,6 +194,14 @@ def _children(pid: int) -> list[int]:
     return [int(p) for p in path.read_text().split()] if path.exists() else []
 
 
+def _drain(stream) -> threading.Thread:
+    """Read a child's pipe to its end in a thread, so that neither the child nor the
+    viewer (which shares the pipe) ever blocks writing to a full one."""
+    thread = threading.Thread(target=lambda: [None for _ in stream], daemon=True)
+    thread.start()
+    return thread
+
+
 def _reap(proc: subprocess.Popen, children: list[int]) -> None:
     """Kill ``proc``'s process group (it leads its own session), the children seen of
     it, and wait for it: nothing the test started outlives it, pass or fail."""
@@ -207,8 +216,6 @@ def _reap(proc: subprocess.Popen, children: list[int]) -> None:
         except (ProcessLookupError, PermissionError):
             pass
     proc.wait(timeout=30)
-    if proc.stderr is not None:
-        proc.stderr.close()
 
 
 def _readline(stream, timeout: float) -> str:
@@ -243,6 +250,7 @@ def test_a_stopped_serve_takes_its_viewer_and_temp_dir_along(sig, tmp_path: Path
     try:
         assert proc.stderr is not None
         assert "serving" in _readline(proc.stderr, START_S)
+        _drain(proc.stderr)
         deadline = time.monotonic() + START_S
         while not (viewers := _children(proc.pid)):
             assert time.monotonic() < deadline and proc.poll() is None
