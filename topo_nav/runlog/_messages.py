@@ -12,10 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from ..core.rotations import quaternion_xyzw_from_rpy
 from ..records import CycleRecord, EventRecord, KeyframeRecord, MapRecord, Record, WorldRecord
 from . import _standard as std
-from ._cdr import element, packed
+from ._cdr import Encoded, Packed, Stamped, encode
 from ._clock import LogSetup, RunClock, header, stamp_msg
 from ._image import encode_jpeg
 
@@ -65,11 +64,27 @@ def quaternion_from_pose(pose: tuple[float, ...]) -> dict[str, float]:
     """``geometry_msgs/Quaternion`` of a pose ``(x, y, z, yaw[, pitch, roll])``."""
     pitch = float(pose[4]) if len(pose) > 4 else 0.0
     roll = float(pose[5]) if len(pose) > 5 else 0.0
-    q = quaternion_xyzw_from_rpy(roll, pitch, float(pose[3]))
-    return dict(zip("xyzw", (float(v) for v in q), strict=True))
+    x, y, z, w = _xyzw_from_rpy(roll, pitch, float(pose[3]))
+    return {"x": x, "y": y, "z": z, "w": w}
+
+
+def _xyzw_from_rpy(roll: float, pitch: float, yaw: float) -> tuple[float, ...]:
+    """:func:`~topo_nav.core.rotations.quaternion_xyzw_from_rpy` in ``math`` (once or
+    twice a cycle: numpy's scalar functions cost more than the formula)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    )
 
 
 def _vec3(v: Any) -> dict[str, float]:
+    if isinstance(v, tuple | list) and len(v) == 3:
+        return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
     a = [float(x) for x in np.asarray(v, dtype=float).ravel()[:3]]
     a += [0.0] * (3 - len(a))
     return {"x": a[0], "y": a[1], "z": a[2]}
@@ -82,6 +97,7 @@ def pose_msg(pose: tuple[float, ...]) -> dict[str, Any]:
 def _pose_messages(ns: int, pose: tuple[float, ...]) -> list[Message]:
     head = header(ns, WORLD_FRAME)
     p = pose_msg(pose)
+    stamped = Encoded("geometry_msgs/PoseStamped", {"header": head, "pose": p})
     tf = {
         "header": head,
         "child_frame_id": BODY_FRAME,
@@ -89,7 +105,7 @@ def _pose_messages(ns: int, pose: tuple[float, ...]) -> list[Message]:
     }
     return [
         (TOPIC_TF, "tf2_msgs/msg/TFMessage", {"transforms": [tf]}),
-        (TOPIC_POSE, "geometry_msgs/msg/PoseStamped", {"header": head, "pose": p}),
+        (TOPIC_POSE, "geometry_msgs/msg/PoseStamped", stamped),
     ]
 
 
@@ -119,8 +135,9 @@ def _image_messages(
             or clock.camera_info["width"] != w
             or (clock.camera_info["height"] != h)
         ):
-            clock.camera_info = std.camera_info(head, w, h, clock.setup.camera)
-        info = {**clock.camera_info, "header": head}
+            info = std.camera_info(head, w, h, clock.setup.camera)
+            clock.camera_info = Stamped(info, encode("sensor_msgs/msg/CameraInfo", info))
+        info = Stamped({**clock.camera_info, "header": head}, clock.camera_info.template)
         out.append((TOPIC_CAMERA_INFO, "sensor_msgs/msg/CameraInfo", info))
     if kps is not None or matched is not None:
         out.append(
@@ -180,9 +197,10 @@ def json_default(value: Any) -> Any:
 
 
 def _twists(rec: CycleRecord, clock: RunClock, ns: int) -> list[Message]:
-    """``/cmd_vel`` of this cycle: its step over the cycle time.
+    """``/cmd_vel`` of this cycle: the Twist the robot published (``rec.cmd_vel``), or
+    else its step over the cycle time.
 
-    Without a configured cycle time the first cycle's Twist waits for the second
+    Without a configured cycle time the first cycle's step waits for the second
     cycle's stamp (it is written then, stamped with its own log time).
     """
     setup = clock.setup
@@ -191,16 +209,26 @@ def _twists(rec: CycleRecord, clock: RunClock, ns: int) -> list[Message]:
         dt = rec.stamp - clock.last_cycle_stamp
     clock.last_cycle_stamp = rec.stamp
     step = np.asarray(rec.step, dtype=float)
+    published = getattr(rec, "cmd_vel", None)
+    if published is not None:
+        out = _twists_held(clock, dt) if dt is not None else []
+        return [*out, (TOPIC_CMD_VEL, "geometry_msgs/msg/Twist", std.twist_of(published))]
     if dt is None:
         clock.pending_twist = (ns, step)
         return []
-    out: list[Message] = []
-    if clock.pending_twist is not None:
-        at, held = clock.pending_twist
-        out.append((f"{TOPIC_CMD_VEL}@{at}", "geometry_msgs/msg/Twist", _twist(held, dt, setup)))
-        clock.pending_twist = None
+    out = _twists_held(clock, dt)
     out.append((TOPIC_CMD_VEL, "geometry_msgs/msg/Twist", _twist(step, dt, setup)))
     return out
+
+
+def _twists_held(clock: RunClock, dt: float) -> list[Message]:
+    """The held first Twist, if any, now that the cycle time ``dt`` is known."""
+    if clock.pending_twist is None:
+        return []
+    at, held = clock.pending_twist
+    clock.pending_twist = None
+    twist = _twist(held, dt, clock.setup)
+    return [(f"{TOPIC_CMD_VEL}@{at}", "geometry_msgs/msg/Twist", twist)]
 
 
 def _twist(step: np.ndarray, dt: float, setup: LogSetup) -> dict[str, Any]:
@@ -228,8 +256,9 @@ def _path_messages(clock: RunClock, ns: int, force: bool = False) -> list[Messag
         return []
     clock.path_sent_t, clock.path_sent_n = clock.last, n
     head = header(ns, WORLD_FRAME)
-    path = {"header": head, "poses": packed([(data, pose) for _, pose, data in clock.path])}
-    pts = np.array([[p["pose"]["position"][c] for c in "xyz"] for _, p, _ in clock.path])
+    data = None if clock.path_cdr is None else bytes(clock.path_cdr)
+    path = {"header": head, "poses": Packed(data, list(clock.path))}
+    pts = np.frombuffer(clock.path_xyz, dtype="<f4").reshape(-1, 3)
     return [
         (TOPIC_PATH, "nav_msgs/msg/Path", path),
         (TOPIC_PATH_POINTS, "sensor_msgs/msg/PointCloud2", std.point_cloud(head, pts)),
@@ -268,7 +297,8 @@ def _cycle(rec: CycleRecord, clock: RunClock, t: float) -> list[Message]:
         poses = _pose_messages(ns, rec.pose)
         out += poses
         stamped = poses[1][2]  # the PoseStamped: one more pose of the driven path
-        clock.path.append((ns, stamped, element("geometry_msgs/PoseStamped", stamped)))
+        xyz = stamped["pose"]["position"]
+        clock.add_to_path(stamped, stamped.element(), (xyz["x"], xyz["y"], xyz["z"]))
         out += _path_messages(clock, ns)
     if rec.home_pose is not None and tuple(rec.home_pose) != clock.last_target:
         clock.last_target = tuple(rec.home_pose)
@@ -292,7 +322,7 @@ def _event(rec: EventRecord, clock: RunClock, t: float) -> list[Message]:
         clock.last_cycle_stamp = None
         clock.last_target = None
         clock.pending_twist = None
-        clock.path, clock.path_sent_t, clock.path_sent_n = [], None, 0
+        clock.clear_path()
     if rec.kind == "run_start":
         clock.goal = None if rec.data.get("goal") is None else str(rec.data["goal"])
         clock.start_node = None if rec.data.get("start") is None else str(rec.data["start"])

@@ -204,15 +204,11 @@ def twist(step: np.ndarray, dt: float, kinematics: str, max_turn_rad: float) -> 
     translates by the step (``linear.x/y/z``) and yaws toward its horizontal part
     (``angular.z``); a ``holonomic`` robot translates (``linear.x/y[/z]``).
     """
-    s = np.zeros(3)
-    v = np.asarray(step, dtype=float).ravel()[:3]
-    s[: len(v)] = v
+    s = [float(c) for c in np.ravel(step)[:3]]
+    s += [0.0] * (3 - len(s))
     zero = {"x": 0.0, "y": 0.0, "z": 0.0}
     if kinematics == "holonomic":
-        return {
-            "linear": dict(zip("xyz", (float(c) for c in s / dt), strict=True)),
-            "angular": zero,
-        }
+        return {"linear": {"x": s[0] / dt, "y": s[1] / dt, "z": s[2] / dt}, "angular": zero}
     length = math.hypot(s[0], s[1])
     error = math.atan2(s[1], s[0]) if length > 0 else 0.0
     turn = min(max(error, -max_turn_rad), max_turn_rad)
@@ -222,8 +218,19 @@ def twist(step: np.ndarray, dt: float, kinematics: str, max_turn_rad: float) -> 
             "linear": {"x": forward / dt, "y": 0.0, "z": 0.0},
             "angular": {**zero, "z": turn / dt},
         }
-    linear = dict(zip("xyz", (float(c) for c in s / dt), strict=True))
+    linear = {"x": s[0] / dt, "y": s[1] / dt, "z": s[2] / dt}
     return {"linear": linear, "angular": {**zero, "z": turn / dt}}
+
+
+def twist_of(values: Sequence[float]) -> dict[str, Any]:
+    """``geometry_msgs/Twist`` of ``(vx, vy, vz, wx, wy, wz)`` (m/s, rad/s)."""
+    v = [float(x) for x in values]
+    if len(v) != 6:
+        raise ValueError(f"a Twist needs 6 values (vx, vy, vz, wx, wy, wz), got {len(v)}")
+    return {
+        "linear": {"x": v[0], "y": v[1], "z": v[2]},
+        "angular": {"x": v[3], "y": v[4], "z": v[5]},
+    }
 
 
 def camera_info(head: dict[str, Any], width: int, height: int, camera: Any) -> dict[str, Any]:

@@ -19,6 +19,7 @@ never leaves a half-written record behind.
 
 from __future__ import annotations
 
+import _signal
 import json
 import os
 import platform
@@ -34,7 +35,8 @@ from typing import Any
 
 from ..mapping._mapdir import fsync_dir
 from ..records import EventRecord, Record
-from ._cdr import encode
+from ._append import appender
+from ._cdr import cdr
 from ._clock import LogSetup, RunClock
 from ._messages import Message, finish_messages, json_default, messages_from_record
 from ._schemas import schema_text
@@ -70,6 +72,9 @@ def numbered_path(path: Path, n: int) -> Path:
 
 
 _HELD_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+#: ``pthread_sigmask`` without ``signal``'s wrapper, which turns the returned mask into
+#: a set of ``Signals`` members on every call (a few us per record); POSIX only.
+_sigmask = getattr(_signal, "pthread_sigmask", None)
 
 
 @contextmanager
@@ -79,16 +84,14 @@ def signals_held() -> Iterator[None]:
     A signal that arrives meanwhile is delivered (and its Python handler runs) right
     after the block, so a record is either written whole or not at all.
     """
-    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not (
-        threading.main_thread()
-    ):
+    if _sigmask is None or threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD_SIGNALS)
+    old = _sigmask(signal.SIG_BLOCK, _HELD_SIGNALS)
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        _sigmask(signal.SIG_SETMASK, old)
 
 
 def _create_exclusive(path: Path) -> Any:
@@ -175,6 +178,7 @@ class RunLog:
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._mcap = self._writer._writer  # the underlying mcap.writer.Writer
         self._finalize_chunk = getattr(self._mcap, "_Writer__finalize_chunk", None)
+        self._append = appender(self._mcap, self._finalize_chunk)
         self._schemas: dict[str, Any] = {}
         self._channels: dict[str, int] = {}
         self._t0_ns = time.time_ns()
@@ -266,9 +270,12 @@ class RunLog:
                     topic=topic, message_encoding="cdr", schema_id=schema.id
                 )
                 self._channels[topic] = channel
-            self._mcap.add_message(
-                channel_id=channel, log_time=at, data=encode(datatype, msg), publish_time=at
-            )
+            if self._append is not None:
+                self._append(channel, at, cdr(datatype, msg))
+            else:
+                self._mcap.add_message(
+                    channel_id=channel, log_time=at, data=cdr(datatype, msg), publish_time=at
+                )
         self.messages += len(messages)
 
     # -- flushing -----------------------------------------------------------------
