@@ -99,7 +99,7 @@ def _build(map_dir: str, quick: bool) -> dict[str, Any]:
         save_map(m, map_dir)
         frames = len(source)
     else:
-        m, _ = ensure_world_map(map_dir, "office", rebuild=True, show_progress=True)
+        m, _ = ensure_world_map(map_dir, "office", force=True, show_progress=True)
         frames = int(m.meta.get("frames", 0))
     seconds = time.perf_counter() - t0
     return {

@@ -15,7 +15,11 @@ length and the match and inlier counts. When the stream comes back to a place
 already mapped, the localiser (:mod:`topo_nav.mapping.localise`) finds the earlier node and a
 verified ``"loop_closure"`` edge joins the two, so the map is a graph, not a chain.
 Loop closures are searched once the stream ends (:meth:`MapBuilder.finish`), when
-the place index over every keyframe is built.
+the place index over every keyframe is built. A closure's verified matches must also
+spread round the view (:func:`column_spread`): two different places that share one
+look-alike fixture (the same poster on another wall, a periodic tile) match on that
+fixture alone, in a narrow band of azimuth, whereas a place seen again matches all
+round.
 
 The observer gets the source's scene first (a :class:`WorldRecord`, when the source
 has one), then each frame's decision as a :class:`KeyframeRecord`, loop closures and
@@ -125,6 +129,14 @@ class MapBuilderConfig:
         Verified matches a loop closure needs.
     loop_min_separation : int
         Keyframes closer than this in the sequence are never loop-closure partners.
+    loop_spread_bands : int
+        The image's width is cut into this many equal column bands (30 degrees of
+        azimuth each on a 12-band panorama) to measure where a closure's inliers lie.
+    loop_min_spread : int
+        A loop closure needs at least ``loop_band_inliers`` inliers in this many bands,
+        in both views (0 turns the check off).
+    loop_band_inliers : int
+        Inliers a band needs to count as covered.
     thumbnail_width : int
         Width of each node's thumbnail, pixels.
     localiser : LocaliserConfig
@@ -142,6 +154,9 @@ class MapBuilderConfig:
     min_features: int = 50
     loop_min_inliers: int = 40
     loop_min_separation: int = 8
+    loop_spread_bands: int = 12
+    loop_min_spread: int = 6
+    loop_band_inliers: int = 2
     thumbnail_width: int = 96
     localiser: LocaliserConfig = field(default_factory=LocaliserConfig)
     seed: int = 0
@@ -166,6 +181,13 @@ class MapBuilderConfig:
             )
         if self.loop_min_inliers < 1 or self.loop_min_separation < 1:
             raise ValueError("loop_min_inliers and loop_min_separation must be at least 1")
+        if self.loop_spread_bands < 1 or self.loop_band_inliers < 1:
+            raise ValueError("loop_spread_bands and loop_band_inliers must be at least 1")
+        if not 0 <= self.loop_min_spread <= self.loop_spread_bands:
+            raise ValueError(
+                f"loop_min_spread must be in [0, loop_spread_bands={self.loop_spread_bands}], "
+                f"got {self.loop_min_spread}"
+            )
         if self.min_features < 1 or self.thumbnail_width < 1:
             raise ValueError("min_features and thumbnail_width must be at least 1")
 
@@ -362,7 +384,8 @@ class MapBuilder:
         return sorted(found, key=self._order.index)
 
     def _try_loop_closure(self, node: str, other: str, stamp: float) -> None:
-        """Join ``node`` and ``other`` when enough matches verify (full feature sets).
+        """Join ``node`` and ``other`` when enough matches verify (full feature sets)
+        and the inliers spread over ``loop_min_spread`` column bands of both views.
 
         A pair close in the sequence must also verify at least as well as ``node``
         does with its strongest sequential neighbour.
@@ -384,6 +407,12 @@ class MapBuilder:
             need = max([need, *seq])
         if vm.inliers < need:
             return
+        spread = min(
+            column_spread(px[:, 0], self.camera.width, cfg.loop_spread_bands, cfg.loop_band_inliers)
+            for px in (vm.current_px, vm.home_px)
+        )
+        if spread < cfg.loop_min_spread:
+            return
         m.add_edge(node, other, "loop_closure", None, vm.matches, vm.inliers)
         self.observer(
             EventRecord(
@@ -393,6 +422,38 @@ class MapBuilder:
                 data={"from": node, "to": other, "inliers": vm.inliers},
             )
         )
+
+
+def close_loops(m: TopoMap, config: MapBuilderConfig | None = None) -> TopoMap:
+    """Search a built map's loop closures again, in place, and return the map.
+
+    The map's loop-closure edges are dropped and :meth:`MapBuilder.finish`'s search
+    runs over its nodes in the order they were added (the taught sequence), with
+    ``config`` (None: the defaults with the map's own vision and place-index
+    settings). Keyframes and sequential edges stay as they are, so a change of the
+    loop-closure check can be measured on a map without teaching it again.
+    """
+    if config is None:
+        config = MapBuilderConfig(vision=m.vision, localiser=m.localiser)
+    builder = MapBuilder(m.camera, config)
+    m.graph.remove_edges_from(m.loop_closures())
+    builder.map, builder._order = m, list(m.nodes)
+    builder.frames = int(m.meta.get("frames", 0))
+    return builder.finish()
+
+
+def column_spread(x_px: np.ndarray, width: int, bands: int, min_count: int = 2) -> int:
+    """How many of ``bands`` equal column bands of an image ``width`` pixels wide hold
+    at least ``min_count`` of the points at columns ``x_px`` ``(N,)`` (pixels).
+
+    On an equirectangular panorama a band is an arc of azimuth (360 / ``bands``
+    degrees), so the count says how far round the view a set of matches reaches.
+    """
+    x = np.asarray(x_px, dtype=float).reshape(-1)
+    if width < 1 or bands < 1:
+        raise ValueError(f"width and bands must be at least 1, got {width} and {bands}")
+    band = np.clip((x * bands / width).astype(int), 0, bands - 1)
+    return int(np.count_nonzero(np.bincount(band, minlength=bands) >= min_count))
 
 
 def build_map(

@@ -1,0 +1,117 @@
+"""Loop-closure verification: a place seen again is joined, a look-alike is not."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from topo_nav.core.snapshot import Snapshot
+from topo_nav.mapping.builder import MapBuilder, MapBuilderConfig, close_loops, column_spread
+from topo_nav.mapping.localise import LocaliserConfig
+from topo_nav.vision.camera import Equirectangular
+from topo_nav.vision.matching import VisionConfig
+
+CAMERA = Equirectangular(512, 256)
+CONFIG = MapBuilderConfig(
+    vision=VisionConfig(planar=True),
+    localiser=LocaliserConfig(branching=10, depth=3, train_descriptors=8000),
+)
+
+
+def _landmarks(rng, centre, n, radius=(2.0, 4.0)):
+    """``n`` points all round ``centre`` (x, y), 2-4 m away, at heights -1..1 m."""
+    a = rng.uniform(-np.pi, np.pi, n)
+    r = rng.uniform(*radius, n)
+    return np.stack(
+        [centre[0] + r * np.cos(a), centre[1] + r * np.sin(a), rng.uniform(-1, 1, n)], axis=1
+    )
+
+
+def _panel(rng, n=90):
+    """A 0.8 x 1 m fixture on a wall 2 m in front (+x) of the origin."""
+    return np.stack([np.full(n, 2.0), rng.uniform(-0.4, 0.4, n), rng.uniform(-0.5, 0.5, n)], axis=1)
+
+
+def _view(points, descriptors, position):
+    """The snapshot of ``points`` from ``position`` (x, y, heading 0)."""
+    b = points - np.array([position[0], position[1], 0.0])
+    b /= np.linalg.norm(b, axis=1, keepdims=True)
+    px, _ = CAMERA.pixels_from_bearings(b)
+    return Snapshot(px, b, descriptors)
+
+
+def make_sequence() -> list[Snapshot]:
+    """20 keyframes: 0 and 19 in place A, 10 in place B, which has A's fixture in the
+    same spot but is otherwise different; the rest elsewhere."""
+    rng = np.random.default_rng(3)
+
+    def desc(n):
+        return rng.integers(0, 256, (n, 32), dtype=np.uint8)
+
+    panel, panel_desc = _panel(rng), desc(90)
+    a_pts = np.vstack([panel, _landmarks(rng, (0, 0), 300)])
+    a_desc = np.vstack([panel_desc, desc(300)])
+    b_pts = np.vstack([panel + np.array([40.0, 0.0, 0.0]), _landmarks(rng, (40, 0), 300)])
+    b_desc = np.vstack([panel_desc, desc(300)])
+    views = []
+    for k in range(20):
+        if k in (0, 19):
+            views.append(_view(a_pts, a_desc, (0.3 * (k == 19), 0.1 * (k == 19))))
+        elif k == 10:
+            views.append(_view(b_pts, b_desc, (40.2, -0.1)))
+        else:
+            c = (4.0 * k, 10.0)
+            views.append(_view(_landmarks(rng, c, 390), desc(390), c))
+    return views
+
+
+@pytest.fixture(scope="module")
+def sequence():
+    return make_sequence()
+
+
+def _closures(views, config):
+    m = MapBuilder(CAMERA, config).map
+    for k, snap in enumerate(views):
+        m.add_node(str(k), snap, f"frame{k}", float(k))
+    return {frozenset(e) for e in close_loops(m, config).loop_closures()}
+
+
+def test_column_spread_counts_bands_with_enough_points():
+    x = np.array([1.0, 2.0, 50.0, 300.0, 301.0, 511.9])
+    assert column_spread(x, 512, 4, 1) == 3  # bands 0, 2 and 3
+    assert column_spread(x, 512, 4, 2) == 2  # bands 0 and 2 hold two
+    assert column_spread(np.zeros(0), 512, 12) == 0
+    with pytest.raises(ValueError, match="bands"):
+        column_spread(x, 512, 0)
+
+
+def test_a_place_seen_again_is_joined_and_a_look_alike_is_not(sequence):
+    closures = _closures(sequence, CONFIG)
+    assert frozenset({"0", "19"}) in closures
+    assert frozenset({"0", "10"}) not in closures
+    assert frozenset({"10", "19"}) not in closures
+
+
+def test_without_the_spread_check_the_look_alike_passes(sequence):
+    # The fixture alone verifies: 90 matches in one band, one epipolar geometry.
+    closures = _closures(sequence, replace(CONFIG, loop_min_spread=0))
+    assert frozenset({"0", "10"}) in closures and frozenset({"0", "19"}) in closures
+
+
+def test_spread_settings_are_validated():
+    with pytest.raises(ValueError, match="loop_min_spread"):
+        MapBuilderConfig(loop_min_spread=13)
+    with pytest.raises(ValueError, match="loop_spread_bands"):
+        MapBuilderConfig(loop_spread_bands=0)
+
+
+def test_close_loops_replaces_the_closures_of_a_map(sequence):
+    m = MapBuilder(CAMERA, CONFIG).map
+    for k, snap in enumerate(sequence):
+        m.add_node(str(k), snap, f"frame{k}", float(k))
+    m.add_edge("3", "15", "loop_closure", None, 10, 10)
+    close_loops(m, CONFIG)
+    assert {frozenset(e) for e in m.loop_closures()} == {frozenset({"0", "19"})}
