@@ -7,11 +7,15 @@ Stages (each caches its result as JSON in ``--cache``, so a rerun resumes):
    512 x 256 equirectangular frame every 0.1 m, the image-only keyframe choice, loop
    closures, the place index), in a child process: wall time, peak memory (the child's
    peak resident set), nodes, edges, size on disk.
-2. ``localise``: top-1 accuracy and query time for views rendered at random poses on
+2. ``closures``: the loop-closure search run again on the built map's keyframes
+   (:func:`topo_nav.mapping.builder.close_loops`) without and with the spread test
+   (``loop_min_spread``): closures, false ones (nodes taught over 2 m apart), true ones
+   kept.
+3. ``localise``: top-1 accuracy and query time for views rendered at random poses on
    the taught route (random heading) and off it (0.5 to 1.5 m from the route, in a
    room the route visits). Correct = the node nearest the query in the query's room
    (by ground truth), or a graph neighbour of it.
-3. ``follow``: the route follower between nodes over 100 m apart along the map
+4. ``follow``: the route follower between nodes over 100 m apart along the map
    (:func:`true_route_m`): with every door open, with a door on the route closed (one
    that leaves a way round in the map), and from starts away from the map (0.8 to 2 m
    from every node, random heading, in a room the map covers; the follower localises
@@ -49,6 +53,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 from topo_nav.commands.demo import ensure_world_map  # noqa: E402
 from topo_nav.mapping import load_map  # noqa: E402
+from topo_nav.mapping.builder import MapBuilderConfig, close_loops  # noqa: E402
 from topo_nav.mapping.localise import Localiser  # noqa: E402
 from topo_nav.navigation.planner import NoRoute, edge_key, plan_route  # noqa: E402
 from topo_nav.sim.floorplan import World, densify_route, make_world  # noqa: E402
@@ -57,6 +62,7 @@ from topo_nav.sim.source import CAMERA_HEIGHT_M, render_view  # noqa: E402
 from topo_nav.sim.teach_repeat import follow_in_sim  # noqa: E402
 
 REACH_M = 0.25
+FALSE_M = 2.0  # a loop closure between nodes taught further apart than this is false
 LONG_M = 100.0
 QUICK_ROUTE_M = 60.0  # --quick teaches only the first this many metres of the route
 DEFAULT_CACHE = Path(os.environ.get("TMPDIR", "/tmp")) / "topo_nav_bench_building"
@@ -131,6 +137,42 @@ def stage_build(cache: Path, map_dir: Path, quick: bool) -> dict[str, Any]:
     )
     out.write_text(json.dumps(stats, indent=1))
     return stats
+
+
+# -- loop closures -----------------------------------------------------------------------
+
+
+def _closure_stats(m: Any) -> dict[str, Any]:
+    poses = m.node_poses()
+    pairs = [(a, b, math.dist(poses[a][:2], poses[b][:2])) for a, b in m.loop_closures()]
+    return {
+        "closures": len(pairs),
+        "false": sum(d > FALSE_M for _, _, d in pairs),
+        "false_over_4m": sum(d > 4.0 for _, _, d in pairs),
+        "false_max_m": max((d for _, _, d in pairs if d > FALSE_M), default=None),
+        "true": sorted(sorted((a, b)) for a, b, d in pairs if d <= FALSE_M),
+    }
+
+
+def stage_closures(cache: Path, map_dir: Path) -> dict[str, Any]:
+    """The built map's loop-closure search run again on its keyframes with the spread
+    check off (the check before it, ``loop_min_spread=0``) and with the defaults:
+    closures, false ones (taught over ``FALSE_M`` apart), and the true ones kept."""
+    out = cache / "closures.json"
+    if out.exists():
+        return json.loads(out.read_text())
+    result: dict[str, Any] = {}
+    for name, spread in (("before", 0), ("after", MapBuilderConfig().loop_min_spread)):
+        m = load_map(map_dir)
+        config = MapBuilderConfig(vision=m.vision, localiser=m.localiser, loop_min_spread=spread)
+        t = time.perf_counter()
+        close_loops(m, config)
+        result[name] = {**_closure_stats(m), "seconds": time.perf_counter() - t}
+        print(f"closures {name}: {result[name]['closures']} ({result[name]['false']} false)")
+    before = {tuple(p) for p in result["before"]["true"]}
+    result["true_kept"] = len(before & {tuple(p) for p in result["after"]["true"]})
+    out.write_text(json.dumps(result, indent=1))
+    return result
 
 
 # -- localiser ---------------------------------------------------------------------------
@@ -388,8 +430,6 @@ def stage_follow(cache: Path, map_dir: Path, jobs: list[dict[str, Any]], workers
 
 # -- report -----------------------------------------------------------------------------
 
-FALSE_M = 2.0  # a loop closure between nodes taught further apart than this is false
-
 
 def map_truth(m: Any, runs: list[dict[str, Any]]) -> dict[str, Any]:
     """Ground-truth checks of the map: false loop closures, and planned routes through
@@ -455,7 +495,41 @@ def _follow_row(name: str, runs: list[dict[str, Any]]) -> str:
     )
 
 
-def report(build, loc, runs, plan_info, truth) -> str:
+def _closure_lines(c: dict[str, Any]) -> list[str]:
+    b, a = c["before"], c["after"]
+    spread = MapBuilderConfig()
+
+    def far(r):
+        return "-" if r["false_max_m"] is None else f"{r['false_max_m']:.1f}"
+
+    n_true = len(b["true"])
+    return [
+        "",
+        "Loop-closure verification, measured on this map's keyframes (`close_loops` runs "
+        "the builder's search again; false = taught over "
+        f"{FALSE_M:g} m apart, true kept = of the closures under {FALSE_M:g} m the check "
+        "without the spread test finds). The spread test: a closure's RANSAC inliers must "
+        f"cover at least {spread.loop_min_spread} of {spread.loop_spread_bands} column bands "
+        f"({360 // spread.loop_spread_bands} degrees of azimuth each) with "
+        f"{spread.loop_band_inliers} or more inliers, in both views. Two places that share a "
+        "look-alike fixture match on that fixture alone, in one or two bands; a place seen "
+        "again matches all round. (Measured and not taken: a sequence-neighbour check "
+        "(i +- 1 also closes with j +- 2) keeps most false closures, because look-alike "
+        "corridors and rooms look alike along runs of keyframes; a higher inlier count "
+        "cuts true closures before false ones.)",
+        "",
+        "| loop-closure check | closures | false (> 2 m) | false > 4 m | farthest false (m) | "
+        "true kept | search s |",
+        "|---|---|---|---|---|---|---|",
+        f"| inliers only (before) | {b['closures']:,} | {b['false']:,} | {b['false_over_4m']:,} | "
+        f"{far(b)} | {n_true:,} of {n_true:,} | {b['seconds']:.0f} |",
+        f"| inliers + spread round the view (default) | {a['closures']:,} | {a['false']:,} | "
+        f"{a['false_over_4m']:,} | {far(a)} | {c['true_kept']:,} of {n_true:,} "
+        f"({100 * c['true_kept'] / max(n_true, 1):.1f}%) | {a['seconds']:.0f} |",
+    ]
+
+
+def report(build, loc, runs, plan_info, truth, closures=None) -> str:
     on, off = _loc_rows(loc["on"]), _loc_rows(loc["off"])
     long_runs = [r for r in runs if r["kind"] == "long"]
     door_runs = [r for r in runs if r["kind"] == "door"]
@@ -488,6 +562,7 @@ def report(build, loc, runs, plan_info, truth) -> str:
         f"| place index | {loc['words']:,} words |",
         f"| map load + index (wall), resident memory it adds | {loc['load_s']:.1f} s, "
         f"{loc['map_rss_mb']:.0f} MiB |",
+        *(_closure_lines(closures) if closures else []),
         "",
         "Localiser, views at random poses (random heading, pixel noise). Correct = the "
         'node nearest the query in its room, or a graph neighbour of it. "right room" = '
@@ -528,13 +603,11 @@ def report(build, loc, runs, plan_info, truth) -> str:
         f"Planned routes (from a node) that take a false loop closure: {truth['through']} of "
         f"{truth['from_nodes']}."
     )
-    if truth["false_closures"]:
+    if truth["through"]:
         lines.append(
-            "A false loop closure joins two places that look alike (the same panels on "
-            "other walls, periodic floor tiles and ceiling grids): the matches between them "
-            "fit one epipolar geometry well enough to pass the builder's check. The planner "
-            "takes such an edge as a shortcut; the follower then homes toward a view that is "
-            "not there and is lost, or reports arrival at the look-alike place."
+            "A false loop closure joins two places that look alike; the planner takes such "
+            "an edge as a shortcut, and the follower then homes toward a view that is not "
+            "there and is lost, or reports arrival at the look-alike place."
         )
     if door_runs:
         lines.append("Doors closed: " + ", ".join(sorted({r["doors"][0] for r in door_runs})) + ".")
@@ -569,7 +642,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cache", default=str(DEFAULT_CACHE), help="results and map (outside the repo)")
     p.add_argument("--map", default=None, help="map directory (default CACHE/map)")
     p.add_argument("--quick", action="store_true", help="a section of the route, few trials")
-    p.add_argument("--stages", default="build,localise,follow")
+    p.add_argument("--stages", default="build,closures,localise,follow")
     p.add_argument("--queries", type=int, default=200, help="localiser queries on the route")
     p.add_argument("--off-queries", type=int, default=100, help="... and off it")
     p.add_argument("--long", type=int, default=4, help="runs over 100 m, doors open")
@@ -593,6 +666,7 @@ def main(argv: list[str] | None = None) -> int:
 
     build = stage_build(cache, map_dir, args.quick) if "build" in stages else None
     print("build:", build, flush=True)
+    closures = stage_closures(cache, map_dir) if "closures" in stages else None
     loc = None
     if "localise" in stages:
         loc = stage_localise(cache, map_dir, args.queries, args.off_queries, route)
@@ -607,7 +681,7 @@ def main(argv: list[str] | None = None) -> int:
     if build is None or loc is None:
         return 0
     truth = map_truth(load_map(map_dir), runs)
-    body = report(build, loc, runs, plan_summary(world), truth)
+    body = report(build, loc, runs, plan_summary(world), truth, closures)
     print(body)
     if not (args.no_write or args.quick):
         from benchmd import write_section
