@@ -402,7 +402,10 @@ def _one(job: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def stage_follow(cache: Path, map_dir: Path, jobs: list[dict[str, Any]], workers: int):
+def stage_follow(
+    cache: Path, map_dir: Path, jobs: list[dict[str, Any]], workers: int, run: bool = True
+):
+    """Each job's result, from ``follow.jsonl`` or run now (``run=False``: cached only)."""
     path = cache / "follow.jsonl"
     done = {}
     if path.exists():
@@ -410,7 +413,7 @@ def stage_follow(cache: Path, map_dir: Path, jobs: list[dict[str, Any]], workers
             r = json.loads(line)
             done[r["id"]] = r
     todo = [j for j in jobs if j["id"] not in done]
-    if todo:
+    if todo and run:
         with ProcessPoolExecutor(workers, initializer=_init, initargs=(str(map_dir),)) as ex:
             for r in ex.map(_one, todo):
                 done[r["id"]] = r
@@ -529,7 +532,7 @@ def _closure_lines(c: dict[str, Any]) -> list[str]:
     ]
 
 
-def report(build, loc, runs, plan_info, truth, closures=None) -> str:
+def report(build, loc, runs, plan_info, truth, closures=None, planned=0) -> str:
     on, off = _loc_rows(loc["on"]), _loc_rows(loc["off"])
     long_runs = [r for r in runs if r["kind"] == "long"]
     door_runs = [r for r in runs if r["kind"] == "door"]
@@ -562,6 +565,7 @@ def report(build, loc, runs, plan_info, truth, closures=None) -> str:
         f"| place index | {loc['words']:,} words |",
         f"| map load + index (wall), resident memory it adds | {loc['load_s']:.1f} s, "
         f"{loc['map_rss_mb']:.0f} MiB |",
+        *([f"Build: {build['note']}."] if build.get("note") else []),
         *(_closure_lines(closures) if closures else []),
         "",
         "Localiser, views at random poses (random heading, pixel noise). Correct = the "
@@ -599,6 +603,8 @@ def report(build, loc, runs, plan_info, truth, closures=None) -> str:
         f"All runs: {all_reached} of {len(runs)} reached"
         + (f" ({100 * all_reached / len(runs):.0f}%)." if runs else "."),
     ]
+    if planned > len(runs):
+        lines.append(f"Runs done: {len(runs)} of the {planned} drawn (the rest were not run).")
     lines.append(
         f"Planned routes (from a node) that take a false loop closure: {truth['through']} of "
         f"{truth['from_nodes']}."
@@ -651,6 +657,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--jobs", type=int, default=2, help="worker processes for the runs")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-write", action="store_true", help="print only; leave BENCHMARKS.md")
+    p.add_argument(
+        "--cached-runs", action="store_true", help="report the runs in the cache, run no more"
+    )
     args = p.parse_args(argv)
     cache = Path(args.cache) / ("quick" if args.quick else "full")
     cache.mkdir(parents=True, exist_ok=True)
@@ -671,17 +680,19 @@ def main(argv: list[str] | None = None) -> int:
     if "localise" in stages:
         loc = stage_localise(cache, map_dir, args.queries, args.off_queries, route)
     runs: list[dict[str, Any]] = []
+    planned = 0
     if "follow" in stages:
         m = load_map(map_dir)
         jobs = follow_jobs(
             m, world, args.long, args.doors, args.offmap, min_m, np.random.default_rng(args.seed)
         )
         print(f"{len(jobs)} runs", flush=True)
-        runs = stage_follow(cache, map_dir, jobs, args.jobs)
+        runs = stage_follow(cache, map_dir, jobs, args.jobs, run=not args.cached_runs)
+        planned = len(jobs)
     if build is None or loc is None:
         return 0
     truth = map_truth(load_map(map_dir), runs)
-    body = report(build, loc, runs, plan_summary(world), truth, closures)
+    body = report(build, loc, runs, plan_summary(world), truth, closures, planned)
     print(body)
     if not (args.no_write or args.quick):
         from benchmd import write_section
