@@ -443,20 +443,22 @@ def map_truth(m: Any, runs: list[dict[str, Any]]) -> dict[str, Any]:
         for a, b, d in m.graph.edges(data=True)
         if d["kind"] == "loop_closure"
     ]
-    through = 0
+    through, longest = 0, 0.0
     for r in runs:
         if r.get("start") is None:
             continue
         route = plan_route(m.graph, r["start"], r["goal"])
-        if not isinstance(route, NoRoute) and any(
-            math.dist(poses[a][:2], poses[b][:2]) > FALSE_M
-            for a, b in itertools.pairwise(route.nodes)
-        ):
-            through += 1
+        if isinstance(route, NoRoute):
+            continue
+        legs = [math.dist(poses[a][:2], poses[b][:2]) for a, b in itertools.pairwise(route.nodes)]
+        far = [d for d in legs if d > FALSE_M]
+        through += bool(far)
+        longest = max([longest, *far])
     return {
         "false_closures": sum(d > FALSE_M for d in apart),
         "closures": len(apart),
         "through": through,
+        "through_max_m": longest,
         "from_nodes": sum(r.get("start") is not None for r in runs),
     }
 
@@ -565,7 +567,7 @@ def report(build, loc, runs, plan_info, truth, closures=None, planned=0) -> str:
         f"| place index | {loc['words']:,} words |",
         f"| map load + index (wall), resident memory it adds | {loc['load_s']:.1f} s, "
         f"{loc['map_rss_mb']:.0f} MiB |",
-        *([f"Build: {build['note']}."] if build.get("note") else []),
+        *(["", f"Build: {build['note']}."] if build.get("note") else []),
         *(_closure_lines(closures) if closures else []),
         "",
         "Localiser, views at random poses (random heading, pixel noise). Correct = the "
@@ -606,10 +608,11 @@ def report(build, loc, runs, plan_info, truth, closures=None, planned=0) -> str:
     if planned > len(runs):
         lines.append(f"Runs done: {len(runs)} of the {planned} drawn (the rest were not run).")
     lines.append(
-        f"Planned routes (from a node) that take a false loop closure: {truth['through']} of "
-        f"{truth['from_nodes']}."
+        f"Planned routes (from a node) that take a loop closure between nodes taught over "
+        f"{FALSE_M:g} m apart: {truth['through']} of {truth['from_nodes']}"
+        + (f" (the longest such leg: {truth['through_max_m']:.1f} m)." if truth["through"] else ".")
     )
-    if truth["through"]:
+    if truth["through_max_m"] > 4.0:
         lines.append(
             "A false loop closure joins two places that look alike; the planner takes such "
             "an edge as a shortcut, and the follower then homes toward a view that is not "
