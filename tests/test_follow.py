@@ -395,3 +395,115 @@ def test_vision_perception_points_home_on_rendered_views(method):
     truth = np.array([c * 1.0 + s * -0.5, -s * 1.0 + c * -0.5])
     cos = float(d[:2] @ truth / np.linalg.norm(d[:2]) / np.linalg.norm(truth))
     assert cos > math.cos(math.radians(20))
+
+
+def _no_direction(match, method, rng, *args):
+    raise follow_module.NoDirection("no direction (staged)")
+
+
+def test_no_direction_ends_in_recovery_not_motion(monkeypatch):
+    # Every estimate answers "no direction": the robot never moves; after
+    # no_direction_cycles blind cycles it stops, relocalises and replans, and the run
+    # ends when the relocalisations run out.
+    monkeypatch.setattr(follow_module, "estimate_home_direction", _no_direction)
+    robot = FakeRobot(*NODES["0"], yaw=0.0)
+    start = robot.pose.copy()
+    cfg = FollowConfig(direction="epipolar", no_direction_cycles=3, max_relocalisations=2)
+    follower, _, records = make(robot, cfg)
+    result = follower.run("3", np.random.default_rng(11), start="0")
+    assert not result.success
+    assert result.reason == "no direction, and too many relocalisations"
+    assert result.relocalisations == 2
+    assert np.array_equal(robot.pose, start)
+    assert max(np.linalg.norm(s) for s in robot.steps) == 0.0
+    lost = events(records, "lost")
+    assert len(lost) == 3 and {e.data["reason"] for e in lost} == {"no direction"}
+    failed = [leg for leg in result.legs if not leg.success]
+    assert [leg.reason for leg in failed] == ["no direction"] * 3
+    assert all(leg.cycles == 3 for leg in failed)
+    assert robot.stops >= 3
+
+
+def test_a_short_spell_without_direction_waits_then_goes_on(monkeypatch):
+    # Two blind cycles (fewer than no_direction_cycles): two zero steps, no recovery.
+    calls = []
+    estimate = follow_module.estimate_home_direction
+
+    def flaky(match, method, rng, *args):
+        calls.append(1)
+        if len(calls) <= 3:  # cycle 1 asks for the target and the next node, cycle 2 the target
+            raise follow_module.NoDirection("no direction (staged)")
+        return estimate(match, method, rng, *args)
+
+    monkeypatch.setattr(follow_module, "estimate_home_direction", flaky)
+    robot = FakeRobot(*NODES["0"], yaw=0.5)
+    follower, _, records = make(robot, FollowConfig(direction="epipolar"))
+    result = follower.run("2", np.random.default_rng(12), start="0")
+    assert result.success, result.reason
+    assert result.relocalisations == 0 and not events(records, "lost")
+    assert [float(np.linalg.norm(s)) for s in robot.steps[:2]] == [0.0, 0.0]
+    assert np.linalg.norm(robot.steps[2]) > 0.02
+    assert goal_error(robot, "2") < 0.05
+
+
+class ExperienceMap(FakeMap):
+    """A FakeMap whose node snapshots see other landmark ids (another appearance) and
+    whose learned experiences see the true ones."""
+
+    def __init__(self, nodes, edges, changed=()):
+        super().__init__(nodes, edges)
+        self.learned = {n: [] for n in nodes}
+        for n in changed:
+            s = self.snapshot(n)
+            self.learned[n].append(s)
+            other = Snapshot(s.keypoints_px, s.bearings, s.descriptors + 10_000, pose=s.pose)
+            self.graph.nodes[n]["snapshot"] = other
+
+    def experiences(self, n):
+        return [self.snapshot(n), *self.learned[n]]
+
+
+def test_legs_home_on_the_closest_experience():
+    robot = FakeRobot(*NODES["0"], yaw=0.0)
+    records = []
+    m = ExperienceMap(NODES, EDGES, changed=("1", "2"))
+    follower = RouteFollower(
+        m, robot, FakePerception(robot), nearest_node(robot), observer=records.append
+    )
+    result = follower.run("3", np.random.default_rng(13), start="0")
+    assert result.success, result.reason
+    assert result.route == ["0", "1", "2", "3"] and result.relocalisations == 0
+    assert goal_error(robot, "3") < 0.05
+    cycles = [r for r in records if isinstance(r, CycleRecord)]
+    assert min(r.inliers for r in cycles) >= 50  # every cycle matched a seen experience
+    # Without the experiences (taught snapshots only) the changed nodes match nothing:
+    # lost on the way to 1, the robot goes round the loop the other way.
+    robot2 = FakeRobot(*NODES["0"], yaw=0.0)
+    plain = FakeMap(NODES, EDGES)
+    plain.graph = m.graph
+    follower2 = RouteFollower(
+        plain, robot2, FakePerception(robot2), nearest_node(robot2), FollowConfig()
+    )
+    other = follower2.run("3", np.random.default_rng(13), start="0")
+    assert "1" not in other.route and "2" not in other.route
+    assert other.legs[0].reason == "lost" and other.relocalisations >= 1
+
+
+def test_learn_keeps_the_view_at_each_node_reached():
+    robot = FakeRobot(*NODES["0"], yaw=0.0)
+    follower, _, _ = make(robot, FollowConfig(learn=True))
+    result = follower.run("3", np.random.default_rng(14), start="0")
+    assert result.success, result.reason
+    assert sorted(result.learned) == ["1", "2", "3"]  # the start was not reached by a leg
+    for n, snap in result.learned.items():
+        taught = follower.map.snapshot(n)
+        assert snap.pose == taught.pose and len(snap) > 50
+        # The view was taken close to the node: its bearings nearly the taught ones.
+        _, vi, ni = np.intersect1d(
+            snap.descriptors[:, 0], taught.descriptors[:, 0], return_indices=True
+        )
+        cos = np.sum(snap.bearings[vi] * taught.bearings[ni], axis=1)
+        assert np.degrees(np.median(np.arccos(np.clip(cos, -1, 1)))) < 3.0
+    robot2 = FakeRobot(*NODES["0"], yaw=0.0)
+    follower2, _, _ = make(robot2)
+    assert follower2.run("3", np.random.default_rng(14), start="0").learned == {}

@@ -4,7 +4,9 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
+from typing import Any
 
 from ..errors import InputError
 from ._args import DIRECTIONS, WORLDS, LibraryChoices, follow_config, parse_pose
@@ -56,6 +58,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the run's noise and RANSAC")
+    p.add_argument(
+        "--wheel-slip",
+        type=float,
+        default=0.0,
+        metavar="FRACTION",
+        help="the ground robot's wheels slip: each step's distance falls short by up to "
+        "about this fraction and its turn varies by it (seeded; default 0)",
+    )
+    p.add_argument(
+        "--learn",
+        action="store_true",
+        help="add the view at every node reached to the map as a new experience of that "
+        "node and save the grown map back to --map (crash-safe)",
+    )
+    p.add_argument(
+        "--max-experiences",
+        type=int,
+        default=None,
+        metavar="K",
+        help="with --learn: at most K snapshots per node, the taught one included; the "
+        "oldest learned one goes first (default 4)",
+    )
     add_condition_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     from ..runlog import add_log_arguments
@@ -91,6 +115,11 @@ def run(args: argparse.Namespace) -> int:
     from ..sim.teach_repeat import follow_in_sim
 
     start_pose = _start_pose(args.at) if args.at else None
+    max_experiences = _max_experiences(args)
+    if not (0.0 <= args.wheel_slip <= 1.0):
+        raise InputError(f"--wheel-slip must be a fraction in [0, 1], got {args.wheel_slip}")
+    if args.wheel_slip and args.dim != 2:
+        raise InputError("wheel slip is for a ground robot (--dim 2)")
     m = load_map(args.map)
     config = {
         "map": str(args.map),
@@ -103,11 +132,16 @@ def run(args: argparse.Namespace) -> int:
         "direction": args.direction,
         "condition": list(args.condition),
         "condition_seed": args.condition_seed,
+        "wheel_slip": args.wheel_slip,
+        "learn": args.learn,
     }
     from ..runlog import LogSetup
     from ..sim.robot import default_config
 
-    setup = LogSetup.for_sim(default_config(args.dim), m.camera)
+    follow = follow_config(args.direction, m.camera, planar=args.dim == 2)
+    if args.learn:
+        follow = dataclasses.replace(follow, learn=True)
+    setup = LogSetup.for_sim(default_config(args.dim, args.wheel_slip), m.camera)
     with open_run_log(args, "follow", config, args.seed, setup) as observer:
         kwargs = dict(
             start=args.start,
@@ -115,8 +149,9 @@ def run(args: argparse.Namespace) -> int:
             close_doors=tuple(args.close_door),
             dim=args.dim,
             seed=args.seed,
-            config=follow_config(args.direction, m.camera, planar=args.dim == 2),
+            config=follow,
             observer=observer,
+            wheel_slip=args.wheel_slip,
         )
         if args.condition:
             from ..sim.conditioned_robot import follow_under
@@ -126,7 +161,39 @@ def run(args: argparse.Namespace) -> int:
             outcome = follow_under(m, args.world, args.goal, conditions, **kwargs)[0]
         else:
             outcome = follow_in_sim(m, args.world, args.goal, **kwargs)
-    return _print(_with_log(outcome.to_json(), observer), args.json)
+    out = outcome.to_json()
+    if args.learn:
+        out["learned"] = learn_into_map(m, args.map, outcome.result.learned, max_experiences)
+    return _print(_with_log(out, observer), args.json)
+
+
+def _max_experiences(args: argparse.Namespace) -> int:
+    from ..mapping.topomap import MAX_EXPERIENCES
+
+    if args.max_experiences is None:
+        return MAX_EXPERIENCES
+    if not args.learn:
+        raise InputError("--max-experiences needs --learn")
+    if args.max_experiences < 1:
+        raise InputError(f"--max-experiences must be at least 1, got {args.max_experiences}")
+    return args.max_experiences
+
+
+def learn_into_map(m: Any, path: Path, learned: dict[str, Any], max_experiences: int) -> dict:
+    """Add ``learned`` (node -> the view a run had there) to ``m`` as new experiences,
+    rebuild its place index and save it over the map directory ``path`` (crash-safe;
+    keyframes kept when it had them). Returns ``{"nodes", "experiences"}``: the nodes
+    that learned, and the map's snapshot count after."""
+    from ..mapping._format import data_dir, save_map
+    from ..mapping.localise import ensure_index
+
+    for node, snap in learned.items():
+        m.add_experience(node, snap, max_experiences)
+    if learned:
+        m.index = ensure_index(m)
+        keyframes = (data_dir(path) / "keyframes").is_dir()
+        save_map(m, path, keyframes=keyframes, overwrite=True)
+    return {"nodes": sorted(learned), "experiences": sum(m.experience_counts().values())}
 
 
 def _run_robot(args: argparse.Namespace) -> dict:
@@ -142,6 +209,8 @@ def _run_robot(args: argparse.Namespace) -> dict:
             ("--at", args.at is not None),
             ("--dim 3", args.dim == 3),
             ("--condition", bool(args.condition)),
+            ("--wheel-slip", args.wheel_slip != 0.0),
+            ("--learn", args.learn),
         )
         if given
     ]
@@ -203,6 +272,12 @@ def summary_text(out: dict) -> str:
     failed = [leg for leg in out["legs"] if not leg["success"]]
     for leg in failed:
         lines.append(f"failed leg {leg['from']} -> {leg['to']} after {leg['cycles']} cycles")
+    learned = out.get("learned")
+    if learned:
+        lines.append(
+            f"learned {len(learned['nodes'])} node view(s) into the map "
+            f"({learned['experiences']} snapshots in all)"
+        )
     if out.get("log"):
         lines.append(f"run log: {out['log']}  (topo-nav replay {out['log']})")
     return "\n".join(lines)

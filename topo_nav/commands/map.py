@@ -4,6 +4,7 @@ it to other tools, or teach one live from a robot."""
 from __future__ import annotations
 
 import argparse
+import collections
 import math
 import statistics
 import sys
@@ -326,6 +327,7 @@ def map_info(path: Path) -> dict[str, Any]:
 
     m = load_map(path)
     feats = [len(m.snapshot(n)) for n in m.nodes]
+    experiences = m.experience_counts()
     return {
         "map": str(path),
         "nodes": len(m),
@@ -341,7 +343,17 @@ def map_info(path: Path) -> dict[str, Any]:
         "edge_list": [[a, b] for a, b in m.edges()],
         "node_poses": {n: [float(v) for v in p] for n, p in m.node_poses().items()},
         "node_sources": node_sources(m),
+        "experiences": experiences,
     }
+
+
+def _experience_line(counts: dict[str, int]) -> str:
+    """How many snapshots the nodes hold: ``1 per node`` or a histogram."""
+    if not counts or set(counts.values()) == {1}:
+        return "1 per node (taught only)"
+    hist = collections.Counter(counts.values())
+    parts = [f"{hist[k]} node(s) with {k}" for k in sorted(hist)]
+    return f"{sum(counts.values())} snapshots: " + ", ".join(parts)
 
 
 def run_info(args: argparse.Namespace) -> int:
@@ -361,6 +373,7 @@ def run_info(args: argparse.Namespace) -> int:
         if cam
         else "camera       none (appearance only: sequence localisation, no homing)",
         f"ground truth {len(info['node_poses'])} of {info['nodes']} nodes have a pose",
+        f"experiences  {_experience_line(info['experiences'])}",
         f"size         {info['bytes'] / 1e6:.2f} MB",
     ]
     sys.stdout.write("\n".join(lines) + "\n")

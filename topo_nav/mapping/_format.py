@@ -7,8 +7,10 @@ A map is a directory (format 3)::
                            "data": the name of the live generation below
     data-<pid>-<token>/    the generation: snapshots.npz (every node's keypoints,
                            bearings, descriptors and thumbnail, with per-node offsets;
-                           loads with allow_pickle=False), index.npz (the place index,
-                           optional), keyframes/ (one JPEG per node, optional)
+                           loads with allow_pickle=False), experiences.npz (the
+                           learned snapshots, laid out alike; optional), index.npz (the
+                           place index, optional), keyframes/ (one JPEG per node,
+                           optional)
 
 Saving writes a new generation beside the live one, fsyncs it, and switches
 ``map.json`` to it with one ``os.replace`` (:mod:`._mapdir`), so a process killed at
@@ -87,14 +89,26 @@ def _graph_json(m: TopoMap) -> dict[str, Any]:
     for n, d in m.graph.nodes(data=True):
         snap = d["snapshot"]
         pose = None if snap.pose is None else [float(v) for v in snap.pose]
-        g.add_node(n, features=len(snap), pose=pose, image=d["image"], stamp=d["stamp"])
+        extra = {"experiences": len(d["experiences"])} if d.get("experiences") else {}
+        g.add_node(n, features=len(snap), pose=pose, image=d["image"], stamp=d["stamp"], **extra)
     for a, b, data in m.graph.edges(data=True):
         g.add_edge(a, b, **_plain(data))
     return _plain(nx.node_link_data(g, edges="edges"))
 
 
 def _snapshot_arrays(m: TopoMap) -> dict[str, NDArray[Any]]:
-    snaps = [m.graph.nodes[n]["snapshot"] for n in m.graph.nodes]
+    return _rows_arrays([(n, m.graph.nodes[n]["snapshot"]) for n in m.graph.nodes])
+
+
+def _experience_arrays(m: TopoMap) -> dict[str, NDArray[Any]] | None:
+    """The learned snapshots, one row per experience (a node's id once per experience,
+    oldest first), or None when no node has one."""
+    rows = [(n, s) for n, d in m.graph.nodes(data=True) for s in d.get("experiences", [])]
+    return _rows_arrays(rows) if rows else None
+
+
+def _rows_arrays(rows: list[tuple[str, Snapshot]]) -> dict[str, NDArray[Any]]:
+    snaps = [s for _, s in rows]
     counts = np.array([len(s) for s in snaps], dtype=np.int64)
     offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     if snaps:
@@ -117,7 +131,7 @@ def _snapshot_arrays(m: TopoMap) -> dict[str, NDArray[Any]]:
     flat = [t.reshape(-1) for t in thumbs if t is not None]
     data = np.concatenate(flat).astype(np.uint8) if flat else np.zeros(0, np.uint8)
     return {
-        "node_ids": np.array(list(m.graph.nodes), dtype=np.str_),
+        "node_ids": np.array([n for n, _ in rows], dtype=np.str_),
         "offsets": offsets,
         "keypoints_px": kp,
         "bearings": br,
@@ -158,6 +172,7 @@ def save_map(
     if kind == "map" and not overwrite:
         raise InputError(f"{root}: holds a map already (overwrite=True replaces it)")
     previous = _live_generation(root) if kind == "map" else None
+    experiences = _experience_arrays(m)
     doc: dict[str, Any] = {
         "format": FORMAT_NAME,
         "version": FORMAT_VERSION,
@@ -169,12 +184,16 @@ def save_map(
         "index": None if m.index is None else {"file": "index.npz", "nodes": len(m.index.node_ids)},
         "graph": _graph_json(m),
     }
+    if experiences is not None:
+        doc["experiences"] = {"file": "experiences.npz", "count": len(experiences["node_ids"])}
     text = json.dumps(doc, indent=1, allow_nan=False) + "\n"  # fails here, before any write
     arrays = _snapshot_arrays(m)
     gen = _mapdir.begin(root, doc["data"])
     _mapdir.reached("generation-created")
     try:
         _write_npz(gen / "snapshots.npz", arrays)
+        if experiences is not None:
+            _write_npz(gen / "experiences.npz", experiences)
         _mapdir.reached("snapshots-written")
         if m.index is not None:
             _write_npz(gen / "index.npz", m.index.to_arrays())
@@ -337,6 +356,16 @@ def _load(root: Path, raw: bytes) -> TopoMap:
     m = TopoMap(camera=camera, vision=vision, localiser=localiser, meta=meta)
     for n, (_, _, image, stamp) in nodes.items():
         m.add_node(n, snaps[n], image, stamp)
+    learned = _experiences(doc, data, root, jpath, vision, nodes)
+    for n, snap in learned:
+        m.graph.nodes[n]["experiences"].append(snap)
+    counts = _learned_counts(doc["graph"], jpath)
+    for n in nodes:
+        if len(m.graph.nodes[n]["experiences"]) != counts.get(n, 0):
+            raise InputError(
+                f"{jpath}: node {n!r} has {len(m.graph.nodes[n]['experiences'])} learned "
+                f"experiences on disk, map.json says {counts.get(n, 0)}"
+            )
     for (a, b), (kind, length, matches, inliers) in edges.items():
         m.add_edge(a, b, kind=kind, length=length, matches=matches, inliers=inliers)
     index = doc.get("index")
@@ -354,6 +383,43 @@ def _load(root: Path, raw: bytes) -> TopoMap:
         except ValueError as exc:
             raise InputError(f"{ipath}: not a place index ({exc})") from None
     return m
+
+
+def _experiences(
+    doc: dict[str, Any],
+    data: Path,
+    root: Path,
+    jpath: Path,
+    vision: VisionConfig,
+    nodes: dict[str, Node],
+) -> list[tuple[str, Snapshot]]:
+    """The learned snapshots ``(node, snapshot)`` of ``experiences.npz`` (none when
+    map.json names no such file: maps saved before experiences existed)."""
+    ref = doc.get("experiences")
+    if ref is None:
+        return []
+    chk.obj(ref, jpath, "experiences")
+    epath = _inside(data, ref.get("file", "experiences.npz"), root, jpath, "experiences.file")
+    rows = _rows(_read_npz(epath), epath, vision, unique=False)
+    if "count" in ref and chk.integer(ref["count"], jpath, "experiences.count", lo=0) != len(rows):
+        raise InputError(f"{epath}: holds {len(rows)} experiences, map.json says {ref['count']}")
+    out = []
+    for n, kp, br, desc, thumb in rows:
+        if n not in nodes:
+            raise InputError(f"{epath}: node_ids: {n!r} is not a node of map.json")
+        out.append((n, Snapshot(kp, br, desc, thumb, nodes[n][1])))
+    return out
+
+
+def _learned_counts(g: dict[str, Any], jpath: Path) -> dict[str, int]:
+    """Node -> learned experiences that map.json's graph says it has."""
+    out = {}
+    for i, d in enumerate(g["nodes"]):
+        if d.get("experiences") is not None:
+            out[d["id"]] = chk.integer(
+                d["experiences"], jpath, f"graph.nodes[{i}].experiences", lo=0
+            )
+    return out
 
 
 def _camera(d: Any, jpath: Path) -> Camera | None:
@@ -440,14 +506,20 @@ def _read_npz(path: Path) -> dict[str, NDArray[Any]]:
         raise InputError(f"{path}: unreadable or truncated ({text})") from None
 
 
-def _snapshots(
-    a: dict[str, NDArray[Any]], npath: Path, vision: VisionConfig, nodes: dict[str, Node]
-) -> dict[str, Snapshot]:
-    """Every node's snapshot from ``snapshots.npz``'s arrays, each array checked."""
-    ids = chk.unique_ids(chk.arr(a, "node_ids", npath, "U", (None,)), "node_ids", npath)
+Row = tuple[str, NDArray[np.float64], NDArray[np.float64], NDArray[Any], NDArray[np.uint8] | None]
+
+
+def _rows(a: dict[str, NDArray[Any]], npath: Path, vision: VisionConfig, unique: bool) -> list[Row]:
+    """The ``(node, keypoints, bearings, descriptors, thumbnail)`` rows of a
+    ``snapshots.npz`` layout, each array checked; node ids distinct if ``unique``."""
+    raw = chk.arr(a, "node_ids", npath, "U", (None,))
+    if unique:
+        ids = chk.unique_ids(raw, "node_ids", npath)
+    else:
+        ids = [str(v) for v in raw.tolist()]
+        if any(not v for v in ids):
+            raise InputError(f"{npath}: node_ids: node ids must be non-empty strings")
     n = len(ids)
-    if set(ids) != set(nodes):
-        raise InputError(f"{npath}: holds nodes that differ from map.json's ({n} vs {len(nodes)})")
     off = chk.arr(a, "offsets", npath, "iu", (n + 1,))
     chk.offsets(off, "offsets", npath)
     total = int(off[-1])
@@ -472,20 +544,31 @@ def _snapshots(
     sizes = np.prod(shapes, axis=1)
     tdata = chk.arr(a, "thumbnail_data", npath, "u1", (int(sizes.sum()),))
     toff = np.concatenate([[0], np.cumsum(sizes)])
-    out: dict[str, Snapshot] = {}
+    out: list[Row] = []
     for i, node in enumerate(ids):
         s, e = int(off[i]), int(off[i + 1])
-        feats = nodes[node][0]
-        if feats is not None and feats != e - s:
-            raise InputError(f"{npath}: node {node!r} has {e - s} features, map.json says {feats}")
         thumb = None
         if sizes[i] > 0:
             thumb = tdata[toff[i] : toff[i + 1]].reshape(tuple(int(v) for v in shapes[i]))
-        out[node] = Snapshot(
-            keypoints_px=kp[s:e].astype(np.float64),
-            bearings=br[s:e].astype(np.float64),
-            descriptors=desc[s:e],
-            thumbnail=thumb,
-            pose=nodes[node][1],
+        out.append((node, kp[s:e].astype(np.float64), br[s:e].astype(np.float64), desc[s:e], thumb))
+    return out
+
+
+def _snapshots(
+    a: dict[str, NDArray[Any]], npath: Path, vision: VisionConfig, nodes: dict[str, Node]
+) -> dict[str, Snapshot]:
+    """Every node's snapshot from ``snapshots.npz``'s arrays, each array checked."""
+    rows = _rows(a, npath, vision, unique=True)
+    if {r[0] for r in rows} != set(nodes):
+        raise InputError(
+            f"{npath}: holds nodes that differ from map.json's ({len(rows)} vs {len(nodes)})"
         )
+    out: dict[str, Snapshot] = {}
+    for node, kp, br, desc, thumb in rows:
+        feats = nodes[node][0]
+        if feats is not None and feats != len(kp):
+            raise InputError(
+                f"{npath}: node {node!r} has {len(kp)} features, map.json says {feats}"
+            )
+        out[node] = Snapshot(kp, br, desc, thumb, nodes[node][1])
     return out

@@ -10,6 +10,10 @@ own vision settings: ratio test, RANSAC threshold, planar or general motion). A 
 first, by the RMS separation-angle error of their inliers (the paper's image-only
 distance), and when none verifies the answer is "not in the map".
 
+A node with several experiences (:meth:`TopoMap.experiences`, learned by repeat runs
+under other conditions) is indexed by the descriptors of all of them, and a candidate
+is verified against each: the closest experience (most inliers) answers for the node.
+
 The index is built with the map and saved with it (``TopoMap.index``, written to
 ``index.npz``); a localiser over a map whose saved index no longer fits (other nodes,
 another vocabulary shape) builds a fresh one for itself. The localiser only reads the
@@ -360,7 +364,7 @@ class Localiser:
         errors: dict[str, float] = {}
         for i in top:
             node = self.index.node_ids[int(i)]
-            m, inl, rms = verify(query, self.map.snapshot(node), self.vision, self.config)
+            m, inl, rms = self._verify_node(query, node)
             errors[node] = rms
             matches[node] = m
             found.append(Candidate(node, float(scores[i]), inl))
@@ -374,6 +378,16 @@ class Localiser:
             weak = [c for c in ok if 2 * c.inliers < ok[0].inliers]
             ok = sorted(strong, key=lambda c: (errors[c.node], -c.inliers)) + weak
         return Localisation(tuple(ok + rest), bool(ok), matches)
+
+    def _verify_node(self, query: Snapshot, node: str) -> tuple[int, int, float]:
+        """:func:`verify` against the closest of ``node``'s experiences: the one with the
+        most inliers (the smaller RMS error on a tie)."""
+        best = (0, -1, math.inf)
+        for snap in self.map.experiences(node):
+            got = verify(query, snap, self.vision, self.config)
+            if (got[1], -got[2]) > (best[1], -best[2]):
+                best = got
+        return best
 
     def snapshot(self, image: NDArray[np.uint8]) -> Snapshot:
         """A query snapshot of a BGR image taken with the map's camera."""
@@ -476,7 +490,15 @@ def ensure_index(m: TopoMap, config: LocaliserConfig | None = None) -> PlaceInde
         and config.depth in (None, index.vocabulary.depth)
     ):
         return index
-    descriptors = {n: m.snapshot(n).descriptors for n in m.nodes}
+    descriptors = {n: _node_descriptors(m, n) for n in m.nodes}
     if not any(len(d) for d in descriptors.values()):
         return None
     return PlaceIndex.build(descriptors, config)
+
+
+def _node_descriptors(m: TopoMap, node: str) -> NDArray[np.generic]:
+    """The descriptors a node is indexed by: those of all its experiences together."""
+    snaps = m.experiences(node)
+    if len(snaps) == 1:
+        return snaps[0].descriptors
+    return np.concatenate([s.descriptors for s in snaps])

@@ -7,6 +7,11 @@ teach run) or ``"loop_closure"`` (a verified return to a mapped place). Beside t
 graph it holds the camera model, the vision settings the snapshots were made with, the
 localiser settings and the place index built over the nodes.
 
+A node may also hold *experiences*: further snapshots of the same place learned by a
+repeat run under other conditions (VT&R's multi-experience maps; ``topo-nav follow
+--learn``). :meth:`TopoMap.experiences` lists a node's taught snapshot first, then its
+learned ones, oldest first; :meth:`TopoMap.add_experience` keeps at most a given number.
+
 The map directory on disk (``map.json`` and a generation directory holding
 ``snapshots.npz``, ``index.npz``, ``keyframes/``) is :mod:`topo_nav.mapping._format`,
 documented in ``docs/map-format.md``.
@@ -31,6 +36,8 @@ from ..vision.matching import VisionConfig
 from .localise import LocaliserConfig, PlaceIndex
 
 EDGE_KINDS = ("sequential", "loop_closure")
+#: Default bound on a node's experiences, the taught snapshot included.
+MAX_EXPERIENCES = 4
 
 
 class Origin(NamedTuple):
@@ -54,7 +61,8 @@ class TopoMap:
         None where unknown), ``matches`` and ``inliers`` (verified feature matches
         between the two snapshots).
         Node attributes ``"image"`` and ``"stamp"`` say where it came from
-        (:meth:`origin`).
+        (:meth:`origin`); ``"experiences"`` is the list of learned snapshots
+        (:meth:`experiences`).
     camera : Camera or None
         The camera model the snapshots were taken with.
     vision : VisionConfig
@@ -98,9 +106,47 @@ class TopoMap:
             snapshot=stored_snapshot(snapshot),
             image=str(image),
             stamp=None if stamp is None else float(stamp),
+            experiences=[],
         )
         self.index = None
         return node
+
+    def add_experience(
+        self, node: str, snapshot: Snapshot, max_experiences: int = MAX_EXPERIENCES
+    ) -> int:
+        """Add a learned snapshot of ``node`` (another view of the same place).
+
+        A node keeps at most ``max_experiences`` snapshots, its taught one included:
+        past that the oldest learned one is dropped (the taught one never is). The
+        place index goes stale and is dropped. Returns the node's experience count.
+        """
+        if node not in self.graph:
+            raise InputError(f"node {node!r} is not in the map")
+        if not isinstance(max_experiences, int) or max_experiences < 1:
+            raise ValueError(f"max_experiences must be an integer >= 1, got {max_experiences!r}")
+        primary = self.snapshot(node)
+        if snapshot.descriptors.dtype != primary.descriptors.dtype or (
+            snapshot.descriptors.shape[1] != primary.descriptors.shape[1]
+        ):
+            raise ValueError(
+                f"experience descriptors {snapshot.descriptors.dtype} x "
+                f"{snapshot.descriptors.shape[1]} differ from node {node!r}'s"
+            )
+        learned = self.graph.nodes[node].setdefault("experiences", [])
+        if max_experiences > 1:
+            learned.append(stored_snapshot(snapshot))
+        del learned[: max(0, len(learned) - (max_experiences - 1))]
+        self.index = None
+        return 1 + len(learned)
+
+    def experiences(self, node: str) -> list[Snapshot]:
+        """The snapshots of ``node``: the taught one first, then the learned ones, oldest
+        first."""
+        return [self.snapshot(node), *self.graph.nodes[node].get("experiences", [])]
+
+    def experience_counts(self) -> dict[str, int]:
+        """Node -> how many snapshots it holds (1: only the taught one)."""
+        return {n: 1 + len(d.get("experiences", [])) for n, d in self.graph.nodes(data=True)}
 
     def add_edge(
         self,

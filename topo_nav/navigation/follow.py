@@ -10,11 +10,21 @@ says arrived.
 Failures, handled the way a robot in the field needs:
 
 - too few verified matches for several cycles = lost: stop, relocalise, replan from the
-  node found;
+  node found; a direction estimator that answers "no direction"
+  (:class:`~topo_nav.vision.direction.NoDirection`) for several cycles in a row is
+  handled the same way (the robot stands still meanwhile, it never steps blind);
 - a leg that does not arrive within its budget (or stops making progress) marks its
   edge failed, the robot heads back to the node it came from, and the planner routes
   around the edge;
 - a start away from any node first localises.
+
+A node with several experiences (``experiences(node)`` on the map, learned by earlier
+repeats) is homed to on the closest one: each leg matches all of the target's
+experiences on its first cycle, keeps the one with the most inliers, and matches all
+again when that one drops below ``min_inliers``. With ``FollowConfig.learn`` the run
+keeps, for every node it reached, the view it had there (features, bearings and a
+thumbnail as the map's): :attr:`FollowResult.learned`, to add to the map as new
+experiences (``topo-nav follow --learn``).
 
 Every attempt, success and failure is counted per edge. The follower drives only the
 :class:`~topo_nav.navigation.robot.Robot` protocol and never reads ground truth: the
@@ -39,8 +49,8 @@ from ..core.snapshot import Snapshot
 from ..mapping.topomap import map_record
 from ..records import CycleRecord, EventRecord, Observer, ignore
 from ..records import PoseXYZYaw as Pose
-from ..vision.direction import METHODS, estimate_home_direction
-from ..vision.matching import ViewMatch
+from ..vision.direction import METHODS, NoDirection, estimate_home_direction
+from ..vision.matching import ViewMatch, thumbnail
 from ._leg import Arrive, Continue, Fail, Leg, NextView, Switch, checks_next, leg_decision
 from .perception import Perception, Relocaliser, VisionPerception, map_relocaliser
 from .planner import NoRoute, Planner, PlannerConfig, edge_key
@@ -71,6 +81,13 @@ class MapView(Protocol):
     def snapshot(self, node: str) -> Snapshot: ...
 
 
+def node_experiences(m: MapView, node: str) -> list[Snapshot]:
+    """The snapshots of ``node``: ``m.experiences(node)`` where the map has experiences
+    (:class:`~topo_nav.mapping.topomap.TopoMap`), else its one snapshot."""
+    get = getattr(m, "experiences", None)
+    return list(get(node)) if get is not None else [m.snapshot(node)]
+
+
 @dataclass(frozen=True)
 class FollowConfig:
     """Settings of :class:`RouteFollower`.
@@ -86,8 +103,10 @@ class FollowConfig:
         are the paper's law run by the controller, on the pairs of ``homing.pairs``
         (``"ring"``: the paper's consecutive pairs; ``"all"``: every pair, our
         extension). The others (``"epipolar"``, ``"five-point"``, ...) are computed
-        from the two views and take only the step length from the law; where they find
-        no direction, or the views were taken from one place, the law's step is used.
+        from the two views and take only the step length from the law; where the views
+        were taken from one place the law's step is used, and where they find no
+        direction (:class:`~topo_nav.vision.direction.NoDirection`) the robot stands
+        still (``no_direction_cycles``).
         :func:`topo_nav.vision.direction.best_method_for` picks one for a camera.
     planner
         Edge costs, and what a failed edge costs later (a number keeps it as a last
@@ -103,6 +122,11 @@ class FollowConfig:
     min_inliers, lost_cycles
         Fewer verified matches than ``min_inliers`` for ``lost_cycles`` cycles in a row
         means lost.
+    no_direction_cycles
+        The direction estimator answering "no direction" this many cycles in a row is
+        handled as lost (stop, relocalise, replan); the robot does not move meanwhile.
+    learn
+        Keep the view at every node reached (:attr:`FollowResult.learned`).
     leg_budget_factor, leg_budget_min_cycles
         Cycles a leg may take: ``min + factor * taught length / max_step``.
     stall_cycles
@@ -130,6 +154,7 @@ class FollowConfig:
     switch_margin: float = 1.0
     min_inliers: int = 8
     lost_cycles: int = 4
+    no_direction_cycles: int = 4
     leg_budget_factor: float = 4.0
     leg_budget_min_cycles: int = 40
     stall_cycles: int = 30
@@ -139,6 +164,7 @@ class FollowConfig:
     max_replans: int = 12
     max_relocalisations: int = 8
     max_edge_failures: int = 2
+    learn: bool = False
 
     def __post_init__(self) -> None:
         if self.direction not in METHODS:
@@ -155,6 +181,7 @@ class FollowConfig:
             "settle_cycles",
             "min_inliers",
             "lost_cycles",
+            "no_direction_cycles",
             "leg_budget_min_cycles",
             "stall_cycles",
             "max_features",
@@ -216,6 +243,7 @@ class FollowResult:
     edge_stats: dict[str, EdgeStats]
     final_rms_error_rad: float | None = None
     initial_route: list[str] = field(default_factory=list)
+    learned: dict[str, Snapshot] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -232,6 +260,10 @@ class FollowResult:
             "final_rms_error_rad": self.final_rms_error_rad,
             "initial_route": list(self.initial_route),
         }
+
+
+class _Blind(HomingStep):
+    """A homing step whose direction estimator found no direction: a zero step."""
 
 
 def spread_subset(n: int, k: int, rng: np.random.Generator) -> NDArray[np.intp]:
@@ -258,7 +290,10 @@ class _Run:
     relocalisations: int = 0
     cycles: int = 0
     lost: int = 0
+    blind: int = 0
     rms: float | None = None
+    chosen: dict[str, int] = field(default_factory=dict)
+    learned: dict[str, Snapshot] = field(default_factory=dict)
 
     @property
     def current(self) -> Leg:
@@ -372,7 +407,8 @@ class RouteFollower:
         """The controller's step on a match's inliers, or None if too few to home on.
 
         With a direction estimator other than the law, the step keeps the law's length
-        and takes the estimator's direction (the law's own where it has none).
+        and takes the estimator's direction; where the estimator finds no direction the
+        step is zero and flagged (:meth:`_blind`).
         """
         cfg = self.config
         if match.inliers < cfg.min_inliers:
@@ -388,14 +424,48 @@ class RouteFollower:
             return hs
         try:
             home = estimate_home_direction(match, cfg.direction, rng)
-        except ValueError:
-            return hs
+        except NoDirection:
+            return _Blind(hs.vector, np.zeros_like(hs.step), hs.errors_rad, hs.rms_error_rad, False)
         d = home.vector[: self.robot.dim]
         norm = float(np.linalg.norm(d))
         if home.at_home or norm == 0.0:
             return hs
         length = float(np.linalg.norm(hs.step))
         return HomingStep(hs.vector, d * (length / norm), hs.errors_rad, hs.rms_error_rad, False)
+
+    def _match(self, run: _Run, view: Snapshot, node: str, rng: np.random.Generator) -> ViewMatch:
+        """The view matched with ``node``'s closest experience: the one chosen before
+        while it keeps ``min_inliers``, else the one of all with the most inliers."""
+        snaps = node_experiences(self.map, node)
+        if len(snaps) == 1:
+            return self.perception.match(view, snaps[0], rng)
+        k = run.chosen.get(node)
+        best = None
+        if k is not None and k < len(snaps):
+            best = self.perception.match(view, snaps[k], rng)
+            if best.inliers >= self.config.min_inliers:
+                return best
+        for i, snap in enumerate(snaps):
+            if i == k:
+                continue
+            m = self.perception.match(view, snap, rng)
+            if best is None or m.inliers > best.inliers:
+                best, run.chosen[node] = m, i
+        assert best is not None
+        return best
+
+    def _learn(self, run: _Run, node: str, view: Snapshot, obs: Observation) -> None:
+        """Keep ``view`` as what ``node`` looked like on this run (``config.learn``), with
+        a thumbnail as wide as the node's own."""
+        if not self.config.learn:
+            return
+        own = self.map.snapshot(node)
+        thumb = None
+        if own.thumbnail is not None:
+            thumb = thumbnail(obs.image, own.thumbnail.shape[1])
+        run.learned[node] = Snapshot(
+            view.keypoints_px, view.bearings, view.descriptors, thumb, own.pose
+        )
 
     def _budget(self, a: str | None, b: str) -> int:
         cfg = self.config
@@ -450,10 +520,11 @@ class RouteFollower:
         run.cycles += 1
         leg.cycles += 1
         view = self.perception.features(obs.image)
-        match = self.perception.match(view, self.map.snapshot(leg.to_node), rng)
+        match = self._match(run, view, leg.to_node, rng)
         hs = self._homing(match, rng)
         self._cycle_record(run, obs, view, match, hs)
         if hs is None:
+            run.blind = 0
             return self._on_lost(run, obs, match)
         run.lost = 0
         return self._on_step(run, obs, view, match, hs, rng)
@@ -461,17 +532,35 @@ class RouteFollower:
     def _on_lost(self, run: _Run, obs: Observation, match: ViewMatch) -> FollowResult | None:
         """A cycle with nothing to home on: wait; after ``lost_cycles`` relocalise."""
         cfg = self.config
-        target = run.current.to_node
         run.lost += 1
         self.robot.command(np.zeros(self.robot.dim))
         if run.lost < cfg.lost_cycles:
             return None
         run.lost = 0
+        text = f"{match.inliers} inliers on {run.current.to_node}"
+        return self._recover(run, obs, text, "lost")
+
+    def _on_blind(self, run: _Run, obs: Observation) -> FollowResult | None:
+        """A cycle whose direction estimator found no direction: stand still; after
+        ``no_direction_cycles`` in a row recover as when lost."""
+        run.blind += 1
+        self.robot.command(np.zeros(self.robot.dim))
+        if run.blind < self.config.no_direction_cycles:
+            return None
+        run.blind = 0
+        text = f"{self.config.direction}: no direction to {run.current.to_node}"
+        return self._recover(run, obs, text, "no direction")
+
+    def _recover(self, run: _Run, obs: Observation, text: str, reason: str) -> FollowResult | None:
+        """Stop, end the leg as failed, relocalise and replan (the same target again
+        when the view is not in the map)."""
+        cfg = self.config
+        target = run.current.to_node
         self.robot.stop()
-        self._event(run, "lost", f"{match.inliers} inliers on {target}", "warn")
-        self._end_leg(run, False, "lost")
+        self._event(run, "lost", text, "warn", reason=reason)
+        self._end_leg(run, False, reason)
         if run.relocalisations >= cfg.max_relocalisations:
-            return self._finish(run, False, "lost, and too many relocalisations")
+            return self._finish(run, False, f"{reason}, and too many relocalisations")
         node = self._relocalise(run, obs.image)
         if node is None:
             self._start_leg(run, None, target)  # keep trying on the same target
@@ -495,7 +584,7 @@ class RouteFollower:
         nxt = run.targets[1] if len(run.targets) > 1 else None
         next_view, next_step = None, None
         if nxt is not None and checks_next(leg.cycles, cfg.next_check_every):
-            next_match = self.perception.match(view, self.map.snapshot(nxt), rng)
+            next_match = self._match(run, view, nxt, rng)
             next_step = self._homing(next_match, rng)
             if next_step is not None:
                 next_view = NextView(next_match.inliers, next_step.rms_error_rad)
@@ -503,12 +592,18 @@ class RouteFollower:
             leg, hs.rms_error_rad, hs.arrived, nxt is None, match.inliers, cfg, next_view
         )
         if isinstance(decision, Continue):
+            if isinstance(hs, _Blind):
+                return self._on_blind(run, obs)
+            run.blind = 0
             self.robot.command(hs.step)
             return None
+        run.blind = 0
         if isinstance(decision, (Arrive, Switch)):
             target = leg.to_node
             self._end_leg(run, True, decision.reason)
             run.reached.append(target)
+            if not (isinstance(decision, Switch) and decision.by_next):
+                self._learn(run, target, view, obs)
             if isinstance(decision, Arrive):
                 self._event(run, "arrival", f"goal {target}", node=target)
                 return self._finish(run, True, "arrived")
@@ -516,7 +611,7 @@ class RouteFollower:
             run.targets.pop(0)
             self._start_leg(run, target, run.targets[0])
             step = next_step if decision.by_next and next_step is not None else hs
-            self.robot.command(step.step)
+            self.robot.command(step.step)  # a blind step is zero: the next leg looks again
             return None
         assert isinstance(decision, Fail)
         return self._on_fail(run, obs, decision.reason)
@@ -544,6 +639,7 @@ class RouteFollower:
             run, "leg_start", f"{a} -> {b}", **{"from": a, "to": b}, route=list(run.planned)
         )
         run.leg = Leg(a, b, self._budget(a, b))
+        run.chosen.pop(b, None)  # choose the target's closest experience afresh
 
     def _end_leg(self, run: _Run, success: bool, reason: str) -> None:
         leg = run.current
@@ -610,4 +706,5 @@ class RouteFollower:
             run.stats,
             run.rms,
             run.initial,
+            dict(run.learned),
         )

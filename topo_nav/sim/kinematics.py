@@ -10,6 +10,12 @@ the robot's body frame (REP 103: x forward, y left, z up) in world units.
 - ``flyer`` (3D): holonomic translation, and the yaw turns toward the horizontal part of
   the commanded direction by at most ``max_turn_rad`` per cycle (a multirotor that
   faces where it flies). Pitch and roll stay as they are.
+
+Wheel slip (``KinematicsConfig.wheel_slip``, a fraction ``f``) perturbs the executed
+step of a ground robot, drawn from a passed generator: the distance driven is the
+commanded one times ``1 - f |n1|`` (wheels slip, the robot falls short) and the turn
+is the commanded one times ``1 + f n2``, with ``n1, n2`` standard normal. ``f = 0``
+draws nothing.
 """
 
 from __future__ import annotations
@@ -26,6 +32,10 @@ from ..records import PoseXYZYaw
 
 Kinematics = Literal["holonomic", "unicycle", "flyer"]
 KINEMATICS: tuple[str, ...] = ("holonomic", "unicycle", "flyer")
+#: How fast a simulated differential-drive base turns, rad/s: about what indoor bases
+#: manage (a TurtleBot 3 Waffle's limit is 1.82 rad/s, a Burger's 2.84). Faster turns
+#: smear a camera's frame over most of its exposure.
+UNICYCLE_TURN_RATE_RAD_S = 2.0
 #: Which kinematics suit which dimension.
 KINEMATICS_DIMS: dict[str, tuple[int, ...]] = {
     "holonomic": (2, 3),
@@ -73,16 +83,22 @@ class BodyPose:
 
 @dataclass(frozen=True)
 class KinematicsConfig:
-    """Which robot moves, and how fast it can turn."""
+    """Which robot moves, how fast it can turn (radians per cycle), and how much its
+    wheels slip (a fraction of the step, 0 to 1; ground robots only)."""
 
     kind: Kinematics = "holonomic"
     max_turn_rad: float = math.pi / 4
+    wheel_slip: float = 0.0
 
     def __post_init__(self) -> None:
         if self.kind not in KINEMATICS:
             raise ValueError(f"kinematics must be one of {KINEMATICS}, got {self.kind!r}")
         if not (math.isfinite(self.max_turn_rad) and self.max_turn_rad > 0):
             raise ValueError(f"max_turn_rad must be a positive number, got {self.max_turn_rad!r}")
+        if not (math.isfinite(self.wheel_slip) and 0.0 <= self.wheel_slip <= 1.0):
+            raise ValueError(f"wheel_slip must be a fraction in [0, 1], got {self.wheel_slip!r}")
+        if self.wheel_slip > 0 and self.kind == "flyer":
+            raise ValueError("wheel_slip is for ground robots; a flyer has no wheels")
 
     def check_dim(self, dim: int) -> None:
         """Raise ``ValueError`` if this robot cannot move in ``dim`` dimensions."""
@@ -128,10 +144,33 @@ def flyer_step(pose: BodyPose, step_body: ArrayLike, max_turn_rad: float) -> Bod
     return replace(moved, yaw=wrap_angle(pose.yaw + turn))
 
 
-def apply_step(pose: BodyPose, step_body: ArrayLike, config: KinematicsConfig) -> BodyPose:
-    """Move ``pose`` by the commanded body-frame step under ``config``'s kinematics."""
+def slipped(pose: BodyPose, moved: BodyPose, fraction: float, rng: np.random.Generator) -> BodyPose:
+    """``moved`` (the pose a step from ``pose`` reached) with wheel slip: the distance
+    driven shortened by ``fraction |n1|`` of itself (at most all of it), the turn
+    scaled by ``1 + fraction n2`` (``n1, n2`` standard normal from ``rng``)."""
+    n1, n2 = rng.standard_normal(2)
+    short = max(0.0, 1.0 - fraction * abs(float(n1)))
+    turn = wrap_angle(moved.yaw - pose.yaw) * (1.0 + fraction * float(n2))
+    position = pose.position + short * (moved.position - pose.position)
+    return replace(moved, position=position, yaw=wrap_angle(pose.yaw + turn))
+
+
+def apply_step(
+    pose: BodyPose,
+    step_body: ArrayLike,
+    config: KinematicsConfig,
+    rng: np.random.Generator | None = None,
+) -> BodyPose:
+    """Move ``pose`` by the commanded body-frame step under ``config``'s kinematics;
+    with ``config.wheel_slip`` the step slips by draws from ``rng`` (then required)."""
     if config.kind == "holonomic":
-        return holonomic_step(pose, step_body)
-    if config.kind == "unicycle":
-        return unicycle_step(pose, step_body, config.max_turn_rad)
-    return flyer_step(pose, step_body, config.max_turn_rad)
+        moved = holonomic_step(pose, step_body)
+    elif config.kind == "unicycle":
+        moved = unicycle_step(pose, step_body, config.max_turn_rad)
+    else:
+        moved = flyer_step(pose, step_body, config.max_turn_rad)
+    if config.wheel_slip == 0.0:
+        return moved
+    if rng is None:
+        raise ValueError("wheel slip needs a random generator to draw the slip from")
+    return slipped(pose, moved, config.wheel_slip, rng)

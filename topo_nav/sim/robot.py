@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..navigation.robot import Observation, check_step
 from ..records import PoseXYZYaw
 from .floorplan import World
-from .kinematics import BodyPose, KinematicsConfig, apply_step
+from .kinematics import UNICYCLE_TURN_RATE_RAD_S, BodyPose, KinematicsConfig, apply_step
 from .render import render
 
 
@@ -35,7 +35,8 @@ class SimRobotConfig:
         2 (ground robot) or 3 (flying robot).
     kinematics
         How a commanded step moves the robot (``unicycle`` or ``holonomic`` in 2D,
-        ``flyer`` or ``holonomic`` in 3D).
+        ``flyer`` or ``holonomic`` in 3D); by default a unicycle turning at most
+        :data:`~topo_nav.sim.kinematics.UNICYCLE_TURN_RATE_RAD_S` (per 0.1 s cycle).
     wall_margin
         A move stops this far (metres) short of the wall it would cross.
     height_margin
@@ -52,7 +53,7 @@ class SimRobotConfig:
     """
 
     dim: int = 2
-    kinematics: KinematicsConfig = field(default_factory=lambda: KinematicsConfig("unicycle"))
+    kinematics: KinematicsConfig = field(default_factory=lambda: unicycle(0.1))
     wall_margin: float = 0.12
     height_margin: float = 0.2
     dt: float = 0.1
@@ -75,10 +76,19 @@ class SimRobotConfig:
             raise ValueError(f"exposure_range must be 0 < lo <= hi, got {self.exposure_range!r}")
 
 
-def default_config(dim: int) -> SimRobotConfig:
-    """A unicycle ground robot in 2D, a flyer in 3D."""
-    kind = "unicycle" if dim == 2 else "flyer"
-    return SimRobotConfig(dim=dim, kinematics=KinematicsConfig(kind))
+def unicycle(dt: float, wheel_slip: float = 0.0) -> KinematicsConfig:
+    """A differential-drive base cycling every ``dt`` seconds: it turns at most
+    :data:`~topo_nav.sim.kinematics.UNICYCLE_TURN_RATE_RAD_S` and its wheels slip by
+    ``wheel_slip``."""
+    return KinematicsConfig("unicycle", UNICYCLE_TURN_RATE_RAD_S * dt, wheel_slip)
+
+
+def default_config(dim: int, wheel_slip: float = 0.0) -> SimRobotConfig:
+    """A unicycle ground robot in 2D (:func:`unicycle`, its wheels slipping by
+    ``wheel_slip``), a flyer in 3D."""
+    if dim == 2:
+        return SimRobotConfig(dim=2, kinematics=unicycle(0.1, wheel_slip))
+    return SimRobotConfig(dim=dim, kinematics=KinematicsConfig("flyer", wheel_slip=wheel_slip))
 
 
 class SimRobot:
@@ -153,7 +163,7 @@ class SimRobot:
         if not math.isfinite(turn_rad):
             raise ValueError(f"turn_rad must be a finite number, got {turn_rad!r}")
         old = self.truth()
-        moved = apply_step(self._pose, step, cfg.kinematics)
+        moved = apply_step(self._pose, step, cfg.kinematics, self.rng)
         # A wall stops the move short of it (a flyer's climb shortens along); then the
         # height stays between the floor and ceiling margins.
         position = self.world.clip_step(self._pose.position, moved.position, cfg.wall_margin)

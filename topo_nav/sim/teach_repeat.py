@@ -188,6 +188,7 @@ def follow_in_sim(
     config: FollowConfig | None = None,
     observer: Observer = ignore,
     wrap_robot: Callable[[SimRobot], Robot] | None = None,
+    wheel_slip: float = 0.0,
 ) -> FollowRun:
     """Run the route follower in simulation from a node or a pose to ``goal``.
 
@@ -198,7 +199,9 @@ def follow_in_sim(
     (:func:`topo_nav.vision.direction.best_method_for`). ``wrap_robot`` turns the
     :class:`~topo_nav.sim.robot.SimRobot` into the robot the follower drives (say a
     :class:`~topo_nav.sim.conditioned_robot.ConditionedRobot`); the wrapper may change
-    the robot's world, and the run is measured on the robot's ground truth. Bad node
+    the robot's world, and the run is measured on the robot's ground truth.
+    ``wheel_slip`` (a fraction, ground robots only) makes the unicycle's executed steps
+    slip (:func:`topo_nav.sim.kinematics.slipped`), drawn from the run's seed. Bad node
     names and door names raise :class:`~topo_nav.errors.InputError`.
     """
     if isinstance(world, str):
@@ -237,7 +240,10 @@ def follow_in_sim(
             raise InputError(f"start node {start!r} has no ground-truth pose to start from")
         pose0 = tuple(float(v) for v in node_pose)
     rng = np.random.default_rng(seed)
-    sim = SimRobot(world, m.camera, pose0, default_config(dim), np.random.default_rng(seed + 1))
+    if wheel_slip and dim != 2:
+        raise InputError("wheel slip is for a ground robot (--dim 2)")
+    robot_config = default_config(dim, wheel_slip)
+    sim = SimRobot(world, m.camera, pose0, robot_config, np.random.default_rng(seed + 1))
     robot: Robot = wrap_robot(sim) if wrap_robot is not None else sim
     vision = dataclasses.replace(m.vision, planar=dim == 2)
     perception = VisionPerception(m.camera, vision)
