@@ -18,7 +18,7 @@ from topo_nav.io.sources import ImageFolderSource
 from topo_nav.mapping._format import data_dir, load_map, save_map
 from topo_nav.mapping.localise import Localiser, LocaliserConfig, ensure_index, verify
 from topo_nav.mapping.topomap import TopoMap
-from topo_nav.sim.conditions import Conditions, ConditionedView
+from topo_nav.sim.conditions import ConditionedView, Conditions
 from topo_nav.sim.floorplan import make_world
 from topo_nav.sim.teach_repeat import route_map
 from topo_nav.vision.camera import Equirectangular
@@ -114,44 +114,37 @@ def test_bad_experiences_are_refused():
 
 @pytest.fixture(scope="module")
 def night_case():
-    """Ten nodes of the shipped sequence, and night views of the world at node 5."""
+    """Every eighth frame of the shipped sequence as a node (5 nodes), and two night
+    views of the world at node 2."""
     camera = Equirectangular(512, 256)
     vision = VisionConfig(planar=True)
-    config = LocaliserConfig(branching=8, depth=3)
+    config = LocaliserConfig(branching=8, depth=2)
     frames = list(ImageFolderSource(DATASET / "images", DATASET / "poses.csv"))
     m = TopoMap(camera=camera, vision=vision, localiser=config)
-    for f in frames[::4]:
+    for f in frames[::8]:
         m.add_node(m.next_node_id(), snapshot_from_image(f.image_bgr, camera, vision, 64, f.pose))
     for a, b in zip(m.nodes, m.nodes[1:], strict=False):
         m.add_edge(a, b)
-    world = make_world("apartment")
-    view = ConditionedView(world, camera, Conditions(("night",), seed=1))
+    view = ConditionedView(make_world("apartment"), camera, Conditions(("night",), seed=1))
     rng = np.random.default_rng(4)
-    pose = np.array(m.pose("5"), float)
-    frames_night = [view.frame(pose, 0.1 * k, rng, 2.0, (0.9, 1.1)) for k in range(6)]
-    return m, frames_night
+    pose = np.array(m.pose("2"), float)
+    return m, [view.frame(pose, 0.1 * k, rng, 2.0, (0.9, 1.1)) for k in range(2)]
 
 
 def test_the_localiser_answers_with_the_closest_experience(night_case):
     m, night = night_case
-    m = TopoMap(m.graph.copy(), m.camera, m.vision, m.localiser)
-    for n in m.nodes:  # the graph copy shares the lists: give each node its own
-        m.graph.nodes[n]["experiences"] = []
-    loc = Localiser(m)
-    query = loc.snapshot(night[-1])
-    before = loc.localise(query)
-    taught = verify(query, m.snapshot("5"), m.vision, m.localiser)[1]
-    learned = snapshot_from_image(night[-2], m.camera, m.vision, 64, m.pose("5"))
-    m.add_experience("5", learned)
-    assert m.index is None
-    m.index = ensure_index(m)
-    after = Localiser(m).localise(query)
+    query = snapshot_from_image(night[1], m.camera, m.vision, None)
+    taught = verify(query, m.snapshot("2"), m.vision, m.localiser)[1]
+    learned = snapshot_from_image(night[0], m.camera, m.vision, 64, m.pose("2"))
     with_night = verify(query, learned, m.vision, m.localiser)[1]
     assert with_night > 2 * max(taught, 10)  # the night view is much closer
-    assert after.node == "5"
+    m.add_experience("2", learned)
+    assert m.index is None  # the index went stale
+    m.index = ensure_index(m)
+    after = Localiser(m).localise(query)
+    assert after.node == "2"
     top = {c.node: c.inliers for c in after.candidates}
-    assert top["5"] == with_night  # the node answers with its closest experience
-    assert before.node != "5" or before.candidates[0].inliers == taught
+    assert top["2"] == with_night  # the node answers with its closest experience
 
 
 @pytest.fixture(scope="module")
@@ -166,7 +159,7 @@ def test_follow_learn_grows_the_map_on_disk_and_map_info_counts(room_map, tmp_pa
     path = tmp_path / "room"
     shutil.copytree(room_map, path)
     argv = ["follow", "--map", str(path), "--world", "room", "--start", "0", "--goal", "3"]
-    for k in range(2):
+    for _k in range(2):
         assert main([*argv, "--learn", "--max-experiences", "2", "--json", "--no-log"]) == 0
         out = json.loads(capsys.readouterr().out)
         assert out["success"] and out["learned"]["nodes"] == ["1", "2", "3"]

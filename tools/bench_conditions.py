@@ -5,6 +5,11 @@ the map ``maps/apartment`` taught without conditions.
     python tools/bench_conditions.py              # the full benchmark (about 15 min, 2 cores)
     python tools/bench_conditions.py --quick      # 3 routes per condition, prints only
 
+Beside each condition alone, a ``night, learned`` row repeats the night routes on a map
+that learned one night run of each route first (``follow --learn``: the views at the
+nodes it reached, as new experiences), run with other condition and noise seeds than
+the measured ones.
+
 Writes the ``bench_conditions`` section of ``BENCHMARKS.md``.
 """
 
@@ -12,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -23,10 +29,13 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
 from topo_nav.commands.demo import ensure_world_map  # noqa: E402
-from topo_nav.mapping._format import load_map  # noqa: E402
+from topo_nav.mapping._format import load_map, save_map  # noqa: E402
+from topo_nav.mapping.localise import ensure_index  # noqa: E402
+from topo_nav.navigation.follow import FollowConfig  # noqa: E402
 from topo_nav.sim.conditioned_robot import follow_under, taught_length  # noqa: E402
 from topo_nav.sim.conditions import NAMES, Conditions  # noqa: E402
 from topo_nav.sim.sweep import load_once, run_sweep, write_trials_csv  # noqa: E402
+from topo_nav.vision.direction import best_method_for  # noqa: E402
 
 REACH_M = 0.25  # as tools/bench_follow.py: arrival reported and this close to the goal
 TARGET = 0.9
@@ -36,7 +45,10 @@ def _one(map_dir: str, job: dict[str, Any]) -> dict[str, Any]:
     """One route: a pure function of the map and the job (its seed included)."""
     m = load_once(load_map, map_dir)
     t0 = time.monotonic()
-    names = () if job["condition"] == "none" else (job["condition"],)
+    name = job["condition"].split(",")[0]
+    names = () if name == "none" else (name,)
+    learn = bool(job.get("learn"))
+    config = FollowConfig(direction=best_method_for(m.camera, planar=True), learn=learn)
     run, robot = follow_under(
         m,
         "apartment",
@@ -44,6 +56,7 @@ def _one(map_dir: str, job: dict[str, Any]) -> dict[str, Any]:
         Conditions(names, seed=job["condition_seed"]),
         start=job["start"],
         seed=job["seed"],
+        config=config,
     )
     r = run.result
     taught = taught_length(m, r.initial_route) if r.initial_route else float("nan")
@@ -61,6 +74,7 @@ def _one(map_dir: str, job: dict[str, Any]) -> dict[str, Any]:
         "boxes": len(robot.view.boxes),
         "people": len(robot.view.people),
         "seconds": time.monotonic() - t0,
+        **({"learned": r.learned} if learn else {}),
     }
 
 
@@ -107,6 +121,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true", help="3 routes per condition, print only")
     p.add_argument("--no-write", action="store_true", help="print only; leave BENCHMARKS.md")
+    p.add_argument(
+        "--no-learn", action="store_true", help="leave out the night row on a learned map"
+    )
     args = p.parse_args(argv)
     if args.quick:
         args.routes, args.no_write = 3, True
@@ -137,11 +154,37 @@ def main(argv: list[str] | None = None) -> int:
         )
         return r
 
+    def sweep(map_dir: str, todo: list[dict[str, Any]]) -> list[dict[str, Any]]:
+        return run_sweep(
+            _one, todo, workers=args.workers, scheduler=args.scheduler, progress=False,
+            common=map_dir, label="routes", keep=show,
+        )  # fmt: skip
+
     t0 = time.monotonic()
-    results: list[dict[str, Any]] = run_sweep(
-        _one, jobs, workers=args.workers, scheduler=args.scheduler, progress=False,
-        common=args.map, label="routes", keep=show,
-    )  # fmt: skip
+    results: list[dict[str, Any]] = sweep(args.map, jobs)
+    learned_row = "night, learned" if "night" in conditions and not args.no_learn else None
+    learned_nodes, learned_counts = 0, {}
+    if learned_row:
+        # One night run of each route with other seeds learns; the grown map is then
+        # measured on the night jobs' own seeds.
+        night = [j for j in jobs if j["condition"] == "night"]
+        teach = [
+            {**j, "condition": "night,learning", "seed": j["seed"] + 500,
+             "condition_seed": j["condition_seed"] + 500, "learn": True}
+            for j in night
+        ]  # fmt: skip
+        grown = load_map(args.map)
+        for r in sweep(args.map, teach):
+            for node, snap in r["learned"].items():
+                grown.add_experience(node, snap)
+                learned_nodes += 1
+        grown.index = ensure_index(grown)
+        with tempfile.TemporaryDirectory() as tmp:
+            save_map(grown, Path(tmp) / "learned")
+            again = [{**j, "condition": learned_row} for j in night]
+            results += sweep(str(Path(tmp) / "learned"), again)
+        conditions.append(learned_row)
+        learned_counts = grown.experience_counts()
     elapsed = time.monotonic() - t0
     by = {c: [r for r in results if r["condition"] == c] for c in conditions}
     cam = m.camera
@@ -159,6 +202,19 @@ def main(argv: list[str] | None = None) -> int:
         f"{100 * TARGET:.0f}% under each condition. Goal error of reached routes (median), "
         f"and of all routes (median / worst); relocalisations per route (mean, worst); "
         f"cycles per metre of the planned route's taught length.",
+        *(
+            [
+                "",
+                f"`{learned_row}`: the night routes again on a map that first learned one "
+                f"night run of each route with other seeds (condition seed and run seed + "
+                f"500): {learned_nodes} node views learned, "
+                f"{sum(1 for v in learned_counts.values() if v > 1)} of {len(m)} nodes with "
+                f"a night experience, at most "
+                f"{max(learned_counts.values())} snapshots per node.",
+            ]
+            if learned_row
+            else []
+        ),
         "",
         "| condition | routes | reached | goal error, reached (m) | goal error all: median / "
         "max (m) | relocalisations mean (max) | replans mean | cycles per taught metre | "
