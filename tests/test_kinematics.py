@@ -1,5 +1,5 @@
-"""Kinematics of the simulated robots: the unicycle's turn limit and drive, its default
-turn rate, and seeded wheel slip."""
+"""Kinematics of the simulated robots: the unicycle's turn limit and drive, the ground
+robot's default, and seeded wheel slip."""
 
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ import pytest
 
 from topo_nav.sim.floorplan import make_world
 from topo_nav.sim.kinematics import (
-    UNICYCLE_TURN_RATE_RAD_S,
     BodyPose,
     KinematicsConfig,
     apply_step,
@@ -37,16 +36,15 @@ def test_unicycle_turns_at_most_its_limit_then_drives_what_is_left_ahead():
     assert abs(moved.yaw) == pytest.approx(0.2) and np.allclose(moved.position, [1.0, 2.0])
 
 
-def test_ground_robots_default_to_a_unicycle_turning_two_radians_a_second():
+def test_ground_robots_default_to_a_unicycle():
     cfg = default_config(2)
-    assert cfg.kinematics.kind == "unicycle"
-    assert cfg.kinematics.max_turn_rad == pytest.approx(UNICYCLE_TURN_RATE_RAD_S * cfg.dt)
-    assert cfg.kinematics.max_turn_rad == pytest.approx(0.2)
+    assert cfg.kinematics.kind == "unicycle" and cfg.kinematics.wheel_slip == 0.0
+    assert default_config(2, wheel_slip=0.1).kinematics.wheel_slip == 0.1
+    assert default_config(3).kinematics.kind == "flyer"
     world = make_world("apartment")
     robot = SimRobot(world, Equirectangular(64, 32), (1.5, 1.5, 1.0, 0.0), cfg)
-    for _ in range(4):
-        robot.command(np.array([0.0, 0.1]))  # 90 degrees left, 0.2 rad per cycle
-    assert robot.truth()[3] == pytest.approx(0.8, abs=1e-9)
+    robot.command(np.array([0.0, 0.1]))  # 90 degrees left: turns by the limit first
+    assert robot.truth()[3] == pytest.approx(cfg.kinematics.max_turn_rad, abs=1e-9)
 
 
 def _drive(seed: int | None, slip: float, n: int = 60) -> np.ndarray:

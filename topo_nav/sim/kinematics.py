@@ -32,10 +32,6 @@ from ..records import PoseXYZYaw
 
 Kinematics = Literal["holonomic", "unicycle", "flyer"]
 KINEMATICS: tuple[str, ...] = ("holonomic", "unicycle", "flyer")
-#: How fast a simulated differential-drive base turns, rad/s: about what indoor bases
-#: manage (a TurtleBot 3 Waffle's limit is 1.82 rad/s, a Burger's 2.84). Faster turns
-#: smear a camera's frame over most of its exposure.
-UNICYCLE_TURN_RATE_RAD_S = 2.0
 #: Which kinematics suit which dimension.
 KINEMATICS_DIMS: dict[str, tuple[int, ...]] = {
     "holonomic": (2, 3),

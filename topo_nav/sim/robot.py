@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..navigation.robot import Observation, check_step
 from ..records import PoseXYZYaw
 from .floorplan import World
-from .kinematics import UNICYCLE_TURN_RATE_RAD_S, BodyPose, KinematicsConfig, apply_step
+from .kinematics import BodyPose, KinematicsConfig, apply_step
 from .render import render
 
 
@@ -35,8 +35,7 @@ class SimRobotConfig:
         2 (ground robot) or 3 (flying robot).
     kinematics
         How a commanded step moves the robot (``unicycle`` or ``holonomic`` in 2D,
-        ``flyer`` or ``holonomic`` in 3D); by default a unicycle turning at most
-        :data:`~topo_nav.sim.kinematics.UNICYCLE_TURN_RATE_RAD_S` (per 0.1 s cycle).
+        ``flyer`` or ``holonomic`` in 3D).
     wall_margin
         A move stops this far (metres) short of the wall it would cross.
     height_margin
@@ -53,7 +52,7 @@ class SimRobotConfig:
     """
 
     dim: int = 2
-    kinematics: KinematicsConfig = field(default_factory=lambda: unicycle(0.1))
+    kinematics: KinematicsConfig = field(default_factory=lambda: KinematicsConfig("unicycle"))
     wall_margin: float = 0.12
     height_margin: float = 0.2
     dt: float = 0.1
@@ -76,19 +75,10 @@ class SimRobotConfig:
             raise ValueError(f"exposure_range must be 0 < lo <= hi, got {self.exposure_range!r}")
 
 
-def unicycle(dt: float, wheel_slip: float = 0.0) -> KinematicsConfig:
-    """A differential-drive base cycling every ``dt`` seconds: it turns at most
-    :data:`~topo_nav.sim.kinematics.UNICYCLE_TURN_RATE_RAD_S` and its wheels slip by
-    ``wheel_slip``."""
-    return KinematicsConfig("unicycle", UNICYCLE_TURN_RATE_RAD_S * dt, wheel_slip)
-
-
 def default_config(dim: int, wheel_slip: float = 0.0) -> SimRobotConfig:
-    """A unicycle ground robot in 2D (:func:`unicycle`, its wheels slipping by
-    ``wheel_slip``), a flyer in 3D."""
-    if dim == 2:
-        return SimRobotConfig(dim=2, kinematics=unicycle(0.1, wheel_slip))
-    return SimRobotConfig(dim=dim, kinematics=KinematicsConfig("flyer", wheel_slip=wheel_slip))
+    """A unicycle ground robot in 2D (its wheels slipping by ``wheel_slip``), a flyer in 3D."""
+    kind = "unicycle" if dim == 2 else "flyer"
+    return SimRobotConfig(dim=dim, kinematics=KinematicsConfig(kind, wheel_slip=wheel_slip))
 
 
 class SimRobot:
