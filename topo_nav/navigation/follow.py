@@ -408,7 +408,7 @@ class RouteFollower:
 
         With a direction estimator other than the law, the step keeps the law's length
         and takes the estimator's direction; where the estimator finds no direction the
-        step is zero and flagged (:meth:`_blind`).
+        step is zero and flagged (:meth:`_on_blind`).
         """
         cfg = self.config
         if match.inliers < cfg.min_inliers:
