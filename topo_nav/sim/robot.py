@@ -75,10 +75,10 @@ class SimRobotConfig:
             raise ValueError(f"exposure_range must be 0 < lo <= hi, got {self.exposure_range!r}")
 
 
-def default_config(dim: int) -> SimRobotConfig:
-    """A unicycle ground robot in 2D, a flyer in 3D."""
+def default_config(dim: int, wheel_slip: float = 0.0) -> SimRobotConfig:
+    """A unicycle ground robot in 2D (its wheels slipping by ``wheel_slip``), a flyer in 3D."""
     kind = "unicycle" if dim == 2 else "flyer"
-    return SimRobotConfig(dim=dim, kinematics=KinematicsConfig(kind))
+    return SimRobotConfig(dim=dim, kinematics=KinematicsConfig(kind, wheel_slip=wheel_slip))
 
 
 class SimRobot:
@@ -153,7 +153,7 @@ class SimRobot:
         if not math.isfinite(turn_rad):
             raise ValueError(f"turn_rad must be a finite number, got {turn_rad!r}")
         old = self.truth()
-        moved = apply_step(self._pose, step, cfg.kinematics)
+        moved = apply_step(self._pose, step, cfg.kinematics, self.rng)
         # A wall stops the move short of it (a flyer's climb shortens along); then the
         # height stays between the floor and ceiling margins.
         position = self.world.clip_step(self._pose.position, moved.position, cfg.wall_margin)
