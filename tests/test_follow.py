@@ -408,7 +408,12 @@ def test_no_direction_ends_in_recovery_not_motion(monkeypatch):
     monkeypatch.setattr(follow_module, "estimate_home_direction", _no_direction)
     robot = FakeRobot(*NODES["0"], yaw=0.0)
     start = robot.pose.copy()
-    cfg = FollowConfig(direction="epipolar", no_direction_cycles=3, max_relocalisations=2)
+    cfg = FollowConfig(
+        direction="epipolar",
+        on_no_direction="recover",
+        no_direction_cycles=3,
+        max_relocalisations=2,
+    )
     follower, _, records = make(robot, cfg)
     result = follower.run("3", np.random.default_rng(11), start="0")
     assert not result.success
@@ -437,13 +442,32 @@ def test_a_short_spell_without_direction_waits_then_goes_on(monkeypatch):
 
     monkeypatch.setattr(follow_module, "estimate_home_direction", flaky)
     robot = FakeRobot(*NODES["0"], yaw=0.5)
-    follower, _, records = make(robot, FollowConfig(direction="epipolar"))
+    cfg = FollowConfig(direction="epipolar", on_no_direction="recover")
+    follower, _, records = make(robot, cfg)
     result = follower.run("2", np.random.default_rng(12), start="0")
     assert result.success, result.reason
     assert result.relocalisations == 0 and not events(records, "lost")
     assert [float(np.linalg.norm(s)) for s in robot.steps[:2]] == [0.0, 0.0]
     assert np.linalg.norm(robot.steps[2]) > 0.02
     assert goal_error(robot, "2") < 0.05
+
+
+def test_by_default_no_direction_falls_back_to_the_law(monkeypatch):
+    # The default (on_no_direction="law"): every estimate answers "no direction", and
+    # the robot homes on the paper's bisector law over the same verified matches.
+    monkeypatch.setattr(follow_module, "estimate_home_direction", _no_direction)
+    robot = FakeRobot(*NODES["0"], yaw=0.5)
+    follower, _, records = make(robot, FollowConfig(direction="epipolar"))
+    result = follower.run("2", np.random.default_rng(12), start="0")
+    assert result.success, result.reason
+    assert result.relocalisations == 0 and not events(records, "lost")
+    assert np.linalg.norm(robot.steps[0]) > 0.02
+    assert goal_error(robot, "2") < 0.05
+
+
+def test_on_no_direction_is_checked():
+    with pytest.raises(ValueError, match="on_no_direction must be 'law' or 'recover'"):
+        FollowConfig(on_no_direction="wait")
 
 
 class ExperienceMap(FakeMap):

@@ -48,7 +48,11 @@ def _one(map_dir: str, job: dict[str, Any]) -> dict[str, Any]:
     name = job["condition"].split(",")[0]
     names = () if name == "none" else (name,)
     learn = bool(job.get("learn"))
-    config = FollowConfig(direction=best_method_for(m.camera, planar=True), learn=learn)
+    config = FollowConfig(
+        direction=best_method_for(m.camera, planar=True),
+        learn=learn,
+        on_no_direction=job.get("on_no_direction", "law"),
+    )
     run, robot = follow_under(
         m,
         "apartment",
@@ -119,6 +123,12 @@ def main(argv: list[str] | None = None) -> int:
         help="one row per route (written unless --no-write)",
     )
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--on-no-direction",
+        choices=("law", "recover"),
+        default=FollowConfig().on_no_direction,
+        help="the follower's answer to 'no direction' (FollowConfig.on_no_direction)",
+    )
     p.add_argument("--quick", action="store_true", help="3 routes per condition, print only")
     p.add_argument("--no-write", action="store_true", help="print only; leave BENCHMARKS.md")
     p.add_argument(
@@ -140,8 +150,9 @@ def main(argv: list[str] | None = None) -> int:
         for i, (s, g) in enumerate(pairs):
             seed = args.seed * 1000 + i
             jobs.append(
-                {"condition": c, "start": s, "goal": g, "seed": seed, "condition_seed": seed}
-            )
+                {"condition": c, "start": s, "goal": g, "seed": seed, "condition_seed": seed,
+                 "on_no_direction": args.on_no_direction}
+            )  # fmt: skip
 
     def show(_: int, r: dict[str, Any]) -> dict[str, Any]:
         err = r["goal_error_m"]
@@ -197,7 +208,9 @@ def main(argv: list[str] | None = None) -> int:
         f"`SimRobot` view), on the same {len(pairs)} random node pairs, each route with its "
         f"own condition seed (furniture layout, people, lamps, camera offset). The follower "
         f"and its settings are those of `tools/bench_follow.py` (direction from "
-        f"`best_method_for`). A route is reached when the follower reports arrival and the "
+        f"`best_method_for`; where it finds no direction: `{args.on_no_direction}`, "
+        f"`FollowConfig.on_no_direction`). A route is reached when the follower reports "
+        f"arrival and the "
         f"ground-truth goal error is under {REACH_M} m; target: at least "
         f"{100 * TARGET:.0f}% under each condition. Goal error of reached routes (median), "
         f"and of all routes (median / worst); relocalisations per route (mean, worst); "

@@ -98,12 +98,13 @@ def read_image(path: str | Path) -> Any:
     return read_checked(path)
 
 
-def follow_config(direction: str, camera: Any, planar: bool) -> Any:
-    """The :class:`~topo_nav.navigation.follow.FollowConfig` of ``--direction``: ``auto``
-    takes the camera's default (:func:`topo_nav.vision.direction.best_method_for`)."""
+def follow_config(direction: str, camera: Any, planar: bool, on_no_direction: str = "law") -> Any:
+    """The :class:`~topo_nav.navigation.follow.FollowConfig` of ``--direction`` and
+    ``--on-no-direction``: ``auto`` takes the camera's default
+    (:func:`topo_nav.vision.direction.best_method_for`)."""
     from ..navigation.follow import FollowConfig
     from ..vision.direction import best_method_for
 
     if direction == "auto":
         direction = best_method_for(camera, planar=planar)
-    return FollowConfig(direction=direction)
+    return FollowConfig(direction=direction, on_no_direction=on_no_direction)

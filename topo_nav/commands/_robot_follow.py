@@ -209,7 +209,7 @@ def run_on_robot(args: argparse.Namespace, observer: Observer = ignore) -> dict[
             args.goal,
             start=getattr(args, "start", None),
             seed=args.seed,
-            config=follow_config(args.direction, m.camera, planar=True),
+            config=follow_config(args.direction, m.camera, True, args.on_no_direction),
             observer=observer,
         )
         stats = robot.stats()

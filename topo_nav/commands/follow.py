@@ -57,6 +57,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "topo_nav.vision.direction.best_method_for)"
         ),
     )
+    p.add_argument(
+        "--on-no-direction",
+        choices=("law", "recover"),
+        default="law",
+        help="when the estimator finds no direction: step by the paper's bisector law on "
+        "the same verified matches (law, the default), or stand still and after a few "
+        "such cycles relocalise and replan (recover)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the run's noise and RANSAC")
     p.add_argument(
         "--wheel-slip",
@@ -130,6 +138,7 @@ def run(args: argparse.Namespace) -> int:
         "close_door": list(args.close_door),
         "dim": args.dim,
         "direction": args.direction,
+        "on_no_direction": args.on_no_direction,
         "condition": list(args.condition),
         "condition_seed": args.condition_seed,
         "wheel_slip": args.wheel_slip,
@@ -138,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     from ..runlog import LogSetup
     from ..sim.robot import default_config
 
-    follow = follow_config(args.direction, m.camera, planar=args.dim == 2)
+    follow = follow_config(args.direction, m.camera, args.dim == 2, args.on_no_direction)
     if args.learn:
         follow = dataclasses.replace(follow, learn=True)
     setup = LogSetup.for_sim(default_config(args.dim, args.wheel_slip), m.camera)

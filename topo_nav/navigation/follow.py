@@ -104,9 +104,8 @@ class FollowConfig:
         (``"ring"``: the paper's consecutive pairs; ``"all"``: every pair, our
         extension). The others (``"epipolar"``, ``"five-point"``, ...) are computed
         from the two views and take only the step length from the law; where the views
-        were taken from one place the law's step is used, and where they find no
-        direction (:class:`~topo_nav.vision.direction.NoDirection`) the robot stands
-        still (``no_direction_cycles``).
+        were taken from one place the law's step is used. Where they find no direction
+        (:class:`~topo_nav.vision.direction.NoDirection`), ``on_no_direction`` decides.
         :func:`topo_nav.vision.direction.best_method_for` picks one for a camera.
     planner
         Edge costs, and what a failed edge costs later (a number keeps it as a last
@@ -122,9 +121,16 @@ class FollowConfig:
     min_inliers, lost_cycles
         Fewer verified matches than ``min_inliers`` for ``lost_cycles`` cycles in a row
         means lost.
+    on_no_direction : {"law", "recover"}
+        When the direction estimator answers "no direction": ``"law"`` takes the
+        paper's bisector-law step on the same verified matches (the controller's own
+        step; fewer than ``min_inliers`` matches is lost as always); ``"recover"``
+        stands still, and ``no_direction_cycles`` such answers in a row are handled as
+        lost (stop, relocalise, replan). The default is the one measured better in
+        ``tools/bench_conditions.py`` (night and camera-height repeats, where the
+        estimator's gate refuses 8-14 verified matches the law still homes on).
     no_direction_cycles
-        The direction estimator answering "no direction" this many cycles in a row is
-        handled as lost (stop, relocalise, replan); the robot does not move meanwhile.
+        See ``on_no_direction``.
     learn
         Keep the view at every node reached (:attr:`FollowResult.learned`).
     leg_budget_factor, leg_budget_min_cycles
@@ -154,6 +160,7 @@ class FollowConfig:
     switch_margin: float = 1.0
     min_inliers: int = 8
     lost_cycles: int = 4
+    on_no_direction: str = "law"
     no_direction_cycles: int = 4
     leg_budget_factor: float = 4.0
     leg_budget_min_cycles: int = 40
@@ -167,6 +174,10 @@ class FollowConfig:
     learn: bool = False
 
     def __post_init__(self) -> None:
+        if self.on_no_direction not in ("law", "recover"):
+            raise ValueError(
+                f"on_no_direction must be 'law' or 'recover', got {self.on_no_direction!r}"
+            )
         if self.direction not in METHODS:
             raise ValueError(f"direction must be one of {METHODS}, got {self.direction!r}")
         if not isinstance(self.homing, HomingConfig):
@@ -426,6 +437,8 @@ class RouteFollower:
         try:
             home = estimate_home_direction(match, cfg.direction, rng)
         except NoDirection:
+            if cfg.on_no_direction == "law":
+                return hs
             return _Blind(hs.vector, np.zeros_like(hs.step), hs.errors_rad, hs.rms_error_rad, False)
         d = home.vector[: self.robot.dim]
         norm = float(np.linalg.norm(d))
