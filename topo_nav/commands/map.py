@@ -32,7 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``map build`` and ``map info``."""
     from ..runlog import add_log_arguments
 
-    parser = subparsers.add_parser("map", help="build, record, describe or export a topological map")
+    parser = subparsers.add_parser("map", help="build, record, describe or export a map")
     sub = parser.add_subparsers(dest="map_command", required=True, metavar="ACTION")
 
     b = sub.add_parser(
