@@ -34,7 +34,12 @@ from topo_nav.mapping.localise import ensure_index  # noqa: E402
 from topo_nav.navigation.follow import FollowConfig  # noqa: E402
 from topo_nav.sim.conditioned_robot import follow_under, taught_length  # noqa: E402
 from topo_nav.sim.conditions import NAMES, Conditions  # noqa: E402
-from topo_nav.sim.sweep import load_once, run_sweep, write_trials_csv  # noqa: E402
+from topo_nav.sim.sweep import (  # noqa: E402
+    add_sweep_arguments,
+    load_once,
+    run_sweep,
+    write_trials_csv,
+)
 from topo_nav.vision.direction import best_method_for  # noqa: E402
 
 REACH_M = 0.25  # as tools/bench_follow.py: arrival reported and this close to the goal
@@ -109,19 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--map", default=str(ROOT / "maps" / "apartment"))
     p.add_argument("--routes", type=int, default=8, help="node pairs per condition")
     p.add_argument("--condition", action="append", choices=NAMES, help="only these (repeatable)")
-    p.add_argument(
-        "--workers",
-        "--jobs",
-        type=int,
-        default=2,
-        help="processes of a local Dask cluster (1: serial)",
-    )
-    p.add_argument("--scheduler", default=None, help="an existing Dask cluster, tcp://HOST:PORT")
-    p.add_argument(
-        "--trials-csv",
-        default=str(ROOT / "benchmarks" / "conditions_trials.csv"),
-        help="one row per route (written unless --no-write)",
-    )
+    add_sweep_arguments(p, str(ROOT / "benchmarks" / "conditions_trials.csv"))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--on-no-direction",

@@ -29,7 +29,12 @@ from topo_nav.commands.demo import ensure_world_map  # noqa: E402
 from topo_nav.mapping._format import load_map  # noqa: E402
 from topo_nav.navigation.planner import NoRoute, edge_key, plan_route  # noqa: E402
 from topo_nav.sim.floorplan import make_world  # noqa: E402
-from topo_nav.sim.sweep import load_once, run_sweep, write_trials_csv  # noqa: E402
+from topo_nav.sim.sweep import (  # noqa: E402
+    add_sweep_arguments,
+    load_once,
+    run_sweep,
+    write_trials_csv,
+)
 from topo_nav.sim.teach_repeat import follow_in_sim, route_map  # noqa: E402
 from topo_nav.vision.direction import best_method_for  # noqa: E402
 
@@ -233,19 +238,7 @@ def main(argv: list[str] | None = None) -> int:
         default=10,
         help="pairs rerun with the paper's bisector law instead of the default direction",
     )
-    p.add_argument(
-        "--workers",
-        "--jobs",
-        type=int,
-        default=2,
-        help="processes of a local Dask cluster (1: serial)",
-    )
-    p.add_argument("--scheduler", default=None, help="an existing Dask cluster, tcp://HOST:PORT")
-    p.add_argument(
-        "--trials-csv",
-        default=str(ROOT / "benchmarks" / "follow_trials.csv"),
-        help="one row per route (written unless --no-write)",
-    )
+    add_sweep_arguments(p, str(ROOT / "benchmarks" / "follow_trials.csv"))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-write", action="store_true", help="print only; leave BENCHMARKS.md")
     args = p.parse_args(argv)

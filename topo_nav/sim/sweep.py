@@ -58,6 +58,26 @@ def load_once(loader: Callable[..., T], *args: Any) -> T:
     return _CACHE[key]
 
 
+def add_sweep_arguments(parser: Any, trials_csv: str | None, workers: int = 2) -> None:
+    """Add a benchmark's ``--workers`` (alias ``--jobs``), ``--scheduler`` and
+    ``--trials-csv`` (default ``trials_csv``) to an ``argparse`` parser."""
+    parser.add_argument(
+        "--workers",
+        "--jobs",
+        type=int,
+        default=workers,
+        help="processes of a local Dask cluster (1: serial)",
+    )
+    parser.add_argument(
+        "--scheduler", default=None, help="an existing Dask cluster, tcp://HOST:PORT"
+    )
+    parser.add_argument(
+        "--trials-csv",
+        default=trials_csv,
+        help="one row per trial (written unless --no-write)",
+    )
+
+
 def check_engine(workers: int, scheduler: str | None) -> None:
     """A one-line error for a ``--workers`` / ``--scheduler`` pair that cannot run."""
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
