@@ -118,7 +118,9 @@ def night_case():
     views of the world at node 2."""
     camera = Equirectangular(512, 256)
     vision = VisionConfig(planar=True)
-    config = LocaliserConfig(branching=8, depth=2)
+    # 512 words: with 64, a 5-node map can put every query word in words that all five
+    # nodes hold (tf-idf weight 0), as ORB on the oldest supported OpenCV does.
+    config = LocaliserConfig(branching=8, depth=3)
     frames = list(ImageFolderSource(DATASET / "images", DATASET / "poses.csv"))
     m = TopoMap(camera=camera, vision=vision, localiser=config)
     for f in frames[::8]:

@@ -208,7 +208,12 @@ class RunLog:
         self._file.flush()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._flush_loop, name="runlog-flush", daemon=True)
-        self._thread.start()
+        # The flush thread starts with SIGINT and SIGTERM blocked (a new thread inherits
+        # its creator's mask) and keeps them so: the kernel then delivers them to the main
+        # thread, where signals_held() can hold them back. Delivered to this thread, a
+        # signal would run the Python handler in the main thread inside a held block.
+        with signals_held():
+            self._thread.start()
 
     def _claim(self) -> tuple[Path, Path, Any]:
         """Create this run's partial file exclusively; ``(final, partial, file)``."""
@@ -293,6 +298,8 @@ class RunLog:
         self._last_flush = time.monotonic()
 
     def _flush_loop(self) -> None:
+        if _sigmask is not None:
+            _sigmask(signal.SIG_BLOCK, _HELD_SIGNALS)  # in case the start was not held
         while not self._stop.wait(self._flush_interval / 2):
             with self._lock:
                 if self._closed:
