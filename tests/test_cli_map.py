@@ -120,17 +120,18 @@ def test_localise_in_the_committed_map(capsys):
                 "--camera",
                 "equirect",
                 "--out",
-                "/tmp/x",
+                "OUT",
             ],
             "no topic '/nope'",
         ),
         (
-            ["map", "build", "--images", str(DATASET / "images"), "--out", "/tmp/x"],
+            ["map", "build", "--images", str(DATASET / "images"), "--out", "OUT"],
             "--camera CALIB is required",
         ),
     ],
 )
-def test_bad_input_is_one_line_and_exit_2(argv, message, capsys):
+def test_bad_input_is_one_line_and_exit_2(argv, message, capsys, tmp_path):
+    argv = [str(tmp_path / "m") if a == "OUT" else a for a in argv]  # a fresh --out
     assert main([*argv, "--no-log"] if argv[:2] == ["map", "build"] else argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("topo-nav: error:") and message in err[0]

@@ -421,25 +421,16 @@ def export_bytes(m: Any, fmt: str, name: str) -> bytes:
 
 def write_atomic(path: Path, data: bytes, flag: str = "--out") -> None:
     """Write ``data`` to ``path`` through a temporary file beside it and one rename."""
-    import os
-    import secrets
+    from ..io.atomic import atomic_file
 
     if path.is_dir():
         raise InputError(f"{flag} {path} is a directory; give a file name")
-    tmp = path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        with atomic_file(path, "wb") as f:
+            f.write(data)
     except OSError as exc:
         raise InputError(f"{flag} {path}: cannot write there ({exc.strerror or exc})") from None
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 def run_export(args: argparse.Namespace) -> int:

@@ -34,7 +34,6 @@ import json
 import numbers
 import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +50,7 @@ from ..vision.camera import (
     fisheye150,
 )
 from ._calibration_tools import camchain_camera, camodocal_fields, is_camchain, kalibr_fields
+from .atomic import atomic_file
 from .images import MIN_SIDE
 
 MODEL_ALIASES = {
@@ -401,15 +401,8 @@ def _yaml_error(exc: yaml.MarkedYAMLError, skipped: int) -> str:
 
 
 def _atomic_write(path: Path, text: str) -> None:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(path) as f:
+        f.write(text)
 
 
 def write_calibration_json(camera: Camera, path: str | os.PathLike[str]) -> Path:

@@ -34,6 +34,7 @@ from ..errors import InputError
 from ..records import Frame
 from ..records import PoseXYZYaw as Pose
 from . import images
+from .atomic import atomic_file
 from .tum import DEFAULT_MAX_GAP_S, interpolate_trajectory, read_trajectory
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
@@ -84,13 +85,11 @@ def read_poses_csv(path: str | os.PathLike[str]) -> dict[str, tuple[float | None
 def write_poses_csv(path: str | os.PathLike[str], rows: Sequence[tuple[str, float, Pose]]) -> Path:
     """Write ``(filename, stamp, pose)`` rows as a poses CSV, atomically."""
     p = Path(path)
-    tmp = p.with_name(f".{p.name}.tmp")
-    with open(tmp, "w", newline="") as f:
+    with atomic_file(p, newline="") as f:
         w = csv.writer(f)
         w.writerow(["filename", "stamp", "x", "y", "z", "yaw"])
         for name, stamp, pose in rows:
             w.writerow([name, f"{stamp:.9f}", *(f"{v:.6f}" for v in pose)])
-    os.replace(tmp, p)
     return p
 
 
