@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rrd_read import rrd_rows
 
 from topo_nav.cli import main
 from topo_nav.runlog import RunLog
@@ -269,18 +270,6 @@ def test_a_stopped_serve_takes_its_viewer_and_temp_dir_along(sig, tmp_path: Path
         _reap(proc, viewers)
 
 
-def _rrd_rows(rrd: Path) -> dict[str, dict[str, list]]:
-    """Entity -> component -> rows, read with rerun's own .rrd reader."""
-    chunks = pytest.importorskip("rerun.chunk", reason="rerun.chunk needs a newer rerun-sdk")
-    out: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
-    for chunk in chunks.RrdReader(rrd).stream():
-        batch = chunk.to_record_batch()
-        for name in batch.schema.names:
-            if ":" in name:
-                out[chunk.entity_path][name] += batch.column(name).to_pylist()
-    return out
-
-
 def test_replay_marks_start_and_goal_and_tells_the_path_from_the_edges(
     tmp_path: Path, capsys
 ) -> None:
@@ -301,7 +290,7 @@ def test_replay_marks_start_and_goal_and_tells_the_path_from_the_edges(
     assert summary["topics"]["/homing/state"] == 12 and summary["topics"]["/clock"] == 13
     assert summary["messages"] == sum(summary["topics"].values()) and summary["complete"]
     assert summary["duration_s"] == pytest.approx(1.4)  # cycles to 1.1 s, the last event at 1.4
-    rows = _rrd_rows(out)
+    rows = rrd_rows(out)
     assert rows["/world/start"]["Points3D:positions"] == [[[1.0, 1.0, 0.0]]]  # the first pose
     assert rows["/world/goal"]["Points3D:positions"] == [[[3.0, 2.0, 0.0]]]  # node 2
     assert rows["/world/start"]["Points3D:labels"] == [["start"]]

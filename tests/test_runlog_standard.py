@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rrd_read import rrd_rows
 
 from topo_nav.records import CycleRecord, EventRecord, MapRecord
 from topo_nav.runlog import LogSetup, RunLog
@@ -298,18 +299,6 @@ def test_route_markers_come_again_on_a_replan(tmp_path: Path) -> None:
     assert len(next(m for m in graph if m.ns == "edges").points) == 2 * 4
 
 
-def _rrd_columns(rrd: Path) -> dict[str, dict[str, list]]:
-    """Entity -> component -> rows, from rerun's own .rrd reader."""
-    chunks = pytest.importorskip("rerun.chunk", reason="rerun.chunk needs a newer rerun-sdk")
-    out: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
-    for chunk in chunks.RrdReader(rrd).stream():
-        batch = chunk.to_record_batch()
-        for name in batch.schema.names:
-            if ":" in name:
-                out[chunk.entity_path][name] += batch.column(name).to_pylist()
-    return out
-
-
 def rerun_binary() -> str | None:
     found = shutil.which("rerun")
     return str(RERUN) if RERUN.exists() else found
@@ -330,7 +319,7 @@ def test_rerun_s_own_mcap_loader_shows_map_path_and_robot_in_3d(tmp_path: Path) 
     done = subprocess.run([exe, str(path), "--save", str(rrd)], capture_output=True, timeout=120)
     if done.returncode != 0 or not rrd.exists():
         pytest.skip(f"this rerun cannot convert MCAP: {done.stderr.decode()[-200:]}")
-    cols = _rrd_columns(rrd)
+    cols = rrd_rows(rrd)
     nodes = cols["/map/graph/points"]["Points3D:positions"]
     assert len(nodes) == 1 and len(nodes[0]) > 2  # two posed nodes and the closure between
     walls = cols["/world/points"]["Points3D:positions"][0]
