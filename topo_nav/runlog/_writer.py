@@ -19,7 +19,6 @@ never leaves a half-written record behind.
 
 from __future__ import annotations
 
-import _signal
 import json
 import os
 import platform
@@ -71,27 +70,81 @@ def numbered_path(path: Path, n: int) -> Path:
     return path if n == 1 else path.with_name(f"{path.stem}-{n}{path.suffix}")
 
 
-_HELD_SIGNALS = {signal.SIGINT, signal.SIGTERM}
-#: ``pthread_sigmask`` without ``signal``'s wrapper, which turns the returned mask into
-#: a set of ``Signals`` members on every call (a few us per record); POSIX only.
-_sigmask = getattr(_signal, "pthread_sigmask", None)
+_HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: While a run log is open in the main thread, SIGINT and SIGTERM go to :func:`_defer`,
+#: which runs the handler they had (``_saved``) at once, or, inside a
+#: :func:`signals_held` block (``_depth`` > 0), right after it. A signal mask would not
+#: do: the kernel may hand the signal to any thread that does not block it (numpy's
+#: BLAS threads, a native library's), and Python then runs the handler in the main
+#: thread at its next instruction, inside the write.
+_saved: dict[int, Any] = {}
+_installed = 0
+_depth = 0
+_pending: list[int] = []
+
+
+def _forward(signum: int, frame: Any) -> None:
+    """Do what ``signum``'s own handler would have done."""
+    handler = _saved.get(signum, signal.SIG_DFL)
+    if callable(handler):
+        handler(signum, frame)
+    elif handler == signal.SIG_DFL:
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+
+
+def _defer(signum: int, frame: Any) -> None:
+    if _depth:
+        _pending.append(signum)
+    else:
+        _forward(signum, frame)
+
+
+def _install_deferral() -> None:
+    """Route SIGINT and SIGTERM through :func:`_defer` (main thread; nests)."""
+    global _installed
+    if threading.current_thread() is not threading.main_thread():
+        return
+    if _installed == 0:
+        for sig in _HELD_SIGNALS:
+            _saved[sig] = signal.signal(sig, _defer)
+    _installed += 1
+
+
+def _remove_deferral() -> None:
+    """Undo one :func:`_install_deferral`; the last one puts the handlers back."""
+    global _installed
+    if threading.current_thread() is not threading.main_thread() or _installed == 0:
+        return
+    _installed -= 1
+    if _installed == 0:
+        for sig in _HELD_SIGNALS:
+            if signal.getsignal(sig) is _defer:
+                signal.signal(sig, _saved[sig])
+        _saved.clear()
 
 
 @contextmanager
 def signals_held() -> Iterator[None]:
-    """Hold SIGINT and SIGTERM back in this thread until the block ends (POSIX).
+    """Hold SIGINT and SIGTERM back in the main thread until the block ends.
 
-    A signal that arrives meanwhile is delivered (and its Python handler runs) right
-    after the block, so a record is either written whole or not at all.
+    A signal that arrives meanwhile runs its handler right after the block, so a
+    record is either written whole or not at all (while a run log is open, see
+    :func:`_defer`).
     """
-    if _sigmask is None or threading.current_thread() is not threading.main_thread():
+    global _depth
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = _sigmask(signal.SIG_BLOCK, _HELD_SIGNALS)
+    _depth += 1
     try:
         yield
     finally:
-        _sigmask(signal.SIG_SETMASK, old)
+        _depth -= 1
+        if _depth == 0 and _pending:
+            signum = _pending[0]
+            _pending.clear()
+            _forward(signum, None)
 
 
 def _create_exclusive(path: Path) -> Any:
@@ -208,12 +261,8 @@ class RunLog:
         self._file.flush()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._flush_loop, name="runlog-flush", daemon=True)
-        # The flush thread starts with SIGINT and SIGTERM blocked (a new thread inherits
-        # its creator's mask) and keeps them so: the kernel then delivers them to the main
-        # thread, where signals_held() can hold them back. Delivered to this thread, a
-        # signal would run the Python handler in the main thread inside a held block.
-        with signals_held():
-            self._thread.start()
+        _install_deferral()
+        self._thread.start()
 
     def _claim(self) -> tuple[Path, Path, Any]:
         """Create this run's partial file exclusively; ``(final, partial, file)``."""
@@ -298,8 +347,6 @@ class RunLog:
         self._last_flush = time.monotonic()
 
     def _flush_loop(self) -> None:
-        if _sigmask is not None:
-            _sigmask(signal.SIG_BLOCK, _HELD_SIGNALS)  # in case the start was not held
         while not self._stop.wait(self._flush_interval / 2):
             with self._lock:
                 if self._closed:
@@ -322,23 +369,26 @@ class RunLog:
             self(EventRecord(stamp=stamp, kind="run_end", text=text, level="error"))
         self._stop.set()
         self._thread.join()
-        with signals_held(), self._lock:
-            self._write_locked(*finish_messages(self._clock))
-            self._closed = True
-            self._writer.add_metadata(
-                END_METADATA,
-                {
-                    "messages": str(self.messages),
-                    "end_time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-                    "status": "error" if error is not None else "ok",
-                },
-            )
-            self._writer.finish()
-            self._file.flush()
-            os.fsync(self._file.fileno())
-            self._file.close()
-            self._move_into_place()
-            fsync_dir(self.path.parent)
+        try:
+            with signals_held(), self._lock:
+                self._write_locked(*finish_messages(self._clock))
+                self._closed = True
+                self._writer.add_metadata(
+                    END_METADATA,
+                    {
+                        "messages": str(self.messages),
+                        "end_time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                        "status": "error" if error is not None else "ok",
+                    },
+                )
+                self._writer.finish()
+                self._file.flush()
+                os.fsync(self._file.fileno())
+                self._file.close()
+                self._move_into_place()
+                fsync_dir(self.path.parent)
+        finally:
+            _remove_deferral()
         return self.path
 
     def __enter__(self) -> RunLog:
