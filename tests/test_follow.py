@@ -531,3 +531,81 @@ def test_learn_keeps_the_view_at_each_node_reached():
     robot2 = FakeRobot(*NODES["0"], yaw=0.0)
     follower2, _, _ = make(robot2)
     assert follower2.run("3", np.random.default_rng(14), start="0").learned == {}
+
+
+def _match_all(current: Snapshot, home: Snapshot) -> ViewMatch:
+    """Every landmark both views hold, as verified matches."""
+    _, ci, hi = np.intersect1d(
+        current.descriptors[:, 0], home.descriptors[:, 0], return_indices=True
+    )
+    pairs = np.stack([ci, hi], axis=1).astype(np.intp)
+    return ViewMatch(current, home, pairs, np.ones(len(pairs), bool), planar=True)
+
+
+def angle_diff(a: float, b: float) -> float:
+    return math.remainder(a - b, math.tau)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.9, -2.5])
+def test_bridge_direction_is_the_map_pair_rotated_into_the_view(yaw):
+    from topo_nav.navigation._bridge import bridge_goal, bridge_step, target_direction
+
+    a, b = node_snapshot(3.5, 2.0), node_snapshot(4.7, 2.9, yaw=0.4)
+    here = node_snapshot(3.5, 2.0, yaw=yaw)  # standing at a, turned by yaw
+    d = target_direction(_match_all(here, a), _match_all(a, b), np.random.default_rng(0))
+    assert d is not None
+    true = math.atan2(0.9, 1.2) - yaw  # b seen from a, in the turned body frame
+    assert abs(angle_diff(math.atan2(d[1], d[0]), true)) < math.radians(0.5)
+    # In the odometry frame: 1.5 m along d from (1, 1) facing 0.3 ...
+    goal = bridge_goal((1.0, 1.0, 1.0, 0.3), d, 1.5)
+    assert math.dist(goal, (1.0, 1.0)) == pytest.approx(1.5)
+    heading = math.atan2(goal[1] - 1.0, goal[0] - 1.0)
+    assert abs(angle_diff(heading, math.atan2(d[1], d[0]) + 0.3)) < 1e-9
+    # ... and the steps toward it: at most max_step long, None once within tolerance.
+    step = bridge_step((1.0, 1.0, 1.0, 0.3), goal, 0.15, 0.04)
+    assert np.linalg.norm(step) == pytest.approx(0.15)
+    assert abs(angle_diff(math.atan2(step[1], step[0]), math.atan2(d[1], d[0]))) < 1e-9
+    assert bridge_step((*goal, 1.0, 2.0), goal, 0.15, 0.04) is None
+
+
+class GapPerception(FakePerception):
+    """Node ``gap``'s snapshot does not match a view taken farther than ``within`` metres
+    from it (say its room is dark at night); the taught snapshots still match it."""
+
+    def __init__(self, robot: FakeRobot, gap: str, within: float) -> None:
+        super().__init__(robot)
+        self.gap, self.within = gap, within
+
+    def match(self, view: Snapshot, node: Snapshot, rng) -> ViewMatch:
+        m = super().match(view, node, rng)
+        far = math.dist(self.robot.pose[:2], NODES[self.gap]) > self.within
+        if view.pose is None and node.pose == (*NODES[self.gap], 1.0, 0.0) and far:
+            return ViewMatch(m.current, node, m.pairs[:3], np.ones(3, bool), planar=True)
+        return m
+
+
+@pytest.mark.parametrize("bridge", [True, False])
+def test_a_target_that_does_not_match_from_the_node_before_it_is_bridged(bridge):
+    robot = FakeRobot(*NODES["1"], yaw=0.7)
+    records: list = []
+    follower = RouteFollower(
+        FakeMap(NODES, EDGES),
+        robot,
+        GapPerception(robot, "2", within=0.7),
+        nearest_node(robot),
+        FollowConfig(bridge=bridge, max_relocalisations=3),
+        observer=records.append,
+    )
+    result = follower.run("3", np.random.default_rng(9), start="1")
+    if not bridge:  # standing at 1 it never sees 2: lost, and the long way round the loop
+        assert result.success, result.reason
+        assert events(records, "lost") and not events(records, "bridge")
+        assert result.route == ["1", "1", "0", "7", "6", "5", "4", "3"]
+        return
+    assert result.success, result.reason
+    assert result.route == ["1", "2", "3"] and result.relocalisations == 0
+    assert not events(records, "lost")
+    (bridged,) = events(records, "bridge")
+    assert bridged.data["from"] == "1" and bridged.data["to"] == "2"
+    assert bridged.data["length"] == pytest.approx(1.5) and bridged.data["inliers"] == 3
+    assert goal_error(robot, "3") < 0.05

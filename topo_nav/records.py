@@ -152,6 +152,7 @@ EVENT_KINDS = (
     "leg_start",
     "arrival",
     "lost",
+    "bridge",
     "relocalised",
     "replanned",
     "edge_failed",

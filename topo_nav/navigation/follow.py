@@ -10,9 +10,13 @@ says arrived.
 Failures, handled the way a robot in the field needs:
 
 - too few verified matches for several cycles = lost: stop, relocalise, replan from the
-  node found; a direction estimator that answers "no direction"
-  (:class:`~topo_nav.vision.direction.NoDirection`) for several cycles in a row is
-  handled the same way (the robot stands still meanwhile, it never steps blind);
+  node found; a leg whose target stops matching while the robot still stands at the
+  node the leg started from first bridges the gap
+  (:mod:`topo_nav.navigation._bridge`): it drives on its odometry toward the target,
+  along the direction the map's two snapshots give and as far as the edge's taught
+  length, and looks for the target again on the way; a direction estimator that
+  answers "no direction" (:class:`~topo_nav.vision.direction.NoDirection`) for several
+  cycles in a row is handled the same way (the robot stands still meanwhile);
 - a leg that does not arrive within its budget (or stops making progress) marks its
   edge failed, the robot heads back to the node it came from, and the planner routes
   around the edge;
@@ -51,6 +55,7 @@ from ..records import CycleRecord, EventRecord, Observer, ignore
 from ..records import PoseXYZYaw as Pose
 from ..vision.direction import METHODS, NoDirection, estimate_home_direction
 from ..vision.matching import ViewMatch, thumbnail
+from ._bridge import bridge_goal, bridge_step, target_direction
 from ._leg import Arrive, Continue, Fail, Leg, NextView, Switch, checks_next, leg_decision
 from .perception import Perception, Relocaliser, VisionPerception, map_relocaliser
 from .planner import NoRoute, Planner, PlannerConfig, edge_key
@@ -131,6 +136,11 @@ class FollowConfig:
         estimator's gate refuses 8-14 verified matches the law still homes on).
     no_direction_cycles
         See ``on_no_direction``.
+    bridge
+        Bridge a gap (:mod:`topo_nav.navigation._bridge`): when a leg over an edge with
+        a taught length is lost within its first ``lost_cycles`` cycles (the robot has
+        not left the node it just reached) and the view still matches that node, drive
+        toward the target by odometry instead of standing still (ground robots).
     learn
         Keep the view at every node reached (:attr:`FollowResult.learned`).
     leg_budget_factor, leg_budget_min_cycles
@@ -162,6 +172,7 @@ class FollowConfig:
     lost_cycles: int = 4
     on_no_direction: str = "law"
     no_direction_cycles: int = 4
+    bridge: bool = True
     leg_budget_factor: float = 4.0
     leg_budget_min_cycles: int = 40
     stall_cycles: int = 30
@@ -305,6 +316,8 @@ class _Run:
     rms: float | None = None
     chosen: dict[str, int] = field(default_factory=dict)
     learned: dict[str, Snapshot] = field(default_factory=dict)
+    bridge: NDArray[np.float64] | None = None  # the odometry point a bridge drives to
+    bridge_tried: bool = False  # on this leg
 
     @property
     def current(self) -> Leg:
@@ -539,13 +552,23 @@ class RouteFollower:
         self._cycle_record(run, obs, view, match, hs)
         if hs is None:
             run.blind = 0
-            return self._on_lost(run, obs, match)
+            return self._on_lost(run, obs, view, match, rng)
         run.lost = 0
         return self._on_step(run, obs, view, match, hs, rng)
 
-    def _on_lost(self, run: _Run, obs: Observation, match: ViewMatch) -> FollowResult | None:
-        """A cycle with nothing to home on: wait; after ``lost_cycles`` relocalise."""
+    def _on_lost(
+        self,
+        run: _Run,
+        obs: Observation,
+        view: Snapshot,
+        match: ViewMatch,
+        rng: np.random.Generator,
+    ) -> FollowResult | None:
+        """A cycle with nothing to home on: bridge the gap if the leg can, else wait;
+        after ``lost_cycles`` relocalise."""
         cfg = self.config
+        if cfg.bridge and self._bridging(run, view, match, rng):
+            return None
         run.lost += 1
         self.robot.command(np.zeros(self.robot.dim))
         if run.lost < cfg.lost_cycles:
@@ -553,6 +576,58 @@ class RouteFollower:
         run.lost = 0
         text = f"{match.inliers} inliers on {run.current.to_node}"
         return self._recover(run, obs, text, "lost")
+
+    def _bridging(
+        self, run: _Run, view: Snapshot, match: ViewMatch, rng: np.random.Generator
+    ) -> bool:
+        """Drive the leg's bridge one step; True if it did (the gap is not crossed yet)."""
+        if run.bridge is None:
+            if run.bridge_tried:
+                return False
+            run.bridge_tried = True
+            run.bridge = self._start_bridge(run, view, match, rng)
+            if run.bridge is None:
+                return False
+        max_step = self.config.homing.max_step
+        step = bridge_step(self.robot.odometry(), run.bridge, max_step, 0.25 * max_step)
+        if step is None:
+            return False  # there, and the target still does not match: lost as before
+        self.robot.command(step)
+        return True
+
+    def _start_bridge(
+        self, run: _Run, view: Snapshot, match: ViewMatch, rng: np.random.Generator
+    ) -> NDArray[np.float64] | None:
+        """The odometry point across the gap from the leg's start node to its target, or
+        None when the leg cannot bridge (no start node or taught length, the robot has
+        left the start node or its view no longer matches it, no pose from the matches)."""
+        leg = run.current
+        a, b = leg.from_node, leg.to_node
+        if a is None or self.robot.dim != 2 or not self.map.graph.has_edge(a, b):
+            return None
+        if leg.cycles > self.config.lost_cycles:
+            return None
+        length = self.map.graph.edges[a, b].get("length")
+        if length is None or not math.isfinite(float(length)) or float(length) <= 0:
+            return None
+        at_a = self._match(run, view, a, rng)
+        if at_a.inliers < self.config.min_inliers:
+            return None
+        snap_a = node_experiences(self.map, a)[run.chosen.get(a, 0)]
+        a_to_b = self.perception.match(snap_a, self.map.snapshot(b), rng)
+        direction = target_direction(at_a, a_to_b, rng)
+        if direction is None:
+            return None
+        self._event(
+            run,
+            "bridge",
+            f"{b}: {match.inliers} inliers; driving {float(length):.2f} m toward it from {a}",
+            "warn",
+            **{"from": a, "to": b},
+            length=float(length),
+            inliers=match.inliers,
+        )
+        return bridge_goal(self.robot.odometry(), direction, float(length))
 
     def _on_blind(self, run: _Run, obs: Observation) -> FollowResult | None:
         """A cycle whose direction estimator found no direction: stand still; after
@@ -653,6 +728,7 @@ class RouteFollower:
             run, "leg_start", f"{a} -> {b}", **{"from": a, "to": b}, route=list(run.planned)
         )
         run.leg = Leg(a, b, self._budget(a, b))
+        run.bridge, run.bridge_tried = None, False
         run.chosen.pop(b, None)  # choose the target's closest experience afresh
 
     def _end_leg(self, run: _Run, success: bool, reason: str) -> None:
