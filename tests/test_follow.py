@@ -364,6 +364,7 @@ def test_planar_pair_drops_rows_near_vertical_in_either_view():
         ({"planner": None}, "planner must be a PlannerConfig"),
         ({"lost_cycles": 0}, "lost_cycles must be at least 1"),
         ({"max_replans": -1}, "max_replans must be >= 0"),
+        ({"near_min_inliers": -1}, "near_min_inliers must be >= 0"),
     ],
 )
 def test_config_validation(kwargs, message):
@@ -608,4 +609,22 @@ def test_a_target_that_does_not_match_from_the_node_before_it_is_bridged(bridge)
     (bridged,) = events(records, "bridge")
     assert bridged.data["from"] == "1" and bridged.data["to"] == "2"
     assert bridged.data["length"] == pytest.approx(1.5) and bridged.data["inliers"] == 3
+    assert goal_error(robot, "3") < 0.05
+
+
+@pytest.mark.parametrize("near_min_inliers", [12, 0])
+def test_not_in_the_map_falls_back_on_the_nodes_around_the_leg(near_min_inliers):
+    robot = FakeRobot(*NODES["0"], yaw=0.0)
+    cfg = FollowConfig(near_min_inliers=near_min_inliers)
+    follower, perception, records = make(robot, cfg, relocaliser=lambda image: None)
+    perception.blind_from, perception.blind_until = 3, 7  # lost on leg 0-1, then sees again
+    result = follower.run("3", np.random.default_rng(6), start="0")
+    assert result.success, result.reason
+    (found,) = events(records, "relocalised")
+    if near_min_inliers == 0:  # "not in the map": the same target again
+        assert found.data["node"] is None and result.replans == 0
+        return
+    # The robot stands between 0 and 1 (the view matched most of 0's and 1's neighbours).
+    assert found.data["near_route"] and found.data["node"] in ("0", "1")
+    assert found.data["inliers"] >= near_min_inliers and result.replans == 1
     assert goal_error(robot, "3") < 0.05

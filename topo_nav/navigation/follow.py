@@ -136,6 +136,11 @@ class FollowConfig:
         estimator's gate refuses 8-14 verified matches the law still homes on).
     no_direction_cycles
         See ``on_no_direction``.
+    near_min_inliers
+        When the relocaliser finds the view nowhere in the map, the node around the leg
+        in progress (its two nodes, the node reached last, their neighbours) that
+        matches with the most verified matches, at least this many, is taken instead:
+        the follower knows where on the route it was. 0 turns this off.
     bridge
         Bridge a gap (:mod:`topo_nav.navigation._bridge`): when a leg over an edge with
         a taught length is lost within its first ``lost_cycles`` cycles (the robot has
@@ -172,6 +177,7 @@ class FollowConfig:
     lost_cycles: int = 4
     on_no_direction: str = "law"
     no_direction_cycles: int = 4
+    near_min_inliers: int = 12
     bridge: bool = True
     leg_budget_factor: float = 4.0
     leg_budget_min_cycles: int = 40
@@ -213,7 +219,7 @@ class FollowConfig:
         ):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)!r}")
-        for name in ("max_replans", "max_relocalisations"):
+        for name in ("max_replans", "max_relocalisations", "near_min_inliers"):
             if int(getattr(self, name)) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         if not (math.isfinite(self.leg_budget_factor) and self.leg_budget_factor > 0):
@@ -513,7 +519,7 @@ class RouteFollower:
             return self._finish(run, False, f"goal node {run.goal!r} is not in the map")
         prev: str | None
         if start is None:
-            node = self._relocalise(run, self.robot.observe().image)
+            node = self._relocalise(run, self.robot.observe().image, rng)
             if node is None:
                 return self._finish(run, False, "the start view is not in the map")
             route = self._plan(run, node, include_node=True)
@@ -575,7 +581,7 @@ class RouteFollower:
             return None
         run.lost = 0
         text = f"{match.inliers} inliers on {run.current.to_node}"
-        return self._recover(run, obs, text, "lost")
+        return self._recover(run, obs, text, "lost", rng)
 
     def _bridging(
         self, run: _Run, view: Snapshot, match: ViewMatch, rng: np.random.Generator
@@ -629,7 +635,9 @@ class RouteFollower:
         )
         return bridge_goal(self.robot.odometry(), direction, float(length))
 
-    def _on_blind(self, run: _Run, obs: Observation) -> FollowResult | None:
+    def _on_blind(
+        self, run: _Run, obs: Observation, rng: np.random.Generator
+    ) -> FollowResult | None:
         """A cycle whose direction estimator found no direction: stand still; after
         ``no_direction_cycles`` in a row recover as when lost."""
         run.blind += 1
@@ -638,9 +646,11 @@ class RouteFollower:
             return None
         run.blind = 0
         text = f"{self.config.direction}: no direction to {run.current.to_node}"
-        return self._recover(run, obs, text, "no direction")
+        return self._recover(run, obs, text, "no direction", rng)
 
-    def _recover(self, run: _Run, obs: Observation, text: str, reason: str) -> FollowResult | None:
+    def _recover(
+        self, run: _Run, obs: Observation, text: str, reason: str, rng: np.random.Generator
+    ) -> FollowResult | None:
         """Stop, end the leg as failed, relocalise and replan (the same target again
         when the view is not in the map)."""
         cfg = self.config
@@ -650,7 +660,7 @@ class RouteFollower:
         self._end_leg(run, False, reason)
         if run.relocalisations >= cfg.max_relocalisations:
             return self._finish(run, False, f"{reason}, and too many relocalisations")
-        node = self._relocalise(run, obs.image)
+        node = self._relocalise(run, obs.image, rng)
         if node is None:
             self._start_leg(run, None, target)  # keep trying on the same target
             return None
@@ -682,7 +692,7 @@ class RouteFollower:
         )
         if isinstance(decision, Continue):
             if isinstance(hs, _Blind):
-                return self._on_blind(run, obs)
+                return self._on_blind(run, obs, rng)
             run.blind = 0
             self.robot.command(hs.step)
             return None
@@ -703,9 +713,11 @@ class RouteFollower:
             self.robot.command(step.step)  # a blind step is zero: the next leg looks again
             return None
         assert isinstance(decision, Fail)
-        return self._on_fail(run, obs, decision.reason)
+        return self._on_fail(run, obs, decision.reason, rng)
 
-    def _on_fail(self, run: _Run, obs: Observation, reason: str) -> FollowResult | None:
+    def _on_fail(
+        self, run: _Run, obs: Observation, reason: str, rng: np.random.Generator
+    ) -> FollowResult | None:
         """A failed leg: back to the node it came from, or relocalise, then replan."""
         leg = run.current
         self.robot.stop()
@@ -714,7 +726,7 @@ class RouteFollower:
             return self._replan(run, leg.from_node)  # head back where we came from
         if run.relocalisations >= self.config.max_relocalisations:
             return self._finish(run, False, f"{reason}, and too many relocalisations")
-        node = self._relocalise(run, obs.image)
+        node = self._relocalise(run, obs.image, rng)
         if node is None:
             return self._finish(run, False, f"{reason}, and not in the map")
         return self._replan(run, node)
@@ -748,14 +760,47 @@ class RouteFollower:
             self.planner.mark_failed(*key)
         self._event(run, "edge_failed", f"{key[0]}-{key[1]}: {reason}", "warn", edge=list(key))
 
-    def _relocalise(self, run: _Run, image: NDArray[np.uint8]) -> str | None:
+    def _relocalise(
+        self, run: _Run, image: NDArray[np.uint8], rng: np.random.Generator
+    ) -> str | None:
+        """The node the robot is at: the relocaliser's answer, else (``near_min_inliers``)
+        the best-matching node around the leg in progress."""
         run.relocalisations += 1
         node = self.relocaliser(image)
-        if node is None:
+        if node is not None:
+            self._event(run, "relocalised", f"at node {node}", node=str(node))
+            return str(node)
+        near = self._near_route(run, image, rng)
+        if near is None:
             self._event(run, "relocalised", "not in the map", "warn", node=None)
             return None
-        self._event(run, "relocalised", f"at node {node}", node=str(node))
-        return str(node)
+        node, inliers = near
+        text = f"at node {node} (near the route: {inliers} inliers)"
+        self._event(run, "relocalised", text, node=node, near_route=True, inliers=inliers)
+        return node
+
+    def _near_route(
+        self, run: _Run, image: NDArray[np.uint8], rng: np.random.Generator
+    ) -> tuple[str, int] | None:
+        """The node with the most inliers, at least ``near_min_inliers``, among the leg's
+        two nodes, the node reached last and their neighbours in the map; or None."""
+        cfg = self.config
+        if cfg.near_min_inliers == 0 or run.leg is None:
+            return None
+        g = self.map.graph
+        around: set[str] = set()
+        for n in (run.leg.from_node, run.leg.to_node, *run.reached[-1:]):
+            if n is not None and n in g:
+                around |= {str(n), *(str(m) for m in g.neighbors(n))}
+        if not around:
+            return None
+        view = self.perception.features(image)
+        best, most = None, cfg.near_min_inliers - 1
+        for n in sorted(around):
+            inliers = self._match(run, view, n, rng).inliers
+            if inliers > most:
+                best, most = n, inliers
+        return None if best is None else (best, most)
 
     def _plan(self, run: _Run, node: str, include_node: bool) -> list[str] | NoRoute:
         """The targets from ``node`` to the goal (``node`` itself first if ``include_node``)."""
