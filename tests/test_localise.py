@@ -95,27 +95,3 @@ def test_index_is_rebuilt_when_the_map_changed_and_the_map_is_left_alone(small_m
     assert m.index.vocabulary.words == 8**3
     with pytest.raises(ValueError, match="index kind"):
         PlaceIndex.from_arrays({})
-
-
-def test_candidates_that_fail_on_the_strongest_features_are_verified_on_all(small_map):
-    """A view whose strongest features are not the taught view's (light changed since
-    the teach run; here its features in reverse order) fails verification on the
-    strongest ``verify_features`` and passes on all of them."""
-    import dataclasses
-
-    import numpy as np
-
-    from topo_nav.core.snapshot import Snapshot
-    from topo_nav.mapping.localise import verify
-
-    m, frames, config = small_map
-    config = dataclasses.replace(config, verify_features=60)
-    loc = Localiser(m, config)
-    view = loc.snapshot(frames[8].image_bgr)
-    rev = np.arange(len(view))[::-1]
-    query = Snapshot(view.keypoints_px[rev], view.bearings[rev], view.descriptors[rev])
-    assert verify(query, m.snapshot("2"), m.vision, config)[1] < config.min_inliers
-    answer = loc.localise(query)
-    assert answer.in_map and answer.node in ("1", "2", "3")
-    assert answer.candidates[0].inliers >= config.min_inliers
-    assert loc.localise(view).node == answer.node

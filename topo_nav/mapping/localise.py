@@ -31,7 +31,6 @@ with ``topo-nav map build --camera none``), which has no place index.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -79,10 +78,8 @@ class LocaliserConfig:
         (largest first).
     verify_features : int
         Verification matches only the strongest this many features of each view
-        (features are stored strongest first), which keeps a query's cost low; when
-        none of the candidates verifies on them, the same candidates are verified
-        again on all features (light that changed since the teach run reorders a
-        view's strongest features). 0 uses all of them at once.
+        (features are stored strongest first), which keeps a query's cost low; 0
+        uses all of them.
     min_inliers : int
         Inliers a candidate needs to count as verified.
     seed : int
@@ -362,15 +359,15 @@ class Localiser:
         top = np.argpartition(-scores, k - 1)[:k]
         top = top[np.argsort(-scores[top], kind="stable")]
         top = top[scores[top] > 0]
-        nodes = [self.index.node_ids[int(i)] for i in top]
-        found, matches, errors = self._verify_all(query, nodes, scores[top], self.config)
-        if self.config.verify_features > 0 and not any(
-            c.inliers >= self.config.min_inliers for c in found
-        ):
-            # The strongest features of a view under other light are not those of the
-            # taught view: verify the same candidates again on all features.
-            full = dataclasses.replace(self.config, verify_features=0)
-            found, matches, errors = self._verify_all(query, nodes, scores[top], full)
+        found: list[Candidate] = []
+        matches: dict[str, int] = {}
+        errors: dict[str, float] = {}
+        for i in top:
+            node = self.index.node_ids[int(i)]
+            m, inl, rms = self._verify_node(query, node)
+            errors[node] = rms
+            matches[node] = m
+            found.append(Candidate(node, float(scores[i]), inl))
         ok = [c for c in found if c.inliers >= self.config.min_inliers]
         rest = [c for c in found if c.inliers < self.config.min_inliers]
         ok.sort(key=lambda c: (-c.inliers, -c.score))
@@ -382,30 +379,12 @@ class Localiser:
             ok = sorted(strong, key=lambda c: (errors[c.node], -c.inliers)) + weak
         return Localisation(tuple(ok + rest), bool(ok), matches)
 
-    def _verify_all(
-        self,
-        query: Snapshot,
-        nodes: Sequence[str],
-        scores: NDArray[np.float64],
-        config: LocaliserConfig,
-    ) -> tuple[list[Candidate], dict[str, int], dict[str, float]]:
-        """Candidates, matches and RMS errors of ``nodes`` verified with ``config``."""
-        found: list[Candidate] = []
-        matches: dict[str, int] = {}
-        errors: dict[str, float] = {}
-        for node, score in zip(nodes, scores, strict=True):
-            matches[node], inliers, errors[node] = self._verify_node(query, node, config)
-            found.append(Candidate(node, float(score), inliers))
-        return found, matches, errors
-
-    def _verify_node(
-        self, query: Snapshot, node: str, config: LocaliserConfig
-    ) -> tuple[int, int, float]:
+    def _verify_node(self, query: Snapshot, node: str) -> tuple[int, int, float]:
         """:func:`verify` against the closest of ``node``'s experiences: the one with the
         most inliers (the smaller RMS error on a tie)."""
         best = (0, -1, math.inf)
         for snap in self.map.experiences(node):
-            got = verify(query, snap, self.vision, config)
+            got = verify(query, snap, self.vision, self.config)
             if (got[1], -got[2]) > (best[1], -best[2]):
                 best = got
         return best
