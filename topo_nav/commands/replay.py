@@ -140,14 +140,17 @@ def _stop(proc: subprocess.Popen) -> None:
 
 
 def _die_with_parent() -> None:
-    """In the viewer's process (Linux): get SIGTERM when topo-nav dies, even by SIGKILL."""
+    """In the viewer's process (Linux): get SIGKILL when topo-nav dies, even by SIGKILL.
+
+    Not SIGTERM: on a loaded machine the viewer took over a minute to act on it, and
+    it holds nothing to save (topo-nav stops it with SIGTERM itself when it can)."""
     if not sys.platform.startswith("linux"):
         return
     import ctypes
 
     pr_set_pdeathsig = 1
     with contextlib.suppress(OSError, AttributeError):
-        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
+        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL)
 
 
 def remove_stale_replay_dirs(root: Path | None = None) -> list[Path]:
