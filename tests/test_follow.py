@@ -614,17 +614,27 @@ def test_a_target_that_does_not_match_from_the_node_before_it_is_bridged(bridge)
 
 @pytest.mark.parametrize("near_min_inliers", [12, 0])
 def test_not_in_the_map_falls_back_on_the_nodes_around_the_leg(near_min_inliers):
+    # Node 1 does not match from 0 (no bridging here) and the relocaliser finds nothing:
+    # the view of the lost cycle still matches node 0, where the robot stands.
     robot = FakeRobot(*NODES["0"], yaw=0.0)
-    cfg = FollowConfig(near_min_inliers=near_min_inliers)
-    follower, perception, records = make(robot, cfg, relocaliser=lambda image: None)
-    perception.blind_from, perception.blind_until = 3, 7  # lost on leg 0-1, then sees again
+    records: list = []
+    follower = RouteFollower(
+        FakeMap(NODES, EDGES),
+        robot,
+        GapPerception(robot, "1", within=0.7),
+        lambda image: None,
+        FollowConfig(near_min_inliers=near_min_inliers, bridge=False, max_relocalisations=3),
+        observer=records.append,
+    )
     result = follower.run("3", np.random.default_rng(6), start="0")
-    assert result.success, result.reason
-    (found,) = events(records, "relocalised")
-    if near_min_inliers == 0:  # "not in the map": the same target again
-        assert found.data["node"] is None and result.replans == 0
+    found = events(records, "relocalised")
+    if near_min_inliers == 0:  # "not in the map" each time: the same target until no budget
+        assert not result.success and result.reason == "lost, and too many relocalisations"
+        assert [e.data["node"] for e in found] == [None] * 3 and result.replans == 0
         return
-    # The robot stands between 0 and 1 (the view matched most of 0's and 1's neighbours).
-    assert found.data["near_route"] and found.data["node"] in ("0", "1")
-    assert found.data["inliers"] >= near_min_inliers and result.replans == 1
+    assert result.success, result.reason
+    assert found[0].data["near_route"] and found[0].data["node"] == "0"
+    assert found[0].data["inliers"] >= near_min_inliers and result.replans >= 1
+    # From 0 the planner goes round the loop, away from the edge that failed.
+    assert result.route[-4:] == ["6", "5", "4", "3"]
     assert goal_error(robot, "3") < 0.05

@@ -581,7 +581,7 @@ class RouteFollower:
             return None
         run.lost = 0
         text = f"{match.inliers} inliers on {run.current.to_node}"
-        return self._recover(run, obs, text, "lost", rng)
+        return self._recover(run, obs, view, text, "lost", rng)
 
     def _bridging(
         self, run: _Run, view: Snapshot, match: ViewMatch, rng: np.random.Generator
@@ -636,7 +636,7 @@ class RouteFollower:
         return bridge_goal(self.robot.odometry(), direction, float(length))
 
     def _on_blind(
-        self, run: _Run, obs: Observation, rng: np.random.Generator
+        self, run: _Run, obs: Observation, view: Snapshot, rng: np.random.Generator
     ) -> FollowResult | None:
         """A cycle whose direction estimator found no direction: stand still; after
         ``no_direction_cycles`` in a row recover as when lost."""
@@ -646,10 +646,16 @@ class RouteFollower:
             return None
         run.blind = 0
         text = f"{self.config.direction}: no direction to {run.current.to_node}"
-        return self._recover(run, obs, text, "no direction", rng)
+        return self._recover(run, obs, view, text, "no direction", rng)
 
     def _recover(
-        self, run: _Run, obs: Observation, text: str, reason: str, rng: np.random.Generator
+        self,
+        run: _Run,
+        obs: Observation,
+        view: Snapshot,
+        text: str,
+        reason: str,
+        rng: np.random.Generator,
     ) -> FollowResult | None:
         """Stop, end the leg as failed, relocalise and replan (the same target again
         when the view is not in the map)."""
@@ -660,7 +666,7 @@ class RouteFollower:
         self._end_leg(run, False, reason)
         if run.relocalisations >= cfg.max_relocalisations:
             return self._finish(run, False, f"{reason}, and too many relocalisations")
-        node = self._relocalise(run, obs.image, rng)
+        node = self._relocalise(run, obs.image, rng, view)
         if node is None:
             self._start_leg(run, None, target)  # keep trying on the same target
             return None
@@ -692,7 +698,7 @@ class RouteFollower:
         )
         if isinstance(decision, Continue):
             if isinstance(hs, _Blind):
-                return self._on_blind(run, obs, rng)
+                return self._on_blind(run, obs, view, rng)
             run.blind = 0
             self.robot.command(hs.step)
             return None
@@ -713,10 +719,10 @@ class RouteFollower:
             self.robot.command(step.step)  # a blind step is zero: the next leg looks again
             return None
         assert isinstance(decision, Fail)
-        return self._on_fail(run, obs, decision.reason, rng)
+        return self._on_fail(run, obs, view, decision.reason, rng)
 
     def _on_fail(
-        self, run: _Run, obs: Observation, reason: str, rng: np.random.Generator
+        self, run: _Run, obs: Observation, view: Snapshot, reason: str, rng: np.random.Generator
     ) -> FollowResult | None:
         """A failed leg: back to the node it came from, or relocalise, then replan."""
         leg = run.current
@@ -726,7 +732,7 @@ class RouteFollower:
             return self._replan(run, leg.from_node)  # head back where we came from
         if run.relocalisations >= self.config.max_relocalisations:
             return self._finish(run, False, f"{reason}, and too many relocalisations")
-        node = self._relocalise(run, obs.image, rng)
+        node = self._relocalise(run, obs.image, rng, view)
         if node is None:
             return self._finish(run, False, f"{reason}, and not in the map")
         return self._replan(run, node)
@@ -761,16 +767,21 @@ class RouteFollower:
         self._event(run, "edge_failed", f"{key[0]}-{key[1]}: {reason}", "warn", edge=list(key))
 
     def _relocalise(
-        self, run: _Run, image: NDArray[np.uint8], rng: np.random.Generator
+        self,
+        run: _Run,
+        image: NDArray[np.uint8],
+        rng: np.random.Generator,
+        view: Snapshot | None = None,
     ) -> str | None:
         """The node the robot is at: the relocaliser's answer, else (``near_min_inliers``)
-        the best-matching node around the leg in progress."""
+        the node around the leg in progress that ``view`` (this cycle's, of ``image``)
+        matches best."""
         run.relocalisations += 1
         node = self.relocaliser(image)
         if node is not None:
             self._event(run, "relocalised", f"at node {node}", node=str(node))
             return str(node)
-        near = self._near_route(run, image, rng)
+        near = self._near_route(run, view, rng) if view is not None else None
         if near is None:
             self._event(run, "relocalised", "not in the map", "warn", node=None)
             return None
@@ -780,7 +791,7 @@ class RouteFollower:
         return node
 
     def _near_route(
-        self, run: _Run, image: NDArray[np.uint8], rng: np.random.Generator
+        self, run: _Run, view: Snapshot, rng: np.random.Generator
     ) -> tuple[str, int] | None:
         """The node with the most inliers, at least ``near_min_inliers``, among the leg's
         two nodes, the node reached last and their neighbours in the map; or None."""
@@ -794,7 +805,6 @@ class RouteFollower:
                 around |= {str(n), *(str(m) for m in g.neighbors(n))}
         if not around:
             return None
-        view = self.perception.features(image)
         best, most = None, cfg.near_min_inliers - 1
         for n in sorted(around):
             inliers = self._match(run, view, n, rng).inliers
