@@ -1,5 +1,7 @@
 """The ray-cast renderer: shapes, geometry, occlusion by walls, doors, noise and exposure."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -116,3 +118,12 @@ def test_pitch_tilts_the_horizon(apartment):
     # Shifting the level image's centre columns up by 0.3 rad matches the pitched one better.
     shift = round(0.3 / np.pi * cam.height)
     assert np.abs(down[:-shift, 60:68] - centre[shift:]).mean() < err_down
+
+
+def test_a_view_from_outside_the_walls_renders_without_warnings(apartment):
+    """Columns whose rays meet no wall (the robot has left the building) see only floor
+    and ceiling, and give no invalid casts."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        img = render(apartment, (-5.0, -5.0, 1.0, 0.3), EQ)
+    assert img.shape == (64, 128, 3) and img.std() > 0

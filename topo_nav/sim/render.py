@@ -229,8 +229,9 @@ def _render_level_equirect(
         dp = np.where(tan_el < 0, -z / tan_el, (sc.height - z) / tan_el)  # (H,) to floor/ceiling
     pix = 2.0 * np.pi / w * sc.ppm
     is_wall = t[None, :] <= dp[:, None]
-    # Wall pixels.
-    zz = z + t[None, :] * tan_el[:, None]
+    # Wall pixels (a column whose ray meets no wall has none: give it a finite distance).
+    tw = np.where(np.isfinite(t), t, 0.0)[None, :]
+    zz = z + tw * tan_el[:, None]
     wr, wc = _wall_texel(sc, np.broadcast_to(seg, (h, w)), np.broadcast_to(s, (h, w)), zz)
     wl = _level(np.log2(np.maximum(t, 1e-6))[None, :] + np.log2(pix / cos_el)[:, None])
     # Floor and ceiling pixels: horizontal distance depends on the row only.
@@ -249,7 +250,6 @@ def _render_level_equirect(
     img = _gather(sc, surf, lvl, row, col)
     if shader is None:
         return img
-    tw = np.where(np.isfinite(t), t, 0.0)[None, :]
     pts = np.stack(
         [
             np.where(is_wall, x + tw * dirs[None, :, 0], px_),
