@@ -6,15 +6,14 @@ from __future__ import annotations
 
 import json
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
+from seq_map import sequence_map
 
 from topo_nav.cli import main
 from topo_nav.core.snapshot import Snapshot
 from topo_nav.errors import InputError
-from topo_nav.io.sources import ImageFolderSource
 from topo_nav.mapping._format import data_dir, load_map, save_map
 from topo_nav.mapping.localise import Localiser, LocaliserConfig, ensure_index, verify
 from topo_nav.mapping.topomap import TopoMap
@@ -22,9 +21,7 @@ from topo_nav.sim.conditions import ConditionedView, Conditions
 from topo_nav.sim.floorplan import make_world
 from topo_nav.sim.teach_repeat import route_map
 from topo_nav.vision.camera import Equirectangular
-from topo_nav.vision.matching import VisionConfig, snapshot_from_image
-
-DATASET = Path(__file__).resolve().parent.parent / "datasets" / "apartment_seq"
+from topo_nav.vision.matching import snapshot_from_image
 
 
 def _snap(rng: np.random.Generator, n: int, pose=None) -> Snapshot:
@@ -116,18 +113,10 @@ def test_bad_experiences_are_refused():
 def night_case():
     """Every eighth frame of the shipped sequence as a node (5 nodes), and two night
     views of the world at node 2."""
-    camera = Equirectangular(512, 256)
-    vision = VisionConfig(planar=True)
     # 512 words: with 64, a 5-node map can put every query word in words that all five
     # nodes hold (tf-idf weight 0), as ORB on the oldest supported OpenCV does.
-    config = LocaliserConfig(branching=8, depth=3)
-    frames = list(ImageFolderSource(DATASET / "images", DATASET / "poses.csv"))
-    m = TopoMap(camera=camera, vision=vision, localiser=config)
-    for f in frames[::8]:
-        m.add_node(m.next_node_id(), snapshot_from_image(f.image_bgr, camera, vision, 64, f.pose))
-    for a, b in zip(m.nodes, m.nodes[1:], strict=False):
-        m.add_edge(a, b)
-    view = ConditionedView(make_world("apartment"), camera, Conditions(("night",), seed=1))
+    m, _ = sequence_map(8, LocaliserConfig(branching=8, depth=3))
+    view = ConditionedView(make_world("apartment"), m.camera, Conditions(("night",), seed=1))
     rng = np.random.default_rng(4)
     pose = np.array(m.pose("2"), float)
     return m, [view.frame(pose, 0.1 * k, rng, 2.0, (0.9, 1.1)) for k in range(2)]

@@ -3,33 +3,20 @@ map", the saved index, and a map that is only read."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
+from seq_map import sequence_map
 
-from topo_nav.io.sources import ImageFolderSource
 from topo_nav.mapping._format import load_map, save_map
 from topo_nav.mapping.localise import Localiser, LocaliserConfig, PlaceIndex, ensure_index
 from topo_nav.mapping.topomap import TopoMap
 from topo_nav.sim.source import render_view
-from topo_nav.vision.camera import Equirectangular
-from topo_nav.vision.matching import VisionConfig, snapshot_from_image
-
-DATASET = Path(__file__).resolve().parent.parent / "datasets" / "apartment_seq"
 
 
 @pytest.fixture(scope="module")
 def small_map():
     """Every fourth frame of the shipped sequence as a node (10 nodes)."""
-    camera = Equirectangular(512, 256)
-    vision = VisionConfig(planar=True)
     config = LocaliserConfig(branching=8, depth=3)
-    frames = list(ImageFolderSource(DATASET / "images", DATASET / "poses.csv"))
-    m = TopoMap(camera=camera, vision=vision, localiser=config)
-    for f in frames[::4]:
-        m.add_node(m.next_node_id(), snapshot_from_image(f.image_bgr, camera, vision, 64, f.pose))
-    for a, b in zip(m.nodes, m.nodes[1:], strict=False):
-        m.add_edge(a, b)
+    m, frames = sequence_map(4, config)
     m.index = ensure_index(m)
     return m, frames, config
 
