@@ -166,7 +166,7 @@ def test_camera_frames_carry_their_poses_and_end_on_duration_or_stop():
 
 def test_record_flags_are_checked_before_listening(tmp_path):
     from topo_nav.cli import build_parser, main
-    from topo_nav.commands.map import run_record
+    from topo_nav.commands._map_record import run_record
 
     base = ["map", "record", "--camera", "equirect:64x32", "--out", str(tmp_path / "m")]
     for extra, message in (

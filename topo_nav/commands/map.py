@@ -29,7 +29,7 @@ EXPORT_FORMATS = ("graphml", "tmap2", "geojson", "rrd")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``map build`` and ``map info``."""
+    """Add ``map build``, ``map info``, ``map export`` and ``map record``."""
     from ..runlog import add_log_arguments
 
     parser = subparsers.add_parser("map", help="build, record, describe or export a map")
@@ -122,6 +122,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     i.set_defaults(func=run_info)
 
     register_export(sub)
+    from ._map_record import register_record
+
     register_record(sub)
 
 
@@ -243,10 +245,10 @@ def run_build(args: argparse.Namespace) -> int:
     check_map_path(args.out, args.force)  # before a bag's first pass over its images
     source, camera, described = _source(args)
     if camera is None:
-        m = _build_appearance(args, source, described)
+        m = build_appearance(args, source, described)
     else:
         config = builder_config(args, camera)
-        config = replace(config, localiser=_holistic(config.localiser, args))
+        config = replace(config, localiser=holistic_localiser(config.localiser, args))
         run_config = {"source": described, "out": str(args.out), "builder": asdict(config)}
         from ..runlog import LogSetup
 
@@ -276,14 +278,14 @@ def run_build(args: argparse.Namespace) -> int:
     return 0
 
 
-def _holistic(localiser: Any, args: argparse.Namespace) -> Any:
+def holistic_localiser(localiser: Any, args: argparse.Namespace) -> Any:
     """``localiser`` with the ``--holistic`` preset."""
     from ..mapping.holistic import PRESETS
 
     return replace(localiser, holistic=PRESETS[args.holistic])
 
 
-def _build_appearance(args: argparse.Namespace, source: Any, described: dict[str, Any]) -> Any:
+def build_appearance(args: argparse.Namespace, source: Any, described: dict[str, Any]) -> Any:
     """The ``--camera none`` map: a featureless node per frame."""
     from ..mapping.appearance import THUMBNAIL_WIDTH, build_appearance_map
     from ..mapping.localise import LocaliserConfig
@@ -292,7 +294,7 @@ def _build_appearance(args: argparse.Namespace, source: Any, described: dict[str
     for flag, value in (("--motion", args.motion), ("--features", args.features)):
         if value is not None:
             raise InputError(f"{flag} needs a camera; --camera none makes no features")
-    localiser = _holistic(LocaliserConfig(seed=args.seed), args)
+    localiser = holistic_localiser(LocaliserConfig(seed=args.seed), args)
     run_config = {
         "source": described,
         "out": str(args.out),
@@ -458,182 +460,5 @@ def run_export(args: argparse.Namespace) -> int:
         print(
             f"map {result['map']}: {result['nodes']} nodes, {result['edges']} edges -> "
             f"{result['out']} ({args.format}, {len(data) / 1e3:.1f} kB)"
-        )
-    return 0
-
-
-# -- map record ---------------------------------------------------------------------
-
-
-def register_record(sub: argparse._SubParsersAction) -> None:
-    """Add ``map record``."""
-    from ..runlog import add_log_arguments
-    from ._robot_follow import IMAGE_TOPIC
-
-    r = sub.add_parser(
-        "record",
-        help="teach a map live from a ROS 2 robot's camera (over rmw_zenoh) while it is driven",
-        description="Listen to a robot's camera (and pose) over Zenoh while someone drives "
-        "it, choose keyframes exactly as map build does, and save the map when Ctrl-C, "
-        "SIGTERM or --duration ends the recording. Nothing is published to the robot.",
-    )
-    r.add_argument("--robot", required=True, metavar="zenoh[:ENDPOINT]", help="the robot")
-    r.add_argument("--image-topic", default=IMAGE_TOPIC, metavar="TOPIC", help="camera images")
-    r.add_argument(
-        "--pose-topic",
-        default=None,
-        metavar="TOPIC",
-        help="geometry_msgs/PoseStamped or nav_msgs/Odometry: node poses and edge lengths",
-    )
-    r.add_argument("--domain-id", type=int, default=0, help="ROS_DOMAIN_ID (0)")
-    r.add_argument(
-        "--camera",
-        required=True,
-        metavar="CALIB",
-        help="calibration file or name (equirect[:WxH], fisheye150[:WxH]), or 'none'",
-    )
-    r.add_argument("--out", required=True, type=Path, metavar="DIR", help="map directory to write")
-    r.add_argument("--force", action="store_true", help="replace the map at --out if there is one")
-    r.add_argument("--duration", type=float, default=0.0, metavar="S", help="stop after S s")
-    r.add_argument(
-        "--stall",
-        type=float,
-        default=10.0,
-        metavar="S",
-        help="stop when no image came for S s (10; 0: wait for ever)",
-    )
-    r.add_argument(
-        "--motion",
-        choices=("planar", "general"),
-        default="planar",
-        help="outlier model: planar (a ground robot, default) or general 3-D motion",
-    )
-    r.add_argument("--holistic", choices=HOLISTIC, default="plain", metavar="PRESET")
-    r.add_argument("--features", type=int, default=None, metavar="N", help="features per image")
-    r.add_argument("--keyframes", action="store_true", help="also write keyframes/<id>.jpg")
-    r.add_argument("--seed", type=int, default=0, help="seed of RANSAC")
-    r.add_argument("--json", action="store_true", help="print one JSON object")
-    add_log_arguments(r)
-    r.set_defaults(func=run_record, world=None)
-
-
-class LiveSource:
-    """A robot's frames as the map builder's source: they end when the recording does.
-
-    Its length is the number of frames taken so far (a live stream has no total).
-    """
-
-    def __init__(self, camera: Any, stop: Any, duration: float, stall: float) -> None:
-        self.camera, self.stop, self.duration, self.stall = camera, stop, duration, stall
-        self.taken = 0
-
-    def __iter__(self) -> Any:
-        for frame in self.camera.frames(self.stop, self.duration, self.stall):
-            self.taken += 1
-            yield frame
-
-    def __len__(self) -> int:
-        return self.taken
-
-
-def _stop_on_signals(stop: Any) -> Any:
-    """A context in which SIGINT and SIGTERM set ``stop`` instead of raising."""
-    import contextlib
-    import signal
-
-    @contextlib.contextmanager
-    def block() -> Any:
-        def handler(signum: int, frame: object) -> None:
-            stop.set()
-
-        try:
-            old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-        except ValueError:  # not the main thread
-            yield
-            return
-        try:
-            yield
-        finally:
-            for s, h in old.items():
-                signal.signal(s, h)
-
-    return block()
-
-
-def run_record(args: argparse.Namespace) -> int:
-    """Run ``map record``."""
-    import threading
-
-    from ..io.calibration import load_camera
-    from ..io.rmw_zenoh import check_topic
-    from ..io.zenoh_camera import ZenohCamera
-    from ..mapping._format import save_map
-    from ..mapping.builder import build_map
-    from ..runlog import open_run_log
-    from ._robot_follow import parse_robot
-
-    endpoint = parse_robot(args.robot)
-    for flag, value in (("--duration", args.duration), ("--stall", args.stall)):
-        if not (math.isfinite(value) and value >= 0):
-            raise InputError(f"{flag} must be a finite number of seconds >= 0, got {value}")
-    check_topic(args.image_topic)
-    if args.pose_topic:
-        check_topic(args.pose_topic)
-    camera = None if args.camera == NO_CAMERA else load_camera(args.camera)
-    check_map_path(args.out, args.force)
-    described = {
-        "kind": "zenoh",
-        "endpoint": endpoint,
-        "topic": args.image_topic,
-        "pose_topic": args.pose_topic,
-    }
-    stop = threading.Event()
-    with ZenohCamera((endpoint,), args.image_topic, args.pose_topic, args.domain_id) as cam:
-        source = LiveSource(cam, stop, args.duration, args.stall or math.inf)
-        if not args.json:
-            print(
-                f"topo-nav map record: listening to {args.image_topic} at {endpoint}; "
-                "Ctrl-C stops and saves",
-                file=sys.stderr,
-                flush=True,
-            )
-        with _stop_on_signals(stop):
-            try:
-                if camera is None:
-                    m = _build_appearance(args, source, described)
-                else:
-                    config = builder_config(args, camera)
-                    config = replace(config, localiser=_holistic(config.localiser, args))
-                    run_config = {
-                        "source": described,
-                        "out": str(args.out),
-                        "builder": asdict(config),
-                    }
-                    with open_run_log(args, "map record", run_config, args.seed) as observer:
-                        m = build_map(source, camera, config, observer, {"source": described})
-            except ValueError:
-                if source.taken == 0:
-                    raise InputError(
-                        f"no image came on {args.image_topic} from {endpoint}; nothing to save "
-                        "(is the robot publishing it?)"
-                    ) from None
-                raise
-    save_map(m, args.out, keyframes=args.keyframes, overwrite=args.force)
-    result = {
-        "map": str(args.out),
-        "nodes": len(m),
-        "edges": m.graph.number_of_edges(),
-        "loop_closures": len(m.loop_closures()),
-        "frames": m.meta["frames"],
-        "received": cam.received,
-        "node_poses": {n: [float(v) for v in p] for n, p in m.node_poses().items()},
-    }
-    if args.json:
-        print(dumps_json(result))
-    else:
-        print(
-            f"map {result['map']}: {result['nodes']} nodes, {result['edges']} edges "
-            f"({result['loop_closures']} loop closures) from {result['frames']} of "
-            f"{result['received']} frames received"
         )
     return 0
