@@ -134,7 +134,9 @@ class MapBuilderConfig:
         azimuth each on a 12-band panorama) to measure where a closure's inliers lie.
     loop_min_spread : int
         A loop closure needs at least ``loop_band_inliers`` inliers in this many bands,
-        in both views (0 turns the check off).
+        in both views (0 turns the check off). 8 of 12 measured best on the office
+        floor (``tools/bench_building.py``): at 6, look-alike corridors closed up to
+        54 m apart and the planner took them as shortcuts.
     loop_band_inliers : int
         Inliers a band needs to count as covered.
     thumbnail_width : int
@@ -155,7 +157,7 @@ class MapBuilderConfig:
     loop_min_inliers: int = 40
     loop_min_separation: int = 8
     loop_spread_bands: int = 12
-    loop_min_spread: int = 6
+    loop_min_spread: int = 8
     loop_band_inliers: int = 2
     thumbnail_width: int = 96
     localiser: LocaliserConfig = field(default_factory=LocaliserConfig)
