@@ -75,6 +75,8 @@ def accuracy(m: TopoMap, world, n: int, rng: np.random.Generator) -> dict:
         "rejected": rejected / n,
         "candidate_recall": in_top / n,
         "median_ms": 1e3 * statistics.median(times),
+        "detector": m.vision.features.detector,
+        "words": int(loc.index.vocabulary.words),
     }
 
 
@@ -183,8 +185,10 @@ def accuracy_section(acc: dict, rej: dict, nodes: int) -> str:
     table = "\n".join(rows)
     return f"""## Localiser: accuracy and rejection (`tools/bench_localise.py`)
 
-Place index: hierarchical k-majority vocabulary of ORB words (branching 10; 10^4 words
-up to a million descriptors, 10^5 above; trained on the map's own descriptors), tf-idf
+Place index: hierarchical k-majority vocabulary of binary words over the map's own
+features ({acc["detector"]}; a float descriptor is one bit per dimension, set above its
+median), branching 10, {acc["words"]:,} words here (10^4 up to a million descriptors, 10^5
+above), tf-idf
 weights, inverted index, L1 score. The 5 best-scoring nodes are verified by
 ratio-tested matching of their 300 strongest features and RANSAC on the epipolar
 constraint (planar model, the map's setting); a node verifies with at least
