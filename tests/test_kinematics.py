@@ -34,6 +34,20 @@ def test_unicycle_turns_at_most_its_limit_then_drives_what_is_left_ahead():
     # Behind it: turns in place.
     moved = unicycle_step(pose, [-0.1, 0.0], 0.2)
     assert abs(moved.yaw) == pytest.approx(0.2) and np.allclose(moved.position, [1.0, 2.0])
+    # ... unless it may reverse that far: straight back, or turning its back toward it.
+    moved = unicycle_step(pose, [-0.1, 0.0], 0.2, reverse_within_m=0.25)
+    assert moved.yaw == 0.0 and np.allclose(moved.position, [0.9, 2.0])
+    s = 0.1 * np.array([-math.cos(0.5), -math.sin(0.5)])  # its opposite: 0.5 rad left
+    moved = unicycle_step(pose, s, 0.2, reverse_within_m=0.25)
+    assert moved.yaw == pytest.approx(0.2)
+    back = -0.1 * math.cos(0.3)
+    assert np.allclose(moved.position, [1.0 + back * math.cos(0.2), 2.0 + back * math.sin(0.2)])
+    assert unicycle_step(pose, [-0.3, 0.0], 0.2, reverse_within_m=0.25).position[0] == 1.0
+    # sim serve's base executes twists: it backs up however far it is told to.
+    serve = KinematicsConfig("unicycle", reverse_within_m=math.inf)
+    assert apply_step(pose, [-2.0, 0.0], serve).position == pytest.approx([-1.0, 2.0])
+    with pytest.raises(ValueError, match="reverse_within_m"):
+        KinematicsConfig("unicycle", reverse_within_m=math.nan)
 
 
 def test_ground_robots_default_to_a_unicycle():

@@ -32,7 +32,8 @@ def test_twist_to_step():
     assert np.hypot(*s) == pytest.approx(0.05)  # drive vx dt
     spin = step_for_twist(twist(0.0, 0.0, -2.0), 0.1, "unicycle")
     assert math.atan2(spin[1], spin[0]) == pytest.approx(-0.2) and np.hypot(*spin) < 1e-8
-    assert np.hypot(*step_for_twist(twist(-0.5), 0.1, "unicycle")) == 0.0  # no reversing
+    back = step_for_twist(twist(-0.5, 0.0, 1.0), 0.1, "unicycle")  # backing up, turning
+    assert back == pytest.approx(-0.05 * np.array([math.cos(0.1), math.sin(0.1)]))
     assert step_for_twist(twist(0.2, -0.1, 3.0), 0.5, "holonomic") == pytest.approx([0.1, -0.05])
 
 

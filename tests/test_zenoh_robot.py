@@ -42,6 +42,26 @@ def test_unicycle_turns_then_drives_and_never_sideways():
     assert twist_for_step(np.zeros(2), 0.1, False, 0.5) == (0.0, 0.0, 0.0)
 
 
+def test_a_short_step_behind_is_driven_backward():
+    """Within ``reverse_within_m`` the base backs up, turning its back toward the step
+    (0.1 rad left of straight behind: the back turns 0.1 rad, so the nose turns right)."""
+    behind = 0.08 * np.array([-math.cos(0.1), -math.sin(0.1)])
+    vx, vy, wz = twist_for_step(behind, 0.1, False, 0.2, reverse_within_m=0.25)
+    assert vy == 0.0 and vx == pytest.approx(-0.8) and wz == pytest.approx(1.0)
+    # Longer than the limit, or the limit 0: turn in place as before.
+    vx, _, wz = twist_for_step(4 * behind, 0.1, False, 0.2, reverse_within_m=0.25)
+    assert vx == 0.0 and wz == pytest.approx(-2.0)
+    vx, _, _ = twist_for_step(behind, 0.1, False, 0.2)
+    assert vx == 0.0
+    # Ahead: unchanged by the limit.
+    ahead = np.array([0.1, 0.0])
+    assert twist_for_step(ahead, 0.1, False, 0.2, reverse_within_m=0.25) == pytest.approx(
+        twist_for_step(ahead, 0.1, False, 0.2)
+    )
+    with pytest.raises(InputError, match="reverse_within_m"):
+        ZenohRobotConfig(reverse_within_m=-0.1)
+
+
 def test_holonomic_translates_without_turning():
     assert twist_for_step(np.array([0.05, -0.02]), 0.1, True, 0.5) == pytest.approx(
         (0.5, -0.2, 0.0)

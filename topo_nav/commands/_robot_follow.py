@@ -63,6 +63,14 @@ def add_robot_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--max-angular", type=float, default=1.5, metavar="RAD/S")
     g.add_argument("--max-linear-accel", type=float, default=1.0, metavar="M/S2")
     g.add_argument("--max-angular-accel", type=float, default=3.0, metavar="RAD/S2")
+    g.add_argument(
+        "--reverse-within",
+        type=float,
+        default=0.25,
+        metavar="M",
+        help="a differential drive backs up to a step behind it up to this long instead "
+        "of turning round (0.25; 0: never backward)",
+    )
 
 
 def add_topic_arguments(
@@ -106,6 +114,7 @@ def robot_config(args: argparse.Namespace) -> Any:
         camera_info_topic=args.camera_info_topic,
         odom_topic=args.odom_topic,
         holonomic=args.holonomic,
+        reverse_within_m=args.reverse_within,
         limits=limits,
     )
 

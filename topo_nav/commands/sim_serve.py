@@ -105,7 +105,9 @@ def run(args: argparse.Namespace) -> int:
     if not all(math.isfinite(v) for v in pose):
         raise InputError(f"start pose must be finite, got {pose}")
     kind = "holonomic" if args.holonomic else "unicycle"
-    rcfg = SimRobotConfig(kinematics=KinematicsConfig(kind), dt=1.0 / args.rate)
+    # A base executing twists backs up when told to (linear.x < 0).
+    kin = KinematicsConfig(kind, reverse_within_m=math.inf)
+    rcfg = SimRobotConfig(kinematics=kin, dt=1.0 / args.rate)
     robot = SimRobot(world, camera, pose, rcfg, np.random.default_rng(args.seed))
     cfg = ServeConfig(
         listen=args.listen,

@@ -85,6 +85,11 @@ class ZenohRobotConfig:
         ``angular.z``).
     max_turn_rad
         A differential drive turns at most this far toward a step per cycle.
+    reverse_within_m
+        A differential drive backs up to a step behind it no longer than this (metres)
+        instead of turning round to it: homing overshoots a node by a few centimetres
+        when commands arrive late, and turning in place by half a turn to come back
+        takes a leg's whole no-progress allowance. 0 never reverses.
     period
         Seconds between commands assumed at first; then the measured interval.
     delay_cycles
@@ -110,6 +115,7 @@ class ZenohRobotConfig:
     ground_truth_topic: str | None = None
     holonomic: bool = False
     max_turn_rad: float = math.pi / 4
+    reverse_within_m: float = 0.25
     period: float = 0.1
     delay_cycles: float = 1.0
     image_timeout: float = 0.5
@@ -124,6 +130,10 @@ class ZenohRobotConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise InputError(f"{name} must be a positive number, got {v!r}")
+        if not (math.isfinite(self.reverse_within_m) and self.reverse_within_m >= 0):
+            raise InputError(
+                f"reverse_within_m must be a number of metres >= 0, got {self.reverse_within_m!r}"
+            )
         if not (math.isfinite(self.delay_cycles) and 0 <= self.delay_cycles <= 5):
             raise InputError(f"delay_cycles must lie in [0, 5], got {self.delay_cycles!r}")
         if not (math.isfinite(self.rate_hz) and 1 <= self.rate_hz <= 200):
@@ -141,13 +151,16 @@ def twist_for_step(
     holonomic: bool,
     max_turn_rad: float,
     drive_gate_rad: float = math.pi / 4,
+    reverse_within_m: float = 0.0,
 ) -> tuple[float, float, float]:
     """``(vx, vy, wz)`` that realise the body-frame ``step`` ``(dx, dy)`` in ``period`` s.
 
     Holonomic: ``(dx, dy) / period``, no rotation. Differential drive: turn toward the
     step by at most ``max_turn_rad`` (the turn the base can make in one period) and
     drive ``|step| cos(remaining error)`` forward, but only once the remaining error
-    is within ``drive_gate_rad`` (turn in place first); never backward or sideways.
+    is within ``drive_gate_rad`` (turn in place first); never sideways. A step behind
+    the base (over 90 degrees off its heading) no longer than ``reverse_within_m`` is
+    driven backward the same way, the base turning its back toward it.
     """
     dx, dy = float(step_body[0]), float(step_body[1])
     if holonomic:
@@ -156,10 +169,13 @@ def twist_for_step(
     if length == 0.0:
         return 0.0, 0.0, 0.0
     error = math.atan2(dy, dx)
+    sign = 1.0
+    if dx < 0.0 and length <= reverse_within_m:
+        sign, error = -1.0, math.atan2(-dy, -dx)
     turn = min(max(error, -max_turn_rad), max_turn_rad)
     remaining = error - turn
     forward = length * math.cos(remaining) if abs(remaining) <= drive_gate_rad else 0.0
-    return forward / period, 0.0, turn / period
+    return sign * forward / period, 0.0, turn / period
 
 
 def clip_twist(
@@ -402,7 +418,9 @@ class ZenohRobot:
             self._last_command = now
             period = min(max((1 + cfg.delay_cycles) * self._interval, 0.05), cfg.cycle_budget)
             reach = min(cfg.max_turn_rad, cfg.limits.max_angular * period)
-            twist = twist_for_step(step, period, cfg.holonomic, reach)
+            twist = twist_for_step(
+                step, period, cfg.holonomic, reach, reverse_within_m=cfg.reverse_within_m
+            )
             distance = math.hypot(twist[0], twist[1]) * period
             twist = stoppable(
                 clip_twist(twist, cfg.limits), distance, twist[2] * period, cfg.limits

@@ -6,7 +6,9 @@ the robot's body frame (REP 103: x forward, y left, z up) in world units.
 - ``holonomic`` (2D and 3D): the robot translates by the step and keeps its attitude.
 - ``unicycle`` (2D, differential drive): it turns toward the commanded direction by at
   most ``max_turn_rad`` per cycle, then drives forward by
-  ``|step| * max(0, cos(remaining heading error))``.
+  ``|step| * max(0, cos(remaining heading error))``; a step behind it no longer than
+  ``reverse_within_m`` is driven backward the same way (off by default; ``sim serve``
+  turns it on, since the twists it executes may ask to back up).
 - ``flyer`` (3D): holonomic translation, and the yaw turns toward the horizontal part of
   the commanded direction by at most ``max_turn_rad`` per cycle (a multirotor that
   faces where it flies). Pitch and roll stay as they are.
@@ -79,12 +81,14 @@ class BodyPose:
 
 @dataclass(frozen=True)
 class KinematicsConfig:
-    """Which robot moves, how fast it can turn (radians per cycle), and how much its
-    wheels slip (a fraction of the step, 0 to 1; ground robots only)."""
+    """Which robot moves, how fast it can turn (radians per cycle), how much its
+    wheels slip (a fraction of the step, 0 to 1; ground robots only), and up to which
+    length a unicycle backs up to a step behind it (metres; 0 never, ``inf`` always)."""
 
     kind: Kinematics = "holonomic"
     max_turn_rad: float = math.pi / 4
     wheel_slip: float = 0.0
+    reverse_within_m: float = 0.0
 
     def __post_init__(self) -> None:
         if self.kind not in KINEMATICS:
@@ -93,6 +97,10 @@ class KinematicsConfig:
             raise ValueError(f"max_turn_rad must be a positive number, got {self.max_turn_rad!r}")
         if not (math.isfinite(self.wheel_slip) and 0.0 <= self.wheel_slip <= 1.0):
             raise ValueError(f"wheel_slip must be a fraction in [0, 1], got {self.wheel_slip!r}")
+        if not self.reverse_within_m >= 0.0:  # inf allowed, NaN not
+            raise ValueError(
+                f"reverse_within_m must be a length >= 0, got {self.reverse_within_m!r}"
+            )
         if self.wheel_slip > 0 and self.kind == "flyer":
             raise ValueError("wheel_slip is for ground robots; a flyer has no wheels")
 
@@ -114,16 +122,21 @@ def holonomic_step(pose: BodyPose, step_body: ArrayLike) -> BodyPose:
     return replace(pose, position=pose.position + pose.world_from_body() @ s)
 
 
-def unicycle_step(pose: BodyPose, step_body: ArrayLike, max_turn_rad: float) -> BodyPose:
-    """Turn toward the step by at most ``max_turn_rad``, then drive forward (2D)."""
+def unicycle_step(
+    pose: BodyPose, step_body: ArrayLike, max_turn_rad: float, reverse_within_m: float = 0.0
+) -> BodyPose:
+    """Turn toward the step by at most ``max_turn_rad``, then drive forward (2D); a step
+    behind the robot no longer than ``reverse_within_m``: turn its back toward the
+    step, then drive backward."""
     s = np.asarray(step_body, dtype=np.float64)
     length = float(np.hypot(s[0], s[1]))
     if length == 0.0:
         return pose
-    error = math.atan2(s[1], s[0])
+    sign = -1.0 if s[0] < 0.0 and length <= reverse_within_m else 1.0
+    error = math.atan2(sign * s[1], sign * s[0])
     turn = min(max(error, -max_turn_rad), max_turn_rad)
     yaw = wrap_angle(pose.yaw + turn)
-    forward = length * max(0.0, math.cos(error - turn))
+    forward = sign * length * max(0.0, math.cos(error - turn))
     heading = np.array([math.cos(yaw), math.sin(yaw)])
     return replace(pose, position=pose.position + forward * heading, yaw=yaw)
 
@@ -162,7 +175,7 @@ def apply_step(
     if config.kind == "holonomic":
         moved = holonomic_step(pose, step_body)
     elif config.kind == "unicycle":
-        moved = unicycle_step(pose, step_body, config.max_turn_rad)
+        moved = unicycle_step(pose, step_body, config.max_turn_rad, config.reverse_within_m)
     else:
         moved = flyer_step(pose, step_body, config.max_turn_rad)
     if config.wheel_slip == 0.0:

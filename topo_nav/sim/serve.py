@@ -68,7 +68,9 @@ def step_for_twist(twist: dict[str, Any], dt: float, kinematics: str) -> np.ndar
     """The body-frame step a ``SimRobot`` takes to follow ``twist`` for ``dt`` seconds.
 
     Unicycle: a step at angle ``wz dt`` of length ``vx dt`` (the kinematics turn by the
-    angle, then drive); a pure rotation gets a vanishing length so it still turns.
+    angle, then drive); a pure rotation gets a vanishing length so it still turns, and
+    ``vx < 0`` gives a step behind the robot, which backs up to it when its kinematics
+    reverse (``KinematicsConfig.reverse_within_m``, on in ``sim serve``).
     Holonomic: ``(vx, vy) dt`` (``wz`` is ignored: the attitude is fixed).
     """
     vx, vy = float(twist["linear"]["x"]), float(twist["linear"]["y"])
@@ -76,7 +78,7 @@ def step_for_twist(twist: dict[str, Any], dt: float, kinematics: str) -> np.ndar
     if kinematics == "holonomic":
         return np.array([vx * dt, vy * dt])
     angle = wz * dt
-    length = max(vx, 0.0) * dt
+    length = vx * dt
     if length == 0.0 and angle != 0.0:
         length = 1e-9
     return length * np.array([math.cos(angle), math.sin(angle)])
