@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import cv2
 import numpy as np
@@ -108,6 +109,19 @@ def test_fisheye_round_trip() -> None:
     px, _ = cam.pixels_from_bearings(b)
     np.testing.assert_allclose(cam.bearings_from_pixels(px), b, atol=1e-10)
     np.testing.assert_array_equal(cam.body_from_camera, BODY_FROM_OPTICAL)
+
+
+def test_fisheye_a_ray_of_subnormal_length_projects_as_its_direction_does() -> None:
+    """Bearings need not be unit (Hypothesis found a tiny one): the pixel depends on the
+    direction alone, without an overflow on the way."""
+    cam = Fisheye(640, 480, K, D_FISHEYE)
+    unit = np.array([[math.sqrt(0.5), 0.0, math.sqrt(0.5)], [0.0, 0.0, 1.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        px, ok = cam.pixels_from_bearings(1e-310 * unit)
+    want, want_ok = cam.pixels_from_bearings(unit)
+    np.testing.assert_array_equal(ok, want_ok)
+    np.testing.assert_allclose(px, want, atol=1e-9)
 
 
 def test_fisheye_inverse_beyond_90_degrees_with_a_200_degree_lens() -> None:

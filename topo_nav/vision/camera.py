@@ -299,8 +299,10 @@ class Fisheye(_Camera):
         rho = np.hypot(r[:, 0], r[:, 1])
         theta = np.arctan2(rho, r[:, 2])
         td = _fisheye_poly(theta, self.D)
-        s = td / np.where(rho > 0, rho, 1.0)
-        px = self._pixels(np.stack([r[:, 0] * s, r[:, 1] * s], axis=1))
+        # The ray's direction round the axis times td: (x / rho) td, never x (td / rho),
+        # which overflows for a tiny rho.
+        c = np.where(rho > 0, rho, 1.0)
+        px = self._pixels(np.stack([r[:, 0] / c * td, r[:, 1] / c * td], axis=1))
         ok = np.isfinite(theta) & ((rho > 0) | (r[:, 2] > 0)) & (theta <= self.max_angle)
         return px, ok & self.in_image(px)
 
