@@ -403,6 +403,14 @@ def _zero_row(x: np.ndarray) -> np.ndarray:
     return y
 
 
+def _other_kind(x: np.ndarray) -> np.ndarray:
+    """Descriptors of the other kind than the map's detector makes: binary (ORB) codes
+    as floats, float (SIFT) vectors as bytes."""
+    if x.dtype == np.uint8:
+        return x.astype(np.float32)
+    return np.clip(x * 255.0, 0, 255).astype(np.uint8)
+
+
 def _nan_first(x: np.ndarray) -> np.ndarray:
     y = x.astype(np.float64 if x.dtype == np.float64 else np.float32).copy()
     y.reshape(-1)[0] = np.nan
@@ -413,7 +421,7 @@ def _nan_first(x: np.ndarray) -> np.ndarray:
 NPZ_EDITS: dict[str, tuple[str, Callable[[dict[str, np.ndarray]], Any] | None]] = {
     "npz_bearings_nan": _set_array("snapshots.npz", "bearings", _nan_first),
     "npz_bearings_zero": _set_array("snapshots.npz", "bearings", _zero_row),
-    "npz_desc_float": _set_array("snapshots.npz", "descriptors", lambda x: x.astype(np.float32)),
+    "npz_desc_dtype": _set_array("snapshots.npz", "descriptors", _other_kind),
     "npz_offsets_str": _set_array("snapshots.npz", "offsets", lambda x: x.astype(str)),
     "npz_thumb_neg": _set_array("snapshots.npz", "thumbnail_shapes", lambda x: -x),
     "npz_ids_dup": _set_array("snapshots.npz", "node_ids", lambda x: np.full_like(x, x[0])),
