@@ -188,8 +188,7 @@ def accuracy_section(acc: dict, rej: dict, nodes: int) -> str:
 Place index: hierarchical k-majority vocabulary of binary words over the map's own
 features ({acc["detector"]}; a float descriptor is one bit per dimension, set above its
 median), branching 10, {acc["words"]:,} words here (10^4 up to a million descriptors, 10^5
-above), tf-idf
-weights, inverted index, L1 score. The 5 best-scoring nodes are verified by
+above), tf-idf weights, inverted index, L1 score. The 5 best-scoring nodes are verified by
 ratio-tested matching of their 300 strongest features and RANSAC on the epipolar
 constraint (planar model, the map's setting); a node verifies with at least
 {rej["threshold"]} inliers, and verified nodes rank by the RMS separation-angle error of

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError, TopoNavError
-from ..navigation.robot import Observation, check_step
+from ..navigation.robot import Observation, check_step, drive_heading
 from ..records import PoseXYZYaw
 from . import ros2_messages as msgs
 from .rmw_zenoh import Node, QoS, open_session, session_config
@@ -168,10 +168,7 @@ def twist_for_step(
     length = math.hypot(dx, dy)
     if length == 0.0:
         return 0.0, 0.0, 0.0
-    error = math.atan2(dy, dx)
-    sign = 1.0
-    if dx < 0.0 and length <= reverse_within_m:
-        sign, error = -1.0, math.atan2(-dy, -dx)
+    sign, error = drive_heading(dx, dy, reverse_within_m)
     turn = min(max(error, -max_turn_rad), max_turn_rad)
     remaining = error - turn
     forward = length * math.cos(remaining) if abs(remaining) <= drive_gate_rad else 0.0

@@ -8,6 +8,7 @@ cannot use it by mistake.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -81,3 +82,13 @@ def check_step(step_body: ArrayLike, dim: int) -> NDArray[np.float64]:
     if not np.all(np.isfinite(s)):
         raise ValueError(f"step holds non-finite values: {s.tolist()}")
     return s
+
+
+def drive_heading(dx: float, dy: float, reverse_within_m: float = 0.0) -> tuple[float, float]:
+    """How a differential drive takes the planar body-frame step ``(dx, dy)``:
+    ``(sign, error)``, +1 to drive forward once its nose has turned by ``error`` (rad),
+    or -1 to back up once its back has, for a step behind it (``dx < 0``) no longer
+    than ``reverse_within_m``."""
+    if dx < 0.0 and dx * dx + dy * dy <= reverse_within_m * reverse_within_m:
+        return -1.0, math.atan2(-dy, -dx)
+    return 1.0, math.atan2(dy, dx)

@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..core.rotations import rotation_2d, rotation_from_rpy
+from ..navigation.robot import drive_heading
 from ..records import PoseXYZYaw
 
 Kinematics = Literal["holonomic", "unicycle", "flyer"]
@@ -132,8 +133,7 @@ def unicycle_step(
     length = float(np.hypot(s[0], s[1]))
     if length == 0.0:
         return pose
-    sign = -1.0 if s[0] < 0.0 and length <= reverse_within_m else 1.0
-    error = math.atan2(sign * s[1], sign * s[0])
+    sign, error = drive_heading(float(s[0]), float(s[1]), reverse_within_m)
     turn = min(max(error, -max_turn_rad), max_turn_rad)
     yaw = wrap_angle(pose.yaw + turn)
     forward = sign * length * max(0.0, math.cos(error - turn))
