@@ -190,6 +190,44 @@ def test_stale_replay_dirs_of_killed_runs_are_removed(tmp_path: Path) -> None:
     assert not stale.exists() and live.exists() and other.exists()
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG")
+def test_a_wrapped_command_runs_as_itself_and_dies_with_its_parent() -> None:
+    from topo_nav.commands.replay import die_with_parent
+
+    echo = subprocess.run(die_with_parent(["/bin/sh", "-c", 'echo "$@"', "sh", "a b", "c"]),
+                          capture_output=True, text=True, check=True)  # fmt: skip
+    assert echo.stdout == "a b c\n"
+    parent = subprocess.Popen(
+        [sys.executable, "-c", "import subprocess, sys, time\n"
+         "from topo_nav.commands.replay import die_with_parent\n"
+         "p = subprocess.Popen(die_with_parent(['/bin/sleep', '60']))\n"
+         "print(p.pid, flush=True); time.sleep(60)"],
+        stdout=subprocess.PIPE, text=True, cwd=Path(__file__).resolve().parent.parent,
+    )  # fmt: skip
+    assert parent.stdout is not None
+    child = int(parent.stdout.readline())
+    try:
+        deadline = time.monotonic() + 30
+        while not os.readlink(f"/proc/{child}/exe").endswith("sleep"):
+            assert time.monotonic() < deadline  # the wrapper has become the command
+            time.sleep(0.02)
+        parent.kill()
+        parent.wait(timeout=30)
+        while _alive(child) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert not _alive(child)  # killed with its parent
+    finally:
+        _reap(parent, [child])
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` runs: neither gone nor a zombie waiting for a reaper."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
 def _children(pid: int) -> list[int]:
     path = Path(f"/proc/{pid}/task/{pid}/children")
     return [int(p) for p in path.read_text().split()] if path.exists() else []
@@ -261,9 +299,9 @@ def test_a_stopped_serve_takes_its_viewer_and_temp_dir_along(sig, tmp_path: Path
         proc.wait(timeout=STOP_S)
         assert proc.returncode == (143 if sig == signal.SIGTERM else -9)
         deadline = time.monotonic() + STOP_S
-        while Path(f"/proc/{viewers[0]}").exists() and time.monotonic() < deadline:
+        while _alive(viewers[0]) and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert not Path(f"/proc/{viewers[0]}").exists()  # the viewer died with us
+        assert not _alive(viewers[0])  # the viewer died with us
         if sig == signal.SIGTERM:
             assert list(tmp.iterdir()) == []
     finally:

@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -94,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
             cmd = [rerun, str(rrd), "--bind", "127.0.0.1", "--port", str(free_port())]
             if args.json:
                 _print_json(args, run_data, output=None)
-        proc = subprocess.Popen(cmd, preexec_fn=_die_with_parent)
+        proc = subprocess.Popen(die_with_parent(cmd))
         try:
             if args.seek and not args.serve:
                 _seek_viewer(int(cmd[-1]), run_data, args.seek)
@@ -139,18 +138,28 @@ def _stop(proc: subprocess.Popen) -> None:
         proc.wait()
 
 
-def _die_with_parent() -> None:
-    """In the viewer's process (Linux): get SIGKILL when topo-nav dies, even by SIGKILL.
+#: Run by a bare Python in the viewer's process before it becomes the viewer: ask
+#: Linux for SIGKILL when topo-nav dies (even by SIGKILL), give up if it already has.
+_DIE_WITH_PARENT = """\
+import ctypes, os, signal, sys
+ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+if os.getppid() != int(sys.argv[1]):
+    sys.exit(1)
+os.execv(sys.argv[2], sys.argv[2:])
+"""
 
-    Not SIGTERM: on a loaded machine the viewer took over a minute to act on it, and
-    it holds nothing to save (topo-nav stops it with SIGTERM itself when it can)."""
+
+def die_with_parent(cmd: list[str]) -> list[str]:
+    """``cmd`` wrapped so that (on Linux) its process gets SIGKILL when topo-nav dies.
+
+    SIGKILL, not SIGTERM: on a loaded machine the viewer took over a minute to act on
+    SIGTERM, and it holds nothing to save (topo-nav stops it with SIGTERM itself when
+    it can). Not ``preexec_fn``: that makes Python run its fork hooks in topo-nav, and
+    a SIGTERM arriving inside one was printed as "Exception ignored" and lost, leaving
+    topo-nav waiting on its viewer for good."""
     if not sys.platform.startswith("linux"):
-        return
-    import ctypes
-
-    pr_set_pdeathsig = 1
-    with contextlib.suppress(OSError, AttributeError):
-        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL)
+        return cmd
+    return [sys.executable, "-I", "-S", "-c", _DIE_WITH_PARENT, str(os.getpid()), *cmd]
 
 
 def remove_stale_replay_dirs(root: Path | None = None) -> list[Path]:
