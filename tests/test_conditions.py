@@ -224,3 +224,34 @@ def test_cli_follow_and_localise_take_conditions(room_map_path, capsys):
     assert np.hypot(x - 1.0, y - 1.0) < 0.5  # a node next to the view
     assert main([*loc[:3], "--condition", "dim", "x.png"]) == 2
     assert "--condition needs --world" in capsys.readouterr().err
+
+
+def test_a_camera_raised_and_pitched_against_the_map_verifies_unlevel(world) -> None:
+    """The planar model fits few of a camera-height repeat's matches; the general model
+    keeps them, the match says it is unlevel, and planar-2pt then answers as epipolar."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from topo_nav.mapping._format import load_map
+    from topo_nav.vision.direction import estimate_home_direction
+    from topo_nav.vision.matching import match_snapshots, snapshot_from_image
+
+    m = load_map(Path(__file__).resolve().parent.parent / "maps" / "apartment")
+    vision = replace(m.vision, planar=True)
+    node = m.snapshot("36")
+
+    def match(names, **change):
+        view = ConditionedView(world, m.camera, Conditions(names, seed=16))
+        image = view.frame(m.pose("36"), 0.0, np.random.default_rng(0))
+        snap = snapshot_from_image(image, m.camera, vision, thumbnail_width=None)
+        return match_snapshots(snap, node, np.random.default_rng(1), replace(vision, **change))
+
+    level = match(())
+    assert level.planar and not level.unlevel and level.inliers >= 0.9 * level.matches
+    assert match((), level_check=False).inliers == level.inliers
+    tilted, planar_only = match(("camera-height",)), match(("camera-height",), level_check=False)
+    assert tilted.unlevel and not tilted.planar and not planar_only.unlevel
+    assert tilted.inliers >= 0.8 * tilted.matches and tilted.inliers >= 3 * planar_only.inliers
+    upright = estimate_home_direction(tilted, "planar-2pt", np.random.default_rng(2))
+    general = estimate_home_direction(tilted, "epipolar", np.random.default_rng(2))
+    assert upright.vector == pytest.approx(general.vector)

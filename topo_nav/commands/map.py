@@ -313,8 +313,10 @@ def build_appearance(args: argparse.Namespace, source: Any, described: dict[str,
 
 def node_sources(m: Any) -> dict[str, Any]:
     """Node -> where it came from: the image file name, the message stamp (seconds) for
-    a map from a bag, or ``WORLD#INDEX`` for a rendered teach run."""
-    from_bag = (m.meta.get("source") or {}).get("kind") in ("bag", "mcap")
+    a map from a bag, or ``WORLD#INDEX`` for a rendered teach run. ``meta`` is free
+    metadata: a ``source`` that is not an object says nothing of the kind."""
+    source = m.meta.get("source")
+    from_bag = isinstance(source, dict) and source.get("kind") in ("bag", "mcap")
     out: dict[str, Any] = {}
     for n in m.nodes:
         image, stamp = m.origin(n)

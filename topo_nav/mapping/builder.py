@@ -212,6 +212,9 @@ class MapBuilder:
         self.map = TopoMap(
             camera=camera, vision=config.vision, localiser=config.localiser, meta=dict(meta or {})
         )
+        # One camera takes every view of a teach run, level with itself: its matches
+        # keep the planar model, which also turns away more look-alike places.
+        self._teach_vision = replace(config.vision, level_check=False)
         self.frames = 0
         self._last: tuple[str, Snapshot] | None = None
         self._order: list[str] = []
@@ -242,7 +245,8 @@ class MapBuilder:
             return Verdict(Decision.SKIPPED, f"skipped: {len(snap)} features < {cfg.min_features}")
         if self._last is None:
             return Verdict(Decision.FIRST, "first frame")
-        vm = match_snapshots(snap, self._last[1], np.random.default_rng(cfg.seed), cfg.vision)
+        rng = np.random.default_rng(cfg.seed)
+        vm = match_snapshots(snap, self._last[1], rng, self._teach_vision)
         rms = math.inf
         if vm.inliers >= MIN_BISECTOR:
             rms = float(rms_angle_error(vm.current_bearings, vm.home_bearings, cfg.vision.pairs))
@@ -396,7 +400,7 @@ class MapBuilder:
         if m.graph.has_edge(node, other):
             return
         vm = match_snapshots(
-            m.snapshot(node), m.snapshot(other), np.random.default_rng(cfg.seed), cfg.vision
+            m.snapshot(node), m.snapshot(other), np.random.default_rng(cfg.seed), self._teach_vision
         )
         need = cfg.loop_min_inliers
         i, j = self._order.index(node), self._order.index(other)

@@ -16,7 +16,9 @@ Every estimator takes a :class:`~topo_nav.vision.matching.ViewMatch` and returns
 - ``"planar-2pt"``: the upright planar 2-point LO-MSAC on every descriptor match
   (:func:`topo_nav.core.planar.estimate_planar`): yaw about the vertical and a
   horizontal translation, for a ground robot's level camera; bearings anywhere on the
-  sphere. It answers no direction when the inliers leave it poorly conditioned.
+  sphere. It answers no direction when the inliers leave it poorly conditioned. On an
+  ``unlevel`` match (the two cameras are not level with each other,
+  ``VisionConfig.level_check``) it is ``"epipolar"``.
 - ``"five-point"``: PoseLib's LO-RANSAC with the five-point solver (Nistér, "An
   efficient solution to the five-point relative pose problem", PAMI 2004) and its
   bundle refinement, on every descriptor match ahead of the camera. Needs features in
@@ -288,7 +290,8 @@ def _five_point(
 def _planar_two_point(
     match: ViewMatch, rng: np.random.Generator, config: DirectionConfig
 ) -> tuple[NDArray[np.float64], Confidence]:
-    del config
+    if match.unlevel:  # the views are not level with each other: no upright model fits
+        return _epipolar(match, rng, config)
     c, h = match.matched_current_bearings, match.matched_home_bearings
     e = estimate_planar(c, h, rng) if len(c) >= 3 else None
     if e is None:

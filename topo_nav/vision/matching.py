@@ -40,6 +40,12 @@ class VisionConfig:
     planar : bool
         Reject outliers with the planar-motion model (ground robot, fixed camera
         height); False for general 3-D motion (flying robot, tilted camera).
+    level_check : bool
+        With ``planar``: where the planar model keeps under half of the matches, also
+        verify under the general model, and keep that when it keeps at least twice as
+        many (:data:`UNLEVEL_GAIN`): the two cameras are not level with each other or
+        not at one height (another robot on the map, a knocked mount), which the planar
+        model cannot fit. The match is then ``unlevel``.
     min_inliers : int
         Fewer verified matches than this means the two views do not match.
     pairs : {"ring", "all"}
@@ -56,6 +62,7 @@ class VisionConfig:
     features: FeatureConfig = field(default_factory=FeatureConfig)
     threshold_deg: float = 1.0
     planar: bool = False
+    level_check: bool = True
     min_inliers: int = 12
     pairs: str = "ring"
     max_iterations: int = 2000
@@ -130,6 +137,10 @@ class ViewMatch:
         The matches that fit one epipolar geometry (RANSAC).
     planar : bool
         They were verified under the planar-motion model.
+    unlevel : bool
+        The planar model was tried and fitted too few of them
+        (``VisionConfig.level_check``): they were verified under the general model, and
+        the two cameras are not level with each other or not at one height.
 
     The remaining attributes are views of these: ``matches`` (M), ``inliers`` (I),
     ``current_idx`` / ``home_idx`` ``(I,)``, ``current_bearings`` / ``home_bearings``
@@ -143,6 +154,7 @@ class ViewMatch:
     pairs: NDArray[np.intp]
     inlier_mask: NDArray[np.bool_]
     planar: bool = False
+    unlevel: bool = False
 
     def __post_init__(self) -> None:
         m = len(self.pairs)
@@ -227,20 +239,31 @@ def match_snapshots(
     if k > 0:
         a, b = _first(current, k), _first(home, k)
     pairs = match_features(a, b, config.features)
-    if len(pairs) and len(pairs) >= verify.min_matches:
-        iterations = verify.max_iterations or config.max_iterations
-        mask = reject_outliers(
-            current.bearings[pairs[:, 0]],
-            home.bearings[pairs[:, 1]],
-            rng,
-            threshold_deg=config.threshold_deg,
-            planar=config.planar,
-            max_iterations=min(iterations, config.max_iterations),
-            cheirality=verify.cheirality,
-        )
-    else:
-        mask = np.zeros(len(pairs), dtype=bool)
+    if not len(pairs) or len(pairs) < verify.min_matches:
+        return ViewMatch(current, home, pairs, np.zeros(len(pairs), dtype=bool), config.planar)
+    c, h = current.bearings[pairs[:, 0]], home.bearings[pairs[:, 1]]
+    iterations = min(verify.max_iterations or config.max_iterations, config.max_iterations)
+
+    def verified(planar: bool) -> NDArray[np.bool_]:
+        return reject_outliers(
+            c, h, rng, threshold_deg=config.threshold_deg, planar=planar,
+            max_iterations=iterations, cheirality=verify.cheirality,
+        )  # fmt: skip
+
+    mask = verified(config.planar)
+    kept = int(mask.sum())
+    if config.planar and config.level_check and 2 * kept < len(pairs):
+        general = verified(False)
+        if general.sum() >= UNLEVEL_GAIN * max(kept, 1):
+            return ViewMatch(current, home, pairs, general, planar=False, unlevel=True)
     return ViewMatch(current, home, pairs, mask, config.planar)
+
+
+#: How many times the planar model's inliers the general model must keep for a match to
+#: count as unlevel (``VisionConfig.level_check``). Where the cameras are level the two
+#: keep about as many (rendered `apartment`: 365 and 365 at a node, 96 and 97 1.2 m off);
+#: a camera 15 cm higher and pitched by 1.7 degrees, 53 and 216.
+UNLEVEL_GAIN = 2.0
 
 
 def _first(s: Snapshot, k: int) -> Snapshot:
