@@ -70,6 +70,21 @@ def other_light(tmp_path_factory) -> list[Path]:
     return paths
 
 
+@pytest.mark.parametrize("source", [5, "bag", [1, 2], None])
+def test_map_info_reads_any_meta_source(appearance_map, tmp_path, capsys, source) -> None:
+    """``meta`` is free metadata: a ``source`` that is not an object is no map's kind."""
+    import shutil
+
+    m = tmp_path / "m"
+    shutil.copytree(appearance_map, m)
+    doc = json.loads((m / "map.json").read_text())
+    doc["meta"]["source"] = source
+    (m / "map.json").write_text(json.dumps(doc))
+    names = sorted(p.name for p in (DATASET / "images").glob("*.jpg"))
+    info = _json(capsys, ["map", "info", str(m), "--json"])
+    assert info["node_sources"] == {str(i): n for i, n in enumerate(names)}
+
+
 def test_an_appearance_map_has_a_node_per_image_and_no_camera_or_index(appearance_map, capsys):
     names = sorted(p.name for p in (DATASET / "images").glob("*.jpg"))
     info = _json(capsys, ["map", "info", str(appearance_map), "--json"])

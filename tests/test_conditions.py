@@ -255,3 +255,25 @@ def test_a_camera_raised_and_pitched_against_the_map_verifies_unlevel(world) -> 
     upright = estimate_home_direction(tilted, "planar-2pt", np.random.default_rng(2))
     general = estimate_home_direction(tilted, "epipolar", np.random.default_rng(2))
     assert upright.vector == pytest.approx(general.vector)
+
+
+def test_the_level_check_leaves_a_level_run_as_it_was() -> None:
+    """A route whose matches all stay planar (the check fires and declines) is the same
+    run, cycle for cycle, with the check and without it: the caller's stream is kept."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from topo_nav.mapping._format import load_map
+    from topo_nav.navigation.follow import FollowConfig
+    from topo_nav.sim.conditioned_robot import follow_under
+    from topo_nav.vision.direction import best_method_for
+
+    m = load_map(Path(__file__).resolve().parent.parent / "maps" / "apartment")
+    config = FollowConfig(direction=best_method_for(m.camera, planar=True), max_cycles=30)
+    runs = []
+    for check in (True, False):
+        m.vision = replace(m.vision, level_check=check)
+        run, robot = follow_under(m, "apartment", "4", Conditions(("night",), seed=3),
+                                  start="0", seed=3, config=config)  # fmt: skip
+        runs.append((run.result.cycles, run.result.success, robot.path))
+    assert runs[0][0] > 5 and runs[0] == runs[1]

@@ -45,7 +45,9 @@ class VisionConfig:
         verify under the general model, and keep that when it keeps at least twice as
         many (:data:`UNLEVEL_GAIN`): the two cameras are not level with each other or
         not at one height (another robot on the map, a knocked mount), which the planar
-        model cannot fit. The match is then ``unlevel``.
+        model cannot fit. The match is then ``unlevel``. The general model draws from a
+        child of the generator, so a match that stays planar leaves the caller's random
+        stream, and so the whole run, as it would be without the check.
     min_inliers : int
         Fewer verified matches than this means the two views do not match.
     pairs : {"ring", "all"}
@@ -244,16 +246,17 @@ def match_snapshots(
     c, h = current.bearings[pairs[:, 0]], home.bearings[pairs[:, 1]]
     iterations = min(verify.max_iterations or config.max_iterations, config.max_iterations)
 
-    def verified(planar: bool) -> NDArray[np.bool_]:
+    def verified(planar: bool, rng: np.random.Generator) -> NDArray[np.bool_]:
         return reject_outliers(
             c, h, rng, threshold_deg=config.threshold_deg, planar=planar,
             max_iterations=iterations, cheirality=verify.cheirality,
         )  # fmt: skip
 
-    mask = verified(config.planar)
+    mask = verified(config.planar, rng)
     kept = int(mask.sum())
     if config.planar and config.level_check and 2 * kept < len(pairs):
-        general = verified(False)
+        # A child generator: the caller's stream goes on as if no check had been made.
+        general = verified(False, rng.spawn(1)[0])
         if general.sum() >= UNLEVEL_GAIN * max(kept, 1):
             return ViewMatch(current, home, pairs, general, planar=False, unlevel=True)
     return ViewMatch(current, home, pairs, mask, config.planar)
