@@ -53,20 +53,19 @@ TILT_BANDS_DEG = (0.0, 2.0, 5.0, 10.0, 180.0)
 
 
 def _pair(a, b, vision: VisionConfig, seed: int = 0) -> tuple[int, int, int, bool, float, float]:
-    """``(matches, planar inliers, inliers kept, unlevel, ms without, ms with the check)``."""
-    t0 = time.perf_counter()
-    plain = match_snapshots(a, b, np.random.default_rng(seed), replace(vision, level_check=False))
-    t1 = time.perf_counter()
-    checked = match_snapshots(a, b, np.random.default_rng(seed), vision)
-    t2 = time.perf_counter()
-    return (
-        plain.matches,
-        plain.inliers,
-        checked.inliers,
-        checked.unlevel,
-        1e3 * (t1 - t0),
-        1e3 * (t2 - t1),
-    )
+    """``(matches, planar inliers, inliers kept, unlevel, ms without, ms with the check)``;
+    each time the mean of two matches in the order without, with, with, without."""
+    plain_vision = replace(vision, level_check=False)
+    ms = {True: 0.0, False: 0.0}
+    out = {}
+    for check in (False, True, True, False):
+        t0 = time.perf_counter()
+        out[check] = match_snapshots(
+            a, b, np.random.default_rng(seed), vision if check else plain_vision
+        )
+        ms[check] += 1e3 * (time.perf_counter() - t0) / 2
+    plain, checked = out[False], out[True]
+    return plain.matches, plain.inliers, checked.inliers, checked.unlevel, ms[False], ms[True]
 
 
 def tum_rows(data: Path) -> list[tuple[float, float, int, int, int, bool]]:
@@ -154,18 +153,23 @@ def section(tum: list, rendered: list, views: int) -> str:
         f"**Rendered**: {views} views within 0.3 m of a random node of `maps/apartment` "
         "(any heading), each level with the map's camera (`none`) and under "
         "`camera-height` (its own condition seed), matched with the node's snapshot as the "
-        "follower matches. Times are medians of one match each way, paired on the same "
-        "views (one core).",
+        "follower matches. Times are medians over the views of the match with and "
+        "without the check, each the mean of two in the order without, with, with, without "
+        "(one core); where the general model is not tried the two do the same work, and "
+        "their ratio shows the timing noise.",
         "",
-        "| view | flagged unlevel | median matches | median inliers, planar model "
-        "| median inliers kept | match without the check (ms) | with it (ms) | ratio |",
-        "|---|---|---|---|---|---|---|---|",
+        "| view | general model tried | flagged unlevel | median matches "
+        "| median inliers, planar model | median inliers kept "
+        "| match without the check (ms) | with it (ms) | ratio |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name in ("none", "camera-height"):
         sel = r[[n == name for n in names]]
         without, with_ = np.median(sel[:, 4]), np.median(sel[:, 5])
+        tried = int((2 * sel[:, 1] < sel[:, 0]).sum())
         out.append(
-            f"| {name} | {int(sel[:, 3].sum())} of {len(sel)} | {np.median(sel[:, 0]):.0f} "
+            f"| {name} | {tried} of {len(sel)} | {int(sel[:, 3].sum())} of {len(sel)} "
+            f"| {np.median(sel[:, 0]):.0f} "
             f"| {np.median(sel[:, 1]):.0f} | {np.median(sel[:, 2]):.0f} | {without:.1f} "
             f"| {with_:.1f} | {with_ / without:.2f} |"
         )
