@@ -223,6 +223,13 @@ def _check_camera(camera: Camera, image: NDArray[np.uint8]) -> None:
         )
 
 
+#: How many times the planar model's inliers the general model must keep for a match to
+#: count as unlevel (``VisionConfig.level_check``). Where the cameras are level the two
+#: keep about as many (rendered `apartment`: 365 and 365 at a node, 96 and 97 1.2 m off);
+#: a camera 15 cm higher and pitched by 1.7 degrees, 53 and 216.
+UNLEVEL_GAIN = 2.0
+
+
 def match_snapshots(
     current: Snapshot,
     home: Snapshot,
@@ -234,7 +241,9 @@ def match_snapshots(
 
     Ratio-tested mutual matches (:func:`~topo_nav.vision.features.match_features`), then
     RANSAC on the bearings (:func:`~topo_nav.core.epipolar.reject_outliers`) with the
-    threshold and motion model of ``config``; ``verify`` can restrict both to less work.
+    threshold and motion model of ``config`` (and its level check, which may verify a
+    ground robot's match under the general model); ``verify`` can restrict both to less
+    work.
     """
     a, b = current, home
     k = verify.strongest
@@ -260,13 +269,6 @@ def match_snapshots(
         if general.sum() >= UNLEVEL_GAIN * max(kept, 1):
             return ViewMatch(current, home, pairs, general, planar=False, unlevel=True)
     return ViewMatch(current, home, pairs, mask, config.planar)
-
-
-#: How many times the planar model's inliers the general model must keep for a match to
-#: count as unlevel (``VisionConfig.level_check``). Where the cameras are level the two
-#: keep about as many (rendered `apartment`: 365 and 365 at a node, 96 and 97 1.2 m off);
-#: a camera 15 cm higher and pitched by 1.7 degrees, 53 and 216.
-UNLEVEL_GAIN = 2.0
 
 
 def _first(s: Snapshot, k: int) -> Snapshot:
