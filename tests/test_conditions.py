@@ -276,4 +276,26 @@ def test_the_level_check_leaves_a_level_run_as_it_was() -> None:
         run, robot = follow_under(m, "apartment", "4", Conditions(("night",), seed=3),
                                   start="0", seed=3, config=config)  # fmt: skip
         runs.append((run.result.cycles, run.result.success, robot.path))
+        assert run.result.unlevel_cycles == 0
     assert runs[0][0] > 5 and runs[0] == runs[1]
+
+
+def test_a_follower_whose_camera_is_not_level_with_the_map_says_so_once() -> None:
+    from pathlib import Path
+
+    from topo_nav.mapping._format import load_map
+    from topo_nav.navigation.follow import FollowConfig
+    from topo_nav.records import EventRecord
+    from topo_nav.sim.conditioned_robot import follow_under
+    from topo_nav.vision.direction import best_method_for
+
+    m = load_map(Path(__file__).resolve().parent.parent / "maps" / "apartment")
+    config = FollowConfig(direction=best_method_for(m.camera, planar=True))
+    records: list = []
+    run, _ = follow_under(m, "apartment", "36", Conditions(("camera-height",), seed=16),
+                          start="15", seed=16, config=config, observer=records.append)  # fmt: skip
+    r = run.result
+    assert r.success and run.goal_error_m < 0.05
+    assert r.cycles // 2 <= r.unlevel_cycles <= r.cycles and r.as_dict()["unlevel_cycles"]
+    (event,) = [e for e in records if isinstance(e, EventRecord) and e.kind == "unlevel"]
+    assert event.level == "warn" and event.data["inliers"] >= 2 * 12

@@ -158,6 +158,7 @@ EVENT_KINDS = (
     "edge_failed",
     "keyframe",
     "loop_closure",
+    "unlevel",
     "info",
 )
 

@@ -278,6 +278,11 @@ def summary_text(out: dict) -> str:
             f"lateral error from the taught path: median {lat['median']:.3f} m, "
             f"max {lat['max']:.3f} m"
         )
+    if out.get("unlevel_cycles"):
+        lines.append(
+            f"camera not level with the map's (another height or tilt): "
+            f"{out['unlevel_cycles']} of {out['cycles']} cycles verified under the general model"
+        )
     failed = [leg for leg in out["legs"] if not leg["success"]]
     for leg in failed:
         lines.append(f"failed leg {leg['from']} -> {leg['to']} after {leg['cycles']} cycles")

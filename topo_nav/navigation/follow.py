@@ -272,6 +272,7 @@ class FollowResult:
     final_rms_error_rad: float | None = None
     initial_route: list[str] = field(default_factory=list)
     learned: dict[str, Snapshot] = field(default_factory=dict)
+    unlevel_cycles: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -287,6 +288,7 @@ class FollowResult:
             "edge_stats": {k: vars(v) for k, v in self.edge_stats.items()},
             "final_rms_error_rad": self.final_rms_error_rad,
             "initial_route": list(self.initial_route),
+            "unlevel_cycles": self.unlevel_cycles,
         }
 
 
@@ -319,6 +321,7 @@ class _Run:
     cycles: int = 0
     lost: int = 0
     blind: int = 0
+    unlevel: int = 0  # cycles whose match was verified unlevel
     rms: float | None = None
     chosen: dict[str, int] = field(default_factory=dict)
     learned: dict[str, Snapshot] = field(default_factory=dict)
@@ -554,6 +557,14 @@ class RouteFollower:
         leg.cycles += 1
         view = self.perception.features(obs.image)
         match = self._match(run, view, leg.to_node, rng)
+        if match.unlevel:
+            run.unlevel += 1
+            if run.unlevel == 1:  # once a run: the camera is a property of the robot
+                self._event(
+                    run, "unlevel", f"the camera is not level with node {leg.to_node}'s "
+                    "(another height or tilt): matches verified under the general model",
+                    "warn", node=leg.to_node, inliers=match.inliers, matches=match.matches,
+                )  # fmt: skip
         hs = self._homing(match, rng)
         self._cycle_record(run, obs, view, match, hs)
         if hs is None:
@@ -852,4 +863,5 @@ class RouteFollower:
             run.rms,
             run.initial,
             dict(run.learned),
+            run.unlevel,
         )
