@@ -44,7 +44,8 @@ def test_unicycle_turns_then_drives_and_never_sideways():
 
 def test_a_short_step_behind_is_driven_backward():
     """Within ``reverse_within_m`` the base backs up, turning its back toward the step
-    (0.1 rad left of straight behind: the back turns 0.1 rad, so the nose turns right)."""
+    (0.1 rad to the right of straight behind: the back turns 0.1 rad right toward it,
+    so the nose turns 0.1 rad left)."""
     behind = 0.08 * np.array([-math.cos(0.1), -math.sin(0.1)])
     vx, vy, wz = twist_for_step(behind, 0.1, False, 0.2, reverse_within_m=0.25)
     assert vy == 0.0 and vx == pytest.approx(-0.8) and wz == pytest.approx(1.0)
