@@ -63,3 +63,15 @@ def test_importing_the_package_or_the_core_loads_no_opencv() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_dir_of_the_package_is_its_public_api_and_wings() -> None:
+    import topo_nav.core  # a loaded wing is an attribute; it stays in dir as a wing
+
+    public = set(topo_nav.__all__) | set(topo_nav._WINGS)
+    assert set(dir(topo_nav)) == public
+    assert not {n for n in dir(topo_nav) if n.startswith("_") and n != "__version__"}
+    assert {"annotations", "logging", "PackageNotFoundError", "lazy_exports"}.isdisjoint(
+        dir(topo_nav)
+    )
+    assert topo_nav.core.homing_vector is topo_nav.homing_vector

@@ -1,4 +1,5 @@
-"""The layering rules, checked by package through transitive imports.
+"""The house: which part may import which (an allowed-list), no private module of
+another wing, no import cycle, and what each part may reach of the libraries.
 
 The import graph of ``topo_nav`` is read from the AST of every module: module-level and
 function-level (lazy) imports alike, ``import a.b``, ``from a import b``, ``from . import
@@ -40,6 +41,47 @@ class Rule:
 
 
 VIEWER_AND_LOG = ("rerun", "mcap", "mcap_ros2")
+
+# Which part of the package may import which, directly: the house in DESIGN.md's terms.
+# A wing (a sub-package) or a top-level module is a key; its value names the parts its
+# modules may import besides themselves and BASE. The graph is an allowed-list: a new wing,
+# or a new arrow between two wings, fails test_every_arrow_is_allowed until it is written
+# here on purpose.
+BASE = ("topo_nav.errors", "topo_nav.records", "topo_nav.progress", "topo_nav._exports")
+WINGS: dict[str, tuple[str, ...]] = {
+    "topo_nav": (),  # __init__ re-exports lazily, by name, through _exports
+    "topo_nav.errors": (),
+    "topo_nav.records": (),
+    "topo_nav.progress": (),
+    "topo_nav._exports": (),
+    "topo_nav.core": (),
+    "topo_nav.vision": ("topo_nav.core",),
+    "topo_nav.mapping": ("topo_nav.core", "topo_nav.vision"),
+    "topo_nav.navigation": ("topo_nav.core", "topo_nav.vision", "topo_nav.mapping"),
+    "topo_nav.runlog": ("topo_nav.mapping",),
+    "topo_nav.io": ("topo_nav.core", "topo_nav.vision", "topo_nav.navigation", "topo_nav.runlog"),
+    "topo_nav.sim": (
+        "topo_nav.core",
+        "topo_nav.vision",
+        "topo_nav.mapping",
+        "topo_nav.navigation",
+        "topo_nav.io",
+        "topo_nav.runlog",
+    ),
+    "topo_nav.commands": (
+        "topo_nav.core",
+        "topo_nav.vision",
+        "topo_nav.mapping",
+        "topo_nav.navigation",
+        "topo_nav.io",
+        "topo_nav.runlog",
+        "topo_nav.sim",
+    ),
+    "topo_nav.cli": ("topo_nav.commands", "topo_nav.runlog"),
+    "topo_nav.__main__": ("topo_nav.cli",),
+}
+
+# What each part may reach among the libraries the project depends on, through any chain.
 RULES = (
     Rule(
         "core-is-numpy-only",
@@ -63,18 +105,44 @@ RULES = (
             *VIEWER_AND_LOG,
         ),
     ),
-    Rule("sim-reaches-no-command", ("topo_nav.sim",), forbidden=("topo_nav.commands",)),
-    Rule(
-        "only-the-cli-reaches-commands",
-        (TOP,),
-        forbidden=("topo_nav.commands",),
-        exempt=("topo_nav.cli", "topo_nav.__main__", "topo_nav.commands"),
-    ),
 )
 
-# Chains that break a rule today while the restructure is under way: (rule, module) ->
-# why. Strict, so an entry fails as soon as its chain is gone: then delete the entry.
-KNOWN_VIOLATIONS: dict[tuple[str, str], str] = {}
+# What breaks the house today while the redesign is under way: (test, module) -> why.
+# Strict, so an entry fails as soon as it is mended: then delete the entry.
+PRIVATE_TODAY = "the public home of this concept is still a private module"
+KNOWN_VIOLATIONS: dict[tuple[str, str], str] = {
+    **{
+        ("private", m): PRIVATE_TODAY
+        for m in (
+            "topo_nav.cli",
+            "topo_nav.commands._map_record",
+            "topo_nav.commands._robot_follow",
+            "topo_nav.commands.demo",
+            "topo_nav.commands.follow",
+            "topo_nav.commands.localise",
+            "topo_nav.commands.map",
+            "topo_nav.commands.replay",
+            "topo_nav.commands.sim_serve",
+            "topo_nav.io.ros2_messages",
+            "topo_nav.runlog._cli",
+            "topo_nav.runlog._writer",
+            "topo_nav.sim.serve",
+        )
+    },
+    ("cycle", "topo_nav.commands._map_record"): "record and build share helpers",
+    ("cycle", "topo_nav.mapping.localise"): "the localiser and the map know each other",
+    ("cycle", "topo_nav.sim.floorplan"): "the office plan and the floor plan know each other",
+}
+
+
+def part(name: str) -> str | None:
+    """The key of :data:`WINGS` that ``name`` (a ``topo_nav`` module) belongs to."""
+    parts = name.split(".")
+    for n in (2, 1):
+        key = ".".join(parts[:n])
+        if len(parts) >= n and key in WINGS:
+            return key
+    return None
 
 
 def module_name(path: Path) -> str:
@@ -184,6 +252,65 @@ def test_layering_rule(rule: Rule, module: str) -> None:
     assert not found, f"{rule.name}: " + "; ".join(" -> ".join(c) for c in found)
 
 
+def _marked(test: str, module: str) -> pytest.param:
+    marks = ()
+    if (test, module) in KNOWN_VIOLATIONS:
+        marks = (pytest.mark.xfail(strict=True, reason=KNOWN_VIOLATIONS[test, module]),)
+    return pytest.param(module, marks=marks, id=module)
+
+
+def _is_private(name: str) -> bool:
+    return any(p.startswith("_") and not p.startswith("__") for p in name.split(".")[1:])
+
+
+def test_every_module_has_a_part() -> None:
+    """A new wing or top-level module fails here until :data:`WINGS` names it."""
+    missing = sorted(m for m in modules() if part(m) is None)
+    assert not missing, f"modules in no part of WINGS (add the part on purpose): {missing}"
+    unknown = sorted({a for allowed in WINGS.values() for a in allowed} - set(WINGS))
+    assert not unknown, f"WINGS allows arrows to parts that are not keys: {unknown}"
+
+
+@pytest.mark.parametrize("module", sorted(modules()))
+def test_every_arrow_is_allowed(module: str) -> None:
+    here = part(module)
+    allowed = {here, *WINGS.get(here, ()), *BASE}
+    bad = sorted(
+        f"{module} -> {name}"
+        for name in graph()[module]
+        if name.startswith(TOP) and part(name) not in allowed and name not in allowed
+    )
+    assert not bad, f"arrows WINGS does not allow ({here} may import {sorted(allowed)}): {bad}"
+
+
+@pytest.mark.parametrize("module", [_marked("private", m) for m in sorted(modules())])
+def test_no_import_of_another_wings_private_module(module: str) -> None:
+    here = part(module)
+    bad = sorted(
+        name
+        for name in graph()[module]
+        if name.startswith(TOP) and name not in BASE and part(name) != here and _is_private(name)
+    )
+    assert not bad, f"{module} imports private modules of other wings: {bad}"
+
+
+def _cycles() -> list[list[str]]:
+    import networkx as nx
+
+    g = nx.DiGraph((m, n) for m, names in graph().items() for n in names if n in modules())
+    return sorted(sorted(c) for c in nx.strongly_connected_components(g) if len(c) > 1)
+
+
+def test_no_import_cycle() -> None:
+    """Each cycle is named by its first module; a known one must still be there (strict)."""
+    found = {c[0]: c for c in _cycles()}
+    known = {m for test, m in KNOWN_VIOLATIONS if test == "cycle"}
+    new = {m: c for m, c in found.items() if m not in known}
+    assert not new, "import cycles: " + "; ".join(" <-> ".join(c) for c in new.values())
+    mended = sorted(known - set(found))
+    assert not mended, f"cycles listed in KNOWN_VIOLATIONS are gone, delete them: {mended}"
+
+
 def test_every_name_in_a_rule_exists() -> None:
     names = set()
     for rule in RULES:
@@ -200,10 +327,12 @@ def test_every_name_in_a_rule_exists() -> None:
 
 def test_every_known_violation_names_a_rule_and_a_module() -> None:
     rules = {r.name: r for r in RULES}
-    for rule_name, module in KNOWN_VIOLATIONS:
-        assert rule_name in rules, f"unknown rule {rule_name!r}"
+    for test, module in KNOWN_VIOLATIONS:
         assert module in modules(), f"unknown module {module!r}"
-        assert under(module, rules[rule_name].sources), f"{module} is not under {rule_name}"
+        if test in ("private", "cycle"):
+            continue
+        assert test in rules, f"unknown rule {test!r}"
+        assert under(module, rules[test].sources), f"{module} is not under {test}"
 
 
 def test_the_graph_sees_every_import_form() -> None:
@@ -253,3 +382,14 @@ def test_help_imports_no_opencv_viewer_or_simulator() -> None:
         [sys.executable, "-c", HELP_PROBE], capture_output=True, text=True, check=True, cwd=ROOT
     )
     assert out.stdout.strip() == "", f"building the parser imports {out.stdout.strip()}"
+
+
+def test_a_new_arrow_fails_until_it_is_allowed(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The allowed-list is read as such: core importing mapping is refused."""
+    real = graph()
+    fake = {**real, "topo_nav.core.homing": real["topo_nav.core.homing"] | {"topo_nav.mapping"}}
+    monkeypatch.setattr(sys.modules[__name__], "graph", lambda: fake)
+    with pytest.raises(AssertionError, match=r"topo_nav\.core\.homing -> topo_nav\.mapping"):
+        test_every_arrow_is_allowed("topo_nav.core.homing")
+    monkeypatch.setitem(WINGS, "topo_nav.core", ("topo_nav.mapping",))
+    test_every_arrow_is_allowed("topo_nav.core.homing")

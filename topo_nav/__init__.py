@@ -12,21 +12,20 @@ The package is built in wings, each importing only those below it:
 here and resolves lazily, so ``import topo_nav`` stays cheap.
 """
 
-from __future__ import annotations
+import logging as _logging
+from importlib.metadata import PackageNotFoundError as _NotInstalled
+from importlib.metadata import version as _version
 
-import logging
-from importlib.metadata import PackageNotFoundError, version
-
-from ._exports import lazy_exports
+from ._exports import lazy_exports as _lazy_exports
 
 try:
-    __version__ = version("topo-nav")
-except PackageNotFoundError:  # running from a source tree that is not installed
+    __version__ = _version("topo-nav")
+except _NotInstalled:  # running from a source tree that is not installed
     __version__ = "0.0.0+unknown"
 
-logging.getLogger(__name__).addHandler(logging.NullHandler())
+_logging.getLogger(__name__).addHandler(_logging.NullHandler())
 
-_api, __getattr__, _dir = lazy_exports(
+_api, __getattr__, _dir = _lazy_exports(
     __name__,
     {
         ".core.homing": ("HomingConfig", "HomingController", "homing_vector"),
@@ -49,5 +48,9 @@ _api, __getattr__, _dir = lazy_exports(
 __all__ = ["__version__", *_api]
 
 
+_WINGS = ("commands", "core", "io", "mapping", "navigation", "runlog", "sim", "vision")
+
+
 def __dir__() -> list[str]:
-    return sorted({*globals(), *_dir()})
+    """The public API and the wings; nothing this file needed to build them."""
+    return sorted({"__version__", *_dir(), *_WINGS})
