@@ -13,6 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from shared_data import NORDLAND, needs
 
 from topo_nav.cli import main
 from topo_nav.errors import InputError
@@ -25,9 +26,6 @@ from topo_nav.mapping.sequence import SequenceConfig
 
 ROOT = Path(__file__).resolve().parent.parent
 DATASET = ROOT / "datasets" / "apartment_seq"
-NORDLAND = Path("/work/shared/data/nordland-64x32")
-if not NORDLAND.exists():
-    NORDLAND = ROOT.parent / "shared" / "data" / "nordland-64x32"
 
 
 def _json(capsys, argv):
@@ -194,7 +192,7 @@ def test_sequence_images_are_size_checked_before_decoding(appearance_map, tmp_pa
     assert "bomb.png is 20000x20000" in err
 
 
-@pytest.mark.skipif(not NORDLAND.exists(), reason="needs /work/shared/data/nordland-64x32")
+@needs(NORDLAND)
 def test_nordland_winter_run_on_a_summer_map(tmp_path, capsys):
     """60 frames from the first frame of bench_place.py's test part (frame 1073 of 1788)."""
     names = sorted(p.name for p in (NORDLAND / "summer").glob("images-*.png"))

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from shared_data import NORDLAND, needs
 
 from topo_nav.mapping.holistic import (
     PRESETS,
@@ -20,12 +19,7 @@ from topo_nav.mapping.holistic import (
     yaw_invariant_difference,
 )
 
-NORDLAND = Path(__file__).resolve().parents[2] / "shared" / "data" / "nordland-64x32"
-if not NORDLAND.exists():
-    NORDLAND = Path("/work/shared/data/nordland-64x32")
-needs_nordland = pytest.mark.skipif(
-    not NORDLAND.exists(), reason="shared Nordland data not present"
-)
+needs_nordland = needs(NORDLAND)
 
 
 def test_resize_area_is_the_block_mean_and_keeps_the_mean() -> None:
