@@ -114,7 +114,7 @@ def test_five_point_with_outliers() -> None:
     _, t, mask = five_point_pose(c, h, np.random.default_rng(0))
     assert angle_deg(t, truth) < 3.0
     assert np.mean(mask[~bad]) > 0.8 and np.mean(mask[bad]) < 0.1
-    with pytest.raises(ValueError, match="at least 6 matches ahead"):
+    with pytest.raises(NoDirection, match="at least 6 matches ahead"):
         five_point_pose(-c[:10], -h[:10], rng)  # everything behind the camera
 
 
@@ -172,7 +172,7 @@ def test_planar_matches_use_the_planar_model() -> None:
     vm = view_match(c, h, planar=True)
     d = estimate_home_direction(vm, "epipolar", np.random.default_rng(0), gate=None)
     assert angle_deg(d.vector, t) < 1e-6
-    with pytest.raises(ValueError, match="epipolar homing needs at least 8 inliers, got 3"):
+    with pytest.raises(NoDirection, match="epipolar homing needs at least 8 inliers, got 3"):
         estimate_home_direction(view_match(c, h), "epipolar", np.random.default_rng(0))
 
 
@@ -184,10 +184,28 @@ def test_registry_and_errors() -> None:
     c, h, _, _ = scene(np.random.default_rng(3))
     with pytest.raises(ValueError, match="method must be one of"):
         estimate_home_direction(view_match(c, h), "compass", np.random.default_rng(0))
-    with pytest.raises(ValueError, match="at least 8 inliers, got 5"):
+    with pytest.raises(NoDirection, match="at least 8 inliers, got 5"):
         estimate_home_direction(view_match(c[:5], h[:5]), "epipolar-refined", None)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="at_home_deg must be a positive number"):
         DirectionConfig(at_home_deg=0.0)
+
+
+def test_a_bug_inside_an_estimator_is_not_read_as_no_direction(monkeypatch) -> None:
+    """``NoDirection`` is an answer (a ``TopoNavError``), not a ``ValueError``: an
+    estimator that fails for another reason reaches the caller as it is."""
+    from topo_nav.errors import TopoNavError
+    from topo_nav.vision import direction
+
+    assert issubclass(NoDirection, TopoNavError) and not issubclass(NoDirection, ValueError)
+
+    def broken(match, rng, config):
+        raise ValueError("operands could not be broadcast together")  # a bug, say
+
+    monkeypatch.setitem(direction.ESTIMATORS, "epipolar", broken)
+    c, h, _, _ = scene(np.random.default_rng(3))
+    with pytest.raises(ValueError, match="could not be broadcast") as e:
+        estimate_home_direction(view_match(c, h), "epipolar", np.random.default_rng(0))
+    assert not isinstance(e.value, NoDirection)
 
 
 def test_best_method_for_each_camera() -> None:

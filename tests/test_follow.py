@@ -638,3 +638,17 @@ def test_not_in_the_map_falls_back_on_the_nodes_around_the_leg(near_min_inliers)
     # From 0 the planner goes round the loop, away from the edge that failed.
     assert result.route[-4:] == ["6", "5", "4", "3"]
     assert goal_error(robot, "3") < 0.05
+
+
+def test_a_bug_in_the_estimator_stops_the_run_instead_of_being_recovered(monkeypatch):
+    # Only NoDirection means "no direction": any other error inside the estimator is a
+    # bug, and the follower lets it through rather than recovering from it.
+    def broken(match, method, rng, *args):
+        raise ValueError("index 7 is out of bounds (staged bug)")
+
+    monkeypatch.setattr(follow_module, "estimate_home_direction", broken)
+    robot = FakeRobot(*NODES["0"], yaw=0.0)
+    cfg = FollowConfig(direction="epipolar", on_no_direction="recover")
+    follower, _, _ = make(robot, cfg)
+    with pytest.raises(ValueError, match="staged bug"):
+        follower.run("3", np.random.default_rng(11), start="0")

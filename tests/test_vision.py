@@ -10,7 +10,7 @@ from topo_nav.core.epipolar import angular_residuals, essential_from_pose
 from topo_nav.core.rotations import rotation_from_rpy
 from topo_nav.core.snapshot import Snapshot
 from topo_nav.vision.camera import Equirectangular, bearing_grid, fisheye150
-from topo_nav.vision.direction import DirectionConfig, estimate_home_direction
+from topo_nav.vision.direction import DirectionConfig, NoDirection, estimate_home_direction
 from topo_nav.vision.features import FeatureConfig
 from topo_nav.vision.matching import (
     VerifyConfig,
@@ -217,9 +217,9 @@ def test_bad_input_messages(views) -> None:
     )
     assert vm.inliers == 0 and vm.inlier_ratio == 0.0
     rng = np.random.default_rng(0)
-    with pytest.raises(ValueError, match="bisector homing needs at least 4 inliers, got 0"):
+    with pytest.raises(NoDirection, match="bisector homing needs at least 4 inliers, got 0"):
         estimate_home_direction(vm, "bisector", rng)
-    with pytest.raises(ValueError, match="epipolar homing needs at least 8 inliers, got 0"):
+    with pytest.raises(NoDirection, match="epipolar homing needs at least 8 inliers, got 0"):
         estimate_home_direction(vm, "epipolar", rng)  # general motion: 8
 
 

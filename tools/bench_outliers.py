@@ -158,7 +158,7 @@ def rendered_table(n_pairs: int, seed: int) -> str:
     from topo_nav.sim.floorplan import make_world
     from topo_nav.sim.render import render
     from topo_nav.vision.camera import Equirectangular
-    from topo_nav.vision.direction import estimate_home_direction
+    from topo_nav.vision.direction import NoDirection, estimate_home_direction
     from topo_nav.vision.matching import VisionConfig, match_snapshots, snapshot_from_image
 
     world, cam = make_world("room"), Equirectangular(512, 256)
@@ -218,7 +218,7 @@ def rendered_table(n_pairs: int, seed: int) -> str:
                 try:
                     v = estimate_home_direction(vm, method, rng).vector
                     errs.append(float(np.degrees(np.arccos(np.clip(v @ true, -1.0, 1.0)))))
-                except ValueError:
+                except NoDirection:
                     errs.append(180.0)
             rows.append((vm.matches, vm.inliers, *errs, 1e3 * (c1 - c0) / 2, 1e3 * (c2 - c1)))
         r = np.array(rows)

@@ -91,7 +91,12 @@ def run(args: argparse.Namespace) -> int:
     direction home: the answer is then ``at_home`` with a zero vector, exit code 0.
     """
     from ..io.calibration import load_camera
-    from ..vision.direction import best_method_for, estimate_home_direction, gate_for
+    from ..vision.direction import (
+        NoDirection,
+        best_method_for,
+        estimate_home_direction,
+        gate_for,
+    )
     from ..vision.features import FeatureConfig
     from ..vision.matching import (
         VisionConfig,
@@ -137,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
     vector, inliers, at_home, reason, confidence = None, match.inliers, False, "", None
     try:
         est = estimate_home_direction(match, method, rng, gate=gate_for(camera))
-    except ValueError as exc:
+    except NoDirection as exc:
         reason = str(exc)
         confidence = getattr(exc, "confidence", None)
     else:

@@ -57,6 +57,7 @@ from ..core.epipolar import (
 from ..core.homing import homing_vector
 from ..core.planar import estimate_planar
 from ..core.relative_pose import MIN_REFINED, derotated_parallax_rad, refined_pose
+from ..errors import TopoNavError
 from .camera import BODY_FROM_OPTICAL, Camera, Equirectangular, Pinhole
 from .matching import ViewMatch
 
@@ -181,10 +182,12 @@ def gate_for(camera: Camera) -> ConfidenceGate:
     return GATES[camera_kind(camera)]
 
 
-class NoDirection(ValueError):
+class NoDirection(TopoNavError):
     """No direction home: the estimator found none, or its confidence is below the gate.
 
-    ``confidence`` is the refused answer's, None when there was no answer.
+    ``confidence`` is the refused answer's, None when there was no answer. It is an
+    answer, not a fault: an estimator raises it on purpose (too few inliers, no pose),
+    and any other error inside one is a bug that reaches the caller as it is.
     """
 
     def __init__(self, message: str, confidence: Confidence | None = None) -> None:
@@ -222,7 +225,7 @@ class HomeDirection:
 
 
 #: An estimator: a match, a generator and the settings to a direction and its
-#: confidence. It raises ``ValueError`` when it finds no answer.
+#: confidence. It raises :class:`NoDirection` when it finds no answer.
 Estimator = Callable[
     [ViewMatch, np.random.Generator, DirectionConfig], tuple[NDArray[np.float64], Confidence]
 ]
@@ -366,12 +369,7 @@ def estimate_home_direction(
     if parallax < config.at_home_deg:
         conf = _of_match(match, float("nan"))
         return HomeDirection(np.zeros(3), True, method, match.inliers, parallax, conf)
-    try:
-        v, conf = estimator(match, rng, config)
-    except NoDirection:
-        raise
-    except ValueError as exc:
-        raise NoDirection(str(exc)) from exc
+    v, conf = estimator(match, rng, config)
     norm = float(np.linalg.norm(v))
     if not (np.isfinite(norm) and norm > 0.0):
         raise NoDirection(f"{method} homing found no direction: the vector vanished", conf)
@@ -401,7 +399,7 @@ def five_point_pose(
 
     Raises
     ------
-    ValueError
+    NoDirection
         Fewer than 6 matches ahead of the camera, or fewer than 6 inliers.
     """
     c, h = check_bearing_pair(current, home)
