@@ -17,10 +17,11 @@ import pytest
 
 from topo_nav.core.bearings import planar_pair
 from topo_nav.core.snapshot import Snapshot
-from topo_nav.navigation import follow as follow_module
+from topo_nav.navigation import _on_leg as on_leg_module
 from topo_nav.navigation.follow import FollowConfig, RouteFollower
 from topo_nav.navigation.robot import Observation
 from topo_nav.records import CycleRecord, EventRecord, MapRecord
+from topo_nav.vision.direction import NoDirection
 from topo_nav.vision.matching import ViewMatch
 
 
@@ -307,8 +308,8 @@ def test_epipolar_direction_is_chosen_by_configuration(monkeypatch):
         calls.append(method)
         return estimate(match, method, rng, *args)
 
-    estimate = follow_module.estimate_home_direction
-    monkeypatch.setattr(follow_module, "estimate_home_direction", counting)
+    estimate = on_leg_module.estimate_home_direction
+    monkeypatch.setattr(on_leg_module, "estimate_home_direction", counting)
     robot = FakeRobot(*NODES["0"], yaw=0.5)
     follower, _, _ = make(robot, FollowConfig(direction="epipolar"))
     result = follower.run("2", np.random.default_rng(9), start="0")
@@ -399,14 +400,14 @@ def test_vision_perception_points_home_on_rendered_views(method):
 
 
 def _no_direction(match, method, rng, *args):
-    raise follow_module.NoDirection("no direction (staged)")
+    raise NoDirection("no direction (staged)")
 
 
 def test_no_direction_ends_in_recovery_not_motion(monkeypatch):
     # Every estimate answers "no direction": the robot never moves; after
     # no_direction_cycles blind cycles it stops, relocalises and replans, and the run
     # ends when the relocalisations run out.
-    monkeypatch.setattr(follow_module, "estimate_home_direction", _no_direction)
+    monkeypatch.setattr(on_leg_module, "estimate_home_direction", _no_direction)
     robot = FakeRobot(*NODES["0"], yaw=0.0)
     start = robot.pose.copy()
     cfg = FollowConfig(
@@ -433,15 +434,15 @@ def test_no_direction_ends_in_recovery_not_motion(monkeypatch):
 def test_a_short_spell_without_direction_waits_then_goes_on(monkeypatch):
     # Two blind cycles (fewer than no_direction_cycles): two zero steps, no recovery.
     calls = []
-    estimate = follow_module.estimate_home_direction
+    estimate = on_leg_module.estimate_home_direction
 
     def flaky(match, method, rng, *args):
         calls.append(1)
         if len(calls) <= 3:  # cycle 1 asks for the target and the next node, cycle 2 the target
-            raise follow_module.NoDirection("no direction (staged)")
+            raise NoDirection("no direction (staged)")
         return estimate(match, method, rng, *args)
 
-    monkeypatch.setattr(follow_module, "estimate_home_direction", flaky)
+    monkeypatch.setattr(on_leg_module, "estimate_home_direction", flaky)
     robot = FakeRobot(*NODES["0"], yaw=0.5)
     cfg = FollowConfig(direction="epipolar", on_no_direction="recover")
     follower, _, records = make(robot, cfg)
@@ -456,7 +457,7 @@ def test_a_short_spell_without_direction_waits_then_goes_on(monkeypatch):
 def test_by_default_no_direction_falls_back_to_the_law(monkeypatch):
     # The default (on_no_direction="law"): every estimate answers "no direction", and
     # the robot homes on the paper's bisector law over the same verified matches.
-    monkeypatch.setattr(follow_module, "estimate_home_direction", _no_direction)
+    monkeypatch.setattr(on_leg_module, "estimate_home_direction", _no_direction)
     robot = FakeRobot(*NODES["0"], yaw=0.5)
     follower, _, records = make(robot, FollowConfig(direction="epipolar"))
     result = follower.run("2", np.random.default_rng(12), start="0")
@@ -646,7 +647,7 @@ def test_a_bug_in_the_estimator_stops_the_run_instead_of_being_recovered(monkeyp
     def broken(match, method, rng, *args):
         raise ValueError("index 7 is out of bounds (staged bug)")
 
-    monkeypatch.setattr(follow_module, "estimate_home_direction", broken)
+    monkeypatch.setattr(on_leg_module, "estimate_home_direction", broken)
     robot = FakeRobot(*NODES["0"], yaw=0.0)
     cfg = FollowConfig(direction="epipolar", on_no_direction="recover")
     follower, _, _ = make(robot, cfg)

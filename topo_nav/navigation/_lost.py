@@ -1,0 +1,121 @@
+"""Lost and relocalising: a cycle with nothing to home on, or no direction; after a
+few such cycles stop, relocalise (the localiser, else the node around the leg that
+matches best) and replan."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..core.snapshot import Snapshot
+from ..vision.matching import ViewMatch
+from ._run_state import FollowerParts, FollowResult, RunState
+from .robot import Observation
+
+
+class Lost(FollowerParts):
+    """Waiting, recovering and relocalising."""
+
+    def _on_lost(
+        self,
+        run: RunState,
+        obs: Observation,
+        view: Snapshot,
+        match: ViewMatch,
+        rng: np.random.Generator,
+    ) -> FollowResult | None:
+        """A cycle with nothing to home on: bridge the gap if the leg can, else wait;
+        after ``lost_cycles`` relocalise."""
+        cfg = self.config
+        if cfg.bridge and self._bridging(run, view, match, rng):
+            return None
+        run.lost += 1
+        self.robot.command(np.zeros(self.robot.dim))
+        if run.lost < cfg.lost_cycles:
+            return None
+        run.lost = 0
+        text = f"{match.inliers} inliers on {run.current.to_node}"
+        return self._recover(run, obs, view, text, "lost", rng)
+
+    def _on_blind(
+        self, run: RunState, obs: Observation, view: Snapshot, rng: np.random.Generator
+    ) -> FollowResult | None:
+        """A cycle whose direction estimator found no direction: stand still; after
+        ``no_direction_cycles`` in a row recover as when lost."""
+        run.blind += 1
+        self.robot.command(np.zeros(self.robot.dim))
+        if run.blind < self.config.no_direction_cycles:
+            return None
+        run.blind = 0
+        text = f"{self.config.direction}: no direction to {run.current.to_node}"
+        return self._recover(run, obs, view, text, "no direction", rng)
+
+    def _recover(
+        self,
+        run: RunState,
+        obs: Observation,
+        view: Snapshot,
+        text: str,
+        reason: str,
+        rng: np.random.Generator,
+    ) -> FollowResult | None:
+        """Stop, end the leg as failed, relocalise and replan (the same target again
+        when the view is not in the map)."""
+        cfg = self.config
+        target = run.current.to_node
+        self.robot.stop()
+        self._event(run, "lost", text, "warn", reason=reason)
+        self._end_leg(run, False, reason)
+        if run.relocalisations >= cfg.max_relocalisations:
+            return self._finish(run, False, f"{reason}, and too many relocalisations")
+        node = self._relocalise(run, obs.image, rng, view)
+        if node is None:
+            self._start_leg(run, None, target)  # keep trying on the same target
+            return None
+        return self._replan(run, node)
+
+    def _relocalise(
+        self,
+        run: RunState,
+        image: NDArray[np.uint8],
+        rng: np.random.Generator,
+        view: Snapshot | None = None,
+    ) -> str | None:
+        """The node the robot is at: the relocaliser's answer, else (``near_min_inliers``)
+        the node around the leg in progress that ``view`` (this cycle's, of ``image``)
+        matches best."""
+        run.relocalisations += 1
+        node = self.relocaliser(image)
+        if node is not None:
+            self._event(run, "relocalised", f"at node {node}", node=str(node))
+            return str(node)
+        near = self._near_route(run, view, rng) if view is not None else None
+        if near is None:
+            self._event(run, "relocalised", "not in the map", "warn", node=None)
+            return None
+        node, inliers = near
+        text = f"at node {node} (near the route: {inliers} inliers)"
+        self._event(run, "relocalised", text, node=node, near_route=True, inliers=inliers)
+        return node
+
+    def _near_route(
+        self, run: RunState, view: Snapshot, rng: np.random.Generator
+    ) -> tuple[str, int] | None:
+        """The node with the most inliers, at least ``near_min_inliers``, among the leg's
+        two nodes, the node reached last and their neighbours in the map; or None."""
+        cfg = self.config
+        if cfg.near_min_inliers == 0 or run.leg is None:
+            return None
+        g = self.map.graph
+        around: set[str] = set()
+        for n in (run.leg.from_node, run.leg.to_node, *run.reached[-1:]):
+            if n is not None and n in g:
+                around |= {str(n), *(str(m) for m in g.neighbors(n))}
+        if not around:
+            return None
+        best, most = None, cfg.near_min_inliers - 1
+        for n in sorted(around):
+            inliers = self._match(run, view, n, rng).inliers
+            if inliers > most:
+                best, most = n, inliers
+        return None if best is None else (best, most)
