@@ -393,3 +393,37 @@ def test_a_new_arrow_fails_until_it_is_allowed(monkeypatch: pytest.MonkeyPatch) 
         test_every_arrow_is_allowed("topo_nav.core.homing")
     monkeypatch.setitem(WINGS, "topo_nav.core", ("topo_nav.mapping",))
     test_every_arrow_is_allowed("topo_nav.core.homing")
+
+
+MAX_MODULE_LINES = 500
+MAX_FUNCTION_LINES = 100
+# Modules still over MAX_MODULE_LINES: module -> why. Strict: delete an entry once mended.
+LONG_TODAY = {
+    "topo_nav.io.zenoh_robot": "the live robot, its camera and its twist in one file",
+    "topo_nav.mapping._format": "save, load and their checks in one file",
+    "topo_nav.mapping.localise": "the index, verification and the sequence answer",
+    "topo_nav.runlog._messages": "every record's message encoding in one file",
+}
+
+
+@pytest.mark.parametrize(
+    "module",
+    [
+        pytest.param(m, marks=[pytest.mark.xfail(strict=True, reason=LONG_TODAY[m])], id=m)
+        if m in LONG_TODAY
+        else pytest.param(m, id=m)
+        for m in sorted(modules())
+    ],
+)
+def test_a_module_reads_in_one_sitting(module: str) -> None:
+    """At most MAX_MODULE_LINES lines a module, MAX_FUNCTION_LINES a function."""
+    text = modules()[module].read_text()
+    lines = text.count("\n")
+    assert lines <= MAX_MODULE_LINES, f"{module} has {lines} lines"
+    long = [
+        f"{n.name} ({n.end_lineno - n.lineno + 1} lines)"
+        for n in ast.walk(ast.parse(text))
+        if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef)
+        and n.end_lineno - n.lineno + 1 > MAX_FUNCTION_LINES
+    ]
+    assert not long, f"{module}: functions over {MAX_FUNCTION_LINES} lines: {long}"

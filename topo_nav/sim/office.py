@@ -39,7 +39,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -153,126 +153,138 @@ def room_kind(name: str) -> str:
     return {"link": "corridor"}.get(head, head)
 
 
-def office_plan(config: OfficeConfig = OfficeConfig()) -> FloorPlan:
-    """The office floor drawn from ``config.seed`` (see the module docstring)."""
-    rng = np.random.default_rng(config.seed)
-    c = _q(rng.uniform(*config.corridor_m))
-    ds, dn = (_q(rng.uniform(*config.office_depth_m)) for _ in range(2))
-    hm = _q(rng.uniform(*config.band_m))
-    width = _q(rng.uniform(*config.width_m))
-    ys1 = ds + c  # top of the south corridor
-    yn0 = ys1 + hm  # bottom of the north corridor
-    yn1 = yn0 + c
-    top = _q(yn1 + dn)
-    rooms: list[Room] = []
-    doors: list[Door] = []
+@dataclass
+class _Floor:
+    """An office floor being drawn: the y levels of its bands (south to north: offices,
+    corridor, middle band, corridor, offices), and the rooms and doors so far."""
 
-    # Corridors, split by fire doors at office edges near equal spacing.
-    south_edges = _partition(0.0, width, config.office_width_m, rng)
-    north_edges = _partition(0.0, width, config.office_width_m, rng)
-    fire: dict[str, list[float]] = {}
-    for side, edges, (y0, y1) in (("s", south_edges, (ds, ys1)), ("n", north_edges, (yn0, yn1))):
-        inner = edges[1:-1]
-        cuts = sorted(
-            {
-                min(inner, key=lambda e: abs(e - width * (k + 1) / (config.fire_doors + 1)))
-                for k in range(config.fire_doors)
-            }
-            if inner
-            else set()
+    c: float  # corridor width
+    ds: float  # depth of the south offices: the south corridor starts here
+    hm: float  # depth of the middle band
+    width: float
+    dn: float  # depth of the north offices
+    rooms: list[Room] = field(default_factory=list)
+    doors: list[Door] = field(default_factory=list)
+    fire: dict[str, list[float]] = field(default_factory=dict)  # fire-door x per corridor
+    visits: list[tuple[str, float, float]] = field(default_factory=list)  # side, door x, room y
+
+    @property
+    def ys1(self) -> float:  # top of the south corridor
+        return self.ds + self.c
+
+    @property
+    def yn0(self) -> float:  # bottom of the north corridor
+        return self.ys1 + self.hm
+
+    @property
+    def yn1(self) -> float:  # top of the north corridor
+        return self.yn0 + self.c
+
+    def corridor_at(self, side: str, x: float) -> str:
+        """The corridor section of ``side`` ("s" or "n") at ``x``."""
+        return f"corridor_{side}{sum(x > f for f in self.fire[side]) + 1}"
+
+    def room_off_corridor(self, name, side, bounds, wall_y, x, visit=True, width=DOOR_W):
+        """A room with its door at ``x`` on the corridor wall ``wall_y`` of ``side``."""
+        self.rooms.append(Room(name, bounds))
+        self.doors.append(
+            Door(f"{name}_door", (name, self.corridor_at(side, x)), (x, wall_y), "x", width)
         )
-        fire[side] = cuts
-        bounds = [0.0, *cuts, width]
-        for k, (a, b) in enumerate(itertools.pairwise(bounds)):
-            rooms.append(Room(f"corridor_{side}{k + 1}", (a, y0, b, y1)))
+        if visit:
+            self.visits.append((side, x, (bounds[1] + bounds[3]) / 2))
+
+
+def _corridors(f: _Floor, config: OfficeConfig, edges: dict[str, list[float]]) -> None:
+    """Both corridors, split by fire doors at office edges near equal spacing."""
+    for side, (y0, y1) in (("s", (f.ds, f.ys1)), ("n", (f.yn0, f.yn1))):
+        inner = edges[side][1:-1]
+        wanted = (f.width * (k + 1) / (config.fire_doors + 1) for k in range(config.fire_doors))
+        cuts = sorted({min(inner, key=lambda e: abs(e - w)) for w in wanted} if inner else set())
+        f.fire[side] = cuts
+        for k, (a, b) in enumerate(itertools.pairwise([0.0, *cuts, f.width])):
+            f.rooms.append(Room(f"corridor_{side}{k + 1}", (a, y0, b, y1)))
         for k, x in enumerate(cuts):
-            doors.append(
-                Door(
-                    f"fire_{side}{k + 1}",
-                    (f"corridor_{side}{k + 1}", f"corridor_{side}{k + 2}"),
-                    (x, (y0 + y1) / 2),
-                    "y",
-                    width=c - 0.3,
-                )
-            )
+            pair = (f"corridor_{side}{k + 1}", f"corridor_{side}{k + 2}")
+            f.doors.append(Door(f"fire_{side}{k + 1}", pair, (x, (y0 + y1) / 2), "y", f.c - 0.3))
 
-    def corridor_at(side: str, x: float) -> str:
-        k = sum(x > f for f in fire[side])
-        return f"corridor_{side}{k + 1}"
 
-    # Links at both ends.
-    for tag, (x0, x1) in (("w", (0.0, c)), ("e", (_q(width - c), width))):
-        name = f"link_{tag}"
-        rooms.append(Room(name, (x0, ys1, x1, yn0)))
-        xm = (x0 + x1) / 2
-        doors.append(Door(f"{name}_s", (name, corridor_at("s", xm)), (xm, ys1), "x", c - 0.3))
-        doors.append(Door(f"{name}_n", (name, corridor_at("n", xm)), (xm, yn0), "x", c - 0.3))
+def _links(f: _Floor) -> None:
+    """The links joining the corridors at both ends of the building."""
+    for tag, (x0, x1) in (("w", (0.0, f.c)), ("e", (_q(f.width - f.c), f.width))):
+        name, xm = f"link_{tag}", (x0 + x1) / 2
+        f.rooms.append(Room(name, (x0, f.ys1, x1, f.yn0)))
+        for side, y in (("s", f.ys1), ("n", f.yn0)):
+            door = (name, f.corridor_at(side, xm))
+            f.doors.append(Door(f"{name}_{side}", door, (xm, y), "x", f.c - 0.3))
 
-    # Office rows, with an occasional connecting door between neighbours.
-    visits: list[tuple[str, float, float]] = []  # (corridor side, door x, room middle y)
-    for side, edges, (y0, y1), wall_y in (
-        ("s", south_edges, (0.0, ds), ds),
-        ("n", north_edges, (yn1, top), yn1),
-    ):
+
+def _office_rows(f: _Floor, config: OfficeConfig, edges: dict[str, list[float]], rng) -> None:
+    """The office rows, with an occasional connecting door between neighbours."""
+    top = _q(f.yn1 + f.dn)
+    for side, (y0, y1), wall_y in (("s", (0.0, f.ds), f.ds), ("n", (f.yn1, top), f.yn1)):
         names = []
-        for k, (a, b) in enumerate(itertools.pairwise(edges)):
-            name = f"office_{side}{k + 1:02d}"
-            names.append(name)
-            rooms.append(Room(name, (a, y0, b, y1)))
-            x = _door_x(a, b, [], rng)
-            doors.append(Door(f"{name}_door", (name, corridor_at(side, x)), (x, wall_y), "x"))
-            visits.append((side, x, (y0 + y1) / 2))
+        for k, (a, b) in enumerate(itertools.pairwise(edges[side])):
+            names.append(f"office_{side}{k + 1:02d}")
+            f.room_off_corridor(names[-1], side, (a, y0, b, y1), wall_y, _door_x(a, b, [], rng))
         for k in range(len(names) - 1):
             if rng.random() < config.suite_p:
                 y = _q((y0 + y1) / 2 + rng.uniform(-0.8, 0.8))
-                doors.append(Door(f"{names[k]}_{names[k + 1]}", (names[k], names[k + 1]),
-                                  (edges[k + 1], y), "y"))  # fmt: skip
+                pair = (names[k], names[k + 1])
+                f.doors.append(Door("_".join(pair), pair, (edges[side][k + 1], y), "y"))
 
-    # Middle band: meeting-room columns either side of the open area.
-    span0, span1 = c, _q(width - c)
+
+def _middle_band(f: _Floor, config: OfficeConfig, rng) -> tuple[float, float, dict]:
+    """Meeting-room columns either side of the open area; ``(xo0, xo1, open doors' x)``."""
+    span0, span1 = f.c, _q(f.width - f.c)
     wo = _q(rng.uniform(*config.open_m))
     slack = span1 - span0 - wo - 2 * config.meeting_width_m[0]
     xo0 = _q(span0 + config.meeting_width_m[0] + rng.uniform(0.3, 0.7) * slack)
     xo1 = _q(xo0 + wo)
-    avoid = {"s": fire["s"], "n": fire["n"]}
-    column_edges = [
+    columns = [
         *_partition(span0, xo0, config.meeting_width_m, rng),
         *_partition(xo1, span1, config.meeting_width_m, rng),
     ]
     k = 0
-    for a, b in itertools.pairwise(column_edges):
+    for a, b in itertools.pairwise(columns):
         if a == xo0:
             continue  # the open area
         k += 1
-        split = _q(ys1 + hm * rng.uniform(0.42, 0.58))
-        for side, (y0, y1), wall_y in (("s", (ys1, split), ys1), ("n", (split, yn0), yn0)):
-            name = f"meeting_{side}{k:02d}"
-            rooms.append(Room(name, (a, y0, b, y1)))
-            x = _door_x(a, b, avoid[side], rng)
-            doors.append(Door(f"{name}_door", (name, corridor_at(side, x)), (x, wall_y), "x"))
-            visits.append((side, x, (y0 + y1) / 2))
-    rooms.append(Room("open", (xo0, ys1, xo1, yn0)))
+        split = _q(f.ys1 + f.hm * rng.uniform(0.42, 0.58))
+        for side, (y0, y1), wall_y in (("s", (f.ys1, split), f.ys1), ("n", (split, f.yn0), f.yn0)):
+            x = _door_x(a, b, f.fire[side], rng)
+            f.room_off_corridor(f"meeting_{side}{k:02d}", side, (a, y0, b, y1), wall_y, x)
+    f.rooms.append(Room("open", (xo0, f.ys1, xo1, f.yn0)))
     open_doors: dict[str, list[float]] = {}
-    for side, wall_y in (("s", ys1), ("n", yn0)):
+    for side, wall_y in (("s", f.ys1), ("n", f.yn0)):
         xs = []
-        for j, f in enumerate((0.25, 0.75)):
-            x = _door_x(xo0 + f * wo - 1.5, xo0 + f * wo + 1.5, avoid[side], rng, margin=0.0)
-            xs.append(x)
-            doors.append(Door(f"open_{side}{j + 1}", ("open", corridor_at(side, x)),
-                              (x, wall_y), "x", WIDE_DOOR_W))  # fmt: skip
+        for j, frac in enumerate((0.25, 0.75)):
+            mid = xo0 + frac * wo
+            xs.append(_door_x(mid - 1.5, mid + 1.5, f.fire[side], rng, margin=0.0))
+            pair = ("open", f.corridor_at(side, xs[-1]))
+            f.doors.append(Door(f"open_{side}{j + 1}", pair, (xs[-1], wall_y), "x", WIDE_DOOR_W))
         open_doors[side] = xs
+    return xo0, xo1, open_doors
 
+
+def office_plan(config: OfficeConfig = OfficeConfig()) -> FloorPlan:
+    """The office floor drawn from ``config.seed`` (see the module docstring): its bands'
+    sizes, then corridors, links, office rows and the middle band, in that order."""
+    rng = np.random.default_rng(config.seed)
+    c = _q(rng.uniform(*config.corridor_m))
+    ds, dn = (_q(rng.uniform(*config.office_depth_m)) for _ in range(2))
+    hm = _q(rng.uniform(*config.band_m))
+    f = _Floor(c=c, ds=ds, hm=hm, width=_q(rng.uniform(*config.width_m)), dn=dn)
+    edges = {side: _partition(0.0, f.width, config.office_width_m, rng) for side in ("s", "n")}
+    _corridors(f, config, edges)
+    _links(f)
+    _office_rows(f, config, edges, rng)
+    xo0, xo1, open_doors = _middle_band(f, config, rng)
     geometry = {
-        "c": c, "ds": ds, "ys1": ys1, "yn0": yn0, "yn1": yn1, "width": width,
+        "c": c, "ds": ds, "ys1": f.ys1, "yn0": f.yn0, "yn1": f.yn1, "width": f.width,
         "xo0": xo0, "xo1": xo1,
     }  # fmt: skip
-    route = _teach_route(geometry, visits, open_doors)
-    plan = FloorPlan(
-        name="office",
-        rooms=tuple(rooms),
-        doors=tuple(doors),
-        teach_route=route,
-    )
+    route = _teach_route(geometry, f.visits, open_doors)
+    plan = FloorPlan(name="office", rooms=tuple(f.rooms), doors=tuple(f.doors), teach_route=route)
     return replace(plan, wall_texture=OfficeWalls(plan, config.seed, config.designs))
 
 
