@@ -7,7 +7,6 @@ timed separately.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -16,7 +15,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from tools.benchmd import write_section
+from tools.kit import Benchmark, table
 from topo_nav.sim.floorplan import densify_route, make_world
 from topo_nav.sim.render import render, scene
 from topo_nav.vision.camera import Equirectangular, fisheye150
@@ -33,10 +32,9 @@ def time_frames(world, camera, poses, repeat: int) -> list[float]:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--frames", type=int, default=100)
-    parser.add_argument("--no-write", action="store_true", help="print only")
-    args = parser.parse_args()
+    bench = Benchmark(__doc__, __file__)
+    bench.parser.add_argument("--frames", type=int, default=100)
+    args = bench.parse()
     rows = []
     for name in ("apartment", "room"):
         t = time.perf_counter()
@@ -70,17 +68,17 @@ def main() -> int:
         "route, camera 1 m high, random yaw (tilted rows: pitch and roll up to 0.3 rad).",
         "Aim: a 512 x 256 equirectangular frame of `apartment` under 30 ms median.",
         "",
-        "| world | camera | median ms | p90 ms |",
-        "|---|---|---|---|",
-        *[f"| {w} | {label} | {m:.1f} | {p:.1f} |" for w, label, m, p in rows],
+        table(
+            ("world", "camera", "median ms", "p90 ms"),
+            [(w, label, f"{m:.1f}", f"{p:.1f}") for w, label, m, p in rows],
+        ),
         "",
         "A level equirectangular camera casts one horizontal ray per column and fills each",
         "pixel from column and row terms; other cameras and attitudes cast per pixel through",
         "a table of horizontal rays a quarter pixel apart, then intersect the chosen wall",
         "exactly. The machine's 2 cores were shared with other jobs: p90 is noisier.",
     ]
-    if not args.no_write:
-        write_section("bench_render", "\n".join(body))
+    bench.publish(body)
     return 0
 
 
