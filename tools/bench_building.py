@@ -32,7 +32,6 @@ Writes the ``building`` section of ``BENCHMARKS.md`` (not with ``--quick``).
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import json
 import math
@@ -49,8 +48,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tools"))
 
+from tools.kit import Benchmark  # noqa: E402
 from topo_nav.commands.demo import ensure_world_map  # noqa: E402
 from topo_nav.mapping import load_map  # noqa: E402
 from topo_nav.mapping.builder import MapBuilderConfig, close_loops  # noqa: E402
@@ -647,7 +646,8 @@ def plan_summary(world: World) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    bench = Benchmark(__doc__, __file__)
+    p = bench.parser
     p.add_argument("--cache", default=str(DEFAULT_CACHE), help="results and map (outside the repo)")
     p.add_argument("--map", default=None, help="map directory (default CACHE/map)")
     p.add_argument("--quick", action="store_true", help="a section of the route, few trials")
@@ -659,11 +659,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--offmap", type=int, default=3, help="... from a start away from the map")
     p.add_argument("--jobs", type=int, default=2, help="worker processes for the runs")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-write", action="store_true", help="print only; leave BENCHMARKS.md")
     p.add_argument(
         "--cached-runs", action="store_true", help="report the runs in the cache, run no more"
     )
-    args = p.parse_args(argv)
+    args = bench.parse(argv)
     cache = Path(args.cache) / ("quick" if args.quick else "full")
     cache.mkdir(parents=True, exist_ok=True)
     map_dir = Path(args.map) if args.map else cache / "map"
@@ -696,11 +695,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     truth = map_truth(load_map(map_dir), runs)
     body = report(build, loc, runs, plan_summary(world), truth, closures, planned)
-    print(body)
-    if not (args.no_write or args.quick):
-        from benchmd import write_section
-
-        write_section("building", body)
+    bench.publish(body, write=not args.quick)
     return 0
 
 

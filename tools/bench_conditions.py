@@ -15,7 +15,6 @@ Writes the ``bench_conditions`` section of ``BENCHMARKS.md``.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import tempfile
 import time
@@ -26,8 +25,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tools"))
 
+from tools.kit import Benchmark  # noqa: E402
 from topo_nav.commands.demo import ensure_world_map  # noqa: E402
 from topo_nav.mapping._format import load_map, save_map  # noqa: E402
 from topo_nav.mapping.localise import ensure_index  # noqa: E402
@@ -110,7 +109,8 @@ def _shown(path: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    bench = Benchmark(__doc__, __file__)
+    p = bench.parser
     p.add_argument("--map", default=str(ROOT / "maps" / "apartment"))
     p.add_argument("--routes", type=int, default=8, help="node pairs per condition")
     p.add_argument("--condition", action="append", choices=NAMES, help="only these (repeatable)")
@@ -123,11 +123,10 @@ def main(argv: list[str] | None = None) -> int:
         help="the follower's answer to 'no direction' (FollowConfig.on_no_direction)",
     )
     p.add_argument("--quick", action="store_true", help="3 routes per condition, print only")
-    p.add_argument("--no-write", action="store_true", help="print only; leave BENCHMARKS.md")
     p.add_argument(
         "--no-learn", action="store_true", help="leave out the night row on a learned map"
     )
-    args = p.parse_args(argv)
+    args = bench.parse(argv)
     if args.quick:
         args.routes, args.no_write = 3, True
 
@@ -246,12 +245,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_write:
         csv = write_trials_csv(args.trials_csv, results)
         lines.append(f"One row per route (seeds, start, goal, result): `{_shown(str(csv))}`.")
-    body = "\n".join(lines)
-    print(body)
-    if not args.no_write:
-        from benchmd import write_section
-
-        write_section("bench_conditions", body)
+    bench.publish(lines)
     return 0
 
 

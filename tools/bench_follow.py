@@ -10,7 +10,6 @@ Writes the ``bench_follow`` section of ``BENCHMARKS.md``. The map is ``--map``
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import math
 import sys
@@ -22,8 +21,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tools"))
 
+from tools.kit import Benchmark  # noqa: E402
 from topo_nav.commands._args import follow_config  # noqa: E402
 from topo_nav.commands.demo import ensure_world_map  # noqa: E402
 from topo_nav.mapping._format import load_map  # noqa: E402
@@ -226,7 +225,8 @@ def _shown(path: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    bench = Benchmark(__doc__, __file__)
+    p = bench.parser
     p.add_argument("--map", default=str(ROOT / "maps" / "apartment"))
     p.add_argument("--pairs", type=int, default=20)
     p.add_argument("--doors", type=int, default=10)
@@ -240,8 +240,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     add_sweep_arguments(p, str(ROOT / "benchmarks" / "follow_trials.csv"))
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-write", action="store_true", help="print only; leave BENCHMARKS.md")
-    args = p.parse_args(argv)
+    args = bench.parse(argv)
 
     m, built = ensure_world_map(args.map, "apartment", show_progress=True)
     rng = np.random.default_rng(args.seed)
@@ -345,12 +344,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_write:
         csv = write_trials_csv(args.trials_csv, results + flights)
         lines.append(f"One row per run (seed, start, goal, result): `{_shown(str(csv))}`.")
-    body = "\n".join(lines)
-    print(body)
-    if not args.no_write:
-        from benchmd import write_section
-
-        write_section("bench_follow", body)
+    bench.publish(lines)
     return 0
 
 

@@ -44,7 +44,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from tools.benchmd import write_section
+from tools.kit import Benchmark
 from topo_nav.core.homing import (
     ALVController,
     HomingConfig,
@@ -436,9 +436,8 @@ def time_homing_vector() -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    import argparse
-
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    bench = Benchmark(__doc__, __file__)
+    p = bench.parser
     p.add_argument("--workers", type=int, default=1, help="processes of a local Dask cluster")
     p.add_argument("--scheduler", default=None, help="an existing Dask cluster, tcp://HOST:PORT")
     p.add_argument(
@@ -446,13 +445,13 @@ def main(argv: list[str] | None = None) -> None:
         default=str(Path(__file__).resolve().parent.parent / "benchmarks" / "homing_trials.csv"),
         help="one row per trial of every table row",
     )
-    args = p.parse_args(argv)
+    args = bench.parse(argv)
     global SWEEP
     with Sweep(args.workers, args.scheduler, progress=False) as SWEEP:
-        _main(args)
+        _main(args, bench)
 
 
-def _main(args) -> None:
+def _main(args, bench: Benchmark) -> None:
     t_start = time.monotonic()
     claim, rates = claim_table()
     seeds = seeds_table()
@@ -618,7 +617,7 @@ test (RMS angle error below 1e-3 rad); ALV has no stop and converges exactly.
 Whole benchmark: {elapsed:.0f} s ({SWEEP.describe()}). One row per trial of every
 table row above (its inputs, seed, start, home, result): `{csv_shown}`.
 """
-    write_section("homing", body)
+    bench.publish(body)
     print(f"done in {elapsed:.0f} s")
 
 

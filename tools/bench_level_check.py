@@ -22,7 +22,6 @@ Usage: ``python tools/bench_level_check.py [--views 30] [--no-write]``.
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import sys
 import time
@@ -34,7 +33,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from tools.benchmd import write_section  # noqa: E402
+from tools.kit import Benchmark  # noqa: E402
 from topo_nav.io.images import read_image  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
 from topo_nav.mapping._format import load_map  # noqa: E402
@@ -177,16 +176,14 @@ def section(tum: list, rendered: list, views: int) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    bench = Benchmark(__doc__, __file__)
+    ap = bench.parser
     ap.add_argument("--data", type=Path, default=DATA, help="TUM sequence directory")
     ap.add_argument("--views", type=int, default=30, help="rendered views near nodes")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--no-write", action="store_true", help="print only, leave BENCHMARKS.md")
-    args = ap.parse_args(argv)
+    args = bench.parse(argv)
     body = section(tum_rows(args.data), rendered_rows(args.views, args.seed), args.views)
-    print(body)
-    if not args.no_write:
-        write_section("level-check", body)
+    bench.publish(body)
     return 0
 
 

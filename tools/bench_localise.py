@@ -19,7 +19,6 @@ Usage: ``python tools/bench_localise.py [--queries 200] [--reject 100] [--sizes 
 
 from __future__ import annotations
 
-import argparse
 import os
 import statistics
 import sys
@@ -31,7 +30,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from tools.benchmd import write_section  # noqa: E402
+from tools.kit import Benchmark  # noqa: E402
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.mapping._format import load_map  # noqa: E402
 from topo_nav.mapping.builder import MapBuilderConfig, build_map  # noqa: E402
@@ -235,7 +234,8 @@ other jobs ran (load average {os.getloadavg()[0]:.1f} at the end): upper bounds.
 
 
 def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    bench = Benchmark(__doc__, __file__)
+    p = bench.parser
     p.add_argument("--part", choices=("all", "accuracy", "scaling"), default="all")
     p.add_argument("--queries", type=int, default=200)
     p.add_argument("--reject", type=int, default=100)
@@ -243,7 +243,7 @@ def main() -> int:
     p.add_argument("--sizes", default="100,1000,10000")
     p.add_argument("--step", type=float, default=0.1, help="teach-run frame spacing (m)")
     p.add_argument("--seed", type=int, default=0)
-    args = p.parse_args()
+    args = bench.parse()
     rng = np.random.default_rng(args.seed)
     base = load_map(ROOT / "maps" / "apartment")
     world = make_world("apartment")
@@ -253,14 +253,12 @@ def main() -> int:
         rej = rejection(args.reject, rng, args.step)
         print(f"rejection: {rej}", file=sys.stderr)
         body = accuracy_section(acc, rej, len(base))
-        write_section("localise", body)
-        print(body)
+        bench.publish(body)
     if args.part in ("all", "scaling"):
         sizes = [int(s) for s in args.sizes.split(",")]
         rows = scaling(base, world, sizes, args.timing_queries, rng)
         body = scaling_section(rows, args.timing_queries, len(base))
-        write_section("localise-scaling", body)
-        print(body)
+        bench.publish(body, part="scaling")
     return 0
 
 

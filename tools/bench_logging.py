@@ -20,7 +20,6 @@ Writes the ``logging`` section of BENCHMARKS.md.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import sys
 import tempfile
@@ -32,8 +31,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tools"))
 
+from tools.kit import Benchmark  # noqa: E402
 from topo_nav.records import CycleRecord  # noqa: E402
 from topo_nav.runlog import RunLog  # noqa: E402
 from topo_nav.runlog._image import encode_jpeg  # noqa: E402
@@ -146,10 +145,10 @@ def ms(values: list[float]) -> float:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    bench = Benchmark(__doc__, __file__)
+    parser = bench.parser
     parser.add_argument("--cycles", type=int, default=120)
-    parser.add_argument("--no-write", action="store_true", help="print, do not write")
-    args = parser.parse_args()
+    args = bench.parse()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for name, bench in (("orb", bench_orb), ("vision", bench_vision)):
@@ -200,10 +199,7 @@ def main() -> int:
     ]
     body = "\n".join(lines)
     print(body)
-    if not args.no_write:
-        from benchmd import write_section
-
-        write_section("logging", body)
+    bench.publish(body)
     return 0
 
 

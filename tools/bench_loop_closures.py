@@ -18,7 +18,6 @@ Usage: ``python tools/bench_loop_closures.py [--no-write]``.
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import sys
 from pathlib import Path
@@ -28,7 +27,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from tools.benchmd import write_section  # noqa: E402
+from tools.kit import Benchmark  # noqa: E402
 from topo_nav.io.images import read_image  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
 from topo_nav.mapping.builder import MapBuilderConfig, column_spread  # noqa: E402
@@ -105,15 +104,13 @@ def section(rows: list[Row], config: MapBuilderConfig) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    bench = Benchmark(__doc__, __file__)
+    ap = bench.parser
     ap.add_argument("--data", type=Path, default=DATA, help="TUM sequence directory")
-    ap.add_argument("--no-write", action="store_true", help="print only, leave BENCHMARKS.md")
-    args = ap.parse_args(argv)
+    args = bench.parse(argv)
     config = MapBuilderConfig()
     body = section(pair_rows(args.data, config), config)
-    print(body)
-    if not args.no_write:
-        write_section("loop-closures", body)
+    bench.publish(body)
     return 0
 
 

@@ -13,7 +13,6 @@ Run: ``.venv/bin/python tools/bench_outliers.py [--trials N] [--seed S] [--no-wr
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
@@ -22,10 +21,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from benchmd import write_section
-
+from tools.kit import Benchmark
 from topo_nav.core.epipolar import reject_outliers, relative_pose
 from topo_nav.core.rotations import rotation_from_rpy
 from topo_nav.sim.synthetic import corner_image, two_view_bearings
@@ -233,16 +230,14 @@ def rendered_table(n_pairs: int, seed: int) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    bench = Benchmark(__doc__, __file__)
+    parser = bench.parser
     parser.add_argument("--trials", type=int, default=20)
     parser.add_argument("--correspondences", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--repeats", type=int, default=30)
     parser.add_argument("--rendered", type=int, default=20, help="rendered view pairs (0: skip)")
-    parser.add_argument(
-        "--no-write", action="store_true", help="print instead of writing BENCHMARKS.md"
-    )
-    args = parser.parse_args(argv)
+    args = bench.parse(argv)
     intro = (
         "## Outlier rejection and features\n\n"
         f"Synthetic two-view bearings (see `tools/bench_outliers.py`): {args.correspondences} "
@@ -264,11 +259,7 @@ def main(argv: list[str] | None = None) -> int:
     body += "\n" + feature_table(args.seed, args.repeats)
     if args.rendered > 0:
         body += "\n" + rendered_table(args.rendered, args.seed)
-    if args.no_write:
-        print(body)
-    else:
-        write_section("outliers", body)
-        print("wrote the 'outliers' section of BENCHMARKS.md")
+    bench.publish(body)
     return 0
 
 

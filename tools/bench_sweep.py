@@ -11,7 +11,6 @@ same file byte for byte).
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import resource
@@ -24,7 +23,9 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tools"))
+sys.path.insert(0, str(ROOT))
+
+from tools.kit import Benchmark  # noqa: E402
 
 #: (name, flags) of each sweep; every one runs with each ``--workers`` value.
 SWEEPS = (
@@ -62,10 +63,10 @@ def _row(name: str, workers: int, r: dict[str, Any], same: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    bench = Benchmark(__doc__, __file__)
+    p = bench.parser
     p.add_argument("--workers", type=int, default=2, help="workers of the local cluster")
-    p.add_argument("--no-write", action="store_true", help="print only; leave BENCHMARKS.md")
-    args = p.parse_args(argv)
+    args = bench.parse(argv)
     load = os.getloadavg()[0]
     rows, tables, identical = [], [], True
     with tempfile.TemporaryDirectory() as tmp:
@@ -120,10 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     print(body)
     if not identical:
         print("the cluster's results differ from the serial run's", file=sys.stderr)
-    if not args.no_write:
-        from benchmd import write_section
-
-        write_section("sweep", body)
+    bench.publish(body)
     return 0 if identical else 1
 
 

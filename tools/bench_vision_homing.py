@@ -8,7 +8,6 @@ configuration's summary is appended to a JSON-lines file as soon as it is done
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -19,7 +18,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from tools.benchmd import write_section
+from tools.kit import Benchmark
 from topo_nav.core.homing import HomingConfig, HomingController
 from topo_nav.io.calibration import load_camera
 from topo_nav.sim.floorplan import make_world
@@ -240,7 +239,8 @@ def markdown(rows: list[dict], timings: list[dict]) -> str:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
+    bench = Benchmark(__doc__, __file__)
+    parser = bench.parser
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--iterations", type=int, default=60)
     parser.add_argument("--trials-scale", type=float, default=1.0, help="scale every trial count")
@@ -248,8 +248,7 @@ def main() -> int:
     parser.add_argument("--results", default="runs/bench_vision_homing.jsonl")
     parser.add_argument("--resume", action="store_true", help="skip keys already in --results")
     parser.add_argument("--timing-only", action="store_true")
-    parser.add_argument("--no-write", action="store_true")
-    args = parser.parse_args()
+    args = bench.parse()
     path = Path(args.results)
     path.parent.mkdir(parents=True, exist_ok=True)
     done = {}
@@ -279,9 +278,7 @@ def main() -> int:
             print(done[key], flush=True)
     rows = [done[c[0]] for c in CONFIGS if c[0] in done]
     body = markdown(rows, [done[k] for k in ("timing-1000", "timing-500") if k in done])
-    print(body)
-    if not args.no_write:
-        write_section("bench_vision_homing", body)
+    bench.publish(body)
     return 0
 
 
