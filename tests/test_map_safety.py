@@ -60,6 +60,7 @@ def tree_digest(root: Path) -> dict[str, str]:
 def flat_layout(root: Path) -> None:
     """Rewrite a saved map in the format 2 layout (the files directly in the directory)."""
     gen = data_dir(root)
+    (gen / _mapdir.MARKER).unlink()  # format 2 had no generations, so no marker
     for f in gen.iterdir():
         f.rename(root / f.name)
     gen.rmdir()
@@ -153,6 +154,7 @@ def test_debris_of_a_live_writer_is_left_alone_until_it_is_gone(tmp_path):
     try:
         debris = target / f"data-{writer.pid}-0badc0de"
         debris.mkdir()
+        (debris / _mapdir.MARKER).write_bytes(debris.name.encode())  # as a save begins
         (debris / "snapshots.npz").write_bytes(b"half written")
         save_map(NEW, target, overwrite=True)
         assert debris.is_dir()  # its writer still runs

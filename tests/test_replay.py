@@ -171,7 +171,7 @@ def test_an_unwritable_destination_is_checked_before_the_replay(tmp_path: Path, 
     afile.write_text("x")
     assert main(["replay", str(log), "--save", str(afile / "x.rrd")]) == 2
     (line,) = capsys.readouterr().err.strip().splitlines()
-    assert line.startswith(f"topo-nav: error: cannot write {afile / 'x.rrd'}")
+    assert line == f"topo-nav: error: --save {afile / 'x.rrd'}: {afile} is not a directory"
     (tmp_path / "d.rrd").mkdir()
     assert main(["replay", str(log), "--save", str(tmp_path / "d.rrd")]) == 2
     assert "is a directory" in capsys.readouterr().err

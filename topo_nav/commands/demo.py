@@ -65,7 +65,12 @@ def run(args: argparse.Namespace) -> int:
 
     check_map_path(args.map, force=True, flag="--map")  # a map or nothing there: checked first
     if args.log is not None:
-        check_log_path(args.log)
+        check_log_path(args.log, force=args.force)
+    if args.rrd is not None:
+        from ..io.atomic import check_output
+        from ..runlog.replay import RRD
+
+        check_output(args.rrd, "--rrd", RRD, force=args.force)
     summary = teach_and_repeat(
         args.map,
         args.log,

@@ -402,6 +402,7 @@ def register_export(sub: argparse._SubParsersAction) -> None:
         "--out", type=Path, metavar="FILE", help="file to write (default MAP.<format> beside MAP)"
     )
     e.add_argument("--name", default=None, help="tmap2 map and pointset name (the map's name)")
+    e.add_argument("--force", action="store_true", help="replace an earlier export at --out")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=run_export)
 
@@ -423,6 +424,21 @@ def export_bytes(m: Any, fmt: str, name: str) -> bytes:
     raise InputError(f"--format must be one of {', '.join(EXPORT_FORMATS)}, got {fmt!r}")
 
 
+def export_kind(fmt: str) -> Any:
+    """The :class:`~topo_nav.io.atomic.OutputKind` of ``map export --format fmt``: what
+    ``--force`` may replace (an earlier export of that format, told by its first bytes)."""
+    from ..io.atomic import OutputKind
+
+    tests = {
+        "rrd": lambda h: h.startswith(b"RRF"),
+        "graphml": lambda h: b"<graphml" in h[:4096],
+        "tmap2": lambda h: h.startswith(b"meta:") and b"\nnodes:" in h and b"\nmetric_map:" in h,
+        "geojson": lambda h: h.lstrip().startswith(b"{") and b'"FeatureCollection"' in h[:4096],
+    }
+    sniff = tests.get(fmt, lambda h: False)
+    return OutputKind(f"{fmt} export", sniff)
+
+
 def write_atomic(path: Path, data: bytes, flag: str = "--out") -> None:
     """Write ``data`` to ``path`` through a temporary file beside it and one rename."""
     from ..io.atomic import atomic_file
@@ -441,11 +457,13 @@ def run_export(args: argparse.Namespace) -> int:
     """Run ``map export``."""
     import re
 
+    from ..io.atomic import check_output
     from ..mapping._format import load_map
 
     m = load_map(args.map)
     name = args.name or re.sub(r"\W+", "_", args.map.resolve().name).strip("_") or "topo_nav"
     out = args.out or args.map.resolve().with_name(f"{args.map.resolve().name}.{args.format}")
+    check_output(out, "--out", export_kind(args.format), force=args.force, inputs=[args.map])
     data = export_bytes(m, args.format, name)
     write_atomic(out, data)
     result = {

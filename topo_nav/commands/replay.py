@@ -30,6 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     out = p.add_mutually_exclusive_group()
     out.add_argument("--save", type=Path, metavar="OUT.rrd", help="write an .rrd and exit")
     out.add_argument("--serve", action="store_true", help="serve to a web browser (loopback)")
+    p.add_argument("--force", action="store_true", help="replace the .rrd recording at --save")
     p.add_argument(
         "--seek",
         metavar="WHERE",
@@ -59,9 +60,12 @@ def port(text: str) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..io.atomic import check_output
     from ..runlog import check_mcap
-    from ..runlog.replay import save_rrd
+    from ..runlog.replay import RRD, save_rrd
 
+    if args.save is not None:  # before reading: the input itself is never the output
+        check_output(args.save, "--save", RRD, force=args.force, inputs=[args.log])
     check_mcap(args.log)
     if args.save is None and not args.serve and not _has_display():
         raise OSError("no display to open the viewer on: use --save OUT.rrd or --serve")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 from typing import Any
 
 from ..errors import InputError
@@ -32,6 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ren.add_argument("--close-door", action="append", default=[], metavar="NAME")
     ren.add_argument("--seed", type=int, default=0, help="texture seed")
     ren.add_argument("--out", required=True, metavar="FILE.png")
+    ren.add_argument("--force", action="store_true", help="replace the image file at --out")
     ren.add_argument("--json", action="store_true", help="print one JSON object")
     ren.set_defaults(func=run)
 
@@ -91,8 +93,9 @@ def run_render(args: argparse.Namespace) -> int:
     """Run ``world render``: every flag is checked before anything is rendered."""
     import cv2
 
+    from ..io.atomic import atomic_file, check_output
     from ..io.calibration import load_camera
-    from ..io.images import check_size
+    from ..io.images import IMAGE_FILE, check_size
     from ..sim.floorplan import make_world
     from ..sim.render import render
 
@@ -101,12 +104,16 @@ def run_render(args: argparse.Namespace) -> int:
     check_size(w, h, "--image-size")
     if not cv2.haveImageWriter(args.out):
         raise InputError(f"--out {args.out}: OpenCV cannot write images of that type")
+    check_output(args.out, "--out", IMAGE_FILE, force=args.force)
     cam = load_camera(f"{args.camera}:{w}x{h}")
     world = make_world(args.name, closed_doors=tuple(args.close_door), seed=args.seed)
     check_pose_in_world(world, pose, "--at", None if args.at.count(",") == 3 else "--z")
     img = render(world, pose, cam)
-    if not cv2.imwrite(args.out, img):
+    ok, buf = cv2.imencode(os.path.splitext(args.out)[1], img)
+    if not ok:
         raise InputError(f"could not write {args.out}")
+    with atomic_file(args.out, "wb") as f:
+        f.write(buf.tobytes())
     if not args.json:
         print(args.out)
         return 0

@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError
+from .atomic import OutputKind
 
 #: Default largest image, in pixels (50 Mpx: 150 MB as BGR uint8).
 DEFAULT_MAX_PIXELS = 50_000_000
@@ -34,6 +35,18 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 # JPEG start-of-frame markers (every SOFn but DHT C4, JPG C8 and DAC CC).
 _SOF = {0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF}
 FORMATS = "PNG, JPEG, BMP, PPM/PGM, TIFF or WebP"
+
+
+def _is_image(head: bytes) -> bool:
+    try:
+        image_size(head, "")
+    except InputError:
+        return False
+    return True
+
+
+#: An image file (what ``world render --out`` may replace with ``--force``).
+IMAGE_FILE = OutputKind("image file", lambda head: _is_image(head))
 
 
 def max_pixels() -> int:

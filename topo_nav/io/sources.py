@@ -294,9 +294,8 @@ def write_image_bag(
     from mcap_ros2.writer import Writer
 
     p = Path(path)
-    tmp = p.with_name(f".{p.name}.tmp")
     deps_time = ["std_msgs/Header", "builtin_interfaces/Time"]
-    with open(tmp, "wb") as f:
+    with atomic_file(p, "wb") as f:
         w = Writer(f)
         compressed = w.register_msgdef(
             "sensor_msgs/msg/CompressedImage", _definition(COMPRESSED_IMAGE_MSG, deps_time)
@@ -347,5 +346,4 @@ def write_image_bag(
                 }
                 w.write_message(pose_topic, pose_def, pmsg, log_time=ns, publish_time=ns)
         w.finish()
-    os.replace(tmp, p)
     return p

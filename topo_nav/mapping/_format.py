@@ -49,7 +49,9 @@ from .topomap import EDGE_KINDS, TopoMap
 FORMAT_NAME = "topo_nav.map"
 FORMAT_VERSION = 3
 READABLE_VERSIONS = (1, 2, 3)
-#: Files of a format 1 or 2 map, directly in its directory.
+#: In a generation that upgraded a format 1 or 2 map: the old map's files (JSON list).
+UPGRADED = ".topo_nav-upgraded"
+#: Files a format 1 or 2 map may keep directly in its directory (its map.json says which).
 LEGACY_FILES = ("snapshots.npz", "index.npz", "keyframes")
 
 
@@ -172,6 +174,7 @@ def save_map(
     if kind == "map" and not overwrite:
         raise InputError(f"{root}: holds a map already (overwrite=True replaces it)")
     previous = _live_generation(root) if kind == "map" else None
+    legacy = _legacy_files(root) if kind == "map" else []
     experiences = _experience_arrays(m)
     doc: dict[str, Any] = {
         "format": FORMAT_NAME,
@@ -191,6 +194,9 @@ def save_map(
     gen = _mapdir.begin(root, doc["data"])
     _mapdir.reached("generation-created")
     try:
+        if legacy:  # what the old map.json named, for a save after a crash past the switch
+            names = [str(f.relative_to(root)) for f in legacy]
+            _mapdir.write_synced(gen / UPGRADED, lambda f: f.write(json.dumps(names).encode()))
         _write_npz(gen / "snapshots.npz", arrays)
         if experiences is not None:
             _write_npz(gen / "experiences.npz", experiences)
@@ -204,15 +210,17 @@ def save_map(
         _mapdir.sync_tree(gen)
         _mapdir.fsync_dir(root)
         _mapdir.reached("generation-synced")
-        _mapdir.commit(root, text.encode("utf-8"))
+        _mapdir.commit(root, gen, text.encode("utf-8"))
     except BaseException:
         if _live_generation(root) != gen.name:  # never remove the generation just switched to
             _mapdir.remove(gen)
         raise
     finally:
         _mapdir.finish(gen)
-    for name in LEGACY_FILES:  # a format 1 or 2 map's files, unused once it is format 3
-        _mapdir.remove(root / name)
+    for p in legacy:  # the files the format 1 or 2 map.json named, unused once format 3
+        _mapdir.remove(p)
+    if legacy and (root / "keyframes").is_dir() and not any((root / "keyframes").iterdir()):
+        (root / "keyframes").rmdir()
     _mapdir.reached("old-removed")
     live = _live_generation(root)
     mine = {previous or ""} | ({gen.name} if live != gen.name else set())
@@ -237,6 +245,47 @@ def _live_generation(root: Path) -> str | None:
     doc = _document(root)
     name = None if doc is None else doc.get("data")
     return name if isinstance(name, str) and _mapdir.GENERATION.fullmatch(name) else None
+
+
+def _legacy_files(root: Path) -> list[Path]:
+    """The files of the format 1 or 2 map at ``root`` by its own ``map.json``: the
+    snapshots, the index it names, and ``keyframes/<node>.jpg`` for its nodes (none for
+    a format 3 map, whose files are all in its generation)."""
+    doc = _document(root)
+    gen = _live_generation(root)
+    if gen:  # format 3: what an upgrade killed after its switch left to remove
+        try:
+            names = json.loads((root / gen / UPGRADED).read_bytes())
+        except (OSError, ValueError):
+            return []
+        return [
+            root / n
+            for n in names
+            if isinstance(n, str) and n in _legacy_names(doc) and (root / n).is_file()
+        ]
+    if doc is None or doc.get("version") not in (1, 2):
+        return []
+    files = [root / n for n in _legacy_names(doc)]
+    return [f for f in files if f.is_file() and not f.is_symlink()]
+
+
+def _legacy_names(doc: dict[str, Any] | None) -> list[str]:
+    """The names (relative to the map directory) a format 1 or 2 ``map.json`` gives its
+    files: ``snapshots.npz``, its index file, ``keyframes/<node>.jpg`` per node."""
+    if doc is None:
+        return []
+    files = ["snapshots.npz"]
+    index = doc.get("index")
+    if isinstance(index, dict):
+        name = index.get("file", "index.npz")
+        if isinstance(name, str) and Path(name).name == name and name not in ("", ".", ".."):
+            files.append(name)
+    graph = doc.get("graph")
+    nodes = graph.get("nodes") if isinstance(graph, dict) else None
+    for node in nodes if isinstance(nodes, list) else []:
+        if isinstance(node, dict) and isinstance(node.get("id"), int | str):
+            files.append(f"keyframes/{node['id']}.jpg")
+    return files
 
 
 def data_dir(path: str | os.PathLike[str]) -> Path:

@@ -9,12 +9,18 @@ only pointer. A save (:func:`begin`, then :func:`commit`):
 2. writes ``.map.json.tmp-<pid>-<token>``, fsyncs it and ``os.replace``-s it onto
    ``map.json``, the one atomic switch, then fsyncs the directory;
 3. removes what ``map.json`` no longer names: the generation it replaced, the files
-   of a format 1 or 2 map it upgraded, and the debris of dead writers.
+   the old ``map.json`` named of a format 1 or 2 map it upgraded, and the debris of
+   dead writers.
 
 A process killed at any point leaves ``map.json`` naming a complete generation (the
-old one or the new one). Debris carries its writer's process id; a later save removes
-the debris of processes that are gone and leaves that of live ones alone (a PID
-reused by another process keeps its debris until that process ends).
+old one or the new one). A save writes only inside generations it creates and onto
+``map.json``, and removes only what it can prove is a map's own: a generation the
+old ``map.json`` named, or a directory holding the marker file :data:`MARKER` (written
+first into every new generation, naming it; the temporary ``map.json`` is written
+inside the generation too). A user's own entry, even one named like a generation
+(``data-2024-05``), is never touched. Debris carries its writer's process id; a later
+save removes the debris of processes that are gone and leaves that of live ones
+alone (a PID reused by another process keeps its debris until that process ends).
 
 :func:`target_kind` says what is at a path before anything is written, so a command
 can refuse to write over a directory that is not a map.
@@ -32,10 +38,16 @@ from pathlib import Path
 from typing import BinaryIO, Literal
 
 from ..errors import InputError
+from ..io.atomic import check_creatable, fsync_dir, place
 
-#: Names of save debris (and of generations): ``data-<pid>-<token>``, ``.map.json.tmp-...``.
+__all__ = ["check_creatable", "fsync_dir"]  # re-exported for the map's writers
+
+#: Names of generations: ``data-<pid>-<token>``.
 GENERATION = re.compile(r"data-(?P<pid>\d+)-(?P<token>[0-9a-f]+)")
-DEBRIS = re.compile(r"(?:data|\.map\.json\.tmp)-(?P<pid>\d+)-(?P<token>[0-9a-f]+)")
+#: The file every generation holds from its first moment: its own name, in ASCII.
+MARKER = ".topo_nav-generation"
+#: The temporary ``map.json`` of a save, inside its generation.
+POINTER_TMP = ".map.json.tmp"
 #: The steps of a save, in order; :func:`reached` is called after each.
 SAVE_STEPS = (
     "generation-created",
@@ -72,32 +84,6 @@ def alive(pid: int) -> bool:
     return True
 
 
-def check_creatable(path: Path, what: str) -> None:
-    """Raise :class:`~topo_nav.errors.InputError` (its message led by ``what``) unless
-    the nearest existing ancestor of ``path`` is a directory this process can write in."""
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise InputError(f"{what}: {parent} is not a directory")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise InputError(f"{what}: cannot write in {parent} (permission denied)")
-
-
-def fsync_dir(path: Path) -> None:
-    """Flush directory ``path``'s entries to disk (a no-op where directories cannot be)."""
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 def write_synced(path: Path, write: Callable[[BinaryIO], object]) -> None:
     """Create the new file ``path``, fill it with ``write(file)`` and fsync it."""
     with open(path, "xb") as f:
@@ -120,8 +106,9 @@ def target_kind(path: Path) -> Literal["absent", "free", "map"]:
     """What is at ``path``, where a map is to be written.
 
     ``"absent"`` (nothing yet; the nearest existing parent is a writable directory),
-    ``"free"`` (an empty directory, or one holding only save debris), ``"map"`` (a
-    topo_nav map). Anything else raises :class:`InputError` and nothing is written.
+    ``"free"`` (an empty directory, or one holding only marked save debris,
+    :func:`is_debris`), ``"map"`` (a topo_nav map). Anything else raises
+    :class:`InputError` and nothing is written.
     """
     path = Path(path)
     if path.is_symlink() and not path.exists():
@@ -135,7 +122,7 @@ def target_kind(path: Path) -> Literal["absent", "free", "map"]:
         raise InputError(f"{path}: cannot write in it (permission denied)")
     if looks_like_map(path):
         return "map"
-    others = sorted(p.name for p in path.iterdir() if not DEBRIS.fullmatch(p.name))
+    others = sorted(p.name for p in path.iterdir() if not is_debris(p))
     if others:
         shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
         raise InputError(
@@ -143,6 +130,18 @@ def target_kind(path: Path) -> Literal["absent", "free", "map"]:
             "refusing to write a map there"
         )
     return "free"
+
+
+def is_debris(path: Path) -> bool:
+    """Whether ``path`` is a generation some save created: a real directory named like
+    one that holds :data:`MARKER` naming it (a name alone proves nothing)."""
+    if path.is_symlink() or not path.is_dir() or not GENERATION.fullmatch(path.name):
+        return False
+    try:
+        with open(path / MARKER, "rb") as f:
+            return f.read(256) == path.name.encode("ascii")
+    except OSError:
+        return False
 
 
 def new_generation() -> str:
@@ -159,6 +158,7 @@ def begin(root: Path, name: str) -> Path:
     with _IN_FLIGHT_LOCK:
         _IN_FLIGHT.add(gen.name)
     gen.mkdir()
+    write_synced(gen / MARKER, lambda f: f.write(name.encode("ascii")))
     return gen
 
 
@@ -175,16 +175,13 @@ def sync_tree(top: Path) -> None:
     fsync_dir(top)
 
 
-def commit(root: Path, document: bytes) -> None:
-    """Make ``document`` the map's ``map.json`` in one atomic switch (steps 2 of a save)."""
-    tmp = root / f".map.json.tmp-{os.getpid()}-{secrets.token_hex(4)}"
+def commit(root: Path, gen: Path, document: bytes) -> None:
+    """Make ``document`` the map's ``map.json`` in one atomic switch (step 2 of a save);
+    the temporary file is written inside the new generation ``gen``."""
+    tmp = gen / POINTER_TMP
     write_synced(tmp, lambda f: f.write(document))
     reached("pointer-written")
-    try:
-        os.replace(tmp, root / "map.json")
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    place(tmp, root / "map.json")
     reached("switched")
     fsync_dir(root)
     reached("switch-synced")
@@ -201,19 +198,21 @@ def remove(path: Path) -> None:
 def remove_debris(root: Path, live: str | None, mine: Iterable[str]) -> list[str]:
     """Remove the generations and temporary files in ``root`` that no save needs.
 
-    ``live`` is the generation ``map.json`` names now (kept); ``mine`` are names this
-    process may remove whoever wrote them (the generation a save replaced, its own
-    superseded one). This process's other debris goes unless one of its saves is
-    writing it now; another process's when that process is gone. Returns the names
-    removed.
+    ``live`` is the generation ``map.json`` names now (kept); ``mine`` are generations
+    this process may remove whoever wrote them (the one the old ``map.json`` named, its
+    own superseded one). Other entries go only when :func:`is_debris` proves them a
+    save's: this process's unless one of its saves is writing it now, another
+    process's when that process is gone. Returns the names removed.
     """
     mine = set(mine)
     with _IN_FLIGHT_LOCK:
         busy = set(_IN_FLIGHT)
     removed = []
     for p in root.iterdir():
-        m = DEBRIS.fullmatch(p.name)
-        if m is None or p.name == live:
+        m = GENERATION.fullmatch(p.name)
+        if m is None or p.name == live or p.is_symlink() or not p.is_dir():
+            continue
+        if p.name not in mine and not is_debris(p):
             continue
         pid = int(m["pid"])
         ours = pid == os.getpid() and p.name not in busy

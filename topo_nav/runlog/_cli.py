@@ -26,7 +26,7 @@ import contextlib
 import logging
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -66,22 +66,39 @@ def add_log_arguments(parser: argparse.ArgumentParser) -> None:
         help="write the run's MCAP log here (default: runs/<UTC time>-<command>.mcap)",
     )
     ex.add_argument("--no-log", action="store_true", help="do not write a run log")
+    if "--force" not in parser._option_string_actions:  # a command's own --force covers it
+        group.add_argument(
+            "--force", action="store_true", help="replace the earlier topo-nav run log at --log"
+        )
 
 
-def check_log_path(path: Path) -> Path:
+def check_log_path(path: Path, force: bool = False, inputs: Iterable[Any] = ()) -> Path:
     """``path`` if a log can be written there; ``InputError`` naming ``--log`` if not.
 
-    Runs before the command does any work: a directory, a path under a regular file
-    or an unwritable directory is refused up front, not after the run.
+    Runs before the command does any work, under the write policy
+    (:func:`topo_nav.io.atomic.check_output`): a directory, a special file, one of the
+    command's ``inputs``, a file that is not a topo-nav run log, and (without
+    ``force``) an earlier run log are refused up front, not after the run.
     """
     from ..errors import InputError
-    from ..mapping._mapdir import check_creatable
+    from ..io.atomic import check_output
+    from ._writer import RUN_LOG
 
     path = Path(path)
     if path.is_dir():
         raise InputError(f"--log {path} is a directory; give a file name such as {path}/run.mcap")
-    check_creatable(path, f"--log {path}")
-    return path
+    return check_output(path, "--log", RUN_LOG, force=force, inputs=inputs)
+
+
+def command_inputs(args: argparse.Namespace) -> list[Path]:
+    """The files and directories a command reads (``--map``, ``--bag``, images...)."""
+    found: list[Path] = []
+    for name in ("map", "bag", "images", "sequence", "camera", "log_in"):
+        value = getattr(args, name, None)
+        for v in value if isinstance(value, list | tuple) else [value]:
+            if isinstance(v, str | Path) and Path(v).exists():
+                found.append(Path(v))
+    return found
 
 
 class LazyRunLog:
@@ -150,7 +167,10 @@ def open_run_log(
         return
     given = getattr(args, "log", None)
     if given is not None:
-        path, unique = check_log_path(given), False
+        force = bool(getattr(args, "force", False))
+        # without --force the finished log never replaces a file (a run that took the
+        # name meanwhile keeps it, and this one moves on to <name>-2)
+        path, unique = check_log_path(given, force, command_inputs(args)), not force
     else:
         path, unique = default_log_path(command), True
     run = LazyRunLog(

@@ -32,7 +32,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from ..mapping._mapdir import fsync_dir
+from ..io.atomic import OutputKind, fsync_dir, place
 from ..records import EventRecord, Record
 from ._append import appender
 from ._cdr import cdr
@@ -44,6 +44,13 @@ from ._schemas import schema_text
 RUN_METADATA = "topo_nav.run"
 #: Name of the metadata record written when the log is closed cleanly.
 END_METADATA = "topo_nav.end"
+#: The first bytes of every MCAP file.
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+#: A run log of topo_nav: an MCAP file whose first record after the header is the
+#: :data:`RUN_METADATA` record (so its name lies within the file's first bytes).
+RUN_LOG = OutputKind(
+    "topo-nav run log", lambda head: head.startswith(MCAP_MAGIC) and RUN_METADATA.encode() in head
+)
 
 
 def package_version() -> str:
@@ -165,7 +172,7 @@ def _link_into_place(src: Path, dst: Path) -> None:
     except OSError:
         if dst.exists():
             raise FileExistsError(dst) from None
-        os.replace(src, dst)
+        place(src, dst)
         return
     src.unlink()
 
@@ -286,7 +293,7 @@ class RunLog:
 
     def _move_into_place(self) -> None:
         if not self._unique:
-            os.replace(self.partial_path, self.path)
+            place(self.partial_path, self.path)
             return
         while True:
             try:

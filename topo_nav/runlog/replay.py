@@ -27,11 +27,14 @@ from typing import Any
 
 import numpy as np
 
+from ..io.atomic import OutputKind, place
 from . import _messages as m
 from ._blueprint import blueprint
 from ._rundata import RunData, event_data, finite, load_run, parse_seek, xyz
 
 APPLICATION_ID = "topo_nav"
+#: A rerun recording: every ``.rrd`` starts with ``RRF`` and a format digit.
+RRD = OutputKind("rerun recording (.rrd)", lambda head: head.startswith(b"RRF"))
 C_WALL = (150, 160, 180)
 C_LANDMARK = (170, 170, 170)
 C_USED = (255, 190, 40)
@@ -450,18 +453,19 @@ def prepare_rrd(out: str | os.PathLike[str]) -> Path:
     directory cannot be made or written, or ``out`` is a directory. The caller
     replaces ``out`` with the temporary file when it is complete.
     """
-    import tempfile
+    from ..io.atomic import destination, temporary_beside
 
     out = Path(out)
     if out.is_dir():
         raise IsADirectoryError(f"--save {out} is a directory; give a file name ending in .rrd")
+    target = destination(out, f"--save {out}")
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = temporary_beside(target)
+        os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
     except OSError as exc:
         raise OSError(f"cannot write {out}: {exc.strerror or exc}") from exc
-    os.close(fd)
-    return Path(tmp)
+    return tmp
 
 
 def save_rrd(
@@ -488,7 +492,7 @@ def save_rrd(
             rec.disconnect()
         except RuntimeError as exc:  # rerun's own I/O errors
             raise OSError(f"cannot write {out}: {exc}") from exc
-        os.replace(tmp, out)
+        place(tmp, out)
     finally:
         tmp.unlink(missing_ok=True)
     return run
