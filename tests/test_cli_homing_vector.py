@@ -136,11 +136,11 @@ def test_method_choices_are_the_estimators() -> None:
     assert METHOD_CHOICES == ("auto", *METHODS)
 
 
-def test_no_answer_prints_null_and_exits_1(capsys, tmp_path: Path) -> None:
+def test_no_answer_prints_null_and_exits_3(capsys, tmp_path: Path) -> None:
     flat = tmp_path / "flat.png"
     cv2.imwrite(str(flat), np.full((128, 256, 3), 90, np.uint8))
     code, out = run_json(capsys, str(flat), str(flat), "--camera", "equirect")
-    assert code == 1 and out["vector"] is None and out["matches"] == 0
+    assert code == 3 and out["vector"] is None and out["matches"] == 0
 
 
 def test_bad_input_one_line_errors(capsys, tmp_path: Path, panoramas) -> None:

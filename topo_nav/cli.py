@@ -7,10 +7,11 @@ touches no file but its own.
 
 The error contract (exit codes):
 
-- 0 success; 1 the command ran but did not succeed (e.g. the goal was not reached),
-  or an internal error (a bug: one line asking for a report);
+- 0 success; 1 an internal error (a bug: one line asking for a report);
 - 2 bad input: a flag, a file or its content (one line ``topo-nav: error: ...``),
   including input too large for memory;
+- 3 no answer: the command ran and found none (``homing-vector`` no home direction,
+  ``localise`` no node for any image, ``follow`` and ``demo`` did not arrive);
 - 130 interrupted (SIGINT, Ctrl-C), 143 terminated (SIGTERM): run logs are closed
   (complete and renamed into place) before the process exits.
 
@@ -31,10 +32,16 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
-from .errors import TopoNavError
+from .errors import EXIT_NO_ANSWER, TopoNavError
 
 EXIT_INPUT = 2
 EXIT_INTERNAL = 1
+__all__ = ["EXIT_NO_ANSWER", "main"]
+#: Every parser's ``--help`` ends with this.
+EXIT_CODES = (
+    "Exit codes: 0 ok, 1 internal error (a bug), 2 bad input, 3 no answer (no home "
+    "direction, no node, goal not reached), 130 interrupted, 143 terminated."
+)
 EXIT_SIGINT = 130
 EXIT_SIGTERM = 143
 
@@ -77,8 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="topo-nav",
         description="Vision-only topological navigation by bearing-only homing.",
         epilog=(
-            "Exit codes: 0 ok, 1 not achieved or internal error, 2 bad input, "
-            "130 interrupted, 143 terminated. Images larger than TOPO_NAV_MAX_PIXELS "
+            f"{EXIT_CODES} Images larger than TOPO_NAV_MAX_PIXELS "
             "pixels (environment variable, default 50000000) are refused before decoding."
         ),
     )
@@ -93,6 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
         child.add_argument(
             "-v", "--verbose", action="store_true", default=argparse.SUPPRESS, help=verbose_help
         )
+        child.epilog = f"{child.epilog}\n\n{EXIT_CODES}" if child.epilog else EXIT_CODES
     return parser
 
 

@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+#: Exit code of a command that ran and found no answer: ``homing-vector`` finds no home
+#: direction, ``localise`` places no image in the map, ``follow`` or ``demo`` does not
+#: arrive. Told apart from 1 (an internal error, a bug) and 2 (bad input).
+EXIT_NO_ANSWER = 3
+
 
 class TopoNavError(Exception):
     """Root of every error topo_nav raises on purpose.

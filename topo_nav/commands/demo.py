@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import EXIT_NO_ANSWER, InputError
 from ..records import Observer, ignore
 from ._json import dumps_json
 
@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
         print(dumps_json(summary))
     else:
         print(demo_text(summary))
-    return 0 if summary["success"] else 1
+    return 0 if summary["success"] else EXIT_NO_ANSWER
 
 
 def ensure_world_map(

@@ -8,7 +8,7 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-from ..errors import InputError
+from ..errors import EXIT_NO_ANSWER, InputError
 from ._args import DIRECTIONS, WORLDS, LibraryChoices, follow_config, parse_pose
 from ._json import dumps_json
 from ._robot_follow import add_robot_arguments
@@ -252,7 +252,7 @@ def _with_log(out: dict, observer: object) -> dict:
 def _print(out: dict, as_json: bool) -> int:
     """Print a follow run (JSON or a summary); exit status 0 when it reached the goal."""
     print(dumps_json(out) if as_json else summary_text(out))
-    return 0 if out["success"] else 1
+    return 0 if out["success"] else EXIT_NO_ANSWER
 
 
 def _start_pose(text: str) -> tuple[float, ...]:

@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import EXIT_NO_ANSWER, InputError
 from ._json import dumps_json
 
 #: ``auto`` and :data:`topo_nav.vision.direction.METHODS` (spelled out: ``--help`` must
@@ -170,5 +170,5 @@ def run(args: argparse.Namespace) -> int:
         print(f"method {method}, matches {match.matches}, inliers {inliers}{spread}")
     if vector is None:
         print(f"topo-nav: no home direction: {reason}", file=sys.stderr)
-        return 1
+        return EXIT_NO_ANSWER
     return 0

@@ -7,7 +7,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from ..errors import InputError
+from ..errors import EXIT_NO_ANSWER, InputError
 from ._args import WORLDS, parse_pose
 from ._json import dumps_json
 from .follow import add_condition_arguments
@@ -107,9 +107,10 @@ def run(args: argparse.Namespace) -> int:
         results.append({"image": name, **answer.to_json()})
     out = {k: v for k, v in results[0].items() if k != "image"}
     out["images"] = results
+    code = 0 if any(r["in_map"] for r in results) else EXIT_NO_ANSWER
     if args.json:
         print(dumps_json(out))
-        return 0
+        return code
     for r in results:
         if r["in_map"]:
             n = r["candidates"][0]["inliers"]
@@ -118,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"{r['image']}: not in the map")
         for c in r["candidates"][1:]:
             print(f"    also node {c['node']} (score {c['score']:.3f}, {c['inliers']} inliers)")
-    return 0
+    return code
 
 
 def run_sequence(args: argparse.Namespace, loc: Any) -> int:
@@ -131,12 +132,13 @@ def run_sequence(args: argparse.Namespace, loc: Any) -> int:
     results = [
         {"image": str(p), **place.to_json()} for p, place in zip(args.sequence, places, strict=True)
     ]
+    code = 0 if any(r["in_map"] for r in results) else EXIT_NO_ANSWER
     if args.json:
         print(dumps_json({"images": results}))
-        return 0
+        return code
     for r in results:
         if r["in_map"]:
             print(f"{r['image']}: node {r['node']} (score {r['score']:.2f})")
         else:
             print(f"{r['image']}: not in the map (score {r['score']:.2f})")
-    return 0
+    return code
