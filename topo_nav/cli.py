@@ -28,6 +28,7 @@ import pkgutil
 import signal
 import sys
 import traceback
+import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
@@ -206,6 +207,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.DEBUG if verbose else logging.WARNING,
         format="topo-nav: %(levelname)s: %(message)s",
     )
+    # numpy's RuntimeWarnings (overflow, invalid value) are the arithmetic's, never a
+    # line for the user: the checks name what was wrong; -v logs them as debug lines
+    warnings.simplefilter("ignore", RuntimeWarning)
+    if verbose:
+        logging.captureWarnings(True)
+        warnings.simplefilter("default", RuntimeWarning)
     try:
         with terminate_as_interrupt():
             return int(args.func(args) or 0)

@@ -7,6 +7,7 @@ so building the parser imports neither ``topo_nav.sim`` nor OpenCV.
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import math
 from collections.abc import Iterator
@@ -62,6 +63,19 @@ HOMING_WORLDS = LibraryChoices(
 )
 #: ``--direction``: ``auto`` and the estimators of ``topo_nav.vision.direction.METHODS``.
 DIRECTIONS = LibraryChoices("topo_nav.vision.direction:METHODS", first=("auto",), sort=False)
+
+
+def feature_count(text: str) -> int:
+    """``--features N``: a whole number of keypoints, 1 to ``MAX_FEATURES``."""
+    from ..vision.features import MAX_FEATURES
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not 1 <= value <= MAX_FEATURES:
+        raise argparse.ArgumentTypeError(f"must be 1 to {MAX_FEATURES}, got {value}")
+    return value
 
 
 def parse_pose(text: str, flag: str = "--at", z: float = 1.0) -> PoseXYZYaw:

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
+from ._args import feature_count
 from ._json import dumps_json
 from .map import (
     HOLISTIC,
@@ -66,7 +67,9 @@ def register_record(sub: argparse._SubParsersAction) -> None:
         help="outlier model: planar (a ground robot, default) or general 3-D motion",
     )
     r.add_argument("--holistic", choices=HOLISTIC, default="plain", metavar="PRESET")
-    r.add_argument("--features", type=int, default=None, metavar="N", help="features per image")
+    r.add_argument(
+        "--features", type=feature_count, default=None, metavar="N", help="features per image"
+    )
     r.add_argument("--keyframes", action="store_true", help="also write keyframes/<id>.jpg")
     r.add_argument("--seed", type=int, default=0, help="seed of RANSAC")
     r.add_argument("--json", action="store_true", help="print one JSON object")

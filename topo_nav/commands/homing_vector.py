@@ -9,6 +9,7 @@ import sys
 import numpy as np
 
 from ..errors import EXIT_NO_ANSWER, InputError
+from ._args import feature_count
 from ._json import dumps_json
 
 #: ``auto`` and :data:`topo_nav.vision.direction.METHODS` (spelled out: ``--help`` must
@@ -70,7 +71,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "perspective tiles of a panorama)",
     )
     p.add_argument(
-        "--features", type=int, default=None, help="keypoints per image (auto: by camera)"
+        "--features", type=feature_count, default=None, help="keypoints per image (auto: by camera)"
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the RANSAC samples")
     p.add_argument("--json", action="store_true", help="print one JSON object")

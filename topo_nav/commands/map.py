@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
-from ._args import WORLDS, LibraryChoices
+from ._args import WORLDS, LibraryChoices, feature_count
 from ._json import dumps_json
 
 #: ``--camera none``: an appearance-only map (thumbnails, no features, no camera model).
@@ -109,7 +109,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="outlier model: planar (ground robot; default with --world) or general 3-D "
         "motion (default with --images/--bag)",
     )
-    b.add_argument("--features", type=int, default=None, metavar="N", help="features per image")
+    b.add_argument(
+        "--features", type=feature_count, default=None, metavar="N", help="features per image"
+    )
     b.add_argument("--keyframes", action="store_true", help="also write keyframes/<id>.jpg")
     b.add_argument("--seed", type=int, default=0, help="seed of image noise and RANSAC")
     b.add_argument("--json", action="store_true", help="print one JSON object")

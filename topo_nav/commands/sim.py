@@ -15,7 +15,7 @@ from typing import Any
 
 from .. import records
 from ..core.bearings import MIN_LANDMARKS
-from ._args import CAMERA_NAMES, HOMING_WORLDS, LANDMARK_WORLDS, parse_size
+from ._args import CAMERA_NAMES, HOMING_WORLDS, LANDMARK_WORLDS, feature_count, parse_size
 from ._json import dumps_json
 
 #: ``--image-size`` per camera when it is not given (a fisheye sensor is 4:3).
@@ -125,7 +125,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     v.add_argument(
         "--features",
-        type=int,
+        type=feature_count,
         default=None,
         metavar="N",
         help=f"keypoints per image ({VISION_FEATURES})",

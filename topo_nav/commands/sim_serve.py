@@ -69,6 +69,10 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
+#: Fastest frame rate ``sim serve`` takes (a frame is a render; more is a typo).
+MAX_RATE_HZ = 1000.0
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``topo-nav sim serve`` until Ctrl-C, SIGTERM or ``--duration``."""
     import numpy as np
@@ -83,6 +87,8 @@ def run(args: argparse.Namespace) -> int:
     from ..vision.camera import Equirectangular
     from ._args import parse_pose
 
+    if not (math.isfinite(args.rate) and 0 < args.rate <= MAX_RATE_HZ):
+        raise InputError(f"--rate must be above 0 and at most {MAX_RATE_HZ:g} Hz, got {args.rate}")
     world = make_world(args.world)
     m = load_map(args.map) if args.map is not None else None
     camera = m.camera if m is not None else Equirectangular(*_size(args.image_size))

@@ -37,6 +37,7 @@ from ..records import Frame
 from ..records import PoseXYZYaw as Pose
 from ..vision.camera import Camera
 from ._tf_chain import poses_along_chain, tf_chain
+from .inputs import check_input
 from .sources import COMPRESSED_IMAGE, IMAGE, image_from_ros
 from .tum import DEFAULT_MAX_GAP_S, Trajectory, interpolate_trajectory, make_trajectory
 
@@ -75,6 +76,7 @@ def open_bag(path: str | os.PathLike[str]) -> Iterator[Any]:
     p = Path(path)
     if not p.exists():
         raise InputError(f"{p}: no such {_kind(p)}")
+    check_input(p, "bag", folder=True)  # a FIFO or a device would block or never end
     if p.is_dir() and not (p / "metadata.yaml").is_file():
         raise InputError(f"{p}: a directory without metadata.yaml is not a rosbag2 bag")
     if p.is_file() and p.suffix not in (".bag", ".mcap", ".db3"):

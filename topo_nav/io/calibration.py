@@ -52,6 +52,7 @@ from ..vision.camera import (
 from ._calibration_tools import camchain_camera, camodocal_fields, is_camchain, kalibr_fields
 from .atomic import atomic_file
 from .images import MIN_SIDE
+from .inputs import read_text_input
 
 MODEL_ALIASES = {
     "pinhole": "pinhole",
@@ -126,7 +127,7 @@ def read_calibration(path: str | os.PathLike[str]) -> Camera:
         name, _, camera = p.name.rpartition("#")
         p = p.with_name(name)
     try:
-        text = p.read_text()
+        text = read_text_input(p, "calibration file")
     except FileNotFoundError:
         raise InputError(
             f"calibration file {p} not found (or give a camera name: {', '.join(NAMED_CAMERAS)})"
@@ -141,6 +142,7 @@ def read_calibration(path: str | os.PathLike[str]) -> Camera:
                 raise ValueError(f"not valid JSON ({exc})") from None
         else:
             data = parse_yaml(text)
+        check_numbers(data)
         if camera is None and not is_camchain(data):
             return camera_from_fields(data)
         cam = camchain_camera(data, camera)
@@ -150,6 +152,27 @@ def read_calibration(path: str | os.PathLike[str]) -> Camera:
             raise ValueError(f"{camera or 'cam0'}: {exc}") from None
     except ValueError as exc:
         raise InputError(f"calibration file {p}: {exc}") from None
+
+
+#: Largest magnitude of a number in a calibration file (no field of one comes near).
+MAX_NUMBER = 1e15
+
+
+def check_numbers(data: Any, where: str = "") -> None:
+    """``ValueError`` naming the field if any number in ``data`` (parsed JSON or YAML)
+    is beyond :data:`MAX_NUMBER` in size (a 400-digit integer, say): no calibration
+    holds one, and float arithmetic cannot take it."""
+    if isinstance(data, dict):
+        for k, v in data.items():
+            check_numbers(v, f"{where}.{k}" if where else str(k))
+    elif isinstance(data, list | tuple):
+        for i, v in enumerate(data):
+            check_numbers(v, f"{where}[{i}]")
+    elif isinstance(data, int | float) and not isinstance(data, bool):
+        if (isinstance(data, int) and data.bit_length() > 64) or abs(data) > MAX_NUMBER:
+            digits = len(str(abs(data))) if isinstance(data, int) else None
+            shown = f"a {digits}-digit integer" if digits and digits > 20 else f"{data:g}"
+            raise ValueError(f"{where or 'a value'} is {shown}, beyond any calibration's values")
 
 
 def camera_from_fields(data: Any) -> Camera:

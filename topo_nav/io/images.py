@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from ..errors import InputError
 from .atomic import OutputKind
+from .inputs import check_input, read_input
 
 #: Default largest image, in pixels (50 Mpx: 150 MB as BGR uint8).
 DEFAULT_MAX_PIXELS = 50_000_000
@@ -183,13 +184,29 @@ def image_size(head: bytes, where: str) -> tuple[int, int]:
 
 def png_is_whole(data: bytes) -> bool:
     """Whether a PNG's chunks run to its ``IEND`` chunk (a cut file does not)."""
+    return png_damage(data) != "cut"
+
+
+def png_damage(data: bytes) -> str | None:
+    """What is wrong with a PNG's chunks: ``"cut"`` (they end before ``IEND``), the name
+    of the first chunk whose CRC does not match, or None (libpng would print its own
+    line on stderr for a bad CRC; this finds it first)."""
+    import zlib
+
+    view = memoryview(data)
     i = len(PNG_MAGIC)
     while i + 8 <= len(data):
         length = int.from_bytes(data[i : i + 4], "big")
-        if data[i + 4 : i + 8] == b"IEND":
-            return True
-        i += 12 + length
-    return False
+        name = bytes(data[i + 4 : i + 8])
+        end = i + 8 + length
+        if end + 4 > len(data):
+            return "cut"
+        if zlib.crc32(view[i + 4 : end]) != int.from_bytes(data[end : end + 4], "big"):
+            return name.decode("latin-1")
+        if name == b"IEND":
+            return None
+        i = end + 4
+    return "cut"
 
 
 def check_size(width: int, height: int, where: str, limit: int | None = None) -> None:
@@ -227,8 +244,11 @@ def decode_image(
 
     width, height = image_size(bytes(data), where)
     check_size(width, height, where, max_pixels)
-    if data[: len(PNG_MAGIC)] == PNG_MAGIC and not png_is_whole(bytes(data)):
+    damage = png_damage(bytes(data)) if data[: len(PNG_MAGIC)] == PNG_MAGIC else None
+    if damage == "cut":
         raise InputError(f"image {where} is cut off: the PNG ends before its last chunk")
+    if damage is not None:
+        raise InputError(f"image {where} is damaged: its PNG {damage} chunk fails its CRC check")
     flags = cv2.IMREAD_GRAYSCALE if grey else cv2.IMREAD_COLOR
     try:
         img = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
@@ -255,13 +275,13 @@ def read_image(
         raise InputError(f"image {p} is a directory, not an image file")
     limit = globals()["max_pixels"]() if max_pixels is None else int(max_pixels)
     try:
-        size = p.stat().st_size
+        size = check_input(p, "image").st_size
         if size > MAX_BYTES_PER_PIXEL * limit:
             raise InputError(
                 f"image {p}: the file is {size} bytes, too large for the limit of {limit} "
                 f"pixels (raise it with {MAX_PIXELS_ENV}=N)"
             )
-        data = p.read_bytes()
+        data = read_input(p, "image", MAX_BYTES_PER_PIXEL * limit)
     except FileNotFoundError:
         raise InputError(f"image {p} not found") from None
     except OSError as exc:

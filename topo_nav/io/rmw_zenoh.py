@@ -242,7 +242,12 @@ def open_session(config: dict[str, Any]) -> Any:
     cfg = zenoh.Config()
     for key, value in config.items():
         cfg.insert_json5(key, json.dumps(value))
-    return zenoh.open(cfg)
+    try:
+        return zenoh.open(cfg)
+    except zenoh.ZError as exc:  # e.g. the --listen port is in use: the endpoint's fault
+        text = " ".join(str(exc).split())
+        text = re.sub(r"\s+at \S+?\.rs:\d+\.?|\s+at \(zenoh source\)", "", text)
+        raise InputError(f"cannot open a Zenoh session: {text}") from None
 
 
 class Node:

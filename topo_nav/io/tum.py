@@ -30,6 +30,7 @@ from ..core.rotations import rotation_from_quaternion_xyzw
 from ..errors import InputError
 from ..vision.camera import Camera, Pinhole
 from .calibration import read_calibration
+from .inputs import read_text_input
 
 DEFAULT_MAX_GAP_S = 0.1
 """Largest frame-to-pose time gap accepted by default (seconds).
@@ -89,7 +90,7 @@ class TumSequence:
 
 def _rows(path: Path, columns: int, what: str) -> list[list[str]]:
     try:
-        text = path.read_text()
+        text = read_text_input(path, what)
     except FileNotFoundError:
         raise InputError(f"{what} {path} not found") from None
     except (OSError, UnicodeDecodeError) as exc:

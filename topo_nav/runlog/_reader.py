@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
+from ..io.inputs import check_input
 from ._writer import END_METADATA, RUN_METADATA
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -37,6 +38,7 @@ def check_mcap(path: str | os.PathLike[str]) -> Path:
         raise InputError(f"{p}: no such file{hint}")
     if p.is_dir():
         raise InputError(f"{p}: is a directory, not an MCAP file")
+    check_input(p, "run log")  # a FIFO would block the open, /dev/zero never end
     with open(p, "rb") as f:
         head = f.read(len(MCAP_MAGIC) + 9)
     if len(head) == 0:

@@ -44,10 +44,26 @@ def pixels_from_opencv(points: ArrayLike) -> NDArray[np.float64]:
     return np.asarray(points, dtype=np.float64).reshape(-1, 2) + PIXEL_CENTRE
 
 
+#: Largest camera side, in pixels; larger is a typo (or a hostile file), not a camera.
+MAX_CAMERA_SIDE = 100_000
+#: Focal lengths and principal points beyond this many pixels (or focal lengths under
+#: :data:`MIN_FOCAL`) overflow the projection arithmetic; no real camera has them.
+MAX_INTRINSIC = 1e7
+MIN_FOCAL = 1e-3
+
+
 def _check_size(width: Any, height: Any) -> None:
     for name, v in (("width", width), ("height", height)):
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v <= 0:
-            raise ValueError(f"camera {name} must be a positive integer, got {v!r}")
+            raise ValueError(f"camera {name} must be a positive integer, got {_short(v)}")
+        if v > MAX_CAMERA_SIDE:
+            raise ValueError(f"camera {name} must be at most {MAX_CAMERA_SIDE}, got {_short(v)}")
+
+
+def _short(v: Any) -> str:
+    """``repr(v)``, cut to 40 characters (a 400-digit number stays one short line)."""
+    text = repr(v)
+    return text if len(text) <= 40 else f"{text[:20]}...({len(text)} characters)"
 
 
 def _check_pixels(px: ArrayLike) -> NDArray[np.float64]:
@@ -67,7 +83,7 @@ def _check_rays(b: ArrayLike) -> NDArray[np.float64]:
 def _check_matrix(K: ArrayLike) -> NDArray[np.float64]:
     try:
         k = np.array(K, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(f"camera_matrix must be a 3x3 array of numbers ({exc})") from None
     if k.shape != (3, 3):
         raise ValueError(f"camera_matrix must be 3x3, got shape {k.shape}")
@@ -75,6 +91,15 @@ def _check_matrix(K: ArrayLike) -> NDArray[np.float64]:
         raise ValueError("camera_matrix holds non-finite values")
     if k[0, 0] <= 0 or k[1, 1] <= 0:
         raise ValueError(f"camera_matrix focal lengths must be positive, got {k[0, 0]}, {k[1, 1]}")
+    if not (MIN_FOCAL <= k[0, 0] <= MAX_INTRINSIC and MIN_FOCAL <= k[1, 1] <= MAX_INTRINSIC):
+        raise ValueError(
+            f"camera_matrix focal lengths must be {MIN_FOCAL:g} to {MAX_INTRINSIC:g} pixels, "
+            f"got {k[0, 0]:g}, {k[1, 1]:g}"
+        )
+    if np.abs(k[:2, :]).max() > MAX_INTRINSIC:
+        raise ValueError(
+            f"camera_matrix skew and principal point must be within {MAX_INTRINSIC:g} pixels"
+        )
     if k[1, 0] != 0 or k[2, 0] != 0 or k[2, 1] != 0 or k[2, 2] != 1:
         raise ValueError("camera_matrix must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]]")
     k.setflags(write=False)
@@ -84,7 +109,7 @@ def _check_matrix(K: ArrayLike) -> NDArray[np.float64]:
 def _check_distortion(D: ArrayLike, sizes: tuple[int, ...], model: str) -> NDArray[np.float64]:
     try:
         d = np.array(D, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(f"distortion_coefficients must be numbers ({exc})") from None
     if d.size not in sizes:
         counts = ", ".join(map(str, sizes[:-1])) + " or " if len(sizes) > 1 else ""
@@ -459,8 +484,12 @@ def camera_from_dict(data: Any) -> Camera:
     dist = data.get("distortion_coefficients", [0.0] * (4 if model == "fisheye" else 5))
     if model == "fisheye":
         max_deg = data.get("max_angle_deg")
-        if max_deg is not None and not isinstance(max_deg, int | float):
-            raise ValueError(f"max_angle_deg must be a number, got {max_deg!r}")
+        if max_deg is not None and (
+            isinstance(max_deg, bool)
+            or not isinstance(max_deg, int | float)
+            or not 0 < max_deg <= 360  # compares a 400-digit int without converting it
+        ):
+            raise ValueError(f"max_angle_deg must be a number in (0, 360], got {_short(max_deg)}")
         max_angle = None if max_deg is None else math.radians(max_deg)
         return Fisheye(data["width"], data["height"], data["camera_matrix"], dist, max_angle)
     return Pinhole(data["width"], data["height"], data["camera_matrix"], dist)

@@ -40,6 +40,10 @@ DESCRIPTOR_SIZE = {"orb": 32, "sift": 128, "rootsift": 128}
 DESCRIPTOR_DTYPE = {"orb": np.uint8, "sift": np.float32, "rootsift": np.float32}
 
 
+#: Most keypoints an image may ask for (OpenCV counts them in a C int).
+MAX_FEATURES = 1_000_000
+
+
 @dataclass(frozen=True)
 class FeatureConfig:
     """Settings of detection, description and matching.
@@ -79,8 +83,9 @@ class FeatureConfig:
     def __post_init__(self) -> None:
         if self.detector not in DESCRIPTOR_SIZE:
             raise ValueError(f"detector must be 'orb', 'sift' or 'rootsift', got {self.detector!r}")
-        if int(self.max_features) != self.max_features or self.max_features < 1:
-            raise ValueError(f"max_features must be a positive integer, got {self.max_features!r}")
+        n = self.max_features
+        if int(n) != n or not 1 <= n <= MAX_FEATURES:
+            raise ValueError(f"max_features must be 1 to {MAX_FEATURES}, got {self.max_features!r}")
         if not 0.0 < self.ratio <= 1.0:
             raise ValueError(f"ratio must lie in (0, 1], got {self.ratio!r}")
         if not 1 <= self.fast_threshold <= 255:
