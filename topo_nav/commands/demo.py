@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import EXIT_NO_ANSWER, InputError
 from ..records import Observer, ignore
 from ._json import dumps_json
 
@@ -65,7 +65,12 @@ def run(args: argparse.Namespace) -> int:
 
     check_map_path(args.map, force=True, flag="--map")  # a map or nothing there: checked first
     if args.log is not None:
-        check_log_path(args.log)
+        check_log_path(args.log, force=args.force)
+    if args.rrd is not None:
+        from ..io.atomic import check_output
+        from ..runlog.replay import RRD
+
+        check_output(args.rrd, "--rrd", RRD, force=args.force)
     summary = teach_and_repeat(
         args.map,
         args.log,
@@ -81,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
         print(dumps_json(summary))
     else:
         print(demo_text(summary))
-    return 0 if summary["success"] else 1
+    return 0 if summary["success"] else EXIT_NO_ANSWER
 
 
 def ensure_world_map(
