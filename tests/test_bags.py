@@ -25,7 +25,8 @@ from topo_nav.io.bags import (
     camera_info_fields,
     pick_camera_info_topic,
 )
-from topo_nav.io.sources import ImageFolderSource, image_from_ros
+from topo_nav.io.sources import ImageFolderSource
+from topo_nav.ros2.images import image_from_ros
 from topo_nav.vision.camera import Fisheye, Pinhole
 
 ROS2 = get_typestore(Stores.ROS2_HUMBLE)

@@ -32,9 +32,9 @@ def drive(endpoint: str, to_x: float, speed: float, timeout: float) -> tuple[int
     """Publish ``geometry_msgs/Twist`` (``linear.x = speed``) at 20 Hz until the robot's
     ground truth reaches ``x >= to_x`` (or ``timeout`` s pass), then zero; returns the
     Twists sent and the last x."""
-    from topo_nav.io import ros2_messages as msgs
     from topo_nav.io.rmw_zenoh import Node, open_session, session_config
     from topo_nav.io.zenoh_robot import pose_of
+    from topo_nav.ros2 import cdr as msgs
 
     session = open_session(session_config("peer", connect=(endpoint,)))
     node = Node(session, "teleop", 0)

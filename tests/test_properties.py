@@ -22,7 +22,7 @@ from topo_nav.core.epipolar import relative_pose
 from topo_nav.core.homing import homing_vector
 from topo_nav.core.rotations import rotation_2d, rotation_from_rpy
 from topo_nav.navigation.planner import NoRoute, PlannerConfig, Route, plan_route
-from topo_nav.runlog._cdr import fields
+from topo_nav.ros2.cdr import fields
 from topo_nav.vision.camera import Equirectangular, Fisheye, Pinhole
 
 PROPERTY = settings(
@@ -370,7 +370,7 @@ def plain(value: Any) -> Any:
 
 
 def _datatypes() -> list[str]:
-    from topo_nav.runlog._schemas import CUSTOM, CUSTOM_PACKAGE, STANDARD
+    from topo_nav.ros2.messages import CUSTOM, CUSTOM_PACKAGE, STANDARD
 
     return [
         *(n.replace("/", "/msg/") for n in STANDARD),
@@ -384,8 +384,8 @@ def _datatypes() -> list[str]:
 def test_cdr_round_trip_through_mcap_ros2s_decoder(datatype: str, data: st.DataObject) -> None:
     from mcap_ros2._dynamic import generate_dynamic
 
-    from topo_nav.runlog._cdr import encode
-    from topo_nav.runlog._schemas import schema_text
+    from topo_nav.ros2.cdr import encode
+    from topo_nav.ros2.messages import schema_text
 
     msg = data.draw(message(datatype))
     decode = generate_dynamic(datatype, schema_text(datatype))[datatype]

@@ -8,17 +8,17 @@ import struct
 import pytest
 
 from topo_nav.errors import InputError
-from topo_nav.io import ros2_messages as msgs
-from topo_nav.io.rmw_zenoh import (
+from topo_nav.io.rmw_zenoh import parse_endpoint, session_config
+from topo_nav.ros2 import cdr
+from topo_nav.ros2 import messages as msgs
+from topo_nav.ros2.zenoh_keys import (
     Attachment,
     QoS,
     dds_type_name,
     entity_token,
     make_gid,
     node_token,
-    parse_endpoint,
     parse_topic_keyexpr,
-    session_config,
     topic_keyexpr,
 )
 
@@ -114,15 +114,41 @@ def test_liveliness_tokens_of_the_design_document():
         QoS(reliability=3)
 
 
+def test_gid_is_xxh3_128_of_the_liveliness_key_low_half_first():
+    # XXH3-128 (seed 0) of the empty input is 99aa06d3014798d8 6001c324468d497f
+    # (xxHash's published test vector); rmw_zenoh copies the low 64 bits, then the
+    # high 64, each in the host's (little-endian) order.
+    assert make_gid("") == bytes.fromhex("7f498d4624c30160d8984701d306aa99")
+    key = entity_token("MP", 0, "abc", 0, 3, "talker", "/chatter", "std_msgs/String")
+    xxhash = pytest.importorskip("xxhash")
+    digest = xxhash.xxh3_128_digest(key.encode())  # canonical: high half first, big-endian
+    assert make_gid(key) == digest[8:][::-1] + digest[:8][::-1]
+    assert make_gid(key) != make_gid(key.replace("/3/", "/4/"))
+
+
+def test_humble_keys_carry_no_type_hash():
+    key = topic_keyexpr("/cmd_vel", "geometry_msgs/Twist", distro="humble")
+    assert key == "0/cmd_vel/geometry_msgs::msg::dds_::Twist_/TypeHashNotSupported"
+    assert topic_keyexpr("/cmd_vel", "geometry_msgs/Twist", distro="rolling") == topic_keyexpr(
+        "/cmd_vel", "geometry_msgs/Twist"
+    )
+    token = entity_token(
+        "MP", 0, "z", 0, 1, "n", "/cmd_vel", "geometry_msgs/Twist", distro="humble"
+    )
+    assert token.endswith("/geometry_msgs::msg::dds_::Twist_/TypeHashNotSupported/::,10:,:,:,,")
+    with pytest.raises(InputError, match="ros-distro must be one of jazzy, rolling, humble"):
+        topic_keyexpr("/cmd_vel", "geometry_msgs/Twist", distro="iron")
+
+
 def test_attachment_layout_is_sequence_stamp_gid_length_gid():
-    gid = make_gid("abc", 3)
+    gid = make_gid("abc/3")
     att = Attachment(7, 1_700_000_000_123_456_789, gid)
     raw = att.encode()
     assert len(raw) == 33
     assert struct.unpack_from("<qqB", raw) == (7, 1_700_000_000_123_456_789, 16)
     assert raw[17:] == gid
     assert Attachment.decode(raw) == att
-    assert make_gid("abc", 3) == gid != make_gid("abc", 4)
+    assert make_gid("abc/3") == gid != make_gid("abc/4")
     with pytest.raises(ValueError, match="33"):
         Attachment.decode(raw[:10])
     with pytest.raises(ValueError, match="GID length"):
@@ -149,12 +175,12 @@ def _raw_image_cdr(w, h, enc, step, data, sec=4, nanosec=500_000_000):
 
 def test_decode_raw_image_laid_out_by_hand():
     data = bytes(range(2 * 8))
-    m = msgs.decode("sensor_msgs/msg/Image", _raw_image_cdr(2, 2, "rgb8", 8, data))
+    m = cdr.decode("sensor_msgs/msg/Image", _raw_image_cdr(2, 2, "rgb8", 8, data))
     assert (m["width"], m["height"], m["encoding"], m["step"]) == (2, 2, "rgb8", 8)
     assert m["data"] == data and m["header"]["frame_id"] == "camera"
     assert msgs.stamp_seconds(m["header"]) == pytest.approx(4.5)
     with pytest.raises(ValueError, match="ends early"):
-        msgs.decode("sensor_msgs/msg/Image", _raw_image_cdr(2, 2, "rgb8", 8, data)[:-3])
+        cdr.decode("sensor_msgs/msg/Image", _raw_image_cdr(2, 2, "rgb8", 8, data)[:-3])
 
 
 def test_decode_reads_what_the_run_log_encoder_writes():
@@ -162,14 +188,18 @@ def test_decode_reads_what_the_run_log_encoder_writes():
         "header": {"stamp": msgs.stamp_of(12.25), "frame_id": "map"},
         "pose": {"position": {"x": 1.5, "y": -2.0, "z": 0.25}, "orientation": {"z": 0.6, "w": 0.8}},
     }
-    back = msgs.decode("geometry_msgs/PoseStamped", msgs.encode("geometry_msgs/PoseStamped", pose))
+    back = cdr.decode("geometry_msgs/PoseStamped", cdr.encode("geometry_msgs/PoseStamped", pose))
     assert back["pose"]["position"] == {"x": 1.5, "y": -2.0, "z": 0.25}
     assert back["pose"]["orientation"] == {"x": 0.0, "y": 0.0, "z": 0.6, "w": 0.8}
     assert msgs.stamp_seconds(back["header"]) == 12.25
     assert msgs.fields("nav_msgs/Odometry")[2].base == "geometry_msgs/PoseWithCovariance"
     assert msgs.fields("geometry_msgs/PoseWithCovariance")[1].array == 36
-    with pytest.raises(KeyError):
-        msgs.encode("sensor_msgs/Image", {})
+    image = cdr.decode("sensor_msgs/Image", _raw_image_cdr(2, 2, "rgb8", 8, bytes(range(16))))
+    assert cdr.encode("sensor_msgs/Image", image) == _raw_image_cdr(
+        2, 2, "rgb8", 8, bytes(range(16))
+    )
+    with pytest.raises(KeyError, match="no message definition for 'sensor_msgs/Imu'"):
+        cdr.encode("sensor_msgs/Imu", {})
 
 
 def test_endpoints_and_session_config():
@@ -182,8 +212,12 @@ def test_endpoints_and_session_config():
     assert cfg == {
         "mode": "peer",
         "connect/endpoints": ["tcp/127.0.0.1:7000"],
-        "listen/endpoints": [],
+        "listen/endpoints": ["tcp/127.0.0.1:0"],  # as rmw_zenoh's default session
         "scouting/multicast/enabled": False,
     }
+    assert session_config("client", connect=("127.0.0.1:7000",))["listen/endpoints"] == []
+    assert session_config("router", listen=("127.0.0.1:9",))["listen/endpoints"] == [
+        "tcp/127.0.0.1:9"
+    ]
     with pytest.raises(InputError, match="mode"):
-        session_config("router")
+        session_config("broker")

@@ -285,7 +285,7 @@ def test_nan_and_missing_fields_are_written(tmp_path: Path) -> None:
 def _plain(value: object, name: str | None = None) -> object:
     """numpy arrays to lists, recursively (what mcap_ros2's encoder takes); an array
     of rows for a message array (``Point[]`` as ``(n, 3)``) to one dict per row."""
-    from topo_nav.runlog._cdr import Packed, fields
+    from topo_nav.ros2.cdr import Packed, fields
 
     if isinstance(value, Packed):
         return [_plain(x, name) for x in value.items]
@@ -317,9 +317,9 @@ def _plain(value: object, name: str | None = None) -> object:
 def test_the_fast_encoder_gives_mcap_ros2s_bytes_for_every_message() -> None:
     from mcap_ros2._dynamic import serialize_dynamic
 
-    from topo_nav.runlog._cdr import encode
+    from topo_nav.ros2.cdr import encode
+    from topo_nav.ros2.messages import schema_text
     from topo_nav.runlog._messages import RunClock, messages_from_record
-    from topo_nav.runlog._schemas import schema_text
 
     clock = RunClock()
     seen = set()

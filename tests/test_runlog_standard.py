@@ -354,7 +354,7 @@ def test_camera_info_names_the_pinhole_distortion_model() -> None:
 
 
 def test_a_packed_path_encodes_as_the_pose_by_pose_one() -> None:
-    from topo_nav.runlog._cdr import element, encode, packed
+    from topo_nav.ros2.cdr import element, encode, packed
 
     def stamped(k: int) -> dict:
         head = {"stamp": {"sec": 1_797_000_000 + k, "nanosec": 7 * k}, "frame_id": "world"}

@@ -19,12 +19,13 @@ from topo_nav.io.zenoh_robot import (
     DriveLimits,
     ZenohRobotConfig,
     clip_twist,
-    image_from_message,
     ramp,
     stoppable,
     twist_for_step,
     yaw_of,
 )
+from topo_nav.ros2.images import image_from_ros
+from topo_nav.ros2.messages import stamp_of
 
 LIM = DriveLimits(max_linear=0.5, max_angular=1.0, max_linear_accel=1.0, max_angular_accel=2.0)
 
@@ -92,23 +93,35 @@ def test_config_and_limits_validate():
 
 
 def test_images_decode_to_bgr():
-    bgr = np.zeros((4, 6, 3), np.uint8)
+    bgr = np.zeros((16, 18, 3), np.uint8)
     bgr[..., 0] = 200  # blue
-    rgb_rows = np.ascontiguousarray(bgr[..., ::-1]).reshape(4, 18)
-    padded = np.hstack([rgb_rows, np.zeros((4, 2), np.uint8)])  # step 20 > 18
-    msg = {"encoding": "rgb8", "height": 4, "width": 6, "step": 20, "data": padded.tobytes()}
-    assert np.array_equal(image_from_message(RAW, msg), bgr)
-    mono = {"encoding": "mono8", "height": 2, "width": 3, "step": 3, "data": bytes(range(6))}
-    assert image_from_message(RAW, mono).shape == (2, 3)
-    with pytest.raises(InputError, match="not supported"):
-        image_from_message(RAW, {**mono, "encoding": "yuv422"})
-    with pytest.raises(InputError, match="too small"):
-        image_from_message(RAW, {**mono, "data": b"\0"})
+    rgb_rows = np.ascontiguousarray(bgr[..., ::-1]).reshape(16, 54)
+    padded = np.hstack([rgb_rows, np.zeros((16, 2), np.uint8)])  # step 56 > 54
+    msg = {"encoding": "rgb8", "height": 16, "width": 18, "step": 56, "data": padded.tobytes()}
+    assert np.array_equal(image_from_ros(msg, RAW, "f"), bgr)
+    mono = {"encoding": "mono8", "height": 16, "width": 18, "step": 18, "data": bytes(288)}
+    assert image_from_ros(mono, RAW, "f").shape == (16, 18, 3)
+    with pytest.raises(InputError, match="'xyz' is not supported"):
+        image_from_ros({**mono, "encoding": "xyz"}, RAW, "f")
+    with pytest.raises(InputError, match="holds 1 bytes, expected 288"):
+        image_from_ros({**mono, "data": b"\0"}, RAW, "f")
     _, png = cv2.imencode(".png", bgr)
-    got = image_from_message(COMPRESSED, {"format": "png", "data": png.tobytes()})
+    got = image_from_ros({"format": "png", "data": png.tobytes()}, COMPRESSED, "f")
     assert np.array_equal(got, bgr)
-    with pytest.raises(InputError, match="cannot decode"):
-        image_from_message(COMPRESSED, {"format": "jpeg", "data": b"nope"})
+    with pytest.raises(InputError, match="image f"):
+        image_from_ros({"format": "jpeg", "data": b"nope"}, COMPRESSED, "f")
+
+
+def test_live_frames_obey_the_pixel_limit(monkeypatch):
+    """A robot's frame over TOPO_NAV_MAX_PIXELS is refused before it is decoded, from
+    the JPEG header or the raw message's width and height."""
+    monkeypatch.setenv("TOPO_NAV_MAX_PIXELS", "1000")
+    _, jpg = cv2.imencode(".jpg", np.zeros((40, 30, 3), np.uint8))
+    with pytest.raises(InputError, match="30x40 = 1200 pixels, more than the limit of 1000"):
+        image_from_ros({"format": "jpeg", "data": jpg.tobytes()}, COMPRESSED, "robot frame")
+    raw = {"encoding": "mono8", "height": 10**5, "width": 10**5, "step": 10**5, "data": b""}
+    with pytest.raises(InputError, match="100000x100000"):
+        image_from_ros(raw, RAW, "robot frame")
 
 
 def test_yaw_of_quaternion():
@@ -128,8 +141,8 @@ class FakeCamera:
     """A camera and a Twist recorder on a Zenoh peer listening on loopback."""
 
     def __init__(self, size=(32, 16)):
-        from topo_nav.io import ros2_messages as msgs
         from topo_nav.io.rmw_zenoh import Node, open_session, session_config
+        from topo_nav.ros2 import cdr as msgs
 
         self.msgs = msgs
         self.port = free_port()
@@ -155,7 +168,7 @@ class FakeCamera:
         img = np.full((h, w, 3), 90, np.uint8)
         _, jpg = cv2.imencode(".jpg", img)
         self.t += 0.05
-        header = {"stamp": self.msgs.stamp_of(self.t), "frame_id": "camera"}
+        header = {"stamp": stamp_of(self.t), "frame_id": "camera"}
         msg = {"header": header, "format": "jpeg", "data": jpg.tobytes()}
         self.pub.put(self.msgs.encode("sensor_msgs/CompressedImage", msg), time.time_ns())
 

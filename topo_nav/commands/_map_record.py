@@ -122,10 +122,10 @@ def run_record(args: argparse.Namespace) -> int:
     import threading
 
     from ..io.calibration import load_camera
-    from ..io.rmw_zenoh import check_topic
     from ..io.zenoh_camera import ZenohCamera
     from ..mapping._format import save_map
     from ..mapping.builder import build_map
+    from ..ros2.zenoh_keys import check_topic
     from ..runlog import open_run_log
     from ._robot_follow import parse_robot
 

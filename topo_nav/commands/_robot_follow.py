@@ -21,6 +21,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..records import Observer, PoseXYZYaw, ignore
+from ..ros2.topics import TOPIC_CMD_VEL, TOPIC_IMAGE, TOPIC_POSE
 from ._args import follow_config
 
 if TYPE_CHECKING:  # the follower and vision (OpenCV) load only when a robot is driven
@@ -30,9 +31,7 @@ if TYPE_CHECKING:  # the follower and vision (OpenCV) load only when a robot is 
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 #: The topics a robot and ``sim serve`` meet on, unless flags say otherwise.
-IMAGE_TOPIC = "/camera/image/compressed"
-CMD_TOPIC = "/cmd_vel"
-GROUND_TRUTH_TOPIC = "/ground_truth/pose"
+IMAGE_TOPIC, CMD_TOPIC, GROUND_TRUTH_TOPIC = TOPIC_IMAGE, TOPIC_CMD_VEL, TOPIC_POSE
 
 
 def parse_robot(text: str) -> str:

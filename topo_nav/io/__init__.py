@@ -8,7 +8,7 @@ __all__, __getattr__, __dir__ = lazy_exports(
         ".calibration": ("load_camera", "read_calibration", "write_calibration_json"),
         ".images": ("decode_image", "read_image"),
         ".bags": ("BagSource", "bag_camera"),
-        ".sources": ("ImageFolderSource", "image_from_ros", "read_poses_csv", "write_image_bag"),
+        ".sources": ("ImageFolderSource", "read_poses_csv", "write_image_bag"),
         ".tum": ("load_tum", "true_direction"),
         ".zenoh_robot": ("ZenohRobot", "ZenohRobotConfig"),
     },

@@ -7,7 +7,7 @@
 - a single ``.mcap`` (or ``.db3``) file without ``metadata.yaml``.
 
 The image topic is ``sensor_msgs/CompressedImage`` (JPEG or PNG) or ``sensor_msgs/Image``
-(:data:`topo_nav.io.sources.ENCODINGS`). Poses come from a ``geometry_msgs/PoseStamped``,
+(:data:`topo_nav.ros2.images.ENCODINGS`). Poses come from a ``geometry_msgs/PoseStamped``,
 ``PoseWithCovarianceStamped`` or ``nav_msgs/Odometry`` topic, or from ``/tf`` and
 ``/tf_static`` as the transform of a named ``(parent, child)`` frame pair, chained
 through the frames between them. They are interpolated to each image's stamp
@@ -35,9 +35,10 @@ from ..core.rotations import rotation_from_quaternion_xyzw
 from ..errors import InputError
 from ..records import Frame
 from ..records import PoseXYZYaw as Pose
+from ..ros2.images import COMPRESSED_IMAGE, IMAGE, image_from_ros
+from ..ros2.topics import TF_TOPICS, TOPIC_TF_STATIC
 from ..vision.camera import Camera
 from ._tf_chain import poses_along_chain, tf_chain
-from .sources import COMPRESSED_IMAGE, IMAGE, image_from_ros
 from .tum import DEFAULT_MAX_GAP_S, Trajectory, interpolate_trajectory, make_trajectory
 
 IMAGE_TYPES = (COMPRESSED_IMAGE, IMAGE)
@@ -47,7 +48,6 @@ POSE_TYPES = (
     "nav_msgs/msg/Odometry",
 )
 TF_TYPES = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")  # the second: old ROS 1 bags
-TF_TOPICS = ("/tf", "/tf_static")
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 
 # -- opening a bag ---------------------------------------------------------------------
@@ -192,7 +192,7 @@ def read_tf_edges(
             pair = (_frame(tf.header.frame_id), _frame(tf.child_frame_id))
             t, r = tf.transform.translation, tf.transform.rotation
             row = (t.x, t.y, t.z, r.x, r.y, r.z, r.w)
-            if topic == "/tf_static":
+            if topic == TOPIC_TF_STATIC:
                 static.add(pair)
                 samples[pair] = [(0.0, row)]  # the latest static transform holds
             else:

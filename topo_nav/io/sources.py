@@ -23,7 +23,6 @@ import math
 import os
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any
 
 import cv2
 import numpy as np
@@ -33,6 +32,9 @@ from ..core.rotations import quaternion_xyzw_from_rpy, yaw_from_quaternion_xyzw
 from ..errors import InputError
 from ..records import Frame
 from ..records import PoseXYZYaw as Pose
+from ..ros2.images import COMPRESSED_IMAGE, IMAGE
+from ..ros2.messages import schema_text
+from ..ros2.topics import TOPIC_IMAGE, TOPIC_POSE
 from . import images
 from .atomic import atomic_file
 from .tum import DEFAULT_MAX_GAP_S, interpolate_trajectory, read_trajectory
@@ -192,95 +194,14 @@ class ImageFolderSource:
             )
 
 
-# -- ROS image messages ----------------------------------------------------------------
-
-COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
-IMAGE = "sensor_msgs/msg/Image"
-#: ``sensor_msgs/Image`` encodings read: name -> (bytes per pixel, OpenCV conversion to
-#: BGR or None). Bayer codes follow cv_bridge (OpenCV names a pattern by its second row).
-ENCODINGS: dict[str, tuple[int, int | None]] = {
-    "mono8": (1, cv2.COLOR_GRAY2BGR),
-    "8uc1": (1, cv2.COLOR_GRAY2BGR),
-    "bgr8": (3, None),
-    "8uc3": (3, None),
-    "rgb8": (3, cv2.COLOR_RGB2BGR),
-    "bgra8": (4, cv2.COLOR_BGRA2BGR),
-    "rgba8": (4, cv2.COLOR_RGBA2BGR),
-    "mono16": (2, cv2.COLOR_GRAY2BGR),
-    "16uc1": (2, cv2.COLOR_GRAY2BGR),
-    "bayer_rggb8": (1, cv2.COLOR_BayerBG2BGR),
-    "bayer_bggr8": (1, cv2.COLOR_BayerRG2BGR),
-    "bayer_gbrg8": (1, cv2.COLOR_BayerGR2BGR),
-    "bayer_grbg8": (1, cv2.COLOR_BayerGB2BGR),
-    "yuv422": (2, cv2.COLOR_YUV2BGR_UYVY),  # ROS's yuv422 is UYVY byte order
-    "uyvy": (2, cv2.COLOR_YUV2BGR_UYVY),
-    "yuv422_yuy2": (2, cv2.COLOR_YUV2BGR_YUY2),
-    "yuyv": (2, cv2.COLOR_YUV2BGR_YUY2),
-}
-
-
-def image_from_ros(message: Any, msgtype: str, where: str) -> NDArray[np.uint8]:
-    """A BGR ``(H, W, 3)`` uint8 image from a ``CompressedImage`` or ``Image`` message.
-
-    :data:`ENCODINGS` lists the raw encodings; 16-bit mono is scaled to 8 bits over the
-    full 16-bit range (``v * 255 / 65535``, rounded), honouring ``is_bigendian``.
-    ``InputError`` naming ``where`` on an unknown encoding or too little data.
-    """
-    if msgtype == COMPRESSED_IMAGE:
-        return decode_image(bytes(message.data), where)
-    h, w, enc = int(message.height), int(message.width), str(message.encoding).lower()
-    if enc not in ENCODINGS:
-        known = ", ".join(ENCODINGS)
-        raise InputError(f"{where}: image encoding {message.encoding!r} is not supported ({known})")
-    c, code = ENCODINGS[enc]
-    buf = np.frombuffer(bytes(message.data), np.uint8)
-    step = int(message.step) or w * c
-    if h < 1 or w < 1 or buf.size < h * step or step < w * c:
-        raise InputError(
-            f"{where}: {w}x{h} {enc} image data holds {buf.size} bytes, expected {h * step}"
-        )
-    rows = buf[: h * step].reshape(h, step)[:, : w * c]
-    if c == 2 and enc in ("mono16", "16uc1"):
-        dtype = ">u2" if int(message.is_bigendian) else "<u2"
-        wide = np.ascontiguousarray(rows).view(dtype).reshape(h, w).astype(np.float64)
-        img = np.rint(wide * (255.0 / 65535.0)).astype(np.uint8)
-    else:
-        img = np.ascontiguousarray(rows.reshape(h, w, c) if c > 1 else rows)
-        if c == 2:
-            img = img.reshape(h, w, 2)
-    if code is None:
-        return np.ascontiguousarray(img)
-    return cv2.cvtColor(img, code)
-
-
 # -- writing a test bag (the shipped dataset's form) -------------------------------------
-
-
-COMPRESSED_IMAGE_MSG = "std_msgs/Header header\nstring format\nuint8[] data\n"
-IMAGE_MSG = (
-    "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\n"
-    "uint8 is_bigendian\nuint32 step\nuint8[] data\n"
-)
-POSE_STAMPED_MSG = "std_msgs/Header header\nPose pose\n"
-_DEPS = {
-    "std_msgs/Header": "builtin_interfaces/Time stamp\nstring frame_id\n",
-    "builtin_interfaces/Time": "int32 sec\nuint32 nanosec\n",
-    "geometry_msgs/Pose": "Point position\nQuaternion orientation\n",
-    "geometry_msgs/Point": "float64 x\nfloat64 y\nfloat64 z\n",
-    "geometry_msgs/Quaternion": "float64 x\nfloat64 y\nfloat64 z\nfloat64 w\n",
-}
-
-
-def _definition(text: str, deps: Sequence[str]) -> str:
-    sep = "=" * 80
-    return text + "".join(f"\n{sep}\nMSG: {d}\n{_DEPS[d]}" for d in deps)
 
 
 def write_image_bag(
     path: str | os.PathLike[str],
     frames: Sequence[tuple[float, bytes | NDArray[np.uint8], Pose | None]],
-    topic: str = "/camera/image/compressed",
-    pose_topic: str = "/ground_truth/pose",
+    topic: str = TOPIC_IMAGE,
+    pose_topic: str = TOPIC_POSE,
     frame_id: str = "camera",
     raw: bool = False,
 ) -> Path:
@@ -295,25 +216,11 @@ def write_image_bag(
 
     p = Path(path)
     tmp = p.with_name(f".{p.name}.tmp")
-    deps_time = ["std_msgs/Header", "builtin_interfaces/Time"]
     with open(tmp, "wb") as f:
         w = Writer(f)
-        compressed = w.register_msgdef(
-            "sensor_msgs/msg/CompressedImage", _definition(COMPRESSED_IMAGE_MSG, deps_time)
-        )
-        raw_def = w.register_msgdef("sensor_msgs/msg/Image", _definition(IMAGE_MSG, deps_time))
-        pose_def = w.register_msgdef(
-            POSE_SCHEMA,
-            _definition(
-                POSE_STAMPED_MSG,
-                [
-                    *deps_time,
-                    "geometry_msgs/Pose",
-                    "geometry_msgs/Point",
-                    "geometry_msgs/Quaternion",
-                ],
-            ),
-        )
+        compressed = w.register_msgdef(COMPRESSED_IMAGE, schema_text(COMPRESSED_IMAGE))
+        raw_def = w.register_msgdef(IMAGE, schema_text(IMAGE))
+        pose_def = w.register_msgdef(POSE_SCHEMA, schema_text(POSE_SCHEMA))
         for stamp, image, pose in frames:
             ns = round(stamp * 1e9)
             header = {"stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9}, "frame_id": frame_id}

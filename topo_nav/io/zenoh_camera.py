@@ -21,7 +21,8 @@ from typing import Any
 
 from ..errors import InputError
 from ..records import Frame, PoseXYZYaw
-from . import ros2_messages as msgs
+from ..ros2 import cdr
+from ..ros2.messages import stamp_seconds
 from .rmw_zenoh import Node, QoS, open_session, session_config
 from .zenoh_robot import COMPRESSED, RAW, observation_from, pose_of
 
@@ -90,8 +91,8 @@ class ZenohCamera:
     def _on_pose(self, msg_type: str, pose: Callable[[dict[str, Any]], Any]) -> Any:
         def callback(payload: bytes, attachment: bytes | None) -> None:
             with contextlib.suppress(ValueError, KeyError):
-                msg = msgs.decode(msg_type, payload)
-                stamp = msgs.stamp_seconds(msg["header"]) or time.time()
+                msg = cdr.decode(msg_type, payload)
+                stamp = stamp_seconds(msg["header"]) or time.time()
                 with self._cv:
                     self._poses.append((stamp, pose_of(pose(msg))))
                     self._cv.notify_all()

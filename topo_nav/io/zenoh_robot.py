@@ -28,14 +28,17 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError, TopoNavError
 from ..navigation.robot import Observation, check_step, drive_heading
 from ..records import PoseXYZYaw
-from . import ros2_messages as msgs
+from ..ros2 import cdr
+from ..ros2.images import image_from_ros
+from ..ros2.messages import stamp_seconds
+from ..ros2.topics import TOPIC_CMD_VEL, TOPIC_IMAGE
+from ..ros2.zenoh_keys import Attachment
 from .rmw_zenoh import Node, QoS, open_session, session_config
 
 COMPRESSED = "sensor_msgs/msg/CompressedImage"
@@ -108,8 +111,8 @@ class ZenohRobotConfig:
     connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
     mode: str = "peer"
     domain_id: int = 0
-    image_topic: str = "/camera/image/compressed"
-    cmd_topic: str = "/cmd_vel"
+    image_topic: str = TOPIC_IMAGE
+    cmd_topic: str = TOPIC_CMD_VEL
     camera_info_topic: str | None = None
     odom_topic: str | None = None
     ground_truth_topic: str | None = None
@@ -220,36 +223,12 @@ def ramp(
     return float(lin[0]), float(lin[1]), float(w)
 
 
-def image_from_message(msg_type: str, msg: dict[str, Any]) -> NDArray[np.uint8]:
-    """A BGR (or grey) ``uint8`` frame from a decoded ``CompressedImage`` or ``Image``."""
-    if msg_type == COMPRESSED:
-        img = cv2.imdecode(np.frombuffer(msg["data"], np.uint8), cv2.IMREAD_UNCHANGED)
-        if img is None:
-            raise InputError(f"a CompressedImage ({msg['format']!r}) OpenCV cannot decode")
-        return img if img.ndim == 2 or img.shape[2] == 3 else img[..., :3]
-    enc = msg["encoding"].lower()
-    channels = {"bgr8": 3, "rgb8": 3, "mono8": 1, "bgra8": 4, "rgba8": 4}.get(enc)
-    if channels is None:
-        raise InputError(f"raw image encoding {msg['encoding']!r} is not supported")
-    h, w, step = msg["height"], msg["width"], msg["step"]
-    data = np.frombuffer(msg["data"], np.uint8)
-    if step < w * channels or data.size < h * step:
-        raise InputError(f"raw image of {data.size} bytes is too small for {w}x{h} {enc}")
-    rows = data[: h * step].reshape(h, step)[:, : w * channels]
-    img = rows.reshape(h, w) if channels == 1 else rows.reshape(h, w, channels)
-    if enc.startswith("rgb"):
-        img = img[..., 2::-1] if channels == 4 else img[..., ::-1]
-    elif channels == 4:
-        img = img[..., :3]
-    return np.ascontiguousarray(img)
-
-
 def observation_from(msg_type: str, payload: bytes, arrival_ns: int) -> Observation:
     """The :class:`Observation` of a serialized image message: its frame and its header
     stamp (seconds), or the arrival time (ns since the epoch) where the stamp is zero."""
-    msg = msgs.decode(msg_type, payload)
-    stamp = msgs.stamp_seconds(msg["header"])
-    return Observation(image_from_message(msg_type, msg), stamp or arrival_ns / 1e9)
+    msg = cdr.decode(msg_type, payload)
+    stamp = stamp_seconds(msg["header"])
+    return Observation(image_from_ros(msg, msg_type, "robot frame"), stamp or arrival_ns / 1e9)
 
 
 def yaw_of(q: dict[str, float]) -> float:
@@ -349,8 +328,6 @@ class ZenohRobot:
             source = None
             if attachment is not None:
                 with contextlib.suppress(ValueError):
-                    from .rmw_zenoh import Attachment
-
                     source = Attachment.decode(attachment).stamp_ns
             with self._lock:
                 self._frames += 1
@@ -363,15 +340,15 @@ class ZenohRobot:
 
     def _on_info(self, payload: bytes, attachment: bytes | None) -> None:
         with contextlib.suppress(ValueError):
-            self._camera_info = msgs.decode("sensor_msgs/CameraInfo", payload)
+            self._camera_info = cdr.decode("sensor_msgs/CameraInfo", payload)
 
     def _on_odom(self, payload: bytes, attachment: bytes | None) -> None:
         with contextlib.suppress(ValueError):
-            self._odom = pose_of(msgs.decode("nav_msgs/Odometry", payload)["pose"]["pose"])
+            self._odom = pose_of(cdr.decode("nav_msgs/Odometry", payload)["pose"]["pose"])
 
     def _on_truth(self, payload: bytes, attachment: bytes | None) -> None:
         with contextlib.suppress(ValueError):
-            self._truth = pose_of(msgs.decode("geometry_msgs/PoseStamped", payload)["pose"])
+            self._truth = pose_of(cdr.decode("geometry_msgs/PoseStamped", payload)["pose"])
 
     # -- the protocol -------------------------------------------------------------------
 
@@ -520,7 +497,7 @@ class ZenohRobot:
     def _send(self, twist: tuple[float, float, float]) -> None:
         vx, vy, wz = twist
         vy = vy if self.config.holonomic else 0.0
-        payload = msgs.encode(TWIST, {"linear": {"x": vx, "y": vy}, "angular": {"z": wz}})
+        payload = cdr.encode(TWIST, {"linear": {"x": vx, "y": vy}, "angular": {"z": wz}})
         self._cmd.put(payload, time.time_ns())
         self._published = (vx, vy, wz)
 

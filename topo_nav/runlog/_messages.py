@@ -13,36 +13,37 @@ from typing import Any
 import numpy as np
 
 from ..records import CycleRecord, EventRecord, KeyframeRecord, MapRecord, Record, WorldRecord
+from ..ros2.cdr import Encoded, Packed, Stamped, encode
+from ..ros2.topics import (
+    TOPIC_ANNOTATIONS,
+    TOPIC_CAMERA_INFO,
+    TOPIC_CLOCK,
+    TOPIC_CMD_VEL,
+    TOPIC_EVENTS,
+    TOPIC_FEATURES,
+    TOPIC_HOMING,
+    TOPIC_IMAGE,
+    TOPIC_KEYFRAMES,
+    TOPIC_LANDMARKS,
+    TOPIC_MAP,
+    TOPIC_MAP_MARKERS,
+    TOPIC_MAP_POINTS,
+    TOPIC_ODOM,
+    TOPIC_PATH,
+    TOPIC_PATH_POINTS,
+    TOPIC_PLAN,
+    TOPIC_POSE,
+    TOPIC_ROSOUT,
+    TOPIC_ROUTE_MARKERS,
+    TOPIC_TARGET_POSE,
+    TOPIC_TF,
+    TOPIC_TF_STATIC,
+    TOPIC_WALLS,
+)
 from . import _standard as std
-from ._cdr import Encoded, Packed, Stamped, encode
 from ._clock import LogSetup, RunClock, header, stamp_msg
 from ._image import encode_jpeg
 
-# Topics. The standard-message ones open directly in rerun, Foxglove and ros2 bag.
-TOPIC_IMAGE = "/camera/image/compressed"  #: sensor_msgs/msg/CompressedImage (jpeg)
-TOPIC_CAMERA_INFO = "/camera/camera_info"  #: sensor_msgs/msg/CameraInfo, one per image
-TOPIC_FEATURES = "/camera/features"  #: topo_nav_msgs/msg/ImageFeatures
-TOPIC_ANNOTATIONS = "/camera/annotations"  #: foxglove_msgs/msg/ImageAnnotations (keypoints)
-TOPIC_TF = "/tf"  #: tf2_msgs/msg/TFMessage, world -> base_link (ground truth)
-TOPIC_TF_STATIC = "/tf_static"  #: tf2_msgs/msg/TFMessage, base_link -> camera (once)
-TOPIC_CLOCK = "/clock"  #: rosgraph_msgs/msg/Clock, simulated runs only
-TOPIC_POSE = "/ground_truth/pose"  #: geometry_msgs/msg/PoseStamped
-TOPIC_PATH = "/ground_truth/path"  #: nav_msgs/msg/Path, the driven path so far
-TOPIC_PATH_POINTS = "/ground_truth/path/points"  #: sensor_msgs/msg/PointCloud2 of it
-TOPIC_ODOM = "/odom"  #: nav_msgs/msg/Odometry, the robot's own estimate (odom -> base_link)
-TOPIC_TARGET_POSE = "/target/pose"  #: geometry_msgs/msg/PoseStamped, home / target node
-TOPIC_CMD_VEL = "/cmd_vel"  #: geometry_msgs/msg/Twist, m/s and rad/s
-TOPIC_ROSOUT = "/rosout"  #: rcl_interfaces/msg/Log, every event as text
-TOPIC_HOMING = "/homing/state"  #: topo_nav_msgs/msg/HomingState
-TOPIC_EVENTS = "/nav/events"  #: topo_nav_msgs/msg/NavEvent
-TOPIC_KEYFRAMES = "/map/keyframes"  #: topo_nav_msgs/msg/Keyframe
-TOPIC_MAP = "/map/graph"  #: topo_nav_msgs/msg/MapGraph
-TOPIC_MAP_MARKERS = "/map/markers"  #: visualization_msgs/msg/MarkerArray: nodes, edges
-TOPIC_MAP_POINTS = "/map/graph/points"  #: sensor_msgs/msg/PointCloud2: nodes, edges sampled
-TOPIC_PLAN = "/plan"  #: nav_msgs/msg/Path through the planned route's nodes
-TOPIC_ROUTE_MARKERS = "/route/markers"  #: visualization_msgs/msg/MarkerArray: route, start, goal
-TOPIC_LANDMARKS = "/world/landmarks"  #: topo_nav_msgs/msg/Landmarks
-TOPIC_WALLS = "/world/walls"  #: topo_nav_msgs/msg/Walls
 TOPIC_WORLD_MARKERS = "/world/markers"  #: visualization_msgs/msg/MarkerArray: walls, landmarks
 TOPIC_WORLD_POINTS = "/world/points"  #: sensor_msgs/msg/PointCloud2: walls sampled, landmarks
 

@@ -1,7 +1,7 @@
 """``RunLog``: an ``Observer`` that writes a run's records to one MCAP file.
 
 ROS 2 profile, ``ros2msg`` schemas, CDR messages in zstd chunks (the file, profile and
-schemas through ``mcap_ros2.writer.Writer``; the CDR bytes from :mod:`._cdr`, which
+schemas through ``mcap_ros2.writer.Writer``; the CDR bytes from :mod:`topo_nav.ros2.cdr`, which
 writes numeric arrays in one go and gives the same bytes as ``mcap_ros2``).
 Crash safety: the current chunk is closed and the file flushed to the OS at least
 every ``flush_interval`` seconds (a background thread
@@ -34,11 +34,11 @@ from typing import Any
 
 from ..mapping._mapdir import fsync_dir
 from ..records import EventRecord, Record
+from ..ros2.cdr import cdr
+from ..ros2.messages import schema_text
 from ._append import appender
-from ._cdr import cdr
 from ._clock import LogSetup, RunClock
 from ._messages import Message, finish_messages, json_default, messages_from_record
-from ._schemas import schema_text
 
 #: Name of the MCAP metadata record that describes the run.
 RUN_METADATA = "topo_nav.run"

@@ -20,8 +20,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from ..io import ros2_messages as msgs
 from ..io.rmw_zenoh import Node, QoS, open_session, session_config
+from ..ros2 import cdr
+from ..ros2.messages import stamp_of
+from ..ros2.topics import TOPIC_CMD_VEL, TOPIC_IMAGE, TOPIC_POSE
 from ..runlog._image import JPEG_QUALITY, encode_jpeg
 from .robot import SimRobot
 
@@ -44,9 +46,9 @@ class ServeConfig:
 
     listen: str = "tcp/127.0.0.1:7447"
     rate_hz: float = 10.0
-    image_topic: str = "/camera/image/compressed"
-    cmd_topic: str = "/cmd_vel"
-    ground_truth_topic: str = "/ground_truth/pose"
+    image_topic: str = TOPIC_IMAGE
+    cmd_topic: str = TOPIC_CMD_VEL
+    ground_truth_topic: str = TOPIC_POSE
     cmd_timeout: float = 0.5
     jpeg_quality: int = JPEG_QUALITY
     duration: float = 0.0
@@ -118,7 +120,7 @@ class SimServer:
 
     def _on_twist(self, payload: bytes, attachment: bytes | None) -> None:
         try:
-            twist = msgs.decode("geometry_msgs/Twist", payload)
+            twist = cdr.decode("geometry_msgs/Twist", payload)
         except ValueError:
             return
         with self._lock:
@@ -146,10 +148,10 @@ class SimServer:
         obs = self.robot.observe()
         jpeg = encode_jpeg(obs.image, cfg.jpeg_quality)
         self.render_ms.append((time.perf_counter() - t0) * 1e3)
-        header = {"stamp": msgs.stamp_of(obs.stamp), "frame_id": "camera"}
+        header = {"stamp": stamp_of(obs.stamp), "frame_id": "camera"}
         now = time.time_ns()
         self._image.put(
-            msgs.encode(
+            cdr.encode(
                 "sensor_msgs/CompressedImage", {"header": header, "format": "jpeg", "data": jpeg}
             ),
             now,
@@ -157,7 +159,7 @@ class SimServer:
         x, y, z, yaw = self.robot.truth()
         pose = {"position": {"x": x, "y": y, "z": z}, "orientation": _quaternion(yaw)}
         truth = {"header": {"stamp": header["stamp"], "frame_id": "map"}, "pose": pose}
-        self._truth.put(msgs.encode("geometry_msgs/PoseStamped", truth), now)
+        self._truth.put(cdr.encode("geometry_msgs/PoseStamped", truth), now)
         self.frames += 1
 
     def run(self) -> dict[str, Any]:

@@ -1,28 +1,26 @@
-"""A fast CDR (little-endian) encoder for the log's own message definitions.
+"""CDR (little-endian, with the 4-byte encapsulation header) of the messages we speak.
 
-``mcap_ros2`` encodes numeric arrays one element at a time in Python (about 1 us per
-number), which made a cycle with 1,000 keypoints cost ~5 ms to log. This encoder
-writes each numeric array with one ``numpy.tobytes`` and produces the same bytes
-(tests compare it with ``mcap_ros2``'s encoder on every message type). It knows only
-what the log uses: primitives, strings, nested messages, dynamic and fixed arrays. An
-array of a message made of one numeric type (``geometry_msgs/Point``,
-``foxglove_msgs/Point2``, ``std_msgs/ColorRGBA``) may be given as a numpy array of shape
-``(n, fields)`` and is written in one go as well.
+The one CDR encoder and decoder of the package, over the definitions and field parser
+of :mod:`.messages`. ``mcap_ros2`` encodes numeric arrays one element at a time in
+Python (about 1 us per number), which made a cycle with 1,000 keypoints cost ~5 ms to
+log. This encoder writes each numeric array with one ``numpy.tobytes`` and produces
+the same bytes (tests compare it with ``mcap_ros2``'s encoder on every message type,
+and the decoder with rosbags' ``deserialize_cdr``). An array of a message made of one
+numeric type (``geometry_msgs/Point``, ``foxglove_msgs/Point2``, ``std_msgs/ColorRGBA``)
+may be given as a numpy array of shape ``(n, fields)`` and is written in one go as well.
 """
 
 from __future__ import annotations
 
-import re
 import struct
 from functools import cache
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from ._schemas import _short as _short_uncached
-from ._schemas import definition
+from .messages import Field, fields, short_name
 
-_short = cache(_short_uncached)
+_short = short_name
 
 _SIZES = {
     "bool": 1,
@@ -57,40 +55,6 @@ _DTYPES = {
 _STRUCT = {k: struct.Struct("<" + np.dtype(v).char) for k, v in _DTYPES.items()}
 _U32 = struct.Struct("<I")
 _TIME = struct.Struct("<iI")  # builtin_interfaces/Time: sec, nanosec
-
-
-class Field(NamedTuple):
-    name: str
-    base: str  # primitive name, "string", or "pkg/Type"
-    array: int | None  # None: scalar; -1: dynamic array; n: fixed array of n
-    default: Any
-
-
-@cache
-def fields(name: str) -> tuple[Field, ...]:
-    """The fields of a message (constants skipped), types resolved to ``pkg/Type``."""
-    short = _short(name)
-    package = short.split("/")[0]
-    out = []
-    for line in definition(short).splitlines():
-        tokens = line.split("#", 1)[0].split()
-        if len(tokens) < 2 or "=" in tokens[1]:
-            continue
-        ftype, fname = tokens[0], tokens[1]
-        m = re.match(r"^([^\[]+)(\[(\d*)\])?$", ftype)
-        if m is None:
-            raise ValueError(f"cannot parse field type {ftype!r} of {short}")
-        base, bracket, size = m.group(1), m.group(2), m.group(3)
-        array = None if bracket is None else (int(size) if size else -1)
-        if base not in _SIZES and base != "string":
-            base = _short(base if "/" in base else f"{package}/{base}")
-            if base.endswith("/Header"):
-                base = "std_msgs/Header"
-        default: Any = None
-        if len(tokens) > 2 and array is None and base in _SIZES:
-            default = float(tokens[2]) if "float" in base else int(tokens[2])
-        out.append(Field(fname, base, array, default))
-    return tuple(out)
 
 
 class Packed(NamedTuple):
@@ -253,7 +217,10 @@ def _array(buf: bytearray, name: str, f: Field, value: Any) -> None:
             for item in items.items:
                 write_item(buf, item)
         return
-    if f.array == -1:
+    if f.array < 0:  # a sequence, unbounded or bounded
+        if f.array < -1 and len(items) > -f.array - 2:
+            most = -f.array - 2
+            raise ValueError(f"{name}.{f.name} holds at most {most} values, got {len(items)}")
         _align(buf, 4)
         buf += _U32.pack(len(items))
     elif len(items) != f.array:
@@ -301,3 +268,72 @@ def _scalars(name: str) -> tuple[int, Any, tuple[str, ...], tuple[Any, ...], typ
     defaults = tuple(0 if f.default is None else f.default for f in fs)
     cast = float if "float" in kind else int
     return _SIZES[kind], pack, tuple(f.name for f in fs), defaults, cast
+
+
+# -- decoding -------------------------------------------------------------------------
+
+
+class _Reader:
+    def __init__(self, data: bytes) -> None:
+        if len(data) < 4 or data[1] != 1:
+            raise ValueError("not a little-endian CDR payload")
+        self.data = memoryview(data)
+        self.pos = 4
+
+    def align(self, size: int) -> None:
+        self.pos += -(self.pos - 4) % size
+
+    def need(self, n: int) -> None:
+        if self.pos + n > len(self.data):
+            raise ValueError(f"CDR payload ends early (needs {self.pos + n}, has {len(self.data)})")
+
+    def scalar(self, base: str) -> Any:
+        s = _STRUCT["uint8" if base == "char" else base]
+        self.align(s.size)
+        self.need(s.size)
+        (value,) = s.unpack_from(self.data, self.pos)
+        self.pos += s.size
+        return bool(value) if base == "bool" else value
+
+    def string(self) -> str:
+        n = self.scalar("uint32")
+        self.need(n)
+        raw = bytes(self.data[self.pos : self.pos + n])
+        self.pos += n
+        return raw.rstrip(b"\0").decode("utf-8", errors="replace")
+
+    def array(self, base: str, n: int) -> Any:
+        size = _SIZES[base]
+        if n and size > 1:
+            self.align(size)
+        self.need(n * size)
+        if base in ("uint8", "byte", "char"):
+            out: Any = bytes(self.data[self.pos : self.pos + n])
+        else:
+            dtype = np.dtype(_DTYPES[base])
+            out = np.frombuffer(self.data, dtype=dtype, count=n, offset=self.pos).copy()
+        self.pos += n * size
+        return out
+
+
+def _read(r: _Reader, name: str) -> dict[str, Any]:
+    msg: dict[str, Any] = {}
+    for f in fields(name):
+        n = None if f.array is None else f.array if f.array >= 0 else r.scalar("uint32")
+        if f.base in _SIZES:
+            msg[f.name] = r.scalar(f.base) if n is None else r.array(f.base, n)
+        elif f.base == "string":
+            msg[f.name] = r.string() if n is None else [r.string() for _ in range(n)]
+        else:
+            msg[f.name] = _read(r, f.base) if n is None else [_read(r, f.base) for _ in range(n)]
+    return msg
+
+
+def decode(name: str, data: bytes) -> dict[str, Any]:
+    """The message ``name`` in CDR ``data`` as nested dicts.
+
+    ``uint8[]`` fields come back as ``bytes``, other numeric arrays as numpy arrays.
+    Raises ``ValueError`` on a truncated or big-endian payload, ``KeyError`` for a
+    message we have no definition of.
+    """
+    return _read(_Reader(bytes(data)), short_name(name))
