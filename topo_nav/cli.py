@@ -31,7 +31,7 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
-from .errors import TopoNavError
+from .errors import Terminated, TopoNavError
 
 EXIT_INPUT = 2
 EXIT_INTERNAL = 1
@@ -41,12 +41,7 @@ EXIT_SIGTERM = 143
 log = logging.getLogger("topo_nav")
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised in the main thread so ``with`` blocks (run logs) close first."""
-
-    def __init__(self, signum: int = signal.SIGTERM) -> None:
-        super().__init__(f"terminated by signal {signum}")
-        self.signum = signum
+__all__ = ["EXIT_SIGINT", "EXIT_SIGTERM", "Terminated", "build_parser", "main"]
 
 
 def command_modules() -> list[str]:

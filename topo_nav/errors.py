@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+
 
 class TopoNavError(Exception):
     """Root of every error topo_nav raises on purpose.
@@ -12,3 +14,12 @@ class TopoNavError(Exception):
 
 class InputError(TopoNavError, ValueError):
     """Bad input from a user: a file, a flag or an array that is not what was expected."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so ``with`` blocks (run logs, a robot's stop)
+    close first; the CLI exits 143 on it, and 130 on a plain ``KeyboardInterrupt``."""
+
+    def __init__(self, signum: int = signal.SIGTERM) -> None:
+        super().__init__(f"terminated by signal {signum}")
+        self.signum = signum

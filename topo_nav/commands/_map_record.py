@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
 from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
-from ..errors import InputError
+from ..errors import InputError, Terminated
 from ._json import dumps_json
 from .map import (
     HOLISTIC,
@@ -25,7 +26,7 @@ from .map import (
 def register_record(sub: argparse._SubParsersAction) -> None:
     """Add ``map record``."""
     from ..runlog import add_log_arguments
-    from ._robot_follow import IMAGE_TOPIC
+    from ._robot_follow import IMAGE_TOPIC, add_ros_arguments
 
     r = sub.add_parser(
         "record",
@@ -42,7 +43,7 @@ def register_record(sub: argparse._SubParsersAction) -> None:
         metavar="TOPIC",
         help="geometry_msgs/PoseStamped or nav_msgs/Odometry: node poses and edge lengths",
     )
-    r.add_argument("--domain-id", type=int, default=0, help="ROS_DOMAIN_ID (0)")
+    add_ros_arguments(r)
     r.add_argument(
         "--camera",
         required=True,
@@ -93,14 +94,15 @@ class LiveSource:
         return self.taken
 
 
-def _stop_on_signals(stop: Any) -> Any:
-    """A context in which SIGINT and SIGTERM set ``stop`` instead of raising."""
+def _stop_on_signals(stop: Any, caught: list[int]) -> Any:
+    """A context in which SIGINT and SIGTERM set ``stop`` (and are noted in ``caught``)
+    instead of raising: the recording ends, and the map is saved."""
     import contextlib
-    import signal
 
     @contextlib.contextmanager
     def block() -> Any:
         def handler(signum: int, frame: object) -> None:
+            caught.append(signum)
             stop.set()
 
         try:
@@ -145,7 +147,9 @@ def run_record(args: argparse.Namespace) -> int:
         "pose_topic": args.pose_topic,
     }
     stop = threading.Event()
-    with ZenohCamera((endpoint,), args.image_topic, args.pose_topic, args.domain_id) as cam:
+    caught: list[int] = []
+    topics = (args.image_topic, args.pose_topic, args.domain_id)
+    with ZenohCamera((endpoint,), *topics, ros_distro=args.ros_distro) as cam:
         source = LiveSource(cam, stop, args.duration, args.stall or math.inf)
         if not args.json:
             print(
@@ -154,7 +158,7 @@ def run_record(args: argparse.Namespace) -> int:
                 file=sys.stderr,
                 flush=True,
             )
-        with _stop_on_signals(stop):
+        with _stop_on_signals(stop, caught):
             try:
                 if camera is None:
                     m = build_appearance(args, source, described)
@@ -193,4 +197,6 @@ def run_record(args: argparse.Namespace) -> int:
             f"({result['loop_closures']} loop closures) from {result['frames']} of "
             f"{result['received']} frames received"
         )
+    if caught:  # saved and said; the CLI exits 130 (SIGINT) or 143 (SIGTERM)
+        raise Terminated(caught[0]) if caught[0] == signal.SIGTERM else KeyboardInterrupt
     return 0

@@ -22,6 +22,7 @@ import numpy as np
 from ..errors import InputError
 from ..records import Observer, PoseXYZYaw, ignore
 from ..ros2.topics import TOPIC_CMD_VEL, TOPIC_IMAGE, TOPIC_POSE
+from ..ros2.zenoh_keys import DEFAULT_DISTRO, DISTROS
 from ._args import follow_config
 
 if TYPE_CHECKING:  # the follower and vision (OpenCV) load only when a robot is driven
@@ -85,7 +86,19 @@ def add_topic_arguments(
         metavar="TOPIC",
         help=f"geometry_msgs/PoseStamped ground truth {truth_help}".rstrip(),
     )
+    add_ros_arguments(p)
+
+
+def add_ros_arguments(p: Any) -> None:
+    """``--domain-id`` and ``--ros-distro``: which ROS 2 graph, and its release's keys."""
     p.add_argument("--domain-id", type=int, default=0, help="ROS_DOMAIN_ID (0)")
+    p.add_argument(
+        "--ros-distro",
+        choices=tuple(DISTROS),
+        default=DEFAULT_DISTRO,
+        help=f"the robot's ROS 2 release, whose rmw_zenoh keys we use ({DEFAULT_DISTRO}; "
+        "humble: keys without type hashes)",
+    )
 
 
 def topic_settings(args: argparse.Namespace) -> dict[str, Any]:
@@ -94,6 +107,7 @@ def topic_settings(args: argparse.Namespace) -> dict[str, Any]:
     :class:`~topo_nav.sim.serve.ServeConfig` (both have these fields)."""
     return {
         "domain_id": args.domain_id,
+        "ros_distro": args.ros_distro,
         "image_topic": args.image_topic,
         "cmd_topic": args.cmd_topic,
         "ground_truth_topic": args.ground_truth_topic,

@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
             if args.seek and not args.serve:
                 _seek_viewer(int(cmd[-1]), run_data, args.seek)
             return proc.wait()
-        except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (topo_nav.cli.Terminated)
+        except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (topo_nav.errors.Terminated)
             _stop(proc)
             raise
         finally:

@@ -18,6 +18,7 @@ from ._args import WORLDS
 from ._robot_follow import add_topic_arguments, topic_settings
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+OWN_PORT = "tcp/127.0.0.1:0"  # behind a router: listen where the system says
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -42,7 +43,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="WORLD",
         help="simulated world: %(choices)s",
     )
-    s.add_argument("--listen", default=DEFAULT_LISTEN, metavar="ENDPOINT", help=DEFAULT_LISTEN)
+    s.add_argument(
+        "--listen",
+        default=None,
+        metavar="ENDPOINT",
+        help=f"where followers connect ({DEFAULT_LISTEN}; with --connect a port of its own)",
+    )
+    s.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="a Zenoh router to join (rmw_zenohd, e.g. tcp/127.0.0.1:7447), as ROS 2 nodes do",
+    )
     s.add_argument("--map", type=Path, default=None, metavar="MAP", help="take the map's camera")
     start = s.add_mutually_exclusive_group()
     start.add_argument("--start", metavar="NODE", help="start at this map node's taught pose")
@@ -73,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``topo-nav sim serve`` until Ctrl-C, SIGTERM or ``--duration``."""
     import numpy as np
 
+    from ..io.rmw_zenoh import parse_endpoint
     from ..io.zenoh_robot import sigterm_raises
     from ..mapping._format import load_map
     from ..sim.floorplan import make_world
@@ -109,28 +123,35 @@ def run(args: argparse.Namespace) -> int:
     kin = KinematicsConfig(kind, reverse_within_m=math.inf)
     rcfg = SimRobotConfig(kinematics=kin, dt=1.0 / args.rate)
     robot = SimRobot(world, camera, pose, rcfg, np.random.default_rng(args.seed))
+    listen = args.listen or (OWN_PORT if args.connect else DEFAULT_LISTEN)
     cfg = ServeConfig(
-        listen=args.listen,
+        listen=parse_endpoint(listen),
+        connect=tuple(parse_endpoint(e) for e in args.connect),
         rate_hz=args.rate,
         **topic_settings(args),
         duration=args.duration,
     )
+    where = " via ".join([listen, *cfg.connect]) if cfg.connect else listen
     with sigterm_raises(), SimServer(robot, cfg) as server:
         print(
-            f"topo-nav sim serve: world {args.world} on {args.listen} "
+            f"topo-nav sim serve: world {args.world} on {where} "
             f"({camera.width}x{camera.height}, {args.rate:g} Hz); Ctrl-C stops",
             file=sys.stderr,
             flush=True,
         )
+        stopped: KeyboardInterrupt | None = None
         try:
             summary = server.run()
-        except KeyboardInterrupt:
-            summary = server.summary()
+        except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Terminated)
+            summary, stopped = server.summary(), exc
     if args.json:
-        print(json.dumps(summary))
+        print(json.dumps(summary), flush=True)
     else:
         print(
             f"served {summary['frames']} frames ({summary['rate_hz']} Hz), "
-            f"{summary['twists']} Twists received"
+            f"{summary['twists']} Twists received",
+            flush=True,
         )
+    if stopped is not None:
+        raise stopped  # the summary is out; the CLI exits 130 (SIGINT) or 143 (SIGTERM)
     return 0

@@ -23,6 +23,7 @@ from ..errors import InputError
 from ..records import Frame, PoseXYZYaw
 from ..ros2 import cdr
 from ..ros2.messages import stamp_seconds
+from ..ros2.zenoh_keys import DEFAULT_DISTRO
 from .rmw_zenoh import Node, QoS, open_session, session_config
 from .zenoh_robot import COMPRESSED, RAW, observation_from, pose_of
 
@@ -59,6 +60,7 @@ class ZenohCamera:
         domain_id: int = 0,
         mode: str = "peer",
         session: Any = None,
+        ros_distro: str = DEFAULT_DISTRO,
     ) -> None:
         if not connect:
             raise InputError("a Zenoh camera needs at least one endpoint to connect to")
@@ -71,7 +73,7 @@ class ZenohCamera:
         self._latest: tuple[str, bytes, int, int] | None = None  # type, payload, ns, seq
         self._received = 0
         self._poses: deque[tuple[float, PoseXYZYaw]] = deque(maxlen=POSE_HISTORY)
-        self.node = Node(self.session, "topo_nav_record", domain_id)
+        self.node = Node(self.session, "topo_nav_record", domain_id, distro=ros_distro)
         sensor = QoS(depth=5, reliability=2)
         for t in (COMPRESSED, RAW):
             self.node.subscribe(image_topic, t, self._on_image(t), sensor)

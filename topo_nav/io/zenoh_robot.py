@@ -31,14 +31,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import InputError, TopoNavError
+from ..errors import InputError, Terminated, TopoNavError
 from ..navigation.robot import Observation, check_step, drive_heading
 from ..records import PoseXYZYaw
 from ..ros2 import cdr
 from ..ros2.images import image_from_ros
 from ..ros2.messages import stamp_seconds
 from ..ros2.topics import TOPIC_CMD_VEL, TOPIC_IMAGE
-from ..ros2.zenoh_keys import Attachment
+from ..ros2.zenoh_keys import DEFAULT_DISTRO, Attachment, check_distro
 from .rmw_zenoh import Node, QoS, open_session, session_config
 
 COMPRESSED = "sensor_msgs/msg/CompressedImage"
@@ -106,6 +106,11 @@ class ZenohRobotConfig:
         ``observe`` raises :class:`RobotTimeout` after this long without a new frame.
     rate_hz
         Twist publishing rate.
+    ros_distro
+        The robot's ROS 2 release (:data:`topo_nav.ros2.zenoh_keys.DISTROS`): Humble's
+        ``rmw_zenoh`` keys carry ``TypeHashNotSupported`` where later ones carry the
+        RIHS01 type hash; a real rmw_zenoh subscriber matches its release's keys only
+        (ours match any hash).
     """
 
     connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
@@ -127,8 +132,10 @@ class ZenohRobotConfig:
     rate_hz: float = 20.0
     limits: DriveLimits = field(default_factory=DriveLimits)
     node_name: str = "topo_nav"
+    ros_distro: str = DEFAULT_DISTRO
 
     def __post_init__(self) -> None:
+        check_distro(self.ros_distro)
         for name in ("max_turn_rad", "period", "image_timeout", "cycle_budget", "wait_timeout"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -303,7 +310,7 @@ class ZenohRobot:
         self._halted = False
         self.watchdog_stops = 0
         self._watchdog_on = False
-        self.node = Node(self.session, cfg.node_name, cfg.domain_id)
+        self.node = Node(self.session, cfg.node_name, cfg.domain_id, distro=cfg.ros_distro)
         self._cmd = self.node.publisher(cfg.cmd_topic, TWIST, QoS(depth=10))
         sensor = QoS(depth=5, reliability=2)
         for t in (COMPRESSED, RAW):
@@ -547,10 +554,11 @@ class ZenohRobot:
 
 @contextlib.contextmanager
 def sigterm_raises() -> Iterator[None]:
-    """Within the block SIGTERM raises ``KeyboardInterrupt``, so ``with`` blocks stop the robot."""
+    """Within the block SIGTERM raises :class:`~topo_nav.errors.Terminated` (a
+    ``KeyboardInterrupt``), so ``with`` blocks stop the robot and close the run log."""
 
     def handler(signum: int, frame: object) -> None:
-        raise KeyboardInterrupt(f"signal {signum}")
+        raise Terminated(signum)
 
     if threading.current_thread() is not threading.main_thread():
         yield

@@ -24,6 +24,7 @@ from ..io.rmw_zenoh import Node, QoS, open_session, session_config
 from ..ros2 import cdr
 from ..ros2.messages import stamp_of
 from ..ros2.topics import TOPIC_CMD_VEL, TOPIC_IMAGE, TOPIC_POSE
+from ..ros2.zenoh_keys import DEFAULT_DISTRO, check_distro
 from ..runlog._image import JPEG_QUALITY, encode_jpeg
 from .robot import SimRobot
 
@@ -35,7 +36,12 @@ class ServeConfig:
     Attributes
     ----------
     listen
-        Zenoh endpoint the server listens on.
+        Zenoh endpoint the server listens on (a robot's peers connect to it).
+    connect
+        Zenoh endpoints to connect to: a router (``rmw_zenohd``) that the followers
+        reach too, as ROS 2 nodes on ``rmw_zenoh`` meet.
+    ros_distro
+        The ROS 2 release whose ``rmw_zenoh`` keys the server writes.
     rate_hz
         Camera frames (and motion ticks) per second.
     cmd_timeout
@@ -54,8 +60,11 @@ class ServeConfig:
     duration: float = 0.0
     max_frames: int = 0
     domain_id: int = 0
+    connect: tuple[str, ...] = ()
+    ros_distro: str = DEFAULT_DISTRO
 
     def __post_init__(self) -> None:
+        check_distro(self.ros_distro)
         if not (math.isfinite(self.rate_hz) and 0 < self.rate_hz <= 100):
             raise InputError(f"rate must lie in (0, 100] Hz, got {self.rate_hz!r}")
         if not (math.isfinite(self.cmd_timeout) and self.cmd_timeout > 0):
@@ -102,8 +111,8 @@ class SimServer:
             raise InputError("sim serve drives ground robots (dim 2) only")
         self.robot = robot
         self.config = cfg = config or ServeConfig()
-        self.session = open_session(session_config("peer", listen=(cfg.listen,)))
-        self.node = Node(self.session, "topo_nav_sim", cfg.domain_id)
+        self.session = open_session(session_config("peer", cfg.connect, (cfg.listen,)))
+        self.node = Node(self.session, "topo_nav_sim", cfg.domain_id, distro=cfg.ros_distro)
         self._image = self.node.publisher(
             cfg.image_topic, "sensor_msgs/msg/CompressedImage", QoS(depth=5, reliability=2)
         )
