@@ -1,4 +1,5 @@
-"""map export: GraphML, tmap2, GeoJSON and .rrd, each read back by a real parser."""
+"""map export: GraphML, tmap2 and .rrd, each read back by a real parser (the Nav2
+route graph, --format nav2 / geojson, in tests/test_export_nav2.py)."""
 
 from __future__ import annotations
 
@@ -18,10 +19,7 @@ from topo_nav.core.snapshot import Snapshot
 from topo_nav.errors import InputError
 from topo_nav.mapping._format import load_map
 from topo_nav.mapping.export import (
-    LOCAL_CRS,
-    geojson_document,
     tmap2_document,
-    to_geojson,
     to_graphml,
     to_tmap2,
     zone_radius,
@@ -81,8 +79,8 @@ def test_tmap2_has_the_schema_keys_and_the_poses():
     when = datetime(2026, 1, 2, 3, 4, 5, tzinfo=UTC)
     doc = yaml.safe_load(to_tmap2(m, "lab", updated=when))
     assert doc == tmap2_document(m, "lab", updated=when)  # the YAML holds the document
-    # the required keys of LCAS topological_navigation's tmap-schema.yaml
-    assert {"meta", "metric_map", "name", "nodes", "pointset"} <= set(doc)
+    # the top-level keys of LCAS topological_navigation's (humble-dev) network_autogen.tmap2
+    assert {"meta", "metric_map", "name", "nodes", "pointset", "transformation"} <= set(doc)
     assert doc["meta"]["last_updated"] == "2026-01-02_03-04-05"
     assert re.fullmatch(r"\d{4}-\d{2}-\d{2}_\d{2}-\d{2}-\d{2}", doc["meta"]["last_updated"])
     assert doc["name"] == doc["pointset"] == doc["metric_map"] == "lab"
@@ -102,6 +100,14 @@ def test_tmap2_has_the_schema_keys_and_the_poses():
         assert len(node["verts"]) == 8
         for e in node["edges"]:
             assert {"edge_id", "node", "action"} <= set(e)
+            # ROS 2: config/navigation_goal.yaml's action, type and goal template
+            assert (e["action"], e["action_type"]) == (
+                "NavigateToPose",
+                "geometry_msgs/PoseStamped",
+            )
+            assert e["goal"] == {
+                "target_pose": {"header": {"frame_id": "$node.parent_frame"}, "pose": "$node.pose"}
+            }
             assert e["edge_id"] == f"{node['name']}_{e['node']}"
             assert m.graph.has_edge(node["name"], e["node"])
         edges += len(node["edges"])
@@ -111,6 +117,23 @@ def test_tmap2_has_the_schema_keys_and_the_poses():
         "1": "sequential",
         "3": "loop_closure",
     }
+
+
+def test_tmap2_for_ros_1_has_move_base_edges(tmp_path, capsys):
+    doc = tmap2_document(square(), ros=1)
+    edges = [e for entry in doc["nodes"] for e in entry["node"]["edges"]]
+    assert {(e["action"], e["action_type"]) for e in edges} == {
+        ("move_base", "move_base_msgs/MoveBaseGoal")
+    }
+    with pytest.raises(InputError, match="ROS 1 or 2"):
+        tmap2_document(square(), ros=3)
+    for distro, action in (("noetic", "move_base"), ("humble", "NavigateToPose")):
+        out = tmp_path / f"{distro}.tmap2"
+        argv = ["map", "export", str(MAP), "--format", "tmap2", "--ros-distro", distro]
+        assert main([*argv, "--out", str(out), "--frame", "odom"]) == 0
+        written = yaml.safe_load(out.read_text())["nodes"][0]["node"]
+        assert written["edges"][0]["action"] == action and written["parent_frame"] == "odom"
+    capsys.readouterr()
 
 
 def test_tmap2_zone_and_errors():
@@ -125,38 +148,9 @@ def test_tmap2_zone_and_errors():
         to_tmap2(square(), "two words")
 
 
-def test_geojson_geometry():
-    m = square(True)
-    doc = json.loads(to_geojson(m))
-    assert doc["type"] == "FeatureCollection" and doc["crs"] == LOCAL_CRS
-    nodes = {f["properties"]["node"]: f for f in doc["features"] if f["id"].startswith("node/")}
-    edges = [f for f in doc["features"] if f["id"].startswith("edge/")]
-    assert len(nodes) == 4 and len(edges) == 4
-    assert nodes["1"]["geometry"] == {"type": "Point", "coordinates": [2.0, 0.0, 1.0]}
-    assert nodes["1"]["properties"]["yaw_rad"] == pytest.approx(math.pi / 2)
-    assert nodes["2"]["geometry"] is None  # no pose: an unlocated feature
-    lines = {frozenset((f["properties"]["from"], f["properties"]["to"])): f for f in edges}
-    first = lines[frozenset("01")]
-    a, b = first["geometry"]["coordinates"]
-    assert first["geometry"]["type"] == "LineString"
-    assert a == nodes[first["properties"]["from"]]["geometry"]["coordinates"]
-    assert math.dist(a, b) == pytest.approx(2.0)
-    assert first["properties"]["length_m"] == pytest.approx(2.0)
-    assert lines[frozenset("12")]["geometry"] is None
-    loop = dict(lines[frozenset("30")]["properties"])
-    assert {loop.pop("from"), loop.pop("to")} == {"0", "3"}
-    assert loop == {
-        "kind": "loop_closure",
-        "length_m": None,
-        "matches": 50,
-        "inliers": 35,
-    }
-    assert geojson_document(square())["features"][2]["geometry"]["coordinates"] == [2.0, 2.0, 1.0]
-
-
 def test_map_export_command_every_format(tmp_path, capsys):
     m = load_map(MAP)
-    for fmt in ("graphml", "tmap2", "geojson"):
+    for fmt in ("graphml", "tmap2"):
         out = tmp_path / f"a.{fmt}"
         assert main(["map", "export", str(MAP), "--format", fmt, "--out", str(out), "--json"]) == 0
         result = json.loads(capsys.readouterr().out)
@@ -170,8 +164,6 @@ def test_map_export_command_every_format(tmp_path, capsys):
     for n in m.nodes:
         pos = by_name[n]["pose"]["position"]
         assert [pos["x"], pos["y"], pos["z"]] == pytest.approx(m.pose(n)[:3])
-    geo = json.loads((tmp_path / "a.geojson").read_text())
-    assert len(geo["features"]) == len(m) + m.graph.number_of_edges()
 
 
 def test_map_export_errors(tmp_path, capsys):

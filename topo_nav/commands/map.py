@@ -25,7 +25,10 @@ MAX_FRAMES = 100_000
 HOLISTIC = LibraryChoices("topo_nav.mapping.holistic:PRESETS", sort=False)
 #: ``map export --format``: :mod:`topo_nav.mapping.export` and, for rrd,
 #: :mod:`topo_nav.runlog.map_rrd`.
-EXPORT_FORMATS = ("graphml", "tmap2", "geojson", "rrd")
+EXPORT_FORMATS = ("graphml", "tmap2", "nav2", "geojson", "rrd")
+#: ``map export --ros-distro``: the ROS 2 releases (tmap2 edges ``NavigateToPose``) and
+#: ROS 1's last (``noetic``: ``move_base`` edges).
+EXPORT_DISTROS = {"jazzy": 2, "rolling": 2, "humble": 2, "noetic": 1}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -391,10 +394,12 @@ def register_export(sub: argparse._SubParsersAction) -> None:
     """Add ``map export``."""
     e = sub.add_parser(
         "export",
-        help="write a map as GraphML, LCAS tmap2 YAML, GeoJSON or a rerun .rrd",
+        help="write a map as GraphML, LCAS tmap2 YAML, a Nav2 route graph or a rerun .rrd",
         description="Export a map's graph and node poses for other tools: graphml (networkx, "
-        "Gephi), tmap2 (LCAS topological_navigation), geojson (map frame, metres) or rrd "
-        "(rerun: graph, nodes, edges and keyframe thumbnails).",
+        "Gephi), tmap2 (LCAS topological_navigation, ROS 2 NavigateToPose edges; ROS 1 "
+        "move_base with --ros-distro noetic), nav2 (the GeoJSON route graph the Nav2 Route "
+        "Server loads; geojson is the same file) or rrd (rerun: graph, nodes, edges and "
+        "keyframe thumbnails).",
     )
     e.add_argument("map", type=Path, metavar="MAP", help="map directory")
     e.add_argument("--format", required=True, choices=EXPORT_FORMATS, help="%(choices)s")
@@ -402,11 +407,20 @@ def register_export(sub: argparse._SubParsersAction) -> None:
         "--out", type=Path, metavar="FILE", help="file to write (default MAP.<format> beside MAP)"
     )
     e.add_argument("--name", default=None, help="tmap2 map and pointset name (the map's name)")
+    e.add_argument("--frame", default="map", help="the map's TF frame (map)")
+    e.add_argument(
+        "--ros-distro",
+        choices=tuple(EXPORT_DISTROS),
+        default="jazzy",
+        help="whose tmap2 edges: a ROS 2 release's NavigateToPose (jazzy) or noetic's move_base",
+    )
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=run_export)
 
 
-def export_bytes(m: Any, fmt: str, name: str) -> bytes:
+def export_bytes(
+    m: Any, fmt: str, name: str, frame: str = "map", ros_distro: str = "jazzy"
+) -> bytes:
     """The file ``map export --format fmt`` writes for the map ``m``."""
     from ..mapping import export
 
@@ -417,9 +431,9 @@ def export_bytes(m: Any, fmt: str, name: str) -> bytes:
     if fmt == "graphml":
         return export.to_graphml(m).encode()
     if fmt == "tmap2":
-        return export.to_tmap2(m, name).encode()
-    if fmt == "geojson":
-        return export.to_geojson(m).encode()
+        return export.to_tmap2(m, name, frame, ros=EXPORT_DISTROS[ros_distro]).encode()
+    if fmt in ("nav2", "geojson"):
+        return export.to_nav2(m, frame, name).encode()
     raise InputError(f"--format must be one of {', '.join(EXPORT_FORMATS)}, got {fmt!r}")
 
 
@@ -446,7 +460,9 @@ def run_export(args: argparse.Namespace) -> int:
     m = load_map(args.map)
     name = args.name or re.sub(r"\W+", "_", args.map.resolve().name).strip("_") or "topo_nav"
     out = args.out or args.map.resolve().with_name(f"{args.map.resolve().name}.{args.format}")
-    data = export_bytes(m, args.format, name)
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_/]*", args.frame):
+        raise InputError(f"--frame must be a TF frame name, got {args.frame!r}")
+    data = export_bytes(m, args.format, name, args.frame, args.ros_distro)
     write_atomic(out, data)
     result = {
         "map": str(args.map),

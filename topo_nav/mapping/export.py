@@ -9,21 +9,32 @@ them. The ``.rrd`` export (rerun) lives with the other rerun code, in
 - :func:`to_graphml`: the graph for networkx, Gephi, yEd; node attributes flattened
   to scalars (``x``, ``y``, ``z``, ``yaw``, ``source``, ``stamp``, ``features``), edge
   attributes ``kind``, ``length`` (metres, where taught), ``matches``, ``inliers``.
-- :func:`to_tmap2`: the topological map of LCAS ``topological_navigation`` (ROS 2).
-  Checked field by field against that repository's ``config/tmap-schema.yaml`` (the
-  required keys: top-level ``meta.last_updated`` as ``YYYY-MM-DD_HH-MM-SS``,
-  ``metric_map``, ``name``, ``nodes``, ``pointset``; per node ``meta {map, node,
-  pointset}`` and ``node {edges, name, parent_frame}``; per edge ``edge_id``, ``node``)
-  and laid out as its ``maps/test.tmap2`` example (``transformation``, ``pose
-  {position, orientation}``, ``properties`` with the goal tolerances, ``verts``, the
-  ``move_base`` edge fields ``action_type``, ``config``, ``fail_policy``,
-  ``fluid_navigation``, ``goal``, ``recovery_behaviours_config``,
-  ``restrictions_planning``, ``restrictions_runtime``). tmap2 edges are directed, so
-  each map edge becomes one edge either way; our edge kind, length and inliers go in
-  the edge's ``properties``.
-- :func:`to_geojson`: a ``FeatureCollection`` of ``Point`` nodes and ``LineString``
-  edges with coordinates ``[x, y, z]`` in the map frame; the (pre-RFC 7946) ``crs``
-  member names the frame as local metres, not WGS 84.
+- :func:`to_tmap2`: the topological map of LCAS ``topological_navigation``, for ROS 2
+  by default: laid out as the ``humble-dev`` branch's
+  ``test/conf/network_autogen.tmap2.yaml`` (top-level ``meta.last_updated`` as
+  ``YYYY-MM-DD_HH-MM-SS``, ``metric_map``, ``name``, ``nodes``, ``pointset``,
+  ``transformation``; per node ``meta {map, node, pointset}`` and ``node {edges,
+  localise_by_topic, name, parent_frame, pose, properties, restrictions_planning,
+  restrictions_runtime, verts}``) with every edge's action, action type and goal as
+  ``config/navigation_goal.yaml`` gives them (``NavigateToPose``,
+  ``geometry_msgs/PoseStamped``, ``goal.target_pose {header.frame_id:
+  $node.parent_frame, pose: $node.pose}``), which ``edge_action_manager2.py`` turns
+  into a Nav2 ``NavigateToPose`` goal. ``ros=1`` writes ROS 1's ``move_base`` /
+  ``move_base_msgs/MoveBaseGoal`` edges instead (the ``noetic`` branch's form; ROS 2
+  says ``move_base`` is not supported). tmap2 edges are directed, so each map edge
+  becomes one edge either way; our edge kind, length and inliers go in the edge's
+  ``properties``.
+- :func:`to_nav2`: the route graph of the Nav2 Route Server (``nav2_route``), as its
+  GeoJSON loader (``geojson_graph_file_loader.cpp``) reads one: a ``FeatureCollection``
+  whose ``Point`` features are nodes and ``LineString`` features edges, every
+  ``properties.id`` an unsigned integer unique across nodes and edges, each edge's
+  ``startid`` and ``endid`` naming node ids, and each map edge written in both
+  directions (the route server's edges are directed) with its ``cost`` in metres
+  (the taught length, else the straight line). Nodes carry ``frame`` (the map frame)
+  and, under ``metadata``, their ``name`` (the node attribute ``"name"`` where set,
+  else the node id) and ``keyframe`` (our node id); edges carry their kind, inliers
+  and, where set, ``blocked`` under ``metadata``. A map whose node ids are all
+  integers keeps them as the route server's node ids. ``geojson`` is this format.
 """
 
 from __future__ import annotations
@@ -42,6 +53,16 @@ from .topomap import TopoMap
 
 #: The ``crs`` member of the GeoJSON export: the map's own frame, in metres.
 LOCAL_CRS = {"type": "name", "properties": {"name": "topo_nav map frame, local metres"}}
+#: tmap2 edge action, action type and goal template by ROS version: ROS 2 as LCAS
+#: ``topological_navigation`` (humble-dev) ``config/navigation_goal.yaml``, ROS 1 as
+#: its ``move_base`` edges.
+TMAP2_ACTIONS = {
+    2: ("NavigateToPose", "geometry_msgs/PoseStamped"),
+    1: ("move_base", "move_base_msgs/MoveBaseGoal"),
+}
+_TMAP2_GOAL = {"target_pose": {"header": {"frame_id": "$node.parent_frame"}, "pose": "$node.pose"}}
+#: Largest id the route server holds (its ids are C++ ``unsigned int``).
+NAV2_MAX_ID = 2**32 - 1
 #: tmap2 goal tolerances of every node (metres, radians).
 XY_GOAL_TOLERANCE = 0.3
 YAW_GOAL_TOLERANCE = 0.2
@@ -108,17 +129,16 @@ def zone_radius(poses: dict[str, PoseXYZYaw]) -> float:
     return min(ZONE_RADIUS, gap / 2)
 
 
-def _tmap2_edge(a: str, b: str, d: dict[str, Any]) -> dict[str, Any]:
+def _tmap2_edge(a: str, b: str, d: dict[str, Any], ros: int) -> dict[str, Any]:
+    action, action_type = TMAP2_ACTIONS[ros]
     return {
-        "action": "move_base",
-        "action_type": "move_base_msgs/MoveBaseGoal",
+        "action": action,
+        "action_type": action_type,
         "config": [],
         "edge_id": f"{a}_{b}",
         "fail_policy": "fail",
         "fluid_navigation": True,
-        "goal": {
-            "target_pose": {"header": {"frame_id": "$node.parent_frame"}, "pose": "$node.pose"}
-        },
+        "goal": json.loads(json.dumps(_TMAP2_GOAL)),  # a copy per edge
         "node": b,
         "properties": {
             "kind": d["kind"],
@@ -132,15 +152,22 @@ def _tmap2_edge(a: str, b: str, d: dict[str, Any]) -> dict[str, Any]:
 
 
 def tmap2_document(
-    m: TopoMap, name: str = "topo_nav", frame: str = "map", updated: datetime | None = None
+    m: TopoMap,
+    name: str = "topo_nav",
+    frame: str = "map",
+    updated: datetime | None = None,
+    ros: int = 2,
 ) -> dict[str, Any]:
     """The tmap2 document of ``m`` (a dict, see the module text) named ``name``.
 
     ``frame`` is every node's ``parent_frame``; ``updated`` (default now, UTC) is
-    ``meta.last_updated``. ``InputError`` when a node has no pose.
+    ``meta.last_updated``; ``ros`` (2 or 1) chooses the edges' action
+    (:data:`TMAP2_ACTIONS`). ``InputError`` when a node has no pose.
     """
     if not name or any(c.isspace() for c in name):
         raise InputError(f"a tmap2 name must be one word, got {name!r}")
+    if ros not in TMAP2_ACTIONS:
+        raise InputError(f"tmap2 edges are for ROS 1 or 2, got {ros!r}")
     poses = _require_poses(m, "tmap2")
     r = zone_radius(poses)
     verts = [
@@ -153,7 +180,7 @@ def tmap2_document(
     nodes = []
     for n in m.nodes:
         x, y, z, yaw = poses[n]
-        edges = [_tmap2_edge(n, str(b), d) for _, b, d in m.graph.edges(n, data=True)]
+        edges = [_tmap2_edge(n, str(b), d, ros) for _, b, d in m.graph.edges(n, data=True)]
         nodes.append(
             {
                 "meta": {"map": name, "node": n, "pointset": name},
@@ -193,7 +220,11 @@ def tmap2_document(
 
 
 def to_tmap2(
-    m: TopoMap, name: str = "topo_nav", frame: str = "map", updated: datetime | None = None
+    m: TopoMap,
+    name: str = "topo_nav",
+    frame: str = "map",
+    updated: datetime | None = None,
+    ros: int = 2,
 ) -> str:
     """:func:`tmap2_document` as YAML (block style, no anchors)."""
     import yaml
@@ -202,59 +233,70 @@ def to_tmap2(
         def ignore_aliases(self, data: Any) -> bool:
             return True
 
-    doc = tmap2_document(m, name, frame, updated)
+    doc = tmap2_document(m, name, frame, updated, ros)
     return yaml.dump(doc, Dumper=_NoAliases, sort_keys=False, default_flow_style=False)
 
 
-def geojson_document(m: TopoMap) -> dict[str, Any]:
-    """The GeoJSON ``FeatureCollection`` of ``m`` (a dict, see the module text).
+def nav2_node_ids(m: TopoMap) -> dict[str, int]:
+    """The route server's id of each node: the node id itself where every node id is
+    a canonical unsigned integer (``"40"``, not ``"040"``), else the node's index."""
+    if all(n.isdigit() and str(int(n)) == n and int(n) <= NAV2_MAX_ID for n in m.nodes):
+        return {n: int(n) for n in m.nodes}
+    return {n: i for i, n in enumerate(m.nodes)}
 
-    A node without a pose gets ``"geometry": null`` (GeoJSON's unlocated feature), as
-    does an edge with such an end.
+
+def _nav2_metadata(values: dict[str, Any]) -> dict[str, Any]:
+    """``values`` without None: the loader cannot read a null metadata value."""
+    return {k: v for k, v in values.items() if v is not None}
+
+
+def nav2_document(m: TopoMap, frame: str = "map", name: str = "topo_nav") -> dict[str, Any]:
+    """The Nav2 route graph of ``m`` (a GeoJSON dict, see the module text).
+
+    ``InputError`` when a node has no pose (the route server needs coordinates) or the
+    map has no edge (its loader refuses a graph without one).
     """
-    poses = {n: _pose(m, n) for n in m.nodes}
+    poses = _require_poses(m, "nav2")
+    if m.graph.number_of_edges() == 0:
+        raise InputError("--format nav2 needs at least one edge (the route server refuses none)")
+    ids = nav2_node_ids(m)
     features: list[dict[str, Any]] = []
     for n in m.nodes:
         image, stamp = m.origin(n)
-        p = poses[n]
+        x, y, z, yaw = poses[n]
+        meta = {"name": str(m.graph.nodes[n].get("name") or n), "keyframe": n, "z": z}
+        meta |= {"yaw": yaw, "source": image, "stamp": stamp, "features": len(m.snapshot(n))}
         features.append(
             {
                 "type": "Feature",
-                "id": f"node/{n}",
-                "geometry": None if p is None else {"type": "Point", "coordinates": list(p[:3])},
-                "properties": {
-                    "kind": "node",
-                    "node": n,
-                    "yaw_rad": None if p is None else p[3],
-                    "source": image,
-                    "stamp": stamp,
-                    "features": len(m.snapshot(n)),
-                },
+                "properties": {"id": ids[n], "frame": frame, "metadata": _nav2_metadata(meta)},
+                "geometry": {"type": "Point", "coordinates": [x, y]},
             }
         )
+    next_id = max(ids.values()) + 1
     for a, b, d in m.graph.edges(data=True):
-        pa, pb = poses[a], poses[b]
-        line = None
-        if pa is not None and pb is not None:
-            line = {"type": "LineString", "coordinates": [list(pa[:3]), list(pb[:3])]}
-        features.append(
-            {
-                "type": "Feature",
-                "id": f"edge/{a}/{b}",
-                "geometry": line,
-                "properties": {
-                    "kind": d["kind"],
-                    "from": a,
-                    "to": b,
-                    "length_m": _length(d.get("length")),
-                    "matches": int(d["matches"]),
-                    "inliers": int(d["inliers"]),
-                },
-            }
-        )
-    return {"type": "FeatureCollection", "crs": LOCAL_CRS, "features": features}
+        length = _length(d.get("length"))
+        cost = length if length is not None else math.dist(poses[a][:2], poses[b][:2])
+        meta = {"kind": d["kind"], "inliers": int(d["inliers"]), "matches": int(d["matches"])}
+        if "blocked" in d:
+            meta["blocked"] = bool(d["blocked"])
+        for start, end in ((a, b), (b, a)):
+            props = {"id": next_id, "startid": ids[start], "endid": ids[end], "cost": cost}
+            props |= {"overridable": True, "metadata": dict(meta)}
+            line = [list(poses[start][:2]), list(poses[end][:2])]
+            features.append(
+                {
+                    "type": "Feature",
+                    "properties": props,
+                    "geometry": {"type": "LineString", "coordinates": line},
+                }
+            )
+            next_id += 1
+    if next_id - 1 > NAV2_MAX_ID:
+        raise InputError(f"the map's ids run past the route server's largest ({NAV2_MAX_ID})")
+    return {"type": "FeatureCollection", "name": name, "crs": LOCAL_CRS, "features": features}
 
 
-def to_geojson(m: TopoMap) -> str:
-    """:func:`geojson_document` as JSON text."""
-    return json.dumps(geojson_document(m), indent=1, allow_nan=False) + "\n"
+def to_nav2(m: TopoMap, frame: str = "map", name: str = "topo_nav") -> str:
+    """:func:`nav2_document` as JSON text."""
+    return json.dumps(nav2_document(m, frame, name), indent=1, allow_nan=False) + "\n"
