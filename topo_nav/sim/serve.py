@@ -20,8 +20,11 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from ..io import ros2_messages as msgs
 from ..io.rmw_zenoh import Node, QoS, open_session, session_config
+from ..ros2 import cdr
+from ..ros2.messages import stamp_of
+from ..ros2.topics import TOPIC_CMD_VEL, TOPIC_IMAGE, TOPIC_POSE
+from ..ros2.zenoh_keys import DEFAULT_DISTRO, check_distro
 from ..runlog._image import JPEG_QUALITY, encode_jpeg
 from .robot import SimRobot
 
@@ -33,7 +36,12 @@ class ServeConfig:
     Attributes
     ----------
     listen
-        Zenoh endpoint the server listens on.
+        Zenoh endpoint the server listens on (a robot's peers connect to it).
+    connect
+        Zenoh endpoints to connect to: a router (``rmw_zenohd``) that the followers
+        reach too, as ROS 2 nodes on ``rmw_zenoh`` meet.
+    ros_distro
+        The ROS 2 release whose ``rmw_zenoh`` keys the server writes.
     rate_hz
         Camera frames (and motion ticks) per second.
     cmd_timeout
@@ -44,16 +52,19 @@ class ServeConfig:
 
     listen: str = "tcp/127.0.0.1:7447"
     rate_hz: float = 10.0
-    image_topic: str = "/camera/image/compressed"
-    cmd_topic: str = "/cmd_vel"
-    ground_truth_topic: str = "/ground_truth/pose"
+    image_topic: str = TOPIC_IMAGE
+    cmd_topic: str = TOPIC_CMD_VEL
+    ground_truth_topic: str = TOPIC_POSE
     cmd_timeout: float = 0.5
     jpeg_quality: int = JPEG_QUALITY
     duration: float = 0.0
     max_frames: int = 0
     domain_id: int = 0
+    connect: tuple[str, ...] = ()
+    ros_distro: str = DEFAULT_DISTRO
 
     def __post_init__(self) -> None:
+        check_distro(self.ros_distro)
         if not (math.isfinite(self.rate_hz) and 0 < self.rate_hz <= 100):
             raise InputError(f"rate must lie in (0, 100] Hz, got {self.rate_hz!r}")
         if not (math.isfinite(self.cmd_timeout) and self.cmd_timeout > 0):
@@ -100,8 +111,8 @@ class SimServer:
             raise InputError("sim serve drives ground robots (dim 2) only")
         self.robot = robot
         self.config = cfg = config or ServeConfig()
-        self.session = open_session(session_config("peer", listen=(cfg.listen,)))
-        self.node = Node(self.session, "topo_nav_sim", cfg.domain_id)
+        self.session = open_session(session_config("peer", cfg.connect, (cfg.listen,)))
+        self.node = Node(self.session, "topo_nav_sim", cfg.domain_id, distro=cfg.ros_distro)
         self._image = self.node.publisher(
             cfg.image_topic, "sensor_msgs/msg/CompressedImage", QoS(depth=5, reliability=2)
         )
@@ -118,7 +129,7 @@ class SimServer:
 
     def _on_twist(self, payload: bytes, attachment: bytes | None) -> None:
         try:
-            twist = msgs.decode("geometry_msgs/Twist", payload)
+            twist = cdr.decode("geometry_msgs/Twist", payload)
         except ValueError:
             return
         with self._lock:
@@ -146,10 +157,10 @@ class SimServer:
         obs = self.robot.observe()
         jpeg = encode_jpeg(obs.image, cfg.jpeg_quality)
         self.render_ms.append((time.perf_counter() - t0) * 1e3)
-        header = {"stamp": msgs.stamp_of(obs.stamp), "frame_id": "camera"}
+        header = {"stamp": stamp_of(obs.stamp), "frame_id": "camera"}
         now = time.time_ns()
         self._image.put(
-            msgs.encode(
+            cdr.encode(
                 "sensor_msgs/CompressedImage", {"header": header, "format": "jpeg", "data": jpeg}
             ),
             now,
@@ -157,7 +168,7 @@ class SimServer:
         x, y, z, yaw = self.robot.truth()
         pose = {"position": {"x": x, "y": y, "z": z}, "orientation": _quaternion(yaw)}
         truth = {"header": {"stamp": header["stamp"], "frame_id": "map"}, "pose": pose}
-        self._truth.put(msgs.encode("geometry_msgs/PoseStamped", truth), now)
+        self._truth.put(cdr.encode("geometry_msgs/PoseStamped", truth), now)
         self.frames += 1
 
     def run(self) -> dict[str, Any]:
