@@ -65,6 +65,14 @@ RULES = (
     ),
     Rule("sim-reaches-no-command", ("topo_nav.sim",), forbidden=("topo_nav.commands",)),
     Rule(
+        "ros2-is-the-wire-format-alone",
+        ("topo_nav.ros2",),
+        allowed=(
+            *("numpy", "cv2", "xxhash", "topo_nav.ros2", "topo_nav.errors", "topo_nav._exports"),
+            *("topo_nav.io", "topo_nav.io.images"),  # the one image decoder's size limit
+        ),
+    ),
+    Rule(
         "only-the-cli-reaches-commands",
         (TOP,),
         forbidden=("topo_nav.commands",),

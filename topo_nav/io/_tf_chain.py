@@ -4,6 +4,17 @@ stamps (each hop interpolated as :func:`topo_nav.io.tum.interpolate_trajectory` 
 An edge ``(a, b)`` holds the pose of frame ``b`` in frame ``a`` (``a_from_b``), as a
 ``geometry_msgs/TransformStamped`` with ``header.frame_id = a`` and ``child_frame_id = b``
 gives it.
+
+The heading convention of every pose read from a bag (:func:`heading`), stated here
+once: frames follow REP-103 and REP-105. The parent (``map``, ``odom``, ``world``) has
+z up; a node's pose is ``(x, y, z, yaw)`` of the child frame's origin in the parent,
+and ``yaw`` the heading of the child's *forward* axis projected on the parent's ground
+plane, counter-clockwise from the parent's x axis. The forward axis is x for a body
+frame (``base_link``: x forward, y left, z up) and z for a camera's optical frame
+(``*_optical_frame``: z forward, x right, y down). Which one a frame is comes from its
+rotation, not its name: a frame whose y axis points down more than its z axis points
+up or down is optical. So ``--tf-frames odom,camera_optical`` and ``--tf-frames
+odom,base_link`` give the same headings for a camera looking along the body's x axis.
 """
 
 from __future__ import annotations
@@ -16,6 +27,27 @@ from numpy.typing import NDArray
 from ..core.rotations import rotation_from_quaternion_xyzw
 from ..errors import InputError
 from .tum import Trajectory, interpolate_trajectory
+
+
+def is_optical(rot: NDArray[np.float64]) -> bool:
+    """Whether rotations ``rot`` ``(N, 3, 3)`` (child axes in a z-up parent, as
+    columns) are those of an optical frame: over the poses, the child's y axis points
+    down (mean z component below -0.5) and is more vertical than its z axis."""
+    r = np.asarray(rot, dtype=np.float64).reshape(-1, 3, 3)
+    y_up, z_up = r[:, 2, 1], r[:, 2, 2]
+    return (
+        bool(r.size)
+        and float(y_up.mean()) < -0.5
+        and float(np.abs(z_up).mean()) < float(np.abs(y_up).mean())
+    )
+
+
+def heading(rot: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Yaw (rad) of the forward axis of each rotation ``(N, 3, 3)``: z for an optical
+    frame (:func:`is_optical`), x otherwise; the convention of the module text."""
+    r = np.asarray(rot, dtype=np.float64).reshape(-1, 3, 3)
+    forward = r[:, :, 2] if is_optical(r) else r[:, :, 0]
+    return np.arctan2(forward[:, 1], forward[:, 0])
 
 
 def tf_chain(

@@ -10,11 +10,13 @@ The image topic is ``sensor_msgs/CompressedImage`` (JPEG or PNG) or ``sensor_msg
 (:data:`topo_nav.ros2.images.ENCODINGS`). Poses come from a ``geometry_msgs/PoseStamped``,
 ``PoseWithCovarianceStamped`` or ``nav_msgs/Odometry`` topic, or from ``/tf`` and
 ``/tf_static`` as the transform of a named ``(parent, child)`` frame pair, chained
-through the frames between them. They are interpolated to each image's stamp
-(:func:`topo_nav.io.tum.interpolate_trajectory`: linear in position, slerp in rotation);
-images more than ``tolerance_s`` outside the poses' span are skipped and counted in
-:attr:`BagSource.skipped`, and a bag where no image lies within it is refused. A frame's
-stamp is its header stamp (the bag's log time where the header stamp is zero).
+through the frames between them; a pose's yaw is the heading of the frame's forward
+axis, z for a camera's optical frame (:mod:`._tf_chain` states the convention). They
+are interpolated to each image's stamp (:func:`topo_nav.io.tum.interpolate_trajectory`:
+linear in position, slerp in rotation); images more than ``tolerance_s`` outside the poses'
+span are skipped and counted in :attr:`BagSource.skipped`, and a bag where no image lies
+within it is refused. A frame's stamp is its header stamp (the bag's log time where the
+header stamp is zero).
 
 :func:`bag_camera` makes the camera model from a ``sensor_msgs/CameraInfo`` topic.
 Every bad input raises :class:`InputError` with one line naming the bag.
@@ -38,7 +40,7 @@ from ..records import PoseXYZYaw as Pose
 from ..ros2.images import COMPRESSED_IMAGE, IMAGE, image_from_ros
 from ..ros2.topics import TF_TOPICS, TOPIC_TF_STATIC
 from ..vision.camera import Camera
-from ._tf_chain import poses_along_chain, tf_chain
+from ._tf_chain import heading, poses_along_chain, tf_chain
 from .tum import DEFAULT_MAX_GAP_S, Trajectory, interpolate_trajectory, make_trajectory
 
 IMAGE_TYPES = (COMPRESSED_IMAGE, IMAGE)
@@ -208,7 +210,9 @@ def read_tf_edges(
 
 
 def _xyz_yaw(pos: NDArray[np.float64], rot: NDArray[np.float64]) -> list[Pose]:
-    yaw = np.arctan2(rot[:, 1, 0], rot[:, 0, 0])
+    """Poses by the heading convention of :mod:`._tf_chain` (REP-103: a body frame's x,
+    an optical frame's z is its forward axis)."""
+    yaw = heading(rot)
     rows = np.column_stack([pos, yaw]).tolist()
     return [(x, y, z, a) for x, y, z, a in rows]
 
