@@ -20,15 +20,12 @@ ROOT = Path(__file__).resolve().parents[1]
 MAP = ROOT / "maps" / "apartment"
 ENV = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
 
-# A Zenoh router, as rmw_zenohd runs one: mode "router", listening on loopback only;
-# it stops when its stdin closes or after 120 s, whichever comes first.
+# A Zenoh router, as rmw_zenohd runs one (session_config's "router" mode, loopback
+# only); it stops when its stdin closes or after 120 s, whichever comes first.
 ROUTER = """
-import json, select, sys, zenoh
-cfg = zenoh.Config()
-for key, value in (("mode", "router"), ("listen/endpoints", [sys.argv[1]]),
-                   ("scouting/multicast/enabled", False)):
-    cfg.insert_json5(key, json.dumps(value))
-session = zenoh.open(cfg)
+import select, sys
+from topo_nav.io.rmw_zenoh import open_session, session_config
+session = open_session(session_config("router", listen=(sys.argv[1],)))
 print("router up", flush=True)
 select.select([sys.stdin], [], [], 120)
 session.close()

@@ -100,17 +100,27 @@ def config(m: Any, max_cycles: int) -> Any:
 
 
 def over_zenoh(
-    m: Any, start: str, goal: str, rate: float, seed: int, max_cycles: int
+    m: Any,
+    start: str,
+    goal: str,
+    rate: float,
+    seed: int,
+    max_cycles: int,
+    router: str | None = None,
+    distro: str = "jazzy",
 ) -> dict[str, Any]:
-    """One route over Zenoh against ``sim serve`` in another process."""
+    """One route over Zenoh against ``sim serve`` in another process: the follower
+    connects to the server, or both to ``router`` (a Zenoh router's endpoint), with
+    ``distro``'s rmw_zenoh keys."""
     from topo_nav.commands._robot_follow import follow_on_robot
     from topo_nav.io.zenoh_robot import ZenohRobot, ZenohRobotConfig
 
-    endpoint = free_endpoint()
+    endpoint = router or free_endpoint()
+    meet = ("--connect", router) if router else ("--listen", endpoint)
     cmd = [
         *(sys.executable, "-m", "topo_nav", "sim", "serve", "--world", "apartment"),
-        *("--map", str(MAP), "--start", start, "--listen", endpoint, "--duration", "900"),
-        *("--rate", str(rate), "--json", "--seed", str(seed)),
+        *("--map", str(MAP), "--start", start, *meet, "--duration", "900"),
+        *("--rate", str(rate), "--json", "--seed", str(seed), "--ros-distro", distro),
     ]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     server = subprocess.Popen(
@@ -118,7 +128,10 @@ def over_zenoh(
     )
     try:
         cfg = ZenohRobotConfig(
-            connect=(endpoint,), ground_truth_topic="/ground_truth/pose", wait_timeout=20.0
+            connect=(endpoint,),
+            ground_truth_topic="/ground_truth/pose",
+            wait_timeout=20.0,
+            ros_distro=distro,
         )
         t0 = time.monotonic()
         with ZenohRobot(cfg, expect_size=(512, 256)) as robot:
@@ -133,7 +146,7 @@ def over_zenoh(
         out, _ = server.communicate(timeout=10)
     r = run.to_json()
     return {
-        "transport": "zenoh",
+        "transport": "zenoh" + (f" via router ({distro})" if router else ""),
         "route": f"{start}:{goal}",
         "success": r["success"],
         "reason": r["reason"],
@@ -235,14 +248,19 @@ def section(
     return "\n".join(lines)
 
 
-def main() -> None:
+def route_arguments() -> argparse.ArgumentParser:
+    """The flags of the route-following benchmarks (this one, ``bench_ros2_router``)."""
     p = argparse.ArgumentParser()
     p.add_argument("--routes", default="40:42,10:13,22:25", help="START:GOAL,...")
     p.add_argument("--rate", type=float, default=10.0, help="sim serve's camera rate (Hz)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-cycles", type=int, default=400, help="a route's cycle budget")
     p.add_argument("--write", action="store_true", help="write BENCHMARKS.md's section")
-    a = p.parse_args()
+    return p
+
+
+def main() -> None:
+    a = route_arguments().parse_args()
     sys.path.insert(0, str(ROOT))
     from topo_nav.mapping._format import load_map
 
