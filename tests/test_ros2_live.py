@@ -192,14 +192,15 @@ def test_follow_robot_exits_143_or_130_with_its_log_complete(sig, code, tmp_path
 
 def test_map_record_saves_then_exits_130_on_sigint(tmp_path):
     """Ctrl-C ends a recording as SIGTERM does (tests/test_map_record.py, 143): the map
-    is saved and said, then the exit code tells how the recording ended."""
+    is saved and said and the run log closed, then the exit code tells how it ended."""
     pytest.importorskip("zenoh")
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     server = _start(_serve(endpoint, "--listen", endpoint))
     out_dir = tmp_path / "recorded"
     record = [
         *("map", "record", "--robot", f"zenoh:{endpoint}", "--camera", "equirect:512x256"),
-        *("--out", str(out_dir), "--duration", "60", "--json", "--no-log"),
+        *("--out", str(out_dir), "--duration", "60", "--json"),
+        *("--log", str(tmp_path / "record.mcap")),
     ]
     recorder = None
     try:
@@ -219,3 +220,4 @@ def test_map_record_saves_then_exits_130_on_sigint(tmp_path):
     from topo_nav.mapping._format import load_map
 
     assert len(load_map(out_dir)) == result["nodes"]
+    assert _complete_log(tmp_path / "record.mcap")["status"] == "ok"  # the recording ended well
