@@ -22,7 +22,7 @@ import numpy as np
 from ..errors import InputError
 from ..records import Observer, PoseXYZYaw, ignore
 from ..ros2.topics import TOPIC_CMD_VEL, TOPIC_IMAGE, TOPIC_POSE
-from ..ros2.zenoh_keys import DEFAULT_DISTRO, DISTROS
+from ..ros2.zenoh_keys import DEFAULT_DISTRO, DISTROS, ROUTER_ENDPOINT
 from ._args import follow_config
 
 if TYPE_CHECKING:  # the follower and vision (OpenCV) load only when a robot is driven
@@ -30,7 +30,7 @@ if TYPE_CHECKING:  # the follower and vision (OpenCV) load only when a robot is 
     from ..navigation.follow import FollowConfig
     from ..navigation.robot import Observation
 
-DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+DEFAULT_ENDPOINT = ROUTER_ENDPOINT
 #: The topics a robot and ``sim serve`` meet on, unless flags say otherwise.
 IMAGE_TOPIC, CMD_TOPIC, GROUND_TRUTH_TOPIC = TOPIC_IMAGE, TOPIC_CMD_VEL, TOPIC_POSE
 

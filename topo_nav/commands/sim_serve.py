@@ -14,10 +14,11 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
+from ..ros2.zenoh_keys import ROUTER_ENDPOINT
 from ._args import WORLDS
 from ._robot_follow import add_topic_arguments, topic_settings
 
-DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+DEFAULT_LISTEN = ROUTER_ENDPOINT
 OWN_PORT = "tcp/127.0.0.1:0"  # behind a router: listen where the system says
 
 

@@ -6,7 +6,8 @@ opens the Zenoh session and declares the entities on it. A session is set up as
 ``rmw_zenoh_cpp``'s default (``config/DEFAULT_RMW_ZENOH_SESSION_CONFIG.json5``): a
 peer with multicast scouting off that connects to the router (``rmw_zenohd``,
 ``tcp/localhost:7447``) and listens on a port of its own (``tcp/localhost:0``, the
-port the system picks), so that peers the router gossips about can reach it.
+port the system picks; here on ``127.0.0.1``, loopback as ``localhost`` is), so that
+peers the router gossips about can reach it.
 
 The Zenoh session itself (:func:`session_config`, :func:`open_session`) is the only part
 that needs the optional ``eclipse-zenoh`` package (``pip install topo-nav[robot]``).
@@ -30,12 +31,9 @@ from ..ros2.zenoh_keys import (
     topic_keyexpr,
 )
 
-#: What an rmw_zenoh session listens on unless told otherwise: a port the system picks.
+#: What a peer session listens on unless told otherwise: a loopback port the system picks.
 DEFAULT_LISTEN = ("tcp/127.0.0.1:0",)
-#: Where ``rmw_zenohd``, the router, listens by default.
-ROUTER = "tcp/127.0.0.1:7447"
-
-__all__ = ["DEFAULT_LISTEN", "ROUTER", "Node", "Publisher", "QoS", "open_session", "session_config"]
+__all__ = ["DEFAULT_LISTEN", "Node", "Publisher", "QoS", "open_session", "session_config"]
 
 
 # -- the Zenoh session ----------------------------------------------------------------

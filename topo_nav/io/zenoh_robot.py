@@ -38,7 +38,7 @@ from ..ros2 import cdr
 from ..ros2.images import image_from_ros
 from ..ros2.messages import stamp_seconds
 from ..ros2.topics import TOPIC_CMD_VEL, TOPIC_IMAGE
-from ..ros2.zenoh_keys import DEFAULT_DISTRO, Attachment, check_distro
+from ..ros2.zenoh_keys import DEFAULT_DISTRO, ROUTER_ENDPOINT, Attachment, check_distro
 from .rmw_zenoh import Node, QoS, open_session, session_config
 
 COMPRESSED = "sensor_msgs/msg/CompressedImage"
@@ -113,7 +113,7 @@ class ZenohRobotConfig:
         (ours match any hash).
     """
 
-    connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+    connect: tuple[str, ...] = (ROUTER_ENDPOINT,)
     mode: str = "peer"
     domain_id: int = 0
     image_topic: str = TOPIC_IMAGE

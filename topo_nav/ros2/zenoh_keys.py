@@ -49,6 +49,9 @@ from .messages import short_name, type_hash
 #: puts in them (None: the message's RIHS01 hash). Rolling's keys are Jazzy's.
 DISTROS = {"jazzy": None, "rolling": None, "humble": "TypeHashNotSupported"}
 DEFAULT_DISTRO = "jazzy"
+#: Where ``rmw_zenohd``, the router, listens by default (on loopback here): what a robot
+#: session connects to unless told otherwise, and where ``sim serve`` listens.
+ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
 
 ADMIN_SPACE = "@ros2_lv"
 ENTITY_KINDS = ("NN", "MP", "MS", "SS", "SC")

@@ -24,7 +24,7 @@ from ..io.rmw_zenoh import Node, QoS, open_session, session_config
 from ..ros2 import cdr
 from ..ros2.messages import stamp_of
 from ..ros2.topics import TOPIC_CMD_VEL, TOPIC_IMAGE, TOPIC_POSE
-from ..ros2.zenoh_keys import DEFAULT_DISTRO, check_distro
+from ..ros2.zenoh_keys import DEFAULT_DISTRO, ROUTER_ENDPOINT, check_distro
 from ..runlog._image import JPEG_QUALITY, encode_jpeg
 from .robot import SimRobot
 
@@ -50,7 +50,7 @@ class ServeConfig:
         Stop after this many seconds or frames (0 = until stopped).
     """
 
-    listen: str = "tcp/127.0.0.1:7447"
+    listen: str = ROUTER_ENDPOINT
     rate_hz: float = 10.0
     image_topic: str = TOPIC_IMAGE
     cmd_topic: str = TOPIC_CMD_VEL
