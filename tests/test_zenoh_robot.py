@@ -126,6 +126,8 @@ def test_live_frames_obey_the_pixel_limit(monkeypatch):
 
 def test_yaw_of_quaternion():
     assert yaw_of({"x": 0, "y": 0, "z": math.sin(0.3), "w": math.cos(0.3)}) == pytest.approx(0.6)
+    # an optical frame (z forward, x right, y down) facing the body's x axis at yaw 0
+    assert yaw_of({"x": -0.5, "y": 0.5, "z": -0.5, "w": 0.5}) == pytest.approx(0.0, abs=1e-12)
 
 
 # -- on loopback, with zenoh -----------------------------------------------------------

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..core.rotations import rotation_from_quaternion_xyzw
 from ..errors import InputError, Terminated, TopoNavError
 from ..navigation.robot import Observation, check_step, drive_heading
 from ..records import PoseXYZYaw
@@ -39,6 +40,7 @@ from ..ros2.images import image_from_ros
 from ..ros2.messages import stamp_seconds
 from ..ros2.topics import TOPIC_CMD_VEL, TOPIC_IMAGE
 from ..ros2.zenoh_keys import DEFAULT_DISTRO, ROUTER_ENDPOINT, Attachment, check_distro
+from ._tf_chain import heading
 from .rmw_zenoh import Node, QoS, open_session, session_config
 
 COMPRESSED = "sensor_msgs/msg/CompressedImage"
@@ -239,9 +241,10 @@ def observation_from(msg_type: str, payload: bytes, arrival_ns: int) -> Observat
 
 
 def yaw_of(q: dict[str, float]) -> float:
-    """Yaw (rad) of a ``geometry_msgs/Quaternion``."""
-    x, y, z, w = (float(q[k]) for k in ("x", "y", "z", "w"))
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    """Heading (rad) of a ``geometry_msgs/Quaternion``: its frame's forward axis (x of a
+    body frame, z of an optical frame) on the ground plane, as :mod:`._tf_chain` has it."""
+    xyzw = [float(q[k]) for k in ("x", "y", "z", "w")]
+    return float(heading(rotation_from_quaternion_xyzw(xyzw)[None])[0])
 
 
 def pose_of(msg: dict[str, Any]) -> PoseXYZYaw:
