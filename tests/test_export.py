@@ -119,6 +119,13 @@ def test_tmap2_has_the_schema_keys_and_the_poses():
     }
 
 
+def test_tmap2_tags_a_named_place():
+    m = square()
+    m.graph.nodes["2"]["name"] = "kitchen"
+    metas = {e["meta"]["node"]: e["meta"] for e in tmap2_document(m)["nodes"]}
+    assert metas["2"]["tag"] == ["kitchen"] and "tag" not in metas["1"]
+
+
 def test_tmap2_for_ros_1_has_move_base_edges(tmp_path, capsys):
     doc = tmap2_document(square(), ros=1)
     edges = [e for entry in doc["nodes"] for e in entry["node"]["edges"]]

@@ -23,7 +23,8 @@ them. The ``.rrd`` export (rerun) lives with the other rerun code, in
   ``move_base_msgs/MoveBaseGoal`` edges instead (the ``noetic`` branch's form; ROS 2
   says ``move_base`` is not supported). tmap2 edges are directed, so each map edge
   becomes one edge either way; our edge kind, length and inliers go in the edge's
-  ``properties``.
+  ``properties``; a node's place name (node attribute ``"name"``) is its ``meta.tag``,
+  which ``manager2.py`` looks nodes up by.
 - :func:`to_nav2`: the route graph of the Nav2 Route Server (``nav2_route``), as its
   GeoJSON loader (``geojson_graph_file_loader.cpp``) reads one: a ``FeatureCollection``
   whose ``Point`` features are nodes and ``LineString`` features edges, every
@@ -181,9 +182,12 @@ def tmap2_document(
     for n in m.nodes:
         x, y, z, yaw = poses[n]
         edges = [_tmap2_edge(n, str(b), d, ros) for _, b, d in m.graph.edges(n, data=True)]
+        meta: dict[str, Any] = {"map": name, "node": n, "pointset": name}
+        if place := m.graph.nodes[n].get("name"):
+            meta["tag"] = [str(place)]  # a place name, as topological_navigation tags nodes
         nodes.append(
             {
-                "meta": {"map": name, "node": n, "pointset": name},
+                "meta": meta,
                 "node": {
                     "edges": edges,
                     "localise_by_topic": "",
