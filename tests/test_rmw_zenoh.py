@@ -221,3 +221,41 @@ def test_endpoints_and_session_config():
     ]
     with pytest.raises(InputError, match="mode"):
         session_config("broker")
+
+
+def test_a_publishers_attachment_carries_the_gid_of_its_own_liveliness_token():
+    """On a real Zenoh session: the token a publisher declares is found by a liveliness
+    query, and the samples it puts carry XXH3-128 of exactly that key."""
+    pytest.importorskip("zenoh")
+    xxhash = pytest.importorskip("xxhash")
+    import threading
+
+    from topo_nav.io.rmw_zenoh import Node, open_session
+
+    session = open_session(session_config("peer"))  # listens on a loopback port of its own
+    got: list[bytes] = []
+    seen = threading.Event()
+    try:
+        node = Node(session, "talker", distro="humble")
+        pub = node.publisher("/chatter", "std_msgs/msg/String")
+        key = topic_keyexpr("/chatter", "std_msgs/String", distro="humble")
+
+        def on_sample(sample) -> None:
+            got.append(sample.attachment.to_bytes())
+            seen.set()
+
+        sub = session.declare_subscriber(key, on_sample)
+        tokens = [str(r.ok.key_expr) for r in session.liveliness().get("@ros2_lv/**") if r.ok]
+        (mp,) = [t for t in tokens if "/MP/" in t]
+        assert mp.endswith(
+            "/%chatter/std_msgs::msg::dds_::String_/TypeHashNotSupported/::,10:,:,:,,"
+        )
+        assert any(t.endswith("/NN/%/%/talker") for t in tokens)
+        pub.put(cdr.encode("std_msgs/String", {"data": "hi"}), 123)
+        assert seen.wait(5.0)
+        want = xxhash.xxh3_128_intdigest(mp.encode()).to_bytes(16, "little")
+        assert Attachment.decode(got[0]) == Attachment(1, 123, want) and pub.gid == want
+        sub.undeclare()
+        node.close()
+    finally:
+        session.close()
