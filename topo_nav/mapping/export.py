@@ -34,8 +34,10 @@ them. The ``.rrd`` export (rerun) lives with the other rerun code, in
   (the taught length, else the straight line). Nodes carry ``frame`` (the map frame)
   and, under ``metadata``, their ``name`` (the node attribute ``"name"`` where set,
   else the node id) and ``keyframe`` (our node id); edges carry their kind, inliers
-  and, where set, ``blocked`` under ``metadata``. A map whose node ids are all
-  integers keeps them as the route server's node ids. ``geojson`` is this format.
+  and, where set, ``blocked`` under ``metadata`` (the file format has no closed edge:
+  the route server routes over a blocked one unless it is closed at run time). A map
+  whose node ids are all integers keeps them as the route server's node ids.
+  ``geojson`` is this format.
 """
 
 from __future__ import annotations
