@@ -146,27 +146,9 @@ def test_serve_and_follow_meet_through_a_router_with_humble_keys(tmp_path):
 
 
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
-def test_sim_serve_exits_143_or_130_after_its_summary(sig, code):
-    pytest.importorskip("zenoh")
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    server = _start(_serve(endpoint, "--listen", endpoint))
-    try:
-        banner = server.stderr.readline()
-        assert "sim serve: world apartment" in banner, banner
-        time.sleep(4.0)  # frames going out (the first render takes a while)
-        server.send_signal(sig)
-        out, err = _finish(server)
-    finally:
-        if server.poll() is None:
-            server.kill()
-            server.communicate()
-    assert server.returncode == code, err
-    assert err.strip() == ("topo-nav: terminated" if code == 143 else "topo-nav: interrupted")
-    assert json.loads(out)["frames"] > 0
-
-
-@pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
-def test_follow_robot_exits_143_or_130_with_its_log_complete(sig, code, tmp_path):
+def test_follow_robot_and_sim_serve_exit_143_or_130(sig, code, tmp_path):
+    """The signal mid-route: follow --robot stops the robot and closes its log complete;
+    then the same signal to sim serve, which prints its summary first."""
     pytest.importorskip("zenoh")
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     server = _start(_serve(endpoint, "--listen", endpoint))
@@ -178,16 +160,23 @@ def test_follow_robot_exits_143_or_130_with_its_log_complete(sig, code, tmp_path
         _wait_for(follow, lambda: partial.exists() and partial.stat().st_size > 20_000, "log")
         follow.send_signal(sig)
         _, err = _finish(follow, timeout=60)
+        server.send_signal(sig)
+        serve_out, serve_err = _finish(server)
     finally:
         for proc in (follow, server):
             if proc is not None and proc.poll() is None:
-                proc.terminate()
-        _finish(server)
+                proc.kill()
+                proc.communicate()
     assert follow.returncode == code, err[-3000:]
     assert "Traceback" not in err
-    assert err.strip().splitlines()[-1] in ("topo-nav: terminated", "topo-nav: interrupted")
+    said = "topo-nav: terminated" if code == 143 else "topo-nav: interrupted"
+    assert err.strip().splitlines()[-1] == said
     assert log.exists() and not partial.exists()
     assert _complete_log(log)["status"] == "error"
+    assert server.returncode == code, serve_err[-3000:]
+    assert serve_err.strip().splitlines()[-1] == said and "Traceback" not in serve_err
+    served = json.loads(serve_out)
+    assert served["frames"] > 0 and served["twists"] > 0
 
 
 def test_map_record_saves_then_exits_130_on_sigint(tmp_path):
