@@ -83,9 +83,9 @@ def _serve(endpoint: str, *extra: str) -> list[str]:
     ]
 
 
-def _follow(endpoint: str, log: Path, *extra: str) -> list[str]:
+def _follow(endpoint: str, log: Path, *extra: str, goal: str = "42") -> list[str]:
     return [
-        *("follow", "--map", str(MAP), "--goal", "42", "--start", "40"),
+        *("follow", "--map", str(MAP), "--goal", goal, "--start", "40"),
         *("--robot", f"zenoh:{endpoint}", "--ground-truth-topic", "/ground_truth/pose"),
         *("--json", "--log", str(log), *extra),
     ]
@@ -156,7 +156,7 @@ def test_follow_robot_and_sim_serve_exit_143_or_130(sig, code, tmp_path):
     partial = tmp_path / "follow.partial.mcap"
     follow = None
     try:
-        follow = _start(_follow(endpoint, log))
+        follow = _start(_follow(endpoint, log, goal="0"))  # 20 nodes away: still under way
         _wait_for(follow, lambda: partial.exists() and partial.stat().st_size > 20_000, "log")
         follow.send_signal(sig)
         _, err = _finish(follow, timeout=60)
