@@ -16,6 +16,7 @@ WINGS = (
     "topo_nav.mapping",
     "topo_nav.navigation",
     "topo_nav.io",
+    "topo_nav.ros2",
 )
 MAIN_API = (
     "homing_vector",

@@ -8,3 +8,23 @@ The bag reader (:mod:`topo_nav.io.bags`), the live robot (:mod:`topo_nav.io.zeno
 run log (:mod:`topo_nav.runlog`) all read and write ROS 2 through these modules. Pure
 Python and numpy; opening a Zenoh session is :mod:`topo_nav.io.rmw_zenoh`'s.
 """
+
+from .._exports import lazy_exports
+
+__all__, __getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        ".messages": ("definition", "fields", "schema_text", "type_hash"),
+        ".cdr": ("decode", "encode"),
+        ".images": ("image_from_ros",),
+        ".zenoh_keys": (
+            "DISTROS",
+            "Attachment",
+            "QoS",
+            "entity_token",
+            "make_gid",
+            "node_token",
+            "topic_keyexpr",
+        ),
+    },
+)
