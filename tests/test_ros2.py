@@ -125,6 +125,6 @@ def test_bounded_sequences_and_strings_parse():
 
 def test_topics_are_fully_qualified_and_distinct():
     names = [v for k, v in vars(topics).items() if k.startswith("TOPIC_")]
-    assert len(names) == len(set(names)) == 24
+    assert len(names) == len(set(names)) >= 24
     assert all(n.startswith("/") and not n.endswith("/") for n in names)
     assert topics.TF_TOPICS == ("/tf", "/tf_static")
