@@ -2,8 +2,12 @@
 
 ``nav2_loader`` re-implements the rules of ``nav2_route``'s
 ``geojson_graph_file_loader.cpp`` (ros-navigation/navigation2) and its README's "File
-Formats" conventions, rule by rule; Nav2's own ``sample_graph.geojson`` is the control
-that must pass them all, and a broken copy of it must fail the rule it breaks."""
+Formats" conventions, rule by rule: 1-12 are the loader's (a breach makes it refuse the
+file, throw, or silently attach edges to the wrong node), 13 the README's ("unique"
+ids across nodes and edges, "strictly required for the Route Server to operate properly
+in all of its features"; Nav2's own turtlebot4_graph.geojson repeats 6 edge ids and
+still loads). Nav2's own ``sample_graph.geojson`` is the control that must pass them
+all, and a broken copy of it must fail the rule it breaks."""
 
 from __future__ import annotations
 
@@ -108,7 +112,7 @@ def nav2_loader(doc: dict) -> tuple[list[str], nx.DiGraph]:
         edge_ids.append(p["id"])
         g.add_edge(p["startid"], p["endid"], id=p["id"], cost=p.get("cost"), props=p)
     if len(set(edge_ids)) != len(edge_ids) or set(edge_ids) & set(ids):
-        errors.append("13 ids are not unique across nodes and edges")
+        errors.append("13 ids are not unique across nodes and edges (the README's rule)")
     return errors, g
 
 
