@@ -32,6 +32,8 @@ TOPIC_PLAN = "/plan"  #: nav_msgs/msg/Path through the planned route's nodes
 TOPIC_ROUTE_MARKERS = "/route/markers"  #: visualization_msgs/msg/MarkerArray: route, start, goal
 TOPIC_LANDMARKS = "/world/landmarks"  #: topo_nav_msgs/msg/Landmarks
 TOPIC_WALLS = "/world/walls"  #: topo_nav_msgs/msg/Walls
+TOPIC_WORLD_MARKERS = "/world/markers"  #: visualization_msgs/msg/MarkerArray: walls, landmarks
+TOPIC_WORLD_POINTS = "/world/points"  #: sensor_msgs/msg/PointCloud2: walls sampled, landmarks
 
 #: tf2's topics: transforms that change, and the ones that hold for good.
 TF_TOPICS = (TOPIC_TF, TOPIC_TF_STATIC)

@@ -39,13 +39,12 @@ from ..ros2.topics import (
     TOPIC_TF,
     TOPIC_TF_STATIC,
     TOPIC_WALLS,
+    TOPIC_WORLD_MARKERS,
+    TOPIC_WORLD_POINTS,
 )
 from . import _standard as std
 from ._clock import LogSetup, RunClock, header, stamp_msg
 from ._image import encode_jpeg
-
-TOPIC_WORLD_MARKERS = "/world/markers"  #: visualization_msgs/msg/MarkerArray: walls, landmarks
-TOPIC_WORLD_POINTS = "/world/points"  #: sensor_msgs/msg/PointCloud2: walls sampled, landmarks
 
 WORLD_FRAME = "world"
 ODOM_FRAME = "odom"
