@@ -105,6 +105,14 @@ RULES = (
             *VIEWER_AND_LOG,
         ),
     ),
+    Rule(
+        "ros2-is-the-wire-format-alone",
+        ("topo_nav.ros2",),
+        allowed=(
+            *("numpy", "cv2", "xxhash", "topo_nav.ros2", "topo_nav.errors", "topo_nav._exports"),
+            *("topo_nav.io", "topo_nav.io.images"),  # the one image decoder's size limit
+        ),
+    ),
 )
 
 # What breaks the house today while the redesign is under way: (test, module) -> why.

@@ -20,15 +20,12 @@ ROOT = Path(__file__).resolve().parents[1]
 MAP = ROOT / "maps" / "apartment"
 ENV = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
 
-# A Zenoh router, as rmw_zenohd runs one: mode "router", listening on loopback only;
-# it stops when its stdin closes or after 120 s, whichever comes first.
+# A Zenoh router, as rmw_zenohd runs one (session_config's "router" mode, loopback
+# only); it stops when its stdin closes or after 120 s, whichever comes first.
 ROUTER = """
-import json, select, sys, zenoh
-cfg = zenoh.Config()
-for key, value in (("mode", "router"), ("listen/endpoints", [sys.argv[1]]),
-                   ("scouting/multicast/enabled", False)):
-    cfg.insert_json5(key, json.dumps(value))
-session = zenoh.open(cfg)
+import select, sys
+from topo_nav.io.rmw_zenoh import open_session, session_config
+session = open_session(session_config("router", listen=(sys.argv[1],)))
 print("router up", flush=True)
 select.select([sys.stdin], [], [], 120)
 session.close()
@@ -86,9 +83,9 @@ def _serve(endpoint: str, *extra: str) -> list[str]:
     ]
 
 
-def _follow(endpoint: str, log: Path, *extra: str) -> list[str]:
+def _follow(endpoint: str, log: Path, *extra: str, goal: str = "42") -> list[str]:
     return [
-        *("follow", "--map", str(MAP), "--goal", "42", "--start", "40"),
+        *("follow", "--map", str(MAP), "--goal", goal, "--start", "40"),
         *("--robot", f"zenoh:{endpoint}", "--ground-truth-topic", "/ground_truth/pose"),
         *("--json", "--log", str(log), *extra),
     ]
@@ -149,27 +146,9 @@ def test_serve_and_follow_meet_through_a_router_with_humble_keys(tmp_path):
 
 
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
-def test_sim_serve_exits_143_or_130_after_its_summary(sig, code):
-    pytest.importorskip("zenoh")
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    server = _start(_serve(endpoint, "--listen", endpoint))
-    try:
-        banner = server.stderr.readline()
-        assert "sim serve: world apartment" in banner, banner
-        time.sleep(4.0)  # frames going out (the first render takes a while)
-        server.send_signal(sig)
-        out, err = _finish(server)
-    finally:
-        if server.poll() is None:
-            server.kill()
-            server.communicate()
-    assert server.returncode == code, err
-    assert err.strip() == ("topo-nav: terminated" if code == 143 else "topo-nav: interrupted")
-    assert json.loads(out)["frames"] > 0
-
-
-@pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
-def test_follow_robot_exits_143_or_130_with_its_log_complete(sig, code, tmp_path):
+def test_follow_robot_and_sim_serve_exit_143_or_130(sig, code, tmp_path):
+    """The signal mid-route: follow --robot stops the robot and closes its log complete;
+    then the same signal to sim serve, which prints its summary first."""
     pytest.importorskip("zenoh")
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     server = _start(_serve(endpoint, "--listen", endpoint))
@@ -177,32 +156,40 @@ def test_follow_robot_exits_143_or_130_with_its_log_complete(sig, code, tmp_path
     partial = tmp_path / "follow.partial.mcap"
     follow = None
     try:
-        follow = _start(_follow(endpoint, log))
+        follow = _start(_follow(endpoint, log, goal="0"))  # 20 nodes away: still under way
         _wait_for(follow, lambda: partial.exists() and partial.stat().st_size > 20_000, "log")
         follow.send_signal(sig)
         _, err = _finish(follow, timeout=60)
+        server.send_signal(sig)
+        serve_out, serve_err = _finish(server)
     finally:
         for proc in (follow, server):
             if proc is not None and proc.poll() is None:
-                proc.terminate()
-        _finish(server)
+                proc.kill()
+                proc.communicate()
     assert follow.returncode == code, err[-3000:]
     assert "Traceback" not in err
-    assert err.strip().splitlines()[-1] in ("topo-nav: terminated", "topo-nav: interrupted")
+    said = "topo-nav: terminated" if code == 143 else "topo-nav: interrupted"
+    assert err.strip().splitlines()[-1] == said
     assert log.exists() and not partial.exists()
     assert _complete_log(log)["status"] == "error"
+    assert server.returncode == code, serve_err[-3000:]
+    assert serve_err.strip().splitlines()[-1] == said and "Traceback" not in serve_err
+    served = json.loads(serve_out)
+    assert served["frames"] > 0 and served["twists"] > 0
 
 
 def test_map_record_saves_then_exits_130_on_sigint(tmp_path):
     """Ctrl-C ends a recording as SIGTERM does (tests/test_map_record.py, 143): the map
-    is saved and said, then the exit code tells how the recording ended."""
+    is saved and said and the run log closed, then the exit code tells how it ended."""
     pytest.importorskip("zenoh")
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     server = _start(_serve(endpoint, "--listen", endpoint))
     out_dir = tmp_path / "recorded"
     record = [
         *("map", "record", "--robot", f"zenoh:{endpoint}", "--camera", "equirect:512x256"),
-        *("--out", str(out_dir), "--duration", "60", "--json", "--no-log"),
+        *("--out", str(out_dir), "--duration", "60", "--json"),
+        *("--log", str(tmp_path / "record.mcap")),
     ]
     recorder = None
     try:
@@ -222,3 +209,4 @@ def test_map_record_saves_then_exits_130_on_sigint(tmp_path):
     from topo_nav.mapping._format import load_map
 
     assert len(load_map(out_dir)) == result["nodes"]
+    assert _complete_log(tmp_path / "record.mcap")["status"] == "ok"  # the recording ended well
