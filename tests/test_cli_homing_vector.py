@@ -57,7 +57,7 @@ def test_real_pair_default_method_points_home(capsys, tum_pair) -> None:
 
 
 @needs_tum
-@pytest.mark.parametrize("method", ["bisector", "epipolar", "epipolar-refined"])
+@pytest.mark.parametrize("method", ["bisector", "epipolar-refined"])
 def test_real_pair_every_method_answers(capsys, tum_pair, method: str) -> None:
     cur, home, truth = tum_pair
     code, out = run_json(
@@ -67,6 +67,35 @@ def test_real_pair_every_method_answers(capsys, tum_pair, method: str) -> None:
     assert np.linalg.norm(out["vector"]) == pytest.approx(1.0)
     if method == "epipolar-refined":
         assert angle_deg(out["vector"], truth) < 15.0
+
+
+@needs_tum
+def test_real_pair_linear_epipolar_is_gated_where_it_is_wrong(capsys, tum_pair) -> None:
+    """On frames 9 and 11 the linear epipolar fit (no refinement) points 20 deg from the
+    truth with a first-order spread of 9.7 deg (the same with OpenCV 4.10, 4.14 and 5.1:
+    the 111 matches and 84 inliers do not change), so the gate of 5 deg rightly says no
+    direction (exit 3); on frames 10 and 12 it is well conditioned and answers."""
+    from topo_nav.io.tum import load_tum, true_direction
+
+    cur, home, _ = tum_pair
+    code, out = run_json(
+        capsys, cur, home, "--camera", str(TUM / "camera.yaml"), "--method", "epipolar"
+    )
+    assert code == 3 and out["vector"] is None and out["confidence"]["spread_deg"] > 5
+    assert out["inliers"] >= 15  # not too few matches: too uncertain
+    seq = load_tum(TUM)
+    a, b = seq.frames[10], seq.frames[12]
+    code, out = run_json(
+        capsys,
+        str(a.image_path),
+        str(b.image_path),
+        "--camera",
+        str(TUM / "camera.yaml"),
+        "--method",
+        "epipolar",
+    )
+    assert code == 0 and out["confidence"]["spread_deg"] < 5
+    assert angle_deg(out["vector"], true_direction(a, b)) < 5.0
 
 
 @pytest.fixture(scope="module")

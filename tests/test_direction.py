@@ -62,7 +62,16 @@ def angle_deg(a, b) -> float:
 
 
 def rotation_deg(a, b) -> float:
-    return float(np.degrees(np.arccos(np.clip((np.trace(a.T @ b) - 1) / 2, -1, 1))))
+    """The angle of ``a.T @ b``, by atan2 of its sine (the skew part) and its cosine.
+
+    ``arccos((trace - 1) / 2)`` cannot resolve small angles: a few ulps of rounding in
+    the trace (2.2e-16 each) already read as sqrt(2 * 3 * 2.2e-16) = 3.6e-8 rad =
+    2.1e-6 deg for two identical rotations. The sine from the skew part keeps full
+    relative precision near 0, so the check measures the estimator, not ``arccos``.
+    """
+    m = a.T @ b
+    sin = 0.5 * np.linalg.norm([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
+    return float(np.degrees(np.arctan2(sin, (np.trace(m) - 1) / 2)))
 
 
 def view_match(c, h, planar: bool = False) -> ViewMatch:

@@ -53,3 +53,27 @@ def test_package_data_exists() -> None:
     assert "py.typed" in patterns
     for pattern in patterns:
         assert list((ROOT / "topo_nav").glob(pattern)), f"package-data {pattern!r} matches no file"
+
+
+def locked() -> dict[str, set[str]]:
+    """``requirements.lock``: package -> the versions pinned (one per Python fork)."""
+    pins: dict[str, set[str]] = {}
+    for line in (ROOT / "requirements.lock").read_text().splitlines():
+        m = re.match(r"^([A-Za-z0-9_.-]+)==([^ ;\\]+)", line)
+        if m:
+            pins.setdefault(canonical(m[1]), set()).add(m[2])
+    return pins
+
+
+def test_the_lock_pins_every_dependency_exactly_with_hashes() -> None:
+    pins = locked()
+    missing = set(declared_floors()) - set(pins)
+    assert not missing, f"requirements.lock lacks {sorted(missing)}: run make lock"
+    text = (ROOT / "requirements.lock").read_text()
+    entries = re.split(r"\n(?=[A-Za-z0-9])", text.split("\n", 2)[2])
+    assert all("--hash=sha256:" in e for e in entries if "==" in e)
+    for name, floor in declared_floors().items():
+        for version in pins[name]:
+            have = tuple(int(x) for x in re.findall(r"\d+", version)[:3])
+            want = tuple(int(x) for x in floor.split("."))
+            assert have >= want, f"{name}: the lock pins {version}, under the floor {floor}"
