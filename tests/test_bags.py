@@ -419,11 +419,11 @@ def test_raw_8bit_encodings_round_trip():
 
 @pytest.mark.parametrize("big_endian", [False, True])
 def test_mono16_scales_to_8_bit(big_endian):
-    values = np.array([[0, 257, 4660, 65535]], dtype=np.uint16)
+    values = np.tile(np.array([[0, 257, 4660, 65535]], dtype=np.uint16), (16, 4))  # 16x16
     data = values.astype(">u2" if big_endian else "<u2")
     out = _decode(raw_image(ROS2, T0, data, "mono16", big_endian=big_endian))
-    assert out.shape == (1, 4, 3)
-    assert out[0, :, 0].tolist() == [0, 1, 18, 255]  # v * 255 / 65535, rounded
+    assert out.shape == (16, 16, 3)
+    assert out[0, :4, 0].tolist() == [0, 1, 18, 255]  # v * 255 / 65535, rounded
     assert np.array_equal(out[..., 0], out[..., 2])
 
 
@@ -457,9 +457,9 @@ def _yuv_to_bgr(y: float, u: float, v: float) -> np.ndarray:
 def test_yuv422_byte_orders(encoding):
     y0, y1, u, v = 60, 200, 100, 170
     pair = [u, y0, v, y1] if encoding in ("yuv422", "uyvy") else [y0, u, y1, v]
-    data = np.tile(np.array(pair, np.uint8), (4, 4)).reshape(4, 8, 2)
+    data = np.tile(np.array(pair, np.uint8), (16, 8)).reshape(16, 16, 2)
     out = _decode(raw_image(ROS2, T0, data, encoding)).astype(float)
-    assert out.shape == (4, 8, 3)
+    assert out.shape == (16, 16, 3)
     assert np.abs(out[:, 0::2] - _yuv_to_bgr(y0, u, v)).max() <= 3
     assert np.abs(out[:, 1::2] - _yuv_to_bgr(y1, u, v)).max() <= 3
 
@@ -468,8 +468,8 @@ def test_unknown_encoding_and_short_data_are_one_line_errors():
     msg = raw_image(ROS2, T0, np.zeros((2, 2, 3), np.float32).view(np.uint8), "32FC3")
     with pytest.raises(InputError, match=r"t#0: image encoding '32FC3' is not supported \(mono8"):
         _decode(msg)
-    short = raw_image(ROS2, T0, np.zeros((4, 4), np.uint8), "bgr8")
-    with pytest.raises(InputError, match=r"4x4 bgr8 image data holds 16 bytes, expected"):
+    short = raw_image(ROS2, T0, np.zeros((16, 16), np.uint8), "bgr8")
+    with pytest.raises(InputError, match=r"16x16 bgr8 image data holds 256 bytes, expected"):
         _decode(short)
 
 

@@ -44,7 +44,7 @@ def test_folder_and_bag_of_the_dataset_hold_the_same_frames():
 
 def test_raw_image_topic_and_rgb_encoding(tmp_path):
     rng = np.random.default_rng(0)
-    img = rng.integers(0, 256, (12, 20, 3), dtype=np.uint8)
+    img = rng.integers(0, 256, (16, 20, 3), dtype=np.uint8)
     write_image_bag(tmp_path / "raw.mcap", [(1.5, img, None), (1.6, img, None)], raw=True)
     frames = list(BagSource(tmp_path / "raw.mcap", TOPIC))
     assert [f.stamp for f in frames] == [1.5, 1.6]

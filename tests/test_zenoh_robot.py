@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import math
 import socket
+import struct
 import threading
 import time
+import zlib
 
 import cv2
 import numpy as np
@@ -92,23 +94,37 @@ def test_config_and_limits_validate():
 
 
 def test_images_decode_to_bgr():
-    bgr = np.zeros((4, 6, 3), np.uint8)
+    bgr = np.zeros((16, 24, 3), np.uint8)
     bgr[..., 0] = 200  # blue
-    rgb_rows = np.ascontiguousarray(bgr[..., ::-1]).reshape(4, 18)
-    padded = np.hstack([rgb_rows, np.zeros((4, 2), np.uint8)])  # step 20 > 18
-    msg = {"encoding": "rgb8", "height": 4, "width": 6, "step": 20, "data": padded.tobytes()}
+    rgb_rows = np.ascontiguousarray(bgr[..., ::-1]).reshape(16, 72)
+    padded = np.hstack([rgb_rows, np.zeros((16, 2), np.uint8)])  # step 74 > 72
+    msg = {"encoding": "rgb8", "height": 16, "width": 24, "step": 74, "data": padded.tobytes()}
     assert np.array_equal(image_from_message(RAW, msg), bgr)
-    mono = {"encoding": "mono8", "height": 2, "width": 3, "step": 3, "data": bytes(range(6))}
-    assert image_from_message(RAW, mono).shape == (2, 3)
+    mono = {"encoding": "mono8", "height": 16, "width": 20, "step": 20, "data": bytes(320)}
+    assert image_from_message(RAW, mono).shape == (16, 20, 3)  # every path gives BGR
     with pytest.raises(InputError, match="not supported"):
-        image_from_message(RAW, {**mono, "encoding": "yuv422"})
-    with pytest.raises(InputError, match="too small"):
+        image_from_message(RAW, {**mono, "encoding": "yuv999"})
+    with pytest.raises(InputError, match="holds 1 bytes, expected 320"):
         image_from_message(RAW, {**mono, "data": b"\0"})
     _, png = cv2.imencode(".png", bgr)
     got = image_from_message(COMPRESSED, {"format": "png", "data": png.tobytes()})
     assert np.array_equal(got, bgr)
-    with pytest.raises(InputError, match="cannot decode"):
+    with pytest.raises(InputError, match="not an image this reads"):
         image_from_message(COMPRESSED, {"format": "jpeg", "data": b"nope"})
+
+
+def test_live_frames_are_size_checked_before_decoding(monkeypatch):
+    """The pixel limit applies to live frames as to files: from the PNG header, or the
+    raw message's width and height, before a byte is decoded."""
+    monkeypatch.setenv("TOPO_NAV_MAX_PIXELS", "100000")
+    ihdr = struct.pack(">IIBBBBB", 20000, 20000, 8, 2, 0, 0, 0)
+    chunk = struct.pack(">I", 13) + b"IHDR" + ihdr + struct.pack(">I", zlib.crc32(b"IHDR" + ihdr))
+    bomb = b"\x89PNG\r\n\x1a\n" + chunk
+    with pytest.raises(InputError, match="20000x20000 = 400000000 pixels, more than the limit"):
+        image_from_message(COMPRESSED, {"format": "png", "data": bomb})
+    raw = {"encoding": "bgr8", "height": 20000, "width": 20000, "step": 60000, "data": b""}
+    with pytest.raises(InputError, match="more than the limit of 100000"):
+        image_from_message(RAW, raw)
 
 
 def test_yaw_of_quaternion():
@@ -250,10 +266,19 @@ def test_an_exception_in_the_with_block_leaves_the_robot_still(camera):
 
 
 def test_image_size_must_match_the_map_camera(camera):
+    """Frames of another size are skipped (the robot held still), counted, and a run of
+    nothing else ends as no usable image, saying why."""
+    from topo_nav.io.zenoh_robot import RobotTimeout
+
     camera.thread.start()
-    with robot_for(camera, expect_size=(64, 32)) as robot:
-        with pytest.raises(InputError, match="32x16, the map's camera is 64x32"):
+    with robot_for(camera, expect_size=(64, 32), wait_timeout=1.0) as robot:
+        with pytest.raises(
+            RobotTimeout,
+            match=r"no usable image \(\d+ skipped, the first: the "
+            r"robot's images are 32x16, the map's camera is 64x32\)",
+        ):
             robot.observe()
+        assert robot.stats()["skipped_frames"] >= 1
 
 
 def test_no_images_times_out_with_a_clear_message(camera):

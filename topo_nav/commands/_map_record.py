@@ -80,15 +80,25 @@ def register_record(sub: argparse._SubParsersAction) -> None:
 class LiveSource:
     """A robot's frames as the map builder's source: they end when the recording does.
 
-    Its length is the number of frames taken so far (a live stream has no total).
+    Its length is the number of frames taken so far (a live stream has no total). Frames
+    that cannot be decoded or are not ``size`` ``(width, height)`` are skipped and
+    counted by the camera (``camera.skipped``), so one bad frame never ends a recording.
     """
 
-    def __init__(self, camera: Any, stop: Any, duration: float, stall: float) -> None:
+    def __init__(
+        self,
+        camera: Any,
+        stop: Any,
+        duration: float,
+        stall: float,
+        size: tuple[int, int] | None = None,
+    ) -> None:
         self.camera, self.stop, self.duration, self.stall = camera, stop, duration, stall
+        self.size = size
         self.taken = 0
 
     def __iter__(self) -> Any:
-        for frame in self.camera.frames(self.stop, self.duration, self.stall):
+        for frame in self.camera.frames(self.stop, self.duration, self.stall, self.size):
             self.taken += 1
             yield frame
 
@@ -149,7 +159,8 @@ def run_record(args: argparse.Namespace) -> int:
     }
     stop = threading.Event()
     with ZenohCamera((endpoint,), args.image_topic, args.pose_topic, args.domain_id) as cam:
-        source = LiveSource(cam, stop, args.duration, args.stall or math.inf)
+        size = None if camera is None else (camera.width, camera.height)
+        source = LiveSource(cam, stop, args.duration, args.stall or math.inf, size)
         if not args.json:
             print(
                 f"topo-nav map record: listening to {args.image_topic} at {endpoint}; "
@@ -186,6 +197,7 @@ def run_record(args: argparse.Namespace) -> int:
         "loop_closures": len(m.loop_closures()),
         "frames": m.meta["frames"],
         "received": cam.received,
+        "skipped": cam.skipped.count,
         "node_poses": {n: [float(v) for v in p] for n, p in m.node_poses().items()},
     }
     if args.json:
@@ -194,6 +206,6 @@ def run_record(args: argparse.Namespace) -> int:
         print(
             f"map {result['map']}: {result['nodes']} nodes, {result['edges']} edges "
             f"({result['loop_closures']} loop closures) from {result['frames']} of "
-            f"{result['received']} frames received"
+            f"{result['received']} frames received ({result['skipped']} skipped)"
         )
     return 0

@@ -7,7 +7,7 @@
 - a single ``.mcap`` (or ``.db3``) file without ``metadata.yaml``.
 
 The image topic is ``sensor_msgs/CompressedImage`` (JPEG or PNG) or ``sensor_msgs/Image``
-(:data:`topo_nav.io.sources.ENCODINGS`). Poses come from a ``geometry_msgs/PoseStamped``,
+(:data:`topo_nav.io.images.ENCODINGS`). Poses come from a ``geometry_msgs/PoseStamped``,
 ``PoseWithCovarianceStamped`` or ``nav_msgs/Odometry`` topic, or from ``/tf`` and
 ``/tf_static`` as the transform of a named ``(parent, child)`` frame pair, chained
 through the frames between them. They are interpolated to each image's stamp

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import struct
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -224,24 +225,104 @@ def check_size(width: int, height: int, where: str, limit: int | None = None) ->
         )
 
 
-def decode_image(
-    data: bytes, where: str, max_pixels: int | None = None, grey: bool = False
+#: ``sensor_msgs/Image`` encodings read: name -> (bytes per pixel, the OpenCV
+#: conversion to BGR or None). Bayer codes follow cv_bridge (OpenCV names a pattern by
+#: its second row).
+ENCODINGS: dict[str, tuple[int, str | None]] = {
+    "mono8": (1, "COLOR_GRAY2BGR"),
+    "8uc1": (1, "COLOR_GRAY2BGR"),
+    "bgr8": (3, None),
+    "8uc3": (3, None),
+    "rgb8": (3, "COLOR_RGB2BGR"),
+    "bgra8": (4, "COLOR_BGRA2BGR"),
+    "rgba8": (4, "COLOR_RGBA2BGR"),
+    "mono16": (2, "COLOR_GRAY2BGR"),
+    "16uc1": (2, "COLOR_GRAY2BGR"),
+    "bayer_rggb8": (1, "COLOR_BayerBG2BGR"),
+    "bayer_bggr8": (1, "COLOR_BayerRG2BGR"),
+    "bayer_gbrg8": (1, "COLOR_BayerGR2BGR"),
+    "bayer_grbg8": (1, "COLOR_BayerGB2BGR"),
+    "yuv422": (2, "COLOR_YUV2BGR_UYVY"),  # ROS's yuv422 is UYVY byte order
+    "uyvy": (2, "COLOR_YUV2BGR_UYVY"),
+    "yuv422_yuy2": (2, "COLOR_YUV2BGR_YUY2"),
+    "yuyv": (2, "COLOR_YUV2BGR_YUY2"),
+}
+
+
+@dataclass(frozen=True)
+class RawLayout:
+    """The header of a raw ``sensor_msgs/Image``: what its bytes are.
+
+    ``step`` 0 means rows are packed (``width`` times the bytes per pixel).
+    """
+
+    width: int
+    height: int
+    encoding: str
+    step: int = 0
+    big_endian: bool = False
+
+
+def _decode_raw(
+    data: bytes, layout: RawLayout, where: str, limit: int | None
 ) -> NDArray[np.uint8]:
-    """A BGR (or ``grey``) uint8 image from encoded bytes, size-checked before decoding.
+    """A BGR image from raw pixel rows; the size is checked from ``layout`` first.
+
+    16-bit mono is scaled to 8 bits over the full range (``v * 255 / 65535``, rounded),
+    honouring ``big_endian``.
+    """
+    import cv2
+
+    h, w, enc = layout.height, layout.width, layout.encoding.lower()
+    if enc not in ENCODINGS:
+        known = ", ".join(ENCODINGS)
+        raise InputError(f"{where}: image encoding {layout.encoding!r} is not supported ({known})")
+    check_size(w, h, where, limit)
+    c, code = ENCODINGS[enc]
+    buf = np.frombuffer(data, np.uint8)
+    step = layout.step or w * c
+    if buf.size < h * step or step < w * c:
+        raise InputError(
+            f"{where}: {w}x{h} {enc} image data holds {buf.size} bytes, expected {h * step}"
+        )
+    rows = buf[: h * step].reshape(h, step)[:, : w * c]
+    if c == 2 and enc in ("mono16", "16uc1"):
+        dtype = ">u2" if layout.big_endian else "<u2"
+        wide = np.ascontiguousarray(rows).view(dtype).reshape(h, w).astype(np.float64)
+        img = np.rint(wide * (255.0 / 65535.0)).astype(np.uint8)
+    else:
+        img = np.ascontiguousarray(rows.reshape(h, w, c) if c > 1 else rows)
+    return np.ascontiguousarray(img) if code is None else cv2.cvtColor(img, getattr(cv2, code))
+
+
+def decode_image(
+    data: bytes,
+    where: str,
+    max_pixels: int | None = None,
+    grey: bool = False,
+    raw: RawLayout | None = None,
+) -> NDArray[np.uint8]:
+    """A BGR (or ``grey``) uint8 image from encoded or raw bytes, size-checked before
+    decoding: the one decoder of every path (files, bags, live frames).
 
     Parameters
     ----------
     data : bytes
-        The encoded image (PNG, JPEG, BMP, PNM, TIFF or WebP).
+        The encoded image (PNG, JPEG, BMP, PNM, TIFF or WebP), or raw pixel rows.
     where : str
         What to call it in errors (a file name, a topic and index).
     max_pixels : int, optional
         Largest ``width * height``; default :func:`max_pixels` (``$TOPO_NAV_MAX_PIXELS``).
     grey : bool
         Decode to one channel, shape (H, W); otherwise BGR, shape (H, W, 3).
+    raw : RawLayout, optional
+        ``data`` is a raw ``sensor_msgs/Image`` laid out so (:data:`ENCODINGS`).
     """
     import cv2
 
+    if raw is not None:
+        img = _decode_raw(bytes(data), raw, where, max_pixels)
+        return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) if grey else img
     width, height = image_size(bytes(data), where)
     check_size(width, height, where, max_pixels)
     damage = png_damage(bytes(data)) if data[: len(PNG_MAGIC)] == PNG_MAGIC else None
@@ -287,3 +368,33 @@ def read_image(
     except OSError as exc:
         raise InputError(f"image {p}: cannot read it ({exc.strerror or exc})") from None
     return decode_image(data, str(p), limit, grey)
+
+
+class FrameSkips:
+    """Frames a live source could not use, counted; the first one logged as a warning.
+
+    A live stream outlives its bad frames (garbage, undecodable, too large, the wrong
+    size): each is skipped and counted (:attr:`count`, by reason in :attr:`reasons`),
+    and only the first is logged, so a stream of them does not flood the terminal.
+    """
+
+    def __init__(self, what: str) -> None:
+        self.what = what
+        self.count = 0
+        self.first: str | None = None
+        self.reasons: dict[str, int] = {}
+
+    def skip(self, reason: str) -> None:
+        """Count one skipped frame; log ``reason`` the first time."""
+        import logging
+
+        self.count += 1
+        self.first = self.first or reason
+        key = reason.split(":")[0][:80]
+        self.reasons[key] = self.reasons.get(key, 0) + 1
+        if self.count == 1:
+            logging.getLogger("topo_nav").warning(
+                "%s: skipping a frame that cannot be used (%s); later ones are counted",
+                self.what,
+                reason,
+            )

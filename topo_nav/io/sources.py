@@ -35,6 +35,7 @@ from ..records import Frame
 from ..records import PoseXYZYaw as Pose
 from . import images
 from .atomic import atomic_file
+from .images import ENCODINGS, RawLayout  # noqa: F401 (ENCODINGS: the raw encodings read)
 from .tum import DEFAULT_MAX_GAP_S, interpolate_trajectory, read_trajectory
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
@@ -196,61 +197,22 @@ class ImageFolderSource:
 
 COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
 IMAGE = "sensor_msgs/msg/Image"
-#: ``sensor_msgs/Image`` encodings read: name -> (bytes per pixel, OpenCV conversion to
-#: BGR or None). Bayer codes follow cv_bridge (OpenCV names a pattern by its second row).
-ENCODINGS: dict[str, tuple[int, int | None]] = {
-    "mono8": (1, cv2.COLOR_GRAY2BGR),
-    "8uc1": (1, cv2.COLOR_GRAY2BGR),
-    "bgr8": (3, None),
-    "8uc3": (3, None),
-    "rgb8": (3, cv2.COLOR_RGB2BGR),
-    "bgra8": (4, cv2.COLOR_BGRA2BGR),
-    "rgba8": (4, cv2.COLOR_RGBA2BGR),
-    "mono16": (2, cv2.COLOR_GRAY2BGR),
-    "16uc1": (2, cv2.COLOR_GRAY2BGR),
-    "bayer_rggb8": (1, cv2.COLOR_BayerBG2BGR),
-    "bayer_bggr8": (1, cv2.COLOR_BayerRG2BGR),
-    "bayer_gbrg8": (1, cv2.COLOR_BayerGR2BGR),
-    "bayer_grbg8": (1, cv2.COLOR_BayerGB2BGR),
-    "yuv422": (2, cv2.COLOR_YUV2BGR_UYVY),  # ROS's yuv422 is UYVY byte order
-    "uyvy": (2, cv2.COLOR_YUV2BGR_UYVY),
-    "yuv422_yuy2": (2, cv2.COLOR_YUV2BGR_YUY2),
-    "yuyv": (2, cv2.COLOR_YUV2BGR_YUY2),
-}
 
 
 def image_from_ros(message: Any, msgtype: str, where: str) -> NDArray[np.uint8]:
-    """A BGR ``(H, W, 3)`` uint8 image from a ``CompressedImage`` or ``Image`` message.
-
-    :data:`ENCODINGS` lists the raw encodings; 16-bit mono is scaled to 8 bits over the
-    full 16-bit range (``v * 255 / 65535``, rounded), honouring ``is_bigendian``.
-    ``InputError`` naming ``where`` on an unknown encoding or too little data.
-    """
+    """A BGR ``(H, W, 3)`` uint8 image from a ``CompressedImage`` or ``Image`` message,
+    through :func:`topo_nav.io.images.decode_image` (the size checked before decoding;
+    the raw encodings are :data:`ENCODINGS`). ``InputError`` naming ``where``."""
     if msgtype == COMPRESSED_IMAGE:
         return decode_image(bytes(message.data), where)
-    h, w, enc = int(message.height), int(message.width), str(message.encoding).lower()
-    if enc not in ENCODINGS:
-        known = ", ".join(ENCODINGS)
-        raise InputError(f"{where}: image encoding {message.encoding!r} is not supported ({known})")
-    c, code = ENCODINGS[enc]
-    buf = np.frombuffer(bytes(message.data), np.uint8)
-    step = int(message.step) or w * c
-    if h < 1 or w < 1 or buf.size < h * step or step < w * c:
-        raise InputError(
-            f"{where}: {w}x{h} {enc} image data holds {buf.size} bytes, expected {h * step}"
-        )
-    rows = buf[: h * step].reshape(h, step)[:, : w * c]
-    if c == 2 and enc in ("mono16", "16uc1"):
-        dtype = ">u2" if int(message.is_bigendian) else "<u2"
-        wide = np.ascontiguousarray(rows).view(dtype).reshape(h, w).astype(np.float64)
-        img = np.rint(wide * (255.0 / 65535.0)).astype(np.uint8)
-    else:
-        img = np.ascontiguousarray(rows.reshape(h, w, c) if c > 1 else rows)
-        if c == 2:
-            img = img.reshape(h, w, 2)
-    if code is None:
-        return np.ascontiguousarray(img)
-    return cv2.cvtColor(img, code)
+    layout = RawLayout(
+        int(message.width),
+        int(message.height),
+        str(message.encoding),
+        int(message.step),
+        bool(int(message.is_bigendian)),
+    )
+    return images.decode_image(bytes(message.data), where, raw=layout)
 
 
 # -- writing a test bag (the shipped dataset's form) -------------------------------------

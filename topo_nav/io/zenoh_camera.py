@@ -22,8 +22,9 @@ from typing import Any
 from ..errors import InputError
 from ..records import Frame, PoseXYZYaw
 from . import ros2_messages as msgs
+from .images import FrameSkips
 from .rmw_zenoh import Node, QoS, open_session, session_config
-from .zenoh_robot import COMPRESSED, RAW, observation_from, pose_of
+from .zenoh_robot import COMPRESSED, RAW, BadFrame, observation_from, pose_of
 
 POSE_TYPES = {
     "geometry_msgs/msg/PoseStamped": lambda m: m["pose"],
@@ -69,6 +70,7 @@ class ZenohCamera:
         self._cv = threading.Condition()
         self._latest: tuple[str, bytes, int, int] | None = None  # type, payload, ns, seq
         self._received = 0
+        self.skipped = FrameSkips(f"frames on {image_topic}")
         self._poses: deque[tuple[float, PoseXYZYaw]] = deque(maxlen=POSE_HISTORY)
         self.node = Node(self.session, "topo_nav_record", domain_id)
         sensor = QoS(depth=5, reliability=2)
@@ -127,13 +129,19 @@ class ZenohCamera:
         return self.pose_at(stamp)
 
     def frames(
-        self, stop: threading.Event, duration: float = 0.0, stall: float = 10.0
+        self,
+        stop: threading.Event,
+        duration: float = 0.0,
+        stall: float = 10.0,
+        size: tuple[int, int] | None = None,
     ) -> Iterator[Frame]:
         """Frames, the newest each time, until ``stop`` is set, ``duration`` s have passed
         (0: no limit) or no new image came for ``stall`` s.
 
         With a pose topic each frame's ``pose`` and ``odometry`` are the pose stamped
-        with it (None where none is within :data:`POSE_MATCH_S`).
+        with it (None where none is within :data:`POSE_MATCH_S`). A frame that cannot
+        be decoded, or is not ``size`` ``(width, height)`` pixels when given, is skipped
+        and counted in :attr:`skipped` (the first logged as a warning).
         """
         start = time.monotonic()
         used = 0
@@ -153,7 +161,17 @@ class ZenohCamera:
                     return
                 assert self._latest is not None
                 msg_type, payload, arrival_ns, used = self._latest
-            obs = observation_from(msg_type, payload, arrival_ns)
+            try:
+                obs = observation_from(msg_type, payload, arrival_ns)
+            except BadFrame as exc:
+                self.skipped.skip(str(exc))
+                continue
+            got = (obs.image.shape[1], obs.image.shape[0])
+            if size is not None and got != tuple(size):
+                self.skipped.skip(
+                    f"a {got[0]}x{got[1]} image does not fit the camera's {size[0]}x{size[1]}"
+                )
+                continue
             pose = self._pose_for(obs.stamp, 0.5) if self.pose_topic else None
             yield Frame(index, obs.stamp, obs.image, pose, pose, f"{self.image_topic}#{used}")
             index += 1

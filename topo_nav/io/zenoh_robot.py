@@ -28,7 +28,6 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -36,6 +35,7 @@ from ..errors import InputError, TopoNavError
 from ..navigation.robot import Observation, check_step, drive_heading
 from ..records import PoseXYZYaw
 from . import ros2_messages as msgs
+from .images import FrameSkips, RawLayout, decode_image
 from .rmw_zenoh import Node, QoS, open_session, session_config
 
 COMPRESSED = "sensor_msgs/msg/CompressedImage"
@@ -220,33 +220,39 @@ def ramp(
     return float(lin[0]), float(lin[1]), float(w)
 
 
-def image_from_message(msg_type: str, msg: dict[str, Any]) -> NDArray[np.uint8]:
-    """A BGR (or grey) ``uint8`` frame from a decoded ``CompressedImage`` or ``Image``."""
+def image_from_message(
+    msg_type: str, msg: dict[str, Any], where: str = "a live frame"
+) -> NDArray[np.uint8]:
+    """A BGR ``uint8`` frame from a decoded ``CompressedImage`` or ``Image``, through
+    :func:`topo_nav.io.images.decode_image`: ``TOPO_NAV_MAX_PIXELS`` is checked from the
+    header (PNG/JPEG) or the message's width and height before anything is decoded."""
     if msg_type == COMPRESSED:
-        img = cv2.imdecode(np.frombuffer(msg["data"], np.uint8), cv2.IMREAD_UNCHANGED)
-        if img is None:
-            raise InputError(f"a CompressedImage ({msg['format']!r}) OpenCV cannot decode")
-        return img if img.ndim == 2 or img.shape[2] == 3 else img[..., :3]
-    enc = msg["encoding"].lower()
-    channels = {"bgr8": 3, "rgb8": 3, "mono8": 1, "bgra8": 4, "rgba8": 4}.get(enc)
-    if channels is None:
-        raise InputError(f"raw image encoding {msg['encoding']!r} is not supported")
-    h, w, step = msg["height"], msg["width"], msg["step"]
-    data = np.frombuffer(msg["data"], np.uint8)
-    if step < w * channels or data.size < h * step:
-        raise InputError(f"raw image of {data.size} bytes is too small for {w}x{h} {enc}")
-    rows = data[: h * step].reshape(h, step)[:, : w * channels]
-    img = rows.reshape(h, w) if channels == 1 else rows.reshape(h, w, channels)
-    if enc.startswith("rgb"):
-        img = img[..., 2::-1] if channels == 4 else img[..., ::-1]
-    elif channels == 4:
-        img = img[..., :3]
-    return np.ascontiguousarray(img)
+        return decode_image(bytes(msg["data"]), f"{where} ({msg.get('format', '')!r})")
+    layout = RawLayout(
+        int(msg["width"]),
+        int(msg["height"]),
+        str(msg["encoding"]),
+        int(msg["step"]),
+        bool(msg.get("is_bigendian", 0)),
+    )
+    return decode_image(bytes(msg["data"]), where, raw=layout)
+
+
+class BadFrame(InputError):
+    """One live frame that cannot be used (garbage, undecodable, too large, wrong size)."""
 
 
 def observation_from(msg_type: str, payload: bytes, arrival_ns: int) -> Observation:
     """The :class:`Observation` of a serialized image message: its frame and its header
-    stamp (seconds), or the arrival time (ns since the epoch) where the stamp is zero."""
+    stamp (seconds), or the arrival time (ns since the epoch) where the stamp is zero.
+    :class:`BadFrame` when the payload or its image cannot be used."""
+    try:
+        return _observation(msg_type, payload, arrival_ns)
+    except (ValueError, KeyError, TypeError, IndexError) as exc:  # InputError included
+        raise BadFrame(" ".join(str(exc).split()) or type(exc).__name__) from None
+
+
+def _observation(msg_type: str, payload: bytes, arrival_ns: int) -> Observation:
     msg = msgs.decode(msg_type, payload)
     stamp = msgs.stamp_seconds(msg["header"])
     return Observation(image_from_message(msg_type, msg), stamp or arrival_ns / 1e9)
@@ -311,6 +317,7 @@ class ZenohRobot:
         self._ages_ms: list[float] = []
         #: Age (ms) of the frame :meth:`observe` returned last, from its publication.
         self.frame_age_ms: float | None = None
+        self.skipped = FrameSkips("follow --robot")
         self._camera_info: dict[str, Any] | None = None
         self._odom: PoseXYZYaw | None = None
         self._truth: PoseXYZYaw | None = None
@@ -382,14 +389,30 @@ class ZenohRobot:
         Raises :class:`RobotTimeout` after ``wait_timeout`` seconds without a frame.
         """
         deadline = time.monotonic() + self.config.wait_timeout
+        while True:  # a frame that cannot be used stops the robot; the next one is used
+            frame = self._next_frame(deadline)
+            try:
+                obs = observation_from(frame.msg_type, frame.payload, frame.arrival_ns)
+                self._check_size(obs.image)
+            except BadFrame as exc:
+                self._zero_now()
+                self.skipped.skip(str(exc))
+                continue
+            return obs
+
+    def _next_frame(self, deadline: float) -> Any:
+        """The next frame newer than the last one taken; :class:`RobotTimeout` past
+        ``deadline``."""
         with self._lock:
             while self._frame is None or self._frame.seq <= self._used_seq:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     self._zero_now()
                     topic = self.config.image_topic
+                    n, why = self.skipped.count, self.skipped.first
+                    usable = f"usable image ({n} skipped, the first: {why})" if n else "image"
                     raise RobotTimeout(
-                        f"no image on {topic} for {self.config.wait_timeout:.1f} s "
+                        f"no {usable} on {topic} for {self.config.wait_timeout:.1f} s "
                         f"(is the robot at {', '.join(self.config.connect)} publishing it?)"
                     )
                 self._lock.wait(min(left, 0.05))
@@ -398,9 +421,7 @@ class ZenohRobot:
             if frame.source_ns is not None:
                 self.frame_age_ms = (time.time_ns() - frame.source_ns) / 1e6
                 self._ages_ms.append(self.frame_age_ms)
-        obs = observation_from(frame.msg_type, frame.payload, frame.arrival_ns)
-        self._check_size(obs.image)
-        return obs
+        return frame
 
     def command(self, step_body: NDArray[np.float64]) -> None:
         """Drive toward ``step_body`` (metres, body frame) until the next command."""
@@ -457,6 +478,7 @@ class ZenohRobot:
             age = np.asarray(self._ages_ms, dtype=np.float64)
             iv = np.asarray(self._intervals, dtype=np.float64)
         out: dict[str, Any] = {"frames": self._frames, "watchdog_stops": self.watchdog_stops}
+        out["skipped_frames"] = self.skipped.count
         if lat.size:
             out["latency_ms"] = {
                 "median": round(float(np.median(lat)), 2),
@@ -541,9 +563,7 @@ class ZenohRobot:
                 f"camera_info says {info['width']}x{info['height']}, the map's camera is {w}x{h}"
             )
         if got != (w, h):
-            raise InputError(
-                f"the robot's images are {got[0]}x{got[1]}, the map's camera is {w}x{h}"
-            )
+            raise BadFrame(f"the robot's images are {got[0]}x{got[1]}, the map's camera is {w}x{h}")
 
     # -- lifetime -----------------------------------------------------------------------
 
