@@ -189,3 +189,89 @@ def test_record_with_no_images_says_so_and_writes_nothing(tmp_path, capsys):
     assert main(argv) == 2
     assert "no image came on /camera/image/compressed" in capsys.readouterr().err
     assert not out.exists()
+
+
+def vandal(endpoint: str, stop: threading.Event) -> int:
+    """Publish bad frames on the camera topic beside the sim's good ones until ``stop``:
+    garbage CDR, an empty payload, an undecodable JPEG, a PNG bomb's header (20000 x
+    20000) and a frame of the wrong size; returns how many."""
+    import cv2
+
+    from topo_nav.io import ros2_messages as msgs
+    from topo_nav.io.rmw_zenoh import Node, open_session, session_config
+
+    def compressed(fmt: str, data: bytes) -> bytes:
+        header = {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": "camera"}
+        msg = {"header": header, "format": fmt, "data": data}
+        return msgs.encode("sensor_msgs/CompressedImage", msg)
+
+    ihdr = b"\x00\x00N \x00\x00N \x08\x02\x00\x00\x00"  # 20000 x 20000 RGB
+    bomb = b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR" + ihdr + b"\x00\x00\x00\x00"
+    wrong = cv2.imencode(".jpg", np.zeros((480, 640, 3), np.uint8))[1].tobytes()
+    bad = [
+        b"\x00\x01\x00\x00" + os.urandom(64),
+        b"",
+        compressed("jpeg", b"\xff\xd8 not a jpeg"),
+        compressed("png", bomb),
+        compressed("jpeg", wrong),
+    ]
+    # a peer that only connects is not heard by the other peers of sim serve (Zenoh peers
+    # do not route for each other); one that listens too is found by gossip and heard
+    listen = (f"tcp/127.0.0.1:{free_port()}",)
+    session = open_session(session_config("peer", connect=(endpoint,), listen=listen))
+    node = Node(session, "vandal", 0)
+    pub = node.publisher("/camera/image/compressed", "sensor_msgs/msg/CompressedImage")
+    sent = 0
+    try:
+        while not stop.is_set():
+            pub.put(bad[sent % len(bad)], time.time_ns())
+            sent += 1
+            time.sleep(0.03)
+    finally:
+        node.close()
+        session.close()
+    return sent
+
+
+def test_bad_frames_among_good_ones_are_skipped_and_the_map_is_saved(tmp_path, capsys, caplog):
+    """The review's zen-rec cases: one bad frame ended map record with nothing saved."""
+    pytest.importorskip("zenoh")
+    from topo_nav.cli import main
+    from topo_nav.mapping._format import load_map
+    from topo_nav.sim.floorplan import make_world
+    from topo_nav.sim.robot import SimRobot, SimRobotConfig
+    from topo_nav.sim.serve import ServeConfig, SimServer
+    from topo_nav.vision.camera import Equirectangular
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    sim = SimRobot(
+        make_world("room"),
+        Equirectangular(256, 128),
+        (2.0, 1.5, 1.0, 0.3),
+        SimRobotConfig(dt=0.1),
+        np.random.default_rng(0),
+    )
+    server = SimServer(sim, ServeConfig(listen=endpoint, rate_hz=10.0, duration=30.0))
+    threading.Thread(target=server.run, daemon=True).start()
+    stop = threading.Event()
+    sent: list[int] = []
+    bad = threading.Thread(target=lambda: sent.append(vandal(endpoint, stop)), daemon=True)
+    out = tmp_path / "m"
+    argv = ["map", "record", "--robot", f"zenoh:{endpoint}", "--camera", "equirect:256x128"]
+    argv += ["--out", str(out), "--duration", "4", "--no-log", "--json"]
+    try:
+        time.sleep(0.5)
+        bad.start()
+        code = main(argv)
+    finally:
+        stop.set()
+        bad.join(timeout=5)
+        server.stop()
+        server.close()
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    result = json.loads(captured.out)
+    assert sent and sent[0] > 20 and result["skipped"] >= 5 and result["frames"] >= 5
+    assert len(load_map(out)) >= 1
+    warned = [r for r in caplog.records if "skipping a frame that cannot be used" in r.message]
+    assert len(warned) == 1 and warned[0].levelname == "WARNING"  # once, not per frame
