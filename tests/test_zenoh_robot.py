@@ -281,6 +281,25 @@ def test_image_size_must_match_the_map_camera(camera):
         assert robot.stats()["skipped_frames"] >= 1
 
 
+def test_a_bad_frame_stops_the_robot_and_the_next_good_one_is_used(camera):
+    """follow --robot's source: garbage between good frames is skipped and counted, the
+    robot is told to stop at once, and observe() returns the next good frame."""
+    with robot_for(camera, limits=DriveLimits(max_linear_accel=100.0)) as robot:
+        camera.send()
+        assert robot.observe().image.shape == (16, 32, 3)
+        robot.command(np.array([0.5, 0.0]))
+        time.sleep(0.2)
+        assert camera.twists and camera.twists[-1][1] > 0  # driving
+        moving_until = time.monotonic()
+        camera.pub.put(b"\x00\x01\x00\x00garbage", time.time_ns())
+        threading.Timer(0.3, camera.send).start()
+        obs = robot.observe()
+        assert obs.image.shape == (16, 32, 3)
+        assert robot.skipped.count == 1 and robot.stats()["skipped_frames"] == 1
+        after = [tw for tw in camera.twists if tw[0] > moving_until]
+        assert after and after[0][1:] == (0.0, 0.0, 0.0)  # stopped on the bad frame
+
+
 def test_no_images_times_out_with_a_clear_message(camera):
     from topo_nav.io.zenoh_robot import RobotTimeout
 
