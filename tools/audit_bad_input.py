@@ -697,19 +697,19 @@ def cases(work: Path) -> list[Case]:
     add("hv-sizes", "images of different sizes", [*hv, a, img["other.png"], "--camera", eq],
         names="other.png")  # fmt: skip
     add("hv-grey", "grey image pair", [*hv, img["grey.png"], img["grey.png"], "--camera", eq,
-        "--json"], expect="ok", codes=(0, 1))  # fmt: skip
+        "--json"], expect="ok", codes=(0, 3))  # fmt: skip
     add("hv-16bit", "16-bit png", [*hv, img["img16.png"], a, "--camera", eq, "--json"],
-        expect="ok", codes=(0, 1))  # fmt: skip
+        expect="ok", codes=(0, 3))  # fmt: skip
     add("hv-huge", "8000x4000 pair", [*hv, img["huge.jpg"], img["huge.jpg"], "--camera", eq,
-        "--json"], expect="ok", codes=(0, 1), timeout=180)  # fmt: skip
+        "--json"], expect="ok", codes=(0, 3), timeout=180)  # fmt: skip
     add("hv-flat", "featureless pair", [*hv, img["flat.png"], img["flat.png"], "--camera", eq],
-        expect="ok", codes=(1,))  # fmt: skip
+        expect="ok", codes=(3,))  # fmt: skip
     add("hv-identical-pinhole", "same TUM photo twice (five-point)",
         [*hv, tum[0], tum[0], "--camera", cam["cam_good.yaml"], "--json"], expect="ok",
-        codes=(0, 1), skip=no_tum)  # fmt: skip
+        codes=(0, 3), skip=no_tum)  # fmt: skip
     add("hv-identical-5pt-eq", "same panorama, --method five-point",
         [*hv, a, a, "--camera", eq, "--method", "five-point", "--json"], expect="ok",
-        codes=(0, 1))  # fmt: skip
+        codes=(0, 3))  # fmt: skip
     add(
         "hv-one-cam",
         "1x1 images, camera equirect:1x1",
@@ -1016,10 +1016,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2, choices=(1, 2), help="parallel runs")
     parser.add_argument("--only", action="append", default=[], metavar="PREFIX",
                         help="run only the cases whose id starts with PREFIX")  # fmt: skip
+    parser.add_argument("--round", type=int, default=1, choices=(1, 2),
+                        help="1: the first audit's table; 2: the second review's "
+                        "(reviews/bad-input-2.md), tallied as it counted")  # fmt: skip
+    parser.add_argument("--write", action="store_true",
+                        help="with --round 2: write the tally to BENCHMARKS.md")  # fmt: skip
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="topo-nav-audit-") as tmp:
         work = Path(tmp)
-        all_cases = cases(work)
+        if args.round == 2:
+            from _audit_round2 import cases_round2
+
+            all_cases = cases_round2(work)
+        else:
+            all_cases = cases(work)
         chosen = [c for c in all_cases if not args.only or c.id.startswith(tuple(args.only))]
         started = time.monotonic()
         with ThreadPoolExecutor(max_workers=args.jobs) as pool:
@@ -1040,6 +1050,12 @@ def main(argv: list[str] | None = None) -> int:
         for c, r in zip(chosen, results, strict=True)
     ]
     summary = {"cases": len(rows), "totals": dict(totals), "wall_seconds": round(wall, 1)}
+    if args.round == 2:
+        from _audit_round2 import tally, write_round2
+
+        summary["tally"] = tally(rows)
+        if args.write:
+            write_round2(rows, summary)
     if args.json:
         print(json.dumps({"summary": summary, "rows": rows}, indent=1))
         return 0
@@ -1058,6 +1074,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{len(rows)} cases in {wall:.0f} s: "
         + ", ".join(f"{k} {v}" for k, v in totals.most_common())
     )
+    if "tally" in summary:
+        print(", ".join(f"{k} {v}" for k, v in summary["tally"].items()))
     return 0
 
 

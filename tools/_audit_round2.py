@@ -1,0 +1,750 @@
+"""The second hostile-input review's table (``reviews/bad-input-2.md``), as audit cases.
+
+Every case the review found not clean is here with its command, built the way the
+review reproduced it, plus the raw ``sensor_msgs/Image`` frames it could not judge.
+``tools/audit_bad_input.py --round 2`` runs them with the first round's machinery
+(:class:`Case`, :func:`run_case`, the verdicts) and tallies what the review counted:
+cases, clean, data lost, hangs, internal errors.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+import zlib
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from audit_bad_input import AM, DEFECT, DS, MINOR, OK, ROOT, Case, Result, digest, topo_nav
+
+EQ = "equirect"
+LOST = "data lost"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def kept(*paths: Path) -> Callable[[Case, Result], tuple[str, str] | None]:
+    """A check that each of ``paths`` (file, tree or device node) is as it was."""
+
+    def state(p: Path) -> str:
+        if p.is_symlink() or p.is_char_device() or p.is_fifo():
+            return f"{os.lstat(p).st_mode}:{os.path.realpath(p)}"
+        return digest(p) if p.exists() else "absent"
+
+    before = {p: state(p) for p in paths}
+
+    def check(case: Case, r: Result) -> tuple[str, str] | None:
+        lost = [p.name for p in paths if state(p) != before[p]]
+        return (DEFECT, f"{LOST}: {', '.join(lost)} changed or lost") if lost else None
+
+    return check
+
+
+def _png(img: np.ndarray) -> bytes:
+    return cv2.imencode(".png", img)[1].tobytes()
+
+
+def _jpeg(img: np.ndarray) -> bytes:
+    return cv2.imencode(".jpg", img)[1].tobytes()
+
+
+def _bomb_header(w: int, h: int) -> bytes:
+    ihdr = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
+    chunk = struct.pack(">I", 13) + b"IHDR" + ihdr + struct.pack(">I", zlib.crc32(b"IHDR" + ihdr))
+    end = struct.pack(">I", 0) + b"IEND" + struct.pack(">I", zlib.crc32(b"IEND"))
+    return b"\x89PNG\r\n\x1a\n" + chunk + end
+
+
+def bad_frames(kind: str) -> tuple[str, list[bytes]]:
+    """``(message type, payloads)`` of the review's bad frames of ``kind``."""
+    from topo_nav.io import ros2_messages as msgs
+
+    def comp(fmt: str, data: bytes) -> bytes:
+        head = {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": "camera"}
+        return msgs.encode(
+            "sensor_msgs/CompressedImage", {"header": head, "format": fmt, "data": data}
+        )
+
+    def raw(w: int, h: int, enc: str, data: bytes, step: int | None = None) -> bytes:
+        head = {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": "camera"}
+        msg = {
+            "header": head,
+            "height": h,
+            "width": w,
+            "encoding": enc,
+            "is_bigendian": 0,
+            "step": w * 3 if step is None else step,
+            "data": data,
+        }
+        return msgs.encode("sensor_msgs/Image", msg)
+
+    rng = np.random.default_rng(0)
+    compressed = {
+        "bad_jpeg": lambda: comp("jpeg", b"\xff\xd8\xff\xe0 not really a jpeg" * 8),
+        "empty_payload": lambda: b"",
+        "garbage_cdr": lambda: b"\x00\x01\x00\x00" + rng.integers(0, 256, 768, np.uint8).tobytes(),
+        "not_cdr": lambda: b"this is not a CDR payload at all",
+        "other_size": lambda: comp("jpeg", _jpeg(np.zeros((480, 640, 3), np.uint8))),
+        "png16": lambda: comp("png", _png(np.full((256, 512, 3), 30000, np.uint16))),
+        "png_1x1": lambda: comp("png", _png(np.zeros((1, 1, 3), np.uint8))),
+        "png_8k": lambda: comp("png", _png(np.zeros((8000, 8000), np.uint8))),
+        "png_bomb": lambda: comp("png", _bomb_header(20000, 20000)),
+    }
+    raws = {
+        "raw_short": lambda: raw(512, 256, "bgr8", b"\0" * 100),
+        "raw_other_size": lambda: raw(640, 480, "bgr8", bytes(640 * 480 * 3)),
+        "raw_encoding": lambda: raw(512, 256, "32FC3", bytes(512 * 256 * 12), 512 * 12),
+        "raw_huge": lambda: raw(20000, 20000, "bgr8", b"\0" * 64),
+    }
+    if kind in compressed:
+        return "sensor_msgs/msg/CompressedImage", [compressed[kind]()]
+    return "sensor_msgs/msg/Image", [raws[kind]()]
+
+
+def run_zenoh_record(kind: str) -> Callable[[Case], Result]:
+    """map record against ``sim serve`` while a second peer (listening, as the review's
+    publisher did) sends ``kind`` frames on the camera topic among the sim's good ones;
+    clean when the recording ends on --duration with a saved map and the frames skipped."""
+
+    def run(case: Case) -> Result:
+        from topo_nav.io.rmw_zenoh import Node, open_session, session_config
+
+        assert case.cwd is not None
+        port, mine = free_port(), free_port()
+        serve = [
+            sys.executable,
+            "-m",
+            "topo_nav",
+            "sim",
+            "serve",
+            "--world",
+            "apartment",
+            "--listen",
+            f"tcp/127.0.0.1:{port}",
+            "--duration",
+            "40",
+        ]
+        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        server = subprocess.Popen(
+            serve, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+        )
+        stop = threading.Event()
+        msg_type, payloads = bad_frames(kind)
+
+        def vandal() -> None:
+            cfg = session_config(
+                "peer", connect=(f"tcp/127.0.0.1:{port}",), listen=(f"tcp/127.0.0.1:{mine}",)
+            )
+            session = open_session(cfg)
+            node = Node(session, "vandal", 0)
+            pub = node.publisher("/camera/image/compressed", msg_type)
+            try:
+                while not stop.is_set():
+                    pub.put(payloads[0], time.time_ns())
+                    time.sleep(0.1)
+            finally:
+                node.close()
+                session.close()
+
+        thread = threading.Thread(target=vandal, daemon=True)
+        out = case.cwd / f"rec-{kind}"
+        try:
+            time.sleep(3.0)
+            thread.start()
+            r = topo_nav(
+                [
+                    "map",
+                    "record",
+                    "--robot",
+                    f"zenoh:tcp/127.0.0.1:{port}",
+                    "--camera",
+                    EQ,
+                    "--out",
+                    str(out),
+                    "--duration",
+                    "8",
+                    "--no-log",
+                    "--json",
+                ],
+                case.cwd,
+                case.timeout,
+            )
+        finally:
+            stop.set()
+            thread.join(timeout=10)
+            server.send_signal(signal.SIGINT)
+            try:
+                server.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                server.kill()
+        if r.code is None:
+            return r
+        saved = (out / "map.json").is_file()
+        try:
+            skipped = json.loads(r.out)["skipped"] if r.code == 0 else None
+        except (ValueError, KeyError):
+            skipped = None
+        if r.code == 0 and saved:
+            r.verdict, r.note = OK, f"map saved; {skipped} bad frames skipped"
+        else:
+            r.verdict, r.note = DEFECT, f"recording ended without a map (exit {r.code})"
+        return r
+
+    return run
+
+
+def run_two_serves(case: Case) -> Result:
+    """Two ``sim serve`` on one port: the second is refused as bad input (exit 2)."""
+    assert case.cwd is not None
+    port = free_port()
+    argv = ["sim", "serve", "--world", "apartment", "--listen", f"tcp/127.0.0.1:{port}"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    first = subprocess.Popen(
+        [sys.executable, "-m", "topo_nav", *argv, "--duration", "20"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        time.sleep(4.0)
+        return topo_nav([*argv, "--duration", "3"], case.cwd, case.timeout)
+    finally:
+        first.send_signal(signal.SIGINT)
+        try:
+            first.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            first.kill()
+
+
+def make_fixtures(w: Path) -> dict[str, Path]:
+    """The review's scratch folder: cal/, img/, dirs/, maps/, logs/, export2/, out/."""
+    for sub in ("cal", "img", "dirs", "maps", "logs", "export2", "out"):
+        (w / sub).mkdir()
+    f: dict[str, Path] = {}
+    base = {
+        "width": 640,
+        "height": 480,
+        "distortion_coefficients": [0, 0, 0, 0, 0],
+        "camera_matrix": [[1e-300, 0, 320], [0, 535.4, 240], [0, 0, 1]],
+    }
+    (w / "cal/ftiny_ours.json").write_text(json.dumps({"model": "pinhole", **base}))
+    (w / "cal/ftiny_opencv.yaml").write_text(
+        "%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n"
+        "   rows: 3\n   cols: 3\n   dt: d\n"
+        "   data: [ 1e-300, 0., 320., 0., 535.4, 240., 0., 0., 1. ]\n"
+        "distortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n"
+        "   data: [ 0., 0., 0., 0., 0. ]\n"
+    )
+    skew = dict(base, camera_matrix=[[535.4, 1e300, 320], [0, 535.4, 240], [0, 0, 1]])
+    (w / "cal/type_kskew_huge.json").write_text(json.dumps({"model": "pinhole", **skew}))
+    fish = dict(base, camera_matrix=[[300, 0, 320], [0, 300, 240], [0, 0, 1]])
+    fish["distortion_coefficients"] = [0, 0, 0, 0]
+    (w / "cal/type_maxang_bigint.json").write_text(
+        json.dumps({"model": "fisheye", **fish}).replace("}", f', "max_angle_deg": {"9" * 400}}}')
+    )
+    (w / "cal/size_wbig400_opencv.yaml").write_text(
+        (w / "cal/ftiny_opencv.yaml")
+        .read_text()
+        .replace("1e-300", "535.4")
+        .replace("image_width: 640", f"image_width: {'9' * 400}")
+    )
+    for name in ("cal/a_fifo.yaml", "img/fifo.png", "logs/fifo.mcap", "dirs/fifo.mcap"):
+        os.mkfifo(w / name)
+    src = sorted((DS / "images").iterdir())
+    shutil.copy(src[0], w / "img/a.png")
+    shutil.copy(src[1], w / "img/b.png")
+    _, buf = cv2.imencode(".png", cv2.imread(str(src[0])))
+    rot = bytearray(buf.tobytes())
+    rot[rot.index(b"IDAT") + 40] ^= 0xFF
+    (w / "img/bitrot.png").write_bytes(bytes(rot))
+    for name, n in (("six", 6), ("six4", 4)):
+        (w / "dirs" / name).mkdir()
+        for p in src[:n]:
+            shutil.copy(p, w / "dirs" / name / p.name)
+    shutil.copytree(AM, w / "maps/apartment")
+    return f
+
+
+def cases_round2(work: Path) -> list[Case]:
+    """The review's cases not clean (and the raw frames it could not judge)."""
+    make_fixtures(work)
+    W = work
+    cs: list[Case] = []
+
+    def add(id_: str, what: str, argv: list[Any], **kw: Any) -> None:
+        cs.append(Case(id_, what, [str(x) for x in argv], cwd=W, **kw))
+
+    hv = ["homing-vector", W / "img/a.png", W / "img/b.png", "--camera"]
+    for cal in (
+        "ftiny_ours.json",
+        "ftiny_opencv.yaml",
+        "type_kskew_huge.json",
+        "type_maxang_bigint.json",
+        "a_fifo.yaml",
+    ):
+        add(
+            f"cal-hv-{cal}",
+            f"homing-vector --camera {cal}",
+            [*hv, W / "cal" / cal, "--json"],
+            names=cal,
+            timeout=30,
+        )
+    for cal in (
+        "ftiny_opencv.yaml",
+        "size_wbig400_opencv.yaml",
+        "type_maxang_bigint.json",
+        "a_fifo.yaml",
+    ):
+        add(
+            f"cal-mb-{cal}",
+            f"map build --images --camera {cal}",
+            [
+                "map",
+                "build",
+                "--images",
+                W / "dirs/six",
+                "--camera",
+                W / "cal" / cal,
+                "--out",
+                W / f"out/mb-{cal}",
+                "--no-log",
+                "--json",
+            ],
+            names=cal,
+            timeout=60,
+        )
+    add(
+        "cal-mbw-ftiny_opencv.yaml",
+        "map build --world room --camera ftiny_opencv.yaml",
+        [
+            "map",
+            "build",
+            "--world",
+            "room",
+            "--camera",
+            W / "cal/ftiny_opencv.yaml",
+            "--out",
+            W / "out/mbw",
+            "--no-log",
+            "--json",
+        ],
+        names="ftiny_opencv.yaml",
+        timeout=60,
+    )
+    add(
+        "cal-rec-special_fifo.yaml",
+        "map record --camera a FIFO",
+        [
+            "map",
+            "record",
+            "--robot",
+            "zenoh:tcp/127.0.0.1:1",
+            "--camera",
+            W / "cal/a_fifo.yaml",
+            "--out",
+            W / "out/recx",
+            "--no-log",
+            "--duration",
+            "2",
+        ],
+        names="a_fifo.yaml",
+        timeout=30,
+    )
+    add(
+        "cal-hv-dev-zero",
+        "homing-vector --camera /dev/zero",
+        [*hv, "/dev/zero"],
+        names="/dev/zero",
+        timeout=30,
+    )
+    for img in ("bitrot.png", "fifo.png", "/dev/zero"):
+        p = W / "img" / img if not img.startswith("/") else img
+        add(
+            f"img-hv-{Path(img).name}",
+            f"homing-vector CURRENT={img}",
+            ["homing-vector", p, W / "img/b.png", "--camera", EQ, "--json"],
+            names=str(Path(img).name),
+            timeout=40,
+        )
+        add(
+            f"img-loc-{Path(img).name}",
+            f"localise --map apartment {img}",
+            ["localise", "--map", W / "maps/apartment", p, "--json"],
+            names=str(Path(img).name),
+            timeout=40,
+        )
+    add(
+        "bag-fifo-mcap",
+        "--bag is a FIFO named .mcap",
+        [
+            "map",
+            "build",
+            "--bag",
+            W / "dirs/fifo.mcap",
+            "--out",
+            W / "out/bag-fifo",
+            "--no-log",
+            "--json",
+            "--topic",
+            "/cam/compressed",
+            "--pose-topic",
+            "/pose",
+            "--camera",
+            EQ,
+        ],
+        names="fifo.mcap",
+        timeout=30,
+    )
+    cs.extend(_map_and_log_cases(W))
+    cs.extend(_export_cases(W))
+    add(
+        "hv-features-huge",
+        "--features 10**12",
+        [*hv, EQ, "--features", "1000000000000"],
+        names="--features",
+    )
+    add(
+        "serve-rate-0",
+        "sim serve --rate 0",
+        [
+            "sim",
+            "serve",
+            "--world",
+            "apartment",
+            "--listen",
+            f"tcp/127.0.0.1:{free_port()}",
+            "--duration",
+            "3",
+            "--rate",
+            "0",
+        ],
+        names="--rate",
+    )
+    cs.append(
+        Case(
+            "serve-port-in-use",
+            "two sim serve on one port",
+            cwd=W,
+            names="in use",
+            run=run_two_serves,
+            timeout=40,
+        )
+    )
+    for kind in (
+        "bad_jpeg",
+        "empty_payload",
+        "garbage_cdr",
+        "not_cdr",
+        "other_size",
+        "png16",
+        "png_1x1",
+        "png_8k",
+        "png_bomb",
+        "raw_short",
+        "raw_other_size",
+        "raw_encoding",
+        "raw_huge",
+    ):
+        cs.append(
+            Case(
+                f"zen-rec-{kind}",
+                f"map record fed {kind} frames among good ones",
+                cwd=W,
+                run=run_zenoh_record(kind),
+                timeout=90,
+            )
+        )
+    return cs
+
+
+def _user_map(w: Path, name: str, six: Path) -> Path:
+    m = w / "maps" / name
+    r = topo_nav(
+        ["map", "build", "--images", str(six), "--camera", EQ, "--out", str(m), "--no-log"], w, 120
+    )
+    assert r.code == 0, r.err
+    return m
+
+
+def _map_and_log_cases(W: Path) -> list[Case]:
+    cs: list[Case] = []
+    dated = W / "dated"
+    (dated / "data-2024-05").mkdir(parents=True)
+    (dated / "data-2024-05/survey.csv").write_text("x\n")
+    cs.append(
+        Case(
+            "out-dated-folder",
+            "--out onto a folder holding only a user dir data-2024-05/",
+            [
+                "map",
+                "build",
+                "--images",
+                str(W / "dirs/six4"),
+                "--camera",
+                EQ,
+                "--no-log",
+                "--json",
+                "--out",
+                str(dated),
+            ],
+            cwd=W,
+            names=str(dated),
+            check=kept(dated / "data-2024-05"),
+        )
+    )
+    um = _user_map(W, "usermap", W / "dirs/six4")
+    (um / "keyframes").mkdir()
+    (um / "keyframes/best.jpg").write_bytes(b"mine")
+    (um / "index.npz").write_bytes(b"mine")
+    (um / "notes.txt").write_text("mine\n")
+    (um / "data-2023-11").mkdir()
+    (um / "data-2023-11/x.csv").write_text("mine\n")
+    cs.append(
+        Case(
+            "out-map-userfiles-force",
+            "map build --force over a map holding user files",
+            [
+                "map",
+                "build",
+                "--images",
+                str(W / "dirs/six4"),
+                "--camera",
+                EQ,
+                "--no-log",
+                "--json",
+                "--out",
+                str(um),
+                "--force",
+            ],
+            cwd=W,
+            expect="ok",
+            check=kept(um / "keyframes", um / "index.npz", um / "notes.txt", um / "data-2023-11"),
+        )
+    )
+    lm = W / "maps/usermap_learn"
+    shutil.copytree(AM, lm)
+    (lm / "keyframes").mkdir(exist_ok=True)
+    (lm / "keyframes/best.jpg").write_bytes(b"mine")
+    (lm / "data-2022-01").mkdir()
+    (lm / "data-2022-01/x.csv").write_text("mine\n")
+    cs.append(
+        Case(
+            "learn-map-userfiles",
+            "follow --learn on a map holding the user's files",
+            [
+                "follow",
+                "--map",
+                str(lm),
+                "--world",
+                "apartment",
+                "--start",
+                "0",
+                "--goal",
+                "2",
+                "--learn",
+                "--no-log",
+                "--json",
+            ],
+            cwd=W,
+            expect="ok",
+            codes=(0, 3),
+            timeout=300,
+            check=kept(lm / "keyframes/best.jpg", lm / "data-2022-01"),
+        )
+    )
+    logmap = W / "maps/logmap"
+    shutil.copytree(AM, logmap)
+    follow = ["follow", "--world", "apartment", "--start", "0", "--goal", "1", "--log"]
+    cs.append(
+        Case(
+            "log-onto-map-json",
+            "follow --log MAP/map.json of the map it follows",
+            [*follow, str(logmap / "map.json"), "--map", str(logmap)],
+            cwd=W,
+            names="map.json",
+            check=kept(logmap),
+        )
+    )
+    (W / "logs/notes.txt").write_text("my notes\n")
+    cs.append(
+        Case(
+            "log-onto-textfile",
+            "follow --log onto an existing non-MCAP file",
+            [*follow, str(W / "logs/notes.txt"), "--map", str(W / "maps/apartment")],
+            cwd=W,
+            names="notes.txt",
+            check=kept(W / "logs/notes.txt"),
+        )
+    )
+    prev = W / "logs/previous_run.mcap"
+    r = topo_nav(["sim", "homing", "--trials", "1", "--iterations", "3", "--log", str(prev)], W, 60)
+    assert r.code == 0, r.err
+    cs.append(
+        Case(
+            "log-onto-previous",
+            "follow --log onto an earlier run's log",
+            [*follow, str(prev), "--map", str(W / "maps/apartment")],
+            cwd=W,
+            names="previous_run.mcap",
+            check=kept(prev),
+        )
+    )
+    cs.append(
+        Case(
+            "rp-fifo",
+            "replay a FIFO",
+            ["replay", str(W / "logs/fifo.mcap"), "--save", str(W / "logs/ff.rrd")],
+            cwd=W,
+            names="fifo.mcap",
+            timeout=30,
+        )
+    )
+    own = W / "logs/own.rrd"
+    shutil.copy(prev, own)
+    cs.append(
+        Case(
+            "rp-save-onto-input",
+            "--save onto the input log itself (named .rrd)",
+            ["replay", str(own), "--save", str(own)],
+            cwd=W,
+            names="own.rrd",
+            check=kept(own),
+        )
+    )
+    return cs
+
+
+def _export_cases(W: Path) -> list[Case]:
+    cs: list[Case] = []
+    e = W / "export2"
+    (e / "precious.txt").write_text("important\n")
+    exp = W / "maps/expmap"
+    shutil.copytree(AM, exp)
+    cs.append(
+        Case(
+            "exp-graphml-mapjson",
+            "export graphml --out MAP/map.json (its own map)",
+            ["map", "export", str(exp), "--format", "graphml", "--out", str(exp / "map.json")],
+            cwd=W,
+            names="map.json",
+            check=kept(exp),
+        )
+    )
+    for fmt, suffix in (
+        ("geojson", "geojson"),
+        ("graphml", "graphml"),
+        ("rrd", "rrd"),
+        ("tmap2", "yaml"),
+    ):
+        m = e / f"m-{fmt}"
+        shutil.copytree(AM, m)
+        self_map = e / f"m-{fmt}-self"
+        shutil.copytree(AM, self_map)
+        dev = e / f"fakedev-{fmt}.{suffix}"
+        if os.geteuid() == 0:
+            os.mknod(dev, 0o600 | 0o020000, os.makedev(1, 3))
+        skip = "" if dev.exists() else "mknod of a character device needs root"
+        base = ["map", "export", str(m), "--format", fmt, "--out"]
+        cs.append(
+            Case(
+                f"exp2-{fmt}-chardev",
+                f"export {fmt} --out a character device node",
+                [*base, str(dev)],
+                cwd=W,
+                names=dev.name,
+                skip=skip,
+                check=kept(dev),
+            )
+        )
+        cs.append(
+            Case(
+                f"exp2-{fmt}-mapjson",
+                f"export {fmt} --out MAP/map.json (its own map)",
+                [
+                    "map",
+                    "export",
+                    str(self_map),
+                    "--format",
+                    fmt,
+                    "--out",
+                    str(self_map / "map.json"),
+                ],
+                cwd=W,
+                names="map.json",
+                check=kept(self_map),
+            )
+        )
+        cs.append(
+            Case(
+                f"exp2-{fmt}-precious",
+                f"export {fmt} --out an existing unrelated file",
+                [*base, str(e / "precious.txt")],
+                cwd=W,
+                names="precious.txt",
+                check=kept(e / "precious.txt"),
+            )
+        )
+    return cs
+
+
+def tally(rows: list[dict[str, Any]]) -> dict[str, int]:
+    """The review's counts: cases, clean, data lost, hangs, internal errors, other."""
+    judged = [r for r in rows if r["verdict"] != "skipped"]
+    lost = [r for r in judged if LOST in r["outcome"]]
+    hangs = [r for r in judged if r["outcome"].startswith("timed out")]
+    internal = [r for r in judged if "internal error" in r["outcome"] + r["first_line"]]
+    named = {id(r) for r in lost + hangs + internal}
+    return {
+        "cases": len(rows),
+        "skipped": len(rows) - len(judged),
+        "clean": sum(r["verdict"] in (OK, "ok (poor msg)") for r in judged),
+        "data lost": len(lost),
+        "hangs": len(hangs),
+        "internal errors": len(internal),
+        "other defects": sum(
+            r["verdict"] in (DEFECT, MINOR) and id(r) not in named for r in judged
+        ),
+    }
+
+
+def write_round2(rows: list[dict[str, Any]], summary: dict[str, Any]) -> None:
+    """The section "bad input, second round" of BENCHMARKS.md: the tally and each case."""
+    from benchmd import write_section
+
+    t = summary["tally"]
+    lines = [
+        "## Bad input, second round (`tools/audit_bad_input.py --round 2`)",
+        "",
+        "The cases `reviews/bad-input-2.md` found not clean (53 of its 675, each with its",
+        "command, built as the review reproduced it) and the raw `sensor_msgs/Image` frames",
+        "it could not judge, run again as subprocesses with a timeout. The review's 622",
+        "clean cases are not listed there by command, so they are not in this table.",
+        "",
+        "| cases | clean | data lost | hangs | internal errors | other defects | skipped |",
+        "|---|---|---|---|---|---|---|",
+        f"| {t['cases']} | {t['clean']} | {t['data lost']} | {t['hangs']} | "
+        f"{t['internal errors']} | {t['other defects']} | {t['skipped']} |",
+        "",
+        "| case | exit | outcome | verdict |",
+        "|---|---|---|---|",
+    ]
+    for r in rows:
+        outcome = (r["outcome"] or r["first_line"]).replace("|", "/")[:160]
+        lines.append(f"| {r['id']} | {r['exit']} | {outcome} | {r['verdict']} |")
+    lines += ["", f"Wall time {summary['wall_seconds']:.0f} s, two cases at a time."]
+    write_section("bad input round 2", "\n".join(lines))
