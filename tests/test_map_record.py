@@ -13,6 +13,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -26,6 +27,25 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def room_server(
+    endpoint: str, size: tuple[int, int], dt: float, rate_hz: float, duration: float
+) -> Any:
+    """An in-process sim server of the robot in ``room`` at (2, 1.5), yaw 0.3."""
+    from topo_nav.sim.floorplan import make_world
+    from topo_nav.sim.robot import SimRobot, SimRobotConfig
+    from topo_nav.sim.serve import ServeConfig, SimServer
+    from topo_nav.vision.camera import Equirectangular
+
+    sim = SimRobot(
+        make_world("room"),
+        Equirectangular(*size),
+        (2.0, 1.5, 1.0, 0.3),
+        SimRobotConfig(dt=dt),
+        np.random.default_rng(0),
+    )
+    return SimServer(sim, ServeConfig(listen=endpoint, rate_hz=rate_hz, duration=duration))
 
 
 def drive(endpoint: str, to_x: float, speed: float, timeout: float) -> tuple[int, float]:
@@ -121,20 +141,9 @@ def test_record_a_map_while_the_test_drives_the_sim_robot(tmp_path):
 def test_camera_frames_carry_their_poses_and_end_on_duration_or_stop():
     pytest.importorskip("zenoh")
     from topo_nav.io.zenoh_camera import ZenohCamera
-    from topo_nav.sim.floorplan import make_world
-    from topo_nav.sim.robot import SimRobot, SimRobotConfig
-    from topo_nav.sim.serve import ServeConfig, SimServer
-    from topo_nav.vision.camera import Equirectangular
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    sim = SimRobot(
-        make_world("room"),
-        Equirectangular(64, 32),
-        (2.0, 1.5, 1.0, 0.3),
-        SimRobotConfig(dt=0.05),
-        np.random.default_rng(0),
-    )
-    server = SimServer(sim, ServeConfig(listen=endpoint, rate_hz=20.0, duration=20.0))
+    server = room_server(endpoint, (64, 32), dt=0.05, rate_hz=20.0, duration=20.0)
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
     try:
@@ -238,20 +247,9 @@ def test_bad_frames_among_good_ones_are_skipped_and_the_map_is_saved(tmp_path, c
     pytest.importorskip("zenoh")
     from topo_nav.cli import main
     from topo_nav.mapping._format import load_map
-    from topo_nav.sim.floorplan import make_world
-    from topo_nav.sim.robot import SimRobot, SimRobotConfig
-    from topo_nav.sim.serve import ServeConfig, SimServer
-    from topo_nav.vision.camera import Equirectangular
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    sim = SimRobot(
-        make_world("room"),
-        Equirectangular(256, 128),
-        (2.0, 1.5, 1.0, 0.3),
-        SimRobotConfig(dt=0.1),
-        np.random.default_rng(0),
-    )
-    server = SimServer(sim, ServeConfig(listen=endpoint, rate_hz=10.0, duration=30.0))
+    server = room_server(endpoint, (256, 128), dt=0.1, rate_hz=10.0, duration=30.0)
     threading.Thread(target=server.run, daemon=True).start()
     stop = threading.Event()
     sent: list[int] = []

@@ -250,3 +250,16 @@ def test_atomic_file_leaves_the_old_file_on_an_error(tmp_path):
     with atomic_file(link) as f:
         f.write("new")
     assert link.is_symlink() and p.read_text() == "new"
+
+
+def test_trials_csv_replaces_only_an_earlier_trials_csv(tmp_path, capsys):
+    notes = tmp_path / "notes.csv"
+    notes.write_text("a,b\n1,2\n")
+    homing = ["sim", "homing", "--trials", "2", "--iterations", "3", "--no-log", "--json"]
+    assert main([*homing, "--trials-csv", str(notes), "--force"]) == 2
+    assert "exists and is not a trials CSV of sim homing" in one_error(capsys)
+    assert notes.read_text() == "a,b\n1,2\n"
+    csv = tmp_path / "trials.csv"
+    assert main([*homing, "--trials-csv", str(csv)]) == 0
+    assert main([*homing, "--trials-csv", str(csv)]) == 2 and "give --force" in one_error(capsys)
+    assert main([*homing, "--trials-csv", str(csv), "--force"]) == 0

@@ -81,17 +81,21 @@ def bad_frames(kind: str) -> tuple[str, list[bytes]]:
         )
 
     def raw(w: int, h: int, enc: str, data: bytes, step: int | None = None) -> bytes:
-        head = {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": "camera"}
-        msg = {
-            "header": head,
-            "height": h,
-            "width": w,
-            "encoding": enc,
-            "is_bigendian": 0,
-            "step": w * 3 if step is None else step,
-            "data": data,
-        }
-        return msgs.encode("sensor_msgs/Image", msg)
+        """CDR of a ``sensor_msgs/Image`` (little-endian, by hand: as a robot sends it)."""
+        buf = bytearray()
+
+        def u32(v: int) -> None:
+            buf.extend(b"\0" * (-len(buf) % 4) + struct.pack("<I", v))
+
+        def text(t: str) -> None:
+            u32(len(t) + 1)
+            buf.extend(t.encode() + b"\0")
+
+        u32(0), u32(0), text("camera"), u32(h), u32(w), text(enc)
+        buf.append(0)  # is_bigendian
+        u32(w * 3 if step is None else step), u32(len(data))
+        buf.extend(data)
+        return b"\x00\x01\x00\x00" + bytes(buf)
 
     rng = np.random.default_rng(0)
     compressed = {
@@ -483,6 +487,8 @@ def _user_map(w: Path, name: str, six: Path) -> Path:
 
 def _map_and_log_cases(W: Path) -> list[Case]:
     cs: list[Case] = []
+    build = ["map", "build", "--images", str(W / "dirs/six4"), "--camera", EQ, "--no-log"]
+    build += ["--json", "--out"]
     dated = W / "dated"
     (dated / "data-2024-05").mkdir(parents=True)
     (dated / "data-2024-05/survey.csv").write_text("x\n")
@@ -490,18 +496,7 @@ def _map_and_log_cases(W: Path) -> list[Case]:
         Case(
             "out-dated-folder",
             "--out onto a folder holding only a user dir data-2024-05/",
-            [
-                "map",
-                "build",
-                "--images",
-                str(W / "dirs/six4"),
-                "--camera",
-                EQ,
-                "--no-log",
-                "--json",
-                "--out",
-                str(dated),
-            ],
+            [*build, str(dated)],
             cwd=W,
             names=str(dated),
             check=kept(dated / "data-2024-05"),
@@ -518,19 +513,7 @@ def _map_and_log_cases(W: Path) -> list[Case]:
         Case(
             "out-map-userfiles-force",
             "map build --force over a map holding user files",
-            [
-                "map",
-                "build",
-                "--images",
-                str(W / "dirs/six4"),
-                "--camera",
-                EQ,
-                "--no-log",
-                "--json",
-                "--out",
-                str(um),
-                "--force",
-            ],
+            [*build, str(um), "--force"],
             cwd=W,
             expect="ok",
             check=kept(um / "keyframes", um / "index.npz", um / "notes.txt", um / "data-2023-11"),

@@ -180,6 +180,11 @@ def sweep_plan(args: argparse.Namespace) -> dict[str, Any]:
     csv = args.trials_csv
     if csv is not None and Path(csv).is_dir():
         raise InputError(f"--trials-csv {csv} is a directory; give a file name")
+    if csv is not None:  # an earlier trials CSV (its header starts "trial,seed,") only
+        from ..io.atomic import OutputKind, check_output
+
+        kind = OutputKind("trials CSV of sim homing", lambda h: h.startswith(b"trial,seed,"))
+        check_output(csv, "--trials-csv", kind, force=bool(getattr(args, "force", False)))
     return {"workers": workers, "scheduler": scheduler, "trials_csv": csv}
 
 
