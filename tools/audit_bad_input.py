@@ -1025,7 +1025,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="topo-nav-audit-") as tmp:
         work = Path(tmp)
         if args.round == 2:
-            from _audit_round2 import cases_round2
+            from _audit_round2_cases import cases_round2
 
             all_cases = cases_round2(work)
         else:
