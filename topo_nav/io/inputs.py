@@ -44,11 +44,18 @@ def check_input(
 def read_input(path: str | os.PathLike[str], what: str, max_bytes: int) -> bytes:
     """The bytes of the regular file ``path`` (:func:`check_input`), at most ``max_bytes``
     even if it grows while being read; ``FileNotFoundError`` passes through."""
-    check_input(path, what, max_bytes)
+    size = check_input(path, what, max_bytes).st_size
     flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0)
     fd = os.open(path, flags)  # non-blocking: a FIFO swapped in meanwhile cannot hang
-    with os.fdopen(fd, "rb") as f:
-        data = f.read(max_bytes + 1)
+    chunks, total = [], 0
+    with os.fdopen(fd, "rb") as f:  # reads what stat said (a read(n) allocates n bytes)
+        while total <= max_bytes:
+            chunk = f.read(min(max(size + 1 - total, 1 << 16), max_bytes + 1 - total))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            total += len(chunk)
+    data = b"".join(chunks)
     if len(data) > max_bytes:
         raise InputError(f"{what} {path} is more than the {max_bytes} bytes this reads")
     return data
