@@ -219,7 +219,7 @@ def test_reject_outliers_is_re_exported() -> None:
 def test_bad_input_messages(image: np.ndarray) -> None:
     with pytest.raises(ValueError, match="must be 'orb', 'sift' or 'rootsift', got 'akaze'"):
         FeatureConfig(detector="akaze")  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="max_features must be a positive integer"):
+    with pytest.raises(ValueError, match="max_features must be 1 to 1000000"):
         FeatureConfig(max_features=0)
     with pytest.raises(ValueError, match=r"ratio must lie in \(0, 1\]"):
         FeatureConfig(ratio=1.5)

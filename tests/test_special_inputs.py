@@ -129,7 +129,7 @@ def test_features_and_rate_out_of_range(capfd):
     with pytest.raises(SystemExit) as e:
         main(["homing-vector", str(A), str(B), "--camera", "equirect", "--features", "10" * 6])
     assert e.value.code == 2
-    assert "argument --features: must be 1 to 1000000" in capfd.readouterr().err
+    assert "argument --features: must be at most 1000000" in capfd.readouterr().err
     argv = ["sim", "serve", "--world", "apartment", "--listen", "tcp/127.0.0.1:1", "--rate"]
     assert main([*argv, "0", "--duration", "1"]) == 2
     assert "--rate must be above 0" in one_error(capfd)

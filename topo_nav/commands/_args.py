@@ -66,15 +66,16 @@ DIRECTIONS = LibraryChoices("topo_nav.vision.direction:METHODS", first=("auto",)
 
 
 def feature_count(text: str) -> int:
-    """``--features N``: a whole number of keypoints, 1 to ``MAX_FEATURES``."""
+    """``--features N``: a whole number of keypoints, at most ``MAX_FEATURES`` (each
+    command checks its own least)."""
     from ..vision.features import MAX_FEATURES
 
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if not 1 <= value <= MAX_FEATURES:
-        raise argparse.ArgumentTypeError(f"must be 1 to {MAX_FEATURES}, got {value}")
+    if value > MAX_FEATURES:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_FEATURES}, got {value}")
     return value
 
 

@@ -104,10 +104,10 @@ def run_render(args: argparse.Namespace) -> int:
     check_size(w, h, "--image-size")
     if not cv2.haveImageWriter(args.out):
         raise InputError(f"--out {args.out}: OpenCV cannot write images of that type")
-    check_output(args.out, "--out", IMAGE_FILE, force=args.force)
     cam = load_camera(f"{args.camera}:{w}x{h}")
     world = make_world(args.name, closed_doors=tuple(args.close_door), seed=args.seed)
     check_pose_in_world(world, pose, "--at", None if args.at.count(",") == 3 else "--z")
+    check_output(args.out, "--out", IMAGE_FILE, force=args.force)
     img = render(world, pose, cam)
     ok, buf = cv2.imencode(os.path.splitext(args.out)[1], img)
     if not ok:

@@ -154,10 +154,11 @@ def check_output(
         return p
     if not os.access(target, os.W_OK) or not os.access(target.parent, os.W_OK | os.X_OK):
         raise InputError(f"{what}: cannot replace it (permission denied)")
+    named = f"{'an' if kind.name[0].lower() in 'aeio' else 'a'} {kind.name}"
     if not kind.sniff(_head(target)):
-        raise InputError(f"{what}: exists and is not a {kind.name}; refusing to replace it")
+        raise InputError(f"{what}: exists and is not {named}; refusing to replace it")
     if not force:
-        raise InputError(f"{what}: exists (a {kind.name}); give --force to replace it")
+        raise InputError(f"{what}: exists ({named}); give --force to replace it")
     return p
 
 
