@@ -157,3 +157,18 @@ def test_a_png_with_a_bad_crc_is_one_line_without_libpng(tmp_path, capfd):
     bad.write_bytes(bytes(data))
     assert main(["homing-vector", str(bad), str(bad), "--camera", "equirect"]) == 2
     assert "PNG IDAT chunk fails its CRC check" in one_error(capfd)
+
+
+def test_numpy_warnings_never_reach_the_terminal(monkeypatch, capfd):
+    import warnings
+
+    from topo_nav.commands import world
+
+    def overflowing(args):
+        return int(np.isinf(np.float64(1e308) * np.float64(10.0)))  # a RuntimeWarning
+
+    monkeypatch.setattr(world, "run", overflowing)
+    with warnings.catch_warnings(record=True) as seen:
+        assert main(["world", "info", "room"]) == 1
+    assert not [w for w in seen if issubclass(w.category, RuntimeWarning)]
+    assert capfd.readouterr().err == ""
