@@ -131,7 +131,6 @@ KNOWN_VIOLATIONS: dict[tuple[str, str], str] = {
             "topo_nav.commands.map",
             "topo_nav.commands.replay",
             "topo_nav.commands.sim_serve",
-            "topo_nav.io.ros2_messages",
             "topo_nav.runlog._cli",
             "topo_nav.runlog._writer",
             "topo_nav.sim.serve",

@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import math
 import socket
+import struct
 import threading
 import time
+import zlib
 
 import cv2
 import numpy as np
@@ -93,35 +95,37 @@ def test_config_and_limits_validate():
 
 
 def test_images_decode_to_bgr():
-    bgr = np.zeros((16, 18, 3), np.uint8)
+    bgr = np.zeros((16, 24, 3), np.uint8)
     bgr[..., 0] = 200  # blue
-    rgb_rows = np.ascontiguousarray(bgr[..., ::-1]).reshape(16, 54)
-    padded = np.hstack([rgb_rows, np.zeros((16, 2), np.uint8)])  # step 56 > 54
-    msg = {"encoding": "rgb8", "height": 16, "width": 18, "step": 56, "data": padded.tobytes()}
+    rgb_rows = np.ascontiguousarray(bgr[..., ::-1]).reshape(16, 72)
+    padded = np.hstack([rgb_rows, np.zeros((16, 2), np.uint8)])  # step 74 > 72
+    msg = {"encoding": "rgb8", "height": 16, "width": 24, "step": 74, "data": padded.tobytes()}
     assert np.array_equal(image_from_ros(msg, RAW, "f"), bgr)
-    mono = {"encoding": "mono8", "height": 16, "width": 18, "step": 18, "data": bytes(288)}
-    assert image_from_ros(mono, RAW, "f").shape == (16, 18, 3)
-    with pytest.raises(InputError, match="'xyz' is not supported"):
-        image_from_ros({**mono, "encoding": "xyz"}, RAW, "f")
-    with pytest.raises(InputError, match="holds 1 bytes, expected 288"):
+    mono = {"encoding": "mono8", "height": 16, "width": 20, "step": 20, "data": bytes(320)}
+    assert image_from_ros(mono, RAW, "f").shape == (16, 20, 3)  # every path gives BGR
+    with pytest.raises(InputError, match="not supported"):
+        image_from_ros({**mono, "encoding": "yuv999"}, RAW, "f")
+    with pytest.raises(InputError, match="holds 1 bytes, expected 320"):
         image_from_ros({**mono, "data": b"\0"}, RAW, "f")
     _, png = cv2.imencode(".png", bgr)
     got = image_from_ros({"format": "png", "data": png.tobytes()}, COMPRESSED, "f")
     assert np.array_equal(got, bgr)
-    with pytest.raises(InputError, match="image f"):
+    with pytest.raises(InputError, match="not an image this reads"):
         image_from_ros({"format": "jpeg", "data": b"nope"}, COMPRESSED, "f")
 
 
-def test_live_frames_obey_the_pixel_limit(monkeypatch):
-    """A robot's frame over TOPO_NAV_MAX_PIXELS is refused before it is decoded, from
-    the JPEG header or the raw message's width and height."""
-    monkeypatch.setenv("TOPO_NAV_MAX_PIXELS", "1000")
-    _, jpg = cv2.imencode(".jpg", np.zeros((40, 30, 3), np.uint8))
-    with pytest.raises(InputError, match="30x40 = 1200 pixels, more than the limit of 1000"):
-        image_from_ros({"format": "jpeg", "data": jpg.tobytes()}, COMPRESSED, "robot frame")
-    raw = {"encoding": "mono8", "height": 10**5, "width": 10**5, "step": 10**5, "data": b""}
-    with pytest.raises(InputError, match="100000x100000"):
-        image_from_ros(raw, RAW, "robot frame")
+def test_live_frames_are_size_checked_before_decoding(monkeypatch):
+    """The pixel limit applies to live frames as to files: from the PNG header, or the
+    raw message's width and height, before a byte is decoded."""
+    monkeypatch.setenv("TOPO_NAV_MAX_PIXELS", "100000")
+    ihdr = struct.pack(">IIBBBBB", 20000, 20000, 8, 2, 0, 0, 0)
+    chunk = struct.pack(">I", 13) + b"IHDR" + ihdr + struct.pack(">I", zlib.crc32(b"IHDR" + ihdr))
+    bomb = b"\x89PNG\r\n\x1a\n" + chunk
+    with pytest.raises(InputError, match="20000x20000 = 400000000 pixels, more than the limit"):
+        image_from_ros({"format": "png", "data": bomb}, COMPRESSED, "f")
+    raw = {"encoding": "bgr8", "height": 20000, "width": 20000, "step": 60000, "data": b""}
+    with pytest.raises(InputError, match="more than the limit of 100000"):
+        image_from_ros(raw, RAW, "f")
 
 
 def test_yaw_of_quaternion():
@@ -265,10 +269,38 @@ def test_an_exception_in_the_with_block_leaves_the_robot_still(camera):
 
 
 def test_image_size_must_match_the_map_camera(camera):
+    """Frames of another size are skipped (the robot held still), counted, and a run of
+    nothing else ends as no usable image, saying why."""
+    from topo_nav.io.zenoh_robot import RobotTimeout
+
     camera.thread.start()
-    with robot_for(camera, expect_size=(64, 32)) as robot:
-        with pytest.raises(InputError, match="32x16, the map's camera is 64x32"):
+    with robot_for(camera, expect_size=(64, 32), wait_timeout=1.0) as robot:
+        with pytest.raises(
+            RobotTimeout,
+            match=r"no usable image \(\d+ skipped, the first: the "
+            r"robot's images are 32x16, the map's camera is 64x32\)",
+        ):
             robot.observe()
+        assert robot.stats()["skipped_frames"] >= 1
+
+
+def test_a_bad_frame_stops_the_robot_and_the_next_good_one_is_used(camera):
+    """follow --robot's source: garbage between good frames is skipped and counted, the
+    robot is told to stop at once, and observe() returns the next good frame."""
+    with robot_for(camera, limits=DriveLimits(max_linear_accel=100.0)) as robot:
+        camera.send()
+        assert robot.observe().image.shape == (16, 32, 3)
+        robot.command(np.array([0.5, 0.0]))
+        time.sleep(0.2)
+        assert camera.twists and camera.twists[-1][1] > 0  # driving
+        moving_until = time.monotonic()
+        camera.pub.put(b"\x00\x01\x00\x00garbage", time.time_ns())
+        threading.Timer(0.3, camera.send).start()
+        obs = robot.observe()
+        assert obs.image.shape == (16, 32, 3)
+        assert robot.skipped.count == 1 and robot.stats()["skipped_frames"] == 1
+        after = [tw for tw in camera.twists if tw[0] > moving_until]
+        assert after and after[0][1:] == (0.0, 0.0, 0.0)  # stopped on the bad frame
 
 
 def test_no_images_times_out_with_a_clear_message(camera):

@@ -41,6 +41,7 @@ from ..ros2.messages import stamp_seconds
 from ..ros2.topics import TOPIC_CMD_VEL, TOPIC_IMAGE
 from ..ros2.zenoh_keys import DEFAULT_DISTRO, ROUTER_ENDPOINT, Attachment, check_distro
 from ._tf_chain import heading
+from .images import FrameSkips
 from .rmw_zenoh import Node, QoS, open_session, session_config
 
 COMPRESSED = "sensor_msgs/msg/CompressedImage"
@@ -232,9 +233,21 @@ def ramp(
     return float(lin[0]), float(lin[1]), float(w)
 
 
+class BadFrame(InputError):
+    """One live frame that cannot be used (garbage, undecodable, too large, wrong size)."""
+
+
 def observation_from(msg_type: str, payload: bytes, arrival_ns: int) -> Observation:
     """The :class:`Observation` of a serialized image message: its frame and its header
-    stamp (seconds), or the arrival time (ns since the epoch) where the stamp is zero."""
+    stamp (seconds), or the arrival time (ns since the epoch) where the stamp is zero.
+    :class:`BadFrame` when the payload or its image cannot be used."""
+    try:
+        return _observation(msg_type, payload, arrival_ns)
+    except (ValueError, KeyError, TypeError, IndexError) as exc:  # InputError included
+        raise BadFrame(" ".join(str(exc).split()) or type(exc).__name__) from None
+
+
+def _observation(msg_type: str, payload: bytes, arrival_ns: int) -> Observation:
     msg = cdr.decode(msg_type, payload)
     stamp = stamp_seconds(msg["header"])
     return Observation(image_from_ros(msg, msg_type, "robot frame"), stamp or arrival_ns / 1e9)
@@ -300,6 +313,7 @@ class ZenohRobot:
         self._ages_ms: list[float] = []
         #: Age (ms) of the frame :meth:`observe` returned last, from its publication.
         self.frame_age_ms: float | None = None
+        self.skipped = FrameSkips("follow --robot")
         self._camera_info: dict[str, Any] | None = None
         self._odom: PoseXYZYaw | None = None
         self._truth: PoseXYZYaw | None = None
@@ -369,14 +383,30 @@ class ZenohRobot:
         Raises :class:`RobotTimeout` after ``wait_timeout`` seconds without a frame.
         """
         deadline = time.monotonic() + self.config.wait_timeout
+        while True:  # a frame that cannot be used stops the robot; the next one is used
+            frame = self._next_frame(deadline)
+            try:
+                obs = observation_from(frame.msg_type, frame.payload, frame.arrival_ns)
+                self._check_size(obs.image)
+            except BadFrame as exc:
+                self._zero_now()
+                self.skipped.skip(str(exc))
+                continue
+            return obs
+
+    def _next_frame(self, deadline: float) -> Any:
+        """The next frame newer than the last one taken; :class:`RobotTimeout` past
+        ``deadline``."""
         with self._lock:
             while self._frame is None or self._frame.seq <= self._used_seq:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     self._zero_now()
                     topic = self.config.image_topic
+                    n, why = self.skipped.count, self.skipped.first
+                    usable = f"usable image ({n} skipped, the first: {why})" if n else "image"
                     raise RobotTimeout(
-                        f"no image on {topic} for {self.config.wait_timeout:.1f} s "
+                        f"no {usable} on {topic} for {self.config.wait_timeout:.1f} s "
                         f"(is the robot at {', '.join(self.config.connect)} publishing it?)"
                     )
                 self._lock.wait(min(left, 0.05))
@@ -385,9 +415,7 @@ class ZenohRobot:
             if frame.source_ns is not None:
                 self.frame_age_ms = (time.time_ns() - frame.source_ns) / 1e6
                 self._ages_ms.append(self.frame_age_ms)
-        obs = observation_from(frame.msg_type, frame.payload, frame.arrival_ns)
-        self._check_size(obs.image)
-        return obs
+        return frame
 
     def command(self, step_body: NDArray[np.float64]) -> None:
         """Drive toward ``step_body`` (metres, body frame) until the next command."""
@@ -444,6 +472,7 @@ class ZenohRobot:
             age = np.asarray(self._ages_ms, dtype=np.float64)
             iv = np.asarray(self._intervals, dtype=np.float64)
         out: dict[str, Any] = {"frames": self._frames, "watchdog_stops": self.watchdog_stops}
+        out["skipped_frames"] = self.skipped.count
         if lat.size:
             out["latency_ms"] = {
                 "median": round(float(np.median(lat)), 2),
@@ -528,9 +557,7 @@ class ZenohRobot:
                 f"camera_info says {info['width']}x{info['height']}, the map's camera is {w}x{h}"
             )
         if got != (w, h):
-            raise InputError(
-                f"the robot's images are {got[0]}x{got[1]}, the map's camera is {w}x{h}"
-            )
+            raise BadFrame(f"the robot's images are {got[0]}x{got[1]}, the map's camera is {w}x{h}")
 
     # -- lifetime -----------------------------------------------------------------------
 
