@@ -206,8 +206,8 @@ def vandal(endpoint: str, stop: threading.Event) -> int:
     20000) and a frame of the wrong size; returns how many."""
     import cv2
 
-    from topo_nav.ros2 import cdr as msgs
     from topo_nav.io.rmw_zenoh import Node, open_session, session_config
+    from topo_nav.ros2 import cdr as msgs
 
     def compressed(fmt: str, data: bytes) -> bytes:
         header = {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": "camera"}
