@@ -14,7 +14,7 @@ import pytest
 
 from topo_nav.cli import main
 from topo_nav.errors import InputError
-from topo_nav.io.images import MAX_PIXELS_ENV, decode_image, image_size, read_image
+from topo_nav.files.images import MAX_PIXELS_ENV, decode_image, image_size, read_image
 from topo_nav.runlog import RunLog, read_run_log
 from topo_nav.runlog._synthetic import synthetic_records
 

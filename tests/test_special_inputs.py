@@ -16,7 +16,7 @@ import pytest
 
 from topo_nav.cli import main
 from topo_nav.errors import InputError
-from topo_nav.io.inputs import read_input
+from topo_nav.files.inputs import read_input
 
 ROOT = Path(__file__).resolve().parent.parent
 A, B = (ROOT / "datasets" / "apartment_seq" / "images" / f"00000{i}.jpg" for i in (0, 1))

@@ -1,4 +1,4 @@
-"""The write policy (``topo_nav.io.atomic``): one test per data-loss defect of the second
+"""The write policy (``topo_nav.files.atomic``): one test per data-loss defect of the second
 hostile-input review (``reviews/bad-input-2.md``), built as the review reproduced it."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import pytest
 
 from topo_nav.cli import main
 from topo_nav.errors import InputError
-from topo_nav.io.atomic import OutputKind, atomic_file, check_output
+from topo_nav.files.atomic import OutputKind, atomic_file, check_output
 from topo_nav.mapping._format import data_dir, load_map
 
 ROOT = Path(__file__).resolve().parent.parent

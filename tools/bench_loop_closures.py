@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from tools.kit import Benchmark  # noqa: E402
-from topo_nav.io.images import read_image  # noqa: E402
+from topo_nav.files.images import read_image  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
 from topo_nav.mapping.builder import MapBuilderConfig, column_spread  # noqa: E402
 from topo_nav.vision.matching import (  # noqa: E402

@@ -43,7 +43,7 @@ sys.path.insert(0, str(ROOT))
 
 from tools.benchmd import write_section  # noqa: E402
 from topo_nav.cli import main as topo_nav_main  # noqa: E402
-from topo_nav.io.images import read_image  # noqa: E402
+from topo_nav.files.images import read_image  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
 from topo_nav.mapping._format import load_map  # noqa: E402
 from topo_nav.mapping.holistic import (  # noqa: E402

@@ -106,9 +106,9 @@ def parse_size(text: str, flag: str = "--image-size", minimum: int = 8) -> tuple
 
 def read_image(path: str | Path) -> Any:
     """A colour image (BGR uint8 array) from a file, size-checked from its header before
-    decoding (:func:`topo_nav.io.images.read_image`); ``InputError`` naming the file
+    decoding (:func:`topo_nav.files.images.read_image`); ``InputError`` naming the file
     when it is missing, unreadable, not an image, damaged or too small or large."""
-    from ..io.images import read_image as read_checked
+    from ..files.images import read_image as read_checked
 
     return read_checked(path)
 

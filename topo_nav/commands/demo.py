@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     if args.log is not None:
         check_log_path(args.log, force=args.force)
     if args.rrd is not None:
-        from ..io.atomic import check_output
+        from ..files.atomic import check_output
         from ..runlog.replay import RRD
 
         check_output(args.rrd, "--rrd", RRD, force=args.force)

@@ -80,7 +80,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def read_image(path: str) -> np.ndarray:
     """A colour image (BGR uint8); ``InputError`` naming the file when it cannot be read."""
-    from ..io.images import read_image as read_checked
+    from ..files.images import read_image as read_checked
 
     return read_checked(path)
 

@@ -46,7 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _read(paths: list[Path]) -> Iterator[Any]:
     """The images of ``paths``, one at a time (size-checked before decoding)."""
-    from ..io.images import read_image
+    from ..files.images import read_image
 
     for p in paths:
         yield read_image(p)

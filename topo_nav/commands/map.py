@@ -441,9 +441,9 @@ def export_bytes(
 
 
 def export_kind(fmt: str) -> Any:
-    """The :class:`~topo_nav.io.atomic.OutputKind` of ``map export --format fmt``: what
+    """The :class:`~topo_nav.files.atomic.OutputKind` of ``map export --format fmt``: what
     ``--force`` may replace (an earlier export of that format, told by its first bytes)."""
-    from ..io.atomic import OutputKind
+    from ..files.atomic import OutputKind
 
     tests = {
         "rrd": lambda h: h.startswith(b"RRF"),
@@ -458,7 +458,7 @@ def export_kind(fmt: str) -> Any:
 
 def write_atomic(path: Path, data: bytes, flag: str = "--out") -> None:
     """Write ``data`` to ``path`` through a temporary file beside it and one rename."""
-    from ..io.atomic import atomic_file
+    from ..files.atomic import atomic_file
 
     if path.is_dir():
         raise InputError(f"{flag} {path} is a directory; give a file name")
@@ -474,7 +474,7 @@ def run_export(args: argparse.Namespace) -> int:
     """Run ``map export``."""
     import re
 
-    from ..io.atomic import check_output
+    from ..files.atomic import check_output
     from ..mapping._format import load_map
 
     m = load_map(args.map)

@@ -60,7 +60,7 @@ def port(text: str) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..io.atomic import check_output
+    from ..files.atomic import check_output
     from ..runlog import check_mcap
     from ..runlog.replay import RRD, save_rrd
 

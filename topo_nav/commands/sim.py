@@ -181,7 +181,7 @@ def sweep_plan(args: argparse.Namespace) -> dict[str, Any]:
     if csv is not None and Path(csv).is_dir():
         raise InputError(f"--trials-csv {csv} is a directory; give a file name")
     if csv is not None:  # an earlier trials CSV (its header starts "trial,seed,") only
-        from ..io.atomic import OutputKind, check_output
+        from ..files.atomic import OutputKind, check_output
 
         kind = OutputKind("trials CSV of sim homing", lambda h: h.startswith(b"trial,seed,"))
         check_output(csv, "--trials-csv", kind, force=bool(getattr(args, "force", False)))
@@ -345,8 +345,8 @@ def _homing_inputs(homing: Any) -> dict[str, Any]:
 
 def vision_plan(args: argparse.Namespace) -> dict[str, Any]:
     """Check the flags of a ``--vision`` run; the pieces it needs."""
+    from ..files.images import check_size
     from ..io.calibration import load_camera
-    from ..io.images import check_size
     from ..sim.vision_homing import (
         FULL_STEP_ERROR_RAD,
         VisionTrialConfig,

@@ -93,9 +93,9 @@ def run_render(args: argparse.Namespace) -> int:
     """Run ``world render``: every flag is checked before anything is rendered."""
     import cv2
 
-    from ..io.atomic import atomic_file, check_output
+    from ..files.atomic import atomic_file, check_output
+    from ..files.images import IMAGE_FILE, check_size
     from ..io.calibration import load_camera
-    from ..io.images import IMAGE_FILE, check_size
     from ..sim.floorplan import make_world
     from ..sim.render import render
 

@@ -1,4 +1,4 @@
-"""I/O adapters: calibration files, images, frame sources (folders, ROS bags), TUM, Zenoh."""
+"""I/O adapters: calibration files, frame sources (folders, ROS bags), TUM, Zenoh."""
 
 from .._exports import lazy_exports
 
@@ -6,7 +6,6 @@ __all__, __getattr__, __dir__ = lazy_exports(
     __name__,
     {
         ".calibration": ("load_camera", "read_calibration", "write_calibration_json"),
-        ".images": ("decode_image", "read_image"),
         ".bags": ("BagSource", "bag_camera"),
         ".sources": ("ImageFolderSource", "read_poses_csv", "write_image_bag"),
         ".tum": ("load_tum", "true_direction"),

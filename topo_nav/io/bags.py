@@ -7,7 +7,7 @@
 - a single ``.mcap`` (or ``.db3``) file without ``metadata.yaml``.
 
 The image topic is ``sensor_msgs/CompressedImage`` (JPEG or PNG) or ``sensor_msgs/Image``
-(:data:`topo_nav.io.images.ENCODINGS`). Poses come from a ``geometry_msgs/PoseStamped``,
+(:data:`topo_nav.files.images.ENCODINGS`). Poses come from a ``geometry_msgs/PoseStamped``,
 ``PoseWithCovarianceStamped`` or ``nav_msgs/Odometry`` topic, or from ``/tf`` and
 ``/tf_static`` as the transform of a named ``(parent, child)`` frame pair, chained
 through the frames between them; a pose's yaw is the heading of the frame's forward
@@ -35,13 +35,13 @@ from numpy.typing import NDArray
 
 from ..core.rotations import rotation_from_quaternion_xyzw
 from ..errors import InputError
+from ..files.inputs import check_input
 from ..records import Frame
 from ..records import PoseXYZYaw as Pose
 from ..ros2.images import COMPRESSED_IMAGE, IMAGE, image_from_ros
 from ..ros2.topics import TF_TOPICS, TOPIC_TF_STATIC
 from ..vision.camera import Camera
 from ._tf_chain import heading, poses_along_chain, tf_chain
-from .inputs import check_input
 from .tum import DEFAULT_MAX_GAP_S, Trajectory, interpolate_trajectory, make_trajectory
 
 IMAGE_TYPES = (COMPRESSED_IMAGE, IMAGE)

@@ -41,6 +41,9 @@ import numpy as np
 import yaml
 
 from ..errors import InputError
+from ..files.atomic import atomic_file
+from ..files.images import MIN_SIDE
+from ..files.inputs import read_text_input
 from ..vision.camera import (
     Camera,
     Equirectangular,
@@ -50,9 +53,6 @@ from ..vision.camera import (
     fisheye150,
 )
 from ._calibration_tools import camchain_camera, camodocal_fields, is_camchain, kalibr_fields
-from .atomic import atomic_file
-from .images import MIN_SIDE
-from .inputs import read_text_input
 
 MODEL_ALIASES = {
     "pinhole": "pinhole",
@@ -89,7 +89,7 @@ def load_camera(spec: str | os.PathLike[str], image_size: tuple[int, int] | None
     spec : str or path
         A calibration file (``.yaml``/``.yml``/``.json``; ``camchain.yaml#cam1`` picks a
         camera of a Kalibr camchain), or ``equirect`` / ``fisheye150`` with an optional
-        size (``equirect:1024x512``, at least :data:`topo_nav.io.images.MIN_SIDE`
+        size (``equirect:1024x512``, at least :data:`topo_nav.files.images.MIN_SIDE`
         pixels a side).
     image_size : (width, height) or None
         Size for a name given without one (default 512 x 256).

@@ -30,13 +30,13 @@ from numpy.typing import NDArray
 
 from ..core.rotations import quaternion_xyzw_from_rpy, yaw_from_quaternion_xyzw
 from ..errors import InputError
+from ..files import images
+from ..files.atomic import atomic_file
 from ..records import Frame
 from ..records import PoseXYZYaw as Pose
 from ..ros2.images import COMPRESSED_IMAGE, IMAGE
 from ..ros2.messages import schema_text
 from ..ros2.topics import TOPIC_IMAGE, TOPIC_POSE
-from . import images
-from .atomic import atomic_file
 from .tum import DEFAULT_MAX_GAP_S, interpolate_trajectory, read_trajectory
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
@@ -46,7 +46,7 @@ POSE_SCHEMA = "geometry_msgs/msg/PoseStamped"
 def decode_image(data: bytes, where: str) -> NDArray[np.uint8]:
     """A BGR image from encoded bytes (JPEG, PNG, ...); ``InputError`` naming ``where``.
 
-    :func:`topo_nav.io.images.decode_image`: the size is read from the header and
+    :func:`topo_nav.files.images.decode_image`: the size is read from the header and
     checked before anything is decoded (a small file can hold a huge image).
     """
     return images.decode_image(data, where)

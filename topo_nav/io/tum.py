@@ -28,9 +28,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..core.rotations import rotation_from_quaternion_xyzw
 from ..errors import InputError
+from ..files.inputs import read_text_input
 from ..vision.camera import Camera, Pinhole
 from .calibration import read_calibration
-from .inputs import read_text_input
 
 DEFAULT_MAX_GAP_S = 0.1
 """Largest frame-to-pose time gap accepted by default (seconds).

@@ -20,11 +20,11 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 from ..errors import InputError
+from ..files.images import FrameSkips
 from ..records import Frame, PoseXYZYaw
 from ..ros2 import cdr
 from ..ros2.messages import stamp_seconds
 from ..ros2.zenoh_keys import DEFAULT_DISTRO
-from .images import FrameSkips
 from .rmw_zenoh import Node, QoS, open_session, session_config
 from .zenoh_robot import COMPRESSED, RAW, BadFrame, observation_from, pose_of
 

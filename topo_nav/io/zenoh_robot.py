@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 
 from ..core.rotations import rotation_from_quaternion_xyzw
 from ..errors import InputError, Terminated, TopoNavError
+from ..files.images import FrameSkips
 from ..navigation.robot import Observation, check_step, drive_heading
 from ..records import PoseXYZYaw
 from ..ros2 import cdr
@@ -41,7 +42,6 @@ from ..ros2.messages import stamp_seconds
 from ..ros2.topics import TOPIC_CMD_VEL, TOPIC_IMAGE
 from ..ros2.zenoh_keys import DEFAULT_DISTRO, ROUTER_ENDPOINT, Attachment, check_distro
 from ._tf_chain import heading
-from .images import FrameSkips
 from .rmw_zenoh import Node, QoS, open_session, session_config
 
 COMPRESSED = "sensor_msgs/msg/CompressedImage"

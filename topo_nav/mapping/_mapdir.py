@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import BinaryIO, Literal
 
 from ..errors import InputError
-from ..io.atomic import check_creatable, fsync_dir, place
+from ..files.atomic import check_creatable, fsync_dir, place
 
 __all__ = ["check_creatable", "fsync_dir"]  # re-exported for the map's writers
 

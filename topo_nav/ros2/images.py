@@ -2,10 +2,10 @@
 the live robot (decoded dicts).
 
 The pixels go through the one decoder of every path,
-:func:`topo_nav.io.images.decode_image`: a ``CompressedImage``'s size is read from its
+:func:`topo_nav.files.images.decode_image`: a ``CompressedImage``'s size is read from its
 header and a raw ``Image``'s from its ``width`` and ``height``, and checked against
 ``TOPO_NAV_MAX_PIXELS`` before a pixel is touched; the raw encodings read are
-:data:`topo_nav.io.images.ENCODINGS`.
+:data:`topo_nav.files.images.ENCODINGS`.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..io import images
+from ..files import images
 
 COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
 IMAGE = "sensor_msgs/msg/Image"
@@ -32,7 +32,7 @@ def image_from_ros(message: Any, msgtype: str, where: str) -> NDArray[np.uint8]:
         int(get("width")),
         int(get("height")),
         str(get("encoding")),
-        int(get("step")),
-        bool(int(get("is_bigendian"))),
+        int(get("step") or 0),
+        bool(int(get("is_bigendian") or 0)),
     )
     return images.decode_image(bytes(get("data")), where, raw=layout)

@@ -76,12 +76,12 @@ def check_log_path(path: Path, force: bool = False, inputs: Iterable[Any] = ()) 
     """``path`` if a log can be written there; ``InputError`` naming ``--log`` if not.
 
     Runs before the command does any work, under the write policy
-    (:func:`topo_nav.io.atomic.check_output`): a directory, a special file, one of the
+    (:func:`topo_nav.files.atomic.check_output`): a directory, a special file, one of the
     command's ``inputs``, a file that is not a topo-nav run log, and (without
     ``force``) an earlier run log are refused up front, not after the run.
     """
     from ..errors import InputError
-    from ..io.atomic import check_output
+    from ..files.atomic import check_output
     from ._writer import RUN_LOG
 
     path = Path(path)

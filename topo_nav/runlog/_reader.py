@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
-from ..io.inputs import check_input
+from ..files.inputs import check_input
 from ._writer import END_METADATA, RUN_METADATA
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"

@@ -32,7 +32,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from ..io.atomic import OutputKind, fsync_dir, place
+from ..files.atomic import OutputKind, fsync_dir, place
 from ..records import EventRecord, Record
 from ..ros2.cdr import cdr
 from ..ros2.messages import schema_text

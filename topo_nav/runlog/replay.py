@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from ..io.atomic import OutputKind, place
+from ..files.atomic import OutputKind, place
 from . import _messages as m
 from ._blueprint import blueprint
 from ._rundata import RunData, event_data, finite, load_run, parse_seek, xyz
@@ -453,7 +453,7 @@ def prepare_rrd(out: str | os.PathLike[str]) -> Path:
     directory cannot be made or written, or ``out`` is a directory. The caller
     replaces ``out`` with the temporary file when it is complete.
     """
-    from ..io.atomic import destination, temporary_beside
+    from ..files.atomic import destination, temporary_beside
 
     out = Path(out)
     if out.is_dir():

@@ -24,7 +24,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 from ..errors import InputError
-from ..io.atomic import atomic_file
+from ..files.atomic import atomic_file
 
 T = TypeVar("T")
 R = TypeVar("R")
