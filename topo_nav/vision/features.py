@@ -1,4 +1,4 @@
-"""Keypoints and descriptors (OpenCV ORB or SIFT), matching, and outlier rejection.
+"""Keypoints and descriptors (OpenCV ORB or SIFT, or XFeat), matching, and outlier rejection.
 
 ``extract_features`` wraps an equirectangular image around its left and right
 edges, so a feature on the seam is detected once and matches from either side.
@@ -27,6 +27,7 @@ __all__ = [
     "Described",
     "FeatureConfig",
     "Features",
+    "check_same_kind",
     "descriptor_kind",
     "extract_features",
     "match_features",
@@ -35,9 +36,18 @@ __all__ = [
     "root_sift",
 ]
 
-Detector = Literal["orb", "sift", "rootsift"]
-DESCRIPTOR_SIZE = {"orb": 32, "sift": 128, "rootsift": 128}
-DESCRIPTOR_DTYPE = {"orb": np.uint8, "sift": np.float32, "rootsift": np.float32}
+Detector = Literal["orb", "sift", "rootsift", "xfeat"]
+DESCRIPTOR_SIZE = {"orb": 32, "sift": 128, "rootsift": 128, "xfeat": 64}
+DESCRIPTOR_DTYPE = {
+    "orb": np.uint8,
+    "sift": np.float32,
+    "rootsift": np.float32,
+    "xfeat": np.float32,
+}
+DETECTORS = "'orb', 'sift', 'rootsift' or 'xfeat'"
+# Descriptors of one family compare with each other (SIFT and RootSIFT share a space).
+_FAMILY = {"orb": "orb", "sift": "sift", "rootsift": "sift", "xfeat": "xfeat"}
+RATIO = 0.8  # Lowe's ratio of the hand-made descriptors
 
 
 @dataclass(frozen=True)
@@ -46,16 +56,19 @@ class FeatureConfig:
 
     Attributes
     ----------
-    detector : {"orb", "sift", "rootsift"}
-        ORB (binary, Hamming distance), SIFT (float, L2 distance) or RootSIFT: SIFT
+    detector : {"orb", "sift", "rootsift", "xfeat"}
+        ORB (binary, Hamming distance), SIFT (float, L2 distance), RootSIFT: SIFT
         keypoints with L1-normalised, square-rooted descriptors, so that L2 matching
         compares them by the Hellinger kernel (Arandjelovic & Zisserman, "Three things
-        everyone should know to improve object retrieval", CVPR 2012).
+        everyone should know to improve object retrieval", CVPR 2012), or XFeat, a
+        learned detector and 64-d unit descriptor run by onnxruntime
+        (:mod:`topo_nav.vision.xfeat`; L2 on unit rows is cosine similarity).
     max_features : int
         Strongest keypoints kept per image.
-    ratio : float
+    ratio : float or None
         Lowe's ratio test: keep a match whose best distance is below ``ratio`` times
-        the second best.
+        the second best; 1 turns it off. None takes the detector's own: 0.8 for the
+        hand-made ones, 1 (mutual nearest neighbours only) for XFeat.
     mutual : bool
         Keep only matches that are each other's best match in both directions.
     fast_threshold : int
@@ -65,20 +78,26 @@ class FeatureConfig:
     detect_scale : float
         Detect on the image resized by this factor (keypoints are mapped back to the
         full image): below 1 is faster, SIFT most of all (it doubles its input first).
+    threads : int
+        XFeat's onnxruntime intra-op threads; the features do not depend on it. One is
+        right where other work shares the cores (more oversubscribes them).
     """
 
     detector: Detector = "orb"
     max_features: int = 1000
-    ratio: float = 0.8
+    ratio: float | None = None
     mutual: bool = True
     fast_threshold: int = 20
     n_levels: int = 8
     scale_factor: float = 1.2
     detect_scale: float = 1.0
+    threads: int = 1
 
     def __post_init__(self) -> None:
         if self.detector not in DESCRIPTOR_SIZE:
-            raise ValueError(f"detector must be 'orb', 'sift' or 'rootsift', got {self.detector!r}")
+            raise ValueError(f"detector must be {DETECTORS}, got {self.detector!r}")
+        if self.ratio is None:
+            object.__setattr__(self, "ratio", 1.0 if self.detector == "xfeat" else RATIO)
         if int(self.max_features) != self.max_features or self.max_features < 1:
             raise ValueError(f"max_features must be a positive integer, got {self.max_features!r}")
         if not 0.0 < self.ratio <= 1.0:
@@ -91,13 +110,15 @@ class FeatureConfig:
             raise ValueError(f"scale_factor must lie in (1, 2], got {self.scale_factor!r}")
         if not 0.1 <= self.detect_scale <= 1.0:
             raise ValueError(f"detect_scale must lie in [0.1, 1], got {self.detect_scale!r}")
+        if int(self.threads) != self.threads or not 1 <= self.threads <= 64:
+            raise ValueError(f"threads must be an integer in [1, 64], got {self.threads!r}")
 
     @property
     def wrap_margin_px(self) -> int:
         """Columns added on each side of a wrapped image: ORB's border at its coarsest level."""
         if self.detector == "orb":
             return int(np.ceil(_ORB_EDGE * self.scale_factor ** (self.n_levels - 1))) + 8
-        return 48
+        return 64 if self.detector == "xfeat" else 48
 
 
 _ORB_EDGE = 31  # ORB's edgeThreshold and patchSize
@@ -112,7 +133,8 @@ class Features:
     keypoints_px : ndarray, shape (N, 2), float64
         Pixel coordinates, x right and y down, pixel centres at i + 0.5.
     descriptors : ndarray, shape (N, D)
-        uint8 (D = 32) for ORB, float32 (D = 128) for SIFT and RootSIFT.
+        uint8 (D = 32) for ORB, float32 (D = 128) for SIFT and RootSIFT, float32 unit
+        rows (D = 64) for XFeat.
     detector : str
         The detector that made them.
     """
@@ -123,7 +145,7 @@ class Features:
 
     def __post_init__(self) -> None:
         if self.detector not in DESCRIPTOR_SIZE:
-            raise ValueError(f"detector must be 'orb', 'sift' or 'rootsift', got {self.detector!r}")
+            raise ValueError(f"detector must be {DETECTORS}, got {self.detector!r}")
         n = self.keypoints_px.shape[0]
         if self.keypoints_px.shape != (n, 2):
             raise ValueError(f"keypoints_px must have shape (N, 2), got {self.keypoints_px.shape}")
@@ -138,11 +160,14 @@ class Features:
         return int(self.keypoints_px.shape[0])
 
 
-def _gray(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
+def _gray(image: NDArray[np.uint8], channel_mean: bool = False) -> NDArray[np.uint8]:
+    """Grey of a grey or BGR image: luminance, or the plain channel mean (XFeat's)."""
     img = np.asarray(image)
     if img.dtype != np.uint8:
         raise ValueError(f"image must be uint8, got dtype {img.dtype}")
     if img.ndim == 3 and img.shape[2] == 3:
+        if channel_mean:
+            return ((img.sum(axis=2, dtype=np.uint16) + 1) // 3).astype(np.uint8)
         return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
     if img.ndim == 2:
         return np.ascontiguousarray(img)
@@ -184,7 +209,7 @@ def extract_features(
     Features
         At most ``config.max_features`` keypoints, strongest first.
     """
-    gray = _gray(image)
+    gray = _gray(image, channel_mean=config.detector == "xfeat")
     w = gray.shape[1]
     margin = min(config.wrap_margin_px, w) if wrap else 0
     if wrap:
@@ -196,18 +221,25 @@ def extract_features(
         size = tuple(max(16, round(n * config.detect_scale)) for n in gray.shape[::-1])
         shrink = np.divide(size, gray.shape[::-1])  # (x, y) resized over full pixels
         gray = cv2.resize(gray, size, interpolation=cv2.INTER_AREA)
-    kps, desc = _detector(config, asked).detectAndCompute(gray, None)
     d = DESCRIPTOR_SIZE[config.detector]
     dtype = DESCRIPTOR_DTYPE[config.detector]
-    if not kps or desc is None:
+    if config.detector == "xfeat":
+        from .xfeat import detect_xfeat
+
+        px, response, desc = detect_xfeat(gray, asked, config.threads)
+    else:
+        kps, desc = _detector(config, asked).detectAndCompute(gray, None)
+        if not kps or desc is None:
+            return Features(np.zeros((0, 2)), np.zeros((0, d), dtype=dtype), config.detector)
+        if config.detector == "rootsift":
+            desc = root_sift(desc)
+        # OpenCV puts keypoint centres at integer + 0 for pixel centres; ours are at i + 0.5.
+        px = np.array([kp.pt for kp in kps], dtype=np.float64) + 0.5
+        response = np.array([kp.response for kp in kps])
+    if len(px) == 0:
         return Features(np.zeros((0, 2)), np.zeros((0, d), dtype=dtype), config.detector)
-    if config.detector == "rootsift":
-        desc = root_sift(desc)
-    # OpenCV puts keypoint centres at integer + 0 for pixel centres; ours are at i + 0.5.
-    px = np.array([kp.pt for kp in kps], dtype=np.float64) + 0.5
     if shrink is not None:
         px /= shrink
-    response = np.array([kp.response for kp in kps])
     if wrap:
         px[:, 0] -= margin
         keep = (px[:, 0] >= 0.0) & (px[:, 0] < w)
@@ -281,12 +313,24 @@ class Described(Protocol):
 
 
 def descriptor_kind(view: Described) -> str:
-    """``"orb"``, ``"sift"`` or ``"rootsift"``: the view's detector, else told by the
-    descriptors' dtype (``"orb"`` for uint8, ``"sift"`` for float)."""
+    """``"orb"``, ``"sift"``, ``"rootsift"`` or ``"xfeat"``: the view's detector, else told
+    by the descriptors (``"orb"`` for uint8, ``"xfeat"`` for 64 floats a row, ``"sift"``
+    for other floats)."""
     detector = getattr(view, "detector", None)
     if detector is not None:
         return str(detector)
-    return "orb" if view.descriptors.dtype == np.uint8 else "sift"
+    d = view.descriptors
+    if d.dtype == np.uint8:
+        return "orb"
+    return "xfeat" if d.ndim == 2 and d.shape[1] == DESCRIPTOR_SIZE["xfeat"] else "sift"
+
+
+def check_same_kind(a: Described, b: Described, what: str = "match") -> None:
+    """``ValueError`` unless the two views' descriptors can be compared (one family:
+    ORB, SIFT/RootSIFT or XFeat)."""
+    ka, kb = descriptor_kind(a), descriptor_kind(b)
+    if _FAMILY.get(ka, ka) != _FAMILY.get(kb, kb):
+        raise ValueError(f"cannot {what} {ka} features against {kb} features")
 
 
 def match_features(
@@ -295,7 +339,7 @@ def match_features(
     """Index pairs ``(M, 2)``: row ``(i, j)`` matches ``a`` keypoint i to ``b`` keypoint j.
 
     ``a`` and ``b`` are :class:`Features` or snapshots. Brute force over all pairs
-    (Hamming for ORB, L2 for SIFT and RootSIFT), Lowe's ratio test with ``config.ratio``
+    (Hamming for ORB, L2 for SIFT, RootSIFT and XFeat), Lowe's ratio test with ``config.ratio``
     (skipped when ``b`` holds a single keypoint, which leaves nothing to compare with,
     and when ``ratio`` is 1), and, when ``config.mutual``, only pairs that are each
     other's best match (ties go to the lowest index). Empty inputs give an empty
@@ -305,9 +349,7 @@ def match_features(
     section ``matchers``): it measured faster than OpenCV's brute-force matcher and, for
     SIFT, than FLANN's approximate KD-trees, which also lose matches.
     """
-    ka, kb = descriptor_kind(a), descriptor_kind(b)
-    if (ka == "orb") != (kb == "orb"):
-        raise ValueError(f"cannot match {ka} features against {kb} features")
+    check_same_kind(a, b)
     na, nb = a.descriptors.shape[0], b.descriptors.shape[0]
     if na == 0 or nb == 0:
         return np.zeros((0, 2), dtype=np.intp)
