@@ -226,20 +226,22 @@ def test_bad_input_messages(views) -> None:
 def test_defaults_per_camera_and_tiled_snapshots(views) -> None:
     from topo_nav.vision.camera import Pinhole
     from topo_nav.vision.matching import vision_config_for
-    from topo_nav.vision.tiles import FISHEYE_FAN, TileConfig
+    from topo_nav.vision.tiles import FISHEYE_FAN, TileConfig, make_tiles
 
     pinhole = vision_config_for(Pinhole(640, 480, [[550, 0, 320], [0, 550, 240], [0, 0, 1]]))
     assert pinhole.features.detector == "rootsift" and pinhole.features.max_features == 1997
     assert pinhole.tiles is None and pinhole.planar
     pano = vision_config_for(CAMERA, planar=False)
-    assert pano.tiles == TileConfig(fov_deg=100.0) and pano.features.detector == "rootsift"
+    assert pano.tiles == TileConfig(count=6, fov_deg=90.0) and pano.features.detector == "xfeat"
+    assert pano.features.max_features == 6 * 2048 and pano.features.ratio == 1.0
     assert not pano.planar
     assert pinhole.features.detect_scale == 0.75
     fish = vision_config_for(fisheye150(640, 480))
-    assert fish.features.detector == "rootsift" and fish.tiles == FISHEYE_FAN
-    assert vision_config_for(Equirectangular(2048, 1024)).tiles == TileConfig(
-        fov_deg=100.0, scale=0.5
-    )
+    assert fish.features.detector == "xfeat" and fish.tiles == FISHEYE_FAN
+    # the image's own resolution: 652-px tiles for a 2048 x 1024 panorama
+    big = vision_config_for(Equirectangular(2048, 1024))
+    assert big.tiles == TileConfig(count=6, fov_deg=90.0, scale=1.0)
+    assert make_tiles(Equirectangular(2048, 1024), big.tiles)[0].size == 652
     # Tiled RootSIFT views of the two rendered panoramas still point home.
     cfg = VisionConfig(
         features=FeatureConfig(detector="rootsift", max_features=1200),
@@ -269,7 +271,8 @@ def test_a_map_keeps_its_own_feature_settings(tmp_path) -> None:
     path = tmp_path / "map.json"
     new = vision_config_for(CAMERA)
     written = json.loads(json.dumps(_plain(dataclasses.asdict(new))))
-    assert written["tiles"]["fov_deg"] == 100.0
+    assert written["tiles"]["fov_deg"] == 90.0 and written["features"]["detector"] == "xfeat"
+    assert written["features"]["ratio"] == 1.0  # stored as the number it resolved to
     assert vision_from_json(written, path) == new
     old = {
         "features": {"detector": "orb", "max_features": 1000, "ratio": 0.8, "mutual": True},

@@ -96,8 +96,11 @@ def test_mixed_kinds_refuse_to_match() -> None:
 
 
 def test_bad_input() -> None:
-    with pytest.raises(ValueError, match="at least 32 x 32 pixels, got 40 x 20"):
-        detect_xfeat(np.zeros((20, 40), np.uint8), 10)
+    with pytest.raises(ValueError, match="non-empty image, got 40 x 0 pixels"):
+        detect_xfeat(np.zeros((0, 40), np.uint8), 10)
+    small = corner_image(9, 48, 24)  # stretched to 32 x 32, keypoints mapped back
+    px, _, _ = detect_xfeat(small, 50)
+    assert len(px) > 0 and np.all((px >= 0) & (px < [48, 24]))
     with pytest.raises(ValueError, match="threads must be an integer in"):
         FeatureConfig(detector="xfeat", threads=0)
     with pytest.raises(ValueError, match=r"xfeat descriptors must have shape \(2, 64\)"):

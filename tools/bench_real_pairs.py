@@ -94,7 +94,7 @@ class FeatureSpec:
         det, _, count = s.partition(":")
         per_mp = count.endswith("/mp")
         n = float(count.removesuffix("/mp") or 1000)
-        if det not in ("orb", "sift", "rootsift", "default"):
+        if det not in ("orb", "sift", "rootsift", "xfeat", "default"):
             raise SystemExit(f"unknown detector in feature spec {self.text!r}")
         return det, tiles, n, per_mp
 

@@ -330,34 +330,31 @@ def snapshot_from_image(
 
 
 FEATURES_PER_MEGAPIXEL = 6500  # RootSIFT on TUM: more finds no more (0.31 MP: ~2000, all it has)
-PANORAMA_FEATURES = 2000  # tiled RootSIFT 2000 on rendered panoramas: 4000 was no better
 DETECT_SCALE = 0.75  # TUM: AAE 1.2 deg against 1.1 at full size, two thirds of the time
-PANORAMA_DETECT_SCALE = 0.6  # rendered: AAE 0.25 deg against 0.19 at full size, 0.4x the time
-PANORAMA_TILE_FOV_DEG = 100.0  # RootSIFT needs less overlap than ORB: half the pixels of 120
-PANORAMA_TILE_WIDTH = 1024  # tiles no finer than a 1024-px panorama's: resampling cost
+XFEAT_PER_TILE = 2048  # real panoramas: 2048 a 652-px tile against 1024 a half-size one
+PANORAMA_TILES = TileConfig(count=6, fov_deg=90.0, scale=1.0)
+"""Six 90-degree tiles at the panorama's own resolution (652 px for 2048 x 1024): on real
+panoramas XFeat on these answered every pair (AAE 13.1 deg, median 1.5; issue 19)."""
+FISHEYE_TILES = FISHEYE_FAN  # three 80-degree tiles 50 deg apart, at the fisheye's own resolution
 
 
 def vision_config_for(camera: Camera, planar: bool = True) -> VisionConfig:
     """The vision settings measured best for this kind of camera (``BENCHMARKS.md``).
 
     Pinhole: RootSIFT, 6500 features per megapixel, detected at 3/4 size (real TUM
-    pairs: a tenth of ORB's error). Fisheye: the same on three perspective tiles across
-    its field (:data:`~topo_nav.vision.tiles.FISHEYE_FAN`). Panorama: RootSIFT on four
-    100-degree perspective tiles, 2000 in all, detected at 0.6 of their size (rendered
-    pairs: ORB and untiled features lose pairs; the size keeps a cycle under 100 ms).
-    ``planar`` (a ground robot's level camera) picks the motion model of outlier
-    rejection. A map stores the settings it was built with.
+    pairs: a tenth of ORB's error; XFeat measured no better there). Panorama: XFeat
+    (:mod:`topo_nav.vision.xfeat`) on six 90-degree perspective tiles at the image's
+    own resolution, 2048 keypoints a tile, mutual nearest neighbours without a ratio
+    test (real panoramas: every pair answered, where tiled RootSIFT at half size
+    refused 85% of them on plain walls). Fisheye: the same XFeat on three perspective
+    tiles across its field (:data:`~topo_nav.vision.tiles.FISHEYE_FAN`). ``planar`` (a
+    ground robot's level camera) picks the motion model of outlier rejection. A map
+    stores the settings it was built with.
     """
-    if isinstance(camera, Equirectangular):
-        features = FeatureConfig(
-            detector="rootsift",
-            max_features=PANORAMA_FEATURES,
-            detect_scale=PANORAMA_DETECT_SCALE,
-        )
-        scale = min(1.0, PANORAMA_TILE_WIDTH / camera.width)
-        tiles = TileConfig(fov_deg=PANORAMA_TILE_FOV_DEG, scale=scale)
-        return VisionConfig(features=features, planar=planar, tiles=tiles)
-    count = max(100, round(FEATURES_PER_MEGAPIXEL * camera.width * camera.height / 1e6))
-    features = FeatureConfig(detector="rootsift", max_features=count, detect_scale=DETECT_SCALE)
-    tiles = None if isinstance(camera, Pinhole) else FISHEYE_FAN
+    if isinstance(camera, Pinhole):
+        count = max(100, round(FEATURES_PER_MEGAPIXEL * camera.width * camera.height / 1e6))
+        features = FeatureConfig(detector="rootsift", max_features=count, detect_scale=DETECT_SCALE)
+        return VisionConfig(features=features, planar=planar)
+    tiles = PANORAMA_TILES if isinstance(camera, Equirectangular) else FISHEYE_TILES
+    features = FeatureConfig(detector="xfeat", max_features=XFEAT_PER_TILE * tiles.count)
     return VisionConfig(features=features, planar=planar, tiles=tiles)

@@ -103,7 +103,7 @@ def detect_xfeat(
     Parameters
     ----------
     image : ndarray, uint8, shape (H, W) or (H, W, 3)
-        Grey or colour image, at least 32 pixels on a side.
+        Grey or colour image; a side under 32 pixels is stretched to 32.
     top_k : int
         Most keypoints returned, best score first.
     threads : int
@@ -117,9 +117,9 @@ def detect_xfeat(
     """
     grey = _grey_float(image)
     h0, w0 = grey.shape
-    if min(h0, w0) < _MIN_SIDE:
-        raise ValueError(f"xfeat needs an image of at least 32 x 32 pixels, got {w0} x {h0}")
-    hh, ww = (h0 // 32) * 32, (w0 // 32) * 32
+    if min(h0, w0) < 1:
+        raise ValueError(f"xfeat needs a non-empty image, got {w0} x {h0} pixels")
+    hh, ww = (max(_MIN_SIDE, (n // 32) * 32) for n in (h0, w0))
     if (hh, ww) != (h0, w0):
         grey = cv2.resize(grey, (ww, hh), interpolation=cv2.INTER_LINEAR)
     session = _session(int(threads))
