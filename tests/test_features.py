@@ -217,7 +217,9 @@ def test_reject_outliers_is_re_exported() -> None:
 
 
 def test_bad_input_messages(image: np.ndarray) -> None:
-    with pytest.raises(ValueError, match="must be 'orb', 'sift', 'rootsift' or 'xfeat', got 'akaze'"):
+    with pytest.raises(
+        ValueError, match="must be 'orb', 'sift', 'rootsift' or 'xfeat', got 'akaze'"
+    ):
         FeatureConfig(detector="akaze")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="max_features must be a positive integer"):
         FeatureConfig(max_features=0)

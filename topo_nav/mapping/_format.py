@@ -39,7 +39,12 @@ from numpy.typing import NDArray
 from ..core.snapshot import Snapshot
 from ..errors import InputError
 from ..vision.camera import Camera, camera_from_dict, camera_to_dict
-from ..vision.features import DESCRIPTOR_DTYPE, DESCRIPTOR_SIZE
+from ..vision.features import (
+    DESCRIPTOR_DTYPE,
+    DESCRIPTOR_SIZE,
+    kind_of_descriptors,
+    same_family,
+)
 from ..vision.matching import VisionConfig
 from . import _mapcheck as chk
 from . import _mapdir
@@ -530,6 +535,12 @@ def _rows(a: dict[str, NDArray[Any]], npath: Path, vision: VisionConfig, unique:
     detector = vision.features.detector
     floats = np.dtype(DESCRIPTOR_DTYPE[detector]).kind == "f"
     width = DESCRIPTOR_SIZE[detector]
+    stored = kind_of_descriptors(a["descriptors"]) if "descriptors" in a else None
+    if stored is not None and not same_family(stored, detector):
+        raise InputError(
+            f"{npath}: descriptors: the snapshots hold {stored} features but map.json says "
+            f"the map was built with {detector} features; a map's features are of one kind"
+        )
     desc = chk.arr(a, "descriptors", npath, "f" if floats else "u1", (total, width))
     if floats:
         chk.finite(desc, "descriptors", npath)

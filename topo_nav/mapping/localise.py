@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 
 from ..core.homing import rms_angle_error
 from ..core.snapshot import Snapshot
-from ..vision.features import match_features, reject_outliers
+from ..vision.features import check_map_kind, descriptor_kind, match_features, reject_outliers
 from ..vision.matching import MIN_BISECTOR, VisionConfig, snapshot_from_image, thumbnail
 from .holistic import HolisticConfig, thumbnail_descriptor
 from .sequence import SequenceConfig, localise_sequence
@@ -335,6 +335,9 @@ class Localiser:
         self.map = topomap
         self.config = config or topomap.localiser
         self.vision = vision or topomap.vision
+        check_map_kind(
+            topomap.vision.features.detector, self.vision.features.detector, "localised against"
+        )
         self.index = ensure_index(topomap, self.config)
         ids = self.index.node_ids if self.index is not None else ()
         self._pos = {n: i for i, n in enumerate(ids)}
@@ -349,6 +352,10 @@ class Localiser:
         ``query`` must be made with the map's camera and vision settings
         (:meth:`snapshot`).
         """
+        if len(query):
+            check_map_kind(
+                self.vision.features.detector, descriptor_kind(query), "localised against"
+            )
         if len(query) == 0 or self.index is None or len(self.index.node_ids) == 0:
             return Localisation((), False, {})
         scores = self.index.scores(query.descriptors)

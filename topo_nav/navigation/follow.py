@@ -54,6 +54,7 @@ from ..mapping.topomap import map_record
 from ..records import CycleRecord, EventRecord, Observer, ignore
 from ..records import PoseXYZYaw as Pose
 from ..vision.direction import METHODS, NoDirection, estimate_home_direction
+from ..vision.features import check_map_kind
 from ..vision.matching import ViewMatch, thumbnail
 from ._bridge import bridge_goal, bridge_step, target_direction
 from ._leg import Arrive, Continue, Fail, Leg, NextView, Switch, checks_next, leg_decision
@@ -386,6 +387,9 @@ class RouteFollower:
         self.node_poses = node_poses
         self.controller = HomingController(self.config.homing)
         self.planner = Planner(topomap.graph, self.config.planner, blocked={*blocked})
+        built, used = getattr(topomap, "vision", None), getattr(perception, "config", None)
+        if built is not None and used is not None:  # real images: one kind of features
+            check_map_kind(built.features.detector, used.features.detector, "followed")
 
     # -- records --------------------------------------------------------------------
 

@@ -27,13 +27,16 @@ __all__ = [
     "Described",
     "FeatureConfig",
     "Features",
+    "check_map_kind",
     "check_same_kind",
     "descriptor_kind",
     "extract_features",
+    "kind_of_descriptors",
     "match_features",
     "reject_outliers",
     "relative_pose",
     "root_sift",
+    "same_family",
 ]
 
 Detector = Literal["orb", "sift", "rootsift", "xfeat"]
@@ -325,11 +328,39 @@ def descriptor_kind(view: Described) -> str:
     return "xfeat" if d.ndim == 2 and d.shape[1] == DESCRIPTOR_SIZE["xfeat"] else "sift"
 
 
+def same_family(ka: str, kb: str) -> bool:
+    """Whether descriptors of kinds ``ka`` and ``kb`` compare with each other (ORB,
+    SIFT/RootSIFT and XFeat are three families)."""
+    return _FAMILY.get(ka, ka) == _FAMILY.get(kb, kb)
+
+
+def kind_of_descriptors(descriptors: NDArray[np.generic]) -> str | None:
+    """The feature kind whose descriptor rows look like these (dtype and width), or
+    None; SIFT stands for RootSIFT too."""
+    d = np.asarray(descriptors)
+    if d.ndim != 2:
+        return None
+    for kind in ("orb", "sift", "xfeat"):
+        if d.shape[1] == DESCRIPTOR_SIZE[kind] and (d.dtype == np.uint8) == (kind == "orb"):
+            return kind
+    return None
+
+
+def check_map_kind(built: str, used: str, doing: str) -> None:
+    """``ValueError`` unless features of kind ``used`` can be ``doing`` (e.g.
+    ``"followed"``) against a map built with ``built`` features."""
+    if not same_family(built, used):
+        raise ValueError(
+            f"the map was built with {built} features and cannot be {doing} with {used} "
+            f"features: build the map again with {used}, or use the map's own settings"
+        )
+
+
 def check_same_kind(a: Described, b: Described, what: str = "match") -> None:
     """``ValueError`` unless the two views' descriptors can be compared (one family:
     ORB, SIFT/RootSIFT or XFeat)."""
     ka, kb = descriptor_kind(a), descriptor_kind(b)
-    if _FAMILY.get(ka, ka) != _FAMILY.get(kb, kb):
+    if not same_family(ka, kb):
         raise ValueError(f"cannot {what} {ka} features against {kb} features")
 
 
