@@ -231,10 +231,13 @@ def test_defaults_per_camera_and_tiled_snapshots(views) -> None:
     pinhole = vision_config_for(Pinhole(640, 480, [[550, 0, 320], [0, 550, 240], [0, 0, 1]]))
     assert pinhole.features.detector == "rootsift" and pinhole.features.max_features == 1997
     assert pinhole.tiles is None and pinhole.planar
-    pano = vision_config_for(CAMERA, planar=False)
+    pano = vision_config_for(Equirectangular(1024, 512), planar=False)
     assert pano.tiles == TileConfig(count=6, fov_deg=90.0) and pano.features.detector == "xfeat"
     assert pano.features.max_features == 6 * 2048 and pano.features.ratio == 1.0
     assert not pano.planar
+    small = vision_config_for(CAMERA)  # 512 x 256: 163-px tiles, under XFEAT_MIN_TILE_PX
+    assert small.tiles == TileConfig(fov_deg=100.0) and small.features.detector == "rootsift"
+    assert small.features.detect_scale == 0.6 and small.features.ratio == 0.8
     assert pinhole.features.detect_scale == 0.75
     fish = vision_config_for(fisheye150(640, 480))
     assert fish.features.detector == "xfeat" and fish.tiles == FISHEYE_FAN
@@ -269,7 +272,7 @@ def test_a_map_keeps_its_own_feature_settings(tmp_path) -> None:
     from topo_nav.vision.matching import vision_config_for
 
     path = tmp_path / "map.json"
-    new = vision_config_for(CAMERA)
+    new = vision_config_for(Equirectangular(1024, 512))
     written = json.loads(json.dumps(_plain(dataclasses.asdict(new))))
     assert written["tiles"]["fov_deg"] == 90.0 and written["features"]["detector"] == "xfeat"
     assert written["features"]["ratio"] == 1.0  # stored as the number it resolved to

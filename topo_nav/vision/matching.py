@@ -22,7 +22,7 @@ from ..core.epipolar import reject_outliers
 from ..core.snapshot import Snapshot
 from .camera import Camera, Equirectangular, Pinhole
 from .features import FeatureConfig, extract_features, match_features
-from .tiles import FISHEYE_FAN, TileConfig, tiled_features
+from .tiles import FISHEYE_FAN, TileConfig, make_tiles, tiled_features
 
 MIN_BISECTOR = 4  # the 3-D homing law needs four landmarks
 
@@ -332,10 +332,13 @@ def snapshot_from_image(
 FEATURES_PER_MEGAPIXEL = 6500  # RootSIFT on TUM: more finds no more (0.31 MP: ~2000, all it has)
 DETECT_SCALE = 0.75  # TUM: AAE 1.2 deg against 1.1 at full size, two thirds of the time
 XFEAT_PER_TILE = 2048  # real panoramas: 2048 a 652-px tile against 1024 a half-size one
+XFEAT_MIN_TILE_PX = 256  # smaller tiles leave XFeat's 1/8-size maps too coarse (see below)
 PANORAMA_TILES = TileConfig(count=6, fov_deg=90.0, scale=1.0)
 """Six 90-degree tiles at the panorama's own resolution (652 px for 2048 x 1024): on real
 panoramas XFeat on these answered every pair (AAE 13.1 deg, median 1.5; issue 19)."""
-FISHEYE_TILES = FISHEYE_FAN  # three 80-degree tiles 50 deg apart, at the fisheye's own resolution
+SMALL_PANORAMA_FEATURES = 2000  # tiled RootSIFT 2000 on rendered panoramas: 4000 was no better
+SMALL_PANORAMA_DETECT_SCALE = 0.6  # rendered: AAE 0.25 deg against 0.19 at full size
+SMALL_PANORAMA_TILES = TileConfig(fov_deg=100.0)  # RootSIFT needs less overlap than ORB
 
 
 def vision_config_for(camera: Camera, planar: bool = True) -> VisionConfig:
@@ -347,14 +350,30 @@ def vision_config_for(camera: Camera, planar: bool = True) -> VisionConfig:
     own resolution, 2048 keypoints a tile, mutual nearest neighbours without a ratio
     test (real panoramas: every pair answered, where tiled RootSIFT at half size
     refused 85% of them on plain walls). Fisheye: the same XFeat on three perspective
-    tiles across its field (:data:`~topo_nav.vision.tiles.FISHEYE_FAN`). ``planar`` (a
-    ground robot's level camera) picks the motion model of outlier rejection. A map
-    stores the settings it was built with.
+    tiles across its field (:data:`~topo_nav.vision.tiles.FISHEYE_FAN`). Where those
+    tiles would be under :data:`XFEAT_MIN_TILE_PX` (a panorama under about 800 px
+    wide), RootSIFT on the same ring or fan as before (a panorama: four 100-degree
+    tiles, 2000 in all, at 0.6 of their size): XFeat's maps are an eighth of the tile,
+    and on 256 x 128 rendered panoramas its follow runs stalled where RootSIFT's reach
+    the goal. ``planar`` (a ground robot's level camera) picks the motion model of
+    outlier rejection. A map stores the settings it was built with.
     """
     if isinstance(camera, Pinhole):
         count = max(100, round(FEATURES_PER_MEGAPIXEL * camera.width * camera.height / 1e6))
         features = FeatureConfig(detector="rootsift", max_features=count, detect_scale=DETECT_SCALE)
         return VisionConfig(features=features, planar=planar)
-    tiles = PANORAMA_TILES if isinstance(camera, Equirectangular) else FISHEYE_TILES
-    features = FeatureConfig(detector="xfeat", max_features=XFEAT_PER_TILE * tiles.count)
-    return VisionConfig(features=features, planar=planar, tiles=tiles)
+    pano = isinstance(camera, Equirectangular)
+    tiles = PANORAMA_TILES if pano else FISHEYE_FAN
+    if make_tiles(camera, tiles)[0].size >= XFEAT_MIN_TILE_PX:
+        features = FeatureConfig(detector="xfeat", max_features=XFEAT_PER_TILE * tiles.count)
+        return VisionConfig(features=features, planar=planar, tiles=tiles)
+    if pano:
+        features = FeatureConfig(
+            detector="rootsift",
+            max_features=SMALL_PANORAMA_FEATURES,
+            detect_scale=SMALL_PANORAMA_DETECT_SCALE,
+        )
+        return VisionConfig(features=features, planar=planar, tiles=SMALL_PANORAMA_TILES)
+    count = max(100, round(FEATURES_PER_MEGAPIXEL * camera.width * camera.height / 1e6))
+    features = FeatureConfig(detector="rootsift", max_features=count, detect_scale=DETECT_SCALE)
+    return VisionConfig(features=features, planar=planar, tiles=FISHEYE_FAN)
