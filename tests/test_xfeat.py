@@ -12,6 +12,7 @@ from topo_nav.sim.synthetic import corner_image
 from topo_nav.vision.features import (
     FeatureConfig,
     Features,
+    descriptor_distances,
     descriptor_kind,
     extract_features,
     match_features,
@@ -71,6 +72,11 @@ def test_a_shifted_image_matches_by_the_shift() -> None:
     d = fa.keypoints_px[pairs[:, 0]] - fb.keypoints_px[pairs[:, 1]]
     right = np.all(np.abs(d - [24.0, 16.0]) < 2.0, axis=1)
     assert right.sum() > 150 and right.mean() > 0.7  # no ratio test: repeated corners mislead
+    # the dot-product ranking gives the mutual nearest neighbours of the L2 distances
+    d = descriptor_distances(fa.descriptors, fb.descriptors)
+    j, i = np.argmin(d, axis=1), np.argmin(d, axis=0)
+    mutual = np.flatnonzero(i[j] == np.arange(len(j)))
+    assert np.array_equal(pairs, np.stack([mutual, j[mutual]], axis=1))
 
 
 def test_a_wrapped_panorama_finds_the_seam_once() -> None:

@@ -276,14 +276,22 @@ _BLOCK_CELLS = 1 << 18  # distances per block of rows: a block stays in the L2 c
 
 
 def _distance_blocks(
-    a: NDArray[np.generic], b: NDArray[np.generic]
+    a: NDArray[np.generic], b: NDArray[np.generic], rank_only: bool = False
 ) -> Iterator[tuple[int, NDArray[np.generic]]]:
     """``(first row, distances (R, M))`` for consecutive blocks of rows of ``a``.
 
     Working through blocks that fit in the cache is what makes the brute-force matcher
     fast: a whole 4000 x 4000 matrix is walked three times in memory that is slow to
-    reach (:func:`match_features`).
+    reach (:func:`match_features`). ``rank_only`` for unit float rows (XFeat): minus
+    the dot products, which order like the L2 distances (``|a - b|^2 = 2 - 2 a.b``) at
+    a third of the passes.
     """
+    if rank_only and a.dtype != np.uint8:
+        a32, b32 = a.astype(np.float32, copy=False), b.astype(np.float32, copy=False)
+        rows = max(1, _BLOCK_CELLS // b.shape[0])
+        for s in range(0, a.shape[0], rows):
+            yield s, np.negative(a32[s : s + rows] @ b32.T)
+        return
     n, m = a.shape[0], b.shape[0]
     rows = max(1, _BLOCK_CELLS // m)
     if a.dtype == np.uint8:
@@ -388,12 +396,14 @@ def match_features(
     d1, d2 = np.empty(na), np.full(na, np.inf)
     col_min: NDArray[np.generic] | None = None
     col_arg = np.zeros(nb, dtype=np.intp)
-    for s, d in _distance_blocks(a.descriptors, b.descriptors):
+    ratio = nb >= 2 and config.ratio < 1.0  # no second best is needed without the test
+    unit = not ratio and descriptor_kind(a) == "xfeat"  # order, not distance, is needed
+    for s, d in _distance_blocks(a.descriptors, b.descriptors, rank_only=unit):
         r = np.arange(d.shape[0])
         j = np.argmin(d, axis=1)
         v = d[r, j]
         best[s : s + len(r)], d1[s : s + len(r)] = j, v
-        if nb >= 2:
+        if ratio:
             d[r, j] = np.inf if d.dtype.kind == "f" else np.iinfo(d.dtype).max
             d2[s : s + len(r)] = d.min(axis=1)
             d[r, j] = v
@@ -405,7 +415,7 @@ def match_features(
                 better = bm < col_min
                 col_min, col_arg = np.where(better, bm, col_min), np.where(better, ba, col_arg)
     keep = np.ones(na, dtype=bool)
-    if nb >= 2 and config.ratio < 1.0:
+    if ratio:
         keep = d1 < config.ratio * d2
     if config.mutual:
         keep &= col_arg[best] == np.arange(na)

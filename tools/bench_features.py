@@ -1,0 +1,182 @@
+"""Speed of the feature kinds on panoramas: extraction, matching and the whole follow cycle.
+
+Rendered ``apartment`` panoramas at 1024 x 512 and 2048 x 1024, one core and two. Each
+row is one vision setting; every repeat times every setting in turn (so a slow spell of
+the shared machine falls on all of them), and ``x ORB`` is the median over repeats of
+the ratio to ORB's time in the same repeat. The cycle is what the route follower does
+with a frame: the view (``snapshot_from_image``), its match to the target node's
+snapshot with outlier rejection (``match_snapshots``) and the direction home
+(``estimate_home_direction``, the camera's ``best_method_for``). Each thread count runs
+in its own process, with ``OMP_NUM_THREADS``, OpenCV's and onnxruntime's threads set.
+
+    .venv/bin/python tools/bench_features.py            # writes BENCHMARKS.md
+    .venv/bin/python tools/bench_features.py --repeat 3 --no-write
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+if "--worker" in sys.argv:  # the thread count must be set before numpy loads its BLAS
+    _threads = sys.argv[sys.argv.index("--threads") + 1]
+    for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[_var] = _threads
+
+import argparse
+import dataclasses
+import json
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tools"))
+
+from topo_nav.vision.camera import Equirectangular  # noqa: E402
+from topo_nav.vision.features import FeatureConfig, match_features  # noqa: E402
+from topo_nav.vision.matching import (  # noqa: E402
+    VisionConfig,
+    match_snapshots,
+    snapshot_from_image,
+    vision_config_for,
+)
+from topo_nav.vision.tiles import TileConfig  # noqa: E402
+
+SIZES = ((1024, 512), (2048, 1024))
+FAST_TILES = TileConfig(count=6, fov_deg=90.0, scale=0.5)
+
+
+def settings(camera: Equirectangular, threads: int) -> dict[str, VisionConfig]:
+    """The rows: ORB (the yardstick), RootSIFT as the default was, XFeat default and fast."""
+    default = vision_config_for(camera)
+    feats = dataclasses.replace(default.features, threads=threads)
+    fast = FeatureConfig(detector="xfeat", max_features=6 * 1024, threads=threads)
+    scale = min(1.0, 1024 / camera.width)
+    rootsift = FeatureConfig(detector="rootsift", max_features=2000, detect_scale=0.6)
+    return {
+        "ORB 1000 (yardstick)": VisionConfig(FeatureConfig(max_features=1000), planar=True),
+        "RootSIFT 2000, 4 x 100 deg (the default before)": VisionConfig(
+            rootsift, planar=True, tiles=TileConfig(fov_deg=100.0, scale=scale)
+        ),
+        "XFeat 2048 a tile, 6 x 90 deg, full size (default)": dataclasses.replace(
+            default, features=feats
+        ),
+        "XFeat 1024 a tile, 6 x 90 deg, half size (fast)": VisionConfig(
+            fast, planar=True, tiles=FAST_TILES
+        ),
+    }
+
+
+def worker(threads: int, repeat: int, seed: int) -> list[dict]:
+    """Time every setting at every size; one dict per (size, setting)."""
+    import cv2
+    from bench_real_pairs import render_views, rendered_pairs
+
+    from topo_nav.vision.direction import best_method_for, estimate_home_direction
+    from topo_nav.vision.xfeat import detect_xfeat
+
+    cv2.setNumThreads(threads)
+    world, poses = rendered_pairs(1, seed)
+    detect_xfeat(np.zeros((64, 64), np.uint8), 8, threads)  # load the model before timing
+    out = []
+    for w, h in SIZES:
+        cam = Equirectangular(w, h)
+        current, home_image = render_views(world, poses, cam, seed)
+        configs = settings(cam, threads)
+        homes = {k: snapshot_from_image(home_image, cam, v, None) for k, v in configs.items()}
+        method = best_method_for(cam)
+        times = {k: {"extract": [], "match": [], "cycle": []} for k in configs}
+        kept = {}
+        for r in range(repeat):
+            for name, vision in configs.items():
+                t0 = time.perf_counter()
+                view = snapshot_from_image(current, cam, vision, None)
+                t1 = time.perf_counter()
+                pairs = match_features(view, homes[name], vision.features)
+                t2 = time.perf_counter()
+                view = snapshot_from_image(current, cam, vision, None)
+                rng = np.random.default_rng([seed, r])
+                m = match_snapshots(view, homes[name], rng, vision)
+                if m.inliers >= 8:
+                    estimate_home_direction(m, method, rng)
+                t3 = time.perf_counter()
+                times[name]["extract"].append(t1 - t0)
+                times[name]["match"].append(t2 - t1)
+                times[name]["cycle"].append(t3 - t2)
+                kept[name] = (len(view), len(pairs), m.inliers)
+        base = times[next(iter(configs))]
+        for name in configs:
+            t = times[name]
+            row = {"size": f"{w} x {h}", "threads": threads, "setting": name}
+            for stage in ("extract", "match", "cycle"):
+                row[stage] = 1000 * float(np.median(t[stage]))
+                row[f"{stage}_x"] = float(np.median(np.divide(t[stage], base[stage])))
+            row["keypoints"], row["matches"], row["inliers"] = kept[name]
+            out.append(row)
+    return out
+
+
+def section(rows: list[dict], repeat: int) -> str:
+    lines = [
+        "## Feature kinds: extraction, matching and the follow cycle (panoramas)",
+        "",
+        "Rendered `apartment` panoramas (one current and one home view, 1-3 m apart), "
+        "wall-clock milliseconds, medians of "
+        f"{repeat} repeats; `x ORB` is the median ratio to ORB 1000 (untiled, wrapped at the "
+        "seam) in the same repeat. The cycle is the follower's work on a frame: view, match "
+        "with outlier rejection, direction (`planar-2pt`). One core and two, each in a "
+        "process of its own with BLAS, OpenCV and onnxruntime held to that many threads. "
+        "The machine was shared with other engineers' work while this ran: absolute times "
+        "are inflated, the ratios less so.",
+        "",
+        "| size | threads | setting | keypoints | matches | inliers | extract (ms) | x ORB "
+        "| match (ms) | x ORB | cycle (ms) | x ORB |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['size']} | {r['threads']} | {r['setting']} | {r['keypoints']} | "
+            f"{r['matches']} | {r['inliers']} | {r['extract']:.0f} | {r['extract_x']:.1f} | "
+            f"{r['match']:.0f} | {r['match_x']:.1f} | {r['cycle']:.0f} | {r['cycle_x']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5, help="repeats of every setting")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=0, help=argparse.SUPPRESS)
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--no-write", action="store_true", help="print only, leave BENCHMARKS.md")
+    args = ap.parse_args(argv)
+    if args.repeat < 1:
+        ap.error(f"--repeat must be at least 1, got {args.repeat}")
+    if args.worker:
+        print(json.dumps(worker(args.threads, args.repeat, args.seed)))
+        return 0
+    rows = []
+    for threads in (1, 2):
+        cmd = [sys.executable, __file__, "--worker", "--threads", str(threads)]
+        cmd += ["--repeat", str(args.repeat), "--seed", str(args.seed)]
+        done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if done.returncode != 0:
+            print(done.stderr, file=sys.stderr)
+            return 1
+        rows += json.loads(done.stdout.strip().splitlines()[-1])
+    rows.sort(key=lambda r: (r["size"] != "1024 x 512", r["threads"]))
+    body = section(rows, args.repeat)
+    print(body)
+    if not args.no_write:
+        from benchmd import write_section
+
+        write_section("feature-speed", body)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
