@@ -111,3 +111,29 @@ def test_bad_input() -> None:
         FeatureConfig(detector="xfeat", threads=0)
     with pytest.raises(ValueError, match=r"xfeat descriptors must have shape \(2, 64\)"):
         Features(np.zeros((2, 2)), np.zeros((2, 128), np.float32), "xfeat")
+
+
+def test_place_verification_ratio_tests_xfeat_matches() -> None:
+    """Verification adds ``LocaliserConfig.verify_ratio`` to XFeat's ratio-free matching."""
+    from topo_nav.mapping.localise import LocaliserConfig, verify
+    from topo_nav.vision.matching import VisionConfig
+
+    cfg = FeatureConfig(detector="xfeat", max_features=300)
+    big = corner_image(6, 400, 300, noise_std=2.0)
+    fa, fb = extract_features(big[:240, :320], cfg), extract_features(big[16:256, 24:344], cfg)
+
+    def snap(f: Features) -> Snapshot:
+        rays = np.column_stack([np.ones(len(f)), (160.0 - f.keypoints_px) / 300.0])
+        return Snapshot(
+            f.keypoints_px, rays / np.linalg.norm(rays, axis=1, keepdims=True), f.descriptors
+        )
+
+    vision = VisionConfig(features=cfg)
+    loose = LocaliserConfig(verify_ratio=1.0, verify_features=0)
+    tight = LocaliserConfig(verify_features=0)
+    ratio = FeatureConfig(detector="xfeat", max_features=300, ratio=0.8)
+    assert verify(snap(fa), snap(fb), vision, loose)[0] == len(match_features(fa, fb, cfg))
+    assert verify(snap(fa), snap(fb), vision, tight)[0] == len(match_features(fa, fb, ratio))
+    assert len(match_features(fa, fb, ratio)) < len(match_features(fa, fb, cfg))
+    with pytest.raises(ValueError, match=r"verify_ratio must lie in \(0, 1\]"):
+        LocaliserConfig(verify_ratio=0.0)

@@ -31,6 +31,7 @@ with ``topo-nav map build --camera none``), which has no place index.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -82,6 +83,11 @@ class LocaliserConfig:
         uses all of them.
     min_inliers : int
         Inliers a candidate needs to count as verified.
+    verify_ratio : float
+        Lowe's ratio of verification's matches where the features' own matching has
+        none (XFeat's mutual nearest neighbours): on real TUM frames, without it
+        places the map does not hold verified with up to 22 inliers, with 0.8 with none
+        (``tools/bench_place_features.py``). 1 turns it off.
     seed : int
         Seeds vocabulary training and each verification's RANSAC.
     holistic : HolisticConfig
@@ -99,6 +105,7 @@ class LocaliserConfig:
     rank: str = "rms"
     verify_features: int = 300
     min_inliers: int = 20
+    verify_ratio: float = 0.8
     seed: int = 0
     holistic: HolisticConfig = field(default_factory=HolisticConfig)
     sequence: SequenceConfig = field(default_factory=SequenceConfig)
@@ -130,6 +137,8 @@ class LocaliserConfig:
             raise ValueError(f"candidates must be at least 1, got {self.candidates}")
         if self.min_inliers < 1:
             raise ValueError(f"min_inliers must be at least 1, got {self.min_inliers}")
+        if not 0.0 < self.verify_ratio <= 1.0:
+            raise ValueError(f"verify_ratio must lie in (0, 1], got {self.verify_ratio!r}")
 
     def tree_depth(self, descriptors: int) -> int:
         """The vocabulary depth for a map of ``descriptors`` descriptors."""
@@ -280,7 +289,8 @@ def verify(
 ) -> tuple[int, int, float]:
     """``(matches, inliers, rms_error_rad)`` between two snapshots.
 
-    Matches are ratio-tested, inliers survive RANSAC; ``rms_error_rad`` is the RMS
+    Matches are ratio-tested (with ``config.verify_ratio`` where the features' own
+    matching has no ratio test), inliers survive RANSAC; ``rms_error_rad`` is the RMS
     separation-angle error of the inliers (paper Eq. 1-2; ``inf`` with fewer than
     four). RANSAC's generator is seeded with ``config.seed`` on every call, so the
     answer depends on the two snapshots only.
@@ -289,7 +299,10 @@ def verify(
     k = config.verify_features
     if k > 0:
         query, target = _strongest(query, k), _strongest(target, k)
-    pairs = match_features(query, target, vision.features)
+    features = vision.features
+    if features.ratio >= 1.0 and config.verify_ratio < 1.0:
+        features = dataclasses.replace(features, ratio=config.verify_ratio)
+    pairs = match_features(query, target, features)
     if len(pairs) < config.min_inliers:  # cannot verify: spare RANSAC
         return len(pairs), 0, math.inf
     mask = reject_outliers(

@@ -1,0 +1,182 @@
+"""Place recognition on real photographs per feature kind: index, verification, not in the map.
+
+TUM fr3/long_office_household (17 hand-held frames with motion capture, 640 x 480),
+split by position along the path into two parts. In each part a map holds every
+second frame of that part's stretch; the part's other frames are its positives (right
+= the map frame nearest by motion capture, or either of the two nearest), and the far
+other end of the path, at least 1.5 m from every map frame, gives its negatives: places the
+map does not hold. Each feature kind builds the index (``Localiser``: vocabulary, then
+RANSAC verification of the candidates) from its own descriptors. The "in the map"
+threshold (the top candidate's inliers) is chosen on the tuning part, the smallest
+that accepts none of its negatives, and reported on the test part, which no choice
+looked at; beside it, the default ``LocaliserConfig.min_inliers``.
+
+    .venv/bin/python tools/bench_place_features.py            # writes BENCHMARKS.md
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tools"))
+
+from topo_nav.io.tum import load_tum  # noqa: E402
+from topo_nav.mapping.localise import Localiser, LocaliserConfig  # noqa: E402
+from topo_nav.mapping.topomap import TopoMap  # noqa: E402
+from topo_nav.vision.features import FeatureConfig  # noqa: E402
+from topo_nav.vision.matching import VisionConfig, snapshot_from_image, vision_config_for  # noqa: E402
+
+DATA = next(
+    (p / "shared" / "data" for p in REPO.parents if (p / "shared" / "data").is_dir()),
+    Path("/work/shared/data"),
+)
+NEGATIVE_M = 1.5  # a negative lies at least this far from every map frame
+
+
+def kinds(camera) -> dict[str, VisionConfig]:  # type: ignore[no-untyped-def]
+    default = vision_config_for(camera)
+    count = default.features.max_features
+    xfeat = FeatureConfig(detector="xfeat", max_features=count)
+    return {
+        "ORB 1000": VisionConfig(planar=False),
+        f"RootSIFT {count} @0.75 (pinhole default)": default,
+        f"XFeat {count} (mutual NN; verified at ratio 0.8)": VisionConfig(
+            features=xfeat, planar=False
+        ),
+    }
+
+
+def parts(positions: np.ndarray) -> dict[str, tuple[list[int], list[int], list[int]]]:
+    """``(map frames, positive queries, negative queries)`` of the tuning and test parts."""
+    n = len(positions)
+    half = n // 2
+    out = {}
+    for name, stretch in (("tuning", range(half)), ("test", range(n - half, n))):
+        frames = list(stretch)
+        mapped, positives = frames[1::2], frames[::2]
+        dist = np.linalg.norm(positions[:, None] - positions[None, mapped], axis=2).min(axis=1)
+        negatives = [i for i in range(n) if i not in frames and dist[i] >= NEGATIVE_M]
+        out[name] = (mapped, positives, negatives)
+    return out
+
+
+def run_part(snaps, positions, mapped, queries, camera, vision, config):  # type: ignore[no-untyped-def]
+    """Per query: (answered node or None, the top candidate's inliers, right, near, ms)."""
+    m = TopoMap(camera=camera, vision=vision, localiser=config)
+    for i in mapped:
+        m.add_node(str(i), snaps[i])
+    loc = Localiser(m)
+    rows = []
+    for q in queries:
+        order = np.argsort(np.linalg.norm(positions[mapped] - positions[q], axis=1))
+        truth = (mapped[int(order[0])], mapped[int(order[1])])
+        t = time.perf_counter()
+        ans = loc.localise(snaps[q])
+        ms = 1e3 * (time.perf_counter() - t)
+        top = ans.candidates[0] if ans.candidates else None
+        node = int(top.node) if top is not None else None
+        inliers = top.inliers if top is not None else 0
+        rows.append((node, inliers, node == truth[0], node in truth, ms))
+    return rows
+
+
+def summary(pos, neg, threshold: int) -> str:  # type: ignore[no-untyped-def]
+    acc = [r for r in pos if r[1] >= threshold]
+    right = sum(r[2] for r in acc)
+    near = sum(r[3] for r in acc)
+    wrong = sum(not r[3] for r in acc)
+    fp = sum(r[1] >= threshold for r in neg)
+    return f"{right} / {near} of {len(pos)} | {wrong} | {fp} of {len(neg)}"
+
+
+def section(data: Path) -> str:
+    seq = load_tum(data / "tum-fr3-long-office")
+    cam = seq.camera
+    images = [cv2.imread(str(f.image_path), cv2.IMREAD_COLOR) for f in seq.frames]
+    positions = np.array([f.position for f in seq.frames])
+    split = parts(positions)
+    config = LocaliserConfig()
+    lines = [
+        "## Place recognition on real photographs per feature kind (TUM, issue 19 item 4)",
+        "",
+        f"`{seq.root.name}`, {len(images)} frames of {cam.width} x {cam.height}. Parts by "
+        "position along the path: "
+        + "; ".join(
+            f"{k}: map frames {v[0]}, positives {v[1]}, negatives {v[2]}" for k, v in split.items()
+        )
+        + f" (negatives at least {NEGATIVE_M:g} m from every map frame). Each kind's own index "
+        "(`Localiser`, `LocaliserConfig()`: vocabulary, 5 candidates verified on their "
+        f"{config.verify_features} strongest features). *Threshold* = the top candidate's "
+        'inliers needed to say "in the map": chosen on the tuning part as the smallest that '
+        "accepts none of its negatives, reported on the test part; "
+        f"beside it the default `min_inliers` {config.min_inliers}. Right = the nearest map "
+        "frame / either of the two nearest, among the accepted.",
+        "",
+        "| features | part | threshold | accepted right: nearest / two nearest | accepted "
+        "wrong | negatives accepted | top inliers: positives (median) / negatives (max) "
+        "| ms per query |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, vision in kinds(cam).items():
+        snaps = [snapshot_from_image(im, cam, vision, None) for im in images]
+        got = {
+            k: (
+                run_part(snaps, positions, mp, ps, cam, vision, config),
+                run_part(snaps, positions, mp, ns, cam, vision, config),
+            )
+            for k, (mp, ps, ns) in split.items()
+        }
+        chosen = max([r[1] for r in got["tuning"][1]], default=0) + 1
+        for part, threshold in (
+            ("tuning", chosen),
+            ("**test**", chosen),
+            ("test", config.min_inliers),
+        ):
+            pos, neg = got[part.strip("*")]
+            pos_in = np.median([r[1] for r in pos])
+            neg_in = max([r[1] for r in neg], default=0)
+            ms = np.median([r[4] for r in pos + neg])
+            lines.append(
+                f"| {name} | {part} | {threshold} | {summary(pos, neg, threshold)} | "
+                f"{pos_in:.0f} / {neg_in} | {ms:.0f} |"
+            )
+    lines += [
+        "",
+        "The set is small (17 real frames are all the shared data holds for local "
+        "features; Nordland's 64 x 32 frames are too small for them), so one query moves "
+        "a row by a whole count. Source: Sturm et al., IROS 2012 (CC BY 4.0).",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path, default=DATA, help="the shared data directory")
+    ap.add_argument("--no-write", action="store_true", help="print only, leave BENCHMARKS.md")
+    args = ap.parse_args(argv)
+    if not (args.data / "tum-fr3-long-office").is_dir():
+        ap.error(f"no tum-fr3-long-office under {args.data}")
+    cv2.setNumThreads(1)
+    body = section(args.data)
+    print(body)
+    if not args.no_write:
+        from benchmd import write_section
+
+        write_section("place-features", body)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
