@@ -347,6 +347,7 @@ TUM_COMBOS = [
     ("rootsift:6500/mp@0.5", "five-point"),
     ("rootsift:6500/mp", "general-refined"),
     ("rootsift:6500/mp", "planar-2pt"),
+    ("xfeat:6500/mp", "five-point"),  # learned, mutual NN: the pinhole comparison of issue 19
     ("default", "default"),
 ]
 
