@@ -240,7 +240,7 @@ def test_defaults_per_camera_and_tiled_snapshots(views) -> None:
     assert small.features.detect_scale == 0.6 and small.features.ratio == 0.8
     assert pinhole.features.detect_scale == 0.75
     fish = vision_config_for(fisheye150(640, 480))
-    assert fish.features.detector == "xfeat" and fish.tiles == FISHEYE_FAN
+    assert fish.features.detector == "rootsift" and fish.tiles == FISHEYE_FAN
     # the image's own resolution: 652-px tiles for a 2048 x 1024 panorama
     big = vision_config_for(Equirectangular(2048, 1024))
     assert big.tiles == TileConfig(count=6, fov_deg=90.0, scale=1.0)

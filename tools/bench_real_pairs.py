@@ -370,6 +370,7 @@ FISHEYE_COMBOS = [
     ("rootsift:6500/mp", "planar-2pt"),
     ("tiles-orb:2000", "planar-2pt"),
     ("tiles-rootsift:2000", "planar-2pt"),
+    ("tiles-xfeat:6144", "planar-2pt"),  # XFeat 2048 a tile: measured, not the default
     ("default", "default"),
 ]
 

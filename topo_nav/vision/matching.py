@@ -345,29 +345,26 @@ def vision_config_for(camera: Camera, planar: bool = True) -> VisionConfig:
     """The vision settings measured best for this kind of camera (``BENCHMARKS.md``).
 
     Pinhole: RootSIFT, 6500 features per megapixel, detected at 3/4 size (real TUM
-    pairs: a tenth of ORB's error; XFeat measured no better there). Panorama: XFeat
-    (:mod:`topo_nav.vision.xfeat`) on six 90-degree perspective tiles at the image's
-    own resolution, 2048 keypoints a tile, mutual nearest neighbours without a ratio
-    test (real panoramas: every pair answered, where tiled RootSIFT at half size
-    refused 85% of them on plain walls). Fisheye: the same XFeat on three perspective
-    tiles across its field (:data:`~topo_nav.vision.tiles.FISHEYE_FAN`). Where those
+    pairs: a tenth of ORB's error; XFeat measured no better there, AAE 1.4 deg against
+    1.3). Fisheye: the same on three perspective tiles across its field
+    (:data:`~topo_nav.vision.tiles.FISHEYE_FAN`): there is no real fisheye set to
+    choose by, and XFeat on those tiles did worse on the rendered pairs (AAE 13.2 deg
+    against 0.9). Panorama: XFeat (:mod:`topo_nav.vision.xfeat`) on six 90-degree
+    perspective tiles at the image's own resolution, 2048 keypoints a tile, mutual
+    nearest neighbours without a ratio test (real panoramas: every pair answered,
+    where tiled RootSIFT at half size refused 85% of them on plain walls); where those
     tiles would be under :data:`XFEAT_MIN_TILE_PX` (a panorama under about 800 px
-    wide), RootSIFT on the same ring or fan as before (a panorama: four 100-degree
-    tiles, 2000 in all, at 0.6 of their size): XFeat's maps are an eighth of the tile,
-    and on 256 x 128 rendered panoramas its follow runs stalled where RootSIFT's reach
-    the goal. ``planar`` (a ground robot's level camera) picks the motion model of
-    outlier rejection. A map stores the settings it was built with.
+    wide), RootSIFT on four 100-degree tiles, 2000 in all, at 0.6 of their size, as
+    before: XFeat's maps are an eighth of the tile, and on 256 x 128 rendered
+    panoramas its follow runs stalled where RootSIFT's reach the goal. ``planar`` (a
+    ground robot's level camera) picks the motion model of outlier rejection. A map
+    stores the settings it was built with.
     """
-    if isinstance(camera, Pinhole):
-        count = max(100, round(FEATURES_PER_MEGAPIXEL * camera.width * camera.height / 1e6))
-        features = FeatureConfig(detector="rootsift", max_features=count, detect_scale=DETECT_SCALE)
-        return VisionConfig(features=features, planar=planar)
-    pano = isinstance(camera, Equirectangular)
-    tiles = PANORAMA_TILES if pano else FISHEYE_FAN
-    if make_tiles(camera, tiles)[0].size >= XFEAT_MIN_TILE_PX:
-        features = FeatureConfig(detector="xfeat", max_features=XFEAT_PER_TILE * tiles.count)
-        return VisionConfig(features=features, planar=planar, tiles=tiles)
-    if pano:
+    if isinstance(camera, Equirectangular):
+        if make_tiles(camera, PANORAMA_TILES)[0].size >= XFEAT_MIN_TILE_PX:
+            count = XFEAT_PER_TILE * PANORAMA_TILES.count
+            features = FeatureConfig(detector="xfeat", max_features=count)
+            return VisionConfig(features=features, planar=planar, tiles=PANORAMA_TILES)
         features = FeatureConfig(
             detector="rootsift",
             max_features=SMALL_PANORAMA_FEATURES,
@@ -376,4 +373,5 @@ def vision_config_for(camera: Camera, planar: bool = True) -> VisionConfig:
         return VisionConfig(features=features, planar=planar, tiles=SMALL_PANORAMA_TILES)
     count = max(100, round(FEATURES_PER_MEGAPIXEL * camera.width * camera.height / 1e6))
     features = FeatureConfig(detector="rootsift", max_features=count, detect_scale=DETECT_SCALE)
-    return VisionConfig(features=features, planar=planar, tiles=FISHEYE_FAN)
+    tiles = None if isinstance(camera, Pinhole) else FISHEYE_FAN
+    return VisionConfig(features=features, planar=planar, tiles=tiles)
