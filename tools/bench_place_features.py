@@ -45,15 +45,19 @@ DATA = next(
 NEGATIVE_M = 1.5  # a negative lies at least this far from every map frame
 
 
-def kinds(camera) -> dict[str, VisionConfig]:  # type: ignore[no-untyped-def]
+def kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  # type: ignore[no-untyped-def]
+    """Each row's vision and localiser settings."""
     default = vision_config_for(camera)
     count = default.features.max_features
-    xfeat = FeatureConfig(detector="xfeat", max_features=count)
+    xfeat = VisionConfig(FeatureConfig(detector="xfeat", max_features=count), planar=False)
+    config = LocaliserConfig()
     return {
-        "ORB 1000": VisionConfig(planar=False),
-        f"RootSIFT {count} @0.75 (pinhole default)": default,
-        f"XFeat {count} (mutual NN; verified at ratio 0.8)": VisionConfig(
-            features=xfeat, planar=False
+        "ORB 1000": (VisionConfig(planar=False), config),
+        f"RootSIFT {count} @0.75 (pinhole default)": (default, config),
+        f"XFeat {count} (mutual NN; verified at ratio {config.verify_ratio:g})": (xfeat, config),
+        f"XFeat {count}, verified without a ratio": (
+            xfeat,
+            LocaliserConfig(verify_ratio=1.0),
         ),
     }
 
@@ -107,7 +111,7 @@ def section(data: Path) -> str:
     images = [cv2.imread(str(f.image_path), cv2.IMREAD_COLOR) for f in seq.frames]
     positions = np.array([f.position for f in seq.frames])
     split = parts(positions)
-    config = LocaliserConfig()
+    config = LocaliserConfig()  # the defaults the text quotes
     lines = [
         "## Place recognition on real photographs per feature kind (TUM, issue 19 item 4)",
         "",
@@ -129,7 +133,7 @@ def section(data: Path) -> str:
         "| ms per query |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for name, vision in kinds(cam).items():
+    for name, (vision, config) in kinds(cam).items():
         snaps = [snapshot_from_image(im, cam, vision, None) for im in images]
         got = {
             k: (
@@ -142,7 +146,7 @@ def section(data: Path) -> str:
         for part, threshold in (
             ("tuning", chosen),
             ("**test**", chosen),
-            ("test", config.min_inliers),
+            ("test", LocaliserConfig().min_inliers),
         ):
             pos, neg = got[part.strip("*")]
             pos_in = np.median([r[1] for r in pos])
