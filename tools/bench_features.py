@@ -55,6 +55,7 @@ def settings(camera: Equirectangular, threads: int) -> dict[str, VisionConfig]:
     default = vision_config_for(camera)
     feats = dataclasses.replace(default.features, threads=threads)
     fast = FeatureConfig(detector="xfeat", max_features=6 * 1024, threads=threads)
+    lean = FeatureConfig(detector="xfeat", max_features=6 * 512, threads=threads)
     scale = min(1.0, 1024 / camera.width)
     rootsift = FeatureConfig(detector="rootsift", max_features=2000, detect_scale=0.6)
     return {
@@ -65,10 +66,50 @@ def settings(camera: Equirectangular, threads: int) -> dict[str, VisionConfig]:
         "XFeat 2048 a tile, 6 x 90 deg, full size (default)": dataclasses.replace(
             default, features=feats
         ),
+        "XFeat 512 a tile, 6 x 90 deg, full size": VisionConfig(
+            lean, planar=True, tiles=default.tiles
+        ),
         "XFeat 1024 a tile, 6 x 90 deg, half size (fast)": VisionConfig(
             fast, planar=True, tiles=FAST_TILES
         ),
     }
+
+
+def accuracy(n: int, seed: int) -> dict[str, tuple[float, float, float]]:
+    """``(AAE, median, answered)`` of every setting on ``n`` rendered 1024 x 512 pairs,
+    the camera's gate, a refusal counted as 90 degrees."""
+    from bench_real_pairs import render_views, rendered_pairs
+
+    from topo_nav.core.rotations import rotation_from_rpy
+    from topo_nav.vision.direction import (
+        NoDirection,
+        best_method_for,
+        estimate_home_direction,
+        gate_for,
+    )
+
+    cam = Equirectangular(1024, 512)
+    world, poses = rendered_pairs(n, seed + 1)
+    images = render_views(world, poses, cam, seed)
+    out = {}
+    for name, vision in settings(cam, 1).items():
+        errors = []
+        for k, (cur, home) in enumerate(poses):
+            a, b = (snapshot_from_image(im, cam, vision, None) for im in images[2 * k : 2 * k + 2])
+            rng = np.random.default_rng([seed, k])
+            truth = rotation_from_rpy(0.0, 0.0, cur[3]).T @ np.subtract(home[:3], cur[:3])
+            try:
+                m = match_snapshots(a, b, rng, vision)
+                d = estimate_home_direction(m, best_method_for(cam), rng, gate=gate_for(cam))
+                if d.at_home:  # 1-3 m apart: never right
+                    raise NoDirection("at home")
+                cos = d.vector @ truth / np.linalg.norm(truth) / np.linalg.norm(d.vector)
+                errors.append(float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))))
+            except NoDirection:
+                errors.append(90.0)
+        e = np.array(errors)
+        out[name] = (float(e.mean()), float(np.median(e)), float(np.mean(e < 90.0)))
+    return out
 
 
 def worker(threads: int, repeat: int, seed: int) -> list[dict]:
@@ -120,7 +161,7 @@ def worker(threads: int, repeat: int, seed: int) -> list[dict]:
     return out
 
 
-def section(rows: list[dict], repeat: int) -> str:
+def section(rows: list[dict], repeat: int, acc: dict, pairs: int) -> str:
     lines = [
         "## Feature kinds: extraction, matching and the follow cycle (panoramas)",
         "",
@@ -131,13 +172,18 @@ def section(rows: list[dict], repeat: int) -> str:
         "with outlier rejection, direction (`planar-2pt`). One core and two, each in a "
         "process of its own with BLAS, OpenCV and onnxruntime held to that many threads. "
         "The machine was shared with other engineers' work while this ran: absolute times "
-        "are inflated, the ratios less so.",
+        "are inflated, the ratios less so. In brackets on the one-core 1024 x 512 rows: "
+        f"AAE (deg) / median / answered on {pairs} rendered pose pairs 1-3 m apart "
+        "(`bench_real_pairs.rendered_pairs`, the camera's gate, a refusal = 90 deg); "
+        "rendered, so a regression check, not how the setting does on real panoramas.",
         "",
         "| size | threads | setting | keypoints | matches | inliers | extract (ms) | x ORB "
         "| match (ms) | x ORB | cycle (ms) | x ORB |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        if r["threads"] == 1 and r["size"] == "1024 x 512":
+            r["setting"] += " [{:.1f} / {:.2f} / {:.0%}]".format(*acc[r["setting"]])
         lines.append(
             f"| {r['size']} | {r['threads']} | {r['setting']} | {r['keypoints']} | "
             f"{r['matches']} | {r['inliers']} | {r['extract']:.0f} | {r['extract_x']:.1f} | "
@@ -150,6 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5, help="repeats of every setting")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--pairs", type=int, default=12, help="rendered pairs of the accuracy")
     ap.add_argument("--threads", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--no-write", action="store_true", help="print only, leave BENCHMARKS.md")
@@ -169,7 +216,7 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         rows += json.loads(done.stdout.strip().splitlines()[-1])
     rows.sort(key=lambda r: (r["size"] != "1024 x 512", r["threads"]))
-    body = section(rows, args.repeat)
+    body = section(rows, args.repeat, accuracy(args.pairs, args.seed), args.pairs)
     print(body)
     if not args.no_write:
         from benchmd import write_section
