@@ -57,6 +57,16 @@ def test_real_pair_default_method_points_home(capsys, tum_pair) -> None:
 
 
 @needs_tum
+def test_real_pair_with_xfeat_points_home(capsys, tum_pair) -> None:
+    cur, home, truth = tum_pair
+    code, out = run_json(
+        capsys, cur, home, "--camera", str(TUM / "camera.yaml"), "--detector", "xfeat"
+    )
+    assert code == 0 and out["method"] == "five-point" and out["matches"] > 300
+    assert angle_deg(out["vector"], truth) < 10.0
+
+
+@needs_tum
 @pytest.mark.parametrize("method", ["bisector", "epipolar", "epipolar-refined"])
 def test_real_pair_every_method_answers(capsys, tum_pair, method: str) -> None:
     cur, home, truth = tum_pair

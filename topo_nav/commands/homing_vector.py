@@ -64,10 +64,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--detector",
-        choices=("auto", "orb", "sift", "rootsift"),
+        choices=("auto", "orb", "sift", "rootsift", "xfeat"),
         default="auto",
-        help="auto (default): what measured best for this kind of camera (RootSIFT, on "
-        "perspective tiles of a panorama)",
+        help="auto (default): what measured best for this kind of camera (XFeat on "
+        "perspective tiles of a panorama from about 800 px wide, RootSIFT otherwise)",
     )
     p.add_argument(
         "--features", type=int, default=None, help="keypoints per image (auto: by camera)"
