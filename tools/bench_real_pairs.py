@@ -94,7 +94,7 @@ class FeatureSpec:
         det, _, count = s.partition(":")
         per_mp = count.endswith("/mp")
         n = float(count.removesuffix("/mp") or 1000)
-        if det not in ("orb", "sift", "rootsift", "default"):
+        if det not in ("orb", "sift", "rootsift", "xfeat", "default"):
             raise SystemExit(f"unknown detector in feature spec {self.text!r}")
         return det, tiles, n, per_mp
 
@@ -347,6 +347,7 @@ TUM_COMBOS = [
     ("rootsift:6500/mp@0.5", "five-point"),
     ("rootsift:6500/mp", "general-refined"),
     ("rootsift:6500/mp", "planar-2pt"),
+    ("xfeat:6500/mp", "five-point"),  # learned, mutual NN: the pinhole comparison of issue 19
     ("default", "default"),
 ]
 
@@ -369,6 +370,7 @@ FISHEYE_COMBOS = [
     ("rootsift:6500/mp", "planar-2pt"),
     ("tiles-orb:2000", "planar-2pt"),
     ("tiles-rootsift:2000", "planar-2pt"),
+    ("tiles-xfeat:6144", "planar-2pt"),  # XFeat 2048 a tile: measured, not the default
     ("default", "default"),
 ]
 

@@ -54,6 +54,7 @@ from ..core.snapshot import Snapshot
 from ..mapping.topomap import map_record
 from ..records import CycleRecord, Observer, ignore
 from ..records import PoseXYZYaw as Pose
+from ..vision.features import check_map_kind
 from ..vision.matching import ViewMatch
 from ._bridging import Bridging
 from ._experiences import Experiences
@@ -129,6 +130,9 @@ class RouteFollower(OnLeg, Lost, Bridging, Experiences):
         self.node_poses = node_poses
         self.controller = HomingController(self.config.homing)
         self.planner = Planner(topomap.graph, self.config.planner, blocked={*blocked})
+        built, used = getattr(topomap, "vision", None), getattr(perception, "config", None)
+        if built is not None and used is not None:  # real images: one kind of features
+            check_map_kind(built.features.detector, used.features.detector, "followed")
 
     # -- records --------------------------------------------------------------------
 
