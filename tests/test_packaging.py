@@ -15,9 +15,17 @@ def canonical(name: str) -> str:
     return re.sub(r"[-_.]+", "-", name).lower()
 
 
-def declared_floors() -> dict[str, str]:
+# The extras make installs and locks (the Makefile's EXTRAS); ``export`` (torch, to
+# regenerate the shipped model) lives in a venv of its own and is not locked.
+LOCKED_EXTRAS = ("dev", "robot", "sweep")
+
+
+def declared_floors(extras_named: tuple[str, ...] | None = None) -> dict[str, str]:
+    """``name -> floor`` of the dependencies and of ``extras_named`` (None: every extra)."""
     project = PYPROJECT["project"]
-    extras = project["optional-dependencies"].values()
+    optional = project["optional-dependencies"]
+    names = optional if extras_named is None else extras_named
+    extras = [optional[n] for n in names]
     specs = [*project["dependencies"], *(spec for extra in extras for spec in extra)]
     floors = {}
     for spec in specs:
@@ -67,12 +75,14 @@ def locked() -> dict[str, set[str]]:
 
 def test_the_lock_pins_every_dependency_exactly_with_hashes() -> None:
     pins = locked()
-    missing = set(declared_floors()) - set(pins)
+    makefile = (ROOT / "Makefile").read_text()
+    assert f"EXTRAS := {','.join(LOCKED_EXTRAS)}" in makefile
+    missing = set(declared_floors(LOCKED_EXTRAS)) - set(pins)
     assert not missing, f"requirements.lock lacks {sorted(missing)}: run make lock"
     text = (ROOT / "requirements.lock").read_text()
     entries = re.split(r"\n(?=[A-Za-z0-9])", text.split("\n", 2)[2])
     assert all("--hash=sha256:" in e for e in entries if "==" in e)
-    for name, floor in declared_floors().items():
+    for name, floor in declared_floors(LOCKED_EXTRAS).items():
         for version in pins[name]:
             have = tuple(int(x) for x in re.findall(r"\d+", version)[:3])
             want = tuple(int(x) for x in floor.split("."))
