@@ -9,8 +9,9 @@ import pytest
 
 from topo_nav.cli import main
 from topo_nav.mapping._format import save_map
+from topo_nav.navigation.scoring import lateral_errors
 from topo_nav.sim.floorplan import make_world
-from topo_nav.sim.teach_repeat import follow_in_sim, lateral_errors, route_map
+from topo_nav.sim.teach_repeat import follow_in_sim, route_map
 from topo_nav.vision.camera import Equirectangular
 
 

@@ -4,7 +4,7 @@ The same :class:`~topo_nav.navigation.follow.RouteFollower` as in simulation, dr
 :class:`~topo_nav.io.zenoh_robot.ZenohRobot`. :func:`add_robot_arguments` adds the
 flags to a parser, :func:`run_on_robot` runs a parsed command line, and
 :func:`follow_on_robot` is the library call (it returns the simulated follow's
-:class:`~topo_nav.sim.teach_repeat.FollowRun`, so ``--json`` has the same fields;
+:class:`~topo_nav.navigation.scoring.FollowRun`, so ``--json`` has the same fields;
 ground-truth fields are filled only when the robot publishes ground truth, as
 ``topo-nav sim serve`` does).
 """
@@ -12,7 +12,6 @@ ground-truth fields are filled only when the robot publishes ground truth, as
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import time
 from typing import TYPE_CHECKING, Any
@@ -165,14 +164,8 @@ def follow_on_robot(
     """Run the route follower on ``robot`` (anything with the Robot protocol and
     ``ground_truth() -> PoseXYZYaw | None``) to ``goal``; the robot localises first unless
     ``start`` names the node it stands at."""
-    from ..navigation.follow import (
-        FollowConfig,
-        RouteFollower,
-        VisionPerception,
-        map_relocaliser,
-    )
-    from ..sim.teach_repeat import measured_run
-    from ..vision.direction import best_method_for
+    from ..navigation.follow import follower_for
+    from ..navigation.scoring import measured_run
 
     goal = str(goal)
     if goal not in m:
@@ -180,21 +173,10 @@ def follow_on_robot(
     if start is not None and str(start) not in m:
         raise InputError(f"start node {start!r} is not in the map ({len(m)} nodes)")
     tracked = _Tracked(robot)
-    vision = dataclasses.replace(m.vision, planar=True)
-    perception = VisionPerception(m.camera, vision)
-    relocalise = map_relocaliser(m, m.camera, vision)
-    if config is None:
-        config = FollowConfig(direction=best_method_for(m.camera, planar=True))
-    follower = RouteFollower(
-        m,
-        tracked,
-        perception,
-        relocalise,
-        config,
-        observer=observer,
+    follower = follower_for(
+        m, tracked, planar=True, config=config, observer=observer,
         ground_truth=_truth_or_none(robot),
-        node_poses=m.pose,
-    )
+    )  # fmt: skip
     result = follower.run(goal, np.random.default_rng(seed), start=start)
     path = tracked.path
     start_pose = path[0] if path else (math.nan,) * 4

@@ -44,13 +44,16 @@ the run itself, top-down: :meth:`RouteFollower.run`, then one cycle, then the pl
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..core.homing import HomingController, HomingStep
 from ..core.snapshot import Snapshot
+from ..errors import InputError
 from ..mapping.topomap import map_record
 from ..records import CycleRecord, Observer, ignore
 from ..records import PoseXYZYaw as Pose
@@ -65,6 +68,9 @@ from .perception import Perception, Relocaliser, VisionPerception, map_relocalis
 from .planner import NoRoute, Planner
 from .robot import Observation, Robot
 
+if TYPE_CHECKING:
+    from ..mapping.topomap import TopoMap
+
 __all__ = [
     "EdgeStats",
     "FollowConfig",
@@ -75,6 +81,7 @@ __all__ = [
     "Relocaliser",
     "RouteFollower",
     "VisionPerception",
+    "follower_for",
     "map_relocaliser",
 ]
 
@@ -280,3 +287,36 @@ class RouteFollower(OnLeg, Lost, Bridging, Experiences):
             dict(run.learned),
             run.unlevel,
         )
+
+
+def follower_for(
+    m: TopoMap,
+    robot: Robot,
+    *,
+    planar: bool,
+    config: FollowConfig | None = None,
+    observer: Observer = ignore,
+    ground_truth: Callable[[], Pose] | None = None,
+) -> RouteFollower:
+    """The follower of map ``m`` for ``robot``: the map's camera and vision settings
+    (``planar`` for a ground robot), its localiser to relocalise with, and ``config``
+    (None: the home-direction estimator measured best for the camera and the motion,
+    :func:`topo_nav.vision.direction.best_method_for`). One way to build a follower,
+    for the simulated run, the robot run and the benchmarks alike."""
+    from ..vision.direction import best_method_for
+
+    if m.camera is None:
+        raise InputError("the map has no camera model to follow it with")
+    vision = dataclasses.replace(m.vision, planar=planar)
+    if config is None:
+        config = FollowConfig(direction=best_method_for(m.camera, planar=planar))
+    return RouteFollower(
+        m,
+        robot,
+        VisionPerception(m.camera, vision),
+        map_relocaliser(m, m.camera, vision),
+        config,
+        observer=observer,
+        ground_truth=ground_truth,
+        node_poses=m.pose,
+    )

@@ -19,11 +19,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..mapping.topomap import TopoMap
 from ..navigation.robot import Observation
+from ..navigation.scoring import FollowRun
 from ..records import PoseXYZYaw as Pose
 from .conditions import ConditionedView, Conditions
 from .floorplan import World
 from .robot import SimRobot
-from .teach_repeat import FollowRun, follow_in_sim
+from .teach_repeat import follow_in_sim
 
 
 class ConditionedRobot:
