@@ -127,6 +127,7 @@ KNOWN_VIOLATIONS: dict[tuple[str, str], str] = {
             "topo_nav.runlog._cli",
             "topo_nav.runlog._writer",
             "topo_nav.sim.serve",
+            "topo_nav.sim.world_maps",
         )
     },
     ("cycle", "topo_nav.commands._map_record"): "record and build share helpers",

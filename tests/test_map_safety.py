@@ -275,7 +275,7 @@ def _last_stale_message(tmp_path, stale, capsys) -> str:
 
 
 def test_the_demo_log_takes_a_fresh_name_unless_one_is_given(tmp_path, monkeypatch):
-    from topo_nav.commands import demo
+    from topo_nav.sim import demo
 
     class Stop(Exception):
         pass

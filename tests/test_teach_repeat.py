@@ -8,10 +8,11 @@ import math
 
 import pytest
 
-from topo_nav.commands.demo import demo_text, map_fits_world, nearest_node
+from topo_nav.commands.demo import demo_text
 from topo_nav.errors import InputError
 from topo_nav.sim.floorplan import make_world
 from topo_nav.sim.teach_repeat import follow_in_sim, route_map
+from topo_nav.sim.world_maps import map_fits_world, nearest_node
 from topo_nav.vision.camera import Equirectangular
 
 

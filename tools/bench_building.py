@@ -3,7 +3,7 @@
 Stages (each caches its result as JSON in ``--cache``, so a rerun resumes):
 
 1. ``build``: the office map, built as ``topo-nav map build --world office`` builds it
-   (:func:`topo_nav.commands.demo.ensure_world_map`: the simulated teach run, a
+   (:func:`topo_nav.sim.world_maps.ensure_world_map`: the simulated teach run, a
    512 x 256 equirectangular frame every 0.1 m, the image-only keyframe choice, loop
    closures, the place index), in a child process: wall time, peak memory (the child's
    peak resident set), nodes, edges, size on disk.
@@ -50,7 +50,6 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from tools.kit import Benchmark  # noqa: E402
-from topo_nav.commands.demo import ensure_world_map  # noqa: E402
 from topo_nav.mapping import load_map  # noqa: E402
 from topo_nav.mapping.builder import MapBuilderConfig, close_loops  # noqa: E402
 from topo_nav.mapping.localise import Localiser  # noqa: E402
@@ -59,6 +58,7 @@ from topo_nav.sim.floorplan import World, densify_route, make_world  # noqa: E40
 from topo_nav.sim.office import room_kind, route_length  # noqa: E402
 from topo_nav.sim.source import CAMERA_HEIGHT_M, render_view  # noqa: E402
 from topo_nav.sim.teach_repeat import follow_in_sim  # noqa: E402
+from topo_nav.sim.world_maps import ensure_world_map  # noqa: E402
 
 REACH_M = 0.25
 FALSE_M = 2.0  # a loop closure between nodes taught further apart than this is false

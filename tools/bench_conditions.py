@@ -27,7 +27,6 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from tools.kit import Benchmark  # noqa: E402
-from topo_nav.commands.demo import ensure_world_map  # noqa: E402
 from topo_nav.mapping._format import load_map, save_map  # noqa: E402
 from topo_nav.mapping.localise import ensure_index  # noqa: E402
 from topo_nav.navigation.follow import FollowConfig  # noqa: E402
@@ -39,6 +38,7 @@ from topo_nav.sim.sweep import (  # noqa: E402
     run_sweep,
     write_trials_csv,
 )
+from topo_nav.sim.world_maps import ensure_world_map  # noqa: E402
 from topo_nav.vision.direction import best_method_for  # noqa: E402
 
 REACH_M = 0.25  # as tools/bench_follow.py: arrival reported and this close to the goal

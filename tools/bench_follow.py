@@ -24,7 +24,6 @@ sys.path.insert(0, str(ROOT))
 
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.commands._args import follow_config  # noqa: E402
-from topo_nav.commands.demo import ensure_world_map  # noqa: E402
 from topo_nav.mapping._format import load_map  # noqa: E402
 from topo_nav.navigation.planner import NoRoute, edge_key, plan_route  # noqa: E402
 from topo_nav.sim.floorplan import make_world  # noqa: E402
@@ -35,6 +34,7 @@ from topo_nav.sim.sweep import (  # noqa: E402
     write_trials_csv,
 )
 from topo_nav.sim.teach_repeat import follow_in_sim, route_map  # noqa: E402
+from topo_nav.sim.world_maps import ensure_world_map  # noqa: E402
 from topo_nav.vision.direction import best_method_for  # noqa: E402
 
 REACH_M = 0.25  # a run "reaches the goal" when the follower says so and is this close
