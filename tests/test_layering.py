@@ -145,6 +145,7 @@ KNOWN_VIOLATIONS: dict[tuple[str, str], str] = {
             "topo_nav.commands.replay",
             "topo_nav.commands.sim_serve",
             "topo_nav.sim.serve",
+            "topo_nav.sim.world_maps",
         )
     },
     ("cycle", "topo_nav.commands._map_record"): "record and build share helpers",
