@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from topo_nav.core.snapshot import Snapshot
-from topo_nav.mapping.builder import MapBuilder, MapBuilderConfig, close_loops, column_spread
+from topo_nav.mapping.builder import MapBuilder, MapBuilderConfig, column_spread
 from topo_nav.mapping.localise import LocaliserConfig
+from topo_nav.mapping.merge import close_loops
 from topo_nav.vision.camera import Equirectangular
 from topo_nav.vision.matching import VisionConfig
 

@@ -8,7 +8,7 @@ Stages (each caches its result as JSON in ``--cache``, so a rerun resumes):
    closures, the place index), in a child process: wall time, peak memory (the child's
    peak resident set), nodes, edges, size on disk.
 2. ``closures``: the loop-closure search run again on the built map's keyframes
-   (:func:`topo_nav.mapping.builder.close_loops`) without and with the spread test
+   (:func:`topo_nav.mapping.merge.close_loops`) without and with the spread test
    (``loop_min_spread``): closures, false ones (nodes taught over 2 m apart), true ones
    kept.
 3. ``localise``: top-1 accuracy and query time for views rendered at random poses on
@@ -53,8 +53,9 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 from topo_nav.commands.demo import ensure_world_map  # noqa: E402
 from topo_nav.mapping import load_map  # noqa: E402
-from topo_nav.mapping.builder import MapBuilderConfig, close_loops  # noqa: E402
+from topo_nav.mapping.builder import MapBuilderConfig  # noqa: E402
 from topo_nav.mapping.localise import Localiser  # noqa: E402
+from topo_nav.mapping.merge import close_loops  # noqa: E402
 from topo_nav.navigation.planner import NoRoute, edge_key, plan_route  # noqa: E402
 from topo_nav.sim.floorplan import World, densify_route, make_world  # noqa: E402
 from topo_nav.sim.office import room_kind, route_length  # noqa: E402

@@ -2,7 +2,7 @@
 
 A loop closure must verify with ``loop_min_inliers`` RANSAC inliers whose columns
 cover ``loop_min_spread`` of ``loop_spread_bands`` column bands in both views
-(:meth:`topo_nav.mapping.builder.MapBuilder._try_loop_closure`). The office floor
+(:meth:`topo_nav.mapping.builder.MapBuilder.try_loop_closure`). The office floor
 (``tools/bench_building.py``) chose 8 of 12 bands on rendered panoramas, where
 look-alike corridors closed at 6. This tool asks the other half of the question on
 real images: every pair of the 17 TUM fr3/long_office_household frames (a handheld

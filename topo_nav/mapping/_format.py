@@ -51,6 +51,9 @@ FORMAT_VERSION = 3
 READABLE_VERSIONS = (1, 2, 3)
 #: Files of a format 1 or 2 map, directly in its directory.
 LEGACY_FILES = ("snapshots.npz", "index.npz", "keyframes")
+#: Optional string attributes of a node, saved as they are: its place name, and the map
+#: and node id it came from when maps were merged.
+NODE_LABELS = ("name", "source_map", "source_node")
 
 
 def _plain(value: Any) -> Any:
@@ -90,6 +93,7 @@ def _graph_json(m: TopoMap) -> dict[str, Any]:
         snap = d["snapshot"]
         pose = None if snap.pose is None else [float(v) for v in snap.pose]
         extra = {"experiences": len(d["experiences"])} if d.get("experiences") else {}
+        extra.update({k: d[k] for k in NODE_LABELS if d.get(k) is not None})
         g.add_node(n, features=len(snap), pose=pose, image=d["image"], stamp=d["stamp"], **extra)
     for a, b, data in m.graph.edges(data=True):
         g.add_edge(a, b, **_plain(data))
@@ -368,6 +372,7 @@ def _load(root: Path, raw: bytes) -> TopoMap:
             )
     for (a, b), (kind, length, matches, inliers) in edges.items():
         m.add_edge(a, b, kind=kind, length=length, matches=matches, inliers=inliers)
+    _labels_and_blocks(m, doc["graph"], jpath)
     index = doc.get("index")
     if index is not None:
         chk.obj(index, jpath, "index")
@@ -420,6 +425,26 @@ def _learned_counts(g: dict[str, Any], jpath: Path) -> dict[str, int]:
                 d["experiences"], jpath, f"graph.nodes[{i}].experiences", lo=0
             )
     return out
+
+
+def _labels_and_blocks(m: TopoMap, g: dict[str, Any], jpath: Path) -> None:
+    """Put map.json's node labels (:data:`NODE_LABELS`) and ``blocked`` edge marks on
+    ``m``, each checked; a place name on two nodes is refused."""
+    for i, d in enumerate(g["nodes"]):
+        for key in NODE_LABELS:
+            if d.get(key) is not None:
+                value = chk.string(d[key], jpath, f"graph.nodes[{i}].{key}", nonempty=True)
+                if key != "name":
+                    m.graph.nodes[d["id"]][key] = value
+        if d.get("name") is not None:
+            try:
+                m.set_name(d["id"], d["name"])
+            except InputError as exc:
+                raise InputError(f"{jpath}: graph.nodes[{i}].name: {exc}") from None
+    for i, d in enumerate(g["edges"]):
+        if d.get("blocked") is not None:
+            if chk.boolean(d["blocked"], jpath, f"graph.edges[{i}].blocked"):
+                m.set_blocked(d["source"], d["target"])
 
 
 def _camera(d: Any, jpath: Path) -> Camera | None:

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple, Protocol, runtime_checkable
 
@@ -220,6 +220,7 @@ class MapBuilder:
         self._order: list[str] = []
         self._travelled: float | None = None
         self._prev_odom: PoseXYZYaw | None = None
+        self.runs: dict[str, int] = {}  # node -> teach run, when maps are merged
 
     def _odometry(self, frame: Frame) -> None:
         """Accumulate the odometry path length since the last keyframe."""
@@ -360,17 +361,34 @@ class MapBuilder:
         loc = Localiser(m)
         position = {n: i for i, n in enumerate(self._order)}
         sep = self.config.loop_min_separation
-        for node in self._order:
+
+        def near(node: str) -> set[str]:
             i = position[node]
             lo, hi = max(0, i - sep + 1), min(len(self._order), i + sep)
-            near = {self._order[j] for j in range(lo, hi)}
-            snap = m.snapshot(node)
-            answer = loc.localise(snap, exclude=near)
-            partners = [c.node for c in answer.candidates if c.inliers >= loc.config.min_inliers]
-            for other in partners + self._turnbacks(loc, node, near):
-                self._try_loop_closure(node, other, stamp)
+            return {self._order[j] for j in range(lo, hi)}
+
+        self.search_closures(loc, near, self._turnbacks, stamp)
         self.observer(map_record(m))
         return m
+
+    def search_closures(
+        self,
+        loc: Localiser,
+        near: Callable[[str], set[str]],
+        extra: Callable[[Localiser, str, set[str]], list[str]],
+        stamp: float,
+    ) -> list[tuple[str, str]]:
+        """Localise each keyframe in order without the nodes ``near(node)``, try its
+        verified candidates and ``extra(loc, node, near)`` as loop closures
+        (:meth:`try_loop_closure`); returns the edges added."""
+        added = []
+        for node in self._order:
+            ns = near(node)
+            answer = loc.localise(self.map.snapshot(node), exclude=ns)
+            partners = [c.node for c in answer.candidates if c.inliers >= loc.config.min_inliers]
+            tries = partners + extra(loc, node, ns)
+            added += [(node, o) for o in tries if self.try_loop_closure(node, o, stamp)]
+        return added
 
     def _turnbacks(self, loc: Localiser, node: str, near: set[str]) -> list[str]:
         """Nearby keyframes (in sequence) that look more alike than the chain neighbours.
@@ -389,22 +407,22 @@ class MapBuilder:
         found = [n for n in near - nbrs - {node} if scores[pos[n]] > bar]
         return sorted(found, key=self._order.index)
 
-    def _try_loop_closure(self, node: str, other: str, stamp: float) -> None:
+    def try_loop_closure(self, node: str, other: str, stamp: float) -> bool:
         """Join ``node`` and ``other`` when enough matches verify (full feature sets)
-        and the inliers spread over ``loop_min_spread`` column bands of both views.
+        and the inliers spread over ``loop_min_spread`` column bands of both views;
+        True when it joined them.
 
         A pair close in the sequence must also verify at least as well as ``node``
         does with its strongest sequential neighbour.
         """
         m, cfg = self.map, self.config
         if m.graph.has_edge(node, other):
-            return
+            return False
         vm = match_snapshots(
             m.snapshot(node), m.snapshot(other), np.random.default_rng(cfg.seed), self._teach_vision
         )
         need = cfg.loop_min_inliers
-        i, j = self._order.index(node), self._order.index(other)
-        if abs(i - j) < cfg.loop_min_separation:
+        if self._sequence_gap(node, other) < cfg.loop_min_separation:
             seq = [
                 d["inliers"]
                 for _, _, d in m.graph.edges(node, data=True)
@@ -412,13 +430,13 @@ class MapBuilder:
             ]
             need = max([need, *seq])
         if vm.inliers < need:
-            return
+            return False
         spread = min(
             column_spread(px[:, 0], self.camera.width, cfg.loop_spread_bands, cfg.loop_band_inliers)
             for px in (vm.current_px, vm.home_px)
         )
         if spread < cfg.loop_min_spread:
-            return
+            return False
         m.add_edge(node, other, "loop_closure", None, vm.matches, vm.inliers)
         self.observer(
             EventRecord(
@@ -428,24 +446,13 @@ class MapBuilder:
                 data={"from": node, "to": other, "inliers": vm.inliers},
             )
         )
+        return True
 
-
-def close_loops(m: TopoMap, config: MapBuilderConfig | None = None) -> TopoMap:
-    """Search a built map's loop closures again, in place, and return the map.
-
-    The map's loop-closure edges are dropped and :meth:`MapBuilder.finish`'s search
-    runs over its nodes in the order they were added (the taught sequence), with
-    ``config`` (None: the defaults with the map's own vision and place-index
-    settings). Keyframes and sequential edges stay as they are, so a change of the
-    loop-closure check can be measured on a map without teaching it again.
-    """
-    if config is None:
-        config = MapBuilderConfig(vision=m.vision, localiser=m.localiser)
-    builder = MapBuilder(m.camera, config)
-    m.graph.remove_edges_from(m.loop_closures())
-    builder.map, builder._order = m, list(m.nodes)
-    builder.frames = int(m.meta.get("frames", 0))
-    return builder.finish()
+    def _sequence_gap(self, node: str, other: str) -> float:
+        """Keyframes between two nodes in the taught order; inf across teach runs."""
+        if self.runs.get(node, 0) != self.runs.get(other, 0):
+            return math.inf
+        return abs(self._order.index(node) - self._order.index(other))
 
 
 def column_spread(x_px: np.ndarray, width: int, bands: int, min_count: int = 2) -> int:

@@ -62,7 +62,10 @@ class TopoMap:
         between the two snapshots).
         Node attributes ``"image"`` and ``"stamp"`` say where it came from
         (:meth:`origin`); ``"experiences"`` is the list of learned snapshots
-        (:meth:`experiences`).
+        (:meth:`experiences`); ``"name"`` (str, optional) is a place name
+        (:meth:`set_name`); ``"source_map"`` and ``"source_node"`` (str, optional) the
+        map and node id a merged node came from. Edge attribute ``"blocked"`` (bool,
+        optional) keeps the edge out of every planned route (:meth:`set_blocked`).
     camera : Camera or None
         The camera model the snapshots were taken with.
     vision : VisionConfig
@@ -179,6 +182,87 @@ class TopoMap:
             inliers=int(inliers),
         )
 
+    def set_name(self, node: str, name: str | None) -> None:
+        """Give ``node`` the place name ``name`` (None removes its name).
+
+        A name is a non-empty string without surrounding blanks, on one node only, and
+        not the id of a node (``follow --goal`` takes either).
+        """
+        d = self._node(node)
+        if name is None:
+            d.pop("name", None)
+            return
+        check_place_name(name)
+        if name in self.graph and name != node:
+            raise InputError(f"place name {name!r} is the id of another node")
+        owner = self.named_nodes().get(name)
+        if owner is not None and owner != node:
+            raise InputError(f"place name {name!r} is already node {owner!r}'s")
+        d["name"] = name
+
+    def name(self, node: str) -> str | None:
+        """The place name of ``node``, or None."""
+        return self._node(node).get("name")
+
+    def named_nodes(self) -> dict[str, str]:
+        """Place name -> node, in node order."""
+        return {d["name"]: n for n, d in self.graph.nodes(data=True) if d.get("name")}
+
+    def resolve_node(self, text: str, flag: str = "node") -> str:
+        """The node ``text`` names: a node id, else a place name; an unknown one raises a
+        one-line :class:`InputError` naming ``flag`` and the closest names and ids."""
+        import difflib
+
+        text = str(text)
+        if text in self.graph:
+            return text
+        names = self.named_nodes()
+        if text in names:
+            return names[text]
+        close = difflib.get_close_matches(text, list(names), n=5, cutoff=0.5)
+        if not close:
+            close = difflib.get_close_matches(text, [str(n) for n in self.graph], n=3)
+        hint = f"; close: {', '.join(close)}" if close else ""
+        raise InputError(
+            f"{flag} {text!r} is neither a node id nor a place name of the map "
+            f"({len(self)} nodes, {len(names)} named){hint}"
+        )
+
+    def set_blocked(self, a: str, b: str, blocked: bool = True) -> None:
+        """Block the edge ``a``-``b`` (kept, never planned over) or unblock it."""
+        self._edge(a, b)
+        if blocked:
+            self.graph.edges[a, b]["blocked"] = True
+        else:
+            self.graph.edges[a, b].pop("blocked", None)
+
+    def blocked_edges(self) -> list[tuple[str, str]]:
+        """The edges blocked in the map."""
+        return [(a, b) for a, b, v in self.graph.edges(data="blocked") if v]
+
+    def remove_node(self, node: str) -> None:
+        """Remove ``node`` and its edges; the place index goes stale and is dropped."""
+        self._node(node)
+        self.graph.remove_node(node)
+        self.index = None
+
+    def remove_edge(self, a: str, b: str) -> None:
+        """Remove the edge ``a``-``b``."""
+        self._edge(a, b)
+        self.graph.remove_edge(a, b)
+
+    def _node(self, node: str) -> dict[str, Any]:
+        if node not in self.graph:
+            raise InputError(f"node {node!r} is not in the map")
+        return self.graph.nodes[node]
+
+    def _edge(self, a: str, b: str) -> dict[str, Any]:
+        self._node(a)
+        self._node(b)
+        if not self.graph.has_edge(a, b):
+            raise InputError(f"the map has no edge {a}-{b}")
+        return self.graph.edges[a, b]
+
     def next_node_id(self) -> str:
         """A fresh id: the number after the largest numeric id so far."""
         numeric = [int(n) for n in self.graph.nodes if n.isdigit()]
@@ -250,6 +334,17 @@ def map_record(m: TopoMap, pose: Callable[[str], Pose | None] | None = None) -> 
             (str(a), str(b)) for a, b, k in graph.edges(data="kind") if k == "loop_closure"
         ),
     )
+
+
+def check_place_name(name: object) -> str:
+    """``name`` when it is a usable place name, else a :class:`InputError` saying why."""
+    if not isinstance(name, str) or not name.strip():
+        raise InputError(f"a place name must be a non-empty string, got {name!r}")
+    if name != name.strip() or any(not c.isprintable() for c in name):
+        raise InputError(
+            f"a place name may not have blanks round it or control characters: {name!r}"
+        )
+    return name
 
 
 def _is_real(x: object) -> bool:

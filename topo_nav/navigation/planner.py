@@ -128,6 +128,9 @@ def plan_route(
 ) -> Route | NoRoute:
     """Shortest route from ``start`` to ``goal`` avoiding blocked (and failed) edges.
 
+    An edge whose attribute ``"blocked"`` is true (``topo-nav map edit --block-edge``)
+    is avoided like one in ``blocked``.
+
     Dijkstra over :func:`edge_cost`; node ids are compared as strings. Returns a
     :class:`NoRoute` (never raises) when either node is not in the graph or no
     usable path joins them.
@@ -145,7 +148,7 @@ def plan_route(
 
     def weight(a: Hashable, b: Hashable, data: dict[str, Any]) -> float | None:
         key = edge_key(a, b)
-        if key in blocked_keys:
+        if key in blocked_keys or data.get("blocked"):
             return None
         cost = edge_cost(data, cfg)
         if key in failed_keys:
@@ -159,6 +162,9 @@ def plan_route(
     except nx.NetworkXNoPath:
         avoided = len(blocked_keys) + (len(failed_keys) if cfg.failed_cost is None else 0)
         why = f" with {avoided} edge(s) blocked or failed" if avoided else ""
+        in_map = sum(1 for _, _, v in graph.edges(data="blocked") if v)
+        if in_map:
+            why += f"{' and' if avoided else ' with'} {in_map} edge(s) blocked in the map"
         return NoRoute(s, g, f"no path from {s!r} to {g!r}{why}")
     return Route(tuple(str(n) for n in path), float(cost))
 
