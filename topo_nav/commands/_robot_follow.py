@@ -174,11 +174,9 @@ def follow_on_robot(
     from ..sim.teach_repeat import measured_run
     from ..vision.direction import best_method_for
 
-    goal = str(goal)
-    if goal not in m:
-        raise InputError(f"goal node {goal!r} is not in the map ({len(m)} nodes)")
-    if start is not None and str(start) not in m:
-        raise InputError(f"start node {start!r} is not in the map ({len(m)} nodes)")
+    goal = m.resolve_node(goal, "goal node")
+    if start is not None:
+        start = m.resolve_node(start, "start node")
     tracked = _Tracked(robot)
     vision = dataclasses.replace(m.vision, planar=True)
     perception = VisionPerception(m.camera, vision)

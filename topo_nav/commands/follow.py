@@ -35,9 +35,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="WORLD",
         help="simulated world: %(choices)s (or --robot)",
     )
-    p.add_argument("--goal", required=True, metavar="NODE", help="goal node id")
+    p.add_argument(
+        "--goal", required=True, metavar="NODE", help="goal node: its id or its place name"
+    )
     start = p.add_mutually_exclusive_group()
-    start.add_argument("--start", metavar="NODE", help="start at this node's taught pose")
+    start.add_argument(
+        "--start", metavar="NODE", help="start at this node's taught pose (id or place name)"
+    )
     start.add_argument(
         "--at",
         metavar="X,Y[,Z],YAW",

@@ -31,6 +31,7 @@ EXPORT_FORMATS = ("graphml", "tmap2", "geojson", "rrd")
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``map build``, ``map info``, ``map export`` and ``map record``."""
     from ..runlog import add_log_arguments
+    from ._map_edit import add_extend_arguments
 
     parser = subparsers.add_parser("map", help="build, record, describe or export a map")
     sub = parser.add_subparsers(dest="map_command", required=True, metavar="ACTION")
@@ -99,8 +100,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "whole view), skyline (no lower half: a forward camera across seasons), nordland "
         "(also no Nordland logo); default plain",
     )
-    b.add_argument("--out", required=True, type=Path, metavar="DIR", help="map directory to write")
+    b.add_argument("--out", type=Path, metavar="DIR", help="map directory to write")
     b.add_argument("--force", action="store_true", help="replace the map at --out if there is one")
+    add_extend_arguments(b)
     b.add_argument("--step", type=float, default=0.1, help="--world: metres between frames (0.1)")
     b.add_argument(
         "--motion",
@@ -122,13 +124,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     i.set_defaults(func=run_info)
 
     register_export(sub)
+    from ._map_edit import register_edits
     from ._map_record import register_record
 
     register_record(sub)
+    register_edits(sub)
 
 
-def _source(args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
-    """The frame source, the camera and a description of the source."""
+def _source(args: argparse.Namespace, default: Any = None) -> tuple[Any, Any, dict[str, Any]]:
+    """The frame source, the camera (``default`` where no flag gives one) and a
+    description of the source."""
     from ..io.calibration import load_camera
     from ..io.sources import ImageFolderSource
 
@@ -140,7 +145,8 @@ def _source(args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
             raise InputError("--camera none goes with --images or --bag, not --world")
         world = make_world(args.world)
         check_step(args.step, world.teach_route)
-        camera = load_camera(args.camera or "equirect:512x256")
+        camera = load_camera(args.camera) if args.camera else default
+        camera = camera or load_camera("equirect:512x256")
         source = SimSource(world, camera, step=args.step, seed=args.seed)
         return source, camera, {"kind": "world", "world": args.world, "step": args.step}
     if args.images:
@@ -150,15 +156,17 @@ def _source(args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
                 "--topic, --pose-topic, --tf-frames and --camera-info-topic go with --bag, "
                 "not --images"
             )
-        if not args.camera:
+        if not args.camera and default is None:
             raise InputError("--camera CALIB is required with --images")
-        camera = None if args.camera == NO_CAMERA else load_camera(args.camera)
+        camera = default if not args.camera else None
+        if args.camera and args.camera != NO_CAMERA:
+            camera = load_camera(args.camera)
         source = ImageFolderSource(args.images, args.poses)
         return source, camera, {"kind": "images", "images": str(args.images)}
-    return _bag_source(args)
+    return _bag_source(args, default)
 
 
-def _bag_source(args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
+def _bag_source(args: argparse.Namespace, default: Any = None) -> tuple[Any, Any, dict[str, Any]]:
     """The source, camera and description of ``--bag``."""
     from ..io.bags import BagSource, bag_camera, parse_tf_frames, pick_camera_info_topic
     from ..io.calibration import load_camera
@@ -181,6 +189,8 @@ def _bag_source(args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
             raise InputError("--camera-info-topic goes without --camera (which replaces it)")
         camera = None if args.camera == NO_CAMERA else load_camera(args.camera)
         return source, camera, described
+    if default is not None and not args.camera_info_topic:
+        return source, default, described
     info = args.camera_info_topic or pick_camera_info_topic(args.bag, args.topic)
     if info is None:
         raise InputError(
@@ -242,6 +252,14 @@ def run_build(args: argparse.Namespace) -> int:
     from ..mapping.builder import build_map
     from ..runlog import open_run_log
 
+    if args.extend is not None:
+        from ._map_edit import run_extend
+
+        return run_extend(args, _source)
+    if args.out is None:
+        raise InputError("map build needs --out DIR (or --extend MAP)")
+    if args.allow_disjoint:
+        raise InputError("--allow-disjoint goes with --extend")
     check_map_path(args.out, args.force)  # before a bag's first pass over its images
     source, camera, described = _source(args)
     if camera is None:
@@ -258,6 +276,11 @@ def run_build(args: argparse.Namespace) -> int:
                 source, camera, config, observer, {"source": described}, show_progress=not args.json
             )
     save_map(m, args.out, keyframes=args.keyframes, overwrite=args.force)
+    return print_build(args, m, source)
+
+
+def print_build(args: argparse.Namespace, m: Any, source: Any, **extra: Any) -> int:
+    """Print what ``map build`` made (JSON or a line); exit status 0."""
     result = {
         "map": str(args.out),
         "nodes": len(m),
@@ -265,6 +288,7 @@ def run_build(args: argparse.Namespace) -> int:
         "loop_closures": len(m.loop_closures()),
         "frames": m.meta["frames"],
         "skipped_without_pose": getattr(source, "skipped", 0),
+        **extra,
     }
     if args.json:
         print(dumps_json(result))
@@ -348,6 +372,9 @@ def map_info(path: Path) -> dict[str, Any]:
         "node_poses": {n: [float(v) for v in p] for n, p in m.node_poses().items()},
         "node_sources": node_sources(m),
         "experiences": experiences,
+        "place_names": {n: name for name, n in m.named_nodes().items()},
+        "node_maps": {n: v for n, v in m.graph.nodes(data="source_map") if v},
+        "blocked_edges": [[a, b] for a, b in m.blocked_edges()],
     }
 
 
@@ -362,6 +389,8 @@ def _experience_line(counts: dict[str, int]) -> str:
 
 def run_info(args: argparse.Namespace) -> int:
     """Run ``map info``."""
+    from ._map_edit import label_lines
+
     info = map_info(args.map)
     if args.json:
         print(dumps_json(info))
@@ -378,6 +407,7 @@ def run_info(args: argparse.Namespace) -> int:
         else "camera       none (appearance only: sequence localisation, no homing)",
         f"ground truth {len(info['node_poses'])} of {info['nodes']} nodes have a pose",
         f"experiences  {_experience_line(info['experiences'])}",
+        *label_lines(info),
         f"size         {info['bytes'] / 1e6:.2f} MB",
     ]
     sys.stdout.write("\n".join(lines) + "\n")

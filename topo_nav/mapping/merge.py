@@ -150,8 +150,12 @@ def _camera_text(m: TopoMap) -> str:
     return f"{d['model']} {d.get('width')} x {d.get('height')}"
 
 
-def _copy_into(out: TopoMap, m: TopoMap, label: str, keep_ids: bool) -> list[str]:
-    """Add ``m``'s nodes and edges to ``out``; returns the new ids in ``m``'s order."""
+def _copy_into(
+    out: TopoMap, m: TopoMap, label: str, keep_ids: bool, clashes: list[tuple[str, str, str]]
+) -> list[str]:
+    """Add ``m``'s nodes and edges to ``out``; returns the new ids in ``m``'s order. A
+    place name already in ``out`` is left off the new node and listed in ``clashes`` as
+    ``(name, node named, new node)``."""
     ids: dict[str, str] = {}
     for n, d in m.graph.nodes(data=True):
         new = n if keep_ids else out.next_node_id()
@@ -164,12 +168,10 @@ def _copy_into(out: TopoMap, m: TopoMap, label: str, keep_ids: bool) -> list[str
         attrs["source_node"] = d.get("source_node") or n
         if d.get("name"):
             owner = out.named_nodes().get(d["name"])
-            if owner is not None:
-                raise InputError(
-                    f"place name {d['name']!r} is on node {n} of {label} and on node {owner} "
-                    f"of {out.graph.nodes[owner]['source_map']}; rename one (topo-nav map label)"
-                )
-            attrs["name"] = d["name"]
+            if owner is None:
+                attrs["name"] = d["name"]
+            else:
+                clashes.append((d["name"], owner, new))
         ids[n] = new
     for a, b, d in m.graph.edges(data=True):
         out.add_edge(ids[a], ids[b], d["kind"], d.get("length"), d["matches"], d["inliers"])
@@ -200,8 +202,9 @@ def merge_maps(
     out = TopoMap(camera=first.camera, vision=first.vision, localiser=first.localiser)
     builder = MapBuilder(first.camera, replace(cfg, vision=first.vision), observer)
     builder.map = out
+    clashes: list[tuple[str, str, str]] = []
     for k, (m, label) in enumerate(zip(maps, labels, strict=True)):
-        new = _copy_into(out, m, label, keep_ids=k == 0)
+        new = _copy_into(out, m, label, keep_ids=k == 0, clashes=clashes)
         builder._order += new
         builder.runs.update(dict.fromkeys(new, k))
     out.meta = _merged_meta(maps, labels, shared)
@@ -224,6 +227,14 @@ def merge_maps(
     observer(map_record(out))
     if len(result.parts) > 1 and not config.allow_disjoint:
         raise InputError(_disjoint_message(result))
+    for name, owner, other in clashes:  # one place named in two maps: a closure joins them
+        if not out.graph.has_edge(owner, other):
+            raise InputError(
+                f"place name {name!r} is on node {owner} of {out.graph.nodes[owner]['source_map']}"
+                f" and on node {out.graph.nodes[other]['source_node']} of "
+                f"{out.graph.nodes[other]['source_map']}, which no loop closure joins; "
+                "rename one (topo-nav map label)"
+            )
     return result
 
 

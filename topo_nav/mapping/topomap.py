@@ -197,7 +197,7 @@ class TopoMap:
             raise InputError(f"place name {name!r} is the id of another node")
         owner = self.named_nodes().get(name)
         if owner is not None and owner != node:
-            raise InputError(f"place name {name!r} is already node {owner!r}'s")
+            raise InputError(f"place name {name!r} already names node {owner!r}")
         d["name"] = name
 
     def name(self, node: str) -> str | None:
@@ -208,9 +208,10 @@ class TopoMap:
         """Place name -> node, in node order."""
         return {d["name"]: n for n, d in self.graph.nodes(data=True) if d.get("name")}
 
-    def resolve_node(self, text: str, flag: str = "node") -> str:
-        """The node ``text`` names: a node id, else a place name; an unknown one raises a
-        one-line :class:`InputError` naming ``flag`` and the closest names and ids."""
+    def resolve_node(self, text: str, what: str = "node") -> str:
+        """The node ``text`` names: a node id, else a place name. An unknown one raises
+        a one-line :class:`InputError` (``what`` names the argument) listing the
+        closest place names (difflib), or the closest ids when none is close."""
         import difflib
 
         text = str(text)
@@ -220,12 +221,12 @@ class TopoMap:
         if text in names:
             return names[text]
         close = difflib.get_close_matches(text, list(names), n=5, cutoff=0.5)
+        kind = "names"
         if not close:
-            close = difflib.get_close_matches(text, [str(n) for n in self.graph], n=3)
-        hint = f"; close: {', '.join(close)}" if close else ""
+            close, kind = difflib.get_close_matches(text, [str(n) for n in self.graph], n=3), "ids"
+        hint = f"; close {kind}: {', '.join(close)}" if close else ""
         raise InputError(
-            f"{flag} {text!r} is neither a node id nor a place name of the map "
-            f"({len(self)} nodes, {len(names)} named){hint}"
+            f"{what} {text!r} is not in the map ({len(self)} nodes, {len(names)} place names){hint}"
         )
 
     def set_blocked(self, a: str, b: str, blocked: bool = True) -> None:

@@ -213,9 +213,7 @@ def follow_in_sim(
             raise InputError(f"unknown door {name!r} in world {world.name!r}") from exc
     if close_doors:
         world = world.close_doors(*close_doors)
-    goal = str(goal)
-    if goal not in m:
-        raise InputError(f"goal node {goal!r} is not in the map ({len(m)} nodes)")
+    goal = m.resolve_node(goal, "goal node")
     if dim not in (2, 3):
         raise InputError(f"dim must be 2 or 3, got {dim}")
     if m.camera is None:
@@ -232,9 +230,7 @@ def follow_in_sim(
         pose0 = tuple(sp)
         start = None
     else:
-        start = str(start) if start is not None else m.nodes[0]
-        if start not in m:
-            raise InputError(f"start node {start!r} is not in the map ({len(m)} nodes)")
+        start = m.resolve_node(start, "start node") if start is not None else m.nodes[0]
         node_pose = m.pose(start)
         if node_pose is None:
             raise InputError(f"start node {start!r} has no ground-truth pose to start from")
