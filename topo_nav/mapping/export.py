@@ -7,8 +7,9 @@ them. The ``.rrd`` export (rerun) lives with the other rerun code, in
 :mod:`topo_nav.runlog.map_rrd`, since mapping never reaches the viewer.
 
 - :func:`to_graphml`: the graph for networkx, Gephi, yEd; node attributes flattened
-  to scalars (``x``, ``y``, ``z``, ``yaw``, ``source``, ``stamp``, ``features``), edge
-  attributes ``kind``, ``length`` (metres, where taught), ``matches``, ``inliers``.
+  to scalars (``x``, ``y``, ``z``, ``yaw``, ``source``, ``stamp``, ``features``, and
+  ``name`` and ``source_map`` where set), edge attributes ``kind``, ``length`` (metres,
+  where taught), ``matches``, ``inliers`` (and ``blocked`` on a blocked edge).
 - :func:`to_tmap2`: the topological map of LCAS ``topological_navigation`` (ROS 2).
   Checked field by field against that repository's ``config/tmap-schema.yaml`` (the
   required keys: top-level ``meta.last_updated`` as ``YYYY-MM-DD_HH-MM-SS``,
@@ -20,7 +21,8 @@ them. The ``.rrd`` export (rerun) lives with the other rerun code, in
   ``fluid_navigation``, ``goal``, ``recovery_behaviours_config``,
   ``restrictions_planning``, ``restrictions_runtime``). tmap2 edges are directed, so
   each map edge becomes one edge either way; our edge kind, length and inliers go in
-  the edge's ``properties``.
+  the edge's ``properties``. A node with a place name is named by it (else by its id),
+  and a blocked edge has ``restrictions_planning: "False"``.
 - :func:`to_geojson`: a ``FeatureCollection`` of ``Point`` nodes and ``LineString``
   edges with coordinates ``[x, y, z]`` in the map frame; the (pre-RFC 7946) ``crs``
   member names the frame as local metres, not WGS 84.
@@ -75,11 +77,14 @@ def to_graphml(m: TopoMap) -> str:
         pose = _pose(m, n)
         if pose is not None:
             attrs.update(zip(("x", "y", "z", "yaw"), pose, strict=True))
+        attrs.update({k: v for k in ("name", "source_map") if (v := m.graph.nodes[n].get(k))})
         g.add_node(n, **attrs)
     for a, b, d in m.graph.edges(data=True):
         attrs = {"kind": d["kind"], "matches": int(d["matches"]), "inliers": int(d["inliers"])}
         if (length := _length(d.get("length"))) is not None:
             attrs["length"] = length
+        if d.get("blocked"):
+            attrs["blocked"] = True
         g.add_edge(a, b, **attrs)
     buf = io.BytesIO()
     nx.write_graphml(g, buf, encoding="utf-8")
@@ -109,6 +114,8 @@ def zone_radius(poses: dict[str, PoseXYZYaw]) -> float:
 
 
 def _tmap2_edge(a: str, b: str, d: dict[str, Any]) -> dict[str, Any]:
+    """The tmap2 edge from node ``a`` to ``b`` (tmap2 names); a blocked edge is never
+    planned over (``restrictions_planning: "False"``)."""
     return {
         "action": "move_base",
         "action_type": "move_base_msgs/MoveBaseGoal",
@@ -126,7 +133,7 @@ def _tmap2_edge(a: str, b: str, d: dict[str, Any]) -> dict[str, Any]:
             "inliers": int(d["inliers"]),
         },
         "recovery_behaviours_config": "",
-        "restrictions_planning": "True",
+        "restrictions_planning": "False" if d.get("blocked") else "True",
         "restrictions_runtime": "True",
     }
 
@@ -151,16 +158,17 @@ def tmap2_document(
         for k in range(ZONE_CORNERS)
     ]
     nodes = []
+    tname = {n: m.name(n) or n for n in m.nodes}  # a node's place name where it has one
     for n in m.nodes:
         x, y, z, yaw = poses[n]
-        edges = [_tmap2_edge(n, str(b), d) for _, b, d in m.graph.edges(n, data=True)]
+        edges = [_tmap2_edge(tname[n], tname[b], d) for _, b, d in m.graph.edges(n, data=True)]
         nodes.append(
             {
-                "meta": {"map": name, "node": n, "pointset": name},
+                "meta": {"map": name, "node": tname[n], "pointset": name},
                 "node": {
                     "edges": edges,
                     "localise_by_topic": "",
-                    "name": n,
+                    "name": tname[n],
                     "parent_frame": frame,
                     "pose": {
                         "orientation": _quaternion(yaw),

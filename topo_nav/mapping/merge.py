@@ -112,12 +112,17 @@ class MergeResult:
 
 def pose_frame(m: TopoMap) -> str | None:
     """The frame a map's node poses are in, where that is known to be shared by other
-    maps: ``meta["pose_frame"]``, or ``world:NAME`` for a simulated teach run."""
+    maps: ``meta["pose_frame"]``, or ``world:NAME`` for a simulated teach run (the
+    world's ground truth)."""
     frame = m.meta.get("pose_frame")
     if isinstance(frame, str) and frame:
         return frame
     source = m.meta.get("source")
-    if isinstance(source, dict) and source.get("kind") == "world" and source.get("world"):
+    if (
+        isinstance(source, dict)
+        and source.get("kind") in ("world", "route")
+        and source.get("world")
+    ):
         return f"world:{source['world']}"
     return None
 
