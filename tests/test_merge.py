@@ -94,7 +94,7 @@ def test_maps_that_do_not_overlap_are_refused_unless_allowed():
 def test_other_cameras_feature_kinds_and_appearance_maps_are_refused(halves):
     a, b = halves
     other_cam = replace(b, camera=Equirectangular(512, 256))
-    with pytest.raises(InputError, match="b was taken with another camera .* do not merge"):
+    with pytest.raises(InputError, match=r"b was taken with another camera .* do not merge"):
         merge_maps([a, other_cam], ["a", "b"])
     kind = a.vision.features.detector
     other = "orb" if kind != "orb" else "sift"
@@ -117,5 +117,5 @@ def test_a_place_named_in_both_maps_must_be_one_place(halves):
     assert m.named_nodes() == {"corner": a2.nodes[-1]}  # joined by a closure: one place
     b2.set_name(near, None)
     b2.set_name(b2.nodes[-1], "corner")  # (1, 1.5): a place a never reached
-    with pytest.raises(InputError, match="place name 'corner' is on node .* no loop closure"):
+    with pytest.raises(InputError, match=r"place name 'corner' is on node .* no loop closure"):
         merge_maps([a2, b2], ["a", "b"])
