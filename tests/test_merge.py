@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import networkx as nx
@@ -119,3 +120,56 @@ def test_a_place_named_in_both_maps_must_be_one_place(halves):
     b2.set_name(b2.nodes[-1], "corner")  # (1, 1.5): a place a never reached
     with pytest.raises(InputError, match=r"place name 'corner' is on node .* no loop closure"):
         merge_maps([a2, b2], ["a", "b"])
+
+
+def test_the_merged_map_is_followed_over_zenoh_to_a_named_place(halves, tmp_path, capsys):
+    """``topo-nav sim serve`` in another process, ``follow --robot zenoh --goal NAME``
+    here: a route across the two teach runs to a place given by its name."""
+    pytest.importorskip("zenoh")
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from test_sim_serve import ROOT, free_port
+
+    from topo_nav.cli import main
+    from topo_nav.mapping._format import save_map
+
+    a, b = halves
+    m = merge_maps([a, b], ["a", "b"]).map
+    start = a.nodes[-2]  # on the east side, taught in a
+    taught_in_b = [n for n, d in m.graph.nodes(data=True) if d["source_map"] == "b"]
+    goal = min(taught_in_b, key=lambda n: math.dist(m.pose(n)[:2], (3.0, 4.0)))  # north side
+    m.set_name(goal, "bookshelf")
+    save_map(m, tmp_path / "merged")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    serve = [
+        *("sim", "serve", "--world", "room", "--map", str(tmp_path / "merged")),
+        *("--start", start, "--listen", endpoint, "--duration", "90"),
+    ]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    server = subprocess.Popen(
+        [sys.executable, "-m", "topo_nav", *serve], cwd=tmp_path, env=env,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        code = main(
+            [
+                *("follow", "--map", str(tmp_path / "merged"), "--goal", "bookshelf"),
+                *("--start", start, "--robot", f"zenoh:{endpoint}"),
+                *("--ground-truth-topic", "/ground_truth/pose", "--json", "--no-log"),
+            ]
+        )
+    finally:
+        server.terminate()
+        try:
+            server.wait(timeout=30)
+        except subprocess.TimeoutExpired:  # never leave the server behind
+            server.kill()
+            server.wait()
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["success"], out["reason"]
+    assert out["goal"] == goal and out["goal_error_m"] < 0.25
+    origins = {m.graph.nodes[n]["source_map"] for n in out["route"]}
+    assert origins == {"a", "b"}  # the route crossed from one teach run to the other

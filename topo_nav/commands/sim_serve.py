@@ -45,7 +45,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     s.add_argument("--listen", default=DEFAULT_LISTEN, metavar="ENDPOINT", help=DEFAULT_LISTEN)
     s.add_argument("--map", type=Path, default=None, metavar="MAP", help="take the map's camera")
     start = s.add_mutually_exclusive_group()
-    start.add_argument("--start", metavar="NODE", help="start at this map node's taught pose")
+    start.add_argument(
+        "--start", metavar="NODE", help="start at this map node's taught pose (id or place name)"
+    )
     start.add_argument(
         "--at", "--start-pose", dest="start_pose", metavar="X,Y[,Z],YAW", help="start pose (m, rad)"
     )
@@ -90,9 +92,12 @@ def run(args: argparse.Namespace) -> int:
     if m is not None and m.node_poses():
         height = float(np.median([p[2] for p in m.node_poses().values()]))
     if args.start is not None:
-        if m is None or args.start not in m or m.pose(args.start) is None:
+        if m is None:
             raise InputError(f"--start {args.start!r} needs a --map with that node and its pose")
-        pose = tuple(m.pose(args.start))
+        start = m.resolve_node(args.start, "--start node")
+        if m.pose(start) is None:
+            raise InputError(f"--start {args.start!r} needs a --map with that node and its pose")
+        pose = tuple(m.pose(start))
     elif args.start_pose:
         pose = parse_pose(args.start_pose, "--at", z=height)
     else:
