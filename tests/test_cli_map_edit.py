@@ -243,3 +243,32 @@ def test_extend_adds_a_teach_run_in_place_and_a_crash_leaves_the_old_map(
     code, _, err = run(capsys, *build, "--extend", str(tmp_path / "none"), "--no-log")
     assert code == 2 and "no such map directory" in err
     assert np.isfinite(out["frames"])
+
+
+def test_extend_with_images_takes_the_map_camera_and_needs_no_pose(capsys, tmp_path):
+    from pathlib import Path
+
+    images = Path(__file__).resolve().parent.parent / "datasets" / "apartment_seq" / "images"
+    first, second = tmp_path / "first", tmp_path / "second"
+    first.mkdir()
+    second.mkdir()
+    names = sorted(p.name for p in images.iterdir())[:14]
+    for name in names[:9]:
+        shutil.copy(images / name, first / name)
+    for name in names[6:]:  # overlaps the first run by three frames
+        shutil.copy(images / name, second / name)
+    base = tmp_path / "base"
+    cam = str(images.parent / "camera.json")
+    code, built, _ = run(
+        capsys, "map", "build", "--images", str(first), "--camera", cam, "--out", str(base),
+        "--json", "--no-log",
+    )  # fmt: skip
+    assert code == 0 and not load_map(base).node_poses()  # no poses: appearance joins them
+    code, out, _ = run(
+        capsys, "map", "build", "--images", str(second), "--extend", str(base), "--json",
+        "--no-log",
+    )  # fmt: skip
+    assert code == 0, out
+    assert out["extended"]["closures_to_map"] >= 1 and out["extended"]["run"] == f"images:{second}"
+    assert out["nodes"] == built["nodes"] + out["extended"]["new_nodes"]
+    assert _index_whole(base).camera == load_map(base).camera
