@@ -176,6 +176,8 @@ def case(name: str, metres: float | None, parts: int, args: argparse.Namespace) 
         "from_poses": merged.from_poses,
         "appearance_only": sum(appearance.closures.values()),
         "false": sum(_dist(m, a, b) > FALSE_M for a, b in cross),
+        "farthest": max((_dist(m, a, b) for a, b in cross), default=0.0),
+        "whole_false": sum(_dist(whole, a, b) > FALSE_M for a, b in whole.loop_closures()),
         "results": results,
     }
 
@@ -203,7 +205,8 @@ def report(cases: list[dict[str, Any]], args: argparse.Namespace, wall_s: float)
         "closure: between nodes taught over 2 m apart.",
         "",
         "| world, parts | route m | nodes (parts / one run) | loop closures between parts"
-        " (from poses; appearance only) | false | routes across parts arrive: merged |"
+        " (from poses; appearance only) | false, farthest m (one run: false of all closures) |"
+        " routes across parts arrive: merged |"
         " one-run map | merge s (median of "
         f"{args.repeats}) | teach the whole route again s | ratio |",
         "|---|---|---|---|---|---|---|---|---|---|",
@@ -214,7 +217,8 @@ def report(cases: list[dict[str, Any]], args: argparse.Namespace, wall_s: float)
             f"| `{c['world']}`, {c['parts']} | {c['route_m']:.0f} | "
             f"{' + '.join(map(str, c['part_nodes']))} / {c['whole_nodes']} | "
             f"{c['closures']} ({pairs}; {c['from_poses']} from poses; {c['appearance_only']}) | "
-            f"{c['false']} | {_share(c['results']['merged'])} | "
+            f"{c['false']}, {c['farthest']:.1f} ({c['whole_false']} of {c['whole_closures']}) | "
+            f"{_share(c['results']['merged'])} | "
             f"{_share(c['results']['one run'])} | {c['merge_s']:.1f} | {c['whole_s']:.0f} | "
             f"{c['merge_s'] / c['whole_s']:.3f} |"
         )
@@ -231,7 +235,7 @@ def report(cases: list[dict[str, Any]], args: argparse.Namespace, wall_s: float)
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--pairs", type=int, default=4, help="routes per world")
-    p.add_argument("--office-m", type=float, default=45.0, help="metres of the office route")
+    p.add_argument("--office-m", type=float, default=40.0, help="metres of the office route")
     p.add_argument("--jobs", type=int, default=2, help="processes following routes")
     p.add_argument("--overlap-m", type=float, default=1.5, help="each part reaches this far on")
     p.add_argument("--repeats", type=int, default=3, help="merges timed per world")
