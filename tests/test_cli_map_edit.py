@@ -240,6 +240,8 @@ def test_extend_adds_a_teach_run_in_place_and_a_crash_leaves_the_old_map(
     assert origins == {str(base), "world:room"}
     code, _, err = run(capsys, *build, "--extend", str(base), "--features", "200", "--no-log")
     assert code == 2 and "--features goes without --extend" in err
+    code, _, err = run(capsys, *build[:-1], "equirect:128x64", "--extend", str(base), "--no-log")
+    assert code == 2 and "is not the map's" in err and "do not merge" in err
     code, _, err = run(capsys, *build, "--extend", str(tmp_path / "none"), "--no-log")
     assert code == 2 and "no such map directory" in err
     assert np.isfinite(out["frames"])

@@ -298,6 +298,13 @@ def run_extend(args: argparse.Namespace, source_of: Any) -> int:
     source, camera, described = source_of(args, base.camera)
     if camera is None:
         raise InputError("--camera none makes an appearance-only run; --extend needs features")
+    from ..vision.camera import camera_to_dict
+
+    if camera_to_dict(camera) != camera_to_dict(base.camera):  # before the run is taught
+        raise InputError(
+            f"--extend {args.extend}: the run's camera ({camera_to_dict(camera)}) is not the "
+            f"map's ({camera_to_dict(base.camera)}); maps of different cameras do not merge"
+        )
     config = MapBuilderConfig(seed=args.seed, vision=base.vision, localiser=base.localiser)
     label = _run_label(base, described)
     run_config = {"source": described, "extend": str(args.extend), "out": str(out)}
