@@ -69,10 +69,13 @@ def register_edits(sub: argparse._SubParsersAction) -> None:
         "given by id or place name.",
     )
     e.add_argument("map", type=Path, metavar="MAP", help="map directory (changed in place)")
-    e.add_argument("--remove-node", action="append", default=[], metavar="N")
-    e.add_argument("--remove-edge", action="append", default=[], metavar="A,B")
-    e.add_argument("--block-edge", action="append", default=[], metavar="A,B")
-    e.add_argument("--unblock-edge", action="append", default=[], metavar="A,B")
+    for flag, metavar, what in (
+        ("--remove-node", "N", "remove node N and its edges"),
+        ("--remove-edge", "A,B", "remove the edge between A and B"),
+        ("--block-edge", "A,B", "keep the edge A-B but plan no route over it"),
+        ("--unblock-edge", "A,B", "open a blocked edge again"),
+    ):
+        e.add_argument(flag, action="append", default=[], metavar=metavar, help=what)
     e.add_argument("--json", action="store_true", help="print one JSON object")
     add_log_arguments(e)
     e.set_defaults(func=run_edit)
