@@ -274,3 +274,19 @@ def test_extend_with_images_takes_the_map_camera_and_needs_no_pose(capsys, tmp_p
     assert out["extended"]["closures_to_map"] >= 1 and out["extended"]["run"] == f"images:{second}"
     assert out["nodes"] == built["nodes"] + out["extended"]["new_nodes"]
     assert _index_whole(base).camera == load_map(base).camera
+
+
+def test_tmap2_names_named_nodes_and_closes_blocked_edges(map_dir, capsys, tmp_path):
+    import yaml
+
+    assert main(["map", "label", str(map_dir), "4", "window", "--no-log"]) == 0
+    assert main(["map", "edit", str(map_dir), "--block-edge", "3,4", "--no-log"]) == 0
+    out = tmp_path / "room.tmap2"
+    assert main(["map", "export", str(map_dir), "--format", "tmap2", "--out", str(out)]) == 0
+    doc = yaml.safe_load(out.read_text())
+    nodes = {n["node"]["name"]: n["node"] for n in doc["nodes"]}
+    assert "window" in nodes and "4" not in nodes and "3" in nodes
+    to_window = next(e for e in nodes["3"]["edges"] if e["node"] == "window")
+    assert to_window["edge_id"] == "3_window" and to_window["restrictions_planning"] == "False"
+    open_edge = next(e for e in nodes["window"]["edges"] if e["node"] == "5")
+    assert open_edge["restrictions_planning"] == "True"
