@@ -180,11 +180,9 @@ def follow_on_robot(
     from ..navigation.follow import follower_for
     from ..navigation.scoring import measured_run
 
-    goal = str(goal)
-    if goal not in m:
-        raise InputError(f"goal node {goal!r} is not in the map ({len(m)} nodes)")
-    if start is not None and str(start) not in m:
-        raise InputError(f"start node {start!r} is not in the map ({len(m)} nodes)")
+    goal = m.resolve_node(goal, "goal node")
+    if start is not None:
+        start = m.resolve_node(start, "start node")
     tracked = _Tracked(robot)
     follower = follower_for(
         m, tracked, planar=True, config=config, observer=observer,

@@ -7,8 +7,9 @@ them. The ``.rrd`` export (rerun) lives with the other rerun code, in
 :mod:`topo_nav.runlog.map_rrd`, since mapping never reaches the viewer.
 
 - :func:`to_graphml`: the graph for networkx, Gephi, yEd; node attributes flattened
-  to scalars (``x``, ``y``, ``z``, ``yaw``, ``source``, ``stamp``, ``features``), edge
-  attributes ``kind``, ``length`` (metres, where taught), ``matches``, ``inliers``.
+  to scalars (``x``, ``y``, ``z``, ``yaw``, ``source``, ``stamp``, ``features``, and
+  ``name`` and ``source_map`` where set), edge attributes ``kind``, ``length`` (metres,
+  where taught), ``matches``, ``inliers`` (and ``blocked`` on a blocked edge).
 - :func:`to_tmap2`: the topological map of LCAS ``topological_navigation``, for ROS 2
   by default: laid out as the ``humble-dev`` branch's
   ``test/conf/network_autogen.tmap2.yaml`` (top-level ``meta.last_updated`` as
@@ -23,8 +24,9 @@ them. The ``.rrd`` export (rerun) lives with the other rerun code, in
   ``move_base_msgs/MoveBaseGoal`` edges instead (the ``noetic`` branch's form; ROS 2
   says ``move_base`` is not supported). tmap2 edges are directed, so each map edge
   becomes one edge either way; our edge kind, length and inliers go in the edge's
-  ``properties``; a node's place name (node attribute ``"name"``) is its ``meta.tag``,
-  which ``manager2.py`` looks nodes up by.
+  ``properties``. A node with a place name (node attribute ``"name"``) is named by it
+  (else by its id) and tagged with it (``meta.tag``, which ``manager2.py`` looks nodes
+  up by); a blocked edge has ``restrictions_planning: "False"``.
 - :func:`to_nav2`: the route graph of the Nav2 Route Server (``nav2_route``), as its
   GeoJSON loader (``geojson_graph_file_loader.cpp``) reads one: a ``FeatureCollection``
   whose ``Point`` features are nodes and ``LineString`` features edges, every
@@ -99,11 +101,14 @@ def to_graphml(m: TopoMap) -> str:
         pose = _pose(m, n)
         if pose is not None:
             attrs.update(zip(("x", "y", "z", "yaw"), pose, strict=True))
+        attrs.update({k: v for k in ("name", "source_map") if (v := m.graph.nodes[n].get(k))})
         g.add_node(n, **attrs)
     for a, b, d in m.graph.edges(data=True):
         attrs = {"kind": d["kind"], "matches": int(d["matches"]), "inliers": int(d["inliers"])}
         if (length := _length(d.get("length"))) is not None:
             attrs["length"] = length
+        if d.get("blocked"):
+            attrs["blocked"] = True
         g.add_edge(a, b, **attrs)
     buf = io.BytesIO()
     nx.write_graphml(g, buf, encoding="utf-8")
@@ -133,6 +138,8 @@ def zone_radius(poses: dict[str, PoseXYZYaw]) -> float:
 
 
 def _tmap2_edge(a: str, b: str, d: dict[str, Any], ros: int) -> dict[str, Any]:
+    """The tmap2 edge from node ``a`` to ``b`` (tmap2 names) with ROS ``ros``'s action; a
+    blocked edge is never planned over (``restrictions_planning: "False"``)."""
     action, action_type = TMAP2_ACTIONS[ros]
     return {
         "action": action,
@@ -149,7 +156,7 @@ def _tmap2_edge(a: str, b: str, d: dict[str, Any], ros: int) -> dict[str, Any]:
             "inliers": int(d["inliers"]),
         },
         "recovery_behaviours_config": "",
-        "restrictions_planning": "True",
+        "restrictions_planning": "False" if d.get("blocked") else "True",
         "restrictions_runtime": "True",
     }
 
@@ -181,10 +188,13 @@ def tmap2_document(
         for k in range(ZONE_CORNERS)
     ]
     nodes = []
+    tname = {n: m.name(n) or n for n in m.nodes}  # a node's place name where it has one
     for n in m.nodes:
         x, y, z, yaw = poses[n]
-        edges = [_tmap2_edge(n, str(b), d, ros) for _, b, d in m.graph.edges(n, data=True)]
-        meta: dict[str, Any] = {"map": name, "node": n, "pointset": name}
+        edges = [
+            _tmap2_edge(tname[n], tname[b], d, ros) for _, b, d in m.graph.edges(n, data=True)
+        ]
+        meta: dict[str, Any] = {"map": name, "node": tname[n], "pointset": name}
         if place := m.graph.nodes[n].get("name"):
             meta["tag"] = [str(place)]  # a place name, as topological_navigation tags nodes
         nodes.append(
@@ -193,7 +203,7 @@ def tmap2_document(
                 "node": {
                     "edges": edges,
                     "localise_by_topic": "",
-                    "name": n,
+                    "name": tname[n],
                     "parent_frame": frame,
                     "pose": {
                         "orientation": _quaternion(yaw),
