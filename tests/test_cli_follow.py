@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from topo_nav.cli import main
-from topo_nav.mapping._format import save_map
+from topo_nav.mapping.store import save_map
 from topo_nav.navigation.scoring import lateral_errors
 from topo_nav.sim.floorplan import make_world
 from topo_nav.sim.teach_repeat import follow_in_sim, route_map

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from topo_nav.cli import main
-from topo_nav.mapping._format import data_dir
+from topo_nav.mapping.store import data_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 DATASET = ROOT / "datasets" / "apartment_seq"

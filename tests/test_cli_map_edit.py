@@ -13,8 +13,8 @@ from test_merge import _poses
 
 from topo_nav.cli import main
 from topo_nav.mapping import _mapdir
-from topo_nav.mapping._format import load_map, save_map
 from topo_nav.mapping.localise import Localiser
+from topo_nav.mapping.store import load_map, save_map
 from topo_nav.navigation.planner import plan_route
 from topo_nav.runlog import read_run_log
 from topo_nav.sim.floorplan import make_world

@@ -18,11 +18,11 @@ from shared_data import NORDLAND, needs
 from topo_nav.cli import main
 from topo_nav.errors import InputError
 from topo_nav.io.sources import read_poses_csv
-from topo_nav.mapping._format import load_map, save_map
 from topo_nav.mapping.appearance import build_appearance_map
 from topo_nav.mapping.holistic import PRESETS
 from topo_nav.mapping.localise import Localiser, LocaliserConfig, ensure_index
 from topo_nav.mapping.sequence import SequenceConfig
+from topo_nav.mapping.store import load_map, save_map
 
 ROOT = Path(__file__).resolve().parent.parent
 DATASET = ROOT / "datasets" / "apartment_seq"

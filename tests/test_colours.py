@@ -11,9 +11,9 @@ import cv2
 import numpy as np
 import pytest
 
-from topo_nav.mapping._format import data_dir, load_map, save_map
 from topo_nav.mapping.builder import MapBuilderConfig, build_map
 from topo_nav.mapping.localise import LocaliserConfig
+from topo_nav.mapping.store import data_dir, load_map, save_map
 from topo_nav.runlog import RunLog, read_run_log
 from topo_nav.runlog.replay import save_rrd
 from topo_nav.sim.floorplan import make_world

@@ -196,7 +196,7 @@ def test_camera_height_moves_the_view_not_the_robot(world):
 
 @pytest.fixture(scope="module")
 def room_map_path(tmp_path_factory):
-    from topo_nav.mapping._format import save_map
+    from topo_nav.mapping.store import save_map
     from topo_nav.sim.teach_repeat import route_map
 
     room = make_world("room")
@@ -217,7 +217,7 @@ def test_cli_follow_and_localise_take_conditions(room_map_path, capsys):
     assert code == 0 and out["success"] and out["goal_error_m"] < 0.15
     loc = ["localise", "--map", str(room_map_path), "--world", "room", "--at", "1,1,0", "--json"]
     assert main([*loc, "--condition", "warm-light"]) == 0
-    from topo_nav.mapping._format import load_map
+    from topo_nav.mapping.store import load_map
 
     node = json.loads(capsys.readouterr().out)["node"]
     x, y = load_map(room_map_path).pose(node)[:2]
@@ -232,7 +232,7 @@ def test_a_camera_raised_and_pitched_against_the_map_verifies_unlevel(world) -> 
     from dataclasses import replace
     from pathlib import Path
 
-    from topo_nav.mapping._format import load_map
+    from topo_nav.mapping.store import load_map
     from topo_nav.vision.direction import estimate_home_direction
     from topo_nav.vision.matching import match_snapshots, snapshot_from_image
 
@@ -263,7 +263,7 @@ def test_the_level_check_leaves_a_level_run_as_it_was() -> None:
     from dataclasses import replace
     from pathlib import Path
 
-    from topo_nav.mapping._format import load_map
+    from topo_nav.mapping.store import load_map
     from topo_nav.navigation.follow import FollowConfig
     from topo_nav.sim.conditioned_robot import follow_under
     from topo_nav.vision.direction import best_method_for
@@ -283,7 +283,7 @@ def test_the_level_check_leaves_a_level_run_as_it_was() -> None:
 def test_a_follower_whose_camera_is_not_level_with_the_map_says_so_once() -> None:
     from pathlib import Path
 
-    from topo_nav.mapping._format import load_map
+    from topo_nav.mapping.store import load_map
     from topo_nav.navigation.follow import FollowConfig
     from topo_nav.records import EventRecord
     from topo_nav.sim.conditioned_robot import follow_under

@@ -67,8 +67,7 @@ def test_follow_that_does_not_arrive_exits_3(monkeypatch, capsys):
 
 
 def test_demo_that_does_not_arrive_exits_3(monkeypatch, tmp_path, capsys):
-    from topo_nav.commands import demo
+    from topo_nav.sim import demo
 
     monkeypatch.setattr(demo, "teach_and_repeat", lambda *a, **k: {"success": False})
-    monkeypatch.setattr(demo, "print_summary", lambda *a, **k: None, raising=False)
     assert main(["demo", "--map", str(tmp_path / "m"), "--json"]) == 3

@@ -17,13 +17,13 @@ import pytest
 from topo_nav.cli import main
 from topo_nav.core.snapshot import Snapshot
 from topo_nav.errors import InputError
-from topo_nav.mapping._format import load_map
 from topo_nav.mapping.export import (
     tmap2_document,
     to_graphml,
     to_tmap2,
     zone_radius,
 )
+from topo_nav.mapping.store import load_map
 from topo_nav.mapping.topomap import TopoMap
 from topo_nav.vision.camera import Equirectangular
 
@@ -123,7 +123,7 @@ def test_tmap2_tags_a_named_place():
     m = square()
     m.graph.nodes["2"]["name"] = "kitchen"
     metas = {e["meta"]["node"]: e["meta"] for e in tmap2_document(m)["nodes"]}
-    assert metas["2"]["tag"] == ["kitchen"] and "tag" not in metas["1"]
+    assert metas["kitchen"]["tag"] == ["kitchen"] and "tag" not in metas["1"]  # named by it
 
 
 def test_tmap2_for_ros_1_has_move_base_edges(tmp_path, capsys):

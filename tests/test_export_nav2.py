@@ -23,8 +23,8 @@ import pytest
 from tests.test_export import square
 from topo_nav.cli import main
 from topo_nav.errors import InputError
-from topo_nav.mapping._format import load_map
 from topo_nav.mapping.export import nav2_document, nav2_node_ids, to_nav2
+from topo_nav.mapping.store import load_map
 
 ROOT = Path(__file__).resolve().parents[1]
 MAP = ROOT / "maps" / "apartment"

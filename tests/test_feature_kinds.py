@@ -8,8 +8,8 @@ import pytest
 from seq_map import sequence_map
 
 from topo_nav.cli import main
-from topo_nav.mapping._format import save_map
 from topo_nav.mapping.localise import Localiser, LocaliserConfig
+from topo_nav.mapping.store import save_map
 from topo_nav.navigation.follow import RouteFollower
 from topo_nav.navigation.perception import VisionPerception
 from topo_nav.vision.features import FeatureConfig

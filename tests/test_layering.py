@@ -47,7 +47,7 @@ VIEWER_AND_LOG = ("rerun", "mcap", "mcap_ros2")
 # modules may import besides themselves and BASE. The graph is an allowed-list: a new wing,
 # or a new arrow between two wings, fails test_every_arrow_is_allowed until it is written
 # here on purpose.
-BASE = ("topo_nav.errors", "topo_nav.records", "topo_nav.progress", "topo_nav._exports")
+BASE = ("topo_nav", "topo_nav.errors", "topo_nav.records", "topo_nav.progress", "topo_nav._exports")
 WINGS: dict[str, tuple[str, ...]] = {
     "topo_nav": (),  # __init__ re-exports lazily, by name, through _exports
     "topo_nav.errors": (),
@@ -130,38 +130,16 @@ RULES = (
 
 # What breaks the house today while the redesign is under way: (test, module) -> why.
 # Strict, so an entry fails as soon as it is mended: then delete the entry.
-PRIVATE_TODAY = "the public home of this concept is still a private module"
-KNOWN_VIOLATIONS: dict[tuple[str, str], str] = {
-    **{
-        ("private", m): PRIVATE_TODAY
-        for m in (
-            "topo_nav.cli",
-            "topo_nav.commands._map_record",
-            "topo_nav.commands._robot_follow",
-            "topo_nav.commands.demo",
-            "topo_nav.commands.follow",
-            "topo_nav.commands.localise",
-            "topo_nav.commands.map",
-            "topo_nav.commands.replay",
-            "topo_nav.commands.sim_serve",
-            "topo_nav.sim.serve",
-            "topo_nav.sim.world_maps",
-        )
-    },
-    ("cycle", "topo_nav.commands._map_record"): "record and build share helpers",
-    ("cycle", "topo_nav.mapping.localise"): "the localiser and the map know each other",
-    ("cycle", "topo_nav.sim.floorplan"): "the office plan and the floor plan know each other",
-}
+KNOWN_VIOLATIONS: dict[tuple[str, str], str] = {}
 
 
 def part(name: str) -> str | None:
-    """The key of :data:`WINGS` that ``name`` (a ``topo_nav`` module) belongs to."""
-    parts = name.split(".")
-    for n in (2, 1):
-        key = ".".join(parts[:n])
-        if len(parts) >= n and key in WINGS:
-            return key
-    return None
+    """The key of :data:`WINGS` that ``name`` (a ``topo_nav`` module) belongs to: its
+    wing, or the top-level module itself; None for a part WINGS does not name."""
+    wing = ".".join(name.split(".")[:2])
+    if wing in WINGS:
+        return wing
+    return name if name in WINGS else None
 
 
 def module_name(path: Path) -> str:
@@ -417,12 +395,7 @@ def test_a_new_arrow_fails_until_it_is_allowed(monkeypatch: pytest.MonkeyPatch) 
 MAX_MODULE_LINES = 500
 MAX_FUNCTION_LINES = 100
 # Modules still over MAX_MODULE_LINES: module -> why. Strict: delete an entry once mended.
-LONG_TODAY = {
-    "topo_nav.io.zenoh_robot": "the live robot, its camera and its twist in one file",
-    "topo_nav.mapping._format": "save, load and their checks in one file",
-    "topo_nav.mapping.localise": "the index, verification and the sequence answer",
-    "topo_nav.runlog._messages": "every record's message encoding in one file",
-}
+LONG_TODAY: dict[str, str] = {}
 
 
 @pytest.mark.parametrize(

@@ -16,7 +16,7 @@ args = build_parser().parse_args(
 )
 import topo_nav.commands.follow, topo_nav.commands._robot_follow, topo_nav.io.zenoh_robot
 import topo_nav.navigation.follow, topo_nav.sim.teach_repeat, topo_nav.runlog._writer
-from topo_nav.mapping._format import load_map
+from topo_nav.mapping.store import load_map
 m = load_map(args.map)
 from topo_nav.commands._args import follow_config
 follow_config(args.direction, m.camera, planar=True)

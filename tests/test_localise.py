@@ -6,8 +6,8 @@ from __future__ import annotations
 import pytest
 from seq_map import sequence_map
 
-from topo_nav.mapping._format import load_map, save_map
 from topo_nav.mapping.localise import Localiser, LocaliserConfig, PlaceIndex, ensure_index
+from topo_nav.mapping.store import load_map, save_map
 from topo_nav.mapping.topomap import TopoMap
 from topo_nav.sim.source import render_view
 

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from topo_nav.cli import main
-from topo_nav.mapping._format import data_dir
+from topo_nav.mapping.store import data_dir
 
 DATASET = Path(__file__).resolve().parent.parent / "datasets" / "apartment_seq"
 CASES = {"map.json": 90, "snapshots.npz": 60, "index.npz": 60}

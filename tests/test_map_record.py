@@ -53,7 +53,7 @@ def drive(endpoint: str, to_x: float, speed: float, timeout: float) -> tuple[int
     ground truth reaches ``x >= to_x`` (or ``timeout`` s pass), then zero; returns the
     Twists sent and the last x."""
     from topo_nav.io.rmw_zenoh import Node, open_session, session_config
-    from topo_nav.io.zenoh_robot import pose_of
+    from topo_nav.io.zenoh_messages import pose_of
     from topo_nav.ros2 import cdr as msgs
 
     session = open_session(session_config("peer", connect=(endpoint,)))
@@ -131,7 +131,7 @@ def test_record_a_map_while_the_test_drives_the_sim_robot(tmp_path):
     assert 3.5 <= end_x < 3.8
     # the first node is where recording began (x = 1 m, or a little on under load)
     assert poses[0, 0] < 1.6 and end_x - 0.8 < poses[-1, 0] <= end_x + 0.01, (poses, end_x)
-    from topo_nav.mapping._format import load_map
+    from topo_nav.mapping.store import load_map
 
     m = load_map(out)
     assert len(m) == result["nodes"] and m.meta["source"]["kind"] == "zenoh"
@@ -246,7 +246,7 @@ def test_bad_frames_among_good_ones_are_skipped_and_the_map_is_saved(tmp_path, c
     """The review's zen-rec cases: one bad frame ended map record with nothing saved."""
     pytest.importorskip("zenoh")
     from topo_nav.cli import main
-    from topo_nav.mapping._format import load_map
+    from topo_nav.mapping.store import load_map
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     server = room_server(endpoint, (256, 128), dt=0.1, rate_hz=10.0, duration=30.0)

@@ -21,8 +21,8 @@ from topo_nav.cli import main
 from topo_nav.core.snapshot import Snapshot
 from topo_nav.errors import InputError
 from topo_nav.mapping import _mapdir
-from topo_nav.mapping._format import data_dir, load_map, save_map
 from topo_nav.mapping.localise import LocaliserConfig, PlaceIndex
+from topo_nav.mapping.store import data_dir, load_map, save_map
 from topo_nav.mapping.topomap import TopoMap
 from topo_nav.vision.camera import Equirectangular
 

@@ -134,7 +134,7 @@ def test_the_merged_map_is_followed_over_zenoh_to_a_named_place(halves, tmp_path
     from test_sim_serve import ROOT, free_port
 
     from topo_nav.cli import main
-    from topo_nav.mapping._format import save_map
+    from topo_nav.mapping.store import save_map
 
     a, b = halves
     m = merge_maps([a, b], ["a", "b"]).map

@@ -18,8 +18,8 @@ from rrd_read import rrd_rows
 
 from topo_nav.cli import main
 from topo_nav.runlog import RunLog
-from topo_nav.runlog._rundata import load_run, parse_seek
 from topo_nav.runlog._synthetic import synthetic_records
+from topo_nav.runlog.rundata import load_run, parse_seek
 
 RERUN = Path(sys.executable).parent / "rerun"
 needs_rerun = pytest.mark.skipif(not RERUN.exists(), reason="the rerun binary is not installed")

@@ -206,7 +206,7 @@ def test_map_record_saves_then_exits_130_on_sigint(tmp_path):
     assert err.strip().splitlines()[-1] == "topo-nav: interrupted"
     result = json.loads(out)
     assert result["nodes"] >= 1 and result["received"] >= result["frames"] > 0
-    from topo_nav.mapping._format import load_map
+    from topo_nav.mapping.store import load_map
 
     assert len(load_map(out_dir)) == result["nodes"]
     assert _complete_log(tmp_path / "record.mcap")["status"] == "ok"  # the recording ended well

@@ -174,7 +174,7 @@ def test_a_zenoh_robot_logs_the_twist_it_published(tmp_path: Path) -> None:
     from dataclasses import replace
 
     from tests.test_zenoh_robot import FakeCamera, robot_for
-    from topo_nav.io.zenoh_robot import DriveLimits
+    from topo_nav.io.zenoh_messages import DriveLimits
 
     cam = FakeCamera()
     try:
@@ -372,7 +372,7 @@ def test_a_packed_path_encodes_as_the_pose_by_pose_one() -> None:
 
 def test_the_logs_quaternion_is_core_rotations() -> None:
     from topo_nav.core.rotations import quaternion_xyzw_from_rpy
-    from topo_nav.runlog._messages import quaternion_from_pose
+    from topo_nav.runlog._geometry import quaternion_from_pose
 
     rng = np.random.default_rng(3)
     for roll, pitch, yaw in rng.uniform(-math.pi, math.pi, (20, 3)):

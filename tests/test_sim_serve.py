@@ -52,7 +52,8 @@ def free_port() -> int:
 
 def test_server_in_a_thread_moves_the_robot_it_is_told_to():
     pytest.importorskip("zenoh")
-    from topo_nav.io.zenoh_robot import ZenohRobot, ZenohRobotConfig
+    from topo_nav.io.zenoh_messages import ZenohRobotConfig
+    from topo_nav.io.zenoh_robot import ZenohRobot
     from topo_nav.sim.floorplan import make_world
     from topo_nav.sim.robot import SimRobot, SimRobotConfig
     from topo_nav.sim.serve import SimServer

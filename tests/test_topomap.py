@@ -10,14 +10,14 @@ import pytest
 
 from topo_nav.core.snapshot import Snapshot
 from topo_nav.errors import InputError
-from topo_nav.mapping._format import (
+from topo_nav.mapping.localise import LocaliserConfig, PlaceIndex
+from topo_nav.mapping.store import (
     FORMAT_VERSION,
     bytes_on_disk,
     data_dir,
     load_map,
     save_map,
 )
-from topo_nav.mapping.localise import LocaliserConfig, PlaceIndex
 from topo_nav.mapping.topomap import Origin, TopoMap, map_record
 from topo_nav.vision.camera import Equirectangular, fisheye150
 from topo_nav.vision.features import FeatureConfig

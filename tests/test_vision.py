@@ -268,7 +268,7 @@ def test_a_map_keeps_its_own_feature_settings(tmp_path) -> None:
     import dataclasses
     import json
 
-    from topo_nav.mapping._format import _plain, vision_from_json
+    from topo_nav.mapping._load import _plain, vision_from_json
     from topo_nav.vision.matching import vision_config_for
 
     path = tmp_path / "map.json"

@@ -14,7 +14,7 @@ import pytest
 from topo_nav.cli import main
 from topo_nav.errors import InputError
 from topo_nav.files.atomic import OutputKind, atomic_file, check_output
-from topo_nav.mapping._format import data_dir, load_map
+from topo_nav.mapping.store import data_dir, load_map
 
 ROOT = Path(__file__).resolve().parent.parent
 IMAGES = ROOT / "datasets" / "apartment_seq" / "images"
@@ -97,7 +97,7 @@ def test_a_save_leaves_the_users_files_in_a_current_map(six, tmp_path, capsys):
 
 
 def test_upgrading_a_format_2_map_removes_only_what_its_map_json_named(a_map, tmp_path):
-    from topo_nav.mapping._format import save_map
+    from topo_nav.mapping.store import save_map
 
     (a_map / "keyframes").mkdir(exist_ok=True)
     (a_map / "keyframes" / "best-of-the-user.jpg").write_bytes(b"x")

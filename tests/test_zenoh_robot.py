@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from topo_nav.errors import InputError
-from topo_nav.io.zenoh_robot import (
+from topo_nav.io.zenoh_messages import (
     COMPRESSED,
     RAW,
     DriveLimits,
@@ -271,7 +271,7 @@ def test_an_exception_in_the_with_block_leaves_the_robot_still(camera):
 def test_image_size_must_match_the_map_camera(camera):
     """Frames of another size are skipped (the robot held still), counted, and a run of
     nothing else ends as no usable image, saying why."""
-    from topo_nav.io.zenoh_robot import RobotTimeout
+    from topo_nav.io.zenoh_messages import RobotTimeout
 
     camera.thread.start()
     with robot_for(camera, expect_size=(64, 32), wait_timeout=1.0) as robot:
@@ -304,7 +304,7 @@ def test_a_bad_frame_stops_the_robot_and_the_next_good_one_is_used(camera):
 
 
 def test_no_images_times_out_with_a_clear_message(camera):
-    from topo_nav.io.zenoh_robot import RobotTimeout
+    from topo_nav.io.zenoh_messages import RobotTimeout
 
     with robot_for(camera, wait_timeout=0.3) as robot:
         with pytest.raises(RobotTimeout, match="no image on /camera/image/compressed"):

@@ -354,7 +354,7 @@ def _deep(depth: int) -> str:
 
 def data_dir(root: Path) -> Path:
     """Where map ``root`` keeps its arrays: the generation map.json names (format 3), or
-    ``root`` itself (formats 1 and 2); like ``topo_nav.mapping._format.data_dir``."""
+    ``root`` itself (formats 1 and 2); like ``topo_nav.mapping.store.data_dir``."""
     name = json.loads((root / "map.json").read_text()).get("data")
     return root / name if isinstance(name, str) and name else root
 

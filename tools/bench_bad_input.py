@@ -131,7 +131,7 @@ def map_kills(work: Path) -> dict[str, object]:
     from test_map_safety import NEW, OLD, SWITCH, killed_save
 
     from topo_nav.mapping import _mapdir
-    from topo_nav.mapping._format import load_map, save_map
+    from topo_nav.mapping.store import load_map, save_map
 
     rows = []
     for k, step in enumerate(_mapdir.SAVE_STEPS):

@@ -27,8 +27,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from tools.kit import Benchmark  # noqa: E402
-from topo_nav.mapping._format import load_map, save_map  # noqa: E402
 from topo_nav.mapping.localise import ensure_index  # noqa: E402
+from topo_nav.mapping.store import load_map, save_map  # noqa: E402
 from topo_nav.navigation.follow import FollowConfig  # noqa: E402
 from topo_nav.sim.conditioned_robot import follow_under, taught_length  # noqa: E402
 from topo_nav.sim.conditions import NAMES, Conditions  # noqa: E402

@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT))
 
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.commands._args import follow_config  # noqa: E402
-from topo_nav.mapping._format import load_map  # noqa: E402
+from topo_nav.mapping.store import load_map  # noqa: E402
 from topo_nav.navigation.planner import NoRoute, edge_key, plan_route  # noqa: E402
 from topo_nav.sim.floorplan import make_world  # noqa: E402
 from topo_nav.sim.sweep import (  # noqa: E402

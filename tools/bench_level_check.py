@@ -36,7 +36,7 @@ sys.path.insert(0, str(ROOT))
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.files.images import read_image  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
-from topo_nav.mapping._format import load_map  # noqa: E402
+from topo_nav.mapping.store import load_map  # noqa: E402
 from topo_nav.sim.conditions import ConditionedView, Conditions  # noqa: E402
 from topo_nav.sim.floorplan import make_world  # noqa: E402
 from topo_nav.vision.matching import (  # noqa: E402

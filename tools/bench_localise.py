@@ -32,9 +32,9 @@ sys.path.insert(0, str(ROOT))
 
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
-from topo_nav.mapping._format import load_map  # noqa: E402
 from topo_nav.mapping.builder import MapBuilderConfig, build_map  # noqa: E402
 from topo_nav.mapping.localise import Localiser, LocaliserConfig, ensure_index  # noqa: E402
+from topo_nav.mapping.store import load_map  # noqa: E402
 from topo_nav.mapping.topomap import TopoMap  # noqa: E402
 from topo_nav.sim.floorplan import densify_route, make_world  # noqa: E402
 from topo_nav.sim.source import CAMERA_HEIGHT_M, SimSource, render_view  # noqa: E402

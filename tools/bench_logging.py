@@ -35,7 +35,7 @@ sys.path.insert(0, str(ROOT))
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.records import CycleRecord  # noqa: E402
 from topo_nav.runlog import RunLog  # noqa: E402
-from topo_nav.runlog._image import encode_jpeg  # noqa: E402
+from topo_nav.runlog.jpeg import encode_jpeg  # noqa: E402
 
 
 def record(k: int, image: np.ndarray, kps: np.ndarray, matched: np.ndarray) -> CycleRecord:

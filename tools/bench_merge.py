@@ -36,9 +36,9 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 from benchmd import write_section  # noqa: E402
 
-from topo_nav.mapping._format import load_map, save_map  # noqa: E402
 from topo_nav.mapping.builder import MapBuilderConfig, build_map  # noqa: E402
 from topo_nav.mapping.merge import MergeConfig, merge_maps  # noqa: E402
+from topo_nav.mapping.store import load_map, save_map  # noqa: E402
 from topo_nav.mapping.topomap import TopoMap  # noqa: E402
 from topo_nav.sim.floorplan import densify_route, make_world  # noqa: E402
 from topo_nav.sim.source import CAMERA_HEIGHT_M, SimSource  # noqa: E402

@@ -45,7 +45,6 @@ from tools.benchmd import write_section  # noqa: E402
 from topo_nav.cli import main as topo_nav_main  # noqa: E402
 from topo_nav.files.images import read_image  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
-from topo_nav.mapping._format import load_map  # noqa: E402
 from topo_nav.mapping.holistic import (  # noqa: E402
     PRESETS,
     difference_matrix,
@@ -56,6 +55,7 @@ from topo_nav.mapping.sequence import (  # noqa: E402
     SequenceConfig,
     localise_differences,
 )
+from topo_nav.mapping.store import load_map  # noqa: E402
 from topo_nav.mapping.topomap import TopoMap  # noqa: E402
 from topo_nav.vision.matching import VisionConfig, snapshot_from_image  # noqa: E402
 

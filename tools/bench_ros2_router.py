@@ -94,7 +94,7 @@ def section(by: dict[str, list[dict[str, Any]]], rate: float, load: float) -> st
 
 def main() -> None:
     a = route_arguments().parse_args()
-    from topo_nav.mapping._format import load_map
+    from topo_nav.mapping.store import load_map
 
     m = load_map(MAP)
     load = os.getloadavg()[0]

@@ -113,7 +113,8 @@ def over_zenoh(
     connects to the server, or both to ``router`` (a Zenoh router's endpoint), with
     ``distro``'s rmw_zenoh keys."""
     from topo_nav.commands._robot_follow import follow_on_robot
-    from topo_nav.io.zenoh_robot import ZenohRobot, ZenohRobotConfig
+    from topo_nav.io.zenoh_messages import ZenohRobotConfig
+    from topo_nav.io.zenoh_robot import ZenohRobot
 
     endpoint = router or free_endpoint()
     meet = ("--connect", router) if router else ("--listen", endpoint)
@@ -262,7 +263,7 @@ def route_arguments() -> argparse.ArgumentParser:
 def main() -> None:
     a = route_arguments().parse_args()
     sys.path.insert(0, str(ROOT))
-    from topo_nav.mapping._format import load_map
+    from topo_nav.mapping.store import load_map
 
     m = load_map(MAP)
     load = os.getloadavg()[0]

@@ -36,7 +36,7 @@ _api, __getattr__, _dir = _lazy_exports(
         ".vision.direction": ("estimate_home_direction",),
         ".io.calibration": ("load_camera",),
         ".mapping.topomap": ("TopoMap",),
-        ".mapping._format": ("load_map", "save_map"),
+        ".mapping.store": ("load_map", "save_map"),
         ".mapping.builder": ("MapBuilder", "MapBuilderConfig", "build_map"),
         ".mapping.localise": ("Localiser", "LocaliserConfig"),
         ".navigation.robot": ("Observation", "Robot"),

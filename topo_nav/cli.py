@@ -74,7 +74,7 @@ def _subparsers(parser: argparse.ArgumentParser) -> Iterator[argparse.ArgumentPa
 
 def build_parser() -> argparse.ArgumentParser:
     """The whole ``topo-nav`` argument parser."""
-    from .runlog._writer import package_version
+    from . import __version__
 
     parser = argparse.ArgumentParser(
         prog="topo-nav",
@@ -84,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
             "pixels (environment variable, default 50000000) are refused before decoding."
         ),
     )
-    parser.add_argument("--version", action="version", version=f"topo-nav {package_version()}")
+    parser.add_argument("--version", action="version", version=f"topo-nav {__version__}")
     verbose_help = "log debug messages and print the traceback of errors"
     parser.add_argument("-v", "--verbose", action="store_true", help=verbose_help)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")

@@ -97,26 +97,9 @@ def label_lines(info: dict[str, Any]) -> list[str]:
     return lines
 
 
-def add_extend_arguments(b: argparse.ArgumentParser) -> None:
-    """``map build --extend MAP`` and ``--allow-disjoint``."""
-    b.add_argument(
-        "--extend",
-        type=Path,
-        metavar="MAP",
-        help="add this teach run to the map MAP, joined by verified loop closures as map "
-        "merge joins maps, in place (crash-safe) unless --out names another directory; the "
-        "map's camera (default) and feature settings are used",
-    )
-    b.add_argument(
-        "--allow-disjoint",
-        action="store_true",
-        help="with --extend: add the run even when no loop closure joins it to the map",
-    )
-
-
 def _save_in_place(m: Any, path: Path) -> None:
     """Save ``m`` over the map ``path``, keeping its keyframe images if it had them."""
-    from ..mapping._format import data_dir, save_map
+    from ..mapping.store import data_dir, save_map
 
     keyframes = (data_dir(path) / "keyframes").is_dir()
     save_map(m, path, keyframes=keyframes, overwrite=True)
@@ -138,10 +121,10 @@ def _log_change(observer: Any, m: Any, kind: str, text: str, data: dict[str, Any
 
 def run_merge(args: argparse.Namespace) -> int:
     """Run ``map merge``."""
-    from ..mapping._format import load_map, save_map
     from ..mapping.merge import MergeConfig, merge_maps
+    from ..mapping.store import load_map, save_map
     from ..runlog import open_run_log
-    from .map import check_map_path
+    from ._map_build import check_map_path
 
     if len(args.maps) < 2:
         raise InputError(f"map merge needs two maps or more, got {len(args.maps)}")
@@ -170,7 +153,7 @@ def run_merge(args: argparse.Namespace) -> int:
 
 def run_label(args: argparse.Namespace) -> int:
     """Run ``map label``."""
-    from ..mapping._format import load_map
+    from ..mapping.store import load_map
     from ..mapping.topomap import check_place_name
     from ..runlog import open_run_log
 
@@ -209,8 +192,8 @@ def _pairs(m: Any, texts: list[str], flag: str) -> list[tuple[str, str]]:
 
 def run_edit(args: argparse.Namespace) -> int:
     """Run ``map edit``."""
-    from ..mapping._format import load_map
     from ..mapping.localise import ensure_index
+    from ..mapping.store import load_map
     from ..runlog import open_run_log
 
     actions = (args.remove_node, args.remove_edge, args.block_edge, args.unblock_edge)
@@ -261,76 +244,3 @@ def run_edit(args: argparse.Namespace) -> int:
         + (f"; the graph is now in {result['parts']} parts" if result["parts"] > 1 else "")
     )
     return _print(result, args.json, text)
-
-
-def _run_label(m: Any, described: dict[str, Any]) -> str:
-    """A label for a new teach run's nodes (``source_map``): its kind and source, with
-    ``#k`` added when the map already holds a run of that label."""
-    kind = described.get("kind", "run")
-    what = described.get("world") or described.get("images") or described.get("bag") or ""
-    base = f"{kind}:{what}" if what else str(kind)
-    used = {d.get("source_map") for _, d in m.graph.nodes(data=True)}
-    label, k = base, 1
-    while label in used:
-        k += 1
-        label = f"{base}#{k}"
-    return label
-
-
-def run_extend(args: argparse.Namespace, source_of: Any) -> int:
-    """Run ``map build --extend MAP``: teach the run into a map of its own, merge it into
-    MAP (:func:`~topo_nav.mapping.merge.merge_maps`) and save over MAP (or to ``--out``)."""
-    from dataclasses import asdict
-
-    from ..mapping._format import data_dir, load_map, save_map
-    from ..mapping.builder import MapBuilderConfig, build_map
-    from ..mapping.merge import MergeConfig, merge_maps
-    from ..runlog import LogSetup, open_run_log
-    from .map import check_map_path, print_build
-
-    base = load_map(args.extend)
-    out = args.out or args.extend
-    in_place = out.resolve() == args.extend.resolve()
-    if not in_place:
-        check_map_path(out, args.force)
-    for flag, value in (("--features", args.features), ("--motion", args.motion)):
-        if value is not None:
-            raise InputError(f"{flag} goes without --extend, which uses the map's own settings")
-    if base.camera is None:
-        raise InputError(f"--extend {args.extend}: an appearance-only map cannot be extended")
-    source, camera, described = source_of(args, base.camera)
-    if camera is None:
-        raise InputError("--camera none makes an appearance-only run; --extend needs features")
-    from ..vision.camera import camera_to_dict
-
-    if camera_to_dict(camera) != camera_to_dict(base.camera):  # before the run is taught
-        raise InputError(
-            f"--extend {args.extend}: the run's camera ({camera_to_dict(camera)}) is not the "
-            f"map's ({camera_to_dict(base.camera)}); maps of different cameras do not merge"
-        )
-    config = MapBuilderConfig(seed=args.seed, vision=base.vision, localiser=base.localiser)
-    label = _run_label(base, described)
-    run_config = {"source": described, "extend": str(args.extend), "out": str(out)}
-    run_config["builder"] = asdict(config)
-    merge = MergeConfig(builder=config, allow_disjoint=args.allow_disjoint)
-    with open_run_log(args, "map build", run_config, args.seed, LogSetup(camera=camera)) as obs:
-        new = build_map(
-            source, camera, config, obs, {"source": described}, show_progress=not args.json
-        )
-        result = merge_maps([base, new], [str(args.extend), label], merge, obs)
-    keyframes = args.keyframes or (in_place and (data_dir(args.extend) / "keyframes").is_dir())
-    save_map(result.map, out, keyframes=keyframes, overwrite=in_place or args.force)
-    args.out = out
-    extended = {
-        "map": str(args.extend),
-        "run": label,
-        "new_nodes": len(new),
-        "closures_to_map": sum(result.closures.values()),
-    }
-    print_build(args, result.map, source, extended=extended)
-    if not args.json:
-        print(
-            f"extended: {len(new)} nodes from {label}, joined to {args.extend} by "
-            f"{extended['closures_to_map']} loop closures"
-        )
-    return 0

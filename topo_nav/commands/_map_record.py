@@ -14,7 +14,7 @@ from typing import Any
 from ..errors import InputError, Terminated
 from ._args import feature_count
 from ._json import dumps_json
-from .map import (
+from ._map_build import (
     HOLISTIC,
     NO_CAMERA,
     build_appearance,
@@ -138,8 +138,8 @@ def run_record(args: argparse.Namespace) -> int:
 
     from ..io.calibration import load_camera
     from ..io.zenoh_camera import ZenohCamera
-    from ..mapping._format import save_map
     from ..mapping.builder import build_map
+    from ..mapping.store import save_map
     from ..ros2.zenoh_keys import check_topic
     from ..runlog import open_run_log
     from ._robot_follow import parse_robot

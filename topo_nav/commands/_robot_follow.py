@@ -102,7 +102,7 @@ def add_ros_arguments(p: Any) -> None:
 
 def topic_settings(args: argparse.Namespace) -> dict[str, Any]:
     """The :func:`add_topic_arguments` flags as keyword arguments of
-    :class:`~topo_nav.io.zenoh_robot.ZenohRobotConfig` and
+    :class:`~topo_nav.io.zenoh_messages.ZenohRobotConfig` and
     :class:`~topo_nav.sim.serve.ServeConfig` (both have these fields)."""
     return {
         "domain_id": args.domain_id,
@@ -114,8 +114,8 @@ def topic_settings(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def robot_config(args: argparse.Namespace) -> Any:
-    """The :class:`~topo_nav.io.zenoh_robot.ZenohRobotConfig` the flags describe."""
-    from ..io.zenoh_robot import DriveLimits, ZenohRobotConfig
+    """The :class:`~topo_nav.io.zenoh_messages.ZenohRobotConfig` the flags describe."""
+    from ..io.zenoh_messages import DriveLimits, ZenohRobotConfig
 
     limits = DriveLimits(
         args.max_linear, args.max_angular, args.max_linear_accel, args.max_angular_accel
@@ -198,7 +198,7 @@ def run_on_robot(args: argparse.Namespace, observer: Observer = ignore) -> dict[
     """Follow ``args.goal`` over ``args.map`` with the robot ``--robot`` names; the
     ``--json`` object of ``follow`` plus ``robot`` (transport figures)."""
     from ..io.zenoh_robot import ZenohRobot, sigterm_raises
-    from ..mapping._format import load_map
+    from ..mapping.store import load_map
 
     m = load_map(args.map)
     cfg = robot_config(args)

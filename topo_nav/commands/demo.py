@@ -49,8 +49,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run teach and repeat; print the summary and where to open it."""
-    from ..runlog._cli import check_log_path
-    from .map import check_map_path
+    from ..runlog.options import check_log_path
+    from ._map_build import check_map_path
 
     check_map_path(args.map, force=True, flag="--map")  # a map or nothing there: checked first
     if args.log is not None:

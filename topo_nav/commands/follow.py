@@ -122,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
         return _print(_run_robot(args), args.json)
     if args.world is None:
         raise InputError("follow needs --world NAME or --robot zenoh[:ENDPOINT]")
-    from ..mapping._format import load_map
+    from ..mapping.store import load_map
     from ..runlog import open_run_log
     from ..sim.teach_repeat import follow_in_sim
 
@@ -197,8 +197,8 @@ def learn_into_map(m: Any, path: Path, learned: dict[str, Any], max_experiences:
     rebuild its place index and save it over the map directory ``path`` (crash-safe;
     keyframes kept when it had them). Returns ``{"nodes", "experiences"}``: the nodes
     that learned, and the map's snapshot count after."""
-    from ..mapping._format import data_dir, save_map
     from ..mapping.localise import ensure_index
+    from ..mapping.store import data_dir, save_map
 
     for node, snap in learned.items():
         m.add_experience(node, snap, max_experiences)

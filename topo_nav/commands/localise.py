@@ -54,8 +54,8 @@ def _read(paths: list[Path]) -> Iterator[Any]:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``localise``."""
-    from ..mapping._format import load_map
     from ..mapping.localise import Localiser
+    from ..mapping.store import load_map
 
     given = [bool(args.images), bool(args.sequence), bool(args.world)]
     if sum(given) != 1:

@@ -115,7 +115,7 @@ TMP_PREFIX = "topo-nav-replay-"
 
 def _print_json(args: argparse.Namespace, run_data: Any, output: str | None, **extra: Any) -> None:
     """``replay --json``: the log, what it holds, and where the recording went."""
-    from ..runlog._rundata import log_contents
+    from ..runlog.rundata import log_contents
     from ._json import dumps_json
 
     out = {
@@ -199,7 +199,7 @@ def _alive(pid: int) -> bool:
 
 def _seek_viewer(port: int, run_data: object, seek: str) -> None:
     """Put the spawned viewer's time cursor at ``--seek`` (best effort, 20 s at most)."""
-    from ..runlog._rundata import parse_seek
+    from ..runlog.rundata import parse_seek
 
     timeline, value = parse_seek(seek, run_data)
     deadline = time.monotonic() + 20

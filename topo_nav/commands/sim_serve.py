@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ..io.rmw_zenoh import parse_endpoint
     from ..io.zenoh_robot import sigterm_raises
-    from ..mapping._format import load_map
+    from ..mapping.store import load_map
     from ..sim.floorplan import make_world
     from ..sim.kinematics import KinematicsConfig
     from ..sim.robot import SimRobot, SimRobotConfig

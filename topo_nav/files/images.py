@@ -263,9 +263,7 @@ class RawLayout:
     big_endian: bool = False
 
 
-def _decode_raw(
-    data: bytes, layout: RawLayout, where: str, limit: int | None
-) -> NDArray[np.uint8]:
+def _decode_raw(data: bytes, layout: RawLayout, where: str, limit: int | None) -> NDArray[np.uint8]:
     """A BGR image from raw pixel rows; the size is checked from ``layout`` first.
 
     16-bit mono is scaled to 8 bits over the full range (``v * 255 / 65535``, rounded),

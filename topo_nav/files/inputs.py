@@ -35,9 +35,7 @@ def check_input(
     if kind is not None:
         raise InputError(f"{what} {p} is {kind}, not a regular file")
     if max_bytes is not None and st.st_size > max_bytes:
-        raise InputError(
-            f"{what} {p} is {st.st_size} bytes, more than the {max_bytes} this reads"
-        )
+        raise InputError(f"{what} {p} is {st.st_size} bytes, more than the {max_bytes} this reads")
     return st
 
 

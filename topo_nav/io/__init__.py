@@ -9,6 +9,7 @@ __all__, __getattr__, __dir__ = lazy_exports(
         ".bags": ("BagSource", "bag_camera"),
         ".sources": ("ImageFolderSource", "read_poses_csv", "write_image_bag"),
         ".tum": ("load_tum", "true_direction"),
-        ".zenoh_robot": ("ZenohRobot", "ZenohRobotConfig"),
+        ".zenoh_robot": ("ZenohRobot",),
+        ".zenoh_messages": ("ZenohRobotConfig",),
     },
 )

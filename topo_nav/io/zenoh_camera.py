@@ -26,7 +26,7 @@ from ..ros2 import cdr
 from ..ros2.messages import stamp_seconds
 from ..ros2.zenoh_keys import DEFAULT_DISTRO
 from .rmw_zenoh import Node, QoS, open_session, session_config
-from .zenoh_robot import COMPRESSED, RAW, BadFrame, observation_from, pose_of
+from .zenoh_messages import COMPRESSED, RAW, BadFrame, observation_from, pose_of
 
 POSE_TYPES = {
     "geometry_msgs/msg/PoseStamped": lambda m: m["pose"],

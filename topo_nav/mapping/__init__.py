@@ -6,7 +6,7 @@ __all__, __getattr__, __dir__ = lazy_exports(
     __name__,
     {
         ".topomap": ("TopoMap", "map_record"),
-        "._format": ("FORMAT_VERSION", "load_map", "save_map"),
+        ".store": ("FORMAT_VERSION", "load_map", "save_map"),
         ".builder": ("MapBuilder", "MapBuilderConfig", "build_map"),
         ".merge": ("MergeConfig", "MergeResult", "merge_maps"),
         ".appearance": ("build_appearance_map",),

@@ -260,7 +260,7 @@ def unit_rows(x: NDArray[Any], key: str, file: Path) -> None:
 
 def index_arrays(a: dict[str, NDArray[Any]], file: Path, code_bytes: int) -> None:
     """Check a place index's arrays (``docs/map-format.md``); ``code_bytes`` is B."""
-    from .localise import INDEX_KIND
+    from .place_index import INDEX_KIND
 
     kind = arr(a, "index_kind", file, "U", ())
     if str(kind) != INDEX_KIND:

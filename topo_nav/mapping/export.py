@@ -191,9 +191,7 @@ def tmap2_document(
     tname = {n: m.name(n) or n for n in m.nodes}  # a node's place name where it has one
     for n in m.nodes:
         x, y, z, yaw = poses[n]
-        edges = [
-            _tmap2_edge(tname[n], tname[b], d, ros) for _, b, d in m.graph.edges(n, data=True)
-        ]
+        edges = [_tmap2_edge(tname[n], tname[b], d, ros) for _, b, d in m.graph.edges(n, data=True)]
         meta: dict[str, Any] = {"map": name, "node": tname[n], "pointset": name}
         if place := m.graph.nodes[n].get("name"):
             meta["tag"] = [str(place)]  # a place name, as topological_navigation tags nodes

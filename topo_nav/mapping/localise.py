@@ -34,7 +34,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
@@ -44,116 +44,14 @@ from ..core.homing import rms_angle_error
 from ..core.snapshot import Snapshot
 from ..vision.features import check_map_kind, descriptor_kind, match_features, reject_outliers
 from ..vision.matching import MIN_BISECTOR, VisionConfig, snapshot_from_image, thumbnail
-from .holistic import HolisticConfig, thumbnail_descriptor
+from .holistic import thumbnail_descriptor
+from .place_index import LocaliserConfig, PlaceIndex
 from .sequence import SequenceConfig, localise_sequence
-from .vocabulary import InvertedIndex, Vocabulary, binary_codes
 
-if TYPE_CHECKING:  # the map model imports this module for its typed fields
+if TYPE_CHECKING:
     from .topomap import TopoMap
 
-INDEX_KIND = "bow-kmajority-tfidf"
-
-
-@dataclass(frozen=True)
-class LocaliserConfig:
-    """Settings of the place index and of verification.
-
-    Attributes
-    ----------
-    branching, depth : int
-        Vocabulary tree shape: ``branching ** depth`` words. ``depth=None`` chooses
-        it from the map's size (:meth:`tree_depth`): about one word per 100
-        descriptors, at least 10^4 and at most 2 x 10^5 words.
-    train_descriptors : int
-        At least this many descriptors (all, in a smaller map), drawn at random from
-        the map, train the vocabulary; twice the word count when that is more, up
-        to 300,000.
-    iterations : int
-        k-majority iterations per tree node.
-    candidates : int
-        Best-scoring nodes verified geometrically.
-    rank : {"rms", "inliers"}
-        Order of the verified candidates: by the RMS separation-angle error of their
-        inliers (the paper's image-only distance, Eq. 1-2; smallest first, among
-        those with at least half the best inlier count) or by their inlier count
-        (largest first).
-    verify_features : int
-        Verification matches only the strongest this many features of each view
-        (features are stored strongest first), which keeps a query's cost low; 0
-        uses all of them.
-    min_inliers : int
-        Inliers a candidate needs to count as verified.
-    verify_ratio : float
-        Lowe's ratio of verification's matches where the features' own matching has
-        none (XFeat's mutual nearest neighbours): on real TUM frames, without it
-        places the map does not hold verified with up to 22 inliers, with 0.8 with none
-        (``tools/bench_place_features.py``). 1 turns it off.
-    seed : int
-        Seeds vocabulary training and each verification's RANSAC.
-    holistic : HolisticConfig
-        How :meth:`Localiser.localise_sequence` turns thumbnails into holistic
-        descriptors (a preset of :data:`topo_nav.mapping.holistic.PRESETS`, say).
-    sequence : SequenceConfig
-        The route localiser of :meth:`Localiser.localise_sequence`.
-    """
-
-    branching: int = 10
-    depth: int | None = None
-    train_descriptors: int = 100_000
-    iterations: int = 8
-    candidates: int = 5
-    rank: str = "rms"
-    verify_features: int = 300
-    min_inliers: int = 20
-    verify_ratio: float = 0.8
-    seed: int = 0
-    holistic: HolisticConfig = field(default_factory=HolisticConfig)
-    sequence: SequenceConfig = field(default_factory=SequenceConfig)
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.holistic, HolisticConfig):
-            raise ValueError(
-                f"holistic must be a HolisticConfig, got {type(self.holistic).__name__}"
-            )
-        if not isinstance(self.sequence, SequenceConfig):
-            raise ValueError(
-                f"sequence must be a SequenceConfig, got {type(self.sequence).__name__}"
-            )
-        if self.branching < 2 or (self.depth is not None and self.depth < 1):
-            raise ValueError(
-                f"need branching >= 2 and depth >= 1, got {self.branching}, {self.depth}"
-            )
-        if self.depth is not None and self.branching**self.depth > 2_000_000:
-            raise ValueError(
-                f"branching ** depth must be at most 2e6, got {self.branching**self.depth}"
-            )
-        if self.train_descriptors < self.branching:
-            raise ValueError(
-                f"train_descriptors must be >= branching, got {self.train_descriptors}"
-            )
-        if self.rank not in ("rms", "inliers"):
-            raise ValueError(f"rank must be 'rms' or 'inliers', got {self.rank!r}")
-        if self.candidates < 1:
-            raise ValueError(f"candidates must be at least 1, got {self.candidates}")
-        if self.min_inliers < 1:
-            raise ValueError(f"min_inliers must be at least 1, got {self.min_inliers}")
-        if not 0.0 < self.verify_ratio <= 1.0:
-            raise ValueError(f"verify_ratio must lie in (0, 1], got {self.verify_ratio!r}")
-
-    def tree_depth(self, descriptors: int) -> int:
-        """The vocabulary depth for a map of ``descriptors`` descriptors."""
-        if self.depth is not None:
-            return self.depth
-        b = self.branching
-        target = min(max(descriptors / 100.0, 1e4), 2e5)
-        depth = max(1, math.ceil(math.log(target) / math.log(b) - 1e-9))
-        while depth > 1 and b**depth > 2e5:
-            depth -= 1
-        return depth
-
-    def training_size(self, words: int) -> int:
-        """How many descriptors train a vocabulary of ``words`` words."""
-        return max(self.train_descriptors, min(2 * words, 300_000))
+DEFAULT_LOCALISER = LocaliserConfig()
 
 
 class Candidate(NamedTuple):
@@ -201,64 +99,6 @@ class Localisation:
         }
 
 
-@dataclass(frozen=True)
-class PlaceIndex:
-    """The vocabulary and inverted index over a list of nodes."""
-
-    node_ids: tuple[str, ...]
-    vocabulary: Vocabulary
-    inverted: InvertedIndex
-
-    @classmethod
-    def build(
-        cls, descriptors: dict[str, NDArray[np.generic]], config: LocaliserConfig
-    ) -> PlaceIndex:
-        """Train a vocabulary on (a sample of) ``descriptors`` and index every node."""
-        ids = tuple(descriptors)
-        rng = np.random.default_rng(config.seed)
-        codes = [binary_codes(descriptors[n]) for n in ids]
-        nonempty = [c for c in codes if c.shape[0]]
-        if not nonempty:
-            raise ValueError("cannot build a place index: the map holds no descriptors")
-        pool = np.concatenate(nonempty)
-        depth = config.tree_depth(pool.shape[0])
-        size = config.training_size(config.branching**depth)
-        if pool.shape[0] > size:
-            pool = pool[rng.choice(pool.shape[0], size, replace=False)]
-        vocab = Vocabulary.train(pool, rng, config.branching, depth, config.iterations)
-        words = [vocab.quantise(c) for c in codes]
-        return cls(ids, vocab, InvertedIndex.build(words, vocab.words))
-
-    def scores(self, descriptors: NDArray[np.generic]) -> NDArray[np.float64]:
-        """Index score ``(nodes,)`` of a query against every node."""
-        return self.inverted.scores(self.vocabulary.quantise(descriptors))
-
-    def to_arrays(self) -> dict[str, NDArray[Any]]:
-        """Plain arrays for ``index.npz``."""
-        return {
-            "index_kind": np.array(INDEX_KIND),
-            "node_ids": np.array(self.node_ids, dtype=np.str_),
-            **self.vocabulary.to_arrays(),
-            **self.inverted.to_arrays(),
-        }
-
-    @classmethod
-    def from_arrays(cls, a: dict[str, NDArray[Any]]) -> PlaceIndex:
-        """Inverse of :meth:`to_arrays`; ``ValueError`` when an array is missing or bad."""
-        if "index_kind" not in a or str(a["index_kind"]) != INDEX_KIND:
-            raise ValueError(f"index kind is not {INDEX_KIND!r}")
-        if "node_ids" not in a or a["node_ids"].ndim != 1:
-            raise ValueError("index array node_ids is missing or not (N,)")
-        inv = InvertedIndex.from_arrays(a)
-        ids = tuple(str(s) for s in a["node_ids"].tolist())
-        if inv.places != len(ids):
-            raise ValueError(f"index covers {inv.places} places but names {len(ids)} nodes")
-        vocab = Vocabulary.from_arrays(a)
-        if inv.idf.size != vocab.words:
-            raise ValueError(f"index has {inv.idf.size} word weights for {vocab.words} words")
-        return cls(ids, vocab, inv)
-
-
 class RoutePlace(NamedTuple):
     """One view's answer of :meth:`Localiser.localise_sequence`.
 
@@ -285,7 +125,7 @@ def verify(
     query: Snapshot,
     target: Snapshot,
     vision: VisionConfig | None = None,
-    config: LocaliserConfig = LocaliserConfig(),
+    config: LocaliserConfig = DEFAULT_LOCALISER,
 ) -> tuple[int, int, float]:
     """``(matches, inliers, rms_error_rad)`` between two snapshots.
 

@@ -13,7 +13,7 @@ repeat run under other conditions (VT&R's multi-experience maps; ``topo-nav foll
 learned ones, oldest first; :meth:`TopoMap.add_experience` keeps at most a given number.
 
 The map directory on disk (``map.json`` and a generation directory holding
-``snapshots.npz``, ``index.npz``, ``keyframes/``) is :mod:`topo_nav.mapping._format`,
+``snapshots.npz``, ``index.npz``, ``keyframes/``) is :mod:`topo_nav.mapping.store`,
 documented in ``docs/map-format.md``.
 """
 
@@ -33,7 +33,7 @@ from ..records import MapRecord
 from ..records import PoseXYZYaw as Pose
 from ..vision.camera import Camera
 from ..vision.matching import VisionConfig
-from .localise import LocaliserConfig, PlaceIndex
+from .place_index import LocaliserConfig, PlaceIndex
 
 EDGE_KINDS = ("sequential", "loop_closure")
 #: Default bound on a node's experiences, the taught snapshot included.

@@ -39,10 +39,10 @@ Time: header stamps, log times and ``/clock`` are one clock, the wall clock when
 log opened plus the simulated time; a robot's own (Unix) stamps are kept as they are.
 """
 
-from ._cli import add_log_arguments, default_log_path, open_run_log
 from ._clock import LogSetup
 from ._reader import RunLogReader, check_mcap, read_run_log
 from ._writer import END_METADATA, RUN_METADATA, RunLog, partial_path
+from .options import add_log_arguments, default_log_path, open_run_log
 
 __all__ = [
     "END_METADATA",

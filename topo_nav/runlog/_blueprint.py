@@ -10,7 +10,7 @@ from __future__ import annotations
 import inspect
 from typing import Any
 
-from ._rundata import RunData
+from .rundata import RunData
 
 
 def blueprint(run: RunData, seek: tuple[str, float | int] | None = None) -> Any:

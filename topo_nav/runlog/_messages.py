@@ -44,7 +44,8 @@ from ..ros2.topics import (
 )
 from . import _standard as std
 from ._clock import LogSetup, RunClock, header, stamp_msg
-from ._image import encode_jpeg
+from ._geometry import pose_msg, vec3
+from .jpeg import encode_jpeg
 
 WORLD_FRAME = "world"
 ODOM_FRAME = "odom"
@@ -58,40 +59,6 @@ PATH_PERIOD_S = 1.0
 LOG_LEVELS = {"debug": 10, "info": 20, "warn": 30, "warning": 30, "error": 40, "fatal": 50}
 
 Message = tuple[str, str, dict[str, Any]]
-
-
-def quaternion_from_pose(pose: tuple[float, ...]) -> dict[str, float]:
-    """``geometry_msgs/Quaternion`` of a pose ``(x, y, z, yaw[, pitch, roll])``."""
-    pitch = float(pose[4]) if len(pose) > 4 else 0.0
-    roll = float(pose[5]) if len(pose) > 5 else 0.0
-    x, y, z, w = _xyzw_from_rpy(roll, pitch, float(pose[3]))
-    return {"x": x, "y": y, "z": z, "w": w}
-
-
-def _xyzw_from_rpy(roll: float, pitch: float, yaw: float) -> tuple[float, ...]:
-    """:func:`~topo_nav.core.rotations.quaternion_xyzw_from_rpy` in ``math`` (once or
-    twice a cycle: numpy's scalar functions cost more than the formula)."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-        cr * cp * cy + sr * sp * sy,
-    )
-
-
-def _vec3(v: Any) -> dict[str, float]:
-    if isinstance(v, tuple | list) and len(v) == 3:
-        return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
-    a = [float(x) for x in np.asarray(v, dtype=float).ravel()[:3]]
-    a += [0.0] * (3 - len(a))
-    return {"x": a[0], "y": a[1], "z": a[2]}
-
-
-def pose_msg(pose: tuple[float, ...]) -> dict[str, Any]:
-    return {"position": _vec3(pose[:3]), "orientation": quaternion_from_pose(pose)}
 
 
 def _pose_messages(ns: int, pose: tuple[float, ...]) -> list[Message]:
@@ -171,7 +138,7 @@ def _static(ns: int, clock: RunClock) -> list[Message]:
     tf = {
         "header": header(ns, BODY_FRAME),
         "child_frame_id": CAMERA_FRAME,
-        "transform": {"translation": _vec3([]), "rotation": q},
+        "transform": {"translation": vec3([]), "rotation": q},
     }
     return [(TOPIC_TF_STATIC, "tf2_msgs/msg/TFMessage", {"transforms": [tf]})]
 
@@ -432,7 +399,7 @@ def _world(rec: WorldRecord, ns: int) -> list[Message]:
             "header": head,
             "world": rec.name,
             "dim": int(rec.dim),
-            "points": [_vec3(p) for p in pts],
+            "points": [vec3(p) for p in pts],
         }
         out.append((TOPIC_LANDMARKS, "topo_nav_msgs/msg/Landmarks", msg))
     if rec.walls_xy is not None:
@@ -445,8 +412,8 @@ def _world(rec: WorldRecord, ns: int) -> list[Message]:
             "world": rec.name,
             "dim": int(rec.dim),
             "height": float(rec.wall_height),
-            "starts": [_vec3(p) for p in starts],
-            "ends": [_vec3(p) for p in ends],
+            "starts": [vec3(p) for p in starts],
+            "ends": [vec3(p) for p in ends],
         }
         out.append((TOPIC_WALLS, "topo_nav_msgs/msg/Walls", msg))
     if not out:

@@ -32,6 +32,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from .. import __version__
 from ..files.atomic import OutputKind, fsync_dir, place
 from ..records import EventRecord, Record
 from ..ros2.cdr import cdr
@@ -51,16 +52,6 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 RUN_LOG = OutputKind(
     "topo-nav run log", lambda head: head.startswith(MCAP_MAGIC) and RUN_METADATA.encode() in head
 )
-
-
-def package_version() -> str:
-    """The installed ``topo-nav`` version, or "unknown"."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("topo-nav")
-    except PackageNotFoundError:
-        return "unknown"
 
 
 def partial_path(path: Path, n: int = 1) -> Path:
@@ -258,7 +249,7 @@ class RunLog:
                 "command_line": shlex.join(argv),
                 "config": config_json,
                 "seed": "" if seed is None else str(int(seed)),
-                "version": package_version(),
+                "version": __version__,
                 "start_time_ns": str(self._t0_ns),
                 "start_time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                 "python": platform.python_version(),

@@ -30,7 +30,7 @@ import numpy as np
 from ..files.atomic import OutputKind, place
 from . import _messages as m
 from ._blueprint import blueprint
-from ._rundata import RunData, event_data, finite, load_run, parse_seek, xyz
+from .rundata import RunData, event_data, finite, load_run, parse_seek, xyz
 
 APPLICATION_ID = "topo_nav"
 #: A rerun recording: every ``.rrd`` starts with ``RRF`` and a format digit.

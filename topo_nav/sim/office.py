@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import textures
-from .floorplan import Door, FloorPlan, Room, Segment
+from .plan import Door, FloorPlan, Room, Segment
 
 #: Wall material of each kind of room.
 MATERIALS = {"office": "paint", "meeting": "wallpaper", "corridor": "paint", "open": "wood"}
@@ -401,7 +401,7 @@ def _panel(kind: str, k: int, seed: int, world_seed: int, height: float, ppm: in
 def _door_plates(plan: FloorPlan) -> dict[tuple, list[tuple[str, str]]]:
     """Corridor wall faces that end at an office or meeting-room door: for each, which
     end (``"a"`` or ``"b"``) and the room's number."""
-    from .floorplan import wall_segments
+    from .plan import wall_segments
 
     out: dict[tuple, list[tuple[str, str]]] = {}
     h = plan.wall_thickness / 2

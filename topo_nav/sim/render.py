@@ -33,7 +33,8 @@ from numpy.typing import ArrayLike, NDArray
 from ..core.rotations import rotation_from_rpy
 from ..vision.camera import Camera, Equirectangular, bearing_grid, field_mask
 from . import textures
-from .floorplan import Segment, World
+from .floorplan import World
+from .plan import Segment
 
 _LEVELS = 7  # mip levels 0..6: up to 64 texels per pixel
 _BINS_PER_PIXEL = 4  # horizontal ray table of the general path: azimuth steps per pixel

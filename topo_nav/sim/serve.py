@@ -25,7 +25,7 @@ from ..ros2 import cdr
 from ..ros2.messages import stamp_of
 from ..ros2.topics import TOPIC_CMD_VEL, TOPIC_IMAGE, TOPIC_POSE
 from ..ros2.zenoh_keys import DEFAULT_DISTRO, ROUTER_ENDPOINT, check_distro
-from ..runlog._image import JPEG_QUALITY, encode_jpeg
+from ..runlog.jpeg import JPEG_QUALITY, encode_jpeg
 from .robot import SimRobot
 
 

@@ -34,9 +34,8 @@ def ensure_world_map(
     --world WORLD --out PATH`` (equirectangular 512 x 256 camera, a frame every 0.1 m,
     planar motion). Returns the map and whether it was built now.
     """
-    from ..mapping._format import load_map, save_map
-    from ..mapping._mapdir import target_kind
     from ..mapping.builder import MapBuilderConfig, build_map
+    from ..mapping.store import load_map, save_map, target_kind
     from ..vision.camera import Equirectangular
     from .floorplan import make_world
     from .source import SimSource

@@ -8,7 +8,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import textures
-from ..floorplan import Segment, World
+from ..floorplan import World
+from ..plan import Segment
 from ..render import texture_key
 from .occluders import OCC_PPM, Box, pyramid
 
