@@ -37,9 +37,17 @@ LANDMARK_ONLY = {
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``sim`` and its ``homing`` subcommand."""
+    """Add ``sim`` and its ``homing`` and ``serve`` subcommands."""
+    from ._sim_serve import register_serve
+
     sim = subparsers.add_parser("sim", help="simulations", description="Simulations.")
     sub = sim.add_subparsers(dest="sim_command", required=True, metavar="SIMULATION")
+    register_homing(sub)
+    register_serve(sub)
+
+
+def register_homing(sub: argparse._SubParsersAction) -> None:
+    """Add ``sim homing``."""
     h = sub.add_parser(
         "homing",
         help="Monte-Carlo bearing-only homing trials",

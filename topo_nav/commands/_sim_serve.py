@@ -1,7 +1,7 @@
 """``topo-nav sim serve``: a simulated robot on the ROS 2 Zenoh transport.
 
-Registered under ``sim`` (this module sorts after ``sim``, so the ``sim`` parser
-exists when it registers). The robot then answers ``topo-nav follow --robot zenoh``
+:func:`register_serve` adds it to ``sim``'s actions (``commands/sim.py`` calls it, as
+``map`` adds its actions). The robot then answers ``topo-nav follow --robot zenoh``
 as a real one would: images out, Twist in, ground truth on its own topic.
 """
 
@@ -22,13 +22,9 @@ DEFAULT_LISTEN = ROUTER_ENDPOINT
 OWN_PORT = "tcp/127.0.0.1:0"  # behind a router: listen where the system says
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``serve`` to the ``sim`` command."""
-    sim = subparsers.choices.get("sim")
-    actions = [a for a in getattr(sim, "_actions", []) if isinstance(a, argparse._SubParsersAction)]
-    if not actions:
-        raise RuntimeError("sim serve registers under 'sim', which is not registered")
-    s = actions[0].add_parser(
+def register_serve(sub: argparse._SubParsersAction) -> None:
+    """Add ``serve`` to the ``sim`` command's actions ``sub``."""
+    s = sub.add_parser(
         "serve",
         help="serve a simulated robot over ROS 2's Zenoh transport (rmw_zenoh)",
         description=(
