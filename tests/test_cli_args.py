@@ -46,7 +46,9 @@ def test_choices_are_the_librarys():
 
     assert list(WORLDS) == sorted(PRESETS) and "room" in WORLDS and "paper2d" not in WORLDS
     assert list(LANDMARK_WORLDS) == list(DIMS)
-    assert list(HOMING_WORLDS) == [*DIMS, *PRESETS] and len(HOMING_WORLDS) == len(DIMS) + 3
+    assert list(HOMING_WORLDS) == [*DIMS, *PRESETS] and len(HOMING_WORLDS) == len(DIMS) + len(
+        PRESETS
+    )
     assert list(DIRECTIONS) == ["auto", *METHODS]
 
 

@@ -133,3 +133,19 @@ def planar_pair(
     )
     keep &= (nc > 0) & (nh > 0)
     return c[keep, :2] / nc[keep, None], h[keep, :2] / nh[keep, None]
+
+
+def sphere_spread(bearings: ArrayLike) -> float:
+    """How widely unit bearings ``(N, 3)`` cover the sphere: twice the middle eigenvalue
+    of their second-moment matrix ``mean(b b^T)``.
+
+    0 for bearings on one small patch (or one point), 1 for a full ring (a panorama's
+    walls at the horizon), 2/3 for bearings uniform over the sphere; a pinhole's
+    60-degree view gives about 0.1. Bearings from one patch leave the translation
+    ill-conditioned however many there are; NaN for fewer than 3 rows.
+    """
+    b = check_bearings(bearings)
+    if b.shape[0] < 3 or b.shape[1] != 3:
+        return float("nan")
+    moment = b.T @ b / b.shape[0]
+    return float(2.0 * np.linalg.eigvalsh(moment)[1])

@@ -350,6 +350,28 @@ def triangulated_depths(
     return dc, dh
 
 
+def cheirality_votes(
+    R: NDArray[np.float64],
+    t: NDArray[np.float64],
+    current: NDArray[np.float64],
+    home: NDArray[np.float64],
+    min_parallax_deg: float = 1.0,
+) -> tuple[NDArray[np.bool_], int, int]:
+    """The sign of ``t`` by cheirality on the sphere: ``(wide, ahead, behind)``.
+
+    ``wide`` ``(N,)`` marks the rows whose two rays (current and rotated home) differ
+    by more than ``min_parallax_deg``: only they say on which side the point lies.
+    ``ahead`` counts those that triangulate in front of both views
+    (:func:`triangulated_depths`), ``behind`` those behind both: ``-t`` turns one into
+    the other. A sign that ``ahead`` barely outvotes is a guess.
+    """
+    dc, dh = triangulated_depths(R, t, current, home)
+    wide = np.einsum("ni,ni->n", current, home @ R.T) < np.cos(np.deg2rad(min_parallax_deg))
+    ahead = int(np.sum(wide & (dc > 0) & (dh > 0)))
+    behind = int(np.sum(wide & (dc < 0) & (dh < 0)))
+    return wide, ahead, behind
+
+
 def pose_from_essential(
     E: ArrayLike, current: ArrayLike, home: ArrayLike, min_parallax_deg: float = 0.5
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

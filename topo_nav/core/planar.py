@@ -30,6 +30,7 @@ from .epipolar import (
     _sample_indices,
     check_bearing_pair,
     check_ransac_settings,
+    cheirality_votes,
     triangulated_depths,
 )
 
@@ -201,6 +202,8 @@ class PlanarEstimate:
     front_share : float
         Share of the inliers with enough parallax that triangulate in front of both
         views for the chosen sign of ``t`` (near 0.5 means the sign is a guess).
+    sign_votes : int
+        Inliers with enough parallax to vote on the sign (``front_share``'s count).
     """
 
     R: NDArray[np.float64]
@@ -211,6 +214,7 @@ class PlanarEstimate:
     inlier_ratio: float
     direction_std_deg: float
     front_share: float
+    sign_votes: int = 0
 
     @property
     def inlier_count(self) -> int:
@@ -286,14 +290,11 @@ def _finish(
 ) -> PlanarEstimate:
     """Pick the sign of ``t`` by cheirality, drop inliers behind a camera, add confidence."""
     R, t = planar_pose(theta, phi)
-    dc, dh = triangulated_depths(R, t, c[mask], h[mask])
-    wide = np.einsum("ni,ni->n", c[mask], h[mask] @ R.T) < np.cos(np.deg2rad(threshold_deg))
-    ahead = int(np.sum(wide & (dc > 0) & (dh > 0)))
-    behind = int(np.sum(wide & (dc < 0) & (dh < 0)))
+    wide, ahead, behind = cheirality_votes(R, t, c[mask], h[mask], threshold_deg)
     if behind > ahead:
         phi, t = phi + np.pi, -t
         ahead, behind = behind, ahead
-        dc, dh = -dc, -dh
+    dc, dh = triangulated_depths(R, t, c[mask], h[mask])
     keep = ~(wide & ~((dc > 0) & (dh > 0)))
     mask = mask.copy()
     mask[np.flatnonzero(mask)[~keep]] = False
@@ -316,4 +317,5 @@ def _finish(
         inlier_ratio=m / len(c),
         direction_std_deg=std,
         front_share=ahead / max(ahead + behind, 1),
+        sign_votes=ahead + behind,
     )

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 METRICS = ("sad", "cosine")
+NORMALISATIONS = ("zscore", "rank")
 EPS = 1e-6
 Rect = tuple[float, float, float, float]
 
@@ -54,6 +55,11 @@ class HolisticConfig:
     metric : {"sad", "cosine"}
         Difference of two descriptors: mean absolute difference of the unmasked
         pixels, or one minus their cosine similarity.
+    normalise : {"zscore", "rank"}
+        How a patch is normalised: to zero mean and unit standard deviation
+        (SeqSLAM's), or each pixel replaced by its rank within the patch and then so
+        normalised, which any monotone change of brightness (light, snow's glare,
+        a camera's exposure curve) leaves unchanged.
     """
 
     width: int = 32
@@ -61,6 +67,7 @@ class HolisticConfig:
     patch: int = 8
     mask: tuple[Rect, ...] = ()
     metric: str = "sad"
+    normalise: str = "zscore"
 
     def __post_init__(self) -> None:
         if self.width < 2 or self.height < 2:
@@ -69,6 +76,8 @@ class HolisticConfig:
             raise ValueError(f"patch must be 0 or at least 2, got {self.patch}")
         if self.metric not in METRICS:
             raise ValueError(f"metric must be one of {METRICS}, got {self.metric!r}")
+        if self.normalise not in NORMALISATIONS:
+            raise ValueError(f"normalise must be one of {NORMALISATIONS}, got {self.normalise!r}")
         try:  # any sequence of 4-sequences (JSON gives lists) is held as tuples
             mask = tuple(tuple(float(v) for v in r) for r in self.mask)
         except (TypeError, ValueError):
@@ -121,12 +130,14 @@ def mask_of(config: HolisticConfig) -> NDArray[np.bool_]:
 
 
 def patch_normalise(
-    thumb: NDArray[np.float64], patch: int, keep: NDArray[np.bool_]
+    thumb: NDArray[np.float64], patch: int, keep: NDArray[np.bool_], rank: bool = False
 ) -> NDArray[np.float64]:
     """Each ``patch`` x ``patch`` block of ``thumb`` to zero mean, unit standard deviation.
 
     Pixels outside ``keep`` take no part and come out 0; a flat patch (a black tunnel
     frame) comes out 0 as well. ``patch=0`` normalises the whole image as one patch.
+    With ``rank`` each pixel is first replaced by its rank in the block (ties share
+    their mean rank).
     """
     h, w = thumb.shape
     p_r, p_c = (h, w) if patch == 0 else (patch, patch)
@@ -137,10 +148,23 @@ def patch_normalise(
             if k.sum() < 2:
                 continue
             v = block[k]
+            if rank and v.std() > EPS * 255:
+                v = _ranks(v)
             sd = v.std()
             if sd > EPS * 255:
                 out[r : r + p_r, c : c + p_c][k] = (v - v.mean()) / sd
     return out
+
+
+def _ranks(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Ranks ``0 .. n-1`` of ``v`` ``(n,)``, ties given their mean rank."""
+    order = np.argsort(v, kind="stable")
+    r = np.empty(len(v))
+    r[order] = np.arange(len(v), dtype=np.float64)
+    uniq, inv = np.unique(v, return_inverse=True)
+    if len(uniq) < len(v):
+        r = (np.bincount(inv, weights=r) / np.bincount(inv))[inv]
+    return r
 
 
 def thumbnail_descriptor(
@@ -148,7 +172,8 @@ def thumbnail_descriptor(
 ) -> NDArray[np.float32]:
     """The normalised thumbnail ``(height, width)`` float32 of one image (see the module)."""
     thumb = resize_area(grey_from_bgr(image), config.height, config.width)
-    return patch_normalise(thumb, config.patch, mask_of(config)).astype(np.float32)
+    keep = mask_of(config)
+    return patch_normalise(thumb, config.patch, keep, config.normalise == "rank").astype(np.float32)
 
 
 def holistic_descriptors(

@@ -70,6 +70,8 @@ class FloorPlan:
     :func:`topo_nav.sim.textures.wall_texture`: called as ``wall_texture(segment,
     world_seed, ppm)``, it returns an RGB uint8 image of ``round(wall_height * ppm)``
     rows and ``round(segment.length * ppm)`` columns (column 0 at ``segment.b``).
+    ``plane_texture``, when given, draws the floor and the ceiling instead of
+    :func:`topo_nav.sim.textures.plane_texture`, with the same arguments and layout.
     """
 
     name: str
@@ -79,6 +81,9 @@ class FloorPlan:
     wall_thickness: float = 0.1
     teach_route: tuple[tuple[float, float, float], ...] = ()
     wall_texture: Callable[[Segment, int, int], NDArray[np.uint8]] | None = field(
+        default=None, compare=False, repr=False
+    )
+    plane_texture: Callable[..., NDArray[np.uint8]] | None = field(
         default=None, compare=False, repr=False
     )
 
@@ -359,11 +364,23 @@ def office_plan() -> FloorPlan:
     return generate()
 
 
-PRESETS = {"room": room_plan, "apartment": apartment_plan, "office": office_plan}
+def house_plan() -> FloorPlan:
+    """The ``house`` floor: :func:`topo_nav.sim.house.house_plan`, plain painted walls."""
+    from .house import house_plan as plan
+
+    return plan()
+
+
+PRESETS = {
+    "room": room_plan,
+    "apartment": apartment_plan,
+    "office": office_plan,
+    "house": house_plan,
+}
 
 
 def make_world(name: str, *, closed_doors: tuple[str, ...] = (), seed: int = 0) -> World:
-    """The preset world ``name`` ("room", "apartment" or "office") with ``closed_doors``
+    """The preset world ``name`` ("room", "apartment", "office" or "house") with ``closed_doors``
     shut."""
     if name not in PRESETS:
         raise ValueError(f"unknown world {name!r}; worlds are {sorted(PRESETS)}")

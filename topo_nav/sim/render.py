@@ -117,9 +117,10 @@ def scene(world: World, ppm: int = textures.PPM) -> Scene:
     rooms = [(r.name, r.bounds) for r in plan.rooms]
     pkey = f"planes:{ppm}"
     if pkey not in world.cache:
+        draw = plan.plane_texture or textures.plane_texture
         world.cache[pkey] = (
-            textures.plane_texture(rooms, extent, world.seed, False, ppm),
-            textures.plane_texture(rooms, extent, world.seed, True, ppm),
+            draw(rooms, extent, world.seed, False, ppm),
+            draw(rooms, extent, world.seed, True, ppm),
         )
     floor, ceiling = world.cache[pkey]
     chunks, base, width, n = [], [], [], 0

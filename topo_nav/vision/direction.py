@@ -40,27 +40,36 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import poselib
 from numpy.typing import ArrayLike, NDArray
 
-from ..core.bearings import MIN_LANDMARKS
+from ..core.bearings import MIN_LANDMARKS, sphere_spread
 from ..core.epipolar import (
     GENERAL_SAMPLE,
     PLANAR_SAMPLE,
+    angular_residuals,
     check_bearing_pair,
+    cheirality_votes,
     direction_std_deg,
+    essential_from_pose,
     relative_pose,
 )
 from ..core.homing import homing_vector
 from ..core.planar import estimate_planar
-from ..core.relative_pose import MIN_REFINED, derotated_parallax_rad, refined_pose
+from ..core.relative_pose import (
+    MIN_REFINED,
+    derotated_parallax_rad,
+    refined_pose,
+    rotation_between,
+)
 from .camera import BODY_FROM_OPTICAL, Camera, Equirectangular, Pinhole
 from .matching import ViewMatch
 
 MIN_FIVE_POINT = 6
+SIGN_PARALLAX_DEG = 1.0  # inliers whose rays differ by more vote on the sign of t
 VIRTUAL_FOCAL_PX = 550.0  # PoseLib's pinhole stand-in for bearings ahead (TUM's focal length)
 
 
@@ -111,11 +120,35 @@ class Confidence:
         (:func:`topo_nav.core.epipolar.direction_std_deg`, or the planar solver's own):
         large when the inliers leave it poorly conditioned; ``inf`` when undetermined,
         ``nan`` for the bisector law, which has no such figure.
+    front_share : float
+        Of the inliers with parallax (``sign_votes``), the share that triangulates in
+        front of both views for the sign of ``t`` chosen
+        (:func:`topo_nav.core.epipolar.cheirality_votes`): near 0.5 the sign, hence
+        the way home, is a guess.
+    sign_votes : int
+        Inliers with enough parallax (above the matching threshold) to vote on the
+        sign; -1 where the method has no such figure.
+    agreement_deg : float
+        Angle between the direction and a second solver's on the same inliers
+        (the general linear eight-point fit beside the planar or five-point one;
+        the planar fit beside a general one), degrees.
+    sphere_spread : float
+        How widely the inliers cover the sphere in the current view
+        (:func:`topo_nav.core.bearings.sphere_spread`): near 0 on one patch.
+    backward_deg : float
+        Forward-backward consistency: the angle between the direction and the
+        opposite of the home-to-current direction estimated with the views swapped,
+        brought into the current frame (:func:`backward_deg`); ``nan`` unless asked for.
     """
 
     inliers: int
     inlier_ratio: float
     spread_deg: float
+    front_share: float = float("nan")
+    sign_votes: int = -1
+    agreement_deg: float = float("nan")
+    sphere_spread: float = float("nan")
+    backward_deg: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -130,11 +163,27 @@ class ConfidenceGate:
         A lower inlier ratio is no direction (0 disables).
     max_spread_deg : float
         A larger direction standard deviation is no direction (a ``nan`` spread passes).
+    min_front_share : float
+        A sign of the translation that fewer of the voting inliers put in front of both
+        views is no direction (0 disables; see :attr:`Confidence.front_share`).
+    max_disagreement_deg : float
+        Two solvers further apart than this is no direction (inf disables).
+    min_sphere_spread : float
+        Inliers covering less of the sphere is no direction (0 disables).
+    max_backward_deg : float
+        Forward and backward estimates further from opposite than this is no
+        direction (inf disables; when finite the estimate is made twice).
+
+    A figure that is ``nan`` (the method has none) passes its check.
     """
 
     min_inliers: int = 15
     min_inlier_ratio: float = 0.0
     max_spread_deg: float = 5.0
+    min_front_share: float = 0.0
+    max_disagreement_deg: float = math.inf
+    min_sphere_spread: float = 0.0
+    max_backward_deg: float = math.inf
 
     def __post_init__(self) -> None:
         if int(self.min_inliers) != self.min_inliers or self.min_inliers < 0:
@@ -143,8 +192,12 @@ class ConfidenceGate:
             )
         if not 0.0 <= self.min_inlier_ratio <= 1.0:
             raise ValueError(f"min_inlier_ratio must lie in [0, 1], got {self.min_inlier_ratio!r}")
-        if not self.max_spread_deg > 0:
-            raise ValueError(f"max_spread_deg must be positive, got {self.max_spread_deg!r}")
+        for name in ("max_spread_deg", "max_disagreement_deg", "max_backward_deg"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        for name, top in (("min_front_share", 1.0), ("min_sphere_spread", 2.0)):
+            if not 0.0 <= getattr(self, name) <= top:
+                raise ValueError(f"{name} must lie in [0, {top:g}], got {getattr(self, name)!r}")
 
     def refusal(self, c: Confidence) -> str | None:
         """Why ``c`` gives no direction, or None when it passes."""
@@ -156,6 +209,17 @@ class ConfidenceGate:
             return (
                 f"direction standard deviation {c.spread_deg:.1f} deg above {self.max_spread_deg:g}"
             )
+        if c.front_share < self.min_front_share:
+            return (
+                f"only {c.front_share:.0%} of {c.sign_votes} inliers with parallax in front "
+                f"of both views, below {self.min_front_share:.0%}: the way home may be reversed"
+            )
+        if c.agreement_deg > self.max_disagreement_deg:
+            return f"a second solver points {c.agreement_deg:.0f} deg away"
+        if c.sphere_spread < self.min_sphere_spread:
+            return f"inliers cover one patch (spread {c.sphere_spread:.2f})"
+        if c.backward_deg > self.max_backward_deg:
+            return f"the views swapped point {c.backward_deg:.0f} deg off the opposite way"
         return None
 
 
@@ -228,6 +292,9 @@ Estimator = Callable[
 ]
 
 
+_Pose = tuple[NDArray[np.float64], NDArray[np.float64], Confidence]
+
+
 def _need(match: ViewMatch, n: int, what: str) -> None:
     if match.inliers < n:
         raise NoDirection(f"{what} homing needs at least {n} inliers, got {match.inliers}")
@@ -237,10 +304,48 @@ def _of_match(match: ViewMatch, spread: float) -> Confidence:
     return Confidence(match.inliers, match.inlier_ratio, spread)
 
 
-def _bisector(pairs: str) -> Estimator:
-    def estimate(
-        match: ViewMatch, rng: np.random.Generator, config: DirectionConfig
-    ) -> tuple[NDArray[np.float64], Confidence]:
+def _checked(
+    base: Confidence,
+    R: NDArray[np.float64],
+    t: NDArray[np.float64],
+    c: NDArray[np.float64],
+    h: NDArray[np.float64],
+    planar: bool,
+    votes: tuple[int, int] | None = None,
+) -> Confidence:
+    """``base`` with the figures that tell a confident wrong answer (inliers ``c``, ``h``).
+
+    The sign votes of cheirality (``votes`` = ``(ahead, behind)`` when the solver
+    counted them; else counted here over the rows that fit the epipolar geometry of
+    ``(R, t)`` whatever their side), the angle to a second solver on the same inliers
+    (the general eight-point fit beside a planar one, the planar fit beside a general
+    one) and the inliers' spread over the sphere.
+    """
+    if votes is None:
+        fit = angular_residuals(essential_from_pose(R, t), c, h) < math.radians(SIGN_PARALLAX_DEG)
+        _, ahead, behind = cheirality_votes(R, t, c[fit], h[fit], SIGN_PARALLAX_DEG)
+    else:
+        ahead, behind = votes
+    votes_n = ahead + behind
+    agreement = float("nan")
+    if len(c) >= (GENERAL_SAMPLE if planar else PLANAR_SAMPLE):
+        try:
+            t2 = relative_pose(c, h, planar=not planar)[1]
+            cos = float(np.dot(t2, t) / max(np.linalg.norm(t2) * np.linalg.norm(t), 1e-12))
+            agreement = math.degrees(math.acos(min(1.0, max(-1.0, cos))))
+        except (ValueError, np.linalg.LinAlgError):
+            pass
+    return replace(
+        base,
+        front_share=ahead / votes_n if votes_n else 0.0,
+        sign_votes=votes_n,
+        agreement_deg=agreement,
+        sphere_spread=sphere_spread(c),
+    )
+
+
+def _bisector(pairs: str) -> Callable[[ViewMatch, np.random.Generator, DirectionConfig], _Pose]:
+    def estimate(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
         del rng  # the law is deterministic
         _need(match, MIN_LANDMARKS[3], "bisector")
         v = homing_vector(
@@ -249,34 +354,30 @@ def _bisector(pairs: str) -> Estimator:
             pairs,
             config.weighting,  # type: ignore[arg-type]
         )
-        return v, _of_match(match, float("nan"))
+        R = rotation_between(match.current_bearings, match.home_bearings)
+        return R, v, _of_match(match, float("nan"))
 
     return estimate
 
 
-def _epipolar(
-    match: ViewMatch, rng: np.random.Generator, config: DirectionConfig
-) -> tuple[NDArray[np.float64], Confidence]:
+def _epipolar(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
     del rng, config  # a least-squares refit on the inliers
     _need(match, PLANAR_SAMPLE if match.planar else GENERAL_SAMPLE, "epipolar")
     c, h = match.current_bearings, match.home_bearings
     R, t = relative_pose(c, h, planar=match.planar)
-    return t, _of_match(match, direction_std_deg(R, t, c, h, planar=match.planar))
+    conf = _of_match(match, direction_std_deg(R, t, c, h, planar=match.planar))
+    return R, t, _checked(conf, R, t, c, h, match.planar)
 
 
-def _refined(
-    match: ViewMatch, rng: np.random.Generator, config: DirectionConfig
-) -> tuple[NDArray[np.float64], Confidence]:
+def _refined(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
     del rng, config
     _need(match, MIN_REFINED, "refined epipolar")
     c, h = match.current_bearings, match.home_bearings
     R, t = refined_pose(c, h)
-    return t, _of_match(match, direction_std_deg(R, t, c, h))
+    return R, t, _checked(_of_match(match, direction_std_deg(R, t, c, h)), R, t, c, h, False)
 
 
-def _five_point(
-    match: ViewMatch, rng: np.random.Generator, config: DirectionConfig
-) -> tuple[NDArray[np.float64], Confidence]:
+def _five_point(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
     c, h = match.matched_current_bearings, match.matched_home_bearings
     if len(c) < MIN_FIVE_POINT:
         raise NoDirection(
@@ -284,23 +385,28 @@ def _five_point(
         )
     R, t, mask = five_point_pose(c, h, rng, config.five_point_threshold_deg)
     spread = direction_std_deg(R, t, c[mask], h[mask])
-    return t, Confidence(int(mask.sum()), float(mask.mean()), spread)
+    conf = Confidence(int(mask.sum()), float(mask.mean()), spread)
+    fit = angular_residuals(essential_from_pose(R, t), c, h) < math.radians(SIGN_PARALLAX_DEG)
+    _, ahead, behind = cheirality_votes(R, t, c[fit], h[fit], SIGN_PARALLAX_DEG)
+    return R, t, _checked(conf, R, t, c[mask], h[mask], True, (ahead, behind))
 
 
-def _planar_two_point(
-    match: ViewMatch, rng: np.random.Generator, config: DirectionConfig
-) -> tuple[NDArray[np.float64], Confidence]:
+def _planar_two_point(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
     if match.unlevel:  # the views are not level with each other: no upright model fits
         return _epipolar(match, rng, config)
     c, h = match.matched_current_bearings, match.matched_home_bearings
     e = estimate_planar(c, h, rng) if len(c) >= 3 else None
     if e is None:
         raise NoDirection(f"planar-2pt homing found no pose in {len(c)} matches")
-    return e.t, Confidence(e.inlier_count, e.inlier_ratio, e.direction_std_deg)
+    conf = Confidence(e.inlier_count, e.inlier_ratio, e.direction_std_deg)
+    ahead = round(e.front_share * e.sign_votes)
+    votes = (ahead, e.sign_votes - ahead)
+    return e.R, e.t, _checked(conf, e.R, e.t, c[e.inliers], h[e.inliers], True, votes)
 
 
-#: The estimators by name; :data:`METHODS` lists the names.
-ESTIMATORS: dict[str, Estimator] = {
+#: The pose of each estimator: ``(R, t, confidence)``, ``R`` current_from_home (the
+#: best rotation between the inlier bearings for the bisector law, which has none).
+POSES: dict[str, Callable[[ViewMatch, np.random.Generator, DirectionConfig], _Pose]] = {
     "bisector": _bisector("ring"),
     "bisector-all": _bisector("all"),
     "epipolar": _epipolar,
@@ -308,6 +414,18 @@ ESTIMATORS: dict[str, Estimator] = {
     "five-point": _five_point,
     "planar-2pt": _planar_two_point,
 }
+
+
+def _direction_of(pose: Callable[..., _Pose]) -> Estimator:
+    def estimate(match, rng, config):  # type: ignore[no-untyped-def]
+        _, t, conf = pose(match, rng, config)
+        return t, conf
+
+    return estimate
+
+
+#: The estimators by name; :data:`METHODS` lists the names.
+ESTIMATORS: dict[str, Estimator] = {name: _direction_of(f) for name, f in POSES.items()}
 METHODS = tuple(ESTIMATORS)
 
 
@@ -375,11 +493,49 @@ def estimate_home_direction(
     norm = float(np.linalg.norm(v))
     if not (np.isfinite(norm) and norm > 0.0):
         raise NoDirection(f"{method} homing found no direction: the vector vanished", conf)
+    if gate is not None and math.isfinite(gate.max_backward_deg):
+        conf = replace(conf, backward_deg=backward_deg(match, method, rng, config, v))
     refusal = None if gate is None else gate.refusal(conf)
     if refusal is not None:
         raise NoDirection(f"{method} homing is not confident enough: {refusal}", conf)
     vector = np.asarray(v, dtype=np.float64) / norm
     return HomeDirection(vector, False, method, conf.inliers, parallax, conf)
+
+
+def swapped(match: ViewMatch) -> ViewMatch:
+    """``match`` seen the other way: home as the current view and the current as home."""
+    return ViewMatch(
+        match.home,
+        match.current,
+        match.pairs[:, ::-1].copy(),
+        match.inlier_mask,
+        match.planar,
+        match.unlevel,
+    )
+
+
+def backward_deg(
+    match: ViewMatch,
+    method: str,
+    rng: np.random.Generator,
+    config: DirectionConfig,
+    vector: NDArray[np.float64],
+) -> float:
+    """Forward-backward consistency of a direction ``vector`` (current frame), degrees.
+
+    The same ``method`` on the views swapped gives the pose of the current view seen
+    from home, ``P_h = R_b P_c + t_b``: ``t_b`` is the way from home to the current view
+    in the home frame, so ``-R_b^T t_b`` is the way home in the current frame, made
+    from the other view's estimate alone. Returns its angle to ``vector``; 180 when the
+    swapped views give no answer.
+    """
+    try:
+        R_b, t_b, _ = POSES[method](swapped(match), rng, config)
+    except ValueError:
+        return 180.0
+    a, b = -(R_b.T @ np.asarray(t_b, dtype=np.float64)), np.asarray(vector, dtype=np.float64)
+    cos = float(a @ b / max(np.linalg.norm(a) * np.linalg.norm(b), 1e-12))
+    return math.degrees(math.acos(min(1.0, max(-1.0, cos))))
 
 
 def five_point_pose(

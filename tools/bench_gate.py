@@ -1,0 +1,302 @@
+"""The confidence gate against confident wrong answers: a risk-coverage table per set.
+
+Every answer a direction estimator gives (ungated) is scored by the figures the gate
+can look at (``vision.direction.Confidence``: inliers, the direction's standard
+deviation, the cheirality sign votes, a second solver's angle, the inliers' spread over
+the sphere, forward-backward consistency) and by its true error. The sets:
+
+- ``tum``: every ordered pair of the 17 TUM fr3 long-office frames (real, hand-held
+  pinhole, motion-capture truth), any distance apart, the camera's defaults;
+- ``tum-30``: the same pairs with only 30 of their descriptor matches, drawn at random
+  (seeded), where wrong answers are common;
+- ``house``: the plain-walled ``house`` world at 2048 x 1024 (``--features``; today's
+  equirectangular defaults refuse most pairs there), pairs 1-3 m apart in one room;
+- ``apartment``: the textured rendered world at 1024 x 512, the defaults (the
+  rendered results the gate must keep).
+
+A refusal counts 90 degrees in the AAE. The risk-coverage rows sort the answers today's
+gate passes by one figure (most trusted first) and report, at each share kept, the AAE
+of those kept and how many of them are more than 45 degrees off.
+
+    .venv/bin/python tools/bench_gate.py                       # writes BENCHMARKS.md
+    .venv/bin/python tools/bench_gate.py --sets house --features tiles-rootsift:8000
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse
+import math
+import sys
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tools"))
+
+from bench_real_pairs import DEFAULT_DATA, FeatureSpec, angle_deg, render_views  # noqa: E402
+
+from topo_nav.core.snapshot import Snapshot  # noqa: E402
+from topo_nav.io.tum import load_tum, true_direction  # noqa: E402
+from topo_nav.vision.camera import Camera, Equirectangular  # noqa: E402
+from topo_nav.vision.direction import (  # noqa: E402
+    Confidence,
+    ConfidenceGate,
+    DirectionConfig,
+    NoDirection,
+    backward_deg,
+    best_method_for,
+    estimate_home_direction,
+    gate_for,
+)
+from topo_nav.vision.features import match_features  # noqa: E402
+from topo_nav.vision.matching import ViewMatch  # noqa: E402
+
+cv2.setNumThreads(1)
+NO_ANSWER = 90.0
+WRONG = 45.0
+COVERAGE = (1.0, 0.95, 0.9, 0.8, 0.7, 0.6, 0.5)
+#: Today's gate: the inliers and the standard deviation of the direction only.
+TODAY = ConfidenceGate(min_inliers=15, max_spread_deg=5.0)
+
+
+@dataclass
+class Outcome:
+    """One pair: the error of the ungated answer (None: no answer) and its figures."""
+
+    err: float | None
+    conf: Confidence | None
+    matches: int
+
+
+def solve(c, h, method: str, rng: np.random.Generator) -> tuple[np.ndarray | None, Confidence]:
+    """The library's ``method`` on matched bearings, ungated, with the backward figure."""
+    n = len(c)
+    snaps = [Snapshot(np.zeros((n, 2)), b, np.zeros((n, 32), np.uint8)) for b in (c, h)]
+    ids = np.arange(n)
+    vm = ViewMatch(*snaps, np.stack([ids, ids], axis=1), np.ones(n, bool))
+    d = estimate_home_direction(vm, method, rng, gate=None)
+    if d.at_home:
+        raise NoDirection("at home")
+    back = backward_deg(vm, method, np.random.default_rng(rng.integers(2**31)), DirectionConfig(),
+                        d.vector)  # fmt: skip
+    return d.vector, replace(d.confidence, backward_deg=back)
+
+
+def run_set(views, pairs, truth, to_truth, camera: Camera, spec: FeatureSpec, seed: int,
+            keep: int | None = None) -> list[Outcome]:  # fmt: skip
+    """Match, solve and score every pair (``keep``: that many random matches only)."""
+    cfg = spec.vision(camera).features
+    method = best_method_for(camera)
+    out = []
+    for i, j in pairs:
+        (fi, bi), (fj, bj) = views[i], views[j]
+        rng = np.random.default_rng([seed, i, j])
+        m = match_features(fi, fj, cfg)
+        if keep is not None and len(m) > keep:
+            m = m[np.sort(rng.choice(len(m), keep, replace=False))]
+        if len(m) < 8:
+            out.append(Outcome(None, None, len(m)))
+            continue
+        try:
+            v, conf = solve(bi[m[:, 0]], bj[m[:, 1]], method, rng)
+        except NoDirection as exc:
+            out.append(Outcome(None, exc.confidence, len(m)))
+            continue
+        out.append(Outcome(angle_deg(v @ to_truth, truth(i, j)), conf, len(m)))
+    return out
+
+
+# The figures, each as a score where higher is more trusted.
+SCORES = {
+    "inliers": lambda k: k.inliers,
+    "direction std (spread)": lambda k: -k.spread_deg,
+    "cheirality front share": lambda k: k.front_share + 1e-6 * k.sign_votes,
+    "cheirality margin (ahead - behind)": lambda k: k.sign_votes * (2 * k.front_share - 1),
+    "second solver agreement": lambda k: -_nan(k.agreement_deg, 0.0),
+    "sphere spread": lambda k: _nan(k.sphere_spread, 1.0),
+    "forward-backward": lambda k: -_nan(k.backward_deg, 0.0),
+}
+
+
+def _nan(v: float, fill: float) -> float:
+    return fill if math.isnan(v) else v
+
+
+def risk_coverage(outs: list[Outcome], base: ConfidenceGate) -> list[str]:
+    """Rows: a figure; cells: AAE of the kept / kept more than 45 deg off, per share kept."""
+    ok = [o for o in outs if o.err is not None and base.refusal(o.conf) is None]
+    head = " | ".join(f"{100 * c:.0f}%" for c in COVERAGE)
+    lines = [f"| sorted by | {head} |", "|---|" + "---|" * len(COVERAGE)]
+    if not ok:
+        return [*lines, "| (nothing answered) |" + " |" * len(COVERAGE)]
+    for name, score in SCORES.items():
+        order = sorted(ok, key=lambda o, s=score: -s(o.conf))
+        cells = []
+        for c in COVERAGE:
+            kept = order[: max(1, round(c * len(order)))]
+            e = np.array([o.err for o in kept])
+            cells.append(f"{e.mean():.1f} / {int(np.sum(e > WRONG))}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def gate_rows(name: str, outs: list[Outcome], gates: dict[str, ConfidenceGate]) -> list[str]:
+    """One row per gate: coverage, AAE (no answer 90), AAE answered, > 45 deg answered."""
+    rows = []
+    for gname, g in gates.items():
+        ans = [o.err if (o.err is not None and g.refusal(o.conf) is None) else None for o in outs]
+        got = np.array([e for e in ans if e is not None])
+        aae = np.mean([NO_ANSWER if e is None else e for e in ans])
+        wrong = int(np.sum(got > WRONG)) if len(got) else 0
+        med = f"{np.median(got):.1f}" if len(got) else "-"
+        rows.append(
+            f"| {name} | {gname} | {len(outs)} | {100 * len(got) / len(outs):.0f}% | {aae:.1f} | "
+            f"{got.mean() if len(got) else float('nan'):.1f} | {med} | {wrong} |"
+        )
+    return rows
+
+
+def tum_views(args):
+    seq = load_tum(args.data)
+    frames = seq.frames
+    images = [cv2.imread(str(f.image_path), cv2.IMREAD_COLOR) for f in frames]
+    spec = FeatureSpec("default")
+    views = [spec.extract(im, seq.camera) for im in images]
+    pairs = [(i, j) for i in range(len(frames)) for j in range(len(frames)) if i != j]
+
+    def truth(i, j):
+        return true_direction(frames[i], frames[j])
+
+    return views, pairs, truth, seq.camera.body_from_camera, seq.camera, spec
+
+
+def world_views(name: str, size: tuple[int, int], feat: str, n: int, seed: int):
+    from topo_nav.core.rotations import rotation_from_rpy
+    from topo_nav.sim.floorplan import make_world
+    from topo_nav.sim.vision_homing import VisionTrialConfig, homing_robot, sample_start_home
+
+    world = make_world(name)
+    config = VisionTrialConfig(robot=homing_robot(2))
+    rng = np.random.default_rng(seed)
+    poses = [sample_start_home(world, config, rng) for _ in range(n)]
+    cam = Equirectangular(*size)
+    images = render_views(world, poses, cam, seed)
+    spec = FeatureSpec(feat)
+    views = [spec.extract(im, cam) for im in images]
+
+    def truth(i, j):
+        cur, home = poses[i // 2]
+        v = rotation_from_rpy(0.0, 0.0, cur[3]).T @ np.subtract(home[:3], cur[:3])
+        return v / np.linalg.norm(v)
+
+    return views, [(2 * k, 2 * k + 1) for k in range(n)], truth, np.eye(3), cam, spec
+
+
+def candidate_gates(camera: Camera) -> dict[str, ConfidenceGate]:
+    """Today's gate, it with each check alone, and the camera's gate (``gate_for``)."""
+    return {
+        "today (15 inliers, 5 deg)": TODAY,
+        "+ front share >= 0.8": replace(TODAY, min_front_share=0.8),
+        "+ agreement <= 45 deg": replace(TODAY, max_disagreement_deg=45.0),
+        "+ sphere spread >= 0.05": replace(TODAY, min_sphere_spread=0.05),
+        "+ forward-backward <= 45 deg": replace(TODAY, max_backward_deg=45.0),
+        "**`gate_for` (shipped)**": gate_for(camera),
+    }
+
+
+def collect(args) -> dict[str, tuple[list[Outcome], Camera, str]]:
+    sets = {}
+    names = args.sets.split(",")
+    if "tum" in names or "tum-30" in names:
+        views, pairs, truth, to_truth, cam, spec = tum_views(args)
+        if "tum" in names:
+            sets["tum"] = (run_set(views, pairs, truth, to_truth, cam, spec, args.seed), cam,
+                           "TUM fr3 long office, all 272 ordered pairs, defaults")  # fmt: skip
+        if "tum-30" in names:
+            outs = run_set(views, pairs, truth, to_truth, cam, spec, args.seed, keep=30)
+            sets["tum-30"] = (outs, cam, "TUM, 30 random matches a pair")
+    for name, size, feat in (
+        ("house", (2048, 1024), args.features),
+        ("apartment", (1024, 512), "default"),
+    ):
+        if name in names:
+            t = time.perf_counter()
+            views, pairs, truth, to_truth, cam, spec = world_views(
+                name, size, feat, args.pairs, args.seed
+            )
+            outs = run_set(views, pairs, truth, to_truth, cam, spec, args.seed)
+            sets[name] = (outs, cam, f"`{name}` {size[0]} x {size[1]}, features `{feat}`")
+            print(f"{name}: {time.perf_counter() - t:.0f} s", file=sys.stderr)
+    return sets
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="TUM sequence directory")
+    ap.add_argument("--sets", default="tum,tum-30,house,apartment", help="comma-separated")
+    ap.add_argument("--features", default="default",
+                    help="feature spec on the house (bench_real_pairs.FeatureSpec)")  # fmt: skip
+    ap.add_argument("--pairs", type=int, default=30, help="rendered pairs per world")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--dump", action="store_true", help="print every answer's figures")
+    ap.add_argument("--no-write", action="store_true", help="print only, leave BENCHMARKS.md")
+    args = ap.parse_args(argv)
+    sets = collect(args)
+    if args.dump:
+        for name, (outs, _, _) in sets.items():
+            for o in outs:
+                if o.conf is not None:
+                    k = o.conf
+                    print(f"{name} err={o.err} inl={k.inliers} sd={k.spread_deg:.2f} "
+                          f"fs={k.front_share:.2f}/{k.sign_votes} ag={k.agreement_deg:.1f} "
+                          f"sp={k.sphere_spread:.3f} fb={k.backward_deg:.1f}")  # fmt: skip
+    text = section(sets)
+    print(text)
+    if not args.no_write:
+        from benchmd import write_section
+
+        write_section("gate" if "tum" in sets else "gate-" + "-".join(sets), text)
+    return 0
+
+
+def section(sets) -> str:
+    gates, curves = [], []
+    for name, (outs, cam, what) in sets.items():
+        gates += gate_rows(name, outs, candidate_gates(cam))
+        curves += [f"`{name}`: {what}.", "", *risk_coverage(outs, TODAY), ""]
+    return "\n".join(
+        [
+            "## The gate against confident wrong answers (issue 19 item 3)",
+            "",
+            __doc__.split("\n\n")[1].replace("\n", " "),
+            "",
+            "The sets: `tum` every ordered pair of the 17 real TUM frames (any distance); "
+            "`tum-30` the same with 30 random matches each; `house` the plain-walled stand-in "
+            "world; `apartment` the textured rendered world. Error > 45 deg = wrong.",
+            "",
+            "| set | gate | pairs | answered | AAE (no answer = 90) | AAE answered | "
+            "median answered | answered > 45 deg |",
+            "|---|---|---|---|---|---|---|---|",
+            *gates,
+            "",
+            "### Risk-coverage: AAE of the answers kept / how many of them are > 45 deg off",
+            "",
+            "Of the answers today's gate passes, the share kept when the threshold on one "
+            "figure is tightened (most trusted first).",
+            "",
+            *curves,
+        ]
+    )
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

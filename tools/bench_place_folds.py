@@ -1,0 +1,188 @@
+"""Nordland settings that carry over: chosen on folds for the worst fold, reported apart.
+
+Settings chosen on frames 1-1073 of the half of the route we have reached 99.6% on the
+rest of it but 85.0% on the held-back second half: they did not carry over. Here a
+setting (holistic descriptor and sequence filter) is chosen by its *worst* fold: the
+choosing part (frames 1 .. ``--tune`` of the route) is cut into ``--folds`` contiguous
+stretches, each its own summer map with its own winter queries, and the setting with
+the best worst-fold top-1 wins (ties: the best mean). It is then reported on the report
+part (the rest of the route), cut into folds the same way, which no choice looked at.
+The "not in the map" threshold is calibrated the same way: on each choosing fold a map
+of its first half, the winter views of its second half as real negatives; the
+threshold is the largest negative score over the choosing folds.
+
+    .venv/bin/python tools/bench_place_folds.py            # writes BENCHMARKS.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tools"))
+
+from bench_place import DATA, load_nordland, top1  # noqa: E402
+from benchmd import write_section  # noqa: E402
+
+from topo_nav.mapping.holistic import (  # noqa: E402
+    LOWER_HALF,
+    NORDLAND_LOGO,
+    PRESETS,
+    HolisticConfig,
+    difference_matrix,
+    holistic_descriptors,
+)
+from topo_nav.mapping.sequence import SequenceConfig, localise_differences  # noqa: E402
+
+MASKS = {"skyline+logo": (LOWER_HALF, NORDLAND_LOGO), "logo": (NORDLAND_LOGO,)}
+
+
+def grid() -> list[tuple[HolisticConfig, SequenceConfig]]:
+    """Descriptor and filter settings tried."""
+    out = []
+    for (w, h), patch, mask, norm in itertools.product(
+        ((32, 16), (64, 32)), (4, 8, 16), MASKS, ("zscore", "rank")
+    ):
+        hc = HolisticConfig(width=w, height=h, patch=patch, mask=MASKS[mask], normalise=norm)
+        for window, temp, length in itertools.product((5, 10, 20), (0.5, 1.0, 2.0), (10, 20)):
+            out.append((hc, SequenceConfig(enhance_window=window, temperature=temp, length=length)))
+    return out
+
+
+def folds(lo: int, hi: int, k: int) -> list[slice]:
+    """``k`` contiguous stretches of frames ``lo .. hi - 1``."""
+    edges = np.linspace(lo, hi, k + 1).round().astype(int)
+    return [slice(a, b) for a, b in itertools.pairwise(edges)]
+
+
+def describe(hc: HolisticConfig) -> str:
+    mask = next(k for k, v in MASKS.items() if v == hc.mask)
+    return f"{hc.width}x{hc.height}, patch {hc.patch}, {hc.normalise}, mask {mask}"
+
+
+def fold_scores(desc, parts: list[slice], sc: SequenceConfig) -> list[float]:
+    """Top-1 within one frame on each fold (its own map and queries)."""
+    dw, ds = desc
+    out = []
+    for s in parts:
+        ans = localise_differences(difference_matrix(dw[s], ds[s]), sc)
+        out.append(top1(ans.node, np.arange(s.stop - s.start)))
+    return out
+
+
+def negatives(desc, parts: list[slice], sc: SequenceConfig) -> tuple[list, list, list]:
+    """Per fold: scores of positives (first half's winter views on a map of its summer
+    views), whether each is right, and scores of negatives (the second half's)."""
+    dw, ds = desc
+    pos, right, neg = [], [], []
+    for s in parts:
+        mid = (s.start + s.stop) // 2
+        p = localise_differences(difference_matrix(dw[s.start : mid], ds[s.start : mid]), sc)
+        n = localise_differences(difference_matrix(dw[mid : s.stop], ds[s.start : mid]), sc)
+        pos.append(p.score)
+        right.append(np.abs(p.node - np.arange(mid - s.start)) <= 1)
+        neg.append(n.score)
+    return pos, right, neg
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path, default=DATA, help="the shared data directory")
+    ap.add_argument("--tune", type=float, default=0.6, help="route fraction chosen on")
+    ap.add_argument("--folds", type=int, default=4, help="folds of the choosing part")
+    ap.add_argument("--report-folds", type=int, default=3, help="folds of the report part")
+    ap.add_argument("--no-write", action="store_true", help="print only, leave BENCHMARKS.md")
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    names, summer, winter = load_nordland(args.data / "nordland-64x32")
+    cut = round(args.tune * len(names))
+    choose, report = folds(0, cut, args.folds), folds(cut, len(names), args.report_folds)
+    cache: dict[HolisticConfig, tuple] = {}
+    results = []
+    for hc, sc in grid():
+        if hc not in cache:
+            cache[hc] = (holistic_descriptors(winter, hc), holistic_descriptors(summer, hc))
+        f = fold_scores(cache[hc], choose, sc)
+        results.append((min(f), float(np.mean(f)), hc, sc, f))
+    results.sort(key=lambda r: (-r[0], -r[1]))
+    shipped_h, shipped_s = PRESETS["nordland"], SequenceConfig()
+    cache.setdefault(
+        shipped_h,
+        (holistic_descriptors(winter, shipped_h), holistic_descriptors(summer, shipped_h)),
+    )
+    shipped_f = fold_scores(cache[shipped_h], choose, shipped_s)
+    best = results[0]
+    rows = [("today's defaults (`nordland` preset, `SequenceConfig()`)", shipped_h, shipped_s,
+             shipped_f)]  # fmt: skip
+    rows += [(f"chosen #{k + 1}", r[2], r[3], r[4]) for k, r in enumerate(results[:3])]
+    by_mean = max(results, key=lambda r: r[1])
+    rows.append(("best mean over the folds (not chosen)", by_mean[2], by_mean[3], by_mean[4]))
+    table = [
+        "| setting | descriptor | filter | choosing folds: worst / mean | report folds | "
+        "report part (one map) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for label, hc, sc, f in rows:
+        rep = fold_scores(cache[hc], report, sc)
+        whole = fold_scores(cache[hc], [slice(cut, len(names))], sc)[0]
+        table.append(
+            f"| {label} | {describe(hc)} | window ±{sc.enhance_window}, temperature "
+            f"{sc.temperature:g}, length {sc.length} | {min(f):.1%} / {np.mean(f):.1%} | "
+            + ", ".join(f"{v:.1%}" for v in rep)
+            + f" (worst **{min(rep):.1%}**) | {whole:.1%} |"
+        )
+    neg_lines = []
+    for label, hc, sc in (("today's", shipped_h, shipped_s), ("chosen", best[2], best[3])):
+        _, _, neg = negatives(cache[hc], choose, sc)
+        thr = float(max(np.max(n) for n in neg))
+        rpos, rright, rneg = negatives(cache[hc], report, sc)
+        p, r, n = np.concatenate(rpos), np.concatenate(rright), np.concatenate(rneg)
+        acc = p >= thr
+        neg_lines.append(
+            f"| {label} | {thr:.2f} | {np.mean(np.concatenate(neg) >= thr):.1%} / "
+            f"{np.mean(n >= thr):.1%} | {np.mean(acc & r) / max(np.mean(r), 1e-9):.1%} | "
+            f"{int(np.sum(acc & ~r))} |"
+        )
+    print(f"{len(results)} settings in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    body = "\n".join(
+        [
+            "## Nordland settings chosen for the worst fold (issue 19 item 4)",
+            "",
+            f"Choosing part: frames 1-{cut} in {args.folds} folds "
+            f"({', '.join(f'{s.start + 1}-{s.stop}' for s in choose)}); report part: frames "
+            f"{cut + 1}-{len(names)} in {args.report_folds} folds "
+            f"({', '.join(f'{s.start + 1}-{s.stop}' for s in report)}), which the choice did "
+            "not look at (the earlier `place` table did show this part's figures for today's "
+            "defaults). Each fold is its own summer map with its own winter queries; right = "
+            f"within one frame. {len(results)} settings: thumbnail 32 x 16 or 64 x 32, patch "
+            "4/8/16, z-score or rank normalisation, the ground masked or not; HMM contrast "
+            "window ±5/10/20, temperature 0.5/1/2, length 10/20. Chosen = best worst fold, "
+            "then best mean.",
+            "",
+            *table,
+            "",
+            "Not in the map, calibrated the same way: threshold = the largest score of a real "
+            "negative (a winter view of the second half of a fold on a map of its first "
+            "half) over the choosing folds; the report folds show how it fares.",
+            "",
+            "| setting | threshold | negatives accepted: choosing / report | right answers "
+            "accepted (report) | accepted and wrong (report) |",
+            "|---|---|---|---|---|",
+            *neg_lines,
+        ]
+    )
+    print(body)
+    if not args.no_write:
+        write_section("place-folds", body)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
