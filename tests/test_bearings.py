@@ -56,3 +56,17 @@ def test_separation_angles_known_values():
     unit = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
     got = separation_angles(unit, pair_indices(3, "ring"))
     np.testing.assert_allclose(got, [np.pi / 2, np.pi / 2, np.pi])
+
+
+def test_sphere_spread_tells_a_patch_from_a_ring_and_the_sphere() -> None:
+    from topo_nav.core.bearings import sphere_spread
+
+    rng = np.random.default_rng(0)
+    sphere = rng.normal(size=(4000, 3))
+    assert sphere_spread(sphere) == pytest.approx(2 / 3, abs=0.03)
+    a = rng.uniform(-np.pi, np.pi, 2000)
+    ring = np.c_[np.cos(a), np.sin(a), np.zeros_like(a)]
+    assert sphere_spread(ring) == pytest.approx(1, abs=0.05)
+    patch = np.c_[np.ones(500), rng.normal(0, 0.02, (500, 2))]
+    assert sphere_spread(patch) < 0.002
+    assert np.isnan(sphere_spread(patch[:2]))

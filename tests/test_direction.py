@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 import cv2
@@ -317,3 +318,59 @@ def test_confidence_and_gates() -> None:
     assert gate_for(fisheye150(64, 48)) is GATES["fisheye"]
     with pytest.raises(ValueError, match=r"min_inlier_ratio must lie in \[0, 1\]"):
         ConfidenceGate(min_inlier_ratio=2.0)
+
+
+def test_figures_of_a_right_answer_and_the_checks_that_refuse_a_wrong_one() -> None:
+    """A right planar answer passes every check (sign votes all ahead, a second solver and
+    the views swapped agree); a reversed or lonely answer is refused with a reason."""
+    from topo_nav.vision.direction import Confidence, ConfidenceGate, backward_deg
+
+    c, h, _, _, t = two_view_bearings(np.random.default_rng(3), 200, planar=True, noise_deg=0.05)
+    vm = view_match(c, h)
+    full = ConfidenceGate(
+        min_front_share=0.8, max_disagreement_deg=45.0, min_sphere_spread=0.05,
+        max_backward_deg=45.0,
+    )  # fmt: skip
+    d = estimate_home_direction(vm, "planar-2pt", np.random.default_rng(0), gate=full)
+    k = d.confidence
+    assert angle_deg(d.vector, t) < 1.0
+    assert k.front_share == 1.0 and k.sign_votes > 150
+    assert k.agreement_deg < 3.0 and k.backward_deg < 1.0 and 0.5 < k.sphere_spread < 1.2
+    # The way home reversed: the swapped views say so, at 180 degrees.
+    flipped = backward_deg(vm, "planar-2pt", np.random.default_rng(1), DirectionConfig(), -d.vector)
+    assert flipped > 178.0
+    base = Confidence(100, 0.9, 0.5, front_share=1.0, sign_votes=80, agreement_deg=1.0,
+                      sphere_spread=0.6, backward_deg=1.0)  # fmt: skip
+    assert full.refusal(base) is None
+    cases = {
+        "front_share": (0.55, "only 55% of 80 inliers with parallax in front"),
+        "agreement_deg": (120.0, "a second solver points 120 deg away"),
+        "sphere_spread": (0.01, r"inliers cover one patch \(spread 0.01\)"),
+        "backward_deg": (170.0, "the views swapped point 170 deg off"),
+    }
+    from dataclasses import replace
+
+    for name, (value, message) in cases.items():
+        assert re.search(message, full.refusal(replace(base, **{name: value})))
+    # Figures a method has none of (nan) pass, as the spread does.
+    assert full.refusal(Confidence(100, 0.9, 0.5)) is None  # a method without the figures
+    assert "only 0% of 0 inliers" in full.refusal(replace(base, front_share=0.0, sign_votes=0))
+    nan = replace(base, agreement_deg=float("nan"), sphere_spread=float("nan"))
+    assert full.refusal(nan) is None
+    with pytest.raises(ValueError, match=r"min_front_share must lie in \[0, 1\]"):
+        ConfidenceGate(min_front_share=1.5)
+    with pytest.raises(ValueError, match="max_backward_deg must be positive"):
+        ConfidenceGate(max_backward_deg=0.0)
+
+
+def test_sign_votes_of_a_general_and_a_five_point_answer() -> None:
+    rng = np.random.default_rng(4)
+    c, h, truth, _ = scene(rng, n=150)
+    for method in ("epipolar", "five-point"):
+        d = estimate_home_direction(view_match(c, h), method, np.random.default_rng(0))
+        k = d.confidence
+        assert angle_deg(d.vector, truth) < 4.0
+        assert k.front_share > 0.95 and k.sign_votes > 50, (method, k)
+        assert k.sphere_spread < 0.3  # a 60-degree cone
+        # The eight-point answer has no second solver; five-point has it.
+        assert np.isnan(k.agreement_deg) if method == "epipolar" else k.agreement_deg < 5.0

@@ -204,3 +204,17 @@ def test_direction_std_matches_the_scatter_of_refitted_directions(planar: bool) 
     assert 0.8 < ratio < 2.2
     # Five rows in general motion leave the direction undetermined.
     assert direction_std_deg(R, t, c0[:5], h0[:5]) == np.inf
+
+
+def test_cheirality_votes_count_the_sides_and_flip_with_the_translation() -> None:
+    from topo_nav.core.epipolar import cheirality_votes
+    from topo_nav.sim.synthetic import two_view_bearings
+
+    c, h, _, R, t = two_view_bearings(np.random.default_rng(2), 200)
+    wide, ahead, behind = cheirality_votes(R, t, c, h, 1.0)
+    assert wide.sum() > 150 and ahead == wide.sum() and behind == 0
+    _, ahead2, behind2 = cheirality_votes(R, -t, c, h, 1.0)
+    assert (ahead2, behind2) == (0, ahead)
+    # No parallax, no votes: the same bearings rotated.
+    _, a3, b3 = cheirality_votes(R, t, h @ R.T, h, 1.0)
+    assert a3 == b3 == 0

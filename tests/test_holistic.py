@@ -64,6 +64,24 @@ def test_descriptor_ignores_brightness_and_contrast() -> None:
     assert np.abs(a - other).mean() > 0.5
 
 
+def test_rank_normalisation_ignores_any_monotone_change_of_brightness() -> None:
+    """A gamma curve changes z-scored patches but not ranked ones; ties share a rank."""
+    rng = np.random.default_rng(3)
+    img = rng.integers(10, 250, (32, 64)).astype(np.float64)
+    curved = 255.0 * (img / 255.0) ** 2.2
+    z = HolisticConfig(width=64, height=32, patch=8)
+    r = HolisticConfig(width=64, height=32, patch=8, normalise="rank")
+    assert np.abs(thumbnail_descriptor(img, z) - thumbnail_descriptor(curved, z)).mean() > 0.05
+    a, b = thumbnail_descriptor(img, r), thumbnail_descriptor(curved, r)
+    assert np.abs(a - b).max() < 1e-5
+    block = a[:8, :8]
+    assert abs(block.mean()) < 1e-5 and block.std() == pytest.approx(1.0, abs=1e-4)
+    flat = np.zeros((32, 64))
+    flat[:, 32:] = 100.0  # two values: each patch across the edge has two ranks, tied
+    d = thumbnail_descriptor(flat, HolisticConfig(width=64, height=32, patch=0, normalise="rank"))
+    assert np.allclose(d[:, :32], -1.0) and np.allclose(d[:, 32:], 1.0)
+
+
 def test_difference_matrix_sad_and_cosine() -> None:
     q = np.array([[1.0, 0.0, -1.0, 0.0]])
     r = np.array([[1.0, 0.0, -1.0, 0.0], [0.0, 1.0, 0.0, -1.0], [-1.0, 0.0, 1.0, 0.0]])
@@ -115,6 +133,7 @@ def test_panorama_signature_is_shift_invariant() -> None:
         ({"patch": 1}, "patch must be 0 or at least 2"),
         ({"metric": "l1"}, "metric must be one of"),
         ({"mask": ((0.5, 0.0, 0.2, 1.0),)}, "mask rectangles"),
+        ({"normalise": "minmax"}, "normalise must be one of"),
     ],
 )
 def test_config_rejects_bad_values(kwargs: dict, message: str) -> None:

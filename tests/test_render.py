@@ -127,3 +127,20 @@ def test_a_view_from_outside_the_walls_renders_without_warnings(apartment):
         warnings.simplefilter("error")
         img = render(apartment, (-5.0, -5.0, 1.0, 0.3), EQ)
     assert img.shape == (64, 128, 3) and img.std() > 0
+
+
+def test_the_house_is_plain_where_the_apartment_is_textured():
+    """The stand-in for a real home: far less image structure than the textured world on
+    its walls, ceilings and floors, and a teach route through every room (test_floorplan)."""
+    import cv2
+
+    cam = Equirectangular(256, 128)
+
+    def structure(name: str, pose) -> float:
+        grey = cv2.cvtColor(render(make_world(name), pose, cam), cv2.COLOR_BGR2GRAY)
+        g = np.hypot(cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1))
+        return float(np.mean(g > 60))
+
+    house = structure("house", (2.5, 6.25, 1.2, 0.3))
+    assert house < 0.3 * structure("apartment", (2.5, 6.25, 1.2, 0.3))  # measured 0.23
+    assert house < 0.1

@@ -48,7 +48,7 @@ def grid() -> list[tuple[HolisticConfig, SequenceConfig]]:
     """Descriptor and filter settings tried."""
     out = []
     for (w, h), patch, mask, norm in itertools.product(
-        ((32, 16), (64, 32)), (4, 8, 16), MASKS, ("zscore", "rank")
+        ((32, 16),), (4, 8, 16), MASKS, ("zscore", "rank")
     ):
         hc = HolisticConfig(width=w, height=h, patch=patch, mask=MASKS[mask], normalise=norm)
         for window, temp, length in itertools.product((5, 10, 20), (0.5, 1.0, 2.0), (10, 20)):
@@ -161,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
             f"({', '.join(f'{s.start + 1}-{s.stop}' for s in report)}), which the choice did "
             "not look at (the earlier `place` table did show this part's figures for today's "
             "defaults). Each fold is its own summer map with its own winter queries; right = "
-            f"within one frame. {len(results)} settings: thumbnail 32 x 16 or 64 x 32, patch "
+            f"within one frame. {len(results)} settings: thumbnail 32 x 16, patch "
             "4/8/16, z-score or rank normalisation, the ground masked or not; HMM contrast "
             "window ±5/10/20, temperature 0.5/1/2, length 10/20. Chosen = best worst fold, "
             "then best mean.",

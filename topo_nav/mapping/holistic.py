@@ -158,13 +158,10 @@ def patch_normalise(
 
 def _ranks(v: NDArray[np.float64]) -> NDArray[np.float64]:
     """Ranks ``0 .. n-1`` of ``v`` ``(n,)``, ties given their mean rank."""
-    order = np.argsort(v, kind="stable")
-    r = np.empty(len(v))
-    r[order] = np.arange(len(v), dtype=np.float64)
-    uniq, inv = np.unique(v, return_inverse=True)
-    if len(uniq) < len(v):
-        r = (np.bincount(inv, weights=r) / np.bincount(inv))[inv]
-    return r
+    ordered = np.sort(v)
+    lo = np.searchsorted(ordered, v, side="left")
+    hi = np.searchsorted(ordered, v, side="right")
+    return 0.5 * (lo + hi - 1).astype(np.float64)
 
 
 def thumbnail_descriptor(

@@ -37,10 +37,10 @@ from .floorplan import Door, FloorPlan, Room, Segment, _route
 
 Image = NDArray[np.uint8]
 #: Chance per metre of wall of each kind of thing on it.
-PICTURE_PER_M = 0.1
+PICTURE_PER_M = 0.06
 FURNITURE_PER_M = 0.05
-WINDOW_PER_M = 0.04
-SOCKET_PER_M = 0.3
+WINDOW_PER_M = 0.03
+SOCKET_PER_M = 0.15
 
 
 def _paint(
@@ -142,8 +142,7 @@ def house_wall(seg: Segment, world_seed: int, ppm: int) -> Image:
         cv2.rectangle(img, (x, y), (x + s, y + s), (246, 246, 244), -1)
         cv2.rectangle(img, (x, y), (x + s, y + s), (205, 205, 200), 1)
     skirting = int(0.08 * ppm)
-    img[rows - skirting :] = (244, 243, 240)
-    img[rows - skirting] = (215, 214, 210)
+    img[rows - skirting :] = np.maximum(img[rows - skirting :], 236)
     return img
 
 
@@ -192,7 +191,7 @@ def _floor(shape: tuple[int, int], name: str, rng: np.random.Generator, m: float
     n = textures.fbm((rh, rw), 60 * m, rng, 2)
     tile = np.clip(tile * (0.96 + 0.08 * n[..., None]), 0, 255).astype(np.uint8)
     plank = int(18 * m)
-    tile[::plank] = (tile[::plank] * 0.93).astype(np.uint8)
+    tile[::plank] = (tile[::plank] * 0.97).astype(np.uint8)
     return tile
 
 

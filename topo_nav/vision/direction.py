@@ -39,6 +39,7 @@ instead of an arbitrary direction.
 from __future__ import annotations
 
 import math
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -46,7 +47,7 @@ import numpy as np
 import poselib
 from numpy.typing import ArrayLike, NDArray
 
-from ..core.bearings import MIN_LANDMARKS, sphere_spread
+from ..core.bearings import MIN_LANDMARKS
 from ..core.epipolar import (
     GENERAL_SAMPLE,
     PLANAR_SAMPLE,
@@ -65,11 +66,18 @@ from ..core.relative_pose import (
     refined_pose,
     rotation_between,
 )
-from .camera import BODY_FROM_OPTICAL, Camera, Equirectangular, Pinhole
+from .camera import BODY_FROM_OPTICAL, Camera
+from .confidence import DEFAULT_GATE as DEFAULT_GATE
+from .confidence import GATES as GATES
+from .confidence import SIGN_PARALLAX_DEG, with_checks
+from .confidence import Confidence as Confidence
+from .confidence import ConfidenceGate as ConfidenceGate
+from .confidence import NoDirection as NoDirection
+from .confidence import camera_kind as camera_kind
+from .confidence import gate_for as gate_for
 from .matching import ViewMatch
 
 MIN_FIVE_POINT = 6
-SIGN_PARALLAX_DEG = 1.0  # inliers whose rays differ by more vote on the sign of t
 VIRTUAL_FOCAL_PX = 550.0  # PoseLib's pinhole stand-in for bearings ahead (TUM's focal length)
 
 
@@ -103,157 +111,6 @@ class DirectionConfig:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
-
-
-@dataclass(frozen=True)
-class Confidence:
-    """How far to trust a direction.
-
-    Attributes
-    ----------
-    inliers : int
-        Correspondences the estimator kept.
-    inlier_ratio : float
-        Those over the correspondences it was given (0 to 1).
-    spread_deg : float
-        First-order standard deviation of the direction, degrees
-        (:func:`topo_nav.core.epipolar.direction_std_deg`, or the planar solver's own):
-        large when the inliers leave it poorly conditioned; ``inf`` when undetermined,
-        ``nan`` for the bisector law, which has no such figure.
-    front_share : float
-        Of the inliers with parallax (``sign_votes``), the share that triangulates in
-        front of both views for the sign of ``t`` chosen
-        (:func:`topo_nav.core.epipolar.cheirality_votes`): near 0.5 the sign, hence
-        the way home, is a guess.
-    sign_votes : int
-        Inliers with enough parallax (above the matching threshold) to vote on the
-        sign; -1 where the method has no such figure.
-    agreement_deg : float
-        Angle between the direction and a second solver's on the same inliers
-        (the general linear eight-point fit beside the planar or five-point one;
-        the planar fit beside a general one), degrees.
-    sphere_spread : float
-        How widely the inliers cover the sphere in the current view
-        (:func:`topo_nav.core.bearings.sphere_spread`): near 0 on one patch.
-    backward_deg : float
-        Forward-backward consistency: the angle between the direction and the
-        opposite of the home-to-current direction estimated with the views swapped,
-        brought into the current frame (:func:`backward_deg`); ``nan`` unless asked for.
-    """
-
-    inliers: int
-    inlier_ratio: float
-    spread_deg: float
-    front_share: float = float("nan")
-    sign_votes: int = -1
-    agreement_deg: float = float("nan")
-    sphere_spread: float = float("nan")
-    backward_deg: float = float("nan")
-
-
-@dataclass(frozen=True)
-class ConfidenceGate:
-    """The least confidence that still gives a direction (:func:`gate_for` per camera).
-
-    Attributes
-    ----------
-    min_inliers : int
-        Fewer inliers is no direction.
-    min_inlier_ratio : float
-        A lower inlier ratio is no direction (0 disables).
-    max_spread_deg : float
-        A larger direction standard deviation is no direction (a ``nan`` spread passes).
-    min_front_share : float
-        A sign of the translation that fewer of the voting inliers put in front of both
-        views is no direction (0 disables; see :attr:`Confidence.front_share`).
-    max_disagreement_deg : float
-        Two solvers further apart than this is no direction (inf disables).
-    min_sphere_spread : float
-        Inliers covering less of the sphere is no direction (0 disables).
-    max_backward_deg : float
-        Forward and backward estimates further from opposite than this is no
-        direction (inf disables; when finite the estimate is made twice).
-
-    A figure that is ``nan`` (the method has none) passes its check.
-    """
-
-    min_inliers: int = 15
-    min_inlier_ratio: float = 0.0
-    max_spread_deg: float = 5.0
-    min_front_share: float = 0.0
-    max_disagreement_deg: float = math.inf
-    min_sphere_spread: float = 0.0
-    max_backward_deg: float = math.inf
-
-    def __post_init__(self) -> None:
-        if int(self.min_inliers) != self.min_inliers or self.min_inliers < 0:
-            raise ValueError(
-                f"min_inliers must be a non-negative integer, got {self.min_inliers!r}"
-            )
-        if not 0.0 <= self.min_inlier_ratio <= 1.0:
-            raise ValueError(f"min_inlier_ratio must lie in [0, 1], got {self.min_inlier_ratio!r}")
-        for name in ("max_spread_deg", "max_disagreement_deg", "max_backward_deg"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
-        for name, top in (("min_front_share", 1.0), ("min_sphere_spread", 2.0)):
-            if not 0.0 <= getattr(self, name) <= top:
-                raise ValueError(f"{name} must lie in [0, {top:g}], got {getattr(self, name)!r}")
-
-    def refusal(self, c: Confidence) -> str | None:
-        """Why ``c`` gives no direction, or None when it passes."""
-        if c.inliers < self.min_inliers:
-            return f"{c.inliers} inliers, fewer than {self.min_inliers}"
-        if c.inlier_ratio < self.min_inlier_ratio:
-            return f"inlier ratio {c.inlier_ratio:.2f} below {self.min_inlier_ratio:g}"
-        if c.spread_deg > self.max_spread_deg or c.spread_deg == math.inf:
-            return (
-                f"direction standard deviation {c.spread_deg:.1f} deg above {self.max_spread_deg:g}"
-            )
-        if c.front_share < self.min_front_share:
-            return (
-                f"only {c.front_share:.0%} of {c.sign_votes} inliers with parallax in front "
-                f"of both views, below {self.min_front_share:.0%}: the way home may be reversed"
-            )
-        if c.agreement_deg > self.max_disagreement_deg:
-            return f"a second solver points {c.agreement_deg:.0f} deg away"
-        if c.sphere_spread < self.min_sphere_spread:
-            return f"inliers cover one patch (spread {c.sphere_spread:.2f})"
-        if c.backward_deg > self.max_backward_deg:
-            return f"the views swapped point {c.backward_deg:.0f} deg off the opposite way"
-        return None
-
-
-#: The gate of each kind of camera, chosen on ``tools/bench_real_pairs.py`` (section
-#: ``gates``): the loosest that keeps the answered pairs' errors small.
-GATES: dict[str, ConfidenceGate] = {
-    "pinhole": ConfidenceGate(min_inliers=15, max_spread_deg=5.0),
-    "fisheye": ConfidenceGate(min_inliers=15, max_spread_deg=5.0),
-    "equirectangular": ConfidenceGate(min_inliers=15, max_spread_deg=5.0),
-}
-DEFAULT_GATE = ConfidenceGate()
-
-
-def camera_kind(camera: Camera) -> str:
-    """``"equirectangular"``, ``"pinhole"`` or ``"fisheye"``."""
-    if isinstance(camera, Equirectangular):
-        return "equirectangular"
-    return "pinhole" if isinstance(camera, Pinhole) else "fisheye"
-
-
-def gate_for(camera: Camera) -> ConfidenceGate:
-    """The confidence gate measured for this kind of camera (:data:`GATES`)."""
-    return GATES[camera_kind(camera)]
-
-
-class NoDirection(ValueError):
-    """No direction home: the estimator found none, or its confidence is below the gate.
-
-    ``confidence`` is the refused answer's, None when there was no answer.
-    """
-
-    def __init__(self, message: str, confidence: Confidence | None = None) -> None:
-        super().__init__(message)
-        self.confidence = confidence
 
 
 @dataclass(frozen=True)
@@ -304,46 +161,6 @@ def _of_match(match: ViewMatch, spread: float) -> Confidence:
     return Confidence(match.inliers, match.inlier_ratio, spread)
 
 
-def _checked(
-    base: Confidence,
-    R: NDArray[np.float64],
-    t: NDArray[np.float64],
-    c: NDArray[np.float64],
-    h: NDArray[np.float64],
-    planar: bool,
-    votes: tuple[int, int] | None = None,
-) -> Confidence:
-    """``base`` with the figures that tell a confident wrong answer (inliers ``c``, ``h``).
-
-    The sign votes of cheirality (``votes`` = ``(ahead, behind)`` when the solver
-    counted them; else counted here over the rows that fit the epipolar geometry of
-    ``(R, t)`` whatever their side), the angle to a second solver on the same inliers
-    (the general eight-point fit beside a planar one, the planar fit beside a general
-    one) and the inliers' spread over the sphere.
-    """
-    if votes is None:
-        fit = angular_residuals(essential_from_pose(R, t), c, h) < math.radians(SIGN_PARALLAX_DEG)
-        _, ahead, behind = cheirality_votes(R, t, c[fit], h[fit], SIGN_PARALLAX_DEG)
-    else:
-        ahead, behind = votes
-    votes_n = ahead + behind
-    agreement = float("nan")
-    if len(c) >= (GENERAL_SAMPLE if planar else PLANAR_SAMPLE):
-        try:
-            t2 = relative_pose(c, h, planar=not planar)[1]
-            cos = float(np.dot(t2, t) / max(np.linalg.norm(t2) * np.linalg.norm(t), 1e-12))
-            agreement = math.degrees(math.acos(min(1.0, max(-1.0, cos))))
-        except (ValueError, np.linalg.LinAlgError):
-            pass
-    return replace(
-        base,
-        front_share=ahead / votes_n if votes_n else 0.0,
-        sign_votes=votes_n,
-        agreement_deg=agreement,
-        sphere_spread=sphere_spread(c),
-    )
-
-
 def _bisector(pairs: str) -> Callable[[ViewMatch, np.random.Generator, DirectionConfig], _Pose]:
     def estimate(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
         del rng  # the law is deterministic
@@ -366,7 +183,7 @@ def _epipolar(match: ViewMatch, rng: np.random.Generator, config: DirectionConfi
     c, h = match.current_bearings, match.home_bearings
     R, t = relative_pose(c, h, planar=match.planar)
     conf = _of_match(match, direction_std_deg(R, t, c, h, planar=match.planar))
-    return R, t, _checked(conf, R, t, c, h, match.planar)
+    return R, t, with_checks(conf, R, t, c, h, second_solver=match.planar)
 
 
 def _refined(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
@@ -374,7 +191,7 @@ def _refined(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig
     _need(match, MIN_REFINED, "refined epipolar")
     c, h = match.current_bearings, match.home_bearings
     R, t = refined_pose(c, h)
-    return R, t, _checked(_of_match(match, direction_std_deg(R, t, c, h)), R, t, c, h, False)
+    return R, t, with_checks(_of_match(match, direction_std_deg(R, t, c, h)), R, t, c, h, False)
 
 
 def _five_point(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
@@ -388,7 +205,7 @@ def _five_point(match: ViewMatch, rng: np.random.Generator, config: DirectionCon
     conf = Confidence(int(mask.sum()), float(mask.mean()), spread)
     fit = angular_residuals(essential_from_pose(R, t), c, h) < math.radians(SIGN_PARALLAX_DEG)
     _, ahead, behind = cheirality_votes(R, t, c[fit], h[fit], SIGN_PARALLAX_DEG)
-    return R, t, _checked(conf, R, t, c[mask], h[mask], True, (ahead, behind))
+    return R, t, with_checks(conf, R, t, c[mask], h[mask], True, (ahead, behind))
 
 
 def _planar_two_point(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
@@ -401,7 +218,7 @@ def _planar_two_point(match: ViewMatch, rng: np.random.Generator, config: Direct
     conf = Confidence(e.inlier_count, e.inlier_ratio, e.direction_std_deg)
     ahead = round(e.front_share * e.sign_votes)
     votes = (ahead, e.sign_votes - ahead)
-    return e.R, e.t, _checked(conf, e.R, e.t, c[e.inliers], h[e.inliers], True, votes)
+    return e.R, e.t, with_checks(conf, e.R, e.t, c[e.inliers], h[e.inliers], True, votes)
 
 
 #: The pose of each estimator: ``(R, t, confidence)``, ``R`` current_from_home (the
@@ -494,7 +311,11 @@ def estimate_home_direction(
     if not (np.isfinite(norm) and norm > 0.0):
         raise NoDirection(f"{method} homing found no direction: the vector vanished", conf)
     if gate is not None and math.isfinite(gate.max_backward_deg):
-        conf = replace(conf, backward_deg=backward_deg(match, method, rng, config, v))
+        # Its own generator, seeded by the match: the caller's stream goes on as if no
+        # check had been made, and one match always gets one verdict.
+        seed = zlib.crc32(np.ascontiguousarray(match.pairs).tobytes())
+        back = backward_deg(match, method, np.random.default_rng(seed), config, v)
+        conf = replace(conf, backward_deg=back)
     refusal = None if gate is None else gate.refusal(conf)
     if refusal is not None:
         raise NoDirection(f"{method} homing is not confident enough: {refusal}", conf)

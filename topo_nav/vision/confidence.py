@@ -1,0 +1,231 @@
+"""How far to trust a home direction, and the gate that refuses the rest.
+
+:class:`Confidence` holds the figures an estimator's answer comes with: its inliers and
+the first-order spread of the direction, and the figures that tell a confident wrong
+answer from a right one (issue 19): the cheirality sign votes of the translation, a
+second solver's angle on the same inliers, how the inliers cover the sphere and, when
+asked for, forward-backward consistency (:func:`topo_nav.vision.direction.backward_deg`).
+:class:`ConfidenceGate` refuses an answer below any of its thresholds; :func:`gate_for`
+gives the one measured for each kind of camera (``tools/bench_real_pairs.py``,
+``tools/bench_gate.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..core.bearings import sphere_spread
+from ..core.epipolar import (
+    GENERAL_SAMPLE,
+    angular_residuals,
+    cheirality_votes,
+    essential_from_pose,
+    relative_pose,
+)
+from .camera import Camera, Equirectangular, Pinhole
+
+SIGN_PARALLAX_DEG = 1.0  # inliers whose rays differ by more vote on the sign of t
+
+
+@dataclass(frozen=True)
+class Confidence:
+    """How far to trust a direction.
+
+    Attributes
+    ----------
+    inliers : int
+        Correspondences the estimator kept.
+    inlier_ratio : float
+        Those over the correspondences it was given (0 to 1).
+    spread_deg : float
+        First-order standard deviation of the direction, degrees
+        (:func:`topo_nav.core.epipolar.direction_std_deg`, or the planar solver's own):
+        large when the inliers leave it poorly conditioned; ``inf`` when undetermined,
+        ``nan`` for the bisector law, which has no such figure.
+    front_share : float
+        Of the inliers with parallax (``sign_votes``), the share that triangulates in
+        front of both views for the sign of ``t`` chosen
+        (:func:`topo_nav.core.epipolar.cheirality_votes`): near 0.5 the sign, hence
+        the way home, is a guess.
+    sign_votes : int
+        Inliers with enough parallax (above the matching threshold) to vote on the
+        sign; -1 where the method has no such figure.
+    agreement_deg : float
+        Angle between the direction and a second solver's on the same inliers, the
+        general linear eight-point fit (beside the planar, five-point or refined
+        answer; ``nan`` for the eight-point answer itself), degrees.
+    sphere_spread : float
+        How widely the inliers cover the sphere in the current view
+        (:func:`topo_nav.core.bearings.sphere_spread`): near 0 on one patch.
+    backward_deg : float
+        Forward-backward consistency: the angle between the direction and the
+        opposite of the home-to-current direction estimated with the views swapped,
+        brought into the current frame (:func:`backward_deg`); ``nan`` unless asked for.
+    """
+
+    inliers: int
+    inlier_ratio: float
+    spread_deg: float
+    front_share: float = float("nan")
+    sign_votes: int = -1
+    agreement_deg: float = float("nan")
+    sphere_spread: float = float("nan")
+    backward_deg: float = float("nan")
+
+
+@dataclass(frozen=True)
+class ConfidenceGate:
+    """The least confidence that still gives a direction (:func:`gate_for` per camera).
+
+    Attributes
+    ----------
+    min_inliers : int
+        Fewer inliers is no direction.
+    min_inlier_ratio : float
+        A lower inlier ratio is no direction (0 disables).
+    max_spread_deg : float
+        A larger direction standard deviation is no direction (a ``nan`` spread passes).
+    min_front_share : float
+        A sign of the translation that fewer of the voting inliers put in front of both
+        views is no direction (0 disables; see :attr:`Confidence.front_share`).
+    max_disagreement_deg : float
+        Two solvers further apart than this is no direction (inf disables).
+    min_sphere_spread : float
+        Inliers covering less of the sphere is no direction (0 disables).
+    max_backward_deg : float
+        Forward and backward estimates further from opposite than this is no
+        direction (inf disables; when finite the estimate is made twice).
+
+    A figure that is ``nan`` (the method has none) passes its check.
+    """
+
+    min_inliers: int = 15
+    min_inlier_ratio: float = 0.0
+    max_spread_deg: float = 5.0
+    min_front_share: float = 0.0
+    max_disagreement_deg: float = math.inf
+    min_sphere_spread: float = 0.0
+    max_backward_deg: float = math.inf
+
+    def __post_init__(self) -> None:
+        if int(self.min_inliers) != self.min_inliers or self.min_inliers < 0:
+            raise ValueError(
+                f"min_inliers must be a non-negative integer, got {self.min_inliers!r}"
+            )
+        if not 0.0 <= self.min_inlier_ratio <= 1.0:
+            raise ValueError(f"min_inlier_ratio must lie in [0, 1], got {self.min_inlier_ratio!r}")
+        for name in ("max_spread_deg", "max_disagreement_deg", "max_backward_deg"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        for name, top in (("min_front_share", 1.0), ("min_sphere_spread", 2.0)):
+            if not 0.0 <= getattr(self, name) <= top:
+                raise ValueError(f"{name} must lie in [0, {top:g}], got {getattr(self, name)!r}")
+
+    def refusal(self, c: Confidence) -> str | None:
+        """Why ``c`` gives no direction, or None when it passes."""
+        if c.inliers < self.min_inliers:
+            return f"{c.inliers} inliers, fewer than {self.min_inliers}"
+        if c.inlier_ratio < self.min_inlier_ratio:
+            return f"inlier ratio {c.inlier_ratio:.2f} below {self.min_inlier_ratio:g}"
+        if c.spread_deg > self.max_spread_deg or c.spread_deg == math.inf:
+            return (
+                f"direction standard deviation {c.spread_deg:.1f} deg above {self.max_spread_deg:g}"
+            )
+        if c.front_share < self.min_front_share:
+            return (
+                f"only {c.front_share:.0%} of {c.sign_votes} inliers with parallax in front "
+                f"of both views, below {self.min_front_share:.0%}: the way home may be reversed"
+            )
+        if c.agreement_deg > self.max_disagreement_deg:
+            return f"a second solver points {c.agreement_deg:.0f} deg away"
+        if c.sphere_spread < self.min_sphere_spread:
+            return f"inliers cover one patch (spread {c.sphere_spread:.2f})"
+        if c.backward_deg > self.max_backward_deg:
+            return f"the views swapped point {c.backward_deg:.0f} deg off the opposite way"
+        return None
+
+
+#: The gate against a confident wrong answer (``tools/bench_gate.py``, section ``gate``):
+#: on every ordered pair of the real TUM frames a second solver further than 60 deg
+#: away or a forward-backward gap above 45 deg refused every answer more than 45 deg
+#: off that the inliers and the spread passed, at the cost of 3 of 131 answers; the
+#: rendered worlds lost none. The cheirality share and the sphere spread caught none
+#: there, so they are off.
+WRONG_ANSWER_CHECKS = {"max_disagreement_deg": 60.0, "max_backward_deg": 45.0}
+#: The gate of each kind of camera, chosen on ``tools/bench_real_pairs.py`` (section
+#: ``gates``: the loosest inliers and spread that keep the answered pairs' errors
+#: small) with :data:`WRONG_ANSWER_CHECKS`.
+GATES: dict[str, ConfidenceGate] = {
+    kind: ConfidenceGate(min_inliers=15, max_spread_deg=5.0, **WRONG_ANSWER_CHECKS)
+    for kind in ("pinhole", "fisheye", "equirectangular")
+}
+#: The gate of :func:`topo_nav.vision.direction.estimate_home_direction` by default (the
+#: follower's): the same figures.
+DEFAULT_GATE = ConfidenceGate(**WRONG_ANSWER_CHECKS)
+
+
+def camera_kind(camera: Camera) -> str:
+    """``"equirectangular"``, ``"pinhole"`` or ``"fisheye"``."""
+    if isinstance(camera, Equirectangular):
+        return "equirectangular"
+    return "pinhole" if isinstance(camera, Pinhole) else "fisheye"
+
+
+def gate_for(camera: Camera) -> ConfidenceGate:
+    """The confidence gate measured for this kind of camera (:data:`GATES`)."""
+    return GATES[camera_kind(camera)]
+
+
+class NoDirection(ValueError):
+    """No direction home: the estimator found none, or its confidence is below the gate.
+
+    ``confidence`` is the refused answer's, None when there was no answer.
+    """
+
+    def __init__(self, message: str, confidence: Confidence | None = None) -> None:
+        super().__init__(message)
+        self.confidence = confidence
+
+
+def with_checks(
+    base: Confidence,
+    R: NDArray[np.float64],
+    t: NDArray[np.float64],
+    c: NDArray[np.float64],
+    h: NDArray[np.float64],
+    second_solver: bool,
+    votes: tuple[int, int] | None = None,
+) -> Confidence:
+    """``base`` with the figures that tell a confident wrong answer (inliers ``c``, ``h``).
+
+    The sign votes of cheirality (``votes`` = ``(ahead, behind)`` when the solver
+    counted them; else counted here over the rows that fit the epipolar geometry of
+    ``(R, t)`` whatever their side), the angle to a second solver on the same inliers
+    (the general linear eight-point fit, when ``second_solver``: the answer came from
+    another) and the inliers' spread over the sphere.
+    """
+    if votes is None:
+        fit = angular_residuals(essential_from_pose(R, t), c, h) < math.radians(SIGN_PARALLAX_DEG)
+        _, ahead, behind = cheirality_votes(R, t, c[fit], h[fit], SIGN_PARALLAX_DEG)
+    else:
+        ahead, behind = votes
+    votes_n = ahead + behind
+    agreement = float("nan")
+    if second_solver and len(c) >= GENERAL_SAMPLE:
+        try:
+            t2 = relative_pose(c, h)[1]
+            cos = float(np.dot(t2, t) / max(np.linalg.norm(t2) * np.linalg.norm(t), 1e-12))
+            agreement = math.degrees(math.acos(min(1.0, max(-1.0, cos))))
+        except (ValueError, np.linalg.LinAlgError):
+            pass
+    return replace(
+        base,
+        front_share=ahead / votes_n if votes_n else 0.0,
+        sign_votes=votes_n,
+        agreement_deg=agreement,
+        sphere_spread=sphere_spread(c),
+    )
