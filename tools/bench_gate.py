@@ -86,8 +86,7 @@ def solve(c, h, method: str, rng: np.random.Generator) -> tuple[np.ndarray | Non
     d = estimate_home_direction(vm, method, rng, gate=None)
     if d.at_home:
         raise NoDirection("at home")
-    back = backward_deg(vm, method, np.random.default_rng(rng.integers(2**31)), DirectionConfig(),
-                        d.vector)  # fmt: skip
+    back = backward_deg(vm, method, None, DirectionConfig(), d.vector)  # as the gate does
     return d.vector, replace(d.confidence, backward_deg=back)
 
 

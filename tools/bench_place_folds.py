@@ -47,13 +47,27 @@ MASKS = {"skyline+logo": (LOWER_HALF, NORDLAND_LOGO), "logo": (NORDLAND_LOGO,)}
 def grid() -> list[tuple[HolisticConfig, SequenceConfig]]:
     """Descriptor and filter settings tried."""
     out = []
-    for (w, h), patch, mask, norm in itertools.product(
-        ((32, 16),), (4, 8, 16), MASKS, ("zscore", "rank")
-    ):
-        hc = HolisticConfig(width=w, height=h, patch=patch, mask=MASKS[mask], normalise=norm)
-        for window, temp, length in itertools.product((5, 10, 20), (0.5, 1.0, 2.0), (10, 20)):
-            out.append((hc, SequenceConfig(enhance_window=window, temperature=temp, length=length)))
+    for patch, norm in itertools.product((8, 16), ("zscore", "rank")):
+        hc = HolisticConfig(patch=patch, mask=MASKS["skyline+logo"], normalise=norm)
+        for window, temp, reloc in itertools.product((5, 10, 20), (1.0, 2.0, 4.0), (0.01, 0.03)):
+            out.append(
+                (hc, SequenceConfig(enhance_window=window, temperature=temp, relocalise=reloc))
+            )
     return out
+
+
+#: The settings before this benchmark: chosen on frames 1-1073 as one part.
+BEFORE = (
+    HolisticConfig(mask=MASKS["skyline+logo"]),
+    SequenceConfig(relocalise=0.01, min_score=7.5),
+)
+
+
+def desc_of(cache: dict, hc: HolisticConfig, summer, winter) -> tuple:
+    """Winter and summer descriptors of ``hc``, computed once."""
+    if hc not in cache:
+        cache[hc] = (holistic_descriptors(winter, hc), holistic_descriptors(summer, hc))
+    return cache[hc]
 
 
 def folds(lo: int, hi: int, k: int) -> list[slice]:
@@ -67,13 +81,17 @@ def describe(hc: HolisticConfig) -> str:
     return f"{hc.width}x{hc.height}, patch {hc.patch}, {hc.normalise}, mask {mask}"
 
 
-def fold_scores(desc, parts: list[slice], sc: SequenceConfig) -> list[float]:
-    """Top-1 within one frame on each fold (its own map and queries)."""
+def fold_scores(desc, whole: slice, parts: list[slice], sc: SequenceConfig, diffs: dict):
+    """Top-1 within one frame of each fold's winter run, from a cold start, on the map of
+    every summer frame of ``whole`` (``diffs`` caches the difference matrices)."""
     dw, ds = desc
     out = []
     for s in parts:
-        ans = localise_differences(difference_matrix(dw[s], ds[s]), sc)
-        out.append(top1(ans.node, np.arange(s.stop - s.start)))
+        key = (id(dw), s.start, s.stop, whole.start, whole.stop)
+        if key not in diffs:
+            diffs[key] = difference_matrix(dw[s], ds[whole])
+        ans = localise_differences(diffs[key], sc)
+        out.append(top1(ans.node, np.arange(s.start, s.stop) - whole.start))
     return out
 
 
@@ -105,41 +123,42 @@ def main(argv: list[str] | None = None) -> int:
     cut = round(args.tune * len(names))
     choose, report = folds(0, cut, args.folds), folds(cut, len(names), args.report_folds)
     cache: dict[HolisticConfig, tuple] = {}
+    diffs: dict = {}
+    whole_c, whole_r = slice(0, cut), slice(cut, len(names))
     results = []
     for hc, sc in grid():
-        if hc not in cache:
-            cache[hc] = (holistic_descriptors(winter, hc), holistic_descriptors(summer, hc))
-        f = fold_scores(cache[hc], choose, sc)
+        f = fold_scores(desc_of(cache, hc, summer, winter), whole_c, choose, sc, diffs)
         results.append((min(f), float(np.mean(f)), hc, sc, f))
     results.sort(key=lambda r: (-r[0], -r[1]))
     shipped_h, shipped_s = PRESETS["nordland"], SequenceConfig()
-    cache.setdefault(
-        shipped_h,
-        (holistic_descriptors(winter, shipped_h), holistic_descriptors(summer, shipped_h)),
-    )
-    shipped_f = fold_scores(cache[shipped_h], choose, shipped_s)
-    best = results[0]
-    rows = [("today's defaults (`nordland` preset, `SequenceConfig()`)", shipped_h, shipped_s,
-             shipped_f)]  # fmt: skip
+    before = {
+        label: fold_scores(desc_of(cache, hc, summer, winter), whole_c, choose, sc, diffs)
+        for label, hc, sc in (("before", *BEFORE), ("shipped", shipped_h, shipped_s))
+    }
+    rows = [
+        ("before (patch 8, relocalise 0.01, min_score 7.5)", *BEFORE, before["before"]),
+        ("**shipped** (`nordland` preset, `SequenceConfig()`)", shipped_h, shipped_s,
+         before["shipped"]),
+    ]  # fmt: skip
     rows += [(f"chosen #{k + 1}", r[2], r[3], r[4]) for k, r in enumerate(results[:3])]
     by_mean = max(results, key=lambda r: r[1])
     rows.append(("best mean over the folds (not chosen)", by_mean[2], by_mean[3], by_mean[4]))
     table = [
         "| setting | descriptor | filter | choosing folds: worst / mean | report folds | "
-        "report part (one map) |",
+        "report part, one run |",
         "|---|---|---|---|---|---|",
     ]
     for label, hc, sc, f in rows:
-        rep = fold_scores(cache[hc], report, sc)
-        whole = fold_scores(cache[hc], [slice(cut, len(names))], sc)[0]
+        rep = fold_scores(cache[hc], whole_r, report, sc, diffs)
+        whole = fold_scores(cache[hc], whole_r, [whole_r], sc, diffs)[0]
         table.append(
             f"| {label} | {describe(hc)} | window ±{sc.enhance_window}, temperature "
-            f"{sc.temperature:g}, length {sc.length} | {min(f):.1%} / {np.mean(f):.1%} | "
+            f"{sc.temperature:g}, relocalise {sc.relocalise:g} | {min(f):.1%} / {np.mean(f):.1%} | "
             + ", ".join(f"{v:.1%}" for v in rep)
             + f" (worst **{min(rep):.1%}**) | {whole:.1%} |"
         )
     neg_lines = []
-    for label, hc, sc in (("today's", shipped_h, shipped_s), ("chosen", best[2], best[3])):
+    for label, hc, sc in (("before", *BEFORE), ("shipped", shipped_h, shipped_s)):
         _, _, neg = negatives(cache[hc], choose, sc)
         thr = float(max(np.max(n) for n in neg))
         rpos, rright, rneg = negatives(cache[hc], report, sc)
@@ -160,10 +179,13 @@ def main(argv: list[str] | None = None) -> int:
             f"{cut + 1}-{len(names)} in {args.report_folds} folds "
             f"({', '.join(f'{s.start + 1}-{s.stop}' for s in report)}), which the choice did "
             "not look at (the earlier `place` table did show this part's figures for today's "
-            "defaults). Each fold is its own summer map with its own winter queries; right = "
-            f"within one frame. {len(results)} settings: thumbnail 32 x 16, patch "
-            "4/8/16, z-score or rank normalisation, the ground masked or not; HMM contrast "
-            "window ±5/10/20, temperature 0.5/1/2, length 10/20. Chosen = best worst fold, "
+            "defaults). Each fold's winter frames are one run from a cold start (no belief "
+            "carried in) on a map of every summer frame of its part (1073 or 715 nodes), "
+            "so a fold pays for locking on and for any stretch where it loses track; right "
+            f"= within one frame. {len(results)} settings: 32 x 16 thumbnail without the "
+            "ground and logo, patch 8/16, z-score or rank normalisation; HMM contrast "
+            "window ±5/10/20, temperature 1/2/4, relocalise 0.01/0.03, length 10. Chosen = "
+            "best worst fold, "
             "then best mean.",
             "",
             *table,

@@ -311,10 +311,7 @@ def estimate_home_direction(
     if not (np.isfinite(norm) and norm > 0.0):
         raise NoDirection(f"{method} homing found no direction: the vector vanished", conf)
     if gate is not None and math.isfinite(gate.max_backward_deg):
-        # Its own generator, seeded by the match: the caller's stream goes on as if no
-        # check had been made, and one match always gets one verdict.
-        seed = zlib.crc32(np.ascontiguousarray(match.pairs).tobytes())
-        back = backward_deg(match, method, np.random.default_rng(seed), config, v)
+        back = backward_deg(match, method, None, config, v)
         conf = replace(conf, backward_deg=back)
     refusal = None if gate is None else gate.refusal(conf)
     if refusal is not None:
@@ -338,7 +335,7 @@ def swapped(match: ViewMatch) -> ViewMatch:
 def backward_deg(
     match: ViewMatch,
     method: str,
-    rng: np.random.Generator,
+    rng: np.random.Generator | None,
     config: DirectionConfig,
     vector: NDArray[np.float64],
 ) -> float:
@@ -348,8 +345,12 @@ def backward_deg(
     from home, ``P_h = R_b P_c + t_b``: ``t_b`` is the way from home to the current view
     in the home frame, so ``-R_b^T t_b`` is the way home in the current frame, made
     from the other view's estimate alone. Returns its angle to ``vector``; 180 when the
-    swapped views give no answer.
+    swapped views give no answer. ``rng`` None seeds a generator from the match itself
+    (the gate's way: the caller's stream goes on as if no check had been made, and one
+    match always gets one verdict).
     """
+    if rng is None:
+        rng = np.random.default_rng(zlib.crc32(np.ascontiguousarray(match.pairs).tobytes()))
     try:
         R_b, t_b, _ = POSES[method](swapped(match), rng, config)
     except ValueError:
