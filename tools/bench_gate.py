@@ -47,6 +47,7 @@ from bench_real_pairs import DEFAULT_DATA, FeatureSpec, angle_deg, render_views 
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.io.tum import load_tum, true_direction  # noqa: E402
 from topo_nav.vision.camera import Camera, Equirectangular  # noqa: E402
+from topo_nav.vision.confidence import WRONG_ANSWER_CHECKS  # noqa: E402
 from topo_nav.vision.direction import (  # noqa: E402
     Confidence,
     ConfidenceGate,
@@ -272,15 +273,23 @@ def section(sets) -> str:
     for name, (outs, cam, what) in sets.items():
         gates += gate_rows(name, outs, candidate_gates(cam))
         curves += [f"`{name}`: {what}.", "", *risk_coverage(outs, TODAY), ""]
+    title = "The gate against confident wrong answers (issue 19 item 3)"
+    if "tum" not in sets:
+        title += ": " + ", ".join(f"{v[2]}" for v in sets.values())
     return "\n".join(
         [
-            "## The gate against confident wrong answers (issue 19 item 3)",
+            f"## {title}",
             "",
             __doc__.split("\n\n")[1].replace("\n", " "),
             "",
             "The sets: `tum` every ordered pair of the 17 real TUM frames (any distance); "
             "`tum-30` the same with 30 random matches each; `house` the plain-walled stand-in "
             "world; `apartment` the textured rendered world. Error > 45 deg = wrong.",
+            "",
+            "The shipped gate (`gate_for`, and the follower's `DEFAULT_GATE`) is today's with "
+            f"`WRONG_ANSWER_CHECKS` = `{WRONG_ANSWER_CHECKS}`; the cheirality share and the "
+            "sphere spread stay off (0). `house` rows with `--features` other than `default` "
+            "are in the section `gate-house` when measured.",
             "",
             "| set | gate | pairs | answered | AAE (no answer = 90) | AAE answered | "
             "median answered | answered > 45 deg |",

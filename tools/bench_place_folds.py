@@ -42,6 +42,7 @@ from topo_nav.mapping.holistic import (  # noqa: E402
 from topo_nav.mapping.sequence import SequenceConfig, localise_differences  # noqa: E402
 
 MASKS = {"skyline+logo": (LOWER_HALF, NORDLAND_LOGO), "logo": (NORDLAND_LOGO,)}
+TIE = 0.005  # worst-fold top-1 this close to the best counts as a tie (about one frame)
 
 
 def grid() -> list[tuple[HolisticConfig, SequenceConfig]]:
@@ -59,7 +60,7 @@ def grid() -> list[tuple[HolisticConfig, SequenceConfig]]:
 #: The settings before this benchmark: chosen on frames 1-1073 as one part.
 BEFORE = (
     HolisticConfig(mask=MASKS["skyline+logo"]),
-    SequenceConfig(relocalise=0.01, min_score=7.5),
+    SequenceConfig(enhance_window=5, temperature=1.0, relocalise=0.01, min_score=7.5),
 )
 
 
@@ -110,6 +111,29 @@ def negatives(desc, parts: list[slice], sc: SequenceConfig) -> tuple[list, list,
     return pos, right, neg
 
 
+def calibrate(desc, parts: list[slice], sc: SequenceConfig) -> tuple[float, bool]:
+    """The "not in the map" threshold on ``parts`` (each fold, and the whole choosing
+    part): just above the largest score of a real negative or of a wrong answer; and
+    whether it is safe there, every wrong answer scoring below some negative."""
+    pos, right, neg = (np.concatenate(v) for v in negatives(desc, parts, sc))
+    wrong = float(pos[~right].max(initial=-np.inf))
+    return float(np.nextafter(max(float(neg.max()), wrong), np.inf)), wrong < float(neg.max())
+
+
+def threshold(desc, choose: list[slice], whole: slice, sc: SequenceConfig) -> tuple[float, bool]:
+    """The calibrated threshold over the choosing folds and the whole choosing part, and
+    whether the whole part is safe."""
+    a, _ = calibrate(desc, choose, sc)
+    b, safe = calibrate(desc, [whole], sc)
+    return max(a, b), safe
+
+
+def accepted(desc, parts: list[slice], sc: SequenceConfig, thr: float) -> float:
+    """Share of the right answers put "in the map" at ``thr`` on the folds' positives."""
+    pos, right, _ = (np.concatenate(v) for v in negatives(desc, parts, sc))
+    return float(np.mean((pos >= thr) & right) / max(np.mean(right), 1e-9))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=DATA, help="the shared data directory")
@@ -127,48 +151,62 @@ def main(argv: list[str] | None = None) -> int:
     whole_c, whole_r = slice(0, cut), slice(cut, len(names))
     results = []
     for hc, sc in grid():
-        f = fold_scores(desc_of(cache, hc, summer, winter), whole_c, choose, sc, diffs)
-        results.append((min(f), float(np.mean(f)), hc, sc, f))
-    results.sort(key=lambda r: (-r[0], -r[1]))
+        d = desc_of(cache, hc, summer, winter)
+        f = fold_scores(d, whole_c, choose, sc, diffs)
+        thr, safe = threshold(d, choose, whole_c, sc)
+        results.append((min(f), float(np.mean(f)), hc, sc, f, safe, accepted(d, choose, sc, thr)))
+    # Safe first (on the whole choosing part no wrong answer outscores every negative),
+    # then the best worst fold, where settings within TIE of the best tie and the one
+    # that puts most right answers "in the map" at its own threshold wins.
+    top = max(r[0] for r in results if r[5])
+    results.sort(key=lambda r: (not r[5], r[0] < top - TIE, -r[6], -r[0], -r[1]))
+    unsafe = sum(not r[5] for r in results)
     shipped_h, shipped_s = PRESETS["nordland"], SequenceConfig()
     before = {
         label: fold_scores(desc_of(cache, hc, summer, winter), whole_c, choose, sc, diffs)
         for label, hc, sc in (("before", *BEFORE), ("shipped", shipped_h, shipped_s))
     }
     rows = [
-        ("before (patch 8, relocalise 0.01, min_score 7.5)", *BEFORE, before["before"]),
+        ("before (window ±5, temperature 1, min_score 7.5)", *BEFORE, before["before"]),
         ("**shipped** (`nordland` preset, `SequenceConfig()`)", shipped_h, shipped_s,
          before["shipped"]),
     ]  # fmt: skip
     rows += [(f"chosen #{k + 1}", r[2], r[3], r[4]) for k, r in enumerate(results[:3])]
     by_mean = max(results, key=lambda r: r[1])
     rows.append(("best mean over the folds (not chosen)", by_mean[2], by_mean[3], by_mean[4]))
+    rows = [
+        (label + ("" if calibrate(cache[hc], [whole_c], sc)[1] else " (unsafe)"), hc, sc, f)
+        for label, hc, sc, f in rows
+    ]
     table = [
-        "| setting | descriptor | filter | choosing folds: worst / mean | report folds | "
-        "report part, one run |",
-        "|---|---|---|---|---|---|",
+        "| setting | descriptor | filter | choosing folds: worst / mean | right in the map "
+        "(choosing folds, own threshold) | report folds | report part, one run |",
+        "|---|---|---|---|---|---|---|",
     ]
     for label, hc, sc, f in rows:
         rep = fold_scores(cache[hc], whole_r, report, sc, diffs)
         whole = fold_scores(cache[hc], whole_r, [whole_r], sc, diffs)[0]
+        thr = threshold(cache[hc], choose, whole_c, sc)[0]
         table.append(
             f"| {label} | {describe(hc)} | window ±{sc.enhance_window}, temperature "
             f"{sc.temperature:g}, relocalise {sc.relocalise:g} | {min(f):.1%} / {np.mean(f):.1%} | "
+            f"{accepted(cache[hc], choose, sc, thr):.1%} at {thr:.2f} | "
             + ", ".join(f"{v:.1%}" for v in rep)
             + f" (worst **{min(rep):.1%}**) | {whole:.1%} |"
         )
     neg_lines = []
     for label, hc, sc in (("before", *BEFORE), ("shipped", shipped_h, shipped_s)):
-        _, _, neg = negatives(cache[hc], choose, sc)
-        thr = float(max(np.max(n) for n in neg))
-        rpos, rright, rneg = negatives(cache[hc], report, sc)
-        p, r, n = np.concatenate(rpos), np.concatenate(rright), np.concatenate(rneg)
-        acc = p >= thr
-        neg_lines.append(
-            f"| {label} | {thr:.2f} | {np.mean(np.concatenate(neg) >= thr):.1%} / "
-            f"{np.mean(n >= thr):.1%} | {np.mean(acc & r) / max(np.mean(r), 1e-9):.1%} | "
-            f"{int(np.sum(acc & ~r))} |"
-        )
+        d = cache[hc]
+        thr = threshold(d, choose, whole_c, sc)[0]
+        rows_n = []
+        for parts in (choose, [whole_c], report, [whole_r]):
+            p, r, n = (np.concatenate(v) for v in negatives(d, parts, sc))
+            acc = p >= thr
+            rows_n.append((np.mean(n >= thr), np.mean(acc & r) / max(np.mean(r), 1e-9),
+                           int(np.sum(acc & ~r))))  # fmt: skip
+        cells = [" / ".join(fmt(v[k]) for v in rows_n) for k, fmt in
+                 enumerate((lambda x: f"{x:.1%}", lambda x: f"{x:.1%}", str))]  # fmt: skip
+        neg_lines.append(f"| {label} | {thr:.2f} | " + " | ".join(cells) + " |")
     print(f"{len(results)} settings in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     body = "\n".join(
         [
@@ -185,17 +223,23 @@ def main(argv: list[str] | None = None) -> int:
             f"= within one frame. {len(results)} settings: 32 x 16 thumbnail without the "
             "ground and logo, patch 8/16, z-score or rank normalisation; HMM contrast "
             "window ±5/10/20, temperature 1/2/4, relocalise 0.01/0.03, length 10. Chosen = "
-            "best worst fold, "
+            "safe (on a map of the first half of the whole choosing part, no wrong answer "
+            f"scores above every real negative: {unsafe} settings were not), then the "
+            f"best worst fold (within {TIE:.1%} is a tie, won by the setting that accepts "
+            "most right answers as in the map at its own calibrated threshold), "
             "then best mean.",
             "",
             *table,
             "",
-            "Not in the map, calibrated the same way: threshold = the largest score of a real "
-            "negative (a winter view of the second half of a fold on a map of its first "
-            "half) over the choosing folds; the report folds show how it fares.",
+            "Not in the map, calibrated the same way: on each fold, and on the whole part, a "
+            "map of its first half's summer views, its first half's winter views as "
+            "positives and its second half's as real negatives; threshold = just above the "
+            "largest score of a negative or of a wrong answer over the choosing folds and the "
+            "whole choosing part (an answer in the map must be right). Figures: choosing "
+            "folds / whole choosing part / report folds / whole report part.",
             "",
-            "| setting | threshold | negatives accepted: choosing / report | right answers "
-            "accepted (report) | accepted and wrong (report) |",
+            "| setting | threshold | negatives accepted | right answers accepted | "
+            "accepted and wrong |",
             "|---|---|---|---|---|",
             *neg_lines,
         ]

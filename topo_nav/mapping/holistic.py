@@ -263,10 +263,9 @@ def panorama_signature(thumb: NDArray[np.floating], harmonics: int = 8) -> NDArr
 
 
 #: Named settings: ``"plain"`` uses the whole view; ``"skyline"`` ignores the ground
-#: (a forward camera across seasons); ``"nordland"`` also the logo of those frames, with
-#: 16 x 16 patches (the best worst fold of ``tools/bench_place_folds.py``).
+#: (a forward camera across seasons); ``"nordland"`` also the logo of those frames.
 PRESETS: dict[str, HolisticConfig] = {
     "plain": HolisticConfig(),
     "skyline": HolisticConfig(mask=(LOWER_HALF,)),
-    "nordland": HolisticConfig(patch=16, mask=(LOWER_HALF, NORDLAND_LOGO)),
+    "nordland": HolisticConfig(mask=(LOWER_HALF, NORDLAND_LOGO)),
 }

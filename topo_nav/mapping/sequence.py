@@ -29,9 +29,10 @@ difference, since a ratio means nothing for enhanced values near zero); for ``"h
 the log ratio of the posterior of the best node to that of the best node more than
 ``exclude`` away. An answer is *in the map* when its score reaches ``min_score``; the
 default suits ``"hmm"`` with the default settings and was set from real negatives
-(winter views of places the summer map does not hold): the largest such score over four
-folds of the route (``tools/bench_place_folds.py``), as the filter's other defaults
-were chosen there for the best worst fold.
+(winter views of places the summer map does not hold, ``tools/bench_place.py``); it
+stays above the threshold calibrated over four folds of the route, where no wrong
+answer may score above it either, and the filter's defaults are the ones chosen there
+for the best worst fold (``tools/bench_place_folds.py``).
 """
 
 from __future__ import annotations
@@ -84,10 +85,10 @@ class SequenceConfig:
     v_max: float = 2.0
     v_steps: int = 7
     pace_change: float = 0.02
-    relocalise: float = 0.03
+    relocalise: float = 0.01
     temperature: float = 1.0
     exclude: int = 10
-    min_score: float = 5.75
+    min_score: float = 7.5
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
