@@ -134,6 +134,47 @@ def accepted(desc, parts: list[slice], sc: SequenceConfig, thr: float) -> float:
     return float(np.mean((pos >= thr) & right) / max(np.mean(right), 1e-9))
 
 
+def fold_table(rows, cache: dict, diffs: dict, parts) -> list[str]:
+    """The settings table: choosing folds, right answers in the map, report folds."""
+    choose, whole_c, report, whole_r = parts
+    table = [
+        "| setting | descriptor | filter | choosing folds: worst / mean | right in the map "
+        "(choosing folds, own threshold) | report folds | report part, one run |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for label, hc, sc, f in rows:
+        rep = fold_scores(cache[hc], whole_r, report, sc, diffs)
+        whole = fold_scores(cache[hc], whole_r, [whole_r], sc, diffs)[0]
+        thr = threshold(cache[hc], choose, whole_c, sc)[0]
+        table.append(
+            f"| {label} | {describe(hc)} | window ±{sc.enhance_window}, temperature "
+            f"{sc.temperature:g}, relocalise {sc.relocalise:g} | {min(f):.1%} / {np.mean(f):.1%} | "
+            f"{accepted(cache[hc], choose, sc, thr):.1%} at {thr:.2f} | "
+            + ", ".join(f"{v:.1%}" for v in rep)
+            + f" (worst **{min(rep):.1%}**) | {whole:.1%} |"
+        )
+    return table
+
+
+def rejection_lines(configs, cache: dict, parts) -> list[str]:
+    """The "not in the map" rows: calibrated threshold, negatives and answers accepted."""
+    choose, whole_c, report, whole_r = parts
+    neg_lines = []
+    for label, hc, sc in configs:
+        d = cache[hc]
+        thr = threshold(d, choose, whole_c, sc)[0]
+        rows_n = []
+        for part in (choose, [whole_c], report, [whole_r]):
+            p, r, n = (np.concatenate(v) for v in negatives(d, part, sc))
+            acc = p >= thr
+            rows_n.append((np.mean(n >= thr), np.mean(acc & r) / max(np.mean(r), 1e-9),
+                           int(np.sum(acc & ~r))))  # fmt: skip
+        cells = [" / ".join(fmt(v[k]) for v in rows_n) for k, fmt in
+                 enumerate((lambda x: f"{x:.1%}", lambda x: f"{x:.1%}", str))]  # fmt: skip
+        neg_lines.append(f"| {label} | {thr:.2f} | " + " | ".join(cells) + " |")
+    return neg_lines
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=DATA, help="the shared data directory")
@@ -178,35 +219,10 @@ def main(argv: list[str] | None = None) -> int:
         (label + ("" if calibrate(cache[hc], [whole_c], sc)[1] else " (unsafe)"), hc, sc, f)
         for label, hc, sc, f in rows
     ]
-    table = [
-        "| setting | descriptor | filter | choosing folds: worst / mean | right in the map "
-        "(choosing folds, own threshold) | report folds | report part, one run |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for label, hc, sc, f in rows:
-        rep = fold_scores(cache[hc], whole_r, report, sc, diffs)
-        whole = fold_scores(cache[hc], whole_r, [whole_r], sc, diffs)[0]
-        thr = threshold(cache[hc], choose, whole_c, sc)[0]
-        table.append(
-            f"| {label} | {describe(hc)} | window ±{sc.enhance_window}, temperature "
-            f"{sc.temperature:g}, relocalise {sc.relocalise:g} | {min(f):.1%} / {np.mean(f):.1%} | "
-            f"{accepted(cache[hc], choose, sc, thr):.1%} at {thr:.2f} | "
-            + ", ".join(f"{v:.1%}" for v in rep)
-            + f" (worst **{min(rep):.1%}**) | {whole:.1%} |"
-        )
-    neg_lines = []
-    for label, hc, sc in (("before", *BEFORE), ("shipped", shipped_h, shipped_s)):
-        d = cache[hc]
-        thr = threshold(d, choose, whole_c, sc)[0]
-        rows_n = []
-        for parts in (choose, [whole_c], report, [whole_r]):
-            p, r, n = (np.concatenate(v) for v in negatives(d, parts, sc))
-            acc = p >= thr
-            rows_n.append((np.mean(n >= thr), np.mean(acc & r) / max(np.mean(r), 1e-9),
-                           int(np.sum(acc & ~r))))  # fmt: skip
-        cells = [" / ".join(fmt(v[k]) for v in rows_n) for k, fmt in
-                 enumerate((lambda x: f"{x:.1%}", lambda x: f"{x:.1%}", str))]  # fmt: skip
-        neg_lines.append(f"| {label} | {thr:.2f} | " + " | ".join(cells) + " |")
+    parts = (choose, whole_c, report, whole_r)
+    table = fold_table(rows, cache, diffs, parts)
+    configs = (("before", *BEFORE), ("shipped", shipped_h, shipped_s))
+    neg_lines = rejection_lines(configs, cache, parts)
     print(f"{len(results)} settings in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     body = "\n".join(
         [
