@@ -76,6 +76,7 @@ class Outcome:
     err: float | None
     conf: Confidence | None
     matches: int
+    ms: tuple[float, float] = (float("nan"), float("nan"))  # today's gate, the shipped one
 
 
 def solve(c, h, method: str, rng: np.random.Generator) -> tuple[np.ndarray | None, Confidence]:
@@ -89,6 +90,25 @@ def solve(c, h, method: str, rng: np.random.Generator) -> tuple[np.ndarray | Non
         raise NoDirection("at home")
     back = backward_deg(vm, method, None, DirectionConfig(), d.vector)  # as the gate does
     return d.vector, replace(d.confidence, backward_deg=back)
+
+
+def gate_times(c, h, method: str, seed, camera: Camera) -> tuple[float, float]:
+    """CPU ms of one gated direction with today's gate and with the shipped one, each
+    the better of two interleaved runs (the machine is shared)."""
+    n = len(c)
+    snaps = [Snapshot(np.zeros((n, 2)), b, np.zeros((n, 32), np.uint8)) for b in (c, h)]
+    ids = np.arange(n)
+    vm = ViewMatch(*snaps, np.stack([ids, ids], axis=1), np.ones(n, bool))
+    best = [np.inf, np.inf]
+    for _ in range(2):
+        for k, gate in enumerate((TODAY, gate_for(camera))):
+            t = time.process_time()
+            try:
+                estimate_home_direction(vm, method, np.random.default_rng(seed), gate=gate)
+            except NoDirection:
+                pass
+            best[k] = min(best[k], 1e3 * (time.process_time() - t))
+    return best[0], best[1]
 
 
 def run_set(views, pairs, truth, to_truth, camera: Camera, spec: FeatureSpec, seed: int,
@@ -106,12 +126,13 @@ def run_set(views, pairs, truth, to_truth, camera: Camera, spec: FeatureSpec, se
         if len(m) < 8:
             out.append(Outcome(None, None, len(m)))
             continue
+        ms = gate_times(bi[m[:, 0]], bj[m[:, 1]], method, [seed, i, j], camera)
         try:
             v, conf = solve(bi[m[:, 0]], bj[m[:, 1]], method, rng)
         except NoDirection as exc:
-            out.append(Outcome(None, exc.confidence, len(m)))
+            out.append(Outcome(None, exc.confidence, len(m), ms))
             continue
-        out.append(Outcome(angle_deg(v @ to_truth, truth(i, j)), conf, len(m)))
+        out.append(Outcome(angle_deg(v @ to_truth, truth(i, j)), conf, len(m), ms))
     return out
 
 
@@ -269,9 +290,15 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def section(sets) -> str:
-    gates, curves = [], []
+    gates, curves, costs = [], [], []
     for name, (outs, cam, what) in sets.items():
         gates += gate_rows(name, outs, candidate_gates(cam))
+        t = np.array([o.ms for o in outs])
+        ok = np.isfinite(t).all(axis=1)
+        if ok.any():
+            a, b = np.median(t[ok], axis=0)
+            costs.append(f"`{name}` {a:.1f} ms with today's gate, {b:.1f} ms shipped "
+                         f"({b / a:.2f}x)")  # fmt: skip
         curves += [f"`{name}`: {what}.", "", *risk_coverage(outs, TODAY), ""]
     title = "The gate against confident wrong answers (issue 19 item 3)"
     if "tum" not in sets:
@@ -295,6 +322,10 @@ def section(sets) -> str:
             "median answered | answered > 45 deg |",
             "|---|---|---|---|---|---|---|---|",
             *gates,
+            "",
+            "What the shipped checks cost: the median CPU time of one gated direction (the "
+            "estimate, and the views swapped for the forward-backward check), per pair, one "
+            "core: " + "; ".join(costs) + ".",
             "",
             "### Risk-coverage: AAE of the answers kept / how many of them are > 45 deg off",
             "",
