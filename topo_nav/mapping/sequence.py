@@ -29,7 +29,10 @@ difference, since a ratio means nothing for enhanced values near zero); for ``"h
 the log ratio of the posterior of the best node to that of the best node more than
 ``exclude`` away. An answer is *in the map* when its score reaches ``min_score``; the
 default suits ``"hmm"`` with the default settings and was set from real negatives
-(winter views of places the summer map does not hold, ``tools/bench_place.py``).
+(winter views of places the summer map does not hold, ``tools/bench_place.py``); it
+stays above the threshold calibrated over four folds of the route, where no wrong
+answer may score above it either, and the filter's defaults are the ones chosen there
+for the best worst fold (``tools/bench_place_folds.py``).
 """
 
 from __future__ import annotations

@@ -209,11 +209,23 @@ def office_plan() -> FloorPlan:
     return generate()
 
 
-PRESETS = {"room": room_plan, "apartment": apartment_plan, "office": office_plan}
+def house_plan() -> FloorPlan:
+    """The ``house`` floor: :func:`topo_nav.sim.house.house_plan`, plain painted walls."""
+    from .house import house_plan as plan
+
+    return plan()
+
+
+PRESETS = {
+    "room": room_plan,
+    "apartment": apartment_plan,
+    "office": office_plan,
+    "house": house_plan,
+}
 
 
 def make_world(name: str, *, closed_doors: tuple[str, ...] = (), seed: int = 0) -> World:
-    """The preset world ``name`` ("room", "apartment" or "office") with ``closed_doors``
+    """The preset world ``name`` ("room", "apartment", "office" or "house") with ``closed_doors``
     shut."""
     if name not in PRESETS:
         raise ValueError(f"unknown world {name!r}; worlds are {sorted(PRESETS)}")

@@ -56,6 +56,8 @@ class FloorPlan:
     :func:`topo_nav.sim.textures.wall_texture`: called as ``wall_texture(segment,
     world_seed, ppm)``, it returns an RGB uint8 image of ``round(wall_height * ppm)``
     rows and ``round(segment.length * ppm)`` columns (column 0 at ``segment.b``).
+    ``plane_texture``, when given, draws the floor and the ceiling instead of
+    :func:`topo_nav.sim.textures.plane_texture`, with the same arguments and layout.
     """
 
     name: str
@@ -65,6 +67,9 @@ class FloorPlan:
     wall_thickness: float = 0.1
     teach_route: tuple[tuple[float, float, float], ...] = ()
     wall_texture: Callable[[Segment, int, int], NDArray[np.uint8]] | None = field(
+        default=None, compare=False, repr=False
+    )
+    plane_texture: Callable[..., NDArray[np.uint8]] | None = field(
         default=None, compare=False, repr=False
     )
 

@@ -39,8 +39,9 @@ instead of an arbitrary direction.
 from __future__ import annotations
 
 import math
+import zlib
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import poselib
@@ -50,15 +51,30 @@ from ..core.bearings import MIN_LANDMARKS
 from ..core.epipolar import (
     GENERAL_SAMPLE,
     PLANAR_SAMPLE,
+    angular_residuals,
     check_bearing_pair,
+    cheirality_votes,
     direction_std_deg,
+    essential_from_pose,
     relative_pose,
 )
 from ..core.homing import homing_vector
 from ..core.planar import estimate_planar
-from ..core.relative_pose import MIN_REFINED, derotated_parallax_rad, refined_pose
-from ..errors import TopoNavError
-from .camera import BODY_FROM_OPTICAL, Camera, Equirectangular, Pinhole
+from ..core.relative_pose import (
+    MIN_REFINED,
+    derotated_parallax_rad,
+    refined_pose,
+    rotation_between,
+)
+from .camera import BODY_FROM_OPTICAL, Camera
+from .confidence import DEFAULT_GATE as DEFAULT_GATE
+from .confidence import GATES as GATES
+from .confidence import SIGN_PARALLAX_DEG, with_checks
+from .confidence import Confidence as Confidence
+from .confidence import ConfidenceGate as ConfidenceGate
+from .confidence import NoDirection as NoDirection
+from .confidence import camera_kind as camera_kind
+from .confidence import gate_for as gate_for
 from .matching import ViewMatch
 
 MIN_FIVE_POINT = 6
@@ -98,104 +114,6 @@ class DirectionConfig:
 
 
 @dataclass(frozen=True)
-class Confidence:
-    """How far to trust a direction.
-
-    Attributes
-    ----------
-    inliers : int
-        Correspondences the estimator kept.
-    inlier_ratio : float
-        Those over the correspondences it was given (0 to 1).
-    spread_deg : float
-        First-order standard deviation of the direction, degrees
-        (:func:`topo_nav.core.epipolar.direction_std_deg`, or the planar solver's own):
-        large when the inliers leave it poorly conditioned; ``inf`` when undetermined,
-        ``nan`` for the bisector law, which has no such figure.
-    """
-
-    inliers: int
-    inlier_ratio: float
-    spread_deg: float
-
-
-@dataclass(frozen=True)
-class ConfidenceGate:
-    """The least confidence that still gives a direction (:func:`gate_for` per camera).
-
-    Attributes
-    ----------
-    min_inliers : int
-        Fewer inliers is no direction.
-    min_inlier_ratio : float
-        A lower inlier ratio is no direction (0 disables).
-    max_spread_deg : float
-        A larger direction standard deviation is no direction (a ``nan`` spread passes).
-    """
-
-    min_inliers: int = 15
-    min_inlier_ratio: float = 0.0
-    max_spread_deg: float = 5.0
-
-    def __post_init__(self) -> None:
-        if int(self.min_inliers) != self.min_inliers or self.min_inliers < 0:
-            raise ValueError(
-                f"min_inliers must be a non-negative integer, got {self.min_inliers!r}"
-            )
-        if not 0.0 <= self.min_inlier_ratio <= 1.0:
-            raise ValueError(f"min_inlier_ratio must lie in [0, 1], got {self.min_inlier_ratio!r}")
-        if not self.max_spread_deg > 0:
-            raise ValueError(f"max_spread_deg must be positive, got {self.max_spread_deg!r}")
-
-    def refusal(self, c: Confidence) -> str | None:
-        """Why ``c`` gives no direction, or None when it passes."""
-        if c.inliers < self.min_inliers:
-            return f"{c.inliers} inliers, fewer than {self.min_inliers}"
-        if c.inlier_ratio < self.min_inlier_ratio:
-            return f"inlier ratio {c.inlier_ratio:.2f} below {self.min_inlier_ratio:g}"
-        if c.spread_deg > self.max_spread_deg or c.spread_deg == math.inf:
-            return (
-                f"direction standard deviation {c.spread_deg:.1f} deg above {self.max_spread_deg:g}"
-            )
-        return None
-
-
-#: The gate of each kind of camera, chosen on ``tools/bench_real_pairs.py`` (section
-#: ``gates``): the loosest that keeps the answered pairs' errors small.
-GATES: dict[str, ConfidenceGate] = {
-    "pinhole": ConfidenceGate(min_inliers=15, max_spread_deg=5.0),
-    "fisheye": ConfidenceGate(min_inliers=15, max_spread_deg=5.0),
-    "equirectangular": ConfidenceGate(min_inliers=15, max_spread_deg=5.0),
-}
-DEFAULT_GATE = ConfidenceGate()
-
-
-def camera_kind(camera: Camera) -> str:
-    """``"equirectangular"``, ``"pinhole"`` or ``"fisheye"``."""
-    if isinstance(camera, Equirectangular):
-        return "equirectangular"
-    return "pinhole" if isinstance(camera, Pinhole) else "fisheye"
-
-
-def gate_for(camera: Camera) -> ConfidenceGate:
-    """The confidence gate measured for this kind of camera (:data:`GATES`)."""
-    return GATES[camera_kind(camera)]
-
-
-class NoDirection(TopoNavError):
-    """No direction home: the estimator found none, or its confidence is below the gate.
-
-    ``confidence`` is the refused answer's, None when there was no answer. It is an
-    answer, not a fault: an estimator raises it on purpose (too few inliers, no pose),
-    and any other error inside one is a bug that reaches the caller as it is.
-    """
-
-    def __init__(self, message: str, confidence: Confidence | None = None) -> None:
-        super().__init__(message)
-        self.confidence = confidence
-
-
-@dataclass(frozen=True)
 class HomeDirection:
     """The direction home from one match.
 
@@ -231,6 +149,9 @@ Estimator = Callable[
 ]
 
 
+_Pose = tuple[NDArray[np.float64], NDArray[np.float64], Confidence]
+
+
 def _need(match: ViewMatch, n: int, what: str) -> None:
     if match.inliers < n:
         raise NoDirection(f"{what} homing needs at least {n} inliers, got {match.inliers}")
@@ -240,10 +161,8 @@ def _of_match(match: ViewMatch, spread: float) -> Confidence:
     return Confidence(match.inliers, match.inlier_ratio, spread)
 
 
-def _bisector(pairs: str) -> Estimator:
-    def estimate(
-        match: ViewMatch, rng: np.random.Generator, config: DirectionConfig
-    ) -> tuple[NDArray[np.float64], Confidence]:
+def _bisector(pairs: str) -> Callable[[ViewMatch, np.random.Generator, DirectionConfig], _Pose]:
+    def estimate(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
         del rng  # the law is deterministic
         _need(match, MIN_LANDMARKS[3], "bisector")
         v = homing_vector(
@@ -252,34 +171,30 @@ def _bisector(pairs: str) -> Estimator:
             pairs,
             config.weighting,  # type: ignore[arg-type]
         )
-        return v, _of_match(match, float("nan"))
+        R = rotation_between(match.current_bearings, match.home_bearings)
+        return R, v, _of_match(match, float("nan"))
 
     return estimate
 
 
-def _epipolar(
-    match: ViewMatch, rng: np.random.Generator, config: DirectionConfig
-) -> tuple[NDArray[np.float64], Confidence]:
+def _epipolar(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
     del rng, config  # a least-squares refit on the inliers
     _need(match, PLANAR_SAMPLE if match.planar else GENERAL_SAMPLE, "epipolar")
     c, h = match.current_bearings, match.home_bearings
     R, t = relative_pose(c, h, planar=match.planar)
-    return t, _of_match(match, direction_std_deg(R, t, c, h, planar=match.planar))
+    conf = _of_match(match, direction_std_deg(R, t, c, h, planar=match.planar))
+    return R, t, with_checks(conf, R, t, c, h, second_solver=match.planar)
 
 
-def _refined(
-    match: ViewMatch, rng: np.random.Generator, config: DirectionConfig
-) -> tuple[NDArray[np.float64], Confidence]:
+def _refined(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
     del rng, config
     _need(match, MIN_REFINED, "refined epipolar")
     c, h = match.current_bearings, match.home_bearings
     R, t = refined_pose(c, h)
-    return t, _of_match(match, direction_std_deg(R, t, c, h))
+    return R, t, with_checks(_of_match(match, direction_std_deg(R, t, c, h)), R, t, c, h, False)
 
 
-def _five_point(
-    match: ViewMatch, rng: np.random.Generator, config: DirectionConfig
-) -> tuple[NDArray[np.float64], Confidence]:
+def _five_point(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
     c, h = match.matched_current_bearings, match.matched_home_bearings
     if len(c) < MIN_FIVE_POINT:
         raise NoDirection(
@@ -287,23 +202,28 @@ def _five_point(
         )
     R, t, mask = five_point_pose(c, h, rng, config.five_point_threshold_deg)
     spread = direction_std_deg(R, t, c[mask], h[mask])
-    return t, Confidence(int(mask.sum()), float(mask.mean()), spread)
+    conf = Confidence(int(mask.sum()), float(mask.mean()), spread)
+    fit = angular_residuals(essential_from_pose(R, t), c, h) < math.radians(SIGN_PARALLAX_DEG)
+    _, ahead, behind = cheirality_votes(R, t, c[fit], h[fit], SIGN_PARALLAX_DEG)
+    return R, t, with_checks(conf, R, t, c[mask], h[mask], True, (ahead, behind))
 
 
-def _planar_two_point(
-    match: ViewMatch, rng: np.random.Generator, config: DirectionConfig
-) -> tuple[NDArray[np.float64], Confidence]:
+def _planar_two_point(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
     if match.unlevel:  # the views are not level with each other: no upright model fits
         return _epipolar(match, rng, config)
     c, h = match.matched_current_bearings, match.matched_home_bearings
     e = estimate_planar(c, h, rng) if len(c) >= 3 else None
     if e is None:
         raise NoDirection(f"planar-2pt homing found no pose in {len(c)} matches")
-    return e.t, Confidence(e.inlier_count, e.inlier_ratio, e.direction_std_deg)
+    conf = Confidence(e.inlier_count, e.inlier_ratio, e.direction_std_deg)
+    ahead = round(e.front_share * e.sign_votes)
+    votes = (ahead, e.sign_votes - ahead)
+    return e.R, e.t, with_checks(conf, e.R, e.t, c[e.inliers], h[e.inliers], True, votes)
 
 
-#: The estimators by name; :data:`METHODS` lists the names.
-ESTIMATORS: dict[str, Estimator] = {
+#: The pose of each estimator: ``(R, t, confidence)``, ``R`` current_from_home (the
+#: best rotation between the inlier bearings for the bisector law, which has none).
+POSES: dict[str, Callable[[ViewMatch, np.random.Generator, DirectionConfig], _Pose]] = {
     "bisector": _bisector("ring"),
     "bisector-all": _bisector("all"),
     "epipolar": _epipolar,
@@ -311,6 +231,18 @@ ESTIMATORS: dict[str, Estimator] = {
     "five-point": _five_point,
     "planar-2pt": _planar_two_point,
 }
+
+
+def _direction_of(pose: Callable[..., _Pose]) -> Estimator:
+    def estimate(match, rng, config):  # type: ignore[no-untyped-def]
+        _, t, conf = pose(match, rng, config)
+        return t, conf
+
+    return estimate
+
+
+#: The estimators by name; :data:`METHODS` lists the names.
+ESTIMATORS: dict[str, Estimator] = {name: _direction_of(f) for name, f in POSES.items()}
 METHODS = tuple(ESTIMATORS)
 
 
@@ -373,11 +305,54 @@ def estimate_home_direction(
     norm = float(np.linalg.norm(v))
     if not (np.isfinite(norm) and norm > 0.0):
         raise NoDirection(f"{method} homing found no direction: the vector vanished", conf)
+    if gate is not None and math.isfinite(gate.max_backward_deg):
+        back = backward_deg(match, method, None, config, v)
+        conf = replace(conf, backward_deg=back)
     refusal = None if gate is None else gate.refusal(conf)
     if refusal is not None:
         raise NoDirection(f"{method} homing is not confident enough: {refusal}", conf)
     vector = np.asarray(v, dtype=np.float64) / norm
     return HomeDirection(vector, False, method, conf.inliers, parallax, conf)
+
+
+def swapped(match: ViewMatch) -> ViewMatch:
+    """``match`` seen the other way: home as the current view and the current as home."""
+    return ViewMatch(
+        match.home,
+        match.current,
+        match.pairs[:, ::-1].copy(),
+        match.inlier_mask,
+        match.planar,
+        match.unlevel,
+    )
+
+
+def backward_deg(
+    match: ViewMatch,
+    method: str,
+    rng: np.random.Generator | None,
+    config: DirectionConfig,
+    vector: NDArray[np.float64],
+) -> float:
+    """Forward-backward consistency of a direction ``vector`` (current frame), degrees.
+
+    The same ``method`` on the views swapped gives the pose of the current view seen
+    from home, ``P_h = R_b P_c + t_b``: ``t_b`` is the way from home to the current view
+    in the home frame, so ``-R_b^T t_b`` is the way home in the current frame, made
+    from the other view's estimate alone. Returns its angle to ``vector``; 180 when the
+    swapped views give no answer. ``rng`` None seeds a generator from the match itself
+    (the gate's way: the caller's stream goes on as if no check had been made, and one
+    match always gets one verdict).
+    """
+    if rng is None:
+        rng = np.random.default_rng(zlib.crc32(np.ascontiguousarray(match.pairs).tobytes()))
+    try:
+        R_b, t_b, _ = POSES[method](swapped(match), rng, config)
+    except NoDirection:
+        return 180.0
+    a, b = -(R_b.T @ np.asarray(t_b, dtype=np.float64)), np.asarray(vector, dtype=np.float64)
+    cos = float(a @ b / max(np.linalg.norm(a) * np.linalg.norm(b), 1e-12))
+    return math.degrees(math.acos(min(1.0, max(-1.0, cos))))
 
 
 def five_point_pose(
