@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .plan import Door, FloorPlan, Room, Segment, wall_segments
+from .plan import Door, FloorPlan, Room, Segment, route_waypoints, wall_segments
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,7 +55,7 @@ class World:
         return self.plan.wall_height
 
     @property
-    def teach_route(self) -> tuple[tuple[float, float, float], ...]:
+    def teachroute_waypoints(self) -> tuple[tuple[float, float, float], ...]:
         """The preset's teach route: waypoints (x, y, yaw)."""
         return self.plan.teach_route
 
@@ -151,24 +151,13 @@ def _build(plan: FloorPlan, closed: frozenset[str], seed: int) -> World:
     return World(plan=plan, closed_doors=closed, seed=seed, segments=segs, walls_xy=xy)
 
 
-def _route(points: list[tuple[float, float]]) -> tuple[tuple[float, float, float], ...]:
-    """Waypoints with yaw along the direction of travel (the last one keeps its heading)."""
-    out = []
-    for i, (x, y) in enumerate(points):
-        nx, ny = points[i + 1] if i + 1 < len(points) else points[1]
-        if (nx, ny) == (x, y):
-            nx, ny = points[(i + 2) % len(points)]
-        out.append((float(x), float(y), float(np.arctan2(ny - y, nx - x))))
-    return tuple(out)
-
-
 def room_plan() -> FloorPlan:
     """One room of 6 x 5 m, 2.5 m high; the teach route is a loop 1 m from the walls."""
     return FloorPlan(
         name="room",
         rooms=(Room("room", (0.0, 0.0, 6.0, 5.0)),),
         doors=(),
-        teach_route=_route([(1.0, 1.0), (5.0, 1.0), (5.0, 4.0), (1.0, 4.0), (1.0, 1.0)]),
+        teach_route=route_waypoints([(1.0, 1.0), (5.0, 1.0), (5.0, 4.0), (1.0, 4.0), (1.0, 1.0)]),
     )
 
 
@@ -199,7 +188,7 @@ def apartment_plan() -> FloorPlan:
         (9.0, 2.2), (9.0, 1.5), (6.8, 1.5), (5.2, 1.5), (3.0, 1.5), (3.0, 2.2), (3.0, 3.75),
         (2.5, 3.75), (2.5, 5.3), (2.5, 6.25),
     ]  # fmt: skip
-    return FloorPlan(name="apartment", rooms=rooms, doors=doors, teach_route=_route(route))
+    return FloorPlan(name="apartment", rooms=rooms, doors=doors, teach_route=route_waypoints(route))
 
 
 def office_plan() -> FloorPlan:
@@ -239,7 +228,7 @@ def world_from_plan(plan: FloorPlan, *, closed_doors: tuple[str, ...] = (), seed
     return _build(plan, frozenset(closed_doors), seed)
 
 
-def densify_route(waypoints: ArrayLike, step: float = 0.1) -> NDArray[np.float64]:
+def densifyroute_waypoints(waypoints: ArrayLike, step: float = 0.1) -> NDArray[np.float64]:
     """Poses ``(M, 3)`` (x, y, yaw) every ``step`` metres along a waypoint polyline; the
     yaw is the direction of travel, turning on the spot at each waypoint."""
     w = np.asarray(waypoints, dtype=np.float64)

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import textures
-from .floorplan import Door, FloorPlan, Room, Segment, _route
+from .plan import Door, FloorPlan, Room, Segment, route_waypoints
 
 Image = NDArray[np.uint8]
 #: Chance per metre of wall of each kind of thing on it.
@@ -224,7 +224,7 @@ def house_plan() -> FloorPlan:
         rooms=rooms,
         doors=doors,
         wall_height=HOUSE_HEIGHT,
-        teach_route=_route(route),
+        teach_route=route_waypoints(route),
         wall_texture=house_wall,
         plane_texture=house_plane,
     )

@@ -168,3 +168,14 @@ def wall_segments(plan: FloorPlan, closed: frozenset[str] = frozenset()) -> list
         if d.name in closed:
             segs.append(Segment(leaf[0], leaf[1], "door", d.name))
     return segs
+
+
+def route_waypoints(points: list[tuple[float, float]]) -> tuple[tuple[float, float, float], ...]:
+    """Waypoints with yaw along the direction of travel (the last one keeps its heading)."""
+    out = []
+    for i, (x, y) in enumerate(points):
+        nx, ny = points[i + 1] if i + 1 < len(points) else points[1]
+        if (nx, ny) == (x, y):
+            nx, ny = points[(i + 2) % len(points)]
+        out.append((float(x), float(y), float(np.arctan2(ny - y, nx - x))))
+    return tuple(out)
