@@ -48,7 +48,9 @@ _api, __getattr__, _dir = _lazy_exports(
 __all__ = ["__version__", *_api]
 
 
-_WINGS = ("commands", "core", "io", "mapping", "navigation", "runlog", "sim", "vision")
+_WINGS = (
+    "commands", "core", "files", "io", "mapping", "navigation", "ros2", "runlog", "sim", "vision",
+)  # fmt: skip
 
 
 def __dir__() -> list[str]:

@@ -55,7 +55,7 @@ class World:
         return self.plan.wall_height
 
     @property
-    def teachroute_waypoints(self) -> tuple[tuple[float, float, float], ...]:
+    def teach_route(self) -> tuple[tuple[float, float, float], ...]:
         """The preset's teach route: waypoints (x, y, yaw)."""
         return self.plan.teach_route
 
@@ -228,7 +228,7 @@ def world_from_plan(plan: FloorPlan, *, closed_doors: tuple[str, ...] = (), seed
     return _build(plan, frozenset(closed_doors), seed)
 
 
-def densifyroute_waypoints(waypoints: ArrayLike, step: float = 0.1) -> NDArray[np.float64]:
+def densify_route(waypoints: ArrayLike, step: float = 0.1) -> NDArray[np.float64]:
     """Poses ``(M, 3)`` (x, y, yaw) every ``step`` metres along a waypoint polyline; the
     yaw is the direction of travel, turning on the spot at each waypoint."""
     w = np.asarray(waypoints, dtype=np.float64)
