@@ -1,18 +1,11 @@
-"""Fixtures the test files share: free loopback ports."""
+"""Fixtures the test files share; plain helpers (data paths, ports) are in ``shared``."""
 
 from __future__ import annotations
 
-import socket
 from collections.abc import Callable
 
 import pytest
-
-
-def _free_port() -> int:
-    """A TCP port on 127.0.0.1 that nothing listens on now (the kernel's choice)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+from shared import free_port as _free_port
 
 
 @pytest.fixture

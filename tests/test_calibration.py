@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 import pytest
 import yaml
+from shared import TUM
 
 from topo_nav.errors import InputError
 from topo_nav.io.calibration import (
@@ -27,8 +28,7 @@ from topo_nav.vision.camera import (
     pixels_from_opencv,
 )
 
-REPO = Path(__file__).resolve().parent.parent
-TUM_YAML = REPO.parent / "shared" / "data" / "tum-fr3-long-office" / "camera.yaml"
+TUM_YAML = TUM / "camera.yaml"
 K = np.array([[310.0, 0.0, 322.0], [0.0, 305.0, 241.0], [0.0, 0.0, 1.0]])
 
 

@@ -3,19 +3,16 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+from shared import TUM
 
 from topo_nav.cli import main
 from topo_nav.core.rotations import rotation_from_rpy
 
-REPO = Path(__file__).resolve().parent.parent
-DATA = Path(os.environ.get("TOPO_NAV_DATA", REPO.parent / "shared" / "data"))
-TUM = DATA / "tum-fr3-long-office"
 needs_tum = pytest.mark.skipif(not TUM.exists(), reason="shared TUM data not present")
 
 

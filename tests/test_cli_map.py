@@ -7,13 +7,14 @@ import math
 from pathlib import Path
 
 import pytest
+from shared import APARTMENT_MAP
 
 from topo_nav.cli import main
 from topo_nav.mapping.store import data_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 DATASET = ROOT / "datasets" / "apartment_seq"
-COMMITTED = ROOT / "maps" / "apartment"
+COMMITTED = APARTMENT_MAP
 
 
 def _json(capsys, argv):

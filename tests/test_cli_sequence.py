@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from shared_data import NORDLAND, needs
+from shared import NORDLAND, needs
 
 from topo_nav.cli import main
 from topo_nav.errors import InputError

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import os
 import re
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+from shared import TUM
 
 from topo_nav.core.relative_pose import (
     derotated_parallax_rad,
@@ -31,8 +30,6 @@ from topo_nav.vision.direction import (
 )
 from topo_nav.vision.matching import ViewMatch, VisionConfig, match_snapshots, snapshot_from_image
 
-DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
-TUM = Path(os.environ.get("TOPO_NAV_DATA", DATA)) / "tum-fr3-long-office"
 needs_tum = pytest.mark.skipif(not TUM.exists(), reason="shared TUM data not present")
 
 

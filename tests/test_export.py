@@ -13,6 +13,7 @@ from pathlib import Path
 import networkx as nx
 import numpy as np
 import pytest
+from shared import APARTMENT_MAP
 
 from topo_nav.cli import main
 from topo_nav.core.snapshot import Snapshot
@@ -29,7 +30,7 @@ from topo_nav.vision.camera import Equirectangular
 
 yaml = pytest.importorskip("yaml")
 ROOT = Path(__file__).resolve().parents[1]
-MAP = ROOT / "maps" / "apartment"
+MAP = APARTMENT_MAP
 
 
 def _snapshot(rng: np.random.Generator, n: int, pose) -> Snapshot:

@@ -19,6 +19,7 @@ from types import SimpleNamespace
 
 import networkx as nx
 import pytest
+from shared import APARTMENT_MAP
 
 from tests.test_export import square
 from topo_nav.cli import main
@@ -27,7 +28,7 @@ from topo_nav.mapping.export import nav2_document, nav2_node_ids, to_nav2
 from topo_nav.mapping.store import load_map
 
 ROOT = Path(__file__).resolve().parents[1]
-MAP = ROOT / "maps" / "apartment"
+MAP = APARTMENT_MAP
 SAMPLE = Path(__file__).parent / "fixtures" / "nav2" / "sample_graph.geojson"
 MAX_UINT = 2**32 - 1
 TRIGGERS = ("NODE", "ON_ENTER", "ON_EXIT")  # NLOHMANN_JSON_SERIALIZE_ENUM(OperationTrigger)

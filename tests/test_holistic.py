@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from shared_data import NORDLAND, needs
+from shared import NORDLAND, needs
 
 from topo_nav.mapping.holistic import (
     PRESETS,

@@ -131,7 +131,8 @@ def test_the_merged_map_is_followed_over_zenoh_to_a_named_place(halves, tmp_path
     import subprocess
     import sys
 
-    from test_sim_serve import ROOT, free_port
+    from shared import free_port
+    from test_sim_serve import ROOT
 
     from topo_nav.cli import main
     from topo_nav.mapping.store import save_map

@@ -8,16 +8,16 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
+from shared import APARTMENT_MAP, free_port
 
 ROOT = Path(__file__).resolve().parents[1]
-MAP = ROOT / "maps" / "apartment"
+MAP = APARTMENT_MAP
 ENV = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
 
 # A Zenoh router, as rmw_zenohd runs one (session_config's "router" mode, loopback
@@ -31,11 +31,6 @@ select.select([sys.stdin], [], [], 120)
 session.close()
 """
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _default_signals() -> None:

@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import socket
 import subprocess
 import sys
 import threading
@@ -15,11 +14,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from shared import APARTMENT_MAP, free_port
 
 from topo_nav.sim.serve import ServeConfig, step_for_twist
 
 ROOT = Path(__file__).resolve().parents[1]
-MAP = ROOT / "maps" / "apartment"
+MAP = APARTMENT_MAP
 
 
 def twist(vx=0.0, vy=0.0, wz=0.0):
@@ -43,11 +43,6 @@ def test_serve_config_validates():
     with pytest.raises(ValueError, match="JPEG"):
         ServeConfig(jpeg_quality=0)
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def test_server_in_a_thread_moves_the_robot_it_is_told_to():

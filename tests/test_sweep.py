@@ -7,13 +7,13 @@ import csv
 import dataclasses
 import json
 import math
-import socket
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from shared import free_port
 
 from topo_nav.cli import main
 from topo_nav.core.homing import HomingConfig, HomingController
@@ -185,17 +185,12 @@ def test_cli_scheduler_runs_on_an_existing_cluster(cluster, capsys, tmp_path, mo
     assert json.loads(capsys.readouterr().out) == serial
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
 
 def test_unreachable_scheduler_is_one_line(capsys, monkeypatch, tmp_path):
     pytest.importorskip("distributed")
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(sweep_module, "CONNECT_TIMEOUT_S", 1.0)
-    address = f"tcp://127.0.0.1:{_free_port()}"
+    address = f"tcp://127.0.0.1:{free_port()}"
     assert main(["sim", "homing", "--trials", "2", "--scheduler", address]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and f"--scheduler {address}" in err and "within 1 s" in err

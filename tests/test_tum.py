@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from shared import TUM
 
 from topo_nav.core.rotations import (
     quaternion_xyzw_from_rpy,
@@ -27,9 +28,6 @@ from topo_nav.io.tum import (
     tum_camera,
 )
 from topo_nav.vision.camera import Pinhole
-
-REPO = Path(__file__).resolve().parent.parent
-TUM = REPO.parent / "shared" / "data" / "tum-fr3-long-office"
 
 
 def test_associate_nearest_with_max_gap() -> None:

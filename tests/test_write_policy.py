@@ -10,6 +10,7 @@ import stat
 from pathlib import Path
 
 import pytest
+from shared import APARTMENT_MAP
 
 from topo_nav.cli import main
 from topo_nav.errors import InputError
@@ -18,7 +19,7 @@ from topo_nav.mapping.store import data_dir, load_map
 
 ROOT = Path(__file__).resolve().parent.parent
 IMAGES = ROOT / "datasets" / "apartment_seq" / "images"
-COMMITTED = ROOT / "maps" / "apartment"
+COMMITTED = APARTMENT_MAP
 
 
 def digest(path: Path) -> str:

@@ -4,7 +4,6 @@ watchdog, stops and size checks against a fake camera on loopback."""
 from __future__ import annotations
 
 import math
-import socket
 import struct
 import threading
 import time
@@ -13,6 +12,7 @@ import zlib
 import cv2
 import numpy as np
 import pytest
+from shared import free_port
 
 from topo_nav.errors import InputError
 from topo_nav.io.zenoh_messages import (
@@ -135,12 +135,6 @@ def test_yaw_of_quaternion():
 
 
 # -- on loopback, with zenoh -----------------------------------------------------------
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class FakeCamera:

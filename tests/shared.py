@@ -1,4 +1,5 @@
-"""Where the tests find the real data sets: ``../shared/data`` beside the checkout.
+"""What the test files share: where the real data sets are (``../shared/data`` beside the
+checkout), the committed map, and free loopback ports.
 
 ``TOPO_NAV_DATA`` points elsewhere. The project never copies these files in; a test that
 needs one is skipped with :func:`needs` where the folder is absent.
@@ -7,6 +8,7 @@ needs one is skipped with :func:`needs` where the folder is absent.
 from __future__ import annotations
 
 import os
+import socket
 from pathlib import Path
 
 import pytest
@@ -15,8 +17,16 @@ REPO = Path(__file__).resolve().parent.parent
 DATA = Path(os.environ.get("TOPO_NAV_DATA", REPO.parent / "shared" / "data"))
 TUM = DATA / "tum-fr3-long-office"
 NORDLAND = DATA / "nordland-64x32"
+APARTMENT_MAP = REPO / "maps" / "apartment"
 
 
 def needs(path: Path) -> pytest.MarkDecorator:
     """Skip the test where ``path`` (one of the data sets above) is not present."""
     return pytest.mark.skipif(not path.exists(), reason=f"needs the shared data set {path}")
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on now (the kernel's choice)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
