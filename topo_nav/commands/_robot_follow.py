@@ -12,22 +12,17 @@ ground-truth fields are filled only when the robot publishes ground truth, as
 from __future__ import annotations
 
 import argparse
-import math
 import time
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from ..errors import InputError
-from ..records import Observer, PoseXYZYaw, ignore
+from ..records import Observer, ignore
 from ..ros2.topics import TOPIC_CMD_VEL, TOPIC_IMAGE, TOPIC_POSE
 from ..ros2.zenoh_keys import DEFAULT_DISTRO, DISTROS, ROUTER_ENDPOINT
 from ._args import follow_config
 
 if TYPE_CHECKING:  # the follower and vision (OpenCV) load only when a robot is driven
-    from ..mapping.topomap import TopoMap
-    from ..navigation.follow import FollowConfig
-    from ..navigation.robot import Observation
+    pass
 
 DEFAULT_ENDPOINT = ROUTER_ENDPOINT
 #: The topics a robot and ``sim serve`` meet on, unless flags say otherwise.
@@ -131,74 +126,12 @@ def robot_config(args: argparse.Namespace) -> Any:
     )
 
 
-class _Tracked:
-    """The robot, recording its ground truth (when it has one) at every frame."""
-
-    def __init__(self, robot: Any) -> None:
-        self.robot = robot
-        self.path: list[PoseXYZYaw] = []
-        self.dim = robot.dim
-
-    def observe(self) -> Observation:
-        obs = self.robot.observe()
-        truth = self.robot.ground_truth()
-        if truth is not None:
-            self.path.append(truth)
-        return obs
-
-    def command(self, step: Any) -> None:
-        self.robot.command(step)
-
-    def odometry(self) -> PoseXYZYaw:
-        return self.robot.odometry()
-
-    def stop(self) -> None:
-        self.robot.stop()
-
-
-def _truth_or_none(robot: Any) -> Any:
-    """A ground-truth callable for the records, if the robot is subscribed to one."""
-    cfg = getattr(robot, "config", None)
-    if cfg is not None and not getattr(cfg, "ground_truth_topic", None):
-        return None
-    return robot.ground_truth
-
-
-def follow_on_robot(
-    m: TopoMap,
-    robot: Any,
-    goal: str,
-    *,
-    start: str | None = None,
-    seed: int = 0,
-    config: FollowConfig | None = None,
-    observer: Observer = ignore,
-) -> Any:
-    """Run the route follower on ``robot`` (anything with the Robot protocol and
-    ``ground_truth() -> PoseXYZYaw | None``) to ``goal``; the robot localises first unless
-    ``start`` names the node it stands at."""
-    from ..navigation.follow import follower_for
-    from ..navigation.scoring import measured_run
-
-    goal = m.resolve_node(goal, "goal node")
-    if start is not None:
-        start = m.resolve_node(start, "start node")
-    tracked = _Tracked(robot)
-    follower = follower_for(
-        m, tracked, planar=True, config=config, observer=observer,
-        ground_truth=_truth_or_none(robot),
-    )  # fmt: skip
-    result = follower.run(goal, np.random.default_rng(seed), start=start)
-    path = tracked.path
-    start_pose = path[0] if path else (math.nan,) * 4
-    return measured_run(m, result, path, start_pose)
-
-
 def run_on_robot(args: argparse.Namespace, observer: Observer = ignore) -> dict[str, Any]:
     """Follow ``args.goal`` over ``args.map`` with the robot ``--robot`` names; the
     ``--json`` object of ``follow`` plus ``robot`` (transport figures)."""
     from ..io.zenoh_robot import ZenohRobot, sigterm_raises
     from ..mapping.store import load_map
+    from ..navigation.scoring import follow_on_robot
 
     m = load_map(args.map)
     cfg = robot_config(args)

@@ -1,6 +1,7 @@
 """How a route-following run went, scored against ground truth (evaluation only: the
 follower never reads it): the goal error, the lateral error from the taught path, the
-lengths driven. Used for simulated runs and for robots that report their true pose."""
+lengths driven. Used for simulated runs, and by :func:`follow_on_robot` for a robot that
+reports its true pose (a simulator behind a transport)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..mapping.topomap import TopoMap
+from ..records import Observer, PoseXYZYaw, ignore
+from ._follow_config import FollowConfig
 from ._run_state import FollowResult
+from .robot import Observation
 
 
 @dataclass
@@ -117,3 +121,65 @@ def measured_run(
         straight,
         collisions,
     )
+
+
+class _Tracked:
+    """The robot, recording its ground truth (when it has one) at every frame."""
+
+    def __init__(self, robot: Any) -> None:
+        self.robot = robot
+        self.path: list[PoseXYZYaw] = []
+        self.dim = robot.dim
+
+    def observe(self) -> Observation:
+        obs = self.robot.observe()
+        truth = self.robot.ground_truth()
+        if truth is not None:
+            self.path.append(truth)
+        return obs
+
+    def command(self, step: Any) -> None:
+        self.robot.command(step)
+
+    def odometry(self) -> PoseXYZYaw:
+        return self.robot.odometry()
+
+    def stop(self) -> None:
+        self.robot.stop()
+
+
+def _truth_or_none(robot: Any) -> Any:
+    """A ground-truth callable for the records, if the robot is subscribed to one."""
+    cfg = getattr(robot, "config", None)
+    if cfg is not None and not getattr(cfg, "ground_truth_topic", None):
+        return None
+    return robot.ground_truth
+
+
+def follow_on_robot(
+    m: TopoMap,
+    robot: Any,
+    goal: str,
+    *,
+    start: str | None = None,
+    seed: int = 0,
+    config: FollowConfig | None = None,
+    observer: Observer = ignore,
+) -> Any:
+    """Run the route follower on ``robot`` (anything with the Robot protocol and
+    ``ground_truth() -> PoseXYZYaw | None``) to ``goal``; the robot localises first unless
+    ``start`` names the node it stands at."""
+    from .follow import follower_for
+
+    goal = m.resolve_node(goal, "goal node")
+    if start is not None:
+        start = m.resolve_node(start, "start node")
+    tracked = _Tracked(robot)
+    follower = follower_for(
+        m, tracked, planar=True, config=config, observer=observer,
+        ground_truth=_truth_or_none(robot),
+    )  # fmt: skip
+    result = follower.run(goal, np.random.default_rng(seed), start=start)
+    path = tracked.path
+    start_pose = path[0] if path else (math.nan,) * 4
+    return measured_run(m, result, path, start_pose)
