@@ -9,6 +9,7 @@ cases, clean, data lost, hangs, internal errors.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -27,6 +28,8 @@ from typing import Any
 import cv2
 import numpy as np
 from audit_bad_input import AM, DEFECT, DS, MINOR, OK, ROOT, Case, Result, digest, topo_nav
+
+from tools.kit import Benchmark, table
 
 EQ = "equirect"
 LOST = "data lost"
@@ -304,10 +307,19 @@ def tally(rows: list[dict[str, Any]]) -> dict[str, int]:
     }
 
 
-def write_round2(rows: list[dict[str, Any]], summary: dict[str, Any]) -> None:
-    """The section "bad input, second round" of BENCHMARKS.md: the tally and each case."""
-    from benchmd import write_section
+def _outcome(r: dict[str, Any]) -> str:
+    return (r["outcome"] or r["first_line"]).replace("|", "/")[:160]
 
+
+#: The tally's columns, in the table's order.
+TALLY = ("cases", "clean", "data lost", "hangs", "internal errors", "other defects", "skipped")
+
+
+def write_round2(
+    bench: Benchmark, rows: list[dict[str, Any]], summary: dict[str, Any], quiet: bool = False
+) -> None:
+    """The section ``audit_bad_input-round2`` of BENCHMARKS.md (the second round): the
+    tally and each case; printed to stderr when ``quiet`` (``--json`` owns stdout)."""
     t = summary["tally"]
     lines = [
         "## Bad input, second round (`tools/audit_bad_input.py --round 2`)",
@@ -321,16 +333,14 @@ def write_round2(rows: list[dict[str, Any]], summary: dict[str, Any]) -> None:
         "are not in this table. png16 counts 0 skipped: a 16-bit PNG of the camera's size",
         "decodes to 8 bits and is taught from, as from a file.",
         "",
-        "| cases | clean | data lost | hangs | internal errors | other defects | skipped |",
-        "|---|---|---|---|---|---|---|",
-        f"| {t['cases']} | {t['clean']} | {t['data lost']} | {t['hangs']} | "
-        f"{t['internal errors']} | {t['other defects']} | {t['skipped']} |",
+        table(TALLY, [[t[k] for k in TALLY]]),
         "",
-        "| case | exit | outcome | verdict |",
-        "|---|---|---|---|",
+        table(
+            ("case", "exit", "outcome", "verdict"),
+            [(r["id"], r["exit"], _outcome(r), r["verdict"]) for r in rows],
+        ),
+        "",
+        f"Wall time {summary['wall_seconds']:.0f} s, two cases at a time.",
     ]
-    for r in rows:
-        outcome = (r["outcome"] or r["first_line"]).replace("|", "/")[:160]
-        lines.append(f"| {r['id']} | {r['exit']} | {outcome} | {r['verdict']} |")
-    lines += ["", f"Wall time {summary['wall_seconds']:.0f} s, two cases at a time."]
-    write_section("bad input round 2", "\n".join(lines))
+    with contextlib.redirect_stdout(sys.stderr if quiet else sys.stdout):
+        bench.publish(lines, part="round2")

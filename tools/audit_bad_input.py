@@ -5,9 +5,12 @@ Usage (from the repository root)::
     python tools/audit_bad_input.py            # table + totals (a few minutes)
     python tools/audit_bad_input.py --json     # one JSON object: cases and totals
     python tools/audit_bad_input.py --only hv- --only rp-   # a subset, by id prefix
+    python tools/audit_bad_input.py --round 2  # the second review's cases, written to BENCHMARKS.md
 
 Every fixture is made in a temporary directory (images, calibrations, poses, bags,
-corrupt copies of ``maps/apartment``, run logs); nothing in the repository is written.
+corrupt copies of ``maps/apartment``, run logs); nothing in the repository is written
+but, with ``--round 2`` and without ``--no-write``, BENCHMARKS.md's section
+``audit_bad_input-round2``.
 Each case runs ``python -m topo_nav ...`` with a timeout, at most two at a time, and
 gets a verdict like the audit's:
 
@@ -24,7 +27,6 @@ A case whose prerequisite is missing (the rerun binary, the shared data) is list
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import os
@@ -45,6 +47,10 @@ import cv2
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from tools.kit import Benchmark  # noqa: E402
+
 AM = ROOT / "maps" / "apartment"
 DS = ROOT / "datasets" / "apartment_seq"
 TUM = Path("/work/shared/data/tum-fr3-long-office")
@@ -1011,7 +1017,8 @@ def cases(work: Path) -> list[Case]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    bench = Benchmark(__doc__, __file__)
+    parser = bench.parser
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--jobs", type=int, default=2, choices=(1, 2), help="parallel runs")
     parser.add_argument("--only", action="append", default=[], metavar="PREFIX",
@@ -1019,9 +1026,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--round", type=int, default=1, choices=(1, 2),
                         help="1: the first audit's table; 2: the second review's "
                         "(reviews/bad-input-2.md), tallied as it counted")  # fmt: skip
-    parser.add_argument("--write", action="store_true",
-                        help="with --round 2: write the tally to BENCHMARKS.md")  # fmt: skip
-    args = parser.parse_args(argv)
+    args = bench.parse(argv)
     with tempfile.TemporaryDirectory(prefix="topo-nav-audit-") as tmp:
         work = Path(tmp)
         if args.round == 2:
@@ -1054,8 +1059,7 @@ def main(argv: list[str] | None = None) -> int:
         from _audit_round2 import tally, write_round2
 
         summary["tally"] = tally(rows)
-        if args.write:
-            write_round2(rows, summary)
+        write_round2(bench, rows, summary, args.json)
     if args.json:
         print(json.dumps({"summary": summary, "rows": rows}, indent=1))
         return 0

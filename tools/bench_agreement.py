@@ -13,7 +13,6 @@ the defaults and for ORB 1000 (the old defaults, which fail on some pairs).
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 from pathlib import Path
@@ -29,6 +28,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 import bench_real_pairs as pairs_bench  # noqa: E402
 import cv2  # noqa: E402
 
+from tools.kit import Benchmark  # noqa: E402
 from topo_nav.core.epipolar import direction_std_deg, relative_pose  # noqa: E402
 from topo_nav.core.homing import homing_vector  # noqa: E402
 from topo_nav.core.relative_pose import refined_pose  # noqa: E402
@@ -102,11 +102,11 @@ def rows(features: str, a: dict[str, np.ndarray]) -> list[str]:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    bench = Benchmark(__doc__, __file__)
+    ap = bench.parser
     ap.add_argument("--data", type=Path, default=pairs_bench.DEFAULT_DATA)
     ap.add_argument("--features", nargs="+", default=["default", "orb:1000"])
-    ap.add_argument("--no-write", action="store_true", help="print, do not write BENCHMARKS.md")
-    args = ap.parse_args()
+    args = bench.parse()
     cv2.setNumThreads(1)
     table = []
     n = 0
@@ -114,7 +114,7 @@ def main() -> int:
         a = measure(args.data, f)
         n = len(a["error"])
         table += rows(f, a)
-    body = "\n".join(
+    bench.publish(
         [
             "## Agreement between solvers as a confidence (issue 11 item 3, TUM)",
             "",
@@ -128,11 +128,6 @@ def main() -> int:
             *table,
         ]
     )
-    print(body)
-    if not args.no_write:
-        from benchmd import write_section
-
-        write_section("agreement", body)
     return 0
 
 

@@ -24,7 +24,6 @@ directory; nothing in the repository is written except BENCHMARKS.md:
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import signal
@@ -37,6 +36,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(ROOT), str(ROOT / "tests"), str(Path(__file__).resolve().parent)]
+
+from tools.kit import Benchmark, table  # noqa: E402
 
 HOMING = ["sim", "homing", "--trials", "100000", "--iterations", "5"]
 
@@ -191,9 +192,7 @@ def section(a: dict, kills: list[dict], terms: list[dict], maps: dict, race: dic
         "flags, files, images, calibrations, poses, maps, logs, signals, races), each a "
         "real `topo-nav` subprocess under a 4 GB address-space limit.",
         "",
-        "| verdict | cases |",
-        "|---|---|",
-        *(f"| {k} | {v} |" for k, v in sorted(totals.items())),
+        table(("verdict", "cases"), sorted(totals.items())),
         "",
         f"Handled cleanly (exit 2 with one line, or a sensible result): {clean} of "
         f"{a['summary']['cases']}; defect rows: {len(bad)}"
@@ -225,11 +224,11 @@ def section(a: dict, kills: list[dict], terms: list[dict], maps: dict, race: dic
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    bench = Benchmark(__doc__, __file__)
+    parser = bench.parser
     parser.add_argument("--kills", type=int, default=5, help="SIGKILL and SIGTERM runs")
     parser.add_argument("--audit-json", type=Path, help="saved audit --json output")
-    parser.add_argument("--no-write", action="store_true", help="print, do not write")
-    args = parser.parse_args()
+    args = bench.parse()
     a = audit(args.audit_json)
     with tempfile.TemporaryDirectory(prefix="topo-nav-bench-bad-") as tmp:
         work = Path(tmp)
@@ -237,12 +236,7 @@ def main() -> int:
         terms = [sigterm_complete(work / f"term{i}", 2.0 + i) for i in range(args.kills)]
         maps = map_kills(work)
         race = concurrent(work / "race")
-    body = section(a, kills, terms, maps, race)
-    print(body)
-    if not args.no_write:
-        from benchmd import write_section
-
-        write_section("bad input", body)
+    bench.publish(section(a, kills, terms, maps, race))
     return 0
 
 

@@ -10,7 +10,7 @@ that learned one night run of each route first (``follow --learn``: the views at
 nodes it reached, as new experiences), run with other condition and noise seeds than
 the measured ones.
 
-Writes the ``bench_conditions`` section of ``BENCHMARKS.md``.
+Writes the ``conditions`` section of ``BENCHMARKS.md``.
 """
 
 from __future__ import annotations

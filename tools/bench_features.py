@@ -36,6 +36,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tools"))
 
+from tools.kit import Benchmark, table  # noqa: E402
 from topo_nav.vision.camera import Equirectangular  # noqa: E402
 from topo_nav.vision.features import FeatureConfig, match_features  # noqa: E402
 from topo_nav.vision.matching import (  # noqa: E402
@@ -177,30 +178,41 @@ def section(rows: list[dict], repeat: int, acc: dict, pairs: int) -> str:
         "(`bench_real_pairs.rendered_pairs`, the camera's gate, a refusal = 90 deg); "
         "rendered, so a regression check, not how the setting does on real panoramas.",
         "",
-        "| size | threads | setting | keypoints | matches | inliers | extract (ms) | x ORB "
-        "| match (ms) | x ORB | cycle (ms) | x ORB |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if r["threads"] == 1 and r["size"] == "1024 x 512":
             r["setting"] += " [{:.1f} / {:.2f} / {:.0%}]".format(*acc[r["setting"]])
-        lines.append(
-            f"| {r['size']} | {r['threads']} | {r['setting']} | {r['keypoints']} | "
-            f"{r['matches']} | {r['inliers']} | {r['extract']:.0f} | {r['extract_x']:.1f} | "
-            f"{r['match']:.0f} | {r['match_x']:.1f} | {r['cycle']:.0f} | {r['cycle_x']:.1f} |"
+    header = ("size", "threads", "setting", "keypoints", "matches", "inliers", "extract (ms)")
+    header += ("x ORB", "match (ms)", "x ORB", "cycle (ms)", "x ORB")
+    cells = [
+        (
+            r["size"],
+            r["threads"],
+            r["setting"],
+            r["keypoints"],
+            r["matches"],
+            r["inliers"],
+            f"{r['extract']:.0f}",
+            f"{r['extract_x']:.1f}",
+            f"{r['match']:.0f}",
+            f"{r['match_x']:.1f}",
+            f"{r['cycle']:.0f}",
+            f"{r['cycle_x']:.1f}",
         )
-    return "\n".join(lines)
+        for r in rows
+    ]
+    return "\n".join([*lines, table(header, cells)])
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    bench = Benchmark(__doc__, __file__)
+    ap = bench.parser
     ap.add_argument("--repeat", type=int, default=5, help="repeats of every setting")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--pairs", type=int, default=12, help="rendered pairs of the accuracy")
     ap.add_argument("--threads", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
-    ap.add_argument("--no-write", action="store_true", help="print only, leave BENCHMARKS.md")
-    args = ap.parse_args(argv)
+    args = bench.parse(argv)
     if args.repeat < 1:
         ap.error(f"--repeat must be at least 1, got {args.repeat}")
     if args.worker:
@@ -216,12 +228,7 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         rows += json.loads(done.stdout.strip().splitlines()[-1])
     rows.sort(key=lambda r: (r["size"] != "1024 x 512", r["threads"]))
-    body = section(rows, args.repeat, accuracy(args.pairs, args.seed), args.pairs)
-    print(body)
-    if not args.no_write:
-        from benchmd import write_section
-
-        write_section("feature-speed", body)
+    bench.publish(section(rows, args.repeat, accuracy(args.pairs, args.seed), args.pairs))
     return 0
 
 

@@ -4,7 +4,7 @@ a 3D flight with height changes; goal error, lateral error and cycles per metre.
     python tools/bench_follow.py                 # the full benchmark (several minutes)
     python tools/bench_follow.py --pairs 4 --doors 2 --poses 2 --flights 1 --no-write
 
-Writes the ``bench_follow`` section of ``BENCHMARKS.md``. The map is ``--map``
+Writes the ``follow`` section of ``BENCHMARKS.md``. The map is ``--map``
 (default ``maps/apartment``), built from the simulated teach run when missing.
 """
 

@@ -28,7 +28,6 @@ import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import argparse
 import math
 import sys
 import time
@@ -44,6 +43,7 @@ sys.path.insert(0, str(REPO / "tools"))
 
 from bench_real_pairs import DEFAULT_DATA, FeatureSpec, angle_deg, render_views  # noqa: E402
 
+from tools.kit import Benchmark  # noqa: E402
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.io.tum import load_tum, true_direction  # noqa: E402
 from topo_nav.vision.camera import Camera, Equirectangular  # noqa: E402
@@ -261,7 +261,8 @@ def collect(args) -> dict[str, tuple[list[Outcome], Camera, str]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    bench = Benchmark(__doc__, __file__)
+    ap = bench.parser
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="TUM sequence directory")
     ap.add_argument("--sets", default="tum,tum-30,house,apartment", help="comma-separated")
     ap.add_argument("--features", default="default",
@@ -269,8 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pairs", type=int, default=30, help="rendered pairs per world")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--dump", action="store_true", help="print every answer's figures")
-    ap.add_argument("--no-write", action="store_true", help="print only, leave BENCHMARKS.md")
-    args = ap.parse_args(argv)
+    args = bench.parse(argv)
     sets = collect(args)
     if args.dump:
         for name, (outs, _, _) in sets.items():
@@ -280,12 +280,7 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"{name} err={o.err} inl={k.inliers} sd={k.spread_deg:.2f} "
                           f"fs={k.front_share:.2f}/{k.sign_votes} ag={k.agreement_deg:.1f} "
                           f"sp={k.sphere_spread:.3f} fb={k.backward_deg:.1f}")  # fmt: skip
-    text = section(sets)
-    print(text)
-    if not args.no_write:
-        from benchmd import write_section
-
-        write_section("gate" if "tum" in sets else "gate-" + "-".join(sets), text)
+    bench.publish(section(sets), part="" if "tum" in sets else "-".join(sets))
     return 0
 
 

@@ -113,7 +113,7 @@ def rendered_rows(views: int, seed: int) -> list[tuple[str, int, int, int, bool,
 
 
 def section(tum: list, rendered: list, views: int) -> str:
-    """The ``level-check`` section of BENCHMARKS.md."""
+    """The ``level_check`` section of BENCHMARKS.md."""
     t = np.array(tum, dtype=float)
     out = [
         "## The level check of verification (`tools/bench_level_check.py`)",

@@ -64,7 +64,7 @@ def pair_rows(data: Path, config: MapBuilderConfig) -> list[Row]:
 
 
 def section(rows: list[Row], config: MapBuilderConfig) -> str:
-    """The ``loop-closures`` section of BENCHMARKS.md."""
+    """The ``loop_closures`` section of BENCHMARKS.md."""
     r = np.array(rows, dtype=float)
     verified = r[r[:, 2] >= config.loop_min_inliers]
     n = len(verified)

@@ -34,8 +34,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
-from benchmd import write_section  # noqa: E402
-
+from tools.kit import Benchmark  # noqa: E402
 from topo_nav.mapping.builder import MapBuilderConfig, build_map  # noqa: E402
 from topo_nav.mapping.merge import MergeConfig, merge_maps  # noqa: E402
 from topo_nav.mapping.store import load_map, save_map  # noqa: E402
@@ -233,21 +232,18 @@ def report(cases: list[dict[str, Any]], args: argparse.Namespace, wall_s: float)
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    bench = Benchmark(__doc__, __file__)
+    p = bench.parser
     p.add_argument("--pairs", type=int, default=4, help="routes per world")
     p.add_argument("--office-m", type=float, default=40.0, help="metres of the office route")
     p.add_argument("--jobs", type=int, default=2, help="processes following routes")
     p.add_argument("--overlap-m", type=float, default=1.5, help="each part reaches this far on")
     p.add_argument("--repeats", type=int, default=3, help="merges timed per world")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-write", action="store_true", help="print only; leave BENCHMARKS.md")
-    args = p.parse_args(argv)
+    args = bench.parse(argv)
     t0 = time.perf_counter()
     cases = [case("apartment", None, 2, args), case("office", args.office_m, 3, args)]
-    text = report(cases, args, time.perf_counter() - t0)
-    print(text)
-    if not args.no_write:
-        write_section("merge", text)
+    bench.publish(report(cases, args, time.perf_counter() - t0))
     return 0
 
 

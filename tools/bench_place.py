@@ -26,7 +26,6 @@ Usage: ``python tools/bench_place.py [--tune 0.6] [--no-write]``.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import io
 import statistics
@@ -41,7 +40,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from tools.benchmd import write_section  # noqa: E402
+from tools.kit import Benchmark, table  # noqa: E402
 from topo_nav.cli import main as topo_nav_main  # noqa: E402
 from topo_nav.files.images import read_image  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
@@ -243,11 +242,11 @@ def _score(c: list[int], answer: int | None, accepted: bool, truth: tuple[int, i
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    bench = Benchmark(__doc__, __file__)
+    ap = bench.parser
     ap.add_argument("--data", type=Path, default=DATA, help="the shared data directory")
     ap.add_argument("--tune", type=float, default=0.6, help="route fraction settings were tuned on")
-    ap.add_argument("--no-write", action="store_true", help="print only, leave BENCHMARKS.md")
-    args = ap.parse_args(argv)
+    args = bench.parse(argv)
     names, summer, winter = load_nordland(args.data / "nordland-64x32")
     cut = round(args.tune * len(names))
     parts = {"tuning": slice(0, cut), "test": slice(cut, len(names))}
@@ -273,12 +272,13 @@ def main(argv: list[str] | None = None) -> int:
         f"map of {cut} (tuning) or {len(names) - cut} (test) nodes (the shipped row's",
         "includes reading and decoding each winter file).",
         "",
-        "| method | top-1 tuning | top-1 **test** | ms per query (test) |",
-        "|---|---|---|---|",
-    ]
-    for (name, a, _), (_, b, ms) in zip(rows["tuning"], rows["test"], strict=True):
-        body.append(f"| {name} | {a:.1%} | **{b:.1%}** | {ms:.2f} |")
-    body += [
+        table(
+            ("method", "top-1 tuning", "top-1 **test**", "ms per query (test)"),
+            [
+                (name, f"{a:.1%}", f"**{b:.1%}**", f"{ms:.2f}")
+                for (name, a, _), (_, b, ms) in zip(rows["tuning"], rows["test"], strict=True)
+            ],
+        ),
         "",
         f"Defaults (`SequenceConfig()`): {cfg.method}, length {cfg.length}, enhancement window",
         f"±{cfg.enhance_window}, speeds {cfg.v_min}-{cfg.v_max} nodes per frame ({cfg.v_steps}),",
@@ -301,10 +301,7 @@ def main(argv: list[str] | None = None) -> int:
         "",
         tum_section(args.data / "tum-fr3-long-office"),
     ]
-    text = "\n".join(body)
-    print(text)
-    if not args.no_write:
-        write_section("place", text)
+    bench.publish(body)
     return 0
 
 

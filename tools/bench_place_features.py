@@ -20,7 +20,6 @@ import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -32,6 +31,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tools"))
 
+from tools.kit import Benchmark  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
 from topo_nav.mapping.localise import Localiser, LocaliserConfig  # noqa: E402
 from topo_nav.mapping.topomap import TopoMap  # noqa: E402
@@ -166,19 +166,14 @@ def section(data: Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    bench = Benchmark(__doc__, __file__)
+    ap = bench.parser
     ap.add_argument("--data", type=Path, default=DATA, help="the shared data directory")
-    ap.add_argument("--no-write", action="store_true", help="print only, leave BENCHMARKS.md")
-    args = ap.parse_args(argv)
+    args = bench.parse(argv)
     if not (args.data / "tum-fr3-long-office").is_dir():
         ap.error(f"no tum-fr3-long-office under {args.data}")
     cv2.setNumThreads(1)
-    body = section(args.data)
-    print(body)
-    if not args.no_write:
-        from benchmd import write_section
-
-        write_section("place-features", body)
+    bench.publish(section(args.data))
     return 0
 
 

@@ -16,7 +16,6 @@ threshold is the largest negative score over the choosing folds.
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import sys
 import time
@@ -29,8 +28,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
 from bench_place import DATA, load_nordland, top1  # noqa: E402
-from benchmd import write_section  # noqa: E402
 
+from tools.kit import Benchmark  # noqa: E402
 from topo_nav.mapping.holistic import (  # noqa: E402
     LOWER_HALF,
     NORDLAND_LOGO,
@@ -176,13 +175,13 @@ def rejection_lines(configs, cache: dict, parts) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    bench = Benchmark(__doc__, __file__)
+    ap = bench.parser
     ap.add_argument("--data", type=Path, default=DATA, help="the shared data directory")
     ap.add_argument("--tune", type=float, default=0.6, help="route fraction chosen on")
     ap.add_argument("--folds", type=int, default=4, help="folds of the choosing part")
     ap.add_argument("--report-folds", type=int, default=3, help="folds of the report part")
-    ap.add_argument("--no-write", action="store_true", help="print only, leave BENCHMARKS.md")
-    args = ap.parse_args(argv)
+    args = bench.parse(argv)
     t0 = time.perf_counter()
     names, summer, winter = load_nordland(args.data / "nordland-64x32")
     cut = round(args.tune * len(names))
@@ -224,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
     configs = (("before", *BEFORE), ("shipped", shipped_h, shipped_s))
     neg_lines = rejection_lines(configs, cache, parts)
     print(f"{len(results)} settings in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
-    body = "\n".join(
+    bench.publish(
         [
             "## Nordland settings chosen for the worst fold (issue 19 item 4)",
             "",
@@ -260,9 +259,6 @@ def main(argv: list[str] | None = None) -> int:
             *neg_lines,
         ]
     )
-    print(body)
-    if not args.no_write:
-        write_section("place-folds", body)
     return 0
 
 

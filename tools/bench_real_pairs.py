@@ -34,6 +34,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tools"))
 
+from tools.kit import Benchmark  # noqa: E402
 from topo_nav.core.epipolar import reject_outliers, relative_pose  # noqa: E402
 from topo_nav.core.planar import estimate_planar  # noqa: E402
 from topo_nav.core.relative_pose import front_pose, refine_pose, refined_pose  # noqa: E402
@@ -781,7 +782,8 @@ def minimal_solver_timing(n: int = 2000) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    bench = Benchmark(__doc__, __file__)
+    ap = bench.parser
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="TUM sequence directory")
     ap.add_argument("--max-distance", type=float, default=1.0, help="pair distance limit, m")
     ap.add_argument("--max-gap", type=float, default=DEFAULT_MAX_GAP_S, help="frame-pose gap, s")
@@ -790,27 +792,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rendered", type=int, default=30, help="rendered pairs per camera (0: none)")
     ap.add_argument("--repeat", type=int, default=7, help="repeats of the speed section (0: none)")
     ap.add_argument("--no-real", action="store_true", help="skip the real pairs (iterating)")
-    ap.add_argument("--no-write", action="store_true", help="print only, leave BENCHMARKS.md")
-    args = ap.parse_args(argv)
+    args = bench.parse(argv)
     t0 = time.perf_counter()
-    sections = {}
+    parts: list[tuple[str, Callable[[argparse.Namespace], str]]] = []
     if not args.no_real:
-        sections["real-pairs"] = tum_section(args)
-        print(sections["real-pairs"], flush=True)
+        parts.append(("", tum_section))
     if args.rendered > 0:
-        sections["rendered-pairs"] = rendered_section(args)
-        print(sections["rendered-pairs"], flush=True)
+        parts.append(("rendered", rendered_section))
     if args.repeat > 0:
-        sections["cycle-stages"] = speed_section(args)
-        print(sections["cycle-stages"], flush=True)
-        sections["matchers"] = matcher_section(args)
-        print(sections["matchers"], flush=True)
+        parts += [("cycle-stages", speed_section), ("matchers", matcher_section)]
+    for part, make in parts:  # each section written as soon as it is measured
+        bench.publish(make(args), part=part)
+        sys.stdout.flush()
     print(f"whole run {time.perf_counter() - t0:.0f} s")
-    if not args.no_write:
-        from benchmd import write_section
-
-        for name, body in sections.items():
-            write_section(name, body)
     return 0
 
 

@@ -2,10 +2,10 @@
 (issue 21): the follower and ``sim serve`` each connect to a Zenoh router (the
 ``eclipse-zenoh`` package in router mode, standing in for ``rmw_zenohd``) and listen on
 ports of their own, against the two connected directly, the server listening. With
-Jazzy's keys and with Humble's (``TypeHashNotSupported``). Writes the ``ros2-router``
-section of ``BENCHMARKS.md`` with ``--write``::
+Jazzy's keys and with Humble's (``TypeHashNotSupported``). Writes the ``ros2_router``
+section of ``BENCHMARKS.md`` (``--no-write``: print only)::
 
-    nice -n 5 .venv/bin/python tools/bench_ros2_router.py --write
+    nice -n 5 .venv/bin/python tools/bench_ros2_router.py
 
 Each route runs once per transport (``tools/bench_zenoh_follow.py``'s ``over_zenoh``);
 figures are medians over every cycle of every route of a transport, and the ratios are
@@ -27,6 +27,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
 from bench_zenoh_follow import MAP, free_endpoint, over_zenoh, route_arguments  # noqa: E402
+
+from tools.kit import Benchmark  # noqa: E402
 
 #: A Zenoh router on ``argv[1]`` until its stdin closes.
 ROUTER = (
@@ -61,7 +63,7 @@ def _median(runs: list[dict[str, Any]], key: str) -> float:
 
 
 def section(by: dict[str, list[dict[str, Any]]], rate: float, load: float) -> str:
-    """The Markdown of the ``ros2-router`` section."""
+    """The Markdown of the ``ros2_router`` section."""
     lines = [
         "## Route following through a Zenoh router (issue 21)",
         "",
@@ -93,7 +95,9 @@ def section(by: dict[str, list[dict[str, Any]]], rate: float, load: float) -> st
 
 
 def main() -> None:
-    a = route_arguments().parse_args()
+    bench = Benchmark(__doc__, __file__)
+    route_arguments(bench.parser)
+    a = bench.parse()
     from topo_nav.mapping.store import load_map
 
     m = load_map(MAP)
@@ -118,12 +122,7 @@ def main() -> None:
                 print(json.dumps(shown), flush=True)
     finally:
         router.communicate(input="", timeout=30)
-    text = section(by, a.rate, load)
-    print(text)
-    if a.write:
-        from benchmd import write_section
-
-        write_section("ros2-router", text)
+    bench.publish(section(by, a.rate, load))
 
 
 if __name__ == "__main__":

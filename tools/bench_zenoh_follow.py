@@ -5,9 +5,9 @@ For each route ``START:GOAL`` of ``--routes`` over ``maps/apartment`` it starts
 :class:`~topo_nav.io.zenoh_robot.ZenohRobot` (the same ``follow_on_robot`` as
 ``topo-nav follow --robot zenoh``), then follows the same route in process
 (``follow_in_sim``), timing every cycle of both. It prints one JSON line per run and
-writes the ``zenoh-follow`` section of ``BENCHMARKS.md`` with ``--write``::
+writes the ``zenoh_follow`` section of ``BENCHMARKS.md`` (``--no-write``: print only)::
 
-    nice -n 5 .venv/bin/python tools/bench_zenoh_follow.py --write
+    nice -n 5 .venv/bin/python tools/bench_zenoh_follow.py
 
 A cycle's time is the interval between two consecutive commands; its latency the time
 from the image to the command made of it, plus, over Zenoh, the frame's age since it
@@ -112,7 +112,7 @@ def over_zenoh(
     """One route over Zenoh against ``sim serve`` in another process: the follower
     connects to the server, or both to ``router`` (a Zenoh router's endpoint), with
     ``distro``'s rmw_zenoh keys."""
-    from topo_nav.commands._robot_follow import follow_on_robot
+    from topo_nav.navigation.scoring import follow_on_robot
     from topo_nav.io.zenoh_messages import ZenohRobotConfig
     from topo_nav.io.zenoh_robot import ZenohRobot
 
@@ -194,7 +194,7 @@ def section(
     load: float,
     max_cycles: int,
 ) -> str:
-    """The Markdown of the ``zenoh-follow`` section."""
+    """The Markdown of the ``zenoh_follow`` section."""
     z = [v for r in zenoh for v in r["_intervals"]]
     d = [v for r in direct for v in r["_intervals"]]
     zm, dm = 1e3 * statistics.median(z), 1e3 * statistics.median(d)
@@ -249,20 +249,23 @@ def section(
     return "\n".join(lines)
 
 
-def route_arguments() -> argparse.ArgumentParser:
-    """The flags of the route-following benchmarks (this one, ``bench_ros2_router``)."""
-    p = argparse.ArgumentParser()
+def route_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the flags of the route-following benchmarks (this one, ``bench_ros2_router``)
+    to ``p``, a :class:`tools.kit.Benchmark`'s parser, and return it."""
     p.add_argument("--routes", default="40:42,10:13,22:25", help="START:GOAL,...")
     p.add_argument("--rate", type=float, default=10.0, help="sim serve's camera rate (Hz)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-cycles", type=int, default=400, help="a route's cycle budget")
-    p.add_argument("--write", action="store_true", help="write BENCHMARKS.md's section")
     return p
 
 
 def main() -> None:
-    a = route_arguments().parse_args()
     sys.path.insert(0, str(ROOT))
+    from tools.kit import Benchmark
+
+    bench = Benchmark(__doc__, __file__)
+    route_arguments(bench.parser)
+    a = bench.parse()
     from topo_nav.mapping.store import load_map
 
     m = load_map(MAP)
@@ -274,13 +277,7 @@ def main() -> None:
         print(json.dumps({k: v for k, v in zenoh[-1].items() if k[0] != "_"}), flush=True)
         direct.append(in_process(m, start, goal, a.seed, a.max_cycles))
         print(json.dumps({k: v for k, v in direct[-1].items() if k[0] != "_"}), flush=True)
-    text = section(zenoh, direct, a.rate, load, a.max_cycles)
-    print(text)
-    if a.write:
-        sys.path.insert(0, str(ROOT / "tools"))
-        from benchmd import write_section
-
-        write_section("zenoh-follow", text)
+    bench.publish(section(zenoh, direct, a.rate, load, a.max_cycles))
 
 
 if __name__ == "__main__":
