@@ -112,9 +112,9 @@ def over_zenoh(
     """One route over Zenoh against ``sim serve`` in another process: the follower
     connects to the server, or both to ``router`` (a Zenoh router's endpoint), with
     ``distro``'s rmw_zenoh keys."""
-    from topo_nav.navigation.scoring import follow_on_robot
     from topo_nav.io.zenoh_messages import ZenohRobotConfig
     from topo_nav.io.zenoh_robot import ZenohRobot
+    from topo_nav.navigation.scoring import follow_on_robot
 
     endpoint = router or free_endpoint()
     meet = ("--connect", router) if router else ("--listen", endpoint)
