@@ -14,11 +14,9 @@ and then ``from tools.kit import Benchmark, table, timing``.
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import shlex
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -26,6 +24,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from topo_nav.files.atomic import atomic_file
 
 ROOT = Path(__file__).resolve().parent.parent
 BENCHMARKS = ROOT / "BENCHMARKS.md"
@@ -154,10 +156,8 @@ def write_section(
         rf"<!-- begin {re.escape(name)} -->.*?<!-- end {re.escape(name)} -->\n", re.S
     )
     text = pattern.sub(lambda _: block, text) if pattern.search(text) else text + "\n" + block
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".BENCHMARKS.")
-    with os.fdopen(fd, "w") as f:
+    with atomic_file(path, "w") as f:  # the package's one write: a whole file or none
         f.write(text)
-    os.replace(tmp, path)
 
 
 def _rel(p: str) -> str:
