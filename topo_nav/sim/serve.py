@@ -124,6 +124,8 @@ class SimServer:
         self.frames = 0
         self.render_ms: list[float] = []
         self._stop = threading.Event()
+        self._ticking = threading.Lock()  # held by a tick; close waits for it
+        self._closed = False
         self._started: float | None = None
         self.node.subscribe(cfg.cmd_topic, "geometry_msgs/msg/Twist", self._on_twist)
 
@@ -141,7 +143,13 @@ class SimServer:
         self._stop.set()
 
     def tick(self) -> None:
-        """Move by the current Twist for one tick, then publish the frame and the pose."""
+        """Move by the current Twist for one tick, then publish the frame and the pose;
+        nothing once :meth:`close` has begun (a tick in progress finishes first)."""
+        with self._ticking:
+            if not self._closed:
+                self._tick()
+
+    def _tick(self) -> None:
         cfg = self.config
         dt = 1.0 / cfg.rate_hz
         with self._lock:
@@ -206,7 +214,11 @@ class SimServer:
         }
 
     def close(self) -> None:
-        """Withdraw the node and close the session."""
+        """Stop ticking, then withdraw the node and close the session (a thread still in
+        :meth:`run` publishes nothing after this)."""
+        self.stop()
+        with self._ticking:
+            self._closed = True
         self.node.close()
         self.session.close()
 
