@@ -24,7 +24,6 @@ HOLISTIC = LibraryChoices("topo_nav.mapping.holistic:PRESETS", sort=False)
 
 def register_build(sub: argparse._SubParsersAction) -> None:
     """Add ``map build``."""
-    from ..runlog import add_log_arguments
 
     b = sub.add_parser(
         "build",
@@ -101,14 +100,22 @@ def register_build(sub: argparse._SubParsersAction) -> None:
         help="outlier model: planar (ground robot; default with --world) or general 3-D "
         "motion (default with --images/--bag)",
     )
-    b.add_argument(
+    add_teach_arguments(b, seed_help="seed of image noise and RANSAC")
+    b.set_defaults(func=run_build)
+
+
+def add_teach_arguments(p: argparse.ArgumentParser, seed_help: str) -> None:
+    """The flags every command that teaches a map shares (``map build``, ``map record``):
+    features, keyframes, seed, ``--json`` and the run log's."""
+    from ..runlog import add_log_arguments
+
+    p.add_argument(
         "--features", type=feature_count, default=None, metavar="N", help="features per image"
     )
-    b.add_argument("--keyframes", action="store_true", help="also write keyframes/<id>.jpg")
-    b.add_argument("--seed", type=int, default=0, help="seed of image noise and RANSAC")
-    b.add_argument("--json", action="store_true", help="print one JSON object")
-    add_log_arguments(b)
-    b.set_defaults(func=run_build)
+    p.add_argument("--keyframes", action="store_true", help="also write keyframes/<id>.jpg")
+    p.add_argument("--seed", type=int, default=0, help=seed_help)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_log_arguments(p)
 
 
 def _source(args: argparse.Namespace, default: Any = None) -> tuple[Any, Any, dict[str, Any]]:

@@ -12,11 +12,11 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError, Terminated
-from ._args import feature_count
 from ._json import dumps_json
 from ._map_build import (
     HOLISTIC,
     NO_CAMERA,
+    add_teach_arguments,
     build_appearance,
     builder_config,
     check_map_path,
@@ -26,7 +26,6 @@ from ._map_build import (
 
 def register_record(sub: argparse._SubParsersAction) -> None:
     """Add ``map record``."""
-    from ..runlog import add_log_arguments
     from ._robot_follow import IMAGE_TOPIC, add_ros_arguments
 
     r = sub.add_parser(
@@ -68,13 +67,7 @@ def register_record(sub: argparse._SubParsersAction) -> None:
         help="outlier model: planar (a ground robot, default) or general 3-D motion",
     )
     r.add_argument("--holistic", choices=HOLISTIC, default="plain", metavar="PRESET")
-    r.add_argument(
-        "--features", type=feature_count, default=None, metavar="N", help="features per image"
-    )
-    r.add_argument("--keyframes", action="store_true", help="also write keyframes/<id>.jpg")
-    r.add_argument("--seed", type=int, default=0, help="seed of RANSAC")
-    r.add_argument("--json", action="store_true", help="print one JSON object")
-    add_log_arguments(r)
+    add_teach_arguments(r, seed_help="seed of RANSAC")
     r.set_defaults(func=run_record, world=None)
 
 
