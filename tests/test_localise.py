@@ -3,6 +3,9 @@ map", the saved index, and a map that is only read."""
 
 from __future__ import annotations
 
+import dataclasses
+
+import numpy as np
 import pytest
 from seq_map import sequence_map
 
@@ -82,3 +85,63 @@ def test_index_is_rebuilt_when_the_map_changed_and_the_map_is_left_alone(small_m
     assert m.index.vocabulary.words == 8**3
     with pytest.raises(ValueError, match="index kind"):
         PlaceIndex.from_arrays({})
+
+
+def _tiled_view(yaw: float, tiles, per_tile: int, scene):
+    """A panorama view of ``scene`` (body bearings ``(N, 3)``, descriptors, strengths)
+    turned by ``yaw``, stored as a tiled view is: tile by tile, strongest first in each
+    (the strongest ``per_tile``)."""
+    from topo_nav.core.snapshot import Snapshot
+    from topo_nav.vision.tiles import tile_of_bearings
+
+    bearings, desc, strength = scene
+    c, s = np.cos(-yaw), np.sin(-yaw)
+    b = bearings @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T
+    tile = tile_of_bearings(b, tiles)
+    order = np.concatenate(
+        [
+            own[np.argsort(-strength[own])][:per_tile]
+            for own in (np.flatnonzero(tile == t) for t in range(tiles.count))
+        ]
+    )
+    return Snapshot(np.zeros((order.size, 2)), b[order], desc[order])
+
+
+def test_verification_takes_the_strongest_features_of_every_tile():
+    """Verification's feature budget is shared among a panorama's tiles: a view turned
+    half round still verifies (the first 300 features alone all lie in one tile, which
+    the other view sees in another)."""
+    from topo_nav.mapping.localise import strongest, verify
+    from topo_nav.vision.camera import Equirectangular
+    from topo_nav.vision.matching import vision_config_for
+    from topo_nav.vision.tiles import tile_of_bearings
+
+    rng = np.random.default_rng(3)
+    vision = vision_config_for(Equirectangular(2048, 1024))
+    tiles = vision.tiles
+    n = 3000
+    az, el = rng.uniform(-np.pi, np.pi, n), rng.uniform(-0.6, 0.6, n)
+    bearings = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], 1)
+    desc = rng.normal(size=(n, 64)).astype(np.float32)
+    scene = (bearings, desc / np.linalg.norm(desc, axis=1, keepdims=True), rng.random(n))
+    a = _tiled_view(0.0, tiles, 400, scene)
+    b = _tiled_view(np.pi, tiles, 400, scene)
+    config = LocaliserConfig()
+    picked = strongest(a, config.verify_features, tiles)
+    counts = np.bincount(tile_of_bearings(picked.bearings, tiles), minlength=tiles.count)
+    assert counts.tolist() == [50] * 6  # 300 shared by six tiles
+    assert np.array_equal(strongest(a, 300).bearings, a.bearings[:300])  # untiled: the first
+    matches, inliers, rms = verify(a, b, vision, config)
+    assert matches == inliers == 300 and rms < 1e-6
+    untiled = dataclasses.replace(vision, tiles=None)
+    assert verify(a, b, untiled, config)[1] == 0  # the first 300 of each: no view in common
+
+
+def test_tile_of_bearings_follows_the_sector_rule():
+    from topo_nav.vision.tiles import TileConfig, tile_of_bearings
+
+    az = np.radians([0.0, 44.0, 46.0, 180.0, -46.0, -136.0])
+    b = np.stack([np.cos(az), np.sin(az), np.zeros(6)], axis=1)
+    assert tile_of_bearings(b, TileConfig(count=4, fov_deg=100.0)).tolist() == [0, 0, 1, 2, 3, 2]
+    with pytest.raises(ValueError, match=r"\(N, 3\), got \(6, 2\)"):
+        tile_of_bearings(b[:, :2], TileConfig())

@@ -44,6 +44,7 @@ from ..core.homing import rms_angle_error
 from ..core.snapshot import Snapshot
 from ..vision.features import check_map_kind, descriptor_kind, match_features, reject_outliers
 from ..vision.matching import MIN_BISECTOR, VisionConfig, snapshot_from_image, thumbnail
+from ..vision.tiles import TileConfig, tile_of_bearings
 from .holistic import thumbnail_descriptor
 from .place_index import LocaliserConfig, PlaceIndex
 from .sequence import SequenceConfig, localise_sequence
@@ -138,7 +139,7 @@ def verify(
     vision = vision or VisionConfig()
     k = config.verify_features
     if k > 0:
-        query, target = _strongest(query, k), _strongest(target, k)
+        query, target = (strongest(v, k, vision.tiles) for v in (query, target))
     features = vision.features
     if features.ratio >= 1.0 and config.verify_ratio < 1.0:
         features = dataclasses.replace(features, ratio=config.verify_ratio)
@@ -164,10 +165,26 @@ def verify(
     return len(pairs), inliers, rms
 
 
-def _strongest(s: Snapshot, k: int) -> Snapshot:
+def strongest(s: Snapshot, k: int, tiles: TileConfig | None = None) -> Snapshot:
+    """The strongest ``k`` features of a view (stored strongest first).
+
+    A tiled view (``tiles``, the settings it was described with) holds its features tile
+    by tile, strongest first in each, and its budget was shared equally among the tiles:
+    so are these ``k``, the first ``ceil(k / count)`` of each tile, where the first ``k``
+    of the whole would all come from the first tile (one direction of a panorama).
+    """
     if len(s) <= k:
         return s
-    return Snapshot(s.keypoints_px[:k], s.bearings[:k], s.descriptors[:k])
+    if tiles is None:
+        keep = np.arange(k)
+    else:
+        tile = tile_of_bearings(s.bearings, tiles)
+        rank = np.empty(len(s), dtype=np.intp)
+        for t in range(tiles.count):
+            own = np.flatnonzero(tile == t)
+            rank[own] = np.arange(own.size)
+        keep = np.flatnonzero(rank < math.ceil(k / tiles.count))
+    return Snapshot(s.keypoints_px[keep], s.bearings[keep], s.descriptors[keep])
 
 
 class Localiser:

@@ -43,8 +43,9 @@ class LocaliserConfig:
         (largest first).
     verify_features : int
         Verification matches only the strongest this many features of each view
-        (features are stored strongest first), which keeps a query's cost low; 0
-        uses all of them.
+        (features are stored strongest first; a tiled view's, an equal share from
+        each tile: ``localise.strongest``), which keeps a query's cost low; 0 uses all
+        of them.
     min_inliers : int
         Inliers a candidate needs to count as verified.
     verify_ratio : float

@@ -207,3 +207,17 @@ def tiled_features(
         np.concatenate(px_out), np.ascontiguousarray(np.concatenate(desc_out)), features.detector
     )
     return feats, np.concatenate(bear_out)
+
+
+def tile_of_bearings(bearings: NDArray[np.float64], config: TileConfig) -> NDArray[np.intp]:
+    """The tile ``(N,)`` of ``config`` whose azimuth sector holds each body bearing ``(N, 3)``.
+
+    The sector rule of :func:`tiled_features`: a bearing belongs to the tile whose axis is
+    nearest in azimuth, so a tiled view's features fall back into the tiles they were
+    detected on (its features are stored tile by tile, strongest first in each).
+    """
+    b = np.asarray(bearings, dtype=np.float64)
+    if b.ndim != 2 or b.shape[1] != 3:
+        raise ValueError(f"bearings must have shape (N, 3), got {b.shape}")
+    az = np.radians(config.first_azimuth_deg + np.arange(config.count) * config.step_deg)
+    return np.argmax(b[:, :2] @ np.stack([np.cos(az), np.sin(az)]), axis=1).astype(np.intp)

@@ -1,0 +1,277 @@
+"""Panorama place recognition on the plain-walled ``house`` stand-in (issue 19 item 4).
+
+The ``house`` world (:mod:`topo_nav.sim.house`: plain painted walls and ceilings, a few
+pictures, furniture and windows) rendered at 2048 x 1024, as the real house panoramas
+were taken. A map holds ``--per-room`` panoramas of each room but one, at seeded random
+poses (as ``topo-nav map build`` stores them: one node a view, the settings' own place
+index); the held-out queries are panoramas at other poses and headings in the same
+rooms, and the negatives are panoramas of the room left out (``--left-out``): places the
+map does not hold. Per query: is the top answer a node of the right room, did the
+localiser refuse ("not in the map"), or did it verify a node of another room? Per row the
+settings differ (features, verification, re-ranking); rendering is done once and cached
+in a temporary directory (``--cache``).
+
+This is a stand-in: drawn, not photographed. It checks a change, it never chooses a
+default (those are chosen on real TUM frames, ``tools/bench_place_features.py``).
+
+    .venv/bin/python tools/bench_place_house.py            # writes BENCHMARKS.md
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import dataclasses
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from tools.kit import Benchmark, table  # noqa: E402
+from topo_nav.core.snapshot import Snapshot  # noqa: E402
+from topo_nav.mapping.localise import Localiser, LocaliserConfig  # noqa: E402
+from topo_nav.mapping.topomap import TopoMap  # noqa: E402
+from topo_nav.progress import progress  # noqa: E402
+from topo_nav.sim.floorplan import World, make_world  # noqa: E402
+from topo_nav.sim.source import CAMERA_HEIGHT_M  # noqa: E402
+from topo_nav.vision.camera import Equirectangular  # noqa: E402
+from topo_nav.vision.features import FeatureConfig  # noqa: E402
+from topo_nav.vision.matching import VisionConfig, snapshot_from_image, vision_config_for  # noqa: E402
+from topo_nav.vision.tiles import TileConfig  # noqa: E402
+
+cv2.setNumThreads(1)
+SIZE = (2048, 1024)
+MARGIN_M = 0.45  # poses keep this far from a room's walls
+MIN_APART_M = 0.6  # map nodes of one room stand at least this far apart
+
+
+@dataclass(frozen=True)
+class View:
+    """A rendered panorama: its room and pose ``(x, y, z, yaw)``."""
+
+    room: str
+    pose: tuple[float, float, float, float]
+
+
+def draw_views(
+    world: World, rooms: list[str], count: int, rng: np.random.Generator, apart: float = 0.0
+) -> list[View]:
+    """``count`` views in each of ``rooms`` at random poses and headings (at least
+    ``apart`` metres from the others in the room)."""
+    out = []
+    for name in rooms:
+        x0, y0, x1, y1 = next(r for r in world.plan.rooms if r.name == name).bounds
+        got: list[np.ndarray] = []
+        for _ in range(200 * count):
+            if len(got) == count:
+                break
+            xy = rng.uniform([x0 + MARGIN_M, y0 + MARGIN_M], [x1 - MARGIN_M, y1 - MARGIN_M])
+            if all(np.hypot(*(xy - g)) >= apart for g in got):
+                got.append(xy)
+        for xy in got:
+            yaw = float(rng.uniform(-np.pi, np.pi))
+            out.append(View(name, (float(xy[0]), float(xy[1]), CAMERA_HEIGHT_M, yaw)))
+    return out
+
+
+def render_cached(world: World, views: list[View], cam, cache: Path, seed: int) -> list[np.ndarray]:  # type: ignore[no-untyped-def]
+    """The views' images (2 grey levels of noise), rendered once into ``cache``."""
+    from topo_nav.sim.render import render
+
+    cache.mkdir(parents=True, exist_ok=True)
+    images = []
+    for k, v in enumerate(progress(views, label="render")):
+        key = "_".join(f"{p:.4f}" for p in v.pose)
+        path = cache / f"{v.room}_{key}_{seed}.png"
+        img = cv2.imread(str(path), cv2.IMREAD_COLOR) if path.exists() else None
+        if img is None:
+            img = render(world, v.pose, cam, noise_std=2.0, rng=np.random.default_rng([seed, k]))
+            tmp = path.with_suffix(".tmp.png")
+            cv2.imwrite(str(tmp), img)
+            tmp.replace(path)
+        images.append(img)
+    return images
+
+
+@dataclass(frozen=True)
+class Row:
+    """A row's settings: how views are described and how the localiser answers."""
+
+    name: str
+    vision: VisionConfig
+    config: LocaliserConfig
+
+
+def rows(cam: Equirectangular) -> list[Row]:
+    """Today's defaults, the old default (``vision_config_for`` before XFeat: RootSIFT
+    2000 detected at 0.6 size on 4 x 100 deg tiles at half the panorama's resolution)
+    and the variants measured beside them."""
+    today = vision_config_for(cam)
+    old = VisionConfig(
+        FeatureConfig(detector="rootsift", max_features=2000, detect_scale=0.6),
+        planar=True,
+        tiles=TileConfig(count=4, fov_deg=100.0, scale=0.5),
+    )
+    config = LocaliserConfig()
+    return [
+        Row("**today's defaults** (XFeat 6 x 90 deg, full size)", today, config),
+        Row("XFeat, verify 600", today, dataclasses.replace(config, verify_features=600)),
+        Row("XFeat, verify 1200", today, dataclasses.replace(config, verify_features=1200)),
+        Row("XFeat, verify all", today, dataclasses.replace(config, verify_features=0)),
+        Row("old default (RootSIFT 2000, 4 x 100 deg, tile scale 0.5)", old, config),
+    ]
+
+
+@dataclass(frozen=True)
+class Answer:
+    """One query's answer: the room of the top node (None: refused), its inliers, whether
+    the index's best-scoring node is of the right room, and the time taken."""
+
+    room: str | None
+    inliers: int
+    index_right: bool
+    ms: float
+
+
+def run_row(
+    row: Row,
+    cam: Equirectangular,
+    mapped: list[tuple[View, Snapshot]],
+    queries: list[tuple[View, Snapshot]],
+) -> list[Answer]:
+    """Build the row's map over ``mapped`` and localise every query."""
+    m = TopoMap(camera=cam, vision=row.vision, localiser=row.config)
+    room_of = {}
+    for k, (v, s) in enumerate(mapped):
+        room_of[m.add_node(str(k), s)] = v.room
+    loc = Localiser(m)
+    out = []
+    for v, s in queries:
+        t = time.perf_counter()
+        ans = loc.localise(s)
+        ms = 1e3 * (time.perf_counter() - t)
+        top = ans.candidates[0] if ans.candidates else None
+        best = max(ans.candidates, key=lambda c: c.score) if ans.candidates else None
+        cand = best is not None and room_of[best.node] == v.room
+        out.append(
+            Answer(room_of[ans.node] if ans.node else None, top.inliers if top else 0, cand, ms)
+        )
+    return out
+
+
+def describe(images: list[np.ndarray], cam, vision: VisionConfig) -> list[Snapshot]:  # type: ignore[no-untyped-def]
+    return [
+        snapshot_from_image(im, cam, vision, None)
+        for im in progress(images, label=f"{vision.features.detector} features")
+    ]
+
+
+def summary(row: Row, pos: list[tuple[View, Answer]], neg: list[Answer]) -> list[object]:
+    right = sum(a.room == v.room for v, a in pos)
+    refused = sum(a.room is None for _, a in pos)
+    wrong = sum(a.room is not None and a.room != v.room for v, a in pos)
+    cand = sum(a.index_right for _, a in pos)
+    fp = sum(a.room is not None for a in neg)
+    n = len(pos)
+    inl_pos = np.median([a.inliers for _, a in pos])
+    inl_neg = max([a.inliers for a in neg], default=0)
+    ms = np.median([a.ms for _, a in pos] + [a.ms for a in neg])
+    return [
+        row.name,
+        f"{right} of {n} ({100 * right / n:.0f}%)",
+        refused,
+        wrong,
+        f"{fp} of {len(neg)}",
+        f"{cand} of {n}",
+        f"{inl_pos:.0f} / {inl_neg}",
+        f"{ms:.0f}",
+    ]
+
+
+def section(args, chosen: Callable[[Equirectangular], list[Row]] = rows) -> str:  # type: ignore[no-untyped-def]
+    world = make_world("house")
+    cam = Equirectangular(*SIZE)
+    rooms = [r.name for r in world.plan.rooms if r.name != args.left_out]
+    rng = np.random.default_rng(args.seed)
+    map_views = draw_views(world, rooms, args.per_room, rng, MIN_APART_M)
+    query_views = draw_views(world, rooms, args.queries_per_room, rng)
+    neg_views = draw_views(world, [args.left_out], args.negatives, rng)
+    views = map_views + query_views + neg_views
+    images = render_cached(world, views, cam, args.cache, args.seed)
+    lines = []
+    described: dict[VisionConfig, list[Snapshot]] = {}
+    for row in chosen(cam):
+        if row.vision not in described:
+            described[row.vision] = describe(images, cam, row.vision)
+        snaps = described[row.vision]
+        n_map, n_q = len(map_views), len(query_views)
+        mapped = list(zip(map_views, snaps[:n_map], strict=True))
+        queries = list(zip(query_views, snaps[n_map : n_map + n_q], strict=True))
+        negs = list(zip(neg_views, snaps[n_map + n_q :], strict=True))
+        got = run_row(row, cam, mapped, queries + negs)
+        lines.append(summary(row, list(zip(query_views, got[:n_q], strict=True)), got[n_q:]))
+        print(" | ".join(map(str, lines[-1])), file=sys.stderr)
+    body = [
+        "## Panorama place recognition on the house stand-in (issue 19 item 4)",
+        "",
+        f"The `house` world at {SIZE[0]} x {SIZE[1]}, seed {args.seed}: a map of "
+        f"{args.per_room} panoramas in each of {', '.join(rooms)} ({len(map_views)} nodes, "
+        f"random poses at least {MIN_APART_M:g} m apart, random headings), "
+        f"{len(query_views)} held-out queries at other random poses and headings in "
+        f"those rooms, and {len(neg_views)} negatives in the {args.left_out}, which the map "
+        "leaves out. *Right* = the top answer is a node of the query's room; *verified "
+        "wrong* = a node of another room passed verification; *index right room* = the "
+        "index's best-scoring node (before verification of its "
+        f"{LocaliserConfig().candidates} best) is of the query's room. Rendered, not "
+        "photographed: a check of a change, never a choice of default.",
+        "",
+        table(
+            [
+                "settings",
+                "right room first",
+                "refused",
+                "verified wrong",
+                "negatives accepted",
+                "index right room",
+                "top inliers: queries (median) / negatives (max)",
+                "ms per query",
+            ],
+            lines,
+        ),
+    ]
+    return "\n".join(body)
+
+
+def main(argv: list[str] | None = None) -> int:
+    bench = Benchmark(__doc__, __file__)
+    ap = bench.parser
+    ap.add_argument("--per-room", type=int, default=3, help="map panoramas per room")
+    ap.add_argument("--queries-per-room", type=int, default=5, help="held-out queries per room")
+    ap.add_argument("--negatives", type=int, default=6, help="queries in the left-out room")
+    ap.add_argument("--left-out", default="study", help="the room the map leaves out")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--cache",
+        type=Path,
+        default=Path(tempfile.gettempdir()) / "topo_nav_bench_place_house",
+        help="where rendered panoramas are kept between runs",
+    )
+    args = bench.parse(argv)
+    if args.left_out not in [r.name for r in make_world("house").plan.rooms]:
+        ap.error(f"--left-out {args.left_out!r} is not a room of the house")
+    bench.publish(section(args))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
