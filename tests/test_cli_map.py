@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 from pathlib import Path
 
 import pytest
@@ -76,12 +77,31 @@ def test_localise_images(built, capsys):
     res = _json(capsys, ["localise", "--map", str(built), str(img), "--json"])
     assert set(res) >= {"node", "score", "candidates", "in_map"}
     assert res["in_map"] and res["node"] == res["candidates"][0]["node"]
-    assert all(set(c) == {"node", "score", "inliers"} for c in res["candidates"])
+    assert all(set(c) == {"node", "name", "score", "inliers"} for c in res["candidates"])
     info = _json(capsys, ["map", "info", str(built), "--json"])
     # The image was taken 17 frames x 0.15 m along; the node found is within a metre.
     x, y = 2.5 + 17 * 0.15, 6.25
     px, py = info["node_poses"][res["node"]][:2]
     assert math.hypot(px - x, py - y) < 1.0
+
+
+def test_localise_shows_the_place_name_of_a_labelled_node(built, capsys, tmp_path):
+    path = tmp_path / "seq"
+    shutil.copytree(built, path)
+    argv = ["localise", "--map", str(path), str(DATASET / "images" / "000017.jpg")]
+    before = _json(capsys, [*argv, "--json"])
+    assert before["name"] is None and all(c["name"] is None for c in before["candidates"])
+    node = before["node"]
+    assert main(["map", "label", str(path), node, "desk", "--no-log"]) == 0
+    capsys.readouterr()
+    after = _json(capsys, [*argv, "--json"])
+    assert after["node"] == node and after["name"] == "desk"
+    assert after["images"][0]["name"] == "desk"
+    assert [c["name"] for c in after["candidates"]] == ["desk"] + [None] * (
+        len(after["candidates"]) - 1
+    )
+    assert main(argv) == 0
+    assert f": node {node} 'desk' (score " in capsys.readouterr().out
 
 
 def test_localise_in_the_committed_map(capsys):

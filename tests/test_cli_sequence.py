@@ -112,8 +112,8 @@ def test_localise_sequence_json_and_accuracy(appearance_map, other_light, capsys
     out = _json(capsys, [*argv, "--json"])
     assert list(out) == ["images"] and len(out["images"]) == len(other_light)
     for r, p in zip(out["images"], other_light, strict=True):
-        assert list(r) == ["image", "node", "score", "in_map"] and r["image"] == str(p)
-        assert (r["node"] is None) == (not r["in_map"])
+        assert list(r) == ["image", "node", "name", "score", "in_map"] and r["image"] == str(p)
+        assert (r["node"] is None) == (not r["in_map"]) and r["name"] is None  # none labelled
     placed = [(i, int(r["node"])) for i, r in enumerate(out["images"]) if r["in_map"]]
     assert len(placed) >= 30  # the first few views have little evidence yet
     assert all(abs(node - i) <= 1 for i, node in placed)

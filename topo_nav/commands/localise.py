@@ -33,7 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=Path,
         metavar="IMAGE",
         help="images taken in this order along the route; JSON: {'images': [{'image', "
-        "'node', 'score', 'in_map'}, ...]}",
+        "'node', 'name', 'score', 'in_map'}, ...]}",
     )
     p.add_argument("--world", choices=WORLDS, metavar="WORLD", help="render the view in this world")
     p.add_argument("--at", metavar="X,Y,YAW", help="with --world: pose (m, rad); X,Y,Z,YAW also")
@@ -104,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     results = []
     for name, image in views:
         answer = loc.localise_image(image)
-        results.append({"image": name, **answer.to_json()})
+        results.append({"image": name, **answer.to_json(m.name)})
     out = {k: v for k, v in results[0].items() if k != "image"}
     out["images"] = results
     code = 0 if any(r["in_map"] for r in results) else EXIT_NO_ANSWER
@@ -114,12 +114,17 @@ def run(args: argparse.Namespace) -> int:
     for r in results:
         if r["in_map"]:
             n = r["candidates"][0]["inliers"]
-            print(f"{r['image']}: node {r['node']} (score {r['score']:.3f}, {n} inliers)")
+            print(f"{r['image']}: {_node(r)} (score {r['score']:.3f}, {n} inliers)")
         else:
             print(f"{r['image']}: not in the map")
         for c in r["candidates"][1:]:
-            print(f"    also node {c['node']} (score {c['score']:.3f}, {c['inliers']} inliers)")
+            print(f"    also {_node(c)} (score {c['score']:.3f}, {c['inliers']} inliers)")
     return code
+
+
+def _node(r: dict[str, Any]) -> str:
+    """``node ID`` and, where the node has one, its place name: ``node 3 'kitchen'``."""
+    return f"node {r['node']}" + ("" if r["name"] is None else f" {r['name']!r}")
 
 
 def run_sequence(args: argparse.Namespace, loc: Any) -> int:
@@ -130,7 +135,8 @@ def run_sequence(args: argparse.Namespace, loc: Any) -> int:
         raise InputError(f"{args.map}: cannot localise a sequence in this map ({exc})") from None
     places = loc.localise_sequence(_read(args.sequence))
     results = [
-        {"image": str(p), **place.to_json()} for p, place in zip(args.sequence, places, strict=True)
+        {"image": str(p), **place.to_json(loc.map.name)}
+        for p, place in zip(args.sequence, places, strict=True)
     ]
     code = 0 if any(r["in_map"] for r in results) else EXIT_NO_ANSWER
     if args.json:
@@ -138,7 +144,7 @@ def run_sequence(args: argparse.Namespace, loc: Any) -> int:
         return code
     for r in results:
         if r["in_map"]:
-            print(f"{r['image']}: node {r['node']} (score {r['score']:.2f})")
+            print(f"{r['image']}: {_node(r)} (score {r['score']:.2f})")
         else:
             print(f"{r['image']}: not in the map (score {r['score']:.2f})")
     return code

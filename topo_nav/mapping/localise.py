@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -87,13 +87,21 @@ class Localisation:
         """The index score of the best candidate (0 with no candidate)."""
         return self.candidates[0].score if self.candidates else 0.0
 
-    def to_json(self) -> dict[str, Any]:
-        """The ``topo-nav localise --json`` object."""
+    def to_json(self, name: Callable[[str], str | None] | None = None) -> dict[str, Any]:
+        """The ``topo-nav localise --json`` object; ``name`` gives a node's place name
+        (``TopoMap.name``) for the fields ``name`` (null when none or not in the map)."""
+        name = name or _no_name
         return {
             "node": self.node,
+            "name": None if self.node is None else name(self.node),
             "score": float(self.score),
             "candidates": [
-                {"node": c.node, "score": float(c.score), "inliers": int(c.inliers)}
+                {
+                    "node": c.node,
+                    "name": name(c.node),
+                    "score": float(c.score),
+                    "inliers": int(c.inliers),
+                }
                 for c in self.candidates
             ],
             "in_map": bool(self.in_map),
@@ -112,14 +120,20 @@ class RoutePlace(NamedTuple):
     score: float
     in_map: bool
 
-    def to_json(self) -> dict[str, Any]:
-        """``{"node", "score", "in_map"}``; ``node`` is null when not in the map, as in
-        :meth:`Localisation.to_json`."""
+    def to_json(self, name: Callable[[str], str | None] | None = None) -> dict[str, Any]:
+        """``{"node", "name", "score", "in_map"}``; ``node`` and ``name`` are null when
+        not in the map, as in :meth:`Localisation.to_json`."""
+        node = self.node if self.in_map else None
         return {
-            "node": self.node if self.in_map else None,
+            "node": node,
+            "name": None if node is None else (name or _no_name)(node),
             "score": float(self.score),
             "in_map": bool(self.in_map),
         }
+
+
+def _no_name(node: str) -> None:
+    return None
 
 
 def verify(
