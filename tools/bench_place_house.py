@@ -8,8 +8,11 @@ index); the held-out queries are panoramas at other poses and headings in the sa
 rooms, and the negatives are panoramas of the room left out (``--left-out``): places the
 map does not hold. Per query: is the top answer a node of the right room, did the
 localiser refuse ("not in the map"), or did it verify a node of another room? Per row the
-settings differ (features, verification, re-ranking); rendering is done once and cached
-in a temporary directory (``--cache``).
+settings differ (features, verification); rendering is done once and cached in a
+temporary directory (``--cache``). Two checks beside them: the "in the map" threshold
+chosen on half of the queries and negatives and reported on the other half, and the
+yaw-invariant holistic comparison of whole panoramas (:mod:`topo_nav.mapping.holistic`)
+as a re-ranker of the index's candidates.
 
 This is a stand-in: drawn, not photographed. It checks a change, it never chooses a
 default (those are chosen on real TUM frames, ``tools/bench_place_features.py``).
@@ -39,6 +42,13 @@ sys.path.insert(0, str(REPO))
 
 from tools.kit import Benchmark, table  # noqa: E402
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
+from topo_nav.mapping.builder import MapBuilderConfig  # noqa: E402
+from topo_nav.mapping.holistic import (  # noqa: E402
+    HolisticConfig,
+    panorama_signature,
+    thumbnail_descriptor,
+    yaw_invariant_difference,
+)
 from topo_nav.mapping.localise import Localiser, LocaliserConfig  # noqa: E402
 from topo_nav.mapping.topomap import TopoMap  # noqa: E402
 from topo_nav.progress import progress  # noqa: E402
@@ -46,7 +56,12 @@ from topo_nav.sim.floorplan import World, make_world  # noqa: E402
 from topo_nav.sim.source import CAMERA_HEIGHT_M  # noqa: E402
 from topo_nav.vision.camera import Equirectangular  # noqa: E402
 from topo_nav.vision.features import FeatureConfig  # noqa: E402
-from topo_nav.vision.matching import VisionConfig, snapshot_from_image, vision_config_for  # noqa: E402
+from topo_nav.vision.matching import (  # noqa: E402
+    VisionConfig,
+    snapshot_from_image,
+    thumbnail,
+    vision_config_for,
+)
 from topo_nav.vision.tiles import TileConfig  # noqa: E402
 
 cv2.setNumThreads(1)
@@ -105,11 +120,14 @@ def render_cached(world: World, views: list[View], cam, cache: Path, seed: int) 
 
 @dataclass(frozen=True)
 class Row:
-    """A row's settings: how views are described and how the localiser answers."""
+    """A row's settings: how views are described and how the localiser answers;
+    ``threshold``: also choose the "in the map" threshold on one half and report it on
+    the other."""
 
     name: str
     vision: VisionConfig
     config: LocaliserConfig
+    threshold: bool = False
 
 
 def rows(cam: Equirectangular) -> list[Row]:
@@ -123,11 +141,18 @@ def rows(cam: Equirectangular) -> list[Row]:
         tiles=TileConfig(count=4, fov_deg=100.0, scale=0.5),
     )
     config = LocaliserConfig()
+    more = dataclasses.replace
     return [
-        Row("**today's defaults** (XFeat 6 x 90 deg, full size)", today, config),
-        Row("XFeat, verify 600", today, dataclasses.replace(config, verify_features=600)),
-        Row("XFeat, verify 1200", today, dataclasses.replace(config, verify_features=1200)),
-        Row("XFeat, verify all", today, dataclasses.replace(config, verify_features=0)),
+        Row("**today's defaults** (XFeat 6 x 90 deg, full size)", today, config, True),
+        Row("XFeat, every node verified (candidates 12)", today, more(config, candidates=12)),
+        Row(
+            "XFeat, verify 600 features (100 a tile)",
+            today,
+            more(config, verify_features=600),
+            True,
+        ),
+        Row("XFeat, verify 1200 (200 a tile)", today, more(config, verify_features=1200), True),
+        Row("XFeat, verify all features", today, more(config, verify_features=0)),
         Row("old default (RootSIFT 2000, 4 x 100 deg, tile scale 0.5)", old, config),
     ]
 
@@ -143,6 +168,14 @@ class Answer:
     ms: float
 
 
+def _map(cam, vision, config, views, snaps) -> TopoMap:  # type: ignore[no-untyped-def]
+    """A map of one node a view (ids 0, 1, ...), as ``topo-nav map build`` stores them."""
+    m = TopoMap(camera=cam, vision=vision, localiser=config)
+    for k, s in enumerate(snaps):
+        m.add_node(str(k), s)
+    return m
+
+
 def run_row(
     row: Row,
     cam: Equirectangular,
@@ -150,10 +183,8 @@ def run_row(
     queries: list[tuple[View, Snapshot]],
 ) -> list[Answer]:
     """Build the row's map over ``mapped`` and localise every query."""
-    m = TopoMap(camera=cam, vision=row.vision, localiser=row.config)
-    room_of = {}
-    for k, (v, s) in enumerate(mapped):
-        room_of[m.add_node(str(k), s)] = v.room
+    m = _map(cam, row.vision, row.config, [v for v, _ in mapped], [s for _, s in mapped])
+    room_of = {str(k): v.room for k, (v, _) in enumerate(mapped)}
     loc = Localiser(m)
     out = []
     for v, s in queries:
@@ -167,6 +198,25 @@ def run_row(
             Answer(room_of[ans.node] if ans.node else None, top.inliers if top else 0, cand, ms)
         )
     return out
+
+
+def threshold_row(row: Row, pos: list[tuple[View, Answer]], neg: list[Answer]) -> list[object]:
+    """The "in the map" threshold (top inliers) chosen on the even queries and the first
+    half of the negatives, the smallest that accepts none of them, and what it does on
+    the other queries and negatives (``pos``, ``neg``: answers at ``min_inliers`` 1)."""
+    half = len(neg) // 2
+    t = max([a.inliers for a in neg[:half]], default=0) + 1
+    test, test_neg = pos[1::2], neg[half:]
+    kept = [(v, a) for v, a in test if a.inliers >= t]
+    right = sum(a.room == v.room for v, a in kept)
+    return [
+        row.name,
+        t,
+        f"{right} of {len(test)}",
+        len(test) - len(kept),
+        len(kept) - right,
+        f"{sum(a.inliers >= t for a in test_neg)} of {len(test_neg)}",
+    ]
 
 
 def describe(images: list[np.ndarray], cam, vision: VisionConfig) -> list[Snapshot]:  # type: ignore[no-untyped-def]
@@ -198,6 +248,40 @@ def summary(row: Row, pos: list[tuple[View, Answer]], neg: list[Answer]) -> list
     ]
 
 
+#: Holistic comparisons of whole panoramas (``mapping.holistic``) of the thumbnails a map
+#: stores (``MapBuilderConfig.thumbnail_width`` wide): ``(name, descriptor, signature?)``.
+HOLISTIC = (
+    ("yaw-invariant difference, 64 x 32", HolisticConfig(width=64, height=32, patch=0), False),
+    ("yaw-invariant difference, 64 x 16, patches of 8", HolisticConfig(width=64, height=16), False),
+    ("yaw-invariant difference, 32 x 16, patches of 8", HolisticConfig(), False),
+    ("`panorama_signature` (cosine), 32 x 16, patches of 8", HolisticConfig(), True),
+)
+
+
+def holistic_rows(images: list[np.ndarray], rooms: list[str], n_map: int, n_q: int) -> list[list]:  # type: ignore[type-arg]
+    """Per holistic ranking: the best node of the right room, the right room among the
+    first five, and whether the best difference tells the negatives apart (the largest
+    best difference of a query against the smallest of a negative)."""
+    width = MapBuilderConfig().thumbnail_width
+    out = []
+    for name, cfg, signature in HOLISTIC:
+        d = np.stack([thumbnail_descriptor(thumbnail(im, width), cfg) for im in images])
+        sig = np.stack([panorama_signature(x) for x in d])
+        best, top5 = [], 0
+        for q in range(n_map, len(images)):
+            if signature:
+                diff = 1.0 - sig[:n_map] @ sig[q]
+            else:
+                diff = yaw_invariant_difference(d[q], d[:n_map])[0]
+            order = np.argsort(diff, kind="stable")
+            best.append((rooms[int(order[0])] == rooms[q], float(diff[order[0]])))
+            top5 += q < n_map + n_q and rooms[q] in [rooms[int(j)] for j in order[:5]]
+        pos, neg = best[:n_q], best[n_q:]
+        apart = f"{max(v for _, v in pos):.3f} / {min((v for _, v in neg), default=np.nan):.3f}"
+        out.append([name, f"{sum(r for r, _ in pos)} of {n_q}", f"{top5} of {n_q}", apart])
+    return out
+
+
 def section(args, chosen: Callable[[Equirectangular], list[Row]] = rows) -> str:  # type: ignore[no-untyped-def]
     world = make_world("house")
     cam = Equirectangular(*SIZE)
@@ -208,7 +292,7 @@ def section(args, chosen: Callable[[Equirectangular], list[Row]] = rows) -> str:
     neg_views = draw_views(world, [args.left_out], args.negatives, rng)
     views = map_views + query_views + neg_views
     images = render_cached(world, views, cam, args.cache, args.seed)
-    lines = []
+    lines, thresholds = [], []
     described: dict[VisionConfig, list[Snapshot]] = {}
     for row in chosen(cam):
         if row.vision not in described:
@@ -221,6 +305,21 @@ def section(args, chosen: Callable[[Equirectangular], list[Row]] = rows) -> str:
         got = run_row(row, cam, mapped, queries + negs)
         lines.append(summary(row, list(zip(query_views, got[:n_q], strict=True)), got[n_q:]))
         print(" | ".join(map(str, lines[-1])), file=sys.stderr)
+        if row.threshold:
+            loose = dataclasses.replace(row, config=dataclasses.replace(row.config, min_inliers=1))
+            got = run_row(loose, cam, mapped, queries + negs)
+            pos = list(zip(query_views, got[:n_q], strict=True))
+            thresholds.append(threshold_row(row, pos, got[n_q:]))
+    n_map, n_q = len(map_views), len(query_views)
+    index_top5 = []
+    for vision, snaps in described.items():
+        loc = Localiser(_map(cam, vision, LocaliserConfig(), map_views, snaps[:n_map]))
+        hits = 0
+        for v, s in zip(query_views, snaps[n_map : n_map + n_q], strict=True):
+            sc = loc.index.scores(s.descriptors)  # type: ignore[union-attr]
+            hits += v.room in [map_views[int(j)].room for j in np.argsort(-sc)[:5]]
+        index_top5.append((vision.features.detector, hits))
+    holistic = holistic_rows(images, [v.room for v in views], n_map, n_q)
     body = [
         "## Panorama place recognition on the house stand-in (issue 19 item 4)",
         "",
@@ -247,6 +346,53 @@ def section(args, chosen: Callable[[Equirectangular], list[Row]] = rows) -> str:
                 "ms per query",
             ],
             lines,
+        ),
+        "",
+        "Today's defaults before verification shared its features among the tiles "
+        "(`localise.strongest`; the first 300 of a panorama all lay in its first tile): 1 of "
+        "20 right, 19 refused, 0 verified wrong, 0 of 6 negatives accepted, index right "
+        "room 16 of 20 (this tool, commit 07f98be's parent).",
+        "",
+        '### The "in the map" threshold chosen on half of the house',
+        "",
+        "The top candidate's inliers needed to answer (the localiser run with "
+        "`min_inliers` 1), chosen on the even queries and the first half of the negatives "
+        "as the smallest that accepts none of those negatives, reported on the odd queries "
+        f"and the other negatives; the default `min_inliers` is {LocaliserConfig().min_inliers}. "
+        "A check of what the threshold does here, not a choice: the default is set on real "
+        "frames.",
+        "",
+        table(
+            [
+                "settings",
+                "threshold",
+                "right room first",
+                "refused",
+                "verified wrong",
+                "negatives accepted",
+            ],
+            thresholds,
+        ),
+        "",
+        "### The yaw-invariant holistic comparison as a candidate re-ranker",
+        "",
+        "Whole panoramas compared by `mapping.holistic` (`thumbnail_descriptor` of the "
+        f"{MapBuilderConfig().thumbnail_width}-px thumbnail a map stores, then "
+        "`yaw_invariant_difference` or `panorama_signature`), against the map's nodes. "
+        "The index of local features beside it: the right room among its first five "
+        "(the candidates verified) for "
+        + ", ".join(f"{k} {h} of {n_q}" for k, h in index_top5)
+        + ". *Apart* = the largest best difference of a query / the smallest of a "
+        'negative: a threshold can say "not in the map" only when the first is smaller.',
+        "",
+        table(
+            [
+                "ranking",
+                "right room first",
+                "right room among the first five",
+                "apart: queries (max) / negatives (min)",
+            ],
+            holistic,
         ),
     ]
     return "\n".join(body)
