@@ -331,7 +331,9 @@ def section(args, chosen: Callable[[Equirectangular], list[Row]] = rows) -> str:
         "leaves out. *Right* = the top answer is a node of the query's room; *verified "
         "wrong* = a node of another room passed verification; *index right room* = the "
         "index's best-scoring node (before verification of its "
-        f"{LocaliserConfig().candidates} best) is of the query's room. Rendered, not "
+        f"{LocaliserConfig().candidates} best) is of the query's room. The living room "
+        "and kitchen open onto each other and every room onto the hall, so a node of "
+        "another room can be a true view through a doorway. Rendered, not "
         "photographed: a check of a change, never a choice of default.",
         "",
         table(
@@ -348,7 +350,8 @@ def section(args, chosen: Callable[[Equirectangular], list[Row]] = rows) -> str:
             lines,
         ),
         "",
-        "Today's defaults before verification shared its features among the tiles "
+        "With the default arguments (seed 0), today's defaults before verification shared "
+        "its features among the tiles "
         "(`localise.strongest`; the first 300 of a panorama all lay in its first tile): 1 of "
         "20 right, 19 refused, 0 verified wrong, 0 of 6 negatives accepted, index right "
         "room 16 of 20 (this tool, commit 07f98be's parent).",
