@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -44,6 +44,7 @@ from ..core.homing import rms_angle_error
 from ..core.snapshot import Snapshot
 from ..vision.features import check_map_kind, descriptor_kind, match_features, reject_outliers
 from ..vision.matching import MIN_BISECTOR, VisionConfig, snapshot_from_image, thumbnail
+from ..vision.tiles import TileConfig, tile_of_bearings
 from .holistic import thumbnail_descriptor
 from .place_index import LocaliserConfig, PlaceIndex
 from .sequence import SequenceConfig, localise_sequence
@@ -86,13 +87,21 @@ class Localisation:
         """The index score of the best candidate (0 with no candidate)."""
         return self.candidates[0].score if self.candidates else 0.0
 
-    def to_json(self) -> dict[str, Any]:
-        """The ``topo-nav localise --json`` object."""
+    def to_json(self, name: Callable[[str], str | None] | None = None) -> dict[str, Any]:
+        """The ``topo-nav localise --json`` object; ``name`` gives a node's place name
+        (``TopoMap.name``) for the fields ``name`` (null when none or not in the map)."""
+        name = name or _no_name
         return {
             "node": self.node,
+            "name": None if self.node is None else name(self.node),
             "score": float(self.score),
             "candidates": [
-                {"node": c.node, "score": float(c.score), "inliers": int(c.inliers)}
+                {
+                    "node": c.node,
+                    "name": name(c.node),
+                    "score": float(c.score),
+                    "inliers": int(c.inliers),
+                }
                 for c in self.candidates
             ],
             "in_map": bool(self.in_map),
@@ -111,14 +120,20 @@ class RoutePlace(NamedTuple):
     score: float
     in_map: bool
 
-    def to_json(self) -> dict[str, Any]:
-        """``{"node", "score", "in_map"}``; ``node`` is null when not in the map, as in
-        :meth:`Localisation.to_json`."""
+    def to_json(self, name: Callable[[str], str | None] | None = None) -> dict[str, Any]:
+        """``{"node", "name", "score", "in_map"}``; ``node`` and ``name`` are null when
+        not in the map, as in :meth:`Localisation.to_json`."""
+        node = self.node if self.in_map else None
         return {
-            "node": self.node if self.in_map else None,
+            "node": node,
+            "name": None if node is None else (name or _no_name)(node),
             "score": float(self.score),
             "in_map": bool(self.in_map),
         }
+
+
+def _no_name(node: str) -> None:
+    return None
 
 
 def verify(
@@ -138,7 +153,7 @@ def verify(
     vision = vision or VisionConfig()
     k = config.verify_features
     if k > 0:
-        query, target = _strongest(query, k), _strongest(target, k)
+        query, target = (strongest(v, k, vision.tiles) for v in (query, target))
     features = vision.features
     if features.ratio >= 1.0 and config.verify_ratio < 1.0:
         features = dataclasses.replace(features, ratio=config.verify_ratio)
@@ -164,10 +179,26 @@ def verify(
     return len(pairs), inliers, rms
 
 
-def _strongest(s: Snapshot, k: int) -> Snapshot:
+def strongest(s: Snapshot, k: int, tiles: TileConfig | None = None) -> Snapshot:
+    """The strongest ``k`` features of a view (stored strongest first).
+
+    A tiled view (``tiles``, the settings it was described with) holds its features tile
+    by tile, strongest first in each, and its budget was shared equally among the tiles:
+    so are these ``k``, the first ``ceil(k / count)`` of each tile, where the first ``k``
+    of the whole would all come from the first tile (one direction of a panorama).
+    """
     if len(s) <= k:
         return s
-    return Snapshot(s.keypoints_px[:k], s.bearings[:k], s.descriptors[:k])
+    if tiles is None:
+        keep = np.arange(k)
+    else:
+        tile = tile_of_bearings(s.bearings, tiles)
+        rank = np.empty(len(s), dtype=np.intp)
+        for t in range(tiles.count):
+            own = np.flatnonzero(tile == t)
+            rank[own] = np.arange(own.size)
+        keep = np.flatnonzero(rank < math.ceil(k / tiles.count))
+    return Snapshot(s.keypoints_px[keep], s.bearings[keep], s.descriptors[keep])
 
 
 class Localiser:
