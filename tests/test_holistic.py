@@ -9,6 +9,7 @@ from shared import NORDLAND, needs
 from topo_nav.mapping.holistic import (
     PRESETS,
     HolisticConfig,
+    describe,
     difference_matrix,
     holistic_descriptors,
     mask_of,
@@ -128,6 +129,9 @@ def test_panorama_signature_is_shift_invariant() -> None:
         ({"metric": "l1"}, "metric must be one of"),
         ({"mask": ((0.5, 0.0, 0.2, 1.0),)}, "mask rectangles"),
         ({"normalise": "minmax"}, "normalise must be one of"),
+        ({"kind": "vlad"}, "kind must be one of"),
+        ({"kind": "xfeat"}, "kind 'xfeat' needs metric 'cosine'"),
+        ({"kind": "xfeat", "metric": "cosine", "width": 30}, "multiples of 4"),
     ],
 )
 def test_config_rejects_bad_values(kwargs: dict, message: str) -> None:
@@ -157,3 +161,26 @@ def test_real_nordland_single_frames_beat_chance_and_the_ground_mask_helps() -> 
         right[preset] = float(np.mean(np.abs(d.argmin(1) - np.arange(100)) <= 1))
     assert right["plain"] > 0.1  # chance is 3 in 100
     assert right["nordland"] > right["plain"] + 0.1
+
+
+def test_xfeat_cells_are_unit_vectors_outside_the_masks() -> None:
+    c = PRESETS["nordland-xfeat"]
+    img = np.random.default_rng(0).integers(0, 256, (32, 64, 3), dtype=np.uint8)
+    d = describe(img, c)
+    kept = int(mask_of(c).sum())
+    assert kept < 32 * 16 // 2  # the ground and the logo are left out
+    assert d.shape == (c.size,) == (64 * kept,)
+    np.testing.assert_allclose(np.linalg.norm(d.reshape(kept, 64), axis=1), 1.0, atol=1e-5)
+    np.testing.assert_array_equal(describe(img, c), d)  # deterministic
+    assert difference_matrix(d, d, "cosine")[0, 0] == pytest.approx(0.0, abs=1e-5)
+
+
+@needs_nordland
+def test_real_nordland_xfeat_cells_find_the_frame_across_seasons() -> None:
+    summer, winter = load_nordland(600, 60)
+    c = PRESETS["nordland-xfeat"]
+    ds = holistic_descriptors(summer, c)
+    d = difference_matrix(holistic_descriptors(winter, c), ds, "cosine")
+    right = float(np.mean(np.abs(d.argmin(1) - np.arange(60)) <= 1))
+    assert right > 0.4  # 0.55 measured; chance is 3 in 60
+    assert (difference_matrix(ds, ds, "cosine").argmin(1) == np.arange(60)).all()

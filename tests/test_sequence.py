@@ -13,6 +13,7 @@ from topo_nav.mapping.sequence import (
     line_scores,
     localise_differences,
     localise_sequence,
+    without_textureless,
 )
 
 
@@ -120,3 +121,38 @@ def test_real_nordland_winter_run_on_a_summer_map() -> None:
     assert right(single, truth) < 0.75
     assert right(ans.node, truth) >= 0.95
     assert ans.in_map[20:].mean() > 0.8
+
+
+def test_black_nodes_do_not_attract_every_query() -> None:
+    """All-zero (textureless) nodes lie nearer any view by SAD than unrelated views do;
+    made neutral, they no longer win, and a black stretch of queries is crossed by
+    motion alone."""
+    rng = np.random.default_rng(3)
+    nodes, truth = rng.normal(size=(120, 64)), np.arange(120)
+    queries = 0.4 * nodes + np.sqrt(1 - 0.4**2) * rng.normal(size=nodes.shape)  # a season on
+    nodes[:15] = 0.0  # a black start of the map, as Nordland's first summer frames
+    d = difference_matrix(queries, nodes)
+    assert np.mean(d.argmin(axis=1) < 15) > 0.8  # raw SAD: the black nodes win
+    flat_q = np.zeros(len(queries), bool)
+    flat_q[60:75] = True  # a tunnel in the run
+    queries[flat_q] = 0.0
+    d = difference_matrix(queries, nodes)
+    fixed = without_textureless(d, flat_q, np.arange(120) < 15)
+    assert np.mean(fixed.argmin(axis=1)[~flat_q] < 15) < 0.05
+    np.testing.assert_array_equal(fixed[flat_q], 0.0)
+    ans = localise_sequence(queries, nodes)
+    assert right(ans.node[20:], truth[20:]) >= 0.95  # through the tunnel too
+    assert right(ans.node[60:75], truth[60:75]) >= 0.9
+
+
+@needs_nordland
+def test_real_nordland_recovers_after_a_wrong_start() -> None:
+    """Started on 30 winter views of another place, the filter is right again, and
+    stays right, within 30 frames of the real run (24 measured)."""
+    summer, winter = load_nordland(600, 160)
+    c = PRESETS["nordland"]
+    ds, dw = holistic_descriptors(summer, c), holistic_descriptors(winter, c)
+    ans = localise_sequence(np.concatenate([dw[120:150], dw[:100]]), ds)
+    ok = np.abs(ans.node[30:] - np.arange(100)) <= 1
+    assert not ok[:10].any()  # the wrong start holds for a while
+    assert ok[30:].all()

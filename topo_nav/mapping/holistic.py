@@ -14,18 +14,28 @@ relative yaw, as BearNav aligns panoramas by their columns (Krajník et al., "Na
 without localisation", J. Intell. Robot. Syst. 2017). :func:`panorama_signature` is a
 shift-invariant summary (magnitudes of each row's Fourier series) for a quick first pass.
 
-Everything here is pure numpy on arrays; images are BGR ``uint8`` ``(h, w, 3)`` or grey
-``(h, w)``.
+A learned alternative (``kind="xfeat"``): XFeat's dense 64-d descriptor map (a network
+trained on real photographs, :func:`topo_nav.vision.xfeat.dense_xfeat`) of the view
+resized to eight times the descriptor grid, each cell's unit vector kept outside the
+masks, compared by cosine.
+
+Everything here is pure numpy on arrays (the ``xfeat`` kind runs the shipped ONNX model);
+images are BGR ``uint8`` ``(h, w, 3)`` or grey ``(h, w)``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from ..vision.xfeat import XFEAT_DIM, dense_xfeat
+
 METRICS = ("sad", "cosine")
+KINDS = ("thumbnail", "xfeat")
+XFEAT_CELL = 8  # pixels of the network's input a cell of XFeat's descriptor map covers
 NORMALISATIONS = ("zscore", "rank")
 EPS = 1e-6
 Rect = tuple[float, float, float, float]
@@ -60,6 +70,11 @@ class HolisticConfig:
         (SeqSLAM's), or each pixel replaced by its rank within the patch and then so
         normalised, which any monotone change of brightness (light, snow's glare,
         a camera's exposure curve) leaves unchanged.
+    kind : {"thumbnail", "xfeat"}
+        The normalised thumbnail above, or XFeat's dense descriptor map on a
+        ``(8 width, 8 height)`` copy of the view: ``width x height`` cells of 64 values
+        (masked cells left out; ``patch`` and ``normalise`` unused); needs ``metric``
+        ``"cosine"`` and sides that are multiples of 4.
     """
 
     width: int = 32
@@ -68,6 +83,7 @@ class HolisticConfig:
     mask: tuple[Rect, ...] = ()
     metric: str = "sad"
     normalise: str = "zscore"
+    kind: str = "thumbnail"
 
     def __post_init__(self) -> None:
         if self.width < 2 or self.height < 2:
@@ -78,6 +94,13 @@ class HolisticConfig:
             raise ValueError(f"metric must be one of {METRICS}, got {self.metric!r}")
         if self.normalise not in NORMALISATIONS:
             raise ValueError(f"normalise must be one of {NORMALISATIONS}, got {self.normalise!r}")
+        if self.kind not in KINDS:
+            raise ValueError(f"kind must be one of {KINDS}, got {self.kind!r}")
+        if self.kind == "xfeat" and (self.metric != "cosine" or self.width % 4 or self.height % 4):
+            raise ValueError(
+                "kind 'xfeat' needs metric 'cosine' and width and height multiples of 4, got "
+                f"{self.metric!r}, {self.width}x{self.height}"
+            )
         try:  # any sequence of 4-sequences (JSON gives lists) is held as tuples
             mask = tuple(tuple(float(v) for v in r) for r in self.mask)
         except (TypeError, ValueError):
@@ -91,6 +114,8 @@ class HolisticConfig:
     @property
     def size(self) -> int:
         """Length of a descriptor."""
+        if self.kind == "xfeat":
+            return XFEAT_DIM * int(np.count_nonzero(mask_of(self)))
         return self.width * self.height
 
 
@@ -173,15 +198,43 @@ def thumbnail_descriptor(
     return patch_normalise(thumb, config.patch, keep, config.normalise == "rank").astype(np.float32)
 
 
+def xfeat_descriptor(
+    image: NDArray[np.uint8], config: HolisticConfig, threads: int = 1
+) -> NDArray[np.float32]:
+    """The ``kind="xfeat"`` descriptor ``(config.size,)`` of one image: XFeat's unit
+    64-d cells on a ``(8 width, 8 height)`` copy, masked cells left out, cell by cell."""
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        raise ValueError(f"image must be uint8, got dtype {img.dtype}")
+    size = (XFEAT_CELL * config.width, XFEAT_CELL * config.height)
+    cells = dense_xfeat(cv2.resize(img, size, interpolation=cv2.INTER_LINEAR), threads)
+    return np.ascontiguousarray(cells[:, mask_of(config)].T).ravel()
+
+
+def describe(
+    image: NDArray[np.uint8], config: HolisticConfig = HolisticConfig()
+) -> NDArray[np.float32]:
+    """The holistic descriptor ``(config.size,)`` of one image, of ``config.kind``."""
+    if config.kind == "xfeat":
+        return xfeat_descriptor(image, config)
+    return thumbnail_descriptor(image, config).ravel()
+
+
 def holistic_descriptors(
     images: list[NDArray[np.uint8]] | NDArray[np.uint8],
     config: HolisticConfig = HolisticConfig(),
 ) -> NDArray[np.float32]:
-    """Descriptors ``(N, height * width)`` float32 of ``N`` images (any sizes)."""
+    """Descriptors ``(N, config.size)`` float32 of ``N`` images (any sizes)."""
     out = np.zeros((len(images), config.size), dtype=np.float32)
     for i, img in enumerate(images):
-        out[i] = thumbnail_descriptor(img, config).ravel()
+        out[i] = describe(img, config)
     return out
+
+
+def textureless(descriptors: NDArray[np.floating]) -> NDArray[np.bool_]:
+    """``(N,)`` True for a descriptor ``(N, D)`` that is all zero: a view without texture
+    (a black tunnel frame, every patch flat), which says nothing about where it is."""
+    return ~np.any(np.atleast_2d(descriptors) != 0, axis=1)
 
 
 def difference_matrix(
@@ -263,9 +316,13 @@ def panorama_signature(thumb: NDArray[np.floating], harmonics: int = 8) -> NDArr
 
 
 #: Named settings: ``"plain"`` uses the whole view; ``"skyline"`` ignores the ground
-#: (a forward camera across seasons); ``"nordland"`` also the logo of those frames.
+#: (a forward camera across seasons); ``"nordland"`` also the logo of those frames;
+#: ``"nordland-xfeat"`` the same masks on XFeat's learned cells (32 x 16, from 256 x 128).
 PRESETS: dict[str, HolisticConfig] = {
     "plain": HolisticConfig(),
     "skyline": HolisticConfig(mask=(LOWER_HALF,)),
     "nordland": HolisticConfig(mask=(LOWER_HALF, NORDLAND_LOGO)),
+    "nordland-xfeat": HolisticConfig(
+        mask=(LOWER_HALF, NORDLAND_LOGO), metric="cosine", kind="xfeat"
+    ),
 }

@@ -44,7 +44,7 @@ from ..core.homing import rms_angle_error
 from ..core.snapshot import Snapshot
 from ..vision.features import check_map_kind, descriptor_kind, match_features, reject_outliers
 from ..vision.matching import MIN_BISECTOR, VisionConfig, snapshot_from_image, thumbnail
-from .holistic import thumbnail_descriptor
+from .holistic import describe
 from .place_index import LocaliserConfig, PlaceIndex
 from .sequence import SequenceConfig, localise_sequence
 
@@ -278,10 +278,10 @@ class Localiser:
         return t
 
     def node_descriptor(self, node: str) -> NDArray[np.float32]:
-        """The holistic descriptor ``(height * width,)`` of ``node``'s thumbnail (cached)."""
+        """The holistic descriptor ``(config.size,)`` of ``node``'s thumbnail (cached)."""
         d = self._holistic.get(node)
         if d is None:
-            d = thumbnail_descriptor(self._thumbnail(node), self.config.holistic).ravel()
+            d = describe(self._thumbnail(node), self.config.holistic)
             self._holistic[node] = d
         return d
 
@@ -289,7 +289,7 @@ class Localiser:
         """The holistic descriptor of a BGR image (or thumbnail), made as the nodes' are:
         resized to the map's thumbnail width first."""
         small = thumbnail(image, self.thumbnail_width)
-        return thumbnail_descriptor(small, self.config.holistic).ravel()
+        return describe(small, self.config.holistic)
 
     def localise_sequence(
         self,

@@ -22,6 +22,11 @@ queries ``<= t`` only, as a robot following a route needs):
     counting nodes where the views alone cannot tell them apart (a train standing at
     a station). Forward filtering, not Viterbi, keeps it causal.
 
+A view without texture (an all-zero descriptor: a black tunnel frame) carries no
+evidence either way (:func:`without_textureless`): its differences are made neutral, so
+the filter carries its belief through a tunnel by motion alone and black map nodes do
+not attract every query.
+
 The *score* of an answer is how far it stands out of the others: for ``"seqslam"``
 the margin, in standard errors of a line's mean, between the best line and the best
 line ending more than ``exclude`` nodes away (SeqSLAM's uniqueness test as a
@@ -42,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .holistic import difference_matrix
+from .holistic import difference_matrix, textureless
 
 METHODS = ("seqslam", "hmm")
 
@@ -273,7 +278,27 @@ def localise_sequence(
     q, r = np.atleast_2d(queries), np.atleast_2d(nodes)
     if q.shape[0] == 0 or r.shape[0] == 0:
         raise ValueError(f"need at least one query and one node, got {q.shape[0]} and {r.shape[0]}")
-    return localise_differences(difference_matrix(q, r, metric), config)
+    diff = without_textureless(difference_matrix(q, r, metric), textureless(q), textureless(r))
+    return localise_differences(diff, config)
+
+
+def without_textureless(
+    diff: NDArray[np.float64], query_flat: NDArray[np.bool_], node_flat: NDArray[np.bool_]
+) -> NDArray[np.float64]:
+    """A difference matrix ``(Q, N)`` with no evidence from views without texture.
+
+    A textureless descriptor is all zero, so by SAD it lies nearer every view than two
+    unrelated textured ones do (a mean ``|x|`` of about 0.8 against about 1.13 for
+    unit-variance values): black map nodes would attract every query. A difference to
+    a textureless node (``node_flat``) becomes the median of the query's differences to
+    the textured nodes, and a textureless query's row (``query_flat``: a tunnel) a
+    constant, so the filter carries its belief through it by motion alone.
+    """
+    d = np.array(diff, dtype=np.float64)
+    if node_flat.any() and not node_flat.all():
+        d[:, node_flat] = np.median(d[:, ~node_flat], axis=1, keepdims=True)
+    d[query_flat] = 0.0
+    return d
 
 
 def localise_differences(diff: NDArray[np.float64], config: SequenceConfig) -> SequenceMatch:

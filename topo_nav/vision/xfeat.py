@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["DETECTION_THRESHOLD", "XFEAT_DIM", "detect_xfeat"]
+__all__ = ["DETECTION_THRESHOLD", "XFEAT_DIM", "dense_xfeat", "detect_xfeat"]
 
 XFEAT_DIM = 64  # descriptor length
 DETECTION_THRESHOLD = 0.05  # XFeat's default: smallest heatmap value of a keypoint
@@ -144,3 +144,18 @@ def detect_xfeat(
     desc /= np.maximum(np.linalg.norm(desc, axis=1, keepdims=True), 1e-12)
     px = np.stack([(xs + 0.5) * (w0 / ww), (ys + 0.5) * (h0 / hh)], axis=1)
     return px, scores.astype(np.float64), desc.astype(np.float32)
+
+
+def dense_xfeat(image: NDArray[np.uint8], threads: int = 1) -> NDArray[np.float32]:
+    """XFeat's dense descriptor map ``(64, H // 8, W // 8)`` of one image, unit vectors.
+
+    ``image`` (grey or colour ``uint8``) must have sides that are multiples of 32;
+    each cell's 64-d descriptor describes the 8 x 8 pixels it covers.
+    """
+    grey = _grey_float(image)
+    h, w = grey.shape
+    if h % 32 or w % 32 or min(h, w) < _MIN_SIDE:
+        raise ValueError(f"dense xfeat needs sides that are multiples of 32, got {w} x {h}")
+    desc_map = _session(int(threads)).run(None, {"image": grey[None, None]})[0][0]
+    norm = np.maximum(np.linalg.norm(desc_map, axis=0, keepdims=True), 1e-12)
+    return (desc_map / norm).astype(np.float32)
