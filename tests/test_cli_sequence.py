@@ -215,3 +215,35 @@ def test_nordland_winter_run_on_a_summer_map(tmp_path, capsys):
     assert len(placed) >= 45 and top1 == 1.0  # 53 of 60 in the map, all within one frame
     guesses = Localiser(load_map(out)).localise_sequence(cv2.imread(w) for w in winter)
     assert np.mean([abs(int(g.node) - i) <= 1 for i, g in enumerate(guesses)]) >= 0.95
+
+
+@needs(NORDLAND)
+def test_nordland_xfeat_preset_end_to_end_and_a_map_from_before_kinds(tmp_path, capsys):
+    """``--holistic nordland-xfeat`` builds and localises through the CLI; a map written
+    before descriptor kinds existed (no ``kind`` in map.json) loads as the thumbnail."""
+    names = sorted(p.name for p in (NORDLAND / "summer").glob("images-*.png"))[1073:1113]
+    summer = tmp_path / "summer"
+    summer.mkdir()
+    for n in names:
+        (summer / n).symlink_to(NORDLAND / "summer" / n)
+    out = tmp_path / "map"
+    argv = ["map", "build", "--images", str(summer), "--camera", "none", "--holistic"]
+    assert main([*argv, "nordland-xfeat", "--out", str(out), "--no-log", "--json"]) == 0
+    capsys.readouterr()
+    m = load_map(out)
+    assert m.localiser.holistic == PRESETS["nordland-xfeat"]
+    winter = [cv2.imread(str(NORDLAND / "winter" / n)) for n in names]
+    guesses = Localiser(m).localise_sequence(winter)
+    assert np.mean([abs(int(g.node) - i) <= 1 for i, g in enumerate(guesses)]) >= 0.9
+    doc = json.loads((out / "map.json").read_text())
+    assert doc["localiser"]["holistic"]["kind"] == "xfeat"
+    doc["localiser"]["holistic"] = {
+        k: v for k, v in doc["localiser"]["holistic"].items() if k != "kind"
+    }
+    doc["localiser"]["holistic"]["metric"] = "sad"
+    (out / "map.json").write_text(json.dumps(doc))
+    assert load_map(out).localiser.holistic == PRESETS["nordland"]
+    doc["localiser"]["holistic"]["kind"] = "vlad"
+    (out / "map.json").write_text(json.dumps(doc))
+    err = _error(capsys, ["localise", "--map", str(out), "--sequence", str(summer / names[0])])
+    assert "localiser.holistic: kind must be one of" in err
