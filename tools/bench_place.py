@@ -110,6 +110,20 @@ def nordland_rows(summer: np.ndarray, winter: np.ndarray) -> list[tuple[str, flo
                 continue
             ans, ms = run(d, SequenceConfig(method=method, length=length))
             rows.append((f"{method}, length {length}", top1(ans.node, truth), ms))
+    x = PRESETS["nordland-xfeat"]
+    t = time.perf_counter()
+    xw = holistic_descriptors(winter, x)
+    ms_x = 1e3 * (time.perf_counter() - t) / n
+    ans, ms = run(
+        difference_matrix(xw, holistic_descriptors(summer, x), x.metric), SequenceConfig()
+    )
+    rows.append(
+        (
+            "hmm, length 10, `nordland-xfeat` preset (XFeat cells, cosine)",
+            top1(ans.node, truth),
+            ms + ms_x,
+        )
+    )
     ans, ms = run(difference_matrix(dw[::2], ds), SequenceConfig())
     rows.append(("defaults, pace 2 (every 2nd winter frame)", top1(ans.node, truth[::2]), ms))
     ans, ms = run(difference_matrix(dw, ds[::2]), SequenceConfig())
@@ -268,7 +282,9 @@ def main(argv: list[str] | None = None) -> int:
         "Right = within one frame of the true one. Sequence methods are causal (a query's",
         "answer uses it and earlier ones only). Descriptor: 32 x 16 patch-normalised",
         "(8 x 8) thumbnail, SAD; `nordland` preset ignores the lower half (the ground) and",
-        "the logo. Time: the whole run's localisation over the number of queries, on a",
+        "the logo; the `nordland-xfeat` row uses XFeat's learned 64-d cells instead (32 x 16",
+        "from the frame at 256 x 128; its time includes the network pass of each query).",
+        "Time: the whole run's localisation over the number of queries, on a",
         f"map of {cut} (tuning) or {len(names) - cut} (test) nodes (the shipped row's",
         "includes reading and decoding each winter file).",
         "",
