@@ -184,3 +184,12 @@ def test_real_nordland_xfeat_cells_find_the_frame_across_seasons() -> None:
     right = float(np.mean(np.abs(d.argmin(1) - np.arange(60)) <= 1))
     assert right > 0.4  # 0.55 measured; chance is 3 in 60
     assert (difference_matrix(ds, ds, "cosine").argmin(1) == np.arange(60)).all()
+
+
+def test_dense_xfeat_needs_sides_in_multiples_of_32() -> None:
+    from topo_nav.vision.xfeat import dense_xfeat
+
+    cells = dense_xfeat(np.full((64, 96), 128, np.uint8))
+    assert cells.shape == (64, 8, 12)
+    with pytest.raises(ValueError, match="multiples of 32, got 96 x 40"):
+        dense_xfeat(np.zeros((40, 96), np.uint8))
