@@ -74,7 +74,8 @@ class HolisticConfig:
         The normalised thumbnail above, or XFeat's dense descriptor map on a
         ``(8 width, 8 height)`` copy of the view: ``width x height`` cells of 64 values
         (masked cells left out; ``patch`` and ``normalise`` unused); needs ``metric``
-        ``"cosine"`` and sides that are multiples of 4.
+        ``"cosine"`` and sides that are multiples of 4. It costs one network pass a
+        view (about 6 ms at 256 x 128 on one core; the localiser caches the nodes').
     """
 
     width: int = 32
