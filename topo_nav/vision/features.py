@@ -281,22 +281,14 @@ _BLOCK_CELLS = 1 << 18  # distances per block of rows: a block stays in the L2 c
 
 
 def _distance_blocks(
-    a: NDArray[np.generic], b: NDArray[np.generic], rank_only: bool = False
+    a: NDArray[np.generic], b: NDArray[np.generic]
 ) -> Iterator[tuple[int, NDArray[np.generic]]]:
     """``(first row, distances (R, M))`` for consecutive blocks of rows of ``a``.
 
     Working through blocks that fit in the cache is what makes the brute-force matcher
     fast: a whole 4000 x 4000 matrix is walked three times in memory that is slow to
-    reach (:func:`match_features`). ``rank_only`` for unit float rows (XFeat): minus
-    the dot products, which order like the L2 distances (``|a - b|^2 = 2 - 2 a.b``) at
-    a third of the passes.
+    reach (:func:`match_features`).
     """
-    if rank_only and a.dtype != np.uint8:
-        a32, b32 = a.astype(np.float32, copy=False), b.astype(np.float32, copy=False)
-        rows = max(1, _BLOCK_CELLS // b.shape[0])
-        for s in range(0, a.shape[0], rows):
-            yield s, np.negative(a32[s : s + rows] @ b32.T)
-        return
     n, m = a.shape[0], b.shape[0]
     rows = max(1, _BLOCK_CELLS // m)
     if a.dtype == np.uint8:
@@ -318,6 +310,53 @@ def _distance_blocks(
         e = min(n, s + rows)
         sq = na[s:e, None] + nb[None, :] - 2.0 * (a32[s:e] @ b32.T)
         yield s, np.sqrt(np.maximum(sq, 0.0, out=sq), out=sq)
+
+
+def _nearest_by_dot(
+    a: NDArray[np.float32], b: NDArray[np.float32], mutual: bool
+) -> tuple[NDArray[np.intp], NDArray[np.bool_]]:
+    """Nearest rows of ``b`` for unit rows of ``a`` by the largest dot product, and which
+    pairs are mutual (``b``'s nearest row of ``a`` is the same; ties: the lowest index).
+
+    Dot products order like the L2 distances (``|a - b|^2 = 2 - 2 a.b``). One float32
+    product per block of rows, ``argmax`` along its rows; for the columns only the
+    block's maxima and how many rows reach them (the column ``argmax`` of a row-major
+    block is the slow pass): a row is mutual where it reaches its column's maximum in
+    the first block that does and is the only one there. A column with a tie in that
+    block (equal descriptors) has that block's product made again, the same call, to
+    find its first row.
+    """
+    n, m = a.shape[0], b.shape[0]
+    rows = max(1, _BLOCK_CELLS // m)  # BLAS rounds by the block: keep the partition
+    buf = np.empty((min(rows, n), m), dtype=np.float32)
+    best, value = np.empty(n, dtype=np.intp), np.empty(n, dtype=np.float32)
+    maxima, counts = [], []
+    for s in range(0, n, rows):
+        e = min(n, s + rows)
+        d = np.matmul(a[s:e], b.T, out=buf[: e - s])
+        j = np.argmax(d, axis=1)
+        best[s:e], value[s:e] = j, d[np.arange(e - s), j]
+        if mutual:
+            top = d.max(axis=0)
+            maxima.append(top)
+            counts.append(np.count_nonzero(d == top, axis=0))
+    if not mutual:
+        return best, np.ones(n, dtype=bool)
+    block_max = np.array(maxima)  # (blocks, m)
+    col_max = block_max.max(axis=0)
+    first = np.argmax(block_max == col_max, axis=0)  # first block reaching each maximum
+    tied = np.array(counts)[first, np.arange(m)] > 1
+    own = np.arange(n) // rows == first[best]
+    keep = (value == col_max[best]) & own
+    for j in np.unique(best[keep & tied[best]]):  # rare: find the tie's first row exactly
+        s = int(first[j]) * rows
+        e = min(n, s + rows)
+        d = np.matmul(a[s:e], b.T, out=buf[: e - s])
+        winner = s + int(np.argmax(d[:, j]))
+        keep[(best == j) & keep] = False
+        if best[winner] == j:  # else column j's first row has a better match of its own
+            keep[winner] = True
+    return best, keep
 
 
 class Described(Protocol):
@@ -397,13 +436,17 @@ def match_features(
     na, nb = a.descriptors.shape[0], b.descriptors.shape[0]
     if na == 0 or nb == 0:
         return np.zeros((0, 2), dtype=np.intp)
+    ratio = nb >= 2 and config.ratio < 1.0  # no second best is needed without the test
+    if not ratio and descriptor_kind(a) == "xfeat":  # unit rows: order, not distance
+        a32, b32 = (np.asarray(v.descriptors, dtype=np.float32) for v in (a, b))
+        best, keep = _nearest_by_dot(a32, b32, config.mutual)
+        i = np.flatnonzero(keep)
+        return np.stack([i, best[i]], axis=1).astype(np.intp)
     best = np.empty(na, dtype=np.intp)
     d1, d2 = np.empty(na), np.full(na, np.inf)
     col_min: NDArray[np.generic] | None = None
     col_arg = np.zeros(nb, dtype=np.intp)
-    ratio = nb >= 2 and config.ratio < 1.0  # no second best is needed without the test
-    unit = not ratio and descriptor_kind(a) == "xfeat"  # order, not distance, is needed
-    for s, d in _distance_blocks(a.descriptors, b.descriptors, rank_only=unit):
+    for s, d in _distance_blocks(a.descriptors, b.descriptors):
         r = np.arange(d.shape[0])
         j = np.argmin(d, axis=1)
         v = d[r, j]
