@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from topo_nav.core import planar
 from topo_nav.vision import features as feats
 from topo_nav.vision.features import FeatureConfig, Features, match_features
 
@@ -58,3 +59,46 @@ def test_unit_matching_without_the_mutual_check_keeps_every_row() -> None:
     )
     assert np.array_equal(got[:, 0], np.arange(50))
     assert np.array_equal(got[:, 1], np.argmax(a @ b.T, axis=1))
+
+
+def _residuals_by_definition(theta, phi, current, home):
+    """``c^T E h`` over the mean of ``|E h|`` and ``|E^T c|`` with the full matrices."""
+    E = planar.planar_essential(theta, phi)
+    Eh, Etc = home @ np.swapaxes(E, -1, -2), current @ E
+    s = np.sum(Eh * current, axis=-1)
+    n1 = np.maximum(np.linalg.norm(Eh, axis=-1), 1e-12)
+    n2 = np.maximum(np.linalg.norm(Etc, axis=-1), 1e-12)
+    return 0.5 * s * (1.0 / n1 + 1.0 / n2)
+
+
+def _bearings(rng: np.random.Generator, n: int) -> np.ndarray:
+    v = rng.standard_normal((n, 3))
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("k", [0, 1, 2, 5, 128])
+def test_planar_residuals_from_the_four_entries_are_the_full_products(k: int) -> None:
+    rng = np.random.default_rng(k)
+    theta, phi = rng.uniform(-4.0, 4.0, k), rng.uniform(-4.0, 4.0, k)
+    c, h = _bearings(rng, 301), _bearings(rng, 301)
+    got = planar.signed_residuals(theta, phi, c, h)
+    assert got.shape == (k, 301)
+    assert np.abs(got - _residuals_by_definition(theta, phi, c, h)).max(initial=0.0) < 1e-15
+
+
+def test_planar_estimate_is_that_of_the_full_products(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A seeded LO-MSAC run with 30% outliers: the same inliers and pose either way."""
+    rng = np.random.default_rng(11)
+    R, t = planar.planar_pose(0.4, -1.1)
+    points = rng.uniform(-6.0, 6.0, (400, 3))
+    home = points / np.linalg.norm(points, axis=1, keepdims=True)
+    cur = points @ R.T + t
+    cur /= np.linalg.norm(cur, axis=1, keepdims=True)
+    cur[:120] = _bearings(rng, 120)
+    fast = planar.estimate_planar(cur, home, np.random.default_rng(5))
+    monkeypatch.setattr(planar, "signed_residuals", _residuals_by_definition)
+    plain = planar.estimate_planar(cur, home, np.random.default_rng(5))
+    assert fast is not None and plain is not None
+    assert np.array_equal(fast.inliers, plain.inliers) and fast.inlier_count >= 270
+    assert abs(fast.theta - plain.theta) < 1e-12 and abs(fast.phi - plain.phi) < 1e-12
+    assert abs(fast.phi - (-1.1)) < 0.01

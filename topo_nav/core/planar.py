@@ -110,13 +110,25 @@ def signed_residuals(
     ``c^T E h`` over the mean of ``|E h|`` and ``|E^T c|``: for small residuals the mean
     of the angles between each bearing and the other's epipolar plane (the measure of
     :func:`topo_nav.core.epipolar.angular_residuals`), with a sign, so that it is smooth.
+    ``E`` has four non-zero entries (:func:`planar_essential`), so ``E h`` and ``E^T c``
+    are formed from them; the two sums of two products are matrix products, rounded
+    as the full ``(N, 3) x (3, 3)`` ones are.
     """
-    E = planar_essential(theta, phi)
-    Eh = home @ np.swapaxes(E, -1, -2)  # (K, N, 3): rows E h_n
-    Etc = current @ E  # rows E^T c_n
-    s = np.sum(Eh * current, axis=-1)
-    n1 = np.maximum(np.sqrt(np.sum(Eh * Eh, axis=-1)), 1e-12)
-    n2 = np.maximum(np.sqrt(np.sum(Etc * Etc, axis=-1)), 1e-12)
+    th = np.atleast_1d(np.asarray(theta, dtype=np.float64))
+    ph = np.atleast_1d(np.asarray(phi, dtype=np.float64))
+    tx, ty = np.cos(ph), np.sin(ph)
+    cs, sn = np.cos(th), np.sin(th)
+    e20, e21, e12 = tx * sn - ty * cs, tx * cs + ty * sn, -tx  # E02 = ty
+    k = th.shape[0]
+    pad = np.zeros((2, max(0, 2 - k)))  # one column would make BLAS round as a gemv
+    h2, c2 = home[:, 2], current[:, 2]
+    eh0, eh1 = ty[:, None] * h2, e12[:, None] * h2
+    eh2 = (home[:, :2] @ np.hstack([np.stack([e20, e21]), pad])).T[:k]
+    etc0, etc1 = e20[:, None] * c2, e21[:, None] * c2
+    etc2 = (current[:, :2] @ np.hstack([np.stack([ty, e12]), pad])).T[:k]
+    s = eh0 * current[:, 0] + eh1 * current[:, 1] + eh2 * c2
+    n1 = np.maximum(np.sqrt(eh0 * eh0 + eh1 * eh1 + eh2 * eh2), 1e-12)
+    n2 = np.maximum(np.sqrt(etc0 * etc0 + etc1 * etc1 + etc2 * etc2), 1e-12)
     return 0.5 * s * (1.0 / n1 + 1.0 / n2)
 
 
