@@ -7,6 +7,7 @@ import pytest
 
 from topo_nav.core import planar
 from topo_nav.vision import features as feats
+from topo_nav.vision import xfeat
 from topo_nav.vision.features import FeatureConfig, Features, match_features
 
 
@@ -102,3 +103,31 @@ def test_planar_estimate_is_that_of_the_full_products(monkeypatch: pytest.Monkey
     assert np.array_equal(fast.inliers, plain.inliers) and fast.inlier_count >= 270
     assert abs(fast.theta - plain.theta) < 1e-12 and abs(fast.phi - plain.phi) < 1e-12
     assert abs(fast.phi - (-1.1)) < 0.01
+
+
+def test_xfeat_grey_is_the_rounded_channel_mean_of_every_colour() -> None:
+    v = np.arange(256, dtype=np.uint8)
+    every = np.stack(np.meshgrid(v, v, v, indexing="ij"), axis=-1).reshape(4096, 4096, 3)
+    expected = (every.astype(np.int64).sum(axis=2) + 1) // 3
+    assert np.array_equal(feats._gray(every, channel_mean=True), expected)
+
+
+def test_descriptor_sampling_is_the_planewise_gather() -> None:
+    """Bicubic and bilinear taps gathered channels-last, against the per-plane gather."""
+    rng = np.random.default_rng(2)
+    grid = rng.standard_normal((64, 12, 17)).astype(np.float32)
+    ix, iy = rng.uniform(-1.5, 17.5, 500), rng.uniform(-1.5, 12.5, 500)
+    for cubic in (True, False):
+        x0, y0 = np.floor(ix).astype(np.int64), np.floor(iy).astype(np.int64)
+        tx, ty = ix - x0, iy - y0
+        if cubic:
+            offs, wx, wy = np.arange(-1, 3), xfeat._cubic_weights(tx), xfeat._cubic_weights(ty)
+        else:
+            offs = np.arange(2)
+            wx, wy = np.stack([1 - tx, tx], axis=1), np.stack([1 - ty, ty], axis=1)
+        xs, ys = x0[:, None] + offs, y0[:, None] + offs
+        wx, wy = wx * ((xs >= 0) & (xs < 17)), wy * ((ys >= 0) & (ys < 12))
+        xs, ys = np.clip(xs, 0, 16), np.clip(ys, 0, 11)
+        taps = grid[:, ys[:, :, None], xs[:, None, :]]
+        plain = np.einsum("cnij,nij->nc", taps, wy[:, :, None] * wx[:, None, :], dtype=np.float64)
+        assert np.array_equal(xfeat._sample(grid, ix, iy, cubic), plain)

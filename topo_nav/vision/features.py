@@ -168,14 +168,19 @@ class Features:
         return int(self.keypoints_px.shape[0])
 
 
+_THIRDS = ((np.arange(3 * 255 + 1) + 1) // 3).astype(np.uint8)  # rounded thirds of sums
+
+
 def _gray(image: NDArray[np.uint8], channel_mean: bool = False) -> NDArray[np.uint8]:
     """Grey of a grey or BGR image: luminance, or the plain channel mean (XFeat's)."""
     img = np.asarray(image)
     if img.dtype != np.uint8:
         raise ValueError(f"image must be uint8, got dtype {img.dtype}")
     if img.ndim == 3 and img.shape[2] == 3:
-        if channel_mean:
-            return ((img.sum(axis=2, dtype=np.uint16) + 1) // 3).astype(np.uint8)
+        if channel_mean:  # (b + g + r + 1) // 3 by a table: a fifth of the time of sum()
+            total = np.add(img[..., 0], img[..., 1], dtype=np.uint16)
+            total += img[..., 2]
+            return _THIRDS[total]
         return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
     if img.ndim == 2:
         return np.ascontiguousarray(img)
@@ -339,7 +344,10 @@ def _nearest_by_dot(
         if mutual:
             top = d.max(axis=0)
             maxima.append(top)
-            counts.append(np.count_nonzero(d == top, axis=0))
+            reach = d == top
+            # a flat count says whether any column has a tie (rare); per column only then
+            tie = np.count_nonzero(reach) > m
+            counts.append(np.count_nonzero(reach, axis=0) if tie else np.ones(m, np.intp))
     if not mutual:
         return best, np.ones(n, dtype=bool)
     block_max = np.array(maxima)  # (blocks, m)

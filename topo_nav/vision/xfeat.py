@@ -90,9 +90,11 @@ def _sample(
     okx, oky = (xs >= 0) & (xs < w), (ys >= 0) & (ys < h)
     wx, wy = wx * okx, wy * oky
     xs, ys = np.clip(xs, 0, w - 1), np.clip(ys, 0, h - 1)
-    taps = grid[:, ys[:, :, None], xs[:, None, :]]  # (C, N, T, T)
+    # channels last: each tap is one contiguous row of C values (gathering C planes
+    # apart was most of the time); the same sums, in the same order
+    taps = np.ascontiguousarray(np.moveaxis(grid, 0, -1))[ys[:, :, None], xs[:, None, :]]
     weights = wy[:, :, None] * wx[:, None, :]  # (N, T, T)
-    return np.einsum("cnij,nij->nc", taps, weights, dtype=np.float64)
+    return np.einsum("nijc,nij->nc", taps, weights, dtype=np.float64)  # taps (N, T, T, C)
 
 
 def detect_xfeat(
