@@ -122,14 +122,29 @@ def signed_residuals(
     k = th.shape[0]
     pad = np.zeros((2, max(0, 2 - k)))  # one column would make BLAS round as a gemv
     h2, c2 = home[:, 2], current[:, 2]
-    eh0, eh1 = ty[:, None] * h2, e12[:, None] * h2
+    eh0, eh1 = np.multiply.outer(ty, h2), np.multiply.outer(e12, h2)
     eh2 = (home[:, :2] @ np.hstack([np.stack([e20, e21]), pad])).T[:k]
-    etc0, etc1 = e20[:, None] * c2, e21[:, None] * c2
+    s = eh0 * current[:, 0]
+    s += eh1 * current[:, 1]
+    s += eh2 * c2
+    inv1 = 1.0 / np.maximum(np.sqrt(_sum_squares(eh0, eh1, eh2)), 1e-12)
+    etc0, etc1 = np.multiply.outer(e20, c2), np.multiply.outer(e21, c2)
     etc2 = (current[:, :2] @ np.hstack([np.stack([ty, e12]), pad])).T[:k]
-    s = eh0 * current[:, 0] + eh1 * current[:, 1] + eh2 * c2
-    n1 = np.maximum(np.sqrt(eh0 * eh0 + eh1 * eh1 + eh2 * eh2), 1e-12)
-    n2 = np.maximum(np.sqrt(etc0 * etc0 + etc1 * etc1 + etc2 * etc2), 1e-12)
-    return 0.5 * s * (1.0 / n1 + 1.0 / n2)
+    inv1 += 1.0 / np.maximum(np.sqrt(_sum_squares(etc0, etc1, etc2)), 1e-12)
+    s *= 0.5
+    s *= inv1
+    return s
+
+
+def _sum_squares(
+    x: NDArray[np.float64], y: NDArray[np.float64], z: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """``(x^2 + y^2) + z^2`` in place of the first two, which are spent."""
+    x *= x
+    y *= y
+    x += y
+    x += z * z
+    return x
 
 
 def _gauss_newton(
