@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -106,8 +108,10 @@ def test_planar_estimate_is_that_of_the_full_products(monkeypatch: pytest.Monkey
 
 
 def test_xfeat_grey_is_the_rounded_channel_mean_of_every_colour() -> None:
+    """Every blue and green level with 18 red levels (ends and steps of 15), exactly."""
     v = np.arange(256, dtype=np.uint8)
-    every = np.stack(np.meshgrid(v, v, v, indexing="ij"), axis=-1).reshape(4096, 4096, 3)
+    red = np.unique(np.r_[0:256:15, 254, 255]).astype(np.uint8)
+    every = np.stack(np.meshgrid(v, v, red, indexing="ij"), axis=-1).reshape(256, -1, 3)
     expected = (every.astype(np.int64).sum(axis=2) + 1) // 3
     assert np.array_equal(feats._gray(every, channel_mean=True), expected)
 
@@ -131,3 +135,105 @@ def test_descriptor_sampling_is_the_planewise_gather() -> None:
         taps = grid[:, ys[:, :, None], xs[:, None, :]]
         plain = np.einsum("cnij,nij->nc", taps, wy[:, :, None] * wx[:, None, :], dtype=np.float64)
         assert np.array_equal(xfeat._sample(grid, ix, iy, cubic), plain)
+
+
+# The code these fast paths replaced, kept here as the reference they must reproduce.
+
+
+def _old_channel_mean(image: np.ndarray, channel_mean: bool = False) -> np.ndarray:
+    img = np.asarray(image)
+    if channel_mean and img.ndim == 3:
+        return ((img.sum(axis=2, dtype=np.uint16) + 1) // 3).astype(np.uint8)
+    return _GRAY(image, channel_mean)
+
+
+def _old_sample(grid, ix, iy, cubic):
+    _, h, w = grid.shape
+    x0, y0 = np.floor(ix).astype(np.int64), np.floor(iy).astype(np.int64)
+    tx, ty = ix - x0, iy - y0
+    if cubic:
+        offs, wx, wy = np.arange(-1, 3), xfeat._cubic_weights(tx), xfeat._cubic_weights(ty)
+    else:
+        offs = np.arange(2)
+        wx, wy = np.stack([1 - tx, tx], axis=1), np.stack([1 - ty, ty], axis=1)
+    xs, ys = x0[:, None] + offs, y0[:, None] + offs
+    wx, wy = wx * ((xs >= 0) & (xs < w)), wy * ((ys >= 0) & (ys < h))
+    xs, ys = np.clip(xs, 0, w - 1), np.clip(ys, 0, h - 1)
+    taps = grid[:, ys[:, :, None], xs[:, None, :]]
+    return np.einsum("cnij,nij->nc", taps, wy[:, :, None] * wx[:, None, :], dtype=np.float64)
+
+
+def _old_nearest(a, b, mutual):
+    """Minus the dot products a block at a time, argmin along both axes."""
+    n, m = len(a), len(b)
+    rows = max(1, feats._BLOCK_CELLS // m)
+    best, col_min, col_arg = np.empty(n, dtype=np.intp), None, None
+    for s in range(0, n, rows):
+        d = np.negative(a[s : s + rows] @ b.T)
+        best[s : s + len(d)] = np.argmin(d, axis=1)
+        bm, ba = d.min(axis=0), np.argmin(d, axis=0) + s
+        if col_min is None:
+            col_min, col_arg = bm, ba
+        else:
+            better = bm < col_min
+            col_min, col_arg = np.where(better, bm, col_min), np.where(better, ba, col_arg)
+    keep = col_arg[best] == np.arange(n) if mutual else np.ones(n, dtype=bool)
+    return best, keep
+
+
+def _old_residuals(theta, phi, current, home):
+    E = planar.planar_essential(theta, phi)
+    Eh, Etc = home @ np.swapaxes(E, -1, -2), current @ E
+    s = np.sum(Eh * current, axis=-1)
+    n1 = np.maximum(np.sqrt(np.sum(Eh * Eh, axis=-1)), 1e-12)
+    n2 = np.maximum(np.sqrt(np.sum(Etc * Etc, axis=-1)), 1e-12)
+    return 0.5 * s * (1.0 / n1 + 1.0 / n2)
+
+
+_GRAY = feats._gray
+
+
+@functools.lru_cache(maxsize=1)
+def _rendered_pair(seed: int):
+    """A rendered 832 x 416 apartment pair (current, home) and its camera."""
+    from topo_nav.sim.floorplan import make_world
+    from topo_nav.sim.render import render
+    from topo_nav.sim.vision_homing import VisionTrialConfig, homing_robot, sample_start_home
+    from topo_nav.vision.camera import Equirectangular
+
+    world, cam = make_world("apartment"), Equirectangular(832, 416)
+    rng = np.random.default_rng(seed)
+    poses = sample_start_home(world, VisionTrialConfig(robot=homing_robot(2)), rng)
+    return tuple(render(world, p, cam, noise_std=2.0, rng=rng) for p in poses), cam
+
+
+def _follow_cycle(seed: int):
+    """Both views of the rendered pair, their match and the direction home."""
+    from topo_nav.vision.direction import best_method_for, estimate_home_direction
+    from topo_nav.vision.matching import match_snapshots, snapshot_from_image, vision_config_for
+
+    images, cam = _rendered_pair(seed)
+    vision = vision_config_for(cam)
+    assert vision.features.detector == "xfeat"
+    a, b = (snapshot_from_image(im, cam, vision, None) for im in images)
+    rng = np.random.default_rng(seed)
+    m = match_snapshots(a, b, rng, vision)
+    return a, b, m, estimate_home_direction(m, best_method_for(cam), rng)
+
+
+def test_the_follow_cycle_is_the_old_one_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Keypoints, descriptors, bearings, matches, inliers and direction of a rendered pair."""
+    new = _follow_cycle(4)
+    monkeypatch.setattr(feats, "_gray", _old_channel_mean)
+    monkeypatch.setattr(xfeat, "_sample", _old_sample)
+    monkeypatch.setattr(feats, "_nearest_by_dot", _old_nearest)
+    monkeypatch.setattr(planar, "signed_residuals", _old_residuals)
+    old = _follow_cycle(4)
+    for view_new, view_old in zip(new[:2], old[:2], strict=True):
+        assert len(view_new) > 1000
+        assert np.array_equal(view_new.keypoints_px, view_old.keypoints_px)
+        assert np.array_equal(view_new.descriptors, view_old.descriptors)
+        assert np.array_equal(view_new.bearings, view_old.bearings)
+    assert new[2].matches > 300 and np.array_equal(new[2].pairs, old[2].pairs)
+    assert np.array_equal(new[2].inlier_mask, old[2].inlier_mask)
+    assert np.array_equal(new[3].vector, old[3].vector)

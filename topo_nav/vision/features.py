@@ -356,14 +356,13 @@ def _nearest_by_dot(
     tied = np.array(counts)[first, np.arange(m)] > 1
     own = np.arange(n) // rows == first[best]
     keep = (value == col_max[best]) & own
-    for j in np.unique(best[keep & tied[best]]):  # rare: find the tie's first row exactly
-        s = int(first[j]) * rows
+    cols = np.unique(best[keep & tied[best]])  # rare: find each tie's first row exactly
+    for blk in np.unique(first[cols]):
+        s, js = int(blk) * rows, cols[first[cols] == blk]
         e = min(n, s + rows)
-        d = np.matmul(a[s:e], b.T, out=buf[: e - s])
-        winner = s + int(np.argmax(d[:, j]))
-        keep[(best == j) & keep] = False
-        if best[winner] == j:  # else column j's first row has a better match of its own
-            keep[winner] = True
+        winner = s + np.argmax(np.matmul(a[s:e], b.T, out=buf[: e - s])[:, js], axis=0)
+        keep[np.isin(best, js) & keep] = False
+        keep[winner[best[winner] == js]] = True  # else the first row matches better elsewhere
     return best, keep
 
 
