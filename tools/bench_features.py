@@ -48,6 +48,7 @@ from topo_nav.vision.matching import (  # noqa: E402
 from topo_nav.vision.tiles import TileConfig  # noqa: E402
 
 SIZES = ((1024, 512), (2048, 1024))
+STAGES = ("extract", "network", "match", "direction", "cycle")
 FAST_TILES = TileConfig(count=6, fov_deg=90.0, scale=0.5)
 
 
@@ -113,17 +114,31 @@ def accuracy(n: int, seed: int) -> dict[str, tuple[float, float, float]]:
     return out
 
 
+class _TimedSession:
+    """The XFeat onnxruntime session, adding up the seconds its ``run`` takes."""
+
+    def __init__(self, session) -> None:
+        self.session, self.spent = session, 0.0
+
+    def run(self, *args):
+        t0 = time.perf_counter()
+        out = self.session.run(*args)
+        self.spent += time.perf_counter() - t0
+        return out
+
+
 def worker(threads: int, repeat: int, seed: int) -> list[dict]:
     """Time every setting at every size; one dict per (size, setting)."""
     import cv2
     from bench_real_pairs import render_views, rendered_pairs
 
+    from topo_nav.vision import xfeat
     from topo_nav.vision.direction import best_method_for, estimate_home_direction
-    from topo_nav.vision.xfeat import detect_xfeat
 
     cv2.setNumThreads(threads)
     world, poses = rendered_pairs(1, seed)
-    detect_xfeat(np.zeros((64, 64), np.uint8), 8, threads)  # load the model before timing
+    network = _TimedSession(xfeat._session(threads))  # the model loads before timing
+    xfeat._session = lambda _threads: network  # the network's share of the view
     out = []
     for w, h in SIZES:
         cam = Equirectangular(w, h)
@@ -131,38 +146,42 @@ def worker(threads: int, repeat: int, seed: int) -> list[dict]:
         configs = settings(cam, threads)
         homes = {k: snapshot_from_image(home_image, cam, v, None) for k, v in configs.items()}
         method = best_method_for(cam)
-        times = {k: {"extract": [], "match": [], "cycle": []} for k in configs}
+        times = {k: {stage: [] for stage in STAGES} for k in configs}
         kept = {}
         for r in range(repeat):
             for name, vision in configs.items():
+                network.spent = 0.0
                 t0 = time.perf_counter()
                 view = snapshot_from_image(current, cam, vision, None)
                 t1 = time.perf_counter()
+                spent = network.spent
                 pairs = match_features(view, homes[name], vision.features)
                 t2 = time.perf_counter()
                 view = snapshot_from_image(current, cam, vision, None)
                 rng = np.random.default_rng([seed, r])
                 m = match_snapshots(view, homes[name], rng, vision)
+                t_dir = time.perf_counter()
                 if m.inliers >= 8:
                     estimate_home_direction(m, method, rng)
                 t3 = time.perf_counter()
-                times[name]["extract"].append(t1 - t0)
-                times[name]["match"].append(t2 - t1)
-                times[name]["cycle"].append(t3 - t2)
+                spans = (t1 - t0, spent, t2 - t1, t3 - t_dir, t3 - t2)
+                for stage, dt in zip(STAGES, spans, strict=True):
+                    times[name][stage].append(dt)
                 kept[name] = (len(view), len(pairs), m.inliers)
         base = times[next(iter(configs))]
         for name in configs:
             t = times[name]
             row = {"size": f"{w} x {h}", "threads": threads, "setting": name}
-            for stage in ("extract", "match", "cycle"):
+            for stage in STAGES:
                 row[stage] = 1000 * float(np.median(t[stage]))
+            for stage in ("extract", "match", "cycle"):
                 row[f"{stage}_x"] = float(np.median(np.divide(t[stage], base[stage])))
             row["keypoints"], row["matches"], row["inliers"] = kept[name]
             out.append(row)
     return out
 
 
-def section(rows: list[dict], repeat: int, acc: dict, pairs: int) -> str:
+def section(rows: list[dict], repeat: int, acc: dict, pairs: int, load: list) -> str:
     lines = [
         "## Feature kinds: extraction, matching and the follow cycle (panoramas)",
         "",
@@ -172,8 +191,12 @@ def section(rows: list[dict], repeat: int, acc: dict, pairs: int) -> str:
         "seam) in the same repeat. The cycle is the follower's work on a frame: view, match "
         "with outlier rejection, direction (`planar-2pt`). One core and two, each in a "
         "process of its own with BLAS, OpenCV and onnxruntime held to that many threads. "
-        "The machine was shared with other engineers' work while this ran: absolute times "
-        "are inflated, the ratios less so. In brackets on the one-core 1024 x 512 rows: "
+        "Of the view (`extract`), `network` is onnxruntime's run of the XFeat model on the "
+        "tiles; of the cycle, `direction` is the direction step after the verified match. "
+        "The 2-core machine was shared with other work while this ran: its 1-minute load "
+        f"average was {' / '.join(f'{v:.1f}' for v in load)} at the start, between the "
+        "one- and two-thread runs and at the end, so absolute times are inflated, the "
+        "ratios less so. In brackets on the one-core 1024 x 512 rows: "
         f"AAE (deg) / median / answered on {pairs} rendered pose pairs 1-3 m apart "
         "(`bench_real_pairs.rendered_pairs`, the camera's gate, a refusal = 90 deg); "
         "rendered, so a regression check, not how the setting does on real panoramas.",
@@ -183,7 +206,8 @@ def section(rows: list[dict], repeat: int, acc: dict, pairs: int) -> str:
         if r["threads"] == 1 and r["size"] == "1024 x 512":
             r["setting"] += " [{:.1f} / {:.2f} / {:.0%}]".format(*acc[r["setting"]])
     header = ("size", "threads", "setting", "keypoints", "matches", "inliers", "extract (ms)")
-    header += ("x ORB", "match (ms)", "x ORB", "cycle (ms)", "x ORB")
+    header += ("x ORB", "network (ms)", "match (ms)", "x ORB", "direction (ms)")
+    header += ("cycle (ms)", "x ORB")
     cells = [
         (
             r["size"],
@@ -194,8 +218,10 @@ def section(rows: list[dict], repeat: int, acc: dict, pairs: int) -> str:
             r["inliers"],
             f"{r['extract']:.0f}",
             f"{r['extract_x']:.1f}",
+            f"{r['network']:.0f}" if r["network"] > 0 else "-",
             f"{r['match']:.0f}",
             f"{r['match_x']:.1f}",
+            f"{r['direction']:.0f}",
             f"{r['cycle']:.0f}",
             f"{r['cycle_x']:.1f}",
         )
@@ -218,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.worker:
         print(json.dumps(worker(args.threads, args.repeat, args.seed)))
         return 0
-    rows = []
+    rows, load = [], [os.getloadavg()[0]]
     for threads in (1, 2):
         cmd = [sys.executable, __file__, "--worker", "--threads", str(threads)]
         cmd += ["--repeat", str(args.repeat), "--seed", str(args.seed)]
@@ -227,8 +253,10 @@ def main(argv: list[str] | None = None) -> int:
             print(done.stderr, file=sys.stderr)
             return 1
         rows += json.loads(done.stdout.strip().splitlines()[-1])
+        load.append(os.getloadavg()[0])
     rows.sort(key=lambda r: (r["size"] != "1024 x 512", r["threads"]))
-    bench.publish(section(rows, args.repeat, accuracy(args.pairs, args.seed), args.pairs))
+    acc = accuracy(args.pairs, args.seed)
+    bench.publish(section(rows, args.repeat, acc, args.pairs, load))
     return 0
 
 
