@@ -7,7 +7,7 @@ import functools
 import numpy as np
 import pytest
 
-from topo_nav.core import planar
+from topo_nav.core import epipolar, planar
 from topo_nav.vision import features as feats
 from topo_nav.vision import xfeat
 from topo_nav.vision.features import FeatureConfig, Features, match_features
@@ -190,6 +190,20 @@ def _old_residuals(theta, phi, current, home):
     return 0.5 * s * (1.0 / n1 + 1.0 / n2)
 
 
+def _old_sine_residuals(E, current, home):
+    Eh, Etc = home @ np.swapaxes(E, -1, -2), current @ E
+    s = np.abs(np.sum(Eh * current, axis=-1))
+    n1, n2 = np.sqrt(np.sum(Eh * Eh, axis=-1)), np.sqrt(np.sum(Etc * Etc, axis=-1))
+    return 0.5 * s * (1.0 / np.maximum(n1, 1e-12) + 1.0 / np.maximum(n2, 1e-12))
+
+
+@pytest.mark.parametrize("shape", [(3, 3), (1, 3, 3), (7, 3, 3)])
+def test_epipolar_sine_residuals_are_the_summed_products(shape: tuple[int, ...]) -> None:
+    rng = np.random.default_rng(len(shape) + shape[0])
+    E, c, h = rng.standard_normal(shape), _bearings(rng, 257), _bearings(rng, 257)
+    assert np.array_equal(epipolar._sine_residuals(E, c, h), _old_sine_residuals(E, c, h))
+
+
 _GRAY = feats._gray
 
 
@@ -228,6 +242,7 @@ def test_the_follow_cycle_is_the_old_one_bit_for_bit(monkeypatch: pytest.MonkeyP
     monkeypatch.setattr(xfeat, "_sample", _old_sample)
     monkeypatch.setattr(feats, "_nearest_by_dot", _old_nearest)
     monkeypatch.setattr(planar, "signed_residuals", _old_residuals)
+    monkeypatch.setattr(epipolar, "_sine_residuals", _old_sine_residuals)
     old = _follow_cycle(4)
     for view_new, view_old in zip(new[:2], old[:2], strict=True):
         assert len(view_new) > 1000

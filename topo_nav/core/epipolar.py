@@ -158,14 +158,28 @@ def angular_residuals(
 def _sine_residuals(
     E: NDArray[np.float64], current: NDArray[np.float64], home: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """Like :func:`angular_residuals` with sines of the two angles in place of the angles."""
+    """Like :func:`angular_residuals` with sines of the two angles in place of the angles.
+
+    The three-term sums are written out, in the order a sum over the last axis takes,
+    so no ``(..., N, 3)`` product is made and reduced.
+    """
     Eh = home @ np.swapaxes(E, -1, -2)  # (..., N, 3): rows E h_n
     Etc = current @ E  # rows E^T c_n
-    s = np.abs(np.sum(Eh * current, axis=-1))
+    s = np.abs(_dot3(Eh, current))
     tiny = 1e-12
-    n1 = np.sqrt(np.sum(Eh * Eh, axis=-1))
-    n2 = np.sqrt(np.sum(Etc * Etc, axis=-1))
-    return 0.5 * s * (1.0 / np.maximum(n1, tiny) + 1.0 / np.maximum(n2, tiny))
+    inv = 1.0 / np.maximum(np.sqrt(_dot3(Eh, Eh)), tiny)
+    inv += 1.0 / np.maximum(np.sqrt(_dot3(Etc, Etc)), tiny)
+    s *= 0.5
+    s *= inv
+    return s
+
+
+def _dot3(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``(x0 y0 + x1 y1) + x2 y2`` over the last axis (of length 3)."""
+    out = x[..., 0] * y[..., 0]
+    out += x[..., 1] * y[..., 1]
+    out += x[..., 2] * y[..., 2]
+    return out
 
 
 def _sample_indices(rng: np.random.Generator, n: int, k: int, size: int) -> NDArray[np.intp]:
