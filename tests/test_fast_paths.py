@@ -13,12 +13,20 @@ from topo_nav.vision import xfeat
 from topo_nav.vision.features import FeatureConfig, Features, match_features
 
 
-def _mutual_by_definition(a: np.ndarray, b: np.ndarray, rows: int) -> np.ndarray:
-    """Mutual nearest neighbours by the largest dot product over the whole matrix (the
-    same blocks of rows, which is how BLAS rounds them), ties to the lowest index."""
+def _old_nearest(a: np.ndarray, b: np.ndarray, mutual: bool):
+    """Nearest rows by the largest dot product over the whole matrix (made in the same
+    blocks of rows, which is how BLAS rounds them), ties to the lowest index, and which
+    are mutual: what the old matcher's running column minima of minus the products gave."""
+    rows = max(1, feats._BLOCK_CELLS // len(b))
     d = np.concatenate([a[s : s + rows] @ b.T for s in range(0, len(a), rows)])
-    best, col = np.argmax(d, axis=1), np.argmax(d, axis=0)
-    i = np.flatnonzero(col[best] == np.arange(len(a)))
+    best = np.argmax(d, axis=1)
+    keep = np.argmax(d, axis=0)[best] == np.arange(len(a)) if mutual else np.ones(len(a), bool)
+    return best, keep
+
+
+def _mutual_by_definition(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    best, keep = _old_nearest(a, b, True)
+    i = np.flatnonzero(keep)
     return np.stack([i, best[i]], axis=1)
 
 
@@ -48,7 +56,7 @@ def test_unit_mutual_matching_is_the_definition_with_ties(
         got = match_features(
             Features(np.zeros((n, 2)), a, "xfeat"), Features(np.zeros((m, 2)), b, "xfeat"), cfg
         )
-        assert np.array_equal(got, _mutual_by_definition(a, b, max(1, cells // m)))
+        assert np.array_equal(got, _mutual_by_definition(a, b))
         found += len(got)
     assert found > 1000
 
@@ -122,19 +130,7 @@ def test_descriptor_sampling_is_the_planewise_gather() -> None:
     grid = rng.standard_normal((64, 12, 17)).astype(np.float32)
     ix, iy = rng.uniform(-1.5, 17.5, 500), rng.uniform(-1.5, 12.5, 500)
     for cubic in (True, False):
-        x0, y0 = np.floor(ix).astype(np.int64), np.floor(iy).astype(np.int64)
-        tx, ty = ix - x0, iy - y0
-        if cubic:
-            offs, wx, wy = np.arange(-1, 3), xfeat._cubic_weights(tx), xfeat._cubic_weights(ty)
-        else:
-            offs = np.arange(2)
-            wx, wy = np.stack([1 - tx, tx], axis=1), np.stack([1 - ty, ty], axis=1)
-        xs, ys = x0[:, None] + offs, y0[:, None] + offs
-        wx, wy = wx * ((xs >= 0) & (xs < 17)), wy * ((ys >= 0) & (ys < 12))
-        xs, ys = np.clip(xs, 0, 16), np.clip(ys, 0, 11)
-        taps = grid[:, ys[:, :, None], xs[:, None, :]]
-        plain = np.einsum("cnij,nij->nc", taps, wy[:, :, None] * wx[:, None, :], dtype=np.float64)
-        assert np.array_equal(xfeat._sample(grid, ix, iy, cubic), plain)
+        assert np.array_equal(xfeat._sample(grid, ix, iy, cubic), _old_sample(grid, ix, iy, cubic))
 
 
 # The code these fast paths replaced, kept here as the reference they must reproduce.
@@ -161,24 +157,6 @@ def _old_sample(grid, ix, iy, cubic):
     xs, ys = np.clip(xs, 0, w - 1), np.clip(ys, 0, h - 1)
     taps = grid[:, ys[:, :, None], xs[:, None, :]]
     return np.einsum("cnij,nij->nc", taps, wy[:, :, None] * wx[:, None, :], dtype=np.float64)
-
-
-def _old_nearest(a, b, mutual):
-    """Minus the dot products a block at a time, argmin along both axes."""
-    n, m = len(a), len(b)
-    rows = max(1, feats._BLOCK_CELLS // m)
-    best, col_min, col_arg = np.empty(n, dtype=np.intp), None, None
-    for s in range(0, n, rows):
-        d = np.negative(a[s : s + rows] @ b.T)
-        best[s : s + len(d)] = np.argmin(d, axis=1)
-        bm, ba = d.min(axis=0), np.argmin(d, axis=0) + s
-        if col_min is None:
-            col_min, col_arg = bm, ba
-        else:
-            better = bm < col_min
-            col_min, col_arg = np.where(better, bm, col_min), np.where(better, ba, col_arg)
-    keep = col_arg[best] == np.arange(n) if mutual else np.ones(n, dtype=bool)
-    return best, keep
 
 
 def _old_residuals(theta, phi, current, home):
