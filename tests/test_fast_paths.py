@@ -25,7 +25,8 @@ def _old_nearest(a: np.ndarray, b: np.ndarray, mutual: bool):
 
 
 def _mutual_by_definition(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    best, keep = _old_nearest(a, b, True)
+    with feats._blas_threads(1):  # as match_features's default: BLAS rounds by its threads
+        best, keep = _old_nearest(a, b, True)
     i = np.flatnonzero(keep)
     return np.stack([i, best[i]], axis=1)
 
@@ -41,7 +42,7 @@ def test_unit_mutual_matching_is_the_definition_with_ties(
     """Duplicated and rounded descriptors make exact ties within and across blocks."""
     monkeypatch.setattr(feats, "_BLOCK_CELLS", cells)
     rng = np.random.default_rng(7)
-    cfg = FeatureConfig(detector="xfeat")
+    cfg = FeatureConfig(detector="xfeat", threads=1)
     found = 0
     for trial in range(24):
         n, m = (int(v) for v in rng.integers(1, 400, 2))
@@ -230,3 +231,23 @@ def test_the_follow_cycle_is_the_old_one_bit_for_bit(monkeypatch: pytest.MonkeyP
     assert new[2].matches > 300 and np.array_equal(new[2].pairs, old[2].pairs)
     assert np.array_equal(new[2].inlier_mask, old[2].inlier_mask)
     assert np.array_equal(new[3].vector, old[3].vector)
+
+
+def test_matching_holds_blas_to_the_configured_threads() -> None:
+    """The matcher's products run on ``threads`` BLAS threads, whatever the process has."""
+    from threadpoolctl import threadpool_info
+
+    def blas_threads() -> list[int]:
+        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+    outside = blas_threads()
+    with feats._blas_threads(1):
+        assert set(blas_threads()) == {1}
+    assert blas_threads() == outside
+    rng = np.random.default_rng(5)
+    a, b = _unit(rng.standard_normal((300, 64))), _unit(rng.standard_normal((280, 64)))
+    fa, fb = Features(np.zeros((300, 2)), a, "xfeat"), Features(np.zeros((280, 2)), b, "xfeat")
+    one = match_features(fa, fb, FeatureConfig(detector="xfeat", threads=1))
+    two = match_features(fa, fb, FeatureConfig(detector="xfeat", threads=2))
+    assert len(one) > 100 and np.array_equal(one, _mutual_by_definition(a, b))
+    assert abs(len(two) - len(one)) <= 3

@@ -13,9 +13,10 @@ bearings lives in the pure :mod:`topo_nav.core.epipolar` and is re-exported here
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Any, Literal, Protocol
 
 import cv2
 import numpy as np
@@ -86,8 +87,9 @@ class FeatureConfig:
         Detect on the image resized by this factor (keypoints are mapped back to the
         full image): below 1 is faster, SIFT most of all (it doubles its input first).
     threads : int
-        XFeat's onnxruntime intra-op threads; the features do not depend on it. One is
-        right where other work shares the cores (more oversubscribes them).
+        XFeat's onnxruntime intra-op threads, and the BLAS threads of matching; the
+        features and matches do not depend on it. One is right where other work shares
+        the cores (more oversubscribes them).
     """
 
     detector: Detector = "orb"
@@ -443,6 +445,27 @@ def match_features(
     na, nb = a.descriptors.shape[0], b.descriptors.shape[0]
     if na == 0 or nb == 0:
         return np.zeros((0, 2), dtype=np.intp)
+    with _blas_threads(config.threads):
+        return _match(a, b, config)
+
+
+@functools.lru_cache(maxsize=1)
+def _blas_controller() -> Any:
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def _blas_threads(threads: int) -> Any:
+    """BLAS held to ``threads`` threads inside the block: the matcher's products are small,
+    and two BLAS threads on a busy 2-core machine waited on each other for 20 times the
+    one-thread time (``tools/bench_features.py``); the matches do not depend on it."""
+    return _blas_controller().limit(limits=int(threads), user_api="blas")
+
+
+def _match(a: Described, b: Described, config: FeatureConfig) -> NDArray[np.intp]:
+    """:func:`match_features` of two non-empty views of one family."""
+    na, nb = a.descriptors.shape[0], b.descriptors.shape[0]
     ratio = nb >= 2 and config.ratio < 1.0  # no second best is needed without the test
     if not ratio and descriptor_kind(a) == "xfeat":  # unit rows: order, not distance
         a32, b32 = (np.asarray(v.descriptors, dtype=np.float32) for v in (a, b))
