@@ -59,9 +59,12 @@ def settings(camera: Equirectangular, threads: int) -> dict[str, VisionConfig]:
     fast = FeatureConfig(detector="xfeat", max_features=6 * 1024, threads=threads)
     lean = FeatureConfig(detector="xfeat", max_features=6 * 512, threads=threads)
     scale = min(1.0, 1024 / camera.width)
-    rootsift = FeatureConfig(detector="rootsift", max_features=2000, detect_scale=0.6)
+    rootsift = FeatureConfig(
+        detector="rootsift", max_features=2000, detect_scale=0.6, threads=threads
+    )
+    orb = FeatureConfig(max_features=1000, threads=threads)
     return {
-        "ORB 1000 (yardstick)": VisionConfig(FeatureConfig(max_features=1000), planar=True),
+        "ORB 1000 (yardstick)": VisionConfig(orb, planar=True),
         "RootSIFT 2000, 4 x 100 deg (the default before)": VisionConfig(
             rootsift, planar=True, tiles=TileConfig(fov_deg=100.0, scale=scale)
         ),
