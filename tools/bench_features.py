@@ -199,7 +199,10 @@ def section(rows: list[dict], repeat: int, acc: dict, pairs: int, load: list) ->
         "The 2-core machine was shared with other work while this ran: its 1-minute load "
         f"average was {' / '.join(f'{v:.1f}' for v in load)} at the start, between the "
         "one- and two-thread runs and at the end, so absolute times are inflated, the "
-        "ratios less so. In brackets on the one-core 1024 x 512 rows: "
+        "ratios less so. Where a two-thread match takes many times the one-thread one, "
+        "that is BLAS's two threads waiting on each other while other work holds a core: "
+        "on a busy machine keep `FeatureConfig.threads` at 1 (the default; matching holds "
+        "BLAS to it). In brackets on the one-core 1024 x 512 rows: "
         f"AAE (deg) / median / answered on {pairs} rendered pose pairs 1-3 m apart "
         "(`bench_real_pairs.rendered_pairs`, the camera's gate, a refusal = 90 deg); "
         "rendered, so a regression check, not how the setting does on real panoramas.",
