@@ -326,12 +326,10 @@ def _nearest_by_dot(
     pairs are mutual (``b``'s nearest row of ``a`` is the same; ties: the lowest index).
 
     Dot products order like the L2 distances (``|a - b|^2 = 2 - 2 a.b``). One float32
-    product per block of rows, ``argmax`` along its rows; for the columns only the
-    block's maxima and how many rows reach them (the column ``argmax`` of a row-major
-    block is the slow pass): a row is mutual where it reaches its column's maximum in
-    the first block that does and is the only one there. A column with a tie in that
-    block (equal descriptors) has that block's product made again, the same call, to
-    find its first row.
+    product per block of rows, ``argmax`` along its rows; of the columns only each
+    block's maxima and how many rows reach them (a column ``argmax`` is the slow pass):
+    a row is mutual where it alone reaches its column's maximum in the first block that
+    does. A tie there (equal descriptors) has that block made again to find its first row.
     """
     n, m = a.shape[0], b.shape[0]
     rows = max(1, _BLOCK_CELLS // m)  # BLAS rounds by the block: keep the partition
