@@ -13,9 +13,10 @@ bearings lives in the pure :mod:`topo_nav.core.epipolar` and is re-exported here
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Any, Literal, Protocol
 
 import cv2
 import numpy as np
@@ -86,8 +87,9 @@ class FeatureConfig:
         Detect on the image resized by this factor (keypoints are mapped back to the
         full image): below 1 is faster, SIFT most of all (it doubles its input first).
     threads : int
-        XFeat's onnxruntime intra-op threads; the features do not depend on it. One is
-        right where other work shares the cores (more oversubscribes them).
+        XFeat's onnxruntime intra-op threads, and the BLAS threads of matching; the
+        features and matches do not depend on it. One is right where other work shares
+        the cores (more oversubscribes them).
     """
 
     detector: Detector = "orb"
@@ -168,14 +170,19 @@ class Features:
         return int(self.keypoints_px.shape[0])
 
 
+_THIRDS = ((np.arange(3 * 255 + 1) + 1) // 3).astype(np.uint8)  # rounded thirds of sums
+
+
 def _gray(image: NDArray[np.uint8], channel_mean: bool = False) -> NDArray[np.uint8]:
     """Grey of a grey or BGR image: luminance, or the plain channel mean (XFeat's)."""
     img = np.asarray(image)
     if img.dtype != np.uint8:
         raise ValueError(f"image must be uint8, got dtype {img.dtype}")
     if img.ndim == 3 and img.shape[2] == 3:
-        if channel_mean:
-            return ((img.sum(axis=2, dtype=np.uint16) + 1) // 3).astype(np.uint8)
+        if channel_mean:  # (b + g + r + 1) // 3 by a table: a fifth of the time of sum()
+            total = np.add(img[..., 0], img[..., 1], dtype=np.uint16)
+            total += img[..., 2]
+            return _THIRDS[total]
         return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
     if img.ndim == 2:
         return np.ascontiguousarray(img)
@@ -281,22 +288,14 @@ _BLOCK_CELLS = 1 << 18  # distances per block of rows: a block stays in the L2 c
 
 
 def _distance_blocks(
-    a: NDArray[np.generic], b: NDArray[np.generic], rank_only: bool = False
+    a: NDArray[np.generic], b: NDArray[np.generic]
 ) -> Iterator[tuple[int, NDArray[np.generic]]]:
     """``(first row, distances (R, M))`` for consecutive blocks of rows of ``a``.
 
     Working through blocks that fit in the cache is what makes the brute-force matcher
     fast: a whole 4000 x 4000 matrix is walked three times in memory that is slow to
-    reach (:func:`match_features`). ``rank_only`` for unit float rows (XFeat): minus
-    the dot products, which order like the L2 distances (``|a - b|^2 = 2 - 2 a.b``) at
-    a third of the passes.
+    reach (:func:`match_features`).
     """
-    if rank_only and a.dtype != np.uint8:
-        a32, b32 = a.astype(np.float32, copy=False), b.astype(np.float32, copy=False)
-        rows = max(1, _BLOCK_CELLS // b.shape[0])
-        for s in range(0, a.shape[0], rows):
-            yield s, np.negative(a32[s : s + rows] @ b32.T)
-        return
     n, m = a.shape[0], b.shape[0]
     rows = max(1, _BLOCK_CELLS // m)
     if a.dtype == np.uint8:
@@ -318,6 +317,53 @@ def _distance_blocks(
         e = min(n, s + rows)
         sq = na[s:e, None] + nb[None, :] - 2.0 * (a32[s:e] @ b32.T)
         yield s, np.sqrt(np.maximum(sq, 0.0, out=sq), out=sq)
+
+
+def _nearest_by_dot(
+    a: NDArray[np.float32], b: NDArray[np.float32], mutual: bool
+) -> tuple[NDArray[np.intp], NDArray[np.bool_]]:
+    """Nearest rows of ``b`` for unit rows of ``a`` by the largest dot product, and which
+    pairs are mutual (``b``'s nearest row of ``a`` is the same; ties: the lowest index).
+
+    Dot products order like the L2 distances (``|a - b|^2 = 2 - 2 a.b``). One float32
+    product per block of rows, ``argmax`` along its rows; of the columns only each
+    block's maxima and how many rows reach them (a column ``argmax`` is the slow pass):
+    a row is mutual where it alone reaches its column's maximum in the first block that
+    does. A tie there (equal descriptors) has that block made again to find its first row.
+    """
+    n, m = a.shape[0], b.shape[0]
+    rows = max(1, _BLOCK_CELLS // m)  # BLAS rounds by the block: keep the partition
+    buf = np.empty((min(rows, n), m), dtype=np.float32)
+    best, value = np.empty(n, dtype=np.intp), np.empty(n, dtype=np.float32)
+    maxima, counts = [], []
+    for s in range(0, n, rows):
+        e = min(n, s + rows)
+        d = np.matmul(a[s:e], b.T, out=buf[: e - s])
+        j = np.argmax(d, axis=1)
+        best[s:e], value[s:e] = j, d[np.arange(e - s), j]
+        if mutual:
+            top = d.max(axis=0)
+            maxima.append(top)
+            reach = d == top
+            # a flat count says whether any column has a tie (rare); per column only then
+            tie = np.count_nonzero(reach) > m
+            counts.append(np.count_nonzero(reach, axis=0) if tie else np.ones(m, np.intp))
+    if not mutual:
+        return best, np.ones(n, dtype=bool)
+    block_max = np.array(maxima)  # (blocks, m)
+    col_max = block_max.max(axis=0)
+    first = np.argmax(block_max == col_max, axis=0)  # first block reaching each maximum
+    tied = np.array(counts)[first, np.arange(m)] > 1
+    own = np.arange(n) // rows == first[best]
+    keep = (value == col_max[best]) & own
+    cols = np.unique(best[keep & tied[best]])  # rare: find each tie's first row exactly
+    for blk in np.unique(first[cols]):
+        s, js = int(blk) * rows, cols[first[cols] == blk]
+        e = min(n, s + rows)
+        winner = s + np.argmax(np.matmul(a[s:e], b.T, out=buf[: e - s])[:, js], axis=0)
+        keep[np.isin(best, js) & keep] = False
+        keep[winner[best[winner] == js]] = True  # else the first row matches better elsewhere
+    return best, keep
 
 
 class Described(Protocol):
@@ -397,13 +443,38 @@ def match_features(
     na, nb = a.descriptors.shape[0], b.descriptors.shape[0]
     if na == 0 or nb == 0:
         return np.zeros((0, 2), dtype=np.intp)
+    with _blas_threads(config.threads):
+        return _match(a, b, config)
+
+
+@functools.lru_cache(maxsize=1)
+def _blas_controller() -> Any:
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def _blas_threads(threads: int) -> Any:
+    """BLAS held to ``threads`` threads inside the block: the matcher's products are small,
+    and two BLAS threads on a busy 2-core machine waited on each other for 20 times the
+    one-thread time (``tools/bench_features.py``); the matches do not depend on it."""
+    return _blas_controller().limit(limits=int(threads), user_api="blas")
+
+
+def _match(a: Described, b: Described, config: FeatureConfig) -> NDArray[np.intp]:
+    """:func:`match_features` of two non-empty views of one family."""
+    na, nb = a.descriptors.shape[0], b.descriptors.shape[0]
+    ratio = nb >= 2 and config.ratio < 1.0  # no second best is needed without the test
+    if not ratio and descriptor_kind(a) == "xfeat":  # unit rows: order, not distance
+        a32, b32 = (np.asarray(v.descriptors, dtype=np.float32) for v in (a, b))
+        best, keep = _nearest_by_dot(a32, b32, config.mutual)
+        i = np.flatnonzero(keep)
+        return np.stack([i, best[i]], axis=1).astype(np.intp)
     best = np.empty(na, dtype=np.intp)
     d1, d2 = np.empty(na), np.full(na, np.inf)
     col_min: NDArray[np.generic] | None = None
     col_arg = np.zeros(nb, dtype=np.intp)
-    ratio = nb >= 2 and config.ratio < 1.0  # no second best is needed without the test
-    unit = not ratio and descriptor_kind(a) == "xfeat"  # order, not distance, is needed
-    for s, d in _distance_blocks(a.descriptors, b.descriptors, rank_only=unit):
+    for s, d in _distance_blocks(a.descriptors, b.descriptors):
         r = np.arange(d.shape[0])
         j = np.argmin(d, axis=1)
         v = d[r, j]

@@ -1,0 +1,253 @@
+"""The follow cycle's fast paths give what the plain definitions give, exactly."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+
+from topo_nav.core import epipolar, planar
+from topo_nav.vision import features as feats
+from topo_nav.vision import xfeat
+from topo_nav.vision.features import FeatureConfig, Features, match_features
+
+
+def _old_nearest(a: np.ndarray, b: np.ndarray, mutual: bool):
+    """Nearest rows by the largest dot product over the whole matrix (made in the same
+    blocks of rows, which is how BLAS rounds them), ties to the lowest index, and which
+    are mutual: what the old matcher's running column minima of minus the products gave."""
+    rows = max(1, feats._BLOCK_CELLS // len(b))
+    d = np.concatenate([a[s : s + rows] @ b.T for s in range(0, len(a), rows)])
+    best = np.argmax(d, axis=1)
+    keep = np.argmax(d, axis=0)[best] == np.arange(len(a)) if mutual else np.ones(len(a), bool)
+    return best, keep
+
+
+def _mutual_by_definition(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    with feats._blas_threads(1):  # as match_features's default: BLAS rounds by its threads
+        best, keep = _old_nearest(a, b, True)
+    i = np.flatnonzero(keep)
+    return np.stack([i, best[i]], axis=1)
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    return (x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-6)).astype(np.float32)
+
+
+@pytest.mark.parametrize("cells", [64, 4096, 1 << 18])
+def test_unit_mutual_matching_is_the_definition_with_ties(
+    cells: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Duplicated and rounded descriptors make exact ties within and across blocks."""
+    monkeypatch.setattr(feats, "_BLOCK_CELLS", cells)
+    rng = np.random.default_rng(7)
+    cfg = FeatureConfig(detector="xfeat", threads=1)
+    found = 0
+    for trial in range(24):
+        n, m = (int(v) for v in rng.integers(1, 400, 2))
+        a, b = rng.standard_normal((n, 64)), rng.standard_normal((m, 64))
+        if trial % 2:
+            a, b = np.round(a), np.round(b)
+        a[rng.integers(0, n, n // 3)] = a[rng.integers(0, n, n // 3)]
+        b[rng.integers(0, m, m // 3)] = b[rng.integers(0, m, m // 3)]
+        if trial % 3 == 0:
+            a[: n // 2] = b[rng.integers(0, m, n // 2)]
+        a, b = _unit(a), _unit(b)
+        got = match_features(
+            Features(np.zeros((n, 2)), a, "xfeat"), Features(np.zeros((m, 2)), b, "xfeat"), cfg
+        )
+        assert np.array_equal(got, _mutual_by_definition(a, b))
+        found += len(got)
+    assert found > 1000
+
+
+def test_unit_matching_without_the_mutual_check_keeps_every_row() -> None:
+    rng = np.random.default_rng(3)
+    a, b = _unit(rng.standard_normal((50, 64))), _unit(rng.standard_normal((70, 64)))
+    cfg = FeatureConfig(detector="xfeat", mutual=False)
+    got = match_features(
+        Features(np.zeros((50, 2)), a, "xfeat"), Features(np.zeros((70, 2)), b, "xfeat"), cfg
+    )
+    assert np.array_equal(got[:, 0], np.arange(50))
+    assert np.array_equal(got[:, 1], np.argmax(a @ b.T, axis=1))
+
+
+def _residuals_by_definition(theta, phi, current, home):
+    """``c^T E h`` over the mean of ``|E h|`` and ``|E^T c|`` with the full matrices."""
+    E = planar.planar_essential(theta, phi)
+    Eh, Etc = home @ np.swapaxes(E, -1, -2), current @ E
+    s = np.sum(Eh * current, axis=-1)
+    n1 = np.maximum(np.linalg.norm(Eh, axis=-1), 1e-12)
+    n2 = np.maximum(np.linalg.norm(Etc, axis=-1), 1e-12)
+    return 0.5 * s * (1.0 / n1 + 1.0 / n2)
+
+
+def _bearings(rng: np.random.Generator, n: int) -> np.ndarray:
+    v = rng.standard_normal((n, 3))
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("k", [0, 1, 2, 5, 128])
+def test_planar_residuals_from_the_four_entries_are_the_full_products(k: int) -> None:
+    rng = np.random.default_rng(k)
+    theta, phi = rng.uniform(-4.0, 4.0, k), rng.uniform(-4.0, 4.0, k)
+    c, h = _bearings(rng, 301), _bearings(rng, 301)
+    got = planar.signed_residuals(theta, phi, c, h)
+    assert got.shape == (k, 301)
+    assert np.abs(got - _residuals_by_definition(theta, phi, c, h)).max(initial=0.0) < 1e-15
+
+
+def test_planar_estimate_is_that_of_the_full_products(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A seeded LO-MSAC run with 30% outliers: the same inliers and pose either way."""
+    rng = np.random.default_rng(11)
+    R, t = planar.planar_pose(0.4, -1.1)
+    points = rng.uniform(-6.0, 6.0, (400, 3))
+    home = points / np.linalg.norm(points, axis=1, keepdims=True)
+    cur = points @ R.T + t
+    cur /= np.linalg.norm(cur, axis=1, keepdims=True)
+    cur[:120] = _bearings(rng, 120)
+    fast = planar.estimate_planar(cur, home, np.random.default_rng(5))
+    monkeypatch.setattr(planar, "signed_residuals", _residuals_by_definition)
+    plain = planar.estimate_planar(cur, home, np.random.default_rng(5))
+    assert fast is not None and plain is not None
+    assert np.array_equal(fast.inliers, plain.inliers) and fast.inlier_count >= 270
+    assert abs(fast.theta - plain.theta) < 1e-12 and abs(fast.phi - plain.phi) < 1e-12
+    assert abs(fast.phi - (-1.1)) < 0.01
+
+
+def test_xfeat_grey_is_the_rounded_channel_mean_of_every_colour() -> None:
+    """Every blue and green level with 18 red levels (ends and steps of 15), exactly."""
+    v = np.arange(256, dtype=np.uint8)
+    red = np.unique(np.r_[0:256:15, 254, 255]).astype(np.uint8)
+    every = np.stack(np.meshgrid(v, v, red, indexing="ij"), axis=-1).reshape(256, -1, 3)
+    expected = (every.astype(np.int64).sum(axis=2) + 1) // 3
+    assert np.array_equal(feats._gray(every, channel_mean=True), expected)
+
+
+def test_descriptor_sampling_is_the_planewise_gather() -> None:
+    """Bicubic and bilinear taps gathered channels-last, against the per-plane gather."""
+    rng = np.random.default_rng(2)
+    grid = rng.standard_normal((64, 12, 17)).astype(np.float32)
+    ix, iy = rng.uniform(-1.5, 17.5, 500), rng.uniform(-1.5, 12.5, 500)
+    for cubic in (True, False):
+        assert np.array_equal(xfeat._sample(grid, ix, iy, cubic), _old_sample(grid, ix, iy, cubic))
+
+
+# The code these fast paths replaced, kept here as the reference they must reproduce.
+
+
+def _old_channel_mean(image: np.ndarray, channel_mean: bool = False) -> np.ndarray:
+    img = np.asarray(image)
+    if channel_mean and img.ndim == 3:
+        return ((img.sum(axis=2, dtype=np.uint16) + 1) // 3).astype(np.uint8)
+    return _GRAY(image, channel_mean)
+
+
+def _old_sample(grid, ix, iy, cubic):
+    _, h, w = grid.shape
+    x0, y0 = np.floor(ix).astype(np.int64), np.floor(iy).astype(np.int64)
+    tx, ty = ix - x0, iy - y0
+    if cubic:
+        offs, wx, wy = np.arange(-1, 3), xfeat._cubic_weights(tx), xfeat._cubic_weights(ty)
+    else:
+        offs = np.arange(2)
+        wx, wy = np.stack([1 - tx, tx], axis=1), np.stack([1 - ty, ty], axis=1)
+    xs, ys = x0[:, None] + offs, y0[:, None] + offs
+    wx, wy = wx * ((xs >= 0) & (xs < w)), wy * ((ys >= 0) & (ys < h))
+    xs, ys = np.clip(xs, 0, w - 1), np.clip(ys, 0, h - 1)
+    taps = grid[:, ys[:, :, None], xs[:, None, :]]
+    return np.einsum("cnij,nij->nc", taps, wy[:, :, None] * wx[:, None, :], dtype=np.float64)
+
+
+def _old_residuals(theta, phi, current, home):
+    E = planar.planar_essential(theta, phi)
+    Eh, Etc = home @ np.swapaxes(E, -1, -2), current @ E
+    s = np.sum(Eh * current, axis=-1)
+    n1 = np.maximum(np.sqrt(np.sum(Eh * Eh, axis=-1)), 1e-12)
+    n2 = np.maximum(np.sqrt(np.sum(Etc * Etc, axis=-1)), 1e-12)
+    return 0.5 * s * (1.0 / n1 + 1.0 / n2)
+
+
+def _old_sine_residuals(E, current, home):
+    Eh, Etc = home @ np.swapaxes(E, -1, -2), current @ E
+    s = np.abs(np.sum(Eh * current, axis=-1))
+    n1, n2 = np.sqrt(np.sum(Eh * Eh, axis=-1)), np.sqrt(np.sum(Etc * Etc, axis=-1))
+    return 0.5 * s * (1.0 / np.maximum(n1, 1e-12) + 1.0 / np.maximum(n2, 1e-12))
+
+
+@pytest.mark.parametrize("shape", [(3, 3), (1, 3, 3), (7, 3, 3)])
+def test_epipolar_sine_residuals_are_the_summed_products(shape: tuple[int, ...]) -> None:
+    rng = np.random.default_rng(len(shape) + shape[0])
+    E, c, h = rng.standard_normal(shape), _bearings(rng, 257), _bearings(rng, 257)
+    assert np.array_equal(epipolar._sine_residuals(E, c, h), _old_sine_residuals(E, c, h))
+
+
+_GRAY = feats._gray
+
+
+@functools.lru_cache(maxsize=1)
+def _rendered_pair(seed: int):
+    """A rendered 832 x 416 apartment pair (current, home) and its camera."""
+    from topo_nav.sim.floorplan import make_world
+    from topo_nav.sim.render import render
+    from topo_nav.sim.vision_homing import VisionTrialConfig, homing_robot, sample_start_home
+    from topo_nav.vision.camera import Equirectangular
+
+    world, cam = make_world("apartment"), Equirectangular(832, 416)
+    rng = np.random.default_rng(seed)
+    poses = sample_start_home(world, VisionTrialConfig(robot=homing_robot(2)), rng)
+    return tuple(render(world, p, cam, noise_std=2.0, rng=rng) for p in poses), cam
+
+
+def _follow_cycle(seed: int):
+    """Both views of the rendered pair, their match and the direction home."""
+    from topo_nav.vision.direction import best_method_for, estimate_home_direction
+    from topo_nav.vision.matching import match_snapshots, snapshot_from_image, vision_config_for
+
+    images, cam = _rendered_pair(seed)
+    vision = vision_config_for(cam)
+    assert vision.features.detector == "xfeat"
+    a, b = (snapshot_from_image(im, cam, vision, None) for im in images)
+    rng = np.random.default_rng(seed)
+    m = match_snapshots(a, b, rng, vision)
+    return a, b, m, estimate_home_direction(m, best_method_for(cam), rng)
+
+
+def test_the_follow_cycle_is_the_old_one_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Keypoints, descriptors, bearings, matches, inliers and direction of a rendered pair."""
+    new = _follow_cycle(4)
+    monkeypatch.setattr(feats, "_gray", _old_channel_mean)
+    monkeypatch.setattr(xfeat, "_sample", _old_sample)
+    monkeypatch.setattr(feats, "_nearest_by_dot", _old_nearest)
+    monkeypatch.setattr(planar, "signed_residuals", _old_residuals)
+    monkeypatch.setattr(epipolar, "_sine_residuals", _old_sine_residuals)
+    old = _follow_cycle(4)
+    for view_new, view_old in zip(new[:2], old[:2], strict=True):
+        assert len(view_new) > 1000
+        assert np.array_equal(view_new.keypoints_px, view_old.keypoints_px)
+        assert np.array_equal(view_new.descriptors, view_old.descriptors)
+        assert np.array_equal(view_new.bearings, view_old.bearings)
+    assert new[2].matches > 300 and np.array_equal(new[2].pairs, old[2].pairs)
+    assert np.array_equal(new[2].inlier_mask, old[2].inlier_mask)
+    assert np.array_equal(new[3].vector, old[3].vector)
+
+
+def test_matching_holds_blas_to_the_configured_threads() -> None:
+    """The matcher's products run on ``threads`` BLAS threads, whatever the process has."""
+    from threadpoolctl import threadpool_info
+
+    def blas_threads() -> list[int]:
+        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+    outside = blas_threads()
+    with feats._blas_threads(1):
+        assert set(blas_threads()) == {1}
+    assert blas_threads() == outside
+    rng = np.random.default_rng(5)
+    a, b = _unit(rng.standard_normal((300, 64))), _unit(rng.standard_normal((280, 64)))
+    fa, fb = Features(np.zeros((300, 2)), a, "xfeat"), Features(np.zeros((280, 2)), b, "xfeat")
+    one = match_features(fa, fb, FeatureConfig(detector="xfeat", threads=1))
+    two = match_features(fa, fb, FeatureConfig(detector="xfeat", threads=2))
+    assert len(one) > 100 and np.array_equal(one, _mutual_by_definition(a, b))
+    assert abs(len(two) - len(one)) <= 3
