@@ -180,6 +180,52 @@ def _cost(theta: NDArray[np.float64], phi: NDArray[np.float64], c, h, thr: float
     return np.minimum(r, thr).sum(axis=1), r
 
 
+def _behind_inliers(
+    theta: NDArray[np.float64],
+    phi: NDArray[np.float64],
+    c: NDArray[np.float64],
+    h: NDArray[np.float64],
+    r: NDArray[np.float64],
+    thr: float,
+    min_cos: float,
+) -> NDArray[np.bool_]:
+    """Rows ``(K, N)`` within ``thr`` of poses ``(K,)`` that cheirality rules out.
+
+    Each pose takes the sign of ``t`` that most of its inliers with parallax (rays
+    further apart than ``arccos(min_cos)``) triangulate in front of both views for
+    (:func:`topo_nav.core.epipolar.cheirality_votes`); its inliers with parallax that
+    are then not in front of both views fit the epipolar plane but not the pose.
+    """
+    cs, sn = np.cos(theta), np.sin(theta)
+    R = np.zeros((len(theta), 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = cs, -sn, sn, cs, 1.0
+    t = np.stack([np.cos(phi), np.sin(phi), np.zeros_like(phi)], axis=1)
+    b = np.einsum("kij,nj->kni", R, h)  # rotated home rays
+    ab = np.einsum("ni,kni->kn", c, b)
+    at, bt = t @ c.T, np.einsum("kni,ki->kn", b, t)
+    det = np.maximum(1.0 - ab * ab, 1e-12)
+    dc, dh = (at - ab * bt) / det, (ab * at - bt) / det
+    voting = (ab < min_cos) & (r < thr)
+    ahead, behind = voting & (dc > 0) & (dh > 0), voting & (dc < 0) & (dh < 0)
+    flip = behind.sum(axis=1) > ahead.sum(axis=1)
+    return voting & ~np.where(flip[:, None], behind, ahead)
+
+
+def _cheiral_cost(
+    theta: NDArray[np.float64],
+    phi: NDArray[np.float64],
+    c: NDArray[np.float64],
+    h: NDArray[np.float64],
+    thr: float,
+    min_cos: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """MSAC cost ``(K,)`` and residuals ``(K, N)`` with the rows cheirality rules out as
+    outliers (:func:`_behind_inliers`): never below the plain cost."""
+    r = np.abs(signed_residuals(theta, phi, c, h))
+    r = np.where(_behind_inliers(theta, phi, c, h, r, thr, min_cos), thr, r)
+    return np.minimum(r, thr).sum(axis=1), r
+
+
 @dataclass(frozen=True, eq=False)
 class PlanarEstimate:
     """An upright planar relative pose and the figures that say how far to trust it.
@@ -246,6 +292,7 @@ def estimate_planar(
     if n < MIN_SAMPLE + 1:
         return None
     thr = float(np.sin(np.deg2rad(threshold_deg)))
+    min_cos = float(np.cos(np.deg2rad(threshold_deg)))  # parallax that votes on the sign
     best_cost, best = np.inf, None
     needed, done = int(max_iterations), 0
     while done < needed:
@@ -258,16 +305,21 @@ def estimate_planar(
             continue
         th, ph = th[ok], ph[ok]
         cost, _ = _cost(th, ph, c, h, thr)
+        # cheirality only raises a cost: only hypotheses that beat the best can win
+        live = np.flatnonzero(cost < best_cost)
+        if len(live) == 0:
+            continue
+        th, ph = th[live], ph[live]
+        cost, res = _cheiral_cost(th, ph, c, h, thr, min_cos)
         j = int(np.argmin(cost))
         if cost[j] >= best_cost:
             continue
         t_lo, p_lo = _local_optimisation(float(th[j]), float(ph[j]), c, h, thr)
-        c_lo, r_lo = _cost(np.array([t_lo]), np.array([p_lo]), c, h, thr)
+        c_lo, r_lo = _cheiral_cost(np.array([t_lo]), np.array([p_lo]), c, h, thr, min_cos)
         if c_lo[0] < cost[j]:
             best_cost, best, r = float(c_lo[0]), (t_lo, p_lo), r_lo[0]
         else:
-            best_cost, best = float(cost[j]), (float(th[j]), float(ph[j]))
-            r = _cost(th[j : j + 1], ph[j : j + 1], c, h, thr)[1][0]
+            best_cost, best, r = float(cost[j]), (float(th[j]), float(ph[j])), res[j]
         w = float(np.mean(r < thr))
         needed = min(int(max_iterations), _iterations_for(w, MIN_SAMPLE, confidence))
     if best is None:
