@@ -44,7 +44,10 @@ def test_real_pair_default_method_points_home(capsys, tum_pair) -> None:
     cur, home, truth = tum_pair
     code, out = run_json(capsys, cur, home, "--camera", str(TUM / "camera.yaml"))
     assert code == 0
-    assert set(out) == {"vector", "at_home", "matches", "inliers", "method", "confidence"}
+    assert set(out) == {
+        "vector", "at_home", "matches", "inliers", "method", "flags", "confidence"
+    }  # fmt: skip
+    assert out["flags"] == [] and out["confidence"]["flags"] == []
     assert out["confidence"]["inliers"] == out["inliers"] and out["confidence"]["spread_deg"] < 5
     assert out["at_home"] is False
     assert out["method"] == "five-point"  # auto: the best measured for a pinhole camera
@@ -141,6 +144,27 @@ def test_text_output(capsys, panoramas) -> None:
     out = capsys.readouterr().out
     assert "home direction" in out and "body (x forward" in out and "method planar-2pt" in out
     assert "direction std" in out
+    assert "flagged" not in out
+
+
+def test_a_flagged_direction_is_given_with_its_reasons(capsys, panoramas, monkeypatch) -> None:
+    """Flags (here the sign test at a level no answer meets) keep the answer, exit 0,
+    and print one line per reason; JSON lists them in ``flags``."""
+    import functools
+
+    from topo_nav.vision import direction
+    from topo_nav.vision.confidence import FlagChecks
+
+    strict = functools.partial(direction.estimate_home_direction, flag=FlagChecks(max_sign_p=0.0))
+    monkeypatch.setattr(direction, "estimate_home_direction", strict)
+    cur, home, truth = panoramas
+    code, out = run_json(capsys, cur, home, "--camera", "equirect")
+    assert code == 0 and angle_deg(out["vector"], truth) < 5.0
+    assert len(out["flags"]) == 1 and out["flags"] == out["confidence"]["flags"]
+    assert out["flags"][0].startswith("the way home may be reversed: ")
+    assert main(["homing-vector", cur, home, "--camera", "equirect"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("home direction") and lines[-1] == f"flagged: {out['flags'][0]}"
 
 
 @needs_tum
@@ -176,7 +200,7 @@ def test_no_answer_prints_null_and_exits_3(capsys, tmp_path: Path) -> None:
     flat = tmp_path / "flat.png"
     cv2.imwrite(str(flat), np.full((128, 256, 3), 90, np.uint8))
     code, out = run_json(capsys, str(flat), str(flat), "--camera", "equirect")
-    assert code == 3 and out["vector"] is None and out["matches"] == 0
+    assert code == 3 and out["vector"] is None and out["matches"] == 0 and out["flags"] == []
 
 
 def test_bad_input_one_line_errors(capsys, tmp_path: Path, panoramas) -> None:

@@ -398,3 +398,67 @@ def test_sign_votes_of_a_general_and_a_five_point_answer() -> None:
         assert k.sphere_spread < 0.3  # a 60-degree cone
         # The eight-point answer has no second solver; five-point has it.
         assert np.isnan(k.agreement_deg) if method == "epipolar" else k.agreement_deg < 5.0
+
+
+def test_sign_test_p_values() -> None:
+    import math
+
+    from topo_nav.vision.confidence import sign_p_value
+
+    def exact(a: int, b: int) -> float:
+        n = a + b
+        return sum(math.comb(n, k) for k in range(a, n + 1)) / 2**n
+
+    votes = ((0, 0), (1, 0), (1, 1), (5, 0), (0, 5), (2, 3), (67, 40), (600, 700), (2000, 1000))
+    for a, b in votes:
+        assert sign_p_value(a, b) == pytest.approx(exact(a, b), rel=1e-11, abs=1e-300)
+    assert sign_p_value(5, 0) == 1 / 32 and sign_p_value(0, 0) == 1.0
+    with pytest.raises(ValueError, match="votes must be non-negative, got ahead=-1"):
+        sign_p_value(-1, 3)
+
+
+def mirrored(c, h, share: float, rng: np.random.Generator):
+    """``c``, ``h`` with a random ``share`` of the rows seen through the centre (both
+    bearings negated): they still fit the epipolar geometry, but vote the other sign."""
+    flip = rng.permutation(len(c)) < round(share * len(c))
+    s = np.where(flip, -1.0, 1.0)[:, None]
+    return c * s, h * s
+
+
+def test_a_reversed_sign_is_flagged_and_clean_pairs_are_not() -> None:
+    """Clean planar pairs (20 seeded trials): no flags. With 52% of the points seen
+    through the centre the votes choose the reversed way home (180 deg off), and a
+    sign test that they do not support flags it; the answer is still given."""
+    from dataclasses import replace
+
+    from topo_nav.vision.direction import Confidence, FlagChecks
+
+    for seed in range(20):
+        c, h, _, _, t = two_view_bearings(np.random.default_rng(seed), 120, planar=True,
+                                          noise_deg=0.05)  # fmt: skip
+        d = estimate_home_direction(view_match(c, h), "planar-2pt", np.random.default_rng(seed))
+        assert angle_deg(d.vector, t) < 2.0 and d.confidence.flags == (), seed
+    rng = np.random.default_rng(7)
+    c, h, _, _, t = two_view_bearings(rng, 300, planar=True, noise_deg=0.05)
+    cm, hm = mirrored(c, h, 0.52, rng)
+    d = estimate_home_direction(view_match(cm, hm), "planar-2pt", np.random.default_rng(0),
+                                gate=None)  # fmt: skip
+    k = d.confidence
+    assert angle_deg(d.vector, t) > 170.0  # the way away from home
+    assert 0.5 < k.front_share < 0.56 and k.sign_votes > 250
+    assert len(k.flags) == 1 and k.flags[0].startswith("the way home may be reversed: ")
+    assert re.search(r"sign test p = 0\.\d+ above 0.01", k.flags[0])
+    unchecked = estimate_home_direction(view_match(cm, hm), "planar-2pt",
+                                        np.random.default_rng(0), gate=None, flag=None)  # fmt: skip
+    assert unchecked.confidence.flags == () and np.allclose(unchecked.vector, d.vector)
+    # The checks on figures: the sign test, the share, and methods without votes.
+    base = Confidence(100, 0.9, 0.5, front_share=0.7, sign_votes=100)
+    assert FlagChecks().flags(base) == ()  # 70 of 100: p = 4e-5
+    assert len(FlagChecks().flags(replace(base, front_share=0.58))) == 1  # p = 0.067
+    share = FlagChecks(max_sign_p=1.0, min_front_share=0.8).flags(base)
+    assert share == ("the way home may be reversed: only 70% of 100 inliers with parallax "
+                     "in front of both views, below 80%",)  # fmt: skip
+    assert FlagChecks().flags(Confidence(100, 0.9, float("nan"))) == ()  # the bisector law
+    assert len(FlagChecks().flags(replace(base, front_share=0.0, sign_votes=0))) == 1
+    with pytest.raises(ValueError, match=r"max_sign_p must lie in \[0, 1\], got 2"):
+        FlagChecks(max_sign_p=2)

@@ -454,6 +454,33 @@ def test_a_short_spell_without_direction_waits_then_goes_on(monkeypatch):
     assert goal_error(robot, "2") < 0.05
 
 
+def test_a_flagged_direction_is_not_stepped_on(monkeypatch):
+    # The estimator answers, with flags, for cycle 1 (target and next node) and cycle 2:
+    # the follower treats those answers as no direction (two zero steps), then goes on.
+    from dataclasses import replace
+
+    calls = []
+    estimate = on_leg_module.estimate_home_direction
+
+    def flagged(match, method, rng, *args):
+        calls.append(1)
+        d = estimate(match, method, rng, *args)
+        if len(calls) <= 3:
+            return replace(d, confidence=replace(d.confidence, flags=("reversed (staged)",)))
+        return d
+
+    monkeypatch.setattr(on_leg_module, "estimate_home_direction", flagged)
+    robot = FakeRobot(*NODES["0"], yaw=0.5)
+    cfg = FollowConfig(direction="epipolar", on_no_direction="recover")
+    follower, _, records = make(robot, cfg)
+    result = follower.run("2", np.random.default_rng(12), start="0")
+    assert result.success, result.reason
+    assert result.relocalisations == 0 and not events(records, "lost")
+    assert [float(np.linalg.norm(s)) for s in robot.steps[:2]] == [0.0, 0.0]
+    assert np.linalg.norm(robot.steps[2]) > 0.02
+    assert goal_error(robot, "2") < 0.05
+
+
 def test_by_default_no_direction_falls_back_to_the_law(monkeypatch):
     # The default (on_no_direction="law"): every estimate answers "no direction", and
     # the robot homes on the paper's bisector law over the same verified matches.

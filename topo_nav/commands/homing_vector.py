@@ -35,7 +35,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "the home camera, as a unit vector in the current camera's frame (OpenCV's "
             "optical frame for pinhole and fisheye cameras, REP 103 body frame for "
             "equirectangular panoramas). Two views taken from one place print "
-            "at home (a zero vector, JSON at_home: true)."
+            "at home (a zero vector, JSON at_home: true). A direction given but in doubt "
+            "(the cheirality votes do not significantly support its sign) is printed with "
+            "a 'flagged:' line per reason (JSON flags; empty when clean), exit code 0."
         ),
     )
     p.add_argument("current", metavar="CURRENT_IMAGE")
@@ -87,6 +89,9 @@ def read_image(path: str) -> np.ndarray:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``homing-vector``; exit code 1 when no direction could be estimated.
+
+    A direction with flags (``Confidence.flags``) is still an answer (exit code 0); its
+    reasons are printed after it, and in the JSON's ``flags`` list.
 
     Two views taken from one place (the same photograph, a noisy copy) have no
     direction home: the answer is then ``at_home`` with a zero vector, exit code 0.
@@ -149,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         vector = (est.vector @ camera.body_from_camera).tolist()
         inliers, at_home, confidence = est.inliers, est.at_home, est.confidence
+    flags = [] if vector is None or confidence is None else list(confidence.flags)
     if args.json:
         print(
             dumps_json(
@@ -158,6 +164,7 @@ def run(args: argparse.Namespace) -> int:
                     "matches": match.matches,
                     "inliers": inliers,
                     "method": method,
+                    "flags": flags,
                     "confidence": None if confidence is None else dataclasses.asdict(confidence),
                 }
             )
@@ -174,6 +181,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"home direction  [{vector[0]:+.4f}, {vector[1]:+.4f}, {vector[2]:+.4f}]  ({frame})")
         spread = "" if confidence is None else f", direction std {confidence.spread_deg:.2f} deg"
         print(f"method {method}, matches {match.matches}, inliers {inliers}{spread}")
+        for reason in flags:
+            print(f"flagged: {reason}")
     if vector is None:
         print(f"topo-nav: no home direction: {reason}", file=sys.stderr)
         return EXIT_NO_ANSWER

@@ -32,8 +32,9 @@ class OnLeg(FollowerParts):
         """The controller's step on a match's inliers, or None if too few to home on.
 
         With a direction estimator other than the law, the step keeps the law's length
-        and takes the estimator's direction; where the estimator finds no direction the
-        step is zero and flagged (:meth:`_on_blind`).
+        and takes the estimator's direction; where the estimator finds no direction, or
+        gives one with flags (``Confidence.flags``: the follower has a next cycle, and a
+        step the wrong way costs more than one skipped), ``on_no_direction`` decides.
         """
         cfg = self.config
         if match.inliers < cfg.min_inliers:
@@ -49,6 +50,8 @@ class OnLeg(FollowerParts):
             return hs
         try:
             home = estimate_home_direction(match, cfg.direction, rng)
+            if home.confidence.flags:  # it has a next cycle: a wrong step costs more
+                raise NoDirection("; ".join(home.confidence.flags), home.confidence)
         except NoDirection:
             if cfg.on_no_direction == "law":
                 return hs

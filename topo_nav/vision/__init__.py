@@ -27,6 +27,7 @@ __all__, __getattr__, __dir__ = lazy_exports(
             "Confidence",
             "ConfidenceGate",
             "DirectionConfig",
+            "FlagChecks",
             "HomeDirection",
             "NoDirection",
             "best_method_for",

@@ -66,6 +66,9 @@ class Confidence:
         Forward-backward consistency: the angle between the direction and the
         opposite of the home-to-current direction estimated with the views swapped,
         brought into the current frame (:func:`backward_deg`); ``nan`` unless asked for.
+    flags : tuple of str
+        Why the direction, given all the same, may be wrong: one line per
+        :class:`FlagChecks` check it fails; empty when clean (or not checked).
     """
 
     inliers: int
@@ -76,6 +79,7 @@ class Confidence:
     agreement_deg: float = float("nan")
     sphere_spread: float = float("nan")
     backward_deg: float = float("nan")
+    flags: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -148,6 +152,88 @@ class ConfidenceGate:
         if c.backward_deg > self.max_backward_deg:
             return f"the views swapped point {c.backward_deg:.0f} deg off the opposite way"
         return None
+
+
+def sign_p_value(ahead: int, behind: int) -> float:
+    """One-sided sign test of the cheirality votes: ``P(X >= ahead)``, ``X ~ B(n, 1/2)``.
+
+    ``n = ahead + behind``: the chance that votes with no preference for either sign of
+    the translation put at least ``ahead`` of them in front of both views. 1 with no
+    votes. The upper tail is summed from its first term by the ratio of neighbours,
+    ``C(n, k + 1) / C(n, k) = (n - k) / (k + 1)``, in floating point (to about 1e-15).
+    """
+    if ahead < 0 or behind < 0:
+        raise ValueError(f"votes must be non-negative, got ahead={ahead}, behind={behind}")
+    n = ahead + behind
+    if n == 0:
+        return 1.0
+    if 2 * ahead <= n:  # the shorter tail by symmetry: P(X >= a) = 1 - P(X >= n - a + 1)
+        return 1.0 - (sign_p_value(behind + 1, ahead - 1) if ahead > 0 else 0.0)
+    log_first = math.lgamma(n + 1) - math.lgamma(ahead + 1) - math.lgamma(behind + 1)
+    total, term = 0.0, 1.0
+    for k in range(ahead, n + 1):
+        total += term
+        term *= (n - k) / (k + 1)
+        if term < 1e-17 * total:
+            break
+    return min(1.0, math.exp(log_first - n * math.log(2.0)) * total)
+
+
+@dataclass(frozen=True)
+class FlagChecks:
+    """Checks that flag a direction instead of refusing it (the answer is still given).
+
+    For the checks whose cost in right answers is not known on real panoramas: a
+    flagged direction carries one line per failed check in :attr:`Confidence.flags`;
+    a caller that has a next try (the follower) treats it as no direction.
+
+    Attributes
+    ----------
+    max_sign_p : float
+        Flag the sign of the translation (the way home against the way away) when the
+        one-sided sign test of its cheirality votes (:func:`sign_p_value`) gives a
+        p-value above this: the votes do not significantly support it (1 disables).
+    min_front_share : float
+        Flag a sign that fewer of the voting inliers than this share put in front of
+        both views (0 disables; :attr:`Confidence.front_share`).
+
+    A method with no votes (``sign_votes`` -1, the bisector law) is not flagged.
+    """
+
+    max_sign_p: float = 0.01
+    min_front_share: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("max_sign_p", "min_front_share"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must lie in [0, 1], got {getattr(self, name)!r}")
+
+    def flags(self, c: Confidence) -> tuple[str, ...]:
+        """The one-line reasons to doubt ``c``'s direction; empty when clean."""
+        if c.sign_votes < 0:
+            return ()
+        ahead = round(c.front_share * c.sign_votes)
+        behind = c.sign_votes - ahead
+        out = []
+        p = sign_p_value(ahead, behind)
+        if p > self.max_sign_p:
+            out.append(
+                f"the way home may be reversed: {ahead} of {c.sign_votes} inliers with "
+                f"parallax in front of both views, sign test p = {p:.2g} above "
+                f"{self.max_sign_p:g}"
+            )
+        if c.front_share < self.min_front_share:
+            out.append(
+                f"the way home may be reversed: only {c.front_share:.0%} of {c.sign_votes} "
+                f"inliers with parallax in front of both views, below "
+                f"{self.min_front_share:.0%}"
+            )
+        return tuple(out)
+
+
+#: The flags of :func:`topo_nav.vision.direction.estimate_home_direction` by default:
+#: the sign test at the 1% level (``tools/bench_gate.py``, the ``flags`` rows).
+DEFAULT_FLAGS = FlagChecks()
 
 
 #: The gate against a confident wrong answer (``tools/bench_gate.py``, section ``gate``):

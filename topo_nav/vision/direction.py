@@ -29,6 +29,9 @@ Every answer carries a :class:`Confidence` (inliers, inlier ratio, the first-ord
 standard deviation of the direction); below a :class:`ConfidenceGate` (one per kind of
 camera, :func:`gate_for`) there is no direction: :class:`NoDirection` is raised, as
 when an estimator finds no answer at all, and the caller falls back on its recovery.
+An answer the gate passes may still be flagged (:class:`FlagChecks`, by default the
+sign test of the cheirality votes): it is given, with its reasons in
+``Confidence.flags``.
 
 Two views taken from one place (the same photograph twice, a noisy copy of it) leave no
 parallax once their rotation is taken out, and the translation, hence the direction,
@@ -67,11 +70,13 @@ from ..core.relative_pose import (
     rotation_between,
 )
 from .camera import BODY_FROM_OPTICAL, Camera
+from .confidence import DEFAULT_FLAGS as DEFAULT_FLAGS
 from .confidence import DEFAULT_GATE as DEFAULT_GATE
 from .confidence import GATES as GATES
 from .confidence import SIGN_PARALLAX_DEG, with_checks
 from .confidence import Confidence as Confidence
 from .confidence import ConfidenceGate as ConfidenceGate
+from .confidence import FlagChecks as FlagChecks
 from .confidence import NoDirection as NoDirection
 from .confidence import camera_kind as camera_kind
 from .confidence import gate_for as gate_for
@@ -278,6 +283,7 @@ def estimate_home_direction(
     rng: np.random.Generator,
     config: DirectionConfig = DirectionConfig(),
     gate: ConfidenceGate | None = DEFAULT_GATE,
+    flag: FlagChecks | None = DEFAULT_FLAGS,
 ) -> HomeDirection:
     """The direction toward home from ``match`` by ``method`` (one of :data:`METHODS`).
 
@@ -285,7 +291,8 @@ def estimate_home_direction(
     taken from one place: the answer is ``at_home`` with a zero vector, whatever the
     method. ``rng`` seeds the methods that sample. An answer whose confidence ``gate``
     refuses (:func:`gate_for` gives the camera's; None accepts every answer) is no
-    direction.
+    direction. An answer given is checked by ``flag`` (None: not checked): the reasons
+    to doubt it are in ``confidence.flags``, empty when clean.
 
     Raises
     ------
@@ -311,6 +318,8 @@ def estimate_home_direction(
     refusal = None if gate is None else gate.refusal(conf)
     if refusal is not None:
         raise NoDirection(f"{method} homing is not confident enough: {refusal}", conf)
+    if flag is not None:
+        conf = replace(conf, flags=flag.flags(conf))
     vector = np.asarray(v, dtype=np.float64) / norm
     return HomeDirection(vector, False, method, conf.inliers, parallax, conf)
 
