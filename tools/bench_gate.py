@@ -14,9 +14,11 @@ the sphere, forward-backward consistency) and by its true error. The sets:
 - ``apartment``: the textured rendered world at 1024 x 512, the defaults (the
   rendered results the gate must keep).
 
-A refusal counts 90 degrees in the AAE. The risk-coverage rows sort the answers today's
-gate passes by one figure (most trusted first) and report, at each share kept, the AAE
-of those kept and how many of them are more than 45 degrees off.
+A refusal counts 90 degrees in the AAE. Flags (``vision.confidence.FlagChecks``) keep
+the answer but mark it; the follower treats a flagged answer as no direction, so the
+last column counts a flagged answer as a refusal. The risk-coverage rows sort the
+answers today's gate passes by one figure (most trusted first) and report, at each
+share kept, the AAE of those kept and how many of them are more than 45 degrees off.
 
     .venv/bin/python tools/bench_gate.py                       # writes BENCHMARKS.md
     .venv/bin/python tools/bench_gate.py --sets house --features tiles-rootsift:8000
@@ -47,7 +49,12 @@ from tools.kit import Benchmark  # noqa: E402
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.io.tum import load_tum, true_direction  # noqa: E402
 from topo_nav.vision.camera import Camera, Equirectangular  # noqa: E402
-from topo_nav.vision.confidence import WRONG_ANSWER_CHECKS  # noqa: E402
+from topo_nav.vision.confidence import (  # noqa: E402
+    DEFAULT_FLAGS,
+    WRONG_ANSWER_CHECKS,
+    FlagChecks,
+    sign_p_value,
+)
 from topo_nav.vision.direction import (  # noqa: E402
     Confidence,
     ConfidenceGate,
@@ -67,6 +74,7 @@ WRONG = 45.0
 COVERAGE = (1.0, 0.95, 0.9, 0.8, 0.7, 0.6, 0.5)
 #: Today's gate: the inliers and the standard deviation of the direction only.
 TODAY = ConfidenceGate(min_inliers=15, max_spread_deg=5.0)
+NO_FLAGS = FlagChecks(max_sign_p=1.0)
 
 
 @dataclass
@@ -76,7 +84,7 @@ class Outcome:
     err: float | None
     conf: Confidence | None
     matches: int
-    ms: tuple[float, float] = (float("nan"), float("nan"))  # today's gate, the shipped one
+    ms: tuple[float, ...] = (math.nan,) * 3  # today's gate, shipped without backward, shipped
 
 
 def solve(c, h, method: str, rng: np.random.Generator) -> tuple[np.ndarray | None, Confidence]:
@@ -92,23 +100,25 @@ def solve(c, h, method: str, rng: np.random.Generator) -> tuple[np.ndarray | Non
     return d.vector, replace(d.confidence, backward_deg=back)
 
 
-def gate_times(c, h, method: str, seed, camera: Camera) -> tuple[float, float]:
-    """CPU ms of one gated direction with today's gate and with the shipped one, each
-    the better of two interleaved runs (the machine is shared)."""
+def gate_times(c, h, method: str, seed, camera: Camera) -> tuple[float, ...]:
+    """CPU ms of one gated direction with today's gate, the shipped one without its
+    forward-backward check and the shipped one, each the best of two interleaved runs
+    (the machine is shared)."""
     n = len(c)
     snaps = [Snapshot(np.zeros((n, 2)), b, np.zeros((n, 32), np.uint8)) for b in (c, h)]
     ids = np.arange(n)
     vm = ViewMatch(*snaps, np.stack([ids, ids], axis=1), np.ones(n, bool))
-    best = [np.inf, np.inf]
+    best = [np.inf, np.inf, np.inf]
+    shipped = gate_for(camera)
     for _ in range(2):
-        for k, gate in enumerate((TODAY, gate_for(camera))):
+        for k, gate in enumerate((TODAY, replace(shipped, max_backward_deg=math.inf), shipped)):
             t = time.process_time()
             try:
                 estimate_home_direction(vm, method, np.random.default_rng(seed), gate=gate)
             except NoDirection:
                 pass
             best[k] = min(best[k], 1e3 * (time.process_time() - t))
-    return best[0], best[1]
+    return tuple(best)
 
 
 def run_set(views, pairs, truth, to_truth, camera: Camera, spec: FeatureSpec, seed: int,
@@ -145,7 +155,19 @@ SCORES = {
     "second solver agreement": lambda k: -_nan(k.agreement_deg, 0.0),
     "sphere spread": lambda k: _nan(k.sphere_spread, 1.0),
     "forward-backward": lambda k: -_nan(k.backward_deg, 0.0),
+    "sign test p-value": lambda k: _sign_score(k),
 }
+
+
+def _sign_p(k: Confidence) -> float:
+    ahead = round(k.front_share * k.sign_votes)
+    return sign_p_value(ahead, k.sign_votes - ahead) if k.sign_votes >= 0 else math.nan
+
+
+def _sign_score(k: Confidence) -> float:
+    """``-log p`` of the sign test of ``k``'s votes (the margin breaks ties at underflow)."""
+    margin = k.sign_votes * (2 * k.front_share - 1)
+    return -math.log(max(_nan(_sign_p(k), 1.0), 1e-300)) + 1e-6 * margin
 
 
 def _nan(v: float, fill: float) -> float:
@@ -170,18 +192,26 @@ def risk_coverage(outs: list[Outcome], base: ConfidenceGate) -> list[str]:
     return lines
 
 
-def gate_rows(name: str, outs: list[Outcome], gates: dict[str, ConfidenceGate]) -> list[str]:
-    """One row per gate: coverage, AAE (no answer 90), AAE answered, > 45 deg answered."""
+Row = tuple[ConfidenceGate, FlagChecks]
+
+
+def gate_rows(name: str, outs: list[Outcome], gates: dict[str, Row]) -> list[str]:
+    """One row per gate and flags: answered, flagged, > 45 deg answered and unflagged,
+    AAE (no answer 90), AAE answered, median answered, AAE with a flag as no answer."""
     rows = []
-    for gname, g in gates.items():
-        ans = [o.err if (o.err is not None and g.refusal(o.conf) is None) else None for o in outs]
-        got = np.array([e for e in ans if e is not None])
-        aae = np.mean([NO_ANSWER if e is None else e for e in ans])
-        wrong = int(np.sum(got > WRONG)) if len(got) else 0
+    for gname, (g, f) in gates.items():
+        ans = [o for o in outs if o.err is not None and g.refusal(o.conf) is None]
+        got = np.array([o.err for o in ans])
+        flagged = np.array([bool(f.flags(o.conf)) for o in ans], dtype=bool)
+        aae = (got.sum() + NO_ANSWER * (len(outs) - len(got))) / len(outs)
+        clean = np.where(flagged, NO_ANSWER, got) if len(got) else got
+        aae_f = (clean.sum() + NO_ANSWER * (len(outs) - len(got))) / len(outs)
+        wrong = got > WRONG if len(got) else np.zeros(0, bool)
         med = f"{np.median(got):.1f}" if len(got) else "-"
         rows.append(
-            f"| {name} | {gname} | {len(outs)} | {100 * len(got) / len(outs):.0f}% | {aae:.1f} | "
-            f"{got.mean() if len(got) else float('nan'):.1f} | {med} | {wrong} |"
+            f"| {name} | {gname} | {len(outs)} | {100 * len(got) / len(outs):.0f}% | "
+            f"{int(flagged.sum())} | {int(wrong.sum())} | {int((wrong & ~flagged).sum())} | "
+            f"{aae:.1f} | {got.mean() if len(got) else float('nan'):.1f} | {med} | {aae_f:.1f} |"
         )
     return rows
 
@@ -222,16 +252,27 @@ def world_views(name: str, size: tuple[int, int], feat: str, n: int, seed: int):
     return views, [(2 * k, 2 * k + 1) for k in range(n)], truth, np.eye(3), cam, spec
 
 
-def candidate_gates(camera: Camera) -> dict[str, ConfidenceGate]:
-    """Today's gate, it with each check alone, and the camera's gate (``gate_for``)."""
+def candidate_gates(camera: Camera) -> dict[str, Row]:
+    """Today's gate, it with each check alone, the camera's gate (``gate_for``) alone,
+    with the shipped flags and with others, and it without the forward-backward check."""
+    shipped = gate_for(camera)
+    no_back = replace(shipped, max_backward_deg=math.inf)
     return {
-        "today (15 inliers, 5 deg)": TODAY,
-        "+ front share >= 0.8": replace(TODAY, min_front_share=0.8),
-        "+ agreement <= 45 deg": replace(TODAY, max_disagreement_deg=45.0),
-        "+ sphere spread >= 0.05": replace(TODAY, min_sphere_spread=0.05),
-        "+ forward-backward <= 45 deg": replace(TODAY, max_backward_deg=45.0),
-        "**`gate_for` (shipped)**": gate_for(camera),
-    }
+        "today (15 inliers, 5 deg)": (TODAY, NO_FLAGS),
+        "+ front share >= 0.8": (replace(TODAY, min_front_share=0.8), NO_FLAGS),
+        "+ agreement <= 45 deg": (replace(TODAY, max_disagreement_deg=45.0), NO_FLAGS),
+        "+ sphere spread >= 0.05": (replace(TODAY, min_sphere_spread=0.05), NO_FLAGS),
+        "+ forward-backward <= 45 deg": (replace(TODAY, max_backward_deg=45.0), NO_FLAGS),
+        "`gate_for`, no flags": (shipped, NO_FLAGS),
+        "**`gate_for`, flags: sign test p <= 0.01 (shipped)**": (shipped, DEFAULT_FLAGS),
+        "`gate_for`, flags: sign test p <= 0.05": (shipped, FlagChecks(max_sign_p=0.05)),
+        "`gate_for`, flags: front share >= 0.8": (
+            shipped, FlagChecks(max_sign_p=1.0, min_front_share=0.8),
+        ),
+        "`gate_for` without forward-backward, flags: sign test p <= 0.01": (
+            no_back, DEFAULT_FLAGS,
+        ),
+    }  # fmt: skip
 
 
 def collect(args) -> dict[str, tuple[list[Outcome], Camera, str]]:
@@ -278,7 +319,8 @@ def main(argv: list[str] | None = None) -> int:
                 if o.conf is not None:
                     k = o.conf
                     print(f"{name} err={o.err} inl={k.inliers} sd={k.spread_deg:.2f} "
-                          f"fs={k.front_share:.2f}/{k.sign_votes} ag={k.agreement_deg:.1f} "
+                          f"fs={k.front_share:.2f}/{k.sign_votes} p={_sign_p(k):.2g} "
+                          f"ag={k.agreement_deg:.1f} "
                           f"sp={k.sphere_spread:.3f} fb={k.backward_deg:.1f}")  # fmt: skip
     bench.publish(section(sets), part="" if "tum" in sets else "-".join(sets))
     return 0
@@ -291,9 +333,11 @@ def section(sets) -> str:
         t = np.array([o.ms for o in outs])
         ok = np.isfinite(t).all(axis=1)
         if ok.any():
-            a, b = np.median(t[ok], axis=0)
-            costs.append(f"`{name}` {a:.1f} ms with today's gate, {b:.1f} ms shipped "
-                         f"({b / a:.2f}x)")  # fmt: skip
+            a, nb, b = np.median(t[ok], axis=0)
+            costs.append(
+                f"`{name}` {a:.1f} ms with today's gate, {nb:.1f} ms shipped without "
+                f"forward-backward ({nb / a:.2f}x), {b:.1f} ms shipped ({b / a:.2f}x)"
+            )
         curves += [f"`{name}`: {what}.", "", *risk_coverage(outs, TODAY), ""]
     title = "The gate against confident wrong answers (issue 19 item 3)"
     if "tum" not in sets:
@@ -310,12 +354,15 @@ def section(sets) -> str:
             "",
             "The shipped gate (`gate_for`, and the follower's `DEFAULT_GATE`) is today's with "
             f"`WRONG_ANSWER_CHECKS` = `{WRONG_ANSWER_CHECKS}`; the cheirality share and the "
-            "sphere spread stay off (0). `house` rows with `--features` other than `default` "
-            "are in the section `gate-house` when measured.",
+            "sphere spread stay off (0). The shipped flags (`DEFAULT_FLAGS`): a one-sided sign "
+            "test of the cheirality votes (`sign_p_value`), flagged above p = "
+            f"{DEFAULT_FLAGS.max_sign_p:g}. `house` rows with `--features` other than "
+            "`default` are in the section `gate-house` when measured.",
             "",
-            "| set | gate | pairs | answered | AAE (no answer = 90) | AAE answered | "
-            "median answered | answered > 45 deg |",
-            "|---|---|---|---|---|---|---|---|",
+            "| set | gate, flags | pairs | answered | flagged | answered > 45 deg | "
+            "> 45 deg unflagged | AAE (no answer = 90) | AAE answered | median answered | "
+            "AAE (no answer or flagged = 90) |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
             *gates,
             "",
             "What the shipped checks cost: the median CPU time of one gated direction (the "

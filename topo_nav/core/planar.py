@@ -38,6 +38,7 @@ MIN_SAMPLE = 2
 _BATCH = 64  # samples drawn per batch (up to two hypotheses each)
 _LO_STEPS = 6  # Gauss-Newton steps of one local optimisation
 _EPS = 1e-6  # finite-difference step of the Jacobian, radians
+_CHEIRAL_TOP = 8  # hypotheses of a batch, cheapest first, scored with cheirality
 
 
 def planar_essential(theta: ArrayLike, phi: ArrayLike) -> NDArray[np.float64]:
@@ -196,13 +197,12 @@ def _behind_inliers(
     (:func:`topo_nav.core.epipolar.cheirality_votes`); its inliers with parallax that
     are then not in front of both views fit the epipolar plane but not the pose.
     """
-    cs, sn = np.cos(theta), np.sin(theta)
-    R = np.zeros((len(theta), 3, 3))
-    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = cs, -sn, sn, cs, 1.0
-    t = np.stack([np.cos(phi), np.sin(phi), np.zeros_like(phi)], axis=1)
-    b = np.einsum("kij,nj->kni", R, h)  # rotated home rays
-    ab = np.einsum("ni,kni->kn", c, b)
-    at, bt = t @ c.T, np.einsum("kni,ki->kn", b, t)
+    cs, sn = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    tx, ty = np.cos(phi)[:, None], np.sin(phi)[:, None]
+    bx = cs * h[:, 0] - sn * h[:, 1]  # rotated home rays R h, (K, N) per axis
+    by = sn * h[:, 0] + cs * h[:, 1]
+    ab = c[:, 0] * bx + c[:, 1] * by + c[:, 2] * h[:, 2]
+    at, bt = tx * c[:, 0] + ty * c[:, 1], tx * bx + ty * by
     det = np.maximum(1.0 - ab * ab, 1e-12)
     dc, dh = (at - ab * bt) / det, (ab * at - bt) / det
     voting = (ab < min_cos) & (r < thr)
@@ -218,10 +218,13 @@ def _cheiral_cost(
     h: NDArray[np.float64],
     thr: float,
     min_cos: float,
+    r: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """MSAC cost ``(K,)`` and residuals ``(K, N)`` with the rows cheirality rules out as
-    outliers (:func:`_behind_inliers`): never below the plain cost."""
-    r = np.abs(signed_residuals(theta, phi, c, h))
+    """MSAC cost ``(K,)`` and residuals ``(K, N)`` (``r``: the plain ones, when known)
+    with the rows cheirality rules out as outliers (:func:`_behind_inliers`): never
+    below the plain cost."""
+    if r is None:
+        r = np.abs(signed_residuals(theta, phi, c, h))
     r = np.where(_behind_inliers(theta, phi, c, h, r, thr, min_cos), thr, r)
     return np.minimum(r, thr).sum(axis=1), r
 
@@ -304,13 +307,15 @@ def estimate_planar(
         if not ok.any():
             continue
         th, ph = th[ok], ph[ok]
-        cost, _ = _cost(th, ph, c, h, thr)
-        # cheirality only raises a cost: only hypotheses that beat the best can win
-        live = np.flatnonzero(cost < best_cost)
+        cost, res = _cost(th, ph, c, h, thr)
+        # cheirality only raises a cost: of the hypotheses that beat the best, the few
+        # cheapest before it take it into account
+        live = np.argsort(cost)[:_CHEIRAL_TOP]
+        live = live[cost[live] < best_cost]
         if len(live) == 0:
             continue
         th, ph = th[live], ph[live]
-        cost, res = _cheiral_cost(th, ph, c, h, thr, min_cos)
+        cost, res = _cheiral_cost(th, ph, c, h, thr, min_cos, res[live])
         j = int(np.argmin(cost))
         if cost[j] >= best_cost:
             continue
