@@ -446,8 +446,11 @@ def test_a_reversed_sign_is_flagged_and_clean_pairs_are_not() -> None:
     k = d.confidence
     assert angle_deg(d.vector, t) > 170.0  # the way away from home
     assert 0.5 < k.front_share < 0.56 and k.sign_votes > 250
-    assert len(k.flags) == 1 and k.flags[0].startswith("the way home may be reversed: ")
-    assert re.search(r"sign test p = 0\.\d+ above 0.01", k.flags[0])
+    assert len(k.flags) == 2
+    assert all(f.startswith("the way home may be reversed: ") for f in k.flags)
+    assert re.search(r"156 of 300 inliers .*, sign test p = 0\.26 above 0.01", k.flags[0])
+    assert k.flags[1].endswith("only 52% of 300 inliers with parallax in front of both views, "
+                               "below 80%")  # fmt: skip
     unchecked = estimate_home_direction(view_match(cm, hm), "planar-2pt",
                                         np.random.default_rng(0), gate=None, flag=None)  # fmt: skip
     assert unchecked.confidence.flags == () and np.allclose(unchecked.vector, d.vector)
@@ -459,6 +462,11 @@ def test_a_reversed_sign_is_flagged_and_clean_pairs_are_not() -> None:
     assert share == ("the way home may be reversed: only 70% of 100 inliers with parallax "
                      "in front of both views, below 80%",)  # fmt: skip
     assert FlagChecks().flags(Confidence(100, 0.9, float("nan"))) == ()  # the bisector law
+    # The shipped flags: both; 72% of 120 votes (the house stand-in's 86.7 deg answer)
+    from topo_nav.vision.confidence import DEFAULT_FLAGS
+
+    assert len(DEFAULT_FLAGS.flags(replace(base, front_share=0.72, sign_votes=120))) == 1
+    assert DEFAULT_FLAGS.flags(replace(base, front_share=0.95, sign_votes=120)) == ()
     assert len(FlagChecks().flags(replace(base, front_share=0.0, sign_votes=0))) == 1
     with pytest.raises(ValueError, match=r"max_sign_p must lie in \[0, 1\], got 2"):
         FlagChecks(max_sign_p=2)

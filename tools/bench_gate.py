@@ -264,14 +264,13 @@ def candidate_gates(camera: Camera) -> dict[str, Row]:
         "+ sphere spread >= 0.05": (replace(TODAY, min_sphere_spread=0.05), NO_FLAGS),
         "+ forward-backward <= 45 deg": (replace(TODAY, max_backward_deg=45.0), NO_FLAGS),
         "`gate_for`, no flags": (shipped, NO_FLAGS),
-        "**`gate_for`, flags: sign test p <= 0.01 (shipped)**": (shipped, DEFAULT_FLAGS),
+        "`gate_for`, flags: sign test p <= 0.01": (shipped, FlagChecks(max_sign_p=0.01)),
         "`gate_for`, flags: sign test p <= 0.05": (shipped, FlagChecks(max_sign_p=0.05)),
         "`gate_for`, flags: front share >= 0.8": (
             shipped, FlagChecks(max_sign_p=1.0, min_front_share=0.8),
         ),
-        "`gate_for` without forward-backward, flags: sign test p <= 0.01": (
-            no_back, DEFAULT_FLAGS,
-        ),
+        "**`gate_for`, flags: both (`DEFAULT_FLAGS`, shipped)**": (shipped, DEFAULT_FLAGS),
+        "`gate_for` without forward-backward, flags: both": (no_back, DEFAULT_FLAGS),
     }  # fmt: skip
 
 
@@ -356,7 +355,8 @@ def section(sets) -> str:
             f"`WRONG_ANSWER_CHECKS` = `{WRONG_ANSWER_CHECKS}`; the cheirality share and the "
             "sphere spread stay off (0). The shipped flags (`DEFAULT_FLAGS`): a one-sided sign "
             "test of the cheirality votes (`sign_p_value`), flagged above p = "
-            f"{DEFAULT_FLAGS.max_sign_p:g}. `house` rows with `--features` other than "
+            f"{DEFAULT_FLAGS.max_sign_p:g}, and a front share below "
+            f"{DEFAULT_FLAGS.min_front_share:g}. `house` rows with `--features` other than "
             "`default` are in the section `gate-house` when measured.",
             "",
             "| set | gate, flags | pairs | answered | flagged | answered > 45 deg | "

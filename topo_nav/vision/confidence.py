@@ -231,9 +231,16 @@ class FlagChecks:
         return tuple(out)
 
 
-#: The flags of :func:`topo_nav.vision.direction.estimate_home_direction` by default:
-#: the sign test at the 1% level (``tools/bench_gate.py``, the ``flags`` rows).
-DEFAULT_FLAGS = FlagChecks()
+#: The flags of :func:`topo_nav.vision.direction.estimate_home_direction` by default
+#: (``tools/bench_gate.py``, the flags rows): the sign test at the 1% level, and a front
+#: share below 0.8. With the planar solver's cheirality-aware model choice the sign test
+#: flagged none of the answers the gate passes on any set (PoseLib's five-point keeps
+#: only inliers in front, so on TUM its votes are all ahead); the share flagged the one
+#: answer left > 45 deg off on the `house` stand-in (86.7 deg, 72% of 120 votes ahead: a
+#: wrong model of repeated structure, not a reversed sign) and 3 right ones there, none
+#: on TUM or the apartment. As a refusal it cost right answers (house 100% -> 87%), and
+#: its cost on real panoramas is not known: so it flags.
+DEFAULT_FLAGS = FlagChecks(max_sign_p=0.01, min_front_share=0.8)
 
 
 #: The gate against a confident wrong answer (``tools/bench_gate.py``, section ``gate``):
