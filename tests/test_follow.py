@@ -431,45 +431,25 @@ def test_no_direction_ends_in_recovery_not_motion(monkeypatch):
     assert robot.stops >= 3
 
 
-def test_a_short_spell_without_direction_waits_then_goes_on(monkeypatch):
+@pytest.mark.parametrize("staged", ["no direction", "flagged"])
+def test_a_short_spell_without_direction_waits_then_goes_on(monkeypatch, staged):
     # Two blind cycles (fewer than no_direction_cycles): two zero steps, no recovery.
-    calls = []
-    estimate = on_leg_module.estimate_home_direction
-
-    def flaky(match, method, rng, *args):
-        calls.append(1)
-        if len(calls) <= 3:  # cycle 1 asks for the target and the next node, cycle 2 the target
-            raise NoDirection("no direction (staged)")
-        return estimate(match, method, rng, *args)
-
-    monkeypatch.setattr(on_leg_module, "estimate_home_direction", flaky)
-    robot = FakeRobot(*NODES["0"], yaw=0.5)
-    cfg = FollowConfig(direction="epipolar", on_no_direction="recover")
-    follower, _, records = make(robot, cfg)
-    result = follower.run("2", np.random.default_rng(12), start="0")
-    assert result.success, result.reason
-    assert result.relocalisations == 0 and not events(records, "lost")
-    assert [float(np.linalg.norm(s)) for s in robot.steps[:2]] == [0.0, 0.0]
-    assert np.linalg.norm(robot.steps[2]) > 0.02
-    assert goal_error(robot, "2") < 0.05
-
-
-def test_a_flagged_direction_is_not_stepped_on(monkeypatch):
-    # The estimator answers, with flags, for cycle 1 (target and next node) and cycle 2:
-    # the follower treats those answers as no direction (two zero steps), then goes on.
+    # A direction given with flags counts as no direction (the follower has a next cycle).
     from dataclasses import replace
 
     calls = []
     estimate = on_leg_module.estimate_home_direction
 
-    def flagged(match, method, rng, *args):
+    def flaky(match, method, rng, *args):
         calls.append(1)
+        if len(calls) > 3:  # cycle 1 asks for the target and the next node, cycle 2 the target
+            return estimate(match, method, rng, *args)
+        if staged == "no direction":
+            raise NoDirection("no direction (staged)")
         d = estimate(match, method, rng, *args)
-        if len(calls) <= 3:
-            return replace(d, confidence=replace(d.confidence, flags=("reversed (staged)",)))
-        return d
+        return replace(d, confidence=replace(d.confidence, flags=("reversed (staged)",)))
 
-    monkeypatch.setattr(on_leg_module, "estimate_home_direction", flagged)
+    monkeypatch.setattr(on_leg_module, "estimate_home_direction", flaky)
     robot = FakeRobot(*NODES["0"], yaw=0.5)
     cfg = FollowConfig(direction="epipolar", on_no_direction="recover")
     follower, _, records = make(robot, cfg)
