@@ -104,3 +104,24 @@ def test_too_few_rows_and_bad_arguments():
         estimate_planar(c, h, rng, confidence=1.0)
     with pytest.raises(ValueError, match="shape"):
         estimate_planar(c, h[:5], rng)
+
+
+def test_cheirality_chooses_the_model_over_more_epipolar_inliers_behind_the_cameras():
+    """A wrong model with more epipolar inliers than the true one, 45 of its 130 seen
+    through the centre (behind both cameras for either sign): plain MSAC prefers it,
+    cheirality in the model choice does not (seeded trials)."""
+    from topo_nav.core.planar import _cost
+
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        c1, h1, t1, _ = _scene(rng, 100, 0.4, 1.0, noise_deg=0.05)
+        c2, h2, _, _ = _scene(rng, 130, -1.2, -2.0, noise_deg=0.05)
+        flip = np.arange(130) < 45
+        c2[flip], h2[flip] = -c2[flip], -h2[flip]
+        c, h = np.vstack([c1, c2]), np.vstack([h1, h2])
+        thr = np.sin(np.deg2rad(1.0))
+        plain = _cost(np.array([0.4, -1.2]), np.array([1.0, -2.0]), c, h, thr)[0]
+        assert plain[1] < plain[0]  # the wrong model is cheaper without cheirality
+        e = estimate_planar(c, h, np.random.default_rng(seed))
+        assert _angle_deg(e.t, t1) < 1.0 and abs(e.theta - 0.4) < 0.01, seed
+        assert e.front_share > 0.9 and 95 <= e.inlier_count <= 115, (seed, e.inlier_count)

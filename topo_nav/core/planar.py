@@ -11,7 +11,8 @@ With ``E = [t]_x R`` the epipolar constraint ``c^T E h = 0`` is linear in the fo
 entries ``(E02, E12, E20, E21) = (ty, -tx, tx sin - ty cos, tx cos + ty sin)``, which
 obey ``E02^2 + E12^2 = E20^2 + E21^2``. Two correspondences leave a 2-D null space;
 that quadratic picks at most two lines in it, so a sample of two gives up to two
-hypotheses. The best hypothesis of each batch that beats the best so far is polished
+hypotheses, scored by MSAC with the inliers that cheirality rules out (behind a camera)
+counted as outliers. The best hypothesis of each batch that beats the best so far is polished
 by Gauss-Newton on ``(theta, phi)`` over its inliers (local optimisation), and the
 final pose by a robust refit whose Gauss-Newton normal matrix also gives the
 standard deviation of the direction, one of the confidence figures returned.
@@ -38,7 +39,8 @@ MIN_SAMPLE = 2
 _BATCH = 64  # samples drawn per batch (up to two hypotheses each)
 _LO_STEPS = 6  # Gauss-Newton steps of one local optimisation
 _EPS = 1e-6  # finite-difference step of the Jacobian, radians
-_CHEIRAL_TOP = 8  # hypotheses of a batch, cheapest first, scored with cheirality
+_CHEIRAL_TOP = 8  # distinct hypotheses of a batch, cheapest first, scored with cheirality
+_SAME_POSE_RAD = np.deg2rad(2.0)  # hypotheses closer in yaw and heading are one pose
 
 
 def planar_essential(theta: ArrayLike, phi: ArrayLike) -> NDArray[np.float64]:
@@ -181,6 +183,23 @@ def _cost(theta: NDArray[np.float64], phi: NDArray[np.float64], c, h, thr: float
     return np.minimum(r, thr).sum(axis=1), r
 
 
+def _distinct(
+    theta: NDArray[np.float64], phi: NDArray[np.float64], order: NDArray[np.intp]
+) -> NDArray[np.intp]:
+    """Up to ``_CHEIRAL_TOP`` of the hypotheses ``order`` (cheapest first), each more than
+    ``_SAME_POSE_RAD`` in yaw or heading (up to its sign) from those kept before it: many
+    samples of one large inlier set give near copies of one pose."""
+    kept: list[int] = []
+    for i in order:
+        d_theta = np.abs(np.angle(np.exp(1j * (theta[kept] - theta[i]))))
+        d_phi = np.abs(np.angle(np.exp(2j * (phi[kept] - phi[i])))) / 2.0  # phi up to pi
+        if not np.any((d_theta < _SAME_POSE_RAD) & (d_phi < _SAME_POSE_RAD)):
+            kept.append(int(i))
+            if len(kept) == _CHEIRAL_TOP:
+                break
+    return np.asarray(kept, dtype=np.intp)
+
+
 def _behind_inliers(
     theta: NDArray[np.float64],
     phi: NDArray[np.float64],
@@ -284,10 +303,14 @@ def estimate_planar(
 
     Samples of two rows give up to two hypotheses each (:func:`solve_two_point`);
     hypotheses are scored by MSAC on the sine of the angular epipolar residual
-    (truncated at ``threshold_deg``); every new best is locally optimised by
-    Gauss-Newton on its inliers, which also updates the adaptive iteration count for
-    ``confidence``. The sign of ``t`` is chosen by cheirality. Returns None with fewer
-    than three rows or no valid hypothesis.
+    (truncated at ``threshold_deg``), and the cheapest few of a batch that could beat
+    the best again with cheirality: an inlier with more parallax than ``threshold_deg``
+    that is not in front of both views for the hypothesis's better sign of ``t`` counts
+    as an outlier (:func:`_behind_inliers`; a wrong model can gather more epipolar
+    inliers than the true one, many of them behind a camera). Every new best is locally
+    optimised by Gauss-Newton on its inliers, which also updates the adaptive iteration
+    count for ``confidence``. The sign of ``t`` is chosen by cheirality. Returns None
+    with fewer than three rows or no valid hypothesis.
     """
     check_ransac_settings(threshold_deg, confidence, max_iterations)
     c, h = check_bearing_pair(current, home)
@@ -309,9 +332,9 @@ def estimate_planar(
         th, ph = th[ok], ph[ok]
         cost, res = _cost(th, ph, c, h, thr)
         # cheirality only raises a cost: of the hypotheses that beat the best, the few
-        # cheapest before it take it into account
-        live = np.argsort(cost)[:_CHEIRAL_TOP]
-        live = live[cost[live] < best_cost]
+        # cheapest distinct ones take it into account
+        order = np.argsort(cost)
+        live = _distinct(th, ph, order[cost[order] < best_cost])
         if len(live) == 0:
             continue
         th, ph = th[live], ph[live]
