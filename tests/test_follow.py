@@ -451,7 +451,7 @@ def test_a_short_spell_without_direction_waits_then_goes_on(monkeypatch, staged)
 
     monkeypatch.setattr(on_leg_module, "estimate_home_direction", flaky)
     robot = FakeRobot(*NODES["0"], yaw=0.5)
-    cfg = FollowConfig(direction="epipolar", on_no_direction="recover")
+    cfg = FollowConfig(direction="epipolar", on_no_direction="recover", on_flagged="no-direction")
     follower, _, records = make(robot, cfg)
     result = follower.run("2", np.random.default_rng(12), start="0")
     assert result.success, result.reason
@@ -472,6 +472,26 @@ def test_by_default_no_direction_falls_back_to_the_law(monkeypatch):
     assert result.relocalisations == 0 and not events(records, "lost")
     assert np.linalg.norm(robot.steps[0]) > 0.02
     assert goal_error(robot, "2") < 0.05
+
+
+def test_a_flagged_direction_is_stepped_on_by_default(monkeypatch):
+    # on_flagged="step" (the default, measured at night): the flags do not stop a step.
+    from dataclasses import replace
+
+    estimate = on_leg_module.estimate_home_direction
+
+    def flagged(match, method, rng, *args):
+        d = estimate(match, method, rng, *args)
+        return replace(d, confidence=replace(d.confidence, flags=("reversed (staged)",)))
+
+    monkeypatch.setattr(on_leg_module, "estimate_home_direction", flagged)
+    robot = FakeRobot(*NODES["0"], yaw=0.5)
+    follower, _, _ = make(robot, FollowConfig(direction="epipolar", on_no_direction="recover"))
+    result = follower.run("2", np.random.default_rng(12), start="0")
+    assert result.success, result.reason
+    assert np.linalg.norm(robot.steps[0]) > 0.02
+    with pytest.raises(ValueError, match="on_flagged must be 'step' or 'no-direction'"):
+        FollowConfig(on_flagged="refuse")
 
 
 def test_on_no_direction_is_checked():

@@ -55,6 +55,15 @@ class FollowConfig:
         estimator's gate refuses 8-14 verified matches the law still homes on).
     no_direction_cycles
         See ``on_no_direction``.
+    on_flagged : {"step", "no-direction"}
+        A direction the estimator gives with flags (``Confidence.flags``):
+        ``"no-direction"`` treats it as "no direction" (``on_no_direction`` decides);
+        ``"step"`` steps on it. The default is the one measured better in
+        ``tools/bench_conditions.py``: at night, with the flags taken as no direction,
+        route 18->15 took 96 cycles and a replan instead of 23, and 47->38 435 cycles
+        and 7 relocalisations instead of 79 (few cheirality votes there: a sign test
+        cannot reject a fair coin on fewer than 7); no flagged wrong answer was seen in
+        the rendered worlds the follower was measured in.
     near_min_inliers
         When the relocaliser finds the view nowhere in the map, the node around the leg
         in progress (its two nodes, the node reached last, their neighbours) that
@@ -96,6 +105,7 @@ class FollowConfig:
     lost_cycles: int = 4
     on_no_direction: str = "law"
     no_direction_cycles: int = 4
+    on_flagged: str = "step"
     near_min_inliers: int = 12
     bridge: bool = True
     leg_budget_factor: float = 4.0
@@ -113,6 +123,10 @@ class FollowConfig:
         if self.on_no_direction not in ("law", "recover"):
             raise ValueError(
                 f"on_no_direction must be 'law' or 'recover', got {self.on_no_direction!r}"
+            )
+        if self.on_flagged not in ("step", "no-direction"):
+            raise ValueError(
+                f"on_flagged must be 'step' or 'no-direction', got {self.on_flagged!r}"
             )
         if self.direction not in METHODS:
             raise ValueError(f"direction must be one of {METHODS}, got {self.direction!r}")

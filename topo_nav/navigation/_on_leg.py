@@ -33,8 +33,8 @@ class OnLeg(FollowerParts):
 
         With a direction estimator other than the law, the step keeps the law's length
         and takes the estimator's direction; where the estimator finds no direction, or
-        gives one with flags (``Confidence.flags``: the follower has a next cycle, and a
-        step the wrong way costs more than one skipped), ``on_no_direction`` decides.
+        gives one with flags and ``on_flagged`` is ``"no-direction"``,
+        ``on_no_direction`` decides.
         """
         cfg = self.config
         if match.inliers < cfg.min_inliers:
@@ -50,7 +50,7 @@ class OnLeg(FollowerParts):
             return hs
         try:
             home = estimate_home_direction(match, cfg.direction, rng)
-            if home.confidence.flags:  # it has a next cycle: a wrong step costs more
+            if home.confidence.flags and cfg.on_flagged == "no-direction":
                 raise NoDirection("; ".join(home.confidence.flags), home.confidence)
         except NoDirection:
             if cfg.on_no_direction == "law":

@@ -16,8 +16,8 @@ Failures, handled the way a robot in the field needs:
   along the direction the map's two snapshots give and as far as the edge's taught
   length, and looks for the target again on the way; a direction estimator that
   answers "no direction" (:class:`~topo_nav.vision.direction.NoDirection`, or a
-  direction with flags, ``Confidence.flags``) for several cycles in a row is handled
-  the same way (the robot stands still meanwhile);
+  direction with flags when ``FollowConfig.on_flagged`` says so) for several cycles in
+  a row is handled the same way (the robot stands still meanwhile);
 - a leg that does not arrive within its budget (or stops making progress) marks its
   edge failed, the robot heads back to the node it came from, and the planner routes
   around the edge;
