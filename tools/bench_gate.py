@@ -15,10 +15,11 @@ the sphere, forward-backward consistency) and by its true error. The sets:
   rendered results the gate must keep).
 
 A refusal counts 90 degrees in the AAE. Flags (``vision.confidence.FlagChecks``) keep
-the answer but mark it; the follower treats a flagged answer as no direction, so the
-last column counts a flagged answer as a refusal. The risk-coverage rows sort the
-answers today's gate passes by one figure (most trusted first) and report, at each
-share kept, the AAE of those kept and how many of them are more than 45 degrees off.
+the answer but mark it; a caller with a next try may take a flagged answer as no
+direction (``FollowConfig.on_flagged``), which the last column counts as a refusal.
+The risk-coverage rows sort the answers today's gate passes by one figure (most trusted
+first) and report, at each share kept, the AAE of those kept and how many of them are
+more than 45 degrees off.
 
     .venv/bin/python tools/bench_gate.py                       # writes BENCHMARKS.md
     .venv/bin/python tools/bench_gate.py --sets house --features tiles-rootsift:8000

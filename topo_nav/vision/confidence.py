@@ -185,7 +185,8 @@ class FlagChecks:
 
     For the checks whose cost in right answers is not known on real panoramas: a
     flagged direction carries one line per failed check in :attr:`Confidence.flags`;
-    a caller that has a next try (the follower) treats it as no direction.
+    a caller that has a next try may take it as no direction (the follower's
+    ``FollowConfig.on_flagged``).
 
     Attributes
     ----------
