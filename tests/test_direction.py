@@ -447,7 +447,8 @@ def test_a_reversed_sign_is_flagged_and_clean_pairs_are_not() -> None:
     assert angle_deg(d.vector, t) > 170.0  # the way away from home
     assert 0.5 < k.front_share < 0.56 and k.sign_votes > 250
     assert len(k.flags) == 2
-    assert all(f.startswith("the way home may be reversed: ") for f in k.flags)
+    assert k.flags[0].startswith("the way home may be reversed: ")
+    assert k.flags[1].startswith("the pose may be wrong: ")
     assert re.search(r"156 of 300 inliers .*, sign test p = 0\.26 above 0.01", k.flags[0])
     assert k.flags[1].endswith("only 52% of 300 inliers with parallax in front of both views, "
                                "below 80%")  # fmt: skip
@@ -459,7 +460,7 @@ def test_a_reversed_sign_is_flagged_and_clean_pairs_are_not() -> None:
     assert FlagChecks().flags(base) == ()  # 70 of 100: p = 4e-5
     assert len(FlagChecks().flags(replace(base, front_share=0.58))) == 1  # p = 0.067
     share = FlagChecks(max_sign_p=1.0, min_front_share=0.8).flags(base)
-    assert share == ("the way home may be reversed: only 70% of 100 inliers with parallax "
+    assert share == ("the pose may be wrong: only 70% of 100 inliers with parallax "
                      "in front of both views, below 80%",)  # fmt: skip
     assert FlagChecks().flags(Confidence(100, 0.9, float("nan"))) == ()  # the bisector law
     # The shipped flags: both; 72% of 120 votes (the house stand-in's 86.7 deg answer)

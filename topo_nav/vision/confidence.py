@@ -225,7 +225,7 @@ class FlagChecks:
             )
         if c.front_share < self.min_front_share:
             out.append(
-                f"the way home may be reversed: only {c.front_share:.0%} of {c.sign_votes} "
+                f"the pose may be wrong: only {c.front_share:.0%} of {c.sign_votes} "
                 f"inliers with parallax in front of both views, below "
                 f"{self.min_front_share:.0%}"
             )
