@@ -11,7 +11,8 @@ With ``E = [t]_x R`` the epipolar constraint ``c^T E h = 0`` is linear in the fo
 entries ``(E02, E12, E20, E21) = (ty, -tx, tx sin - ty cos, tx cos + ty sin)``, which
 obey ``E02^2 + E12^2 = E20^2 + E21^2``. Two correspondences leave a 2-D null space;
 that quadratic picks at most two lines in it, so a sample of two gives up to two
-hypotheses. The best hypothesis of each batch that beats the best so far is polished
+hypotheses, scored by MSAC with the inliers that cheirality rules out (behind a camera)
+counted as outliers. The best hypothesis of each batch that beats the best so far is polished
 by Gauss-Newton on ``(theta, phi)`` over its inliers (local optimisation), and the
 final pose by a robust refit whose Gauss-Newton normal matrix also gives the
 standard deviation of the direction, one of the confidence figures returned.
@@ -38,6 +39,8 @@ MIN_SAMPLE = 2
 _BATCH = 64  # samples drawn per batch (up to two hypotheses each)
 _LO_STEPS = 6  # Gauss-Newton steps of one local optimisation
 _EPS = 1e-6  # finite-difference step of the Jacobian, radians
+_CHEIRAL_TOP = 8  # distinct hypotheses of a batch, cheapest first, scored with cheirality
+_SAME_POSE_RAD = np.deg2rad(2.0)  # hypotheses closer in yaw and heading are one pose
 
 
 def planar_essential(theta: ArrayLike, phi: ArrayLike) -> NDArray[np.float64]:
@@ -207,6 +210,71 @@ def _cost(theta: NDArray[np.float64], phi: NDArray[np.float64], c, h, thr: float
     return np.minimum(r, thr).sum(axis=1), r
 
 
+def _distinct(
+    theta: NDArray[np.float64], phi: NDArray[np.float64], order: NDArray[np.intp]
+) -> NDArray[np.intp]:
+    """Up to ``_CHEIRAL_TOP`` of the hypotheses ``order`` (cheapest first), each more than
+    ``_SAME_POSE_RAD`` in yaw or heading (up to its sign) from those kept before it: many
+    samples of one large inlier set give near copies of one pose."""
+    kept: list[int] = []
+    for i in order:
+        d_theta = np.abs(np.angle(np.exp(1j * (theta[kept] - theta[i]))))
+        d_phi = np.abs(np.angle(np.exp(2j * (phi[kept] - phi[i])))) / 2.0  # phi up to pi
+        if not np.any((d_theta < _SAME_POSE_RAD) & (d_phi < _SAME_POSE_RAD)):
+            kept.append(int(i))
+            if len(kept) == _CHEIRAL_TOP:
+                break
+    return np.asarray(kept, dtype=np.intp)
+
+
+def _behind_inliers(
+    theta: NDArray[np.float64],
+    phi: NDArray[np.float64],
+    c: NDArray[np.float64],
+    h: NDArray[np.float64],
+    r: NDArray[np.float64],
+    thr: float,
+    min_cos: float,
+) -> NDArray[np.bool_]:
+    """Rows ``(K, N)`` within ``thr`` of poses ``(K,)`` that cheirality rules out.
+
+    Each pose takes the sign of ``t`` that most of its inliers with parallax (rays
+    further apart than ``arccos(min_cos)``) triangulate in front of both views for
+    (:func:`topo_nav.core.epipolar.cheirality_votes`); its inliers with parallax that
+    are then not in front of both views fit the epipolar plane but not the pose.
+    """
+    cs, sn = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    tx, ty = np.cos(phi)[:, None], np.sin(phi)[:, None]
+    bx = cs * h[:, 0] - sn * h[:, 1]  # rotated home rays R h, (K, N) per axis
+    by = sn * h[:, 0] + cs * h[:, 1]
+    ab = c[:, 0] * bx + c[:, 1] * by + c[:, 2] * h[:, 2]
+    at, bt = tx * c[:, 0] + ty * c[:, 1], tx * bx + ty * by
+    det = np.maximum(1.0 - ab * ab, 1e-12)
+    dc, dh = (at - ab * bt) / det, (ab * at - bt) / det
+    voting = (ab < min_cos) & (r < thr)
+    ahead, behind = voting & (dc > 0) & (dh > 0), voting & (dc < 0) & (dh < 0)
+    flip = behind.sum(axis=1) > ahead.sum(axis=1)
+    return voting & ~np.where(flip[:, None], behind, ahead)
+
+
+def _cheiral_cost(
+    theta: NDArray[np.float64],
+    phi: NDArray[np.float64],
+    c: NDArray[np.float64],
+    h: NDArray[np.float64],
+    thr: float,
+    min_cos: float,
+    r: NDArray[np.float64] | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """MSAC cost ``(K,)`` and residuals ``(K, N)`` (``r``: the plain ones, when known)
+    with the rows cheirality rules out as outliers (:func:`_behind_inliers`): never
+    below the plain cost."""
+    if r is None:
+        r = np.abs(signed_residuals(theta, phi, c, h))
+    r = np.where(_behind_inliers(theta, phi, c, h, r, thr, min_cos), thr, r)
+    return np.minimum(r, thr).sum(axis=1), r
+
+
 @dataclass(frozen=True, eq=False)
 class PlanarEstimate:
     """An upright planar relative pose and the figures that say how far to trust it.
@@ -262,10 +330,14 @@ def estimate_planar(
 
     Samples of two rows give up to two hypotheses each (:func:`solve_two_point`);
     hypotheses are scored by MSAC on the sine of the angular epipolar residual
-    (truncated at ``threshold_deg``); every new best is locally optimised by
-    Gauss-Newton on its inliers, which also updates the adaptive iteration count for
-    ``confidence``. The sign of ``t`` is chosen by cheirality. Returns None with fewer
-    than three rows or no valid hypothesis.
+    (truncated at ``threshold_deg``), and the cheapest few of a batch that could beat
+    the best again with cheirality: an inlier with more parallax than ``threshold_deg``
+    that is not in front of both views for the hypothesis's better sign of ``t`` counts
+    as an outlier (:func:`_behind_inliers`; a wrong model can gather more epipolar
+    inliers than the true one, many of them behind a camera). Every new best is locally
+    optimised by Gauss-Newton on its inliers, which also updates the adaptive iteration
+    count for ``confidence``. The sign of ``t`` is chosen by cheirality. Returns None
+    with fewer than three rows or no valid hypothesis.
     """
     check_ransac_settings(threshold_deg, confidence, max_iterations)
     c, h = check_bearing_pair(current, home)
@@ -273,6 +345,7 @@ def estimate_planar(
     if n < MIN_SAMPLE + 1:
         return None
     thr = float(np.sin(np.deg2rad(threshold_deg)))
+    min_cos = float(np.cos(np.deg2rad(threshold_deg)))  # parallax that votes on the sign
     best_cost, best = np.inf, None
     needed, done = int(max_iterations), 0
     while done < needed:
@@ -284,17 +357,24 @@ def estimate_planar(
         if not ok.any():
             continue
         th, ph = th[ok], ph[ok]
-        cost, _ = _cost(th, ph, c, h, thr)
+        cost, res = _cost(th, ph, c, h, thr)
+        # cheirality only raises a cost: of the hypotheses that beat the best, the few
+        # cheapest distinct ones take it into account
+        order = np.argsort(cost)
+        live = _distinct(th, ph, order[cost[order] < best_cost])
+        if len(live) == 0:
+            continue
+        th, ph = th[live], ph[live]
+        cost, res = _cheiral_cost(th, ph, c, h, thr, min_cos, res[live])
         j = int(np.argmin(cost))
         if cost[j] >= best_cost:
             continue
         t_lo, p_lo = _local_optimisation(float(th[j]), float(ph[j]), c, h, thr)
-        c_lo, r_lo = _cost(np.array([t_lo]), np.array([p_lo]), c, h, thr)
+        c_lo, r_lo = _cheiral_cost(np.array([t_lo]), np.array([p_lo]), c, h, thr, min_cos)
         if c_lo[0] < cost[j]:
             best_cost, best, r = float(c_lo[0]), (t_lo, p_lo), r_lo[0]
         else:
-            best_cost, best = float(cost[j]), (float(th[j]), float(ph[j]))
-            r = _cost(th[j : j + 1], ph[j : j + 1], c, h, thr)[1][0]
+            best_cost, best, r = float(cost[j]), (float(th[j]), float(ph[j])), res[j]
         w = float(np.mean(r < thr))
         needed = min(int(max_iterations), _iterations_for(w, MIN_SAMPLE, confidence))
     if best is None:
