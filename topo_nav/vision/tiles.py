@@ -179,8 +179,8 @@ def tiled_features(
             f"{camera.width} x {camera.height} pixels"
         )
     features = FeatureConfig() if features is None else features
-    ring = make_tiles(camera, TileConfig() if tiles is None else tiles)
-    axes = np.array([t.body_from_tile[:, 2] for t in ring])  # (T, 3) forward axes
+    tiles = TileConfig() if tiles is None else tiles
+    ring = make_tiles(camera, tiles)
     per_tile = max(1, math.ceil(features.max_features / len(ring)))
     cfg = FeatureConfig(**{**vars(features), "max_features": per_tile})
     px_out, desc_out, bear_out = [], [], []
@@ -190,8 +190,7 @@ def tiled_features(
             continue
         ij = np.clip(f.keypoints_px.astype(int), 0, tile.size - 1)
         b = tile.bearings(f.keypoints_px)
-        horiz = b[:, :2] @ axes[:, :2].T  # azimuthal closeness to each tile's axis
-        own = (np.argmax(horiz, axis=1) == k) & tile.valid[ij[:, 1], ij[:, 0]]
+        own = (tile_of_bearings(b, tiles) == k) & tile.valid[ij[:, 1], ij[:, 0]]
         if not own.any():
             continue
         b = b[own]
