@@ -51,6 +51,7 @@ def kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  # type: i
     count = default.features.max_features
     xfeat = VisionConfig(FeatureConfig(detector="xfeat", max_features=count), planar=False)
     config = LocaliserConfig()
+    acontrario = LocaliserConfig(verify_rule="a-contrario")
     return {
         "ORB 1000": (VisionConfig(planar=False), config),
         f"RootSIFT {count} @0.75 (pinhole default)": (default, config),
@@ -58,6 +59,12 @@ def kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  # type: i
         f"XFeat {count}, verified without a ratio": (
             xfeat,
             LocaliserConfig(verify_ratio=1.0),
+        ),
+        f"RootSIFT {count} @0.75, a-contrario (NFA < 1)": (default, acontrario),
+        f"XFeat {count}, a-contrario (NFA < 1)": (xfeat, acontrario),
+        f"XFeat {count}, a-contrario, all features verified": (
+            xfeat,
+            LocaliserConfig(verify_rule="a-contrario", verify_features=0),
         ),
     }
 
@@ -92,11 +99,18 @@ def run_part(snaps, positions, mapped, queries, camera, vision, config):  # type
         top = ans.candidates[0] if ans.candidates else None
         node = int(top.node) if top is not None else None
         inliers = top.inliers if top is not None else 0
-        rows.append((node, inliers, node == truth[0], node in truth, ms))
+        rows.append((node, inliers, node == truth[0], node in truth, ms, ans.in_map))
     return rows
 
 
-def summary(pos, neg, threshold: int) -> str:  # type: ignore[no-untyped-def]
+def summary(pos, neg, threshold: int | None) -> str:  # type: ignore[no-untyped-def]
+    """The accepted counts: top inliers at least ``threshold``, or (None) the
+    localiser's own "in the map" (its ``verify_rule``)."""
+    if threshold is None:
+        acc, fp = [r for r in pos if r[5]], sum(r[5] for r in neg)
+        return f"{sum(r[2] for r in acc)} / {sum(r[3] for r in acc)} of {len(pos)} | " + (
+            f"{sum(not r[3] for r in acc)} | {fp} of {len(neg)}"
+        )
     acc = [r for r in pos if r[1] >= threshold]
     right = sum(r[2] for r in acc)
     near = sum(r[3] for r in acc)
@@ -143,20 +157,29 @@ def section(data: Path) -> str:
             for k, (mp, ps, ns) in split.items()
         }
         chosen = max([r[1] for r in got["tuning"][1]], default=0) + 1
-        for part, threshold in (
+        parts_shown: tuple[tuple[str, int | None], ...] = (
             ("tuning", chosen),
             ("**test**", chosen),
             ("test", LocaliserConfig().min_inliers),
-        ):
+        )
+        if config.verify_rule == "a-contrario":  # its own rule decides: nothing chosen
+            parts_shown = (("tuning", None), ("**test**", None))
+        for part, threshold in parts_shown:
             pos, neg = got[part.strip("*")]
             pos_in = np.median([r[1] for r in pos])
             neg_in = max([r[1] for r in neg], default=0)
             ms = np.median([r[4] for r in pos + neg])
+            shown = "NFA < 1" if threshold is None else threshold
             lines.append(
-                f"| {name} | {part} | {threshold} | {summary(pos, neg, threshold)} | "
+                f"| {name} | {part} | {shown} | {summary(pos, neg, threshold)} | "
                 f"{pos_in:.0f} / {neg_in} | {ms:.0f} |"
             )
     lines += [
+        "",
+        '*a-contrario* rows: `LocaliserConfig(verify_rule="a-contrario")`, a candidate '
+        "verified when its inliers are more than chance among the matches tried "
+        "(`core.acontrario.log10_nfa` < 0: 8-point samples here, p0 = sin 1 deg); no "
+        "threshold is chosen, the localiser's own answer is counted on both parts.",
         "",
         "The set is small (17 real frames are all the shared data holds for local "
         "features; Nordland's 64 x 32 frames are too small for them), so one query moves "

@@ -142,6 +142,7 @@ def rows(cam: Equirectangular) -> list[Row]:
     )
     config = LocaliserConfig()
     more = dataclasses.replace
+    acontrario = more(config, verify_rule="a-contrario")
     return [
         Row("**today's defaults** (XFeat 6 x 90 deg, full size)", today, config, True),
         Row("XFeat, every node verified (candidates 12)", today, more(config, candidates=12)),
@@ -153,6 +154,19 @@ def rows(cam: Equirectangular) -> list[Row]:
         ),
         Row("XFeat, verify 1200 (200 a tile)", today, more(config, verify_features=1200), True),
         Row("XFeat, verify all features", today, more(config, verify_features=0)),
+        Row("XFeat, verify 1800 (300 a tile)", today, more(config, verify_features=1800), True),
+        Row("a-contrario (NFA < 1), verify 300", today, acontrario),
+        Row(
+            "a-contrario, verify 1800 (300 a tile)",
+            today,
+            more(acontrario, verify_features=1800),
+        ),
+        Row(
+            "a-contrario + cheirality, verify 1800",
+            today,
+            more(acontrario, verify_features=1800, verify_cheirality=True),
+        ),
+        Row("a-contrario, verify all features", today, more(acontrario, verify_features=0)),
         Row("old default (RootSIFT 2000, 4 x 100 deg, tile scale 0.5)", old, config),
     ]
 
@@ -166,6 +180,7 @@ class Answer:
     inliers: int
     index_right: bool
     ms: float
+    log10_nfa: float = float("inf")
 
 
 def _map(cam, vision, config, views, snaps) -> TopoMap:  # type: ignore[no-untyped-def]
@@ -194,9 +209,9 @@ def run_row(
         top = ans.candidates[0] if ans.candidates else None
         best = max(ans.candidates, key=lambda c: c.score) if ans.candidates else None
         cand = best is not None and room_of[best.node] == v.room
-        out.append(
-            Answer(room_of[ans.node] if ans.node else None, top.inliers if top else 0, cand, ms)
-        )
+        room = room_of[ans.node] if ans.node else None
+        nfa = top.log10_nfa if top else float("inf")
+        out.append(Answer(room, top.inliers if top else 0, cand, ms, nfa))
     return out
 
 
@@ -236,6 +251,8 @@ def summary(row: Row, pos: list[tuple[View, Answer]], neg: list[Answer]) -> list
     inl_pos = np.median([a.inliers for _, a in pos])
     inl_neg = max([a.inliers for a in neg], default=0)
     ms = np.median([a.ms for _, a in pos] + [a.ms for a in neg])
+    nfa_pos = np.median([a.log10_nfa for _, a in pos])
+    nfa_neg = min([a.log10_nfa for a in neg], default=np.inf)
     return [
         row.name,
         f"{right} of {n} ({100 * right / n:.0f}%)",
@@ -244,6 +261,7 @@ def summary(row: Row, pos: list[tuple[View, Answer]], neg: list[Answer]) -> list
         f"{fp} of {len(neg)}",
         f"{cand} of {n}",
         f"{inl_pos:.0f} / {inl_neg}",
+        f"{nfa_pos:.1f} / {nfa_neg:.1f}",
         f"{ms:.0f}",
     ]
 
@@ -345,6 +363,7 @@ def section(args, chosen: Callable[[Equirectangular], list[Row]] = rows) -> str:
                 "negatives accepted",
                 "index right room",
                 "top inliers: queries (median) / negatives (max)",
+                "top log10 NFA: queries (median) / negatives (min)",
                 "ms per query",
             ],
             lines,

@@ -385,7 +385,7 @@ class MapBuilder:
         for node in self._order:
             ns = near(node)
             answer = loc.localise(self.map.snapshot(node), exclude=ns)
-            partners = [c.node for c in answer.candidates if c.inliers >= loc.config.min_inliers]
+            partners = [c.node for c in answer.candidates if c.verified]
             tries = partners + extra(loc, node, ns)
             added += [(node, o) for o in tries if self.try_loop_closure(node, o, stamp)]
         return added

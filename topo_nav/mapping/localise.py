@@ -6,9 +6,12 @@ own descriptors), takes the best ``candidates`` nodes, matches the query's featu
 against each of them and keeps the matches that survive RANSAC on the epipolar
 constraint for bearings (:func:`topo_nav.vision.features.reject_outliers`, with the map's
 own vision settings: ratio test, RANSAC threshold, planar or general motion). A node is
-*verified* when at least ``min_inliers`` matches survive; verified candidates rank
-first, by the RMS separation-angle error of their inliers (the paper's image-only
-distance), and when none verifies the answer is "not in the map".
+*verified* when at least ``min_inliers`` matches survive (or, with
+``LocaliserConfig.verify_rule`` ``"a-contrario"``, when its inliers are more than chance
+gives among the matches tried: :mod:`topo_nav.core.acontrario`); verified candidates
+rank first, by the RMS separation-angle error of their inliers (the paper's image-only
+distance), and when none verifies the answer is "not in the map". Each candidate carries
+its ``log10 NFA`` whichever rule decides.
 
 A node with several experiences (:meth:`TopoMap.experiences`, learned by repeat runs
 under other conditions) is indexed by the descriptors of all of them, and a candidate
@@ -40,6 +43,8 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from ..core.acontrario import log10_nfa
+from ..core.epipolar import GENERAL_SAMPLE, PLANAR_SAMPLE
 from ..core.homing import rms_angle_error
 from ..core.snapshot import Snapshot
 from ..vision.features import check_map_kind, descriptor_kind, match_features, reject_outliers
@@ -56,11 +61,16 @@ DEFAULT_LOCALISER = LocaliserConfig()
 
 
 class Candidate(NamedTuple):
-    """One ranked answer: a node, its index score in [0, 1], and its verified inliers."""
+    """One ranked answer: a node, its index score in [0, 1], its inliers, whether they
+    verify it (``LocaliserConfig.verify_rule``) and their ``log10 NFA`` (the a-contrario
+    number of false alarms, :func:`~topo_nav.core.acontrario.log10_nfa`; ``inf`` when
+    nothing could be tested)."""
 
     node: str
     score: float
     inliers: int
+    verified: bool = False
+    log10_nfa: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -101,6 +111,8 @@ class Localisation:
                     "name": name(c.node),
                     "score": float(c.score),
                     "inliers": int(c.inliers),
+                    "verified": bool(c.verified),
+                    "log10_nfa": float(c.log10_nfa) if math.isfinite(c.log10_nfa) else None,
                 }
                 for c in self.candidates
             ],
@@ -158,7 +170,7 @@ def verify(
     if features.ratio >= 1.0 and config.verify_ratio < 1.0:
         features = dataclasses.replace(features, ratio=config.verify_ratio)
     pairs = match_features(query, target, features)
-    if len(pairs) < config.min_inliers:  # cannot verify: spare RANSAC
+    if not verdict(len(pairs), len(pairs), vision, config)[0]:  # cannot verify: spare RANSAC
         return len(pairs), 0, math.inf
     mask = reject_outliers(
         query.bearings[pairs[:, 0]],
@@ -169,7 +181,7 @@ def verify(
         # A 3-point planar sample needs few draws: 256 miss a 30% inlier set with
         # probability 1e-3, and the refits recover a near miss.
         max_iterations=min(vision.max_iterations, 256) if vision.planar else vision.max_iterations,
-        cheirality=False,  # counting inliers needs no pose: spare the triangulation
+        cheirality=config.verify_cheirality,
     )
     inliers = int(mask.sum())
     rms = math.inf
@@ -177,6 +189,24 @@ def verify(
         c, h = query.bearings[pairs[mask, 0]], target.bearings[pairs[mask, 1]]
         rms = rms_angle_error(c, h)
     return len(pairs), inliers, rms
+
+
+def verdict(
+    matches: int, inliers: int, vision: VisionConfig, config: LocaliserConfig = DEFAULT_LOCALISER
+) -> tuple[bool, float]:
+    """``(verified, log10_nfa)`` of ``inliers`` found among ``matches`` tried.
+
+    ``log10_nfa`` is the a-contrario number of false alarms of a RANSAC over minimal
+    samples of the solver :func:`verify` uses (3 matches planar, 8 general) at
+    ``vision.threshold_deg`` (:func:`~topo_nav.core.acontrario.log10_nfa`); ``verified``
+    follows ``config.verify_rule``: ``log10_nfa < config.max_log10_nfa``, or at least
+    ``config.min_inliers`` inliers.
+    """
+    sample = PLANAR_SAMPLE if vision.planar else GENERAL_SAMPLE
+    nfa = log10_nfa(matches, inliers, sample, vision.threshold_deg)
+    if config.verify_rule == "min-inliers":
+        return inliers >= config.min_inliers, nfa
+    return nfa < config.max_log10_nfa, nfa
 
 
 def strongest(s: Snapshot, k: int, tiles: TileConfig | None = None) -> Snapshot:
@@ -258,9 +288,10 @@ class Localiser:
             m, inl, rms = self._verify_node(query, node)
             errors[node] = rms
             matches[node] = m
-            found.append(Candidate(node, float(scores[i]), inl))
-        ok = [c for c in found if c.inliers >= self.config.min_inliers]
-        rest = [c for c in found if c.inliers < self.config.min_inliers]
+            ok_node, nfa = verdict(m, inl, self.vision, self.config)
+            found.append(Candidate(node, float(scores[i]), inl, ok_node, nfa))
+        ok = [c for c in found if c.verified]
+        rest = [c for c in found if not c.verified]
         ok.sort(key=lambda c: (-c.inliers, -c.score))
         if self.config.rank == "rms" and ok:
             # Among candidates with at least half the best inlier count, the smallest

@@ -16,6 +16,7 @@ from .sequence import SequenceConfig
 from .vocabulary import InvertedIndex, Vocabulary, binary_codes
 
 INDEX_KIND = "bow-kmajority-tfidf"
+VERIFY_RULES = ("min-inliers", "a-contrario")
 
 
 @dataclass(frozen=True)
@@ -46,8 +47,25 @@ class LocaliserConfig:
         (features are stored strongest first; a tiled view's, an equal share from
         each tile: ``localise.strongest``), which keeps a query's cost low; 0 uses all
         of them.
+    verify_rule : {"min-inliers", "a-contrario"}
+        When a candidate counts as verified. ``"min-inliers"``: at least
+        ``min_inliers`` inliers. ``"a-contrario"``: when its inliers are more than
+        chance gives, ``log10 NFA < max_log10_nfa`` with NFA the number of false alarms
+        of ``k`` inliers among the ``n`` matches tried
+        (:func:`topo_nav.core.acontrario.log10_nfa`, Moisan & Stival 2004), a bar that
+        grows with the matches tried. Not the default: on real TUM frames it answers as
+        the fixed count does, but on the ``house`` stand-in it accepted 6 of 6 panoramas
+        of a room the map leaves out, whose inliers are true matches of look-alike
+        things clustered in a few degrees, not chance (``tools/bench_place_house.py``).
+    max_log10_nfa : float
+        The a-contrario bar: 0 is NFA < 1 (epsilon = 1, the standard choice, not
+        fitted); lower is stricter.
     min_inliers : int
-        Inliers a candidate needs to count as verified.
+        Inliers a candidate needs to count as verified under ``"min-inliers"``.
+    verify_cheirality : bool
+        Verification's RANSAC also drops inliers that triangulate behind either view
+        (:func:`topo_nav.core.epipolar.reject_outliers`); off by default (counting
+        inliers needs no pose, and on the ``house`` stand-in it kept the negatives' counts).
     verify_ratio : float
         Lowe's ratio of verification's matches where the features' own matching has
         none (XFeat's mutual nearest neighbours): on real TUM frames, without it
@@ -69,7 +87,10 @@ class LocaliserConfig:
     candidates: int = 5
     rank: str = "rms"
     verify_features: int = 300
+    verify_rule: str = "min-inliers"
+    max_log10_nfa: float = 0.0
     min_inliers: int = 20
+    verify_cheirality: bool = False
     verify_ratio: float = 0.8
     seed: int = 0
     holistic: HolisticConfig = field(default_factory=HolisticConfig)
@@ -100,6 +121,13 @@ class LocaliserConfig:
             raise ValueError(f"rank must be 'rms' or 'inliers', got {self.rank!r}")
         if self.candidates < 1:
             raise ValueError(f"candidates must be at least 1, got {self.candidates}")
+        if self.verify_rule not in VERIFY_RULES:
+            raise ValueError(
+                f"verify_rule must be one of {', '.join(map(repr, VERIFY_RULES))}, "
+                f"got {self.verify_rule!r}"
+            )
+        if not (isinstance(self.max_log10_nfa, (int, float)) and math.isfinite(self.max_log10_nfa)):
+            raise ValueError(f"max_log10_nfa must be a finite number, got {self.max_log10_nfa!r}")
         if self.min_inliers < 1:
             raise ValueError(f"min_inliers must be at least 1, got {self.min_inliers}")
         if not 0.0 < self.verify_ratio <= 1.0:
