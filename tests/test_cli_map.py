@@ -77,7 +77,9 @@ def test_localise_images(built, capsys):
     res = _json(capsys, ["localise", "--map", str(built), str(img), "--json"])
     assert set(res) >= {"node", "score", "candidates", "in_map"}
     assert res["in_map"] and res["node"] == res["candidates"][0]["node"]
-    assert all(set(c) == {"node", "name", "score", "inliers"} for c in res["candidates"])
+    fields = {"node", "name", "score", "inliers", "verified", "log10_nfa"}
+    assert all(set(c) == fields for c in res["candidates"])
+    assert res["candidates"][0]["verified"] is True
     info = _json(capsys, ["map", "info", str(built), "--json"])
     # The image was taken 17 frames x 0.15 m along; the node found is within a metre.
     x, y = 2.5 + 17 * 0.15, 6.25

@@ -41,6 +41,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from tools.kit import Benchmark, table  # noqa: E402
+from topo_nav.core.epipolar import angular_residuals, essential_from_pose  # noqa: E402
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.mapping.builder import MapBuilderConfig  # noqa: E402
 from topo_nav.mapping.holistic import (  # noqa: E402
@@ -49,7 +50,7 @@ from topo_nav.mapping.holistic import (  # noqa: E402
     thumbnail_descriptor,
     yaw_invariant_difference,
 )
-from topo_nav.mapping.localise import Localiser, LocaliserConfig  # noqa: E402
+from topo_nav.mapping.localise import Localiser, LocaliserConfig, verified_bearings  # noqa: E402
 from topo_nav.mapping.topomap import TopoMap  # noqa: E402
 from topo_nav.progress import progress  # noqa: E402
 from topo_nav.sim.floorplan import World, make_world  # noqa: E402
@@ -68,6 +69,8 @@ cv2.setNumThreads(1)
 SIZE = (2048, 1024)
 MARGIN_M = 0.45  # poses keep this far from a room's walls
 MIN_APART_M = 0.6  # map nodes of one room stand at least this far apart
+TRUE_RAD = np.radians(2.0)  # an inlier within 2 deg of the true epipolar geometry
+CROWD_DEG = 30.0  # azimuth window of the inliers' crowding (a band of loop closure's spread)
 
 
 @dataclass(frozen=True)
@@ -181,6 +184,8 @@ class Answer:
     index_right: bool
     ms: float
     log10_nfa: float = float("inf")
+    crowd: float = float("nan")
+    true_share: float = float("nan")
 
 
 def _map(cam, vision, config, views, snaps) -> TopoMap:  # type: ignore[no-untyped-def]
@@ -211,8 +216,37 @@ def run_row(
         cand = best is not None and room_of[best.node] == v.room
         room = room_of[ans.node] if ans.node else None
         nfa = top.log10_nfa if top else float("inf")
-        out.append(Answer(room, top.inliers if top else 0, cand, ms, nfa))
+        crowd = true_share = float("nan")
+        if ans.node is not None:
+            c, h, mask = verified_bearings(s, m.snapshot(ans.node), m.vision, m.localiser)
+            crowd = densest_share(c[mask], CROWD_DEG)
+            E = true_essential(v.pose, mapped[int(ans.node)][0].pose)
+            true_share = float(np.mean(angular_residuals(E, c[mask], h[mask]) < TRUE_RAD))
+        out.append(Answer(room, top.inliers if top else 0, cand, ms, nfa, crowd, true_share))
     return out
+
+
+def true_essential(current: tuple[float, ...], home: tuple[float, ...]) -> np.ndarray:
+    """The essential matrix of two level views' true poses ``(x, y, z, yaw)``
+    (``core.epipolar``'s convention: ``P_c = R P_h + t``)."""
+    R = yaw_matrix(home[3] - current[3])
+    t = yaw_matrix(-current[3]) @ (np.asarray(home[:3]) - np.asarray(current[:3]))
+    return essential_from_pose(R, t / np.linalg.norm(t))
+
+
+def yaw_matrix(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def densest_share(bearings: np.ndarray, width_deg: float) -> float:
+    """The share of ``bearings`` ``(N, 3)`` within the densest ``width_deg`` of azimuth."""
+    if len(bearings) == 0:
+        return float("nan")
+    az = np.sort(np.degrees(np.arctan2(bearings[:, 1], bearings[:, 0])))
+    wrapped = np.concatenate([az, az + 360.0])
+    ends = np.searchsorted(wrapped, az + width_deg, side="left")
+    return float((ends - np.arange(az.size)).max() / az.size)
 
 
 def threshold_row(row: Row, pos: list[tuple[View, Answer]], neg: list[Answer]) -> list[object]:
@@ -241,6 +275,10 @@ def describe(images: list[np.ndarray], cam, vision: VisionConfig) -> list[Snapsh
     ]
 
 
+def _pct(x: float) -> str:
+    return "-" if np.isnan(x) else f"{100 * x:.0f}%"
+
+
 def summary(row: Row, pos: list[tuple[View, Answer]], neg: list[Answer]) -> list[object]:
     right = sum(a.room == v.room for v, a in pos)
     refused = sum(a.room is None for _, a in pos)
@@ -251,6 +289,11 @@ def summary(row: Row, pos: list[tuple[View, Answer]], neg: list[Answer]) -> list
     inl_pos = np.median([a.inliers for _, a in pos])
     inl_neg = max([a.inliers for a in neg], default=0)
     ms = np.median([a.ms for _, a in pos] + [a.ms for a in neg])
+    crowd_pos = np.median([a.crowd for v, a in pos if a.room == v.room] or [np.nan])
+    crowd_neg = np.median([a.crowd for a in neg if a.room is not None] or [np.nan])
+    true_pos = np.median([a.true_share for v, a in pos if a.room == v.room] or [np.nan])
+    false_ones = [a.true_share for v, a in pos if a.room not in (None, v.room)]
+    true_neg = np.median(false_ones + [a.true_share for a in neg if a.room is not None] or [np.nan])
     nfa_pos = np.median([a.log10_nfa for _, a in pos])
     nfa_neg = min([a.log10_nfa for a in neg], default=np.inf)
     return [
@@ -262,6 +305,8 @@ def summary(row: Row, pos: list[tuple[View, Answer]], neg: list[Answer]) -> list
         f"{cand} of {n}",
         f"{inl_pos:.0f} / {inl_neg}",
         f"{nfa_pos:.1f} / {nfa_neg:.1f}",
+        f"{_pct(crowd_pos)} / {_pct(crowd_neg)}",
+        f"{_pct(true_pos)} / {_pct(true_neg)}",
         f"{ms:.0f}",
     ]
 
@@ -364,10 +409,24 @@ def section(args, chosen: Callable[[Equirectangular], list[Row]] = rows) -> str:
                 "index right room",
                 "top inliers: queries (median) / negatives (max)",
                 "top log10 NFA: queries (median) / negatives (min)",
+                f"inliers in the densest {CROWD_DEG:g} deg: right (median) / accepted "
+                "negatives (median)",
+                "inliers on the true geometry: right (median) / wrong and negatives (median)",
                 "ms per query",
             ],
             lines,
         ),
+        "",
+        '*a-contrario* rows: `LocaliserConfig(verify_rule="a-contrario")`, a candidate '
+        "verified when its inliers are more than chance among the matches tried "
+        "(`core.acontrario.log10_nfa` < 0; 3-point planar samples, p0 = sin 1 deg); "
+        "*+ cheirality*: verification's RANSAC also drops inliers behind a view. *Densest "
+        f"{CROWD_DEG:g} deg*: the share of the top answer's inliers (in the query view) "
+        f"within its densest {CROWD_DEG:g} degrees of azimuth (a band of the map builder's "
+        "loop-closure spread): near 100% when they all lie on one thing. *On the true "
+        "geometry*: the share of those inliers within 2 deg of the epipolar geometry of "
+        "the two views' true poses (100%: true correspondences; near 0: false matches "
+        "that fit a wrong model).",
         "",
         "With the default arguments (seed 0), today's defaults before verification shared "
         "its features among the tiles "

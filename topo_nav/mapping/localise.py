@@ -162,6 +162,22 @@ def verify(
     four). RANSAC's generator is seeded with ``config.seed`` on every call, so the
     answer depends on the two snapshots only.
     """
+    c, h, mask = verified_bearings(query, target, vision, config)
+    inliers = int(mask.sum())
+    rms = math.inf
+    if inliers >= MIN_BISECTOR:
+        rms = rms_angle_error(c[mask], h[mask])
+    return len(mask), inliers, rms
+
+
+def verified_bearings(
+    query: Snapshot,
+    target: Snapshot,
+    vision: VisionConfig | None = None,
+    config: LocaliserConfig = DEFAULT_LOCALISER,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """The matched bearings ``(M, 3)`` of the query and the target that :func:`verify`
+    tries, and its inlier mask ``(M,)`` (all False where too few matches to verify)."""
     vision = vision or VisionConfig()
     k = config.verify_features
     if k > 0:
@@ -170,11 +186,12 @@ def verify(
     if features.ratio >= 1.0 and config.verify_ratio < 1.0:
         features = dataclasses.replace(features, ratio=config.verify_ratio)
     pairs = match_features(query, target, features)
+    c, h = query.bearings[pairs[:, 0]], target.bearings[pairs[:, 1]]
     if not verdict(len(pairs), len(pairs), vision, config)[0]:  # cannot verify: spare RANSAC
-        return len(pairs), 0, math.inf
+        return c, h, np.zeros(len(pairs), dtype=bool)
     mask = reject_outliers(
-        query.bearings[pairs[:, 0]],
-        target.bearings[pairs[:, 1]],
+        c,
+        h,
         np.random.default_rng(config.seed),
         threshold_deg=vision.threshold_deg,
         planar=vision.planar,
@@ -183,12 +200,7 @@ def verify(
         max_iterations=min(vision.max_iterations, 256) if vision.planar else vision.max_iterations,
         cheirality=config.verify_cheirality,
     )
-    inliers = int(mask.sum())
-    rms = math.inf
-    if inliers >= MIN_BISECTOR:
-        c, h = query.bearings[pairs[mask, 0]], target.bearings[pairs[mask, 1]]
-        rms = rms_angle_error(c, h)
-    return len(pairs), inliers, rms
+    return c, h, mask
 
 
 def verdict(

@@ -55,8 +55,10 @@ class LocaliserConfig:
         (:func:`topo_nav.core.acontrario.log10_nfa`, Moisan & Stival 2004), a bar that
         grows with the matches tried. Not the default: on real TUM frames it answers as
         the fixed count does, but on the ``house`` stand-in it accepted 6 of 6 panoramas
-        of a room the map leaves out, whose inliers are true matches of look-alike
-        things clustered in a few degrees, not chance (``tools/bench_place_house.py``).
+        of a room the map leaves out. Their inliers are false matches of look-alike
+        things (next to none lies on the two views' true geometry) that fit a wrong
+        planar model far more often than the test's background of independent matches
+        allows (``tools/bench_place_house.py``).
     max_log10_nfa : float
         The a-contrario bar: 0 is NFA < 1 (epsilon = 1, the standard choice, not
         fitted); lower is stricter.
