@@ -13,9 +13,11 @@ threshold is the largest negative score over the choosing folds.
 
 The settings include XFeat's learned cells (the ``nordland-xfeat`` preset) beside the
 SeqSLAM thumbnails, all with the textureless rule of ``sequence.without_textureless``.
-Checks that never choose: recovery after a wrong start, the same settings on stressed
-(darker, lower-contrast, noisier) winter frames, and the HMM's emission (the 10-frame
-line score against each frame counted once).
+Checks that never choose (``tools/place_stress.py``): recovery after a wrong start, the
+same settings on stressed winter frames (darker, lower contrast, noisier, fog, snow) and
+on a changed course (the winter train standing at stations, long tunnels, a faster
+run), the HMM's emission (the 10-frame line score against each frame counted once), and
+a candidate emission that gives evidence only where a match stands out of its frame.
 
     .venv/bin/python tools/bench_place_folds.py            # writes BENCHMARKS.md
 """
@@ -34,6 +36,15 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
 from bench_place import DATA, load_nordland, top1  # noqa: E402
+from place_stress import (  # noqa: E402
+    COURSE,
+    STOP_FRAMES,
+    TUNNEL_FRAMES,
+    WEATHER,
+    course,
+    standout_nodes,
+    weather,
+)
 
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.mapping.holistic import (  # noqa: E402
@@ -121,16 +132,21 @@ def describe(key: tuple[HolisticConfig, bool]) -> str:
     return f"{what}, mask {mask}" + ("" if rule else ", no textureless rule")
 
 
-def fold_scores(desc, whole: slice, parts: list[slice], sc: SequenceConfig, diffs: dict):
+def locate(diff: np.ndarray, sc: SequenceConfig, level: float | None = None) -> np.ndarray:
+    """Best node per query: the shipped filter, or with ``level`` the standout candidate."""
+    return localise_differences(diff, sc).node if level is None else standout_nodes(diff, sc, level)
+
+
+def fold_scores(desc, whole: slice, parts: list[slice], sc: SequenceConfig, diffs: dict,
+                level: float | None = None) -> list[float]:  # fmt: skip
     """Top-1 within one frame of each fold's winter run, from a cold start, on the map of
     every summer frame of ``whole`` (``diffs`` caches the difference matrices)."""
     out = []
     for s in parts:
-        key = (id(desc[0]), desc[3], s.start, s.stop, whole.start, whole.stop)
+        key = (id(desc[0]), id(desc[1]), desc[3], s.start, s.stop, whole.start, whole.stop)
         if key not in diffs:
             diffs[key] = diff_of(desc, s, whole)
-        ans = localise_differences(diffs[key], sc)
-        out.append(top1(ans.node, np.arange(s.start, s.stop) - whole.start))
+        out.append(top1(locate(diffs[key], sc, level), np.arange(s.start, s.stop) - whole.start))
     return out
 
 
@@ -212,57 +228,63 @@ def rejection_lines(configs, cache: dict, parts) -> list[str]:
     return neg_lines
 
 
-def stress(winter: np.ndarray, kind: str, rng: np.random.Generator) -> np.ndarray:
-    """A harder copy of the winter frames (a check of how a setting degrades, never used
-    to choose): ``dark`` (gamma 2.2, half the light), ``low contrast`` (35% of it) or
-    ``noisy`` (Gaussian, 8 grey levels)."""
-    x = winter.astype(np.float64)
-    if kind == "dark":
-        x = 255.0 * (x / 255.0) ** 2.2 * 0.5
-    elif kind == "low contrast":
-        m = x.mean(axis=(1, 2, 3), keepdims=True)
-        x = m + 0.35 * (x - m)
-    else:
-        x = x + rng.normal(0.0, 8.0, x.shape)
-    return np.clip(np.rint(x), 0, 255).astype(np.uint8)
-
-
-def recovery(desc, parts: list[slice], whole: slice, sc: SequenceConfig, wrong: int = 30) -> list:
+def recovery(desc, parts: list[slice], whole: slice, sc: SequenceConfig, wrong: int = 30,
+             level: float | None = None) -> list:  # fmt: skip
     """Per fold: frames until the answer is right for 10 frames in a row, after the run
     starts with ``wrong`` winter frames of another place (half a fold further on)."""
     out = []
+    d = diff_of(desc, whole, whole)
     for s in parts:
-        n = s.stop - s.start
-        first = [s.start + (n // 2 + i) % n for i in range(wrong)]
-        d = diff_of(desc, slice(whole.start, whole.stop), whole)
-        d = np.concatenate(
-            [d[np.array(first) - whole.start], d[s.start - whole.start : s.stop - whole.start]]
-        )
-        ok = (
-            np.abs(
-                localise_differences(d, sc).node[wrong:] - np.arange(s.start, s.stop) + whole.start
-            )
-            <= 1
-        )
+        n, lo = s.stop - s.start, s.start - whole.start
+        first = np.array([lo + (n // 2 + i) % n for i in range(wrong)])
+        nodes = locate(np.concatenate([d[first], d[lo : lo + n]]), sc, level)[wrong:]
+        ok = np.abs(nodes - np.arange(lo, lo + n)) <= 1
         runs = np.flatnonzero(np.convolve(ok, np.ones(10), "valid") == 10)
         out.append(int(runs[0]) if runs.size else n)
     return out
 
 
-def check_lines(configs, cache: dict, summer, winter, parts, seed: int) -> list[str]:
-    """Recovery after a wrong start and the stressed-winter check, one line a setting."""
+def course_scores(desc, whole: slice, parts: list[slice], sc: SequenceConfig, kind: str,
+                  level: float | None = None) -> list[float]:  # fmt: skip
+    """Top-1 of each fold's winter run on a changed course (``place_stress.course``),
+    on the map of every summer frame of ``whole``; a tunnel is black in both seasons."""
+    out = []
+    for s in parts:
+        rows, dark = course(s.stop - s.start, kind)
+        d = desc
+        if dark.any():
+            dw, ds = desc[0].copy(), desc[1].copy()
+            dw[s.start + np.flatnonzero(dark)] = 0.0
+            ds[s.start + np.flatnonzero(dark)] = 0.0
+            d = (dw, ds, *desc[2:])
+        diff = diff_of(d, s, whole)[rows]
+        out.append(top1(locate(diff, sc, level), rows + s.start - whole.start))
+    return out
+
+
+CHECKS = ("recovery", *WEATHER, *COURSE)
+
+
+def check_lines(configs, cache: dict, winter, parts, seed: int) -> list[str]:
+    """Recovery after a wrong start, stressed weather and a changed course, one line a
+    setting ``(label, descriptor key, filter, standout level or None)``."""
     choose, whole_c, report, whole_r = parts
-    lines = []
-    for label, key, sc in configs:
-        rec = recovery(cache[key], choose, whole_c, sc)
+    lines, weathered = [], {}
+    for label, key, sc, level in configs:
+        rec = recovery(cache[key], choose, whole_c, sc, level=level)
         cells = [f"{max(rec)} ({', '.join(map(str, rec))})"]
-        for kind in ("dark", "low contrast", "noisy"):
-            hc, rule = key
-            rng = np.random.default_rng(seed)  # the same noise for every setting
-            dw = holistic_descriptors(stress(winter, kind, rng), hc)
-            d = (dw, cache[key][1], hc.metric, rule)
-            f = fold_scores(d, whole_c, choose, sc, {})
-            r = fold_scores(d, whole_r, report, sc, {})
+        hc, rule = key
+        for kind in (*WEATHER, *COURSE):
+            if kind in WEATHER:
+                if (hc, kind) not in weathered:
+                    rng = np.random.default_rng(seed)  # the same noise for every setting
+                    weathered[hc, kind] = holistic_descriptors(weather(winter, kind, rng), hc)
+                d = (weathered[hc, kind], cache[key][1], hc.metric, rule)
+                f = fold_scores(d, whole_c, choose, sc, {}, level)
+                r = fold_scores(d, whole_r, report, sc, {}, level)
+            else:
+                f = course_scores(cache[key], whole_c, choose, sc, kind, level)
+                r = course_scores(cache[key], whole_r, report, sc, kind, level)
             cells.append(f"{min(f):.1%} / {min(r):.1%}")
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return lines
@@ -306,15 +328,19 @@ def section(args, cut, choose, report, n, unsafe, table, neg_lines, checks) -> l
         "|---|---|---|---|---|",
         *neg_lines,
         "",
-        "Checks, never used to choose. Recovery: each choosing fold's run starts with 30 "
-        "winter frames of another place (half a fold on), then its own; frames until the "
-        "answer is right 10 frames in a row (worst, then per fold; a cold start on fold 1 "
-        "includes the 17 black map frames). Stressed winter: the winter frames made darker "
-        "(gamma 2.2, half the light), of lower contrast (35%) or noisier (Gaussian, 8 grey "
-        "levels, seed 0) against the same summer map: worst choosing fold / worst report fold.",
+        "Checks, never used to choose (`tools/place_stress.py`). Recovery: each choosing "
+        "fold's run starts with 30 winter frames of another place (half a fold on), then its "
+        "own; frames until the answer is right 10 frames in a row (worst, then per fold; a "
+        "cold start on fold 1 includes the 17 black map frames). Weather on the winter "
+        "frames against the same summer map: darker (gamma 2.2, half the light), lower "
+        "contrast (35%), noisier (Gaussian, 8 grey levels), fog (20% of the contrast, noise "
+        "3), snow (60% of the way to white, noise 3); seed 0. The run's course: the winter "
+        f"train stands {STOP_FRAMES} frames at 1/4, 1/2 and 3/4 of each fold (stops), two "
+        f"tunnels of {TUNNEL_FRAMES} frames black in both seasons from 1/3 and 2/3 (tunnels), "
+        "every second winter frame (faster). Figures: worst choosing fold / worst report fold.",
         "",
-        "| setting | recovery after a wrong start, frames | dark | low contrast | noisy |",
-        "|---|---|---|---|---|",
+        "| setting | recovery after a wrong start, frames | " + " | ".join(CHECKS[1:]) + " |",
+        "|---|" + "---|" * len(CHECKS),
         *checks,
     ]
 
@@ -353,6 +379,47 @@ def emission_lines(desc, parts) -> list[str]:
             f"{max(rec)} ({', '.join(map(str, rec))}) |"
         )
     return lines
+
+
+#: The standout candidate's settings tried: (level, temperature), window ±5.
+STANDOUT = tuple(itertools.product((3.0, 3.5, 4.0, 5.0), (0.5, 1.0, 2.0)))
+
+
+def standout_lines(desc, parts) -> tuple[list[str], tuple[SequenceConfig, float]]:
+    """The candidate table (``place_stress.standout_evidence`` in the HMM) and the
+    candidate chosen by its worst choosing fold (ties within TIE: the best mean)."""
+    choose, whole_c, report, whole_r = parts
+    found = []
+    for level, temp in STANDOUT:
+        sc = SequenceConfig(temperature=temp)
+        f = fold_scores(desc, whole_c, choose, sc, {}, level)
+        found.append((min(f), float(np.mean(f)), level, sc))
+    top = max(r[0] for r in found)
+    found.sort(key=lambda r: (r[0] < top - TIE, -r[1], -r[0]))
+    lines = [
+        "",
+        "### A candidate: evidence only where a match stands out of its frame",
+        "",
+        "Each frame's line scores as a z-score against the frame's own (the mean and "
+        "standard deviation over every node), and a node's evidence only what exceeds "
+        "`level`: a frame whose best match is no better than chance leaves the belief as it "
+        "is (`place_stress.standout_evidence`, the HMM otherwise the default). Chosen by "
+        "the worst choosing fold among these, then reported; its checks are the last row "
+        "above. It has no calibrated 'not in the map' threshold.",
+        "",
+        "| level, temperature | choosing folds: worst / mean | report folds | report part, "
+        "one run |",
+        "|---|---|---|---|",
+    ]
+    for k, (worst, mean, level, sc) in enumerate(found):
+        rep = fold_scores(desc, whole_r, report, sc, {}, level)
+        one = fold_scores(desc, whole_r, [whole_r], sc, {}, level)[0]
+        lines.append(
+            f"| {level:g}, {sc.temperature:g}" + (" (**chosen**)" if k == 0 else "")
+            + f" | {worst:.1%} / {mean:.1%} | " + ", ".join(f"{v:.1%}" for v in rep)
+            + f" (worst **{min(rep):.1%}**) | {one:.1%} |"
+        )  # fmt: skip
+    return lines, (found[0][3], found[0][2])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -407,12 +474,16 @@ def main(argv: list[str] | None = None) -> int:
     parts = (choose, whole_c, report, whole_r)
     table = fold_table(rows, cache, diffs, parts)
     neg_lines = rejection_lines(named, cache, parts)
-    checks = check_lines(named, cache, summer, winter, parts, 0)
+    candidate, (sc_c, level) = standout_lines(cache[shipped[0]], parts)
+    checked = [(label, key, sc, None) for label, key, sc in named]
+    label_c = f"standout candidate (level {level:g}, temperature {sc_c.temperature:g})"
+    checks = check_lines([*checked, (label_c, shipped[0], sc_c, level)], cache, winter, parts, 0)
     emission = emission_lines(cache[shipped[0]], parts)
     print(f"{len(results)} settings in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     bench.publish(
         section(args, cut, choose, report, len(results), unsafe, table, neg_lines, checks)
         + emission
+        + candidate
     )
     return 0
 

@@ -1,0 +1,69 @@
+"""tools/place_stress.py: the stressed Nordland runs bench_place_folds.py checks with."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from tests.test_sequence import noisy_route, right
+from tools.place_stress import (
+    STOP_FRAMES,
+    TUNNEL_FRAMES,
+    course,
+    standout_evidence,
+    standout_nodes,
+    weather,
+)
+from topo_nav.mapping.holistic import difference_matrix
+from topo_nav.mapping.sequence import SequenceConfig, localise_differences
+
+
+def test_course_stands_tunnels_and_skips() -> None:
+    rows, dark = course(200, "stops")
+    assert rows.size == 200 + 3 * (STOP_FRAMES - 1) and not dark.any()
+    assert np.all(np.diff(rows) >= 0) and np.count_nonzero(rows == 100) == STOP_FRAMES
+    rows, dark = course(200, "tunnels")
+    assert rows.tolist() == list(range(200)) and dark.sum() == 2 * TUNNEL_FRAMES
+    assert dark[66] and dark[66 + TUNNEL_FRAMES - 1] and not dark[66 + TUNNEL_FRAMES]
+    rows, _ = course(9, "faster")
+    assert rows.tolist() == [0, 2, 4, 6, 8]
+    with pytest.raises(ValueError, match="course must be one of"):
+        course(10, "reverse")
+
+
+def test_weather_keeps_shape_and_range_and_is_seeded() -> None:
+    frames = np.random.default_rng(0).integers(0, 256, (3, 8, 16, 3), dtype=np.uint8)
+    for kind in ("dark", "low contrast", "noisy", "fog", "snow"):
+        a = weather(frames, kind, np.random.default_rng(1))
+        b = weather(frames, kind, np.random.default_rng(1))
+        assert a.dtype == np.uint8 and a.shape == frames.shape
+        np.testing.assert_array_equal(a, b)
+    snow = weather(frames, "snow", np.random.default_rng(1)).astype(float)
+    assert snow.mean() > frames.mean() + 50 and snow.std() < 0.5 * frames.std()
+    fog = weather(frames, "fog", np.random.default_rng(1)).astype(float)
+    assert abs(fog.mean() - frames.mean()) < 2 and fog.std() < 0.3 * frames.std()
+    with pytest.raises(ValueError, match="weather must be one of"):
+        weather(frames, "hail", np.random.default_rng(1))
+
+
+def test_standout_evidence_is_flat_for_a_frame_of_chance_matches() -> None:
+    rng = np.random.default_rng(0)
+    cost = rng.normal(size=(2, 1000))
+    cost[1, 7] = -10.0  # one node stands far out of the rest
+    ev = standout_evidence(cost, 4.0)
+    assert np.count_nonzero(ev[0]) <= 2  # chance alone rarely passes 4 deviations
+    assert np.argmin(ev[1]) == 7 and ev[1, 7] < -5 and np.count_nonzero(ev[1]) == 1
+
+
+def test_standout_nodes_follow_a_noisy_route_as_the_default_does() -> None:
+    queries, nodes, truth = noisy_route(np.random.default_rng(0))
+    diff = difference_matrix(queries, nodes)
+    sc = SequenceConfig()
+    ours = standout_nodes(diff, sc, 3.5)
+    assert right(ours[10:], truth[10:]) > 0.95
+    assert right(localise_differences(diff, sc).node[10:], truth[10:]) > 0.95

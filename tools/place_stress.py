@@ -1,0 +1,86 @@
+"""Stressed Nordland runs for ``bench_place_folds.py``: checks of how a setting degrades.
+
+What the held-back half of the route may hold and ours holds little of, made from our
+frames: weather on the winter frames (darker, lower contrast, noisier, fog, more snow)
+and the run's course (the winter train standing at a station, long tunnels, a faster
+run). They check settings; nothing here chooses one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from topo_nav.mapping.sequence import (
+    SequenceConfig,
+    enhance_contrast,
+    hmm_scores,
+    line_scores,
+)
+
+#: Weather on the winter frames, the names :func:`weather` takes.
+WEATHER = ("dark", "low contrast", "noisy", "fog", "snow")
+#: Changes of the run's course, the names :func:`course` takes.
+COURSE = ("stops", "tunnels", "faster")
+STOP_FRAMES = 20  # frames the winter train stands at each of three places of a fold
+TUNNEL_FRAMES = 40  # black frames of each of two tunnels of a fold, in both seasons
+
+
+def weather(winter: np.ndarray, kind: str, rng: np.random.Generator) -> np.ndarray:
+    """A harder copy of the winter frames ``(N, h, w, 3)`` uint8: ``dark`` (gamma 2.2,
+    half the light), ``low contrast`` (35% of it), ``noisy`` (Gaussian, 8 grey levels),
+    ``fog`` (20% of the contrast and noise of 3 grey levels) or ``snow`` (60% of the way
+    to white, noise of 3 grey levels)."""
+    if kind not in WEATHER:
+        raise ValueError(f"weather must be one of {WEATHER}, got {kind!r}")
+    x = winter.astype(np.float64)
+    mean = x.mean(axis=(1, 2, 3), keepdims=True)
+    if kind == "dark":
+        x = 255.0 * (x / 255.0) ** 2.2 * 0.5
+    elif kind == "low contrast":
+        x = mean + 0.35 * (x - mean)
+    elif kind == "noisy":
+        x = x + rng.normal(0.0, 8.0, x.shape)
+    elif kind == "fog":
+        x = mean + 0.2 * (x - mean) + rng.normal(0.0, 3.0, x.shape)
+    else:
+        x = 255.0 - 0.4 * (255.0 - x) + rng.normal(0.0, 3.0, x.shape)
+    return np.clip(np.rint(x), 0, 255).astype(np.uint8)
+
+
+def course(n: int, kind: str) -> tuple[np.ndarray, np.ndarray]:
+    """A changed course over a fold of ``n`` frames: ``(rows, dark)``, the winter frame
+    (index into the fold) the run sees at each step, and the fold's frames that are
+    black in both seasons (a tunnel).
+
+    ``stops``: the run stands ``STOP_FRAMES`` frames at 1/4, 1/2 and 3/4 of the fold
+    (the summer run did not); ``tunnels``: ``TUNNEL_FRAMES`` black frames from 1/3 and
+    2/3; ``faster``: every second frame (twice the summer run's speed).
+    """
+    if kind not in COURSE:
+        raise ValueError(f"course must be one of {COURSE}, got {kind!r}")
+    frames = np.arange(n)
+    dark = np.zeros(n, dtype=bool)
+    if kind == "stops":
+        reps = np.where(np.isin(frames, (n // 4, n // 2, 3 * n // 4)), STOP_FRAMES, 1)
+        return np.repeat(frames, reps), dark
+    if kind == "faster":
+        return frames[::2], dark
+    for start in (n // 3, 2 * n // 3):
+        dark[start : start + TUNNEL_FRAMES] = True
+    return frames, dark
+
+
+def standout_evidence(cost: np.ndarray, level: float) -> np.ndarray:
+    """An HMM emission ``(Q, N)`` (lower is likelier) that gives a node evidence only as
+    far as its line score stands out of its frame's others: ``-max(0, z - level)`` with
+    ``z`` the node's score below the frame's mean in the frame's standard deviations,
+    so a frame whose best match is no better than chance leaves the belief as it is."""
+    mean, sd = cost.mean(axis=1, keepdims=True), cost.std(axis=1, keepdims=True)
+    return -np.maximum(0.0, (mean - cost) / np.maximum(sd, 1e-12) - level)
+
+
+def standout_nodes(diff: np.ndarray, sc: SequenceConfig, level: float) -> np.ndarray:
+    """Best node per query ``(Q,)`` of the route HMM with :func:`standout_evidence`
+    in place of the line score (the candidate measured in ``bench_place_folds.py``)."""
+    cost = line_scores(enhance_contrast(diff, sc.enhance_window), sc)
+    return np.argmin(hmm_scores(standout_evidence(cost, level), sc), axis=1)
