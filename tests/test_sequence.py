@@ -10,6 +10,7 @@ from topo_nav.mapping.holistic import PRESETS, difference_matrix, holistic_descr
 from topo_nav.mapping.sequence import (
     SequenceConfig,
     enhance_contrast,
+    hmm_scores,
     line_scores,
     localise_differences,
     localise_sequence,
@@ -44,6 +45,33 @@ def test_line_scores_follow_the_diagonal() -> None:
     cost = line_scores(d, SequenceConfig(method="seqslam", length=6, v_min=1, v_max=1, v_steps=1))
     assert cost[11, 16] == 0.0
     assert np.all(np.delete(cost[11], 16) >= 1 / 6 - 1e-12)
+
+
+def test_line_scores_per_speed_keep_each_speed_and_their_minimum_is_the_best() -> None:
+    d = np.ones((12, 40))
+    d[np.arange(12), np.arange(5, 17)] = 0.0  # one node a frame
+    cfg = SequenceConfig(length=6, v_min=1, v_max=2, v_steps=2)
+    each = line_scores(d, cfg, per_speed=True)
+    assert each.shape == (2, 12, 40)
+    np.testing.assert_array_equal(each.min(axis=0), line_scores(d, cfg))
+    assert each[0, 11, 16] == 0.0  # speed 1 runs along the diagonal
+    assert each[1, 11, 16] == pytest.approx(5 / 6)  # speed 2 meets it at its end only
+
+
+def test_an_emission_alike_for_every_speed_is_the_shared_one() -> None:
+    e = np.random.default_rng(4).normal(size=(15, 30))
+    cfg = SequenceConfig()
+    shared = hmm_scores(e, cfg)
+    np.testing.assert_allclose(hmm_scores(np.broadcast_to(e, (7, 15, 30)), cfg), shared)
+
+
+@pytest.mark.parametrize("pace", [1, 2])
+def test_own_line_emission_follows_a_noisy_run(pace: int) -> None:
+    queries, nodes, truth = noisy_route(np.random.default_rng(5), n=200, pace=pace)
+    for temperature in (1.0, 2.0):
+        cfg = SequenceConfig(emission="own-line", temperature=temperature)
+        ans = localise_sequence(queries, nodes, cfg)
+        assert right(ans.node[10:], truth[10:]) > 0.95
 
 
 @pytest.mark.parametrize("method", ["seqslam", "hmm"])
@@ -103,6 +131,7 @@ def test_one_view_and_one_node() -> None:
         ({"v_min": 2.0, "v_max": 1.0}, "need 0 < v_min <= v_max"),
         ({"relocalise": 1.0}, "0 <= relocalise < 1"),
         ({"temperature": 0.0}, "temperature must be positive"),
+        ({"emission": "viterbi"}, "emission must be one of"),
     ],
 )
 def test_config_rejects_bad_values(kwargs: dict, message: str) -> None:

@@ -16,8 +16,9 @@ SeqSLAM thumbnails, all with the textureless rule of ``sequence.without_texturel
 Checks that never choose (``tools/place_stress.py``): recovery after a wrong start, the
 same settings on stressed winter frames (darker, lower contrast, noisier, fog, snow) and
 on a changed course (the winter train standing at stations, long tunnels, a faster
-run), the HMM's emission (the 10-frame line score against each frame counted once), and
-a candidate emission that gives evidence only where a match stands out of its frame.
+run), and a candidate emission that gives evidence only where a match stands out of its
+frame. The HMM's emissions (the best line of any speed, each state's own speed's line, or
+each frame once) are settings among the others.
 
     .venv/bin/python tools/bench_place_folds.py            # writes BENCHMARKS.md
 """
@@ -27,6 +28,7 @@ from __future__ import annotations
 import itertools
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -82,7 +84,24 @@ def grid() -> list[tuple[tuple[HolisticConfig, bool], SequenceConfig]]:
                     SequenceConfig(enhance_window=window, temperature=temp, relocalise=reloc),
                 )
             )
+    # The HMM's evidence: each state scored by its own speed's line, or each frame once.
+    key = (PRESETS["nordland"], True)
+    for window, temp, reloc in itertools.product((5, 10), (1.0, 2.0, 4.0), (0.01, 0.03)):
+        sc = SequenceConfig(enhance_window=window, temperature=temp, relocalise=reloc)
+        out.append((key, replace(sc, emission="own-line")))
+        if temp > 1.0:
+            out.append((key, replace(sc, length=1, temperature=2.0 * temp)))
     return out
+
+
+def filter_text(sc: SequenceConfig) -> str:
+    """The filter settings of a table row."""
+    extra = "" if sc.emission == "best-line" else f", {sc.emission} emission"
+    extra += "" if sc.length == 10 else f", length {sc.length}"
+    return (
+        f"window ±{sc.enhance_window}, temperature {sc.temperature:g}, relocalise "
+        f"{sc.relocalise:g}{extra}"
+    )
 
 
 #: The settings before this benchmark: chosen on frames 1-1073 as one part, no
@@ -108,11 +127,19 @@ def desc_of(cache: dict, key: tuple[HolisticConfig, bool], summer, winter) -> tu
     return cache[key]
 
 
+_DIFFS: dict = {}
+
+
 def diff_of(desc: tuple, qs: slice, rs: slice) -> np.ndarray:
-    """The difference matrix of winter frames ``qs`` against summer frames ``rs``."""
+    """The difference matrix of winter frames ``qs`` against summer frames ``rs``, made
+    once (the cache holds the descriptors, so their ids stay theirs)."""
     dw, ds, metric, rule = desc
-    d = difference_matrix(dw[qs], ds[rs], metric)
-    return without_textureless(d, textureless(dw[qs]), textureless(ds[rs])) if rule else d
+    key = (id(dw), id(ds), rule, qs.start, qs.stop, rs.start, rs.stop)
+    if key not in _DIFFS:
+        d = difference_matrix(dw[qs], ds[rs], metric)
+        d = without_textureless(d, textureless(dw[qs]), textureless(ds[rs])) if rule else d
+        _DIFFS[key] = (d, dw, ds)
+    return _DIFFS[key][0]
 
 
 def folds(lo: int, hi: int, k: int) -> list[slice]:
@@ -150,9 +177,20 @@ def fold_scores(desc, whole: slice, parts: list[slice], sc: SequenceConfig, diff
     return out
 
 
+_NEGATIVES: dict = {}
+
+
 def negatives(desc, parts: list[slice], sc: SequenceConfig) -> tuple[list, list, list]:
     """Per fold: scores of positives (first half's winter views on a map of its summer
-    views), whether each is right, and scores of negatives (the second half's)."""
+    views), whether each is right, and scores of negatives (the second half's); made
+    once for a descriptor, parts and filter."""
+    key = (id(desc[0]), id(desc[1]), desc[3], tuple((s.start, s.stop) for s in parts), sc)
+    if key not in _NEGATIVES:
+        _NEGATIVES[key] = _negatives(desc, parts, sc)
+    return _NEGATIVES[key]
+
+
+def _negatives(desc, parts: list[slice], sc: SequenceConfig) -> tuple[list, list, list]:
     pos, right, neg = [], [], []
     for s in parts:
         mid = (s.start + s.stop) // 2
@@ -200,8 +238,7 @@ def fold_table(rows, cache: dict, diffs: dict, parts) -> list[str]:
         whole = fold_scores(cache[hc], whole_r, [whole_r], sc, diffs)[0]
         thr = threshold(cache[hc], choose, whole_c, sc)[0]
         table.append(
-            f"| {label} | {describe(hc)} | window ±{sc.enhance_window}, temperature "
-            f"{sc.temperature:g}, relocalise {sc.relocalise:g} | {min(f):.1%} / {np.mean(f):.1%} | "
+            f"| {label} | {describe(hc)} | {filter_text(sc)} | {min(f):.1%} / {np.mean(f):.1%} | "
             f"{accepted(cache[hc], choose, sc, thr):.1%} at {thr:.2f} | "
             + ", ".join(f"{v:.1%}" for v in rep)
             + f" (worst **{min(rep):.1%}**) | {whole:.1%} |"
@@ -251,13 +288,14 @@ def course_scores(desc, whole: slice, parts: list[slice], sc: SequenceConfig, ki
     out = []
     for s in parts:
         rows, dark = course(s.stop - s.start, kind)
-        d = desc
-        if dark.any():
-            dw, ds = desc[0].copy(), desc[1].copy()
-            dw[s.start + np.flatnonzero(dark)] = 0.0
-            ds[s.start + np.flatnonzero(dark)] = 0.0
-            d = (dw, ds, *desc[2:])
-        diff = diff_of(d, s, whole)[rows]
+        diff = diff_of(desc, s, whole)
+        if dark.any():  # black frames in both seasons, the textureless rule if the setting's
+            dw, ds, metric, rule = desc
+            dw, ds = dw[s].copy(), ds[whole].copy()
+            dw[dark], ds[s.start - whole.start + np.flatnonzero(dark)] = 0.0, 0.0
+            diff = difference_matrix(dw, ds, metric)
+            diff = without_textureless(diff, textureless(dw), textureless(ds)) if rule else diff
+        diff = diff[rows]
         out.append(top1(locate(diff, sc, level), rows + s.start - whole.start))
     return out
 
@@ -307,7 +345,11 @@ def section(args, cut, choose, report, n, unsafe, table, neg_lines, checks) -> l
         "patch 8/16, z-score or rank normalisation, or XFeat's dense 64-d cells (32 x 16 "
         "from the frame at 256 x 128, the same masks, cosine: the `nordland-xfeat` "
         "preset); HMM contrast window ±5/10/20, temperature 1/2/4, relocalise 0.01/0.03, "
-        "length 10; all with the textureless rule (an all-zero descriptor gives no "
+        "length 10, the best line of any speed as a state's evidence; besides, on the "
+        "`nordland` thumbnail, window ±5/10, temperature 1/2/4 and relocalise 0.01/0.03 "
+        'with each state scored by its own speed\'s line (`emission="own-line"`) and, '
+        "temperature 4/8, with each frame counted once (length 1); all with the "
+        "textureless rule (an all-zero descriptor gives no "
         "evidence: `sequence.without_textureless`; the summer frames 1-17 are black). "
         "Chosen = safe (on a map of the first half of the whole choosing part, no wrong "
         f"answer scores above every real negative: {unsafe} settings were not), then the "
@@ -343,42 +385,6 @@ def section(args, cut, choose, report, n, unsafe, table, neg_lines, checks) -> l
         "|---|" + "---|" * len(CHECKS),
         *checks,
     ]
-
-
-#: Emissions of the route HMM tried beside the default's 10-frame line score: one frame
-#: alone (each frame's evidence counted once) at several temperatures, and shorter lines.
-EMISSIONS = ((10, 1.0), (1, 1.0), (1, 2.0), (1, 4.0), (1, 8.0), (3, 2.0), (5, 2.0))
-
-
-def emission_lines(desc, parts) -> list[str]:
-    """The emission table: folds and recovery for each (length, temperature)."""
-    choose, whole_c, report, whole_r = parts
-    lines = [
-        "",
-        "### The HMM's emission: a 10-frame line score, or each frame once",
-        "",
-        "The default emission is the SeqSLAM score of a 10-frame line ending at the node, "
-        "so consecutive frames share 9 of their 10 terms and the filter counts each frame's "
-        "evidence about ten times; length 1 counts it once (the textbook HMM), the "
-        "temperature then sets how sharp one frame's evidence is. `nordland` preset, "
-        "textureless rule, every other setting the default; recovery as above.",
-        "",
-        "| emission | choosing folds: worst / mean | report folds: worst / mean | "
-        "recovery after a wrong start, frames |",
-        "|---|---|---|---|",
-    ]
-    for length, temp in EMISSIONS:
-        sc = SequenceConfig(length=length, temperature=temp)
-        f = fold_scores(desc, whole_c, choose, sc, {})
-        r = fold_scores(desc, whole_r, report, sc, {})
-        rec = recovery(desc, choose, whole_c, sc)
-        lines.append(
-            f"| length {length}, temperature {temp:g}"
-            + (" (default)" if sc == SequenceConfig() else "")
-            + f" | {min(f):.1%} / {np.mean(f):.1%} | {min(r):.1%} / {np.mean(r):.1%} | "
-            f"{max(rec)} ({', '.join(map(str, rec))}) |"
-        )
-    return lines
 
 
 #: The standout candidate's settings tried: (level, temperature), window ±5.
@@ -463,8 +469,13 @@ def main(argv: list[str] | None = None) -> int:
         ("`nordland-xfeat` preset, `SequenceConfig()`", *xfeat, fixed["learned (XFeat cells)"]),
     ]  # fmt: skip
     rows += [(f"chosen #{k + 1}", r[2], r[3], r[4]) for k, r in enumerate(results[:3])]
-    best_xf = next(r for r in results if r[2][0].kind == "xfeat")
-    rows.append(("best XFeat setting (not chosen)", best_xf[2], best_xf[3], best_xf[4]))
+    for what, pick in (
+        ("XFeat setting", lambda sc, hc: hc.kind == "xfeat"),
+        ("own-line emission", lambda sc, hc: sc.emission == "own-line"),
+        ("length-1 emission (each frame once)", lambda sc, hc: sc.length == 1),
+    ):
+        r = next(r for r in results if pick(r[3], r[2][0]))
+        rows.append((f"best {what} (not chosen)", r[2], r[3], r[4]))
     by_mean = max(results, key=lambda r: r[1])
     rows.append(("best mean over the folds (not chosen)", by_mean[2], by_mean[3], by_mean[4]))
     rows = [
@@ -476,13 +487,12 @@ def main(argv: list[str] | None = None) -> int:
     neg_lines = rejection_lines(named, cache, parts)
     candidate, (sc_c, level) = standout_lines(cache[shipped[0]], parts)
     checked = [(label, key, sc, None) for label, key, sc in named]
+    checked += [(label, key, sc, None) for label, key, sc, _ in rows[3:4] + rows[7:9]]
     label_c = f"standout candidate (level {level:g}, temperature {sc_c.temperature:g})"
     checks = check_lines([*checked, (label_c, shipped[0], sc_c, level)], cache, winter, parts, 0)
-    emission = emission_lines(cache[shipped[0]], parts)
     print(f"{len(results)} settings in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     bench.publish(
         section(args, cut, choose, report, len(results), unsafe, table, neg_lines, checks)
-        + emission
         + candidate
     )
     return 0

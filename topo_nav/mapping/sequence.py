@@ -50,6 +50,7 @@ from numpy.typing import NDArray
 from .holistic import difference_matrix, textureless
 
 METHODS = ("seqslam", "hmm")
+EMISSIONS = ("best-line", "own-line")
 
 
 @dataclass(frozen=True)
@@ -76,6 +77,10 @@ class SequenceConfig:
         HMM only: per-frame probability of jumping to any node.
     temperature : float
         HMM only: enhanced-difference scale of the likelihood.
+    emission : {"best-line", "own-line"}
+        HMM only: a state's evidence is the score of the best line of any speed ending
+        at its node, or of the line of its own speed (a state is a node and a speed, so
+        its own line is the one it claims the run took).
     exclude : int
         Nodes each side of the best answer left out when finding the runner-up for
         the score.
@@ -92,6 +97,7 @@ class SequenceConfig:
     pace_change: float = 0.02
     relocalise: float = 0.01
     temperature: float = 1.0
+    emission: str = "best-line"
     exclude: int = 10
     min_score: float = 7.5
 
@@ -113,6 +119,8 @@ class SequenceConfig:
                 "need 0 <= pace_change <= 1 and 0 <= relocalise < 1, got "
                 f"{self.pace_change}, {self.relocalise}"
             )
+        if self.emission not in EMISSIONS:
+            raise ValueError(f"emission must be one of {EMISSIONS}, got {self.emission!r}")
         if self.temperature <= 0:
             raise ValueError(f"temperature must be positive, got {self.temperature}")
 
@@ -160,27 +168,34 @@ def enhance_contrast(diff: NDArray[np.float64], window: int) -> NDArray[np.float
     return (d - mean) / np.maximum(np.sqrt(var), 1e-9)
 
 
-def line_scores(enhanced: NDArray[np.float64], config: SequenceConfig) -> NDArray[np.float64]:
+def line_scores(
+    enhanced: NDArray[np.float64], config: SequenceConfig, per_speed: bool = False
+) -> NDArray[np.float64]:
     """Best (lowest) mean enhanced difference of a line ending at each (query, node).
 
     ``out[t, i]`` minimises, over the speeds ``v``, the mean of
     ``enhanced[t - k, i - round(v k)]`` over ``k = 0 .. min(length, t + 1) - 1``,
-    ``(Q, N)``. A term whose node would lie before the route's first counts as the
-    mean of its query's row (no evidence either way), so a short line at the start of
-    the route does not beat a full one by having fewer terms.
+    ``(Q, N)``; with ``per_speed`` every speed's mean is kept, ``(v_steps, Q, N)``.
+    A term whose node would lie before the route's first counts as the mean of its
+    query's row (no evidence either way), so a short line at the start of the route
+    does not beat a full one by having fewer terms.
     """
     q, n = enhanced.shape
     fill = enhanced.mean(axis=1)
     terms = np.minimum(np.arange(1, q + 1), config.length)[:, None].astype(np.float64)
-    best = np.full((q, n), np.inf)
-    for v in config.velocities():
+    speeds = config.velocities()
+    out = np.empty((speeds.size, q, n)) if per_speed else np.full((q, n), np.inf)
+    for j, v in enumerate(speeds):
         total = np.zeros((q, n))
         for k in range(min(config.length, q)):
             off = min(round(float(v) * k), n)
             total[k:, off:] += enhanced[: q - k, : n - off]
             total[k:, :off] += fill[: q - k, None]
-        np.minimum(best, total / terms, out=best)
-    return best
+        if per_speed:
+            out[j] = total / terms
+        else:
+            np.minimum(out, total / terms, out=out)
+    return out
 
 
 def _advance(belief: NDArray[np.float64], v: float) -> NDArray[np.float64]:
@@ -206,10 +221,11 @@ def hmm_scores(emission: NDArray[np.float64], config: SequenceConfig) -> NDArray
     each frame the node moves ahead by the speed, the speed changes to a neighbouring
     one with probability ``pace_change``, and with probability ``relocalise`` the
     state jumps anywhere. ``emission[t, i]`` (lower is better) gives the likelihood
-    ``exp(-(emission[t, i] - min_i emission[t]) / temperature)``. The posterior over
+    ``exp(-(emission[t, i] - min_i emission[t]) / temperature)`` of every speed at node
+    ``i``; an emission ``(v_steps, Q, N)`` gives each speed its own. The posterior over
     nodes is summed over speeds; forward filtering keeps it causal.
     """
-    q, n = emission.shape
+    q, n = emission.shape[-2:]
     speeds = config.velocities()
     k = speeds.size
     belief = np.full((k, n), 1.0 / (k * n))
@@ -223,9 +239,10 @@ def hmm_scores(emission: NDArray[np.float64], config: SequenceConfig) -> NDArray
                 c = config.pace_change
                 moved = (1.0 - c) * moved + 0.5 * c * (up + down)
             belief = (1.0 - config.relocalise) * moved + config.relocalise / (k * n)
-        e = emission[t]
-        like = np.exp(-(np.where(np.isfinite(e), e, np.inf) - np.min(e)) / config.temperature)
-        belief = belief * like[None, :]
+        e = emission[..., t, :]
+        e = np.where(np.isfinite(e), e, np.inf)
+        like = np.exp(-(e - np.min(e)) / config.temperature)
+        belief = belief * (like if like.ndim == 2 else like[None, :])
         belief /= max(float(belief.sum()), 1e-300)
         out[t] = -np.log(np.maximum(belief.sum(axis=0), 1e-300))
     return out
@@ -304,10 +321,11 @@ def without_textureless(
 def localise_differences(diff: NDArray[np.float64], config: SequenceConfig) -> SequenceMatch:
     """:func:`localise_sequence` on a difference matrix ``(Q, N)`` already computed."""
     enhanced = enhance_contrast(diff, config.enhance_window)
-    cost = line_scores(enhanced, config)
     if config.method == "hmm":
-        cost = hmm_scores(cost, config)
+        own = config.emission == "own-line"
+        cost = hmm_scores(line_scores(enhanced, config, per_speed=own), config)
         return answers_from_scores(cost, config.exclude, config.min_score, np.ones(1))
+    cost = line_scores(enhanced, config)
     # A mean of k roughly independent unit-variance terms has spread 1 / sqrt(k).
     k = np.minimum(np.arange(1, cost.shape[0] + 1), config.length)
     return answers_from_scores(cost, config.exclude, config.min_score, 1.0 / np.sqrt(k))
