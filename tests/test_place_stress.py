@@ -15,8 +15,10 @@ from tools.place_stress import (
     STOP_FRAMES,
     TUNNEL_FRAMES,
     course,
+    lost_stretches,
     standout_evidence,
     standout_nodes,
+    stops_sentence,
     weather,
 )
 from topo_nav.mapping.holistic import difference_matrix
@@ -67,3 +69,16 @@ def test_standout_nodes_follow_a_noisy_route_as_the_default_does() -> None:
     ours = standout_nodes(diff, sc, 3.5)
     assert right(ours[10:], truth[10:]) > 0.95
     assert right(localise_differences(diff, sc).node[10:], truth[10:]) > 0.95
+
+
+def test_a_stop_the_map_never_made_leaves_the_belief_running_ahead() -> None:
+    queries, nodes, truth = noisy_route(np.random.default_rng(6), n=150, noise=1.0)
+    rows, _ = course(150, "stops")
+    diff = difference_matrix(queries[rows], nodes)
+    longest, ahead, in_map = lost_stretches(diff, truth[rows], SequenceConfig())
+    assert STOP_FRAMES // 2 <= longest <= 2 * STOP_FRAMES
+    assert ahead > 0.9 and 0.0 <= in_map <= 1.0
+    still = lost_stretches(difference_matrix(queries, nodes), truth, SequenceConfig())
+    assert still[0] <= 3
+    text = stops_sentence([(diff, truth[rows])], SequenceConfig())
+    assert f"{longest}-{longest} frames for a stop of {STOP_FRAMES}" in text

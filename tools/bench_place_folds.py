@@ -37,16 +37,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
+import place_stress as stress  # noqa: E402
 from bench_place import DATA, load_nordland, top1  # noqa: E402
-from place_stress import (  # noqa: E402
-    COURSE,
-    STOP_FRAMES,
-    TUNNEL_FRAMES,
-    WEATHER,
-    course,
-    standout_nodes,
-    weather,
-)
 
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.mapping.holistic import (  # noqa: E402
@@ -161,19 +153,19 @@ def describe(key: tuple[HolisticConfig, bool]) -> str:
 
 def locate(diff: np.ndarray, sc: SequenceConfig, level: float | None = None) -> np.ndarray:
     """Best node per query: the shipped filter, or with ``level`` the standout candidate."""
-    return localise_differences(diff, sc).node if level is None else standout_nodes(diff, sc, level)
+    if level is None:
+        return localise_differences(diff, sc).node
+    return stress.standout_nodes(diff, sc, level)
 
 
-def fold_scores(desc, whole: slice, parts: list[slice], sc: SequenceConfig, diffs: dict,
+def fold_scores(desc, whole: slice, parts: list[slice], sc: SequenceConfig,
                 level: float | None = None) -> list[float]:  # fmt: skip
     """Top-1 within one frame of each fold's winter run, from a cold start, on the map of
-    every summer frame of ``whole`` (``diffs`` caches the difference matrices)."""
+    every summer frame of ``whole``."""
     out = []
     for s in parts:
-        key = (id(desc[0]), id(desc[1]), desc[3], s.start, s.stop, whole.start, whole.stop)
-        if key not in diffs:
-            diffs[key] = diff_of(desc, s, whole)
-        out.append(top1(locate(diffs[key], sc, level), np.arange(s.start, s.stop) - whole.start))
+        diff = diff_of(desc, s, whole)
+        out.append(top1(locate(diff, sc, level), np.arange(s.start, s.stop) - whole.start))
     return out
 
 
@@ -225,7 +217,7 @@ def accepted(desc, parts: list[slice], sc: SequenceConfig, thr: float) -> float:
     return float(np.mean((pos >= thr) & right) / max(np.mean(right), 1e-9))
 
 
-def fold_table(rows, cache: dict, diffs: dict, parts) -> list[str]:
+def fold_table(rows, cache: dict, parts) -> list[str]:
     """The settings table: choosing folds, right answers in the map, report folds."""
     choose, whole_c, report, whole_r = parts
     table = [
@@ -234,8 +226,8 @@ def fold_table(rows, cache: dict, diffs: dict, parts) -> list[str]:
         "|---|---|---|---|---|---|---|",
     ]
     for label, hc, sc, f in rows:
-        rep = fold_scores(cache[hc], whole_r, report, sc, diffs)
-        whole = fold_scores(cache[hc], whole_r, [whole_r], sc, diffs)[0]
+        rep = fold_scores(cache[hc], whole_r, report, sc)
+        whole = fold_scores(cache[hc], whole_r, [whole_r], sc)[0]
         thr = threshold(cache[hc], choose, whole_c, sc)[0]
         table.append(
             f"| {label} | {describe(hc)} | {filter_text(sc)} | {min(f):.1%} / {np.mean(f):.1%} | "
@@ -287,7 +279,7 @@ def course_scores(desc, whole: slice, parts: list[slice], sc: SequenceConfig, ki
     on the map of every summer frame of ``whole``; a tunnel is black in both seasons."""
     out = []
     for s in parts:
-        rows, dark = course(s.stop - s.start, kind)
+        rows, dark = stress.course(s.stop - s.start, kind)
         diff = diff_of(desc, s, whole)
         if dark.any():  # black frames in both seasons, the textureless rule if the setting's
             dw, ds, metric, rule = desc
@@ -300,7 +292,7 @@ def course_scores(desc, whole: slice, parts: list[slice], sc: SequenceConfig, ki
     return out
 
 
-CHECKS = ("recovery", *WEATHER, *COURSE)
+CHECKS = ("recovery", *stress.WEATHER, *stress.COURSE)
 
 
 def check_lines(configs, cache: dict, winter, parts, seed: int) -> list[str]:
@@ -312,14 +304,15 @@ def check_lines(configs, cache: dict, winter, parts, seed: int) -> list[str]:
         rec = recovery(cache[key], choose, whole_c, sc, level=level)
         cells = [f"{max(rec)} ({', '.join(map(str, rec))})"]
         hc, rule = key
-        for kind in (*WEATHER, *COURSE):
-            if kind in WEATHER:
+        for kind in (*stress.WEATHER, *stress.COURSE):
+            if kind in stress.WEATHER:
                 if (hc, kind) not in weathered:
                     rng = np.random.default_rng(seed)  # the same noise for every setting
-                    weathered[hc, kind] = holistic_descriptors(weather(winter, kind, rng), hc)
+                    hard = stress.weather(winter, kind, rng)
+                    weathered[hc, kind] = holistic_descriptors(hard, hc)
                 d = (weathered[hc, kind], cache[key][1], hc.metric, rule)
-                f = fold_scores(d, whole_c, choose, sc, {}, level)
-                r = fold_scores(d, whole_r, report, sc, {}, level)
+                f = fold_scores(d, whole_c, choose, sc, level=level)
+                r = fold_scores(d, whole_r, report, sc, level=level)
             else:
                 f = course_scores(cache[key], whole_c, choose, sc, kind, level)
                 r = course_scores(cache[key], whole_r, report, sc, kind, level)
@@ -377,8 +370,9 @@ def section(args, cut, choose, report, n, unsafe, table, neg_lines, checks) -> l
         "frames against the same summer map: darker (gamma 2.2, half the light), lower "
         "contrast (35%), noisier (Gaussian, 8 grey levels), fog (20% of the contrast, noise "
         "3), snow (60% of the way to white, noise 3); seed 0. The run's course: the winter "
-        f"train stands {STOP_FRAMES} frames at 1/4, 1/2 and 3/4 of each fold (stops), two "
-        f"tunnels of {TUNNEL_FRAMES} frames black in both seasons from 1/3 and 2/3 (tunnels), "
+        f"train stands {stress.STOP_FRAMES} frames at 1/4, 1/2 and 3/4 of each fold (stops), "
+        f"two tunnels of {stress.TUNNEL_FRAMES} frames black in both seasons from 1/3 and 2/3 "
+        "(tunnels), "
         "every second winter frame (faster). Figures: worst choosing fold / worst report fold.",
         "",
         "| setting | recovery after a wrong start, frames | " + " | ".join(CHECKS[1:]) + " |",
@@ -398,7 +392,7 @@ def standout_lines(desc, parts) -> tuple[list[str], tuple[SequenceConfig, float]
     found = []
     for level, temp in STANDOUT:
         sc = SequenceConfig(temperature=temp)
-        f = fold_scores(desc, whole_c, choose, sc, {}, level)
+        f = fold_scores(desc, whole_c, choose, sc, level=level)
         found.append((min(f), float(np.mean(f)), level, sc))
     top = max(r[0] for r in found)
     found.sort(key=lambda r: (r[0] < top - TIE, -r[1], -r[0]))
@@ -418,8 +412,8 @@ def standout_lines(desc, parts) -> tuple[list[str], tuple[SequenceConfig, float]
         "|---|---|---|---|",
     ]
     for k, (worst, mean, level, sc) in enumerate(found):
-        rep = fold_scores(desc, whole_r, report, sc, {}, level)
-        one = fold_scores(desc, whole_r, [whole_r], sc, {}, level)[0]
+        rep = fold_scores(desc, whole_r, report, sc, level=level)
+        one = fold_scores(desc, whole_r, [whole_r], sc, level=level)[0]
         lines.append(
             f"| {level:g}, {sc.temperature:g}" + (" (**chosen**)" if k == 0 else "")
             + f" | {worst:.1%} / {mean:.1%} | " + ", ".join(f"{v:.1%}" for v in rep)
@@ -441,12 +435,11 @@ def main(argv: list[str] | None = None) -> int:
     cut = round(args.tune * len(names))
     choose, report = folds(0, cut, args.folds), folds(cut, len(names), args.report_folds)
     cache: dict[tuple[HolisticConfig, bool], tuple] = {}
-    diffs: dict = {}
     whole_c, whole_r = slice(0, cut), slice(cut, len(names))
     results = []
     for key, sc in progress(grid(), label="settings"):
         d = desc_of(cache, key, summer, winter)
-        f = fold_scores(d, whole_c, choose, sc, diffs)
+        f = fold_scores(d, whole_c, choose, sc)
         thr, safe = threshold(d, choose, whole_c, sc)
         results.append((min(f), float(np.mean(f)), key, sc, f, safe, accepted(d, choose, sc, thr)))
     # Safe first (on the whole choosing part no wrong answer outscores every negative),
@@ -459,7 +452,7 @@ def main(argv: list[str] | None = None) -> int:
     xfeat = ((PRESETS["nordland-xfeat"], True), SequenceConfig())
     named = (("before", *BEFORE), ("shipped", *shipped), ("learned (XFeat cells)", *xfeat))
     fixed = {
-        label: fold_scores(desc_of(cache, key, summer, winter), whole_c, choose, sc, diffs)
+        label: fold_scores(desc_of(cache, key, summer, winter), whole_c, choose, sc)
         for label, key, sc in named
     }
     rows = [
@@ -483,13 +476,17 @@ def main(argv: list[str] | None = None) -> int:
         for label, key, sc, f in rows
     ]
     parts = (choose, whole_c, report, whole_r)
-    table = fold_table(rows, cache, diffs, parts)
+    table = fold_table(rows, cache, parts)
     neg_lines = rejection_lines(named, cache, parts)
     candidate, (sc_c, level) = standout_lines(cache[shipped[0]], parts)
     checked = [(label, key, sc, None) for label, key, sc in named]
     checked += [(label, key, sc, None) for label, key, sc, _ in rows[3:4] + rows[7:9]]
     label_c = f"standout candidate (level {level:g}, temperature {sc_c.temperature:g})"
     checks = check_lines([*checked, (label_c, shipped[0], sc_c, level)], cache, winter, parts, 0)
+    runs = [(stress.course(s.stop - s.start, "stops")[0], s, w) for s, w in
+            [(s, whole_c) for s in choose] + [(s, whole_r) for s in report]]  # fmt: skip
+    runs = [(diff_of(cache[shipped[0]], s, w)[r], r + s.start - w.start) for r, s, w in runs]
+    checks += ["", stress.stops_sentence(runs, shipped[1])]
     print(f"{len(results)} settings in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     bench.publish(
         section(args, cut, choose, report, len(results), unsafe, table, neg_lines, checks)

@@ -15,6 +15,7 @@ from topo_nav.mapping.sequence import (
     enhance_contrast,
     hmm_scores,
     line_scores,
+    localise_differences,
 )
 
 #: Weather on the winter frames, the names :func:`weather` takes.
@@ -84,3 +85,32 @@ def standout_nodes(diff: np.ndarray, sc: SequenceConfig, level: float) -> np.nda
     in place of the line score (the candidate measured in ``bench_place_folds.py``)."""
     cost = line_scores(enhance_contrast(diff, sc.enhance_window), sc)
     return np.argmin(hmm_scores(standout_evidence(cost, level), sc), axis=1)
+
+
+def lost_stretches(
+    diff: np.ndarray, truth: np.ndarray, sc: SequenceConfig
+) -> tuple[int, float, float]:
+    """How a run on the difference matrix ``diff`` ``(Q, N)`` goes wrong: its longest
+    stretch of answers more than one node from ``truth`` ``(Q,)``, the share of its
+    wrong answers ahead of the truth, and the share of them put "in the map"."""
+    ans = localise_differences(diff, sc)
+    wrong = np.abs(ans.node - truth) > 1
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], wrong.astype(int), [0]])))
+    longest = int(np.max(edges[1::2] - edges[::2], initial=0))
+    n = max(int(wrong.sum()), 1)
+    ahead = np.sum(wrong & (ans.node > truth)) / n
+    return longest, float(ahead), float(np.sum(wrong & ans.in_map) / n)
+
+
+def stops_sentence(runs: list[tuple[np.ndarray, np.ndarray]], sc: SequenceConfig) -> str:
+    """What :func:`lost_stretches` finds over the ``stops`` runs ``(diff, truth)`` of
+    every fold, as a sentence for the benchmark's section."""
+    longest, ahead, in_map = np.array([lost_stretches(d, t, sc) for d, t in runs]).T
+    return (
+        f"With stops (the shipped setting), per fold: the longest wrong stretch is "
+        f"{longest.min():.0f}-{longest.max():.0f} frames for a stop of {STOP_FRAMES} "
+        f"(the speeds start at v_min {sc.v_min:g}, so the belief runs on ahead); "
+        f"{ahead.min():.0%}-{ahead.max():.0%} of the wrong answers lie ahead of the truth "
+        f"and {in_map.min():.0%}-{in_map.max():.0%} of them are put in the map "
+        f"(score >= min_score {sc.min_score:g}): confidently wrong."
+    )

@@ -20,7 +20,9 @@ queries ``<= t`` only, as a robot following a route needs):
     score above (``length=1``: the enhanced difference alone), so the filter carries
     the evidence of the whole run, not only of the last ``length`` frames, and keeps
     counting nodes where the views alone cannot tell them apart (a train standing at
-    a station). Forward filtering, not Viterbi, keeps it causal.
+    a station). Forward filtering, not Viterbi, keeps it causal. With
+    ``emission="own-line"`` a state's evidence is the line of its own speed, not the
+    best line of any speed.
 
 A view without texture (an all-zero descriptor: a black tunnel frame) carries no
 evidence either way (:func:`without_textureless`): its differences are made neutral, so
