@@ -13,9 +13,12 @@ threshold is the largest negative score over the choosing folds.
 
 The settings include XFeat's learned cells (the ``nordland-xfeat`` preset) beside the
 SeqSLAM thumbnails, all with the textureless rule of ``sequence.without_textureless``.
-Checks that never choose: recovery after a wrong start, the same settings on stressed
-(darker, lower-contrast, noisier) winter frames, and the HMM's emission (the 10-frame
-line score against each frame counted once).
+Checks that never choose (``tools/place_stress.py``): recovery after a wrong start, the
+same settings on stressed winter frames (darker, lower contrast, noisier, fog, snow) and
+on a changed course (the winter train standing at stations, long tunnels, a faster
+run), and a candidate emission that gives evidence only where a match stands out of its
+frame. The HMM's emissions (the best line of any speed, each state's own speed's line, or
+each frame once) are settings among the others.
 
     .venv/bin/python tools/bench_place_folds.py            # writes BENCHMARKS.md
 """
@@ -25,6 +28,7 @@ from __future__ import annotations
 import itertools
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +37,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
+import place_stress as stress  # noqa: E402
 from bench_place import DATA, load_nordland, top1  # noqa: E402
 
 from tools.kit import Benchmark  # noqa: E402
@@ -71,7 +76,24 @@ def grid() -> list[tuple[tuple[HolisticConfig, bool], SequenceConfig]]:
                     SequenceConfig(enhance_window=window, temperature=temp, relocalise=reloc),
                 )
             )
+    # The HMM's evidence: each state scored by its own speed's line, or each frame once.
+    key = (PRESETS["nordland"], True)
+    for window, temp, reloc in itertools.product((5, 10), (1.0, 2.0, 4.0), (0.01, 0.03)):
+        sc = SequenceConfig(enhance_window=window, temperature=temp, relocalise=reloc)
+        out.append((key, replace(sc, emission="own-line")))
+        if temp > 1.0:
+            out.append((key, replace(sc, length=1, temperature=2.0 * temp)))
     return out
+
+
+def filter_text(sc: SequenceConfig) -> str:
+    """The filter settings of a table row."""
+    extra = "" if sc.emission == "best-line" else f", {sc.emission} emission"
+    extra += "" if sc.length == 10 else f", length {sc.length}"
+    return (
+        f"window ±{sc.enhance_window}, temperature {sc.temperature:g}, relocalise "
+        f"{sc.relocalise:g}{extra}"
+    )
 
 
 #: The settings before this benchmark: chosen on frames 1-1073 as one part, no
@@ -97,11 +119,19 @@ def desc_of(cache: dict, key: tuple[HolisticConfig, bool], summer, winter) -> tu
     return cache[key]
 
 
+_DIFFS: dict = {}
+
+
 def diff_of(desc: tuple, qs: slice, rs: slice) -> np.ndarray:
-    """The difference matrix of winter frames ``qs`` against summer frames ``rs``."""
+    """The difference matrix of winter frames ``qs`` against summer frames ``rs``, made
+    once (the cache holds the descriptors, so their ids stay theirs)."""
     dw, ds, metric, rule = desc
-    d = difference_matrix(dw[qs], ds[rs], metric)
-    return without_textureless(d, textureless(dw[qs]), textureless(ds[rs])) if rule else d
+    key = (id(dw), id(ds), rule, qs.start, qs.stop, rs.start, rs.stop)
+    if key not in _DIFFS:
+        d = difference_matrix(dw[qs], ds[rs], metric)
+        d = without_textureless(d, textureless(dw[qs]), textureless(ds[rs])) if rule else d
+        _DIFFS[key] = (d, dw, ds)
+    return _DIFFS[key][0]
 
 
 def folds(lo: int, hi: int, k: int) -> list[slice]:
@@ -121,22 +151,38 @@ def describe(key: tuple[HolisticConfig, bool]) -> str:
     return f"{what}, mask {mask}" + ("" if rule else ", no textureless rule")
 
 
-def fold_scores(desc, whole: slice, parts: list[slice], sc: SequenceConfig, diffs: dict):
+def locate(diff: np.ndarray, sc: SequenceConfig, level: float | None = None) -> np.ndarray:
+    """Best node per query: the shipped filter, or with ``level`` the standout candidate."""
+    if level is None:
+        return localise_differences(diff, sc).node
+    return stress.standout_nodes(diff, sc, level)
+
+
+def fold_scores(desc, whole: slice, parts: list[slice], sc: SequenceConfig,
+                level: float | None = None) -> list[float]:  # fmt: skip
     """Top-1 within one frame of each fold's winter run, from a cold start, on the map of
-    every summer frame of ``whole`` (``diffs`` caches the difference matrices)."""
+    every summer frame of ``whole``."""
     out = []
     for s in parts:
-        key = (id(desc[0]), desc[3], s.start, s.stop, whole.start, whole.stop)
-        if key not in diffs:
-            diffs[key] = diff_of(desc, s, whole)
-        ans = localise_differences(diffs[key], sc)
-        out.append(top1(ans.node, np.arange(s.start, s.stop) - whole.start))
+        diff = diff_of(desc, s, whole)
+        out.append(top1(locate(diff, sc, level), np.arange(s.start, s.stop) - whole.start))
     return out
+
+
+_NEGATIVES: dict = {}
 
 
 def negatives(desc, parts: list[slice], sc: SequenceConfig) -> tuple[list, list, list]:
     """Per fold: scores of positives (first half's winter views on a map of its summer
-    views), whether each is right, and scores of negatives (the second half's)."""
+    views), whether each is right, and scores of negatives (the second half's); made
+    once for a descriptor, parts and filter."""
+    key = (id(desc[0]), id(desc[1]), desc[3], tuple((s.start, s.stop) for s in parts), sc)
+    if key not in _NEGATIVES:
+        _NEGATIVES[key] = _negatives(desc, parts, sc)
+    return _NEGATIVES[key]
+
+
+def _negatives(desc, parts: list[slice], sc: SequenceConfig) -> tuple[list, list, list]:
     pos, right, neg = [], [], []
     for s in parts:
         mid = (s.start + s.stop) // 2
@@ -171,7 +217,7 @@ def accepted(desc, parts: list[slice], sc: SequenceConfig, thr: float) -> float:
     return float(np.mean((pos >= thr) & right) / max(np.mean(right), 1e-9))
 
 
-def fold_table(rows, cache: dict, diffs: dict, parts) -> list[str]:
+def fold_table(rows, cache: dict, parts) -> list[str]:
     """The settings table: choosing folds, right answers in the map, report folds."""
     choose, whole_c, report, whole_r = parts
     table = [
@@ -180,12 +226,11 @@ def fold_table(rows, cache: dict, diffs: dict, parts) -> list[str]:
         "|---|---|---|---|---|---|---|",
     ]
     for label, hc, sc, f in rows:
-        rep = fold_scores(cache[hc], whole_r, report, sc, diffs)
-        whole = fold_scores(cache[hc], whole_r, [whole_r], sc, diffs)[0]
+        rep = fold_scores(cache[hc], whole_r, report, sc)
+        whole = fold_scores(cache[hc], whole_r, [whole_r], sc)[0]
         thr = threshold(cache[hc], choose, whole_c, sc)[0]
         table.append(
-            f"| {label} | {describe(hc)} | window ±{sc.enhance_window}, temperature "
-            f"{sc.temperature:g}, relocalise {sc.relocalise:g} | {min(f):.1%} / {np.mean(f):.1%} | "
+            f"| {label} | {describe(hc)} | {filter_text(sc)} | {min(f):.1%} / {np.mean(f):.1%} | "
             f"{accepted(cache[hc], choose, sc, thr):.1%} at {thr:.2f} | "
             + ", ".join(f"{v:.1%}" for v in rep)
             + f" (worst **{min(rep):.1%}**) | {whole:.1%} |"
@@ -212,57 +257,65 @@ def rejection_lines(configs, cache: dict, parts) -> list[str]:
     return neg_lines
 
 
-def stress(winter: np.ndarray, kind: str, rng: np.random.Generator) -> np.ndarray:
-    """A harder copy of the winter frames (a check of how a setting degrades, never used
-    to choose): ``dark`` (gamma 2.2, half the light), ``low contrast`` (35% of it) or
-    ``noisy`` (Gaussian, 8 grey levels)."""
-    x = winter.astype(np.float64)
-    if kind == "dark":
-        x = 255.0 * (x / 255.0) ** 2.2 * 0.5
-    elif kind == "low contrast":
-        m = x.mean(axis=(1, 2, 3), keepdims=True)
-        x = m + 0.35 * (x - m)
-    else:
-        x = x + rng.normal(0.0, 8.0, x.shape)
-    return np.clip(np.rint(x), 0, 255).astype(np.uint8)
-
-
-def recovery(desc, parts: list[slice], whole: slice, sc: SequenceConfig, wrong: int = 30) -> list:
+def recovery(desc, parts: list[slice], whole: slice, sc: SequenceConfig, wrong: int = 30,
+             level: float | None = None) -> list:  # fmt: skip
     """Per fold: frames until the answer is right for 10 frames in a row, after the run
     starts with ``wrong`` winter frames of another place (half a fold further on)."""
     out = []
+    d = diff_of(desc, whole, whole)
     for s in parts:
-        n = s.stop - s.start
-        first = [s.start + (n // 2 + i) % n for i in range(wrong)]
-        d = diff_of(desc, slice(whole.start, whole.stop), whole)
-        d = np.concatenate(
-            [d[np.array(first) - whole.start], d[s.start - whole.start : s.stop - whole.start]]
-        )
-        ok = (
-            np.abs(
-                localise_differences(d, sc).node[wrong:] - np.arange(s.start, s.stop) + whole.start
-            )
-            <= 1
-        )
+        n, lo = s.stop - s.start, s.start - whole.start
+        first = np.array([lo + (n // 2 + i) % n for i in range(wrong)])
+        nodes = locate(np.concatenate([d[first], d[lo : lo + n]]), sc, level)[wrong:]
+        ok = np.abs(nodes - np.arange(lo, lo + n)) <= 1
         runs = np.flatnonzero(np.convolve(ok, np.ones(10), "valid") == 10)
         out.append(int(runs[0]) if runs.size else n)
     return out
 
 
-def check_lines(configs, cache: dict, summer, winter, parts, seed: int) -> list[str]:
-    """Recovery after a wrong start and the stressed-winter check, one line a setting."""
+def course_scores(desc, whole: slice, parts: list[slice], sc: SequenceConfig, kind: str,
+                  level: float | None = None) -> list[float]:  # fmt: skip
+    """Top-1 of each fold's winter run on a changed course (``place_stress.course``),
+    on the map of every summer frame of ``whole``; a tunnel is black in both seasons."""
+    out = []
+    for s in parts:
+        rows, dark = stress.course(s.stop - s.start, kind)
+        diff = diff_of(desc, s, whole)
+        if dark.any():  # black frames in both seasons, the textureless rule if the setting's
+            dw, ds, metric, rule = desc
+            dw, ds = dw[s].copy(), ds[whole].copy()
+            dw[dark], ds[s.start - whole.start + np.flatnonzero(dark)] = 0.0, 0.0
+            diff = difference_matrix(dw, ds, metric)
+            diff = without_textureless(diff, textureless(dw), textureless(ds)) if rule else diff
+        diff = diff[rows]
+        out.append(top1(locate(diff, sc, level), rows + s.start - whole.start))
+    return out
+
+
+CHECKS = ("recovery", *stress.WEATHER, *stress.COURSE)
+
+
+def check_lines(configs, cache: dict, winter, parts, seed: int) -> list[str]:
+    """Recovery after a wrong start, stressed weather and a changed course, one line a
+    setting ``(label, descriptor key, filter, standout level or None)``."""
     choose, whole_c, report, whole_r = parts
-    lines = []
-    for label, key, sc in configs:
-        rec = recovery(cache[key], choose, whole_c, sc)
+    lines, weathered = [], {}
+    for label, key, sc, level in configs:
+        rec = recovery(cache[key], choose, whole_c, sc, level=level)
         cells = [f"{max(rec)} ({', '.join(map(str, rec))})"]
-        for kind in ("dark", "low contrast", "noisy"):
-            hc, rule = key
-            rng = np.random.default_rng(seed)  # the same noise for every setting
-            dw = holistic_descriptors(stress(winter, kind, rng), hc)
-            d = (dw, cache[key][1], hc.metric, rule)
-            f = fold_scores(d, whole_c, choose, sc, {})
-            r = fold_scores(d, whole_r, report, sc, {})
+        hc, rule = key
+        for kind in (*stress.WEATHER, *stress.COURSE):
+            if kind in stress.WEATHER:
+                if (hc, kind) not in weathered:
+                    rng = np.random.default_rng(seed)  # the same noise for every setting
+                    hard = stress.weather(winter, kind, rng)
+                    weathered[hc, kind] = holistic_descriptors(hard, hc)
+                d = (weathered[hc, kind], cache[key][1], hc.metric, rule)
+                f = fold_scores(d, whole_c, choose, sc, level=level)
+                r = fold_scores(d, whole_r, report, sc, level=level)
+            else:
+                f = course_scores(cache[key], whole_c, choose, sc, kind, level)
+                r = course_scores(cache[key], whole_r, report, sc, kind, level)
             cells.append(f"{min(f):.1%} / {min(r):.1%}")
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return lines
@@ -285,7 +338,11 @@ def section(args, cut, choose, report, n, unsafe, table, neg_lines, checks) -> l
         "patch 8/16, z-score or rank normalisation, or XFeat's dense 64-d cells (32 x 16 "
         "from the frame at 256 x 128, the same masks, cosine: the `nordland-xfeat` "
         "preset); HMM contrast window ±5/10/20, temperature 1/2/4, relocalise 0.01/0.03, "
-        "length 10; all with the textureless rule (an all-zero descriptor gives no "
+        "length 10, the best line of any speed as a state's evidence; besides, on the "
+        "`nordland` thumbnail, window ±5/10, temperature 1/2/4 and relocalise 0.01/0.03 "
+        'with each state scored by its own speed\'s line (`emission="own-line"`) and, '
+        "temperature 4/8, with each frame counted once (length 1); all with the "
+        "textureless rule (an all-zero descriptor gives no "
         "evidence: `sequence.without_textureless`; the summer frames 1-17 are black). "
         "Chosen = safe (on a map of the first half of the whole choosing part, no wrong "
         f"answer scores above every real negative: {unsafe} settings were not), then the "
@@ -306,53 +363,63 @@ def section(args, cut, choose, report, n, unsafe, table, neg_lines, checks) -> l
         "|---|---|---|---|---|",
         *neg_lines,
         "",
-        "Checks, never used to choose. Recovery: each choosing fold's run starts with 30 "
-        "winter frames of another place (half a fold on), then its own; frames until the "
-        "answer is right 10 frames in a row (worst, then per fold; a cold start on fold 1 "
-        "includes the 17 black map frames). Stressed winter: the winter frames made darker "
-        "(gamma 2.2, half the light), of lower contrast (35%) or noisier (Gaussian, 8 grey "
-        "levels, seed 0) against the same summer map: worst choosing fold / worst report fold.",
+        "Checks, never used to choose (`tools/place_stress.py`). Recovery: each choosing "
+        "fold's run starts with 30 winter frames of another place (half a fold on), then its "
+        "own; frames until the answer is right 10 frames in a row (worst, then per fold; a "
+        "cold start on fold 1 includes the 17 black map frames). Weather on the winter "
+        "frames against the same summer map: darker (gamma 2.2, half the light), lower "
+        "contrast (35%), noisier (Gaussian, 8 grey levels), fog (20% of the contrast, noise "
+        "3), snow (60% of the way to white, noise 3); seed 0. The run's course: the winter "
+        f"train stands {stress.STOP_FRAMES} frames at 1/4, 1/2 and 3/4 of each fold (stops), "
+        f"two tunnels of {stress.TUNNEL_FRAMES} frames black in both seasons from 1/3 and 2/3 "
+        "(tunnels), "
+        "every second winter frame (faster). Figures: worst choosing fold / worst report fold.",
         "",
-        "| setting | recovery after a wrong start, frames | dark | low contrast | noisy |",
-        "|---|---|---|---|---|",
+        "| setting | recovery after a wrong start, frames | " + " | ".join(CHECKS[1:]) + " |",
+        "|---|" + "---|" * len(CHECKS),
         *checks,
     ]
 
 
-#: Emissions of the route HMM tried beside the default's 10-frame line score: one frame
-#: alone (each frame's evidence counted once) at several temperatures, and shorter lines.
-EMISSIONS = ((10, 1.0), (1, 1.0), (1, 2.0), (1, 4.0), (1, 8.0), (3, 2.0), (5, 2.0))
+#: The standout candidate's settings tried: (level, temperature), window ±5.
+STANDOUT = tuple(itertools.product((3.0, 3.5, 4.0, 5.0), (0.5, 1.0, 2.0)))
 
 
-def emission_lines(desc, parts) -> list[str]:
-    """The emission table: folds and recovery for each (length, temperature)."""
+def standout_lines(desc, parts) -> tuple[list[str], tuple[SequenceConfig, float]]:
+    """The candidate table (``place_stress.standout_evidence`` in the HMM) and the
+    candidate chosen by its worst choosing fold (ties within TIE: the best mean)."""
     choose, whole_c, report, whole_r = parts
+    found = []
+    for level, temp in STANDOUT:
+        sc = SequenceConfig(temperature=temp)
+        f = fold_scores(desc, whole_c, choose, sc, level=level)
+        found.append((min(f), float(np.mean(f)), level, sc))
+    top = max(r[0] for r in found)
+    found.sort(key=lambda r: (r[0] < top - TIE, -r[1], -r[0]))
     lines = [
         "",
-        "### The HMM's emission: a 10-frame line score, or each frame once",
+        "### A candidate: evidence only where a match stands out of its frame",
         "",
-        "The default emission is the SeqSLAM score of a 10-frame line ending at the node, "
-        "so consecutive frames share 9 of their 10 terms and the filter counts each frame's "
-        "evidence about ten times; length 1 counts it once (the textbook HMM), the "
-        "temperature then sets how sharp one frame's evidence is. `nordland` preset, "
-        "textureless rule, every other setting the default; recovery as above.",
+        "Each frame's line scores as a z-score against the frame's own (the mean and "
+        "standard deviation over every node), and a node's evidence only what exceeds "
+        "`level`: a frame whose best match is no better than chance leaves the belief as it "
+        "is (`place_stress.standout_evidence`, the HMM otherwise the default). Chosen by "
+        "the worst choosing fold among these, then reported; its checks are the last row "
+        "above. It has no calibrated 'not in the map' threshold.",
         "",
-        "| emission | choosing folds: worst / mean | report folds: worst / mean | "
-        "recovery after a wrong start, frames |",
+        "| level, temperature | choosing folds: worst / mean | report folds | report part, "
+        "one run |",
         "|---|---|---|---|",
     ]
-    for length, temp in EMISSIONS:
-        sc = SequenceConfig(length=length, temperature=temp)
-        f = fold_scores(desc, whole_c, choose, sc, {})
-        r = fold_scores(desc, whole_r, report, sc, {})
-        rec = recovery(desc, choose, whole_c, sc)
+    for k, (worst, mean, level, sc) in enumerate(found):
+        rep = fold_scores(desc, whole_r, report, sc, level=level)
+        one = fold_scores(desc, whole_r, [whole_r], sc, level=level)[0]
         lines.append(
-            f"| length {length}, temperature {temp:g}"
-            + (" (default)" if sc == SequenceConfig() else "")
-            + f" | {min(f):.1%} / {np.mean(f):.1%} | {min(r):.1%} / {np.mean(r):.1%} | "
-            f"{max(rec)} ({', '.join(map(str, rec))}) |"
-        )
-    return lines
+            f"| {level:g}, {sc.temperature:g}" + (" (**chosen**)" if k == 0 else "")
+            + f" | {worst:.1%} / {mean:.1%} | " + ", ".join(f"{v:.1%}" for v in rep)
+            + f" (worst **{min(rep):.1%}**) | {one:.1%} |"
+        )  # fmt: skip
+    return lines, (found[0][3], found[0][2])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -368,12 +435,11 @@ def main(argv: list[str] | None = None) -> int:
     cut = round(args.tune * len(names))
     choose, report = folds(0, cut, args.folds), folds(cut, len(names), args.report_folds)
     cache: dict[tuple[HolisticConfig, bool], tuple] = {}
-    diffs: dict = {}
     whole_c, whole_r = slice(0, cut), slice(cut, len(names))
     results = []
     for key, sc in progress(grid(), label="settings"):
         d = desc_of(cache, key, summer, winter)
-        f = fold_scores(d, whole_c, choose, sc, diffs)
+        f = fold_scores(d, whole_c, choose, sc)
         thr, safe = threshold(d, choose, whole_c, sc)
         results.append((min(f), float(np.mean(f)), key, sc, f, safe, accepted(d, choose, sc, thr)))
     # Safe first (on the whole choosing part no wrong answer outscores every negative),
@@ -386,7 +452,7 @@ def main(argv: list[str] | None = None) -> int:
     xfeat = ((PRESETS["nordland-xfeat"], True), SequenceConfig())
     named = (("before", *BEFORE), ("shipped", *shipped), ("learned (XFeat cells)", *xfeat))
     fixed = {
-        label: fold_scores(desc_of(cache, key, summer, winter), whole_c, choose, sc, diffs)
+        label: fold_scores(desc_of(cache, key, summer, winter), whole_c, choose, sc)
         for label, key, sc in named
     }
     rows = [
@@ -396,8 +462,13 @@ def main(argv: list[str] | None = None) -> int:
         ("`nordland-xfeat` preset, `SequenceConfig()`", *xfeat, fixed["learned (XFeat cells)"]),
     ]  # fmt: skip
     rows += [(f"chosen #{k + 1}", r[2], r[3], r[4]) for k, r in enumerate(results[:3])]
-    best_xf = next(r for r in results if r[2][0].kind == "xfeat")
-    rows.append(("best XFeat setting (not chosen)", best_xf[2], best_xf[3], best_xf[4]))
+    for what, pick in (
+        ("XFeat setting", lambda sc, hc: hc.kind == "xfeat"),
+        ("own-line emission", lambda sc, hc: sc.emission == "own-line"),
+        ("length-1 emission (each frame once)", lambda sc, hc: sc.length == 1),
+    ):
+        r = next(r for r in results if pick(r[3], r[2][0]))
+        rows.append((f"best {what} (not chosen)", r[2], r[3], r[4]))
     by_mean = max(results, key=lambda r: r[1])
     rows.append(("best mean over the folds (not chosen)", by_mean[2], by_mean[3], by_mean[4]))
     rows = [
@@ -405,14 +476,21 @@ def main(argv: list[str] | None = None) -> int:
         for label, key, sc, f in rows
     ]
     parts = (choose, whole_c, report, whole_r)
-    table = fold_table(rows, cache, diffs, parts)
+    table = fold_table(rows, cache, parts)
     neg_lines = rejection_lines(named, cache, parts)
-    checks = check_lines(named, cache, summer, winter, parts, 0)
-    emission = emission_lines(cache[shipped[0]], parts)
+    candidate, (sc_c, level) = standout_lines(cache[shipped[0]], parts)
+    checked = [(label, key, sc, None) for label, key, sc in named]
+    checked += [(label, key, sc, None) for label, key, sc, _ in rows[3:4] + rows[7:9]]
+    label_c = f"standout candidate (level {level:g}, temperature {sc_c.temperature:g})"
+    checks = check_lines([*checked, (label_c, shipped[0], sc_c, level)], cache, winter, parts, 0)
+    runs = [(stress.course(s.stop - s.start, "stops")[0], s, w) for s, w in
+            [(s, whole_c) for s in choose] + [(s, whole_r) for s in report]]  # fmt: skip
+    runs = [(diff_of(cache[shipped[0]], s, w)[r], r + s.start - w.start) for r, s, w in runs]
+    checks += ["", stress.stops_sentence(runs, shipped[1])]
     print(f"{len(results)} settings in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     bench.publish(
         section(args, cut, choose, report, len(results), unsafe, table, neg_lines, checks)
-        + emission
+        + candidate
     )
     return 0
 
