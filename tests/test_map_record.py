@@ -23,7 +23,6 @@ from topo_nav.errors import InputError
 ROOT = Path(__file__).resolve().parents[1]
 
 
-
 def room_server(
     endpoint: str, size: tuple[int, int], dt: float, rate_hz: float, duration: float
 ) -> Any:

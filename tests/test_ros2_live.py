@@ -32,7 +32,6 @@ session.close()
 """
 
 
-
 def _default_signals() -> None:
     """In the child: SIGINT and SIGTERM as a shell gives them."""
     for sig in (signal.SIGINT, signal.SIGTERM):

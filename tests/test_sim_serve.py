@@ -44,7 +44,6 @@ def test_serve_config_validates():
         ServeConfig(jpeg_quality=0)
 
 
-
 def test_server_in_a_thread_moves_the_robot_it_is_told_to():
     pytest.importorskip("zenoh")
     from topo_nav.io.zenoh_messages import ZenohRobotConfig

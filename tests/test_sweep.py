@@ -185,7 +185,6 @@ def test_cli_scheduler_runs_on_an_existing_cluster(cluster, capsys, tmp_path, mo
     assert json.loads(capsys.readouterr().out) == serial
 
 
-
 def test_unreachable_scheduler_is_one_line(capsys, monkeypatch, tmp_path):
     pytest.importorskip("distributed")
     monkeypatch.chdir(tmp_path)
