@@ -258,7 +258,7 @@ def test_no_route_and_unknown_goal_are_results():
 
 def test_lost_stops_relocalises_and_replans():
     robot = FakeRobot(*NODES["0"], yaw=0.0)
-    follower, perception, records = make(robot)
+    follower, perception, records = make(robot, FollowConfig(retreat=False))
     perception.blind_from, perception.blind_until = 3, 8  # 5 blind cycles on leg 0-1
     result = follower.run("3", np.random.default_rng(6), start="0")
     assert result.success, result.reason
@@ -269,6 +269,80 @@ def test_lost_stops_relocalises_and_replans():
     assert result.edge_stats["0-1"].failures == 1
     assert goal_error(robot, "3") < 0.05
     assert robot.stops >= 2
+
+
+class KickedRobot(FakeRobot):
+    """A robot whose ``kick_at``-th command is replaced by ``kick`` (body frame): the
+    step a wrong match set asks for. Its odometry knows the step, as a robot's does."""
+
+    def __init__(self, *args, kick_at: int, kick, **kw) -> None:
+        super().__init__(*args, **kw)
+        self.kick_at, self.kick = kick_at, np.asarray(kick, dtype=float)
+
+    def command(self, step_body) -> None:
+        super().command(self.kick if len(self.steps) + 1 == self.kick_at else step_body)
+
+
+class DarkPerception(FakePerception):
+    """Sees nothing where ``y`` is above ``dark_y`` (the far side of a dark room)."""
+
+    dark_y = 2.3
+
+    def features(self, image) -> Snapshot:
+        if self.robot.pose[1] > self.dark_y:
+            self.calls += 1
+            return Snapshot(np.zeros((0, 2)), np.zeros((0, 3)), np.zeros((0, 1), np.int64))
+        return super().features(image)
+
+
+def kicked_run(config: FollowConfig):
+    # On leg 0-1 the third command throws the robot 0.5 m to the side into the dark,
+    # where nothing matches and the relocaliser finds nothing.
+    robot = KickedRobot(*NODES["0"], yaw=0.0, kick_at=3, kick=(0.0, 0.5))
+    follower, _, records = make(robot, config, relocaliser=lambda image: None)
+    follower.perception = DarkPerception(robot)
+    path: list[np.ndarray] = []
+    follower.observer = lambda r: (records.append(r), path.append(robot.pose[:2].copy()))
+    return follower.run("2", np.random.default_rng(21), start="0"), robot, records, path
+
+
+def test_lost_after_a_step_drives_back_to_where_the_target_last_matched():
+    result, robot, records, path = kicked_run(FollowConfig())
+    assert result.success, result.reason
+    assert result.relocalisations == 0 and result.replans == 0
+    (lost,) = events(records, "lost")
+    assert lost.data == {"reason": "retreat", "node": "1"}
+    assert "back by odometry to where it last matched" in lost.text
+    cycles = [r for r in records if isinstance(r, CycleRecord)]
+    seen = next(c.pose for c in reversed(cycles) if c.inliers and c.cycle <= 3)
+    assert max(p[1] for p in path) > DarkPerception.dark_y  # it was in the dark
+    # it came back out of the dark (to within 0.25 max_step of the last view) and on
+    back = min(math.dist(p, seen[:2]) for p in path[8:])
+    assert back < 0.25 * FollowConfig().homing.max_step
+    assert goal_error(robot, "2") < 0.05
+    # Without the retreat it stands in the dark and asks the relocaliser again and again.
+    result, robot, records, _ = kicked_run(FollowConfig(retreat=False, max_relocalisations=3))
+    assert not result.success and result.reason == "lost, and too many relocalisations"
+    assert result.relocalisations == 3 and robot.pose[1] > DarkPerception.dark_y
+
+
+def test_a_retreat_is_made_once_then_the_robot_relocalises():
+    # Blind everywhere for a long spell: one retreat to the last view, still nothing
+    # there, so it relocalises (the nearest node) as before, from where it last saw.
+    robot = FakeRobot(*NODES["0"], yaw=0.0)
+    follower, perception, records = make(robot)
+    n = FollowConfig().lost_cycles
+    perception.blind_from, perception.blind_until = 3, 3 + 3 * n  # retreat, then 2 tries
+    result = follower.run("3", np.random.default_rng(6), start="0")
+    assert result.success, result.reason
+    lost = events(records, "lost")
+    assert [e.data["reason"] for e in lost] == ["retreat", "lost", "lost"]
+    assert result.relocalisations == 2
+    cycles = [r for r in records if isinstance(r, CycleRecord)]
+    last_view = cycles[1].pose  # cycle 2 homed on node 1, then the robot stepped on
+    at_first_relocalisation = cycles[1 + 2 * n].pose  # cycle 2 + 2n
+    assert math.dist(last_view[:2], at_first_relocalisation[:2]) < 0.04
+    assert goal_error(robot, "3") < 0.05
 
 
 def test_blocked_leg_fails_its_edge_and_replans_through_the_loop():

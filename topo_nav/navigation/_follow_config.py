@@ -74,6 +74,14 @@ class FollowConfig:
         a taught length is lost within its first ``lost_cycles`` cycles (the robot has
         not left the node it just reached) and the view still matches that node, drive
         toward the target by odometry instead of standing still (ground robots).
+    retreat
+        A ground robot lost on a leg (``lost_cycles`` cycles without a homing step)
+        first drives back by odometry to where its target last matched well enough to
+        home on, and looks again there; only if it is lost there too does it relocalise.
+        Near a node one step on wrong matches can carry it out of the target's view (at
+        night, verified matches a node 1 cm away put the law's error at 0.3-1 rad, and
+        its step at full length), and standing still there only asks the relocaliser
+        the same question again.
     learn
         Keep the view at every node reached (:attr:`FollowResult.learned`).
     leg_budget_factor, leg_budget_min_cycles
@@ -108,6 +116,7 @@ class FollowConfig:
     on_flagged: str = "step"
     near_min_inliers: int = 12
     bridge: bool = True
+    retreat: bool = True
     leg_budget_factor: float = 4.0
     leg_budget_min_cycles: int = 40
     stall_cycles: int = 30

@@ -1,6 +1,7 @@
 """Lost and relocalising: a cycle with nothing to home on, or no direction; after a
-few such cycles stop, relocalise (the localiser, else the node around the leg that
-matches best) and replan."""
+few such cycles drive back by odometry to where the target last matched and look again
+(a ground robot), and when lost there too stop, relocalise (the localiser, else the
+node around the leg that matches best) and replan."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from numpy.typing import NDArray
 
 from ..core.snapshot import Snapshot
 from ..vision.matching import ViewMatch
+from ._bridge import bridge_step
 from ._run_state import FollowerParts, FollowResult, RunState
 from .robot import Observation
 
@@ -25,7 +27,8 @@ class Lost(FollowerParts):
         rng: np.random.Generator,
     ) -> FollowResult | None:
         """A cycle with nothing to home on: bridge the gap if the leg can, else wait;
-        after ``lost_cycles`` relocalise."""
+        after ``lost_cycles`` retreat to where the target last matched if the robot can
+        (``FollowConfig.retreat``), else relocalise."""
         cfg = self.config
         if cfg.bridge and self._bridging(run, view, match, rng):
             return None
@@ -35,7 +38,43 @@ class Lost(FollowerParts):
             return None
         run.lost = 0
         text = f"{match.inliers} inliers on {run.current.to_node}"
+        if cfg.retreat and self._start_retreat(run, text):
+            return None
         return self._recover(run, obs, view, text, "lost", rng)
+
+    def _saw(self, run: RunState) -> None:
+        """This cycle homes on its target: remember where (odometry)."""
+        x, y = self.robot.odometry()[:2]
+        run.seen = (run.current.to_node, np.array([x, y]))
+
+    def _start_retreat(self, run: RunState, text: str) -> bool:
+        """Head back to where the leg's target last matched (once a sighting); False when
+        the robot cannot (no sighting of this target, not a ground robot, already there)."""
+        seen, run.seen = run.seen, None
+        if seen is None or seen[0] != run.current.to_node or self.robot.dim != 2:
+            return False
+        tolerance = 0.25 * self.config.homing.max_step
+        if bridge_step(self.robot.odometry(), seen[1], 1.0, tolerance) is None:
+            return False
+        run.retreat = seen[1]
+        self._event(
+            run, "lost", f"{text}: back by odometry to where it last matched", "warn",
+            reason="retreat", node=run.current.to_node,
+        )  # fmt: skip
+        return self._retreating(run)
+
+    def _retreating(self, run: RunState) -> bool:
+        """Drive the retreat one step; False when there is none or it is over (a retreat
+        goes on to its end whatever the cycle matches: the view there decides)."""
+        if run.retreat is None:
+            return False
+        max_step = self.config.homing.max_step
+        step = bridge_step(self.robot.odometry(), run.retreat, max_step, 0.25 * max_step)
+        if step is None:
+            run.retreat = None  # there, and the target still does not match: lost again
+            return False
+        self.robot.command(step)
+        return True
 
     def _on_blind(
         self, run: RunState, obs: Observation, view: Snapshot, rng: np.random.Generator

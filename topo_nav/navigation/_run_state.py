@@ -133,6 +133,9 @@ class RunState:
     learned: dict[str, Snapshot] = field(default_factory=dict)
     bridge: NDArray[np.float64] | None = None  # the odometry point a bridge drives to
     bridge_tried: bool = False  # on this leg
+    seen: tuple[str, NDArray[np.float64]] | None = None  # a target and the odometry (x, y)
+    # of the last cycle that homed on it
+    retreat: NDArray[np.float64] | None = None  # the odometry point a retreat drives to
 
     @property
     def current(self) -> Leg:

@@ -9,8 +9,10 @@ says arrived.
 
 Failures, handled the way a robot in the field needs:
 
-- too few verified matches for several cycles = lost: stop, relocalise, replan from the
-  node found; a leg whose target stops matching while the robot still stands at the
+- too few verified matches for several cycles = lost: a ground robot first drives back
+  by odometry to where its target last matched and looks again there
+  (``FollowConfig.retreat``); lost there too (or unable to), it stops, relocalises and
+  replans from the node found; a leg whose target stops matching while the robot still stands at the
   node the leg started from first bridges the gap
   (:mod:`topo_nav.navigation._bridge`): it drives on its odometry toward the target,
   along the direction the map's two snapshots give and as far as the edge's taught
@@ -244,10 +246,13 @@ class RouteFollower(OnLeg, Lost, Bridging, Experiences):
                 )  # fmt: skip
         hs = self._homing(match, rng)
         self._cycle_record(run, obs, view, match, hs)
+        if self._retreating(run):
+            return None
         if hs is None:
             run.blind = 0
             return self._on_lost(run, obs, view, match, rng)
         run.lost = 0
+        self._saw(run)
         return self._on_step(run, obs, view, match, hs, rng)
 
     def _plan(self, run: RunState, node: str, include_node: bool) -> list[str] | NoRoute:
