@@ -5,6 +5,8 @@ node around the leg that matches best) and replan."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -53,8 +55,7 @@ class Lost(FollowerParts):
         seen, run.seen = run.seen, None
         if seen is None or seen[0] != run.current.to_node or self.robot.dim != 2:
             return False
-        tolerance = 0.25 * self.config.homing.max_step
-        if bridge_step(self.robot.odometry(), seen[1], 1.0, tolerance) is None:
+        if math.dist(self.robot.odometry()[:2], seen[1]) <= self._retreat_tolerance():
             return False
         run.retreat = seen[1]
         self._event(
@@ -69,12 +70,16 @@ class Lost(FollowerParts):
         if run.retreat is None:
             return False
         max_step = self.config.homing.max_step
-        step = bridge_step(self.robot.odometry(), run.retreat, max_step, 0.25 * max_step)
+        step = bridge_step(self.robot.odometry(), run.retreat, max_step, self._retreat_tolerance())
         if step is None:
             run.retreat = None  # there, and the target still does not match: lost again
             return False
         self.robot.command(step)
         return True
+
+    def _retreat_tolerance(self) -> float:
+        """How close to its point a retreat counts as there (a bridge's tolerance)."""
+        return 0.25 * self.config.homing.max_step
 
     def _on_blind(
         self, run: RunState, obs: Observation, view: Snapshot, rng: np.random.Generator
