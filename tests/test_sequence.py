@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -14,6 +16,7 @@ from topo_nav.mapping.sequence import (
     line_scores,
     localise_differences,
     localise_sequence,
+    standardise_over_queries,
     without_textureless,
 )
 
@@ -128,7 +131,9 @@ def test_one_view_and_one_node() -> None:
     [
         ({"method": "viterbi"}, "method must be one of"),
         ({"length": 0}, "need length >= 1"),
-        ({"v_min": 2.0, "v_max": 1.0}, "need 0 < v_min <= v_max"),
+        ({"v_min": 2.0, "v_max": 1.0}, "need 0 <= v_min <= v_max"),
+        ({"v_min": 0.0, "v_max": 0.0}, "v_max > 0"),
+        ({"query_window": -1}, "need query_window >= 0"),
         ({"relocalise": 1.0}, "0 <= relocalise < 1"),
         ({"temperature": 0.0}, "temperature must be positive"),
         ({"emission": "viterbi"}, "emission must be one of"),
@@ -137,6 +142,50 @@ def test_one_view_and_one_node() -> None:
 def test_config_rejects_bad_values(kwargs: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         SequenceConfig(**kwargs)
+
+
+def test_standardise_over_queries_uses_past_queries_only() -> None:
+    e = np.random.default_rng(6).normal(size=(40, 12))
+    e[20] = 0.0  # a textureless view: no evidence, and left out of the statistics
+    out = standardise_over_queries(e, 15)
+    t, i = 30, 4
+    past = np.delete(e[15:30, i], 5)  # rows 15..29 without the constant row 20
+    n = past.size + 10  # ten pseudo-queries of mean 0 and variance 1
+    mean = past.sum() / n
+    sd = np.sqrt((np.sum(past**2) + 10) / n - mean**2)
+    assert out[t, i] == pytest.approx((e[t, i] - mean) / sd)
+    np.testing.assert_array_equal(out[20], 0.0)
+    later = e.copy()
+    later[31:] += 5.0  # what comes after a query does not change its answer
+    np.testing.assert_array_equal(standardise_over_queries(later, 15)[:31], out[:31])
+    np.testing.assert_array_equal(standardise_over_queries(e, 0), e)
+
+
+def hub_route(rng: np.random.Generator):
+    """A run a season on from its map (views correlate 0.5 with their nodes) whose node
+    40 is a "hub": a faint view, nearer by SAD than the true node to a third of the
+    queries; the run stands 21 frames at nodes 50 and 100 (stops the map's run did not
+    make)."""
+    nodes = rng.normal(size=(150, 64))
+    truth = np.repeat(np.arange(150), np.where(np.isin(np.arange(150), (50, 100)), 21, 1))
+    queries = 0.5 * nodes[truth] + np.sqrt(0.75) * rng.normal(size=(truth.size, 64))
+    nodes[40] = 0.3 * rng.normal(size=64)
+    return queries, nodes, truth
+
+
+def test_a_hub_node_does_not_capture_a_run_with_a_standing_state() -> None:
+    queries, nodes, truth = hub_route(np.random.default_rng(7))
+    assert np.mean(difference_matrix(queries, nodes).argmin(axis=1) == 40) > 0.25
+    stand = SequenceConfig(v_min=0.0, v_steps=9)
+    plain = localise_sequence(queries, nodes, stand)
+    both = localise_sequence(queries, nodes, replace(stand, query_window=50))
+    default = localise_sequence(queries, nodes, SequenceConfig())
+    assert np.mean(plain.node == 40) > 0.9  # standing on the hub: captured (99% measured)
+    assert np.mean(both.node == 40) < 0.05  # standardised over queries too: 3%
+    after = slice(60, None)  # past the hub's node and the first stop
+    assert right(plain.node[after], truth[after]) < 0.05
+    assert right(both.node[after], truth[after]) > 0.7  # 75% measured
+    assert right(default.node[after], truth[after]) < 0.68  # runs ahead at stops: 65%
 
 
 @needs_nordland

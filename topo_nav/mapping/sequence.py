@@ -24,6 +24,13 @@ queries ``<= t`` only, as a robot following a route needs):
     ``emission="own-line"`` a state's evidence is the line of its own speed, not the
     best line of any speed.
 
+With ``query_window`` the differences are standardised over queries as well: each
+node's enhanced difference minus the mean, over the standard deviation, of that node's
+enhanced differences to the last ``query_window`` queries (past ones only, so it stays
+causal). A "hub" node, close to every view, has a low running mean, so it no longer
+pulls every run towards it; this is what lets the HMM hold a standing state
+(``v_min = 0``) without the hubs capturing it.
+
 A view without texture (an all-zero descriptor: a black tunnel frame) carries no
 evidence either way (:func:`without_textureless`): its differences are made neutral, so
 the filter carries its belief through a tunnel by motion alone and black map nodes do
@@ -70,7 +77,8 @@ class SequenceConfig:
         Nodes each side in the contrast-enhancement window (SeqSLAM's ``R_window / 2``);
         0 leaves the differences as they are.
     v_min, v_max : float
-        Range of route speeds, map nodes per query frame (SeqSLAM's ``V_min, V_max``).
+        Range of route speeds, map nodes per query frame (SeqSLAM's ``V_min, V_max``);
+        ``v_min = 0`` adds a standing state (a line along one node).
     v_steps : int
         Speeds tried, evenly spaced over the range.
     pace_change : float
@@ -79,6 +87,9 @@ class SequenceConfig:
         HMM only: per-frame probability of jumping to any node.
     temperature : float
         HMM only: enhanced-difference scale of the likelihood.
+    query_window : int
+        Past queries over which each node's differences are standardised too (0: over
+        nodes only, SeqSLAM's enhancement alone); see :func:`standardise_over_queries`.
     emission : {"best-line", "own-line"}
         HMM only: a state's evidence is the score of the best line of any speed ending
         at its node, or of the line of its own speed (a state is a node and a speed, so
@@ -100,6 +111,7 @@ class SequenceConfig:
     relocalise: float = 0.01
     temperature: float = 1.0
     emission: str = "best-line"
+    query_window: int = 0
     exclude: int = 10
     min_score: float = 7.5
 
@@ -111,10 +123,12 @@ class SequenceConfig:
                 "need length >= 1, enhance_window >= 0 and exclude >= 0, got "
                 f"{self.length}, {self.enhance_window}, {self.exclude}"
             )
-        if not 0 < self.v_min <= self.v_max or self.v_steps < 1:
+        if self.query_window < 0:
+            raise ValueError(f"need query_window >= 0, got {self.query_window}")
+        if not 0 <= self.v_min <= self.v_max or self.v_max <= 0 or self.v_steps < 1:
             raise ValueError(
-                f"need 0 < v_min <= v_max and v_steps >= 1, got {self.v_min}, {self.v_max}, "
-                f"{self.v_steps}"
+                f"need 0 <= v_min <= v_max, v_max > 0 and v_steps >= 1, got {self.v_min}, "
+                f"{self.v_max}, {self.v_steps}"
             )
         if not 0 <= self.pace_change <= 1 or not 0 <= self.relocalise < 1:
             raise ValueError(
@@ -168,6 +182,39 @@ def enhance_contrast(diff: NDArray[np.float64], window: int) -> NDArray[np.float
     mean = (c1[:, hi] - c1[:, lo]) / cnt
     var = np.maximum((c2[:, hi] - c2[:, lo]) / cnt - mean * mean, 0.0)
     return (d - mean) / np.maximum(np.sqrt(var), 1e-9)
+
+
+#: Pseudo-queries of mean 0 and variance 1 (what the node-enhanced differences have)
+#: that :func:`standardise_over_queries` starts each node's statistics with, so the
+#: first frames of a run are not divided by the spread of one or two values.
+QUERY_PRIOR = 10
+
+
+def standardise_over_queries(enhanced: NDArray[np.float64], window: int) -> NDArray[np.float64]:
+    """Node-enhanced differences ``(Q, N)`` standardised over past queries as well.
+
+    ``out[t, i] = (enhanced[t, i] - m) / s`` with ``m, s`` the mean and standard
+    deviation of ``enhanced[t - window : t, i]`` (queries before ``t`` only: causal),
+    pooled with :data:`QUERY_PRIOR` pseudo-values of mean 0 and variance 1: Eq. 1 of
+    Milford & Wyeth 2012 applied along the query axis. A constant row (a textureless
+    view, no evidence) stays as it is and is left out of the statistics. ``window = 0``
+    returns a copy.
+    """
+    e = np.asarray(enhanced, dtype=np.float64)
+    if window == 0:
+        return e.copy()
+    live = e.std(axis=1) > 0.0
+    x = np.where(live[:, None], e, 0.0)
+    zero = np.zeros((1, e.shape[1]))
+    c1 = np.concatenate([zero, np.cumsum(x, axis=0)])
+    c2 = np.concatenate([zero, np.cumsum(x * x, axis=0)])
+    cn = np.concatenate([[0.0], np.cumsum(live)])
+    hi = np.arange(e.shape[0])
+    lo = np.maximum(hi - window, 0)
+    cnt = (cn[hi] - cn[lo])[:, None] + QUERY_PRIOR
+    mean = (c1[hi] - c1[lo]) / cnt
+    var = np.maximum((c2[hi] - c2[lo] + QUERY_PRIOR) / cnt - mean * mean, 1e-12)
+    return np.where(live[:, None], (e - mean) / np.sqrt(var), e)
 
 
 def line_scores(
@@ -322,7 +369,9 @@ def without_textureless(
 
 def localise_differences(diff: NDArray[np.float64], config: SequenceConfig) -> SequenceMatch:
     """:func:`localise_sequence` on a difference matrix ``(Q, N)`` already computed."""
-    enhanced = enhance_contrast(diff, config.enhance_window)
+    enhanced = standardise_over_queries(
+        enhance_contrast(diff, config.enhance_window), config.query_window
+    )
     if config.method == "hmm":
         own = config.emission == "own-line"
         cost = hmm_scores(line_scores(enhanced, config, per_speed=own), config)
