@@ -147,7 +147,7 @@ def test_the_api_takes_images_or_thumbnails_and_any_route(appearance_map, other_
 def test_holistic_settings_are_stored_typed_and_round_trip(tmp_path):
     from topo_nav.io.sources import ImageFolderSource
 
-    sequence = SequenceConfig(length=5, emission="own-line")
+    sequence = SequenceConfig(length=5, emission="own-line", query_window=20)
     cfg = LocaliserConfig(holistic=PRESETS["nordland"], sequence=sequence)
     m = build_appearance_map(ImageFolderSource(DATASET / "images"), 40, cfg)
     assert {m.snapshot(n).thumbnail.shape for n in m.nodes} == {(20, 40, 3)}
@@ -156,9 +156,11 @@ def test_holistic_settings_are_stored_typed_and_round_trip(tmp_path):
     assert back.localiser.holistic.mask == PRESETS["nordland"].mask
     doc = json.loads((tmp_path / "m" / "map.json").read_text())
     assert doc["localiser"]["holistic"]["mask"][0] == [0.0, 0.5, 1.0, 1.0]
-    del doc["localiser"]["sequence"]["emission"]  # a map written before the field
+    del doc["localiser"]["sequence"]["emission"]  # a map written before the fields
+    del doc["localiser"]["sequence"]["query_window"]
     (tmp_path / "m" / "map.json").write_text(json.dumps(doc))
-    assert load_map(tmp_path / "m").localiser.sequence.emission == "best-line"
+    old = load_map(tmp_path / "m").localiser.sequence
+    assert (old.emission, old.query_window) == ("best-line", 0)
     doc["localiser"]["holistic"]["patch"] = 1
     (tmp_path / "m" / "map.json").write_text(json.dumps(doc))
     with pytest.raises(InputError, match=r"map\.json: localiser\.holistic: patch must be"):

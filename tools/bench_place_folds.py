@@ -28,7 +28,6 @@ from __future__ import annotations
 import itertools
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -39,11 +38,10 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 import place_stress as stress  # noqa: E402
 from bench_place import DATA, load_nordland, top1  # noqa: E402
+from place_folds_grid import BEFORE, describe, filter_text, grid  # noqa: E402
 
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.mapping.holistic import (  # noqa: E402
-    LOWER_HALF,
-    NORDLAND_LOGO,
     PRESETS,
     HolisticConfig,
     difference_matrix,
@@ -57,51 +55,7 @@ from topo_nav.mapping.sequence import (  # noqa: E402
 )
 from topo_nav.progress import progress  # noqa: E402
 
-MASKS = {"skyline+logo": (LOWER_HALF, NORDLAND_LOGO), "logo": (NORDLAND_LOGO,)}
 TIE = 0.005  # worst-fold top-1 this close to the best counts as a tie (about one frame)
-
-
-def grid() -> list[tuple[tuple[HolisticConfig, bool], SequenceConfig]]:
-    """Descriptor (with the textureless rule) and filter settings tried."""
-    hcs = [
-        HolisticConfig(patch=patch, mask=MASKS["skyline+logo"], normalise=norm)
-        for patch, norm in itertools.product((8, 16), ("zscore", "rank"))
-    ]
-    out = []
-    for hc in [*hcs, PRESETS["nordland-xfeat"]]:
-        for window, temp, reloc in itertools.product((5, 10, 20), (1.0, 2.0, 4.0), (0.01, 0.03)):
-            out.append(
-                (
-                    (hc, True),
-                    SequenceConfig(enhance_window=window, temperature=temp, relocalise=reloc),
-                )
-            )
-    # The HMM's evidence: each state scored by its own speed's line, or each frame once.
-    key = (PRESETS["nordland"], True)
-    for window, temp, reloc in itertools.product((5, 10), (1.0, 2.0, 4.0), (0.01, 0.03)):
-        sc = SequenceConfig(enhance_window=window, temperature=temp, relocalise=reloc)
-        out.append((key, replace(sc, emission="own-line")))
-        if temp > 1.0:
-            out.append((key, replace(sc, length=1, temperature=2.0 * temp)))
-    return out
-
-
-def filter_text(sc: SequenceConfig) -> str:
-    """The filter settings of a table row."""
-    extra = "" if sc.emission == "best-line" else f", {sc.emission} emission"
-    extra += "" if sc.length == 10 else f", length {sc.length}"
-    return (
-        f"window ±{sc.enhance_window}, temperature {sc.temperature:g}, relocalise "
-        f"{sc.relocalise:g}{extra}"
-    )
-
-
-#: The settings before this benchmark: chosen on frames 1-1073 as one part, no
-#: textureless rule.
-BEFORE = (
-    (HolisticConfig(mask=MASKS["skyline+logo"]), False),
-    SequenceConfig(enhance_window=5, temperature=1.0, relocalise=0.01, min_score=7.5),
-)
 
 
 def desc_of(cache: dict, key: tuple[HolisticConfig, bool], summer, winter) -> tuple:
@@ -138,17 +92,6 @@ def folds(lo: int, hi: int, k: int) -> list[slice]:
     """``k`` contiguous stretches of frames ``lo .. hi - 1``."""
     edges = np.linspace(lo, hi, k + 1).round().astype(int)
     return [slice(a, b) for a, b in itertools.pairwise(edges)]
-
-
-def describe(key: tuple[HolisticConfig, bool]) -> str:
-    hc, rule = key
-    mask = next(k for k, v in MASKS.items() if v == hc.mask)
-    what = (
-        f"XFeat cells {hc.width}x{hc.height} (from {8 * hc.width}x{8 * hc.height}), cosine"
-        if hc.kind == "xfeat"
-        else f"{hc.width}x{hc.height}, patch {hc.patch}, {hc.normalise}"
-    )
-    return f"{what}, mask {mask}" + ("" if rule else ", no textureless rule")
 
 
 def locate(diff: np.ndarray, sc: SequenceConfig, level: float | None = None) -> np.ndarray:
@@ -341,7 +284,11 @@ def section(args, cut, choose, report, n, unsafe, table, neg_lines, checks) -> l
         "length 10, the best line of any speed as a state's evidence; besides, on the "
         "`nordland` thumbnail, window ±5/10, temperature 1/2/4 and relocalise 0.01/0.03 "
         'with each state scored by its own speed\'s line (`emission="own-line"`) and, '
-        "temperature 4/8, with each frame counted once (length 1); all with the "
+        "temperature 4/8, with each frame counted once (length 1); on it too, each node's "
+        "enhanced differences standardised over its last 10/20/30 past queries as well "
+        "(`query_window`: a hub node near every view loses its pull), temperature 1/2, "
+        "relocalise 0.01/0.03, and slow (speeds 0.25-2, 8 of them) or standing (0-2, 9) "
+        "states with query window 0/20, temperature 1/2; all with the "
         "textureless rule (an all-zero descriptor gives no "
         "evidence: `sequence.without_textureless`; the summer frames 1-17 are black). "
         "Chosen = safe (on a map of the first half of the whole choosing part, no wrong "
@@ -462,13 +409,19 @@ def main(argv: list[str] | None = None) -> int:
         ("`nordland-xfeat` preset, `SequenceConfig()`", *xfeat, fixed["learned (XFeat cells)"]),
     ]  # fmt: skip
     rows += [(f"chosen #{k + 1}", r[2], r[3], r[4]) for k, r in enumerate(results[:3])]
+    checked_too = []
     for what, pick in (
         ("XFeat setting", lambda sc, hc: hc.kind == "xfeat"),
         ("own-line emission", lambda sc, hc: sc.emission == "own-line"),
         ("length-1 emission (each frame once)", lambda sc, hc: sc.length == 1),
+        ("query window, speeds from 0.5", lambda sc, hc: sc.query_window and sc.v_min == 0.5),
+        ("slow state (v_min 0.25)", lambda sc, hc: sc.v_min == 0.25),
+        ("standing state (v_min 0)", lambda sc, hc: sc.v_min == 0.0),
     ):
         r = next(r for r in results if pick(r[3], r[2][0]))
-        rows.append((f"best {what} (not chosen)", r[2], r[3], r[4]))
+        rows.append((f"best {what}" + (" (chosen #1)" if r is results[0] else " (not chosen)"),
+                     r[2], r[3], r[4]))  # fmt: skip
+        checked_too += rows[-1:] if what != "XFeat setting" else []
     by_mean = max(results, key=lambda r: r[1])
     rows.append(("best mean over the folds (not chosen)", by_mean[2], by_mean[3], by_mean[4]))
     rows = [
@@ -480,7 +433,7 @@ def main(argv: list[str] | None = None) -> int:
     neg_lines = rejection_lines(named, cache, parts)
     candidate, (sc_c, level) = standout_lines(cache[shipped[0]], parts)
     checked = [(label, key, sc, None) for label, key, sc in named]
-    checked += [(label, key, sc, None) for label, key, sc, _ in rows[3:4] + rows[7:9]]
+    checked += [(label, key, sc, None) for label, key, sc, _ in rows[3:4] + checked_too]
     label_c = f"standout candidate (level {level:g}, temperature {sc_c.temperature:g})"
     checks = check_lines([*checked, (label_c, shipped[0], sc_c, level)], cache, winter, parts, 0)
     runs = [(stress.course(s.stop - s.start, "stops")[0], s, w) for s, w in
