@@ -82,3 +82,6 @@ def test_a_stop_the_map_never_made_leaves_the_belief_running_ahead() -> None:
     assert still[0] <= 3
     text = stops_sentence([(diff, truth[rows])], SequenceConfig())
     assert f"{longest}-{longest} frames for a stop of {STOP_FRAMES}" in text
+    assert "With stops (the shipped setting)" in text
+    other = SequenceConfig(query_window=20)
+    assert "With stops (window 20)" in stops_sentence([(diff, truth[rows])], other, "window 20")

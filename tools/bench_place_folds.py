@@ -391,9 +391,12 @@ def main(argv: list[str] | None = None) -> int:
         results.append((min(f), float(np.mean(f)), key, sc, f, safe, accepted(d, choose, sc, thr)))
     # Safe first (on the whole choosing part no wrong answer outscores every negative),
     # then the best worst fold, where settings within TIE of the best tie and the one
-    # that puts most right answers "in the map" at its own threshold wins.
+    # that puts most right answers "in the map" at its own threshold wins; outside the
+    # tie, the worst fold orders them.
     top = max(r[0] for r in results if r[5])
-    results.sort(key=lambda r: (not r[5], r[0] < top - TIE, -r[6], -r[0], -r[1]))
+    results.sort(
+        key=lambda r: (not r[5], r[0] < top - TIE, -r[6] * (r[0] >= top - TIE), -r[0], -r[1])
+    )
     unsafe = sum(not r[5] for r in results)
     shipped = ((PRESETS["nordland"], True), SequenceConfig())
     xfeat = ((PRESETS["nordland-xfeat"], True), SequenceConfig())
@@ -430,7 +433,8 @@ def main(argv: list[str] | None = None) -> int:
     ]
     parts = (choose, whole_c, report, whole_r)
     table = fold_table(rows, cache, parts)
-    neg_lines = rejection_lines(named, cache, parts)
+    first = ("chosen #1", *results[0][2:4])
+    neg_lines = rejection_lines([*named, *([first] if first[1:] != shipped else [])], cache, parts)
     candidate, (sc_c, level) = standout_lines(cache[shipped[0]], parts)
     checked = [(label, key, sc, None) for label, key, sc in named]
     checked += [(label, key, sc, None) for label, key, sc, _ in rows[3:4] + checked_too]
@@ -440,6 +444,8 @@ def main(argv: list[str] | None = None) -> int:
             [(s, whole_c) for s in choose] + [(s, whole_r) for s in report]]  # fmt: skip
     runs = [(diff_of(cache[shipped[0]], s, w)[r], r + s.start - w.start) for r, s, w in runs]
     checks += ["", stress.stops_sentence(runs, shipped[1])]
+    if first[1] == shipped[0] and first[2] != shipped[1]:
+        checks += ["", stress.stops_sentence(runs, first[2], f"chosen #1, {filter_text(first[2])}")]
     print(f"{len(results)} settings in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     bench.publish(
         section(args, cut, choose, report, len(results), unsafe, table, neg_lines, checks)

@@ -102,12 +102,17 @@ def lost_stretches(
     return longest, float(ahead), float(np.sum(wrong & ans.in_map) / n)
 
 
-def stops_sentence(runs: list[tuple[np.ndarray, np.ndarray]], sc: SequenceConfig) -> str:
+def stops_sentence(
+    runs: list[tuple[np.ndarray, np.ndarray]],
+    sc: SequenceConfig,
+    label: str = "the shipped setting",
+) -> str:
     """What :func:`lost_stretches` finds over the ``stops`` runs ``(diff, truth)`` of
-    every fold, as a sentence for the benchmark's section."""
+    every fold with the filter ``sc`` (named ``label``), as a sentence for the
+    benchmark's section."""
     longest, ahead, in_map = np.array([lost_stretches(d, t, sc) for d, t in runs]).T
     return (
-        f"With stops (the shipped setting), per fold: the longest wrong stretch is "
+        f"With stops ({label}), per fold: the longest wrong stretch is "
         f"{longest.min():.0f}-{longest.max():.0f} frames for a stop of {STOP_FRAMES} "
         f"(the speeds start at v_min {sc.v_min:g}, so the belief runs on ahead); "
         f"{ahead.min():.0%}-{ahead.max():.0%} of the wrong answers lie ahead of the truth "
