@@ -424,7 +424,7 @@ def main(argv: list[str] | None = None) -> int:
         r = next(r for r in results if pick(r[3], r[2][0]))
         rows.append((f"best {what}" + (" (chosen #1)" if r is results[0] else " (not chosen)"),
                      r[2], r[3], r[4]))  # fmt: skip
-        checked_too += rows[-1:] if what != "XFeat setting" else []
+        checked_too += [len(rows) - 1] if what != "XFeat setting" else []
     by_mean = max(results, key=lambda r: r[1])
     rows.append(("best mean over the folds (not chosen)", by_mean[2], by_mean[3], by_mean[4]))
     rows = [
@@ -437,7 +437,9 @@ def main(argv: list[str] | None = None) -> int:
     neg_lines = rejection_lines([*named, *([first] if first[1:] != shipped else [])], cache, parts)
     candidate, (sc_c, level) = standout_lines(cache[shipped[0]], parts)
     checked = [(label, key, sc, None) for label, key, sc in named]
-    checked += [(label, key, sc, None) for label, key, sc, _ in rows[3:4] + checked_too]
+    checked += [
+        (label, key, sc, None) for label, key, sc, _ in [rows[i] for i in (3, *checked_too)]
+    ]
     label_c = f"standout candidate (level {level:g}, temperature {sc_c.temperature:g})"
     checks = check_lines([*checked, (label_c, shipped[0], sc_c, level)], cache, winter, parts, 0)
     runs = [(stress.course(s.stop - s.start, "stops")[0], s, w) for s, w in
