@@ -28,8 +28,10 @@ With ``query_window`` the differences are standardised over queries as well: eac
 node's enhanced difference minus the mean, over the standard deviation, of that node's
 enhanced differences to the last ``query_window`` queries (past ones only, so it stays
 causal). A "hub" node, close to every view, has a low running mean, so it no longer
-pulls every run towards it; this is what lets the HMM hold a standing state
-(``v_min = 0``) without the hubs capturing it.
+pulls every run towards it, nor captures a standing state (``v_min = 0``) that sits on
+it. It is off by default: on Nordland ``query_window=30`` wins the choosing folds of
+``tools/bench_place_folds.py`` but loses in fog, and a standing state stays unsafe there
+with it too (the belief still runs ahead at a stop, then sits on far nodes).
 
 A view without texture (an all-zero descriptor: a black tunnel frame) carries no
 evidence either way (:func:`without_textureless`): its differences are made neutral, so
