@@ -176,10 +176,10 @@ def hub_route(rng: np.random.Generator):
 def test_a_hub_node_does_not_capture_a_run_with_a_standing_state() -> None:
     queries, nodes, truth = hub_route(np.random.default_rng(7))
     assert np.mean(difference_matrix(queries, nodes).argmin(axis=1) == 40) > 0.25
-    stand = SequenceConfig(v_min=0.0, v_steps=9)
+    stand = SequenceConfig(v_min=0.0, v_steps=9, query_window=0)
     plain = localise_sequence(queries, nodes, stand)
     both = localise_sequence(queries, nodes, replace(stand, query_window=50))
-    default = localise_sequence(queries, nodes, SequenceConfig())
+    default = localise_sequence(queries, nodes, SequenceConfig(query_window=0))
     assert np.mean(plain.node == 40) > 0.9  # standing on the hub: captured (99% measured)
     assert np.mean(both.node == 40) < 0.05  # standardised over queries too: 3%
     after = slice(60, None)  # past the hub's node and the first stop

@@ -29,9 +29,11 @@ node's enhanced difference minus the mean, over the standard deviation, of that 
 enhanced differences to the last ``query_window`` queries (past ones only, so it stays
 causal). A "hub" node, close to every view, has a low running mean, so it no longer
 pulls every run towards it, nor captures a standing state (``v_min = 0``) that sits on
-it. It is off by default: on Nordland ``query_window=30`` wins the choosing folds of
-``tools/bench_place_folds.py`` but loses in fog, and a standing state stays unsafe there
-with it too (the belief still runs ahead at a stop, then sits on far nodes).
+it. The default, 30, was chosen on Nordland by the worst choosing fold of
+``tools/bench_place_folds.py`` (89.9% against 88.8% without it) and ties on the report
+part; of its stress checks it gains in long tunnels, stops, the dark and a faster run
+and loses in fog. A standing state stays unsafe with it (the belief still runs ahead at
+a stop, then sits on far nodes).
 
 A view without texture (an all-zero descriptor: a black tunnel frame) carries no
 evidence either way (:func:`without_textureless`): its differences are made neutral, so
@@ -113,7 +115,7 @@ class SequenceConfig:
     relocalise: float = 0.01
     temperature: float = 1.0
     emission: str = "best-line"
-    query_window: int = 0
+    query_window: int = 30
     exclude: int = 10
     min_score: float = 7.5
 
