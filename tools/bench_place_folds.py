@@ -28,6 +28,7 @@ from __future__ import annotations
 import itertools
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +39,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 import place_stress as stress  # noqa: E402
 from bench_place import DATA, load_nordland, top1  # noqa: E402
-from place_folds_grid import BEFORE, describe, filter_text, grid  # noqa: E402
+from place_folds_grid import BEFORE, PLAIN, describe, filter_text, grid  # noqa: E402
 
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.mapping.holistic import (  # noqa: E402
@@ -338,7 +339,7 @@ def standout_lines(desc, parts) -> tuple[list[str], tuple[SequenceConfig, float]
     choose, whole_c, report, whole_r = parts
     found = []
     for level, temp in STANDOUT:
-        sc = SequenceConfig(temperature=temp)
+        sc = replace(PLAIN, temperature=temp)
         f = fold_scores(desc, whole_c, choose, sc, level=level)
         found.append((min(f), float(np.mean(f)), level, sc))
     top = max(r[0] for r in found)

@@ -9,6 +9,9 @@ from topo_nav.mapping.holistic import LOWER_HALF, NORDLAND_LOGO, PRESETS, Holist
 from topo_nav.mapping.sequence import SequenceConfig
 
 MASKS = {"skyline+logo": (LOWER_HALF, NORDLAND_LOGO), "logo": (NORDLAND_LOGO,)}
+#: The filter the grid varies: ``SequenceConfig``'s defaults without the query window (the
+#: defaults before this benchmark chose ``query_window`` 30), which rows set themselves.
+PLAIN = SequenceConfig(query_window=0)
 
 
 def grid() -> list[tuple[tuple[HolisticConfig, bool], SequenceConfig]]:
@@ -23,24 +26,24 @@ def grid() -> list[tuple[tuple[HolisticConfig, bool], SequenceConfig]]:
             out.append(
                 (
                     (hc, True),
-                    SequenceConfig(enhance_window=window, temperature=temp, relocalise=reloc),
+                    replace(PLAIN, enhance_window=window, temperature=temp, relocalise=reloc),
                 )
             )
     # The HMM's evidence: each state scored by its own speed's line, or each frame once.
     key = (PRESETS["nordland"], True)
     for window, temp, reloc in itertools.product((5, 10), (1.0, 2.0, 4.0), (0.01, 0.03)):
-        sc = SequenceConfig(enhance_window=window, temperature=temp, relocalise=reloc)
+        sc = replace(PLAIN, enhance_window=window, temperature=temp, relocalise=reloc)
         out.append((key, replace(sc, emission="own-line")))
         if temp > 1.0:
             out.append((key, replace(sc, length=1, temperature=2.0 * temp)))
     # Differences standardised over past queries too (a hub node loses its pull), and
     # slow or standing states (v_min 0.25 or 0) with and without it.
     for qw, temp, reloc in itertools.product((10, 20, 30), (1.0, 2.0), (0.01, 0.03)):
-        sc = SequenceConfig(query_window=qw, temperature=temp, relocalise=reloc)
+        sc = replace(PLAIN, query_window=qw, temperature=temp, relocalise=reloc)
         out.append((key, sc))
     for (v_min, steps), qw, temp in itertools.product(((0.25, 8), (0.0, 9)), (0, 20), (1.0, 2.0)):
         out.append(
-            (key, SequenceConfig(v_min=v_min, v_steps=steps, query_window=qw, temperature=temp))
+            (key, replace(PLAIN, v_min=v_min, v_steps=steps, query_window=qw, temperature=temp))
         )
     return out
 
@@ -61,7 +64,7 @@ def filter_text(sc: SequenceConfig) -> str:
 #: textureless rule.
 BEFORE = (
     (HolisticConfig(mask=MASKS["skyline+logo"]), False),
-    SequenceConfig(enhance_window=5, temperature=1.0, relocalise=0.01, min_score=7.5),
+    replace(PLAIN, enhance_window=5, temperature=1.0, relocalise=0.01, min_score=7.5),
 )
 
 
