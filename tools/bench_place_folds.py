@@ -39,11 +39,10 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 import place_stress as stress  # noqa: E402
 from bench_place import DATA, load_nordland, top1  # noqa: E402
+from place_folds_grid import BEFORE, PLAIN, describe, filter_text, grid  # noqa: E402
 
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.mapping.holistic import (  # noqa: E402
-    LOWER_HALF,
-    NORDLAND_LOGO,
     PRESETS,
     HolisticConfig,
     difference_matrix,
@@ -57,51 +56,7 @@ from topo_nav.mapping.sequence import (  # noqa: E402
 )
 from topo_nav.progress import progress  # noqa: E402
 
-MASKS = {"skyline+logo": (LOWER_HALF, NORDLAND_LOGO), "logo": (NORDLAND_LOGO,)}
 TIE = 0.005  # worst-fold top-1 this close to the best counts as a tie (about one frame)
-
-
-def grid() -> list[tuple[tuple[HolisticConfig, bool], SequenceConfig]]:
-    """Descriptor (with the textureless rule) and filter settings tried."""
-    hcs = [
-        HolisticConfig(patch=patch, mask=MASKS["skyline+logo"], normalise=norm)
-        for patch, norm in itertools.product((8, 16), ("zscore", "rank"))
-    ]
-    out = []
-    for hc in [*hcs, PRESETS["nordland-xfeat"]]:
-        for window, temp, reloc in itertools.product((5, 10, 20), (1.0, 2.0, 4.0), (0.01, 0.03)):
-            out.append(
-                (
-                    (hc, True),
-                    SequenceConfig(enhance_window=window, temperature=temp, relocalise=reloc),
-                )
-            )
-    # The HMM's evidence: each state scored by its own speed's line, or each frame once.
-    key = (PRESETS["nordland"], True)
-    for window, temp, reloc in itertools.product((5, 10), (1.0, 2.0, 4.0), (0.01, 0.03)):
-        sc = SequenceConfig(enhance_window=window, temperature=temp, relocalise=reloc)
-        out.append((key, replace(sc, emission="own-line")))
-        if temp > 1.0:
-            out.append((key, replace(sc, length=1, temperature=2.0 * temp)))
-    return out
-
-
-def filter_text(sc: SequenceConfig) -> str:
-    """The filter settings of a table row."""
-    extra = "" if sc.emission == "best-line" else f", {sc.emission} emission"
-    extra += "" if sc.length == 10 else f", length {sc.length}"
-    return (
-        f"window ±{sc.enhance_window}, temperature {sc.temperature:g}, relocalise "
-        f"{sc.relocalise:g}{extra}"
-    )
-
-
-#: The settings before this benchmark: chosen on frames 1-1073 as one part, no
-#: textureless rule.
-BEFORE = (
-    (HolisticConfig(mask=MASKS["skyline+logo"]), False),
-    SequenceConfig(enhance_window=5, temperature=1.0, relocalise=0.01, min_score=7.5),
-)
 
 
 def desc_of(cache: dict, key: tuple[HolisticConfig, bool], summer, winter) -> tuple:
@@ -138,17 +93,6 @@ def folds(lo: int, hi: int, k: int) -> list[slice]:
     """``k`` contiguous stretches of frames ``lo .. hi - 1``."""
     edges = np.linspace(lo, hi, k + 1).round().astype(int)
     return [slice(a, b) for a, b in itertools.pairwise(edges)]
-
-
-def describe(key: tuple[HolisticConfig, bool]) -> str:
-    hc, rule = key
-    mask = next(k for k, v in MASKS.items() if v == hc.mask)
-    what = (
-        f"XFeat cells {hc.width}x{hc.height} (from {8 * hc.width}x{8 * hc.height}), cosine"
-        if hc.kind == "xfeat"
-        else f"{hc.width}x{hc.height}, patch {hc.patch}, {hc.normalise}"
-    )
-    return f"{what}, mask {mask}" + ("" if rule else ", no textureless rule")
 
 
 def locate(diff: np.ndarray, sc: SequenceConfig, level: float | None = None) -> np.ndarray:
@@ -341,7 +285,11 @@ def section(args, cut, choose, report, n, unsafe, table, neg_lines, checks) -> l
         "length 10, the best line of any speed as a state's evidence; besides, on the "
         "`nordland` thumbnail, window ±5/10, temperature 1/2/4 and relocalise 0.01/0.03 "
         'with each state scored by its own speed\'s line (`emission="own-line"`) and, '
-        "temperature 4/8, with each frame counted once (length 1); all with the "
+        "temperature 4/8, with each frame counted once (length 1); on it too, each node's "
+        "enhanced differences standardised over its last 10/20/30 past queries as well "
+        "(`query_window`: a hub node near every view loses its pull), temperature 1/2, "
+        "relocalise 0.01/0.03, and slow (speeds 0.25-2, 8 of them) or standing (0-2, 9) "
+        "states with query window 0/20, temperature 1/2; all with the "
         "textureless rule (an all-zero descriptor gives no "
         "evidence: `sequence.without_textureless`; the summer frames 1-17 are black). "
         "Chosen = safe (on a map of the first half of the whole choosing part, no wrong "
@@ -391,7 +339,7 @@ def standout_lines(desc, parts) -> tuple[list[str], tuple[SequenceConfig, float]
     choose, whole_c, report, whole_r = parts
     found = []
     for level, temp in STANDOUT:
-        sc = SequenceConfig(temperature=temp)
+        sc = replace(PLAIN, temperature=temp)
         f = fold_scores(desc, whole_c, choose, sc, level=level)
         found.append((min(f), float(np.mean(f)), level, sc))
     top = max(r[0] for r in found)
@@ -444,9 +392,12 @@ def main(argv: list[str] | None = None) -> int:
         results.append((min(f), float(np.mean(f)), key, sc, f, safe, accepted(d, choose, sc, thr)))
     # Safe first (on the whole choosing part no wrong answer outscores every negative),
     # then the best worst fold, where settings within TIE of the best tie and the one
-    # that puts most right answers "in the map" at its own threshold wins.
+    # that puts most right answers "in the map" at its own threshold wins; outside the
+    # tie, the worst fold orders them.
     top = max(r[0] for r in results if r[5])
-    results.sort(key=lambda r: (not r[5], r[0] < top - TIE, -r[6], -r[0], -r[1]))
+    results.sort(
+        key=lambda r: (not r[5], r[0] < top - TIE, -r[6] * (r[0] >= top - TIE), -r[0], -r[1])
+    )
     unsafe = sum(not r[5] for r in results)
     shipped = ((PRESETS["nordland"], True), SequenceConfig())
     xfeat = ((PRESETS["nordland-xfeat"], True), SequenceConfig())
@@ -462,13 +413,19 @@ def main(argv: list[str] | None = None) -> int:
         ("`nordland-xfeat` preset, `SequenceConfig()`", *xfeat, fixed["learned (XFeat cells)"]),
     ]  # fmt: skip
     rows += [(f"chosen #{k + 1}", r[2], r[3], r[4]) for k, r in enumerate(results[:3])]
+    checked_too = []
     for what, pick in (
         ("XFeat setting", lambda sc, hc: hc.kind == "xfeat"),
         ("own-line emission", lambda sc, hc: sc.emission == "own-line"),
         ("length-1 emission (each frame once)", lambda sc, hc: sc.length == 1),
+        ("query window, speeds from 0.5", lambda sc, hc: sc.query_window and sc.v_min == 0.5),
+        ("slow state (v_min 0.25)", lambda sc, hc: sc.v_min == 0.25),
+        ("standing state (v_min 0)", lambda sc, hc: sc.v_min == 0.0),
     ):
         r = next(r for r in results if pick(r[3], r[2][0]))
-        rows.append((f"best {what} (not chosen)", r[2], r[3], r[4]))
+        rows.append((f"best {what}" + (" (chosen #1)" if r is results[0] else " (not chosen)"),
+                     r[2], r[3], r[4]))  # fmt: skip
+        checked_too += [len(rows) - 1] if what != "XFeat setting" else []
     by_mean = max(results, key=lambda r: r[1])
     rows.append(("best mean over the folds (not chosen)", by_mean[2], by_mean[3], by_mean[4]))
     rows = [
@@ -477,16 +434,21 @@ def main(argv: list[str] | None = None) -> int:
     ]
     parts = (choose, whole_c, report, whole_r)
     table = fold_table(rows, cache, parts)
-    neg_lines = rejection_lines(named, cache, parts)
+    first = ("chosen #1", *results[0][2:4])
+    neg_lines = rejection_lines([*named, *([first] if first[1:] != shipped else [])], cache, parts)
     candidate, (sc_c, level) = standout_lines(cache[shipped[0]], parts)
     checked = [(label, key, sc, None) for label, key, sc in named]
-    checked += [(label, key, sc, None) for label, key, sc, _ in rows[3:4] + rows[7:9]]
+    checked += [
+        (label, key, sc, None) for label, key, sc, _ in [rows[i] for i in (3, *checked_too)]
+    ]
     label_c = f"standout candidate (level {level:g}, temperature {sc_c.temperature:g})"
     checks = check_lines([*checked, (label_c, shipped[0], sc_c, level)], cache, winter, parts, 0)
     runs = [(stress.course(s.stop - s.start, "stops")[0], s, w) for s, w in
             [(s, whole_c) for s in choose] + [(s, whole_r) for s in report]]  # fmt: skip
     runs = [(diff_of(cache[shipped[0]], s, w)[r], r + s.start - w.start) for r, s, w in runs]
     checks += ["", stress.stops_sentence(runs, shipped[1])]
+    if first[1] == shipped[0] and first[2] != shipped[1]:
+        checks += ["", stress.stops_sentence(runs, first[2], f"chosen #1, {filter_text(first[2])}")]
     print(f"{len(results)} settings in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     bench.publish(
         section(args, cut, choose, report, len(results), unsafe, table, neg_lines, checks)
