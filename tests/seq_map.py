@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from topo_nav.io.sources import ImageFolderSource
-from topo_nav.mapping.localise import LocaliserConfig
+from topo_nav.mapping.localise import LocaliserConfig, ensure_index
 from topo_nav.mapping.topomap import TopoMap
 from topo_nav.records import Frame
 from topo_nav.vision.camera import Equirectangular
@@ -26,3 +26,12 @@ def sequence_map(step: int, config: LocaliserConfig) -> tuple[TopoMap, list[Fram
     for a, b in zip(m.nodes, m.nodes[1:], strict=False):
         m.add_edge(a, b)
     return m, frames
+
+
+def indexed_sequence_map(step: int = 4) -> tuple[TopoMap, list[Frame], LocaliserConfig]:
+    """:func:`sequence_map` with a small vocabulary (branching 8, depth 3) and its place
+    index built; returns the map, the frames and the localiser settings."""
+    config = LocaliserConfig(branching=8, depth=3)
+    m, frames = sequence_map(step, config)
+    m.index = ensure_index(m)
+    return m, frames, config

@@ -198,19 +198,26 @@ def test_sequence_images_are_size_checked_before_decoding(appearance_map, tmp_pa
     assert "bomb.png is 20000x20000" in err
 
 
+def _nordland_map(tmp_path: Path, names: list[str], preset: str) -> Path:
+    """``map build --camera none --holistic PRESET`` of these summer frames (linked into
+    a folder of their own); returns the map's path."""
+    summer = tmp_path / "summer"
+    summer.mkdir()
+    for n in names:
+        (summer / n).symlink_to(NORDLAND / "summer" / n)
+    out = tmp_path / "map"
+    argv = ["map", "build", "--images", str(summer), "--camera", "none", "--holistic"]
+    assert main([*argv, preset, "--out", str(out), "--no-log", "--json"]) == 0
+    return out
+
+
 @needs(NORDLAND)
 def test_nordland_winter_run_on_a_summer_map(tmp_path, capsys):
     """60 frames from the first frame of bench_place.py's test part (frame 1073 of 1788)."""
     names = sorted(p.name for p in (NORDLAND / "summer").glob("images-*.png"))
     start = round(0.6 * len(names))
     window = names[start : start + 60]
-    summer = tmp_path / "summer"
-    summer.mkdir()
-    for n in window:
-        (summer / n).symlink_to(NORDLAND / "summer" / n)
-    out = tmp_path / "map"
-    argv = ["map", "build", "--images", str(summer), "--camera", "none", "--holistic"]
-    assert main([*argv, "nordland", "--out", str(out), "--no-log", "--json"]) == 0
+    out = _nordland_map(tmp_path, window, "nordland")
     capsys.readouterr()
     winter = [str(NORDLAND / "winter" / n) for n in window]
     res = _json(capsys, ["localise", "--map", str(out), "--sequence", *winter, "--json"])["images"]
@@ -228,13 +235,7 @@ def test_nordland_xfeat_preset_end_to_end_and_a_map_from_before_kinds(tmp_path, 
     """``--holistic nordland-xfeat`` builds and localises through the CLI; a map written
     before descriptor kinds existed (no ``kind`` in map.json) loads as the thumbnail."""
     names = sorted(p.name for p in (NORDLAND / "summer").glob("images-*.png"))[1073:1113]
-    summer = tmp_path / "summer"
-    summer.mkdir()
-    for n in names:
-        (summer / n).symlink_to(NORDLAND / "summer" / n)
-    out = tmp_path / "map"
-    argv = ["map", "build", "--images", str(summer), "--camera", "none", "--holistic"]
-    assert main([*argv, "nordland-xfeat", "--out", str(out), "--no-log", "--json"]) == 0
+    out = _nordland_map(tmp_path, names, "nordland-xfeat")
     capsys.readouterr()
     m = load_map(out)
     assert m.localiser.holistic == PRESETS["nordland-xfeat"]
@@ -251,5 +252,7 @@ def test_nordland_xfeat_preset_end_to_end_and_a_map_from_before_kinds(tmp_path, 
     assert load_map(out).localiser.holistic == PRESETS["nordland"]
     doc["localiser"]["holistic"]["kind"] = "vlad"
     (out / "map.json").write_text(json.dumps(doc))
-    err = _error(capsys, ["localise", "--map", str(out), "--sequence", str(summer / names[0])])
+    err = _error(
+        capsys, ["localise", "--map", str(out), "--sequence", str(NORDLAND / "summer" / names[0])]
+    )
     assert "localiser.holistic: kind must be one of" in err

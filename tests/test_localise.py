@@ -7,7 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from seq_map import sequence_map
+from seq_map import indexed_sequence_map
 
 from topo_nav.mapping.localise import Localiser, LocaliserConfig, PlaceIndex, ensure_index
 from topo_nav.mapping.store import load_map, save_map
@@ -18,10 +18,7 @@ from topo_nav.sim.source import render_view
 @pytest.fixture(scope="module")
 def small_map():
     """Every fourth frame of the shipped sequence as a node (10 nodes)."""
-    config = LocaliserConfig(branching=8, depth=3)
-    m, frames = sequence_map(4, config)
-    m.index = ensure_index(m)
-    return m, frames, config
+    return indexed_sequence_map(4)
 
 
 def test_localiser_finds_the_node_of_an_in_between_frame(small_map):

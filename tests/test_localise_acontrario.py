@@ -9,10 +9,10 @@ import json
 import math
 
 import pytest
-from seq_map import sequence_map
+from seq_map import indexed_sequence_map
 
 from topo_nav.core.acontrario import min_meaningful_inliers
-from topo_nav.mapping.localise import Localiser, LocaliserConfig, ensure_index, verdict
+from topo_nav.mapping.localise import Localiser, LocaliserConfig, verdict
 from topo_nav.mapping.store import load_map, save_map
 from topo_nav.sim.source import render_view
 from topo_nav.vision.matching import VisionConfig
@@ -21,10 +21,7 @@ from topo_nav.vision.matching import VisionConfig
 @pytest.fixture(scope="module")
 def small_map():
     """Every fourth frame of the shipped sequence as a node (10 nodes)."""
-    config = LocaliserConfig(branching=8, depth=3)
-    m, frames = sequence_map(4, config)
-    m.index = ensure_index(m)
-    return m, frames, config
+    return indexed_sequence_map(4)
 
 
 def test_verdict_follows_the_rule_and_scales_with_matches_tried():

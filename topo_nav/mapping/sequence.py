@@ -295,7 +295,7 @@ def hmm_scores(emission: NDArray[np.float64], config: SequenceConfig) -> NDArray
         e = emission[..., t, :]
         e = np.where(np.isfinite(e), e, np.inf)
         like = np.exp(-(e - np.min(e)) / config.temperature)
-        belief = belief * (like if like.ndim == 2 else like[None, :])
+        belief = belief * like  # (N,) or, one per speed, (v_steps, N)
         belief /= max(float(belief.sum()), 1e-300)
         out[t] = -np.log(np.maximum(belief.sum(axis=0), 1e-300))
     return out
