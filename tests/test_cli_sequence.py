@@ -161,6 +161,11 @@ def test_holistic_settings_are_stored_typed_and_round_trip(tmp_path):
     (tmp_path / "m" / "map.json").write_text(json.dumps(doc))
     old = load_map(tmp_path / "m").localiser.sequence
     assert (old.emission, old.query_window) == ("best-line", 0)
+    assert SequenceConfig().query_window == 30  # today's default, which a new map stores
+    sequence_object = doc["localiser"].pop("sequence")  # before sequence settings at all
+    (tmp_path / "m" / "map.json").write_text(json.dumps(doc))
+    assert load_map(tmp_path / "m").localiser.sequence == SequenceConfig(query_window=0)
+    doc["localiser"]["sequence"] = sequence_object
     doc["localiser"]["holistic"]["patch"] = 1
     (tmp_path / "m" / "map.json").write_text(json.dumps(doc))
     with pytest.raises(InputError, match=r"map\.json: localiser\.holistic: patch must be"):

@@ -63,15 +63,7 @@ def vision_from_json(d: Any, path: Path) -> VisionConfig:
 
 
 def localiser_from_json(d: Any, path: Path) -> LocaliserConfig:
-    """The :class:`LocaliserConfig` of ``map.json``'s ``"localiser"`` object.
-
-    A map written before ``SequenceConfig.query_window`` existed localises sequences as it
-    did then (``query_window`` 0), not with today's default.
-    """
-    if isinstance(d, dict):
-        seq = d.get("sequence", {})
-        if isinstance(seq, dict) and "query_window" not in seq:
-            d = {**d, "sequence": {**seq, "query_window": 0}}
+    """The :class:`LocaliserConfig` of ``map.json``'s ``"localiser"`` object."""
     return chk.settings(LocaliserConfig, d, Path(path), "localiser")
 
 

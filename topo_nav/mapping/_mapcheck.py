@@ -157,13 +157,22 @@ def settings(cls: type, d: Any, file: Path, field: str) -> Any:
 
     Every known field must have its annotated type (nested settings are objects);
     unknown fields are dropped (a map written before a field was removed still
-    loads) and missing ones take their defaults. The dataclass checks the values.
+    loads) and missing ones take their defaults, or the value their ``metadata`` gives
+    as ``"absent"`` (a default changed since: a map written before the field existed
+    keeps what it was built with; an absent nested object is read as ``{}`` so its own
+    fields follow the same rule). The dataclass checks the values.
     """
     obj(d, file, field)
     hints = typing.get_type_hints(cls)
     kw: dict[str, Any] = {}
     for f in dataclasses.fields(cls):
         if f.name not in d:
+            if "absent" in f.metadata:
+                kw[f.name] = f.metadata["absent"]
+            elif isinstance(f.default_factory, type) and dataclasses.is_dataclass(
+                f.default_factory
+            ):
+                kw[f.name] = settings(f.default_factory, {}, file, f"{field}.{f.name}")
             continue
         value, hint, where = d[f.name], hints[f.name], f"{field}.{f.name}"
         arms = typing.get_args(hint) if typing.get_origin(hint) in _UNIONS else (hint,)

@@ -55,7 +55,7 @@ for the best worst fold (``tools/bench_place_folds.py``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -115,7 +115,8 @@ class SequenceConfig:
     relocalise: float = 0.01
     temperature: float = 1.0
     emission: str = "best-line"
-    query_window: int = 30
+    # A map written before the field existed localises as it did then: without it.
+    query_window: int = field(default=30, metadata={"absent": 0})
     exclude: int = 10
     min_score: float = 7.5
 
