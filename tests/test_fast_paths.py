@@ -251,3 +251,92 @@ def test_matching_holds_blas_to_the_configured_threads() -> None:
     two = match_features(fa, fb, FeatureConfig(detector="xfeat", threads=2))
     assert len(one) > 100 and np.array_equal(one, _mutual_by_definition(a, b))
     assert abs(len(two) - len(one)) <= 3
+
+
+# The int8 matcher (FeatureConfig.match_precision="int8"): exact integer products, and
+# mutual nearest neighbours by them as the definition gives them, ties and all.
+
+
+def _quantised(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    scale = 127.0 / max(np.abs(a).max(), np.abs(b).max())
+    return np.rint(a * scale).astype(np.int64), np.rint(b * scale).astype(np.int64)
+
+
+def test_int8_products_are_the_exact_integer_products() -> None:
+    """Every block of a seeded pair, and the extremes that saturate an u8 x s8 kernel."""
+    rng = np.random.default_rng(8)
+    for n, m in ((1, 1), (37, 300), (300, 41)):
+        a, b = _unit(rng.standard_normal((n, 64))), _unit(rng.standard_normal((m, 64)))
+        qa, qb = _quantised(a, b)
+        assert max(np.abs(qa).max(), np.abs(qb).max()) == 127
+        product = xfeat.int8_products(a, b)
+        for s in range(0, n, 16):
+            e = min(n, s + 16)
+            got = product(s, e)
+            assert got.dtype == np.int32 and np.array_equal(got, qa[s:e] @ qb.T)
+    ends = np.zeros((3, 64), np.float32)
+    ends[0], ends[1], ends[2, :32] = 1.0, -1.0, 1.0
+    got = xfeat.int8_products(ends, ends)(0, 3)
+    assert np.array_equal(got, _quantised(ends, ends)[0] @ _quantised(ends, ends)[0].T)
+    assert got[0, 0] == 127 * 127 * 64 and got[0, 1] == -(127 * 127 * 64)
+
+
+def test_int8_matching_is_mutual_nearest_by_the_integer_products() -> None:
+    """Rounded to 8 bits the products tie often: the lowest index wins, as in float32."""
+    rng = np.random.default_rng(9)
+    cfg = FeatureConfig(detector="xfeat", match_precision="int8")
+    found = ties = 0
+    for trial in range(12):
+        n, m = (int(v) for v in rng.integers(1, 500, 2))
+        a, b = rng.standard_normal((n, 64)), rng.standard_normal((m, 64))
+        a[: n // 2] = b[rng.integers(0, m, n // 2)] + 0.05 * rng.standard_normal((n // 2, 64))
+        if trial % 2:
+            a[rng.integers(0, n, n // 4)] = a[rng.integers(0, n, n // 4)]
+            b[rng.integers(0, m, m // 4)] = b[rng.integers(0, m, m // 4)]
+        a, b = _unit(a), _unit(b)
+        qa, qb = _quantised(a, b)
+        d = qa @ qb.T
+        best = np.argmax(d, axis=1)
+        i = np.flatnonzero(np.argmax(d, axis=0)[best] == np.arange(n))
+        got = match_features(
+            Features(np.zeros((n, 2)), a, "xfeat"), Features(np.zeros((m, 2)), b, "xfeat"), cfg
+        )
+        assert np.array_equal(got, np.stack([i, best[i]], axis=1))
+        found += len(got)
+        ties += int(np.sum(d == d.max(axis=1, keepdims=True)) - n)
+        ties += int(np.sum(d == d.max(axis=0, keepdims=True)) - m)
+    assert found > 1000 and ties > 10
+
+
+def test_int8_matching_needs_xfeat_without_a_ratio_test() -> None:
+    with pytest.raises(ValueError, match="match_precision must be 'float32' or 'int8'"):
+        FeatureConfig(detector="xfeat", match_precision="int4")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="needs detector 'xfeat' without a ratio test"):
+        FeatureConfig(detector="orb", match_precision="int8")
+    with pytest.raises(ValueError, match="needs detector 'xfeat' without a ratio test"):
+        FeatureConfig(detector="xfeat", ratio=0.9, match_precision="int8")
+
+
+def test_int8_matching_of_a_rendered_pair_keeps_most_matches_and_the_direction() -> None:
+    """The rendered 832 x 416 pair: how many matches the rounding changes, and the answer."""
+    import dataclasses
+
+    from topo_nav.vision.direction import best_method_for, estimate_home_direction
+    from topo_nav.vision.matching import match_snapshots, snapshot_from_image, vision_config_for
+
+    images, cam = _rendered_pair(4)
+    vision = vision_config_for(cam)
+    a, b = (snapshot_from_image(im, cam, vision, None) for im in images)
+    fast = dataclasses.replace(
+        vision, features=dataclasses.replace(vision.features, match_precision="int8")
+    )
+    out = []
+    for v in (vision, fast):
+        rng = np.random.default_rng(4)
+        m = match_snapshots(a, b, rng, v)
+        out.append((m, estimate_home_direction(m, best_method_for(cam), rng)))
+    (m32, d32), (m8, d8) = out
+    same = len({tuple(p) for p in m32.pairs} & {tuple(p) for p in m8.pairs})
+    assert m32.matches > 300 and same >= 0.85 * m32.matches
+    assert abs(m8.matches - m32.matches) <= 0.05 * m32.matches
+    assert np.degrees(np.arccos(np.clip(d32.vector @ d8.vector, -1.0, 1.0))) < 1.0

@@ -14,15 +14,26 @@ bearings lives in the pure :mod:`topo_nav.core.epipolar` and is re-exported here
 from __future__ import annotations
 
 import functools
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any, Literal, Protocol
+from typing import Any, Literal
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from ..core.epipolar import reject_outliers, relative_pose
+from ._kinds import (
+    DESCRIPTOR_DTYPE,
+    DESCRIPTOR_SIZE,
+    DETECTORS,
+    Described,
+    check_map_kind,
+    check_same_kind,
+    descriptor_kind,
+    kind_of_descriptors,
+    same_family,
+)
 
 __all__ = [
     "Described",
@@ -41,16 +52,6 @@ __all__ = [
 ]
 
 Detector = Literal["orb", "sift", "rootsift", "xfeat"]
-DESCRIPTOR_SIZE = {"orb": 32, "sift": 128, "rootsift": 128, "xfeat": 64}
-DESCRIPTOR_DTYPE = {
-    "orb": np.uint8,
-    "sift": np.float32,
-    "rootsift": np.float32,
-    "xfeat": np.float32,
-}
-DETECTORS = "'orb', 'sift', 'rootsift' or 'xfeat'"
-# Descriptors of one family compare with each other (SIFT and RootSIFT share a space).
-_FAMILY = {"orb": "orb", "sift": "sift", "rootsift": "sift", "xfeat": "xfeat"}
 RATIO = 0.8  # Lowe's ratio of the hand-made descriptors
 
 
@@ -90,6 +91,11 @@ class FeatureConfig:
         XFeat's onnxruntime intra-op threads, and the BLAS threads of matching; the
         features and matches do not depend on it. One is right where other work shares
         the cores (more oversubscribes them).
+    match_precision : {"float32", "int8"}
+        XFeat's mutual nearest neighbours by float32 dot products, or by the integer
+        products of the descriptors rounded to 8 bits
+        (:func:`topo_nav.vision.xfeat.int8_products`): faster, and a few matches differ
+        where two candidates are closer than the rounding (``BENCHMARKS.md``, features).
     """
 
     detector: Detector = "orb"
@@ -101,6 +107,7 @@ class FeatureConfig:
     scale_factor: float = 1.2
     detect_scale: float = 1.0
     threads: int = 1
+    match_precision: Literal["float32", "int8"] = "float32"
 
     def __post_init__(self) -> None:
         if self.detector not in DESCRIPTOR_SIZE:
@@ -122,6 +129,12 @@ class FeatureConfig:
             raise ValueError(f"detect_scale must lie in [0.1, 1], got {self.detect_scale!r}")
         if int(self.threads) != self.threads or not 1 <= self.threads <= 64:
             raise ValueError(f"threads must be an integer in [1, 64], got {self.threads!r}")
+        if self.match_precision not in ("float32", "int8"):
+            raise ValueError(
+                f"match_precision must be 'float32' or 'int8', got {self.match_precision!r}"
+            )
+        if self.match_precision == "int8" and (self.detector != "xfeat" or self.ratio < 1.0):
+            raise ValueError("match_precision 'int8' needs detector 'xfeat' without a ratio test")
 
     @property
     def wrap_margin_px(self) -> int:
@@ -320,7 +333,10 @@ def _distance_blocks(
 
 
 def _nearest_by_dot(
-    a: NDArray[np.float32], b: NDArray[np.float32], mutual: bool
+    a: NDArray[np.float32],
+    b: NDArray[np.float32],
+    mutual: bool,
+    product: Callable[[int, int], NDArray[np.generic]] | None = None,
 ) -> tuple[NDArray[np.intp], NDArray[np.bool_]]:
     """Nearest rows of ``b`` for unit rows of ``a`` by the largest dot product, and which
     pairs are mutual (``b``'s nearest row of ``a`` is the same; ties: the lowest index).
@@ -330,15 +346,19 @@ def _nearest_by_dot(
     block's maxima and how many rows reach them (a column ``argmax`` is the slow pass):
     a row is mutual where it alone reaches its column's maximum in the first block that
     does. A tie there (equal descriptors) has that block made again to find its first row.
+    ``product(s, e)`` gives rows ``s:e`` of another product that orders alike (the int8
+    one of :func:`topo_nav.vision.xfeat.int8_products`).
     """
     n, m = a.shape[0], b.shape[0]
     rows = max(1, _BLOCK_CELLS // m)  # BLAS rounds by the block: keep the partition
-    buf = np.empty((min(rows, n), m), dtype=np.float32)
-    best, value = np.empty(n, dtype=np.intp), np.empty(n, dtype=np.float32)
+    if product is None:
+        buf = np.empty((min(rows, n), m), dtype=np.float32)
+        product = lambda s, e: np.matmul(a[s:e], b.T, out=buf[: e - s])  # noqa: E731
+    best, value = np.empty(n, dtype=np.intp), np.empty(n, dtype=np.float64)  # exact either way
     maxima, counts = [], []
     for s in range(0, n, rows):
         e = min(n, s + rows)
-        d = np.matmul(a[s:e], b.T, out=buf[: e - s])
+        d = product(s, e)
         j = np.argmax(d, axis=1)
         best[s:e], value[s:e] = j, d[np.arange(e - s), j]
         if mutual:
@@ -360,67 +380,10 @@ def _nearest_by_dot(
     for blk in np.unique(first[cols]):
         s, js = int(blk) * rows, cols[first[cols] == blk]
         e = min(n, s + rows)
-        winner = s + np.argmax(np.matmul(a[s:e], b.T, out=buf[: e - s])[:, js], axis=0)
+        winner = s + np.argmax(product(s, e)[:, js], axis=0)
         keep[np.isin(best, js) & keep] = False
         keep[winner[best[winner] == js]] = True  # else the first row matches better elsewhere
     return best, keep
-
-
-class Described(Protocol):
-    """Anything holding descriptor rows: :class:`Features` or a
-    :class:`~topo_nav.core.snapshot.Snapshot`."""
-
-    @property
-    def descriptors(self) -> NDArray[np.generic]: ...
-
-
-def descriptor_kind(view: Described) -> str:
-    """``"orb"``, ``"sift"``, ``"rootsift"`` or ``"xfeat"``: the view's detector, else told
-    by the descriptors (``"orb"`` for uint8, ``"xfeat"`` for 64 floats a row, ``"sift"``
-    for other floats)."""
-    detector = getattr(view, "detector", None)
-    if detector is not None:
-        return str(detector)
-    d = view.descriptors
-    if d.dtype == np.uint8:
-        return "orb"
-    return "xfeat" if d.ndim == 2 and d.shape[1] == DESCRIPTOR_SIZE["xfeat"] else "sift"
-
-
-def same_family(ka: str, kb: str) -> bool:
-    """Whether descriptors of kinds ``ka`` and ``kb`` compare with each other (ORB,
-    SIFT/RootSIFT and XFeat are three families)."""
-    return _FAMILY.get(ka, ka) == _FAMILY.get(kb, kb)
-
-
-def kind_of_descriptors(descriptors: NDArray[np.generic]) -> str | None:
-    """The feature kind whose descriptor rows look like these (dtype and width), or
-    None; SIFT stands for RootSIFT too."""
-    d = np.asarray(descriptors)
-    if d.ndim != 2:
-        return None
-    for kind in ("orb", "sift", "xfeat"):
-        if d.shape[1] == DESCRIPTOR_SIZE[kind] and (d.dtype == np.uint8) == (kind == "orb"):
-            return kind
-    return None
-
-
-def check_map_kind(built: str, used: str, doing: str) -> None:
-    """``ValueError`` unless features of kind ``used`` can be ``doing`` (e.g.
-    ``"followed"``) against a map built with ``built`` features."""
-    if not same_family(built, used):
-        raise ValueError(
-            f"the map was built with {built} features and cannot be {doing} with {used} "
-            f"features: build the map again with {used}, or use the map's own settings"
-        )
-
-
-def check_same_kind(a: Described, b: Described, what: str = "match") -> None:
-    """``ValueError`` unless the two views' descriptors can be compared (one family:
-    ORB, SIFT/RootSIFT or XFeat)."""
-    ka, kb = descriptor_kind(a), descriptor_kind(b)
-    if not same_family(ka, kb):
-        raise ValueError(f"cannot {what} {ka} features against {kb} features")
 
 
 def match_features(
@@ -467,7 +430,13 @@ def _match(a: Described, b: Described, config: FeatureConfig) -> NDArray[np.intp
     ratio = nb >= 2 and config.ratio < 1.0  # no second best is needed without the test
     if not ratio and descriptor_kind(a) == "xfeat":  # unit rows: order, not distance
         a32, b32 = (np.asarray(v.descriptors, dtype=np.float32) for v in (a, b))
-        best, keep = _nearest_by_dot(a32, b32, config.mutual)
+        if config.match_precision == "int8":
+            from .xfeat import int8_products
+
+            product = int8_products(a32, b32, config.threads)
+            best, keep = _nearest_by_dot(a32, b32, config.mutual, product)
+        else:
+            best, keep = _nearest_by_dot(a32, b32, config.mutual)
         i = np.flatnonzero(keep)
         return np.stack([i, best[i]], axis=1).astype(np.intp)
     best = np.empty(na, dtype=np.intp)

@@ -17,13 +17,14 @@ from __future__ import annotations
 
 import functools
 import importlib.resources
+from collections.abc import Callable
 from typing import Any
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["DETECTION_THRESHOLD", "XFEAT_DIM", "dense_xfeat", "detect_xfeat"]
+__all__ = ["DETECTION_THRESHOLD", "XFEAT_DIM", "dense_xfeat", "detect_xfeat", "int8_products"]
 
 XFEAT_DIM = 64  # descriptor length
 DETECTION_THRESHOLD = 0.05  # XFeat's default: smallest heatmap value of a keypoint
@@ -31,9 +32,8 @@ _CUBIC_A = -0.75  # the cubic convolution kernel of torch's grid_sample
 _MIN_SIDE = 32  # the network divides the image by 32
 
 
-@functools.lru_cache(maxsize=4)
-def _session(threads: int) -> Any:
-    """An onnxruntime session of the shipped model with ``threads`` intra-op threads."""
+def _load(name: str, threads: int) -> Any:
+    """An onnxruntime session of the shipped model ``name`` with ``threads`` intra-op threads."""
     try:
         import onnxruntime as ort
     except ImportError as exc:  # pragma: no cover - a declared dependency
@@ -43,9 +43,39 @@ def _session(threads: int) -> Any:
     opts.inter_op_num_threads = 1
     opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     opts.log_severity_level = 3
-    model = importlib.resources.files("topo_nav.vision") / "models" / "xfeat.onnx"
+    model = importlib.resources.files("topo_nav.vision") / "models" / name
     with importlib.resources.as_file(model) as path:
         return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+
+
+@functools.lru_cache(maxsize=4)
+def _session(threads: int) -> Any:
+    """The XFeat network's session (``models/xfeat.onnx``), one per thread count."""
+    return _load("xfeat.onnx", threads)
+
+
+@functools.lru_cache(maxsize=4)
+def _matcher(threads: int) -> Any:
+    """The int8 matcher's product (``models/match_u8.onnx``), one per thread count."""
+    return _load("match_u8.onnx", threads)
+
+
+def int8_products(
+    a: NDArray[np.float32], b: NDArray[np.float32], threads: int = 1
+) -> Callable[[int, int], NDArray[np.int32]]:
+    """Rows ``s:e`` of the integer products of ``a (n, D)`` and ``b (m, D)`` quantised to 8 bits.
+
+    Both are scaled by one factor, ``127`` over their largest absolute entry, and
+    rounded, so that the integer products of any two rows order like their dot products
+    up to the rounding (each entry off by at most half a step, 1/254 of the largest);
+    ``product(s, e)`` is the ``(e - s, m)`` int32 block, exact (onnxruntime's
+    ``MatMulInteger``, uint8 with zero point 128).
+    """
+    scale = 127.0 / max(float(np.abs(a).max(initial=0.0)), float(np.abs(b).max(initial=0.0)), 1e-30)
+    qa = (np.rint(a * scale) + 128.0).astype(np.uint8)
+    qb = np.ascontiguousarray((np.rint(b * scale) + 128.0).astype(np.uint8).T)
+    session = _matcher(int(threads))
+    return lambda s, e: session.run(None, {"a": qa[s:e], "b": qb})[0]
 
 
 def _grey_float(image: NDArray[np.uint8]) -> NDArray[np.float32]:
