@@ -8,6 +8,9 @@ with a frame: the view (``snapshot_from_image``), its match to the target node's
 snapshot with outlier rejection (``match_snapshots``) and the direction home
 (``estimate_home_direction``, the camera's ``best_method_for``). Each thread count runs
 in its own process, with ``OMP_NUM_THREADS``, OpenCV's and onnxruntime's threads set.
+The int8 match (``FeatureConfig.match_precision``) is a row too, and a check after the
+table counts the float32 matches it keeps on the rendered pairs and on the real TUM pairs
+of ``bench_real_pairs.py`` (with their AAE there).
 
     .venv/bin/python tools/bench_features.py            # writes BENCHMARKS.md
     .venv/bin/python tools/bench_features.py --repeat 3 --no-write
@@ -50,6 +53,8 @@ from topo_nav.vision.tiles import TileConfig  # noqa: E402
 SIZES = ((1024, 512), (2048, 1024))
 STAGES = ("extract", "network", "match", "direction", "cycle")
 FAST_TILES = TileConfig(count=6, fov_deg=90.0, scale=0.5)
+DEFAULT = "XFeat 2048 a tile, 6 x 90 deg, full size (default)"
+INT8 = "XFeat 2048 a tile, 6 x 90 deg, full size, int8 match"
 
 
 def settings(camera: Equirectangular, threads: int) -> dict[str, VisionConfig]:
@@ -68,8 +73,9 @@ def settings(camera: Equirectangular, threads: int) -> dict[str, VisionConfig]:
         "RootSIFT 2000, 4 x 100 deg (the default before)": VisionConfig(
             rootsift, planar=True, tiles=TileConfig(fov_deg=100.0, scale=scale)
         ),
-        "XFeat 2048 a tile, 6 x 90 deg, full size (default)": dataclasses.replace(
-            default, features=feats
+        DEFAULT: dataclasses.replace(default, features=feats),
+        INT8: dataclasses.replace(
+            default, features=dataclasses.replace(feats, match_precision="int8")
         ),
         "XFeat 512 a tile, 6 x 90 deg, full size": VisionConfig(
             lean, planar=True, tiles=default.tiles
@@ -80,9 +86,10 @@ def settings(camera: Equirectangular, threads: int) -> dict[str, VisionConfig]:
     }
 
 
-def accuracy(n: int, seed: int) -> dict[str, tuple[float, float, float]]:
+def accuracy(n: int, seed: int) -> tuple[dict[str, tuple[float, float, float]], str]:
     """``(AAE, median, answered)`` of every setting on ``n`` rendered 1024 x 512 pairs,
-    the camera's gate, a refusal counted as 90 degrees."""
+    the camera's gate, a refusal counted as 90 degrees; and how many of the default's
+    matches the int8 match keeps (a sentence)."""
     from bench_real_pairs import render_views, rendered_pairs
 
     from topo_nav.core.rotations import rotation_from_rpy
@@ -96,13 +103,15 @@ def accuracy(n: int, seed: int) -> dict[str, tuple[float, float, float]]:
     cam = Equirectangular(1024, 512)
     world, poses = rendered_pairs(n, seed + 1)
     images = render_views(world, poses, cam, seed)
-    out = {}
+    out, matched = {}, {}
     for name, vision in settings(cam, 1).items():
         errors = []
         for k, (cur, home) in enumerate(poses):
             a, b = (snapshot_from_image(im, cam, vision, None) for im in images[2 * k : 2 * k + 2])
             rng = np.random.default_rng([seed, k])
             truth = rotation_from_rpy(0.0, 0.0, cur[3]).T @ np.subtract(home[:3], cur[:3])
+            if name in (DEFAULT, INT8):
+                matched[name, k] = {tuple(p) for p in match_features(a, b, vision.features)}
             try:
                 m = match_snapshots(a, b, rng, vision)
                 d = estimate_home_direction(m, best_method_for(cam), rng, gate=gate_for(cam))
@@ -114,7 +123,58 @@ def accuracy(n: int, seed: int) -> dict[str, tuple[float, float, float]]:
                 errors.append(90.0)
         e = np.array(errors)
         out[name] = (float(e.mean()), float(np.median(e)), float(np.mean(e < 90.0)))
-    return out
+    return out, kept_sentence(
+        f"the {n} rendered pairs", [(matched[DEFAULT, k], matched[INT8, k]) for k in range(n)]
+    )
+
+
+def kept_sentence(where: str, pairs: list[tuple[set, set]]) -> str:
+    """How many float32 matches the int8 match gives too, over ``(float32, int8)`` sets."""
+    same = sum(len(f & q) for f, q in pairs)
+    total, total8 = sum(len(f) for f, _ in pairs), sum(len(q) for _, q in pairs)
+    return (
+        f"on {where} {same} of the {total} float32 matches ({same / max(total, 1):.1%}) are "
+        f"int8 matches too (int8: {total8} matches)"
+    )
+
+
+def tum_int8(data: Path, seed: int) -> str:
+    """XFeat float32 against int8 matching on the real TUM pairs (bench_real_pairs' set:
+    every ordered pair under 1 m, XFeat 6500 a megapixel, the five-point solver)."""
+    import cv2
+    from bench_real_pairs import NO_ANSWER_DEG, SOLVERS, FeatureSpec, angle_deg
+
+    from topo_nav.io.tum import load_tum, true_direction
+
+    seq = load_tum(data)
+    frames, cam = seq.frames, seq.camera
+    spec = FeatureSpec("xfeat:6500/mp")
+    views = [spec.extract(cv2.imread(str(f.image_path), cv2.IMREAD_COLOR), cam) for f in frames]
+    centres = np.array([f.position for f in frames])
+    dist = np.linalg.norm(centres[:, None] - centres[None], axis=2)
+    n = len(frames)
+    pairs = [(i, j) for i in range(n) for j in range(n) if i != j and dist[i, j] < 1.0]
+    base = spec.vision(cam).features
+    configs = {"float32": base, "int8": dataclasses.replace(base, match_precision="int8")}
+    errors, matched = {k: [] for k in configs}, []
+    for i, j in pairs:
+        (fi, bi), (fj, bj) = views[i], views[j]
+        sets = []
+        for key, cfg in configs.items():
+            m = match_features(fi, fj, cfg)
+            rng = np.random.default_rng([seed, i, j])
+            a = SOLVERS["five-point"](bi[m[:, 0]], bj[m[:, 1]], rng) if len(m) >= 8 else None
+            err = NO_ANSWER_DEG
+            if a is not None and a.t is not None:
+                truth = true_direction(frames[i], frames[j])
+                err = angle_deg(a.t @ cam.body_from_camera, truth)
+            errors[key].append(err)
+            sets.append({tuple(p) for p in m})
+        matched.append((sets[0], sets[1]))
+    figures = "; ".join(
+        f"{k} AAE {np.mean(e):.2f} deg, median {np.median(e):.2f}" for k, e in errors.items()
+    )
+    return f"{kept_sentence(f'the {len(pairs)} real TUM pairs', matched)}; {figures}"
 
 
 class _TimedSession:
@@ -184,7 +244,7 @@ def worker(threads: int, repeat: int, seed: int) -> list[dict]:
     return out
 
 
-def section(rows: list[dict], repeat: int, acc: dict, pairs: int, load: list) -> str:
+def section(rows: list[dict], repeat: int, acc: dict, pairs: int, load: list, int8: str) -> str:
     lines = [
         "## Feature kinds: extraction, matching and the follow cycle (panoramas)",
         "",
@@ -233,7 +293,12 @@ def section(rows: list[dict], repeat: int, acc: dict, pairs: int, load: list) ->
         )
         for r in rows
     ]
-    return "\n".join([*lines, table(header, cells)])
+    note = (
+        'The int8 match (`FeatureConfig.match_precision="int8"`, offered, not the default): '
+        f"the same mutual nearest neighbours by the exact integer products of the descriptors "
+        f"rounded to 8 bits (onnxruntime `MatMulInteger`); {int8}."
+    )
+    return "\n".join([*lines, table(header, cells), "", note])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -242,6 +307,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=5, help="repeats of every setting")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--pairs", type=int, default=12, help="rendered pairs of the accuracy")
+    ap.add_argument("--data", type=Path, default=None, help="TUM sequence of the int8 check")
     ap.add_argument("--threads", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = bench.parse(argv)
@@ -261,8 +327,13 @@ def main(argv: list[str] | None = None) -> int:
         rows += json.loads(done.stdout.strip().splitlines()[-1])
         load.append(os.getloadavg()[0])
     rows.sort(key=lambda r: (r["size"] != "1024 x 512", r["threads"]))
-    acc = accuracy(args.pairs, args.seed)
-    bench.publish(section(rows, args.repeat, acc, args.pairs, load))
+    if args.data is None:
+        from bench_real_pairs import DEFAULT_DATA
+
+        args.data = DEFAULT_DATA
+    acc, rendered = accuracy(args.pairs, args.seed)
+    int8 = f"{rendered}; {tum_int8(args.data, args.seed)}"
+    bench.publish(section(rows, args.repeat, acc, args.pairs, load, int8))
     return 0
 
 
