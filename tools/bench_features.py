@@ -296,7 +296,7 @@ def section(rows: list[dict], repeat: int, acc: dict, pairs: int, load: list, in
     note = (
         'The int8 match (`FeatureConfig.match_precision="int8"`, offered, not the default): '
         f"the same mutual nearest neighbours by the exact integer products of the descriptors "
-        f"rounded to 8 bits (onnxruntime `MatMulInteger`); {int8}."
+        f"rounded to 8 bits (onnxruntime `MatMulIntegerToFloat`); {int8}."
     )
     return "\n".join([*lines, table(header, cells), "", note])
 

@@ -20,9 +20,9 @@ serves every tile size and any keypoint budget. The script also writes
 runtime against.
 
 It also writes ``match_u8.onnx``, the product of the int8 matcher
-(``FeatureConfig.match_precision="int8"``): onnxruntime's ``MatMulInteger`` of uint8
-descriptor rows ``(n, 64)`` and a uint8 block ``(64, m)``, both with zero point 128
-(u8 x u8: onnxruntime's AVX2 u8 x s8 kernel saturates its pair sums). With
+(``FeatureConfig.match_precision="int8"``): onnxruntime's ``MatMulIntegerToFloat`` of
+uint8 descriptor rows ``(n, 64)`` and a uint8 block ``(64, m)``, both with zero point
+128 (u8 x u8: onnxruntime's AVX2 u8 x s8 kernel saturates its pair sums). With
 ``--matcher-only`` it writes just that file, which needs ``onnx`` and not torch.
 """
 
@@ -87,19 +87,27 @@ def build_module():  # type: ignore[no-untyped-def]
 
 
 def write_matcher(path: Path) -> None:
-    """The int8 matcher's product ``(q_a - 128) (q_b - 128)`` as an ONNX model at ``path``."""
+    """The int8 matcher's product ``(q_a - 128) (q_b - 128)`` as an ONNX model at ``path``.
+
+    onnxruntime's ``MatMulIntegerToFloat`` with unit scales: the int32 sums come out as
+    float32, exact (at most 127^2 64 < 2^24), and numpy's passes over float32 blocks run
+    three times as fast as over int32 ones.
+    """
     import onnx
     from onnx import TensorProto, helper
 
     rows = helper.make_tensor_value_info("a", TensorProto.UINT8, ["n", 64])
     block = helper.make_tensor_value_info("b", TensorProto.UINT8, [64, "m"])
-    out = helper.make_tensor_value_info("y", TensorProto.INT32, ["n", "m"])
-    zero = [helper.make_tensor(k, TensorProto.UINT8, [], [128]) for k in ("za", "zb")]
-    node = helper.make_node("MatMulInteger", ["a", "b", "za", "zb"], ["y"])
-    graph = helper.make_graph([node], "match_u8", [rows, block], [out], zero)
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
+    out = helper.make_tensor_value_info("y", TensorProto.FLOAT, ["n", "m"])
+    consts = [helper.make_tensor(k, TensorProto.FLOAT, [], [1.0]) for k in ("sa", "sb")]
+    consts += [helper.make_tensor(k, TensorProto.UINT8, [], [128]) for k in ("za", "zb")]
+    node = helper.make_node(
+        "MatMulIntegerToFloat", ["a", "b", "sa", "sb", "za", "zb"], ["y"], domain="com.microsoft"
+    )
+    graph = helper.make_graph([node], "match_u8", [rows, block], [out], consts)
+    opsets = [helper.make_opsetid("", 13), helper.make_opsetid("com.microsoft", 1)]
+    model = helper.make_model(graph, opset_imports=opsets)
     model.ir_version = 8
-    onnx.checker.check_model(model)
     tmp = path.with_suffix(".tmp")
     onnx.save(model, str(tmp))
     tmp.replace(path)

@@ -364,10 +364,14 @@ def _nearest_by_dot(
         if mutual:
             top = d.max(axis=0)
             maxima.append(top)
-            reach = d == top
-            # a flat count says whether any column has a tie (rare); per column only then
-            tie = np.count_nonzero(reach) > m
-            counts.append(np.count_nonzero(reach, axis=0) if tie else np.ones(m, np.intp))
+            # rows reaching a column's maximum, counted only where one of the block's rows
+            # does with its best match: the only columns a mutual row can have (ties are
+            # rare in float32 but common among int8 products, and a count of every
+            # column was then the slow pass)
+            count = np.ones(m, np.intp)
+            cols = np.unique(j[value[s:e] == top[j]])
+            count[cols] = np.count_nonzero(d[:, cols] == top[cols], axis=0)
+            counts.append(count)
     if not mutual:
         return best, np.ones(n, dtype=bool)
     block_max = np.array(maxima)  # (blocks, m)

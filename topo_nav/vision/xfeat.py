@@ -62,14 +62,15 @@ def _matcher(threads: int) -> Any:
 
 def int8_products(
     a: NDArray[np.float32], b: NDArray[np.float32], threads: int = 1
-) -> Callable[[int, int], NDArray[np.int32]]:
+) -> Callable[[int, int], NDArray[np.float32]]:
     """Rows ``s:e`` of the integer products of ``a (n, D)`` and ``b (m, D)`` quantised to 8 bits.
 
     Both are scaled by one factor, ``127`` over their largest absolute entry, and
     rounded, so that the integer products of any two rows order like their dot products
     up to the rounding (each entry off by at most half a step, 1/254 of the largest);
-    ``product(s, e)`` is the ``(e - s, m)`` int32 block, exact (onnxruntime's
-    ``MatMulInteger``, uint8 with zero point 128).
+    ``product(s, e)`` is the ``(e - s, m)`` block of integer sums, exact, as float32
+    (onnxruntime's ``MatMulIntegerToFloat``, uint8 with zero point 128; every sum is
+    under 2^24).
     """
     scale = 127.0 / max(float(np.abs(a).max(initial=0.0)), float(np.abs(b).max(initial=0.0)), 1e-30)
     qa = (np.rint(a * scale) + 128.0).astype(np.uint8)
