@@ -158,13 +158,17 @@ def test_holistic_settings_are_stored_typed_and_round_trip(tmp_path):
     assert doc["localiser"]["holistic"]["mask"][0] == [0.0, 0.5, 1.0, 1.0]
     del doc["localiser"]["sequence"]["emission"]  # a map written before the fields
     del doc["localiser"]["sequence"]["query_window"]
+    del doc["localiser"]["sequence"]["same_place"]
+    del doc["localiser"]["sequence"]["route_end"]
     (tmp_path / "m" / "map.json").write_text(json.dumps(doc))
     old = load_map(tmp_path / "m").localiser.sequence
     assert (old.emission, old.query_window) == ("best-line", 0)
+    assert (old.same_place, old.route_end) == (0.0, "stay")
     assert SequenceConfig().query_window == 30  # today's default, which a new map stores
     sequence_object = doc["localiser"].pop("sequence")  # before sequence settings at all
     (tmp_path / "m" / "map.json").write_text(json.dumps(doc))
-    assert load_map(tmp_path / "m").localiser.sequence == SequenceConfig(query_window=0)
+    before = SequenceConfig(query_window=0, same_place=0.0, route_end="stay")
+    assert load_map(tmp_path / "m").localiser.sequence == before
     doc["localiser"]["sequence"] = sequence_object
     doc["localiser"]["holistic"]["patch"] = 1
     (tmp_path / "m" / "map.json").write_text(json.dumps(doc))

@@ -11,11 +11,14 @@ from tests.test_holistic import load_nordland, needs_nordland
 from topo_nav.mapping.holistic import PRESETS, difference_matrix, holistic_descriptors
 from topo_nav.mapping.sequence import (
     SequenceConfig,
+    answers_from_scores,
     enhance_contrast,
     hmm_scores,
     line_scores,
     localise_differences,
     localise_sequence,
+    node_links,
+    same_place_spans,
     standardise_over_queries,
     without_textureless,
 )
@@ -137,6 +140,8 @@ def test_one_view_and_one_node() -> None:
         ({"relocalise": 1.0}, "0 <= relocalise < 1"),
         ({"temperature": 0.0}, "temperature must be positive"),
         ({"emission": "viterbi"}, "emission must be one of"),
+        ({"route_end": "wrap"}, "route_end must be one of"),
+        ({"same_place": -0.1}, "need same_place >= 0"),
     ],
 )
 def test_config_rejects_bad_values(kwargs: dict, message: str) -> None:
@@ -234,3 +239,68 @@ def test_real_nordland_recovers_after_a_wrong_start() -> None:
     ok = np.abs(ans.node[30:] - np.arange(100)) <= 1
     assert not ok[:10].any()  # the wrong start holds for a while
     assert ok[30:].all()
+
+
+#: Sequence settings as they were before ``same_place`` and ``route_end``.
+BEFORE_PLACES = SequenceConfig(same_place=0.0, route_end="stay")
+
+
+def test_same_place_spans_join_consecutive_nodes_closer_than_the_level() -> None:
+    links = np.array([0.01, 0.5, 0.0, 0.02, 0.3])  # nodes 0-1 and 2-4 are one place each
+    first, last = same_place_spans(links, 6, 0.05)
+    assert first.tolist() == [0, 0, 2, 2, 2, 5]
+    assert last.tolist() == [1, 1, 4, 4, 4, 5]
+    own = same_place_spans(links, 6, 0.0)
+    assert own[0].tolist() == own[1].tolist() == list(range(6))
+    assert same_place_spans(None, 3, 0.05)[1].tolist() == [0, 1, 2]
+    with pytest.raises(ValueError, match="need 5 links between 6 nodes"):
+        same_place_spans(links[:3], 6, 0.05)
+    nodes = np.array([[0.0, 1.0], [0.0, 1.0], [2.0, 1.0]])
+    np.testing.assert_allclose(node_links(nodes), [0.0, 1.0])  # mean absolute difference
+
+
+def test_the_runner_up_is_sought_beyond_the_best_nodes_place() -> None:
+    """A posterior spread over one place's nodes (a teach run standing) is no rival of
+    itself: the runner-up is the best node beyond that place and ``exclude`` more."""
+    cost = np.full((1, 60), 20.0)
+    cost[0, 10:31] = 1.0  # one place: nodes 10-30
+    cost[0, 20] = 0.0
+    links = np.ones(59)
+    links[10:30] = 0.0
+    plain = answers_from_scores(cost, 5, 7.5, np.ones(1))
+    place = answers_from_scores(cost, 5, 7.5, np.ones(1), same_place_spans(links, 60, 0.05))
+    assert plain.score[0] == pytest.approx(1.0) and not plain.in_map[0]
+    assert place.score[0] == pytest.approx(20.0) and place.in_map[0]
+
+
+def test_a_run_past_the_routes_end_leaves_the_map() -> None:
+    """Belief carried past the last node used to pile on it, so the run went on "in the
+    map" beyond the map's end; with ``route_end="leave"`` it is refused there."""
+    rng = np.random.default_rng(0)
+    queries, nodes, truth = noisy_route(rng, noise=1.0)
+    new = localise_sequence(queries, nodes[:100])
+    old = localise_sequence(queries, nodes[:100], BEFORE_PLACES)
+    assert new.in_map[101:].sum() == 0 and old.in_map[101:].sum() >= 1  # 1 measured
+    assert right(new.node[:100], truth[:100]) >= 0.98
+    assert new.in_map[10:100].all()
+
+
+@needs_nordland
+def test_real_nordland_stations_and_a_run_past_the_map() -> None:
+    """Frames 101-260 hold a station where both trains stood: the stretch of near-equal
+    summer nodes is one place, so more right answers are put in the map (76 against 71
+    of 160), none wrong; a map of frames 481-570 and a run on to 600: 0 answers past its
+    end in the map (3 before)."""
+    c = PRESETS["nordland"]
+    summer, winter = load_nordland(100, 160)
+    ds, dw = holistic_descriptors(summer, c), holistic_descriptors(winter, c)
+    truth = np.arange(160)
+    for cfg, count in ((SequenceConfig(), 76), (BEFORE_PLACES, 71)):
+        ans = localise_sequence(dw, ds, cfg)
+        ok = np.abs(ans.node - truth) <= 1
+        assert (int(np.sum(ok & ans.in_map)), int(np.sum(~ok & ans.in_map))) == (count, 0)
+    summer, winter = load_nordland(480, 120)
+    ds, dw = holistic_descriptors(summer[:90], c), holistic_descriptors(winter, c)
+    past = np.arange(120) > 90
+    assert localise_sequence(dw, ds).in_map[past].sum() == 0
+    assert localise_sequence(dw, ds, BEFORE_PLACES).in_map[past].sum() == 3

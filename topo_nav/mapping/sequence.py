@@ -64,6 +64,7 @@ from .holistic import difference_matrix, textureless
 
 METHODS = ("seqslam", "hmm")
 EMISSIONS = ("best-line", "own-line")
+ROUTE_ENDS = ("stay", "leave")
 
 
 @dataclass(frozen=True)
@@ -101,6 +102,13 @@ class SequenceConfig:
     exclude : int
         Nodes each side of the best answer left out when finding the runner-up for
         the score.
+    same_place : float
+        Consecutive nodes whose descriptors differ by less than this are one place (the
+        teach run stood): the runner-up for the score is also sought beyond the best
+        node's stretch of them (:func:`same_place_spans`); 0 turns it off.
+    route_end : {"stay", "leave"}
+        HMM only: belief that moves past the route's last node stays at it, or leaves
+        the route (the run has left the map).
     min_score : float
         Score an answer needs to be "in the map".
     """
@@ -118,6 +126,9 @@ class SequenceConfig:
     # A map written before the field existed localises as it did then: without it.
     query_window: int = field(default=30, metadata={"absent": 0})
     exclude: int = 10
+    # Maps written before these fields existed localise as they did then.
+    same_place: float = field(default=0.05, metadata={"absent": 0.0})
+    route_end: str = field(default="leave", metadata={"absent": "stay"})
     min_score: float = 7.5
 
     def __post_init__(self) -> None:
@@ -140,6 +151,10 @@ class SequenceConfig:
                 "need 0 <= pace_change <= 1 and 0 <= relocalise < 1, got "
                 f"{self.pace_change}, {self.relocalise}"
             )
+        if self.route_end not in ROUTE_ENDS:
+            raise ValueError(f"route_end must be one of {ROUTE_ENDS}, got {self.route_end!r}")
+        if not self.same_place >= 0:
+            raise ValueError(f"need same_place >= 0, got {self.same_place}")
         if self.emission not in EMISSIONS:
             raise ValueError(f"emission must be one of {EMISSIONS}, got {self.emission!r}")
         if self.temperature <= 0:
@@ -252,18 +267,19 @@ def line_scores(
     return out
 
 
-def _advance(belief: NDArray[np.float64], v: float) -> NDArray[np.float64]:
+def _advance(belief: NDArray[np.float64], v: float, stay: bool = True) -> NDArray[np.float64]:
     """``belief`` ``(N,)`` moved ``v`` nodes ahead (split between the two nearest
-    whole steps); mass that would pass the route's end stays at its end."""
+    whole steps); mass that would pass the route's end stays at its end, or with
+    ``stay=False`` leaves the route."""
     n = belief.size
     lo, frac = int(np.floor(v)), v - np.floor(v)
     out = np.zeros(n)
     for d, w in ((lo, 1.0 - frac), (lo + 1, frac)):
-        if w <= 0.0:
+        if w <= 0.0 or (d >= n and not stay):
             continue
         d = min(d, n - 1)
         out[d:] += w * belief[: n - d]
-        if d:
+        if d and stay:
             out[n - 1] += w * belief[n - d :].sum()
     return out
 
@@ -277,7 +293,9 @@ def hmm_scores(emission: NDArray[np.float64], config: SequenceConfig) -> NDArray
     state jumps anywhere. ``emission[t, i]`` (lower is better) gives the likelihood
     ``exp(-(emission[t, i] - min_i emission[t]) / temperature)`` of every speed at node
     ``i``; an emission ``(v_steps, Q, N)`` gives each speed its own. The posterior over
-    nodes is summed over speeds; forward filtering keeps it causal.
+    nodes is summed over speeds; forward filtering keeps it causal. With ``route_end``
+    ``"leave"`` belief carried past the last node is dropped, so a run that goes on
+    beyond the map is left with the relocalisation floor, not piled on the last node.
     """
     q, n = emission.shape[-2:]
     speeds = config.velocities()
@@ -286,7 +304,8 @@ def hmm_scores(emission: NDArray[np.float64], config: SequenceConfig) -> NDArray
     out = np.empty((q, n))
     for t in range(q):
         if t > 0:
-            moved = np.stack([_advance(belief[j], speeds[j]) for j in range(k)])
+            stay = config.route_end == "stay"
+            moved = np.stack([_advance(belief[j], speeds[j], stay) for j in range(k)])
             if k > 1:
                 up, down = np.roll(moved, 1, axis=0), np.roll(moved, -1, axis=0)
                 up[0], down[-1] = moved[0], moved[-1]
@@ -302,17 +321,55 @@ def hmm_scores(emission: NDArray[np.float64], config: SequenceConfig) -> NDArray
     return out
 
 
+def same_place_spans(
+    links: NDArray[np.float64] | None, n: int, level: float
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """First and last node ``(N,)`` each of the stretch of nodes that are one place.
+
+    ``links[i]`` is the difference between nodes ``i`` and ``i + 1`` (``(N - 1,)``,
+    :func:`node_links`); consecutive nodes closer than ``level`` are one place (a teach
+    run standing at a station gives many nodes of one view). None, or ``level`` 0:
+    every node is its own stretch.
+    """
+    own = np.arange(n)
+    if links is None or level <= 0.0 or n < 2:
+        return own, own
+    links = np.asarray(links, dtype=np.float64)
+    if links.shape != (n - 1,):
+        raise ValueError(f"need {n - 1} links between {n} nodes, got shape {links.shape}")
+    starts = np.concatenate([[True], links >= level])
+    first = np.flatnonzero(starts)
+    last = np.concatenate([first[1:] - 1, [n - 1]])
+    run = np.cumsum(starts) - 1
+    return first[run], last[run]
+
+
+def node_links(nodes: NDArray[np.floating], metric: str = "sad") -> NDArray[np.float64]:
+    """Differences ``(N - 1,)`` between each node's descriptor and the next's."""
+    r = np.atleast_2d(nodes)
+    return np.array(
+        [difference_matrix(r[i], r[i + 1], metric)[0, 0] for i in range(r.shape[0] - 1)]
+    )
+
+
 def answers_from_scores(
-    cost: NDArray[np.float64], exclude: int, min_score: float, spread: NDArray[np.float64]
+    cost: NDArray[np.float64],
+    exclude: int,
+    min_score: float,
+    spread: NDArray[np.float64],
+    spans: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None,
 ) -> SequenceMatch:
     """Best node per query of a cost matrix ``(Q, N)``, its margin and in-map flag.
 
     The margin is ``(runner-up - best) / spread`` with the runner-up the lowest cost
-    more than ``exclude`` nodes from the best.
+    more than ``exclude`` nodes from the best, or with ``spans`` (first and last node
+    of each node's place, :func:`same_place_spans`) from the best node's place.
     """
     q, n = cost.shape
     node = np.argmin(cost, axis=1)
-    far = np.abs(np.arange(n)[None, :] - node[:, None]) > exclude
+    first, last = spans if spans is not None else (np.arange(n), np.arange(n))
+    j = np.arange(n)[None, :]
+    far = (j < first[node][:, None] - exclude) | (j > last[node][:, None] + exclude)
     runner = np.where(far, cost, np.inf).min(axis=1)
     best = cost[np.arange(q), node]
     with np.errstate(invalid="ignore"):
@@ -350,7 +407,7 @@ def localise_sequence(
     if q.shape[0] == 0 or r.shape[0] == 0:
         raise ValueError(f"need at least one query and one node, got {q.shape[0]} and {r.shape[0]}")
     diff = without_textureless(difference_matrix(q, r, metric), textureless(q), textureless(r))
-    return localise_differences(diff, config)
+    return localise_differences(diff, config, node_links(r, metric))
 
 
 def without_textureless(
@@ -372,16 +429,23 @@ def without_textureless(
     return d
 
 
-def localise_differences(diff: NDArray[np.float64], config: SequenceConfig) -> SequenceMatch:
-    """:func:`localise_sequence` on a difference matrix ``(Q, N)`` already computed."""
+def localise_differences(
+    diff: NDArray[np.float64],
+    config: SequenceConfig,
+    links: NDArray[np.float64] | None = None,
+) -> SequenceMatch:
+    """:func:`localise_sequence` on a difference matrix ``(Q, N)`` already computed;
+    ``links`` ``(N - 1,)`` the nodes' differences to the next (:func:`node_links`),
+    which ``config.same_place`` needs (None: every node is its own place)."""
+    spans = same_place_spans(links, diff.shape[1], config.same_place)
     enhanced = standardise_over_queries(
         enhance_contrast(diff, config.enhance_window), config.query_window
     )
     if config.method == "hmm":
         own = config.emission == "own-line"
         cost = hmm_scores(line_scores(enhanced, config, per_speed=own), config)
-        return answers_from_scores(cost, config.exclude, config.min_score, np.ones(1))
+        return answers_from_scores(cost, config.exclude, config.min_score, np.ones(1), spans)
     cost = line_scores(enhanced, config)
     # A mean of k roughly independent unit-variance terms has spread 1 / sqrt(k).
     k = np.minimum(np.arange(1, cost.shape[0] + 1), config.length)
-    return answers_from_scores(cost, config.exclude, config.min_score, 1.0 / np.sqrt(k))
+    return answers_from_scores(cost, config.exclude, config.min_score, 1.0 / np.sqrt(k), spans)
