@@ -12,9 +12,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from tests.test_sequence import noisy_route, right
 from tools.place_stress import (
+    SPLICE_FRAMES,
     STOP_FRAMES,
     TUNNEL_FRAMES,
     course,
+    leaving_counts,
+    leaving_rows,
     lost_stretches,
     standout_evidence,
     standout_nodes,
@@ -22,7 +25,7 @@ from tools.place_stress import (
     weather,
 )
 from topo_nav.mapping.holistic import difference_matrix
-from topo_nav.mapping.sequence import SequenceConfig, localise_differences
+from topo_nav.mapping.sequence import SequenceConfig, localise_differences, node_links
 
 
 def test_course_stands_tunnels_and_skips() -> None:
@@ -85,3 +88,34 @@ def test_a_stop_the_map_never_made_leaves_the_belief_running_ahead() -> None:
     assert "With stops (the shipped setting)" in text
     other = SequenceConfig(query_window=20)
     assert "With stops (window 20)" in stops_sentence([(diff, truth[rows])], other, "window 20")
+
+
+def test_leaving_rows_mark_what_the_map_does_not_hold() -> None:
+    nodes, rows, truth = leaving_rows(90, "past the end")
+    assert nodes == 60 and rows.tolist() == list(range(90))
+    assert (truth < 0).sum() == 29 and truth[60] == 60  # one frame on still counts
+    nodes, rows, truth = leaving_rows(90, "spliced in")
+    assert nodes == 90 and rows.size == 90 + SPLICE_FRAMES
+    assert np.flatnonzero(truth < 0).tolist() == list(range(45, 45 + SPLICE_FRAMES))
+    assert rows[45] == 90 and truth[45 + SPLICE_FRAMES] == 45
+    with pytest.raises(ValueError, match="leaving must be one of"):
+        leaving_rows(90, "sideways")
+
+
+def test_a_run_that_leaves_the_map_is_refused_within_a_few_frames() -> None:
+    """Off the map's end the shipped filter refuses at once; the filter whose belief
+    stays on the last node goes on "in the map" a while (2 frames measured). Views of
+    elsewhere spliced in are refused once they fill the 10-frame line (10 measured)."""
+    rng = np.random.default_rng(0)
+    queries, nodes, _ = noisy_route(rng, n=150, noise=1.0)
+    n, rows, truth = leaving_rows(150, "past the end")
+    diff, links = difference_matrix(queries[rows], nodes[:n]), node_links(nodes[:n])
+    assert leaving_counts(diff, links, truth, SequenceConfig()) == (0, 0)
+    stay = SequenceConfig(route_end="stay")
+    delay, wrong = leaving_counts(diff, links, truth, stay)
+    assert 1 <= delay <= 10 and wrong == delay
+    n, rows, truth = leaving_rows(150, "spliced in")
+    other = rng.normal(size=(SPLICE_FRAMES, 64))  # views of elsewhere
+    diff = difference_matrix(np.concatenate([queries, other])[rows], nodes)
+    delay, wrong = leaving_counts(diff, node_links(nodes), truth, SequenceConfig())
+    assert 5 <= delay <= 15 and wrong == delay

@@ -53,6 +53,7 @@ from topo_nav.mapping.localise import Localiser, verify  # noqa: E402
 from topo_nav.mapping.sequence import (  # noqa: E402
     SequenceConfig,
     localise_differences,
+    node_links,
 )
 from topo_nav.mapping.store import load_map  # noqa: E402
 from topo_nav.mapping.topomap import TopoMap  # noqa: E402
@@ -131,9 +132,11 @@ def nordland_rows(summer: np.ndarray, winter: np.ndarray) -> list[tuple[str, flo
     return rows
 
 
-def cli_row(root: Path, names: list[str]) -> tuple[str, float, float]:
-    """The shipped path on one part: a ``--camera none`` map of its summer frames made by
-    the CLI, the winter frames read from their files and placed along it."""
+def cli_run(root: Path, names: list[str], configs: dict) -> dict:
+    """The shipped path on frames ``names``: a ``--camera none`` map of their summer frames
+    made by the CLI, the winter frames read from their files and placed along it by
+    ``Localiser.localise_sequence`` with each of ``configs`` (None: the map's own).
+    Per config: (node index per query, in the map per query, ms per query)."""
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) / "summer"
         folder.mkdir()
@@ -146,12 +149,57 @@ def cli_row(root: Path, names: list[str]) -> tuple[str, float, float]:
                 raise SystemExit("map build --camera none failed")
         m = load_map(Path(tmp) / "map")
     index = {m.origin(n).image: i for i, n in enumerate(m.nodes)}
-    t = time.perf_counter()
-    places = Localiser(m).localise_sequence(read_image(root / "winter" / n) for n in names)
-    ms = 1e3 * (time.perf_counter() - t) / len(names)
-    nodes = np.array([index[m.origin(p.node).image] for p in places])
-    name = "**shipped**: `map build --camera none --holistic nordland`, `localise_sequence`"
-    return name, top1(nodes, np.arange(len(names))), ms
+    out = {}
+    for label, cfg in configs.items():
+        t = time.perf_counter()
+        places = Localiser(m).localise_sequence(
+            (read_image(root / "winter" / n) for n in names), config=cfg
+        )
+        ms = 1e3 * (time.perf_counter() - t) / len(names)
+        nodes = np.array([index[m.origin(p.node).image] for p in places])
+        out[label] = (nodes, np.array([p.in_map for p in places]), ms)
+    return out
+
+
+SHIPPED = "**shipped**: `map build --camera none --holistic nordland`, `localise_sequence`"
+#: The sequence settings before ``same_place`` and ``route_end``, for the CLI's figures.
+BEFORE_PLACES = SequenceConfig(same_place=0.0, route_end="stay")
+
+
+def refused_stretches(nodes: np.ndarray, in_map: np.ndarray, start: int = 0) -> str:
+    """The stretches (frames, 1-based from ``start``) where the answer is right but the
+    filter calls it "not in the map"."""
+    ref = (np.abs(nodes - np.arange(nodes.size)) <= 1) & ~in_map
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], ref.astype(int), [0]])))
+    return ", ".join(
+        f"{start + a + 1}-{start + b}" for a, b in zip(edges[::2], edges[1::2], strict=True)
+    )
+
+
+def cli_lines(root: Path, names: list[str], parts: dict) -> list[str]:
+    """The CLI's own count (right *and* in the map) per part and on the whole half in
+    one run, today's settings against those before ``same_place`` / ``route_end``."""
+    runs = {
+        "whole half, one run": (0, cli_run(root, names, {"shipped": None, "before": BEFORE_PLACES}))
+    }
+    for k, s in parts.items():
+        runs[f"{k} part"] = (
+            s.start,
+            cli_run(root, names[s], {"shipped": None, "before": BEFORE_PLACES}),
+        )
+    lines = [
+        "| run | setting | top-1 | right and in the map (the CLI's count) | "
+        "in the map and wrong | refused and right: stretches (frames) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for run_name, (start, res) in runs.items():
+        for label, (nodes, in_map, _) in res.items():
+            ok = np.abs(nodes - np.arange(nodes.size)) <= 1
+            lines.append(
+                f"| {run_name} | {label} | {ok.mean():.1%} | **{np.mean(ok & in_map):.1%}** | "
+                f"{int(np.sum(~ok & in_map))} | {refused_stretches(nodes, in_map, start)} |"
+            )
+    return lines
 
 
 def negatives(summer: np.ndarray, winter: np.ndarray, cfg: SequenceConfig) -> dict:
@@ -159,8 +207,9 @@ def negatives(summer: np.ndarray, winter: np.ndarray, cfg: SequenceConfig) -> di
     c = PRESETS["nordland"]
     h = len(summer) // 2
     ds, dw = holistic_descriptors(summer[:h], c), holistic_descriptors(winter, c)
-    pos = localise_differences(difference_matrix(dw[:h], ds), cfg)
-    neg = localise_differences(difference_matrix(dw[h:], ds), cfg)
+    links = node_links(ds)
+    pos = localise_differences(difference_matrix(dw[:h], ds), cfg, links)
+    neg = localise_differences(difference_matrix(dw[h:], ds), cfg, links)
     right = np.abs(pos.node - np.arange(h)) <= 1
     return {"pos": pos.score, "right": right, "neg": neg.score}
 
@@ -266,7 +315,8 @@ def main(argv: list[str] | None = None) -> int:
     parts = {"tuning": slice(0, cut), "test": slice(cut, len(names))}
     rows = {k: nordland_rows(summer[s], winter[s]) for k, s in parts.items()}
     for k, s in parts.items():
-        rows[k].append(cli_row(args.data / "nordland-64x32", names[s]))
+        nodes, _, ms = cli_run(args.data / "nordland-64x32", names[s], {"": None})[""]
+        rows[k].append((SHIPPED, top1(nodes, np.arange(len(nodes))), ms))
     cfg = SequenceConfig()
     neg = {k: negatives(summer[s], winter[s], cfg) for k, s in parts.items()}
     threshold = float(np.max(neg["tuning"]["neg"]))
@@ -299,7 +349,20 @@ def main(argv: list[str] | None = None) -> int:
         f"Defaults (`SequenceConfig()`): {cfg.method}, length {cfg.length}, enhancement window",
         f"±{cfg.enhance_window}, speeds {cfg.v_min}-{cfg.v_max} nodes per frame ({cfg.v_steps}),",
         f"pace change {cfg.pace_change}, relocalise {cfg.relocalise},",
-        f"temperature {cfg.temperature}.",
+        f"temperature {cfg.temperature}, query window {cfg.query_window}, same place below",
+        f"{cfg.same_place}, route end `{cfg.route_end}`.",
+        "",
+        "### The shipped path's own count: right *and* in the map",
+        "",
+        'What `topo-nav localise --sequence` reports: an answer the filter calls "not in',
+        'the map" has `node: null`, so it counts as wrong however near its best node was.',
+        "Map = `map build --camera none --holistic nordland` of the run's summer frames,",
+        "the winter frames placed by `Localiser.localise_sequence`; the whole half is one",
+        f"run on a map of all {len(names)} frames, each part a run on its own map. *before* =",
+        "the settings before `same_place` and `route_end` (`same_place=0`,",
+        '`route_end="stay"`, what a map written before them loads with).',
+        "",
+        *cli_lines(args.data / "nordland-64x32", names, parts),
         "",
         "### Not in the map (real negatives)",
         "",

@@ -39,7 +39,15 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 import place_stress as stress  # noqa: E402
 from bench_place import DATA, load_nordland, top1  # noqa: E402
-from place_folds_grid import BEFORE, PLAIN, describe, filter_text, grid  # noqa: E402
+from place_folds_grid import (  # noqa: E402
+    BEFORE,
+    PLAIN,
+    PREVIOUS,
+    desc_of,
+    describe,
+    filter_text,
+    grid,
+)
 
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.mapping.holistic import (  # noqa: E402
@@ -52,26 +60,12 @@ from topo_nav.mapping.holistic import (  # noqa: E402
 from topo_nav.mapping.sequence import (  # noqa: E402
     SequenceConfig,
     localise_differences,
+    node_links,
     without_textureless,
 )
 from topo_nav.progress import progress  # noqa: E402
 
 TIE = 0.005  # worst-fold top-1 this close to the best counts as a tie (about one frame)
-
-
-def desc_of(cache: dict, key: tuple[HolisticConfig, bool], summer, winter) -> tuple:
-    """Winter and summer descriptors of ``key = (config, textureless rule)``, made once:
-    ``(winter, summer, metric, rule)``."""
-    if key not in cache:
-        hc, rule = key
-        base = next((v for k, v in cache.items() if k[0] == hc), None)
-        dw, ds = (
-            base[:2]
-            if base
-            else (holistic_descriptors(winter, hc), holistic_descriptors(summer, hc))
-        )
-        cache[key] = (dw, ds, hc.metric, rule)
-    return cache[key]
 
 
 _DIFFS: dict = {}
@@ -87,6 +81,17 @@ def diff_of(desc: tuple, qs: slice, rs: slice) -> np.ndarray:
         d = without_textureless(d, textureless(dw[qs]), textureless(ds[rs])) if rule else d
         _DIFFS[key] = (d, dw, ds)
     return _DIFFS[key][0]
+
+
+_LINKS: dict = {}
+
+
+def links_of(desc: tuple, rs: slice) -> np.ndarray:
+    """The differences between consecutive summer nodes ``rs`` (``sequence.node_links``)."""
+    key = (id(desc[1]), rs.start, rs.stop)
+    if key not in _LINKS:
+        _LINKS[key] = node_links(desc[1][rs], desc[2])
+    return _LINKS[key]
 
 
 def folds(lo: int, hi: int, k: int) -> list[slice]:
@@ -130,8 +135,9 @@ def _negatives(desc, parts: list[slice], sc: SequenceConfig) -> tuple[list, list
     pos, right, neg = [], [], []
     for s in parts:
         mid = (s.start + s.stop) // 2
-        p = localise_differences(diff_of(desc, slice(s.start, mid), slice(s.start, mid)), sc)
-        n = localise_differences(diff_of(desc, slice(mid, s.stop), slice(s.start, mid)), sc)
+        m, links = slice(s.start, mid), links_of(desc, slice(s.start, mid))
+        p = localise_differences(diff_of(desc, m, m), sc, links)
+        n = localise_differences(diff_of(desc, slice(mid, s.stop), m), sc, links)
         pos.append(p.score)
         right.append(np.abs(p.node - np.arange(mid - s.start)) <= 1)
         neg.append(n.score)
@@ -161,23 +167,42 @@ def accepted(desc, parts: list[slice], sc: SequenceConfig, thr: float) -> float:
     return float(np.mean((pos >= thr) & right) / max(np.mean(right), 1e-9))
 
 
+def right_in_map(desc, whole: slice, parts: list[slice], sc: SequenceConfig) -> list[float]:
+    """Per fold, the CLI's count: answers right (within one frame) *and* in the map at
+    ``sc.min_score``, of each fold's winter run on the map of every summer frame of
+    ``whole``."""
+    out = []
+    for s in parts:
+        ans = localise_differences(diff_of(desc, s, whole), sc, links_of(desc, whole))
+        ok = np.abs(ans.node - np.arange(s.start - whole.start, s.stop - whole.start)) <= 1
+        out.append(float(np.mean(ok & ans.in_map)))
+    return out
+
+
 def fold_table(rows, cache: dict, parts) -> list[str]:
     """The settings table: choosing folds, right answers in the map, report folds."""
     choose, whole_c, report, whole_r = parts
     table = [
         "| setting | descriptor | filter | choosing folds: worst / mean | right in the map "
-        "(choosing folds, own threshold) | report folds | report part, one run |",
-        "|---|---|---|---|---|---|---|",
+        "(choosing folds, own threshold) | report folds | report part, one run | right "
+        "and in the map at min_score: choosing folds / report folds |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for label, hc, sc, f in rows:
         rep = fold_scores(cache[hc], whole_r, report, sc)
         whole = fold_scores(cache[hc], whole_r, [whole_r], sc)[0]
         thr = threshold(cache[hc], choose, whole_c, sc)[0]
+        rim = (
+            right_in_map(cache[hc], whole_c, choose, sc),
+            right_in_map(cache[hc], whole_r, report, sc),
+        )
         table.append(
             f"| {label} | {describe(hc)} | {filter_text(sc)} | {min(f):.1%} / {np.mean(f):.1%} | "
             f"{accepted(cache[hc], choose, sc, thr):.1%} at {thr:.2f} | "
             + ", ".join(f"{v:.1%}" for v in rep)
-            + f" (worst **{min(rep):.1%}**) | {whole:.1%} |"
+            + f" (worst **{min(rep):.1%}**) | {whole:.1%} | "
+            + " / ".join(", ".join(f"{v:.1%}" for v in r) for r in rim)
+            + f" ({sc.min_score:g}) |"
         )
     return table
 
@@ -401,7 +426,9 @@ def main(argv: list[str] | None = None) -> int:
     unsafe = sum(not r[5] for r in results)
     shipped = ((PRESETS["nordland"], True), SequenceConfig())
     xfeat = ((PRESETS["nordland-xfeat"], True), SequenceConfig())
-    named = (("before", *BEFORE), ("shipped", *shipped), ("learned (XFeat cells)", *xfeat))
+    previous = (shipped[0], PREVIOUS)
+    named = (("before", *BEFORE), ("previous (no same place, belief stays at the end)",
+             *previous), ("shipped", *shipped), ("learned (XFeat cells)", *xfeat))  # fmt: skip
     fixed = {
         label: fold_scores(desc_of(cache, key, summer, winter), whole_c, choose, sc)
         for label, key, sc in named
@@ -409,6 +436,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = [
         ("before (no textureless rule, window ±5, temperature 1, min_score 7.5)", *BEFORE,
          fixed["before"]),
+        ("previous shipped (query window 30 alone)", *previous,
+         fixed["previous (no same place, belief stays at the end)"]),
         ("**shipped** (`nordland` preset, `SequenceConfig()`)", *shipped, fixed["shipped"]),
         ("`nordland-xfeat` preset, `SequenceConfig()`", *xfeat, fixed["learned (XFeat cells)"]),
     ]  # fmt: skip
@@ -436,6 +465,11 @@ def main(argv: list[str] | None = None) -> int:
     table = fold_table(rows, cache, parts)
     first = ("chosen #1", *results[0][2:4])
     neg_lines = rejection_lines([*named, *([first] if first[1:] != shipped else [])], cache, parts)
+    calibrated = replace(shipped[1], min_score=threshold(cache[shipped[0]], choose, whole_c,
+                                                         shipped[1])[0])  # fmt: skip
+    leaving = [*named[:3], (f"shipped at its calibrated {calibrated.min_score:.2f}", shipped[0],
+                            calibrated)]  # fmt: skip
+    leave_lines = stress.leaving_lines(leaving, cache, parts, diff_of, links_of)
     candidate, (sc_c, level) = standout_lines(cache[shipped[0]], parts)
     checked = [(label, key, sc, None) for label, key, sc in named]
     checked += [
@@ -446,7 +480,7 @@ def main(argv: list[str] | None = None) -> int:
     runs = [(stress.course(s.stop - s.start, "stops")[0], s, w) for s, w in
             [(s, whole_c) for s in choose] + [(s, whole_r) for s in report]]  # fmt: skip
     runs = [(diff_of(cache[shipped[0]], s, w)[r], r + s.start - w.start) for r, s, w in runs]
-    checks += ["", stress.stops_sentence(runs, shipped[1])]
+    checks += ["", stress.stops_sentence(runs, shipped[1]), "", *stress.leaving_table(leave_lines)]
     if first[1] == shipped[0] and first[2] != shipped[1]:
         checks += ["", stress.stops_sentence(runs, first[2], f"chosen #1, {filter_text(first[2])}")]
     print(f"{len(results)} settings in {time.perf_counter() - t0:.0f} s", file=sys.stderr)

@@ -5,13 +5,22 @@ from __future__ import annotations
 import itertools
 from dataclasses import replace
 
-from topo_nav.mapping.holistic import LOWER_HALF, NORDLAND_LOGO, PRESETS, HolisticConfig
+from topo_nav.mapping.holistic import (
+    LOWER_HALF,
+    NORDLAND_LOGO,
+    PRESETS,
+    HolisticConfig,
+    holistic_descriptors,
+)
 from topo_nav.mapping.sequence import SequenceConfig
 
 MASKS = {"skyline+logo": (LOWER_HALF, NORDLAND_LOGO), "logo": (NORDLAND_LOGO,)}
-#: The filter the grid varies: ``SequenceConfig``'s defaults without the query window (the
-#: defaults before this benchmark chose ``query_window`` 30), which rows set themselves.
-PLAIN = SequenceConfig(query_window=0)
+#: The filter the grid varies: ``SequenceConfig``'s defaults without the query window,
+#: same-place stretches or leaving at the route's end (the defaults before this benchmark
+#: chose them), which rows set themselves.
+PLAIN = SequenceConfig(query_window=0, same_place=0.0, route_end="stay")
+#: The shipped filter before ``same_place`` and ``route_end`` were chosen.
+PREVIOUS = replace(PLAIN, query_window=30)
 
 
 def grid() -> list[tuple[tuple[HolisticConfig, bool], SequenceConfig]]:
@@ -45,6 +54,11 @@ def grid() -> list[tuple[tuple[HolisticConfig, bool], SequenceConfig]]:
         out.append(
             (key, replace(PLAIN, v_min=v_min, v_steps=steps, query_window=qw, temperature=temp))
         )
+    # The in-the-map decision on the query-window filter: consecutive nodes closer than
+    # ``same_place`` are one place for the score, and belief may leave at the route's end.
+    for level, end in itertools.product((0.0, 0.02, 0.05, 0.1), ("stay", "leave")):
+        if level or end == "leave":
+            out.append((key, replace(PREVIOUS, same_place=level, route_end=end)))
     return out
 
 
@@ -54,6 +68,8 @@ def filter_text(sc: SequenceConfig) -> str:
     extra += "" if sc.length == 10 else f", length {sc.length}"
     extra += f", query window {sc.query_window}" if sc.query_window else ""
     extra += "" if sc.v_min == 0.5 else f", speeds {sc.v_min:g}-{sc.v_max:g} ({sc.v_steps})"
+    extra += f", same place < {sc.same_place:g}" if sc.same_place else ""
+    extra += ", belief leaves at the route's end" if sc.route_end == "leave" else ""
     return (
         f"window ±{sc.enhance_window}, temperature {sc.temperature:g}, relocalise "
         f"{sc.relocalise:g}{extra}"
@@ -77,3 +93,18 @@ def describe(key: tuple[HolisticConfig, bool]) -> str:
         else f"{hc.width}x{hc.height}, patch {hc.patch}, {hc.normalise}"
     )
     return f"{what}, mask {mask}" + ("" if rule else ", no textureless rule")
+
+
+def desc_of(cache: dict, key: tuple[HolisticConfig, bool], summer, winter) -> tuple:
+    """Winter and summer descriptors of ``key = (config, textureless rule)``, made once:
+    ``(winter, summer, metric, rule)``."""
+    if key not in cache:
+        hc, rule = key
+        base = next((v for k, v in cache.items() if k[0] == hc), None)
+        dw, ds = (
+            base[:2]
+            if base
+            else (holistic_descriptors(winter, hc), holistic_descriptors(summer, hc))
+        )
+        cache[key] = (dw, ds, hc.metric, rule)
+    return cache[key]

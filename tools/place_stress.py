@@ -1,9 +1,10 @@
 """Stressed Nordland runs for ``bench_place_folds.py``: checks of how a setting degrades.
 
 What the held-back half of the route may hold and ours holds little of, made from our
-frames: weather on the winter frames (darker, lower contrast, noisier, fog, more snow)
-and the run's course (the winter train standing at a station, long tunnels, a faster
-run). They check settings; nothing here chooses one.
+frames: weather on the winter frames (darker, lower contrast, noisier, fog, more snow),
+the run's course (the winter train standing at a station, long tunnels, a faster run)
+and a run that leaves the map (past the map's last node, or frames of another place
+spliced in mid-run). They check settings; nothing here chooses one.
 """
 
 from __future__ import annotations
@@ -119,3 +120,88 @@ def stops_sentence(
         f"and {in_map.min():.0%}-{in_map.max():.0%} of them are put in the map "
         f"(score >= min_score {sc.min_score:g}): confidently wrong."
     )
+
+
+#: Ways a run leaves the map, the names :func:`leaving_rows` takes.
+LEAVE = ("past the end", "spliced in")
+SPLICE_FRAMES = 40  # frames of another place spliced into the middle of a fold's run
+
+
+def leaving_rows(n: int, kind: str) -> tuple[int, np.ndarray, np.ndarray]:
+    """A run over a fold of ``n`` frames that leaves the map: ``(nodes, rows, truth)``.
+
+    ``past the end``: the map holds the fold's first two thirds (``nodes`` of them), the
+    run goes on to the fold's end; ``spliced in``: the map holds the whole fold and
+    :data:`SPLICE_FRAMES` frames of another place come after its first half. ``rows``
+    indexes the run's frames, the fold's ``0 .. n - 1`` then, for a splice, ``n ..``
+    (the other place's, in order); ``truth`` is the right node, or -1 where the place is
+    not in the map (more than one frame past its last node, or spliced in).
+    """
+    if kind not in LEAVE:
+        raise ValueError(f"leaving must be one of {LEAVE}, got {kind!r}")
+    if kind == "past the end":
+        nodes, rows = 2 * n // 3, np.arange(n)
+        return nodes, rows, np.where(rows > nodes, -1, rows)
+    h = n // 2
+    rows = np.concatenate([np.arange(h), n + np.arange(SPLICE_FRAMES), np.arange(h, n)])
+    return n, rows, np.where(rows >= n, -1, rows)
+
+
+def leaving_counts(
+    diff: np.ndarray, links: np.ndarray, truth: np.ndarray, sc: SequenceConfig
+) -> tuple[int, int]:
+    """How a run that leaves the map goes (``diff`` ``(Q, N)``, ``truth`` from
+    :func:`leaving_rows`): frames from its first frame off the map until the first
+    "not in the map", and the wrong answers it puts in the map (off the map, or more than
+    one node from the truth)."""
+    ans = localise_differences(diff, sc, links)
+    off = truth < 0
+    refused = np.flatnonzero(~ans.in_map[off])
+    delay = int(refused[0]) if refused.size else int(off.sum())
+    wrong = ans.in_map & (off | (np.abs(ans.node - truth) > 1))
+    return delay, int(wrong.sum())
+
+
+def leaving_lines(configs, cache: dict, parts, diff_of, links_of) -> list[str]:
+    """A run that leaves the map (:func:`leaving_rows`), per setting ``(label, descriptor
+    key, filter)``: over every fold, the most frames until "not in the map" and the wrong
+    answers put in the map (their sum, then per fold). ``parts`` are the choosing folds,
+    the choosing part, the report folds and the report part; a splice takes frames of
+    the other part. ``diff_of(desc, queries, nodes)`` and ``links_of(desc, nodes)`` give
+    a difference matrix and node links (``bench_place_folds``' caches)."""
+    choose, _, report, whole_r = parts
+    others = [(s, slice(whole_r.start + 200, whole_r.start + 200 + SPLICE_FRAMES))
+              for s in choose]  # fmt: skip
+    others += [(s, slice(600, 600 + SPLICE_FRAMES)) for s in report]
+    lines = []
+    for label, key, sc in configs:
+        d, cells = cache[key], []
+        for kind in LEAVE:
+            counts = []
+            for s, other in others:
+                nodes, rows, truth = leaving_rows(s.stop - s.start, kind)
+                m = slice(s.start, s.start + nodes)
+                full = np.concatenate([diff_of(d, s, m), diff_of(d, other, m)])[rows]
+                counts.append(leaving_counts(full, links_of(d, m), truth, sc))
+            delay, wrong = np.array(counts).T
+            cells.append(f"{delay.max()} | {wrong.sum()} ({', '.join(map(str, wrong))})")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def leaving_table(lines: list[str]) -> list[str]:
+    """The "run that leaves the map" table of the section."""
+    return [
+        "A run that leaves the map (`place_leaving_rows`, never used to choose), on "
+        "every fold, choosing and report: *past the end*: the map holds the fold's first two "
+        "thirds, the run goes on to the fold's end; *spliced in*: the map holds the whole "
+        f"fold and {SPLICE_FRAMES} winter frames of the other part come after the "
+        "fold's first half. Figures: the most frames, over the folds, from the first frame "
+        'off the map until the first "not in the map"; wrong answers put in the map (off '
+        "the map, or more than one frame from the truth), all folds, then per fold.",
+        "",
+        "| setting | past the end: frames until refused | past the end: wrong in the map | "
+        "spliced in: frames until refused | spliced in: wrong in the map |",
+        "|---|---|---|---|---|",
+        *lines,
+    ]
