@@ -16,6 +16,7 @@ from tools.place_stress import (
     STOP_FRAMES,
     TUNNEL_FRAMES,
     course,
+    held,
     leaving_counts,
     leaving_rows,
     lost_stretches,
@@ -119,3 +120,12 @@ def test_a_run_that_leaves_the_map_is_refused_within_a_few_frames() -> None:
     diff = difference_matrix(np.concatenate([queries, other])[rows], nodes)
     delay, wrong = leaving_counts(diff, node_links(nodes), truth, SequenceConfig())
     assert 5 <= delay <= 15 and wrong == delay
+
+
+def test_hysteresis_holds_a_locked_run_and_lets_go_of_a_jump() -> None:
+    sc = SequenceConfig()  # min_score 7.5, speeds up to 2: a step of -1 .. 3 nodes
+    node = np.array([10, 11, 12, 14, 15, 40, 41, 42])
+    score = np.array([8.0, 3.0, 2.5, 2.1, 1.0, 3.0, 8.0, 0.5])
+    assert held(node, score, sc, 2.0).tolist() == [1, 1, 1, 1, 0, 0, 1, 0]
+    assert held(node, score, sc, 0.0).tolist() == [1, 1, 1, 1, 1, 0, 1, 1]  # not 15 -> 40
+    assert held(node, score, sc, 10.0).tolist() == (score >= 7.5).tolist()

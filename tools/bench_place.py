@@ -166,19 +166,42 @@ SHIPPED = "**shipped**: `map build --camera none --holistic nordland`, `localise
 BEFORE_PLACES = SequenceConfig(same_place=0.0, route_end="stay")
 
 
-def refused_stretches(nodes: np.ndarray, in_map: np.ndarray, start: int = 0) -> str:
-    """The stretches (frames, 1-based from ``start``) where the answer is right but the
-    filter calls it "not in the map"."""
+def refused_stretches(nodes: np.ndarray, in_map: np.ndarray) -> list[tuple[int, int]]:
+    """The stretches ``[a, b)`` of queries where the answer is right (within one frame)
+    but the filter calls it "not in the map"."""
     ref = (np.abs(nodes - np.arange(nodes.size)) <= 1) & ~in_map
     edges = np.flatnonzero(np.diff(np.concatenate([[0], ref.astype(int), [0]])))
-    return ", ".join(
-        f"{start + a + 1}-{start + b}" for a, b in zip(edges[::2], edges[1::2], strict=True)
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
+
+
+def stretch_text(stretches: list[tuple[int, int]], start: int = 0) -> str:
+    return ", ".join(f"{start + a + 1}-{start + b}" for a, b in stretches)
+
+
+def what_the_frames_are(summer: np.ndarray, winter: np.ndarray, res: dict) -> str:
+    """Where the settings before ``same_place`` refuse right answers on the whole half: how
+    many of those frames the summer run and the winter run stood still at (a frame's
+    descriptor closer to the next one's than ``SequenceConfig().same_place``)."""
+    level, c = SequenceConfig().same_place, PRESETS["nordland"]
+    stood = [node_links(holistic_descriptors(x, c)) < level for x in (summer, winter)]
+    nodes, in_map, _ = res["before"]
+    frames = np.concatenate([np.arange(a, b) for a, b in refused_stretches(nodes, in_map)])
+    frames = frames[frames < len(summer) - 1]
+    both = np.mean(stood[0][frames] & stood[1][frames])
+    return (
+        f"Of the {frames.size} right answers refused on the whole half before, the summer "
+        f"run stood still at {np.mean(stood[0][frames]):.0%} (its frame within "
+        f"{level:g} of the next), the winter run at {np.mean(stood[1][frames]):.0%}, both "
+        f"at {both:.0%} (over the whole half: {np.mean(stood[0]):.0%} / "
+        f"{np.mean(stood[1]):.0%}): stations, where many summer nodes hold one view and the "
+        "filter's runner-up, just past `exclude`, is the same place."
     )
 
 
-def cli_lines(root: Path, names: list[str], parts: dict) -> list[str]:
+def cli_lines(root: Path, names: list[str], parts: dict, summer, winter) -> list[str]:
     """The CLI's own count (right *and* in the map) per part and on the whole half in
-    one run, today's settings against those before ``same_place`` / ``route_end``."""
+    one run, today's settings against those before ``same_place`` / ``route_end``, and
+    what the refused frames are."""
     runs = {
         "whole half, one run": (0, cli_run(root, names, {"shipped": None, "before": BEFORE_PLACES}))
     }
@@ -197,9 +220,10 @@ def cli_lines(root: Path, names: list[str], parts: dict) -> list[str]:
             ok = np.abs(nodes - np.arange(nodes.size)) <= 1
             lines.append(
                 f"| {run_name} | {label} | {ok.mean():.1%} | **{np.mean(ok & in_map):.1%}** | "
-                f"{int(np.sum(~ok & in_map))} | {refused_stretches(nodes, in_map, start)} |"
+                f"{int(np.sum(~ok & in_map))} | "
+                f"{stretch_text(refused_stretches(nodes, in_map), start)} |"
             )
-    return lines
+    return [*lines, "", what_the_frames_are(summer, winter, runs["whole half, one run"][1])]
 
 
 def negatives(summer: np.ndarray, winter: np.ndarray, cfg: SequenceConfig) -> dict:
@@ -362,7 +386,7 @@ def main(argv: list[str] | None = None) -> int:
         "the settings before `same_place` and `route_end` (`same_place=0`,",
         '`route_end="stay"`, what a map written before them loads with).',
         "",
-        *cli_lines(args.data / "nordland-64x32", names, parts),
+        *cli_lines(args.data / "nordland-64x32", names, parts, summer, winter),
         "",
         "### Not in the map (real negatives)",
         "",

@@ -1,24 +1,16 @@
 """Nordland settings that carry over: chosen on folds for the worst fold, reported apart.
 
-Settings chosen on frames 1-1073 of the half of the route we have reached 99.6% on the
-rest of it but 85.0% on the held-back second half: they did not carry over. Here a
-setting (holistic descriptor and sequence filter) is chosen by its *worst* fold: the
+A setting (holistic descriptor and sequence filter) is chosen by its *worst* fold: the
 choosing part (frames 1 .. ``--tune`` of the route) is cut into ``--folds`` contiguous
 stretches, each its own summer map with its own winter queries, and the setting with
-the best worst-fold top-1 wins (ties: the best mean). It is then reported on the report
-part (the rest of the route), cut into folds the same way, which no choice looked at.
-The "not in the map" threshold is calibrated the same way: on each choosing fold a map
-of its first half, the winter views of its second half as real negatives; the
-threshold is the largest negative score over the choosing folds.
-
-The settings include XFeat's learned cells (the ``nordland-xfeat`` preset) beside the
-SeqSLAM thumbnails, all with the textureless rule of ``sequence.without_textureless``.
-Checks that never choose (``tools/place_stress.py``): recovery after a wrong start, the
-same settings on stressed winter frames (darker, lower contrast, noisier, fog, snow) and
-on a changed course (the winter train standing at stations, long tunnels, a faster
-run), and a candidate emission that gives evidence only where a match stands out of its
-frame. The HMM's emissions (the best line of any speed, each state's own speed's line, or
-each frame once) are settings among the others.
+the best worst-fold top-1 wins (ties: most right answers in the map). It is then
+reported on the report part (the rest), cut into folds the same way. The "not in the
+map" threshold is calibrated the same way (real negatives: each fold's second half
+on a map of its first). Settings include XFeat's learned cells and the HMM's emissions.
+Checks that never choose (``tools/place_stress.py``): recovery after a wrong start,
+stressed winter frames (darker, lower contrast, noisier, fog, snow), a changed course
+(stops, tunnels, a faster run), runs that leave the map, and two candidates (evidence
+only where a match stands out of its frame; hysteresis of the in-map answer).
 
     .venv/bin/python tools/bench_place_folds.py            # writes BENCHMARKS.md
 """
@@ -65,6 +57,7 @@ from topo_nav.mapping.sequence import (  # noqa: E402
 )
 from topo_nav.progress import progress  # noqa: E402
 
+HOLDS = (0.0, 2.0, 4.0)  # levels of the hysteresis candidate (place_stress.held)
 TIE = 0.005  # worst-fold top-1 this close to the best counts as a tie (about one frame)
 
 
@@ -167,15 +160,17 @@ def accepted(desc, parts: list[slice], sc: SequenceConfig, thr: float) -> float:
     return float(np.mean((pos >= thr) & right) / max(np.mean(right), 1e-9))
 
 
-def right_in_map(desc, whole: slice, parts: list[slice], sc: SequenceConfig) -> list[float]:
+def right_in_map(desc, whole: slice, parts: list[slice], sc: SequenceConfig,
+                 hold: float | None = None) -> list[float]:  # fmt: skip
     """Per fold, the CLI's count: answers right (within one frame) *and* in the map at
-    ``sc.min_score``, of each fold's winter run on the map of every summer frame of
-    ``whole``."""
+    ``sc.min_score`` (with ``hold``, ``place_stress.held``'s), of each fold's winter run
+    on the map of every summer frame of ``whole``."""
     out = []
     for s in parts:
         ans = localise_differences(diff_of(desc, s, whole), sc, links_of(desc, whole))
         ok = np.abs(ans.node - np.arange(s.start - whole.start, s.stop - whole.start)) <= 1
-        out.append(float(np.mean(ok & ans.in_map)))
+        kept = ans.in_map if hold is None else stress.held(ans.node, ans.score, sc, hold)
+        out.append(float(np.mean(ok & kept)))
     return out
 
 
@@ -467,13 +462,19 @@ def main(argv: list[str] | None = None) -> int:
     neg_lines = rejection_lines([*named, *([first] if first[1:] != shipped else [])], cache, parts)
     calibrated = replace(shipped[1], min_score=threshold(cache[shipped[0]], choose, whole_c,
                                                          shipped[1])[0])  # fmt: skip
-    leaving = [*named[:3], (f"shipped at its calibrated {calibrated.min_score:.2f}", shipped[0],
-                            calibrated)]  # fmt: skip
-    leave_lines = stress.leaving_lines(leaving, cache, parts, diff_of, links_of)
+    leaving = [(*n, None) for n in named[:3]] + [
+        (f"shipped at its calibrated {calibrated.min_score:.2f}", shipped[0], calibrated, None)
+    ]
+    leaving += [(f"shipped, held down to {h:g} (hysteresis)", *shipped, h) for h in HOLDS]
+    every = slice(0, len(names))
+    rims = [" / ".join(", ".join(f"{v:.1%}" for v in right_in_map(cache[k], w, p, sc, h))
+                       for p, w in ((choose, whole_c), (report, whole_r), ([every], every)))
+            for _, k, sc, h in leaving]  # fmt: skip
+    leave_lines = stress.leaving_lines(leaving, cache, parts, diff_of, links_of, rims)
     candidate, (sc_c, level) = standout_lines(cache[shipped[0]], parts)
     checked = [(label, key, sc, None) for label, key, sc in named]
     checked += [
-        (label, key, sc, None) for label, key, sc, _ in [rows[i] for i in (3, *checked_too)]
+        (label, key, sc, None) for label, key, sc, _ in [rows[i] for i in (4, *checked_too)]
     ]
     label_c = f"standout candidate (level {level:g}, temperature {sc_c.temperature:g})"
     checks = check_lines([*checked, (label_c, shipped[0], sc_c, level)], cache, winter, parts, 0)

@@ -147,25 +147,43 @@ def leaving_rows(n: int, kind: str) -> tuple[int, np.ndarray, np.ndarray]:
     return n, rows, np.where(rows >= n, -1, rows)
 
 
+def held(node: np.ndarray, score: np.ndarray, sc: SequenceConfig, hold: float) -> np.ndarray:
+    """The candidate hysteresis: in the map at ``sc.min_score``, and kept in the map while
+    the run stays locked: the score stays at ``hold`` or above and the best node moves on
+    as the filter's speeds allow (back one node to ``ceil(v_max) + 1`` ahead)."""
+    out = np.zeros(node.size, dtype=bool)
+    step_max = int(np.ceil(sc.v_max)) + 1
+    for t in range(node.size):
+        locked = t > 0 and out[t - 1] and -1 <= node[t] - node[t - 1] <= step_max
+        out[t] = score[t] >= sc.min_score or (locked and score[t] >= hold)
+    return out
+
+
 def leaving_counts(
-    diff: np.ndarray, links: np.ndarray, truth: np.ndarray, sc: SequenceConfig
+    diff: np.ndarray,
+    links: np.ndarray,
+    truth: np.ndarray,
+    sc: SequenceConfig,
+    hold: float | None = None,
 ) -> tuple[int, int]:
     """How a run that leaves the map goes (``diff`` ``(Q, N)``, ``truth`` from
     :func:`leaving_rows`): frames from its first frame off the map until the first
     "not in the map", and the wrong answers it puts in the map (off the map, or more than
-    one node from the truth)."""
+    one node from the truth); with ``hold`` the in-map answer is :func:`held`'s."""
     ans = localise_differences(diff, sc, links)
+    in_map = ans.in_map if hold is None else held(ans.node, ans.score, sc, hold)
     off = truth < 0
-    refused = np.flatnonzero(~ans.in_map[off])
+    refused = np.flatnonzero(~in_map[off])
     delay = int(refused[0]) if refused.size else int(off.sum())
-    wrong = ans.in_map & (off | (np.abs(ans.node - truth) > 1))
+    wrong = in_map & (off | (np.abs(ans.node - truth) > 1))
     return delay, int(wrong.sum())
 
 
-def leaving_lines(configs, cache: dict, parts, diff_of, links_of) -> list[str]:
+def leaving_lines(configs, cache: dict, parts, diff_of, links_of, extra: list[str]) -> list[str]:
     """A run that leaves the map (:func:`leaving_rows`), per setting ``(label, descriptor
-    key, filter)``: over every fold, the most frames until "not in the map" and the wrong
-    answers put in the map (their sum, then per fold). ``parts`` are the choosing folds,
+    key, filter, hold level or None)``: over every fold, the most frames until "not in
+    the map" and the wrong answers put in the map (their sum, then per fold); each line
+    ends with its cell of ``extra``. ``parts`` are the choosing folds,
     the choosing part, the report folds and the report part; a splice takes frames of
     the other part. ``diff_of(desc, queries, nodes)`` and ``links_of(desc, nodes)`` give
     a difference matrix and node links (``bench_place_folds``' caches)."""
@@ -174,7 +192,7 @@ def leaving_lines(configs, cache: dict, parts, diff_of, links_of) -> list[str]:
               for s in choose]  # fmt: skip
     others += [(s, slice(600, 600 + SPLICE_FRAMES)) for s in report]
     lines = []
-    for label, key, sc in configs:
+    for (label, key, sc, hold), last in zip(configs, extra, strict=True):
         d, cells = cache[key], []
         for kind in LEAVE:
             counts = []
@@ -182,26 +200,30 @@ def leaving_lines(configs, cache: dict, parts, diff_of, links_of) -> list[str]:
                 nodes, rows, truth = leaving_rows(s.stop - s.start, kind)
                 m = slice(s.start, s.start + nodes)
                 full = np.concatenate([diff_of(d, s, m), diff_of(d, other, m)])[rows]
-                counts.append(leaving_counts(full, links_of(d, m), truth, sc))
+                counts.append(leaving_counts(full, links_of(d, m), truth, sc, hold))
             delay, wrong = np.array(counts).T
             cells.append(f"{delay.max()} | {wrong.sum()} ({', '.join(map(str, wrong))})")
-        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {last} |")
     return lines
 
 
 def leaving_table(lines: list[str]) -> list[str]:
     """The "run that leaves the map" table of the section."""
     return [
-        "A run that leaves the map (`place_leaving_rows`, never used to choose), on "
+        "A run that leaves the map (`place_stress.leaving_rows`, never used to choose), on "
         "every fold, choosing and report: *past the end*: the map holds the fold's first two "
         "thirds, the run goes on to the fold's end; *spliced in*: the map holds the whole "
         f"fold and {SPLICE_FRAMES} winter frames of the other part come after the "
         "fold's first half. Figures: the most frames, over the folds, from the first frame "
         'off the map until the first "not in the map"; wrong answers put in the map (off '
-        "the map, or more than one frame from the truth), all folds, then per fold.",
+        "the map, or more than one frame from the truth), all folds, then per fold. The "
+        "hysteresis candidate (`place_stress.held`) keeps an answer in the map while the "
+        "run stays locked: its score stays at the level or above and its node moves on as "
+        "the filter's speeds allow.",
         "",
         "| setting | past the end: frames until refused | past the end: wrong in the map | "
-        "spliced in: frames until refused | spliced in: wrong in the map |",
-        "|---|---|---|---|---|",
+        "spliced in: frames until refused | spliced in: wrong in the map | right and in "
+        "the map: choosing folds / report folds / whole half, one run |",
+        "|---|---|---|---|---|---|",
         *lines,
     ]
