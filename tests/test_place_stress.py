@@ -79,9 +79,9 @@ def test_a_stop_the_map_never_made_leaves_the_belief_running_ahead() -> None:
     queries, nodes, truth = noisy_route(np.random.default_rng(6), n=150, noise=1.0)
     rows, _ = course(150, "stops")
     diff = difference_matrix(queries[rows], nodes)
-    longest, ahead, in_map = lost_stretches(diff, truth[rows], SequenceConfig())
+    longest, ahead, in_map, kept = lost_stretches(diff, truth[rows], SequenceConfig())
     assert STOP_FRAMES // 2 <= longest <= 2 * STOP_FRAMES
-    assert ahead > 0.9 and 0.0 <= in_map <= 1.0
+    assert ahead > 0.9 and 0.0 <= in_map <= 1.0 and (kept > 0) == (in_map > 0)
     still = lost_stretches(difference_matrix(queries, nodes), truth, SequenceConfig())
     assert still[0] <= 3
     text = stops_sentence([(diff, truth[rows])], SequenceConfig())

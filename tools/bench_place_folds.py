@@ -480,8 +480,11 @@ def main(argv: list[str] | None = None) -> int:
     checks = check_lines([*checked, (label_c, shipped[0], sc_c, level)], cache, winter, parts, 0)
     runs = [(stress.course(s.stop - s.start, "stops")[0], s, w) for s, w in
             [(s, whole_c) for s in choose] + [(s, whole_r) for s in report]]  # fmt: skip
-    runs = [(diff_of(cache[shipped[0]], s, w)[r], r + s.start - w.start) for r, s, w in runs]
-    checks += ["", stress.stops_sentence(runs, shipped[1]), "", *stress.leaving_table(leave_lines)]
+    d = cache[shipped[0]]
+    runs = [(diff_of(d, s, w)[r], r + s.start - w.start, links_of(d, w)) for r, s, w in runs]
+    checks += ["", stress.stops_sentence(runs, shipped[1]), "",
+               stress.stops_sentence(runs, PREVIOUS, "the previous setting"), "",
+               *stress.leaving_table(leave_lines)]  # fmt: skip
     if first[1] == shipped[0] and first[2] != shipped[1]:
         checks += ["", stress.stops_sentence(runs, first[2], f"chosen #1, {filter_text(first[2])}")]
     print(f"{len(results)} settings in {time.perf_counter() - t0:.0f} s", file=sys.stderr)

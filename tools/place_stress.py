@@ -89,36 +89,41 @@ def standout_nodes(diff: np.ndarray, sc: SequenceConfig, level: float) -> np.nda
 
 
 def lost_stretches(
-    diff: np.ndarray, truth: np.ndarray, sc: SequenceConfig
-) -> tuple[int, float, float]:
+    diff: np.ndarray, truth: np.ndarray, sc: SequenceConfig, links: np.ndarray | None = None
+) -> tuple[int, float, float, int]:
     """How a run on the difference matrix ``diff`` ``(Q, N)`` goes wrong: its longest
     stretch of answers more than one node from ``truth`` ``(Q,)``, the share of its
-    wrong answers ahead of the truth, and the share of them put "in the map"."""
-    ans = localise_differences(diff, sc)
+    wrong answers ahead of the truth, the share of them put "in the map" and their number
+    (``links``: the nodes' ``sequence.node_links``, for ``sc.same_place``)."""
+    ans = localise_differences(diff, sc, links)
     wrong = np.abs(ans.node - truth) > 1
     edges = np.flatnonzero(np.diff(np.concatenate([[0], wrong.astype(int), [0]])))
     longest = int(np.max(edges[1::2] - edges[::2], initial=0))
     n = max(int(wrong.sum()), 1)
     ahead = np.sum(wrong & (ans.node > truth)) / n
-    return longest, float(ahead), float(np.sum(wrong & ans.in_map) / n)
+    kept = int(np.sum(wrong & ans.in_map))
+    return longest, float(ahead), kept / n, kept
 
 
 def stops_sentence(
-    runs: list[tuple[np.ndarray, np.ndarray]],
+    runs: list[tuple[np.ndarray, ...]],
     sc: SequenceConfig,
     label: str = "the shipped setting",
 ) -> str:
-    """What :func:`lost_stretches` finds over the ``stops`` runs ``(diff, truth)`` of
-    every fold with the filter ``sc`` (named ``label``), as a sentence for the
-    benchmark's section."""
-    longest, ahead, in_map = np.array([lost_stretches(d, t, sc) for d, t in runs]).T
+    """What :func:`lost_stretches` finds over the ``stops`` runs ``(diff, truth)`` or
+    ``(diff, truth, links)`` of every fold with the filter ``sc`` (named ``label``), as a
+    sentence for the benchmark's section."""
+    longest, ahead, in_map, count = np.array(
+        [lost_stretches(r[0], r[1], sc, *r[2:]) for r in runs]
+    ).T
     return (
         f"With stops ({label}), per fold: the longest wrong stretch is "
         f"{longest.min():.0f}-{longest.max():.0f} frames for a stop of {STOP_FRAMES} "
         f"(the speeds start at v_min {sc.v_min:g}, so the belief runs on ahead); "
         f"{ahead.min():.0%}-{ahead.max():.0%} of the wrong answers lie ahead of the truth "
         f"and {in_map.min():.0%}-{in_map.max():.0%} of them are put in the map "
-        f"(score >= min_score {sc.min_score:g}): confidently wrong."
+        f"(score >= min_score {sc.min_score:g}; {count.sum():.0f} over the folds): "
+        "confidently wrong."
     )
 
 

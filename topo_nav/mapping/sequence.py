@@ -52,7 +52,7 @@ stays above the threshold calibrated over four folds of the route, where no wron
 answer may score above it either, and the filter's defaults are the ones chosen there
 for the best worst fold (``tools/bench_place_folds.py``).
 
-Where a right answer is refused on Nordland it is mostly at a station both trains stood
+Where a right answer is refused on Nordland it is often at a station both trains stood
 at (44% of the refused frames of our half, against 13% of all frames): the summer run
 left many nodes of one view, the posterior spreads over them, and the "runner-up" just
 past ``exclude`` is the same place, or the mass the route's end had piled up (stretches
@@ -60,10 +60,11 @@ of up to 43 frames at scores 1-6). So consecutive nodes whose descriptors differ
 than ``same_place`` count as one place, and the runner-up is sought beyond the best
 node's place (:func:`same_place_spans`); and with ``route_end="leave"`` belief carried
 past the last node leaves the route instead of piling on it, so a run that goes on
-beyond the map is refused at once (it stayed "in the map" up to 6 frames). Neither moves
-an answer, only its score; both were chosen by ``tools/bench_place_folds.py`` (a tie on
-top-1, won on right answers in the map). Through ``Localiser.localise_sequence`` on our
-whole half the answers both right and in the map go from 90.8% to 92.0%, none wrong.
+beyond the map is refused at once (it stayed "in the map" up to 6 frames). On our half
+neither moved an answer of the default filter, only scores; both were chosen by
+``tools/bench_place_folds.py`` (a tie on top-1, won on right answers in the map).
+Through ``Localiser.localise_sequence`` on our whole half the answers both right and in
+the map go from 90.8% to 92.0%, none wrong.
 Not adopted: keeping an answer in the map while the run stays locked (hysteresis) takes
 most refusals (98.3%), but a run with 40 frames of elsewhere spliced in then stays "in
 the map" through nearly all of them: views there carry no evidence either way, so
