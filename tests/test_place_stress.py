@@ -20,6 +20,7 @@ from tools.place_stress import (
     leaving_counts,
     leaving_rows,
     lost_stretches,
+    mass_scores,
     standout_evidence,
     standout_nodes,
     stops_sentence,
@@ -129,3 +130,14 @@ def test_hysteresis_holds_a_locked_run_and_lets_go_of_a_jump() -> None:
     assert held(node, score, sc, 2.0).tolist() == [1, 1, 1, 1, 0, 0, 1, 0]
     assert held(node, score, sc, 0.0).tolist() == [1, 1, 1, 1, 1, 0, 1, 1]  # not 15 -> 40
     assert held(node, score, sc, 10.0).tolist() == (score >= 7.5).tolist()
+
+
+def test_posterior_mass_scores_are_high_on_the_route_and_low_off_it() -> None:
+    rng = np.random.default_rng(3)
+    queries, nodes, truth = noisy_route(rng, noise=1.5)
+    node, on = mass_scores(difference_matrix(queries, nodes), SequenceConfig(), 1)
+    assert right(node[10:], truth[10:]) > 0.95
+    _, off = mass_scores(
+        difference_matrix(rng.normal(size=queries.shape), nodes), SequenceConfig(), 1
+    )
+    assert np.median(on[10:]) > 0.0 > np.median(off[10:])  # more / less than even odds

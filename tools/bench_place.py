@@ -41,6 +41,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from tools.kit import Benchmark, table  # noqa: E402
+from tools.place_stress import mass_scores  # noqa: E402
 from topo_nav.cli import main as topo_nav_main  # noqa: E402
 from topo_nav.files.images import read_image  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
@@ -235,7 +236,25 @@ def negatives(summer: np.ndarray, winter: np.ndarray, cfg: SequenceConfig) -> di
     pos = localise_differences(difference_matrix(dw[:h], ds), cfg, links)
     neg = localise_differences(difference_matrix(dw[h:], ds), cfg, links)
     right = np.abs(pos.node - np.arange(h)) <= 1
-    return {"pos": pos.score, "right": right, "neg": neg.score}
+    out = {"pos": pos.score, "right": right, "neg": neg.score}
+    for k in (1, cfg.exclude):  # the candidate: posterior mass near the best node
+        node, score = mass_scores(difference_matrix(dw[:h], ds), cfg, k)
+        neg_k = mass_scores(difference_matrix(dw[h:], ds), cfg, k)[1]
+        right_k = np.abs(node - np.arange(h)) <= 1
+        out[f"mass {k}"] = {"pos": score, "right": right_k, "neg": neg_k}
+    return out
+
+
+def mass_rows(neg: dict, cfg: SequenceConfig) -> list[str]:
+    """Rejection rows of the candidate score (``place_stress.mass_scores``), each
+    threshold the largest negative score of the tuning part."""
+    rows = []
+    for k in (1, cfg.exclude):
+        thr = float(np.max(neg["tuning"][f"mass {k}"]["neg"]))
+        for part in ("tuning", "test"):
+            label = f"{part}, posterior mass within ±{k} as the score, log-odds ({thr:.2f})"
+            rows.append(rejection_row(label, neg[part][f"mass {k}"], thr))
+    return rows
 
 
 def rejection_row(name: str, s: dict, threshold: float) -> str:
@@ -393,7 +412,9 @@ def main(argv: list[str] | None = None) -> int:
         "Each part: a map of the summer frames of its first half; its first half's winter",
         "frames are positives, its second half's are negatives (places the map does not",
         f"hold). Threshold = the largest negative score of the tuning part: {threshold:.2f}",
-        f"(`SequenceConfig.min_score` default {cfg.min_score}).",
+        f"(`SequenceConfig.min_score` default {cfg.min_score}). The last rows try a",
+        "candidate score, a probability: the log-odds of the filter's posterior mass within",
+        "±k nodes of its best (`place_stress.mass_scores`), thresholds chosen the same way.",
         "",
         "| part | positives / negatives | negatives accepted | right answers accepted | "
         "accepted and wrong | median score negative / right |",
@@ -401,6 +422,7 @@ def main(argv: list[str] | None = None) -> int:
         rejection_row("tuning", neg["tuning"], threshold),
         rejection_row("**test**", neg["test"], threshold),
         rejection_row("test, default min_score", neg["test"], cfg.min_score),
+        *mass_rows(neg, cfg),
         "",
         tum_section(args.data / "tum-fr3-long-office"),
     ]

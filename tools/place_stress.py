@@ -17,6 +17,7 @@ from topo_nav.mapping.sequence import (
     hmm_scores,
     line_scores,
     localise_differences,
+    standardise_over_queries,
 )
 
 #: Weather on the winter frames, the names :func:`weather` takes.
@@ -86,6 +87,20 @@ def standout_nodes(diff: np.ndarray, sc: SequenceConfig, level: float) -> np.nda
     in place of the line score (the candidate measured in ``bench_place_folds.py``)."""
     cost = line_scores(enhance_contrast(diff, sc.enhance_window), sc)
     return np.argmin(hmm_scores(standout_evidence(cost, level), sc), axis=1)
+
+
+def mass_scores(diff: np.ndarray, sc: SequenceConfig, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The candidate score as a probability: best node per query ``(Q,)`` of the route HMM
+    and the log-odds of the posterior mass within ``k`` nodes of it (``log(m / (1 - m))``;
+    the relocalisation floor spread over the other nodes keeps ``1 - m`` above zero)."""
+    enhanced = standardise_over_queries(enhance_contrast(diff, sc.enhance_window), sc.query_window)
+    post = np.exp(-hmm_scores(line_scores(enhanced, sc), sc))
+    node = post.argmax(axis=1)
+    cum = np.concatenate([np.zeros((post.shape[0], 1)), np.cumsum(post, axis=1)], axis=1)
+    rows = np.arange(post.shape[0])
+    lo, hi = np.maximum(node - k, 0), np.minimum(node + k + 1, post.shape[1])
+    m = np.clip((cum[rows, hi] - cum[rows, lo]) / cum[:, -1], 1e-300, 1.0 - 1e-16)
+    return node, np.log(m) - np.log1p(-m)
 
 
 def lost_stretches(
