@@ -12,17 +12,22 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from tests.test_sequence import noisy_route, right
 from tools.place_stress import (
+    SPLICE_FRAMES,
     STOP_FRAMES,
     TUNNEL_FRAMES,
     course,
+    held,
+    leaving_counts,
+    leaving_rows,
     lost_stretches,
+    mass_scores,
     standout_evidence,
     standout_nodes,
     stops_sentence,
     weather,
 )
 from topo_nav.mapping.holistic import difference_matrix
-from topo_nav.mapping.sequence import SequenceConfig, localise_differences
+from topo_nav.mapping.sequence import SequenceConfig, localise_differences, node_links
 
 
 def test_course_stands_tunnels_and_skips() -> None:
@@ -75,9 +80,9 @@ def test_a_stop_the_map_never_made_leaves_the_belief_running_ahead() -> None:
     queries, nodes, truth = noisy_route(np.random.default_rng(6), n=150, noise=1.0)
     rows, _ = course(150, "stops")
     diff = difference_matrix(queries[rows], nodes)
-    longest, ahead, in_map = lost_stretches(diff, truth[rows], SequenceConfig())
+    longest, ahead, in_map, kept = lost_stretches(diff, truth[rows], SequenceConfig())
     assert STOP_FRAMES // 2 <= longest <= 2 * STOP_FRAMES
-    assert ahead > 0.9 and 0.0 <= in_map <= 1.0
+    assert ahead > 0.9 and 0.0 <= in_map <= 1.0 and (kept > 0) == (in_map > 0)
     still = lost_stretches(difference_matrix(queries, nodes), truth, SequenceConfig())
     assert still[0] <= 3
     text = stops_sentence([(diff, truth[rows])], SequenceConfig())
@@ -85,3 +90,54 @@ def test_a_stop_the_map_never_made_leaves_the_belief_running_ahead() -> None:
     assert "With stops (the shipped setting)" in text
     other = SequenceConfig(query_window=20)
     assert "With stops (window 20)" in stops_sentence([(diff, truth[rows])], other, "window 20")
+
+
+def test_leaving_rows_mark_what_the_map_does_not_hold() -> None:
+    nodes, rows, truth = leaving_rows(90, "past the end")
+    assert nodes == 60 and rows.tolist() == list(range(90))
+    assert (truth < 0).sum() == 29 and truth[60] == 60  # one frame on still counts
+    nodes, rows, truth = leaving_rows(90, "spliced in")
+    assert nodes == 90 and rows.size == 90 + SPLICE_FRAMES
+    assert np.flatnonzero(truth < 0).tolist() == list(range(45, 45 + SPLICE_FRAMES))
+    assert rows[45] == 90 and truth[45 + SPLICE_FRAMES] == 45
+    with pytest.raises(ValueError, match="leaving must be one of"):
+        leaving_rows(90, "sideways")
+
+
+def test_a_run_that_leaves_the_map_is_refused_within_a_few_frames() -> None:
+    """Off the map's end the shipped filter refuses at once; the filter whose belief
+    stays on the last node goes on "in the map" a while (2 frames measured). Views of
+    elsewhere spliced in are refused once they fill the 10-frame line (10 measured)."""
+    rng = np.random.default_rng(0)
+    queries, nodes, _ = noisy_route(rng, n=150, noise=1.0)
+    n, rows, truth = leaving_rows(150, "past the end")
+    diff, links = difference_matrix(queries[rows], nodes[:n]), node_links(nodes[:n])
+    assert leaving_counts(diff, links, truth, SequenceConfig()) == (0, 0)
+    stay = SequenceConfig(route_end="stay")
+    delay, wrong = leaving_counts(diff, links, truth, stay)
+    assert 1 <= delay <= 10 and wrong == delay
+    n, rows, truth = leaving_rows(150, "spliced in")
+    other = rng.normal(size=(SPLICE_FRAMES, 64))  # views of elsewhere
+    diff = difference_matrix(np.concatenate([queries, other])[rows], nodes)
+    delay, wrong = leaving_counts(diff, node_links(nodes), truth, SequenceConfig())
+    assert 5 <= delay <= 15 and wrong == delay
+
+
+def test_hysteresis_holds_a_locked_run_and_lets_go_of_a_jump() -> None:
+    sc = SequenceConfig()  # min_score 7.5, speeds up to 2: a step of -1 .. 3 nodes
+    node = np.array([10, 11, 12, 14, 15, 40, 41, 42])
+    score = np.array([8.0, 3.0, 2.5, 2.1, 1.0, 3.0, 8.0, 0.5])
+    assert held(node, score, sc, 2.0).tolist() == [1, 1, 1, 1, 0, 0, 1, 0]
+    assert held(node, score, sc, 0.0).tolist() == [1, 1, 1, 1, 1, 0, 1, 1]  # not 15 -> 40
+    assert held(node, score, sc, 10.0).tolist() == (score >= 7.5).tolist()
+
+
+def test_posterior_mass_scores_are_high_on_the_route_and_low_off_it() -> None:
+    rng = np.random.default_rng(3)
+    queries, nodes, truth = noisy_route(rng, noise=1.5)
+    node, on = mass_scores(difference_matrix(queries, nodes), SequenceConfig(), 1)
+    assert right(node[10:], truth[10:]) > 0.95
+    _, off = mass_scores(
+        difference_matrix(rng.normal(size=queries.shape), nodes), SequenceConfig(), 1
+    )
+    assert np.median(on[10:]) > 0.0 > np.median(off[10:])  # more / less than even odds

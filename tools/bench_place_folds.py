@@ -1,24 +1,16 @@
 """Nordland settings that carry over: chosen on folds for the worst fold, reported apart.
 
-Settings chosen on frames 1-1073 of the half of the route we have reached 99.6% on the
-rest of it but 85.0% on the held-back second half: they did not carry over. Here a
-setting (holistic descriptor and sequence filter) is chosen by its *worst* fold: the
+A setting (holistic descriptor and sequence filter) is chosen by its *worst* fold: the
 choosing part (frames 1 .. ``--tune`` of the route) is cut into ``--folds`` contiguous
 stretches, each its own summer map with its own winter queries, and the setting with
-the best worst-fold top-1 wins (ties: the best mean). It is then reported on the report
-part (the rest of the route), cut into folds the same way, which no choice looked at.
-The "not in the map" threshold is calibrated the same way: on each choosing fold a map
-of its first half, the winter views of its second half as real negatives; the
-threshold is the largest negative score over the choosing folds.
-
-The settings include XFeat's learned cells (the ``nordland-xfeat`` preset) beside the
-SeqSLAM thumbnails, all with the textureless rule of ``sequence.without_textureless``.
-Checks that never choose (``tools/place_stress.py``): recovery after a wrong start, the
-same settings on stressed winter frames (darker, lower contrast, noisier, fog, snow) and
-on a changed course (the winter train standing at stations, long tunnels, a faster
-run), and a candidate emission that gives evidence only where a match stands out of its
-frame. The HMM's emissions (the best line of any speed, each state's own speed's line, or
-each frame once) are settings among the others.
+the best worst-fold top-1 wins (ties: most right answers in the map). It is then
+reported on the report part (the rest), cut into folds the same way. The "not in the
+map" threshold is calibrated the same way (real negatives: each fold's second half
+on a map of its first). Settings include XFeat's learned cells and the HMM's emissions.
+Checks that never choose (``tools/place_stress.py``): recovery after a wrong start,
+stressed winter frames (darker, lower contrast, noisier, fog, snow), a changed course
+(stops, tunnels, a faster run), runs that leave the map, and two candidates (evidence
+only where a match stands out of its frame; hysteresis of the in-map answer).
 
     .venv/bin/python tools/bench_place_folds.py            # writes BENCHMARKS.md
 """
@@ -39,7 +31,15 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 import place_stress as stress  # noqa: E402
 from bench_place import DATA, load_nordland, top1  # noqa: E402
-from place_folds_grid import BEFORE, PLAIN, describe, filter_text, grid  # noqa: E402
+from place_folds_grid import (  # noqa: E402
+    BEFORE,
+    PLAIN,
+    PREVIOUS,
+    desc_of,
+    describe,
+    filter_text,
+    grid,
+)
 
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.mapping.holistic import (  # noqa: E402
@@ -52,26 +52,13 @@ from topo_nav.mapping.holistic import (  # noqa: E402
 from topo_nav.mapping.sequence import (  # noqa: E402
     SequenceConfig,
     localise_differences,
+    node_links,
     without_textureless,
 )
 from topo_nav.progress import progress  # noqa: E402
 
+HOLDS = (0.0, 2.0, 4.0)  # levels of the hysteresis candidate (place_stress.held)
 TIE = 0.005  # worst-fold top-1 this close to the best counts as a tie (about one frame)
-
-
-def desc_of(cache: dict, key: tuple[HolisticConfig, bool], summer, winter) -> tuple:
-    """Winter and summer descriptors of ``key = (config, textureless rule)``, made once:
-    ``(winter, summer, metric, rule)``."""
-    if key not in cache:
-        hc, rule = key
-        base = next((v for k, v in cache.items() if k[0] == hc), None)
-        dw, ds = (
-            base[:2]
-            if base
-            else (holistic_descriptors(winter, hc), holistic_descriptors(summer, hc))
-        )
-        cache[key] = (dw, ds, hc.metric, rule)
-    return cache[key]
 
 
 _DIFFS: dict = {}
@@ -87,6 +74,17 @@ def diff_of(desc: tuple, qs: slice, rs: slice) -> np.ndarray:
         d = without_textureless(d, textureless(dw[qs]), textureless(ds[rs])) if rule else d
         _DIFFS[key] = (d, dw, ds)
     return _DIFFS[key][0]
+
+
+_LINKS: dict = {}
+
+
+def links_of(desc: tuple, rs: slice) -> np.ndarray:
+    """The differences between consecutive summer nodes ``rs`` (``sequence.node_links``)."""
+    key = (id(desc[1]), rs.start, rs.stop)
+    if key not in _LINKS:
+        _LINKS[key] = node_links(desc[1][rs], desc[2])
+    return _LINKS[key]
 
 
 def folds(lo: int, hi: int, k: int) -> list[slice]:
@@ -130,8 +128,9 @@ def _negatives(desc, parts: list[slice], sc: SequenceConfig) -> tuple[list, list
     pos, right, neg = [], [], []
     for s in parts:
         mid = (s.start + s.stop) // 2
-        p = localise_differences(diff_of(desc, slice(s.start, mid), slice(s.start, mid)), sc)
-        n = localise_differences(diff_of(desc, slice(mid, s.stop), slice(s.start, mid)), sc)
+        m, links = slice(s.start, mid), links_of(desc, slice(s.start, mid))
+        p = localise_differences(diff_of(desc, m, m), sc, links)
+        n = localise_differences(diff_of(desc, slice(mid, s.stop), m), sc, links)
         pos.append(p.score)
         right.append(np.abs(p.node - np.arange(mid - s.start)) <= 1)
         neg.append(n.score)
@@ -161,23 +160,44 @@ def accepted(desc, parts: list[slice], sc: SequenceConfig, thr: float) -> float:
     return float(np.mean((pos >= thr) & right) / max(np.mean(right), 1e-9))
 
 
+def right_in_map(desc, whole: slice, parts: list[slice], sc: SequenceConfig,
+                 hold: float | None = None) -> list[float]:  # fmt: skip
+    """Per fold, the CLI's count: answers right (within one frame) *and* in the map at
+    ``sc.min_score`` (with ``hold``, ``place_stress.held``'s), of each fold's winter run
+    on the map of every summer frame of ``whole``."""
+    out = []
+    for s in parts:
+        ans = localise_differences(diff_of(desc, s, whole), sc, links_of(desc, whole))
+        ok = np.abs(ans.node - np.arange(s.start - whole.start, s.stop - whole.start)) <= 1
+        kept = ans.in_map if hold is None else stress.held(ans.node, ans.score, sc, hold)
+        out.append(float(np.mean(ok & kept)))
+    return out
+
+
 def fold_table(rows, cache: dict, parts) -> list[str]:
     """The settings table: choosing folds, right answers in the map, report folds."""
     choose, whole_c, report, whole_r = parts
     table = [
         "| setting | descriptor | filter | choosing folds: worst / mean | right in the map "
-        "(choosing folds, own threshold) | report folds | report part, one run |",
-        "|---|---|---|---|---|---|---|",
+        "(choosing folds, own threshold) | report folds | report part, one run | right "
+        "and in the map at min_score: choosing folds / report folds |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for label, hc, sc, f in rows:
         rep = fold_scores(cache[hc], whole_r, report, sc)
         whole = fold_scores(cache[hc], whole_r, [whole_r], sc)[0]
         thr = threshold(cache[hc], choose, whole_c, sc)[0]
+        rim = (
+            right_in_map(cache[hc], whole_c, choose, sc),
+            right_in_map(cache[hc], whole_r, report, sc),
+        )
         table.append(
             f"| {label} | {describe(hc)} | {filter_text(sc)} | {min(f):.1%} / {np.mean(f):.1%} | "
             f"{accepted(cache[hc], choose, sc, thr):.1%} at {thr:.2f} | "
             + ", ".join(f"{v:.1%}" for v in rep)
-            + f" (worst **{min(rep):.1%}**) | {whole:.1%} |"
+            + f" (worst **{min(rep):.1%}**) | {whole:.1%} | "
+            + " / ".join(", ".join(f"{v:.1%}" for v in r) for r in rim)
+            + f" ({sc.min_score:g}) |"
         )
     return table
 
@@ -401,7 +421,9 @@ def main(argv: list[str] | None = None) -> int:
     unsafe = sum(not r[5] for r in results)
     shipped = ((PRESETS["nordland"], True), SequenceConfig())
     xfeat = ((PRESETS["nordland-xfeat"], True), SequenceConfig())
-    named = (("before", *BEFORE), ("shipped", *shipped), ("learned (XFeat cells)", *xfeat))
+    previous = (shipped[0], PREVIOUS)
+    named = (("before", *BEFORE), ("previous (no same place, belief stays at the end)",
+             *previous), ("shipped", *shipped), ("learned (XFeat cells)", *xfeat))  # fmt: skip
     fixed = {
         label: fold_scores(desc_of(cache, key, summer, winter), whole_c, choose, sc)
         for label, key, sc in named
@@ -409,6 +431,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = [
         ("before (no textureless rule, window ±5, temperature 1, min_score 7.5)", *BEFORE,
          fixed["before"]),
+        ("previous shipped (query window 30 alone)", *previous,
+         fixed["previous (no same place, belief stays at the end)"]),
         ("**shipped** (`nordland` preset, `SequenceConfig()`)", *shipped, fixed["shipped"]),
         ("`nordland-xfeat` preset, `SequenceConfig()`", *xfeat, fixed["learned (XFeat cells)"]),
     ]  # fmt: skip
@@ -436,17 +460,31 @@ def main(argv: list[str] | None = None) -> int:
     table = fold_table(rows, cache, parts)
     first = ("chosen #1", *results[0][2:4])
     neg_lines = rejection_lines([*named, *([first] if first[1:] != shipped else [])], cache, parts)
+    calibrated = replace(shipped[1], min_score=threshold(cache[shipped[0]], choose, whole_c,
+                                                         shipped[1])[0])  # fmt: skip
+    leaving = [(*n, None) for n in named[:3]] + [
+        (f"shipped at its calibrated {calibrated.min_score:.2f}", shipped[0], calibrated, None)
+    ]
+    leaving += [(f"shipped, held down to {h:g} (hysteresis)", *shipped, h) for h in HOLDS]
+    every = slice(0, len(names))
+    rims = [" / ".join(", ".join(f"{v:.1%}" for v in right_in_map(cache[k], w, p, sc, h))
+                       for p, w in ((choose, whole_c), (report, whole_r), ([every], every)))
+            for _, k, sc, h in leaving]  # fmt: skip
+    leave_lines = stress.leaving_lines(leaving, cache, parts, diff_of, links_of, rims)
     candidate, (sc_c, level) = standout_lines(cache[shipped[0]], parts)
     checked = [(label, key, sc, None) for label, key, sc in named]
     checked += [
-        (label, key, sc, None) for label, key, sc, _ in [rows[i] for i in (3, *checked_too)]
+        (label, key, sc, None) for label, key, sc, _ in [rows[i] for i in (4, *checked_too)]
     ]
     label_c = f"standout candidate (level {level:g}, temperature {sc_c.temperature:g})"
     checks = check_lines([*checked, (label_c, shipped[0], sc_c, level)], cache, winter, parts, 0)
     runs = [(stress.course(s.stop - s.start, "stops")[0], s, w) for s, w in
             [(s, whole_c) for s in choose] + [(s, whole_r) for s in report]]  # fmt: skip
-    runs = [(diff_of(cache[shipped[0]], s, w)[r], r + s.start - w.start) for r, s, w in runs]
-    checks += ["", stress.stops_sentence(runs, shipped[1])]
+    d = cache[shipped[0]]
+    runs = [(diff_of(d, s, w)[r], r + s.start - w.start, links_of(d, w)) for r, s, w in runs]
+    checks += ["", stress.stops_sentence(runs, shipped[1]), "",
+               stress.stops_sentence(runs, PREVIOUS, "the previous setting"), "",
+               *stress.leaving_table(leave_lines)]  # fmt: skip
     if first[1] == shipped[0] and first[2] != shipped[1]:
         checks += ["", stress.stops_sentence(runs, first[2], f"chosen #1, {filter_text(first[2])}")]
     print(f"{len(results)} settings in {time.perf_counter() - t0:.0f} s", file=sys.stderr)

@@ -1,9 +1,10 @@
 """Stressed Nordland runs for ``bench_place_folds.py``: checks of how a setting degrades.
 
 What the held-back half of the route may hold and ours holds little of, made from our
-frames: weather on the winter frames (darker, lower contrast, noisier, fog, more snow)
-and the run's course (the winter train standing at a station, long tunnels, a faster
-run). They check settings; nothing here chooses one.
+frames: weather on the winter frames (darker, lower contrast, noisier, fog, more snow),
+the run's course (the winter train standing at a station, long tunnels, a faster run)
+and a run that leaves the map (past the map's last node, or frames of another place
+spliced in mid-run). They check settings; nothing here chooses one.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from topo_nav.mapping.sequence import (
     hmm_scores,
     line_scores,
     localise_differences,
+    standardise_over_queries,
 )
 
 #: Weather on the winter frames, the names :func:`weather` takes.
@@ -87,35 +89,161 @@ def standout_nodes(diff: np.ndarray, sc: SequenceConfig, level: float) -> np.nda
     return np.argmin(hmm_scores(standout_evidence(cost, level), sc), axis=1)
 
 
+def mass_scores(diff: np.ndarray, sc: SequenceConfig, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The candidate score as a probability: best node per query ``(Q,)`` of the route HMM
+    and the log-odds of the posterior mass within ``k`` nodes of it (``log(m / (1 - m))``;
+    the relocalisation floor spread over the other nodes keeps ``1 - m`` above zero)."""
+    enhanced = standardise_over_queries(enhance_contrast(diff, sc.enhance_window), sc.query_window)
+    post = np.exp(-hmm_scores(line_scores(enhanced, sc), sc))
+    node = post.argmax(axis=1)
+    cum = np.concatenate([np.zeros((post.shape[0], 1)), np.cumsum(post, axis=1)], axis=1)
+    rows = np.arange(post.shape[0])
+    lo, hi = np.maximum(node - k, 0), np.minimum(node + k + 1, post.shape[1])
+    m = np.clip((cum[rows, hi] - cum[rows, lo]) / cum[:, -1], 1e-300, 1.0 - 1e-16)
+    return node, np.log(m) - np.log1p(-m)
+
+
 def lost_stretches(
-    diff: np.ndarray, truth: np.ndarray, sc: SequenceConfig
-) -> tuple[int, float, float]:
+    diff: np.ndarray, truth: np.ndarray, sc: SequenceConfig, links: np.ndarray | None = None
+) -> tuple[int, float, float, int]:
     """How a run on the difference matrix ``diff`` ``(Q, N)`` goes wrong: its longest
     stretch of answers more than one node from ``truth`` ``(Q,)``, the share of its
-    wrong answers ahead of the truth, and the share of them put "in the map"."""
-    ans = localise_differences(diff, sc)
+    wrong answers ahead of the truth, the share of them put "in the map" and their number
+    (``links``: the nodes' ``sequence.node_links``, for ``sc.same_place``)."""
+    ans = localise_differences(diff, sc, links)
     wrong = np.abs(ans.node - truth) > 1
     edges = np.flatnonzero(np.diff(np.concatenate([[0], wrong.astype(int), [0]])))
     longest = int(np.max(edges[1::2] - edges[::2], initial=0))
     n = max(int(wrong.sum()), 1)
     ahead = np.sum(wrong & (ans.node > truth)) / n
-    return longest, float(ahead), float(np.sum(wrong & ans.in_map) / n)
+    kept = int(np.sum(wrong & ans.in_map))
+    return longest, float(ahead), kept / n, kept
 
 
 def stops_sentence(
-    runs: list[tuple[np.ndarray, np.ndarray]],
+    runs: list[tuple[np.ndarray, ...]],
     sc: SequenceConfig,
     label: str = "the shipped setting",
 ) -> str:
-    """What :func:`lost_stretches` finds over the ``stops`` runs ``(diff, truth)`` of
-    every fold with the filter ``sc`` (named ``label``), as a sentence for the
-    benchmark's section."""
-    longest, ahead, in_map = np.array([lost_stretches(d, t, sc) for d, t in runs]).T
+    """What :func:`lost_stretches` finds over the ``stops`` runs ``(diff, truth)`` or
+    ``(diff, truth, links)`` of every fold with the filter ``sc`` (named ``label``), as a
+    sentence for the benchmark's section."""
+    longest, ahead, in_map, count = np.array(
+        [lost_stretches(r[0], r[1], sc, *r[2:]) for r in runs]
+    ).T
     return (
         f"With stops ({label}), per fold: the longest wrong stretch is "
         f"{longest.min():.0f}-{longest.max():.0f} frames for a stop of {STOP_FRAMES} "
         f"(the speeds start at v_min {sc.v_min:g}, so the belief runs on ahead); "
         f"{ahead.min():.0%}-{ahead.max():.0%} of the wrong answers lie ahead of the truth "
         f"and {in_map.min():.0%}-{in_map.max():.0%} of them are put in the map "
-        f"(score >= min_score {sc.min_score:g}): confidently wrong."
+        f"(score >= min_score {sc.min_score:g}; {count.sum():.0f} over the folds): "
+        "confidently wrong."
     )
+
+
+#: Ways a run leaves the map, the names :func:`leaving_rows` takes.
+LEAVE = ("past the end", "spliced in")
+SPLICE_FRAMES = 40  # frames of another place spliced into the middle of a fold's run
+
+
+def leaving_rows(n: int, kind: str) -> tuple[int, np.ndarray, np.ndarray]:
+    """A run over a fold of ``n`` frames that leaves the map: ``(nodes, rows, truth)``.
+
+    ``past the end``: the map holds the fold's first two thirds (``nodes`` of them), the
+    run goes on to the fold's end; ``spliced in``: the map holds the whole fold and
+    :data:`SPLICE_FRAMES` frames of another place come after its first half. ``rows``
+    indexes the run's frames, the fold's ``0 .. n - 1`` then, for a splice, ``n ..``
+    (the other place's, in order); ``truth`` is the right node, or -1 where the place is
+    not in the map (more than one frame past its last node, or spliced in).
+    """
+    if kind not in LEAVE:
+        raise ValueError(f"leaving must be one of {LEAVE}, got {kind!r}")
+    if kind == "past the end":
+        nodes, rows = 2 * n // 3, np.arange(n)
+        return nodes, rows, np.where(rows > nodes, -1, rows)
+    h = n // 2
+    rows = np.concatenate([np.arange(h), n + np.arange(SPLICE_FRAMES), np.arange(h, n)])
+    return n, rows, np.where(rows >= n, -1, rows)
+
+
+def held(node: np.ndarray, score: np.ndarray, sc: SequenceConfig, hold: float) -> np.ndarray:
+    """The candidate hysteresis: in the map at ``sc.min_score``, and kept in the map while
+    the run stays locked: the score stays at ``hold`` or above and the best node moves on
+    as the filter's speeds allow (back one node to ``ceil(v_max) + 1`` ahead)."""
+    out = np.zeros(node.size, dtype=bool)
+    step_max = int(np.ceil(sc.v_max)) + 1
+    for t in range(node.size):
+        locked = t > 0 and out[t - 1] and -1 <= node[t] - node[t - 1] <= step_max
+        out[t] = score[t] >= sc.min_score or (locked and score[t] >= hold)
+    return out
+
+
+def leaving_counts(
+    diff: np.ndarray,
+    links: np.ndarray,
+    truth: np.ndarray,
+    sc: SequenceConfig,
+    hold: float | None = None,
+) -> tuple[int, int]:
+    """How a run that leaves the map goes (``diff`` ``(Q, N)``, ``truth`` from
+    :func:`leaving_rows`): frames from its first frame off the map until the first
+    "not in the map", and the wrong answers it puts in the map (off the map, or more than
+    one node from the truth); with ``hold`` the in-map answer is :func:`held`'s."""
+    ans = localise_differences(diff, sc, links)
+    in_map = ans.in_map if hold is None else held(ans.node, ans.score, sc, hold)
+    off = truth < 0
+    refused = np.flatnonzero(~in_map[off])
+    delay = int(refused[0]) if refused.size else int(off.sum())
+    wrong = in_map & (off | (np.abs(ans.node - truth) > 1))
+    return delay, int(wrong.sum())
+
+
+def leaving_lines(configs, cache: dict, parts, diff_of, links_of, extra: list[str]) -> list[str]:
+    """A run that leaves the map (:func:`leaving_rows`), per setting ``(label, descriptor
+    key, filter, hold level or None)``: over every fold, the most frames until "not in
+    the map" and the wrong answers put in the map (their sum, then per fold); each line
+    ends with its cell of ``extra``. ``parts`` are the choosing folds,
+    the choosing part, the report folds and the report part; a splice takes frames of
+    the other part. ``diff_of(desc, queries, nodes)`` and ``links_of(desc, nodes)`` give
+    a difference matrix and node links (``bench_place_folds``' caches)."""
+    choose, _, report, whole_r = parts
+    others = [(s, slice(whole_r.start + 200, whole_r.start + 200 + SPLICE_FRAMES))
+              for s in choose]  # fmt: skip
+    others += [(s, slice(600, 600 + SPLICE_FRAMES)) for s in report]
+    lines = []
+    for (label, key, sc, hold), last in zip(configs, extra, strict=True):
+        d, cells = cache[key], []
+        for kind in LEAVE:
+            counts = []
+            for s, other in others:
+                nodes, rows, truth = leaving_rows(s.stop - s.start, kind)
+                m = slice(s.start, s.start + nodes)
+                full = np.concatenate([diff_of(d, s, m), diff_of(d, other, m)])[rows]
+                counts.append(leaving_counts(full, links_of(d, m), truth, sc, hold))
+            delay, wrong = np.array(counts).T
+            cells.append(f"{delay.max()} | {wrong.sum()} ({', '.join(map(str, wrong))})")
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {last} |")
+    return lines
+
+
+def leaving_table(lines: list[str]) -> list[str]:
+    """The "run that leaves the map" table of the section."""
+    return [
+        "A run that leaves the map (`place_stress.leaving_rows`, never used to choose), on "
+        "every fold, choosing and report: *past the end*: the map holds the fold's first two "
+        "thirds, the run goes on to the fold's end; *spliced in*: the map holds the whole "
+        f"fold and {SPLICE_FRAMES} winter frames of the other part come after the "
+        "fold's first half. Figures: the most frames, over the folds, from the first frame "
+        'off the map until the first "not in the map"; wrong answers put in the map (off '
+        "the map, or more than one frame from the truth), all folds, then per fold. The "
+        "hysteresis candidate (`place_stress.held`) keeps an answer in the map while the "
+        "run stays locked: its score stays at the level or above and its node moves on as "
+        "the filter's speeds allow.",
+        "",
+        "| setting | past the end: frames until refused | past the end: wrong in the map | "
+        "spliced in: frames until refused | spliced in: wrong in the map | right and in "
+        "the map: choosing folds / report folds / whole half, one run |",
+        "|---|---|---|---|---|---|",
+        *lines,
+    ]
