@@ -41,6 +41,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from tools.kit import Benchmark, table  # noqa: E402
+from tools.place_folds_grid import PREVIOUS  # noqa: E402
 from tools.place_stress import mass_scores  # noqa: E402
 from topo_nav.cli import main as topo_nav_main  # noqa: E402
 from topo_nav.files.images import read_image  # noqa: E402
@@ -163,8 +164,6 @@ def cli_run(root: Path, names: list[str], configs: dict) -> dict:
 
 
 SHIPPED = "**shipped**: `map build --camera none --holistic nordland`, `localise_sequence`"
-#: The sequence settings before ``same_place`` and ``route_end``, for the CLI's figures.
-BEFORE_PLACES = SequenceConfig(same_place=0.0, route_end="stay")
 
 
 def refused_stretches(nodes: np.ndarray, in_map: np.ndarray) -> list[tuple[int, int]]:
@@ -203,13 +202,11 @@ def cli_lines(root: Path, names: list[str], parts: dict, summer, winter) -> list
     """The CLI's own count (right *and* in the map) per part and on the whole half in
     one run, today's settings against those before ``same_place`` / ``route_end``, and
     what the refused frames are."""
-    runs = {
-        "whole half, one run": (0, cli_run(root, names, {"shipped": None, "before": BEFORE_PLACES}))
-    }
+    runs = {"whole half, one run": (0, cli_run(root, names, {"shipped": None, "before": PREVIOUS}))}
     for k, s in parts.items():
         runs[f"{k} part"] = (
             s.start,
-            cli_run(root, names[s], {"shipped": None, "before": BEFORE_PLACES}),
+            cli_run(root, names[s], {"shipped": None, "before": PREVIOUS}),
         )
     lines = [
         "| run | setting | top-1 | right and in the map (the CLI's count) | "

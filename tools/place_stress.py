@@ -14,10 +14,10 @@ import numpy as np
 from topo_nav.mapping.sequence import (
     SequenceConfig,
     enhance_contrast,
+    enhanced_differences,
     hmm_scores,
     line_scores,
     localise_differences,
-    standardise_over_queries,
 )
 
 #: Weather on the winter frames, the names :func:`weather` takes.
@@ -93,8 +93,7 @@ def mass_scores(diff: np.ndarray, sc: SequenceConfig, k: int) -> tuple[np.ndarra
     """The candidate score as a probability: best node per query ``(Q,)`` of the route HMM
     and the log-odds of the posterior mass within ``k`` nodes of it (``log(m / (1 - m))``;
     the relocalisation floor spread over the other nodes keeps ``1 - m`` above zero)."""
-    enhanced = standardise_over_queries(enhance_contrast(diff, sc.enhance_window), sc.query_window)
-    post = np.exp(-hmm_scores(line_scores(enhanced, sc), sc))
+    post = np.exp(-hmm_scores(line_scores(enhanced_differences(diff, sc), sc), sc))
     node = post.argmax(axis=1)
     cum = np.concatenate([np.zeros((post.shape[0], 1)), np.cumsum(post, axis=1)], axis=1)
     rows = np.arange(post.shape[0])

@@ -320,9 +320,9 @@ def hmm_scores(emission: NDArray[np.float64], config: SequenceConfig) -> NDArray
     k = speeds.size
     belief = np.full((k, n), 1.0 / (k * n))
     out = np.empty((q, n))
+    stay = config.route_end == "stay"
     for t in range(q):
         if t > 0:
-            stay = config.route_end == "stay"
             moved = np.stack([_advance(belief[j], speeds[j], stay) for j in range(k)])
             if k > 1:
                 up, down = np.roll(moved, 1, axis=0), np.roll(moved, -1, axis=0)
@@ -447,6 +447,15 @@ def without_textureless(
     return d
 
 
+def enhanced_differences(diff: NDArray[np.float64], config: SequenceConfig) -> NDArray[np.float64]:
+    """A difference matrix ``(Q, N)`` contrast-enhanced along the map
+    (:func:`enhance_contrast`) and standardised over past queries
+    (:func:`standardise_over_queries`), as the filters score it."""
+    return standardise_over_queries(
+        enhance_contrast(diff, config.enhance_window), config.query_window
+    )
+
+
 def localise_differences(
     diff: NDArray[np.float64],
     config: SequenceConfig,
@@ -456,9 +465,7 @@ def localise_differences(
     ``links`` ``(N - 1,)`` the nodes' differences to the next (:func:`node_links`),
     which ``config.same_place`` needs (None: every node is its own place)."""
     spans = same_place_spans(links, diff.shape[1], config.same_place)
-    enhanced = standardise_over_queries(
-        enhance_contrast(diff, config.enhance_window), config.query_window
-    )
+    enhanced = enhanced_differences(diff, config)
     if config.method == "hmm":
         own = config.emission == "own-line"
         cost = hmm_scores(line_scores(enhanced, config, per_speed=own), config)
