@@ -48,14 +48,7 @@ def measure(data: Path, features: str) -> dict[str, np.ndarray]:
     """Per pair: error of the default answer, its gate, and each second opinion's angle."""
     seq = load_tum(data, max_gap=DEFAULT_MAX_GAP_S)
     frames, cam = seq.frames, seq.camera
-    centres = np.array([f.position for f in frames])
-    dist = np.linalg.norm(centres[:, None] - centres[None], axis=2)
-    todo = [
-        (i, j)
-        for i in range(len(frames))
-        for j in range(len(frames))
-        if i != j and dist[i, j] < 1.0
-    ]
+    todo, _ = pairs_bench.near_pairs(frames, 1.0)
     spec = pairs_bench.FeatureSpec(features)
     views = [spec.extract(cv2.imread(str(f.image_path), cv2.IMREAD_COLOR), cam) for f in frames]
     match_cfg = spec.vision(cam).features

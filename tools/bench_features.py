@@ -142,7 +142,7 @@ def tum_int8(data: Path, seed: int) -> str:
     """XFeat float32 against int8 matching on the real TUM pairs (bench_real_pairs' set:
     every ordered pair under 1 m, XFeat 6500 a megapixel, the five-point solver)."""
     import cv2
-    from bench_real_pairs import NO_ANSWER_DEG, SOLVERS, FeatureSpec, angle_deg
+    from bench_real_pairs import NO_ANSWER_DEG, SOLVERS, FeatureSpec, angle_deg, near_pairs
 
     from topo_nav.io.tum import load_tum, true_direction
 
@@ -150,10 +150,7 @@ def tum_int8(data: Path, seed: int) -> str:
     frames, cam = seq.frames, seq.camera
     spec = FeatureSpec("xfeat:6500/mp")
     views = [spec.extract(cv2.imread(str(f.image_path), cv2.IMREAD_COLOR), cam) for f in frames]
-    centres = np.array([f.position for f in frames])
-    dist = np.linalg.norm(centres[:, None] - centres[None], axis=2)
-    n = len(frames)
-    pairs = [(i, j) for i in range(n) for j in range(n) if i != j and dist[i, j] < 1.0]
+    pairs, _ = near_pairs(frames, 1.0)
     base = spec.vision(cam).features
     configs = {"float32": base, "int8": dataclasses.replace(base, match_precision="int8")}
     errors, matched = {k: [] for k in configs}, []

@@ -37,6 +37,7 @@ from bench_real_pairs import (  # noqa: E402
     Tally,
     angle_deg,
     gated,
+    near_pairs,
     table,
 )
 
@@ -74,12 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         px = (kp / ratio + 0.5) * ratio  # pixel centres at i + 0.5, as topo_nav's
         bearings = cam.bearings_from_pixels(px) @ cam.body_from_camera.T
         views.append((out, Features(px, out["descriptors"].numpy(), "xfeat"), bearings, (w, h)))
-    centres = np.array([f.position for f in seq.frames])
-    dist = np.linalg.norm(centres[:, None] - centres[None], axis=2)
-    n = len(views)
-    pairs = [
-        (i, j) for i in range(n) for j in range(n) if i != j and dist[i, j] < args.max_distance
-    ]
+    pairs, _ = near_pairs(seq.frames, args.max_distance)
     solve = SOLVERS["five-point"]
     cfg = FeatureConfig(detector="xfeat", max_features=top_k)
     rows = []

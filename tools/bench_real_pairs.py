@@ -412,6 +412,16 @@ def defaults_line(camera: Camera) -> str:
     )
 
 
+def near_pairs(frames, max_distance: float = 1.0) -> tuple[list[tuple[int, int]], np.ndarray]:  # type: ignore[no-untyped-def]
+    """Every ordered pair ``(i, j)``, ``i != j``, of ``frames`` (with ``position``) whose
+    camera centres lie under ``max_distance`` apart, and the distances ``(n, n)``."""
+    centres = np.array([f.position for f in frames])
+    dist = np.linalg.norm(centres[:, None] - centres[None], axis=2)
+    n = len(frames)
+    pairs = [(i, j) for i in range(n) for j in range(n) if i != j and dist[i, j] < max_distance]
+    return pairs, dist
+
+
 def tum_section(args: argparse.Namespace) -> str:
     seq = load_tum(args.data, max_gap=args.max_gap)
     frames = seq.frames[:: args.stride]
@@ -422,14 +432,7 @@ def tum_section(args: argparse.Namespace) -> str:
         if img is None:
             raise SystemExit(f"cannot read {f.image_path}")
         images.append(img)
-    centres = np.array([f.position for f in frames])
-    dist = np.linalg.norm(centres[:, None] - centres[None], axis=2)
-    pairs = [
-        (i, j)
-        for i in range(len(frames))
-        for j in range(len(frames))
-        if i != j and dist[i, j] < args.max_distance
-    ]
+    pairs, dist = near_pairs(frames, args.max_distance)
     if not pairs:
         raise SystemExit("no frame pairs closer than --max-distance")
     views, extract_ms = _extract_all(TUM_COMBOS, images, cam)
