@@ -70,3 +70,20 @@ def test_sphere_spread_tells_a_patch_from_a_ring_and_the_sphere() -> None:
     patch = np.c_[np.ones(500), rng.normal(0, 0.02, (500, 2))]
     assert sphere_spread(patch) < 0.002
     assert np.isnan(sphere_spread(patch[:2]))
+
+
+def test_azimuth_sectors_counts_the_30_degree_sectors_reached() -> None:
+    from topo_nav.core.bearings import azimuth_sectors
+
+    def at(deg):
+        a = np.radians(np.asarray(deg, dtype=float))
+        return np.c_[np.cos(a), np.sin(a), 0.3 * np.ones_like(a)]
+
+    assert azimuth_sectors(at(np.arange(0, 360, 7))) == 12  # a panorama's ring
+    assert azimuth_sectors(at(np.linspace(-31, 31, 200))) == 4  # a pinhole's 62 degrees
+    assert azimuth_sectors(at([1, 29, 359, 331])) == 2  # either side of azimuth 0
+    assert azimuth_sectors(at([10, 100]), sectors=4) == 2
+    assert azimuth_sectors(np.zeros((0, 3))) == 0
+    assert azimuth_sectors(np.array([[1.0, 0.0], [-1.0, 0.0]])) == 2  # (N, 2) rows too
+    with pytest.raises(ValueError, match="sectors must be at least 1, got 0"):
+        azimuth_sectors(at([0]), sectors=0)

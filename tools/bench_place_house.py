@@ -50,7 +50,12 @@ from topo_nav.mapping.holistic import (  # noqa: E402
     thumbnail_descriptor,
     yaw_invariant_difference,
 )
-from topo_nav.mapping.localise import Localiser, LocaliserConfig, verified_bearings  # noqa: E402
+from topo_nav.mapping.localise import (  # noqa: E402
+    Localisation,
+    Localiser,
+    LocaliserConfig,
+    verified_bearings,
+)
 from topo_nav.mapping.topomap import TopoMap  # noqa: E402
 from topo_nav.progress import progress  # noqa: E402
 from topo_nav.sim.floorplan import World, make_world  # noqa: E402
@@ -131,6 +136,7 @@ class Row:
     vision: VisionConfig
     config: LocaliserConfig
     threshold: bool = False
+    pick: tuple[str, float] | None = None  # a rule over the localiser's answer: PICKS
 
 
 def rows(cam: Equirectangular) -> list[Row]:
@@ -171,7 +177,49 @@ def rows(cam: Equirectangular) -> list[Row]:
         ),
         Row("a-contrario, verify all features", today, more(acontrario, verify_features=0)),
         Row("old default (RootSIFT 2000, 4 x 100 deg, tile scale 0.5)", old, config),
+        Row(
+            "verify 600, inliers in >= 2 of 12 sectors (chosen on seed 0)",
+            today,
+            more(config, verify_features=600, min_inlier_sectors=2),
+        ),
+        Row(
+            "verify 1800, inliers in >= 6 of 12 sectors (chosen on seed 0)",
+            today,
+            more(config, verify_features=1800, min_inlier_sectors=6),
+        ),
+        Row(
+            "verify 1200, answer the signature's nearest node (chosen on seed 0)",
+            today,
+            more(config, verify_features=1200),
+            pick=("holistic", 1),
+        ),
+        Row(
+            "verify 300, 2.5 x the inliers of other rooms (chosen on seed 0)",
+            today,
+            config,
+            pick=("far-ratio", 2.5),
+        ),
     ]
+
+
+def pick_node(
+    pick: tuple[str, float], ans: Localisation, room_of: dict[str, str], ranked: list[str]
+) -> str | None:
+    """The answer of a rule over the localiser's: ``("holistic", k)``, the first verified
+    candidate among the ``k`` map nodes whose `panorama_signature` is nearest the
+    query's (``ranked``, nearest first); ``("far-ratio", r)``, the localiser's answer when
+    its inliers are at least ``r`` times those of every candidate of another room (the
+    nodes of a room stand for a map's neighbours: this map has no edges)."""
+    kind, level = pick
+    verified = [c for c in ans.candidates if c.verified]
+    if kind == "holistic":
+        near = set(ranked[: int(level)])
+        return next((c.node for c in verified if c.node in near), None)
+    if not verified:
+        return None
+    top = verified[0]
+    far = [c.inliers for c in ans.candidates if room_of[c.node] != room_of[top.node]]
+    return top.node if top.inliers >= level * max(far, default=0) else None
 
 
 @dataclass(frozen=True)
@@ -201,26 +249,33 @@ def run_row(
     cam: Equirectangular,
     mapped: list[tuple[View, Snapshot]],
     queries: list[tuple[View, Snapshot]],
+    ranked: list[list[str]] | None = None,
 ) -> list[Answer]:
-    """Build the row's map over ``mapped`` and localise every query."""
+    """Build the row's map over ``mapped`` and localise every query (``ranked``: per
+    query, the map's nodes by `panorama_signature`, nearest first, for ``row.pick``)."""
     m = _map(cam, row.vision, row.config, [v for v, _ in mapped], [s for _, s in mapped])
     room_of = {str(k): v.room for k, (v, _) in enumerate(mapped)}
     loc = Localiser(m)
     out = []
-    for v, s in queries:
+    for q, (v, s) in enumerate(queries):
         t = time.perf_counter()
         ans = loc.localise(s)
+        node = ans.node
+        if row.pick is not None:
+            node = pick_node(row.pick, ans, room_of, ranked[q] if ranked else [])
         ms = 1e3 * (time.perf_counter() - t)
-        top = ans.candidates[0] if ans.candidates else None
+        top = next((c for c in ans.candidates if c.node == node), None) or (
+            ans.candidates[0] if ans.candidates else None
+        )
         best = max(ans.candidates, key=lambda c: c.score) if ans.candidates else None
         cand = best is not None and room_of[best.node] == v.room
-        room = room_of[ans.node] if ans.node else None
+        room = room_of[node] if node else None
         nfa = top.log10_nfa if top else float("inf")
         crowd = true_share = float("nan")
-        if ans.node is not None:
-            c, h, mask = verified_bearings(s, m.snapshot(ans.node), m.vision, m.localiser)
+        if node is not None:
+            c, h, mask = verified_bearings(s, m.snapshot(node), m.vision, m.localiser)
             crowd = densest_share(c[mask], CROWD_DEG)
-            E = true_essential(v.pose, mapped[int(ans.node)][0].pose)
+            E = true_essential(v.pose, mapped[int(node)][0].pose)
             true_share = float(np.mean(angular_residuals(E, c[mask], h[mask]) < TRUE_RAD))
         out.append(Answer(room, top.inliers if top else 0, cand, ms, nfa, crowd, true_share))
     return out
@@ -357,15 +412,26 @@ def section(args, chosen: Callable[[Equirectangular], list[Row]] = rows) -> str:
     images = render_cached(world, views, cam, args.cache, args.seed)
     lines, thresholds = [], []
     described: dict[VisionConfig, list[Snapshot]] = {}
+    n_map, n_q = len(map_views), len(query_views)
+    width = MapBuilderConfig().thumbnail_width
+    sig = np.stack(
+        [
+            panorama_signature(thumbnail_descriptor(thumbnail(im, width), HolisticConfig()))
+            for im in images
+        ]
+    )
+    ranked = [
+        [str(int(j)) for j in np.argsort(1.0 - sig[:n_map] @ sig[q], kind="stable")]
+        for q in range(n_map, len(images))
+    ]
     for row in chosen(cam):
         if row.vision not in described:
             described[row.vision] = describe(images, cam, row.vision)
         snaps = described[row.vision]
-        n_map, n_q = len(map_views), len(query_views)
         mapped = list(zip(map_views, snaps[:n_map], strict=True))
         queries = list(zip(query_views, snaps[n_map : n_map + n_q], strict=True))
         negs = list(zip(neg_views, snaps[n_map + n_q :], strict=True))
-        got = run_row(row, cam, mapped, queries + negs)
+        got = run_row(row, cam, mapped, queries + negs, ranked)
         lines.append(summary(row, list(zip(query_views, got[:n_q], strict=True)), got[n_q:]))
         print(" | ".join(map(str, lines[-1])), file=sys.stderr)
         if row.threshold:
@@ -373,7 +439,6 @@ def section(args, chosen: Callable[[Equirectangular], list[Row]] = rows) -> str:
             got = run_row(loose, cam, mapped, queries + negs)
             pos = list(zip(query_views, got[:n_q], strict=True))
             thresholds.append(threshold_row(row, pos, got[n_q:]))
-    n_map, n_q = len(map_views), len(query_views)
     index_top5 = []
     for vision, snaps in described.items():
         loc = Localiser(_map(cam, vision, LocaliserConfig(), map_views, snaps[:n_map]))
@@ -496,7 +561,7 @@ def main(argv: list[str] | None = None) -> int:
     args = bench.parse(argv)
     if args.left_out not in [r.name for r in make_world("house").plan.rooms]:
         ap.error(f"--left-out {args.left_out!r} is not a room of the house")
-    bench.publish(section(args))
+    bench.publish(section(args), part="" if args.seed == 0 else f"seed{args.seed}")
     return 0
 
 

@@ -149,3 +149,20 @@ def sphere_spread(bearings: ArrayLike) -> float:
         return float("nan")
     moment = b.T @ b / b.shape[0]
     return float(2.0 * np.linalg.eigvalsh(moment)[1])
+
+
+def azimuth_sectors(bearings: ArrayLike, sectors: int = 12) -> int:
+    """How many of ``sectors`` equal sectors of azimuth (about the camera's z axis; 12:
+    30 degrees each, the first starting at azimuth 0) hold at least one of the bearings
+    ``(N, 2)`` or ``(N, 3)``.
+
+    A panorama's bearings reach all 12; a pinhole's 60-degree view at most 4; inliers
+    crowded on one object, one or two.
+    """
+    b = check_bearings(bearings)
+    if sectors < 1:
+        raise ValueError(f"sectors must be at least 1, got {sectors!r}")
+    if b.shape[0] == 0:
+        return 0
+    turns = np.mod(np.arctan2(b[:, 1], b[:, 0]) / (2.0 * np.pi), 1.0)
+    return int(np.unique(np.minimum((turns * sectors).astype(np.intp), sectors - 1)).size)

@@ -11,7 +11,9 @@ own vision settings: ratio test, RANSAC threshold, planar or general motion). A 
 gives among the matches tried: :mod:`topo_nav.core.acontrario`); verified candidates
 rank first, by the RMS separation-angle error of their inliers (the paper's image-only
 distance), and when none verifies the answer is "not in the map". Each candidate carries
-its ``log10 NFA`` whichever rule decides.
+its ``log10 NFA`` whichever rule decides. With ``LocaliserConfig.min_inlier_sectors``, a
+panorama's candidate also needs its inliers spread over that many 30-degree sectors of
+azimuth (:func:`crowded`): look-alike things give inliers crowded on one object.
 
 A node with several experiences (:meth:`TopoMap.experiences`, learned by repeat runs
 under other conditions) is indexed by the descriptors of all of them, and a candidate
@@ -44,6 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..core.acontrario import log10_nfa
+from ..core.bearings import azimuth_sectors
 from ..core.epipolar import GENERAL_SAMPLE, PLANAR_SAMPLE
 from ..core.homing import rms_angle_error
 from ..core.snapshot import Snapshot
@@ -51,7 +54,7 @@ from ..vision.features import check_map_kind, descriptor_kind, match_features, r
 from ..vision.matching import MIN_BISECTOR, VisionConfig, snapshot_from_image, thumbnail
 from ..vision.tiles import TileConfig, tile_of_bearings
 from .holistic import describe
-from .place_index import LocaliserConfig, PlaceIndex
+from .place_index import SECTORS, LocaliserConfig, PlaceIndex
 from .sequence import SequenceConfig, localise_sequence
 
 if TYPE_CHECKING:
@@ -162,12 +165,23 @@ def verify(
     four). RANSAC's generator is seeded with ``config.seed`` on every call, so the
     answer depends on the two snapshots only.
     """
+    return _verify_spread(query, target, vision, config)[:3]
+
+
+def _verify_spread(
+    query: Snapshot,
+    target: Snapshot,
+    vision: VisionConfig | None = None,
+    config: LocaliserConfig = DEFAULT_LOCALISER,
+) -> tuple[int, int, float, int]:
+    """:func:`verify`'s ``(matches, inliers, rms_error_rad)`` and the azimuth sectors the
+    inliers occupy in the query view (:func:`~topo_nav.core.bearings.azimuth_sectors`)."""
     c, h, mask = verified_bearings(query, target, vision, config)
     inliers = int(mask.sum())
     rms = math.inf
     if inliers >= MIN_BISECTOR:
         rms = rms_angle_error(c[mask], h[mask])
-    return len(mask), inliers, rms
+    return len(mask), inliers, rms, azimuth_sectors(c[mask])
 
 
 def verified_bearings(
@@ -219,6 +233,17 @@ def verdict(
     if config.verify_rule == "min-inliers":
         return inliers >= config.min_inliers, nfa
     return nfa < config.max_log10_nfa, nfa
+
+
+def crowded(inlier_sectors: int, view_sectors: int, config: LocaliserConfig) -> bool:
+    """Whether ``config.min_inlier_sectors`` refuses a candidate whose inliers occupy
+    ``inlier_sectors`` of the 12 azimuth sectors of 30 degrees, in a query view whose
+    features occupy ``view_sectors`` of them.
+
+    The rule judges only a view that reaches every sector (a panorama): a narrower
+    view (a pinhole's 60 degrees reaches at most 4) is never refused by it.
+    """
+    return view_sectors >= SECTORS and inlier_sectors < config.min_inlier_sectors
 
 
 def strongest(s: Snapshot, k: int, tiles: TileConfig | None = None) -> Snapshot:
@@ -295,12 +320,14 @@ class Localiser:
         found: list[Candidate] = []
         matches: dict[str, int] = {}
         errors: dict[str, float] = {}
+        view = azimuth_sectors(query.bearings, SECTORS) if self.config.min_inlier_sectors else 0
         for i in top:
             node = self.index.node_ids[int(i)]
-            m, inl, rms = self._verify_node(query, node)
+            m, inl, rms, spread = self._verify_node(query, node)
             errors[node] = rms
             matches[node] = m
             ok_node, nfa = verdict(m, inl, self.vision, self.config)
+            ok_node = ok_node and not crowded(spread, view, self.config)
             found.append(Candidate(node, float(scores[i]), inl, ok_node, nfa))
         ok = [c for c in found if c.verified]
         rest = [c for c in found if not c.verified]
@@ -313,12 +340,12 @@ class Localiser:
             ok = sorted(strong, key=lambda c: (errors[c.node], -c.inliers)) + weak
         return Localisation(tuple(ok + rest), bool(ok), matches)
 
-    def _verify_node(self, query: Snapshot, node: str) -> tuple[int, int, float]:
-        """:func:`verify` against the closest of ``node``'s experiences: the one with the
-        most inliers (the smaller RMS error on a tie)."""
-        best = (0, -1, math.inf)
+    def _verify_node(self, query: Snapshot, node: str) -> tuple[int, int, float, int]:
+        """:func:`verify` against the closest of ``node``'s experiences (the one with the
+        most inliers, the smaller RMS error on a tie), and the sectors its inliers occupy."""
+        best = (0, -1, math.inf, 0)
         for snap in self.map.experiences(node):
-            got = verify(query, snap, self.vision, self.config)
+            got = _verify_spread(query, snap, self.vision, self.config)
             if (got[1], -got[2]) > (best[1], -best[2]):
                 best = got
         return best

@@ -17,6 +17,7 @@ from .vocabulary import InvertedIndex, Vocabulary, binary_codes
 
 INDEX_KIND = "bow-kmajority-tfidf"
 VERIFY_RULES = ("min-inliers", "a-contrario")
+SECTORS = 12  # the 30-degree azimuth sectors LocaliserConfig.min_inlier_sectors counts
 
 
 @dataclass(frozen=True)
@@ -68,6 +69,16 @@ class LocaliserConfig:
         Verification's RANSAC also drops inliers that triangulate behind either view
         (:func:`topo_nav.core.epipolar.reject_outliers`); off by default (counting
         inliers needs no pose, and on the ``house`` stand-in it kept the negatives' counts).
+    min_inlier_sectors : int
+        A candidate of a query view that reaches every direction (its features occupy
+        all 12 sectors of 30 degrees of azimuth: a panorama) counts as verified only
+        when its inliers occupy at least this many of those sectors
+        (``localise.crowded``); a narrower view (a pinhole's 60 degrees reaches at most
+        4) is never judged by it. 0 (the default, and the value of maps written
+        before it) turns it off. Look-alike things give inliers crowded on one object;
+        on the ``house`` stand-in the level chosen on seed 0 (3, with 600 features
+        verified) did not pass seed 1 (a verified wrong answer), so it is not on
+        (``tools/bench_place_house.py``).
     verify_ratio : float
         Lowe's ratio of verification's matches where the features' own matching has
         none (XFeat's mutual nearest neighbours): on real TUM frames, without it
@@ -93,6 +104,7 @@ class LocaliserConfig:
     max_log10_nfa: float = 0.0
     min_inliers: int = 20
     verify_cheirality: bool = False
+    min_inlier_sectors: int = field(default=0, metadata={"absent": 0})
     verify_ratio: float = 0.8
     seed: int = 0
     holistic: HolisticConfig = field(default_factory=HolisticConfig)
@@ -132,6 +144,10 @@ class LocaliserConfig:
             raise ValueError(f"max_log10_nfa must be a finite number, got {self.max_log10_nfa!r}")
         if self.min_inliers < 1:
             raise ValueError(f"min_inliers must be at least 1, got {self.min_inliers}")
+        if not 0 <= self.min_inlier_sectors <= SECTORS:
+            raise ValueError(
+                f"min_inlier_sectors must lie in 0 .. {SECTORS}, got {self.min_inlier_sectors!r}"
+            )
         if not 0.0 < self.verify_ratio <= 1.0:
             raise ValueError(f"verify_ratio must lie in (0, 1], got {self.verify_ratio!r}")
 
