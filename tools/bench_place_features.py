@@ -60,6 +60,10 @@ def kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  # type: i
             xfeat,
             LocaliserConfig(verify_ratio=1.0),
         ),
+        f"RootSIFT {count} @0.75, inliers in >= 12 of 12 sectors": (
+            default,
+            LocaliserConfig(min_inlier_sectors=12),
+        ),
         f"RootSIFT {count} @0.75, a-contrario (NFA < 1)": (default, acontrario),
         f"XFeat {count}, a-contrario (NFA < 1)": (xfeat, acontrario),
         f"XFeat {count}, a-contrario, all features verified": (
@@ -162,14 +166,17 @@ def section(data: Path) -> str:
             ("**test**", chosen),
             ("test", LocaliserConfig().min_inliers),
         )
-        if config.verify_rule == "a-contrario":  # its own rule decides: nothing chosen
+        own = "NFA < 1" if config.verify_rule == "a-contrario" else ""
+        if config.min_inlier_sectors:
+            own = f"{config.min_inliers} inliers in {config.min_inlier_sectors} sectors"
+        if own:  # its own rule decides: nothing chosen
             parts_shown = (("tuning", None), ("**test**", None))
         for part, threshold in parts_shown:
             pos, neg = got[part.strip("*")]
             pos_in = np.median([r[1] for r in pos])
             neg_in = max([r[1] for r in neg], default=0)
             ms = np.median([r[4] for r in pos + neg])
-            shown = "NFA < 1" if threshold is None else threshold
+            shown = own if threshold is None else threshold
             lines.append(
                 f"| {name} | {part} | {shown} | {summary(pos, neg, threshold)} | "
                 f"{pos_in:.0f} / {neg_in} | {ms:.0f} |"
@@ -179,7 +186,11 @@ def section(data: Path) -> str:
         '*a-contrario* rows: `LocaliserConfig(verify_rule="a-contrario")`, a candidate '
         "verified when its inliers are more than chance among the matches tried "
         "(`core.acontrario.log10_nfa` < 0: 8-point samples here, p0 = sin 1 deg); no "
-        "threshold is chosen, the localiser's own answer is counted on both parts.",
+        "threshold is chosen, the localiser's own answer is counted on both parts; so in "
+        "the *inliers in >= 12 of 12 sectors* rows, `LocaliserConfig.min_inlier_sectors` "
+        "at its strictest beside `min_inliers` 20: it judges only a view whose features "
+        "reach every 30-degree sector of azimuth (a panorama), so on these 62-degree "
+        "frames it must change nothing.",
         "",
         "The set is small (17 real frames are all the shared data holds for local "
         "features; Nordland's 64 x 32 frames are too small for them), so one query moves "

@@ -449,7 +449,8 @@ def section(args, chosen: Callable[[Equirectangular], list[Row]] = rows) -> str:
         index_top5.append((vision.features.detector, hits))
     holistic = holistic_rows(images, [v.room for v in views], n_map, n_q)
     body = [
-        "## Panorama place recognition on the house stand-in (issue 19 item 4)",
+        "## Panorama place recognition on the house stand-in (issue 19 item 4)"
+        + ("" if args.seed == 0 else f", seed {args.seed}"),
         "",
         f"The `house` world at {SIZE[0]} x {SIZE[1]}, seed {args.seed}: a map of "
         f"{args.per_room} panoramas in each of {', '.join(rooms)} ({len(map_views)} nodes, "
@@ -493,12 +494,32 @@ def section(args, chosen: Callable[[Equirectangular], list[Row]] = rows) -> str:
         "the two views' true poses (100%: true correspondences; near 0: false matches "
         "that fit a wrong model).",
         "",
-        "With the default arguments (seed 0), today's defaults before verification shared "
-        "its features among the tiles "
-        "(`localise.strongest`; the first 300 of a panorama all lay in its first tile): 1 of "
-        "20 right, 19 refused, 0 verified wrong, 0 of 6 negatives accepted, index right "
-        "room 16 of 20 (this tool, commit 07f98be's parent).",
+        "*Chosen on seed 0* rows, rules that should refuse a look-alike: each level was "
+        "chosen on seed 0 (300 to 2400 features verified) as the one with the most right "
+        "answers at 0 verified wrong and 0 negatives accepted (ties: fewer features "
+        "verified, then the stricter level), and seed 1 (`--seed 1`, another draw of "
+        "poses) reports it. *Sectors*: `LocaliserConfig.min_inlier_sectors`, a "
+        "candidate's inliers must occupy that many of the 12 azimuth sectors of 30 deg "
+        "(in the query view; only a view whose features reach every sector is judged). "
+        "*Signature's nearest node*: the verified candidate answers only if it is the map "
+        "node whose `panorama_signature` is nearest the query's. *2.5 x the inliers of "
+        "other rooms*: the answer stands only when its inliers are at least 2.5 times "
+        "those of every candidate of another room (a room's nodes stand for a map's "
+        "neighbours: this map has no edges). A rule becomes a default only if on seed 1 "
+        "it has 0 verified wrong, accepts no more negatives than today's defaults and "
+        "answers strictly more queries right.",
         "",
+    ]
+    if args.seed == 0:
+        body += [
+            "With the default arguments (seed 0), today's defaults before verification "
+            "shared its features among the tiles (`localise.strongest`; the first 300 of a "
+            "panorama all lay in its first tile): 1 of 20 right, 19 refused, 0 verified "
+            "wrong, 0 of 6 negatives accepted, index right room 16 of 20 (this tool, commit "
+            "07f98be's parent).",
+            "",
+        ]
+    body += [
         '### The "in the map" threshold chosen on half of the house',
         "",
         "The top candidate's inliers needed to answer (the localiser run with "
