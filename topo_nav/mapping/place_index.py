@@ -75,10 +75,11 @@ class LocaliserConfig:
         when its inliers occupy at least this many of those sectors
         (``localise.crowded``); a narrower view (a pinhole's 60 degrees reaches at most
         4) is never judged by it. 0 (the default, and the value of maps written
-        before it) turns it off. Look-alike things give inliers crowded on one object;
-        on the ``house`` stand-in the level chosen on seed 0 (3, with 600 features
-        verified) did not pass seed 1 (a verified wrong answer), so it is not on
-        (``tools/bench_place_house.py``).
+        before it) turns it off. Look-alike things give inliers crowded on one object,
+        but not always: on the ``house`` stand-in the level chosen on seed 0 (2, with
+        600 features verified: 13 of 20 right, 0 wrong, 0 of 6 negatives against 11, 0,
+        0 for the defaults) verified a wrong room on seed 1 (18 of 20, 1 wrong, 1 of 6
+        against 16, 0, 1), so it is not on (``tools/bench_place_house.py``).
     verify_ratio : float
         Lowe's ratio of verification's matches where the features' own matching has
         none (XFeat's mutual nearest neighbours): on real TUM frames, without it
