@@ -40,16 +40,19 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
+from tools._house_views import (  # noqa: E402
+    View,
+    densest_share,
+    draw_views,
+    holistic_rows,
+    render_cached,
+    signatures,
+    true_essential,
+)
 from tools.kit import Benchmark, table  # noqa: E402
-from topo_nav.core.epipolar import angular_residuals, essential_from_pose  # noqa: E402
+from topo_nav.core.epipolar import angular_residuals  # noqa: E402
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.mapping.builder import MapBuilderConfig  # noqa: E402
-from topo_nav.mapping.holistic import (  # noqa: E402
-    HolisticConfig,
-    panorama_signature,
-    thumbnail_descriptor,
-    yaw_invariant_difference,
-)
 from topo_nav.mapping.localise import (  # noqa: E402
     Localisation,
     Localiser,
@@ -58,72 +61,21 @@ from topo_nav.mapping.localise import (  # noqa: E402
 )
 from topo_nav.mapping.topomap import TopoMap  # noqa: E402
 from topo_nav.progress import progress  # noqa: E402
-from topo_nav.sim.floorplan import World, make_world  # noqa: E402
-from topo_nav.sim.source import CAMERA_HEIGHT_M  # noqa: E402
+from topo_nav.sim.floorplan import make_world  # noqa: E402
 from topo_nav.vision.camera import Equirectangular  # noqa: E402
 from topo_nav.vision.features import FeatureConfig  # noqa: E402
 from topo_nav.vision.matching import (  # noqa: E402
     VisionConfig,
     snapshot_from_image,
-    thumbnail,
     vision_config_for,
 )
 from topo_nav.vision.tiles import TileConfig  # noqa: E402
 
 cv2.setNumThreads(1)
 SIZE = (2048, 1024)
-MARGIN_M = 0.45  # poses keep this far from a room's walls
 MIN_APART_M = 0.6  # map nodes of one room stand at least this far apart
 TRUE_RAD = np.radians(2.0)  # an inlier within 2 deg of the true epipolar geometry
 CROWD_DEG = 30.0  # azimuth window of the inliers' crowding (a band of loop closure's spread)
-
-
-@dataclass(frozen=True)
-class View:
-    """A rendered panorama: its room and pose ``(x, y, z, yaw)``."""
-
-    room: str
-    pose: tuple[float, float, float, float]
-
-
-def draw_views(
-    world: World, rooms: list[str], count: int, rng: np.random.Generator, apart: float = 0.0
-) -> list[View]:
-    """``count`` views in each of ``rooms`` at random poses and headings (at least
-    ``apart`` metres from the others in the room)."""
-    out = []
-    for name in rooms:
-        x0, y0, x1, y1 = next(r for r in world.plan.rooms if r.name == name).bounds
-        got: list[np.ndarray] = []
-        for _ in range(200 * count):
-            if len(got) == count:
-                break
-            xy = rng.uniform([x0 + MARGIN_M, y0 + MARGIN_M], [x1 - MARGIN_M, y1 - MARGIN_M])
-            if all(np.hypot(*(xy - g)) >= apart for g in got):
-                got.append(xy)
-        for xy in got:
-            yaw = float(rng.uniform(-np.pi, np.pi))
-            out.append(View(name, (float(xy[0]), float(xy[1]), CAMERA_HEIGHT_M, yaw)))
-    return out
-
-
-def render_cached(world: World, views: list[View], cam, cache: Path, seed: int) -> list[np.ndarray]:  # type: ignore[no-untyped-def]
-    """The views' images (2 grey levels of noise), rendered once into ``cache``."""
-    from topo_nav.sim.render import render
-
-    cache.mkdir(parents=True, exist_ok=True)
-    images = []
-    for k, v in enumerate(progress(views, label="render")):
-        key = "_".join(f"{p:.4f}" for p in v.pose)
-        path = cache / f"{v.room}_{key}_{seed}.png"
-        img = cv2.imread(str(path), cv2.IMREAD_COLOR) if path.exists() else None
-        if img is None:
-            img = render(world, v.pose, cam, noise_std=2.0, rng=np.random.default_rng([seed, k]))
-            tmp = path.with_suffix(".tmp.png")
-            cv2.imwrite(str(tmp), img)
-            tmp.replace(path)
-        images.append(img)
-    return images
 
 
 @dataclass(frozen=True)
@@ -281,29 +233,6 @@ def run_row(
     return out
 
 
-def true_essential(current: tuple[float, ...], home: tuple[float, ...]) -> np.ndarray:
-    """The essential matrix of two level views' true poses ``(x, y, z, yaw)``
-    (``core.epipolar``'s convention: ``P_c = R P_h + t``)."""
-    R = yaw_matrix(home[3] - current[3])
-    t = yaw_matrix(-current[3]) @ (np.asarray(home[:3]) - np.asarray(current[:3]))
-    return essential_from_pose(R, t / np.linalg.norm(t))
-
-
-def yaw_matrix(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def densest_share(bearings: np.ndarray, width_deg: float) -> float:
-    """The share of ``bearings`` ``(N, 3)`` within the densest ``width_deg`` of azimuth."""
-    if len(bearings) == 0:
-        return float("nan")
-    az = np.sort(np.degrees(np.arctan2(bearings[:, 1], bearings[:, 0])))
-    wrapped = np.concatenate([az, az + 360.0])
-    ends = np.searchsorted(wrapped, az + width_deg, side="left")
-    return float((ends - np.arange(az.size)).max() / az.size)
-
-
 def threshold_row(row: Row, pos: list[tuple[View, Answer]], neg: list[Answer]) -> list[object]:
     """The "in the map" threshold (top inliers) chosen on the even queries and the first
     half of the negatives, the smallest that accepts none of them, and what it does on
@@ -366,40 +295,6 @@ def summary(row: Row, pos: list[tuple[View, Answer]], neg: list[Answer]) -> list
     ]
 
 
-#: Holistic comparisons of whole panoramas (``mapping.holistic``) of the thumbnails a map
-#: stores (``MapBuilderConfig.thumbnail_width`` wide): ``(name, descriptor, signature?)``.
-HOLISTIC = (
-    ("yaw-invariant difference, 64 x 32", HolisticConfig(width=64, height=32, patch=0), False),
-    ("yaw-invariant difference, 64 x 16, patches of 8", HolisticConfig(width=64, height=16), False),
-    ("yaw-invariant difference, 32 x 16, patches of 8", HolisticConfig(), False),
-    ("`panorama_signature` (cosine), 32 x 16, patches of 8", HolisticConfig(), True),
-)
-
-
-def holistic_rows(images: list[np.ndarray], rooms: list[str], n_map: int, n_q: int) -> list[list]:  # type: ignore[type-arg]
-    """Per holistic ranking: the best node of the right room, the right room among the
-    first five, and whether the best difference tells the negatives apart (the largest
-    best difference of a query against the smallest of a negative)."""
-    width = MapBuilderConfig().thumbnail_width
-    out = []
-    for name, cfg, signature in HOLISTIC:
-        d = np.stack([thumbnail_descriptor(thumbnail(im, width), cfg) for im in images])
-        sig = np.stack([panorama_signature(x) for x in d])
-        best, top5 = [], 0
-        for q in range(n_map, len(images)):
-            if signature:
-                diff = 1.0 - sig[:n_map] @ sig[q]
-            else:
-                diff = yaw_invariant_difference(d[q], d[:n_map])[0]
-            order = np.argsort(diff, kind="stable")
-            best.append((rooms[int(order[0])] == rooms[q], float(diff[order[0]])))
-            top5 += q < n_map + n_q and rooms[q] in [rooms[int(j)] for j in order[:5]]
-        pos, neg = best[:n_q], best[n_q:]
-        apart = f"{max(v for _, v in pos):.3f} / {min((v for _, v in neg), default=np.nan):.3f}"
-        out.append([name, f"{sum(r for r, _ in pos)} of {n_q}", f"{top5} of {n_q}", apart])
-    return out
-
-
 def section(args, chosen: Callable[[Equirectangular], list[Row]] = rows) -> str:  # type: ignore[no-untyped-def]
     world = make_world("house")
     cam = Equirectangular(*SIZE)
@@ -413,13 +308,7 @@ def section(args, chosen: Callable[[Equirectangular], list[Row]] = rows) -> str:
     lines, thresholds = [], []
     described: dict[VisionConfig, list[Snapshot]] = {}
     n_map, n_q = len(map_views), len(query_views)
-    width = MapBuilderConfig().thumbnail_width
-    sig = np.stack(
-        [
-            panorama_signature(thumbnail_descriptor(thumbnail(im, width), HolisticConfig()))
-            for im in images
-        ]
-    )
+    sig = signatures(images)
     ranked = [
         [str(int(j)) for j in np.argsort(1.0 - sig[:n_map] @ sig[q], kind="stable")]
         for q in range(n_map, len(images))
@@ -448,15 +337,31 @@ def section(args, chosen: Callable[[Equirectangular], list[Row]] = rows) -> str:
             hits += v.room in [map_views[int(j)].room for j in np.argsort(-sc)[:5]]
         index_top5.append((vision.features.detector, hits))
     holistic = holistic_rows(images, [v.room for v in views], n_map, n_q)
+    counts = (n_map, n_q, len(neg_views))
+    return _text(args, rooms, counts, lines, thresholds, index_top5, holistic)
+
+
+def _text(  # type: ignore[no-untyped-def]
+    args,
+    rooms: list[str],
+    counts: tuple[int, int, int],
+    lines: list[list[object]],
+    thresholds: list[list[object]],
+    index_top5: list[tuple[str, int]],
+    holistic: list[list[object]],
+) -> str:
+    """The section: its tables (``lines``, ``thresholds``, ``holistic``) and the text that
+    explains them, for ``counts`` = (map nodes, queries, negatives)."""
+    n_map, n_q, n_neg = counts
     body = [
         "## Panorama place recognition on the house stand-in (issue 19 item 4)"
         + ("" if args.seed == 0 else f", seed {args.seed}"),
         "",
         f"The `house` world at {SIZE[0]} x {SIZE[1]}, seed {args.seed}: a map of "
-        f"{args.per_room} panoramas in each of {', '.join(rooms)} ({len(map_views)} nodes, "
+        f"{args.per_room} panoramas in each of {', '.join(rooms)} ({n_map} nodes, "
         f"random poses at least {MIN_APART_M:g} m apart, random headings), "
-        f"{len(query_views)} held-out queries at other random poses and headings in "
-        f"those rooms, and {len(neg_views)} negatives in the {args.left_out}, which the map "
+        f"{n_q} held-out queries at other random poses and headings in "
+        f"those rooms, and {n_neg} negatives in the {args.left_out}, which the map "
         "leaves out. *Right* = the top answer is a node of the query's room; *verified "
         "wrong* = a node of another room passed verification; *index right room* = the "
         "index's best-scoring node (before verification of its "
