@@ -41,8 +41,13 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from tools.kit import Benchmark, table  # noqa: E402
-from tools.place_folds_grid import PREVIOUS  # noqa: E402
-from tools.place_stress import mass_scores  # noqa: E402
+
+sys.path.insert(0, str(ROOT / "tools"))
+
+from place_folds_grid import PREVIOUS  # noqa: E402
+from place_hold import CANDIDATE  # noqa: E402
+from place_stress import mass_scores  # noqa: E402
+
 from topo_nav.cli import main as topo_nav_main  # noqa: E402
 from topo_nav.files.images import read_image  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
@@ -50,12 +55,14 @@ from topo_nav.mapping.holistic import (  # noqa: E402
     PRESETS,
     difference_matrix,
     holistic_descriptors,
+    textureless,
 )
 from topo_nav.mapping.localise import Localiser, verify  # noqa: E402
 from topo_nav.mapping.sequence import (  # noqa: E402
     SequenceConfig,
     localise_differences,
     node_links,
+    without_textureless,
 )
 from topo_nav.mapping.store import load_map  # noqa: E402
 from topo_nav.mapping.topomap import TopoMap  # noqa: E402
@@ -138,7 +145,9 @@ def cli_run(root: Path, names: list[str], configs: dict) -> dict:
     """The shipped path on frames ``names``: a ``--camera none`` map of their summer frames
     made by the CLI, the winter frames read from their files and placed along it by
     ``Localiser.localise_sequence`` with each of ``configs`` (None: the map's own).
-    Per config: (node index per query, in the map per query, ms per query)."""
+    Per config: (node index per query, in the map per query, ms per query); besides,
+    ``"held (candidate)"`` where a config is None: the map's own answers with
+    ``place_hold.CANDIDATE``'s in-map rule (:func:`held_run`)."""
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) / "summer"
         folder.mkdir()
@@ -160,7 +169,28 @@ def cli_run(root: Path, names: list[str], configs: dict) -> dict:
         ms = 1e3 * (time.perf_counter() - t) / len(names)
         nodes = np.array([index[m.origin(p.node).image] for p in places])
         out[label] = (nodes, np.array([p.in_map for p in places]), ms)
+    own = next((out[k] for k, cfg in configs.items() if cfg is None), None)
+    if own is not None:
+        out["held (candidate)"] = held_run(m, root, names, index, own)
     return out
+
+
+def held_run(m, root: Path, names: list[str], index: dict, own: tuple) -> tuple:
+    """The map's own answers ``own`` with ``place_hold.CANDIDATE``'s in-map rule: the
+    Localiser's descriptors and filter, checked to give the CLI's nodes and flags."""
+    loc = Localiser(m)
+    t = time.perf_counter()
+    r = np.stack([loc.node_descriptor(n) for n in m.nodes])
+    q = np.stack([loc.query_descriptor(read_image(root / "winter" / n)) for n in names])
+    metric, cfg = loc.config.holistic.metric, loc.config.sequence
+    diff = without_textureless(difference_matrix(q, r, metric), textureless(q), textureless(r))
+    ans = localise_differences(diff, cfg, node_links(r, metric))
+    in_map = CANDIDATE.in_map(ans, diff, cfg)
+    ms = 1e3 * (time.perf_counter() - t) / len(names)
+    nodes = np.array([index[m.origin(m.nodes[i]).image] for i in ans.node])
+    if not (np.array_equal(nodes, own[0]) and np.array_equal(ans.in_map, own[1])):
+        raise SystemExit("the candidate's run does not reproduce the CLI's answers")
+    return nodes, in_map, ms
 
 
 SHIPPED = "**shipped**: `map build --camera none --holistic nordland`, `localise_sequence`"
@@ -400,7 +430,10 @@ def main(argv: list[str] | None = None) -> int:
         "the winter frames placed by `Localiser.localise_sequence`; the whole half is one",
         f"run on a map of all {len(names)} frames, each part a run on its own map. *before* =",
         "the settings before `same_place` and `route_end` (`same_place=0`,",
-        '`route_end="stay"`, what a map written before them loads with).',
+        '`route_end="stay"`, what a map written before them loads with); *held',
+        "(candidate)* = the shipped answers with the in-map hold backed by each frame",
+        "(`place_hold.CANDIDATE`, measured, not adopted: see the section on the Nordland",
+        "settings chosen for the worst fold).",
         "",
         *cli_lines(args.data / "nordland-64x32", names, parts, summer, winter),
         "",

@@ -9,8 +9,9 @@ map" threshold is calibrated the same way (real negatives: each fold's second ha
 on a map of its first). Settings include XFeat's learned cells and the HMM's emissions.
 Checks that never choose (``tools/place_stress.py``): recovery after a wrong start,
 stressed winter frames (darker, lower contrast, noisier, fog, snow), a changed course
-(stops, tunnels, a faster run), runs that leave the map, and two candidates (evidence
-only where a match stands out of its frame; hysteresis of the in-map answer).
+(stops, tunnels, a faster run), runs that leave the map, and three candidates (evidence
+only where a match stands out of its frame; hysteresis of the in-map answer, by its
+score alone or backed by each frame's own evidence: ``tools/place_hold.py``).
 
     .venv/bin/python tools/bench_place_folds.py            # writes BENCHMARKS.md
 """
@@ -29,6 +30,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
+import place_hold  # noqa: E402
 import place_stress as stress  # noqa: E402
 from bench_place import DATA, load_nordland, top1  # noqa: E402
 from place_folds_grid import (  # noqa: E402
@@ -37,8 +39,11 @@ from place_folds_grid import (  # noqa: E402
     PREVIOUS,
     desc_of,
     describe,
+    diff_of,
     filter_text,
     grid,
+    links_of,
+    right_in_map,
 )
 
 from tools.kit import Benchmark  # noqa: E402
@@ -52,39 +57,13 @@ from topo_nav.mapping.holistic import (  # noqa: E402
 from topo_nav.mapping.sequence import (  # noqa: E402
     SequenceConfig,
     localise_differences,
-    node_links,
     without_textureless,
 )
 from topo_nav.progress import progress  # noqa: E402
 
-HOLDS = (0.0, 2.0, 4.0)  # levels of the hysteresis candidate (place_stress.held)
+#: The hysteresis candidate (``place_stress.held``) at three score levels.
+HOLDS = (stress.Hold(0.0), stress.Hold(2.0), stress.Hold(4.0))
 TIE = 0.005  # worst-fold top-1 this close to the best counts as a tie (about one frame)
-
-
-_DIFFS: dict = {}
-
-
-def diff_of(desc: tuple, qs: slice, rs: slice) -> np.ndarray:
-    """The difference matrix of winter frames ``qs`` against summer frames ``rs``, made
-    once (the cache holds the descriptors, so their ids stay theirs)."""
-    dw, ds, metric, rule = desc
-    key = (id(dw), id(ds), rule, qs.start, qs.stop, rs.start, rs.stop)
-    if key not in _DIFFS:
-        d = difference_matrix(dw[qs], ds[rs], metric)
-        d = without_textureless(d, textureless(dw[qs]), textureless(ds[rs])) if rule else d
-        _DIFFS[key] = (d, dw, ds)
-    return _DIFFS[key][0]
-
-
-_LINKS: dict = {}
-
-
-def links_of(desc: tuple, rs: slice) -> np.ndarray:
-    """The differences between consecutive summer nodes ``rs`` (``sequence.node_links``)."""
-    key = (id(desc[1]), rs.start, rs.stop)
-    if key not in _LINKS:
-        _LINKS[key] = node_links(desc[1][rs], desc[2])
-    return _LINKS[key]
 
 
 def folds(lo: int, hi: int, k: int) -> list[slice]:
@@ -158,20 +137,6 @@ def accepted(desc, parts: list[slice], sc: SequenceConfig, thr: float) -> float:
     """Share of the right answers put "in the map" at ``thr`` on the folds' positives."""
     pos, right, _ = (np.concatenate(v) for v in negatives(desc, parts, sc))
     return float(np.mean((pos >= thr) & right) / max(np.mean(right), 1e-9))
-
-
-def right_in_map(desc, whole: slice, parts: list[slice], sc: SequenceConfig,
-                 hold: float | None = None) -> list[float]:  # fmt: skip
-    """Per fold, the CLI's count: answers right (within one frame) *and* in the map at
-    ``sc.min_score`` (with ``hold``, ``place_stress.held``'s), of each fold's winter run
-    on the map of every summer frame of ``whole``."""
-    out = []
-    for s in parts:
-        ans = localise_differences(diff_of(desc, s, whole), sc, links_of(desc, whole))
-        ok = np.abs(ans.node - np.arange(s.start - whole.start, s.stop - whole.start)) <= 1
-        kept = ans.in_map if hold is None else stress.held(ans.node, ans.score, sc, hold)
-        out.append(float(np.mean(ok & kept)))
-    return out
 
 
 def fold_table(rows, cache: dict, parts) -> list[str]:
@@ -465,8 +430,9 @@ def main(argv: list[str] | None = None) -> int:
     leaving = [(*n, None) for n in named[:3]] + [
         (f"shipped at its calibrated {calibrated.min_score:.2f}", shipped[0], calibrated, None)
     ]
-    leaving += [(f"shipped, held down to {h:g} (hysteresis)", *shipped, h) for h in HOLDS]
     every = slice(0, len(names))
+    hold_lines, backed = place_hold.section(cache[shipped[0]], shipped[1], parts, every)
+    leaving += [(f"shipped, {h.label()}", *shipped, h) for h in (*HOLDS, backed)]
     rims = [" / ".join(", ".join(f"{v:.1%}" for v in right_in_map(cache[k], w, p, sc, h))
                        for p, w in ((choose, whole_c), (report, whole_r), ([every], every)))
             for _, k, sc, h in leaving]  # fmt: skip
@@ -484,6 +450,8 @@ def main(argv: list[str] | None = None) -> int:
     runs = [(diff_of(d, s, w)[r], r + s.start - w.start, links_of(d, w)) for r, s, w in runs]
     checks += ["", stress.stops_sentence(runs, shipped[1]), "",
                stress.stops_sentence(runs, PREVIOUS, "the previous setting"), "",
+               stress.stops_sentence(runs, shipped[1], "shipped, held while the frame backs "
+                                     "it", backed), "",
                *stress.leaving_table(leave_lines)]  # fmt: skip
     if first[1] == shipped[0] and first[2] != shipped[1]:
         checks += ["", stress.stops_sentence(runs, first[2], f"chosen #1, {filter_text(first[2])}")]
@@ -491,6 +459,7 @@ def main(argv: list[str] | None = None) -> int:
     bench.publish(
         section(args, cut, choose, report, len(results), unsafe, table, neg_lines, checks)
         + candidate
+        + hold_lines
     )
     return 0
 

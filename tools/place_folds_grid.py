@@ -1,18 +1,32 @@
-"""The settings ``bench_place_folds.py`` tries on Nordland, and how its tables name them."""
+"""The settings ``bench_place_folds.py`` tries on Nordland, how its tables name them, and
+the caches of descriptors and difference matrices its tables share."""
 
 from __future__ import annotations
 
 import itertools
 from dataclasses import replace
+from typing import TYPE_CHECKING
+
+import numpy as np
 
 from topo_nav.mapping.holistic import (
     LOWER_HALF,
     NORDLAND_LOGO,
     PRESETS,
     HolisticConfig,
+    difference_matrix,
     holistic_descriptors,
+    textureless,
 )
-from topo_nav.mapping.sequence import SequenceConfig
+from topo_nav.mapping.sequence import (
+    SequenceConfig,
+    localise_differences,
+    node_links,
+    without_textureless,
+)
+
+if TYPE_CHECKING:
+    from place_stress import Hold
 
 MASKS = {"skyline+logo": (LOWER_HALF, NORDLAND_LOGO), "logo": (NORDLAND_LOGO,)}
 #: The filter the grid varies: ``SequenceConfig``'s defaults without the query window,
@@ -108,3 +122,44 @@ def desc_of(cache: dict, key: tuple[HolisticConfig, bool], summer, winter) -> tu
         )
         cache[key] = (dw, ds, hc.metric, rule)
     return cache[key]
+
+
+_DIFFS: dict = {}
+
+
+def diff_of(desc: tuple, qs: slice, rs: slice) -> np.ndarray:
+    """The difference matrix of winter frames ``qs`` against summer frames ``rs``, made
+    once (the cache holds the descriptors, so their ids stay theirs)."""
+    dw, ds, metric, rule = desc
+    key = (id(dw), id(ds), rule, qs.start, qs.stop, rs.start, rs.stop)
+    if key not in _DIFFS:
+        d = difference_matrix(dw[qs], ds[rs], metric)
+        d = without_textureless(d, textureless(dw[qs]), textureless(ds[rs])) if rule else d
+        _DIFFS[key] = (d, dw, ds)
+    return _DIFFS[key][0]
+
+
+_LINKS: dict = {}
+
+
+def links_of(desc: tuple, rs: slice) -> np.ndarray:
+    """The differences between consecutive summer nodes ``rs`` (``sequence.node_links``)."""
+    key = (id(desc[1]), rs.start, rs.stop)
+    if key not in _LINKS:
+        _LINKS[key] = node_links(desc[1][rs], desc[2])
+    return _LINKS[key]
+
+
+def right_in_map(desc, whole: slice, parts: list[slice], sc: SequenceConfig,
+                 hold: Hold | None = None) -> list[float]:  # fmt: skip
+    """Per fold, the CLI's count: answers right (within one frame) *and* in the map at
+    ``sc.min_score`` (with ``hold``, ``place_stress.Hold.in_map``'s), of each fold's
+    winter run on the map of every summer frame of ``whole``."""
+    out = []
+    for s in parts:
+        diff = diff_of(desc, s, whole)
+        ans = localise_differences(diff, sc, links_of(desc, whole))
+        ok = np.abs(ans.node - np.arange(s.start - whole.start, s.stop - whole.start)) <= 1
+        kept = ans.in_map if hold is None else hold.in_map(ans, diff, sc)
+        out.append(float(np.mean(ok & kept)))
+    return out

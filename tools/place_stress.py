@@ -4,15 +4,20 @@ What the held-back half of the route may hold and ours holds little of, made fro
 frames: weather on the winter frames (darker, lower contrast, noisier, fog, more snow),
 the run's course (the winter train standing at a station, long tunnels, a faster run)
 and a run that leaves the map (past the map's last node, or frames of another place
-spliced in mid-run). They check settings; nothing here chooses one.
+spliced in mid-run). They check settings; nothing here chooses one. Beside them, the
+in-map candidates they check: hysteresis held by the score alone (:func:`held`) or by
+each frame's own evidence as well (:func:`frame_backing`, :class:`Hold`).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
 from topo_nav.mapping.sequence import (
     SequenceConfig,
+    SequenceMatch,
     enhance_contrast,
     enhanced_differences,
     hmm_scores,
@@ -103,19 +108,25 @@ def mass_scores(diff: np.ndarray, sc: SequenceConfig, k: int) -> tuple[np.ndarra
 
 
 def lost_stretches(
-    diff: np.ndarray, truth: np.ndarray, sc: SequenceConfig, links: np.ndarray | None = None
+    diff: np.ndarray,
+    truth: np.ndarray,
+    sc: SequenceConfig,
+    links: np.ndarray | None = None,
+    hold: Hold | None = None,
 ) -> tuple[int, float, float, int]:
     """How a run on the difference matrix ``diff`` ``(Q, N)`` goes wrong: its longest
     stretch of answers more than one node from ``truth`` ``(Q,)``, the share of its
-    wrong answers ahead of the truth, the share of them put "in the map" and their number
-    (``links``: the nodes' ``sequence.node_links``, for ``sc.same_place``)."""
+    wrong answers ahead of the truth, the share of them put "in the map" (with ``hold``,
+    :meth:`Hold.in_map`'s) and their number (``links``: the nodes'
+    ``sequence.node_links``, for ``sc.same_place``)."""
     ans = localise_differences(diff, sc, links)
+    in_map = ans.in_map if hold is None else hold.in_map(ans, diff, sc)
     wrong = np.abs(ans.node - truth) > 1
     edges = np.flatnonzero(np.diff(np.concatenate([[0], wrong.astype(int), [0]])))
     longest = int(np.max(edges[1::2] - edges[::2], initial=0))
     n = max(int(wrong.sum()), 1)
     ahead = np.sum(wrong & (ans.node > truth)) / n
-    kept = int(np.sum(wrong & ans.in_map))
+    kept = int(np.sum(wrong & in_map))
     return longest, float(ahead), kept / n, kept
 
 
@@ -123,12 +134,13 @@ def stops_sentence(
     runs: list[tuple[np.ndarray, ...]],
     sc: SequenceConfig,
     label: str = "the shipped setting",
+    hold: Hold | None = None,
 ) -> str:
     """What :func:`lost_stretches` finds over the ``stops`` runs ``(diff, truth)`` or
-    ``(diff, truth, links)`` of every fold with the filter ``sc`` (named ``label``), as a
-    sentence for the benchmark's section."""
+    ``(diff, truth, links)`` of every fold with the filter ``sc`` (named ``label``; with
+    ``hold``, its in-map answer), as a sentence for the benchmark's section."""
     longest, ahead, in_map, count = np.array(
-        [lost_stretches(r[0], r[1], sc, *r[2:]) for r in runs]
+        [lost_stretches(r[0], r[1], sc, r[2] if len(r) > 2 else None, hold) for r in runs]
     ).T
     return (
         f"With stops ({label}), per fold: the longest wrong stretch is "
@@ -136,7 +148,8 @@ def stops_sentence(
         f"(the speeds start at v_min {sc.v_min:g}, so the belief runs on ahead); "
         f"{ahead.min():.0%}-{ahead.max():.0%} of the wrong answers lie ahead of the truth "
         f"and {in_map.min():.0%}-{in_map.max():.0%} of them are put in the map "
-        f"(score >= min_score {sc.min_score:g}; {count.sum():.0f} over the folds): "
+        f"({'score >= min_score' if hold is None else 'held'} {sc.min_score:g}; "
+        f"{count.sum():.0f} over the folds): "
         "confidently wrong."
     )
 
@@ -166,16 +179,78 @@ def leaving_rows(n: int, kind: str) -> tuple[int, np.ndarray, np.ndarray]:
     return n, rows, np.where(rows >= n, -1, rows)
 
 
-def held(node: np.ndarray, score: np.ndarray, sc: SequenceConfig, hold: float) -> np.ndarray:
+def held(
+    node: np.ndarray,
+    score: np.ndarray,
+    sc: SequenceConfig,
+    hold: float,
+    backed: np.ndarray | None = None,
+) -> np.ndarray:
     """The candidate hysteresis: in the map at ``sc.min_score``, and kept in the map while
     the run stays locked: the score stays at ``hold`` or above and the best node moves on
-    as the filter's speeds allow (back one node to ``ceil(v_max) + 1`` ahead)."""
+    as the filter's speeds allow (back one node to ``ceil(v_max) + 1`` ahead); with
+    ``backed`` ``(Q,)`` bool, only through frames it marks (:func:`frame_backing`)."""
     out = np.zeros(node.size, dtype=bool)
     step_max = int(np.ceil(sc.v_max)) + 1
+    backed = np.ones(node.size, dtype=bool) if backed is None else backed
     for t in range(node.size):
         locked = t > 0 and out[t - 1] and -1 <= node[t] - node[t - 1] <= step_max
-        out[t] = score[t] >= sc.min_score or (locked and score[t] >= hold)
+        out[t] = score[t] >= sc.min_score or (locked and score[t] >= hold and backed[t])
     return out
+
+
+def frame_backing(
+    diff: np.ndarray, node: np.ndarray, exclude: int, standout: float, near: float
+) -> np.ndarray:
+    """Whether each frame's own differences back its answer: ``(Q,)`` bool.
+
+    ``diff`` ``(Q, N)`` is the difference matrix the filter scored (before enhancement),
+    ``node`` ``(Q,)`` its answers. A frame backs its node when, in its row (mean ``m``,
+    standard deviation ``s``): the node's difference ``d`` stands out, ``(m - d) / s >=
+    standout``; no node within ``exclude`` of it matches the frame better by more than
+    ``near * s`` (a belief that lags behind the run is not backed); and the node is not
+    the route's last (a run just past the map's end still looks like its last node).
+    A view of elsewhere matches the node no better than chance, so its ``z`` is about
+    normal; a station's view matches its node as well as its many look-alikes. A row
+    without spread (a textureless view) backs nothing.
+    """
+    q, n = diff.shape
+    mean, sd = diff.mean(axis=1), diff.std(axis=1)
+    d = diff[np.arange(q), node]
+    near_node = np.abs(np.arange(n)[None, :] - node[:, None]) <= exclude
+    best_near = np.where(near_node, diff, np.inf).min(axis=1)
+    live = sd > 0.0
+    s = np.where(live, sd, 1.0)
+    return live & ((mean - d) / s >= standout) & (d <= best_near + near * s) & (node < n - 1)
+
+
+@dataclass(frozen=True)
+class Hold:
+    """An in-map hysteresis candidate (:func:`held`): an answer in the map stays there
+    while the run stays locked and its score at ``level`` or above; with ``standout``
+    (not None) only through frames that back its node (:func:`frame_backing` with
+    ``standout`` and ``near``)."""
+
+    level: float = -np.inf
+    standout: float | None = None
+    near: float = 1.0
+
+    def in_map(self, ans: SequenceMatch, diff: np.ndarray, sc: SequenceConfig) -> np.ndarray:
+        """The in-map flags ``(Q,)`` of the filter's answers ``ans`` on ``diff``."""
+        backed = None
+        if self.standout is not None:
+            backed = frame_backing(diff, ans.node, sc.exclude, self.standout, self.near)
+        return held(ans.node, ans.score, sc, self.level, backed)
+
+    def label(self) -> str:
+        """How a table names the candidate."""
+        if self.standout is None:
+            return f"held down to {self.level:g} (hysteresis)"
+        floor = "" if self.level == -np.inf else f", score >= {self.level:g}"
+        return (
+            f"held while the frame backs it (stands out >= {self.standout:g} sd, within "
+            f"{self.near:g} sd of the best near{floor})"
+        )
 
 
 def leaving_counts(
@@ -183,14 +258,14 @@ def leaving_counts(
     links: np.ndarray,
     truth: np.ndarray,
     sc: SequenceConfig,
-    hold: float | None = None,
+    hold: Hold | None = None,
 ) -> tuple[int, int]:
     """How a run that leaves the map goes (``diff`` ``(Q, N)``, ``truth`` from
     :func:`leaving_rows`): frames from its first frame off the map until the first
     "not in the map", and the wrong answers it puts in the map (off the map, or more than
-    one node from the truth); with ``hold`` the in-map answer is :func:`held`'s."""
+    one node from the truth); with ``hold`` the in-map answer is :meth:`Hold.in_map`'s."""
     ans = localise_differences(diff, sc, links)
-    in_map = ans.in_map if hold is None else held(ans.node, ans.score, sc, hold)
+    in_map = ans.in_map if hold is None else hold.in_map(ans, diff, sc)
     off = truth < 0
     refused = np.flatnonzero(~in_map[off])
     delay = int(refused[0]) if refused.size else int(off.sum())
@@ -198,30 +273,41 @@ def leaving_counts(
     return delay, int(wrong.sum())
 
 
-def leaving_lines(configs, cache: dict, parts, diff_of, links_of, extra: list[str]) -> list[str]:
-    """A run that leaves the map (:func:`leaving_rows`), per setting ``(label, descriptor
-    key, filter, hold level or None)``: over every fold, the most frames until "not in
-    the map" and the wrong answers put in the map (their sum, then per fold); each line
-    ends with its cell of ``extra``. ``parts`` are the choosing folds,
-    the choosing part, the report folds and the report part; a splice takes frames of
-    the other part. ``diff_of(desc, queries, nodes)`` and ``links_of(desc, nodes)`` give
-    a difference matrix and node links (``bench_place_folds``' caches)."""
+def leaving_figures(d, sc: SequenceConfig, hold: Hold | None, parts, diff_of, links_of) -> dict:
+    """Per way of leaving (:data:`LEAVE`), the frames until "not in the map" and the wrong
+    answers put in the map (:func:`leaving_counts`), ``(2, folds)``, over the choosing then
+    the report folds of ``parts`` (the choosing folds, the choosing part, the report folds
+    and the report part); a splice takes frames of the other part. ``d`` is a cached
+    descriptor, ``diff_of(d, queries, nodes)`` and ``links_of(d, nodes)`` give a
+    difference matrix and node links (``bench_place_folds``' caches)."""
     choose, _, report, whole_r = parts
     others = [(s, slice(whole_r.start + 200, whole_r.start + 200 + SPLICE_FRAMES))
               for s in choose]  # fmt: skip
     others += [(s, slice(600, 600 + SPLICE_FRAMES)) for s in report]
+    out = {}
+    for kind in LEAVE:
+        counts = []
+        for s, other in others:
+            nodes, rows, truth = leaving_rows(s.stop - s.start, kind)
+            m = slice(s.start, s.start + nodes)
+            full = np.concatenate([diff_of(d, s, m), diff_of(d, other, m)])[rows]
+            counts.append(leaving_counts(full, links_of(d, m), truth, sc, hold))
+        out[kind] = np.array(counts).T
+    return out
+
+
+def leaving_lines(configs, cache: dict, parts, diff_of, links_of, extra: list[str]) -> list[str]:
+    """A run that leaves the map (:func:`leaving_figures`), per setting ``(label,
+    descriptor key, filter, Hold or None)``: over every fold, the most frames until "not
+    in the map" and the wrong answers put in the map (their sum, then per fold); each
+    line ends with its cell of ``extra``."""
     lines = []
     for (label, key, sc, hold), last in zip(configs, extra, strict=True):
-        d, cells = cache[key], []
-        for kind in LEAVE:
-            counts = []
-            for s, other in others:
-                nodes, rows, truth = leaving_rows(s.stop - s.start, kind)
-                m = slice(s.start, s.start + nodes)
-                full = np.concatenate([diff_of(d, s, m), diff_of(d, other, m)])[rows]
-                counts.append(leaving_counts(full, links_of(d, m), truth, sc, hold))
-            delay, wrong = np.array(counts).T
-            cells.append(f"{delay.max()} | {wrong.sum()} ({', '.join(map(str, wrong))})")
+        figures = leaving_figures(cache[key], sc, hold, parts, diff_of, links_of)
+        cells = [
+            f"{delay.max()} | {wrong.sum()} ({', '.join(map(str, wrong))})"
+            for delay, wrong in (figures[kind] for kind in LEAVE)
+        ]
         lines.append(f"| {label} | " + " | ".join(cells) + f" | {last} |")
     return lines
 
@@ -238,7 +324,9 @@ def leaving_table(lines: list[str]) -> list[str]:
         "the map, or more than one frame from the truth), all folds, then per fold. The "
         "hysteresis candidate (`place_stress.held`) keeps an answer in the map while the "
         "run stays locked: its score stays at the level or above and its node moves on as "
-        "the filter's speeds allow.",
+        "the filter's speeds allow; held while the frame backs it (`place_stress.Hold`, "
+        "`frame_backing`): locked, and each frame's own differences back the node (see "
+        "the next section).",
         "",
         "| setting | past the end: frames until refused | past the end: wrong in the map | "
         "spliced in: frames until refused | spliced in: wrong in the map | right and in "
