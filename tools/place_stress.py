@@ -148,7 +148,7 @@ def stops_sentence(
         f"(the speeds start at v_min {sc.v_min:g}, so the belief runs on ahead); "
         f"{ahead.min():.0%}-{ahead.max():.0%} of the wrong answers lie ahead of the truth "
         f"and {in_map.min():.0%}-{in_map.max():.0%} of them are put in the map "
-        f"({'score >= min_score' if hold is None else 'held'} {sc.min_score:g}; "
+        f"(score >= min_score {sc.min_score:g}{'' if hold is None else ', or held'}; "
         f"{count.sum():.0f} over the folds): "
         "confidently wrong."
     )
