@@ -68,7 +68,10 @@ the map go from 90.8% to 92.0%, none wrong.
 Not adopted: keeping an answer in the map while the run stays locked (hysteresis) takes
 most refusals (98.3%), but a run with 40 frames of elsewhere spliced in then stays "in
 the map" through nearly all of them: views there carry no evidence either way, so
-nothing in them tells an evidence-less stretch of the map from a place off it.
+nothing in them tells an evidence-less stretch of the map from a place off it. Nor,
+though it comes close, holding it only while each frame's own differences back the held
+node (``tools/place_hold.py``): the whole half goes to 97.1% with no real negative
+accepted, but on the report part one spliced frame more stays in the map (21 against 20).
 """
 
 from __future__ import annotations
