@@ -160,14 +160,18 @@ def test_holistic_settings_are_stored_typed_and_round_trip(tmp_path):
     del doc["localiser"]["sequence"]["query_window"]
     del doc["localiser"]["sequence"]["same_place"]
     del doc["localiser"]["sequence"]["route_end"]
+    assert doc["localiser"]["sequence"]["hold_standout"] == 0.5  # a new map stores the hold
+    del doc["localiser"]["sequence"]["hold_standout"]
+    del doc["localiser"]["sequence"]["hold_near"]
     (tmp_path / "m" / "map.json").write_text(json.dumps(doc))
     old = load_map(tmp_path / "m").localiser.sequence
     assert (old.emission, old.query_window) == ("best-line", 0)
     assert (old.same_place, old.route_end) == (0.0, "stay")
+    assert (old.hold_standout, old.hold_near) == (None, 1.0)  # the hold off
     assert SequenceConfig().query_window == 30  # today's default, which a new map stores
     sequence_object = doc["localiser"].pop("sequence")  # before sequence settings at all
     (tmp_path / "m" / "map.json").write_text(json.dumps(doc))
-    before = SequenceConfig(query_window=0, same_place=0.0, route_end="stay")
+    before = SequenceConfig(query_window=0, same_place=0.0, route_end="stay", hold_standout=None)
     assert load_map(tmp_path / "m").localiser.sequence == before
     doc["localiser"]["sequence"] = sequence_object
     doc["localiser"]["holistic"]["patch"] = 1
@@ -265,3 +269,29 @@ def test_nordland_xfeat_preset_end_to_end_and_a_map_from_before_kinds(tmp_path, 
         capsys, ["localise", "--map", str(out), "--sequence", str(NORDLAND / "summer" / names[0])]
     )
     assert "localiser.holistic: kind must be one of" in err
+
+
+@needs(NORDLAND)
+def test_nordland_station_held_in_the_map_and_a_map_from_before_the_hold(tmp_path, capsys):
+    """Frames 101-260, a station both trains stood at, through ``localise --sequence
+    --json``: the in-map hold puts 122 of 160 right answers in the map, the same map with
+    its settings written before the hold (no ``hold_standout``) 76, none wrong either."""
+    names = sorted(p.name for p in (NORDLAND / "summer").glob("images-*.png"))[100:260]
+    out = _nordland_map(tmp_path, names, "nordland")
+    capsys.readouterr()
+    argv = ["localise", "--map", str(out), "--sequence"]
+    argv += [str(NORDLAND / "winter" / n) for n in names] + ["--json"]
+    sources = _json(capsys, ["map", "info", str(out), "--json"])["node_sources"]
+    truth = {n: i for i, n in enumerate(names)}
+
+    def counts() -> tuple[int, int]:
+        res = _json(capsys, argv)["images"]
+        near = [abs(truth[Path(r["image"]).name] - truth[sources[r["node"]]]) <= 1
+                for r in res if r["in_map"]]  # fmt: skip
+        return sum(near), len(near) - sum(near)
+
+    assert counts() == (122, 0)
+    doc = json.loads((out / "map.json").read_text())
+    del doc["localiser"]["sequence"]["hold_standout"], doc["localiser"]["sequence"]["hold_near"]
+    (out / "map.json").write_text(json.dumps(doc))
+    assert counts() == (76, 0)

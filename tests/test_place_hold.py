@@ -11,7 +11,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
-from place_hold import CANDIDATE, admissible, cells, verdict  # noqa: E402
+from place_hold import CANDIDATE, admissible, adoption, cells, verdict  # noqa: E402
+
+from topo_nav.mapping.sequence import SequenceConfig  # noqa: E402
 
 
 def figures(right: list[float], negatives: int, past: list[int], splice: list[int]) -> dict:
@@ -36,9 +38,12 @@ def test_verdict_names_each_condition_that_fails() -> None:
     shipped = figures([0.878, 0.971, 0.962], 0, [0, 0, 0], [0, 9, 11])
     cand = figures([0.903, 0.971, 0.962], 0, [0, 0, 0], [0, 9, 12])
     ok, text = verdict(shipped, cand, (0.920, 0.971))
-    assert not ok and text == "not met (splices no worse than shipped): not adopted"
+    assert not ok and text == "not met (splices no worse than without the hold)"
+    said = adoption(shipped, cand, (0.920, 0.971), ok)
+    assert "by the lead's decision" in said and "+1 spliced frame(s)" in said
+    assert "(21 against 20)" in said and "+5.1 points" in said
     ok, text = verdict(shipped, figures([0.9, 0.98, 0.97], 0, [0, 0, 0], [0, 9, 11]), (0.92, 0.95))
-    assert ok and text == "met: adopted"
+    assert ok and text == "met" and adoption(shipped, shipped, (0.9, 0.95), ok).startswith("Ad")
     ok, text = verdict(shipped, figures([0.8, 0.9, 0.9], 2, [0, 0, 0], [0, 9, 11]), (0.92, 0.9))
     assert text.count(";") == 2 and "no real negative in the map" in text
 
@@ -48,3 +53,5 @@ def test_cells_and_the_candidate() -> None:
     assert row.startswith("50.0%, 75.0% (mean **62.5%**) | 0 of 500 | 93.8%, 0 wrong")
     assert row.endswith("0 / 0 (0, 0) | 0 / 7 (3, 4)")
     assert (CANDIDATE.standout, CANDIDATE.near, CANDIDATE.level) == (0.5, 1.0, -np.inf)
+    shipped = SequenceConfig()  # the shipped hold is the candidate
+    assert (shipped.hold_standout, shipped.hold_near) == (CANDIDATE.standout, CANDIDATE.near)

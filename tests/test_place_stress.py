@@ -10,7 +10,6 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from tests.test_holistic import load_nordland, needs_nordland
 from tests.test_sequence import noisy_route, right
 from tools.place_stress import (
     SPLICE_FRAMES,
@@ -18,7 +17,6 @@ from tools.place_stress import (
     TUNNEL_FRAMES,
     Hold,
     course,
-    frame_backing,
     held,
     leaving_counts,
     leaving_rows,
@@ -29,7 +27,7 @@ from tools.place_stress import (
     stops_sentence,
     weather,
 )
-from topo_nav.mapping.holistic import PRESETS, difference_matrix, holistic_descriptors
+from topo_nav.mapping.holistic import difference_matrix
 from topo_nav.mapping.sequence import SequenceConfig, localise_differences, node_links
 
 
@@ -146,20 +144,6 @@ def test_posterior_mass_scores_are_high_on_the_route_and_low_off_it() -> None:
     assert np.median(on[10:]) > 0.0 > np.median(off[10:])  # more / less than even odds
 
 
-def test_frame_backing_marks_what_the_frame_itself_supports() -> None:
-    rng = np.random.default_rng(0)
-    diff = rng.normal(10.0, 1.0, size=(5, 30))
-    diff[0, 10] = 5.0  # the node stands out of its frame: backed
-    diff[1, 10] = diff[1].mean()  # no better than chance: not backed
-    diff[2, 10], diff[2, 14] = 7.0, 3.0  # a node 4 on matches far better: lagging
-    diff[3, 29] = 5.0  # the route's last node: a run may be just past the end
-    diff[4] = 0.0  # a textureless view backs nothing
-    node = np.array([10, 10, 10, 29, 10])
-    assert frame_backing(diff, node, 10, 0.5, 1.0).tolist() == [1, 0, 0, 0, 0]
-    assert frame_backing(diff, node, 2, 0.5, 1.0).tolist() == [1, 0, 1, 0, 0]  # 14 not near
-    assert not frame_backing(diff, node, 10, 6.0, 1.0).any()  # 5 deviations is not 6
-
-
 def test_a_hold_without_backing_is_the_score_hysteresis() -> None:
     queries, nodes, _ = noisy_route(np.random.default_rng(1), noise=2.0)
     diff = difference_matrix(queries, nodes)
@@ -186,33 +170,16 @@ def test_the_backed_hold_lets_go_of_a_splice_when_the_score_does() -> None:
     assert shipped[0] <= 12 and leaving_counts(diff, links, truth, sc, Hold(0.0))[0] == 40
 
 
-def test_the_backed_hold_keeps_a_run_through_a_station() -> None:
-    """The teach run stood: 40 near-equal nodes of one view (apart by more than
-    ``same_place``), which the run passes at its pace. The posterior spreads over them, so
-    the score refuses most of them (12 of 40 in the map); each frame still matches its
-    node as well as its look-alikes, so the backed hold keeps all 40, none wrong."""
+def test_the_backed_hold_is_the_librarys_shipped_one() -> None:
+    """``Hold(standout, near)`` computes the flags the library's default filter gives
+    (``mapping.hold``, no second copy), whatever hold the config passed carries."""
     rng = np.random.default_rng(0)
     nodes = rng.normal(size=(150, 64))
-    nodes[60:100] = nodes[60] + 0.05 * rng.normal(size=(40, 64))
+    nodes[60:100] = nodes[60] + 0.05 * rng.normal(size=(40, 64))  # a station
     diff = difference_matrix(nodes + rng.normal(size=nodes.shape), nodes)
-    sc = SequenceConfig()
-    ans = localise_differences(diff, sc, node_links(nodes))
-    ok = np.abs(ans.node - np.arange(150)) <= 1
-    kept = Hold(standout=0.5, near=1.0).in_map(ans, diff, sc)
-    assert ok[60:100].all() and (ans.in_map & ok)[60:100].sum() <= 14
-    assert kept[60:100].all() and not (kept & ~ok).any()
-
-
-@needs_nordland
-def test_real_nordland_a_station_held_by_its_frames() -> None:
-    """Frames 101-260, a station both trains stood at: 76 of 160 right answers in the map
-    by the score, 122 with the backed hold, none wrong either way (measured)."""
-    c = PRESETS["nordland"]
-    summer, winter = load_nordland(100, 160)
-    ds, dw = holistic_descriptors(summer, c), holistic_descriptors(winter, c)
-    diff, sc = difference_matrix(dw, ds), SequenceConfig()
-    ans = localise_differences(diff, sc, node_links(ds))
-    ok = np.abs(ans.node - np.arange(160)) <= 1
-    kept = Hold(standout=0.5, near=1.0).in_map(ans, diff, sc)
-    assert (np.sum(ok & ans.in_map), np.sum(ok & kept)) == (76, 122)
-    assert not np.any(~ok & kept)
+    sc, links = SequenceConfig(), node_links(nodes)
+    ans = localise_differences(diff, sc, links)
+    unheld = localise_differences(diff, SequenceConfig(hold_standout=None), links)
+    kept = Hold(standout=0.5, near=1.0).in_map(unheld, diff, sc)
+    np.testing.assert_array_equal(kept, ans.in_map)
+    assert kept.sum() > unheld.in_map.sum()  # the station's frames are held

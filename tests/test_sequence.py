@@ -142,6 +142,10 @@ def test_one_view_and_one_node() -> None:
         ({"emission": "viterbi"}, "emission must be one of"),
         ({"route_end": "wrap"}, "route_end must be one of"),
         ({"same_place": -0.1}, "need same_place >= 0"),
+        ({"hold_standout": float("nan")}, "hold_standout must be None or finite, got nan"),
+        ({"hold_standout": float("inf")}, "hold_standout must be None or finite"),
+        ({"hold_near": -0.5}, r"need a finite hold_near >= 0, got -0.5"),
+        ({"hold_near": float("nan")}, "need a finite hold_near >= 0"),
     ],
 )
 def test_config_rejects_bad_values(kwargs: dict, message: str) -> None:
@@ -241,8 +245,8 @@ def test_real_nordland_recovers_after_a_wrong_start() -> None:
     assert ok[30:].all()
 
 
-#: Sequence settings as they were before ``same_place`` and ``route_end``.
-BEFORE_PLACES = SequenceConfig(same_place=0.0, route_end="stay")
+#: Sequence settings as they were before ``same_place`` and ``route_end`` (and the hold).
+BEFORE_PLACES = SequenceConfig(same_place=0.0, route_end="stay", hold_standout=None)
 
 
 def test_same_place_spans_join_consecutive_nodes_closer_than_the_level() -> None:
@@ -289,13 +293,14 @@ def test_a_run_past_the_routes_end_leaves_the_map() -> None:
 def test_real_nordland_stations_and_a_run_past_the_map() -> None:
     """Frames 101-260 hold a station where both trains stood: the stretch of near-equal
     summer nodes is one place, so more right answers are put in the map (76 against 71
-    of 160), none wrong; a map of frames 481-570 and a run on to 600: 0 answers past its
-    end in the map (3 before)."""
+    of 160; 122 with the in-map hold), none wrong; a map of frames 481-570 and a run on
+    to 600: 0 answers past its end in the map (3 before)."""
     c = PRESETS["nordland"]
     summer, winter = load_nordland(100, 160)
     ds, dw = holistic_descriptors(summer, c), holistic_descriptors(winter, c)
     truth = np.arange(160)
-    for cfg, count in ((SequenceConfig(), 76), (BEFORE_PLACES, 71)):
+    unheld = SequenceConfig(hold_standout=None)
+    for cfg, count in ((SequenceConfig(), 122), (unheld, 76), (BEFORE_PLACES, 71)):
         ans = localise_sequence(dw, ds, cfg)
         ok = np.abs(ans.node - truth) <= 1
         assert (int(np.sum(ok & ans.in_map)), int(np.sum(~ok & ans.in_map))) == (count, 0)
@@ -303,4 +308,5 @@ def test_real_nordland_stations_and_a_run_past_the_map() -> None:
     ds, dw = holistic_descriptors(summer[:90], c), holistic_descriptors(winter, c)
     past = np.arange(120) > 90
     assert localise_sequence(dw, ds).in_map[past].sum() == 0
+    assert localise_sequence(dw, ds, unheld).in_map[past].sum() == 0
     assert localise_sequence(dw, ds, BEFORE_PLACES).in_map[past].sum() == 3

@@ -44,8 +44,7 @@ from tools.kit import Benchmark, table  # noqa: E402
 
 sys.path.insert(0, str(ROOT / "tools"))
 
-from place_folds_grid import PREVIOUS  # noqa: E402
-from place_hold import CANDIDATE  # noqa: E402
+from place_folds_grid import PREVIOUS, UNHELD  # noqa: E402
 from place_stress import mass_scores  # noqa: E402
 
 from topo_nav.cli import main as topo_nav_main  # noqa: E402
@@ -55,14 +54,12 @@ from topo_nav.mapping.holistic import (  # noqa: E402
     PRESETS,
     difference_matrix,
     holistic_descriptors,
-    textureless,
 )
 from topo_nav.mapping.localise import Localiser, verify  # noqa: E402
 from topo_nav.mapping.sequence import (  # noqa: E402
     SequenceConfig,
     localise_differences,
     node_links,
-    without_textureless,
 )
 from topo_nav.mapping.store import load_map  # noqa: E402
 from topo_nav.mapping.topomap import TopoMap  # noqa: E402
@@ -145,9 +142,7 @@ def cli_run(root: Path, names: list[str], configs: dict) -> dict:
     """The shipped path on frames ``names``: a ``--camera none`` map of their summer frames
     made by the CLI, the winter frames read from their files and placed along it by
     ``Localiser.localise_sequence`` with each of ``configs`` (None: the map's own).
-    Per config: (node index per query, in the map per query, ms per query); besides,
-    ``"held (candidate)"`` where a config is None: the map's own answers with
-    ``place_hold.CANDIDATE``'s in-map rule (:func:`held_run`)."""
+    Per config: (node index per query, in the map per query, ms per query)."""
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) / "summer"
         folder.mkdir()
@@ -169,28 +164,7 @@ def cli_run(root: Path, names: list[str], configs: dict) -> dict:
         ms = 1e3 * (time.perf_counter() - t) / len(names)
         nodes = np.array([index[m.origin(p.node).image] for p in places])
         out[label] = (nodes, np.array([p.in_map for p in places]), ms)
-    own = next((out[k] for k, cfg in configs.items() if cfg is None), None)
-    if own is not None:
-        out["held (candidate)"] = held_run(m, root, names, index, own)
     return out
-
-
-def held_run(m, root: Path, names: list[str], index: dict, own: tuple) -> tuple:
-    """The map's own answers ``own`` with ``place_hold.CANDIDATE``'s in-map rule: the
-    Localiser's descriptors and filter, checked to give the CLI's nodes and flags."""
-    loc = Localiser(m)
-    t = time.perf_counter()
-    r = np.stack([loc.node_descriptor(n) for n in m.nodes])
-    q = np.stack([loc.query_descriptor(read_image(root / "winter" / n)) for n in names])
-    metric, cfg = loc.config.holistic.metric, loc.config.sequence
-    diff = without_textureless(difference_matrix(q, r, metric), textureless(q), textureless(r))
-    ans = localise_differences(diff, cfg, node_links(r, metric))
-    in_map = CANDIDATE.in_map(ans, diff, cfg)
-    ms = 1e3 * (time.perf_counter() - t) / len(names)
-    nodes = np.array([index[m.origin(m.nodes[i]).image] for i in ans.node])
-    if not (np.array_equal(nodes, own[0]) and np.array_equal(ans.in_map, own[1])):
-        raise SystemExit("the candidate's run does not reproduce the CLI's answers")
-    return nodes, in_map, ms
 
 
 SHIPPED = "**shipped**: `map build --camera none --holistic nordland`, `localise_sequence`"
@@ -230,14 +204,13 @@ def what_the_frames_are(summer: np.ndarray, winter: np.ndarray, res: dict) -> st
 
 def cli_lines(root: Path, names: list[str], parts: dict, summer, winter) -> list[str]:
     """The CLI's own count (right *and* in the map) per part and on the whole half in
-    one run, today's settings against those before ``same_place`` / ``route_end``, and
-    what the refused frames are."""
-    runs = {"whole half, one run": (0, cli_run(root, names, {"shipped": None, "before": PREVIOUS}))}
+    one run: now (the map's own settings, with the in-map hold) against the previous
+    default (no hold) and the settings before ``same_place`` / ``route_end``; and what
+    the frames refused before are."""
+    configs = {"**now** (in-map hold)": None, "previous (no hold)": UNHELD, "before": PREVIOUS}
+    runs = {"whole half, one run": (0, cli_run(root, names, configs))}
     for k, s in parts.items():
-        runs[f"{k} part"] = (
-            s.start,
-            cli_run(root, names[s], {"shipped": None, "before": PREVIOUS}),
-        )
+        runs[f"{k} part"] = (s.start, cli_run(root, names[s], configs))
     lines = [
         "| run | setting | top-1 | right and in the map (the CLI's count) | "
         "in the map and wrong | refused and right: stretches (frames) |",
@@ -428,12 +401,14 @@ def main(argv: list[str] | None = None) -> int:
         'the map" has `node: null`, so it counts as wrong however near its best node was.',
         "Map = `map build --camera none --holistic nordland` of the run's summer frames,",
         "the winter frames placed by `Localiser.localise_sequence`; the whole half is one",
-        f"run on a map of all {len(names)} frames, each part a run on its own map. *before* =",
-        "the settings before `same_place` and `route_end` (`same_place=0`,",
-        '`route_end="stay"`, what a map written before them loads with); *held',
-        "(candidate)* = the shipped answers with the in-map hold backed by each frame",
-        "(`place_hold.CANDIDATE`, measured, not adopted: see the section on the Nordland",
-        "settings chosen for the worst fold).",
+        f"run on a map of all {len(names)} frames, each part a run on its own map. *now* =",
+        "the map's own settings, `SequenceConfig()`: an answer is held in the map below",
+        "`min_score` while the run stays locked and each frame backs the held node",
+        "(`hold_standout` 0.5, `hold_near` 1.0: see the section on the Nordland settings",
+        "chosen for the worst fold); *previous* = the same without the hold",
+        "(`hold_standout=None`, what a map written before the hold loads with); *before* =",
+        "the settings before `same_place` and `route_end` too (`same_place=0`,",
+        '`route_end="stay"`).',
         "",
         *cli_lines(args.data / "nordland-64x32", names, parts, summer, winter),
         "",

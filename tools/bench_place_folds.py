@@ -37,6 +37,7 @@ from place_folds_grid import (  # noqa: E402
     BEFORE,
     PLAIN,
     PREVIOUS,
+    UNHELD,
     desc_of,
     describe,
     diff_of,
@@ -145,7 +146,8 @@ def fold_table(rows, cache: dict, parts) -> list[str]:
     table = [
         "| setting | descriptor | filter | choosing folds: worst / mean | right in the map "
         "(choosing folds, own threshold) | report folds | report part, one run | right "
-        "and in the map at min_score: choosing folds / report folds |",
+        "and in the map (`in_map`: min_score, and the hold where set): choosing folds / report "
+        "folds |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for label, hc, sc, f in rows:
@@ -387,8 +389,10 @@ def main(argv: list[str] | None = None) -> int:
     shipped = ((PRESETS["nordland"], True), SequenceConfig())
     xfeat = ((PRESETS["nordland-xfeat"], True), SequenceConfig())
     previous = (shipped[0], PREVIOUS)
-    named = (("before", *BEFORE), ("previous (no same place, belief stays at the end)",
-             *previous), ("shipped", *shipped), ("learned (XFeat cells)", *xfeat))  # fmt: skip
+    prior = (shipped[0], UNHELD)  # the previous default: no in-map hold
+    named = (("before", *BEFORE), ("earlier (no same place, belief stays at the end)",
+             *previous), ("previous default (no in-map hold)", *prior), ("shipped", *shipped),
+             ("learned (XFeat cells)", *xfeat))  # fmt: skip
     fixed = {
         label: fold_scores(desc_of(cache, key, summer, winter), whole_c, choose, sc)
         for label, key, sc in named
@@ -396,8 +400,10 @@ def main(argv: list[str] | None = None) -> int:
     rows = [
         ("before (no textureless rule, window ±5, temperature 1, min_score 7.5)", *BEFORE,
          fixed["before"]),
-        ("previous shipped (query window 30 alone)", *previous,
-         fixed["previous (no same place, belief stays at the end)"]),
+        ("earlier shipped (query window 30 alone)", *previous,
+         fixed["earlier (no same place, belief stays at the end)"]),
+        ("previous default (no in-map hold)", *prior,
+         fixed["previous default (no in-map hold)"]),
         ("**shipped** (`nordland` preset, `SequenceConfig()`)", *shipped, fixed["shipped"]),
         ("`nordland-xfeat` preset, `SequenceConfig()`", *xfeat, fixed["learned (XFeat cells)"]),
     ]  # fmt: skip
@@ -424,23 +430,28 @@ def main(argv: list[str] | None = None) -> int:
     parts = (choose, whole_c, report, whole_r)
     table = fold_table(rows, cache, parts)
     first = ("chosen #1", *results[0][2:4])
-    neg_lines = rejection_lines([*named, *([first] if first[1:] != shipped else [])], cache, parts)
-    calibrated = replace(shipped[1], min_score=threshold(cache[shipped[0]], choose, whole_c,
-                                                         shipped[1])[0])  # fmt: skip
-    leaving = [(*n, None) for n in named[:3]] + [
-        (f"shipped at its calibrated {calibrated.min_score:.2f}", shipped[0], calibrated, None)
-    ]
+    # The hold moves no score, so the previous default's calibration is the shipped one's.
+    scored = [n for n in named if n[2] != UNHELD]
+    neg_lines = rejection_lines([*scored, *([first] if first[1:] != prior else [])], cache, parts)
+    calibrated = replace(UNHELD, min_score=threshold(cache[shipped[0]], choose, whole_c,
+                                                     UNHELD)[0])  # fmt: skip
+    leaving = [(*n, None) for n in named[:4]] + [
+        (f"previous default at its calibrated {calibrated.min_score:.2f}", shipped[0],
+         calibrated, None)
+    ]  # fmt: skip
     every = slice(0, len(names))
-    hold_lines, backed = place_hold.section(cache[shipped[0]], shipped[1], parts, every)
-    leaving += [(f"shipped, {h.label()}", *shipped, h) for h in (*HOLDS, backed)]
+    hold_lines, backed = place_hold.section(cache[shipped[0]], UNHELD, parts, every)
+    if backed != place_hold.CANDIDATE:
+        print(f"the grid chose {backed.label()}, not the shipped hold", file=sys.stderr)
+    leaving += [(f"previous default, {h.label()}", *prior, h) for h in HOLDS]
     rims = [" / ".join(", ".join(f"{v:.1%}" for v in right_in_map(cache[k], w, p, sc, h))
                        for p, w in ((choose, whole_c), (report, whole_r), ([every], every)))
             for _, k, sc, h in leaving]  # fmt: skip
     leave_lines = stress.leaving_lines(leaving, cache, parts, diff_of, links_of, rims)
     candidate, (sc_c, level) = standout_lines(cache[shipped[0]], parts)
-    checked = [(label, key, sc, None) for label, key, sc in named]
-    checked += [
-        (label, key, sc, None) for label, key, sc, _ in [rows[i] for i in (4, *checked_too)]
+    checked = [(label, key, sc, None) for label, key, sc in scored]  # the hold moves no node
+    checked += [  # rows[5] is chosen #1
+        (label, key, sc, None) for label, key, sc, _ in [rows[i] for i in (5, *checked_too)]
     ]
     label_c = f"standout candidate (level {level:g}, temperature {sc_c.temperature:g})"
     checks = check_lines([*checked, (label_c, shipped[0], sc_c, level)], cache, winter, parts, 0)
@@ -448,12 +459,12 @@ def main(argv: list[str] | None = None) -> int:
             [(s, whole_c) for s in choose] + [(s, whole_r) for s in report]]  # fmt: skip
     d = cache[shipped[0]]
     runs = [(diff_of(d, s, w)[r], r + s.start - w.start, links_of(d, w)) for r, s, w in runs]
-    checks += ["", stress.stops_sentence(runs, shipped[1]), "",
-               stress.stops_sentence(runs, PREVIOUS, "the previous setting"), "",
-               stress.stops_sentence(runs, shipped[1], "shipped, held while the frame backs "
-                                     "it", backed), "",
+    checks += ["", stress.stops_sentence(runs, shipped[1], "the shipped setting, in-map hold"),
+               "", stress.stops_sentence(runs, UNHELD, "the previous default, no in-map hold"),
+               "", stress.stops_sentence(runs, PREVIOUS, "the earlier setting, before "
+                                         "same_place and route_end"), "",
                *stress.leaving_table(leave_lines)]  # fmt: skip
-    if first[1] == shipped[0] and first[2] != shipped[1]:
+    if first[1] == shipped[0] and first[2] != UNHELD:
         checks += ["", stress.stops_sentence(runs, first[2], f"chosen #1, {filter_text(first[2])}")]
     print(f"{len(results)} settings in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     bench.publish(

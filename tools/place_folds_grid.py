@@ -30,11 +30,14 @@ if TYPE_CHECKING:
 
 MASKS = {"skyline+logo": (LOWER_HALF, NORDLAND_LOGO), "logo": (NORDLAND_LOGO,)}
 #: The filter the grid varies: ``SequenceConfig``'s defaults without the query window,
-#: same-place stretches or leaving at the route's end (the defaults before this benchmark
-#: chose them), which rows set themselves.
-PLAIN = SequenceConfig(query_window=0, same_place=0.0, route_end="stay")
+#: same-place stretches, leaving at the route's end or the in-map hold (the defaults
+#: before this benchmark chose them), which rows set themselves.
+PLAIN = SequenceConfig(query_window=0, same_place=0.0, route_end="stay", hold_standout=None)
 #: The shipped filter before ``same_place`` and ``route_end`` were chosen.
 PREVIOUS = replace(PLAIN, query_window=30)
+#: The previous default: today's filter without the in-map hold (``hold_standout``
+#: None, what a map written before the hold loads with); ``score >= min_score`` alone.
+UNHELD = replace(SequenceConfig(), hold_standout=None)
 
 
 def grid() -> list[tuple[tuple[HolisticConfig, bool], SequenceConfig]]:

@@ -29,9 +29,9 @@ from topo_nav.mapping.sequence import SequenceConfig, localise_differences
 
 STANDOUTS = (0.0, 0.5, 1.0, 1.5)  # z of the held node's difference in its frame's row
 NEARS = (0.25, 0.5, 1.0, 1.5, 2.0)  # slack, in the row's sd, to the best node near it
-#: The setting :func:`choose` picks on the choosing part (``bench_place_folds.py``
-#: writes its grid); ``bench_place.py``'s CLI count uses it.
-CANDIDATE = Hold(standout=0.5, near=1.0)
+#: The shipped hold (``SequenceConfig``'s ``hold_standout``, ``hold_near``), the one
+#: :func:`choose` picked on the choosing part (``bench_place_folds.py`` writes its grid).
+CANDIDATE = Hold(standout=SequenceConfig().hold_standout, near=SequenceConfig().hold_near)
 
 
 def negatives_held(d, parts: list[slice], sc: SequenceConfig, hold: Hold | None) -> np.ndarray:
@@ -115,30 +115,50 @@ HEADER = (
 
 
 def verdict(shipped: dict, cand: dict, whole: tuple[float, float]) -> tuple[bool, str]:
-    """Whether the report part adopts the candidate: right and in the map rises on the
-    report folds and on the whole half in one run (``whole``: shipped, candidate), no
-    real negative is accepted and the splices are no worse; and a sentence saying so."""
+    """Whether the report part meets the pre-set adoption conditions: right and in the map
+    rises on the report folds and on the whole half in one run (``whole``: without the
+    hold, with it), no real negative is accepted and the splices are no worse; and a
+    sentence saying so (the lead adopted the hold as the default whatever it says:
+    :func:`section` states that apart)."""
     tests = {
         "right and in the map rises on the report folds": np.mean(cand["right"])
         > np.mean(shipped["right"]),
         "no real negative in the map": cand["negatives"][0] == 0,
-        "splices no worse than shipped": cand["spliced in"][1].sum()
+        "splices no worse than without the hold": cand["spliced in"][1].sum()
         <= shipped["spliced in"][1].sum(),
         "the whole half in one run rises": whole[1] > whole[0],
     }
     failed = [k for k, v in tests.items() if not v]
-    text = "met: adopted" if not failed else "not met (" + "; ".join(failed) + "): not adopted"
+    text = "met" if not failed else "not met (" + "; ".join(failed) + ")"
     return not failed, text
+
+
+def adoption(base: dict, cand: dict, whole: tuple[float, float], met: bool) -> str:
+    """The sentence on the adoption: by the conditions, or by the lead's decision with
+    what it costs in the report part's splices."""
+    if met:
+        return "Adopted as the default."
+    more = int(cand["spliced in"][1].sum() - base["spliced in"][1].sum())
+    return (
+        "Adopted as the default nonetheless, by the lead's decision, and said so: "
+        f"{more:+d} spliced frame(s) in the map on the report part "
+        f"({cand['spliced in'][1].sum()} against {base['spliced in'][1].sum()}) against "
+        f"{100 * (whole[1] - whole[0]):+.1f} points of right answers in the map on the whole "
+        "half."
+    )
 
 
 def section(d, sc: SequenceConfig, parts, every: slice) -> tuple[list[str], Hold]:
     """The BENCHMARKS.md subsection (the grid on the choosing part, then the report
-    part), and the hold chosen."""
+    part), and the hold chosen; ``sc`` is the filter without a hold of its own (the
+    previous default, ``place_folds_grid.UNHELD``)."""
+    if sc.hold_standout is not None:
+        raise ValueError("the grid's base filter must have no hold (hold_standout None)")
     rows, shipped, chosen = choose(d, sc, parts)
     dash = "|---" * 6 + "|"
     lines = [
         "",
-        "### A candidate: the in-map hold backed by each frame (`tools/place_hold.py`)",
+        "### The in-map hold backed by each frame, shipped (`tools/place_hold.py`)",
         "",
         "A locked run stays in the map below `min_score` only while the current frame "
         "itself backs the held node (`place_stress.frame_backing`, on the difference "
@@ -157,7 +177,7 @@ def section(d, sc: SequenceConfig, parts, every: slice) -> tuple[list[str], Hold
         "",
         HEADER,
         dash,
-        f"| shipped (`min_score` {sc.min_score:g} alone) | {cells(shipped)} |",
+        f"| previous default (`min_score` {sc.min_score:g} alone) | {cells(shipped)} |",
     ]
     for hold, f, ok in rows:
         mark = " (**chosen**)" if hold == chosen else "" if ok else " (not admissible)"
@@ -165,22 +185,23 @@ def section(d, sc: SequenceConfig, parts, every: slice) -> tuple[list[str], Hold
     base = figures(d, sc, None, parts, report=True)
     cand = figures(d, sc, chosen, parts, report=True)
     whole = (right_in_map(d, every, [every], sc)[0], right_in_map(d, every, [every], sc, chosen)[0])
-    _, text = verdict(base, cand, whole)
+    met, text = verdict(base, cand, whole)
+    same = "is the one chosen here." if chosen == CANDIDATE else f"is not ({chosen.label()})."
     lines += [
         "",
         f"On the report part (folds 5-7, their negatives and their runs that leave the map; "
-        f"the whole half in one run, the CLI's count: shipped {whole[0]:.1%}, the candidate "
-        f"{whole[1]:.1%}):",
+        f"the whole half in one run, the CLI's count: previous default {whole[0]:.1%}, the "
+        f"hold {whole[1]:.1%}):",
         "",
         HEADER,
         dash,
-        f"| shipped | {cells(base)} |",
+        f"| previous default | {cells(base)} |",
         f"| {chosen.label()} | {cells(cand)} |",
         "",
-        f"The adoption conditions (on the report part: right and in the map rises, no real "
-        f"negative in the map, splices no worse than shipped; the whole half rises) are "
-        f"{text}. `place_hold.CANDIDATE` ({CANDIDATE.label()}) is what "
-        "`tools/bench_place.py` counts through the CLI's path"
-        + ("." if chosen == CANDIDATE else f", not the one chosen here ({chosen.label()})."),
+        f"The pre-set adoption conditions (on the report part: right and in the map rises, "
+        f"no real negative in the map, splices no worse than without the hold; the whole "
+        f"half rises) are {text}. {adoption(base, cand, whole, met)} The shipped hold "
+        f"(`SequenceConfig.hold_standout` {CANDIDATE.standout:g}, `hold_near` "
+        f"{CANDIDATE.near:g}) {same}",
     ]
     return lines, chosen

@@ -5,8 +5,8 @@ frames: weather on the winter frames (darker, lower contrast, noisier, fog, more
 the run's course (the winter train standing at a station, long tunnels, a faster run)
 and a run that leaves the map (past the map's last node, or frames of another place
 spliced in mid-run). They check settings; nothing here chooses one. Beside them, the
-in-map candidates they check: hysteresis held by the score alone (:func:`held`) or by
-each frame's own evidence as well (:func:`frame_backing`, :class:`Hold`).
+in-map rules they check: hysteresis held by the score alone (:func:`held`) or by each
+frame's own evidence as well (:class:`Hold`, ``topo_nav.mapping.hold``: the shipped one).
 """
 
 from __future__ import annotations
@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from topo_nav.mapping.hold import frame_backing
+from topo_nav.mapping.hold import held as hold_flags
 from topo_nav.mapping.sequence import (
     SequenceConfig,
     SequenceMatch,
@@ -142,13 +144,14 @@ def stops_sentence(
     longest, ahead, in_map, count = np.array(
         [lost_stretches(r[0], r[1], sc, r[2] if len(r) > 2 else None, hold) for r in runs]
     ).T
+    holds = hold is not None or (sc.method == "hmm" and sc.hold_standout is not None)
     return (
         f"With stops ({label}), per fold: the longest wrong stretch is "
         f"{longest.min():.0f}-{longest.max():.0f} frames for a stop of {STOP_FRAMES} "
         f"(the speeds start at v_min {sc.v_min:g}, so the belief runs on ahead); "
         f"{ahead.min():.0%}-{ahead.max():.0%} of the wrong answers lie ahead of the truth "
         f"and {in_map.min():.0%}-{in_map.max():.0%} of them are put in the map "
-        f"(score >= min_score {sc.min_score:g}{'' if hold is None else ', or held'}; "
+        f"(score >= min_score {sc.min_score:g}{', or held' if holds else ''}; "
         f"{count.sum():.0f} over the folds): "
         "confidently wrong."
     )
@@ -186,50 +189,21 @@ def held(
     hold: float,
     backed: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The candidate hysteresis: in the map at ``sc.min_score``, and kept in the map while
-    the run stays locked: the score stays at ``hold`` or above and the best node moves on
-    as the filter's speeds allow (back one node to ``ceil(v_max) + 1`` ahead); with
-    ``backed`` ``(Q,)`` bool, only through frames it marks (:func:`frame_backing`)."""
-    out = np.zeros(node.size, dtype=bool)
-    step_max = int(np.ceil(sc.v_max)) + 1
-    backed = np.ones(node.size, dtype=bool) if backed is None else backed
-    for t in range(node.size):
-        locked = t > 0 and out[t - 1] and -1 <= node[t] - node[t - 1] <= step_max
-        out[t] = score[t] >= sc.min_score or (locked and score[t] >= hold and backed[t])
-    return out
-
-
-def frame_backing(
-    diff: np.ndarray, node: np.ndarray, exclude: int, standout: float, near: float
-) -> np.ndarray:
-    """Whether each frame's own differences back its answer: ``(Q,)`` bool.
-
-    ``diff`` ``(Q, N)`` is the difference matrix the filter scored (before enhancement),
-    ``node`` ``(Q,)`` its answers. A frame backs its node when, in its row (mean ``m``,
-    standard deviation ``s``): the node's difference ``d`` stands out, ``(m - d) / s >=
-    standout``; no node within ``exclude`` of it matches the frame better by more than
-    ``near * s`` (a belief that lags behind the run is not backed); and the node is not
-    the route's last (a run just past the map's end still looks like its last node).
-    A view of elsewhere matches the node no better than chance, so its ``z`` is about
-    normal; a station's view matches its node as well as its many look-alikes. A row
-    without spread (a textureless view) backs nothing.
-    """
-    q, n = diff.shape
-    mean, sd = diff.mean(axis=1), diff.std(axis=1)
-    d = diff[np.arange(q), node]
-    near_node = np.abs(np.arange(n)[None, :] - node[:, None]) <= exclude
-    best_near = np.where(near_node, diff, np.inf).min(axis=1)
-    live = sd > 0.0
-    s = np.where(live, sd, 1.0)
-    return live & ((mean - d) / s >= standout) & (d <= best_near + near * s) & (node < n - 1)
+    """The hysteresis candidates (``topo_nav.mapping.hold.held`` at ``sc``'s ``min_score``
+    and ``v_max``): in the map at ``sc.min_score``, kept there while the run stays locked
+    and the score stays at ``hold`` or above; with ``backed`` ``(Q,)`` bool, only through
+    frames it marks (``hold.frame_backing``, the shipped hold's test)."""
+    return hold_flags(node, score, sc.min_score, sc.v_max, hold, backed)
 
 
 @dataclass(frozen=True)
 class Hold:
     """An in-map hysteresis candidate (:func:`held`): an answer in the map stays there
     while the run stays locked and its score at ``level`` or above; with ``standout``
-    (not None) only through frames that back its node (:func:`frame_backing` with
-    ``standout`` and ``near``)."""
+    (not None) only through frames that back its node (``hold.frame_backing`` with
+    ``standout`` and ``near``: ``SequenceConfig``'s ``hold_standout`` / ``hold_near``
+    are the shipped one). Its flags are computed from the answers' scores, whatever
+    hold ``sc`` itself carries."""
 
     level: float = -np.inf
     standout: float | None = None
@@ -324,9 +298,9 @@ def leaving_table(lines: list[str]) -> list[str]:
         "the map, or more than one frame from the truth), all folds, then per fold. The "
         "hysteresis candidate (`place_stress.held`) keeps an answer in the map while the "
         "run stays locked: its score stays at the level or above and its node moves on as "
-        "the filter's speeds allow; held while the frame backs it (`place_stress.Hold`, "
-        "`frame_backing`): locked, and each frame's own differences back the node (see "
-        "the next section).",
+        "the filter's speeds allow; the shipped rule holds it only while the frame backs it "
+        "(`SequenceConfig.hold_standout` / `hold_near`, `mapping.hold.frame_backing`): "
+        "locked, and each frame's own differences back the node (see the next section).",
         "",
         "| setting | past the end: frames until refused | past the end: wrong in the map | "
         "spliced in: frames until refused | spliced in: wrong in the map | right and in "

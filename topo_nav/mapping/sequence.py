@@ -65,13 +65,11 @@ neither moved an answer of the default filter, only scores; both were chosen by
 ``tools/bench_place_folds.py`` (a tie on top-1, won on right answers in the map).
 Through ``Localiser.localise_sequence`` on our whole half the answers both right and in
 the map go from 90.8% to 92.0%, none wrong.
-Not adopted: keeping an answer in the map while the run stays locked (hysteresis) takes
-most refusals (98.3%), but a run with 40 frames of elsewhere spliced in then stays "in
-the map" through nearly all of them: views there carry no evidence either way, so
-nothing in them tells an evidence-less stretch of the map from a place off it. Nor,
-though it comes close, holding it only while each frame's own differences back the held
-node (``tools/place_hold.py``): the whole half goes to 97.1% with no real negative
-accepted, but on the report part one spliced frame more stays in the map (21 against 20).
+A hold on the score alone (hysteresis) is not adopted: through 40 spliced frames of
+elsewhere it stays "in the map" too. The HMM's answer is held below ``min_score`` only
+while the run stays locked and each frame backs the held node (``hold_standout``,
+:mod:`topo_nav.mapping.hold`, which gives how it was chosen and what it costs): on our
+whole half through ``Localiser.localise_sequence``, 92.0% -> 97.1%, none wrong.
 """
 
 from __future__ import annotations
@@ -81,6 +79,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from .hold import backed_hold
 from .holistic import difference_matrix, textureless
 
 METHODS = ("seqslam", "hmm")
@@ -132,6 +131,17 @@ class SequenceConfig:
         the route (the run has left the map).
     min_score : float
         Score an answer needs to be "in the map".
+    hold_standout : float or None
+        HMM only: an answer in the map stays there below ``min_score`` while the run
+        stays locked and each frame backs the held node: its difference stands out of
+        the frame's row by this many standard deviations, no node within ``exclude``
+        matches the frame better by more than ``hold_near`` of them, and it is not the
+        route's last node (:mod:`topo_nav.mapping.hold`: chosen on Nordland's folds 1-4,
+        its report-part figures and costs). None: ``score >= min_score`` alone, what a
+        map written before the field loads with. ``"seqslam"`` ignores it.
+    hold_near : float
+        The hold's slack to the best node within ``exclude``, in the row's standard
+        deviations.
     """
 
     method: str = "hmm"
@@ -151,6 +161,8 @@ class SequenceConfig:
     same_place: float = field(default=0.02, metadata={"absent": 0.0})
     route_end: str = field(default="leave", metadata={"absent": "stay"})
     min_score: float = 7.5
+    hold_standout: float | None = field(default=0.5, metadata={"absent": None})
+    hold_near: float = field(default=1.0, metadata={"absent": 1.0})
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -180,6 +192,10 @@ class SequenceConfig:
             raise ValueError(f"emission must be one of {EMISSIONS}, got {self.emission!r}")
         if self.temperature <= 0:
             raise ValueError(f"temperature must be positive, got {self.temperature}")
+        if self.hold_standout is not None and not np.isfinite(self.hold_standout):
+            raise ValueError(f"hold_standout must be None or finite, got {self.hold_standout}")
+        if not self.hold_near >= 0 or not np.isfinite(self.hold_near):
+            raise ValueError(f"need a finite hold_near >= 0, got {self.hold_near}")
 
     def velocities(self) -> NDArray[np.float64]:
         """The speeds tried, ``(v_steps,)``."""
@@ -197,7 +213,7 @@ class SequenceMatch:
     score : ndarray, shape (Q,), float
         Margin of the best answer over the runner-up (see the module); larger is surer.
     in_map : ndarray, shape (Q,), bool
-        ``score >= min_score``.
+        ``score >= min_score``, or held there (``"hmm"``, ``hold_standout``: ``hold``).
     """
 
     node: NDArray[np.int64]
@@ -466,13 +482,17 @@ def localise_differences(
 ) -> SequenceMatch:
     """:func:`localise_sequence` on a difference matrix ``(Q, N)`` already computed;
     ``links`` ``(N - 1,)`` the nodes' differences to the next (:func:`node_links`),
-    which ``config.same_place`` needs (None: every node is its own place)."""
+    which ``config.same_place`` needs (None: every node is its own place). ``"hmm"``'s
+    in-map flags carry ``config``'s hold (:func:`topo_nav.mapping.hold.backed_hold`)."""
     spans = same_place_spans(links, diff.shape[1], config.same_place)
     enhanced = enhanced_differences(diff, config)
     if config.method == "hmm":
         own = config.emission == "own-line"
         cost = hmm_scores(line_scores(enhanced, config, per_speed=own), config)
-        return answers_from_scores(cost, config.exclude, config.min_score, np.ones(1), spans)
+        ans = answers_from_scores(cost, config.exclude, config.min_score, np.ones(1), spans)
+        if config.hold_standout is None:
+            return ans
+        return SequenceMatch(ans.node, ans.score, backed_hold(diff, ans.node, ans.score, config))
     cost = line_scores(enhanced, config)
     # A mean of k roughly independent unit-variance terms has spread 1 / sqrt(k).
     k = np.minimum(np.arange(1, cost.shape[0] + 1), config.length)
