@@ -125,7 +125,8 @@ class RoutePlace(NamedTuple):
 
     ``node`` is the best node of the route (a guess when not ``in_map``), ``score`` how
     far it stands out of the rest (:mod:`topo_nav.mapping.sequence`), ``in_map``
-    whether that reaches ``SequenceConfig.min_score``.
+    whether that reaches ``SequenceConfig.min_score`` or the hold keeps it there
+    (:mod:`topo_nav.mapping.hold`).
     """
 
     node: str
