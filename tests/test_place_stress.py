@@ -88,7 +88,9 @@ def test_a_stop_the_map_never_made_leaves_the_belief_running_ahead() -> None:
     assert still[0] <= 3
     text = stops_sentence([(diff, truth[rows])], SequenceConfig())
     assert f"{longest}-{longest} frames for a stop of {STOP_FRAMES}" in text
-    assert "With stops (the shipped setting)" in text
+    assert "With stops (the shipped setting)" in text and "min_score 7.5, or held;" in text
+    unheld = stops_sentence([(diff, truth[rows])], SequenceConfig(hold_standout=None))
+    assert "(score >= min_score 7.5; " in unheld
     other = SequenceConfig(query_window=20)
     assert "With stops (window 20)" in stops_sentence([(diff, truth[rows])], other, "window 20")
 
@@ -164,8 +166,8 @@ def test_the_backed_hold_lets_go_of_a_splice_when_the_score_does() -> None:
     _, rows, truth = leaving_rows(150, "spliced in")
     other = rng.normal(size=(SPLICE_FRAMES, 64))
     diff = difference_matrix(np.concatenate([queries, other])[rows], nodes)
-    sc, links = SequenceConfig(), node_links(nodes)
-    shipped = leaving_counts(diff, links, truth, sc)
+    sc, links = SequenceConfig(hold_standout=None), node_links(nodes)
+    shipped = leaving_counts(diff, links, truth, sc)  # the score alone
     assert leaving_counts(diff, links, truth, sc, Hold(standout=0.5, near=1.0)) == shipped
     assert shipped[0] <= 12 and leaving_counts(diff, links, truth, sc, Hold(0.0))[0] == 40
 

@@ -9,9 +9,10 @@ map" threshold is calibrated the same way (real negatives: each fold's second ha
 on a map of its first). Settings include XFeat's learned cells and the HMM's emissions.
 Checks that never choose (``tools/place_stress.py``): recovery after a wrong start,
 stressed winter frames (darker, lower contrast, noisier, fog, snow), a changed course
-(stops, tunnels, a faster run), runs that leave the map, and three candidates (evidence
-only where a match stands out of its frame; hysteresis of the in-map answer, by its
-score alone or backed by each frame's own evidence: ``tools/place_hold.py``).
+(stops, tunnels, a faster run), runs that leave the map, and candidates (evidence only
+where a match stands out of its frame; hysteresis of the in-map answer by its score
+alone); the shipped in-map hold, backed by each frame's own evidence, is chosen and
+judged by ``tools/place_hold.py``, against the previous default without it.
 
     .venv/bin/python tools/bench_place_folds.py            # writes BENCHMARKS.md
 """
