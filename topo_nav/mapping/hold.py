@@ -28,13 +28,25 @@ seven folds.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-if TYPE_CHECKING:
-    from .sequence import SequenceConfig
+
+class HoldSettings(Protocol):
+    """What :func:`backed_hold` reads of its settings (``sequence.SequenceConfig``)."""
+
+    @property
+    def min_score(self) -> float: ...
+    @property
+    def v_max(self) -> float: ...
+    @property
+    def exclude(self) -> int: ...
+    @property
+    def hold_standout(self) -> float | None: ...
+    @property
+    def hold_near(self) -> float: ...
 
 
 def frame_backing(
@@ -100,7 +112,7 @@ def backed_hold(
     diff: NDArray[np.float64],
     node: NDArray[np.int64],
     score: NDArray[np.float64],
-    config: SequenceConfig,
+    config: HoldSettings,
 ) -> NDArray[np.bool_]:
     """In-map flags ``(Q,)`` of the route HMM's answers ``node``, ``score`` on ``diff``
     with ``config``'s hold: :func:`held` at ``min_score``, no score floor, through the
