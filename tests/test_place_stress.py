@@ -15,6 +15,7 @@ from tools.place_stress import (
     SPLICE_FRAMES,
     STOP_FRAMES,
     TUNNEL_FRAMES,
+    Hold,
     course,
     held,
     leaving_counts,
@@ -87,7 +88,9 @@ def test_a_stop_the_map_never_made_leaves_the_belief_running_ahead() -> None:
     assert still[0] <= 3
     text = stops_sentence([(diff, truth[rows])], SequenceConfig())
     assert f"{longest}-{longest} frames for a stop of {STOP_FRAMES}" in text
-    assert "With stops (the shipped setting)" in text
+    assert "With stops (the shipped setting)" in text and "min_score 7.5, or held;" in text
+    unheld = stops_sentence([(diff, truth[rows])], SequenceConfig(hold_standout=None))
+    assert "(score >= min_score 7.5; " in unheld
     other = SequenceConfig(query_window=20)
     assert "With stops (window 20)" in stops_sentence([(diff, truth[rows])], other, "window 20")
 
@@ -141,3 +144,44 @@ def test_posterior_mass_scores_are_high_on_the_route_and_low_off_it() -> None:
         difference_matrix(rng.normal(size=queries.shape), nodes), SequenceConfig(), 1
     )
     assert np.median(on[10:]) > 0.0 > np.median(off[10:])  # more / less than even odds
+
+
+def test_a_hold_without_backing_is_the_score_hysteresis() -> None:
+    queries, nodes, _ = noisy_route(np.random.default_rng(1), noise=2.0)
+    diff = difference_matrix(queries, nodes)
+    sc = SequenceConfig()
+    ans = localise_differences(diff, sc)
+    np.testing.assert_array_equal(
+        Hold(2.0).in_map(ans, diff, sc), held(ans.node, ans.score, sc, 2.0)
+    )
+    assert Hold(2.0).label() == "held down to 2 (hysteresis)"
+    assert "stands out >= 0.5 sd, within 1 sd" in Hold(standout=0.5, near=1.0).label()
+
+
+def test_the_backed_hold_lets_go_of_a_splice_when_the_score_does() -> None:
+    """40 views of elsewhere spliced into a run: the score's hysteresis keeps them all in
+    the map (40 frames), the hold backed by each frame lets go with the score (10)."""
+    rng = np.random.default_rng(0)
+    queries, nodes, _ = noisy_route(rng, n=150, noise=1.0)
+    _, rows, truth = leaving_rows(150, "spliced in")
+    other = rng.normal(size=(SPLICE_FRAMES, 64))
+    diff = difference_matrix(np.concatenate([queries, other])[rows], nodes)
+    sc, links = SequenceConfig(hold_standout=None), node_links(nodes)
+    shipped = leaving_counts(diff, links, truth, sc)  # the score alone
+    assert leaving_counts(diff, links, truth, sc, Hold(standout=0.5, near=1.0)) == shipped
+    assert shipped[0] <= 12 and leaving_counts(diff, links, truth, sc, Hold(0.0))[0] == 40
+
+
+def test_the_backed_hold_is_the_librarys_shipped_one() -> None:
+    """``Hold(standout, near)`` computes the flags the library's default filter gives
+    (``mapping.hold``, no second copy), whatever hold the config passed carries."""
+    rng = np.random.default_rng(0)
+    nodes = rng.normal(size=(150, 64))
+    nodes[60:100] = nodes[60] + 0.05 * rng.normal(size=(40, 64))  # a station
+    diff = difference_matrix(nodes + rng.normal(size=nodes.shape), nodes)
+    sc, links = SequenceConfig(), node_links(nodes)
+    ans = localise_differences(diff, sc, links)
+    unheld = localise_differences(diff, SequenceConfig(hold_standout=None), links)
+    kept = Hold(standout=0.5, near=1.0).in_map(unheld, diff, sc)
+    np.testing.assert_array_equal(kept, ans.in_map)
+    assert kept.sum() > unheld.in_map.sum()  # the station's frames are held

@@ -41,8 +41,12 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from tools.kit import Benchmark, table  # noqa: E402
-from tools.place_folds_grid import PREVIOUS  # noqa: E402
-from tools.place_stress import mass_scores  # noqa: E402
+
+sys.path.insert(0, str(ROOT / "tools"))
+
+from place_folds_grid import PREVIOUS, UNHELD  # noqa: E402
+from place_stress import mass_scores  # noqa: E402
+
 from topo_nav.cli import main as topo_nav_main  # noqa: E402
 from topo_nav.files.images import read_image  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
@@ -200,14 +204,13 @@ def what_the_frames_are(summer: np.ndarray, winter: np.ndarray, res: dict) -> st
 
 def cli_lines(root: Path, names: list[str], parts: dict, summer, winter) -> list[str]:
     """The CLI's own count (right *and* in the map) per part and on the whole half in
-    one run, today's settings against those before ``same_place`` / ``route_end``, and
-    what the refused frames are."""
-    runs = {"whole half, one run": (0, cli_run(root, names, {"shipped": None, "before": PREVIOUS}))}
+    one run: now (the map's own settings, with the in-map hold) against the previous
+    default (no hold) and the settings before ``same_place`` / ``route_end``; and what
+    the frames refused before are."""
+    configs = {"**now** (in-map hold)": None, "previous (no hold)": UNHELD, "before": PREVIOUS}
+    runs = {"whole half, one run": (0, cli_run(root, names, configs))}
     for k, s in parts.items():
-        runs[f"{k} part"] = (
-            s.start,
-            cli_run(root, names[s], {"shipped": None, "before": PREVIOUS}),
-        )
+        runs[f"{k} part"] = (s.start, cli_run(root, names[s], configs))
     lines = [
         "| run | setting | top-1 | right and in the map (the CLI's count) | "
         "in the map and wrong | refused and right: stretches (frames) |",
@@ -398,9 +401,14 @@ def main(argv: list[str] | None = None) -> int:
         'the map" has `node: null`, so it counts as wrong however near its best node was.',
         "Map = `map build --camera none --holistic nordland` of the run's summer frames,",
         "the winter frames placed by `Localiser.localise_sequence`; the whole half is one",
-        f"run on a map of all {len(names)} frames, each part a run on its own map. *before* =",
-        "the settings before `same_place` and `route_end` (`same_place=0`,",
-        '`route_end="stay"`, what a map written before them loads with).',
+        f"run on a map of all {len(names)} frames, each part a run on its own map. *now* =",
+        "the map's own settings, `SequenceConfig()`: an answer is held in the map below",
+        "`min_score` while the run stays locked and each frame backs the held node",
+        "(`hold_standout` 0.5, `hold_near` 1.0: see the section on the Nordland settings",
+        "chosen for the worst fold); *previous* = the same without the hold",
+        "(`hold_standout=None`, what a map written before the hold loads with); *before* =",
+        "the settings before `same_place` and `route_end` too (`same_place=0`,",
+        '`route_end="stay"`).',
         "",
         *cli_lines(args.data / "nordland-64x32", names, parts, summer, winter),
         "",

@@ -9,8 +9,10 @@ map" threshold is calibrated the same way (real negatives: each fold's second ha
 on a map of its first). Settings include XFeat's learned cells and the HMM's emissions.
 Checks that never choose (``tools/place_stress.py``): recovery after a wrong start,
 stressed winter frames (darker, lower contrast, noisier, fog, snow), a changed course
-(stops, tunnels, a faster run), runs that leave the map, and two candidates (evidence
-only where a match stands out of its frame; hysteresis of the in-map answer).
+(stops, tunnels, a faster run), runs that leave the map, and candidates (evidence only
+where a match stands out of its frame; hysteresis of the in-map answer by its score
+alone); the shipped in-map hold, backed by each frame's own evidence, is chosen and
+judged by ``tools/place_hold.py``, against the previous default without it.
 
     .venv/bin/python tools/bench_place_folds.py            # writes BENCHMARKS.md
 """
@@ -29,16 +31,21 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
+import place_hold  # noqa: E402
 import place_stress as stress  # noqa: E402
 from bench_place import DATA, load_nordland, top1  # noqa: E402
 from place_folds_grid import (  # noqa: E402
     BEFORE,
     PLAIN,
     PREVIOUS,
+    UNHELD,
     desc_of,
     describe,
+    diff_of,
     filter_text,
     grid,
+    links_of,
+    right_in_map,
 )
 
 from tools.kit import Benchmark  # noqa: E402
@@ -52,39 +59,13 @@ from topo_nav.mapping.holistic import (  # noqa: E402
 from topo_nav.mapping.sequence import (  # noqa: E402
     SequenceConfig,
     localise_differences,
-    node_links,
     without_textureless,
 )
 from topo_nav.progress import progress  # noqa: E402
 
-HOLDS = (0.0, 2.0, 4.0)  # levels of the hysteresis candidate (place_stress.held)
+#: The hysteresis candidate (``place_stress.held``) at three score levels.
+HOLDS = (stress.Hold(0.0), stress.Hold(2.0), stress.Hold(4.0))
 TIE = 0.005  # worst-fold top-1 this close to the best counts as a tie (about one frame)
-
-
-_DIFFS: dict = {}
-
-
-def diff_of(desc: tuple, qs: slice, rs: slice) -> np.ndarray:
-    """The difference matrix of winter frames ``qs`` against summer frames ``rs``, made
-    once (the cache holds the descriptors, so their ids stay theirs)."""
-    dw, ds, metric, rule = desc
-    key = (id(dw), id(ds), rule, qs.start, qs.stop, rs.start, rs.stop)
-    if key not in _DIFFS:
-        d = difference_matrix(dw[qs], ds[rs], metric)
-        d = without_textureless(d, textureless(dw[qs]), textureless(ds[rs])) if rule else d
-        _DIFFS[key] = (d, dw, ds)
-    return _DIFFS[key][0]
-
-
-_LINKS: dict = {}
-
-
-def links_of(desc: tuple, rs: slice) -> np.ndarray:
-    """The differences between consecutive summer nodes ``rs`` (``sequence.node_links``)."""
-    key = (id(desc[1]), rs.start, rs.stop)
-    if key not in _LINKS:
-        _LINKS[key] = node_links(desc[1][rs], desc[2])
-    return _LINKS[key]
 
 
 def folds(lo: int, hi: int, k: int) -> list[slice]:
@@ -160,27 +141,14 @@ def accepted(desc, parts: list[slice], sc: SequenceConfig, thr: float) -> float:
     return float(np.mean((pos >= thr) & right) / max(np.mean(right), 1e-9))
 
 
-def right_in_map(desc, whole: slice, parts: list[slice], sc: SequenceConfig,
-                 hold: float | None = None) -> list[float]:  # fmt: skip
-    """Per fold, the CLI's count: answers right (within one frame) *and* in the map at
-    ``sc.min_score`` (with ``hold``, ``place_stress.held``'s), of each fold's winter run
-    on the map of every summer frame of ``whole``."""
-    out = []
-    for s in parts:
-        ans = localise_differences(diff_of(desc, s, whole), sc, links_of(desc, whole))
-        ok = np.abs(ans.node - np.arange(s.start - whole.start, s.stop - whole.start)) <= 1
-        kept = ans.in_map if hold is None else stress.held(ans.node, ans.score, sc, hold)
-        out.append(float(np.mean(ok & kept)))
-    return out
-
-
 def fold_table(rows, cache: dict, parts) -> list[str]:
     """The settings table: choosing folds, right answers in the map, report folds."""
     choose, whole_c, report, whole_r = parts
     table = [
         "| setting | descriptor | filter | choosing folds: worst / mean | right in the map "
         "(choosing folds, own threshold) | report folds | report part, one run | right "
-        "and in the map at min_score: choosing folds / report folds |",
+        "and in the map (`in_map`: min_score, and the hold where set): choosing folds / report "
+        "folds |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for label, hc, sc, f in rows:
@@ -422,8 +390,10 @@ def main(argv: list[str] | None = None) -> int:
     shipped = ((PRESETS["nordland"], True), SequenceConfig())
     xfeat = ((PRESETS["nordland-xfeat"], True), SequenceConfig())
     previous = (shipped[0], PREVIOUS)
-    named = (("before", *BEFORE), ("previous (no same place, belief stays at the end)",
-             *previous), ("shipped", *shipped), ("learned (XFeat cells)", *xfeat))  # fmt: skip
+    prior = (shipped[0], UNHELD)  # the previous default: no in-map hold
+    named = (("before", *BEFORE), ("earlier (no same place, belief stays at the end)",
+             *previous), ("previous default (no in-map hold)", *prior), ("shipped", *shipped),
+             ("learned (XFeat cells)", *xfeat))  # fmt: skip
     fixed = {
         label: fold_scores(desc_of(cache, key, summer, winter), whole_c, choose, sc)
         for label, key, sc in named
@@ -431,8 +401,10 @@ def main(argv: list[str] | None = None) -> int:
     rows = [
         ("before (no textureless rule, window ±5, temperature 1, min_score 7.5)", *BEFORE,
          fixed["before"]),
-        ("previous shipped (query window 30 alone)", *previous,
-         fixed["previous (no same place, belief stays at the end)"]),
+        ("earlier shipped (query window 30 alone)", *previous,
+         fixed["earlier (no same place, belief stays at the end)"]),
+        ("previous default (no in-map hold)", *prior,
+         fixed["previous default (no in-map hold)"]),
         ("**shipped** (`nordland` preset, `SequenceConfig()`)", *shipped, fixed["shipped"]),
         ("`nordland-xfeat` preset, `SequenceConfig()`", *xfeat, fixed["learned (XFeat cells)"]),
     ]  # fmt: skip
@@ -459,22 +431,28 @@ def main(argv: list[str] | None = None) -> int:
     parts = (choose, whole_c, report, whole_r)
     table = fold_table(rows, cache, parts)
     first = ("chosen #1", *results[0][2:4])
-    neg_lines = rejection_lines([*named, *([first] if first[1:] != shipped else [])], cache, parts)
-    calibrated = replace(shipped[1], min_score=threshold(cache[shipped[0]], choose, whole_c,
-                                                         shipped[1])[0])  # fmt: skip
-    leaving = [(*n, None) for n in named[:3]] + [
-        (f"shipped at its calibrated {calibrated.min_score:.2f}", shipped[0], calibrated, None)
-    ]
-    leaving += [(f"shipped, held down to {h:g} (hysteresis)", *shipped, h) for h in HOLDS]
+    # The hold moves no score, so the previous default's calibration is the shipped one's.
+    scored = [n for n in named if n[2] != UNHELD]
+    neg_lines = rejection_lines([*scored, *([first] if first[1:] != prior else [])], cache, parts)
+    calibrated = replace(UNHELD, min_score=threshold(cache[shipped[0]], choose, whole_c,
+                                                     UNHELD)[0])  # fmt: skip
+    leaving = [(*n, None) for n in named[:4]] + [
+        (f"previous default at its calibrated {calibrated.min_score:.2f}", shipped[0],
+         calibrated, None)
+    ]  # fmt: skip
     every = slice(0, len(names))
+    hold_lines, backed = place_hold.section(cache[shipped[0]], UNHELD, parts, every)
+    if backed != place_hold.CANDIDATE:
+        print(f"the grid chose {backed.label()}, not the shipped hold", file=sys.stderr)
+    leaving += [(f"previous default, {h.label()}", *prior, h) for h in HOLDS]
     rims = [" / ".join(", ".join(f"{v:.1%}" for v in right_in_map(cache[k], w, p, sc, h))
                        for p, w in ((choose, whole_c), (report, whole_r), ([every], every)))
             for _, k, sc, h in leaving]  # fmt: skip
     leave_lines = stress.leaving_lines(leaving, cache, parts, diff_of, links_of, rims)
     candidate, (sc_c, level) = standout_lines(cache[shipped[0]], parts)
-    checked = [(label, key, sc, None) for label, key, sc in named]
-    checked += [
-        (label, key, sc, None) for label, key, sc, _ in [rows[i] for i in (4, *checked_too)]
+    checked = [(label, key, sc, None) for label, key, sc in scored]  # the hold moves no node
+    checked += [  # rows[5] is chosen #1
+        (label, key, sc, None) for label, key, sc, _ in [rows[i] for i in (5, *checked_too)]
     ]
     label_c = f"standout candidate (level {level:g}, temperature {sc_c.temperature:g})"
     checks = check_lines([*checked, (label_c, shipped[0], sc_c, level)], cache, winter, parts, 0)
@@ -482,15 +460,18 @@ def main(argv: list[str] | None = None) -> int:
             [(s, whole_c) for s in choose] + [(s, whole_r) for s in report]]  # fmt: skip
     d = cache[shipped[0]]
     runs = [(diff_of(d, s, w)[r], r + s.start - w.start, links_of(d, w)) for r, s, w in runs]
-    checks += ["", stress.stops_sentence(runs, shipped[1]), "",
-               stress.stops_sentence(runs, PREVIOUS, "the previous setting"), "",
+    checks += ["", stress.stops_sentence(runs, shipped[1], "the shipped setting, in-map hold"),
+               "", stress.stops_sentence(runs, UNHELD, "the previous default, no in-map hold"),
+               "", stress.stops_sentence(runs, PREVIOUS, "the earlier setting, before "
+                                         "same_place and route_end"), "",
                *stress.leaving_table(leave_lines)]  # fmt: skip
-    if first[1] == shipped[0] and first[2] != shipped[1]:
+    if first[1] == shipped[0] and first[2] != UNHELD:
         checks += ["", stress.stops_sentence(runs, first[2], f"chosen #1, {filter_text(first[2])}")]
     print(f"{len(results)} settings in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     bench.publish(
         section(args, cut, choose, report, len(results), unsafe, table, neg_lines, checks)
         + candidate
+        + hold_lines
     )
     return 0
 
