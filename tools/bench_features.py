@@ -54,6 +54,8 @@ SIZES = ((1024, 512), (2048, 1024))
 STAGES = ("extract", "network", "match", "direction", "cycle")
 FAST_TILES = TileConfig(count=6, fov_deg=90.0, scale=0.5)
 DEFAULT = "XFeat 2048 a tile, 6 x 90 deg, full size (default)"
+#: A 1-minute load average at the start from which other work is said to share the machine.
+BUSY_LOAD = 1.0
 INT8 = "XFeat 2048 a tile, 6 x 90 deg, full size, int8 match"
 
 
@@ -241,6 +243,39 @@ def worker(threads: int, repeat: int, seed: int) -> list[dict]:
     return out
 
 
+def load_sentence(load: list[float]) -> str:
+    """What the 1-minute load averages ``load`` (start, between the runs, end) say of
+    the machine: quiet when none reaches the benchmark's own share (at most 2 threads)."""
+    figures = " / ".join(f"{v:.1f}" for v in load)
+    where = "at the start, between the one- and two-thread runs and at the end"
+    if load[0] < BUSY_LOAD and max(load) <= 2.0:
+        return (
+            "Nothing else ran on the 2-core machine: its 1-minute load average was "
+            f"{figures} {where}."
+        )
+    return (
+        f"The 2-core machine was shared with other work while this ran: its 1-minute load "
+        f"average was {figures} {where}, so absolute times are inflated, the ratios less so. "
+        "Where a two-thread match takes many times the one-thread one, that is BLAS's two "
+        "threads waiting on each other while other work holds a core."
+    )
+
+
+def threads_sentence(rows: list[dict]) -> str:
+    """The default's two-thread cycle against its one-thread cycle, at each size."""
+    cycle = {(r["size"], r["threads"]): r["cycle"] for r in rows if r["setting"] == DEFAULT}
+    sizes = sorted({size for size, _ in cycle}, key=lambda s: int(s.split(" x ")[0]))
+    ratios = ", ".join(
+        f"{cycle[size, 2] / cycle[size, 1]:.2f}x the time at {size}"
+        for size in sizes
+        if (size, 2) in cycle and (size, 1) in cycle
+    )
+    return (
+        f"The default's cycle on two threads, against one: {ratios}; "
+        "`FeatureConfig.threads` stays 1 by default (matching holds BLAS to it)."
+    )
+
+
 def section(rows: list[dict], repeat: int, acc: dict, pairs: int, load: list, int8: str) -> str:
     lines = [
         "## Feature kinds: extraction, matching and the follow cycle (panoramas)",
@@ -253,13 +288,8 @@ def section(rows: list[dict], repeat: int, acc: dict, pairs: int, load: list, in
         "process of its own with BLAS, OpenCV and onnxruntime held to that many threads. "
         "Of the view (`extract`), `network` is onnxruntime's run of the XFeat model on the "
         "tiles; of the cycle, `direction` is the direction step after the verified match. "
-        "The 2-core machine was shared with other work while this ran: its 1-minute load "
-        f"average was {' / '.join(f'{v:.1f}' for v in load)} at the start, between the "
-        "one- and two-thread runs and at the end, so absolute times are inflated, the "
-        "ratios less so. Where a two-thread match takes many times the one-thread one, "
-        "that is BLAS's two threads waiting on each other while other work holds a core: "
-        "on a busy machine keep `FeatureConfig.threads` at 1 (the default; matching holds "
-        "BLAS to it). In brackets on the one-core 1024 x 512 rows: "
+        f"{load_sentence(load)} {threads_sentence(rows)} In brackets on the one-core "
+        "1024 x 512 rows: "
         f"AAE (deg) / median / answered on {pairs} rendered pose pairs 1-3 m apart "
         "(`bench_real_pairs.rendered_pairs`, the camera's gate, a refusal = 90 deg); "
         "rendered, so a regression check, not how the setting does on real panoramas.",
