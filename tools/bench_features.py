@@ -60,7 +60,8 @@ INT8 = "XFeat 2048 a tile, 6 x 90 deg, full size, int8 match"
 
 
 def settings(camera: Equirectangular, threads: int) -> dict[str, VisionConfig]:
-    """The rows: ORB (the yardstick), RootSIFT as the default was, XFeat default and fast."""
+    """The rows: ORB (the yardstick), RootSIFT as the default was, XFeat's default and
+    faster settings (fewer features a tile at full size, or half-size tiles)."""
     default = vision_config_for(camera)
     feats = dataclasses.replace(default.features, threads=threads)
     fast = FeatureConfig(detector="xfeat", max_features=6 * 1024, threads=threads)
@@ -78,6 +79,9 @@ def settings(camera: Equirectangular, threads: int) -> dict[str, VisionConfig]:
         DEFAULT: dataclasses.replace(default, features=feats),
         INT8: dataclasses.replace(
             default, features=dataclasses.replace(feats, match_precision="int8")
+        ),
+        "XFeat 1024 a tile, 6 x 90 deg, full size": VisionConfig(
+            fast, planar=True, tiles=default.tiles
         ),
         "XFeat 512 a tile, 6 x 90 deg, full size": VisionConfig(
             lean, planar=True, tiles=default.tiles

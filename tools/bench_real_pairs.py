@@ -349,6 +349,11 @@ TUM_COMBOS = [
     ("rootsift:6500/mp", "general-refined"),
     ("rootsift:6500/mp", "planar-2pt"),
     ("xfeat:6500/mp", "five-point"),  # learned, mutual NN: the pinhole comparison of issue 19
+    # The panoramas' faster settings on real photographs (a 62-degree frame, about a
+    # tile's worth): half and a quarter of the features at full size, half at half size.
+    ("xfeat:3250/mp", "five-point"),
+    ("xfeat:1625/mp", "five-point"),
+    ("xfeat:3250/mp@0.5", "five-point"),
     ("default", "default"),
 ]
 
@@ -460,7 +465,11 @@ def tum_section(args: argparse.Namespace) -> str:
             f"{NO_ANSWER_DEG:g} deg. `coverage` is the share answered after the camera's "
             "confidence gate, `AAE gated` counts the refused as no answer. "
             f"{defaults_line(cam)} Feature counts `N/mp` are per megapixel (0.31 MP here); "
-            f"extraction per frame (CPU time): {extraction}. One core.",
+            "`@s` detects at s of the size. The `xfeat` rows at half and a quarter of "
+            "6500/mp, and at half the count and half the size, are the panoramas' faster "
+            "settings (`tools/bench_features.py`) on real photographs: a 62-degree frame is "
+            "about one 90-degree tile's worth. "
+            f"Extraction per frame (CPU time): {extraction}. One core.",
             "",
             *table(rows),
             "",
