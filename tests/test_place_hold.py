@@ -27,24 +27,24 @@ def figures(right: list[float], negatives: int, past: list[int], splice: list[in
 
 
 def test_admissible_needs_no_negative_no_wrong_past_the_end_and_no_worse_splices() -> None:
-    shipped = figures([0.8, 0.9], 0, [0, 0], [6, 8])
-    assert admissible(figures([0.9, 0.9], 0, [0, 0], [7, 7]), shipped)  # 14 against 14
-    assert not admissible(figures([0.9, 0.9], 1, [0, 0], [6, 8]), shipped)
-    assert not admissible(figures([0.9, 0.9], 0, [0, 1], [6, 8]), shipped)
-    assert not admissible(figures([0.9, 0.9], 0, [0, 0], [7, 8]), shipped)
+    base = figures([0.8, 0.9], 0, [0, 0], [6, 8])
+    assert admissible(figures([0.9, 0.9], 0, [0, 0], [7, 7]), base)  # 14 against 14
+    assert not admissible(figures([0.9, 0.9], 1, [0, 0], [6, 8]), base)
+    assert not admissible(figures([0.9, 0.9], 0, [0, 1], [6, 8]), base)
+    assert not admissible(figures([0.9, 0.9], 0, [0, 0], [7, 8]), base)
 
 
 def test_verdict_names_each_condition_that_fails() -> None:
-    shipped = figures([0.878, 0.971, 0.962], 0, [0, 0, 0], [0, 9, 11])
+    base = figures([0.878, 0.971, 0.962], 0, [0, 0, 0], [0, 9, 11])
     cand = figures([0.903, 0.971, 0.962], 0, [0, 0, 0], [0, 9, 12])
-    ok, text = verdict(shipped, cand, (0.920, 0.971))
+    ok, text = verdict(base, cand, (0.920, 0.971))
     assert not ok and text == "not met (splices no worse than without the hold)"
-    said = adoption(shipped, cand, (0.920, 0.971), ok)
+    said = adoption(base, cand, (0.920, 0.971), ok)
     assert "by the lead's decision" in said and "+1 spliced frame(s)" in said
     assert "(21 against 20)" in said and "+5.1 points" in said
-    ok, text = verdict(shipped, figures([0.9, 0.98, 0.97], 0, [0, 0, 0], [0, 9, 11]), (0.92, 0.95))
-    assert ok and text == "met" and adoption(shipped, shipped, (0.9, 0.95), ok).startswith("Ad")
-    ok, text = verdict(shipped, figures([0.8, 0.9, 0.9], 2, [0, 0, 0], [0, 9, 11]), (0.92, 0.9))
+    ok, text = verdict(base, figures([0.9, 0.98, 0.97], 0, [0, 0, 0], [0, 9, 11]), (0.92, 0.95))
+    assert ok and text == "met" and adoption(base, base, (0.9, 0.95), ok).startswith("Ad")
+    ok, text = verdict(base, figures([0.8, 0.9, 0.9], 2, [0, 0, 0], [0, 9, 11]), (0.92, 0.9))
     assert text.count(";") == 2 and "no real negative in the map" in text
 
 

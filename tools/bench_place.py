@@ -202,15 +202,23 @@ def what_the_frames_are(summer: np.ndarray, winter: np.ndarray, res: dict) -> st
     )
 
 
-def cli_lines(root: Path, names: list[str], parts: dict, summer, winter) -> list[str]:
-    """The CLI's own count (right *and* in the map) per part and on the whole half in
-    one run: now (the map's own settings, with the in-map hold) against the previous
-    default (no hold) and the settings before ``same_place`` / ``route_end``; and what
-    the frames refused before are."""
-    configs = {"**now** (in-map hold)": None, "previous (no hold)": UNHELD, "before": PREVIOUS}
+NOW = "**now** (in-map hold)"
+
+
+def cli_runs(root: Path, names: list[str], parts: dict) -> dict:
+    """:func:`cli_run` on the whole half in one run and on each part, each with the map's
+    own settings (:data:`NOW`, the in-map hold), the previous default (no hold) and the
+    settings before ``same_place`` / ``route_end``: ``{run: (first frame, results)}``."""
+    configs = {NOW: None, "previous (no hold)": UNHELD, "before": PREVIOUS}
     runs = {"whole half, one run": (0, cli_run(root, names, configs))}
     for k, s in parts.items():
         runs[f"{k} part"] = (s.start, cli_run(root, names[s], configs))
+    return runs
+
+
+def cli_lines(runs: dict, summer, winter) -> list[str]:
+    """The CLI's own count (right *and* in the map) of :func:`cli_runs`' runs, and what
+    the frames refused before are."""
     lines = [
         "| run | setting | top-1 | right and in the map (the CLI's count) | "
         "in the map and wrong | refused and right: stretches (frames) |",
@@ -357,8 +365,9 @@ def main(argv: list[str] | None = None) -> int:
     cut = round(args.tune * len(names))
     parts = {"tuning": slice(0, cut), "test": slice(cut, len(names))}
     rows = {k: nordland_rows(summer[s], winter[s]) for k, s in parts.items()}
-    for k, s in parts.items():
-        nodes, _, ms = cli_run(args.data / "nordland-64x32", names[s], {"": None})[""]
+    runs = cli_runs(args.data / "nordland-64x32", names, parts)
+    for k in parts:
+        nodes, _, ms = runs[f"{k} part"][1][NOW]
         rows[k].append((SHIPPED, top1(nodes, np.arange(len(nodes))), ms))
     cfg = SequenceConfig()
     neg = {k: negatives(summer[s], winter[s], cfg) for k, s in parts.items()}
@@ -404,13 +413,14 @@ def main(argv: list[str] | None = None) -> int:
         f"run on a map of all {len(names)} frames, each part a run on its own map. *now* =",
         "the map's own settings, `SequenceConfig()`: an answer is held in the map below",
         "`min_score` while the run stays locked and each frame backs the held node",
-        "(`hold_standout` 0.5, `hold_near` 1.0: see the section on the Nordland settings",
+        f"(`hold_standout` {cfg.hold_standout:g}, `hold_near` {cfg.hold_near:g}: see the "
+        "section on the Nordland settings",
         "chosen for the worst fold); *previous* = the same without the hold",
         "(`hold_standout=None`, what a map written before the hold loads with); *before* =",
         "the settings before `same_place` and `route_end` too (`same_place=0`,",
         '`route_end="stay"`).',
         "",
-        *cli_lines(args.data / "nordland-64x32", names, parts, summer, winter),
+        *cli_lines(runs, summer, winter),
         "",
         "### Not in the map (real negatives)",
         "",

@@ -4,7 +4,7 @@ The hysteresis candidate ``place_stress.held`` keeps a locked run "in the map" b
 ``min_score`` and so takes most refused right answers on Nordland, but through 40 spliced
 frames of elsewhere it stays in the map too: the filter's motion model alone holds it.
 Here the hold is kept only while the current frame itself backs the held node
-(``place_stress.frame_backing``): the node's difference stands out of the frame's row
+(``topo_nav.mapping.hold.frame_backing``): the node's difference stands out of the frame's row
 by ``standout`` standard deviations, no node within ``exclude`` of it matches the frame
 better by more than ``near`` of them, and the node is not the route's last.
 
@@ -13,7 +13,7 @@ leave the map), over :data:`STANDOUTS` x :data:`NEARS`: the most right answers i
 map on the choosing folds such that no real negative is accepted (each choosing fold and
 the whole choosing part: a map of its first half, its second half's winter views), no
 wrong answer is in the map past the map's end, and the splices put no more wrong answers
-in the map than the shipped rule does; ties go to the stricter setting. Then reported on
+in the map than the filter without the hold does; ties go to the stricter setting. Then reported on
 the report part, whose figures decide adoption (:func:`verdict`).
 """
 
@@ -38,7 +38,7 @@ def negatives_held(d, parts: list[slice], sc: SequenceConfig, hold: Hold | None)
     """On each part of ``parts`` a map of its first half's summer views, its first half's
     winter views as positives and its second half's as real negatives, each a run:
     ``(negatives in the map, negatives, right answers in the map, right answers, wrong
-    answers in the map)`` summed over the parts (``hold`` None: the shipped rule)."""
+    answers in the map)`` summed over the parts (``hold`` None: ``sc``'s own in-map flags)."""
     out = np.zeros(5, dtype=int)
     for s in parts:
         mid = (s.start + s.stop) // 2
@@ -71,29 +71,29 @@ def figures(d, sc: SequenceConfig, hold: Hold | None, parts, report: bool) -> di
     }
 
 
-def admissible(f: dict, shipped: dict) -> bool:
+def admissible(f: dict, base: dict) -> bool:
     """The choice's conditions: no real negative in the map, no wrong answer in the map
-    past the end, and no more wrong ones in the splices than the shipped rule."""
+    past the end, and no more wrong ones in the splices than ``base`` (no hold)."""
     return (
         f["negatives"][0] == 0
         and f["past the end"][1].sum() == 0
-        and f["spliced in"][1].sum() <= shipped["spliced in"][1].sum()
+        and f["spliced in"][1].sum() <= base["spliced in"][1].sum()
     )
 
 
 def choose(d, sc: SequenceConfig, parts) -> tuple[list, dict, Hold]:
-    """The grid on the choosing part: ``(rows, shipped figures, chosen)``, each row
+    """The grid on the choosing part: ``(rows, figures without a hold, chosen)``, each row
     ``(hold, figures, admissible)``; the chosen hold has the most right answers in the
     map (mean over the choosing folds) among the admissible, ties to the stricter."""
-    shipped = figures(d, sc, None, parts, report=False)
+    base = figures(d, sc, None, parts, report=False)
     rows = []
     for standout, near in itertools.product(STANDOUTS, NEARS):
         hold = Hold(standout=standout, near=near)
         f = figures(d, sc, hold, parts, report=False)
-        rows.append((hold, f, admissible(f, shipped)))
+        rows.append((hold, f, admissible(f, base)))
     ok = [r for r in rows if r[2]]
     best = max(ok, key=lambda r: (np.mean(r[1]["right"]), r[0].standout, -r[0].near))
-    return rows, shipped, best[0]
+    return rows, base, best[0]
 
 
 def cells(f: dict) -> str:
@@ -114,7 +114,7 @@ HEADER = (
 )
 
 
-def verdict(shipped: dict, cand: dict, whole: tuple[float, float]) -> tuple[bool, str]:
+def verdict(base: dict, cand: dict, whole: tuple[float, float]) -> tuple[bool, str]:
     """Whether the report part meets the pre-set adoption conditions: right and in the map
     rises on the report folds and on the whole half in one run (``whole``: without the
     hold, with it), no real negative is accepted and the splices are no worse; and a
@@ -122,10 +122,10 @@ def verdict(shipped: dict, cand: dict, whole: tuple[float, float]) -> tuple[bool
     :func:`section` states that apart)."""
     tests = {
         "right and in the map rises on the report folds": np.mean(cand["right"])
-        > np.mean(shipped["right"]),
+        > np.mean(base["right"]),
         "no real negative in the map": cand["negatives"][0] == 0,
         "splices no worse than without the hold": cand["spliced in"][1].sum()
-        <= shipped["spliced in"][1].sum(),
+        <= base["spliced in"][1].sum(),
         "the whole half in one run rises": whole[1] > whole[0],
     }
     failed = [k for k, v in tests.items() if not v]
@@ -154,30 +154,30 @@ def section(d, sc: SequenceConfig, parts, every: slice) -> tuple[list[str], Hold
     previous default, ``place_folds_grid.UNHELD``)."""
     if sc.hold_standout is not None:
         raise ValueError("the grid's base filter must have no hold (hold_standout None)")
-    rows, shipped, chosen = choose(d, sc, parts)
+    rows, unheld, chosen = choose(d, sc, parts)
     dash = "|---" * 6 + "|"
     lines = [
         "",
         "### The in-map hold backed by each frame, shipped (`tools/place_hold.py`)",
         "",
         "A locked run stays in the map below `min_score` only while the current frame "
-        "itself backs the held node (`place_stress.frame_backing`, on the difference "
+        "itself backs the held node (`mapping.hold.frame_backing`, on the difference "
         "matrix the filter scores): the node's difference stands out of the frame's row "
         "by `standout` standard deviations, no node within `exclude` (10) of it matches "
         "the frame better by more than `near` of them (a belief lagging behind the run "
         "is not backed), and it is not the route's last node (a run just past the end "
-        "still looks like it); the lock is `place_stress.held`'s, with no score floor. "
+        "still looks like it); the lock is `mapping.hold.held`'s, with no score floor. "
         "Chosen on the choosing part alone: the most right answers in the map on the "
         "choosing folds with no real negative in the map (each choosing fold and the "
         "whole part: a map of its first half, its second half's winter views, one run), "
-        "no wrong answer in the map past the end and no more in the splices than the "
-        "shipped rule; ties to the stricter. Figures on the choosing part; splices and "
+        "no wrong answer in the map past the end and no more in the splices than "
+        "without the hold; ties to the stricter. Figures on the choosing part; splices and "
         "past the end as in the table above. An in-map rule moves no answer, so the "
-        "recovery, weather and course checks above (top-1) are the shipped row's.",
+        "recovery, weather and course checks above (top-1) are the previous default's.",
         "",
         HEADER,
         dash,
-        f"| previous default (`min_score` {sc.min_score:g} alone) | {cells(shipped)} |",
+        f"| previous default (`min_score` {sc.min_score:g} alone) | {cells(unheld)} |",
     ]
     for hold, f, ok in rows:
         mark = " (**chosen**)" if hold == chosen else "" if ok else " (not admissible)"
