@@ -233,7 +233,12 @@ def test_defaults_per_camera_and_tiled_snapshots(views) -> None:
     assert pinhole.tiles is None and pinhole.planar
     pano = vision_config_for(Equirectangular(1024, 512), planar=False)
     assert pano.tiles == TileConfig(count=6, fov_deg=90.0) and pano.features.detector == "xfeat"
-    assert pano.features.max_features == 6 * 2048 and pano.features.ratio == 1.0
+    assert pano.features.ratio == 1.0
+    # keypoints in proportion to a tile's pixels: 5000 per megapixel of the network's
+    # input (320 px at 1024 x 512, 640 at 2048 x 1024), at most 2048 a tile
+    for width, per_tile in ((1024, 512), (1536, 1152), (2048, 2048), (4096, 2048)):
+        cfg = vision_config_for(Equirectangular(width, width // 2))
+        assert cfg.features.max_features == 6 * per_tile, width
     assert not pano.planar
     small = vision_config_for(CAMERA)  # 512 x 256: 163-px tiles, under XFEAT_MIN_TILE_PX
     assert small.tiles == TileConfig(fov_deg=100.0) and small.features.detector == "rootsift"

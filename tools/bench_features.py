@@ -53,43 +53,44 @@ from topo_nav.vision.tiles import TileConfig  # noqa: E402
 SIZES = ((1024, 512), (2048, 1024))
 STAGES = ("extract", "network", "match", "direction", "cycle")
 FAST_TILES = TileConfig(count=6, fov_deg=90.0, scale=0.5)
-DEFAULT = "XFeat 2048 a tile, 6 x 90 deg, full size (default)"
+DEFAULT = "XFeat 5000 per MP of a tile, 6 x 90 deg, full size (default)"
 #: A 1-minute load average at the start from which other work is said to share the machine.
 BUSY_LOAD = 1.0
-INT8 = "XFeat 2048 a tile, 6 x 90 deg, full size, int8 match"
+INT8 = "XFeat 5000 per MP of a tile, 6 x 90 deg, full size, int8 match"
 
 
 def settings(camera: Equirectangular, threads: int) -> dict[str, VisionConfig]:
-    """The rows: ORB (the yardstick), RootSIFT as the default was, XFeat's default and
-    faster settings (fewer features a tile at full size, or half-size tiles)."""
+    """The rows: ORB (the yardstick), RootSIFT as the default was, XFeat's default (its
+    keypoints in proportion to a tile's pixels) and fixed counts a tile at full size or
+    on half-size tiles; a fixed count the default equals at this size is left out."""
     default = vision_config_for(camera)
     feats = dataclasses.replace(default.features, threads=threads)
-    fast = FeatureConfig(detector="xfeat", max_features=6 * 1024, threads=threads)
-    lean = FeatureConfig(detector="xfeat", max_features=6 * 512, threads=threads)
     scale = min(1.0, 1024 / camera.width)
     rootsift = FeatureConfig(
         detector="rootsift", max_features=2000, detect_scale=0.6, threads=threads
     )
     orb = FeatureConfig(max_features=1000, threads=threads)
-    return {
+    rows = {
         "ORB 1000 (yardstick)": VisionConfig(orb, planar=True),
-        "RootSIFT 2000, 4 x 100 deg (the default before)": VisionConfig(
+        "RootSIFT 2000, 4 x 100 deg (the default before XFeat)": VisionConfig(
             rootsift, planar=True, tiles=TileConfig(fov_deg=100.0, scale=scale)
         ),
         DEFAULT: dataclasses.replace(default, features=feats),
         INT8: dataclasses.replace(
             default, features=dataclasses.replace(feats, match_precision="int8")
         ),
-        "XFeat 1024 a tile, 6 x 90 deg, full size": VisionConfig(
-            fast, planar=True, tiles=default.tiles
-        ),
-        "XFeat 512 a tile, 6 x 90 deg, full size": VisionConfig(
-            lean, planar=True, tiles=default.tiles
-        ),
-        "XFeat 1024 a tile, 6 x 90 deg, half size (fast)": VisionConfig(
-            fast, planar=True, tiles=FAST_TILES
-        ),
     }
+    for per_tile in (2048, 1024, 512):
+        count = FeatureConfig(detector="xfeat", max_features=6 * per_tile, threads=threads)
+        if count != feats:
+            name = f"XFeat {per_tile} a tile, 6 x 90 deg, full size"
+            name += " (the default before)" if per_tile == 2048 else ""
+            rows[name] = VisionConfig(count, planar=True, tiles=default.tiles)
+    fast = FeatureConfig(detector="xfeat", max_features=6 * 1024, threads=threads)
+    rows["XFeat 1024 a tile, 6 x 90 deg, half size (fast)"] = VisionConfig(
+        fast, planar=True, tiles=FAST_TILES
+    )
+    return rows
 
 
 def accuracy(n: int, seed: int) -> tuple[dict[str, tuple[float, float, float]], str]:
@@ -292,6 +293,9 @@ def section(rows: list[dict], repeat: int, acc: dict, pairs: int, load: list, in
         "process of its own with BLAS, OpenCV and onnxruntime held to that many threads. "
         "Of the view (`extract`), `network` is onnxruntime's run of the XFeat model on the "
         "tiles; of the cycle, `direction` is the direction step after the verified match. "
+        "The default's keypoints a tile are `matching.xfeat_per_tile`'s: 5000 per megapixel "
+        "of the network's input, at most 2048 (512 a tile at 1024 x 512, 2048 at "
+        "2048 x 1024); a fixed count it equals at a size is not timed twice. "
         f"{load_sentence(load)} {threads_sentence(rows)} In brackets on the one-core "
         "1024 x 512 rows: "
         f"AAE (deg) / median / answered on {pairs} rendered pose pairs 1-3 m apart "

@@ -354,6 +354,10 @@ TUM_COMBOS = [
     ("xfeat:3250/mp", "five-point"),
     ("xfeat:1625/mp", "five-point"),
     ("xfeat:3250/mp@0.5", "five-point"),
+    # At half size (320 x 240, about a 1024 x 512 panorama's 320-px tile): every keypoint
+    # XFeat finds, and the panorama default's density (5000 per megapixel detected).
+    ("xfeat:6500/mp@0.5", "five-point"),
+    ("xfeat:1250/mp@0.5", "five-point"),
     ("default", "default"),
 ]
 
@@ -468,7 +472,10 @@ def tum_section(args: argparse.Namespace) -> str:
             "`@s` detects at s of the size. The `xfeat` rows at half and a quarter of "
             "6500/mp, and at half the count and half the size, are the panoramas' faster "
             "settings (`tools/bench_features.py`) on real photographs: a 62-degree frame is "
-            "about one 90-degree tile's worth. "
+            "about one 90-degree tile's worth. At half size (320 x 240, about the 320 px a "
+            "1024 x 512 panorama's tile gives the network), `xfeat:6500/mp@0.5` keeps every "
+            "keypoint XFeat finds (as 2048 a tile did there) and `xfeat:1250/mp@0.5` the "
+            "panorama default's density, 5000 per megapixel detected (`xfeat_per_tile`). "
             f"Extraction per frame (CPU time): {extraction}. One core.",
             "",
             *table(rows),

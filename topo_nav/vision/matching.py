@@ -332,6 +332,7 @@ def snapshot_from_image(
 FEATURES_PER_MEGAPIXEL = 6500  # RootSIFT on TUM: more finds no more (0.31 MP: ~2000, all it has)
 DETECT_SCALE = 0.75  # TUM: AAE 1.2 deg against 1.1 at full size, two thirds of the time
 XFEAT_PER_TILE = 2048  # real panoramas: 2048 a 652-px tile against 1024 a half-size one
+XFEAT_PER_MEGAPIXEL = 5000  # of the network's input: 2048 on a 652-px tile (640 px in)
 XFEAT_MIN_TILE_PX = 256  # smaller tiles leave XFeat's 1/8-size maps too coarse (see below)
 PANORAMA_TILES = TileConfig(count=6, fov_deg=90.0, scale=1.0)
 """Six 90-degree tiles at the panorama's own resolution (652 px for 2048 x 1024): on real
@@ -339,6 +340,18 @@ panoramas XFeat on these answered every pair (AAE 13.1 deg, median 1.5; issue 19
 SMALL_PANORAMA_FEATURES = 2000  # tiled RootSIFT 2000 on rendered panoramas: 4000 was no better
 SMALL_PANORAMA_DETECT_SCALE = 0.6  # rendered: AAE 0.25 deg against 0.19 at full size
 SMALL_PANORAMA_TILES = TileConfig(fov_deg=100.0)  # RootSIFT needs less overlap than ORB
+
+
+def xfeat_per_tile(camera: Camera, tiles: TileConfig = PANORAMA_TILES) -> int:
+    """XFeat keypoints a tile of ``tiles`` on ``camera``: :data:`XFEAT_PER_MEGAPIXEL` of the
+    network's input (the tile cut to multiples of 32), at most :data:`XFEAT_PER_TILE`.
+
+    The density real panoramas chose at 2048 x 1024 (2048 a 652-px tile), carried to
+    other sizes as the pinhole default carries its own; larger panoramas keep 2048 a
+    tile, so that the match's cost stays bounded.
+    """
+    side = make_tiles(camera, tiles)[0].size // 32 * 32
+    return max(1, min(XFEAT_PER_TILE, round(XFEAT_PER_MEGAPIXEL * side * side / 1e6)))
 
 
 def vision_config_for(camera: Camera, planar: bool = True) -> VisionConfig:
@@ -350,19 +363,21 @@ def vision_config_for(camera: Camera, planar: bool = True) -> VisionConfig:
     (:data:`~topo_nav.vision.tiles.FISHEYE_FAN`): there is no real fisheye set to
     choose by, and XFeat on those tiles did worse on the rendered pairs (AAE 13.2 deg
     against 0.9). Panorama: XFeat (:mod:`topo_nav.vision.xfeat`) on six 90-degree
-    perspective tiles at the image's own resolution, 2048 keypoints a tile, mutual
-    nearest neighbours without a ratio test (real panoramas: every pair answered,
-    where tiled RootSIFT at half size refused 85% of them on plain walls); where those
-    tiles would be under :data:`XFEAT_MIN_TILE_PX` (a panorama under about 800 px
-    wide), RootSIFT on four 100-degree tiles, 2000 in all, at 0.6 of their size, as
-    before: XFeat's maps are an eighth of the tile, and on 256 x 128 rendered
-    panoramas its follow runs stalled where RootSIFT's reach the goal. ``planar`` (a
-    ground robot's level camera) picks the motion model of outlier rejection. A map
-    stores the settings it was built with.
+    perspective tiles at the image's own resolution, mutual nearest neighbours without
+    a ratio test (real panoramas: every pair answered, where tiled RootSIFT at half
+    size refused 85% of them on plain walls), keypoints in proportion to a tile's
+    pixels as a pinhole's are (:func:`xfeat_per_tile`: 2048 a tile at 2048 x 1024,
+    where real panoramas chose it; 512 at 1024 x 512, where the follow cycle takes
+    two thirds of 2048's time on one core); where those tiles would be under
+    :data:`XFEAT_MIN_TILE_PX` (a panorama under about 800 px wide), RootSIFT on four
+    100-degree tiles, 2000 in all, at 0.6 of their size, as before: XFeat's maps are
+    an eighth of the tile, and on 256 x 128 rendered panoramas its follow runs stalled
+    where RootSIFT's reach the goal. ``planar`` (a ground robot's level camera) picks
+    the motion model of outlier rejection. A map stores the settings it was built with.
     """
     if isinstance(camera, Equirectangular):
         if make_tiles(camera, PANORAMA_TILES)[0].size >= XFEAT_MIN_TILE_PX:
-            count = XFEAT_PER_TILE * PANORAMA_TILES.count
+            count = xfeat_per_tile(camera) * PANORAMA_TILES.count
             features = FeatureConfig(detector="xfeat", max_features=count)
             return VisionConfig(features=features, planar=planar, tiles=PANORAMA_TILES)
         features = FeatureConfig(
