@@ -282,15 +282,22 @@ def run_pairs(
     to_truth_frame: NDArray[np.float64],
     seed: int,
     camera: Camera,
+    configs: dict[str, FeatureConfig] | None = None,
 ) -> list[tuple[str, str, Tally]]:
     """Match and solve every pair for every (features, solver) combination.
 
-    The solver ``default`` is the camera's :func:`~topo_nav.vision.direction.best_method_for`.
+    The solver ``default`` is the camera's :func:`~topo_nav.vision.direction.best_method_for`;
+    a feature name in ``configs`` is matched with that configuration instead of its spec's
+    (views made elsewhere, such as by another library's detector).
     """
     rows = []
     for feat, solver in combos:
         tally = Tally.new()
-        cfg = FeatureSpec(feat).vision(camera).features
+        cfg = (
+            configs[feat]
+            if configs and feat in configs
+            else FeatureSpec(feat).vision(camera).features
+        )
         solve = SOLVERS[best_method_for(camera) if solver == "default" else solver]
         for i, j in pairs:
             (fi, bi), (fj, bj) = views[feat][i], views[feat][j]
