@@ -176,13 +176,15 @@ def _verify_spread(
     config: LocaliserConfig = DEFAULT_LOCALISER,
 ) -> tuple[int, int, float, int]:
     """:func:`verify`'s ``(matches, inliers, rms_error_rad)`` and the azimuth sectors the
-    inliers occupy in the query view (:func:`~topo_nav.core.bearings.azimuth_sectors`)."""
+    inliers occupy in the query view (:func:`~topo_nav.core.bearings.azimuth_sectors`;
+    0 uncounted where ``config.min_inlier_sectors`` is off, the only rule that reads it)."""
     c, h, mask = verified_bearings(query, target, vision, config)
     inliers = int(mask.sum())
     rms = math.inf
     if inliers >= MIN_BISECTOR:
         rms = rms_angle_error(c[mask], h[mask])
-    return len(mask), inliers, rms, azimuth_sectors(c[mask])
+    sectors = azimuth_sectors(c[mask], SECTORS) if config.min_inlier_sectors else 0
+    return len(mask), inliers, rms, sectors
 
 
 def verified_bearings(
