@@ -60,6 +60,11 @@ def kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  # type: i
             xfeat,
             LocaliserConfig(verify_ratio=1.0),
         ),
+        f"RootSIFT {count} @0.75, a direction to home on": (
+            default,
+            LocaliserConfig(verify_direction=True),
+        ),
+        f"XFeat {count}, a direction to home on": (xfeat, LocaliserConfig(verify_direction=True)),
         f"RootSIFT {count} @0.75, inliers in >= 12 of 12 sectors": (
             default,
             LocaliserConfig(min_inlier_sectors=12),
@@ -190,7 +195,10 @@ def section(data: Path) -> str:
         "the *inliers in >= 12 of 12 sectors* rows, `LocaliserConfig.min_inlier_sectors` "
         "at its strictest beside `min_inliers` 20: it judges only a view whose features "
         "reach every 30-degree sector of azimuth (a panorama), so on these 62-degree "
-        "frames it must change nothing.",
+        "frames it must change nothing. *A direction to home on* rows: "
+        "`LocaliserConfig(verify_direction=True)`, a candidate verified only when the "
+        "camera's direction estimator (five-point here) also gives a direction its gate "
+        "(`gate_for`) passes.",
         "",
         "The set is small (17 real frames are all the shared data holds for local "
         "features; Nordland's 64 x 32 frames are too small for them), so one query moves "

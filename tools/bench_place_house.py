@@ -116,6 +116,16 @@ def rows(cam: Equirectangular) -> list[Row]:
         Row("XFeat, verify 1200 (200 a tile)", today, more(config, verify_features=1200), True),
         Row("XFeat, verify all features", today, more(config, verify_features=0)),
         Row("XFeat, verify 1800 (300 a tile)", today, more(config, verify_features=1800), True),
+        Row(
+            "XFeat, a direction to home on (`verify_direction`)",
+            today,
+            more(config, verify_direction=True),
+        ),
+        Row(
+            "XFeat, verify 1800, a direction to home on",
+            today,
+            more(config, verify_features=1800, verify_direction=True),
+        ),
         Row("a-contrario (NFA < 1), verify 300", today, acontrario),
         Row(
             "a-contrario, verify 1800 (300 a tile)",
@@ -397,7 +407,11 @@ def _text(  # type: ignore[no-untyped-def]
         "loop-closure spread): near 100% when they all lie on one thing. *On the true "
         "geometry*: the share of those inliers within 2 deg of the epipolar geometry of "
         "the two views' true poses (100%: true correspondences; near 0: false matches "
-        "that fit a wrong model).",
+        "that fit a wrong model). *A direction to home on*: "
+        "`LocaliserConfig(verify_direction=True)`, a candidate verified only when the "
+        "planar two-point estimator also gives a direction the panorama's gate "
+        "(`gate_for`, chosen on real TUM pairs: 15 inliers, 5 deg, a second solver "
+        "within 60 deg, forward-backward within 45) passes: a place a robot could home to.",
         "",
         "*Chosen on seed 0* rows, rules that should refuse a look-alike: each level was "
         "chosen on seed 0 (300 to 2400 features verified) as the one with the most right "

@@ -50,8 +50,9 @@ from ..core.bearings import azimuth_sectors
 from ..core.epipolar import GENERAL_SAMPLE, PLANAR_SAMPLE
 from ..core.homing import rms_angle_error
 from ..core.snapshot import Snapshot
+from ..vision.direction import homes
 from ..vision.features import check_map_kind, descriptor_kind, match_features, reject_outliers
-from ..vision.matching import MIN_BISECTOR, VisionConfig, snapshot_from_image, thumbnail
+from ..vision.matching import MIN_BISECTOR, ViewMatch, VisionConfig, snapshot_from_image, thumbnail
 from ..vision.tiles import TileConfig, tile_of_bearings
 from .holistic import describe
 from .place_index import SECTORS, LocaliserConfig, PlaceIndex
@@ -174,17 +175,17 @@ def _verify_spread(
     target: Snapshot,
     vision: VisionConfig | None = None,
     config: LocaliserConfig = DEFAULT_LOCALISER,
-) -> tuple[int, int, float, int]:
-    """:func:`verify`'s ``(matches, inliers, rms_error_rad)`` and the azimuth sectors the
+) -> tuple[int, int, float, int, ViewMatch]:
+    """:func:`verify`'s ``(matches, inliers, rms_error_rad)``, the azimuth sectors the
     inliers occupy in the query view (:func:`~topo_nav.core.bearings.azimuth_sectors`;
-    0 uncounted where ``config.min_inlier_sectors`` is off, the only rule that reads it)."""
-    c, h, mask = verified_bearings(query, target, vision, config)
-    inliers = int(mask.sum())
-    rms = math.inf
-    if inliers >= MIN_BISECTOR:
-        rms = rms_angle_error(c[mask], h[mask])
-    sectors = azimuth_sectors(c[mask], SECTORS) if config.min_inlier_sectors else 0
-    return len(mask), inliers, rms, sectors
+    0 uncounted where ``config.min_inlier_sectors`` is off, the only rule that reads it)
+    and the match itself (:func:`verified_match`)."""
+    match = verified_match(query, target, vision, config)
+    c, h = match.current_bearings, match.home_bearings
+    inliers = match.inliers
+    rms = rms_angle_error(c, h) if inliers >= MIN_BISECTOR else math.inf
+    sectors = azimuth_sectors(c, SECTORS) if config.min_inlier_sectors else 0
+    return match.matches, inliers, rms, sectors, match
 
 
 def verified_bearings(
@@ -195,6 +196,19 @@ def verified_bearings(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
     """The matched bearings ``(M, 3)`` of the query and the target that :func:`verify`
     tries, and its inlier mask ``(M,)`` (all False where too few matches to verify)."""
+    match = verified_match(query, target, vision, config)
+    return match.matched_current_bearings, match.matched_home_bearings, match.inlier_mask
+
+
+def verified_match(
+    query: Snapshot,
+    target: Snapshot,
+    vision: VisionConfig | None = None,
+    config: LocaliserConfig = DEFAULT_LOCALISER,
+) -> ViewMatch:
+    """The match :func:`verify` makes: the strongest ``config.verify_features`` of each
+    view, ratio-tested, and the RANSAC inliers among them (none where too few matches
+    to verify)."""
     vision = vision or VisionConfig()
     k = config.verify_features
     if k > 0:
@@ -203,12 +217,11 @@ def verified_bearings(
     if features.ratio >= 1.0 and config.verify_ratio < 1.0:
         features = dataclasses.replace(features, ratio=config.verify_ratio)
     pairs = match_features(query, target, features)
-    c, h = query.bearings[pairs[:, 0]], target.bearings[pairs[:, 1]]
     if not verdict(len(pairs), len(pairs), vision, config)[0]:  # cannot verify: spare RANSAC
-        return c, h, np.zeros(len(pairs), dtype=bool)
+        return ViewMatch(query, target, pairs, np.zeros(len(pairs), dtype=bool), vision.planar)
     mask = reject_outliers(
-        c,
-        h,
+        query.bearings[pairs[:, 0]],
+        target.bearings[pairs[:, 1]],
         np.random.default_rng(config.seed),
         threshold_deg=vision.threshold_deg,
         planar=vision.planar,
@@ -217,7 +230,7 @@ def verified_bearings(
         max_iterations=min(vision.max_iterations, 256) if vision.planar else vision.max_iterations,
         cheirality=config.verify_cheirality,
     )
-    return c, h, mask
+    return ViewMatch(query, target, pairs, mask, vision.planar)
 
 
 def verdict(
@@ -326,11 +339,13 @@ class Localiser:
         view = azimuth_sectors(query.bearings, SECTORS) if self.config.min_inlier_sectors else 0
         for i in top:
             node = self.index.node_ids[int(i)]
-            m, inl, rms, spread = self._verify_node(query, node)
+            m, inl, rms, spread, match = self._verify_node(query, node)
             errors[node] = rms
             matches[node] = m
             ok_node, nfa = verdict(m, inl, self.vision, self.config)
             ok_node = ok_node and not crowded(spread, view, self.config)
+            if ok_node and self.config.verify_direction and self.map.camera is not None:
+                ok_node = homes(match, self.map.camera, self.config.seed)
             found.append(Candidate(node, float(scores[i]), inl, ok_node, nfa))
         ok = [c for c in found if c.verified]
         rest = [c for c in found if not c.verified]
@@ -343,11 +358,13 @@ class Localiser:
             ok = sorted(strong, key=lambda c: (errors[c.node], -c.inliers)) + weak
         return Localisation(tuple(ok + rest), bool(ok), matches)
 
-    def _verify_node(self, query: Snapshot, node: str) -> tuple[int, int, float, int]:
+    def _verify_node(self, query: Snapshot, node: str) -> tuple[int, int, float, int, ViewMatch]:
         """:func:`verify` against the closest of ``node``'s experiences (the one with the
-        most inliers, the smaller RMS error on a tie), and the sectors its inliers occupy."""
-        best = (0, -1, math.inf, 0)
-        for snap in self.map.experiences(node):
+        most inliers, the smaller RMS error on a tie), the sectors its inliers occupy and
+        the match."""
+        taught, *learned = self.map.experiences(node)
+        best = _verify_spread(query, taught, self.vision, self.config)
+        for snap in learned:
             got = _verify_spread(query, snap, self.vision, self.config)
             if (got[1], -got[2]) > (best[1], -best[2]):
                 best = got

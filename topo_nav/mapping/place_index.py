@@ -85,6 +85,15 @@ class LocaliserConfig:
         none (XFeat's mutual nearest neighbours): on real TUM frames, without it
         places the map does not hold verified with up to 22 inliers, with 0.8 with none
         (``tools/bench_place_features.py``). 1 turns it off.
+    verify_direction : bool
+        A candidate counts as verified only when a robot could also home on its match
+        (``vision.direction.homes``: the camera's direction estimator gives a direction its
+        gate, chosen on real TUM pairs, passes). Not the default: on real TUM frames it
+        refused the nearest frame 9 and 14 cm away, where the eight-point solver pointed
+        61 and 80 degrees from the five-point one (a short baseline, not a wrong place),
+        so XFeat's tuning part answered the nearest frame for 1 of 4 queries instead of
+        3 (``tools/bench_place_features.py``); a place recognised is not always one
+        with a direction to it yet.
     seed : int
         Seeds vocabulary training and each verification's RANSAC.
     holistic : HolisticConfig
@@ -107,6 +116,7 @@ class LocaliserConfig:
     verify_cheirality: bool = False
     min_inlier_sectors: int = field(default=0, metadata={"absent": 0})
     verify_ratio: float = 0.8
+    verify_direction: bool = False
     seed: int = 0
     holistic: HolisticConfig = field(default_factory=HolisticConfig)
     sequence: SequenceConfig = field(default_factory=SequenceConfig)

@@ -324,6 +324,18 @@ def estimate_home_direction(
     return HomeDirection(vector, False, method, conf.inliers, parallax, conf)
 
 
+def homes(match: ViewMatch, camera: Camera, seed: int = 0) -> bool:
+    """Whether a robot could home on ``match``: the camera's estimator
+    (:func:`best_method_for`) gives a direction its gate passes (:func:`gate_for`), or
+    the views were taken from one place (``LocaliserConfig.verify_direction``)."""
+    method, rng = best_method_for(camera, match.planar), np.random.default_rng(seed)
+    try:
+        estimate_home_direction(match, method, rng, gate=gate_for(camera), flag=None)
+    except NoDirection:
+        return False
+    return True
+
+
 def swapped(match: ViewMatch) -> ViewMatch:
     """``match`` seen the other way: home as the current view and the current as home."""
     return ViewMatch(
