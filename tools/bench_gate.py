@@ -9,6 +9,9 @@ the sphere, forward-backward consistency) and by its true error. The sets:
   pinhole, motion-capture truth), any distance apart, the camera's defaults;
 - ``tum-30``: the same pairs with only 30 of their descriptor matches, drawn at random
   (seeded), where wrong answers are common;
+- ``tum-xfeat``: the same pairs with XFeat (6500 a megapixel, mutual nearest neighbours
+  without a ratio test: the panoramas' features and matching) in place of the pinhole
+  default, real matches that answer pairs which share no view;
 - ``house``: the plain-walled ``house`` world at 2048 x 1024 (``--features``; today's
   equirectangular defaults refuse most pairs there), pairs 1-3 m apart in one room;
 - ``apartment``: the textured rendered world at 1024 x 512, the defaults (the
@@ -75,6 +78,10 @@ WRONG = 45.0
 COVERAGE = (1.0, 0.95, 0.9, 0.8, 0.7, 0.6, 0.5)
 #: Today's gate: the inliers and the standard deviation of the direction only.
 TODAY = ConfidenceGate(min_inliers=15, max_spread_deg=5.0)
+TUM_XFEAT = "xfeat:6500/mp"
+#: Just above the largest inlier ratio of an answer > 45 deg off that the shipped gate
+#: passes on ``tum-xfeat`` (0.112): chosen there, its cost shown on every set.
+XFEAT_RATIO = 0.12
 NO_FLAGS = FlagChecks(max_sign_p=1.0)
 
 
@@ -123,8 +130,9 @@ def gate_times(c, h, method: str, seed, camera: Camera) -> tuple[float, ...]:
 
 
 def run_set(views, pairs, truth, to_truth, camera: Camera, spec: FeatureSpec, seed: int,
-            keep: int | None = None) -> list[Outcome]:  # fmt: skip
-    """Match, solve and score every pair (``keep``: that many random matches only)."""
+            keep: int | None = None, timed: bool = True) -> list[Outcome]:  # fmt: skip
+    """Match, solve and score every pair (``keep``: that many random matches only;
+    ``timed``: also time the gates, :func:`gate_times`)."""
     cfg = spec.vision(camera).features
     method = best_method_for(camera)
     out = []
@@ -137,7 +145,9 @@ def run_set(views, pairs, truth, to_truth, camera: Camera, spec: FeatureSpec, se
         if len(m) < 8:
             out.append(Outcome(None, None, len(m)))
             continue
-        ms = gate_times(bi[m[:, 0]], bj[m[:, 1]], method, [seed, i, j], camera)
+        ms = (math.nan,) * 3
+        if timed:
+            ms = gate_times(bi[m[:, 0]], bj[m[:, 1]], method, [seed, i, j], camera)
         try:
             v, conf = solve(bi[m[:, 0]], bj[m[:, 1]], method, rng)
         except NoDirection as exc:
@@ -150,6 +160,7 @@ def run_set(views, pairs, truth, to_truth, camera: Camera, spec: FeatureSpec, se
 # The figures, each as a score where higher is more trusted.
 SCORES = {
     "inliers": lambda k: k.inliers,
+    "inlier ratio": lambda k: k.inlier_ratio,
     "direction std (spread)": lambda k: -k.spread_deg,
     "cheirality front share": lambda k: k.front_share + 1e-6 * k.sign_votes,
     "cheirality margin (ahead - behind)": lambda k: k.sign_votes * (2 * k.front_share - 1),
@@ -217,11 +228,11 @@ def gate_rows(name: str, outs: list[Outcome], gates: dict[str, Row]) -> list[str
     return rows
 
 
-def tum_views(args):
+def tum_views(args, features: str = "default"):
     seq = load_tum(args.data)
     frames = seq.frames
     images = [cv2.imread(str(f.image_path), cv2.IMREAD_COLOR) for f in frames]
-    spec = FeatureSpec("default")
+    spec = FeatureSpec(features)
     views = [spec.extract(im, seq.camera) for im in images]
     pairs = [(i, j) for i in range(len(frames)) for j in range(len(frames)) if i != j]
 
@@ -272,6 +283,9 @@ def candidate_gates(camera: Camera) -> dict[str, Row]:
         ),
         "**`gate_for`, flags: both (`DEFAULT_FLAGS`, shipped)**": (shipped, DEFAULT_FLAGS),
         "`gate_for` without forward-backward, flags: both": (no_back, DEFAULT_FLAGS),
+        f"`gate_for` + inlier ratio >= {XFEAT_RATIO:g}, flags: both": (
+            replace(shipped, min_inlier_ratio=XFEAT_RATIO), DEFAULT_FLAGS,
+        ),
     }  # fmt: skip
 
 
@@ -286,6 +300,10 @@ def collect(args) -> dict[str, tuple[list[Outcome], Camera, str]]:
         if "tum-30" in names:
             outs = run_set(views, pairs, truth, to_truth, cam, spec, args.seed, keep=30)
             sets["tum-30"] = (outs, cam, "TUM, 30 random matches a pair")
+    if "tum-xfeat" in names:
+        views, pairs, truth, to_truth, cam, spec = tum_views(args, TUM_XFEAT)
+        outs = run_set(views, pairs, truth, to_truth, cam, spec, args.seed, timed=False)
+        sets["tum-xfeat"] = (outs, cam, f"TUM, all 272 ordered pairs, `{TUM_XFEAT}`")
     for name, size, feat in (
         ("house", (2048, 1024), args.features),
         ("apartment", (1024, 512), "default"),
@@ -305,7 +323,8 @@ def main(argv: list[str] | None = None) -> int:
     bench = Benchmark(__doc__, __file__)
     ap = bench.parser
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="TUM sequence directory")
-    ap.add_argument("--sets", default="tum,tum-30,house,apartment", help="comma-separated")
+    ap.add_argument("--sets", default="tum,tum-30,tum-xfeat,house,apartment",
+                    help="comma-separated")  # fmt: skip
     ap.add_argument("--features", default="default",
                     help="feature spec on the house (bench_real_pairs.FeatureSpec)")  # fmt: skip
     ap.add_argument("--pairs", type=int, default=30, help="rendered pairs per world")
@@ -349,8 +368,15 @@ def section(sets) -> str:
             __doc__.split("\n\n")[1].replace("\n", " "),
             "",
             "The sets: `tum` every ordered pair of the 17 real TUM frames (any distance); "
-            "`tum-30` the same with 30 random matches each; `house` the plain-walled stand-in "
-            "world; `apartment` the textured rendered world. Error > 45 deg = wrong.",
+            "`tum-30` the same with 30 random matches each; `tum-xfeat` the same with XFeat "
+            "matched by mutual nearest neighbours (the panoramas' features; not timed); "
+            "`house` the plain-walled stand-in world; `apartment` the textured rendered "
+            "world. Error > 45 deg = wrong.",
+            "",
+            f"*Inlier ratio >= {XFEAT_RATIO:g}*: the inliers over the matches the solver was "
+            "given (`ConfidenceGate.min_inlier_ratio`), the least that refuses every answer "
+            "more than 45 deg off that the shipped gate passes on `tum-xfeat`, chosen there "
+            "(largest such ratio 0.112); not shipped: its cost on real panoramas is not known.",
             "",
             "The shipped gate (`gate_for`, and the follower's `DEFAULT_GATE`) is today's with "
             f"`WRONG_ANSWER_CHECKS` = `{WRONG_ANSWER_CHECKS}`; the cheirality share and the "
