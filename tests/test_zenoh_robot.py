@@ -287,14 +287,18 @@ def test_a_bad_frame_stops_the_robot_and_the_next_good_one_is_used(camera):
         robot.command(np.array([0.5, 0.0]))
         time.sleep(0.2)
         assert camera.twists and camera.twists[-1][1] > 0  # driving
-        moving_until = time.monotonic()
+        bad_at = time.monotonic()
         camera.pub.put(b"\x00\x01\x00\x00garbage", time.time_ns())
         threading.Timer(0.3, camera.send).start()
         obs = robot.observe()
         assert obs.image.shape == (16, 32, 3)
         assert robot.skipped.count == 1 and robot.stats()["skipped_frames"] == 1
-        after = [tw for tw in camera.twists if tw[0] > moving_until]
-        assert after and after[0][1:] == (0.0, 0.0, 0.0)  # stopped on the bad frame
+        # A drive twist already on its way when the bad frame came may still arrive;
+        # then the robot stops, and stays stopped (no command since).
+        after = [tw[1:] for tw in camera.twists if tw[0] > bad_at]
+        stop = (0.0, 0.0, 0.0)
+        assert stop in after, after
+        assert all(tw == stop for tw in after[after.index(stop) :]), after
 
 
 def test_no_images_times_out_with_a_clear_message(camera):
