@@ -62,3 +62,15 @@ def test_a_candidate_with_no_direction_is_refused_only_by_the_rule(direction, in
     assert got.in_map is in_map
     save_map(m, tmp_path / "m")
     assert load_map(tmp_path / "m").localiser.verify_direction is direction
+
+
+def test_the_rule_needs_the_maps_camera():
+    node, _ = _pair(3.0, np.random.default_rng(1))
+    m = TopoMap(camera=None, vision=VISION)
+    m.localiser = dataclasses.replace(CONFIG, verify_direction=True)
+    m.add_node("0", node)
+    m.add_node("1", Snapshot(node.keypoints_px, node.bearings[::-1].copy(), node.descriptors[::-1]))
+    m.index = ensure_index(m)
+    with pytest.raises(ValueError, match="verify_direction needs the map's camera model"):
+        Localiser(m)
+    Localiser(m, dataclasses.replace(CONFIG, verify_direction=False))  # without the rule: fine

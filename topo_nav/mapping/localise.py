@@ -167,7 +167,8 @@ def verify(
     four). RANSAC's generator is seeded with ``config.seed`` on every call, so the
     answer depends on the two snapshots only.
     """
-    return _verify_spread(query, target, vision, config)[:3]
+    match, rms, _ = _verify_spread(query, target, vision, config)
+    return match.matches, match.inliers, rms
 
 
 def _verify_spread(
@@ -175,17 +176,16 @@ def _verify_spread(
     target: Snapshot,
     vision: VisionConfig | None = None,
     config: LocaliserConfig = DEFAULT_LOCALISER,
-) -> tuple[int, int, float, int, ViewMatch]:
-    """:func:`verify`'s ``(matches, inliers, rms_error_rad)``, the azimuth sectors the
-    inliers occupy in the query view (:func:`~topo_nav.core.bearings.azimuth_sectors`;
-    0 uncounted where ``config.min_inlier_sectors`` is off, the only rule that reads it)
-    and the match itself (:func:`verified_match`)."""
+) -> tuple[ViewMatch, float, int]:
+    """:func:`verify`'s match (:func:`verified_match`), its inliers' RMS error in radians
+    and the azimuth sectors they occupy in the query view
+    (:func:`~topo_nav.core.bearings.azimuth_sectors`; 0 uncounted where
+    ``config.min_inlier_sectors`` is off, the only rule that reads it)."""
     match = verified_match(query, target, vision, config)
     c, h = match.current_bearings, match.home_bearings
-    inliers = match.inliers
-    rms = rms_angle_error(c, h) if inliers >= MIN_BISECTOR else math.inf
+    rms = rms_angle_error(c, h) if match.inliers >= MIN_BISECTOR else math.inf
     sectors = azimuth_sectors(c, SECTORS) if config.min_inlier_sectors else 0
-    return match.matches, inliers, rms, sectors, match
+    return match, rms, sectors
 
 
 def verified_bearings(
@@ -306,6 +306,10 @@ class Localiser:
             topomap.vision.features.detector, self.vision.features.detector, "localised against"
         )
         self.index = ensure_index(topomap, self.config)
+        # The camera whose gate judges a candidate's direction (verify_direction), if asked.
+        self._homing_camera = topomap.camera if self.config.verify_direction else None
+        if self.config.verify_direction and topomap.camera is None and self.index is not None:
+            raise ValueError("verify_direction needs the map's camera model; this map has none")
         ids = self.index.node_ids if self.index is not None else ()
         self._pos = {n: i for i, n in enumerate(ids)}
         self._holistic: dict[str, NDArray[np.float32]] = {}
@@ -339,14 +343,14 @@ class Localiser:
         view = azimuth_sectors(query.bearings, SECTORS) if self.config.min_inlier_sectors else 0
         for i in top:
             node = self.index.node_ids[int(i)]
-            m, inl, rms, spread, match = self._verify_node(query, node)
+            match, rms, spread = self._verify_node(query, node)
             errors[node] = rms
-            matches[node] = m
-            ok_node, nfa = verdict(m, inl, self.vision, self.config)
+            matches[node] = match.matches
+            ok_node, nfa = verdict(match.matches, match.inliers, self.vision, self.config)
             ok_node = ok_node and not crowded(spread, view, self.config)
-            if ok_node and self.config.verify_direction and self.map.camera is not None:
-                ok_node = homes(match, self.map.camera, self.config.seed)
-            found.append(Candidate(node, float(scores[i]), inl, ok_node, nfa))
+            if ok_node and self._homing_camera is not None:
+                ok_node = homes(match, self._homing_camera, self.config.seed)
+            found.append(Candidate(node, float(scores[i]), match.inliers, ok_node, nfa))
         ok = [c for c in found if c.verified]
         rest = [c for c in found if not c.verified]
         ok.sort(key=lambda c: (-c.inliers, -c.score))
@@ -358,15 +362,14 @@ class Localiser:
             ok = sorted(strong, key=lambda c: (errors[c.node], -c.inliers)) + weak
         return Localisation(tuple(ok + rest), bool(ok), matches)
 
-    def _verify_node(self, query: Snapshot, node: str) -> tuple[int, int, float, int, ViewMatch]:
-        """:func:`verify` against the closest of ``node``'s experiences (the one with the
-        most inliers, the smaller RMS error on a tie), the sectors its inliers occupy and
-        the match."""
+    def _verify_node(self, query: Snapshot, node: str) -> tuple[ViewMatch, float, int]:
+        """:func:`_verify_spread` against the closest of ``node``'s experiences (the one
+        with the most inliers, the smaller RMS error on a tie)."""
         taught, *learned = self.map.experiences(node)
         best = _verify_spread(query, taught, self.vision, self.config)
         for snap in learned:
             got = _verify_spread(query, snap, self.vision, self.config)
-            if (got[1], -got[2]) > (best[1], -best[2]):
+            if (got[0].inliers, -got[1]) > (best[0].inliers, -best[1]):
                 best = got
         return best
 
