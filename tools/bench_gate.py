@@ -17,6 +17,9 @@ the sphere, forward-backward consistency) and by its true error. The sets:
 - ``apartment``: the textured rendered world at 1024 x 512, the defaults (the
   rendered results the gate must keep).
 
+Each rendered set pools ``--draws`` draws of ``--pairs`` pairs (seeds ``--seed`` on), so
+that a rare wrong answer of one draw of poses is seen.
+
 A refusal counts 90 degrees in the AAE. Flags (``vision.confidence.FlagChecks``) keep
 the answer but mark it; a caller with a next try may take a flagged answer as no
 direction (``FollowConfig.on_flagged``), which the last column counts as a refusal.
@@ -264,6 +267,18 @@ def world_views(name: str, size: tuple[int, int], feat: str, n: int, seed: int):
     return views, [(2 * k, 2 * k + 1) for k in range(n)], truth, np.eye(3), cam, spec
 
 
+def world_draws(name: str, size: tuple[int, int], feat: str, n: int, seed: int, draws: int):
+    """:func:`world_views` of ``draws`` seeds from ``seed`` on, pooled into one set."""
+    views, pairs, truths = [], [], []
+    for d in range(draws):
+        v, p, truth, to_truth, cam, spec = world_views(name, size, feat, n, seed + d)
+        pairs += [(i + len(views), j + len(views)) for i, j in p]
+        truths += [truth(i, j) for i, j in p]
+        views += v
+    truth_of = {p: t for p, t in zip(pairs, truths, strict=True)}
+    return views, pairs, lambda i, j: truth_of[(i, j)], to_truth, cam, spec
+
+
 def candidate_gates(camera: Camera) -> dict[str, Row]:
     """Today's gate, it with each check alone, the camera's gate (``gate_for``) alone,
     with the shipped flags and with others, and it without the forward-backward check."""
@@ -310,11 +325,15 @@ def collect(args) -> dict[str, tuple[list[Outcome], Camera, str]]:
     ):
         if name in names:
             t = time.perf_counter()
-            views, pairs, truth, to_truth, cam, spec = world_views(
-                name, size, feat, args.pairs, args.seed
+            views, pairs, truth, to_truth, cam, spec = world_draws(
+                name, size, feat, args.pairs, args.seed, args.draws
             )
             outs = run_set(views, pairs, truth, to_truth, cam, spec, args.seed)
-            sets[name] = (outs, cam, f"`{name}` {size[0]} x {size[1]}, features `{feat}`")
+            last = args.seed + args.draws - 1
+            seeds = f"seeds {args.seed}-{last}" if args.draws > 1 else f"seed {args.seed}"
+            sets[name] = (
+                outs, cam, f"`{name}` {size[0]} x {size[1]}, features `{feat}`, {seeds}",
+            )  # fmt: skip
             print(f"{name}: {time.perf_counter() - t:.0f} s", file=sys.stderr)
     return sets
 
@@ -327,7 +346,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="comma-separated")  # fmt: skip
     ap.add_argument("--features", default="default",
                     help="feature spec on the house (bench_real_pairs.FeatureSpec)")  # fmt: skip
-    ap.add_argument("--pairs", type=int, default=30, help="rendered pairs per world")
+    ap.add_argument("--pairs", type=int, default=30, help="rendered pairs per world and draw")
+    ap.add_argument("--draws", type=int, default=3, help="draws of poses per rendered world")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--dump", action="store_true", help="print every answer's figures")
     args = bench.parse(argv)

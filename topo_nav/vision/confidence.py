@@ -236,11 +236,12 @@ class FlagChecks:
 #: (``tools/bench_gate.py``, the flags rows): the sign test at the 1% level, and a front
 #: share below 0.8. With the planar solver's cheirality-aware model choice the sign test
 #: flagged none of the answers the gate passes on any set (PoseLib's five-point keeps
-#: only inliers in front, so on TUM its votes are all ahead); the share flagged the one
-#: answer left > 45 deg off on the `house` stand-in (86.7 deg, 72% of 120 votes ahead: a
-#: wrong model of repeated structure, not a reversed sign) and 3 right ones there, none
-#: on TUM or the apartment. As a refusal it cost right answers (house 100% -> 87%), and
-#: its cost on real panoramas is not known: so it flags.
+#: only inliers in front, so on TUM its votes are all ahead); over three draws of 30
+#: rendered pairs the share flagged the answers left > 45 deg off: two on the `house`
+#: stand-in (86.7 and 141.6 deg, 72% and 69% of their votes ahead: wrong models of
+#: repeated structure, not reversed signs) with 3 right ones there, and one in the
+#: apartment (159.4 deg, 55%) with no right one; none on TUM. As a refusal it cost right
+#: answers (house 100% -> 94%), and its cost on real panoramas is not known: so it flags.
 DEFAULT_FLAGS = FlagChecks(max_sign_p=0.01, min_front_share=0.8)
 
 
