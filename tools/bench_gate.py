@@ -12,6 +12,9 @@ the sphere, forward-backward consistency) and by its true error. The sets:
 - ``tum-xfeat``: the same pairs with XFeat (6500 a megapixel, mutual nearest neighbours
   without a ratio test: the panoramas' features and matching) in place of the pinhole
   default, real matches that answer pairs which share no view;
+- ``tum-xfeat-cos``: the same, keeping only matches whose descriptors' cosine similarity
+  reaches :data:`XFEAT_MIN_COSINE`, the floor XFeat's authors give their own mutual
+  nearest-neighbour matcher by default (the panorama default has none);
 - ``house``: the plain-walled ``house`` world at 2048 x 1024 (``--features``; today's
   equirectangular defaults refuse most pairs there), pairs 1-3 m apart in one room;
 - ``apartment``: the textured rendered world at 1024 x 512, the defaults (the
@@ -86,6 +89,8 @@ TUM_XFEAT = "xfeat:6500/mp"
 #: passes on ``tum-xfeat`` (0.112): chosen there, its cost shown on every set.
 XFEAT_RATIO = 0.12
 NO_FLAGS = FlagChecks(max_sign_p=1.0)
+#: The cosine-similarity floor of XFeat's own matcher by default (``tum-xfeat-cos``).
+XFEAT_MIN_COSINE = 0.82
 
 
 @dataclass
@@ -133,9 +138,11 @@ def gate_times(c, h, method: str, seed, camera: Camera) -> tuple[float, ...]:
 
 
 def run_set(views, pairs, truth, to_truth, camera: Camera, spec: FeatureSpec, seed: int,
-            keep: int | None = None, timed: bool = True) -> list[Outcome]:  # fmt: skip
+            keep: int | None = None, timed: bool = True,
+            min_cosine: float | None = None) -> list[Outcome]:  # fmt: skip
     """Match, solve and score every pair (``keep``: that many random matches only;
-    ``timed``: also time the gates, :func:`gate_times`)."""
+    ``timed``: also time the gates, :func:`gate_times`; ``min_cosine``: only matches of
+    unit descriptors at least that similar)."""
     cfg = spec.vision(camera).features
     method = best_method_for(camera)
     out = []
@@ -143,6 +150,9 @@ def run_set(views, pairs, truth, to_truth, camera: Camera, spec: FeatureSpec, se
         (fi, bi), (fj, bj) = views[i], views[j]
         rng = np.random.default_rng([seed, i, j])
         m = match_features(fi, fj, cfg)
+        if min_cosine is not None:
+            a, b = fi.descriptors[m[:, 0]], fj.descriptors[m[:, 1]]
+            m = m[np.einsum("ij,ij->i", a, b, dtype=np.float64) >= min_cosine]
         if keep is not None and len(m) > keep:
             m = m[np.sort(rng.choice(len(m), keep, replace=False))]
         if len(m) < 8:
@@ -315,10 +325,16 @@ def collect(args) -> dict[str, tuple[list[Outcome], Camera, str]]:
         if "tum-30" in names:
             outs = run_set(views, pairs, truth, to_truth, cam, spec, args.seed, keep=30)
             sets["tum-30"] = (outs, cam, "TUM, 30 random matches a pair")
-    if "tum-xfeat" in names:
+    if "tum-xfeat" in names or "tum-xfeat-cos" in names:
         views, pairs, truth, to_truth, cam, spec = tum_views(args, TUM_XFEAT)
-        outs = run_set(views, pairs, truth, to_truth, cam, spec, args.seed, timed=False)
-        sets["tum-xfeat"] = (outs, cam, f"TUM, all 272 ordered pairs, `{TUM_XFEAT}`")
+        if "tum-xfeat" in names:
+            outs = run_set(views, pairs, truth, to_truth, cam, spec, args.seed, timed=False)
+            sets["tum-xfeat"] = (outs, cam, f"TUM, all 272 ordered pairs, `{TUM_XFEAT}`")
+        if "tum-xfeat-cos" in names:
+            outs = run_set(views, pairs, truth, to_truth, cam, spec, args.seed, timed=False,
+                           min_cosine=XFEAT_MIN_COSINE)  # fmt: skip
+            sets["tum-xfeat-cos"] = (outs, cam, f"TUM, `{TUM_XFEAT}`, cosine >= "
+                                     f"{XFEAT_MIN_COSINE:g}")  # fmt: skip
     for name, size, feat in (
         ("house", (2048, 1024), args.features),
         ("apartment", (1024, 512), "default"),
@@ -342,7 +358,7 @@ def main(argv: list[str] | None = None) -> int:
     bench = Benchmark(__doc__, __file__)
     ap = bench.parser
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="TUM sequence directory")
-    ap.add_argument("--sets", default="tum,tum-30,tum-xfeat,house,apartment",
+    ap.add_argument("--sets", default="tum,tum-30,tum-xfeat,tum-xfeat-cos,house,apartment",
                     help="comma-separated")  # fmt: skip
     ap.add_argument("--features", default="default",
                     help="feature spec on the house (bench_real_pairs.FeatureSpec)")  # fmt: skip
@@ -390,6 +406,8 @@ def section(sets) -> str:
             "The sets: `tum` every ordered pair of the 17 real TUM frames (any distance); "
             "`tum-30` the same with 30 random matches each; `tum-xfeat` the same with XFeat "
             "matched by mutual nearest neighbours (the panoramas' features; not timed); "
+            "`tum-xfeat-cos` those matches whose descriptors' cosine similarity reaches "
+            f"{XFEAT_MIN_COSINE:g}, XFeat's own matcher's default floor (not timed); "
             "`house` the plain-walled stand-in world; `apartment` the textured rendered "
             "world. Error > 45 deg = wrong.",
             "",
