@@ -150,13 +150,10 @@ def test_text_output(capsys, panoramas) -> None:
 def test_a_flagged_direction_is_given_with_its_reasons(capsys, panoramas, monkeypatch) -> None:
     """Flags (here the sign test at a level no answer meets) keep the answer, exit 0,
     and print one line per reason; JSON lists them in ``flags``."""
-    import functools
-
     from topo_nav.vision import direction
     from topo_nav.vision.confidence import FlagChecks
 
-    strict = functools.partial(direction.estimate_home_direction, flag=FlagChecks(max_sign_p=0.0))
-    monkeypatch.setattr(direction, "estimate_home_direction", strict)
+    monkeypatch.setattr(direction, "flags_for", lambda camera: FlagChecks(max_sign_p=0.0))
     cur, home, truth = panoramas
     code, out = run_json(capsys, cur, home, "--camera", "equirect")
     assert code == 0 and angle_deg(out["vector"], truth) < 5.0
@@ -165,6 +162,23 @@ def test_a_flagged_direction_is_given_with_its_reasons(capsys, panoramas, monkey
     assert main(["homing-vector", cur, home, "--camera", "equirect"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].startswith("home direction") and lines[-1] == f"flagged: {out['flags'][0]}"
+
+
+@needs_tum
+def test_a_real_pinhole_pair_that_shares_little_is_flagged(capsys) -> None:
+    """Two real TUM frames 11 s apart (13 and 2) matched by XFeat: the gate passes a
+    direction over 45 deg off, and the pinhole's flags mark it (5% of the matches fit)."""
+    from topo_nav.io.tum import load_tum, true_direction
+
+    seq = load_tum(TUM)
+    a, b = seq.frames[13], seq.frames[2]
+    argv = (str(a.image_path), str(b.image_path), "--camera", str(TUM / "camera.yaml"))
+    code, out = run_json(capsys, *argv, "--detector", "xfeat", "--features", "1997")
+    assert code == 0 and angle_deg(out["vector"], true_direction(a, b)) > 45.0
+    assert out["confidence"]["inlier_ratio"] < 0.12 and out["inliers"] >= 15
+    assert out["flags"] == [
+        "the views may share nothing: only 5% of the matches fit the pose, below 12%"
+    ]
 
 
 @needs_tum

@@ -471,3 +471,26 @@ def test_a_reversed_sign_is_flagged_and_clean_pairs_are_not() -> None:
     assert len(FlagChecks().flags(replace(base, front_share=0.0, sign_votes=0))) == 1
     with pytest.raises(ValueError, match=r"max_sign_p must lie in \[0, 1\], got 2"):
         FlagChecks(max_sign_p=2)
+
+
+def test_a_pinhole_answer_from_few_of_its_matches_is_flagged() -> None:
+    """The inlier share flags a pinhole's answer (the bisector law's too), not a
+    panorama's or a fisheye's; a share out of [0, 1] is refused."""
+    from dataclasses import replace
+
+    from topo_nav.vision.camera import Equirectangular, Pinhole
+    from topo_nav.vision.confidence import DEFAULT_FLAGS, PINHOLE_MIN_INLIER_RATIO
+    from topo_nav.vision.direction import Confidence, FlagChecks, flags_for
+
+    few = Confidence(40, 0.08, 0.2, front_share=1.0, sign_votes=60)
+    pinhole = flags_for(Pinhole(640, 480, np.array([[525.0, 0, 320], [0, 525.0, 240], [0, 0, 1]])))
+    assert pinhole.min_inlier_ratio == PINHOLE_MIN_INLIER_RATIO == 0.12
+    assert pinhole.flags(few) == (
+        "the views may share nothing: only 8% of the matches fit the pose, below 12%",
+    )
+    assert pinhole.flags(replace(few, inlier_ratio=0.12)) == ()
+    assert len(pinhole.flags(Confidence(40, 0.08, float("nan")))) == 1  # no votes
+    assert flags_for(Equirectangular(512, 256)) is DEFAULT_FLAGS
+    assert DEFAULT_FLAGS.flags(few) == ()
+    with pytest.raises(ValueError, match=r"min_inlier_ratio must lie in \[0, 1\], got 1.5"):
+        FlagChecks(min_inlier_ratio=1.5)

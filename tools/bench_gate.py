@@ -61,8 +61,10 @@ from topo_nav.io.tum import load_tum, true_direction  # noqa: E402
 from topo_nav.vision.camera import Camera, Equirectangular  # noqa: E402
 from topo_nav.vision.confidence import (  # noqa: E402
     DEFAULT_FLAGS,
+    PINHOLE_MIN_INLIER_RATIO,
     WRONG_ANSWER_CHECKS,
     FlagChecks,
+    flags_for,
     sign_p_value,
 )
 from topo_nav.vision.direction import (  # noqa: E402
@@ -85,9 +87,8 @@ COVERAGE = (1.0, 0.95, 0.9, 0.8, 0.7, 0.6, 0.5)
 #: Today's gate: the inliers and the standard deviation of the direction only.
 TODAY = ConfidenceGate(min_inliers=15, max_spread_deg=5.0)
 TUM_XFEAT = "xfeat:6500/mp"
-#: Just above the largest inlier ratio of an answer > 45 deg off that the shipped gate
-#: passes on ``tum-xfeat`` (0.112): chosen there, its cost shown on every set.
-XFEAT_RATIO = 0.12
+#: The inlier share of the pinhole's flags, here also tried as a refusal on every set.
+RATIO = PINHOLE_MIN_INLIER_RATIO
 NO_FLAGS = FlagChecks(max_sign_p=1.0)
 #: The cosine-similarity floor of XFeat's own matcher by default (``tum-xfeat-cos``).
 XFEAT_MIN_COSINE = 0.82
@@ -241,13 +242,18 @@ def gate_rows(name: str, outs: list[Outcome], gates: dict[str, Row]) -> list[str
     return rows
 
 
+def tum_pairs(n: int) -> list[tuple[int, int]]:
+    """Every ordered pair of ``n`` frames, in the order the TUM sets are run."""
+    return [(i, j) for i in range(n) for j in range(n) if i != j]
+
+
 def tum_views(args, features: str = "default"):
     seq = load_tum(args.data)
     frames = seq.frames
     images = [cv2.imread(str(f.image_path), cv2.IMREAD_COLOR) for f in frames]
     spec = FeatureSpec(features)
     views = [spec.extract(im, seq.camera) for im in images]
-    pairs = [(i, j) for i in range(len(frames)) for j in range(len(frames)) if i != j]
+    pairs = tum_pairs(len(frames))
 
     def truth(i, j):
         return true_direction(frames[i], frames[j])
@@ -306,10 +312,11 @@ def candidate_gates(camera: Camera) -> dict[str, Row]:
         "`gate_for`, flags: front share >= 0.8": (
             shipped, FlagChecks(max_sign_p=1.0, min_front_share=0.8),
         ),
-        "**`gate_for`, flags: both (`DEFAULT_FLAGS`, shipped)**": (shipped, DEFAULT_FLAGS),
+        "`gate_for`, flags: both (`DEFAULT_FLAGS`)": (shipped, DEFAULT_FLAGS),
+        "**`gate_for`, flags: `flags_for` (shipped)**": (shipped, flags_for(camera)),
         "`gate_for` without forward-backward, flags: both": (no_back, DEFAULT_FLAGS),
-        f"`gate_for` + inlier ratio >= {XFEAT_RATIO:g}, flags: both": (
-            replace(shipped, min_inlier_ratio=XFEAT_RATIO), DEFAULT_FLAGS,
+        f"`gate_for` + inlier ratio >= {RATIO:g}, flags: both": (
+            replace(shipped, min_inlier_ratio=RATIO), DEFAULT_FLAGS,
         ),
     }  # fmt: skip
 
@@ -377,12 +384,56 @@ def main(argv: list[str] | None = None) -> int:
                           f"fs={k.front_share:.2f}/{k.sign_votes} p={_sign_p(k):.2g} "
                           f"ag={k.agreement_deg:.1f} "
                           f"sp={k.sphere_spread:.3f} fb={k.backward_deg:.1f}")  # fmt: skip
-    bench.publish(section(sets), part="" if "tum" in sets else "-".join(sets))
+    split = tum_pairs(len(load_tum(args.data).frames)) if "tum-xfeat" in sets else None
+    bench.publish(section(sets, split), part="" if "tum" in sets else "-".join(sets))
     return 0
 
 
-def section(sets) -> str:
+def ratio_split(outs: list[Outcome], pairs: list[tuple[int, int]], camera: Camera) -> list[str]:
+    """The pinhole's inlier-share flag chosen on the pairs among the odd frames and
+    reported on those among the even ones, and the other way round: per choice, the share
+    just above (to 0.01) the largest of the wrong answers the gate passes there, then the
+    wrong and the right answers it flags on the other part and on the pairs between."""
+    gate = gate_for(camera)
+    passed = [(p, o) for p, o in zip(pairs, outs, strict=True)
+              if o.err is not None and gate.refusal(o.conf) is None]  # fmt: skip
+    lines = []
+    for choose, other in (("odd", "even"), ("even", "odd")):
+        odd = choose == "odd"
+        part = {
+            "choosing": [o for (i, j), o in passed if i % 2 == odd and j % 2 == odd],
+            "report": [o for (i, j), o in passed if i % 2 != odd and j % 2 != odd],
+            "between": [o for (i, j), o in passed if i % 2 != j % 2],
+        }
+        wrong = [o.conf.inlier_ratio for o in part["choosing"] if o.err > WRONG]
+        level = math.ceil(100 * max(wrong) + 1e-9) / 100 if wrong else 0.0
+        cells = []
+        for kept in part.values():
+            w = [o for o in kept if o.err > WRONG]
+            r = [o for o in kept if o.err <= WRONG]
+            lw = sum(o.conf.inlier_ratio < level for o in w)
+            lr = sum(o.conf.inlier_ratio < level for o in r)
+            cells.append(f"{lw} of {len(w)} wrong, {lr} of {len(r)} right")
+        lines.append(f"| {choose} | {other} | {level:.2f} | " + " | ".join(cells) + " |")
+    return [
+        "The pinhole's inlier-share flag, chosen on the ordered pairs among one half of the "
+        "TUM frames (odd or even) and reported on the other's and on the pairs between them "
+        "(`tum-xfeat`, the answers the shipped gate passes; flagged = share below the level):",
+        "",
+        "| chosen on | reported on | level | flagged, choosing part | flagged, report part | "
+        "flagged, pairs between |",
+        "|---|---|---|---|---|---|",
+        *lines,
+        "",
+    ]
+
+
+def section(sets, split_pairs=None) -> str:
     gates, curves, costs = [], [], []
+    split = []
+    if split_pairs is not None and "tum-xfeat" in sets:
+        outs, cam, _ = sets["tum-xfeat"]
+        split = ratio_split(outs, split_pairs, cam)
     for name, (outs, cam, what) in sets.items():
         gates += gate_rows(name, outs, candidate_gates(cam))
         t = np.array([o.ms for o in outs])
@@ -411,18 +462,20 @@ def section(sets) -> str:
             "`house` the plain-walled stand-in world; `apartment` the textured rendered "
             "world. Error > 45 deg = wrong.",
             "",
-            f"*Inlier ratio >= {XFEAT_RATIO:g}*: the inliers over the matches the solver was "
-            "given (`ConfidenceGate.min_inlier_ratio`), the least that refuses every answer "
-            "more than 45 deg off that the shipped gate passes on `tum-xfeat`, chosen there "
-            "(largest such ratio 0.112); not shipped: its cost on real panoramas is not known.",
+            f"*Inlier ratio >= {RATIO:g}*: the inliers over the matches the solver was given "
+            "(`ConfidenceGate.min_inlier_ratio`) as a refusal; not shipped. The same share "
+            "flags a pinhole's answer (`PINHOLE_MIN_INLIER_RATIO` in the pinhole's "
+            "`flags_for`; the other cameras' flags are `DEFAULT_FLAGS`), chosen on one part "
+            "of `tum-xfeat` and reported on the other (below).",
             "",
             "The shipped gate (`gate_for`, and the follower's `DEFAULT_GATE`) is today's with "
             f"`WRONG_ANSWER_CHECKS` = `{WRONG_ANSWER_CHECKS}`; the cheirality share and the "
-            "sphere spread stay off (0). The shipped flags (`DEFAULT_FLAGS`): a one-sided sign "
+            "sphere spread stay off (0). The flags (`DEFAULT_FLAGS`): a one-sided sign "
             "test of the cheirality votes (`sign_p_value`), flagged above p = "
             f"{DEFAULT_FLAGS.max_sign_p:g}, and a front share below "
-            f"{DEFAULT_FLAGS.min_front_share:g}. `house` rows with `--features` other than "
-            "`default` are in the section `gate-house` when measured.",
+            f"{DEFAULT_FLAGS.min_front_share:g}; the shipped flags (`flags_for`) add an inlier "
+            f"share below {PINHOLE_MIN_INLIER_RATIO:g} on a pinhole. `house` rows with "
+            "`--features` other than `default` are in the section `gate-house` when measured.",
             "",
             "| set | gate, flags | pairs | answered | flagged | answered > 45 deg | "
             "> 45 deg unflagged | AAE (no answer = 90) | AAE answered | median answered | "
@@ -430,6 +483,7 @@ def section(sets) -> str:
             "|---|---|---|---|---|---|---|---|---|---|---|",
             *gates,
             "",
+            *split,
             "What the shipped checks cost: the median CPU time of one gated direction (the "
             "estimate, and the views swapped for the forward-backward check), per pair, one "
             "core: " + "; ".join(costs) + ".",

@@ -5,12 +5,18 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import EXIT_NO_ANSWER, InputError
 from ._args import feature_count
 from ._json import dumps_json
+
+if TYPE_CHECKING:  # the command imports OpenCV only when it runs
+    from ..vision.camera import Camera
+    from ..vision.direction import Confidence
+    from ..vision.matching import ViewMatch
 
 #: ``auto`` and :data:`topo_nav.vision.direction.METHODS` (spelled out: ``--help`` must
 #: not import OpenCV; a test checks that the two agree).
@@ -88,7 +94,7 @@ def read_image(path: str) -> np.ndarray:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``homing-vector``; exit code 1 when no direction could be estimated.
+    """Run ``homing-vector``; exit code 3 when no direction could be estimated.
 
     A direction with flags (``Confidence.flags``) is still an answer (exit code 0); its
     reasons are printed after it, and in the JSON's ``flags`` list.
@@ -101,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
         NoDirection,
         best_method_for,
         estimate_home_direction,
+        flags_for,
         gate_for,
     )
     from ..vision.features import FeatureConfig
@@ -147,13 +154,24 @@ def run(args: argparse.Namespace) -> int:
     )
     vector, inliers, at_home, reason, confidence = None, match.inliers, False, "", None
     try:
-        est = estimate_home_direction(match, method, rng, gate=gate_for(camera))
+        est = estimate_home_direction(
+            match, method, rng, gate=gate_for(camera), flag=flags_for(camera)
+        )
     except NoDirection as exc:
         reason = str(exc)
         confidence = getattr(exc, "confidence", None)
     else:
         vector = (est.vector @ camera.body_from_camera).tolist()
         inliers, at_home, confidence = est.inliers, est.at_home, est.confidence
+    return _report(args, camera, match, method, vector, inliers, at_home, reason, confidence)
+
+
+def _report(
+    args: argparse.Namespace, camera: Camera, match: ViewMatch, method: str,
+    vector: list[float] | None, inliers: int, at_home: bool, reason: str,
+    confidence: Confidence | None,
+) -> int:  # fmt: skip
+    """Print the answer of :func:`run` (JSON or text) and give its exit code."""
     flags = [] if vector is None or confidence is None else list(confidence.flags)
     if args.json:
         print(
@@ -181,8 +199,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"home direction  [{vector[0]:+.4f}, {vector[1]:+.4f}, {vector[2]:+.4f}]  ({frame})")
         spread = "" if confidence is None else f", direction std {confidence.spread_deg:.2f} deg"
         print(f"method {method}, matches {match.matches}, inliers {inliers}{spread}")
-        for reason in flags:
-            print(f"flagged: {reason}")
+        for why in flags:
+            print(f"flagged: {why}")
     if vector is None:
         print(f"topo-nav: no home direction: {reason}", file=sys.stderr)
         return EXIT_NO_ANSWER

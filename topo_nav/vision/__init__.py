@@ -32,6 +32,7 @@ __all__, __getattr__, __dir__ = lazy_exports(
             "NoDirection",
             "best_method_for",
             "estimate_home_direction",
+            "flags_for",
             "gate_for",
         ),
         ".tiles": ("TileConfig", "tiled_features"),

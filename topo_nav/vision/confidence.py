@@ -197,25 +197,36 @@ class FlagChecks:
     min_front_share : float
         Flag a sign that fewer of the voting inliers than this share put in front of
         both views (0 disables; :attr:`Confidence.front_share`).
+    min_inlier_ratio : float
+        Flag a pose whose inliers are a smaller share of the matches given than this
+        (0 disables; :attr:`Confidence.inlier_ratio`): views that share little, whose
+        false matches a pose fits by chance.
 
-    A method with no votes (``sign_votes`` -1, the bisector law) is not flagged.
+    A method with no votes (``sign_votes`` -1, the bisector law) is not flagged by the
+    sign checks.
     """
 
     max_sign_p: float = 0.01
     min_front_share: float = 0.0
+    min_inlier_ratio: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("max_sign_p", "min_front_share"):
+        for name in ("max_sign_p", "min_front_share", "min_inlier_ratio"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must lie in [0, 1], got {getattr(self, name)!r}")
 
     def flags(self, c: Confidence) -> tuple[str, ...]:
         """The one-line reasons to doubt ``c``'s direction; empty when clean."""
+        out = []
+        if c.inlier_ratio < self.min_inlier_ratio:
+            out.append(
+                f"the views may share nothing: only {c.inlier_ratio:.0%} of the matches fit "
+                f"the pose, below {self.min_inlier_ratio:.0%}"
+            )
         if c.sign_votes < 0:
-            return ()
+            return tuple(out)
         ahead = round(c.front_share * c.sign_votes)
         behind = c.sign_votes - ahead
-        out = []
         p = sign_p_value(ahead, behind)
         if p > self.max_sign_p:
             out.append(
@@ -243,6 +254,24 @@ class FlagChecks:
 #: apartment (159.4 deg, 55%) with no right one; none on TUM. As a refusal it cost right
 #: answers (house 100% -> 94%), and its cost on real panoramas is not known: so it flags.
 DEFAULT_FLAGS = FlagChecks(max_sign_p=0.01, min_front_share=0.8)
+#: The inlier share below which a pinhole's direction is flagged (``tools/bench_gate.py``,
+#: sets ``tum-xfeat`` and ``tum``): on real TUM pairs matched by XFeat's mutual nearest
+#: neighbours the gate passes answers > 45 deg off between views that share little, all
+#: with at most 11.2% of their matches as inliers. Chosen on the pairs among the odd
+#: frames (just above their wrong answers' largest share, 0.12), reported on the pairs
+#: among the even ones: 11 of 11 wrong answers flagged and 16 of 51 right ones; chosen on
+#: the even frames instead it would have been 0.10 and missed 2 of 10 on the odd ones.
+#: The pinhole default (RootSIFT, ratio-tested) has every answer above it. A pinhole's
+#: narrow field puts a larger share of false matches near a chance epipolar line than a
+#: panorama's sphere does, and rendered panoramas give right answers with 8.4% (`house`)
+#: and 9.2% (`apartment`): so pinholes only.
+PINHOLE_MIN_INLIER_RATIO = 0.12
+#: The flags of each kind of camera (:func:`flags_for`).
+FLAGS: dict[str, FlagChecks] = {
+    "pinhole": replace(DEFAULT_FLAGS, min_inlier_ratio=PINHOLE_MIN_INLIER_RATIO),
+    "fisheye": DEFAULT_FLAGS,
+    "equirectangular": DEFAULT_FLAGS,
+}
 
 
 #: The gate against a confident wrong answer (``tools/bench_gate.py``, section ``gate``):
@@ -274,6 +303,11 @@ def camera_kind(camera: Camera) -> str:
 def gate_for(camera: Camera) -> ConfidenceGate:
     """The confidence gate measured for this kind of camera (:data:`GATES`)."""
     return GATES[camera_kind(camera)]
+
+
+def flags_for(camera: Camera) -> FlagChecks:
+    """The flags measured for this kind of camera (:data:`FLAGS`)."""
+    return FLAGS[camera_kind(camera)]
 
 
 class NoDirection(TopoNavError):

@@ -30,8 +30,8 @@ standard deviation of the direction); below a :class:`ConfidenceGate` (one per k
 camera, :func:`gate_for`) there is no direction: :class:`NoDirection` is raised, as
 when an estimator finds no answer at all, and the caller falls back on its recovery.
 An answer the gate passes may still be flagged (:class:`FlagChecks`, by default the
-sign test of the cheirality votes): it is given, with its reasons in
-``Confidence.flags``.
+sign test of the cheirality votes and their front share; one per kind of camera,
+:func:`flags_for`): it is given, with its reasons in ``Confidence.flags``.
 
 Two views taken from one place (the same photograph twice, a noisy copy of it) leave no
 parallax once their rotation is taken out, and the translation, hence the direction,
@@ -79,6 +79,7 @@ from .confidence import ConfidenceGate as ConfidenceGate
 from .confidence import FlagChecks as FlagChecks
 from .confidence import NoDirection as NoDirection
 from .confidence import camera_kind as camera_kind
+from .confidence import flags_for as flags_for
 from .confidence import gate_for as gate_for
 from .matching import ViewMatch
 
