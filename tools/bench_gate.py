@@ -87,8 +87,6 @@ COVERAGE = (1.0, 0.95, 0.9, 0.8, 0.7, 0.6, 0.5)
 #: Today's gate: the inliers and the standard deviation of the direction only.
 TODAY = ConfidenceGate(min_inliers=15, max_spread_deg=5.0)
 TUM_XFEAT = "xfeat:6500/mp"
-#: The inlier share of the pinhole's flags, here also tried as a refusal on every set.
-RATIO = PINHOLE_MIN_INLIER_RATIO
 NO_FLAGS = FlagChecks(max_sign_p=1.0)
 #: The cosine-similarity floor of XFeat's own matcher by default (``tum-xfeat-cos``).
 XFEAT_MIN_COSINE = 0.82
@@ -96,8 +94,10 @@ XFEAT_MIN_COSINE = 0.82
 
 @dataclass
 class Outcome:
-    """One pair: the error of the ungated answer (None: no answer) and its figures."""
+    """One pair ``(i, j)`` of views: the error of the ungated answer (None: no answer)
+    and its figures."""
 
+    pair: tuple[int, int]
     err: float | None
     conf: Confidence | None
     matches: int
@@ -157,7 +157,7 @@ def run_set(views, pairs, truth, to_truth, camera: Camera, spec: FeatureSpec, se
         if keep is not None and len(m) > keep:
             m = m[np.sort(rng.choice(len(m), keep, replace=False))]
         if len(m) < 8:
-            out.append(Outcome(None, None, len(m)))
+            out.append(Outcome((i, j), None, None, len(m)))
             continue
         ms = (math.nan,) * 3
         if timed:
@@ -165,9 +165,9 @@ def run_set(views, pairs, truth, to_truth, camera: Camera, spec: FeatureSpec, se
         try:
             v, conf = solve(bi[m[:, 0]], bj[m[:, 1]], method, rng)
         except NoDirection as exc:
-            out.append(Outcome(None, exc.confidence, len(m), ms))
+            out.append(Outcome((i, j), None, exc.confidence, len(m), ms))
             continue
-        out.append(Outcome(angle_deg(v @ to_truth, truth(i, j)), conf, len(m), ms))
+        out.append(Outcome((i, j), angle_deg(v @ to_truth, truth(i, j)), conf, len(m), ms))
     return out
 
 
@@ -242,18 +242,13 @@ def gate_rows(name: str, outs: list[Outcome], gates: dict[str, Row]) -> list[str
     return rows
 
 
-def tum_pairs(n: int) -> list[tuple[int, int]]:
-    """Every ordered pair of ``n`` frames, in the order the TUM sets are run."""
-    return [(i, j) for i in range(n) for j in range(n) if i != j]
-
-
 def tum_views(args, features: str = "default"):
     seq = load_tum(args.data)
     frames = seq.frames
     images = [cv2.imread(str(f.image_path), cv2.IMREAD_COLOR) for f in frames]
     spec = FeatureSpec(features)
     views = [spec.extract(im, seq.camera) for im in images]
-    pairs = tum_pairs(len(frames))
+    pairs = [(i, j) for i in range(len(frames)) for j in range(len(frames)) if i != j]
 
     def truth(i, j):
         return true_direction(frames[i], frames[j])
@@ -315,8 +310,8 @@ def candidate_gates(camera: Camera) -> dict[str, Row]:
         "`gate_for`, flags: both (`DEFAULT_FLAGS`)": (shipped, DEFAULT_FLAGS),
         "**`gate_for`, flags: `flags_for` (shipped)**": (shipped, flags_for(camera)),
         "`gate_for` without forward-backward, flags: both": (no_back, DEFAULT_FLAGS),
-        f"`gate_for` + inlier ratio >= {RATIO:g}, flags: both": (
-            replace(shipped, min_inlier_ratio=RATIO), DEFAULT_FLAGS,
+        f"`gate_for` + inlier ratio >= {PINHOLE_MIN_INLIER_RATIO:g}, flags: both": (
+            replace(shipped, min_inlier_ratio=PINHOLE_MIN_INLIER_RATIO), DEFAULT_FLAGS,
         ),
     }  # fmt: skip
 
@@ -384,19 +379,17 @@ def main(argv: list[str] | None = None) -> int:
                           f"fs={k.front_share:.2f}/{k.sign_votes} p={_sign_p(k):.2g} "
                           f"ag={k.agreement_deg:.1f} "
                           f"sp={k.sphere_spread:.3f} fb={k.backward_deg:.1f}")  # fmt: skip
-    split = tum_pairs(len(load_tum(args.data).frames)) if "tum-xfeat" in sets else None
-    bench.publish(section(sets, split), part="" if "tum" in sets else "-".join(sets))
+    bench.publish(section(sets), part="" if "tum" in sets else "-".join(sets))
     return 0
 
 
-def ratio_split(outs: list[Outcome], pairs: list[tuple[int, int]], camera: Camera) -> list[str]:
+def ratio_split(outs: list[Outcome], camera: Camera) -> list[str]:
     """The pinhole's inlier-share flag chosen on the pairs among the odd frames and
     reported on those among the even ones, and the other way round: per choice, the share
     just above (to 0.01) the largest of the wrong answers the gate passes there, then the
     wrong and the right answers it flags on the other part and on the pairs between."""
     gate = gate_for(camera)
-    passed = [(p, o) for p, o in zip(pairs, outs, strict=True)
-              if o.err is not None and gate.refusal(o.conf) is None]  # fmt: skip
+    passed = [(o.pair, o) for o in outs if o.err is not None and gate.refusal(o.conf) is None]
     lines = []
     for choose, other in (("odd", "even"), ("even", "odd")):
         odd = choose == "odd"
@@ -428,12 +421,9 @@ def ratio_split(outs: list[Outcome], pairs: list[tuple[int, int]], camera: Camer
     ]
 
 
-def section(sets, split_pairs=None) -> str:
+def section(sets) -> str:
     gates, curves, costs = [], [], []
-    split = []
-    if split_pairs is not None and "tum-xfeat" in sets:
-        outs, cam, _ = sets["tum-xfeat"]
-        split = ratio_split(outs, split_pairs, cam)
+    split = ratio_split(*sets["tum-xfeat"][:2]) if "tum-xfeat" in sets else []
     for name, (outs, cam, what) in sets.items():
         gates += gate_rows(name, outs, candidate_gates(cam))
         t = np.array([o.ms for o in outs])
@@ -462,11 +452,11 @@ def section(sets, split_pairs=None) -> str:
             "`house` the plain-walled stand-in world; `apartment` the textured rendered "
             "world. Error > 45 deg = wrong.",
             "",
-            f"*Inlier ratio >= {RATIO:g}*: the inliers over the matches the solver was given "
-            "(`ConfidenceGate.min_inlier_ratio`) as a refusal; not shipped. The same share "
-            "flags a pinhole's answer (`PINHOLE_MIN_INLIER_RATIO` in the pinhole's "
-            "`flags_for`; the other cameras' flags are `DEFAULT_FLAGS`), chosen on one part "
-            "of `tum-xfeat` and reported on the other (below).",
+            f"*Inlier ratio >= {PINHOLE_MIN_INLIER_RATIO:g}*: the inliers over the matches "
+            "the solver was given (`ConfidenceGate.min_inlier_ratio`) as a refusal; not "
+            "shipped. The same share flags a pinhole's answer (`PINHOLE_MIN_INLIER_RATIO` "
+            "in the pinhole's `flags_for`; the other cameras' flags are `DEFAULT_FLAGS`), "
+            "chosen on one part of `tum-xfeat` and reported on the other (below).",
             "",
             "The shipped gate (`gate_for`, and the follower's `DEFAULT_GATE`) is today's with "
             f"`WRONG_ANSWER_CHECKS` = `{WRONG_ANSWER_CHECKS}`; the cheirality share and the "
