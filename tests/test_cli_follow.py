@@ -65,7 +65,7 @@ def test_follow_from_a_pose_off_the_map_localises_first(room_map, capsys):
         (["--goal", "999"], "goal node '999' is not in the map"),
         (["--goal", "1", "--start", "nope"], "start node 'nope' is not in the map"),
         (["--goal", "1", "--at", "1,2"], "--at must be x,y,yaw or x,y,z,yaw"),
-        (["--goal", "1", "--start-pose", "1,2"], "--at must be x,y,yaw or x,y,z,yaw"),  # old name
+        (["--goal", "1", "--start-pose", "1,2"], "--start-pose (now --at) must be x,y,yaw"),
         (["--goal", "1", "--close-door", "front"], "unknown door 'front'"),
     ],
 )
@@ -117,7 +117,7 @@ def test_lateral_errors_against_segments():
         (("--world", "room"), "--world"),
         (("--close-door", "d0"), "--close-door"),
         (("--at", "0,0,0"), "--at"),
-        (("--start-pose", "0,0,0"), "--at"),
+        (("--start-pose", "0,0,0"), "cannot take --start-pose (now --at)"),
         (("--dim", "3"), "--dim 3"),
     ],
 )

@@ -194,6 +194,21 @@ def test_localise_reads_images_size_checked_and_without_decoder_noise(built, tmp
         assert len(err) == 1 and err[0].startswith("topo-nav: error: image ") and message in err[0]
 
 
+def test_localise_names_the_image_that_does_not_fit_the_map(built, tmp_path, capsys):
+    import cv2
+    import numpy as np
+
+    good = DATASET / "images" / "000017.jpg"
+    other = tmp_path / "other.png"
+    cv2.imwrite(str(other), np.full((480, 640, 3), 90, np.uint8))
+    assert main(["localise", "--map", str(built), str(good), str(other), "--json"]) == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip().splitlines()
+    assert captured.out == ""  # no answer for the first image either: every image is read first
+    assert len(err) == 1 and err[0].startswith(f"topo-nav: error: {other}: a 640 x 480 image")
+    assert "does not fit the map's camera of 512 x 256 pixels" in err[0]
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [

@@ -71,7 +71,8 @@ def test_table_output_and_default_log(capsys, tmp_path):
     [
         (["--scale", "-1"], "--scale must be a positive number"),
         (["--landmarks-per-cycle", "2"], "--landmarks-per-cycle must be at least 3 in 2D"),
-        (["--features", "2"], "--landmarks-per-cycle must be at least 3 in 2D"),  # old name
+        (["--features", "2"], "--features (now --landmarks-per-cycle) must be at least 3 in 2D"),
+        (["--features", "4", "--landmarks", "3"], "must be at least --features (now --landmarks"),
         (["--world", "paper3d", "--landmarks-per-cycle", "3"], "must be at least 4 in 3D"),
         (["--trials", "0"], "--trials must be at least 1"),
         (["--iterations", "0"], "--iterations must be at least 1"),

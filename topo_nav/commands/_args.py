@@ -65,6 +65,26 @@ HOMING_WORLDS = LibraryChoices(
 DIRECTIONS = LibraryChoices("topo_nav.vision.direction:METHODS", first=("auto",), sort=False)
 
 
+class OldName(argparse.Action):
+    """An option's old spelling (``new``: its name now): it stores into the new option's
+    ``dest`` and leaves the spelling typed in ``<dest>_flag``, which the parser's
+    defaults set to the new name, so that an error names the flag that was typed."""
+
+    def __init__(self, option_strings: list[str], dest: str, new: str, **kwargs: Any) -> None:
+        super().__init__(option_strings, dest, **kwargs)
+        self.new = new
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
+        setattr(namespace, self.dest, values)
+        setattr(namespace, f"{self.dest}_flag", f"{option_string} (now {self.new})")
+
+
 def feature_count(text: str) -> int:
     """``--features N``: a whole number of keypoints, at most ``MAX_FEATURES`` (each
     command checks its own least)."""

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import EXIT_NO_ANSWER, InputError
-from ._args import DIRECTIONS, WORLDS, LibraryChoices, follow_config, parse_pose
+from ._args import DIRECTIONS, WORLDS, LibraryChoices, OldName, follow_config, parse_pose
 from ._json import dumps_json
 from ._robot_follow import add_robot_arguments
 
@@ -47,7 +47,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="X,Y[,Z],YAW",
         help="start at this pose (metres, radians; Z: the map's camera height) and localise",
     )
-    start.add_argument("--start-pose", dest="at", help=argparse.SUPPRESS)  # the old name
+    start.add_argument(  # the old name
+        "--start-pose", dest="at", action=OldName, new="--at", help=argparse.SUPPRESS
+    )
+    p.set_defaults(at_flag="--at")
     p.add_argument("--close-door", action="append", default=[], metavar="NAME", help="close a door")
     p.add_argument("--dim", type=int, choices=(2, 3), default=2, help="2 = ground, 3 = flying")
     p.add_argument(
@@ -126,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
     from ..runlog import open_run_log
     from ..sim.teach_repeat import follow_in_sim
 
-    start_pose = _start_pose(args.at) if args.at else None
+    start_pose = _start_pose(args.at, args.at_flag) if args.at else None
     max_experiences = _max_experiences(args)
     if not (0.0 <= args.wheel_slip <= 1.0):
         raise InputError(f"--wheel-slip must be a fraction in [0, 1], got {args.wheel_slip}")
@@ -219,7 +222,7 @@ def _run_robot(args: argparse.Namespace) -> dict:
         for flag, given in (
             ("--world", args.world is not None),
             ("--close-door", bool(args.close_door)),
-            ("--at", args.at is not None),
+            (args.at_flag, args.at is not None),
             ("--dim 3", args.dim == 3),
             ("--condition", bool(args.condition)),
             ("--wheel-slip", args.wheel_slip != 0.0),
@@ -259,9 +262,9 @@ def _print(out: dict, as_json: bool) -> int:
     return 0 if out["success"] else EXIT_NO_ANSWER
 
 
-def _start_pose(text: str) -> tuple[float, ...]:
+def _start_pose(text: str, flag: str = "--at") -> tuple[float, ...]:
     """``--at`` as ``follow_in_sim`` takes it: without Z, the map's camera height."""
-    pose = parse_pose(text, "--at")
+    pose = parse_pose(text, flag)
     return pose if text.count(",") == 3 else (pose[0], pose[1], pose[3])
 
 

@@ -44,12 +44,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _read(paths: list[Path]) -> Iterator[Any]:
-    """The images of ``paths``, one at a time (size-checked before decoding)."""
+def _read(paths: list[Path], camera: Any = None) -> Iterator[Any]:
+    """The images of ``paths``, one at a time (size-checked before decoding); with a
+    ``camera``, each must have its size."""
     from ..files.images import read_image
 
     for p in paths:
-        yield read_image(p)
+        image = read_image(p)
+        h, w = image.shape[:2]
+        if camera is not None and (w, h) != (camera.width, camera.height):
+            raise InputError(
+                f"{p}: a {w} x {h} image does not fit the map's camera of "
+                f"{camera.width} x {camera.height} pixels"
+            )
+        yield image
 
 
 def run(args: argparse.Namespace) -> int:
@@ -100,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
             image = render_view(world, m.camera, pose, seed=args.seed)
         views.append((args.at, image))
     else:
-        views = list(zip(map(str, args.images), _read(args.images), strict=True))
+        views = list(zip(map(str, args.images), _read(args.images, m.camera), strict=True))
     results = []
     for name, image in views:
         answer = loc.localise_image(image)

@@ -265,18 +265,15 @@ def landmark_plan(args: argparse.Namespace) -> dict[str, Any]:
         raise ValueError(
             f"--scale must be between {SCALE_RANGE[0]:g} and {SCALE_RANGE[1]:g} m, got {scale:g}"
         )
-    per_cycle = args.per_cycle if args.per_cycle is not None else args.features
+    per_cycle, flag = args.per_cycle, "--landmarks-per-cycle"
+    if per_cycle is None and args.features is not None:  # the old name
+        per_cycle, flag = args.features, "--features (now --landmarks-per-cycle)"
     per_cycle = MIN_LANDMARKS[dim] if per_cycle is None else per_cycle
     if per_cycle < MIN_LANDMARKS[dim]:
-        raise ValueError(
-            f"--landmarks-per-cycle must be at least {MIN_LANDMARKS[dim]} in {dim}D, "
-            f"got {per_cycle}"
-        )
+        raise ValueError(f"{flag} must be at least {MIN_LANDMARKS[dim]} in {dim}D, got {per_cycle}")
     landmarks = LANDMARK_DEFAULTS["landmarks"] if args.landmarks is None else args.landmarks
     if landmarks < per_cycle:
-        raise ValueError(
-            f"--landmarks ({landmarks}) must be at least --landmarks-per-cycle ({per_cycle})"
-        )
+        raise ValueError(f"--landmarks ({landmarks}) must be at least {flag} ({per_cycle})")
     iterations = _count("iterations", args.iterations, LANDMARK_DEFAULTS["iterations"])
     trials = _count("trials", args.trials, LANDMARK_DEFAULTS["trials"], most=MAX_TRIALS)
     max_step = None if args.max_step is None else _positive("max-step", args.max_step)
