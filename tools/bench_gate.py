@@ -3,7 +3,9 @@
 Every answer a direction estimator gives (ungated) is scored by the figures the gate
 can look at (``vision.direction.Confidence``: inliers, the direction's standard
 deviation, the cheirality sign votes, a second solver's angle, the inliers' spread over
-the sphere, forward-backward consistency) and by its true error. The sets:
+the sphere, forward-backward consistency) and by its true error.
+
+The sets:
 
 - ``tum``: every ordered pair of the 17 TUM fr3 long-office frames (real, hand-held
   pinhole, motion-capture truth), any distance apart, the camera's defaults;
@@ -15,6 +17,9 @@ the sphere, forward-backward consistency) and by its true error. The sets:
 - ``tum-xfeat-cos``: the same, keeping only matches whose descriptors' cosine similarity
   reaches :data:`XFEAT_MIN_COSINE`, the floor XFeat's authors give their own mutual
   nearest-neighbour matcher by default (the panorama default has none);
+- ``tum-xfeat-ratio``: the same, matched with Lowe's ratio test at :data:`XFEAT_RATIO`
+  (``FeatureConfig.ratio``) after the mutual check, the classic remedy for look-alike
+  structure (not in the default ``--sets``; section ``gate-tum-xfeat-ratio``);
 - ``house``: the plain-walled ``house`` world at 2048 x 1024 (``--features``; today's
   equirectangular defaults refuse most pairs there), pairs 1-3 m apart in one room;
 - ``apartment``: the textured rendered world at 1024 x 512, the defaults (the
@@ -90,6 +95,9 @@ TUM_XFEAT = "xfeat:6500/mp"
 NO_FLAGS = FlagChecks(max_sign_p=1.0)
 #: The cosine-similarity floor of XFeat's own matcher by default (``tum-xfeat-cos``).
 XFEAT_MIN_COSINE = 0.82
+#: Lowe's ratio for ``tum-xfeat-ratio``: the ratio of the best tiled RootSIFT the real
+#: panoramas found (issue 19's table).
+XFEAT_RATIO = 0.9
 
 
 @dataclass
@@ -140,11 +148,14 @@ def gate_times(c, h, method: str, seed, camera: Camera) -> tuple[float, ...]:
 
 def run_set(views, pairs, truth, to_truth, camera: Camera, spec: FeatureSpec, seed: int,
             keep: int | None = None, timed: bool = True,
-            min_cosine: float | None = None) -> list[Outcome]:  # fmt: skip
+            min_cosine: float | None = None,
+            ratio: float | None = None) -> list[Outcome]:  # fmt: skip
     """Match, solve and score every pair (``keep``: that many random matches only;
     ``timed``: also time the gates, :func:`gate_times`; ``min_cosine``: only matches of
-    unit descriptors at least that similar)."""
+    unit descriptors at least that similar; ``ratio``: Lowe's ratio test at that ratio)."""
     cfg = spec.vision(camera).features
+    if ratio is not None:
+        cfg = replace(cfg, ratio=ratio)
     method = best_method_for(camera)
     out = []
     for i, j in pairs:
@@ -327,7 +338,7 @@ def collect(args) -> dict[str, tuple[list[Outcome], Camera, str]]:
         if "tum-30" in names:
             outs = run_set(views, pairs, truth, to_truth, cam, spec, args.seed, keep=30)
             sets["tum-30"] = (outs, cam, "TUM, 30 random matches a pair")
-    if "tum-xfeat" in names or "tum-xfeat-cos" in names:
+    if {"tum-xfeat", "tum-xfeat-cos", "tum-xfeat-ratio"} & set(names):
         views, pairs, truth, to_truth, cam, spec = tum_views(args, TUM_XFEAT)
         if "tum-xfeat" in names:
             outs = run_set(views, pairs, truth, to_truth, cam, spec, args.seed, timed=False)
@@ -337,6 +348,11 @@ def collect(args) -> dict[str, tuple[list[Outcome], Camera, str]]:
                            min_cosine=XFEAT_MIN_COSINE)  # fmt: skip
             sets["tum-xfeat-cos"] = (outs, cam, f"TUM, `{TUM_XFEAT}`, cosine >= "
                                      f"{XFEAT_MIN_COSINE:g}")  # fmt: skip
+        if "tum-xfeat-ratio" in names:
+            outs = run_set(views, pairs, truth, to_truth, cam, spec, args.seed, timed=False,
+                           ratio=XFEAT_RATIO)  # fmt: skip
+            sets["tum-xfeat-ratio"] = (outs, cam, f"TUM, `{TUM_XFEAT}`, Lowe's ratio "
+                                       f"{XFEAT_RATIO:g}")  # fmt: skip
     for name, size, feat in (
         ("house", (2048, 1024), args.features),
         ("apartment", (1024, 512), "default"),
@@ -435,6 +451,14 @@ def section(sets) -> str:
                 f"forward-backward ({nb / a:.2f}x), {b:.1f} ms shipped ({b / a:.2f}x)"
             )
         curves += [f"`{name}`: {what}.", "", *risk_coverage(outs, TODAY), ""]
+    cost = []  # a line only where sets were timed
+    if costs:
+        cost = [
+            "What the shipped checks cost: the median CPU time of one gated direction (the "
+            "estimate, and the views swapped for the forward-backward check), per pair, one "
+            "core: " + "; ".join(costs) + ".",
+            "",
+        ]
     title = "The gate against confident wrong answers (issue 19 item 3)"
     if "tum" not in sets:
         title += ": " + ", ".join(f"{v[2]}" for v in sets.values())
@@ -449,6 +473,7 @@ def section(sets) -> str:
             "matched by mutual nearest neighbours (the panoramas' features; not timed); "
             "`tum-xfeat-cos` those matches whose descriptors' cosine similarity reaches "
             f"{XFEAT_MIN_COSINE:g}, XFeat's own matcher's default floor (not timed); "
+            f"`tum-xfeat-ratio` them with Lowe's ratio test at {XFEAT_RATIO:g} (not timed); "
             "`house` the plain-walled stand-in world; `apartment` the textured rendered "
             "world. Error > 45 deg = wrong.",
             "",
@@ -474,10 +499,7 @@ def section(sets) -> str:
             *gates,
             "",
             *split,
-            "What the shipped checks cost: the median CPU time of one gated direction (the "
-            "estimate, and the views swapped for the forward-backward check), per pair, one "
-            "core: " + "; ".join(costs) + ".",
-            "",
+            *cost,
             "### Risk-coverage: AAE of the answers kept / how many of them are > 45 deg off",
             "",
             "Of the answers today's gate passes, the share kept when the threshold on one "
