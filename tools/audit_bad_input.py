@@ -1027,6 +1027,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="1: the first audit's table; 2: the second review's "
                         "(reviews/bad-input-2.md), tallied as it counted")  # fmt: skip
     args = bench.parse(argv)
+    # A shell starts a background job with SIGINT ignored, and a child keeps that across
+    # exec (as Python does, by convention): the SIGINT case would then time out. A handler
+    # of our own is reset to the default in every child.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     with tempfile.TemporaryDirectory(prefix="topo-nav-audit-") as tmp:
         work = Path(tmp)
         if args.round == 2:

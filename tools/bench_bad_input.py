@@ -173,11 +173,13 @@ def concurrent(work: Path, runs: int = 8) -> dict[str, object]:
 def audit(saved: Path | None) -> dict[str, object]:
     if saved is not None:
         return json.loads(saved.read_text())
-    out = subprocess.run(
+    run = subprocess.run(
         [sys.executable, str(ROOT / "tools" / "audit_bad_input.py"), "--json"],
-        cwd=ROOT, capture_output=True, text=True, check=True,
-    ).stdout  # fmt: skip
-    return json.loads(out)
+        cwd=ROOT, capture_output=True, text=True,
+    )  # fmt: skip
+    if run.returncode != 0:  # the audit's own failure, with what it said
+        raise SystemExit(f"the audit failed (exit {run.returncode}):\n{run.stderr[-4000:]}")
+    return json.loads(run.stdout)
 
 
 def section(a: dict, kills: list[dict], terms: list[dict], maps: dict, race: dict) -> str:
