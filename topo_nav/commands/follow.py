@@ -262,8 +262,9 @@ def _print(out: dict, as_json: bool) -> int:
     return 0 if out["success"] else EXIT_NO_ANSWER
 
 
-def _start_pose(text: str, flag: str = "--at") -> tuple[float, ...]:
-    """``--at`` as ``follow_in_sim`` takes it: without Z, the map's camera height."""
+def _start_pose(text: str, flag: str) -> tuple[float, ...]:
+    """``--at`` (given as ``flag``) as ``follow_in_sim`` takes it: without Z, the map's
+    camera height."""
     pose = parse_pose(text, flag)
     return pose if text.count(",") == 3 else (pose[0], pose[1], pose[3])
 
