@@ -33,11 +33,13 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tools"))
+
+from bench_real_pairs import render_views  # noqa: E402
 
 from tools.kit import Benchmark, table  # noqa: E402
 from topo_nav.core.rotations import rotation_from_rpy  # noqa: E402
 from topo_nav.sim.floorplan import make_world  # noqa: E402
-from topo_nav.sim.render import render  # noqa: E402
 from topo_nav.sim.vision_homing import VisionTrialConfig, homing_robot, sample_start_home  # noqa: E402
 from topo_nav.vision.camera import Equirectangular  # noqa: E402
 from topo_nav.vision.direction import (  # noqa: E402
@@ -65,14 +67,17 @@ def errors(pairs: int, tilt_deg: float, seed: int) -> dict[str, list[float | Non
     poses = [sample_start_home(world, trial, rng) for _ in range(pairs)]
     vision = dataclasses.replace(vision_config_for(cam, planar=True), planar=False)
     out: dict[str, list[float | None]] = {m: [] for m in METHODS}
-    for k, (cur, home) in enumerate(poses):
-        tilt = np.radians(np.random.default_rng([seed, 1, k]).uniform(-tilt_deg, tilt_deg, 4))
-        views = []
-        noise = np.random.default_rng([seed, k])
-        for (x, y, z, yaw), (pitch, roll), exposure in ((cur, tilt[:2], 0.9), (home, tilt[2:], 1)):
-            image = render(world, (x, y, z, yaw, pitch, roll), cam, noise_std=2.0,
-                           exposure=exposure, rng=noise)  # fmt: skip
-            views.append(snapshot_from_image(image, cam, vision, thumbnail_width=None))
+    tilts = [
+        np.radians(np.random.default_rng([seed, 1, k]).uniform(-tilt_deg, tilt_deg, 4))
+        for k in range(pairs)
+    ]
+    tilted = [((*c[:4], *t[:2]), (*h[:4], *t[2:])) for (c, h), t in zip(poses, tilts, strict=True)]
+    images = render_views(world, tilted, cam, seed)  # (x, y, z, yaw, pitch, roll) each
+    for k, ((cur, home), tilt) in enumerate(zip(poses, tilts, strict=True)):
+        views = [
+            snapshot_from_image(im, cam, vision, thumbnail_width=None)
+            for im in images[2 * k : 2 * k + 2]
+        ]
         match = match_snapshots(*views, np.random.default_rng([seed, k]), vision)
         body = rotation_from_rpy(tilt[1], tilt[0], cur[3])
         truth = body.T @ np.subtract(home[:3], cur[:3])
