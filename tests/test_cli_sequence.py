@@ -160,7 +160,7 @@ def test_holistic_settings_are_stored_typed_and_round_trip(tmp_path):
     del doc["localiser"]["sequence"]["query_window"]
     del doc["localiser"]["sequence"]["same_place"]
     del doc["localiser"]["sequence"]["route_end"]
-    assert doc["localiser"]["sequence"]["hold_standout"] == 0.5  # a new map stores the hold
+    assert doc["localiser"]["sequence"]["hold_standout"] == 1.0  # a new map stores the hold
     del doc["localiser"]["sequence"]["hold_standout"]
     del doc["localiser"]["sequence"]["hold_near"]
     (tmp_path / "m" / "map.json").write_text(json.dumps(doc))
@@ -171,7 +171,9 @@ def test_holistic_settings_are_stored_typed_and_round_trip(tmp_path):
     assert SequenceConfig().query_window == 30  # today's default, which a new map stores
     sequence_object = doc["localiser"].pop("sequence")  # before sequence settings at all
     (tmp_path / "m" / "map.json").write_text(json.dumps(doc))
-    before = SequenceConfig(query_window=0, same_place=0.0, route_end="stay", hold_standout=None)
+    before = SequenceConfig(
+        query_window=0, same_place=0.0, route_end="stay", hold_standout=None, hold_near=1.0
+    )
     assert load_map(tmp_path / "m").localiser.sequence == before
     doc["localiser"]["sequence"] = sequence_object
     doc["localiser"]["holistic"]["patch"] = 1
@@ -245,13 +247,14 @@ def test_nordland_winter_run_on_a_summer_map(tmp_path, capsys):
 
 @needs(NORDLAND)
 def test_nordland_xfeat_preset_end_to_end_and_a_map_from_before_kinds(tmp_path, capsys):
-    """``--holistic nordland-xfeat`` builds and localises through the CLI; a map written
-    before descriptor kinds existed (no ``kind`` in map.json) loads as the thumbnail."""
+    """``--holistic nordland-xfeat`` (the name of ``nordland``'s learned cells before they
+    became it) builds and localises through the CLI; a map written before descriptor kinds
+    existed (no ``kind`` in map.json) loads as the thumbnail."""
     names = sorted(p.name for p in (NORDLAND / "summer").glob("images-*.png"))[1073:1113]
     out = _nordland_map(tmp_path, names, "nordland-xfeat")
     capsys.readouterr()
     m = load_map(out)
-    assert m.localiser.holistic == PRESETS["nordland-xfeat"]
+    assert m.localiser.holistic == PRESETS["nordland-xfeat"] == PRESETS["nordland"]
     winter = [cv2.imread(str(NORDLAND / "winter" / n)) for n in names]
     guesses = Localiser(m).localise_sequence(winter)
     assert np.mean([abs(int(g.node) - i) <= 1 for i, g in enumerate(guesses)]) >= 0.9
@@ -262,7 +265,7 @@ def test_nordland_xfeat_preset_end_to_end_and_a_map_from_before_kinds(tmp_path, 
     }
     doc["localiser"]["holistic"]["metric"] = "sad"
     (out / "map.json").write_text(json.dumps(doc))
-    assert load_map(out).localiser.holistic == PRESETS["nordland"]
+    assert load_map(out).localiser.holistic == PRESETS["nordland-thumbnail"]
     doc["localiser"]["holistic"]["kind"] = "vlad"
     (out / "map.json").write_text(json.dumps(doc))
     err = _error(
@@ -274,8 +277,10 @@ def test_nordland_xfeat_preset_end_to_end_and_a_map_from_before_kinds(tmp_path, 
 @needs(NORDLAND)
 def test_nordland_station_held_in_the_map_and_a_map_from_before_the_hold(tmp_path, capsys):
     """Frames 101-260, a station both trains stood at, through ``localise --sequence
-    --json``: the in-map hold puts 122 of 160 right answers in the map, the same map with
-    its settings written before the hold (no ``hold_standout``) 76, none wrong either."""
+    --json``: the in-map hold puts 108 of 160 right answers in the map, the same map with
+    its settings written before the hold (no ``hold_standout``) 82, none wrong either (on
+    the thumbnail, ``nordland`` until 2026-12-22, with the hold of then, 0.5 / 1: 122 and
+    76)."""
     names = sorted(p.name for p in (NORDLAND / "summer").glob("images-*.png"))[100:260]
     out = _nordland_map(tmp_path, names, "nordland")
     capsys.readouterr()
@@ -290,8 +295,8 @@ def test_nordland_station_held_in_the_map_and_a_map_from_before_the_hold(tmp_pat
                 for r in res if r["in_map"]]  # fmt: skip
         return sum(near), len(near) - sum(near)
 
-    assert counts() == (122, 0)
+    assert counts() == (108, 0)
     doc = json.loads((out / "map.json").read_text())
     del doc["localiser"]["sequence"]["hold_standout"], doc["localiser"]["sequence"]["hold_near"]
     (out / "map.json").write_text(json.dumps(doc))
-    assert counts() == (76, 0)
+    assert counts() == (82, 0)

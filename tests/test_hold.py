@@ -112,4 +112,4 @@ def test_the_hold_is_the_hmms_alone_and_off_without_a_standout() -> None:
     plain = localise_differences(diff, UNHELD, links)
     np.testing.assert_array_equal(plain.in_map, plain.score >= UNHELD.min_score)
     np.testing.assert_array_equal(backed_hold(diff, plain.node, plain.score, UNHELD), plain.in_map)
-    assert (SequenceConfig().hold_standout, SequenceConfig().hold_near) == (0.5, 1.0)
+    assert (SequenceConfig().hold_standout, SequenceConfig().hold_near) == (1.0, 0.5)

@@ -155,12 +155,12 @@ def load_nordland(first: int, count: int) -> tuple[np.ndarray, np.ndarray]:
 def test_real_nordland_single_frames_beat_chance_and_the_ground_mask_helps() -> None:
     summer, winter = load_nordland(600, 100)
     right = {}
-    for preset in ("plain", "nordland"):
+    for preset in ("plain", "nordland-thumbnail"):
         c = PRESETS[preset]
         d = difference_matrix(holistic_descriptors(winter, c), holistic_descriptors(summer, c))
         right[preset] = float(np.mean(np.abs(d.argmin(1) - np.arange(100)) <= 1))
     assert right["plain"] > 0.1  # chance is 3 in 100
-    assert right["nordland"] > right["plain"] + 0.1
+    assert right["nordland-thumbnail"] > right["plain"] + 0.1
 
 
 def test_xfeat_cells_are_unit_vectors_outside_the_masks() -> None:
@@ -176,14 +176,19 @@ def test_xfeat_cells_are_unit_vectors_outside_the_masks() -> None:
 
 
 @needs_nordland
-def test_real_nordland_xfeat_cells_find_the_frame_across_seasons() -> None:
-    summer, winter = load_nordland(600, 60)
-    c = PRESETS["nordland-xfeat"]
-    ds = holistic_descriptors(summer, c)
-    d = difference_matrix(holistic_descriptors(winter, c), ds, "cosine")
-    right = float(np.mean(np.abs(d.argmin(1) - np.arange(60)) <= 1))
-    assert right > 0.4  # 0.55 measured; chance is 3 in 60
-    assert (difference_matrix(ds, ds, "cosine").argmin(1) == np.arange(60)).all()
+def test_real_nordland_xfeat_cells_find_the_frame_across_seasons_more_often() -> None:
+    """The ``nordland`` preset's learned cells against the thumbnail under the same masks
+    (``nordland-thumbnail``), single frames: 68 against 57 of 100 measured."""
+    summer, winter = load_nordland(600, 100)
+    right = {}
+    for preset in ("nordland", "nordland-thumbnail"):
+        c = PRESETS[preset]
+        ds = holistic_descriptors(summer, c)
+        d = difference_matrix(holistic_descriptors(winter, c), ds, c.metric)
+        right[preset] = float(np.mean(np.abs(d.argmin(1) - np.arange(100)) <= 1))
+        assert (difference_matrix(ds, ds, c.metric).argmin(1) == np.arange(100)).all()
+    assert PRESETS["nordland"] == PRESETS["nordland-xfeat"]
+    assert right["nordland"] > right["nordland-thumbnail"] + 0.05  # chance is 3 in 100
 
 
 def test_dense_xfeat_needs_sides_in_multiples_of_32() -> None:

@@ -52,6 +52,6 @@ def test_cells_and_the_candidate() -> None:
     row = cells(figures([0.5, 0.75], 0, [0, 0], [3, 4]))
     assert row.startswith("50.0%, 75.0% (mean **62.5%**) | 0 of 500 | 93.8%, 0 wrong")
     assert row.endswith("0 / 0 (0, 0) | 0 / 7 (3, 4)")
-    assert (CANDIDATE.standout, CANDIDATE.near, CANDIDATE.level) == (0.5, 1.0, -np.inf)
+    assert (CANDIDATE.standout, CANDIDATE.near, CANDIDATE.level) == (1.0, 0.5, -np.inf)
     shipped = SequenceConfig()  # the shipped hold is the candidate
     assert (shipped.hold_standout, shipped.hold_near) == (CANDIDATE.standout, CANDIDATE.near)

@@ -292,15 +292,16 @@ def test_a_run_past_the_routes_end_leaves_the_map() -> None:
 @needs_nordland
 def test_real_nordland_stations_and_a_run_past_the_map() -> None:
     """Frames 101-260 hold a station where both trains stood: the stretch of near-equal
-    summer nodes is one place, so more right answers are put in the map (76 against 71
-    of 160; 122 with the in-map hold), none wrong; a map of frames 481-570 and a run on
-    to 600: 0 answers past its end in the map (3 before)."""
+    summer nodes is one place, so more right answers are put in the map (87 against 83
+    of 160; 119 with the in-map hold; on the thumbnail, ``nordland`` until 2026-12-22, 76,
+    71 and, with the hold of then (0.5 / 1), 122), none wrong; a map of frames 481-570 and
+    a run on to 600: 0 answers past its end in the map (3 before)."""
     c = PRESETS["nordland"]
     summer, winter = load_nordland(100, 160)
     ds, dw = holistic_descriptors(summer, c), holistic_descriptors(winter, c)
     truth = np.arange(160)
     unheld = SequenceConfig(hold_standout=None)
-    for cfg, count in ((SequenceConfig(), 122), (unheld, 76), (BEFORE_PLACES, 71)):
+    for cfg, count in ((SequenceConfig(), 119), (unheld, 87), (BEFORE_PLACES, 83)):
         ans = localise_sequence(dw, ds, cfg)
         ok = np.abs(ans.node - truth) <= 1
         assert (int(np.sum(ok & ans.in_map)), int(np.sum(~ok & ans.in_map))) == (count, 0)

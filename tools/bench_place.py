@@ -6,11 +6,13 @@
    two by position along the route: every setting was chosen on the first
    ``--tune`` fraction (tuning part) and the figures that count are those of the
    rest (test part), which no choice looked at. Rows: single-frame matching (no
-   contrast enhancement), SeqSLAM lines and the route HMM at lengths 1, 5, 10, 20,
-   the defaults at other paces (every second winter frame: 2 map nodes per
-   frame; every second summer frame as the map: 0.5), and the shipped path: the
-   map made by ``topo-nav map build --images DIR --camera none --holistic nordland``,
-   the winter frames placed by ``Localiser.localise_sequence``.
+   contrast enhancement), SeqSLAM lines and the route HMM at lengths 1, 5, 10, 20
+   on the thumbnail (``nordland-thumbnail``) and the HMM on XFeat's learned cells
+   (``nordland``), the defaults at other paces (every second winter frame: 2 map
+   nodes per frame; every second summer frame as the map: 0.5), and the shipped
+   path: the map made by ``topo-nav map build --images DIR --camera none --holistic
+   nordland``, the winter frames placed by ``Localiser.localise_sequence`` (and the
+   same with ``--holistic nordland-thumbnail``, the preset until 2026-12-22).
 2. "Not in the map": in each part, a map of the summer frames of its first half,
    winter queries of both halves. The second half's winter frames are real
    negatives. The in-map threshold is the largest score a negative reached in the
@@ -32,6 +34,7 @@ import statistics
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -45,7 +48,7 @@ from tools.kit import Benchmark, table  # noqa: E402
 sys.path.insert(0, str(ROOT / "tools"))
 
 from place_folds_grid import PREVIOUS, UNHELD  # noqa: E402
-from place_stress import mass_scores  # noqa: E402
+from place_stress import WEATHER, mass_scores, weather  # noqa: E402
 
 from topo_nav.cli import main as topo_nav_main  # noqa: E402
 from topo_nav.files.images import read_image  # noqa: E402
@@ -100,56 +103,67 @@ def nordland_rows(summer: np.ndarray, winter: np.ndarray) -> list[tuple[str, flo
     rows = []
     n = len(summer)
     truth = np.arange(n)
-    for preset in ("plain", "nordland"):
+    diffs, query_ms = {}, {}
+    for preset in ("plain", "nordland-thumbnail", "nordland"):
         c = PRESETS[preset]
+        ds = holistic_descriptors(summer, c)
         t = time.perf_counter()
-        d = difference_matrix(holistic_descriptors(winter, c), holistic_descriptors(summer, c))
-        ms = 1e3 * (time.perf_counter() - t) / n
-        rows.append(
-            (f"single frame, `{preset}` preset (descriptor + SAD)", top1(d.argmin(1), truth), ms)
-        )
-    c = PRESETS["nordland"]
-    dw, ds = holistic_descriptors(winter, c), holistic_descriptors(summer, c)
-    d = difference_matrix(dw, ds)
-    for method in ("seqslam", "hmm"):
-        for length in LENGTHS:
-            if method == "seqslam" and length == 1:
-                continue
-            ans, ms = run(d, SequenceConfig(method=method, length=length))
-            rows.append((f"{method}, length {length}", top1(ans.node, truth), ms))
-    x = PRESETS["nordland-xfeat"]
-    t = time.perf_counter()
-    xw = holistic_descriptors(winter, x)
-    ms_x = 1e3 * (time.perf_counter() - t) / n
-    ans, ms = run(
-        difference_matrix(xw, holistic_descriptors(summer, x), x.metric), SequenceConfig()
-    )
+        dw = holistic_descriptors(winter, c)
+        query_ms[preset] = 1e3 * (time.perf_counter() - t) / n
+        t = time.perf_counter()
+        diffs[preset] = d = difference_matrix(dw, ds, c.metric)
+        ms = query_ms[preset] + 1e3 * (time.perf_counter() - t) / n
+        what = "XFeat cells + cosine" if c.kind == "xfeat" else "thumbnail + SAD"
+        rows.append((f"single frame, `{preset}` preset ({what})", top1(d.argmin(1), truth), ms))
+    for preset, methods in (("nordland-thumbnail", ("seqslam", "hmm")), ("nordland", ("hmm",))):
+        for method in methods:
+            for length in LENGTHS:
+                if method == "seqslam" and length == 1:
+                    continue
+                ans, ms = run(diffs[preset], SequenceConfig(method=method, length=length))
+                name = f"{method}, length {length}, `{preset}`"
+                rows.append((name, top1(ans.node, truth), ms + query_ms[preset]))
+    d, q_ms = diffs["nordland"], query_ms["nordland"]
+    ans, ms = run(d[::2], SequenceConfig())
     rows.append(
-        (
-            "hmm, length 10, `nordland-xfeat` preset (XFeat cells, cosine)",
-            top1(ans.node, truth),
-            ms + ms_x,
-        )
+        ("defaults, pace 2 (every 2nd winter frame)", top1(ans.node, truth[::2]), ms + q_ms)
     )
-    ans, ms = run(difference_matrix(dw[::2], ds), SequenceConfig())
-    rows.append(("defaults, pace 2 (every 2nd winter frame)", top1(ans.node, truth[::2]), ms))
-    ans, ms = run(difference_matrix(dw, ds[::2]), SequenceConfig())
-    rows.append(("defaults, pace 0.5 (every 2nd summer frame)", top1(ans.node, truth / 2), ms))
+    ans, ms = run(d[:, ::2], SequenceConfig())
+    rows.append(
+        ("defaults, pace 0.5 (every 2nd summer frame)", top1(ans.node, truth / 2), ms + q_ms)
+    )
     return rows
 
 
-def cli_run(root: Path, names: list[str], configs: dict) -> dict:
-    """The shipped path on frames ``names``: a ``--camera none`` map of their summer frames
-    made by the CLI, the winter frames read from their files and placed along it by
-    ``Localiser.localise_sequence`` with each of ``configs`` (None: the map's own).
-    Per config: (node index per query, in the map per query, ms per query)."""
+def weather_rows(summer: np.ndarray, winter: np.ndarray) -> list[tuple[str, float, float]]:
+    """Single frames of the Nordland thumbnail and of XFeat's cells against winter frames
+    made harder (``place_stress.weather``, seed 0): (row name, top-1, ms per query)."""
+    rows = []
+    truth = np.arange(len(summer))
+    for preset in ("nordland-thumbnail", "nordland"):
+        c = PRESETS[preset]
+        ds = holistic_descriptors(summer, c)
+        for kind in WEATHER:
+            hard = weather(winter, kind, np.random.default_rng(0))
+            t = time.perf_counter()
+            d = difference_matrix(holistic_descriptors(hard, c), ds, c.metric)
+            ms = 1e3 * (time.perf_counter() - t) / len(summer)
+            rows.append((f"single frame, `{preset}`, winter {kind}", top1(d.argmin(1), truth), ms))
+    return rows
+
+
+def cli_run(root: Path, names: list[str], configs: dict, preset: str = "nordland") -> dict:
+    """The shipped path on frames ``names``: a ``--camera none --holistic preset`` map of
+    their summer frames made by the CLI, the winter frames read from their files and
+    placed along it by ``Localiser.localise_sequence`` with each of ``configs`` (None: the
+    map's own). Per config: (node index per query, in the map per query, ms per query)."""
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) / "summer"
         folder.mkdir()
         for n in names:
             (folder / n).symlink_to((root / "summer" / n).resolve())
         argv = ["map", "build", "--images", str(folder), "--camera", "none"]
-        argv += ["--holistic", "nordland", "--out", str(Path(tmp) / "map"), "--no-log", "--json"]
+        argv += ["--holistic", preset, "--out", str(Path(tmp) / "map"), "--no-log", "--json"]
         with contextlib.redirect_stdout(io.StringIO()):
             if topo_nav_main(argv) != 0:
                 raise SystemExit("map build --camera none failed")
@@ -187,7 +201,7 @@ def what_the_frames_are(summer: np.ndarray, winter: np.ndarray, res: dict) -> st
     many of those frames the summer run and the winter run stood still at (a frame's
     descriptor closer to the next one's than ``SequenceConfig().same_place``)."""
     level, c = SequenceConfig().same_place, PRESETS["nordland"]
-    stood = [node_links(holistic_descriptors(x, c)) < level for x in (summer, winter)]
+    stood = [node_links(holistic_descriptors(x, c), c.metric) < level for x in (summer, winter)]
     nodes, in_map, _ = res["before"]
     frames = np.concatenate([np.arange(a, b) for a, b in refused_stretches(nodes, in_map)])
     frames = frames[frames < len(summer) - 1]
@@ -203,16 +217,28 @@ def what_the_frames_are(summer: np.ndarray, winter: np.ndarray, res: dict) -> st
 
 
 NOW = "**now** (in-map hold)"
+#: The map the `nordland` preset made until 2026-12-22, with today's filter and with the
+#: filter shipped then (the in-map hold at standout 0.5, near 1).
+THUMBNAIL = "`--holistic nordland-thumbnail` map (the descriptor until 2026-12-22)"
+SHIPPED_BEFORE = "the same, hold 0.5 / 1 (what was shipped until 2026-12-22)"
 
 
 def cli_runs(root: Path, names: list[str], parts: dict) -> dict:
     """:func:`cli_run` on the whole half in one run and on each part, each with the map's
     own settings (:data:`NOW`, the in-map hold), the previous default (no hold) and the
-    settings before ``same_place`` / ``route_end``: ``{run: (first frame, results)}``."""
+    settings before ``same_place`` / ``route_end``, and a ``nordland-thumbnail`` map with
+    its own (:data:`THUMBNAIL`) and with the hold of before (:data:`SHIPPED_BEFORE`):
+    ``{run: (first frame, results)}``."""
     configs = {NOW: None, "previous (no hold)": UNHELD, "before": PREVIOUS}
-    runs = {"whole half, one run": (0, cli_run(root, names, configs))}
+
+    def both(frames: list[str]) -> dict:
+        old = replace(SequenceConfig(), hold_standout=0.5, hold_near=1.0)
+        thumb = cli_run(root, frames, {THUMBNAIL: None, SHIPPED_BEFORE: old}, "nordland-thumbnail")
+        return {**cli_run(root, frames, configs), **thumb}
+
+    runs = {"whole half, one run": (0, both(names))}
     for k, s in parts.items():
-        runs[f"{k} part"] = (s.start, cli_run(root, names[s], configs))
+        runs[f"{k} part"] = (s.start, both(names[s]))
     return runs
 
 
@@ -240,14 +266,15 @@ def negatives(summer: np.ndarray, winter: np.ndarray, cfg: SequenceConfig) -> di
     c = PRESETS["nordland"]
     h = len(summer) // 2
     ds, dw = holistic_descriptors(summer[:h], c), holistic_descriptors(winter, c)
-    links = node_links(ds)
-    pos = localise_differences(difference_matrix(dw[:h], ds), cfg, links)
-    neg = localise_differences(difference_matrix(dw[h:], ds), cfg, links)
+    links = node_links(ds, c.metric)
+    d_pos, d_neg = difference_matrix(dw[:h], ds, c.metric), difference_matrix(dw[h:], ds, c.metric)
+    pos = localise_differences(d_pos, cfg, links)
+    neg = localise_differences(d_neg, cfg, links)
     right = np.abs(pos.node - np.arange(h)) <= 1
     out = {"pos": pos.score, "right": right, "neg": neg.score}
     for k in (1, cfg.exclude):  # the candidate: posterior mass near the best node
-        node, score = mass_scores(difference_matrix(dw[:h], ds), cfg, k)
-        neg_k = mass_scores(difference_matrix(dw[h:], ds), cfg, k)[1]
+        node, score = mass_scores(d_pos, cfg, k)
+        neg_k = mass_scores(d_neg, cfg, k)[1]
         right_k = np.abs(node - np.arange(h)) <= 1
         out[f"mass {k}"] = {"pos": score, "right": right_k, "neg": neg_k}
     return out
@@ -369,6 +396,7 @@ def main(argv: list[str] | None = None) -> int:
     for k in parts:
         nodes, _, ms = runs[f"{k} part"][1][NOW]
         rows[k].append((SHIPPED, top1(nodes, np.arange(len(nodes))), ms))
+        rows[k] += weather_rows(summer[parts[k]], winter[parts[k]])
     cfg = SequenceConfig()
     neg = {k: negatives(summer[s], winter[s], cfg) for k, s in parts.items()}
     threshold = float(np.max(neg["tuning"]["neg"]))
@@ -382,10 +410,13 @@ def main(argv: list[str] | None = None) -> int:
         f"every setting was chosen; test = frames {cut + 1}-{len(names)}, looked at",
         "only for this table.",
         "Right = within one frame of the true one. Sequence methods are causal (a query's",
-        "answer uses it and earlier ones only). Descriptor: 32 x 16 patch-normalised",
-        "(8 x 8) thumbnail, SAD; `nordland` preset ignores the lower half (the ground) and",
-        "the logo; the `nordland-xfeat` row uses XFeat's learned 64-d cells instead (32 x 16",
-        "from the frame at 256 x 128; its time includes the network pass of each query).",
+        "answer uses it and earlier ones only). Descriptors: `plain`, the 32 x 16",
+        "patch-normalised (8 x 8) thumbnail, SAD; `nordland-thumbnail` the same without the",
+        "lower half (the ground) and the logo (the `nordland` preset until 2026-12-22);",
+        "`nordland` (the preset since) XFeat's learned 64-d cells under the same masks (32 x 16",
+        "from the frame at 256 x 128, cosine; its times include the network pass of each",
+        "query). The paces use `nordland`. *Winter dark, fog, ...*: the winter frames made",
+        "harder as `tools/place_stress.py` makes them for its checks (seed 0).",
         "Time: the whole run's localisation over the number of queries, on a",
         f"map of {cut} (tuning) or {len(names) - cut} (test) nodes (the shipped row's",
         "includes reading and decoding each winter file).",
@@ -408,7 +439,8 @@ def main(argv: list[str] | None = None) -> int:
         "",
         'What `topo-nav localise --sequence` reports: an answer the filter calls "not in',
         'the map" has `node: null`, so it counts as wrong however near its best node was.',
-        "Map = `map build --camera none --holistic nordland` of the run's summer frames,",
+        "Map = `map build --camera none --holistic nordland` (XFeat's cells) of the run's "
+        "summer frames,",
         "the winter frames placed by `Localiser.localise_sequence`; the whole half is one",
         f"run on a map of all {len(names)} frames, each part a run on its own map. *now* =",
         "the map's own settings, `SequenceConfig()`: an answer is held in the map below",
@@ -418,7 +450,9 @@ def main(argv: list[str] | None = None) -> int:
         "chosen for the worst fold); *previous* = the same without the hold",
         "(`hold_standout=None`, what a map written before the hold loads with); *before* =",
         "the settings before `same_place` and `route_end` too (`same_place=0`,",
-        '`route_end="stay"`).',
+        '`route_end="stay"`); the thumbnail map (`--holistic nordland-thumbnail`, the',
+        "descriptor until 2026-12-22) with its own settings, `SequenceConfig()`, and with",
+        "the in-map hold of then (`hold_standout` 0.5, `hold_near` 1): what was shipped.",
         "",
         *cli_lines(runs, summer, winter),
         "",

@@ -268,16 +268,19 @@ def section(args, cut, choose, report, n, unsafe, table, neg_lines, checks) -> l
         "so a fold pays for locking on and for any stretch where it loses track; right "
         f"= within one frame. {n} settings: 32 x 16 thumbnail without the ground and logo, "
         "patch 8/16, z-score or rank normalisation, or XFeat's dense 64-d cells (32 x 16 "
-        "from the frame at 256 x 128, the same masks, cosine: the `nordland-xfeat` "
-        "preset); HMM contrast window ±5/10/20, temperature 1/2/4, relocalise 0.01/0.03, "
+        "from the frame at 256 x 128, the same masks, cosine: the `nordland` preset since "
+        "2026-12-22); HMM contrast window ±5/10/20, temperature 1/2/4, relocalise 0.01/0.03, "
         "length 10, the best line of any speed as a state's evidence; besides, on the "
-        "`nordland` thumbnail, window ±5/10, temperature 1/2/4 and relocalise 0.01/0.03 "
+        "`nordland-thumbnail` thumbnail (the `nordland` preset until 2026-12-22), window "
+        "±5/10, temperature 1/2/4 and relocalise 0.01/0.03 "
         'with each state scored by its own speed\'s line (`emission="own-line"`) and, '
         "temperature 4/8, with each frame counted once (length 1); on it too, each node's "
         "enhanced differences standardised over its last 10/20/30 past queries as well "
         "(`query_window`: a hub node near every view loses its pull), temperature 1/2, "
         "relocalise 0.01/0.03, and slow (speeds 0.25-2, 8 of them) or standing (0-2, 9) "
-        "states with query window 0/20, temperature 1/2; all with the "
+        "states with query window 0/20, temperature 1/2; on the thumbnail and on XFeat's "
+        "cells, query window 30 with consecutive nodes closer than 0/0.02/0.05/0.1 one place "
+        "(`same_place`) and belief staying at or leaving the route's end; all with the "
         "textureless rule (an all-zero descriptor gives no "
         "evidence: `sequence.without_textureless`; the summer frames 1-17 are black). "
         "Chosen = safe (on a map of the first half of the whole choosing part, no wrong "
@@ -387,13 +390,15 @@ def main(argv: list[str] | None = None) -> int:
         key=lambda r: (not r[5], r[0] < top - TIE, -r[6] * (r[0] >= top - TIE), -r[0], -r[1])
     )
     unsafe = sum(not r[5] for r in results)
-    shipped = ((PRESETS["nordland"], True), SequenceConfig())
-    xfeat = ((PRESETS["nordland-xfeat"], True), SequenceConfig())
-    previous = (shipped[0], PREVIOUS)
-    prior = (shipped[0], UNHELD)  # the previous default: no in-map hold
+    shipped = ((PRESETS["nordland"], True), SequenceConfig())  # XFeat's cells
+    thumb = ((PRESETS["nordland-thumbnail"], True), SequenceConfig())  # until 2026-12-22
+    # What was shipped until 2026-12-22: the thumbnail, the in-map hold at 0.5 / 1.
+    old = (thumb[0], replace(SequenceConfig(), hold_standout=0.5, hold_near=1.0))
+    previous = (thumb[0], PREVIOUS)
+    prior = (thumb[0], UNHELD)  # the default before the in-map hold
     named = (("before", *BEFORE), ("earlier (no same place, belief stays at the end)",
              *previous), ("previous default (no in-map hold)", *prior), ("shipped", *shipped),
-             ("learned (XFeat cells)", *xfeat))  # fmt: skip
+             ("thumbnail (the descriptor until 2026-12-22)", *thumb))  # fmt: skip
     fixed = {
         label: fold_scores(desc_of(cache, key, summer, winter), whole_c, choose, sc)
         for label, key, sc in named
@@ -405,8 +410,12 @@ def main(argv: list[str] | None = None) -> int:
          fixed["earlier (no same place, belief stays at the end)"]),
         ("previous default (no in-map hold)", *prior,
          fixed["previous default (no in-map hold)"]),
-        ("**shipped** (`nordland` preset, `SequenceConfig()`)", *shipped, fixed["shipped"]),
-        ("`nordland-xfeat` preset, `SequenceConfig()`", *xfeat, fixed["learned (XFeat cells)"]),
+        ("**shipped** (`nordland` preset: XFeat's cells, `SequenceConfig()`)", *shipped,
+         fixed["shipped"]),
+        ("`nordland-thumbnail` preset, `SequenceConfig()` (the descriptor until 2026-12-22)",
+         *thumb, fixed["thumbnail (the descriptor until 2026-12-22)"]),
+        ("shipped until 2026-12-22 (`nordland-thumbnail`, in-map hold 0.5 / 1)", *old,
+         fixed["thumbnail (the descriptor until 2026-12-22)"]),  # the hold moves no node
     ]  # fmt: skip
     rows += [(f"chosen #{k + 1}", r[2], r[3], r[4]) for k, r in enumerate(results[:3])]
     checked_too = []
@@ -431,17 +440,21 @@ def main(argv: list[str] | None = None) -> int:
     parts = (choose, whole_c, report, whole_r)
     table = fold_table(rows, cache, parts)
     first = ("chosen #1", *results[0][2:4])
-    # The hold moves no score, so the previous default's calibration is the shipped one's.
+    # The hold moves no score: a setting calibrates the same with and without it.
     scored = [n for n in named if n[2] != UNHELD]
-    neg_lines = rejection_lines([*scored, *([first] if first[1:] != prior else [])], cache, parts)
-    calibrated = replace(UNHELD, min_score=threshold(cache[shipped[0]], choose, whole_c,
+    same_scores = (prior, (shipped[0], UNHELD))  # as a line of `scored`
+    neg_lines = rejection_lines([*scored, *([first] if first[1:] not in same_scores else [])],
+                                cache, parts)  # fmt: skip
+    calibrated = replace(UNHELD, min_score=threshold(cache[prior[0]], choose, whole_c,
                                                      UNHELD)[0])  # fmt: skip
-    leaving = [(*n, None) for n in named[:4]] + [
-        (f"previous default at its calibrated {calibrated.min_score:.2f}", shipped[0],
+    leaving = [(*n, None) for n in named] + [("shipped until 2026-12-22", *old, None)] + [
+        (f"previous default at its calibrated {calibrated.min_score:.2f}", prior[0],
          calibrated, None)
     ]  # fmt: skip
     every = slice(0, len(names))
-    hold_lines, backed = place_hold.section(cache[shipped[0]], UNHELD, parts, every)
+    hold_lines, backed = place_hold.section(
+        cache[shipped[0]], UNHELD, parts, every, f"the shipped one, {describe(shipped[0])}"
+    )
     if backed != place_hold.CANDIDATE:
         print(f"the grid chose {backed.label()}, not the shipped hold", file=sys.stderr)
     leaving += [(f"previous default, {h.label()}", *prior, h) for h in HOLDS]
@@ -451,19 +464,30 @@ def main(argv: list[str] | None = None) -> int:
     leave_lines = stress.leaving_lines(leaving, cache, parts, diff_of, links_of, rims)
     candidate, (sc_c, level) = standout_lines(cache[shipped[0]], parts)
     checked = [(label, key, sc, None) for label, key, sc in scored]  # the hold moves no node
-    checked += [  # rows[5] is chosen #1
-        (label, key, sc, None) for label, key, sc, _ in [rows[i] for i in (5, *checked_too)]
+    checked += [  # rows[6] is chosen #1
+        (label, key, sc, None) for label, key, sc, _ in [rows[i] for i in (6, *checked_too)]
     ]
     label_c = f"standout candidate (level {level:g}, temperature {sc_c.temperature:g})"
     checks = check_lines([*checked, (label_c, shipped[0], sc_c, level)], cache, winter, parts, 0)
-    runs = [(stress.course(s.stop - s.start, "stops")[0], s, w) for s, w in
-            [(s, whole_c) for s in choose] + [(s, whole_r) for s in report]]  # fmt: skip
-    d = cache[shipped[0]]
-    runs = [(diff_of(d, s, w)[r], r + s.start - w.start, links_of(d, w)) for r, s, w in runs]
-    checks += ["", stress.stops_sentence(runs, shipped[1], "the shipped setting, in-map hold"),
-               "", stress.stops_sentence(runs, UNHELD, "the previous default, no in-map hold"),
-               "", stress.stops_sentence(runs, PREVIOUS, "the earlier setting, before "
-                                         "same_place and route_end"), "",
+    courses = [(stress.course(s.stop - s.start, "stops")[0], s, w) for s, w in
+               [(s, whole_c) for s in choose] + [(s, whole_r) for s in report]]  # fmt: skip
+
+    def stop_runs(d: tuple) -> list:
+        return [(diff_of(d, s, w)[r], r + s.start - w.start, links_of(d, w))
+                for r, s, w in courses]  # fmt: skip
+
+    runs, thumb_runs = stop_runs(cache[shipped[0]]), stop_runs(cache[thumb[0]])
+    checks += ["", stress.stops_sentence(runs, shipped[1], "the shipped setting (XFeat's cells), "
+                                         "in-map hold"),
+               "", stress.stops_sentence(thumb_runs, thumb[1], "the thumbnail (the descriptor "
+                                         "until 2026-12-22), in-map hold"),
+               "", stress.stops_sentence(thumb_runs, old[1], "what was shipped until "
+                                         "2026-12-22, the thumbnail with the in-map hold at "
+                                         "0.5 / 1"),
+               "", stress.stops_sentence(thumb_runs, UNHELD, "the previous default (thumbnail), "
+                                         "no in-map hold"),
+               "", stress.stops_sentence(thumb_runs, PREVIOUS, "the earlier setting (thumbnail), "
+                                         "before same_place and route_end"), "",
                *stress.leaving_table(leave_lines)]  # fmt: skip
     if first[1] == shipped[0] and first[2] != UNHELD:
         checks += ["", stress.stops_sentence(runs, first[2], f"chosen #1, {filter_text(first[2])}")]

@@ -47,7 +47,7 @@ def grid() -> list[tuple[tuple[HolisticConfig, bool], SequenceConfig]]:
         for patch, norm in itertools.product((8, 16), ("zscore", "rank"))
     ]
     out = []
-    for hc in [*hcs, PRESETS["nordland-xfeat"]]:
+    for hc in [*hcs, PRESETS["nordland"]]:
         for window, temp, reloc in itertools.product((5, 10, 20), (1.0, 2.0, 4.0), (0.01, 0.03)):
             out.append(
                 (
@@ -56,7 +56,7 @@ def grid() -> list[tuple[tuple[HolisticConfig, bool], SequenceConfig]]:
                 )
             )
     # The HMM's evidence: each state scored by its own speed's line, or each frame once.
-    key = (PRESETS["nordland"], True)
+    key = (PRESETS["nordland-thumbnail"], True)
     for window, temp, reloc in itertools.product((5, 10), (1.0, 2.0, 4.0), (0.01, 0.03)):
         sc = replace(PLAIN, enhance_window=window, temperature=temp, relocalise=reloc)
         out.append((key, replace(sc, emission="own-line")))
@@ -72,10 +72,13 @@ def grid() -> list[tuple[tuple[HolisticConfig, bool], SequenceConfig]]:
             (key, replace(PLAIN, v_min=v_min, v_steps=steps, query_window=qw, temperature=temp))
         )
     # The in-the-map decision on the query-window filter: consecutive nodes closer than
-    # ``same_place`` are one place for the score, and belief may leave at the route's end.
-    for level, end in itertools.product((0.0, 0.02, 0.05, 0.1), ("stay", "leave")):
+    # ``same_place`` are one place for the score, and belief may leave at the route's end;
+    # on the thumbnail and on XFeat's cells (with the query window alone too).
+    cells = (PRESETS["nordland"], True)
+    out.append((cells, PREVIOUS))
+    for k, level, end in itertools.product((key, cells), (0.0, 0.02, 0.05, 0.1), ("stay", "leave")):
         if level or end == "leave":
-            out.append((key, replace(PREVIOUS, same_place=level, route_end=end)))
+            out.append((k, replace(PREVIOUS, same_place=level, route_end=end)))
     return out
 
 

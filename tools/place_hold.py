@@ -148,10 +148,10 @@ def adoption(base: dict, cand: dict, whole: tuple[float, float], met: bool) -> s
     )
 
 
-def section(d, sc: SequenceConfig, parts, every: slice) -> tuple[list[str], Hold]:
+def section(d, sc: SequenceConfig, parts, every: slice, what: str) -> tuple[list[str], Hold]:
     """The BENCHMARKS.md subsection (the grid on the choosing part, then the report
-    part), and the hold chosen; ``sc`` is the filter without a hold of its own (the
-    previous default, ``place_folds_grid.UNHELD``)."""
+    part), and the hold chosen; ``d`` is the shipped descriptor (``what`` names it) and
+    ``sc`` the filter without a hold of its own (``place_folds_grid.UNHELD``)."""
     if sc.hold_standout is not None:
         raise ValueError("the grid's base filter must have no hold (hold_standout None)")
     rows, unheld, chosen = choose(d, sc, parts)
@@ -173,11 +173,12 @@ def section(d, sc: SequenceConfig, parts, every: slice) -> tuple[list[str], Hold
         "no wrong answer in the map past the end and no more in the splices than "
         "without the hold; ties to the stricter. Figures on the choosing part; splices and "
         "past the end as in the table above. An in-map rule moves no answer, so the "
-        "recovery, weather and course checks above (top-1) are the previous default's.",
+        "recovery, weather and course checks above (top-1) are the shipped row's. "
+        f"Descriptor: {what}.",
         "",
         HEADER,
         dash,
-        f"| previous default (`min_score` {sc.min_score:g} alone) | {cells(unheld)} |",
+        f"| no hold (`min_score` {sc.min_score:g} alone) | {cells(unheld)} |",
     ]
     for hold, f, ok in rows:
         mark = " (**chosen**)" if hold == chosen else "" if ok else " (not admissible)"
@@ -190,12 +191,12 @@ def section(d, sc: SequenceConfig, parts, every: slice) -> tuple[list[str], Hold
     lines += [
         "",
         f"On the report part (folds 5-7, their negatives and their runs that leave the map; "
-        f"the whole half in one run, the CLI's count: previous default {whole[0]:.1%}, the "
+        f"the whole half in one run, the CLI's count: no hold {whole[0]:.1%}, the "
         f"hold {whole[1]:.1%}):",
         "",
         HEADER,
         dash,
-        f"| previous default | {cells(base)} |",
+        f"| no hold | {cells(base)} |",
         f"| {chosen.label()} | {cells(cand)} |",
         "",
         f"The pre-set adoption conditions (on the report part: right and in the map rises, "

@@ -87,8 +87,9 @@ def register_build(sub: argparse._SubParsersAction) -> None:
         metavar="PRESET",
         help="holistic descriptor of sequence localisation, stored in the map: plain (the "
         "whole view), skyline (no lower half: a forward camera across seasons), nordland "
-        "(also no Nordland logo), nordland-xfeat (the same masks on XFeat's learned cells); "
-        "default plain",
+        "(also no Nordland logo, on XFeat's learned cells; nordland-xfeat is the same), "
+        "nordland-thumbnail (the same masks on the SeqSLAM thumbnail, no network); default "
+        "plain",
     )
     b.add_argument("--out", type=Path, metavar="DIR", help="map directory to write")
     b.add_argument("--force", action="store_true", help="replace the map at --out if there is one")

@@ -11,19 +11,21 @@ nearby node matches the frame clearly better, and the node is not the route's la
 view of elsewhere matches the node no better than chance; a station's view matches it
 as well as its look-alikes.
 
-Its settings (``SequenceConfig.hold_standout`` 0.5, ``hold_near`` 1.0) were chosen on
+Its settings (``SequenceConfig.hold_standout`` 1.0, ``hold_near`` 0.5) were chosen on
 Nordland's choosing part alone (folds 1-4, ``tools/place_hold.py``: the most right
 answers in the map with no real negative accepted, none wrong past the map's end, and
-splices no worse than without the hold): right answers in the map 85.4% -> 92.5% (mean
-over the folds). On the report part (folds 5-7): 93.7% -> 94.5%, 0 of 716 real
-negatives accepted, 0 wrong past the map's end; through ``Localiser.localise_sequence``
-on our whole half 92.0% -> 97.1%, none wrong. Its two costs, adopted by the lead's
-decision and stated here: on the report part's splices one spliced frame more is in the
-map (21 wrong against 20: on fold 7 a frame of elsewhere matched the held node by
-chance, z 0.94), so the pre-set condition "splices no worse" missed by one frame; and
-with the winter train standing at stops (a course the summer run did not take) the
-answers already wrong by top-1 that are put in the map rise from 232 to 280 over the
-seven folds.
+splices no worse than without the hold), on the differences of the ``nordland``
+preset, XFeat's learned cells: right answers in the map 86.7% -> 92.5% (mean over the
+folds). On the report part (folds 5-7): 94.8% -> 94.8%, 0 of 716 real negatives
+accepted, 0 wrong past the map's end, 16 spliced frames in the map as without the
+hold; through ``Localiser.localise_sequence`` on our whole half 93.8% -> 97.4%, none
+wrong. The pre-set condition "right and in the map rises on the report folds" is not
+met (it stays level), and the hold is shipped by the lead's decision for the whole
+half's gain. Its cost: with the winter train standing at stops (a course the summer run
+did not take) 286 answers already wrong by top-1 are put in the map over the seven
+folds. Until 2026-12-22 the hold was 0.5 / 1.0, chosen the same way on the SeqSLAM
+thumbnail (``nordland-thumbnail``); on the learned cells it is not admissible (42
+spliced frames in the map on the choosing folds against 38 without a hold).
 """
 
 from __future__ import annotations

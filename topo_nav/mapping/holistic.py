@@ -317,13 +317,21 @@ def panorama_signature(thumb: NDArray[np.floating], harmonics: int = 8) -> NDArr
 
 
 #: Named settings: ``"plain"`` uses the whole view; ``"skyline"`` ignores the ground
-#: (a forward camera across seasons); ``"nordland"`` also the logo of those frames;
-#: ``"nordland-xfeat"`` the same masks on XFeat's learned cells (32 x 16, from 256 x 128).
+#: (a forward camera across seasons); ``"nordland"`` also the logo of those frames, on
+#: XFeat's learned cells (32 x 16, from 256 x 128), a network trained on real
+#: photographs: alone, a winter frame finds its summer frame 47.1% / 55.9% of the time
+#: on our two parts of Nordland against the thumbnail's 37.4% / 42.8%
+#: (``tools/bench_place.py``), and given the same filters the fold-wise choice of
+#: ``tools/bench_place_folds.py`` picks them (worst choosing fold 89.6% against 89.9%, a
+#: tie within its 0.5%, won on right answers in the map at its own threshold, 97.1%
+#: against 93.7%); ``"nordland-xfeat"`` is the same (its name before 2026-12-22);
+#: ``"nordland-thumbnail"`` the same masks on the SeqSLAM thumbnail (``"nordland"``
+#: until 2026-12-22), which needs no network.
+_NORDLAND_CELLS = HolisticConfig(mask=(LOWER_HALF, NORDLAND_LOGO), metric="cosine", kind="xfeat")
 PRESETS: dict[str, HolisticConfig] = {
     "plain": HolisticConfig(),
     "skyline": HolisticConfig(mask=(LOWER_HALF,)),
-    "nordland": HolisticConfig(mask=(LOWER_HALF, NORDLAND_LOGO)),
-    "nordland-xfeat": HolisticConfig(
-        mask=(LOWER_HALF, NORDLAND_LOGO), metric="cosine", kind="xfeat"
-    ),
+    "nordland": _NORDLAND_CELLS,
+    "nordland-xfeat": _NORDLAND_CELLS,
+    "nordland-thumbnail": HolisticConfig(mask=(LOWER_HALF, NORDLAND_LOGO)),
 }

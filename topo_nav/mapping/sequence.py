@@ -64,12 +64,13 @@ beyond the map is refused at once (it stayed "in the map" up to 6 frames). On ou
 neither moved an answer of the default filter, only scores; both were chosen by
 ``tools/bench_place_folds.py`` (a tie on top-1, won on right answers in the map).
 Through ``Localiser.localise_sequence`` on our whole half the answers both right and in
-the map go from 90.8% to 92.0%, none wrong.
+the map go from 90.8% to 92.0%, none wrong (the SeqSLAM thumbnail, on which the filter
+was chosen; Nordland's preset is XFeat's cells since 2026-12-22: ``holistic.PRESETS``).
 A hold on the score alone (hysteresis) is not adopted: through 40 spliced frames of
 elsewhere it stays "in the map" too. The HMM's answer is held below ``min_score`` only
 while the run stays locked and each frame backs the held node (``hold_standout``,
 :mod:`topo_nav.mapping.hold`, which gives how it was chosen and what it costs): on our
-whole half through ``Localiser.localise_sequence``, 92.0% -> 97.1%, none wrong.
+whole half through ``Localiser.localise_sequence``, 93.8% -> 97.4%, none wrong.
 """
 
 from __future__ import annotations
@@ -161,8 +162,8 @@ class SequenceConfig:
     same_place: float = field(default=0.02, metadata={"absent": 0.0})
     route_end: str = field(default="leave", metadata={"absent": "stay"})
     min_score: float = 7.5
-    hold_standout: float | None = field(default=0.5, metadata={"absent": None})
-    hold_near: float = field(default=1.0, metadata={"absent": 1.0})
+    hold_standout: float | None = field(default=1.0, metadata={"absent": None})
+    hold_near: float = field(default=0.5, metadata={"absent": 1.0})
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
