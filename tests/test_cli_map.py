@@ -206,7 +206,7 @@ def test_localise_names_the_image_that_does_not_fit_the_map(built, tmp_path, cap
     err = captured.err.strip().splitlines()
     assert captured.out == ""  # no answer for the first image either: every image is read first
     assert len(err) == 1 and err[0].startswith(f"topo-nav: error: {other}: a 640 x 480 image")
-    assert "does not fit the map's camera of 512 x 256 pixels" in err[0]
+    assert err[0].endswith("a 640 x 480 image does not fit the camera's 512 x 256 pixels")
 
 
 @pytest.mark.parametrize(

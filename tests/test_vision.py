@@ -200,7 +200,7 @@ def test_unrelated_views_do_not_match() -> None:
 
 def test_bad_input_messages(views) -> None:
     with pytest.raises(
-        ValueError, match=r"image of shape \(10, 10\) does not fit the camera's 512 x 256"
+        ValueError, match=r"^a 10 x 10 image does not fit the camera's 512 x 256 pixels$"
     ):
         snapshot_from_image(np.zeros((10, 10), np.uint8), CAMERA)
     with pytest.raises(ValueError, match="pairs must be 'ring' or 'all'"):

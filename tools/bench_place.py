@@ -98,15 +98,25 @@ def run(diff: np.ndarray, cfg: SequenceConfig) -> tuple[object, float]:
     return ans, 1e3 * (time.perf_counter() - t) / diff.shape[0]
 
 
-def nordland_rows(summer: np.ndarray, winter: np.ndarray) -> list[tuple[str, float, float]]:
-    """(row name, top-1, ms per query) on one part."""
+#: The holistic presets the Nordland rows compare.
+NORDLAND_PRESETS = ("plain", "nordland-thumbnail", "nordland")
+
+
+def summer_descriptors(summer: np.ndarray) -> dict[str, np.ndarray]:
+    """The map side of one part, each of :data:`NORDLAND_PRESETS`, made once."""
+    return {p: holistic_descriptors(summer, PRESETS[p]) for p in NORDLAND_PRESETS}
+
+
+def nordland_rows(
+    summer: dict[str, np.ndarray], winter: np.ndarray
+) -> list[tuple[str, float, float]]:
+    """(row name, top-1, ms per query) on one part (``summer``: :func:`summer_descriptors`)."""
     rows = []
-    n = len(summer)
+    n = len(winter)
     truth = np.arange(n)
     diffs, query_ms = {}, {}
-    for preset in ("plain", "nordland-thumbnail", "nordland"):
-        c = PRESETS[preset]
-        ds = holistic_descriptors(summer, c)
+    for preset in NORDLAND_PRESETS:
+        c, ds = PRESETS[preset], summer[preset]
         t = time.perf_counter()
         dw = holistic_descriptors(winter, c)
         query_ms[preset] = 1e3 * (time.perf_counter() - t) / n
@@ -135,14 +145,15 @@ def nordland_rows(summer: np.ndarray, winter: np.ndarray) -> list[tuple[str, flo
     return rows
 
 
-def weather_rows(summer: np.ndarray, winter: np.ndarray) -> list[tuple[str, float, float]]:
+def weather_rows(
+    summer: dict[str, np.ndarray], winter: np.ndarray
+) -> list[tuple[str, float, float]]:
     """Single frames of the Nordland thumbnail and of XFeat's cells against winter frames
     made harder (``place_stress.weather``, seed 0): (row name, top-1, ms per query)."""
     rows = []
-    truth = np.arange(len(summer))
+    truth = np.arange(len(winter))
     for preset in ("nordland-thumbnail", "nordland"):
-        c = PRESETS[preset]
-        ds = holistic_descriptors(summer, c)
+        c, ds = PRESETS[preset], summer[preset]
         for kind in WEATHER:
             hard = weather(winter, kind, np.random.default_rng(0))
             t = time.perf_counter()
@@ -261,11 +272,12 @@ def cli_lines(runs: dict, summer, winter) -> list[str]:
     return [*lines, "", what_the_frames_are(summer, winter, runs["whole half, one run"][1])]
 
 
-def negatives(summer: np.ndarray, winter: np.ndarray, cfg: SequenceConfig) -> dict:
-    """Scores of winter queries on a map of the first half's summer frames."""
+def negatives(summer: dict[str, np.ndarray], winter: np.ndarray, cfg: SequenceConfig) -> dict:
+    """Scores of winter queries on a map of the first half's summer frames (``summer``:
+    :func:`summer_descriptors`)."""
     c = PRESETS["nordland"]
-    h = len(summer) // 2
-    ds, dw = holistic_descriptors(summer[:h], c), holistic_descriptors(winter, c)
+    h = len(winter) // 2
+    ds, dw = summer["nordland"][:h], holistic_descriptors(winter, c)
     links = node_links(ds, c.metric)
     d_pos, d_neg = difference_matrix(dw[:h], ds, c.metric), difference_matrix(dw[h:], ds, c.metric)
     pos = localise_differences(d_pos, cfg, links)
@@ -391,14 +403,15 @@ def main(argv: list[str] | None = None) -> int:
     names, summer, winter = load_nordland(args.data / "nordland-64x32")
     cut = round(args.tune * len(names))
     parts = {"tuning": slice(0, cut), "test": slice(cut, len(names))}
-    rows = {k: nordland_rows(summer[s], winter[s]) for k, s in parts.items()}
+    maps = {k: summer_descriptors(summer[s]) for k, s in parts.items()}
+    rows = {k: nordland_rows(maps[k], winter[s]) for k, s in parts.items()}
     runs = cli_runs(args.data / "nordland-64x32", names, parts)
     for k in parts:
         nodes, _, ms = runs[f"{k} part"][1][NOW]
         rows[k].append((SHIPPED, top1(nodes, np.arange(len(nodes))), ms))
-        rows[k] += weather_rows(summer[parts[k]], winter[parts[k]])
+        rows[k] += weather_rows(maps[k], winter[parts[k]])
     cfg = SequenceConfig()
-    neg = {k: negatives(summer[s], winter[s], cfg) for k, s in parts.items()}
+    neg = {k: negatives(maps[k], winter[s], cfg) for k, s in parts.items()}
     threshold = float(np.max(neg["tuning"]["neg"]))
     body = [
         "## Place recognition on real images (issue 12 §2, issue 11 item 4)",

@@ -48,15 +48,15 @@ def _read(paths: list[Path], camera: Any = None) -> Iterator[Any]:
     """The images of ``paths``, one at a time (size-checked before decoding); with a
     ``camera``, each must have its size."""
     from ..files.images import read_image
+    from ..vision.matching import check_image
 
     for p in paths:
         image = read_image(p)
-        h, w = image.shape[:2]
-        if camera is not None and (w, h) != (camera.width, camera.height):
-            raise InputError(
-                f"{p}: a {w} x {h} image does not fit the map's camera of "
-                f"{camera.width} x {camera.height} pixels"
-            )
+        try:
+            if camera is not None:
+                check_image(camera, image)
+        except ValueError as exc:
+            raise InputError(f"{p}: {exc}") from None
         yield image
 
 

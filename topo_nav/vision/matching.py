@@ -214,13 +214,12 @@ class ViewMatch:
         return self.inliers / self.matches if self.matches else 0.0
 
 
-def _check_camera(camera: Camera, image: NDArray[np.uint8]) -> None:
+def check_image(camera: Camera, image: NDArray[np.uint8]) -> None:
+    """Refuse (``ValueError``, one line) an image whose size is not the camera's."""
     shape = np.shape(image)
     if len(shape) < 2 or shape[:2] != (camera.height, camera.width):
-        raise ValueError(
-            f"image of shape {shape} does not fit the camera's "
-            f"{camera.width} x {camera.height} pixels"
-        )
+        got = f"a {shape[1]} x {shape[0]} image" if len(shape) >= 2 else f"an array {shape}"
+        raise ValueError(f"{got} does not fit the camera's {camera.width} x {camera.height} pixels")
 
 
 #: How many times the planar model's inliers the general model must keep for a match to
@@ -305,7 +304,7 @@ def snapshot_from_image(
     makes no thumbnail (a query view: the follower's frames, relocalisation).
     ``pose`` is the ground truth where the source has one (evaluation only).
     """
-    _check_camera(camera, image)
+    check_image(camera, image)
     if config.tiles is not None:
         feats, bearings = tiled_features(image, camera, config.features, config.tiles)
         px, desc = feats.keypoints_px, feats.descriptors
