@@ -158,7 +158,7 @@ def weather_rows(
             hard = weather(winter, kind, np.random.default_rng(0))
             t = time.perf_counter()
             d = difference_matrix(holistic_descriptors(hard, c), ds, c.metric)
-            ms = 1e3 * (time.perf_counter() - t) / len(summer)
+            ms = 1e3 * (time.perf_counter() - t) / len(winter)
             rows.append((f"single frame, `{preset}`, winter {kind}", top1(d.argmin(1), truth), ms))
     return rows
 
