@@ -96,5 +96,6 @@ def test_fisheye_fan_keeps_features_inside_the_image_circle():
     assert cam.in_field(feats.keypoints_px).all()
     off_axis = np.degrees(np.arccos(np.clip(bearings[:, 0], -1, 1)))
     assert off_axis.max() <= 75.0 + 1e-6
-    with pytest.raises(ValueError, match="does not fit"):
+    # The camera's own check (``camera.check_image``), worded as everywhere else.
+    with pytest.raises(ValueError, match=r"^a 320 x 100 image does not fit the camera's 320 x 240"):
         tiled_features(img[:100], cam)

@@ -48,7 +48,7 @@ def _read(paths: list[Path], camera: Any = None) -> Iterator[Any]:
     """The images of ``paths``, one at a time (size-checked before decoding); with a
     ``camera``, each must have its size."""
     from ..files.images import read_image
-    from ..vision.matching import check_image
+    from ..vision.camera import check_image
 
     for p in paths:
         image = read_image(p)

@@ -26,6 +26,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _distortion
+from ._camera_checks import (
+    check_distortion,
+    check_matrix,
+    check_pixels,
+    check_rays,
+    check_size,
+    short,
+)
 
 PIXEL_CENTRE = 0.5
 """Coordinate of pixel 0's centre in topo_nav pixels (OpenCV's is 0)."""
@@ -42,85 +50,6 @@ MODELS = ("equirectangular", "fisheye", "pinhole")
 def pixels_from_opencv(points: ArrayLike) -> NDArray[np.float64]:
     """Shift OpenCV pixel coordinates (centres at integers) to topo_nav's (centres at i + 0.5)."""
     return np.asarray(points, dtype=np.float64).reshape(-1, 2) + PIXEL_CENTRE
-
-
-#: Largest camera side, in pixels; larger is a typo (or a hostile file), not a camera.
-MAX_CAMERA_SIDE = 100_000
-#: Focal lengths and principal points beyond this many pixels (or focal lengths under
-#: :data:`MIN_FOCAL`) overflow the projection arithmetic; no real camera has them.
-MAX_INTRINSIC = 1e7
-MIN_FOCAL = 1e-3
-
-
-def _check_size(width: Any, height: Any) -> None:
-    for name, v in (("width", width), ("height", height)):
-        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v <= 0:
-            raise ValueError(f"camera {name} must be a positive integer, got {_short(v)}")
-        if v > MAX_CAMERA_SIDE:
-            raise ValueError(f"camera {name} must be at most {MAX_CAMERA_SIDE}, got {_short(v)}")
-
-
-def _short(v: Any) -> str:
-    """``repr(v)``, cut to 40 characters (a 400-digit number stays one short line)."""
-    text = repr(v)
-    return text if len(text) <= 40 else f"{text[:20]}...({len(text)} characters)"
-
-
-def _check_pixels(px: ArrayLike) -> NDArray[np.float64]:
-    p = np.asarray(px, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != 2:
-        raise ValueError(f"pixels must have shape (N, 2), got {p.shape}")
-    return p
-
-
-def _check_rays(b: ArrayLike) -> NDArray[np.float64]:
-    r = np.asarray(b, dtype=np.float64)
-    if r.ndim != 2 or r.shape[1] != 3:
-        raise ValueError(f"bearings must have shape (N, 3), got {r.shape}")
-    return r
-
-
-def _check_matrix(K: ArrayLike) -> NDArray[np.float64]:
-    try:
-        k = np.array(K, dtype=np.float64)
-    except (TypeError, ValueError, OverflowError) as exc:
-        raise ValueError(f"camera_matrix must be a 3x3 array of numbers ({exc})") from None
-    if k.shape != (3, 3):
-        raise ValueError(f"camera_matrix must be 3x3, got shape {k.shape}")
-    if not np.all(np.isfinite(k)):
-        raise ValueError("camera_matrix holds non-finite values")
-    if k[0, 0] <= 0 or k[1, 1] <= 0:
-        raise ValueError(f"camera_matrix focal lengths must be positive, got {k[0, 0]}, {k[1, 1]}")
-    if not (MIN_FOCAL <= k[0, 0] <= MAX_INTRINSIC and MIN_FOCAL <= k[1, 1] <= MAX_INTRINSIC):
-        raise ValueError(
-            f"camera_matrix focal lengths must be {MIN_FOCAL:g} to {MAX_INTRINSIC:g} pixels, "
-            f"got {k[0, 0]:g}, {k[1, 1]:g}"
-        )
-    if np.abs(k[:2, :]).max() > MAX_INTRINSIC:
-        raise ValueError(
-            f"camera_matrix skew and principal point must be within {MAX_INTRINSIC:g} pixels"
-        )
-    if k[1, 0] != 0 or k[2, 0] != 0 or k[2, 1] != 0 or k[2, 2] != 1:
-        raise ValueError("camera_matrix must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]]")
-    k.setflags(write=False)
-    return k
-
-
-def _check_distortion(D: ArrayLike, sizes: tuple[int, ...], model: str) -> NDArray[np.float64]:
-    try:
-        d = np.array(D, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError, OverflowError) as exc:
-        raise ValueError(f"distortion_coefficients must be numbers ({exc})") from None
-    if d.size not in sizes:
-        counts = ", ".join(map(str, sizes[:-1])) + " or " if len(sizes) > 1 else ""
-        raise ValueError(
-            f"distortion_coefficients of a {model} camera must hold "
-            f"{counts}{sizes[-1]} values, got {d.size}"
-        )
-    if not np.all(np.isfinite(d)):
-        raise ValueError("distortion_coefficients hold non-finite values")
-    d.setflags(write=False)
-    return d
 
 
 class _Camera:
@@ -158,7 +87,7 @@ class Equirectangular(_Camera):
     height: int
 
     def __post_init__(self) -> None:
-        _check_size(self.width, self.height)
+        check_size(self.width, self.height)
         object.__setattr__(self, "width", int(self.width))
         object.__setattr__(self, "height", int(self.height))
 
@@ -172,7 +101,7 @@ class Equirectangular(_Camera):
 
     def bearings_from_pixels(self, px: ArrayLike) -> NDArray[np.float64]:
         """Unit bearings ``(N, 3)`` (body frame) of pixel coordinates ``(N, 2)``."""
-        p = _check_pixels(px)
+        p = check_pixels(px)
         az = np.pi * (1.0 - 2.0 * p[:, 0] / self.width)
         el = np.pi * (0.5 - p[:, 1] / self.height)
         ce = np.cos(el)
@@ -180,7 +109,7 @@ class Equirectangular(_Camera):
 
     def pixels_from_bearings(self, b: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Pixels ``(N, 2)`` of bearings ``(N, 3)`` and a visibility mask (all but zero rows)."""
-        r = _check_rays(b)
+        r = check_rays(b)
         n = np.linalg.norm(r, axis=1)
         ok = np.isfinite(n) & (n > 0)
         az = np.arctan2(r[:, 1], r[:, 0])
@@ -237,11 +166,11 @@ class Fisheye(_Camera):
     max_angle: float | None = None
 
     def __post_init__(self) -> None:
-        _check_size(self.width, self.height)
+        check_size(self.width, self.height)
         object.__setattr__(self, "width", int(self.width))
         object.__setattr__(self, "height", int(self.height))
-        object.__setattr__(self, "K", _check_matrix(self.K))
-        d = _check_distortion(self.D, (4,), "fisheye")
+        object.__setattr__(self, "K", check_matrix(self.K))
+        d = check_distortion(self.D, (4,), "fisheye")
         object.__setattr__(self, "D", d)
         limit = _monotonic_limit(lambda t: _fisheye_slope(t, d), math.pi)
         if self.max_angle is None:
@@ -303,7 +232,7 @@ class Fisheye(_Camera):
 
     def in_field(self, px: ArrayLike) -> NDArray[np.bool_]:
         """Whether pixels ``(N, 2)`` lie inside the lens's image circle (and the image)."""
-        p = _check_pixels(px)
+        p = check_pixels(px)
         r = np.linalg.norm(self._normalised(p), axis=1)
         return (r <= self.max_distorted_radius) & self.in_image(p)
 
@@ -312,7 +241,7 @@ class Fisheye(_Camera):
 
         Pixels outside the image circle get the bearing at its edge (see :meth:`in_field`).
         """
-        xy = self._normalised(_check_pixels(px))
+        xy = self._normalised(check_pixels(px))
         td = np.linalg.norm(xy, axis=1)
         theta = self.angles_from_distorted(td)
         s = np.sin(theta) / np.where(td > 0, td, 1.0)
@@ -320,7 +249,7 @@ class Fisheye(_Camera):
 
     def pixels_from_bearings(self, b: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Pixels ``(N, 2)`` of bearings ``(N, 3)``; visible: within the field and the image."""
-        r = _check_rays(b)
+        r = check_rays(b)
         rho = np.hypot(r[:, 0], r[:, 1])
         theta = np.arctan2(rho, r[:, 2])
         td = _fisheye_poly(theta, self.D)
@@ -338,7 +267,7 @@ def fisheye150(width: int, height: int) -> Fisheye:
     The 150-degree image circle spans the image's longer side, so the image is
     filled except near its corners (which lie outside the field of view).
     """
-    _check_size(width, height)
+    check_size(width, height)
     half = math.radians(75.0)
     f = max(width, height) / 2.0 / half
     K = np.array(
@@ -370,11 +299,11 @@ class Pinhole(_Camera):
     D: NDArray[np.float64] = field(default_factory=lambda: np.zeros(5))
 
     def __post_init__(self) -> None:
-        _check_size(self.width, self.height)
+        check_size(self.width, self.height)
         object.__setattr__(self, "width", int(self.width))
         object.__setattr__(self, "height", int(self.height))
-        object.__setattr__(self, "K", _check_matrix(self.K))
-        d14 = _distortion.full(_check_distortion(self.D, _distortion.SIZES, "pinhole"))
+        object.__setattr__(self, "K", check_matrix(self.K))
+        d14 = _distortion.full(check_distortion(self.D, _distortion.SIZES, "pinhole"))
         d14.setflags(write=False)
         object.__setattr__(self, "_d14", d14)
         d = _distortion.shortest(d14)
@@ -397,7 +326,7 @@ class Pinhole(_Camera):
 
         The distortion is inverted by vectorised Newton iterations on the 2x2 system.
         """
-        p = _check_pixels(px)
+        p = check_pixels(px)
         k = self.K
         yd = (p[:, 1] - PIXEL_CENTRE - k[1, 2]) / k[1, 1]
         xd = (p[:, 0] - PIXEL_CENTRE - k[0, 2] - k[0, 1] * yd) / k[0, 0]
@@ -407,7 +336,7 @@ class Pinhole(_Camera):
 
     def pixels_from_bearings(self, b: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Pixels ``(N, 2)`` of bearings ``(N, 3)``; visible: in front and in the image."""
-        r = _check_rays(b)
+        r = check_rays(b)
         front = r[:, 2] > 1e-12
         z = np.where(front, r[:, 2], 1.0)
         xy = _distortion.distort(np.stack([r[:, 0] / z, r[:, 1] / z], axis=1), self._d14)  # type: ignore[attr-defined]
@@ -446,6 +375,14 @@ def bearing_grid(camera: Camera) -> NDArray[np.float64]:
 def field_mask(camera: Camera) -> NDArray[np.bool_]:
     """``(H, W)`` bool: pixels that see the world (a fisheye's corners may not; read-only)."""
     return _grid(camera)[1]
+
+
+def check_image(camera: Camera, image: ArrayLike) -> None:
+    """Refuse (``ValueError``, one line) an image whose size is not the camera's."""
+    shape = np.shape(image)
+    if len(shape) < 2 or shape[:2] != (camera.height, camera.width):
+        got = f"a {shape[1]} x {shape[0]} image" if len(shape) >= 2 else f"an array {shape}"
+        raise ValueError(f"{got} does not fit the camera's {camera.width} x {camera.height} pixels")
 
 
 def camera_to_dict(camera: Camera) -> dict[str, Any]:
@@ -489,7 +426,7 @@ def camera_from_dict(data: Any) -> Camera:
             or not isinstance(max_deg, int | float)
             or not 0 < max_deg <= 360  # compares a 400-digit int without converting it
         ):
-            raise ValueError(f"max_angle_deg must be a number in (0, 360], got {_short(max_deg)}")
+            raise ValueError(f"max_angle_deg must be a number in (0, 360], got {short(max_deg)}")
         max_angle = None if max_deg is None else math.radians(max_deg)
         return Fisheye(data["width"], data["height"], data["camera_matrix"], dist, max_angle)
     return Pinhole(data["width"], data["height"], data["camera_matrix"], dist)
@@ -497,4 +434,4 @@ def camera_from_dict(data: Any) -> Camera:
 
 def body_bearings(camera: Camera, bearings: ArrayLike) -> NDArray[np.float64]:
     """Camera-frame bearings ``(N, 3)`` rotated into the body frame (REP 103)."""
-    return _check_rays(bearings) @ camera.body_from_camera.T
+    return check_rays(bearings) @ camera.body_from_camera.T

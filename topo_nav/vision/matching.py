@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from ..core.epipolar import reject_outliers
 from ..core.snapshot import Snapshot
-from .camera import Camera, Equirectangular, Pinhole
+from .camera import Camera, Equirectangular, Pinhole, check_image
 from .features import FeatureConfig, extract_features, match_features
 from .tiles import FISHEYE_FAN, TileConfig, make_tiles, tiled_features
 
@@ -212,14 +212,6 @@ class ViewMatch:
     def inlier_ratio(self) -> float:
         """Inliers over matches (0 when nothing matched)."""
         return self.inliers / self.matches if self.matches else 0.0
-
-
-def check_image(camera: Camera, image: NDArray[np.uint8]) -> None:
-    """Refuse (``ValueError``, one line) an image whose size is not the camera's."""
-    shape = np.shape(image)
-    if len(shape) < 2 or shape[:2] != (camera.height, camera.width):
-        got = f"a {shape[1]} x {shape[0]} image" if len(shape) >= 2 else f"an array {shape}"
-        raise ValueError(f"{got} does not fit the camera's {camera.width} x {camera.height} pixels")
 
 
 #: How many times the planar model's inliers the general model must keep for a match to

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from .camera import BODY_FROM_OPTICAL, PIXEL_CENTRE, Camera, Equirectangular
+from .camera import BODY_FROM_OPTICAL, PIXEL_CENTRE, Camera, Equirectangular, check_image
 from .features import DESCRIPTOR_DTYPE, DESCRIPTOR_SIZE, FeatureConfig, Features, extract_features
 
 
@@ -173,11 +173,7 @@ def tiled_features(
     i + 0.5), strongest (per tile) first; each appears once (the sector rule of this
     module's docstring); a tile's keypoints outside the source's field are dropped.
     """
-    if np.shape(image)[:2] != (camera.height, camera.width):
-        raise ValueError(
-            f"image of shape {np.shape(image)} does not fit the camera's "
-            f"{camera.width} x {camera.height} pixels"
-        )
+    check_image(camera, image)
     features = FeatureConfig() if features is None else features
     tiles = TileConfig() if tiles is None else tiles
     ring = make_tiles(camera, tiles)
