@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .holistic import HolisticConfig
-from .sequence import SequenceConfig
+from .sequence_config import SequenceConfig
 from .vocabulary import InvertedIndex, Vocabulary, binary_codes
 
 INDEX_KIND = "bow-kmajority-tfidf"
