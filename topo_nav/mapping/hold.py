@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 
 
 class HoldSettings(Protocol):
-    """What :func:`backed_hold` reads of its settings (``sequence.SequenceConfig``)."""
+    """What :func:`backed_hold` reads of its settings (``sequence_config.SequenceConfig``)."""
 
     @property
     def min_score(self) -> float: ...
