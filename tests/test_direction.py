@@ -186,7 +186,8 @@ def test_planar_matches_use_the_planar_model() -> None:
 def test_registry_and_errors() -> None:
     assert METHODS == tuple(ESTIMATORS)
     assert METHODS == (
-        "bisector", "bisector-all", "epipolar", "epipolar-refined", "five-point", "planar-2pt"
+        "bisector", "bisector-all", "epipolar", "epipolar-refined", "five-point", "planar-2pt",
+        "planar-2pt-refined",
     )  # fmt: skip
     c, h, _, _ = scene(np.random.default_rng(3))
     with pytest.raises(ValueError, match="method must be one of"):

@@ -11,6 +11,7 @@ from topo_nav.core.planar import (
     planar_pose,
     signed_residuals,
     solve_two_point,
+    unlevel_refinement,
 )
 
 
@@ -125,3 +126,45 @@ def test_cheirality_chooses_the_model_over_more_epipolar_inliers_behind_the_came
         e = estimate_planar(c, h, np.random.default_rng(seed))
         assert _angle_deg(e.t, t1) < 1.0 and abs(e.theta - 0.4) < 0.01, seed
         assert e.front_share > 0.9 and 95 <= e.inlier_count <= 115, (seed, e.inlier_count)
+
+
+def _tilted(rng, n, tilt_deg, noise_deg=0.1, outliers=0.2):
+    """A panorama pair whose current camera is pitched and rolled by ``tilt_deg``: the
+    bearings and the true unit direction home in that camera's frame."""
+    from topo_nav.core.rotations import rotation_from_rpy
+
+    c, h, t, inlier = _scene(rng, n, 0.7, 2.0, noise_deg=noise_deg, outliers=outliers)
+    tilt = rotation_from_rpy(np.deg2rad(tilt_deg), -np.deg2rad(tilt_deg), 0.0).T
+    return c @ tilt.T, h, tilt @ t, inlier
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 3.0])
+def test_unlevel_refinement_frees_the_upright_pose_of_a_tilt(tilt_deg):
+    """At 3 degrees of roll and pitch the upright model's direction is off by degrees;
+    refined with all five degrees of freedom it is within a fraction of one, on the
+    upright pose's side, with the true matches as inliers. On level cameras the
+    refinement keeps the upright answer's accuracy."""
+    errors = {"upright": [], "refined": []}
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        c, h, t_true, inlier = _tilted(rng, 300, tilt_deg)
+        e = estimate_planar(c, h, np.random.default_rng(seed))
+        R, t, fit = unlevel_refinement(e, c, h)
+        assert np.linalg.det(R) == pytest.approx(1.0) and np.linalg.norm(t) == pytest.approx(1.0)
+        assert t @ e.t > 0
+        assert fit[inlier].mean() > 0.95 and fit[~inlier].mean() < 0.1
+        errors["upright"].append(_angle_deg(e.t, t_true))
+        errors["refined"].append(_angle_deg(t, t_true))
+    upright, refined = (float(np.median(v)) for v in errors.values())
+    if tilt_deg:
+        assert upright > 3.0 and refined < 0.3  # measured: 7.3 and 0.05 (medians of 5)
+    else:
+        assert refined < 0.2 and upright < 0.2
+
+
+def test_unlevel_refinement_keeps_the_upright_pose_with_too_few_matches():
+    rng = np.random.default_rng(1)
+    c, h, _, _ = _tilted(rng, 6, 3.0, outliers=0.0)
+    e = estimate_planar(c, h, np.random.default_rng(1))
+    R, t, fit = unlevel_refinement(e, c, h)
+    assert np.array_equal(R, e.R) and np.array_equal(t, e.t) and np.array_equal(fit, e.inliers)

@@ -213,6 +213,7 @@ SOLVERS: dict[str, Callable[..., Answer]] = {
     "general-refined": lambda c, h, rng: solve_general(c, h, rng, refine=True),
     "planar-3pt": solve_planar3,
     "planar-2pt": solve_library("planar-2pt"),
+    "planar-2pt-refined": solve_library("planar-2pt-refined"),
 }
 
 
@@ -355,7 +356,10 @@ TUM_COMBOS = [
     ("rootsift:6500/mp@0.5", "five-point"),
     ("rootsift:6500/mp", "general-refined"),
     ("rootsift:6500/mp", "planar-2pt"),
+    ("rootsift:6500/mp", "planar-2pt-refined"),  # the upright pose freed of the level
     ("xfeat:6500/mp", "five-point"),  # learned, mutual NN: the pinhole comparison of issue 19
+    ("xfeat:6500/mp", "planar-2pt"),
+    ("xfeat:6500/mp", "planar-2pt-refined"),
     # The panoramas' faster settings on real photographs (a 62-degree frame, about a
     # tile's worth): half and a quarter of the features at full size, half at half size.
     ("xfeat:3250/mp", "five-point"),
@@ -492,9 +496,12 @@ def tum_section(args: argparse.Namespace) -> str:
             "550 px, threshold 0.1 deg); `opencv-5pt` is OpenCV's five-point RANSAC plus the "
             "project's robust refinement, the library's before; `general-refined` the "
             "project's eight-point RANSAC on bearings, refined (`core.relative_pose`); "
-            "`planar-2pt` the upright 2-point LO-MSAC (`core.planar`). A hand-held camera is "
-            "not a ground robot: the planar model is here to show what it costs when the "
-            "motion leaves the plane.",
+            "`planar-2pt` the upright 2-point LO-MSAC (`core.planar`), and "
+            "`planar-2pt-refined` its pose refined with all five degrees of freedom "
+            "(`core.planar.unlevel_refinement`, for a camera that is not quite level). A "
+            "hand-held camera is not a ground robot: the planar rows are here to show what "
+            "the upright model costs when the motion leaves the plane, and how much of it "
+            "the refinement wins back on real photographs.",
             "",
             "The gate: what each threshold keeps (spread = the direction's first-order "
             "standard deviation, `Confidence.spread_deg`) on the `default` row and on ORB, "

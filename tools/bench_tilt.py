@@ -26,6 +26,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import dataclasses
 import sys
+import time
 from pathlib import Path
 
 import cv2
@@ -52,14 +53,18 @@ from topo_nav.vision.matching import match_snapshots, snapshot_from_image, visio
 
 cv2.setNumThreads(1)
 TILTS_DEG = (0.0, 0.5, 1.0, 2.0, 4.0)
-#: The default, ``--free-motion``'s, the refined general pose, and PoseLib's five-point.
-METHODS = ("planar-2pt", "epipolar", "epipolar-refined", "five-point")
+#: The default, the upright pose refined as a full one, ``--free-motion``'s, the refined
+#: general pose, and PoseLib's five-point.
+METHODS = ("planar-2pt", "planar-2pt-refined", "epipolar", "epipolar-refined", "five-point")
 NO_ANSWER = 90.0
 
 
-def errors(pairs: int, tilt_deg: float, seed: int) -> dict[str, list[float | None]]:
+def errors(
+    pairs: int, tilt_deg: float, seed: int
+) -> tuple[dict[str, list[float | None]], dict[str, list[float]]]:
     """Each method's error on ``pairs`` rendered pairs with cameras tilted up to
-    ``tilt_deg`` (None: refused)."""
+    ``tilt_deg`` (None: refused), and its CPU time per pair in ms (the gate's checks
+    included)."""
     world = make_world("apartment")
     cam = Equirectangular(1024, 512)
     rng = np.random.default_rng(seed)
@@ -67,6 +72,7 @@ def errors(pairs: int, tilt_deg: float, seed: int) -> dict[str, list[float | Non
     poses = [sample_start_home(world, trial, rng) for _ in range(pairs)]
     vision = dataclasses.replace(vision_config_for(cam, planar=True), planar=False)
     out: dict[str, list[float | None]] = {m: [] for m in METHODS}
+    cpu: dict[str, list[float]] = {m: [] for m in METHODS}
     tilts = [
         np.radians(np.random.default_rng([seed, 1, k]).uniform(-tilt_deg, tilt_deg, 4))
         for k in range(pairs)
@@ -83,24 +89,28 @@ def errors(pairs: int, tilt_deg: float, seed: int) -> dict[str, list[float | Non
         truth = body.T @ np.subtract(home[:3], cur[:3])
         truth /= np.linalg.norm(truth)
         for method in METHODS:
+            start = time.process_time()
             try:
                 est = estimate_home_direction(match, method, np.random.default_rng([seed, k]),
                                               gate=gate_for(cam), flag=flags_for(cam))  # fmt: skip
             except NoDirection:
+                est = None
+            cpu[method].append(1e3 * (time.process_time() - start))
+            if est is None:
                 out[method].append(None)
                 continue
             cos = float(np.clip(est.vector @ truth, -1.0, 1.0))
             out[method].append(float(np.degrees(np.arccos(cos))))
-    return out
+    return out, cpu
 
 
-def row(tilt: float, method: str, errs: list[float | None]) -> list[str]:
+def row(tilt: float, method: str, errs: list[float | None], ms: list[float]) -> list[str]:
     got = np.array([e for e in errs if e is not None])
     aae = (got.sum() + NO_ANSWER * (len(errs) - len(got))) / len(errs)
     med = f"{np.median(got):.2f}" if len(got) else "-"
     name = f"**{method}** (default)" if method == METHODS[0] else method
     return [f"{tilt:g}", name, f"{100 * len(got) / len(errs):.0f}%", f"{aae:.1f}", med,
-            str(int((got > 45).sum()))]  # fmt: skip
+            str(int((got > 45).sum())), f"{np.median(ms):.1f}"]  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -110,18 +120,21 @@ def main(argv: list[str] | None = None) -> int:
     args = bench.parse(argv)
     rows = []
     for tilt in TILTS_DEG:
-        errs = errors(args.pairs, tilt, args.seed)
-        rows += [row(tilt, m, errs[m]) for m in METHODS]
+        errs, cpu = errors(args.pairs, tilt, args.seed)
+        rows += [row(tilt, m, errs[m], cpu[m]) for m in METHODS]
         print(f"tilt {tilt:g} done", file=sys.stderr)
     header = ["tilt up to (deg)", "solver", "answered", "AAE (no answer = 90)",
-              "median answered", "> 45 deg"]  # fmt: skip
+              "median answered", "> 45 deg", "ms a pair (median, one core)"]  # fmt: skip
     bench.publish([
         "## A panorama's direction under camera tilt (rendered, issue 19)",
         "",
         __doc__.split("\n\n")[1].replace("\n", " "),
         "",
         f"{args.pairs} pairs a row, seed {args.seed}; the same poses and tilt draws for "
-        "every solver (`epipolar` is `homing-vector --free-motion`'s).",
+        "every solver (`epipolar` is `homing-vector --free-motion`'s; `planar-2pt-refined` the "
+        "upright pose refined with all five degrees of freedom, "
+        "`core.planar.unlevel_refinement`, not the default). Times are CPU time a pair, one "
+        "core: the estimate and the gate's checks (the forward-backward one solves twice).",
         "",
         table(header, rows),
     ])  # fmt: skip

@@ -28,6 +28,7 @@ METHOD_CHOICES = (
     "epipolar-refined",
     "five-point",
     "planar-2pt",
+    "planar-2pt-refined",
 )
 
 
@@ -60,7 +61,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=METHOD_CHOICES,
         default="auto",
         help="bisector: the paper's law; epipolar: from the essential matrix; "
-        "epipolar-refined / five-point / planar-2pt: see topo_nav.vision.direction; auto "
+        "epipolar-refined / five-point / planar-2pt / planar-2pt-refined (for a camera "
+        "that is not quite level): see topo_nav.vision.direction; auto "
         "(default): the method that measured best for this kind of camera (five-point for "
         "pinhole; planar-2pt for panoramas and fisheyes, epipolar / five-point with "
         "--free-motion)",

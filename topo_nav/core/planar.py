@@ -29,11 +29,14 @@ from .epipolar import (
     _iterations_for,
     _planar_rows,
     _sample_indices,
+    angular_residuals,
     check_bearing_pair,
     check_ransac_settings,
     cheirality_votes,
+    essential_from_pose,
     triangulated_depths,
 )
+from .relative_pose import MIN_REFINED, front_pose, refine_pose
 
 MIN_SAMPLE = 2
 _BATCH = 64  # samples drawn per batch (up to two hypotheses each)
@@ -426,3 +429,44 @@ def _finish(
         front_share=ahead / max(ahead + behind, 1),
         sign_votes=ahead + behind,
     )
+
+
+#: Residual (degrees) under the upright pose within which a match joins the first
+#: refinement of :func:`unlevel_refinement`: the misfit a camera tilted by a few degrees
+#: gives a true match (rendered ``apartment`` at up to 4 degrees: ``tools/bench_tilt.py``).
+UNLEVEL_GATHER_DEG = 5.0
+_UNLEVEL_STEPS = 15  # Levenberg-Marquardt iterations of each refinement: it starts close
+
+
+def unlevel_refinement(
+    estimate: PlanarEstimate,
+    current: ArrayLike,
+    home: ArrayLike,
+    *,
+    threshold_deg: float = 1.0,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """The upright pose ``estimate`` of ``current``, ``home`` ``(N, 3)`` refined as a full
+    relative pose, for cameras that are not quite level.
+
+    The upright model picks the pose among the matches, and a tilt of a few degrees
+    leaves it nearly right; but its misfit grows with the tilt and pulls the direction
+    off. So the matches within :data:`UNLEVEL_GATHER_DEG` of the upright pose are refined
+    with all five degrees of freedom (:func:`topo_nav.core.relative_pose.refine_pose`,
+    robust Levenberg-Marquardt on the epipolar residuals), then those within
+    ``threshold_deg`` of that pose once more; cheirality picks the sign of ``t``
+    (:func:`~topo_nav.core.relative_pose.front_pose`). Returns ``(R, t, inliers)``: the
+    upright pose and its inliers where fewer than
+    :data:`~topo_nav.core.relative_pose.MIN_REFINED` matches fit.
+    """
+    c, h = check_bearing_pair(current, home)
+    R, t = estimate.R, estimate.t
+    for gather in (UNLEVEL_GATHER_DEG, threshold_deg):
+        near = angular_residuals(essential_from_pose(R, t), c, h) < np.deg2rad(gather)
+        if near.sum() < MIN_REFINED:
+            break
+        R, t, _ = refine_pose(R, t, c[near], h[near], iterations=_UNLEVEL_STEPS)
+    fit = angular_residuals(essential_from_pose(R, t), c, h) < np.deg2rad(threshold_deg)
+    if fit.sum() < MIN_REFINED:
+        return estimate.R, estimate.t, estimate.inliers
+    R, t = front_pose(R, t, c[fit], h[fit])
+    return R, t, fit

@@ -50,9 +50,9 @@ def _residuals(
     tx[:, 0, 1], tx[:, 0, 2], tx[:, 1, 2] = -t[:, 2], t[:, 1], -t[:, 0]
     tx -= np.swapaxes(tx, 1, 2)
     E = tx @ R
-    Eh = np.einsum("kij,nj->kni", E, h)
-    Etc = np.einsum("kji,nj->kni", E, c)
-    s = np.einsum("kni,ni->kn", Eh, c)
+    Eh = h @ np.swapaxes(E, 1, 2)  # (K, N, 3); matmul is several times einsum's speed
+    Etc = c @ E
+    s = np.sum(Eh * c, axis=2)
     den = np.sqrt(np.maximum(np.sum(Eh * Eh, axis=2) + np.sum(Etc * Etc, axis=2), 1e-24))
     return s / den
 

@@ -19,6 +19,14 @@ Every estimator takes a :class:`~topo_nav.vision.matching.ViewMatch` and returns
   sphere. It answers no direction when the inliers leave it poorly conditioned. On an
   ``unlevel`` match (the two cameras are not level with each other,
   ``VisionConfig.level_check``) it is ``"epipolar"``.
+- ``"planar-2pt-refined"``: ``"planar-2pt"``'s pose refined with all five degrees of
+  freedom (:func:`topo_nav.core.planar.unlevel_refinement`), for a camera that is not
+  quite level (a tripod levelled by eye, a hand-held 360-degree camera). Not the
+  default: on rendered 1024 x 512 panoramas tilted by up to 0 / 1 / 2 / 4 degrees it
+  gives AAE 0.4 / 0.5 / 2.1 / 9.7 degrees against the upright pose's 0.3 / 2.1 / 8.3 /
+  16.7, at 2.9x its time without tilt (54 against 18 ms a pair, the gate's checks
+  included; ``tools/bench_tilt.py``); nothing real here is a panorama to choose it on.
+  On an ``unlevel`` match it is ``"epipolar"`` too.
 - ``"five-point"``: PoseLib's LO-RANSAC with the five-point solver (Nistér, "An
   efficient solution to the five-point relative pose problem", PAMI 2004) and its
   bundle refinement, on every descriptor match ahead of the camera. Needs features in
@@ -62,7 +70,7 @@ from ..core.epipolar import (
     relative_pose,
 )
 from ..core.homing import homing_vector
-from ..core.planar import estimate_planar
+from ..core.planar import estimate_planar, unlevel_refinement
 from ..core.relative_pose import (
     MIN_REFINED,
     derotated_parallax_rad,
@@ -227,6 +235,18 @@ def _planar_two_point(match: ViewMatch, rng: np.random.Generator, config: Direct
     return e.R, e.t, with_checks(conf, e.R, e.t, c[e.inliers], h[e.inliers], True, votes)
 
 
+def _planar_refined(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
+    if match.unlevel:
+        return _epipolar(match, rng, config)
+    c, h = match.matched_current_bearings, match.matched_home_bearings
+    e = estimate_planar(c, h, rng) if len(c) >= 3 else None
+    if e is None:
+        raise NoDirection(f"planar-2pt-refined homing found no pose in {len(c)} matches")
+    R, t, fit = unlevel_refinement(e, c, h)
+    conf = Confidence(int(fit.sum()), float(fit.mean()), direction_std_deg(R, t, c[fit], h[fit]))
+    return R, t, with_checks(conf, R, t, c[fit], h[fit], True)  # sign votes of the refined pose
+
+
 #: The pose of each estimator: ``(R, t, confidence)``, ``R`` current_from_home (the
 #: best rotation between the inlier bearings for the bisector law, which has none).
 POSES: dict[str, Callable[[ViewMatch, np.random.Generator, DirectionConfig], _Pose]] = {
@@ -236,6 +256,7 @@ POSES: dict[str, Callable[[ViewMatch, np.random.Generator, DirectionConfig], _Po
     "epipolar-refined": _refined,
     "five-point": _five_point,
     "planar-2pt": _planar_two_point,
+    "planar-2pt-refined": _planar_refined,
 }
 
 
