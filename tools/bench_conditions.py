@@ -39,7 +39,7 @@ from topo_nav.sim.sweep import (  # noqa: E402
     write_trials_csv,
 )
 from topo_nav.sim.world_maps import ensure_world_map  # noqa: E402
-from topo_nav.vision.direction import best_method_for  # noqa: E402
+from topo_nav.vision.direction import METHODS, best_method_for  # noqa: E402
 
 REACH_M = 0.25  # as tools/bench_follow.py: arrival reported and this close to the goal
 TARGET = 0.9
@@ -52,8 +52,9 @@ def _one(map_dir: str, job: dict[str, Any]) -> dict[str, Any]:
     name = job["condition"].split(",")[0]
     names = () if name == "none" else (name,)
     learn = bool(job.get("learn"))
+    direction = job.get("direction", "auto")
     config = FollowConfig(
-        direction=best_method_for(m.camera, planar=True),
+        direction=best_method_for(m.camera, planar=True) if direction == "auto" else direction,
         learn=learn,
         on_no_direction=job.get("on_no_direction", "law"),
     )
@@ -122,6 +123,12 @@ def main(argv: list[str] | None = None) -> int:
         default=FollowConfig().on_no_direction,
         help="the follower's answer to 'no direction' (FollowConfig.on_no_direction)",
     )
+    p.add_argument(
+        "--direction",
+        choices=("auto", *METHODS),
+        default="auto",
+        help="the follower's direction estimator (auto: best_method_for the map's camera)",
+    )
     p.add_argument("--quick", action="store_true", help="3 routes per condition, print only")
     p.add_argument(
         "--no-learn", action="store_true", help="leave out the night row on a learned map"
@@ -143,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
             seed = args.seed * 1000 + i
             jobs.append(
                 {"condition": c, "start": s, "goal": g, "seed": seed, "condition_seed": seed,
-                 "on_no_direction": args.on_no_direction}
+                 "on_no_direction": args.on_no_direction, "direction": args.direction}
             )  # fmt: skip
 
     def show(_: int, r: dict[str, Any]) -> dict[str, Any]:
@@ -199,8 +206,9 @@ def main(argv: list[str] | None = None) -> int:
         f"under one condition of `topo_nav.sim.conditions` at a time (`none` is the plain "
         f"`SimRobot` view), on the same {len(pairs)} random node pairs, each route with its "
         f"own condition seed (furniture layout, people, lamps, camera offset). The follower "
-        f"and its settings are those of `tools/bench_follow.py` (direction from "
-        f"`best_method_for`; where it finds no direction: `{args.on_no_direction}`, "
+        f"and its settings are those of `tools/bench_follow.py` (direction "
+        f"{'from `best_method_for`' if args.direction == 'auto' else f'`{args.direction}`'}; "
+        f"where it finds no direction: `{args.on_no_direction}`, "
         f"`FollowConfig.on_no_direction`; a target that does not match from the node "
         f"before it is bridged, `FollowConfig.bridge`; a view the relocaliser finds "
         f"nowhere is placed among the nodes around the leg, `near_min_inliers`). A route "
