@@ -13,9 +13,11 @@ frame, as the held-back panoramas measure it (an upright solver's answer is hori
 so it is off by up to the tilt itself); a refusal counts 90 degrees.
 
 Rendered, not photographed: a check of how the solvers behave, never a choice of
-default.
+default. Beside it (section ``tilt-real``), real TUM pairs that the motion capture levels
+with each other and that are then tilted alike: the upright solvers on real matches,
+noise and outliers, beside the pinhole's own default.
 
-    python tools/bench_tilt.py [--pairs 30] [--no-write]
+    python tools/bench_tilt.py [--pairs 30] [--no-real] [--no-write]
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+import argparse
 import dataclasses
 import sys
 import time
@@ -36,20 +39,28 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
-from bench_real_pairs import render_views  # noqa: E402
+from bench_real_pairs import DEFAULT_DATA, FeatureSpec, near_pairs, render_views  # noqa: E402
 
 from tools.kit import Benchmark, table  # noqa: E402
 from topo_nav.core.rotations import rotation_from_rpy  # noqa: E402
+from topo_nav.core.snapshot import Snapshot  # noqa: E402
+from topo_nav.io.tum import DEFAULT_MAX_GAP_S, load_tum  # noqa: E402
 from topo_nav.sim.floorplan import make_world  # noqa: E402
 from topo_nav.sim.vision_homing import VisionTrialConfig, homing_robot, sample_start_home  # noqa: E402
-from topo_nav.vision.camera import Equirectangular  # noqa: E402
+from topo_nav.vision.camera import BODY_FROM_OPTICAL, Camera, Equirectangular  # noqa: E402
 from topo_nav.vision.direction import (  # noqa: E402
     NoDirection,
     estimate_home_direction,
     flags_for,
     gate_for,
 )
-from topo_nav.vision.matching import match_snapshots, snapshot_from_image, vision_config_for  # noqa: E402
+from topo_nav.vision.features import match_features  # noqa: E402
+from topo_nav.vision.matching import (  # noqa: E402
+    ViewMatch,
+    match_snapshots,
+    snapshot_from_image,
+    vision_config_for,
+)
 
 cv2.setNumThreads(1)
 TILTS_DEG = (0.0, 0.5, 1.0, 2.0, 4.0)
@@ -57,6 +68,11 @@ TILTS_DEG = (0.0, 0.5, 1.0, 2.0, 4.0)
 #: general pose, and PoseLib's five-point.
 METHODS = ("planar-2pt", "planar-2pt-refined", "epipolar", "epipolar-refined", "five-point")
 NO_ANSWER = 90.0
+#: Real photographs: the upright solvers against the pinhole default, on pairs whose
+#: move leaves the first camera's horizontal plane by less than MAX_ELEVATION_DEG.
+REAL_METHODS = ("planar-2pt", "planar-2pt-refined", "five-point")
+REAL_TILTS_DEG = (0.0, 1.0, 2.0, 4.0)
+MAX_ELEVATION_DEG = 2.0
 
 
 def errors(
@@ -104,11 +120,73 @@ def errors(
     return out, cpu
 
 
-def row(tilt: float, method: str, errs: list[float | None], ms: list[float]) -> list[str]:
+def level_pairs(data: Path) -> tuple[Camera, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+    """The TUM camera and its real pairs under 1 m apart whose move is within
+    :data:`MAX_ELEVATION_DEG` of the first camera's horizontal: the matched body bearings
+    (the pinhole default's features), the second view's turned by the motion capture's
+    rotation to be level with the first, and the true unit direction home in the first
+    camera's body frame."""
+    seq = load_tum(data, max_gap=DEFAULT_MAX_GAP_S)
+    cam, frames = seq.camera, seq.frames
+    spec = FeatureSpec("default")
+    views = [spec.extract(cv2.imread(str(f.image_path), cv2.IMREAD_COLOR), cam) for f in frames]
+    body = [f.world_from_camera @ BODY_FROM_OPTICAL.T for f in frames]  # world_from_body
+    out = []
+    for i, j in near_pairs(frames, 1.0)[0]:
+        d = body[i].T @ (frames[j].position - frames[i].position)
+        if abs(d[2]) >= np.linalg.norm(d) * np.sin(np.radians(MAX_ELEVATION_DEG)):
+            continue
+        m = match_features(views[i][0], views[j][0], spec.vision(cam).features)
+        if len(m) < 8:
+            continue
+        R = body[i].T @ body[j]  # i_from_j; its yaw stays, its tilt is taken out
+        yaw = np.arctan2(R[1, 0], R[0, 0])
+        level = rotation_from_rpy(0.0, 0.0, yaw).T @ R
+        out.append((views[i][1][m[:, 0]], views[j][1][m[:, 1]] @ level.T, d / np.linalg.norm(d)))
+    return cam, out
+
+
+def real_errors(
+    cam: Camera,
+    pairs: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    tilt_deg: float,
+    seed: int,
+) -> tuple[dict[str, list[float | None]], dict[str, list[float]]]:
+    """:func:`errors` on levelled real pairs, each camera then pitched and rolled by up to
+    ``tilt_deg`` (seeded), under the pinhole's gate and flags."""
+    gate, flag = gate_for(cam), flags_for(cam)
+    out: dict[str, list[float | None]] = {m: [] for m in REAL_METHODS}
+    cpu: dict[str, list[float]] = {m: [] for m in REAL_METHODS}
+    for k, (c, h, d) in enumerate(pairs):
+        a = np.radians(np.random.default_rng([seed, 2, k]).uniform(-tilt_deg, tilt_deg, 4))
+        tc, th = rotation_from_rpy(a[0], a[1], 0.0), rotation_from_rpy(a[2], a[3], 0.0)
+        n = len(c)
+        snaps = [
+            Snapshot(np.zeros((n, 2)), b, np.zeros((n, 32), np.uint8)) for b in (c @ tc, h @ th)
+        ]
+        ids = np.arange(n)
+        match = ViewMatch(*snaps, np.stack([ids, ids], axis=1), np.ones(n, dtype=bool))
+        truth = tc.T @ d
+        for method in REAL_METHODS:
+            start = time.process_time()
+            try:
+                est = estimate_home_direction(match, method, np.random.default_rng([seed, k]),
+                                              gate=gate, flag=flag)  # fmt: skip
+            except NoDirection:
+                est = None
+            cpu[method].append(1e3 * (time.process_time() - start))
+            cos = None if est is None else float(np.clip(est.vector @ truth, -1.0, 1.0))
+            out[method].append(None if cos is None else float(np.degrees(np.arccos(cos))))
+    return out, cpu
+
+
+def row(
+    tilt: float, method: str, errs: list[float | None], ms: list[float], default: str = METHODS[0]
+) -> list[str]:
     got = np.array([e for e in errs if e is not None])
     aae = (got.sum() + NO_ANSWER * (len(errs) - len(got))) / len(errs)
     med = f"{np.median(got):.2f}" if len(got) else "-"
-    name = f"**{method}** (default)" if method == METHODS[0] else method
+    name = f"**{method}** (default)" if method == default else method
     return [f"{tilt:g}", name, f"{100 * len(got) / len(errs):.0f}%", f"{aae:.1f}", med,
             str(int((got > 45).sum())), f"{np.median(ms):.1f}"]  # fmt: skip
 
@@ -117,6 +195,8 @@ def main(argv: list[str] | None = None) -> int:
     bench = Benchmark(__doc__, __file__)
     bench.parser.add_argument("--pairs", type=int, default=30)
     bench.parser.add_argument("--seed", type=int, default=0)
+    bench.parser.add_argument("--data", type=Path, default=DEFAULT_DATA, help="TUM sequence")
+    bench.parser.add_argument("--no-real", action="store_true", help="skip the real pairs")
     args = bench.parse(argv)
     rows = []
     for tilt in TILTS_DEG:
@@ -138,7 +218,33 @@ def main(argv: list[str] | None = None) -> int:
         "",
         table(header, rows),
     ])  # fmt: skip
+    if not args.no_real:
+        bench.publish(real_section(args, header), part="real")
     return 0
+
+
+def real_section(args: argparse.Namespace, header: list[str]) -> list[str]:
+    cam, pairs = level_pairs(args.data)
+    rows = []
+    for tilt in REAL_TILTS_DEG:
+        errs, cpu = real_errors(cam, pairs, tilt, args.seed)
+        rows += [row(tilt, m, errs[m], cpu[m], default="five-point") for m in REAL_METHODS]
+    return [
+        "## The upright solvers under tilt on real photographs (TUM, issue 19)",
+        "",
+        f"The real TUM pairs under 1 m apart (`{args.data.name}`, 640 x 480 pinhole, "
+        f"hand-held) whose move stays within {MAX_ELEVATION_DEG:g} deg of the first "
+        f"camera's horizontal: {len(pairs)} pairs. The pinhole default's matches; the second "
+        "view's bearings turned by the motion capture's rotation so that the two cameras are "
+        "level with each other, then each camera pitched and rolled by up to T (seeded), "
+        "under the pinhole's gate and flags. Error against the true direction in the first "
+        "camera's tilted body frame; a refusal counts 90 deg. A 60-degree pinhole is a "
+        "narrow view for an upright model (its default is five-point, shown beside): these "
+        "rows say how the upright pose and its refinement bear a tilt on real matches, "
+        "real noise and real outliers, not which solver a panorama should take.",
+        "",
+        table(header, rows),
+    ]
 
 
 if __name__ == "__main__":
