@@ -495,3 +495,21 @@ def test_a_pinhole_answer_from_few_of_its_matches_is_flagged() -> None:
     assert DEFAULT_FLAGS.flags(few) == ()
     with pytest.raises(ValueError, match=r"min_inlier_ratio must lie in \[0, 1\], got 1.5"):
         FlagChecks(min_inlier_ratio=1.5)
+
+
+def test_the_refined_upright_pose_bears_a_tilt_the_upright_one_does_not() -> None:
+    """Both cameras of an all-round pair pitched and rolled by 2 degrees: through the one
+    entry point, ``planar-2pt`` is off by degrees and ``planar-2pt-refined`` by a fraction
+    of one, with the refined pose's own inliers and spread as its confidence."""
+    from tests.test_planar import _tilted
+
+    off = {"planar-2pt": [], "planar-2pt-refined": []}
+    for seed in range(3):
+        c, h, truth, inlier = _tilted(np.random.default_rng(seed), 300, 2.0)
+        for method, errors in off.items():
+            d = estimate_home_direction(view_match(c, h), method, np.random.default_rng(seed))
+            errors.append(angle_deg(d.vector, truth))
+            if method == "planar-2pt-refined":
+                assert d.confidence.inliers >= 0.95 * inlier.sum() and d.confidence.spread_deg < 1
+    # measured: the upright pose 4.6-8.6 deg off on 51-66 inliers, the refined 0.03-0.14
+    assert np.median(off["planar-2pt"]) > 4.0 and max(off["planar-2pt-refined"]) < 0.3
