@@ -163,16 +163,21 @@ def solve_opencv(c, h, rng) -> Answer:
     return Answer(BODY_FROM_OPTICAL @ t, int(inl.sum()), float(inl.sum() / len(c)))
 
 
+def bearing_match(c: NDArray[np.float64], h: NDArray[np.float64]) -> ViewMatch:
+    """A match of bearing rows ``c[i]`` and ``h[i]`` ``(N, 3)``, every row verified: what
+    an estimator sees of matches made outside the library's own matching."""
+    n = len(c)
+    snap = (Snapshot(np.zeros((n, 2)), b, np.zeros((n, 32), np.uint8)) for b in (c, h))
+    ids = np.arange(n)
+    return ViewMatch(*snap, np.stack([ids, ids], axis=1), np.ones(n, bool))
+
+
 def solve_library(method: str) -> Callable[..., Answer]:
     """The library's estimator ``method`` on every match, ungated (the gate is applied after)."""
 
     def solve(c, h, rng) -> Answer:
-        n = len(c)
-        snap = (Snapshot(np.zeros((n, 2)), b, np.zeros((n, 32), np.uint8)) for b in (c, h))
-        ids = np.arange(n)
-        vm = ViewMatch(*snap, np.stack([ids, ids], axis=1), np.ones(n, bool))
         try:
-            d = estimate_home_direction(vm, method, rng, gate=None)
+            d = estimate_home_direction(bearing_match(c, h), method, rng, gate=None)
         except NoDirection:
             return Answer(None)
         k = d.confidence

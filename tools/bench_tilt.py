@@ -39,11 +39,16 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
-from bench_real_pairs import DEFAULT_DATA, FeatureSpec, near_pairs, render_views  # noqa: E402
+from bench_real_pairs import (  # noqa: E402
+    DEFAULT_DATA,
+    FeatureSpec,
+    bearing_match,
+    near_pairs,
+    render_views,
+)
 
 from tools.kit import Benchmark, table  # noqa: E402
 from topo_nav.core.rotations import rotation_from_rpy  # noqa: E402
-from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.io.tum import DEFAULT_MAX_GAP_S, load_tum  # noqa: E402
 from topo_nav.sim.floorplan import make_world  # noqa: E402
 from topo_nav.sim.vision_homing import VisionTrialConfig, homing_robot, sample_start_home  # noqa: E402
@@ -75,9 +80,34 @@ REAL_TILTS_DEG = (0.0, 1.0, 2.0, 4.0)
 MAX_ELEVATION_DEG = 2.0
 
 
-def errors(
-    pairs: int, tilt_deg: float, seed: int
-) -> tuple[dict[str, list[float | None]], dict[str, list[float]]]:
+Errors = dict[str, list[float | None]]  # per method, degrees; None: refused
+Times = dict[str, list[float]]  # per method, ms
+
+
+def solve_all(
+    match: ViewMatch,
+    truth: np.ndarray,
+    camera: Camera,
+    rng_seed: list[int],
+    out: Errors,
+    cpu: Times,
+) -> None:
+    """Each method of ``out`` on ``match`` under the camera's gate and flags: its error
+    against the unit ``truth`` (None: refused) and its CPU time, appended."""
+    gate, flag = gate_for(camera), flags_for(camera)
+    for method in out:
+        start = time.process_time()
+        try:
+            est = estimate_home_direction(match, method, np.random.default_rng(rng_seed),
+                                          gate=gate, flag=flag)  # fmt: skip
+        except NoDirection:
+            est = None
+        cpu[method].append(1e3 * (time.process_time() - start))
+        cos = None if est is None else float(np.clip(est.vector @ truth, -1.0, 1.0))
+        out[method].append(None if cos is None else float(np.degrees(np.arccos(cos))))
+
+
+def errors(pairs: int, tilt_deg: float, seed: int) -> tuple[Errors, Times]:
     """Each method's error on ``pairs`` rendered pairs with cameras tilted up to
     ``tilt_deg`` (None: refused), and its CPU time per pair in ms (the gate's checks
     included)."""
@@ -87,8 +117,8 @@ def errors(
     trial = VisionTrialConfig(robot=homing_robot(2))
     poses = [sample_start_home(world, trial, rng) for _ in range(pairs)]
     vision = dataclasses.replace(vision_config_for(cam, planar=True), planar=False)
-    out: dict[str, list[float | None]] = {m: [] for m in METHODS}
-    cpu: dict[str, list[float]] = {m: [] for m in METHODS}
+    out: Errors = {m: [] for m in METHODS}
+    cpu: Times = {m: [] for m in METHODS}
     tilts = [
         np.radians(np.random.default_rng([seed, 1, k]).uniform(-tilt_deg, tilt_deg, 4))
         for k in range(pairs)
@@ -103,20 +133,7 @@ def errors(
         match = match_snapshots(*views, np.random.default_rng([seed, k]), vision)
         body = rotation_from_rpy(tilt[1], tilt[0], cur[3])
         truth = body.T @ np.subtract(home[:3], cur[:3])
-        truth /= np.linalg.norm(truth)
-        for method in METHODS:
-            start = time.process_time()
-            try:
-                est = estimate_home_direction(match, method, np.random.default_rng([seed, k]),
-                                              gate=gate_for(cam), flag=flags_for(cam))  # fmt: skip
-            except NoDirection:
-                est = None
-            cpu[method].append(1e3 * (time.process_time() - start))
-            if est is None:
-                out[method].append(None)
-                continue
-            cos = float(np.clip(est.vector @ truth, -1.0, 1.0))
-            out[method].append(float(np.degrees(np.arccos(cos))))
+        solve_all(match, truth / np.linalg.norm(truth), cam, [seed, k], out, cpu)
     return out, cpu
 
 
@@ -129,6 +146,7 @@ def level_pairs(data: Path) -> tuple[Camera, list[tuple[np.ndarray, np.ndarray, 
     seq = load_tum(data, max_gap=DEFAULT_MAX_GAP_S)
     cam, frames = seq.camera, seq.frames
     spec = FeatureSpec("default")
+    features = spec.vision(cam).features
     views = [spec.extract(cv2.imread(str(f.image_path), cv2.IMREAD_COLOR), cam) for f in frames]
     body = [f.world_from_camera @ BODY_FROM_OPTICAL.T for f in frames]  # world_from_body
     out = []
@@ -136,7 +154,7 @@ def level_pairs(data: Path) -> tuple[Camera, list[tuple[np.ndarray, np.ndarray, 
         d = body[i].T @ (frames[j].position - frames[i].position)
         if abs(d[2]) >= np.linalg.norm(d) * np.sin(np.radians(MAX_ELEVATION_DEG)):
             continue
-        m = match_features(views[i][0], views[j][0], spec.vision(cam).features)
+        m = match_features(views[i][0], views[j][0], features)
         if len(m) < 8:
             continue
         R = body[i].T @ body[j]  # i_from_j; its yaw stays, its tilt is taken out
@@ -151,32 +169,15 @@ def real_errors(
     pairs: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
     tilt_deg: float,
     seed: int,
-) -> tuple[dict[str, list[float | None]], dict[str, list[float]]]:
+) -> tuple[Errors, Times]:
     """:func:`errors` on levelled real pairs, each camera then pitched and rolled by up to
     ``tilt_deg`` (seeded), under the pinhole's gate and flags."""
-    gate, flag = gate_for(cam), flags_for(cam)
-    out: dict[str, list[float | None]] = {m: [] for m in REAL_METHODS}
-    cpu: dict[str, list[float]] = {m: [] for m in REAL_METHODS}
+    out: Errors = {m: [] for m in REAL_METHODS}
+    cpu: Times = {m: [] for m in REAL_METHODS}
     for k, (c, h, d) in enumerate(pairs):
         a = np.radians(np.random.default_rng([seed, 2, k]).uniform(-tilt_deg, tilt_deg, 4))
         tc, th = rotation_from_rpy(a[0], a[1], 0.0), rotation_from_rpy(a[2], a[3], 0.0)
-        n = len(c)
-        snaps = [
-            Snapshot(np.zeros((n, 2)), b, np.zeros((n, 32), np.uint8)) for b in (c @ tc, h @ th)
-        ]
-        ids = np.arange(n)
-        match = ViewMatch(*snaps, np.stack([ids, ids], axis=1), np.ones(n, dtype=bool))
-        truth = tc.T @ d
-        for method in REAL_METHODS:
-            start = time.process_time()
-            try:
-                est = estimate_home_direction(match, method, np.random.default_rng([seed, k]),
-                                              gate=gate, flag=flag)  # fmt: skip
-            except NoDirection:
-                est = None
-            cpu[method].append(1e3 * (time.process_time() - start))
-            cos = None if est is None else float(np.clip(est.vector @ truth, -1.0, 1.0))
-            out[method].append(None if cos is None else float(np.degrees(np.arccos(cos))))
+        solve_all(bearing_match(c @ tc, h @ th), tc.T @ d, cam, [seed, k], out, cpu)
     return out, cpu
 
 

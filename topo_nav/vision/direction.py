@@ -71,7 +71,7 @@ from ..core.epipolar import (
     relative_pose,
 )
 from ..core.homing import homing_vector
-from ..core.planar import estimate_planar, unlevel_refinement
+from ..core.planar import PlanarEstimate, estimate_planar, unlevel_refinement
 from ..core.relative_pose import (
     MIN_REFINED,
     derotated_parallax_rad,
@@ -223,13 +223,22 @@ def _five_point(match: ViewMatch, rng: np.random.Generator, config: DirectionCon
     return R, t, with_checks(conf, R, t, c[mask], h[mask], True, (ahead, behind))
 
 
-def _planar_two_point(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
-    if match.unlevel:  # the views are not level with each other: no upright model fits
-        return _epipolar(match, rng, config)
+def _upright(
+    match: ViewMatch, rng: np.random.Generator, method: str
+) -> tuple[NDArray[np.float64], NDArray[np.float64], PlanarEstimate]:
+    """Every descriptor match's bearings and their upright planar pose (``NoDirection``
+    if none)."""
     c, h = match.matched_current_bearings, match.matched_home_bearings
     e = estimate_planar(c, h, rng) if len(c) >= 3 else None
     if e is None:
-        raise NoDirection(f"planar-2pt homing found no pose in {len(c)} matches")
+        raise NoDirection(f"{method} homing found no pose in {len(c)} matches")
+    return c, h, e
+
+
+def _planar_two_point(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
+    if match.unlevel:  # the views are not level with each other: no upright model fits
+        return _epipolar(match, rng, config)
+    c, h, e = _upright(match, rng, "planar-2pt")
     conf = Confidence(e.inlier_count, e.inlier_ratio, e.direction_std_deg)
     ahead = round(e.front_share * e.sign_votes)
     votes = (ahead, e.sign_votes - ahead)
@@ -237,15 +246,12 @@ def _planar_two_point(match: ViewMatch, rng: np.random.Generator, config: Direct
 
 
 def _planar_refined(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
-    if match.unlevel:
+    if match.unlevel:  # as planar-2pt
         return _epipolar(match, rng, config)
-    c, h = match.matched_current_bearings, match.matched_home_bearings
-    e = estimate_planar(c, h, rng) if len(c) >= 3 else None
-    if e is None:
-        raise NoDirection(f"planar-2pt-refined homing found no pose in {len(c)} matches")
+    c, h, e = _upright(match, rng, "planar-2pt-refined")
     R, t, fit = unlevel_refinement(e, c, h)
     conf = Confidence(int(fit.sum()), float(fit.mean()), direction_std_deg(R, t, c[fit], h[fit]))
-    return R, t, with_checks(conf, R, t, c[fit], h[fit], True)  # sign votes of the refined pose
+    return R, t, with_checks(conf, R, t, c[fit], h[fit], True)  # the refined pose's sign votes
 
 
 #: The pose of each estimator: ``(R, t, confidence)``, ``R`` current_from_home (the

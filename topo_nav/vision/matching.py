@@ -296,11 +296,11 @@ def snapshot_from_image(
     makes no thumbnail (a query view: the follower's frames, relocalisation).
     ``pose`` is the ground truth where the source has one (evaluation only).
     """
-    check_image(camera, image)
-    if config.tiles is not None:
+    if config.tiles is not None:  # tiled_features checks the image's size itself
         feats, bearings = tiled_features(image, camera, config.features, config.tiles)
         px, desc = feats.keypoints_px, feats.descriptors
     else:
+        check_image(camera, image)
         feats = extract_features(image, config.features, wrap=isinstance(camera, Equirectangular))
         px, desc = feats.keypoints_px, feats.descriptors
         in_field = getattr(camera, "in_field", None)
