@@ -24,10 +24,11 @@ Every estimator takes a :class:`~topo_nav.vision.matching.ViewMatch` and returns
   quite level (a tripod levelled by eye, a hand-held 360-degree camera). Not the
   default: on rendered 1024 x 512 panoramas tilted by up to 0 / 1 / 2 / 4 degrees it
   gives AAE 0.4 / 0.5 / 2.1 / 9.7 degrees against the upright pose's 0.3 / 2.1 / 8.3 /
-  16.7, at 2.7x its time without tilt (52 against 20 ms a pair, the gate's checks
-  included), and on real TUM pairs levelled by the motion capture and tilted alike a
-  median of 1.1-1.5 degrees against 3.2-32.6 (``tools/bench_tilt.py``); nothing real
-  here is a panorama to choose it on. On an ``unlevel`` match it is ``"epipolar"`` too.
+  16.7, at about three times its time without tilt (52-56 against 18-20 ms a pair,
+  the gate's checks included), and on real TUM pairs levelled by the motion capture
+  and tilted alike a median of 1.1-1.5 degrees against 3.2-32.6
+  (``tools/bench_tilt.py``); nothing real here is a panorama to choose it on. On an
+  ``unlevel`` match it is ``"epipolar"`` too.
 - ``"five-point"``: PoseLib's LO-RANSAC with the five-point solver (Nistér, "An
   efficient solution to the five-point relative pose problem", PAMI 2004) and its
   bundle refinement, on every descriptor match ahead of the camera. Needs features in
