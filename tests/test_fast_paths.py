@@ -7,7 +7,7 @@ import functools
 import numpy as np
 import pytest
 
-from topo_nav.core import epipolar, planar
+from topo_nav.core import epipolar, planar, relative_pose
 from topo_nav.vision import features as feats
 from topo_nav.vision import xfeat
 from topo_nav.vision.features import FeatureConfig, Features, match_features
@@ -181,6 +181,33 @@ def test_epipolar_sine_residuals_are_the_summed_products(shape: tuple[int, ...])
     rng = np.random.default_rng(len(shape) + shape[0])
     E, c, h = rng.standard_normal(shape), _bearings(rng, 257), _bearings(rng, 257)
     assert np.array_equal(epipolar._sine_residuals(E, c, h), _old_sine_residuals(E, c, h))
+
+
+def _sampson_by_definition(R, t, current, home):
+    """``c^T E h / sqrt(|E h|^2 + |E^T c|^2)`` with ``E = [t]_x R``, product by product."""
+    E = epipolar.skew(t) @ R
+    Eh, Etc = home @ E.T, current @ E
+    den = np.sqrt(np.sum(Eh * Eh, axis=1) + np.sum(Etc * Etc, axis=1))
+    return np.sum(Eh * current, axis=1) / den
+
+
+def test_sampson_residuals_and_jacobian_are_the_definition_and_its_differences() -> None:
+    rng = np.random.default_rng(5)
+    c, h = _bearings(rng, 301), _bearings(rng, 301)
+    R = relative_pose._expm(rng.standard_normal(3))
+    t = rng.standard_normal(3)
+    t /= np.linalg.norm(t)
+    basis = relative_pose._tangent(t)
+    forms = relative_pose._forms(c, h)
+    r, J = relative_pose._sampson(R, t, forms, basis)
+    assert np.allclose(r, _sampson_by_definition(R, t, c, h), rtol=0, atol=1e-14)
+    assert np.allclose(relative_pose._sampson(R, t, forms)[0], r, rtol=0, atol=1e-15)
+    eps = 1e-6  # central differences along each of the five parameters of _moved
+    for k, step in enumerate(np.eye(5) * eps):
+        ahead = _sampson_by_definition(*relative_pose._moved(R, t, basis, step), c, h)
+        behind = _sampson_by_definition(*relative_pose._moved(R, t, basis, -step), c, h)
+        assert np.allclose(J[:, k], (ahead - behind) / (2 * eps), rtol=0, atol=1e-8)
+    assert np.abs(J).max() > 0.1
 
 
 _GRAY = feats._gray

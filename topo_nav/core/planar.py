@@ -436,6 +436,10 @@ def _finish(
 #: gives a true match (rendered ``apartment`` at up to 4 degrees: ``tools/bench_tilt.py``).
 UNLEVEL_GATHER_DEG = 5.0
 _UNLEVEL_STEPS = 15  # Levenberg-Marquardt iterations of each refinement: it starts close
+#: A refinement stops at a step shorter than this (radians, 0.006 deg): on the rendered
+#: tilted pairs of ``tools/bench_tilt.py`` it leaves every error as at 1e-10, in 38% fewer
+#: steps.
+_UNLEVEL_STEP_TOL = 1e-4
 
 
 def unlevel_refinement(
@@ -464,7 +468,9 @@ def unlevel_refinement(
         near = angular_residuals(essential_from_pose(R, t), c, h) < np.deg2rad(gather)
         if near.sum() < MIN_REFINED:
             break
-        R, t, _ = refine_pose(R, t, c[near], h[near], iterations=_UNLEVEL_STEPS)
+        R, t, _ = refine_pose(
+            R, t, c[near], h[near], iterations=_UNLEVEL_STEPS, step_tol=_UNLEVEL_STEP_TOL
+        )
     fit = angular_residuals(essential_from_pose(R, t), c, h) < np.deg2rad(threshold_deg)
     if fit.sum() < MIN_REFINED:
         return estimate.R, estimate.t, estimate.inliers

@@ -19,54 +19,79 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .epipolar import check_bearing_pair, relative_pose, triangulated_depths
+from .epipolar import check_bearing_pair, relative_pose, skew, triangulated_depths
 
 MIN_REFINED = 8
 _SCALE = float(np.sin(np.deg2rad(0.3)))  # Cauchy scale of the residuals (sine of 0.3 deg)
 
 
+#: ``[e_k]_x`` of the three axes: ``R exp([w]_x)`` moves by ``R [e_k]_x`` per unit of ``w_k``.
+_GENERATORS = np.array([skew(e) for e in np.eye(3)])
+
+
+def _skews(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Cross-product matrices ``(K, 3, 3)`` of vectors ``(K, 3)``."""
+    x = np.zeros((v.shape[0], 3, 3))
+    x[:, 0, 1], x[:, 0, 2], x[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    return x - np.swapaxes(x, 1, 2)
+
+
 def _expm(w: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotation matrices ``(K, 3, 3)`` of rotation vectors ``(K, 3)`` (Rodrigues)."""
-    th = np.linalg.norm(w, axis=1)
-    safe = np.where(th > 1e-12, th, 1.0)
-    k = w / safe[:, None]
-    kx = np.zeros((w.shape[0], 3, 3))
-    kx[:, 0, 1], kx[:, 0, 2], kx[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
-    kx -= np.swapaxes(kx, 1, 2)
-    s = np.where(th > 1e-12, np.sin(th), th)[:, None, None]
-    c = np.where(th > 1e-12, 1 - np.cos(th), 0.5 * th * th)[:, None, None]
-    return np.eye(3) + s * kx + c * (kx @ kx)
+    """The rotation matrix of a rotation vector ``w`` ``(3,)`` (Rodrigues)."""
+    th = float(np.linalg.norm(w))
+    if th < 1e-12:
+        return np.eye(3) + skew(w)
+    k = skew(w / th)
+    return np.eye(3) + np.sin(th) * k + (1.0 - np.cos(th)) * (k @ k)
 
 
-def _residuals(
-    R: NDArray[np.float64], t: NDArray[np.float64], c: NDArray[np.float64], h: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """Sampson-normalised residuals ``(K, N)`` of ``c^T [t]_x R h`` for poses ``(K, ...)``.
+def _forms(c: NDArray[np.float64], h: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The outer products ``c h^T``, ``h h^T`` and ``c c^T`` of each match, ``(3, N, 9)``:
+    contracted with ``E``, ``E^T E`` and ``E E^T`` they give ``c^T E h``, ``|E h|^2`` and
+    ``|E^T c|^2``."""
+    pairs = ((c, h), (h, h), (c, c))
+    return np.stack([(a[:, :, None] * b[:, None, :]).reshape(len(c), 9) for a, b in pairs])
+
+
+def _sampson(
+    R: NDArray[np.float64],
+    t: NDArray[np.float64],
+    forms: NDArray[np.float64],
+    basis: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Sampson-normalised residuals ``(N,)`` of ``c^T [t]_x R h``, and with a tangent
+    ``basis`` of ``t`` their Jacobian ``(N, 5)`` in the parameters of :func:`_moved`
+    (else an empty one).
 
     ``c^T E h / sqrt(|E h|^2 + |E^T c|^2)``: the Sampson error (Hartley & Zisserman,
     Eq. 11.9) with the bearings' full 3-D gradients in place of the image-plane ones.
+    Each term is a contraction of the matches' :func:`_forms` with a matrix of the pose,
+    so the exact derivative costs the same three products, with ``dE = E [e_k]_x`` for a
+    turn about axis ``k`` and ``[b]_x R`` for a move of ``t`` along ``b``.
     """
-    tx = np.zeros((t.shape[0], 3, 3))
-    tx[:, 0, 1], tx[:, 0, 2], tx[:, 1, 2] = -t[:, 2], t[:, 1], -t[:, 0]
-    tx -= np.swapaxes(tx, 1, 2)
-    E = tx @ R
-    Eh = h @ np.swapaxes(E, 1, 2)  # (K, N, 3); matmul is several times einsum's speed
-    Etc = c @ E
-    s = np.sum(Eh * c, axis=2)
-    den = np.sqrt(np.maximum(np.sum(Eh * Eh, axis=2) + np.sum(Etc * Etc, axis=2), 1e-24))
-    return s / den
+    E = skew(t) @ R
+    M = E[None]
+    if basis is not None:
+        M = np.concatenate([M, E @ _GENERATORS, _skews(np.stack(basis)) @ R])
+    pose = np.stack([M, np.swapaxes(M, 1, 2) @ E, M @ E.T]).reshape(3, -1, 9)
+    s, eh, ec = forms @ np.swapaxes(pose, 1, 2)  # (N, K) each: the terms and their derivatives
+    d2 = np.maximum(eh[:, 0] + ec[:, 0], 1e-24)
+    den = np.sqrt(d2)
+    # d(s / den) with d(d2) = 2 h^T dE^T E h + 2 c^T dE E^T c
+    J = (s[:, 1:] - (s[:, :1] / d2[:, None]) * (eh[:, 1:] + ec[:, 1:])) / den[:, None]
+    return s[:, 0] / den, J
 
 
-def _cost(r: NDArray[np.float64]) -> NDArray[np.float64]:
-    return np.sum(np.log1p((r / _SCALE) ** 2), axis=-1)
+def _cost(r: NDArray[np.float64]) -> float:
+    return float(np.sum(np.log1p((r / _SCALE) ** 2)))
 
 
 def _tangent(t: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Two unit vectors spanning the tangent plane of the unit sphere at ``t``."""
-    a = np.array([1.0, 0.0, 0.0]) if abs(t[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(t, a)
+    x, y, z = t
+    e1 = np.array([0.0, z, -y]) if abs(x) < 0.9 else np.array([-z, 0.0, x])  # t x e_x, t x e_y
     e1 /= np.linalg.norm(e1)
-    return e1, np.cross(t, e1)
+    return e1, skew(t) @ e1
 
 
 def _moved(
@@ -75,10 +100,10 @@ def _moved(
     basis: tuple[NDArray[np.float64], NDArray[np.float64]],
     p: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Poses ``(K, 3, 3)``, ``(K, 3)`` moved by parameter rows ``p`` ``(K, 5)``."""
-    Rs = R[None] @ _expm(p[:, :3])
-    ts = t[None] + p[:, 3:4] * basis[0] + p[:, 4:5] * basis[1]
-    return Rs, ts / np.linalg.norm(ts, axis=1, keepdims=True)
+    """The pose moved by parameters ``p`` ``(5,)``: ``R exp([p_:3]_x)``, and ``t`` moved
+    along its tangent ``basis`` by ``p_3:`` and made unit again."""
+    t2 = t + p[3] * basis[0] + p[4] * basis[1]
+    return R @ _expm(p[:3]), t2 / np.linalg.norm(t2)
 
 
 def refine_pose(
@@ -87,41 +112,40 @@ def refine_pose(
     current: NDArray[np.float64],
     home: NDArray[np.float64],
     iterations: int = 40,
+    step_tol: float = 1e-10,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
     """Robust Levenberg-Marquardt refinement of ``(R, t)`` (``P_c = R P_h + t``, unit ``t``).
 
     Minimises the Cauchy loss (scale 0.3 degrees) of the Sampson-normalised epipolar
     residuals over unit bearings ``current``, ``home`` ``(N, 3)`` by iteratively
     reweighted Gauss-Newton steps with Levenberg-Marquardt damping, on a rotation
-    vector and two tangent coordinates of ``t``; returns the refined ``R``, ``t`` and
-    the final cost. Cheirality is not checked here.
+    vector and two tangent coordinates of ``t`` (:func:`_sampson` gives the exact
+    Jacobian); it stops after ``iterations`` steps or a step shorter than ``step_tol``
+    (radians). Returns the refined ``R``, ``t`` and the final cost. Cheirality is not
+    checked here.
     """
     R = np.asarray(R, dtype=np.float64)
     t = np.asarray(t, dtype=np.float64) / np.linalg.norm(t)
-    r = _residuals(R[None], t[None], current, home)[0]
-    f = float(_cost(r))
-    lam, eps = 1e-3, 1e-7
+    forms = _forms(np.asarray(current, dtype=np.float64), np.asarray(home, dtype=np.float64))
+    f, lam = _cost(_sampson(R, t, forms)[0]), 1e-3
     for _ in range(iterations):
         basis = _tangent(t)
-        J = (
-            _residuals(*_moved(R, t, basis, np.eye(5) * eps), current, home) - r[None]
-        ).T / eps  # (N, 5)
+        r, J = _sampson(R, t, forms, basis)
         w = 1.0 / (1.0 + (r / _SCALE) ** 2)  # IRLS weights of the Cauchy loss
         A = (J * w[:, None]).T @ J
         g = (J * w[:, None]).T @ r
         while True:
             dp = -np.linalg.solve(A + lam * (np.diag(np.diag(A)) + 1e-12 * np.eye(5)), g)
-            R2, t2 = _moved(R, t, basis, dp[None])
-            r2 = _residuals(R2, t2, current, home)[0]
-            f2 = float(_cost(r2))
+            R2, t2 = _moved(R, t, basis, dp)
+            f2 = _cost(_sampson(R2, t2, forms)[0])
             if f2 < f:
-                R, t, r, f = R2[0], t2[0], r2, f2
+                R, t, f = R2, t2, f2
                 lam = max(lam / 10.0, 1e-10)
                 break
             lam *= 10.0
             if lam > 1e8:
                 return R, t, f
-        if np.linalg.norm(dp) < 1e-10:
+        if np.linalg.norm(dp) < step_tol:
             break
     return R, t, f
 
