@@ -129,7 +129,7 @@ def test_rendered_panoramas_body_frame(capsys, panoramas) -> None:
     code, out = run_json(capsys, cur, home, "--camera", "equirect", "--method", "epipolar")
     assert code == 0 and angle_deg(out["vector"], truth) < 10.0
     code, out = run_json(capsys, cur, home, "--camera", "equirect")
-    assert code == 0 and out["method"] == "planar-2pt"  # what measured best for panoramas
+    assert code == 0 and out["method"] == "planar-2pt-refined"  # measured best for panoramas
     assert angle_deg(out["vector"], truth) < 5.0
     code, out = run_json(capsys, cur, home, "--camera", "equirect", "--free-motion")
     assert code == 0 and out["method"] == "epipolar"  # off the ground plane

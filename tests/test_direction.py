@@ -218,8 +218,8 @@ def test_a_bug_inside_an_estimator_is_not_read_as_no_direction(monkeypatch) -> N
 
 def test_best_method_for_each_camera() -> None:
     pinhole = Pinhole(64, 48, [[50, 0, 32], [0, 50, 24], [0, 0, 1]])
-    assert best_method_for(Equirectangular(64, 32)) == "planar-2pt"  # a ground robot
-    assert best_method_for(fisheye150(64, 48)) == "planar-2pt"
+    assert best_method_for(Equirectangular(64, 32)) == "planar-2pt-refined"  # a ground robot
+    assert best_method_for(fisheye150(64, 48)) == "planar-2pt-refined"
     assert best_method_for(pinhole) == "five-point"
     assert best_method_for(Equirectangular(64, 32), planar=False) == "epipolar"  # flying
     assert best_method_for(fisheye150(64, 48), planar=False) == "five-point"

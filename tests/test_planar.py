@@ -138,12 +138,12 @@ def _tilted(rng, n, tilt_deg, noise_deg=0.1, outliers=0.2):
     return c @ tilt.T, h, tilt @ t, inlier
 
 
-@pytest.mark.parametrize("tilt_deg", [0.0, 3.0])
+@pytest.mark.parametrize("tilt_deg", [0.5, 3.0])
 def test_unlevel_refinement_frees_the_upright_pose_of_a_tilt(tilt_deg):
     """At 3 degrees of roll and pitch the upright model's direction is off by degrees;
     refined with all five degrees of freedom it is within a fraction of one, on the
-    upright pose's side, with the true matches as inliers. On level cameras the
-    refinement keeps the upright answer's accuracy."""
+    upright pose's side, with the true matches as inliers. Half a degree of tilt is
+    already worth the three extra parameters."""
     errors = {"upright": [], "refined": []}
     for seed in range(5):
         rng = np.random.default_rng(seed)
@@ -156,15 +156,22 @@ def test_unlevel_refinement_frees_the_upright_pose_of_a_tilt(tilt_deg):
         errors["upright"].append(_angle_deg(e.t, t_true))
         errors["refined"].append(_angle_deg(t, t_true))
     upright, refined = (float(np.median(v)) for v in errors.values())
-    if tilt_deg:
-        assert upright > 3.0 and refined < 0.3  # measured: 7.3 and 0.05 (medians of 5)
-    else:
-        assert refined < 0.2 and upright < 0.2
+    # measured (medians of 5): 0.05 against 0.35 at half a degree, 0.05 against 7.3 at 3
+    assert refined < 0.1 and refined < upright / 4
+
+
+def test_unlevel_refinement_leaves_level_cameras_upright():
+    """Level cameras: the full pose does not lower the loss by the 3/2 ln n that three
+    more parameters must earn, so the upright pose stands."""
+    kept = 0
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        c, h, _, _ = _tilted(rng, 300, 0.0)
+        kept += unlevel_refinement(estimate_planar(c, h, np.random.default_rng(seed)), c, h) is None
+    assert kept >= 9
 
 
 def test_unlevel_refinement_keeps_the_upright_pose_with_too_few_matches():
     rng = np.random.default_rng(1)
     c, h, _, _ = _tilted(rng, 6, 3.0, outliers=0.0)
-    e = estimate_planar(c, h, np.random.default_rng(1))
-    R, t, fit = unlevel_refinement(e, c, h)
-    assert np.array_equal(R, e.R) and np.array_equal(t, e.t) and np.array_equal(fit, e.inliers)
+    assert unlevel_refinement(estimate_planar(c, h, np.random.default_rng(1)), c, h) is None

@@ -1,8 +1,8 @@
 """A panorama's home direction when the camera is not quite level: each solver against
 the tilt.
 
-The panorama default (``planar-2pt``, :func:`topo_nav.vision.direction.best_method_for`)
-assumes two upright cameras, as a levelled tripod or a ground robot's mast gives. A
+The upright solver (``planar-2pt``, the panorama default until 2026-12-23) assumes two
+upright cameras, as a levelled tripod or a ground robot's mast gives. A
 tripod levelled by eye, a hand-held 360-degree camera or a robot on an uneven floor
 tilts the camera by a degree or more. Rendered ``apartment`` pairs (1024 x 512, the
 panorama defaults of ``topo-nav homing-vector --camera equirect``: the match verified
@@ -15,7 +15,9 @@ so it is off by up to the tilt itself); a refusal counts 90 degrees.
 Rendered, not photographed: a check of how the solvers behave, never a choice of
 default. Beside it (section ``tilt-real``), real TUM pairs that the motion capture levels
 with each other and that are then tilted alike: the upright solvers on real matches,
-noise and outliers, beside the pinhole's own default.
+noise and outliers, beside the pinhole's own default. The panorama default now
+(``planar-2pt-refined``, :func:`topo_nav.vision.direction.best_method_for`) is the
+upright pose, refined as a full one where the matches say the cameras are not level.
 
     python tools/bench_tilt.py [--pairs 30] [--no-real] [--no-write]
 """
@@ -55,6 +57,7 @@ from topo_nav.sim.vision_homing import VisionTrialConfig, homing_robot, sample_s
 from topo_nav.vision.camera import BODY_FROM_OPTICAL, Camera, Equirectangular  # noqa: E402
 from topo_nav.vision.direction import (  # noqa: E402
     NoDirection,
+    best_method_for,
     estimate_home_direction,
     flags_for,
     gate_for,
@@ -181,8 +184,12 @@ def real_errors(
     return out, cpu
 
 
+#: The panoramas' default solver (a ground robot's), marked in the rendered rows.
+PANORAMA_DEFAULT = best_method_for(Equirectangular(1024, 512))
+
+
 def row(
-    tilt: float, method: str, errs: list[float | None], ms: list[float], default: str = METHODS[0]
+    tilt: float, method: str, errs: list[float | None], ms: list[float], default: str
 ) -> list[str]:
     got = np.array([e for e in errs if e is not None])
     aae = (got.sum() + NO_ANSWER * (len(errs) - len(got))) / len(errs)
@@ -202,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for tilt in TILTS_DEG:
         errs, cpu = errors(args.pairs, tilt, args.seed)
-        rows += [row(tilt, m, errs[m], cpu[m]) for m in METHODS]
+        rows += [row(tilt, m, errs[m], cpu[m], PANORAMA_DEFAULT) for m in METHODS]
         print(f"tilt {tilt:g} done", file=sys.stderr)
     header = ["tilt up to (deg)", "solver", "answered", "AAE (no answer = 90)",
               "median answered", "> 45 deg", "ms a pair (median, one core)"]  # fmt: skip
@@ -213,8 +220,9 @@ def main(argv: list[str] | None = None) -> int:
         "",
         f"{args.pairs} pairs a row, seed {args.seed}; the same poses and tilt draws for "
         "every solver (`epipolar` is `homing-vector --free-motion`'s; `planar-2pt-refined` the "
-        "upright pose refined with all five degrees of freedom, "
-        "`core.planar.unlevel_refinement`, not the default). Times are CPU time a pair, one "
+        "upright pose refined with all five degrees of freedom where that earns its three "
+        "extra parameters by the Bayesian information criterion, "
+        "`core.planar.unlevel_refinement`). Times are CPU time a pair, one "
         "core: the estimate and the gate's checks (the forward-backward one solves twice).",
         "",
         table(header, rows),
@@ -229,7 +237,7 @@ def real_section(args: argparse.Namespace, header: list[str]) -> list[str]:
     rows = []
     for tilt in REAL_TILTS_DEG:
         errs, cpu = real_errors(cam, pairs, tilt, args.seed)
-        rows += [row(tilt, m, errs[m], cpu[m], default="five-point") for m in REAL_METHODS]
+        rows += [row(tilt, m, errs[m], cpu[m], "five-point") for m in REAL_METHODS]
     return [
         "## The upright solvers under tilt on real photographs (TUM, issue 19)",
         "",

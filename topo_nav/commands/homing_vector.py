@@ -61,10 +61,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=METHOD_CHOICES,
         default="auto",
         help="bisector: the paper's law; epipolar: from the essential matrix; "
-        "epipolar-refined / five-point / planar-2pt / planar-2pt-refined (for a camera "
-        "that is not quite level): see topo_nav.vision.direction; auto "
-        "(default): the method that measured best for this kind of camera (five-point for "
-        "pinhole; planar-2pt for panoramas and fisheyes, epipolar / five-point with "
+        "epipolar-refined / five-point / planar-2pt (a level camera) / planar-2pt-refined "
+        "(planar-2pt, freed of the level assumption where the matches say the camera is "
+        "not quite level): see topo_nav.vision.direction; auto (default): the method that "
+        "measured best for this kind of camera (five-point for pinhole; "
+        "planar-2pt-refined for panoramas and fisheyes, epipolar / five-point with "
         "--free-motion)",
     )
     p.add_argument(

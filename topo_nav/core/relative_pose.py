@@ -150,6 +150,16 @@ def refine_pose(
     return R, t, f
 
 
+def pose_loss(R: ArrayLike, t: ArrayLike, current: ArrayLike, home: ArrayLike) -> float:
+    """The loss :func:`refine_pose` minimises, of the pose ``(R, t)`` on unit bearings
+    ``current``, ``home`` ``(N, 3)``: the summed Cauchy loss (scale 0.3 degrees) of the
+    Sampson-normalised epipolar residuals."""
+    R = np.asarray(R, dtype=np.float64)
+    t = np.asarray(t, dtype=np.float64) / np.linalg.norm(t)
+    c, h = np.asarray(current, dtype=np.float64), np.asarray(home, dtype=np.float64)
+    return _cost(_sampson(R, t, _forms(c, h))[0])
+
+
 def front_pose(
     R: NDArray[np.float64], t: NDArray[np.float64], c: NDArray[np.float64], h: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

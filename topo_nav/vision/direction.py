@@ -19,16 +19,18 @@ Every estimator takes a :class:`~topo_nav.vision.matching.ViewMatch` and returns
   sphere. It answers no direction when the inliers leave it poorly conditioned. On an
   ``unlevel`` match (the two cameras are not level with each other,
   ``VisionConfig.level_check``) it is ``"epipolar"``.
-- ``"planar-2pt-refined"``: ``"planar-2pt"``'s pose refined with all five degrees of
-  freedom (:func:`topo_nav.core.planar.unlevel_refinement`), for a camera that is not
-  quite level (a tripod levelled by eye, a hand-held 360-degree camera). Not the
-  default: on rendered 1024 x 512 panoramas tilted by up to 0 / 1 / 2 / 4 degrees it
-  gives AAE 0.4 / 0.5 / 2.1 / 9.7 degrees against the upright pose's 0.3 / 2.1 / 8.3 /
-  16.7, at about three times its time without tilt (52-56 against 18-20 ms a pair,
-  the gate's checks included), and on real TUM pairs levelled by the motion capture
-  and tilted alike a median of 1.1-1.5 degrees against 3.2-32.6
-  (``tools/bench_tilt.py``); nothing real here is a panorama to choose it on. On an
-  ``unlevel`` match it is ``"epipolar"`` too.
+- ``"planar-2pt-refined"``, the default of panoramas and fisheyes on the ground:
+  ``"planar-2pt"``'s pose, refined with all five degrees of freedom where that earns
+  its three extra parameters (:func:`topo_nav.core.planar.unlevel_refinement`, the
+  Bayesian information criterion): a camera that is not quite level (a tripod levelled
+  by eye, a hand-held 360-degree camera), or two taken at different heights. Level
+  views keep ``"planar-2pt"``'s answer. On an ``unlevel`` match it is ``"epipolar"``
+  too. Measured in ``tools/bench_tilt.py``: on rendered 1024 x 512 panoramas tilted by
+  up to 0 / 1 / 2 / 4 degrees AAE 0.4 / 0.5 / 2.1 / 9.7 degrees against the upright
+  pose's 0.3 / 2.1 / 8.3 / 16.7; on real TUM pairs levelled by the motion capture and
+  tilted alike a median of 1.1-1.5 degrees against 3.2-32.6 (at no added tilt 1.1
+  against 3.2: a real camera is never quite level); about 1.6 times the upright
+  pose's time.
 - ``"five-point"``: PoseLib's LO-RANSAC with the five-point solver (Nistér, "An
   efficient solution to the five-point relative pose problem", PAMI 2004) and its
   bundle refinement, on every descriptor match ahead of the camera. Needs features in
@@ -236,21 +238,28 @@ def _upright(
     return c, h, e
 
 
-def _planar_two_point(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
-    if match.unlevel:  # the views are not level with each other: no upright model fits
-        return _epipolar(match, rng, config)
-    c, h, e = _upright(match, rng, "planar-2pt")
+def _upright_answer(c: NDArray[np.float64], h: NDArray[np.float64], e: PlanarEstimate) -> _Pose:
+    """The upright pose ``e`` of matches ``c``, ``h`` with its confidence and checks."""
     conf = Confidence(e.inlier_count, e.inlier_ratio, e.direction_std_deg)
     ahead = round(e.front_share * e.sign_votes)
     votes = (ahead, e.sign_votes - ahead)
     return e.R, e.t, with_checks(conf, e.R, e.t, c[e.inliers], h[e.inliers], True, votes)
 
 
+def _planar_two_point(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
+    if match.unlevel:  # the views are not level with each other: no upright model fits
+        return _epipolar(match, rng, config)
+    return _upright_answer(*_upright(match, rng, "planar-2pt"))
+
+
 def _planar_refined(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
     if match.unlevel:  # as planar-2pt
         return _epipolar(match, rng, config)
     c, h, e = _upright(match, rng, "planar-2pt-refined")
-    R, t, fit = unlevel_refinement(e, c, h)
+    refined = unlevel_refinement(e, c, h)
+    if refined is None:  # the upright pose stands: planar-2pt's answer
+        return _upright_answer(c, h, e)
+    R, t, fit = refined
     conf = Confidence(int(fit.sum()), float(fit.mean()), direction_std_deg(R, t, c[fit], h[fit]))
     return R, t, with_checks(conf, R, t, c[fit], h[fit], True)  # the refined pose's sign votes
 
@@ -284,18 +293,21 @@ METHODS = tuple(ESTIMATORS)
 def best_method_for(camera: Camera, planar: bool = True) -> str:
     """The direction estimator that measured best for this kind of camera and motion.
 
-    ``planar``: a ground robot's level camera (the motion stays in a horizontal plane).
-    Panoramas and fisheyes then take ``"planar-2pt"`` (rendered `apartment` pairs: the
-    lowest errors and the widest coverage of every solver); a pinhole, whose narrow field
-    is what real hand-held photographs were measured with, ``"five-point"`` (TUM pairs).
-    Off the plane a panorama takes ``"epipolar"``, a fisheye ``"five-point"``.
-    The measurements are in ``BENCHMARKS.md`` (``bench_real_pairs``, ``bench_follow``).
+    ``planar``: a ground robot's camera (the motion stays in a horizontal plane).
+    Panoramas and fisheyes then take ``"planar-2pt-refined"``: the upright model, which
+    gave the lowest errors and the widest coverage of every solver on rendered
+    `apartment` pairs, freed of the level assumption where the matches say the camera
+    is not level, as a real one never quite is (real TUM pairs, ``bench_tilt``). A
+    pinhole, whose narrow field is what real hand-held photographs were measured with,
+    takes ``"five-point"`` (TUM pairs). Off the plane a panorama takes ``"epipolar"``, a
+    fisheye ``"five-point"``. The measurements are in ``BENCHMARKS.md``
+    (``bench_real_pairs``, ``bench_tilt``, ``bench_follow``).
     """
     kind = camera_kind(camera)
     if kind == "pinhole":
         return "five-point"
     if planar:
-        return "planar-2pt"
+        return "planar-2pt-refined"
     return "epipolar" if kind == "equirectangular" else "five-point"
 
 
