@@ -282,6 +282,8 @@ def threads_sentence(rows: list[dict]) -> str:
 
 
 def section(rows: list[dict], repeat: int, acc: dict, pairs: int, load: list, int8: str) -> str:
+    from topo_nav.vision.direction import best_method_for
+
     lines = [
         "## Feature kinds: extraction, matching and the follow cycle (panoramas)",
         "",
@@ -289,7 +291,8 @@ def section(rows: list[dict], repeat: int, acc: dict, pairs: int, load: list, in
         "wall-clock milliseconds, medians of "
         f"{repeat} repeats; `x ORB` is the median ratio to ORB 1000 (untiled, wrapped at the "
         "seam) in the same repeat. The cycle is the follower's work on a frame: view, match "
-        "with outlier rejection, direction (`planar-2pt`). One core and two, each in a "
+        f"with outlier rejection, direction (`{best_method_for(Equirectangular(1024, 512))}`, "
+        "the panoramas' default). One core and two, each in a "
         "process of its own with BLAS, OpenCV and onnxruntime held to that many threads. "
         "Of the view (`extract`), `network` is onnxruntime's run of the XFeat model on the "
         "tiles; of the cycle, `direction` is the direction step after the verified match. "

@@ -26,11 +26,11 @@ Every estimator takes a :class:`~topo_nav.vision.matching.ViewMatch` and returns
   by eye, a hand-held 360-degree camera), or two taken at different heights. Level
   views keep ``"planar-2pt"``'s answer. On an ``unlevel`` match it is ``"epipolar"``
   too. Measured in ``tools/bench_tilt.py``: on rendered 1024 x 512 panoramas tilted by
-  up to 0 / 1 / 2 / 4 degrees AAE 0.4 / 0.5 / 2.1 / 9.7 degrees against the upright
+  up to 0 / 1 / 2 / 4 degrees AAE 0.4 / 0.5 / 2.1 / 9.6 degrees against the upright
   pose's 0.3 / 2.1 / 8.3 / 16.7; on real TUM pairs levelled by the motion capture and
   tilted alike a median of 1.1-1.5 degrees against 3.2-32.6 (at no added tilt 1.1
-  against 3.2: a real camera is never quite level); about 1.6 times the upright
-  pose's time.
+  against 3.2: a real camera is never quite level); 1.3 times the upright pose's time
+  on level pairs, 1.4-1.6 times on tilted ones.
 - ``"five-point"``: PoseLib's LO-RANSAC with the five-point solver (Nistér, "An
   efficient solution to the five-point relative pose problem", PAMI 2004) and its
   bundle refinement, on every descriptor match ahead of the camera. Needs features in
