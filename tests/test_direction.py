@@ -513,3 +513,18 @@ def test_the_refined_upright_pose_bears_a_tilt_the_upright_one_does_not() -> Non
                 assert d.confidence.inliers >= 0.95 * inlier.sum() and d.confidence.spread_deg < 1
     # measured: the upright pose 4.6-8.6 deg off on 51-66 inliers, the refined 0.03-0.14
     assert np.median(off["planar-2pt"]) > 4.0 and max(off["planar-2pt-refined"]) < 0.3
+
+
+def test_the_refined_upright_pose_answers_as_the_upright_one_on_level_views() -> None:
+    """Level cameras: the full pose does not earn its three extra parameters, so
+    ``planar-2pt-refined`` gives ``planar-2pt``'s answer, confidence and all."""
+    from tests.test_planar import _tilted
+
+    for seed in range(3):
+        c, h, _, _ = _tilted(np.random.default_rng(seed), 300, 0.0)
+        upright, refined = (
+            estimate_home_direction(view_match(c, h), method, np.random.default_rng(seed))
+            for method in ("planar-2pt", "planar-2pt-refined")
+        )
+        assert np.array_equal(refined.vector, upright.vector)
+        assert refined.confidence == upright.confidence
