@@ -12,6 +12,7 @@ from shared import TUM
 from topo_nav.core.relative_pose import (
     derotated_parallax_rad,
     refine_pose,
+    refine_pose_gain,
     refined_pose,
     rotation_between,
 )
@@ -108,6 +109,8 @@ def test_refine_pose_lowers_the_cost_and_keeps_a_good_pose() -> None:
     *_, f0 = refine_pose(*start, c, h, iterations=0)
     R1, t1, f1 = refine_pose(*start, c, h)
     assert f1 < f0
+    R2, t2, gain = refine_pose_gain(*start, c, h)
+    assert np.array_equal(R2, R1) and np.array_equal(t2, t1) and gain == f0 - f1
     assert min(angle_deg(t1, truth), angle_deg(-t1, truth)) < 2.0
     assert rotation_deg(R1, R) < 0.5
 

@@ -36,7 +36,7 @@ from .epipolar import (
     essential_from_pose,
     triangulated_depths,
 )
-from .relative_pose import MIN_REFINED, front_pose, pose_loss, refine_pose
+from .relative_pose import MIN_REFINED, front_pose, refine_pose, refine_pose_gain
 
 MIN_SAMPLE = 2
 _BATCH = 64  # samples drawn per batch (up to two hypotheses each)
@@ -473,14 +473,14 @@ def unlevel_refinement(
     the upright pose.
     """
     c, h = check_bearing_pair(current, home)
-    near = angular_residuals(essential_from_pose(estimate.R, estimate.t), c, h)
-    near = near < np.deg2rad(UNLEVEL_GATHER_DEG)
+    upright = angular_residuals(essential_from_pose(estimate.R, estimate.t), c, h)
+    near = upright < np.deg2rad(UNLEVEL_GATHER_DEG)
     n = int(near.sum())
     if n < MIN_REFINED:
         return None
     steps = {"iterations": _UNLEVEL_STEPS, "step_tol": _UNLEVEL_STEP_TOL}
-    R, t, loss = refine_pose(estimate.R, estimate.t, c[near], h[near], **steps)
-    if pose_loss(estimate.R, estimate.t, c[near], h[near]) - loss <= 0.5 * _FREED * np.log(n):
+    R, t, gain = refine_pose_gain(estimate.R, estimate.t, c[near], h[near], **steps)
+    if gain <= 0.5 * _FREED * np.log(n):
         return None
     fit = angular_residuals(essential_from_pose(R, t), c, h) < np.deg2rad(threshold_deg)
     if fit.sum() >= MIN_REFINED:

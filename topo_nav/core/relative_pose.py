@@ -124,10 +124,38 @@ def refine_pose(
     (radians). Returns the refined ``R``, ``t`` and the final cost. Cheirality is not
     checked here.
     """
+    R, t, _, f = _refine(R, t, current, home, iterations, step_tol)
+    return R, t, f
+
+
+def refine_pose_gain(
+    R: ArrayLike,
+    t: ArrayLike,
+    current: NDArray[np.float64],
+    home: NDArray[np.float64],
+    iterations: int = 40,
+    step_tol: float = 1e-10,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """:func:`refine_pose`, returning with the refined ``R``, ``t`` how far it lowered
+    the loss below that of the starting pose."""
+    R, t, start, f = _refine(R, t, current, home, iterations, step_tol)
+    return R, t, start - f
+
+
+def _refine(
+    R: ArrayLike,
+    t: ArrayLike,
+    current: NDArray[np.float64],
+    home: NDArray[np.float64],
+    iterations: int,
+    step_tol: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float, float]:
+    """:func:`refine_pose`'s ``R``, ``t``, and the loss at the start and at the end."""
     R = np.asarray(R, dtype=np.float64)
     t = np.asarray(t, dtype=np.float64) / np.linalg.norm(t)
     forms = _forms(np.asarray(current, dtype=np.float64), np.asarray(home, dtype=np.float64))
-    f, lam = _cost(_sampson(R, t, forms)[0]), 1e-3
+    start = f = _cost(_sampson(R, t, forms)[0])
+    lam = 1e-3
     for _ in range(iterations):
         basis = _tangent(t)
         r, J = _sampson(R, t, forms, basis)
@@ -144,20 +172,10 @@ def refine_pose(
                 break
             lam *= 10.0
             if lam > 1e8:
-                return R, t, f
+                return R, t, start, f
         if np.linalg.norm(dp) < step_tol:
             break
-    return R, t, f
-
-
-def pose_loss(R: ArrayLike, t: ArrayLike, current: ArrayLike, home: ArrayLike) -> float:
-    """The loss :func:`refine_pose` minimises, of the pose ``(R, t)`` on unit bearings
-    ``current``, ``home`` ``(N, 3)``: the summed Cauchy loss (scale 0.3 degrees) of the
-    Sampson-normalised epipolar residuals."""
-    R = np.asarray(R, dtype=np.float64)
-    t = np.asarray(t, dtype=np.float64) / np.linalg.norm(t)
-    c, h = np.asarray(current, dtype=np.float64), np.asarray(home, dtype=np.float64)
-    return _cost(_sampson(R, t, _forms(c, h))[0])
+    return R, t, start, f
 
 
 def front_pose(
