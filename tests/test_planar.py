@@ -1,4 +1,5 @@
-"""The upright planar 2-point solver and its LO-MSAC (topo_nav.core.planar)."""
+"""The upright planar 2-point solver and its LO-MSAC (topo_nav.core.planar), and its
+refinement for cameras that are not quite level (topo_nav.core.unlevel)."""
 
 from __future__ import annotations
 
@@ -11,8 +12,8 @@ from topo_nav.core.planar import (
     planar_pose,
     signed_residuals,
     solve_two_point,
-    unlevel_refinement,
 )
+from topo_nav.core.unlevel import levelling, unlevel_refinement
 
 
 def _scene(rng, n, theta, phi, *, noise_deg=0.0, outliers=0.0, baseline=1.0, spread=4.0):
@@ -149,7 +150,7 @@ def test_unlevel_refinement_frees_the_upright_pose_of_a_tilt(tilt_deg):
         rng = np.random.default_rng(seed)
         c, h, t_true, inlier = _tilted(rng, 300, tilt_deg)
         e = estimate_planar(c, h, np.random.default_rng(seed))
-        R, t, fit = unlevel_refinement(e, c, h)
+        R, t, fit = unlevel_refinement(e, c, h, np.random.default_rng(seed))
         assert np.linalg.det(R) == pytest.approx(1.0) and np.linalg.norm(t) == pytest.approx(1.0)
         assert t @ e.t > 0
         assert fit[inlier].mean() > 0.95 and fit[~inlier].mean() < 0.1
@@ -167,11 +168,49 @@ def test_unlevel_refinement_leaves_level_cameras_upright():
     for seed in range(10):
         rng = np.random.default_rng(seed)
         c, h, _, _ = _tilted(rng, 300, 0.0)
-        kept += unlevel_refinement(estimate_planar(c, h, np.random.default_rng(seed)), c, h) is None
+        e = estimate_planar(c, h, np.random.default_rng(seed))
+        kept += unlevel_refinement(e, c, h, np.random.default_rng(seed)) is None
     assert kept >= 9
 
 
 def test_unlevel_refinement_keeps_the_upright_pose_with_too_few_matches():
     rng = np.random.default_rng(1)
     c, h, _, _ = _tilted(rng, 6, 3.0, outliers=0.0)
-    assert unlevel_refinement(estimate_planar(c, h, np.random.default_rng(1)), c, h) is None
+    e = estimate_planar(c, h, np.random.default_rng(1))
+    assert unlevel_refinement(e, c, h, np.random.default_rng(1)) is None
+
+
+def test_levelling_turns_a_tilted_pose_upright():
+    from topo_nav.core.rotations import rotation_from_rpy
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        roll, pitch = np.deg2rad(rng.uniform(-6.0, 6.0, 2))
+        R = rotation_from_rpy(roll, pitch, rng.uniform(-np.pi, np.pi))
+        t = rng.normal(size=3) * np.array([1.0, 1.0, 0.2])
+        t /= np.linalg.norm(t)
+        A, B = levelling(R, t)
+        for M in (A, B):
+            assert M.T @ M == pytest.approx(np.eye(3), abs=1e-12) and np.linalg.det(M) > 0
+        upright = A @ R @ B.T
+        assert upright[2] == pytest.approx([0.0, 0.0, 1.0], abs=1e-12)
+        assert (A @ t)[2] == pytest.approx(0.0, abs=1e-12)
+    assert levelling(np.eye(3), np.array([0.0, 0.05, 1.0]) / np.hypot(0.05, 1.0)) is None
+
+
+def test_relevelling_finds_the_consensus_a_large_tilt_hides():
+    """At 5 degrees of roll and pitch the upright LO-MSAC can settle on a wrong pose whose
+    refinement stays wrong; levelling the pair by it and solving upright again finds the
+    true matches, so every direction comes out within half a degree."""
+    plain, relevelled = [], []
+    for seed in range(8):
+        rng = np.random.default_rng(seed)
+        c, h, t_true, inlier = _tilted(rng, 300, 5.0, noise_deg=0.3)
+        e = estimate_planar(c, h, np.random.default_rng(seed))
+        _, t0, _ = unlevel_refinement(e, c, h, np.random.default_rng(seed), rounds=0)
+        _, t, fit = unlevel_refinement(e, c, h, np.random.default_rng(seed))
+        plain.append(_angle_deg(t0, t_true))
+        relevelled.append(_angle_deg(t, t_true))
+        assert fit[inlier].mean() > 0.95 and fit[~inlier].mean() < 0.1
+    # measured: without levelling 2 of 8 off by 18 and 51 degrees; with it at most 0.33
+    assert max(plain) > 10.0 and max(relevelled) < 0.5

@@ -503,8 +503,9 @@ def tum_section(args: argparse.Namespace) -> str:
             "project's eight-point RANSAC on bearings, refined (`core.relative_pose`); "
             "`planar-2pt` the upright 2-point LO-MSAC (`core.planar`), and "
             "`planar-2pt-refined` its pose refined with all five degrees of freedom "
-            "where the matches say the camera is not quite level (`core.planar."
-            "unlevel_refinement`; the panoramas' default, not the pinhole's). A "
+            "where the matches say the camera is not quite level, then levelled by that "
+            "pose and solved upright again (`core.unlevel.unlevel_refinement`; the "
+            "panoramas' default, not the pinhole's). A "
             "hand-held camera is not a ground robot: the planar rows are here to show what "
             "the upright model costs when the motion leaves the plane, and how much of it "
             "the refinement wins back on real photographs.",

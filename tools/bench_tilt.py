@@ -221,8 +221,9 @@ def main(argv: list[str] | None = None) -> int:
         f"{args.pairs} pairs a row, seed {args.seed}; the same poses and tilt draws for "
         "every solver (`epipolar` is `homing-vector --free-motion`'s; `planar-2pt-refined` the "
         "upright pose refined with all five degrees of freedom where that earns its three "
-        "extra parameters by the Bayesian information criterion, "
-        "`core.planar.unlevel_refinement`). Times are CPU time a pair, one "
+        "extra parameters by the Bayesian information criterion, then the pair levelled by "
+        "that pose and solved upright again, `core.unlevel.unlevel_refinement`). Times are "
+        "CPU time a pair, one "
         "core: the estimate and the gate's checks (the forward-backward one solves twice).",
         "",
         table(header, rows),

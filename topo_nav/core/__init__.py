@@ -27,7 +27,8 @@ __all__, __getattr__, __dir__ = lazy_exports(
             "rms_angle_error",
         ),
         ".epipolar": ("reject_outliers", "relative_pose", "estimate_essential"),
-        ".planar": ("PlanarEstimate", "estimate_planar", "unlevel_refinement"),
+        ".planar": ("PlanarEstimate", "estimate_planar"),
+        ".unlevel": ("unlevel_refinement",),
         ".relative_pose": ("refined_pose", "derotated_parallax_rad"),
         ".rotations": (
             "quaternion_xyzw_from_rpy",

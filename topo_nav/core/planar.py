@@ -29,14 +29,11 @@ from .epipolar import (
     _iterations_for,
     _planar_rows,
     _sample_indices,
-    angular_residuals,
     check_bearing_pair,
     check_ransac_settings,
     cheirality_votes,
-    essential_from_pose,
     triangulated_depths,
 )
-from .relative_pose import MIN_REFINED, front_pose, refine_pose, refine_pose_gain
 
 MIN_SAMPLE = 2
 _BATCH = 64  # samples drawn per batch (up to two hypotheses each)
@@ -429,64 +426,3 @@ def _finish(
         front_share=ahead / max(ahead + behind, 1),
         sign_votes=ahead + behind,
     )
-
-
-#: Residual (degrees) under the upright pose within which a match joins the first
-#: refinement of :func:`unlevel_refinement`: the misfit a camera tilted by a few degrees
-#: gives a true match (rendered ``apartment`` at up to 4 degrees: ``tools/bench_tilt.py``).
-UNLEVEL_GATHER_DEG = 5.0
-_UNLEVEL_STEPS = 15  # Levenberg-Marquardt iterations of each refinement: it starts close
-#: A refinement stops at a step shorter than this (radians, 0.006 deg): on the rendered
-#: tilted pairs of ``tools/bench_tilt.py`` it leaves every error as at 1e-10, in 38% fewer
-#: steps.
-_UNLEVEL_STEP_TOL = 1e-4
-#: Parameters the full pose adds to the upright one: two of tilt, one of the translation's
-#: elevation.
-_FREED = 3
-
-
-def unlevel_refinement(
-    estimate: PlanarEstimate,
-    current: ArrayLike,
-    home: ArrayLike,
-    *,
-    threshold_deg: float = 1.0,
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]] | None:
-    """The upright pose ``estimate`` of ``current``, ``home`` ``(N, 3)`` refined as a full
-    relative pose, for cameras that are not quite level; None where the upright pose
-    stands.
-
-    The upright model picks the pose among the matches, and a tilt of a few degrees
-    leaves it nearly right; but its misfit grows with the tilt and pulls the direction
-    off. So the ``n`` matches within :data:`UNLEVEL_GATHER_DEG` of the upright pose are
-    refined with all five degrees of freedom
-    (:func:`topo_nav.core.relative_pose.refine_pose`, robust Levenberg-Marquardt on the
-    epipolar residuals). The refined pose is kept only if it earns its three extra
-    parameters by the Bayesian information criterion (Schwarz, *Ann. Statist.* 1978),
-    the Cauchy loss being the residuals' negative log-likelihood: its loss must fall
-    below the upright pose's by more than ``3/2 ln n``. Level cameras then keep the
-    upright answer, whose two parameters fit their noise less. A kept pose is refined
-    once more on the matches within ``threshold_deg`` of it, and cheirality picks the
-    sign of ``t`` (:func:`~topo_nav.core.relative_pose.front_pose`). Returns ``(R, t,
-    inliers)``, or None where fewer than
-    :data:`~topo_nav.core.relative_pose.MIN_REFINED` matches fit or the criterion keeps
-    the upright pose.
-    """
-    c, h = check_bearing_pair(current, home)
-    upright = angular_residuals(essential_from_pose(estimate.R, estimate.t), c, h)
-    near = upright < np.deg2rad(UNLEVEL_GATHER_DEG)
-    n = int(near.sum())
-    if n < MIN_REFINED:
-        return None
-    steps = {"iterations": _UNLEVEL_STEPS, "step_tol": _UNLEVEL_STEP_TOL}
-    R, t, gain = refine_pose_gain(estimate.R, estimate.t, c[near], h[near], **steps)
-    if gain <= 0.5 * _FREED * np.log(n):
-        return None
-    fit = angular_residuals(essential_from_pose(R, t), c, h) < np.deg2rad(threshold_deg)
-    if fit.sum() >= MIN_REFINED:
-        R, t, _ = refine_pose(R, t, c[fit], h[fit], **steps)
-        fit = angular_residuals(essential_from_pose(R, t), c, h) < np.deg2rad(threshold_deg)
-    if fit.sum() < MIN_REFINED:
-        return None
-    R, t = front_pose(R, t, c[fit], h[fit])
-    return R, t, fit

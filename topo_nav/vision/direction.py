@@ -21,7 +21,7 @@ Every estimator takes a :class:`~topo_nav.vision.matching.ViewMatch` and returns
   ``VisionConfig.level_check``) it is ``"epipolar"``.
 - ``"planar-2pt-refined"``, the default of panoramas and fisheyes on the ground:
   ``"planar-2pt"``'s pose, refined with all five degrees of freedom where that earns
-  its three extra parameters (:func:`topo_nav.core.planar.unlevel_refinement`, the
+  its three extra parameters (:func:`topo_nav.core.unlevel.unlevel_refinement`, the
   Bayesian information criterion): a camera that is not quite level (a tripod levelled
   by eye, a hand-held 360-degree camera), or two taken at different heights. Level
   views keep ``"planar-2pt"``'s answer. On an ``unlevel`` match it is ``"epipolar"``
@@ -74,13 +74,14 @@ from ..core.epipolar import (
     relative_pose,
 )
 from ..core.homing import homing_vector
-from ..core.planar import PlanarEstimate, estimate_planar, unlevel_refinement
+from ..core.planar import PlanarEstimate, estimate_planar
 from ..core.relative_pose import (
     MIN_REFINED,
     derotated_parallax_rad,
     refined_pose,
     rotation_between,
 )
+from ..core.unlevel import unlevel_refinement
 from .camera import BODY_FROM_OPTICAL, Camera
 from .confidence import DEFAULT_FLAGS as DEFAULT_FLAGS
 from .confidence import DEFAULT_GATE as DEFAULT_GATE
@@ -256,7 +257,7 @@ def _planar_refined(match: ViewMatch, rng: np.random.Generator, config: Directio
     if match.unlevel:  # as planar-2pt
         return _epipolar(match, rng, config)
     c, h, e = _upright(match, rng, "planar-2pt-refined")
-    refined = unlevel_refinement(e, c, h)
+    refined = unlevel_refinement(e, c, h, rng)
     if refined is None:  # the upright pose stands: planar-2pt's answer
         return _upright_answer(c, h, e)
     R, t, fit = refined
