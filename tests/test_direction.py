@@ -199,6 +199,9 @@ def test_registry_and_errors() -> None:
         estimate_home_direction(view_match(c[:5], h[:5]), "epipolar-refined", None)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="at_home_deg must be a positive number"):
         DirectionConfig(at_home_deg=0.0)
+    for rounds in (-1, 1.5, True):
+        with pytest.raises(ValueError, match="relevel_rounds must be an integer >= 0"):
+            DirectionConfig(relevel_rounds=rounds)  # type: ignore[arg-type]
 
 
 def test_a_bug_inside_an_estimator_is_not_read_as_no_direction(monkeypatch) -> None:

@@ -56,6 +56,7 @@ from topo_nav.sim.floorplan import make_world  # noqa: E402
 from topo_nav.sim.vision_homing import VisionTrialConfig, homing_robot, sample_start_home  # noqa: E402
 from topo_nav.vision.camera import BODY_FROM_OPTICAL, Camera, Equirectangular  # noqa: E402
 from topo_nav.vision.direction import (  # noqa: E402
+    DirectionConfig,
     NoDirection,
     best_method_for,
     estimate_home_direction,
@@ -74,11 +75,21 @@ cv2.setNumThreads(1)
 TILTS_DEG = (0.0, 0.5, 1.0, 2.0, 4.0)
 #: The default, the upright pose refined as a full one, ``--free-motion``'s, the refined
 #: general pose, and PoseLib's five-point.
-METHODS = ("planar-2pt", "planar-2pt-refined", "epipolar", "epipolar-refined", "five-point")
+#: A row that is a method with other settings: its name, the method and the settings.
+NO_LEVELLING = "planar-2pt-refined, no levelling"
+VARIANTS = {NO_LEVELLING: ("planar-2pt-refined", DirectionConfig(relevel_rounds=0))}
+METHODS = (
+    "planar-2pt",
+    "planar-2pt-refined",
+    NO_LEVELLING,
+    "epipolar",
+    "epipolar-refined",
+    "five-point",
+)
 NO_ANSWER = 90.0
 #: Real photographs: the upright solvers against the pinhole default, on pairs whose
 #: move leaves the first camera's horizontal plane by less than MAX_ELEVATION_DEG.
-REAL_METHODS = ("planar-2pt", "planar-2pt-refined", "five-point")
+REAL_METHODS = ("planar-2pt", "planar-2pt-refined", NO_LEVELLING, "five-point")
 REAL_TILTS_DEG = (0.0, 1.0, 2.0, 4.0)
 MAX_ELEVATION_DEG = 2.0
 
@@ -98,16 +109,17 @@ def solve_all(
     """Each method of ``out`` on ``match`` under the camera's gate and flags: its error
     against the unit ``truth`` (None: refused) and its CPU time, appended."""
     gate, flag = gate_for(camera), flags_for(camera)
-    for method in out:
+    for name in out:
+        method, config = VARIANTS.get(name, (name, DirectionConfig()))
         start = time.process_time()
         try:
             est = estimate_home_direction(match, method, np.random.default_rng(rng_seed),
-                                          gate=gate, flag=flag)  # fmt: skip
+                                          config, gate=gate, flag=flag)  # fmt: skip
         except NoDirection:
             est = None
-        cpu[method].append(1e3 * (time.process_time() - start))
+        cpu[name].append(1e3 * (time.process_time() - start))
         cos = None if est is None else float(np.clip(est.vector @ truth, -1.0, 1.0))
-        out[method].append(None if cos is None else float(np.degrees(np.arccos(cos))))
+        out[name].append(None if cos is None else float(np.degrees(np.arccos(cos))))
 
 
 def errors(pairs: int, tilt_deg: float, seed: int) -> tuple[Errors, Times]:
@@ -222,8 +234,9 @@ def main(argv: list[str] | None = None) -> int:
         "every solver (`epipolar` is `homing-vector --free-motion`'s; `planar-2pt-refined` the "
         "upright pose refined with all five degrees of freedom where that earns its three "
         "extra parameters by the Bayesian information criterion, then the pair levelled by "
-        "that pose and solved upright again, `core.unlevel.unlevel_refinement`). Times are "
-        "CPU time a pair, one "
+        "that pose and solved upright again, `core.unlevel.unlevel_refinement`; "
+        f"*{NO_LEVELLING}*: `DirectionConfig(relevel_rounds=0)`, the refined pose as it "
+        "is). Times are CPU time a pair, one "
         "core: the estimate and the gate's checks (the forward-backward one solves twice).",
         "",
         table(header, rows),

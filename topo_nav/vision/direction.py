@@ -81,7 +81,7 @@ from ..core.relative_pose import (
     refined_pose,
     rotation_between,
 )
-from ..core.unlevel import unlevel_refinement
+from ..core.unlevel import RELEVEL_ROUNDS, unlevel_refinement
 from .camera import BODY_FROM_OPTICAL, Camera
 from .confidence import DEFAULT_FLAGS as DEFAULT_FLAGS
 from .confidence import DEFAULT_GATE as DEFAULT_GATE
@@ -117,11 +117,17 @@ class DirectionConfig:
     five_point_threshold_deg : float
         Five-point RANSAC's threshold on the normalised image plane (0.1 degrees is
         about one pixel at a focal length of 550 pixels).
+    relevel_rounds : int
+        ``"planar-2pt-refined"``'s rounds of levelling the views by the refined pose and
+        solving upright again (:func:`topo_nav.core.unlevel.unlevel_refinement`); 0
+        keeps the refined pose as it is, at about a third of the time on a tilted pair
+        and with the errors of ``tools/bench_tilt.py``'s "no levelling" rows.
     """
 
     weighting: str = "linear"
     at_home_deg: float = 0.1
     five_point_threshold_deg: float = 0.1
+    relevel_rounds: int = RELEVEL_ROUNDS
 
     def __post_init__(self) -> None:
         if self.weighting not in ("linear", "cosine"):
@@ -130,6 +136,9 @@ class DirectionConfig:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
+        rounds = self.relevel_rounds
+        if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
+            raise ValueError(f"relevel_rounds must be an integer >= 0, got {rounds!r}")
 
 
 @dataclass(frozen=True)
@@ -257,7 +266,7 @@ def _planar_refined(match: ViewMatch, rng: np.random.Generator, config: Directio
     if match.unlevel:  # as planar-2pt
         return _epipolar(match, rng, config)
     c, h, e = _upright(match, rng, "planar-2pt-refined")
-    refined = unlevel_refinement(e, c, h, rng)
+    refined = unlevel_refinement(e, c, h, rng, rounds=config.relevel_rounds)
     if refined is None:  # the upright pose stands: planar-2pt's answer
         return _upright_answer(c, h, e)
     R, t, fit = refined
