@@ -27,10 +27,10 @@ Pose = tuple[Array, Array, NDArray[np.bool_]]  # R, t, inliers
 #: ``apartment`` at up to 4 degrees: ``tools/bench_tilt.py``).
 UNLEVEL_GATHER_DEG = 5.0
 #: Rounds of levelling and upright LO-MSAC after the refinement, each kept only where
-#: it lowers the MSAC cost of all the matches. Chosen on one draw of tilts of the real
-#: TUM pairs and the rendered panoramas of ``tools/bench_tilt.py`` (two rounds where
-#: one left rendered pairs tilted by 2 degrees 2.4 degrees off on average, against 0.7;
-#: a third changed little and cost more), reported on another.
+#: it lowers the MSAC cost of all the matches (by more than :data:`_MIN_GAIN`). Chosen
+#: on one draw of tilts of the real TUM pairs and the rendered panoramas of
+#: ``tools/bench_tilt.py``: one round left rendered pairs tilted by up to 2 degrees 3.6
+#: degrees off on average, two 0.7, and a third changed nothing; reported on another.
 RELEVEL_ROUNDS = 2
 _STEPS = 15  # Levenberg-Marquardt iterations of each refinement: it starts close
 #: A refinement stops at a step shorter than this (radians, 0.006 deg): on the rendered
@@ -40,6 +40,13 @@ _STEP_TOL = 1e-4
 #: Parameters the full pose adds to the upright one: two of tilt, one of the translation's
 #: elevation.
 _FREED = 3
+#: Share of the MSAC cost a levelling round must take off to be kept. A fresh upright
+#: search that finds the consensus it started from again takes off a fraction of a
+#: percent (real TUM pairs tilted by up to 1 degree: 27 of 30 such rounds under 0.1%);
+#: one that finds the matches the tilt hid, 2% to 86%. Chosen on one draw of tilts of
+#: ``tools/bench_tilt.py`` as the largest share that cost no pair there more than 0.1
+#: degree of AAE (2% cost rendered pairs tilted by 2 degrees 2.9), reported on another.
+_MIN_GAIN = 0.01
 _MIN_LEVEL_MOVE = 0.1  # sine of the least elevation off the vertical a pair is levelled at
 
 
@@ -99,7 +106,8 @@ def _relevelled(
     upright (:func:`levelling`), finds the upright pose of the levelled matches afresh
     (:func:`~topo_nav.core.planar.estimate_planar`: its consensus at ``threshold_deg``
     over all of them), turns it back and refines it as :func:`unlevel_refinement` does.
-    A round is kept only where it lowers the MSAC cost of all the matches, and the
+    A round is kept only where it lowers the MSAC cost of all the matches by more than
+    :data:`_MIN_GAIN` (a smaller gain is the same consensus found again), and the
     first that does not ends them."""
     cost = _msac(pose, c, h, threshold_deg)
     for _ in range(rounds):
@@ -116,7 +124,7 @@ def _relevelled(
             break
         R, t, _ = refine_pose(R, t, c[near], h[near], iterations=_STEPS, step_tol=_STEP_TOL)
         got = _on_inliers(R, t, c, h, threshold_deg)
-        if got is None or (new := _msac(got, c, h, threshold_deg)) >= cost:
+        if got is None or (new := _msac(got, c, h, threshold_deg)) >= cost * (1.0 - _MIN_GAIN):
             break
         pose, cost = got, new
     return pose
