@@ -28,12 +28,12 @@ Every estimator takes a :class:`~topo_nav.vision.matching.ViewMatch` and returns
   levelled by eye, a hand-held 360-degree camera), or two taken at different heights.
   Level views keep ``"planar-2pt"``'s answer. On an ``unlevel`` match it is
   ``"epipolar"`` too. Measured in ``tools/bench_tilt.py``: on rendered 1024 x 512
-  panoramas tilted by up to 0 / 1 / 2 / 4 degrees AAE 0.4 / 0.5 / 0.7 / 6.6 degrees
+  panoramas tilted by up to 0 / 1 / 2 / 4 degrees AAE 0.4 / 0.5 / 0.7 / 6.7 degrees
   against the upright pose's 0.3 / 2.1 / 8.3 / 16.7; on real TUM pairs levelled by the
   motion capture and tilted by up to 1 / 2 / 4 degrees AAE 5.3 / 5.1 / 8.8 against
   30.2 / 43.0 / 59.4 (at no added tilt 1.3 against 9.3: a real camera is never quite
-  level); 1.3 times the upright pose's time on level pairs, 3-4 times on tilted ones
-  (2.0-2.3 times the refinement's without the levelling).
+  level); 1.3 times the upright pose's time on level pairs, 2.5-3 times on tilted ones
+  (1.6-2.0 times the refinement's without the levelling).
 - ``"five-point"``: PoseLib's LO-RANSAC with the five-point solver (Nistér, "An
   efficient solution to the five-point relative pose problem", PAMI 2004) and its
   bundle refinement, on every descriptor match ahead of the camera. Needs features in
