@@ -10,10 +10,14 @@ snapshot with outlier rejection (``match_snapshots``) and the direction home
 in its own process, with ``OMP_NUM_THREADS``, OpenCV's and onnxruntime's threads set.
 The int8 match (``FeatureConfig.match_precision``) is a row too, and a check after the
 table counts the float32 matches it keeps on the rendered pairs and on the real TUM pairs
-of ``bench_real_pairs.py`` (with their AAE there).
+of ``bench_real_pairs.py`` (with their AAE there). With ``--tilt T`` each camera of the
+pair is pitched and rolled by up to T degrees (drawn as ``bench_tilt.py`` draws them) and
+the times go to a section of their own, ``features-tilt``: what the follow cycle costs
+where the panorama's direction levels the views (``core.unlevel``).
 
     .venv/bin/python tools/bench_features.py            # writes BENCHMARKS.md
     .venv/bin/python tools/bench_features.py --repeat 3 --no-write
+    .venv/bin/python tools/bench_features.py --tilt 2   # writes the section features-tilt
 """
 
 from __future__ import annotations
@@ -57,6 +61,9 @@ DEFAULT = "XFeat 5000 per MP of a tile, 6 x 90 deg, full size (default)"
 #: A 1-minute load average at the start from which other work is said to share the machine.
 BUSY_LOAD = 1.0
 INT8 = "XFeat 5000 per MP of a tile, 6 x 90 deg, full size, int8 match"
+#: Rows of the tilted pair only: the default's features with the faster directions.
+NO_LEVELLING = "XFeat default, direction without levelling (`relevel_rounds=0`)"
+UPRIGHT = "XFeat default, upright direction (`planar-2pt`)"
 
 
 def settings(camera: Equirectangular, threads: int) -> dict[str, VisionConfig]:
@@ -194,16 +201,34 @@ class _TimedSession:
         return out
 
 
-def worker(threads: int, repeat: int, seed: int) -> list[dict]:
-    """Time every setting at every size; one dict per (size, setting)."""
+def tilted(poses: list, tilt_deg: float, seed: int) -> list:
+    """``poses`` ``(x, y, z, yaw)`` with each camera's pitch and roll drawn uniformly in
+    ``[-tilt_deg, tilt_deg]`` (seeded as ``bench_tilt.py`` draws them), as render poses."""
+    out = []
+    for k, (cur, home) in enumerate(poses):
+        a = np.radians(np.random.default_rng([seed, 1, k]).uniform(-tilt_deg, tilt_deg, 4))
+        out.append(((*cur[:4], *a[:2]), (*home[:4], *a[2:])))
+    return out
+
+
+def worker(threads: int, repeat: int, seed: int, tilt_deg: float = 0.0) -> list[dict]:
+    """Time every setting at every size; one dict per (size, setting). ``tilt_deg``: the
+    cameras pitched and rolled by up to that (:func:`tilted`)."""
     import cv2
     from bench_real_pairs import render_views, rendered_pairs
 
     from topo_nav.vision import xfeat
-    from topo_nav.vision.direction import best_method_for, estimate_home_direction
+    from topo_nav.vision.direction import (
+        DirectionConfig,
+        NoDirection,
+        best_method_for,
+        estimate_home_direction,
+    )
 
     cv2.setNumThreads(threads)
     world, poses = rendered_pairs(1, seed)
+    if tilt_deg > 0:
+        poses = tilted(poses, tilt_deg, seed)
     network = _TimedSession(xfeat._session(threads))  # the model loads before timing
     xfeat._session = lambda _threads: network  # the network's share of the view
     out = []
@@ -211,8 +236,15 @@ def worker(threads: int, repeat: int, seed: int) -> list[dict]:
         cam = Equirectangular(w, h)
         current, home_image = render_views(world, poses, cam, seed)
         configs = settings(cam, threads)
-        homes = {k: snapshot_from_image(home_image, cam, v, None) for k, v in configs.items()}
         method = best_method_for(cam)
+        directions = {k: (method, DirectionConfig()) for k in configs}
+        if tilt_deg > 0:  # what the faster directions save where the default levels
+            for name, direction in (
+                (NO_LEVELLING, (method, DirectionConfig(relevel_rounds=0))),
+                (UPRIGHT, ("planar-2pt", DirectionConfig())),
+            ):
+                configs[name], directions[name] = configs[DEFAULT], direction
+        homes = {k: snapshot_from_image(home_image, cam, v, None) for k, v in configs.items()}
         times = {k: {stage: [] for stage in STAGES} for k in configs}
         kept = {}
         for r in range(repeat):
@@ -229,7 +261,11 @@ def worker(threads: int, repeat: int, seed: int) -> list[dict]:
                 m = match_snapshots(view, homes[name], rng, vision)
                 t_dir = time.perf_counter()
                 if m.inliers >= 8:
-                    estimate_home_direction(m, method, rng)
+                    solver, config = directions[name]
+                    try:  # a refusal costs its time too
+                        estimate_home_direction(m, solver, rng, config)
+                    except NoDirection:
+                        pass
                 t3 = time.perf_counter()
                 spans = (t1 - t0, spent, t2 - t1, t3 - t_dir, t3 - t2)
                 for stage, dt in zip(STAGES, spans, strict=True):
@@ -309,6 +345,40 @@ def section(rows: list[dict], repeat: int, acc: dict, pairs: int, load: list, in
     for r in rows:
         if r["threads"] == 1 and r["size"] == "1024 x 512":
             r["setting"] += " [{:.1f} / {:.2f} / {:.0%}]".format(*acc[r["setting"]])
+    note = (
+        'The int8 match (`FeatureConfig.match_precision="int8"`, offered, not the default): '
+        f"the same mutual nearest neighbours by the exact integer products of the descriptors "
+        f"rounded to 8 bits (onnxruntime `MatMulIntegerToFloat`); {int8}."
+    )
+    return "\n".join([*lines, times_table(rows), "", note])
+
+
+def tilt_section(rows: list[dict], repeat: int, load: list, tilt_deg: float, seed: int) -> str:
+    """The section ``features-tilt``: the times of :func:`worker` on a tilted pair."""
+    from topo_nav.vision.direction import best_method_for
+
+    method = best_method_for(Equirectangular(1024, 512))
+    lines = [
+        "## The follow cycle on a tilted camera (panoramas)",
+        "",
+        "The rows of the section `features`, timed alike on its rendered `apartment` pair "
+        f"(seed {seed}) with each camera pitched and rolled by up to {tilt_deg:g} deg "
+        "(`bench_tilt.py`'s draw): a tripod levelled by eye, a hand-held 360-degree camera. "
+        f"There the direction (`{method}`) refines the upright pose and levels the views "
+        "by it (`core.unlevel`), which a level pair does not pay for. Wall-clock "
+        f"milliseconds, medians of {repeat} repeats; `x ORB` as in `features`. Two rows more, "
+        "the default's features with the faster directions: the refinement without levelling "
+        "(`DirectionConfig(relevel_rounds=0)`) and the upright `planar-2pt` "
+        "(`follow --direction planar-2pt`). One pair: "
+        "the direction's time depends on how many levelling rounds it keeps, so other "
+        f"draws (`--seed`) are worth a look. {load_sentence(load)}",
+        "",
+    ]
+    return "\n".join([*lines, times_table(rows)])
+
+
+def times_table(rows: list[dict]) -> str:
+    """The rows of :func:`worker` as a markdown table."""
     header = ("size", "threads", "setting", "keypoints", "matches", "inliers", "extract (ms)")
     header += ("x ORB", "network (ms)", "match (ms)", "x ORB", "direction (ms)")
     header += ("cycle (ms)", "x ORB")
@@ -331,12 +401,7 @@ def section(rows: list[dict], repeat: int, acc: dict, pairs: int, load: list, in
         )
         for r in rows
     ]
-    note = (
-        'The int8 match (`FeatureConfig.match_precision="int8"`, offered, not the default): '
-        f"the same mutual nearest neighbours by the exact integer products of the descriptors "
-        f"rounded to 8 bits (onnxruntime `MatMulIntegerToFloat`); {int8}."
-    )
-    return "\n".join([*lines, table(header, cells), "", note])
+    return table(header, cells)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -346,18 +411,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--pairs", type=int, default=12, help="rendered pairs of the accuracy")
     ap.add_argument("--data", type=Path, default=None, help="TUM sequence of the int8 check")
+    ap.add_argument("--tilt", type=float, default=0.0,
+                    help="pitch and roll of each camera up to this (deg); own section")  # fmt: skip
     ap.add_argument("--threads", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = bench.parse(argv)
     if args.repeat < 1:
         ap.error(f"--repeat must be at least 1, got {args.repeat}")
+    if not 0.0 <= args.tilt <= 30.0:
+        ap.error(f"--tilt must be between 0 and 30 degrees, got {args.tilt:g}")
     if args.worker:
-        print(json.dumps(worker(args.threads, args.repeat, args.seed)))
+        print(json.dumps(worker(args.threads, args.repeat, args.seed, args.tilt)))
         return 0
     rows, load = [], [os.getloadavg()[0]]
     for threads in (1, 2):
         cmd = [sys.executable, __file__, "--worker", "--threads", str(threads)]
-        cmd += ["--repeat", str(args.repeat), "--seed", str(args.seed)]
+        cmd += ["--repeat", str(args.repeat), "--seed", str(args.seed), "--tilt", str(args.tilt)]
         done = subprocess.run(cmd, capture_output=True, text=True, check=False)
         if done.returncode != 0:
             print(done.stderr, file=sys.stderr)
@@ -365,6 +434,9 @@ def main(argv: list[str] | None = None) -> int:
         rows += json.loads(done.stdout.strip().splitlines()[-1])
         load.append(os.getloadavg()[0])
     rows.sort(key=lambda r: (r["size"] != "1024 x 512", r["threads"]))
+    if args.tilt > 0:
+        bench.publish(tilt_section(rows, args.repeat, load, args.tilt, args.seed), part="tilt")
+        return 0
     if args.data is None:
         from bench_real_pairs import DEFAULT_DATA
 
