@@ -201,21 +201,11 @@ class _TimedSession:
         return out
 
 
-def tilted(poses: list, tilt_deg: float, seed: int) -> list:
-    """``poses`` ``(x, y, z, yaw)`` with each camera's pitch and roll drawn uniformly in
-    ``[-tilt_deg, tilt_deg]`` (seeded as ``bench_tilt.py`` draws them), as render poses."""
-    out = []
-    for k, (cur, home) in enumerate(poses):
-        a = np.radians(np.random.default_rng([seed, 1, k]).uniform(-tilt_deg, tilt_deg, 4))
-        out.append(((*cur[:4], *a[:2]), (*home[:4], *a[2:])))
-    return out
-
-
 def worker(threads: int, repeat: int, seed: int, tilt_deg: float = 0.0) -> list[dict]:
     """Time every setting at every size; one dict per (size, setting). ``tilt_deg``: the
-    cameras pitched and rolled by up to that (:func:`tilted`)."""
+    cameras pitched and rolled by up to that (``bench_real_pairs.tilted``)."""
     import cv2
-    from bench_real_pairs import render_views, rendered_pairs
+    from bench_real_pairs import render_views, rendered_pairs, tilted
 
     from topo_nav.vision import xfeat
     from topo_nav.vision.direction import (

@@ -543,6 +543,17 @@ def rendered_pairs(n: int, seed: int, max_turn_deg: float | None = None):
     return world, out
 
 
+def tilted(poses: list, tilt_deg: float, seed: int) -> list:
+    """``poses`` ``(x, y, z, yaw)`` pairs as render poses ``(x, y, z, yaw, pitch, roll)``,
+    each camera's pitch and roll drawn uniformly in ``[-tilt_deg, tilt_deg]`` (seeded by
+    ``seed`` and the pair's index)."""
+    out = []
+    for k, (cur, home) in enumerate(poses):
+        a = np.radians(np.random.default_rng([seed, 1, k]).uniform(-tilt_deg, tilt_deg, 4))
+        out.append(((*cur[:4], *a[:2]), (*home[:4], *a[2:])))
+    return out
+
+
 def render_views(world, poses, cam, seed):
     """Rendered (current, home) images: current at exposure 0.9, both with 2 grey levels noise."""
     from topo_nav.sim.render import render

@@ -47,6 +47,7 @@ from bench_real_pairs import (  # noqa: E402
     bearing_match,
     near_pairs,
     render_views,
+    tilted,
 )
 
 from tools.kit import Benchmark, table  # noqa: E402
@@ -134,19 +135,15 @@ def errors(pairs: int, tilt_deg: float, seed: int) -> tuple[Errors, Times]:
     vision = dataclasses.replace(vision_config_for(cam, planar=True), planar=False)
     out: Errors = {m: [] for m in METHODS}
     cpu: Times = {m: [] for m in METHODS}
-    tilts = [
-        np.radians(np.random.default_rng([seed, 1, k]).uniform(-tilt_deg, tilt_deg, 4))
-        for k in range(pairs)
-    ]
-    tilted = [((*c[:4], *t[:2]), (*h[:4], *t[2:])) for (c, h), t in zip(poses, tilts, strict=True)]
-    images = render_views(world, tilted, cam, seed)  # (x, y, z, yaw, pitch, roll) each
-    for k, ((cur, home), tilt) in enumerate(zip(poses, tilts, strict=True)):
+    render_poses = tilted(poses, tilt_deg, seed)  # (x, y, z, yaw, pitch, roll) each
+    images = render_views(world, render_poses, cam, seed)
+    for k, ((cur, home), (seen, _)) in enumerate(zip(poses, render_poses, strict=True)):
         views = [
             snapshot_from_image(im, cam, vision, thumbnail_width=None)
             for im in images[2 * k : 2 * k + 2]
         ]
         match = match_snapshots(*views, np.random.default_rng([seed, k]), vision)
-        body = rotation_from_rpy(tilt[1], tilt[0], cur[3])
+        body = rotation_from_rpy(seen[5], seen[4], cur[3])  # roll, pitch, yaw
         truth = body.T @ np.subtract(home[:3], cur[:3])
         solve_all(match, truth / np.linalg.norm(truth), cam, [seed, k], out, cpu)
     return out, cpu
