@@ -214,3 +214,31 @@ def test_relevelling_finds_the_consensus_a_large_tilt_hides():
         assert fit[inlier].mean() > 0.95 and fit[~inlier].mean() < 0.1
     # measured: without levelling 2 of 8 off by 18 and 51 degrees; with it at most 0.33
     assert max(plain) > 10.0 and max(relevelled) < 0.5
+
+
+def test_a_levelling_round_that_finds_the_same_consensus_again_is_not_kept(monkeypatch):
+    """At 1 degree of tilt the refined pose already holds every true match: a fresh upright
+    search of the levelled pair finds that consensus again, a fraction of a percent
+    cheaper at most, and the floor on a round's gain keeps the refined pose itself. Without
+    the floor such rounds replace it (measured: 5 of 10); on the house stand-in two of them
+    once turned a refused wrong answer into an unflagged one."""
+    import topo_nav.core.unlevel as unlevel
+
+    poses = []
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        c, h, _, _ = _tilted(rng, 300, 1.0)
+        e = estimate_planar(c, h, np.random.default_rng(seed))
+        pose = unlevel_refinement(e, c, h, np.random.default_rng(seed), rounds=0)
+        assert pose is not None
+        poses.append((pose, c, h, seed))
+
+    def kept_as_is() -> int:
+        return sum(
+            unlevel._relevelled(pose, c, h, np.random.default_rng(seed), 1.0, 2) is pose
+            for pose, c, h, seed in poses
+        )
+
+    assert kept_as_is() == 10
+    monkeypatch.setattr(unlevel, "_MIN_GAIN", 0.0)
+    assert kept_as_is() <= 7

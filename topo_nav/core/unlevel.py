@@ -79,10 +79,10 @@ def unlevel_refinement(
     LO-MSAC.
     """
     c, h = check_bearing_pair(current, home)
-    near = _residuals(estimate.R, estimate.t, c, h) < np.deg2rad(UNLEVEL_GATHER_DEG)
-    n = int(near.sum())
-    if n < MIN_REFINED:
+    near = _near(estimate.R, estimate.t, c, h)
+    if near is None:
         return None
+    n = int(near.sum())
     R, t, gain = refine_pose_gain(
         estimate.R, estimate.t, c[near], h[near], iterations=_STEPS, step_tol=_STEP_TOL
     )
@@ -119,8 +119,8 @@ def _relevelled(
         if e is None:
             break
         R, t = A.T @ e.R @ B, A.T @ e.t
-        near = _residuals(R, t, c, h) < np.deg2rad(UNLEVEL_GATHER_DEG)
-        if near.sum() < MIN_REFINED:
+        near = _near(R, t, c, h)
+        if near is None:
             break
         R, t, _ = refine_pose(R, t, c[near], h[near], iterations=_STEPS, step_tol=_STEP_TOL)
         got = _on_inliers(R, t, c, h, threshold_deg)
@@ -147,6 +147,13 @@ def levelling(R: Array, t: Array) -> tuple[Array, Array] | None:
     M = R @ B.T
     yaw = float(np.arctan2(M[1, 0] - M[0, 1], M[0, 0] + M[1, 1]))
     return rotation_from_rpy(0.0, 0.0, yaw) @ M.T, B
+
+
+def _near(R: Array, t: Array, c: Array, h: Array) -> NDArray[np.bool_] | None:
+    """The matches within :data:`UNLEVEL_GATHER_DEG` of ``(R, t)``, which a refinement
+    starts from; None where fewer than ``MIN_REFINED`` are."""
+    near = _residuals(R, t, c, h) < np.deg2rad(UNLEVEL_GATHER_DEG)
+    return near if near.sum() >= MIN_REFINED else None
 
 
 def _on_inliers(

@@ -123,7 +123,7 @@ class DirectionConfig:
     relevel_rounds : int
         ``"planar-2pt-refined"``'s rounds of levelling the views by the refined pose and
         solving upright again (:func:`topo_nav.core.unlevel.unlevel_refinement`); 0
-        keeps the refined pose as it is, at about a third of the time on a tilted pair
+        keeps the refined pose as it is, at a little over half the time on a tilted pair
         and with the errors of ``tools/bench_tilt.py``'s "no levelling" rows.
     """
 
