@@ -32,8 +32,8 @@ Every estimator takes a :class:`~topo_nav.vision.matching.ViewMatch` and returns
   against the upright pose's 0.3 / 2.1 / 8.3 / 16.7; on real TUM pairs levelled by the
   motion capture and tilted by up to 1 / 2 / 4 degrees AAE 5.3 / 5.1 / 8.8 against
   30.2 / 43.0 / 59.4 (at no added tilt 1.3 against 9.3: a real camera is never quite
-  level); 1.3 times the upright pose's time on level pairs, 2.5-3 times on tilted ones
-  (1.6-2.0 times the refinement's without the levelling).
+  level); 1.25 times the upright pose's time on level pairs, 2.6-3.5 times on tilted
+  ones (1.7-2.0 times the refinement's without the levelling).
 - ``"five-point"``: PoseLib's LO-RANSAC with the five-point solver (Nistér, "An
   efficient solution to the five-point relative pose problem", PAMI 2004) and its
   bundle refinement, on every descriptor match ahead of the camera. Needs features in
