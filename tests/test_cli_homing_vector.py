@@ -138,6 +138,22 @@ def test_rendered_panoramas_body_frame(capsys, panoramas) -> None:
     assert angle_deg(out["vector"], truth) < 60.0  # the law's vector, not a direction fit
 
 
+def test_tile_scale_detects_on_other_tiles(capsys, panoramas, tmp_path: Path) -> None:
+    cur, home, truth = panoramas
+    code, default = run_json(capsys, cur, home, "--camera", "equirect")  # tiles at scale 1
+    code, half = run_json(capsys, cur, home, "--camera", "equirect", "--tile-scale", "0.7")
+    assert code == 0 and angle_deg(half["vector"], truth) < 5.0
+    assert half["matches"] != default["matches"]
+    pinhole = tmp_path / "pinhole.json"
+    K = [[300.0, 0.0, 256.0], [0.0, 300.0, 128.0], [0.0, 0.0, 1.0]]
+    pinhole.write_text(json.dumps({"model": "pinhole", "width": 512, "height": 256,
+                                   "camera_matrix": K}))  # fmt: skip
+    argv = [cur, home, "--camera", str(pinhole), "--tile-scale", "0.5"]
+    assert main(["homing-vector", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--tile-scale needs features detected on tiles" in err
+
+
 def test_text_output(capsys, panoramas) -> None:
     cur, home, _ = panoramas
     assert main(["homing-vector", cur, home, "--camera", "equirect"]) == 0

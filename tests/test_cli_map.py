@@ -237,3 +237,74 @@ def test_map_build_step_is_checked_before_any_frame(step, message, tmp_path, cap
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0] and not out.exists()
+
+
+def _images_build(out: Path, *flags: str) -> list[str]:
+    return [
+        *f"map build --images {DATASET / 'images'} --poses {DATASET / 'poses.csv'}".split(),
+        *f"--camera {DATASET / 'camera.json'} --out {out} --no-log".split(),
+        *flags,
+    ]
+
+
+def test_map_build_tile_scale_sets_the_maps_tiles(tmp_path, capsys):
+    from topo_nav.mapping.store import load_map
+
+    out = tmp_path / "half"
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for name in sorted(p.name for p in (DATASET / "images").iterdir())[:6]:
+        shutil.copy(DATASET / "images" / name, frames / name)
+    argv = _images_build(out, "--tile-scale", "0.8", "--motion", "planar", "--json")
+    argv[3] = str(frames)
+    res = _json(capsys, argv)
+    assert res["nodes"] >= 1
+    vision = load_map(out).vision
+    assert vision.tiles is not None and vision.tiles.scale == 0.8
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--tile-scale", "0"], "--tile-scale: must lie in [0.1, 4], got 0"),
+        (["--tile-scale", "nan"], "--tile-scale: must lie in [0.1, 4], got nan"),
+        (["--tile-scale", "half"], "--tile-scale: expected a number, got 'half'"),
+    ],
+)
+def test_map_build_refuses_a_bad_tile_scale(flags, message, tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(_images_build(tmp_path / "m", *flags))
+    assert stop.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1].endswith(message)
+    assert not (tmp_path / "m").exists()
+
+
+def test_tile_scale_needs_tiles_and_goes_without_extend(built, tmp_path, capsys):
+    pinhole = tmp_path / "pinhole.json"
+    K = [[300.0, 0.0, 256.0], [0.0, 300.0, 128.0], [0.0, 0.0, 1.0]]
+    pinhole.write_text(json.dumps({"model": "pinhole", "width": 512, "height": 256,
+                                   "camera_matrix": K}))  # fmt: skip
+    cases = [
+        (
+            _images_build(tmp_path / "a", "--tile-scale", "0.5"),
+            "--tile-scale needs features detected on tiles",
+            str(pinhole),
+        ),
+        (
+            _images_build(tmp_path / "b", "--tile-scale", "0.5"),
+            "--tile-scale needs a camera; --camera none makes no features",
+            "none",
+        ),
+        (
+            [*_images_build(tmp_path / "c", "--tile-scale", "0.5"), "--extend", str(built)],
+            "--tile-scale goes without --extend",
+            None,
+        ),
+    ]
+    for argv, message, camera in cases:
+        if camera is not None:
+            argv[argv.index("--camera") + 1] = camera
+        assert main(argv) == 2
+        (line,) = capsys.readouterr().err.strip().splitlines()
+        assert line.startswith("topo-nav: error:") and message in line, line
+    assert not any((tmp_path / name).exists() for name in "abc")

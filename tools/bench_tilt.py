@@ -20,6 +20,11 @@ noise and outliers, beside the pinhole's own default. The panorama default now
 upright pose, refined as a full one where the matches say the cameras are not level.
 
     python tools/bench_tilt.py [--pairs 30] [--no-real] [--no-write]
+    python tools/bench_tilt.py --tile-scale 0.5 --features 6144   # section tilt-fast
+
+``--tile-scale`` and ``--features`` measure the panorama's faster feature settings (those
+of ``map build --tile-scale S --features N``) under the same tilts: the rendered section
+only, written as ``tilt-fast``.
 """
 
 from __future__ import annotations
@@ -67,6 +72,7 @@ from topo_nav.vision.direction import (  # noqa: E402
 from topo_nav.vision.features import match_features  # noqa: E402
 from topo_nav.vision.matching import (  # noqa: E402
     ViewMatch,
+    VisionConfig,
     match_snapshots,
     snapshot_from_image,
     vision_config_for,
@@ -123,16 +129,18 @@ def solve_all(
         out[name].append(None if cos is None else float(np.degrees(np.arccos(cos))))
 
 
-def errors(pairs: int, tilt_deg: float, seed: int) -> tuple[Errors, Times]:
+def errors(
+    pairs: int, tilt_deg: float, seed: int, vision: VisionConfig | None = None
+) -> tuple[Errors, Times]:
     """Each method's error on ``pairs`` rendered pairs with cameras tilted up to
     ``tilt_deg`` (None: refused), and its CPU time per pair in ms (the gate's checks
-    included)."""
+    included). ``vision``: the features and tiles (None: the camera's defaults)."""
     world = make_world("apartment")
     cam = Equirectangular(1024, 512)
     rng = np.random.default_rng(seed)
     trial = VisionTrialConfig(robot=homing_robot(2))
     poses = [sample_start_home(world, trial, rng) for _ in range(pairs)]
-    vision = dataclasses.replace(vision_config_for(cam, planar=True), planar=False)
+    vision = dataclasses.replace(vision or vision_config_for(cam, planar=True), planar=False)
     out: Errors = {m: [] for m in METHODS}
     cpu: Times = {m: [] for m in METHODS}
     render_poses = tilted(poses, tilt_deg, seed)  # (x, y, z, yaw, pitch, roll) each
@@ -214,16 +222,29 @@ def main(argv: list[str] | None = None) -> int:
     bench.parser.add_argument("--seed", type=int, default=0)
     bench.parser.add_argument("--data", type=Path, default=DEFAULT_DATA, help="TUM sequence")
     bench.parser.add_argument("--no-real", action="store_true", help="skip the real pairs")
+    bench.parser.add_argument(
+        "--tile-scale",
+        type=float,
+        default=None,
+        help="the panorama's tiles at this scale (section tilt-fast)",
+    )
+    bench.parser.add_argument(
+        "--features", type=int, default=None, help="features per panorama (section tilt-fast)"
+    )
     args = bench.parse(argv)
+    vision, settings = faster_features(args)
     rows = []
     for tilt in TILTS_DEG:
-        errs, cpu = errors(args.pairs, tilt, args.seed)
+        errs, cpu = errors(args.pairs, tilt, args.seed, vision)
         rows += [row(tilt, m, errs[m], cpu[m], PANORAMA_DEFAULT) for m in METHODS]
         print(f"tilt {tilt:g} done", file=sys.stderr)
     header = ["tilt up to (deg)", "solver", "answered", "AAE (no answer = 90)",
               "median answered", "> 45 deg", "ms a pair (median, one core)"]  # fmt: skip
+    title = "## A panorama's direction under camera tilt (rendered, issue 19)"
+    if vision is not None:
+        title = title.replace("(rendered,", f"with {settings} (rendered,")
     bench.publish([
-        "## A panorama's direction under camera tilt (rendered, issue 19)",
+        title,
         "",
         __doc__.split("\n\n")[1].replace("\n", " "),
         "",
@@ -237,10 +258,27 @@ def main(argv: list[str] | None = None) -> int:
         "core: the estimate and the gate's checks (the forward-backward one solves twice).",
         "",
         table(header, rows),
-    ])  # fmt: skip
-    if not args.no_real:
+    ], part="" if vision is None else "fast")  # fmt: skip
+    if not args.no_real and vision is None:
         bench.publish(real_section(args, header), part="real")
     return 0
+
+
+def faster_features(args: argparse.Namespace) -> tuple[VisionConfig | None, str]:
+    """The panorama's features with ``--tile-scale`` and ``--features`` (None where
+    neither is given) and a phrase naming them."""
+    if args.tile_scale is None and args.features is None:
+        return None, ""
+    vision = vision_config_for(Equirectangular(1024, 512), planar=True)
+    assert vision.tiles is not None  # a 1024 x 512 panorama's features come from tiles
+    scale = vision.tiles.scale if args.tile_scale is None else args.tile_scale
+    count = vision.features.max_features if args.features is None else args.features
+    vision = dataclasses.replace(
+        vision,
+        features=dataclasses.replace(vision.features, max_features=count),
+        tiles=dataclasses.replace(vision.tiles, scale=scale),
+    )
+    return vision, f"tiles at scale {scale:g} and {count} features"
 
 
 def real_section(args: argparse.Namespace, header: list[str]) -> list[str]:

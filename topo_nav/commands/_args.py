@@ -11,6 +11,7 @@ import argparse
 import importlib
 import math
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -97,6 +98,35 @@ def feature_count(text: str) -> int:
     if value > MAX_FEATURES:
         raise argparse.ArgumentTypeError(f"must be at most {MAX_FEATURES}, got {value}")
     return value
+
+
+def tile_scale(text: str) -> float:
+    """``--tile-scale S``: a finite scale of the feature tiles' resolution, within
+    :class:`~topo_nav.vision.tiles.TileConfig`'s bounds."""
+    from ..vision.tiles import MAX_TILE_SCALE, MIN_TILE_SCALE
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not MIN_TILE_SCALE <= value <= MAX_TILE_SCALE:  # also refuses nan
+        raise argparse.ArgumentTypeError(
+            f"must lie in [{MIN_TILE_SCALE:g}, {MAX_TILE_SCALE:g}], got {text}"
+        )
+    return value
+
+
+def with_tile_scale(vision: Any, scale: float | None, camera: Any) -> Any:
+    """``vision`` with its feature tiles at ``scale`` of the image's resolution (None:
+    as it is); ``InputError`` where ``camera``'s features do not come from tiles."""
+    if scale is None:
+        return vision
+    if vision.tiles is None:
+        raise InputError(
+            f"--tile-scale needs features detected on tiles (a panorama or a fisheye); "
+            f"this {type(camera).__name__.lower()} camera's come from the image itself"
+        )
+    return replace(vision, tiles=replace(vision.tiles, scale=scale))
 
 
 def parse_pose(text: str, flag: str = "--at", z: float = 1.0) -> PoseXYZYaw:

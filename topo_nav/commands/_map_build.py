@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
-from ._args import WORLDS, LibraryChoices, feature_count
+from ._args import WORLDS, LibraryChoices, feature_count, tile_scale, with_tile_scale
 from ._json import dumps_json
 
 #: ``--camera none``: an appearance-only map (thumbnails, no features, no camera model).
@@ -114,6 +114,15 @@ def add_teach_arguments(p: argparse.ArgumentParser, seed_help: str) -> None:
     p.add_argument(
         "--features", type=feature_count, default=None, metavar="N", help="features per image"
     )
+    p.add_argument(
+        "--tile-scale",
+        type=tile_scale,
+        default=None,
+        metavar="S",
+        help="detect on tiles at S times the image's resolution (panoramas, fisheyes; "
+        "default 1): an XFeat panorama's view takes about a third of the time at 0.5, "
+        "for more error on real images",
+    )
     p.add_argument("--keyframes", action="store_true", help="also write keyframes/<id>.jpg")
     p.add_argument("--seed", type=int, default=0, help=seed_help)
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -208,12 +217,14 @@ def builder_config(args: argparse.Namespace, camera: Any) -> Any:
     from ..vision.matching import vision_config_for
 
     planar = (args.motion or ("planar" if args.world else "general")) == "planar"
-    if args.features is None:  # the camera's measured defaults
+    if args.features is None and args.tile_scale is None:  # the camera's measured defaults
         return MapBuilderConfig(seed=args.seed, planar=planar)
-    if args.features < 1:
-        raise InputError(f"--features must be a positive count, got {args.features}")
     vision = vision_config_for(camera, planar=planar)
-    vision = replace(vision, features=replace(vision.features, max_features=args.features))
+    if args.features is not None:
+        if args.features < 1:
+            raise InputError(f"--features must be a positive count, got {args.features}")
+        vision = replace(vision, features=replace(vision.features, max_features=args.features))
+    vision = with_tile_scale(vision, args.tile_scale, camera)
     return MapBuilderConfig(seed=args.seed, vision=vision)
 
 
@@ -302,7 +313,11 @@ def build_appearance(args: argparse.Namespace, source: Any, described: dict[str,
     from ..mapping.localise import LocaliserConfig
     from ..runlog import open_run_log
 
-    for flag, value in (("--motion", args.motion), ("--features", args.features)):
+    for flag, value in (
+        ("--motion", args.motion),
+        ("--features", args.features),
+        ("--tile-scale", args.tile_scale),
+    ):
         if value is not None:
             raise InputError(f"{flag} needs a camera; --camera none makes no features")
     localiser = holistic_localiser(LocaliserConfig(seed=args.seed), args)
@@ -371,7 +386,11 @@ def run_extend(args: argparse.Namespace, source_of: Any) -> int:
     in_place = out.resolve() == args.extend.resolve()
     if not in_place:
         check_map_path(out, args.force)
-    for flag, value in (("--features", args.features), ("--motion", args.motion)):
+    for flag, value in (
+        ("--features", args.features),
+        ("--tile-scale", args.tile_scale),
+        ("--motion", args.motion),
+    ):
         if value is not None:
             raise InputError(f"{flag} goes without --extend, which uses the map's own settings")
     if base.camera is None:

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import EXIT_NO_ANSWER, InputError
-from ._args import feature_count
+from ._args import feature_count, tile_scale, with_tile_scale
 from ._json import dumps_json
 
 if TYPE_CHECKING:  # the command imports OpenCV only when it runs
@@ -84,6 +84,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--features", type=feature_count, default=None, help="keypoints per image (auto: by camera)"
     )
+    p.add_argument(
+        "--tile-scale",
+        type=tile_scale,
+        default=None,
+        metavar="S",
+        help="detect on tiles at S times the image's resolution (panoramas, fisheyes; "
+        "auto: by camera)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the RANSAC samples")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -147,6 +155,7 @@ def run(args: argparse.Namespace) -> int:
     elif args.features is not None:
         feats = dataclasses.replace(config.features, max_features=args.features)
         config = dataclasses.replace(config, features=feats)
+    config = with_tile_scale(config, args.tile_scale, camera)
     method = best_method_for(camera, planar=planar) if args.method == "auto" else args.method
     rng = np.random.default_rng(args.seed)
     match = match_snapshots(

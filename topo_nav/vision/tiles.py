@@ -26,6 +26,8 @@ from numpy.typing import NDArray
 from .camera import BODY_FROM_OPTICAL, PIXEL_CENTRE, Camera, Equirectangular, check_image
 from .features import DESCRIPTOR_DTYPE, DESCRIPTOR_SIZE, FeatureConfig, Features, extract_features
 
+MIN_TILE_SCALE, MAX_TILE_SCALE = 0.1, 4.0  # bounds of TileConfig.scale
+
 
 @dataclass(frozen=True)
 class TileConfig:
@@ -71,8 +73,11 @@ class TileConfig:
             )
         if not np.isfinite(self.first_azimuth_deg):
             raise ValueError(f"first_azimuth_deg must be finite, got {self.first_azimuth_deg!r}")
-        if not 0.1 <= self.scale <= 4.0:
-            raise ValueError(f"tile scale must lie in [0.1, 4], got {self.scale!r}")
+        if not MIN_TILE_SCALE <= self.scale <= MAX_TILE_SCALE:
+            raise ValueError(
+                f"tile scale must lie in [{MIN_TILE_SCALE:g}, {MAX_TILE_SCALE:g}], "
+                f"got {self.scale!r}"
+            )
 
     @property
     def step_deg(self) -> float:
