@@ -18,6 +18,8 @@ from topo_nav.commands._args import (
     parse_pose,
     parse_size,
     read_image,
+    tile_scale,
+    with_tile_scale,
 )
 from topo_nav.errors import InputError
 
@@ -85,3 +87,25 @@ def test_read_image(tmp_path):
     (tmp_path / "big.png").write_bytes(head + (20000).to_bytes(4, "big") * 2 + bytes(40))
     with pytest.raises(InputError, match=r"big\.png is 20000x20000 = 400000000 pixels"):
         read_image(tmp_path / "big.png")
+
+
+def test_tile_scale_is_checked_and_warns_under_xfeats_least_tile(capsys):
+    import argparse
+
+    from topo_nav.vision.camera import Equirectangular
+    from topo_nav.vision.matching import XFEAT_MIN_TILE_PX, vision_config_for
+
+    assert tile_scale("0.75") == 0.75
+    for bad in ("0.05", "5", "nan", "inf", "half"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            tile_scale(bad)
+    cam = Equirectangular(1024, 512)  # XFeat on six 326-px tiles
+    vision = vision_config_for(cam)
+    assert with_tile_scale(vision, None, cam) is vision
+    assert with_tile_scale(vision, 0.9, cam).tiles.scale == 0.9
+    assert capsys.readouterr().err == ""  # 293-px tiles: as XFeat's default allows
+    half = with_tile_scale(vision, 0.5, cam)
+    assert half.tiles.scale == 0.5 and half.features == vision.features
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith("topo-nav: warning: --tile-scale 0.5 makes 163-px tiles")
+    assert f"under the {XFEAT_MIN_TILE_PX} px" in line

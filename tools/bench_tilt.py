@@ -256,6 +256,12 @@ def main(argv: list[str] | None = None) -> int:
         f"*{NO_LEVELLING}*: `DirectionConfig(relevel_rounds=0)`, the refined pose as it "
         "is). Times are CPU time a pair, one "
         "core: the estimate and the gate's checks (the forward-backward one solves twice).",
+        *([] if vision is None else [
+            "",
+            f"The features here: {settings} (`map build --tile-scale "
+            f"{vision.tiles.scale:g} --features {vision.features.max_features}`), in place of "
+            "the panorama defaults, whose rows on the same pairs are in section `tilt`.",
+        ]),
         "",
         table(header, rows),
     ], part="" if vision is None else "fast")  # fmt: skip

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import math
+import sys
 from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
@@ -116,6 +117,19 @@ def tile_scale(text: str) -> float:
     return value
 
 
+def add_tile_scale_argument(p: argparse.ArgumentParser) -> None:
+    """``--tile-scale S`` (:func:`tile_scale`, applied by :func:`with_tile_scale`)."""
+    p.add_argument(
+        "--tile-scale",
+        type=tile_scale,
+        default=None,
+        metavar="S",
+        help="detect on tiles at S times the image's resolution (panoramas, fisheyes; "
+        "default 1): an XFeat panorama's view takes about a third of the time at 0.5, "
+        "and answers wrong more often (BENCHMARKS.md, section tilt-fast)",
+    )
+
+
 def with_tile_scale(vision: Any, scale: float | None, camera: Any) -> Any:
     """``vision`` with its feature tiles at ``scale`` of the image's resolution (None:
     as it is); ``InputError`` where ``camera``'s features do not come from tiles."""
@@ -123,10 +137,24 @@ def with_tile_scale(vision: Any, scale: float | None, camera: Any) -> Any:
         return vision
     if vision.tiles is None:
         raise InputError(
-            f"--tile-scale needs features detected on tiles (a panorama or a fisheye); "
-            f"this {type(camera).__name__.lower()} camera's come from the image itself"
+            "--tile-scale needs features detected on tiles (a panorama's or a fisheye's "
+            f"defaults); these of the {type(camera).__name__.lower()} camera come from the "
+            "image itself"
         )
-    return replace(vision, tiles=replace(vision.tiles, scale=scale))
+    vision = replace(vision, tiles=replace(vision.tiles, scale=scale))
+    if vision.features.detector == "xfeat":
+        from ..vision.matching import XFEAT_MIN_TILE_PX
+        from ..vision.tiles import make_tiles
+
+        size = make_tiles(camera, vision.tiles)[0].size
+        if size < XFEAT_MIN_TILE_PX:
+            print(
+                f"topo-nav: warning: --tile-scale {scale:g} makes {size}-px tiles, under the "
+                f"{XFEAT_MIN_TILE_PX} px below which XFeat is not the default; expect confident "
+                "wrong directions (BENCHMARKS.md, section tilt-fast)",
+                file=sys.stderr,
+            )
+    return vision
 
 
 def parse_pose(text: str, flag: str = "--at", z: float = 1.0) -> PoseXYZYaw:

@@ -11,7 +11,13 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
-from ._args import WORLDS, LibraryChoices, feature_count, tile_scale, with_tile_scale
+from ._args import (
+    WORLDS,
+    LibraryChoices,
+    add_tile_scale_argument,
+    feature_count,
+    with_tile_scale,
+)
 from ._json import dumps_json
 
 #: ``--camera none``: an appearance-only map (thumbnails, no features, no camera model).
@@ -114,15 +120,7 @@ def add_teach_arguments(p: argparse.ArgumentParser, seed_help: str) -> None:
     p.add_argument(
         "--features", type=feature_count, default=None, metavar="N", help="features per image"
     )
-    p.add_argument(
-        "--tile-scale",
-        type=tile_scale,
-        default=None,
-        metavar="S",
-        help="detect on tiles at S times the image's resolution (panoramas, fisheyes; "
-        "default 1): an XFeat panorama's view takes about a third of the time at 0.5, "
-        "for more error on real images",
-    )
+    add_tile_scale_argument(p)
     p.add_argument("--keyframes", action="store_true", help="also write keyframes/<id>.jpg")
     p.add_argument("--seed", type=int, default=0, help=seed_help)
     p.add_argument("--json", action="store_true", help="print one JSON object")

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import EXIT_NO_ANSWER, InputError
-from ._args import feature_count, tile_scale, with_tile_scale
+from ._args import add_tile_scale_argument, feature_count, with_tile_scale
 from ._json import dumps_json
 
 if TYPE_CHECKING:  # the command imports OpenCV only when it runs
@@ -84,14 +84,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--features", type=feature_count, default=None, help="keypoints per image (auto: by camera)"
     )
-    p.add_argument(
-        "--tile-scale",
-        type=tile_scale,
-        default=None,
-        metavar="S",
-        help="detect on tiles at S times the image's resolution (panoramas, fisheyes; "
-        "auto: by camera)",
-    )
+    add_tile_scale_argument(p)
     p.add_argument("--seed", type=int, default=0, help="seed of the RANSAC samples")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
