@@ -102,6 +102,11 @@ def test_other_cameras_feature_kinds_and_appearance_maps_are_refused(halves):
     vision = replace(b.vision, features=replace(b.vision.features, detector=other))
     with pytest.raises(InputError, match=f"b has {other} features and a {kind}: maps of"):
         merge_maps([a, replace(b, vision=vision)], ["a", "b"])
+    assert a.vision.tiles is not None  # a panorama's features come from tiles
+    half = replace(b.vision, tiles=replace(b.vision.tiles, scale=a.vision.tiles.scale / 2))
+    scale = f"{a.vision.tiles.scale / 2:g}"
+    with pytest.raises(InputError, match=f"b detects its features on .* at scale {scale} and a"):
+        merge_maps([a, replace(b, vision=half)], ["a", "b"])
     with pytest.raises(InputError, match="b is an appearance-only map"):
         merge_maps([a, replace(b, camera=None)], ["a", "b"])
     with pytest.raises(InputError, match="two maps or more"):

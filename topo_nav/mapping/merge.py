@@ -128,7 +128,9 @@ def pose_frame(m: TopoMap) -> str | None:
 
 
 def check_mergeable(maps: Sequence[TopoMap], labels: Sequence[str]) -> None:
-    """:class:`InputError` unless the maps share one camera and one feature kind."""
+    """:class:`InputError` unless the maps share one camera, one feature kind and one
+    layout of feature tiles (``map build --tile-scale``: descriptors of another scale
+    match worse, and the merged map detects at one)."""
     if len(maps) < 2:
         raise InputError(f"a merge needs two maps or more, got {len(maps)}")
     first = maps[0]
@@ -148,6 +150,18 @@ def check_mergeable(maps: Sequence[TopoMap], labels: Sequence[str]) -> None:
                 f"{label} has {kind} features and {labels[0]} {first_kind}: maps of "
                 "different feature kinds do not merge"
             )
+        if m.vision.tiles != first.vision.tiles:
+            raise InputError(
+                f"{label} detects its features on {_tiles_text(m)} and {labels[0]} on "
+                f"{_tiles_text(first)}: maps of different feature tiles do not merge"
+            )
+
+
+def _tiles_text(m: TopoMap) -> str:
+    t = m.vision.tiles
+    if t is None:
+        return "the image itself"
+    return f"{t.count} tiles of {t.fov_deg:g} deg at scale {t.scale:g}"
 
 
 def _camera_text(m: TopoMap) -> str:
