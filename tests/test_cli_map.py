@@ -27,19 +27,19 @@ def _json(capsys, argv):
     return json.loads(lines[0])
 
 
+def _images_build(out: Path, *flags: str) -> list[str]:
+    """``map build`` of the committed image sequence into ``out``, without a run log."""
+    return [
+        *f"map build --images {DATASET / 'images'} --poses {DATASET / 'poses.csv'}".split(),
+        *f"--camera {DATASET / 'camera.json'} --out {out} --no-log".split(),
+        *flags,
+    ]
+
+
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     out = tmp_path_factory.mktemp("maps") / "seq"
-    argv = [
-        "map",
-        "build",
-        "--images",
-        str(DATASET / "images"),
-        "--poses",
-        str(DATASET / "poses.csv"),
-    ]
-    argv += ["--camera", str(DATASET / "camera.json"), "--out", str(out)]
-    code = main([*argv, *"--motion planar --features 400 --no-log --json".split()])
+    code = main(_images_build(out, *"--motion planar --features 400 --json".split()))
     assert code == 0
     return out
 
@@ -237,14 +237,6 @@ def test_map_build_step_is_checked_before_any_frame(step, message, tmp_path, cap
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0] and not out.exists()
-
-
-def _images_build(out: Path, *flags: str) -> list[str]:
-    return [
-        *f"map build --images {DATASET / 'images'} --poses {DATASET / 'poses.csv'}".split(),
-        *f"--camera {DATASET / 'camera.json'} --out {out} --no-log".split(),
-        *flags,
-    ]
 
 
 def test_map_build_tile_scale_sets_the_maps_tiles(tmp_path, capsys):

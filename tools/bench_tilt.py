@@ -56,6 +56,7 @@ from bench_real_pairs import (  # noqa: E402
 )
 
 from tools.kit import Benchmark, table  # noqa: E402
+from topo_nav.commands._args import tile_scale, with_tile_scale  # noqa: E402
 from topo_nav.core.rotations import rotation_from_rpy  # noqa: E402
 from topo_nav.io.tum import DEFAULT_MAX_GAP_S, load_tum  # noqa: E402
 from topo_nav.sim.floorplan import make_world  # noqa: E402
@@ -224,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
     bench.parser.add_argument("--no-real", action="store_true", help="skip the real pairs")
     bench.parser.add_argument(
         "--tile-scale",
-        type=float,
+        type=tile_scale,
         default=None,
         help="the panorama's tiles at this scale (section tilt-fast)",
     )
@@ -275,16 +276,16 @@ def faster_features(args: argparse.Namespace) -> tuple[VisionConfig | None, str]
     neither is given) and a phrase naming them."""
     if args.tile_scale is None and args.features is None:
         return None, ""
-    vision = vision_config_for(Equirectangular(1024, 512), planar=True)
+    cam = Equirectangular(1024, 512)
+    vision = vision_config_for(cam, planar=True)
+    if args.features is not None:
+        vision = dataclasses.replace(
+            vision, features=dataclasses.replace(vision.features, max_features=args.features)
+        )
+    vision = with_tile_scale(vision, args.tile_scale, cam)  # as map build applies it
     assert vision.tiles is not None  # a 1024 x 512 panorama's features come from tiles
-    scale = vision.tiles.scale if args.tile_scale is None else args.tile_scale
-    count = vision.features.max_features if args.features is None else args.features
-    vision = dataclasses.replace(
-        vision,
-        features=dataclasses.replace(vision.features, max_features=count),
-        tiles=dataclasses.replace(vision.tiles, scale=scale),
-    )
-    return vision, f"tiles at scale {scale:g} and {count} features"
+    count = vision.features.max_features
+    return vision, f"tiles at scale {vision.tiles.scale:g} and {count} features"
 
 
 def real_section(args: argparse.Namespace, header: list[str]) -> list[str]:
