@@ -14,9 +14,10 @@ from seq_map import sequence_map
 from topo_nav.cli import main
 from topo_nav.core.snapshot import Snapshot
 from topo_nav.errors import InputError
-from topo_nav.mapping.localise import Localiser, LocaliserConfig, ensure_index, verify
+from topo_nav.mapping.localise import Localiser, LocaliserConfig, ensure_index
 from topo_nav.mapping.store import data_dir, load_map, save_map
 from topo_nav.mapping.topomap import TopoMap
+from topo_nav.mapping.verify import verify
 from topo_nav.sim.conditions import ConditionedView, Conditions
 from topo_nav.sim.floorplan import make_world
 from topo_nav.sim.teach_repeat import route_map

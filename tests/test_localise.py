@@ -108,7 +108,7 @@ def test_verification_takes_the_strongest_features_of_every_tile():
     """Verification's feature budget is shared among a panorama's tiles: a view turned
     half round still verifies (the first 300 features alone all lie in one tile, which
     the other view sees in another)."""
-    from topo_nav.mapping.localise import strongest, verify
+    from topo_nav.mapping.verify import strongest, verify
     from topo_nav.vision.camera import Equirectangular
     from topo_nav.vision.matching import vision_config_for
     from topo_nav.vision.tiles import tile_of_bearings

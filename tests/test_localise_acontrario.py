@@ -12,8 +12,9 @@ import pytest
 from seq_map import indexed_sequence_map
 
 from topo_nav.core.acontrario import min_meaningful_inliers
-from topo_nav.mapping.localise import Localiser, LocaliserConfig, verdict
+from topo_nav.mapping.localise import Localiser, LocaliserConfig
 from topo_nav.mapping.store import load_map, save_map
+from topo_nav.mapping.verify import verdict
 from topo_nav.sim.source import render_view
 from topo_nav.vision.matching import VisionConfig
 

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from topo_nav.core.snapshot import Snapshot
-from topo_nav.mapping.localise import Localiser, LocaliserConfig, ensure_index, verified_match
+from topo_nav.mapping.localise import Localiser, LocaliserConfig, ensure_index
 from topo_nav.mapping.store import load_map, save_map
 from topo_nav.mapping.topomap import TopoMap
+from topo_nav.mapping.verify import verified_match
 from topo_nav.vision.camera import Equirectangular
 from topo_nav.vision.direction import homes
 from topo_nav.vision.matching import VisionConfig

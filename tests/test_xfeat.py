@@ -115,7 +115,8 @@ def test_bad_input() -> None:
 
 def test_place_verification_ratio_tests_xfeat_matches() -> None:
     """Verification adds ``LocaliserConfig.verify_ratio`` to XFeat's ratio-free matching."""
-    from topo_nav.mapping.localise import LocaliserConfig, verify
+    from topo_nav.mapping.localise import LocaliserConfig
+    from topo_nav.mapping.verify import verify
     from topo_nav.vision.matching import VisionConfig
 
     cfg = FeatureConfig(detector="xfeat", max_features=300)

@@ -58,7 +58,7 @@ from topo_nav.mapping.holistic import (  # noqa: E402
     difference_matrix,
     holistic_descriptors,
 )
-from topo_nav.mapping.localise import Localiser, verify  # noqa: E402
+from topo_nav.mapping.localise import Localiser  # noqa: E402
 from topo_nav.mapping.sequence import (  # noqa: E402
     SequenceConfig,
     localise_differences,
@@ -66,6 +66,7 @@ from topo_nav.mapping.sequence import (  # noqa: E402
 )
 from topo_nav.mapping.store import load_map  # noqa: E402
 from topo_nav.mapping.topomap import TopoMap  # noqa: E402
+from topo_nav.mapping.verify import verify  # noqa: E402
 from topo_nav.vision.matching import VisionConfig, snapshot_from_image  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data"

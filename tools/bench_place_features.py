@@ -75,6 +75,14 @@ def kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  # type: i
             xfeat,
             LocaliserConfig(verify_rule="a-contrario", verify_features=0),
         ),
+        f"XFeat {count}, verified by LighterGlue": (
+            xfeat,
+            LocaliserConfig(verify_matcher="lighterglue"),
+        ),
+        f"XFeat {count}, verified by LighterGlue, 600 features": (
+            xfeat,
+            LocaliserConfig(verify_matcher="lighterglue", verify_features=600),
+        ),
     }
 
 
@@ -198,7 +206,10 @@ def section(data: Path) -> str:
         "frames it must change nothing. *A direction to home on* rows: "
         "`LocaliserConfig(verify_direction=True)`, a candidate verified only when the "
         "camera's direction estimator (five-point here) also gives a direction its gate "
-        "(`gate_for`) passes.",
+        "(`gate_for`) passes. *Verified by LighterGlue* rows: "
+        '`LocaliserConfig(verify_matcher="lighterglue")`, the candidates matched by XFeat\'s '
+        "learned matcher (`vision.lighterglue`) instead of mutual nearest neighbours and "
+        "the ratio test, on the same strongest features (300, or 600 where the row says).",
         "",
         "The set is small (17 real frames are all the shared data holds for local "
         "features; Nordland's 64 x 32 frames are too small for them), so one query moves "

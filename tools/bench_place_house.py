@@ -53,13 +53,9 @@ from tools.kit import Benchmark, table  # noqa: E402
 from topo_nav.core.epipolar import angular_residuals  # noqa: E402
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.mapping.builder import MapBuilderConfig  # noqa: E402
-from topo_nav.mapping.localise import (  # noqa: E402
-    Localisation,
-    Localiser,
-    LocaliserConfig,
-    verified_bearings,
-)
+from topo_nav.mapping.localise import Localisation, Localiser, LocaliserConfig  # noqa: E402
 from topo_nav.mapping.topomap import TopoMap  # noqa: E402
+from topo_nav.mapping.verify import verified_bearings  # noqa: E402
 from topo_nav.progress import progress  # noqa: E402
 from topo_nav.sim.floorplan import make_world  # noqa: E402
 from topo_nav.vision.camera import Equirectangular  # noqa: E402
@@ -104,6 +100,7 @@ def rows(cam: Equirectangular) -> list[Row]:
     config = LocaliserConfig()
     more = dataclasses.replace
     acontrario = more(config, verify_rule="a-contrario")
+    glue = more(config, verify_matcher="lighterglue")
     return [
         Row("**today's defaults** (XFeat 6 x 90 deg, full size)", today, config, True),
         Row("XFeat, every node verified (candidates 12)", today, more(config, candidates=12)),
@@ -139,6 +136,9 @@ def rows(cam: Equirectangular) -> list[Row]:
         ),
         Row("a-contrario, verify all features", today, more(acontrario, verify_features=0)),
         Row("old default (RootSIFT 2000, 4 x 100 deg, tile scale 0.5)", old, config),
+        Row("LighterGlue, verify 300", today, glue, True),
+        Row("LighterGlue, verify 600 (100 a tile)", today, more(glue, verify_features=600), True),
+        Row("LighterGlue, verify 1200 (200 a tile)", today, more(glue, verify_features=1200), True),
         Row(
             "verify 600, inliers in >= 2 of 12 sectors (chosen on seed 0)",
             today,
@@ -235,7 +235,7 @@ def run_row(
         nfa = top.log10_nfa if top else float("inf")
         crowd = true_share = float("nan")
         if node is not None:
-            c, h, mask = verified_bearings(s, m.snapshot(node), m.vision, m.localiser)
+            c, h, mask = verified_bearings(s, m.snapshot(node), m.vision, m.localiser, cam)
             crowd = densest_share(c[mask], CROWD_DEG)
             E = true_essential(v.pose, mapped[int(node)][0].pose)
             true_share = float(np.mean(angular_residuals(E, c[mask], h[mask]) < TRUE_RAD))
@@ -411,7 +411,11 @@ def _text(  # type: ignore[no-untyped-def]
         "`LocaliserConfig(verify_direction=True)`, a candidate verified only when the "
         "planar two-point estimator also gives a direction the panorama's gate "
         "(`gate_for`, chosen on real TUM pairs: 15 inliers, 5 deg, a second solver "
-        "within 60 deg, forward-backward within 45) passes: a place a robot could home to.",
+        "within 60 deg, forward-backward within 45) passes: a place a robot could home to. "
+        '*LighterGlue* rows: `LocaliserConfig(verify_matcher="lighterglue")`, the '
+        "candidates matched by XFeat's learned matcher (`vision.lighterglue`, the panorama's "
+        "keypoints laid out by azimuth and elevation) instead of mutual nearest neighbours "
+        "and the ratio test.",
         "",
         "*Chosen on seed 0* rows, rules that should refuse a look-alike: each level was "
         "chosen on seed 0 (300 to 2400 features verified) as the one with the most right "
@@ -432,7 +436,7 @@ def _text(  # type: ignore[no-untyped-def]
     if args.seed == 0:
         body += [
             "With the default arguments (seed 0), today's defaults before verification "
-            "shared its features among the tiles (`localise.strongest`; the first 300 of a "
+            "shared its features among the tiles (`verify.strongest`; the first 300 of a "
             "panorama all lay in its first tile): 1 of 20 right, 19 refused, 0 verified "
             "wrong, 0 of 6 negatives accepted, index right room 16 of 20 (this tool, commit "
             "07f98be's parent).",

@@ -3,7 +3,9 @@
 ``Localiser.localise(snapshot)`` scores every node with the tf-idf inverted index of
 :mod:`topo_nav.mapping.vocabulary` (a hierarchical k-majority vocabulary trained on the map's
 own descriptors), takes the best ``candidates`` nodes, matches the query's features
-against each of them and keeps the matches that survive RANSAC on the epipolar
+against each of them (:mod:`topo_nav.mapping.verify`; by the features' own matching, or
+by LighterGlue with ``LocaliserConfig.verify_matcher``) and keeps the matches that
+survive RANSAC on the epipolar
 constraint for bearings (:func:`topo_nav.vision.features.reject_outliers`, with the map's
 own vision settings: ratio test, RANSAC threshold, planar or general motion). A node is
 *verified* when at least ``min_inliers`` matches survive (or, with
@@ -36,7 +38,6 @@ with ``topo-nav map build --camera none``), which has no place index.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -45,23 +46,18 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from ..core.acontrario import log10_nfa
 from ..core.bearings import azimuth_sectors
-from ..core.epipolar import GENERAL_SAMPLE, PLANAR_SAMPLE
-from ..core.homing import rms_angle_error
 from ..core.snapshot import Snapshot
 from ..vision.direction import homes
-from ..vision.features import check_map_kind, descriptor_kind, match_features, reject_outliers
-from ..vision.matching import MIN_BISECTOR, ViewMatch, VisionConfig, snapshot_from_image, thumbnail
-from ..vision.tiles import TileConfig, tile_of_bearings
+from ..vision.features import check_map_kind, descriptor_kind
+from ..vision.matching import ViewMatch, VisionConfig, snapshot_from_image, thumbnail
 from .holistic import describe
 from .place_index import SECTORS, LocaliserConfig, PlaceIndex
 from .sequence import SequenceConfig, localise_sequence
+from .verify import crowded, verdict, verify_spread
 
 if TYPE_CHECKING:
     from .topomap import TopoMap
-
-DEFAULT_LOCALISER = LocaliserConfig()
 
 
 class Candidate(NamedTuple):
@@ -153,137 +149,6 @@ def _no_name(node: str) -> None:
     return None
 
 
-def verify(
-    query: Snapshot,
-    target: Snapshot,
-    vision: VisionConfig | None = None,
-    config: LocaliserConfig = DEFAULT_LOCALISER,
-) -> tuple[int, int, float]:
-    """``(matches, inliers, rms_error_rad)`` between two snapshots.
-
-    Matches are ratio-tested (with ``config.verify_ratio`` where the features' own
-    matching has no ratio test), inliers survive RANSAC; ``rms_error_rad`` is the RMS
-    separation-angle error of the inliers (paper Eq. 1-2; ``inf`` with fewer than
-    four). RANSAC's generator is seeded with ``config.seed`` on every call, so the
-    answer depends on the two snapshots only.
-    """
-    match, rms, _ = _verify_spread(query, target, vision, config)
-    return match.matches, match.inliers, rms
-
-
-def _verify_spread(
-    query: Snapshot,
-    target: Snapshot,
-    vision: VisionConfig | None = None,
-    config: LocaliserConfig = DEFAULT_LOCALISER,
-) -> tuple[ViewMatch, float, int]:
-    """:func:`verify`'s match (:func:`verified_match`), its inliers' RMS error in radians
-    and the azimuth sectors they occupy in the query view
-    (:func:`~topo_nav.core.bearings.azimuth_sectors`; 0 uncounted where
-    ``config.min_inlier_sectors`` is off, the only rule that reads it)."""
-    match = verified_match(query, target, vision, config)
-    c, h = match.current_bearings, match.home_bearings
-    rms = rms_angle_error(c, h) if match.inliers >= MIN_BISECTOR else math.inf
-    sectors = azimuth_sectors(c, SECTORS) if config.min_inlier_sectors else 0
-    return match, rms, sectors
-
-
-def verified_bearings(
-    query: Snapshot,
-    target: Snapshot,
-    vision: VisionConfig | None = None,
-    config: LocaliserConfig = DEFAULT_LOCALISER,
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
-    """The matched bearings ``(M, 3)`` of the query and the target that :func:`verify`
-    tries, and its inlier mask ``(M,)`` (all False where too few matches to verify)."""
-    match = verified_match(query, target, vision, config)
-    return match.matched_current_bearings, match.matched_home_bearings, match.inlier_mask
-
-
-def verified_match(
-    query: Snapshot,
-    target: Snapshot,
-    vision: VisionConfig | None = None,
-    config: LocaliserConfig = DEFAULT_LOCALISER,
-) -> ViewMatch:
-    """The match :func:`verify` makes: the strongest ``config.verify_features`` of each
-    view, ratio-tested, and the RANSAC inliers among them (none where too few matches
-    to verify)."""
-    vision = vision or VisionConfig()
-    k = config.verify_features
-    if k > 0:
-        query, target = (strongest(v, k, vision.tiles) for v in (query, target))
-    features = vision.features
-    if features.ratio >= 1.0 and config.verify_ratio < 1.0:
-        features = dataclasses.replace(features, ratio=config.verify_ratio)
-    pairs = match_features(query, target, features)
-    if not verdict(len(pairs), len(pairs), vision, config)[0]:  # cannot verify: spare RANSAC
-        return ViewMatch(query, target, pairs, np.zeros(len(pairs), dtype=bool), vision.planar)
-    mask = reject_outliers(
-        query.bearings[pairs[:, 0]],
-        target.bearings[pairs[:, 1]],
-        np.random.default_rng(config.seed),
-        threshold_deg=vision.threshold_deg,
-        planar=vision.planar,
-        # A 3-point planar sample needs few draws: 256 miss a 30% inlier set with
-        # probability 1e-3, and the refits recover a near miss.
-        max_iterations=min(vision.max_iterations, 256) if vision.planar else vision.max_iterations,
-        cheirality=config.verify_cheirality,
-    )
-    return ViewMatch(query, target, pairs, mask, vision.planar)
-
-
-def verdict(
-    matches: int, inliers: int, vision: VisionConfig, config: LocaliserConfig = DEFAULT_LOCALISER
-) -> tuple[bool, float]:
-    """``(verified, log10_nfa)`` of ``inliers`` found among ``matches`` tried.
-
-    ``log10_nfa`` is the a-contrario number of false alarms of a RANSAC over minimal
-    samples of the solver :func:`verify` uses (3 matches planar, 8 general) at
-    ``vision.threshold_deg`` (:func:`~topo_nav.core.acontrario.log10_nfa`); ``verified``
-    follows ``config.verify_rule``: ``log10_nfa < config.max_log10_nfa``, or at least
-    ``config.min_inliers`` inliers.
-    """
-    sample = PLANAR_SAMPLE if vision.planar else GENERAL_SAMPLE
-    nfa = log10_nfa(matches, inliers, sample, vision.threshold_deg)
-    if config.verify_rule == "min-inliers":
-        return inliers >= config.min_inliers, nfa
-    return nfa < config.max_log10_nfa, nfa
-
-
-def crowded(inlier_sectors: int, view_sectors: int, config: LocaliserConfig) -> bool:
-    """Whether ``config.min_inlier_sectors`` refuses a candidate whose inliers occupy
-    ``inlier_sectors`` of the 12 azimuth sectors of 30 degrees, in a query view whose
-    features occupy ``view_sectors`` of them.
-
-    The rule judges only a view that reaches every sector (a panorama): a narrower
-    view (a pinhole's 60 degrees reaches at most 4) is never refused by it.
-    """
-    return view_sectors >= SECTORS and inlier_sectors < config.min_inlier_sectors
-
-
-def strongest(s: Snapshot, k: int, tiles: TileConfig | None = None) -> Snapshot:
-    """The strongest ``k`` features of a view (stored strongest first).
-
-    A tiled view (``tiles``, the settings it was described with) holds its features tile
-    by tile, strongest first in each, and its budget was shared equally among the tiles:
-    so are these ``k``, the first ``ceil(k / count)`` of each tile, where the first ``k``
-    of the whole would all come from the first tile (one direction of a panorama).
-    """
-    if len(s) <= k:
-        return s
-    if tiles is None:
-        keep = np.arange(k)
-    else:
-        tile = tile_of_bearings(s.bearings, tiles)
-        rank = np.empty(len(s), dtype=np.intp)
-        for t in range(tiles.count):
-            own = np.flatnonzero(tile == t)
-            rank[own] = np.arange(own.size)
-        keep = np.flatnonzero(rank < math.ceil(k / tiles.count))
-    return Snapshot(s.keypoints_px[keep], s.bearings[keep], s.descriptors[keep])
-
-
 class Localiser:
     """Finds where a view is in a map: index scores, then verified candidates.
 
@@ -305,6 +170,11 @@ class Localiser:
         check_map_kind(
             topomap.vision.features.detector, self.vision.features.detector, "localised against"
         )
+        if self.config.verify_matcher == "lighterglue" and self.vision.features.detector != "xfeat":
+            raise ValueError(
+                "verify_matcher 'lighterglue' matches XFeat features; "
+                f"this map's are {self.vision.features.detector}"
+            )
         self.index = ensure_index(topomap, self.config)
         # The camera whose gate judges a candidate's direction (verify_direction), if asked.
         self._homing_camera = topomap.camera if self.config.verify_direction else None
@@ -363,12 +233,13 @@ class Localiser:
         return Localisation(tuple(ok + rest), bool(ok), matches)
 
     def _verify_node(self, query: Snapshot, node: str) -> tuple[ViewMatch, float, int]:
-        """:func:`_verify_spread` against the closest of ``node``'s experiences (the one
+        """:func:`~.verify.verify_spread` against the closest of ``node``'s experiences (the one
         with the most inliers, the smaller RMS error on a tie)."""
         taught, *learned = self.map.experiences(node)
-        best = _verify_spread(query, taught, self.vision, self.config)
+        cam = self.map.camera
+        best = verify_spread(query, taught, self.vision, self.config, cam)
         for snap in learned:
-            got = _verify_spread(query, snap, self.vision, self.config)
+            got = verify_spread(query, snap, self.vision, self.config, cam)
             if (got[0].inliers, -got[1]) > (best[0].inliers, -best[1]):
                 best = got
         return best

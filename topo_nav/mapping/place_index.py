@@ -17,6 +17,7 @@ from .vocabulary import InvertedIndex, Vocabulary, binary_codes
 
 INDEX_KIND = "bow-kmajority-tfidf"
 VERIFY_RULES = ("min-inliers", "a-contrario")
+VERIFY_MATCHERS = ("features", "lighterglue")
 SECTORS = 12  # the 30-degree azimuth sectors LocaliserConfig.min_inlier_sectors counts
 
 
@@ -46,7 +47,7 @@ class LocaliserConfig:
     verify_features : int
         Verification matches only the strongest this many features of each view
         (features are stored strongest first; a tiled view's, an equal share from
-        each tile: ``localise.strongest``), which keeps a query's cost low; 0 uses all
+        each tile: ``verify.strongest``), which keeps a query's cost low; 0 uses all
         of them.
     verify_rule : {"min-inliers", "a-contrario"}
         When a candidate counts as verified. ``"min-inliers"``: at least
@@ -94,6 +95,13 @@ class LocaliserConfig:
         so XFeat's tuning part answered the nearest frame for 1 of 4 queries instead of
         3 (``tools/bench_place_features.py``); a place recognised is not always one
         with a direction to it yet.
+    verify_matcher : {"features", "lighterglue"}
+        How verification matches a query with a candidate. ``"features"``: the
+        features' own matching (with ``verify_ratio``). ``"lighterglue"``: LighterGlue,
+        the learned matcher XFeat's authors trained on real photographs
+        (:mod:`topo_nav.vision.lighterglue`; XFeat features only), which sees every
+        keypoint's neighbours and position and leaves features of things the other
+        view does not show unmatched; the inliers it gives are counted as before.
     seed : int
         Seeds vocabulary training and each verification's RANSAC.
     holistic : HolisticConfig
@@ -117,6 +125,7 @@ class LocaliserConfig:
     min_inlier_sectors: int = field(default=0, metadata={"absent": 0})
     verify_ratio: float = 0.8
     verify_direction: bool = False
+    verify_matcher: str = field(default="features", metadata={"absent": "features"})
     seed: int = 0
     holistic: HolisticConfig = field(default_factory=HolisticConfig)
     sequence: SequenceConfig = field(default_factory=SequenceConfig)
@@ -158,6 +167,11 @@ class LocaliserConfig:
         if not 0 <= self.min_inlier_sectors <= SECTORS:
             raise ValueError(
                 f"min_inlier_sectors must lie in 0 .. {SECTORS}, got {self.min_inlier_sectors!r}"
+            )
+        if self.verify_matcher not in VERIFY_MATCHERS:
+            raise ValueError(
+                f"verify_matcher must be one of {', '.join(map(repr, VERIFY_MATCHERS))}, "
+                f"got {self.verify_matcher!r}"
             )
         if not 0.0 < self.verify_ratio <= 1.0:
             raise ValueError(f"verify_ratio must lie in (0, 1], got {self.verify_ratio!r}")

@@ -24,7 +24,14 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["DETECTION_THRESHOLD", "XFEAT_DIM", "dense_xfeat", "detect_xfeat", "int8_products"]
+__all__ = [
+    "DETECTION_THRESHOLD",
+    "XFEAT_DIM",
+    "dense_xfeat",
+    "detect_xfeat",
+    "int8_products",
+    "load_model",
+]
 
 XFEAT_DIM = 64  # descriptor length
 DETECTION_THRESHOLD = 0.05  # XFeat's default: smallest heatmap value of a keypoint
@@ -32,12 +39,12 @@ _CUBIC_A = -0.75  # the cubic convolution kernel of torch's grid_sample
 _MIN_SIDE = 32  # the network divides the image by 32
 
 
-def _load(name: str, threads: int) -> Any:
+def load_model(name: str, threads: int) -> Any:
     """An onnxruntime session of the shipped model ``name`` with ``threads`` intra-op threads."""
     try:
         import onnxruntime as ort
     except ImportError as exc:  # pragma: no cover - a declared dependency
-        raise ImportError("the xfeat detector needs onnxruntime: pip install onnxruntime") from exc
+        raise ImportError("the shipped models need onnxruntime: pip install onnxruntime") from exc
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = threads
     opts.inter_op_num_threads = 1
@@ -51,13 +58,13 @@ def _load(name: str, threads: int) -> Any:
 @functools.lru_cache(maxsize=4)
 def _session(threads: int) -> Any:
     """The XFeat network's session (``models/xfeat.onnx``), one per thread count."""
-    return _load("xfeat.onnx", threads)
+    return load_model("xfeat.onnx", threads)
 
 
 @functools.lru_cache(maxsize=4)
 def _matcher(threads: int) -> Any:
     """The int8 matcher's product (``models/match_u8.onnx``), one per thread count."""
-    return _load("match_u8.onnx", threads)
+    return load_model("match_u8.onnx", threads)
 
 
 def int8_products(
