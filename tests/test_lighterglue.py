@@ -116,3 +116,11 @@ def test_lighterglue_verification_needs_xfeat_features():
         Localiser(m, LocaliserConfig(verify_matcher="lighterglue"))
     with pytest.raises(ValueError, match="verify_matcher must be one of"):
         LocaliserConfig(verify_matcher="superglue")
+
+
+def test_a_map_written_before_the_setting_verifies_by_its_features():
+    from topo_nav.mapping.store import load_map
+
+    shipped = Path(__file__).resolve().parent.parent / "maps" / "apartment"
+    assert "verify_matcher" not in (shipped / "map.json").read_text()
+    assert load_map(shipped).localiser.verify_matcher == "features"

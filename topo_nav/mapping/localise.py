@@ -54,7 +54,7 @@ from ..vision.matching import ViewMatch, VisionConfig, snapshot_from_image, thum
 from .holistic import describe
 from .place_index import SECTORS, LocaliserConfig, PlaceIndex
 from .sequence import SequenceConfig, localise_sequence
-from .verify import crowded, verdict, verify_spread
+from .verify import check_matcher, crowded, verdict, verify_spread
 
 if TYPE_CHECKING:
     from .topomap import TopoMap
@@ -170,11 +170,7 @@ class Localiser:
         check_map_kind(
             topomap.vision.features.detector, self.vision.features.detector, "localised against"
         )
-        if self.config.verify_matcher == "lighterglue" and self.vision.features.detector != "xfeat":
-            raise ValueError(
-                "verify_matcher 'lighterglue' matches XFeat features; "
-                f"this map's are {self.vision.features.detector}"
-            )
+        check_matcher(self.config.verify_matcher, self.vision)
         self.index = ensure_index(topomap, self.config)
         # The camera whose gate judges a candidate's direction (verify_direction), if asked.
         self._homing_camera = topomap.camera if self.config.verify_direction else None

@@ -97,7 +97,7 @@ def verified_match(
     k = config.verify_features
     if k > 0:
         query, target = (strongest(v, k, vision.tiles) for v in (query, target))
-    if config.verify_matcher == "lighterglue":
+    if config.verify_matcher == LIGHTERGLUE:
         pairs = _glued(query, target, vision, camera)
     else:
         features = vision.features
@@ -120,15 +120,24 @@ def verified_match(
     return ViewMatch(query, target, pairs, mask, vision.planar)
 
 
+LIGHTERGLUE = "lighterglue"
+
+
+def check_matcher(matcher: str, vision: VisionConfig) -> None:
+    """``ValueError`` where ``config.verify_matcher`` ``matcher`` cannot match the
+    features of ``vision`` (LighterGlue was trained on XFeat's descriptors alone)."""
+    if matcher == LIGHTERGLUE and vision.features.detector != "xfeat":
+        raise ValueError(
+            f"verify_matcher {LIGHTERGLUE!r} matches XFeat features; "
+            f"this map's are {vision.features.detector}"
+        )
+
+
 def _glued(
     query: Snapshot, target: Snapshot, vision: VisionConfig, camera: Camera | None
 ) -> NDArray[np.intp]:
     """LighterGlue's matches ``(K, 2)`` of two views (``verify_matcher="lighterglue"``)."""
-    if vision.features.detector != "xfeat":
-        raise ValueError(
-            "verify_matcher 'lighterglue' matches XFeat features; "
-            f"these are {vision.features.detector}"
-        )
+    check_matcher(LIGHTERGLUE, vision)
     size = None if camera is None else (camera.width, camera.height)
     tiled = vision.tiles is not None
     pos = [view_positions(v.bearings, v.keypoints_px, tiled, size) for v in (query, target)]

@@ -23,11 +23,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .camera import Equirectangular
 from .xfeat import XFEAT_DIM, load_model
 
 __all__ = ["MIN_CONF", "lighterglue_matches", "log_assignment", "normalised", "view_positions"]
 
 MIN_CONF = 0.1  # LightGlue's filter threshold, the default of XFeat's LighterGlue
+_SPHERE = Equirectangular(360, 180)  # a tiled view's layout: a pixel a degree
 
 
 @functools.lru_cache(maxsize=4)
@@ -123,10 +125,8 @@ def view_positions(
     pixels in an image of ``image_size`` ``(width, height)``.
     """
     if tiled:
-        b = np.asarray(bearings, dtype=np.float64).reshape(-1, 3)
-        az = np.degrees(np.arctan2(b[:, 1], b[:, 0]))
-        el = np.degrees(np.arcsin(np.clip(b[:, 2], -1.0, 1.0)))
-        return normalised(np.stack([np.mod(180.0 - az, 360.0), 90.0 - el], axis=1), (360, 180))
+        px, _ = _SPHERE.pixels_from_bearings(bearings)
+        return normalised(px, (_SPHERE.width, _SPHERE.height))
     if image_size is None:
         raise ValueError("LighterGlue needs the image size of a view that is not tiled")
     return normalised(keypoints_px, image_size)
