@@ -347,6 +347,12 @@ def test_confidence_and_gates() -> None:
     assert gate_for(pinhole) is GATES["pinhole"]
     assert gate_for(Equirectangular(64, 32)) is GATES["equirectangular"]
     assert gate_for(fisheye150(64, 48)) is GATES["fisheye"]
+    # A second solver far off refuses a pinhole's answer, not an upright camera's: its
+    # eight-point fit on a narrow field is ill-posed (tools/bench_real_panoramas.py).
+    off = Confidence(100, 0.9, 1.0, front_share=1.0, sign_votes=80, agreement_deg=120.0)
+    assert "a second solver points 120 deg away" in gate_for(pinhole).refusal(off)
+    assert gate_for(Equirectangular(64, 32)).refusal(off) is None
+    assert gate_for(fisheye150(64, 48)).refusal(off) is None
     with pytest.raises(ValueError, match=r"min_inlier_ratio must lie in \[0, 1\]"):
         ConfidenceGate(min_inlier_ratio=2.0)
 

@@ -134,6 +134,31 @@ def test_verification_takes_the_strongest_features_of_every_tile():
     assert verify(a, b, untiled, config)[1] == 0  # the first 300 of each: no view in common
 
 
+def test_a_tile_short_of_its_share_leaves_it_to_the_others():
+    """A panorama textured in a few directions only (a desk, one picture) verifies its whole
+    budget: the first of every tile, then every tile's second, and so on."""
+    from topo_nav.mapping.verify import strongest
+    from topo_nav.vision.camera import Equirectangular
+    from topo_nav.vision.matching import vision_config_for
+    from topo_nav.vision.tiles import tile_of_bearings
+
+    rng = np.random.default_rng(4)
+    tiles = vision_config_for(Equirectangular(2048, 1024)).tiles
+    centre = {0: 400, 2: 400, 4: 10}  # tile -> features there (tiles 60 deg apart)
+    az = np.concatenate([np.radians(60.0 * t + rng.uniform(-25, 25, n)) for t, n in centre.items()])
+    el = rng.uniform(-0.5, 0.5, az.size)
+    bearings = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], 1)
+    desc = rng.normal(size=(az.size, 64)).astype(np.float32)
+    scene = (bearings, desc, rng.random(az.size))
+    view = _tiled_view(0.0, tiles, 1000, scene)
+    picked = strongest(view, 300, tiles)
+    tile, got = tile_of_bearings(view.bearings, tiles), tile_of_bearings(picked.bearings, tiles)
+    assert np.bincount(got, minlength=6).tolist() == [145, 0, 145, 0, 10, 0]
+    for t in (0, 2, 4):  # each tile's strongest, in stored order
+        first = view.bearings[tile == t][: int((got == t).sum())]
+        assert np.array_equal(picked.bearings[got == t], first)
+
+
 def test_tile_of_bearings_follows_the_sector_rule():
     from topo_nav.vision.tiles import TileConfig, tile_of_bearings
 

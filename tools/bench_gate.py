@@ -23,7 +23,11 @@ The sets:
 - ``house``: the plain-walled ``house`` world at 2048 x 1024 (``--features``; today's
   equirectangular defaults refuse most pairs there), pairs 1-3 m apart in one room;
 - ``apartment``: the textured rendered world at 1024 x 512, the defaults (the
-  rendered results the gate must keep).
+  rendered results the gate must keep);
+- ``tum-pano``: the real TUM photographs set into level 2048 x 1024 panoramas
+  (``tools/_tum_panoramas.py``: 62 x 48 deg of real pixels in each, black elsewhere),
+  the 58 ordered pairs under 1 m apart that move within 5 deg of the horizontal, the
+  panorama defaults: real pixels through the panorama's features and estimator.
 
 Each rendered set pools ``--draws`` draws of ``--pairs`` pairs (seeds ``--seed`` on), so
 that a rare wrong answer of one draw of poses is seen.
@@ -58,6 +62,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tools"))
 
+import _tum_panoramas  # noqa: E402
 from bench_real_pairs import DEFAULT_DATA, FeatureSpec, angle_deg, render_views  # noqa: E402
 
 from tools.kit import Benchmark  # noqa: E402
@@ -82,7 +87,7 @@ from topo_nav.vision.direction import (  # noqa: E402
     estimate_home_direction,
     gate_for,
 )
-from topo_nav.vision.features import match_features  # noqa: E402
+from topo_nav.vision.features import Features, match_features  # noqa: E402
 from topo_nav.vision.matching import ViewMatch  # noqa: E402
 
 cv2.setNumThreads(1)
@@ -267,6 +272,20 @@ def tum_views(args, features: str = "default"):
     return views, pairs, truth, seq.camera.body_from_camera, seq.camera, spec
 
 
+def tum_pano_views(args):
+    """The ``tum-pano`` set: the TUM frames as level 2048 x 1024 panoramas, their
+    default features inside the photograph, and their level pairs."""
+    cam = Equirectangular(2048, 1024)
+    pano = _tum_panoramas.load(args.data, cam, args.seed)
+    spec = FeatureSpec("default")
+    views = []
+    for k, im in enumerate(pano.images):
+        f, b = spec.extract(im, cam)
+        s = pano.inside(k, Snapshot(f.keypoints_px, b, f.descriptors))
+        views.append((Features(s.keypoints_px, s.descriptors, f.detector), s.bearings))
+    return views, list(pano.pairs), pano.truth, np.eye(3), cam, spec
+
+
 def world_views(name: str, size: tuple[int, int], feat: str, n: int, seed: int):
     from topo_nav.core.rotations import rotation_from_rpy
     from topo_nav.sim.floorplan import make_world
@@ -324,6 +343,11 @@ def candidate_gates(camera: Camera) -> dict[str, Row]:
         f"`gate_for` + inlier ratio >= {PINHOLE_MIN_INLIER_RATIO:g}, flags: both": (
             replace(shipped, min_inlier_ratio=PINHOLE_MIN_INLIER_RATIO), DEFAULT_FLAGS,
         ),
+        **({} if math.isfinite(shipped.max_disagreement_deg) else {
+            "`gate_for` + a second solver within 60 deg (the gate before), flags: `flags_for`": (
+                replace(shipped, max_disagreement_deg=60.0), flags_for(camera),
+            ),
+        }),
     }  # fmt: skip
 
 
@@ -369,6 +393,11 @@ def collect(args) -> dict[str, tuple[list[Outcome], Camera, str]]:
                 outs, cam, f"`{name}` {size[0]} x {size[1]}, features `{feat}`, {seeds}",
             )  # fmt: skip
             print(f"{name}: {time.perf_counter() - t:.0f} s", file=sys.stderr)
+    if "tum-pano" in names:
+        views, pairs, truth, to_truth, cam, spec = tum_pano_views(args)
+        sets["tum-pano"] = (run_set(views, pairs, truth, to_truth, cam, spec, args.seed), cam,
+                            "TUM photographs set into level 2048 x 1024 panoramas, "
+                            f"{len(pairs)} level pairs under 1 m, defaults")  # fmt: skip
     return sets
 
 
@@ -376,7 +405,8 @@ def main(argv: list[str] | None = None) -> int:
     bench = Benchmark(__doc__, __file__)
     ap = bench.parser
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="TUM sequence directory")
-    ap.add_argument("--sets", default="tum,tum-30,tum-xfeat,tum-xfeat-cos,house,apartment",
+    ap.add_argument("--sets",
+                    default="tum,tum-30,tum-xfeat,tum-xfeat-cos,house,apartment,tum-pano",
                     help="comma-separated")  # fmt: skip
     ap.add_argument("--features", default="default",
                     help="feature spec on the house (bench_real_pairs.FeatureSpec)")  # fmt: skip
@@ -475,7 +505,9 @@ def section(sets) -> str:
             f"{XFEAT_MIN_COSINE:g}, XFeat's own matcher's default floor (not timed); "
             f"`tum-xfeat-ratio` them with Lowe's ratio test at {XFEAT_RATIO:g} (not timed); "
             "`house` the plain-walled stand-in world; `apartment` the textured rendered "
-            "world. Error > 45 deg = wrong.",
+            "world; `tum-pano` the real TUM photographs set into level 2048 x 1024 "
+            "panoramas (62 x 48 deg of real pixels each), their level pairs under 1 m. "
+            "Error > 45 deg = wrong.",
             "",
             f"*Inlier ratio >= {PINHOLE_MIN_INLIER_RATIO:g}*: the inliers over the matches "
             "the solver was given (`ConfidenceGate.min_inlier_ratio`) as a refusal; not "
@@ -484,7 +516,9 @@ def section(sets) -> str:
             "chosen on one part of `tum-xfeat` and reported on the other (below).",
             "",
             "The shipped gate (`gate_for`, and the follower's `DEFAULT_GATE`) is today's with "
-            f"`WRONG_ANSWER_CHECKS` = `{WRONG_ANSWER_CHECKS}`; the cheirality share and the "
+            f"`WRONG_ANSWER_CHECKS` = `{WRONG_ANSWER_CHECKS}` (a panorama's and a fisheye's "
+            "`gate_for` without the second solver since 2026-12-23, "
+            "`UPRIGHT_WRONG_ANSWER_CHECKS`); the cheirality share and the "
             "sphere spread stay off (0). The flags (`DEFAULT_FLAGS`): a one-sided sign "
             "test of the cheirality votes (`sign_p_value`), flagged above p = "
             f"{DEFAULT_FLAGS.max_sign_p:g}, and a front share below "

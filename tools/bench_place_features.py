@@ -9,7 +9,9 @@ map does not hold. Each feature kind builds the index (``Localiser``: vocabulary
 RANSAC verification of the candidates) from its own descriptors. The "in the map"
 threshold (the top candidate's inliers) is chosen on the tuning part, the smallest
 that accepts none of its negatives, and reported on the test part, which no choice
-looked at; beside it, the default ``LocaliserConfig.min_inliers``.
+looked at; beside it, the default ``LocaliserConfig.min_inliers``. Beside the
+photographs, the same frames set into level panoramas (``tools/_tum_panoramas.py``), with
+the panorama's own defaults: real pixels through the panorama localiser.
 
     .venv/bin/python tools/bench_place_features.py            # writes BENCHMARKS.md
 """
@@ -31,10 +33,13 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tools"))
 
+import _tum_panoramas  # noqa: E402
+
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
 from topo_nav.mapping.localise import Localiser, LocaliserConfig  # noqa: E402
 from topo_nav.mapping.topomap import TopoMap  # noqa: E402
+from topo_nav.vision.camera import Equirectangular  # noqa: E402
 from topo_nav.vision.features import FeatureConfig  # noqa: E402
 from topo_nav.vision.matching import VisionConfig, snapshot_from_image, vision_config_for  # noqa: E402
 
@@ -82,6 +87,23 @@ def kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  # type: i
         f"XFeat {count}, verified by LighterGlue, 600 features": (
             xfeat,
             LocaliserConfig(verify_matcher="lighterglue", verify_features=600),
+        ),
+    }
+
+
+#: The panorama the photographs are set into (``tools/_tum_panoramas.py``).
+PANORAMA = Equirectangular(2048, 1024)
+
+
+def panorama_kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  # type: ignore[no-untyped-def]
+    """The panorama rows: the photographs set into level panoramas, the panorama's own
+    defaults (XFeat on six tiles), verifying its default budget or every feature."""
+    default = vision_config_for(camera)
+    return {
+        "panorama 2048 x 1024, **defaults** (XFeat, 6 tiles)": (default, LocaliserConfig()),
+        "panorama 2048 x 1024, all features verified": (
+            default,
+            LocaliserConfig(verify_features=0),
         ),
     }
 
@@ -164,8 +186,16 @@ def section(data: Path) -> str:
         "| ms per query |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for name, (vision, config) in kinds(cam).items():
-        snaps = [snapshot_from_image(im, cam, vision, None) for im in images]
+    rows = [(name, cam, vision, config, None) for name, (vision, config) in kinds(cam).items()]
+    pano = _tum_panoramas.load(data / "tum-fr3-long-office", PANORAMA, seed=0)
+    rows += [(name, PANORAMA, vision, config, pano) for name, (vision, config) in
+             panorama_kinds(PANORAMA).items()]  # fmt: skip
+    for name, cam, vision, config, pano in rows:
+        if pano is None:
+            snaps = [snapshot_from_image(im, cam, vision, None) for im in images]
+        else:
+            snaps = [pano.inside(k, snapshot_from_image(im, cam, vision, None))
+                     for k, im in enumerate(pano.images)]  # fmt: skip
         got = {
             k: (
                 run_part(snaps, positions, mp, ps, cam, vision, config),
@@ -210,6 +240,12 @@ def section(data: Path) -> str:
         '`LocaliserConfig(verify_matcher="lighterglue")`, the candidates matched by XFeat\'s '
         "learned matcher (`vision.lighterglue`) instead of mutual nearest neighbours and "
         "the ratio test, on the same strongest features (300, or 600 where the row says).",
+        "",
+        "*Panorama* rows: the same frames set into level 2048 x 1024 panoramas "
+        "(`tools/_tum_panoramas.py`: each photograph at its own heading plus a seeded "
+        "random turn, black elsewhere, keypoints near its border dropped), the panorama's "
+        "`vision_config_for` and `LocaliserConfig()`: its verification budget is shared "
+        "among six tiles of which one or two see the photograph.",
         "",
         "The set is small (17 real frames are all the shared data holds for local "
         "features; Nordland's 64 x 32 frames are too small for them), so one query moves "

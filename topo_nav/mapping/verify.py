@@ -175,12 +175,14 @@ def crowded(inlier_sectors: int, view_sectors: int, config: LocaliserConfig) -> 
 
 
 def strongest(s: Snapshot, k: int, tiles: TileConfig | None = None) -> Snapshot:
-    """The strongest ``k`` features of a view (stored strongest first).
+    """The strongest ``k`` features of a view (stored strongest first), in stored order.
 
     A tiled view (``tiles``, the settings it was described with) holds its features tile
     by tile, strongest first in each, and its budget was shared equally among the tiles:
-    so are these ``k``, the first ``ceil(k / count)`` of each tile, where the first ``k``
-    of the whole would all come from the first tile (one direction of a panorama).
+    so are these ``k``, the first of every tile, then every tile's second, and so on (the
+    first ``k`` of the whole would all come from the first tile, one direction of a
+    panorama). A tile with fewer than its share leaves the rest to the others, so a
+    panorama that sees texture in one direction only still verifies ``k`` features.
     """
     if len(s) <= k:
         return s
@@ -192,5 +194,5 @@ def strongest(s: Snapshot, k: int, tiles: TileConfig | None = None) -> Snapshot:
         for t in range(tiles.count):
             own = np.flatnonzero(tile == t)
             rank[own] = np.arange(own.size)
-        keep = np.flatnonzero(rank < math.ceil(k / tiles.count))
+        keep = np.sort(np.lexsort((tile, rank))[:k])  # by rank in its tile, then by tile
     return Snapshot(s.keypoints_px[keep], s.bearings[keep], s.descriptors[keep])

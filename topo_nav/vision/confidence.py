@@ -284,9 +284,23 @@ WRONG_ANSWER_CHECKS = {"max_disagreement_deg": 60.0, "max_backward_deg": 45.0}
 #: The gate of each kind of camera, chosen on ``tools/bench_real_pairs.py`` (section
 #: ``gates``: the loosest inliers and spread that keep the answered pairs' errors
 #: small) with :data:`WRONG_ANSWER_CHECKS`.
+#:
+#: A panorama's and a fisheye's gate has no second-solver check. Their estimator is an
+#: upright one (``planar-2pt-refined``) and the second solver, the linear eight-point fit
+#: on the same inliers, has five degrees of freedom to its three: where the inliers span
+#: a narrow field (one wall, one desk) it is ill-posed, not the answer wrong. On the real
+#: TUM photographs set into level views (``tools/bench_real_panoramas.py``: 62 x 48 deg of
+#: real pixels in each, 58 pairs) it refused 12 pairs of 2048 x 1024 panoramas and 25 of
+#: 1024 x 512 ones, 15 of 640 x 480 fisheye images and 6 of 1280 x 960 ones, every one of
+#: them right (0.3-12.5 deg off) and no wrong answer; on the rendered panoramas
+#: (``tools/bench_gate.py``) it refused nothing.
+UPRIGHT_WRONG_ANSWER_CHECKS = {**WRONG_ANSWER_CHECKS, "max_disagreement_deg": math.inf}
 GATES: dict[str, ConfidenceGate] = {
-    kind: ConfidenceGate(min_inliers=15, max_spread_deg=5.0, **WRONG_ANSWER_CHECKS)
-    for kind in ("pinhole", "fisheye", "equirectangular")
+    "pinhole": ConfidenceGate(min_inliers=15, max_spread_deg=5.0, **WRONG_ANSWER_CHECKS),
+    **{
+        kind: ConfidenceGate(min_inliers=15, max_spread_deg=5.0, **UPRIGHT_WRONG_ANSWER_CHECKS)
+        for kind in ("fisheye", "equirectangular")
+    },
 }
 #: The gate of :func:`topo_nav.vision.direction.estimate_home_direction` by default (the
 #: follower's): the same figures.

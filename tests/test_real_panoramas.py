@@ -1,0 +1,60 @@
+"""Real TUM photographs set into level panoramas (tools/_tum_panoramas.py) and the
+panorama's gate on them (tools/bench_real_panoramas.py)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+from shared import TUM, needs
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tools"))
+
+import _tum_panoramas  # noqa: E402
+from bench_real_panoramas import GATE_BEFORE, answers  # noqa: E402
+
+from topo_nav.core.snapshot import Snapshot  # noqa: E402
+from topo_nav.vision.camera import Equirectangular  # noqa: E402
+from topo_nav.vision.direction import gate_for  # noqa: E402
+from topo_nav.vision.matching import vision_config_for  # noqa: E402
+
+
+@needs(TUM)
+def test_a_photograph_set_into_a_level_panorama_keeps_its_geometry() -> None:
+    """The photograph's centre lands where its optical axis points in the level frame,
+    in colour; a ray near its border or behind it is not the photograph's."""
+    cam = Equirectangular(1024, 512)
+    pano = _tum_panoramas.load(TUM, cam, seed=3, only=(5,))
+    frame, world_from_view = pano.frames[0], pano.world_from_view[0]
+    axis = world_from_view.T @ frame.world_from_camera @ np.array([0.0, 0.0, 1.0])
+    assert abs(np.degrees(np.arcsin(axis[2])) + 27.0) < 4.0  # the Kinect looks down at the desk
+    px, _ = cam.pixels_from_bearings(axis[None])
+    u, v = np.floor(px[0]).astype(int)
+    assert pano.images[0][v - 2 : v + 3, u - 2 : u + 3].min() > 0  # photograph, not black
+    assert pano.images[0][:, (u + cam.width // 2) % cam.width].max() == 0  # behind: black
+    # Rays: the optical axis, one a degree inside the left border, one behind.
+    edge = np.radians(30.0)  # the photograph spans +-30.9 deg across
+    optical = np.array([[0.0, 0.0, 1.0], [-np.sin(edge), 0.0, np.cos(edge)], [0.0, 0.0, -1.0]])
+    body = optical @ (world_from_view.T @ frame.world_from_camera).T
+    rays = Snapshot(np.zeros((3, 2)), body, np.zeros((3, 64), np.float32))
+    kept = pano.inside(0, rays)
+    assert len(kept) == 1 and np.allclose(kept.bearings[0], body[0])
+
+
+@needs(TUM)
+def test_the_panorama_gate_answers_a_real_pair_whose_second_solver_is_ill_posed() -> None:
+    """Two real photographs 14 cm apart set into level 1024 x 512 panoramas: the panorama
+    default answers within 3 deg of the motion capture both ways; the gate before, with a
+    second solver (the eight-point fit on the same inliers) within 60 deg, refused both,
+    the eight-point fit on one desk's inliers pointing far off."""
+    cam = Equirectangular(1024, 512)
+    pano = _tum_panoramas.load(TUM, cam, seed=0, only=(1, 2))
+    assert pano.pairs == ((0, 1), (1, 0))
+    shipped, _ = answers(pano, vision_config_for(cam), gate_for(cam))
+    before, _ = answers(pano, vision_config_for(cam), GATE_BEFORE)
+    for now, then in zip(shipped, before, strict=True):
+        assert now.err is not None and now.err < 3.0 and now.err == now.ungated
+        assert then.err is None and "a second solver points" in then.reason

@@ -1,0 +1,136 @@
+"""Real photographs set into panoramas: the TUM frames as a level 360-degree camera, or a
+fisheye, would have seen them (``tools/bench_real_panoramas.py``, ``tools/bench_gate.py``).
+
+Each of the 17 TUM fr3 long-office frames (real pixels, motion-capture poses) is
+resampled into a view of the other camera in a *level* body frame: the photograph's own
+heading plus a seeded random turn, the world's vertical as its z axis (the motion
+capture's z is up; the Kinect looks about 27 deg down at the desk). Every pixel of the new
+view whose ray the photograph saw takes its colour; the rest is black. Resampling is done
+at twice the view's size and then averaged down (``cv2.INTER_AREA``), as a camera's optics
+would blur. A 2048 x 1024 panorama keeps 0.6 of the photograph's 535 pixels a radian.
+
+The photograph's border is no scene: corners detected on it move with the camera. So
+:meth:`TumPanoramas.inside` keeps only the keypoints whose rays land
+:data:`BORDER_PX` or more inside the photograph.
+
+Two views of these are a level pair whose true direction home is known: the camera
+centres' offset in the current view's frame. The pairs kept are those under
+``max_distance_m`` apart whose move is within ``max_elevation_deg`` of the horizontal (a
+tripod's panoramas keep one height; an upright solver's answer is horizontal).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from topo_nav.core.rotations import rotation_from_rpy
+from topo_nav.core.snapshot import Snapshot
+from topo_nav.io.tum import TumFrame, load_tum
+from topo_nav.vision.camera import PIXEL_CENTRE, Camera, Equirectangular, Fisheye, bearing_grid
+
+BORDER_PX = 24  # keypoints this close to the photograph's border (its own pixels) are dropped
+SUPERSAMPLE = 2  # the view is resampled at this many times its size, then averaged down
+
+
+@dataclass(frozen=True)
+class TumPanoramas:
+    """The TUM frames as views of ``camera``: images, level frames and the pairs."""
+
+    camera: Camera
+    frames: tuple[TumFrame, ...]
+    photo: Camera  # the TUM pinhole
+    world_from_view: tuple[NDArray[np.float64], ...]  # each view's level body frame
+    images: tuple[NDArray[np.uint8], ...]
+    pairs: tuple[tuple[int, int], ...]
+
+    def truth(self, i: int, j: int) -> NDArray[np.float64]:
+        """Unit direction from view ``i``'s centre to view ``j``'s, in view ``i``'s frame."""
+        d = self.world_from_view[i].T @ (self.frames[j].position - self.frames[i].position)
+        return d / np.linalg.norm(d)
+
+    def _photo_pixels(self, k: int, body: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+        """Photograph ``k``'s pixels of body-frame rays of view ``k``, and which it saw."""
+        optical = body @ (self.frames[k].world_from_camera.T @ self.world_from_view[k]).T
+        return self.photo.pixels_from_bearings(optical)
+
+    def inside(self, k: int, view: Snapshot) -> Snapshot:
+        """View ``k``'s features whose rays land :data:`BORDER_PX` inside the photograph."""
+        px, seen = self._photo_pixels(k, view.bearings)
+        w, h = self.photo.width, self.photo.height
+        keep = seen & np.all((px > BORDER_PX) & (px < np.array([w, h]) - BORDER_PX), axis=1)
+        return Snapshot(view.keypoints_px[keep], view.bearings[keep], view.descriptors[keep])
+
+
+def _fisheye_like(camera: Fisheye, factor: int) -> Fisheye:
+    """``camera`` at ``factor`` times the size (the same field, the focal length scaled)."""
+    K = camera.K.copy()
+    K[:2] *= factor
+    K[:2, 2] = (camera.K[:2, 2] + PIXEL_CENTRE) * factor - PIXEL_CENTRE
+    return Fisheye(camera.width * factor, camera.height * factor, K, camera.D, camera.max_angle)
+
+
+def _larger(camera: Camera, factor: int) -> Camera:
+    if isinstance(camera, Equirectangular):
+        return Equirectangular(camera.width * factor, camera.height * factor)
+    if isinstance(camera, Fisheye):
+        return _fisheye_like(camera, factor)
+    raise ValueError(f"a panorama or a fisheye, got {type(camera).__name__}")
+
+
+def load(
+    data: Path,
+    camera: Camera,
+    seed: int = 0,
+    max_distance_m: float = 1.0,
+    max_elevation_deg: float = 5.0,
+    turn_deg: float = 180.0,
+    only: tuple[int, ...] | None = None,
+) -> TumPanoramas:
+    """The TUM sequence at ``data`` as views of ``camera``, each turned by a heading drawn
+    uniformly within ``turn_deg`` of the photograph's (seeded; a fisheye's field must
+    still hold the photograph), and its level pairs (module docstring). ``only``: these
+    frames alone (numbered in the whole sequence), turned as in the whole."""
+    seq = load_tum(data)
+    turn = np.radians(np.random.default_rng(seed).uniform(-turn_deg, turn_deg, len(seq.frames)))
+    keep = range(len(seq.frames)) if only is None else only
+    frames = tuple(seq.frames[k] for k in keep)
+    turn = turn[list(keep)]
+    world_from_view = []
+    for f, a in zip(frames, turn, strict=True):
+        axis = f.world_from_camera @ np.array([0.0, 0.0, 1.0])  # the optical axis, in the world
+        world_from_view.append(rotation_from_rpy(0.0, 0.0, np.arctan2(axis[1], axis[0]) + a))
+    pairs = []
+    for i, fi in enumerate(frames):
+        for j, fj in enumerate(frames):
+            d = fj.position - fi.position
+            dist = float(np.linalg.norm(d))
+            if i != j and dist < max_distance_m:
+                if abs(d[2]) < dist * np.sin(np.radians(max_elevation_deg)):
+                    pairs.append((i, j))
+    shell = TumPanoramas(camera, frames, seq.camera, tuple(world_from_view), (), tuple(pairs))
+    big = _larger(camera, SUPERSAMPLE)
+    rays = bearing_grid(big).reshape(-1, 3) @ big.body_from_camera.T
+    images = []
+    for k, f in enumerate(frames):
+        px, seen = shell._photo_pixels(k, rays)
+        xy = np.where(seen[:, None], px - PIXEL_CENTRE, -1.0e4).astype(np.float32)
+        maps = xy.reshape(big.height, big.width, 2)
+        photo = cv2.imread(str(f.image_path), cv2.IMREAD_COLOR)
+        view = cv2.remap(
+            photo,
+            maps[..., 0],
+            maps[..., 1],
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=(0, 0, 0),
+        )
+        size = (camera.width, camera.height)
+        images.append(cv2.resize(view, size, interpolation=cv2.INTER_AREA))
+    return TumPanoramas(
+        camera, frames, seq.camera, tuple(world_from_view), tuple(images), tuple(pairs)
+    )

@@ -1,0 +1,281 @@
+"""The panorama and fisheye path on real pixels: TUM photographs set into level views.
+
+No real 360-degree set with poses can be shared; the held-back one is measured
+elsewhere. Here the 17 real TUM frames are resampled into level equirectangular
+panoramas (and 150-degree fisheye images) at a real camera's resolution, black where the
+photograph saw nothing (``tools/_tum_panoramas.py``), and every level pair under 1 m
+apart goes through the shipped path of ``topo-nav homing-vector CUR HOME --camera
+equirect`` (or ``fisheye``): the camera's features (``vision_config_for``), the match
+verified under the general model, the camera's estimator (``best_method_for``), gate
+(``gate_for``) and flags (``flags_for``). Error = the angle between the answer and the
+true direction (motion capture); a refusal counts 90 degrees, as the held-back
+panoramas count it. Other feature rows are the held-back table's (issue 19).
+
+What this is not: the photograph covers 62 x 48 degrees of the sphere, so each view is
+a panorama with one textured stretch, as a room whose walls are bare but for one desk.
+It is real pixels, real noise and real look-alikes through the panorama code, on a
+narrow field; never a full real panorama.
+
+    .venv/bin/python tools/bench_real_panoramas.py          # writes BENCHMARKS.md
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import dataclasses
+import math
+import sys
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tools"))
+
+from _tum_panoramas import BORDER_PX, TumPanoramas, load  # noqa: E402
+from bench_real_pairs import DEFAULT_DATA  # noqa: E402
+
+from tools.kit import Benchmark, table  # noqa: E402
+from topo_nav.progress import progress  # noqa: E402
+from topo_nav.vision.camera import Camera, Equirectangular, fisheye150  # noqa: E402
+from topo_nav.vision.confidence import WRONG_ANSWER_CHECKS, ConfidenceGate  # noqa: E402
+from topo_nav.vision.direction import (  # noqa: E402
+    NoDirection,
+    best_method_for,
+    estimate_home_direction,
+    flags_for,
+    gate_for,
+)
+from topo_nav.vision.features import FeatureConfig  # noqa: E402
+from topo_nav.vision.matching import (  # noqa: E402
+    VisionConfig,
+    match_snapshots,
+    snapshot_from_image,
+    vision_config_for,
+)
+from topo_nav.vision.tiles import TileConfig  # noqa: E402
+
+cv2.setNumThreads(1)
+NO_ANSWER = 90.0
+WRONG = 45.0
+
+#: The gate before 2026-12-23 for every camera: a second solver (the linear eight-point
+#: fit on the same inliers) further than 60 deg away refused the answer.
+GATE_BEFORE = ConfidenceGate(min_inliers=15, max_spread_deg=5.0, **WRONG_ANSWER_CHECKS)
+
+
+#: The held-back panoramas' feature rows (issue 19), by name: the vision settings of a camera.
+PANORAMA_ROWS = {
+    "**default**": vision_config_for,
+    "old default (RootSIFT 2000, 4 x 100 deg, tile scale 0.5)": lambda cam: VisionConfig(
+        FeatureConfig(detector="rootsift", max_features=2000), tiles=TileConfig(4, 100.0, scale=0.5)
+    ),
+    "RootSIFT 8000, 4 x 100 deg, full size, ratio 0.9": lambda cam: VisionConfig(
+        FeatureConfig(detector="rootsift", max_features=8000, ratio=0.9),
+        tiles=TileConfig(4, 100.0),
+    ),
+    "ORB 16000, FAST threshold 10, 4 x 120 deg, full size": lambda cam: VisionConfig(
+        FeatureConfig(detector="orb", max_features=16000, fast_threshold=10),
+        tiles=TileConfig(4, 120.0),
+    ),
+    "XFeat 6144, 6 x 90 deg at half size (`--tile-scale 0.5 --features 6144`)": lambda cam: (
+        VisionConfig(
+            FeatureConfig(detector="xfeat", max_features=6144), tiles=TileConfig(6, 90.0, scale=0.5)
+        )
+    ),
+}
+
+
+@dataclass(frozen=True)
+class Answer:
+    """One pair's answer: its error (None: refused), the refusal's reason, the error of the
+    same estimate ungated, whether it was flagged, and the match's size."""
+
+    err: float | None
+    reason: str
+    ungated: float | None
+    flagged: bool
+    matches: int
+
+
+def answers(
+    pano: TumPanoramas, vision: VisionConfig, gate: ConfidenceGate
+) -> tuple[list[Answer], int]:
+    """Every pair of ``pano`` through the shipped path with ``vision`` and ``gate``, and
+    the median count of features a view keeps (inside the photograph)."""
+    cam = pano.camera
+    vision = dataclasses.replace(vision, planar=False)  # as homing-vector verifies
+    views = [
+        pano.inside(k, snapshot_from_image(im, cam, vision, thumbnail_width=None))
+        for k, im in enumerate(progress(pano.images, label="views"))
+    ]
+    method = best_method_for(cam, planar=True)
+    out = []
+    for i, j in pano.pairs:
+        match = match_snapshots(views[i], views[j], np.random.default_rng([i, j]), vision)
+        got = []
+        for g in (gate, None):
+            try:
+                est = estimate_home_direction(
+                    match, method, np.random.default_rng([i, j, 1]), gate=g, flag=flags_for(cam)
+                )
+            except NoDirection as exc:
+                got.append((None, str(exc).partition(": ")[2], False))
+                continue
+            cos = float(np.clip(est.vector @ pano.truth(i, j), -1.0, 1.0))
+            got.append((math.degrees(math.acos(cos)), "", bool(est.confidence.flags)))
+        (err, reason, flagged), (ungated, _, _) = got
+        out.append(Answer(err, reason, ungated, flagged, match.matches))
+    return out, int(np.median([len(v) for v in views]))
+
+
+def summary(name: str, outs: list[Answer], features: int) -> list[str]:
+    errs = np.array([NO_ANSWER if a.err is None else a.err for a in outs])
+    got = np.array([a.err for a in outs if a.err is not None])
+    wrong = [a for a in outs if a.err is not None and a.err > WRONG]
+    return [
+        name,
+        str(len(outs)),
+        f"{100 * len(got) / len(outs):.0f}%",
+        f"{errs.mean():.1f}",
+        f"{np.median(got):.2f}" if len(got) else "-",
+        f"{100 * np.mean(errs < 10):.0f}%",
+        f"{len(wrong)} ({sum(not a.flagged for a in wrong)})",
+        str(sum(a.flagged for a in outs)),
+        f"{np.median([a.matches for a in outs]):.0f}",
+        str(features),
+    ]
+
+
+def refusals(outs: list[Answer]) -> list[list[str]]:
+    """Per reason a gate gave: how many pairs it refused, and how far off their answers
+    were ungated (> 45 deg: a wrong answer caught)."""
+    why = Counter(_kind(a.reason) for a in outs if a.err is None)
+    rows = []
+    for kind, n in why.most_common():
+        ung = [a.ungated for a in outs if a.err is None and _kind(a.reason) == kind]
+        caught = sum(u is not None and u > WRONG for u in ung)
+        known = sorted(u for u in ung if u is not None)
+        spread = f"{known[0]:.1f}-{known[-1]:.1f}" if known else "-"
+        rows.append([kind, str(n), str(caught), spread])
+    return rows
+
+
+def _kind(reason: str) -> str:
+    for key, name in (
+        ("second solver", "a second solver's disagreement"),
+        ("swapped", "forward-backward"),
+        ("inliers, fewer", "too few inliers"),
+        ("standard deviation", "direction spread"),
+        ("in front", "front share"),
+    ):
+        if key in reason:
+            return name
+    return reason or "no answer"
+
+
+HEADER = [
+    "features",
+    "pairs",
+    "answered",
+    "AAE (no answer = 90)",
+    "median answered",
+    "under 10 deg",
+    "> 45 deg (unflagged)",
+    "flagged",
+    "matches",
+    "features a view",
+]
+
+
+def camera_rows(
+    data: Path, seed: int, camera: Camera, rows: dict, label: str
+) -> tuple[list[list[str]], list[list[str]], int]:
+    """The table rows of ``camera``: each feature row under the shipped gate, the default
+    also under :data:`GATE_BEFORE`; the default's refusals by reason under both."""
+    turn = 180.0 if isinstance(camera, Equirectangular) else 30.0
+    pano = load(data, camera, seed, turn_deg=turn)
+    size = f"{camera.width} x {camera.height}"
+    table_rows, why = [], []
+    for k, (name, vision_of) in enumerate(rows.items()):
+        vision = vision_of(camera)
+        outs, feats = answers(pano, vision, gate_for(camera))
+        table_rows.append(summary(f"{label} {size}: {name}", outs, feats))
+        if k == 0:
+            why += [[f"{size}, shipped gate", *r] for r in refusals(outs)]
+            before, _ = answers(pano, vision, GATE_BEFORE)
+            gated = "the gate before (a second solver within 60 deg)"
+            table_rows.append(summary(f"{label} {size}: {name}, {gated}", before, feats))
+            why += [[f"{size}, the gate before", *r] for r in refusals(before)]
+    return table_rows, why, len(pano.pairs)
+
+
+def section(args) -> str:
+    rows, why = [], []
+    pairs = 0
+    for cam in (Equirectangular(2048, 1024), Equirectangular(1024, 512)):
+        r, w, pairs = camera_rows(args.data, args.seed, cam, PANORAMA_ROWS, "equirect")
+        rows += r
+        why += [["equirect " + x[0], *x[1:]] for x in w]
+    if not args.no_fisheye:
+        for cam in (fisheye150(640, 480), fisheye150(1280, 960)):
+            r, w, _ = camera_rows(
+                args.data, args.seed, cam, dict(list(PANORAMA_ROWS.items())[:1]), "fisheye150"
+            )
+            rows += r
+            why += [["fisheye150 " + x[0], *x[1:]] for x in w]
+    return "\n".join(
+        [
+            "## The panorama path on real pixels: TUM photographs set into level views (issue 19)",
+            "",
+            f"The real TUM frames (`{args.data.name}`) resampled into level panoramas and "
+            "fisheye images, each turned by a seeded random heading (a fisheye within 30 deg, "
+            f"seed {args.seed}), black where the photograph saw nothing; keypoints within "
+            f"{BORDER_PX} px of the photograph's border dropped. {pairs} ordered pairs under 1 m "
+            "apart whose move is within 5 deg of the horizontal. The shipped path of "
+            "`homing-vector --camera equirect` (`fisheye`): features, the match verified under "
+            "the general model, `best_method_for`, `gate_for`, `flags_for`. A refusal counts "
+            "90 deg. The photograph fills 62 x 48 deg of the sphere: a narrow field of real "
+            "pixels, not a full real panorama. The default is the camera's "
+            "`vision_config_for`: XFeat on six 90-deg tiles at full size for a panorama of "
+            "1024 px or more, RootSIFT on three tiles across a fisheye's field.",
+            "",
+            table(HEADER, rows),
+            "",
+            "Why the default's refusals were refused, and how far off the same estimate was "
+            "ungated (a refusal of an answer > 45 deg off catches a wrong answer):",
+            "",
+            table(
+                [
+                    "camera, gate",
+                    "refused by",
+                    "pairs",
+                    "of them > 45 deg off ungated",
+                    "ungated error (deg)",
+                ],
+                why,
+            ),
+        ]
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    bench = Benchmark(__doc__, __file__)
+    ap = bench.parser
+    ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="TUM sequence directory")
+    ap.add_argument("--seed", type=int, default=0, help="the views' random headings")
+    ap.add_argument("--no-fisheye", action="store_true", help="panoramas only")
+    args = bench.parse(argv)
+    bench.publish(section(args), part="" if args.seed == 0 else f"seed{args.seed}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
