@@ -14,7 +14,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
 import _tum_panoramas  # noqa: E402
-from bench_real_panoramas import GATE_BEFORE, answers  # noqa: E402
+from bench_real_panoramas import GATE_BEFORE, answers, views_of  # noqa: E402
 
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.vision.camera import Equirectangular  # noqa: E402
@@ -53,8 +53,11 @@ def test_the_panorama_gate_answers_a_real_pair_whose_second_solver_is_ill_posed(
     cam = Equirectangular(1024, 512)
     pano = _tum_panoramas.load(TUM, cam, seed=0, only=(1, 2))
     assert pano.pairs == ((0, 1), (1, 0))
-    shipped, _ = answers(pano, vision_config_for(cam), gate_for(cam))
-    before, _ = answers(pano, vision_config_for(cam), GATE_BEFORE)
+    vision = vision_config_for(cam)
+    views = views_of(pano, vision)
+    shipped = answers(pano, views, vision, gate_for(cam))
+    before = answers(pano, views, vision, GATE_BEFORE)
     for now, then in zip(shipped, before, strict=True):
-        assert now.err is not None and now.err < 3.0 and now.err == now.ungated
+        assert now.err is not None and now.err < 3.0 and not now.flagged
         assert then.err is None and "a second solver points" in then.reason
+        assert then.ungated is not None and abs(then.ungated - now.err) < 1e-9  # the same answer

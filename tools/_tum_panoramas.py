@@ -53,17 +53,19 @@ class TumPanoramas:
         d = self.world_from_view[i].T @ (self.frames[j].position - self.frames[i].position)
         return d / np.linalg.norm(d)
 
-    def _photo_pixels(self, k: int, body: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
-        """Photograph ``k``'s pixels of body-frame rays of view ``k``, and which it saw."""
-        optical = body @ (self.frames[k].world_from_camera.T @ self.world_from_view[k]).T
-        return self.photo.pixels_from_bearings(optical)
-
     def inside(self, k: int, view: Snapshot) -> Snapshot:
         """View ``k``'s features whose rays land :data:`BORDER_PX` inside the photograph."""
-        px, seen = self._photo_pixels(k, view.bearings)
+        px, seen = _photo_pixels(self.photo, self.frames[k], self.world_from_view[k], view.bearings)
         w, h = self.photo.width, self.photo.height
         keep = seen & np.all((px > BORDER_PX) & (px < np.array([w, h]) - BORDER_PX), axis=1)
         return Snapshot(view.keypoints_px[keep], view.bearings[keep], view.descriptors[keep])
+
+
+def _photo_pixels(
+    photo: Camera, frame: TumFrame, world_from_view: NDArray[np.float64], body: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """The photograph's pixels of body-frame rays of its view, and which of them it saw."""
+    return photo.pixels_from_bearings(body @ (frame.world_from_camera.T @ world_from_view).T)
 
 
 def _fisheye_like(camera: Fisheye, factor: int) -> Fisheye:
@@ -112,12 +114,11 @@ def load(
             if i != j and dist < max_distance_m:
                 if abs(d[2]) < dist * np.sin(np.radians(max_elevation_deg)):
                     pairs.append((i, j))
-    shell = TumPanoramas(camera, frames, seq.camera, tuple(world_from_view), (), tuple(pairs))
     big = _larger(camera, SUPERSAMPLE)
     rays = bearing_grid(big).reshape(-1, 3) @ big.body_from_camera.T
     images = []
-    for k, f in enumerate(frames):
-        px, seen = shell._photo_pixels(k, rays)
+    for f, w in zip(frames, world_from_view, strict=True):
+        px, seen = _photo_pixels(seq.camera, f, w, rays)
         xy = np.where(seen[:, None], px - PIXEL_CENTRE, -1.0e4).astype(np.float32)
         maps = xy.reshape(big.height, big.width, 2)
         photo = cv2.imread(str(f.image_path), cv2.IMREAD_COLOR)

@@ -26,7 +26,6 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import dataclasses
-import math
 import sys
 from collections import Counter
 from dataclasses import dataclass
@@ -40,9 +39,10 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tools"))
 
 from _tum_panoramas import BORDER_PX, TumPanoramas, load  # noqa: E402
-from bench_real_pairs import DEFAULT_DATA  # noqa: E402
+from bench_real_pairs import DEFAULT_DATA, angle_deg  # noqa: E402
 
 from tools.kit import Benchmark, table  # noqa: E402
+from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.progress import progress  # noqa: E402
 from topo_nav.vision.camera import Camera, Equirectangular, fisheye150  # noqa: E402
 from topo_nav.vision.confidence import WRONG_ANSWER_CHECKS, ConfidenceGate  # noqa: E402
@@ -105,35 +105,48 @@ class Answer:
     matches: int
 
 
-def answers(
-    pano: TumPanoramas, vision: VisionConfig, gate: ConfidenceGate
-) -> tuple[list[Answer], int]:
-    """Every pair of ``pano`` through the shipped path with ``vision`` and ``gate``, and
-    the median count of features a view keeps (inside the photograph)."""
+def views_of(pano: TumPanoramas, vision: VisionConfig) -> list[Snapshot]:
+    """Each view of ``pano`` described with ``vision``, its features inside the photograph."""
     cam = pano.camera
-    vision = dataclasses.replace(vision, planar=False)  # as homing-vector verifies
-    views = [
+    return [
         pano.inside(k, snapshot_from_image(im, cam, vision, thumbnail_width=None))
         for k, im in enumerate(progress(pano.images, label="views"))
     ]
+
+
+def answers(
+    pano: TumPanoramas, views: list[Snapshot], vision: VisionConfig, gate: ConfidenceGate
+) -> list[Answer]:
+    """Every pair of ``pano`` (``views``: :func:`views_of`) through the shipped path with
+    ``vision`` and ``gate``; a refused pair is estimated again ungated, for its error."""
+    cam = pano.camera
+    vision = dataclasses.replace(vision, planar=False)  # as homing-vector verifies
     method = best_method_for(cam, planar=True)
     out = []
     for i, j in pano.pairs:
         match = match_snapshots(views[i], views[j], np.random.default_rng([i, j]), vision)
-        got = []
-        for g in (gate, None):
+        seed = [i, j, 1]
+        try:
+            est = _estimate(match, method, seed, gate, cam)
+        except NoDirection as exc:
             try:
-                est = estimate_home_direction(
-                    match, method, np.random.default_rng([i, j, 1]), gate=g, flag=flags_for(cam)
+                ungated = angle_deg(
+                    _estimate(match, method, seed, None, cam).vector, pano.truth(i, j)
                 )
-            except NoDirection as exc:
-                got.append((None, str(exc).partition(": ")[2], False))
-                continue
-            cos = float(np.clip(est.vector @ pano.truth(i, j), -1.0, 1.0))
-            got.append((math.degrees(math.acos(cos)), "", bool(est.confidence.flags)))
-        (err, reason, flagged), (ungated, _, _) = got
-        out.append(Answer(err, reason, ungated, flagged, match.matches))
-    return out, int(np.median([len(v) for v in views]))
+            except NoDirection:
+                ungated = None
+            reason = str(exc).partition(": ")[2]
+            out.append(Answer(None, reason, ungated, False, match.matches))
+            continue
+        err = angle_deg(est.vector, pano.truth(i, j))  # the gate does not change the answer
+        out.append(Answer(err, "", err, bool(est.confidence.flags), match.matches))
+    return out
+
+
+def _estimate(match, method: str, seed: list[int], gate: ConfidenceGate | None, cam: Camera):  # type: ignore[no-untyped-def]
+    """``homing-vector``'s estimate of ``match`` under ``gate`` (None: ungated), seeded."""
+    rng = np.random.default_rng(seed)
+    return estimate_home_direction(match, method, rng, gate=gate, flag=flags_for(cam))
 
 
 def summary(name: str, outs: list[Answer], features: int) -> list[str]:
@@ -206,11 +219,13 @@ def camera_rows(
     table_rows, why = [], []
     for k, (name, vision_of) in enumerate(rows.items()):
         vision = vision_of(camera)
-        outs, feats = answers(pano, vision, gate_for(camera))
+        views = views_of(pano, vision)
+        feats = int(np.median([len(v) for v in views]))
+        outs = answers(pano, views, vision, gate_for(camera))
         table_rows.append(summary(f"{label} {size}: {name}", outs, feats))
         if k == 0:
             why += [[f"{size}, shipped gate", *r] for r in refusals(outs)]
-            before, _ = answers(pano, vision, GATE_BEFORE)
+            before = answers(pano, views, vision, GATE_BEFORE)
             gated = "the gate before (a second solver within 60 deg)"
             table_rows.append(summary(f"{label} {size}: {name}, {gated}", before, feats))
             why += [[f"{size}, the gate before", *r] for r in refusals(before)]
