@@ -378,9 +378,9 @@ def test_leg_budget_marks_the_edge_failed():
 def test_epipolar_direction_is_chosen_by_configuration(monkeypatch):
     calls = []
 
-    def counting(match, method, rng, *args):
+    def counting(match, method, rng, *args, **kwargs):
         calls.append(method)
-        return estimate(match, method, rng, *args)
+        return estimate(match, method, rng, *args, **kwargs)
 
     estimate = on_leg_module.estimate_home_direction
     monkeypatch.setattr(on_leg_module, "estimate_home_direction", counting)
@@ -473,7 +473,7 @@ def test_vision_perception_points_home_on_rendered_views(method):
     assert cos > math.cos(math.radians(20))
 
 
-def _no_direction(match, method, rng, *args):
+def _no_direction(match, method, rng, *args, **kwargs):
     raise NoDirection("no direction (staged)")
 
 
@@ -514,13 +514,13 @@ def test_a_short_spell_without_direction_waits_then_goes_on(monkeypatch, staged)
     calls = []
     estimate = on_leg_module.estimate_home_direction
 
-    def flaky(match, method, rng, *args):
+    def flaky(match, method, rng, *args, **kwargs):
         calls.append(1)
         if len(calls) > 3:  # cycle 1 asks for the target and the next node, cycle 2 the target
-            return estimate(match, method, rng, *args)
+            return estimate(match, method, rng, *args, **kwargs)
         if staged == "no direction":
             raise NoDirection("no direction (staged)")
-        d = estimate(match, method, rng, *args)
+        d = estimate(match, method, rng, *args, **kwargs)
         return replace(d, confidence=replace(d.confidence, flags=("reversed (staged)",)))
 
     monkeypatch.setattr(on_leg_module, "estimate_home_direction", flaky)
@@ -554,8 +554,8 @@ def test_a_flagged_direction_is_stepped_on_by_default(monkeypatch):
 
     estimate = on_leg_module.estimate_home_direction
 
-    def flagged(match, method, rng, *args):
-        d = estimate(match, method, rng, *args)
+    def flagged(match, method, rng, *args, **kwargs):
+        d = estimate(match, method, rng, *args, **kwargs)
         return replace(d, confidence=replace(d.confidence, flags=("reversed (staged)",)))
 
     monkeypatch.setattr(on_leg_module, "estimate_home_direction", flagged)
@@ -745,7 +745,7 @@ def test_not_in_the_map_falls_back_on_the_nodes_around_the_leg(near_min_inliers)
 def test_a_bug_in_the_estimator_stops_the_run_instead_of_being_recovered(monkeypatch):
     # Only NoDirection means "no direction": any other error inside the estimator is a
     # bug, and the follower lets it through rather than recovering from it.
-    def broken(match, method, rng, *args):
+    def broken(match, method, rng, *args, **kwargs):
         raise ValueError("index 7 is out of bounds (staged bug)")
 
     monkeypatch.setattr(on_leg_module, "estimate_home_direction", broken)

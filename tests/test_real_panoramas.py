@@ -14,6 +14,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
 import _tum_panoramas  # noqa: E402
+from bench_follow_gate import steps  # noqa: E402
 from bench_real_panoramas import GATE_BEFORE, answers, views_of  # noqa: E402
 
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
@@ -61,3 +62,17 @@ def test_the_panorama_gate_answers_a_real_pair_whose_second_solver_is_ill_posed(
         assert now.err is not None and now.err < 3.0 and not now.flagged
         assert then.err is None and "a second solver points" in then.reason
         assert then.ungated is not None and abs(then.ungated - now.err) < 1e-9  # the same answer
+
+
+@needs(TUM)
+def test_the_follower_steps_on_a_real_panorama_pair_by_its_cameras_gate() -> None:
+    """The follower gates its direction by the camera's gate, as ``homing-vector`` does:
+    on the real pair above each step is within 3 deg of the motion capture's way home.
+    With the pinhole's gate (a second solver within 60 deg) it refused the answer and
+    stepped by the homing law, which one desk's bearings point far off
+    (tools/bench_follow_gate.py)."""
+    cam = Equirectangular(1024, 512)
+    got = steps(_tum_panoramas.load(TUM, cam, seed=0, only=(1, 2)))
+    assert [e < 3.0 and not law for e, law in got["camera"]] == [True, True]
+    assert [e > 30.0 and law for e, law in got["pinhole"]] == [True, True]
+    assert [e > 30.0 for e, _ in got["law"]] == [True, True]

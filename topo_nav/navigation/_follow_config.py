@@ -28,7 +28,9 @@ class FollowConfig:
         (``"ring"``: the paper's consecutive pairs; ``"all"``: every pair, our
         extension). The others (``"epipolar"``, ``"five-point"``, ...) are computed
         from the two views and take only the step length from the law; where the views
-        were taken from one place the law's step is used. Where they find no direction
+        were taken from one place the law's step is used. Their answers pass the
+        camera's confidence gate (:func:`topo_nav.vision.confidence.gate_for`, as in
+        ``homing-vector``). Where they find no direction
         (:class:`~topo_nav.vision.direction.NoDirection`), ``on_no_direction`` decides.
         :func:`topo_nav.vision.direction.best_method_for` picks one for a camera.
     planner

@@ -60,6 +60,7 @@ from ..errors import InputError
 from ..mapping.topomap import map_record
 from ..records import CycleRecord, Observer, ignore
 from ..records import PoseXYZYaw as Pose
+from ..vision.confidence import DEFAULT_GATE, gate_for
 from ..vision.features import check_map_kind
 from ..vision.matching import ViewMatch
 from ._bridging import Bridging
@@ -100,7 +101,9 @@ class RouteFollower(OnLeg, Lost, Bridging, Experiences):
     robot
         Anything implementing :class:`~topo_nav.navigation.robot.Robot`.
     perception
-        Images to views and verified matches (:class:`Perception`).
+        Images to views and verified matches (:class:`Perception`). Its ``camera``, where
+        it has one (:class:`VisionPerception`), gives the direction's confidence gate
+        (:func:`~topo_nav.vision.confidence.gate_for`); else the pinhole's.
     relocaliser
         One image to a node id or None (the localiser).
     config
@@ -139,6 +142,8 @@ class RouteFollower(OnLeg, Lost, Bridging, Experiences):
         self.ground_truth = ground_truth
         self.node_poses = node_poses
         self.controller = HomingController(self.config.homing)
+        camera = getattr(perception, "camera", None)  # stand-ins in tests have none
+        self.gate = DEFAULT_GATE if camera is None else gate_for(camera)
         self.planner = Planner(topomap.graph, self.config.planner, blocked={*blocked})
         built, used = getattr(topomap, "vision", None), getattr(perception, "config", None)
         if built is not None and used is not None:  # real images: one kind of features

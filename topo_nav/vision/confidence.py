@@ -302,8 +302,9 @@ GATES: dict[str, ConfidenceGate] = {
         for kind in ("fisheye", "equirectangular")
     },
 }
-#: The gate of :func:`topo_nav.vision.direction.estimate_home_direction` by default (the
-#: follower's): the same figures.
+#: The gate of :func:`topo_nav.vision.direction.estimate_home_direction` by default: the
+#: pinhole's. The follower takes its camera's (:func:`gate_for`), as ``homing-vector``
+#: does.
 DEFAULT_GATE = ConfidenceGate(**WRONG_ANSWER_CHECKS)
 
 
