@@ -18,6 +18,7 @@ import pytest
 from topo_nav.core.bearings import planar_pair
 from topo_nav.core.snapshot import Snapshot
 from topo_nav.navigation import _on_leg as on_leg_module
+from topo_nav.navigation._run_state import RunState
 from topo_nav.navigation.follow import FollowConfig, RouteFollower
 from topo_nav.navigation.robot import Observation
 from topo_nav.records import CycleRecord, EventRecord, MapRecord
@@ -754,3 +755,31 @@ def test_a_bug_in_the_estimator_stops_the_run_instead_of_being_recovered(monkeyp
     follower, _, _ = make(robot, cfg)
     with pytest.raises(ValueError, match="staged bug"):
         follower.run("3", np.random.default_rng(11), start="0")
+
+
+@pytest.mark.parametrize("moved", [0.0, 0.5])
+def test_lost_where_it_arrived_the_leg_starts_again_from_that_node(moved):
+    # Lost on leg 1 -> 2 and "not in the map": a robot that odometry says still stands
+    # where it reached node 1 takes the leg again from node 1, so that it can bridge the
+    # gap; one that has moved since starts it from nowhere, as before.
+    robot = FakeRobot(*NODES["1"], yaw=0.0)
+    records: list = []
+    follower = RouteFollower(
+        FakeMap(NODES, EDGES),
+        robot,
+        FakePerception(robot),
+        lambda image: None,
+        FollowConfig(near_min_inliers=0),
+        observer=records.append,
+    )
+    run = RunState("3", arrived=("1", np.array(NODES["1"])))
+    follower._start_leg(run, "1", "2")
+    robot.pose[0] += moved
+    view = follower.perception.features(None)
+    assert (
+        follower._recover(run, robot.observe(), view, "lost", "lost", np.random.default_rng(0))
+        is None
+    )
+    assert run.relocalisations == 1 and events(records, "relocalised")[-1].data["node"] is None
+    assert run.current.to_node == "2"
+    assert run.current.from_node == (None if moved else "1")

@@ -103,8 +103,10 @@ class Lost(FollowerParts):
         reason: str,
         rng: np.random.Generator,
     ) -> FollowResult | None:
-        """Stop, end the leg as failed, relocalise and replan (the same target again
-        when the view is not in the map)."""
+        """Stop, end the leg as failed, relocalise and replan. When the view is not in
+        the map the leg starts again on the same target: from the node reached last if
+        odometry says the robot still stands where it reached it (:meth:`_still_at`: so
+        the leg can bridge the gap), else from nowhere."""
         cfg = self.config
         target = run.current.to_node
         self.robot.stop()
@@ -114,9 +116,21 @@ class Lost(FollowerParts):
             return self._finish(run, False, f"{reason}, and too many relocalisations")
         node = self._relocalise(run, obs.image, rng, view)
         if node is None:
-            self._start_leg(run, None, target)  # keep trying on the same target
+            self._start_leg(run, self._still_at(run, target), target)  # the same target
             return None
         return self._replan(run, node)
+
+    def _still_at(self, run: RunState, target: str) -> str | None:
+        """The node reached last, where odometry says the robot still stands there and the
+        map joins it to ``target`` (a leg from it can bridge); else None."""
+        if run.arrived is None or self.robot.dim != 2:
+            return None
+        node, xy = run.arrived
+        if node == target or not self.map.graph.has_edge(node, target):
+            return None
+        if math.dist(self.robot.odometry()[:2], xy) > self.config.homing.max_step:
+            return None
+        return node
 
     def _relocalise(
         self,

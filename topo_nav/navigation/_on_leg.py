@@ -107,6 +107,7 @@ class OnLeg(FollowerParts):
             target = leg.to_node
             self._end_leg(run, True, decision.reason)
             run.reached.append(target)
+            run.arrived = (target, np.array(self.robot.odometry()[:2]))
             if not (isinstance(decision, Switch) and decision.by_next):
                 self._learn(run, target, view, obs)
             if isinstance(decision, Arrive):

@@ -137,6 +137,7 @@ class RunState:
     seen: tuple[str, NDArray[np.float64]] | None = None  # a target and the odometry (x, y)
     # of the last cycle that homed on it
     retreat: NDArray[np.float64] | None = None  # the odometry point a retreat drives to
+    arrived: tuple[str, NDArray[np.float64]] | None = None  # the node reached last, odometry
 
     @property
     def current(self) -> Leg:

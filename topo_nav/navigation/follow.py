@@ -12,8 +12,10 @@ Failures, handled the way a robot in the field needs:
 - too few verified matches for several cycles = lost: a ground robot first drives back
   by odometry to where its target last matched and looks again there
   (``FollowConfig.retreat``); lost there too (or unable to), it stops, relocalises and
-  replans from the node found; a leg whose target stops matching while the robot still stands at the
-  node the leg started from first bridges the gap
+  replans from the node found (found nowhere, it takes the leg again, from the node it
+  reached last if it still stands there by odometry); a leg whose target stops
+  matching while the robot still stands at the node the leg started from first
+  bridges the gap
   (:mod:`topo_nav.navigation._bridge`): it drives on its odometry toward the target,
   along the direction the map's two snapshots give and as far as the edge's taught
   length, and looks for the target again on the way; a direction estimator that
