@@ -763,19 +763,13 @@ def test_lost_where_it_arrived_the_leg_starts_again_from_that_node(moved):
     # where it reached node 1 takes the leg again from node 1, so that it can bridge the
     # gap; one that has moved since starts it from nowhere, as before.
     robot = FakeRobot(*NODES["1"], yaw=0.0)
-    records: list = []
-    follower = RouteFollower(
-        FakeMap(NODES, EDGES),
-        robot,
-        FakePerception(robot),
-        lambda image: None,
-        FollowConfig(near_min_inliers=0),
-        observer=records.append,
+    follower, perception, records = make(
+        robot, FollowConfig(near_min_inliers=0), relocaliser=lambda image: None
     )
     run = RunState("3", arrived=("1", np.array(NODES["1"])))
     follower._start_leg(run, "1", "2")
     robot.pose[0] += moved
-    view = follower.perception.features(None)
+    view = perception.features(None)
     assert (
         follower._recover(run, robot.observe(), view, "lost", "lost", np.random.default_rng(0))
         is None
@@ -783,3 +777,4 @@ def test_lost_where_it_arrived_the_leg_starts_again_from_that_node(moved):
     assert run.relocalisations == 1 and events(records, "relocalised")[-1].data["node"] is None
     assert run.current.to_node == "2"
     assert run.current.from_node == (None if moved else "1")
+    assert run.bridge is None and not run.bridge_tried  # a fresh leg: free to bridge

@@ -305,7 +305,7 @@ GATES: dict[str, ConfidenceGate] = {
 #: The gate of :func:`topo_nav.vision.direction.estimate_home_direction` by default: the
 #: pinhole's. The follower takes its camera's (:func:`gate_for`), as ``homing-vector``
 #: does.
-DEFAULT_GATE = ConfidenceGate(**WRONG_ANSWER_CHECKS)
+DEFAULT_GATE = GATES["pinhole"]
 
 
 def camera_kind(camera: Camera) -> str:
