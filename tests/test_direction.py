@@ -512,7 +512,10 @@ def test_a_pinhole_answer_from_few_of_its_matches_is_flagged() -> None:
 def test_the_refined_upright_pose_bears_a_tilt_the_upright_one_does_not() -> None:
     """Both cameras of an all-round pair pitched and rolled by 2 degrees: through the one
     entry point, ``planar-2pt`` is off by degrees and ``planar-2pt-refined`` by a fraction
-    of one, with the refined pose's own inliers and spread as its confidence."""
+    of one, with the refined pose's own inliers and spread as its confidence, and the
+    same answer where the match was verified unlevel."""
+    from dataclasses import replace
+
     from tests.test_planar import _tilted
 
     off = {"planar-2pt": [], "planar-2pt-refined": []}
@@ -523,8 +526,36 @@ def test_the_refined_upright_pose_bears_a_tilt_the_upright_one_does_not() -> Non
             errors.append(angle_deg(d.vector, truth))
             if method == "planar-2pt-refined":
                 assert d.confidence.inliers >= 0.95 * inlier.sum() and d.confidence.spread_deg < 1
+                # Verified unlevel, the match takes the same path (not the eight-point fit).
+                unlevel = replace(view_match(c, h), unlevel=True)
+                again = estimate_home_direction(unlevel, method, np.random.default_rng(seed))
+                assert np.array_equal(again.vector, d.vector)
     # measured: the upright pose 4.6-8.6 deg off on 51-66 inliers, the refined 0.03-0.14
     assert np.median(off["planar-2pt"]) > 4.0 and max(off["planar-2pt-refined"]) < 0.3
+
+
+def test_the_refined_pose_checks_the_views_swapped_in_the_frames_that_level_it() -> None:
+    """``planar-2pt-refined``'s forward-backward check searches the swapped views afresh
+    in the frames that level the forward pose (the rotation the answer carries): on a
+    pair tilted by 2 degrees a right answer agrees within a degree, the same answer
+    reversed is 180 degrees off."""
+    from tests.test_planar import _tilted
+    from topo_nav.vision.direction import GATES, backward_deg
+
+    for seed in range(3):
+        c, h, truth, _ = _tilted(np.random.default_rng(seed), 300, 2.0)
+        vm = view_match(c, h)
+        d = estimate_home_direction(
+            vm, "planar-2pt-refined", np.random.default_rng(seed), gate=GATES["equirectangular"]
+        )
+        assert angle_deg(d.vector, truth) < 0.3 and d.confidence.backward_deg < 1.0
+        R = d.rotation
+        assert R is not None and np.linalg.det(R) == pytest.approx(1.0)
+        assert R @ R.T == pytest.approx(np.eye(3), abs=1e-9)
+        reversed_ = backward_deg(
+            vm, "planar-2pt-refined", None, DirectionConfig(), -d.vector, rotation=R
+        )
+        assert reversed_ > 178.0
 
 
 def test_the_refined_upright_pose_answers_as_the_upright_one_on_level_views() -> None:

@@ -13,7 +13,7 @@ from topo_nav.core.planar import (
     signed_residuals,
     solve_two_point,
 )
-from topo_nav.core.unlevel import levelling, unlevel_refinement
+from topo_nav.core.unlevel import levelled_upright, levelling, unlevel_refinement
 
 
 def _scene(rng, n, theta, phi, *, noise_deg=0.0, outliers=0.0, baseline=1.0, spread=4.0):
@@ -196,6 +196,30 @@ def test_levelling_turns_a_tilted_pose_upright():
         assert upright[2] == pytest.approx([0.0, 0.0, 1.0], abs=1e-12)
         assert (A @ t)[2] == pytest.approx(0.0, abs=1e-12)
     assert levelling(np.eye(3), np.array([0.0, 0.05, 1.0]) / np.hypot(0.05, 1.0)) is None
+
+
+def test_levelled_upright_search_finds_a_tilted_pair_from_its_pose():
+    """Given the true pose of a pair tilted by 3 degrees, a fresh upright LO-MSAC in the
+    frames that level it gives the direction within a fraction of a degree, where the
+    upright search in the views' own frames is off by degrees; a move near the vertical
+    cannot be levelled."""
+    from topo_nav.core.rotations import rotation_from_rpy
+
+    upright, levelled = [], []
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        c, h, t_true, _ = _tilted(rng, 300, 3.0)
+        tilt = rotation_from_rpy(np.deg2rad(3.0), -np.deg2rad(3.0), 0.0).T
+        R_true = tilt @ rotation_from_rpy(0.0, 0.0, 0.7)  # _tilted's yaw, then the tilt
+        got = levelled_upright(R_true, t_true, c, h, np.random.default_rng(seed))
+        assert got is not None and np.linalg.det(got[0]) == pytest.approx(1.0)
+        levelled.append(_angle_deg(got[1], t_true))
+        upright.append(_angle_deg(estimate_planar(c, h, np.random.default_rng(seed)).t, t_true))
+    # measured: levelled 0.02-0.24 deg, upright 4.2-15.3
+    assert max(levelled) < 0.5 and min(upright) > 2.0
+    c, h, _, _ = _tilted(np.random.default_rng(0), 50, 0.0)
+    up = np.array([0.0, 0.05, 1.0]) / np.hypot(0.05, 1.0)
+    assert levelled_upright(np.eye(3), up, c, h, np.random.default_rng(0)) is None
 
 
 def test_relevelling_finds_the_consensus_a_large_tilt_hides():

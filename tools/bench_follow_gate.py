@@ -13,7 +13,15 @@ since 2026-12-23) and once with the pinhole's (a second solver within 60 deg; th
 follower's for every camera before). Error = the angle between the step and the true
 horizontal direction home (motion capture).
 
+With ``--tilt``, section ``follow_gate-tilt``: the same cycles with each view's
+bearings turned by a seeded pitch and roll of up to 0, 1, 2 and 4 deg (a tripod
+levelled by eye, a robot on an uneven floor), the camera's gate only. There the level
+check of verification (``VisionConfig.level_check``) finds some matches ``unlevel``;
+the rows compare the step ``planar-2pt-refined`` gives them (its own path, since
+2026-12-23) with the one before, the linear eight-point fit (``"epipolar"``).
+
     .venv/bin/python tools/bench_follow_gate.py          # writes BENCHMARKS.md
+    .venv/bin/python tools/bench_follow_gate.py --tilt   # section follow_gate-tilt
 """
 
 from __future__ import annotations
@@ -38,6 +46,7 @@ from bench_real_pairs import DEFAULT_DATA  # noqa: E402
 from bench_real_panoramas import views_of  # noqa: E402
 
 from tools.kit import Benchmark, table  # noqa: E402
+from topo_nav.core.rotations import rotation_from_rpy  # noqa: E402
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.navigation.follow import FollowConfig, RouteFollower  # noqa: E402
 from topo_nav.navigation.perception import VisionPerception  # noqa: E402
@@ -107,6 +116,90 @@ def steps(pano: TumPanoramas) -> dict[str, list[tuple[float, bool]]]:
     return out
 
 
+TILTS_DEG = (0.0, 1.0, 2.0, 4.0)
+
+
+def _tilted(view: Snapshot, turn: np.ndarray) -> Snapshot:
+    """``view`` from a camera turned by ``turn`` (body frame): its bearings ``turn^T b``."""
+    return Snapshot(view.keypoints_px, view.bearings @ turn, view.descriptors)
+
+
+def tilted_steps(pano: TumPanoramas, tilt_deg: float) -> dict[str, list[tuple[float, bool]]]:
+    """Every pair of ``pano`` with each view pitched and rolled by up to ``tilt_deg``
+    (seeded per pair), one follower cycle under the camera's gate: per way of answering
+    (``"shipped"``; ``"before"``: an unlevel match answered by ``"epipolar"``), the step
+    error (deg, against the horizontal truth in the tilted camera's frame) and whether
+    the match was unlevel."""
+    camera = pano.camera
+    vision = vision_config_for(camera)
+    views = views_of(pano, vision)
+    perception = VisionPerception(camera, vision)
+    out: dict[str, list[tuple[float, bool]]] = {"shipped": [], "before": []}
+    for i, j in pano.pairs:
+        a = np.radians(np.random.default_rng([3, i, j]).uniform(-tilt_deg, tilt_deg, 4))
+        tc, th = rotation_from_rpy(a[0], a[1], 0.0), rotation_from_rpy(a[2], a[3], 0.0)
+        cur, home = _tilted(views[i], tc), _tilted(views[j], th)
+        match = match_snapshots(cur, home, np.random.default_rng([i, j]), vision)
+        shipped, before = (
+            RouteFollower(_OneNode(home), _Ground(), perception, lambda _: None,
+                          FollowConfig(direction=d))
+            for d in (best_method_for(camera, planar=True), "epipolar")
+        )  # fmt: skip
+        truth = tc.T @ pano.truth(i, j)
+        for name, follower in (("shipped", shipped), ("before", shipped if not match.unlevel
+                                                          else before)):  # fmt: skip
+            hs = follower._homing(match, np.random.default_rng([i, j, 1]))
+            if hs is None or not np.any(hs.step):
+                continue
+            out[name].append((_angle(hs.step, truth), match.unlevel))
+    return out
+
+
+def tilt_section(args) -> str:
+    rows = []
+    for cam, label in CAMERAS:
+        turn = 180.0 if isinstance(cam, Equirectangular) else 30.0
+        pano = load(args.data, cam, args.seed, turn_deg=turn)
+        for tilt in TILTS_DEG:
+            got = tilted_steps(pano, tilt)
+            for name, way in (("shipped", "**its own path** (shipped)"),
+                              ("before", "the eight-point fit (`epipolar`, before)")):  # fmt: skip
+                e = np.array([x for x, _ in got[name]])
+                u = np.array([x for x, unlevel in got[name] if unlevel])
+                rows.append([
+                    label, f"{tilt:g}", way, str(len(e)), str(len(u)),
+                    f"{e.mean():.1f}", f"{np.median(e):.2f}", str(int((e > WRONG).sum())),
+                    f"{u.mean():.1f}" if len(u) else "-", str(int((u > WRONG).sum())),
+                ])  # fmt: skip
+            print(f"{label} tilt {tilt:g} done", file=sys.stderr)
+    header = [
+        "camera", "tilt up to (deg)", "an unlevel match's step", "steps", "unlevel",
+        "error mean (deg)", "median", f"> {WRONG:.0f} deg", "unlevel: mean",
+        f"unlevel: > {WRONG:.0f} deg",
+    ]  # fmt: skip
+    return "\n".join([
+        "## The follower's step on tilted real pixels: an unlevel match (issue 19)",
+        "",
+        f"The views of section `follow_gate` (seed {args.seed}), each one's bearings turned "
+        "by a pitch and a roll drawn in [-T, T] (seeded per pair), as a camera tilted on its "
+        "mount would see them; one follower cycle a pair with the camera's gate. Where the "
+        "planar model keeps under half the matches and the general model twice as many, "
+        "the match is `unlevel` (`VisionConfig.level_check`). `planar-2pt-refined` then "
+        "solves it as any other (since 2026-12-23); before, it handed it to the linear "
+        "eight-point fit (`epipolar`). Error = the angle between the step and the true "
+        "direction home in the tilted camera's horizontal plane.",
+        "",
+        table(header, rows),
+    ])  # fmt: skip
+
+
+CAMERAS = (
+    (Equirectangular(2048, 1024), "equirect 2048 x 1024"),
+    (Equirectangular(1024, 512), "equirect 1024 x 512"),
+    (fisheye150(640, 480), "fisheye150 640 x 480"),
+)
+
+
 def rows_of(label: str, got: dict[str, list[tuple[float, bool]]]) -> list[list[str]]:
     names = {
         "law": "the homing law alone (`--direction bisector`)",
@@ -133,11 +226,7 @@ def rows_of(label: str, got: dict[str, list[tuple[float, bool]]]) -> list[list[s
 
 def section(args) -> str:
     rows = []
-    for cam, label in (
-        (Equirectangular(2048, 1024), "equirect 2048 x 1024"),
-        (Equirectangular(1024, 512), "equirect 1024 x 512"),
-        (fisheye150(640, 480), "fisheye150 640 x 480"),
-    ):
+    for cam, label in CAMERAS:
         turn = 180.0 if isinstance(cam, Equirectangular) else 30.0
         rows += rows_of(label, steps(load(args.data, cam, args.seed, turn_deg=turn)))
     header = [
@@ -174,8 +263,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = bench.parser
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="TUM sequence directory")
     ap.add_argument("--seed", type=int, default=0, help="the views' random headings")
+    ap.add_argument("--tilt", action="store_true", help="tilted views (section follow_gate-tilt)")
     args = bench.parse(argv)
-    bench.publish(section(args))
+    if args.tilt:
+        bench.publish(tilt_section(args), part="tilt")
+    else:
+        bench.publish(section(args))
     return 0
 
 

@@ -126,7 +126,7 @@ def solve(c, h, method: str, rng: np.random.Generator) -> tuple[np.ndarray | Non
     d = estimate_home_direction(vm, method, rng, gate=None)
     if d.at_home:
         raise NoDirection("at home")
-    back = backward_deg(vm, method, None, DirectionConfig(), d.vector)  # as the gate does
+    back = backward_deg(vm, method, None, DirectionConfig(), d.vector, d.rotation)  # as the gate
     return d.vector, replace(d.confidence, backward_deg=back)
 
 

@@ -102,23 +102,18 @@ def _relevelled(
     threshold_deg: float,
     rounds: int,
 ) -> Pose:
-    """``pose`` improved by levelling: each round turns both views so that the pose is
-    upright (:func:`levelling`), finds the upright pose of the levelled matches afresh
-    (:func:`~topo_nav.core.planar.estimate_planar`: its consensus at ``threshold_deg``
-    over all of them), turns it back and refines it as :func:`unlevel_refinement` does.
+    """``pose`` improved by levelling: each round finds the upright pose of the matches
+    levelled by it afresh (:func:`levelled_upright`) and refines it as
+    :func:`unlevel_refinement` does.
     A round is kept only where it lowers the MSAC cost of all the matches by more than
     :data:`_MIN_GAIN` (a smaller gain is the same consensus found again), and the
     first that does not ends them."""
     cost = _msac(pose, c, h, threshold_deg)
     for _ in range(rounds):
-        frames = levelling(pose[0], pose[1])
-        if frames is None:
+        upright = _levelled_upright(pose[0], pose[1], c, h, rng, threshold_deg)
+        if upright is None:
             break
-        A, B = frames
-        e = estimate_planar(c @ A.T, h @ B.T, rng, threshold_deg=threshold_deg)
-        if e is None:
-            break
-        R, t = A.T @ e.R @ B, A.T @ e.t
+        R, t = upright
         near = _near(R, t, c, h)
         if near is None:
             break
@@ -128,6 +123,44 @@ def _relevelled(
             break
         pose, cost = got, new
     return pose
+
+
+def levelled_upright(
+    R: ArrayLike,
+    t: ArrayLike,
+    current: ArrayLike,
+    home: ArrayLike,
+    rng: np.random.Generator,
+    *,
+    threshold_deg: float = 1.0,
+) -> tuple[Array, Array] | None:
+    """The upright pose of ``current``, ``home`` ``(N, 3)`` found afresh in the frames that
+    make the pose ``(R, t)`` upright, turned back: ``(R, t)`` in the views' own frames.
+
+    Both views are turned by :func:`levelling`, the upright LO-MSAC
+    (:func:`~topo_nav.core.planar.estimate_planar`, its consensus at ``threshold_deg``
+    over all the matches) runs on the levelled bearings, and its pose is turned back.
+    Where ``(R, t)`` is right the true matches fit the upright model in those frames,
+    including those its tilt hid from an upright search in the views' own. None where
+    the pose cannot be levelled (a move near the vertical) or no upright pose is found.
+    """
+    c, h = check_bearing_pair(current, home)
+    R, t = np.asarray(R, dtype=np.float64), np.asarray(t, dtype=np.float64)
+    return _levelled_upright(R, t, c, h, rng, threshold_deg)
+
+
+def _levelled_upright(
+    R: Array, t: Array, c: Array, h: Array, rng: np.random.Generator, threshold_deg: float
+) -> tuple[Array, Array] | None:
+    """:func:`levelled_upright` on unit bearings."""
+    frames = levelling(R, t)
+    if frames is None:
+        return None
+    A, B = frames
+    e = estimate_planar(c @ A.T, h @ B.T, rng, threshold_deg=threshold_deg)
+    if e is None:
+        return None
+    return A.T @ e.R @ B, A.T @ e.t
 
 
 def levelling(R: Array, t: Array) -> tuple[Array, Array] | None:

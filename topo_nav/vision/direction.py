@@ -26,14 +26,13 @@ Every estimator takes a :class:`~topo_nav.vision.matching.ViewMatch` and returns
   tilt hid from the first consensus (:func:`topo_nav.core.unlevel.unlevel_refinement`,
   ``DirectionConfig.relevel_rounds``): a camera that is not quite level (a tripod
   levelled by eye, a hand-held 360-degree camera), or two taken at different heights.
-  Level views keep ``"planar-2pt"``'s answer. On an ``unlevel`` match it is
-  ``"epipolar"`` too. Measured in ``tools/bench_tilt.py``: on rendered 1024 x 512
-  panoramas tilted by up to 0 / 1 / 2 / 4 degrees AAE 0.4 / 0.5 / 0.7 / 6.7 degrees
-  against the upright pose's 0.3 / 2.1 / 8.3 / 16.7; on real TUM pairs levelled by the
-  motion capture and tilted by up to 1 / 2 / 4 degrees AAE 5.3 / 5.1 / 8.8 against
-  30.2 / 43.0 / 59.4 (at no added tilt 1.3 against 9.3: a real camera is never quite
-  level); 1.25 times the upright pose's time on level pairs, 2.6-3.5 times on tilted
-  ones (1.7-2.0 times the refinement's without the levelling).
+  Level views keep ``"planar-2pt"``'s answer. An ``unlevel`` match takes the same
+  path, which frees the tilt and height the level check saw. Measured in
+  ``tools/bench_tilt.py``: on rendered 1024 x 512 panoramas tilted by up to 0 / 1 /
+  2 / 4 degrees AAE 0.4 / 0.5 / 0.7 / 6.7 degrees against the upright pose's 0.3 /
+  2.1 / 8.3 / 16.7; on real TUM pairs levelled by the motion capture and tilted by up
+  to 1 / 2 / 4 degrees AAE 5.3 / 5.1 / 8.8 against 30.2 / 43.0 / 59.4 (at no added
+  tilt 1.3 against 9.3: a real camera is never quite level). TIMES
 - ``"five-point"``: PoseLib's LO-RANSAC with the five-point solver (Nistér, "An
   efficient solution to the five-point relative pose problem", PAMI 2004) and its
   bundle refinement, on every descriptor match ahead of the camera. Needs features in
@@ -84,7 +83,7 @@ from ..core.relative_pose import (
     refined_pose,
     rotation_between,
 )
-from ..core.unlevel import RELEVEL_ROUNDS, unlevel_refinement
+from ..core.unlevel import RELEVEL_ROUNDS, levelled_upright, unlevel_refinement
 from .camera import BODY_FROM_OPTICAL, Camera
 from .confidence import DEFAULT_FLAGS as DEFAULT_FLAGS
 from .confidence import DEFAULT_GATE as DEFAULT_GATE
@@ -163,6 +162,9 @@ class HomeDirection:
         taken out (degrees): how far the views are from being taken from one place.
     confidence : Confidence
         How far to trust the direction (at home: the match's inliers and ratio, no spread).
+    rotation : ndarray (3, 3) or None
+        The estimator's rotation of the pose, current_from_home (the bisector law's: the
+        best rotation between the inlier bearings); None at home.
     """
 
     vector: NDArray[np.float64]
@@ -171,16 +173,13 @@ class HomeDirection:
     inliers: int
     parallax_deg: float
     confidence: Confidence
+    rotation: NDArray[np.float64] | None = None
 
 
-#: An estimator: a match, a generator and the settings to a direction and its
-#: confidence. It raises :class:`NoDirection` when it finds no answer.
-Estimator = Callable[
-    [ViewMatch, np.random.Generator, DirectionConfig], tuple[NDArray[np.float64], Confidence]
-]
-
-
+#: An estimator's answer: ``(R, t, confidence)``, ``R`` current_from_home and ``t`` the
+#: direction home. An estimator raises :class:`NoDirection` when it finds no answer.
 _Pose = tuple[NDArray[np.float64], NDArray[np.float64], Confidence]
+Estimator = Callable[[ViewMatch, np.random.Generator, DirectionConfig], _Pose]
 
 
 def _need(match: ViewMatch, n: int, what: str) -> None:
@@ -266,8 +265,8 @@ def _planar_two_point(match: ViewMatch, rng: np.random.Generator, config: Direct
 
 
 def _planar_refined(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
-    if match.unlevel:  # as planar-2pt
-        return _epipolar(match, rng, config)
+    # An unlevel match too: the refinement frees the tilt and the height the level check
+    # saw, and every descriptor match is used whatever the verification kept.
     c, h, e = _upright(match, rng, "planar-2pt-refined")
     refined = unlevel_refinement(e, c, h, rng, rounds=config.relevel_rounds)
     if refined is None:  # the upright pose stands: planar-2pt's answer
@@ -277,9 +276,10 @@ def _planar_refined(match: ViewMatch, rng: np.random.Generator, config: Directio
     return R, t, with_checks(conf, R, t, c[fit], h[fit], True)  # the refined pose's sign votes
 
 
-#: The pose of each estimator: ``(R, t, confidence)``, ``R`` current_from_home (the
-#: best rotation between the inlier bearings for the bisector law, which has none).
-POSES: dict[str, Callable[[ViewMatch, np.random.Generator, DirectionConfig], _Pose]] = {
+#: The estimators by name, each giving its pose: ``(R, t, confidence)``, ``R``
+#: current_from_home (the best rotation between the inlier bearings for the bisector
+#: law, which has none); :data:`METHODS` lists the names.
+ESTIMATORS: dict[str, Estimator] = {
     "bisector": _bisector("ring"),
     "bisector-all": _bisector("all"),
     "epipolar": _epipolar,
@@ -290,16 +290,6 @@ POSES: dict[str, Callable[[ViewMatch, np.random.Generator, DirectionConfig], _Po
 }
 
 
-def _direction_of(pose: Callable[..., _Pose]) -> Estimator:
-    def estimate(match, rng, config):  # type: ignore[no-untyped-def]
-        _, t, conf = pose(match, rng, config)
-        return t, conf
-
-    return estimate
-
-
-#: The estimators by name; :data:`METHODS` lists the names.
-ESTIMATORS: dict[str, Estimator] = {name: _direction_of(f) for name, f in POSES.items()}
 METHODS = tuple(ESTIMATORS)
 
 
@@ -363,12 +353,12 @@ def estimate_home_direction(
     if parallax < config.at_home_deg:
         conf = _of_match(match, float("nan"))
         return HomeDirection(np.zeros(3), True, method, match.inliers, parallax, conf)
-    v, conf = estimator(match, rng, config)
+    R, v, conf = estimator(match, rng, config)
     norm = float(np.linalg.norm(v))
     if not (np.isfinite(norm) and norm > 0.0):
         raise NoDirection(f"{method} homing found no direction: the vector vanished", conf)
     if gate is not None and math.isfinite(gate.max_backward_deg):
-        back = backward_deg(match, method, None, config, v)
+        back = backward_deg(match, method, None, config, v, rotation=R)
         conf = replace(conf, backward_deg=back)
     refusal = None if gate is None else gate.refusal(conf)
     if refusal is not None:
@@ -376,7 +366,7 @@ def estimate_home_direction(
     if flag is not None:
         conf = replace(conf, flags=flag.flags(conf))
     vector = np.asarray(v, dtype=np.float64) / norm
-    return HomeDirection(vector, False, method, conf.inliers, parallax, conf)
+    return HomeDirection(vector, False, method, conf.inliers, parallax, conf, R)
 
 
 def homes(match: ViewMatch, camera: Camera, seed: int = 0) -> bool:
@@ -409,6 +399,7 @@ def backward_deg(
     rng: np.random.Generator | None,
     config: DirectionConfig,
     vector: NDArray[np.float64],
+    rotation: NDArray[np.float64] | None = None,
 ) -> float:
     """Forward-backward consistency of a direction ``vector`` (current frame), degrees.
 
@@ -419,13 +410,31 @@ def backward_deg(
     swapped views give no answer. ``rng`` None seeds a generator from the match itself
     (the gate's way: the caller's stream goes on as if no check had been made, and one
     match always gets one verdict).
+
+    ``"planar-2pt-refined"`` given the forward pose's ``rotation`` searches the swapped
+    views afresh in the frames that level that pose
+    (:func:`~topo_nav.core.unlevel.levelled_upright`, one upright LO-MSAC) instead of
+    running its whole refinement again: as independent a consensus, at a third to a
+    sixth of the time, and on real TUM pairs tilted by up to 4 deg it refused none of
+    the right answers the whole refinement refused (``BENCHMARKS.md``, gate).
     """
     if rng is None:
         rng = np.random.default_rng(zlib.crc32(np.ascontiguousarray(match.pairs).tobytes()))
-    try:
-        R_b, t_b, _ = POSES[method](swapped(match), rng, config)
-    except NoDirection:
-        return 180.0
+    back = swapped(match)
+    levelled = None
+    if rotation is not None and method == "planar-2pt-refined":
+        R, t = np.asarray(rotation, dtype=np.float64), np.asarray(vector, dtype=np.float64)
+        levelled = levelled_upright(
+            R.T, -(R.T @ t) / np.linalg.norm(t),
+            back.matched_current_bearings, back.matched_home_bearings, rng,
+        )  # fmt: skip
+    if levelled is not None:
+        R_b, t_b = levelled
+    else:
+        try:
+            R_b, t_b, _ = ESTIMATORS[method](back, rng, config)
+        except NoDirection:
+            return 180.0
     a, b = -(R_b.T @ np.asarray(t_b, dtype=np.float64)), np.asarray(vector, dtype=np.float64)
     cos = float(a @ b / max(np.linalg.norm(a) * np.linalg.norm(b), 1e-12))
     return math.degrees(math.acos(min(1.0, max(-1.0, cos))))
