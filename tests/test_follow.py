@@ -536,6 +536,34 @@ def test_a_short_spell_without_direction_waits_then_goes_on(monkeypatch, staged)
     assert goal_error(robot, "2") < 0.05
 
 
+def test_the_follower_asks_its_cameras_gate_and_flags(monkeypatch):
+    """As ``homing-vector`` does: a pinhole's follower flags a direction whose matches
+    share too little (``flags_for``); a follower without a camera takes the defaults."""
+    from topo_nav.navigation.perception import VisionPerception
+    from topo_nav.vision.camera import Equirectangular, Pinhole
+    from topo_nav.vision.confidence import DEFAULT_FLAGS, DEFAULT_GATE, flags_for, gate_for
+
+    seen = []
+    estimate = on_leg_module.estimate_home_direction
+
+    def spy(match, method, rng, *args, **kwargs):
+        seen.append((kwargs["gate"], kwargs["flag"]))
+        return estimate(match, method, rng, *args, **kwargs)
+
+    monkeypatch.setattr(on_leg_module, "estimate_home_direction", spy)
+    robot = FakeRobot(*NODES["0"], yaw=0.5)
+    follower, _, _ = make(robot, FollowConfig(direction="epipolar", max_cycles=3))
+    follower.run("2", np.random.default_rng(12), start="0")
+    assert seen and all(g is DEFAULT_GATE and f is DEFAULT_FLAGS for g, f in seen)
+    pinhole = Pinhole(64, 48, [[50, 0, 32], [0, 50, 24], [0, 0, 1]])
+    for camera in (pinhole, Equirectangular(64, 32)):
+        robot = FakeRobot(*NODES["0"], yaw=0.5)
+        follower = RouteFollower(FakeMap(NODES, EDGES), robot, VisionPerception(camera),
+                                 nearest_node(robot))  # fmt: skip
+        assert follower.gate is gate_for(camera) and follower.flags is flags_for(camera)
+    assert flags_for(pinhole) is not DEFAULT_FLAGS
+
+
 def test_by_default_no_direction_falls_back_to_the_law(monkeypatch):
     # The default (on_no_direction="law"): every estimate answers "no direction", and
     # the robot homes on the paper's bisector law over the same verified matches.

@@ -14,7 +14,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
 import _tum_panoramas  # noqa: E402
-from bench_follow_gate import steps  # noqa: E402
+from bench_follow_gate import steps, tilted_steps  # noqa: E402
 from bench_real_panoramas import GATE_BEFORE, answers, views_of  # noqa: E402
 
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
@@ -76,3 +76,19 @@ def test_the_follower_steps_on_a_real_panorama_pair_by_its_cameras_gate() -> Non
     assert [e < 3.0 and not law for e, law in got["camera"]] == [True, True]
     assert [e > 30.0 and law for e, law in got["pinhole"]] == [True, True]
     assert [e > 30.0 for e, _ in got["law"]] == [True, True]
+
+
+@needs(TUM)
+def test_a_tilted_real_pair_verified_unlevel_keeps_the_refined_direction() -> None:
+    """Two real panoramas tilted by up to 4 deg, whose match the level check calls
+    unlevel: the follower's ``planar-2pt-refined`` step is within 5 deg of the way home,
+    where the linear eight-point fit it took before was more than 45 deg off
+    (tools/bench_follow_gate.py --tilt; measured 2.7 against 87.4)."""
+    from topo_nav.vision.direction import best_method_for
+
+    cam = Equirectangular(1024, 512)
+    assert best_method_for(cam, planar=True) == "planar-2pt-refined"
+    got = tilted_steps(_tum_panoramas.load(TUM, cam, seed=0, only=(1, 2)), 4.0)
+    both = zip(got["shipped"], got["before"], strict=True)
+    unlevel = [(now, then) for (now, was_unlevel), (then, _) in both if was_unlevel]
+    assert len(unlevel) == 1 and all(now < 5.0 and then > 45.0 for now, then in unlevel)

@@ -49,7 +49,9 @@ class OnLeg(FollowerParts):
         if cfg.direction in BISECTOR or hs.arrived:
             return hs
         try:
-            home = estimate_home_direction(match, cfg.direction, rng, gate=self.gate)
+            home = estimate_home_direction(
+                match, cfg.direction, rng, gate=self.gate, flag=self.flags
+            )
             if home.confidence.flags and cfg.on_flagged == "no-direction":
                 raise NoDirection("; ".join(home.confidence.flags), home.confidence)
         except NoDirection:

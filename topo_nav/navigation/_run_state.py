@@ -16,7 +16,7 @@ from ..core.homing import HomingController, HomingStep
 from ..core.snapshot import Snapshot
 from ..records import EventRecord, Observer
 from ..records import PoseXYZYaw as Pose
-from ..vision.confidence import ConfidenceGate
+from ..vision.confidence import ConfidenceGate, FlagChecks
 from ._follow_config import FollowConfig
 from ._leg import Leg
 from .perception import Perception, Relocaliser
@@ -161,6 +161,7 @@ class FollowerParts:
     node_poses: Callable[[str], Pose | None] | None
     controller: HomingController
     gate: ConfidenceGate
+    flags: FlagChecks
     planner: Planner
 
     def _event(self, run: RunState, kind: str, text: str, level: str = "info", **data: Any) -> None:

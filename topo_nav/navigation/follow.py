@@ -62,7 +62,7 @@ from ..errors import InputError
 from ..mapping.topomap import map_record
 from ..records import CycleRecord, Observer, ignore
 from ..records import PoseXYZYaw as Pose
-from ..vision.confidence import DEFAULT_GATE, gate_for
+from ..vision.confidence import DEFAULT_FLAGS, DEFAULT_GATE, flags_for, gate_for
 from ..vision.features import check_map_kind
 from ..vision.matching import ViewMatch
 from ._bridging import Bridging
@@ -105,7 +105,9 @@ class RouteFollower(OnLeg, Lost, Bridging, Experiences):
     perception
         Images to views and verified matches (:class:`Perception`). Its ``camera``, where
         it has one (:class:`VisionPerception`), gives the direction's confidence gate
-        (:func:`~topo_nav.vision.confidence.gate_for`); else the pinhole's.
+        and flags (:func:`~topo_nav.vision.confidence.gate_for`,
+        :func:`~topo_nav.vision.confidence.flags_for`, as ``homing-vector``'s); else the
+        defaults.
     relocaliser
         One image to a node id or None (the localiser).
     config
@@ -146,6 +148,7 @@ class RouteFollower(OnLeg, Lost, Bridging, Experiences):
         self.controller = HomingController(self.config.homing)
         camera = getattr(perception, "camera", None)  # stand-ins in tests have none
         self.gate = DEFAULT_GATE if camera is None else gate_for(camera)
+        self.flags = DEFAULT_FLAGS if camera is None else flags_for(camera)
         self.planner = Planner(topomap.graph, self.config.planner, blocked={*blocked})
         built, used = getattr(topomap, "vision", None), getattr(perception, "config", None)
         if built is not None and used is not None:  # real images: one kind of features

@@ -32,7 +32,8 @@ Every estimator takes a :class:`~topo_nav.vision.matching.ViewMatch` and returns
   2 / 4 degrees AAE 0.4 / 0.5 / 0.7 / 6.7 degrees against the upright pose's 0.3 /
   2.1 / 8.3 / 16.7; on real TUM pairs levelled by the motion capture and tilted by up
   to 1 / 2 / 4 degrees AAE 5.3 / 5.1 / 8.8 against 30.2 / 43.0 / 59.4 (at no added
-  tilt 1.3 against 9.3: a real camera is never quite level). TIMES
+  tilt 1.3 against 9.3: a real camera is never quite level); 1.1 times the upright
+  pose's time on level pairs, 1.6-1.8 times on tilted ones, the gate's checks included.
 - ``"five-point"``: PoseLib's LO-RANSAC with the five-point solver (Nistér, "An
   efficient solution to the five-point relative pose problem", PAMI 2004) and its
   bundle refinement, on every descriptor match ahead of the camera. Needs features in
@@ -411,12 +412,15 @@ def backward_deg(
     (the gate's way: the caller's stream goes on as if no check had been made, and one
     match always gets one verdict).
 
-    ``"planar-2pt-refined"`` given the forward pose's ``rotation`` searches the swapped
+    Given the forward pose's ``rotation``, ``"planar-2pt-refined"`` searches the swapped
     views afresh in the frames that level that pose
     (:func:`~topo_nav.core.unlevel.levelled_upright`, one upright LO-MSAC) instead of
-    running its whole refinement again: as independent a consensus, at a third to a
-    sixth of the time, and on real TUM pairs tilted by up to 4 deg it refused none of
-    the right answers the whole refinement refused (``BENCHMARKS.md``, gate).
+    running its whole refinement again. Measured (``tools/bench_gate.py``,
+    ``tools/bench_tilt.py``): the same wrong answers refused on every panorama set, one
+    right answer fewer refused on the real TUM photographs set into panoramas and one
+    on real TUM pairs tilted by up to 4 deg, and a gated direction 1.3-1.7 times an
+    unchecked one's time instead of 1.9-2.0. Where the pose cannot be levelled, or
+    the levelled search finds nothing, the method runs on the swapped views whole.
     """
     if rng is None:
         rng = np.random.default_rng(zlib.crc32(np.ascontiguousarray(match.pairs).tobytes()))
