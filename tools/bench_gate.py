@@ -126,7 +126,8 @@ def solve(c, h, method: str, rng: np.random.Generator) -> tuple[np.ndarray | Non
     d = estimate_home_direction(vm, method, rng, gate=None)
     if d.at_home:
         raise NoDirection("at home")
-    back = backward_deg(vm, method, None, DirectionConfig(), d.vector, d.rotation)  # as the gate
+    # As the gate does it, with the answer's rotation (the levelled check of a refined pose).
+    back = backward_deg(vm, method, None, DirectionConfig(), d.vector, d.rotation)
     return d.vector, replace(d.confidence, backward_deg=back)
 
 

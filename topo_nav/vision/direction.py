@@ -1,8 +1,9 @@
 """The direction home from two matched views: one registry of estimators.
 
-Every estimator takes a :class:`~topo_nav.vision.matching.ViewMatch` and returns a
-:class:`HomeDirection`; :func:`estimate_home_direction` is the one entry point and
-:func:`best_method_for` the one default per camera. The methods (:data:`METHODS`):
+Every estimator (:data:`ESTIMATORS`) takes a :class:`~topo_nav.vision.matching.ViewMatch`
+and gives a relative pose with its confidence; :func:`estimate_home_direction`, the one
+entry point, turns it into a :class:`HomeDirection`, and :func:`best_method_for` is the
+one default per camera. The methods (:data:`METHODS`):
 
 - ``"bisector"``, ``"bisector-all"``: the paper's homing law (Eq. 16-19) on the inlier
   bearings, with consecutive (ring) pairs as in the paper, or with all pairs (our
