@@ -267,8 +267,7 @@ def _planar_two_point(match: ViewMatch, rng: np.random.Generator, config: Direct
 
 
 def _planar_refined(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
-    # An unlevel match too: the refinement frees the tilt and the height the level check
-    # saw, and every descriptor match is used whatever the verification kept.
+    # An unlevel match too: the refinement frees the tilt and height the level check saw.
     c, h, e = _upright(match, rng, "planar-2pt-refined")
     refined = unlevel_refinement(e, c, h, rng, rounds=config.relevel_rounds)
     if refined is None:  # the upright pose stands: planar-2pt's answer
