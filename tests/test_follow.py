@@ -541,7 +541,13 @@ def test_the_follower_asks_its_cameras_gate_and_flags(monkeypatch):
     share too little (``flags_for``); a follower without a camera takes the defaults."""
     from topo_nav.navigation.perception import VisionPerception
     from topo_nav.vision.camera import Equirectangular, Pinhole
-    from topo_nav.vision.confidence import DEFAULT_FLAGS, DEFAULT_GATE, flags_for, gate_for
+    from topo_nav.vision.confidence import (
+        DEFAULT_FLAGS,
+        DEFAULT_GATE,
+        Confidence,
+        flags_for,
+        gate_for,
+    )
 
     seen = []
     estimate = on_leg_module.estimate_home_direction
@@ -556,12 +562,13 @@ def test_the_follower_asks_its_cameras_gate_and_flags(monkeypatch):
     follower.run("2", np.random.default_rng(12), start="0")
     assert seen and all(g is DEFAULT_GATE and f is DEFAULT_FLAGS for g, f in seen)
     pinhole = Pinhole(64, 48, [[50, 0, 32], [0, 50, 24], [0, 0, 1]])
-    for camera in (pinhole, Equirectangular(64, 32)):
+    few = Confidence(40, 0.08, 1.0, front_share=1.0, sign_votes=30)  # 8% of matches fit
+    for camera, flagged in ((pinhole, True), (Equirectangular(64, 32), False)):
         robot = FakeRobot(*NODES["0"], yaw=0.5)
         follower = RouteFollower(FakeMap(NODES, EDGES), robot, VisionPerception(camera),
                                  nearest_node(robot))  # fmt: skip
         assert follower.gate is gate_for(camera) and follower.flags is flags_for(camera)
-    assert flags_for(pinhole) is not DEFAULT_FLAGS
+        assert bool(follower.flags.flags(few)) is flagged, camera
 
 
 def test_by_default_no_direction_falls_back_to_the_law(monkeypatch):
