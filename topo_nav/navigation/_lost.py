@@ -14,6 +14,7 @@ from ..core.snapshot import Snapshot
 from ..vision.matching import ViewMatch
 from ._bridge import bridge_step
 from ._run_state import FollowerParts, FollowResult, RunState
+from .planner import NoRoute, edge_key
 from .robot import Observation
 
 
@@ -106,7 +107,9 @@ class Lost(FollowerParts):
         """Stop, end the leg as failed, relocalise and replan. When the view is not in
         the map the leg starts again on the same target: from the node reached last if
         odometry says the robot still stands where it reached it (:meth:`_still_at`: so
-        the leg can bridge the gap), else from nowhere."""
+        the leg can bridge the gap), else from nowhere; once the edge from that node
+        has failed often enough to be blocked, the route is planned again from it, round
+        the edge, where the map has a way (:meth:`_routed_around`)."""
         cfg = self.config
         target = run.current.to_node
         self.robot.stop()
@@ -116,9 +119,19 @@ class Lost(FollowerParts):
             return self._finish(run, False, f"{reason}, and too many relocalisations")
         node = self._relocalise(run, obs.image, rng, view)
         if node is None:
-            self._start_leg(run, self._still_at(run, target), target)  # the same target
+            start = self._still_at(run, target)
+            if start is not None and self._routed_around(run, start, target):
+                return self._replan(run, start)
+            self._start_leg(run, start, target)  # the same target
             return None
         return self._replan(run, node)
+
+    def _routed_around(self, run: RunState, start: str, target: str) -> bool:
+        """Whether the edge from ``start`` to ``target`` has failed often enough to be
+        blocked (``FollowConfig.max_edge_failures``) and the planner has a way around it."""
+        if edge_key(start, target) not in self.planner.blocked:
+            return False
+        return not isinstance(self.planner.plan(start, run.goal), NoRoute)
 
     def _still_at(self, run: RunState, target: str) -> str | None:
         """The node reached last, where odometry says the robot still stands there and the
