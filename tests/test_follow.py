@@ -815,22 +815,30 @@ def test_lost_where_it_arrived_the_leg_starts_again_from_that_node(moved):
     assert run.bridge is None and not run.bridge_tried  # a fresh leg: free to bridge
 
 
-def test_lost_where_it_arrived_on_a_blocked_edge_the_route_goes_round():
+@pytest.mark.parametrize("way_round", [True, False])
+def test_lost_where_it_arrived_on_a_blocked_edge_the_route_goes_round(way_round):
     # Lost twice on leg 1 -> 2, "not in the map" both times, the robot still where it
     # reached node 1: the first time it takes the leg again from node 1; the second
     # failure blocks the edge (max_edge_failures 2), and the planner's way round the
-    # loop, from node 1, is taken instead of the blocked leg.
+    # loop, from node 1, is taken instead of the blocked leg. With the loop closed too
+    # (edge 7-0 blocked) there is no way round, and the leg starts again from node 1.
     robot = FakeRobot(*NODES["1"], yaw=0.0)
     follower, perception, records = make(
-        robot, FollowConfig(near_min_inliers=0), relocaliser=lambda image: None
-    )
+        robot, FollowConfig(near_min_inliers=0), relocaliser=lambda image: None,
+        blocked=() if way_round else [("7", "0")],
+    )  # fmt: skip
     run = RunState("3", arrived=("1", np.array(NODES["1"])))
     follower._start_leg(run, "1", "2")
     view = perception.features(None)
     rng = np.random.default_rng(0)
     for _ in range(2):
         assert follower._recover(run, robot.observe(), view, "lost", "lost", rng) is None
-    assert ("1", "2") in follower.planner.blocked and run.replans == 1
+    assert ("1", "2") in follower.planner.blocked
+    if not way_round:
+        assert run.replans == 0 and not events(records, "replanned")
+        assert (run.current.from_node, run.current.to_node) == ("1", "2")
+        return
+    assert run.replans == 1
     assert run.planned == ["1", "0", "7", "6", "5", "4", "3"]
     assert run.current.to_node == "1" and run.current.from_node is None
     assert events(records, "replanned")[-1].data["start"] == "1"
