@@ -27,8 +27,8 @@ from topo_nav.vision.direction import (
     NoDirection,
     best_method_for,
     estimate_home_direction,
-    five_point_pose,
 )
+from topo_nav.vision.five_point import five_point_pose
 from topo_nav.vision.matching import ViewMatch, VisionConfig, match_snapshots, snapshot_from_image
 
 needs_tum = pytest.mark.skipif(not TUM.exists(), reason="shared TUM data not present")

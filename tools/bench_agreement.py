@@ -36,9 +36,9 @@ from topo_nav.io.tum import DEFAULT_MAX_GAP_S, load_tum, true_direction  # noqa:
 from topo_nav.vision.direction import (  # noqa: E402
     Confidence,
     DirectionConfig,
-    five_point_pose,
     gate_for,
 )
+from topo_nav.vision.five_point import five_point_pose  # noqa: E402
 
 SECOND_OPINIONS = ("eight-point", "refined", "bisector")
 THRESHOLDS_DEG = (2.0, 5.0, 10.0, 20.0)

@@ -496,7 +496,7 @@ def tum_section(args: argparse.Namespace) -> str:
             "",
             *table(rows),
             "",
-            "Solvers: `five-point` is the library's (`vision.direction.five_point_pose`: "
+            "Solvers: `five-point` is the library's (`vision.five_point.five_point_pose`: "
             "PoseLib's LO-RANSAC five-point with its bundle refinement, on a virtual pinhole of "
             "550 px, threshold 0.1 deg); `opencv-5pt` is OpenCV's five-point RANSAC plus the "
             "project's robust refinement, the library's before; `general-refined` the "
