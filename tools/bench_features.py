@@ -13,11 +13,17 @@ table counts the float32 matches it keeps on the rendered pairs and on the real 
 of ``bench_real_pairs.py`` (with their AAE there). With ``--tilt T`` each camera of the
 pair is pitched and rolled by up to T degrees (drawn as ``bench_tilt.py`` draws them) and
 the times go to a section of their own, ``features-tilt``: what the follow cycle costs
-where the panorama's direction levels the views (``core.unlevel``).
+where the panorama's direction levels the views (``core.unlevel``). With ``--draws N`` the
+default's one-core cycle at 1024 x 512 is timed on N rendered pairs (seeds ``--seed`` on),
+with the match's level check (``VisionConfig.level_check``) timed apart: one pair's
+cycle depends on how its matches fall, and the check's general model is tried only where
+the planar one keeps under half of them (section ``features-draws``, or
+``features-draws-tilt`` with ``--tilt``).
 
     .venv/bin/python tools/bench_features.py            # writes BENCHMARKS.md
     .venv/bin/python tools/bench_features.py --repeat 3 --no-write
     .venv/bin/python tools/bench_features.py --tilt 2   # writes the section features-tilt
+    .venv/bin/python tools/bench_features.py --draws 5  # writes the section features-draws
 """
 
 from __future__ import annotations
@@ -274,11 +280,105 @@ def worker(threads: int, repeat: int, seed: int, tilt_deg: float = 0.0) -> list[
     return out
 
 
-def load_sentence(load: list[float]) -> str:
-    """What the 1-minute load averages ``load`` (start, between the runs, end) say of
-    the machine: quiet when none reaches the benchmark's own share (at most 2 threads)."""
+def draws_worker(repeat: int, seeds: range, tilt_deg: float = 0.0) -> list[dict]:
+    """The default's cycle at 1024 x 512 on one pair a seed: one dict a pair, with the
+    match timed with and without its level check on the same view."""
+    import cv2
+    from bench_real_pairs import render_views, rendered_pairs, tilted
+
+    from topo_nav.vision.direction import NoDirection, best_method_for, estimate_home_direction
+
+    cv2.setNumThreads(1)
+    cam = Equirectangular(*SIZES[0])
+    vision = vision_config_for(cam)
+    plain = dataclasses.replace(vision, level_check=False)
+    method = best_method_for(cam)
+    out = []
+    for seed in seeds:
+        world, poses = rendered_pairs(1, seed)
+        if tilt_deg > 0:
+            poses = tilted(poses, tilt_deg, seed)
+        current, home_image = render_views(world, poses, cam, seed)
+        home = snapshot_from_image(home_image, cam, vision, None)
+        spans: dict[str, list[float]] = {k: [] for k in ("view", "match", "plain", "dir", "cycle")}
+        for r in range(repeat):
+            t0 = time.perf_counter()
+            view = snapshot_from_image(current, cam, vision, None)
+            t1 = time.perf_counter()
+            rng = np.random.default_rng([seed, r])
+            m = match_snapshots(view, home, rng, vision)
+            t2 = time.perf_counter()
+            if m.inliers >= 8:
+                try:  # a refusal costs its time too
+                    estimate_home_direction(m, method, rng)
+                except NoDirection:
+                    pass
+            t3 = time.perf_counter()
+            p = match_snapshots(view, home, np.random.default_rng([seed, r]), plain)
+            t4 = time.perf_counter()
+            for k, dt in zip(spans, (t1 - t0, t2 - t1, t4 - t3, t3 - t2, t3 - t0), strict=True):
+                spans[k].append(dt)
+        row = {k: 1000 * float(np.median(v)) for k, v in spans.items()}
+        row.update(seed=seed, matches=m.matches, planar=p.inliers, kept=m.inliers)
+        row.update(tried=2 * p.inliers < p.matches, unlevel=m.unlevel)
+        out.append(row)
+    return out
+
+
+def _draw_cells(r: dict) -> tuple:
+    """One row of :func:`draws_section`'s table."""
+    yes = {True: "yes", False: "no"}
+    times = [f"{r[k]:.0f}" for k in ("view", "match", "plain", "dir", "cycle")]
+    return (r["seed"], r["matches"], r["planar"], yes[r["tried"]], yes[r["unlevel"]], *times)
+
+
+def draws_section(rows: list[dict], repeat: int, load: list, tilt_deg: float) -> str:
+    """The section ``features-draws``: :func:`draws_worker`'s pairs and their median."""
+    from topo_nav.vision.direction import best_method_for
+
+    cam = Equirectangular(*SIZES[0])
+    where = f"each camera pitched and rolled by up to {tilt_deg:g} deg" if tilt_deg else "level"
+    header = (
+        "draw (seed)", "matches", "planar model keeps", "level check tried", "flagged unlevel",
+        "view (ms)", "match with the check (ms)", "without it (ms)", "direction (ms)",
+        "cycle (ms)",
+    )  # fmt: skip
+    cells = [_draw_cells(r) for r in rows]
+    cycle = float(np.median([r["cycle"] for r in rows]))
+    check = [r["match"] - r["plain"] for r in rows if r["tried"]]
+    paid = (
+        f"where it was tried ({len(check)} of {len(rows)}) the check took "
+        f"{min(check):.0f}-{max(check):.0f} ms of the match"
+        if check
+        else "the check was never tried"
+    )
+    lines = [
+        f"## The follow cycle over {len(rows)} draws (panoramas, 1024 x 512, one core"
+        + (f", cameras tilted by up to {tilt_deg:g} deg)" if tilt_deg else ")"),
+        "",
+        f"The default's cycle (`vision_config_for`, direction `{best_method_for(cam)}`) on "
+        f"{len(rows)} rendered `apartment` pairs 1-3 m apart (`bench_real_pairs.rendered_pairs`, "
+        f"one pair a seed), {where}; wall-clock milliseconds, medians of {repeat} repeats. "
+        "The cycle is the view, its match with outlier rejection and the direction home. "
+        "The match is also timed without its level check (`VisionConfig.level_check`) on the "
+        "same view: the check tries the general model wherever the planar model keeps under "
+        "half of the matches, which XFeat's mutual nearest neighbours (no ratio test) often "
+        f"leave. {load_sentence(load, 'at the start and at the end')}",
+        "",
+        table(header, cells),
+        "",
+        f"Median cycle over the draws: {cycle:.0f} ms; {paid}.",
+    ]
+    return "\n".join(lines)
+
+
+def load_sentence(
+    load: list[float],
+    where: str = "at the start, between the one- and two-thread runs and at the end",
+) -> str:
+    """What the 1-minute load averages ``load`` (taken ``where``) say of the machine:
+    quiet when none reaches the benchmark's own share (at most 2 threads)."""
     figures = " / ".join(f"{v:.1f}" for v in load)
-    where = "at the start, between the one- and two-thread runs and at the end"
     if load[0] < BUSY_LOAD and max(load) <= 2.0:
         return (
             "Nothing else ran on the 2-core machine: its 1-minute load average was "
@@ -403,6 +503,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", type=Path, default=None, help="TUM sequence of the int8 check")
     ap.add_argument("--tilt", type=float, default=0.0,
                     help="pitch and roll of each camera up to this (deg); own section")  # fmt: skip
+    ap.add_argument("--draws", type=int, default=0,
+                    help="the default's one-core cycle on N pairs; own section")  # fmt: skip
     ap.add_argument("--threads", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = bench.parse(argv)
@@ -410,8 +512,27 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--repeat must be at least 1, got {args.repeat}")
     if not 0.0 <= args.tilt <= 30.0:
         ap.error(f"--tilt must be between 0 and 30 degrees, got {args.tilt:g}")
+    if args.draws < 0:
+        ap.error(f"--draws must be at least 1, got {args.draws}")
+    if args.worker and args.draws:
+        seeds = range(args.seed, args.seed + args.draws)
+        print(json.dumps(draws_worker(args.repeat, seeds, args.tilt)))
+        return 0
     if args.worker:
         print(json.dumps(worker(args.threads, args.repeat, args.seed, args.tilt)))
+        return 0
+    if args.draws:
+        load = [os.getloadavg()[0]]
+        cmd = [sys.executable, __file__, "--worker", "--threads", "1", "--draws", str(args.draws)]
+        cmd += ["--repeat", str(args.repeat), "--seed", str(args.seed), "--tilt", str(args.tilt)]
+        done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if done.returncode != 0:
+            print(done.stderr, file=sys.stderr)
+            return 1
+        load.append(os.getloadavg()[0])
+        rows = json.loads(done.stdout.strip().splitlines()[-1])
+        part = "draws-tilt" if args.tilt > 0 else "draws"
+        bench.publish(draws_section(rows, args.repeat, load, args.tilt), part=part)
         return 0
     rows, load = [], [os.getloadavg()[0]]
     for threads in (1, 2):
