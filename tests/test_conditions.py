@@ -257,6 +257,34 @@ def test_a_camera_raised_and_pitched_against_the_map_verifies_unlevel(world) -> 
     assert upright.vector == pytest.approx(general.vector)
 
 
+def test_the_level_check_draws_at_most_its_own_budget_of_samples(world, monkeypatch) -> None:
+    """The check's general model draws at most UNLEVEL_MAX_ITERATIONS samples, the planar
+    model the config's whole budget; a camera-height repeat is still found unlevel."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from topo_nav.mapping.store import load_map
+    from topo_nav.vision import matching
+
+    m = load_map(Path(__file__).resolve().parent.parent / "maps" / "apartment")
+    vision = replace(m.vision, planar=True)
+    view = ConditionedView(world, m.camera, Conditions(("camera-height",), seed=16))
+    image = view.frame(m.pose("36"), 0.0, np.random.default_rng(0))
+    snap = matching.snapshot_from_image(image, m.camera, vision, thumbnail_width=None)
+    asked = []
+
+    def recorded(*args, **kwargs):
+        asked.append((kwargs["planar"], kwargs["max_iterations"]))
+        return reject(*args, **kwargs)
+
+    reject = matching.reject_outliers
+    monkeypatch.setattr(matching, "reject_outliers", recorded)
+    got = matching.match_snapshots(snap, m.snapshot("36"), np.random.default_rng(1), vision)
+    assert got.unlevel
+    assert vision.max_iterations > matching.UNLEVEL_MAX_ITERATIONS
+    assert asked == [(True, vision.max_iterations), (False, matching.UNLEVEL_MAX_ITERATIONS)]
+
+
 def test_the_level_check_leaves_a_level_run_as_it_was() -> None:
     """A route whose matches all stay planar (the check fires and declines) is the same
     run, cycle for cycle, with the check and without it: the caller's stream is kept."""

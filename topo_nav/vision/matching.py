@@ -47,7 +47,8 @@ class VisionConfig:
         not at one height (another robot on the map, a knocked mount), which the planar
         model cannot fit. The match is then ``unlevel``. The general model draws from a
         child of the generator, so a match that stays planar leaves the caller's random
-        stream, and so the whole run, as it would be without the check.
+        stream, and so the whole run, as it would be without the check; it draws at
+        most :data:`UNLEVEL_MAX_ITERATIONS` samples.
     min_inliers : int
         Fewer verified matches than this means the two views do not match.
     pairs : {"ring", "all"}
@@ -219,6 +220,15 @@ class ViewMatch:
 #: keep about as many (rendered `apartment`: 365 and 365 at a node, 96 and 97 1.2 m off);
 #: a camera 15 cm higher and pitched by 1.7 degrees, 53 and 216.
 UNLEVEL_GAIN = 2.0
+#: General-model samples the level check draws at most. Where the general model keeps
+#: ``UNLEVEL_GAIN`` times the planar model's inliers, their share is high and RANSAC's
+#: adaptive count stops early; where no such consensus exists it used to draw the whole
+#: ``VisionConfig.max_iterations`` (2000): 21-24 ms of a 1024 x 512 panorama's match with
+#: XFeat's mutual nearest neighbours, where the planar model keeps under half of them
+#: (``tools/bench_features.py --draws 5``). On the 64 real TUM pairs and 60 rendered views
+#: of ``tools/bench_level_check.py`` every verdict and inlier count is the same at 850
+#: samples as at 2000; at 700 one TUM pair's differs.
+UNLEVEL_MAX_ITERATIONS = 1000
 
 
 def match_snapshots(
@@ -246,17 +256,18 @@ def match_snapshots(
     c, h = current.bearings[pairs[:, 0]], home.bearings[pairs[:, 1]]
     iterations = min(verify.max_iterations or config.max_iterations, config.max_iterations)
 
-    def verified(planar: bool, rng: np.random.Generator) -> NDArray[np.bool_]:
+    def verified(planar: bool, rng: np.random.Generator, most: int) -> NDArray[np.bool_]:
         return reject_outliers(
             c, h, rng, threshold_deg=config.threshold_deg, planar=planar,
-            max_iterations=iterations, cheirality=verify.cheirality,
+            max_iterations=most, cheirality=verify.cheirality,
         )  # fmt: skip
 
-    mask = verified(config.planar, rng)
+    mask = verified(config.planar, rng, iterations)
     kept = int(mask.sum())
     if config.planar and config.level_check and 2 * kept < len(pairs):
         # A child generator: the caller's stream goes on as if no check had been made.
-        general = verified(False, rng.spawn(1)[0])
+        most = min(iterations, UNLEVEL_MAX_ITERATIONS)
+        general = verified(False, rng.spawn(1)[0], most)
         if general.sum() >= UNLEVEL_GAIN * max(kept, 1):
             return ViewMatch(current, home, pairs, general, planar=False, unlevel=True)
     return ViewMatch(current, home, pairs, mask, config.planar)
