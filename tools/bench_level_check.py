@@ -41,6 +41,7 @@ from topo_nav.sim.conditions import ConditionedView, Conditions  # noqa: E402
 from topo_nav.sim.floorplan import make_world  # noqa: E402
 from topo_nav.vision.matching import (  # noqa: E402
     UNLEVEL_GAIN,
+    UNLEVEL_MAX_ITERATIONS,
     VisionConfig,
     match_snapshots,
     snapshot_from_image,
@@ -119,7 +120,8 @@ def section(tum: list, rendered: list, views: int) -> str:
         "## The level check of verification (`tools/bench_level_check.py`)",
         "",
         "A ground robot's matches are verified under the planar-motion model; where it "
-        "keeps under half of the matches, the general model is tried too, and a match it "
+        "keeps under half of the matches, the general model is tried too (at most "
+        f"{UNLEVEL_MAX_ITERATIONS} samples), and a match it "
         f"keeps at least {UNLEVEL_GAIN:g} times as many of is `unlevel` "
         "(`VisionConfig.level_check`): verified under the general model, with "
         "`planar-2pt` answering as `epipolar`. A teach run's own matches (keyframes, loop "
