@@ -1,9 +1,5 @@
-"""Relative pose by PoseLib's five-point LO-RANSAC, on the bearings ahead of a camera.
-
-PoseLib (Larsson and contributors, BSD-3) takes the pixels of a pinhole camera, so the
-bearings in front are projected into a virtual one. :func:`five_point_pose` is the
-``"five-point"`` estimator of :mod:`topo_nav.vision.direction`, the pinhole's default.
-"""
+"""Relative pose by PoseLib's five-point LO-RANSAC on the bearings ahead of a camera:
+the ``"five-point"`` estimator of :mod:`topo_nav.vision.direction`, the pinhole's default."""
 
 from __future__ import annotations
 
