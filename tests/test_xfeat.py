@@ -17,7 +17,7 @@ from topo_nav.vision.features import (
     extract_features,
     match_features,
 )
-from topo_nav.vision.xfeat import detect_xfeat
+from topo_nav.vision.xfeat import _heatmap, detect_xfeat
 
 REFERENCE = Path(__file__).parent / "data" / "xfeat_reference.npz"
 
@@ -38,6 +38,18 @@ def test_onnxruntime_agrees_with_the_torch_reference() -> None:
     assert np.abs(desc - ref["descriptors"]).max() < 1e-4
     assert np.allclose(np.linalg.norm(desc, axis=1), 1.0, atol=1e-5)
     assert np.all(np.diff(scores) <= 0.0)
+
+
+def test_the_heatmap_is_the_cells_shuffled_and_its_maxima_stay_in_the_image() -> None:
+    """Cell (r, c)'s channel 8 i + j is pixel (8 r + i, 8 c + j); 5 x 5 maxima, padded by -inf."""
+    cells = np.random.default_rng(3).random((2, 3, 65)).astype(np.float32)
+    heat, local_max = _heatmap(cells)
+    assert heat.shape == local_max.shape == (16, 24)
+    for r, c, i, j in [(0, 0, 0, 0), (1, 2, 7, 7), (1, 0, 3, 5), (0, 2, 6, 1)]:
+        assert heat[8 * r + i, 8 * c + j] == cells[r, c, 8 * i + j]
+    padded = np.pad(heat, 2, constant_values=-np.inf)
+    windows = np.lib.stride_tricks.sliding_window_view(padded, (5, 5))
+    assert np.array_equal(local_max, windows.max(axis=(2, 3)))
 
 
 def test_threads_do_not_change_the_features() -> None:

@@ -10,11 +10,15 @@ install the ``export`` extra into a separate environment, for example::
     /work/torchenv/bin/python tools/export_xfeat_onnx.py
 
 What is exported is XFeat's network with the dense steps that follow it (the
-L2-normalised descriptor map, the softmax keypoint heatmap shuffled to full
-resolution, its 5 x 5 local maxima and the reliability map), with the image's height
-and width left free; the sparse steps (which maxima are kept, the top k, the
-descriptors' bicubic sampling) are numpy in :mod:`topo_nav.vision.xfeat`, so one file
-serves every tile size and any keypoint budget. The script also writes
+L2-normalised descriptor map, each 8 x 8 cell's keypoint softmax, channels last, and
+the reliability map), with the image's height and width left free; the rest (the cells
+shuffled into the full-resolution heatmap, its 5 x 5 local maxima, which of them are
+kept, the top k, the descriptors' bicubic sampling) is numpy and OpenCV in
+:mod:`topo_nav.vision.xfeat`, so one file serves every tile size and any keypoint
+budget. The softmax is taken over the last axis of the permuted logits, as
+onnxruntime computes a softmax over channels anyway, so the heatmap is bit for bit
+the one the network's own layout gives; the shuffle and the local maxima cost less in
+numpy and OpenCV than in the runtime. The script also writes
 ``tests/data/xfeat_reference.npz``: a seeded synthetic image and what torch's own
 ``XFeat.detectAndCompute`` returns for it, which ``tests/test_xfeat.py`` checks the
 runtime against.
@@ -79,9 +83,7 @@ def build_module():  # type: ignore[no-untyped-def]
         def forward(self, image: torch.Tensor):  # type: ignore[no-untyped-def]
             feats, logits, reliability = self.net(image)
             feats = F.normalize(feats, dim=1)
-            heatmap = F.pixel_shuffle(F.softmax(logits, 1)[:, :64], 8)
-            local_max = F.max_pool2d(heatmap, kernel_size=5, stride=1, padding=2)
-            return feats, heatmap, local_max, reliability
+            return feats, F.softmax(logits.permute(0, 2, 3, 1), -1), reliability
 
     return DenseXFeat().eval()
 
@@ -138,12 +140,11 @@ def main(argv: list[str] | None = None) -> int:
         (dummy,),
         str(tmp),
         input_names=["image"],
-        output_names=["descriptors", "heatmap", "local_max", "reliability"],
+        output_names=["descriptors", "cells", "reliability"],
         dynamic_axes={
             "image": axes,
             "descriptors": {2: "h8", 3: "w8"},
-            "heatmap": axes,
-            "local_max": axes,
+            "cells": {1: "h8", 2: "w8"},
             "reliability": {2: "h8", 3: "w8"},
         },
         opset_version=17,
