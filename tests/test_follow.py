@@ -422,6 +422,34 @@ def test_start_at_goal_converges_on_it():
     assert goal_error(robot, "2") < 0.05
 
 
+class OneWrongMatch(FakePerception):
+    """Every match pairs two landmarks far apart in bearing the wrong way round."""
+
+    def match(self, view: Snapshot, node: Snapshot, rng) -> ViewMatch:
+        m = super().match(view, node, rng)
+        pairs = m.pairs.copy()
+        k = len(pairs) // 2
+        pairs[[0, k], 1] = pairs[[k, 0], 1]
+        return ViewMatch(m.current, m.home, pairs, m.inlier_mask, planar=True)
+
+
+@pytest.mark.parametrize("near_home_rad", [None, 0.03])
+def test_near_home_a_wrong_match_is_left_out_of_the_step(near_home_rad):
+    """One wrong match keeps the law's RMS error above arrival, so the robot arrives only
+    once its error has settled (``settle_cycles``); leaving the match out arrives at once."""
+    robot = FakeRobot(NODES["2"][0] + 0.05, NODES["2"][1] - 0.03, yaw=0.0)
+    config = FollowConfig(near_home_rad=near_home_rad, max_cycles=60)
+    follower = RouteFollower(
+        FakeMap(NODES, EDGES), robot, OneWrongMatch(robot), nearest_node(robot), config
+    )
+    result = follower.run("2", np.random.default_rng(10), start="2")
+    assert result.success and goal_error(robot, "2") < 0.05
+    if near_home_rad is None:
+        assert result.cycles > config.settle_cycles
+    else:
+        assert result.cycles <= 3
+
+
 def test_planar_pair_drops_rows_near_vertical_in_either_view():
     c = np.array([[0.0, 0.0, 1.0], [1.0, 1.0, 0.5], [0.0, -2.0, 0.0], [1.0, 0.0, 0.0]])
     h = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.1, 0.0, 1.0]])
@@ -441,6 +469,7 @@ def test_planar_pair_drops_rows_near_vertical_in_either_view():
         ({"lost_cycles": 0}, "lost_cycles must be at least 1"),
         ({"max_replans": -1}, "max_replans must be >= 0"),
         ({"near_min_inliers": -1}, "near_min_inliers must be >= 0"),
+        ({"near_home_rad": 0.0}, "near_home_rad must be None or a positive number"),
     ],
 )
 def test_config_validation(kwargs, message):

@@ -9,6 +9,7 @@ from topo_nav.core.homing import (
     ALVController,
     HomingConfig,
     HomingController,
+    agreeing_landmarks,
     alv_vector,
     angle_errors,
     gradient_vector,
@@ -372,3 +373,33 @@ def test_3d_homing_with_4_of_800_features_converges_with_the_gradient_rule():
         ok[rule] = sum(r.final_error < 1.0 for r in results)
     assert ok["gradient"] == 30  # measured 30
     assert ok["bisector"] < 30  # measured 29
+
+
+def _landmark_views(rng, n, offset):
+    """Bearings of ``n`` landmarks 1-4 m away from the origin and from ``offset``."""
+    r, a = rng.uniform(1.0, 4.0, n), rng.uniform(-np.pi, np.pi, n)
+    points = np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+    d = points - offset
+    unit = np.linalg.norm
+    return d / unit(d, axis=1, keepdims=True), points / unit(points, axis=1, keepdims=True)
+
+
+def test_near_home_a_wrong_correspondence_is_left_out_and_the_law_arrives():
+    """2 cm from home, one swapped match of 12 makes the RMS error large; without it, small."""
+    rng = np.random.default_rng(5)
+    current, home = _landmark_views(rng, 12, np.array([0.02, 0.0]))
+    current[[3, 9]] = current[[9, 3]]  # two landmarks matched the wrong way round
+    keep = agreeing_landmarks(current, home, near_rad=0.03)
+    assert keep.sum() == 10 and not keep[3] and not keep[9]
+    assert rms_angle_error(current, home, "all") > 0.3
+    assert rms_angle_error(current[keep], home[keep], "all") < 0.012
+
+
+def test_far_from_home_and_with_few_landmarks_every_landmark_is_kept():
+    rng = np.random.default_rng(6)
+    current, home = _landmark_views(rng, 12, np.array([1.5, 0.5]))
+    current[[3, 9]] = current[[9, 3]]
+    assert agreeing_landmarks(current, home, near_rad=0.03).all()  # far: errors are the signal
+    near, home5 = _landmark_views(rng, 5, np.array([0.02, 0.0]))
+    near[[0, 1]] = near[[1, 0]]
+    assert agreeing_landmarks(near, home5, near_rad=0.03).all()  # under 6: nothing to judge by

@@ -57,6 +57,7 @@ def _one(map_dir: str, job: dict[str, Any]) -> dict[str, Any]:
         direction=best_method_for(m.camera, planar=True) if direction == "auto" else direction,
         learn=learn,
         on_no_direction=job.get("on_no_direction", "law"),
+        near_home_rad=job.get("near_home_rad"),
     )
     run, robot = follow_under(
         m,
@@ -129,6 +130,12 @@ def main(argv: list[str] | None = None) -> int:
         default="auto",
         help="the follower's direction estimator (auto: best_method_for the map's camera)",
     )
+    p.add_argument(
+        "--near-home-rad",
+        type=float,
+        default=FollowConfig().near_home_rad,
+        help="leave out landmarks that disagree near the target (FollowConfig.near_home_rad)",
+    )
     p.add_argument("--quick", action="store_true", help="3 routes per condition, print only")
     p.add_argument(
         "--no-learn", action="store_true", help="leave out the night row on a learned map"
@@ -150,7 +157,8 @@ def main(argv: list[str] | None = None) -> int:
             seed = args.seed * 1000 + i
             jobs.append(
                 {"condition": c, "start": s, "goal": g, "seed": seed, "condition_seed": seed,
-                 "on_no_direction": args.on_no_direction, "direction": args.direction}
+                 "on_no_direction": args.on_no_direction, "direction": args.direction,
+                 "near_home_rad": args.near_home_rad}
             )  # fmt: skip
 
     def show(_: int, r: dict[str, Any]) -> dict[str, Any]:

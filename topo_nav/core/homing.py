@@ -31,6 +31,7 @@ FULL_STEP_ERROR_RAD: dict[str, float] = {"bisector": 0.15, "gradient": 0.10}
 #: The robot's reach per cycle as a fraction of the world's size, for a ``max_step`` left
 #: unset (:meth:`HomingConfig.for_world`): the paper's 5 units in its 100-unit room.
 REACH_PER_WORLD_SIZE = 1 / 20
+GROSS_PAIR_ERROR_RAD = 0.1  # a landmark this far from the others near home is a wrong match
 
 
 def angle_errors(
@@ -191,6 +192,31 @@ def _robust_gradient(
         return _gradient(c, h, w)
     residual = np.linalg.norm(c - h @ _rotation(c, h, w).T, axis=1)
     return _gradient(c, h, huber_weights(residual, scale))
+
+
+def agreeing_landmarks(current: ArrayLike, home: ArrayLike, near_rad: float) -> NDArray[np.bool_]:
+    """The landmarks ``(N,)`` to home on: near home, those whose separation angles agree.
+
+    Where the median separation-angle error of all pairs (Eq. 1, 2) is below
+    ``near_rad`` the robot is near home, and true correspondences agree closely there;
+    a landmark whose median error against the others exceeds
+    ``max(GROSS_PAIR_ERROR_RAD, 4 x that median)`` is a wrong correspondence (near home
+    the views differ by little but a turn, so the epipolar check that verified the
+    matches hardly constrains them) and is left out. Elsewhere, under 6 landmarks, or
+    where fewer than ``max(4, N // 2)`` would stay, every landmark is kept.
+    """
+    c, h = check_pair_bearings(current, home)
+    n = c.shape[0]
+    keep = np.ones(n, dtype=bool)
+    if n < 6:
+        return keep
+    err = np.abs(np.arccos((c @ c.T).clip(-1.0, 1.0)) - np.arccos((h @ h.T).clip(-1.0, 1.0)))
+    median = float(np.median(err[np.triu_indices(n, 1)]))
+    if median >= near_rad:
+        return keep
+    np.fill_diagonal(err, np.nan)
+    agree = np.nanmedian(err, axis=1) <= max(GROSS_PAIR_ERROR_RAD, 4.0 * median)
+    return agree if agree.sum() >= max(4, n // 2) else keep
 
 
 def huber_weights(errors_rad: NDArray[np.float64], scale: float) -> NDArray[np.float64]:

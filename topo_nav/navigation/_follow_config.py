@@ -92,6 +92,16 @@ class FollowConfig:
         A leg whose best error has not dropped by 5% in this many cycles has failed.
     max_features
         Largest number of matched bearings handed to the controller (a random subset).
+    near_home_rad
+        Near the target, where the median separation-angle error is below this, a
+        landmark whose separation angles disagree grossly with the others' is a wrong
+        correspondence and the step leaves it out
+        (:func:`~topo_nav.core.homing.agreeing_landmarks`): one such match near home
+        makes the law's RMS error and step large, and the robot overshoots a node it
+        stands on. ``None`` (default) keeps every landmark. Measured at 0.03 on the
+        night routes of ``tools/bench_conditions.py`` (``--near-home-rad``): goal
+        errors and cycles fall (median 0.010 m against 0.029, 62 cycles against 93),
+        but 57 of 60 routes arrive against 59, so it is not the default.
     next_check_every
         Match the node after the target on the first cycle of a leg and every this
         many cycles after (matching costs time).
@@ -123,6 +133,7 @@ class FollowConfig:
     leg_budget_min_cycles: int = 40
     stall_cycles: int = 30
     max_features: int = 120
+    near_home_rad: float | None = None
     next_check_every: int = 2
     max_cycles: int = 3000
     max_replans: int = 12
@@ -166,5 +177,8 @@ class FollowConfig:
         for name in ("max_replans", "max_relocalisations", "near_min_inliers"):
             if int(getattr(self, name)) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        r = self.near_home_rad
+        if r is not None and not (math.isfinite(r) and r > 0):
+            raise ValueError(f"near_home_rad must be None or a positive number, got {r!r}")
         if not (math.isfinite(self.leg_budget_factor) and self.leg_budget_factor > 0):
             raise ValueError(f"leg_budget_factor must be positive, got {self.leg_budget_factor}")

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.bearings import planar_pair
-from ..core.homing import HomingStep
+from ..core.homing import HomingStep, agreeing_landmarks
 from ..core.snapshot import Snapshot
 from ..vision.direction import NoDirection, estimate_home_direction
 from ..vision.matching import ViewMatch
@@ -43,6 +43,9 @@ class OnLeg(FollowerParts):
         c, h = match.current_bearings[idx], match.home_bearings[idx]
         if self.robot.dim == 2:
             c, h = planar_pair(c, h)
+        if cfg.near_home_rad is not None:
+            keep = agreeing_landmarks(c, h, cfg.near_home_rad)
+            c, h = c[keep], h[keep]
         if c.shape[0] < max(4, cfg.min_inliers // 2):
             return None
         hs = self.controller.step(c, h)
