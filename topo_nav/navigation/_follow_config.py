@@ -100,8 +100,9 @@ class FollowConfig:
         makes the law's RMS error and step large, and the robot overshoots a node it
         stands on. ``None`` (default) keeps every landmark. Measured at 0.03 on the
         night routes of ``tools/bench_conditions.py`` (``--near-home-rad``): goal
-        errors and cycles fall (median 0.010 m against 0.029, 62 cycles against 93),
-        but 57 of 60 routes arrive against 59, so it is not the default.
+        errors and cycles fall (seed 0: median 0.010 m against 0.029, 62 cycles
+        against 93), but over five draws 95 of 100 routes arrive against 98, so it is
+        not the default.
     next_check_every
         Match the node after the target on the first cycle of a leg and every this
         many cycles after (matching costs time).
