@@ -423,7 +423,7 @@ def test_start_at_goal_converges_on_it():
 
 
 class OneWrongMatch(FakePerception):
-    """Every match pairs two landmarks far apart in bearing the wrong way round."""
+    """Every match pairs two of its landmarks (the first and the middle one) the wrong way round."""
 
     def match(self, view: Snapshot, node: Snapshot, rng) -> ViewMatch:
         m = super().match(view, node, rng)

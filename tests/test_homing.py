@@ -385,7 +385,8 @@ def _landmark_views(rng, n, offset):
 
 
 def test_near_home_a_wrong_correspondence_is_left_out_and_the_law_arrives():
-    """2 cm from home, one swapped match of 12 makes the RMS error large; without it, small."""
+    """2 cm from home, two of 12 landmarks matched the wrong way round make the RMS error
+    large; left out, it is small."""
     rng = np.random.default_rng(5)
     current, home = _landmark_views(rng, 12, np.array([0.02, 0.0]))
     current[[3, 9]] = current[[9, 3]]  # two landmarks matched the wrong way round

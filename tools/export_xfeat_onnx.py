@@ -15,9 +15,9 @@ the reliability map), with the image's height and width left free; the rest (the
 shuffled into the full-resolution heatmap, its 5 x 5 local maxima, which of them are
 kept, the top k, the descriptors' bicubic sampling) is numpy and OpenCV in
 :mod:`topo_nav.vision.xfeat`, so one file serves every tile size and any keypoint
-budget. The softmax is taken over the last axis of the permuted logits, as
-onnxruntime computes a softmax over channels anyway, so the heatmap is bit for bit
-the one the network's own layout gives; the shuffle and the local maxima cost less in
+budget. The softmax is taken over the last axis of the permuted logits: onnxruntime
+moves the channels last for a softmax over them anyway, so the heatmap is bit for bit
+the one a softmax over channels gives; the shuffle and the local maxima cost less in
 numpy and OpenCV than in the runtime. The script also writes
 ``tests/data/xfeat_reference.npz``: a seeded synthetic image and what torch's own
 ``XFeat.detectAndCompute`` returns for it, which ``tests/test_xfeat.py`` checks the
