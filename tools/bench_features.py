@@ -513,7 +513,7 @@ def main(argv: list[str] | None = None) -> int:
     if not 0.0 <= args.tilt <= 30.0:
         ap.error(f"--tilt must be between 0 and 30 degrees, got {args.tilt:g}")
     if args.draws < 0:
-        ap.error(f"--draws must be at least 1, got {args.draws}")
+        ap.error(f"--draws must be 0 (no draws) or more, got {args.draws}")
     if args.worker and args.draws:
         seeds = range(args.seed, args.seed + args.draws)
         print(json.dumps(draws_worker(args.repeat, seeds, args.tilt)))
