@@ -45,6 +45,17 @@ def test_follow_from_a_node_reaches_the_goal(room_map, capsys):
     assert set(out["legs"][0]) >= {"from", "to", "success", "cycles"}
 
 
+def test_threads_detect_the_tiles_side_by_side_and_the_run_is_the_same(room_map, capsys):
+    """``--threads 2``: the map's tiled RootSIFT views on two cores, the same route."""
+    _, path = room_map
+    argv = ("--map", str(path), "--world", "room", "--start", "0", "--goal", "2")
+    code, one = follow(capsys, *argv)
+    assert code == 0 and one["success"] is True
+    code, two = follow(capsys, *argv, "--threads", "2")
+    assert code == 0
+    assert two == one  # every leg, cycle and error
+
+
 def test_follow_from_a_pose_off_the_map_localises_first(room_map, capsys):
     m, path = room_map
     x, y, _, _ = m.pose("2")

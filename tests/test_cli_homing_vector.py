@@ -154,6 +154,21 @@ def test_tile_scale_detects_on_other_tiles(capsys, panoramas, tmp_path: Path) ->
     assert err.count("\n") == 1 and "--tile-scale needs features detected on tiles" in err
 
 
+def test_threads_change_the_time_not_the_answer(capsys, panoramas) -> None:
+    """``--threads`` detects the panorama's tiles side by side: the same JSON answer."""
+    cur, home, _ = panoramas
+    code, one = run_json(capsys, cur, home, "--camera", "equirect")
+    assert code == 0 and one["inliers"] > 20
+    code, two = run_json(capsys, cur, home, "--camera", "equirect", "--threads", "2")
+    assert code == 0 and two == one
+    for bad, why in (("0", "must be 1 to 64, got 0"), ("two", "must be an integer, got 'two'")):
+        with pytest.raises(SystemExit) as exit_:
+            main(["homing-vector", cur, home, "--camera", "equirect", "--threads", bad])
+        err = capsys.readouterr().err
+        assert exit_.value.code == 2  # argparse's usage, then its one line of error
+        assert err.splitlines()[-1].endswith(f"error: argument --threads: {why}")
+
+
 def test_text_output(capsys, panoramas) -> None:
     cur, home, _ = panoramas
     assert main(["homing-vector", cur, home, "--camera", "equirect"]) == 0

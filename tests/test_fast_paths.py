@@ -7,13 +7,15 @@ import functools
 import numpy as np
 import pytest
 
-from topo_nav.core import epipolar, planar, relative_pose
+from topo_nav.core import epipolar, planar
+from topo_nav.core.relative_pose import _expm, _forms, _moved, _sampson, _tangent
 from topo_nav.vision import features as feats
 from topo_nav.vision import xfeat
 from topo_nav.vision.features import FeatureConfig, Features, match_features
+from topo_nav.vision.parallel import blas_threads
 
 
-def _old_nearest(a: np.ndarray, b: np.ndarray, mutual: bool):
+def _old_nearest(a: np.ndarray, b: np.ndarray, mutual: bool, threads: int = 1):
     """Nearest rows by the largest dot product over the whole matrix (made in the same
     blocks of rows, which is how BLAS rounds them), ties to the lowest index, and which
     are mutual: what the old matcher's running column minima of minus the products gave."""
@@ -25,7 +27,7 @@ def _old_nearest(a: np.ndarray, b: np.ndarray, mutual: bool):
 
 
 def _mutual_by_definition(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    with feats._blas_threads(1):  # as match_features's default: BLAS rounds by its threads
+    with blas_threads(1):  # as match_features: BLAS rounds by its threads
         best, keep = _old_nearest(a, b, True)
     i = np.flatnonzero(keep)
     return np.stack([i, best[i]], axis=1)
@@ -35,14 +37,15 @@ def _unit(x: np.ndarray) -> np.ndarray:
     return (x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-6)).astype(np.float32)
 
 
-@pytest.mark.parametrize("cells", [64, 4096, 1 << 18])
+@pytest.mark.parametrize(("cells", "threads"), [(64, 1), (4096, 1), (1 << 18, 1), (64, 3)])
 def test_unit_mutual_matching_is_the_definition_with_ties(
-    cells: int, monkeypatch: pytest.MonkeyPatch
+    cells: int, threads: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Duplicated and rounded descriptors make exact ties within and across blocks."""
+    """Duplicated and rounded descriptors make exact ties within and across blocks (and
+    across the threads' runs of blocks)."""
     monkeypatch.setattr(feats, "_BLOCK_CELLS", cells)
     rng = np.random.default_rng(7)
-    cfg = FeatureConfig(detector="xfeat", threads=1)
+    cfg = FeatureConfig(detector="xfeat", threads=threads)
     found = 0
     for trial in range(24):
         n, m = (int(v) for v in rng.integers(1, 400, 2))
@@ -194,18 +197,18 @@ def _sampson_by_definition(R, t, current, home):
 def test_sampson_residuals_and_jacobian_are_the_definition_and_its_differences() -> None:
     rng = np.random.default_rng(5)
     c, h = _bearings(rng, 301), _bearings(rng, 301)
-    R = relative_pose._expm(rng.standard_normal(3))
+    R = _expm(rng.standard_normal(3))
     t = rng.standard_normal(3)
     t /= np.linalg.norm(t)
-    basis = relative_pose._tangent(t)
-    forms = relative_pose._forms(c, h)
-    r, J = relative_pose._sampson(R, t, forms, basis)
+    basis = _tangent(t)
+    forms = _forms(c, h)
+    r, J = _sampson(R, t, forms, basis)
     assert np.allclose(r, _sampson_by_definition(R, t, c, h), rtol=0, atol=1e-14)
-    assert np.allclose(relative_pose._sampson(R, t, forms)[0], r, rtol=0, atol=1e-15)
+    assert np.allclose(_sampson(R, t, forms)[0], r, rtol=0, atol=1e-15)
     eps = 1e-6  # central differences along each of the five parameters of _moved
     for k, step in enumerate(np.eye(5) * eps):
-        ahead = _sampson_by_definition(*relative_pose._moved(R, t, basis, step), c, h)
-        behind = _sampson_by_definition(*relative_pose._moved(R, t, basis, -step), c, h)
+        ahead = _sampson_by_definition(*_moved(R, t, basis, step), c, h)
+        behind = _sampson_by_definition(*_moved(R, t, basis, -step), c, h)
         assert np.allclose(J[:, k], (ahead - behind) / (2 * eps), rtol=0, atol=1e-8)
     assert np.abs(J).max() > 0.1
 
@@ -260,24 +263,30 @@ def test_the_follow_cycle_is_the_old_one_bit_for_bit(monkeypatch: pytest.MonkeyP
     assert np.array_equal(new[3].vector, old[3].vector)
 
 
-def test_matching_holds_blas_to_the_configured_threads() -> None:
-    """The matcher's products run on ``threads`` BLAS threads, whatever the process has."""
+@pytest.mark.parametrize("cells", [4096, 1 << 18])
+def test_matching_runs_blas_on_one_thread_and_threads_share_its_blocks(
+    cells: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The matcher's products run on one BLAS thread, whatever the process has; its
+    ``threads`` share the blocks of rows out, and the matches are those of one thread."""
     from threadpoolctl import threadpool_info
 
-    def blas_threads() -> list[int]:
+    def blas() -> list[int]:
         return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
 
-    outside = blas_threads()
-    with feats._blas_threads(1):
-        assert set(blas_threads()) == {1}
-    assert blas_threads() == outside
+    outside, inside = blas(), []
+    match = feats._match
+    monkeypatch.setattr(feats, "_match", lambda *args: inside.extend(blas()) or match(*args))
+    monkeypatch.setattr(feats, "_BLOCK_CELLS", cells)
     rng = np.random.default_rng(5)
     a, b = _unit(rng.standard_normal((300, 64))), _unit(rng.standard_normal((280, 64)))
     fa, fb = Features(np.zeros((300, 2)), a, "xfeat"), Features(np.zeros((280, 2)), b, "xfeat")
     one = match_features(fa, fb, FeatureConfig(detector="xfeat", threads=1))
-    two = match_features(fa, fb, FeatureConfig(detector="xfeat", threads=2))
     assert len(one) > 100 and np.array_equal(one, _mutual_by_definition(a, b))
-    assert abs(len(two) - len(one)) <= 3
+    for threads in (2, 3):
+        many = match_features(fa, fb, FeatureConfig(detector="xfeat", threads=threads))
+        np.testing.assert_array_equal(many, one)
+    assert set(inside) == {1} and blas() == outside
 
 
 # The int8 matcher (FeatureConfig.match_precision="int8"): exact integer products, and

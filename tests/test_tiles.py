@@ -99,3 +99,39 @@ def test_fisheye_fan_keeps_features_inside_the_image_circle():
     # The camera's own check (``camera.check_image``), worded as everywhere else.
     with pytest.raises(ValueError, match=r"^a 320 x 100 image does not fit the camera's 320 x 240"):
         tiled_features(img[:100], cam)
+
+
+@pytest.mark.parametrize("detector", ["orb", "xfeat"])
+def test_tiles_detected_side_by_side_give_the_features_of_one_thread(detector):
+    """``FeatureConfig.threads`` detects a view's tiles on threads of their own, each on
+    one core: the same keypoints, descriptors and bearings, in the same order."""
+    rng = np.random.default_rng(3)
+    cam = Equirectangular(512, 256)
+    img = _texture(rng, 256, 512)
+    tiles = TileConfig(count=6, fov_deg=90.0)
+    one = tiled_features(img, cam, FeatureConfig(detector=detector, max_features=600), tiles)
+    for threads in (2, 3, 8):
+        cfg = FeatureConfig(detector=detector, max_features=600, threads=threads)
+        many = tiled_features(img, cam, cfg, tiles)
+        assert len(one[0]) > 100
+        np.testing.assert_array_equal(many[0].keypoints_px, one[0].keypoints_px)
+        np.testing.assert_array_equal(many[0].descriptors, one[0].descriptors)
+        np.testing.assert_array_equal(many[1], one[1])
+
+
+def test_a_forked_child_detects_tiles_on_threads_of_its_own():
+    """The tile threads do not survive a fork; the child's view makes its own."""
+    import multiprocessing
+
+    rng = np.random.default_rng(4)
+    cam = Equirectangular(512, 256)
+    img = _texture(rng, 256, 512)
+    cfg = FeatureConfig(max_features=400, threads=2)
+    here = len(tiled_features(img, cam, cfg)[0])  # the parent's pool now exists
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        there = pool.apply_async(_tiled_count, (img, cam, cfg)).get(timeout=60)
+    assert there == here > 50
+
+
+def _tiled_count(img, cam, cfg):
+    return len(tiled_features(img, cam, cfg)[0])

@@ -40,6 +40,7 @@ import argparse
 import dataclasses
 import json
 import subprocess
+import threading
 import time
 from pathlib import Path
 
@@ -194,16 +195,31 @@ def tum_int8(data: Path, seed: int) -> str:
     return f"{kept_sentence(f'the {len(pairs)} real TUM pairs', matched)}; {figures}"
 
 
-class _TimedSession:
-    """The XFeat onnxruntime session, adding up the seconds its ``run`` takes."""
+class _NetworkClock:
+    """XFeat's onnxruntime sessions, one per thread count as ``xfeat._session`` makes
+    them, adding up the seconds their runs take (runs on threads at once each add theirs)."""
 
-    def __init__(self, session) -> None:
-        self.session, self.spent = session, 0.0
+    def __init__(self, sessions) -> None:
+        self.sessions, self.spent, self._lock = sessions, 0.0, threading.Lock()
+
+    def __call__(self, threads: int) -> _TimedRun:
+        return _TimedRun(self.sessions(threads), self)
+
+    def add(self, seconds: float) -> None:
+        with self._lock:
+            self.spent += seconds
+
+
+class _TimedRun:
+    """One session whose ``run`` reports its seconds to a :class:`_NetworkClock`."""
+
+    def __init__(self, session, clock: _NetworkClock) -> None:
+        self.session, self.clock = session, clock
 
     def run(self, *args):
         t0 = time.perf_counter()
         out = self.session.run(*args)
-        self.spent += time.perf_counter() - t0
+        self.clock.add(time.perf_counter() - t0)
         return out
 
 
@@ -225,8 +241,10 @@ def worker(threads: int, repeat: int, seed: int, tilt_deg: float = 0.0) -> list[
     world, poses = rendered_pairs(1, seed)
     if tilt_deg > 0:
         poses = tilted(poses, tilt_deg, seed)
-    network = _TimedSession(xfeat._session(threads))  # the model loads before timing
-    xfeat._session = lambda _threads: network  # the network's share of the view
+    network = _NetworkClock(xfeat._session)
+    for n in {1, threads}:  # the models load before timing (a tile's run is on one thread)
+        network(n)
+    xfeat._session = network  # the network's share of the view
     out = []
     for w, h in SIZES:
         cam = Equirectangular(w, h)
@@ -403,7 +421,11 @@ def threads_sentence(rows: list[dict]) -> str:
     )
     return (
         f"The default's cycle on two threads, against one: {ratios}; "
-        "`FeatureConfig.threads` stays 1 by default (matching holds BLAS to it)."
+        "on two (`FeatureConfig.threads`, `follow --threads 2`) a panorama's tiles are "
+        "detected side by side and the match's blocks of rows shared out, each on one core "
+        "with BLAS on one thread, so the features and matches are those of one core; "
+        "`FeatureConfig.threads` stays 1 by default, for a robot whose other cores have "
+        "other work."
     )
 
 
@@ -419,9 +441,12 @@ def section(rows: list[dict], repeat: int, acc: dict, pairs: int, load: list, in
         "seam) in the same repeat. The cycle is the follower's work on a frame: view, match "
         f"with outlier rejection, direction (`{best_method_for(Equirectangular(1024, 512))}`, "
         "the panoramas' default). One core and two, each in a "
-        "process of its own with BLAS, OpenCV and onnxruntime held to that many threads. "
+        "process of its own with BLAS, OpenCV and onnxruntime held to that many threads, "
+        "and the settings' `FeatureConfig.threads` set to it. "
         "Of the view (`extract`), `network` is onnxruntime's run of the XFeat model on the "
-        "tiles; of the cycle, `direction` is the direction step after the verified match. "
+        "tiles, summed over them (on two threads two tiles run at once, so it can exceed "
+        "the view); of the cycle, `direction` is the direction step after the verified "
+        "match. "
         "The default's keypoints a tile are `matching.xfeat_per_tile`'s: 5000 per megapixel "
         "of the network's input, at most 2048 (512 a tile at 1024 x 512, 2048 at "
         "2048 x 1024); a fixed count it equals at a size is not timed twice. "

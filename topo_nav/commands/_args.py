@@ -191,13 +191,46 @@ def read_image(path: str | Path) -> Any:
     return read_checked(path)
 
 
-def follow_config(direction: str, camera: Any, planar: bool, on_no_direction: str = "law") -> Any:
-    """The :class:`~topo_nav.navigation.follow.FollowConfig` of ``--direction`` and
-    ``--on-no-direction``: ``auto`` takes the camera's default
+def follow_config(
+    direction: str,
+    camera: Any,
+    planar: bool,
+    on_no_direction: str = "law",
+    threads: int | None = None,
+) -> Any:
+    """The :class:`~topo_nav.navigation.follow.FollowConfig` of ``--direction``,
+    ``--on-no-direction`` and ``--threads``: ``auto`` takes the camera's default
     (:func:`topo_nav.vision.direction.best_method_for`)."""
     from ..navigation.follow import FollowConfig
     from ..vision.direction import best_method_for
 
     if direction == "auto":
         direction = best_method_for(camera, planar=planar)
-    return FollowConfig(direction=direction, on_no_direction=on_no_direction)
+    return FollowConfig(direction=direction, on_no_direction=on_no_direction, threads=threads)
+
+
+MAX_THREADS = 64  # as FeatureConfig's
+
+
+def thread_count(text: str) -> int:
+    """``--threads`` as argparse's ``type``: an integer in [1, MAX_THREADS]."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if not 1 <= n <= MAX_THREADS:
+        raise argparse.ArgumentTypeError(f"must be 1 to {MAX_THREADS}, got {n}")
+    return n
+
+
+def add_threads_argument(p: argparse.ArgumentParser) -> None:
+    """``--threads N``: the cores a view and its match may use (``FeatureConfig.threads``)."""
+    p.add_argument(
+        "--threads",
+        type=thread_count,
+        default=None,
+        metavar="N",
+        help="cores a view and its match may use (default 1): a panorama's tiles are "
+        "detected, and the match made, side by side; the answer is the same on any number "
+        "(BENCHMARKS.md, section features)",
+    )

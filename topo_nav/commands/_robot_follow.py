@@ -144,7 +144,9 @@ def run_on_robot(args: argparse.Namespace, observer: Observer = ignore) -> dict[
             args.goal,
             start=getattr(args, "start", None),
             seed=args.seed,
-            config=follow_config(args.direction, m.camera, True, args.on_no_direction),
+            config=follow_config(
+                args.direction, m.camera, True, args.on_no_direction, args.threads
+            ),
             observer=observer,
         )
         stats = robot.stats()

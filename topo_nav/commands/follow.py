@@ -9,7 +9,15 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import EXIT_NO_ANSWER, InputError
-from ._args import DIRECTIONS, WORLDS, LibraryChoices, OldName, follow_config, parse_pose
+from ._args import (
+    DIRECTIONS,
+    WORLDS,
+    LibraryChoices,
+    OldName,
+    add_threads_argument,
+    follow_config,
+    parse_pose,
+)
 from ._json import dumps_json
 from ._robot_follow import add_robot_arguments
 
@@ -96,6 +104,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "oldest learned one goes first (default 4)",
     )
     add_condition_arguments(p)
+    add_threads_argument(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     from ..runlog import add_log_arguments
 
@@ -150,11 +159,14 @@ def run(args: argparse.Namespace) -> int:
         "condition_seed": args.condition_seed,
         "wheel_slip": args.wheel_slip,
         "learn": args.learn,
+        "threads": args.threads,
     }
     from ..runlog import LogSetup
     from ..sim.robot import default_config
 
-    follow = follow_config(args.direction, m.camera, args.dim == 2, args.on_no_direction)
+    follow = follow_config(
+        args.direction, m.camera, args.dim == 2, args.on_no_direction, args.threads
+    )
     if args.learn:
         follow = dataclasses.replace(follow, learn=True)
     setup = LogSetup.for_sim(default_config(args.dim, args.wheel_slip), m.camera)

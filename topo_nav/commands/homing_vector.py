@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import EXIT_NO_ANSWER, InputError
-from ._args import add_tile_scale_argument, feature_count, with_tile_scale
+from ._args import add_threads_argument, add_tile_scale_argument, feature_count, with_tile_scale
 from ._json import dumps_json
 
 if TYPE_CHECKING:  # the command imports OpenCV only when it runs
@@ -85,6 +85,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--features", type=feature_count, default=None, help="keypoints per image (auto: by camera)"
     )
     add_tile_scale_argument(p)
+    add_threads_argument(p)
     p.add_argument("--seed", type=int, default=0, help="seed of the RANSAC samples")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -149,6 +150,9 @@ def run(args: argparse.Namespace) -> int:
         feats = dataclasses.replace(config.features, max_features=args.features)
         config = dataclasses.replace(config, features=feats)
     config = with_tile_scale(config, args.tile_scale, camera)
+    if args.threads is not None:
+        feats = dataclasses.replace(config.features, threads=args.threads)
+        config = dataclasses.replace(config, features=feats)
     method = best_method_for(camera, planar=planar) if args.method == "auto" else args.method
     rng = np.random.default_rng(args.seed)
     match = match_snapshots(

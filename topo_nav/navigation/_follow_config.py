@@ -103,6 +103,10 @@ class FollowConfig:
         errors and cycles fall (seed 0: median 0.010 m against 0.029, 62 cycles
         against 93), but over five draws 95 of 100 routes arrive against 98, so it is
         not the default.
+    threads
+        Cores the follower's views and matches may use (``FeatureConfig.threads``: a
+        panorama's tiles detected, and its match's blocks of rows made, side by side);
+        the steps are the same on any number. ``None`` (default) keeps the map's own.
     next_check_every
         Match the node after the target on the first cycle of a leg and every this
         many cycles after (matching costs time).
@@ -135,6 +139,7 @@ class FollowConfig:
     stall_cycles: int = 30
     max_features: int = 120
     near_home_rad: float | None = None
+    threads: int | None = None
     next_check_every: int = 2
     max_cycles: int = 3000
     max_replans: int = 12
@@ -178,6 +183,9 @@ class FollowConfig:
         for name in ("max_replans", "max_relocalisations", "near_min_inliers"):
             if int(getattr(self, name)) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        n = self.threads
+        if n is not None and (int(n) != n or not 1 <= n <= 64):
+            raise ValueError(f"threads must be None or an integer in [1, 64], got {n!r}")
         r = self.near_home_rad
         if r is not None and not (math.isfinite(r) and r > 0):
             raise ValueError(f"near_home_rad must be None or a positive number, got {r!r}")

@@ -321,7 +321,8 @@ def follower_for(
     """The follower of map ``m`` for ``robot``: the map's camera and vision settings
     (``planar`` for a ground robot), its localiser to relocalise with, and ``config``
     (None: the home-direction estimator measured best for the camera and the motion,
-    :func:`topo_nav.vision.direction.best_method_for`). One way to build a follower,
+    :func:`topo_nav.vision.direction.best_method_for`; its ``threads`` the cores the views
+    may use). One way to build a follower,
     for the simulated run, the robot run and the benchmarks alike."""
     from ..vision.direction import best_method_for
 
@@ -330,6 +331,9 @@ def follower_for(
     vision = dataclasses.replace(m.vision, planar=planar)
     if config is None:
         config = FollowConfig(direction=best_method_for(m.camera, planar=planar))
+    if config.threads is not None:
+        features = dataclasses.replace(vision.features, threads=config.threads)
+        vision = dataclasses.replace(vision, features=features)
     return RouteFollower(
         m,
         robot,

@@ -13,10 +13,9 @@ bearings lives in the pure :mod:`topo_nav.core.epipolar` and is re-exported here
 
 from __future__ import annotations
 
-import functools
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -34,6 +33,7 @@ from ._kinds import (
     kind_of_descriptors,
     same_family,
 )
+from .parallel import blas_threads, split_map
 
 __all__ = [
     "Described",
@@ -88,9 +88,10 @@ class FeatureConfig:
         Detect on the image resized by this factor (keypoints are mapped back to the
         full image): below 1 is faster, SIFT most of all (it doubles its input first).
     threads : int
-        XFeat's onnxruntime intra-op threads, and the BLAS threads of matching; the
-        features and matches do not depend on it. One is right where other work shares
-        the cores (more oversubscribes them).
+        Cores the features may use: a tiled view's tiles detected side by side
+        (:mod:`topo_nav.vision.tiles`), else XFeat's onnxruntime intra-op threads; and
+        the BLAS threads of matching. The features and matches do not depend on it.
+        One is right where other work shares the cores (more oversubscribes them).
     match_precision : {"float32", "int8"}
         XFeat's mutual nearest neighbours by float32 dot products, or by the integer
         products of the descriptors rounded to 8 bits
@@ -337,6 +338,7 @@ def _nearest_by_dot(
     b: NDArray[np.float32],
     mutual: bool,
     product: Callable[[int, int], NDArray[np.generic]] | None = None,
+    threads: int = 1,
 ) -> tuple[NDArray[np.intp], NDArray[np.bool_]]:
     """Nearest rows of ``b`` for unit rows of ``a`` by the largest dot product, and which
     pairs are mutual (``b``'s nearest row of ``a`` is the same; ties: the lowest index).
@@ -347,37 +349,43 @@ def _nearest_by_dot(
     a row is mutual where it alone reaches its column's maximum in the first block that
     does. A tie there (equal descriptors) has that block made again to find its first row.
     ``product(s, e)`` gives rows ``s:e`` of another product that orders alike (the int8
-    one of :func:`topo_nav.vision.xfeat.int8_products`).
+    one of :func:`topo_nav.vision.xfeat.int8_products`). The blocks are independent:
+    ``threads`` share them out (:func:`~topo_nav.vision.parallel.split_map`).
     """
     n, m = a.shape[0], b.shape[0]
     rows = max(1, _BLOCK_CELLS // m)  # BLAS rounds by the block: keep the partition
+    floats = product is None  # then each thread makes its products in a buffer of its own
     if product is None:
-        buf = np.empty((min(rows, n), m), dtype=np.float32)
-        product = lambda s, e: np.matmul(a[s:e], b.T, out=buf[: e - s])  # noqa: E731
+        product = lambda s, e: np.matmul(a[s:e], b.T)  # noqa: E731
     best, value = np.empty(n, dtype=np.intp), np.empty(n, dtype=np.float64)  # exact either way
-    maxima, counts = [], []
-    for s in range(0, n, rows):
-        e = min(n, s + rows)
-        d = product(s, e)
-        j = np.argmax(d, axis=1)
-        best[s:e], value[s:e] = j, d[np.arange(e - s), j]
-        if mutual:
-            top = d.max(axis=0)
-            maxima.append(top)
-            # rows reaching a column's maximum, counted only where one of the block's rows
-            # does with its best match: the only columns a mutual row can have (ties are
-            # rare in float32 but common among int8 products, and a count of every
-            # column was then the slow pass)
-            count = np.ones(m, np.intp)
-            cols = np.unique(j[value[s:e] == top[j]])
-            count[cols] = np.count_nonzero(d[:, cols] == top[cols], axis=0)
-            counts.append(count)
+
+    def blocks(starts: Sequence[int]) -> list[tuple[NDArray[np.float32], NDArray[np.intp]]]:
+        out = []
+        buf = np.empty((min(rows, n), m), dtype=np.float32)
+        for s in starts:
+            e = min(n, s + rows)
+            d = np.matmul(a[s:e], b.T, out=buf[: e - s]) if floats else product(s, e)
+            j = np.argmax(d, axis=1)
+            best[s:e], value[s:e] = j, d[np.arange(e - s), j]
+            if mutual:
+                top = d.max(axis=0)
+                # rows reaching a column's maximum, counted only where one of the block's
+                # rows does with its best match: the only columns a mutual row can have
+                # (ties are rare in float32 but common among int8 products, and a count
+                # of every column was then the slow pass)
+                count = np.ones(m, np.intp)
+                cols = np.unique(j[value[s:e] == top[j]])
+                count[cols] = np.count_nonzero(d[:, cols] == top[cols], axis=0)
+                out.append((top, count))
+        return out
+
+    found = split_map(blocks, range(0, n, rows), threads)
     if not mutual:
         return best, np.ones(n, dtype=bool)
-    block_max = np.array(maxima)  # (blocks, m)
+    block_max = np.array([top for top, _ in found])  # (blocks, m)
     col_max = block_max.max(axis=0)
     first = np.argmax(block_max == col_max, axis=0)  # first block reaching each maximum
-    tied = np.array(counts)[first, np.arange(m)] > 1
+    tied = np.array([count for _, count in found])[first, np.arange(m)] > 1
     own = np.arange(n) // rows == first[best]
     keep = (value == col_max[best]) & own
     cols = np.unique(best[keep & tied[best]])  # rare: find each tie's first row exactly
@@ -410,22 +418,8 @@ def match_features(
     na, nb = a.descriptors.shape[0], b.descriptors.shape[0]
     if na == 0 or nb == 0:
         return np.zeros((0, 2), dtype=np.intp)
-    with _blas_threads(config.threads):
+    with blas_threads(1):  # ``config.threads`` share the blocks of rows out instead
         return _match(a, b, config)
-
-
-@functools.lru_cache(maxsize=1)
-def _blas_controller() -> Any:
-    from threadpoolctl import ThreadpoolController
-
-    return ThreadpoolController()
-
-
-def _blas_threads(threads: int) -> Any:
-    """BLAS held to ``threads`` threads inside the block: the matcher's products are small,
-    and two BLAS threads on a busy 2-core machine waited on each other for 20 times the
-    one-thread time (``tools/bench_features.py``); the matches do not depend on it."""
-    return _blas_controller().limit(limits=int(threads), user_api="blas")
 
 
 def _match(a: Described, b: Described, config: FeatureConfig) -> NDArray[np.intp]:
@@ -437,10 +431,10 @@ def _match(a: Described, b: Described, config: FeatureConfig) -> NDArray[np.intp
         if config.match_precision == "int8":
             from .xfeat import int8_products
 
-            product = int8_products(a32, b32, config.threads)
-            best, keep = _nearest_by_dot(a32, b32, config.mutual, product)
+            product = int8_products(a32, b32)
+            best, keep = _nearest_by_dot(a32, b32, config.mutual, product, config.threads)
         else:
-            best, keep = _nearest_by_dot(a32, b32, config.mutual)
+            best, keep = _nearest_by_dot(a32, b32, config.mutual, threads=config.threads)
         i = np.flatnonzero(keep)
         return np.stack([i, best[i]], axis=1).astype(np.intp)
     best = np.empty(na, dtype=np.intp)

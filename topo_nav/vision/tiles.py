@@ -10,14 +10,17 @@ each tile, maps every keypoint back through the tile's pinhole model and the sou
 camera (:mod:`topo_nav.vision.camera`) to a body-frame bearing and a source pixel, and
 keeps a keypoint only when its bearing lies in its own tile's azimuth sector: the
 overlap gives features near a sector border their full neighbourhood, the sector rule
-keeps each one once, and no seam is left in the detection.
+keeps each one once, and no seam is left in the detection. Tiles are independent, so
+with ``FeatureConfig.threads`` above 1 they are resampled and detected side by side
+(:mod:`topo_nav.vision.parallel`): the same features as on one thread.
 """
 
 from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -25,6 +28,7 @@ from numpy.typing import NDArray
 
 from .camera import BODY_FROM_OPTICAL, PIXEL_CENTRE, Camera, Equirectangular, check_image
 from .features import DESCRIPTOR_DTYPE, DESCRIPTOR_SIZE, FeatureConfig, Features, extract_features
+from .parallel import split_map
 
 MIN_TILE_SCALE, MAX_TILE_SCALE = 0.1, 4.0  # bounds of TileConfig.scale
 
@@ -158,10 +162,29 @@ def make_tiles(camera: Camera, config: TileConfig = TileConfig()) -> tuple[Tile,
     return tuple(tiles)
 
 
+def resample_tile(image: NDArray[np.uint8], tile: Tile) -> NDArray[np.uint8]:
+    """The tile's view of ``image`` (bilinear; a panorama wraps around its seam)."""
+    return cv2.remap(image, tile.map_x, tile.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+
+
 def resample_tiles(image: NDArray[np.uint8], tiles: tuple[Tile, ...]) -> list[NDArray[np.uint8]]:
-    """Each tile's view of ``image`` (bilinear; a panorama wraps around its seam)."""
-    wrap = cv2.BORDER_WRAP
-    return [cv2.remap(image, t.map_x, t.map_y, cv2.INTER_LINEAR, borderMode=wrap) for t in tiles]
+    """Each tile's view of ``image`` (:func:`resample_tile`)."""
+    return [resample_tile(image, t) for t in tiles]
+
+
+def _detect_tiles(
+    image: NDArray[np.uint8], ring: tuple[Tile, ...], config: FeatureConfig, threads: int
+) -> list[Features]:
+    """Each tile's features (``config`` a tile's), on up to ``threads`` threads
+    (:func:`~topo_nav.vision.parallel.split_map`); a tile gets ``threads // workers`` of
+    them (XFeat's intra-op threads)."""
+    workers = max(1, min(int(threads), len(ring)))
+    per_tile = replace(config, threads=max(1, int(threads) // workers))
+
+    def detect(run: Sequence[Tile]) -> list[Features]:
+        return [extract_features(resample_tile(image, t), per_tile) for t in run]
+
+    return split_map(detect, ring, workers)
 
 
 def tiled_features(
@@ -174,7 +197,8 @@ def tiled_features(
 
     ``features`` defaults to ``FeatureConfig()``, ``tiles`` to ``TileConfig()`` (the
     panorama ring). ``features.max_features`` is the budget of the whole image, shared
-    equally among the tiles. Keypoints are in source-image pixels (centres at
+    equally among the tiles, and ``features.threads`` detect tiles side by side
+    (:func:`_detect_tiles`). Keypoints are in source-image pixels (centres at
     i + 0.5), strongest (per tile) first; each appears once (the sector rule of this
     module's docstring); a tile's keypoints outside the source's field are dropped.
     """
@@ -182,11 +206,10 @@ def tiled_features(
     features = FeatureConfig() if features is None else features
     tiles = TileConfig() if tiles is None else tiles
     ring = make_tiles(camera, tiles)
-    per_tile = max(1, math.ceil(features.max_features / len(ring)))
-    cfg = FeatureConfig(**{**vars(features), "max_features": per_tile})
+    per_tile = replace(features, max_features=max(1, math.ceil(features.max_features / len(ring))))
     px_out, desc_out, bear_out = [], [], []
-    for k, (tile, img) in enumerate(zip(ring, resample_tiles(image, ring), strict=True)):
-        f = extract_features(img, cfg)
+    found = _detect_tiles(image, ring, per_tile, features.threads)
+    for k, (tile, f) in enumerate(zip(ring, found, strict=True)):
         if len(f) == 0:
             continue
         ij = np.clip(f.keypoints_px.astype(int), 0, tile.size - 1)
