@@ -125,6 +125,8 @@ def test_localise_in_the_committed_map(capsys):
     assert info["loop_closures"] >= 1
     px, py = info["node_poses"][res["node"]][:2]
     assert math.hypot(px - 6.75, py - 5.5) < 1.0
+    argv = ["localise", "--map", str(COMMITTED), "--world", "apartment", "--at", "6.75,5.5,1.0"]
+    assert _json(capsys, [*argv, "--threads", "2", "--json"]) == res  # the same, sooner
 
 
 @pytest.mark.parametrize(

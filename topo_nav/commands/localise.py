@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from ..errors import EXIT_NO_ANSWER, InputError
-from ._args import WORLDS, parse_pose
+from ._args import WORLDS, add_threads_argument, parse_pose
 from ._json import dumps_json
 from .follow import add_condition_arguments
 
@@ -40,6 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--close-door", action="append", default=[], metavar="NAME")
     p.add_argument("--seed", type=int, default=0, help="seed of the rendered view's noise")
     add_condition_arguments(p)
+    add_threads_argument(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
@@ -85,7 +87,10 @@ def run(args: argparse.Namespace) -> int:
             f"{args.map}: the map has no camera model to read single images with "
             "(it was built with --camera none); localise a run of images with --sequence"
         )
-    loc = Localiser(m)
+    vision = m.vision
+    if args.threads is not None:
+        vision = replace(vision, features=replace(vision.features, threads=args.threads))
+    loc = Localiser(m, vision=vision)
     views: list[tuple[str, Any]] = []
     if args.world:
         from ..sim.floorplan import make_world
