@@ -7,6 +7,7 @@ import math
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from shared import APARTMENT_MAP
 
@@ -70,6 +71,28 @@ def test_build_json_fields_and_world_source(tmp_path, capsys):
     assert res["frames"] > 20 and 1 <= res["nodes"] <= res["frames"]
     assert (tmp_path / "r" / "map.json").is_file()
     assert (data_dir(tmp_path / "r") / "index.npz").is_file()
+
+
+def test_build_on_two_threads_writes_the_same_map_and_no_thread_count(tmp_path, capsys):
+    """``--threads 2`` builds the room's tiled views on two cores: the same nodes, edges and
+    features; the map keeps no thread count (``FeatureConfig.threads`` 1)."""
+    from topo_nav.mapping.store import load_map
+
+    argv = "map build --world room --step 0.5 --features 300 --no-log --json".split()
+    one = _json(capsys, [*argv, "--out", str(tmp_path / "one")])
+    two = _json(capsys, [*argv, "--out", str(tmp_path / "two"), "--threads", "2"])
+    assert {k: v for k, v in two.items() if k != "map"} == {
+        k: v for k, v in one.items() if k != "map"
+    }
+    a, b = load_map(tmp_path / "one"), load_map(tmp_path / "two")
+    assert b.vision == a.vision and b.vision.features.threads == 1 and b.vision.tiles is not None
+    assert sorted(b.graph.edges) == sorted(a.graph.edges)
+    for node in a.nodes:
+        np.testing.assert_array_equal(b.snapshot(node).descriptors, a.snapshot(node).descriptors)
+    again = "map build --world room --step 0.5 --seed 1 --no-log --json --threads 2".split()
+    extended = _json(capsys, [*again, "--extend", str(tmp_path / "two")])
+    assert extended["nodes"] >= two["nodes"]
+    assert load_map(tmp_path / "two").vision.features.threads == 1
 
 
 def test_localise_images(built, capsys):

@@ -223,6 +223,13 @@ def thread_count(text: str) -> int:
     return n
 
 
+def with_threads(vision: Any, threads: int | None) -> Any:
+    """``vision`` with its features on ``threads`` cores (None: as it is)."""
+    if threads is None:
+        return vision
+    return replace(vision, features=replace(vision.features, threads=threads))
+
+
 def add_threads_argument(p: argparse.ArgumentParser) -> None:
     """``--threads N``: the cores a view and its match may use (``FeatureConfig.threads``)."""
     p.add_argument(

@@ -14,8 +14,10 @@ from ..errors import InputError
 from ._args import (
     WORLDS,
     LibraryChoices,
+    add_threads_argument,
     add_tile_scale_argument,
     feature_count,
+    with_threads,
     with_tile_scale,
 )
 from ._json import dumps_json
@@ -121,6 +123,7 @@ def add_teach_arguments(p: argparse.ArgumentParser, seed_help: str) -> None:
         "--features", type=feature_count, default=None, metavar="N", help="features per image"
     )
     add_tile_scale_argument(p)
+    add_threads_argument(p)
     p.add_argument("--keyframes", action="store_true", help="also write keyframes/<id>.jpg")
     p.add_argument("--seed", type=int, default=0, help=seed_help)
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -215,15 +218,16 @@ def builder_config(args: argparse.Namespace, camera: Any) -> Any:
     from ..vision.matching import vision_config_for
 
     planar = (args.motion or ("planar" if args.world else "general")) == "planar"
-    if args.features is None and args.tile_scale is None:  # the camera's measured defaults
-        return MapBuilderConfig(seed=args.seed, planar=planar)
+    threads = getattr(args, "threads", None)
+    if args.features is None and args.tile_scale is None and threads is None:
+        return MapBuilderConfig(seed=args.seed, planar=planar)  # the camera's measured defaults
     vision = vision_config_for(camera, planar=planar)
     if args.features is not None:
         if args.features < 1:
             raise InputError(f"--features must be a positive count, got {args.features}")
         vision = replace(vision, features=replace(vision.features, max_features=args.features))
     vision = with_tile_scale(vision, args.tile_scale, camera)
-    return MapBuilderConfig(seed=args.seed, vision=vision)
+    return MapBuilderConfig(seed=args.seed, vision=with_threads(vision, threads))
 
 
 def check_map_path(path: Path, force: bool, flag: str = "--out") -> str:
@@ -403,7 +407,8 @@ def run_extend(args: argparse.Namespace, source_of: Any) -> int:
             f"--extend {args.extend}: the run's camera ({camera_to_dict(camera)}) is not the "
             f"map's ({camera_to_dict(base.camera)}); maps of different cameras do not merge"
         )
-    config = MapBuilderConfig(seed=args.seed, vision=base.vision, localiser=base.localiser)
+    vision = with_threads(base.vision, args.threads)  # the run's cores, the map's settings
+    config = MapBuilderConfig(seed=args.seed, vision=vision, localiser=base.localiser)
     label = _run_label(base, described)
     run_config = {"source": described, "extend": str(args.extend), "out": str(out)}
     run_config["builder"] = asdict(config)

@@ -10,7 +10,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import EXIT_NO_ANSWER, InputError
-from ._args import add_threads_argument, add_tile_scale_argument, feature_count, with_tile_scale
+from ._args import (
+    add_threads_argument,
+    add_tile_scale_argument,
+    feature_count,
+    with_threads,
+    with_tile_scale,
+)
 from ._json import dumps_json
 
 if TYPE_CHECKING:  # the command imports OpenCV only when it runs
@@ -150,9 +156,7 @@ def run(args: argparse.Namespace) -> int:
         feats = dataclasses.replace(config.features, max_features=args.features)
         config = dataclasses.replace(config, features=feats)
     config = with_tile_scale(config, args.tile_scale, camera)
-    if args.threads is not None:
-        feats = dataclasses.replace(config.features, threads=args.threads)
-        config = dataclasses.replace(config, features=feats)
+    config = with_threads(config, args.threads)
     method = best_method_for(camera, planar=planar) if args.method == "auto" else args.method
     rng = np.random.default_rng(args.seed)
     match = match_snapshots(

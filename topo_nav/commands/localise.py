@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Iterator
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from ..errors import EXIT_NO_ANSWER, InputError
-from ._args import WORLDS, add_threads_argument, parse_pose
+from ._args import WORLDS, add_threads_argument, parse_pose, with_threads
 from ._json import dumps_json
 from .follow import add_condition_arguments
 
@@ -87,10 +86,7 @@ def run(args: argparse.Namespace) -> int:
             f"{args.map}: the map has no camera model to read single images with "
             "(it was built with --camera none); localise a run of images with --sequence"
         )
-    vision = m.vision
-    if args.threads is not None:
-        vision = replace(vision, features=replace(vision.features, threads=args.threads))
-    loc = Localiser(m, vision=vision)
+    loc = Localiser(m, vision=with_threads(m.vision, args.threads))
     views: list[tuple[str, Any]] = []
     if args.world:
         from ..sim.floorplan import make_world

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -158,7 +158,8 @@ def save_map(
         "format": FORMAT_NAME,
         "version": FORMAT_VERSION,
         "camera": None if m.camera is None else _plain(camera_to_dict(m.camera)),
-        "vision": _plain(asdict(m.vision)),
+        # how a run uses its cores is the run's (the features do not depend on it)
+        "vision": _plain(asdict(replace(m.vision, features=replace(m.vision.features, threads=1)))),
         "localiser": _plain(asdict(m.localiser)),
         "meta": _plain(m.meta),
         "data": _mapdir.new_generation(),

@@ -106,7 +106,8 @@ class FollowConfig:
     threads
         Cores the follower's views and matches may use (``FeatureConfig.threads``: a
         panorama's tiles detected, and its match's blocks of rows made, side by side);
-        the steps are the same on any number. ``None`` (default) keeps the map's own.
+        the steps are the same on any number. ``None`` (default) keeps the map's
+        setting: 1 for a map loaded from disk, which keeps no thread count.
     next_check_every
         Match the node after the target on the first cycle of a leg and every this
         many cycles after (matching costs time).
