@@ -135,3 +135,12 @@ def test_a_forked_child_detects_tiles_on_threads_of_its_own():
 
 def _tiled_count(img, cam, cfg):
     return len(tiled_features(img, cam, cfg)[0])
+
+
+def test_a_split_inside_the_pool_runs_in_its_thread_and_does_not_wait_for_ever():
+    from topo_nav.vision.parallel import split_map
+
+    def outer(run):
+        return [sum(split_map(lambda r: [x * x for x in r], range(k), 2)) for k in run]
+
+    assert split_map(outer, [3, 4, 5, 6], 2) == [5, 14, 30, 55]

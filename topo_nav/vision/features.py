@@ -88,10 +88,11 @@ class FeatureConfig:
         Detect on the image resized by this factor (keypoints are mapped back to the
         full image): below 1 is faster, SIFT most of all (it doubles its input first).
     threads : int
-        Cores the features may use: a tiled view's tiles detected side by side
-        (:mod:`topo_nav.vision.tiles`), else XFeat's onnxruntime intra-op threads; and
-        the BLAS threads of matching. The features and matches do not depend on it.
-        One is right where other work shares the cores (more oversubscribes them).
+        Cores the features and matches may use: a tiled view's tiles detected side by
+        side (:mod:`topo_nav.vision.tiles`), else XFeat's onnxruntime intra-op threads;
+        XFeat's match has its blocks of rows shared out (BLAS stays on one thread). The
+        features and matches do not depend on it. One is right where other work shares
+        the cores (more oversubscribes them).
     match_precision : {"float32", "int8"}
         XFeat's mutual nearest neighbours by float32 dot products, or by the integer
         products of the descriptors rounded to 8 bits
@@ -361,10 +362,10 @@ def _nearest_by_dot(
 
     def blocks(starts: Sequence[int]) -> list[tuple[NDArray[np.float32], NDArray[np.intp]]]:
         out = []
-        buf = np.empty((min(rows, n), m), dtype=np.float32)
+        buf = np.empty((min(rows, n), m), dtype=np.float32) if floats else None
         for s in starts:
             e = min(n, s + rows)
-            d = np.matmul(a[s:e], b.T, out=buf[: e - s]) if floats else product(s, e)
+            d = product(s, e) if buf is None else np.matmul(a[s:e], b.T, out=buf[: e - s])
             j = np.argmax(d, axis=1)
             best[s:e], value[s:e] = j, d[np.arange(e - s), j]
             if mutual:

@@ -13,12 +13,14 @@ from __future__ import annotations
 import functools
 import itertools
 import os
+import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, TypeVar
 
 __all__ = ["blas_threads", "pool", "split_map"]
 
+_PREFIX = "topo-nav-view"  # the pools' thread names
 T = TypeVar("T")
 R = TypeVar("R")
 
@@ -26,7 +28,7 @@ R = TypeVar("R")
 @functools.lru_cache(maxsize=4)
 def pool(workers: int) -> ThreadPoolExecutor:
     """The threads a view's pieces run on, one pool per size, kept for the next view."""
-    return ThreadPoolExecutor(int(workers), thread_name_prefix="topo-nav-view")
+    return ThreadPoolExecutor(int(workers), thread_name_prefix=_PREFIX)
 
 
 if hasattr(os, "register_at_fork"):  # a forked child has none of its parent's threads
@@ -37,9 +39,11 @@ def split_map(fn: Callable[[Sequence[T]], list[R]], items: Sequence[T], workers:
     """``fn`` over ``workers`` consecutive runs of ``items`` at once; the results in order.
 
     One run a thread (not one item), so that many small items cost one hand-over each.
+    Called from one of the pool's own threads it runs them there, one after another: a
+    run waiting on runs queued behind it would wait for ever.
     """
     workers = max(1, min(int(workers), len(items)))
-    if workers == 1:
+    if workers == 1 or threading.current_thread().name.startswith(_PREFIX):
         return fn(items)
     bounds = [len(items) * k // workers for k in range(workers + 1)]
     runs = [items[s:e] for s, e in itertools.pairwise(bounds)]
