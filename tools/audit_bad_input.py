@@ -725,6 +725,11 @@ def cases(work: Path) -> list[Case]:
     for flag, value in (("--features", "0"), ("--features", "nan"), ("--seed", "-1")):
         add(f"hv-{flag[2:]}{value}", f"{flag} {value}", [*hv, a, a2, "--camera", eq, flag, value],
             names=flag.lstrip("-") if value != "-1" else None)  # fmt: skip
+    for value in ("0", "-2", "65", "two", "1e9"):
+        add(f"hv-threads{value}", f"--threads {value}",
+            [*hv, a, a2, "--camera", eq, "--threads", value], names="threads")  # fmt: skip
+    add("hv-threads-ok", "--threads 2", [*hv, a, a2, "--camera", eq, "--threads", "2", "--json"],
+        expect="ok", check=strict_json)  # fmt: skip
     add("hv-unkcam", "unknown camera name", [*hv, a, a2, "--camera", "kaleidoscope"],
         names="kaleidoscope")  # fmt: skip
     add("hv-camsize", "equirect:0x0", [*hv, a, a2, "--camera", "equirect:0x0"], names="0x0")
@@ -849,6 +854,8 @@ def cases(work: Path) -> list[Case]:
             [*mb, "--images", path, "--camera", "equirect", "--out", out / f"x{name}",
              "--no-log"], names=name if name in ("empty",) else None,
             timeout=30 if name == "bomb" else 90)  # fmt: skip
+    add("mb-threads0", "--threads 0", [*mb, *dsimg, *dscam, "--threads", "0", "--out",
+        out / "x", "--no-log"], names="threads")  # fmt: skip
     add("mb-img-tiny11", "1x1 images, camera equirect:1x1",
         [*mb, "--images", dirs["tiny"], "--camera", "equirect:1x1", "--out", out / "x",
          "--no-log"], names="1x1")  # fmt: skip
@@ -922,6 +929,7 @@ def cases(work: Path) -> list[Case]:
         add(f"fo-goal-{value or 'empty'}", f"{flag} {value!r}", [*fo, flag, value],
             names=value or "goal")  # fmt: skip
     add("fo-start-unk", "--start 99999", [*fo, "--start", "99999", "--goal", "5"], names="99999")
+    add("fo-threads0", "--threads 0", [*fo, "--goal", "5", "--threads", "0"], names="threads")
     for sp in ("a,b,c", "nan,0,0", "1,2"):
         add(f"fo-sp-{sp}", f"--start-pose {sp}", [*fo, "--start-pose", sp, "--goal", "5"],
             names="--start-pose")  # fmt: skip
