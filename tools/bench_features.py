@@ -18,12 +18,14 @@ default's one-core cycle at 1024 x 512 is timed on N rendered pairs (seeds ``--s
 with the match's level check (``VisionConfig.level_check``) timed apart: one pair's
 cycle depends on how its matches fall, and the check's general model is tried only where
 the planar one keeps under half of them (section ``features-draws``, or
-``features-draws-tilt`` with ``--tilt``).
+``features-draws-tilt`` with ``--tilt``); ``--cores C`` times it with
+``FeatureConfig.threads`` C (section ``features-draws-cores2`` for two).
 
     .venv/bin/python tools/bench_features.py            # writes BENCHMARKS.md
     .venv/bin/python tools/bench_features.py --repeat 3 --no-write
     .venv/bin/python tools/bench_features.py --tilt 2   # writes the section features-tilt
     .venv/bin/python tools/bench_features.py --draws 5  # writes the section features-draws
+    .venv/bin/python tools/bench_features.py --draws 5 --cores 2  # features-draws-cores2
 """
 
 from __future__ import annotations
@@ -298,17 +300,20 @@ def worker(threads: int, repeat: int, seed: int, tilt_deg: float = 0.0) -> list[
     return out
 
 
-def draws_worker(repeat: int, seeds: range, tilt_deg: float = 0.0) -> list[dict]:
+def draws_worker(repeat: int, seeds: range, tilt_deg: float = 0.0, cores: int = 1) -> list[dict]:
     """The default's cycle at 1024 x 512 on one pair a seed: one dict a pair, with the
-    match timed with and without its level check on the same view."""
+    match timed with and without its level check on the same view; on ``cores`` cores
+    (``FeatureConfig.threads``)."""
     import cv2
     from bench_real_pairs import render_views, rendered_pairs, tilted
 
     from topo_nav.vision.direction import NoDirection, best_method_for, estimate_home_direction
 
-    cv2.setNumThreads(1)
+    cv2.setNumThreads(cores)
     cam = Equirectangular(*SIZES[0])
     vision = vision_config_for(cam)
+    features = dataclasses.replace(vision.features, threads=cores)
+    vision = dataclasses.replace(vision, features=features)
     plain = dataclasses.replace(vision, level_check=False)
     method = best_method_for(cam)
     out = []
@@ -350,7 +355,9 @@ def _draw_cells(r: dict) -> tuple:
     return (r["seed"], r["matches"], r["planar"], yes[r["tried"]], yes[r["unlevel"]], *times)
 
 
-def draws_section(rows: list[dict], repeat: int, load: list, tilt_deg: float) -> str:
+def draws_section(
+    rows: list[dict], repeat: int, load: list, tilt_deg: float, cores: int = 1
+) -> str:
     """The section ``features-draws``: :func:`draws_worker`'s pairs and their median."""
     from topo_nav.vision.direction import best_method_for
 
@@ -371,13 +378,20 @@ def draws_section(rows: list[dict], repeat: int, load: list, tilt_deg: float) ->
         else "the check was never tried"
     )
     lines = [
-        f"## The follow cycle over {len(rows)} draws (panoramas, 1024 x 512, one core"
+        f"## The follow cycle over {len(rows)} draws (panoramas, 1024 x 512, "
+        + ("one core" if cores == 1 else f"{cores} cores")
         + (f", cameras tilted by up to {tilt_deg:g} deg)" if tilt_deg else ")"),
         "",
         f"The default's cycle (`vision_config_for`, direction `{best_method_for(cam)}`) on "
         f"{len(rows)} rendered `apartment` pairs 1-3 m apart (`bench_real_pairs.rendered_pairs`, "
-        f"one pair a seed), {where}; wall-clock milliseconds, medians of {repeat} repeats. "
-        "The cycle is the view, its match with outlier rejection and the direction home. "
+        f"one pair a seed), {where}; wall-clock milliseconds, medians of {repeat} repeats"
+        + (
+            f", with `FeatureConfig.threads` {cores} (the tiles detected and the match's "
+            "blocks made side by side; the same features and matches as on one core). "
+            if cores > 1
+            else ". "
+        )
+        + "The cycle is the view, its match with outlier rejection and the direction home. "
         "The match is also timed without its level check (`VisionConfig.level_check`) on the "
         "same view: the check tries the general model wherever the planar model keeps under "
         "half of the matches, which XFeat's mutual nearest neighbours (no ratio test) often "
@@ -405,8 +419,8 @@ def load_sentence(
     return (
         f"The 2-core machine was shared with other work while this ran: its 1-minute load "
         f"average was {figures} {where}, so absolute times are inflated, the ratios less so. "
-        "Where a two-thread match takes many times the one-thread one, that is BLAS's two "
-        "threads waiting on each other while other work holds a core."
+        "Where a two-thread time is many times the one-thread one, that is its two threads "
+        "waiting for a core that other work holds."
     )
 
 
@@ -530,6 +544,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="pitch and roll of each camera up to this (deg); own section")  # fmt: skip
     ap.add_argument("--draws", type=int, default=0,
                     help="the default's one-core cycle on N pairs; own section")  # fmt: skip
+    ap.add_argument("--cores", type=int, default=1,
+                    help="with --draws: FeatureConfig.threads; own section")  # fmt: skip
     ap.add_argument("--threads", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = bench.parse(argv)
@@ -539,16 +555,21 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--tilt must be between 0 and 30 degrees, got {args.tilt:g}")
     if args.draws < 0:
         ap.error(f"--draws must be 0 (no draws) or more, got {args.draws}")
+    if not 1 <= args.cores <= 64:
+        ap.error(f"--cores must be 1 to 64, got {args.cores}")
+    if args.cores > 1 and not args.draws:
+        ap.error("--cores goes with --draws N (the features section times one core and two)")
     if args.worker and args.draws:
         seeds = range(args.seed, args.seed + args.draws)
-        print(json.dumps(draws_worker(args.repeat, seeds, args.tilt)))
+        print(json.dumps(draws_worker(args.repeat, seeds, args.tilt, args.threads)))
         return 0
     if args.worker:
         print(json.dumps(worker(args.threads, args.repeat, args.seed, args.tilt)))
         return 0
     if args.draws:
         load = [os.getloadavg()[0]]
-        cmd = [sys.executable, __file__, "--worker", "--threads", "1", "--draws", str(args.draws)]
+        cmd = [sys.executable, __file__, "--worker", "--threads", str(args.cores)]
+        cmd += ["--draws", str(args.draws)]
         cmd += ["--repeat", str(args.repeat), "--seed", str(args.seed), "--tilt", str(args.tilt)]
         done = subprocess.run(cmd, capture_output=True, text=True, check=False)
         if done.returncode != 0:
@@ -556,8 +577,9 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         load.append(os.getloadavg()[0])
         rows = json.loads(done.stdout.strip().splitlines()[-1])
-        part = "draws-tilt" if args.tilt > 0 else "draws"
-        bench.publish(draws_section(rows, args.repeat, load, args.tilt), part=part)
+        part = "draws" + ("-tilt" if args.tilt > 0 else "")
+        part += f"-cores{args.cores}" if args.cores > 1 else ""
+        bench.publish(draws_section(rows, args.repeat, load, args.tilt, args.cores), part=part)
         return 0
     rows, load = [], [os.getloadavg()[0]]
     for threads in (1, 2):
