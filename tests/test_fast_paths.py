@@ -18,7 +18,8 @@ from topo_nav.vision.parallel import blas_threads
 def _old_nearest(a: np.ndarray, b: np.ndarray, mutual: bool, threads: int = 1):
     """Nearest rows by the largest dot product over the whole matrix (made in the same
     blocks of rows, which is how BLAS rounds them), ties to the lowest index, and which
-    are mutual: what the old matcher's running column minima of minus the products gave."""
+    are mutual: what the old matcher's running column minima of minus the products gave.
+    ``threads`` is taken as the matcher takes it, and changes nothing."""
     rows = max(1, feats._BLOCK_CELLS // len(b))
     d = np.concatenate([a[s : s + rows] @ b.T for s in range(0, len(a), rows)])
     best = np.argmax(d, axis=1)

@@ -138,6 +138,7 @@ def _tiled_count(img, cam, cfg):
 
 
 def test_a_split_inside_the_pool_runs_in_its_thread_and_does_not_wait_for_ever():
+    """Runs that split their own work again (on a pool whose threads they hold) finish."""
     from topo_nav.vision.parallel import split_map
 
     def outer(run):
