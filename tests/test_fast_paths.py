@@ -287,6 +287,13 @@ def test_matching_runs_blas_on_one_thread_and_threads_share_its_blocks(
     for threads in (2, 3):
         many = match_features(fa, fb, FeatureConfig(detector="xfeat", threads=threads))
         np.testing.assert_array_equal(many, one)
+    int8 = [
+        match_features(fa, fb, FeatureConfig(detector="xfeat", threads=t, match_precision="int8"))
+        for t in (1, 2, 3)
+    ]  # the integer products, made by one onnxruntime session from threads at once
+    assert len(int8[0]) > 100
+    for many in int8[1:]:
+        np.testing.assert_array_equal(many, int8[0])
     assert set(inside) == {1} and blas() == outside
 
 

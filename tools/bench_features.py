@@ -60,6 +60,7 @@ from topo_nav.vision.matching import (  # noqa: E402
     match_snapshots,
     snapshot_from_image,
     vision_config_for,
+    with_threads,
 )
 from topo_nav.vision.tiles import TileConfig  # noqa: E402
 
@@ -311,9 +312,7 @@ def draws_worker(repeat: int, seeds: range, tilt_deg: float = 0.0, cores: int = 
 
     cv2.setNumThreads(cores)
     cam = Equirectangular(*SIZES[0])
-    vision = vision_config_for(cam)
-    features = dataclasses.replace(vision.features, threads=cores)
-    vision = dataclasses.replace(vision, features=features)
+    vision = with_threads(vision_config_for(cam), cores)
     plain = dataclasses.replace(vision, level_check=False)
     method = best_method_for(cam)
     out = []

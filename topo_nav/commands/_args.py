@@ -209,11 +209,10 @@ def follow_config(
     return FollowConfig(direction=direction, on_no_direction=on_no_direction, threads=threads)
 
 
-MAX_THREADS = 64  # as FeatureConfig's
-
-
 def thread_count(text: str) -> int:
-    """``--threads`` as argparse's ``type``: an integer in [1, MAX_THREADS]."""
+    """``--threads`` as argparse's ``type``: an integer in [1, ``MAX_THREADS``]."""
+    from ..vision.features import MAX_THREADS
+
     try:
         n = int(text)
     except ValueError:
@@ -224,10 +223,10 @@ def thread_count(text: str) -> int:
 
 
 def with_threads(vision: Any, threads: int | None) -> Any:
-    """``vision`` with its features on ``threads`` cores (None: as it is)."""
-    if threads is None:
-        return vision
-    return replace(vision, features=replace(vision.features, threads=threads))
+    """:func:`topo_nav.vision.matching.with_threads`, imported when a command runs."""
+    from ..vision.matching import with_threads as on_threads
+
+    return on_threads(vision, threads)
 
 
 def add_threads_argument(p: argparse.ArgumentParser) -> None:

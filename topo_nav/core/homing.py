@@ -210,11 +210,13 @@ def agreeing_landmarks(current: ArrayLike, home: ArrayLike, near_rad: float) -> 
     keep = np.ones(n, dtype=bool)
     if n < 6:
         return keep
-    err = np.abs(np.arccos((c @ c.T).clip(-1.0, 1.0)) - np.arccos((h @ h.T).clip(-1.0, 1.0)))
-    median = float(np.median(err[np.triu_indices(n, 1)]))
+    p = pair_indices(n, "all")
+    e = np.abs(angle_errors(c, h, p))
+    median = float(np.median(e))
     if median >= near_rad:
         return keep
-    np.fill_diagonal(err, np.nan)
+    err = np.full((n, n), np.nan)  # each landmark's errors against the others, by row
+    err[p[:, 0], p[:, 1]] = err[p[:, 1], p[:, 0]] = e
     agree = np.nanmedian(err, axis=1) <= max(GROSS_PAIR_ERROR_RAD, 4.0 * median)
     return agree if agree.sum() >= max(4, n // 2) else keep
 

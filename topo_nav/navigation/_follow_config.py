@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 from ..core.homing import HomingConfig
 from ..vision.direction import METHODS
+from ..vision.features import MAX_THREADS
 from .planner import PlannerConfig
 
 BISECTOR = ("bisector", "bisector-all")  # the paper's law, run by the HomingController
@@ -185,8 +186,8 @@ class FollowConfig:
             if int(getattr(self, name)) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         n = self.threads
-        if n is not None and (int(n) != n or not 1 <= n <= 64):
-            raise ValueError(f"threads must be None or an integer in [1, 64], got {n!r}")
+        if n is not None and (int(n) != n or not 1 <= n <= MAX_THREADS):
+            raise ValueError(f"threads must be None or an integer in [1, {MAX_THREADS}], got {n!r}")
         r = self.near_home_rad
         if r is not None and not (math.isfinite(r) and r > 0):
             raise ValueError(f"near_home_rad must be None or a positive number, got {r!r}")

@@ -64,7 +64,7 @@ from ..records import CycleRecord, Observer, ignore
 from ..records import PoseXYZYaw as Pose
 from ..vision.confidence import DEFAULT_FLAGS, DEFAULT_GATE, flags_for, gate_for
 from ..vision.features import check_map_kind
-from ..vision.matching import ViewMatch
+from ..vision.matching import ViewMatch, with_threads
 from ._bridging import Bridging
 from ._experiences import Experiences
 from ._follow_config import FollowConfig
@@ -331,9 +331,7 @@ def follower_for(
     vision = dataclasses.replace(m.vision, planar=planar)
     if config is None:
         config = FollowConfig(direction=best_method_for(m.camera, planar=planar))
-    if config.threads is not None:
-        features = dataclasses.replace(vision.features, threads=config.threads)
-        vision = dataclasses.replace(vision, features=features)
+    vision = with_threads(vision, config.threads)
     return RouteFollower(
         m,
         robot,

@@ -11,7 +11,7 @@ and the pose are optional), a match always a :class:`ViewMatch`
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import cv2
@@ -290,6 +290,14 @@ def thumbnail(image: NDArray[np.uint8], width: int = 128) -> NDArray[np.uint8]:
         raise ValueError(f"thumbnail_width must be a positive integer, got {width!r}")
     height = max(1, round(h * width / w))
     return cv2.resize(img, (int(width), height), interpolation=cv2.INTER_AREA)
+
+
+def with_threads(vision: VisionConfig, threads: int | None) -> VisionConfig:
+    """``vision`` with its features on ``threads`` cores (``FeatureConfig.threads``;
+    None: as it is). The features and matches are the same on any number."""
+    if threads is None:
+        return vision
+    return replace(vision, features=replace(vision.features, threads=threads))
 
 
 def snapshot_from_image(
