@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import inspect
 import subprocess
 import sys
 
@@ -43,6 +44,21 @@ def test_every_exported_name_resolves_and_shows_in_dir(name: str) -> None:
         home = getattr(obj, "__module__", None)
         if home is not None and callable(obj):
             assert home.startswith("topo_nav."), (attr, home)
+
+
+@pytest.mark.parametrize("name", ["topo_nav", *WINGS])
+def test_no_exported_name_is_also_a_submodule(name: str) -> None:
+    # Importing a submodule sets it as the package's attribute, which then shadows the
+    # lazily exported name: the name would mean the module or the function by import order
+    import pkgutil
+
+    package = importlib.import_module(name)
+    submodules = {m.name for m in pkgutil.iter_modules(package.__path__)}
+    assert not set(package.__all__) & submodules
+    for sub in submodules - {"__main__"}:  # the one module that runs when imported
+        importlib.import_module(f"{name}.{sub}")
+    for attr in package.__all__:
+        assert not inspect.ismodule(getattr(package, attr)), attr
 
 
 def test_the_main_api_is_at_the_top() -> None:

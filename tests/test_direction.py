@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from shared import TUM
 
-from topo_nav.core.relative_pose import (
+from topo_nav.core.refinement import (
     derotated_parallax_rad,
     refine_pose,
     refine_pose_gain,

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from topo_nav.core import epipolar, planar
-from topo_nav.core.relative_pose import _expm, _forms, _moved, _sampson, _tangent
+from topo_nav.core.refinement import _expm, _forms, _moved, _sampson, _tangent
 from topo_nav.vision import features as feats
 from topo_nav.vision import xfeat
 from topo_nav.vision.features import FeatureConfig, Features, match_features

@@ -31,7 +31,7 @@ import cv2  # noqa: E402
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.core.epipolar import direction_std_deg, relative_pose  # noqa: E402
 from topo_nav.core.homing import homing_vector  # noqa: E402
-from topo_nav.core.relative_pose import refined_pose  # noqa: E402
+from topo_nav.core.refinement import refined_pose  # noqa: E402
 from topo_nav.io.tum import DEFAULT_MAX_GAP_S, load_tum, true_direction  # noqa: E402
 from topo_nav.vision.direction import (  # noqa: E402
     Confidence,

@@ -37,7 +37,7 @@ sys.path.insert(0, str(REPO / "tools"))
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.core.epipolar import reject_outliers, relative_pose  # noqa: E402
 from topo_nav.core.planar import estimate_planar  # noqa: E402
-from topo_nav.core.relative_pose import front_pose, refine_pose, refined_pose  # noqa: E402
+from topo_nav.core.refinement import front_pose, refine_pose, refined_pose  # noqa: E402
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.io.tum import DEFAULT_MAX_GAP_S, load_tum, true_direction  # noqa: E402
 from topo_nav.vision.camera import BODY_FROM_OPTICAL, Camera, Equirectangular  # noqa: E402
@@ -500,7 +500,7 @@ def tum_section(args: argparse.Namespace) -> str:
             "PoseLib's LO-RANSAC five-point with its bundle refinement, on a virtual pinhole of "
             "550 px, threshold 0.1 deg); `opencv-5pt` is OpenCV's five-point RANSAC plus the "
             "project's robust refinement, the library's before; `general-refined` the "
-            "project's eight-point RANSAC on bearings, refined (`core.relative_pose`); "
+            "project's eight-point RANSAC on bearings, refined (`core.refinement`); "
             "`planar-2pt` the upright 2-point LO-MSAC (`core.planar`), and "
             "`planar-2pt-refined` its pose refined with all five degrees of freedom "
             "where the matches say the camera is not quite level, then levelled by that "

@@ -29,7 +29,7 @@ __all__, __getattr__, __dir__ = lazy_exports(
         ".epipolar": ("reject_outliers", "relative_pose", "estimate_essential"),
         ".planar": ("PlanarEstimate", "estimate_planar"),
         ".unlevel": ("unlevel_refinement",),
-        ".relative_pose": ("refined_pose", "derotated_parallax_rad"),
+        ".refinement": ("refined_pose", "derotated_parallax_rad"),
         ".rotations": (
             "quaternion_xyzw_from_rpy",
             "rotation_2d",

@@ -128,7 +128,7 @@ def rotation_from_bearings(
 
     Exact at home (``c_i = R h_i``); away from home part of the translation's parallax
     is taken for rotation. The d-dimensional, weighted form of
-    :func:`topo_nav.core.relative_pose.rotation_between`.
+    :func:`topo_nav.core.refinement.rotation_between`.
     """
     c, h = check_pair_bearings(current, home)
     return _rotation(c, h, _row_weights(weights, c.shape[0]))

@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .epipolar import angular_residuals, check_bearing_pair, essential_from_pose
 from .planar import PlanarEstimate, estimate_planar
-from .relative_pose import MIN_REFINED, _expm, front_pose, refine_pose, refine_pose_gain
+from .refinement import MIN_REFINED, _expm, front_pose, refine_pose, refine_pose_gain
 from .rotations import rotation_from_rpy
 
 Array = NDArray[np.float64]
@@ -65,16 +65,16 @@ def unlevel_refinement(
 
     The ``n`` matches within :data:`UNLEVEL_GATHER_DEG` of the upright pose are refined
     with all five degrees of freedom
-    (:func:`topo_nav.core.relative_pose.refine_pose`, robust Levenberg-Marquardt on the
+    (:func:`topo_nav.core.refinement.refine_pose`, robust Levenberg-Marquardt on the
     epipolar residuals). The refined pose is kept only if it earns its three extra
     parameters by the Bayesian information criterion (Schwarz, *Ann. Statist.* 1978),
     the Cauchy loss being the residuals' negative log-likelihood: its loss must fall
     below the upright pose's by more than ``3/2 ln n``. Level cameras then keep the
     upright answer, whose two parameters fit their noise less. A kept pose is refined
     once more on the matches within ``threshold_deg`` of it, and cheirality picks the
-    sign of ``t`` (:func:`~topo_nav.core.relative_pose.front_pose`); then up to
+    sign of ``t`` (:func:`~topo_nav.core.refinement.front_pose`); then up to
     ``rounds`` rounds of :func:`_relevelled` (0: none). Returns ``(R, t, inliers)``, or
-    None where fewer than :data:`~topo_nav.core.relative_pose.MIN_REFINED` matches fit
+    None where fewer than :data:`~topo_nav.core.refinement.MIN_REFINED` matches fit
     or the criterion keeps the upright pose. ``rng`` draws the samples of the levelled
     LO-MSAC.
     """

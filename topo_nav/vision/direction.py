@@ -13,7 +13,7 @@ one default per camera. The methods (:data:`METHODS`):
   algorithm", PAMI 1997; the inliers come from MSAC, Torr & Zisserman, CVIU 2000), or
   of the planar-motion model when the match was verified under it.
 - ``"epipolar-refined"``: robust Levenberg-Marquardt on the relative pose from several
-  starts (:func:`topo_nav.core.relative_pose.refined_pose`, Sampson residuals).
+  starts (:func:`topo_nav.core.refinement.refined_pose`, Sampson residuals).
 - ``"planar-2pt"``: the upright planar 2-point LO-MSAC on every descriptor match
   (:func:`topo_nav.core.planar.estimate_planar`): yaw about the vertical and a
   horizontal translation, for a ground robot's level camera; bearings anywhere on the
@@ -77,7 +77,7 @@ from ..core.epipolar import (
 )
 from ..core.homing import homing_vector
 from ..core.planar import PlanarEstimate, estimate_planar
-from ..core.relative_pose import (
+from ..core.refinement import (
     MIN_REFINED,
     derotated_parallax_rad,
     refined_pose,
@@ -111,7 +111,7 @@ class DirectionConfig:
     at_home_deg : float
         Two views count as taken from one place when the median angle between matched
         bearings, once the best rotation between the views is taken out
-        (:func:`topo_nav.core.relative_pose.derotated_parallax_rad`), is below this
+        (:func:`topo_nav.core.refinement.derotated_parallax_rad`), is below this
         (degrees): above what pixel noise does to the features of one image, below
         the parallax of a step of a few centimetres in a room.
     five_point_threshold_deg : float

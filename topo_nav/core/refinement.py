@@ -1,4 +1,4 @@
-"""Relative pose from matched bearings: robust refinement, and the parallax left by a rotation.
+"""Refining a relative pose from matched bearings, and the parallax left by a rotation.
 
 Pure numpy. Conventions as in :mod:`topo_nav.core.epipolar`: ``P_c = R P_h + t`` with
 ``R`` = current_from_home and ``t`` the unit direction from the current camera centre
