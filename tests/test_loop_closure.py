@@ -11,6 +11,7 @@ from topo_nav.core.snapshot import Snapshot
 from topo_nav.mapping.builder import MapBuilder, MapBuilderConfig, column_spread
 from topo_nav.mapping.localise import LocaliserConfig
 from topo_nav.mapping.merge import close_loops
+from topo_nav.records import Frame
 from topo_nav.vision.camera import Equirectangular
 from topo_nav.vision.matching import VisionConfig
 
@@ -116,3 +117,53 @@ def test_close_loops_replaces_the_closures_of_a_map(sequence):
     m.add_edge("3", "15", "loop_closure", None, 10, 10)
     close_loops(m, CONFIG)
     assert {frozenset(e) for e in m.loop_closures()} == {frozenset({"0", "19"})}
+
+
+def _odometry_pair(odometry, at=(1.5, 0.0)):
+    """A builder holding keyframe 0 (place A from the origin, odometry there) and
+    keyframe 1 (A from ``at``, heading 0) whose odometry says ``odometry``."""
+    rng = np.random.default_rng(5)
+    pts = _landmarks(rng, (0, 0), 300, radius=(3.0, 5.0))
+    desc = rng.integers(0, 256, (300, 32), dtype=np.uint8)
+    builder = MapBuilder(CAMERA, CONFIG)
+    for k, (view_at, odo) in enumerate((((0.0, 0.0), (0.0, 0.0, 0.0, 0.0)), (at, odometry))):
+        frame = Frame(k, float(k), np.zeros((1, 1, 3), np.uint8), odometry=odo)
+        builder._new_node(_view(pts, desc, view_at), frame)
+    return builder
+
+
+@pytest.mark.parametrize(
+    ("odometry", "joined"),
+    [
+        ((1.5, 0.0, 0.0, 0.0), True),  # the odometry agrees: 0 lies behind keyframe 1
+        ((0.0, 1.5, 0.0, 0.0), False),  # 0 would lie to the right: 90 deg from the views
+        ((1.5, 0.0, 0.0, np.pi / 2), False),  # turned a quarter: the way is off by as much
+        ((0.3, 0.6, 0.0, 0.0), True),  # under loop_check_min_m apart: not checked
+        ((0.0, 0.0, 0.0, 0.0), True),  # one place by both
+        (None, True),  # no odometry, nothing to check against
+    ],
+)
+def test_a_closure_must_point_where_the_odometry_says(odometry, joined):
+    builder = _odometry_pair(odometry)
+    assert builder.try_loop_closure("1", "0", 0.0) is joined
+    assert builder.map.graph.has_edge("0", "1") is joined
+
+
+def test_one_place_where_the_odometry_says_two_is_no_closure():
+    builder = _odometry_pair((1.5, 0.0, 0.0, 0.0), at=(0.0, 0.0))  # the same view twice
+    assert not builder.try_loop_closure("1", "0", 0.0)
+    builder.config = replace(builder.config, loop_turn_deg=180.0)
+    assert builder.try_loop_closure("1", "0", 0.0)
+
+
+def test_the_odometry_check_can_be_turned_off():
+    builder = _odometry_pair((0.0, 1.5, 0.0, 0.0))
+    builder.config = replace(builder.config, loop_turn_deg=180.0)
+    assert builder.try_loop_closure("1", "0", 0.0)
+
+
+def test_odometry_check_settings_are_validated():
+    with pytest.raises(ValueError, match="loop_turn_deg"):
+        MapBuilderConfig(loop_turn_deg=-1.0)
+    with pytest.raises(ValueError, match="loop_check_min_m"):
+        MapBuilderConfig(loop_check_min_m=float("nan"))

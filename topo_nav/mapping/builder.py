@@ -19,7 +19,9 @@ the place index over every keyframe is built. A closure's verified matches must 
 spread round the view (:func:`column_spread`): two different places that share one
 look-alike fixture (the same poster on another wall, a periodic tile) match on that
 fixture alone, in a narrow band of azimuth, whereas a place seen again matches all
-round.
+round. On a ground robot's map the closure's home direction must also point where the
+teach run's odometry says the other keyframe is (``MapBuilderConfig.loop_turn_deg``):
+look-alikes that match all round, a corridor from its other end, fit a wrong pose.
 
 The observer gets the source's scene first (a :class:`WorldRecord`, when the source
 has one), then each frame's decision as a :class:`KeyframeRecord`, loop closures and
@@ -31,7 +33,7 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
@@ -41,17 +43,19 @@ from ..core.snapshot import Snapshot
 from ..progress import progress
 from ..records import EventRecord, Frame, KeyframeRecord, Observer, PoseXYZYaw, WorldRecord, ignore
 from ..vision.camera import Camera
+from ..vision.direction import NoDirection, best_method_for, estimate_home_direction, gate_for
 from ..vision.matching import (
     MIN_BISECTOR,
-    VisionConfig,
+    ViewMatch,
     match_snapshots,
     snapshot_from_image,
     vision_config_for,
 )
-from .localise import Localiser, LocaliserConfig, ensure_index
+from .builder_config import MapBuilderConfig
+from .localise import Localiser, ensure_index
 from .topomap import TopoMap, map_record
 
-KEYFRAME_POLICIES = ("view", "distance")
+DEFAULT_BUILDER = MapBuilderConfig()
 
 
 class FrameSource(Protocol):
@@ -101,106 +105,13 @@ class Verdict(NamedTuple):
     rms_error_rad: float = math.inf
 
 
-@dataclass(frozen=True)
-class MapBuilderConfig:
-    """Settings of keyframe selection and loop closure.
-
-    Attributes
-    ----------
-    vision : VisionConfig or None
-        Features, matching and outlier rejection (stored in the map). None takes the
-        settings measured best for the builder's camera,
-        :func:`~topo_nav.vision.matching.vision_config_for`, with ``planar`` motion.
-    planar : bool
-        With ``vision=None``: a ground robot's level camera (planar motion) or not.
-    keyframes : {"view", "distance"}
-        Keyframe policy: when the view changed (the two limits below), or every
-        ``keyframe_spacing_m`` metres of odometry (every frame must carry odometry).
-    keyframe_spacing_m : float
-        The distance policy's spacing, metres.
-    keyframe_min_inliers : int
-        A frame whose verified matches with the last keyframe fall below this
-        becomes a keyframe.
-    keyframe_max_rms_deg : float
-        ... as does one whose RMS separation-angle error exceeds this (degrees).
-    min_features : int
-        Frames with fewer features are skipped (blank or blurred views).
-    loop_min_inliers : int
-        Verified matches a loop closure needs.
-    loop_min_separation : int
-        Keyframes closer than this in the sequence are never loop-closure partners.
-    loop_spread_bands : int
-        The image's width is cut into this many equal column bands (30 degrees of
-        azimuth each on a 12-band panorama) to measure where a closure's inliers lie.
-    loop_min_spread : int
-        A loop closure needs at least ``loop_band_inliers`` inliers in this many bands,
-        in both views (0 turns the check off). 8 of 12 measured best on the office
-        floor (``tools/bench_building.py``): at 6, look-alike corridors closed up to
-        54 m apart and the planner took them as shortcuts.
-    loop_band_inliers : int
-        Inliers a band needs to count as covered.
-    thumbnail_width : int
-        Width of each node's thumbnail, pixels.
-    localiser : LocaliserConfig
-        The place index built with the map.
-    seed : int
-        Seeds RANSAC.
-    """
-
-    vision: VisionConfig | None = None
-    planar: bool = True
-    keyframes: str = "view"
-    keyframe_spacing_m: float = 0.6
-    keyframe_min_inliers: int = 120
-    keyframe_max_rms_deg: float = 10.0
-    min_features: int = 50
-    loop_min_inliers: int = 40
-    loop_min_separation: int = 8
-    loop_spread_bands: int = 12
-    loop_min_spread: int = 8
-    loop_band_inliers: int = 2
-    thumbnail_width: int = 96
-    localiser: LocaliserConfig = field(default_factory=LocaliserConfig)
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        if self.keyframes not in KEYFRAME_POLICIES:
-            raise ValueError(
-                f"keyframes must be one of {KEYFRAME_POLICIES}, got {self.keyframes!r}"
-            )
-        if not (math.isfinite(self.keyframe_spacing_m) and self.keyframe_spacing_m > 0):
-            raise ValueError(
-                f"keyframe_spacing_m must be a positive length, got {self.keyframe_spacing_m}"
-            )
-        if self.vision is not None and self.keyframe_min_inliers < self.vision.min_inliers:
-            raise ValueError(
-                f"keyframe_min_inliers ({self.keyframe_min_inliers}) must be at least "
-                f"vision.min_inliers ({self.vision.min_inliers})"
-            )
-        if not self.keyframe_max_rms_deg > 0:
-            raise ValueError(
-                f"keyframe_max_rms_deg must be positive, got {self.keyframe_max_rms_deg}"
-            )
-        if self.loop_min_inliers < 1 or self.loop_min_separation < 1:
-            raise ValueError("loop_min_inliers and loop_min_separation must be at least 1")
-        if self.loop_spread_bands < 1 or self.loop_band_inliers < 1:
-            raise ValueError("loop_spread_bands and loop_band_inliers must be at least 1")
-        if not 0 <= self.loop_min_spread <= self.loop_spread_bands:
-            raise ValueError(
-                f"loop_min_spread must be in [0, loop_spread_bands={self.loop_spread_bands}], "
-                f"got {self.loop_min_spread}"
-            )
-        if self.min_features < 1 or self.thumbnail_width < 1:
-            raise ValueError("min_features and thumbnail_width must be at least 1")
-
-
 class MapBuilder:
     """Consumes frames one at a time (:meth:`add`), then :meth:`finish` returns the map."""
 
     def __init__(
         self,
         camera: Camera,
-        config: MapBuilderConfig = MapBuilderConfig(),
+        config: MapBuilderConfig = DEFAULT_BUILDER,
         observer: Observer = ignore,
         meta: dict[str, Any] | None = None,
     ) -> None:
@@ -221,6 +132,7 @@ class MapBuilder:
         self._travelled: float | None = None
         self._prev_odom: PoseXYZYaw | None = None
         self.runs: dict[str, int] = {}  # node -> teach run, when maps are merged
+        self._odometry_at: dict[str, PoseXYZYaw] = {}  # this run's keyframes (not saved)
 
     def _odometry(self, frame: Frame) -> None:
         """Accumulate the odometry path length since the last keyframe."""
@@ -347,6 +259,8 @@ class MapBuilder:
         node = self.map.add_node(self.map.next_node_id(), snap, frame.name, frame.stamp)
         self._last = (node, self.map.snapshot(node))
         self._order.append(node)
+        if frame.odometry is not None:
+            self._odometry_at[node] = frame.odometry
         return node
 
     def finish(self, stamp: float = 0.0) -> TopoMap:
@@ -435,7 +349,7 @@ class MapBuilder:
             column_spread(px[:, 0], self.camera.width, cfg.loop_spread_bands, cfg.loop_band_inliers)
             for px in (vm.current_px, vm.home_px)
         )
-        if spread < cfg.loop_min_spread:
+        if spread < cfg.loop_min_spread or self._against_odometry(node, other, vm):
             return False
         m.add_edge(node, other, "loop_closure", None, vm.matches, vm.inliers)
         self.observer(
@@ -448,11 +362,66 @@ class MapBuilder:
         )
         return True
 
+    def _against_odometry(self, node: str, other: str, vm: ViewMatch) -> bool:
+        """:func:`against_odometry` from both ends, each with its own match: a closure is
+        an edge both ways, and a look-alike's pose can point right from one end alone."""
+        cfg, m = self.config, self.map
+        a, b = self._odometry_at.get(node), self._odometry_at.get(other)
+        if not odometry_applies(vm, a, b, cfg):
+            return False
+        if against_odometry(vm, a, b, self.camera, cfg):
+            return True
+        rng = np.random.default_rng(cfg.seed)
+        back = match_snapshots(m.snapshot(other), m.snapshot(node), rng, self._teach_vision)
+        return against_odometry(back, b, a, self.camera, cfg)
+
     def _sequence_gap(self, node: str, other: str) -> float:
         """Keyframes between two nodes in the taught order; inf across teach runs."""
         if self.runs.get(node, 0) != self.runs.get(other, 0):
             return math.inf
         return abs(self._order.index(node) - self._order.index(other))
+
+
+def odometry_applies(
+    vm: ViewMatch, a: PoseXYZYaw | None, b: PoseXYZYaw | None, config: MapBuilderConfig
+) -> bool:
+    """Whether :func:`against_odometry` can judge: both poses, ``loop_check_min_m`` or
+    more apart, a level match, and the check on."""
+    if a is None or b is None or not vm.planar or config.loop_turn_deg >= 180:
+        return False
+    return math.hypot(b[0] - a[0], b[1] - a[1]) >= config.loop_check_min_m
+
+
+def against_odometry(
+    vm: ViewMatch,
+    a: PoseXYZYaw | None,
+    b: PoseXYZYaw | None,
+    camera: Camera,
+    config: MapBuilderConfig = DEFAULT_BUILDER,
+) -> bool:
+    """Whether a loop closure's match ``vm`` (``a``'s view against ``b``'s) contradicts the
+    teach run's odometry poses ``a`` and ``b``: where they lie ``loop_check_min_m`` or more
+    apart on a ground robot's map, the closure needs a home direction the camera's gate
+    passes, within ``loop_turn_deg`` of the odometry's way (``MapBuilderConfig``). False
+    where the odometry cannot say: a pose missing, closer than ``loop_check_min_m``, or a
+    match off the plane (:func:`odometry_applies`)."""
+    if not odometry_applies(vm, a, b, config):
+        return False
+    assert a is not None and b is not None  # odometry_applies says so
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    method = best_method_for(camera, planar=True)
+    try:
+        home = estimate_home_direction(
+            vm, method, np.random.default_rng(config.seed), gate=gate_for(camera), flag=None
+        )
+    except NoDirection:  # no robot could home along it
+        return True
+    if home.at_home:  # one place, where the odometry says two
+        return True
+    c, s = math.cos(a[3]), math.sin(a[3])  # the way in ``a``'s body frame
+    way = math.atan2(-s * dx + c * dy, c * dx + s * dy)
+    got = math.atan2(home.vector[1], home.vector[0])
+    return abs(math.remainder(got - way, math.tau)) > math.radians(config.loop_turn_deg)
 
 
 def column_spread(x_px: np.ndarray, width: int, bands: int, min_count: int = 2) -> int:
@@ -472,7 +441,7 @@ def column_spread(x_px: np.ndarray, width: int, bands: int, min_count: int = 2) 
 def build_map(
     source: FrameSource,
     camera: Camera,
-    config: MapBuilderConfig = MapBuilderConfig(),
+    config: MapBuilderConfig = DEFAULT_BUILDER,
     observer: Observer = ignore,
     meta: dict[str, Any] | None = None,
     show_progress: bool = False,
