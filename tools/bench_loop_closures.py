@@ -13,6 +13,13 @@ of them each spread threshold keeps. The builder's sequence rule (pairs fewer th
 ``loop_min_separation`` keyframes apart must also beat their sequential edges) is
 left out: here every pair is one of places seen again.
 
+A second section (``loop_closures-odometry``) measures the odometry check
+(``MapBuilderConfig.loop_turn_deg``) on real pixels: the frames set into level 2048 x
+1024 panoramas (``tools/_tum_panoramas.py``), every level pair 1-3 m apart matched as
+the builder matches a ground robot's candidate, the motion capture as the odometry.
+Every pair that reaches the inlier count is a true one, so what the check refuses is
+its cost.
+
 Usage: ``python tools/bench_loop_closures.py [--no-write]``.
 """
 
@@ -26,11 +33,26 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tools"))
+
+from _tum_panoramas import load as load_panoramas  # noqa: E402
 
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.files.images import read_image  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
-from topo_nav.mapping.builder import MapBuilderConfig, column_spread  # noqa: E402
+from topo_nav.mapping.builder import (  # noqa: E402
+    MapBuilder,
+    MapBuilderConfig,
+    against_odometry,
+    column_spread,
+)
+from topo_nav.vision.camera import Equirectangular  # noqa: E402
+from topo_nav.vision.direction import (  # noqa: E402
+    NoDirection,
+    best_method_for,
+    estimate_home_direction,
+    gate_for,
+)
 from topo_nav.vision.matching import (  # noqa: E402
     match_snapshots,
     snapshot_from_image,
@@ -103,14 +125,102 @@ def section(rows: list[Row], config: MapBuilderConfig) -> str:
     return "\n".join(out)
 
 
+def odometry_rows(data: Path, config: MapBuilderConfig, size: int = 2048) -> list[tuple]:
+    """``(metres apart, inliers, refused by the check, the worse of the two directions'
+    errors in degrees, nan where the gate refuses one)`` of every level pair 1-3 m apart
+    of the TUM frames set into ``size`` x ``size / 2`` panoramas, each end matched as the
+    builder matches a candidate (the builder checks a closure from both ends)."""
+    cam = Equirectangular(size, size // 2)
+    views = load_panoramas(data, cam, max_distance_m=3.0)
+    teach = MapBuilder(cam, config)._teach_vision
+    snaps = [
+        views.inside(k, snapshot_from_image(im, cam, teach, None))
+        for k, im in enumerate(views.images)
+    ]
+    odometry = []
+    for f, w in zip(views.frames, views.world_from_view, strict=True):
+        x, y, z = (float(v) for v in f.position)
+        odometry.append((x, y, z, float(np.arctan2(w[1, 0], w[0, 0]))))
+
+    def end(i: int, j: int) -> tuple[int, bool, float]:
+        a, b = odometry[i], odometry[j]
+        vm = match_snapshots(snaps[i], snaps[j], np.random.default_rng(config.seed), teach)
+        try:
+            home = estimate_home_direction(
+                vm, best_method_for(cam), np.random.default_rng(config.seed), gate=gate_for(cam)
+            )
+            c, s = np.cos(a[3]), np.sin(a[3])
+            dx, dy = b[0] - a[0], b[1] - a[1]
+            way = np.array([c * dx + s * dy, -s * dx + c * dy]) / np.hypot(dx, dy)
+            v = home.vector[:2] / max(float(np.linalg.norm(home.vector[:2])), 1e-12)
+            error = float(np.degrees(np.arccos(np.clip(v @ way, -1.0, 1.0))))
+        except NoDirection:
+            error = float("nan")
+        return vm.inliers, against_odometry(vm, a, b, cam, config), error
+
+    rows = []
+    for i, j in views.pairs:
+        a, b = odometry[i], odometry[j]
+        metres = float(np.hypot(b[0] - a[0], b[1] - a[1]))
+        if i > j or metres < 1.0:
+            continue
+        (n, refused, e1), (_, refused_back, e2) = end(i, j), end(j, i)
+        worse = float("nan") if np.isnan(e1) or np.isnan(e2) else max(e1, e2)
+        rows.append((metres, n, refused or refused_back, worse))
+    return rows
+
+
+def odometry_section(rows: list[tuple], config: MapBuilderConfig) -> str:
+    """The ``loop_closures-odometry`` section."""
+    true = [r for r in rows if r[1] >= config.loop_min_inliers]
+    out = [
+        "## The loop closures' odometry check on real pixels (`tools/bench_loop_closures.py`)",
+        "",
+        f"The 17 TUM frames set into level 2048 x 1024 panoramas (`tools/_tum_panoramas.py`; "
+        f"62 x 48 deg of real pixels in each), every level pair 1-3 m apart ({len(rows)}), "
+        "each end matched as the map builder matches a ground robot's loop-closure "
+        "candidate, the motion capture as the odometry. "
+        f"{len(true)} reach {config.loop_min_inliers} "
+        "inliers, all true; the spread test, which no 62-degree field passes, is left out. "
+        f"The check (`MapBuilderConfig.loop_turn_deg` {config.loop_turn_deg:g}) refuses a "
+        "closure whose home direction, from either end, the camera's gate refuses or points "
+        "more than that from the odometry's way. The errors are the worse end's.",
+        "",
+        "| metres apart | true pairs | refused by the check | of those, the direction's error "
+        "(deg, median) | kept: the direction's error (deg, median) |",
+        "|---|---|---|---|---|",
+    ]
+    for lo, hi in ((1.0, 2.0), (2.0, 3.0), (1.0, 3.0)):
+        band = [r for r in true if lo <= r[0] < hi]
+        gone = [r for r in band if r[2]]
+        kept = [r for r in band if not r[2]]
+        share = 100 * len(gone) / max(len(band), 1)
+        out.append(
+            f"| {lo:g}-{hi:g} | {len(band)} | {len(gone)} ({share:.0f}%) "
+            f"| {_median_error(gone)} | {_median_error(kept)} |"
+        )
+    out += [
+        "",
+        "What the check refuses on real pixels are closures a robot could not home along "
+        "with the camera's estimator: its direction there is wrong by more than the bound.",
+    ]
+    return "\n".join(out)
+
+
+def _median_error(rows: list[tuple]) -> str:
+    """The median direction error of ``rows``, refusals left out ("-" for none)."""
+    errors = [r[3] for r in rows if np.isfinite(r[3])]
+    return f"{np.median(errors):.1f}" if errors else "-"
+
+
 def main(argv: list[str] | None = None) -> int:
     bench = Benchmark(__doc__, __file__)
     ap = bench.parser
     ap.add_argument("--data", type=Path, default=DATA, help="TUM sequence directory")
     args = bench.parse(argv)
     config = MapBuilderConfig()
-    body = section(pair_rows(args.data, config), config)
-    bench.publish(body)
+    bench.publish(section(pair_rows(args.data, config), config))
+    bench.publish(odometry_section(odometry_rows(args.data, config), config), part="odometry")
     return 0
 
 
