@@ -119,14 +119,14 @@ def test_close_loops_replaces_the_closures_of_a_map(sequence):
     assert {frozenset(e) for e in m.loop_closures()} == {frozenset({"0", "19"})}
 
 
-def _odometry_pair(odometry, at=(1.5, 0.0)):
-    """A builder holding keyframe 0 (place A from the origin, odometry there) and
-    keyframe 1 (A from ``at``, heading 0) whose odometry says ``odometry``."""
+def _odometry_pair(odometry, at=(1.5, 0.0), first=(0.0, 0.0, 0.0, 0.0)):
+    """A builder holding keyframe 0 (place A from the origin, heading 0; its odometry
+    ``first``) and keyframe 1 (A from ``at``, heading 0; its odometry ``odometry``)."""
     rng = np.random.default_rng(5)
     pts = _landmarks(rng, (0, 0), 300, radius=(3.0, 5.0))
     desc = rng.integers(0, 256, (300, 32), dtype=np.uint8)
     builder = MapBuilder(CAMERA, CONFIG)
-    for k, (view_at, odo) in enumerate((((0.0, 0.0), (0.0, 0.0, 0.0, 0.0)), (at, odometry))):
+    for k, (view_at, odo) in enumerate((((0.0, 0.0), first), (at, odometry))):
         frame = Frame(k, float(k), np.zeros((1, 1, 3), np.uint8), odometry=odo)
         builder._new_node(_view(pts, desc, view_at), frame)
     return builder
@@ -147,6 +147,14 @@ def test_a_closure_must_point_where_the_odometry_says(odometry, joined):
     builder = _odometry_pair(odometry)
     assert builder.try_loop_closure("1", "0", 0.0) is joined
     assert builder.map.graph.has_edge("0", "1") is joined
+
+
+def test_a_closure_is_checked_from_both_ends():
+    # Keyframe 1's odometry agrees with the views; keyframe 0's heading is a quarter
+    # turn off, so the way to 1 seen from 0 is wrong: only the second end's check sees it
+    builder = _odometry_pair((1.5, 0.0, 0.0, 0.0), first=(0.0, 0.0, 0.0, np.pi / 2))
+    assert not builder.try_loop_closure("1", "0", 0.0)
+    assert _odometry_pair((1.5, 0.0, 0.0, 0.0)).try_loop_closure("1", "0", 0.0)
 
 
 def test_one_place_where_the_odometry_says_two_is_no_closure():
