@@ -48,7 +48,7 @@ REACH_M = 0.25  # as bench_follow: the follower says arrived, this close to the 
 STEP_M = 0.3  # teach frames this far apart (the CLI's --step)
 START_OFF_M = 0.3  # a route starts this far from a node at most
 FALSE_SHARE = 0.1  # a closure with fewer of its inliers on the true geometry is false
-CHECKS = {"checked": 45.0, "unchecked": 180.0}  # MapBuilderConfig.loop_turn_deg
+CHECKS = {"checked": MapBuilderConfig().loop_turn_deg, "unchecked": 180.0}  # the default, off
 
 
 def _build(size: tuple[int, int], turn_deg: float, out: str) -> tuple[str, float]:
@@ -104,9 +104,14 @@ def _follow(path: str, start: tuple[float, ...], goal: str, seed: int) -> dict[s
         "goal_error_m": error,
         "cycles": run.result.cycles,
         "replans": run.result.replans,
-        "path_m": run.path_length_m,
-        "straight_m": run.straight_line_m,
+        "reason": run.result.reason,
     }
+
+
+def _cell(r: dict[str, Any]) -> str:
+    """One route's goal error and cycles, and the follower's reason where it did not arrive."""
+    cell = f"{r['goal_error_m']:.2f} m, {r['cycles']}"
+    return cell if r["arrived"] else f"{cell} ({r['reason']})"
 
 
 def section(size: str, built: dict, closures: dict, runs: dict, wall_s: float) -> str:
@@ -129,7 +134,7 @@ def section(size: str, built: dict, closures: dict, runs: dict, wall_s: float) -
         "goal error of those (m)", "cycles (median)", "replans", "build (s)",
     )  # fmt: skip
     per = [
-        (k + 1, *(f"{r['goal_error_m']:.2f} m, {r['cycles']}" for r in (runs[n][k] for n in runs)))
+        (k + 1, *(_cell(r) for r in (runs[n][k] for n in runs)))
         for k in range(len(next(iter(runs.values()))))
     ]
     return "\n".join([

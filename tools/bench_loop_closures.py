@@ -26,6 +26,7 @@ Usage: ``python tools/bench_loop_closures.py [--no-write]``.
 from __future__ import annotations
 
 import itertools
+import math
 import sys
 from pathlib import Path
 
@@ -45,6 +46,7 @@ from topo_nav.mapping.builder import (  # noqa: E402
     MapBuilderConfig,
     against_odometry,
     column_spread,
+    odometry_way,
 )
 from topo_nav.vision.camera import Equirectangular  # noqa: E402
 from topo_nav.vision.direction import (  # noqa: E402
@@ -149,11 +151,8 @@ def odometry_rows(data: Path, config: MapBuilderConfig, size: int = 2048) -> lis
             home = estimate_home_direction(
                 vm, best_method_for(cam), np.random.default_rng(config.seed), gate=gate_for(cam)
             )
-            c, s = np.cos(a[3]), np.sin(a[3])
-            dx, dy = b[0] - a[0], b[1] - a[1]
-            way = np.array([c * dx + s * dy, -s * dx + c * dy]) / np.hypot(dx, dy)
-            v = home.vector[:2] / max(float(np.linalg.norm(home.vector[:2])), 1e-12)
-            error = float(np.degrees(np.arccos(np.clip(v @ way, -1.0, 1.0))))
+            got = math.atan2(home.vector[1], home.vector[0])
+            error = abs(math.degrees(math.remainder(got - odometry_way(a, b), math.tau)))
         except NoDirection:
             error = float("nan")
         return vm.inliers, against_odometry(vm, a, b, cam, config), error

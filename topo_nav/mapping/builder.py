@@ -408,7 +408,6 @@ def against_odometry(
     if not odometry_applies(vm, a, b, config):
         return False
     assert a is not None and b is not None  # odometry_applies says so
-    dx, dy = b[0] - a[0], b[1] - a[1]
     method = best_method_for(camera, planar=True)
     try:
         home = estimate_home_direction(
@@ -418,10 +417,17 @@ def against_odometry(
         return True
     if home.at_home:  # one place, where the odometry says two
         return True
-    c, s = math.cos(a[3]), math.sin(a[3])  # the way in ``a``'s body frame
-    way = math.atan2(-s * dx + c * dy, c * dx + s * dy)
     got = math.atan2(home.vector[1], home.vector[0])
-    return abs(math.remainder(got - way, math.tau)) > math.radians(config.loop_turn_deg)
+    turn = math.remainder(got - odometry_way(a, b), math.tau)
+    return abs(turn) > math.radians(config.loop_turn_deg)
+
+
+def odometry_way(a: PoseXYZYaw, b: PoseXYZYaw) -> float:
+    """The azimuth (radians, 0 straight ahead, positive to the left) of pose ``b`` seen
+    from pose ``a`` in ``a``'s body frame, on the ground plane."""
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    c, s = math.cos(a[3]), math.sin(a[3])
+    return math.atan2(-s * dx + c * dy, c * dx + s * dy)
 
 
 def column_spread(x_px: np.ndarray, width: int, bands: int, min_count: int = 2) -> int:
