@@ -46,6 +46,27 @@ def test_a_photograph_set_into_a_level_panorama_keeps_its_geometry() -> None:
 
 
 @needs(TUM)
+def test_pairs_far_apart_and_their_true_epipolar_geometry() -> None:
+    """``min_distance_m`` keeps the pairs from that distance on; the true essential matrix
+    of a pair fits points seen from both views' true poses exactly."""
+    from topo_nav.core.epipolar import angular_residuals
+
+    cam = Equirectangular(256, 128)
+    pano = _tum_panoramas.load(TUM, cam, seed=0, min_distance_m=1.0, max_distance_m=3.0)
+    near = _tum_panoramas.load(TUM, cam, seed=0)
+    assert pano.pairs and not set(pano.pairs) & set(near.pairs)
+    for i, j in pano.pairs[:5]:
+        gap = np.linalg.norm(pano.frames[j].position - pano.frames[i].position)
+        assert 1.0 <= gap < 3.0
+        points = np.random.default_rng([i, j]).normal(0.0, 3.0, (20, 3))
+        seen = []
+        for k in (i, j):
+            rel = (points - pano.frames[k].position) @ pano.world_from_view[k]  # body frame
+            seen.append(rel / np.linalg.norm(rel, axis=1, keepdims=True))
+        assert np.degrees(angular_residuals(pano.essential(i, j), *seen)).max() < 1e-9
+
+
+@needs(TUM)
 def test_the_panorama_gate_answers_a_real_pair_whose_second_solver_is_ill_posed() -> None:
     """Two real photographs 14 cm apart set into level 1024 x 512 panoramas: the panorama
     default answers within 3 deg of the motion capture both ways; the gate before, with a

@@ -14,9 +14,10 @@ The photograph's border is no scene: corners detected on it move with the camera
 :data:`BORDER_PX` or more inside the photograph.
 
 Two views of these are a level pair whose true direction home is known: the camera
-centres' offset in the current view's frame. The pairs kept are those under
-``max_distance_m`` apart whose move is within ``max_elevation_deg`` of the horizontal (a
-tripod's panoramas keep one height; an upright solver's answer is horizontal).
+centres' offset in the current view's frame. The pairs kept are those at least
+``min_distance_m`` and under ``max_distance_m`` apart whose move is within
+``max_elevation_deg`` of the horizontal (a tripod's panoramas keep one height; an upright
+solver's answer is horizontal).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from topo_nav.core.epipolar import essential_from_pose
 from topo_nav.core.rotations import rotation_from_rpy
 from topo_nav.core.snapshot import Snapshot
 from topo_nav.io.tum import TumFrame, load_tum
@@ -52,6 +54,12 @@ class TumPanoramas:
         """Unit direction from view ``i``'s centre to view ``j``'s, in view ``i``'s frame."""
         d = self.world_from_view[i].T @ (self.frames[j].position - self.frames[i].position)
         return d / np.linalg.norm(d)
+
+    def essential(self, i: int, j: int) -> NDArray[np.float64]:
+        """The true essential matrix of view ``i`` (current) and view ``j`` (home), in
+        ``core.epipolar``'s convention ``P_c = R P_h + t``."""
+        R = self.world_from_view[i].T @ self.world_from_view[j]
+        return essential_from_pose(R, self.truth(i, j))
 
     def inside(self, k: int, view: Snapshot) -> Snapshot:
         """View ``k``'s features whose rays land :data:`BORDER_PX` inside the photograph."""
@@ -89,6 +97,7 @@ def load(
     camera: Camera,
     seed: int = 0,
     max_distance_m: float = 1.0,
+    min_distance_m: float = 0.0,
     max_elevation_deg: float = 5.0,
     turn_deg: float = 180.0,
     only: tuple[int, ...] | None = None,
@@ -111,7 +120,7 @@ def load(
         for j, fj in enumerate(frames):
             d = fj.position - fi.position
             dist = float(np.linalg.norm(d))
-            if i != j and dist < max_distance_m:
+            if i != j and min_distance_m <= dist < max_distance_m:
                 if abs(d[2]) < dist * np.sin(np.radians(max_elevation_deg)):
                     pairs.append((i, j))
     big = _larger(camera, SUPERSAMPLE)

@@ -27,7 +27,12 @@ The sets:
 - ``tum-pano``: the real TUM photographs set into level 2048 x 1024 panoramas
   (``tools/_tum_panoramas.py``: 62 x 48 deg of real pixels in each, black elsewhere),
   the 58 ordered pairs under 1 m apart that move within 5 deg of the horizontal, the
-  panorama defaults: real pixels through the panorama's features and estimator.
+  panorama defaults: real pixels through the panorama's features and estimator;
+- ``tum-pano-far``: the same panoramas' level pairs 1-3 m apart, the distances of the
+  held-back panoramas' pairs (not in the default ``--sets``; section
+  ``gate-tum-pano-far``). Each answer also gets the share of its matches that lie within
+  1 deg of the two views' true epipolar geometry (motion capture): how much of the scene
+  the views share.
 
 Each rendered set pools ``--draws`` draws of ``--pairs`` pairs (seeds ``--seed`` on), so
 that a rare wrong answer of one draw of poses is seen.
@@ -66,6 +71,7 @@ import _tum_panoramas  # noqa: E402
 from bench_real_pairs import DEFAULT_DATA, FeatureSpec, angle_deg, render_views  # noqa: E402
 
 from tools.kit import Benchmark  # noqa: E402
+from topo_nav.core.epipolar import angular_residuals  # noqa: E402
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.io.tum import load_tum, true_direction  # noqa: E402
 from topo_nav.vision.camera import Camera, Equirectangular  # noqa: E402
@@ -91,6 +97,7 @@ from topo_nav.vision.features import Features, match_features  # noqa: E402
 from topo_nav.vision.matching import ViewMatch  # noqa: E402
 
 cv2.setNumThreads(1)
+ON_TRUTH_DEG = 1.0  # a match this close to the true epipolar geometry counts as on it
 NO_ANSWER = 90.0
 WRONG = 45.0
 COVERAGE = (1.0, 0.95, 0.9, 0.8, 0.7, 0.6, 0.5)
@@ -115,6 +122,7 @@ class Outcome:
     conf: Confidence | None
     matches: int
     ms: tuple[float, ...] = (math.nan,) * 3  # today's gate, shipped without backward, shipped
+    on_truth: float = math.nan  # share of the matches on the true epipolar geometry
 
 
 def solve(c, h, method: str, rng: np.random.Generator) -> tuple[np.ndarray | None, Confidence]:
@@ -155,10 +163,12 @@ def gate_times(c, h, method: str, seed, camera: Camera) -> tuple[float, ...]:
 def run_set(views, pairs, truth, to_truth, camera: Camera, spec: FeatureSpec, seed: int,
             keep: int | None = None, timed: bool = True,
             min_cosine: float | None = None,
-            ratio: float | None = None) -> list[Outcome]:  # fmt: skip
+            ratio: float | None = None,
+            essential=None) -> list[Outcome]:  # fmt: skip
     """Match, solve and score every pair (``keep``: that many random matches only;
     ``timed``: also time the gates, :func:`gate_times`; ``min_cosine``: only matches of
-    unit descriptors at least that similar; ``ratio``: Lowe's ratio test at that ratio)."""
+    unit descriptors at least that similar; ``ratio``: Lowe's ratio test at that ratio;
+    ``essential(i, j)``: the pair's true essential matrix, for :attr:`Outcome.on_truth`)."""
     cfg = spec.vision(camera).features
     if ratio is not None:
         cfg = replace(cfg, ratio=ratio)
@@ -184,7 +194,12 @@ def run_set(views, pairs, truth, to_truth, camera: Camera, spec: FeatureSpec, se
         except NoDirection as exc:
             out.append(Outcome((i, j), None, exc.confidence, len(m), ms))
             continue
-        out.append(Outcome((i, j), angle_deg(v @ to_truth, truth(i, j)), conf, len(m), ms))
+        share = math.nan
+        if essential is not None:
+            res = angular_residuals(essential(i, j), bi[m[:, 0]], bj[m[:, 1]])
+            share = float(np.mean(res < math.radians(ON_TRUTH_DEG)))
+        err = angle_deg(v @ to_truth, truth(i, j))
+        out.append(Outcome((i, j), err, conf, len(m), ms, share))
     return out
 
 
@@ -273,18 +288,22 @@ def tum_views(args, features: str = "default"):
     return views, pairs, truth, seq.camera.body_from_camera, seq.camera, spec
 
 
-def tum_pano_views(args):
+def tum_pano_views(args, far: bool = False):
     """The ``tum-pano`` set: the TUM frames as level 2048 x 1024 panoramas, their
-    default features inside the photograph, and their level pairs."""
+    default features inside the photograph, and their level pairs under 1 m (``far``:
+    1-3 m apart), with the pairs' true essential matrices."""
     cam = Equirectangular(2048, 1024)
-    pano = _tum_panoramas.load(args.data, cam, args.seed)
+    near = (0.0, 1.0) if not far else (1.0, 3.0)
+    pano = _tum_panoramas.load(
+        args.data, cam, args.seed, min_distance_m=near[0], max_distance_m=near[1]
+    )
     spec = FeatureSpec("default")
     views = []
     for k, im in enumerate(pano.images):
         f, b = spec.extract(im, cam)
         s = pano.inside(k, Snapshot(f.keypoints_px, b, f.descriptors))
         views.append((Features(s.keypoints_px, s.descriptors, f.detector), s.bearings))
-    return views, list(pano.pairs), pano.truth, np.eye(3), cam, spec
+    return views, list(pano.pairs), pano.truth, np.eye(3), cam, spec, pano.essential
 
 
 def world_views(name: str, size: tuple[int, int], feat: str, n: int, seed: int):
@@ -394,11 +413,12 @@ def collect(args) -> dict[str, tuple[list[Outcome], Camera, str]]:
                 outs, cam, f"`{name}` {size[0]} x {size[1]}, features `{feat}`, {seeds}",
             )  # fmt: skip
             print(f"{name}: {time.perf_counter() - t:.0f} s", file=sys.stderr)
-    if "tum-pano" in names:
-        views, pairs, truth, to_truth, cam, spec = tum_pano_views(args)
-        sets["tum-pano"] = (run_set(views, pairs, truth, to_truth, cam, spec, args.seed), cam,
-                            "TUM photographs set into level 2048 x 1024 panoramas, "
-                            f"{len(pairs)} level pairs under 1 m, defaults")  # fmt: skip
+    for name, far, apart in (("tum-pano", False, "under 1 m"), ("tum-pano-far", True, "1-3 m")):
+        if name in names:
+            views, pairs, truth, to_truth, cam, spec, essential = tum_pano_views(args, far)
+            outs = run_set(views, pairs, truth, to_truth, cam, spec, args.seed, essential=essential)
+            sets[name] = (outs, cam, "TUM photographs set into level 2048 x 1024 panoramas, "
+                          f"{len(pairs)} level pairs {apart} apart, defaults")  # fmt: skip
     return sets
 
 
@@ -468,8 +488,33 @@ def ratio_split(outs: list[Outcome], camera: Camera) -> list[str]:
     ]
 
 
+def shared_scene(name: str, outs: list[Outcome], gate: ConfidenceGate) -> list[str]:
+    """A line on how much of the scene the answers the shipped ``gate`` passes share: the
+    median share of their matches on the true geometry, wrong answers against right ones
+    (nothing where the set has no truth to score the matches on)."""
+    passed = [o for o in outs if o.err is not None and gate.refusal(o.conf) is None]
+    scored = [o for o in passed if math.isfinite(o.on_truth)]
+    if not scored:
+        return []
+    cells = []
+    for what, keep in (("wrong (> 45 deg)", lambda o: o.err > WRONG),
+                       ("right", lambda o: o.err <= WRONG)):  # fmt: skip
+        share = [o.on_truth for o in scored if keep(o)]
+        cells.append(
+            f"{len(share)} {what}, median {100 * np.median(share):.0f}% "
+            f"({100 * min(share):.0f}-{100 * max(share):.0f}%)"
+            if share
+            else f"no {what}"
+        )
+    return [
+        f"`{name}`, the answers the shipped gate passes: share of their matches within "
+        f"{ON_TRUTH_DEG:g} deg of the true epipolar geometry, " + "; ".join(cells) + ".",
+        "",
+    ]
+
+
 def section(sets) -> str:
-    gates, curves, costs = [], [], []
+    gates, curves, costs, shared = [], [], [], []
     split = ratio_split(*sets["tum-xfeat"][:2]) if "tum-xfeat" in sets else []
     for name, (outs, cam, what) in sets.items():
         gates += gate_rows(name, outs, candidate_gates(cam))
@@ -482,6 +527,7 @@ def section(sets) -> str:
                 f"forward-backward ({nb / a:.2f}x), {b:.1f} ms shipped ({b / a:.2f}x)"
             )
         curves += [f"`{name}`: {what}.", "", *risk_coverage(outs, TODAY), ""]
+        shared.extend(shared_scene(name, outs, gate_for(cam)))
     cost = []  # a line only where sets were timed
     if costs:
         cost = [
@@ -507,8 +553,8 @@ def section(sets) -> str:
             f"`tum-xfeat-ratio` them with Lowe's ratio test at {XFEAT_RATIO:g} (not timed); "
             "`house` the plain-walled stand-in world; `apartment` the textured rendered "
             "world; `tum-pano` the real TUM photographs set into level 2048 x 1024 "
-            "panoramas (62 x 48 deg of real pixels each), their level pairs under 1 m. "
-            "Error > 45 deg = wrong.",
+            "panoramas (62 x 48 deg of real pixels each), their level pairs under 1 m; "
+            "`tum-pano-far` their level pairs 1-3 m apart. Error > 45 deg = wrong.",
             "",
             f"*Inlier ratio >= {PINHOLE_MIN_INLIER_RATIO:g}*: the inliers over the matches "
             "the solver was given (`ConfidenceGate.min_inlier_ratio`) as a refusal; not "
@@ -535,6 +581,7 @@ def section(sets) -> str:
             "",
             *split,
             *cost,
+            *shared,
             "### Risk-coverage: AAE of the answers kept / how many of them are > 45 deg off",
             "",
             "Of the answers today's gate passes, the share kept when the threshold on one "
