@@ -11,6 +11,7 @@ from topo_nav.core.snapshot import Snapshot
 from topo_nav.mapping.builder import MapBuilder, MapBuilderConfig, column_spread
 from topo_nav.mapping.localise import LocaliserConfig
 from topo_nav.mapping.merge import close_loops
+from topo_nav.navigation.planner import Planner
 from topo_nav.records import Frame
 from topo_nav.vision.camera import Equirectangular
 from topo_nav.vision.matching import VisionConfig
@@ -147,6 +148,19 @@ def test_a_closure_must_point_where_the_odometry_says(odometry, joined):
     builder = _odometry_pair(odometry)
     assert builder.try_loop_closure("1", "0", 0.0) is joined
     assert builder.map.graph.has_edge("0", "1") is joined
+
+
+@pytest.mark.parametrize(
+    ("odometry", "length"),
+    [((1.5, 0.0, 0.0, 0.0), 1.5), ((0.3, 0.6, 0.2, 0.0), 0.7), (None, None)],
+)
+def test_a_closure_is_as_long_as_the_odometry_between_its_keyframes(odometry, length):
+    builder = _odometry_pair(odometry)
+    assert builder.try_loop_closure("1", "0", 0.0)
+    got = builder.map.graph.edges["0", "1"]["length"]
+    assert got == (None if length is None else pytest.approx(length))
+    if length is not None:  # the planner costs it so, and the follower budgets by it
+        assert Planner(builder.map.graph).cost("0", "1") == pytest.approx(length)
 
 
 def test_a_closure_is_checked_from_both_ends():

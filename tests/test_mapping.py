@@ -133,7 +133,10 @@ def test_returning_to_a_mapped_place_closes_the_loop(folder_frames):
     for a, b in closures:
         assert math.dist(m.pose(a)[:2], m.pose(b)[:2]) < 2.0  # same room, in view
         assert m.graph.edges[a, b]["inliers"] >= CONFIG.loop_min_inliers
-        assert m.graph.edges[a, b]["length"] is None
+        # The leg along a closure: the straight distance by the odometry (here the poses).
+        assert m.graph.edges[a, b]["length"] == pytest.approx(
+            math.dist(m.pose(a)[:3], m.pose(b)[:3])
+        )
     events = [r for r in records if isinstance(r, EventRecord) and r.kind == "loop_closure"]
     assert len(events) == len(closures)
     final = [r for r in records if isinstance(r, MapRecord)][-1]

@@ -22,6 +22,9 @@ fixture alone, in a narrow band of azimuth, whereas a place seen again matches a
 round. On a ground robot's map the closure's home direction must also point where the
 teach run's odometry says the other keyframe is (``MapBuilderConfig.loop_turn_deg``):
 look-alikes that match all round, a corridor from its other end, fit a wrong pose.
+Where the teach run's odometry knows both keyframes, a closure's length is the straight
+distance between them: the leg a robot homes along it, which the planner costs and the
+follower budgets by.
 
 The observer gets the source's scene first (a :class:`WorldRecord`, when the source
 has one), then each frame's decision as a :class:`KeyframeRecord`, loop closures and
@@ -351,7 +354,7 @@ class MapBuilder:
         )
         if spread < cfg.loop_min_spread or self._against_odometry(node, other, vm):
             return False
-        m.add_edge(node, other, "loop_closure", None, vm.matches, vm.inliers)
+        m.add_edge(node, other, "loop_closure", self._span(node, other), vm.matches, vm.inliers)
         self.observer(
             EventRecord(
                 stamp,
@@ -361,6 +364,14 @@ class MapBuilder:
             )
         )
         return True
+
+    def _span(self, node: str, other: str) -> float | None:
+        """The straight distance between two keyframes by this teach run's odometry, the
+        length of the leg a robot homes along a closure; None where either has none."""
+        a, b = self._odometry_at.get(node), self._odometry_at.get(other)
+        if a is None or b is None:
+            return None
+        return math.dist(a[:3], b[:3])
 
     def _against_odometry(self, node: str, other: str, vm: ViewMatch) -> bool:
         """:func:`against_odometry` from both ends, each with its own match: a closure is

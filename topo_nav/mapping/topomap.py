@@ -57,8 +57,9 @@ class TopoMap:
     graph : networkx.Graph
         Node ids are strings; node attribute ``"snapshot"`` holds the
         :class:`Snapshot`. Edge attributes: ``kind`` (``"sequential"`` or
-        ``"loop_closure"``), ``length`` (taught odometry path length in metres, or
-        None where unknown), ``matches`` and ``inliers`` (verified feature matches
+        ``"loop_closure"``), ``length`` (taught odometry path length in metres; a
+        loop closure's is the straight distance between its keyframes by the teach run's
+        odometry; None where unknown), ``matches`` and ``inliers`` (verified feature matches
         between the two snapshots).
         Node attributes ``"image"`` and ``"stamp"`` say where it came from
         (:meth:`origin`); ``"experiences"`` is the list of learned snapshots
