@@ -118,9 +118,16 @@ def test_lighterglue_verification_needs_xfeat_features():
         LocaliserConfig(verify_matcher="superglue")
 
 
-def test_a_map_written_before_the_setting_verifies_by_its_features():
+def test_a_map_written_before_the_setting_verifies_by_its_features(tmp_path):
+    import json
+    import shutil
+
     from topo_nav.mapping.store import load_map
 
     shipped = Path(__file__).resolve().parent.parent / "maps" / "apartment"
-    assert "verify_matcher" not in (shipped / "map.json").read_text()
-    assert load_map(shipped).localiser.verify_matcher == "features"
+    old = tmp_path / "apartment"
+    shutil.copytree(shipped, old)
+    doc = json.loads((old / "map.json").read_text())
+    del doc["localiser"]["verify_matcher"]  # as a map written before the setting
+    (old / "map.json").write_text(json.dumps(doc))
+    assert load_map(old).localiser.verify_matcher == "features"

@@ -293,10 +293,8 @@ def tum_pano_views(args, far: bool = False):
     default features inside the photograph, and their level pairs under 1 m (``far``:
     1-3 m apart), with the pairs' true essential matrices."""
     cam = Equirectangular(2048, 1024)
-    near = (0.0, 1.0) if not far else (1.0, 3.0)
-    pano = _tum_panoramas.load(
-        args.data, cam, args.seed, min_distance_m=near[0], max_distance_m=near[1]
-    )
+    lo, hi = (1.0, 3.0) if far else (0.0, 1.0)  # metres apart
+    pano = _tum_panoramas.load(args.data, cam, args.seed, min_distance_m=lo, max_distance_m=hi)
     spec = FeatureSpec("default")
     views = []
     for k, im in enumerate(pano.images):
