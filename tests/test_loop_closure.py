@@ -120,16 +120,27 @@ def test_close_loops_replaces_the_closures_of_a_map(sequence):
     assert {frozenset(e) for e in m.loop_closures()} == {frozenset({"0", "19"})}
 
 
-def _odometry_pair(odometry, at=(1.5, 0.0), first=(0.0, 0.0, 0.0, 0.0)):
+def _odometry_pair(odometry, at=(1.5, 0.0), first=(0.0, 0.0, 0.0, 0.0), mirrored=False):
     """A builder holding keyframe 0 (place A from the origin, heading 0; its odometry
-    ``first``) and keyframe 1 (A from ``at``, heading 0; its odometry ``odometry``)."""
+    ``first``) and keyframe 1 (A from ``at``, heading 0; its odometry ``odometry``).
+    ``mirrored``: keyframe 1 sees half of A's landmarks from ``at`` and the other half
+    from the other side of the origin, as look-alikes along a symmetric hall match."""
     rng = np.random.default_rng(5)
     pts = _landmarks(rng, (0, 0), 300, radius=(3.0, 5.0))
     desc = rng.integers(0, 256, (300, 32), dtype=np.uint8)
     builder = MapBuilder(CAMERA, CONFIG)
     for k, (view_at, odo) in enumerate((((0.0, 0.0), first), (at, odometry))):
         frame = Frame(k, float(k), np.zeros((1, 1, 3), np.uint8), odometry=odo)
-        builder._new_node(_view(pts, desc, view_at), frame)
+        view = _view(pts, desc, view_at)
+        if k == 1 and mirrored:
+            far = _view(pts, desc, (-view_at[0], -view_at[1]))
+            half = np.arange(300) % 2 == 1
+            view = Snapshot(
+                np.where(half[:, None], far.keypoints_px, view.keypoints_px),
+                np.where(half[:, None], far.bearings, view.bearings),
+                desc,
+            )
+        builder._new_node(view, frame)
     return builder
 
 
@@ -173,6 +184,16 @@ def test_a_closure_is_checked_from_both_ends():
 
 def test_one_place_where_the_odometry_says_two_is_no_closure():
     builder = _odometry_pair((1.5, 0.0, 0.0, 0.0), at=(0.0, 0.0))  # the same view twice
+    assert not builder.try_loop_closure("1", "0", 0.0)
+    builder.config = replace(builder.config, loop_turn_deg=180.0)
+    assert builder.try_loop_closure("1", "0", 0.0)
+
+
+def test_a_closure_whose_way_home_may_be_reversed_is_no_closure():
+    # Half the matches fit the way the odometry says and half the opposite way, on the
+    # same epipolar geometry: the direction passes the gate but its sign is a coin flip
+    # (the flags of ``flags_for``), so a robot could home along the edge the wrong way
+    builder = _odometry_pair((1.5, 0.0, 0.0, 0.0), mirrored=True)
     assert not builder.try_loop_closure("1", "0", 0.0)
     builder.config = replace(builder.config, loop_turn_deg=180.0)
     assert builder.try_loop_closure("1", "0", 0.0)

@@ -53,6 +53,7 @@ from topo_nav.vision.direction import (  # noqa: E402
     NoDirection,
     best_method_for,
     estimate_home_direction,
+    flags_for,
     gate_for,
 )
 from topo_nav.vision.matching import (  # noqa: E402
@@ -129,7 +130,8 @@ def section(rows: list[Row], config: MapBuilderConfig) -> str:
 
 def odometry_rows(data: Path, config: MapBuilderConfig, size: int = 2048) -> list[tuple]:
     """``(metres apart, inliers, refused by the check, the worse of the two directions'
-    errors in degrees, nan where the gate refuses one)`` of every level pair 1-3 m apart
+    errors in degrees (nan where the gate refuses one), flagged at an end (``flags_for``:
+    the sign or the pose in doubt))`` of every level pair 1-3 m apart
     of the TUM frames set into ``size`` x ``size / 2`` panoramas, each end matched as the
     builder matches a candidate (the builder checks a closure from both ends)."""
     cam = Equirectangular(size, size // 2)
@@ -144,18 +146,24 @@ def odometry_rows(data: Path, config: MapBuilderConfig, size: int = 2048) -> lis
         x, y, z = (float(v) for v in f.position)
         odometry.append((x, y, z, float(np.arctan2(w[1, 0], w[0, 0]))))
 
-    def end(i: int, j: int) -> tuple[int, bool, float]:
+    def end(i: int, j: int) -> tuple[int, bool, float, bool]:
         a, b = odometry[i], odometry[j]
         vm = match_snapshots(snaps[i], snaps[j], np.random.default_rng(config.seed), teach)
+        flagged = False
         try:
             home = estimate_home_direction(
-                vm, best_method_for(cam), np.random.default_rng(config.seed), gate=gate_for(cam)
+                vm,
+                best_method_for(cam),
+                np.random.default_rng(config.seed),
+                gate=gate_for(cam),
+                flag=flags_for(cam),
             )
             got = math.atan2(home.vector[1], home.vector[0])
             error = abs(math.degrees(math.remainder(got - odometry_way(a, b), math.tau)))
+            flagged = bool(home.confidence.flags)
         except NoDirection:
             error = float("nan")
-        return vm.inliers, against_odometry(vm, a, b, cam, config), error
+        return vm.inliers, against_odometry(vm, a, b, cam, config), error, flagged
 
     rows = []
     for i, j in views.pairs:
@@ -163,9 +171,9 @@ def odometry_rows(data: Path, config: MapBuilderConfig, size: int = 2048) -> lis
         metres = float(np.hypot(b[0] - a[0], b[1] - a[1]))
         if i > j or metres < 1.0:
             continue
-        (n, refused, e1), (_, refused_back, e2) = end(i, j), end(j, i)
+        (n, refused, e1, f1), (_, refused_back, e2, f2) = end(i, j), end(j, i)
         worse = float("nan") if np.isnan(e1) or np.isnan(e2) else max(e1, e2)
-        rows.append((metres, n, refused or refused_back, worse))
+        rows.append((metres, n, refused or refused_back, worse, f1 or f2))
     return rows
 
 
@@ -182,12 +190,14 @@ def odometry_section(rows: list[tuple], config: MapBuilderConfig) -> str:
         f"{len(true)} reach {config.loop_min_inliers} "
         "inliers, all true; the spread test, which no 62-degree field passes, is left out. "
         f"The check (`MapBuilderConfig.loop_turn_deg` {config.loop_turn_deg:g}) refuses a "
-        "closure whose home direction, from either end, the camera's gate refuses or points "
-        "more than that from the odometry's way. The errors are the worse end's.",
+        "closure whose home direction, from either end, the camera's gate refuses, its "
+        "flags doubt (`flags_for`: the way home may be reversed, the pose may be wrong) or "
+        "points more than that from the odometry's way. The errors are the worse end's.",
         "",
-        "| metres apart | true pairs | refused by the check | of those, the direction's error "
-        "(deg, median) | kept: the direction's error (deg, median) |",
-        "|---|---|---|---|---|",
+        "| metres apart | true pairs | refused by the check | of those, flagged at an end "
+        "| of those, the direction's error (deg, median) "
+        "| kept: the direction's error (deg, median) |",
+        "|---|---|---|---|---|---|",
     ]
     for lo, hi in ((1.0, 2.0), (2.0, 3.0), (1.0, 3.0)):
         band = [r for r in true if lo <= r[0] < hi]
@@ -196,12 +206,14 @@ def odometry_section(rows: list[tuple], config: MapBuilderConfig) -> str:
         share = 100 * len(gone) / max(len(band), 1)
         out.append(
             f"| {lo:g}-{hi:g} | {len(band)} | {len(gone)} ({share:.0f}%) "
-            f"| {_median_error(gone)} | {_median_error(kept)} |"
+            f"| {sum(r[4] for r in gone)} | {_median_error(gone)} | {_median_error(kept)} |"
         )
+    alone = [r for r in true if r[2] and r[4] and r[3] <= config.loop_turn_deg]
     out += [
         "",
         "What the check refuses on real pixels are closures a robot could not home along "
-        "with the camera's estimator: its direction there is wrong by more than the bound.",
+        "with the camera's estimator: its direction there is wrong by more than the bound. "
+        f"Refused for a flag alone (both ends' directions within the bound): {len(alone)}.",
     ]
     return "\n".join(out)
 

@@ -46,7 +46,13 @@ from ..core.snapshot import Snapshot
 from ..progress import progress
 from ..records import EventRecord, Frame, KeyframeRecord, Observer, PoseXYZYaw, WorldRecord, ignore
 from ..vision.camera import Camera
-from ..vision.direction import NoDirection, best_method_for, estimate_home_direction, gate_for
+from ..vision.direction import (
+    NoDirection,
+    best_method_for,
+    estimate_home_direction,
+    flags_for,
+    gate_for,
+)
 from ..vision.matching import (
     MIN_BISECTOR,
     ViewMatch,
@@ -413,20 +419,27 @@ def against_odometry(
     """Whether a loop closure's match ``vm`` (``a``'s view against ``b``'s) contradicts the
     teach run's odometry poses ``a`` and ``b``: where they lie ``loop_check_min_m`` or more
     apart on a ground robot's map, the closure needs a home direction the camera's gate
-    passes, within ``loop_turn_deg`` of the odometry's way (``MapBuilderConfig``). False
-    where the odometry cannot say: a pose missing, closer than ``loop_check_min_m``, or a
-    match off the plane (:func:`odometry_applies`)."""
+    passes and its flags raise no doubt about (``flags_for``: the way home may be
+    reversed, the pose may be wrong), within ``loop_turn_deg`` of the odometry's way
+    (``MapBuilderConfig``). False where the odometry cannot say: a pose missing, closer
+    than ``loop_check_min_m``, or a match off the plane (:func:`odometry_applies`)."""
     if not odometry_applies(vm, a, b, config):
         return False
     assert a is not None and b is not None  # odometry_applies says so
     method = best_method_for(camera, planar=True)
     try:
         home = estimate_home_direction(
-            vm, method, np.random.default_rng(config.seed), gate=gate_for(camera), flag=None
+            vm,
+            method,
+            np.random.default_rng(config.seed),
+            gate=gate_for(camera),
+            flag=flags_for(camera),
         )
     except NoDirection:  # no robot could home along it
         return True
     if home.at_home:  # one place, where the odometry says two
+        return True
+    if home.confidence.flags:  # its sign in doubt: a robot could home the wrong way
         return True
     got = math.atan2(home.vector[1], home.vector[0])
     turn = math.remainder(got - odometry_way(a, b), math.tau)

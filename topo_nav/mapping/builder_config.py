@@ -52,13 +52,14 @@ class MapBuilderConfig:
     loop_turn_deg, loop_check_min_m : float
         Where the teach run's odometry puts a closure's two keyframes at least
         ``loop_check_min_m`` apart, on a ground robot's map, the closure's matches must
-        give a home direction the camera's gate passes (the camera's estimator), within
-        ``loop_turn_deg`` of the way the odometry says: look-alike places (the far end
-        of a corridor, the same doors) can verify with hundreds of inliers that fit a
-        wrong pose, and a robot could not home along the edge. 45 degrees is where a
-        direction counts as wrong (issue 19); 180 turns the check off. A built map
-        keeps no odometry, so closures searched again (``close_loops``) or between maps
-        (merge) are not checked.
+        give a home direction the camera's gate passes (the camera's estimator) with no
+        flag (``flags_for``: its sign or pose in doubt), within ``loop_turn_deg`` of the
+        way the odometry says: look-alike places (the far end of a corridor, the same
+        doors) can verify with hundreds of inliers that fit a wrong pose, or that fit
+        the right line both ways, and a robot could not home along the edge. 45 degrees
+        is where a direction counts as wrong (issue 19); 180 turns the check off. A
+        built map keeps no odometry, so closures searched again (``close_loops``) or
+        between maps (merge) are not checked.
     thumbnail_width : int
         Width of each node's thumbnail, pixels.
     localiser : LocaliserConfig
