@@ -439,7 +439,7 @@ def against_odometry(
         return True
     if home.at_home:  # one place, where the odometry says two
         return True
-    if home.confidence.flags:  # its sign in doubt: a robot could home the wrong way
+    if home.confidence.flags:  # its sign or pose in doubt: a robot could home the wrong way
         return True
     got = math.atan2(home.vector[1], home.vector[0])
     turn = math.remainder(got - odometry_way(a, b), math.tau)
