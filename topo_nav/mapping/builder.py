@@ -20,8 +20,9 @@ spread round the view (:func:`column_spread`): two different places that share o
 look-alike fixture (the same poster on another wall, a periodic tile) match on that
 fixture alone, in a narrow band of azimuth, whereas a place seen again matches all
 round. On a ground robot's map the closure's home direction must also point where the
-teach run's odometry says the other keyframe is (``MapBuilderConfig.loop_turn_deg``):
-look-alikes that match all round, a corridor from its other end, fit a wrong pose.
+teach run's odometry says the other keyframe is (``MapBuilderConfig.loop_turn_deg``),
+and raise no flag on its sign: look-alikes that match all round, a corridor from its
+other end, fit a wrong pose or the right line either way.
 Where the teach run's odometry knows both keyframes, a closure's length is the straight
 distance between them: the leg a robot homes along it, which the planner costs and the
 follower budgets by.
