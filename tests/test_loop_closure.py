@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 
 from topo_nav.core.snapshot import Snapshot
-from topo_nav.mapping.builder import MapBuilder, MapBuilderConfig, column_spread
+from topo_nav.mapping.builder import MapBuilder, MapBuilderConfig
+from topo_nav.mapping.closure_checks import cannot_home, column_spread
 from topo_nav.mapping.localise import LocaliserConfig
 from topo_nav.mapping.merge import close_loops
 from topo_nav.navigation.planner import Planner
 from topo_nav.records import Frame
 from topo_nav.vision.camera import Equirectangular
-from topo_nav.vision.matching import VisionConfig
+from topo_nav.vision.matching import VisionConfig, match_snapshots
 
 CAMERA = Equirectangular(512, 256)
 CONFIG = MapBuilderConfig(
@@ -196,6 +197,40 @@ def test_a_closure_whose_way_home_may_be_reversed_is_no_closure():
     builder = _odometry_pair((1.5, 0.0, 0.0, 0.0), mirrored=True)
     assert not builder.try_loop_closure("1", "0", 0.0)
     builder.config = replace(builder.config, loop_turn_deg=180.0)
+    assert builder.try_loop_closure("1", "0", 0.0)
+
+
+@pytest.mark.parametrize("first", [(0.0, 0.0, 0.0, 0.0), None])
+def test_without_odometry_a_closure_whose_way_home_may_be_reversed_is_no_closure(first):
+    # A merge, --extend or close_loops knows no odometry for one end or both: the way
+    # home must still be one a robot could follow, whatever way it points
+    builder = _odometry_pair(None, first=first, mirrored=True)
+    assert not builder.try_loop_closure("1", "0", 0.0)
+    assert _odometry_pair(None, first=first).try_loop_closure("1", "0", 0.0)
+    builder.config = replace(builder.config, loop_turn_deg=180.0)
+    assert builder.try_loop_closure("1", "0", 0.0)
+
+
+def _match(builder, a, b):
+    m = builder.map
+    return match_snapshots(m.snapshot(a), m.snapshot(b), np.random.default_rng(0), CONFIG.vision)
+
+
+def test_without_odometry_views_of_one_place_need_no_way_home():
+    # One end sees one place (at home): nothing to home along, so the other end is not
+    # asked; an end that cannot home is forgiven when the other end sees one place
+    one_place = _match(_odometry_pair(None, at=(0.0, 0.0)), "1", "0")
+    reversed_ = _match(_odometry_pair(None, mirrored=True), "1", "0")
+
+    def never():
+        raise AssertionError("the other end was matched")
+
+    assert not cannot_home(one_place, never, CAMERA, CONFIG)
+    assert not cannot_home(reversed_, lambda: one_place, CAMERA, CONFIG)
+    assert cannot_home(reversed_, lambda: reversed_, CAMERA, CONFIG)
+    off = replace(CONFIG, loop_turn_deg=180.0)
+    assert not cannot_home(reversed_, never, CAMERA, off)
+    builder = _odometry_pair(None, at=(0.0, 0.0))  # the same view twice: joined
     assert builder.try_loop_closure("1", "0", 0.0)
 
 

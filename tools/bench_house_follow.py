@@ -1,5 +1,5 @@
 """Routes followed in the ``house`` stand-in with the panorama defaults, on maps whose loop
-closures are checked against the teach run's odometry and on maps whose are not.
+closures are checked against the teach run's odometry, by their direction alone, or not.
 
     python tools/bench_house_follow.py                       # 1024 x 512, 8 routes
     python tools/bench_house_follow.py --size 2048x1024 --routes 4 --no-write
@@ -7,10 +7,12 @@ closures are checked against the teach run's odometry and on maps whose are not.
 Each map is taught as ``topo-nav map build --world house --camera equirect:WxH --step
 0.3`` teaches (the real-image defaults: XFeat on tiles at the image's own resolution),
 once with ``MapBuilderConfig.loop_turn_deg`` at its default and once at 180 (the check
-off). Its loop closures are scored on the ground truth: one is false when under 10% of
-its inliers lie within 1 degree of the two views' true epipolar geometry. Routes start
-within 0.3 m of a node, at any heading, and end at a node in another room; a route arrives when the
-follower says so within 0.25 m of the goal. Writes the ``house_follow`` section of
+off); the unchecked map's closures are also searched again with the check on and no
+odometry (``close_loops``, as a merge searches them). Its loop closures are scored on
+the ground truth: one is false when under 10% of its inliers lie within 1 degree of the
+two views' true epipolar geometry. Routes start within 0.3 m of a node, at any heading,
+and end at a node in another room; a route arrives when the follower says so within
+0.25 m of the goal. Writes the ``house_follow`` section of
 ``BENCHMARKS.md``. Rendered: a check of the follower on plain walls, not a choice of a
 default.
 """
@@ -37,6 +39,7 @@ from _house_views import true_essential  # noqa: E402
 from tools.kit import Benchmark, table  # noqa: E402
 from topo_nav.core.epipolar import angular_residuals  # noqa: E402
 from topo_nav.mapping.builder import MapBuilderConfig, build_map  # noqa: E402
+from topo_nav.mapping.merge import close_loops  # noqa: E402
 from topo_nav.mapping.store import load_map, save_map  # noqa: E402
 from topo_nav.sim.floorplan import make_world  # noqa: E402
 from topo_nav.sim.source import SimSource  # noqa: E402
@@ -49,6 +52,9 @@ STEP_M = 0.3  # teach frames this far apart (the CLI's --step)
 START_OFF_M = 0.3  # a route starts this far from a node at most
 FALSE_SHARE = 0.1  # a closure with fewer of its inliers on the true geometry is false
 CHECKS = {"checked": MapBuilderConfig().loop_turn_deg, "unchecked": 180.0}  # the default, off
+#: The unchecked map's closures searched again with the check on but no odometry, as a
+#: merge or ``--extend`` searches them (``close_loops``): the direction alone is judged.
+AGAIN = "searched again"
 
 
 def _build(size: tuple[int, int], turn_deg: float, out: str) -> tuple[str, float]:
@@ -57,6 +63,16 @@ def _build(size: tuple[int, int], turn_deg: float, out: str) -> tuple[str, float
     t0 = time.perf_counter()
     source = SimSource(world, camera, step=STEP_M)
     m = build_map(source, camera, MapBuilderConfig(loop_turn_deg=turn_deg))
+    save_map(m, out)
+    return out, time.perf_counter() - t0
+
+
+def _search_again(unchecked: str, out: str) -> tuple[str, float]:
+    """The unchecked map with its closures searched again (:data:`AGAIN`); the path and
+    the search's wall time."""
+    t0 = time.perf_counter()
+    m = load_map(unchecked)
+    close_loops(m)
     save_map(m, out)
     return out, time.perf_counter() - t0
 
@@ -114,6 +130,12 @@ def _cell(r: dict[str, Any]) -> str:
     return cell if r["arrived"] else f"{cell} ({r['reason']})"
 
 
+def _label(name: str) -> str:
+    if name == AGAIN:
+        return f"`loop_turn_deg` {CHECKS['checked']:g}, searched again (`close_loops`)"
+    return f"`loop_turn_deg` {CHECKS[name]:g} ({name})"
+
+
 def section(size: str, built: dict, closures: dict, runs: dict, wall_s: float) -> str:
     """The ``house_follow`` section."""
     rows = []
@@ -122,7 +144,7 @@ def section(size: str, built: dict, closures: dict, runs: dict, wall_s: float) -
         errs = [r["goal_error_m"] for r in arrived]
         c = closures[name]
         rows.append((
-            f"`loop_turn_deg` {CHECKS[name]:g} ({name})", c["closures"], c["over_2m"], c["false"],
+            _label(name), c["closures"], c["over_2m"], c["false"],
             f"{len(arrived)} of {len(rs)}",
             f"{statistics.median(errs):.3f}" if errs else "-",
             statistics.median(r["cycles"] for r in rs),
@@ -131,7 +153,7 @@ def section(size: str, built: dict, closures: dict, runs: dict, wall_s: float) -
         ))  # fmt: skip
     head = (
         "map", "loop closures", "over 2 m apart", "false", "routes arrived",
-        "goal error of those (m)", "cycles (median)", "replans", "build (s)",
+        "goal error of those (m)", "cycles (median)", "replans", "build or search (s)",
     )  # fmt: skip
     per = [
         (k + 1, *(_cell(r) for r in (runs[n][k] for n in runs)))
@@ -141,7 +163,10 @@ def section(size: str, built: dict, closures: dict, runs: dict, wall_s: float) -
         f"## Routes in the `house` stand-in, {size} panoramas (real-image defaults)\n",
         f"The house taught as `topo-nav map build --world house --camera equirect:{size} "
         f"--step {STEP_M}` teaches it, with the loop closures checked against the teach "
-        "run's odometry (`MapBuilderConfig.loop_turn_deg`, the default) and not. A closure "
+        "run's odometry (`MapBuilderConfig.loop_turn_deg`, the default) and not, and the "
+        "unchecked map's closures searched again as a merge or `--extend` searches them: no "
+        "odometry, so a closure's direction must only be one a robot could home on from "
+        "both ends (`closure_checks.cannot_home`). A closure "
         f"is false when under {FALSE_SHARE:.0%} of its inliers lie within 1 deg of the true "
         f"geometry. Routes start within {START_OFF_M} m of a node at any heading and end at a "
         "node in another room; "
@@ -171,6 +196,7 @@ def main(argv: list[str] | None = None) -> int:
         paths, built = {}, {}
         for name, job in jobs.items():
             paths[name], built[name] = job.result()
+        paths[AGAIN], built[AGAIN] = _search_again(paths["unchecked"], str(Path(tmp) / "again"))
         closures = dict(zip(paths, pool.map(_closures, paths.values()), strict=True))
         drawn = routes(paths["checked"], args.routes, args.seed)
         futures = {

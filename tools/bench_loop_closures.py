@@ -41,10 +41,10 @@ from _tum_panoramas import load as load_panoramas  # noqa: E402
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.files.images import read_image  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
-from topo_nav.mapping.builder import (  # noqa: E402
-    MapBuilder,
-    MapBuilderConfig,
+from topo_nav.mapping.builder import MapBuilder, MapBuilderConfig  # noqa: E402
+from topo_nav.mapping.closure_checks import (  # noqa: E402
     against_odometry,
+    cannot_home,
     column_spread,
     odometry_way,
 )
@@ -57,6 +57,7 @@ from topo_nav.vision.direction import (  # noqa: E402
     gate_for,
 )
 from topo_nav.vision.matching import (  # noqa: E402
+    ViewMatch,
     match_snapshots,
     snapshot_from_image,
     vision_config_for,
@@ -131,7 +132,8 @@ def section(rows: list[Row], config: MapBuilderConfig) -> str:
 def odometry_rows(data: Path, config: MapBuilderConfig, size: int = 2048) -> list[tuple]:
     """``(metres apart, inliers, refused by the check, the worse of the two directions'
     errors in degrees (nan where the gate refuses one), flagged at an end (``flags_for``:
-    the sign or the pose in doubt))`` of every level pair 1-3 m apart
+    the sign or the pose in doubt), refused by the check without odometry
+    (``cannot_home``, as a merge checks))`` of every level pair 1-3 m apart
     of the TUM frames set into ``size`` x ``size / 2`` panoramas, each end matched as the
     builder matches a candidate (the builder checks a closure from both ends)."""
     cam = Equirectangular(size, size // 2)
@@ -146,7 +148,7 @@ def odometry_rows(data: Path, config: MapBuilderConfig, size: int = 2048) -> lis
         x, y, z = (float(v) for v in f.position)
         odometry.append((x, y, z, float(np.arctan2(w[1, 0], w[0, 0]))))
 
-    def end(i: int, j: int) -> tuple[int, bool, float, bool]:
+    def end(i: int, j: int) -> tuple[ViewMatch, bool, float, bool]:
         a, b = odometry[i], odometry[j]
         vm = match_snapshots(snaps[i], snaps[j], np.random.default_rng(config.seed), teach)
         flagged = False
@@ -163,7 +165,7 @@ def odometry_rows(data: Path, config: MapBuilderConfig, size: int = 2048) -> lis
             flagged = bool(home.confidence.flags)
         except NoDirection:
             error = float("nan")
-        return vm.inliers, against_odometry(vm, a, b, cam, config), error, flagged
+        return vm, against_odometry(vm, a, b, cam, config), error, flagged
 
     rows = []
     for i, j in views.pairs:
@@ -171,9 +173,10 @@ def odometry_rows(data: Path, config: MapBuilderConfig, size: int = 2048) -> lis
         metres = float(np.hypot(b[0] - a[0], b[1] - a[1]))
         if i > j or metres < 1.0:
             continue
-        (n, refused, e1, f1), (_, refused_back, e2, f2) = end(i, j), end(j, i)
+        (vm, refused, e1, f1), (back, refused_back, e2, f2) = end(i, j), end(j, i)
         worse = float("nan") if np.isnan(e1) or np.isnan(e2) else max(e1, e2)
-        rows.append((metres, n, refused or refused_back, worse, f1 or f2))
+        blind = cannot_home(vm, lambda back=back: back, cam, config)
+        rows.append((metres, vm.inliers, refused or refused_back, worse, f1 or f2, blind))
     return rows
 
 
@@ -192,21 +195,27 @@ def odometry_section(rows: list[tuple], config: MapBuilderConfig) -> str:
         f"The check (`MapBuilderConfig.loop_turn_deg` {config.loop_turn_deg:g}) refuses a "
         "closure whose home direction, from either end, the camera's gate refuses, its "
         "flags doubt (`flags_for`: the way home may be reversed, the pose may be wrong) or "
-        "points more than that from the odometry's way. The errors are the worse end's.",
+        "points more than that from the odometry's way. The errors are the worse end's. "
+        "*Without odometry*: the check a merge, `--extend` or `close_loops` makes, which "
+        "knows no odometry (`closure_checks.cannot_home`): the gate refuses the direction "
+        "from an end, or a flag doubts it.",
         "",
         "| metres apart | true pairs | refused by the check | of those, flagged at an end "
         "| of those, the direction's error (deg, median) "
-        "| kept: the direction's error (deg, median) |",
-        "|---|---|---|---|---|---|",
+        "| kept: the direction's error (deg, median) "
+        "| refused without odometry | of those, the direction's error (deg, median) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for lo, hi in ((1.0, 2.0), (2.0, 3.0), (1.0, 3.0)):
         band = [r for r in true if lo <= r[0] < hi]
         gone = [r for r in band if r[2]]
         kept = [r for r in band if not r[2]]
+        blind = [r for r in band if r[5]]
         share = 100 * len(gone) / max(len(band), 1)
         out.append(
             f"| {lo:g}-{hi:g} | {len(band)} | {len(gone)} ({share:.0f}%) "
-            f"| {sum(r[4] for r in gone)} | {_median_error(gone)} | {_median_error(kept)} |"
+            f"| {sum(r[4] for r in gone)} | {_median_error(gone)} | {_median_error(kept)} "
+            f"| {len(blind)} | {_median_error(blind)} |"
         )
     alone = [r for r in true if r[2] and r[4] and r[3] <= config.loop_turn_deg]
     out += [

@@ -19,10 +19,11 @@ the place index over every keyframe is built. A closure's verified matches must 
 spread round the view (:func:`column_spread`): two different places that share one
 look-alike fixture (the same poster on another wall, a periodic tile) match on that
 fixture alone, in a narrow band of azimuth, whereas a place seen again matches all
-round. On a ground robot's map the closure's home direction must also point where the
-teach run's odometry says the other keyframe is (``MapBuilderConfig.loop_turn_deg``),
-and raise no flag on its sign: look-alikes that match all round, a corridor from its
-other end, fit a wrong pose or the right line either way.
+round. On a ground robot's map a robot must be able to home along the closure from both
+ends (:mod:`topo_nav.mapping.closure_checks`): a direction the camera's gate passes, with
+no flag on its sign, pointing where the teach run's odometry says the other keyframe is
+(``MapBuilderConfig.loop_turn_deg``) when it knows both. Look-alikes that match all
+round, a corridor from its other end, fit a wrong pose or the right line either way.
 Where the teach run's odometry knows both keyframes, a closure's length is the straight
 distance between them: the leg a robot homes along it, which the planner costs and the
 follower budgets by.
@@ -47,13 +48,6 @@ from ..core.snapshot import Snapshot
 from ..progress import progress
 from ..records import EventRecord, Frame, KeyframeRecord, Observer, PoseXYZYaw, WorldRecord, ignore
 from ..vision.camera import Camera
-from ..vision.direction import (
-    NoDirection,
-    best_method_for,
-    estimate_home_direction,
-    flags_for,
-    gate_for,
-)
 from ..vision.matching import (
     MIN_BISECTOR,
     ViewMatch,
@@ -62,6 +56,7 @@ from ..vision.matching import (
     vision_config_for,
 )
 from .builder_config import MapBuilderConfig
+from .closure_checks import against_odometry, cannot_home, column_spread, odometry_applies
 from .localise import Localiser, ensure_index
 from .topomap import TopoMap, map_record
 
@@ -359,7 +354,7 @@ class MapBuilder:
             column_spread(px[:, 0], self.camera.width, cfg.loop_spread_bands, cfg.loop_band_inliers)
             for px in (vm.current_px, vm.home_px)
         )
-        if spread < cfg.loop_min_spread or self._against_odometry(node, other, vm):
+        if spread < cfg.loop_min_spread or self._refuses_way(node, other, vm):
             return False
         m.add_edge(node, other, "loop_closure", self._span(node, other), vm.matches, vm.inliers)
         self.observer(
@@ -380,93 +375,32 @@ class MapBuilder:
             return None
         return math.dist(a[:3], b[:3])
 
-    def _against_odometry(self, node: str, other: str, vm: ViewMatch) -> bool:
-        """:func:`against_odometry` from both ends, each with its own match: a closure is
-        an edge both ways, and a look-alike's pose can point right from one end alone."""
+    def _refuses_way(self, node: str, other: str, vm: ViewMatch) -> bool:
+        """Whether a robot could not home along the closure from either end, each with its
+        own match (a closure is an edge both ways, and a look-alike's pose can point right
+        from one end alone): against the teach run's odometry where it knows both
+        keyframes (:func:`against_odometry`), else by the direction alone
+        (:func:`cannot_home`)."""
         cfg, m = self.config, self.map
+
+        def back() -> ViewMatch:
+            rng = np.random.default_rng(cfg.seed)
+            return match_snapshots(m.snapshot(other), m.snapshot(node), rng, self._teach_vision)
+
         a, b = self._odometry_at.get(node), self._odometry_at.get(other)
+        if a is None or b is None:
+            return cannot_home(vm, back, self.camera, cfg)
         if not odometry_applies(vm, a, b, cfg):
             return False
         if against_odometry(vm, a, b, self.camera, cfg):
             return True
-        rng = np.random.default_rng(cfg.seed)
-        back = match_snapshots(m.snapshot(other), m.snapshot(node), rng, self._teach_vision)
-        return against_odometry(back, b, a, self.camera, cfg)
+        return against_odometry(back(), b, a, self.camera, cfg)
 
     def _sequence_gap(self, node: str, other: str) -> float:
         """Keyframes between two nodes in the taught order; inf across teach runs."""
         if self.runs.get(node, 0) != self.runs.get(other, 0):
             return math.inf
         return abs(self._order.index(node) - self._order.index(other))
-
-
-def odometry_applies(
-    vm: ViewMatch, a: PoseXYZYaw | None, b: PoseXYZYaw | None, config: MapBuilderConfig
-) -> bool:
-    """Whether :func:`against_odometry` can judge: both poses, ``loop_check_min_m`` or
-    more apart, a level match, and the check on."""
-    if a is None or b is None or not vm.planar or config.loop_turn_deg >= 180:
-        return False
-    return math.hypot(b[0] - a[0], b[1] - a[1]) >= config.loop_check_min_m
-
-
-def against_odometry(
-    vm: ViewMatch,
-    a: PoseXYZYaw | None,
-    b: PoseXYZYaw | None,
-    camera: Camera,
-    config: MapBuilderConfig = DEFAULT_BUILDER,
-) -> bool:
-    """Whether a loop closure's match ``vm`` (``a``'s view against ``b``'s) contradicts the
-    teach run's odometry poses ``a`` and ``b``: where they lie ``loop_check_min_m`` or more
-    apart on a ground robot's map, the closure needs a home direction the camera's gate
-    passes and its flags raise no doubt about (``flags_for``: the way home may be
-    reversed, the pose may be wrong), within ``loop_turn_deg`` of the odometry's way
-    (``MapBuilderConfig``). False where the odometry cannot say: a pose missing, closer
-    than ``loop_check_min_m``, or a match off the plane (:func:`odometry_applies`)."""
-    if not odometry_applies(vm, a, b, config):
-        return False
-    assert a is not None and b is not None  # odometry_applies says so
-    method = best_method_for(camera, planar=True)
-    try:
-        home = estimate_home_direction(
-            vm,
-            method,
-            np.random.default_rng(config.seed),
-            gate=gate_for(camera),
-            flag=flags_for(camera),
-        )
-    except NoDirection:  # no robot could home along it
-        return True
-    if home.at_home:  # one place, where the odometry says two
-        return True
-    if home.confidence.flags:  # its sign or pose in doubt: a robot could home the wrong way
-        return True
-    got = math.atan2(home.vector[1], home.vector[0])
-    turn = math.remainder(got - odometry_way(a, b), math.tau)
-    return abs(turn) > math.radians(config.loop_turn_deg)
-
-
-def odometry_way(a: PoseXYZYaw, b: PoseXYZYaw) -> float:
-    """The azimuth (radians, 0 straight ahead, positive to the left) of pose ``b`` seen
-    from pose ``a`` in ``a``'s body frame, on the ground plane."""
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    c, s = math.cos(a[3]), math.sin(a[3])
-    return math.atan2(-s * dx + c * dy, c * dx + s * dy)
-
-
-def column_spread(x_px: np.ndarray, width: int, bands: int, min_count: int = 2) -> int:
-    """How many of ``bands`` equal column bands of an image ``width`` pixels wide hold
-    at least ``min_count`` of the points at columns ``x_px`` ``(N,)`` (pixels).
-
-    On an equirectangular panorama a band is an arc of azimuth (360 / ``bands``
-    degrees), so the count says how far round the view a set of matches reaches.
-    """
-    x = np.asarray(x_px, dtype=float).reshape(-1)
-    if width < 1 or bands < 1:
-        raise ValueError(f"width and bands must be at least 1, got {width} and {bands}")
-    band = np.clip((x * bands / width).astype(int), 0, bands - 1)
-    return int(np.count_nonzero(np.bincount(band, minlength=bands) >= min_count))
 
 
 def build_map(

@@ -59,7 +59,8 @@ class MapBuilderConfig:
         the right line both ways, and a robot could not home along the edge. 45 degrees
         is where a direction counts as wrong (issue 19); 180 turns the check off. A
         built map keeps no odometry, so closures searched again (``close_loops``) or
-        between maps (merge) are not checked.
+        between maps (merge, ``--extend``) are checked by their direction alone: it must
+        pass the gate with no flag from both ends (``closure_checks.cannot_home``).
     thumbnail_width : int
         Width of each node's thumbnail, pixels.
     localiser : LocaliserConfig

@@ -8,7 +8,9 @@ loop-closure search (:meth:`~topo_nav.mapping.builder.MapBuilder.search_closures
 between nodes of different maps: each node is localised in the place index of the
 merged map with its own map's nodes left out, and each verified candidate must pass
 the builder's checks (``loop_min_inliers`` verified matches, spread round both views
-by :func:`~topo_nav.mapping.builder.column_spread`). No pose is needed. Where every
+by :func:`~topo_nav.mapping.closure_checks.column_spread` and, on a ground robot's map,
+a direction a robot could home on from both ends,
+:func:`~topo_nav.mapping.closure_checks.cannot_home`). No pose is needed. Where every
 map's poses are in one frame (:func:`pose_frame`: the same simulated world, or a
 ``meta["pose_frame"]`` the maps share), the nodes of other maps within
 ``pose_radius_m`` are tried as well, through the same verification.
