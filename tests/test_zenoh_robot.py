@@ -281,9 +281,14 @@ def test_image_size_must_match_the_map_camera(camera):
 def test_a_bad_frame_stops_the_robot_and_the_next_good_one_is_used(camera):
     """follow --robot's source: garbage between good frames is skipped and counted, the
     robot is told to stop at once, and observe() returns the next good frame."""
+    # Frames until the first is taken: a frame sent once can be lost while the robot is
+    # still subscribing (it was, on a loaded machine). A good frame sent after the first
+    # is taken is replaced by the garbage below, the newest frame being the one kept.
+    camera.thread.start()
     with robot_for(camera, limits=DriveLimits(max_linear_accel=100.0)) as robot:
-        camera.send()
         assert robot.observe().image.shape == (16, 32, 3)
+        camera.running = False
+        camera.thread.join()
         robot.command(np.array([0.5, 0.0]))
         time.sleep(0.2)
         assert camera.twists and camera.twists[-1][1] > 0  # driving
