@@ -20,14 +20,7 @@ import numpy as np
 
 from ..records import PoseXYZYaw
 from ..vision.camera import Camera
-from ..vision.direction import (
-    HomeDirection,
-    NoDirection,
-    best_method_for,
-    estimate_home_direction,
-    flags_for,
-    gate_for,
-)
+from ..vision.direction import home_along
 from ..vision.matching import ViewMatch
 from .builder_config import MapBuilderConfig
 
@@ -44,24 +37,6 @@ def column_spread(x_px: np.ndarray, width: int, bands: int, min_count: int = 2) 
         raise ValueError(f"width and bands must be at least 1, got {width} and {bands}")
     band = np.clip((x * bands / width).astype(int), 0, bands - 1)
     return int(np.count_nonzero(np.bincount(band, minlength=bands) >= min_count))
-
-
-def home_along(vm: ViewMatch, camera: Camera, seed: int) -> HomeDirection | None:
-    """The direction a robot would home on along a closure's match ``vm``: the camera's
-    estimator, gated by its gate (``gate_for``), with no flag raised (``flags_for``: the
-    way home may be reversed, the pose may be wrong). None where the gate refuses it or a
-    flag doubts it: a robot could home the wrong way, or not at all."""
-    try:
-        home = estimate_home_direction(
-            vm,
-            best_method_for(camera, planar=True),
-            np.random.default_rng(seed),
-            gate=gate_for(camera),
-            flag=flags_for(camera),
-        )
-    except NoDirection:
-        return None
-    return None if home.confidence.flags else home
 
 
 def checks_on(vm: ViewMatch, config: MapBuilderConfig) -> bool:
@@ -90,9 +65,10 @@ def against_odometry(
     """Whether a loop closure's match ``vm`` (``a``'s view against ``b``'s) contradicts the
     teach run's odometry poses ``a`` and ``b``: where they lie ``loop_check_min_m`` or more
     apart on a ground robot's map, the closure needs a direction a robot could home on
-    (:func:`home_along`) within ``loop_turn_deg`` of the odometry's way
-    (``MapBuilderConfig``). False where the odometry cannot say: a pose missing, closer
-    than ``loop_check_min_m``, or a match off the plane (:func:`odometry_applies`)."""
+    (:func:`~topo_nav.vision.direction.home_along`: the gate passes it, no flag doubts it)
+    within ``loop_turn_deg`` of the odometry's way (``MapBuilderConfig``). False where the
+    odometry cannot say: a pose missing, closer than ``loop_check_min_m``, or a match off
+    the plane (:func:`odometry_applies`)."""
     if not odometry_applies(vm, a, b, config):
         return False
     assert a is not None and b is not None  # odometry_applies says so
@@ -110,9 +86,10 @@ def cannot_home(
     """Whether a robot could not home along a loop closure where no odometry knows its
     keyframes: on a ground robot's map (:func:`checks_on`) the gate refuses the direction
     of its match ``vm`` or of the other end's (``back()``, matched only when needed), or a
-    flag doubts it (:func:`home_along`). Where either end sees two views of one place
-    (``at_home``) there is no leg to home along: the other end's direction then rests on
-    the few inliers that show parallax, whose sign a flag rightly doubts."""
+    flag doubts it (:func:`~topo_nav.vision.direction.home_along`). Where either end sees
+    two views of one place (``at_home``) there is no leg to home along: the other end's
+    direction then rests on the few inliers that show parallax, whose sign a flag rightly
+    doubts."""
     if not checks_on(vm, config):
         return False
     there = home_along(vm, camera, config.seed)

@@ -366,16 +366,28 @@ def estimate_home_direction(
     return HomeDirection(vector, False, method, conf.inliers, parallax, conf, R)
 
 
-def homes(match: ViewMatch, camera: Camera, seed: int = 0) -> bool:
-    """Whether a robot could home on ``match``: the camera's estimator
-    (:func:`best_method_for`) gives a direction its gate passes (:func:`gate_for`), or
-    the views were taken from one place (``LocaliserConfig.verify_direction``)."""
+def home_along(
+    match: ViewMatch, camera: Camera, seed: int = 0, flagged: bool = True
+) -> HomeDirection | None:
+    """The direction a robot would home on from ``match``: the camera's estimator
+    (:func:`best_method_for`) gated by its gate (:func:`gate_for`) and, with ``flagged``,
+    checked by its flags (:func:`flags_for`: the way home may be reversed, the pose may be
+    wrong). None where the gate refuses it or a flag doubts it. Two views of one place
+    give an ``at_home`` answer."""
     method, rng = best_method_for(camera, match.planar), np.random.default_rng(seed)
+    flag = flags_for(camera) if flagged else None
     try:
-        estimate_home_direction(match, method, rng, gate=gate_for(camera), flag=None)
+        home = estimate_home_direction(match, method, rng, gate=gate_for(camera), flag=flag)
     except NoDirection:
-        return False
-    return True
+        return None
+    return None if home.confidence.flags else home
+
+
+def homes(match: ViewMatch, camera: Camera, seed: int = 0) -> bool:
+    """Whether a robot could home on ``match``: :func:`home_along` gives a direction, its
+    flags unasked, or the views were taken from one place
+    (``LocaliserConfig.verify_direction``)."""
+    return home_along(match, camera, seed, flagged=False) is not None
 
 
 def swapped(match: ViewMatch) -> ViewMatch:
