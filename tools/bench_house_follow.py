@@ -12,9 +12,8 @@ odometry (``close_loops``, as a merge searches them). Its loop closures are scor
 the ground truth: one is false when under 10% of its inliers lie within 1 degree of the
 two views' true epipolar geometry. Routes start within 0.3 m of a node, at any heading,
 and end at a node in another room; a route arrives when the follower says so within
-0.25 m of the goal. Writes the ``house_follow`` section of
-``BENCHMARKS.md``. Rendered: a check of the follower on plain walls, not a choice of a
-default.
+0.25 m of the goal. Writes the ``house_follow`` section of ``BENCHMARKS.md``. Rendered: a
+check of the follower on plain walls, not a choice of a default.
 """
 
 from __future__ import annotations
@@ -131,6 +130,7 @@ def _cell(r: dict[str, Any]) -> str:
 
 
 def _label(name: str) -> str:
+    """A map's row label: its check, and how its closures were searched."""
     if name == AGAIN:
         return f"`loop_turn_deg` {CHECKS['checked']:g}, searched again (`close_loops`)"
     return f"`loop_turn_deg` {CHECKS[name]:g} ({name})"
