@@ -198,7 +198,7 @@ def odometry_section(rows: list[tuple], config: MapBuilderConfig) -> str:
         "points more than that from the odometry's way. The errors are the worse end's. "
         "*Without odometry*: the check a merge, `--extend` or `close_loops` makes, which "
         "knows no odometry (`closure_checks.cannot_home`): the gate refuses the direction "
-        "from an end, or a flag doubts it.",
+        "from an end, or a flag doubts it, and neither end sees two views of one place.",
         "",
         "| metres apart | true pairs | refused by the check | of those, flagged at an end "
         "| of those, the direction's error (deg, median) "
