@@ -125,6 +125,18 @@ def test_bad_input() -> None:
         Features(np.zeros((2, 2)), np.zeros((2, 128), np.float32), "xfeat")
 
 
+def test_an_image_whose_only_maxima_score_zero_has_no_keypoints() -> None:
+    """A dark view with a few lit pixels at its far edges: the heatmap's maxima lie where
+    XFeat's grid places no keypoint (score 0), so the answer is no keypoint, not a crash
+    (a nearly black tile of a panorama did that)."""
+    img = np.zeros((64, 64), np.uint8)
+    img[[62, 58, 8], [60, 62, 61]] = [44, 16, 101]
+    px, scores, desc = detect_xfeat(img, 100)
+    assert px.shape == (0, 2) and scores.shape == (0,) and desc.shape == (0, 64)
+    feats = extract_features(img, FeatureConfig(detector="xfeat", max_features=100))
+    assert len(feats) == 0 and feats.descriptors.dtype == np.float32
+
+
 def test_place_verification_ratio_tests_xfeat_matches() -> None:
     """Verification adds ``LocaliserConfig.verify_ratio`` to XFeat's ratio-free matching."""
     from topo_nav.mapping.localise import LocaliserConfig

@@ -151,6 +151,11 @@ def _heatmap(cells: NDArray[np.float32]) -> tuple[NDArray[np.float32], NDArray[n
     return heat, cv2.dilate(heat, _WINDOW)
 
 
+def _no_keypoints() -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float32]]:
+    """:func:`detect_xfeat`'s answer for an image without a keypoint."""
+    return np.zeros((0, 2)), np.zeros(0), np.zeros((0, XFEAT_DIM), np.float32)
+
+
 def detect_xfeat(
     image: NDArray[np.uint8], top_k: int, threads: int = 1
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float32]]:
@@ -183,7 +188,7 @@ def detect_xfeat(
     heat, local_max = _heatmap(cells[0])
     ys, xs = np.nonzero((heat == local_max) & (heat > DETECTION_THRESHOLD))
     if len(xs) == 0:
-        return np.zeros((0, 2)), np.zeros(0), np.zeros((0, XFEAT_DIM), np.float32)
+        return _no_keypoints()
     # torch's grid_sample cells for positions normalised by (W - 1, H - 1), as XFeat does
     gx = xs * (ww / (ww - 1.0)) - 0.5
     gy = ys * (hh / (hh - 1.0)) - 0.5
@@ -195,6 +200,8 @@ def detect_xfeat(
     scores[(xs == 0) & (ys == 0)] = -1.0  # XFeat's padding marker: its (0, 0) is never kept
     order = np.argsort(-scores, kind="stable")[: int(top_k)]
     order = order[scores[order] > 0.0]
+    if len(order) == 0:  # every maximum on the padding's edge, where XFeat scores 0
+        return _no_keypoints()
     xs, ys, scores = xs[order], ys[order], scores[order]
     desc = _sample(desc_map[0], coarse_x[order], coarse_y[order], cubic=True)
     desc /= np.maximum(np.linalg.norm(desc, axis=1, keepdims=True), 1e-12)
