@@ -279,17 +279,21 @@ def run_build(args: argparse.Namespace) -> int:
     return print_build(args, m, source)
 
 
-def print_build(args: argparse.Namespace, m: Any, source: Any, **extra: Any) -> int:
-    """Print what ``map build`` made (JSON or a line); exit status 0."""
-    result = {
-        "map": str(args.out),
+def built(out: Path, m: Any) -> dict[str, Any]:
+    """What a command that teaches a map reports of it: where, its nodes, edges, loop
+    closures and the frames it saw."""
+    return {
+        "map": str(out),
         "nodes": len(m),
         "edges": m.graph.number_of_edges(),
         "loop_closures": len(m.loop_closures()),
         "frames": m.meta["frames"],
-        "skipped_without_pose": getattr(source, "skipped", 0),
-        **extra,
     }
+
+
+def print_build(args: argparse.Namespace, m: Any, source: Any, **extra: Any) -> int:
+    """Print what ``map build`` made (JSON or a line); exit status 0."""
+    result = {**built(args.out, m), "skipped_without_pose": getattr(source, "skipped", 0), **extra}
     if args.json:
         print(dumps_json(result))
     else:

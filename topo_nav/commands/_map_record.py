@@ -19,6 +19,7 @@ from ._map_build import (
     add_teach_arguments,
     build_appearance,
     builder_config,
+    built,
     check_map_path,
     holistic_localiser,
 )
@@ -188,11 +189,7 @@ def run_record(args: argparse.Namespace) -> int:
                 raise
     save_map(m, args.out, keyframes=args.keyframes, overwrite=args.force)
     result = {
-        "map": str(args.out),
-        "nodes": len(m),
-        "edges": m.graph.number_of_edges(),
-        "loop_closures": len(m.loop_closures()),
-        "frames": m.meta["frames"],
+        **built(args.out, m),
         "received": cam.received,
         "skipped": cam.skipped.count,
         "node_poses": {n: [float(v) for v in p] for n, p in m.node_poses().items()},
