@@ -16,7 +16,13 @@ a panorama with one textured stretch, as a room whose walls are bare but for one
 It is real pixels, real noise and real look-alikes through the panorama code, on a
 narrow field; never a full real panorama.
 
+With ``--large`` it measures what a panorama's resolution buys and costs instead
+(section ``real_panoramas-large``): 4096 x 2048 views at their own resolution (the
+default) and with the tiles of a 2048 x 1024 view (``--tile-scale 0.5``), beside 2048 x
+1024, each with the CPU time of a view on one core.
+
     .venv/bin/python tools/bench_real_panoramas.py          # writes BENCHMARKS.md
+    .venv/bin/python tools/bench_real_panoramas.py --large  # the section real_panoramas-large
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import dataclasses
 import sys
+import time
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
@@ -281,13 +288,62 @@ def section(args) -> str:
     )
 
 
+#: The rows of :func:`large_section`: (camera, label, tile scale).
+LARGE_ROWS = (
+    (Equirectangular(2048, 1024), "default (tiles of 652 px)", 1.0),
+    (Equirectangular(4096, 2048), "default, the image's own resolution (tiles of 1304 px)", 1.0),
+    (Equirectangular(4096, 2048), "`--tile-scale 0.5` (tiles of 652 px, as at 2048 x 1024)", 0.5),
+)
+
+
+def large_section(args) -> str:
+    """What a panorama's resolution buys and costs: :data:`LARGE_ROWS` on the level pairs
+    under 1 m, each view's CPU time on one core beside its accuracy."""
+    rows, pairs, n = [], 0, 0
+    for cam, label, scale in LARGE_ROWS:
+        pano = load(args.data, cam, args.seed)
+        pairs = len(pano.pairs)
+        vision = vision_config_for(cam)
+        if scale != 1.0:
+            vision = dataclasses.replace(
+                vision, tiles=dataclasses.replace(vision.tiles, scale=scale)
+            )
+        t = time.process_time()
+        views = views_of(pano, vision)
+        n = len(views)
+        ms = 1e3 * (time.process_time() - t) / n
+        outs = answers(pano, views, vision, gate_for(cam))
+        feats = int(np.median([len(v) for v in views]))
+        rows.append([*summary(f"{cam.width} x {cam.height}: {label}", outs, feats), f"{ms:.0f}"])
+    return "\n".join(
+        [
+            "## What a panorama's resolution buys: 4096 x 2048 against 2048 x 1024 (real pixels)",
+            "",
+            f"The real TUM frames (`{args.data.name}`) set into level panoramas as in the "
+            f"section `real_panoramas` (seed {args.seed}), {pairs} ordered level pairs under "
+            "1 m, the shipped path of `homing-vector --camera equirect`. At 4096 x 2048 the "
+            "panorama holds 652 px a radian, more than the photograph's own 535: the larger "
+            "views are the same real pixels resampled finer, so what the larger tiles buy "
+            "here is the keypoints' precision, not more scene. The last column is the CPU "
+            f"time of one view (its features from the image, one core), averaged over the {n} "
+            "views.",
+            "",
+            table([*HEADER, "ms a view"], rows),
+        ]
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     bench = Benchmark(__doc__, __file__)
     ap = bench.parser
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="TUM sequence directory")
     ap.add_argument("--seed", type=int, default=0, help="the views' random headings")
     ap.add_argument("--no-fisheye", action="store_true", help="panoramas only")
+    ap.add_argument("--large", action="store_true", help="resolution against cost (own section)")
     args = bench.parse(argv)
+    if args.large:
+        bench.publish(large_section(args), part="large")
+        return 0
     bench.publish(section(args), part="" if args.seed == 0 else f"seed{args.seed}")
     return 0
 
