@@ -135,8 +135,9 @@ def _sample(
     # in the same order (0.8x the time of a (N, T, T, C) gather)
     cells = np.ascontiguousarray(grid.reshape(c, h * w).T)
     taps = np.take(cells, (ys[:, :, None] * w + xs[:, None, :]).reshape(-1), axis=0)
-    weights = (wy[:, :, None] * wx[:, None, :]).reshape(len(ix), -1)  # (N, T * T)
-    return np.einsum("ntc,nt->nc", taps.reshape(len(ix), -1, c), weights, dtype=np.float64)
+    n, t2 = len(ix), len(offs) ** 2  # explicit sizes: N may be 0
+    weights = (wy[:, :, None] * wx[:, None, :]).reshape(n, t2)
+    return np.einsum("ntc,nt->nc", taps.reshape(n, t2, c), weights, dtype=np.float64)
 
 
 def _heatmap(cells: NDArray[np.float32]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
@@ -149,11 +150,6 @@ def _heatmap(cells: NDArray[np.float32]) -> tuple[NDArray[np.float32], NDArray[n
     h, w = cells.shape[:2]
     heat = cells[:, :, :64].reshape(h, w, 8, 8).transpose(0, 2, 1, 3).reshape(8 * h, 8 * w)
     return heat, cv2.dilate(heat, _WINDOW)
-
-
-def _no_keypoints() -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float32]]:
-    """:func:`detect_xfeat`'s answer for an image without a keypoint."""
-    return np.zeros((0, 2)), np.zeros(0), np.zeros((0, XFEAT_DIM), np.float32)
 
 
 def detect_xfeat(
@@ -188,7 +184,7 @@ def detect_xfeat(
     heat, local_max = _heatmap(cells[0])
     ys, xs = np.nonzero((heat == local_max) & (heat > DETECTION_THRESHOLD))
     if len(xs) == 0:
-        return _no_keypoints()
+        return np.zeros((0, 2)), np.zeros(0), np.zeros((0, XFEAT_DIM), np.float32)
     # torch's grid_sample cells for positions normalised by (W - 1, H - 1), as XFeat does
     gx = xs * (ww / (ww - 1.0)) - 0.5
     gy = ys * (hh / (hh - 1.0)) - 0.5
@@ -199,9 +195,7 @@ def detect_xfeat(
     scores = near * _sample(rel[0], coarse_x, coarse_y, cubic=False)[:, 0]
     scores[(xs == 0) & (ys == 0)] = -1.0  # XFeat's padding marker: its (0, 0) is never kept
     order = np.argsort(-scores, kind="stable")[: int(top_k)]
-    order = order[scores[order] > 0.0]
-    if len(order) == 0:  # every maximum on the padding's edge, where XFeat scores 0
-        return _no_keypoints()
+    order = order[scores[order] > 0.0]  # none where every maximum scores 0 (an edge's)
     xs, ys, scores = xs[order], ys[order], scores[order]
     desc = _sample(desc_map[0], coarse_x[order], coarse_y[order], cubic=True)
     desc /= np.maximum(np.linalg.norm(desc, axis=1, keepdims=True), 1e-12)
