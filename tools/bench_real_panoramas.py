@@ -67,7 +67,7 @@ from topo_nav.vision.matching import (  # noqa: E402
     snapshot_from_image,
     vision_config_for,
 )
-from topo_nav.vision.tiles import TileConfig  # noqa: E402
+from topo_nav.vision.tiles import TileConfig, make_tiles  # noqa: E402
 
 cv2.setNumThreads(1)
 NO_ANSWER = 90.0
@@ -290,9 +290,9 @@ def section(args) -> str:
 
 #: The rows of :func:`large_section`: (camera, label, tile scale).
 LARGE_ROWS = (
-    (Equirectangular(2048, 1024), "default (tiles of 652 px)", 1.0),
-    (Equirectangular(4096, 2048), "default, the image's own resolution (tiles of 1304 px)", 1.0),
-    (Equirectangular(4096, 2048), "`--tile-scale 0.5` (tiles of 652 px, as at 2048 x 1024)", 0.5),
+    (Equirectangular(2048, 1024), "default", 1.0),
+    (Equirectangular(4096, 2048), "default, the image's own resolution", 1.0),
+    (Equirectangular(4096, 2048), "`--tile-scale 0.5`, as at 2048 x 1024", 0.5),
 )
 
 
@@ -314,7 +314,9 @@ def large_section(args) -> str:
         ms = 1e3 * (time.process_time() - t) / n
         outs = answers(pano, views, vision, gate_for(cam))
         feats = int(np.median([len(v) for v in views]))
-        rows.append([*summary(f"{cam.width} x {cam.height}: {label}", outs, feats), f"{ms:.0f}"])
+        tile = make_tiles(cam, vision.tiles)[0].size
+        name = f"{cam.width} x {cam.height}: {label} (tiles of {tile} px)"
+        rows.append([*summary(name, outs, feats), f"{ms:.0f}"])
     return "\n".join(
         [
             "## What a panorama's resolution buys: 4096 x 2048 against 2048 x 1024 (real pixels)",
