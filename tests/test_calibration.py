@@ -94,7 +94,15 @@ def test_named_cameras() -> None:
     assert load_camera("equirect:1024x512") == Equirectangular(1024, 512)
     assert load_camera("equirect", image_size=(640, 320)) == Equirectangular(640, 320)
     assert load_camera("fisheye150:320x240") == fisheye150(320, 240)
-    assert load_camera("equirect:16x16") == Equirectangular(16, 16)
+    assert load_camera("equirect:32x16") == Equirectangular(32, 16)
+    assert load_camera("equirect", image_size=(801, 400)) == Equirectangular(801, 400)
+    for size in ((2048, 1000), (1024, 1024)):
+        with pytest.raises(
+            InputError,
+            match=rf"camera equirect: an equirectangular panorama spans 360 x 180 degrees, so it "
+            rf"is twice as wide as it is high; got {size[0]}x{size[1]}$",
+        ):
+            load_camera("equirect", image_size=size)
     for spec in ("equirect:8x8", "fisheye150:1x1", "equirect:512x1"):
         w, h = spec.split(":")[1].split("x")
         with pytest.raises(

@@ -90,7 +90,7 @@ def load_camera(spec: str | os.PathLike[str], image_size: tuple[int, int] | None
         A calibration file (``.yaml``/``.yml``/``.json``; ``camchain.yaml#cam1`` picks a
         camera of a Kalibr camchain), or ``equirect`` / ``fisheye150`` with an optional
         size (``equirect:1024x512``, at least :data:`topo_nav.files.images.MIN_SIDE`
-        pixels a side).
+        pixels a side; an equirectangular panorama twice as wide as high, to a pixel).
     image_size : (width, height) or None
         Size for a name given without one (default 512 x 256).
 
@@ -109,6 +109,11 @@ def load_camera(spec: str | os.PathLike[str], image_size: tuple[int, int] | None
             raise InputError(
                 f"camera {spec}: images must be at least {MIN_SIDE}x{MIN_SIDE} pixels, "
                 f"got {size[0]}x{size[1]}"
+            )
+        if m.group(1) == "equirect" and abs(size[0] - 2 * size[1]) > 1:
+            raise InputError(
+                f"camera {spec}: an equirectangular panorama spans 360 x 180 degrees, so it "
+                f"is twice as wide as it is high; got {size[0]}x{size[1]}"
             )
         try:
             if m.group(1) == "fisheye150":
