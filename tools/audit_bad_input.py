@@ -204,6 +204,7 @@ def make_images(fx: Path) -> dict[str, Path]:
     put("a.png", a)
     put("a2.png", a2)
     put("other.png", cv2.resize(a, (640, 480)))
+    put("cropped.png", a[: a.shape[0] * 3 // 4])  # no longer 360 x 180 degrees
     put("one.png", np.zeros((1, 1, 3), np.uint8))
     put("row.png", np.zeros((1, 512, 3), np.uint8))
     put("grey.png", cv2.cvtColor(a, cv2.COLOR_BGR2GRAY))
@@ -733,6 +734,9 @@ def cases(work: Path) -> list[Case]:
     add("hv-unkcam", "unknown camera name", [*hv, a, a2, "--camera", "kaleidoscope"],
         names="kaleidoscope")  # fmt: skip
     add("hv-camsize", "equirect:0x0", [*hv, a, a2, "--camera", "equirect:0x0"], names="0x0")
+    crop = img["cropped.png"]
+    add("hv-cropped", "a panorama cropped to three quarters of its height, --camera equirect",
+        [*hv, crop, crop, "--camera", eq], names="twice as wide")  # fmt: skip
     add("hv-camwrong", "calibration for another size",
         [*hv, a, a2, "--camera", cam["cam_good.yaml"]], names="cam_good.yaml")  # fmt: skip
     for name, path in cam.items():
