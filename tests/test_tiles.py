@@ -87,6 +87,23 @@ def test_tiled_panorama_features_are_seam_free_and_follow_a_yaw():
     assert np.mean(err < 1.5) > 0.9
 
 
+@pytest.mark.parametrize("detector", ["orb", "rootsift", "xfeat"])
+def test_fisheye_features_keep_off_the_rim_of_its_image_circle(detector):
+    """The edge of a fisheye's image circle is no scene: corners on it stay put as the
+    camera moves. A plain disk in black with texture in its middle keeps only the middle's."""
+    cam = fisheye150(640, 480)
+    u, v = np.meshgrid(np.arange(640) + 0.5, np.arange(480) + 0.5)
+    inside = cam.in_field(np.stack([u.ravel(), v.ravel()], axis=1)).reshape(480, 640)
+    img = np.where(inside, 150, 0).astype(np.uint8)
+    img[180:300, 260:380] = _texture(np.random.default_rng(3), 120, 120)[..., 0] // 2 + 60
+    img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+    config = FeatureConfig(detector=detector, max_features=2000)
+    feats, bearings = tiled_features(img, cam, config, FISHEYE_FAN)
+    off_axis = np.degrees(np.arccos(np.clip(bearings[:, 0], -1, 1)))
+    assert len(feats) > 20  # the middle's
+    assert off_axis.max() < 40.0  # none from the rim, 75 deg off the axis
+
+
 def test_fisheye_fan_keeps_features_inside_the_image_circle():
     rng = np.random.default_rng(2)
     cam = fisheye150(320, 240)

@@ -31,6 +31,13 @@ from .features import DESCRIPTOR_DTYPE, DESCRIPTOR_SIZE, FeatureConfig, Features
 from .parallel import split_map
 
 MIN_TILE_SCALE, MAX_TILE_SCALE = 0.1, 4.0  # bounds of TileConfig.scale
+RIM_MARGIN_PX = 8
+"""Tile pixels within this many of where the source's field ends keep no keypoint: there
+the field's own edge (a fisheye's image circle) makes corners that stay put in the image
+as the camera moves. On rendered fisheye views of the plain-walled ``house`` they were
+52-68% of the inliers at 1280 x 960 and 2560 x 1920, and called views 0.6 m apart "at
+home". One XFeat cell: RootSIFT's and ORB's rim corners lie within 4 pixels of the edge,
+XFeat's within 6."""
 
 
 @dataclass(frozen=True)
@@ -107,7 +114,8 @@ class Tile:
     ``body_from_tile`` turns the tile's optical-frame rays (x right, y down, z forward)
     into body bearings; ``map_x``, ``map_y`` ``(size, size)`` float32 are the source
     pixel (OpenCV convention) of each tile pixel, for ``cv2.remap``; ``valid`` marks tile
-    pixels that see into the source image.
+    pixels that see into the source image :data:`RIM_MARGIN_PX` or more from where its
+    field ends: where a keypoint is kept.
     """
 
     size: int
@@ -154,12 +162,24 @@ def make_tiles(camera: Camera, config: TileConfig = TileConfig()) -> tuple[Tile,
         src, ok = camera.pixels_from_bearings(body @ camera.body_from_camera)
         mx = (src[:, 0] - PIXEL_CENTRE).reshape(size, size).astype(np.float32)
         my = (src[:, 1] - PIXEL_CENTRE).reshape(size, size).astype(np.float32)
-        valid = ok.reshape(size, size)
-        mx[~valid], my[~valid] = -1.0, -1.0
+        seen = ok.reshape(size, size)
+        mx[~seen], my[~seen] = -1.0, -1.0
+        valid = _away_from_rim(seen)
         for a in (mx, my, valid):
             a.setflags(write=False)
         tiles.append(Tile(size, focal, az, body_from_tile, mx, my, valid))
     return tuple(tiles)
+
+
+def _away_from_rim(seen: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """The pixels of ``seen`` at least :data:`RIM_MARGIN_PX` from any that are not (a
+    tile's own border does not count: the detectors keep off it themselves)."""
+    if seen.all():
+        return seen
+    k = 2 * RIM_MARGIN_PX + 1
+    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+    inner = cv2.erode(seen.astype(np.uint8), disk, borderType=cv2.BORDER_CONSTANT, borderValue=1)
+    return inner.astype(bool)
 
 
 def resample_tile(image: NDArray[np.uint8], tile: Tile) -> NDArray[np.uint8]:
