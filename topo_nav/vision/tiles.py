@@ -36,8 +36,8 @@ RIM_MARGIN_PX = 8
 the field's own edge (a fisheye's image circle) makes corners that stay put in the image
 as the camera moves. On rendered fisheye views of the plain-walled ``house`` they were
 52-68% of the inliers at 1280 x 960 and 2560 x 1920, and called views 0.6 m apart "at
-home". One XFeat cell: RootSIFT's and ORB's rim corners lie within 4 pixels of the edge,
-XFeat's within 6."""
+home". One XFeat cell: on a plain disk in black (``tests/test_tiles.py``) RootSIFT's and
+ORB's rim corners lie within 4 pixels of the edge, XFeat's within 6."""
 
 
 @dataclass(frozen=True)
