@@ -27,6 +27,7 @@ __all__, __getattr__, __dir__ = lazy_exports(
             "rms_angle_error",
         ),
         ".epipolar": ("reject_outliers", "relative_pose", "estimate_essential"),
+        ".camera_fixed": ("fixed_to_camera", "still_matches"),
         ".planar": ("PlanarEstimate", "estimate_planar"),
         ".unlevel": ("unlevel_refinement",),
         ".refinement": ("refined_pose", "derotated_parallax_rad"),

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from ..core.acontrario import log10_nfa
 from ..core.bearings import azimuth_sectors
+from ..core.camera_fixed import fixed_to_camera
 from ..core.epipolar import GENERAL_SAMPLE, PLANAR_SAMPLE
 from ..core.homing import rms_angle_error
 from ..core.snapshot import Snapshot
@@ -106,10 +107,9 @@ def verified_match(
         pairs = match_features(query, target, features)
     if not verdict(len(pairs), len(pairs), vision, config)[0]:  # cannot verify: spare RANSAC
         return ViewMatch(query, target, pairs, np.zeros(len(pairs), dtype=bool), vision.planar)
-    mask = reject_outliers(
-        query.bearings[pairs[:, 0]],
-        target.bearings[pairs[:, 1]],
-        np.random.default_rng(config.seed),
+    c, h = query.bearings[pairs[:, 0]], target.bearings[pairs[:, 1]]
+    rng = np.random.default_rng(config.seed)
+    settings = dict(
         threshold_deg=vision.threshold_deg,
         planar=vision.planar,
         # A 3-point planar sample needs few draws: 256 miss a 30% inlier set with
@@ -117,6 +117,10 @@ def verified_match(
         max_iterations=min(vision.max_iterations, 256) if vision.planar else vision.max_iterations,
         cheirality=config.verify_cheirality,
     )
+    mask = reject_outliers(c, h, rng, **settings)
+    if vision.drop_camera_fixed:  # it matches in every pair of views: no sign of a place
+        fixed, mask = fixed_to_camera(c, h, mask, rng, **settings)
+        pairs, mask = pairs[~fixed], mask[~fixed]
     return ViewMatch(query, target, pairs, mask, vision.planar)
 
 

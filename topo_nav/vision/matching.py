@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from ..core.camera_fixed import fixed_to_camera
 from ..core.epipolar import reject_outliers
 from ..core.snapshot import Snapshot
 from .camera import Camera, Equirectangular, Pinhole, check_image
@@ -49,6 +50,11 @@ class VisionConfig:
         child of the generator, so a match that stays planar leaves the caller's random
         stream, and so the whole run, as it would be without the check; it draws at
         most :data:`UNLEVEL_MAX_ITERATIONS` samples.
+    drop_camera_fixed : bool
+        Drop the matches of things fixed to the camera (the robot's body, a tripod),
+        still in the image where the rest of the scene moved
+        (:func:`~topo_nav.core.camera_fixed.fixed_to_camera`); the check draws from a
+        generator of its own and runs only where 8 matches are still.
     min_inliers : int
         Fewer verified matches than this means the two views do not match.
     pairs : {"ring", "all"}
@@ -66,6 +72,7 @@ class VisionConfig:
     threshold_deg: float = 1.0
     planar: bool = False
     level_check: bool = True
+    drop_camera_fixed: bool = True
     min_inliers: int = 12
     pairs: str = "ring"
     max_iterations: int = 2000
@@ -244,7 +251,9 @@ def match_snapshots(
     RANSAC on the bearings (:func:`~topo_nav.core.epipolar.reject_outliers`) with the
     threshold and motion model of ``config`` (and its level check, which may verify a
     ground robot's match under the general model); ``verify`` can restrict both to less
-    work.
+    work. Matches of things fixed to the camera (the robot's body, a tripod), still
+    where the rest of the scene moved, are no matches of the scene and are dropped
+    (:func:`~topo_nav.core.camera_fixed.fixed_to_camera`).
     """
     a, b = current, home
     k = verify.strongest
@@ -255,19 +264,23 @@ def match_snapshots(
         return ViewMatch(current, home, pairs, np.zeros(len(pairs), dtype=bool), config.planar)
     c, h = current.bearings[pairs[:, 0]], home.bearings[pairs[:, 1]]
     iterations = min(verify.max_iterations or config.max_iterations, config.max_iterations)
-
-    def verified(planar: bool, rng: np.random.Generator, most: int) -> NDArray[np.bool_]:
-        return reject_outliers(
-            c, h, rng, threshold_deg=config.threshold_deg, planar=planar,
-            max_iterations=most, cheirality=verify.cheirality,
-        )  # fmt: skip
-
-    mask = verified(config.planar, rng, iterations)
+    settings = dict(threshold_deg=config.threshold_deg, cheirality=verify.cheirality)
+    mask = reject_outliers(c, h, rng, planar=config.planar, max_iterations=iterations, **settings)
+    if config.drop_camera_fixed:
+        # seeded by the match itself: the caller's stream goes on as if no check were made
+        own = np.random.default_rng([len(pairs), int(mask.sum())])
+        fixed, mask = fixed_to_camera(
+            c, h, mask, own, planar=config.planar, max_iterations=iterations, **settings
+        )
+        if fixed.any():  # not the scene: no match at all
+            pairs, mask, c, h = pairs[~fixed], mask[~fixed], c[~fixed], h[~fixed]
     kept = int(mask.sum())
     if config.planar and config.level_check and 2 * kept < len(pairs):
         # A child generator: the caller's stream goes on as if no check had been made.
         most = min(iterations, UNLEVEL_MAX_ITERATIONS)
-        general = verified(False, rng.spawn(1)[0], most)
+        general = reject_outliers(
+            c, h, rng.spawn(1)[0], planar=False, max_iterations=most, **settings
+        )
         if general.sum() >= UNLEVEL_GAIN * max(kept, 1):
             return ViewMatch(current, home, pairs, general, planar=False, unlevel=True)
     return ViewMatch(current, home, pairs, mask, config.planar)
