@@ -268,3 +268,40 @@ def test_bad_input_one_line_errors(capsys, tmp_path: Path, panoramas) -> None:
         assert main(["homing-vector", *argv]) == 2
         err = capsys.readouterr().err
         assert err.startswith("topo-nav: error: ") and message in err and err.count("\n") == 1
+
+
+def test_xfeat_panoramas_from_one_place_are_at_home_and_5_cm_apart_are_not(capsys, tmp_path):
+    """XFeat's keypoints lie on whole pixels: views from one place differ by about one, so
+    its at-home parallax is its own (``direction_config_for``)."""
+    from topo_nav.sim.floorplan import make_world
+    from topo_nav.sim.render import render
+    from topo_nav.vision.camera import Equirectangular
+
+    world, cam = make_world("house"), Equirectangular(1024, 512)
+    pose = (2.0, 2.0, 0.3, 0.4)
+    rng = np.random.default_rng(0)
+    for name, at, exposure in (("home", pose, 1.0), ("same", pose, 0.9),
+                               ("near", (2.05, 2.0, 0.3, 0.4), 0.9)):  # fmt: skip
+        image = render(world, at, cam, noise_std=2.0, exposure=exposure, rng=rng)
+        cv2.imwrite(str(tmp_path / f"{name}.png"), image)
+    home = str(tmp_path / "home.png")
+    code, out = run_json(capsys, str(tmp_path / "same.png"), home, "--camera", "equirect")
+    assert code == 0 and out["at_home"] is True and out["inliers"] > 100
+    code, out = run_json(capsys, str(tmp_path / "near.png"), home, "--camera", "equirect")
+    assert code == 0 and out["at_home"] is False
+    assert angle_deg(out["vector"], (np.cos(-0.4) * -1, np.sin(-0.4) * -1, 0.0)) < 20.0
+
+
+def test_the_at_home_parallax_follows_the_features_pixels() -> None:
+    from topo_nav.vision.camera import Equirectangular
+    from topo_nav.vision.direction import AT_HOME_MAX_DEG, DirectionConfig, direction_config_for
+    from topo_nav.vision.matching import vision_config_for
+
+    def at_home(width):
+        cam = Equirectangular(width, width // 2)
+        return direction_config_for(cam, vision_config_for(cam)).at_home_deg
+
+    assert at_home(2048) == pytest.approx(2 * at_home(4096), rel=1e-3)
+    assert 0.2 < at_home(2048) < 0.22
+    assert at_home(1024) == AT_HOME_MAX_DEG  # 1.2 of its pixels would be 0.42
+    assert at_home(512) == DirectionConfig().at_home_deg  # RootSIFT: sub-pixel keypoints

@@ -11,9 +11,11 @@ the current view, as the scene). Each pair goes through ``homing-vector``'s path
 verified under the general model, `planar-2pt-refined`, the panorama's gate and flags) and
 the follower's (the match verified under the planar model and its level check). Two views
 taken at one pose and heading, and 5 cm apart, check that the still matches of a static
-scene are kept: *at home* must stay an answer. A refusal counts 90 deg; at one pose,
-anything but "at home" counts 90. Rendered: a check of a mechanism, not a choice of
-default.
+scene are kept: *at home* must stay an answer (``homing-vector`` calls it below 1.5 of
+the tiles' central pixels of parallax, ``direction_config_for``; the follower, which
+steps by the homing law there, at 0.1 deg). A refusal counts 90 deg; at one pose,
+anything but "at home" counts 90, and 5 cm apart "at home" counts 90. Rendered: a
+check of a mechanism, not a choice of default.
 
     .venv/bin/python tools/bench_camera_fixed.py            # writes BENCHMARKS.md
     .venv/bin/python tools/bench_camera_fixed.py --pairs 8 --no-write
@@ -39,8 +41,10 @@ from topo_nav.sim.render import render
 from topo_nav.sim.vision_homing import VisionTrialConfig, homing_robot, sample_start_home
 from topo_nav.vision.camera import Equirectangular
 from topo_nav.vision.direction import (
+    DirectionConfig,
     NoDirection,
     best_method_for,
+    direction_config_for,
     estimate_home_direction,
     flags_for,
     gate_for,
@@ -117,8 +121,10 @@ def run(kind: str, n: int, seed: int, below_deg: float, path: str, check: bool) 
     """Each pair's row: error (deg), flagged, still matches, matches dropped as fixed."""
     cam = Equirectangular(*SIZE)
     vision = vision_config_for(cam)
+    direction = DirectionConfig()  # the follower's
     if path == "homing-vector":
         vision = dataclasses.replace(vision, planar=False)
+        direction = direction_config_for(cam, vision)
     vision = dataclasses.replace(vision, drop_camera_fixed=check)
     method = best_method_for(cam)
     poses = poses_of(kind, n, seed)
@@ -131,7 +137,9 @@ def run(kind: str, n: int, seed: int, below_deg: float, path: str, check: bool) 
         c = current.bearings[m.pairs[:, 0]]
         still = int(still_matches(c, home.bearings[m.pairs[:, 1]]).sum())
         try:
-            est = estimate_home_direction(m, method, rng, gate=gate_for(cam), flag=flags_for(cam))
+            est = estimate_home_direction(
+                m, method, rng, direction, gate=gate_for(cam), flag=flags_for(cam)
+            )
         except NoDirection:
             out.append((NO_ANSWER, False, still))
             continue
@@ -161,7 +169,8 @@ def cells(rows: list) -> list[str]:
 
 def section(args) -> str:
     rows = []
-    sets = [("pair", b) for b in BODIES_DEG] + [("home", 35.0), ("near", 35.0)]
+    sets = [("pair", b) for b in BODIES_DEG]
+    sets += [(kind, b) for kind in ("home", "near") for b in (0.0, 35.0)]
     for path in progress(("homing-vector", "follower"), label="paths"):
         for kind, below in sets:
             body = f"to {below:.0f} deg below the horizon" if below else "none"

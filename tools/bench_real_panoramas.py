@@ -54,8 +54,10 @@ from topo_nav.progress import progress  # noqa: E402
 from topo_nav.vision.camera import Camera, Equirectangular, fisheye150  # noqa: E402
 from topo_nav.vision.confidence import WRONG_ANSWER_CHECKS, ConfidenceGate  # noqa: E402
 from topo_nav.vision.direction import (  # noqa: E402
+    DirectionConfig,
     NoDirection,
     best_method_for,
+    direction_config_for,
     estimate_home_direction,
     flags_for,
     gate_for,
@@ -129,31 +131,36 @@ def answers(
     cam = pano.camera
     vision = dataclasses.replace(vision, planar=False)  # as homing-vector verifies
     method = best_method_for(cam, planar=True)
+    direction = direction_config_for(cam, vision)  # as homing-vector calls at home
     out = []
     for i, j in pano.pairs:
         match = match_snapshots(views[i], views[j], np.random.default_rng([i, j]), vision)
         seed = [i, j, 1]
         try:
-            est = _estimate(match, method, seed, gate, cam)
+            est = _estimate(match, method, seed, gate, cam, direction)
         except NoDirection as exc:
             try:
                 ungated = angle_deg(
-                    _estimate(match, method, seed, None, cam).vector, pano.truth(i, j)
+                    _estimate(match, method, seed, None, cam, direction).vector, pano.truth(i, j)
                 )
             except NoDirection:
                 ungated = None
             reason = str(exc).partition(": ")[2]
             out.append(Answer(None, reason, ungated, False, match.matches))
             continue
+        if est.at_home:  # views apart called one place: no direction
+            out.append(Answer(None, "at home", None, False, match.matches))
+            continue
         err = angle_deg(est.vector, pano.truth(i, j))  # the gate does not change the answer
         out.append(Answer(err, "", err, bool(est.confidence.flags), match.matches))
     return out
 
 
-def _estimate(match, method: str, seed: list[int], gate: ConfidenceGate | None, cam: Camera):  # type: ignore[no-untyped-def]
+def _estimate(match, method: str, seed: list[int], gate: ConfidenceGate | None, cam: Camera,
+              direction: DirectionConfig):  # type: ignore[no-untyped-def]  # fmt: skip
     """``homing-vector``'s estimate of ``match`` under ``gate`` (None: ungated), seeded."""
     rng = np.random.default_rng(seed)
-    return estimate_home_direction(match, method, rng, gate=gate, flag=flags_for(cam))
+    return estimate_home_direction(match, method, rng, direction, gate=gate, flag=flags_for(cam))
 
 
 def summary(name: str, outs: list[Answer], features: int) -> list[str]:

@@ -117,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
     from ..vision.direction import (
         NoDirection,
         best_method_for,
+        direction_config_for,
         estimate_home_direction,
         flags_for,
         gate_for,
@@ -168,8 +169,9 @@ def run(args: argparse.Namespace) -> int:
     vector, inliers, at_home, reason, confidence = None, match.inliers, False, "", None
     try:
         est = estimate_home_direction(
-            match, method, rng, gate=gate_for(camera), flag=flags_for(camera)
-        )
+            match, method, rng, direction_config_for(camera, config),
+            gate=gate_for(camera), flag=flags_for(camera),
+        )  # fmt: skip
     except NoDirection as exc:
         reason = str(exc)
         confidence = getattr(exc, "confidence", None)

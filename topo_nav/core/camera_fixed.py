@@ -5,9 +5,9 @@ move: their two bearings agree, ``c = h``. Such a match fits the epipolar constr
 ``c^T [t]x R h = 0`` of every pose without rotation (``R = I``), whatever the
 translation ``t``: it says nothing of the way home and votes for "no turn". Where a view
 holds enough of them, RANSAC keeps "no turn" with whichever translation the scene's
-matches happen to fit best: a tight, confident, wrong direction (in the ``house`` stand-in
-a textured chassis filling the panorama up to 35 deg below the horizon takes the
-direction's mean error from 5.7 to 59.5 deg).
+matches happen to fit best: a wrong direction (in the ``house`` stand-in a textured
+chassis filling the panoramas up to 35 deg below the horizon takes the direction's mean
+error from 5.7 to 67.7 deg, 21.7 with this check: ``tools/bench_camera_fixed.py``).
 
 A static scene has still matches too: far points of views that were not turned, points
 on the line of travel, every match of two views taken at one place. Those fit the

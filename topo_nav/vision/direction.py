@@ -97,7 +97,8 @@ from .confidence import camera_kind as camera_kind
 from .confidence import flags_for as flags_for
 from .confidence import gate_for as gate_for
 from .five_point import MIN_FIVE_POINT, five_point_pose
-from .matching import ViewMatch
+from .matching import ViewMatch, VisionConfig
+from .tiles import make_tiles
 
 
 @dataclass(frozen=True)
@@ -139,6 +140,43 @@ class DirectionConfig:
         rounds = self.relevel_rounds
         if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
             raise ValueError(f"relevel_rounds must be an integer >= 0, got {rounds!r}")
+
+
+#: XFeat finds its keypoints on whole pixels (its heatmap's maxima), so two views from one
+#: place differ by about a pixel: in the rendered ``house`` at one pose and heading the
+#: median derotated parallax of the inliers was 0.03-0.29 deg on 1024 x 512 panoramas,
+#: whose tiles' central pixel spans 0.35 deg, and 0.15-0.17 at 2048 x 1024 (0.18 deg), over
+#: the default 0.1. The nearest pairs of real pixels, the TUM photographs set into
+#: panoramas 9 cm apart (narrow views of a forward move), have 0.47 at 1024 x 512, 0.36 at
+#: 2048 x 1024 and 0.29 at 4096 x 2048 (0.09 deg): 1.4 to 3.3 pixels. Two views with
+#: XFeat's features count as taken at one place below this many central pixels, and
+#: never above :data:`AT_HOME_MAX_DEG`.
+AT_HOME_PIXELS = 1.2
+#: Parallax that is never "at home", whatever the pixel: the TUM pairs 9 cm apart show
+#: 0.47 deg at 1024 x 512, and with half-size tiles there (0.70 deg a central pixel) 1.2
+#: pixels called pairs up to 0.32 m apart one place.
+AT_HOME_MAX_DEG = 0.4
+
+
+def direction_config_for(camera: Camera, vision: VisionConfig) -> DirectionConfig:
+    """:class:`DirectionConfig` for the features ``vision`` takes from ``camera``'s images.
+
+    XFeat's call two views "at home" below :data:`AT_HOME_PIXELS` pixels of parallax (the
+    central pixel of the tiles, or of the image) up to :data:`AT_HOME_MAX_DEG`, where the
+    default 0.1 deg lies under their own noise: 0.4 deg at 1024 x 512, 0.21 at
+    2048 x 1024. Sub-pixel features keep the default.
+    """
+    config = DirectionConfig()
+    if vision.features.detector != "xfeat":
+        return config
+    if vision.tiles is not None:
+        pixel = 1.0 / max(t.focal for t in make_tiles(camera, vision.tiles))
+    else:
+        cx, cy = camera.width / 2.0, camera.height / 2.0
+        b = camera.bearings_from_pixels(np.array([[cx, cy], [cx + 1.0, cy]]))
+        pixel = math.acos(min(1.0, float(b[0] @ b[1])))
+    at_home = min(AT_HOME_MAX_DEG, max(config.at_home_deg, AT_HOME_PIXELS * math.degrees(pixel)))
+    return replace(config, at_home_deg=at_home)
 
 
 @dataclass(frozen=True)
