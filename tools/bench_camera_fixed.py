@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+import time
 from pathlib import Path
 
 import cv2
@@ -33,7 +34,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from tools.kit import Benchmark, table
-from topo_nav.core.camera_fixed import still_matches
+from topo_nav.core.camera_fixed import MIN_STILL, still_matches
 from topo_nav.core.rotations import rotation_from_rpy
 from topo_nav.progress import progress
 from topo_nav.sim.floorplan import make_world
@@ -192,12 +193,50 @@ def section(args) -> str:
             "two bearings lie within 0.5 deg (`core.camera_fixed.STILL_DEG`), counted after "
             "the check; *> 45 unflagged* = answers over 45 deg off with no flag.",
             "",
-            table(
-                [*HEADER],
-                rows,
-            ),
+            table(HEADER, rows),
+            "",
+            "The check's cost: the follower's match (`match_snapshots`, planar, level check) "
+            "of each pair's views with the check and without, CPU time on one core, the "
+            "median over the pairs of the median of 5 repeats taken in turn, first "
+            f"{args.pairs // 2 or 1} pairs of each set. It runs only where 8 matches are still.",
+            "",
+            table(COST_HEADER, costs(args)),
         ]
     )
+
+
+COST_HEADER = ("pairs", "body", "still matches checked", "with the check (ms)", "without (ms)",
+               "ratio")  # fmt: skip
+
+
+def costs(args) -> list[list[str]]:
+    """Rows of the cost table: the follower's match timed with and without the check."""
+    cam = Equirectangular(*SIZE)
+    on = vision_config_for(cam)
+    off = dataclasses.replace(on, drop_camera_fixed=False)
+    n = args.pairs // 2 or 1
+    out = []
+    for kind, below in (("pair", 0.0), ("near", 0.0), ("pair", 35.0), ("near", 35.0)):
+        ratios, with_, without, checked = [], [], [], 0  # per pair
+        for k, (a, b) in enumerate(views(kind, n, args.seed, below)):
+            cur, home = (snapshot_from_image(x, cam, on, None) for x in (a, b))
+            m = match_snapshots(cur, home, np.random.default_rng(k), off)
+            c, h = m.matched_current_bearings, m.matched_home_bearings
+            checked += int(still_matches(c, h).sum() >= MIN_STILL)
+            t = {True: [], False: []}
+            for _ in range(5):
+                for cfg, key in ((on, True), (off, False)):
+                    t0 = time.process_time()
+                    match_snapshots(cur, home, np.random.default_rng(k), cfg)
+                    t[key].append(time.process_time() - t0)
+            with_.append(np.median(t[True]))
+            without.append(np.median(t[False]))
+            ratios.append(with_[-1] / without[-1])
+        name = {"pair": "start, home", "near": "5 cm apart"}[kind]
+        body = f"to {below:.0f} deg below the horizon" if below else "none"
+        out.append([name, body, f"{checked} of {n}", f"{1e3 * np.median(with_):.1f}",
+                    f"{1e3 * np.median(without):.1f}", f"{np.median(ratios):.2f}x"])  # fmt: skip
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
