@@ -217,7 +217,7 @@ def costs(args) -> list[list[str]]:
     n = args.pairs // 2 or 1
     out = []
     for kind, below in (("pair", 0.0), ("near", 0.0), ("pair", 35.0), ("near", 35.0)):
-        ratios, with_, without, checked = [], [], [], 0  # per pair
+        ratios, with_, without, checked = [], [], [], 0
         for k, (a, b) in enumerate(views(kind, n, args.seed, below)):
             cur, home = (snapshot_from_image(x, cam, on, None) for x in (a, b))
             m = match_snapshots(cur, home, np.random.default_rng(k), off)

@@ -29,7 +29,7 @@ __all__ = ["MIN_MOVING", "MIN_STILL", "STILL_DEG", "fixed_to_camera", "still_mat
 
 #: A match whose two bearings lie closer than this (degrees) did not move in the image:
 #: a keypoint found again one or two pixels off (a 1024 x 512 panorama's tiles hold
-#: 0.28 deg a pixel), not a scene point seen from elsewhere.
+#: 0.28 deg a pixel on average), not a scene point seen from elsewhere.
 STILL_DEG = 0.5
 #: Still matches needed before they are questioned: fewer cannot turn a fit.
 MIN_STILL = 8
