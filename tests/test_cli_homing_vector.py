@@ -293,9 +293,10 @@ def test_xfeat_panoramas_from_one_place_are_at_home_and_5_cm_apart_are_not(capsy
 
 
 def test_the_at_home_parallax_follows_the_features_pixels() -> None:
-    from topo_nav.vision.camera import Equirectangular
+    from topo_nav.vision.camera import Equirectangular, Pinhole
     from topo_nav.vision.direction import AT_HOME_MAX_DEG, DirectionConfig, direction_config_for
-    from topo_nav.vision.matching import vision_config_for
+    from topo_nav.vision.features import FeatureConfig
+    from topo_nav.vision.matching import VisionConfig, vision_config_for
 
     def at_home(width):
         cam = Equirectangular(width, width // 2)
@@ -305,3 +306,8 @@ def test_the_at_home_parallax_follows_the_features_pixels() -> None:
     assert 0.2 < at_home(2048) < 0.22
     assert at_home(1024) == AT_HOME_MAX_DEG  # 1.2 of its pixels would be 0.42
     assert at_home(512) == DirectionConfig().at_home_deg  # RootSIFT: sub-pixel keypoints
+    # XFeat on a pinhole image, untiled: the image's own central pixel (1/500 rad)
+    pinhole = Pinhole(640, 480, np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]]))
+    xfeat = VisionConfig(FeatureConfig(detector="xfeat"))
+    got = direction_config_for(pinhole, xfeat).at_home_deg
+    assert got == pytest.approx(1.2 * np.degrees(1.0 / 500.0), rel=1e-3)
