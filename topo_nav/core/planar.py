@@ -88,16 +88,17 @@ def solve_two_point(
         # x/y when |q00| is the larger coefficient, else y/x: both stay well scaled
         r1 = np.where(big, (-q01 + root) / q00, (-q01 + root) / q11)
         r2 = np.where(big, (-q01 - root) / q00, (-q01 - root) / q11)
-    out = []
-    for r in (r1, r2):
-        x = np.where(big, r, 1.0)
-        y = np.where(big, 1.0, r)
-        out.append(x[:, None] * n[:, 0] + y[:, None] * n[:, 1])
-    v = np.concatenate(out)  # (2K, 4) = scaled (E02, E12, E20, E21)
-    a, b, e20, e21 = v.T
-    phi = np.arctan2(a, -b)  # t ~ (-E12, E02)
-    tx, ty = np.cos(phi), np.sin(phi)
-    theta = np.arctan2(e20 * tx + e21 * ty, e21 * tx - e20 * ty)  # (sin, cos) up to scale
+        # a degenerate sample's infinite root makes inf - inf below: ``ok`` drops it
+        out = []
+        for r in (r1, r2):
+            x = np.where(big, r, 1.0)
+            y = np.where(big, 1.0, r)
+            out.append(x[:, None] * n[:, 0] + y[:, None] * n[:, 1])
+        v = np.concatenate(out)  # (2K, 4) = scaled (E02, E12, E20, E21)
+        a, b, e20, e21 = v.T
+        phi = np.arctan2(a, -b)  # t ~ (-E12, E02)
+        tx, ty = np.cos(phi), np.sin(phi)
+        theta = np.arctan2(e20 * tx + e21 * ty, e21 * tx - e20 * ty)  # (sin, cos) up to scale
     ok = np.isfinite(theta) & np.isfinite(phi) & (np.hypot(a, b) > 1e-12)
     return np.where(ok, theta, np.nan), np.where(ok, phi, np.nan)
 
