@@ -117,6 +117,46 @@ def tile_scale(text: str) -> float:
     return value
 
 
+def mask_rectangle(text: str) -> tuple[float, float, float, float]:
+    """``--mask L,T,R,B``: one rectangle of :mod:`topo_nav.vision.mask`, fractions of the
+    image from 0 to 1."""
+    from ..vision.mask import check_rectangles
+
+    try:
+        values = [float(v) for v in text.split(",")]
+        if len(values) != 4:
+            raise ValueError
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected LEFT,TOP,RIGHT,BOTTOM (four fractions of the image), got {text!r}"
+        ) from None
+    try:
+        return check_rectangles([values])[0]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_mask_argument(p: argparse.ArgumentParser) -> None:
+    """``--mask L,T,R,B``, repeatable (:func:`mask_rectangle`, applied by :func:`with_mask`)."""
+    p.add_argument(
+        "--mask",
+        type=mask_rectangle,
+        action="append",
+        metavar="L,T,R,B",
+        help="a rectangle of the image that shows the robot itself (its chassis, a "
+        "tripod), as fractions of the width and height from the top left: keypoints there "
+        "are dropped; repeat for more (a map keeps its mask for following). Example: "
+        "--mask 0,0.69,1,1 for a panorama's bottom 31%%",
+    )
+
+
+def with_mask(vision: Any, rectangles: list[Any] | None) -> Any:
+    """``vision`` with ``--mask``'s rectangles (None: as it is)."""
+    if not rectangles:
+        return vision
+    return replace(vision, mask_rectangles=tuple(rectangles))
+
+
 def add_tile_scale_argument(p: argparse.ArgumentParser) -> None:
     """``--tile-scale S`` (:func:`tile_scale`, applied by :func:`with_tile_scale`)."""
     p.add_argument(

@@ -14,9 +14,11 @@ from ..errors import InputError
 from ._args import (
     WORLDS,
     LibraryChoices,
+    add_mask_argument,
     add_threads_argument,
     add_tile_scale_argument,
     feature_count,
+    with_mask,
     with_threads,
     with_tile_scale,
 )
@@ -123,6 +125,7 @@ def add_teach_arguments(p: argparse.ArgumentParser, seed_help: str) -> None:
         "--features", type=feature_count, default=None, metavar="N", help="features per image"
     )
     add_tile_scale_argument(p)
+    add_mask_argument(p)
     add_threads_argument(p)
     p.add_argument("--keyframes", action="store_true", help="also write keyframes/<id>.jpg")
     p.add_argument("--seed", type=int, default=0, help=seed_help)
@@ -219,14 +222,14 @@ def builder_config(args: argparse.Namespace, camera: Any) -> Any:
 
     planar = (args.motion or ("planar" if args.world else "general")) == "planar"
     threads = getattr(args, "threads", None)
-    if args.features is None and args.tile_scale is None and threads is None:
+    if args.features is None and args.tile_scale is None and threads is None and not args.mask:
         return MapBuilderConfig(seed=args.seed, planar=planar)  # the camera's measured defaults
     vision = vision_config_for(camera, planar=planar)
     if args.features is not None:
         if args.features < 1:
             raise InputError(f"--features must be a positive count, got {args.features}")
         vision = replace(vision, features=replace(vision.features, max_features=args.features))
-    vision = with_tile_scale(vision, args.tile_scale, camera)
+    vision = with_mask(with_tile_scale(vision, args.tile_scale, camera), args.mask)
     return MapBuilderConfig(seed=args.seed, vision=with_threads(vision, threads))
 
 
@@ -323,6 +326,7 @@ def build_appearance(args: argparse.Namespace, source: Any, described: dict[str,
         ("--motion", args.motion),
         ("--features", args.features),
         ("--tile-scale", args.tile_scale),
+        ("--mask", args.mask),
     ):
         if value is not None:
             raise InputError(f"{flag} needs a camera; --camera none makes no features")
@@ -396,6 +400,7 @@ def run_extend(args: argparse.Namespace, source_of: Any) -> int:
         ("--features", args.features),
         ("--tile-scale", args.tile_scale),
         ("--motion", args.motion),
+        ("--mask", args.mask),
     ):
         if value is not None:
             raise InputError(f"{flag} goes without --extend, which uses the map's own settings")

@@ -11,9 +11,11 @@ import numpy as np
 
 from ..errors import EXIT_NO_ANSWER, InputError
 from ._args import (
+    add_mask_argument,
     add_threads_argument,
     add_tile_scale_argument,
     feature_count,
+    with_mask,
     with_threads,
     with_tile_scale,
 )
@@ -91,6 +93,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--features", type=feature_count, default=None, help="keypoints per image (auto: by camera)"
     )
     add_tile_scale_argument(p)
+    add_mask_argument(p)
     add_threads_argument(p)
     p.add_argument("--seed", type=int, default=0, help="seed of the RANSAC samples")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -156,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
     elif args.features is not None:
         feats = dataclasses.replace(config.features, max_features=args.features)
         config = dataclasses.replace(config, features=feats)
-    config = with_tile_scale(config, args.tile_scale, camera)
+    config = with_mask(with_tile_scale(config, args.tile_scale, camera), args.mask)
     config = with_threads(config, args.threads)
     method = best_method_for(camera, planar=planar) if args.method == "auto" else args.method
     rng = np.random.default_rng(args.seed)

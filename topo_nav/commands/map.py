@@ -61,6 +61,7 @@ def map_info(path: Path) -> dict[str, Any]:
         "edges": m.graph.number_of_edges(),
         "loop_closures": len(m.loop_closures()),
         "camera": {} if m.camera is None else camera_to_dict(m.camera),
+        "mask_rectangles": [list(r) for r in m.vision.mask_rectangles],
         "bytes": bytes_on_disk(path),
         "features_per_node": {
             "median": statistics.median(feats) if feats else 0,
@@ -86,6 +87,14 @@ def _experience_line(counts: dict[str, int]) -> str:
     return f"{sum(counts.values())} snapshots: " + ", ".join(parts)
 
 
+def _mask_lines(rectangles: list[list[float]]) -> list[str]:
+    """The ``mask`` line of ``map info``: the rectangles its views keep no keypoint in."""
+    if not rectangles:
+        return []
+    text = "; ".join(",".join(f"{v:g}" for v in r) for r in rectangles)
+    return [f"mask         {text} (left,top,right,bottom of the image: the robot itself)"]
+
+
 def run_info(args: argparse.Namespace) -> int:
     """Run ``map info``."""
     from ._map_edit import label_lines
@@ -104,6 +113,7 @@ def run_info(args: argparse.Namespace) -> int:
         f"camera       {cam['model']} {cam['width']} x {cam['height']}"
         if cam
         else "camera       none (appearance only: sequence localisation, no homing)",
+        *_mask_lines(info["mask_rectangles"]),
         f"ground truth {len(info['node_poses'])} of {info['nodes']} nodes have a pose",
         f"experiences  {_experience_line(info['experiences'])}",
         *label_lines(info),

@@ -207,6 +207,26 @@ def _gray(image: NDArray[np.uint8], channel_mean: bool = False) -> NDArray[np.ui
     raise ValueError(f"image must have shape (H, W) or (H, W, 3), got {img.shape}")
 
 
+#: Pixels within this many of a filled mask keep no XFeat keypoint: the fill's edge is
+#: fixed to the camera, and XFeat's maxima are 5 x 5 (a corner there peaks within 2).
+FILL_MARGIN_PX = 4
+
+
+def _fill_masked(
+    gray: NDArray[np.uint8], allowed: NDArray[np.uint8]
+) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """``gray`` with the pixels outside ``allowed`` set to the mean of those inside, and
+    ``allowed`` kept :data:`FILL_MARGIN_PX` off them. XFeat normalises its whole input
+    (an instance norm), so a textured body under the mask would change every score of
+    the scene around it."""
+    filled = np.full_like(gray, round(cv2.mean(gray, mask=allowed)[0]))
+    cv2.copyTo(gray, allowed, filled)
+    k = 2 * FILL_MARGIN_PX + 1
+    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+    inner = cv2.erode(allowed, disk, borderType=cv2.BORDER_CONSTANT, borderValue=1)
+    return filled, inner
+
+
 def _detector(config: FeatureConfig, n_features: int) -> cv2.Feature2D:
     if config.detector == "orb":
         return cv2.ORB_create(
@@ -221,7 +241,10 @@ def _detector(config: FeatureConfig, n_features: int) -> cv2.Feature2D:
 
 
 def extract_features(
-    image: NDArray[np.uint8], config: FeatureConfig = FeatureConfig(), wrap: bool = False
+    image: NDArray[np.uint8],
+    config: FeatureConfig = FeatureConfig(),
+    wrap: bool = False,
+    keep: NDArray[np.bool_] | None = None,
 ) -> Features:
     """Detect and describe keypoints of one image.
 
@@ -236,6 +259,9 @@ def extract_features(
         it is padded with wrapped columns before detection, keypoints are mapped back
         modulo the width and only those from the original span are kept, so a corner
         on the seam is found once and described with its true neighbourhood.
+    keep : ndarray, bool, shape (H, W), optional
+        Pixels that may hold a keypoint (:mod:`topo_nav.vision.mask`: not the robot
+        itself); the budget goes to them, the strongest there first. None: anywhere.
 
     Returns
     -------
@@ -245,8 +271,15 @@ def extract_features(
     gray = _gray(image, channel_mean=config.detector == "xfeat")
     w = gray.shape[1]
     margin = min(config.wrap_margin_px, w) if wrap else 0
+    if keep is not None and np.shape(keep) != gray.shape:
+        raise ValueError(f"keep must have the image's shape {gray.shape}, got {np.shape(keep)}")
+    allowed = None if keep is None else np.asarray(keep, dtype=np.uint8)
+    if allowed is not None and config.detector == "xfeat" and allowed.any():
+        gray, allowed = _fill_masked(gray, allowed)
     if wrap:
         gray = np.concatenate([gray[:, w - margin :], gray, gray[:, :margin]], axis=1)
+        if allowed is not None:
+            allowed = np.concatenate([allowed[:, w - margin :], allowed, allowed[:, :margin]], 1)
     # Ask for more when padded so the crop still leaves ``max_features``.
     asked = int(np.ceil(config.max_features * gray.shape[1] / w))
     shrink = None
@@ -254,14 +287,21 @@ def extract_features(
         size = tuple(max(16, round(n * config.detect_scale)) for n in gray.shape[::-1])
         shrink = np.divide(size, gray.shape[::-1])  # (x, y) resized over full pixels
         gray = cv2.resize(gray, size, interpolation=cv2.INTER_AREA)
+        if allowed is not None:
+            allowed = cv2.resize(allowed, size, interpolation=cv2.INTER_NEAREST)
     d = DESCRIPTOR_SIZE[config.detector]
     dtype = DESCRIPTOR_DTYPE[config.detector]
     if config.detector == "xfeat":
         from .xfeat import detect_xfeat
 
-        px, response, desc = detect_xfeat(gray, asked, config.threads)
+        px, response, desc = detect_xfeat(gray, asked, config.threads, allowed)
     else:
-        kps, desc = _detector(config, asked).detectAndCompute(gray, None)
+        n = asked
+        if allowed is not None:  # SIFT keeps its best before its mask: ask it for all;
+            # ORB shares its budget among its levels' masked areas: ask for it there
+            share = max(float(np.count_nonzero(allowed)) / allowed.size, 1e-3)
+            n = int(np.ceil(asked / share)) if config.detector == "orb" else 0
+        kps, desc = _detector(config, n).detectAndCompute(gray, allowed)
         if not kps or desc is None:
             return Features(np.zeros((0, 2)), np.zeros((0, d), dtype=dtype), config.detector)
         if config.detector == "rootsift":

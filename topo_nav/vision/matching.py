@@ -23,6 +23,7 @@ from ..core.epipolar import reject_outliers
 from ..core.snapshot import Snapshot
 from .camera import Camera, Equirectangular, Pinhole, check_image
 from .features import FeatureConfig, extract_features, match_features
+from .mask import Rectangle, check_rectangles, image_keep, outside_mask
 from .tiles import FISHEYE_FAN, TileConfig, make_tiles, tiled_features
 
 MIN_BISECTOR = 4  # the 3-D homing law needs four landmarks
@@ -66,6 +67,9 @@ class VisionConfig:
         Detect on perspective tiles of the image (:func:`topo_nav.vision.tiles.tiled_features`,
         ``features.max_features`` shared among them) instead of on the image itself; a
         plain dict (as a saved map holds it) is read as a ``TileConfig``.
+    mask_rectangles : tuple of (left, top, right, bottom)
+        Where the image shows the robot itself, in fractions of its width and height
+        (:mod:`topo_nav.vision.mask`): no keypoint is detected there; () masks nothing.
     """
 
     features: FeatureConfig = field(default_factory=FeatureConfig)
@@ -77,8 +81,10 @@ class VisionConfig:
     pairs: str = "ring"
     max_iterations: int = 2000
     tiles: TileConfig | None = None
+    mask_rectangles: tuple[Rectangle, ...] = ()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "mask_rectangles", check_rectangles(self.mask_rectangles))
         if isinstance(self.tiles, dict):  # from dataclasses.asdict, e.g. a saved map
             object.__setattr__(self, "tiles", TileConfig(**self.tiles))
         if self.tiles is not None and not isinstance(self.tiles, TileConfig):
@@ -326,14 +332,21 @@ def snapshot_from_image(
     fisheye's keypoints outside its image circle are dropped; with ``config.tiles`` the
     features come from perspective tiles of the image instead. ``thumbnail_width`` None
     makes no thumbnail (a query view: the follower's frames, relocalisation).
-    ``pose`` is the ground truth where the source has one (evaluation only).
+    ``pose`` is the ground truth where the source has one (evaluation only). No keypoint
+    lies in ``config.mask_rectangles`` (the robot itself): detection keeps off them.
     """
     if config.tiles is not None:  # tiled_features checks the image's size itself
-        feats, bearings = tiled_features(image, camera, config.features, config.tiles)
+        feats, bearings = tiled_features(
+            image, camera, config.features, config.tiles, config.mask_rectangles
+        )
         px, desc = feats.keypoints_px, feats.descriptors
     else:
         check_image(camera, image)
-        feats = extract_features(image, config.features, wrap=isinstance(camera, Equirectangular))
+        keep = None
+        if config.mask_rectangles:
+            keep = image_keep(camera.width, camera.height, config.mask_rectangles)
+        wrap = isinstance(camera, Equirectangular)
+        feats = extract_features(image, config.features, wrap=wrap, keep=keep)
         px, desc = feats.keypoints_px, feats.descriptors
         in_field = getattr(camera, "in_field", None)
         if in_field is not None and len(feats):
@@ -343,6 +356,9 @@ def snapshot_from_image(
             bearings = camera.bearings_from_pixels(px) @ camera.body_from_camera.T
         else:
             bearings = np.zeros((0, 3))
+    if config.mask_rectangles:
+        keep = outside_mask(px, camera.width, camera.height, config.mask_rectangles)
+        px, desc, bearings = px[keep], desc[keep], bearings[keep]
     return Snapshot(
         keypoints_px=px,
         bearings=bearings,

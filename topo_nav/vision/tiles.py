@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from .camera import BODY_FROM_OPTICAL, PIXEL_CENTRE, Camera, Equirectangular, check_image
 from .features import DESCRIPTOR_DTYPE, DESCRIPTOR_SIZE, FeatureConfig, Features, extract_features
+from .mask import Rectangle, keep_pixels
 from .parallel import split_map
 
 MIN_TILE_SCALE, MAX_TILE_SCALE = 0.1, 4.0  # bounds of TileConfig.scale
@@ -193,18 +194,37 @@ def resample_tiles(image: NDArray[np.uint8], tiles: tuple[Tile, ...]) -> list[ND
 
 
 def _detect_tiles(
-    image: NDArray[np.uint8], ring: tuple[Tile, ...], config: FeatureConfig, threads: int
+    image: NDArray[np.uint8],
+    ring: tuple[Tile, ...],
+    config: FeatureConfig,
+    threads: int,
+    keep: tuple[NDArray[np.bool_] | None, ...],
 ) -> list[Features]:
-    """Each tile's features (``config`` a tile's), on up to ``threads`` threads
-    (:func:`~topo_nav.vision.parallel.split_map`); a tile gets ``threads // workers`` of
-    them (XFeat's intra-op threads)."""
+    """Each tile's features (``config`` a tile's; ``keep`` each tile's pixels that may hold
+    one), on up to ``threads`` threads (:func:`~topo_nav.vision.parallel.split_map`); a
+    tile gets ``threads // workers`` of them (XFeat's intra-op threads)."""
     workers = max(1, min(int(threads), len(ring)))
     per_tile = replace(config, threads=max(1, int(threads) // workers))
 
-    def detect(run: Sequence[Tile]) -> list[Features]:
-        return [extract_features(resample_tile(image, t), per_tile) for t in run]
+    def detect(run: Sequence[tuple[Tile, NDArray[np.bool_] | None]]) -> list[Features]:
+        return [extract_features(resample_tile(image, t), per_tile, keep=k) for t, k in run]
 
-    return split_map(detect, ring, workers)
+    return split_map(detect, list(zip(ring, keep, strict=True)), workers)
+
+
+@functools.lru_cache(maxsize=8)
+def _tile_keep(
+    camera: Camera, config: TileConfig, rectangles: tuple[Rectangle, ...]
+) -> tuple[NDArray[np.bool_] | None, ...]:
+    """Each tile's pixels that see the source outside the mask ``rectangles`` (cached)."""
+    out = []
+    for t in make_tiles(camera, config):
+        src = np.stack([t.map_x, t.map_y], axis=-1).astype(np.float64) + PIXEL_CENTRE
+        k = keep_pixels(src, camera.width, camera.height, rectangles)
+        if k is not None:
+            k.setflags(write=False)
+        out.append(k)
+    return tuple(out)
 
 
 def tiled_features(
@@ -212,6 +232,7 @@ def tiled_features(
     camera: Camera,
     features: FeatureConfig | None = None,
     tiles: TileConfig | None = None,
+    mask_rectangles: tuple[Rectangle, ...] = (),
 ) -> tuple[Features, NDArray[np.float64]]:
     """Features detected on perspective tiles of ``image``, and their body bearings ``(N, 3)``.
 
@@ -220,7 +241,9 @@ def tiled_features(
     equally among the tiles, and ``features.threads`` detect tiles side by side
     (:func:`_detect_tiles`). Keypoints are in source-image pixels (centres at
     i + 0.5), strongest (per tile) first; each appears once (the sector rule of this
-    module's docstring); a tile's keypoints outside the source's field are dropped.
+    module's docstring); a tile's keypoints outside the source's field are dropped, and
+    none is detected where a tile sees the source in ``mask_rectangles``
+    (:mod:`~topo_nav.vision.mask`, the robot itself).
     """
     check_image(camera, image)
     features = FeatureConfig() if features is None else features
@@ -228,7 +251,8 @@ def tiled_features(
     ring = make_tiles(camera, tiles)
     per_tile = replace(features, max_features=max(1, math.ceil(features.max_features / len(ring))))
     px_out, desc_out, bear_out = [], [], []
-    found = _detect_tiles(image, ring, per_tile, features.threads)
+    keep = _tile_keep(camera, tiles, mask_rectangles)
+    found = _detect_tiles(image, ring, per_tile, features.threads, keep)
     for k, (tile, f) in enumerate(zip(ring, found, strict=True)):
         if len(f) == 0:
             continue

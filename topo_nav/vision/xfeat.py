@@ -153,7 +153,10 @@ def _heatmap(cells: NDArray[np.float32]) -> tuple[NDArray[np.float32], NDArray[n
 
 
 def detect_xfeat(
-    image: NDArray[np.uint8], top_k: int, threads: int = 1
+    image: NDArray[np.uint8],
+    top_k: int,
+    threads: int = 1,
+    keep: NDArray[np.generic] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float32]]:
     """XFeat keypoints of one image: ``(keypoints_px (N, 2), scores (N,), descriptors (N, 64))``.
 
@@ -165,6 +168,9 @@ def detect_xfeat(
         Most keypoints returned, best score first.
     threads : int
         onnxruntime's intra-op threads (pin to 1 where other work shares the cores).
+    keep : ndarray, shape (H, W), optional
+        Non-zero where a keypoint may lie (its pixel of ``image``); the ``top_k`` are the
+        best of those. None: anywhere.
 
     Returns
     -------
@@ -176,6 +182,8 @@ def detect_xfeat(
     h0, w0 = grey.shape
     if min(h0, w0) < 1:
         raise ValueError(f"xfeat needs a non-empty image, got {w0} x {h0} pixels")
+    if keep is not None and np.shape(keep) != (h0, w0):
+        raise ValueError(f"keep must have the image's shape {(h0, w0)}, got {np.shape(keep)}")
     hh, ww = (max(_MIN_SIDE, (n // 32) * 32) for n in (h0, w0))
     if (hh, ww) != (h0, w0):
         grey = cv2.resize(grey, (ww, hh), interpolation=cv2.INTER_LINEAR)
@@ -194,6 +202,10 @@ def detect_xfeat(
     coarse_x, coarse_y = (xs * (ww / 8.0) / (ww - 1.0)) - 0.5, (ys * (hh / 8.0) / (hh - 1.0)) - 0.5
     scores = near * _sample(rel[0], coarse_x, coarse_y, cubic=False)[:, 0]
     scores[(xs == 0) & (ys == 0)] = -1.0  # XFeat's padding marker: its (0, 0) is never kept
+    if keep is not None:
+        col = np.minimum(((xs + 0.5) * (w0 / ww)).astype(np.int64), w0 - 1)
+        row = np.minimum(((ys + 0.5) * (h0 / hh)).astype(np.int64), h0 - 1)
+        scores[np.asarray(keep)[row, col] == 0] = -1.0
     order = np.argsort(-scores, kind="stable")[: int(top_k)]
     order = order[scores[order] > 0.0]  # none where every maximum scores 0 (an edge's)
     xs, ys, scores = xs[order], ys[order], scores[order]
