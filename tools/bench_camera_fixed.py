@@ -9,9 +9,11 @@ there; the default tiles of 90 deg see from 45 deg below the horizon up, more in
 corners), darkened and noised with each view (exposure 0.9 and 2 grey levels of noise on
 the current view, as the scene). Each pair goes through ``homing-vector``'s path (the match
 verified under the general model, `planar-2pt-refined`, the panorama's gate and flags) and
-the follower's (the match verified under the planar model and its level check). Two views
+the follower's (the match verified under the planar model and its level check), with the
+check and without, and with the body's rows masked (``--mask``, ``vision.mask``: the
+rectangle from the body's top edge, less 1% of the height, to the bottom). Two views
 taken at one pose and heading, and 5 cm apart, check that the still matches of a static
-scene are kept: *at home* must stay an answer (``homing-vector`` calls it below 1.5 of
+scene are kept: *at home* must stay an answer (``homing-vector`` calls it below 1.2 of
 the tiles' central pixels of parallax, ``direction_config_for``; the follower, which
 steps by the homing law there, at 0.1 deg). A refusal counts 90 deg; at one pose,
 anything but "at home" counts 90, and 5 cm apart "at home" counts 90. Rendered: a
@@ -118,7 +120,15 @@ def truth(cur, home) -> np.ndarray:
     return v / max(np.linalg.norm(v), 1e-12)
 
 
-def run(kind: str, n: int, seed: int, below_deg: float, path: str, check: bool) -> list:
+def body_mask(below_deg: float) -> tuple[tuple[float, float, float, float], ...]:
+    """The ``--mask`` of a body up to ``below_deg`` below the horizon, 1% of the height
+    to spare."""
+    return ((0.0, (90.0 + below_deg) / 180.0 - 0.01, 1.0, 1.0),)
+
+
+def run(
+    kind: str, n: int, seed: int, below_deg: float, path: str, check: bool, mask: bool = False
+) -> list:
     """Each pair's row: error (deg), flagged, still matches, matches dropped as fixed."""
     cam = Equirectangular(*SIZE)
     vision = vision_config_for(cam)
@@ -127,6 +137,8 @@ def run(kind: str, n: int, seed: int, below_deg: float, path: str, check: bool) 
         vision = dataclasses.replace(vision, planar=False)
         direction = direction_config_for(cam, vision)
     vision = dataclasses.replace(vision, drop_camera_fixed=check)
+    if mask:
+        vision = dataclasses.replace(vision, mask_rectangles=body_mask(below_deg))
     method = best_method_for(cam)
     poses = poses_of(kind, n, seed)
     out = []
@@ -176,9 +188,11 @@ def section(args) -> str:
         for kind, below in sets:
             body = f"to {below:.0f} deg below the horizon" if below else "none"
             name = {"pair": "start, home", "home": "one pose twice", "near": "5 cm apart"}[kind]
-            for check in (False, True):
-                r = run(kind, args.pairs, args.seed, below, path, check)
-                mark = "**on**" if check else "off"
+            for check, mask in ((False, False), (True, False), (True, True)):
+                if mask and not below:
+                    continue
+                r = run(kind, args.pairs, args.seed, below, path, check, mask)
+                mark = ("**on**" if check else "off") + (", body masked" if mask else "")
                 rows.append([path, name, body, mark, *cells(r)])
     return "\n".join(
         [
@@ -201,8 +215,43 @@ def section(args) -> str:
             f"{args.pairs // 2 or 1} pairs of each set. It runs only where 8 matches are still.",
             "",
             table(COST_HEADER, costs(args)),
+            "",
+            "The mask's cost: a view (`snapshot_from_image`, the default XFeat tiles) of the "
+            "home panoramas with the body to 35 deg below the horizon, with the body's rows "
+            "masked and without, CPU time on one core, the median over the pairs of the "
+            f"median of 5 repeats taken in turn, first {args.pairs // 2 or 1} pairs; "
+            "keypoints a view (median).",
+            "",
+            table(MASK_COST_HEADER, [mask_costs(args)]),
         ]
     )
+
+
+MASK_COST_HEADER = ("views", "masked (ms)", "not masked (ms)", "ratio", "keypoints masked",
+                    "keypoints not masked")  # fmt: skip
+
+
+def mask_costs(args) -> list[str]:
+    """The row of the mask's cost table: a view's time with and without the body's mask."""
+    cam = Equirectangular(*SIZE)
+    plain = vision_config_for(cam)
+    masked = dataclasses.replace(plain, mask_rectangles=body_mask(35.0))
+    n = args.pairs // 2 or 1
+    times, kept = {True: [], False: []}, {True: [], False: []}
+    for _, home in views("pair", n, args.seed, 35.0):
+        t = {True: [], False: []}
+        for _ in range(5):
+            for cfg, key in ((masked, True), (plain, False)):
+                t0 = time.process_time()
+                view = snapshot_from_image(home, cam, cfg, None)
+                t[key].append(time.process_time() - t0)
+                kept[key].append(len(view))
+        for key in (True, False):
+            times[key].append(np.median(t[key]))
+    ratio = np.median(np.divide(times[True], times[False]))
+    ms = [f"{1e3 * np.median(times[k]):.1f}" for k in (True, False)]
+    count = [f"{np.median(kept[k]):.0f}" for k in (True, False)]
+    return [str(n), *ms, f"{ratio:.2f}x", *count]
 
 
 COST_HEADER = ("pairs", "body", "still matches checked", "with the check (ms)", "without (ms)",
