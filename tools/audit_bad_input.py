@@ -731,6 +731,14 @@ def cases(work: Path) -> list[Case]:
             [*hv, a, a2, "--camera", eq, "--threads", value], names="threads")  # fmt: skip
     add("hv-threads-ok", "--threads 2", [*hv, a, a2, "--camera", eq, "--threads", "2", "--json"],
         expect="ok", check=strict_json)  # fmt: skip
+    for value in ("0,0.5,1", "0,0.5,1.5,1", "nan,0,1,1", "0.5,0,0.5,1", "a,b,c,d", ""):
+        add(f"hv-mask{value or 'empty'}", f"--mask {value!r}",
+            [*hv, a, a2, "--camera", eq, "--mask", value], names="--mask")  # fmt: skip
+    add("hv-mask-all", "--mask over the whole image", [*hv, a, a2, "--camera", eq, "--mask",
+        "0,0,1,1", "--json"], expect="ok", codes=(3,), check=strict_json)  # fmt: skip
+    add("hv-mask-ok", "--mask of the bottom third, twice",
+        [*hv, a, a2, "--camera", eq, "--mask", "0,0.67,1,1", "--mask", "0,0.6,0.1,0.7",
+         "--json"], expect="ok", check=strict_json)  # fmt: skip
     add("hv-unkcam", "unknown camera name", [*hv, a, a2, "--camera", "kaleidoscope"],
         names="kaleidoscope")  # fmt: skip
     add("hv-camsize", "equirect:0x0", [*hv, a, a2, "--camera", "equirect:0x0"], names="0x0")
@@ -867,6 +875,12 @@ def cases(work: Path) -> list[Case]:
         add(f"mb-poses-{name.split('.')[0]}", f"--poses {name}",
             [*mb, *dsimg, "--poses", path, *dscam, "--out", out / f"p{name}", "--no-log"],
             names=name, check=unchanged(path))  # fmt: skip
+    add("mb-mask-bad", "--mask 0,1,1,0.5", [*mb, *dsimg, *dscam, "--mask", "0,1,1,0.5",
+        "--out", out / "x", "--no-log"], names="--mask")  # fmt: skip
+    good = m / "good"
+    shutil.copytree(AM, good)
+    add("mb-mask-extend", "--mask with --extend", [*mb, *dsimg, *dscam, "--mask", "0,0.5,1,1",
+        "--extend", good, "--no-log"], names="--mask", check=unchanged(good))  # fmt: skip
     add("mb-feat-0", "--features 0", [*mb, *dsimg, *dscam, "--features", "0", "--out",
         out / "x", "--no-log"], names="--features")  # fmt: skip
     for step in ("0", "-1", "nan", "inf", "1e-9"):
