@@ -33,6 +33,7 @@ from ._kinds import (
     kind_of_descriptors,
     same_family,
 )
+from .mask import fill_masked
 from .parallel import blas_threads, split_map
 
 __all__ = [
@@ -207,26 +208,6 @@ def _gray(image: NDArray[np.uint8], channel_mean: bool = False) -> NDArray[np.ui
     raise ValueError(f"image must have shape (H, W) or (H, W, 3), got {img.shape}")
 
 
-#: Pixels within this many of a filled mask keep no XFeat keypoint: the fill's edge is
-#: fixed to the camera, and XFeat's maxima are 5 x 5 (a corner there peaks within 2).
-FILL_MARGIN_PX = 4
-
-
-def _fill_masked(
-    gray: NDArray[np.uint8], allowed: NDArray[np.uint8]
-) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
-    """``gray`` with the pixels outside ``allowed`` set to the mean of those inside, and
-    ``allowed`` kept :data:`FILL_MARGIN_PX` off them. XFeat normalises its whole input
-    (an instance norm), so a textured body under the mask would change every score of
-    the scene around it."""
-    filled = np.full_like(gray, round(cv2.mean(gray, mask=allowed)[0]))
-    cv2.copyTo(gray, allowed, filled)
-    k = 2 * FILL_MARGIN_PX + 1
-    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
-    inner = cv2.erode(allowed, disk, borderType=cv2.BORDER_CONSTANT, borderValue=1)
-    return filled, inner
-
-
 def _detector(config: FeatureConfig, n_features: int) -> cv2.Feature2D:
     if config.detector == "orb":
         return cv2.ORB_create(
@@ -275,7 +256,7 @@ def extract_features(
         raise ValueError(f"keep must have the image's shape {gray.shape}, got {np.shape(keep)}")
     allowed = None if keep is None else np.asarray(keep, dtype=np.uint8)
     if allowed is not None and config.detector == "xfeat" and allowed.any():
-        gray, allowed = _fill_masked(gray, allowed)
+        gray, allowed = fill_masked(gray, allowed)
     if wrap:
         gray = np.concatenate([gray[:, w - margin :], gray, gray[:, :margin]], axis=1)
         if allowed is not None:

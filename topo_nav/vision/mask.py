@@ -23,6 +23,7 @@ import functools
 import math
 from collections.abc import Iterable
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -93,3 +94,23 @@ def image_keep(width: int, height: int, rectangles: tuple[Rectangle, ...]) -> ND
     keep = keep.reshape(height, width)
     keep.setflags(write=False)
     return keep
+
+
+#: Pixels within this many of a filled mask keep no XFeat keypoint: the fill's edge is
+#: fixed to the camera, and XFeat's maxima are 5 x 5 (a corner there peaks within 2).
+FILL_MARGIN_PX = 4
+
+
+def fill_masked(
+    gray: NDArray[np.uint8], allowed: NDArray[np.uint8]
+) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """``gray`` with the pixels outside ``allowed`` set to the mean of those inside, and
+    ``allowed`` kept :data:`FILL_MARGIN_PX` off them. XFeat normalises its whole input
+    (an instance norm), so a textured body under the mask would change every score of
+    the scene around it."""
+    filled = np.full_like(gray, round(cv2.mean(gray, mask=allowed)[0]))
+    cv2.copyTo(gray, allowed, filled)
+    k = 2 * FILL_MARGIN_PX + 1
+    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+    inner = cv2.erode(allowed, disk, borderType=cv2.BORDER_CONSTANT, borderValue=1)
+    return filled, inner
