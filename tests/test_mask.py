@@ -4,6 +4,7 @@ view's budget spent on the scene, kept by a map, and one-line errors for bad one
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import cv2
@@ -11,6 +12,7 @@ import numpy as np
 import pytest
 
 from topo_nav.cli import main
+from topo_nav.errors import InputError
 from topo_nav.mapping.store import load_map
 from topo_nav.vision.camera import Equirectangular, Pinhole
 from topo_nav.vision.features import FeatureConfig, extract_features
@@ -68,6 +70,8 @@ def test_rectangles_are_checked_and_kept_as_tuples() -> None:
         ([[0, float("nan"), 1, 1]], "fractions of the image from 0 to 1"),
         ([[0.5, 0, 0.4, 1]], "left < right and top < bottom"),
         ("0,0,1,1", "must be a list of rectangles"),
+        (5, "must be a list of rectangles"),
+        (None, "must be a list of rectangles"),
     ):
         with pytest.raises(ValueError, match=message):
             VisionConfig(mask_rectangles=bad)
@@ -185,6 +189,15 @@ def test_a_map_keeps_its_mask_and_refuses_one_with_extend_or_no_camera(capsys, t
     assert main(["map", "info", str(out)]) == 0
     assert "mask         0,0.7,1,1; 0.9,0,1,0.2 (left,top" in capsys.readouterr().out
     before = (out / "map.json").read_bytes()
+    bad = tmp_path / "bad"
+    shutil.copytree(out, bad)
+    doc = json.loads((bad / "map.json").read_text())
+    for value, message in (([[0, 0.7, 1.5, 1]], "from 0 to 1"), (7, "a list of rectangles")):
+        doc["vision"]["mask_rectangles"] = value
+        (bad / "map.json").write_text(json.dumps(doc))
+        with pytest.raises(InputError, match=f"map.json: vision: .*{message}") as exc:
+            load_map(bad)
+        assert "\n" not in str(exc.value)
     frames = tmp_path / "frames"
     frames.mkdir()
     for k in range(2):

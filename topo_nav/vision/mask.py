@@ -33,7 +33,7 @@ Rectangle = tuple[float, float, float, float]
 def check_rectangles(rectangles: Iterable[Iterable[float]]) -> tuple[Rectangle, ...]:
     """``rectangles`` as a tuple of ``(left, top, right, bottom)`` floats (a saved map's
     lists of lists included); ``ValueError`` (one line) for anything else."""
-    if isinstance(rectangles, str | bytes):
+    if isinstance(rectangles, str | bytes) or not isinstance(rectangles, Iterable):
         raise ValueError(f"mask_rectangles must be a list of rectangles, got {rectangles!r}")
     out = []
     for r in rectangles:
