@@ -281,7 +281,7 @@ def extract_features(
         if allowed is not None:  # SIFT keeps its best before its mask: ask it for all;
             # ORB shares its budget among its levels' masked areas: ask for it there
             share = max(float(np.count_nonzero(allowed)) / allowed.size, 1e-3)
-            n = int(np.ceil(asked / share)) if config.detector == "orb" else 0
+            n = min(int(np.ceil(asked / share)), MAX_FEATURES) if config.detector == "orb" else 0
         kps, desc = _detector(config, n).detectAndCompute(gray, allowed)
         if not kps or desc is None:
             return Features(np.zeros((0, 2)), np.zeros((0, d), dtype=dtype), config.detector)
