@@ -144,8 +144,8 @@ def add_mask_argument(p: argparse.ArgumentParser) -> None:
         action="append",
         metavar="L,T,R,B",
         help="a rectangle of the image that shows the robot itself (its chassis, a "
-        "tripod), as fractions of the width and height from the top left: keypoints there "
-        "are dropped; repeat for more (a map keeps its mask for following). Example: "
+        "tripod), as fractions of the width and height from the top left: no keypoint is "
+        "detected there; repeat for more (a map keeps its mask for following). Example: "
         "--mask 0,0.69,1,1 for a panorama's bottom 31%%",
     )
 
