@@ -503,8 +503,9 @@ def test_a_pinhole_answer_from_few_of_its_matches_is_flagged() -> None:
     )
     assert pinhole.flags(replace(few, inlier_ratio=0.12)) == ()
     assert len(pinhole.flags(Confidence(40, 0.08, float("nan")))) == 1  # no votes
-    assert flags_for(Equirectangular(512, 256)) is DEFAULT_FLAGS
-    assert DEFAULT_FLAGS.flags(few) == ()
+    pano = flags_for(Equirectangular(512, 256))
+    assert (pano.min_inlier_ratio, pano.max_sign_p) == (0.0, DEFAULT_FLAGS.max_sign_p)
+    assert pano.flags(few) == () and DEFAULT_FLAGS.flags(few) == ()
     with pytest.raises(ValueError, match=r"min_inlier_ratio must lie in \[0, 1\], got 1.5"):
         FlagChecks(min_inlier_ratio=1.5)
 

@@ -567,7 +567,9 @@ def test_a_short_spell_without_direction_waits_then_goes_on(monkeypatch, staged)
 
 def test_the_follower_asks_its_cameras_gate_and_flags(monkeypatch):
     """As ``homing-vector`` does: a pinhole's follower flags a direction whose matches
-    share too little (``flags_for``); a follower without a camera takes the defaults."""
+    share too little (``flags_for``); a follower without a camera takes the defaults. A
+    follower that steps on a flagged answer (``on_flagged="step"``, the default) does not
+    search for a reversed rival; one that takes flags as no direction does."""
     from topo_nav.navigation.perception import VisionPerception
     from topo_nav.vision.camera import Equirectangular, Pinhole
     from topo_nav.vision.confidence import (
@@ -596,8 +598,14 @@ def test_the_follower_asks_its_cameras_gate_and_flags(monkeypatch):
         robot = FakeRobot(*NODES["0"], yaw=0.5)
         follower = RouteFollower(FakeMap(NODES, EDGES), robot, VisionPerception(camera),
                                  nearest_node(robot))  # fmt: skip
-        assert follower.gate is gate_for(camera) and follower.flags is flags_for(camera)
+        assert follower.gate is gate_for(camera)
+        assert follower.flags == replace(flags_for(camera), max_rival_share=math.inf)
         assert bool(follower.flags.flags(few)) is flagged, camera
+        wary = FollowConfig(on_flagged="no-direction")
+        careful = RouteFollower(FakeMap(NODES, EDGES), robot, VisionPerception(camera),
+                                nearest_node(robot), wary)  # fmt: skip
+        assert careful.flags is flags_for(camera)
+    assert math.isfinite(flags_for(Equirectangular(64, 32)).max_rival_share)
 
 
 def test_by_default_no_direction_falls_back_to_the_law(monkeypatch):

@@ -32,7 +32,9 @@ The sets:
   held-back panoramas' pairs (not in the default ``--sets``; section
   ``gate-tum-pano-far``). Each answer also gets the share of its matches that lie within
   1 deg of the two views' true epipolar geometry (motion capture): how much of the scene
-  the views share.
+  the views share. This set's run also chooses the reversed-rival flag
+  (``FlagChecks.max_rival_share``) on the odd frames' pairs of both real panorama sets
+  and reports it on the even frames' and on the pairs between (:func:`rival_split`).
 
 Each rendered set pools ``--draws`` draws of ``--pairs`` pairs (seeds ``--seed`` on), so
 that a rare wrong answer of one draw of poses is seen.
@@ -72,18 +74,22 @@ from bench_real_pairs import DEFAULT_DATA, FeatureSpec, angle_deg, render_views 
 
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.core.epipolar import angular_residuals  # noqa: E402
+from topo_nav.core.rival import inlier_parallax_deg, reversed_rival_share  # noqa: E402
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.io.tum import load_tum, true_direction  # noqa: E402
 from topo_nav.vision.camera import Camera, Equirectangular  # noqa: E402
 from topo_nav.vision.confidence import (  # noqa: E402
     DEFAULT_FLAGS,
     PINHOLE_MIN_INLIER_RATIO,
+    UPRIGHT_MAX_RIVAL_SHARE,
+    UPRIGHT_RIVAL_MIN_PARALLAX_DEG,
     WRONG_ANSWER_CHECKS,
     FlagChecks,
     flags_for,
     sign_p_value,
 )
 from topo_nav.vision.direction import (  # noqa: E402
+    UPRIGHT_METHODS,
     Confidence,
     ConfidenceGate,
     DirectionConfig,
@@ -110,6 +116,11 @@ XFEAT_MIN_COSINE = 0.82
 #: Lowe's ratio for ``tum-xfeat-ratio``: the ratio of the best tiled RootSIFT the real
 #: panoramas found (issue 19's table).
 XFEAT_RATIO = 0.9
+#: The rival share every upright answer is searched to (``at_least``): below it the
+#: figure is a lower bound, so flags at this share or above can be judged on it.
+RIVAL_FLOOR = 0.6
+#: The share of right answers of the choosing part the reversed-rival flag may flag.
+RIVAL_BUDGET = 0.05
 
 
 @dataclass
@@ -121,7 +132,8 @@ class Outcome:
     err: float | None
     conf: Confidence | None
     matches: int
-    ms: tuple[float, ...] = (math.nan,) * 3  # today's gate, shipped without backward, shipped
+    # today's gate, shipped without backward, shipped, shipped with its flags
+    ms: tuple[float, ...] = (math.nan,) * 4
     on_truth: float = math.nan  # share of the matches on the true epipolar geometry
 
 
@@ -136,24 +148,36 @@ def solve(c, h, method: str, rng: np.random.Generator) -> tuple[np.ndarray | Non
         raise NoDirection("at home")
     # As the gate does it, with the answer's rotation (the levelled check of a refined pose).
     back = backward_deg(vm, method, None, DirectionConfig(), d.vector, d.rotation)
-    return d.vector, replace(d.confidence, backward_deg=back)
+    rival = math.nan
+    parallax = inlier_parallax_deg(d.rotation, d.vector, c, h)
+    if method in UPRIGHT_METHODS and parallax >= UPRIGHT_RIVAL_MIN_PARALLAX_DEG:
+        # searched to RIVAL_FLOOR, the shipped flag's share or less
+        heading = math.atan2(d.vector[1], d.vector[0])
+        k, draw = d.confidence.inliers, np.random.default_rng([n, d.confidence.inliers])
+        rival = reversed_rival_share(c, h, heading, k, draw, at_least=RIVAL_FLOOR)
+    return d.vector, replace(d.confidence, backward_deg=back, rival_share=rival)
 
 
 def gate_times(c, h, method: str, seed, camera: Camera) -> tuple[float, ...]:
     """CPU ms of one gated direction with today's gate, the shipped one without its
-    forward-backward check and the shipped one, each the best of two interleaved runs
-    (the machine is shared)."""
+    forward-backward check, the shipped one, and the shipped one with the shipped flags
+    (the reversed rival's search where they ask for it), each the best of two
+    interleaved runs (the machine is shared)."""
     n = len(c)
     snaps = [Snapshot(np.zeros((n, 2)), b, np.zeros((n, 32), np.uint8)) for b in (c, h)]
     ids = np.arange(n)
     vm = ViewMatch(*snaps, np.stack([ids, ids], axis=1), np.ones(n, bool))
-    best = [np.inf, np.inf, np.inf]
-    shipped = gate_for(camera)
+    best = [np.inf] * 4
+    shipped, flags = gate_for(camera), flags_for(camera)
+    runs = ((TODAY, DEFAULT_FLAGS), (replace(shipped, max_backward_deg=math.inf), DEFAULT_FLAGS),
+            (shipped, DEFAULT_FLAGS), (shipped, flags))  # fmt: skip
     for _ in range(2):
-        for k, gate in enumerate((TODAY, replace(shipped, max_backward_deg=math.inf), shipped)):
+        for k, (gate, flag) in enumerate(runs):
             t = time.process_time()
             try:
-                estimate_home_direction(vm, method, np.random.default_rng(seed), gate=gate)
+                estimate_home_direction(
+                    vm, method, np.random.default_rng(seed), gate=gate, flag=flag
+                )
             except NoDirection:
                 pass
             best[k] = min(best[k], 1e3 * (time.process_time() - t))
@@ -186,7 +210,7 @@ def run_set(views, pairs, truth, to_truth, camera: Camera, spec: FeatureSpec, se
         if len(m) < 8:
             out.append(Outcome((i, j), None, None, len(m)))
             continue
-        ms = (math.nan,) * 3
+        ms = (math.nan,) * 4
         if timed:
             ms = gate_times(bi[m[:, 0]], bj[m[:, 1]], method, [seed, i, j], camera)
         try:
@@ -214,7 +238,9 @@ SCORES = {
     "sphere spread": lambda k: _nan(k.sphere_spread, 1.0),
     "forward-backward": lambda k: -_nan(k.backward_deg, 0.0),
     "sign test p-value": lambda k: _sign_score(k),
+    "reversed rival share": lambda k: -_nan(k.rival_share, 0.0),
 }
+UPRIGHT_ONLY = {"reversed rival share"}  # figures only upright answers have
 
 
 def _sign_p(k: Confidence) -> float:
@@ -240,6 +266,8 @@ def risk_coverage(outs: list[Outcome], base: ConfidenceGate) -> list[str]:
     if not ok:
         return [*lines, "| (nothing answered) |" + " |" * len(COVERAGE)]
     for name, score in SCORES.items():
+        if name in UPRIGHT_ONLY and all(math.isnan(o.conf.rival_share) for o in ok):
+            continue  # no answer has the figure (not an upright estimator's)
         order = sorted(ok, key=lambda o, s=score: -s(o.conf))
         cells = []
         for c in COVERAGE:
@@ -357,6 +385,11 @@ def candidate_gates(camera: Camera) -> dict[str, Row]:
         ),
         "`gate_for`, flags: both (`DEFAULT_FLAGS`)": (shipped, DEFAULT_FLAGS),
         "**`gate_for`, flags: `flags_for` (shipped)**": (shipped, flags_for(camera)),
+        **({} if not math.isfinite(flags_for(camera).max_rival_share) else {
+            "`gate_for`, flags: `flags_for` without the reversed rival (before)": (
+                shipped, replace(flags_for(camera), max_rival_share=math.inf),
+            ),
+        }),
         "`gate_for` without forward-backward, flags: both": (no_back, DEFAULT_FLAGS),
         f"`gate_for` + inlier ratio >= {PINHOLE_MIN_INLIER_RATIO:g}, flags: both": (
             replace(shipped, min_inlier_ratio=PINHOLE_MIN_INLIER_RATIO), DEFAULT_FLAGS,
@@ -412,11 +445,13 @@ def collect(args) -> dict[str, tuple[list[Outcome], Camera, str]]:
             )  # fmt: skip
             print(f"{name}: {time.perf_counter() - t:.0f} s", file=sys.stderr)
     for name, far, apart in (("tum-pano", False, "under 1 m"), ("tum-pano-far", True, "1-3 m")):
-        if name in names:
+        if name in names or (name == "tum-pano" and "tum-pano-far" in names):
             views, pairs, truth, to_truth, cam, spec, essential = tum_pano_views(args, far)
             outs = run_set(views, pairs, truth, to_truth, cam, spec, args.seed, essential=essential)
             sets[name] = (outs, cam, "TUM photographs set into level 2048 x 1024 panoramas, "
                           f"{len(pairs)} level pairs {apart} apart, defaults")  # fmt: skip
+    if "tum-pano-far" in names and "tum-pano" not in names:  # only for the rival's split
+        sets["rival-split-near"] = sets.pop("tum-pano")
     return sets
 
 
@@ -486,6 +521,50 @@ def ratio_split(outs: list[Outcome], camera: Camera) -> list[str]:
     ]
 
 
+def rival_split(near: list[Outcome], far: list[Outcome], camera: Camera) -> list[str]:
+    """The reversed-rival flag chosen on the real panoramas' pairs among the odd frames
+    (under 1 m and 1-3 m apart together) and reported on the even frames' and on the pairs
+    between, and the other way round: per choice, the smallest share that flags at most
+    :data:`RIVAL_BUDGET` of the choosing part's right answers the gate passes, then the
+    wrong and right answers it flags in each part."""
+    gate = gate_for(camera)
+    passed = [o for o in near + far if o.err is not None and gate.refusal(o.conf) is None]
+    lines = []
+    for choose, other in (("odd", "even"), ("even", "odd")):
+        odd = choose == "odd"
+        part = {
+            "choosing": [o for o in passed if o.pair[0] % 2 == odd and o.pair[1] % 2 == odd],
+            "report": [o for o in passed if o.pair[0] % 2 != odd and o.pair[1] % 2 != odd],
+            "between": [o for o in passed if o.pair[0] % 2 != o.pair[1] % 2],
+        }
+        right = sorted(_nan(o.conf.rival_share, 0.0) for o in part["choosing"] if o.err <= WRONG)
+        spare = math.floor(RIVAL_BUDGET * len(right))  # right answers the flag may take
+        level = max(RIVAL_FLOOR, math.ceil(100 * right[-spare - 1]) / 100) if right else 1.0
+        cells = []
+        for kept in part.values():
+            w = [o for o in kept if o.err > WRONG]
+            r = [o for o in kept if o.err <= WRONG]
+            fw = sum(_nan(o.conf.rival_share, 0.0) > level for o in w)
+            fr = sum(_nan(o.conf.rival_share, 0.0) > level for o in r)
+            cells.append(f"{fw} of {len(w)} wrong, {fr} of {len(r)} right")
+        lines.append(f"| {choose} | {other} | {level:.2f} | " + " | ".join(cells) + " |")
+    return [
+        "The reversed-rival flag (`FlagChecks.max_rival_share`: an upright pose whose way "
+        "home points more than 90 deg from the answer's fits more than that share of its "
+        "inliers), chosen on the ordered pairs among one half of the TUM frames (odd or "
+        "even) of `tum-pano` and `tum-pano-far` together, as the smallest share (to 0.01) "
+        f"that flags at most {RIVAL_BUDGET:.0%} of that part's right answers, and reported "
+        "on the other half's pairs and on the pairs between them (the answers the shipped "
+        "gate passes; flagged = share above the level):",
+        "",
+        "| chosen on | reported on | level | flagged, choosing part | flagged, report part | "
+        "flagged, pairs between |",
+        "|---|---|---|---|---|---|",
+        *lines,
+        "",
+    ]
+
+
 def shared_scene(name: str, outs: list[Outcome], gate: ConfidenceGate) -> list[str]:
     """A line on how much of the scene the answers the shipped ``gate`` passes share: the
     median share of their matches on the true geometry, wrong answers against right ones
@@ -514,15 +593,19 @@ def shared_scene(name: str, outs: list[Outcome], gate: ConfidenceGate) -> list[s
 def section(sets) -> str:
     gates, curves, costs, shared = [], [], [], []
     split = ratio_split(*sets["tum-xfeat"][:2]) if "tum-xfeat" in sets else []
+    near = sets.pop("rival-split-near", sets.get("tum-pano"))
+    if "tum-pano-far" in sets and near is not None:
+        split += rival_split(near[0], *sets["tum-pano-far"][:2])
     for name, (outs, cam, what) in sets.items():
         gates += gate_rows(name, outs, candidate_gates(cam))
         t = np.array([o.ms for o in outs])
         ok = np.isfinite(t).all(axis=1)
         if ok.any():
-            a, nb, b = np.median(t[ok], axis=0)
+            a, nb, b, bf = np.median(t[ok], axis=0)
             costs.append(
                 f"`{name}` {a:.1f} ms with today's gate, {nb:.1f} ms shipped without "
-                f"forward-backward ({nb / a:.2f}x), {b:.1f} ms shipped ({b / a:.2f}x)"
+                f"forward-backward ({nb / a:.2f}x), {b:.1f} ms shipped ({b / a:.2f}x), "
+                f"{bf:.1f} ms shipped with its flags ({bf / a:.2f}x)"
             )
         curves += [f"`{name}`: {what}.", "", *risk_coverage(outs, TODAY), ""]
         shared.extend(shared_scene(name, outs, gate_for(cam)))
@@ -530,8 +613,9 @@ def section(sets) -> str:
     if costs:
         cost = [
             "What the shipped checks cost: the median CPU time of one gated direction (the "
-            "estimate, and the views swapped for the forward-backward check), per pair, one "
-            "core: " + "; ".join(costs) + ".",
+            "estimate, and the views swapped for the forward-backward check; with its flags, "
+            "also the search for a reversed rival where `flags_for` asks for it), per pair, "
+            "one core: " + "; ".join(costs) + ".",
             "",
         ]
     title = "The gate against confident wrong answers (issue 19 item 3)"
@@ -568,8 +652,16 @@ def section(sets) -> str:
             "test of the cheirality votes (`sign_p_value`), flagged above p = "
             f"{DEFAULT_FLAGS.max_sign_p:g}, and a front share below "
             f"{DEFAULT_FLAGS.min_front_share:g}; the shipped flags (`flags_for`) add an inlier "
-            f"share below {PINHOLE_MIN_INLIER_RATIO:g} on a pinhole. `house` rows with "
-            "`--features` other than `default` are in the section `gate-house` when measured.",
+            f"share below {PINHOLE_MIN_INLIER_RATIO:g} on a pinhole, and on a panorama or a "
+            "fisheye a *reversed rival* (`core.rival`: the best upright pose whose way home "
+            "points more than 90 deg from the answer's) that fits more than "
+            f"{UPRIGHT_MAX_RIVAL_SHARE:g} of the answer's inliers, looked for where they show "
+            f"{UPRIGHT_RIVAL_MIN_PARALLAX_DEG:g} deg or more of parallax that no turn explains "
+            "(the level chosen in the section `gate-tum-pano-far`). Here every upright answer's "
+            f"rival is searched to {RIVAL_FLOOR:g} of its inliers (the shipped flag searches to "
+            "its own level), which the risk-coverage row *reversed rival share* sorts by. "
+            "`house` rows with `--features` other than `default` are in the section "
+            "`gate-house` when measured.",
             "",
             "| set | gate, flags | pairs | answered | flagged | answered > 45 deg | "
             "> 45 deg unflagged | AAE (no answer = 90) | AAE answered | median answered | "

@@ -228,7 +228,7 @@ def _distinct(
     return np.asarray(kept, dtype=np.intp)
 
 
-def _behind_inliers(
+def _sign_flips(
     theta: NDArray[np.float64],
     phi: NDArray[np.float64],
     c: NDArray[np.float64],
@@ -236,8 +236,9 @@ def _behind_inliers(
     r: NDArray[np.float64],
     thr: float,
     min_cos: float,
-) -> NDArray[np.bool_]:
-    """Rows ``(K, N)`` within ``thr`` of poses ``(K,)`` that cheirality rules out.
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Which poses ``(K,)`` take ``-t``, and their rows ``(K, N)`` within ``thr`` that
+    cheirality rules out.
 
     Each pose takes the sign of ``t`` that most of its inliers with parallax (rays
     further apart than ``arccos(min_cos)``) triangulate in front of both views for
@@ -255,7 +256,7 @@ def _behind_inliers(
     voting = (ab < min_cos) & (r < thr)
     ahead, behind = voting & (dc > 0) & (dh > 0), voting & (dc < 0) & (dh < 0)
     flip = behind.sum(axis=1) > ahead.sum(axis=1)
-    return voting & ~np.where(flip[:, None], behind, ahead)
+    return flip, voting & ~np.where(flip[:, None], behind, ahead)
 
 
 def _cheiral_cost(
@@ -268,11 +269,11 @@ def _cheiral_cost(
     r: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """MSAC cost ``(K,)`` and residuals ``(K, N)`` (``r``: the plain ones, when known)
-    with the rows cheirality rules out as outliers (:func:`_behind_inliers`): never
+    with the rows cheirality rules out as outliers (:func:`_sign_flips`): never
     below the plain cost."""
     if r is None:
         r = np.abs(signed_residuals(theta, phi, c, h))
-    r = np.where(_behind_inliers(theta, phi, c, h, r, thr, min_cos), thr, r)
+    r = np.where(_sign_flips(theta, phi, c, h, r, thr, min_cos)[1], thr, r)
     return np.minimum(r, thr).sum(axis=1), r
 
 
@@ -334,7 +335,7 @@ def estimate_planar(
     (truncated at ``threshold_deg``), and the cheapest few of a batch that could beat
     the best again with cheirality: an inlier with more parallax than ``threshold_deg``
     that is not in front of both views for the hypothesis's better sign of ``t`` counts
-    as an outlier (:func:`_behind_inliers`; a wrong model can gather more epipolar
+    as an outlier (:func:`_sign_flips`; a wrong model can gather more epipolar
     inliers than the true one, many of them behind a camera). Every new best is locally
     optimised by Gauss-Newton on its inliers, which also updates the adaptive iteration
     count for ``confidence``. The sign of ``t`` is chosen by cheirality. Returns None

@@ -106,8 +106,9 @@ class RouteFollower(OnLeg, Lost, Bridging, Experiences):
         Images to views and verified matches (:class:`Perception`). Its ``camera``, where
         it has one (:class:`VisionPerception`), gives the direction's confidence gate
         and flags (:func:`~topo_nav.vision.confidence.gate_for`,
-        :func:`~topo_nav.vision.confidence.flags_for`, as ``homing-vector``'s); else the
-        defaults.
+        :func:`~topo_nav.vision.confidence.flags_for`, as ``homing-vector``'s, without
+        the search for a reversed rival where ``config.on_flagged`` steps on a flagged
+        answer all the same: 5-15 ms a cycle that change no step); else the defaults.
     relocaliser
         One image to a node id or None (the localiser).
     config
@@ -148,7 +149,11 @@ class RouteFollower(OnLeg, Lost, Bridging, Experiences):
         self.controller = HomingController(self.config.homing)
         camera = getattr(perception, "camera", None)  # stand-ins in tests have none
         self.gate = DEFAULT_GATE if camera is None else gate_for(camera)
-        self.flags = DEFAULT_FLAGS if camera is None else flags_for(camera)
+        flags = DEFAULT_FLAGS if camera is None else flags_for(camera)
+        if self.config.on_flagged == "step" and math.isfinite(flags.max_rival_share):
+            # a flag changes no step: spare the search for a reversed rival
+            flags = dataclasses.replace(flags, max_rival_share=math.inf)
+        self.flags = flags
         self.planner = Planner(topomap.graph, self.config.planner, blocked={*blocked})
         built, used = getattr(topomap, "vision", None), getattr(perception, "config", None)
         if built is not None and used is not None:  # real images: one kind of features

@@ -4,7 +4,8 @@
 the first-order spread of the direction, and the figures that tell a confident wrong
 answer from a right one (issue 19): the cheirality sign votes of the translation, a
 second solver's angle on the same inliers, how the inliers cover the sphere and, when
-asked for, forward-backward consistency (:func:`topo_nav.vision.direction.backward_deg`).
+asked for, forward-backward consistency (:func:`topo_nav.vision.direction.backward_deg`)
+and how well an upright pose pointing the other way fits (:mod:`topo_nav.core.rival`).
 :class:`ConfidenceGate` refuses an answer below any of its thresholds; :func:`gate_for`
 gives the one measured for each kind of camera (``tools/bench_real_pairs.py``,
 ``tools/bench_gate.py``).
@@ -26,6 +27,7 @@ from ..core.epipolar import (
     essential_from_pose,
     relative_pose,
 )
+from ..core.rival import inlier_parallax_deg, reversed_rival_share
 from ..errors import TopoNavError
 from .camera import Camera, Equirectangular, Pinhole
 
@@ -66,6 +68,11 @@ class Confidence:
         Forward-backward consistency: the angle between the direction and the
         opposite of the home-to-current direction estimated with the views swapped,
         brought into the current frame (:func:`backward_deg`); ``nan`` unless asked for.
+    rival_share : float
+        The inliers of the best upright pose whose way home points more than 90 deg
+        from this one, over this answer's (:func:`~topo_nav.core.rival.reversed_rival_share`):
+        near 1 where the matches support the opposite way home as well; ``nan`` unless
+        a flag asks for it (:attr:`FlagChecks.max_rival_share`).
     flags : tuple of str
         Why the direction, given all the same, may be wrong: one line per
         :class:`FlagChecks` check it fails; empty when clean (or not checked).
@@ -79,6 +86,7 @@ class Confidence:
     agreement_deg: float = float("nan")
     sphere_spread: float = float("nan")
     backward_deg: float = float("nan")
+    rival_share: float = float("nan")
     flags: tuple[str, ...] = ()
 
 
@@ -201,6 +209,15 @@ class FlagChecks:
         Flag a pose whose inliers are a smaller share of the matches given than this
         (0 disables; :attr:`Confidence.inlier_ratio`): views that share little, whose
         false matches a pose fits by chance.
+    max_rival_share : float
+        Flag an upright answer when a pose whose way home points the other way fits more
+        than this share of its inliers (:attr:`Confidence.rival_share`; inf disables):
+        the matches do not tell the way home from the opposite one.
+    rival_min_parallax_deg : float
+        Look for that rival only where the inliers' median parallax
+        (:func:`~topo_nav.vision.direction.parallax_deg`) reaches this: below it a small
+        turn absorbs the move's parallax within the matching threshold, and a pose
+        pointing any way fits nearly every match.
 
     A method with no votes (``sign_votes`` -1, the bisector law) is not flagged by the
     sign checks.
@@ -209,11 +226,20 @@ class FlagChecks:
     max_sign_p: float = 0.01
     min_front_share: float = 0.0
     min_inlier_ratio: float = 0.0
+    max_rival_share: float = math.inf
+    rival_min_parallax_deg: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("max_sign_p", "min_front_share", "min_inlier_ratio"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must lie in [0, 1], got {getattr(self, name)!r}")
+        if not self.max_rival_share > 0.0:
+            raise ValueError(f"max_rival_share must be positive, got {self.max_rival_share!r}")
+        if not 0.0 <= self.rival_min_parallax_deg < math.inf:
+            raise ValueError(
+                "rival_min_parallax_deg must be finite and non-negative, "
+                f"got {self.rival_min_parallax_deg!r}"
+            )
 
     def flags(self, c: Confidence) -> tuple[str, ...]:
         """The one-line reasons to doubt ``c``'s direction; empty when clean."""
@@ -239,6 +265,11 @@ class FlagChecks:
                 f"the pose may be wrong: only {c.front_share:.0%} of {c.sign_votes} "
                 f"inliers with parallax in front of both views, below "
                 f"{self.min_front_share:.0%}"
+            )
+        if c.rival_share > self.max_rival_share:
+            out.append(
+                f"the way home may be reversed: a pose pointing the other way fits "
+                f"{c.rival_share:.0%} as many matches, above {self.max_rival_share:.0%}"
             )
         return tuple(out)
 
@@ -266,11 +297,33 @@ DEFAULT_FLAGS = FlagChecks(max_sign_p=0.01, min_front_share=0.8)
 #: panorama's sphere does, and rendered panoramas give right answers with 8.4% (`house`)
 #: and 9.2% (`apartment`): so pinholes only.
 PINHOLE_MIN_INLIER_RATIO = 0.12
+#: The reversed rival's share above which an upright answer (a panorama's, a fisheye's)
+#: is flagged (:mod:`topo_nav.core.rival`; ``tools/bench_gate.py``, section
+#: ``gate-tum-pano-far``). The real TUM photographs set into level panoramas, 1-3 m apart,
+#: give answers that point the opposite way (120-178 deg off) with every other figure
+#: clean, as the held-back real panoramas did; the share fits them. Chosen on the pairs
+#: among the odd frames of the real panorama sets (under 1 m and 1-3 m together) as the
+#: smallest share that flags at most 5% of their right answers, and reported on the
+#: pairs among the even frames (5 of 10 wrong answers flagged, 4 of 34 right ones) and on
+#: the pairs between (8 of 12, 12 of 72); chosen on the even frames it would have been
+#: 0.77. On `tum-pano-far` the answers > 45 deg off left unflagged fall from 26 to 8 of 30.
+UPRIGHT_MAX_RIVAL_SHARE = 0.68
+#: The least parallax no turn explains (of the answer's inliers) at which the reversed
+#: rival is looked for, twice the matching threshold: below it a pose pointing any way
+#: fits nearly every match, as on the real pairs under 1 m apart (whose inliers show a
+#: median 2.1 deg), where a rival at the level flagged 16 of 58 right answers.
+UPRIGHT_RIVAL_MIN_PARALLAX_DEG = 2.0
 #: The flags of each kind of camera (:func:`flags_for`).
 FLAGS: dict[str, FlagChecks] = {
     "pinhole": replace(DEFAULT_FLAGS, min_inlier_ratio=PINHOLE_MIN_INLIER_RATIO),
-    "fisheye": DEFAULT_FLAGS,
-    "equirectangular": DEFAULT_FLAGS,
+    **{
+        kind: replace(
+            DEFAULT_FLAGS,
+            max_rival_share=UPRIGHT_MAX_RIVAL_SHARE,
+            rival_min_parallax_deg=UPRIGHT_RIVAL_MIN_PARALLAX_DEG,
+        )
+        for kind in ("fisheye", "equirectangular")
+    },
 }
 
 
@@ -306,6 +359,31 @@ GATES: dict[str, ConfidenceGate] = {
 #: pinhole's. The follower takes its camera's (:func:`gate_for`), as ``homing-vector``
 #: does.
 DEFAULT_GATE = GATES["pinhole"]
+
+
+def with_rival_share(
+    c: Confidence,
+    current: NDArray[np.float64],
+    home: NDArray[np.float64],
+    rotation: NDArray[np.float64],
+    vector: NDArray[np.float64],
+    seed: int,
+    flag: FlagChecks,
+) -> Confidence:
+    """``c`` with the :attr:`Confidence.rival_share` that ``flag`` asks for, of the upright
+    answer ``(rotation, vector)`` to matched bearings ``current``, ``home`` (``seed``
+    seeds the search, which looks for a rival as strong as ``flag.max_rival_share``;
+    none below ``flag.rival_min_parallax_deg`` of its inliers' parallax)."""
+    if not math.isfinite(flag.max_rival_share):
+        return c
+    if not inlier_parallax_deg(rotation, vector, current, home) >= flag.rival_min_parallax_deg:
+        return c
+    heading = math.atan2(float(vector[1]), float(vector[0]))
+    rng = np.random.default_rng(seed)
+    share = reversed_rival_share(
+        current, home, heading, c.inliers, rng, at_least=flag.max_rival_share
+    )
+    return replace(c, rival_share=share)
 
 
 def camera_kind(camera: Camera) -> str:

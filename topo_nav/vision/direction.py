@@ -46,8 +46,9 @@ standard deviation of the direction); below a :class:`ConfidenceGate` (one per k
 camera, :func:`gate_for`) there is no direction: :class:`NoDirection` is raised, as
 when an estimator finds no answer at all, and the caller falls back on its recovery.
 An answer the gate passes may still be flagged (:class:`FlagChecks`, by default the
-sign test of the cheirality votes and their front share; one per kind of camera,
-:func:`flags_for`): it is given, with its reasons in ``Confidence.flags``.
+sign test of the cheirality votes and their front share, and an upright answer's
+reversed rival, :mod:`topo_nav.core.rival`; one per kind of camera, :func:`flags_for`):
+it is given, with its reasons in ``Confidence.flags``.
 
 Two views taken from one place (the same photograph twice, a noisy copy of it) leave no
 parallax once their rotation is taken out, and the translation, hence the direction,
@@ -88,7 +89,7 @@ from .camera import Camera
 from .confidence import DEFAULT_FLAGS as DEFAULT_FLAGS
 from .confidence import DEFAULT_GATE as DEFAULT_GATE
 from .confidence import GATES as GATES
-from .confidence import SIGN_PARALLAX_DEG, with_checks
+from .confidence import SIGN_PARALLAX_DEG, with_checks, with_rival_share
 from .confidence import Confidence as Confidence
 from .confidence import ConfidenceGate as ConfidenceGate
 from .confidence import FlagChecks as FlagChecks
@@ -326,6 +327,8 @@ ESTIMATORS: dict[str, Estimator] = {
 
 
 METHODS = tuple(ESTIMATORS)
+#: The methods whose answer is an upright pose (a flag may look for its reversed rival).
+UPRIGHT_METHODS = ("planar-2pt", "planar-2pt-refined")
 
 
 def best_method_for(camera: Camera, planar: bool = True) -> str:
@@ -399,6 +402,10 @@ def estimate_home_direction(
     if refusal is not None:
         raise NoDirection(f"{method} homing is not confident enough: {refusal}", conf)
     if flag is not None:
+        if method in UPRIGHT_METHODS and not (match.unlevel and method == "planar-2pt"):
+            seed = zlib.crc32(np.ascontiguousarray(match.pairs).tobytes())  # one verdict a match
+            c, h = match.matched_current_bearings, match.matched_home_bearings
+            conf = with_rival_share(conf, c, h, R, np.asarray(v), seed, flag)
         conf = replace(conf, flags=flag.flags(conf))
     vector = np.asarray(v, dtype=np.float64) / norm
     return HomeDirection(vector, False, method, conf.inliers, parallax, conf, R)
