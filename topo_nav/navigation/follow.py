@@ -108,7 +108,8 @@ class RouteFollower(OnLeg, Lost, Bridging, Experiences):
         and flags (:func:`~topo_nav.vision.confidence.gate_for`,
         :func:`~topo_nav.vision.confidence.flags_for`, as ``homing-vector``'s, without
         the search for a reversed rival where ``config.on_flagged`` steps on a flagged
-        answer all the same: 5-15 ms a cycle that change no step); else the defaults.
+        answer all the same: 13 ms of a 1024 x 512 panorama's direction that would change
+        no step, ``tools/bench_gate.py``); else the defaults.
     relocaliser
         One image to a node id or None (the localiser).
     config
