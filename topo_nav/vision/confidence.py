@@ -72,7 +72,8 @@ class Confidence:
         The inliers of the best upright pose whose way home points more than 90 deg
         from this one, over this answer's (:func:`~topo_nav.core.rival.reversed_rival_share`):
         near 1 where the matches support the opposite way home as well; ``nan`` unless
-        a flag asks for it (:attr:`FlagChecks.max_rival_share`).
+        a flag asks for it (:attr:`FlagChecks.max_rival_share`) and the answer's inliers
+        show the parallax it needs (:attr:`FlagChecks.rival_min_parallax_deg`).
     flags : tuple of str
         Why the direction, given all the same, may be wrong: one line per
         :class:`FlagChecks` check it fails; empty when clean (or not checked).
@@ -214,9 +215,9 @@ class FlagChecks:
         than this share of its inliers (:attr:`Confidence.rival_share`; inf disables):
         the matches do not tell the way home from the opposite one.
     rival_min_parallax_deg : float
-        Look for that rival only where the inliers' median parallax
-        (:func:`~topo_nav.vision.direction.parallax_deg`) reaches this: below it a small
-        turn absorbs the move's parallax within the matching threshold, and a pose
+        Look for that rival only where the answer's inliers show this much parallax that
+        no turn explains (:func:`~topo_nav.core.rival.inlier_parallax_deg`): below it a
+        small turn absorbs the move's parallax within the matching threshold, and a pose
         pointing any way fits nearly every match.
 
     A method with no votes (``sign_votes`` -1, the bisector law) is not flagged by the
@@ -311,7 +312,8 @@ UPRIGHT_MAX_RIVAL_SHARE = 0.68
 #: The least parallax no turn explains (of the answer's inliers) at which the reversed
 #: rival is looked for, twice the matching threshold: below it a pose pointing any way
 #: fits nearly every match, as on the real pairs under 1 m apart (whose inliers show a
-#: median 2.1 deg), where a rival at the level flagged 16 of 58 right answers.
+#: median 2.1 deg), where without this cut a rival at the level flagged 16 of 58 right
+#: answers, and with it 6. Set looking at those pairs; it has no held-out report.
 UPRIGHT_RIVAL_MIN_PARALLAX_DEG = 2.0
 #: The flags of each kind of camera (:func:`flags_for`).
 FLAGS: dict[str, FlagChecks] = {
