@@ -658,8 +658,9 @@ def section(sets) -> str:
             f"{UPRIGHT_MAX_RIVAL_SHARE:g} of the answer's inliers, looked for where they show "
             f"{UPRIGHT_RIVAL_MIN_PARALLAX_DEG:g} deg or more of parallax that no turn explains "
             "(the level chosen in the section `gate-tum-pano-far`). Here every upright answer's "
-            f"rival is searched to {RIVAL_FLOOR:g} of its inliers (the shipped flag searches to "
-            "its own level), which the risk-coverage row *reversed rival share* sorts by. "
+            f"rival is searched to {RIVAL_FLOOR:g} of its inliers where they show that parallax "
+            "(the shipped flag searches to its own level), which the risk-coverage row "
+            "*reversed rival share* sorts by. "
             "`house` rows with `--features` other than `default` are in the section "
             "`gate-house` when measured.",
             "",
