@@ -74,7 +74,6 @@ from bench_real_pairs import DEFAULT_DATA, FeatureSpec, angle_deg, render_views 
 
 from tools.kit import Benchmark  # noqa: E402
 from topo_nav.core.epipolar import angular_residuals  # noqa: E402
-from topo_nav.core.rival import inlier_parallax_deg, reversed_rival_share  # noqa: E402
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.io.tum import load_tum, true_direction  # noqa: E402
 from topo_nav.vision.camera import Camera, Equirectangular  # noqa: E402
@@ -87,6 +86,7 @@ from topo_nav.vision.confidence import (  # noqa: E402
     FlagChecks,
     flags_for,
     sign_p_value,
+    with_rival_share,
 )
 from topo_nav.vision.direction import (  # noqa: E402
     UPRIGHT_METHODS,
@@ -119,6 +119,10 @@ XFEAT_RATIO = 0.9
 #: The rival share every upright answer is searched to (``at_least``): below it the
 #: figure is a lower bound, so flags at this share or above can be judged on it.
 RIVAL_FLOOR = 0.6
+#: The rival's search of every upright answer: the shipped flag's, to RIVAL_FLOOR.
+RIVAL_SEARCH = FlagChecks(
+    max_rival_share=RIVAL_FLOOR, rival_min_parallax_deg=UPRIGHT_RIVAL_MIN_PARALLAX_DEG
+)
 #: The share of right answers of the choosing part the reversed-rival flag may flag.
 RIVAL_BUDGET = 0.05
 
@@ -148,14 +152,10 @@ def solve(c, h, method: str, rng: np.random.Generator) -> tuple[np.ndarray | Non
         raise NoDirection("at home")
     # As the gate does it, with the answer's rotation (the levelled check of a refined pose).
     back = backward_deg(vm, method, None, DirectionConfig(), d.vector, d.rotation)
-    rival = math.nan
-    parallax = inlier_parallax_deg(d.rotation, d.vector, c, h)
-    if method in UPRIGHT_METHODS and parallax >= UPRIGHT_RIVAL_MIN_PARALLAX_DEG:
-        # searched to RIVAL_FLOOR, the shipped flag's share or less
-        heading = math.atan2(d.vector[1], d.vector[0])
-        k, draw = d.confidence.inliers, np.random.default_rng([n, d.confidence.inliers])
-        rival = reversed_rival_share(c, h, heading, k, draw, at_least=RIVAL_FLOOR)
-    return d.vector, replace(d.confidence, backward_deg=back, rival_share=rival)
+    conf = replace(d.confidence, backward_deg=back)
+    if method in UPRIGHT_METHODS:  # as the shipped flag, searched to RIVAL_FLOOR
+        conf = with_rival_share(conf, c, h, d.rotation, d.vector, [n, conf.inliers], RIVAL_SEARCH)
+    return d.vector, conf
 
 
 def gate_times(c, h, method: str, seed, camera: Camera) -> tuple[float, ...]:

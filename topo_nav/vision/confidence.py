@@ -14,6 +14,7 @@ gives the one measured for each kind of camera (``tools/bench_real_pairs.py``,
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -369,13 +370,14 @@ def with_rival_share(
     home: NDArray[np.float64],
     rotation: NDArray[np.float64],
     vector: NDArray[np.float64],
-    seed: int,
+    seed: int | Sequence[int],
     flag: FlagChecks,
 ) -> Confidence:
     """``c`` with the :attr:`Confidence.rival_share` that ``flag`` asks for, of the upright
-    answer ``(rotation, vector)`` to matched bearings ``current``, ``home`` (``seed``
-    seeds the search, which looks for a rival as strong as ``flag.max_rival_share``;
-    none below ``flag.rival_min_parallax_deg`` of its inliers' parallax)."""
+    answer ``(rotation, vector)`` to matched bearings ``current``, ``home``. ``seed`` (an
+    entropy of ``numpy.random.default_rng``) seeds the search, which looks for a rival as
+    strong as ``flag.max_rival_share``; none below ``flag.rival_min_parallax_deg`` of its
+    inliers' parallax."""
     if not math.isfinite(flag.max_rival_share):
         return c
     if not inlier_parallax_deg(rotation, vector, current, home) >= flag.rival_min_parallax_deg:
