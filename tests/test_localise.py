@@ -123,7 +123,7 @@ def test_verification_takes_the_strongest_features_of_every_tile():
     scene = (bearings, desc / np.linalg.norm(desc, axis=1, keepdims=True), rng.random(n))
     a = _tiled_view(0.0, tiles, 400, scene)
     b = _tiled_view(np.pi, tiles, 400, scene)
-    config = LocaliserConfig()
+    config = LocaliserConfig(verify_features=300)
     picked = strongest(a, config.verify_features, tiles)
     counts = np.bincount(tile_of_bearings(picked.bearings, tiles), minlength=tiles.count)
     assert counts.tolist() == [50] * 6  # 300 shared by six tiles

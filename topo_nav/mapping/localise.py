@@ -54,7 +54,7 @@ from ..vision.matching import ViewMatch, VisionConfig, snapshot_from_image, thum
 from .holistic import describe
 from .place_index import SECTORS, LocaliserConfig, PlaceIndex
 from .sequence import SequenceConfig, localise_sequence
-from .verify import check_matcher, crowded, verdict, verify_spread
+from .verify import check_matcher, crowded, verdict, verify_spread, verify_threshold
 
 if TYPE_CHECKING:
     from .topomap import TopoMap
@@ -172,6 +172,7 @@ class Localiser:
         )
         check_matcher(self.config.verify_matcher, self.vision)
         self.index = ensure_index(topomap, self.config)
+        self._threshold = verify_threshold(self.config, self.vision, topomap.camera)
         # The camera whose gate judges a candidate's direction (verify_direction), if asked.
         self._homing_camera = topomap.camera if self.config.verify_direction else None
         if self.config.verify_direction and topomap.camera is None and self.index is not None:
@@ -212,7 +213,9 @@ class Localiser:
             match, rms, spread = self._verify_node(query, node)
             errors[node] = rms
             matches[node] = match.matches
-            ok_node, nfa = verdict(match.matches, match.inliers, self.vision, self.config)
+            ok_node, nfa = verdict(
+                match.matches, match.inliers, self.vision, self.config, self._threshold
+            )
             ok_node = ok_node and not crowded(spread, view, self.config)
             if ok_node and self._homing_camera is not None:
                 ok_node = homes(match, self._homing_camera, self.config.seed)

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,11 +44,13 @@ class LocaliserConfig:
         inliers (the paper's image-only distance, Eq. 1-2; smallest first, among
         those with at least half the best inlier count) or by their inlier count
         (largest first).
-    verify_features : int
+    verify_features : int or "features"
         Verification matches only the strongest this many features of each view
         (features are stored strongest first; a tiled view's, an equal share from
         each tile: ``verify.strongest``), which keeps a query's cost low; 0 uses all
-        of them.
+        of them. ``"features"`` (the default): the budget the map's features measured
+        best (``verify.verify_budget``): 200 a tile for XFeat's tiled views
+        (panoramas, fisheyes), 300 for any other.
     verify_rule : {"min-inliers", "a-contrario"}
         When a candidate counts as verified. ``"min-inliers"``: at least
         ``min_inliers`` inliers. ``"a-contrario"``: when its inliers are more than
@@ -66,6 +68,14 @@ class LocaliserConfig:
         fitted); lower is stricter.
     min_inliers : int
         Inliers a candidate needs to count as verified under ``"min-inliers"``.
+    verify_threshold_deg : float, "features" or "vision"
+        Largest angular residual, degrees, of a verification inlier. ``"vision"``: the
+        vision's ``threshold_deg`` (what maps written before this field verified with).
+        ``"features"`` (the default): what the map's features measured best
+        (``verify.verify_threshold``): 2 pixels at the centre of XFeat's tiles, never
+        more than the vision's threshold (0.35 deg at 2048 x 1024), where false matches
+        fit a model about in proportion to the threshold and XFeat's true ones, found on
+        whole pixels, mostly lie within it; the vision's threshold for any other.
     verify_cheirality : bool
         Verification's RANSAC also drops inliers that triangulate behind either view
         (:func:`topo_nav.core.epipolar.reject_outliers`); off by default (counting
@@ -117,10 +127,13 @@ class LocaliserConfig:
     iterations: int = 8
     candidates: int = 5
     rank: str = "rms"
-    verify_features: int = 300
+    verify_features: int | Literal["features"] = "features"
     verify_rule: str = "min-inliers"
     max_log10_nfa: float = 0.0
     min_inliers: int = 20
+    verify_threshold_deg: float | Literal["features", "vision"] = field(
+        default="features", metadata={"absent": "vision"}
+    )
     verify_cheirality: bool = False
     min_inlier_sectors: int = field(default=0, metadata={"absent": 0})
     verify_ratio: float = 0.8
@@ -175,6 +188,17 @@ class LocaliserConfig:
             )
         if not 0.0 < self.verify_ratio <= 1.0:
             raise ValueError(f"verify_ratio must lie in (0, 1], got {self.verify_ratio!r}")
+        k = self.verify_features
+        if k != "features" and (isinstance(k, bool) or not isinstance(k, int) or k < 0):
+            raise ValueError(f"verify_features must be a count >= 0 or 'features', got {k!r}")
+        t = self.verify_threshold_deg
+        named = isinstance(t, str) and t in ("features", "vision")
+        number = isinstance(t, int | float) and not isinstance(t, bool)
+        if not named and not (number and math.isfinite(t) and t > 0):
+            raise ValueError(
+                "verify_threshold_deg must be a positive number of degrees, 'features' or "
+                f"'vision', got {t!r}"
+            )
 
     def tree_depth(self, descriptors: int) -> int:
         """The vocabulary depth for a map of ``descriptors`` descriptors."""

@@ -26,10 +26,55 @@ from ..vision.camera import Camera
 from ..vision.features import match_features, reject_outliers
 from ..vision.lighterglue import lighterglue_matches, view_positions
 from ..vision.matching import MIN_BISECTOR, ViewMatch, VisionConfig
-from ..vision.tiles import TileConfig, tile_of_bearings
+from ..vision.tiles import TileConfig, central_pixel_rad, tile_of_bearings
 from .place_index import SECTORS, LocaliserConfig
 
 DEFAULT_LOCALISER = LocaliserConfig()
+
+#: Features verification matches of a view that is not XFeat's tiles (``"features"``).
+VERIFY_FEATURES = 300
+#: Features verification matches per tile of XFeat's tiled views (``"features"``). On the
+#: real TUM photographs set into 2048 x 1024 panoramas (``tools/bench_place_features.py``)
+#: 200 a tile with the threshold below gave the places the map holds 1.9-2.1 times the
+#: median inliers of 50 a tile (300 a view) within 1 deg, 1.1 times at 1024 x 512, and
+#: places it does not hold none; the two nearest frames were answered as before, the
+#: nearest one for 6 of 8 queries at 2048 x 1024 against 7.
+VERIFY_PER_TILE = 200
+#: Pixels at the centre of XFeat's tiles within which a verification inlier lies
+#: (``"features"``). False matches fit a model about in proportion to the threshold, and
+#: XFeat's true ones, found on whole pixels, mostly within two. With the matches left
+#: unfiltered by a ratio test on the real TUM panoramas at 2048 x 1024, places the map
+#: does not hold kept 0.53-0.62 times their inliers within 1 deg, the places it holds
+#: 0.70-0.97 times, and the "in the map" threshold chosen on one part of the route
+#: accepted none of the other part's 5 negatives, against 1 within 1 deg.
+VERIFY_PIXELS = 2.0
+
+
+def verify_budget(config: LocaliserConfig, vision: VisionConfig) -> int:
+    """The features of each view verification matches (``config.verify_features``;
+    0: all): for ``"features"``, :data:`VERIFY_PER_TILE` a tile of XFeat's tiled
+    views, else :data:`VERIFY_FEATURES`."""
+    k = config.verify_features
+    if k != "features":
+        return int(k)
+    if vision.features.detector == "xfeat" and vision.tiles is not None:
+        return VERIFY_PER_TILE * vision.tiles.count
+    return VERIFY_FEATURES
+
+
+def verify_threshold(config: LocaliserConfig, vision: VisionConfig, camera: Camera | None) -> float:
+    """The largest residual, degrees, of a verification inlier
+    (``config.verify_threshold_deg``): for ``"features"``, :data:`VERIFY_PIXELS` at the
+    centre of XFeat's tiles of ``camera`` (never above the vision's threshold, nor
+    without a camera to measure them on), else the vision's ``threshold_deg``."""
+    t = config.verify_threshold_deg
+    if not isinstance(t, str):
+        return float(t)
+    tiled = vision.features.detector == "xfeat" and vision.tiles is not None
+    if t == "vision" or not tiled or camera is None:
+        return vision.threshold_deg
+    pixel_deg = math.degrees(central_pixel_rad(camera, vision.tiles))
+    return min(vision.threshold_deg, VERIFY_PIXELS * pixel_deg)
 
 
 def verify(
@@ -90,12 +135,12 @@ def verified_match(
     config: LocaliserConfig = DEFAULT_LOCALISER,
     camera: Camera | None = None,
 ) -> ViewMatch:
-    """The match :func:`verify` makes: the strongest ``config.verify_features`` of each
-    view, matched (``config.verify_matcher``: ratio-tested, or by LighterGlue, which
+    """The match :func:`verify` makes: the strongest :func:`verify_budget` features of
+    each view, matched (``config.verify_matcher``: ratio-tested, or by LighterGlue, which
     needs the ``camera`` of a view that is not tiled), and the RANSAC inliers among
-    them (none where too few matches to verify)."""
+    them within :func:`verify_threshold` (none where too few matches to verify)."""
     vision = vision or VisionConfig()
-    k = config.verify_features
+    k = verify_budget(config, vision)
     if k > 0:
         query, target = (strongest(v, k, vision.tiles) for v in (query, target))
     if config.verify_matcher == LIGHTERGLUE:
@@ -105,12 +150,13 @@ def verified_match(
         if features.ratio >= 1.0 and config.verify_ratio < 1.0:
             features = dataclasses.replace(features, ratio=config.verify_ratio)
         pairs = match_features(query, target, features)
-    if not verdict(len(pairs), len(pairs), vision, config)[0]:  # cannot verify: spare RANSAC
+    threshold = verify_threshold(config, vision, camera)
+    if not verdict(len(pairs), len(pairs), vision, config, threshold)[0]:  # spare RANSAC
         return ViewMatch(query, target, pairs, np.zeros(len(pairs), dtype=bool), vision.planar)
     c, h = query.bearings[pairs[:, 0]], target.bearings[pairs[:, 1]]
     rng = np.random.default_rng(config.seed)
     settings = dict(
-        threshold_deg=vision.threshold_deg,
+        threshold_deg=threshold,
         planar=vision.planar,
         # A 3-point planar sample needs few draws: 256 miss a 30% inlier set with
         # probability 1e-3, and the refits recover a near miss.
@@ -150,18 +196,24 @@ def _glued(
 
 
 def verdict(
-    matches: int, inliers: int, vision: VisionConfig, config: LocaliserConfig = DEFAULT_LOCALISER
+    matches: int,
+    inliers: int,
+    vision: VisionConfig,
+    config: LocaliserConfig = DEFAULT_LOCALISER,
+    threshold_deg: float | None = None,
 ) -> tuple[bool, float]:
     """``(verified, log10_nfa)`` of ``inliers`` found among ``matches`` tried.
 
     ``log10_nfa`` is the a-contrario number of false alarms of a RANSAC over minimal
     samples of the solver :func:`verify` uses (3 matches planar, 8 general) at
-    ``vision.threshold_deg`` (:func:`~topo_nav.core.acontrario.log10_nfa`); ``verified``
+    verification's threshold ``threshold_deg`` (:func:`verify_threshold`; None: the
+    vision's) (:func:`~topo_nav.core.acontrario.log10_nfa`); ``verified``
     follows ``config.verify_rule``: ``log10_nfa < config.max_log10_nfa``, or at least
     ``config.min_inliers`` inliers.
     """
     sample = PLANAR_SAMPLE if vision.planar else GENERAL_SAMPLE
-    nfa = log10_nfa(matches, inliers, sample, vision.threshold_deg)
+    thr = vision.threshold_deg if threshold_deg is None else threshold_deg
+    nfa = log10_nfa(matches, inliers, sample, thr)
     if config.verify_rule == "min-inliers":
         return inliers >= config.min_inliers, nfa
     return nfa < config.max_log10_nfa, nfa

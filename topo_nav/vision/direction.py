@@ -99,7 +99,7 @@ from .confidence import flags_for as flags_for
 from .confidence import gate_for as gate_for
 from .five_point import MIN_FIVE_POINT, five_point_pose
 from .matching import ViewMatch, VisionConfig
-from .tiles import make_tiles
+from .tiles import central_pixel_rad
 
 
 @dataclass(frozen=True)
@@ -170,12 +170,7 @@ def direction_config_for(camera: Camera, vision: VisionConfig) -> DirectionConfi
     config = DirectionConfig()
     if vision.features.detector != "xfeat":
         return config
-    if vision.tiles is not None:
-        pixel = 1.0 / max(t.focal for t in make_tiles(camera, vision.tiles))
-    else:
-        cx, cy = camera.width / 2.0, camera.height / 2.0
-        b = camera.bearings_from_pixels(np.array([[cx, cy], [cx + 1.0, cy]]))
-        pixel = math.acos(min(1.0, float(b[0] @ b[1])))
+    pixel = central_pixel_rad(camera, vision.tiles)
     at_home = min(AT_HOME_MAX_DEG, max(config.at_home_deg, AT_HOME_PIXELS * math.degrees(pixel)))
     return replace(config, at_home_deg=at_home)
 

@@ -104,6 +104,16 @@ def pixels_per_radian(camera: Camera) -> float:
     return float(camera.K[0, 0])  # pinhole and equidistant fisheye: f px per radian on axis
 
 
+def central_pixel_rad(camera: Camera, tiles: TileConfig | None = None) -> float:
+    """The angle, radians, one pixel spans at the centre of the views features are
+    found in: the tiles of ``tiles`` (their finest), or ``camera``'s image untiled."""
+    if tiles is not None:
+        return 1.0 / max(t.focal for t in make_tiles(camera, tiles))
+    cx, cy = camera.width / 2.0, camera.height / 2.0
+    b = camera.bearings_from_pixels(np.array([[cx, cy], [cx + 1.0, cy]]))
+    return math.acos(min(1.0, float(b[0] @ b[1])))
+
+
 FISHEYE_FAN = TileConfig(count=3, fov_deg=80.0, first_azimuth_deg=-50.0, spacing_deg=50.0)
 """Three tiles across a forward fisheye (azimuths -50, 0, 50 degrees)."""
 
