@@ -39,6 +39,7 @@ from tools.kit import Benchmark  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
 from topo_nav.mapping.localise import Localiser, LocaliserConfig  # noqa: E402
 from topo_nav.mapping.topomap import TopoMap  # noqa: E402
+from topo_nav.mapping.verify import verify_budget, verify_threshold  # noqa: E402
 from topo_nav.vision.camera import Equirectangular  # noqa: E402
 from topo_nav.vision.features import FeatureConfig  # noqa: E402
 from topo_nav.vision.matching import VisionConfig, snapshot_from_image, vision_config_for  # noqa: E402
@@ -91,19 +92,38 @@ def kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  # type: i
     }
 
 
-#: The panorama the photographs are set into (``tools/_tum_panoramas.py``).
-PANORAMA = Equirectangular(2048, 1024)
+#: The panoramas the photographs are set into (``tools/_tum_panoramas.py``).
+PANORAMAS = (Equirectangular(2048, 1024), Equirectangular(1024, 512))
 
 
 def panorama_kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  # type: ignore[no-untyped-def]
     """The panorama rows: the photographs set into level panoramas, the panorama's own
-    defaults (XFeat on six tiles), verifying its default budget or every feature."""
+    defaults (XFeat on six tiles, verified 200 features a tile within 2 of their
+    pixels), verification as it was before (300 features within the vision's 1 deg),
+    every feature, and the matches without a ratio test at either threshold (where
+    false matches of places the map does not hold verify)."""
     default = vision_config_for(camera)
+    size = f"{camera.width} x {camera.height}"
+    tight = verify_threshold(LocaliserConfig(), default, camera)
+    before = LocaliserConfig(verify_features=300, verify_threshold_deg="vision")
     return {
-        "panorama 2048 x 1024, **defaults** (XFeat, 6 tiles)": (default, LocaliserConfig()),
-        "panorama 2048 x 1024, all features verified": (
+        f"panorama {size}, **defaults** (XFeat, 6 tiles; 200 a tile within 2 px, "
+        f"{tight:.2f} deg)": (default, LocaliserConfig()),
+        f"panorama {size}, before: 300 within the vision's {default.threshold_deg:g} deg": (
+            default,
+            before,
+        ),
+        f"panorama {size}, all features verified within 2 px": (
             default,
             LocaliserConfig(verify_features=0),
+        ),
+        f"panorama {size}, without a ratio, 1200 within 2 px": (
+            default,
+            LocaliserConfig(verify_ratio=1.0),
+        ),
+        f"panorama {size}, without a ratio, 1200 within {default.threshold_deg:g} deg": (
+            default,
+            LocaliserConfig(verify_ratio=1.0, verify_threshold_deg="vision"),
         ),
     }
 
@@ -175,8 +195,9 @@ def section(data: Path) -> str:
         )
         + f" (negatives at least {NEGATIVE_M:g} m from every map frame). Each kind's own index "
         "(`Localiser`, `LocaliserConfig()`: vocabulary, 5 candidates verified on their "
-        f"{config.verify_features} strongest features). *Threshold* = the top candidate's "
-        'inliers needed to say "in the map": chosen on the tuning part as the smallest that '
+        f"{verify_budget(config, vision_config_for(cam))} strongest features). *Threshold* = "
+        'the top candidate\'s inliers needed to say "in the map": chosen on the tuning part '
+        "as the smallest that "
         "accepts none of its negatives, reported on the test part; "
         f"beside it the default `min_inliers` {config.min_inliers}. Right = the nearest map "
         "frame / either of the two nearest, among the accepted.",
@@ -187,9 +208,10 @@ def section(data: Path) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     rows = [(name, cam, vision, config, None) for name, (vision, config) in kinds(cam).items()]
-    pano = _tum_panoramas.load(data / "tum-fr3-long-office", PANORAMA, seed=0)
-    rows += [(name, PANORAMA, vision, config, pano) for name, (vision, config) in
-             panorama_kinds(PANORAMA).items()]  # fmt: skip
+    for panorama in PANORAMAS:
+        pano = _tum_panoramas.load(data / "tum-fr3-long-office", panorama, seed=0)
+        rows += [(name, panorama, vision, config, pano) for name, (vision, config) in
+                 panorama_kinds(panorama).items()]  # fmt: skip
     for name, cam, vision, config, pano in rows:
         if pano is None:
             snaps = [snapshot_from_image(im, cam, vision, None) for im in images]
@@ -241,11 +263,18 @@ def section(data: Path) -> str:
         "learned matcher (`vision.lighterglue`) instead of mutual nearest neighbours and "
         "the ratio test, on the same strongest features (300, or 600 where the row says).",
         "",
-        "*Panorama* rows: the same frames set into level 2048 x 1024 panoramas "
-        "(`tools/_tum_panoramas.py`: each photograph at its own heading plus a seeded "
-        "random turn, black elsewhere, keypoints near its border dropped), the panorama's "
-        "`vision_config_for` and `LocaliserConfig()`: its verification budget is shared "
-        "among six tiles of which one or two see the photograph.",
+        "*Panorama* rows: the same frames set into level 2048 x 1024 and 1024 x 512 "
+        "panoramas (`tools/_tum_panoramas.py`: each photograph at its own heading plus a "
+        "seeded random turn, black elsewhere, keypoints near its border dropped), the "
+        "panorama's `vision_config_for` and `LocaliserConfig()`: since 2026-12-24 XFeat's "
+        "tiles verify 200 features a tile (`verify.VERIFY_PER_TILE`), shared among six "
+        "tiles of which one or two see the photograph, and count an inlier within 2 pixels "
+        "at the tiles' centre (`verify.VERIFY_PIXELS`, never above the vision's 1 deg); "
+        "*before*: 300 features within 1 deg, as maps written before verify. The rows "
+        "*without a ratio* match every mutual nearest neighbour, as the features' own "
+        "matching does: there the places the map does not hold keep false matches that "
+        "verify, and the two thresholds show how many of them, and of the true ones, each "
+        "keeps.",
         "",
         "The set is small (17 real frames are all the shared data holds for local "
         "features; Nordland's 64 x 32 frames are too small for them), so one query moves "

@@ -55,7 +55,7 @@ from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.mapping.builder import MapBuilderConfig  # noqa: E402
 from topo_nav.mapping.localise import Localisation, Localiser, LocaliserConfig  # noqa: E402
 from topo_nav.mapping.topomap import TopoMap  # noqa: E402
-from topo_nav.mapping.verify import verified_bearings  # noqa: E402
+from topo_nav.mapping.verify import verified_bearings, verify_threshold  # noqa: E402
 from topo_nav.progress import progress  # noqa: E402
 from topo_nav.sim.floorplan import make_world  # noqa: E402
 from topo_nav.vision.camera import Equirectangular  # noqa: E402
@@ -97,12 +97,25 @@ def rows(cam: Equirectangular) -> list[Row]:
         planar=True,
         tiles=TileConfig(count=4, fov_deg=100.0, scale=0.5),
     )
-    config = LocaliserConfig()
+    # verification as maps written before 2026-12-24 do it: the variants below it
+    # were measured against it
+    config = LocaliserConfig(verify_features=300, verify_threshold_deg="vision")
     more = dataclasses.replace
     acontrario = more(config, verify_rule="a-contrario")
     glue = more(config, verify_matcher="lighterglue")
+    tight = verify_threshold(LocaliserConfig(), today, cam)
     return [
-        Row("**today's defaults** (XFeat 6 x 90 deg, full size)", today, config, True),
+        Row(
+            "**today's defaults** (XFeat 6 x 90 deg, full size; 1200 features verified "
+            f"within 2 px, {tight:.2f} deg)",
+            today,
+            LocaliserConfig(),
+            True,
+        ),
+        Row("before: 300 verified within 1 deg (as maps written before)", today, config, True),
+        Row("300 verified within 2 px", today, more(config, verify_threshold_deg="features")),
+        Row("1800 verified within 2 px", today, LocaliserConfig(verify_features=1800)),
+        Row("all features verified within 2 px", today, LocaliserConfig(verify_features=0)),
         Row("XFeat, every node verified (candidates 12)", today, more(config, candidates=12)),
         Row(
             "XFeat, verify 600 features (100 a tile)",
@@ -398,6 +411,13 @@ def _text(  # type: ignore[no-untyped-def]
             lines,
         ),
         "",
+        "Since 2026-12-24 XFeat's tiles verify 200 features a tile within 2 pixels at the "
+        "tiles' centre (`verify.VERIFY_PER_TILE`, `verify.VERIFY_PIXELS`; chosen on the real "
+        "TUM frames of `tools/bench_place_features.py`, not here); *before* is verification "
+        "as maps written before it do it, 300 features within the vision's 1 deg, and the "
+        "rows after the *within 2 px* ones are its variants, measured against it: within "
+        "1 deg unless they say otherwise.",
+        "",
         '*a-contrario* rows: `LocaliserConfig(verify_rule="a-contrario")`, a candidate '
         "verified when its inliers are more than chance among the matches tried "
         "(`core.acontrario.log10_nfa` < 0; 3-point planar samples, p0 = sin 1 deg); "
@@ -435,7 +455,7 @@ def _text(  # type: ignore[no-untyped-def]
     ]
     if args.seed == 0:
         body += [
-            "With the default arguments (seed 0), today's defaults before verification "
+            "With the default arguments (seed 0), the defaults, before verification "
             "shared its features among the tiles (`verify.strongest`; the first 300 of a "
             "panorama all lay in its first tile): 1 of 20 right, 19 refused, 0 verified "
             "wrong, 0 of 6 negatives accepted, index right room 16 of 20 (this tool, commit "
