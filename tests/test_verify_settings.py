@@ -17,7 +17,7 @@ from topo_nav.core.snapshot import Snapshot
 from topo_nav.mapping.localise import LocaliserConfig
 from topo_nav.mapping.store import load_map, save_map
 from topo_nav.mapping.topomap import TopoMap
-from topo_nav.mapping.verify import verify, verify_budget, verify_threshold
+from topo_nav.mapping.verify import as_before, verify, verify_budget, verify_threshold
 from topo_nav.vision.camera import Equirectangular, Pinhole
 from topo_nav.vision.matching import vision_config_for
 
@@ -121,3 +121,16 @@ def test_the_settings_are_saved_and_a_map_without_the_threshold_verifies_as_befo
 def test_bad_settings_are_refused(field, value):
     with pytest.raises(ValueError, match=field):
         LocaliserConfig(**{field: value})
+
+
+def test_loop_closure_candidates_are_found_as_before():
+    """The builder's closure search reads ``"features"`` as verification was before it
+    (its checks were chosen on those candidates); explicit settings stay as given."""
+    cam = Equirectangular(2048, 1024)
+    tiled = vision_config_for(cam)
+    before = as_before(LocaliserConfig())
+    assert (before.verify_features, before.verify_threshold_deg) == (300, "vision")
+    assert verify_budget(before, tiled) == 300
+    assert verify_threshold(before, tiled, cam) == 1.0
+    given = LocaliserConfig(verify_features=600, verify_threshold_deg=0.5)
+    assert as_before(given) == given

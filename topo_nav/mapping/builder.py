@@ -59,6 +59,7 @@ from .builder_config import MapBuilderConfig
 from .closure_checks import against_odometry, cannot_home, column_spread, odometry_applies
 from .localise import Localiser, ensure_index
 from .topomap import TopoMap, map_record
+from .verify import as_before
 
 DEFAULT_BUILDER = MapBuilderConfig()
 
@@ -277,7 +278,7 @@ class MapBuilder:
                 f"no keyframe in {self.frames} frames: every view had too few features"
             )
         m.index = ensure_index(m, self.config.localiser)
-        loc = Localiser(m)
+        loc = Localiser(m, as_before(m.localiser))  # the candidates its checks were set on
         position = {n: i for i, n in enumerate(self._order)}
         sep = self.config.loop_min_separation
 

@@ -36,6 +36,7 @@ from ..vision.camera import camera_to_dict
 from .builder import MapBuilder, MapBuilderConfig
 from .localise import Localiser, ensure_index
 from .topomap import TopoMap, map_record
+from .verify import as_before
 
 #: Node attributes a merge carries over besides the snapshot.
 CARRIED = ("image", "stamp", "experiences", "name", "source_map", "source_node")
@@ -230,7 +231,7 @@ def merge_maps(
         builder.runs.update(dict.fromkeys(new, k))
     out.meta = _merged_meta(maps, labels, shared)
     out.index = ensure_index(out, out.localiser)
-    loc = Localiser(out)
+    loc = Localiser(out, as_before(out.localiser))  # the builder's closure candidates
     members: dict[int, set[str]] = {}
     for n, k in builder.runs.items():
         members.setdefault(k, set()).add(n)

@@ -75,7 +75,9 @@ class LocaliserConfig:
         (``verify.verify_threshold``): 2 pixels at the centre of XFeat's tiles, never
         more than the vision's threshold (0.35 deg at 2048 x 1024), where false matches
         fit a model about in proportion to the threshold and XFeat's true ones, found on
-        whole pixels, mostly lie within it; the vision's threshold for any other.
+        whole pixels, mostly lie within it; the vision's threshold for any other. The
+        map builder's loop-closure search reads ``"features"`` in both as they were
+        before (``verify.as_before``): its checks were chosen on those candidates.
     verify_cheirality : bool
         Verification's RANSAC also drops inliers that triangulate behind either view
         (:func:`topo_nav.core.epipolar.reject_outliers`); off by default (counting

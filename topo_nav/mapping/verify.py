@@ -50,6 +50,25 @@ VERIFY_PER_TILE = 200
 VERIFY_PIXELS = 2.0
 
 
+def as_before(config: LocaliserConfig) -> LocaliserConfig:
+    """``config`` with ``"features"`` read as verification was before it: 300 features
+    within the vision's threshold (:data:`VERIFY_FEATURES`, ``"vision"``).
+
+    The map builder's loop-closure search finds its candidates so: its checks
+    (``MapBuilder.try_loop_closure``) were chosen on the candidates that verification
+    gave, and the more a tiled view's 1200 features let through let look-alikes pass
+    them (the ``house`` stand-in at 1024 x 512, ``tools/bench_house_follow.py``: 17
+    unchecked closures, 4 false, against 12 and 3; closures searched again without
+    odometry, 3 of 8 routes against 8 of 8).
+    """
+    k, t = config.verify_features, config.verify_threshold_deg
+    return dataclasses.replace(
+        config,
+        verify_features=VERIFY_FEATURES if k == "features" else k,
+        verify_threshold_deg="vision" if t == "features" else t,
+    )
+
+
 def verify_budget(config: LocaliserConfig, vision: VisionConfig) -> int:
     """The features of each view verification matches (``config.verify_features``;
     0: all): for ``"features"``, :data:`VERIFY_PER_TILE` a tile of XFeat's tiled
