@@ -106,9 +106,9 @@ def pixels_per_radian(camera: Camera) -> float:
 
 def central_pixel_rad(camera: Camera, tiles: TileConfig | None = None) -> float:
     """The angle, radians, one pixel spans at the centre of the views features are
-    found in: the tiles of ``tiles`` (their finest), or ``camera``'s image untiled."""
+    found in: the tiles of ``tiles``, or ``camera``'s image untiled."""
     if tiles is not None:
-        return 1.0 / max(t.focal for t in make_tiles(camera, tiles))
+        return 1.0 / _size_and_focal(camera, tiles)[1]
     cx, cy = camera.width / 2.0, camera.height / 2.0
     b = camera.bearings_from_pixels(np.array([[cx, cy], [cx + 1.0, cy]]))
     return math.acos(min(1.0, float(b[0] @ b[1])))
@@ -155,10 +155,7 @@ def _yaw(a: float) -> NDArray[np.float64]:
 @functools.lru_cache(maxsize=8)
 def make_tiles(camera: Camera, config: TileConfig = TileConfig()) -> tuple[Tile, ...]:
     """The tiles of ``config`` for ``camera`` with their remap tables (cached per camera)."""
-    focal = config.scale * pixels_per_radian(camera)
-    half = math.radians(config.fov_deg) / 2.0
-    size = max(16, round(2.0 * focal * math.tan(half)))
-    focal = size / (2.0 * math.tan(half))
+    size, focal = _size_and_focal(camera, config)
     u = np.arange(size) + PIXEL_CENTRE
     uu, vv = np.meshgrid(u, u)
     rays = np.stack(
@@ -180,6 +177,15 @@ def make_tiles(camera: Camera, config: TileConfig = TileConfig()) -> tuple[Tile,
             a.setflags(write=False)
         tiles.append(Tile(size, focal, az, body_from_tile, mx, my, valid))
     return tuple(tiles)
+
+
+def _size_and_focal(camera: Camera, config: TileConfig) -> tuple[int, float]:
+    """Every tile's side in pixels and focal length in pixels per radian: ``config.scale``
+    times ``camera``'s resolution, rounded to whole pixels across the tile's field."""
+    focal = config.scale * pixels_per_radian(camera)
+    half = math.radians(config.fov_deg) / 2.0
+    size = max(16, round(2.0 * focal * math.tan(half)))
+    return size, size / (2.0 * math.tan(half))
 
 
 def _away_from_rim(seen: NDArray[np.bool_]) -> NDArray[np.bool_]:
