@@ -11,7 +11,8 @@ threshold (the top candidate's inliers) is chosen on the tuning part, the smalle
 that accepts none of its negatives, and reported on the test part, which no choice
 looked at; beside it, the default ``LocaliserConfig.min_inliers``. Beside the
 photographs, the same frames set into level panoramas (``tools/_tum_panoramas.py``), with
-the panorama's own defaults: real pixels through the panorama localiser.
+the panorama's own defaults, and into 150-degree fisheye images: real pixels through
+the panorama and fisheye localisers.
 
     .venv/bin/python tools/bench_place_features.py            # writes BENCHMARKS.md
 """
@@ -22,6 +23,7 @@ import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -40,9 +42,14 @@ from topo_nav.io.tum import load_tum  # noqa: E402
 from topo_nav.mapping.localise import Localiser, LocaliserConfig  # noqa: E402
 from topo_nav.mapping.topomap import TopoMap  # noqa: E402
 from topo_nav.mapping.verify import verify_budget, verify_threshold  # noqa: E402
-from topo_nav.vision.camera import Equirectangular  # noqa: E402
+from topo_nav.vision.camera import Equirectangular, Fisheye, fisheye150  # noqa: E402
 from topo_nav.vision.features import FeatureConfig  # noqa: E402
-from topo_nav.vision.matching import VisionConfig, snapshot_from_image, vision_config_for  # noqa: E402
+from topo_nav.vision.matching import (  # noqa: E402
+    VisionConfig,
+    snapshot_from_image,
+    vision_config_for,
+    xfeat_per_tile,
+)
 
 DATA = next(
     (p / "shared" / "data" for p in REPO.parents if (p / "shared" / "data").is_dir()),
@@ -92,8 +99,14 @@ def kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  # type: i
     }
 
 
-#: The panoramas the photographs are set into (``tools/_tum_panoramas.py``).
-PANORAMAS = (Equirectangular(2048, 1024), Equirectangular(1024, 512))
+#: The panoramas and fisheyes the photographs are set into (``tools/_tum_panoramas.py``).
+VIEWS = (
+    Equirectangular(2048, 1024),
+    Equirectangular(1024, 512),
+    fisheye150(640, 480),
+    fisheye150(1280, 960),
+)
+FISHEYE_TURN_DEG = 30.0  # a fisheye's random turn: its field must still hold the photograph
 
 
 def panorama_kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  # type: ignore[no-untyped-def]
@@ -123,6 +136,45 @@ def panorama_kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  
         ),
         f"panorama {size}, without a ratio, 1200 within {default.threshold_deg:g} deg": (
             default,
+            LocaliserConfig(verify_ratio=1.0, verify_threshold_deg="vision"),
+        ),
+    }
+
+
+def fisheye_kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  # type: ignore[no-untyped-def]
+    """The fisheye rows: the photographs set into 150-degree fisheye images, the
+    fisheye's own defaults (RootSIFT on three tiles, verified as a pinhole is), and XFeat
+    on the same tiles (a ``VisionConfig`` of the user's, not a default), verified as a panorama's
+    tiles are (200 a tile within 2 of their pixels), as before, and without a ratio."""
+    default = vision_config_for(camera)
+    tiles = default.tiles
+    assert tiles is not None  # a fisheye's default is tiled
+    count = xfeat_per_tile(camera) * tiles.count
+    xfeat = dataclasses.replace(
+        default, features=FeatureConfig(detector="xfeat", max_features=count)
+    )
+    size = f"{camera.width} x {camera.height}"
+    tight = verify_threshold(LocaliserConfig(), xfeat, camera)
+    n = verify_budget(LocaliserConfig(), xfeat)
+    deg = default.threshold_deg
+    return {
+        f"fisheye150 {size}, **defaults** (RootSIFT {default.features.max_features}, "
+        f"{tiles.count} tiles; {verify_budget(LocaliserConfig(), default)} within {deg:g} deg)": (
+            default,
+            LocaliserConfig(),
+        ),
+        f"fisheye150 {size}, XFeat {count} on {tiles.count} tiles ({n} within 2 px, "
+        f"{tight:.2f} deg)": (xfeat, LocaliserConfig()),
+        f"fisheye150 {size}, XFeat, before: 300 within {deg:g} deg": (
+            xfeat,
+            LocaliserConfig(verify_features=300, verify_threshold_deg="vision"),
+        ),
+        f"fisheye150 {size}, XFeat without a ratio, {n} within 2 px": (
+            xfeat,
+            LocaliserConfig(verify_ratio=1.0),
+        ),
+        f"fisheye150 {size}, XFeat without a ratio, {n} within {deg:g} deg": (
+            xfeat,
             LocaliserConfig(verify_ratio=1.0, verify_threshold_deg="vision"),
         ),
     }
@@ -208,10 +260,12 @@ def section(data: Path) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     rows = [(name, cam, vision, config, None) for name, (vision, config) in kinds(cam).items()]
-    for panorama in PANORAMAS:
-        pano = _tum_panoramas.load(data / "tum-fr3-long-office", panorama, seed=0)
-        rows += [(name, panorama, vision, config, pano) for name, (vision, config) in
-                 panorama_kinds(panorama).items()]  # fmt: skip
+    for view in VIEWS:
+        fisheye = isinstance(view, Fisheye)
+        turn = FISHEYE_TURN_DEG if fisheye else 180.0
+        pano = _tum_panoramas.load(data / "tum-fr3-long-office", view, seed=0, turn_deg=turn)
+        rows += [(name, view, vision, config, pano) for name, (vision, config) in
+                 (fisheye_kinds if fisheye else panorama_kinds)(view).items()]  # fmt: skip
     for name, cam, vision, config, pano in rows:
         if pano is None:
             snaps = [snapshot_from_image(im, cam, vision, None) for im in images]
@@ -275,6 +329,15 @@ def section(data: Path) -> str:
         "matching does: there the places the map does not hold keep false matches that "
         "verify, and the two thresholds show how many of them, and of the true ones, each "
         "keeps.",
+        "",
+        "*Fisheye150* rows: the same frames set into 150-degree fisheye images "
+        f"(`fisheye150`, each turned by a seeded random heading within {FISHEYE_TURN_DEG:g} deg "
+        "so that its field holds the photograph). The fisheye's default features are "
+        "RootSIFT on three tiles, verified as a pinhole's are (300 within the vision's "
+        "threshold); the *XFeat* rows put XFeat on the same three tiles (a `VisionConfig` of "
+        "the user's, not a default: there is no real fisheye set to choose one by), verified "
+        "as a panorama's tiles are, 200 features a tile within 2 of their central pixels, "
+        "and as before.",
         "",
         "The set is small (17 real frames are all the shared data holds for local "
         "features; Nordland's 64 x 32 frames are too small for them), so one query moves "
