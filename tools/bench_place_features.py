@@ -112,9 +112,11 @@ FISHEYE_TURN_DEG = 30.0  # a fisheye's random turn: its field must still hold th
 def panorama_kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  # type: ignore[no-untyped-def]
     """The panorama rows: the photographs set into level panoramas, the panorama's own
     defaults (XFeat on six tiles, verified 200 features a tile within 2 of their
-    pixels), verification as it was before (300 features within the vision's 1 deg),
-    every feature, and the matches without a ratio test at either threshold (where
-    false matches of places the map does not hold verify)."""
+    pixels), the same under the general motion model (a map built from a folder of
+    images verifies with it unless told ``--motion planar``), verification as it was
+    before (300 features within the vision's 1 deg), every feature, and the matches
+    without a ratio test at either threshold (where false matches of places the map does
+    not hold verify)."""
     default = vision_config_for(camera)
     size = f"{camera.width} x {camera.height}"
     tight = verify_threshold(LocaliserConfig(), default, camera)
@@ -122,6 +124,10 @@ def panorama_kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  
     return {
         f"panorama {size}, **defaults** (XFeat, 6 tiles; 200 a tile within 2 px, "
         f"{tight:.2f} deg)": (default, LocaliserConfig()),
+        f"panorama {size}, defaults, general motion (`map build --images`'s default)": (
+            dataclasses.replace(default, planar=False),
+            LocaliserConfig(),
+        ),
         f"panorama {size}, before: 300 within the vision's {default.threshold_deg:g} deg": (
             default,
             before,
@@ -324,7 +330,10 @@ def section(data: Path) -> str:
         "tiles verify 200 features a tile (`verify.VERIFY_PER_TILE`), shared among six "
         "tiles of which one or two see the photograph, and count an inlier within 2 pixels "
         "at the tiles' centre (`verify.VERIFY_PIXELS`, never above the vision's 1 deg); "
-        "*before*: 300 features within 1 deg, as maps written before verify. The rows "
+        "*before*: 300 features within 1 deg, as maps written before verify; *general "
+        "motion*: verification's RANSAC fits the general relative pose instead of the upright "
+        "one, as a map built from a folder of images or a bag does unless told "
+        "`--motion planar`. The rows "
         "*without a ratio* match every mutual nearest neighbour, as the features' own "
         "matching does: there the places the map does not hold keep false matches that "
         "verify, and the two thresholds show how many of them, and of the true ones, each "
