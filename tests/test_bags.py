@@ -545,6 +545,25 @@ def test_map_build_from_a_bag_of_rendered_images(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out)["nodes"] == built["nodes"]
 
 
+def test_map_build_bare_camera_name_takes_the_bags_image_size(tmp_path, capsys):
+    """``--camera equirect`` without a size: the bag's first image's (here 256 x 128, where
+    the name alone means 512 x 256, whose camera every frame would miss)."""
+    from topo_nav.sim.floorplan import make_world
+    from topo_nav.sim.source import SimSource
+    from topo_nav.vision.camera import Equirectangular
+
+    sim = list(SimSource(make_world("room"), Equirectangular(256, 128), step=0.5, seed=1))[:4]
+    msgs = [("/camera/image", compressed(ROS2, T0 + f.stamp, f.image_bgr)) for f in sim]
+    bag = write_bag(tmp_path / "teach", "mcap", msgs)
+    out = tmp_path / "map"
+    argv = ["map", "build", "--bag", str(bag), "--topic", "/camera/image", "--out", str(out)]
+    assert main([*argv, "--camera", "equirect", "--features", "200", "--no-log", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["frames"] == 4
+    assert main(["map", "info", str(out), "--json"]) == 0
+    camera = json.loads(capsys.readouterr().out)["camera"]
+    assert (camera["model"], camera["width"], camera["height"]) == ("equirectangular", 256, 128)
+
+
 def test_map_build_takes_the_camera_from_the_bags_camera_info(tmp_path, capsys):
     from topo_nav.sim.floorplan import make_world
     from topo_nav.sim.source import SimSource

@@ -89,6 +89,18 @@ def test_reads_ros_camera_info_yaml(tmp_path: Path) -> None:
     assert cam == Pinhole(640, 480, K, [0.1, 0, 0, 0, 0])
 
 
+def test_bare_camera_names(tmp_path, monkeypatch) -> None:
+    from topo_nav.io.calibration import bare_camera_name
+
+    for spec in ("equirect", "Equirectangular", " fisheye150 "):
+        assert bare_camera_name(spec), spec
+    for spec in ("equirect:1024x512", "fisheye150@320x240", "camera.yaml", "pinhole"):
+        assert not bare_camera_name(spec), spec
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "equirect").write_text("{}")  # a file of that name is a calibration file
+    assert not bare_camera_name("equirect")
+
+
 def test_named_cameras() -> None:
     assert load_camera("equirect") == Equirectangular(512, 256)
     assert load_camera("equirect:1024x512") == Equirectangular(1024, 512)

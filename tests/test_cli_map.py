@@ -64,6 +64,28 @@ def test_build_from_images_then_info(built, capsys):
     assert info["bytes"] > 0
 
 
+def test_a_camera_named_without_a_size_takes_the_first_images(tmp_path, capsys):
+    """``--camera equirect`` on a folder of 256 x 128 panoramas: the map's camera is theirs
+    (the name alone is 512 x 256, which the first image did not fit)."""
+    import cv2
+
+    folder = tmp_path / "small"
+    folder.mkdir()
+    for f in sorted((DATASET / "images").iterdir())[:4]:
+        image = cv2.resize(cv2.imread(str(f)), (256, 128), interpolation=cv2.INTER_AREA)
+        cv2.imwrite(str(folder / f.name), image)
+    out = tmp_path / "m"
+    argv = ["map", "build", "--images", str(folder), "--camera", "equirect", "--out", str(out)]
+    built = _json(capsys, [*argv, "--features", "200", "--no-log", "--json"])
+    assert built["frames"] == 4
+    info = _json(capsys, ["map", "info", str(out), "--json"])
+    assert (info["camera"]["width"], info["camera"]["height"]) == (256, 128)
+    # a size given is kept: the images then do not fit it, in one line
+    code = main([*argv[:-1], str(tmp_path / "m2"), "--camera", "equirect:512x256", "--no-log"])
+    assert code == 2
+    assert "does not fit the camera's 512 x 256" in capsys.readouterr().err
+
+
 def test_build_json_fields_and_world_source(tmp_path, capsys):
     argv = "map build --world room --step 0.5 --features 300 --no-log --json".split()
     res = _json(capsys, [*argv, "--out", str(tmp_path / "r")])

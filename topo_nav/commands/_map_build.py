@@ -85,10 +85,11 @@ def register_build(sub: argparse._SubParsersAction) -> None:
     b.add_argument(
         "--camera",
         metavar="CALIB",
-        help="calibration file or name (equirect[:WxH], fisheye150[:WxH]), or 'none' for "
-        "an appearance-only map (a node per image, thumbnails only: sequence localisation "
-        "works, homing does not); required with --images, with --bag unless the bag has a "
-        "CameraInfo topic, default equirect:512x256 with --world",
+        help="calibration file or name (equirect[:WxH], fisheye150[:WxH]; without a size, "
+        "the first image's), or 'none' for an appearance-only map (a node per image, "
+        "thumbnails only: sequence localisation works, homing does not); required with "
+        "--images, with --bag unless the bag has a CameraInfo topic, default "
+        "equirect:512x256 with --world",
     )
     b.add_argument(
         "--holistic",
@@ -160,10 +161,10 @@ def _source(args: argparse.Namespace, default: Any = None) -> tuple[Any, Any, di
             )
         if not args.camera and default is None:
             raise InputError("--camera CALIB is required with --images")
+        source = ImageFolderSource(args.images, args.poses)
         camera = default if not args.camera else None
         if args.camera and args.camera != NO_CAMERA:
-            camera = load_camera(args.camera)
-        source = ImageFolderSource(args.images, args.poses)
+            camera = camera_of(args.camera, source)
         return source, camera, {"kind": "images", "images": str(args.images)}
     return _bag_source(args, default)
 
@@ -171,7 +172,6 @@ def _source(args: argparse.Namespace, default: Any = None) -> tuple[Any, Any, di
 def _bag_source(args: argparse.Namespace, default: Any = None) -> tuple[Any, Any, dict[str, Any]]:
     """The source, camera and description of ``--bag``."""
     from ..io.bags import BagSource, bag_camera, parse_tf_frames, pick_camera_info_topic
-    from ..io.calibration import load_camera
 
     if not args.topic:
         raise InputError("--topic NAME is required with --bag")
@@ -189,7 +189,7 @@ def _bag_source(args: argparse.Namespace, default: Any = None) -> tuple[Any, Any
     if args.camera:
         if args.camera_info_topic:
             raise InputError("--camera-info-topic goes without --camera (which replaces it)")
-        camera = None if args.camera == NO_CAMERA else load_camera(args.camera)
+        camera = None if args.camera == NO_CAMERA else camera_of(args.camera, source)
         return source, camera, described
     if default is not None and not args.camera_info_topic:
         return source, default, described
@@ -200,6 +200,22 @@ def _bag_source(args: argparse.Namespace, default: Any = None) -> tuple[Any, Any
         )
     described["camera_info_topic"] = info
     return source, bag_camera(args.bag, info), described
+
+
+def camera_of(spec: str, source: Any) -> Any:
+    """The camera ``--camera spec`` names, a name without a size (``equirect``) taking the
+    size of ``source``'s first image (none: the name's default size)."""
+    from ..io.calibration import bare_camera_name, load_camera
+
+    if not bare_camera_name(spec):
+        return load_camera(spec)
+    frames = iter(source)
+    try:
+        first = next(frames, None)
+    finally:
+        getattr(frames, "close", lambda: None)()  # a bag's reader closes
+    size = None if first is None else (first.image_bgr.shape[1], first.image_bgr.shape[0])
+    return load_camera(spec, image_size=size)
 
 
 def check_step(step: float, route: Any) -> None:

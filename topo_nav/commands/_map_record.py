@@ -49,7 +49,8 @@ def register_record(sub: argparse._SubParsersAction) -> None:
         "--camera",
         required=True,
         metavar="CALIB",
-        help="calibration file or name (equirect[:WxH], fisheye150[:WxH]), or 'none'",
+        help="calibration file or name (equirect[:WxH], fisheye150[:WxH]; without a size, "
+        "the first image's), or 'none'",
     )
     r.add_argument("--out", required=True, type=Path, metavar="DIR", help="map directory to write")
     r.add_argument("--force", action="store_true", help="replace the map at --out if there is one")
@@ -91,14 +92,38 @@ class LiveSource:
         self.camera, self.stop, self.duration, self.stall = camera, stop, duration, stall
         self.size = size
         self.taken = 0
+        self._first: Any = None
+
+    def first_size(self) -> tuple[int, int] | None:
+        """The ``(width, height)`` of the first frame that comes (None: none came), which
+        then opens the recording; later frames of another size are skipped."""
+        for frame in self.camera.frames(self.stop, self.duration, self.stall, self.size):
+            self._first = frame
+            self.size = (frame.image_bgr.shape[1], frame.image_bgr.shape[0])
+            return self.size
+        return None
 
     def __iter__(self) -> Any:
+        if self._first is not None:
+            first, self._first = self._first, None
+            self.taken += 1
+            yield first
         for frame in self.camera.frames(self.stop, self.duration, self.stall, self.size):
             self.taken += 1
             yield frame
 
     def __len__(self) -> int:
         return self.taken
+
+
+def _nothing_came(topic: str, endpoint: str, skipped: Any) -> str:
+    """Why a recording has nothing to save: no image came, or none could be used."""
+    if skipped.count:
+        return (
+            f"none of the {skipped.count} images on {topic} from {endpoint} could be used "
+            f"({skipped.first}); nothing to save"
+        )
+    return f"no image came on {topic} from {endpoint}; nothing to save (is the robot publishing?)"
 
 
 def _stop_on_signals(stop: Any, caught: list[int]) -> Any:
@@ -130,7 +155,7 @@ def run_record(args: argparse.Namespace) -> int:
     """Run ``map record``."""
     import threading
 
-    from ..io.calibration import load_camera
+    from ..io.calibration import bare_camera_name, load_camera
     from ..io.zenoh_camera import ZenohCamera
     from ..mapping.builder import build_map
     from ..mapping.store import save_map
@@ -145,7 +170,8 @@ def run_record(args: argparse.Namespace) -> int:
     check_topic(args.image_topic)
     if args.pose_topic:
         check_topic(args.pose_topic)
-    camera = None if args.camera == NO_CAMERA else load_camera(args.camera)
+    bare = bare_camera_name(args.camera)
+    camera = None if args.camera == NO_CAMERA or bare else load_camera(args.camera)
     check_map_path(args.out, args.force)
     described = {
         "kind": "zenoh",
@@ -167,6 +193,11 @@ def run_record(args: argparse.Namespace) -> int:
                 flush=True,
             )
         with _stop_on_signals(stop, caught):
+            if bare:  # the camera's size is the first image's
+                first = source.first_size()
+                if first is None:
+                    raise InputError(_nothing_came(args.image_topic, endpoint, cam.skipped))
+                camera = load_camera(args.camera, image_size=first)
             try:
                 if camera is None:
                     m = build_appearance(args, source, described)
@@ -183,8 +214,7 @@ def run_record(args: argparse.Namespace) -> int:
             except ValueError:
                 if source.taken == 0:
                     raise InputError(
-                        f"no image came on {args.image_topic} from {endpoint}; nothing to save "
-                        "(is the robot publishing it?)"
+                        _nothing_came(args.image_topic, endpoint, cam.skipped)
                     ) from None
                 raise
     save_map(m, args.out, keyframes=args.keyframes, overwrite=args.force)

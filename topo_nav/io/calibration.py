@@ -81,6 +81,13 @@ DEFAULT_NAMED_SIZE = (512, 256)
 _NAME = re.compile(r"^(equirect|equirectangular|fisheye150)(?:[:@](\d+)x(\d+))?$")
 
 
+def bare_camera_name(spec: str | os.PathLike[str]) -> bool:
+    """Whether ``spec`` names a camera without a size (``equirect``, ``fisheye150``): its
+    size is then the images' (:func:`load_camera`'s ``image_size``)."""
+    m = _NAME.match(str(spec).strip().lower())
+    return bool(m) and not m.group(2) and not Path(spec).exists()
+
+
 def load_camera(spec: str | os.PathLike[str], image_size: tuple[int, int] | None = None) -> Camera:
     """A camera from a calibration file or a name.
 
