@@ -92,23 +92,38 @@ class LiveSource:
         self.camera, self.stop, self.duration, self.stall = camera, stop, duration, stall
         self.size = size
         self.taken = 0
-        self._first: Any = None
+        self._frames: Any = None  # the camera's one stream of frames, once opened
+        self._first: Any = None  # a frame taken by first_size, not yet given
+
+    def _stream(self) -> Any:
+        if self._frames is None:
+            self._frames = self.camera.frames(self.stop, self.duration, self.stall)
+        return self._frames
 
     def first_size(self) -> tuple[int, int] | None:
-        """The ``(width, height)`` of the first frame that comes (None: none came), which
-        then opens the recording; later frames of another size are skipped."""
-        for frame in self.camera.frames(self.stop, self.duration, self.stall, self.size):
-            self._first = frame
-            self.size = (frame.image_bgr.shape[1], frame.image_bgr.shape[0])
-            return self.size
-        return None
+        """The ``(width, height)`` of the first frame that comes (None: none came); the
+        recording then holds every frame to it (the others are skipped and counted)."""
+        self._first = next(self._stream(), None)
+        if self._first is None:
+            return None
+        height, width = self._first.image_bgr.shape[:2]
+        self.size = (width, height)
+        return self.size
 
     def __iter__(self) -> Any:
+        frames = self._stream()
         if self._first is not None:
             first, self._first = self._first, None
             self.taken += 1
             yield first
-        for frame in self.camera.frames(self.stop, self.duration, self.stall, self.size):
+        for frame in frames:
+            got = (frame.image_bgr.shape[1], frame.image_bgr.shape[0])
+            if self.size is not None and got != self.size:
+                self.camera.skipped.skip(
+                    f"a {got[0]}x{got[1]} image does not fit the camera's "
+                    f"{self.size[0]}x{self.size[1]}"
+                )
+                continue
             self.taken += 1
             yield frame
 
