@@ -1,0 +1,184 @@
+"""Keyframe selection on real pixels: the legs the map builder makes, and whether a robot
+could home along them.
+
+The builder makes a node when a frame's verified matches with the last keyframe fall
+under ``MapBuilderConfig.keyframe_min_inliers`` (120) or their RMS separation-angle error
+exceeds ``keyframe_max_rms_deg`` (10 deg). Both were set on rendered teach runs
+(RootSIFT on 512 x 256 panoramas, a frame every 10 cm). Here the shipped builder
+(``build_map``, as ``map build --images`` runs it) takes the 17 real TUM fr3
+long-office frames in order (about 0.3 m apart, motion-capture poses):
+- as the pinhole photographs they are;
+- set into level 2048 x 1024 and 1024 x 512 panoramas (``tools/_tum_panoramas.py``),
+  under the upright model (``--motion planar``) and the general one (``map build
+  --images``' default).
+
+Each leg (consecutive keyframes) is then asked for its direction as ``homing-vector``
+asks it: the camera's features, matcher, estimator, gate and flags, from the leg's start
+towards its end. Error = angle to the motion capture's direction; a refusal counts
+90 deg. A leg a robot could not home along is one refused or more than 45 deg off.
+Nothing here is chosen: it checks that the rendered settings carry over.
+
+    .venv/bin/python tools/bench_keyframes.py            # writes BENCHMARKS.md
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import dataclasses
+import itertools
+import math
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tools"))
+
+import _tum_panoramas  # noqa: E402
+
+from tools.kit import Benchmark  # noqa: E402
+from topo_nav.io.sources import Frame  # noqa: E402
+from topo_nav.io.tum import load_tum, true_direction  # noqa: E402
+from topo_nav.mapping.builder import build_map  # noqa: E402
+from topo_nav.mapping.builder_config import MapBuilderConfig  # noqa: E402
+from topo_nav.records import KeyframeRecord  # noqa: E402
+from topo_nav.vision.camera import Camera, Equirectangular  # noqa: E402
+from topo_nav.vision.direction import (  # noqa: E402
+    NoDirection,
+    best_method_for,
+    direction_config_for,
+    estimate_home_direction,
+    flags_for,
+    gate_for,
+)
+from topo_nav.vision.matching import match_snapshots  # noqa: E402
+
+DATA = next(
+    (p / "shared" / "data" for p in REPO.parents if (p / "shared" / "data").is_dir()),
+    Path("/work/shared/data"),
+)
+WRONG_DEG = 45.0  # a leg answered further off than this could not be homed along
+NO_ANSWER_DEG = 90.0  # a refusal's error
+
+
+def angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    c = float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)))
+    return math.degrees(math.acos(min(1.0, max(-1.0, c))))
+
+
+def legs(images: list[np.ndarray], camera: Camera, planar: bool, truth) -> dict:  # type: ignore[no-untyped-def]
+    """Build the map of ``images`` (in order) and ask each leg for its direction.
+
+    ``truth(i, j)``: the true unit direction from frame ``i`` to frame ``j`` in the
+    body frame of ``i``.
+    """
+    frames = [Frame(i, float(i), im, None, None, f"{i:02d}") for i, im in enumerate(images)]
+    records: list[KeyframeRecord] = []
+
+    def observe(record: object) -> None:
+        if isinstance(record, KeyframeRecord):
+            records.append(record)
+
+    m = build_map(frames, camera, MapBuilderConfig(seed=0, planar=planar), observe)
+    kept = [(r.frame, r.node) for r in records if r.is_keyframe]
+    vision = dataclasses.replace(m.vision, planar=False)  # as homing-vector matches
+    method = best_method_for(camera, planar=True)
+    direction = direction_config_for(camera, vision)
+    errors: list[float | None] = []
+    for (a, na), (b, nb) in itertools.pairwise(kept):
+        rng = np.random.default_rng([a, b])
+        match = match_snapshots(m.snapshot(na), m.snapshot(nb), rng, vision)
+        try:
+            home = estimate_home_direction(
+                match, method, rng, direction, gate=gate_for(camera), flag=flags_for(camera)
+            )
+        except NoDirection:
+            errors.append(None)
+            continue
+        errors.append(NO_ANSWER_DEG if home.at_home else angle_deg(home.vector, truth(a, b)))
+    return {"frames": [f for f, _ in kept], "errors": errors}
+
+
+def row(name: str, got: dict, positions: np.ndarray) -> str:
+    kept, errors = got["frames"], got["errors"]
+    lengths = [float(np.linalg.norm(positions[b] - positions[a]))
+               for a, b in itertools.pairwise(kept)]  # fmt: skip
+    counted = np.array([NO_ANSWER_DEG if e is None else e for e in errors])
+    refused = sum(e is None for e in errors)
+    wrong = sum(e is not None and e > WRONG_DEG for e in errors)
+    shown = ", ".join("refused" if e is None else f"{e:.1f}" for e in errors)
+    return (
+        f"| {name} | {len(kept)} ({', '.join(map(str, kept))}) | "
+        f"{min(lengths):.2f}-{max(lengths):.2f} | {counted.mean():.1f} | {refused} | {wrong} | "
+        f"{shown} |"
+    )
+
+
+def section(data: Path) -> str:
+    seq = load_tum(data / "tum-fr3-long-office")
+    positions = np.array([f.position for f in seq.frames])
+    photos = [cv2.imread(str(f.image_path), cv2.IMREAD_COLOR) for f in seq.frames]
+    cam = seq.camera
+
+    def photo_truth(i: int, j: int) -> np.ndarray:
+        return cam.body_from_camera @ true_direction(seq.frames[i], seq.frames[j])
+
+    rows = [row(f"pinhole {cam.width} x {cam.height}, general motion",
+                legs(photos, cam, False, photo_truth), positions)]  # fmt: skip
+    for pano_cam in (Equirectangular(2048, 1024), Equirectangular(1024, 512)):
+        pano = _tum_panoramas.load(data / "tum-fr3-long-office", pano_cam, seed=0,
+                                   max_distance_m=10.0, max_elevation_deg=90.0)  # fmt: skip
+        size = f"{pano_cam.width} x {pano_cam.height}"
+        for planar in (True, False):
+            motion = "upright (`--motion planar`)" if planar else "general motion"
+            got = legs(list(pano.images), pano_cam, planar, pano.truth)
+            rows.append(row(f"panorama {size}, {motion}", got, positions))
+    cfg = MapBuilderConfig()
+    spacing = float(np.median(np.linalg.norm(np.diff(positions, axis=0), axis=1)))
+    return "\n".join(
+        [
+            "## Keyframes on real pixels: the legs the map builder makes "
+            "(`tools/bench_keyframes.py`)",
+            "",
+            f"The 17 real TUM fr3 long-office frames in order ({spacing:.2f} m apart, the "
+            "median), built into a map by the shipped builder (`build_map`, as "
+            "`map build --images` does; keyframe when fewer than "
+            f"{cfg.keyframe_min_inliers} matches verify with the last keyframe or their RMS "
+            f"separation-angle error exceeds {cfg.keyframe_max_rms_deg:g} deg, both set on "
+            "rendered teach runs). Each leg asked for its direction as `homing-vector` asks it "
+            "(the camera's features, estimator, gate and flags), from its start towards its "
+            f"end; a refusal counts {NO_ANSWER_DEG:g} deg. The panoramas hold the photograph's "
+            "62 x 48 deg of real pixels and black elsewhere, and the builder sees the whole "
+            "image, the photograph's border included (no keypoint is dropped, unlike the "
+            "benchmarks that set the frames in panoramas to measure directions).",
+            "",
+            "| frames as | keyframes (frames) | leg length (m) | legs' AAE (deg) | legs refused "
+            f"| legs > {WRONG_DEG:g} deg off | each leg's error (deg) |",
+            "|---|---|---|---|---|---|---|",
+            *rows,
+            "",
+            "A check of settings chosen on renders, not a choice: one sequence, 17 frames. "
+            "Source: Sturm et al., IROS 2012 (CC BY 4.0).",
+        ]
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    bench = Benchmark(__doc__, __file__)
+    bench.parser.add_argument("--data", type=Path, default=DATA, help="the shared data directory")
+    args = bench.parse(argv)
+    if not (args.data / "tum-fr3-long-office").is_dir():
+        bench.parser.error(f"no tum-fr3-long-office under {args.data}")
+    cv2.setNumThreads(1)
+    bench.publish(section(args.data))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
