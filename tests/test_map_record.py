@@ -269,35 +269,11 @@ def test_bad_frames_among_good_ones_are_skipped_and_the_map_is_saved(tmp_path, c
     assert len(warned) == 1 and warned[0].levelname == "WARNING"  # once, not per frame
 
 
-def test_a_camera_named_without_a_size_takes_the_first_images(tmp_path, capsys):
-    """``--camera equirect`` on a robot whose camera sends 256 x 128: the map's camera is
-    256 x 128 (it was the name's 512 x 256 before, every frame skipped as the wrong size)."""
-    pytest.importorskip("zenoh")
-    from topo_nav.cli import main
-    from topo_nav.mapping.store import load_map
-
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    server = room_server(endpoint, (256, 128), dt=0.1, rate_hz=10.0, duration=30.0)
-    threading.Thread(target=server.run, daemon=True).start()
-    out = tmp_path / "m"
-    argv = ["map", "record", "--robot", f"zenoh:{endpoint}", "--camera", "equirect"]
-    argv += ["--out", str(out), "--duration", "3", "--no-log", "--json"]
-    try:
-        time.sleep(0.5)
-        code = main(argv)
-    finally:
-        server.stop()
-        server.close()
-    captured = capsys.readouterr()
-    assert code == 0, captured.err
-    result = json.loads(captured.out)
-    assert result["frames"] >= 3 and result["skipped"] == 0, result
-    camera = load_map(out).camera
-    assert (camera.width, camera.height) == (256, 128)
-
-
-def test_frames_that_all_miss_the_cameras_size_are_named_in_the_error(tmp_path, capsys):
-    """Frames came, but none of the camera's size: the error says so, not 'no image came'."""
+@pytest.mark.parametrize("camera", ["equirect:512x256", "equirect"])
+def test_frames_that_all_miss_the_cameras_size_are_named_in_the_error(camera, tmp_path, capsys):
+    """Frames came, but none of the camera's size: the error says so, not 'no image came'.
+    A live stream does not size a camera named without one (its first frame may be the
+    odd one out): ``equirect`` is 512 x 256 here."""
     pytest.importorskip("zenoh")
     from topo_nav.cli import main
 
@@ -305,7 +281,7 @@ def test_frames_that_all_miss_the_cameras_size_are_named_in_the_error(tmp_path, 
     server = room_server(endpoint, (256, 128), dt=0.1, rate_hz=10.0, duration=30.0)
     threading.Thread(target=server.run, daemon=True).start()
     out = tmp_path / "m"
-    argv = ["map", "record", "--robot", f"zenoh:{endpoint}", "--camera", "equirect:512x256"]
+    argv = ["map", "record", "--robot", f"zenoh:{endpoint}", "--camera", camera]
     argv += ["--out", str(out), "--duration", "2", "--no-log"]
     try:
         time.sleep(0.5)

@@ -49,8 +49,8 @@ def register_record(sub: argparse._SubParsersAction) -> None:
         "--camera",
         required=True,
         metavar="CALIB",
-        help="calibration file or name (equirect[:WxH], fisheye150[:WxH]; without a size, "
-        "the first image's), or 'none'",
+        help="calibration file or name (equirect[:WxH], fisheye150[:WxH]; without a size "
+        "512x256: frames of another size are skipped), or 'none'",
     )
     r.add_argument("--out", required=True, type=Path, metavar="DIR", help="map directory to write")
     r.add_argument("--force", action="store_true", help="replace the map at --out if there is one")
@@ -92,38 +92,9 @@ class LiveSource:
         self.camera, self.stop, self.duration, self.stall = camera, stop, duration, stall
         self.size = size
         self.taken = 0
-        self._frames: Any = None  # the camera's one stream of frames, once opened
-        self._first: Any = None  # a frame taken by first_size, not yet given
-
-    def _stream(self) -> Any:
-        if self._frames is None:
-            self._frames = self.camera.frames(self.stop, self.duration, self.stall)
-        return self._frames
-
-    def first_size(self) -> tuple[int, int] | None:
-        """The ``(width, height)`` of the first frame that comes (None: none came); the
-        recording then holds every frame to it (the others are skipped and counted)."""
-        self._first = next(self._stream(), None)
-        if self._first is None:
-            return None
-        height, width = self._first.image_bgr.shape[:2]
-        self.size = (width, height)
-        return self.size
 
     def __iter__(self) -> Any:
-        frames = self._stream()
-        if self._first is not None:
-            first, self._first = self._first, None
-            self.taken += 1
-            yield first
-        for frame in frames:
-            got = (frame.image_bgr.shape[1], frame.image_bgr.shape[0])
-            if self.size is not None and got != self.size:
-                self.camera.skipped.skip(
-                    f"a {got[0]}x{got[1]} image does not fit the camera's "
-                    f"{self.size[0]}x{self.size[1]}"
-                )
-                continue
+        for frame in self.camera.frames(self.stop, self.duration, self.stall, self.size):
             self.taken += 1
             yield frame
 
@@ -132,7 +103,9 @@ class LiveSource:
 
 
 def _nothing_came(topic: str, endpoint: str, skipped: Any) -> str:
-    """Why a recording has nothing to save: no image came, or none could be used."""
+    """Why a recording has nothing to save: no image came, or none could be used (a
+    camera named without a size, ``equirect``, is its default 512 x 256 here: a live
+    stream's first frame is no safer a size than any other)."""
     if skipped.count:
         return (
             f"none of the {skipped.count} images on {topic} from {endpoint} could be used "
@@ -170,7 +143,7 @@ def run_record(args: argparse.Namespace) -> int:
     """Run ``map record``."""
     import threading
 
-    from ..io.calibration import bare_camera_name, load_camera
+    from ..io.calibration import load_camera
     from ..io.zenoh_camera import ZenohCamera
     from ..mapping.builder import build_map
     from ..mapping.store import save_map
@@ -185,8 +158,7 @@ def run_record(args: argparse.Namespace) -> int:
     check_topic(args.image_topic)
     if args.pose_topic:
         check_topic(args.pose_topic)
-    bare = bare_camera_name(args.camera)
-    camera = None if args.camera == NO_CAMERA or bare else load_camera(args.camera)
+    camera = None if args.camera == NO_CAMERA else load_camera(args.camera)
     check_map_path(args.out, args.force)
     described = {
         "kind": "zenoh",
@@ -208,11 +180,6 @@ def run_record(args: argparse.Namespace) -> int:
                 flush=True,
             )
         with _stop_on_signals(stop, caught):
-            if bare:  # the camera's size is the first image's
-                first = source.first_size()
-                if first is None:
-                    raise InputError(_nothing_came(args.image_topic, endpoint, cam.skipped))
-                camera = load_camera(args.camera, image_size=first)
             try:
                 if camera is None:
                     m = build_appearance(args, source, described)

@@ -136,14 +136,15 @@ class ZenohCamera:
         stop: threading.Event,
         duration: float = 0.0,
         stall: float = 10.0,
+        size: tuple[int, int] | None = None,
     ) -> Iterator[Frame]:
         """Frames, the newest each time, until ``stop`` is set, ``duration`` s have passed
         (0: no limit) or no new image came for ``stall`` s.
 
         With a pose topic each frame's ``pose`` and ``odometry`` are the pose stamped
         with it (None where none is within :data:`POSE_MATCH_S`). A frame that cannot
-        be decoded is skipped and counted in :attr:`skipped` (the first logged as a
-        warning), as the frames' consumer counts those it cannot use.
+        be decoded, or is not ``size`` ``(width, height)`` pixels when given, is skipped
+        and counted in :attr:`skipped` (the first logged as a warning).
         """
         start = time.monotonic()
         used = 0
@@ -167,6 +168,12 @@ class ZenohCamera:
                 obs = observation_from(msg_type, payload, arrival_ns)
             except BadFrame as exc:
                 self.skipped.skip(str(exc))
+                continue
+            got = (obs.image.shape[1], obs.image.shape[0])
+            if size is not None and got != tuple(size):
+                self.skipped.skip(
+                    f"a {got[0]}x{got[1]} image does not fit the camera's {size[0]}x{size[1]}"
+                )
                 continue
             pose = self._pose_for(obs.stamp, 0.5) if self.pose_topic else None
             yield Frame(index, obs.stamp, obs.image, pose, pose, f"{self.image_topic}#{used}")
