@@ -82,8 +82,9 @@ _NAME = re.compile(r"^(equirect|equirectangular|fisheye150)(?:[:@](\d+)x(\d+))?$
 
 
 def bare_camera_name(spec: str | os.PathLike[str]) -> bool:
-    """Whether ``spec`` names a camera without a size (``equirect``, ``fisheye150``): its
-    size is then the images' (:func:`load_camera`'s ``image_size``)."""
+    """Whether ``spec`` names a camera without a size (``equirect``, ``fisheye150``): a
+    file's images give it theirs (:func:`load_camera`'s ``image_size``), a live stream
+    keeps :data:`DEFAULT_NAMED_SIZE`."""
     m = _NAME.match(str(spec).strip().lower())
     return bool(m) and not m.group(2) and not Path(spec).exists()
 
