@@ -42,7 +42,7 @@ sys.path.insert(0, str(REPO / "tools"))
 
 import _tum_panoramas  # noqa: E402
 
-from tools.kit import Benchmark  # noqa: E402
+from tools.kit import SHARED_DATA, Benchmark  # noqa: E402
 from topo_nav.io.sources import Frame  # noqa: E402
 from topo_nav.io.tum import load_tum, true_direction  # noqa: E402
 from topo_nav.mapping.builder import build_map  # noqa: E402
@@ -59,10 +59,7 @@ from topo_nav.vision.direction import (  # noqa: E402
 )
 from topo_nav.vision.matching import match_snapshots  # noqa: E402
 
-DATA = next(
-    (p / "shared" / "data" for p in REPO.parents if (p / "shared" / "data").is_dir()),
-    Path("/work/shared/data"),
-)
+DATA = SHARED_DATA
 WRONG_DEG = 45.0  # a leg answered further off than this could not be homed along
 NO_ANSWER_DEG = 90.0  # a refusal's error
 

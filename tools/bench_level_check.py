@@ -33,7 +33,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from tools.kit import Benchmark  # noqa: E402
+from tools.kit import SHARED_DATA, Benchmark  # noqa: E402
 from topo_nav.files.images import read_image  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
 from topo_nav.mapping.store import load_map  # noqa: E402
@@ -48,7 +48,7 @@ from topo_nav.vision.matching import (  # noqa: E402
     vision_config_for,
 )
 
-DATA = ROOT.parent / "shared" / "data" / "tum-fr3-long-office"
+DATA = SHARED_DATA / "tum-fr3-long-office"
 TILT_BANDS_DEG = (0.0, 2.0, 5.0, 10.0, 180.0)
 
 

@@ -38,7 +38,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 from _tum_panoramas import load as load_panoramas  # noqa: E402
 
-from tools.kit import Benchmark  # noqa: E402
+from tools.kit import SHARED_DATA, Benchmark  # noqa: E402
 from topo_nav.files.images import read_image  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
 from topo_nav.mapping.builder import MapBuilder, MapBuilderConfig  # noqa: E402
@@ -63,7 +63,7 @@ from topo_nav.vision.matching import (  # noqa: E402
     vision_config_for,
 )
 
-DATA = ROOT.parent / "shared" / "data" / "tum-fr3-long-office"
+DATA = SHARED_DATA / "tum-fr3-long-office"
 THRESHOLDS = (0, 4, 6, 8, 10)
 Row = tuple[int, int, int, int, float, float]
 

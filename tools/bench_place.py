@@ -43,7 +43,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from tools.kit import Benchmark, table  # noqa: E402
+from tools.kit import SHARED_DATA, Benchmark, table  # noqa: E402
 
 sys.path.insert(0, str(ROOT / "tools"))
 
@@ -69,9 +69,7 @@ from topo_nav.mapping.topomap import TopoMap  # noqa: E402
 from topo_nav.mapping.verify import verify  # noqa: E402
 from topo_nav.vision.matching import VisionConfig, snapshot_from_image  # noqa: E402
 
-DATA = ROOT.parent / "shared" / "data"
-if not DATA.exists():
-    DATA = Path("/work/shared/data")
+DATA = SHARED_DATA
 LENGTHS = (1, 5, 10, 20)
 
 

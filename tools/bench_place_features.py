@@ -37,7 +37,7 @@ sys.path.insert(0, str(REPO / "tools"))
 
 import _tum_panoramas  # noqa: E402
 
-from tools.kit import Benchmark  # noqa: E402
+from tools.kit import SHARED_DATA, Benchmark  # noqa: E402
 from topo_nav.io.tum import load_tum  # noqa: E402
 from topo_nav.mapping.localise import Localiser, LocaliserConfig  # noqa: E402
 from topo_nav.mapping.topomap import TopoMap  # noqa: E402
@@ -51,10 +51,7 @@ from topo_nav.vision.matching import (  # noqa: E402
     xfeat_per_tile,
 )
 
-DATA = next(
-    (p / "shared" / "data" for p in REPO.parents if (p / "shared" / "data").is_dir()),
-    Path("/work/shared/data"),
-)
+DATA = SHARED_DATA
 NEGATIVE_M = 1.5  # a negative lies at least this far from every map frame
 
 

@@ -34,7 +34,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tools"))
 
-from tools.kit import Benchmark  # noqa: E402
+from tools.kit import SHARED_DATA, Benchmark  # noqa: E402
 from topo_nav.core.epipolar import reject_outliers, relative_pose  # noqa: E402
 from topo_nav.core.planar import estimate_planar  # noqa: E402
 from topo_nav.core.refinement import front_pose, refine_pose, refined_pose  # noqa: E402
@@ -58,14 +58,7 @@ from topo_nav.vision.matching import (  # noqa: E402
 from topo_nav.vision.tiles import FISHEYE_FAN, TileConfig  # noqa: E402
 
 cv2.setNumThreads(1)
-DEFAULT_DATA = next(
-    (
-        p / "shared" / "data" / "tum-fr3-long-office"
-        for p in REPO.parents
-        if (p / "shared").is_dir()
-    ),
-    REPO.parent / "shared" / "data" / "tum-fr3-long-office",
-)  # a worktree may sit deeper than the main checkout
+DEFAULT_DATA = SHARED_DATA / "tum-fr3-long-office"
 NO_ANSWER_DEG = 90.0
 
 

@@ -6,6 +6,7 @@
   produced it, replaced in place and atomically, the other sections left alone.
 - :func:`table`: a markdown table from a header and rows.
 - :func:`timing`: the median (and range) of repeated calls, in CPU or wall time.
+- :data:`SHARED_DATA`: the real data sets the benchmarks read (never copied in).
 
 A tool starts with ``sys.path.insert(0, ROOT)`` (it runs as a script from anywhere)
 and then ``from tools.kit import Benchmark, table, timing``.
@@ -14,6 +15,7 @@ and then ``from tools.kit import Benchmark, table, timing``.
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import shlex
 import sys
@@ -31,6 +33,17 @@ from topo_nav.files.atomic import atomic_file
 
 ROOT = Path(__file__).resolve().parent.parent
 BENCHMARKS = ROOT / "BENCHMARKS.md"
+#: ``shared/data`` beside the checkout or beside a folder above it (a worktree may sit
+#: deeper than the main checkout); ``TOPO_NAV_DATA`` names another, as for the tests.
+SHARED_DATA = Path(
+    os.environ.get(
+        "TOPO_NAV_DATA",
+        next(
+            (p / "shared" / "data" for p in ROOT.parents if (p / "shared" / "data").is_dir()),
+            ROOT.parent / "shared" / "data",
+        ),
+    )
+)
 HEADER = (
     "# Benchmarks\n\n"
     "Each section is written by the tool it names, with the command that produced it.\n"
