@@ -10,7 +10,7 @@ long-office frames in order (about 0.3 m apart, motion-capture poses):
 - as the pinhole photographs they are;
 - set into level 2048 x 1024 and 1024 x 512 panoramas (``tools/_tum_panoramas.py``),
   under the upright model (``--motion planar``) and the general one (``map build
-  --images``' default).
+  --images``' default), and as JPEG files of them.
 
 Each leg (consecutive keyframes) is then asked for its direction as ``homing-vector``
 asks it: the camera's features, matcher, estimator, gate and flags, from the leg's start
@@ -102,6 +102,13 @@ def legs(images: list[np.ndarray], camera: Camera, planar: bool, truth) -> dict:
     return {"frames": [f for f, _ in kept], "errors": errors}
 
 
+def jpeg(image: np.ndarray) -> np.ndarray:
+    """``image`` written as a JPEG file (OpenCV's default quality, 95) and read back."""
+    ok, data = cv2.imencode(".jpg", image)
+    assert ok
+    return cv2.imdecode(data, cv2.IMREAD_COLOR)
+
+
 def row(name: str, got: dict, positions: np.ndarray) -> str:
     kept, errors = got["frames"], got["errors"]
     lengths = [float(np.linalg.norm(positions[b] - positions[a]))
@@ -136,6 +143,9 @@ def section(data: Path) -> str:
             motion = "upright (`--motion planar`)" if planar else "general motion"
             got = legs(list(pano.images), pano_cam, planar, pano.truth)
             rows.append(row(f"panorama {size}, {motion}", got, positions))
+        saved = [jpeg(im) for im in pano.images]  # as a folder of images holds them
+        got = legs(saved, pano_cam, False, pano.truth)
+        rows.append(row(f"panorama {size}, general motion, from JPEG files", got, positions))
     cfg = MapBuilderConfig()
     spacing = float(np.median(np.linalg.norm(np.diff(positions, axis=0), axis=1)))
     return "\n".join(
@@ -153,7 +163,9 @@ def section(data: Path) -> str:
             f"end; a refusal counts {NO_ANSWER_DEG:g} deg. The panoramas hold the photograph's "
             "62 x 48 deg of real pixels and black elsewhere, and the builder sees the whole "
             "image, the photograph's border included (no keypoint is dropped, unlike the "
-            "benchmarks that set the frames in panoramas to measure directions).",
+            "benchmarks that set the frames in panoramas to measure directions). *From JPEG "
+            "files*: each panorama written as a JPEG (OpenCV's default quality, 95) and read "
+            "back, as `map build --images` reads a folder of them.",
             "",
             "| frames as | keyframes (frames) | leg length (m) | legs' AAE (deg) | legs refused "
             f"| legs > {WRONG_DEG:g} deg off | each leg's error (deg) |",
