@@ -106,18 +106,35 @@ VIEWS = (
 FISHEYE_TURN_DEG = 30.0  # a fisheye's random turn: its field must still hold the photograph
 
 
+def checks(prefix: str, vision: VisionConfig) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:
+    """The rows beside a tiled XFeat view's defaults (``prefix`` names them): verification
+    as it was before (300 features within the vision's threshold) and the matches without
+    a ratio test within 2 px and within that threshold (where false matches of places
+    the map does not hold verify)."""
+    n = verify_budget(LocaliserConfig(), vision)
+    deg = vision.threshold_deg
+    return {
+        f"{prefix}, before: 300 within the vision's {deg:g} deg": (
+            vision,
+            LocaliserConfig(verify_features=300, verify_threshold_deg="vision"),
+        ),
+        f"{prefix}, without a ratio, {n} within 2 px": (vision, LocaliserConfig(verify_ratio=1.0)),
+        f"{prefix}, without a ratio, {n} within {deg:g} deg": (
+            vision,
+            LocaliserConfig(verify_ratio=1.0, verify_threshold_deg="vision"),
+        ),
+    }
+
+
 def panorama_kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  # type: ignore[no-untyped-def]
     """The panorama rows: the photographs set into level panoramas, the panorama's own
     defaults (XFeat on six tiles, verified 200 features a tile within 2 of their
     pixels), the same under the general motion model (a map built from a folder of
-    images verifies with it unless told ``--motion planar``), verification as it was
-    before (300 features within the vision's 1 deg), every feature, and the matches
-    without a ratio test at either threshold (where false matches of places the map does
-    not hold verify)."""
+    images verifies with it unless told ``--motion planar``), :func:`checks` and every
+    feature verified."""
     default = vision_config_for(camera)
     size = f"{camera.width} x {camera.height}"
     tight = verify_threshold(LocaliserConfig(), default, camera)
-    before = LocaliserConfig(verify_features=300, verify_threshold_deg="vision")
     return {
         f"panorama {size}, **defaults** (XFeat, 6 tiles; 200 a tile within 2 px, "
         f"{tight:.2f} deg)": (default, LocaliserConfig()),
@@ -125,21 +142,10 @@ def panorama_kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  
             dataclasses.replace(default, planar=False),
             LocaliserConfig(),
         ),
-        f"panorama {size}, before: 300 within the vision's {default.threshold_deg:g} deg": (
-            default,
-            before,
-        ),
+        **checks(f"panorama {size}", default),
         f"panorama {size}, all features verified within 2 px": (
             default,
             LocaliserConfig(verify_features=0),
-        ),
-        f"panorama {size}, without a ratio, 1200 within 2 px": (
-            default,
-            LocaliserConfig(verify_ratio=1.0),
-        ),
-        f"panorama {size}, without a ratio, 1200 within {default.threshold_deg:g} deg": (
-            default,
-            LocaliserConfig(verify_ratio=1.0, verify_threshold_deg="vision"),
         ),
     }
 
@@ -147,8 +153,8 @@ def panorama_kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  
 def fisheye_kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  # type: ignore[no-untyped-def]
     """The fisheye rows: the photographs set into 150-degree fisheye images, the
     fisheye's own defaults (RootSIFT on three tiles, verified as a pinhole is), and XFeat
-    on the same tiles (a ``VisionConfig`` of the user's, not a default), verified as a panorama's
-    tiles are (200 a tile within 2 of their pixels), as before, and without a ratio."""
+    on the same tiles (a ``VisionConfig`` of the user's, not a default), verified as a
+    panorama's tiles are (200 a tile within 2 of their pixels), and :func:`checks`."""
     default = vision_config_for(camera)
     tiles = default.tiles
     assert tiles is not None  # a fisheye's default is tiled
@@ -168,18 +174,7 @@ def fisheye_kinds(camera) -> dict[str, tuple[VisionConfig, LocaliserConfig]]:  #
         ),
         f"fisheye150 {size}, XFeat {count} on {tiles.count} tiles ({n} within 2 px, "
         f"{tight:.2f} deg)": (xfeat, LocaliserConfig()),
-        f"fisheye150 {size}, XFeat, before: 300 within {deg:g} deg": (
-            xfeat,
-            LocaliserConfig(verify_features=300, verify_threshold_deg="vision"),
-        ),
-        f"fisheye150 {size}, XFeat without a ratio, {n} within 2 px": (
-            xfeat,
-            LocaliserConfig(verify_ratio=1.0),
-        ),
-        f"fisheye150 {size}, XFeat without a ratio, {n} within {deg:g} deg": (
-            xfeat,
-            LocaliserConfig(verify_ratio=1.0, verify_threshold_deg="vision"),
-        ),
+        **checks(f"fisheye150 {size}, XFeat", xfeat),
     }
 
 
