@@ -22,7 +22,7 @@ solver's answer is horizontal).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -61,12 +61,24 @@ class TumPanoramas:
         R = self.world_from_view[i].T @ self.world_from_view[j]
         return essential_from_pose(R, self.truth(i, j))
 
+    def as_jpeg(self) -> TumPanoramas:
+        """These views as a folder of JPEG files holds them: each image written as a JPEG
+        (OpenCV's default quality, 95) and read back."""
+        return replace(self, images=tuple(_jpeg(im) for im in self.images))
+
     def inside(self, k: int, view: Snapshot) -> Snapshot:
         """View ``k``'s features whose rays land :data:`BORDER_PX` inside the photograph."""
         px, seen = _photo_pixels(self.photo, self.frames[k], self.world_from_view[k], view.bearings)
         w, h = self.photo.width, self.photo.height
         keep = seen & np.all((px > BORDER_PX) & (px < np.array([w, h]) - BORDER_PX), axis=1)
         return Snapshot(view.keypoints_px[keep], view.bearings[keep], view.descriptors[keep])
+
+
+def _jpeg(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    ok, data = cv2.imencode(".jpg", image)
+    if not ok:
+        raise ValueError(f"OpenCV cannot write a {image.shape} image as a JPEG")
+    return cv2.imdecode(data, cv2.IMREAD_COLOR)
 
 
 def _photo_pixels(

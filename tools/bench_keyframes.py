@@ -29,7 +29,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import dataclasses
 import itertools
-import math
 import sys
 from pathlib import Path
 
@@ -41,6 +40,7 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tools"))
 
 import _tum_panoramas  # noqa: E402
+from bench_real_pairs import angle_deg  # noqa: E402
 
 from tools.kit import SHARED_DATA, Benchmark  # noqa: E402
 from topo_nav.io.sources import Frame  # noqa: E402
@@ -62,11 +62,6 @@ from topo_nav.vision.matching import match_snapshots  # noqa: E402
 DATA = SHARED_DATA
 WRONG_DEG = 45.0  # a leg answered further off than this could not be homed along
 NO_ANSWER_DEG = 90.0  # a refusal's error
-
-
-def angle_deg(a: np.ndarray, b: np.ndarray) -> float:
-    c = float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)))
-    return math.degrees(math.acos(min(1.0, max(-1.0, c))))
 
 
 def legs(images: list[np.ndarray], camera: Camera, planar: bool, truth) -> dict:  # type: ignore[no-untyped-def]
@@ -100,13 +95,6 @@ def legs(images: list[np.ndarray], camera: Camera, planar: bool, truth) -> dict:
             continue
         errors.append(NO_ANSWER_DEG if home.at_home else angle_deg(home.vector, truth(a, b)))
     return {"frames": [f for f, _ in kept], "errors": errors}
-
-
-def jpeg(image: np.ndarray) -> np.ndarray:
-    """``image`` written as a JPEG file (OpenCV's default quality, 95) and read back."""
-    ok, data = cv2.imencode(".jpg", image)
-    assert ok
-    return cv2.imdecode(data, cv2.IMREAD_COLOR)
 
 
 def row(name: str, got: dict, positions: np.ndarray) -> str:
@@ -143,8 +131,7 @@ def section(data: Path) -> str:
             motion = "upright (`--motion planar`)" if planar else "general motion"
             got = legs(list(pano.images), pano_cam, planar, pano.truth)
             rows.append(row(f"panorama {size}, {motion}", got, positions))
-        saved = [jpeg(im) for im in pano.images]  # as a folder of images holds them
-        got = legs(saved, pano_cam, False, pano.truth)
+        got = legs(list(pano.as_jpeg().images), pano_cam, False, pano.truth)
         rows.append(row(f"panorama {size}, general motion, from JPEG files", got, positions))
     cfg = MapBuilderConfig()
     spacing = float(np.median(np.linalg.norm(np.diff(positions, axis=0), axis=1)))

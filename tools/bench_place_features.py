@@ -264,6 +264,12 @@ def section(data: Path) -> str:
         pano = _tum_panoramas.load(data / "tum-fr3-long-office", view, seed=0, turn_deg=turn)
         rows += [(name, view, vision, config, pano) for name, (vision, config) in
                  (fisheye_kinds if fisheye else panorama_kinds)(view).items()]  # fmt: skip
+        if not fisheye:  # as `map build --images` reads a folder of a camera's files
+            general = dataclasses.replace(vision_config_for(view), planar=False)
+            name = (
+                f"panorama {view.width} x {view.height}, defaults, general motion, from JPEG files"
+            )
+            rows.append((name, view, general, LocaliserConfig(), pano.as_jpeg()))
     for name, cam, vision, config, pano in rows:
         if pano is None:
             snaps = [snapshot_from_image(im, cam, vision, None) for im in images]
@@ -325,7 +331,9 @@ def section(data: Path) -> str:
         "*before*: 300 features within 1 deg, as maps written before verify; *general "
         "motion*: verification's RANSAC fits the general relative pose instead of the upright "
         "one, as a map built from a folder of images or a bag does unless told "
-        "`--motion planar`. The rows "
+        "`--motion planar`; *from JPEG files*: each panorama written as a JPEG (OpenCV's "
+        "default quality, 95) and read back, as a folder of a camera's files holds them. "
+        "The rows "
         "*without a ratio* match every mutual nearest neighbour, as the features' own "
         "matching does: there the places the map does not hold keep false matches that "
         "verify, and the two thresholds show how many of them, and of the true ones, each "

@@ -378,10 +378,12 @@ def _text(  # type: ignore[no-untyped-def]
     n_map, n_q, n_neg = counts
     body = [
         "## Panorama place recognition on the house stand-in (issue 19 item 4)"
-        + ("" if args.seed == 0 else f", seed {args.seed}"),
+        + ("" if args.seed == 0 else f", seed {args.seed}")
+        + ("" if args.per_room == 3 else f", {args.per_room} a room"),
         "",
         f"The `house` world at {SIZE[0]} x {SIZE[1]}, seed {args.seed}: a map of "
-        f"{args.per_room} panoramas in each of {', '.join(rooms)} ({n_map} nodes, "
+        f"{args.per_room} panorama{'s' if args.per_room != 1 else ''} in each of "
+        f"{', '.join(rooms)} ({n_map} nodes, "
         f"random poses at least {MIN_APART_M:g} m apart, random headings), "
         f"{n_q} held-out queries at other random poses and headings in "
         f"those rooms, and {n_neg} negatives in the {args.left_out}, which the map "
@@ -525,7 +527,9 @@ def main(argv: list[str] | None = None) -> int:
     args = bench.parse(argv)
     if args.left_out not in [r.name for r in make_world("house").plan.rooms]:
         ap.error(f"--left-out {args.left_out!r} is not a room of the house")
-    bench.publish(section(args), part="" if args.seed == 0 else f"seed{args.seed}")
+    part = [f"seed{args.seed}"] if args.seed else []
+    part += [f"per-room{args.per_room}"] if args.per_room != 3 else []
+    bench.publish(section(args), part="-".join(part))
     return 0
 
 

@@ -243,6 +243,11 @@ def camera_rows(
             gated = "the gate before (a second solver within 60 deg)"
             table_rows.append(summary(f"{label} {size}: {name}, {gated}", before, feats))
             why += [[f"{size}, the gate before", *r] for r in refusals(before)]
+            saved = pano.as_jpeg()  # as a folder of the camera's files holds them
+            jpeg_views = views_of(saved, vision)
+            outs = answers(saved, jpeg_views, vision, gate_for(camera))
+            jpeg_feats = int(np.median([len(v) for v in jpeg_views]))
+            table_rows.append(summary(f"{label} {size}: {name}, from JPEG files", outs, jpeg_feats))
     return table_rows, why, len(pano.pairs)
 
 
@@ -274,7 +279,9 @@ def section(args) -> str:
             "90 deg. The photograph fills 62 x 48 deg of the sphere: a narrow field of real "
             "pixels, not a full real panorama. The default is the camera's "
             "`vision_config_for`: XFeat on six 90-deg tiles at full size for a panorama of "
-            "1024 px or more, RootSIFT on three tiles across a fisheye's field.",
+            "1024 px or more, RootSIFT on three tiles across a fisheye's field. *From JPEG "
+            "files*: each view written as a JPEG (OpenCV's default quality, 95) and read "
+            "back, as a camera's files hold them.",
             "",
             table(HEADER, rows),
             "",
