@@ -43,6 +43,7 @@ import _tum_panoramas  # noqa: E402
 from bench_real_pairs import angle_deg  # noqa: E402
 
 from tools.kit import SHARED_DATA, Benchmark  # noqa: E402
+from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.io.sources import Frame  # noqa: E402
 from topo_nav.io.tum import load_tum, true_direction  # noqa: E402
 from topo_nav.mapping.builder import build_map  # noqa: E402
@@ -57,7 +58,7 @@ from topo_nav.vision.direction import (  # noqa: E402
     flags_for,
     gate_for,
 )
-from topo_nav.vision.matching import match_snapshots  # noqa: E402
+from topo_nav.vision.matching import match_snapshots, snapshot_from_image  # noqa: E402
 
 DATA = SHARED_DATA
 WRONG_DEG = 45.0  # a leg answered further off than this could not be homed along
@@ -65,7 +66,9 @@ NO_ANSWER_DEG = 90.0  # a refusal's error
 
 
 def legs(images: list[np.ndarray], camera: Camera, planar: bool, truth) -> dict:  # type: ignore[no-untyped-def]
-    """Build the map of ``images`` (in order) and ask each leg for its direction.
+    """Build the map of ``images`` (in order) and ask each leg for its direction, from its
+    start and from every frame between its ends (a place on the way the follower passes,
+    its view described as the follower describes its camera's).
 
     ``truth(i, j)``: the true unit direction from frame ``i`` to frame ``j`` in the
     body frame of ``i``.
@@ -82,33 +85,45 @@ def legs(images: list[np.ndarray], camera: Camera, planar: bool, truth) -> dict:
     vision = dataclasses.replace(m.vision, planar=False)  # as homing-vector matches
     method = best_method_for(camera, planar=True)
     direction = direction_config_for(camera, vision)
-    errors: list[float | None] = []
-    for (a, na), (b, nb) in itertools.pairwise(kept):
+
+    def error(a: int, current: Snapshot, b: int, home: Snapshot) -> float | None:
         rng = np.random.default_rng([a, b])
-        match = match_snapshots(m.snapshot(na), m.snapshot(nb), rng, vision)
+        match = match_snapshots(current, home, rng, vision)
         try:
-            home = estimate_home_direction(
+            got = estimate_home_direction(
                 match, method, rng, direction, gate=gate_for(camera), flag=flags_for(camera)
             )
         except NoDirection:
-            errors.append(None)
-            continue
-        errors.append(NO_ANSWER_DEG if home.at_home else angle_deg(home.vector, truth(a, b)))
-    return {"frames": [f for f, _ in kept], "errors": errors}
+            return None
+        return NO_ANSWER_DEG if got.at_home else angle_deg(got.vector, truth(a, b))
+
+    errors, along = [], []
+    for (a, na), (b, nb) in itertools.pairwise(kept):
+        home = m.snapshot(nb)
+        errors.append(error(a, m.snapshot(na), b, home))
+        for k in range(a + 1, b):
+            along.append(error(k, snapshot_from_image(images[k], camera, m.vision, None), b, home))
+    return {"frames": [f for f, _ in kept], "errors": errors, "along": along}
 
 
-def row(name: str, got: dict, positions: np.ndarray) -> str:
-    kept, errors = got["frames"], got["errors"]
-    lengths = [float(np.linalg.norm(positions[b] - positions[a]))
-               for a, b in itertools.pairwise(kept)]  # fmt: skip
+def _counts(errors: list[float | None]) -> str:
+    """``AAE | refused | > 45 deg`` of ``errors`` (None: refused, counted 90 deg)."""
     counted = np.array([NO_ANSWER_DEG if e is None else e for e in errors])
     refused = sum(e is None for e in errors)
     wrong = sum(e is not None and e > WRONG_DEG for e in errors)
+    return f"{counted.mean():.1f} | {refused} | {wrong}"
+
+
+def row(name: str, got: dict, positions: np.ndarray) -> str:
+    kept, errors, along = got["frames"], got["errors"], got["along"]
+    lengths = [float(np.linalg.norm(positions[b] - positions[a]))
+               for a, b in itertools.pairwise(kept)]  # fmt: skip
     shown = ", ".join("refused" if e is None else f"{e:.1f}" for e in errors)
+    worst = max((NO_ANSWER_DEG if e is None else e for e in along), default=float("nan"))
     return (
         f"| {name} | {len(kept)} ({', '.join(map(str, kept))}) | "
-        f"{min(lengths):.2f}-{max(lengths):.2f} | {counted.mean():.1f} | {refused} | {wrong} | "
-        f"{shown} |"
+        f"{min(lengths):.2f}-{max(lengths):.2f} | {_counts(errors)} | {shown} | "
+        f"{len(along)} | {_counts(along)} | {worst:.1f} |"
     )
 
 
@@ -152,11 +167,15 @@ def section(data: Path) -> str:
             "image, the photograph's border included (no keypoint is dropped, unlike the "
             "benchmarks that set the frames in panoramas to measure directions). *From JPEG "
             "files*: each panorama written as a JPEG (OpenCV's default quality, 95) and read "
-            "back, as `map build --images` reads a folder of them.",
+            "back, as `map build --images` reads a folder of them. *On the way*: every frame "
+            "between a leg's two keyframes asked for the way to the leg's end, from its own "
+            "image described as the follower describes its camera's: places a robot homing "
+            "along the leg passes.",
             "",
             "| frames as | keyframes (frames) | leg length (m) | legs' AAE (deg) | legs refused "
-            f"| legs > {WRONG_DEG:g} deg off | each leg's error (deg) |",
-            "|---|---|---|---|---|---|---|",
+            f"| legs > {WRONG_DEG:g} deg off | each leg's error (deg) | frames on the way | "
+            f"their AAE (deg) | refused | > {WRONG_DEG:g} deg off | worst (deg) |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|",
             *rows,
             "",
             "A check of settings chosen on renders, not a choice: one sequence, 17 frames. "
