@@ -4,6 +4,7 @@ the map as it was."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 
@@ -168,12 +169,43 @@ def test_each_edit_keeps_the_graph_and_the_index_whole(map_dir, capsys, tmp_path
         (["--block-edge", "0,5"], "the map has no edge 0-5"),
         (["--remove-edge", "3,nowhere"], "--remove-edge node 'nowhere' is not in the map"),
         (["--remove-node", "0", "--remove-node", "nope"], "--remove-node node 'nope'"),
+        (["--min-inliers", "0"], "--min-inliers: min_inliers must be at least 1, got 0"),
     ],
 )
 def test_edit_refuses_bad_input_and_leaves_the_map(map_dir, capsys, argv, message):
     before = _unchanged(map_dir)
     code, _, err = run(capsys, "map", "edit", str(map_dir), *argv, "--no-log")
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+    assert _unchanged(map_dir) == before
+
+
+def test_min_inliers_is_the_maps_own_and_localise_answers_by_it(map_dir, capsys):
+    m = load_map(map_dir)
+    own = Localiser(m).localise(m.snapshot("3"))
+    assert own.node == "3" and own.candidates[0].inliers < 10_000
+    code, info, _ = run(capsys, "map", "info", str(map_dir), "--json")
+    assert info["localiser"]["min_inliers"] == m.localiser.min_inliers == 20
+    assert info["localiser"]["verify_rule"] == "min-inliers"
+    code, out, _ = run(
+        capsys, "map", "edit", str(map_dir), "--min-inliers", "10000", "--json", "--no-log"
+    )
+    assert code == 0 and out["min_inliers"] == 10_000 and out["nodes"] == len(m)
+    edited = load_map(map_dir)
+    assert edited.localiser.min_inliers == 10_000 and edited.nodes == m.nodes
+    assert Localiser(edited).localise(m.snapshot("3")).node is None  # not in the map now
+    main(["map", "info", str(map_dir)])
+    assert "in the map with 10000 inliers or more" in capsys.readouterr().out
+    assert run(capsys, "map", "edit", str(map_dir), "--min-inliers", "20", "--no-log")[0] == 0
+    assert Localiser(load_map(map_dir)).localise(m.snapshot("3")).node == "3"
+
+
+def test_min_inliers_is_refused_where_the_map_does_not_count_inliers(map_dir, capsys):
+    m = load_map(map_dir)
+    m.localiser = dataclasses.replace(m.localiser, verify_rule="a-contrario")
+    save_map(m, map_dir, overwrite=True)
+    before = _unchanged(map_dir)
+    code, _, err = run(capsys, "map", "edit", str(map_dir), "--min-inliers", "30", "--no-log")
+    assert code == 2 and "verifies by 'a-contrario', not by a count" in err
     assert _unchanged(map_dir) == before
 
 

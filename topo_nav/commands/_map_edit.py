@@ -62,11 +62,11 @@ def register_edits(sub: argparse._SubParsersAction) -> None:
 
     e = sub.add_parser(
         "edit",
-        help="remove nodes or edges, block or unblock edges",
+        help="remove nodes or edges, block or unblock edges, set the localiser's threshold",
         description="Change a map in place. A blocked edge (edge attribute 'blocked') stays "
         "in the map but no route is planned over it until it is unblocked. Removing nodes "
-        "rebuilds the place index. Each flag may be given more than once; nodes may be "
-        "given by id or place name.",
+        "rebuilds the place index. Each flag but --min-inliers may be given more than "
+        "once; nodes may be given by id or place name.",
     )
     e.add_argument("map", type=Path, metavar="MAP", help="map directory (changed in place)")
     for flag, metavar, what in (
@@ -76,6 +76,14 @@ def register_edits(sub: argparse._SubParsersAction) -> None:
         ("--unblock-edge", "A,B", "open a blocked edge again"),
     ):
         e.add_argument(flag, action="append", default=[], metavar=metavar, help=what)
+    e.add_argument(
+        "--min-inliers",
+        type=int,
+        metavar="N",
+        help="verified inliers the best candidate needs for localise to say 'in the map' "
+        "(the map's own setting, shown by map info; choose it on images of places the map "
+        "holds and of places it does not)",
+    )
     e.add_argument("--json", action="store_true", help="print one JSON object")
     add_log_arguments(e)
     e.set_defaults(func=run_edit)
@@ -190,6 +198,25 @@ def _pairs(m: Any, texts: list[str], flag: str) -> list[tuple[str, str]]:
     return out
 
 
+def _with_min_inliers(m: Any, n: int) -> Any:
+    """The map's localiser settings with ``min_inliers`` ``n`` (``--min-inliers``)."""
+    import dataclasses
+
+    if m.camera is None:
+        raise InputError(
+            "--min-inliers: this map has no camera; it localises by appearance alone "
+            "(localise --sequence), with no inliers to count"
+        )
+    if m.localiser.verify_rule != "min-inliers":
+        raise InputError(
+            f"--min-inliers: this map verifies by {m.localiser.verify_rule!r}, not by a count"
+        )
+    try:
+        return dataclasses.replace(m.localiser, min_inliers=n)
+    except ValueError as exc:
+        raise InputError(f"--min-inliers: {exc}") from None
+
+
 def run_edit(args: argparse.Namespace) -> int:
     """Run ``map edit``."""
     from ..mapping.localise import ensure_index
@@ -197,11 +224,14 @@ def run_edit(args: argparse.Namespace) -> int:
     from ..runlog import open_run_log
 
     actions = (args.remove_node, args.remove_edge, args.block_edge, args.unblock_edge)
-    if not any(actions):
+    if not any(actions) and args.min_inliers is None:
         raise InputError(
-            "map edit needs --remove-node, --remove-edge, --block-edge or --unblock-edge"
+            "map edit needs --remove-node, --remove-edge, --block-edge, --unblock-edge "
+            "or --min-inliers"
         )
     m = load_map(args.map)
+    if args.min_inliers is not None:
+        m.localiser = _with_min_inliers(m, args.min_inliers)
     unblock = _pairs(m, args.unblock_edge, "--unblock-edge")
     block = _pairs(m, args.block_edge, "--block-edge")
     cut = _pairs(m, args.remove_edge, "--remove-edge")
@@ -225,6 +255,7 @@ def run_edit(args: argparse.Namespace) -> int:
         "removed_edges": [list(e) for e in cut],
         "blocked": [list(e) for e in block],
         "unblocked": [list(e) for e in unblock],
+        "min_inliers": args.min_inliers,
     }
     config = {"map": str(args.map), **changes}
     with open_run_log(args, "map edit", config, None) as observer:
@@ -242,5 +273,6 @@ def run_edit(args: argparse.Namespace) -> int:
         f"map {args.map}: {result['nodes']} nodes, {result['edges']} edges, "
         f"{len(result['blocked_edges'])} blocked"
         + (f"; the graph is now in {result['parts']} parts" if result["parts"] > 1 else "")
+        + (f"; localise needs {args.min_inliers} inliers" if args.min_inliers is not None else "")
     )
     return _print(result, args.json, text)

@@ -75,7 +75,44 @@ def map_info(path: Path) -> dict[str, Any]:
         "place_names": {n: name for name, n in m.named_nodes().items()},
         "node_maps": {n: v for n, v in m.graph.nodes(data="source_map") if v},
         "blocked_edges": [[a, b] for a, b in m.blocked_edges()],
+        "localiser": localiser_info(m),
     }
+
+
+def localiser_info(m: Any) -> dict[str, Any] | None:
+    """How the map's localiser verifies a place candidate (None: a map without a camera,
+    localised by appearance alone): its rule, ``min_inliers`` (``map edit
+    --min-inliers``), the candidates verified, and the features of each view matched and
+    the residual of an inlier, resolved for the map's camera."""
+    if m.camera is None:
+        return None
+    from ..mapping.verify import verify_budget, verify_threshold
+
+    c = m.localiser
+    return {
+        "verify_rule": c.verify_rule,
+        "min_inliers": c.min_inliers,
+        "max_log10_nfa": c.max_log10_nfa,
+        "candidates": c.candidates,
+        "verify_features": verify_budget(c, m.vision),
+        "verify_threshold_deg": verify_threshold(c, m.vision, m.camera),
+    }
+
+
+def _localiser_lines(info: dict[str, Any] | None) -> list[str]:
+    """The ``verify`` line of ``map info``: what makes a place "in the map"."""
+    if info is None:
+        return []
+    rule = (
+        f"{info['min_inliers']} inliers or more"
+        if info["verify_rule"] == "min-inliers"
+        else f"inliers whose log10 NFA is under {info['max_log10_nfa']:g}"
+    )
+    k = info["verify_features"]
+    return [
+        f"verify       {info['candidates']} candidates; in the map with {rule} "
+        f"({k or 'all'} features a view, within {info['verify_threshold_deg']:.2f} deg)"
+    ]
 
 
 def _experience_line(counts: dict[str, int]) -> str:
@@ -116,6 +153,7 @@ def run_info(args: argparse.Namespace) -> int:
         *_mask_lines(info["mask_rectangles"]),
         f"ground truth {len(info['node_poses'])} of {info['nodes']} nodes have a pose",
         f"experiences  {_experience_line(info['experiences'])}",
+        *_localiser_lines(info["localiser"]),
         *label_lines(info),
         f"size         {info['bytes'] / 1e6:.2f} MB",
     ]
