@@ -80,8 +80,9 @@ def register_edits(sub: argparse._SubParsersAction) -> None:
         "--min-inliers",
         type=int,
         metavar="N",
-        help="verified inliers the best candidate needs for localise to say 'in the map' "
-        "(the map's own setting, shown by map info; choose it on images of places the map "
+        help="verified inliers a place candidate needs: localise's 'in the map', follow's "
+        "relocalisation and the loop closures a merge or --extend adds (the map's own "
+        "setting, 20 when built, shown by map info; choose it on images of places the map "
         "holds and of places it does not)",
     )
     e.add_argument("--json", action="store_true", help="print one JSON object")
