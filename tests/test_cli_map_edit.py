@@ -195,6 +195,19 @@ def test_min_inliers_is_the_maps_own_and_localise_answers_by_it(map_dir, capsys)
     assert Localiser(edited).localise(m.snapshot("3")).node is None  # not in the map now
     main(["map", "info", str(map_dir)])
     assert "in the map with 10000 inliers or more" in capsys.readouterr().out
+    x, y, _, yaw = m.node_poses()["3"]
+    view = ["localise", "--map", str(map_dir), "--world", "room", "--at", f"{x},{y},{yaw}"]
+    code, out, _ = run(capsys, *view, "--json")
+    assert code == 3 and out["node"] is None and not out["in_map"]
+    assert main(view) == 3
+    text = capsys.readouterr().out.splitlines()
+    assert text[0].endswith(
+        ": not in the map (no candidate has the 10000 verified inliers the map needs)"
+    )
+    assert text[1:] == [
+        f"    candidate node {c['node']} (score {c['score']:.3f}, {c['inliers']} inliers)"
+        for c in out["candidates"]
+    ]
     assert run(capsys, "map", "edit", str(map_dir), "--min-inliers", "20", "--no-log")[0] == 0
     assert Localiser(load_map(map_dir)).localise(m.snapshot("3")).node == "3"
 

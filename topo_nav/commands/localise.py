@@ -121,14 +121,26 @@ def run(args: argparse.Namespace) -> int:
         print(dumps_json(out))
         return code
     for r in results:
+        cands, label = r["candidates"], "also"
         if r["in_map"]:
-            n = r["candidates"][0]["inliers"]
+            n = cands[0]["inliers"]
             print(f"{r['image']}: {_node(r)} (score {r['score']:.3f}, {n} inliers)")
+            cands = cands[1:]
         else:
-            print(f"{r['image']}: not in the map")
-        for c in r["candidates"][1:]:
-            print(f"    also {_node(c)} (score {c['score']:.3f}, {c['inliers']} inliers)")
+            print(f"{r['image']}: not in the map{_short_of(cands, m.localiser)}")
+            label = "candidate"
+        for c in cands:
+            print(f"    {label} {_node(c)} (score {c['score']:.3f}, {c['inliers']} inliers)")
     return code
+
+
+def _short_of(candidates: list[dict[str, Any]], config: Any) -> str:
+    """Why the view is not in the map, for a user choosing ``map edit --min-inliers``."""
+    if not candidates:
+        return ""
+    if config.verify_rule != "min-inliers":
+        return " (no candidate's inliers are more than chance)"
+    return f" (no candidate has the {config.min_inliers} verified inliers the map needs)"
 
 
 def _node(r: dict[str, Any]) -> str:
