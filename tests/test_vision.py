@@ -244,6 +244,18 @@ def test_defaults_per_camera_and_tiled_snapshots(views) -> None:
     assert small.tiles == TileConfig(fov_deg=100.0) and small.features.detector == "rootsift"
     assert small.features.detect_scale == 0.6 and small.features.ratio == 0.8
     assert pinhole.features.detect_scale == 0.75
+    # larger photographs keep the density to 8192 features, and over 3200 px are
+    # described as one of 3200 px (COLMAP's SIFT defaults)
+    for (w, h), count, scale in (
+        ((1280, 960), 7987, 0.75),
+        ((1920, 1080), 8192, 0.75),
+        ((3200, 2400), 8192, 0.75),
+        ((6000, 4000), 8192, 0.4),
+    ):
+        k = w / 640
+        cam = Pinhole(w, h, [[550 * k, 0, w / 2], [0, 550 * k, h / 2], [0, 0, 1]])
+        f = vision_config_for(cam).features
+        assert (f.max_features, f.detect_scale) == (count, pytest.approx(scale)), (w, h)
     fish = vision_config_for(fisheye150(640, 480))
     assert fish.features.detector == "rootsift" and fish.tiles == FISHEYE_FAN
     # the image's own resolution: 652-px tiles for a 2048 x 1024 panorama

@@ -370,6 +370,15 @@ def snapshot_from_image(
 
 FEATURES_PER_MEGAPIXEL = 6500  # RootSIFT on TUM: more finds no more (0.31 MP: ~2000, all it has)
 DETECT_SCALE = 0.75  # TUM: AAE 1.2 deg against 1.1 at full size, two thirds of the time
+#: The most RootSIFT features a pinhole or fisheye view keeps by default, and the longest
+#: side it is described at (then at :data:`DETECT_SCALE`): COLMAP's SIFT defaults (8192
+#: features, images of at most 3200 px). Images up to 1.26 MP keep the density chosen on
+#: TUM; larger ones are bounded as a panorama's tiles are (:func:`xfeat_per_tile`). A
+#: 5120 x 3840 pair of real texture took 147 s and 2.7 GB through ``homing-vector``
+#: unbounded (54,692 features a view), 5.0 s and 1.2 GB bounded; upscaled TUM pairs
+#: kept their AAE, 1.25 deg against 1.26 (``BENCHMARKS.md``, section ``large_pinhole``).
+MAX_VIEW_FEATURES = 8192
+MAX_DESCRIBED_SIDE_PX = 3200
 XFEAT_PER_TILE = 2048  # real panoramas: 2048 a 652-px tile against 1024 a half-size one
 XFEAT_PER_MEGAPIXEL = 5000  # of the network's input: 2048 on a 652-px tile (640 px in)
 XFEAT_MIN_TILE_PX = 256  # smaller tiles leave XFeat's 1/8-size maps too coarse (see below)
@@ -398,7 +407,8 @@ def vision_config_for(camera: Camera, planar: bool = True) -> VisionConfig:
 
     Pinhole: RootSIFT, 6500 features per megapixel, detected at 3/4 size (real TUM
     pairs: a tenth of ORB's error; XFeat measured no better there, AAE 1.4 deg against
-    1.3). Fisheye: the same on three perspective tiles across its field
+    1.3), at most :data:`MAX_VIEW_FEATURES`, an image over :data:`MAX_DESCRIBED_SIDE_PX`
+    described as one of that size. Fisheye: the same on three perspective tiles across its field
     (:data:`~topo_nav.vision.tiles.FISHEYE_FAN`): there is no real fisheye set to
     choose by, and XFeat on those tiles did worse on the rendered pairs (AAE 13.2 deg
     against 0.9). Panorama: XFeat (:mod:`topo_nav.vision.xfeat`) on six 90-degree
@@ -426,6 +436,10 @@ def vision_config_for(camera: Camera, planar: bool = True) -> VisionConfig:
         )
         return VisionConfig(features=features, planar=planar, tiles=SMALL_PANORAMA_TILES)
     count = max(100, round(FEATURES_PER_MEGAPIXEL * camera.width * camera.height / 1e6))
-    features = FeatureConfig(detector="rootsift", max_features=count, detect_scale=DETECT_SCALE)
+    side = max(camera.width, camera.height)
+    scale = DETECT_SCALE * min(1.0, MAX_DESCRIBED_SIDE_PX / side)
+    features = FeatureConfig(
+        detector="rootsift", max_features=min(count, MAX_VIEW_FEATURES), detect_scale=scale
+    )
     tiles = None if isinstance(camera, Pinhole) else FISHEYE_FAN
     return VisionConfig(features=features, planar=planar, tiles=tiles)
