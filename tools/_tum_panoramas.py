@@ -33,7 +33,14 @@ from topo_nav.core.epipolar import essential_from_pose
 from topo_nav.core.rotations import rotation_from_rpy
 from topo_nav.core.snapshot import Snapshot
 from topo_nav.io.tum import TumFrame, load_tum
-from topo_nav.vision.camera import PIXEL_CENTRE, Camera, Equirectangular, Fisheye, bearing_grid
+from topo_nav.vision.camera import (
+    PIXEL_CENTRE,
+    Camera,
+    Equirectangular,
+    Fisheye,
+    Pinhole,
+    bearing_grid,
+)
 
 BORDER_PX = 24  # keypoints this close to the photograph's border (its own pixels) are dropped
 SUPERSAMPLE = 2  # the view is resampled at this many times its size, then averaged down
@@ -88,19 +95,21 @@ def _photo_pixels(
     return photo.pixels_from_bearings(body @ (frame.world_from_camera.T @ world_from_view).T)
 
 
-def _fisheye_like(camera: Fisheye, factor: int) -> Fisheye:
-    """``camera`` at ``factor`` times the size (the same field, the focal length scaled)."""
+def scaled_camera(camera: Fisheye | Pinhole, factor: float) -> Fisheye | Pinhole:
+    """``camera`` for images ``factor`` times the size (the same field, the focal length
+    scaled, OpenCV's pixel centres kept at integers)."""
     K = camera.K.copy()
     K[:2] *= factor
     K[:2, 2] = (camera.K[:2, 2] + PIXEL_CENTRE) * factor - PIXEL_CENTRE
-    return Fisheye(camera.width * factor, camera.height * factor, K, camera.D, camera.max_angle)
+    size = {"width": round(camera.width * factor), "height": round(camera.height * factor)}
+    return replace(camera, K=K, **size)
 
 
 def _larger(camera: Camera, factor: int) -> Camera:
     if isinstance(camera, Equirectangular):
         return Equirectangular(camera.width * factor, camera.height * factor)
     if isinstance(camera, Fisheye):
-        return _fisheye_like(camera, factor)
+        return scaled_camera(camera, factor)
     raise ValueError(f"a panorama or a fisheye, got {type(camera).__name__}")
 
 

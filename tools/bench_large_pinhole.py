@@ -42,6 +42,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tools"))
 
+from _tum_panoramas import scaled_camera  # noqa: E402
 from bench_real_pairs import DEFAULT_DATA, NO_ANSWER_DEG, angle_deg, near_pairs  # noqa: E402
 
 from tools.kit import Benchmark, table  # noqa: E402
@@ -67,14 +68,6 @@ from topo_nav.vision.matching import (  # noqa: E402
 COST_TILES = (2, 4, 8)  # mosaics of k x k frames: 1280 x 960, 2560 x 1920, 5120 x 3840
 ACCURACY_FACTORS = (4, 8)  # the TUM pairs upscaled to 2560 x 1920 and 5120 x 3840
 PAIR_STEP = 4  # every fourth pair under 1 m: a pair at 5120 x 3840 unbounded takes seconds
-
-
-def scaled(camera: Pinhole, k: float) -> Pinhole:
-    """``camera`` for images ``k`` times the size (the same field)."""
-    K = camera.K.copy()
-    K[:2] *= k
-    K[:2, 2] += (k - 1) / 2  # OpenCV's pixel centres at integers
-    return Pinhole(round(camera.width * k), round(camera.height * k), K, camera.D)
 
 
 def unbounded(camera: Pinhole) -> VisionConfig:
@@ -125,7 +118,7 @@ def one(args) -> int:  # type: ignore[no-untyped-def]
 
 def _camera_of(width: int, height: int, data: Path) -> Pinhole:
     base = load_tum(data).camera
-    return scaled(base, width / base.width)
+    return scaled_camera(base, width / base.width)
 
 
 def mosaics(frames: list[np.ndarray], k: int, folder: Path) -> tuple[Path, Path]:
@@ -180,7 +173,7 @@ def accuracy_rows(data: Path) -> list[list[str]]:
     photos = [cv2.imread(str(f.image_path), cv2.IMREAD_COLOR) for f in seq.frames]
     rows = []
     for k in ACCURACY_FACTORS:
-        camera = scaled(seq.camera, k)
+        camera = scaled_camera(seq.camera, k)
         size = (camera.width, camera.height)
         big = {
             i: cv2.resize(photos[i], size, interpolation=cv2.INTER_CUBIC)
