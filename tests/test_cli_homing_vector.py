@@ -181,10 +181,10 @@ def test_text_output(capsys, panoramas) -> None:
 def test_a_flagged_direction_is_given_with_its_reasons(capsys, panoramas, monkeypatch) -> None:
     """Flags (here the sign test at a level no answer meets) keep the answer, exit 0,
     and print one line per reason; JSON lists them in ``flags``."""
-    from topo_nav.vision import direction
+    from topo_nav.vision import camera_direction
     from topo_nav.vision.confidence import FlagChecks
 
-    monkeypatch.setattr(direction, "flags_for", lambda camera: FlagChecks(max_sign_p=0.0))
+    monkeypatch.setattr(camera_direction, "flags_for", lambda camera: FlagChecks(max_sign_p=0.0))
     cur, home, truth = panoramas
     code, out = run_json(capsys, cur, home, "--camera", "equirect")
     assert code == 0 and angle_deg(out["vector"], truth) < 5.0

@@ -15,7 +15,7 @@ from topo_nav.mapping.store import load_map, save_map
 from topo_nav.mapping.topomap import TopoMap
 from topo_nav.mapping.verify import verified_match
 from topo_nav.vision.camera import Equirectangular
-from topo_nav.vision.direction import homes
+from topo_nav.vision.camera_direction import homes
 from topo_nav.vision.matching import VisionConfig
 
 CAMERA = Equirectangular(256, 128)

@@ -50,14 +50,8 @@ from topo_nav.mapping.builder import build_map  # noqa: E402
 from topo_nav.mapping.builder_config import MapBuilderConfig  # noqa: E402
 from topo_nav.records import KeyframeRecord  # noqa: E402
 from topo_nav.vision.camera import Camera, Equirectangular  # noqa: E402
-from topo_nav.vision.direction import (  # noqa: E402
-    NoDirection,
-    best_method_for,
-    direction_config_for,
-    estimate_home_direction,
-    flags_for,
-    gate_for,
-)
+from topo_nav.vision.camera_direction import camera_answer  # noqa: E402
+from topo_nav.vision.direction import NoDirection  # noqa: E402
 from topo_nav.vision.matching import match_snapshots, snapshot_from_image  # noqa: E402
 
 DATA = SHARED_DATA
@@ -83,16 +77,12 @@ def legs(images: list[np.ndarray], camera: Camera, planar: bool, truth) -> dict:
     m = build_map(frames, camera, MapBuilderConfig(seed=0, planar=planar), observe)
     kept = [(r.frame, r.node) for r in records if r.is_keyframe]
     vision = dataclasses.replace(m.vision, planar=False)  # as homing-vector matches
-    method = best_method_for(camera, planar=True)
-    direction = direction_config_for(camera, vision)
 
     def error(a: int, current: Snapshot, b: int, home: Snapshot) -> float | None:
         rng = np.random.default_rng([a, b])
         match = match_snapshots(current, home, rng, vision)
         try:
-            got = estimate_home_direction(
-                match, method, rng, direction, gate=gate_for(camera), flag=flags_for(camera)
-            )
+            got = camera_answer(match, camera, vision, rng)
         except NoDirection:
             return None
         return NO_ANSWER_DEG if got.at_home else angle_deg(got.vector, truth(a, b))

@@ -48,14 +48,8 @@ from bench_real_pairs import DEFAULT_DATA, NO_ANSWER_DEG, angle_deg, near_pairs 
 from tools.kit import Benchmark, table  # noqa: E402
 from topo_nav.io.tum import load_tum, true_direction  # noqa: E402
 from topo_nav.vision.camera import Pinhole  # noqa: E402
-from topo_nav.vision.direction import (  # noqa: E402
-    NoDirection,
-    best_method_for,
-    direction_config_for,
-    estimate_home_direction,
-    flags_for,
-    gate_for,
-)
+from topo_nav.vision.camera_direction import camera_answer  # noqa: E402
+from topo_nav.vision.direction import NoDirection  # noqa: E402
 from topo_nav.vision.matching import (  # noqa: E402
     DETECT_SCALE,
     FEATURES_PER_MEGAPIXEL,
@@ -90,16 +84,8 @@ def home(cur, ref, camera: Pinhole, vision: VisionConfig, seed: list[int]):  # t
     a, b = (snapshot_from_image(im, camera, vision, None) for im in (cur, ref))
     rng = np.random.default_rng(seed)
     match = match_snapshots(a, b, rng, vision)
-    method = best_method_for(camera)
     try:
-        got = estimate_home_direction(
-            match,
-            method,
-            rng,
-            direction_config_for(camera, vision),
-            gate=gate_for(camera),
-            flag=flags_for(camera),
-        )
+        got = camera_answer(match, camera, vision, rng)
     except NoDirection:
         return None, (len(a) + len(b)) / 2
     return (None if got.at_home else got.vector), (len(a) + len(b)) / 2

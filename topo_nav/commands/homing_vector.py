@@ -117,14 +117,8 @@ def run(args: argparse.Namespace) -> int:
     direction home: the answer is then ``at_home`` with a zero vector, exit code 0.
     """
     from ..io.calibration import load_camera
-    from ..vision.direction import (
-        NoDirection,
-        best_method_for,
-        direction_config_for,
-        estimate_home_direction,
-        flags_for,
-        gate_for,
-    )
+    from ..vision.camera_direction import camera_answer
+    from ..vision.direction import NoDirection, best_method_for
     from ..vision.features import FeatureConfig
     from ..vision.matching import (
         VisionConfig,
@@ -171,10 +165,7 @@ def run(args: argparse.Namespace) -> int:
     )
     vector, inliers, at_home, reason, confidence = None, match.inliers, False, "", None
     try:
-        est = estimate_home_direction(
-            match, method, rng, direction_config_for(camera, config),
-            gate=gate_for(camera), flag=flags_for(camera),
-        )  # fmt: skip
+        est = camera_answer(match, camera, config, rng, method)
     except NoDirection as exc:
         reason = str(exc)
         confidence = getattr(exc, "confidence", None)

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..records import PoseXYZYaw
 from ..vision.camera import Camera
-from ..vision.direction import home_along
+from ..vision.camera_direction import home_along
 from ..vision.matching import ViewMatch
 from .builder_config import MapBuilderConfig
 
@@ -65,7 +65,7 @@ def against_odometry(
     """Whether a loop closure's match ``vm`` (``a``'s view against ``b``'s) contradicts the
     teach run's odometry poses ``a`` and ``b``: where they lie ``loop_check_min_m`` or more
     apart on a ground robot's map, the closure needs a direction a robot could home on
-    (:func:`~topo_nav.vision.direction.home_along`: the gate passes it, no flag doubts it)
+    (:func:`~topo_nav.vision.camera_direction.home_along`: the gate passes it, no flag doubts it)
     within ``loop_turn_deg`` of the odometry's way (``MapBuilderConfig``). False where the
     odometry cannot say: a pose missing, closer than ``loop_check_min_m``, or a match off
     the plane (:func:`odometry_applies`)."""
@@ -86,7 +86,7 @@ def cannot_home(
     """Whether a robot could not home along a loop closure where no odometry knows its
     keyframes: on a ground robot's map (:func:`checks_on`) the gate refuses the direction
     of its match ``vm`` or of the other end's (``back()``, matched only when needed), or a
-    flag doubts it (:func:`~topo_nav.vision.direction.home_along`). Where either end sees
+    flag doubts it (:func:`~topo_nav.vision.camera_direction.home_along`). Where either end sees
     two views of one place (``at_home``) there is no leg to home along: the other end's
     direction then rests on the few inliers that show parallax, whose sign a flag rightly
     doubts."""

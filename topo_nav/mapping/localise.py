@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 
 from ..core.bearings import azimuth_sectors
 from ..core.snapshot import Snapshot
-from ..vision.direction import homes
+from ..vision.camera_direction import homes
 from ..vision.features import check_map_kind, descriptor_kind
 from ..vision.matching import ViewMatch, VisionConfig, snapshot_from_image, thumbnail
 from .holistic import describe

@@ -100,7 +100,7 @@ class LocaliserConfig:
         (``tools/bench_place_features.py``). 1 turns it off.
     verify_direction : bool
         A candidate counts as verified only when a robot could also home on its match
-        (``vision.direction.homes``: the camera's direction estimator gives a direction its
+        (``vision.camera_direction.homes``: the camera's direction estimator gives a direction its
         gate, chosen on real TUM pairs, passes). Not the default: on real TUM frames it
         refused the nearest frame 9 and 14 cm away, where the eight-point solver pointed
         61 and 80 degrees from the five-point one (a short baseline, not a wrong place),

@@ -406,30 +406,6 @@ def estimate_home_direction(
     return HomeDirection(vector, False, method, conf.inliers, parallax, conf, R)
 
 
-def home_along(
-    match: ViewMatch, camera: Camera, seed: int = 0, flagged: bool = True
-) -> HomeDirection | None:
-    """The direction a robot would home on from ``match``: the camera's estimator
-    (:func:`best_method_for`) gated by its gate (:func:`gate_for`) and, with ``flagged``,
-    checked by its flags (:func:`flags_for`: the way home may be reversed, the pose may be
-    wrong). None where the gate refuses it or a flag doubts it. Two views of one place
-    give an ``at_home`` answer."""
-    method, rng = best_method_for(camera, match.planar), np.random.default_rng(seed)
-    flag = flags_for(camera) if flagged else None
-    try:
-        home = estimate_home_direction(match, method, rng, gate=gate_for(camera), flag=flag)
-    except NoDirection:
-        return None
-    return None if home.confidence.flags else home
-
-
-def homes(match: ViewMatch, camera: Camera, seed: int = 0) -> bool:
-    """Whether a robot could home on ``match``: :func:`home_along` gives a direction, its
-    flags unasked, or the views were taken from one place
-    (``LocaliserConfig.verify_direction``)."""
-    return home_along(match, camera, seed, flagged=False) is not None
-
-
 def swapped(match: ViewMatch) -> ViewMatch:
     """``match`` seen the other way: home as the current view and the current as home."""
     return ViewMatch(
