@@ -251,6 +251,7 @@ def test_defaults_per_camera_and_tiled_snapshots(views) -> None:
         ((1920, 1080), 8192, 0.75),
         ((3200, 2400), 8192, 0.75),
         ((6000, 4000), 8192, 0.4),
+        ((40000, 1000), 8192, 0.1),  # no finer than FeatureConfig allows
     ):
         k = w / 640
         cam = Pinhole(w, h, [[550 * k, 0, w / 2], [0, 550 * k, h / 2], [0, 0, 1]])

@@ -59,6 +59,7 @@ RATIO = 0.8  # Lowe's ratio of the hand-made descriptors
 #: Most keypoints an image may ask for (OpenCV counts them in a C int).
 MAX_FEATURES = 1_000_000
 MAX_THREADS = 64  # most cores FeatureConfig.threads may ask for
+MIN_DETECT_SCALE = 0.1  # the smallest FeatureConfig.detect_scale
 
 
 @dataclass(frozen=True)
@@ -129,8 +130,10 @@ class FeatureConfig:
             raise ValueError(f"n_levels must lie in [1, 16], got {self.n_levels!r}")
         if not 1.0 < self.scale_factor <= 2.0:
             raise ValueError(f"scale_factor must lie in (1, 2], got {self.scale_factor!r}")
-        if not 0.1 <= self.detect_scale <= 1.0:
-            raise ValueError(f"detect_scale must lie in [0.1, 1], got {self.detect_scale!r}")
+        if not MIN_DETECT_SCALE <= self.detect_scale <= 1.0:
+            raise ValueError(
+                f"detect_scale must lie in [{MIN_DETECT_SCALE:g}, 1], got {self.detect_scale!r}"
+            )
         if int(self.threads) != self.threads or not 1 <= self.threads <= MAX_THREADS:
             raise ValueError(
                 f"threads must be an integer in [1, {MAX_THREADS}], got {self.threads!r}"

@@ -22,7 +22,7 @@ from ..core.camera_fixed import fixed_to_camera
 from ..core.epipolar import reject_outliers
 from ..core.snapshot import Snapshot
 from .camera import Camera, Equirectangular, Pinhole, check_image
-from .features import FeatureConfig, extract_features, match_features
+from .features import MIN_DETECT_SCALE, FeatureConfig, extract_features, match_features
 from .mask import Rectangle, check_rectangles, image_keep, outside_mask
 from .tiles import FISHEYE_FAN, TileConfig, make_tiles, tiled_features
 
@@ -437,7 +437,7 @@ def vision_config_for(camera: Camera, planar: bool = True) -> VisionConfig:
         return VisionConfig(features=features, planar=planar, tiles=SMALL_PANORAMA_TILES)
     count = max(100, round(FEATURES_PER_MEGAPIXEL * camera.width * camera.height / 1e6))
     side = max(camera.width, camera.height)
-    scale = DETECT_SCALE * min(1.0, MAX_DESCRIBED_SIDE_PX / side)
+    scale = max(MIN_DETECT_SCALE, DETECT_SCALE * min(1.0, MAX_DESCRIBED_SIDE_PX / side))
     features = FeatureConfig(
         detector="rootsift", max_features=min(count, MAX_VIEW_FEATURES), detect_scale=scale
     )
