@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from shared import NORDLAND, needs
+from shared import NORDLAND, TUM, needs
 
 from topo_nav.cli import main
 from topo_nav.errors import InputError
@@ -112,8 +112,10 @@ def test_localise_sequence_json_and_accuracy(appearance_map, other_light, capsys
     out = _json(capsys, [*argv, "--json"])
     assert list(out) == ["images"] and len(out["images"]) == len(other_light)
     for r, p in zip(out["images"], other_light, strict=True):
-        assert list(r) == ["image", "node", "name", "score", "in_map"] and r["image"] == str(p)
+        keys = ["image", "node", "name", "score", "in_map", "verified", "inliers"]
+        assert list(r) == keys and r["image"] == str(p)
         assert (r["node"] is None) == (not r["in_map"]) and r["name"] is None  # none labelled
+        assert r["verified"] is None and r["inliers"] is None  # no features to verify with
     placed = [(i, int(r["node"])) for i, r in enumerate(out["images"]) if r["in_map"]]
     assert len(placed) >= 30  # the first few views have little evidence yet
     assert all(abs(node - i) <= 1 for i, node in placed)
@@ -315,19 +317,61 @@ def test_a_run_through_a_map_of_keyframes_moves_at_the_teach_pace(tmp_path, caps
     kept = [names.index(m.origin(n).image) for n in m.nodes]
     assert 4 <= len(kept) < len(names) // 2  # keyframes, not every frame
     images = [str(DATASET / "images" / n) for n in names]
-    got = _json(capsys, ["localise", "--map", str(out), "--json", "--sequence", *images])
-    placed = 0
-    for frame, r in enumerate(got["images"]):
-        assert r["score"] < 1e300
-        if r["in_map"]:
-            placed += 1
-            at = m.nodes.index(r["node"])  # the last keyframe at or before the frame, or the next
-            last = max(i for i, k in enumerate(kept) if k <= frame)
-            assert at in (last, last + 1), (frame, r["node"], kept)
-    assert placed >= 10
+    argv = ["localise", "--map", str(out), "--sequence", *images]
+    by_sequence = Localiser(m).localise_sequence(map(cv2.imread, images), verify=False)
+    for verified in (False, True):
+        got = by_sequence if not verified else _json(capsys, [*argv, "--json"])["images"]
+        placed = 0
+        for frame, r in enumerate(got):
+            r = r._asdict() if not verified else r
+            assert r["score"] < 1e300
+            assert r["verified"] is (True if verified else None)
+            if r["in_map"]:
+                placed += 1
+                at = m.nodes.index(r["node"])  # the last keyframe at or before it, or the next
+                last = max(i for i, k in enumerate(kept) if k <= frame)
+                assert at in (last, last + 1), (frame, r["node"], kept)
+        # By the sequence alone few views reach the score chosen on Nordland's long
+        # routes; every one of the teach run's own views verifies where it was taught.
+        assert placed == len(names) if verified else 10 <= placed < len(names) // 2
+    text = (main(argv), capsys.readouterr().out.splitlines())
+    assert text[0] == 0 and all(", verified: " in line and " inliers)" in line for line in text[1])
     # Its speeds, and the nodes the score leaves out, in the map's nodes.
     seq = m.localiser.sequence
     cfg = seq.in_nodes(len(m) / len(names), len(m))
     assert cfg.v_min == pytest.approx(seq.v_min * len(m) / len(names))
     assert 1 <= cfg.exclude <= (len(m) - 3) // 2
     assert seq.in_nodes(1.0, 500) is seq  # a map of every frame (Nordland's) as before
+
+
+@needs(TUM)
+def test_a_real_run_past_the_end_of_its_map_verifies_until_it_leaves(tmp_path, capsys):
+    """Real photographs (TUM fr3 long office): a map taught on the first 9 frames, the
+    whole run of 17 localised with ``--sequence``. The sequence alone reaches its score
+    for none of them; verified, each frame within 0.8 m of a keyframe is placed at its
+    keyframe, and the frames 1-2.3 m past the map's end verify nowhere."""
+    import shutil
+
+    from topo_nav.io.tum import load_tum
+
+    photos = sorted((TUM / "rgb").glob("*.png"))
+    taught = tmp_path / "taught"
+    taught.mkdir()
+    for p in photos[:9]:
+        shutil.copy(p, taught / p.name)
+    out = tmp_path / "map"
+    argv = ["map", "build", "--images", str(taught), "--poses", str(TUM / "groundtruth.txt")]
+    argv += ["--camera", str(TUM / "camera.yaml"), "--out", str(out), "--no-log", "--json"]
+    assert main(argv) == 0
+    capsys.readouterr()
+    m = load_map(out)
+    kept = [[p.name for p in photos].index(m.origin(n).image) for n in m.nodes]
+    xyz = np.array([f.position for f in load_tum(TUM).frames])
+    got = _json(capsys, ["localise", "--map", str(out), "--json", "--sequence", *map(str, photos)])
+    for frame, r in enumerate(got["images"]):
+        away = float(np.min(np.linalg.norm(xyz[kept] - xyz[frame], axis=1)))
+        assert r["verified"] is (away < 0.9), (frame, away, r)  # 0.8 m and 1.04 m measured
+        assert r["in_map"] is r["verified"]  # the sequence alone places none of them
+        if r["verified"]:
+            last = max(i for i, k in enumerate(kept) if k <= frame)
+            assert m.nodes.index(r["node"]) in (last, last + 1), (frame, r["node"], kept)

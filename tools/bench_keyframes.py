@@ -61,6 +61,7 @@ from topo_nav.vision.matching import match_snapshots, snapshot_from_image  # noq
 DATA = SHARED_DATA
 WRONG_DEG = 45.0  # a leg answered further off than this could not be homed along
 NO_ANSWER_DEG = 90.0  # a refusal's error
+HALF = 9  # frames of the run a half map is taught on
 BEFORE = "the keyframe rule before (`keyframe_localisable=False`)"
 
 
@@ -75,16 +76,8 @@ def legs(  # type: ignore[no-untyped-def]
     ``truth(i, j)``: the true unit direction from frame ``i`` to frame ``j`` in the
     body frame of ``i``. ``localisable``: ``MapBuilderConfig.keyframe_localisable``.
     """
-    frames = [Frame(i, float(i), im, None, None, f"{i:02d}") for i, im in enumerate(images)]
-    records: list[KeyframeRecord] = []
-
-    def observe(record: object) -> None:
-        if isinstance(record, KeyframeRecord):
-            records.append(record)
-
     config = MapBuilderConfig(seed=0, planar=planar, keyframe_localisable=localisable)
-    m = build_map(frames, camera, config, observe)
-    kept = [(r.frame, r.node) for r in records if r.is_keyframe]
+    m, kept = built(images, camera, config)
     vision = dataclasses.replace(m.vision, planar=False)  # as homing-vector matches
 
     def error(a: int, current: Snapshot, b: int, home: Snapshot) -> float | None:
@@ -107,25 +100,69 @@ def legs(  # type: ignore[no-untyped-def]
         "errors": errors,
         "along": along,
         "placed": placed(m, images, kept),
+        "sequence": {k: tally(v, kept) for k, v in sequenced(m, images).items()},
     }
+
+
+def built(images: list[np.ndarray], camera: Camera, config: MapBuilderConfig):  # type: ignore[no-untyped-def]
+    """The map the builder makes of ``images`` in order, and its keyframes ``(frame, node)``."""
+    frames = [Frame(i, float(i), im, None, None, f"{i:02d}") for i, im in enumerate(images)]
+    records: list[KeyframeRecord] = []
+
+    def observe(record: object) -> None:
+        if isinstance(record, KeyframeRecord):
+            records.append(record)
+
+    m = build_map(frames, camera, config, observe)
+    return m, [(r.frame, r.node) for r in records if r.is_keyframe]
 
 
 def placed(m, images: list[np.ndarray], kept: list[tuple[int, str]]) -> tuple[int, int, int]:  # type: ignore[no-untyped-def]
     """Every frame of the teach run localised in its map (``Localiser``, as ``localise``
-    asks): ``(at its keyframe, elsewhere, not in the map)``, where *its keyframe* is the
-    last one at or before the frame or the next one (a frame between two keyframes lies
-    between their places)."""
+    asks): ``(at its keyframe, elsewhere, not in the map)`` (:func:`tally`)."""
     loc = Localiser(m)
+    return tally([loc.localise(loc.snapshot(image)).node for image in images], kept)
+
+
+def tally(answers: list[str | None], kept: list[tuple[int, str]]) -> tuple[int, int, int]:
+    """``(at its keyframe, elsewhere, not in the map)`` of the nodes ``answers`` gives frame
+    ``0, 1, ...`` (None: not in the map), where *its keyframe* is the last one at or before
+    the frame or the next one (a frame between two keyframes lies between their places)."""
     at = elsewhere = refused = 0
-    for k, image in enumerate(images):
-        answer = loc.localise(loc.snapshot(image))
-        if answer.node is None:
+    for k, node in enumerate(answers):
+        if node is None:
             refused += 1
             continue
         i = max(j for j, (f, _) in enumerate(kept) if f <= k)
         near = {kept[i][1]} | ({kept[i + 1][1]} if i + 1 < len(kept) and kept[i][0] != k else set())
-        at, elsewhere = (at + 1, elsewhere) if answer.node in near else (at, elsewhere + 1)
+        at, elsewhere = (at + 1, elsewhere) if node in near else (at, elsewhere + 1)
     return at, elsewhere, refused
+
+
+def sequenced(m, images: list[np.ndarray]) -> dict[bool, list[str | None]]:  # type: ignore[no-untyped-def]
+    """The run ``images`` localised in order in ``m`` as ``localise --sequence`` does, by
+    the sequence alone and verified (``Localiser.localise_sequence(verify=...)``): the
+    node each frame is placed at, None where it is not in the map."""
+    loc = Localiser(m)
+    return {
+        verify: [p.node if p.in_map else None for p in loc.localise_sequence(images, verify=verify)]
+        for verify in (False, True)
+    }
+
+
+def taught_half(images: list[np.ndarray], camera: Camera, positions: np.ndarray) -> dict:
+    """A map of the run's first :data:`HALF` frames (general motion, as ``map build
+    --images``), the whole run localised with ``--sequence``: the taught frames tallied
+    (:func:`tally`), and the frames past the map's end placed or not, each with its
+    distance to the nearest keyframe."""
+    m, kept = built(images[:HALF], camera, MapBuilderConfig(seed=0, planar=False))
+    away = [float(np.min(np.linalg.norm(positions[[f for f, _ in kept]] - p, axis=1)))
+            for p in positions]  # fmt: skip
+    out = {"kept": [f for f, _ in kept]}
+    for verify, answers in sequenced(m, images).items():
+        past = [(away[k], node) for k, node in enumerate(answers) if k >= HALF]
+        out[verify] = (tally(answers[:HALF], kept), past)
+    return out
 
 
 def _counts(errors: list[float | None]) -> str:
@@ -159,24 +196,32 @@ def section(data: Path) -> str:
     def photo_truth(i: int, j: int) -> np.ndarray:
         return cam.body_from_camera @ true_direction(seq.frames[i], seq.frames[j])
 
-    rows = []
-    for localisable in (True, False):
+    rows, seq_rows = [], []
+
+    def add(name: str, got: dict, localisable: bool) -> None:
         rule = "" if localisable else f", {BEFORE}"
-        rows.append(row(f"pinhole {cam.width} x {cam.height}, general motion{rule}",
-                        legs(photos, cam, False, photo_truth, localisable), positions))  # fmt: skip
+        rows.append(row(f"{name}{rule}", got, positions))
+        if localisable:
+            seq_rows.append(sequence_row(name, got))
+
+    for localisable in (True, False):
+        add(f"pinhole {cam.width} x {cam.height}, general motion",
+            legs(photos, cam, False, photo_truth, localisable), localisable)  # fmt: skip
+    half_rows = [half_row(f"pinhole {cam.width} x {cam.height}",
+                          taught_half(photos, cam, positions))]  # fmt: skip
     for pano_cam in (Equirectangular(2048, 1024), Equirectangular(1024, 512)):
         pano = _tum_panoramas.load(data / "tum-fr3-long-office", pano_cam, seed=0,
                                    max_distance_m=10.0, max_elevation_deg=90.0)  # fmt: skip
         size = f"{pano_cam.width} x {pano_cam.height}"
         for localisable in (True, False):
-            rule = "" if localisable else f", {BEFORE}"
             for planar in (True, False):
                 motion = "upright (`--motion planar`)" if planar else "general motion"
                 got = legs(list(pano.images), pano_cam, planar, pano.truth, localisable)
-                rows.append(row(f"panorama {size}, {motion}{rule}", got, positions))
+                add(f"panorama {size}, {motion}", got, localisable)
             got = legs(list(pano.as_jpeg().images), pano_cam, False, pano.truth, localisable)
-            name = f"panorama {size}, general motion, from JPEG files{rule}"
-            rows.append(row(name, got, positions))
+            add(f"panorama {size}, general motion, from JPEG files", got, localisable)
+        half_rows.append(half_row(f"panorama {size}",
+                                  taught_half(list(pano.images), pano_cam, positions)))  # fmt: skip
     cfg = MapBuilderConfig()
     spacing = float(np.median(np.linalg.norm(np.diff(positions, axis=0), axis=1)))
     return "\n".join(
@@ -215,7 +260,56 @@ def section(data: Path) -> str:
             "",
             "A check of settings chosen on renders, not a choice: one sequence, 17 frames. "
             "Source: Sturm et al., IROS 2012 (CC BY 4.0).",
+            "",
+            "### The run localised in order (`localise --sequence`)",
+            "",
+            "The same 17 frames, in order, localised in each map built above with the rule "
+            "as `localise --sequence` does: by the route HMM of holistic descriptors alone "
+            "(`Localiser.localise_sequence(verify=False)`, the command before 2026-12-25), and "
+            "with each view also localised as a single image is, a view that verifies placed "
+            "where it verifies (the default since). Frames placed as in the table above.",
+            "",
+            "| frames as | by the sequence alone: at its keyframe / elsewhere / not in the map "
+            "| verified too |",
+            "|---|---|---|",
+            *seq_rows,
+            "",
+            f"A map taught on the first {HALF} frames only (general motion, as `map build "
+            f"--images`), the whole run of 17 localised with `--sequence`: the {HALF} taught "
+            f"frames placed as above, and the {17 - HALF} past the map's end, each with its "
+            "distance to the nearest keyframe (no threshold here was chosen on these frames).",
+            "",
+            "| frames as | keyframes | taught frames, by the sequence alone | verified too | "
+            "frames past the end placed (m from a keyframe), by the sequence alone | verified "
+            "too | not in the map, verified too (m) |",
+            "|---|---|---|---|---|---|---|",
+            *half_rows,
         ]
+    )
+
+
+def sequence_row(name: str, got: dict) -> str:
+    """A row of the ``--sequence`` table: the tallies by the sequence alone and verified."""
+    cells = [" / ".join(map(str, got["sequence"][v])) for v in (False, True)]
+    return f"| {name} | {cells[0]} | {cells[1]} |"
+
+
+def half_row(name: str, got: dict) -> str:
+    """A row of the half map's table (:func:`taught_half`)."""
+
+    def counted(distances: list[float]) -> str:
+        span = list(dict.fromkeys(f"{f(distances):.2f}" for f in (min, max))) if distances else []
+        return f"{len(distances)}" + (f" ({'-'.join(span)})" if span else "")
+
+    def placed_past(verify: bool) -> str:
+        return counted([d for d, node in got[verify][1] if node is not None])
+
+    left = counted([d for d, node in got[True][1] if node is None])
+    cells = [" / ".join(map(str, got[v][0])) for v in (False, True)]
+    kept = ", ".join(map(str, got["kept"]))
+    return (
+        f"| {name} | {len(got['kept'])} ({kept}) | {cells[0]} | {cells[1]} | "
+        f"{placed_past(False)} | {placed_past(True)} | {left} |"
     )
 
 

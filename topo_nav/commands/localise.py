@@ -24,7 +24,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "With several images, the JSON object describes the first and lists all "
         "under 'images'. With --sequence, the images are a run taken in that order "
         "along the map's route: each is placed among the nodes in teach order by its "
-        "appearance and those before it (works on maps built with --camera none).",
+        "appearance and those before it (works on maps built with --camera none); on a "
+        "map with features a view that verifies, as a single image would, is placed "
+        "where it verifies.",
     )
     p.add_argument("--map", required=True, type=Path, metavar="MAP", help="map directory")
     p.add_argument("images", nargs="*", type=Path, metavar="IMAGE", help="images to localise")
@@ -34,7 +36,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=Path,
         metavar="IMAGE",
         help="images taken in this order along the route; JSON: {'images': [{'image', "
-        "'node', 'name', 'score', 'in_map'}, ...]}",
+        "'node', 'name', 'score', 'in_map', 'verified', 'inliers'}, ...]} ('verified' null "
+        "on a map without features)",
     )
     p.add_argument("--world", choices=WORLDS, metavar="WORLD", help="render the view in this world")
     p.add_argument("--at", metavar="X,Y,YAW", help="with --world: pose (m, rad); X,Y,Z,YAW also")
@@ -81,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         if not p.exists():  # before any image is read; read_image names the other faults
             raise InputError(f"image {p} not found")
     if args.sequence:
-        return run_sequence(args, Localiser(m))
+        return run_sequence(args, Localiser(m, vision=with_threads(m.vision, args.threads)))
     if m.camera is None:
         raise InputError(
             f"{args.map}: the map has no camera model to read single images with "
@@ -181,5 +184,14 @@ def run_sequence(args: argparse.Namespace, loc: Any) -> int:
         # largest float in JSON, which has no infinity).
         score = "inf" if r["score"] >= sys.float_info.max else f"{r['score']:.2f}"
         where = _node(r) if r["in_map"] else "not in the map"
-        print(f"{r['image']}: {where} (score {score})")
+        print(f"{r['image']}: {where} (score {score}{_verdict(r)})")
     return code
+
+
+def _verdict(r: dict[str, Any]) -> str:
+    """How a view of ``--sequence`` stands with the map's verification, if it has one."""
+    if r["verified"] is None:
+        return ""
+    if r["verified"]:
+        return f", verified: {r['inliers']} inliers"
+    return ", not verified"

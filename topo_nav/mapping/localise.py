@@ -28,12 +28,15 @@ map: it never writes the index or the settings back. Verification draws from a
 generator seeded afresh for each pair, so the same map and query give the same answer
 in every process.
 
-A run of views taken in order along the map's route is localised by appearance alone
+A run of views taken in order along the map's route is localised by appearance
 (:meth:`Localiser.localise_sequence`): each node's thumbnail and each view, resized
 alike, become holistic descriptors (:mod:`topo_nav.mapping.holistic`) and the route
 HMM of :mod:`topo_nav.mapping.sequence` places every view among the nodes in teach
 order. That needs no features, so it works on a map without a camera model (built
-with ``topo-nav map build --camera none``), which has no place index.
+with ``topo-nav map build --camera none``), which has no place index. On a map with
+one, each view is also localised as :meth:`Localiser.localise` does it, and a view
+that verifies is placed where it verifies: the HMM's threshold was chosen on Nordland's
+routes of a thousand frames and more, and on a map of keyframes it places few views.
 """
 
 from __future__ import annotations
@@ -124,25 +127,32 @@ class Localisation:
 class RoutePlace(NamedTuple):
     """One view's answer of :meth:`Localiser.localise_sequence`.
 
-    ``node`` is the best node of the route (a guess when not ``in_map``), ``score`` how
-    far it stands out of the rest (:mod:`topo_nav.mapping.sequence`), ``in_map``
-    whether that reaches ``SequenceConfig.min_score`` or the hold keeps it there
-    (:mod:`topo_nav.mapping.hold`).
+    ``node`` is the node the view verifies at, else the sequence's best node of the
+    route (a guess when not ``in_map``); ``score`` how far the sequence's best node
+    stands out of the rest (:mod:`topo_nav.mapping.sequence`); ``in_map`` whether the
+    view verifies, or the score reaches ``SequenceConfig.min_score``, or the hold keeps
+    it there (:mod:`topo_nav.mapping.hold`). ``verified`` is None where the map has no
+    features to verify with, and ``inliers`` the verified node's inliers (None unless
+    ``verified``).
     """
 
     node: str
     score: float
     in_map: bool
+    verified: bool | None = None
+    inliers: int | None = None
 
     def to_json(self, name: Callable[[str], str | None] | None = None) -> dict[str, Any]:
-        """``{"node", "name", "score", "in_map"}``; ``node`` and ``name`` are null when
-        not in the map, as in :meth:`Localisation.to_json`."""
+        """``{"node", "name", "score", "in_map", "verified", "inliers"}``; ``node`` and
+        ``name`` are null when not in the map, as in :meth:`Localisation.to_json`."""
         node = self.node if self.in_map else None
         return {
             "node": node,
             "name": None if node is None else (name or _no_name)(node),
             "score": float(self.score),
             "in_map": bool(self.in_map),
+            "verified": self.verified,
+            "inliers": self.inliers,
         }
 
 
@@ -165,6 +175,12 @@ class Localiser:
         config: LocaliserConfig | None = None,
         vision: VisionConfig | None = None,
     ) -> None:
+        from .topomap import TopoMap
+
+        if not isinstance(topomap, TopoMap):  # a path: load_map reads the map there
+            raise TypeError(
+                f"Localiser needs a TopoMap (load_map(path)), got {type(topomap).__name__}"
+            )
         self.map = topomap
         self.config = config or topomap.localiser
         self.vision = vision or topomap.vision
@@ -287,6 +303,7 @@ class Localiser:
         images: Iterable[NDArray[np.uint8]],
         route: Sequence[str] | None = None,
         config: SequenceConfig | None = None,
+        verify: bool = True,
     ) -> list[RoutePlace]:
         """Place each of a run of views, taken in this order, along ``route``.
 
@@ -303,12 +320,17 @@ class Localiser:
             count teach frames, which the map's keyframes (its nodes of
             ``meta["frames"]``) turn into the route's nodes
             (:meth:`SequenceConfig.in_nodes`).
+        verify : bool
+            On a map with a place index, localise each view as :meth:`localise` does
+            too, among the route's nodes (its camera, features and verification): a
+            view that verifies is placed at that node, in the map whatever its score.
 
         Returns
         -------
         list of RoutePlace
-            One per image: the route node, the score and whether it is in the map. The
-            answer for a view uses it and the views before it only (causal).
+            One per image: the node, the score, whether it is in the map and whether
+            it verifies. The sequence's answer for a view uses it and the views before
+            it only (causal); a verified one uses it alone.
         """
         nodes = tuple(self.map.nodes if route is None else route)
         if not nodes:
@@ -317,17 +339,35 @@ class Localiser:
             if n not in self.map:
                 raise ValueError(f"route node {n!r} is not in the map")
         refs = np.stack([self.node_descriptor(n) for n in nodes])
-        queries = [self.query_descriptor(img) for img in images]
+        off_route = frozenset(self.map.nodes) - frozenset(nodes)
+        queries: list[NDArray[np.float32]] = []
+        seen: list[Localisation | None] = []
+        for img in images:  # each image read once: its descriptor and its verification
+            queries.append(self.query_descriptor(img))
+            seen.append(self._verified(img, off_route) if verify else None)
         if not queries:
             raise ValueError("need at least one image to localise")
         frames = int(self.map.meta.get("frames", 0) or 0)
         kept = len(self.map) / frames if frames >= len(self.map) else 1.0
         cfg = (config or self.config.sequence).in_nodes(kept, len(nodes))
         ans = localise_sequence(np.stack(queries), refs, cfg, self.config.holistic.metric)
-        return [
-            RoutePlace(nodes[int(i)], float(sc), bool(ok))
-            for i, sc, ok in zip(ans.node, ans.score, ans.in_map, strict=True)
-        ]
+        places = []
+        for i, sc, ok, v in zip(ans.node, ans.score, ans.in_map, seen, strict=True):
+            if v is None:  # nothing to verify with: the sequence's answer
+                places.append(RoutePlace(nodes[int(i)], float(sc), bool(ok)))
+            elif v.node is None:  # verifies nowhere: the sequence's answer stands
+                places.append(RoutePlace(nodes[int(i)], float(sc), bool(ok), False))
+            else:
+                places.append(RoutePlace(v.node, float(sc), True, True, v.candidates[0].inliers))
+        return places
+
+    def _verified(self, image: NDArray[np.uint8], exclude: frozenset[str]) -> Localisation | None:
+        """:meth:`localise` of a BGR image taken with the map's camera; None where the map
+        has no place index or ``image`` is not the camera's size (a thumbnail)."""
+        cam = self.map.camera
+        if self.index is None or cam is None or np.shape(image)[:2] != (cam.height, cam.width):
+            return None
+        return self.localise(self.snapshot(image), exclude=exclude)
 
 
 def ensure_index(m: TopoMap, config: LocaliserConfig | None = None) -> PlaceIndex | None:
