@@ -92,3 +92,34 @@ def test_dir_of_the_package_is_its_public_api_and_wings() -> None:
         dir(topo_nav)
     )
     assert topo_nav.core.homing_vector is topo_nav.homing_vector
+
+
+def test_arguments_of_the_wrong_kind_are_named_at_the_entry() -> None:
+    """What a developer gets for an argument of the wrong kind: one ``TypeError`` (or
+    ``ValueError``) that says what was expected, not an attribute error deep inside."""
+    import numpy as np
+
+    from topo_nav import Equirectangular, HomingConfig, Localiser, build_map
+    from topo_nav.core.planar import estimate_planar
+    from topo_nav.vision.matching import match_snapshots, snapshot_from_image
+
+    cam = Equirectangular(64, 32)
+    image = np.zeros((32, 64, 3), np.uint8)
+    view = snapshot_from_image(image, cam)
+    rays = np.eye(3)
+    cases = [
+        (lambda: match_snapshots(view, view, None), TypeError, r"^rng must be a numpy\.random"),
+        (lambda: estimate_planar(rays, rays, 7), TypeError, r"rng must be .* got int$"),
+        (lambda: Localiser("maps/apartment"), TypeError, r"needs a TopoMap \(load_map\(path\)\)"),
+        (lambda: snapshot_from_image(image, None), TypeError, r"^camera must be a camera model"),
+        (lambda: snapshot_from_image(None, cam), TypeError, r"got NoneType \(cv2\.imread gives"),
+        (lambda: snapshot_from_image("a.png", cam), TypeError, r"numpy array, got str$"),
+        (lambda: match_snapshots(image, view, np.random.default_rng(0)), TypeError,
+         r"^current must be a Snapshot \(snapshot_from_image\), got ndarray$"),
+        (lambda: build_map([image, image], cam), TypeError, r"takes Frame records .* ndarray$"),
+        (lambda: HomingConfig(gain="x"), ValueError, r"^gain must be a positive number, got 'x'"),
+        (lambda: HomingConfig(max_step=True), ValueError, r"^max_step must be a positive"),
+    ]  # fmt: skip
+    for call, kind, message in cases:
+        with pytest.raises(kind, match=message):
+            call()

@@ -507,6 +507,12 @@ def test_topic_errors_name_what_is_there(tmp_path):
         list(BagSource(cut, IMG))
     with pytest.raises(InputError, match=r"c\.mcap: truncated or corrupt bag \(read 1 of the 6"):
         BagSource(cut, IMG, pose_topic="/pose")
+    # A recording stopped before it closed its file: no closing index; the error says so.
+    short = write_bag(tmp_path / "s", "file", _sequence(ROS2))
+    short.write_bytes(short.read_bytes()[: len(data) // 2])
+    with pytest.raises(InputError, match=r"s\.mcap: not a readable MCAP file .*ends early.*"
+                       r"`mcap recover IN\.mcap -o OUT\.mcap`"):  # fmt: skip
+        BagSource(short, IMG)
 
 
 # -- end to end ------------------------------------------------------------------------

@@ -147,7 +147,7 @@ def test_a_signal_closes_the_log_then_exits_143_or_130(sig, code, tmp_path: Path
         assert summary is not None and summary.statistics.message_count > 0
         assert sum(1 for _ in reader.iter_messages()) == summary.statistics.message_count
         (end,) = [m for m in reader.iter_metadata() if m.name == "topo_nav.end"]
-    assert end.metadata["status"] == "error"
+    assert end.metadata["status"] == "interrupted"  # stopped by its user, not failed
 
 
 def test_the_audit_cases_of_the_cli_get_one_line(tmp_path: Path) -> None:

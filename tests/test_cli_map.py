@@ -83,7 +83,11 @@ def test_a_camera_named_without_a_size_takes_the_first_images(tmp_path, capsys):
     # a size given is kept: the images then do not fit it, in one line
     code = main([*argv[:-1], str(tmp_path / "m2"), "--camera", "equirect:512x256", "--no-log"])
     assert code == 2
-    assert "does not fit the camera's 512 x 256" in capsys.readouterr().err
+    err = capsys.readouterr().err.strip().splitlines()
+    first = sorted(folder.glob("*.jpg"))[0].name  # the file, the sizes, the camera's origin
+    want = f": {first}: a 256 x 128 image does not fit the camera's 512 x 256 pixels"
+    want += " (--camera equirect:512x256)"
+    assert len(err) == 1 and err[0].endswith(want), err
 
 
 def test_build_json_fields_and_world_source(tmp_path, capsys):

@@ -245,6 +245,17 @@ def test_merge_writes_a_joined_map_and_refuses_what_it_cannot_join(capsys, tmp_p
     before = _unchanged(out_dir)
     code, _, err = run(capsys, *args, "--no-log")
     assert code == 2 and "holds a map already" in err and _unchanged(out_dir) == before
+    # One of its own maps as --out, even with --force, and one map given twice: refused.
+    own = _unchanged(tmp_path / "a")
+    for again in (str(tmp_path / "a"), f"{tmp_path}/./a/"):
+        code, _, err = run(capsys, *args[:4], "--out", again, "--force", "--no-log")
+        assert code == 2 and "is the command's own input" in err, err
+        assert _unchanged(tmp_path / "a") == own
+        code, _, err = run(capsys, "map", "merge", str(tmp_path / "a"), again, "--out",
+                           str(tmp_path / "aa"), "--no-log")  # fmt: skip
+        assert (
+            code == 2 and err.endswith("; give each map once\n") and not (tmp_path / "aa").exists()
+        )
     far = route_map(make_world("apartment"), cam, _poses([(3.0, 1.5), (5.2, 1.5)]), spacing=0.8)
     save_map(far, tmp_path / "far")
     apart = tmp_path / "apart"

@@ -12,7 +12,9 @@ import pytest
 from topo_nav.cli import main
 from topo_nav.commands._args import taught_worlds
 from topo_nav.commands.follow import summary_text
+from topo_nav.mapping.merge import _merged_meta
 from topo_nav.mapping.store import load_map, save_map
+from topo_nav.mapping.topomap import TopoMap
 from topo_nav.progress import StatusLine
 from topo_nav.sim.floorplan import make_world
 from topo_nav.sim.teach_repeat import route_map
@@ -51,6 +53,15 @@ def test_the_worlds_a_map_was_taught_in():
     assert taught_worlds(merged) == {"office"}
     assert taught_worlds({"source": {"kind": "images", "images": "x"}}) == set()
     assert taught_worlds({}) == set()
+    # A merge of merges keeps every part's parts, and the check finds their worlds.
+    room = TopoMap(meta={"source": {"kind": "route", "world": "room"}})
+    inner = TopoMap(meta=_merged_meta([TopoMap(meta={"source": world}), room], ["a", "b"], None))
+    outer = _merged_meta([inner, TopoMap(meta={"source": None})], ["ab", "c"], None)
+    assert outer["merged"][0]["merged"] == inner.meta["merged"]
+    assert taught_worlds(outer) == {"office", "room"}
+    # ``meta`` is free metadata: parts that are no teach run's record count for none.
+    assert taught_worlds({"merged": [5, "x", None, {"merged": "y"}]}) == set()
+    assert taught_worlds({"merged": {"source": world}}) == set()
 
 
 def test_follow_text_names_collisions_and_a_leg_from_a_relocalisation():

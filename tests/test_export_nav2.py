@@ -196,3 +196,24 @@ def test_map_export_nav2_and_geojson_write_the_route_graph(tmp_path, capsys):
     assert main([*argv, "--out", str(tmp_path / "b.nav2")]) == 2
     assert "--frame must be a TF frame name" in capsys.readouterr().err
     assert not (tmp_path / "b.nav2").exists()
+
+
+def test_map_export_names_its_file_for_what_opens_it_and_refuses_flags_it_ignores(tmp_path, capsys):
+    import shutil
+
+    shutil.copytree(MAP, tmp_path / "m")
+    assert main(["map", "export", str(tmp_path / "m"), "--format", "nav2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["out"] == str((tmp_path / "m.geojson").resolve())
+    for fmt, flag, value, formats in (
+        ("graphml", "--ros-distro", "noetic", "tmap2"),
+        ("nav2", "--ros-distro", "jazzy", "tmap2"),
+        ("graphml", "--frame", "odom", "tmap2 or nav2 or geojson"),
+        ("rrd", "--frame", "odom", "tmap2 or nav2 or geojson"),
+        ("graphml", "--name", "lab", "tmap2 or nav2 or geojson or rrd"),
+    ):
+        out = tmp_path / f"x.{fmt}"
+        argv = ["map", "export", str(MAP), "--format", fmt, flag, value, "--out", str(out)]
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"topo-nav: error: {flag} goes with --format {formats}, not {fmt}"]
+        assert not out.exists()

@@ -69,12 +69,25 @@ def test_homing_from_bearings(session: Session) -> None:
     np.testing.assert_allclose(ns["step"].step, [-0.1, 0.0], atol=1e-12)
 
 
+def locked_opencv() -> bool:
+    """Whether this OpenCV is the one ``requirements.lock`` pins, with which the comments'
+    figures were printed (SIFT's keypoints differ between OpenCV releases)."""
+    import cv2
+
+    lock = (ROOT / "requirements.lock").read_text()
+    pinned = re.search(r"^opencv-python-headless==(\S+)", lock, flags=re.M)
+    return pinned is not None and pinned.group(1).startswith(cv2.__version__)
+
+
 def test_a_map_from_an_image_folder(session: Session) -> None:
     ns = session.run_through(1)
-    assert (
-        len(ns["topomap"]) >= 5 and ns["topomap"].graph.number_of_edges() >= len(ns["topomap"]) - 1
-    )
+    m = ns["topomap"]
+    assert len(m) >= 5 and m.graph.number_of_edges() >= len(m) - 1
     assert (session.workdir / "apartment_seq.map" / "map.json").is_file()
+    said = re.search(r"# (\d+) nodes, (\d+) edges$", BLOCKS[1], flags=re.M)
+    assert said is not None
+    if locked_opencv():  # what the comment says is what the locked set prints
+        assert (len(m), m.graph.number_of_edges()) == tuple(map(int, said.groups()))
 
 
 def test_localise_an_image_against_the_map(session: Session) -> None:
@@ -87,6 +100,13 @@ def test_localise_an_image_against_the_map(session: Session) -> None:
     # 4 and 5, and the frame lies between two nodes)
     ranked = sorted(m.graph.nodes, key=lambda n: math.dist(m.snapshot(n).pose[:2], taken))
     assert where.in_map and where.node in ranked[:2]
+    said = re.search(r"# (\S+) True: the nearest node, ([\d.]+) m from", BLOCKS[2])
+    assert said is not None
+    if locked_opencv():
+        assert where.node == said.group(1) == ranked[0]
+        assert math.dist(m.snapshot(where.node).pose[:2], taken) == pytest.approx(
+            float(said.group(2)), abs=0.005
+        )
 
 
 def test_follow_with_your_own_robot(session: Session) -> None:

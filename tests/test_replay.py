@@ -97,6 +97,24 @@ def test_a_file_that_is_not_mcap_is_a_one_line_error(tmp_path: Path, capsys) -> 
     assert err == [f"topo-nav: error: {bad}: not an MCAP file (bad magic bytes)"]
     assert main(["replay", str(tmp_path / "none.mcap"), "--save", "x.rrd"]) == 2
     assert "no such file" in capsys.readouterr().err
+    # An MCAP file with none of a run log's topics (a bag's): its recording would be empty.
+    from mcap.writer import Writer
+
+    bag = tmp_path / "bag.mcap"
+    with open(bag, "wb") as f:
+        w = Writer(f)
+        w.start()
+        schema = w.register_schema("Note", "jsonschema", b'{"type": "object"}')
+        channel = w.register_channel("/notes", "json", schema)
+        w.add_message(channel, log_time=1, data=b"{}", publish_time=1)
+        w.finish()
+    assert main(["replay", str(bag), "--save", str(tmp_path / "bag.rrd")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        f"topo-nav: error: {bag}: holds no topo_nav run (none of a run log's topics); "
+        f"rerun opens other MCAP files itself: rerun {bag}"
+    ]
+    assert not (tmp_path / "bag.rrd").exists()
 
 
 @needs_rerun

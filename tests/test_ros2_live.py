@@ -166,7 +166,7 @@ def test_follow_robot_and_sim_serve_exit_143_or_130(sig, code, tmp_path):
     said = "topo-nav: terminated" if code == 143 else "topo-nav: interrupted"
     assert err.strip().splitlines()[-1] == said
     assert log.exists() and not partial.exists()
-    assert _complete_log(log)["status"] == "error"
+    assert _complete_log(log)["status"] == "interrupted"
     assert server.returncode == code, serve_err[-3000:]
     assert serve_err.strip().splitlines()[-1] == said and "Traceback" not in serve_err
     served = json.loads(serve_out)

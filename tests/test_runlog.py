@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from topo_nav.core.rotations import yaw_from_quaternion_xyzw
-from topo_nav.errors import InputError
+from topo_nav.errors import InputError, Terminated
 from topo_nav.records import CycleRecord, EventRecord, ignore
 from topo_nav.runlog import (
     RunLog,
@@ -145,6 +145,25 @@ def test_a_failed_run_ends_with_an_error_event_and_a_complete_file(tmp_path: Pat
     last = topics["/nav/events"][-1][1]
     assert (last.kind, last.level, last.text) == ("run_end", "error", "RuntimeError: boom")
     assert reader.metadata["topo_nav.end"]["status"] == "error" and not reader.truncated
+
+
+@pytest.mark.parametrize(
+    ("stop", "text"),
+    [
+        (KeyboardInterrupt(), "interrupted (SIGINT, Ctrl-C)"),
+        (Terminated(), "terminated by signal 15"),
+    ],
+)
+def test_a_run_its_user_stops_ends_interrupted_not_failed(tmp_path: Path, stop, text) -> None:
+    path = tmp_path / "run.mcap"
+    with pytest.raises(KeyboardInterrupt):
+        with RunLog(path, command="x", argv=[], config={}, seed=1) as log:
+            log(EventRecord(3.0, "run_start", "go"))
+            raise stop
+    topics, reader = by_topic(path)
+    last = topics["/nav/events"][-1][1]
+    assert (last.kind, last.level, last.text) == ("run_end", "warn", text)
+    assert reader.metadata["topo_nav.end"]["status"] == "interrupted" and not reader.truncated
 
 
 def test_run_time_never_goes_back_when_a_loop_restarts_its_clock(tmp_path: Path) -> None:

@@ -196,6 +196,8 @@ def test_add_edge_and_node_check_their_input():
     with pytest.raises(ValueError, match="node stamp must be a finite number or None, got 'x'"):
         m.add_node("7", m.snapshot("0"), stamp="x")
     assert m.next_node_id() == "6"
+    with pytest.raises(ValueError, match="edge kind must be one of sequential, loop_closure"):
+        m.edges("bogus")
 
 
 def test_missing_map_and_missing_files(tmp_path):

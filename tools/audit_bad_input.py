@@ -962,6 +962,17 @@ def cases(work: Path) -> list[Case]:
         ["follow", "--map", AM, "--world", "apartment", "--start", "0", "--goal", "1", "--log",
          fx / "adir.png"], names="adir.png", timeout=60)  # fmt: skip
 
+    # map merge: its own inputs are never written over, and one map given twice is refused
+    mine = work / "mine"
+    if not mine.exists():
+        shutil.copytree(AM, mine)
+    add("mm-out-input", "map merge --out one of the maps merged, --force",
+        ["map", "merge", mine, AM, "--out", mine, "--force", "--no-log"],
+        names="own input", check=unchanged(mine))  # fmt: skip
+    add("mm-twice", "map merge with one map given twice (another spelling of its path)",
+        ["map", "merge", mine, f"{mine}/", "--out", work / "twice", "--no-log"],
+        names="given twice", check=unchanged(mine))  # fmt: skip
+
     # corrupt maps
     for name, path in maps.items():
         random = name.startswith("mut")  # a random byte edit may leave a valid map

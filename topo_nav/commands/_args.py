@@ -282,14 +282,21 @@ def add_threads_argument(p: argparse.ArgumentParser) -> None:
     )
 
 
-def taught_worlds(meta: dict[str, Any]) -> set[str]:
+def taught_worlds(meta: object, depth: int = 0) -> set[str]:
     """The rendered worlds a map's teach runs went through (its ``meta["source"]``, and
-    each merged map's: :func:`~topo_nav.mapping.merge.source_world`); empty for a map of
-    images or bags."""
+    each merged map's, down through merges of merges:
+    :func:`~topo_nav.mapping.merge.source_world`); empty for a map of images or bags.
+    ``meta`` is free metadata: whatever is not a teach run's record counts for none."""
     from ..mapping.merge import source_world
 
-    sources = [meta.get("source"), *(part.get("source") for part in meta.get("merged") or ())]
-    return {w for w in map(source_world, sources) if w is not None}
+    if not isinstance(meta, dict) or depth > 32:
+        return set()
+    world = source_world(meta.get("source"))
+    parts = meta.get("merged")
+    found = set() if world is None else {world}
+    for part in parts if isinstance(parts, list) else ():
+        found |= taught_worlds(part, depth + 1)
+    return found
 
 
 def check_taught_world(m: Any, world: str, path: str | Path) -> None:

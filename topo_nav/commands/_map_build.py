@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, replace
 from itertools import pairwise
 from pathlib import Path
@@ -202,6 +204,29 @@ def _bag_source(args: argparse.Namespace, default: Any = None) -> tuple[Any, Any
     return source, bag_camera(args.bag, info), described
 
 
+def camera_origin(args: argparse.Namespace, described: dict[str, Any]) -> str:
+    """Where ``map build``'s camera came from: the map extended, ``--camera`` or a bag's
+    CameraInfo topic."""
+    if args.extend is not None:
+        return f"the camera of the map {args.extend}, which --extend keeps"
+    if args.camera:
+        return f"--camera {args.camera}"
+    topic = described.get("camera_info_topic")
+    return f"the bag's CameraInfo on {topic}" if topic else "the camera"
+
+
+@contextmanager
+def naming_camera(origin: str) -> Iterator[None]:
+    """An image that does not fit the camera (:class:`~topo_nav.vision.camera.ImageSizeError`)
+    becomes one ``InputError`` that says where the camera came from."""
+    from ..vision.camera import ImageSizeError
+
+    try:
+        yield
+    except ImageSizeError as exc:
+        raise InputError(f"{exc} ({origin})") from None
+
+
 def camera_of(spec: str, source: Any) -> Any:
     """The camera ``--camera spec`` names, a name without a size (``equirect``) taking the
     size of ``source``'s first image (none: the name's default size)."""
@@ -249,15 +274,19 @@ def builder_config(args: argparse.Namespace, camera: Any) -> Any:
     return MapBuilderConfig(seed=args.seed, vision=with_threads(vision, threads))
 
 
-def check_map_path(path: Path, force: bool, flag: str = "--out") -> str:
+def check_map_path(
+    path: Path, force: bool, flag: str = "--out", inputs: Sequence[Path] = ()
+) -> str:
     """What is at ``path`` (``"absent"``, ``"free"`` or ``"map"``), checked before any work.
 
-    Raises :class:`InputError` naming ``flag`` when a map cannot be written there: a
-    file, a directory holding anything but a topo_nav map, an unwritable place, or a
-    map without ``force``.
+    Raises :class:`InputError` naming ``flag`` when a map cannot be written there: one
+    of the command's ``inputs``, a file, a directory holding anything but a topo_nav
+    map, an unwritable place, or a map without ``force``.
     """
+    from ..files.atomic import check_not_input
     from ..mapping.store import target_kind
 
+    check_not_input(path, f"{flag} {path}", inputs)
     try:
         kind = target_kind(path)
     except InputError as exc:
@@ -291,9 +320,11 @@ def run_build(args: argparse.Namespace) -> int:
 
         setup = LogSetup(camera=camera)  # CameraInfo and /tf_static of the frames
         with open_run_log(args, "map build", run_config, args.seed, setup) as observer:
-            m = build_map(
-                source, camera, config, observer, {"source": described}, show_progress=not args.json
-            )
+            with naming_camera(camera_origin(args, described)):
+                m = build_map(
+                    source, camera, config, observer, {"source": described},
+                    show_progress=not args.json,
+                )  # fmt: skip
     save_map(m, args.out, keyframes=args.keyframes, overwrite=args.force)
     return print_build(args, m, source)
 
@@ -439,9 +470,10 @@ def run_extend(args: argparse.Namespace, source_of: Any) -> int:
     run_config["builder"] = asdict(config)
     merge = MergeConfig(builder=config, allow_disjoint=args.allow_disjoint)
     with open_run_log(args, "map build", run_config, args.seed, LogSetup(camera=camera)) as obs:
-        new = build_map(
-            source, camera, config, obs, {"source": described}, show_progress=not args.json
-        )
+        with naming_camera(camera_origin(args, described)):
+            new = build_map(
+                source, camera, config, obs, {"source": described}, show_progress=not args.json
+            )
         result = merge_maps([base, new], [str(args.extend), label], merge, obs)
     keyframes = args.keyframes or (in_place and (data_dir(args.extend) / "keyframes").is_dir())
     save_map(result.map, out, keyframes=keyframes, overwrite=in_place or args.force)

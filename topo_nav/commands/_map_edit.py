@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import os
 from pathlib import Path
 from typing import Any
 
@@ -137,7 +138,13 @@ def run_merge(args: argparse.Namespace) -> int:
 
     if len(args.maps) < 2:
         raise InputError(f"map merge needs two maps or more, got {len(args.maps)}")
-    check_map_path(args.out, args.force)
+    seen: dict[str, Path] = {}
+    for p in args.maps:  # one map twice would be joined to itself everywhere
+        first = seen.setdefault(os.path.realpath(p), p)
+        if first is not p:
+            same = f"{p} is given twice" if str(p) == str(first) else f"{first} and {p} are one map"
+            raise InputError(f"map merge: {same}; give each map once")
+    check_map_path(args.out, args.force, inputs=args.maps)
     try:
         config = MergeConfig(pose_radius_m=args.pose_radius, allow_disjoint=args.allow_disjoint)
     except ValueError as exc:

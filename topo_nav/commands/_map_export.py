@@ -32,16 +32,21 @@ def register_export(sub: argparse._SubParsersAction) -> None:
     e.add_argument("map", type=Path, metavar="MAP", help="map directory")
     e.add_argument("--format", required=True, choices=EXPORT_FORMATS, help="%(choices)s")
     e.add_argument(
-        "--out", type=Path, metavar="FILE", help="file to write (default MAP.<format> beside MAP)"
+        "--out",
+        type=Path,
+        metavar="FILE",
+        help="file to write (default MAP.<format> beside MAP; MAP.geojson for nav2)",
     )
-    e.add_argument("--name", default=None, help="tmap2 map and pointset name (the map's name)")
+    e.add_argument(
+        "--name", default=None, help="tmap2, nav2 and rrd: the map's name (its directory's)"
+    )
     e.add_argument("--force", action="store_true", help="replace an earlier export at --out")
-    e.add_argument("--frame", default="map", help="the map's TF frame (map)")
+    e.add_argument("--frame", default=None, help="tmap2 and nav2: the map's TF frame (map)")
     e.add_argument(
         "--ros-distro",
         choices=tuple(EXPORT_DISTROS),
-        default="jazzy",
-        help="whose tmap2 edges: a ROS 2 release's NavigateToPose (jazzy) or noetic's move_base",
+        default=None,
+        help="tmap2: whose edges, a ROS 2 release's NavigateToPose (jazzy) or noetic's move_base",
     )
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=run_export)
@@ -103,13 +108,22 @@ def run_export(args: argparse.Namespace) -> int:
     from ..files.atomic import check_output
     from ..mapping.store import load_map
 
+    for flag, value, formats in (
+        ("--ros-distro", args.ros_distro, ("tmap2",)),
+        ("--frame", args.frame, ("tmap2", "nav2", "geojson")),
+        ("--name", args.name, ("tmap2", "nav2", "geojson", "rrd")),
+    ):
+        if value is not None and args.format not in formats:
+            raise InputError(f"{flag} goes with --format {' or '.join(formats)}, not {args.format}")
+    frame = "map" if args.frame is None else args.frame
     m = load_map(args.map)
     name = args.name or re.sub(r"\W+", "_", args.map.resolve().name).strip("_") or "topo_nav"
-    out = args.out or args.map.resolve().with_name(f"{args.map.resolve().name}.{args.format}")
+    suffix = "geojson" if args.format == "nav2" else args.format  # what GeoJSON tools open
+    out = args.out or args.map.resolve().with_name(f"{args.map.resolve().name}.{suffix}")
     check_output(out, "--out", export_kind(args.format), force=args.force, inputs=[args.map])
-    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_/]*", args.frame):
-        raise InputError(f"--frame must be a TF frame name, got {args.frame!r}")
-    data = export_bytes(m, args.format, name, args.frame, args.ros_distro)
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_/]*", frame):
+        raise InputError(f"--frame must be a TF frame name, got {frame!r}")
+    data = export_bytes(m, args.format, name, frame, args.ros_distro or "jazzy")
     write_atomic(out, data)
     result = {
         "map": str(args.map),

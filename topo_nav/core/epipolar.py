@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .bearings import check_bearings
+from .seeding import check_generator
 
 GENERAL_SAMPLE = 8  # linear eight-point solver on unit bearings
 PLANAR_SAMPLE = 3  # linear three-point solver for motion in the xy plane
@@ -253,6 +254,7 @@ def reject_outliers(
         than ``threshold_deg``, so that the sign is not noise).
     """
     check_ransac_settings(threshold_deg, confidence, max_iterations)
+    check_generator(rng)
     c, h = check_bearing_pair(current, home)
     n = c.shape[0]
     size = PLANAR_SAMPLE if planar else GENERAL_SAMPLE

@@ -252,6 +252,11 @@ def alv_vector(
     return c.mean(axis=0) - alv_home
 
 
+def _is_number(value: object) -> bool:
+    """A real number (not a bool, a string or an array), as a setting must be."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+
+
 @dataclass(frozen=True)
 class HomingConfig:
     """Settings of :class:`HomingController`.
@@ -322,10 +327,10 @@ class HomingConfig:
             value = getattr(self, name)
             if name in ("max_step", "full_step_error_rad") and value is None:
                 continue
-            if not (np.isfinite(value) and value > 0):
+            if not (_is_number(value) and np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
         r = self.robust_scale
-        if r is not None and not (np.isfinite(r) and r > 0):
+        if r is not None and not (_is_number(r) and np.isfinite(r) and r > 0):
             raise ValueError(f"robust_scale must be None or a positive number, got {r!r}")
 
     def rule_for(self, dim: int) -> str:

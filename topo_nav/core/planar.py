@@ -34,6 +34,7 @@ from .epipolar import (
     cheirality_votes,
     triangulated_depths,
 )
+from .seeding import check_generator
 
 MIN_SAMPLE = 2
 _BATCH = 64  # samples drawn per batch (up to two hypotheses each)
@@ -342,6 +343,7 @@ def estimate_planar(
     with fewer than three rows or no valid hypothesis.
     """
     check_ransac_settings(threshold_deg, confidence, max_iterations)
+    check_generator(rng)
     c, h = check_bearing_pair(current, home)
     n = c.shape[0]
     if n < MIN_SAMPLE + 1:

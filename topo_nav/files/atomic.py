@@ -126,6 +126,18 @@ def _inside(path: Path, folder: Path) -> bool:
     return folder.is_dir() and (path == folder or folder in path.parents)
 
 
+def check_not_input(
+    path: str | os.PathLike[str], what: str, inputs: Iterable[str | os.PathLike[str]]
+) -> None:
+    """:class:`InputError` (``what``: is the command's own input) where ``path`` is one of
+    ``inputs``, or lies inside an input directory, links followed."""
+    real = Path(os.path.realpath(path))
+    for source in inputs:
+        src = Path(os.path.realpath(source))
+        if real == src or _inside(real, src):
+            raise InputError(f"{what}: is the command's own input; refusing to write over it")
+
+
 def check_output(
     path: str | os.PathLike[str],
     flag: str,
@@ -144,11 +156,7 @@ def check_output(
     p = Path(path)
     what = f"{flag} {p}"
     target = destination(p, what)
-    real = Path(os.path.realpath(target))
-    for source in inputs:
-        src = Path(os.path.realpath(source))
-        if real == src or _inside(real, src):
-            raise InputError(f"{what}: is the command's own input; refusing to write over it")
+    check_not_input(target, what, inputs)
     if not target.exists():
         check_creatable(target, what)
         return p

@@ -88,11 +88,20 @@ def open_bag(path: str | os.PathLike[str]) -> Iterator[Any]:
         reader = AnyReader([p], default_typestore=get_typestore(store))
         reader.open()
     except Exception as exc:  # rosbags and its storage libraries raise many kinds
-        raise InputError(f"{p}: not a readable {_kind(p)} ({_brief(exc)})") from None
+        cut = _CUT_SHORT if "end magic" in str(exc).lower() else ""
+        raise InputError(f"{p}: not a readable {_kind(p)} ({_brief(exc)}){cut}") from None
     try:
         yield reader
     finally:
         reader.close()
+
+
+#: What a bag whose MCAP file ends before its closing index was left by, and its cure
+#: (rosbags opens an MCAP file by that index).
+_CUT_SHORT = (
+    ": the MCAP file ends early, as a recording that was not closed leaves it; rebuild it "
+    "first (`mcap recover IN.mcap -o OUT.mcap`, the mcap command line tool)"
+)
 
 
 @contextmanager

@@ -212,6 +212,11 @@ class MapBuilder:
         ``final`` marks the stream's last frame: the distance policy keeps it as a node
         when the robot moved since the last one (the end of a taught path is a place).
         """
+        if not isinstance(frame, Frame):  # an image: a source makes Frame records of images
+            raise TypeError(
+                "the builder takes Frame records (topo_nav.io's sources yield them: "
+                f"ImageFolderSource, BagSource), got {type(frame).__name__}"
+            )
         cfg = self.config
         self.frames += 1
         self._odometry(frame)
@@ -219,9 +224,12 @@ class MapBuilder:
         travelled = self._travelled or 0.0
         due = cfg.keyframes == "view" or self._last is None or (final and travelled > 0)
         if due or travelled >= cfg.keyframe_spacing_m:
-            snap = snapshot_from_image(
-                frame.image_bgr, self.camera, cfg.vision, cfg.thumbnail_width, pose=frame.pose
-            )
+            try:
+                snap = snapshot_from_image(
+                    frame.image_bgr, self.camera, cfg.vision, cfg.thumbnail_width, pose=frame.pose
+                )
+            except ValueError as exc:  # name the frame: which file, or which bag message
+                raise type(exc)(f"{frame.name or f'frame {frame.index}'}: {exc}") from None
         verdict = self._decide(snap)
         node: str | None = None
         if verdict.decision.is_keyframe:

@@ -267,14 +267,20 @@ def _merged_meta(maps: Sequence[TopoMap], labels: list[str], frame: str | None) 
     meta: dict[str, Any] = {
         "source": {"kind": "merge", "maps": labels},
         "frames": sum(int(m.meta.get("frames", 0) or 0) for m in maps),
-        "merged": [
-            {"map": label, "nodes": len(m), "source": m.meta.get("source")}
-            for m, label in zip(maps, labels, strict=True)
-        ],
+        "merged": [_part_meta(m, label) for m, label in zip(maps, labels, strict=True)],
     }
     if frame is not None:
         meta["pose_frame"] = frame
     return meta
+
+
+def _part_meta(m: TopoMap, label: str) -> dict[str, Any]:
+    """What a merged map keeps of one part: its path, size and source, and the parts of a
+    part that was a merge itself (whose worlds ``follow`` checks a map against)."""
+    part = {"map": label, "nodes": len(m), "source": m.meta.get("source")}
+    if m.meta.get("merged"):
+        part["merged"] = m.meta["merged"]
+    return part
 
 
 def _pose_partners(m: TopoMap, runs: dict[str, int], config: MergeConfig) -> dict[str, list[str]]:

@@ -91,8 +91,9 @@ class LocaliserConfig:
         before it) turns it off. Look-alike things give inliers crowded on one object,
         but not always: on the ``house`` stand-in the level chosen on seed 0 (2, with
         600 features verified: 13 of 20 right, 0 wrong, 0 of 6 negatives against 11, 0,
-        0 for the defaults) verified a wrong room on seed 1 (18 of 20, 1 wrong, 1 of 6
-        against 16, 0, 1), so it is not on (``tools/bench_place_house.py``).
+        0 for 300 verified within 1 deg) verified a wrong room on seed 1 (18 of 20, 1
+        wrong, 1 of 6 against 16, 0, 1), so it is not on; today's defaults give 14, 0, 0
+        and 18, 0, 0 there (``tools/bench_place_house.py``).
     verify_ratio : float
         Lowe's ratio of verification's matches where the features' own matching has
         none (XFeat's mutual nearest neighbours): on real TUM frames, without it

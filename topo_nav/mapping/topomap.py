@@ -308,7 +308,9 @@ class TopoMap:
         return {n: p for n in self.graph.nodes if (p := self.pose(n)) is not None}
 
     def edges(self, kind: str | None = None) -> list[tuple[str, str]]:
-        """Edges, optionally only those of one kind."""
+        """Edges, optionally only those of one kind (one of :data:`EDGE_KINDS`)."""
+        if kind is not None and kind not in EDGE_KINDS:
+            raise ValueError(f"edge kind must be one of {', '.join(EDGE_KINDS)}, got {kind!r}")
         return [(a, b) for a, b, k in self.graph.edges(data="kind") if kind is None or k == kind]
 
     def loop_closures(self) -> list[tuple[str, str]]:

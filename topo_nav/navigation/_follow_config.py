@@ -54,19 +54,20 @@ class FollowConfig:
         step; fewer than ``min_inliers`` matches is lost as always); ``"recover"``
         stands still, and ``no_direction_cycles`` such answers in a row are handled as
         lost (stop, relocalise, replan). The default is the one measured better in
-        ``tools/bench_conditions.py`` (night and camera-height repeats, where the
-        estimator's gate refuses 8-14 verified matches the law still homes on).
+        ``tools/bench_conditions.py``: with ``"recover"`` 25% of the night routes
+        arrive against 95% with the law, where the estimator's gate refuses verified
+        matches the law still homes on (``BENCHMARKS.md``, summary row 12 §1).
     no_direction_cycles
         See ``on_no_direction``.
     on_flagged : {"step", "no-direction"}
         A direction the estimator gives with flags (``Confidence.flags``):
         ``"no-direction"`` treats it as "no direction" (``on_no_direction`` decides);
-        ``"step"`` steps on it. The default is the one measured better in
-        ``tools/bench_conditions.py``: at night, with the flags taken as no direction,
-        route 18->15 took 96 cycles and a replan instead of 23, and 47->38 435 cycles
-        and 7 relocalisations instead of 79 (few cheirality votes there: a sign test
-        cannot reject a fair coin on fewer than 7); no flagged wrong answer was seen in
-        the rendered worlds the follower was measured in.
+        ``"step"`` steps on it. The default is the one that measured better on night
+        routes of ``tools/bench_conditions.py`` when the flags were added, in a run whose
+        figures ``BENCHMARKS.md`` does not keep: taken as no direction, flags there cost
+        cycles, replans and relocalisations (few cheirality votes at night: a sign test
+        cannot reject a fair coin on fewer than 7), and no flagged wrong answer was seen
+        in the rendered worlds the follower was measured in.
     near_min_inliers
         When the relocaliser finds the view nowhere in the map, the node around the leg
         in progress (its two nodes, the node reached last, their neighbours) that
@@ -82,9 +83,9 @@ class FollowConfig:
         first drives back by odometry to where its target last matched well enough to
         home on, and looks again there; only if it is lost there too does it relocalise.
         Near a node one step on wrong matches can carry it out of the target's view (at
-        night, verified matches a node 1 cm away put the law's error at 0.3-1 rad, and
-        its step at full length), and standing still there only asks the relocaliser
-        the same question again.
+        night a few wrong verified matches put the law's error near a node at its
+        full-step size), and standing still there only asks the relocaliser the same
+        question again.
     learn
         Keep the view at every node reached (:attr:`FollowResult.learned`).
     leg_budget_factor, leg_budget_min_cycles

@@ -57,6 +57,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..core.homing import HomingController, HomingStep
+from ..core.seeding import check_generator
 from ..core.snapshot import Snapshot
 from ..errors import InputError
 from ..mapping.topomap import map_record
@@ -209,6 +210,7 @@ class RouteFollower(OnLeg, Lost, Bridging, Experiences):
 
     def run(self, goal: str, rng: np.random.Generator, start: str | None = None) -> FollowResult:
         """Drive the robot to ``goal``; ``start`` is the node it stands at, if known."""
+        check_generator(rng)
         run = RunState(goal=str(goal))
         self.observer(map_record(self.map, self._node_pose))
         run.stamp = self.robot.observe().stamp

@@ -168,6 +168,9 @@ def _link_into_place(src: Path, dst: Path) -> None:
     src.unlink()
 
 
+_STATUS = {True: "interrupted", False: "error"}  # a run's end status, stopped by its user or not
+
+
 class RunLog:
     """Write a run to ``path`` (MCAP); a context manager and an ``Observer``.
 
@@ -357,14 +360,18 @@ class RunLog:
         """Finish the file (summary, footer), rename it into place; returns the path.
 
         With ``error`` (the run failed), an error event is logged first: the log of a
-        failed run is still complete.
+        failed run is still complete. A run stopped by its user (Ctrl-C, SIGTERM) ends
+        with the status ``interrupted`` and a warning, not an error.
         """
         if self._closed:
             return self.path
+        stopped = isinstance(error, KeyboardInterrupt)
         if error is not None:
             text = f"{type(error).__name__}: {error}" if str(error) else type(error).__name__
+            text = (str(error) or "interrupted (SIGINT, Ctrl-C)") if stopped else text
             stamp = max(self._clock.last - self._clock.offset, 0.0)
-            self(EventRecord(stamp=stamp, kind="run_end", text=text, level="error"))
+            level = "warn" if stopped else "error"
+            self(EventRecord(stamp=stamp, kind="run_end", text=text, level=level))
         self._stop.set()
         self._thread.join()
         try:
@@ -376,7 +383,7 @@ class RunLog:
                     {
                         "messages": str(self.messages),
                         "end_time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-                        "status": "error" if error is not None else "ok",
+                        "status": _STATUS[stopped] if error is not None else "ok",
                     },
                 )
                 self._writer.finish()

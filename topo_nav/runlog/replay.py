@@ -30,7 +30,7 @@ import numpy as np
 from ..files.atomic import OutputKind, place
 from . import _messages as m
 from ._blueprint import blueprint
-from .rundata import RunData, event_data, finite, load_run, parse_seek, xyz
+from .rundata import RunData, check_has_run, event_data, finite, load_run, parse_seek, xyz
 
 APPLICATION_ID = "topo_nav"
 #: A rerun recording: every ``.rrd`` starts with ``RRF`` and a format digit.
@@ -477,12 +477,13 @@ def save_rrd(
     """Replay the log at ``path`` into the ``.rrd`` file ``out`` (atomic); returns the run.
 
     The destination is checked first (:func:`prepare_rrd`); a failure to write inside
-    rerun is an ``OSError`` naming ``out``, and leaves no temporary file behind.
+    rerun is an ``OSError`` naming ``out``, and leaves no temporary file behind; a file
+    that holds no run (:func:`~.rundata.check_has_run`) an ``InputError``.
     """
     out = Path(out)
     tmp = prepare_rrd(out)
     try:
-        run = load_run(path)
+        run = check_has_run(load_run(path))
         where = parse_seek(seek, run) if seek else None
         rec = recording(run)
         try:

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from . import _messages as m
 from ._reader import read_run_log
 
@@ -169,6 +170,17 @@ def load_run(path: str | os.PathLike[str]) -> RunData:
         run.trajectories.append(np.array(traj))
     run.truncated, run.warning = reader.truncated, reader.warning
     run.info = reader.run_info
+    return run
+
+
+def check_has_run(run: RunData) -> RunData:
+    """``run``, unless its file holds none of a run log's topics and is not a torn log
+    (an MCAP file of another tool, a ROS bag: its replay would be empty): ``InputError``."""
+    if not run.items and not run.truncated:
+        raise InputError(
+            f"{run.path}: holds no topo_nav run (none of a run log's topics); rerun opens "
+            f"other MCAP files itself: rerun {run.path}"
+        )
     return run
 
 

@@ -377,12 +377,28 @@ def field_mask(camera: Camera) -> NDArray[np.bool_]:
     return _grid(camera)[1]
 
 
+class ImageSizeError(ValueError):
+    """An image whose size is not its camera's (:func:`check_image`): a caller that knows
+    where the camera came from can say so."""
+
+
 def check_image(camera: Camera, image: ArrayLike) -> None:
-    """Refuse (``ValueError``, one line) an image whose size is not the camera's."""
+    """Refuse (:class:`ImageSizeError`, one line) an image whose size is not the camera's;
+    ``TypeError`` for a camera that is no camera model or an image that is no array."""
+    if not isinstance(camera, _Camera):
+        raise TypeError(
+            "camera must be a camera model (Equirectangular, Fisheye, Pinhole; "
+            f"topo_nav.io.read_calibration reads one), got {type(camera).__name__}"
+        )
+    if not isinstance(image, np.ndarray):
+        none = " (cv2.imread gives None for a file it cannot read)" if image is None else ""
+        raise TypeError(f"an image must be a numpy array, got {type(image).__name__}{none}")
     shape = np.shape(image)
     if len(shape) < 2 or shape[:2] != (camera.height, camera.width):
         got = f"a {shape[1]} x {shape[0]} image" if len(shape) >= 2 else f"an array {shape}"
-        raise ValueError(f"{got} does not fit the camera's {camera.width} x {camera.height} pixels")
+        raise ImageSizeError(
+            f"{got} does not fit the camera's {camera.width} x {camera.height} pixels"
+        )
 
 
 def camera_to_dict(camera: Camera) -> dict[str, Any]:

@@ -281,11 +281,11 @@ class FlagChecks:
 #: share below 0.8. With the planar solver's cheirality-aware model choice the sign test
 #: flagged none of the answers the gate passes on any set (PoseLib's five-point keeps
 #: only inliers in front, so on TUM its votes are all ahead); over three draws of 30
-#: rendered pairs the share flagged the answers left > 45 deg off: two on the `house`
-#: stand-in (86.7 and 141.6 deg, 72% and 69% of their votes ahead: wrong models of
-#: repeated structure, not reversed signs) with 3 right ones there, and one in the
-#: apartment (159.4 deg, 55%) with no right one; none on TUM. As a refusal it cost right
-#: answers (house 100% -> 94%), and its cost on real panoramas is not known: so it flags.
+#: rendered pairs the share flags the answers the panorama gate passes > 45 deg off: the
+#: `house` stand-in's one, with 3 right ones there, and the apartment's one (159.4 deg,
+#: 55% of its votes ahead) with no right one; none on TUM. As a refusal it cost right
+#: answers (house 100% -> 94% answered), and its cost on real panoramas is not known: so
+#: it flags.
 DEFAULT_FLAGS = FlagChecks(max_sign_p=0.01, min_front_share=0.8)
 #: The inlier share below which a pinhole's direction is flagged (``tools/bench_gate.py``,
 #: sets ``tum-xfeat`` and ``tum``): on real TUM pairs matched by XFeat's mutual nearest
@@ -296,8 +296,8 @@ DEFAULT_FLAGS = FlagChecks(max_sign_p=0.01, min_front_share=0.8)
 #: the even frames instead it would have been 0.10 and missed 2 of 10 on the odd ones.
 #: The pinhole default (RootSIFT, ratio-tested) has every answer above it. A pinhole's
 #: narrow field puts a larger share of false matches near a chance epipolar line than a
-#: panorama's sphere does, and rendered panoramas give right answers with 8.4% (`house`)
-#: and 9.2% (`apartment`): so pinholes only.
+#: panorama's sphere does, and rendered panoramas give right answers with 8% of their
+#: matches as inliers: so pinholes only.
 PINHOLE_MIN_INLIER_RATIO = 0.12
 #: The reversed rival's share above which an upright answer (a panorama's, a fisheye's)
 #: is flagged (:mod:`topo_nav.core.rival`; ``tools/bench_gate.py``, section
@@ -312,9 +312,10 @@ PINHOLE_MIN_INLIER_RATIO = 0.12
 UPRIGHT_MAX_RIVAL_SHARE = 0.68
 #: The least parallax no turn explains (of the answer's inliers) at which the reversed
 #: rival is looked for, twice the matching threshold: below it a pose pointing any way
-#: fits nearly every match, as on the real pairs under 1 m apart (whose inliers show a
-#: median 2.1 deg), where without this cut a rival at the level flagged 16 of 58 right
-#: answers, and with it 6. Set looking at those pairs; it has no held-out report.
+#: fits nearly every match, as on the real pairs under 1 m apart, where with it the
+#: reversed rival flags 6 of 58 right answers (section ``gate``, ``tum-pano``; a probe
+#: without the cut flagged more, not recorded there). Set looking at those pairs; it has
+#: no held-out report.
 UPRIGHT_RIVAL_MIN_PARALLAX_DEG = 2.0
 #: The flags of each kind of camera (:func:`flags_for`).
 FLAGS: dict[str, FlagChecks] = {

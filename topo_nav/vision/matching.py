@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from ..core.camera_fixed import fixed_to_camera
 from ..core.epipolar import reject_outliers
+from ..core.seeding import check_generator
 from ..core.snapshot import Snapshot
 from .camera import Camera, Equirectangular, Pinhole, check_image
 from .features import MIN_DETECT_SCALE, FeatureConfig, extract_features, match_features
@@ -261,6 +262,12 @@ def match_snapshots(
     where the rest of the scene moved, are no matches of the scene and are dropped
     (:func:`~topo_nav.core.camera_fixed.fixed_to_camera`).
     """
+    check_generator(rng)
+    for name, view in (("current", current), ("home", home)):
+        if not isinstance(view, Snapshot):  # an image: snapshot_from_image describes one
+            raise TypeError(
+                f"{name} must be a Snapshot (snapshot_from_image), got {type(view).__name__}"
+            )
     a, b = current, home
     k = verify.strongest
     if k > 0:
@@ -408,20 +415,21 @@ def vision_config_for(camera: Camera, planar: bool = True) -> VisionConfig:
     Pinhole: RootSIFT, 6500 features per megapixel, detected at 3/4 size (real TUM
     pairs: a tenth of ORB's error; XFeat measured no better there, AAE 1.4 deg against
     1.3), at most :data:`MAX_VIEW_FEATURES`, an image over :data:`MAX_DESCRIBED_SIDE_PX`
-    described as one of that size. Fisheye: the same on three perspective tiles across its field
-    (:data:`~topo_nav.vision.tiles.FISHEYE_FAN`): there is no real fisheye set to
-    choose by, and XFeat on those tiles did worse on the rendered pairs (AAE 13.2 deg
-    against 0.9). Panorama: XFeat (:mod:`topo_nav.vision.xfeat`) on six 90-degree
-    perspective tiles at the image's own resolution, mutual nearest neighbours without
-    a ratio test (real panoramas: every pair answered, where tiled RootSIFT at half
-    size refused 85% of them on plain walls), keypoints in proportion to a tile's
-    pixels as a pinhole's are (:func:`xfeat_per_tile`: 2048 a tile at 2048 x 1024,
-    where real panoramas chose it; 512 at 1024 x 512, where the follow cycle takes
-    two thirds of 2048's time on one core); where those tiles would be under
+    described as one of that size. Fisheye: the same on three perspective tiles across
+    its field (:data:`~topo_nav.vision.tiles.FISHEYE_FAN`): there is no real fisheye set
+    to choose by, and XFeat on those tiles did worse on the rendered pairs (AAE 9.7 deg
+    against 0.8, section ``real_pairs-rendered``). Panorama: XFeat
+    (:mod:`topo_nav.vision.xfeat`) on six 90-degree perspective tiles at the image's own
+    resolution, mutual nearest neighbours without a ratio test (issue 19's measurement
+    on the held-back real panoramas: every pair answered, where tiled RootSIFT at half
+    size refused 85% of them), keypoints in proportion to a tile's pixels as a
+    pinhole's are (:func:`xfeat_per_tile`: 2048 a tile at 2048 x 1024, where real
+    panoramas chose it; 512 at 1024 x 512, where the follow cycle takes two thirds of
+    2048's time on one core); where those tiles would be under
     :data:`XFEAT_MIN_TILE_PX` (a panorama under about 800 px wide), RootSIFT on four
     100-degree tiles, 2000 in all, at 0.6 of their size, as before: XFeat's maps are
-    an eighth of the tile, and on 256 x 128 rendered panoramas its follow runs stalled
-    where RootSIFT's reach the goal. ``planar`` (a ground robot's level camera) picks
+    an eighth of the tile (512 x 256 worlds keep RootSIFT, section
+    ``real_pairs-rendered``). ``planar`` (a ground robot's level camera) picks
     the motion model of outlier rejection. A map stores the settings it was built with.
     """
     if isinstance(camera, Equirectangular):
