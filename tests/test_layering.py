@@ -47,12 +47,20 @@ VIEWER_AND_LOG = ("rerun", "mcap", "mcap_ros2")
 # modules may import besides themselves and BASE. The graph is an allowed-list: a new wing,
 # or a new arrow between two wings, fails test_every_arrow_is_allowed until it is written
 # here on purpose.
-BASE = ("topo_nav", "topo_nav.errors", "topo_nav.records", "topo_nav.progress", "topo_nav._exports")
+BASE = (
+    "topo_nav",
+    "topo_nav.errors",
+    "topo_nav.records",
+    "topo_nav.progress",
+    "topo_nav.signals",  # SIGINT and SIGTERM held while a file or a robot's stop finishes
+    "topo_nav._exports",
+)
 WINGS: dict[str, tuple[str, ...]] = {
     "topo_nav": (),  # __init__ re-exports lazily, by name, through _exports
     "topo_nav.errors": (),
     "topo_nav.records": (),
     "topo_nav.progress": (),
+    "topo_nav.signals": (),
     "topo_nav._exports": (),
     "topo_nav.files": (),
     "topo_nav.core": (),

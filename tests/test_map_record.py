@@ -145,13 +145,20 @@ def test_camera_frames_carry_their_poses_and_end_on_duration_or_stop():
             t0 = time.monotonic()
             frames = list(cam.frames(threading.Event(), duration=1.5))
             took = time.monotonic() - t0
+            assert cam.ended == "duration" and cam.poses_received > 0
             stop = threading.Event()
             stop.set()
-            assert list(cam.frames(stop)) == []  # a set stop ends at once
+            assert list(cam.frames(stop)) == [] and cam.ended == "stop"  # ends at once
         with ZenohCamera((endpoint,), "/no/such/topic") as silent:
             t0 = time.monotonic()
             assert list(silent.frames(threading.Event(), stall=0.5)) == []
-            assert time.monotonic() - t0 < 2.0  # no image for 0.5 s ends it
+            assert time.monotonic() - t0 < 2.0 and silent.ended == "stall"  # none for 0.5 s
+        # A pose topic nobody publishes: frames wait for a pose only at the start.
+        with ZenohCamera((endpoint,), "/camera/image/compressed", "/no/pose") as unposed:
+            late = list(unposed.frames(threading.Event(), duration=4.0))[-10:]
+            assert unposed.poses_received == 0 and all(f.pose is None for f in late)
+            spacing = float(np.median(np.diff([f.stamp for f in late])))
+            assert spacing < 0.2, spacing  # the camera's rate (20 Hz), not one a 0.5 s wait
     finally:
         server.stop()
         thread.join(timeout=5)
@@ -293,3 +300,31 @@ def test_frames_that_all_miss_the_cameras_size_are_named_in_the_error(camera, tm
     assert code == 2, err
     assert "could be used (a 256x128 image does not fit the camera's 512x256)" in err, err
     assert "no image came" not in err and not out.exists()
+
+
+def test_record_warns_when_its_pose_topic_gives_nothing_or_the_images_stop(tmp_path, capsys):
+    pytest.importorskip("zenoh")
+    from topo_nav.cli import main
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    server = room_server(endpoint, (256, 128), dt=0.1, rate_hz=10.0, duration=3.0)
+    threading.Thread(target=server.run, daemon=True).start()
+    out = tmp_path / "m"
+    argv = ["map", "record", "--robot", f"zenoh:{endpoint}", "--camera", "equirect:256x128"]
+    argv += ["--pose-topic", "/no/pose", "--stall", "1", "--out", str(out), "--no-log", "--json"]
+    try:
+        time.sleep(0.3)
+        code = main(argv)
+    finally:
+        server.stop()
+        server.close()
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    result = json.loads(captured.out)
+    assert result["poses_received"] == 0 and result["ended"] == "stall"
+    warnings = [line for line in captured.err.splitlines() if "warning" in line]
+    assert warnings == [
+        "topo-nav: warning: no image came on /camera/image/compressed for 1 s (--stall): "
+        "the recording stopped there",
+        "topo-nav: warning: no pose came on /no/pose: the map's nodes have none",
+    ]

@@ -84,3 +84,20 @@ def test_nearest_node_and_demo_text(room_map):
     assert text[0].endswith("(built now)") and "route 0 -> 5: arrived" in text[1]
     assert "goal error (ground truth): 0.050 m" in text[4]
     assert text[-1] == "open it in rerun:  topo-nav replay runs/x.mcap"
+
+
+def test_a_run_without_ground_truth_reports_none_of_its_figures():
+    """A robot that reports no true pose (no ``--ground-truth-topic``) and no collisions
+    gives null figures, not zeros that read as measured."""
+    from shared import APARTMENT_MAP
+
+    from topo_nav.mapping.store import load_map
+    from topo_nav.navigation._run_state import FollowResult
+    from topo_nav.navigation.scoring import measured_run
+
+    m = load_map(APARTMENT_MAP)
+    result = FollowResult(True, "arrived", "3", ["0", "3"], ["0", "3"], [], 0, 0, 12, {})
+    run = measured_run(m, result, [], (math.nan,) * 4).to_json()
+    assert run["goal_error_m"] is None and run["lateral_error_m"] == {}
+    assert run["path_length_m"] is None and run["straight_line_m"] is None
+    assert run["collisions"] is None

@@ -263,19 +263,20 @@ def test_an_exception_in_the_with_block_leaves_the_robot_still(camera):
 
 
 def test_image_size_must_match_the_map_camera(camera):
-    """Frames of another size are skipped (the robot held still), counted, and a run of
-    nothing else ends as no usable image, saying why."""
-    from topo_nav.io.zenoh_messages import RobotTimeout
-
+    """Frames of another size are skipped (the robot held still) and counted; five in a
+    row are a camera set up otherwise than the map's, said at once (not after the wait,
+    as if the robot published nothing)."""
     camera.thread.start()
-    with robot_for(camera, expect_size=(64, 32), wait_timeout=1.0) as robot:
+    with robot_for(camera, expect_size=(64, 32), wait_timeout=30.0) as robot:
+        t0 = time.monotonic()
         with pytest.raises(
-            RobotTimeout,
-            match=r"no usable image \(\d+ skipped, the first: the "
-            r"robot's images are 32x16, the map's camera is 64x32\)",
+            InputError,
+            match=r"^the robot's images are 32x16, the map's camera is 64x32 "
+            r"\(5 frames in a row\)$",
         ):
             robot.observe()
-        assert robot.stats()["skipped_frames"] >= 1
+        assert time.monotonic() - t0 < 10.0
+        assert robot.stats()["skipped_frames"] == 5
 
 
 def test_a_bad_frame_stops_the_robot_and_the_next_good_one_is_used(camera):
@@ -312,3 +313,38 @@ def test_no_images_times_out_with_a_clear_message(camera):
     with robot_for(camera, wait_timeout=0.3) as robot:
         with pytest.raises(RobotTimeout, match="no image on /camera/image/compressed"):
             robot.observe()
+
+
+def test_a_second_interrupt_while_closing_still_closes_the_session(camera, monkeypatch):
+    """A Ctrl-C that comes while the robot stops (a user pressing it twice) acts once the
+    session is closed: a session left open keeps Zenoh's threads, and the process never
+    exits. Sent to this process from inside the stop, it is raised after close."""
+    import os
+    import signal
+
+    camera.thread.start()
+    robot = robot_for(camera)
+    robot.observe()
+    zero = robot._zero_now
+    monkeypatch.setattr(robot, "_zero_now", lambda: (os.kill(os.getpid(), signal.SIGINT), zero()))
+    with pytest.raises(KeyboardInterrupt):
+        robot.close()
+    assert robot.session.is_closed()
+    time.sleep(0.1)
+    assert camera.twists[-1][1:] == (0.0, 0.0, 0.0)  # and the base was told to stop
+
+
+def test_signals_deferred_runs_a_signal_after_the_block():
+    import os
+    import signal
+
+    from topo_nav.signals import signals_deferred
+
+    done = []
+    with pytest.raises(KeyboardInterrupt):
+        with signals_deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            done.append("the block ran to its end")
+    assert done == ["the block ran to its end"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back

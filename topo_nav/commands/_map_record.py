@@ -102,6 +102,20 @@ class LiveSource:
         return self.taken
 
 
+def _record_warnings(args: argparse.Namespace, cam: Any) -> list[str]:
+    """What a user should know of a recording that was saved: it ended because the
+    images stopped, or its pose topic gave nothing."""
+    out = []
+    if cam.ended == "stall":
+        out.append(
+            f"no image came on {args.image_topic} for {args.stall:g} s (--stall): "
+            "the recording stopped there"
+        )
+    if args.pose_topic and cam.poses_received == 0:
+        out.append(f"no pose came on {args.pose_topic}: the map's nodes have none")
+    return out
+
+
 def _nothing_came(topic: str, endpoint: str, skipped: Any) -> str:
     """Why a recording has nothing to save: no image came, or none could be used (a
     camera named without a size, ``equirect``, is its default 512 x 256 here: a live
@@ -204,8 +218,12 @@ def run_record(args: argparse.Namespace) -> int:
         **built(args.out, m),
         "received": cam.received,
         "skipped": cam.skipped.count,
+        "poses_received": cam.poses_received if args.pose_topic else None,
+        "ended": cam.ended,
         "node_poses": {n: [float(v) for v in p] for n, p in m.node_poses().items()},
     }
+    for warning in _record_warnings(args, cam):
+        print(f"topo-nav: warning: {warning}", file=sys.stderr)
     if args.json:
         print(dumps_json(result))
     else:

@@ -5,8 +5,9 @@ The same :class:`~topo_nav.navigation.follow.RouteFollower` as in simulation, dr
 flags to a parser, :func:`run_on_robot` runs a parsed command line, and
 :func:`follow_on_robot` is the library call (it returns the simulated follow's
 :class:`~topo_nav.navigation.scoring.FollowRun`, so ``--json`` has the same fields;
-ground-truth fields are filled only when the robot publishes ground truth, as
-``topo-nav sim serve`` does).
+the ground-truth fields are filled only with ``--ground-truth-topic``, a pose the
+robot publishes as ``topo-nav sim serve`` publishes ``/ground_truth/pose``: without it
+they are null, and ``collisions`` is null on any robot, which counts its own).
 """
 
 from __future__ import annotations

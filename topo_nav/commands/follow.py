@@ -98,7 +98,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--learn",
         action="store_true",
         help="add the view at every node reached to the map as a new experience of that "
-        "node and save the grown map back to --map (crash-safe)",
+        "node and save the grown map back to --map (crash-safe); a simulated follow "
+        "(--world) only, not --robot",
     )
     p.add_argument(
         "--max-experiences",

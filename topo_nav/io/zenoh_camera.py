@@ -36,6 +36,7 @@ POSE_TYPES = {
 POSE_MATCH_S = 0.05
 #: Poses kept to match frames against.
 POSE_HISTORY = 200
+POSE_WAIT_S = 0.5  # the longest a frame waits for the pose stamped with it
 
 
 class ZenohCamera:
@@ -75,6 +76,10 @@ class ZenohCamera:
         self._received = 0
         self.skipped = FrameSkips(f"frames on {image_topic}")
         self._poses: deque[tuple[float, PoseXYZYaw]] = deque(maxlen=POSE_HISTORY)
+        #: Pose messages decoded so far; and why :meth:`frames` ended (``"stall"``: no
+        #: new image for its ``stall`` seconds; ``"duration"``; ``"stop"``), None before.
+        self.poses_received = 0
+        self.ended: str | None = None
         self.node = Node(self.session, "topo_nav_record", domain_id, distro=ros_distro)
         sensor = QoS(depth=5, reliability=2)
         for t in (COMPRESSED, RAW):
@@ -99,6 +104,7 @@ class ZenohCamera:
                 stamp = stamp_seconds(msg["header"]) or time.time()
                 with self._cv:
                     self._poses.append((stamp, pose_of(pose(msg))))
+                    self.poses_received += 1
                     self._cv.notify_all()
 
         return callback
@@ -142,26 +148,33 @@ class ZenohCamera:
         (0: no limit) or no new image came for ``stall`` s.
 
         With a pose topic each frame's ``pose`` and ``odometry`` are the pose stamped
-        with it (None where none is within :data:`POSE_MATCH_S`). A frame that cannot
-        be decoded, or is not ``size`` ``(width, height)`` pixels when given, is skipped
-        and counted in :attr:`skipped` (the first logged as a warning).
+        with it (None where none is within :data:`POSE_MATCH_S`); a frame waits up to
+        :data:`POSE_WAIT_S` for it, once a pose has come or in the first
+        :data:`POSE_WAIT_S` x 4 seconds (a topic nobody publishes does not slow every
+        frame). A frame that cannot be decoded, or is not ``size`` ``(width, height)``
+        pixels when given, is skipped and counted in :attr:`skipped` (the first logged as
+        a warning). :attr:`ended` says why the frames ended.
         """
         start = time.monotonic()
         used = 0
         index = 0
+        self.ended = None
         while not stop.is_set():
             if duration and time.monotonic() - start >= duration:
+                self.ended = "duration"
                 return
             waited = time.monotonic()
             with self._cv:
                 while not stop.is_set() and (self._latest is None or self._latest[3] <= used):
                     if time.monotonic() - waited > stall:
+                        self.ended = "stall"
                         return
                     if duration and time.monotonic() - start >= duration:
+                        self.ended = "duration"
                         return
                     self._cv.wait(0.05)
                 if stop.is_set():
-                    return
+                    break
                 assert self._latest is not None
                 msg_type, payload, arrival_ns, used = self._latest
             try:
@@ -175,9 +188,13 @@ class ZenohCamera:
                     f"a {got[0]}x{got[1]} image does not fit the camera's {size[0]}x{size[1]}"
                 )
                 continue
-            pose = self._pose_for(obs.stamp, 0.5) if self.pose_topic else None
+            pose = None
+            if self.pose_topic:
+                early = time.monotonic() - start < 4 * POSE_WAIT_S
+                pose = self._pose_for(obs.stamp, POSE_WAIT_S if self.poses_received or early else 0)
             yield Frame(index, obs.stamp, obs.image, pose, pose, f"{self.image_topic}#{used}")
             index += 1
+        self.ended = "stop"
 
     def close(self) -> None:
         """Withdraw the node (and close our session)."""

@@ -37,6 +37,7 @@ from ..navigation.robot import Observation, check_step
 from ..records import PoseXYZYaw
 from ..ros2 import cdr
 from ..ros2.zenoh_keys import Attachment
+from ..signals import signals_deferred
 from .rmw_zenoh import Node, QoS, open_session, session_config
 from .zenoh_messages import (
     COMPRESSED,
@@ -52,6 +53,11 @@ from .zenoh_messages import (
     stoppable,
     twist_for_step,
 )
+
+#: Frames in a row of another size than the map camera's after which following stops: the
+#: robot's camera is set up otherwise (one odd frame among good ones is skipped).
+WRONG_SIZE_FRAMES = 5
+
 
 # -- the robot --------------------------------------------------------------------------
 
@@ -90,9 +96,22 @@ class ZenohRobot:
         self.config = cfg = config or ZenohRobotConfig()
         self.expect_size = expect_size
         self._own_session = session is None
-        self.session = session or open_session(session_config(cfg.mode, cfg.connect))
+        with signals_deferred():  # an interrupt now would leave the session open
+            self.session = session or open_session(session_config(cfg.mode, cfg.connect))
+            try:
+                self._start(cfg)
+            except BaseException:
+                if self._own_session:
+                    self.session.close()
+                raise
+
+    def _start(self, cfg: ZenohRobotConfig) -> None:
+        """The robot's state, its node's publisher and subscriptions, and the command
+        thread, on ``self.session``."""
         self._lock = threading.Condition()
         self._send_lock = threading.Lock()  # computing and sending a Twist are one step
+        self._wrong_size = 0  # frames in a row not the map camera's size
+        self._size_text = ""
         self._frame: _Frame | None = None
         self._frames = 0
         self._used_seq = 0
@@ -178,7 +197,13 @@ class ZenohRobot:
             except BadFrame as exc:
                 self._zero_now()
                 self.skipped.skip(str(exc))
+                self._wrong_size = self._wrong_size + 1 if exc.args[0] == self._size_text else 0
+                if self._wrong_size >= WRONG_SIZE_FRAMES:  # a setting, not a glitch
+                    raise InputError(
+                        f"{exc.args[0]} ({self._wrong_size} frames in a row)"
+                    ) from None
                 continue
+            self._wrong_size = 0
             return obs
 
     def _next_frame(self, deadline: float) -> Any:
@@ -189,12 +214,16 @@ class ZenohRobot:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     self._zero_now()
-                    topic = self.config.image_topic
+                    topic, wait = self.config.image_topic, self.config.wait_timeout
                     n, why = self.skipped.count, self.skipped.first
-                    usable = f"usable image ({n} skipped, the first: {why})" if n else "image"
+                    if n:  # it publishes, but nothing that can be used
+                        raise RobotTimeout(
+                            f"no usable image on {topic} for {wait:.1f} s ({n} skipped, "
+                            f"the first: {why})"
+                        )
                     raise RobotTimeout(
-                        f"no {usable} on {topic} for {self.config.wait_timeout:.1f} s "
-                        f"(is the robot at {', '.join(self.config.connect)} publishing it?)"
+                        f"no image on {topic} for {wait:.1f} s (is the robot at "
+                        f"{', '.join(self.config.connect)} publishing it?)"
                     )
                 self._lock.wait(min(left, 0.05))
             frame = self._frame
@@ -344,23 +373,40 @@ class ZenohRobot:
                 f"camera_info says {info['width']}x{info['height']}, the map's camera is {w}x{h}"
             )
         if got != (w, h):
-            raise BadFrame(f"the robot's images are {got[0]}x{got[1]}, the map's camera is {w}x{h}")
+            self._size_text = (
+                f"the robot's images are {got[0]}x{got[1]}, the map's camera is {w}x{h}"
+            )
+            raise BadFrame(self._size_text)
 
     # -- lifetime -----------------------------------------------------------------------
 
     def close(self) -> None:
-        """Zero Twist, stop the thread, withdraw the node (and close our session)."""
+        """Zero Twist, stop the thread, withdraw the node (and close our session).
+
+        Whole even when a second Ctrl-C or a SIGTERM comes meanwhile: it acts once the
+        session is closed (:func:`~topo_nav.signals.signals_deferred`), since a session
+        left open keeps Zenoh's threads alive and the process never exits.
+        """
         if not self._running:
             return
-        with self._lock:
-            self._halted = True
-        self._running = False
-        self._thread.join(timeout=2.0)
-        for _ in range(3):
-            self._zero_now()
-        self.node.close()
-        if self._own_session:
-            self.session.close()
+        with signals_deferred():
+            with self._lock:
+                self._halted = True
+            self._running = False
+            self._thread.join(timeout=2.0)
+            try:
+                for _ in range(3):
+                    self._zero_now()
+            finally:
+                self._close_session()
+
+    def _close_session(self) -> None:
+        """Withdraw the node and close the session, if it is ours."""
+        try:
+            self.node.close()
+        finally:
+            if self._own_session:
+                self.session.close()
 
     def __enter__(self) -> ZenohRobot:
         return self

@@ -23,16 +23,18 @@ from .robot import Observation
 
 @dataclass
 class FollowRun:
-    """One simulated route-following run: the follower's result and the ground truth."""
+    """One route-following run: the follower's result and the ground truth. A figure the
+    ground truth could not give is None: a robot that reports no true pose has no path,
+    and one that reports no collisions (a robot behind a transport) none of those."""
 
     result: FollowResult
     goal_error_m: float | None
     path: list[tuple[float, float, float, float]]
     start_pose: tuple[float, float, float, float]
     lateral_error_m: dict[str, float] = field(default_factory=dict)
-    path_length_m: float = 0.0
-    straight_line_m: float = 0.0
-    collisions: int = 0
+    path_length_m: float | None = None
+    straight_line_m: float | None = None
+    collisions: int | None = None
 
     def to_json(self) -> dict[str, Any]:
         """The ``topo-nav follow --json`` object: the follower's result
@@ -91,12 +93,13 @@ def measured_run(
     result: FollowResult,
     path: Sequence[Sequence[float]],
     start_pose: Sequence[float],
-    collisions: int = 0,
+    collisions: int | None = None,
 ) -> FollowRun:
     """A :class:`FollowRun` of ``result`` scored against the ground-truth ``path``
     ``(P, 4)`` the robot drove from ``start_pose``: the goal error, the lateral error
     from the taught segments (:func:`taught_segments`), the path and straight-line
-    lengths in metres."""
+    lengths in metres (None without a path); ``collisions`` as the robot counted them
+    (None: it does not say)."""
     goal_pose = m.pose(result.goal)
     p = np.asarray(path, dtype=np.float64).reshape(-1, 4)
     err = None
@@ -107,8 +110,8 @@ def measured_run(
     if len(taught) and len(p):
         lat = lateral_errors(p, taught)
         lateral = {"median": float(np.median(lat)), "max": float(lat.max())}
-    length = float(np.linalg.norm(np.diff(p[:, :3], axis=0), axis=1).sum())
-    straight = 0.0
+    length = float(np.linalg.norm(np.diff(p[:, :3], axis=0), axis=1).sum()) if len(p) else None
+    straight = None
     if goal_pose is not None and len(p):
         straight = float(math.dist(start_pose[:3], goal_pose[:3]))
     return FollowRun(

@@ -23,11 +23,9 @@ import json
 import os
 import platform
 import shlex
-import signal
 import threading
 import time
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -37,6 +35,7 @@ from ..files.atomic import OutputKind, fsync_dir, place
 from ..records import EventRecord, Record
 from ..ros2.cdr import cdr
 from ..ros2.messages import schema_text
+from ..signals import install_deferral, remove_deferral, signals_held
 from ._append import appender
 from ._clock import LogSetup, RunClock
 from ._messages import Message, finish_messages, json_default, messages_from_record
@@ -66,83 +65,6 @@ def partial_path(path: Path, n: int = 1) -> Path:
 def numbered_path(path: Path, n: int) -> Path:
     """``path`` for ``n == 1``, else ``<stem>-<n><suffix>`` beside it."""
     return path if n == 1 else path.with_name(f"{path.stem}-{n}{path.suffix}")
-
-
-_HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-#: While a run log is open in the main thread, SIGINT and SIGTERM go to :func:`_defer`,
-#: which runs the handler they had (``_saved``) at once, or, inside a
-#: :func:`signals_held` block (``_depth`` > 0), right after it. A signal mask would not
-#: do: the kernel may hand the signal to any thread that does not block it (numpy's
-#: BLAS threads, a native library's), and Python then runs the handler in the main
-#: thread at its next instruction, inside the write.
-_saved: dict[int, Any] = {}
-_installed = 0
-_depth = 0
-_pending: list[int] = []
-
-
-def _forward(signum: int, frame: Any) -> None:
-    """Do what ``signum``'s own handler would have done."""
-    handler = _saved.get(signum, signal.SIG_DFL)
-    if callable(handler):
-        handler(signum, frame)
-    elif handler == signal.SIG_DFL:
-        signal.signal(signum, signal.SIG_DFL)
-        os.kill(os.getpid(), signum)
-
-
-def _defer(signum: int, frame: Any) -> None:
-    if _depth:
-        _pending.append(signum)
-    else:
-        _forward(signum, frame)
-
-
-def _install_deferral() -> None:
-    """Route SIGINT and SIGTERM through :func:`_defer` (main thread; nests)."""
-    global _installed
-    if threading.current_thread() is not threading.main_thread():
-        return
-    if _installed == 0:
-        for sig in _HELD_SIGNALS:
-            _saved[sig] = signal.signal(sig, _defer)
-    _installed += 1
-
-
-def _remove_deferral() -> None:
-    """Undo one :func:`_install_deferral`; the last one puts the handlers back."""
-    global _installed
-    if threading.current_thread() is not threading.main_thread() or _installed == 0:
-        return
-    _installed -= 1
-    if _installed == 0:
-        for sig in _HELD_SIGNALS:
-            if signal.getsignal(sig) is _defer:
-                signal.signal(sig, _saved[sig])
-        _saved.clear()
-
-
-@contextmanager
-def signals_held() -> Iterator[None]:
-    """Hold SIGINT and SIGTERM back in the main thread until the block ends.
-
-    A signal that arrives meanwhile runs its handler right after the block, so a
-    record is either written whole or not at all (while a run log is open, see
-    :func:`_defer`).
-    """
-    global _depth
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    _depth += 1
-    try:
-        yield
-    finally:
-        _depth -= 1
-        if _depth == 0 and _pending:
-            signum = _pending[0]
-            _pending.clear()
-            _forward(signum, None)
 
 
 def _create_exclusive(path: Path) -> Any:
@@ -262,7 +184,7 @@ class RunLog:
         self._file.flush()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._flush_loop, name="runlog-flush", daemon=True)
-        _install_deferral()
+        install_deferral()
         self._thread.start()
 
     def _claim(self) -> tuple[Path, Path, Any]:
@@ -393,7 +315,7 @@ class RunLog:
                 self._move_into_place()
                 fsync_dir(self.path.parent)
         finally:
-            _remove_deferral()
+            remove_deferral()
         return self.path
 
     def __enter__(self) -> RunLog:

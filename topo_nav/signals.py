@@ -1,0 +1,103 @@
+"""SIGINT and SIGTERM held back while something must finish whole: a run log's record
+and its closing summary (:mod:`topo_nav.runlog`), a robot's stop and its session's close
+(:class:`topo_nav.io.zenoh_robot.ZenohRobot`). A signal that comes meanwhile (a second
+Ctrl-C) runs its handler right after, so a file is written whole and no thread a native
+library started is left running when the process exits."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+_HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: While a deferral is installed in the main thread (:func:`install_deferral`: a run log
+#: is open, a robot is closing), SIGINT and SIGTERM go to :func:`_defer`,
+#: which runs the handler they had (``_saved``) at once, or, inside a
+#: :func:`signals_held` block (``_depth`` > 0), right after it. A signal mask would not
+#: do: the kernel may hand the signal to any thread that does not block it (numpy's
+#: BLAS threads, a native library's), and Python then runs the handler in the main
+#: thread at its next instruction, inside the write.
+_saved: dict[int, Any] = {}
+_installed = 0
+_depth = 0
+_pending: list[int] = []
+
+
+def _forward(signum: int, frame: Any) -> None:
+    """Do what ``signum``'s own handler would have done."""
+    handler = _saved.get(signum, signal.SIG_DFL)
+    if callable(handler):
+        handler(signum, frame)
+    elif handler == signal.SIG_DFL:
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+
+
+def _defer(signum: int, frame: Any) -> None:
+    if _depth:
+        _pending.append(signum)
+    else:
+        _forward(signum, frame)
+
+
+def install_deferral() -> None:
+    """Route SIGINT and SIGTERM through :func:`_defer` (main thread; nests)."""
+    global _installed
+    if threading.current_thread() is not threading.main_thread():
+        return
+    if _installed == 0:
+        for sig in _HELD_SIGNALS:
+            _saved[sig] = signal.signal(sig, _defer)
+    _installed += 1
+
+
+def remove_deferral() -> None:
+    """Undo one :func:`install_deferral`; the last one puts the handlers back."""
+    global _installed
+    if threading.current_thread() is not threading.main_thread() or _installed == 0:
+        return
+    _installed -= 1
+    if _installed == 0:
+        for sig in _HELD_SIGNALS:
+            if signal.getsignal(sig) is _defer:
+                signal.signal(sig, _saved[sig])
+        _saved.clear()
+
+
+@contextmanager
+def signals_held() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back in the main thread until the block ends.
+
+    A signal that arrives meanwhile runs its handler right after the block, so a
+    record is either written whole or not at all (while a deferral is installed, see
+    :func:`_defer`).
+    """
+    global _depth
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _depth += 1
+    try:
+        yield
+    finally:
+        _depth -= 1
+        if _depth == 0 and _pending:
+            signum = _pending[0]
+            _pending.clear()
+            _forward(signum, None)
+
+
+@contextmanager
+def signals_deferred() -> Iterator[None]:
+    """:func:`signals_held` whether or not a run log has the deferral installed: the
+    block runs to its end, and a signal that came meanwhile acts right after it."""
+    install_deferral()
+    try:
+        with signals_held():
+            yield
+    finally:
+        remove_deferral()
