@@ -282,20 +282,10 @@ def test_frames_that_all_miss_the_cameras_size_are_named_in_the_error(camera, tm
     A live stream does not size a camera named without one (its first frame may be the
     odd one out): ``equirect`` is 512 x 256 here."""
     pytest.importorskip("zenoh")
-    from topo_nav.cli import main
 
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    server = room_server(endpoint, (256, 128), dt=0.1, rate_hz=10.0, duration=30.0)
-    threading.Thread(target=server.run, daemon=True).start()
     out = tmp_path / "m"
-    argv = ["map", "record", "--robot", f"zenoh:{endpoint}", "--camera", camera]
-    argv += ["--out", str(out), "--duration", "2", "--no-log"]
-    try:
-        time.sleep(0.5)
-        code = main(argv)
-    finally:
-        server.stop()
-        server.close()
+    argv = ["--camera", camera, "--out", str(out), "--duration", "2", "--no-log"]
+    code = _record_from_the_room(argv, seconds=30.0, settle=0.5)
     err = capsys.readouterr().err
     assert code == 2, err
     assert "could be used (a 256x128 image does not fit the camera's 512x256)" in err, err
@@ -304,20 +294,10 @@ def test_frames_that_all_miss_the_cameras_size_are_named_in_the_error(camera, tm
 
 def test_record_warns_when_its_pose_topic_gives_nothing_or_the_images_stop(tmp_path, capsys):
     pytest.importorskip("zenoh")
-    from topo_nav.cli import main
 
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    server = room_server(endpoint, (256, 128), dt=0.1, rate_hz=10.0, duration=3.0)
-    threading.Thread(target=server.run, daemon=True).start()
-    out = tmp_path / "m"
-    argv = ["map", "record", "--robot", f"zenoh:{endpoint}", "--camera", "equirect:256x128"]
-    argv += ["--pose-topic", "/no/pose", "--stall", "1", "--out", str(out), "--no-log", "--json"]
-    try:
-        time.sleep(0.3)
-        code = main(argv)
-    finally:
-        server.stop()
-        server.close()
+    argv = ["--camera", "equirect:256x128", "--pose-topic", "/no/pose", "--stall", "1"]
+    argv += ["--out", str(tmp_path / "m"), "--no-log", "--json"]
+    code = _record_from_the_room(argv, seconds=3.0, settle=0.3)
     captured = capsys.readouterr()
     assert code == 0, captured.err
     result = json.loads(captured.out)
@@ -328,3 +308,19 @@ def test_record_warns_when_its_pose_topic_gives_nothing_or_the_images_stop(tmp_p
         "the recording stopped there",
         "topo-nav: warning: no pose came on /no/pose: the map's nodes have none",
     ]
+
+
+def _record_from_the_room(argv: list[str], seconds: float, settle: float) -> int:
+    """``map record --robot`` with ``argv`` against the room's robot served for
+    ``seconds`` (256 x 128 panoramas at 10 Hz), begun ``settle`` s after it; the exit code."""
+    from topo_nav.cli import main
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    server = room_server(endpoint, (256, 128), dt=0.1, rate_hz=10.0, duration=seconds)
+    threading.Thread(target=server.run, daemon=True).start()
+    try:
+        time.sleep(settle)
+        return main(["map", "record", "--robot", f"zenoh:{endpoint}", *argv])
+    finally:
+        server.stop()
+        server.close()
