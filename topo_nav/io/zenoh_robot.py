@@ -59,6 +59,10 @@ from .zenoh_messages import (
 WRONG_SIZE_FRAMES = 5
 
 
+class _WrongSize(BadFrame):
+    """A frame of another size than the map camera's (counted in a row)."""
+
+
 # -- the robot --------------------------------------------------------------------------
 
 
@@ -111,7 +115,6 @@ class ZenohRobot:
         self._lock = threading.Condition()
         self._send_lock = threading.Lock()  # computing and sending a Twist are one step
         self._wrong_size = 0  # frames in a row not the map camera's size
-        self._size_text = ""
         self._frame: _Frame | None = None
         self._frames = 0
         self._used_seq = 0
@@ -197,11 +200,9 @@ class ZenohRobot:
             except BadFrame as exc:
                 self._zero_now()
                 self.skipped.skip(str(exc))
-                self._wrong_size = self._wrong_size + 1 if exc.args[0] == self._size_text else 0
+                self._wrong_size = self._wrong_size + 1 if isinstance(exc, _WrongSize) else 0
                 if self._wrong_size >= WRONG_SIZE_FRAMES:  # a setting, not a glitch
-                    raise InputError(
-                        f"{exc.args[0]} ({self._wrong_size} frames in a row)"
-                    ) from None
+                    raise InputError(f"{exc} ({self._wrong_size} frames in a row)") from None
                 continue
             self._wrong_size = 0
             return obs
@@ -373,10 +374,9 @@ class ZenohRobot:
                 f"camera_info says {info['width']}x{info['height']}, the map's camera is {w}x{h}"
             )
         if got != (w, h):
-            self._size_text = (
+            raise _WrongSize(
                 f"the robot's images are {got[0]}x{got[1]}, the map's camera is {w}x{h}"
             )
-            raise BadFrame(self._size_text)
 
     # -- lifetime -----------------------------------------------------------------------
 
