@@ -138,7 +138,9 @@ def test_follow_a_route_across_two_processes_on_loopback(tmp_path):
     assert out["route"] == ["40", "41", "42"] and out["relocalisations"] == 1
     assert [leg["from"] for leg in out["legs"]] == [None, "40", "41"]  # localised first
     assert out["goal_error_m"] < 0.15
-    assert out["path_length_m"] >= out["straight_line_m"] > 0  # from the ground truth
+    # From the ground truth: the path is at least the straight line less the goal error.
+    assert out["straight_line_m"] > 1.0
+    assert out["path_length_m"] >= out["straight_line_m"] - out["goal_error_m"]
     assert out["collisions"] is None  # the simulator counts its own; the robot says none
     assert {"cycles", "legs", "lateral_error_m", "edge_stats", "replans"} <= set(out)
     assert out["robot"]["endpoint"] == endpoint
