@@ -25,15 +25,13 @@ import argparse
 import importlib
 import logging
 import pkgutil
-import signal
 import sys
 import traceback
 import warnings
 from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
-from typing import Any
 
 from .errors import EXIT_NO_ANSWER, Terminated, TopoNavError
+from .signals import terminate_as_interrupt
 
 EXIT_INPUT = 2
 EXIT_INTERNAL = 1
@@ -159,29 +157,6 @@ def report(exc: BaseException, verbose: bool) -> int:
         file=sys.stderr,
     )
     return EXIT_INTERNAL
-
-
-def _raise_terminated(signum: int, frame: Any) -> None:
-    raise Terminated(signum)
-
-
-@contextmanager
-def terminate_as_interrupt() -> Iterator[None]:
-    """Within the block, SIGTERM raises :class:`Terminated` (like Ctrl-C raises
-    ``KeyboardInterrupt``), so run logs close before the process exits. Both signals
-    are unblocked first: a mask inherited from the parent would otherwise hold them
-    back for the whole run."""
-    try:
-        previous = signal.signal(signal.SIGTERM, _raise_terminated)
-    except ValueError:  # not the main thread: leave signals alone
-        yield
-        return
-    if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 def _silence_stdout() -> None:

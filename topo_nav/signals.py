@@ -13,6 +13,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
+from .errors import Terminated
+
 _HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 #: While a deferral is installed in the main thread (:func:`install_deferral`: a run log
 #: is open, a robot is closing), SIGINT and SIGTERM go to :func:`_defer`,
@@ -101,3 +103,27 @@ def signals_deferred() -> Iterator[None]:
             yield
     finally:
         remove_deferral()
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise Terminated(signum)
+
+
+@contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM raises :class:`~topo_nav.errors.Terminated` (like Ctrl-C
+    raises ``KeyboardInterrupt``), so ``with`` blocks stop a robot and close run logs
+    before the process exits. Both signals are unblocked first: a mask inherited from the
+    parent would otherwise hold them back for the whole run. Outside the main thread
+    the signals are left alone."""
+    try:
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread
+        yield
+        return
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)

@@ -130,15 +130,16 @@ def robot_config(args: argparse.Namespace) -> Any:
 def run_on_robot(args: argparse.Namespace, observer: Observer = ignore) -> dict[str, Any]:
     """Follow ``args.goal`` over ``args.map`` with the robot ``--robot`` names; the
     ``--json`` object of ``follow`` plus ``robot`` (transport figures)."""
-    from ..io.zenoh_robot import ZenohRobot, sigterm_raises
+    from ..io.zenoh_robot import ZenohRobot
     from ..mapping.store import load_map
     from ..navigation.scoring import follow_on_robot
+    from ..signals import terminate_as_interrupt
 
     m = load_map(args.map)
     cfg = robot_config(args)
     size = (int(m.camera.width), int(m.camera.height)) if hasattr(m.camera, "width") else None
     t0 = time.monotonic()
-    with sigterm_raises(), ZenohRobot(cfg, expect_size=size) as robot:
+    with terminate_as_interrupt(), ZenohRobot(cfg, expect_size=size) as robot:
         outcome = follow_on_robot(
             m,
             robot,

@@ -90,8 +90,8 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ..io.rmw_zenoh import parse_endpoint
-    from ..io.zenoh_robot import sigterm_raises
     from ..mapping.store import load_map
+    from ..signals import terminate_as_interrupt
     from ..sim.floorplan import make_world
     from ..sim.kinematics import KinematicsConfig
     from ..sim.robot import SimRobot, SimRobotConfig
@@ -140,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
         duration=args.duration,
     )
     where = " via ".join([listen, *cfg.connect]) if cfg.connect else listen
-    with sigterm_raises(), SimServer(robot, cfg) as server:
+    with terminate_as_interrupt(), SimServer(robot, cfg) as server:
         print(
             f"topo-nav sim serve: world {args.world} on {where} "
             f"({camera.width}x{camera.height}, {args.rate:g} Hz); Ctrl-C stops",

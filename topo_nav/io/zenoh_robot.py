@@ -14,24 +14,23 @@ Safety, owned by a publishing thread that sends the Twist at ``rate_hz``:
   ``cycle_budget`` seconds (a cycle over its budget), and the robot is sent a zero
   Twist until both are fresh again;
 - :meth:`stop` and :meth:`close` (and leaving the ``with`` block, also on an exception
-  or Ctrl-C; :func:`sigterm_raises` turns SIGTERM into one) send zero at once.
+  or Ctrl-C; :func:`~topo_nav.signals.terminate_as_interrupt` turns SIGTERM into one)
+  send zero at once.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
-import signal
 import threading
 import time
-from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import InputError, Terminated
+from ..errors import InputError
 from ..files.images import FrameSkips
 from ..navigation.robot import Observation, check_step
 from ..records import PoseXYZYaw
@@ -413,21 +412,3 @@ class ZenohRobot:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-@contextlib.contextmanager
-def sigterm_raises() -> Iterator[None]:
-    """Within the block SIGTERM raises :class:`~topo_nav.errors.Terminated` (a
-    ``KeyboardInterrupt``), so ``with`` blocks stop the robot and close the run log."""
-
-    def handler(signum: int, frame: object) -> None:
-        raise Terminated(signum)
-
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, old)
