@@ -148,3 +148,37 @@ def test_follow_a_route_across_two_processes_on_loopback(tmp_path):
     assert seconds < 45
     assert "sim serve: world apartment" in err
     assert server.returncode is not None
+
+
+def test_a_robot_that_stops_mid_route_ends_follow_as_a_run_that_did_not_arrive(tmp_path):
+    """``sim serve`` stops publishing (its ``--duration`` ends) while ``follow --robot``
+    is on its route: the follow gives its JSON with the legs it drove and exits 3, as a
+    run that did not arrive, not 2 as bad input."""
+    pytest.importorskip("zenoh")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    serve = [
+        *("sim", "serve", "--world", "apartment", "--map", str(MAP), "--start", "40"),
+        *("--listen", endpoint, "--duration", "5"),
+    ]
+    follow = [
+        *("follow", "--map", str(MAP), "--goal", "30", "--start", "40"),  # 9 legs away
+        *("--robot", f"zenoh:{endpoint}", "--json", "--no-log"),
+    ]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    run = dict(cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    server = subprocess.Popen([sys.executable, "-m", "topo_nav", *serve], **run)
+    try:
+        client = subprocess.run([sys.executable, "-m", "topo_nav", *follow], timeout=60, **run)
+    finally:
+        server.terminate()
+        try:
+            server.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            server.communicate()
+    assert client.returncode == 3, client.stderr[-3000:]
+    out = json.loads(client.stdout)
+    assert out["success"] is False
+    assert out["reason"].endswith("frames: the robot stopped publishing"), out["reason"]
+    assert out["legs"] and out["legs"][-1]["reason"] == "the robot went silent"
+    assert out["cycles"] > 5 and out["robot"]["frames"] > 5

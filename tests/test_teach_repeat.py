@@ -101,3 +101,44 @@ def test_a_run_without_ground_truth_reports_none_of_its_figures():
     assert run["goal_error_m"] is None and run["lateral_error_m"] == {}
     assert run["path_length_m"] is None and run["straight_line_m"] is None
     assert run["collisions"] is None
+
+
+class _FallsSilent:
+    """A simulated robot whose camera stops after ``frames`` frames, as a link does."""
+
+    def __init__(self, robot, frames: int) -> None:
+        self.robot, self.left = robot, frames
+
+    def __getattr__(self, name):
+        return getattr(self.robot, name)
+
+    def observe(self):
+        from topo_nav.navigation.robot import RobotSilent
+
+        self.left -= 1
+        if self.left < 0:
+            raise RobotSilent("no image on /camera for 10.0 s: the robot stopped publishing")
+        return self.robot.observe()
+
+
+def test_a_robot_that_goes_silent_mid_route_ends_a_run_that_did_not_arrive(room_map):
+    """Mid-route, a robot that stops sending images ends the run as not arrived, with
+    the legs it drove (the last one cut short) and the edges' statistics untouched; with
+    no first frame there is no run, and the error is the robot's."""
+    from topo_nav.navigation.robot import RobotSilent
+
+    whole = follow_in_sim(room_map, "room", "3", start="0", seed=1)
+    assert whole.result.success and whole.result.cycles > 12
+    run = follow_in_sim(
+        room_map, "room", "3", start="0", seed=1, wrap_robot=lambda r: _FallsSilent(r, 12)
+    )
+    out = run.to_json()
+    assert out["success"] is False and out["reason"].endswith("the robot stopped publishing")
+    assert out["cycles"] == 11  # the first frame starts the run
+    assert out["legs"][:-1] == whole.to_json()["legs"][: len(out["legs"]) - 1]
+    assert out["legs"][-1]["success"] is False
+    assert out["legs"][-1]["reason"] == "the robot went silent"
+    assert all(s["failures"] == 0 for s in out["edge_stats"].values())
+    assert out["goal_error_m"] > 0.1 and out["path_length_m"] > 0  # measured where it stopped
+    with pytest.raises(RobotSilent):
+        follow_in_sim(room_map, "room", "3", start="0", wrap_robot=lambda r: _FallsSilent(r, 0))

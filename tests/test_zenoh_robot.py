@@ -309,9 +309,17 @@ def test_a_bad_frame_stops_the_robot_and_the_next_good_one_is_used(camera):
 
 def test_no_images_times_out_with_a_clear_message(camera):
     from topo_nav.io.zenoh_messages import RobotTimeout
+    from topo_nav.navigation.robot import RobotSilent
 
     with robot_for(camera, wait_timeout=0.3) as robot:
-        with pytest.raises(RobotTimeout, match="no image on /camera/image/compressed"):
+        with pytest.raises(RobotTimeout, match="no image on /camera/image/compressed") as e:
+            robot.observe()
+        assert "publishing it?" in str(e.value)  # never a frame: which robot, which topic
+        camera.thread.start()
+        robot.observe()
+        camera.running = False  # it published, then stopped
+        camera.thread.join()
+        with pytest.raises(RobotSilent, match=r"after \d+ frames: the robot stopped publishing"):
             robot.observe()
 
 

@@ -39,7 +39,7 @@ _api, __getattr__, _dir = _lazy_exports(
         ".mapping.store": ("load_map", "save_map"),
         ".mapping.builder": ("MapBuilder", "MapBuilderConfig", "build_map"),
         ".mapping.localise": ("Localiser", "LocaliserConfig"),
-        ".navigation.robot": ("Observation", "Robot"),
+        ".navigation.robot": ("Observation", "Robot", "RobotSilent"),
         ".navigation.planner": ("plan_route",),
         ".navigation.follow": ("FollowConfig", "RouteFollower"),
         ".errors": ("InputError", "TopoNavError"),

@@ -15,8 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..core.rotations import rotation_from_quaternion_xyzw
-from ..errors import InputError, TopoNavError
-from ..navigation.robot import Observation, drive_heading
+from ..errors import InputError
+from ..navigation.robot import Observation, RobotSilent, drive_heading
 from ..records import PoseXYZYaw
 from ..ros2 import cdr
 from ..ros2.images import image_from_ros
@@ -30,7 +30,7 @@ RAW = "sensor_msgs/msg/Image"
 TWIST = "geometry_msgs/msg/Twist"
 
 
-class RobotTimeout(TopoNavError):
+class RobotTimeout(RobotSilent):
     """The robot sent no image for longer than the configured wait."""
 
 

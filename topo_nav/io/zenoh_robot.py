@@ -221,6 +221,11 @@ class ZenohRobot:
                             f"no usable image on {topic} for {wait:.1f} s ({n} skipped, "
                             f"the first: {why})"
                         )
+                    if self._used_seq:  # it published, then stopped
+                        raise RobotTimeout(
+                            f"no image on {topic} for {wait:.1f} s after {self._used_seq} "
+                            "frames: the robot stopped publishing"
+                        )
                     raise RobotTimeout(
                         f"no image on {topic} for {wait:.1f} s (is the robot at "
                         f"{', '.join(self.config.connect)} publishing it?)"

@@ -74,7 +74,7 @@ from ._on_leg import OnLeg
 from ._run_state import EdgeStats, FollowResult, LegResult, MapView, RunState
 from .perception import Perception, Relocaliser, VisionPerception, map_relocaliser
 from .planner import NoRoute, Planner
-from .robot import Observation, Robot
+from .robot import Observation, Robot, RobotSilent
 
 if TYPE_CHECKING:
     from ..mapping.topomap import TopoMap
@@ -92,6 +92,10 @@ __all__ = [
     "follower_for",
     "map_relocaliser",
 ]
+
+
+#: A leg's reason when the robot's images stopped on it.
+SILENT = "the robot went silent"
 
 
 class RouteFollower(OnLeg, Lost, Bridging, Experiences):
@@ -213,8 +217,19 @@ class RouteFollower(OnLeg, Lost, Bridging, Experiences):
         check_generator(rng)
         run = RunState(goal=str(goal))
         self.observer(map_record(self.map, self._node_pose))
-        run.stamp = self.robot.observe().stamp
+        run.stamp = self.robot.observe().stamp  # RobotSilent here: no robot to drive
         self._event(run, "run_start", f"goal {run.goal}", goal=run.goal, start=start)
+        try:
+            return self._drive(run, start, rng)
+        except RobotSilent as exc:  # mid-route: a run that did not arrive, legs kept
+            if run.leg is not None:
+                leg = run.current  # not the edge's failure: its statistics stay
+                silent = LegResult(leg.from_node, leg.to_node, False, leg.cycles, SILENT)
+                run.legs.append(silent)
+            return self._finish(run, False, str(exc))
+
+    def _drive(self, run: RunState, start: str | None, rng: np.random.Generator) -> FollowResult:
+        """The run from its first frame: localise or start at ``start``, then cycle."""
         if run.goal not in self.map.graph:
             return self._finish(run, False, f"goal node {run.goal!r} is not in the map")
         prev: str | None

@@ -15,7 +15,18 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..errors import TopoNavError
 from ..records import PoseXYZYaw
+
+
+class RobotSilent(TopoNavError):
+    """The robot stopped sending images: :meth:`Robot.observe` gave up waiting.
+
+    Raised by a robot's ``observe`` (a real one's link, e.g.
+    :class:`~topo_nav.io.zenoh_messages.RobotTimeout`). Mid-route the follower ends the
+    run there as one that did not arrive, with the legs it drove; before the run's
+    first frame it is a setting to fix (which robot, which topic) and propagates.
+    """
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,7 +65,7 @@ class Robot(Protocol):
         ...
 
     def observe(self) -> Observation:
-        """Grab the current camera frame."""
+        """Grab the current camera frame; :class:`RobotSilent` if none comes."""
         ...
 
     def command(self, step_body: NDArray[np.float64]) -> None:
