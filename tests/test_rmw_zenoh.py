@@ -19,6 +19,8 @@ from topo_nav.ros2.zenoh_keys import (
     make_gid,
     node_token,
     parse_topic_keyexpr,
+    publisher_tokens,
+    token_owner,
     topic_keyexpr,
 )
 
@@ -112,6 +114,24 @@ def test_liveliness_tokens_of_the_design_document():
     assert QoS(depth=5, reliability=2, durability=2, history=1).keyexpr() == "2:2:1,5:,:,:,,"
     with pytest.raises(ValueError, match="reliability"):
         QoS(reliability=3)
+
+
+def test_a_publishers_token_names_its_session_and_node_and_the_watch_matches_it():
+    zid = "8b20917502ee955ac4476e0266340d5c"
+    twist = "geometry_msgs/msg/Twist"
+    pub = entity_token("MP", 0, zid, 0, 3, "teleop", "/cmd_vel", twist, namespace="/r1")
+    assert token_owner(pub) == (zid, "/r1/teleop")
+    assert token_owner(node_token(0, zid, 0, "talker")) == (zid, "/talker")
+    with pytest.raises(ValueError, match="not an rmw_zenoh liveliness token"):
+        token_owner("0/cmd_vel/geometry_msgs::msg::dds_::Twist_/RIHS01_x")
+    zenoh = pytest.importorskip("zenoh")
+    watch = zenoh.KeyExpr(publisher_tokens(0, "cmd_vel", twist))
+    humble = entity_token("MP", 0, zid, 0, 3, "teleop", "/cmd_vel", twist, distro="humble")
+    assert watch.intersects(zenoh.KeyExpr(pub)) and watch.intersects(zenoh.KeyExpr(humble))
+    sub = entity_token("MS", 0, zid, 0, 4, "base", "/cmd_vel", twist)
+    other = entity_token("MP", 0, zid, 0, 5, "teleop", "/cmd_vel_nav", twist)
+    elsewhere = entity_token("MP", 1, zid, 0, 3, "teleop", "/cmd_vel", twist)
+    assert not any(watch.intersects(zenoh.KeyExpr(k)) for k in (sub, other, elsewhere))
 
 
 def test_gid_is_xxh3_128_of_the_liveliness_key_low_half_first():

@@ -356,3 +356,32 @@ def test_signals_deferred_runs_a_signal_after_the_block():
             done.append("the block ran to its end")
     assert done == ["the block ran to its end"]
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back
+
+
+def test_a_second_driver_of_the_command_topic_is_named(camera, caplog):
+    """Two followers on one robot (or a teleop beside one) mix their commands on the
+    base: each robot names the other's node, the one there first as the other comes,
+    once per node, and forgets it when it goes."""
+    import logging
+
+    camera.thread.start()
+    with caplog.at_level(logging.WARNING, logger="topo_nav"):
+        with robot_for(camera) as first:
+            assert first.other_drivers == {}
+            with robot_for(camera, node_name="second_follower") as second:
+                deadline = time.monotonic() + 5
+                while not first.other_drivers and time.monotonic() < deadline:
+                    time.sleep(0.02)
+                assert list(first.other_drivers.values()) == ["/second_follower"]
+                assert list(second.other_drivers.values()) == ["/topo_nav"]
+                assert second.stats()["other_drivers"] == ["/topo_nav"]
+            deadline = time.monotonic() + 5
+            while first.other_drivers and time.monotonic() < deadline:
+                time.sleep(0.02)
+            assert first.other_drivers == {}
+            assert first.stats()["other_drivers"] == ["/second_follower"]  # seen in the run
+    said = [r.getMessage() for r in caplog.records if "also publishes" in r.getMessage()]
+    assert sorted(said) == [
+        "/second_follower also publishes /cmd_vel: its commands and ours both drive the robot",
+        "/topo_nav also publishes /cmd_vel: its commands and ours both drive the robot",
+    ]

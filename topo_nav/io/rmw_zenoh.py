@@ -28,6 +28,8 @@ from ..ros2.zenoh_keys import (
     entity_token,
     make_gid,
     node_token,
+    publisher_tokens,
+    token_owner,
     topic_keyexpr,
 )
 
@@ -169,6 +171,25 @@ class Node:
             callback(sample.payload.to_bytes(), None if att is None else att.to_bytes())
 
         self._entities.append(self.session.declare_subscriber(key, on_sample))
+
+    def watch_publishers(self, topic: str, msg_type: str, callback: Any) -> None:
+        """Call ``callback(key: str, node: str, alive: bool)`` as other sessions'
+        publishers of ``topic`` appear (those already there too) and go, from their
+        liveliness tokens; ``node`` is the publishing node's ``/namespace/name``."""
+        zenoh = require_zenoh()
+        pattern = publisher_tokens(self.domain_id, topic, msg_type)
+
+        def on_sample(sample: Any) -> None:
+            key = str(sample.key_expr)
+            try:
+                session, node = token_owner(key)
+            except ValueError:
+                return
+            if session != self.session_id:
+                callback(key, node, sample.kind == zenoh.SampleKind.PUT)
+
+        watch = self.session.liveliness().declare_subscriber(pattern, on_sample, history=True)
+        self._entities.append(watch)
 
     def close(self) -> None:
         """Withdraw every token and entity (the session stays open)."""

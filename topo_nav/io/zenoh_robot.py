@@ -21,6 +21,7 @@ Safety, owned by a publishing thread that sends the Twist at ``rate_hz``:
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import threading
 import time
@@ -137,6 +138,10 @@ class ZenohRobot:
         self._watchdog_on = False
         self.node = Node(self.session, cfg.node_name, cfg.domain_id, distro=cfg.ros_distro)
         self._cmd = self.node.publisher(cfg.cmd_topic, TWIST, QoS(depth=10))
+        #: Other publishers of the command topic now (liveliness key -> node).
+        self.other_drivers: dict[str, str] = {}
+        self._drivers_seen: list[str] = []
+        self.node.watch_publishers(cfg.cmd_topic, TWIST, self._on_driver)
         sensor = QoS(depth=5, reliability=2)
         for t in (COMPRESSED, RAW):
             self.node.subscribe(cfg.image_topic, t, self._on_image(t), sensor)
@@ -169,6 +174,23 @@ class ZenohRobot:
                 self._lock.notify_all()
 
         return callback
+
+    def _on_driver(self, key: str, node: str, alive: bool) -> None:
+        """Another node publishes our command topic (or stops): its commands and ours
+        would mix on the base, so say so once per node."""
+        with self._lock:
+            if not alive:
+                self.other_drivers.pop(key, None)
+                return
+            self.other_drivers[key] = node
+            if node in self._drivers_seen:
+                return
+            self._drivers_seen.append(node)
+        logging.getLogger("topo_nav").warning(
+            "%s also publishes %s: its commands and ours both drive the robot",
+            node,
+            self.config.cmd_topic,
+        )
 
     def _on_info(self, payload: bytes, attachment: bytes | None) -> None:
         with contextlib.suppress(ValueError):
@@ -294,6 +316,7 @@ class ZenohRobot:
             iv = np.asarray(self._intervals, dtype=np.float64)
         out: dict[str, Any] = {"frames": self._frames, "watchdog_stops": self.watchdog_stops}
         out["skipped_frames"] = self.skipped.count
+        out["other_drivers"] = list(self._drivers_seen)  # other publishers of the command topic
         if lat.size:
             out["latency_ms"] = {
                 "median": round(float(np.median(lat)), 2),

@@ -188,6 +188,25 @@ def entity_token(
     )
 
 
+def publisher_tokens(domain_id: int, topic: str, msg_type: str) -> str:
+    """The key expression matching every publisher token of ``topic`` carrying
+    ``msg_type``, on any session and of any type hash (a liveliness subscription's)."""
+    return (
+        f"{ADMIN_SPACE}/{domain_id}/*/*/*/MP/*/*/*/{mangle(check_topic(topic))}/"
+        f"{dds_type_name(msg_type)}/**"
+    )
+
+
+def token_owner(key: str) -> tuple[str, str]:
+    """``(session id, "/namespace/node")`` of an entity's liveliness token;
+    ``ValueError`` for a key that is not one."""
+    parts = str(key).split("/")
+    if len(parts) < 9 or parts[0] != ADMIN_SPACE or parts[5] not in ENTITY_KINDS:
+        raise ValueError(f"not an rmw_zenoh liveliness token: {key!r}")
+    namespace = "" if parts[7] == "%" else parts[7].replace("%", "/")
+    return parts[2], f"{namespace}/{parts[8]}"
+
+
 @dataclass(frozen=True)
 class Attachment:
     """What ``rmw_zenoh`` attaches to every sample: sequence number, source time, GID."""
