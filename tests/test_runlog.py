@@ -175,6 +175,19 @@ def test_run_time_never_goes_back_when_a_loop_restarts_its_clock(tmp_path: Path)
     assert times == sorted(times) and times[3] == times[2]
 
 
+def test_a_simulator_already_running_starts_the_log_at_its_first_frame(tmp_path: Path) -> None:
+    """Simulated stamps from 20 s on (``sim serve`` running before the follower joined)
+    are logged from the log's opening, 2 s apart as they were, not 20 s ahead of it."""
+    path = tmp_path / "run.mcap"
+    opened = time.time_ns()
+    with RunLog(path, command="x", argv=[], config={}, seed=1) as log:
+        for stamp in (20.0, 21.0, 22.0):
+            log(EventRecord(stamp, "info", str(stamp)))
+    times = [t for topic, t, _ in read_run_log(path) if topic == "/rosout"]
+    assert [t - times[0] for t in times] == [0, 1_000_000_000, 2_000_000_000]
+    assert 0 <= times[0] - opened < 5e9
+
+
 def test_bad_files_get_one_line_errors(tmp_path: Path) -> None:
     not_mcap = tmp_path / "a.mcap"
     not_mcap.write_text("hello, world\n")

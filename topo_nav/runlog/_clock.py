@@ -65,7 +65,9 @@ class RunClock:
     One clock for stamps and log times: in a simulated run (stamps below
     :data:`ROBOT_CLOCK_S`) a message's header stamp, its MCAP log time and ``/clock``
     are all ``start_ns`` (the wall clock when the log was opened) plus the simulated
-    run time; on a robot (Unix stamps) they are the robot's own stamps and no
+    time since the run's first stamp (a simulator that was already running, as ``sim
+    serve`` is when a follower joins it, starts the log at its first frame, not at its
+    own start); on a robot (Unix stamps) they are the robot's own stamps and no
     ``/clock`` is written.
     """
 
@@ -109,7 +111,8 @@ class RunClock:
     def run_time(self, stamp: float) -> float:
         if self.epoch_ns is None:
             self.simulated = float(stamp) < ROBOT_CLOCK_S
-            self.epoch_ns = self.start_ns if self.simulated else 0
+            first_ns = max(0, round(float(stamp) * 1e9))
+            self.epoch_ns = self.start_ns - first_ns if self.simulated else 0
         t = float(stamp) + self.offset
         if t < self.last:
             self.offset += self.last - t
