@@ -53,6 +53,13 @@ def _start(argv: list[str], **kw) -> subprocess.Popen:
     )
 
 
+def _twice(proc: subprocess.Popen, sig: int) -> None:
+    """``sig`` twice 10 ms apart, as a user pressing Ctrl-C twice sends it."""
+    proc.send_signal(sig)
+    time.sleep(0.01)
+    proc.send_signal(sig)
+
+
 def _finish(proc: subprocess.Popen, timeout: float = 30) -> tuple[str, str]:
     """Its output once it ends; killed if it does not within ``timeout``."""
     try:
@@ -142,7 +149,7 @@ def test_serve_and_follow_meet_through_a_router_with_humble_keys(tmp_path):
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_follow_robot_and_sim_serve_exit_143_or_130(sig, code, tmp_path):
     """The signal mid-route: follow --robot stops the robot and closes its log complete;
-    then the same signal to sim serve, which prints its summary first."""
+    then the same signal twice to sim serve, which prints its summary first."""
     pytest.importorskip("zenoh")
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     server = _start(_serve(endpoint, "--listen", endpoint))
@@ -154,7 +161,7 @@ def test_follow_robot_and_sim_serve_exit_143_or_130(sig, code, tmp_path):
         _wait_for(follow, lambda: partial.exists() and partial.stat().st_size > 20_000, "log")
         follow.send_signal(sig)
         _, err = _finish(follow, timeout=60)
-        server.send_signal(sig)
+        _twice(server, sig)  # a user pressing Ctrl-C twice: the summary still comes
         serve_out, serve_err = _finish(server)
     finally:
         for proc in (follow, server):
@@ -175,7 +182,8 @@ def test_follow_robot_and_sim_serve_exit_143_or_130(sig, code, tmp_path):
 
 def test_map_record_saves_then_exits_130_on_sigint(tmp_path):
     """Ctrl-C ends a recording as SIGTERM does (tests/test_map_record.py, 143): the map
-    is saved and said and the run log closed, then the exit code tells how it ended."""
+    is saved and said and the run log closed, then the exit code tells how it ended;
+    a second Ctrl-C meanwhile waits for the save."""
     pytest.importorskip("zenoh")
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     server = _start(_serve(endpoint, "--listen", endpoint))
@@ -189,7 +197,7 @@ def test_map_record_saves_then_exits_130_on_sigint(tmp_path):
     try:
         recorder = _start(record)
         time.sleep(6.0)  # both up, frames flowing
-        recorder.send_signal(signal.SIGINT)
+        _twice(recorder, signal.SIGINT)  # the second waits for the save
         out, err = _finish(recorder, timeout=60)
     finally:
         for proc in (recorder, server):

@@ -31,7 +31,7 @@ import warnings
 from collections.abc import Iterator, Sequence
 
 from .errors import EXIT_NO_ANSWER, Terminated, TopoNavError
-from .signals import terminate_as_interrupt
+from .signals import ignore_signals, terminate_as_interrupt
 
 EXIT_INPUT = 2
 EXIT_INTERNAL = 1
@@ -168,6 +168,15 @@ def _silence_stdout() -> None:
         pass
 
 
+def _on_the_way_out(argv: Sequence[str] | None) -> None:
+    """A signal stopped the command: as the process's own command (``argv`` None, the
+    console script's call), later signals are ignored from here, so a second Ctrl-C
+    cannot cut short its last line and its exit; called from code (``argv`` given), the
+    caller's handlers stay."""
+    if argv is None:
+        ignore_signals()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``topo-nav`` console script; returns the exit code."""
     parser = build_parser()
@@ -187,9 +196,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         with terminate_as_interrupt():
             return int(args.func(args) or 0)
     except Terminated:
+        _on_the_way_out(argv)
         print("topo-nav: terminated", file=sys.stderr)
         return EXIT_SIGTERM
     except KeyboardInterrupt:
+        _on_the_way_out(argv)
         print("topo-nav: interrupted", file=sys.stderr)
         return EXIT_SIGINT
     except BrokenPipeError:  # stdout closed early (``| head``): not an error of ours

@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
@@ -127,3 +127,47 @@ def terminate_as_interrupt() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+@contextmanager
+def stop_on_signals(stop: Callable[[], None]) -> Iterator[list[int]]:
+    """Within the block SIGINT and SIGTERM call ``stop()`` and are noted in the list the
+    block gets, instead of raising: work that ends on a signal (a recording, a server)
+    ends there and still saves or says what it did; a second signal meanwhile is noted
+    too and changes nothing. After the block, :func:`raise_caught` exits as the first
+    signal would have. Outside the main thread the signals are left alone."""
+    caught: list[int] = []
+
+    def handler(signum: int, frame: object) -> None:
+        caught.append(signum)
+        stop()
+
+    try:
+        old = {s: signal.signal(s, handler) for s in _HELD_SIGNALS}
+    except ValueError:  # not the main thread
+        yield caught
+        return
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, set(_HELD_SIGNALS))
+    try:
+        yield caught
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def raise_caught(caught: list[int]) -> None:
+    """Raise what the first of ``caught`` signals means (``KeyboardInterrupt`` for SIGINT,
+    :class:`~topo_nav.errors.Terminated` for SIGTERM: the CLI exits 130 or 143); nothing
+    when none came."""
+    if caught:
+        ignore_signals()  # the first one's exit is under way: more change nothing
+        raise Terminated(caught[0]) if caught[0] == signal.SIGTERM else KeyboardInterrupt
+
+
+def ignore_signals() -> None:
+    """Ignore SIGINT and SIGTERM from now on (main thread): for a process already on its
+    way out after one, so that a second Ctrl-C cannot cut its last words short."""
+    if threading.current_thread() is threading.main_thread():
+        for sig in _HELD_SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)

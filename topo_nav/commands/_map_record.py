@@ -5,13 +5,12 @@ from __future__ import annotations
 
 import argparse
 import math
-import signal
 import sys
 from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
-from ..errors import InputError, Terminated
+from ..errors import InputError
 from ._json import dumps_json
 from ._map_build import (
     HOLISTIC,
@@ -128,29 +127,19 @@ def _nothing_came(topic: str, endpoint: str, skipped: Any) -> str:
     return f"no image came on {topic} from {endpoint}; nothing to save (is the robot publishing?)"
 
 
-def _stop_on_signals(stop: Any, caught: list[int]) -> Any:
-    """A context in which SIGINT and SIGTERM set ``stop`` (and are noted in ``caught``)
-    instead of raising: the recording ends, and the map is saved."""
-    import contextlib
+def _build(args: argparse.Namespace, source: Any, camera: Any, described: dict) -> Any:
+    """The map of the recording: of appearance alone without a camera, else of features
+    (with its run log)."""
+    from ..mapping.builder import build_map
+    from ..runlog import open_run_log
 
-    @contextlib.contextmanager
-    def block() -> Any:
-        def handler(signum: int, frame: object) -> None:
-            caught.append(signum)
-            stop.set()
-
-        try:
-            old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-        except ValueError:  # not the main thread
-            yield
-            return
-        try:
-            yield
-        finally:
-            for s, h in old.items():
-                signal.signal(s, h)
-
-    return block()
+    if camera is None:
+        return build_appearance(args, source, described)
+    config = builder_config(args, camera)
+    config = replace(config, localiser=holistic_localiser(config.localiser, args))
+    run_config = {"source": described, "out": str(args.out), "builder": asdict(config)}
+    with open_run_log(args, "map record", run_config, args.seed) as observer:
+        return build_map(source, camera, config, observer, {"source": described})
 
 
 def run_record(args: argparse.Namespace) -> int:
@@ -159,10 +148,9 @@ def run_record(args: argparse.Namespace) -> int:
 
     from ..io.calibration import load_camera
     from ..io.zenoh_camera import ZenohCamera
-    from ..mapping.builder import build_map
     from ..mapping.store import save_map
     from ..ros2.zenoh_keys import check_topic
-    from ..runlog import open_run_log
+    from ..signals import raise_caught, stop_on_signals
     from ._robot_follow import parse_robot
 
     endpoint = parse_robot(args.robot)
@@ -181,57 +169,46 @@ def run_record(args: argparse.Namespace) -> int:
         "pose_topic": args.pose_topic,
     }
     stop = threading.Event()
-    caught: list[int] = []
     topics = (args.image_topic, args.pose_topic, args.domain_id)
-    with ZenohCamera((endpoint,), *topics, ros_distro=args.ros_distro) as cam:
-        size = None if camera is None else (camera.width, camera.height)
-        source = LiveSource(cam, stop, args.duration, args.stall or math.inf, size)
-        if not args.json:
-            print(
-                f"topo-nav map record: listening to {args.image_topic} at {endpoint}; "
-                "Ctrl-C stops and saves",
-                file=sys.stderr,
-                flush=True,
-            )
-        with _stop_on_signals(stop, caught):
+    # A signal ends the recording and the map is saved; another one meanwhile waits.
+    with stop_on_signals(stop.set) as caught:
+        with ZenohCamera((endpoint,), *topics, ros_distro=args.ros_distro) as cam:
+            size = None if camera is None else (camera.width, camera.height)
+            source = LiveSource(cam, stop, args.duration, args.stall or math.inf, size)
+            if not args.json:
+                print(
+                    f"topo-nav map record: listening to {args.image_topic} at {endpoint}; "
+                    "Ctrl-C stops and saves",
+                    file=sys.stderr,
+                    flush=True,
+                )
             try:
-                if camera is None:
-                    m = build_appearance(args, source, described)
-                else:
-                    config = builder_config(args, camera)
-                    config = replace(config, localiser=holistic_localiser(config.localiser, args))
-                    run_config = {
-                        "source": described,
-                        "out": str(args.out),
-                        "builder": asdict(config),
-                    }
-                    with open_run_log(args, "map record", run_config, args.seed) as observer:
-                        m = build_map(source, camera, config, observer, {"source": described})
+                m = _build(args, source, camera, described)
             except ValueError:
                 if source.taken == 0:
+                    raise_caught(caught)  # stopped before a frame: nothing to save
                     raise InputError(
                         _nothing_came(args.image_topic, endpoint, cam.skipped)
                     ) from None
                 raise
-    save_map(m, args.out, keyframes=args.keyframes, overwrite=args.force)
-    result = {
-        **built(args.out, m),
-        "received": cam.received,
-        "skipped": cam.skipped.count,
-        "poses_received": cam.poses_received if args.pose_topic else None,
-        "ended": cam.ended,
-        "node_poses": {n: [float(v) for v in p] for n, p in m.node_poses().items()},
-    }
-    for warning in _record_warnings(args, cam):
-        print(f"topo-nav: warning: {warning}", file=sys.stderr)
-    if args.json:
-        print(dumps_json(result))
-    else:
-        print(
-            f"map {result['map']}: {result['nodes']} nodes, {result['edges']} edges "
-            f"({result['loop_closures']} loop closures) from {result['frames']} of "
-            f"{result['received']} frames received ({result['skipped']} skipped)"
-        )
-    if caught:  # saved and said; the CLI exits 130 (SIGINT) or 143 (SIGTERM)
-        raise Terminated(caught[0]) if caught[0] == signal.SIGTERM else KeyboardInterrupt
+        save_map(m, args.out, keyframes=args.keyframes, overwrite=args.force)
+        result = {
+            **built(args.out, m),
+            "received": cam.received,
+            "skipped": cam.skipped.count,
+            "poses_received": cam.poses_received if args.pose_topic else None,
+            "ended": cam.ended,
+            "node_poses": {n: [float(v) for v in p] for n, p in m.node_poses().items()},
+        }
+        for warning in _record_warnings(args, cam):
+            print(f"topo-nav: warning: {warning}", file=sys.stderr)
+        if args.json:
+            print(dumps_json(result))
+        else:
+            print(
+                f"map {result['map']}: {result['nodes']} nodes, {result['edges']} edges "
+                f"({result['loop_closures']} loop closures) from {result['frames']} of "
+                f"{result['received']} frames received ({result['skipped']} skipped)"
+            )
+    raise_caught(caught)  # saved and said; the CLI exits 130 (SIGINT) or 143 (SIGTERM)
     return 0

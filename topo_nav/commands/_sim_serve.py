@@ -91,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ..io.rmw_zenoh import parse_endpoint
     from ..mapping.store import load_map
-    from ..signals import terminate_as_interrupt
+    from ..signals import raise_caught, stop_on_signals
     from ..sim.floorplan import make_world
     from ..sim.kinematics import KinematicsConfig
     from ..sim.robot import SimRobot, SimRobotConfig
@@ -140,19 +140,22 @@ def run(args: argparse.Namespace) -> int:
         duration=args.duration,
     )
     where = " via ".join([listen, *cfg.connect]) if cfg.connect else listen
-    with terminate_as_interrupt(), SimServer(robot, cfg) as server:
+    with SimServer(robot, cfg) as server, stop_on_signals(server.stop) as caught:
         print(
             f"topo-nav sim serve: world {args.world} on {where} "
             f"({camera.width}x{camera.height}, {args.rate:g} Hz); Ctrl-C stops",
             file=sys.stderr,
             flush=True,
         )
-        stopped: KeyboardInterrupt | None = None
-        try:
-            summary = server.run()
-        except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Terminated)
-            summary, stopped = server.summary(), exc
-    if args.json:
+        summary = server.run()  # a signal ends it after the tick under way
+        server.close()
+        _print_summary(summary, args.json)
+    raise_caught(caught)  # the summary is out; the CLI exits 130 (SIGINT) or 143 (SIGTERM)
+    return 0
+
+
+def _print_summary(summary: dict, as_json: bool) -> None:
+    if as_json:
         print(json.dumps(summary), flush=True)
     else:
         print(
@@ -160,6 +163,3 @@ def run(args: argparse.Namespace) -> int:
             f"{summary['twists']} Twists received",
             flush=True,
         )
-    if stopped is not None:
-        raise stopped  # the summary is out; the CLI exits 130 (SIGINT) or 143 (SIGTERM)
-    return 0

@@ -26,6 +26,7 @@ from ..ros2.messages import stamp_of
 from ..ros2.topics import TOPIC_CMD_VEL, TOPIC_IMAGE, TOPIC_POSE
 from ..ros2.zenoh_keys import DEFAULT_DISTRO, ROUTER_ENDPOINT, check_distro
 from ..runlog.jpeg import JPEG_QUALITY, encode_jpeg
+from ..signals import signals_deferred
 from .robot import SimRobot
 
 
@@ -111,7 +112,16 @@ class SimServer:
             raise InputError("sim serve drives ground robots (dim 2) only")
         self.robot = robot
         self.config = cfg = config or ServeConfig()
-        self.session = open_session(session_config("peer", cfg.connect, (cfg.listen,)))
+        with signals_deferred():  # an interrupt now would leave the session open
+            self.session = open_session(session_config("peer", cfg.connect, (cfg.listen,)))
+            try:
+                self._start(cfg)
+            except BaseException:
+                self.session.close()
+                raise
+
+    def _start(self, cfg: ServeConfig) -> None:
+        """The node, its publishers and its Twist subscription, on ``self.session``."""
         self.node = Node(self.session, "topo_nav_sim", cfg.domain_id, distro=cfg.ros_distro)
         self._image = self.node.publisher(
             cfg.image_topic, "sensor_msgs/msg/CompressedImage", QoS(depth=5, reliability=2)
@@ -215,9 +225,11 @@ class SimServer:
 
     def close(self) -> None:
         """Stop ticking, then withdraw the node and close the session (a thread still in
-        :meth:`run` publishes nothing after this)."""
+        :meth:`run` publishes nothing after this); once, a second call does nothing."""
         self.stop()
         with self._ticking:
+            if self._closed:
+                return
             self._closed = True
         self.node.close()
         self.session.close()
