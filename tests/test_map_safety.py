@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import signal
 import subprocess
 import time
@@ -269,6 +270,48 @@ def test_demo_never_replaces_a_map_or_a_directory_it_was_not_asked_to(
     assert sorted(os.listdir(precious)) == ["notes.txt"]
     assert tree_digest(other_world) == before
     assert not (tmp_path / "d.mcap").exists()
+
+
+def test_the_demo_replay_file_is_checked_before_the_run(tmp_path, capsys, monkeypatch):
+    """``--rrd`` (or the log's path with ``.rrd``) that is the log itself, a user's
+    file, not a ``.rrd``, inside the map or a directory is refused before any work, and
+    the hint says what the demo's ``--force`` also does."""
+    _no_build(monkeypatch)
+    save_map(OLD, tmp_path / "m")
+    (tmp_path / "foo.rrd").write_text("precious\n")
+    (tmp_path / "bar.rrd").mkdir()
+    (tmp_path / "old.mcap").write_bytes(b"")
+    cases = [
+        (["--log", "d1.mcap", "--rrd", "d1.mcap"], "--rrd wants a .rrd path"),
+        (["--log", "d2.rrd"], "is the run log's path (--log)"),
+        (["--log", "foo.mcap"], "foo.rrd: exists and is not a rerun recording"),
+        (["--log", "d3.mcap", "--rrd", "out.txt"], "--rrd wants a .rrd path"),
+        (["--log", "d4.mcap", "--rrd", "m/x.rrd"], "is the command's own input"),
+        (["--log", "bar.mcap"], "bar.rrd: is a directory"),
+    ]
+    monkeypatch.chdir(tmp_path)
+    for argv, message in cases:
+        assert main(["demo", "--map", "m", *argv]) == 2
+        line = _one_error_line(capsys)
+        assert message in line, line
+    assert (tmp_path / "foo.rrd").read_text() == "precious\n"
+    assert not list(tmp_path.glob("d*.mcap"))  # no run began
+    from topo_nav.commands.demo import FORCE_HINT, check_rrd_path
+
+    (tmp_path / "earlier.rrd").write_bytes(b"RRF2" + bytes(60))  # a recording's head
+    with pytest.raises(InputError, match=re.escape(FORCE_HINT)):
+        check_rrd_path(None, tmp_path / "earlier.mcap", tmp_path / "m", force=False)
+
+
+def test_a_fresh_logs_replay_never_replaces_a_file_there(tmp_path, caplog):
+    """Beside a default log (its name chosen at the run) a file with the replay's name
+    is left as it is, with a warning, and no replay is written."""
+    from topo_nav.sim.demo import _replayed
+
+    (tmp_path / "run.rrd").write_text("precious\n")
+    assert _replayed(tmp_path / "run.mcap", None, fresh_log=True, force=False) is None
+    assert (tmp_path / "run.rrd").read_text() == "precious\n"
+    assert "not replayed" in caplog.text and "is not a rerun recording" in caplog.text
 
 
 def _last_stale_message(tmp_path, stale, capsys) -> str:

@@ -8,6 +8,7 @@ summary.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -47,6 +48,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+#: What ``--force`` means in ``demo``, said where it would replace an output.
+FORCE_HINT = "give --force to replace it (it rebuilds the map at --map too)"
+
+
 def run(args: argparse.Namespace) -> int:
     """Run teach and repeat; print the summary and where to open it."""
     from ..runlog.options import check_log_path
@@ -54,12 +59,8 @@ def run(args: argparse.Namespace) -> int:
 
     check_map_path(args.map, force=True, flag="--map")  # a map or nothing there: checked first
     if args.log is not None:
-        check_log_path(args.log, force=args.force)
-    if args.rrd is not None:
-        from ..files.atomic import check_output
-        from ..runlog.replay import RRD
-
-        check_output(args.rrd, "--rrd", RRD, force=args.force)
+        check_log_path(args.log, force=args.force, inputs=[args.map], force_hint=FORCE_HINT)
+    check_rrd_path(args.rrd, args.log, args.map, args.force)
     from ..sim.demo import teach_and_repeat
 
     summary = teach_and_repeat(
@@ -78,6 +79,25 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(demo_text(summary))
     return 0 if summary["success"] else EXIT_NO_ANSWER
+
+
+def check_rrd_path(rrd: Path | None, log: Path | None, map_dir: Path, force: bool) -> None:
+    """Check the replay file the demo will write, before any work: ``--rrd``, or where
+    it is not given the log's path with ``.rrd`` (a default log's name is not known
+    before the run: :func:`topo_nav.sim.demo.teach_and_repeat` checks that one itself)."""
+    from ..errors import InputError
+    from ..files.atomic import check_output
+    from ..runlog.replay import RRD
+
+    if rrd is None and log is None:
+        return
+    flag = "--rrd" if rrd is not None else "--rrd (the log's path with .rrd)"
+    path = rrd if rrd is not None else Path(log).with_suffix(".rrd")  # type: ignore[arg-type]
+    if path.suffix != ".rrd":
+        raise InputError(f"{flag} wants a .rrd path, got {path}")
+    if log is not None and os.path.realpath(path) == os.path.realpath(log):
+        raise InputError(f"{flag} {path}: is the run log's path (--log); give another")
+    check_output(path, flag, RRD, force=force, inputs=[map_dir], force_hint=FORCE_HINT)
 
 
 def demo_text(summary: dict[str, Any]) -> str:

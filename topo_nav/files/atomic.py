@@ -145,13 +145,14 @@ def check_output(
     *,
     force: bool = False,
     inputs: Iterable[str | os.PathLike[str]] = (),
+    force_hint: str = "give --force to replace it",
 ) -> Path:
     """Check that ``flag path`` may be written; returns ``path``.
 
     Refused (:class:`InputError`, one line naming ``flag``, before any work): a
     directory or special file, a dangling link, one of ``inputs`` (or a file inside an
     input directory), an existing file that is not of ``kind``, and one of ``kind``
-    unless ``force``.
+    unless ``force`` (the message then ends with ``force_hint``).
     """
     p = Path(path)
     what = f"{flag} {p}"
@@ -166,7 +167,7 @@ def check_output(
     if not kind.sniff(_head(target)):
         raise InputError(f"{what}: exists and is not {named}; refusing to replace it")
     if not force:
-        raise InputError(f"{what}: exists ({named}); give --force to replace it")
+        raise InputError(f"{what}: exists ({named}); {force_hint}")
     return p
 
 

@@ -72,7 +72,9 @@ def add_log_arguments(parser: argparse.ArgumentParser) -> None:
         )
 
 
-def check_log_path(path: Path, force: bool = False, inputs: Iterable[Any] = ()) -> Path:
+def check_log_path(
+    path: Path, force: bool = False, inputs: Iterable[Any] = (), force_hint: str | None = None
+) -> Path:
     """``path`` if a log can be written there; ``InputError`` naming ``--log`` if not.
 
     Runs before the command does any work, under the write policy
@@ -87,7 +89,8 @@ def check_log_path(path: Path, force: bool = False, inputs: Iterable[Any] = ()) 
     path = Path(path)
     if path.is_dir():
         raise InputError(f"--log {path} is a directory; give a file name such as {path}/run.mcap")
-    return check_output(path, "--log", RUN_LOG, force=force, inputs=inputs)
+    hint = {} if force_hint is None else {"force_hint": force_hint}
+    return check_output(path, "--log", RUN_LOG, force=force, inputs=inputs, **hint)
 
 
 def command_inputs(args: argparse.Namespace) -> list[Path]:

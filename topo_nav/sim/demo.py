@@ -90,9 +90,26 @@ def teach_and_repeat(
         "seconds": {"map": round(t_map, 1), "follow": round(t_follow, 1)},
     }
     if rrd or rrd_path is not None:
-        from ..runlog.replay import save_rrd
-
-        rrd_file = Path(rrd_path) if rrd_path is not None else written.with_suffix(".rrd")
-        save_rrd(written, rrd_file)
-        summary["rrd"] = str(rrd_file)
+        summary["rrd"] = _replayed(written, rrd_path, log_path is None, force)
     return summary
+
+
+def _replayed(log: Path, rrd_path: str | Path | None, fresh_log: bool, force: bool) -> str | None:
+    """The ``.rrd`` of the run ``log``: ``rrd_path``, or the log's path with ``.rrd``.
+    Beside a fresh default log that name was not known before the run: where a file is
+    there already, it is left as it is, with a warning, and no replay is written (None)."""
+    import logging
+
+    from ..errors import InputError
+    from ..files.atomic import check_output
+    from ..runlog.replay import RRD, save_rrd
+
+    rrd_file = Path(rrd_path) if rrd_path is not None else log.with_suffix(".rrd")
+    if rrd_path is None and fresh_log:
+        try:
+            check_output(rrd_file, "the replay beside the log", RRD, force=force)
+        except InputError as exc:
+            logging.getLogger("topo_nav").warning("%s; not replayed (topo-nav replay %s)", exc, log)
+            return None
+    save_rrd(log, rrd_file)
+    return str(rrd_file)
