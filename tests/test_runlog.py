@@ -223,6 +223,38 @@ def test_a_cut_file_reads_back_up_to_the_cut(tmp_path: Path) -> None:
     assert whole == 40 and counts == sorted(counts) and 0 < counts[0] < whole
 
 
+def test_a_damaged_chunk_is_skipped_and_said_and_the_others_read(tmp_path: Path) -> None:
+    """Bytes flipped inside one chunk (its CRC fails) lose that chunk alone: the chunks
+    after it are read, and the reader says the log is damaged, where it read the
+    garbage as records of no channel and called the log complete."""
+    path = tmp_path / "run.mcap"
+    with RunLog(path, command="x", argv=[], config={}, seed=1, chunk_size=2048) as log:
+        for r in synthetic_records(40, np.random.default_rng(1), image=False):
+            log(r)
+            log.flush()  # one chunk per record
+    data = bytearray(path.read_bytes())
+    middle = len(data) // 2
+    data[middle : middle + 16] = bytes(b ^ 0xFF for b in data[middle : middle + 16])
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    reader = read_run_log(damaged)
+    cycles = [msg.sequence for topic, _, msg in reader if topic == "/homing/state"]
+    assert 30 <= len(cycles) < 40 and cycles[-1] == 39  # read on past the damage
+    assert reader.truncated and reader.damaged >= 1
+    assert "log is damaged: skipped" in reader.warning
+    assert read_run_log(path).damaged == 0
+
+
+def test_a_log_of_its_magic_bytes_alone_has_nothing_to_replay(tmp_path: Path) -> None:
+    from topo_nav.runlog.rundata import check_has_run, load_run
+
+    path = tmp_path / "magic.mcap"
+    write_run(tmp_path / "whole.mcap", cycles=2)
+    path.write_bytes((tmp_path / "whole.mcap").read_bytes()[:8])
+    with pytest.raises(InputError, match="holds no message before its cut"):
+        check_has_run(load_run(path))
+
+
 def test_the_flush_thread_writes_out_a_quiet_run(tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
     log = RunLog(path, command="x", argv=[], config={}, seed=1, flush_interval=0.2)

@@ -118,9 +118,12 @@ def _print_json(args: argparse.Namespace, run_data: Any, output: str | None, **e
     from ..runlog.rundata import log_contents
     from ._json import dumps_json
 
+    contents = log_contents(args.log)
+    # a summary at the end says the writer finished; damage it cannot see says otherwise
+    contents["complete"] = contents["complete"] and not run_data.truncated
     out = {
         "log": str(args.log),
-        **log_contents(args.log),
+        **contents,
         "cycles": run_data.cycles,
         "frames": run_data.frames,
         "events": len(run_data.events),

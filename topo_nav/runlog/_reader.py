@@ -2,7 +2,9 @@
 
 The file is read as a stream, record by record, so a log cut off mid-chunk yields
 every complete chunk before the cut and then stops, with :attr:`RunLogReader.truncated`
-set. No index is needed, so a file without a summary reads like any other. A file
+set. A chunk whose bytes were damaged (its CRC fails, or it does not decompress) is
+skipped and the chunks after it read on, with ``truncated`` set and a warning. No
+index is needed, so a file without a summary reads like any other. A file
 whose first record after the magic bytes is not a valid MCAP header is not a torn
 log but not MCAP at all: ``InputError``.
 """
@@ -70,12 +72,12 @@ class RunLogReader:
         self.warning: str | None = None
         self.metadata: dict[str, dict[str, str]] = {}
         self.profile: str | None = None
-        self.messages = 0
+        self.messages = 0  # yielded (of ``topics``)
+        self.read = 0  # message records read, of every topic
+        self.damaged = 0  # chunks skipped: their bytes do not match their CRC
 
     def __iter__(self) -> Iterator[tuple[str, int, Any]]:
-        from mcap.exceptions import EndOfFile
         from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
-        from mcap.stream_reader import StreamReader
         from mcap_ros2.decoder import DecoderFactory
 
         factory = DecoderFactory()
@@ -86,33 +88,13 @@ class RunLogReader:
         self.warning = None
         self.metadata = {}
         self.messages = 0
+        self.read = 0
+        self.damaged = 0
         complete = False
-        first = True
         with open(self.path, "rb") as f:
-            records = StreamReader(f, record_size_limit=1 << 30).records
-            while True:
-                try:
-                    record = next(records)
-                except StopIteration:
-                    break
-                except EndOfFile as exc:  # the torn end of a crashed run
-                    self._torn(exc)
-                    return
-                except Exception as exc:  # damaged bytes
-                    if first:
-                        raise InputError(
-                            f"{self.path}: not a readable MCAP file: its header record is "
-                            f"corrupt ({type(exc).__name__})"
-                        ) from exc
-                    self._torn(exc)
-                    return
-                if first and not isinstance(record, Header):
-                    raise InputError(
-                        f"{self.path}: not a readable MCAP file: it starts with a "
-                        f"{type(record).__name__} record, not a header"
-                    )
-                first = False
+            for record in self._records(f):
                 if isinstance(record, Message):
+                    self.read += 1
                     channel = channels.get(record.channel_id)
                     if channel is None or (
                         self.topics is not None and channel.topic not in self.topics
@@ -143,8 +125,59 @@ class RunLogReader:
                     self.profile = record.profile
                 elif isinstance(record, Footer):
                     complete = True
+        if self.truncated:
+            return
         if not complete:
             self._torn(None)
+        elif self.damaged:
+            self.truncated = True  # not the whole run: JSON and replay say so
+            self.warning = (
+                f"{self.path}: log is damaged: skipped {self.damaged} chunk(s) whose bytes "
+                f"fail their CRC or do not decompress. Read the {self.read} messages of "
+                "the others."
+            )
+
+    def _records(self, f: Any) -> Iterator[Any]:
+        """The file's records in order, chunks opened; a damaged chunk (its CRC does not
+        match, or it does not decompress) is skipped and counted in :attr:`damaged`, the
+        file's other chunks read on; a cut or other damage ends it (:meth:`_torn`)."""
+        from mcap.exceptions import EndOfFile
+        from mcap.records import Chunk, Header
+        from mcap.stream_reader import StreamReader, breakup_chunk
+
+        records = StreamReader(f, emit_chunks=True, record_size_limit=1 << 30).records
+        first = True
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                return
+            except EndOfFile as exc:  # the torn end of a crashed run
+                self._torn(exc)
+                return
+            except Exception as exc:  # a record cut short (or damaged) outside a chunk
+                if first:
+                    raise InputError(
+                        f"{self.path}: not a readable MCAP file: its header record is "
+                        f"corrupt ({type(exc).__name__})"
+                    ) from exc
+                self._torn(exc)
+                return
+            if first and not isinstance(record, Header):
+                raise InputError(
+                    f"{self.path}: not a readable MCAP file: it starts with a "
+                    f"{type(record).__name__} record, not a header"
+                )
+            first = False
+            if not isinstance(record, Chunk):
+                yield record
+                continue
+            try:
+                inner = breakup_chunk(record, validate_crc=True)
+            except Exception:  # zstd, lz4 or CRC errors: this chunk's bytes are damaged
+                self.damaged += 1
+                continue
+            yield from inner
 
     def _torn(self, exc: BaseException | None, what: str = "") -> None:
         self.truncated = True
@@ -152,12 +185,12 @@ class RunLogReader:
         if what:
             self.warning = (
                 f"{self.path}: log is damaged at {what}{why}. "
-                f"Read the {self.messages} messages before it."
+                f"Read the {self.read} messages before it."
             )
             return
         self.warning = (
             f"{self.path}: log is truncated{why}, a crashed run? "
-            f"Read the {self.messages} messages before the cut."
+            f"Read the {self.read} messages before the cut."
         )
 
     @property

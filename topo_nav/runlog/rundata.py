@@ -176,6 +176,8 @@ def load_run(path: str | os.PathLike[str]) -> RunData:
 def check_has_run(run: RunData) -> RunData:
     """``run``, unless its file holds none of a run log's topics and is not a torn log
     (an MCAP file of another tool, a ROS bag: its replay would be empty): ``InputError``."""
+    if run.truncated and not run.topics:
+        raise InputError(f"{run.path}: holds no message before its cut; nothing to replay")
     if not run.items and not run.truncated:
         raise InputError(
             f"{run.path}: holds no topo_nav run (none of a run log's topics); rerun opens "
