@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -101,6 +102,25 @@ def test_a_run_rejected_for_its_flags_writes_no_log(monkeypatch, tmp_path: Path,
     (line,) = lines(capsys.readouterr().err)
     assert line.startswith("topo-nav: error: --log adir is a directory")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["adir"]
+
+
+def test_sim_homing_says_where_its_log_went(monkeypatch, tmp_path: Path, capsys) -> None:
+    """A taken name moves the log (here a crashed run's leftover); the JSON and the text
+    say where it went. Two outputs on one path and a negative seed are refused first."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "st.partial.mcap").write_bytes(b"")
+    quick = ["sim", "homing", "--world", "paper2d", "--trials", "2", "--log", "st.mcap"]
+    assert main([*quick, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["log"] == "st-2.mcap"
+    assert main(quick) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == "run log: st-3.mcap"
+    assert main([*quick[:-1], "same.mcap", "--trials-csv", "same.mcap"]) == 2
+    assert "--trials-csv same.mcap: is the run log's path (--log)" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as stop:
+        main([*quick, "--seed", "-1"])
+    assert stop.value.code == 2
+    assert "argument --seed: a seed is a whole number >= 0, got '-1'" in capsys.readouterr().err
+    assert not (tmp_path / "same.mcap").exists() and not (tmp_path / "st-4.mcap").exists()
 
 
 SIM = [sys.executable, "-m", "topo_nav", "sim", "homing", "--trials", "100000", "--iterations", "5"]

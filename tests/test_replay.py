@@ -375,3 +375,14 @@ def test_world_render_json_names_the_output_size_camera_and_pose(tmp_path: Path,
     assert got["camera"] == "equirect" and got["world"] == "room"
     assert got["pose"] == {"x_m": 2.0, "y_m": 2.0, "z_m": 1.2, "yaw_rad": 0.5}
     assert cv2.imread(str(out)).shape == (32, 64, 3)
+
+
+@needs_rerun
+def test_each_trial_of_a_sweep_marks_its_own_start_and_home(tmp_path: Path) -> None:
+    """A sweep's replay marks every trial's start and home on the timeline, where the
+    first trial's stood for all of them."""
+    log = write_log(tmp_path / "run.mcap", cycles=30, trials=3)
+    out = tmp_path / "replay.rrd"
+    assert main(["replay", str(log), "--save", str(out)]) == 0
+    rows = rrd_rows(out)
+    assert len(rows["/world/start"]["Points3D:positions"]) == 3  # one a trial

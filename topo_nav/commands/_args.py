@@ -211,6 +211,17 @@ def parse_pose(text: str, flag: str = "--at", z: float = 1.0) -> PoseXYZYaw:
     return (v[0], v[1], v[2], v[3])
 
 
+def seed_arg(text: str) -> int:
+    """``--seed``'s argparse type: a whole number >= 0 (what ``numpy.random`` takes)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"a seed is a whole number >= 0, got {text!r}")
+    return value
+
+
 def parse_size(text: str, flag: str = "--image-size", minimum: int = 8) -> tuple[int, int]:
     """``"512x256"`` -> ``(512, 256)``; ``InputError`` naming ``flag`` otherwise."""
     try:

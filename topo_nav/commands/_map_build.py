@@ -20,6 +20,7 @@ from ._args import (
     add_threads_argument,
     add_tile_scale_argument,
     feature_count,
+    seed_arg,
     with_mask,
     with_threads,
     with_tile_scale,
@@ -131,7 +132,7 @@ def add_teach_arguments(p: argparse.ArgumentParser, seed_help: str) -> None:
     add_mask_argument(p)
     add_threads_argument(p)
     p.add_argument("--keyframes", action="store_true", help="also write keyframes/<id>.jpg")
-    p.add_argument("--seed", type=int, default=0, help=seed_help)
+    p.add_argument("--seed", type=seed_arg, default=0, help=seed_help)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_log_arguments(p)
 

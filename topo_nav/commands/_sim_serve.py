@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..ros2.zenoh_keys import ROUTER_ENDPOINT
-from ._args import WORLDS
+from ._args import WORLDS, seed_arg
 from ._robot_follow import add_topic_arguments, topic_settings
 
 DEFAULT_LISTEN = ROUTER_ENDPOINT
@@ -65,8 +65,14 @@ def register_serve(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--rate", type=float, default=10.0, metavar="HZ", help="frames per second")
     s.add_argument("--holonomic", action="store_true", help="a holonomic base (default unicycle)")
     add_topic_arguments(s, truth_help="(evaluation only)")
-    s.add_argument("--duration", type=float, default=0.0, metavar="S", help="stop after S s")
-    s.add_argument("--seed", type=int, default=0, help="seed of the image and odometry noise")
+    s.add_argument(
+        "--duration",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="stop after S s (0, the default: until Ctrl-C or SIGTERM)",
+    )
+    s.add_argument("--seed", type=seed_arg, default=0, help="seed of the image and odometry noise")
     s.add_argument("--json", action="store_true", help="print one JSON object at the end")
     s.set_defaults(func=run)
 
@@ -100,6 +106,11 @@ def run(args: argparse.Namespace) -> int:
     from ..vision.camera import Equirectangular
     from ._args import parse_pose
 
+    if not (math.isfinite(args.duration) and args.duration >= 0):
+        raise InputError(
+            f"--duration must be a finite number of seconds >= 0 (0: until Ctrl-C), "
+            f"got {args.duration}"
+        )
     if not (math.isfinite(args.rate) and 0 < args.rate <= MAX_RATE_HZ):
         raise InputError(f"--rate must be above 0 and at most {MAX_RATE_HZ:g} Hz, got {args.rate}")
     world = make_world(args.world)

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import EXIT_NO_ANSWER
+from ._args import seed_arg
 from ._json import dumps_json
 
 
@@ -36,7 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "where --map does not exist yet)",
     )
     p.add_argument("--close-door", action="append", default=[], metavar="NAME", help="close a door")
-    p.add_argument("--seed", type=int, default=0, help="seed of the run")
+    p.add_argument("--seed", type=seed_arg, default=0, help="seed of the run")
     p.add_argument("--log", type=Path, default=None, help="MCAP log path (default under runs/)")
     p.add_argument(
         "--rrd",

@@ -22,6 +22,7 @@ from ._args import (
     check_taught_world,
     follow_config,
     parse_pose,
+    seed_arg,
 )
 from ._json import dumps_json
 from ._robot_follow import add_robot_arguments
@@ -85,7 +86,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "the same verified matches (law, the default), or stand still and after a few "
         "such cycles relocalise and replan (recover)",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the run's noise and RANSAC")
+    p.add_argument("--seed", type=seed_arg, default=0, help="seed of the run's noise and RANSAC")
     p.add_argument(
         "--wheel-slip",
         type=float,

@@ -15,6 +15,7 @@ from ._args import (
     add_threads_argument,
     add_tile_scale_argument,
     feature_count,
+    seed_arg,
     with_mask,
     with_threads,
     with_tile_scale,
@@ -95,7 +96,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_tile_scale_argument(p)
     add_mask_argument(p)
     add_threads_argument(p)
-    p.add_argument("--seed", type=int, default=0, help="seed of the RANSAC samples")
+    p.add_argument("--seed", type=seed_arg, default=0, help="seed of the RANSAC samples")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import EXIT_NO_ANSWER, InputError
-from ._args import WORLDS, add_threads_argument, parse_pose, with_threads
+from ._args import WORLDS, add_threads_argument, parse_pose, seed_arg, with_threads
 from ._json import dumps_json
 from .follow import add_condition_arguments
 
@@ -42,7 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--world", choices=WORLDS, metavar="WORLD", help="render the view in this world")
     p.add_argument("--at", metavar="X,Y,YAW", help="with --world: pose (m, rad); X,Y,Z,YAW also")
     p.add_argument("--close-door", action="append", default=[], metavar="NAME")
-    p.add_argument("--seed", type=int, default=0, help="seed of the rendered view's noise")
+    p.add_argument("--seed", type=seed_arg, default=0, help="seed of the rendered view's noise")
     add_condition_arguments(p)
     add_threads_argument(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")

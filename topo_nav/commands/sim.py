@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 from pathlib import Path
 from typing import Any
 
 from .. import records
 from ..core.bearings import MIN_LANDMARKS
-from ._args import CAMERA_NAMES, HOMING_WORLDS, LANDMARK_WORLDS, feature_count, parse_size
+from ._args import CAMERA_NAMES, HOMING_WORLDS, LANDMARK_WORLDS, feature_count, parse_size, seed_arg
 from ._json import dumps_json
 
 #: ``--image-size`` per camera when it is not given (a fisheye sensor is 4:3).
@@ -71,7 +72,7 @@ def register_homing(sub: argparse._SubParsersAction) -> None:
         "--iterations", type=int, default=None, help="cycles per trial (50; --vision 60)"
     )
     h.add_argument("--trials", type=int, default=None, help="number of trials (100; --vision 50)")
-    h.add_argument("--seed", type=int, default=0)
+    h.add_argument("--seed", type=seed_arg, default=0)
     h.add_argument(
         "--success-radius", type=float, default=None, help="default scale/100; --vision 0.1 m"
     )
@@ -169,12 +170,15 @@ def run(args: argparse.Namespace, observer: records.Observer = records.ignore) -
         summary = (
             run_vision_homing(plan, observer) if vision else run_landmark_homing(plan, observer)
         )
+    written = getattr(observer, "path", None)  # where the log went (a taken name moves it)
     if args.json:
-        print(dumps_json(summary))
+        print(dumps_json({**summary, "log": None if written is None else str(written)}))
     else:
         from ..sim.trials import format_table
 
         print(format_table(summary))
+        if written is not None:
+            print(f"run log: {written}")
     return 0
 
 
@@ -188,6 +192,9 @@ def sweep_plan(args: argparse.Namespace) -> dict[str, Any]:
     csv = args.trials_csv
     if csv is not None and Path(csv).is_dir():
         raise InputError(f"--trials-csv {csv} is a directory; give a file name")
+    log = getattr(args, "log", None)
+    if csv is not None and log is not None and os.path.realpath(csv) == os.path.realpath(log):
+        raise InputError(f"--trials-csv {csv}: is the run log's path (--log); give another")
     if csv is not None:  # an earlier trials CSV (its header starts "trial,seed,") only
         from ..files.atomic import OutputKind, check_output
 
@@ -360,7 +367,8 @@ def vision_plan(args: argparse.Namespace) -> dict[str, Any]:
     )
 
     if args.world in LANDMARK_WORLDS:
-        raise ValueError(f"--vision needs --world room or apartment, got {args.world!r}")
+        rendered = ", ".join(w for w in HOMING_WORLDS if w not in LANDMARK_WORLDS)
+        raise ValueError(f"--vision needs a rendered --world ({rendered}), got {args.world!r}")
     for name, unset in LANDMARK_ONLY.items():
         if getattr(args, name) != unset:
             flag = "--landmarks-per-cycle" if name == "per_cycle" else f"--{name.replace('_', '-')}"

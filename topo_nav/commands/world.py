@@ -9,7 +9,7 @@ from typing import Any
 
 from ..errors import InputError
 from ..records import PoseXYZYaw
-from ._args import CAMERA_NAMES, WORLDS, parse_pose, parse_size
+from ._args import CAMERA_NAMES, WORLDS, parse_pose, parse_size, seed_arg
 from ._json import dumps_json
 
 #: ``world render``'s image size for each camera: a panorama twice as wide as high, a
@@ -40,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help=", ".join(f"{size} ({name})" for name, size in RENDER_SIZE.items()),
     )
     ren.add_argument("--close-door", action="append", default=[], metavar="NAME")
-    ren.add_argument("--seed", type=int, default=0, help="texture seed")
+    ren.add_argument("--seed", type=seed_arg, default=0, help="texture seed")
     ren.add_argument("--out", required=True, metavar="FILE.png")
     ren.add_argument("--force", action="store_true", help="replace the image file at --out")
     ren.add_argument("--json", action="store_true", help="print one JSON object")

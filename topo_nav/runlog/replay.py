@@ -149,14 +149,15 @@ class _Replay:
         )
 
     def mark(self, name: str, where: Any, colour: tuple[int, ...]) -> None:
-        """``world/start`` or ``world/goal``: a labelled marker, once per run."""
+        """``world/start`` or ``world/goal``: a labelled marker, once per trial; static
+        in a run of one trial, on the timeline where trials follow one another."""
         if name in self.marked or where is None:
             return
         self.marked.add(name)
         self.rec.log(
             f"world/{name}",
             self.rr.Points3D([where], colors=colour, radii=self.radius * 4, labels=name),
-            static=True,
+            static=len(self.run.trajectories) <= 1,
         )
 
 
@@ -204,6 +205,7 @@ def _on_event(r: _Replay, item: Any) -> None:
     msg = item.msg
     if msg.kind == "trial_start":
         r.path = []
+        r.marked.clear()  # each trial its own start and home
         r.rec.log("world/sightlines", r.rr.Clear(recursive=False))
     if msg.kind == "run_start":
         goal = event_data(msg).get("goal")
