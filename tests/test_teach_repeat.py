@@ -142,3 +142,8 @@ def test_a_robot_that_goes_silent_mid_route_ends_a_run_that_did_not_arrive(room_
     assert out["goal_error_m"] > 0.1 and out["path_length_m"] > 0  # measured where it stopped
     with pytest.raises(RobotSilent):
         follow_in_sim(room_map, "room", "3", start="0", wrap_robot=lambda r: _FallsSilent(r, 0))
+
+
+def test_a_start_pose_in_no_room_is_refused(room_map):
+    with pytest.raises(InputError, match=r"start pose \(1e\+09, 0\) is in no room of world 'room'"):
+        follow_in_sim(room_map, "room", "3", start_pose=(1e9, 0.0, 0.0))
