@@ -482,6 +482,10 @@ def test_a_reversed_sign_is_flagged_and_clean_pairs_are_not() -> None:
     assert len(DEFAULT_FLAGS.flags(replace(base, front_share=0.72, sign_votes=120))) == 1
     assert DEFAULT_FLAGS.flags(replace(base, front_share=0.95, sign_votes=120)) == ()
     assert len(FlagChecks().flags(replace(base, front_share=0.0, sign_votes=0))) == 1
+    # No inlier with parallax votes: the sign is unsupported (flagged), but there is no
+    # share of votes to call low
+    (why,) = DEFAULT_FLAGS.flags(replace(base, front_share=0.0, sign_votes=0))
+    assert why.startswith("the way home may be reversed: 0 of 0 inliers")
     with pytest.raises(ValueError, match=r"max_sign_p must lie in \[0, 1\], got 2"):
         FlagChecks(max_sign_p=2)
 

@@ -13,7 +13,7 @@ import math
 import sys
 from collections.abc import Mapping
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 
 def finite_or_none(value: Any) -> Any:
@@ -37,8 +37,3 @@ def finite_or_none(value: Any) -> Any:
 def dumps_json(obj: Any) -> str:
     """One line of strict JSON for ``obj`` (non-finite floats as ``null``)."""
     return json.dumps(finite_or_none(obj), allow_nan=False)
-
-
-def print_json(obj: Any, file: IO[str] | None = None) -> None:
-    """Print ``obj`` as one line of strict JSON on stdout (or ``file``)."""
-    print(dumps_json(obj), file=sys.stdout if file is None else file)

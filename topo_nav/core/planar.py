@@ -38,7 +38,9 @@ from .seeding import check_generator
 
 MIN_SAMPLE = 2
 _BATCH = 64  # samples drawn per batch (up to two hypotheses each)
-_LO_STEPS = 6  # Gauss-Newton steps of one local optimisation
+#: Gauss-Newton steps: half of it at each of a local optimisation's three thresholds (9 in
+#: all), three times it in the final polish.
+_LO_STEPS = 6
 _EPS = 1e-6  # finite-difference step of the Jacobian, radians
 _CHEIRAL_TOP = 8  # distinct hypotheses of a batch, cheapest first, scored with cheirality
 _SAME_POSE_RAD = np.deg2rad(2.0)  # hypotheses closer in yaw and heading are one pose

@@ -183,11 +183,6 @@ def image_size(head: bytes, where: str) -> tuple[int, int]:
     return size
 
 
-def png_is_whole(data: bytes) -> bool:
-    """Whether a PNG's chunks run to its ``IEND`` chunk (a cut file does not)."""
-    return png_damage(data) != "cut"
-
-
 def png_damage(data: bytes) -> str | None:
     """What is wrong with a PNG's chunks: ``"cut"`` (they end before ``IEND``), the name
     of the first chunk whose CRC does not match, or None (libpng would print its own

@@ -6,8 +6,10 @@ own descriptors), takes the best ``candidates`` nodes, matches the query's featu
 against each of them (:mod:`topo_nav.mapping.verify`; by the features' own matching, or
 by LighterGlue with ``LocaliserConfig.verify_matcher``) and keeps the matches that
 survive RANSAC on the epipolar
-constraint for bearings (:func:`topo_nav.vision.features.reject_outliers`, with the map's
-own vision settings: ratio test, RANSAC threshold, planar or general motion). A node is
+constraint for bearings (:func:`topo_nav.vision.features.reject_outliers`, with the
+localiser's own settings, :mod:`~topo_nav.mapping.verify`'s: the strongest features of
+each view, Lowe's ratio ``verify_ratio``, a threshold of pixels at the tiles' centre,
+and the map's planar or general motion). A node is
 *verified* when at least ``min_inliers`` matches survive (or, with
 ``LocaliserConfig.verify_rule`` ``"a-contrario"``, when its inliers are more than chance
 gives among the matches tried: :mod:`topo_nav.core.acontrario`); verified candidates
@@ -15,7 +17,8 @@ rank first, by the RMS separation-angle error of their inliers (the paper's imag
 distance), and when none verifies the answer is "not in the map". Each candidate carries
 its ``log10 NFA`` whichever rule decides. With ``LocaliserConfig.min_inlier_sectors``, a
 panorama's candidate also needs its inliers spread over that many 30-degree sectors of
-azimuth (:func:`crowded`): look-alike things give inliers crowded on one object.
+azimuth (:func:`~topo_nav.mapping.verify.crowded`): look-alike things give inliers
+crowded on one object.
 
 A node with several experiences (:meth:`TopoMap.experiences`, learned by repeat runs
 under other conditions) is indexed by the descriptors of all of them, and a candidate

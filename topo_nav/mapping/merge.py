@@ -38,9 +38,6 @@ from .localise import Localiser, ensure_index
 from .topomap import TopoMap, map_record
 from .verify import as_before
 
-#: Node attributes a merge carries over besides the snapshot.
-CARRIED = ("image", "stamp", "experiences", "name", "source_map", "source_node")
-
 
 @dataclass(frozen=True)
 class MergeConfig:

@@ -86,7 +86,7 @@ class LocaliserConfig:
         A candidate of a query view that reaches every direction (its features occupy
         all 12 sectors of 30 degrees of azimuth: a panorama) counts as verified only
         when its inliers occupy at least this many of those sectors
-        (``localise.crowded``); a narrower view (a pinhole's 60 degrees reaches at most
+        (``verify.crowded``); a narrower view (a pinhole's 60 degrees reaches at most
         4) is never judged by it. 0 (the default, and the value of maps written
         before it) turns it off. Look-alike things give inliers crowded on one object,
         but not always: on the ``house`` stand-in the level chosen on seed 0 (2, with

@@ -150,7 +150,7 @@ class ConfidenceGate:
             return (
                 f"direction standard deviation {c.spread_deg:.1f} deg above {self.max_spread_deg:g}"
             )
-        if c.front_share < self.min_front_share:
+        if c.sign_votes and c.front_share < self.min_front_share:  # no votes: no share
             return (
                 f"only {c.front_share:.0%} of {c.sign_votes} inliers with parallax in front "
                 f"of both views, below {self.min_front_share:.0%}: the way home may be reversed"

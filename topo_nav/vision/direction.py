@@ -188,7 +188,9 @@ class HomeDirection:
     method : str
         The estimator.
     inliers : int
-        Correspondences the estimator kept (the match's inliers, or five-point's own).
+        Correspondences the estimator kept: the match's inliers (the bisector law), or
+        the estimator's own consensus (five-point's, and the planar solvers' over all
+        the matches).
     parallax_deg : float
         Median angle between the matched inlier bearings once the best rotation is
         taken out (degrees): how far the views are from being taken from one place.

@@ -23,7 +23,7 @@ _FURNITURE = (  # kind, half x range, half y range, height range, materials
 )
 
 
-def _box_texture(rng: np.random.Generator, kind: str, mats, width_m: float, height_m: float):
+def _box_texture(rng: np.random.Generator, mats, width_m: float, height_m: float):
     w, h = max(4, round(width_m * OCC_PPM)), max(4, round(height_m * OCC_PPM))
     img = textures.material(str(rng.choice(mats)), (h, w), rng, OCC_PPM)
     for _ in range(int(rng.integers(2, 6))):  # labels, handles, panels: corners to match
@@ -54,7 +54,7 @@ def furnish(
         for _ in range(200):
             if placed >= per_room:
                 break
-            kind, hx_r, hy_r, z_r, mats = _FURNITURE[int(rng.integers(len(_FURNITURE)))]
+            _, hx_r, hy_r, z_r, mats = _FURNITURE[int(rng.integers(len(_FURNITURE)))]
             half = (float(rng.uniform(*hx_r)), float(rng.uniform(*hy_r)))
             yaw = float(rng.choice([0.0, np.pi / 2])) + float(rng.normal(0.0, 0.15))
             r = float(np.hypot(*half))
@@ -70,7 +70,7 @@ def furnish(
                 continue
             if any(box.distance(b.footprint()).min() < 0.1 for b in boxes):
                 continue
-            tex = _box_texture(rng, kind, mats, 4 * (half[0] + half[1]), height)
+            tex = _box_texture(rng, mats, 4 * (half[0] + half[1]), height)
             boxes.append(Box(centre, half, yaw, height, pyramid(tex)))
             placed += 1
     return boxes
