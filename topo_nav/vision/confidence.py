@@ -150,7 +150,7 @@ class ConfidenceGate:
             return (
                 f"direction standard deviation {c.spread_deg:.1f} deg above {self.max_spread_deg:g}"
             )
-        if c.sign_votes and c.front_share < self.min_front_share:  # no votes: no share
+        if c.front_share < self.min_front_share:
             return (
                 f"only {c.front_share:.0%} of {c.sign_votes} inliers with parallax in front "
                 f"of both views, below {self.min_front_share:.0%}: the way home may be reversed"
@@ -262,7 +262,7 @@ class FlagChecks:
                 f"parallax in front of both views, sign test p = {p:.2g} above "
                 f"{self.max_sign_p:g}"
             )
-        if c.front_share < self.min_front_share:
+        if c.sign_votes and c.front_share < self.min_front_share:  # no votes: no share
             out.append(
                 f"the pose may be wrong: only {c.front_share:.0%} of {c.sign_votes} "
                 f"inliers with parallax in front of both views, below "
