@@ -147,3 +147,15 @@ def test_a_robot_that_goes_silent_mid_route_ends_a_run_that_did_not_arrive(room_
 def test_a_start_pose_in_no_room_is_refused(room_map):
     with pytest.raises(InputError, match=r"start pose \(1e\+09, 0\) is in no room of world 'room'"):
         follow_in_sim(room_map, "room", "3", start_pose=(1e9, 0.0, 0.0))
+
+
+def test_the_run_log_names_the_estimator_that_ran(room_map):
+    """``run_start`` carries the home-direction estimator the follower used, the
+    camera's default resolved, not the flag's ``auto``."""
+    from topo_nav.records import EventRecord
+    from topo_nav.vision.direction import best_method_for
+
+    seen: list = []
+    follow_in_sim(room_map, "room", "1", start="0", seed=1, observer=seen.append)
+    (start,) = [r for r in seen if isinstance(r, EventRecord) and r.kind == "run_start"]
+    assert start.data["direction"] == best_method_for(room_map.camera, planar=True)

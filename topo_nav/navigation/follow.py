@@ -218,7 +218,10 @@ class RouteFollower(OnLeg, Lost, Bridging, Experiences):
         run = RunState(goal=str(goal))
         self.observer(map_record(self.map, self._node_pose))
         run.stamp = self.robot.observe().stamp  # RobotSilent here: no robot to drive
-        self._event(run, "run_start", f"goal {run.goal}", goal=run.goal, start=start)
+        self._event(
+            run, "run_start", f"goal {run.goal}", goal=run.goal, start=start,
+            direction=self.config.direction,  # the estimator that ran ("auto" resolved)
+        )  # fmt: skip
         try:
             return self._drive(run, start, rng)
         except RobotSilent as exc:  # mid-route: a run that did not arrive, legs kept
