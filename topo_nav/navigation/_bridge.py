@@ -58,6 +58,16 @@ def bridge_goal(
     return np.array([x + c * dx - s * dy, y + s * dx + c * dy])
 
 
+#: A point driven to by odometry (a bridge's, a retreat's) counts as reached within this
+#: share of the largest step: one cycle's step cannot overshoot it by more.
+REACHED_SHARE = 0.25
+
+
+def reached_within(max_step: float) -> float:
+    """How close to a point driven to by odometry counts as there (metres)."""
+    return REACHED_SHARE * max_step
+
+
 def bridge_step(
     odometry: Pose, goal: NDArray[np.float64], max_step: float, tolerance: float
 ) -> NDArray[np.float64] | None:

@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from ..core.snapshot import Snapshot
 from ..vision.matching import ViewMatch
-from ._bridge import bridge_goal, bridge_step, target_direction
+from ._bridge import bridge_goal, bridge_step, reached_within, target_direction
 from ._experiences import node_experiences
 from ._run_state import FollowerParts, RunState
 
@@ -31,7 +31,7 @@ class Bridging(FollowerParts):
             if run.bridge is None:
                 return False
         max_step = self.config.homing.max_step
-        step = bridge_step(self.robot.odometry(), run.bridge, max_step, 0.25 * max_step)
+        step = bridge_step(self.robot.odometry(), run.bridge, max_step, reached_within(max_step))
         if step is None:
             return False  # there, and the target still does not match: lost as before
         self.robot.command(step)

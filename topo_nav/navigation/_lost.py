@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from ..core.snapshot import Snapshot
 from ..vision.matching import ViewMatch
-from ._bridge import bridge_step
+from ._bridge import bridge_step, reached_within
 from ._run_state import FollowerParts, FollowResult, RunState
 from .planner import NoRoute, edge_key
 from .robot import Observation
@@ -80,7 +80,7 @@ class Lost(FollowerParts):
 
     def _retreat_tolerance(self) -> float:
         """How close to its point a retreat counts as there (a bridge's tolerance)."""
-        return 0.25 * self.config.homing.max_step
+        return reached_within(self.config.homing.max_step)
 
     def _on_blind(
         self, run: RunState, obs: Observation, view: Snapshot, rng: np.random.Generator

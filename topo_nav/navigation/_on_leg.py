@@ -9,7 +9,7 @@ from ..core.bearings import planar_pair
 from ..core.homing import HomingStep, agreeing_landmarks
 from ..core.snapshot import Snapshot
 from ..vision.direction import NoDirection, estimate_home_direction
-from ..vision.matching import ViewMatch
+from ..vision.matching import MIN_BISECTOR, ViewMatch
 from ._follow_config import BISECTOR
 from ._leg import Arrive, Continue, Fail, Leg, NextView, Switch, checks_next, leg_decision
 from ._run_state import (
@@ -46,7 +46,7 @@ class OnLeg(FollowerParts):
         if cfg.near_home_rad is not None:
             keep = agreeing_landmarks(c, h, cfg.near_home_rad)
             c, h = c[keep], h[keep]
-        if c.shape[0] < max(4, cfg.min_inliers // 2):
+        if c.shape[0] < max(MIN_BISECTOR, cfg.min_inliers // 2):
             return None
         hs = self.controller.step(c, h)
         if cfg.direction in BISECTOR or hs.arrived:

@@ -149,8 +149,7 @@ class _Replay:
         )
 
     def mark(self, name: str, where: Any, colour: tuple[int, ...]) -> None:
-        """``world/start`` or ``world/goal``: a labelled marker, once per trial; static
-        in a run of one trial, on the timeline where trials follow one another."""
+        """``world/start`` or ``world/goal``, once a trial (static in a run of one)."""
         if name in self.marked or where is None:
             return
         self.marked.add(name)

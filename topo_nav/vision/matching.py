@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from ..core.bearings import MIN_LANDMARKS
 from ..core.camera_fixed import fixed_to_camera
 from ..core.epipolar import reject_outliers
 from ..core.seeding import check_generator
@@ -27,7 +28,7 @@ from .features import MIN_DETECT_SCALE, FeatureConfig, extract_features, match_f
 from .mask import Rectangle, check_rectangles, image_keep, outside_mask
 from .tiles import FISHEYE_FAN, TileConfig, make_tiles, tiled_features
 
-MIN_BISECTOR = 4  # the 3-D homing law needs four landmarks
+MIN_BISECTOR = MIN_LANDMARKS[3]  # the 3-D homing law needs four landmarks
 
 
 @dataclass(frozen=True)
