@@ -61,7 +61,7 @@ from .builder_config import MapBuilderConfig
 from .closure_checks import against_odometry, cannot_home, column_spread, odometry_applies
 from .localise import Localiser, ensure_index
 from .topomap import TopoMap, map_record
-from .verify import accepted, as_before, verify_spread, verify_threshold, view_sectors
+from .verify import Verifier, as_before
 
 DEFAULT_BUILDER = MapBuilderConfig()
 
@@ -194,17 +194,11 @@ class MapBuilder:
         return Verdict(Decision.UNCHANGED, "view unchanged", *counts)
 
     def _localisable(self, snap: Snapshot) -> bool:
-        """Whether the map's localiser verifies ``snap`` at the last keyframe (its
-        ``accepted``), as it would a query there."""
+        """Whether the map's localiser verifies ``snap`` at the last keyframe, as it would
+        a query there."""
         assert self._last is not None
-        loc = self.map.localiser
-        match, _, sectors = verify_spread(snap, self._last[1], self.config.vision, loc, self.camera)
-        homing = self.camera if loc.verify_direction else None
-        threshold = verify_threshold(loc, self.config.vision, self.camera)
-        ok, _ = accepted(
-            match, sectors, view_sectors(snap, loc), self.config.vision, loc, threshold, homing
-        )
-        return ok
+        verifier = Verifier(self.map.localiser, self.config.vision, self.camera)
+        return verifier.verifies(snap, self._last[1])
 
     def add(self, frame: Frame, final: bool = False) -> KeyframeRecord:
         """Decide on one frame; returns (and reports) the decision.

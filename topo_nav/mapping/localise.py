@@ -58,7 +58,7 @@ from ..vision.matching import ViewMatch, VisionConfig, snapshot_from_image, thum
 from .holistic import describe
 from .place_index import LocaliserConfig, PlaceIndex
 from .sequence import SequenceConfig, localise_sequence
-from .verify import accepted, check_matcher, verify_spread, verify_threshold, view_sectors
+from .verify import Verifier, check_matcher, view_sectors
 
 if TYPE_CHECKING:
     from .topomap import TopoMap
@@ -192,9 +192,7 @@ class Localiser:
         )
         check_matcher(self.config.verify_matcher, self.vision)
         self.index = ensure_index(topomap, self.config)
-        self._threshold = verify_threshold(self.config, self.vision, topomap.camera)
-        # The camera whose gate judges a candidate's direction (verify_direction), if asked.
-        self._homing_camera = topomap.camera if self.config.verify_direction else None
+        self._verifier = Verifier(self.config, self.vision, topomap.camera)
         if self.config.verify_direction and topomap.camera is None and self.index is not None:
             raise ValueError("verify_direction needs the map's camera model; this map has none")
         ids = self.index.node_ids if self.index is not None else ()
@@ -231,9 +229,7 @@ class Localiser:
             node = self.index.node_ids[int(i)]
             match, rms, spread = self._verify_node(query, node)
             matches[node] = match.matches
-            ok_node, nfa = accepted(
-                match, spread, view, self.vision, self.config, self._threshold, self._homing_camera
-            )
+            ok_node, nfa = self._verifier.verdict(match, spread, view)
             rms_deg = math.degrees(rms)
             found.append(Candidate(node, float(scores[i]), match.inliers, ok_node, nfa, rms_deg))
         ok = [c for c in found if c.verified]
@@ -248,13 +244,12 @@ class Localiser:
         return Localisation(tuple(ok + rest), bool(ok), matches)
 
     def _verify_node(self, query: Snapshot, node: str) -> tuple[ViewMatch, float, int]:
-        """:func:`~.verify.verify_spread` against the closest of ``node``'s experiences (the one
-        with the most inliers, the smaller RMS error on a tie)."""
+        """:meth:`~.verify.Verifier.match` against the closest of ``node``'s experiences (the
+        one with the most inliers, the smaller RMS error on a tie)."""
         taught, *learned = self.map.experiences(node)
-        cam = self.map.camera
-        best = verify_spread(query, taught, self.vision, self.config, cam)
+        best = self._verifier.match(query, taught)
         for snap in learned:
-            got = verify_spread(query, snap, self.vision, self.config, cam)
+            got = self._verifier.match(query, snap)
             if (got[0].inliers, -got[1]) > (best[0].inliers, -best[1]):
                 best = got
         return best

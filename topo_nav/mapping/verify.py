@@ -278,6 +278,39 @@ def accepted(
     return ok, nfa
 
 
+class Verifier:
+    """A candidate view judged as the localiser judges it, set up once for a map: the
+    match (:func:`verify_spread`) and its verdict (:func:`accepted`) at the map's
+    threshold (:func:`verify_threshold`), with a direction to home on where
+    ``config.verify_direction`` asks for one (``camera``'s gate). The localiser and the
+    map builder's keyframe rule both judge with it."""
+
+    def __init__(
+        self, config: LocaliserConfig, vision: VisionConfig, camera: Camera | None
+    ) -> None:
+        self.config, self.vision, self.camera = config, vision, camera
+        self.threshold = verify_threshold(config, vision, camera)
+        self.homing_camera = camera if config.verify_direction else None
+
+    def match(self, query: Snapshot, target: Snapshot) -> tuple[ViewMatch, float, int]:
+        """The match, its inliers' RMS error and their sectors (:func:`verify_spread`)."""
+        return verify_spread(query, target, self.vision, self.config, self.camera)
+
+    def verdict(
+        self, match: ViewMatch, inlier_sectors: int, query_sectors: int
+    ) -> tuple[bool, float]:
+        """``(verified, log10_nfa)`` of a :meth:`match` (:func:`accepted`)."""
+        return accepted(
+            match, inlier_sectors, query_sectors, self.vision, self.config, self.threshold,
+            self.homing_camera,
+        )  # fmt: skip
+
+    def verifies(self, query: Snapshot, target: Snapshot) -> bool:
+        """Whether ``target`` verifies as ``query``'s place."""
+        match, _, sectors = self.match(query, target)
+        return self.verdict(match, sectors, view_sectors(query, self.config))[0]
+
+
 def strongest(s: Snapshot, k: int, tiles: TileConfig | None = None) -> Snapshot:
     """The strongest ``k`` features of a view (stored strongest first), in stored order.
 
