@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -91,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
             "(it was built with --camera none); localise a run of images with --sequence"
         )
     loc = Localiser(m, vision=with_threads(m.vision, args.threads))
-    views: list[tuple[str, Any]] = []
+    views: Iterable[tuple[str, Any]] = []  # images read one at a time as they are localised
     if args.world:
         from ..sim.floorplan import make_world
         from ..sim.source import CAMERA_HEIGHT_M, render_view
@@ -111,9 +111,9 @@ def run(args: argparse.Namespace) -> int:
             image = view.frame(pose, 0.0, np.random.default_rng(args.seed), noise_std=2.0)
         else:
             image = render_view(world, m.camera, pose, seed=args.seed)
-        views.append((args.at, image))
+        views = [(args.at, image)]
     else:
-        views = list(zip(map(str, args.images), _read(args.images, m.camera), strict=True))
+        views = zip(map(str, args.images), _read(args.images, m.camera), strict=True)
     results = []
     for name, image in views:
         query = loc.snapshot(image)

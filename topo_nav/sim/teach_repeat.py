@@ -114,7 +114,7 @@ def follow_in_sim(
             sp = [sp[0], sp[1], height, sp[2]]
         if len(sp) != 4:
             raise InputError(f"start pose must be x,y,yaw or x,y,z,yaw, got {start_pose}")
-        if not any(room.contains(sp[0], sp[1]) for room in world.plan.rooms):
+        if world.room_at(sp[0], sp[1]) is None:  # as localise --at checks it
             x0, y0, x1, y1 = (round(float(v), 2) for v in world.plan.bounds)
             raise InputError(
                 f"start pose ({sp[0]:g}, {sp[1]:g}) is in no room of world {world.name!r} "
