@@ -576,3 +576,18 @@ def test_the_refined_upright_pose_answers_as_the_upright_one_on_level_views() ->
         )
         assert np.array_equal(refined.vector, upright.vector)
         assert refined.confidence == upright.confidence
+
+
+def test_a_camera_model_with_no_measured_gate_is_refused_not_taken_for_a_fisheye() -> None:
+    from topo_nav.vision.camera import Equirectangular, Pinhole, fisheye150
+    from topo_nav.vision.confidence import camera_kind, gate_for
+
+    assert camera_kind(Equirectangular(64, 32)) == "equirectangular"
+    assert camera_kind(Pinhole(64, 48, [[50, 0, 32], [0, 50, 24], [0, 0, 1]])) == "pinhole"
+    assert camera_kind(fisheye150(64, 48)) == "fisheye"
+
+    class Orthographic:
+        pass
+
+    with pytest.raises(TypeError, match="no gate is measured for a Orthographic camera"):
+        gate_for(Orthographic())  # type: ignore[arg-type]

@@ -30,7 +30,7 @@ from ..core.epipolar import (
 )
 from ..core.rival import inlier_parallax_deg, reversed_rival_share
 from ..errors import TopoNavError
-from .camera import Camera, Equirectangular, Pinhole
+from .camera import Camera, Equirectangular, Fisheye, Pinhole
 
 SIGN_PARALLAX_DEG = 1.0  # inliers whose rays differ by more vote on the sign of t
 
@@ -392,10 +392,14 @@ def with_rival_share(
 
 
 def camera_kind(camera: Camera) -> str:
-    """``"equirectangular"``, ``"pinhole"`` or ``"fisheye"``."""
-    if isinstance(camera, Equirectangular):
-        return "equirectangular"
-    return "pinhole" if isinstance(camera, Pinhole) else "fisheye"
+    """``"equirectangular"``, ``"pinhole"`` or ``"fisheye"``; ``TypeError`` for anything
+    else (a new camera model chooses its gate, flags and estimator, it is not given a
+    fisheye's by default)."""
+    for kind, model in (("equirectangular", Equirectangular), ("pinhole", Pinhole),
+                        ("fisheye", Fisheye)):  # fmt: skip
+        if isinstance(camera, model):
+            return kind
+    raise TypeError(f"no gate is measured for a {type(camera).__name__} camera")
 
 
 def gate_for(camera: Camera) -> ConfidenceGate:
