@@ -155,3 +155,23 @@ def _render(m) -> np.ndarray:
     from topo_nav.sim.source import render_view
 
     return render_view(make_world("room"), m.camera, m.node_poses()["1"], seed=0)
+
+
+def test_not_in_the_map_says_which_check_refused_the_candidates() -> None:
+    """Candidates with the inliers the map needs, refused by its spread or direction
+    check, are not reported as short of inliers."""
+    from dataclasses import replace
+
+    from topo_nav.commands.localise import _short_of
+    from topo_nav.mapping.place_index import LocaliserConfig
+
+    seen = {"features": 900, "candidates": [{"inliers": 34}, {"inliers": 5}]}
+    plain = LocaliserConfig()
+    assert _short_of(seen, plain) == (
+        f" (no candidate has the {plain.min_inliers} verified inliers the map needs)"
+    )
+    spread = replace(plain, min_inlier_sectors=6, verify_direction=True)
+    assert _short_of(seen, spread) == (
+        f" (1 candidate(s) with the {plain.min_inliers} inliers the map needs failed its "
+        "other checks: inliers spread round the view or a direction to home on)"
+    )

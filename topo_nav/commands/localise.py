@@ -156,6 +156,16 @@ def _short_of(r: dict[str, Any], config: Any) -> str:
         return " (no node of the map shares its visual words)"
     if config.verify_rule != "min-inliers":
         return " (no candidate's inliers are more than chance)"
+    enough = [c for c in candidates if c["inliers"] >= config.min_inliers]
+    checks = [
+        *(["inliers spread round the view"] if config.min_inlier_sectors else []),
+        *(["a direction to home on"] if config.verify_direction else []),
+    ]
+    if enough and checks:  # the map's other checks refused them
+        return (
+            f" ({len(enough)} candidate(s) with the {config.min_inliers} inliers the map needs "
+            f"failed its other checks: {' or '.join(checks)})"
+        )
     return f" (no candidate has the {config.min_inliers} verified inliers the map needs)"
 
 
