@@ -144,6 +144,7 @@ def cases_round2(work: Path) -> list[Case]:
     )
     cs.extend(_map_and_log_cases(W))
     cs.extend(_export_cases(W))
+    cs.extend(_demo_cases(W))
     add(
         "hv-features-huge",
         "--features 10**12",
@@ -410,4 +411,26 @@ def _export_cases(W: Path) -> list[Case]:
                 check=kept(e / "precious.txt"),
             )
         )
+    return cs
+
+
+def _demo_cases(W: Path) -> list[Case]:
+    """``demo``'s replay file (the third review): a user's file beside the log, the map."""
+    cs: list[Case] = []
+    d = W / "demo"
+    d.mkdir(exist_ok=True)
+    (d / "foo.rrd").write_text("precious\n")
+    m = d / "map"
+    if not m.exists():
+        shutil.copytree(AM, m)
+    base = ["demo", "--map", str(m), "--json"]
+    for id_, what, argv, name, keep in (
+        ("demo-rrd-beside-log", "demo --log foo.mcap beside a user's foo.rrd",
+         ["--log", str(d / "foo.mcap")], "foo.rrd", d / "foo.rrd"),
+        ("demo-rrd-is-log", "demo --rrd the log's own path",
+         ["--log", str(d / "d1.mcap"), "--rrd", str(d / "d1.mcap")], ".rrd", m),
+        ("demo-rrd-in-map", "demo --rrd inside the map directory",
+         ["--log", str(d / "d2.mcap"), "--rrd", str(m / "x.rrd")], "own input", m),
+    ):  # fmt: skip
+        cs.append(Case(id_, what, [*base, *argv], cwd=W, names=name, check=kept(keep)))
     return cs
