@@ -217,4 +217,4 @@ def test_json_output_is_strict_json_without_nan(monkeypatch, capsys) -> None:
     monkeypatch.setattr(sim, "run_landmark_homing", lambda args, observer: summary)
     assert main(["sim", "homing", "--json", "--no-log"]) == 0
     out = strict(capsys.readouterr().out)
-    assert out == {"success_rate": 1.0, "median_error": None, "worst": None}
+    assert out == {"success_rate": 1.0, "median_error": None, "worst": None, "log": None}

@@ -14,7 +14,7 @@ from topo_nav.cli import main
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = {
     "world", "dim", "trials", "features", "iterations", "success_radius", "seed",
-    "success_rate", "final_error", "iterations_to_success",
+    "success_rate", "final_error", "iterations_to_success", "log",
 }  # fmt: skip
 
 
@@ -82,7 +82,7 @@ def test_table_output_and_default_log(capsys, tmp_path):
         (["--success-radius", "nan"], "--success-radius must be a positive number"),
         (["--landmarks", "2"], "--landmarks (2) must be at least --landmarks-per-cycle (3)"),
         (["--world", "paper2d", "--dim", "3"], "--world paper2d is 2D"),
-        (["--vision"], "--vision needs --world room or apartment"),
+        (["--vision"], "--vision needs a rendered --world (room, apartment, office, house)"),
         (["--tilt-deg", "5"], "--tilt-deg applies to 3D worlds only"),
         (["--image-size", "64x32"], "--image-size applies to --vision only"),
         # --vision used to rewrite or ignore these
@@ -125,6 +125,7 @@ def test_robust_flag(capsys):
     flags = ["--trials", "3", "--landmarks-per-cycle", "20", "--outliers", "0.1", "--robust", "2"]
     s = run_json(capsys, *flags)
     assert s["features"] == 20
-    assert run_json(capsys, *[f.replace("landmarks-per-cycle", "features") for f in flags]) == s
+    again = run_json(capsys, *[f.replace("landmarks-per-cycle", "features") for f in flags])
+    assert {**again, "log": None} == {**s, "log": None}  # each run its own log
     assert main(["sim", "homing", "--robust", "-1"]) == 2
     assert "--robust must be a positive number" in capsys.readouterr().err

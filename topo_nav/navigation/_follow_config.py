@@ -33,7 +33,11 @@ class FollowConfig:
         camera's confidence gate (:func:`topo_nav.vision.confidence.gate_for`, as in
         ``homing-vector``). Where they find no direction
         (:class:`~topo_nav.vision.direction.NoDirection`), ``on_no_direction`` decides.
-        :func:`topo_nav.vision.direction.best_method_for` picks one for a camera.
+        :func:`topo_nav.vision.direction.best_method_for` picks one for a camera: the
+        default here is the paper's law, which the landmark worlds run, while
+        :func:`~topo_nav.navigation.follow.follower_for` (``config`` None) and
+        ``topo-nav follow`` take the camera's measured estimator; a ``FollowConfig`` made
+        for images should name it (``direction=best_method_for(camera, planar=True)``).
     planner
         Edge costs, and what a failed edge costs later (a number keeps it as a last
         resort).
