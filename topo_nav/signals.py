@@ -135,7 +135,12 @@ def stop_on_signals(stop: Callable[[], None]) -> Iterator[list[int]]:
     block gets, instead of raising: work that ends on a signal (a recording, a server)
     ends there and still saves or says what it did; a second signal meanwhile is noted
     too and changes nothing. After the block, :func:`raise_caught` exits as the first
-    signal would have. Outside the main thread the signals are left alone."""
+    signal would have. Outside the main thread the signals are left alone.
+
+    ``stop`` runs in the interrupted thread, between two of its instructions: it must
+    take no lock that thread may hold (``threading.Event.set`` takes its condition's,
+    which the thread's own ``Event.wait`` holds at moments): set a flag, or an Event
+    nothing in the main thread waits on."""
     caught: list[int] = []
 
     def handler(signum: int, frame: object) -> None:
@@ -160,14 +165,14 @@ def raise_caught(caught: list[int]) -> None:
     """Raise what the first of ``caught`` signals means (``KeyboardInterrupt`` for SIGINT,
     :class:`~topo_nav.errors.Terminated` for SIGTERM: the CLI exits 130 or 143); nothing
     when none came."""
-    if caught:
-        ignore_signals()  # the first one's exit is under way: more change nothing
+    if caught:  # a signal meanwhile raises in the unwinding: the same exit
         raise Terminated(caught[0]) if caught[0] == signal.SIGTERM else KeyboardInterrupt
 
 
 def ignore_signals() -> None:
     """Ignore SIGINT and SIGTERM from now on (main thread): for a process already on its
-    way out after one, so that a second Ctrl-C cannot cut its last words short."""
+    way out after one (the CLI's), so that a second Ctrl-C cannot cut its last words
+    short."""
     if threading.current_thread() is threading.main_thread():
         for sig in _HELD_SIGNALS:
             signal.signal(sig, signal.SIG_IGN)

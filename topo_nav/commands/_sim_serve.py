@@ -151,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
         duration=args.duration,
     )
     where = " via ".join([listen, *cfg.connect]) if cfg.connect else listen
-    with SimServer(robot, cfg) as server, stop_on_signals(server.stop) as caught:
+    with SimServer(robot, cfg) as server, stop_on_signals(server.request_stop) as caught:
         print(
             f"topo-nav sim serve: world {args.world} on {where} "
             f"({camera.width}x{camera.height}, {args.rate:g} Hz); Ctrl-C stops",

@@ -100,6 +100,10 @@ def _quaternion(yaw: float) -> dict[str, float]:
     return {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2), "w": math.cos(yaw / 2)}
 
 
+#: Longest wait of :meth:`SimServer.run` between looks at :meth:`SimServer.request_stop`.
+HALT_POLL_S = 0.05
+
+
 class SimServer:
     """Serve ``robot`` over Zenoh; :meth:`run` blocks until stopped or a bound is hit.
 
@@ -134,6 +138,7 @@ class SimServer:
         self.frames = 0
         self.render_ms: list[float] = []
         self._stop = threading.Event()
+        self._halt = False  # request_stop's flag
         self._ticking = threading.Lock()  # held by a tick; close waits for it
         self._closed = False
         self._started: float | None = None
@@ -151,6 +156,15 @@ class SimServer:
     def stop(self) -> None:
         """Ask :meth:`run` to return after the current tick."""
         self._stop.set()
+
+    def request_stop(self) -> None:
+        """:meth:`stop` for a signal handler: it takes no lock (``Event.set`` takes the
+        one :meth:`run`'s wait may hold in the thread the signal interrupts); :meth:`run`
+        sees it within :data:`HALT_POLL_S`."""
+        self._halt = True
+
+    def _stopping(self) -> bool:
+        return self._halt or self._stop.is_set()
 
     def tick(self) -> None:
         """Move by the current Twist for one tick, then publish the frame and the pose;
@@ -195,18 +209,17 @@ class SimServer:
         dt = 1.0 / cfg.rate_hz
         start = self._started = time.monotonic()
         next_t = start
-        while not self._stop.is_set():
+        while not self._stopping():
             if cfg.max_frames and self.frames >= cfg.max_frames:
                 break
             if cfg.duration and time.monotonic() - start >= cfg.duration:
                 break
             self.tick()
             next_t += dt
-            wait = next_t - time.monotonic()
-            if wait > 0:
-                self._stop.wait(wait)
-            else:
+            if next_t <= time.monotonic():
                 next_t = time.monotonic()  # running late: do not try to catch up
+            while not self._stopping() and (left := next_t - time.monotonic()) > 0:
+                self._stop.wait(min(left, HALT_POLL_S))
         return self.summary()
 
     def summary(self) -> dict[str, Any]:
