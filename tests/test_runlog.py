@@ -245,6 +245,38 @@ def test_a_damaged_chunk_is_skipped_and_said_and_the_others_read(tmp_path: Path)
     assert read_run_log(path).damaged == 0
 
 
+def test_a_damaged_chunk_that_defined_a_channel_loses_only_its_own_messages(
+    tmp_path: Path,
+) -> None:
+    """The chunk where ``/homing/state`` first appears holds its channel's definition:
+    damaged, it costs that chunk's messages alone, the channel read from the summary
+    for the chunks after it."""
+    from mcap.reader import make_reader
+
+    path = tmp_path / "run.mcap"
+    with RunLog(path, command="x", argv=[], config={}, seed=1, chunk_size=2048) as log:
+        for r in synthetic_records(40, np.random.default_rng(1), image=False):
+            log(r)
+            log.flush()
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    homing = next(i for i, c in summary.channels.items() if c.topic == "/homing/state")
+    first = min(
+        (ci for ci in summary.chunk_indexes if homing in ci.message_index_offsets),
+        key=lambda ci: ci.chunk_start_offset,
+    )
+    data = bytearray(path.read_bytes())
+    middle = first.chunk_start_offset + first.chunk_length // 2
+    data[middle : middle + 8] = bytes(b ^ 0xFF for b in data[middle : middle + 8])
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    reader = read_run_log(damaged)
+    cycles = [msg.sequence for topic, _, msg in reader if topic == "/homing/state"]
+    assert reader.damaged == 1 and 38 <= len(cycles) <= 39 and cycles[-1] == 39
+    assert f"Read the {reader.read} messages" in reader.warning
+    assert reader.read >= reader.messages > 0
+
+
 def test_a_log_of_its_magic_bytes_alone_has_nothing_to_replay(tmp_path: Path) -> None:
     from topo_nav.runlog.rundata import check_has_run, load_run
 

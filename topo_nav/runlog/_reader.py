@@ -55,6 +55,24 @@ def check_mcap(path: str | os.PathLike[str]) -> Path:
     return p
 
 
+def _summary_definitions(f: Any) -> tuple[dict[int, Any], dict[int, Any]]:
+    """The schemas and channels of a complete file's summary, by id (none for a torn
+    file, which has no summary): a chunk skipped as damaged may have held the only
+    definition of a channel whose messages the chunks after it carry. ``f`` is left at
+    its start."""
+    from mcap.reader import make_reader
+
+    try:
+        summary = make_reader(f).get_summary()
+    except Exception:  # no summary (a cut file), or a damaged one: stream as it is
+        summary = None
+    finally:
+        f.seek(0)
+    if summary is None:
+        return {}, {}
+    return dict(summary.schemas), dict(summary.channels)
+
+
 class RunLogReader:
     """Iterate ``(topic, log_time_ns, message)`` over a run log, in file order.
 
@@ -73,7 +91,7 @@ class RunLogReader:
         self.metadata: dict[str, dict[str, str]] = {}
         self.profile: str | None = None
         self.messages = 0  # yielded (of ``topics``)
-        self.read = 0  # message records read, of every topic
+        self.read = 0  # message records read whose channel is known, of every topic
         self.damaged = 0  # chunks skipped: their bytes do not match their CRC
 
     def __iter__(self) -> Iterator[tuple[str, int, Any]]:
@@ -81,8 +99,6 @@ class RunLogReader:
         from mcap_ros2.decoder import DecoderFactory
 
         factory = DecoderFactory()
-        schemas: dict[int, Schema] = {}
-        channels: dict[int, Channel] = {}
         decoders: dict[int, Any] = {}
         self.truncated = False
         self.warning = None
@@ -92,13 +108,14 @@ class RunLogReader:
         self.damaged = 0
         complete = False
         with open(self.path, "rb") as f:
+            schemas, channels = _summary_definitions(f)  # in case a damaged chunk held some
             for record in self._records(f):
                 if isinstance(record, Message):
-                    self.read += 1
                     channel = channels.get(record.channel_id)
-                    if channel is None or (
-                        self.topics is not None and channel.topic not in self.topics
-                    ):
+                    if channel is None:  # defined in no record read: of no use
+                        continue
+                    self.read += 1
+                    if self.topics is not None and channel.topic not in self.topics:
                         continue
                     decode = decoders.get(channel.id)
                     if decode is None:
@@ -141,7 +158,7 @@ class RunLogReader:
         """The file's records in order, chunks opened; a damaged chunk (its CRC does not
         match, or it does not decompress) is skipped and counted in :attr:`damaged`, the
         file's other chunks read on; a cut or other damage ends it (:meth:`_torn`)."""
-        from mcap.exceptions import EndOfFile
+        from mcap.exceptions import EndOfFile, UnsupportedCompressionError
         from mcap.records import Chunk, Header
         from mcap.stream_reader import StreamReader, breakup_chunk
 
@@ -174,6 +191,8 @@ class RunLogReader:
                 continue
             try:
                 inner = breakup_chunk(record, validate_crc=True)
+            except UnsupportedCompressionError as exc:  # not damage: a missing package
+                raise InputError(f"{self.path}: cannot read its chunks: {exc}") from exc
             except Exception:  # zstd, lz4 or CRC errors: this chunk's bytes are damaged
                 self.damaged += 1
                 continue
@@ -182,6 +201,8 @@ class RunLogReader:
     def _torn(self, exc: BaseException | None, what: str = "") -> None:
         self.truncated = True
         why = f" ({type(exc).__name__})" if exc is not None else ""
+        if self.damaged:
+            why += f", after {self.damaged} damaged chunk(s) skipped"
         if what:
             self.warning = (
                 f"{self.path}: log is damaged at {what}{why}. "
