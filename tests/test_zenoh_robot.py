@@ -3,6 +3,7 @@ watchdog, stops and size checks against a fake camera on loopback."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import struct
 import threading
@@ -26,6 +27,7 @@ from topo_nav.io.zenoh_messages import (
     twist_for_step,
     yaw_of,
 )
+from topo_nav.navigation.robot import RobotSilent
 from topo_nav.ros2.images import image_from_ros
 from topo_nav.ros2.messages import stamp_of
 
@@ -299,6 +301,11 @@ def test_a_bad_frame_stops_the_robot_and_the_next_good_one_is_used(camera):
         obs = robot.observe()
         assert obs.image.shape == (16, 32, 3)
         assert robot.skipped.count == 1 and robot.stats()["skipped_frames"] == 1
+        # Silent after it: a robot that stopped, not one that sends bad frames (the skip
+        # was an earlier wait's)
+        robot.config = dataclasses.replace(robot.config, wait_timeout=0.3)
+        with pytest.raises(RobotSilent, match="the robot stopped publishing"):
+            robot.observe()
         # A drive twist already on its way when the bad frame came may still arrive;
         # then the robot stops, and stays stopped (no command since).
         after = [tw[1:] for tw in camera.twists if tw[0] > bad_at]
@@ -309,7 +316,6 @@ def test_a_bad_frame_stops_the_robot_and_the_next_good_one_is_used(camera):
 
 def test_no_images_times_out_with_a_clear_message(camera):
     from topo_nav.io.zenoh_messages import RobotTimeout
-    from topo_nav.navigation.robot import RobotSilent
 
     with robot_for(camera, wait_timeout=0.3) as robot:
         with pytest.raises(RobotTimeout, match="no image on /camera/image/compressed") as e:
@@ -370,7 +376,8 @@ def test_a_second_driver_of_the_command_topic_is_named(camera, caplog):
             assert first.other_drivers == {}
             with robot_for(camera, node_name="second_follower") as second:
                 deadline = time.monotonic() + 5
-                while not first.other_drivers and time.monotonic() < deadline:
+                while not (first.other_drivers and second.other_drivers):
+                    assert time.monotonic() < deadline, "no driver seen within 5 s"
                     time.sleep(0.02)
                 assert list(first.other_drivers.values()) == ["/second_follower"]
                 assert list(second.other_drivers.values()) == ["/topo_nav"]
@@ -385,3 +392,28 @@ def test_a_second_driver_of_the_command_topic_is_named(camera, caplog):
         "/second_follower also publishes /cmd_vel: its commands and ours both drive the robot",
         "/topo_nav also publishes /cmd_vel: its commands and ours both drive the robot",
     ]
+
+
+def test_stop_on_signals_notes_the_signals_and_raise_caught_exits_after() -> None:
+    """In the block a signal calls ``stop`` and is noted, a second too; nothing raises
+    until :func:`raise_caught`, which raises what the first one means; the handlers are
+    the caller's again after the block."""
+    import os
+    import signal
+
+    from topo_nav.errors import Terminated
+    from topo_nav.signals import raise_caught, stop_on_signals
+
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    stops: list[int] = []
+    with stop_on_signals(lambda: stops.append(1)) as caught:
+        os.kill(os.getpid(), signal.SIGTERM)
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.01)  # the handlers run in this thread at its next instruction
+    assert caught == [signal.SIGTERM, signal.SIGINT] and stops == [1, 1]
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+    with pytest.raises(Terminated):
+        raise_caught(caught)
+    with pytest.raises(KeyboardInterrupt):
+        raise_caught([signal.SIGINT])
+    raise_caught([])  # none came: nothing

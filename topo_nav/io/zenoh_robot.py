@@ -138,8 +138,7 @@ class ZenohRobot:
         self._watchdog_on = False
         self.node = Node(self.session, cfg.node_name, cfg.domain_id, distro=cfg.ros_distro)
         self._cmd = self.node.publisher(cfg.cmd_topic, TWIST, QoS(depth=10))
-        #: Other publishers of the command topic now (liveliness key -> node).
-        self.other_drivers: dict[str, str] = {}
+        self._drivers: dict[str, str] = {}  # other publishers of the command topic now
         self._drivers_seen: list[str] = []
         self.node.watch_publishers(cfg.cmd_topic, TWIST, self._on_driver)
         sensor = QoS(depth=5, reliability=2)
@@ -180,9 +179,9 @@ class ZenohRobot:
         would mix on the base, so say so once per node."""
         with self._lock:
             if not alive:
-                self.other_drivers.pop(key, None)
+                self._drivers.pop(key, None)
                 return
-            self.other_drivers[key] = node
+            self._drivers[key] = node
             if node in self._drivers_seen:
                 return
             self._drivers_seen.append(node)
@@ -191,6 +190,12 @@ class ZenohRobot:
             node,
             self.config.cmd_topic,
         )
+
+    @property
+    def other_drivers(self) -> dict[str, str]:
+        """The other publishers of the command topic now: liveliness key -> node."""
+        with self._lock:
+            return dict(self._drivers)
 
     def _on_info(self, payload: bytes, attachment: bytes | None) -> None:
         with contextlib.suppress(ValueError):
@@ -213,14 +218,16 @@ class ZenohRobot:
         Raises :class:`RobotTimeout` after ``wait_timeout`` seconds without a frame.
         """
         deadline = time.monotonic() + self.config.wait_timeout
+        skipped: list[str] = []  # this wait's frames that could not be used
         while True:  # a frame that cannot be used stops the robot; the next one is used
-            frame = self._next_frame(deadline)
+            frame = self._next_frame(deadline, skipped)
             try:
                 obs = observation_from(frame.msg_type, frame.payload, frame.arrival_ns)
                 self._check_size(obs.image)
             except BadFrame as exc:
                 self._zero_now()
                 self.skipped.skip(str(exc))
+                skipped.append(str(exc))
                 self._wrong_size = self._wrong_size + 1 if isinstance(exc, _WrongSize) else 0
                 if self._wrong_size >= WRONG_SIZE_FRAMES:  # a setting, not a glitch
                     raise InputError(f"{exc} ({self._wrong_size} frames in a row)") from None
@@ -228,20 +235,19 @@ class ZenohRobot:
             self._wrong_size = 0
             return obs
 
-    def _next_frame(self, deadline: float) -> Any:
+    def _next_frame(self, deadline: float, skipped: list[str]) -> Any:
         """The next frame newer than the last one taken; :class:`RobotTimeout` past
-        ``deadline``."""
+        ``deadline`` (saying why where this wait ``skipped`` frames)."""
         with self._lock:
             while self._frame is None or self._frame.seq <= self._used_seq:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     self._zero_now()
                     topic, wait = self.config.image_topic, self.config.wait_timeout
-                    n, why = self.skipped.count, self.skipped.first
-                    if n:  # it publishes, but nothing that can be used
+                    if skipped:  # it publishes, but nothing that can be used
                         raise RobotTimeout(
-                            f"no usable image on {topic} for {wait:.1f} s ({n} skipped, "
-                            f"the first: {why})"
+                            f"no usable image on {topic} for {wait:.1f} s ({len(skipped)} "
+                            f"skipped, the first: {skipped[0]})"
                         )
                     if self._used_seq:  # it published, then stopped
                         raise RobotTimeout(
@@ -316,7 +322,8 @@ class ZenohRobot:
             iv = np.asarray(self._intervals, dtype=np.float64)
         out: dict[str, Any] = {"frames": self._frames, "watchdog_stops": self.watchdog_stops}
         out["skipped_frames"] = self.skipped.count
-        out["other_drivers"] = list(self._drivers_seen)  # other publishers of the command topic
+        with self._lock:  # every other publisher of the command topic seen in the run
+            out["other_drivers"] = list(self._drivers_seen)
         if lat.size:
             out["latency_ms"] = {
                 "median": round(float(np.median(lat)), 2),
