@@ -175,3 +175,26 @@ def test_not_in_the_map_says_which_check_refused_the_candidates() -> None:
         f" (1 candidate(s) with the {plain.min_inliers} inliers the map needs failed its "
         "other checks: inliers spread round the view or a direction to home on)"
     )
+
+
+def test_localise_checks_every_image_size_before_the_first_is_localised(
+    tmp_path, monkeypatch, capsys
+) -> None:
+    """Images are read one at a time, but their sizes are read from their headers
+    first: a wrong one last costs no work on the others."""
+    from shared import APARTMENT_MAP
+
+    from topo_nav.mapping.localise import Localiser
+
+    calls: list[int] = []
+    monkeypatch.setattr(Localiser, "localise", lambda self, q, exclude=(): calls.append(1))
+    rng = np.random.default_rng(0)
+    paths = []
+    for name, (w, h) in (("a", (512, 256)), ("b", (512, 256)), ("c", (200, 100))):
+        path = tmp_path / f"{name}.png"
+        cv2.imwrite(str(path), rng.integers(0, 255, (h, w, 3), dtype=np.uint8))
+        paths.append(str(path))
+    assert main(["localise", "--map", str(APARTMENT_MAP), *paths]) == 2
+    err = capsys.readouterr().err
+    assert "c.png: a 200 x 100 image does not fit the camera's 512 x 256 pixels" in err
+    assert calls == []

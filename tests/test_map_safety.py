@@ -284,6 +284,7 @@ def test_the_demo_replay_file_is_checked_before_the_run(tmp_path, capsys, monkey
     cases = [
         (["--log", "d1.mcap", "--rrd", "d1.mcap"], "--rrd wants a .rrd path"),
         (["--log", "d2.rrd"], "is the run log's path (--log)"),
+        (["--log", "d5.rrd", "--rrd", "d5.rrd"], "--rrd d5.rrd: is the run log's path (--log)"),
         (["--log", "foo.mcap"], "foo.rrd: exists and is not a rerun recording"),
         (["--log", "d3.mcap", "--rrd", "out.txt"], "--rrd wants a .rrd path"),
         (["--log", "d4.mcap", "--rrd", "m/x.rrd"], "is the command's own input"),

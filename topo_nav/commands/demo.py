@@ -8,7 +8,6 @@ summary.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -87,7 +86,7 @@ def check_rrd_path(rrd: Path | None, log: Path | None, map_dir: Path, force: boo
     it is not given the log's path with ``.rrd`` (a default log's name is not known
     before the run: :func:`topo_nav.sim.demo.teach_and_repeat` checks that one itself)."""
     from ..errors import InputError
-    from ..files.atomic import check_output
+    from ..files.atomic import check_distinct, check_output
     from ..runlog.replay import RRD
 
     if rrd is None and log is None:
@@ -96,8 +95,8 @@ def check_rrd_path(rrd: Path | None, log: Path | None, map_dir: Path, force: boo
     path = rrd if rrd is not None else Path(log).with_suffix(".rrd")  # type: ignore[arg-type]
     if path.suffix != ".rrd":
         raise InputError(f"{flag} wants a .rrd path, got {path}")
-    if log is not None and os.path.realpath(path) == os.path.realpath(log):
-        raise InputError(f"{flag} {path}: is the run log's path (--log); give another")
+    if log is not None:
+        check_distinct(path, log, f"{flag} {path}: is the run log's path (--log); give another")
     check_output(path, flag, RRD, force=force, inputs=[map_dir], force_hint=FORCE_HINT)
 
 

@@ -131,7 +131,10 @@ def add_condition_arguments(p: argparse.ArgumentParser) -> None:
         help="repeat under a change from the teach run (repeatable): %(choices)s",
     )
     p.add_argument(
-        "--condition-seed", type=int, default=0, help="seed of the conditions' layout and motion"
+        "--condition-seed",
+        type=seed_arg,
+        default=0,
+        help="seed of the conditions' layout and motion",
     )
 
 

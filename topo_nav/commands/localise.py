@@ -52,9 +52,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _read(paths: list[Path], camera: Any = None) -> Iterator[Any]:
     """The images of ``paths``, one at a time (size-checked before decoding); with a
     ``camera``, each must have its size."""
-    from ..files.images import read_image
+    from ..files.images import image_file_size, read_image
     from ..vision.camera import check_image
 
+    for p in paths:  # every file's size from its header first: no work lost to the last
+        w, h = image_file_size(p)
+        fits = {(camera.width, camera.height), (camera.height, camera.width)} if camera else ()
+        if camera is not None and (w, h) not in fits:  # turned: EXIF may turn it back
+            raise InputError(
+                f"{p}: a {w} x {h} image does not fit the camera's {camera.width} x "
+                f"{camera.height} pixels"
+            )
     for p in paths:
         image = read_image(p)
         try:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 from pathlib import Path
 from typing import Any
 
@@ -193,8 +192,10 @@ def sweep_plan(args: argparse.Namespace) -> dict[str, Any]:
     if csv is not None and Path(csv).is_dir():
         raise InputError(f"--trials-csv {csv} is a directory; give a file name")
     log = getattr(args, "log", None)
-    if csv is not None and log is not None and os.path.realpath(csv) == os.path.realpath(log):
-        raise InputError(f"--trials-csv {csv}: is the run log's path (--log); give another")
+    if csv is not None and log is not None:
+        from ..files.atomic import check_distinct
+
+        check_distinct(csv, log, f"--trials-csv {csv}: is the run log's path (--log); give another")
     if csv is not None:  # an earlier trials CSV (its header starts "trial,seed,") only
         from ..files.atomic import OutputKind, check_output
 

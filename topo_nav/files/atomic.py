@@ -138,6 +138,13 @@ def check_not_input(
             raise InputError(f"{what}: is the command's own input; refusing to write over it")
 
 
+def check_distinct(path: str | os.PathLike[str], other: str | os.PathLike[str], what: str) -> None:
+    """:class:`InputError` (``what``: is ``other``'s path too) where two outputs of one
+    command are one file, links followed."""
+    if os.path.realpath(path) == os.path.realpath(other):
+        raise InputError(what)
+
+
 def check_output(
     path: str | os.PathLike[str],
     flag: str,

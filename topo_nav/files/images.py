@@ -345,9 +345,22 @@ def read_image(
     (default ``$TOPO_NAV_MAX_PIXELS`` or :data:`DEFAULT_MAX_PIXELS`).
     """
     p = Path(path)
+    limit = globals()["max_pixels"]() if max_pixels is None else int(max_pixels)
+    return decode_image(_image_bytes(p, limit), str(p), limit, grey)
+
+
+def image_file_size(path: str | os.PathLike[str]) -> tuple[int, int]:
+    """``(width, height)`` of an image file from its header, read as :func:`read_image`
+    reads it and with its errors, without decoding the pixels: to check a batch of
+    images before the work on the first."""
+    p = Path(path)
+    return image_size(_image_bytes(p, globals()["max_pixels"]()), str(p))
+
+
+def _image_bytes(p: Path, limit: int) -> bytes:
+    """The bytes of the image file ``p``, bounded by ``limit`` pixels; ``InputError``."""
     if p.is_dir():
         raise InputError(f"image {p} is a directory, not an image file")
-    limit = globals()["max_pixels"]() if max_pixels is None else int(max_pixels)
     try:
         size = check_input(p, "image").st_size
         if size > MAX_BYTES_PER_PIXEL * limit:
@@ -360,7 +373,7 @@ def read_image(
         raise InputError(f"image {p} not found") from None
     except OSError as exc:
         raise InputError(f"image {p}: cannot read it ({exc.strerror or exc})") from None
-    return decode_image(data, str(p), limit, grey)
+    return data
 
 
 class FrameSkips:

@@ -141,6 +141,7 @@ class MapBuilder:
         self._prev_odom: PoseXYZYaw | None = None
         self.runs: dict[str, int] = {}  # node -> teach run, when maps are merged
         self._odometry_at: dict[str, PoseXYZYaw] = {}  # this run's keyframes (not saved)
+        self._verifier: Verifier | None = None  # the map localiser's, made on first use
 
     def _odometry(self, frame: Frame) -> None:
         """Accumulate the odometry path length since the last keyframe."""
@@ -197,8 +198,10 @@ class MapBuilder:
         """Whether the map's localiser verifies ``snap`` at the last keyframe, as it would
         a query there."""
         assert self._last is not None
-        verifier = Verifier(self.map.localiser, self.config.vision, self.camera)
-        return verifier.verifies(snap, self._last[1])
+        loc = self.map.localiser
+        if self._verifier is None or self._verifier.config is not loc:  # a merge sets its own
+            self._verifier = Verifier(loc, self.config.vision, self.camera)
+        return self._verifier.verifies(snap, self._last[1])
 
     def add(self, frame: Frame, final: bool = False) -> KeyframeRecord:
         """Decide on one frame; returns (and reports) the decision.

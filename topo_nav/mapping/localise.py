@@ -229,7 +229,7 @@ class Localiser:
             node = self.index.node_ids[int(i)]
             match, rms, spread = self._verify_node(query, node)
             matches[node] = match.matches
-            ok_node, nfa = self._verifier.verdict(match, spread, view)
+            ok_node, nfa = self._verifier.judge(match, spread, view)
             rms_deg = math.degrees(rms)
             found.append(Candidate(node, float(scores[i]), match.inliers, ok_node, nfa, rms_deg))
         ok = [c for c in found if c.verified]

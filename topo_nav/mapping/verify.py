@@ -296,7 +296,7 @@ class Verifier:
         """The match, its inliers' RMS error and their sectors (:func:`verify_spread`)."""
         return verify_spread(query, target, self.vision, self.config, self.camera)
 
-    def verdict(
+    def judge(
         self, match: ViewMatch, inlier_sectors: int, query_sectors: int
     ) -> tuple[bool, float]:
         """``(verified, log10_nfa)`` of a :meth:`match` (:func:`accepted`)."""
@@ -308,7 +308,7 @@ class Verifier:
     def verifies(self, query: Snapshot, target: Snapshot) -> bool:
         """Whether ``target`` verifies as ``query``'s place."""
         match, _, sectors = self.match(query, target)
-        return self.verdict(match, sectors, view_sectors(query, self.config))[0]
+        return self.judge(match, sectors, view_sectors(query, self.config))[0]
 
 
 def strongest(s: Snapshot, k: int, tiles: TileConfig | None = None) -> Snapshot:

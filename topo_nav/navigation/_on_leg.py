@@ -153,10 +153,12 @@ class OnLeg(FollowerParts):
         run.bridge, run.bridge_tried = None, False
         run.chosen.pop(b, None)  # choose the target's closest experience afresh
 
-    def _end_leg(self, run: RunState, success: bool, reason: str) -> None:
+    def _end_leg(self, run: RunState, success: bool, reason: str, edge: bool = True) -> None:
+        """Record the leg; with ``edge``, in its edge's statistics too (a failure marks
+        the edge failed, or blocks it): False where the edge is not what failed."""
         leg = run.current
         run.legs.append(LegResult(leg.from_node, leg.to_node, success, leg.cycles, reason))
-        if leg.from_node is None:
+        if leg.from_node is None or not edge:
             return
         key = edge_key(leg.from_node, leg.to_node)
         s = run.stats.setdefault("-".join(key), EdgeStats())

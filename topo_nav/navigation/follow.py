@@ -225,10 +225,8 @@ class RouteFollower(OnLeg, Lost, Bridging, Experiences):
         try:
             return self._drive(run, start, rng)
         except RobotSilent as exc:  # mid-route: a run that did not arrive, legs kept
-            if run.leg is not None:
-                leg = run.current  # not the edge's failure: its statistics stay
-                silent = LegResult(leg.from_node, leg.to_node, False, leg.cycles, SILENT)
-                run.legs.append(silent)
+            if run.leg is not None:  # not the edge's failure: its statistics stay
+                self._end_leg(run, False, SILENT, edge=False)
             return self._finish(run, False, str(exc))
 
     def _drive(self, run: RunState, start: str | None, rng: np.random.Generator) -> FollowResult:

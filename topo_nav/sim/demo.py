@@ -107,7 +107,9 @@ def _replayed(log: Path, rrd_path: str | Path | None, fresh_log: bool, force: bo
     rrd_file = Path(rrd_path) if rrd_path is not None else log.with_suffix(".rrd")
     if rrd_path is None and fresh_log:
         try:
-            check_output(rrd_file, "the replay beside the log", RRD, force=force)
+            check_output(
+                rrd_file, "the replay beside the log", RRD, force=force, force_hint="left as it is"
+            )
         except InputError as exc:
             logging.getLogger("topo_nav").warning("%s; not replayed (topo-nav replay %s)", exc, log)
             return None
