@@ -158,22 +158,23 @@ def _render(m) -> np.ndarray:
 
 
 def test_not_in_the_map_says_which_check_refused_the_candidates() -> None:
-    """Candidates with the inliers the map needs, refused by its spread or direction
-    check, are not reported as short of inliers."""
-    from dataclasses import replace
-
+    """Candidates refused by the map's spread or direction check, which each candidate
+    names (``refused``), are not reported as short of inliers."""
     from topo_nav.commands.localise import _short_of
     from topo_nav.mapping.place_index import LocaliserConfig
 
-    seen = {"features": 900, "candidates": [{"inliers": 34}, {"inliers": 5}]}
+    def seen(*refused):
+        return {"features": 900, "candidates": [{"inliers": 30, "refused": r} for r in refused]}
+
     plain = LocaliserConfig()
-    assert _short_of(seen, plain) == (
-        f" (no candidate has the {plain.min_inliers} verified inliers the map needs)"
+    short = f" (no candidate has the {plain.min_inliers} verified inliers the map needs)"
+    assert _short_of(seen("inliers", "inliers"), plain) == short
+    assert _short_of(seen("inliers", "spread"), plain) == (
+        " (candidates with enough inliers were refused for inliers spread round the view)"
     )
-    spread = replace(plain, min_inlier_sectors=6, verify_direction=True)
-    assert _short_of(seen, spread) == (
-        f" (1 candidate(s) with the {plain.min_inliers} inliers the map needs failed its "
-        "other checks: inliers spread round the view or a direction to home on)"
+    assert _short_of(seen("direction", "spread"), plain) == (
+        " (candidates with enough inliers were refused for inliers spread round the view "
+        "or a direction to home on)"
     )
 
 

@@ -61,6 +61,7 @@ def test_a_candidate_with_no_direction_is_refused_only_by_the_rule(direction, in
     got = Localiser(m).localise(query)
     assert got.candidates[0].inliers == 80
     assert got.in_map is in_map
+    assert got.candidates[0].refused == (None if in_map else "direction")
     save_map(m, tmp_path / "m")
     assert load_map(tmp_path / "m").localiser.verify_direction is direction
 

@@ -70,6 +70,8 @@ def test_crowded_inliers_refused_spread_ones_accepted(seed):
         assert off.in_map and off.candidates[0].inliers >= 50  # true matches: all inliers
     assert not _localise(*crowded_views, 3).in_map
     assert not _localise(*crowded_views, 3).candidates[0].verified
+    assert _localise(*crowded_views, 3).candidates[0].refused == "spread"
+    assert _localise(*spread_views, 3).candidates[0].refused is None
     assert _localise(*spread_views, 3).in_map
     assert _localise(*spread_views, 8).in_map  # 60 inliers round a panorama
 

@@ -162,18 +162,19 @@ def _short_of(r: dict[str, Any], config: Any) -> str:
         return " (no features found in the image)"
     if not candidates:
         return " (no node of the map shares its visual words)"
+    why = {c.get("refused") for c in candidates}
+    other = [
+        text
+        for check, text in (
+            ("spread", "inliers spread round the view"),
+            ("direction", "a direction to home on"),
+        )
+        if check in why
+    ]
+    if other:  # candidates with the inliers the map asks for, refused by its other checks
+        return f" (candidates with enough inliers were refused for {' or '.join(other)})"
     if config.verify_rule != "min-inliers":
         return " (no candidate's inliers are more than chance)"
-    enough = [c for c in candidates if c["inliers"] >= config.min_inliers]
-    checks = [
-        *(["inliers spread round the view"] if config.min_inlier_sectors else []),
-        *(["a direction to home on"] if config.verify_direction else []),
-    ]
-    if enough and checks:  # the map's other checks refused them
-        return (
-            f" ({len(enough)} candidate(s) with the {config.min_inliers} inliers the map needs "
-            f"failed its other checks: {' or '.join(checks)})"
-        )
     return f" (no candidate has the {config.min_inliers} verified inliers the map needs)"
 
 

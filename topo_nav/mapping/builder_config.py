@@ -35,7 +35,7 @@ class MapBuilderConfig:
         ... as does one whose RMS separation-angle error exceeds this (degrees).
     keyframe_localisable : bool
         ... as does one the map's own localiser would not place at the last keyframe
-        (:func:`~topo_nav.mapping.verify.accepted`, with ``localiser``'s verification),
+        (:class:`~topo_nav.mapping.verify.Verifier`, with ``localiser``'s verification),
         so that every frame of the teach run is in the map by the map's own test. On
         the real TUM photographs set into 2048 x 1024 panoramas the two limits above
         left out frames that the stricter verification of XFeat's tiles placed nowhere

@@ -68,8 +68,9 @@ class Candidate(NamedTuple):
     """One ranked answer: a node, its index score in [0, 1], its inliers, whether they
     verify it (``LocaliserConfig.verify_rule``), their ``log10 NFA`` (the a-contrario
     number of false alarms, :func:`~topo_nav.core.acontrario.log10_nfa`; ``inf`` when
-    nothing could be tested) and their RMS separation-angle error in degrees (paper
-    Eq. 1-2; ``inf`` with too few), by which ``rank="rms"`` orders verified ones."""
+    nothing could be tested), their RMS separation-angle error in degrees (paper
+    Eq. 1-2; ``inf`` with too few), by which ``rank="rms"`` orders verified ones, and
+    ``refused``, which check refused an unverified one (:data:`~.verify.REFUSALS`)."""
 
     node: str
     score: float
@@ -77,6 +78,7 @@ class Candidate(NamedTuple):
     verified: bool = False
     log10_nfa: float = math.inf
     rms_deg: float = math.inf
+    refused: str | None = None  # the check that refused it (verify.REFUSALS), if one did
 
 
 @dataclass(frozen=True)
@@ -120,6 +122,7 @@ class Localisation:
                     "verified": bool(c.verified),
                     "log10_nfa": float(c.log10_nfa) if math.isfinite(c.log10_nfa) else None,
                     "rms_deg": float(c.rms_deg) if math.isfinite(c.rms_deg) else None,
+                    "refused": c.refused,
                 }
                 for c in self.candidates
             ],
@@ -229,9 +232,13 @@ class Localiser:
             node = self.index.node_ids[int(i)]
             match, rms, spread = self._verify_node(query, node)
             matches[node] = match.matches
-            ok_node, nfa = self._verifier.judge(match, spread, view)
+            refused, nfa = self._verifier.judge(match, spread, view)
             rms_deg = math.degrees(rms)
-            found.append(Candidate(node, float(scores[i]), match.inliers, ok_node, nfa, rms_deg))
+            found.append(
+                Candidate(
+                    node, float(scores[i]), match.inliers, refused is None, nfa, rms_deg, refused
+                )
+            )
         ok = [c for c in found if c.verified]
         rest = [c for c in found if not c.verified]
         ok.sort(key=lambda c: (-c.inliers, -c.score))

@@ -6,8 +6,9 @@ tile), by the features' own matching or by LighterGlue
 (``LocaliserConfig.verify_matcher``), and keeping the matches RANSAC fits with one
 epipolar geometry; :func:`verdict` says whether the inliers verify the candidate under
 ``LocaliserConfig.verify_rule``, and :func:`crowded` whether they crowd on one thing;
-:func:`accepted` is the whole judgement on one candidate view, which the localiser makes
-and the map builder asks of each frame it leaves out.
+:func:`refusal` is the whole judgement on one candidate view (the check that refuses it,
+or None), which :class:`Verifier` makes for the localiser and for the map builder's
+keyframe rule.
 """
 
 from __future__ import annotations
@@ -258,7 +259,13 @@ def view_sectors(query: Snapshot, config: LocaliserConfig) -> int:
     return azimuth_sectors(query.bearings, SECTORS) if config.min_inlier_sectors else 0
 
 
-def accepted(
+#: Why a candidate view is refused (:func:`refusal`): too few inliers (``min-inliers``),
+#: no more than chance gives (``a-contrario``), crowded on one side of the view, no
+#: direction to home on.
+REFUSALS = ("inliers", "chance", "spread", "direction")
+
+
+def refusal(
     match: ViewMatch,
     inlier_sectors: int,
     query_sectors: int,
@@ -266,21 +273,26 @@ def accepted(
     config: LocaliserConfig,
     threshold_deg: float,
     homing_camera: Camera | None = None,
-) -> tuple[bool, float]:
-    """``(verified, log10_nfa)`` of one candidate view: :func:`verdict` on the inliers of
-    ``match`` (:func:`verify_spread`, at :func:`verify_threshold` ``threshold_deg``), not
-    :func:`crowded` (``inlier_sectors`` of the ``query_sectors``, :func:`view_sectors`),
-    and, with a ``homing_camera`` (``config.verify_direction``), a direction to home on."""
+) -> tuple[str | None, float]:
+    """``(refused, log10_nfa)`` of one candidate view: the first check of
+    :data:`REFUSALS` it fails, None when it verifies. The checks: :func:`verdict` on the
+    inliers of ``match`` (:func:`verify_spread`, at :func:`verify_threshold`
+    ``threshold_deg``), not :func:`crowded` (``inlier_sectors`` of the
+    ``query_sectors``, :func:`view_sectors`), and, with a ``homing_camera``
+    (``config.verify_direction``), a direction to home on."""
     ok, nfa = verdict(match.matches, match.inliers, vision, config, threshold_deg)
-    ok = ok and not crowded(inlier_sectors, query_sectors, config)
-    if ok and homing_camera is not None:
-        ok = homes(match, homing_camera, config.seed)
-    return ok, nfa
+    if not ok:
+        return ("inliers" if config.verify_rule == "min-inliers" else "chance"), nfa
+    if crowded(inlier_sectors, query_sectors, config):
+        return "spread", nfa
+    if homing_camera is not None and not homes(match, homing_camera, config.seed):
+        return "direction", nfa
+    return None, nfa
 
 
 class Verifier:
     """A candidate view judged as the localiser judges it, set up once for a map: the
-    match (:func:`verify_spread`) and its verdict (:func:`accepted`) at the map's
+    match (:func:`verify_spread`) and its verdict (:func:`refusal`) at the map's
     threshold (:func:`verify_threshold`), with a direction to home on where
     ``config.verify_direction`` asks for one (``camera``'s gate). The localiser and the
     map builder's keyframe rule both judge with it."""
@@ -298,9 +310,9 @@ class Verifier:
 
     def judge(
         self, match: ViewMatch, inlier_sectors: int, query_sectors: int
-    ) -> tuple[bool, float]:
-        """``(verified, log10_nfa)`` of a :meth:`match` (:func:`accepted`)."""
-        return accepted(
+    ) -> tuple[str | None, float]:
+        """``(refused, log10_nfa)`` of a :meth:`match` (:func:`refusal`: None verifies)."""
+        return refusal(
             match, inlier_sectors, query_sectors, self.vision, self.config, self.threshold,
             self.homing_camera,
         )  # fmt: skip
@@ -308,7 +320,7 @@ class Verifier:
     def verifies(self, query: Snapshot, target: Snapshot) -> bool:
         """Whether ``target`` verifies as ``query``'s place."""
         match, _, sectors = self.match(query, target)
-        return self.judge(match, sectors, view_sectors(query, self.config))[0]
+        return self.judge(match, sectors, view_sectors(query, self.config))[0] is None
 
 
 def strongest(s: Snapshot, k: int, tiles: TileConfig | None = None) -> Snapshot:
