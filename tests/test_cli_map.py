@@ -126,7 +126,7 @@ def test_localise_images(built, capsys):
     res = _json(capsys, ["localise", "--map", str(built), str(img), "--json"])
     assert set(res) >= {"node", "score", "candidates", "in_map"}
     assert res["in_map"] and res["node"] == res["candidates"][0]["node"]
-    fields = {"node", "name", "score", "inliers", "verified", "log10_nfa", "rms_deg"}
+    fields = {"node", "name", "score", "inliers", "verified", "log10_nfa", "rms_deg", "refused"}
     assert all(set(c) == fields for c in res["candidates"])
     assert res["candidates"][0]["verified"] is True
     info = _json(capsys, ["map", "info", str(built), "--json"])

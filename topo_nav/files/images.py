@@ -354,7 +354,10 @@ def image_file_size(path: str | os.PathLike[str]) -> tuple[int, int]:
     reads it and with its errors, without decoding the pixels: to check a batch of
     images before the work on the first."""
     p = Path(path)
-    return image_size(_image_bytes(p, globals()["max_pixels"]()), str(p))
+    limit = globals()["max_pixels"]()
+    width, height = image_size(_image_bytes(p, limit), str(p))
+    check_size(width, height, str(p), limit)  # as decoding checks it
+    return width, height
 
 
 def _image_bytes(p: Path, limit: int) -> bytes:
