@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import socket
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -30,3 +31,14 @@ def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+def stop_server(server: subprocess.Popen, timeout: float = 30) -> tuple[str, str]:
+    """Terminate ``server`` and return its output; killed if it does not end within
+    ``timeout`` s (a test never leaves it behind)."""
+    server.terminate()
+    try:
+        return server.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        server.kill()
+        return server.communicate()

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from shared import free_port
+from shared import free_port, stop_server
 
 from topo_nav.errors import InputError
 
@@ -103,12 +103,7 @@ def test_record_a_map_while_the_test_drives_the_sim_robot(tmp_path):
         if recorder.poll() is None:
             recorder.kill()
             recorder.communicate()
-        server.terminate()
-        try:
-            serve_out, _ = server.communicate(timeout=30)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            serve_out, _ = server.communicate()
+        serve_out, _ = stop_server(server)
     assert recorder.returncode == 143, rec_err  # saved, then terminated as asked
     result = json.loads(rec_out)
     served = json.loads(serve_out)

@@ -136,7 +136,7 @@ def test_the_merged_map_is_followed_over_zenoh_to_a_named_place(halves, tmp_path
     import subprocess
     import sys
 
-    from shared import free_port
+    from shared import free_port, stop_server
     from test_sim_serve import ROOT
 
     from topo_nav.cli import main
@@ -168,12 +168,7 @@ def test_the_merged_map_is_followed_over_zenoh_to_a_named_place(halves, tmp_path
             ]
         )
     finally:
-        server.terminate()
-        try:
-            server.wait(timeout=30)
-        except subprocess.TimeoutExpired:  # never leave the server behind
-            server.kill()
-            server.wait()
+        stop_server(server)
     out = json.loads(capsys.readouterr().out)
     assert code == 0 and out["success"], out["reason"]
     assert out["goal"] == goal and out["goal_error_m"] < 0.25

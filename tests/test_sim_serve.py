@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from shared import APARTMENT_MAP, free_port
+from shared import APARTMENT_MAP, free_port, stop_server
 
 from topo_nav.sim.serve import ServeConfig, step_for_twist
 
@@ -102,6 +102,22 @@ sys.exit(main(sys.argv[1:]))
 """
 
 
+def _serve_and_run(
+    serve: list[str], client_args: list[str], timeout: float
+) -> tuple[subprocess.CompletedProcess, subprocess.Popen, str]:
+    """``topo-nav SERVE...`` in one process and ``python CLIENT_ARGS...`` in another;
+    the client's result, the server (terminated once the client is done, never left
+    behind) and the server's stderr."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    run = dict(cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    server = subprocess.Popen([sys.executable, "-m", "topo_nav", *serve], **run)
+    try:
+        client = subprocess.run([sys.executable, *client_args], timeout=timeout, **run)
+    finally:
+        _, err = stop_server(server)
+    return client, server, err
+
+
 def test_follow_a_route_across_two_processes_on_loopback(tmp_path):
     """``topo-nav sim serve`` in one process, ``topo-nav follow --robot zenoh`` in another;
     the follow (run log included) never imports rerun."""
@@ -116,20 +132,9 @@ def test_follow_a_route_across_two_processes_on_loopback(tmp_path):
         *("--robot", f"zenoh:{endpoint}", "--ground-truth-topic", "/ground_truth/pose"),
         *("--json", "--log", str(tmp_path / "follow.mcap")),
     ]
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    run = dict(cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    server = subprocess.Popen([sys.executable, "-m", "topo_nav", *serve], **run)
-    try:
-        t0 = time.monotonic()
-        client = subprocess.run([sys.executable, "-c", WATCHED, *follow], timeout=55, **run)
-        seconds = time.monotonic() - t0
-    finally:
-        server.terminate()
-        try:
-            _, err = server.communicate(timeout=30)
-        except subprocess.TimeoutExpired:  # never leave the server behind
-            server.kill()
-            _, err = server.communicate()
+    t0 = time.monotonic()
+    client, server, err = _serve_and_run(serve, ["-c", WATCHED, *follow], timeout=55)
+    seconds = time.monotonic() - t0
     assert client.returncode == 0, client.stderr[-3000:]
     assert "modules at exit: zenoh, topo_nav.navigation.follow; rerun: none" in client.stderr
     assert (tmp_path / "follow.mcap").stat().st_size > 0
@@ -164,18 +169,7 @@ def test_a_robot_that_stops_mid_route_ends_follow_as_a_run_that_did_not_arrive(t
         *("follow", "--map", str(MAP), "--goal", "30", "--start", "40"),  # 9 legs away
         *("--robot", f"zenoh:{endpoint}", "--json", "--no-log"),
     ]
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    run = dict(cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    server = subprocess.Popen([sys.executable, "-m", "topo_nav", *serve], **run)
-    try:
-        client = subprocess.run([sys.executable, "-m", "topo_nav", *follow], timeout=60, **run)
-    finally:
-        server.terminate()
-        try:
-            server.communicate(timeout=30)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            server.communicate()
+    client, _, _ = _serve_and_run(serve, ["-m", "topo_nav", *follow], timeout=60)
     assert client.returncode == 3, client.stderr[-3000:]
     out = json.loads(client.stdout)
     assert out["success"] is False
