@@ -101,6 +101,12 @@ def test_a_run_rejected_for_its_flags_writes_no_log(monkeypatch, tmp_path: Path,
     assert time.monotonic() - started < 2.0  # refused before the 500 trials ran
     (line,) = lines(capsys.readouterr().err)
     assert line.startswith("topo-nav: error: --log adir is a directory")
+    with pytest.raises(SystemExit) as stop:  # a directory not made yet, named as one
+        main(["sim", "homing", "--log", "newdir/"])
+    assert stop.value.code == 2
+    assert "newdir/ names a directory; give a file name such as newdir/run.mcap" in (
+        capsys.readouterr().err
+    )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["adir"]
 
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
+import os
 import sys
 import time
 from collections.abc import Iterable, Iterator
@@ -61,7 +62,7 @@ def add_log_arguments(parser: argparse.ArgumentParser) -> None:
     ex.add_argument(
         "--log",
         metavar="PATH",
-        type=Path,
+        type=log_file,
         default=None,
         help="write the run's MCAP log here (default: runs/<UTC time>-<command>.mcap)",
     )
@@ -70,6 +71,17 @@ def add_log_arguments(parser: argparse.ArgumentParser) -> None:
         group.add_argument(
             "--force", action="store_true", help="replace the earlier topo-nav run log at --log"
         )
+
+
+def log_file(text: str) -> Path:
+    """``--log``'s argparse type: a file's path; one written as a directory's (ending in
+    a slash, which ``Path`` would drop) is refused, not written as a file of that name."""
+    if text.endswith(("/", os.sep)):
+        raise argparse.ArgumentTypeError(
+            f"{text} names a directory; give a file name such as {text.rstrip('/' + os.sep)}"
+            "/run.mcap"
+        )
+    return Path(text)
 
 
 def check_log_path(
