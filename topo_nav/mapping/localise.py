@@ -65,20 +65,25 @@ if TYPE_CHECKING:
 
 
 class Candidate(NamedTuple):
-    """One ranked answer: a node, its index score in [0, 1], its inliers, whether they
-    verify it (``LocaliserConfig.verify_rule``), their ``log10 NFA`` (the a-contrario
-    number of false alarms, :func:`~topo_nav.core.acontrario.log10_nfa`; ``inf`` when
-    nothing could be tested), their RMS separation-angle error in degrees (paper
-    Eq. 1-2; ``inf`` with too few), by which ``rank="rms"`` orders verified ones, and
-    ``refused``, which check refused an unverified one (:data:`~.verify.REFUSALS`)."""
+    """One ranked answer: a node, its index score in [0, 1], its inliers, ``refused``,
+    the check of :data:`~.verify.REFUSALS` that refused it (None: it verifies, see
+    :attr:`verified`), their ``log10 NFA`` (the a-contrario number of false alarms,
+    :func:`~topo_nav.core.acontrario.log10_nfa`; ``inf`` when nothing could be tested)
+    and their RMS separation-angle error in degrees (paper Eq. 1-2; ``inf`` with too
+    few), by which ``rank="rms"`` orders verified ones."""
 
     node: str
     score: float
     inliers: int
-    verified: bool = False
+    refused: str | None = "inliers"
     log10_nfa: float = math.inf
     rms_deg: float = math.inf
-    refused: str | None = None  # the check that refused it (verify.REFUSALS), if one did
+
+    @property
+    def verified(self) -> bool:
+        """Whether the inliers verify the node (``LocaliserConfig.verify_rule`` and the
+        map's other checks): no check refused it."""
+        return self.refused is None
 
 
 @dataclass(frozen=True)
@@ -234,11 +239,7 @@ class Localiser:
             matches[node] = match.matches
             refused, nfa = self._verifier.judge(match, spread, view)
             rms_deg = math.degrees(rms)
-            found.append(
-                Candidate(
-                    node, float(scores[i]), match.inliers, refused is None, nfa, rms_deg, refused
-                )
-            )
+            found.append(Candidate(node, float(scores[i]), match.inliers, refused, nfa, rms_deg))
         ok = [c for c in found if c.verified]
         rest = [c for c in found if not c.verified]
         ok.sort(key=lambda c: (-c.inliers, -c.score))
