@@ -17,11 +17,12 @@ import pytest
 
 from topo_nav.core.bearings import planar_pair
 from topo_nav.core.snapshot import Snapshot
-from topo_nav.navigation import _on_leg as on_leg_module
 from topo_nav.navigation._run_state import RunState
 from topo_nav.navigation.follow import FollowConfig, RouteFollower
 from topo_nav.navigation.robot import Observation
 from topo_nav.records import CycleRecord, EventRecord, MapRecord
+from topo_nav.vision import camera_direction as camera_direction_module
+from topo_nav.vision.camera_direction import CameraDirection
 from topo_nav.vision.direction import NoDirection
 from topo_nav.vision.matching import ViewMatch
 
@@ -379,12 +380,12 @@ def test_leg_budget_marks_the_edge_failed():
 def test_epipolar_direction_is_chosen_by_configuration(monkeypatch):
     calls = []
 
-    def counting(match, method, rng, *args, **kwargs):
-        calls.append(method)
-        return estimate(match, method, rng, *args, **kwargs)
+    def counting(self, match, rng):
+        calls.append(self.method)
+        return estimate(self, match, rng)
 
-    estimate = on_leg_module.estimate_home_direction
-    monkeypatch.setattr(on_leg_module, "estimate_home_direction", counting)
+    estimate = CameraDirection.estimate
+    monkeypatch.setattr(CameraDirection, "estimate", counting)
     robot = FakeRobot(*NODES["0"], yaw=0.5)
     follower, _, _ = make(robot, FollowConfig(direction="epipolar"))
     result = follower.run("2", np.random.default_rng(9), start="0")
@@ -511,7 +512,7 @@ def test_no_direction_ends_in_recovery_not_motion(monkeypatch):
     # Every estimate answers "no direction": the robot never moves; after
     # no_direction_cycles blind cycles it stops, relocalises and replans, and the run
     # ends when the relocalisations run out.
-    monkeypatch.setattr(on_leg_module, "estimate_home_direction", _no_direction)
+    monkeypatch.setattr(camera_direction_module, "estimate_home_direction", _no_direction)
     robot = FakeRobot(*NODES["0"], yaw=0.0)
     start = robot.pose.copy()
     cfg = FollowConfig(
@@ -542,7 +543,7 @@ def test_a_short_spell_without_direction_waits_then_goes_on(monkeypatch, staged)
     from dataclasses import replace
 
     calls = []
-    estimate = on_leg_module.estimate_home_direction
+    estimate = camera_direction_module.estimate_home_direction
 
     def flaky(match, method, rng, *args, **kwargs):
         calls.append(1)
@@ -553,7 +554,7 @@ def test_a_short_spell_without_direction_waits_then_goes_on(monkeypatch, staged)
         d = estimate(match, method, rng, *args, **kwargs)
         return replace(d, confidence=replace(d.confidence, flags=("reversed (staged)",)))
 
-    monkeypatch.setattr(on_leg_module, "estimate_home_direction", flaky)
+    monkeypatch.setattr(camera_direction_module, "estimate_home_direction", flaky)
     robot = FakeRobot(*NODES["0"], yaw=0.5)
     cfg = FollowConfig(direction="epipolar", on_no_direction="recover", on_flagged="no-direction")
     follower, _, records = make(robot, cfg)
@@ -581,13 +582,13 @@ def test_the_follower_asks_its_cameras_gate_and_flags(monkeypatch):
     )
 
     seen = []
-    estimate = on_leg_module.estimate_home_direction
+    estimate = CameraDirection.estimate
 
-    def spy(match, method, rng, *args, **kwargs):
-        seen.append((kwargs["gate"], kwargs["flag"]))
-        return estimate(match, method, rng, *args, **kwargs)
+    def spy(self, match, rng):
+        seen.append((self.gate, self.flags))
+        return estimate(self, match, rng)
 
-    monkeypatch.setattr(on_leg_module, "estimate_home_direction", spy)
+    monkeypatch.setattr(CameraDirection, "estimate", spy)
     robot = FakeRobot(*NODES["0"], yaw=0.5)
     follower, _, _ = make(robot, FollowConfig(direction="epipolar", max_cycles=3))
     follower.run("2", np.random.default_rng(12), start="0")
@@ -598,20 +599,20 @@ def test_the_follower_asks_its_cameras_gate_and_flags(monkeypatch):
         robot = FakeRobot(*NODES["0"], yaw=0.5)
         follower = RouteFollower(FakeMap(NODES, EDGES), robot, VisionPerception(camera),
                                  nearest_node(robot))  # fmt: skip
-        assert follower.gate is gate_for(camera)
-        assert follower.flags == replace(flags_for(camera), max_rival_share=math.inf)
-        assert bool(follower.flags.flags(few)) is flagged, camera
+        assert follower.direction.gate is gate_for(camera)
+        assert follower.direction.flags == replace(flags_for(camera), max_rival_share=math.inf)
+        assert bool(follower.direction.flags.flags(few)) is flagged, camera
         wary = FollowConfig(on_flagged="no-direction")
         careful = RouteFollower(FakeMap(NODES, EDGES), robot, VisionPerception(camera),
                                 nearest_node(robot), wary)  # fmt: skip
-        assert careful.flags is flags_for(camera)
+        assert careful.direction.flags is flags_for(camera)
     assert math.isfinite(flags_for(Equirectangular(64, 32)).max_rival_share)
 
 
 def test_by_default_no_direction_falls_back_to_the_law(monkeypatch):
     # The default (on_no_direction="law"): every estimate answers "no direction", and
     # the robot homes on the paper's bisector law over the same verified matches.
-    monkeypatch.setattr(on_leg_module, "estimate_home_direction", _no_direction)
+    monkeypatch.setattr(camera_direction_module, "estimate_home_direction", _no_direction)
     robot = FakeRobot(*NODES["0"], yaw=0.5)
     follower, _, records = make(robot, FollowConfig(direction="epipolar"))
     result = follower.run("2", np.random.default_rng(12), start="0")
@@ -625,13 +626,13 @@ def test_a_flagged_direction_is_stepped_on_by_default(monkeypatch):
     # on_flagged="step" (the default, measured at night): the flags do not stop a step.
     from dataclasses import replace
 
-    estimate = on_leg_module.estimate_home_direction
+    estimate = camera_direction_module.estimate_home_direction
 
     def flagged(match, method, rng, *args, **kwargs):
         d = estimate(match, method, rng, *args, **kwargs)
         return replace(d, confidence=replace(d.confidence, flags=("reversed (staged)",)))
 
-    monkeypatch.setattr(on_leg_module, "estimate_home_direction", flagged)
+    monkeypatch.setattr(camera_direction_module, "estimate_home_direction", flagged)
     robot = FakeRobot(*NODES["0"], yaw=0.5)
     follower, _, _ = make(robot, FollowConfig(direction="epipolar", on_no_direction="recover"))
     result = follower.run("2", np.random.default_rng(12), start="0")
@@ -821,7 +822,7 @@ def test_a_bug_in_the_estimator_stops_the_run_instead_of_being_recovered(monkeyp
     def broken(match, method, rng, *args, **kwargs):
         raise ValueError("index 7 is out of bounds (staged bug)")
 
-    monkeypatch.setattr(on_leg_module, "estimate_home_direction", broken)
+    monkeypatch.setattr(camera_direction_module, "estimate_home_direction", broken)
     robot = FakeRobot(*NODES["0"], yaw=0.0)
     cfg = FollowConfig(direction="epipolar", on_no_direction="recover")
     follower, _, _ = make(robot, cfg)

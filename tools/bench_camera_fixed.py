@@ -43,15 +43,8 @@ from topo_nav.sim.floorplan import make_world
 from topo_nav.sim.render import render
 from topo_nav.sim.vision_homing import VisionTrialConfig, homing_robot, sample_start_home
 from topo_nav.vision.camera import Equirectangular
-from topo_nav.vision.direction import (
-    DirectionConfig,
-    NoDirection,
-    best_method_for,
-    direction_config_for,
-    estimate_home_direction,
-    flags_for,
-    gate_for,
-)
+from topo_nav.vision.camera_direction import CameraDirection
+from topo_nav.vision.direction import NoDirection
 from topo_nav.vision.matching import match_snapshots, snapshot_from_image, vision_config_for
 
 SIZE = (1024, 512)
@@ -132,14 +125,13 @@ def run(
     """Each pair's row: error (deg), flagged, still matches, matches dropped as fixed."""
     cam = Equirectangular(*SIZE)
     vision = vision_config_for(cam)
-    direction = DirectionConfig()  # the follower's
+    direction = CameraDirection.for_camera(cam)  # the follower's
     if path == "homing-vector":
         vision = dataclasses.replace(vision, planar=False)
-        direction = direction_config_for(cam, vision)
+        direction = CameraDirection.for_camera(cam, vision)
     vision = dataclasses.replace(vision, drop_camera_fixed=check)
     if mask:
         vision = dataclasses.replace(vision, mask_rectangles=body_mask(below_deg))
-    method = best_method_for(cam)
     poses = poses_of(kind, n, seed)
     out = []
     for k, (a, b) in enumerate(views(kind, n, seed, below_deg)):
@@ -150,9 +142,7 @@ def run(
         c = current.bearings[m.pairs[:, 0]]
         still = int(still_matches(c, home.bearings[m.pairs[:, 1]]).sum())
         try:
-            est = estimate_home_direction(
-                m, method, rng, direction, gate=gate_for(cam), flag=flags_for(cam)
-            )
+            est = direction.estimate(m, rng)
         except NoDirection:
             out.append((NO_ANSWER, False, still))
             continue

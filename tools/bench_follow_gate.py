@@ -30,6 +30,7 @@ import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -107,7 +108,8 @@ def steps(pano: TumPanoramas) -> dict[str, list[tuple[float, bool]]]:
             if gate is None:
                 hs = law
             else:
-                follower.gate = gate  # the camera's by default (RouteFollower)
+                # the camera's gate by default (RouteFollower)
+                follower.direction = dataclasses.replace(follower.direction, gate=gate)
                 hs = follower._homing(match, np.random.default_rng([i, j, 1]))
             if hs is None or not np.any(hs.step):
                 continue  # too few matches, or arrived: no step either way

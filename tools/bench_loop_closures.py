@@ -49,13 +49,8 @@ from topo_nav.mapping.closure_checks import (  # noqa: E402
     odometry_way,
 )
 from topo_nav.vision.camera import Equirectangular  # noqa: E402
-from topo_nav.vision.direction import (  # noqa: E402
-    NoDirection,
-    best_method_for,
-    estimate_home_direction,
-    flags_for,
-    gate_for,
-)
+from topo_nav.vision.camera_direction import CameraDirection  # noqa: E402
+from topo_nav.vision.direction import NoDirection  # noqa: E402
 from topo_nav.vision.matching import (  # noqa: E402
     ViewMatch,
     match_snapshots,
@@ -153,13 +148,7 @@ def odometry_rows(data: Path, config: MapBuilderConfig, size: int = 2048) -> lis
         vm = match_snapshots(snaps[i], snaps[j], np.random.default_rng(config.seed), teach)
         flagged = False
         try:
-            home = estimate_home_direction(
-                vm,
-                best_method_for(cam),
-                np.random.default_rng(config.seed),
-                gate=gate_for(cam),
-                flag=flags_for(cam),
-            )
+            home = CameraDirection.for_camera(cam).estimate(vm, np.random.default_rng(config.seed))
             got = math.atan2(home.vector[1], home.vector[0])
             error = abs(math.degrees(math.remainder(got - odometry_way(a, b), math.tau)))
             flagged = bool(home.confidence.flags)

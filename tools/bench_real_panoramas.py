@@ -52,14 +52,10 @@ from tools.kit import Benchmark, table  # noqa: E402
 from topo_nav.core.snapshot import Snapshot  # noqa: E402
 from topo_nav.progress import progress  # noqa: E402
 from topo_nav.vision.camera import Camera, Equirectangular, fisheye150  # noqa: E402
+from topo_nav.vision.camera_direction import CameraDirection  # noqa: E402
 from topo_nav.vision.confidence import WRONG_ANSWER_CHECKS, ConfidenceGate  # noqa: E402
 from topo_nav.vision.direction import (  # noqa: E402
-    DirectionConfig,
     NoDirection,
-    best_method_for,
-    direction_config_for,
-    estimate_home_direction,
-    flags_for,
     gate_for,
 )
 from topo_nav.vision.features import FeatureConfig  # noqa: E402
@@ -130,18 +126,20 @@ def answers(
     ``vision`` and ``gate``; a refused pair is estimated again ungated, for its error."""
     cam = pano.camera
     vision = dataclasses.replace(vision, planar=False)  # as homing-vector verifies
-    method = best_method_for(cam, planar=True)
-    direction = direction_config_for(cam, vision)  # as homing-vector calls at home
+    policy = dataclasses.replace(
+        CameraDirection.for_camera(cam, vision), gate=gate
+    )  # homing-vector's
+    free = dataclasses.replace(policy, gate=None)
     out = []
     for i, j in pano.pairs:
         match = match_snapshots(views[i], views[j], np.random.default_rng([i, j]), vision)
         seed = [i, j, 1]
         try:
-            est = _estimate(match, method, seed, gate, cam, direction)
+            est = policy.estimate(match, np.random.default_rng(seed))
         except NoDirection as exc:
             try:
                 ungated = angle_deg(
-                    _estimate(match, method, seed, None, cam, direction).vector, pano.truth(i, j)
+                    free.estimate(match, np.random.default_rng(seed)).vector, pano.truth(i, j)
                 )
             except NoDirection:
                 ungated = None
@@ -154,13 +152,6 @@ def answers(
         err = angle_deg(est.vector, pano.truth(i, j))  # the gate does not change the answer
         out.append(Answer(err, "", err, bool(est.confidence.flags), match.matches))
     return out
-
-
-def _estimate(match, method: str, seed: list[int], gate: ConfidenceGate | None, cam: Camera,
-              direction: DirectionConfig):  # type: ignore[no-untyped-def]  # fmt: skip
-    """``homing-vector``'s estimate of ``match`` under ``gate`` (None: ungated), seeded."""
-    rng = np.random.default_rng(seed)
-    return estimate_home_direction(match, method, rng, direction, gate=gate, flag=flags_for(cam))
 
 
 def summary(name: str, outs: list[Answer], features: int) -> list[str]:

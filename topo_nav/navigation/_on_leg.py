@@ -8,7 +8,7 @@ import numpy as np
 from ..core.bearings import planar_pair
 from ..core.homing import HomingStep, agreeing_landmarks
 from ..core.snapshot import Snapshot
-from ..vision.direction import NoDirection, estimate_home_direction
+from ..vision.confidence import NoDirection
 from ..vision.matching import MIN_BISECTOR, ViewMatch
 from ._follow_config import BISECTOR
 from ._leg import Arrive, Continue, Fail, Leg, NextView, Switch, checks_next, leg_decision
@@ -52,9 +52,7 @@ class OnLeg(FollowerParts):
         if cfg.direction in BISECTOR or hs.arrived:
             return hs
         try:
-            home = estimate_home_direction(
-                match, cfg.direction, rng, gate=self.gate, flag=self.flags
-            )
+            home = self.direction.estimate(match, rng)
             if home.confidence.flags and cfg.on_flagged == "no-direction":
                 raise NoDirection("; ".join(home.confidence.flags), home.confidence)
         except NoDirection:

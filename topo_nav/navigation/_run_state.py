@@ -16,7 +16,7 @@ from ..core.homing import HomingController, HomingStep
 from ..core.snapshot import Snapshot
 from ..records import EventRecord, Observer
 from ..records import PoseXYZYaw as Pose
-from ..vision.confidence import ConfidenceGate, FlagChecks
+from ..vision.camera_direction import CameraDirection
 from ._follow_config import FollowConfig
 from ._leg import Leg
 from .perception import Perception, Relocaliser
@@ -160,8 +160,7 @@ class FollowerParts:
     ground_truth: Callable[[], Pose] | None
     node_poses: Callable[[str], Pose | None] | None
     controller: HomingController
-    gate: ConfidenceGate
-    flags: FlagChecks
+    direction: CameraDirection
     planner: Planner
 
     def _event(self, run: RunState, kind: str, text: str, level: str = "info", **data: Any) -> None:

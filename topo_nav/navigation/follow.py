@@ -63,7 +63,7 @@ from ..errors import InputError
 from ..mapping.topomap import map_record
 from ..records import CycleRecord, Observer, ignore
 from ..records import PoseXYZYaw as Pose
-from ..vision.confidence import DEFAULT_FLAGS, DEFAULT_GATE, flags_for, gate_for
+from ..vision.camera_direction import CameraDirection
 from ..vision.features import check_map_kind
 from ..vision.matching import ViewMatch, with_threads
 from ._bridging import Bridging
@@ -110,11 +110,12 @@ class RouteFollower(OnLeg, Lost, Bridging, Experiences):
     perception
         Images to views and verified matches (:class:`Perception`). Its ``camera``, where
         it has one (:class:`VisionPerception`), gives the direction's confidence gate
-        and flags (:func:`~topo_nav.vision.confidence.gate_for`,
-        :func:`~topo_nav.vision.confidence.flags_for`, as ``homing-vector``'s, without
-        the search for a reversed rival where ``config.on_flagged`` steps on a flagged
-        answer all the same: 13 ms of a 1024 x 512 panorama's direction that would change
-        no step, ``tools/bench_gate.py``); else the defaults.
+        and flags (:meth:`~topo_nav.vision.camera_direction.CameraDirection.for_camera`, as
+        ``homing-vector``'s, without the search for a reversed rival where
+        ``config.on_flagged`` steps on a flagged answer all the same: 13 ms of a
+        1024 x 512 panorama's direction that would change no step,
+        ``tools/bench_gate.py``); else the defaults. The estimator is
+        ``config.direction``.
     relocaliser
         One image to a node id or None (the localiser).
     config
@@ -154,12 +155,18 @@ class RouteFollower(OnLeg, Lost, Bridging, Experiences):
         self.node_poses = node_poses
         self.controller = HomingController(self.config.homing)
         camera = getattr(perception, "camera", None)  # stand-ins in tests have none
-        self.gate = DEFAULT_GATE if camera is None else gate_for(camera)
-        flags = DEFAULT_FLAGS if camera is None else flags_for(camera)
-        if self.config.on_flagged == "step" and math.isfinite(flags.max_rival_share):
+        method = self.config.direction
+        policy = (
+            CameraDirection(method)
+            if camera is None
+            else CameraDirection.for_camera(camera, method=method)
+        )
+        flags = policy.flags
+        if self.config.on_flagged == "step" and flags and math.isfinite(flags.max_rival_share):
             # a flag changes no step: spare the search for a reversed rival
             flags = dataclasses.replace(flags, max_rival_share=math.inf)
-        self.flags = flags
+            policy = dataclasses.replace(policy, flags=flags)
+        self.direction: CameraDirection = policy
         self.planner = Planner(topomap.graph, self.config.planner, blocked={*blocked})
         built, used = getattr(topomap, "vision", None), getattr(perception, "config", None)
         if built is not None and used is not None:  # real images: one kind of features

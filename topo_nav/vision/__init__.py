@@ -22,6 +22,7 @@ __all__, __getattr__, __dir__ = lazy_exports(
             "thumbnail",
             "vision_config_for",
         ),
+        ".camera_direction": ("CameraDirection",),
         ".direction": (
             "METHODS",
             "Confidence",
