@@ -78,3 +78,21 @@ def test_a_policy_refuses_what_its_gate_refuses():
     free = dataclasses.replace(policy, gate=None, flags=None)
     assert free.estimate(match, np.random.default_rng(0)).confidence.flags == ()
 
+
+@pytest.mark.parametrize("method", ["planar-2pt", "planar-2pt-refined"])
+def test_the_upright_solvers_count_inliers_within_the_configured_threshold(method):
+    # bearings off by up to 0.5 deg: a 0.2 deg threshold keeps fewer of them than 1 deg
+    match = _match(np.random.default_rng(3))
+    rng = np.random.default_rng(8)
+    noisy = match.current.bearings + rng.uniform(-1, 1, match.current.bearings.shape) * 0.006
+    noisy /= np.linalg.norm(noisy, axis=1, keepdims=True)
+    match = dataclasses.replace(match, current=dataclasses.replace(match.current, bearings=noisy))
+    counts = [
+        estimate_home_direction(
+            match, method, np.random.default_rng(0), DirectionConfig(threshold_deg=deg), gate=None
+        ).inliers
+        for deg in (0.2, 1.0)
+    ]
+    assert counts[0] < 0.8 * counts[1] and counts[1] >= 110
+    with pytest.raises(ValueError, match="threshold_deg must be a positive number"):
+        DirectionConfig(threshold_deg=0.0)

@@ -373,21 +373,25 @@ def with_rival_share(
     vector: NDArray[np.float64],
     seed: int | Sequence[int],
     flag: FlagChecks,
+    threshold_deg: float = 1.0,
 ) -> Confidence:
     """``c`` with the :attr:`Confidence.rival_share` that ``flag`` asks for, of the upright
     answer ``(rotation, vector)`` to matched bearings ``current``, ``home``. ``seed`` (an
     entropy of ``numpy.random.default_rng``) seeds the search, which looks for a rival as
     strong as ``flag.max_rival_share``; none below ``flag.rival_min_parallax_deg`` of its
-    inliers' parallax."""
+    inliers' parallax. Inliers lie within ``threshold_deg`` of a pose's epipolar
+    geometry, as the answer's did (``DirectionConfig.threshold_deg``)."""
     if not math.isfinite(flag.max_rival_share):
         return c
-    if not inlier_parallax_deg(rotation, vector, current, home) >= flag.rival_min_parallax_deg:
+    parallax = inlier_parallax_deg(rotation, vector, current, home, threshold_deg)
+    if not parallax >= flag.rival_min_parallax_deg:
         return c
     heading = math.atan2(float(vector[1]), float(vector[0]))
     rng = np.random.default_rng(seed)
     share = reversed_rival_share(
-        current, home, heading, c.inliers, rng, at_least=flag.max_rival_share
-    )
+        current, home, heading, c.inliers, rng, at_least=flag.max_rival_share,
+        threshold_deg=threshold_deg,
+    )  # fmt: skip
     return replace(c, rival_share=share)
 
 

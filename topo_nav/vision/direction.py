@@ -119,6 +119,11 @@ class DirectionConfig:
     five_point_threshold_deg : float
         Five-point RANSAC's threshold on the normalised image plane (0.1 degrees is
         about one pixel at a focal length of 550 pixels).
+    threshold_deg : float
+        The upright solvers' inlier threshold on the angular epipolar residual
+        (degrees): ``"planar-2pt"``'s LO-MSAC, ``"planar-2pt-refined"``'s levelling
+        and its backward search, and the reversed rival the flags look for; the 1 deg
+        that views' matches are verified within (``VisionConfig.threshold_deg``).
     relevel_rounds : int
         ``"planar-2pt-refined"``'s rounds of levelling the views by the refined pose and
         solving upright again (:func:`topo_nav.core.unlevel.unlevel_refinement`); 0
@@ -129,12 +134,13 @@ class DirectionConfig:
     weighting: str = "linear"
     at_home_deg: float = 0.1
     five_point_threshold_deg: float = 0.1
+    threshold_deg: float = 1.0
     relevel_rounds: int = RELEVEL_ROUNDS
 
     def __post_init__(self) -> None:
         if self.weighting not in ("linear", "cosine"):
             raise ValueError(f"weighting must be 'linear' or 'cosine', got {self.weighting!r}")
-        for name in ("at_home_deg", "five_point_threshold_deg"):
+        for name in ("at_home_deg", "five_point_threshold_deg", "threshold_deg"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
@@ -273,12 +279,12 @@ def _five_point(match: ViewMatch, rng: np.random.Generator, config: DirectionCon
 
 
 def _upright(
-    match: ViewMatch, rng: np.random.Generator, method: str
+    match: ViewMatch, rng: np.random.Generator, method: str, threshold_deg: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], PlanarEstimate]:
     """Every descriptor match's bearings and their upright planar pose (``NoDirection``
     if none)."""
     c, h = match.matched_current_bearings, match.matched_home_bearings
-    e = estimate_planar(c, h, rng) if len(c) >= 3 else None
+    e = estimate_planar(c, h, rng, threshold_deg=threshold_deg) if len(c) >= 3 else None
     if e is None:
         raise NoDirection(f"{method} homing found no pose in {len(c)} matches")
     return c, h, e
@@ -295,13 +301,15 @@ def _upright_answer(c: NDArray[np.float64], h: NDArray[np.float64], e: PlanarEst
 def _planar_two_point(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
     if match.unlevel:  # the views are not level with each other: no upright model fits
         return _epipolar(match, rng, config)
-    return _upright_answer(*_upright(match, rng, "planar-2pt"))
+    return _upright_answer(*_upright(match, rng, "planar-2pt", config.threshold_deg))
 
 
 def _planar_refined(match: ViewMatch, rng: np.random.Generator, config: DirectionConfig) -> _Pose:
     # An unlevel match too: the refinement frees the tilt and height the level check saw.
-    c, h, e = _upright(match, rng, "planar-2pt-refined")
-    refined = unlevel_refinement(e, c, h, rng, rounds=config.relevel_rounds)
+    c, h, e = _upright(match, rng, "planar-2pt-refined", config.threshold_deg)
+    refined = unlevel_refinement(
+        e, c, h, rng, threshold_deg=config.threshold_deg, rounds=config.relevel_rounds
+    )
     if refined is None:  # the upright pose stands: planar-2pt's answer
         return _upright_answer(c, h, e)
     R, t, fit = refined
@@ -402,7 +410,7 @@ def estimate_home_direction(
         if method in UPRIGHT_METHODS and not (match.unlevel and method == "planar-2pt"):
             seed = zlib.crc32(np.ascontiguousarray(match.pairs).tobytes())  # one verdict a match
             c, h = match.matched_current_bearings, match.matched_home_bearings
-            conf = with_rival_share(conf, c, h, R, np.asarray(v), seed, flag)
+            conf = with_rival_share(conf, c, h, R, np.asarray(v), seed, flag, config.threshold_deg)
         conf = replace(conf, flags=flag.flags(conf))
     vector = np.asarray(v, dtype=np.float64) / norm
     return HomeDirection(vector, False, method, conf.inliers, parallax, conf, R)
@@ -457,6 +465,7 @@ def backward_deg(
         levelled = levelled_upright(
             R.T, -(R.T @ t) / np.linalg.norm(t),
             back.matched_current_bearings, back.matched_home_bearings, rng,
+            threshold_deg=config.threshold_deg,
         )  # fmt: skip
     if levelled is not None:
         R_b, t_b = levelled
