@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from topo_nav.core import epipolar, planar
-from topo_nav.core.refinement import _expm, _forms, _moved, _sampson, _tangent
+from topo_nav.core.refinement import _forms, _moved, _sampson, _tangent, rotation_from_vector
 from topo_nav.vision import features as feats
 from topo_nav.vision import xfeat
 from topo_nav.vision.features import FeatureConfig, Features, match_features
@@ -198,7 +198,7 @@ def _sampson_by_definition(R, t, current, home):
 def test_sampson_residuals_and_jacobian_are_the_definition_and_its_differences() -> None:
     rng = np.random.default_rng(5)
     c, h = _bearings(rng, 301), _bearings(rng, 301)
-    R = _expm(rng.standard_normal(3))
+    R = rotation_from_vector(rng.standard_normal(3))
     t = rng.standard_normal(3)
     t /= np.linalg.norm(t)
     basis = _tangent(t)

@@ -286,12 +286,12 @@ def test_a_map_keeps_its_own_feature_settings(tmp_path) -> None:
     import dataclasses
     import json
 
-    from topo_nav.mapping._load import _plain, vision_from_json
+    from topo_nav.mapping._load import plain_json, vision_from_json
     from topo_nav.vision.matching import vision_config_for
 
     path = tmp_path / "map.json"
     new = vision_config_for(Equirectangular(1024, 512))
-    written = json.loads(json.dumps(_plain(dataclasses.asdict(new))))
+    written = json.loads(json.dumps(plain_json(dataclasses.asdict(new))))
     assert written["tiles"]["fov_deg"] == 90.0 and written["features"]["detector"] == "xfeat"
     assert written["features"]["ratio"] == 1.0  # stored as the number it resolved to
     assert vision_from_json(written, path) == new

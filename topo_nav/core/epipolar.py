@@ -105,7 +105,7 @@ def _planar_from_coeffs(v: NDArray[np.float64]) -> NDArray[np.float64]:
     return E
 
 
-def _planar_rows(c: NDArray[np.float64], h: NDArray[np.float64]) -> NDArray[np.float64]:
+def planar_rows(c: NDArray[np.float64], h: NDArray[np.float64]) -> NDArray[np.float64]:
     """The planar epipolar constraint's rows ``(..., 4)`` over ``(E02, E12, E20, E21)``
     for bearing pairs ``(..., 3)``."""
     return np.stack(
@@ -121,7 +121,7 @@ def _planar_rows(c: NDArray[np.float64], h: NDArray[np.float64]) -> NDArray[np.f
 
 def _solve_planar(c: NDArray[np.float64], h: NDArray[np.float64]) -> NDArray[np.float64]:
     """Linear planar essential matrices from batches ``(K, n, 3)``, n >= 3."""
-    return _planar_from_coeffs(_null_vectors(_planar_rows(c, h)))
+    return _planar_from_coeffs(_null_vectors(planar_rows(c, h)))
 
 
 def estimate_essential(
@@ -183,7 +183,7 @@ def _dot3(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]
     return out
 
 
-def _sample_indices(rng: np.random.Generator, n: int, k: int, size: int) -> NDArray[np.intp]:
+def sample_indices(rng: np.random.Generator, n: int, k: int, size: int) -> NDArray[np.intp]:
     """``k`` rows of ``size`` distinct indices in ``[0, n)``."""
     return np.argsort(rng.random((k, n)), axis=1)[:, :size] if n <= 64 else _draw(rng, n, k, size)
 
@@ -267,7 +267,7 @@ def reject_outliers(
     needed, done = int(max_iterations), 0
     while done < needed:
         k = min(_CHUNK, needed - done)
-        idx = _sample_indices(rng, n, k, size)
+        idx = sample_indices(rng, n, k, size)
         E = solve(c[idx], h[idx])
         if n > 2 * _PREVIEW:  # score on a random subset first, in full only the best few
             sub = rng.choice(n, _PREVIEW, replace=False)
@@ -279,7 +279,7 @@ def reject_outliers(
         if cost[j] < best_cost:
             best_cost, best_E = cost[j], E[j]
             w = float(np.mean(r[j] < thr))
-            needed = min(int(max_iterations), _iterations_for(w, size, confidence))
+            needed = min(int(max_iterations), ransac_iterations(w, size, confidence))
         done += k
 
     E_fit = best_E
@@ -316,7 +316,7 @@ def _behind(
     return wide & ~((dc > 0) & (dh > 0))
 
 
-def _iterations_for(inlier_ratio: float, size: int, confidence: float) -> int:
+def ransac_iterations(inlier_ratio: float, size: int, confidence: float) -> int:
     """Samples needed to draw one all-inlier sample with probability ``confidence``."""
     p = inlier_ratio**size
     if p <= 0.0:

@@ -26,18 +26,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .epipolar import (
-    _iterations_for,
-    _planar_rows,
-    _sample_indices,
     check_bearing_pair,
     check_ransac_settings,
     cheirality_votes,
+    planar_rows,
+    ransac_iterations,
+    sample_indices,
     triangulated_depths,
 )
 from .seeding import check_generator
 
 MIN_SAMPLE = 2
-_BATCH = 64  # samples drawn per batch (up to two hypotheses each)
+SAMPLE_BATCH = 64  # samples drawn per batch (up to two hypotheses each)
 #: Gauss-Newton steps: half of it at each of a local optimisation's three thresholds (9 in
 #: all), three times it in the final polish.
 _LO_STEPS = 6
@@ -77,7 +77,7 @@ def solve_two_point(
     complex) or is degenerate. ``phi`` is defined up to ``pi`` (the sign of ``t``).
     """
     c, h = current, home
-    A = _planar_rows(c, h)  # (K, 2, 4): rows times (E02, E12, E20, E21)
+    A = planar_rows(c, h)  # (K, 2, 4): rows times (E02, E12, E20, E21)
     n = np.linalg.svd(A, full_matrices=True)[2][:, 2:]  # (K, 2, 4) null-space basis
     q = n * np.array([1.0, 1.0, -1.0, -1.0])
     q00 = np.sum(q[:, 0] * n[:, 0], axis=1)
@@ -196,7 +196,7 @@ def _gauss_newton(
     return theta, phi, JtJ
 
 
-def _local_optimisation(
+def local_optimisation(
     theta: float, phi: float, c: NDArray[np.float64], h: NDArray[np.float64], thr: float
 ) -> tuple[float, float]:
     """Gauss-Newton with a threshold shrinking from three times ``thr`` to ``thr``.
@@ -231,7 +231,7 @@ def _distinct(
     return np.asarray(kept, dtype=np.intp)
 
 
-def _sign_flips(
+def sign_flips(
     theta: NDArray[np.float64],
     phi: NDArray[np.float64],
     c: NDArray[np.float64],
@@ -272,11 +272,11 @@ def _cheiral_cost(
     r: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """MSAC cost ``(K,)`` and residuals ``(K, N)`` (``r``: the plain ones, when known)
-    with the rows cheirality rules out as outliers (:func:`_sign_flips`): never
+    with the rows cheirality rules out as outliers (:func:`sign_flips`): never
     below the plain cost."""
     if r is None:
         r = np.abs(signed_residuals(theta, phi, c, h))
-    r = np.where(_sign_flips(theta, phi, c, h, r, thr, min_cos)[1], thr, r)
+    r = np.where(sign_flips(theta, phi, c, h, r, thr, min_cos)[1], thr, r)
     return np.minimum(r, thr).sum(axis=1), r
 
 
@@ -338,7 +338,7 @@ def estimate_planar(
     (truncated at ``threshold_deg``), and the cheapest few of a batch that could beat
     the best again with cheirality: an inlier with more parallax than ``threshold_deg``
     that is not in front of both views for the hypothesis's better sign of ``t`` counts
-    as an outlier (:func:`_sign_flips`; a wrong model can gather more epipolar
+    as an outlier (:func:`sign_flips`; a wrong model can gather more epipolar
     inliers than the true one, many of them behind a camera). Every new best is locally
     optimised by Gauss-Newton on its inliers, which also updates the adaptive iteration
     count for ``confidence``. The sign of ``t`` is chosen by cheirality. Returns None
@@ -355,8 +355,8 @@ def estimate_planar(
     best_cost, best = np.inf, None
     needed, done = int(max_iterations), 0
     while done < needed:
-        k = min(_BATCH, needed - done)
-        idx = _sample_indices(rng, n, k, MIN_SAMPLE)
+        k = min(SAMPLE_BATCH, needed - done)
+        idx = sample_indices(rng, n, k, MIN_SAMPLE)
         th, ph = solve_two_point(c[idx], h[idx])
         ok = np.isfinite(th)
         done += k
@@ -375,14 +375,14 @@ def estimate_planar(
         j = int(np.argmin(cost))
         if cost[j] >= best_cost:
             continue
-        t_lo, p_lo = _local_optimisation(float(th[j]), float(ph[j]), c, h, thr)
+        t_lo, p_lo = local_optimisation(float(th[j]), float(ph[j]), c, h, thr)
         c_lo, r_lo = _cheiral_cost(np.array([t_lo]), np.array([p_lo]), c, h, thr, min_cos)
         if c_lo[0] < cost[j]:
             best_cost, best, r = float(c_lo[0]), (t_lo, p_lo), r_lo[0]
         else:
             best_cost, best, r = float(cost[j]), (float(th[j]), float(ph[j])), res[j]
         w = float(np.mean(r < thr))
-        needed = min(int(max_iterations), _iterations_for(w, MIN_SAMPLE, confidence))
+        needed = min(int(max_iterations), ransac_iterations(w, MIN_SAMPLE, confidence))
     if best is None:
         return None
     theta, phi, JtJ = _gauss_newton(*best, c, h, thr, 3 * _LO_STEPS)

@@ -36,7 +36,7 @@ def _skews(v: NDArray[np.float64]) -> NDArray[np.float64]:
     return x - np.swapaxes(x, 1, 2)
 
 
-def _expm(w: NDArray[np.float64]) -> NDArray[np.float64]:
+def rotation_from_vector(w: NDArray[np.float64]) -> NDArray[np.float64]:
     """The rotation matrix of a rotation vector ``w`` ``(3,)`` (Rodrigues)."""
     th = float(np.linalg.norm(w))
     if th < 1e-12:
@@ -103,7 +103,7 @@ def _moved(
     """The pose moved by parameters ``p`` ``(5,)``: ``R exp([p_:3]_x)``, and ``t`` moved
     along its tangent ``basis`` by ``p_3:`` and made unit again."""
     t2 = t + p[3] * basis[0] + p[4] * basis[1]
-    return R @ _expm(p[:3]), t2 / np.linalg.norm(t2)
+    return R @ rotation_from_vector(p[:3]), t2 / np.linalg.norm(t2)
 
 
 def refine_pose(

@@ -19,18 +19,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .epipolar import (
-    _iterations_for,
-    _sample_indices,
     angular_residuals,
     check_bearing_pair,
     check_ransac_settings,
     essential_from_pose,
+    ransac_iterations,
+    sample_indices,
 )
 from .planar import (
-    _BATCH,
     MIN_SAMPLE,
-    _local_optimisation,
-    _sign_flips,
+    SAMPLE_BATCH,
+    local_optimisation,
+    sign_flips,
     signed_residuals,
     solve_two_point,
 )
@@ -86,12 +86,12 @@ def reversed_rival_share(
     min_cos = math.cos(math.radians(threshold_deg))
     away = np.array([math.cos(heading), math.sin(heading)])
     share = min(1.0, at_least * inliers / n)
-    needed = min(int(max_iterations), _iterations_for(share, MIN_SAMPLE, confidence))
+    needed = min(int(max_iterations), ransac_iterations(share, MIN_SAMPLE, confidence))
     best, pose, done = 0, None, 0
     while done < needed:
-        k = min(_BATCH, needed - done)
+        k = min(SAMPLE_BATCH, needed - done)
         done += k
-        idx = _sample_indices(rng, n, k, MIN_SAMPLE)
+        idx = sample_indices(rng, n, k, MIN_SAMPLE)
         theta, phi = solve_two_point(c[idx], h[idx])
         live = np.isfinite(theta)
         theta, phi = theta[live], phi[live]
@@ -105,7 +105,7 @@ def reversed_rival_share(
             j = int(np.argmax(count))
             best, pose = int(count[j]), (float(theta[j]), float(phi[j]))
     if pose is not None:
-        th, ph = (np.array([x]) for x in _local_optimisation(*pose, c, h, thr))
+        th, ph = (np.array([x]) for x in local_optimisation(*pose, c, h, thr))
         count, ways = _counted(th, ph, c, h, np.abs(signed_residuals(th, ph, c, h)), thr, min_cos)
         if ways[0] @ away < 0.0:
             best = max(best, int(count[0]))
@@ -122,8 +122,8 @@ def _counted(
     min_cos: float,
 ) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
     """Inliers ``(K,)`` of poses ``(K,)`` and their ways home ``(K, 2)``, each with the sign
-    of ``t`` its inliers with parallax choose (:func:`~topo_nav.core.planar._sign_flips`)."""
-    flip, ruled_out = _sign_flips(theta, phi, c, h, r, thr, min_cos)
+    of ``t`` its inliers with parallax choose (:func:`~topo_nav.core.planar.sign_flips`)."""
+    flip, ruled_out = sign_flips(theta, phi, c, h, r, thr, min_cos)
     way = np.where(flip, phi + math.pi, phi)
     count = ((r < thr) & ~ruled_out).sum(axis=1)
     return count, np.stack([np.cos(way), np.sin(way)], axis=1)

@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .epipolar import angular_residuals, check_bearing_pair, essential_from_pose
 from .planar import PlanarEstimate, estimate_planar
-from .refinement import MIN_REFINED, _expm, front_pose, refine_pose, refine_pose_gain
+from .refinement import MIN_REFINED, front_pose, refine_pose, refine_pose_gain, rotation_from_vector
 from .rotations import rotation_from_rpy
 
 Array = NDArray[np.float64]
@@ -176,7 +176,7 @@ def levelling(R: Array, t: Array) -> tuple[Array, Array] | None:
         return None
     axis = np.cross(move, flat / np.linalg.norm(flat))
     s = float(np.linalg.norm(axis))  # sine of the move's elevation
-    B = np.eye(3) if s < 1e-12 else _expm(axis * (np.arcsin(min(s, 1.0)) / s))
+    B = np.eye(3) if s < 1e-12 else rotation_from_vector(axis * (np.arcsin(min(s, 1.0)) / s))
     M = R @ B.T
     yaw = float(np.arctan2(M[1, 0] - M[0, 1], M[0, 0] + M[1, 1]))
     return rotation_from_rpy(0.0, 0.0, yaw) @ M.T, B

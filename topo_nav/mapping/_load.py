@@ -39,14 +39,14 @@ LEGACY_FILES = ("snapshots.npz", "index.npz", "keyframes")
 NODE_LABELS = ("name", "source_map", "source_node")
 
 
-def _plain(value: Any) -> Any:
+def plain_json(value: Any) -> Any:
     """``value`` with numpy scalars and arrays turned into plain Python values."""
     if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return {str(k): plain_json(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
+        return [plain_json(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
+        return plain_json(value.tolist())
     if isinstance(value, np.bool_):
         return bool(value)
     if isinstance(value, np.integer):
@@ -70,7 +70,7 @@ def localiser_from_json(d: Any, path: Path) -> LocaliserConfig:
 # -- saving ------------------------------------------------------------------------------
 
 
-def _read_bytes(path: Path) -> bytes:
+def read_header_bytes(path: Path) -> bytes:
     if not path.is_file():
         raise InputError(f"{path}: missing (not a topo_nav map directory?)")
     size = path.stat().st_size
@@ -122,7 +122,7 @@ def _data_dir(root: Path, doc: dict[str, Any], jpath: Path) -> Path:
     return gen
 
 
-def _load(root: Path, raw: bytes) -> TopoMap:
+def load_map_dir(root: Path, raw: bytes) -> TopoMap:
     jpath = root / "map.json"
     doc = _header(raw, jpath)
     data = _data_dir(root, doc, jpath)

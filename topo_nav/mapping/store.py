@@ -46,9 +46,9 @@ from ._load import (
     LEGACY_FILES,
     NODE_LABELS,
     UPGRADED,
-    _load,
-    _plain,
-    _read_bytes,
+    load_map_dir,
+    plain_json,
+    read_header_bytes,
 )
 from ._mapdir import target_kind
 from .topomap import TopoMap
@@ -72,8 +72,8 @@ def _graph_json(m: TopoMap) -> dict[str, Any]:
         extra.update({k: d[k] for k in NODE_LABELS if d.get(k) is not None})
         g.add_node(n, features=len(snap), pose=pose, image=d["image"], stamp=d["stamp"], **extra)
     for a, b, data in m.graph.edges(data=True):
-        g.add_edge(a, b, **_plain(data))
-    return _plain(nx.node_link_data(g, edges="edges"))
+        g.add_edge(a, b, **plain_json(data))
+    return plain_json(nx.node_link_data(g, edges="edges"))
 
 
 def _snapshot_arrays(m: TopoMap) -> dict[str, NDArray[Any]]:
@@ -157,11 +157,13 @@ def save_map(
     doc: dict[str, Any] = {
         "format": FORMAT_NAME,
         "version": FORMAT_VERSION,
-        "camera": None if m.camera is None else _plain(camera_to_dict(m.camera)),
+        "camera": None if m.camera is None else plain_json(camera_to_dict(m.camera)),
         # how a run uses its cores is the run's (the features do not depend on it)
-        "vision": _plain(asdict(replace(m.vision, features=replace(m.vision.features, threads=1)))),
-        "localiser": _plain(asdict(m.localiser)),
-        "meta": _plain(m.meta),
+        "vision": plain_json(
+            asdict(replace(m.vision, features=replace(m.vision.features, threads=1)))
+        ),
+        "localiser": plain_json(asdict(m.localiser)),
+        "meta": plain_json(m.meta),
         "data": _mapdir.new_generation(),
         "index": None if m.index is None else {"file": "index.npz", "nodes": len(m.index.node_ids)},
         "graph": _graph_json(m),
@@ -299,9 +301,9 @@ def load_map(path: str | os.PathLike[str]) -> TopoMap:
         raise InputError(f"{root}: no such map directory")
     jpath = root / "map.json"
     for attempt in range(3):
-        raw = _read_bytes(jpath)
+        raw = read_header_bytes(jpath)
         try:
-            return _load(root, raw)
+            return load_map_dir(root, raw)
         except InputError:
             try:
                 changed = jpath.read_bytes() != raw

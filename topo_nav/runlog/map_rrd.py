@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .replay import APPLICATION_ID, C_TARGET, _log_map, _rr
+from .replay import APPLICATION_ID, C_TARGET, log_map_graph, rerun_sdk
 
 if TYPE_CHECKING:
     from ..mapping.topomap import TopoMap
@@ -49,13 +49,13 @@ def map_rrd_bytes(m: TopoMap, name: str = "map") -> bytes:
     """The ``.rrd`` bytes of ``m`` (see the module text); ``name`` is the recording id."""
     from ..mapping.topomap import map_record
 
-    rr = _rr()
+    rr = rerun_sdk()
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"map-{name}")
     memory = rec.memory_recording()
     radius = 0.004 * _scale(m)
     graph = _graph(map_record(m))
     rec.set_time("node", sequence=0)
-    where = _log_map(rr, rec, graph, radius)
+    where = log_map_graph(rr, rec, graph, radius)
     for i, n in enumerate(m.nodes):
         rec.set_time("node", sequence=i)
         thumb = m.snapshot(n).thumbnail

@@ -62,7 +62,7 @@ MAX_RAYS = 48
 LEVELS = {10: "DEBUG", 20: "INFO", 30: "WARN", 40: "ERROR", 50: "CRITICAL"}
 
 
-def _rr() -> Any:
+def rerun_sdk() -> Any:
     import rerun as rr
 
     return rr
@@ -70,7 +70,7 @@ def _rr() -> Any:
 
 def log_run(run: RunData, rec: Any) -> None:
     """Log every item of ``run`` into the recording stream ``rec``."""
-    rr = _rr()
+    rr = rerun_sdk()
     rec.log("run", rr.TextDocument(run_summary(run), media_type="text/markdown"), static=True)
     replay = _Replay(rr, rec, run)
     replay.log_static()
@@ -217,7 +217,7 @@ def _on_keyframe(r: _Replay, item: Any) -> None:
 
 
 def _on_map(r: _Replay, item: Any) -> None:
-    r.node_at.update(_log_map(r.rr, r.rec, item.msg, r.radius))
+    r.node_at.update(log_map_graph(r.rr, r.rec, item.msg, r.radius))
 
 
 #: What replay does with each topic it reads.
@@ -399,7 +399,7 @@ def _log_keyframe(rr: Any, rec: Any, msg: Any, radius: float) -> None:
         )
 
 
-def _log_map(rr: Any, rec: Any, msg: Any, radius: float) -> dict[str, np.ndarray]:
+def log_map_graph(rr: Any, rec: Any, msg: Any, radius: float) -> dict[str, np.ndarray]:
     """Log the map's graph; returns the positions of the nodes that have one."""
     nodes = list(msg.node_ids)
     rec.log("map_graph", rr.GraphNodes(nodes, labels=nodes))
@@ -442,7 +442,7 @@ def _log_map(rr: Any, rec: Any, msg: Any, radius: float) -> dict[str, np.ndarray
 
 def recording(run: RunData) -> Any:
     """A new recording stream for ``run`` (application id ``topo_nav``)."""
-    rr = _rr()
+    rr = rerun_sdk()
     name = Path(run.path).stem
     return rr.RecordingStream(APPLICATION_ID, recording_id=name)
 
