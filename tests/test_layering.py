@@ -165,19 +165,23 @@ def is_package(name: str) -> bool:
     return modules()[name].name == "__init__.py"
 
 
+def from_module(importer: str, node: ast.ImportFrom) -> str:
+    """The dotted name of the module a ``from ... import`` statement reads from."""
+    if not node.level:
+        return node.module or ""
+    base = importer.split(".")
+    base = base if is_package(importer) else base[:-1]
+    base = base[: len(base) - node.level + 1]
+    return ".".join([*base, node.module] if node.module else base)
+
+
 def resolve(importer: str, node: ast.Import | ast.ImportFrom) -> Iterator[str]:
     """Dotted names one import statement brings in: a ``topo_nav`` module, or the
     top-level name of anything else."""
     if isinstance(node, ast.Import):
         targets = [alias.name for alias in node.names]
     else:
-        if node.level:
-            base = importer.split(".")
-            base = base if is_package(importer) else base[:-1]
-            base = base[: len(base) - node.level + 1]
-            module = ".".join([*base, node.module] if node.module else base)
-        else:
-            module = node.module or ""
+        module = from_module(importer, node)
         targets = []
         for alias in node.names:
             sub = f"{module}.{alias.name}"
@@ -297,6 +301,25 @@ def test_no_import_of_another_wings_private_module(module: str) -> None:
         if name.startswith(TOP) and name not in BASE and part(name) != here and _is_private(name)
     )
     assert not bad, f"{module} imports private modules of other wings: {bad}"
+
+
+def test_no_module_imports_another_modules_private_names() -> None:
+    """``from .x import _name`` of a function, class or constant: a name one module
+    shares with another is public (a private module, ``from . import _x``, may be)."""
+    bad = []
+    for name, path in modules().items():
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            source = from_module(name, node)
+            bad += [
+                f"{name}: {alias.name} of {source}"
+                for alias in node.names
+                if alias.name.startswith("_")
+                and not alias.name.startswith("__")
+                and f"{source}.{alias.name}" not in modules()
+            ]
+    assert not bad, f"private names imported from another module: {bad}"
 
 
 def _cycles() -> list[list[str]]:
