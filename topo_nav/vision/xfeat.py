@@ -190,7 +190,8 @@ def detect_xfeat(
     session = _session(int(threads))
     desc_map, cells, rel = session.run(None, {"image": grey[None, None]})
     heat, local_max = _heatmap(cells[0])
-    ys, xs = np.nonzero((heat == local_max) & (heat > DETECTION_THRESHOLD))
+    # flat indices split by hand: the same (row-major) order as nonzero's, a tenth of the time
+    ys, xs = np.divmod(np.flatnonzero((heat == local_max) & (heat > DETECTION_THRESHOLD)), ww)
     if len(xs) == 0:
         return np.zeros((0, 2)), np.zeros(0), np.zeros((0, XFEAT_DIM), np.float32)
     # torch's grid_sample cells for positions normalised by (W - 1, H - 1), as XFeat does
