@@ -192,19 +192,18 @@ class Features:
         return int(self.keypoints_px.shape[0])
 
 
-_THIRDS = ((np.arange(3 * 255 + 1) + 1) // 3).astype(np.uint8)  # rounded thirds of sums
-
-
 def _gray(image: NDArray[np.uint8], channel_mean: bool = False) -> NDArray[np.uint8]:
     """Grey of a grey or BGR image: luminance, or the plain channel mean (XFeat's)."""
     img = np.asarray(image)
     if img.dtype != np.uint8:
         raise ValueError(f"image must be uint8, got dtype {img.dtype}")
     if img.ndim == 3 and img.shape[2] == 3:
-        if channel_mean:  # (b + g + r + 1) // 3 by a table: a fifth of the time of sum()
+        if channel_mean:  # (b + g + r + 1) // 3 in place: a third of the time of a table's
             total = np.add(img[..., 0], img[..., 1], dtype=np.uint16)
             total += img[..., 2]
-            return _THIRDS[total]
+            total += 1
+            total //= 3
+            return total.astype(np.uint8)
         return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
     if img.ndim == 2:
         return np.ascontiguousarray(img)
