@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 
+import cv2
 import numpy as np
 import pytest
 
@@ -11,8 +12,11 @@ from topo_nav.core import epipolar, planar
 from topo_nav.core.refinement import _expm, _forms, _moved, _sampson, _tangent
 from topo_nav.vision import features as feats
 from topo_nav.vision import xfeat
+from topo_nav.vision.camera import Camera, Equirectangular, fisheye150
 from topo_nav.vision.features import FeatureConfig, Features, match_features
+from topo_nav.vision.matching import PANORAMA_TILES
 from topo_nav.vision.parallel import blas_threads
+from topo_nav.vision.tiles import FISHEYE_FAN, make_tiles, resample_tile
 
 
 def _old_nearest(a: np.ndarray, b: np.ndarray, mutual: bool, threads: int = 1):
@@ -129,6 +133,26 @@ def test_xfeat_grey_is_the_rounded_channel_mean_of_every_colour() -> None:
     assert np.array_equal(feats._gray(every, channel_mean=True), expected)
 
 
+def test_the_grey_of_bgra_is_that_of_bgr_for_every_colour() -> None:
+    """Luminance and channel mean, every blue and green level with 18 red levels."""
+    v = np.arange(256, dtype=np.uint8)
+    red = np.unique(np.r_[0:256:15, 254, 255]).astype(np.uint8)
+    every = np.stack(np.meshgrid(v, v, red, indexing="ij"), axis=-1).reshape(256, -1, 3)
+    bgra = cv2.cvtColor(every, cv2.COLOR_BGR2BGRA)
+    for mean in (True, False):
+        assert np.array_equal(feats._gray(bgra, mean), feats._gray(every, mean))
+
+
+@pytest.mark.parametrize("camera", [Equirectangular(1024, 512), fisheye150(640, 480)])
+def test_tiles_of_bgra_are_those_of_bgr(camera: Camera) -> None:
+    """cv2.remap's 4-channel path, which tiled_features takes, gives its 3-channel values."""
+    image = np.random.default_rng(3).integers(0, 256, (camera.height, camera.width, 3), np.uint8)
+    bgra = cv2.cvtColor(image, cv2.COLOR_BGR2BGRA)
+    for tiles in (PANORAMA_TILES, FISHEYE_FAN):
+        for tile in make_tiles(camera, tiles):
+            assert np.array_equal(resample_tile(bgra, tile)[..., :3], resample_tile(image, tile))
+
+
 def test_descriptor_sampling_is_the_planewise_gather() -> None:
     """Bicubic and bilinear taps gathered channels-last, against the per-plane gather."""
     rng = np.random.default_rng(2)
@@ -144,7 +168,7 @@ def test_descriptor_sampling_is_the_planewise_gather() -> None:
 def _old_channel_mean(image: np.ndarray, channel_mean: bool = False) -> np.ndarray:
     img = np.asarray(image)
     if channel_mean and img.ndim == 3:
-        return ((img.sum(axis=2, dtype=np.uint16) + 1) // 3).astype(np.uint8)
+        return ((img[..., :3].sum(axis=2, dtype=np.uint16) + 1) // 3).astype(np.uint8)
     return _GRAY(image, channel_mean)
 
 

@@ -227,8 +227,10 @@ def test_bad_input_messages(image: np.ndarray) -> None:
         FeatureConfig(ratio=1.5)
     with pytest.raises(ValueError, match="image must be uint8, got dtype float64"):
         extract_features(image.astype(np.float64))
-    with pytest.raises(ValueError, match=r"image must have shape \(H, W\) or \(H, W, 3\)"):
-        extract_features(np.zeros((4, 4, 4), np.uint8))
+    with pytest.raises(
+        ValueError, match=r"image must have shape \(H, W\), \(H, W, 3\) or \(H, W, 4\)"
+    ):
+        extract_features(np.zeros((4, 4, 2), np.uint8))
     orb = extract_features(image, FeatureConfig(max_features=20))
     sift = extract_features(image, FeatureConfig(detector="sift", max_features=20))
     with pytest.raises(ValueError, match="cannot match orb features against sift features"):

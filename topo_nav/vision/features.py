@@ -193,21 +193,21 @@ class Features:
 
 
 def _gray(image: NDArray[np.uint8], channel_mean: bool = False) -> NDArray[np.uint8]:
-    """Grey of a grey or BGR image: luminance, or the plain channel mean (XFeat's)."""
+    """Grey of a grey, BGR or BGRA image: luminance, or the plain channel mean (XFeat's)."""
     img = np.asarray(image)
     if img.dtype != np.uint8:
         raise ValueError(f"image must be uint8, got dtype {img.dtype}")
-    if img.ndim == 3 and img.shape[2] == 3:
+    if img.ndim == 3 and img.shape[2] in (3, 4):
         if channel_mean:  # (b + g + r + 1) // 3 in place: a third of the time of a table's
             total = np.add(img[..., 0], img[..., 1], dtype=np.uint16)
             total += img[..., 2]
             total += 1
             total //= 3
             return total.astype(np.uint8)
-        return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+        return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY if img.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
     if img.ndim == 2:
         return np.ascontiguousarray(img)
-    raise ValueError(f"image must have shape (H, W) or (H, W, 3), got {img.shape}")
+    raise ValueError(f"image must have shape (H, W), (H, W, 3) or (H, W, 4), got {img.shape}")
 
 
 def _detector(config: FeatureConfig, n_features: int) -> cv2.Feature2D:
@@ -233,8 +233,8 @@ def extract_features(
 
     Parameters
     ----------
-    image : ndarray, uint8, shape (H, W) or (H, W, 3)
-        Grey or BGR image.
+    image : ndarray, uint8, shape (H, W), (H, W, 3) or (H, W, 4)
+        Grey, BGR or BGRA image (the fourth channel is not looked at).
     config : FeatureConfig
         Detector and limits.
     wrap : bool

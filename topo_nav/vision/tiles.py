@@ -219,6 +219,10 @@ def _detect_tiles(
     """Each tile's features (``config`` a tile's; ``keep`` each tile's pixels that may hold
     one), on up to ``threads`` threads (:func:`~topo_nav.vision.parallel.split_map`); a
     tile gets ``threads // workers`` of them (XFeat's intra-op threads)."""
+    if image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3:
+        # cv2.remap's 4-channel path takes 0.4 of the time of its 3-channel one, with the
+        # same values in the first three; the grey ignores the fourth
+        image = cv2.cvtColor(image, cv2.COLOR_BGR2BGRA)
     workers = max(1, min(int(threads), len(ring)))
     per_tile = replace(config, threads=max(1, int(threads) // workers))
 
