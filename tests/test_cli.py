@@ -176,6 +176,24 @@ def test_a_signal_closes_the_log_then_exits_143_or_130(sig, code, tmp_path: Path
     assert end.metadata["status"] == "interrupted"  # stopped by its user, not failed
 
 
+def test_a_command_that_has_ended_ignores_signals_on_its_way_out(monkeypatch) -> None:
+    """As the process's own command (``argv`` None), a command that has ended and said so
+    ignores SIGINT and SIGTERM: a Ctrl-C while the interpreter exits (0.25 s after a
+    replay --save) cannot turn a completed write into 130. Called from code, the
+    caller's handlers stay."""
+    monkeypatch.setattr(replay_command, "run", lambda args: 0)
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    assert main(["replay", "x.mcap"]) == 0
+    assert {s: signal.getsignal(s) for s in before} == before
+    monkeypatch.setattr(sys, "argv", ["topo-nav", "replay", "x.mcap"])
+    try:
+        assert main() == 0
+        assert [signal.getsignal(s) for s in before] == [signal.SIG_IGN, signal.SIG_IGN]
+    finally:
+        for s, handler in before.items():
+            signal.signal(s, handler)
+
+
 def test_the_audit_cases_of_the_cli_get_one_line(tmp_path: Path) -> None:
     """Image too small for ORB, a decompression bomb, -v after the subcommand."""
     row = tmp_path / "row.png"

@@ -386,3 +386,41 @@ def test_each_trial_of_a_sweep_marks_its_own_start_and_home(tmp_path: Path) -> N
     assert main(["replay", str(log), "--save", str(out)]) == 0
     rows = rrd_rows(out)
     assert len(rows["/world/start"]["Points3D:positions"]) == 3  # one a trial
+
+
+@pytest.mark.parametrize("when", ["writing", "replaced"])
+def test_a_signal_at_the_end_of_save_reports_what_became_of_the_file(
+    when: str, tmp_path: Path, capsys, monkeypatch
+) -> None:
+    """SIGINT while the recording is written: the old .rrd stays and the command says
+    interrupted (130). SIGINT just after the replace: the new .rrd is in place, so the
+    command ends as the completed write it is (0, its JSON) and says the signal came late."""
+    import json
+
+    import topo_nav.runlog.replay as replay
+
+    log = write_log(tmp_path / "run.mcap", cycles=5, trials=1)
+    out = tmp_path / "out.rrd"
+    assert main(["replay", str(log), "--save", str(out)]) == 0
+    old = out.read_bytes()
+    capsys.readouterr()
+
+    def interrupt() -> None:
+        os.kill(os.getpid(), signal.SIGINT)
+
+    if when == "writing":
+        log_run = replay.log_run
+        monkeypatch.setattr(replay, "log_run", lambda *a: (interrupt(), log_run(*a)))
+    else:
+        real_replace = os.replace
+        monkeypatch.setattr(os, "replace", lambda a, b: (real_replace(a, b), interrupt()))
+    code = main(["replay", str(log), "--save", str(out), "--force", "--json"])
+    got = capsys.readouterr()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.rrd", "run.mcap"]  # no .tmp
+    if when == "writing":
+        assert (code, got.out, got.err) == (130, "", "topo-nav: interrupted\n")
+        assert out.read_bytes() == old
+    else:
+        assert code == 0 and out.read_bytes() != old
+        assert json.loads(got.out)["output"] == str(out)
+        assert got.err == f"topo-nav: {out} was written whole before the signal\n"

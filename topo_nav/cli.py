@@ -169,10 +169,11 @@ def _silence_stdout() -> None:
 
 
 def _on_the_way_out(argv: Sequence[str] | None) -> None:
-    """A signal stopped the command: as the process's own command (``argv`` None, the
-    console script's call), later signals are ignored from here, so a second Ctrl-C
-    cannot cut short its last line and its exit; called from code (``argv`` given), the
-    caller's handlers stay."""
+    """The command has ended and said how: as the process's own command (``argv`` None,
+    the console script's call), later signals are ignored from here, so a Ctrl-C (a
+    second one, or one during the interpreter's exit after a completed write) cannot cut
+    short its last line or turn its exit code into 130; called from code (``argv``
+    given), the caller's handlers stay."""
     if argv is None:
         ignore_signals()
 
@@ -194,7 +195,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.simplefilter("default", RuntimeWarning)
     try:
         with terminate_as_interrupt():
-            return int(args.func(args) or 0)
+            code = int(args.func(args) or 0)
     except Terminated:
         _on_the_way_out(argv)
         print("topo-nav: terminated", file=sys.stderr)
@@ -207,7 +208,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         _silence_stdout()
         return EXIT_INTERNAL
     except Exception as exc:
+        _on_the_way_out(argv)
         return report(exc, verbose)
+    _on_the_way_out(argv)
+    return code
 
 
 if __name__ == "__main__":

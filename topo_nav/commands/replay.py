@@ -72,11 +72,7 @@ def run(args: argparse.Namespace) -> int:
     if args.save is not None:
         if args.save.suffix != ".rrd":
             raise ValueError(f"--save wants a .rrd path, got {args.save}")
-        run_data = save_rrd(args.log, args.save, seek=args.seek)
-        _warn(run_data)
-        if args.json:
-            _print_json(args, run_data, output=str(args.save))
-        return 0
+        return _save(args)
     remove_stale_replay_dirs()
     with tempfile.TemporaryDirectory(prefix=TMP_PREFIX) as tmp:
         (Path(tmp) / "pid").write_text(f"{os.getpid()}\n")
@@ -92,11 +88,11 @@ def run(args: argparse.Namespace) -> int:
             url = f"http://127.0.0.1:{web}/?url=rerun%2Bhttp://127.0.0.1:{grpc}/proxy"
             print(f"topo-nav: serving {args.log} on {url} (Ctrl-C to stop)", file=sys.stderr)
             if args.json:
-                _print_json(args, run_data, output=None, url=url)
+                print(_json_report(args, run_data, output=None, url=url), flush=True)
         else:
             cmd = [rerun, str(rrd), "--bind", "127.0.0.1", "--port", str(free_port())]
             if args.json:
-                _print_json(args, run_data, output=None)
+                print(_json_report(args, run_data, output=None), flush=True)
         proc = subprocess.Popen(die_with_parent(cmd))
         try:
             if args.seek and not args.serve:
@@ -113,7 +109,35 @@ def run(args: argparse.Namespace) -> int:
 TMP_PREFIX = "topo-nav-replay-"
 
 
-def _print_json(args: argparse.Namespace, run_data: Any, output: str | None, **extra: Any) -> None:
+def _save(args: argparse.Namespace) -> int:
+    """``--save OUT.rrd``: write the recording beside OUT.rrd, rename it onto OUT.rrd, report.
+
+    A signal while the recording is written stops the command and leaves the old file
+    as it was (the CLI says interrupted, 130). Once the recording is complete, the
+    rename and the report run with the signals held: one that comes then is only noted,
+    and the command ends as the completed write it is (0), saying so.
+    """
+    from ..files.atomic import place
+    from ..runlog.replay import prepare_rrd, write_rrd
+    from ..signals import stop_on_signals
+
+    tmp = prepare_rrd(args.save)
+    try:
+        run_data = write_rrd(args.log, tmp, args.save, args.seek)
+        _warn(run_data)
+        report = _json_report(args, run_data, output=str(args.save)) if args.json else None
+        with stop_on_signals(lambda: None) as caught:
+            place(tmp, args.save)
+            if report is not None:
+                print(report, flush=True)
+            if caught:
+                print(f"topo-nav: {args.save} was written whole before the signal", file=sys.stderr)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return 0
+
+
+def _json_report(args: argparse.Namespace, run_data: Any, output: str | None, **extra: Any) -> str:
     """``replay --json``: the log, what it holds, and where the recording went."""
     from ..runlog.rundata import log_contents
     from ._json import dumps_json
@@ -131,7 +155,7 @@ def _print_json(args: argparse.Namespace, run_data: Any, output: str | None, **e
         "output": output,
         **extra,
     }
-    print(dumps_json(out), flush=True)
+    return dumps_json(out)
 
 
 def _stop(proc: subprocess.Popen) -> None:

@@ -448,11 +448,10 @@ def recording(run: RunData) -> Any:
 
 
 def prepare_rrd(out: str | os.PathLike[str]) -> Path:
-    """Create a new, empty temporary file beside ``out`` and return its path.
+    """Create a new, empty temporary file beside ``out`` for :func:`write_rrd`; its path.
 
     This checks the destination before any work: ``OSError`` naming ``out`` when the
-    directory cannot be made or written, or ``out`` is a directory. The caller
-    replaces ``out`` with the temporary file when it is complete.
+    directory cannot be made or written, or ``out`` is a directory.
     """
     from ..files.atomic import destination, temporary_beside
 
@@ -469,31 +468,30 @@ def prepare_rrd(out: str | os.PathLike[str]) -> Path:
     return tmp
 
 
-def save_rrd(
-    path: str | os.PathLike[str],
-    out: str | os.PathLike[str],
-    *,
-    seek: str | None = None,
-) -> RunData:
-    """Replay the log at ``path`` into the ``.rrd`` file ``out`` (atomic); returns the run.
+def write_rrd(path: str | os.PathLike[str], tmp: Path, out: Path, seek: str | None) -> RunData:
+    """Replay the log at ``path`` into ``tmp`` (:func:`prepare_rrd`'s, for ``out``); returns
+    the run. ``OSError`` naming ``out`` when rerun cannot write, ``InputError`` for no run."""
+    run = check_has_run(load_run(path))
+    where = parse_seek(seek, run) if seek else None
+    rec = recording(run)
+    try:
+        rec.save(tmp, default_blueprint=blueprint(run, where))
+        log_run(run, rec)
+        rec.flush()
+        rec.disconnect()
+    except RuntimeError as exc:  # rerun's own I/O errors
+        raise OSError(f"cannot write {out}: {exc}") from exc
+    return run
 
-    The destination is checked first (:func:`prepare_rrd`); a failure to write inside
-    rerun is an ``OSError`` naming ``out``, and leaves no temporary file behind; a file
-    that holds no run (:func:`~.rundata.check_has_run`) an ``InputError``.
-    """
-    out = Path(out)
+
+def save_rrd(
+    path: str | os.PathLike[str], out: str | os.PathLike[str], *, seek: str | None = None
+) -> RunData:
+    """Replay the log at ``path`` into the ``.rrd`` file ``out`` (atomic); returns the run:
+    :func:`prepare_rrd` (checks first), :func:`write_rrd`, then the rename; no temp left."""
     tmp = prepare_rrd(out)
     try:
-        run = check_has_run(load_run(path))
-        where = parse_seek(seek, run) if seek else None
-        rec = recording(run)
-        try:
-            rec.save(tmp, default_blueprint=blueprint(run, where))
-            log_run(run, rec)
-            rec.flush()
-            rec.disconnect()
-        except RuntimeError as exc:  # rerun's own I/O errors
-            raise OSError(f"cannot write {out}: {exc}") from exc
+        run = write_rrd(path, tmp, Path(out), seek)
         place(tmp, out)
     finally:
         tmp.unlink(missing_ok=True)
