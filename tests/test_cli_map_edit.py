@@ -161,6 +161,29 @@ def test_each_edit_keeps_the_graph_and_the_index_whole(map_dir, capsys, tmp_path
     assert all(c.node != "4" for c in loc.localise(m.snapshot("3")).candidates)
 
 
+def test_label_and_edit_write_a_log_only_when_asked(map_dir, capsys, tmp_path, monkeypatch):
+    """An edit of a map is not a run: no ``runs/`` log unless ``--log PATH`` (which keeps
+    its checks and ``--force``); ``--no-log``, the default, is still taken."""
+    monkeypatch.chdir(tmp_path)
+    assert run(capsys, "map", "label", str(map_dir), "4", "door")[:2] == (0, None)
+    assert run(capsys, "map", "edit", str(map_dir), "--block-edge", "3,4")[0] == 0
+    assert run(capsys, "map", "edit", str(map_dir), "--unblock-edge", "3,4", "--no-log")[0] == 0
+    assert not (tmp_path / "runs").exists()
+    log = tmp_path / "label.mcap"
+    assert run(capsys, "map", "label", str(map_dir), "door", "--remove", "--log", str(log))[0] == 0
+    events = [msg.msg for t, _, msg in read_run_log(log) if t == "/rosout"]
+    assert events == ["[info] node 4: removed name 'door'"]
+    argv = ["map", "edit", str(map_dir), "--block-edge", "3,4", "--log", str(log)]
+    code, _, err = run(capsys, *argv)
+    assert code == 2 and err == (
+        f"topo-nav: error: --log {log}: exists (a topo-nav run log); give --force to replace it\n"
+    )
+    assert run(capsys, *argv, "--force")[0] == 0
+    events = [msg.msg for t, _, msg in read_run_log(log) if t == "/rosout"]
+    assert len(events) == 1 and events[0].startswith("[info] map edit: ")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["label.mcap", "room"]
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [

@@ -58,7 +58,7 @@ def register_edits(sub: argparse._SubParsersAction) -> None:
     lab.add_argument("name", nargs="?", metavar="NAME", help="the place name")
     lab.add_argument("--remove", action="store_true", help="remove the node's name")
     lab.add_argument("--json", action="store_true", help="print one JSON object")
-    add_log_arguments(lab)
+    add_log_arguments(lab, opt_in=True)
     lab.set_defaults(func=run_label)
 
     e = sub.add_parser(
@@ -87,7 +87,7 @@ def register_edits(sub: argparse._SubParsersAction) -> None:
         "holds and of places it does not)",
     )
     e.add_argument("--json", action="store_true", help="print one JSON object")
-    add_log_arguments(e)
+    add_log_arguments(e, opt_in=True)
     e.set_defaults(func=run_edit)
 
 

@@ -55,8 +55,13 @@ def default_log_path(command: str, runs_dir: Path = RUNS_DIR) -> Path:
     return path
 
 
-def add_log_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--log PATH`` and ``--no-log`` to a command's parser."""
+def add_log_arguments(parser: argparse.ArgumentParser, opt_in: bool = False) -> None:
+    """Add ``--log PATH`` and ``--no-log`` to a command's parser.
+
+    A run (a robot's, a map's teach run) is logged under ``runs/`` unless ``--no-log``;
+    an ``opt_in`` command (one that changes a file rather than runs: ``map label``) only
+    with ``--log PATH``, its ``--no-log`` the default (kept for the scripts that give it).
+    """
     group = parser.add_argument_group("run log")
     ex = group.add_mutually_exclusive_group()
     ex.add_argument(
@@ -64,9 +69,17 @@ def add_log_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="PATH",
         type=log_file,
         default=None,
-        help="write the run's MCAP log here (default: runs/<UTC time>-<command>.mcap)",
+        help="write an MCAP log of the change here (none by default)"
+        if opt_in
+        else "write the run's MCAP log here (default: runs/<UTC time>-<command>.mcap)",
     )
-    ex.add_argument("--no-log", action="store_true", help="do not write a run log")
+    ex.add_argument(
+        "--no-log",
+        action="store_true",
+        help="write no log (the default)" if opt_in else "do not write a run log",
+    )
+    if opt_in:
+        parser.set_defaults(no_log=True)
     if "--force" not in parser._option_string_actions:  # a command's own --force covers it
         group.add_argument(
             "--force", action="store_true", help="replace the earlier topo-nav run log at --log"
@@ -168,7 +181,8 @@ def open_run_log(
 ) -> Iterator[Observer]:
     """Open the run log ``args`` asks for; yield the ``Observer`` to pass to the loop.
 
-    With ``--no-log`` it yields :func:`topo_nav.records.ignore` and writes nothing.
+    With ``--no-log`` (an opt-in command's default, :func:`add_log_arguments`) and no
+    ``--log`` it yields :func:`topo_nav.records.ignore` and writes nothing.
     Otherwise it yields a :class:`LazyRunLog` (it has ``.path``) on ``--log`` or a
     unique default path under ``runs/``: ``--log`` is checked at once, the file is
     created at the first record and finished (renamed from ``*.partial.mcap`` into
@@ -177,10 +191,10 @@ def open_run_log(
     (a :class:`~topo_nav.runlog.LogSetup`) tells the log the robot's kinematics, cycle
     time and camera.
     """
-    if getattr(args, "no_log", False):
+    given = getattr(args, "log", None)
+    if given is None and getattr(args, "no_log", False):
         yield ignore
         return
-    given = getattr(args, "log", None)
     if given is not None:
         force = bool(getattr(args, "force", False))
         # without --force the finished log never replaces a file (a run that took the
