@@ -13,8 +13,8 @@ from topo_nav.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = {
-    "world", "dim", "trials", "features", "iterations", "success_radius", "seed",
-    "success_rate", "final_error", "iterations_to_success", "log",
+    "world", "dim", "trials", "features", "features_counted", "iterations", "success_radius",
+    "seed", "success_rate", "final_error", "iterations_to_success", "log",
 }  # fmt: skip
 
 
@@ -38,6 +38,22 @@ def test_json_2d_defaults(capsys):
     assert set(s["final_error"]) == {"median", "p90", "max"}
     assert set(s["iterations_to_success"]) == {"median", "max"}
     assert s["success_rate"] >= 0.75 and s["final_error"]["median"] < 1.0
+
+
+def test_features_says_what_it_counts_in_the_json_and_the_table(capsys):
+    """Landmarks picked per cycle in a landmark world, the most keypoints an image gives
+    with --vision: ``features_counted`` says which, and the table's row is named so."""
+    s = run_json(capsys, "--trials", "2", "--landmarks-per-cycle", "5", "--no-log")
+    assert (s["features"], s["features_counted"]) == (5, "landmarks_per_cycle")
+    vision = ["--world", "room", "--vision", "--image-size", "192x96", "--trials", "1"]
+    vision += ["--iterations", "2", "--features", "300", "--no-log"]
+    v = run_json(capsys, *vision)
+    assert (v["features"], v["features_counted"]) == (300, "max_keypoints_per_image")
+    assert set(v) == KEYS | {"matches", "inliers", "camera", "image_size"}
+    assert main(["sim", "homing", "--trials", "2", "--no-log"]) == 0
+    assert "\nlandmarks per cycle           3\n" in capsys.readouterr().out
+    assert main(["sim", "homing", *vision]) == 0
+    assert "\nmax keypoints per image       300\n" in capsys.readouterr().out
 
 
 def test_json_3d_unicycle_is_rejected_and_flyer_runs(capsys):

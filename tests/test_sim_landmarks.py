@@ -119,19 +119,28 @@ def test_iterations_to_success():
 def test_summary_fields_and_table():
     results = [TrialResult(0.5, 10), TrialResult(0.2, 20), TrialResult(3.0, None)]
     s = summarise_trials(
-        results, world="paper2d", dim=2, features=3, iterations=50, success_radius=1.0, seed=7
-    )
+        results, world="paper2d", dim=2, features=3, features_counted="landmarks_per_cycle",
+        iterations=50, success_radius=1.0, seed=7,
+    )  # fmt: skip
     assert s["success_rate"] == pytest.approx(2 / 3)
     assert s["final_error"]["median"] == 0.5 and s["final_error"]["max"] == 3.0
     assert s["iterations_to_success"] == {"median": 15.0, "max": 20}
     assert "matches" not in s
     vision = [TrialResult(0.05, 3, matches=200, inliers=150), TrialResult(0.3, None, 100, 40)]
     v = summarise_trials(
-        vision, world="room", dim=2, features=1000, iterations=60, success_radius=0.1, seed=0
-    )
+        vision, world="room", dim=2, features=1000, features_counted="max_keypoints_per_image",
+        iterations=60, success_radius=0.1, seed=0,
+    )  # fmt: skip
     assert v["matches"] == {"median": 150.0} and v["inliers"] == {"median": 95.0}
     table = format_table(v)
     assert "inliers median" in table and "50.0%" in table
+    assert "max keypoints per image       1000" in table.splitlines()
+    assert "landmarks per cycle           3" in format_table(s).splitlines()
+    with pytest.raises(ValueError, match=r"features_counted must be one of .* got 'per_image'"):
+        summarise_trials(
+            vision, world="room", dim=2, features=1000, features_counted="per_image",
+            iterations=60, success_radius=0.1, seed=0,
+        )  # fmt: skip
 
 
 @pytest.mark.parametrize(("name", "features"), [("paper2d", 3), ("paper3d", 4)])

@@ -88,6 +88,7 @@ def test_vision_summary_and_world_record():
     summary = run_vision_homing(_plan(), seen.append)
     assert summary["world"] == "room" and summary["trials"] == 2
     assert summary["success_radius"] == 0.1 and summary["features"] == 1000
+    assert summary["features_counted"] == "max_keypoints_per_image"
     assert set(summary["matches"]) == {"median"} and set(summary["inliers"]) == {"median"}
     assert summary["matches"]["median"] >= summary["inliers"]["median"] > 0
     world = [r for r in seen if isinstance(r, WorldRecord)]

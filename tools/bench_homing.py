@@ -131,6 +131,7 @@ def run(
         world=world_name,
         dim=dim,
         features=features,
+        features_counted="landmarks_per_cycle",
         iterations=config.iterations,
         success_radius=scale / 100,
         seed=seed,

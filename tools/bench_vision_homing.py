@@ -78,6 +78,7 @@ def run_config(cfg, seed: int, iterations: int, trials_scale: float) -> dict:
     )
     summary = summarise_trials(
         results, world=world_name, dim=dim, features=vision.features.max_features,
+        features_counted="max_keypoints_per_image",
         iterations=iterations, success_radius=radius, seed=seed,
     )  # fmt: skip
     summary.update(

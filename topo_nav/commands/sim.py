@@ -115,7 +115,8 @@ def register_homing(sub: argparse._SubParsersAction) -> None:
         type=int,
         default=None,
         metavar="N",
-        help="landmarks picked per cycle (default 3 in 2D, 4 in 3D)",
+        help="landmarks picked per cycle (default 3 in 2D, 4 in 3D; the JSON's features, "
+        "features_counted landmarks_per_cycle)",
     )
     lm.add_argument("--noise-deg", type=float, default=0.0, help="bearing noise, degrees")
     lm.add_argument("--outliers", type=float, default=0.0, help="fraction of wrong matches")
@@ -136,7 +137,8 @@ def register_homing(sub: argparse._SubParsersAction) -> None:
         type=feature_count,
         default=None,
         metavar="N",
-        help=f"keypoints per image ({VISION_FEATURES})",
+        help=f"most keypoints detected per image ({VISION_FEATURES}; the JSON's features, "
+        "features_counted max_keypoints_per_image)",
     )
     from ..runlog import add_log_arguments
 
@@ -344,7 +346,8 @@ def run_landmark_homing(
     })  # fmt: skip
     return summarise_trials(
         results, world=plan["world"], dim=plan["dim"], features=config.features,
-        iterations=config.iterations, success_radius=config.success_radius, seed=plan["seed"],
+        features_counted="landmarks_per_cycle", iterations=config.iterations,
+        success_radius=config.success_radius, seed=plan["seed"],
     )  # fmt: skip
 
 
@@ -422,7 +425,8 @@ def run_vision_homing(
     })  # fmt: skip
     summary = summarise_trials(
         results, world=plan["world"], dim=config.dim, features=plan["features"],
-        iterations=config.iterations, success_radius=config.success_radius, seed=plan["seed"],
+        features_counted="max_keypoints_per_image", iterations=config.iterations,
+        success_radius=config.success_radius, seed=plan["seed"],
     )  # fmt: skip
     summary["camera"] = plan["camera_name"]
     summary["image_size"] = plan["size"]

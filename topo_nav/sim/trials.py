@@ -61,6 +61,12 @@ def iterations_to_success(distances: Sequence[float], radius: float) -> int | No
     return 0 if outside.size == 0 else int(outside[-1]) + 1
 
 
+#: What a summary's ``features`` counts (its ``features_counted``): in the landmark
+#: simulation the landmarks picked each cycle, with ``--vision`` the most keypoints
+#: detected in each image.
+FEATURES_COUNTED = ("landmarks_per_cycle", "max_keypoints_per_image")
+
+
 def _median(values: Iterable[float]) -> float:
     return float(np.median(np.asarray(list(values), dtype=np.float64)))
 
@@ -71,16 +77,22 @@ def summarise_trials(
     world: str,
     dim: int,
     features: int,
+    features_counted: str,
     iterations: int,
     success_radius: float,
     seed: int,
 ) -> dict[str, Any]:
     """The JSON object of ``topo-nav sim homing --json`` for a list of trials.
 
+    ``features_counted`` (one of :data:`FEATURES_COUNTED`) says what ``features`` counts.
     ``matches`` and ``inliers`` (``{"median"}``) appear only when the trials have them.
     """
     if not results:
         raise ValueError("no trials to summarise")
+    if features_counted not in FEATURES_COUNTED:
+        raise ValueError(
+            f"features_counted must be one of {FEATURES_COUNTED}, got {features_counted!r}"
+        )
     errors = np.array([r.final_error for r in results], dtype=np.float64)
     ok = [r.iterations_to_success for r in results if r.final_error < success_radius]
     its = [i for i in ok if i is not None]
@@ -89,6 +101,7 @@ def summarise_trials(
         "dim": int(dim),
         "trials": len(results),
         "features": int(features),
+        "features_counted": features_counted,
         "iterations": int(iterations),
         "success_radius": float(success_radius),
         "seed": int(seed),
@@ -124,7 +137,7 @@ def format_table(summary: dict[str, Any]) -> str:
     rows = [
         ("world", f"{summary['world']} ({summary['dim']}D)"),
         ("trials", num(summary["trials"])),
-        ("features per cycle", num(summary["features"])),
+        (summary["features_counted"].replace("_", " "), num(summary["features"])),
         ("iterations", num(summary["iterations"])),
         ("seed", num(summary["seed"])),
         ("success radius", num(summary["success_radius"])),
