@@ -241,6 +241,33 @@ def test_method_choices_are_the_estimators() -> None:
     assert METHOD_CHOICES == ("auto", *METHODS)
 
 
+HELP_PROBE = """
+import contextlib, io, sys
+from topo_nav.cli import build_parser
+out = io.StringIO()
+with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):
+    build_parser().parse_args(["homing-vector", "--help"])
+print(out.getvalue())
+print("cv2" in sys.modules, "topo_nav.vision.direction" in sys.modules)
+"""
+
+
+def test_help_lists_the_methods_without_importing_opencv() -> None:
+    """Why METHOD_CHOICES is spelled out: argparse reads an option's choices whenever it
+    formats that option's help, so the lazy ``_args.DIRECTIONS`` would import
+    topo_nav.vision.direction, and OpenCV with it, on ``homing-vector --help``."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parent.parent
+    out = subprocess.run(
+        [sys.executable, "-c", HELP_PROBE], capture_output=True, text=True, check=True, cwd=root
+    ).stdout
+    methods = "{auto,bisector,bisector-all,epipolar,epipolar-refined,five-point,planar-2pt,"
+    assert f"--method {methods}planar-2pt-refined}}" in out
+    assert out.splitlines()[-1] == "False False"
+
+
 def test_no_answer_prints_null_and_exits_3(capsys, tmp_path: Path) -> None:
     flat = tmp_path / "flat.png"
     cv2.imwrite(str(flat), np.full((128, 256, 3), 90, np.uint8))

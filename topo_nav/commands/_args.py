@@ -26,7 +26,9 @@ CAMERA_NAMES = ("equirect", "fisheye150")
 class LibraryChoices:
     """The names in ``module:attribute`` (a dict's keys or a sequence), after ``first``.
 
-    Read on first use, so a parser can list them without importing the module.
+    Read on first use, so a parser can be built without importing the module; argparse
+    reads them when it checks a value and whenever it formats the option's help (``--help``,
+    a usage error), and that imports it.
     """
 
     def __init__(self, *sources: str, first: tuple[str, ...] = (), sort: bool = True) -> None:

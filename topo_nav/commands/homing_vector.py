@@ -27,8 +27,9 @@ if TYPE_CHECKING:  # the command imports OpenCV only when it runs
     from ..vision.direction import Confidence
     from ..vision.matching import ViewMatch
 
-#: ``auto`` and :data:`topo_nav.vision.direction.METHODS` (spelled out: ``--help`` must
-#: not import OpenCV; a test checks that the two agree).
+#: ``auto`` and :data:`topo_nav.vision.direction.METHODS`, spelled out: ``--help`` lists
+#: them and must not import OpenCV, which the lazy ``_args.DIRECTIONS`` would (argparse
+#: reads the choices to format any option's help). A test checks that the two agree.
 METHOD_CHOICES = (
     "auto",
     "bisector",
