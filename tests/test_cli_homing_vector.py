@@ -234,11 +234,11 @@ def test_same_panorama_is_at_home_in_text_too(capsys, panoramas) -> None:
     assert capsys.readouterr().out.startswith("at home: ")
 
 
-def test_method_choices_are_the_estimators() -> None:
-    from topo_nav.commands.homing_vector import METHOD_CHOICES
-    from topo_nav.vision.direction import METHODS
+def test_every_method_name_has_its_estimator() -> None:
+    from topo_nav.vision.direction import ESTIMATORS
+    from topo_nav.vision.methods import METHODS
 
-    assert METHOD_CHOICES == ("auto", *METHODS)
+    assert tuple(ESTIMATORS) == METHODS
 
 
 HELP_PROBE = """
@@ -253,9 +253,9 @@ print("cv2" in sys.modules, "topo_nav.vision.direction" in sys.modules)
 
 
 def test_help_lists_the_methods_without_importing_opencv() -> None:
-    """Why METHOD_CHOICES is spelled out: argparse reads an option's choices whenever it
-    formats that option's help, so the lazy ``_args.DIRECTIONS`` would import
-    topo_nav.vision.direction, and OpenCV with it, on ``homing-vector --help``."""
+    """argparse reads an option's choices whenever it formats that option's help: the
+    names come from ``topo_nav.vision.methods``, not from the estimators' module, which
+    would import OpenCV on ``homing-vector --help``."""
     import subprocess
     import sys
 

@@ -18,6 +18,7 @@ from typing import Any
 
 from ..errors import InputError
 from ..records import PoseXYZYaw
+from ..vision.methods import METHODS
 
 #: Camera names that ``--camera`` takes in the simulations (:func:`load_camera` reads them).
 CAMERA_NAMES = ("equirect", "fisheye150")
@@ -65,8 +66,9 @@ LANDMARK_WORLDS = LibraryChoices("topo_nav.sim.landmarks:LANDMARK_WORLDS", sort=
 HOMING_WORLDS = LibraryChoices(
     "topo_nav.sim.landmarks:LANDMARK_WORLDS", "topo_nav.sim.floorplan:PRESETS", sort=False
 )
-#: ``--direction``: ``auto`` and the estimators of ``topo_nav.vision.direction.METHODS``.
-DIRECTIONS = LibraryChoices("topo_nav.vision.direction:METHODS", first=("auto",), sort=False)
+#: ``--direction`` and ``--method``: ``auto`` (the camera's measured estimator) and every
+#: estimator's name (``topo_nav.vision.methods``, which loads no OpenCV).
+DIRECTIONS = ("auto", *METHODS)
 
 
 class OldName(argparse.Action):

@@ -11,6 +11,7 @@ import numpy as np
 
 from ..errors import EXIT_NO_ANSWER, InputError
 from ._args import (
+    DIRECTIONS,
     add_mask_argument,
     add_threads_argument,
     add_tile_scale_argument,
@@ -26,20 +27,6 @@ if TYPE_CHECKING:  # the command imports OpenCV only when it runs
     from ..vision.camera import Camera
     from ..vision.direction import Confidence
     from ..vision.matching import ViewMatch
-
-#: ``auto`` and :data:`topo_nav.vision.direction.METHODS`, spelled out: ``--help`` lists
-#: them and must not import OpenCV, which the lazy ``_args.DIRECTIONS`` would (argparse
-#: reads the choices to format any option's help). A test checks that the two agree.
-METHOD_CHOICES = (
-    "auto",
-    "bisector",
-    "bisector-all",
-    "epipolar",
-    "epipolar-refined",
-    "five-point",
-    "planar-2pt",
-    "planar-2pt-refined",
-)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -68,7 +55,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--method",
-        choices=METHOD_CHOICES,
+        choices=DIRECTIONS,
         default="auto",
         help="bisector: the paper's law; epipolar: from the essential matrix; "
         "epipolar-refined / five-point / planar-2pt (a level camera) / planar-2pt-refined "

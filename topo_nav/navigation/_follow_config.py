@@ -6,8 +6,8 @@ import math
 from dataclasses import dataclass, field
 
 from ..core.homing import HomingConfig
-from ..vision.direction import METHODS
 from ..vision.features import MAX_THREADS
+from ..vision.methods import METHODS
 from .planner import PlannerConfig
 
 BISECTOR = ("bisector", "bisector-all")  # the paper's law, run by the HomingController
@@ -24,7 +24,7 @@ class FollowConfig:
         ``arrival_error_rad`` the RMS error at which the goal counts as reached.
     direction
         The home-direction estimator of every leg, one of
-        :data:`topo_nav.vision.direction.METHODS`. ``"bisector"`` and ``"bisector-all"``
+        :data:`topo_nav.vision.methods.METHODS`. ``"bisector"`` and ``"bisector-all"``
         are the paper's law run by the controller, on the pairs of ``homing.pairs``
         (``"ring"``: the paper's consecutive pairs; ``"all"``: every pair, our
         extension). The others (``"epipolar"``, ``"five-point"``, ...) are computed

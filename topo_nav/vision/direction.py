@@ -99,6 +99,8 @@ from .confidence import flags_for as flags_for
 from .confidence import gate_for as gate_for
 from .five_point import MIN_FIVE_POINT, five_point_pose
 from .matching import ViewMatch, VisionConfig
+from .methods import METHODS as METHODS
+from .methods import UPRIGHT_METHODS as UPRIGHT_METHODS
 from .tiles import central_pixel_rad
 
 
@@ -319,7 +321,7 @@ def _planar_refined(match: ViewMatch, rng: np.random.Generator, config: Directio
 
 #: The estimators by name, each giving its pose: ``(R, t, confidence)``, ``R``
 #: current_from_home (the best rotation between the inlier bearings for the bisector
-#: law, which has none); :data:`METHODS` lists the names.
+#: law, which has none); one for each of :data:`METHODS` (:mod:`.methods`), in its order.
 ESTIMATORS: dict[str, Estimator] = {
     "bisector": _bisector("ring"),
     "bisector-all": _bisector("all"),
@@ -329,11 +331,6 @@ ESTIMATORS: dict[str, Estimator] = {
     "planar-2pt": _planar_two_point,
     "planar-2pt-refined": _planar_refined,
 }
-
-
-METHODS = tuple(ESTIMATORS)
-#: The methods whose answer is an upright pose (a flag may look for its reversed rival).
-UPRIGHT_METHODS = ("planar-2pt", "planar-2pt-refined")
 
 
 def best_method_for(camera: Camera, planar: bool = True) -> str:
