@@ -31,6 +31,7 @@ from ..core.epipolar import (
 from ..core.rival import inlier_parallax_deg, reversed_rival_share
 from ..errors import TopoNavError
 from .camera import Camera, Equirectangular, Fisheye, Pinhole
+from .similarity import UPRIGHT_MIN_INLIER_SIMILARITY
 
 SIGN_PARALLAX_DEG = 1.0  # inliers whose rays differ by more vote on the sign of t
 
@@ -75,6 +76,12 @@ class Confidence:
         near 1 where the matches support the opposite way home as well; ``nan`` unless
         a flag asks for it (:attr:`FlagChecks.max_rival_share`) and the answer's inliers
         show the parallax it needs (:attr:`FlagChecks.rival_min_parallax_deg`).
+    inlier_similarity : float
+        The median cosine similarity of the descriptors of the matches within the
+        matching threshold of the answer's epipolar geometry
+        (:func:`~topo_nav.vision.similarity.inlier_similarity`): low where the pose is
+        fitted to weak, chance matches; ``nan`` unless a flag asks for it
+        (:attr:`FlagChecks.min_inlier_similarity`) and the descriptors are XFeat's.
     flags : tuple of str
         Why the direction, given all the same, may be wrong: one line per
         :class:`FlagChecks` check it fails; empty when clean (or not checked).
@@ -89,6 +96,7 @@ class Confidence:
     sphere_spread: float = float("nan")
     backward_deg: float = float("nan")
     rival_share: float = float("nan")
+    inlier_similarity: float = float("nan")
     flags: tuple[str, ...] = ()
 
 
@@ -220,6 +228,10 @@ class FlagChecks:
         no turn explains (:func:`~topo_nav.core.rival.inlier_parallax_deg`): below it a
         small turn absorbs the move's parallax within the matching threshold, and a pose
         pointing any way fits nearly every match.
+    min_inlier_similarity : float
+        Flag an answer whose inliers' descriptors are on median less similar than this
+        cosine (:attr:`Confidence.inlier_similarity`; 0 disables, a ``nan`` figure
+        passes): the pose is fitted to weak matches, of views that may share nothing.
 
     A method with no votes (``sign_votes`` -1, the bisector law) is not flagged by the
     sign checks.
@@ -230,9 +242,10 @@ class FlagChecks:
     min_inlier_ratio: float = 0.0
     max_rival_share: float = math.inf
     rival_min_parallax_deg: float = 0.0
+    min_inlier_similarity: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("max_sign_p", "min_front_share", "min_inlier_ratio"):
+        for name in ("max_sign_p", "min_front_share", "min_inlier_ratio", "min_inlier_similarity"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must lie in [0, 1], got {getattr(self, name)!r}")
         if not self.max_rival_share > 0.0:
@@ -250,6 +263,11 @@ class FlagChecks:
             out.append(
                 f"the views may share nothing: only {c.inlier_ratio:.0%} of the matches fit "
                 f"the pose, below {self.min_inlier_ratio:.0%}"
+            )
+        if c.inlier_similarity < self.min_inlier_similarity:
+            out.append(
+                f"the pose may fit chance matches: its inliers' descriptors have a median "
+                f"similarity of {c.inlier_similarity:.3f}, below {self.min_inlier_similarity:g}"
             )
         if c.sign_votes < 0:
             return tuple(out)
@@ -325,6 +343,7 @@ FLAGS: dict[str, FlagChecks] = {
             DEFAULT_FLAGS,
             max_rival_share=UPRIGHT_MAX_RIVAL_SHARE,
             rival_min_parallax_deg=UPRIGHT_RIVAL_MIN_PARALLAX_DEG,
+            min_inlier_similarity=UPRIGHT_MIN_INLIER_SIMILARITY,
         )
         for kind in ("fisheye", "equirectangular")
     },

@@ -101,6 +101,7 @@ from .five_point import MIN_FIVE_POINT, five_point_pose
 from .matching import ViewMatch, VisionConfig
 from .methods import METHODS as METHODS
 from .methods import UPRIGHT_METHODS as UPRIGHT_METHODS
+from .similarity import inlier_similarity
 from .tiles import central_pixel_rad
 
 
@@ -408,6 +409,9 @@ def estimate_home_direction(
             seed = zlib.crc32(np.ascontiguousarray(match.pairs).tobytes())  # one verdict a match
             c, h = match.matched_current_bearings, match.matched_home_bearings
             conf = with_rival_share(conf, c, h, R, np.asarray(v), seed, flag, config.threshold_deg)
+        if flag.min_inlier_similarity > 0.0:
+            sim = inlier_similarity(match, R, np.asarray(v), config.threshold_deg)
+            conf = replace(conf, inlier_similarity=sim)
         conf = replace(conf, flags=flag.flags(conf))
     vector = np.asarray(v, dtype=np.float64) / norm
     return HomeDirection(vector, False, method, conf.inliers, parallax, conf, R)
