@@ -34,7 +34,8 @@ The sets:
   1 deg of the two views' true epipolar geometry (motion capture): how much of the scene
   the views share. This set's run also chooses the reversed-rival flag
   (``FlagChecks.max_rival_share``) on the odd frames' pairs of both real panorama sets
-  and reports it on the even frames' and on the pairs between (:func:`rival_split`).
+  and reports it on the even frames' and on the pairs between (:func:`flag_split`), as
+  the inlier-similarity flag is.
 
 Each rendered set pools ``--draws`` draws of ``--pairs`` pairs (seeds ``--seed`` on), so
 that a rare wrong answer of one draw of poses is seen.
@@ -59,6 +60,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -101,6 +103,7 @@ from topo_nav.vision.direction import (  # noqa: E402
 )
 from topo_nav.vision.features import Features, match_features  # noqa: E402
 from topo_nav.vision.matching import ViewMatch  # noqa: E402
+from topo_nav.vision.similarity import inlier_similarity  # noqa: E402
 
 cv2.setNumThreads(1)
 ON_TRUTH_DEG = 1.0  # a match this close to the true epipolar geometry counts as on it
@@ -141,12 +144,26 @@ class Outcome:
     on_truth: float = math.nan  # share of the matches on the true epipolar geometry
 
 
-def solve(c, h, method: str, rng: np.random.Generator) -> tuple[np.ndarray | None, Confidence]:
-    """The library's ``method`` on matched bearings, ungated, with the backward figure."""
+def matched(c, h, dc=None, dh=None) -> ViewMatch:
+    """A match of bearings ``c``, ``h`` row for row, with their descriptors (placeholders
+    where None: then no figure reads them)."""
     n = len(c)
-    snaps = [Snapshot(np.zeros((n, 2)), b, np.zeros((n, 32), np.uint8)) for b in (c, h)]
+    blank = np.zeros((n, 32), np.uint8)
+    snaps = [
+        Snapshot(np.zeros((n, 2)), b, blank if d is None else d) for b, d in ((c, dc), (h, dh))
+    ]
     ids = np.arange(n)
-    vm = ViewMatch(*snaps, np.stack([ids, ids], axis=1), np.ones(n, bool))
+    return ViewMatch(*snaps, np.stack([ids, ids], axis=1), np.ones(n, bool))
+
+
+def solve(
+    c, h, method: str, rng: np.random.Generator, dc=None, dh=None
+) -> tuple[np.ndarray | None, Confidence]:
+    """The library's ``method`` on matched bearings (and their descriptors ``dc``, ``dh``),
+    ungated, with the backward figure, and for an upright answer the reversed rival and
+    the inliers' similarity the shipped flags read."""
+    n = len(c)
+    vm = matched(c, h, dc, dh)
     d = estimate_home_direction(vm, method, rng, gate=None)
     if d.at_home:
         raise NoDirection("at home")
@@ -155,18 +172,16 @@ def solve(c, h, method: str, rng: np.random.Generator) -> tuple[np.ndarray | Non
     conf = replace(d.confidence, backward_deg=back)
     if method in UPRIGHT_METHODS:  # as the shipped flag, searched to RIVAL_FLOOR
         conf = with_rival_share(conf, c, h, d.rotation, d.vector, [n, conf.inliers], RIVAL_SEARCH)
+        conf = replace(conf, inlier_similarity=inlier_similarity(vm, d.rotation, d.vector))
     return d.vector, conf
 
 
-def gate_times(c, h, method: str, seed, camera: Camera) -> tuple[float, ...]:
+def gate_times(c, h, method: str, seed, camera: Camera, dc=None, dh=None) -> tuple[float, ...]:
     """CPU ms of one gated direction with today's gate, the shipped one without its
     forward-backward check, the shipped one, and the shipped one with the shipped flags
-    (the reversed rival's search where they ask for it), each the best of two
-    interleaved runs (the machine is shared)."""
-    n = len(c)
-    snaps = [Snapshot(np.zeros((n, 2)), b, np.zeros((n, 32), np.uint8)) for b in (c, h)]
-    ids = np.arange(n)
-    vm = ViewMatch(*snaps, np.stack([ids, ids], axis=1), np.ones(n, bool))
+    (the reversed rival's search and the inliers' similarity where they ask for them),
+    each the best of two interleaved runs (the machine is shared)."""
+    vm = matched(c, h, dc, dh)
     best = [np.inf] * 4
     shipped, flags = gate_for(camera), flags_for(camera)
     runs = ((TODAY, DEFAULT_FLAGS), (replace(shipped, max_backward_deg=math.inf), DEFAULT_FLAGS),
@@ -211,10 +226,11 @@ def run_set(views, pairs, truth, to_truth, camera: Camera, spec: FeatureSpec, se
             out.append(Outcome((i, j), None, None, len(m)))
             continue
         ms = (math.nan,) * 4
+        dc, dh = fi.descriptors[m[:, 0]], fj.descriptors[m[:, 1]]
         if timed:
-            ms = gate_times(bi[m[:, 0]], bj[m[:, 1]], method, [seed, i, j], camera)
+            ms = gate_times(bi[m[:, 0]], bj[m[:, 1]], method, [seed, i, j], camera, dc, dh)
         try:
-            v, conf = solve(bi[m[:, 0]], bj[m[:, 1]], method, rng)
+            v, conf = solve(bi[m[:, 0]], bj[m[:, 1]], method, rng, dc, dh)
         except NoDirection as exc:
             out.append(Outcome((i, j), None, exc.confidence, len(m), ms))
             continue
@@ -239,8 +255,10 @@ SCORES = {
     "forward-backward": lambda k: -_nan(k.backward_deg, 0.0),
     "sign test p-value": lambda k: _sign_score(k),
     "reversed rival share": lambda k: -_nan(k.rival_share, 0.0),
+    "inlier similarity": lambda k: _nan(k.inlier_similarity, 1.0),
 }
-UPRIGHT_ONLY = {"reversed rival share"}  # figures only upright answers have
+#: figures only upright answers have (the similarity: only XFeat's descriptors)
+UPRIGHT_ONLY = {"reversed rival share", "inlier similarity"}
 
 
 def _sign_p(k: Confidence) -> float:
@@ -386,8 +404,13 @@ def candidate_gates(camera: Camera) -> dict[str, Row]:
         "`gate_for`, flags: both (`DEFAULT_FLAGS`)": (shipped, DEFAULT_FLAGS),
         "**`gate_for`, flags: `flags_for` (shipped)**": (shipped, flags_for(camera)),
         **({} if not math.isfinite(flags_for(camera).max_rival_share) else {
-            "`gate_for`, flags: `flags_for` without the reversed rival (before)": (
+            "`gate_for`, flags: `flags_for` without the reversed rival": (
                 shipped, replace(flags_for(camera), max_rival_share=math.inf),
+            ),
+        }),
+        **({} if not flags_for(camera).min_inlier_similarity else {
+            "`gate_for`, flags: `flags_for` without the inlier similarity (before)": (
+                shipped, replace(flags_for(camera), min_inlier_similarity=0.0),
             ),
         }),
         "`gate_for` without forward-backward, flags: both": (no_back, DEFAULT_FLAGS),
@@ -521,14 +544,49 @@ def ratio_split(outs: list[Outcome], camera: Camera) -> list[str]:
     ]
 
 
-def rival_split(near: list[Outcome], far: list[Outcome], camera: Camera) -> list[str]:
-    """The reversed-rival flag chosen on the real panoramas' pairs among the odd frames
-    (under 1 m and 1-3 m apart together) and reported on the even frames' and on the pairs
-    between, and the other way round: per choice, the smallest share that flags at most
+@dataclass(frozen=True)
+class SplitFlag:
+    """A flag on one figure, chosen on one half of the real panoramas' frames: answers
+    whose ``figure`` (nan: never flagged) lies above the level are flagged, or below it
+    with ``below``; the level is rounded to 0.01 and kept beyond ``bound``."""
+
+    figure: Callable[[Confidence], float]
+    below: bool
+    bound: float
+    words: str
+
+    def value(self, c: Confidence) -> float:
+        """The figure, turned so that a flag is always "above the level"."""
+        v = self.figure(c)
+        return -math.inf if math.isnan(v) else (-v if self.below else v)
+
+
+SPLIT_FLAGS = {
+    "reversed rival": SplitFlag(
+        lambda k: k.rival_share, False, RIVAL_FLOOR,
+        "The reversed-rival flag (`FlagChecks.max_rival_share`: an upright pose whose way "
+        "home points more than 90 deg from the answer's fits more than that share of its "
+        "inliers)",
+    ),
+    "inlier similarity": SplitFlag(
+        lambda k: k.inlier_similarity, True, 1.0,
+        "The inlier-similarity flag (`FlagChecks.min_inlier_similarity`: the median cosine "
+        "similarity of the XFeat descriptors of the answer's inliers is below the level)",
+    ),
+}  # fmt: skip
+
+
+def flag_split(
+    near: list[Outcome], far: list[Outcome], camera: Camera, flag: SplitFlag
+) -> list[str]:
+    """``flag`` chosen on the real panoramas' pairs among the odd frames (under 1 m and
+    1-3 m apart together) and reported on the even frames' and on the pairs between, and
+    the other way round: per choice, the tightest level (to 0.01) that flags at most
     :data:`RIVAL_BUDGET` of the choosing part's right answers the gate passes, then the
     wrong and right answers it flags in each part."""
     gate = gate_for(camera)
     passed = [o for o in near + far if o.err is not None and gate.refusal(o.conf) is None]
+    sign = -1.0 if flag.below else 1.0
     lines = []
     for choose, other in (("odd", "even"), ("even", "odd")):
         odd = choose == "odd"
@@ -537,25 +595,25 @@ def rival_split(near: list[Outcome], far: list[Outcome], camera: Camera) -> list
             "report": [o for o in passed if o.pair[0] % 2 != odd and o.pair[1] % 2 != odd],
             "between": [o for o in passed if o.pair[0] % 2 != o.pair[1] % 2],
         }
-        right = sorted(_nan(o.conf.rival_share, 0.0) for o in part["choosing"] if o.err <= WRONG)
+        right = sorted(flag.value(o.conf) for o in part["choosing"] if o.err <= WRONG)
         spare = math.floor(RIVAL_BUDGET * len(right))  # right answers the flag may take
-        level = max(RIVAL_FLOOR, math.ceil(100 * right[-spare - 1]) / 100) if right else 1.0
+        level = math.ceil(100 * right[-spare - 1]) / 100 if right else math.inf
+        level = max(sign * flag.bound, level)
         cells = []
         for kept in part.values():
             w = [o for o in kept if o.err > WRONG]
             r = [o for o in kept if o.err <= WRONG]
-            fw = sum(_nan(o.conf.rival_share, 0.0) > level for o in w)
-            fr = sum(_nan(o.conf.rival_share, 0.0) > level for o in r)
+            fw = sum(flag.value(o.conf) > level for o in w)
+            fr = sum(flag.value(o.conf) > level for o in r)
             cells.append(f"{fw} of {len(w)} wrong, {fr} of {len(r)} right")
-        lines.append(f"| {choose} | {other} | {level:.2f} | " + " | ".join(cells) + " |")
+        lines.append(f"| {choose} | {other} | {sign * level:.2f} | " + " | ".join(cells) + " |")
+    where = "below" if flag.below else "above"
     return [
-        "The reversed-rival flag (`FlagChecks.max_rival_share`: an upright pose whose way "
-        "home points more than 90 deg from the answer's fits more than that share of its "
-        "inliers), chosen on the ordered pairs among one half of the TUM frames (odd or "
-        "even) of `tum-pano` and `tum-pano-far` together, as the smallest share (to 0.01) "
+        f"{flag.words}, chosen on the ordered pairs among one half of the TUM frames (odd or "
+        "even) of `tum-pano` and `tum-pano-far` together, as the tightest level (to 0.01) "
         f"that flags at most {RIVAL_BUDGET:.0%} of that part's right answers, and reported "
         "on the other half's pairs and on the pairs between them (the answers the shipped "
-        "gate passes; flagged = share above the level):",
+        f"gate passes; flagged = figure {where} the level):",
         "",
         "| chosen on | reported on | level | flagged, choosing part | flagged, report part | "
         "flagged, pairs between |",
@@ -595,7 +653,8 @@ def section(sets) -> str:
     split = ratio_split(*sets["tum-xfeat"][:2]) if "tum-xfeat" in sets else []
     near = sets.pop("rival-split-near", sets.get("tum-pano"))
     if "tum-pano-far" in sets and near is not None:
-        split += rival_split(near[0], *sets["tum-pano-far"][:2])
+        for flag in SPLIT_FLAGS.values():
+            split += flag_split(near[0], *sets["tum-pano-far"][:2], flag)
     for name, (outs, cam, what) in sets.items():
         gates += gate_rows(name, outs, candidate_gates(cam))
         t = np.array([o.ms for o in outs])
