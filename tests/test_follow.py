@@ -570,7 +570,8 @@ def test_the_follower_asks_its_cameras_gate_and_flags(monkeypatch):
     """As ``homing-vector`` does: a pinhole's follower flags a direction whose matches
     share too little (``flags_for``); a follower without a camera takes the defaults. A
     follower that steps on a flagged answer (``on_flagged="step"``, the default) does not
-    search for a reversed rival; one that takes flags as no direction does."""
+    search for a reversed rival nor weigh its inliers' similarity; one that takes flags as
+    no direction does both."""
     from topo_nav.navigation.perception import VisionPerception
     from topo_nav.vision.camera import Equirectangular, Pinhole
     from topo_nav.vision.confidence import (
@@ -600,7 +601,8 @@ def test_the_follower_asks_its_cameras_gate_and_flags(monkeypatch):
         follower = RouteFollower(FakeMap(NODES, EDGES), robot, VisionPerception(camera),
                                  nearest_node(robot))  # fmt: skip
         assert follower.direction.gate is gate_for(camera)
-        assert follower.direction.flags == replace(flags_for(camera), max_rival_share=math.inf)
+        stepping = replace(flags_for(camera), max_rival_share=math.inf, min_inlier_similarity=0.0)
+        assert follower.direction.flags == stepping
         assert bool(follower.direction.flags.flags(few)) is flagged, camera
         wary = FollowConfig(on_flagged="no-direction")
         careful = RouteFollower(FakeMap(NODES, EDGES), robot, VisionPerception(camera),

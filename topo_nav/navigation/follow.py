@@ -64,6 +64,7 @@ from ..mapping.topomap import map_record
 from ..records import CycleRecord, Observer, ignore
 from ..records import PoseXYZYaw as Pose
 from ..vision.camera_direction import CameraDirection
+from ..vision.confidence import FlagChecks
 from ..vision.features import check_map_kind
 from ..vision.matching import ViewMatch, with_threads
 from ._bridging import Bridging
@@ -98,6 +99,13 @@ __all__ = [
 SILENT = "the robot went silent"
 
 
+def _stepping(flags: FlagChecks) -> FlagChecks:
+    """``flags`` for a follower that steps on a flagged answer all the same: without the
+    checks that cost work per cycle (the reversed rival's search, the inliers'
+    similarity), which would change no step."""
+    return dataclasses.replace(flags, max_rival_share=math.inf, min_inlier_similarity=0.0)
+
+
 class RouteFollower(OnLeg, Lost, Bridging, Experiences):
     """Follows routes over one map with one robot.
 
@@ -111,9 +119,9 @@ class RouteFollower(OnLeg, Lost, Bridging, Experiences):
         Images to views and verified matches (:class:`Perception`). Its ``camera``, where
         it has one (:class:`VisionPerception`), gives the direction's confidence gate
         and flags (:meth:`~topo_nav.vision.camera_direction.CameraDirection.for_camera`, as
-        ``homing-vector``'s, without the search for a reversed rival where
-        ``config.on_flagged`` steps on a flagged answer all the same: 13 ms of a
-        1024 x 512 panorama's direction that would change no step,
+        ``homing-vector``'s, without the search for a reversed rival and the inliers'
+        similarity where ``config.on_flagged`` steps on a flagged answer all the same:
+        13 ms of a 1024 x 512 panorama's direction that would change no step,
         ``tools/bench_gate.py``); else the defaults. The estimator is
         ``config.direction``.
     relocaliser
@@ -162,10 +170,9 @@ class RouteFollower(OnLeg, Lost, Bridging, Experiences):
             else CameraDirection.for_camera(camera, method=method)
         )
         flags = policy.flags
-        if self.config.on_flagged == "step" and flags and math.isfinite(flags.max_rival_share):
-            # a flag changes no step: spare the search for a reversed rival
-            flags = dataclasses.replace(flags, max_rival_share=math.inf)
-            policy = dataclasses.replace(policy, flags=flags)
+        if self.config.on_flagged == "step" and flags is not None and flags != _stepping(flags):
+            # a flag changes no step: spare the search for a reversed rival, the similarity
+            policy = dataclasses.replace(policy, flags=_stepping(flags))
         self.direction: CameraDirection = policy
         self.planner = Planner(topomap.graph, self.config.planner, blocked={*blocked})
         built, used = getattr(topomap, "vision", None), getattr(perception, "config", None)

@@ -406,12 +406,13 @@ def estimate_home_direction(
         raise NoDirection(f"{method} homing is not confident enough: {refusal}", conf)
     if flag is not None:
         if method in UPRIGHT_METHODS and not (match.unlevel and method == "planar-2pt"):
+            # the upright answers' flags, measured on them: the reversed rival, the similarity
             seed = zlib.crc32(np.ascontiguousarray(match.pairs).tobytes())  # one verdict a match
             c, h = match.matched_current_bearings, match.matched_home_bearings
             conf = with_rival_share(conf, c, h, R, np.asarray(v), seed, flag, config.threshold_deg)
-        if flag.min_inlier_similarity > 0.0:
-            sim = inlier_similarity(match, R, np.asarray(v), config.threshold_deg)
-            conf = replace(conf, inlier_similarity=sim)
+            if flag.min_inlier_similarity > 0.0:
+                sim = inlier_similarity(match, R, np.asarray(v), config.threshold_deg, (c, h))
+                conf = replace(conf, inlier_similarity=sim)
         conf = replace(conf, flags=flag.flags(conf))
     vector = np.asarray(v, dtype=np.float64) / norm
     return HomeDirection(vector, False, method, conf.inliers, parallax, conf, R)

@@ -51,15 +51,17 @@ def inlier_similarity(
     rotation: NDArray[np.float64],
     vector: NDArray[np.float64],
     threshold_deg: float = 1.0,
+    bearings: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
 ) -> float:
     """Median cosine similarity of the descriptors of ``match``'s descriptor matches
     whose bearings lie within ``threshold_deg`` of the epipolar geometry of the answer
     ``(rotation, vector)`` (every match, as the answer's inliers were counted); nan where
-    none do or the descriptors are not XFeat's (unit rows: their dot is the cosine)."""
+    none do or the descriptors are not XFeat's (unit rows: their dot is the cosine).
+    ``bearings``: the match's matched bearings ``(current, home)``, when gathered already."""
     if descriptor_kind(match.current) != "xfeat" or match.matches == 0:
         return math.nan
     E = essential_from_pose(np.asarray(rotation, np.float64), np.asarray(vector, np.float64))
-    c, h = match.matched_current_bearings, match.matched_home_bearings
+    c, h = bearings or (match.matched_current_bearings, match.matched_home_bearings)
     near = angular_residuals(E, c, h) < math.radians(threshold_deg)
     if not near.any():
         return math.nan
