@@ -15,7 +15,7 @@ from topo_nav.mapping.builder import MapBuilderConfig, build_map
 from topo_nav.mapping.localise import LocaliserConfig
 from topo_nav.mapping.store import data_dir, load_map, save_map
 from topo_nav.runlog import RunLog, read_run_log
-from topo_nav.runlog.replay import save_rrd
+from topo_nav.runlog.rrd_file import save_rrd
 from topo_nav.sim.floorplan import make_world
 from topo_nav.sim.render import render, texture_key
 from topo_nav.sim.robot import SimRobot, default_config

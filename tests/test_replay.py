@@ -397,7 +397,7 @@ def test_a_signal_at_the_end_of_save_reports_what_became_of_the_file(
     command ends as the completed write it is (0, its JSON) and says the signal came late."""
     import json
 
-    import topo_nav.runlog.replay as replay
+    import topo_nav.runlog.rrd_file as replay
 
     log = write_log(tmp_path / "run.mcap", cycles=5, trials=1)
     out = tmp_path / "out.rrd"

@@ -171,9 +171,10 @@ def _silence_stdout() -> None:
 def _on_the_way_out(argv: Sequence[str] | None) -> None:
     """The command has ended and said how: as the process's own command (``argv`` None,
     the console script's call), later signals are ignored from here, so a Ctrl-C (a
-    second one, or one during the interpreter's exit after a completed write) cannot cut
-    short its last line or turn its exit code into 130; called from code (``argv``
-    given), the caller's handlers stay."""
+    second one, or one during the interpreter's exit after a completed write) does not
+    cut short its last line or turn its exit code into 130; the few instructions between
+    a command's own held block (``replay --save``'s rename) and here stay open. Called
+    from code (``argv`` given), the caller's handlers stay."""
     if argv is None:
         ignore_signals()
 

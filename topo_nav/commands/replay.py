@@ -62,7 +62,8 @@ def port(text: str) -> int:
 def run(args: argparse.Namespace) -> int:
     from ..files.atomic import check_output
     from ..runlog import check_mcap
-    from ..runlog.replay import RRD, save_rrd
+    from ..runlog.replay import RRD
+    from ..runlog.rrd_file import save_rrd
 
     if args.save is not None:  # before reading: the input itself is never the output
         check_output(args.save, "--save", RRD, force=args.force, inputs=[args.log])
@@ -117,23 +118,16 @@ def _save(args: argparse.Namespace) -> int:
     rename and the report run with the signals held: one that comes then is only noted,
     and the command ends as the completed write it is (0), saying so.
     """
-    from ..files.atomic import place
-    from ..runlog.replay import prepare_rrd, write_rrd
-    from ..signals import stop_on_signals
+    from ..runlog.rrd_file import save_rrd
 
-    tmp = prepare_rrd(args.save)
-    try:
-        run_data = write_rrd(args.log, tmp, args.save, args.seek)
+    def placed(run_data: Any, caught: bool) -> None:
         _warn(run_data)
-        report = _json_report(args, run_data, output=str(args.save)) if args.json else None
-        with stop_on_signals(lambda: None) as caught:
-            place(tmp, args.save)
-            if report is not None:
-                print(report, flush=True)
-            if caught:
-                print(f"topo-nav: {args.save} was written whole before the signal", file=sys.stderr)
-    finally:
-        tmp.unlink(missing_ok=True)
+        if args.json:
+            print(_json_report(args, run_data, output=str(args.save)), flush=True)
+        if caught:
+            print(f"topo-nav: {args.save} was written whole before the signal", file=sys.stderr)
+
+    save_rrd(args.log, args.save, seek=args.seek, placed=placed)
     return 0
 
 

@@ -20,17 +20,15 @@ and ``frame`` (map building):
 from __future__ import annotations
 
 import math
-import os
 import shlex
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..files.atomic import OutputKind, place
+from ..files.atomic import OutputKind
 from . import _messages as m
-from ._blueprint import blueprint
-from .rundata import RunData, check_has_run, event_data, finite, load_run, parse_seek, xyz
+from .rundata import RunData, event_data, finite, xyz
 
 APPLICATION_ID = "topo_nav"
 #: A rerun recording: every ``.rrd`` starts with ``RRF`` and a format digit.
@@ -445,54 +443,3 @@ def recording(run: RunData) -> Any:
     rr = rerun_sdk()
     name = Path(run.path).stem
     return rr.RecordingStream(APPLICATION_ID, recording_id=name)
-
-
-def prepare_rrd(out: str | os.PathLike[str]) -> Path:
-    """Create a new, empty temporary file beside ``out`` for :func:`write_rrd`; its path.
-
-    This checks the destination before any work: ``OSError`` naming ``out`` when the
-    directory cannot be made or written, or ``out`` is a directory.
-    """
-    from ..files.atomic import destination, temporary_beside
-
-    out = Path(out)
-    if out.is_dir():
-        raise IsADirectoryError(f"--save {out} is a directory; give a file name ending in .rrd")
-    target = destination(out, f"--save {out}")
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = temporary_beside(target)
-        os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
-    except OSError as exc:
-        raise OSError(f"cannot write {out}: {exc.strerror or exc}") from exc
-    return tmp
-
-
-def write_rrd(path: str | os.PathLike[str], tmp: Path, out: Path, seek: str | None) -> RunData:
-    """Replay the log at ``path`` into ``tmp`` (:func:`prepare_rrd`'s, for ``out``); returns
-    the run. ``OSError`` naming ``out`` when rerun cannot write, ``InputError`` for no run."""
-    run = check_has_run(load_run(path))
-    where = parse_seek(seek, run) if seek else None
-    rec = recording(run)
-    try:
-        rec.save(tmp, default_blueprint=blueprint(run, where))
-        log_run(run, rec)
-        rec.flush()
-        rec.disconnect()
-    except RuntimeError as exc:  # rerun's own I/O errors
-        raise OSError(f"cannot write {out}: {exc}") from exc
-    return run
-
-
-def save_rrd(
-    path: str | os.PathLike[str], out: str | os.PathLike[str], *, seek: str | None = None
-) -> RunData:
-    """Replay the log at ``path`` into the ``.rrd`` file ``out`` (atomic); returns the run:
-    :func:`prepare_rrd` (checks first), :func:`write_rrd`, then the rename; no temp left."""
-    tmp = prepare_rrd(out)
-    try:
-        run = write_rrd(path, tmp, Path(out), seek)
-        place(tmp, out)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return run

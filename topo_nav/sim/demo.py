@@ -102,7 +102,8 @@ def _replayed(log: Path, rrd_path: str | Path | None, fresh_log: bool, force: bo
 
     from ..errors import InputError
     from ..files.atomic import check_output
-    from ..runlog.replay import RRD, save_rrd
+    from ..runlog.replay import RRD
+    from ..runlog.rrd_file import save_rrd
 
     rrd_file = Path(rrd_path) if rrd_path is not None else log.with_suffix(".rrd")
     if rrd_path is None and fresh_log:
