@@ -44,14 +44,14 @@ def test_building_the_parsers_imports_neither_sim_nor_cv2():
 def test_choices_are_the_librarys():
     from topo_nav.sim.floorplan import PRESETS
     from topo_nav.sim.landmarks import LANDMARK_WORLDS as DIMS
-    from topo_nav.vision.direction import METHODS
+    from topo_nav.vision.direction import ESTIMATORS
 
     assert list(WORLDS) == sorted(PRESETS) and "room" in WORLDS and "paper2d" not in WORLDS
     assert list(LANDMARK_WORLDS) == list(DIMS)
     assert list(HOMING_WORLDS) == [*DIMS, *PRESETS] and len(HOMING_WORLDS) == len(DIMS) + len(
         PRESETS
     )
-    assert list(DIRECTIONS) == ["auto", *METHODS]
+    assert list(DIRECTIONS) == ["auto", *ESTIMATORS]  # every name runs an estimator
 
 
 def test_parse_pose_fills_z_and_names_the_flag():

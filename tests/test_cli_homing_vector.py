@@ -234,13 +234,6 @@ def test_same_panorama_is_at_home_in_text_too(capsys, panoramas) -> None:
     assert capsys.readouterr().out.startswith("at home: ")
 
 
-def test_every_method_name_has_its_estimator() -> None:
-    from topo_nav.vision.direction import ESTIMATORS
-    from topo_nav.vision.methods import METHODS
-
-    assert tuple(ESTIMATORS) == METHODS
-
-
 HELP_PROBE = """
 import contextlib, io, sys
 from topo_nav.cli import build_parser

@@ -597,8 +597,8 @@ def flag_split(
         }
         right = sorted(flag.value(o.conf) for o in part["choosing"] if o.err <= WRONG)
         spare = math.floor(RIVAL_BUDGET * len(right))  # right answers the flag may take
-        level = math.ceil(100 * right[-spare - 1]) / 100 if right else math.inf
-        level = max(sign * flag.bound, level)
+        x = right[-spare - 1] if right else math.inf  # -inf: too few have the figure
+        level = max(sign * flag.bound, math.ceil(100 * x) / 100 if math.isfinite(x) else x)
         cells = []
         for kept in part.values():
             w = [o for o in kept if o.err > WRONG]

@@ -116,7 +116,7 @@ def register_homing(sub: argparse._SubParsersAction) -> None:
         default=None,
         metavar="N",
         help="landmarks picked per cycle (default 3 in 2D, 4 in 3D; the JSON's features, "
-        "features_counted landmarks_per_cycle)",
+        "with features_counted: landmarks_per_cycle)",
     )
     lm.add_argument("--noise-deg", type=float, default=0.0, help="bearing noise, degrees")
     lm.add_argument("--outliers", type=float, default=0.0, help="fraction of wrong matches")
@@ -138,7 +138,7 @@ def register_homing(sub: argparse._SubParsersAction) -> None:
         default=None,
         metavar="N",
         help=f"most keypoints detected per image ({VISION_FEATURES}; the JSON's features, "
-        "features_counted max_keypoints_per_image)",
+        "with features_counted: max_keypoints_per_image)",
     )
     from ..runlog import add_log_arguments
 

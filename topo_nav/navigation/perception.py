@@ -5,7 +5,7 @@ vision pipeline; :class:`VisionPerception` implements it with :mod:`topo_nav.vis
 for one camera model, and tests use stand-ins. A view is a
 :class:`~topo_nav.core.snapshot.Snapshot` (a frame's has no thumbnail and no pose), a match a
 :class:`~topo_nav.vision.matching.ViewMatch`; the direction home from a match is
-:func:`topo_nav.vision.direction.estimate_home_direction`, which the follower calls itself.
+:meth:`topo_nav.vision.camera_direction.CameraDirection.estimate`, which the follower calls itself.
 A :data:`Relocaliser` turns one image into the node the robot is at;
 :func:`map_relocaliser` builds one on :class:`topo_nav.mapping.localise.Localiser`.
 """

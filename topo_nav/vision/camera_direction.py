@@ -43,7 +43,7 @@ class CameraDirection:
     Attributes
     ----------
     method : str
-        The estimator (:data:`~topo_nav.vision.direction.METHODS`).
+        The estimator (:data:`~topo_nav.vision.methods.METHODS`).
     config : DirectionConfig
         Its settings, the "at home" test among them.
     gate : ConfidenceGate or None

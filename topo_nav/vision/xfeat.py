@@ -191,7 +191,8 @@ def detect_xfeat(
     desc_map, cells, rel = session.run(None, {"image": grey[None, None]})
     heat, local_max = _heatmap(cells[0])
     # flat indices split by hand: the same (row-major) order as nonzero's, a tenth of the time
-    ys, xs = np.divmod(np.flatnonzero((heat == local_max) & (heat > DETECTION_THRESHOLD)), ww)
+    peaks = (heat == local_max) & (heat > DETECTION_THRESHOLD)
+    ys, xs = np.divmod(np.flatnonzero(peaks), peaks.shape[1])
     if len(xs) == 0:
         return np.zeros((0, 2)), np.zeros(0), np.zeros((0, XFEAT_DIM), np.float32)
     # torch's grid_sample cells for positions normalised by (W - 1, H - 1), as XFeat does
