@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from shared import TUM, needs
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -113,3 +114,34 @@ def test_a_tilted_real_pair_verified_unlevel_keeps_the_refined_direction() -> No
     both = zip(got["shipped"], got["before"], strict=True)
     unlevel = [(now, then) for (now, was_unlevel), (then, _) in both if was_unlevel]
     assert len(unlevel) == 1 and all(now < 5.0 and then > 45.0 for now, then in unlevel)
+
+
+def test_a_shot_relit_changes_as_each_kind_says_and_only_from_its_seed() -> None:
+    """Exposure moves the grey levels, white balance each colour on its own, dim leaves one
+    shot in two as it was (the other darker and noisier), soft keeps the mean; the same
+    seed gives the same shot; an unknown kind is named."""
+    rng0 = np.random.default_rng(0)
+    image = rng0.integers(40, 220, (32, 64, 3)).astype(np.uint8)
+    shots = {
+        kind: [_tum_panoramas.relight(image, kind, np.random.default_rng(s)) for s in range(8)]
+        for kind in _tum_panoramas.LIGHTS
+    }
+    for kind, outs in shots.items():
+        again = _tum_panoramas.relight(image, kind, np.random.default_rng(0))
+        assert np.array_equal(outs[0], again) and outs[0].dtype == np.uint8, kind
+    means = [float(s.mean()) for s in shots["exposure"]]
+    assert max(means) - min(means) > 20.0  # gain and gamma differ from shot to shot
+    ratios = [
+        s.reshape(-1, 3).mean(0) / image.reshape(-1, 3).mean(0) for s in shots["white balance"]
+    ]
+    assert all(np.all((r > 0.78) & (r < 1.22)) for r in ratios)
+    assert np.ptp([r[0] - r[2] for r in ratios]) > 0.05  # the colours move apart
+    kept = [np.array_equal(s, image) for s in shots["dim"]]
+    assert 0 < sum(kept) < len(kept)
+    assert all(
+        s.mean() < 0.6 * image.mean() for s, k in zip(shots["dim"], kept, strict=True) if not k
+    )
+    soft = shots["soft"][0].astype(float)
+    assert abs(soft.mean() - image.mean()) < 1.0 and soft.std() < 0.5 * image.std()
+    with pytest.raises(ValueError, match="light must be one of"):
+        _tum_panoramas.relight(image, "fog", rng0)

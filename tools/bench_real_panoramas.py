@@ -19,10 +19,13 @@ narrow field; never a full real panorama.
 With ``--large`` it measures what a panorama's resolution buys and costs instead
 (section ``real_panoramas-large``): 4096 x 2048 views at their own resolution (the
 default) and with the tiles of a 2048 x 1024 view (``--tile-scale 0.5``), beside 2048 x
-1024, each with the CPU time of a view on one core.
+1024, each with the CPU time of a view on one core. With ``--light`` it relights each
+view on its own draw (exposure, white balance, a dim room's noise, a soft lens) and
+measures the default under it (section ``real_panoramas-light``).
 
     .venv/bin/python tools/bench_real_panoramas.py          # writes BENCHMARKS.md
     .venv/bin/python tools/bench_real_panoramas.py --large  # the section real_panoramas-large
+    .venv/bin/python tools/bench_real_panoramas.py --light  # the section real_panoramas-light
 """
 
 from __future__ import annotations
@@ -45,7 +48,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tools"))
 
-from _tum_panoramas import BORDER_PX, TumPanoramas, load  # noqa: E402
+from _tum_panoramas import BORDER_PX, LIGHTS, TumPanoramas, load  # noqa: E402
 from bench_real_pairs import DEFAULT_DATA, angle_deg  # noqa: E402
 
 from tools.kit import Benchmark, table  # noqa: E402
@@ -340,6 +343,43 @@ def large_section(args) -> str:
     )
 
 
+def light_section(args) -> str:
+    """The default under other light: each view relit on its own (``_tum_panoramas.relight``),
+    so that a pair's two shots differ as two shots of a real camera do."""
+    rows, pairs = [], 0
+    for cam in (Equirectangular(2048, 1024), Equirectangular(1024, 512)):
+        pano = load(args.data, cam, args.seed)
+        pairs = len(pano.pairs)
+        vision = vision_config_for(cam)
+        for kind in ("as photographed", *LIGHTS):
+            shots = (
+                pano
+                if kind == "as photographed"
+                else pano.relit(kind, np.random.default_rng(args.seed))
+            )
+            views = views_of(shots, vision)
+            outs = answers(shots, views, vision, gate_for(cam))
+            feats = int(np.median([len(v) for v in views]))
+            rows.append(summary(f"{cam.width} x {cam.height}: {kind}", outs, feats))
+    return "\n".join(
+        [
+            "## The panorama path on real pixels under other light (issue 19)",
+            "",
+            f"The views of the section `real_panoramas` (the real TUM frames in level "
+            f"panoramas, seed {args.seed}, {pairs} ordered level pairs under 1 m), each relit "
+            "on its own draw, so that a pair's two shots differ as a real camera's do from "
+            "shot to shot and room to room; the default through the shipped path of "
+            "`homing-vector --camera equirect`. *Exposure*: a gain of 0.5-1.5 and a gamma of "
+            "0.7-1.4; *white balance*: each colour's gain 0.8-1.2; *dim*: one shot in two at "
+            "half the light and gamma 1.5, with sensor noise of 6 grey levels; *soft*: a "
+            "Gaussian blur of 1.2 px. A check of what the held-back shots may hold, never "
+            "used to choose a default.",
+            "",
+            table(HEADER, rows),
+        ]
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     bench = Benchmark(__doc__, __file__)
     ap = bench.parser
@@ -347,7 +387,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="the views' random headings")
     ap.add_argument("--no-fisheye", action="store_true", help="panoramas only")
     ap.add_argument("--large", action="store_true", help="resolution against cost (own section)")
+    ap.add_argument("--light", action="store_true", help="each view relit (own section)")
     args = bench.parse(argv)
+    if args.light:
+        bench.publish(light_section(args), part="light")
+        return 0
     if args.large:
         bench.publish(large_section(args), part="large")
         return 0
