@@ -234,21 +234,36 @@ def test_same_panorama_is_at_home_in_text_too(capsys, panoramas) -> None:
     assert capsys.readouterr().out.startswith("at home: ")
 
 
+#: Formats the ``--help`` of every parser in the tree; for each, the heavy modules loaded
+#: by then (the first one listing a module is the one that imported it).
 HELP_PROBE = """
-import contextlib, io, sys
+import argparse, contextlib, io, json, sys
 from topo_nav.cli import build_parser
-out = io.StringIO()
-with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):
-    build_parser().parse_args(["homing-vector", "--help"])
-print(out.getvalue())
-print("cv2" in sys.modules, "topo_nav.vision.direction" in sys.modules)
+HEAVY = ("cv2", "topo_nav.vision.direction", "topo_nav.sim.conditions", "topo_nav.mapping.holistic")
+
+def paths(parser, path):
+    yield path
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, child in action.choices.items():
+                yield from paths(child, [*path, name])
+
+parser = build_parser()
+helps = {}
+for path in paths(parser, []):
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):
+        parser.parse_args([*path, "--help"])
+    helps[" ".join(path)] = [out.getvalue(), [m for m in HEAVY if m in sys.modules]]
+print(json.dumps(helps))
 """
 
 
-def test_help_lists_the_methods_without_importing_opencv() -> None:
+def test_no_help_imports_opencv() -> None:
     """argparse reads an option's choices whenever it formats that option's help: the
-    names come from ``topo_nav.vision.methods``, not from the estimators' module, which
-    would import OpenCV on ``homing-vector --help``."""
+    names come from modules that import nothing (``topo_nav.vision.methods``,
+    ``topo_nav.sim.condition_names``, ``topo_nav.mapping.holistic_names``), not from the
+    estimators, the conditions or the presets, which would import OpenCV on ``--help``."""
     import subprocess
     import sys
 
@@ -256,9 +271,19 @@ def test_help_lists_the_methods_without_importing_opencv() -> None:
     out = subprocess.run(
         [sys.executable, "-c", HELP_PROBE], capture_output=True, text=True, check=True, cwd=root
     ).stdout
+    helps = {
+        path: (" ".join(text.split()), loaded) for path, (text, loaded) in json.loads(out).items()
+    }
+    assert {"", "follow", "localise", "homing-vector", "map build", "sim homing"} <= set(helps)
+    assert all(text.startswith("usage: topo-nav") for text, _ in helps.values())
+    assert {path: loaded for path, (_, loaded) in helps.items() if loaded} == {}
     methods = "{auto,bisector,bisector-all,epipolar,epipolar-refined,five-point,planar-2pt,"
-    assert f"--method {methods}planar-2pt-refined}}" in out
-    assert out.splitlines()[-1] == "False False"
+    assert f"--method {methods}planar-2pt-refined}}" in helps["homing-vector"][0]
+    conditions = (
+        "night, dim, warm-light, moving-light, moved-furniture, people, blur, camera-height"
+    )
+    for command in ("follow", "localise"):
+        assert f"(repeatable): {conditions}" in helps[command][0], command
 
 
 def test_no_answer_prints_null_and_exits_3(capsys, tmp_path: Path) -> None:

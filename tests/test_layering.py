@@ -126,6 +126,15 @@ RULES = (
             *VIEWER_AND_LOG,
         ),
     ),
+    Rule(  # a command's --help lists these choices without loading what they name
+        "cli-choice-names-import-nothing",
+        (
+            "topo_nav.vision.methods",
+            "topo_nav.sim.condition_names",
+            "topo_nav.mapping.holistic_names",
+        ),
+        allowed=(),
+    ),
     Rule(
         "ros2-is-the-wire-format-alone",
         ("topo_nav.ros2",),

@@ -31,8 +31,9 @@ from ._json import dumps_json
 NO_CAMERA = "none"
 #: Most frames a ``--world`` teach run may render (route length over ``--step``).
 MAX_FRAMES = 100_000
-#: ``--holistic``: the presets of ``topo_nav.mapping.holistic.PRESETS``.
-HOLISTIC = LibraryChoices("topo_nav.mapping.holistic:PRESETS", sort=False)
+#: ``--holistic``: the presets' names (``topo_nav.mapping.holistic_names``, which loads
+#: no OpenCV, where ``holistic.PRESETS`` does).
+HOLISTIC = LibraryChoices("topo_nav.mapping.holistic_names:PRESET_NAMES", sort=False)
 
 
 def register_build(sub: argparse._SubParsersAction) -> None:

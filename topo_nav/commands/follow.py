@@ -27,8 +27,9 @@ from ._args import (
 from ._json import dumps_json
 from ._robot_follow import add_robot_arguments
 
-#: ``--condition``: the changes of ``topo_nav.sim.conditions.NAMES``.
-CONDITIONS = LibraryChoices("topo_nav.sim.conditions:NAMES", sort=False)
+#: ``--condition``: the simulator's conditions (``topo_nav.sim.condition_names``, which
+#: loads no OpenCV, where ``topo_nav.sim.conditions`` does).
+CONDITIONS = LibraryChoices("topo_nav.sim.condition_names:NAMES", sort=False)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

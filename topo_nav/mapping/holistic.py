@@ -326,7 +326,8 @@ def panorama_signature(thumb: NDArray[np.floating], harmonics: int = 8) -> NDArr
 #: tie within its 0.5%, won on right answers in the map at its own threshold, 97.1%
 #: against 93.7%); ``"nordland-xfeat"`` is the same (its name before 2026-12-22);
 #: ``"nordland-thumbnail"`` the same masks on the SeqSLAM thumbnail (``"nordland"``
-#: until 2026-12-22), which needs no network.
+#: until 2026-12-22), which needs no network. One for each of
+#: :data:`~topo_nav.mapping.holistic_names.PRESET_NAMES`, in its order.
 _NORDLAND_CELLS = HolisticConfig(mask=(LOWER_HALF, NORDLAND_LOGO), metric="cosine", kind="xfeat")
 PRESETS: dict[str, HolisticConfig] = {
     "plain": HolisticConfig(),

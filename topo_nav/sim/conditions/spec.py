@@ -7,17 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import textures
-
-NAMES = (
-    "night",
-    "dim",
-    "warm-light",
-    "moving-light",
-    "moved-furniture",
-    "people",
-    "blur",
-    "camera-height",
-)
+from ..condition_names import NAMES as NAMES
 
 
 @dataclass(frozen=True)
