@@ -194,6 +194,34 @@ def test_a_command_that_has_ended_ignores_signals_on_its_way_out(monkeypatch) ->
             signal.signal(s, handler)
 
 
+def test_command_done_ignores_signals_only_in_the_clis_own_process() -> None:
+    """``command_done`` ignores SIGINT and SIGTERM only within ``owning_process()`` (the
+    CLI's own command), and the blocks that put handlers back leave them ignored."""
+    from topo_nav.signals import (
+        command_done,
+        owning_process,
+        stop_on_signals,
+        terminate_as_interrupt,
+    )
+
+    sigs = (signal.SIGINT, signal.SIGTERM)
+    before = {s: signal.getsignal(s) for s in sigs}
+    try:
+        with owning_process(False), terminate_as_interrupt(), stop_on_signals(lambda: None):
+            command_done()  # called from code: nothing changes
+        assert {s: signal.getsignal(s) for s in sigs} == before
+        with owning_process(), terminate_as_interrupt(), stop_on_signals(lambda: None):
+            command_done()
+        assert [signal.getsignal(s) for s in sigs] == [signal.SIG_IGN, signal.SIG_IGN]
+        for s, handler in before.items():
+            signal.signal(s, handler)
+        command_done()  # the ownership ended with its block
+        assert {s: signal.getsignal(s) for s in sigs} == before
+    finally:
+        for s, handler in before.items():
+            signal.signal(s, handler)
+
+
 def test_the_audit_cases_of_the_cli_get_one_line(tmp_path: Path) -> None:
     """Image too small for ORB, a decompression bomb, -v after the subcommand."""
     row = tmp_path / "row.png"

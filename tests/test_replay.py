@@ -195,6 +195,75 @@ def test_an_unwritable_destination_is_checked_before_the_replay(tmp_path: Path, 
     assert "is a directory" in capsys.readouterr().err
 
 
+#: ``sitecustomize`` of the child: one SIGINT, raised inside code run from a string (as
+#: dataclasses and attrs build their methods) at the audit event ``SIGINT_AT`` names.
+SIGINT_HOOK = """
+import os, signal, sys
+
+def _at(event, args):
+    name = os.environ.get("SIGINT_AT")
+    if name == "parser":  # building the parser: the first command module's code runs
+        hit = event == "exec" and args[0].co_filename.endswith("commands/demo.py")
+    elif name == "writing":  # the replay opens its log: the old recording still stands
+        hit = event == "open" and str(args[0]).endswith("run.mcap")
+    elif name == "rename":  # the complete recording is renamed into place
+        hit = event == "os.rename" and str(args[1]).endswith("out.rrd")
+    else:  # the temporary's removal, after the rename's held block
+        hit = event == "os.remove" and str(args[0]).endswith(".tmp")
+    if hit and not sys.modules.get("_fired"):
+        sys.modules["_fired"] = sys
+        exec("signal.raise_signal(signal.SIGINT)", {"signal": signal})
+
+sys.addaudithook(_at)
+"""
+
+
+def _shell_signals() -> None:
+    """In the child: SIGINT as a shell gives it, whatever pytest's process has."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+def test_python_m_exits_130_or_0_on_a_sigint_at_any_point_of_a_save(tmp_path: Path) -> None:
+    """``python -m topo_nav replay --save`` and one SIGINT: 130 with the old recording
+    until the rename, 0 with the new one from the rename on, never -2 (killed by SIGINT).
+    The signal is raised inside an ``exec``'d string, where CPython notes an unhandled
+    ``KeyboardInterrupt`` even when the CLI catches it; and while the parser is built
+    (before ``main`` caught signals, a traceback and -2)."""
+    log = write_log(tmp_path / "run.mcap", cycles=3, trials=1)
+    assert main(["replay", str(log), "--save", str(tmp_path / "old.rrd")]) == 0
+    old = (tmp_path / "old.rrd").read_bytes()
+    (tmp_path / "sitecustomize.py").write_text(SIGINT_HOOK)
+    python_path = os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")])
+    procs = {}
+    for at in ("parser", "writing", "rename", "removal"):  # at once: the time of one
+        out = tmp_path / at / "out.rrd"
+        out.parent.mkdir()
+        out.write_bytes(old)
+        procs[at] = subprocess.Popen(
+            [sys.executable, "-m", "topo_nav", "replay", str(log), "--save", str(out), "--force"],
+            cwd=Path(__file__).resolve().parent.parent,
+            env={**os.environ, "PYTHONPATH": python_path, "SIGINT_AT": at},
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            preexec_fn=_shell_signals,
+        )
+    got = {}
+    for at, proc in procs.items():
+        _, err = proc.communicate(timeout=120)
+        kept = (tmp_path / at / "out.rrd").read_bytes() == old
+        got[at] = (proc.returncode, "old" if kept else "new", err.strip().splitlines()[-1:])
+        assert [p.name for p in (tmp_path / at).iterdir()] == ["out.rrd"], at  # no .tmp
+    late = f"topo-nav: {tmp_path / 'rename' / 'out.rrd'} was written whole before the signal"
+    assert got == {
+        "parser": (130, "old", ["topo-nav: interrupted"]),
+        "writing": (130, "old", ["topo-nav: interrupted"]),
+        "rename": (0, "new", [late]),  # held: noted, and said
+        "removal": (0, "new", []),  # after the held block: ignored, the write is done
+    }
+
+
 def test_stale_replay_dirs_of_killed_runs_are_removed(tmp_path: Path) -> None:
     from topo_nav.commands.replay import TMP_PREFIX, remove_stale_replay_dirs
 

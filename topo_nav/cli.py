@@ -31,7 +31,13 @@ import warnings
 from collections.abc import Iterator, Sequence
 
 from .errors import EXIT_NO_ANSWER, Terminated, TopoNavError
-from .signals import ignore_signals, terminate_as_interrupt
+from .signals import (
+    command_done,
+    forget_caught_interrupts,
+    ignore_signals,
+    owning_process,
+    terminate_as_interrupt,
+)
 
 EXIT_INPUT = 2
 EXIT_INTERNAL = 1
@@ -168,19 +174,48 @@ def _silence_stdout() -> None:
         pass
 
 
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``topo-nav`` console script; returns the exit code.
+
+    SIGINT and SIGTERM end the command as 130 and 143 from the first instruction here
+    (while the parser is built: it imports every command), never as an uncaught
+    ``KeyboardInterrupt``. As the process's own command (``argv`` None, the console
+    script's and ``python -m topo_nav``'s call), once the command has ended and said how
+    (or has done its work, :func:`~topo_nav.signals.command_done`) later signals are
+    ignored: a Ctrl-C then (a second one, or one during the interpreter's exit after a
+    completed write) neither cuts its last line short nor changes its exit code. Called
+    from code (``argv`` given), the caller's handlers stay.
+    """
+    try:
+        return _exit_code(argv)
+    finally:  # the interrupt was handled: never let ``python -m`` end by SIGINT after it
+        forget_caught_interrupts()
+
+
+def _exit_code(argv: Sequence[str] | None) -> int:
+    """:func:`_run` with SIGINT and SIGTERM turned into 130 and 143."""
+    try:
+        with owning_process(argv is None), terminate_as_interrupt():
+            return _run(argv)
+    except Terminated:
+        _on_the_way_out(argv)
+        print("topo-nav: terminated", file=sys.stderr)
+        return EXIT_SIGTERM
+    except KeyboardInterrupt:
+        _on_the_way_out(argv)
+        print("topo-nav: interrupted", file=sys.stderr)
+        return EXIT_SIGINT
+
+
 def _on_the_way_out(argv: Sequence[str] | None) -> None:
-    """The command has ended and said how: as the process's own command (``argv`` None,
-    the console script's call), later signals are ignored from here, so a Ctrl-C (a
-    second one, or one during the interpreter's exit after a completed write) does not
-    cut short its last line or turn its exit code into 130; the few instructions between
-    a command's own held block (``replay --save``'s rename) and here stay open. Called
-    from code (``argv`` given), the caller's handlers stay."""
+    """After a signal ended the command: as the process's own command (``argv`` None),
+    later signals are ignored; called from code, the caller's handlers stay."""
     if argv is None:
         ignore_signals()
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``topo-nav`` console script; returns the exit code."""
+def _run(argv: Sequence[str] | None) -> int:
+    """Parse ``argv``, run its command, and end it (:func:`main` turns signals into codes)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     verbose = bool(getattr(args, "verbose", False))
@@ -195,23 +230,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         logging.captureWarnings(True)
         warnings.simplefilter("default", RuntimeWarning)
     try:
-        with terminate_as_interrupt():
-            code = int(args.func(args) or 0)
-    except Terminated:
-        _on_the_way_out(argv)
-        print("topo-nav: terminated", file=sys.stderr)
-        return EXIT_SIGTERM
-    except KeyboardInterrupt:
-        _on_the_way_out(argv)
-        print("topo-nav: interrupted", file=sys.stderr)
-        return EXIT_SIGINT
+        code = int(args.func(args) or 0)
     except BrokenPipeError:  # stdout closed early (``| head``): not an error of ours
         _silence_stdout()
         return EXIT_INTERNAL
     except Exception as exc:
-        _on_the_way_out(argv)
+        command_done()
         return report(exc, verbose)
-    _on_the_way_out(argv)
+    command_done()  # within main's handlers: a signal until here is 130 or 143
     return code
 
 

@@ -27,6 +27,9 @@ _saved: dict[int, Any] = {}
 _installed = 0
 _depth = 0
 _pending: list[int] = []
+#: True while the CLI runs the process's own command (:func:`owning_process`): then
+#: :func:`command_done` ignores SIGINT and SIGTERM for the rest of the process.
+_owned = False
 
 
 def _forward(signum: int, frame: Any) -> None:
@@ -126,7 +129,7 @@ def terminate_as_interrupt() -> Iterator[None]:
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        _restore(signal.SIGTERM, previous)
 
 
 @contextmanager
@@ -158,7 +161,7 @@ def stop_on_signals(stop: Callable[[], None]) -> Iterator[list[int]]:
         yield caught
     finally:
         for s, h in old.items():
-            signal.signal(s, h)
+            _restore(s, h)
 
 
 def raise_caught(caught: list[int]) -> None:
@@ -167,6 +170,51 @@ def raise_caught(caught: list[int]) -> None:
     when none came."""
     if caught:  # a signal meanwhile raises in the unwinding: the same exit
         raise Terminated(caught[0]) if caught[0] == signal.SIGTERM else KeyboardInterrupt
+
+
+def _restore(signum: int, handler: Any) -> None:
+    """Put ``handler`` back on ``signum``, unless the block ignored the signal meanwhile
+    (:func:`ignore_signals`: the process is on its way out and stays so)."""
+    if signal.getsignal(signum) is not signal.SIG_IGN:
+        signal.signal(signum, handler)
+
+
+@contextmanager
+def owning_process(owned: bool = True) -> Iterator[None]:
+    """Within the block (when ``owned``) the process is the CLI's: its command is the
+    process's own (``topo-nav``, ``python -m topo_nav``), so :func:`command_done` may
+    ignore its signals for good. Called from code (``owned`` false), nothing changes."""
+    global _owned
+    before = _owned
+    _owned = _owned or owned
+    try:
+        yield
+    finally:
+        _owned = before
+
+
+def command_done() -> None:
+    """The command has done what it set out to do (its file is in place): in the CLI's
+    own process (:func:`owning_process`), SIGINT and SIGTERM are ignored from now on, so
+    that one on the way out (a Ctrl-C just after the rename, a second one) neither turns
+    the completed command into 130 or 143 nor kills the process. Called from code, the
+    caller's handlers stay."""
+    if _owned:
+        ignore_signals()
+
+
+def forget_caught_interrupts() -> None:
+    """Clear CPython's note that a ``KeyboardInterrupt`` went unhandled, which one that
+    was handled may have left behind.
+
+    CPython (3.11 at least) notes it whenever a ``KeyboardInterrupt`` ends code it runs
+    from a string (``exec``, ``eval``: dataclasses, attrs and ``namedtuple`` build their
+    methods so), even when a caller catches it later; after ``python -m`` (not after a
+    console script, which leaves by ``sys.exit``'s own path) it then ends the process by
+    SIGINT, status -2, whatever code was returned. Running a string clears the note, so
+    an empty one does; a CPython that keeps no such note is left as it was.
+    """
+    exec("")
 
 
 def ignore_signals() -> None:

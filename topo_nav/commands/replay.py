@@ -116,11 +116,15 @@ def _save(args: argparse.Namespace) -> int:
     A signal while the recording is written stops the command and leaves the old file
     as it was (the CLI says interrupted, 130). Once the recording is complete, the
     rename and the report run with the signals held: one that comes then is only noted,
-    and the command ends as the completed write it is (0), saying so.
+    and the command ends as the completed write it is (0), saying so. As the process's
+    own command, the signals stay ignored from the rename on (``command_done``), so one
+    in the few instructions left before the CLI's exit cannot make it 130 either.
     """
     from ..runlog.rrd_file import save_rrd
+    from ..signals import command_done
 
     def placed(run_data: Any, caught: bool) -> None:
+        command_done()  # the file is in place: nothing left that a signal may stop
         _warn(run_data)
         if args.json:
             print(_json_report(args, run_data, output=str(args.save)), flush=True)
