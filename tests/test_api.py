@@ -123,3 +123,19 @@ def test_arguments_of_the_wrong_kind_are_named_at_the_entry() -> None:
     for call, kind, message in cases:
         with pytest.raises(kind, match=message):
             call()
+
+
+def test_the_version_is_looked_up_on_first_use() -> None:
+    """``import topo_nav`` imports no ``importlib.metadata`` (about 50 ms); the version is
+    the installed distribution's, looked up when asked for."""
+    import subprocess
+    import sys
+
+    probe = (
+        "import sys, topo_nav; before = 'importlib.metadata' in sys.modules; "
+        "v = topo_nav.__version__; print(before, v, 'importlib.metadata' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    before, version, after = out.stdout.split()
+    assert (before, after) == ("False", "True")
+    assert version == topo_nav.__version__ and version[0].isdigit()

@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 import pytest
 
+import topo_nav
 from topo_nav import cli
 from topo_nav.cli import main, report
 from topo_nav.commands import replay as replay_command
@@ -30,7 +31,7 @@ def lines(text: str) -> list[str]:
 def test_version_and_verbose_after_the_subcommand(capsys) -> None:
     with pytest.raises(SystemExit) as stop:
         main(["--version"])
-    assert stop.value.code == 0 and capsys.readouterr().out.startswith("topo-nav ")
+    assert stop.value.code == 0 and capsys.readouterr().out == f"topo-nav {topo_nav.__version__}\n"
     args = cli.build_parser().parse_args(["sim", "homing", "--trials", "1", "-v"])
     assert args.verbose is True
     args = cli.build_parser().parse_args(["-v", "sim", "homing"])

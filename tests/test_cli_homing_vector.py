@@ -239,7 +239,8 @@ def test_same_panorama_is_at_home_in_text_too(capsys, panoramas) -> None:
 HELP_PROBE = """
 import argparse, contextlib, io, json, sys
 from topo_nav.cli import build_parser
-HEAVY = ("cv2", "topo_nav.vision.direction", "topo_nav.sim.conditions", "topo_nav.mapping.holistic")
+HEAVY = ("cv2", "topo_nav.vision.direction", "topo_nav.sim.conditions", "topo_nav.mapping.holistic",
+         "importlib.metadata")
 
 def paths(parser, path):
     yield path
@@ -263,7 +264,9 @@ def test_no_help_imports_opencv() -> None:
     """argparse reads an option's choices whenever it formats that option's help: the
     names come from modules that import nothing (``topo_nav.vision.methods``,
     ``topo_nav.sim.condition_names``, ``topo_nav.mapping.holistic_names``), not from the
-    estimators, the conditions or the presets, which would import OpenCV on ``--help``."""
+    estimators, the conditions or the presets, which would import OpenCV on ``--help``;
+    and the version is looked up only for ``--version`` (``importlib.metadata`` alone
+    takes about 50 ms to import)."""
     import subprocess
     import sys
 

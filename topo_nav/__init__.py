@@ -13,19 +13,14 @@ here and resolves lazily, so ``import topo_nav`` stays cheap.
 """
 
 import logging as _logging
-from importlib.metadata import PackageNotFoundError as _NotInstalled
-from importlib.metadata import version as _version
+from typing import Any as _Any
 
 from ._exports import lazy_exports as _lazy_exports
-
-try:
-    __version__ = _version("topo-nav")
-except _NotInstalled:  # running from a source tree that is not installed
-    __version__ = "0.0.0+unknown"
+from ._version import package_version as _package_version
 
 _logging.getLogger(__name__).addHandler(_logging.NullHandler())
 
-_api, __getattr__, _dir = _lazy_exports(
+_api, _exported, _dir = _lazy_exports(
     __name__,
     {
         ".core.homing": ("HomingConfig", "HomingController", "homing_vector"),
@@ -46,6 +41,13 @@ _api, __getattr__, _dir = _lazy_exports(
     },
 )
 __all__ = ["__version__", *_api]
+
+
+def __getattr__(name: str) -> _Any:
+    """The lazy API, and ``__version__`` (looked up on first use: :mod:`._version`)."""
+    if name == "__version__":
+        return _package_version()
+    return _exported(name)
 
 
 _WINGS = (

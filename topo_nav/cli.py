@@ -76,10 +76,23 @@ def _subparsers(parser: argparse.ArgumentParser) -> Iterator[argparse.ArgumentPa
                     yield from _subparsers(child)
 
 
+class _Version(argparse.Action):
+    """``--version``: the installed version, looked up only when asked for."""
+
+    def __init__(self, option_strings: list[str], dest: str, help: str | None = None) -> None:
+        super().__init__(
+            option_strings, argparse.SUPPRESS, nargs=0, default=argparse.SUPPRESS, help=help
+        )
+
+    def __call__(self, parser: argparse.ArgumentParser, *_: object) -> None:
+        from ._version import package_version
+
+        print(f"topo-nav {package_version()}")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The whole ``topo-nav`` argument parser."""
-    from . import __version__
-
     parser = argparse.ArgumentParser(
         prog="topo-nav",
         description="Vision-only topological navigation by bearing-only homing.",
@@ -88,7 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
             "pixels (environment variable, default 50000000) are refused before decoding."
         ),
     )
-    parser.add_argument("--version", action="version", version=f"topo-nav {__version__}")
+    parser.add_argument("--version", action=_Version, help="show the version and exit")
     verbose_help = "log debug messages and print the traceback of errors"
     parser.add_argument("-v", "--verbose", action="store_true", help=verbose_help)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")

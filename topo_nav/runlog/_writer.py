@@ -30,7 +30,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from .. import __version__
+from .._version import package_version
 from ..files.atomic import OutputKind, fsync_dir, place
 from ..records import EventRecord, Record
 from ..ros2.cdr import cdr
@@ -174,7 +174,7 @@ class RunLog:
                 "command_line": shlex.join(argv),
                 "config": config_json,
                 "seed": "" if seed is None else str(int(seed)),
-                "version": __version__,
+                "version": package_version(),
                 "start_time_ns": str(self._t0_ns),
                 "start_time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                 "python": platform.python_version(),
