@@ -53,6 +53,7 @@ BASE = (
     "topo_nav.records",
     "topo_nav.progress",
     "topo_nav.signals",  # SIGINT and SIGTERM held while a file or a robot's stop finishes
+    "topo_nav.version",  # the installed version, looked up on first use
     "topo_nav._exports",
 )
 WINGS: dict[str, tuple[str, ...]] = {
@@ -61,6 +62,7 @@ WINGS: dict[str, tuple[str, ...]] = {
     "topo_nav.records": (),
     "topo_nav.progress": (),
     "topo_nav.signals": (),
+    "topo_nav.version": (),
     "topo_nav._exports": (),
     "topo_nav.files": (),
     "topo_nav.core": (),

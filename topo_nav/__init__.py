@@ -16,7 +16,7 @@ import logging as _logging
 from typing import Any as _Any
 
 from ._exports import lazy_exports as _lazy_exports
-from ._version import package_version as _package_version
+from .version import package_version as _package_version
 
 _logging.getLogger(__name__).addHandler(_logging.NullHandler())
 
@@ -44,7 +44,7 @@ __all__ = ["__version__", *_api]
 
 
 def __getattr__(name: str) -> _Any:
-    """The lazy API, and ``__version__`` (looked up on first use: :mod:`._version`)."""
+    """The lazy API, and ``__version__`` (looked up on first use: :mod:`.version`)."""
     if name == "__version__":
         return _package_version()
     return _exported(name)

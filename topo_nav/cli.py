@@ -85,7 +85,7 @@ class _Version(argparse.Action):
         )
 
     def __call__(self, parser: argparse.ArgumentParser, *_: object) -> None:
-        from ._version import package_version
+        from .version import package_version
 
         print(f"topo-nav {package_version()}")
         parser.exit()

@@ -30,12 +30,12 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from .._version import package_version
 from ..files.atomic import OutputKind, fsync_dir, place
 from ..records import EventRecord, Record
 from ..ros2.cdr import cdr
 from ..ros2.messages import schema_text
 from ..signals import install_deferral, remove_deferral, signals_held
+from ..version import package_version
 from ._append import appender
 from ._clock import LogSetup, RunClock
 from ._messages import Message, finish_messages, json_default, messages_from_record
