@@ -186,13 +186,24 @@ def test_a_command_that_has_ended_ignores_signals_on_its_way_out(monkeypatch) ->
     before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     assert main(["replay", "x.mcap"]) == 0
     assert {s: signal.getsignal(s) for s in before} == before
-    monkeypatch.setattr(sys, "argv", ["topo-nav", "replay", "x.mcap"])
-    try:
-        assert main() == 0
-        assert [signal.getsignal(s) for s in before] == [signal.SIG_IGN, signal.SIG_IGN]
-    finally:
-        for s, handler in before.items():
-            signal.signal(s, handler)
+    ended = {
+        ("replay", "x.mcap"): 0,
+        ("--version",): SystemExit,  # argparse leaves by SystemExit: the command ended too
+        ("replay", "--no-such-flag"): SystemExit,
+    }
+    for args, code in ended.items():
+        monkeypatch.setattr(sys, "argv", ["topo-nav", *args])
+        try:
+            if code is SystemExit:
+                with pytest.raises(SystemExit):
+                    main()
+            else:
+                assert main() == code
+            ignored = [signal.getsignal(s) for s in before]
+            assert ignored == [signal.SIG_IGN, signal.SIG_IGN], args
+        finally:
+            for s, handler in before.items():
+                signal.signal(s, handler)
 
 
 def test_command_done_ignores_signals_only_in_the_clis_own_process() -> None:
@@ -210,6 +221,9 @@ def test_command_done_ignores_signals_only_in_the_clis_own_process() -> None:
     try:
         with owning_process(False), terminate_as_interrupt(), stop_on_signals(lambda: None):
             command_done()  # called from code: nothing changes
+        assert {s: signal.getsignal(s) for s in sigs} == before
+        with owning_process(), owning_process(False):
+            command_done()  # the CLI called from code within an owned command
         assert {s: signal.getsignal(s) for s in sigs} == before
         with owning_process(), terminate_as_interrupt(), stop_on_signals(lambda: None):
             command_done()

@@ -34,7 +34,6 @@ from .errors import EXIT_NO_ANSWER, Terminated, TopoNavError
 from .signals import (
     command_done,
     forget_caught_interrupts,
-    ignore_signals,
     owning_process,
     terminate_as_interrupt,
 )
@@ -190,17 +189,18 @@ def _silence_stdout() -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``topo-nav`` console script; returns the exit code.
 
-    SIGINT and SIGTERM end the command as 130 and 143 from the first instruction here
-    (while the parser is built: it imports every command), never as an uncaught
-    ``KeyboardInterrupt``. As the process's own command (``argv`` None, the console
-    script's and ``python -m topo_nav``'s call), once the command has ended and said how
-    (or has done its work, :func:`~topo_nav.signals.command_done`) later signals are
-    ignored: a Ctrl-C then (a second one, or one during the interpreter's exit after a
-    completed write) neither cuts its last line short nor changes its exit code. Called
-    from code (``argv`` given), the caller's handlers stay.
+    A SIGINT ends the command as 130 from the first instruction here (while the parser
+    is built: it imports every command), never as an uncaught ``KeyboardInterrupt``; a
+    SIGTERM as 143 once its handler is in place. As the process's own command (``argv``
+    None, the console script's and ``python -m topo_nav``'s call), once the command has
+    ended, its work done or its error said (:func:`~topo_nav.signals.command_done`),
+    later signals are ignored: a Ctrl-C then (a second one, or one during the
+    interpreter's exit after a completed write) neither cuts its last line short nor
+    changes its exit code. Called from code (``argv`` given), the caller's handlers stay.
     """
     try:
-        return _exit_code(argv)
+        with owning_process(argv is None):
+            return _exit_code(argv)
     finally:  # the interrupt was handled: never let ``python -m`` end by SIGINT after it
         forget_caught_interrupts()
 
@@ -208,27 +208,24 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _exit_code(argv: Sequence[str] | None) -> int:
     """:func:`_run` with SIGINT and SIGTERM turned into 130 and 143."""
     try:
-        with owning_process(argv is None), terminate_as_interrupt():
-            return _run(argv)
+        with terminate_as_interrupt():
+            try:
+                return _run(argv)
+            finally:  # within the handlers: a signal until it is done is 130 or 143
+                command_done()
     except Terminated:
-        _on_the_way_out(argv)
+        command_done()
         print("topo-nav: terminated", file=sys.stderr)
         return EXIT_SIGTERM
     except KeyboardInterrupt:
-        _on_the_way_out(argv)
+        command_done()
         print("topo-nav: interrupted", file=sys.stderr)
         return EXIT_SIGINT
 
 
-def _on_the_way_out(argv: Sequence[str] | None) -> None:
-    """After a signal ended the command: as the process's own command (``argv`` None),
-    later signals are ignored; called from code, the caller's handlers stay."""
-    if argv is None:
-        ignore_signals()
-
-
 def _run(argv: Sequence[str] | None) -> int:
-    """Parse ``argv``, run its command, and end it (:func:`main` turns signals into codes)."""
+    """Parse ``argv`` and run its command; its exit code (:func:`_exit_code` turns
+    signals into codes)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     verbose = bool(getattr(args, "verbose", False))
@@ -243,15 +240,13 @@ def _run(argv: Sequence[str] | None) -> int:
         logging.captureWarnings(True)
         warnings.simplefilter("default", RuntimeWarning)
     try:
-        code = int(args.func(args) or 0)
+        return int(args.func(args) or 0)
     except BrokenPipeError:  # stdout closed early (``| head``): not an error of ours
         _silence_stdout()
         return EXIT_INTERNAL
     except Exception as exc:
-        command_done()
+        command_done()  # the error is said whole, whatever signal comes
         return report(exc, verbose)
-    command_done()  # within main's handlers: a signal until here is 130 or 143
-    return code
 
 
 if __name__ == "__main__":

@@ -2,7 +2,12 @@
 and its closing summary (:mod:`topo_nav.runlog`), a robot's stop and its session's close
 (:class:`topo_nav.io.zenoh_robot.ZenohRobot`). A signal that comes meanwhile (a second
 Ctrl-C) runs its handler right after, so a file is written whole and no thread a native
-library started is left running when the process exits."""
+library started is left running when the process exits.
+
+In the CLI's own process (:func:`owning_process`) the command's end is marked too
+(:func:`command_done`): from then on the two signals are ignored, so the exit code says
+how the command ended, never that a late Ctrl-C came.
+"""
 
 from __future__ import annotations
 
@@ -173,20 +178,28 @@ def raise_caught(caught: list[int]) -> None:
 
 
 def _restore(signum: int, handler: Any) -> None:
-    """Put ``handler`` back on ``signum``, unless the block ignored the signal meanwhile
-    (:func:`ignore_signals`: the process is on its way out and stays so)."""
+    """Put ``handler`` back on ``signum``, unless the signal is ignored now: the block
+    ignored it meanwhile (:func:`ignore_signals`: the process is on its way out and stays
+    so), or the handler it replaced was ``SIG_IGN`` already."""
     if signal.getsignal(signum) is not signal.SIG_IGN:
         signal.signal(signum, handler)
 
 
 @contextmanager
 def owning_process(owned: bool = True) -> Iterator[None]:
-    """Within the block (when ``owned``) the process is the CLI's: its command is the
-    process's own (``topo-nav``, ``python -m topo_nav``), so :func:`command_done` may
-    ignore its signals for good. Called from code (``owned`` false), nothing changes."""
+    """Mark whose the process is within the block.
+
+    Parameters
+    ----------
+    owned
+        True: the command is the process's own (``topo-nav``, ``python -m topo_nav``),
+        so :func:`command_done` ignores its signals for good. False (the CLI called from
+        code, even from within an owned command): :func:`command_done` leaves the
+        caller's handlers as they are.
+    """
     global _owned
     before = _owned
-    _owned = _owned or owned
+    _owned = owned
     try:
         yield
     finally:
@@ -194,11 +207,11 @@ def owning_process(owned: bool = True) -> Iterator[None]:
 
 
 def command_done() -> None:
-    """The command has done what it set out to do (its file is in place): in the CLI's
-    own process (:func:`owning_process`), SIGINT and SIGTERM are ignored from now on, so
-    that one on the way out (a Ctrl-C just after the rename, a second one) neither turns
-    the completed command into 130 or 143 nor kills the process. Called from code, the
-    caller's handlers stay."""
+    """The command has ended: its work done (its file in place) or its error said. In
+    the CLI's own process (:func:`owning_process`), SIGINT and SIGTERM are ignored from
+    now on, so that one on the way out (a Ctrl-C just after the rename, a second one)
+    neither turns the ended command into 130 or 143 nor kills the process. Called from
+    code, the caller's handlers stay."""
     if _owned:
         ignore_signals()
 

@@ -1,8 +1,8 @@
 """The installed package's version, looked up on first use.
 
 ``importlib.metadata`` takes about 50 ms to import (it brings ``email``, ``zipfile`` and
-``csv``), most of ``import topo_nav``'s time, and only ``--version`` and a run log's
-header need it.
+``csv``), most of ``import topo_nav``'s time, and only ``topo_nav.__version__``,
+``--version`` and a run log's header need it.
 """
 
 from __future__ import annotations
