@@ -43,9 +43,7 @@ def test_building_the_parsers_imports_neither_sim_nor_cv2():
 
 def test_choices_are_the_librarys():
     from topo_nav.commands._map_build import HOLISTIC
-    from topo_nav.commands.follow import CONDITIONS
     from topo_nav.mapping.holistic import PRESETS as HOLISTIC_PRESETS
-    from topo_nav.sim import conditions
     from topo_nav.sim.floorplan import PRESETS
     from topo_nav.sim.landmarks import LANDMARK_WORLDS as DIMS
     from topo_nav.vision.direction import ESTIMATORS
@@ -56,15 +54,15 @@ def test_choices_are_the_librarys():
         PRESETS
     )
     assert list(DIRECTIONS) == ["auto", *ESTIMATORS]  # every name runs an estimator
-    assert list(CONDITIONS) == list(conditions.NAMES)  # what Conditions accepts, in order
     assert list(HOLISTIC) == list(HOLISTIC_PRESETS)  # every name has its preset, in order
 
 
 def test_condition_names_are_the_simulators():
     """``--condition`` offers ``topo_nav.sim.condition_names.NAMES``, a list apart from the
     conditions (which load OpenCV): the conditions' documented table names exactly
-    those, in order, ``Conditions`` takes each, and every name the conditions' code
-    looks for (``"name" in conditions``, ``conditions.rng("name")``) is one of them."""
+    those, in order, ``Conditions`` takes each, and the names the conditions' code looks
+    for (``"name" in conditions``, ``conditions.rng("name")``) are exactly them: none
+    offered that does nothing."""
     import ast
     import re
 
@@ -73,7 +71,8 @@ def test_condition_names_are_the_simulators():
 
     documented = re.findall(r"^- ``([a-z-]+)``:", conditions.__doc__ or "", re.MULTILINE)
     assert documented == list(NAMES)
-    assert conditions.NAMES == NAMES and conditions.Conditions(NAMES).names == NAMES
+    for name in NAMES:
+        assert conditions.Conditions((name,)).names == (name,)
     with pytest.raises(ValueError, match="unknown condition 'fog'"):
         conditions.Conditions(("fog",))
     looked_for: set[str] = set()
@@ -83,10 +82,14 @@ def test_condition_names_are_the_simulators():
                 words = [node.left]
             elif isinstance(node, ast.Call) and getattr(node.func, "attr", "") == "rng":
                 words = node.args[:1]
+            elif isinstance(node, ast.IfExp) and isinstance(node.test, ast.Compare):
+                # "night" if "night" in conditions else "moving-light": the name it asks
+                words = [node.body, node.orelse] if isinstance(node.test.ops[0], ast.In) else []
             else:
                 continue
             looked_for |= {w.value for w in words if isinstance(w, ast.Constant)}
-    assert len(looked_for) >= 6 and looked_for <= set(NAMES), looked_for
+    looked_for = {w for w in looked_for if isinstance(w, str)}
+    assert looked_for == set(NAMES)  # every name does something, and nothing else is asked
 
 
 def test_parse_pose_fills_z_and_names_the_flag():

@@ -31,13 +31,15 @@ TOP = "topo_nav"
 @dataclass(frozen=True)
 class Rule:
     """Modules under ``sources`` (minus ``exempt``) reach none of ``forbidden``; with
-    ``allowed`` set, they reach nothing outside ``allowed`` and the standard library."""
+    ``allowed`` set, they reach nothing outside ``allowed`` and the standard library (or,
+    with ``stdlib`` set, those of its modules alone)."""
 
     name: str
     sources: tuple[str, ...]
     forbidden: tuple[str, ...] = ()
     allowed: tuple[str, ...] | None = None
     exempt: tuple[str, ...] = ()
+    stdlib: tuple[str, ...] | None = None
 
 
 VIEWER_AND_LOG = ("rerun", "mcap", "mcap_ros2")
@@ -136,6 +138,7 @@ RULES = (
             "topo_nav.mapping.holistic_names",
         ),
         allowed=(),
+        stdlib=("__future__",),
     ),
     Rule(
         "ros2-is-the-wire-format-alone",
@@ -251,7 +254,7 @@ def breaks(rule: Rule) -> Callable[[str], bool]:
     """The predicate of the names a module must not reach under ``rule``."""
     if rule.allowed is None:
         return lambda name: under(name, rule.forbidden)
-    stdlib = sys.stdlib_module_names
+    stdlib = sys.stdlib_module_names if rule.stdlib is None else frozenset(rule.stdlib)
     return lambda name: not (under(name, rule.allowed) or name in stdlib)
 
 

@@ -204,8 +204,10 @@ def _at(event, args):
     name = os.environ.get("SIGINT_AT")
     if name == "parser":  # building the parser: the first command module's code runs
         hit = event == "exec" and args[0].co_filename.endswith("commands/demo.py")
-    elif name == "writing":  # the replay opens its log: the old recording still stands
-        hit = event == "open" and str(args[0]).endswith("run.mcap")
+    elif name == "writing":  # the temporary made, the log read into it: the old stands
+        if event == "open" and str(args[0]).endswith(".tmp"):
+            sys.modules["_tmp_made"] = sys
+        hit = "_tmp_made" in sys.modules and event == "open" and str(args[0]).endswith("run.mcap")
     elif name == "rename":  # the complete recording is renamed into place
         hit = event == "os.rename" and str(args[1]).endswith("out.rrd")
     else:  # the temporary's removal, after the rename's held block
