@@ -117,9 +117,9 @@ def test_a_tilted_real_pair_verified_unlevel_keeps_the_refined_direction() -> No
 
 
 def test_a_shot_relit_changes_as_each_kind_says_and_only_from_its_seed() -> None:
-    """Exposure moves the grey levels, white balance each colour on its own, dim leaves one
-    shot in two as it was (the other darker and noisier), soft keeps the mean; the same
-    seed gives the same shot; an unknown kind is named."""
+    """Exposure moves the grey levels, white balance each colour on its own, dim darkens
+    and adds noise, soft keeps the mean; the same seed gives the same shot; relit views
+    are dimmed at the odd ones alone; an unknown kind is named."""
     rng0 = np.random.default_rng(0)
     image = rng0.integers(40, 220, (32, 64, 3)).astype(np.uint8)
     shots = {
@@ -132,15 +132,18 @@ def test_a_shot_relit_changes_as_each_kind_says_and_only_from_its_seed() -> None
     means = [float(s.mean()) for s in shots["exposure"]]
     assert max(means) - min(means) > 20.0  # gain and gamma differ from shot to shot
     ratios = [
-        s.reshape(-1, 3).mean(0) / image.reshape(-1, 3).mean(0) for s in shots["white balance"]
+        s.reshape(-1, 3).mean(0) / image.reshape(-1, 3).mean(0) for s in shots["white-balance"]
     ]
     assert all(np.all((r > 0.78) & (r < 1.22)) for r in ratios)
     assert np.ptp([r[0] - r[2] for r in ratios]) > 0.05  # the colours move apart
-    kept = [np.array_equal(s, image) for s in shots["dim"]]
-    assert 0 < sum(kept) < len(kept)
-    assert all(
-        s.mean() < 0.6 * image.mean() for s, k in zip(shots["dim"], kept, strict=True) if not k
-    )
+    assert all(s.mean() < 0.6 * image.mean() for s in shots["dim"])
+    noise = [s.astype(float) - np.rint(255 * (0.5 * image / 255.0) ** 1.5) for s in shots["dim"]]
+    assert all(3.0 < float(np.std(n)) < 9.0 for n in noise)
+    assert not np.array_equal(shots["dim"][0], shots["dim"][1])  # noise of its own a seed
+    cam = Equirectangular(64, 32)
+    views = _tum_panoramas.TumPanoramas(cam, (), cam, (), (image,) * 4, ())
+    dimmed = views.relit("dim", np.random.default_rng(0)).images
+    assert [np.array_equal(s, image) for s in dimmed] == [True, False, True, False]
     soft = shots["soft"][0].astype(float)
     assert abs(soft.mean() - image.mean()) < 1.0 and soft.std() < 0.5 * image.std()
     with pytest.raises(ValueError, match="light must be one of"):

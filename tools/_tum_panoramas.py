@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Literal, get_args
 
 import cv2
 import numpy as np
@@ -73,10 +74,18 @@ class TumPanoramas:
         (OpenCV's default quality, 95) and read back."""
         return replace(self, images=tuple(_jpeg(im) for im in self.images))
 
-    def relit(self, kind: str, rng: np.random.Generator) -> TumPanoramas:
+    def relit(self, kind: Light, rng: np.random.Generator) -> TumPanoramas:
         """These views as shots taken under their own light, each drawn on its own (seeded):
-        :data:`LIGHTS` names the kinds (:func:`relight`)."""
-        return replace(self, images=tuple(relight(im, kind, rng) for im in self.images))
+        :data:`LIGHTS` names the kinds (:func:`relight`). ``dim`` darkens the odd views
+        alone, so that a pair holds one dim shot or two by the views it joins, the same
+        views at every size."""
+        return replace(
+            self,
+            images=tuple(
+                im if kind == "dim" and k % 2 == 0 else relight(im, kind, rng)
+                for k, im in enumerate(self.images)
+            ),
+        )
 
     def inside(self, k: int, view: Snapshot) -> Snapshot:
         """View ``k``'s features whose rays land :data:`BORDER_PX` inside the photograph."""
@@ -87,17 +96,28 @@ class TumPanoramas:
 
 
 #: The changes of light :func:`relight` makes, one draw a shot.
-LIGHTS = ("exposure", "white balance", "dim", "soft")
+Light = Literal["exposure", "white-balance", "dim", "soft"]
+LIGHTS: tuple[Light, ...] = get_args(Light)
 
 
-def relight(image: NDArray[np.uint8], kind: str, rng: np.random.Generator) -> NDArray[np.uint8]:
-    """``image`` (BGR) as another shot of a camera would have taken it.
+def relight(image: NDArray[np.uint8], kind: Light, rng: np.random.Generator) -> NDArray[np.uint8]:
+    """``image`` as another shot of a camera would have taken it.
 
-    ``exposure``: a gain of 0.5-1.5 and a gamma of 0.7-1.4 (auto-exposure from shot to
-    shot); ``white balance``: each channel's gain 0.8-1.2; ``dim``: one shot in two at
-    half the light and gamma 1.5 with sensor noise of 6 grey levels (a dim room's high
-    gain), the other as it was; ``soft``: a Gaussian blur of 1.2 px (a stitched 360
-    camera's soft lens). Values are drawn from ``rng``, in that order.
+    Parameters
+    ----------
+    image
+        (H, W, 3) uint8, BGR.
+    kind
+        ``exposure``: a gain of 0.5-1.5 and a gamma of 0.7-1.4 (auto-exposure from shot
+        to shot); ``white-balance``: each channel's gain 0.8-1.2; ``dim``: half the light
+        and gamma 1.5 with sensor noise of 6 grey levels (a dim room's high gain);
+        ``soft``: a Gaussian blur of 1.2 px (a stitched 360 camera's soft lens).
+    rng
+        Where the gains and the noise are drawn, in that order.
+
+    Returns
+    -------
+    The shot: (H, W, 3) uint8, BGR.
     """
     if kind not in LIGHTS:
         raise ValueError(f"light must be one of {LIGHTS}, got {kind!r}")
@@ -105,11 +125,10 @@ def relight(image: NDArray[np.uint8], kind: str, rng: np.random.Generator) -> ND
     if kind == "exposure":
         gain, gamma = rng.uniform(0.5, 1.5), rng.uniform(0.7, 1.4)
         x = np.clip(x * gain, 0.0, 1.0) ** gamma
-    elif kind == "white balance":
+    elif kind == "white-balance":
         x = x * rng.uniform(0.8, 1.2, 3)
     elif kind == "dim":
-        if rng.random() < 0.5:
-            x = (0.5 * x) ** 1.5 + rng.normal(0.0, 6.0 / 255.0, x.shape)
+        x = (0.5 * x) ** 1.5 + rng.normal(0.0, 6.0 / 255.0, x.shape)
     else:
         x = cv2.GaussianBlur(x, (0, 0), 1.2)
     return np.clip(np.rint(255.0 * x), 0, 255).astype(np.uint8)

@@ -355,7 +355,7 @@ def light_section(args) -> str:
             shots = (
                 pano
                 if kind == "as photographed"
-                else pano.relit(kind, np.random.default_rng(args.seed))
+                else pano.relit(kind, np.random.default_rng([args.seed, 1]))
             )
             views = views_of(shots, vision)
             outs = answers(shots, views, vision, gate_for(cam))
@@ -370,8 +370,9 @@ def light_section(args) -> str:
             "on its own draw, so that a pair's two shots differ as a real camera's do from "
             "shot to shot and room to room; the default through the shipped path of "
             "`homing-vector --camera equirect`. *Exposure*: a gain of 0.5-1.5 and a gamma of "
-            "0.7-1.4; *white balance*: each colour's gain 0.8-1.2; *dim*: one shot in two at "
-            "half the light and gamma 1.5, with sensor noise of 6 grey levels; *soft*: a "
+            "0.7-1.4; *white-balance*: each colour's gain 0.8-1.2; *dim*: the odd views (a "
+            "pair one dim shot or two) at half the light and gamma 1.5, with sensor noise of "
+            "6 grey levels; *soft*: a "
             "Gaussian blur of 1.2 px. A check of what the held-back shots may hold, never "
             "used to choose a default.",
             "",
@@ -386,8 +387,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="TUM sequence directory")
     ap.add_argument("--seed", type=int, default=0, help="the views' random headings")
     ap.add_argument("--no-fisheye", action="store_true", help="panoramas only")
-    ap.add_argument("--large", action="store_true", help="resolution against cost (own section)")
-    ap.add_argument("--light", action="store_true", help="each view relit (own section)")
+    own = ap.add_mutually_exclusive_group()
+    own.add_argument("--large", action="store_true", help="resolution against cost (own section)")
+    own.add_argument("--light", action="store_true", help="each view relit (own section)")
     args = bench.parse(argv)
     if args.light:
         bench.publish(light_section(args), part="light")
