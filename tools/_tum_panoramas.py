@@ -77,8 +77,8 @@ class TumPanoramas:
     def relit(self, kind: Light, rng: np.random.Generator) -> TumPanoramas:
         """These views as shots taken under their own light, each drawn on its own (seeded):
         :data:`LIGHTS` names the kinds (:func:`relight`). ``dim`` darkens the odd views
-        alone, so that a pair holds one dim shot or two by the views it joins, the same
-        views at every size."""
+        alone, so that a pair holds none, one or two dim shots by the views it joins, the
+        same views at every size."""
         return replace(
             self,
             images=tuple(

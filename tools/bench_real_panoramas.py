@@ -157,6 +157,17 @@ def answers(
     return out
 
 
+def measured(
+    name: str, pano: TumPanoramas, vision: VisionConfig, gate
+) -> tuple[list[str], list[Snapshot], list[Answer], int]:
+    """The summary row of ``pano``'s views under ``vision`` and ``gate``; the views, their
+    answers and the median features a view."""
+    views = views_of(pano, vision)
+    outs = answers(pano, views, vision, gate)
+    feats = int(np.median([len(v) for v in views]))
+    return summary(name, outs, feats), views, outs, feats
+
+
 def summary(name: str, outs: list[Answer], features: int) -> list[str]:
     errs = np.array([NO_ANSWER if a.err is None else a.err for a in outs])
     got = np.array([a.err for a in outs if a.err is not None])
@@ -227,10 +238,10 @@ def camera_rows(
     table_rows, why = [], []
     for k, (name, vision_of) in enumerate(rows.items()):
         vision = vision_of(camera)
-        views = views_of(pano, vision)
-        feats = int(np.median([len(v) for v in views]))
-        outs = answers(pano, views, vision, gate_for(camera))
-        table_rows.append(summary(f"{label} {size}: {name}", outs, feats))
+        row, views, outs, feats = measured(
+            f"{label} {size}: {name}", pano, vision, gate_for(camera)
+        )
+        table_rows.append(row)
         if k == 0:
             why += [[f"{size}, shipped gate", *r] for r in refusals(outs)]
             before = answers(pano, views, vision, GATE_BEFORE)
@@ -238,10 +249,8 @@ def camera_rows(
             table_rows.append(summary(f"{label} {size}: {name}, {gated}", before, feats))
             why += [[f"{size}, the gate before", *r] for r in refusals(before)]
             saved = pano.as_jpeg()  # as a folder of the camera's files holds them
-            jpeg_views = views_of(saved, vision)
-            outs = answers(saved, jpeg_views, vision, gate_for(camera))
-            jpeg_feats = int(np.median([len(v) for v in jpeg_views]))
-            table_rows.append(summary(f"{label} {size}: {name}, from JPEG files", outs, jpeg_feats))
+            jpeg = f"{label} {size}: {name}, from JPEG files"
+            table_rows.append(measured(jpeg, saved, vision, gate_for(camera))[0])
     return table_rows, why, len(pano.pairs)
 
 
@@ -346,10 +355,11 @@ def large_section(args) -> str:
 def light_section(args) -> str:
     """The default under other light: each view relit on its own (``_tum_panoramas.relight``),
     so that a pair's two shots differ as two shots of a real camera do."""
-    rows, pairs = [], 0
+    rows, pairs, dims = [], 0, [0, 0, 0]
     for cam in (Equirectangular(2048, 1024), Equirectangular(1024, 512)):
         pano = load(args.data, cam, args.seed)
         pairs = len(pano.pairs)
+        dims = [sum(i % 2 + j % 2 == n for i, j in pano.pairs) for n in range(3)]
         vision = vision_config_for(cam)
         for kind in ("as photographed", *LIGHTS):
             shots = (
@@ -357,10 +367,9 @@ def light_section(args) -> str:
                 if kind == "as photographed"
                 else pano.relit(kind, np.random.default_rng([args.seed, 1]))
             )
-            views = views_of(shots, vision)
-            outs = answers(shots, views, vision, gate_for(cam))
-            feats = int(np.median([len(v) for v in views]))
-            rows.append(summary(f"{cam.width} x {cam.height}: {kind}", outs, feats))
+            rows.append(
+                measured(f"{cam.width} x {cam.height}: {kind}", shots, vision, gate_for(cam))[0]
+            )
     return "\n".join(
         [
             "## The panorama path on real pixels under other light (issue 19)",
@@ -370,9 +379,9 @@ def light_section(args) -> str:
             "on its own draw, so that a pair's two shots differ as a real camera's do from "
             "shot to shot and room to room; the default through the shipped path of "
             "`homing-vector --camera equirect`. *Exposure*: a gain of 0.5-1.5 and a gamma of "
-            "0.7-1.4; *white-balance*: each colour's gain 0.8-1.2; *dim*: the odd views (a "
-            "pair one dim shot or two) at half the light and gamma 1.5, with sensor noise of "
-            "6 grey levels; *soft*: a "
+            "0.7-1.4; *white-balance*: each colour's gain 0.8-1.2; *dim*: the odd views at "
+            "half the light and gamma 1.5, with sensor noise of 6 grey levels (of the pairs, "
+            f"{dims[0]} / {dims[1]} / {dims[2]} hold none, one or two dim shots); *soft*: a "
             "Gaussian blur of 1.2 px. A check of what the held-back shots may hold, never "
             "used to choose a default.",
             "",
