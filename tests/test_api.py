@@ -138,4 +138,6 @@ def test_the_version_is_looked_up_on_first_use() -> None:
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     before, version, after = out.stdout.split()
     assert (before, after) == ("False", "True")
-    assert version == topo_nav.__version__ and version[0].isdigit()
+    from importlib.metadata import version as installed
+
+    assert version == topo_nav.__version__ == installed("topo-nav")

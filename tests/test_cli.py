@@ -182,12 +182,19 @@ def test_a_command_that_has_ended_ignores_signals_on_its_way_out(monkeypatch) ->
     ignores SIGINT and SIGTERM: a Ctrl-C while the interpreter exits (0.25 s after a
     replay --save) cannot turn a completed write into 130. Called from code, the
     caller's handlers stay."""
-    monkeypatch.setattr(replay_command, "run", lambda args: 0)
+
+    def run(args) -> int:
+        if args.log.name == "bad.mcap":
+            raise ValueError("bad.mcap is not a run log")
+        return 0
+
+    monkeypatch.setattr(replay_command, "run", run)
     before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     assert main(["replay", "x.mcap"]) == 0
     assert {s: signal.getsignal(s) for s in before} == before
     ended = {
         ("replay", "x.mcap"): 0,
+        ("replay", "bad.mcap"): 2,  # the command's error, said
         ("--version",): SystemExit,  # argparse leaves by SystemExit: the command ended too
         ("replay", "--no-such-flag"): SystemExit,
     }

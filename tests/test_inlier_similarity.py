@@ -18,15 +18,15 @@ from topo_nav.vision.matching import ViewMatch
 from topo_nav.vision.similarity import UPRIGHT_MIN_INLIER_SIMILARITY, inlier_similarity
 
 
-def _scene(rng: np.random.Generator, n: int = 200):
+def _scene(rng: np.random.Generator, n: int = 200, strays: int = 60):
     """Bearings (current, home) of ``n`` points 2-6 m around the robot seen from two
-    upright poses 1 m apart, the pose ``(R, t)``, and 60 matches of nothing to them."""
+    upright poses 1 m apart, the pose ``(R, t)``, and ``strays`` matches of nothing."""
     direction = rng.normal(size=(n, 3)) * np.array([1.0, 1.0, 0.3])
     P_h = direction / np.linalg.norm(direction, axis=1, keepdims=True) * rng.uniform(2, 6, (n, 1))
     R, t = planar_pose(0.3, 0.5)
     P_c = P_h @ R.T + t
     c, h = (P / np.linalg.norm(P, axis=1, keepdims=True) for P in (P_c, P_h))
-    noise = rng.normal(size=(2, 60, 3))
+    noise = rng.normal(size=(2, strays, 3))
     c = np.concatenate([c, noise[0] / np.linalg.norm(noise[0], axis=1, keepdims=True)])
     h = np.concatenate([h, noise[1] / np.linalg.norm(noise[1], axis=1, keepdims=True)])
     return c, h, R, t
@@ -52,11 +52,13 @@ def _match(c, h, dc, dh) -> ViewMatch:
 
 def test_the_median_similarity_is_the_inliers_only() -> None:
     rng = np.random.default_rng(0)
-    c, h, R, t = _scene(rng)
+    c, h, R, t = _scene(rng, strays=300)
     dc, dh = _descriptors(rng, len(c), 0.95)
-    dc[200:] = _descriptors(rng, 60, 0.5)[0]  # the stray matches: weak, not inliers
+    dc[200:] = _descriptors(rng, 300, 0.95)[0]  # the strays' rows, of other pairs: cosine ~0
+    cosine = np.einsum("ij,ij->i", dc.astype(float), dh.astype(float))
+    assert np.median(cosine) < 0.3  # over every match the strays, most of them, decide
     sim = inlier_similarity(_match(c, h, dc, dh), R, t)
-    assert 0.93 < sim < 0.97
+    assert abs(sim - np.median(cosine[:200])) < 0.01 and 0.93 < sim < 0.97
     assert math.isnan(inlier_similarity(_match(c[:0], h[:0], dc[:0], dh[:0]), R, t))
     orb = np.zeros((len(c), 32), np.uint8)
     assert math.isnan(inlier_similarity(_match(c, h, orb, orb), R, t))  # not XFeat's

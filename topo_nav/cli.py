@@ -213,14 +213,11 @@ def _exit_code(argv: Sequence[str] | None) -> int:
                 return _run(argv)
             finally:  # within the handlers: a signal until it is done is 130 or 143
                 command_done()
-    except Terminated:
+    except KeyboardInterrupt as stop:  # Terminated is one too: SIGTERM
         command_done()
-        print("topo-nav: terminated", file=sys.stderr)
-        return EXIT_SIGTERM
-    except KeyboardInterrupt:
-        command_done()
-        print("topo-nav: interrupted", file=sys.stderr)
-        return EXIT_SIGINT
+        terminated = isinstance(stop, Terminated)
+        print(f"topo-nav: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
+        return EXIT_SIGTERM if terminated else EXIT_SIGINT
 
 
 def _run(argv: Sequence[str] | None) -> int:

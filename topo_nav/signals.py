@@ -178,9 +178,9 @@ def raise_caught(caught: list[int]) -> None:
 
 
 def _restore(signum: int, handler: Any) -> None:
-    """Put ``handler`` back on ``signum``, unless the signal is ignored now: the block
-    ignored it meanwhile (:func:`ignore_signals`: the process is on its way out and stays
-    so), or the handler it replaced was ``SIG_IGN`` already."""
+    """Put ``handler`` back on ``signum``, unless the block ignored the signal meanwhile
+    (:func:`ignore_signals`, or anyone's ``SIG_IGN``: the process is on its way out and
+    stays so)."""
     if signal.getsignal(signum) is not signal.SIG_IGN:
         signal.signal(signum, handler)
 

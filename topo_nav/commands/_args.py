@@ -25,16 +25,15 @@ CAMERA_NAMES = ("equirect", "fisheye150")
 
 
 class LibraryChoices:
-    """The names in ``module:attribute`` (a dict's keys or a sequence), after ``first``.
+    """The names in ``module:attribute`` (a dict's keys or a sequence).
 
     Read on first use, so a parser can be built without importing the module; argparse
     reads them when it checks a value and whenever it formats the option's help (``--help``,
     a usage error), and that imports it.
     """
 
-    def __init__(self, *sources: str, first: tuple[str, ...] = (), sort: bool = True) -> None:
+    def __init__(self, *sources: str, sort: bool = True) -> None:
         self._sources = sources
-        self._first = first
         self._sort = sort
         self._names: tuple[str, ...] | None = None
 
@@ -45,7 +44,7 @@ class LibraryChoices:
             for source in self._sources:
                 module, attribute = source.split(":")
                 found += list(getattr(importlib.import_module(module), attribute))
-            self._names = (*self._first, *(sorted(found) if self._sort else found))
+            self._names = tuple(sorted(found) if self._sort else found)
         return self._names
 
     def __contains__(self, value: object) -> bool:
