@@ -213,6 +213,21 @@ def test_a_command_that_has_ended_ignores_signals_on_its_way_out(monkeypatch) ->
                 signal.signal(s, handler)
 
 
+def test_a_closed_stdout_ends_the_command_as_1_with_nothing_said() -> None:
+    """``topo-nav ... | head`` with the reader gone: exit 1 (``EXIT_INTERNAL``) and not a
+    word on stderr, neither an error line nor the interpreter's failed flush at exit."""
+    command = [sys.executable, "-m", "topo_nav", "map", "info", str(ROOT / "maps" / "apartment")]
+    for args in ([], ["--json"]):
+        child = subprocess.Popen(
+            [*command, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT
+        )
+        child.stdout.close()  # before the child writes: its first flush meets EPIPE
+        err = child.stderr.read()
+        child.stderr.close()
+        assert child.wait(timeout=60) == 1, args
+        assert err == b"", args
+
+
 def test_command_done_ignores_signals_only_in_the_clis_own_process() -> None:
     """``command_done`` ignores SIGINT and SIGTERM only within ``owning_process()`` (the
     CLI's own command), and the blocks that put handlers back leave them ignored."""

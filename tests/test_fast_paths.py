@@ -106,6 +106,47 @@ def test_planar_residuals_from_the_four_entries_are_the_full_products(k: int) ->
     assert np.abs(got - _residuals_by_definition(theta, phi, c, h)).max(initial=0.0) < 1e-15
 
 
+def test_a_poses_residuals_are_the_same_whatever_poses_come_with_it() -> None:
+    """In blocks of ``_POSES`` or one at a time (a lone pose pads BLAS's product), exactly."""
+    rng = np.random.default_rng(2)
+    c, h = _bearings(rng, 301), _bearings(rng, 301)
+    theta, phi = rng.uniform(-4.0, 4.0, 70), rng.uniform(-4.0, 4.0, 70)
+    together = planar.signed_residuals(theta, phi, c, h)
+    alone = [planar.signed_residuals(theta[i : i + 1], phi[i : i + 1], c, h) for i in range(70)]
+    assert np.array_equal(together, np.concatenate(alone))
+    assert np.array_equal(together[3:40], planar.signed_residuals(theta[3:40], phi[3:40], c, h))
+
+
+def _distinct_by_definition(theta, phi, order):
+    """Each hypothesis in ``order`` against every one kept before it, as the old loop did."""
+    kept: list[int] = []
+    for i in order:
+        d_theta = np.abs(np.angle(np.exp(1j * (theta[kept] - theta[i]))))
+        d_phi = np.abs(np.angle(np.exp(2j * (phi[kept] - phi[i])))) / 2.0
+        if not np.any((d_theta < planar._SAME_POSE_RAD) & (d_phi < planar._SAME_POSE_RAD)):
+            kept.append(int(i))
+            if len(kept) == planar._CHEIRAL_TOP:
+                break
+    return np.asarray(kept, dtype=np.intp)
+
+
+def test_distinct_hypotheses_are_those_of_the_plain_loop() -> None:
+    """Clusters of near copies (many samples of one inlier set), headings either sign."""
+    rng = np.random.default_rng(9)
+    kept = 0
+    for _ in range(300):
+        n = int(rng.integers(0, 130))
+        centres = rng.uniform(-4.0, 4.0, (int(rng.integers(1, 12)), 2))
+        spread = rng.choice([0.005, 0.02, 0.05])
+        pose = centres[rng.integers(0, len(centres), n)] + rng.normal(0.0, spread, (n, 2))
+        theta, phi = pose[:, 0], pose[:, 1] + np.pi * rng.integers(0, 2, n)
+        order = rng.permutation(n)[: int(rng.integers(0, n + 1))]
+        got = planar._distinct(theta, phi, order)
+        assert np.array_equal(got, _distinct_by_definition(theta, phi, order))
+        kept += len(got)
+    assert kept > 600
+
+
 def test_planar_estimate_is_that_of_the_full_products(monkeypatch: pytest.MonkeyPatch) -> None:
     """A seeded LO-MSAC run with 30% outliers: the same inliers and pose either way."""
     rng = np.random.default_rng(11)

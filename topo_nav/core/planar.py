@@ -20,6 +20,7 @@ standard deviation of the direction, one of the confidence figures returned.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +45,7 @@ _LO_STEPS = 6
 _EPS = 1e-6  # finite-difference step of the Jacobian, radians
 _CHEIRAL_TOP = 8  # distinct hypotheses of a batch, cheapest first, scored with cheirality
 _SAME_POSE_RAD = np.deg2rad(2.0)  # hypotheses closer in yaw and heading are one pose
+_POSES = 16  # poses whose residuals are made at a time (:func:`signed_residuals`)
 
 
 def planar_essential(theta: ArrayLike, phi: ArrayLike) -> NDArray[np.float64]:
@@ -119,39 +121,65 @@ def signed_residuals(
     :func:`topo_nav.core.epipolar.angular_residuals`), with a sign, so that it is smooth.
     ``E`` has four non-zero entries (:func:`planar_essential`), so ``E h`` and ``E^T c``
     are formed from them; the two sums of two products are matrix products, rounded
-    as the full ``(N, 3) x (3, 3)`` ones are.
+    as the full ``(N, 3) x (3, 3)`` ones are. The work is done in place, a block of
+    at most ``_POSES`` poses at a time, whose temporaries stay in the core's cache.
     """
     th = np.atleast_1d(np.asarray(theta, dtype=np.float64))
     ph = np.atleast_1d(np.asarray(phi, dtype=np.float64))
     tx, ty = np.cos(ph), np.sin(ph)
     cs, sn = np.cos(th), np.sin(th)
-    e20, e21, e12 = tx * sn - ty * cs, tx * cs + ty * sn, -tx  # E02 = ty
     k = th.shape[0]
-    pad = np.zeros((2, max(0, 2 - k)))  # one column would make BLAS round as a gemv
+    # (E20, E21), which make E h's last entry, and (E02, E12), E^T c's, a column a pose,
+    # padded to two columns: one would make BLAS round as a gemv
+    entries = np.zeros((4, max(k, 2)))
+    e20, e21, e02, e12 = entries[:, :k]
+    np.multiply(tx, sn, out=e20)
+    e20 -= ty * cs
+    np.multiply(tx, cs, out=e21)
+    e21 += ty * sn
+    e02[:] = ty
+    np.negative(tx, out=e12)
+    if k <= _POSES:
+        return _residuals(entries, k, current, home)
+    out = np.empty((k, current.shape[0]))
+    cuts = np.linspace(0, k, -(-k // _POSES) + 1).astype(int)  # blocks of two poses or more
+    for s, e in itertools.pairwise(cuts):
+        out[s:e] = _residuals(entries[:, s:e], e - s, current, home)
+    return out
+
+
+def _residuals(
+    entries: NDArray[np.float64], k: int, current: NDArray[np.float64], home: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """:func:`signed_residuals` of the ``k`` poses whose entries are the first columns of
+    ``entries`` ``(4, max(k, 2))``."""
+    e20, e21, e02, e12 = entries[:, :k]
     h2, c2 = home[:, 2], current[:, 2]
-    eh0, eh1 = np.multiply.outer(ty, h2), np.multiply.outer(e12, h2)
-    eh2 = (home[:, :2] @ np.hstack([np.stack([e20, e21]), pad])).T[:k]
+    eh0, eh1 = np.multiply.outer(e02, h2), np.multiply.outer(e12, h2)
+    eh2 = np.ascontiguousarray((home[:, :2] @ entries[:2]).T[:k])
     s = eh0 * current[:, 0]
     s += eh1 * current[:, 1]
     s += eh2 * c2
-    inv1 = 1.0 / np.maximum(np.sqrt(_sum_squares(eh0, eh1, eh2)), 1e-12)
-    etc0, etc1 = np.multiply.outer(e20, c2), np.multiply.outer(e21, c2)
-    etc2 = (current[:, :2] @ np.hstack([np.stack([ty, e12]), pad])).T[:k]
-    inv1 += 1.0 / np.maximum(np.sqrt(_sum_squares(etc0, etc1, etc2)), 1e-12)
+    inv = _inverse_norm(eh0, eh1, eh2)
+    etc2 = np.ascontiguousarray((current[:, :2] @ entries[2:]).T[:k])
+    inv += _inverse_norm(np.multiply.outer(e20, c2), np.multiply.outer(e21, c2), etc2)
     s *= 0.5
-    s *= inv1
+    s *= inv
     return s
 
 
-def _sum_squares(
+def _inverse_norm(
     x: NDArray[np.float64], y: NDArray[np.float64], z: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """``(x^2 + y^2) + z^2`` in place of the first two, which are spent."""
+    """``1 / max(sqrt((x^2 + y^2) + z^2), 1e-12)``, made in ``x``; all three are spent."""
     x *= x
     y *= y
     x += y
-    x += z * z
-    return x
+    z *= z
+    x += z
+    np.sqrt(x, out=x)
+    np.maximum(x, 1e-12, out=x)
+    return np.divide(1.0, x, out=x)
 
 
 def _gauss_newton(
@@ -161,19 +189,23 @@ def _gauss_newton(
     h: NDArray[np.float64],
     thr: float,
     steps: int,
-) -> tuple[float, float, NDArray[np.float64]]:
-    """Truncated least squares on ``(theta, phi)``; returns both and the 2x2 normal matrix.
+    r: NDArray[np.float64] | None = None,
+) -> tuple[float, float, NDArray[np.float64], NDArray[np.float64]]:
+    """Truncated least squares on ``(theta, phi)``: both, the 2x2 normal matrix and the
+    signed residuals ``(N,)`` there (``r``: those at the start, when known).
 
     Each step keeps the rows whose residual is below ``thr`` and takes a Gauss-Newton
     step on their squared residuals; a step that does not lower the truncated cost
     ``sum min(r, thr)^2`` over all rows is halved, and given up after four halvings.
     """
-    r = signed_residuals(np.array([theta]), np.array([phi]), c, h)[0]
-    f = float(np.sum(np.minimum(np.abs(r), thr) ** 2))
+    if r is None:
+        r = signed_residuals(np.array([theta]), np.array([phi]), c, h)[0]
+    size = np.abs(r)
+    f = _truncated_cost(size, thr)
     JtJ = np.zeros((2, 2))
     for _ in range(steps):
-        keep = np.abs(r) < thr
-        if keep.sum() < MIN_SAMPLE + 1:
+        keep = size < thr
+        if np.count_nonzero(keep) < MIN_SAMPLE + 1:
             break
         ck, hk, rk = c[keep], h[keep], r[keep]
         moved = signed_residuals(
@@ -184,29 +216,41 @@ def _gauss_newton(
         dp = -np.linalg.solve(JtJ + 1e-12 * np.trace(JtJ) * np.eye(2) + 1e-30, J.T @ rk)
         for _ in range(4):
             r2 = signed_residuals(np.array([theta + dp[0]]), np.array([phi + dp[1]]), c, h)[0]
-            f2 = float(np.sum(np.minimum(np.abs(r2), thr) ** 2))
+            size2 = np.abs(r2)
+            f2 = _truncated_cost(size2, thr)
             if f2 < f:
-                theta, phi, f, r = theta + dp[0], phi + dp[1], f2, r2
+                theta, phi, f, r, size = theta + dp[0], phi + dp[1], f2, r2, size2
                 break
             dp = dp / 2.0
         else:
             break
         if np.max(np.abs(dp)) < 1e-10:
             break
-    return theta, phi, JtJ
+    return theta, phi, JtJ, r
+
+
+def _truncated_cost(size: NDArray[np.float64], thr: float) -> float:
+    """``sum min(|r|, thr)^2`` of the residuals' sizes ``|r|`` ``(N,)``."""
+    return float(np.add.reduce(np.minimum(size, thr) ** 2))
 
 
 def local_optimisation(
-    theta: float, phi: float, c: NDArray[np.float64], h: NDArray[np.float64], thr: float
-) -> tuple[float, float]:
+    theta: float,
+    phi: float,
+    c: NDArray[np.float64],
+    h: NDArray[np.float64],
+    thr: float,
+    r: NDArray[np.float64] | None = None,
+) -> tuple[float, float, NDArray[np.float64]]:
     """Gauss-Newton with a threshold shrinking from three times ``thr`` to ``thr``.
 
     The wider first pass pulls in inliers the minimal sample's pose missed, so the
-    polish does not settle on the sample's own inlier set.
+    polish does not settle on the sample's own inlier set. Returns the pose and its
+    signed residuals ``(N,)`` (``r``: those of the start, when known).
     """
     for scale in (3.0, 1.5, 1.0):
-        theta, phi, _ = _gauss_newton(theta, phi, c, h, scale * thr, _LO_STEPS // 2)
-    return theta, phi
+        theta, phi, _, r = _gauss_newton(theta, phi, c, h, scale * thr, _LO_STEPS // 2, r)
+    return theta, phi, r
 
 
 def _cost(theta: NDArray[np.float64], phi: NDArray[np.float64], c, h, thr: float):
@@ -219,15 +263,16 @@ def _distinct(
 ) -> NDArray[np.intp]:
     """Up to ``_CHEIRAL_TOP`` of the hypotheses ``order`` (cheapest first), each more than
     ``_SAME_POSE_RAD`` in yaw or heading (up to its sign) from those kept before it: many
-    samples of one large inlier set give near copies of one pose."""
+    samples of one large inlier set give near copies of one pose. Each one kept rules out
+    its near copies among the rest at once."""
     kept: list[int] = []
-    for i in order:
-        d_theta = np.abs(np.angle(np.exp(1j * (theta[kept] - theta[i]))))
-        d_phi = np.abs(np.angle(np.exp(2j * (phi[kept] - phi[i])))) / 2.0  # phi up to pi
-        if not np.any((d_theta < _SAME_POSE_RAD) & (d_phi < _SAME_POSE_RAD)):
-            kept.append(int(i))
-            if len(kept) == _CHEIRAL_TOP:
-                break
+    left = np.asarray(order, dtype=np.intp)
+    while len(left) and len(kept) < _CHEIRAL_TOP:
+        i, left = int(left[0]), left[1:]
+        kept.append(i)
+        d_theta = np.abs(np.angle(np.exp(1j * (theta[i] - theta[left]))))
+        d_phi = np.abs(np.angle(np.exp(2j * (phi[i] - phi[left])))) / 2.0  # phi up to pi
+        left = left[~((d_theta < _SAME_POSE_RAD) & (d_phi < _SAME_POSE_RAD))]
     return np.asarray(kept, dtype=np.intp)
 
 
@@ -352,7 +397,7 @@ def estimate_planar(
         return None
     thr = float(np.sin(np.deg2rad(threshold_deg)))
     min_cos = float(np.cos(np.deg2rad(threshold_deg)))  # parallax that votes on the sign
-    best_cost, best = np.inf, None
+    best_cost, best, best_signed = np.inf, None, None
     needed, done = int(max_iterations), 0
     while done < needed:
         k = min(SAMPLE_BATCH, needed - done)
@@ -375,18 +420,21 @@ def estimate_planar(
         j = int(np.argmin(cost))
         if cost[j] >= best_cost:
             continue
-        t_lo, p_lo = local_optimisation(float(th[j]), float(ph[j]), c, h, thr)
-        c_lo, r_lo = _cheiral_cost(np.array([t_lo]), np.array([p_lo]), c, h, thr, min_cos)
+        t_lo, p_lo, signed = local_optimisation(float(th[j]), float(ph[j]), c, h, thr)
+        c_lo, r_lo = _cheiral_cost(
+            np.array([t_lo]), np.array([p_lo]), c, h, thr, min_cos, np.abs(signed)[None]
+        )
         if c_lo[0] < cost[j]:
-            best_cost, best, r = float(c_lo[0]), (t_lo, p_lo), r_lo[0]
+            best_cost, best, r, best_signed = float(c_lo[0]), (t_lo, p_lo), r_lo[0], signed
         else:
             best_cost, best, r = float(cost[j]), (float(th[j]), float(ph[j])), res[j]
+            best_signed = None  # ``res`` holds sizes, some of them raised by cheirality
         w = float(np.mean(r < thr))
         needed = min(int(max_iterations), ransac_iterations(w, MIN_SAMPLE, confidence))
     if best is None:
         return None
-    theta, phi, JtJ = _gauss_newton(*best, c, h, thr, 3 * _LO_STEPS)
-    r = np.abs(signed_residuals(np.array([theta]), np.array([phi]), c, h)[0])
+    theta, phi, JtJ, signed = _gauss_newton(*best, c, h, thr, 3 * _LO_STEPS, best_signed)
+    r = np.abs(signed)
     mask = r < thr
     return _finish(theta, phi, c, h, mask, r, JtJ, threshold_deg)
 

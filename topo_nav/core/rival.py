@@ -105,8 +105,9 @@ def reversed_rival_share(
             j = int(np.argmax(count))
             best, pose = int(count[j]), (float(theta[j]), float(phi[j]))
     if pose is not None:
-        th, ph = (np.array([x]) for x in local_optimisation(*pose, c, h, thr))
-        count, ways = _counted(th, ph, c, h, np.abs(signed_residuals(th, ph, c, h)), thr, min_cos)
+        theta_lo, phi_lo, signed = local_optimisation(*pose, c, h, thr)
+        th, ph = np.array([theta_lo]), np.array([phi_lo])
+        count, ways = _counted(th, ph, c, h, np.abs(signed)[None], thr, min_cos)
         if ways[0] @ away < 0.0:
             best = max(best, int(count[0]))
     return best / inliers
