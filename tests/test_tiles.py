@@ -8,7 +8,7 @@ import pytest
 
 from topo_nav.vision.camera import Equirectangular, fisheye150
 from topo_nav.vision.features import FeatureConfig, match_features
-from topo_nav.vision.tiles import FISHEYE_FAN, TileConfig, make_tiles, tiled_features
+from topo_nav.vision.tiles import FISHEYE_FAN, TileConfig, make_tiles, tile_size, tiled_features
 
 
 def _texture(rng, h, w):
@@ -28,6 +28,26 @@ def test_config_rejects_gaps_and_bad_values():
         TileConfig(fov_deg=170.0)
     assert TileConfig().step_deg == 90.0
     assert FISHEYE_FAN.step_deg == 50.0
+
+
+def test_a_tiles_size_is_known_without_its_remap_tables() -> None:
+    """``tile_size`` is the side ``make_tiles`` gives; the settings of a panorama (at any
+    ``--tile-scale``) are chosen without mapping a tile, which takes seconds for a large
+    panorama's full-size tiles that a smaller scale then never uses."""
+    from topo_nav.commands._args import with_tile_scale
+    from topo_nav.vision.matching import vision_config_for
+
+    cameras = [Equirectangular(w, w // 2) for w in (512, 1024, 2048, 2050)]
+    for cam in [*cameras, fisheye150(640, 480)]:
+        for config in (TileConfig(), FISHEYE_FAN, TileConfig(count=6, fov_deg=90.0, scale=0.37)):
+            assert tile_size(cam, config) == make_tiles(cam, config)[0].size
+    calls = make_tiles.cache_info()
+    for width in (512, 1024, 5760):
+        cam = Equirectangular(width, width // 2)
+        vision = with_tile_scale(vision_config_for(cam), 0.36, cam)
+        assert vision.tiles is not None and vision.tiles.scale == 0.36
+    after = make_tiles.cache_info()
+    assert (after.hits, after.misses) == (calls.hits, calls.misses)
 
 
 def test_remap_tables_point_at_the_bearing_of_each_tile_pixel():

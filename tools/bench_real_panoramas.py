@@ -68,7 +68,7 @@ from topo_nav.vision.matching import (  # noqa: E402
     snapshot_from_image,
     vision_config_for,
 )
-from topo_nav.vision.tiles import TileConfig, make_tiles  # noqa: E402
+from topo_nav.vision.tiles import TileConfig, tile_size  # noqa: E402
 
 cv2.setNumThreads(1)
 NO_ANSWER = 90.0
@@ -331,7 +331,7 @@ def large_section(args) -> str:
         ms = 1e3 * (time.process_time() - t) / n
         outs = answers(pano, views, vision, gate_for(cam))
         feats = int(np.median([len(v) for v in views]))
-        tile = make_tiles(cam, vision.tiles)[0].size
+        tile = tile_size(cam, vision.tiles)
         name = f"{cam.width} x {cam.height}: {label} (tiles of {tile} px)"
         rows.append([*summary(name, outs, feats), f"{ms:.0f}"])
     return "\n".join(

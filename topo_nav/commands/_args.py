@@ -187,9 +187,9 @@ def with_tile_scale(vision: Any, scale: float | None, camera: Any) -> Any:
     vision = replace(vision, tiles=replace(vision.tiles, scale=scale))
     if vision.features.detector == "xfeat":
         from ..vision.matching import XFEAT_MIN_TILE_PX
-        from ..vision.tiles import make_tiles
+        from ..vision.tiles import tile_size
 
-        size = make_tiles(camera, vision.tiles)[0].size
+        size = tile_size(camera, vision.tiles)
         if size < XFEAT_MIN_TILE_PX:
             print(
                 f"topo-nav: warning: --tile-scale {scale:g} makes {size}-px tiles, under the "

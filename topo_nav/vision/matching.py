@@ -26,7 +26,7 @@ from ..core.snapshot import Snapshot
 from .camera import Camera, Equirectangular, Pinhole, check_image
 from .features import MIN_DETECT_SCALE, FeatureConfig, extract_features, match_features
 from .mask import Rectangle, check_rectangles, image_keep, outside_mask
-from .tiles import FISHEYE_FAN, TileConfig, make_tiles, tiled_features
+from .tiles import FISHEYE_FAN, TileConfig, tile_size, tiled_features
 
 MIN_BISECTOR = MIN_LANDMARKS[3]  # the 3-D homing law needs four landmarks
 
@@ -406,7 +406,7 @@ def xfeat_per_tile(camera: Camera, tiles: TileConfig = PANORAMA_TILES) -> int:
     other sizes as the pinhole default carries its own; larger panoramas keep 2048 a
     tile, so that the match's cost stays bounded.
     """
-    side = make_tiles(camera, tiles)[0].size // 32 * 32
+    side = tile_size(camera, tiles) // 32 * 32
     return max(1, min(XFEAT_PER_TILE, round(XFEAT_PER_MEGAPIXEL * side * side / 1e6)))
 
 
@@ -434,7 +434,7 @@ def vision_config_for(camera: Camera, planar: bool = True) -> VisionConfig:
     the motion model of outlier rejection. A map stores the settings it was built with.
     """
     if isinstance(camera, Equirectangular):
-        if make_tiles(camera, PANORAMA_TILES)[0].size >= XFEAT_MIN_TILE_PX:
+        if tile_size(camera, PANORAMA_TILES) >= XFEAT_MIN_TILE_PX:
             count = xfeat_per_tile(camera) * PANORAMA_TILES.count
             features = FeatureConfig(detector="xfeat", max_features=count)
             return VisionConfig(features=features, planar=planar, tiles=PANORAMA_TILES)

@@ -179,6 +179,13 @@ def make_tiles(camera: Camera, config: TileConfig = TileConfig()) -> tuple[Tile,
     return tuple(tiles)
 
 
+def tile_size(camera: Camera, config: TileConfig = TileConfig()) -> int:
+    """The side in pixels of every tile of ``config`` for ``camera``, as :func:`make_tiles`
+    makes them, without their remap tables (the six full-size tiles of a 5760 x 2880
+    panorama take about 4 s to map)."""
+    return _size_and_focal(camera, config)[0]
+
+
 def _size_and_focal(camera: Camera, config: TileConfig) -> tuple[int, float]:
     """Every tile's side in pixels and focal length in pixels per radian: ``config.scale``
     times ``camera``'s resolution, rounded to whole pixels across the tile's field."""
