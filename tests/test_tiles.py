@@ -37,7 +37,7 @@ def test_a_tiles_size_is_known_without_its_remap_tables() -> None:
     from topo_nav.commands._args import with_tile_scale
     from topo_nav.vision.matching import vision_config_for
 
-    cameras = [Equirectangular(w, w // 2) for w in (512, 1024, 2048, 2050)]
+    cameras = [Equirectangular(w, w // 2) for w in (256, 512, 1030)]  # 1030: odd rounding
     for cam in [*cameras, fisheye150(640, 480)]:
         for config in (TileConfig(), FISHEYE_FAN, TileConfig(count=6, fov_deg=90.0, scale=0.37)):
             assert tile_size(cam, config) == make_tiles(cam, config)[0].size
