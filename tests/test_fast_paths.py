@@ -117,6 +117,61 @@ def test_a_poses_residuals_are_the_same_whatever_poses_come_with_it() -> None:
     assert np.array_equal(together[3:40], planar.signed_residuals(theta[3:40], phi[3:40], c, h))
 
 
+def _one_product_residuals(theta, phi, current, home):
+    """The residuals as made before the blocks: one product over every pose at once."""
+    tx, ty = np.cos(phi), np.sin(phi)
+    cs, sn = np.cos(theta), np.sin(theta)
+    e20, e21, e12 = tx * sn - ty * cs, tx * cs + ty * sn, -tx
+    k = len(theta)
+    pad = np.zeros((2, max(0, 2 - k)))
+    h2, c2 = home[:, 2], current[:, 2]
+    eh0, eh1 = np.multiply.outer(ty, h2), np.multiply.outer(e12, h2)
+    eh2 = (home[:, :2] @ np.hstack([np.stack([e20, e21]), pad])).T[:k]
+    s = eh0 * current[:, 0] + eh1 * current[:, 1] + eh2 * c2
+    n1 = np.maximum(np.sqrt((eh0 * eh0 + eh1 * eh1) + eh2 * eh2), 1e-12)
+    etc0, etc1 = np.multiply.outer(e20, c2), np.multiply.outer(e21, c2)
+    etc2 = (current[:, :2] @ np.hstack([np.stack([ty, e12]), pad])).T[:k]
+    n2 = np.maximum(np.sqrt((etc0 * etc0 + etc1 * etc1) + etc2 * etc2), 1e-12)
+    return (0.5 * s) * (1.0 / n1 + 1.0 / n2)
+
+
+@pytest.mark.parametrize("k", [1, 2, 16, 17, 64, 128])
+def test_planar_residuals_in_blocks_are_those_of_one_product(k: int) -> None:
+    rng = np.random.default_rng(k + 40)
+    c, h = _bearings(rng, 543), _bearings(rng, 543)
+    theta, phi = rng.uniform(-4.0, 4.0, k), rng.uniform(-4.0, 4.0, k)
+    got = planar.signed_residuals(theta, phi, c, h)
+    assert np.array_equal(got, _one_product_residuals(theta, phi, c, h))
+
+
+def test_gauss_newton_hands_on_the_residuals_of_the_pose_it_returns(monkeypatch) -> None:
+    """Exactly those of the pose, for local optimisation and the final polish, and the
+    estimate is the one made with every residual computed afresh."""
+    rng = np.random.default_rng(12)
+    R, t = planar.planar_pose(-0.3, 2.2)
+    points = rng.uniform(-6.0, 6.0, (300, 3))
+    home = points / np.linalg.norm(points, axis=1, keepdims=True)
+    cur = points @ R.T + t
+    cur /= np.linalg.norm(cur, axis=1, keepdims=True)
+    cur[:90] = _bearings(rng, 90)
+    thr = float(np.sin(np.deg2rad(1.0)))
+    for start in ((-0.25, 2.1), (-0.35, 2.3), (0.5, -1.0)):
+        theta, phi, r = planar.local_optimisation(*start, cur, home, thr)
+        fresh = planar.signed_residuals(np.array([theta]), np.array([phi]), cur, home)[0]
+        assert np.array_equal(r, fresh)
+        theta, phi, _, r = planar._gauss_newton(theta, phi, cur, home, thr, 18, r)
+        fresh = planar.signed_residuals(np.array([theta]), np.array([phi]), cur, home)[0]
+        assert np.array_equal(r, fresh)
+    carried = planar.estimate_planar(cur, home, np.random.default_rng(3))
+    real = planar._gauss_newton
+    monkeypatch.setattr(planar, "_gauss_newton", lambda *a: real(*a[:6]))  # r always None
+    afresh = planar.estimate_planar(cur, home, np.random.default_rng(3))
+    assert carried is not None and afresh is not None and carried.inlier_count > 180
+    assert (carried.theta, carried.phi) == (afresh.theta, afresh.phi)
+    assert np.array_equal(carried.inliers, afresh.inliers)
+    assert carried.direction_std_deg == afresh.direction_std_deg
+
+
 def _distinct_by_definition(theta, phi, order):
     """Each hypothesis in ``order`` against every one kept before it, as the old loop did."""
     kept: list[int] = []

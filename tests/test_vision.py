@@ -226,7 +226,7 @@ def test_bad_input_messages(views) -> None:
 def test_defaults_per_camera_and_tiled_snapshots(views) -> None:
     from topo_nav.vision.camera import Pinhole
     from topo_nav.vision.matching import vision_config_for
-    from topo_nav.vision.tiles import FISHEYE_FAN, TileConfig, make_tiles
+    from topo_nav.vision.tiles import FISHEYE_FAN, TileConfig, tile_size
 
     pinhole = vision_config_for(Pinhole(640, 480, [[550, 0, 320], [0, 550, 240], [0, 0, 1]]))
     assert pinhole.features.detector == "rootsift" and pinhole.features.max_features == 1997
@@ -262,7 +262,7 @@ def test_defaults_per_camera_and_tiled_snapshots(views) -> None:
     # the image's own resolution: 652-px tiles for a 2048 x 1024 panorama
     big = vision_config_for(Equirectangular(2048, 1024))
     assert big.tiles == TileConfig(count=6, fov_deg=90.0, scale=1.0)
-    assert make_tiles(Equirectangular(2048, 1024), big.tiles)[0].size == 652
+    assert tile_size(Equirectangular(2048, 1024), big.tiles) == 652
     # Tiled RootSIFT views of the two rendered panoramas still point home.
     cfg = VisionConfig(
         features=FeatureConfig(detector="rootsift", max_features=1200),

@@ -189,8 +189,8 @@ def _silence_stdout() -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``topo-nav`` console script; returns the exit code.
 
-    A SIGINT ends the command as 130 from the first instruction here (while the parser
-    is built: it imports every command), never as an uncaught ``KeyboardInterrupt``; a
+    A SIGINT ends the command as 130 from the moment :func:`_exit_code` runs (before the
+    parser is built: it imports every command), never as an uncaught ``KeyboardInterrupt``; a
     SIGTERM as 143 once its handler is in place. As the process's own command (``argv``
     None, the console script's and ``python -m topo_nav``'s call), once the command has
     ended, its work done or its error said (:func:`~topo_nav.signals.command_done`),
@@ -214,7 +214,7 @@ def _exit_code(argv: Sequence[str] | None) -> int:
             finally:  # within the handlers: a signal until it is done is 130 or 143
                 command_done()
     except KeyboardInterrupt as stop:  # Terminated is one too: SIGTERM
-        command_done()
+        command_done()  # again: the signal may have landed in the finally, before it ran
         terminated = isinstance(stop, Terminated)
         print(f"topo-nav: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
         return EXIT_SIGTERM if terminated else EXIT_SIGINT
